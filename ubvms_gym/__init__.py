@@ -1,0 +1,23 @@
+"""ubvms-gym: the seed's underwater biomimetic vehicle-manipulator system as a Gymnasium env.
+
+``import ubvms_gym`` registers ``UBVMS-Station-v0`` (single env, plus a native vector env through
+``vector_entry_point``). The compiled kernel loads on first use of an env, not on import.
+"""
+
+from gymnasium.envs.registration import register, registry
+
+from ubvms_gym.core import DEFAULT_MAX_EPISODE_STEPS
+
+__version__ = "0.1.0"
+
+ENV_ID = "UBVMS-Station-v0"
+
+if ENV_ID not in registry:
+    register(
+        id=ENV_ID,
+        entry_point="ubvms_gym.env:UBVMSStationEnv",
+        vector_entry_point="ubvms_gym.vector_env:UBVMSStationVectorEnv",
+        max_episode_steps=DEFAULT_MAX_EPISODE_STEPS,
+    )
+
+__all__ = ["ENV_ID", "__version__"]

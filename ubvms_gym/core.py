@@ -1,0 +1,251 @@
+"""Task configuration (validated once) and the batched simulation both envs are shells around.
+
+``TaskConfig.build(**kwargs)`` checks every keyword of ``UBVMS-Station-v0`` and raises ValueError
+naming the bad key or value. ``Simulation`` owns the kernel's arrays for n vehicles and calls
+``ubvms_gym.kernel.step_batch_*``; the single env uses n = 1, the vector env any n.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ubvms_gym import kernel as K
+from ubvms_gym import scenarios
+from ubvms_gym.disturbances import compile_specs, validate_specs
+from ubvms_gym.flippers import FLIPPER_ACTION_DIM, pseudo_inverse
+from ubvms_gym.params import NOMINAL_FLIPPERS, THRUST_MODELS, FlipperParams, PlantParams
+
+ACTION_MODES: tuple[str, ...] = ("flipper", "wrench")
+#: Reward weights: cost per second = pos |e_xy|^2 + psi e_psi^2 + effort |tau_n|^2 + rate |dtau_n|^2.
+DEFAULT_REWARD_WEIGHTS: dict[str, float] = {"pos": 1.0, "psi": 0.5, "effort": 0.01, "rate": 0.1}
+DEFAULT_INITIAL_POSE: tuple[Any, ...] = ([-0.7, 0.7], [-0.7, 0.7], [-0.5, 0.5])
+DEFAULT_TARGET_POSE: tuple[Any, ...] = (0.0, 0.0, 0.0)
+POSITION_BOUND = 5.0  # m from the target: leaving it terminates the episode
+VELOCITY_BOUND = 20.0  # m/s or rad/s: beyond it the state counts as diverged
+DEFAULT_MAX_EPISODE_STEPS = 400  # 20 s at the default 0.05 s control period
+
+
+def _pose(value: Any, name: str) -> tuple[np.ndarray, np.ndarray]:
+    """``[x, y, psi]`` with each entry a number or ``[low, high]`` -> (low (3,), high (3,))."""
+    if isinstance(value, (str, bytes)) or not isinstance(value, (Sequence, np.ndarray)) or len(value) != 3:
+        raise ValueError(f"{name} must be [x, y, psi] (m, m, rad), each a number or [low, high]; got {value!r}")
+    lo, hi = np.empty(3), np.empty(3)
+    for j, (comp, v) in enumerate(zip(("x", "y", "psi"), value)):
+        if isinstance(v, (Sequence, np.ndarray)) and not isinstance(v, str):
+            if len(v) != 2:
+                raise ValueError(f"{name}[{j}] ({comp}) as a range must be [low, high], got {v!r}")
+            a, b = v
+        else:
+            a = b = v
+        for end in (a, b):
+            if isinstance(end, bool) or not isinstance(end, (int, float, np.integer, np.floating)) or not math.isfinite(end):
+                raise ValueError(f"{name}[{j}] ({comp}) must be finite numbers, got {v!r}")
+        if a > b:
+            raise ValueError(f"{name}[{j}] ({comp}) range needs low <= high, got {v!r}")
+        lo[j], hi[j] = float(a), float(b)
+    return lo, hi
+
+
+@dataclass(frozen=True)
+class TaskConfig:
+    """Everything that defines an episode distribution; built and validated by ``build``."""
+
+    action_mode: str
+    thrust_model: str
+    disturbances: tuple[dict[str, Any], ...]
+    plant: PlantParams
+    plant_perturbation: float
+    pose_low: np.ndarray  # (2, 3): rows initial pose, target pose
+    pose_high: np.ndarray
+    duration: float | None  # s; the scenario's own episode length, None = the TimeLimit's
+    control_period: float
+    substeps: int
+    reward_weights: dict[str, float]
+    scenario: str | None = None
+    flippers: FlipperParams = field(default=NOMINAL_FLIPPERS)
+
+    @classmethod
+    def build(
+        cls,
+        action_mode: str = "flipper",
+        thrust_model: str = "fal",
+        disturbances: list[dict[str, Any]] | None = None,
+        scenario: str | None = None,
+        plant: Mapping[str, float] | None = None,
+        plant_perturbation: float | None = None,
+        initial_pose: Sequence[Any] | None = None,
+        target_pose: Sequence[Any] | None = None,
+        duration: float | None = None,
+        reward_weights: Mapping[str, float] | None = None,
+        control_period: float = 0.05,
+        substeps: int = 5,
+    ) -> TaskConfig:
+        if action_mode not in ACTION_MODES:
+            raise ValueError(f"unknown action_mode {action_mode!r}; valid: {list(ACTION_MODES)}")
+        if thrust_model not in THRUST_MODELS:
+            raise ValueError(f"unknown thrust_model {thrust_model!r}; valid: {list(THRUST_MODELS)}")
+        task: dict[str, Any] = {}
+        if scenario is not None:
+            task.update({k: v for k, v in scenarios.load(scenario).items() if k in scenarios.SCENARIO_KEYS})
+        given = {
+            "disturbances": disturbances,
+            "plant": plant,
+            "plant_perturbation": plant_perturbation,
+            "initial_pose": initial_pose,
+            "target_pose": target_pose,
+            "duration": duration,
+        }
+        task.update({k: v for k, v in given.items() if v is not None})
+        specs = validate_specs(task.get("disturbances"))
+        if task.get("plant") is not None and not isinstance(task["plant"], Mapping):
+            raise ValueError(f"plant must be a dict of parameter overrides, got {task['plant']!r}")
+        plant_params = PlantParams.from_dict(task.get("plant"))
+        pert = task.get("plant_perturbation", 0.0)
+        if isinstance(pert, bool) or not isinstance(pert, (int, float)) or not 0.0 <= pert < 1.0:
+            raise ValueError(f"plant_perturbation must be a number in [0, 1), got {pert!r}")
+        lo0, hi0 = _pose(task.get("initial_pose", DEFAULT_INITIAL_POSE), "initial_pose")
+        lo1, hi1 = _pose(task.get("target_pose", DEFAULT_TARGET_POSE), "target_pose")
+        dur = task.get("duration")
+        if dur is not None and (isinstance(dur, bool) or not isinstance(dur, (int, float)) or not 0 < dur < math.inf):
+            raise ValueError(f"duration must be a finite number of seconds > 0, got {dur!r}")
+        if isinstance(control_period, bool) or not isinstance(control_period, (int, float)) or not 0 < control_period <= 1:
+            raise ValueError(f"control_period must be in (0, 1] s, got {control_period!r}")
+        if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or substeps < 1:
+            raise ValueError(f"substeps must be an integer >= 1, got {substeps!r}")
+        fl = NOMINAL_FLIPPERS
+        # Resolve the flapping: at least 20 RK4 substeps per period at the highest frequency.
+        if control_period / substeps > 1.0 / (20.0 * fl.freq_max) + 1e-12:
+            raise ValueError(
+                f"substeps={substeps} does not resolve the flapping: control_period/substeps must be "
+                f"<= 1/(20 freq_max) = {1.0 / (20.0 * fl.freq_max):.4g} s"
+            )
+        weights = dict(DEFAULT_REWARD_WEIGHTS)
+        for k, v in dict(reward_weights or {}).items():
+            if k not in DEFAULT_REWARD_WEIGHTS:
+                raise ValueError(f"unknown reward weight {k!r}; valid: {list(DEFAULT_REWARD_WEIGHTS)}")
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"reward weight {k!r} must be a finite number >= 0, got {v!r}")
+            weights[k] = float(v)
+        return cls(
+            action_mode=action_mode,
+            thrust_model=thrust_model,
+            disturbances=tuple(specs),
+            plant=plant_params,
+            plant_perturbation=float(pert),
+            pose_low=np.stack([lo0, lo1]),
+            pose_high=np.stack([hi0, hi1]),
+            duration=None if dur is None else float(dur),
+            control_period=float(control_period),
+            substeps=int(substeps),
+            reward_weights=weights,
+            scenario=scenario,
+        )
+
+    @property
+    def action_dim(self) -> int:
+        return FLIPPER_ACTION_DIM if self.action_mode == "flipper" else 3
+
+    def horizon_steps(self, max_episode_steps: int | None) -> int:
+        """Episode length in control steps: the scenario's duration, else the time limit."""
+        if self.duration is not None:
+            n = int(round(self.duration / self.control_period))
+            return n if max_episode_steps is None else min(n, max_episode_steps)
+        return DEFAULT_MAX_EPISODE_STEPS if max_episode_steps is None else int(max_episode_steps)
+
+
+def seed_stream(generator: np.random.Generator) -> np.uint64:
+    """The kernel's per-env stream seed, drawn from a gymnasium ``np_random`` generator."""
+    return generator.integers(0, np.iinfo(np.uint64).max, dtype=np.uint64, endpoint=True)
+
+
+class Simulation:
+    """The kernel's arrays for ``n`` vehicles and the calls that step and reset them.
+
+    Args:
+        config: the validated task.
+        n: number of vehicles.
+        max_steps: steps after which the kernel reports truncation (``None``: never; the single
+            env leaves truncation to its TimeLimit wrapper but still ends a scenario's duration).
+        horizon: episode length in steps used to price early termination (see the env docs).
+        parallel: use the threaded kernel build (for large batches).
+    """
+
+    def __init__(self, config: TaskConfig, n: int, max_steps: int | None, horizon: int, parallel: bool) -> None:
+        self.config = config
+        self.n = n
+        fl = config.flippers
+        self.fp = fl.as_array()
+        self.b = np.ascontiguousarray(fl.allocation_matrix())
+        self.b_pinv = pseudo_inverse(self.b)
+        self.cap = fl.wrench_capacity()
+        self.cfg = np.zeros(K.N_CFG)
+        self.cfg[K.C_DT] = config.control_period
+        self.cfg[K.C_NSUB] = config.substeps
+        self.cfg[K.C_MODE] = ACTION_MODES.index(config.action_mode)
+        self.cfg[K.C_MODEL] = THRUST_MODELS.index(config.thrust_model)
+        w = config.reward_weights
+        self.cfg[K.C_W_POS : K.C_W_RATE + 1] = (w["pos"], w["psi"], w["effort"], w["rate"])
+        self.cfg[K.C_POS_BOUND] = POSITION_BOUND
+        self.cfg[K.C_MAX_STEPS] = math.inf if max_steps is None else max_steps
+        self.cfg[K.C_HORIZON] = horizon
+        self.cfg[K.C_PERTURB] = config.plant_perturbation
+        self.cfg[K.C_VEL_BOUND] = VELOCITY_BOUND
+        self.pose_lo = np.ascontiguousarray(config.pose_low)
+        self.pose_hi = np.ascontiguousarray(config.pose_high)
+        self.plant_base = config.plant.as_array()
+        self.codes, self.dlo, self.dhi = compile_specs(list(config.disturbances))
+        nd = len(config.disturbances)
+        self.state = np.zeros((n, K.N_STATE))
+        self.target = np.zeros((n, 3))
+        self.cmd = np.zeros((n, 16))
+        self.plant = np.tile(self.plant_base, (n, 1))
+        self.dval = np.zeros((n, nd, 6))
+        self.dstate = np.zeros((n, nd))
+        self.rng = np.zeros(n, dtype=np.uint64)
+        self.work = np.zeros((n, K.N_WORK))
+        self.obs = np.zeros((n, K.OBS_DIM), dtype=np.float32)
+        self.rew = np.zeros(n)
+        self.term = np.zeros(n, dtype=np.bool_)
+        self.trunc = np.zeros(n, dtype=np.bool_)
+        self.diverged = np.zeros(n, dtype=np.bool_)
+        self.info_err = np.zeros((n, 3))
+        self.info_d = np.zeros((n, 3))
+        self.info_tau = np.zeros((n, 3))
+        self.info_f = np.zeros((n, 4))
+        self.status = np.zeros(n, dtype=np.int64)
+        self._no_action = np.zeros((n, config.action_dim))
+        self._all = np.ones(n, dtype=np.bool_)
+        self._none = np.zeros(n, dtype=np.bool_)
+        self._kernel = K.step_batch_parallel if parallel else K.step_batch_serial
+
+    def _call(self, actions: np.ndarray, reset_mask: np.ndarray) -> None:
+        self._kernel(
+            actions, reset_mask, self.state, self.target, self.cmd, self.cfg, self.fp, self.b,
+            self.b_pinv, self.cap, self.pose_lo, self.pose_hi, self.plant_base, self.plant,
+            self.codes, self.dlo, self.dhi, self.dval, self.dstate, self.rng, self.work, self.obs,
+            self.rew, self.term, self.trunc, self.diverged, self.info_err, self.info_d,
+            self.info_tau, self.info_f, self.status,
+        )  # fmt: skip
+
+    def reset(self, mask: np.ndarray | None = None) -> None:
+        """Start new episodes for the envs in ``mask`` (all when None), drawing from their streams."""
+        self._call(self._no_action, self._all if mask is None else mask)
+
+    def step(self, actions: np.ndarray, reset_mask: np.ndarray | None = None) -> None:
+        """Advance every env by one control period; envs in ``reset_mask`` reset instead.
+
+        ``actions`` float64 (n, action_dim). Raises ValueError on a non-finite action.
+        """
+        self._call(actions, self._none if reset_mask is None else reset_mask)
+        if self.status.any():
+            bad = np.flatnonzero(self.status)
+            raise ValueError(f"non-finite action for env(s) {bad.tolist()}: {actions[bad[0]].tolist()}")
+
+    def true_plant(self, i: int = 0) -> PlantParams:
+        """The (possibly perturbed) plant of env i this episode."""
+        return PlantParams(**dict(zip(PlantParams.__dataclass_fields__, self.plant[i].tolist())))

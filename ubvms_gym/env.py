@@ -1,0 +1,158 @@
+"""``UBVMS-Station-v0``: hold a four-flipper underwater vehicle on a target pose against currents."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from ubvms_gym import kernel as K
+from ubvms_gym.core import TaskConfig, Simulation, seed_stream
+
+OBS_NAMES: tuple[str, ...] = (
+    "x", "y", "psi", "u", "v", "r", "x_d", "y_d", "psi_d",
+    "e_u", "e_v", "e_psi", "tau_u_prev", "tau_v_prev", "tau_r_prev",
+)  # fmt: skip
+
+
+class UBVMSStationEnv(gym.Env):
+    """Station keeping of the seed's underwater biomimetic vehicle-manipulator system (UBVMS).
+
+    ## Description
+    A 3-DOF vehicle (surge, sway, yaw; seed eq. 1-4) driven by four flapping flippers (seed eq. 5)
+    must hold a target pose while mismatched disturbances, water currents acting on the kinematics
+    ``eta' = J(psi) nu + d`` rather than on the input channel, push it away. Matched wrenches and
+    sensor errors are optional further channels (see ``ubvms_gym.disturbances``).
+
+    ## Action Space
+    ``action_mode="flipper"`` (default): ``Box(-1, 1, (16,), float32)``, four values per flipper
+    (front-right, front-left, rear-left, rear-right) at ``4 i + k``:
+
+    | k | parameter | physical range |
+    |---|-----------|----------------|
+    | 0 | amplitude A | [0, 0.52] rad |
+    | 1 | frequency f | [0, 2] Hz |
+    | 2 | phase phi | [-pi, pi] rad |
+    | 3 | bias theta | [-1, 1] rad |
+
+    ``action_mode="wrench"``: ``Box(-1, 1, (3,), float32)``, the body wrench ``tau_u, tau_v,
+    tau_r`` as fractions of the flippers' capacity per axis (28.3 N, 28.3 N, 14.1 N m), realised
+    through allocation ``F = B^+ tau`` (scaled down as a whole beyond a flipper's 10 N) and the
+    inverse thrust model. Out-of-range actions are clipped to [-1, 1]; a non-finite action raises
+    ValueError.
+
+    ## Observation Space
+    ``Box(-inf, inf, (15,), float32)``; pose and velocity include any ``observation`` disturbance.
+
+    | index | name | unit | frame |
+    |-------|------|------|-------|
+    | 0-2 | x, y, psi (wrapped to (-pi, pi]) | m, m, rad | earth |
+    | 3-5 | u, v, r | m/s, m/s, rad/s | body |
+    | 6-8 | target x_d, y_d, psi_d | m, m, rad | earth |
+    | 9-10 | position error (target - pose) rotated into the body frame | m | body |
+    | 11 | heading error psi_d - psi, wrapped | rad | |
+    | 12-14 | previous step's mean wrench / capacity | 1 | body |
+
+    ## Rewards
+    ``r = -dt * c`` per step (dt = control period), so the return is minus the time integral of
+    ``c = w_pos min(|e_xy|^2, 25) + w_psi e_psi^2 + w_effort |tau_n|^2 + w_rate |tau_n - tau_n_prev|^2``
+    with ``tau_n`` the step's mean flipper wrench over capacity. Default weights
+    ``{"pos": 1.0, "psi": 0.5, "effort": 0.01, "rate": 0.1}`` (``reward_weights=`` overrides).
+    The rate term penalises chattering. Termination costs ``c_max dt`` for each step left in the
+    episode, ``c_max`` being the largest possible ``c``, so ending early never pays.
+
+    ## Starting State
+    At rest (``nu = 0``), flapping phases 0, pose drawn from ``initial_pose`` (default x, y in
+    [-0.7, 0.7] m, psi in [-0.5, 0.5] rad) and target from ``target_pose`` (default the origin).
+
+    ## Episode End
+    Terminated when the vehicle is more than 5 m from the target, or when the state diverges
+    (non-finite or a speed beyond 20 m/s or rad/s; ``info["diverged"] = True``, the last finite
+    state is kept). Truncated by the registration's ``max_episode_steps`` (400 = 20 s), or at a
+    scenario's ``duration``.
+
+    ## Info
+    ``pose_error`` (true earth-frame x, y, psi error, m, m, rad), ``disturbance`` (true kinematic d,
+    earth, m/s, m/s, rad/s), ``wrench`` (step-mean flipper wrench, N, N, N m), ``flipper_forces``
+    (step-mean thrust per flipper, N), ``time`` (s), ``diverged``.
+
+    ## Arguments
+    ``action_mode``, ``thrust_model`` (``"fal"``, the seed's, or ``"flapping"``), ``disturbances``
+    (list of specs; None = a random Gauss-Markov current up to ~0.3 m/s, [] = none), ``scenario``
+    (a named preset whose keywords act as defaults), ``plant`` (true-plant overrides),
+    ``plant_perturbation`` (masses and damping scaled by U[1-p, 1+p] per episode), ``initial_pose``,
+    ``target_pose`` (``[x, y, psi]``, each a number or ``[low, high]``), ``duration`` (s),
+    ``reward_weights``, ``control_period`` (s, default 0.05), ``substeps`` (RK4 substeps per
+    control period, default 5), ``render_mode``.
+
+    ## Version History
+    * v0: initial version.
+    """
+
+    metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 20}
+
+    def __init__(self, render_mode: str | None = None, **task: Any) -> None:
+        self.config = TaskConfig.build(**task)
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"unknown render_mode {render_mode!r}; valid: {self.metadata['render_modes']}")
+        self.render_mode = render_mode
+        self.metadata = {**self.metadata, "render_fps": round(1.0 / self.config.control_period)}
+        adim = self.config.action_dim
+        self.action_space = spaces.Box(-1.0, 1.0, (adim,), dtype=np.float32)
+        self.observation_space = spaces.Box(-np.inf, np.inf, (K.OBS_DIM,), dtype=np.float32)
+        # The kernel prices early termination by the episode's length and ends a scenario's
+        # duration itself; the registration's TimeLimit handles the default length.
+        horizon = self.config.horizon_steps(None)
+        max_steps = None if self.config.duration is None else horizon
+        self.sim = Simulation(self.config, 1, max_steps=max_steps, horizon=horizon, parallel=False)
+        self._action = np.zeros((1, adim))
+        self._stream_ready = False
+        self._renderer: Any = None
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+        super().reset(seed=seed)
+        if options:
+            raise ValueError(f"reset options are not supported, got {sorted(options)}")
+        if seed is not None or not self._stream_ready:
+            self.sim.rng[0] = seed_stream(self.np_random)
+            self._stream_ready = True
+        self.sim.reset()
+        if self._renderer is not None:
+            self._renderer.reset()
+        return self.sim.obs[0].copy(), self._info()
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        self._action[0] = action
+        self.sim.step(self._action)
+        sim = self.sim
+        if self.render_mode == "human":
+            self.render()
+        return sim.obs[0].copy(), float(sim.rew[0]), bool(sim.term[0]), bool(sim.trunc[0]), self._info()
+
+    def _info(self) -> dict[str, Any]:
+        sim = self.sim
+        return {
+            "pose_error": sim.info_err[0].copy(),
+            "disturbance": sim.info_d[0].copy(),
+            "wrench": sim.info_tau[0].copy(),
+            "flipper_forces": sim.info_f[0].copy(),
+            "time": float(sim.state[0, K.S_T]),
+            "diverged": bool(sim.diverged[0]),
+        }
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' or 'human'")
+            return None
+        if self._renderer is None:
+            from ubvms_gym.render import Renderer
+
+            self._renderer = Renderer(self.sim, self.render_mode, self.metadata["render_fps"])
+        return self._renderer.render(0)
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None

@@ -1,0 +1,107 @@
+"""Flipper actions, wrench allocation and thrust-model inversion (SPEC section 4).
+
+Action layout of ``action_mode="flipper"``: 16 values in [-1, 1], four per flipper ``i`` at
+``4 i + (0, 1, 2, 3)`` = (amplitude A, frequency f, phase phi, bias theta), flippers ordered
+front-right, front-left, rear-left, rear-right. Scaling: ``A = amp_max (a + 1) / 2``,
+``f = freq_max (a + 1) / 2``, ``phi = pi a``, ``theta = bias_max a``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from ubvms_gym.physics import fal_inv
+
+N_FLIPPERS = 4
+FLIPPER_ACTION_DIM = 4 * N_FLIPPERS
+
+
+@njit(cache=True)
+def action_to_flipper_params(a, k, fp, out):  # noqa: ANN001, ANN201
+    """Scale row k of actions (n, 16), clipped to [-1, 1], to physical flipper parameters in ``out[k]``.
+
+    (A rad, f Hz, phi rad, theta rad) per flipper. Rows are indexed, not viewed, for the kernel.
+    """
+    for i in range(4):
+        aa = min(max(a[k, 4 * i], -1.0), 1.0)
+        af = min(max(a[k, 4 * i + 1], -1.0), 1.0)
+        ap = min(max(a[k, 4 * i + 2], -1.0), 1.0)
+        ab = min(max(a[k, 4 * i + 3], -1.0), 1.0)
+        out[k, 4 * i] = fp[4] * 0.5 * (aa + 1.0)
+        out[k, 4 * i + 1] = fp[5] * 0.5 * (af + 1.0)
+        out[k, 4 * i + 2] = math.pi * ap
+        out[k, 4 * i + 3] = fp[6] * ab
+
+
+@njit(cache=True)
+def flipper_params_to_action(params, k, fp, out):  # noqa: ANN001, ANN201
+    """Inverse of ``action_to_flipper_params``: row k of physical parameters to [-1, 1]^16 in ``out[k]``."""
+    for i in range(4):
+        out[k, 4 * i] = 2.0 * params[k, 4 * i] / fp[4] - 1.0
+        out[k, 4 * i + 1] = 2.0 * params[k, 4 * i + 1] / fp[5] - 1.0
+        out[k, 4 * i + 2] = params[k, 4 * i + 2] / math.pi
+        out[k, 4 * i + 3] = params[k, 4 * i + 3] / fp[6]
+
+
+@njit(cache=True)
+def allocate(tau_u, tau_v, tau_r, b_pinv, f_max, out, k, col):  # noqa: ANN001, ANN201
+    """Flipper forces ``F = B^+ tau`` (N) into ``out[k, col:col + 4]``, scaled as a whole to f_max.
+
+    Scaling the whole vector keeps the wrench's direction when the request is beyond capacity.
+    """
+    peak = 0.0
+    for i in range(4):
+        f = b_pinv[i, 0] * tau_u + b_pinv[i, 1] * tau_v + b_pinv[i, 2] * tau_r
+        out[k, col + i] = f
+        peak = max(peak, abs(f))
+    if peak > f_max:
+        s = f_max / peak
+        for i in range(4):
+            out[k, col + i] *= s
+
+
+@njit(cache=True)
+def invert_thrust(model, forces, col, fp, out, k):  # noqa: ANN001, ANN201
+    """Flipper parameters (A, f, phi, theta) into ``out[k]`` whose mean thrust is ``forces[k, col:col+4]``.
+
+    ``fal``: ``A = 0`` and ``theta = fal^-1(F / K_F)``, exact. ``flapping``: full frequency,
+    ``theta = +-bias_max`` and ``A = amp_max sqrt(|F| / f_max)``, with phases that cancel the ripple.
+    """
+    for i in range(4):
+        f = min(max(forces[k, col + i], -fp[3]), fp[3])
+        if model == 0:
+            out[k, 4 * i] = 0.0
+            out[k, 4 * i + 1] = 0.0
+            out[k, 4 * i + 2] = 0.0
+            out[k, 4 * i + 3] = min(max(fal_inv(f / fp[0], fp[1], fp[2]), -fp[6]), fp[6])
+        else:
+            out[k, 4 * i] = fp[4] * math.sqrt(abs(f) / fp[3])
+            out[k, 4 * i + 1] = fp[5]
+            out[k, 4 * i + 2] = 0.25 * math.pi * i  # ripples at 2 f then cancel in the sum
+            out[k, 4 * i + 3] = fp[6] if f >= 0.0 else -fp[6]
+
+
+def pseudo_inverse(b: np.ndarray) -> np.ndarray:
+    """Moore-Penrose inverse ``B^+ = B^T (B B^T)^-1`` of the (3, 4) allocation matrix, shape (4, 3)."""
+    return np.ascontiguousarray(np.linalg.pinv(b))
+
+
+@njit(cache=True)
+def wrench_to_flipper_action_batch(tau, model, b_pinv, fp):  # noqa: ANN001, ANN201
+    """Body wrenches (n, 3) in N, N, N m to flipper actions (n, 16) in [-1, 1], through the flippers.
+
+    The path a controller's wrench takes in flipper mode: allocation, saturation, thrust inversion
+    and action scaling; the env maps such an action back to the same wrench (up to saturation).
+    """
+    n = tau.shape[0]
+    out = np.empty((n, 16))
+    forces = np.empty((n, 4))
+    params = np.empty((n, 16))
+    for k in range(n):
+        allocate(tau[k, 0], tau[k, 1], tau[k, 2], b_pinv, fp[3], forces, k, 0)
+        invert_thrust(model, forces, 0, fp, params, k)
+        flipper_params_to_action(params, k, fp, out)
+    return out

@@ -1,0 +1,156 @@
+"""Physical parameters of the UBVMS: one frozen dataclass each for the plant and the flippers.
+
+Every value carries its basis (SPEC section 3 and 4). The seed gives only the 45 kg rigid mass; the
+rest are documented assumptions. The kernel consumes the flat arrays produced by ``as_array``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+#: Order of the plant vector consumed by the kernel (and of ``PlantParams.as_array``).
+PLANT_FIELDS: tuple[str, ...] = ("m1", "m2", "m6", "d1", "d2", "d6", "dq1", "dq2", "dq6")
+#: Plant fields scaled by ``plant_perturbation`` (SPEC section 3: masses and linear damping).
+PERTURBED_FIELDS: tuple[str, ...] = ("m1", "m2", "m6", "d1", "d2", "d6")
+
+
+@dataclass(frozen=True)
+class PlantParams:
+    """Rigid-body plus added-mass model ``M nu' + C(nu) nu + D(nu) nu = tau`` (seed eq. 1, 4).
+
+    Attributes:
+        m1: surge mass incl. added mass, kg. 45 kg rigid (seed, section 4) x ~1.3 added-mass ratio.
+        m2: sway mass incl. added mass, kg. Ratio ~1.7 (BlueROV2 Heavy Yv_dot/m ~0.53).
+        m6: yaw inertia incl. added inertia, kg m^2. Iz ~3.3 for a 0.8 m x 0.5 m box, x ~1.6.
+        d1: linear surge damping, N s/m; time constant m1/d1 = 2.4 s.
+        d2: linear sway damping, N s/m; time constant 2.5 s.
+        d6: linear yaw damping, N m s; time constant 1.25 s (REMUS-100 uses 1 s).
+        dq1: quadratic surge damping, N s^2/m^2; 0 by default (the seed's model is linear);
+            60 is 1/2 rho Cd A with ~0.12 m^2 frontal area.
+        dq2: quadratic sway damping, N s^2/m^2; 0 by default; 120 for ~0.2 m^2 side area.
+        dq6: quadratic yaw damping, N m s^2; 0 by default; 6 as the matching estimate.
+    """
+
+    m1: float = 60.0
+    m2: float = 75.0
+    m6: float = 5.0
+    d1: float = 25.0
+    d2: float = 30.0
+    d6: float = 4.0
+    dq1: float = 0.0
+    dq2: float = 0.0
+    dq6: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in PLANT_FIELDS:
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise ValueError(f"plant parameter {name!r} must be a number, got {value!r}")
+            if not math.isfinite(value):
+                raise ValueError(f"plant parameter {name!r} must be finite, got {value!r}")
+            if name.startswith("m") and value <= 0.0:
+                raise ValueError(f"plant parameter {name!r} must be > 0 (kg or kg m^2), got {value!r}")
+            if not name.startswith("m") and value < 0.0:
+                raise ValueError(f"plant parameter {name!r} must be >= 0, got {value!r}")
+
+    @classmethod
+    def from_dict(cls, overrides: dict[str, Any] | None) -> PlantParams:
+        """Nominal parameters with ``overrides`` applied; unknown keys raise ValueError."""
+        overrides = dict(overrides or {})
+        unknown = sorted(set(overrides) - set(PLANT_FIELDS))
+        if unknown:
+            raise ValueError(f"unknown plant parameter(s) {unknown}; valid: {list(PLANT_FIELDS)}")
+        return cls(**overrides)
+
+    def as_array(self) -> np.ndarray:
+        """Float64 vector in ``PLANT_FIELDS`` order, shape (9,)."""
+        return np.array([getattr(self, k) for k in PLANT_FIELDS], dtype=np.float64)
+
+    def replace(self, **changes: float) -> PlantParams:
+        return dataclasses.replace(self, **changes)
+
+
+THRUST_MODELS: tuple[str, ...] = ("fal", "flapping")
+
+
+def _default_positions() -> tuple[tuple[float, float], ...]:
+    # Front-right, front-left, rear-left, rear-right in the body frame (x forward, y to port, so
+    # that psi is counter-clockwise as in J(psi) of SPEC section 1).
+    return ((0.3, -0.2), (0.3, 0.2), (-0.3, 0.2), (-0.3, -0.2))
+
+
+def _default_angles() -> tuple[float, ...]:
+    # X layout: thrust axes at +-45 deg to surge so surge, sway and yaw are all actuated (SPEC 4).
+    q = math.pi / 4.0
+    return (q, -q, q, -q)
+
+
+@dataclass(frozen=True)
+class FlipperParams:
+    """Four flapping flippers (seed eq. 5) and their thrust models (SPEC section 4).
+
+    The flipping angle of flipper i is ``sigma_i = A_i sin(Phi_i + phi_i) + theta_i`` with the
+    phase ``Phi_i' = 2 pi f_i`` integrated so it stays continuous when ``f_i`` changes.
+
+    Attributes:
+        positions: flipper hinge positions (x, y) in the body frame, m; about (+-0.3, +-0.2).
+        angles: thrust-axis angle of each flipper to the surge axis, rad (X layout, +-45 deg).
+        k_f: gain of the ``fal`` thrust model, N (SPEC: 10 N).
+        alpha: exponent of Han's ``fal`` (SPEC: 0.5).
+        delta: linear zone of ``fal``, rad (SPEC: 0.1).
+        f_max: per-flipper thrust saturation, N (SPEC: 10 N). For ``flapping`` it bounds the
+            cycle-mean thrust; its instantaneous ripple peaks at twice the mean and is clipped at
+            ``2 f_max``.
+        amp_max: largest flapping amplitude A, rad (30 deg).
+        freq_max: largest flapping frequency f, Hz.
+        bias_max: largest bias theta, rad.
+    """
+
+    positions: tuple[tuple[float, float], ...] = field(default_factory=_default_positions)
+    angles: tuple[float, ...] = field(default_factory=_default_angles)
+    k_f: float = 10.0
+    alpha: float = 0.5
+    delta: float = 0.1
+    f_max: float = 10.0
+    amp_max: float = math.radians(30.0)
+    freq_max: float = 2.0
+    bias_max: float = 1.0
+
+    def __post_init__(self) -> None:
+        if len(self.positions) != 4 or len(self.angles) != 4:
+            raise ValueError("FlipperParams needs exactly 4 positions and 4 angles")
+        for name in ("k_f", "alpha", "delta", "f_max", "amp_max", "freq_max", "bias_max"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ValueError(f"flipper parameter {name!r} must be a finite number > 0, got {value!r}")
+
+    def allocation_matrix(self) -> np.ndarray:
+        """B, shape (3, 4): body wrench ``[tau_u, tau_v, tau_r] = B F`` (N, N, N m)."""
+        b = np.zeros((3, 4))
+        for i, ((px, py), a) in enumerate(zip(self.positions, self.angles)):
+            b[0, i] = math.cos(a)
+            b[1, i] = math.sin(a)
+            b[2, i] = px * math.sin(a) - py * math.cos(a)
+        return b
+
+    def wrench_capacity(self) -> np.ndarray:
+        """Largest wrench per axis alone, shape (3,): ``f_max * sum_i |B[j, i]|`` (N, N, N m)."""
+        return self.f_max * np.abs(self.allocation_matrix()).sum(axis=1)
+
+    def as_array(self) -> np.ndarray:
+        """Kernel vector, float64 (9,): k_f, alpha, delta, f_max, amp_max, freq_max, bias_max, then the
+        derived ``delta^(alpha - 1)`` (fal's linear slope) and ``1 / sin(bias_max)``."""
+        return np.array(
+            [self.k_f, self.alpha, self.delta, self.f_max, self.amp_max, self.freq_max, self.bias_max,
+             self.delta ** (self.alpha - 1.0), 1.0 / math.sin(self.bias_max)],
+            dtype=np.float64,
+        )  # fmt: skip
+
+
+NOMINAL_PLANT = PlantParams()
+NOMINAL_FLIPPERS = FlipperParams()

@@ -1,0 +1,75 @@
+"""Stable-Baselines3 ``VecEnv`` over the native vector env, so SB3 trains on the kernel directly.
+
+SB3 resets a finished sub-env in the same step and passes the last observation in
+``info["terminal_observation"]``; this adapter does that on the shared ``Simulation``. Wrap it in
+``VecMonitor`` for episode statistics.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
+
+from ubvms_gym.vector_env import UBVMSStationVectorEnv
+
+
+class SB3VecEnv(VecEnv):
+    """``SB3VecEnv(num_envs, **env_kwargs)``: n sub-envs of ``UBVMS-Station-v0`` for SB3."""
+
+    def __init__(self, num_envs: int = 1, max_episode_steps: int | None = None, **env_kwargs: Any) -> None:
+        kwargs = {} if max_episode_steps is None else {"max_episode_steps": max_episode_steps}
+        self.venv = UBVMSStationVectorEnv(num_envs=num_envs, **kwargs, **env_kwargs)
+        self.sim = self.venv.sim
+        super().__init__(num_envs, self.venv.single_observation_space, self.venv.single_action_space)
+        self._actions = np.zeros((num_envs, self.venv.config.action_dim))
+
+    def reset(self) -> np.ndarray:
+        if any(s is not None for s in self._seeds):
+            self.venv.seed_streams(list(self._seeds))
+            self.venv._seeded = True
+        obs, _ = self.venv.reset()
+        self._reset_seeds()
+        self.reset_infos = [{} for _ in range(self.num_envs)]
+        return obs
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._actions[:] = np.asarray(actions).reshape(self._actions.shape)
+
+    def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]:
+        sim = self.sim
+        sim.step(self._actions)
+        rew = sim.rew.astype(np.float32)
+        dones = sim.term | sim.trunc
+        obs = sim.obs.copy()
+        infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
+        if dones.any():
+            idx = np.flatnonzero(dones)
+            for i in idx:
+                infos[i]["terminal_observation"] = obs[i].copy()
+                infos[i]["TimeLimit.truncated"] = bool(sim.trunc[i] and not sim.term[i])
+                infos[i]["diverged"] = bool(sim.diverged[i])
+            sim.reset(dones)
+            obs[idx] = sim.obs[idx]
+        return obs, rew, dones, infos
+
+    def close(self) -> None:
+        self.venv.close()
+
+    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
+        return [getattr(self.venv, attr_name) for _ in self._get_indices(indices)]
+
+    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
+        raise AttributeError(f"SB3VecEnv shares one simulation; cannot set {attr_name!r} per sub-env")
+
+    def env_method(self, method_name: str, *method_args: Any, indices: VecEnvIndices = None, **method_kwargs: Any) -> list[Any]:
+        raise AttributeError(f"SB3VecEnv has no per-sub-env method {method_name!r}")
+
+    def env_is_wrapped(self, wrapper_class: type[gym.Wrapper], indices: VecEnvIndices = None) -> list[bool]:
+        return [False for _ in self._get_indices(indices)]
+
+    def get_images(self) -> Sequence[np.ndarray | None]:
+        return [None for _ in range(self.num_envs)]
