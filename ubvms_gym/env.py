@@ -9,7 +9,7 @@ import numpy as np
 from gymnasium import spaces
 
 from ubvms_gym import kernel as K
-from ubvms_gym.core import TaskConfig, Simulation, seed_stream
+from ubvms_gym.core import Simulation, TaskConfig, seed_stream
 
 OBS_NAMES: tuple[str, ...] = (
     "x", "y", "psi", "u", "v", "r", "x_d", "y_d", "psi_d",

@@ -1,0 +1,30 @@
+# The README's two commands: `make leaderboard` (install + main job) and `make test` (install + tests).
+PYTHON ?= python
+TORCH_CPU ?= torch==2.13.0
+
+.PHONY: install test leaderboard demo reproduce benchmark lint
+
+# CPU torch first: a looser requirement resolved before torch exists may pull a multi-GB CUDA build.
+install:
+	$(PYTHON) -m pip install -q "$(TORCH_CPU)"
+	$(PYTHON) -m pip install -q -e ".[test]"
+
+test: install
+	$(PYTHON) -m ruff check .
+	$(PYTHON) -m pytest -q
+
+demo: install
+	$(PYTHON) -m ubvms_gym.demo
+
+leaderboard: install
+	$(PYTHON) leaderboard.py --suite test --seeds 10 --out results
+
+reproduce: install
+	$(PYTHON) -m baselines.reproduce --out docs/reproduction
+
+benchmark: install
+	$(PYTHON) benchmarks/throughput.py --json docs/throughput.json
+
+lint:
+	$(PYTHON) -m ruff check .
+	$(PYTHON) -m ruff format --check .

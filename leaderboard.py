@@ -1,0 +1,249 @@
+"""Score every entrant on a scenario suite with the same seeds and metrics.
+
+    python leaderboard.py --suite test --seeds 10 --out results [--entrants NAME ...] [--models DIR]
+
+Entrants: every baseline (``baselines.available()``) plus each trained agent found under
+``--models`` (default ``agents/pretrained``). Writes ``LEADERBOARD.md``, ``results.csv``,
+``results.json`` and PNG plots to ``--out``, all atomically.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import io
+import json
+import math
+import sys
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from tqdm import tqdm
+
+import baselines
+from ubvms_gym import scenarios
+from ubvms_gym.io import atomic_save, atomic_write
+from ubvms_gym.metrics import METRICS, evaluate
+from ubvms_gym.runner import run
+
+HEADLINE = ("return", "iae", "rms_psi", "chattering", "failure")
+
+
+@dataclass
+class Entrant:
+    """A named policy factory and the env keywords (action mode) it runs with."""
+
+    name: str
+    make_policy: Callable[[Any], Any]
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+    source: str = "baseline"
+
+
+def baseline_entrants(names: Sequence[str] | None = None) -> list[Entrant]:
+    """Entrants for the named baselines (all when None); unknown names raise ValueError listing them."""
+    valid = baselines.available()
+    names = list(valid) if names is None else list(names)
+    unknown = [n for n in names if n not in valid]
+    if unknown:
+        raise ValueError(f"unknown baseline entrant(s) {unknown}; valid: {valid}")
+    return [Entrant(n, lambda env, n=n: baselines.make(n, env)) for n in names]
+
+
+def agent_entrants(models: Path) -> list[Entrant]:
+    """Entrants for every trained agent (``*.zip`` with a model card) under ``models``."""
+    if not models.is_dir():
+        return []
+    try:
+        from agents import find_models, load_policy
+    except ImportError:
+        return []
+    out = []
+    for name, path, env_kwargs in find_models(models):
+        out.append(Entrant(name, lambda env, p=path: load_policy(p, env), env_kwargs, source=str(path)))
+    return out
+
+
+def select(entrants: list[Entrant], names: Sequence[str] | None) -> list[Entrant]:
+    if not names:
+        return entrants
+    by_name = {e.name: e for e in entrants}
+    unknown = [n for n in names if n not in by_name]
+    if unknown:
+        raise ValueError(f"unknown entrant(s) {unknown}; valid: {sorted(by_name)}")
+    return [by_name[n] for n in names]
+
+
+def score(entrants: list[Entrant], scenario_names: list[str], seeds: list[int], progress: bool = True) -> tuple[list[dict], dict]:
+    """Run every entrant on every scenario; returns (per-episode rows, trajectories by scenario/entrant)."""
+    rows: list[dict[str, Any]] = []
+    trajs: dict[str, dict[str, list]] = {s: {} for s in scenario_names}
+    jobs = [(e, s) for e in entrants for s in scenario_names]
+    for entrant, scen in tqdm(jobs, desc="leaderboard", unit="run", disable=not progress, file=sys.stderr):
+        episodes = run(entrant.make_policy, scen, seeds, env_kwargs=entrant.env_kwargs, entrant=entrant.name)
+        trajs[scen][entrant.name] = episodes
+        for traj in episodes:
+            rows.append({"entrant": entrant.name, "scenario": scen, "seed": traj["seed"], **evaluate(traj)})
+    return rows, trajs
+
+
+def aggregate(rows: list[dict]) -> dict[str, dict[str, dict[str, float]]]:
+    """Per entrant and metric: mean, std and n over finite episode values (and n_total)."""
+    out: dict[str, dict[str, dict[str, float]]] = {}
+    for name in dict.fromkeys(r["entrant"] for r in rows):
+        mine = [r for r in rows if r["entrant"] == name]
+        out[name] = {}
+        for metric in METRICS:
+            vals = np.array([r[metric] for r in mine], dtype=float)
+            fin = vals[np.isfinite(vals)]
+            out[name][metric] = {
+                "mean": float(fin.mean()) if fin.size else math.nan,
+                "std": float(fin.std(ddof=1)) if fin.size > 1 else 0.0,
+                "n": int(fin.size),
+                "n_total": int(vals.size),
+            }
+    return out
+
+
+def ranking(agg: dict) -> list[str]:
+    return sorted(agg, key=lambda n: -agg[n]["return"]["mean"])
+
+
+def _cell(stat: dict[str, float], digits: int = 3) -> str:
+    if stat["n"] == 0:
+        return "—"
+    s = f"{stat['mean']:.{digits}g} ± {stat['std']:.2g}"
+    return s if stat["n"] == stat["n_total"] else f"{s} (n={stat['n']})"
+
+
+def markdown(agg: dict, rows: list[dict], suite: str, seeds: list[int], sources: dict[str, str]) -> str:
+    order = ranking(agg)
+    metrics = list(METRICS)
+    units = {m: METRICS[m][2] for m in metrics}
+    better = {m: METRICS[m][1] for m in metrics}
+    head = " | ".join(f"{m} ({units[m]}, {'↑' if better[m] == 'higher' else '↓'})" if units[m] else f"{m} ({'↑' if better[m] == 'higher' else '↓'})" for m in metrics)
+    lines = [
+        f"# Leaderboard: suite `{suite}`, seeds {seeds[0]}..{seeds[-1]} ({len(seeds)} per scenario)",
+        "",
+        "Generated by `python leaderboard.py`; do not edit. Mean ± std over every scenario x seed episode",
+        "(n = episodes with a finite value where fewer than all). Ranked by mean return.",
+        "",
+        f"| rank | entrant | {head} | n |",
+        "|" + "---|" * (len(metrics) + 3),
+    ]
+    for rank, name in enumerate(order, 1):
+        cells = " | ".join(_cell(agg[name][m]) for m in metrics)
+        lines.append(f"| {rank} | `{name}` | {cells} | {agg[name]['return']['n_total']} |")
+    scen = list(dict.fromkeys(r["scenario"] for r in rows))
+    lines += ["", "## Mean return per scenario", "", "| entrant | " + " | ".join(scen) + " |", "|" + "---|" * (len(scen) + 1)]
+    for name in order:
+        cells = []
+        for s in scen:
+            vals = [r["return"] for r in rows if r["entrant"] == name and r["scenario"] == s]
+            cells.append(f"{np.mean(vals):.3g}")
+        lines.append(f"| `{name}` | " + " | ".join(cells) + " |")
+    lines += ["", "Entrant sources: " + ", ".join(f"`{k}`: {v}" for k, v in sources.items()), ""]
+    return "\n".join(lines)
+
+
+def write_csv(path: Path, rows: list[dict]) -> None:
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=["entrant", "scenario", "seed", *METRICS])
+    writer.writeheader()
+    writer.writerows(rows)
+    atomic_write(path, buf.getvalue())
+
+
+def plot_bars(out: Path, agg: dict) -> list[Path]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    order = ranking(agg)
+    paths = []
+    for metric in HEADLINE:
+        fig, ax = plt.subplots(figsize=(7, 3.2))
+        means = [agg[n][metric]["mean"] for n in order]
+        stds = [agg[n][metric]["std"] for n in order]
+        ax.bar(range(len(order)), means, yerr=stds, capsize=3, color="tab:blue")
+        ax.set_xticks(range(len(order)), order, rotation=20, ha="right")
+        unit = METRICS[metric][2]
+        ax.set_ylabel(f"{metric} ({unit})" if unit else metric)
+        ax.set_title(f"{metric} ({METRICS[metric][1]} is better), mean ± std")
+        ax.grid(axis="y", alpha=0.3)
+        fig.tight_layout()
+        path = out / f"bar_{metric}.png"
+        atomic_save(path, lambda tmp, fig=fig: fig.savefig(tmp, dpi=110, format="png"))
+        plt.close(fig)
+        paths.append(path)
+    return paths
+
+
+def plot_examples(out: Path, agg: dict, trajs: dict, top: int = 3) -> Path | None:
+    try:
+        from ubvms_gym.plotting import plot_comparison
+    except ImportError:
+        return None
+    import matplotlib.pyplot as plt
+
+    scen = next(iter(trajs))
+    chosen = {n: trajs[scen][n][0] for n in ranking(agg)[:top] if n in trajs[scen]}
+    path = out / f"trajectories_{scen}.png"
+    fig = plot_comparison(chosen, title=f"Top entrants on {scen}, seed {next(iter(chosen.values()))['seed']}")
+    atomic_save(path, lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
+    plt.close(fig)
+    return path
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--suite", default="test", choices=scenarios.SUITES, help="scenario suite to score on")
+    parser.add_argument("--scenarios", nargs="+", default=None, help="explicit scenario names (overrides --suite)")
+    parser.add_argument("--seeds", type=int, default=10, help="seeds per scenario (0..N-1)")
+    parser.add_argument("--out", type=Path, default=Path("results"), help="output folder")
+    parser.add_argument("--entrants", nargs="+", default=None, help="entrant names (default: all)")
+    parser.add_argument("--models", type=Path, default=Path("agents/pretrained"), help="folder of trained agents")
+    parser.add_argument("--video", action="store_true", help="save a short clip of each top-3 entrant on one scenario")
+    parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    args = parser.parse_args(argv)
+    if args.seeds < 1:
+        parser.error(f"--seeds must be >= 1, got {args.seeds}")
+    scen = args.scenarios or scenarios.suite(args.suite)
+    for s in scen:
+        if s not in scenarios.available():
+            parser.error(f"unknown scenario {s!r}; valid: {scenarios.available()}")
+    try:
+        entrants = select(baseline_entrants() + agent_entrants(args.models), args.entrants)
+    except ValueError as exc:
+        parser.error(str(exc))
+    seeds = list(range(args.seeds))
+    rows, trajs = score(entrants, scen, seeds, progress=not args.no_progress)
+    agg = aggregate(rows)
+    out: Path = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    sources = {e.name: e.source for e in entrants}
+    md = markdown(agg, rows, args.suite if not args.scenarios else "custom", seeds, sources)
+    atomic_write(out / "LEADERBOARD.md", md)
+    write_csv(out / "results.csv", rows)
+    payload = {"suite": args.suite, "scenarios": scen, "seeds": seeds, "aggregate": agg, "ranking": ranking(agg), "episodes": rows}
+    atomic_write(out / "results.json", json.dumps(payload, indent=1, allow_nan=True))
+    plot_bars(out, agg)
+    plot_examples(out, agg, trajs)
+    if args.video:
+        import gymnasium as gym
+
+        from ubvms_gym.render import record_episode
+
+        for name in ranking(agg)[:3]:
+            e = next(x for x in entrants if x.name == name)
+            env = gym.make("UBVMS-Station-v0", scenario=scen[0], render_mode="rgb_array", **e.env_kwargs)
+            record_episode(env, e.make_policy(env), out / f"video_{name}", seed=0)
+    print(md)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,321 @@
+"""UBVMS-Station-v0: API conformance, determinism, physics against solve_ivp, bad input."""
+
+from __future__ import annotations
+
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env as gym_check_env
+from scipy.integrate import solve_ivp
+from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+import ubvms_gym  # noqa: F401  (registers the env)
+from ubvms_gym.core import Simulation, TaskConfig
+from ubvms_gym.params import NOMINAL_FLIPPERS, NOMINAL_PLANT
+
+MODES = [("flipper", "fal"), ("flipper", "flapping"), ("wrench", "fal"), ("wrench", "flapping")]
+
+
+@pytest.mark.parametrize("action_mode,thrust_model", MODES)
+def test_gymnasium_and_sb3_env_checkers_pass(action_mode: str, thrust_model: str) -> None:
+    env = gym.make("UBVMS-Station-v0", action_mode=action_mode, thrust_model=thrust_model)
+    gym_check_env(env.unwrapped, skip_render_check=True)
+    sb3_check_env(gym.make("UBVMS-Station-v0", action_mode=action_mode, thrust_model=thrust_model), warn=True)
+    assert env.action_space.shape == ((16,) if action_mode == "flipper" else (3,))
+    assert env.observation_space.shape == (15,)
+
+
+def _rollout(env: gym.Env, seed: int, steps: int) -> tuple[np.ndarray, np.ndarray]:
+    obs, _ = env.reset(seed=seed)
+    env.action_space.seed(seed)
+    out, rews = [obs], []
+    for _ in range(steps):
+        obs, r, term, trunc, _ = env.step(env.action_space.sample())
+        out.append(obs)
+        rews.append(r)
+        if term or trunc:
+            break
+    return np.array(out), np.array(rews)
+
+
+def test_same_seed_gives_identical_rollouts_and_other_seed_differs() -> None:
+    a = _rollout(gym.make("UBVMS-Station-v0"), 7, 100)
+    b = _rollout(gym.make("UBVMS-Station-v0"), 7, 100)
+    c = _rollout(gym.make("UBVMS-Station-v0"), 8, 100)
+    np.testing.assert_array_equal(a[0], b[0])
+    np.testing.assert_array_equal(a[1], b[1])
+    assert not np.array_equal(a[0][0], c[0][0])
+
+
+def test_vector_env_matches_single_envs_step_by_step() -> None:
+    n, seed = 4, 11
+    kwargs = {"action_mode": "wrench", "plant_perturbation": 0.2}
+    venv = gym.make_vec("UBVMS-Station-v0", num_envs=n, vectorization_mode="vector_entry_point", **kwargs)
+    envs = [gym.make("UBVMS-Station-v0", **kwargs) for _ in range(n)]
+    vobs, _ = venv.reset(seed=seed)
+    sobs = np.stack([e.reset(seed=seed + i)[0] for i, e in enumerate(envs)])
+    np.testing.assert_array_equal(vobs, sobs)
+    rng = np.random.default_rng(0)
+    for _ in range(60):
+        act = rng.uniform(-1, 1, (n, 3)).astype(np.float32)
+        vobs, vrew, vterm, vtrunc, vinfo = venv.step(act)
+        for i, e in enumerate(envs):
+            o, r, term, trunc, info = e.step(act[i])
+            np.testing.assert_array_equal(vobs[i], o)
+            assert vrew[i] == r and vterm[i] == term and vtrunc[i] == trunc
+            np.testing.assert_array_equal(vinfo["wrench"][i], info["wrench"])
+            np.testing.assert_array_equal(venv.unwrapped.sim.state[i], e.unwrapped.sim.state[0])
+
+
+def test_vector_env_autoresets_next_step_after_truncation() -> None:
+    venv = gym.make_vec("UBVMS-Station-v0", num_envs=2, vectorization_mode="vector_entry_point", max_episode_steps=5)
+    venv.reset(seed=0)
+    zeros = np.zeros((2, 16), dtype=np.float32)
+    for _ in range(4):
+        _, _, _, trunc, _ = venv.step(zeros)
+        assert not trunc.any()
+    _, _, _, trunc, info = venv.step(zeros)
+    assert trunc.all() and np.allclose(info["time"], 0.25)
+    _, rew, term, trunc, info = venv.step(zeros)  # the reset step
+    assert np.all(rew == 0.0) and not term.any() and not trunc.any() and np.all(info["time"] == 0.0)
+
+
+def _sim(action_mode: str = "flipper", thrust_model: str = "fal", **task: object) -> Simulation:
+    cfg = TaskConfig.build(action_mode=action_mode, thrust_model=thrust_model, **task)
+    sim = Simulation(cfg, 1, max_steps=None, horizon=400, parallel=False)
+    sim.rng[0] = 1
+    sim.reset()
+    return sim
+
+
+def test_vehicle_at_rest_without_input_or_disturbance_stays_at_rest() -> None:
+    sim = _sim("wrench", disturbances=[], initial_pose=[0.3, -0.2, 0.4], target_pose=[0.3, -0.2, 0.4])
+    for _ in range(100):
+        sim.step(np.zeros((1, 3)))
+    np.testing.assert_array_equal(sim.state[0, :6], [0.3, -0.2, 0.4, 0.0, 0.0, 0.0])
+    assert sim.rew[0] == 0.0
+
+
+def test_constant_current_drifts_vehicle_at_exactly_the_current() -> None:
+    c = {"channel": "kinematic", "type": "constant", "axis": "xy", "magnitude": 0.25, "direction": 2.0}
+    sim = _sim("wrench", disturbances=[c], initial_pose=[0.0, 0.0, 0.0])
+    steps = 40
+    for _ in range(steps):
+        sim.step(np.zeros((1, 3)))
+    t = steps * 0.05
+    np.testing.assert_allclose(sim.state[0, :2], [0.25 * t * math.cos(2.0), 0.25 * t * math.sin(2.0)], rtol=0, atol=1e-13)
+    np.testing.assert_array_equal(sim.state[0, 3:6], 0.0)  # the body does not move through the water
+    np.testing.assert_allclose(sim.info_d[0, :2], [0.25 * math.cos(2.0), 0.25 * math.sin(2.0)], atol=1e-15)
+
+
+def test_allocation_round_trip_inside_capacity() -> None:
+    b = NOMINAL_FLIPPERS.allocation_matrix()
+    b_pinv = np.linalg.pinv(b)
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        tau = rng.uniform(-0.2, 0.2, 3) * NOMINAL_FLIPPERS.wrench_capacity()
+        np.testing.assert_allclose(b @ (b_pinv @ tau), tau, atol=1e-12)
+    np.testing.assert_allclose(NOMINAL_FLIPPERS.wrench_capacity(), [40 / math.sqrt(2), 40 / math.sqrt(2), 40 * 0.5 / math.sqrt(2)])
+
+
+@pytest.mark.parametrize("action_mode", ["flipper", "wrench"])
+def test_wrench_action_is_realised_exactly_by_the_fal_flippers(action_mode: str) -> None:
+    tau_n = np.array([0.3, -0.2, 0.25])
+    sim = _sim("wrench", disturbances=[])
+    sim.step(tau_n[None, :])
+    np.testing.assert_allclose(sim.info_tau[0], tau_n * NOMINAL_FLIPPERS.wrench_capacity(), rtol=1e-12)
+
+
+def _fal_thrust(sigma: float) -> float:
+    fl = NOMINAL_FLIPPERS
+    if abs(sigma) > fl.delta:
+        g = math.copysign(abs(sigma) ** fl.alpha, sigma)
+    else:
+        g = sigma / fl.delta ** (1 - fl.alpha)
+    return float(np.clip(fl.k_f * g, -fl.f_max, fl.f_max))
+
+
+@pytest.mark.parametrize("substeps,tol", [(5, 1e-5), (20, 5e-7)])
+def test_kernel_matches_solve_ivp_on_disturbed_actuated_trajectory(substeps: int, tol: float) -> None:
+    """Flapping fal flippers, a sinusoidal current and a matched wrench, against a tight solve_ivp.
+
+    fal's slope jumps at |sigma| = delta, which costs RK4 its fourth order at each crossing: the
+    error after 3 s is ~6e-6 at the default 5 substeps and falls with finer substeps.
+    """
+    dist = [
+        {"channel": "kinematic", "type": "sinusoid", "axis": "x", "amplitude": 0.2, "frequency": 0.3, "phase": 0.5},
+        {"channel": "kinematic", "type": "constant", "axis": "psi", "magnitude": 0.05},
+        {"channel": "matched", "type": "constant", "axis": "v", "magnitude": 3.0},
+    ]
+    sim = _sim("flipper", "fal", disturbances=dist, initial_pose=[0.1, -0.2, 0.3], substeps=substeps)
+    a = np.array([[0.4, 0.5, 0.0, 0.6, -0.2, 0.1, 0.5, -0.3, 0.9, -0.4, -0.5, 0.2, 0.0, 0.3, 0.2, 0.7]])
+    amp = NOMINAL_FLIPPERS.amp_max * 0.5 * (a[0, 0::4] + 1)
+    freq = NOMINAL_FLIPPERS.freq_max * 0.5 * (a[0, 1::4] + 1)
+    phi = math.pi * a[0, 2::4]
+    bias = NOMINAL_FLIPPERS.bias_max * a[0, 3::4]
+    b = NOMINAL_FLIPPERS.allocation_matrix()
+    p = NOMINAL_PLANT
+
+    def rhs(t: float, s: np.ndarray) -> np.ndarray:
+        x, y, psi, u, v, r = s
+        f = np.array([_fal_thrust(amp[i] * math.sin(2 * math.pi * freq[i] * t + phi[i]) + bias[i]) for i in range(4)])
+        tu, tv, tr = b @ f + np.array([0.0, 3.0, 0.0])
+        du = (p.m2 * v * r - p.d1 * u + tu) / p.m1
+        dv = (-p.m1 * u * r - p.d2 * v + tv) / p.m2
+        dr = ((p.m1 - p.m2) * u * v - p.d6 * r + tr) / p.m6
+        dx = u * math.cos(psi) - v * math.sin(psi) + 0.2 * math.sin(2 * math.pi * 0.3 * t + 0.5)
+        dy = u * math.sin(psi) + v * math.cos(psi)
+        return np.array([dx, dy, r + 0.05, du, dv, dr])
+
+    steps = 60
+    for _ in range(steps):
+        sim.step(a)
+    ref = solve_ivp(rhs, (0.0, steps * 0.05), [0.1, -0.2, 0.3, 0, 0, 0], rtol=1e-11, atol=1e-12, max_step=0.002)
+    x_ref = ref.y[:, -1]
+    x_ref[2] = math.remainder(x_ref[2], 2 * math.pi)
+    assert np.abs(sim.state[0, :6] - x_ref).max() < tol
+    assert np.abs(x_ref[3:]).max() > 0.05  # the trajectory really is actuated
+
+
+def test_flapping_model_mean_thrust_matches_its_inversion() -> None:
+    """Wrench through the flapping model: cycle-mean thrust equals the requested wrench."""
+    tau_n = np.array([0.4, 0.1, -0.2])
+    sim = _sim("wrench", "flapping", disturbances=[], substeps=10)
+    forces = []
+    for _ in range(20):  # 1 s = 2 flapping periods at 2 Hz
+        sim.step(tau_n[None, :])
+        forces.append(sim.info_tau[0].copy())
+    np.testing.assert_allclose(np.mean(forces, axis=0), tau_n * NOMINAL_FLIPPERS.wrench_capacity(), rtol=1e-6, atol=1e-9)
+
+
+def test_diverging_plant_is_flagged_terminated_and_finite() -> None:
+    env = gym.make("UBVMS-Station-v0", action_mode="wrench", plant={"m1": 1e-4, "m2": 1e-4}, disturbances=[])
+    env.reset(seed=0)
+    obs, rew, term, trunc, info = env.step(np.ones(3, dtype=np.float32))
+    assert term and info["diverged"]
+    assert np.isfinite(obs).all() and math.isfinite(rew) and rew < -100
+
+
+def test_leaving_the_bound_terminates_with_the_remaining_episode_priced() -> None:
+    current = {"channel": "kinematic", "type": "constant", "axis": "x", "magnitude": 2.0}
+    env = gym.make("UBVMS-Station-v0", action_mode="wrench", disturbances=[current], initial_pose=[0, 0, 0])
+    env.reset(seed=0)
+    total, steps = 0.0, 0
+    while True:
+        _, r, term, trunc, info = env.step(np.zeros(3, dtype=np.float32))
+        total, steps = total + r, steps + 1
+        if term or trunc:
+            break
+    assert term and not info["diverged"] and steps == 51  # 5 m at 2 m/s: 2.55 s
+    assert total < -(25 + 0.5 * math.pi**2) * 0.05 * (400 - 51)
+
+
+def test_scenario_seed_s1_ends_after_12_s_and_applies_the_step_current() -> None:
+    env = gym.make("UBVMS-Station-v0", scenario="seed_s1", action_mode="wrench")
+    obs, info = env.reset(seed=0)
+    np.testing.assert_allclose(obs[:9], [0, 0, 0, 0, 0, 0, 1, 0, 0])
+    times, d = [], []
+    while True:
+        _, _, term, trunc, info = env.step(np.zeros(3, dtype=np.float32))
+        times.append(info["time"])
+        d.append(info["disturbance"][0])
+        if term or trunc:
+            break
+    assert trunc and math.isclose(times[-1], 12.0)
+    d = np.array(d)
+    t = np.array(times)
+    assert np.all(d[(t >= 4.5) & (t < 8.5 - 1e-9)] == 0.5) and np.all(d[(t < 4.5) | (t >= 8.5)] == 0.0)
+
+
+def test_default_task_has_a_random_current_and_empty_list_means_none() -> None:
+    speeds = []
+    for seed in range(20):
+        _, info = gym.make("UBVMS-Station-v0").reset(seed=seed)
+        speeds.append(np.hypot(*info["disturbance"][:2]))
+    assert 0.0 < max(speeds) < 0.4 and np.std(speeds) > 0.01
+    _, info = gym.make("UBVMS-Station-v0", disturbances=[]).reset(seed=0)
+    assert np.all(info["disturbance"] == 0.0)
+
+
+def test_range_fields_are_drawn_per_episode_within_bounds() -> None:
+    spec = {"channel": "kinematic", "type": "constant", "axis": "y", "magnitude": [0.1, 0.2]}
+    env = gym.make("UBVMS-Station-v0", disturbances=[spec])
+    values = {round(float(env.reset(seed=s)[1]["disturbance"][1]), 12) for s in range(10)}
+    assert len(values) == 10 and all(0.1 <= v <= 0.2 for v in values)
+
+
+def test_observation_noise_changes_observations_but_not_the_state() -> None:
+    noise = {"channel": "observation", "type": "white_noise", "axis": "x", "sigma": 0.1}
+    env = gym.make("UBVMS-Station-v0", disturbances=[noise], initial_pose=[0, 0, 0])
+    obs, _ = env.reset(seed=1)
+    assert obs[0] != 0.0 and env.unwrapped.sim.state[0, 0] == 0.0
+
+
+def test_plant_perturbation_scales_masses_and_damping_within_bounds() -> None:
+    env = gym.make("UBVMS-Station-v0", plant_perturbation=0.25)
+    env.reset(seed=0)
+    true = env.unwrapped.sim.true_plant()
+    for name in ("m1", "m2", "m6", "d1", "d2", "d6"):
+        ratio = getattr(true, name) / getattr(NOMINAL_PLANT, name)
+        assert 0.75 <= ratio <= 1.25 and ratio != 1.0
+
+
+def test_non_finite_action_raises_value_error() -> None:
+    env = gym.make("UBVMS-Station-v0", action_mode="wrench")
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="non-finite action"):
+        env.step(np.array([np.nan, 0.0, 0.0], dtype=np.float32))
+
+
+def test_out_of_range_actions_are_clipped() -> None:
+    a = _sim("wrench", disturbances=[])
+    b = _sim("wrench", disturbances=[])
+    a.step(np.array([[5.0, -7.0, 3.0]]))
+    b.step(np.array([[1.0, -1.0, 1.0]]))
+    np.testing.assert_array_equal(a.state, b.state)
+
+
+@pytest.mark.parametrize(
+    "kwargs,match",
+    [
+        ({"action_mode": "torque"}, "action_mode 'torque'.*valid"),
+        ({"thrust_model": "jet"}, "thrust_model 'jet'.*valid"),
+        ({"plant": {"m1": -3.0}}, "'m1' must be > 0"),
+        ({"plant": {"mass": 3.0}}, r"unknown plant parameter\(s\) \['mass'\]"),
+        ({"plant_perturbation": 1.5}, "plant_perturbation"),
+        ({"initial_pose": [0, 0]}, "initial_pose"),
+        ({"target_pose": [0, [1, 0], 0]}, r"target_pose\[1\] \(y\) range needs low <= high"),
+        ({"scenario": "nope"}, "unknown scenario 'nope'; valid"),
+        ({"disturbances": [{"channel": "current", "type": "constant", "axis": "x"}]}, "unknown channel 'current'"),
+        ({"disturbances": [{"channel": "kinematic", "type": "gust", "axis": "x"}]}, "unknown type 'gust'"),
+        ({"disturbances": [{"channel": "kinematic", "type": "constant", "axis": "u", "magnitude": 1}]}, "unknown axis 'u'"),
+        ({"disturbances": [{"channel": "kinematic", "type": "constant", "axis": "x", "magnitude": 1, "decay": 2}]}, r"unknown key\(s\) \['decay'\]"),
+        ({"disturbances": [{"channel": "kinematic", "type": "constant", "axis": "x"}]}, "missing required field 'magnitude'"),
+        ({"disturbances": [{"channel": "kinematic", "type": "constant", "axis": "x", "magnitude": "big"}]}, "magnitude must be a number"),
+        ({"disturbances": [{"channel": "kinematic", "type": "sinusoid", "axis": "x", "amplitude": 1, "frequency": -1}]}, "frequency must be >= 0"),
+        ({"disturbances": [{"channel": "kinematic", "type": "gauss_markov", "axis": "xy", "sigma": 1, "tau": 5}]}, "missing required field 'direction'"),
+        ({"disturbances": {"channel": "kinematic"}}, "must be a list"),
+        ({"reward_weights": {"speed": 1.0}}, "unknown reward weight 'speed'"),
+        ({"substeps": 1}, "does not resolve the flapping"),
+    ],
+)
+def test_invalid_configuration_raises_value_error_naming_it(kwargs: dict, match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        gym.make("UBVMS-Station-v0", **kwargs)
+
+
+def test_sb3_vec_env_adapter_resets_in_the_same_step() -> None:
+    from ubvms_gym.sb3 import SB3VecEnv
+
+    venv = SB3VecEnv(num_envs=3, max_episode_steps=4, action_mode="wrench")
+    venv.seed(5)
+    obs = venv.reset()
+    ref = np.stack([gym.make("UBVMS-Station-v0", action_mode="wrench").reset(seed=5 + i)[0] for i in range(3)])
+    np.testing.assert_array_equal(obs, ref)
+    for _ in range(4):
+        obs, rew, done, infos = venv.step(np.zeros((3, 3), dtype=np.float32))
+    assert done.all() and all(info["TimeLimit.truncated"] for info in infos)
+    assert all("terminal_observation" in info for info in infos)
+    assert np.all(venv.sim.state[:, 10] == 0.0)  # already reset

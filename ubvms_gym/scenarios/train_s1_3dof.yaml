@@ -1,0 +1,29 @@
+description: 'The seed''s S1 lifted to 3 DOF (train split): start at rest at the origin, target (1 m,
+  0.5 m, 0.3 rad), a step current of [0.3, 0.5] m/s in a random direction from [3.0, 6.0] s for [3.0,
+  5.0] s.'
+suite: train
+initial_pose:
+- 0.0
+- 0.0
+- 0.0
+target_pose:
+- 1.0
+- 0.5
+- 0.3
+duration: 12.0
+disturbances:
+- channel: kinematic
+  type: step
+  axis: xy
+  direction:
+  - -3.141592653589793
+  - 3.141592653589793
+  magnitude:
+  - 0.3
+  - 0.5
+  start:
+  - 3.0
+  - 6.0
+  duration:
+  - 3.0
+  - 5.0

@@ -1,0 +1,28 @@
+description: 'The seed''s S2 lifted to 3 DOF (train split): as s1_3dof but a sinusoidal current of amplitude
+  [0.3, 0.5] m/s, frequency [0.05, 0.1] Hz, in a random direction, for the whole run.'
+suite: train
+initial_pose:
+- 0.0
+- 0.0
+- 0.0
+target_pose:
+- 1.0
+- 0.5
+- 0.3
+duration: 12.0
+disturbances:
+- channel: kinematic
+  type: sinusoid
+  axis: xy
+  direction:
+  - -3.141592653589793
+  - 3.141592653589793
+  amplitude:
+  - 0.3
+  - 0.5
+  frequency:
+  - 0.05
+  - 0.1
+  phase:
+  - -3.141592653589793
+  - 3.141592653589793
