@@ -1,0 +1,24 @@
+"""RL agents on UBVMS-Station-v0: Stable-Baselines3 PPO and SAC, and residual policies on a baseline.
+
+``import agents`` registers ``UBVMS-StationResidual-v0`` (the station env's keywords plus ``expert``
+and ``residual_scale``), so RL Zoo can train it with ``--gym-packages agents``.
+``agents.load_policy(path)`` returns a ``predict``-style policy over raw env observations.
+"""
+
+from gymnasium.envs.registration import register, registry
+
+import ubvms_gym  # noqa: F401  (registers UBVMS-Station-v0)
+from ubvms_gym.core import DEFAULT_MAX_EPISODE_STEPS
+
+RESIDUAL_ENV_ID = "UBVMS-StationResidual-v0"
+
+if RESIDUAL_ENV_ID not in registry:
+    register(
+        id=RESIDUAL_ENV_ID,
+        entry_point="agents.residual:ResidualStationEnv",
+        max_episode_steps=DEFAULT_MAX_EPISODE_STEPS,
+    )
+
+from agents.policy import find_models, load_policy  # noqa: E402
+
+__all__ = ["RESIDUAL_ENV_ID", "find_models", "load_policy"]

@@ -73,3 +73,65 @@ class SB3VecEnv(VecEnv):
 
     def get_images(self) -> Sequence[np.ndarray | None]:
         return [None for _ in range(self.num_envs)]
+
+
+class SuiteVecEnv(VecEnv):
+    """Several scenarios side by side: ``envs_per_scenario`` sub-envs of each, as one SB3 VecEnv.
+
+    Sub-envs are ordered scenario by scenario. Seeding with ``seed`` gives sub-env j the seed
+    ``seed + j``. ``config`` is the first scenario's (action mode, thrust model and control period
+    are shared by all).
+    """
+
+    def __init__(self, scenarios: Sequence[str], envs_per_scenario: int = 1, max_episode_steps: int | None = None, **env_kwargs: Any) -> None:
+        if not scenarios:
+            raise ValueError("SuiteVecEnv needs at least one scenario")
+        if "scenario" in env_kwargs:
+            raise ValueError("pass scenarios=[...] to SuiteVecEnv, not scenario=")
+        self.scenarios = list(scenarios)
+        self.parts = [SB3VecEnv(envs_per_scenario, max_episode_steps=max_episode_steps, scenario=s, **env_kwargs) for s in self.scenarios]
+        first = self.parts[0]
+        self.config = first.venv.config
+        self._k = envs_per_scenario
+        super().__init__(envs_per_scenario * len(self.parts), first.observation_space, first.action_space)
+
+    def _split(self, arr: np.ndarray) -> list[np.ndarray]:
+        return [arr[j * self._k : (j + 1) * self._k] for j in range(len(self.parts))]
+
+    def reset(self) -> np.ndarray:
+        for j, part in enumerate(self.parts):
+            seeds = self._seeds[j * self._k : (j + 1) * self._k]
+            part._seeds = list(seeds)
+        self._reset_seeds()
+        return np.concatenate([part.reset() for part in self.parts])
+
+    def step_async(self, actions: np.ndarray) -> None:
+        for part, a in zip(self.parts, self._split(np.asarray(actions))):
+            part.step_async(a)
+
+    def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]:
+        results = [part.step_wait() for part in self.parts]
+        obs = np.concatenate([r[0] for r in results])
+        rew = np.concatenate([r[1] for r in results])
+        done = np.concatenate([r[2] for r in results])
+        infos = [info for r in results for info in r[3]]
+        return obs, rew, done, infos
+
+    def close(self) -> None:
+        for part in self.parts:
+            part.close()
+
+    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
+        return [getattr(self.parts[i // self._k].venv, attr_name) for i in self._get_indices(indices)]
+
+    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
+        raise AttributeError(f"SuiteVecEnv cannot set {attr_name!r} per sub-env")
+
+    def env_method(self, method_name: str, *method_args: Any, indices: VecEnvIndices = None, **method_kwargs: Any) -> list[Any]:
+        raise AttributeError(f"SuiteVecEnv has no per-sub-env method {method_name!r}")
+
+    def env_is_wrapped(self, wrapper_class: type[gym.Wrapper], indices: VecEnvIndices = None) -> list[bool]:
+        return [False for _ in self._get_indices(indices)]
+
+    def get_images(self) -> Sequence[np.ndarray | None]:
+        return [None for _ in range(self.num_envs)]

@@ -1,5 +1,6 @@
-description: 'Flipper-saturation stress: a steady current of 0.8 m/s in a random direction, close to what
-  the flippers can hold (holding 0.8 m/s in sway needs 24 N of the 28 N capacity) (test split).'
+description: 'Flipper-saturation stress: a steady current of 0.65 m/s in a random direction, close to
+  what the flippers can hold: along a body diagonal only two flippers push, 20 N in all, and holding 0.65
+  m/s there takes 18 N (test split).'
 suite: test
 disturbances:
 - channel: kinematic
@@ -8,4 +9,4 @@ disturbances:
   direction:
   - -3.141592653589793
   - 3.141592653589793
-  magnitude: 0.8
+  magnitude: 0.65

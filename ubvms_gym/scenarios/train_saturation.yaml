@@ -1,5 +1,6 @@
-description: 'Flipper-saturation stress: a steady current of [0.6, 0.75] m/s in a random direction, close
-  to what the flippers can hold (holding 0.8 m/s in sway needs 24 N of the 28 N capacity) (train split).'
+description: 'Flipper-saturation stress: a steady current of 0.45-0.6 m/s in a random direction, close
+  to what the flippers can hold: along a body diagonal only two flippers push, 20 N in all, and holding
+  0.65 m/s there takes 18 N (train split).'
 suite: train
 disturbances:
 - channel: kinematic
@@ -9,5 +10,5 @@ disturbances:
   - -3.141592653589793
   - 3.141592653589793
   magnitude:
+  - 0.45
   - 0.6
-  - 0.75

@@ -1,0 +1,37 @@
+# PPO hyperparameters, RL Zoo layout: one entry per env id. n_envs is per train scenario (6 scenarios).
+# No strings are evaluated: policy_kwargs is a mapping, activation_fn a name.
+UBVMS-Station-v0:
+  n_timesteps: 1500000
+  policy: MlpPolicy
+  n_envs: 2
+  normalize: true
+  env_kwargs: {action_mode: wrench}
+  n_steps: 512
+  batch_size: 512
+  n_epochs: 10
+  learning_rate: 0.0003
+  gamma: 0.99
+  gae_lambda: 0.95
+  clip_range: 0.2
+  ent_coef: 0.0
+  policy_kwargs: {net_arch: [64, 64], activation_fn: tanh, log_std_init: -1.0}
+  eval_freq: 100000
+  checkpoint_freq: 50000
+
+UBVMS-StationResidual-v0:
+  n_timesteps: 1500000
+  policy: MlpPolicy
+  n_envs: 2
+  normalize: true
+  env_kwargs: {action_mode: wrench, expert: dobc_antsmc, residual_scale: 0.3}
+  n_steps: 512
+  batch_size: 512
+  n_epochs: 10
+  learning_rate: 0.0001
+  gamma: 0.99
+  gae_lambda: 0.95
+  clip_range: 0.1
+  ent_coef: 0.0
+  policy_kwargs: {net_arch: [64, 64], activation_fn: tanh, log_std_init: -2.0}
+  eval_freq: 100000
+  checkpoint_freq: 50000

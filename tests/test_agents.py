@@ -1,0 +1,168 @@
+"""train.py smoke runs, residual composition, load_policy round trip, crash-safe resume."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import yaml
+
+import agents
+import baselines
+from agents.residual import ResidualStationEnv
+
+ROOT = Path(__file__).resolve().parents[1]
+
+TINY = {
+    "UBVMS-Station-v0": {"n_timesteps": 600, "n_envs": 1, "normalize": True, "env_kwargs": {"action_mode": "wrench"}},
+    "UBVMS-StationResidual-v0": {
+        "n_timesteps": 600,
+        "n_envs": 1,
+        "normalize": True,
+        "env_kwargs": {"action_mode": "wrench", "expert": "dobc_antsmc", "residual_scale": 0.3},
+    },
+}
+ALGO_KW = {
+    "ppo": {"n_steps": 64, "batch_size": 64, "n_epochs": 1, "policy_kwargs": {"net_arch": [16, 16]}},
+    "sac": {"learning_starts": 100, "batch_size": 32, "buffer_size": 2000, "policy_kwargs": {"net_arch": [16, 16]}},
+}
+
+
+def _tiny_yaml(tmp_path: Path, algo: str) -> Path:
+    data = {k: {**v, **ALGO_KW[algo]} for k, v in TINY.items()}
+    path = tmp_path / f"{algo}.yml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+def _train(tmp_path: Path, *args: str, timeout: float = 240) -> subprocess.CompletedProcess:
+    cmd = [sys.executable, str(ROOT / "train.py"), "--out", str(tmp_path / "runs"), "--no-progress", *args]
+    return subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=timeout)
+
+
+def _run_dir(tmp_path: Path) -> Path:
+    (run,) = (tmp_path / "runs").iterdir()
+    return run
+
+
+@pytest.mark.parametrize("algo,residual", [("ppo", False), ("sac", False), ("sac", True)])
+def test_train_smoke_run_writes_model_card_config_and_command(tmp_path: Path, algo: str, residual: bool) -> None:
+    extra = ["--residual"] if residual else []
+    res = _train(tmp_path, "--algo", algo, "--hyperparams", str(_tiny_yaml(tmp_path, algo)), "--eval-freq", "300", *extra)
+    assert res.returncode == 0, res.stderr[-3000:]
+    run = _run_dir(tmp_path)
+    for name in ("model.zip", "model.json", "config.yaml", "command.txt", "checkpoints/last.zip"):
+        assert (run / name).stat().st_size > 0, name
+    card = json.loads((run / "model.json").read_text())
+    assert card["algo"] == algo and card["timesteps"] >= 600 and card["expert"] == ("dobc_antsmc" if residual else None)
+    assert "train.py" in (run / "command.txt").read_text()
+    assert (run / "eval" / "evaluations.npz").exists()
+    policy = agents.load_policy(run / "model.zip")
+    obs, _ = gym.make("UBVMS-Station-v0", action_mode="wrench").reset(seed=0)
+    act, _ = policy.predict(obs)
+    assert act.shape == (3,) and np.all(np.abs(act) <= 1)
+
+
+def _zero_residual_model(tmp_path: Path) -> Path:
+    from stable_baselines3 import SAC
+
+    import train
+
+    env = ResidualStationEnv(action_mode="wrench")
+    model = SAC("MlpPolicy", env, policy_kwargs={"net_arch": [8]}, device="cpu", seed=0)
+    train.zero_init_actor(model)
+    path = tmp_path / "res.zip"
+    model.save(path)
+    card = {"algo": "sac", "env_kwargs": {"action_mode": "wrench"}, "expert": "dobc_antsmc", "residual_scale": 0.3}
+    path.with_suffix(".json").write_text(json.dumps(card))
+    return path
+
+
+def test_zero_residual_reproduces_the_expert_actions_exactly(tmp_path: Path) -> None:
+    sys.path.insert(0, str(ROOT))
+    policy = agents.load_policy(_zero_residual_model(tmp_path))
+    env = gym.make("UBVMS-Station-v0", action_mode="wrench", scenario="test_waves_noise")
+    expert = baselines.make("dobc_antsmc", env)
+    obs, _ = env.reset(seed=3)
+    start = True
+    for _ in range(80):
+        a_pol, _ = policy.predict(obs, episode_start=np.array([start]))
+        a_exp, _ = expert.predict(obs, episode_start=np.array([start]))
+        np.testing.assert_array_equal(a_pol, a_exp)
+        start = False
+        obs, *_ = env.step(a_exp)
+
+
+def test_residual_env_with_zero_residual_steps_like_the_expert() -> None:
+    env = gym.make("UBVMS-StationResidual-v0", action_mode="wrench", scenario="test_gm_current")
+    base = gym.make("UBVMS-Station-v0", action_mode="wrench", scenario="test_gm_current")
+    expert = baselines.make("dobc_antsmc", base)
+    aug, _ = env.reset(seed=1)
+    obs, _ = base.reset(seed=1)
+    assert aug.shape == (21,)
+    np.testing.assert_array_equal(aug[:15], obs)
+    for k in range(30):
+        a, _ = expert.predict(obs, episode_start=np.array([k == 0]))
+        np.testing.assert_array_equal(aug[15:18], a)
+        aug, r1, *_ = env.step(np.zeros(3, dtype=np.float32))
+        obs, r2, *_ = base.step(a)
+        assert r1 == r2
+
+
+def test_load_policy_round_trip_gives_the_same_actions(tmp_path: Path) -> None:
+    res = _train(tmp_path, "--algo", "ppo", "--hyperparams", str(_tiny_yaml(tmp_path, "ppo")), "--eval-freq", "0", "--residual")
+    assert res.returncode == 0, res.stderr[-3000:]
+    run = _run_dir(tmp_path)
+    a, b = agents.load_policy(run / "model.zip"), agents.load_policy(run / "model.zip")
+    venv = gym.make_vec("UBVMS-Station-v0", num_envs=4, vectorization_mode="vector_entry_point", action_mode="wrench")
+    obs, _ = venv.reset(seed=0)
+    start = np.ones(4, dtype=bool)
+    for _ in range(20):
+        xa, _ = a.predict(obs, episode_start=start)
+        xb, _ = b.predict(obs, episode_start=start)
+        np.testing.assert_array_equal(xa, xb)
+        start[:] = False
+        obs, *_ = venv.step(xa)
+    assert not np.allclose(xa, 0.0)
+
+
+@pytest.mark.slow
+def test_sigkill_then_resume_continues_the_step_count_from_the_last_checkpoint(tmp_path: Path) -> None:
+    yml = _tiny_yaml(tmp_path, "ppo")
+    data = yaml.safe_load(yml.read_text())
+    data["UBVMS-Station-v0"].update(n_timesteps=60000, n_steps=256, batch_size=256)
+    yml.write_text(yaml.safe_dump(data))
+    cmd = [sys.executable, str(ROOT / "train.py"), "--algo", "ppo", "--hyperparams", str(yml), "--out", str(tmp_path / "runs"),
+           "--no-progress", "--eval-freq", "0", "--checkpoint-freq", "3000"]  # fmt: skip
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    deadline = time.time() + 180
+    progress = None
+    while time.time() < deadline:
+        runs = list((tmp_path / "runs").glob("*/checkpoints/progress.json")) if (tmp_path / "runs").exists() else []
+        if runs and json.loads(runs[0].read_text())["num_timesteps"] >= 6000:
+            progress = runs[0]
+            break
+        time.sleep(0.05)
+    assert progress is not None, "no checkpoint appeared"
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    assert proc.returncode == -signal.SIGKILL
+    killed_at = json.loads(progress.read_text())["num_timesteps"]
+    assert killed_at < 60000
+    run = progress.parents[1]
+    assert not (run / "model.zip").exists()
+    res = _train(tmp_path, "--resume", str(run))
+    assert res.returncode == 0, res.stderr[-3000:]
+    resumed_at = int(res.stderr.split("at step ")[1].split()[0])
+    assert resumed_at >= killed_at  # only the steps since the last checkpoint are lost
+    card = json.loads((run / "model.json").read_text())
+    assert card["timesteps"] >= 60000
+    assert not list(run.glob("checkpoints/.*"))  # no temporary files left behind

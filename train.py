@@ -1,0 +1,286 @@
+"""Train PPO or SAC (optionally residual on a baseline) on the train suite of UBVMS-Station-v0.
+
+    python train.py --algo sac --residual dobc_antsmc --timesteps 100000 --seed 0 --out runs
+    python train.py --resume runs/sac_residual-dobc_antsmc__s0__20261213-201500
+
+Hyperparameters come from ``agents/hyperparams/{algo}.yml`` keyed by env id (RL Zoo layout).
+Each run folder keeps ``config.yaml`` (resolved), ``command.txt``, ``model.zip`` + ``model.json``
+(the final agent and its card), ``checkpoints/`` (atomic; ``--resume`` continues from the last one,
+step count included), TensorBoard logs in ``tb/`` and evaluations on the train suite in ``eval/``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shlex
+import sys
+import time
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+ROOT = Path(__file__).resolve().parent
+HYPERPARAMS = ROOT / "agents" / "hyperparams"
+STATION_ID = "UBVMS-Station-v0"
+RESIDUAL_ID = "UBVMS-StationResidual-v0"
+#: Keys of a hyperparameter entry that are not SB3 constructor arguments.
+META_KEYS = {"n_timesteps", "policy", "n_envs", "env_kwargs", "normalize", "eval_freq", "checkpoint_freq"}
+ACTIVATIONS = ("tanh", "relu", "elu", "leaky_relu")
+
+
+@dataclass
+class Args:
+    """Command-line arguments (each field's help is its metadata)."""
+
+    algo: str = field(default="sac", metadata={"help": "ppo or sac"})
+    residual: str | None = field(default=None, metadata={"help": "train a residual on this baseline (flag alone: dobc_antsmc)"})
+    timesteps: int | None = field(default=None, metadata={"help": "total env steps (default: the YAML's n_timesteps)"})
+    seed: int = field(default=0, metadata={"help": "seed of the model and the training envs"})
+    n_envs: int | None = field(default=None, metadata={"help": "sub-envs per train scenario (default: the YAML's n_envs)"})
+    out: Path = field(default=Path("runs"), metadata={"help": "folder in which the run folder is created"})
+    resume: Path | None = field(default=None, metadata={"help": "run folder to continue from its last checkpoint"})
+    hyperparams: Path | None = field(default=None, metadata={"help": "YAML file (default agents/hyperparams/{algo}.yml)"})
+    eval_freq: int | None = field(default=None, metadata={"help": "evaluate on the train suite every N steps (0: never)"})
+    checkpoint_freq: int | None = field(default=None, metadata={"help": "checkpoint every N steps"})
+    threads: int = field(default=1, metadata={"help": "torch threads"})
+    progress: bool = field(default=True, metadata={"help": "show a progress bar (--no-progress to hide)"})
+
+
+def parse_args(argv: list[str] | None = None) -> Args:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
+    for f in fields(Args):
+        flag = "--" + f.name.replace("_", "-")
+        helptext = f.metadata["help"]
+        if f.name == "progress":
+            p.add_argument(flag, action=argparse.BooleanOptionalAction, default=True, help=helptext)
+        elif f.name == "residual":
+            p.add_argument(flag, nargs="?", const="dobc_antsmc", default=None, help=helptext)
+        elif f.name == "algo":
+            p.add_argument(flag, choices=("ppo", "sac"), default=f.default, help=helptext)
+        else:
+            kind = {"int | None": int, "int": int, "Path": Path, "Path | None": Path}[str(f.type)]
+            p.add_argument(flag, type=kind, default=f.default, help=helptext)
+    ns = p.parse_args(argv)
+    args = Args(**vars(ns))
+    for name in ("timesteps", "n_envs", "eval_freq", "checkpoint_freq"):
+        value = getattr(args, name)
+        if value is not None and value < (0 if name == "eval_freq" else 1):
+            p.error(f"--{name.replace('_', '-')} must be positive, got {value}")
+    return args
+
+
+def load_hyperparams(path: Path, env_id: str) -> dict[str, Any]:
+    """The YAML entry for ``env_id``; errors name the file, the key and the reason."""
+    data = yaml.safe_load(path.read_text())
+    if not isinstance(data, dict) or env_id not in data:
+        raise ValueError(f"{path}: no entry for env id {env_id!r}; has {sorted(data) if isinstance(data, dict) else data!r}")
+    entry = dict(data[env_id])
+    for key in ("n_timesteps", "n_envs"):
+        if key not in entry:
+            raise ValueError(f"{path}: {env_id}: missing required key {key!r}")
+        if not isinstance(entry[key], int) or isinstance(entry[key], bool):
+            raise ValueError(f"{path}: {env_id}: {key} must be an integer, got {entry[key]!r}")
+    if not isinstance(entry.get("env_kwargs", {}), dict):
+        raise ValueError(f"{path}: {env_id}: env_kwargs must be a mapping")
+    return entry
+
+
+def sb3_kwargs(algo: str, entry: dict[str, Any], path: Path) -> dict[str, Any]:
+    """Constructor keywords from the entry; unknown ones are rejected with the file and key."""
+    import inspect
+
+    import torch
+    from stable_baselines3 import PPO, SAC
+
+    cls = {"ppo": PPO, "sac": SAC}[algo]
+    valid = set(inspect.signature(cls.__init__).parameters) - {"self", "env", "policy"}
+    kw = {k: v for k, v in entry.items() if k not in META_KEYS}
+    unknown = sorted(set(kw) - valid)
+    if unknown:
+        raise ValueError(f"{path}: unknown {algo} hyperparameter(s) {unknown}")
+    pk = dict(kw.get("policy_kwargs", {}))
+    if "activation_fn" in pk:
+        name = pk["activation_fn"]
+        if name not in ACTIVATIONS:
+            raise ValueError(f"{path}: policy_kwargs.activation_fn {name!r} not one of {list(ACTIVATIONS)}")
+        pk["activation_fn"] = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU, "elu": torch.nn.ELU, "leaky_relu": torch.nn.LeakyReLU}[name]
+    if pk:
+        kw["policy_kwargs"] = pk
+    return kw
+
+
+def make_vec_env(env_kwargs: dict[str, Any], residual: dict[str, Any] | None, n_per_scenario: int, seed: int, normalize: bool, suite: str = "train") -> Any:
+    """The train suite as one SB3 VecEnv (plus residual and VecMonitor/VecNormalize wrappers)."""
+    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+
+    from agents.residual import ResidualVecEnv
+    from ubvms_gym import scenarios
+    from ubvms_gym.sb3 import SuiteVecEnv
+
+    venv = SuiteVecEnv(scenarios.suite(suite), n_per_scenario, **env_kwargs)
+    venv.seed(seed)
+    if residual:
+        venv = ResidualVecEnv(venv, venv.config, **residual)
+    venv = VecMonitor(venv)
+    if normalize:
+        venv = VecNormalize(venv, norm_obs=True, norm_reward=False, clip_obs=10.0)
+    return venv
+
+
+def zero_init_actor(model: Any) -> None:
+    """Zero the policy's last layer so the residual starts at exactly zero (the expert's actions)."""
+    import torch
+
+    head = model.policy.action_net if hasattr(model.policy, "action_net") else model.actor.mu
+    with torch.no_grad():
+        head.weight.zero_()
+        head.bias.zero_()
+
+
+class Checkpointer:
+    """SB3 callback: every ``freq`` steps write the model (and SAC's replay buffer) atomically."""
+
+    def __new__(cls, run_dir: Path, freq: int, venv: Any) -> Any:
+        from stable_baselines3.common.callbacks import BaseCallback
+
+        class _Cb(BaseCallback):
+            def _on_step(self) -> bool:
+                if self.num_timesteps - getattr(self, "_last", 0) >= freq:
+                    self._last = self.num_timesteps
+                    save_checkpoint(run_dir, self.model, venv)
+                return True
+
+        return _Cb()
+
+
+def _atomic(path: Path, save: Any) -> None:
+    from ubvms_gym.io import atomic_save
+
+    atomic_save(path, save)
+
+
+def save_checkpoint(run_dir: Path, model: Any, venv: Any) -> None:
+    ck = run_dir / "checkpoints"
+    ck.mkdir(exist_ok=True)
+    if hasattr(model, "replay_buffer"):
+        _atomic(ck / "replay_buffer.pkl", lambda tmp: model.save_replay_buffer(tmp))
+    if hasattr(venv, "obs_rms"):
+        _atomic(ck / "vecnormalize.pkl", lambda tmp: venv.save(tmp))
+    _atomic(ck / "last.zip", lambda tmp: model.save(tmp))  # last: its presence means the set is complete
+    _atomic(ck / "progress.json", lambda tmp: Path(tmp).write_text(json.dumps({"num_timesteps": int(model.num_timesteps)})))
+
+
+def card_data(args: Args, cfg: dict[str, Any], venv: Any, wall: float, steps: int) -> dict[str, Any]:
+    data: dict[str, Any] = {
+        "algo": args.algo,
+        "env_id": cfg["env_id"],
+        "env_kwargs": cfg["entry"].get("env_kwargs", {}),
+        "expert": cfg["residual"]["expert"] if cfg["residual"] else None,
+        "residual_scale": cfg["residual"]["residual_scale"] if cfg["residual"] else None,
+        "seed": args.seed,
+        "timesteps": int(steps),
+        "wall_time_s": round(wall, 1),
+        "command": cfg["command"],
+        "train_suite": "train",
+    }
+    if hasattr(venv, "obs_rms"):
+        data["obs_norm"] = {"mean": venv.obs_rms.mean.tolist(), "var": venv.obs_rms.var.tolist(), "clip": float(venv.clip_obs), "eps": float(venv.epsilon)}
+    return data
+
+
+def resolve(args: Args) -> dict[str, Any]:
+    env_id = RESIDUAL_ID if args.residual else STATION_ID
+    path = args.hyperparams or HYPERPARAMS / f"{args.algo}.yml"
+    entry = load_hyperparams(path, env_id)
+    env_kwargs = dict(entry.get("env_kwargs", {}))
+    residual = None
+    if args.residual:
+        residual = {"expert": args.residual, "residual_scale": env_kwargs.pop("residual_scale", 0.3)}
+        env_kwargs.pop("expert", None)
+    entry["env_kwargs"] = env_kwargs
+    return {
+        "env_id": env_id,
+        "hyperparams_file": str(path),
+        "entry": entry,
+        "residual": residual,
+        "timesteps": args.timesteps or entry["n_timesteps"],
+        "n_envs": args.n_envs or entry["n_envs"],
+        "eval_freq": entry.get("eval_freq", 20000) if args.eval_freq is None else args.eval_freq,
+        "checkpoint_freq": args.checkpoint_freq or entry.get("checkpoint_freq", 10000),
+        "args": {k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(args).items()},
+        "command": " ".join(shlex.quote(a) for a in [sys.executable, *sys.argv]),
+    }
+
+
+def train(args: Args) -> Path:
+    import torch
+    from stable_baselines3 import PPO, SAC
+    from stable_baselines3.common.callbacks import CallbackList, EvalCallback
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    torch.set_num_threads(args.threads)
+    if args.resume:
+        run_dir = args.resume
+        cfg = yaml.safe_load((run_dir / "config.yaml").read_text())
+        saved = cfg["args"]
+        args = Args(**{**saved, "out": Path(saved["out"]), "resume": run_dir, "hyperparams": Path(cfg["hyperparams_file"]), "progress": args.progress, "threads": args.threads})
+        if not (run_dir / "checkpoints" / "last.zip").exists():
+            raise SystemExit(f"{run_dir}: no checkpoint to resume from (checkpoints/last.zip)")
+    else:
+        cfg = resolve(args)
+        name = f"{args.algo}{'_residual-' + args.residual if args.residual else ''}__s{args.seed}__{time.strftime('%Y%m%d-%H%M%S')}"
+        run_dir = args.out / name
+        run_dir.mkdir(parents=True, exist_ok=False)
+        (run_dir / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
+        (run_dir / "command.txt").write_text(cfg["command"] + "\n")
+    cls = {"ppo": PPO, "sac": SAC}[args.algo]
+    entry = cfg["entry"]
+    kw = sb3_kwargs(args.algo, entry, Path(cfg["hyperparams_file"]))
+    normalize = bool(entry.get("normalize", False))
+    venv = make_vec_env(entry["env_kwargs"], cfg["residual"], cfg["n_envs"], args.seed, normalize)
+    ck = run_dir / "checkpoints"
+    if args.resume:
+        if normalize:
+            venv = VecNormalize.load(str(ck / "vecnormalize.pkl"), venv.venv)
+        model = cls.load(str(ck / "last.zip"), env=venv, device="cpu", tensorboard_log=str(run_dir / "tb"))
+        if (ck / "replay_buffer.pkl").exists() and hasattr(model, "load_replay_buffer"):
+            model.load_replay_buffer(str(ck / "replay_buffer.pkl"))
+        print(f"resuming {run_dir} at step {model.num_timesteps}", file=sys.stderr)
+    else:
+        model = cls(entry.get("policy", "MlpPolicy"), venv, seed=args.seed, device="cpu", tensorboard_log=str(run_dir / "tb"), verbose=0, **kw)
+        if cfg["residual"]:
+            zero_init_actor(model)
+    callbacks = [Checkpointer(run_dir, cfg["checkpoint_freq"], venv)]
+    if cfg["eval_freq"]:
+        eval_env = make_vec_env(entry["env_kwargs"], cfg["residual"], 1, args.seed + 10_000, normalize)
+        if normalize:
+            eval_env.training = False
+        per_call = max(cfg["eval_freq"] // venv.num_envs, 1)
+        callbacks.append(EvalCallback(eval_env, n_eval_episodes=eval_env.num_envs, eval_freq=per_call, log_path=str(run_dir / "eval"), best_model_save_path=None, deterministic=True, verbose=0))
+    remaining = cfg["timesteps"] - model.num_timesteps
+    start = time.time()
+    wall_before = float(json.loads((run_dir / "wall.json").read_text())["wall_time_s"]) if (run_dir / "wall.json").exists() else 0.0
+    if remaining > 0:
+        model.learn(remaining, callback=CallbackList(callbacks), reset_num_timesteps=not args.resume, progress_bar=args.progress, tb_log_name="run")
+    save_checkpoint(run_dir, model, venv)
+    wall = wall_before + time.time() - start
+    _atomic(run_dir / "wall.json", lambda tmp: Path(tmp).write_text(json.dumps({"wall_time_s": wall})))
+    _atomic(run_dir / "model.zip", lambda tmp: model.save(tmp))
+    card = card_data(args, cfg, venv, wall, model.num_timesteps)
+    _atomic(run_dir / "model.json", lambda tmp: Path(tmp).write_text(json.dumps(card, indent=1)))
+    print(f"{run_dir}: {model.num_timesteps} steps, {wall:.0f} s", file=sys.stderr)
+    return run_dir
+
+
+def main(argv: list[str] | None = None) -> int:
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    train(parse_args(argv))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
