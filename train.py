@@ -28,7 +28,9 @@ HYPERPARAMS = ROOT / "agents" / "hyperparams"
 STATION_ID = "UBVMS-Station-v0"
 RESIDUAL_ID = "UBVMS-StationResidual-v0"
 #: Keys of a hyperparameter entry that are not SB3 constructor arguments.
-META_KEYS = {"n_timesteps", "policy", "n_envs", "env_kwargs", "normalize", "eval_freq", "checkpoint_freq"}
+META_KEYS = {"n_timesteps", "policy", "n_envs", "env_kwargs", "normalize"}
+DEFAULT_EVAL_FREQ = 50_000
+DEFAULT_CHECKPOINT_FREQ = 20_000
 ACTIVATIONS = ("tanh", "relu", "elu", "leaky_relu")
 
 
@@ -209,8 +211,8 @@ def resolve(args: Args) -> dict[str, Any]:
         "residual": residual,
         "timesteps": args.timesteps or entry["n_timesteps"],
         "n_envs": args.n_envs or entry["n_envs"],
-        "eval_freq": entry.get("eval_freq", 20000) if args.eval_freq is None else args.eval_freq,
-        "checkpoint_freq": args.checkpoint_freq or entry.get("checkpoint_freq", 10000),
+        "eval_freq": DEFAULT_EVAL_FREQ if args.eval_freq is None else args.eval_freq,
+        "checkpoint_freq": args.checkpoint_freq or DEFAULT_CHECKPOINT_FREQ,
         "args": {k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(args).items()},
         "command": " ".join(shlex.quote(a) for a in [sys.executable, *sys.argv]),
     }

@@ -14,9 +14,7 @@ UBVMS-Station-v0:
   gae_lambda: 0.95
   clip_range: 0.2
   ent_coef: 0.0
-  policy_kwargs: {net_arch: [64, 64], activation_fn: tanh, log_std_init: -1.0}
-  eval_freq: 100000
-  checkpoint_freq: 50000
+  policy_kwargs: {net_arch: [64, 64], log_std_init: -1.0}
 
 UBVMS-StationResidual-v0:
   n_timesteps: 1500000
@@ -32,6 +30,4 @@ UBVMS-StationResidual-v0:
   gae_lambda: 0.95
   clip_range: 0.1
   ent_coef: 0.0
-  policy_kwargs: {net_arch: [64, 64], activation_fn: tanh, log_std_init: -2.0}
-  eval_freq: 100000
-  checkpoint_freq: 50000
+  policy_kwargs: {net_arch: [64, 64], log_std_init: -2.0}

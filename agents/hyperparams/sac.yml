@@ -15,8 +15,6 @@ UBVMS-Station-v0:
   tau: 0.005
   ent_coef: auto
   policy_kwargs: {net_arch: [128, 128]}
-  eval_freq: 50000
-  checkpoint_freq: 20000
 
 UBVMS-StationResidual-v0:
   n_timesteps: 300000
@@ -35,5 +33,3 @@ UBVMS-StationResidual-v0:
   ent_coef: auto
   target_entropy: -6.0
   policy_kwargs: {net_arch: [128, 128]}
-  eval_freq: 50000
-  checkpoint_freq: 20000

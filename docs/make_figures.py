@@ -1,0 +1,133 @@
+"""Make the README's figures with the project's own code: ``docs/frame.png`` and ``docs/trajectory.png``.
+
+    python docs/make_figures.py                 # baselines.make(--policy) if it exists, else the PD below
+    python docs/make_figures.py --policy pd     # the inline PD wrench controller
+    python docs/make_figures.py --video docs/episode.mp4   # also record the frame's episode
+
+The frame: flipper actions (the seed's ``fal`` thrust model; the policy's biases plus a 15 deg,
+1 Hz flapping on every flipper) under a constant 0.25 m/s current, 3 s into the episode. The
+trajectory: one default episode (random Gauss-Markov current, ~0.2 m/s for seed 1) in wrench mode.
+"""
+
+from __future__ import annotations
+
+import argparse
+import inspect
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from PIL import Image
+
+import ubvms_gym
+from ubvms_gym.flippers import wrench_to_flipper_action_batch
+from ubvms_gym.params import THRUST_MODELS
+from ubvms_gym.plotting import plot_trajectory
+from ubvms_gym.render import record_episode, record_trajectory
+
+DOCS = Path(__file__).resolve().parent
+CURRENT = [{"channel": "kinematic", "type": "constant", "axis": "xy", "magnitude": 0.25, "direction": 2.4}]
+
+
+class PDWrench:
+    """Body-frame PD on the observation's errors: ``tau = Kp e - Kd nu`` (no disturbance estimate).
+
+    Emits wrench actions (wrench / capacity) or, with ``action_mode="flipper"``, the flipper actions
+    that realise the wrench (allocation and thrust inversion of ``ubvms_gym.flippers``).
+    """
+
+    name = "PD (inline)"
+
+    def __init__(
+        self, env: gym.Env, kp: tuple[float, ...] = (80.0, 80.0, 15.0), kd: tuple[float, ...] = (70.0, 80.0, 6.0)
+    ) -> None:
+        sim = env.unwrapped.sim
+        self.kp, self.kd = np.asarray(kp), np.asarray(kd)
+        self.cap = sim.cap
+        self.flipper = sim.config.action_mode == "flipper"
+        self.model = THRUST_MODELS.index(sim.config.thrust_model)
+        self.b_pinv, self.fp = sim.b_pinv, sim.fp
+
+    def predict(
+        self, obs: np.ndarray, state: Any = None, episode_start: Any = None, deterministic: bool = True
+    ) -> tuple[np.ndarray, Any]:
+        obs = np.asarray(obs, dtype=np.float64)
+        tau = self.kp * obs[9:12] - self.kd * obs[3:6]  # N, N, N m (body)
+        tau = np.clip(tau, -self.cap, self.cap)
+        if self.flipper:
+            return wrench_to_flipper_action_batch(tau[None, :], self.model, self.b_pinv, self.fp)[0].astype(
+                np.float32
+            ), state
+        return (tau / self.cap).astype(np.float32), state
+
+
+class Flapping:
+    """Wrap a flipper-mode policy so every flipper also flaps: amplitude and frequency actions set.
+
+    ``(0, 0)`` is A = 15 deg at f = 1 Hz; the bias (and phase) stay the wrapped policy's.
+    """
+
+    def __init__(self, policy: Any, amplitude: float = 0.0, frequency: float = 0.0) -> None:
+        self.policy, self.amplitude, self.frequency = policy, amplitude, frequency
+        self.name = getattr(policy, "name", type(policy).__name__)
+
+    def predict(
+        self, obs: np.ndarray, state: Any = None, episode_start: Any = None, deterministic: bool = True
+    ) -> tuple[np.ndarray, Any]:
+        action, state = self.policy.predict(obs, state, episode_start, deterministic)
+        action = np.array(action, dtype=np.float32)
+        action[..., 0::4], action[..., 1::4] = self.amplitude, self.frequency
+        return action, state
+
+
+def make_policy(name: str, env: gym.Env) -> Any:
+    """``baselines.make(name)`` when the baselines package provides it, else the inline PD."""
+    if name != "pd":
+        try:
+            import baselines
+
+            make = baselines.make
+        except (ImportError, AttributeError):
+            print(f"baselines.make not available yet; using the inline PD instead of {name!r}")
+        else:
+            params = inspect.signature(make).parameters
+            return make(name, env=env) if "env" in params else make(name)
+    return PDWrench(env)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--policy", default="dobc_antsmc", help="baselines.make name, or 'pd'")
+    parser.add_argument("--seed", type=int, default=1, help="reset seed (seed 1: a ~0.2 m/s current)")
+    parser.add_argument("--scenario", default=None, help="scenario for the trajectory figure")
+    parser.add_argument("--video", default=None, help="also record the frame's episode to this path")
+    args = parser.parse_args()
+    print(f"ubvms_gym {ubvms_gym.__version__}")
+
+    kw = {"action_mode": "flipper", "disturbances": CURRENT, "initial_pose": [-1.1, -0.7, 0.8]}
+    env = gym.make(ubvms_gym.ENV_ID, render_mode="rgb_array", **kw)
+    policy = Flapping(make_policy(args.policy, env))  # so the frame shows the flippers flapping
+    obs, _ = env.reset(seed=args.seed)
+    env.render()
+    state = None
+    for k in range(60):  # 3 s; render every step, as the trail is made of the rendered positions
+        action, state = policy.predict(obs, state, np.array([k == 0]), True)
+        obs, *_ = env.step(action)
+        frame = env.render()
+    Image.fromarray(frame).save(DOCS / "frame.png")
+    print("wrote", DOCS / "frame.png")
+    if args.video:
+        print("wrote", record_episode(env, policy, args.video, seed=args.seed))
+    env.close()
+
+    env = gym.make(ubvms_gym.ENV_ID, action_mode="wrench", scenario=args.scenario)
+    policy = make_policy(args.policy, env)
+    traj = record_trajectory(env, policy, seed=args.seed)
+    plot_trajectory(traj, DOCS / "trajectory.png")
+    print("wrote", DOCS / "trajectory.png")
+    env.close()
+
+
+if __name__ == "__main__":
+    main()

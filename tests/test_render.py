@@ -1,0 +1,216 @@
+"""Rendering, videos and trajectory plots (issue 7): frames are real pictures of the state."""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from PIL import Image
+
+import ubvms_gym
+from ubvms_gym import render as R
+from ubvms_gym.vector_env import UBVMSStationVectorEnv
+
+# Fixed pose so the view is the closest zoom (1.25 m half height, 192 px/m) centred on the target.
+POSE = [0.5, 0.3, 0.4]
+FLAP = np.tile([0.0, 0.0, 0.0, 0.4], 4)  # A = 15 deg, f = 1 Hz, theta = 0.4 rad on every flipper
+
+
+def _env(**kw):
+    kw.setdefault("disturbances", [])
+    return gym.make(ubvms_gym.ENV_ID, render_mode="rgb_array", **kw)
+
+
+def _px(x: float, y: float, half: float = 1.25) -> tuple[int, int]:
+    """Row, column of the earth point (x, y) m with the target at the origin."""
+    s = (R.FRAME_HEIGHT / 2) / half
+    return int(round(R.FRAME_HEIGHT / 2 - y * s)), int(round(R.FRAME_WIDTH / 2 + x * s))
+
+
+def test_rgb_array_frame_is_uint8_image_of_frame_size():
+    env = _env()
+    env.reset(seed=0)
+    frame = env.render()
+    assert frame.shape == (R.FRAME_HEIGHT, R.FRAME_WIDTH, 3) == (480, 640, 3)
+    assert frame.dtype == np.uint8
+    assert len(np.unique(frame.reshape(-1, 3), axis=0)) > 20  # a picture, not a blank
+    env.close()
+
+
+def test_frame_draws_body_at_pose_and_nose_along_heading():
+    env = _env(initial_pose=POSE)
+    env.reset(seed=0)
+    frame = env.render()  # zero flipper command: no thrust arrows over the body
+    x, y, psi = POSE
+    assert tuple(frame[_px(x, y)]) == R._BODY
+    ahead = _px(x + 0.33 * math.cos(psi), y + 0.33 * math.sin(psi))  # inside the nose triangle
+    assert tuple(frame[ahead]) == R._NOSE
+    behind = _px(x - 0.6 * math.cos(psi), y - 0.6 * math.sin(psi))  # past the stern: water
+    assert tuple(frame[behind]) != R._BODY
+    env.close()
+
+
+def test_same_seed_and_actions_give_identical_frames():
+    a, b = _env(initial_pose=POSE, disturbances=None), _env(initial_pose=POSE, disturbances=None)
+    fa, fb = [], []
+    for env, out in ((a, fa), (b, fb)):
+        env.reset(seed=7)
+        out.append(env.render())
+        for _ in range(8):
+            env.step(FLAP)
+            out.append(env.render())
+    assert all(np.array_equal(p, q) for p, q in zip(fa, fb))
+    assert not np.array_equal(fa[0], fa[-1])  # the vehicle moved and the flippers flapped
+    diff = np.any(fa[0] != fa[-1], axis=2)
+    assert diff.sum() > 200
+
+
+def test_frame_changes_with_flapping_angle_at_the_same_pose():
+    env = _env(initial_pose=POSE)
+    env.reset(seed=0)
+    env.step(FLAP)
+    sim = env.unwrapped.sim
+    first = env.render()
+    sim.state[0, 6:10] += math.pi / 2  # only the flapping phase Phi changes
+    assert not np.array_equal(first, env.render())
+    env.close()
+
+
+def test_vector_env_sub_env_frame_equals_single_env_frame():
+    venv = UBVMSStationVectorEnv(num_envs=2, render_mode="rgb_array")
+    env = gym.make(ubvms_gym.ENV_ID, render_mode="rgb_array")
+    venv.reset(seed=5)
+    env.reset(seed=5)
+    for _ in range(4):
+        venv.step(np.tile(FLAP, (2, 1)))
+        env.step(FLAP)
+        fv, fs = venv.render(), env.render()
+    assert np.array_equal(fv, fs)
+
+
+def test_reset_clears_trail_so_first_frame_repeats():
+    env = _env(disturbances=None)
+    env.reset(seed=3)
+    first = env.render()
+    for _ in range(10):
+        env.step(FLAP)
+        env.render()
+    env.reset(seed=3)
+    assert np.array_equal(env.render(), first)
+    env.close()
+
+
+def test_rgb_array_render_is_fast():
+    env = _env(disturbances=None)
+    env.reset(seed=0)
+    env.render()
+    t0 = time.perf_counter()
+    for _ in range(20):
+        env.step(FLAP)
+        env.render()
+    assert (time.perf_counter() - t0) / 20 < 0.05  # ~5 ms on a laptop core
+    env.close()
+
+
+def test_human_mode_runs_headless_with_dummy_video_driver(monkeypatch):
+    pytest.importorskip("pygame")
+    monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")
+    monkeypatch.setenv("SDL_AUDIODRIVER", "dummy")
+    env = gym.make(ubvms_gym.ENV_ID, render_mode="human")
+    env.reset(seed=0)
+    for _ in range(3):
+        env.step(FLAP)  # the env renders each step in human mode
+    assert env.render() is None
+    renderer = env.unwrapped._renderer
+    assert renderer._window is not None and renderer._window.get_size() == (R.FRAME_WIDTH, R.FRAME_HEIGHT)
+    env.close()
+    assert env.unwrapped._renderer is None
+
+
+def test_human_mode_without_pygame_says_how_to_install(monkeypatch):
+    monkeypatch.setitem(sys.modules, "pygame", None)  # import pygame now raises ImportError
+    env = gym.make(ubvms_gym.ENV_ID, render_mode="human")
+    env.reset(seed=0)
+    with pytest.raises(gym.error.DependencyNotInstalled, match=r'pip install "ubvms-gym\[render\]"'):
+        env.render()
+
+
+def test_record_trajectory_shapes_and_observer_estimate():
+    class Policy:
+        name = "const"
+        d_hat = np.zeros((1, 3))
+
+        def predict(self, obs, state, episode_start, deterministic):
+            self.d_hat = self.d_hat + 0.01
+            return np.zeros(3, dtype=np.float32), state
+
+    env = gym.make(ubvms_gym.ENV_ID, action_mode="wrench")
+    traj = R.record_trajectory(env, Policy(), seed=2, max_steps=12)
+    assert traj["t"].shape == (13,) and np.allclose(traj["t"], 0.05 * np.arange(13))
+    assert traj["pose"].shape == traj["pose_error"].shape == traj["disturbance"].shape == (13, 3)
+    assert traj["wrench"].shape == (12, 3) and traj["flipper_forces"].shape == (12, 4)
+    assert traj["action"].shape == (12, 3) and traj["reward"].shape == (12,)
+    assert np.allclose(traj["d_hat"][:, 0], 0.01 * np.arange(1, 13))
+    assert np.allclose(traj["pose_error"][:, :2], traj["target"][:2] - traj["pose"][:, :2])
+    assert traj["entrant"] == "const" and traj["seed"] == 2 and traj["scenario"] == "default"
+    assert np.all(traj["reward"] < 0)
+    env.close()
+
+
+def test_record_episode_writes_mp4_and_gif(tmp_path):
+    pytest.importorskip("imageio_ffmpeg")
+    mp4 = R.record_episode(lambda: _env(), None, tmp_path / "ep.mp4", max_steps=10)
+    assert mp4 == tmp_path / "ep.mp4" and mp4.read_bytes()[4:8] == b"ftyp" and mp4.stat().st_size > 1000
+    gif = R.record_episode(_env(), lambda obs: FLAP, tmp_path / "ep.gif", max_steps=10)
+    with Image.open(gif) as im:
+        assert im.format == "GIF" and im.n_frames == 11 and im.size == (640, 480)
+
+
+def test_save_video_appends_mp4_to_a_name_without_video_suffix(tmp_path):
+    pytest.importorskip("imageio_ffmpeg")
+    frames = [np.full((48, 64, 3), v, dtype=np.uint8) for v in (0, 128, 255)]
+    assert R.save_video(frames, tmp_path / "video_pid", fps=20) == tmp_path / "video_pid.mp4"
+    assert (tmp_path / "video_pid.mp4").stat().st_size > 0
+
+
+def test_save_video_falls_back_to_gif_without_ffmpeg(tmp_path, monkeypatch):
+    monkeypatch.setitem(sys.modules, "imageio_ffmpeg", None)
+    frames = [np.full((48, 64, 3), v, dtype=np.uint8) for v in (0, 128, 255)]
+    path = R.save_video(frames, tmp_path / "v.mp4", fps=20)
+    assert path == tmp_path / "v.gif"
+    with Image.open(path) as im:
+        assert im.n_frames == 3
+
+
+def test_record_video_wrapper_writes_a_video(tmp_path):
+    pytest.importorskip("moviepy")
+    env = gym.make(ubvms_gym.ENV_ID, render_mode="rgb_array", max_episode_steps=8)
+    env = gym.wrappers.RecordVideo(env, str(tmp_path), episode_trigger=lambda e: e == 0, disable_logger=True)
+    env.reset(seed=0)
+    done = False
+    while not done:
+        *_, terminated, truncated, _ = env.step(FLAP)
+        done = terminated or truncated
+    env.close()
+    videos = list(tmp_path.glob("*.mp4"))
+    assert len(videos) == 1 and videos[0].stat().st_size > 1000
+
+
+def test_plot_trajectory_and_comparison_write_pngs(tmp_path):
+    from ubvms_gym.plotting import plot_comparison, plot_trajectory
+
+    env = gym.make(ubvms_gym.ENV_ID, action_mode="wrench")
+    traj = R.record_trajectory(env, None, seed=1, max_steps=20)
+    traj["d_hat"] = traj["disturbance"][:-1] + 0.01
+    fig = plot_trajectory(traj, tmp_path / "traj.png", title="short")
+    assert fig.get_suptitle() == "short"
+    with Image.open(tmp_path / "traj.png") as im:
+        assert im.format == "PNG" and im.size[0] > 1000 and im.size[1] > 600
+    other = R.record_trajectory(env, lambda obs: np.array([0.5, 0.0, 0.0]), seed=1, max_steps=20, entrant="push")
+    plot_comparison({"zero": traj, "push": other}, tmp_path / "cmp.png")
+    assert (tmp_path / "cmp.png").stat().st_size > 10_000
+    env.close()

@@ -1,0 +1,585 @@
+"""See the vehicle: top-down frames, a pygame window, videos and recorded trajectories.
+
+``Renderer`` draws a ``ubvms_gym.core.Simulation`` with Pillow alone, so ``render_mode="rgb_array"``
+needs no optional package; ``render_mode="human"`` shows the same frames in a pygame window
+(``pip install "ubvms-gym[render]"``). The envs create it on their first ``render()``.
+
+The frame is the earth plane seen from above, x to the right and y up (psi counter-clockwise, as in
+``J(psi)``), centred on the target. It shows the body (0.8 m x 0.5 m) with its nose, the four
+flippers at their flipping angle ``sigma = A sin(Phi + phi) + theta`` with an arrow per flipper for
+its step-mean thrust (green forward along its thrust axis, red backward), the target pose as a ghost
+outline, the trail of the last ``TRAIL_SECONDS``, the true current ``d`` (earth frame) in an inset,
+a scale bar, a thrust legend, the time and the true pose error. The view zooms out in steps when the
+vehicle or its trail leaves it. A frame is a function of the state and the trail only, so identical
+rollouts give identical frames.
+
+``record_trajectory`` runs one episode and returns the dict ``ubvms_gym.plotting`` plots;
+``record_episode`` runs one and writes a video through ``save_video``.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections import deque
+from collections.abc import Callable, Sequence
+from functools import cache
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from PIL import Image, ImageDraw, ImageFont
+
+FRAME_WIDTH, FRAME_HEIGHT = 640, 480  # px; multiples of 16 so video encoders keep the size
+BODY_LENGTH, BODY_WIDTH = 0.8, 0.5  # m, the seed's box
+FIN_LENGTH = 0.2  # m, drawn length of a flipper blade from its hinge
+THRUST_SCALE = 0.035  # m of arrow per N of thrust (the 10 N limit draws 0.35 m)
+CURRENT_FULL_SCALE = 0.5  # m/s drawn as the inset's radius
+TRAIL_SECONDS = 10.0  # s of past positions drawn
+ZOOM_LEVELS = (1.25, 2.0, 3.0, 4.5, 6.5)  # m, half the view's height, smallest that fits is used
+_SS = 2  # supersampling factor for antialiased geometry
+
+_BG = (12, 34, 58)
+_GRID = (25, 52, 82)
+_AXIS = (44, 80, 116)
+_TRAIL = (86, 200, 232)
+_TARGET = (214, 226, 238)
+_BODY = (244, 172, 60)
+_BODY_EDGE = (112, 66, 8)
+_NOSE = (255, 232, 170)
+_FIN = (226, 236, 246)
+_FIN_EDGE = (54, 76, 98)
+_PUSH = (92, 222, 126)
+_PULL = (242, 96, 96)
+_CURRENT = (128, 196, 255)
+_TEXT = (232, 240, 246)
+_DIM = (150, 172, 194)
+_PANEL = (5, 19, 34)
+_FLIPPER_NAMES = ("FR", "FL", "RL", "RR")
+
+_INSTALL_HINT = 'render_mode="human" needs pygame: pip install "ubvms-gym[render]"'
+
+
+@cache
+def _font(size: int, mono: bool = True) -> ImageFont.FreeTypeFont | ImageFont.ImageFont:
+    """DejaVu from matplotlib's data (a core dependency), else Pillow's bundled default."""
+    import matplotlib
+
+    name = "DejaVuSansMono.ttf" if mono else "DejaVuSans.ttf"
+    path = os.path.join(matplotlib.get_data_path(), "fonts", "ttf", name)
+    try:
+        return ImageFont.truetype(path, size)
+    except OSError:
+        try:
+            return ImageFont.load_default(size)
+        except TypeError:  # Pillow < 10.1
+            return ImageFont.load_default()
+
+
+def _rot(psi: float) -> np.ndarray:
+    c, s = math.cos(psi), math.sin(psi)
+    return np.array([[c, -s], [s, c]])
+
+
+def _nice_length(target: float) -> float:
+    """Largest of 1, 2, 5 x 10^k (m) not above ``target``."""
+    k = math.floor(math.log10(target))
+    for m in (5.0, 2.0, 1.0):
+        if m * 10.0**k <= target:
+            return m * 10.0**k
+    return 10.0**k
+
+
+class _View:
+    """Earth metres to supersampled pixels: centre ``(x0, y0)`` at the image centre, ``scale`` px/m."""
+
+    def __init__(self, x0: float, y0: float, half_height: float) -> None:
+        self.x0, self.y0 = x0, y0
+        self.half_height = half_height
+        self.scale = _SS * (FRAME_HEIGHT / 2.0) / half_height
+        self.cx, self.cy = _SS * FRAME_WIDTH / 2.0, _SS * FRAME_HEIGHT / 2.0
+
+    def px(self, xy: np.ndarray) -> list[tuple[float, float]]:
+        xy = np.atleast_2d(xy)
+        u = self.cx + (xy[:, 0] - self.x0) * self.scale
+        v = self.cy - (xy[:, 1] - self.y0) * self.scale
+        return list(zip(u.tolist(), v.tolist()))
+
+
+def _arrow(
+    draw: ImageDraw.ImageDraw,
+    p0: tuple[float, float],
+    p1: tuple[float, float],
+    color: tuple[int, int, int],
+    width: int,
+    head: float,
+) -> None:
+    """Line ``p0 -> p1`` (px) with a filled head of length ``head`` px (shrunk on short arrows)."""
+    dx, dy = p1[0] - p0[0], p1[1] - p0[1]
+    n = math.hypot(dx, dy)
+    if n < 1e-9:
+        return
+    ux, uy = dx / n, dy / n
+    h = min(head, 0.8 * n)
+    base = (p1[0] - ux * h, p1[1] - uy * h)
+    if n > h:
+        draw.line([p0, base], fill=color, width=width)
+    w = 0.45 * h
+    draw.polygon([p1, (base[0] - uy * w, base[1] + ux * w), (base[0] + uy * w, base[1] - ux * w)], fill=color)
+
+
+def _dashed(
+    draw: ImageDraw.ImageDraw,
+    pts: list[tuple[float, float]],
+    color: tuple[int, int, int],
+    width: int,
+    dash: float,
+    gap: float,
+) -> None:
+    """Closed dashed polyline through ``pts`` (px); the pattern runs on across corners."""
+    on, left = True, dash
+    for (x0, y0), (x1, y1) in zip(pts, pts[1:] + pts[:1]):
+        n = math.hypot(x1 - x0, y1 - y0)
+        pos = 0.0
+        while pos < n - 1e-9:
+            step = min(left, n - pos)
+            if on:
+                a, b = pos / n, (pos + step) / n
+                draw.line([(x0 + a * (x1 - x0), y0 + a * (y1 - y0)), (x0 + b * (x1 - x0), y0 + b * (y1 - y0))],
+                          fill=color, width=width)  # fmt: skip
+            pos += step
+            left -= step
+            if left <= 1e-9:
+                on = not on
+                left = dash if on else gap
+
+
+class Renderer:
+    """Frames of ``sim``'s vehicles; ``render(i)`` returns env i's frame or shows it in a window.
+
+    Args:
+        sim: the env's ``ubvms_gym.core.Simulation``; only read.
+        render_mode: ``"rgb_array"`` (``render`` returns uint8 (480, 640, 3)) or ``"human"``
+            (pygame window, ``render`` returns None; raises ``gymnasium.error.DependencyNotInstalled``
+            without pygame).
+        fps: frames per second of the window (the env's ``metadata["render_fps"]``).
+    """
+
+    def __init__(self, sim: Any, render_mode: str, fps: float) -> None:
+        if render_mode not in ("rgb_array", "human"):
+            raise ValueError(f"unknown render_mode {render_mode!r}; valid: ['rgb_array', 'human']")
+        self.sim = sim
+        self.render_mode = render_mode
+        self.fps = float(fps)
+        fl = sim.config.flippers
+        self._hinges = np.asarray(fl.positions, dtype=np.float64)  # (4, 2) body m
+        self._axes = np.asarray(fl.angles, dtype=np.float64)  # (4,) rad
+        self._f_max = float(fl.f_max)
+        self._trails: dict[int, deque[tuple[float, float, float]]] = {}
+        self._pygame: Any = None
+        self._window: Any = None
+        self._clock: Any = None
+        if render_mode == "human":
+            os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
+            try:
+                import pygame
+            except ImportError as e:
+                raise gym.error.DependencyNotInstalled(_INSTALL_HINT) from e
+            self._pygame = pygame
+
+    def reset(self) -> None:
+        """Forget every env's trail (the env calls this on reset)."""
+        self._trails.clear()
+
+    def close(self) -> None:
+        """Close the window, if one is open."""
+        if self._window is not None:
+            self._pygame.display.quit()
+            self._pygame.quit()
+            self._window = None
+
+    def render(self, i: int = 0) -> np.ndarray | None:
+        """Env i's frame, uint8 (480, 640, 3), for ``"rgb_array"``; draws it and returns None for ``"human"``."""
+        frame = self.frame(i)
+        if self.render_mode == "rgb_array":
+            return frame
+        self._show(frame)
+        return None
+
+    def _show(self, frame: np.ndarray) -> None:
+        pg = self._pygame
+        if self._window is None:
+            pg.init()
+            pg.display.init()
+            pg.display.set_caption("UBVMS-Station-v0")
+            self._window = pg.display.set_mode((frame.shape[1], frame.shape[0]))
+            self._clock = pg.time.Clock()
+        pg.event.pump()
+        surface = pg.surfarray.make_surface(np.ascontiguousarray(frame.swapaxes(0, 1)))
+        self._window.blit(surface, (0, 0))
+        pg.display.flip()
+        self._clock.tick(self.fps)
+
+    def _update_trail(self, i: int, t: float, x: float, y: float) -> deque[tuple[float, float, float]]:
+        trail = self._trails.setdefault(i, deque())
+        if trail and t < trail[-1][0] - 1e-9:  # time went back: a new episode (e.g. a vector autoreset)
+            trail.clear()
+        if math.isfinite(x) and math.isfinite(y):
+            if trail and abs(t - trail[-1][0]) <= 1e-9:
+                trail[-1] = (t, x, y)
+            else:
+                trail.append((t, x, y))
+        while trail and trail[0][0] < t - TRAIL_SECONDS - 1e-9:
+            trail.popleft()
+        return trail
+
+    def frame(self, i: int = 0) -> np.ndarray:
+        """Draw env i now and return the frame, uint8 (480, 640, 3); also extends env i's trail."""
+        sim = self.sim
+        st = sim.state[i]
+        x, y, psi, t = float(st[0]), float(st[1]), float(st[2]), float(st[10])
+        xd, yd, psid = (float(v) for v in sim.target[i])
+        trail = self._update_trail(i, t, x, y)
+        pts = np.array([(p[1], p[2]) for p in trail]) if trail else np.zeros((0, 2))
+        finite = math.isfinite(x) and math.isfinite(y) and math.isfinite(psi)
+
+        # Zoom: the smallest level that holds the trail and the vehicle with a body length to spare.
+        aspect = FRAME_WIDTH / FRAME_HEIGHT
+        reach = 0.0
+        if len(pts):
+            reach = float(np.max(np.maximum(np.abs(pts[:, 0] - xd) / aspect, np.abs(pts[:, 1] - yd))))
+        half = next((h for h in ZOOM_LEVELS if reach + 0.6 <= h), ZOOM_LEVELS[-1])
+        view = _View(xd, yd, half)
+
+        img = Image.new("RGB", (_SS * FRAME_WIDTH, _SS * FRAME_HEIGHT), _BG)
+        draw = ImageDraw.Draw(img)
+        self._draw_grid(draw, view)
+        self._draw_trail(draw, view, pts)
+        self._draw_target(draw, view, xd, yd, psid)
+        if finite:
+            self._draw_vehicle(draw, view, i, x, y, psi)
+        d = np.asarray(sim.info_d[i], dtype=np.float64)
+        self._draw_current_inset(draw, d)
+        scale_m = self._draw_scale_bar(draw, view, self._f_max)
+        img = img.reduce(_SS)
+        self._draw_text(ImageDraw.Draw(img), i, t, d, scale_m, finite)
+        return np.asarray(img, dtype=np.uint8).copy()
+
+    # --- layers (supersampled px) -------------------------------------------------------------
+
+    @staticmethod
+    def _draw_grid(draw: ImageDraw.ImageDraw, view: _View) -> None:
+        step = 0.5 if view.half_height <= 2.0 else 1.0
+        hw = view.half_height * FRAME_WIDTH / FRAME_HEIGHT
+        w, h = _SS * FRAME_WIDTH, _SS * FRAME_HEIGHT
+        for k in range(math.floor((view.x0 - hw) / step), math.ceil((view.x0 + hw) / step) + 1):
+            u = view.cx + (k * step - view.x0) * view.scale
+            draw.line([(u, 0), (u, h)], fill=_AXIS if k == 0 else _GRID, width=_SS)
+        for k in range(
+            math.floor((view.y0 - view.half_height) / step), math.ceil((view.y0 + view.half_height) / step) + 1
+        ):
+            v = view.cy - (k * step - view.y0) * view.scale
+            draw.line([(0, v), (w, v)], fill=_AXIS if k == 0 else _GRID, width=_SS)
+
+    @staticmethod
+    def _draw_trail(draw: ImageDraw.ImageDraw, view: _View, pts: np.ndarray) -> None:
+        if len(pts) < 2:
+            return
+        chunks = 5  # older segments fade into the background
+        edges = np.linspace(0, len(pts) - 1, chunks + 1).round().astype(int)
+        for c in range(chunks):
+            a, b = edges[c], edges[c + 1]
+            if b <= a:
+                continue
+            f = (c + 1) / chunks
+            color = tuple(int(round(bg + f * (tr - bg))) for bg, tr in zip(_BG, _TRAIL))
+            draw.line(view.px(pts[a : b + 1]), fill=color, width=2 * _SS, joint="curve")
+
+    @staticmethod
+    def _box(x: float, y: float, psi: float, chamfer: float) -> np.ndarray:
+        """The body outline in earth m, corners chamfered by ``chamfer`` m, shape (8, 2)."""
+        a, b, c = BODY_LENGTH / 2, BODY_WIDTH / 2, chamfer
+        local = np.array([(a, b - c), (a - c, b), (-a + c, b), (-a, b - c),
+                          (-a, -b + c), (-a + c, -b), (a - c, -b), (a, -b + c)])  # fmt: skip
+        return local @ _rot(psi).T + (x, y)
+
+    def _draw_target(self, draw: ImageDraw.ImageDraw, view: _View, xd: float, yd: float, psid: float) -> None:
+        _dashed(draw, view.px(self._box(xd, yd, psid, 0.04)), _TARGET, _SS, 7 * _SS, 5 * _SS)
+        c = view.px(np.array([xd, yd]))[0]
+        r = 0.06 * view.scale
+        draw.ellipse([c[0] - r, c[1] - r, c[0] + r, c[1] + r], outline=_TARGET, width=_SS)
+        nose = view.px(np.array([xd, yd]) + 0.55 * np.array([math.cos(psid), math.sin(psid)]))[0]
+        _arrow(draw, c, nose, _TARGET, _SS, 9 * _SS)
+
+    def _draw_vehicle(self, draw: ImageDraw.ImageDraw, view: _View, i: int, x: float, y: float, psi: float) -> None:
+        sim = self.sim
+        rot = _rot(psi)
+        draw.polygon(view.px(self._box(x, y, psi, 0.04)), fill=_BODY, outline=_BODY_EDGE, width=_SS)
+        nose = np.array([(0.4, 0.0), (0.26, 0.09), (0.26, -0.09)]) @ rot.T + (x, y)
+        draw.polygon(view.px(nose), fill=_NOSE, outline=_BODY_EDGE)
+        cmd = np.asarray(sim.cmd[i], dtype=np.float64).reshape(4, 4)  # (A, f, phi, theta) per flipper
+        phase = np.asarray(sim.state[i, 6:10], dtype=np.float64)
+        sigma = cmd[:, 0] * np.sin(phase + cmd[:, 2]) + cmd[:, 3]
+        forces = np.asarray(sim.info_f[i], dtype=np.float64)
+        hinges = self._hinges @ rot.T + (x, y)
+        for k in range(4):
+            axis = self._axes[k] + psi  # thrust axis, earth
+            e = np.array([math.cos(axis), math.sin(axis)])
+            # Blade: hinged at its leading edge, trailing aft of the thrust axis, turned by sigma.
+            b = axis + math.pi + sigma[k]
+            dvec, nvec = np.array([math.cos(b), math.sin(b)]), np.array([-math.sin(b), math.cos(b)])
+            h = hinges[k]
+            blade = np.array([h + 0.035 * nvec, h + 0.55 * FIN_LENGTH * dvec + 0.03 * nvec, h + FIN_LENGTH * dvec,
+                              h + 0.55 * FIN_LENGTH * dvec - 0.03 * nvec, h - 0.035 * nvec])  # fmt: skip
+            draw.polygon(view.px(blade), fill=_FIN, outline=_FIN_EDGE, width=_SS)
+            hp = view.px(h)[0]
+            r = 0.03 * view.scale
+            draw.ellipse([hp[0] - r, hp[1] - r, hp[0] + r, hp[1] + r], fill=_FIN_EDGE)
+            f = float(forces[k]) if math.isfinite(forces[k]) else 0.0
+            if abs(f) > 1e-3 * self._f_max:
+                tip = view.px(h + THRUST_SCALE * f * e)[0]
+                _arrow(draw, hp, tip, _PUSH if f > 0 else _PULL, 2 * _SS, 9 * _SS)
+
+    @staticmethod
+    def _draw_current_inset(draw: ImageDraw.ImageDraw, d: np.ndarray) -> None:
+        r = 34 * _SS
+        cx, cy = _SS * FRAME_WIDTH - r - 14 * _SS, r + 30 * _SS
+        draw.rounded_rectangle([cx - r - 10 * _SS, cy - r - 24 * _SS, cx + r + 10 * _SS, cy + r + 26 * _SS],
+                               radius=6 * _SS, fill=_PANEL)  # fmt: skip
+        draw.ellipse([cx - r, cy - r, cx + r, cy + r], outline=_GRID, width=_SS)
+        draw.line([(cx - r, cy), (cx + r, cy)], fill=_GRID, width=_SS)
+        draw.line([(cx, cy - r), (cx, cy + r)], fill=_GRID, width=_SS)
+        dx, dy = (float(v) if math.isfinite(v) else 0.0 for v in d[:2])
+        k = r / CURRENT_FULL_SCALE
+        tip = (cx + k * dx, cy - k * dy)
+        if math.hypot(dx, dy) * k > 0.5 * _SS:
+            _arrow(draw, (cx, cy), tip, _CURRENT, 2 * _SS, 10 * _SS)
+
+    @staticmethod
+    def _draw_scale_bar(draw: ImageDraw.ImageDraw, view: _View, f_max: float) -> float:
+        length = _nice_length(110 * _SS / view.scale)  # m
+        x0, y0 = 16 * _SS, _SS * FRAME_HEIGHT - 22 * _SS
+        x1 = x0 + length * view.scale
+        draw.rounded_rectangle([x0 - 8 * _SS, y0 - 40 * _SS, x0 + 196 * _SS, y0 + 12 * _SS],
+                               radius=6 * _SS, fill=_PANEL)  # fmt: skip
+        draw.line([(x0, y0), (x1, y0)], fill=_TEXT, width=2 * _SS)
+        for u in (x0, x1):
+            draw.line([(u, y0 - 5 * _SS), (u, y0 + 5 * _SS)], fill=_TEXT, width=2 * _SS)
+        # Thrust legend: an arrow of f_max / 2 at the same metres-per-newton as the vehicle's arrows.
+        ya = y0 - 26 * _SS
+        _arrow(draw, (x0, ya), (x0 + 0.5 * f_max * THRUST_SCALE * view.scale, ya), _PUSH, 2 * _SS, 9 * _SS)
+        return length
+
+    def _draw_text(
+        self, draw: ImageDraw.ImageDraw, i: int, t: float, d: np.ndarray, scale_m: float, finite: bool
+    ) -> None:
+        sim = self.sim
+        err = np.asarray(sim.info_err[i], dtype=np.float64)
+        forces = np.asarray(sim.info_f[i], dtype=np.float64)
+        font, small = _font(13), _font(11)
+        lines = [
+            f"t {t:7.2f} s",
+            f"e_x {err[0]:+7.3f} m   e_y {err[1]:+7.3f} m",
+            f"e_psi {math.degrees(err[2]):+6.1f} deg  |e_xy| {math.hypot(err[0], err[1]):6.3f} m",
+            "thrust N  " + "  ".join(f"{n} {f:+.1f}" for n, f in zip(_FLIPPER_NAMES, forces)),
+        ]
+        if not finite:
+            lines.append("state not finite")
+        line_h = 17
+        width = max(draw.textlength(s, font=font) for s in lines)
+        draw.rounded_rectangle([6, 6, 18 + width, 12 + line_h * len(lines)], radius=6, fill=_PANEL)
+        for k, s in enumerate(lines):
+            draw.text((12, 9 + line_h * k), s, font=font, fill=_TEXT)
+        # current inset labels
+        r = 34
+        cx, cy = FRAME_WIDTH - r - 14, r + 30
+        draw.text((cx, cy - r - 8), "current", font=small, fill=_DIM, anchor="mb")
+        speed = math.hypot(float(d[0]), float(d[1])) if np.all(np.isfinite(d[:2])) else float("nan")
+        label = f"{speed:.2f} m/s"
+        if math.isfinite(d[2]) and abs(d[2]) > 1e-4:
+            label += f" {d[2]:+.2f} rad/s"
+        draw.text((cx, cy + r + 6), label, font=small, fill=_TEXT, anchor="mt")
+        # scale bar and thrust legend labels
+        x0, y0 = 16, FRAME_HEIGHT - 22
+        draw.text((x0 + 118, y0), f"{scale_m:g} m", font=small, fill=_TEXT, anchor="lm")
+        draw.text((x0 + 118, y0 - 26), f"{0.5 * self._f_max:g} N thrust", font=small, fill=_TEXT, anchor="lm")
+
+
+# --- rollouts --------------------------------------------------------------------------------
+
+
+def _policy_action(policy: Any, obs: np.ndarray, state: Any, start: bool, env: gym.Env) -> tuple[np.ndarray, Any]:
+    """One action from an SB3-style ``predict``, a plain callable ``obs -> action``, or zeros (None)."""
+    if policy is None:
+        return np.zeros(env.action_space.shape, dtype=np.float32), None
+    if hasattr(policy, "predict"):
+        action, state = policy.predict(obs, state, np.array([start]), True)
+        return np.asarray(action, dtype=np.float32).reshape(env.action_space.shape), state
+    return np.asarray(policy(obs), dtype=np.float32).reshape(env.action_space.shape), None
+
+
+def _policy_name(policy: Any) -> str:
+    if policy is None:
+        return "zero"
+    return str(getattr(policy, "name", "") or type(policy).__name__)
+
+
+def _rollout(
+    env: gym.Env,
+    policy: Any,
+    seed: int | None,
+    max_steps: int | None,
+    frames: list[np.ndarray] | None,
+    entrant: str | None,
+) -> dict[str, Any]:
+    base = env.unwrapped
+    sim = base.sim
+    obs, info = env.reset(seed=seed)
+    if frames is not None:
+        frames.append(env.render())
+    limit = max_steps
+    if limit is None:
+        spec_limit = env.spec.max_episode_steps if env.spec is not None else None
+        limit = spec_limit or base.config.horizon_steps(None)
+    t, pose, err, dist = [info["time"]], [sim.state[0, :3].copy()], [info["pose_error"]], [info["disturbance"]]
+    observations = [np.asarray(obs, dtype=np.float64)]
+    wrench, forces, actions, rewards, d_hat = [], [], [], [], []
+    terminated = diverged = False
+    state: Any = None
+    for k in range(int(limit)):
+        action, state = _policy_action(policy, obs, state, k == 0, env)
+        dh = getattr(policy, "d_hat", None)
+        if dh is not None:
+            dh = np.asarray(dh, dtype=np.float64)
+            d_hat.append((dh[0] if dh.ndim == 2 else dh)[:3].copy())
+        obs, reward, terminated, truncated, info = env.step(action)
+        if frames is not None:
+            frames.append(env.render())
+        observations.append(np.asarray(obs, dtype=np.float64))
+        actions.append(np.asarray(action, dtype=np.float64))
+        rewards.append(float(reward))
+        t.append(info["time"])
+        pose.append(sim.state[0, :3].copy())
+        err.append(info["pose_error"])
+        dist.append(info["disturbance"])
+        wrench.append(info["wrench"])
+        forces.append(info["flipper_forces"])
+        diverged = bool(info.get("diverged", False))
+        if terminated or truncated:
+            break
+    adim = env.action_space.shape[0]
+    traj: dict[str, Any] = {
+        "t": np.asarray(t, dtype=np.float64),
+        "pose": np.asarray(pose, dtype=np.float64).reshape(-1, 3),
+        "target": sim.target[0].copy(),
+        "pose_error": np.asarray(err, dtype=np.float64).reshape(-1, 3),
+        "disturbance": np.asarray(dist, dtype=np.float64).reshape(-1, 3),
+        "wrench": np.asarray(wrench, dtype=np.float64).reshape(-1, 3),
+        "flipper_forces": np.asarray(forces, dtype=np.float64).reshape(-1, 4),
+        "action": np.asarray(actions, dtype=np.float64).reshape(-1, adim),
+        "reward": np.asarray(rewards, dtype=np.float64),
+        "obs": np.asarray(observations).reshape(len(observations), -1),
+        "dt": float(base.config.control_period),
+        "terminated": bool(terminated),
+        "diverged": diverged,
+        "entrant": entrant if entrant is not None else _policy_name(policy),
+        "scenario": base.config.scenario or "default",
+        "seed": seed,
+    }
+    if d_hat and len(d_hat) == len(rewards):
+        traj["d_hat"] = np.asarray(d_hat, dtype=np.float64)
+    return traj
+
+
+def record_trajectory(
+    env: gym.Env, policy: Any = None, seed: int | None = 0, max_steps: int | None = None, entrant: str | None = None
+) -> dict[str, Any]:
+    """Run one episode of a single ``UBVMS-Station-v0`` env and return it as ``ubvms_gym.plotting``'s dict.
+
+    Args:
+        env: a single env (any wrappers); reset with ``seed``.
+        policy: SB3-style ``predict(obs, state, episode_start, deterministic) -> (action, state)``
+            (called with ``deterministic=True``), or a callable ``obs -> action``, or None for zero
+            actions. If it has an attribute ``d_hat`` (its observer's earth-frame estimate, (3,) or
+            (n, 3)), row 0 is read after each predict.
+        seed: reset seed.
+        max_steps: step limit; None runs to termination or the env's time limit.
+        entrant: name stored under ``"entrant"`` (default the policy's ``name`` or class name).
+
+    Returns:
+        ``t`` (T+1,) s; ``pose`` (T+1, 3) true eta (m, m, rad, unwrapped); ``target`` (3,);
+        ``pose_error`` (T+1, 3) earth (m, m, rad); ``disturbance`` (T+1, 3) true kinematic d
+        (m/s, m/s, rad/s); ``wrench`` (T, 3) step-mean body wrench (N, N, N m); ``flipper_forces``
+        (T, 4) N; ``action`` (T, action_dim); ``reward`` (T,); ``obs`` (T+1, 15); ``d_hat`` (T, 3) if
+        the policy has one; scalars ``dt`` (s), ``terminated``, ``diverged``, ``entrant``,
+        ``scenario`` (name or ``"default"``), ``seed``. The keys of ``ubvms_gym.runner.run``'s
+        trajectories, less ``onset``/``offset``.
+    """
+    return _rollout(env, policy, seed, max_steps, None, entrant)
+
+
+def save_video(frames: Sequence[np.ndarray], path: str | os.PathLike[str], fps: float) -> Path:
+    """Write uint8 (H, W, 3) frames as a video at ``fps`` frames/s; returns the path written.
+
+    A ``.gif`` path is written as an animated GIF with Pillow. A ``.mp4`` path is written as H.264 MP4
+    through ``imageio-ffmpeg`` (installed with the ``render`` extra's moviepy); any other name gets
+    ``.mp4`` appended. Without imageio-ffmpeg the MP4 becomes an animated GIF (suffix ``.gif``) and a
+    warning says so.
+    """
+    path = Path(path)
+    if path.suffix.lower() not in (".gif", ".mp4"):
+        path = path.with_name(path.name + ".mp4")
+    if len(frames) == 0:
+        raise ValueError("save_video needs at least one frame")
+    arrays = [np.ascontiguousarray(np.asarray(f, dtype=np.uint8)[..., :3]) for f in frames]
+    h, w = arrays[0].shape[:2]
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if path.suffix.lower() == ".mp4":
+        try:
+            import imageio_ffmpeg
+        except ImportError:
+            gym.logger.warn(f'no imageio-ffmpeg (pip install "ubvms-gym[render]"); writing a GIF instead of {path}')
+            path = path.with_suffix(".gif")
+        else:
+            he, we = h + h % 2, w + w % 2  # yuv420p needs even sizes
+            writer = imageio_ffmpeg.write_frames(str(path), (we, he), fps=fps, macro_block_size=1,
+                                                 output_params=["-crf", "23"], ffmpeg_log_level="error")  # fmt: skip
+            writer.send(None)
+            for a in arrays:
+                if (he, we) != a.shape[:2]:
+                    a = np.pad(a, ((0, he - a.shape[0]), (0, we - a.shape[1]), (0, 0)), mode="edge")
+                writer.send(a)
+            writer.close()
+            return path
+    images = [Image.fromarray(a) for a in arrays]
+    images[0].save(path, save_all=True, append_images=images[1:], duration=max(20, round(1000.0 / fps)), loop=0)
+    return path
+
+
+def record_episode(
+    env: gym.Env | Callable[[], gym.Env],
+    policy: Any,
+    path: str | os.PathLike[str],
+    max_steps: int | None = None,
+    seed: int | None = 0,
+) -> Path:
+    """Run one episode with ``policy`` and save its frames as a video; returns the path written.
+
+    ``env`` is a single env made with ``render_mode="rgb_array"``, or a function making one (then
+    closed afterwards). ``policy`` as in ``record_trajectory``. The video plays at the env's
+    ``metadata["render_fps"]`` (real time); MP4 when imageio-ffmpeg is installed (``render`` extra),
+    else an animated GIF (see ``save_video``).
+    """
+    owned = not isinstance(env, gym.Env)
+    e: gym.Env = env() if owned else env  # type: ignore[operator]
+    try:
+        if e.render_mode != "rgb_array":
+            raise ValueError(f"record_episode needs an env made with render_mode='rgb_array', got {e.render_mode!r}")
+        frames: list[np.ndarray] = []
+        _rollout(e, policy, seed, max_steps, frames, None)
+        fps = e.metadata.get("render_fps") or round(1.0 / e.unwrapped.config.control_period)
+        return save_video(frames, path, fps)
+    finally:
+        if owned:
+            e.close()
