@@ -1,0 +1,510 @@
+"""The seed's controllers and two reference baselines behind Stable-Baselines3's ``predict``.
+
+Every controller sees only the observation (``ubvms_gym.env.OBS_NAMES``), the nominal model
+(``NOMINAL_PLANT``), the flippers' geometry and limits and the control period; never the env's
+true plant, state, info or disturbance. Channels are the earth-frame pose (SPEC 6): ``x1 = eta``
+(obs 0-2), ``x2 = J(psi) nu`` (from obs 3-5), target obs 6-8, constant (``x_d' = x_d'' = 0``).
+A channel command ``tau_M`` (m/s^2, m/s^2, rad/s^2, earth) maps to the body wrench
+``tau = M J(psi)^T tau_M`` (N, N, N m).
+
+Saturation: the commanded wrench is scaled as a whole (direction kept) until no flipper exceeds
+its 10 N under the allocation ``F = B^+ tau`` (``ubvms_gym.flippers.allocate``, the env's own
+rule), so both action modes realise the same wrench: ``action_mode="wrench"`` sends it over
+capacity (already within [-1, 1]), ``"flipper"`` through ``wrench_to_flipper_action_batch``.
+
+Observer discretisation: seed eq. 7 is continuous; here it runs ``substeps`` explicit Euler steps
+per control period between two observations, fed the measurement ``x1`` and velocity ``J nu``
+linearly interpolated between the previous and the current observation (a first-order hold of
+samples both already known, so causal; a zero-order hold lags by a period and biases ``d_hat`` by
+about ``x2' dt / 2``). Heading errors wrap to (-pi, pi].
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numba import njit, prange
+
+from baselines.laws import LAW_ANTSMC, LAW_NTSMC, observer_substep, smc_law
+from ubvms_gym.core import TaskConfig
+from ubvms_gym.flippers import allocate, pseudo_inverse, wrench_to_flipper_action_batch
+from ubvms_gym.kernel import OBS_DIM
+from ubvms_gym.params import NOMINAL_PLANT, THRUST_MODELS
+from ubvms_gym.physics import body_accel, earth_velocity, wrap_angle
+
+#: Batches at least this large use the threaded kernels.
+PARALLEL_FROM = 4096
+
+# Observer state columns: z0 (3), z1 = d_hat (3), z2 = d_hat' (3), previous x1 (3), previous J nu (3).
+_Z0, _Z1, _Z2, _PX, _PW = 0, 3, 6, 9, 12
+_N_OBSERVER = 15
+
+
+# ----------------------------------------------------------------------------------------------
+# Gains
+
+
+def _check_positive(name: str, value: Any, allow_zero: bool = False) -> None:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ValueError(f"gain {name!r} must be a finite number, got {value!r}")
+    if value < 0.0 or (value == 0.0 and not allow_zero):
+        raise ValueError(f"gain {name!r} must be {'>= 0' if allow_zero else '> 0'}, got {value!r}")
+
+
+class _Gains:
+    """Shared constructor: keyword gains, unknown names rejected with the valid list."""
+
+    @classmethod
+    def from_kwargs(cls, controller: str, **kwargs: Any) -> Any:
+        valid = [f.name for f in dataclasses.fields(cls)]  # type: ignore[arg-type]
+        unknown = sorted(set(kwargs) - set(valid))
+        if unknown:
+            raise ValueError(f"unknown gain(s) {unknown} for controller {controller!r}; valid: {valid}")
+        return cls(**kwargs)
+
+
+@dataclass(frozen=True)
+class SMCGains(_Gains):
+    """Sliding-mode and observer gains (seed section 4), the same for the three earth channels.
+
+    Attributes:
+        beta: surface weight beta > 0.
+        p, q: positive odd integers with 1 < p/q < 2 (exponent p/q of the surface).
+        k: linear reaching gain, 1/s (the law's ``k s``).
+        eta: switching gain in channel acceleration, m/s^2 (rad/s^2 for yaw).
+        l0, l1, l2: observer gains lambda_0..2 (seed eq. 7); l2 bounds the d'' it follows.
+        substeps: explicit Euler observer steps per control period.
+        boundary_layer: 0 keeps the seed's ``sign(s)``; phi > 0 replaces it by ``sat(s / phi)``
+            (a documented deviation, off by default).
+    """
+
+    beta: float = 0.5
+    p: int = 5
+    q: int = 3
+    k: float = 7.0
+    eta: float = 0.5
+    l0: float = 6.0
+    l1: float = 4.0
+    l2: float = 1.0
+    substeps: int = 10
+    boundary_layer: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("beta", "k", "l0", "l1", "l2"):
+            _check_positive(name, getattr(self, name))
+        _check_positive("eta", self.eta, allow_zero=True)
+        _check_positive("boundary_layer", self.boundary_layer, allow_zero=True)
+        for name in ("p", "q", "substeps"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
+                raise ValueError(f"gain {name!r} must be a positive integer, got {v!r}")
+        if self.p % 2 == 0 or self.q % 2 == 0 or not 1 < self.p / self.q < 2:
+            raise ValueError(f"p and q must be odd with 1 < p/q < 2 (seed eq. 10), got p={self.p}, q={self.q}")
+
+    def as_array(self) -> np.ndarray:
+        """Kernel vector (10,): beta, p, q, k, eta, l0, l1, l2, substeps, boundary_layer."""
+        return np.array([getattr(self, f.name) for f in dataclasses.fields(self)], dtype=np.float64)
+
+
+#: Tuned closed-loop bandwidths of the PID, rad/s (``python -m baselines.tune_pid``).
+PID_W_XY, PID_W_PSI = 2.5, 4.0
+_P = NOMINAL_PLANT
+
+
+@dataclass(frozen=True)
+class PIDGains(_Gains):
+    """Earth-frame PID per channel (x, y, psi), in channel acceleration per unit error.
+
+    ``a = kp e1 + ki int(e1) dt - kd J nu`` (m/s^2 or rad/s^2), ``tau = M J^T a``. The defaults
+    are ``from_bandwidth(2.5, 4.0, zeta=1, tracking=0.05)``: each nominal channel's closed loop
+    has a triple pole at ``-2.5`` rad/s (x, y) or ``-4`` rad/s (psi), the best mean return of the
+    grid searched by ``python -m baselines.tune_pid`` (the surface is flat within ~5 % nearby).
+    ``tracking``: anti-windup back-calculation time constant, s; the integrator is bled by the
+    part of the command the flippers cannot give.
+    """
+
+    kp: tuple[float, float, float] = (3 * PID_W_XY**2, 3 * PID_W_XY**2, 3 * PID_W_PSI**2)
+    ki: tuple[float, float, float] = (PID_W_XY**3, PID_W_XY**3, PID_W_PSI**3)
+    kd: tuple[float, float, float] = (
+        3 * PID_W_XY - _P.d1 / _P.m1,
+        3 * PID_W_XY - _P.d2 / _P.m2,
+        3 * PID_W_PSI - _P.d6 / _P.m6,
+    )
+    tracking: float = 0.05
+
+    def __post_init__(self) -> None:
+        for name in ("kp", "ki", "kd"):
+            v = getattr(self, name)
+            if isinstance(v, (int, float)) and not isinstance(v, bool):
+                object.__setattr__(self, name, (float(v),) * 3)
+                v = getattr(self, name)
+            if len(v) != 3:
+                raise ValueError(f"gain {name!r} must be a number or 3 numbers (x, y, psi), got {v!r}")
+            for j, x in enumerate(v):
+                _check_positive(f"{name}[{j}]", x, allow_zero=True)
+            object.__setattr__(self, name, tuple(float(x) for x in v))
+        _check_positive("tracking", self.tracking)
+
+    @staticmethod
+    def from_bandwidth(w_xy: float, w_psi: float, zeta: float = 1.0, tracking: float = 1.0) -> PIDGains:
+        """Gains placing each nominal channel's closed-loop poles at the roots of
+        ``(s + w)(s^2 + 2 zeta w s + w^2)`` (a triple pole at ``-w`` for ``zeta = 1``), w in rad/s.
+
+        Channel model ``x'' = a - (d/m) x'``: ``kd = (1 + 2 zeta) w - d/m``, ``kp = (1 + 2 zeta) w^2``,
+        ``ki = w^3``.
+        """
+        p = NOMINAL_PLANT
+        ws = (w_xy, w_xy, w_psi)
+        damp = (p.d1 / p.m1, p.d2 / p.m2, p.d6 / p.m6)
+        c = 1.0 + 2.0 * zeta
+        kd = tuple(max(c * w - dm, 0.0) for w, dm in zip(ws, damp))
+        return PIDGains(kp=tuple(c * w * w for w in ws), ki=tuple(w**3 for w in ws), kd=kd, tracking=tracking)  # type: ignore[arg-type]
+
+    def as_array(self) -> np.ndarray:
+        """Kernel vector (10,): kp (3), ki (3), kd (3), tracking."""
+        return np.array([*self.kp, *self.ki, *self.kd, self.tracking], dtype=np.float64)
+
+
+@dataclass(frozen=True)
+class NoGains(_Gains):
+    """The zero controller has no gains."""
+
+
+# ----------------------------------------------------------------------------------------------
+# Batched kernels (one row per env). Rows are indexed, not viewed, as in ubvms_gym.kernel.
+
+
+@njit(cache=True)
+def _saturate_row(i, tau_cmd, cap, b, b_pinv, f_max, forces, tau_out):  # noqa: ANN001, ANN201
+    """Realisable wrench of row i (N, N, N m): ``B F`` with ``F = B^+ tau`` scaled as a whole to f_max.
+
+    Direction-preserving, by the env's own allocation rule (``ubvms_gym.flippers.allocate``). The
+    result is inside the capacity per axis, so the env's per-axis clip of a wrench action never
+    acts: that clip bends a saturated oblique command toward the box corner, which cost the
+    sliding-mode laws their convergence against an oblique 0.5 m/s current (README, deviations).
+    """
+    allocate(tau_cmd[i, 0], tau_cmd[i, 1], tau_cmd[i, 2], b_pinv, f_max, forces, i, 0)
+    for j in range(3):
+        acc = 0.0
+        for q in range(4):
+            acc += b[j, q] * forces[i, q]
+        # B B^+ = I, so this is the command itself when feasible; clamp the rounding so the
+        # action stays within [-1, 1] exactly.
+        tau_out[i, j] = min(max(acc, -cap[j]), cap[j])
+
+
+@njit(cache=True)
+def _body_from_channel(psi, a0, a1, a2, plant):  # noqa: ANN001, ANN201
+    """``tau = M J(psi)^T a``: earth channel accelerations to the nominal body wrench, N, N, N m."""
+    c = math.cos(psi)
+    s = math.sin(psi)
+    return plant[0, 0] * (c * a0 + s * a1), plant[0, 1] * (-s * a0 + c * a1), plant[0, 2] * a2
+
+
+@njit(cache=True)
+def _observer_advance(i, st, x, y, psi, wx, wy, wr, h, nsub, l0, l1, l2):  # noqa: ANN001, ANN201
+    """Advance row i's observer over one control period to the new measurement (x, y, psi, J nu).
+
+    ``nsub`` Euler substeps; the measurement is interpolated linearly from the stored previous one.
+    The three channels are stepped side by side so their dependency chains overlap in the CPU.
+    """
+    xa, ya, pa = st[i, _PX], st[i, _PX + 1], st[i, _PX + 2]
+    dx, dy, dp = x - xa, y - ya, wrap_angle(psi - pa)
+    ua, va, ra = st[i, _PW], st[i, _PW + 1], st[i, _PW + 2]
+    du, dv, dr = wx - ua, wy - va, wr - ra
+    a0, a1, a2 = st[i, _Z0], st[i, _Z0 + 1], st[i, _Z0 + 2]
+    b0, b1, b2 = st[i, _Z1], st[i, _Z1 + 1], st[i, _Z1 + 2]
+    c0, c1, c2 = st[i, _Z2], st[i, _Z2 + 1], st[i, _Z2 + 2]
+    inv = 1.0 / nsub
+    for m in range(1, nsub + 1):
+        f = m * inv
+        a0, b0, c0 = observer_substep(a0, b0, c0, xa + f * dx, ua + f * du, h, l0, l1, l2, False)
+        a1, b1, c1 = observer_substep(a1, b1, c1, ya + f * dy, va + f * dv, h, l0, l1, l2, False)
+        a2, b2, c2 = observer_substep(a2, b2, c2, pa + f * dp, ra + f * dr, h, l0, l1, l2, True)
+    st[i, _Z0], st[i, _Z0 + 1], st[i, _Z0 + 2] = a0, a1, a2
+    st[i, _Z1], st[i, _Z1 + 1], st[i, _Z1 + 2] = b0, b1, b2
+    st[i, _Z2], st[i, _Z2 + 1], st[i, _Z2 + 2] = c0, c1, c2
+
+
+def _dobc_impl(obs, start, st, dt, g, plant, law, use_obs, cap, b, b_pinv, f_max, forces, tau_cmd, tau_out):  # noqa: ANN001, ANN202
+    beta, p, q, k, eta = g[0], int(g[1]), int(g[2]), g[3], g[4]
+    l0, l1, l2 = g[5], g[6], g[7]
+    nsub = int(g[8])
+    phi = g[9]
+    h = dt / nsub
+    for i in prange(obs.shape[0]):
+        x, y, psi = obs[i, 0], obs[i, 1], obs[i, 2]
+        u, v, r = obs[i, 3], obs[i, 4], obs[i, 5]
+        wx, wy, wr = earth_velocity(psi, u, v, r)
+        dh0 = dh1 = dh2 = 0.0
+        dd0 = dd1 = dd2 = 0.0
+        if use_obs:
+            if start[i]:
+                st[i, _Z0], st[i, _Z0 + 1], st[i, _Z0 + 2] = x, y, psi
+                for j in range(_Z1, _PX):
+                    st[i, j] = 0.0
+            else:
+                _observer_advance(i, st, x, y, psi, wx, wy, wr, h, nsub, l0, l1, l2)
+            st[i, _PX], st[i, _PX + 1], st[i, _PX + 2] = x, y, psi
+            st[i, _PW], st[i, _PW + 1], st[i, _PW + 2] = wx, wy, wr
+            dh0, dh1, dh2 = st[i, _Z1], st[i, _Z1 + 1], st[i, _Z1 + 2]
+            dd0, dd1, dd2 = st[i, _Z2], st[i, _Z2 + 1], st[i, _Z2 + 2]
+        # Channel drift f = J(psi) (S(r) nu + f(nu)) from the nominal model (SPEC 6); J(psi) acting
+        # on a body vector is the same rotation as earth_velocity.
+        fu, fv, fr = body_accel(u, v, r, 0.0, 0.0, 0.0, plant, 0)
+        f0, f1, f2 = earth_velocity(psi, fu - r * v, fv + r * u, fr)
+        e10 = obs[i, 6] - x
+        e11 = obs[i, 7] - y
+        e12 = wrap_angle(obs[i, 8] - psi)
+        a0, _ = smc_law(law, e10, -wx, dh0, dd0, f0, 0.0, beta, p, q, k, eta, phi)
+        a1, _ = smc_law(law, e11, -wy, dh1, dd1, f1, 0.0, beta, p, q, k, eta, phi)
+        a2, _ = smc_law(law, e12, -wr, dh2, dd2, f2, 0.0, beta, p, q, k, eta, phi)
+        tau_cmd[i, 0], tau_cmd[i, 1], tau_cmd[i, 2] = _body_from_channel(psi, a0, a1, a2, plant)
+        _saturate_row(i, tau_cmd, cap, b, b_pinv, f_max, forces, tau_out)
+
+
+_dobc_serial = njit(cache=True)(_dobc_impl)
+_dobc_parallel = njit(cache=True, parallel=True)(_dobc_impl)
+
+
+def _pid_impl(obs, start, st, dt, g, plant, cap, b, b_pinv, f_max, forces, tau_cmd, tau_out):  # noqa: ANN001, ANN202
+    tt = g[9]
+    for i in prange(obs.shape[0]):
+        x, y, psi = obs[i, 0], obs[i, 1], obs[i, 2]
+        wx, wy, wr = earth_velocity(psi, obs[i, 3], obs[i, 4], obs[i, 5])
+        e0 = obs[i, 6] - x
+        e1 = obs[i, 7] - y
+        e2 = wrap_angle(obs[i, 8] - psi)
+        if start[i]:
+            st[i, 0] = st[i, 1] = st[i, 2] = 0.0
+        # Integrate the current error first (backward Euler) so a step error acts at once.
+        st[i, 0] += dt * e0
+        st[i, 1] += dt * e1
+        st[i, 2] += dt * e2
+        a0 = g[0] * e0 + g[3] * st[i, 0] - g[6] * wx
+        a1 = g[1] * e1 + g[4] * st[i, 1] - g[7] * wy
+        a2 = g[2] * e2 + g[5] * st[i, 2] - g[8] * wr
+        tau_cmd[i, 0], tau_cmd[i, 1], tau_cmd[i, 2] = _body_from_channel(psi, a0, a1, a2, plant)
+        _saturate_row(i, tau_cmd, cap, b, b_pinv, f_max, forces, tau_out)
+        # Back-calculation anti-windup in the earth frame: what the flippers give, J M^-1 tau_sat,
+        # against what was asked; the gap bleeds the integrator with time constant tt.
+        su = tau_out[i, 0] / plant[0, 0]
+        sv = tau_out[i, 1] / plant[0, 1]
+        c = math.cos(psi)
+        s = math.sin(psi)
+        gap0 = c * su - s * sv - a0
+        gap1 = s * su + c * sv - a1
+        gap2 = tau_out[i, 2] / plant[0, 2] - a2
+        if g[3] > 0.0:
+            st[i, 0] += dt * gap0 / (g[3] * tt)
+        if g[4] > 0.0:
+            st[i, 1] += dt * gap1 / (g[4] * tt)
+        if g[5] > 0.0:
+            st[i, 2] += dt * gap2 / (g[5] * tt)
+
+
+_pid_serial = njit(cache=True)(_pid_impl)
+_pid_parallel = njit(cache=True, parallel=True)(_pid_impl)
+
+
+# ----------------------------------------------------------------------------------------------
+# Controllers
+
+
+def resolve_config(env: Any) -> TaskConfig:
+    """The ``TaskConfig`` behind ``env``: a ``gym.make`` env (``env.unwrapped.config``), the native
+    vector env (``.config``), ``SB3VecEnv`` or a VecEnv wrapper around it (``.venv``), a
+    ``TaskConfig`` itself, or None for the default task."""
+    if env is None:
+        return TaskConfig.build()
+    seen = 0
+    obj = env
+    while obj is not None and seen < 16:
+        if isinstance(obj, TaskConfig):
+            return obj
+        cfg = getattr(obj, "config", None)
+        if isinstance(cfg, TaskConfig):
+            return cfg
+        un = getattr(obj, "unwrapped", None)
+        if un is not None and un is not obj and isinstance(getattr(un, "config", None), TaskConfig):
+            return un.config
+        inner = getattr(obj, "venv", None)
+        obj = inner if inner is not None else getattr(obj, "env", None)
+        seen += 1
+    raise ValueError(f"cannot find a ubvms_gym TaskConfig on {type(env).__name__}; pass a UBVMS env or a TaskConfig")
+
+
+class Controller:
+    """A classical controller with Stable-Baselines3's ``predict`` (``PolicyPredictor``).
+
+    ``predict`` takes one observation (15,) or a batch (n, 15). Internal state (observer,
+    integrator) is kept per batch row; ``episode_start`` (bool, (n,)) resets the rows it marks,
+    ``None`` continues, and the first call (or a change of n) starts every row. The returned
+    ``state`` is a copy of that state, (n, state_dim) float64 (None for stateless controllers);
+    passing it back as ``state`` restores it.
+
+    Attributes after a call: ``tau_command`` (n, 3) the commanded body wrench before saturation,
+    ``tau_applied`` (n, 3) the realisable wrench sent to the env (N, N, N m, body).
+    """
+
+    name: str = ""
+
+    def __init__(self, config: TaskConfig, gains: Any, state_dim: int = 0) -> None:
+        self.config = config
+        self.state_dim = state_dim
+        self.gains = gains
+        fl = config.flippers
+        self.dt = float(config.control_period)
+        self.cap = np.ascontiguousarray(fl.wrench_capacity(), dtype=np.float64)
+        self.b = np.ascontiguousarray(fl.allocation_matrix(), dtype=np.float64)
+        self.b_pinv = pseudo_inverse(self.b)
+        self.fp = fl.as_array()
+        self.f_max = float(fl.f_max)
+        self.plant = NOMINAL_PLANT.as_array().reshape(1, -1)
+        self.action_mode = config.action_mode
+        self.model_index = THRUST_MODELS.index(config.thrust_model)
+        self._state: np.ndarray | None = None
+        self.tau_command = np.zeros((0, 3))
+        self.tau_applied = np.zeros((0, 3))
+
+    def reset(self) -> None:
+        """Forget all rows; the next ``predict`` starts every row."""
+        self._state = None
+
+    def predict(
+        self,
+        observation: np.ndarray,
+        state: np.ndarray | None = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = True,
+    ) -> tuple[np.ndarray, np.ndarray | None]:
+        """Action(s) in [-1, 1] for ``observation`` (15,) or (n, 15); returns ``(action, state)``.
+
+        ``deterministic`` is accepted for SB3 compatibility; these controllers are deterministic.
+        """
+        obs = np.asarray(observation)
+        single = obs.ndim == 1
+        if obs.shape[-1] != OBS_DIM or obs.ndim not in (1, 2):
+            raise ValueError(f"observation must have shape ({OBS_DIM},) or (n, {OBS_DIM}), got {obs.shape}")
+        obs2 = np.ascontiguousarray(obs.reshape(-1, OBS_DIM), dtype=np.float64)
+        n = obs2.shape[0]
+        if state is not None and self.state_dim:
+            st = np.array(state, dtype=np.float64)
+            if st.shape != (n, self.state_dim):
+                raise ValueError(f"state must have shape ({n}, {self.state_dim}), got {st.shape}")
+            self._state = st
+        if self._state is None or self._state.shape[0] != n:
+            self._state = np.zeros((n, self.state_dim))
+            start = np.ones(n, dtype=np.bool_)
+        elif episode_start is None:
+            start = np.zeros(n, dtype=np.bool_)
+        else:
+            start = np.ascontiguousarray(np.broadcast_to(np.asarray(episode_start, dtype=np.bool_).reshape(-1), (n,)))
+        if self.tau_command.shape[0] != n:
+            self.tau_command = np.zeros((n, 3))
+            self.tau_applied = np.zeros((n, 3))
+            self._forces = np.zeros((n, 4))
+        self._compute(obs2, start)
+        action = self.wrench_to_action(self.tau_applied)
+        out_state = self._state.copy() if self.state_dim else None
+        return (action[0] if single else action), out_state
+
+    def _compute(self, obs: np.ndarray, start: np.ndarray) -> None:
+        raise NotImplementedError
+
+    def wrench_to_action(self, tau: np.ndarray) -> np.ndarray:
+        """Realisable body wrenches (n, 3), N, to env actions (n, action_dim) float32 in [-1, 1]."""
+        if self.action_mode == "wrench":
+            return np.clip(tau / self.cap, -1.0, 1.0).astype(np.float32)
+        act = wrench_to_flipper_action_batch(
+            np.ascontiguousarray(tau, dtype=np.float64), self.model_index, self.b_pinv, self.fp
+        )
+        return np.clip(act, -1.0, 1.0).astype(np.float32)
+
+
+class SlidingModeController(Controller):
+    """ANTSMC or NTSMC per earth channel (seed eq. 10-11), with or without the observer (eq. 7).
+
+    With the observer, ``d_hat`` / ``d_hat_dot`` (n, 3) hold the current estimate of the
+    mismatched disturbance and its rate (earth frame; m/s, m/s, rad/s and per second).
+    """
+
+    def __init__(self, config: TaskConfig, gains: SMCGains, law: int, observer: bool) -> None:
+        super().__init__(config, gains, _N_OBSERVER if observer else 0)
+        self.law = law
+        self.observer = observer
+        self._g = gains.as_array()
+        self._unused = np.zeros((0, _N_OBSERVER))
+
+    def _compute(self, obs: np.ndarray, start: np.ndarray) -> None:
+        kernel = _dobc_parallel if obs.shape[0] >= PARALLEL_FROM else _dobc_serial
+        if self.observer:
+            st = self._state
+        else:  # the kernel's observer columns, untouched when use_obs is False
+            if self._unused.shape[0] != obs.shape[0]:
+                self._unused = np.zeros((obs.shape[0], _N_OBSERVER))
+            st = self._unused
+        kernel(
+            obs, start, st, self.dt, self._g, self.plant, self.law, self.observer, self.cap, self.b,
+            self.b_pinv, self.f_max, self._forces, self.tau_command, self.tau_applied,
+        )  # fmt: skip
+
+    @property
+    def d_hat(self) -> np.ndarray:
+        """Current disturbance estimate per row, (n, 3), earth frame, m/s, m/s, rad/s (zeros without observer)."""
+        if not self.observer or self._state is None:
+            return np.zeros((0 if self._state is None else self._state.shape[0], 3))
+        return self._state[:, _Z1 : _Z1 + 3].copy()
+
+    @property
+    def d_hat_dot(self) -> np.ndarray:
+        """Current estimate of the disturbance's rate, (n, 3), m/s^2, m/s^2, rad/s^2."""
+        if not self.observer or self._state is None:
+            return np.zeros((0 if self._state is None else self._state.shape[0], 3))
+        return self._state[:, _Z2 : _Z2 + 3].copy()
+
+
+class PIDController(Controller):
+    """Earth-frame PID with back-calculation anti-windup, mapped to the body wrench ``M J^T a``.
+
+    The dynamic-positioning industry's baseline: proportional and integral action on the earth
+    pose error (the integral absorbs a steady current), derivative on the measured velocity
+    ``J nu`` (no derivative kick on target changes). State: the integral of the error, (n, 3).
+    """
+
+    def __init__(self, config: TaskConfig, gains: PIDGains) -> None:
+        super().__init__(config, gains, 3)
+        self._g = gains.as_array()
+
+    def _compute(self, obs: np.ndarray, start: np.ndarray) -> None:
+        kernel = _pid_parallel if obs.shape[0] >= PARALLEL_FROM else _pid_serial
+        kernel(
+            obs, start, self._state, self.dt, self._g, self.plant, self.cap, self.b, self.b_pinv,
+            self.f_max, self._forces, self.tau_command, self.tau_applied,
+        )  # fmt: skip
+
+
+class ZeroController(Controller):
+    """All-zero wrench (flipper mode: flippers still, ``A = f = theta = 0``): the do-nothing floor."""
+
+    def _compute(self, obs: np.ndarray, start: np.ndarray) -> None:
+        self.tau_command[:] = 0.0
+        self.tau_applied[:] = 0.0
+
+
+__all__ = [
+    "LAW_ANTSMC",
+    "LAW_NTSMC",
+    "Controller",
+    "NoGains",
+    "PIDController",
+    "PIDGains",
+    "SMCGains",
+    "SlidingModeController",
+    "ZeroController",
+    "resolve_config",
+]
