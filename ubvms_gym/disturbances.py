@@ -1,7 +1,8 @@
 """Disturbances as composable specs: plain dicts (or YAML), validated strictly, compiled to arrays.
 
 A spec is a dict with ``channel``, ``type``, ``axis`` and the type's fields. Any numeric field may
-be a ``[low, high]`` pair, drawn uniformly per episode from the env's seeded RNG.
+be a ``[low, high]`` pair, drawn uniformly per episode from the env's seeded RNG; every value must be
+finite and within +-``MAX_ABS_VALUE`` (1e6; a step's ``duration`` may be inf).
 
 Channels (where the disturbance enters):
     ``kinematic``   the mismatched disturbance d of ``eta' = J(psi) nu + d`` (SPEC 2), earth frame;
@@ -33,6 +34,8 @@ import numpy as np
 import yaml
 from numba import njit
 
+from ubvms_gym.physics import sincos
+
 CHANNELS: dict[str, int] = {"kinematic": 0, "matched": 1, "observation": 2}
 AXES: dict[str, dict[str, int]] = {
     "kinematic": {"x": 0, "y": 1, "psi": 2, "xy": 3},
@@ -61,6 +64,11 @@ FIELDS: dict[str, dict[str, float | None]] = {
     "impulse": {"magnitude": None, "start": 0.0, "duration": 0.1},
     "white_noise": {"sigma": None},
 }
+#: Sanity bound on every numeric field (a step's ``duration`` may be larger, up to inf): far beyond
+#: any physical current, wrench or sensor error, it keeps observations within float32.
+MAX_ABS_VALUE = 1e6
+#: Shortest impulse, s (its value is ``magnitude / duration``).
+MIN_IMPULSE_DURATION = 1e-6
 #: Kernel slots: 0-2 the type's fields, 3 direction (rad), 4 cos(direction), 5 sin(direction).
 N_SLOTS = 6
 DIRECTION_SLOT = 3
@@ -121,7 +129,7 @@ def validate_spec(spec: Mapping[str, Any], where: str = "disturbance") -> dict[s
     allowed = {"channel", "type", "axis", *fields}
     if axis in DIRECTED_AXES:
         allowed.add("direction")
-    unknown = sorted(set(spec) - allowed)
+    unknown = sorted(set(spec) - allowed, key=str)
     if unknown:
         raise ValueError(
             f"{where} (type {dtype!r}, axis {axis!r}) has unknown key(s) {unknown}; "
@@ -141,13 +149,17 @@ def validate_spec(spec: Mapping[str, Any], where: str = "disturbance") -> dict[s
             raise ValueError(f"{where}.{name} must be > 0 (s), got {spec[name]!r}")
         if not (math.isfinite(lo) and math.isfinite(hi)) and not (name == "duration" and dtype == "step"):
             raise ValueError(f"{where}.{name} must be finite, got {spec[name]!r}")
+        if max(abs(lo), abs(hi)) > MAX_ABS_VALUE and not (name == "duration" and dtype == "step"):
+            raise ValueError(f"{where}.{name} must be within +-{MAX_ABS_VALUE:g}, got {spec[name]!r}")
+        if name == "duration" and dtype == "impulse" and lo < MIN_IMPULSE_DURATION:
+            raise ValueError(f"{where}.duration must be >= {MIN_IMPULSE_DURATION:g} s, got {spec[name]!r}")
         out[name] = spec[name]
     if axis in DIRECTED_AXES:
         if "direction" not in spec:
             raise ValueError(f"{where} with axis {axis!r} is missing required field 'direction' (rad)")
         lo, hi = _range(spec["direction"], f"{where}.direction")
-        if not (math.isfinite(lo) and math.isfinite(hi)):
-            raise ValueError(f"{where}.direction must be finite, got {spec['direction']!r}")
+        if not (math.isfinite(lo) and math.isfinite(hi)) or max(abs(lo), abs(hi)) > MAX_ABS_VALUE:
+            raise ValueError(f"{where}.direction must be finite and within +-{MAX_ABS_VALUE:g} rad, got {spec['direction']!r}")
         out["direction"] = spec["direction"]
     return out
 
@@ -168,8 +180,10 @@ def load_yaml(path: str | Path) -> list[dict[str, Any]]:
         data = yaml.safe_load(path.read_text())
     except yaml.YAMLError as exc:
         raise ValueError(f"{path}: not valid YAML: {exc}") from exc
+    if data is None:  # an empty file would otherwise mean the default random current
+        raise ValueError(f"{path}: empty file; expected a list of disturbance specs ([] for none)")
     try:
-        return validate_specs(data, where=str(path))
+        return validate_specs(data, where="disturbances")
     except ValueError as exc:
         raise ValueError(f"{path}: {exc}") from exc
 
@@ -208,10 +222,41 @@ def disturbance_value(t, code_type, v0, v1, v2, state):  # noqa: ANN001, ANN201
     if code_type == STEP:
         return v0 if (t >= v1 and t < v1 + v2) else 0.0
     if code_type == SINUSOID:
-        return v0 * math.sin(2.0 * math.pi * v1 * t + v2)
+        arg = 2.0 * math.pi * v1 * t + v2
+        return v0 * (sincos(arg)[0] if abs(arg) < 1e5 else math.sin(arg))
     if code_type == IMPULSE:
         return v0 / v2 if (t >= v1 and t < v1 + v2) else 0.0
     return state  # gauss_markov and white_noise: held over the control step
+
+
+@njit(cache=True)
+def add_disturbance(ch, ax, val, cos_dir, sin_dir, kx, ky, kp, mu, mv, mr):  # noqa: ANN001, ANN201
+    """Add one plant disturbance's value ``val`` to the running sums ``(kx, ky, kp, mu, mv, mr)``.
+
+    ``ch``/``ax`` are its channel and axis codes, ``cos_dir``/``sin_dir`` its direction (slots 4, 5)
+    for the ``xy``/``uv`` axes. Observation disturbances leave the sums unchanged. Scalars only.
+    """
+    if ch == KINEMATIC:
+        if ax == 0:
+            kx += val
+        elif ax == 1:
+            ky += val
+        elif ax == 2:
+            kp += val
+        else:
+            kx += val * cos_dir
+            ky += val * sin_dir
+    elif ch == MATCHED:
+        if ax == 0:
+            mu += val
+        elif ax == 1:
+            mv += val
+        elif ax == 2:
+            mr += val
+        else:
+            mu += val * cos_dir
+            mv += val * sin_dir
+    return kx, ky, kp, mu, mv, mr
 
 
 @njit(cache=True)
@@ -230,26 +275,8 @@ def plant_disturbances(t, codes, dval, dstate, i):  # noqa: ANN001, ANN201
         ch = codes[k, 0]
         if ch == OBSERVATION:
             continue
-        ax = codes[k, 1]
         val = disturbance_value(t, codes[k, 2], dval[i, k, 0], dval[i, k, 1], dval[i, k, 2], dstate[i, k])
-        if ch == KINEMATIC:
-            if ax == 0:
-                kx += val
-            elif ax == 1:
-                ky += val
-            elif ax == 2:
-                kp += val
-            else:
-                kx += val * dval[i, k, 4]
-                ky += val * dval[i, k, 5]
-        else:
-            if ax == 0:
-                mu += val
-            elif ax == 1:
-                mv += val
-            elif ax == 2:
-                mr += val
-            else:
-                mu += val * dval[i, k, 4]
-                mv += val * dval[i, k, 5]
+        kx, ky, kp, mu, mv, mr = add_disturbance(
+            ch, codes[k, 1], val, dval[i, k, 4], dval[i, k, 5], kx, ky, kp, mu, mv, mr
+        )
     return kx, ky, kp, mu, mv, mr

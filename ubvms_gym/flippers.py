@@ -63,7 +63,7 @@ def allocate(tau_u, tau_v, tau_r, b_pinv, f_max, out, k, col):  # noqa: ANN001, 
             out[k, col + i] *= s
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")  # numpy: no zero-division branches (fp is validated > 0)
 def invert_thrust(model, forces, col, fp, out, k):  # noqa: ANN001, ANN201
     """Flipper parameters (A, f, phi, theta) into ``out[k]`` whose mean thrust is ``forces[k, col:col+4]``.
 

@@ -4,6 +4,10 @@ These functions are the single source of truth for the physics: the batched step
 (``ubvms_gym.kernel``), the single env, the vector env and the controllers' nominal model all call
 them. They take and return floats so that numba inlines them into the batched loops; the batched
 wrappers at the bottom serve Python callers (controllers, tests) with arrays of shape (n, ...).
+Each term has a scalar-parameter core (``body_accel_terms``, ``earth_velocity_cs``,
+``thrust_fal_terms``, ``flapping_gain`` / ``thrust_flapping_gain``) that the kernel's vectorised
+loops call with the step's constants hoisted; the array-parameter forms are thin shells around them.
+``sincos`` is a branch-free sine and cosine (no libm call) that vectorises.
 
 Frames and units: earth pose ``eta = [x, y, psi]`` (m, m, rad), body velocity ``nu = [u, v, r]``
 (m/s, m/s, rad/s), body wrench ``tau = [tau_u, tau_v, tau_r]`` (N, N, N m).
@@ -20,34 +24,80 @@ TWO_PI = 2.0 * math.pi
 
 
 @njit(cache=True)
+def body_accel_terms(u, v, r, tau_u, tau_v, tau_r, m1, m2, inv_m1, inv_m2, inv_m6, d1, d2, d6, dq1, dq2, dq6):  # noqa: ANN001, ANN201, E501
+    """``nu' = M^-1 (tau - C(nu) nu - D(nu) nu)`` (seed eq. 4, SPEC section 2) from scalar parameters.
+
+    The kernel's form: ``inv_m*`` are ``1 / m1``, ``1 / m2``, ``1 / m6`` (computed once per step, so
+    the RK4 stages multiply instead of divide). ``C(nu) nu = [-m2 v r, m1 u r, (m2 - m1) u v]``;
+    damping is linear plus optional quadratic. Returns ``(u', v', r')`` in m/s^2, m/s^2, rad/s^2.
+    """
+    du = (m2 * v * r - (d1 + dq1 * abs(u)) * u + tau_u) * inv_m1
+    dv = (-m1 * u * r - (d2 + dq2 * abs(v)) * v + tau_v) * inv_m2
+    dr = ((m1 - m2) * u * v - (d6 + dq6 * abs(r)) * r + tau_r) * inv_m6
+    return du, dv, dr
+
+
+@njit(cache=True)
 def body_accel(u, v, r, tau_u, tau_v, tau_r, plant, i):  # noqa: ANN001, ANN201
-    """``nu' = M^-1 (tau - C(nu) nu - D(nu) nu)`` (seed eq. 4, SPEC section 2).
+    """``nu' = M^-1 (tau - C(nu) nu - D(nu) nu)`` (seed eq. 4, SPEC section 2); see ``body_accel_terms``.
 
     ``plant[i]`` is a ``PlantParams.as_array()`` row: m1, m2, m6, d1, d2, d6, dq1, dq2, dq6 (the
-    row index is passed, not a row view, which would cost refcounting in the kernel's hot loop).
-    ``C(nu) nu = [-m2 v r, m1 u r, (m2 - m1) u v]``; damping is linear plus optional quadratic.
+    row index is passed, not a row view, which would cost refcounting in a hot loop).
     Returns ``(u', v', r')`` in m/s^2, m/s^2, rad/s^2.
     """
     m1 = plant[i, 0]
     m2 = plant[i, 1]
-    du = (m2 * v * r - (plant[i, 3] + plant[i, 6] * abs(u)) * u + tau_u) / m1
-    dv = (-m1 * u * r - (plant[i, 4] + plant[i, 7] * abs(v)) * v + tau_v) / m2
-    dr = ((m1 - m2) * u * v - (plant[i, 5] + plant[i, 8] * abs(r)) * r + tau_r) / plant[i, 2]
-    return du, dv, dr
+    return body_accel_terms(
+        u, v, r, tau_u, tau_v, tau_r, m1, m2, 1.0 / m1, 1.0 / m2, 1.0 / plant[i, 2],
+        plant[i, 3], plant[i, 4], plant[i, 5], plant[i, 6], plant[i, 7], plant[i, 8],
+    )  # fmt: skip
+
+
+@njit(cache=True)
+def earth_velocity_cs(cos_psi, sin_psi, u, v, r):  # noqa: ANN001, ANN201
+    """``J(psi) nu`` given ``cos(psi)`` and ``sin(psi)`` (SPEC section 1), m/s, rad/s."""
+    return cos_psi * u - sin_psi * v, sin_psi * u + cos_psi * v, r
 
 
 @njit(cache=True)
 def earth_velocity(psi, u, v, r):  # noqa: ANN001, ANN201
     """``J(psi) nu``: body velocity rotated into the earth frame (SPEC section 1), m/s, rad/s."""
-    c = math.cos(psi)
-    s = math.sin(psi)
-    return c * u - s * v, s * u + c * v, r
+    return earth_velocity_cs(math.cos(psi), math.sin(psi), u, v, r)
+
+
+# sincos: Cody-Waite reduction by pi/2 (fdlibm's two-part constant: n * _PIO2_1 is exact for
+# |n| < 2^20) and fdlibm's minimax kernels on [-pi/4, pi/4]. Branch-free, so the kernel's lane
+# loops vectorise; about 1 ulp for |x| < 1e5 (the kernel's angles stay within a few pi).
+_TWO_OVER_PI = 6.36619772367581382433e-01
+_PIO2_1 = 1.57079632673412561417e00
+_PIO2_1T = 6.07710050650619224932e-11
+_S1, _S2, _S3 = -1.66666666666666324348e-01, 8.33333333332248946124e-03, -1.98412698298579493134e-04
+_S4, _S5, _S6 = 2.75573137070700676789e-06, -2.50507602534068634195e-08, 1.58969099521155010221e-10
+_C1, _C2, _C3 = 4.16666666666666019037e-02, -1.38888888888741095749e-03, 2.48015872894767294178e-05
+_C4, _C5, _C6 = -2.75573143513906633035e-07, 2.08757232129817482790e-09, -1.13596475577881948265e-11
+
+
+@njit(cache=True)
+def sincos(x):  # noqa: ANN001, ANN201
+    """``(sin(x), cos(x))`` without libm calls, to about 1 ulp for |x| < 1e5 (x in rad)."""
+    fn = np.floor(x * _TWO_OVER_PI + 0.5)  # np.floor stays a float (math.floor returns an int)
+    y = (x - fn * _PIO2_1) - fn * _PIO2_1T
+    z = y * y
+    sp = y + y * z * (_S1 + z * (_S2 + z * (_S3 + z * (_S4 + z * (_S5 + z * _S6)))))
+    cp = (1.0 - 0.5 * z) + z * z * (_C1 + z * (_C2 + z * (_C3 + z * (_C4 + z * (_C5 + z * _C6)))))
+    q = fn - 4.0 * np.floor(0.25 * fn)  # quadrant 0-3, in floats so that NaN and inf stay NaN
+    odd = q == 1.0 or q == 3.0
+    s = cp if odd else sp
+    c = sp if odd else cp
+    s = -s if q >= 2.0 else s
+    c = -c if (q == 1.0 or q == 2.0) else c
+    return s, c
 
 
 @njit(cache=True)
 def wrap_angle(a):  # noqa: ANN001, ANN201
     """Wrap an angle to (-pi, pi], rad."""
-    return a - TWO_PI * math.ceil((a - math.pi) / TWO_PI)
+    return a - TWO_PI * np.ceil((a - math.pi) / TWO_PI)  # np.ceil: no round trip through an int
 
 
 @njit(cache=True)
@@ -60,14 +110,32 @@ def fal(e, alpha, delta):  # noqa: ANN001, ANN201
     return e / delta ** (1.0 - alpha)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")  # numpy: no zero-division branch (alpha is validated > 0)
 def fal_inv(y, alpha, delta):  # noqa: ANN001, ANN201
     """Inverse of ``fal`` in its first argument: ``fal(fal_inv(y)) == y``."""
     ay = abs(y)
-    if ay > delta**alpha:
-        p = ay * ay if alpha == 0.5 else ay ** (1.0 / alpha)
+    half = alpha == 0.5
+    if ay > (math.sqrt(delta) if half else delta**alpha):
+        p = ay * ay if half else ay ** (1.0 / alpha)
         return p if y > 0.0 else -p
-    return y * delta ** (1.0 - alpha)
+    return y * (math.sqrt(delta) if half else delta ** (1.0 - alpha))
+
+
+@njit(cache=True)
+def thrust_fal_terms(sigma, k_f, alpha, delta, f_max, slope):  # noqa: ANN001, ANN201
+    """``clip(k_f fal(sigma; alpha, delta), -f_max, f_max)``, N, with ``slope = delta^(alpha - 1)``.
+
+    ``fal`` inlined with the precomputed linear-zone slope: no pow per call (and none at all for
+    the seed's ``alpha = 0.5``).
+    """
+    ae = abs(sigma)
+    if ae > delta:
+        p = math.sqrt(ae) if alpha == 0.5 else ae**alpha
+        g = p if sigma > 0.0 else -p
+    else:
+        g = sigma * slope
+    f = k_f * g
+    return min(max(f, -f_max), f_max)
 
 
 @njit(cache=True)
@@ -77,15 +145,24 @@ def thrust_fal(sigma, fp):  # noqa: ANN001, ANN201
     ``fp`` is ``FlipperParams.as_array()``: k_f, alpha, delta, f_max, amp_max, freq_max, bias_max,
     delta^(alpha - 1), 1 / sin(bias_max). Equal to ``k_f * fal(sigma, alpha, delta)`` before clipping.
     """
-    # fal inlined with the precomputed linear-zone slope fp[7] = delta^(alpha - 1): no pow per call.
-    ae = abs(sigma)
-    if ae > fp[2]:
-        p = math.sqrt(ae) if fp[1] == 0.5 else ae ** fp[1]
-        g = p if sigma > 0.0 else -p
-    else:
-        g = sigma * fp[7]
-    f = fp[0] * g
-    return min(max(f, -fp[3]), fp[3])
+    return thrust_fal_terms(sigma, fp[0], fp[1], fp[2], fp[3], fp[7])
+
+
+@njit(cache=True)
+def flapping_gain(amp, freq, bias, fp):  # noqa: ANN001, ANN201
+    """The per-step factor ``g`` of the flapping thrust ``F = clip(g cos^2(Phi + phi), -2 f_max, 2 f_max)``, N.
+
+    ``g = 2 f_max (f A / (freq_max amp_max))^2 sin(theta) / sin(bias_max)``; see ``thrust_flapping``.
+    """
+    rate = (freq * amp) / (fp[5] * fp[4])
+    return 2.0 * fp[3] * rate * rate * math.sin(bias) * fp[8]
+
+
+@njit(cache=True)
+def thrust_flapping_gain(gain, cos_phase, lim):  # noqa: ANN001, ANN201
+    """Flapping thrust from its per-step factor (``flapping_gain``), clipped at ``lim = 2 f_max``, N."""
+    f = gain * (cos_phase * cos_phase)
+    return min(max(f, -lim), lim)
 
 
 @njit(cache=True)
@@ -98,10 +175,7 @@ def thrust_flapping(amp, freq, cos_phase, bias, fp):  # noqa: ANN001, ANN201
     ``theta = bias_max`` give a cycle-mean of ``f_max``; the instantaneous value is clipped at
     ``2 f_max``.
     """
-    rate = (freq * amp * cos_phase) / (fp[5] * fp[4])
-    f = 2.0 * fp[3] * rate * rate * math.sin(bias) * fp[8]
-    lim = 2.0 * fp[3]
-    return min(max(f, -lim), lim)
+    return thrust_flapping_gain(flapping_gain(amp, freq, bias, fp), cos_phase, 2.0 * fp[3])
 
 
 @njit(cache=True)

@@ -1,0 +1,513 @@
+"""Throughput of ``UBVMS-Station-v0`` against gymnasium's own envs, measured in one run.
+
+    python benchmarks/throughput.py [--json PATH] [--quick]
+
+Rows (medians of several repeats, each reference measured in the same process, interleaved):
+
+* how many cores the process gets right now (the speed-up of pure compute on all threads);
+* single env through ``gym.make`` (default wrappers) vs ``Pendulum-v1``, steps/s;
+* the native vector env (``gym.make_vec(..., vectorization_mode="vector_entry_point")``) at 1, 64,
+  1024 and 4096 envs vs gymnasium's native ``CartPole-v1`` vector env at the same sizes, env-steps/s;
+* the step kernel alone at 4096 envs in its serial, adaptive (the vector env's) and ``prange`` builds
+  (diagnostic);
+* JIT cost: first import + first step in a fresh subprocess on a warm numba cache, s;
+* hooks for rows owned elsewhere (``measure_dobc_decisions``, ``measure_leaderboard_run_time``),
+  skipped with a note until filled in.
+
+Then the issue's targets, each ``MET`` or ``short by X (ratio R)``. ``--json`` writes every number
+(with the per-repeat samples) and the machine: CPU model, cores, load average, library versions.
+Actions are drawn before timing, so the rows time the envs, not the action sampling. A busy
+machine (load average above the core count) lowers every number; the table prints the load.
+
+To add a row: write ``measure_x(opts) -> list[Row]`` and append it to ``MEASUREMENTS``; to add a
+target, append to ``TARGETS``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+import ubvms_gym  # noqa: F401  (registers UBVMS-Station-v0)
+
+ENV_ID = "UBVMS-Station-v0"
+VECTOR_SIZES = (1, 64, 1024, 4096)
+
+
+@dataclass
+class Options:
+    """What a measurement may read: ``quick`` shortens every run."""
+
+    quick: bool = False
+
+    @property
+    def repeats(self) -> int:
+        return 3 if self.quick else 7
+
+    @property
+    def seconds(self) -> float:
+        """Rough wall time of one timed repeat."""
+        return 0.15 if self.quick else 0.4
+
+
+@dataclass
+class Row:
+    """One line of the table. ``ratio`` is value / reference (higher is better for rates)."""
+
+    key: str
+    label: str
+    value: float | None
+    unit: str
+    reference: str = ""
+    reference_value: float | None = None
+    samples: list[float] = field(default_factory=list)
+    reference_samples: list[float] = field(default_factory=list)
+    note: str = ""
+
+    @property
+    def ratio(self) -> float | None:
+        if self.value is None or not self.reference_value:
+            return None
+        return self.value / self.reference_value
+
+    @classmethod
+    def skipped(cls, key: str, label: str, unit: str, note: str) -> Row:
+        return cls(key=key, label=label, value=None, unit=unit, note=note)
+
+
+# ----------------------------------------------------------------------------------------------
+# Timing helpers.
+
+
+def _rate(step: Callable[[], int], seconds: float) -> float:
+    """Items per second of ``step`` (returns how many items it did), run for about ``seconds``."""
+    done = 0
+    t0 = time.perf_counter()
+    while True:
+        done += step()
+        elapsed = time.perf_counter() - t0
+        if elapsed >= seconds:
+            return done / elapsed
+
+
+def _interleaved(a: Callable[[], float], b: Callable[[], float], repeats: int) -> tuple[list[float], list[float]]:
+    """Alternate two measurements so that drifts in machine load hit both alike."""
+    xs, ys = [], []
+    for _ in range(repeats):
+        xs.append(a())
+        ys.append(b())
+    return xs, ys
+
+
+def _single_env_stepper(env_id: str, n_actions: int = 1024, **kwargs: Any) -> Callable[[float], float]:
+    env = gym.make(env_id, **kwargs)
+    env.reset(seed=0)
+    env.action_space.seed(0)
+    actions = [env.action_space.sample() for _ in range(n_actions)]
+    k = 0
+
+    def chunk() -> int:
+        nonlocal k
+        for _ in range(256):
+            _, _, term, trunc, _ = env.step(actions[k % n_actions])
+            k += 1
+            if term or trunc:
+                env.reset()
+        return 256
+
+    for _ in range(2):
+        chunk()  # warm up (first call compiles / loads the kernel)
+    return lambda seconds: _rate(chunk, seconds)
+
+
+def _vector_env_stepper(env_id: str, n: int, **kwargs: Any) -> Callable[[float], float]:
+    env = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", **kwargs)
+    env.reset(seed=0)
+    env.action_space.seed(0)
+    n_actions = 8
+    actions = [env.action_space.sample() for _ in range(n_actions)]
+    k = 0
+    steps_per_chunk = max(1, 4096 // n)
+
+    def chunk() -> int:
+        nonlocal k
+        for _ in range(steps_per_chunk):
+            env.step(actions[k % n_actions])
+            k += 1
+        return steps_per_chunk * n
+
+    for _ in range(2):
+        chunk()
+    return lambda seconds: _rate(chunk, seconds)
+
+
+# ----------------------------------------------------------------------------------------------
+# Measurements.
+
+
+def measure_single_env(opts: Options) -> list[Row]:
+    ubvms = _single_env_stepper(ENV_ID)
+    pendulum = _single_env_stepper("Pendulum-v1")
+    xs, ys = _interleaved(lambda: ubvms(opts.seconds), lambda: pendulum(opts.seconds), opts.repeats)
+    return [
+        Row(
+            key="single_env",
+            label=f"single env, gym.make('{ENV_ID}')",
+            value=statistics.median(xs),
+            unit="steps/s",
+            reference="Pendulum-v1",
+            reference_value=statistics.median(ys),
+            samples=xs,
+            reference_samples=ys,
+        )
+    ]
+
+
+def measure_vector_env(opts: Options) -> list[Row]:
+    rows = []
+    for n in VECTOR_SIZES:
+        ubvms = _vector_env_stepper(ENV_ID, n)
+        cartpole = _vector_env_stepper("CartPole-v1", n)
+        xs, ys = _interleaved(lambda u=ubvms: u(opts.seconds), lambda c=cartpole: c(opts.seconds), opts.repeats)
+        rows.append(
+            Row(
+                key=f"vector_env_{n}",
+                label=f"vector env, {n} envs",
+                value=statistics.median(xs),
+                unit="env-steps/s",
+                reference=f"CartPole-v1 vector, {n} envs",
+                reference_value=statistics.median(ys),
+                samples=xs,
+                reference_samples=ys,
+            )
+        )
+    return rows
+
+
+_JIT_PROBE = """
+import time
+t0 = time.perf_counter()
+import gymnasium as gym
+import ubvms_gym
+env = gym.make("UBVMS-Station-v0")
+env.reset(seed=0)
+env.step(env.action_space.sample())
+t1 = time.perf_counter()
+venv = gym.make_vec("UBVMS-Station-v0", num_envs=4096, vectorization_mode="vector_entry_point")
+venv.reset(seed=0)
+venv.step(venv.action_space.sample())
+print(t1 - t0, time.perf_counter() - t0)
+"""
+
+
+def measure_jit_cost(opts: Options) -> list[Row]:
+    """First import + first step in fresh interpreters; this process has already warmed the cache."""
+    single, both = [], []
+    for _ in range(max(2, opts.repeats // 2)):
+        out = subprocess.run([sys.executable, "-c", _JIT_PROBE], capture_output=True, text=True, check=True)
+        a, b = (float(x) for x in out.stdout.split())
+        single.append(a)
+        both.append(b)
+    return [
+        Row(
+            key="jit_single",
+            label="JIT: import + first single-env step (warm cache)",
+            value=statistics.median(single),
+            unit="s",
+            samples=single,
+        ),
+        Row(
+            key="jit_single_and_vector",
+            label="JIT: ... + first 4096-env vector step",
+            value=statistics.median(both),
+            unit="s",
+            samples=both,
+        ),
+    ]
+
+
+def measure_kernel_builds(opts: Options) -> list[Row]:
+    """The step kernel alone (``Simulation.step``, default task, 4096 envs) in its three builds.
+
+    Not a target: it shows how much of the vector env's time is the kernel, and whether threads pay
+    off on this machine right now (the ``prange`` build's OpenMP threads spin, which costs a lot
+    when the cores are busy with other work; the adaptive build, the vector env's, then runs the
+    serial one).
+    """
+    from ubvms_gym import kernel as K
+    from ubvms_gym.core import Simulation, TaskConfig
+
+    n = 4096
+    config = TaskConfig.build()
+    rng = np.random.default_rng(0)
+    actions = [rng.uniform(-1.0, 1.0, (n, config.action_dim)) for _ in range(4)]
+    steppers = {}
+    builds = [("serial", "step_batch_serial"), ("adaptive", "step_batch_parallel"), ("prange", "step_batch_prange")]
+    for name, attr in builds:
+        kernel = getattr(K, attr, None)
+        if kernel is None:  # an older kernel module
+            continue
+        sim = Simulation(config, n, max_steps=400, horizon=400, parallel=False)
+        sim._kernel = kernel  # the build under test
+        sim.rng[:] = np.arange(n, dtype=np.uint64)
+        sim.reset()
+        k = [0]
+
+        def chunk(sim: Simulation = sim, k: list[int] = k) -> int:
+            sim.step(actions[k[0] % 4], sim.term | sim.trunc)
+            k[0] += 1
+            return n
+
+        chunk()
+        steppers[name] = chunk
+    samples: dict[str, list[float]] = {name: [] for name in steppers}
+    for _ in range(opts.repeats):
+        for name, chunk in steppers.items():
+            samples[name].append(_rate(chunk, opts.seconds / 2))
+    serial = statistics.median(samples["serial"])
+    rows = []
+    for name, xs in samples.items():
+        rows.append(
+            Row(
+                key=f"kernel_{name}",
+                label=f"kernel only, {name} build, {n} envs",
+                value=statistics.median(xs),
+                unit="env-steps/s",
+                reference="serial build" if name != "serial" else "",
+                reference_value=serial if name != "serial" else None,
+                samples=xs,
+            )
+        )
+    return rows
+
+
+def measure_free_cores(opts: Options) -> list[Row]:
+    """How many cores this process gets right now: the speed-up of a pure compute loop on all of
+    numba's threads (GIL released) over one thread. Not a target; read the thread rows with it
+    (about 1.9 on an idle 2-core machine, about 1 when another session keeps a core busy)."""
+    import threading
+
+    from numba import get_num_threads, njit
+
+    @njit(nogil=True, cache=False)
+    def spin(x: np.ndarray, reps: int) -> float:
+        s = 0.0
+        for r in range(reps):
+            for i in range(x.shape[0]):
+                s += np.sqrt(x[i] + r)
+        return s
+
+    x = np.random.default_rng(0).random(4096)
+    k = max(2, get_num_threads())
+    spin(x, 1)
+    reps = 500 if opts.quick else 1500
+    ratios = []
+    for _ in range(3):
+        t0 = time.perf_counter()
+        spin(x, reps)
+        one = time.perf_counter() - t0
+        threads = [threading.Thread(target=spin, args=(x, reps)) for _ in range(k)]
+        t0 = time.perf_counter()
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+        ratios.append(k * one / (time.perf_counter() - t0))
+    return [
+        Row(
+            key="free_cores",
+            label=f"machine: {k}-thread speed-up of pure compute",
+            value=statistics.median(ratios),
+            unit="x",
+            samples=ratios,
+        )
+    ]
+
+
+def _try_import(name: str) -> Any:
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    if root not in sys.path:
+        sys.path.append(root)  # the repository's top-level modules (leaderboard.py)
+    try:
+        return importlib.import_module(name)
+    except Exception:  # noqa: BLE001 (any failure means the row is skipped, with a note)
+        return None
+
+
+def measure_dobc_decisions(opts: Options) -> list[Row]:
+    """HOOK for the ``baselines`` owner: batched DOBC decisions/s (e.g. ``dobc_antsmc`` at 4096 envs).
+
+    Replace the body with the measurement; keep the key ``dobc_decisions``.
+    """
+    key, label, unit = "dobc_decisions", "batched DOBC decisions", "decisions/s"
+    if _try_import("baselines") is None:
+        return [Row.skipped(key, label, unit, "skipped: package `baselines` not importable")]
+    return [Row.skipped(key, label, unit, "skipped: hook measure_dobc_decisions not filled in yet")]
+
+
+def measure_leaderboard_run_time(opts: Options) -> list[Row]:
+    """HOOK for the ``leaderboard`` owner: wall time of the default leaderboard run.
+
+    Replace the body with the measurement; keep the key ``leaderboard_run_time``.
+    """
+    key, label, unit = "leaderboard_run_time", "leaderboard default run time", "s"
+    if _try_import("leaderboard") is None:
+        return [Row.skipped(key, label, unit, "skipped: module `leaderboard` not importable")]
+    return [Row.skipped(key, label, unit, "skipped: hook measure_leaderboard_run_time not filled in yet")]
+
+
+#: The rows, in table order. Append new measurement functions here.
+MEASUREMENTS: list[Callable[[Options], list[Row]]] = [
+    measure_free_cores,
+    measure_single_env,
+    measure_vector_env,
+    measure_kernel_builds,
+    measure_jit_cost,
+    measure_dobc_decisions,
+    measure_leaderboard_run_time,
+]
+
+
+# ----------------------------------------------------------------------------------------------
+# Targets (issue 6).
+
+
+@dataclass(frozen=True)
+class Target:
+    """``row``'s ratio (``on="ratio"``) or value (``on="value"``) against ``bound``."""
+
+    name: str
+    row: str
+    bound: float
+    on: str = "value"
+    at_most: bool = False  # True: the value must not exceed the bound (times)
+
+    def check(self, rows: dict[str, Row]) -> str:
+        row = rows.get(self.row)
+        got = None if row is None else (row.ratio if self.on == "ratio" else row.value)
+        if got is None:
+            return "not measured"
+        ok = got <= self.bound if self.at_most else got >= self.bound
+        if ok:
+            return "MET"
+        ratio = got / self.bound
+        gap = got - self.bound if self.at_most else self.bound - got
+        unit = "x" if self.on == "ratio" else f" {row.unit}"
+        return f"short by {_fmt(gap)}{unit} (ratio {ratio:.2f})"
+
+
+TARGETS: list[Target] = [
+    Target("single env >= 0.5x Pendulum-v1", "single_env", 0.5, on="ratio"),
+    Target("vector env >= 5e6 env-steps/s at 4096 envs", "vector_env_4096", 5e6),
+    Target("import + first step <= 10 s (warm cache)", "jit_single", 10.0, at_most=True),
+]
+
+
+# ----------------------------------------------------------------------------------------------
+# Report.
+
+
+def _fmt(x: float | None) -> str:
+    if x is None:
+        return "-"
+    if abs(x) >= 1e5:
+        return f"{x:.3g}"
+    if abs(x) >= 100:
+        return f"{x:,.0f}"
+    return f"{x:.3g}"
+
+
+def machine_info() -> dict[str, Any]:
+    cpu = platform.processor() or ""
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    cpu = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    import numba
+
+    info: dict[str, Any] = {
+        "cpu_model": cpu,
+        "cpu_count": os.cpu_count(),
+        "usable_cores": len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count(),
+        "numba_threads": numba.get_num_threads(),
+        "load_average": os.getloadavg() if hasattr(os, "getloadavg") else None,
+        "platform": platform.platform(),
+        "python": platform.python_version(),
+        "numba": numba.__version__,
+        "numpy": np.__version__,
+        "gymnasium": gym.__version__,
+        "ubvms_gym": ubvms_gym.__version__,
+    }
+    return info
+
+
+def render(rows: list[Row], targets: list[tuple[Target, str]], info: dict[str, Any]) -> str:
+    header = ("measurement", "value", "unit", "reference", "reference value", "ratio")
+    lines = [header] + [
+        (r.label, _fmt(r.value) if r.value is not None else r.note, r.unit, r.reference, _fmt(r.reference_value),
+         "-" if r.ratio is None else f"{r.ratio:.2f}x")
+        for r in rows
+    ]  # fmt: skip
+    widths = [max(len(str(line[c])) for line in lines) for c in range(len(header))]
+    out = [
+        f"{info['cpu_model']}, {info['usable_cores']} cores, numba {info['numba']} ({info['numba_threads']} threads), "
+        f"python {info['python']}, load average {info['load_average']}",
+        "",
+    ]
+    for k, line in enumerate(lines):
+        out.append("  ".join(str(c).ljust(w) for c, w in zip(line, widths)).rstrip())
+        if k == 0:
+            out.append("  ".join("-" * w for w in widths))
+    out += ["", "targets:"]
+    out += [f"  {t.name}: {status}" for t, status in targets]
+    return "\n".join(out)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--json", metavar="PATH", help="write every number and the machine info to PATH")
+    parser.add_argument("--quick", action="store_true", help="fewer and shorter repeats")
+    args = parser.parse_args(argv)
+    opts = Options(quick=args.quick)
+    load_before = os.getloadavg() if hasattr(os, "getloadavg") else None
+    rows: list[Row] = []
+    for measure in MEASUREMENTS:
+        rows.extend(measure(opts))
+    by_key = {r.key: r for r in rows}
+    targets = [(t, t.check(by_key)) for t in TARGETS]
+    info = machine_info()
+    info["load_average_before"] = load_before
+    print(render(rows, targets, info))
+    if args.json:
+        payload = {
+            "machine": info,
+            "options": asdict(opts),
+            "rows": [{**asdict(r), "ratio": r.ratio} for r in rows],
+            "targets": [{"name": t.name, "row": t.row, "bound": t.bound, "status": s} for t, s in targets],
+        }
+        os.makedirs(os.path.dirname(os.path.abspath(args.json)), exist_ok=True)
+        with open(args.json, "w") as f:
+            json.dump(payload, f, indent=2)
+            f.write("\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
