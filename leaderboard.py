@@ -144,6 +144,8 @@ def markdown(agg: dict, rows: list[dict], suite: str, seeds: list[int], sources:
             vals = [r["return"] for r in rows if r["entrant"] == name and r["scenario"] == s]
             cells.append(f"{np.mean(vals):.3g}")
         lines.append(f"| `{name}` | " + " | ".join(cells) + " |")
+    lines += ["", "Metrics (formulas in `ubvms_gym/metrics.py`):", ""]
+    lines += [f"- `{m}`: {METRICS[m][0].__doc__.splitlines()[0]}" for m in metrics]
     lines += ["", "Entrant sources: " + ", ".join(f"`{k}`: {v}" for k, v in sources.items()), ""]
     return "\n".join(lines)
 

@@ -21,6 +21,7 @@ from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import yaml
 
 ROOT = Path(__file__).resolve().parent
@@ -77,34 +78,110 @@ def parse_args(argv: list[str] | None = None) -> Args:
 
 def load_hyperparams(path: Path, env_id: str) -> dict[str, Any]:
     """The YAML entry for ``env_id``; errors name the file, the key and the reason."""
-    data = yaml.safe_load(path.read_text())
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        raise ValueError(f"{path}: not valid YAML: {exc}") from exc
     if not isinstance(data, dict) or env_id not in data:
-        raise ValueError(f"{path}: no entry for env id {env_id!r}; has {sorted(data) if isinstance(data, dict) else data!r}")
+        raise ValueError(f"{path}: no entry for env id {env_id!r}; has {sorted(data, key=str) if isinstance(data, dict) else data!r}")
+    if not isinstance(data[env_id], dict):
+        raise ValueError(f"{path}: {env_id}: the entry must be a mapping of hyperparameters, got {data[env_id]!r}")
     entry = dict(data[env_id])
     for key in ("n_timesteps", "n_envs"):
         if key not in entry:
             raise ValueError(f"{path}: {env_id}: missing required key {key!r}")
-        if not isinstance(entry[key], int) or isinstance(entry[key], bool):
-            raise ValueError(f"{path}: {env_id}: {key} must be an integer, got {entry[key]!r}")
-    if not isinstance(entry.get("env_kwargs", {}), dict):
-        raise ValueError(f"{path}: {env_id}: env_kwargs must be a mapping")
+        if not isinstance(entry[key], int) or isinstance(entry[key], bool) or entry[key] < 1:
+            raise ValueError(f"{path}: {env_id}: {key} must be an integer >= 1, got {entry[key]!r}")
+    if "policy" in entry and not isinstance(entry["policy"], str):
+        raise ValueError(f"{path}: {env_id}: policy must be a policy name, got {entry['policy']!r}")
+    norm = entry.get("normalize", False)
+    if not isinstance(norm, bool):
+        valid = {"norm_obs", "norm_reward"}
+        if not isinstance(norm, dict) or set(norm) - valid or not all(isinstance(v, bool) for v in norm.values()):
+            raise ValueError(f"{path}: {env_id}: normalize must be true, false or a mapping of {sorted(valid)} to booleans, got {norm!r}")
+    env_kwargs = entry.get("env_kwargs", {})
+    if not isinstance(env_kwargs, dict):
+        raise ValueError(f"{path}: {env_id}: env_kwargs must be a mapping, got {env_kwargs!r}")
+    _check_env_kwargs(env_kwargs, f"{path}: {env_id}: env_kwargs", residual=env_id == RESIDUAL_ID)
     return entry
 
 
+def _check_env_kwargs(env_kwargs: dict[str, Any], where: str, residual: bool) -> None:
+    """Keys and values of an entry's ``env_kwargs`` (the train suite's env keywords)."""
+    import inspect
+
+    from ubvms_gym.core import TaskConfig
+
+    task_keys = set(inspect.signature(TaskConfig.build).parameters) - {"cls", "scenario"}
+    from agents.residual import _check_scale, _check_weight
+
+    valid = task_keys | {"max_episode_steps"} | ({"expert", "residual_scale", "iae_weight"} if residual else set())
+    unknown = sorted(set(env_kwargs) - valid, key=str)
+    if unknown:
+        raise ValueError(f"{where}: unknown key(s) {unknown}; valid: {sorted(valid)}")
+    try:
+        _check_scale(env_kwargs.get("residual_scale", 0.3))
+        _check_weight(env_kwargs.get("iae_weight", 0.0))
+    except ValueError as exc:
+        raise ValueError(f"{where}: {exc}") from exc
+    steps = env_kwargs.get("max_episode_steps", 1)
+    if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
+        raise ValueError(f"{where}: max_episode_steps must be an integer >= 1, got {steps!r}")
+    try:
+        TaskConfig.build(**{k: v for k, v in env_kwargs.items() if k in task_keys})
+    except ValueError as exc:
+        raise ValueError(f"{where}: {exc}") from exc
+
+
+def _yaml_fits(value: Any, hint: Any) -> bool:
+    """Whether a YAML value (None, bool, int, float, str, list or dict) fits the annotation ``hint``."""
+    import inspect
+    import types
+    import typing
+
+    if hint is inspect.Parameter.empty or hint is Any:
+        return True
+    if typing.get_origin(hint) in (typing.Union, types.UnionType):
+        return any(_yaml_fits(value, h) for h in typing.get_args(hint))
+    if hint is type(None):
+        return value is None
+    if hint is float:
+        return isinstance(value, (int, float)) and not isinstance(value, bool)
+    if hint in (bool, int, str):
+        return isinstance(value, hint) and (hint is bool or not isinstance(value, bool))
+    base = typing.get_origin(hint) or hint
+    if base is dict:
+        return isinstance(value, dict)
+    if base in (list, tuple):
+        return isinstance(value, (list, tuple))
+    return False  # classes and callables cannot come from YAML
+
+
+#: SB3 constructor arguments that train.py sets itself.
+SET_BY_TRAIN = ("seed", "device", "tensorboard_log", "verbose")
+
+
 def sb3_kwargs(algo: str, entry: dict[str, Any], path: Path) -> dict[str, Any]:
-    """Constructor keywords from the entry; unknown ones are rejected with the file and key."""
+    """Constructor keywords from the entry; unknown or mistyped ones are rejected with the file and key."""
     import inspect
 
     import torch
     from stable_baselines3 import PPO, SAC
 
     cls = {"ppo": PPO, "sac": SAC}[algo]
-    valid = set(inspect.signature(cls.__init__).parameters) - {"self", "env", "policy"}
+    params = inspect.signature(cls.__init__).parameters
+    valid = {p for p in params if not p.startswith("_")} - {"self", "env", "policy"}
     kw = {k: v for k, v in entry.items() if k not in META_KEYS}
-    unknown = sorted(set(kw) - valid)
+    unknown = sorted(set(kw) - valid, key=str)
     if unknown:
         raise ValueError(f"{path}: unknown {algo} hyperparameter(s) {unknown}")
-    pk = dict(kw.get("policy_kwargs", {}))
+    fixed = sorted(set(kw) & set(SET_BY_TRAIN))
+    if fixed:
+        raise ValueError(f"{path}: {algo} hyperparameter(s) {fixed} are set by train.py (--seed, cpu, the run folder), not by the file")
+    for key, value in kw.items():
+        if not _yaml_fits(value, params[key].annotation):
+            raise ValueError(f"{path}: {algo} hyperparameter {key!r} must be of type {params[key].annotation}, got {value!r}")
+    pk = dict(kw.get("policy_kwargs") or {})
     if "activation_fn" in pk:
         name = pk["activation_fn"]
         if name not in ACTIVATIONS:
@@ -115,22 +192,33 @@ def sb3_kwargs(algo: str, entry: dict[str, Any], path: Path) -> dict[str, Any]:
     return kw
 
 
-def make_vec_env(env_kwargs: dict[str, Any], residual: dict[str, Any] | None, n_per_scenario: int, seed: int, normalize: bool, suite: str = "train") -> Any:
-    """The train suite as one SB3 VecEnv (plus residual and VecMonitor/VecNormalize wrappers)."""
+def make_vec_env(env_kwargs: dict[str, Any], residual: dict[str, Any] | None, n_per_scenario: int, seed: int, normalize: dict[str, bool] | None, suite: str = "train", fixed: bool = False) -> Any:
+    """The train suite as one SB3 VecEnv (plus residual and VecMonitor/VecNormalize wrappers).
+
+    ``fixed``: reseed on every reset (evaluation: every evaluation sees the same episodes).
+    """
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
     from agents.residual import ResidualVecEnv
     from ubvms_gym import scenarios
     from ubvms_gym.sb3 import SuiteVecEnv
 
-    venv = SuiteVecEnv(scenarios.suite(suite), n_per_scenario, **env_kwargs)
+    venv = SuiteVecEnv(scenarios.suite(suite), n_per_scenario, fixed_seed=seed if fixed else None, **env_kwargs)
     venv.seed(seed)
     if residual:
         venv = ResidualVecEnv(venv, venv.config, **residual)
     venv = VecMonitor(venv)
     if normalize:
-        venv = VecNormalize(venv, norm_obs=True, norm_reward=False, clip_obs=10.0)
+        venv = VecNormalize(venv, clip_obs=10.0, **normalize)
     return venv
+
+
+def normalize_kwargs(entry: dict[str, Any]) -> dict[str, bool] | None:
+    """VecNormalize switches from the entry's ``normalize`` (true: observations only), or None."""
+    norm = entry.get("normalize", False)
+    if norm is True:
+        return {"norm_obs": True, "norm_reward": False}
+    return {"norm_obs": True, "norm_reward": False, **norm} if isinstance(norm, dict) and any(norm.values()) else None
 
 
 def zero_init_actor(model: Any) -> None:
@@ -157,6 +245,39 @@ class Checkpointer:
                 return True
 
         return _Cb()
+
+
+def write_expert_reference(run_dir: Path, eval_env: Any) -> float:
+    """The expert alone (a zero residual) on the evaluation episodes: the score to beat, in eval/expert.json."""
+    from stable_baselines3.common.evaluation import evaluate_policy
+
+    class _ZeroResidual:
+        def predict(self, obs: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True) -> tuple:
+            return np.zeros((len(obs), eval_env.action_space.shape[0]), dtype=np.float32), None
+
+    returns, _ = evaluate_policy(_ZeroResidual(), eval_env, n_eval_episodes=2 * eval_env.num_envs, return_episode_rewards=True)
+    mean = float(np.mean(returns))
+    (run_dir / "eval").mkdir(exist_ok=True)
+    _atomic(run_dir / "eval" / "expert.json", lambda tmp: Path(tmp).write_text(json.dumps({"mean_return": mean, "returns": list(map(float, returns))})))
+    print(f"expert alone on the evaluation episodes: mean return {mean:.3f}", file=sys.stderr)
+    return mean
+
+
+def BestNormSaver(folder: Path, venv: Any) -> Any:  # noqa: N802  (an SB3 callback factory)
+    """Callback for EvalCallback's new-best hook: record the step and normalisation of the best model."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class _Cb(BaseCallback):
+        def _on_step(self) -> bool:
+            state: dict[str, Any] = {"timesteps": int(self.num_timesteps), "obs_norm": None}
+            if getattr(venv, "norm_obs", False):
+                rms = venv.obs_rms
+                state["obs_norm"] = {"mean": rms.mean.tolist(), "var": rms.var.tolist(), "clip": float(venv.clip_obs), "eps": float(venv.epsilon)}
+            folder.mkdir(parents=True, exist_ok=True)
+            _atomic(folder / "best_state.json", lambda tmp: Path(tmp).write_text(json.dumps(state)))
+            return True
+
+    return _Cb()
 
 
 def _atomic(path: Path, save: Any) -> None:
@@ -189,7 +310,7 @@ def card_data(args: Args, cfg: dict[str, Any], venv: Any, wall: float, steps: in
         "command": cfg["command"],
         "train_suite": "train",
     }
-    if hasattr(venv, "obs_rms"):
+    if getattr(venv, "norm_obs", False):
         data["obs_norm"] = {"mean": venv.obs_rms.mean.tolist(), "var": venv.obs_rms.var.tolist(), "clip": float(venv.clip_obs), "eps": float(venv.epsilon)}
     return data
 
@@ -201,7 +322,11 @@ def resolve(args: Args) -> dict[str, Any]:
     env_kwargs = dict(entry.get("env_kwargs", {}))
     residual = None
     if args.residual:
-        residual = {"expert": args.residual, "residual_scale": env_kwargs.pop("residual_scale", 0.3)}
+        residual = {
+            "expert": args.residual,
+            "residual_scale": env_kwargs.pop("residual_scale", 0.3),
+            "iae_weight": env_kwargs.pop("iae_weight", 0.0),
+        }
         env_kwargs.pop("expert", None)
     entry["env_kwargs"] = env_kwargs
     return {
@@ -242,7 +367,7 @@ def train(args: Args) -> Path:
     cls = {"ppo": PPO, "sac": SAC}[args.algo]
     entry = cfg["entry"]
     kw = sb3_kwargs(args.algo, entry, Path(cfg["hyperparams_file"]))
-    normalize = bool(entry.get("normalize", False))
+    normalize = normalize_kwargs(entry)
     venv = make_vec_env(entry["env_kwargs"], cfg["residual"], cfg["n_envs"], args.seed, normalize)
     ck = run_dir / "checkpoints"
     if args.resume:
@@ -258,11 +383,20 @@ def train(args: Args) -> Path:
             zero_init_actor(model)
     callbacks = [Checkpointer(run_dir, cfg["checkpoint_freq"], venv)]
     if cfg["eval_freq"]:
-        eval_env = make_vec_env(entry["env_kwargs"], cfg["residual"], 1, args.seed + 10_000, normalize)
+        eval_norm = None if normalize is None else {**normalize, "norm_reward": False}
+        eval_env = make_vec_env(entry["env_kwargs"], cfg["residual"], 1, args.seed + 10_000, eval_norm, fixed=True)
         if normalize:
             eval_env.training = False
+        if cfg["residual"] and not args.resume:
+            write_expert_reference(run_dir, eval_env)
         per_call = max(cfg["eval_freq"] // venv.num_envs, 1)
-        callbacks.append(EvalCallback(eval_env, n_eval_episodes=eval_env.num_envs, eval_freq=per_call, log_path=str(run_dir / "eval"), best_model_save_path=None, deterministic=True, verbose=0))
+        on_best = BestNormSaver(run_dir / "best", venv)
+        callbacks.append(
+            EvalCallback(
+                eval_env, n_eval_episodes=2 * eval_env.num_envs, eval_freq=per_call, log_path=str(run_dir / "eval"),
+                best_model_save_path=str(run_dir / "best"), callback_on_new_best=on_best, deterministic=True, verbose=0,
+            )
+        )  # fmt: skip
     remaining = cfg["timesteps"] - model.num_timesteps
     start = time.time()
     wall_before = float(json.loads((run_dir / "wall.json").read_text())["wall_time_s"]) if (run_dir / "wall.json").exists() else 0.0
@@ -274,6 +408,12 @@ def train(args: Args) -> Path:
     _atomic(run_dir / "model.zip", lambda tmp: model.save(tmp))
     card = card_data(args, cfg, venv, wall, model.num_timesteps)
     _atomic(run_dir / "model.json", lambda tmp: Path(tmp).write_text(json.dumps(card, indent=1)))
+    best = run_dir / "best" / "best_state.json"
+    if best.exists():
+        # The best model on the train-suite evaluation, with the normalisation it was evaluated with.
+        state = json.loads(best.read_text())
+        best_card = {**card, **state, "selected": f"best train-suite evaluation, at step {state['timesteps']} of {card['timesteps']}"}
+        _atomic(run_dir / "best" / "best_model.json", lambda tmp: Path(tmp).write_text(json.dumps(best_card, indent=1)))
     print(f"{run_dir}: {model.num_timesteps} steps, {wall:.0f} s", file=sys.stderr)
     return run_dir
 

@@ -8,6 +8,12 @@ controllers, the observer's disturbance estimate:
 ``ResidualStationEnv`` is the single env behind ``UBVMS-StationResidual-v0`` (for ``gym.make`` and
 RL Zoo); ``ResidualVecEnv`` does the same on a whole SB3 VecEnv with one batched expert call per
 step. Both start from the expert's behaviour when the residual outputs zero.
+
+Training-time shaping (off by default): ``iae_weight = w`` subtracts ``w |e| dt`` per step, with
+``|e|`` the observed position error (obs 9-10, m). The station env's cost is quadratic in the
+error, so on its own it barely rewards the last millimetres that the IAE metric counts; this
+term lets a residual keep the expert's precision while it smooths its actions. Leaderboard scores
+always use the station env's own reward.
 """
 
 from __future__ import annotations
@@ -25,6 +31,17 @@ from ubvms_gym.kernel import OBS_DIM
 
 DEFAULT_EXPERT = "dobc_antsmc"
 DEFAULT_SCALE = 0.3
+
+
+def _check_weight(weight: Any) -> float:
+    if isinstance(weight, bool) or not isinstance(weight, (int, float)) or not 0.0 <= weight <= 1e3:
+        raise ValueError(f"iae_weight must be a number in [0, 1000], got {weight!r}")
+    return float(weight)
+
+
+def iae_penalty(obs: np.ndarray, weight: float, dt: float) -> np.ndarray:
+    """``weight |e| dt`` per row from the observed body-frame position error (obs 9-10), shape (n,)."""
+    return weight * dt * np.hypot(obs[..., 9], obs[..., 10])
 
 
 def _check_scale(scale: Any) -> float:
@@ -58,12 +75,21 @@ class ResidualStationEnv(gym.Wrapper):
     largest contribution, in action units).
     """
 
-    def __init__(self, expert: str = DEFAULT_EXPERT, residual_scale: float = DEFAULT_SCALE, render_mode: str | None = None, **task: Any) -> None:
+    def __init__(
+        self,
+        expert: str = DEFAULT_EXPERT,
+        residual_scale: float = DEFAULT_SCALE,
+        iae_weight: float = 0.0,
+        render_mode: str | None = None,
+        **task: Any,
+    ) -> None:
         base = UBVMSStationEnv(render_mode=render_mode, **task)
         super().__init__(base)
         self.expert_name = expert
         self.expert = baselines.make(expert, base)
         self.scale = _check_scale(residual_scale)
+        self.iae_weight = _check_weight(iae_weight)
+        self._dt = base.config.control_period
         self.observation_space = augmented_space(base.config.action_dim)
         self.action_space = base.action_space
         self._expert_action = np.zeros((1, base.config.action_dim), dtype=np.float32)
@@ -81,6 +107,8 @@ class ResidualStationEnv(gym.Wrapper):
         a = compose(self._expert_action[0], np.asarray(action, dtype=np.float64), self.scale)
         obs, rew, term, trunc, info = self.env.step(a)
         info["expert_action"] = self._expert_action[0].copy()
+        if self.iae_weight:
+            rew = float(rew - iae_penalty(obs, self.iae_weight, self._dt))
         return self._observe(obs, False), rew, term, trunc, info
 
 
@@ -91,10 +119,19 @@ class ResidualVecEnv(VecEnvWrapper):
     estimate of its last step (the observer is not advanced past the episode's end).
     """
 
-    def __init__(self, venv: VecEnv, config: Any, expert: str = DEFAULT_EXPERT, residual_scale: float = DEFAULT_SCALE) -> None:
+    def __init__(
+        self,
+        venv: VecEnv,
+        config: Any,
+        expert: str = DEFAULT_EXPERT,
+        residual_scale: float = DEFAULT_SCALE,
+        iae_weight: float = 0.0,
+    ) -> None:
         self.expert = baselines.make(expert, config)
         self.expert_name = expert
         self.scale = _check_scale(residual_scale)
+        self.iae_weight = _check_weight(iae_weight)
+        self._dt = config.control_period
         super().__init__(venv, observation_space=augmented_space(config.action_dim), action_space=venv.action_space)
         self._expert_action = np.zeros((venv.num_envs, config.action_dim), dtype=np.float32)
 
@@ -114,6 +151,12 @@ class ResidualVecEnv(VecEnvWrapper):
         obs, rew, done, infos = self.venv.step_wait()
         last_action = self._expert_action.copy()
         last_d_hat = getattr(self.expert, "d_hat", None)
+        if self.iae_weight:
+            end_obs = obs.copy()
+            for i in np.flatnonzero(done):
+                if infos[i].get("terminal_observation") is not None:
+                    end_obs[i] = infos[i]["terminal_observation"]
+            rew = (rew - iae_penalty(end_obs, self.iae_weight, self._dt)).astype(np.float32)
         for i in np.flatnonzero(done):
             term = infos[i].get("terminal_observation")
             if term is not None:

@@ -166,3 +166,28 @@ def test_sigkill_then_resume_continues_the_step_count_from_the_last_checkpoint(t
     card = json.loads((run / "model.json").read_text())
     assert card["timesteps"] >= 60000
     assert not list(run.glob("checkpoints/.*"))  # no temporary files left behind
+
+
+def test_ship_and_model_card_read_the_run_and_the_generated_leaderboard(tmp_path: Path) -> None:
+    from agents import cards
+
+    model = _zero_residual_model(tmp_path)
+    run = tmp_path / "run"
+    run.mkdir()
+    card = {"algo": "sac", "env_id": "UBVMS-StationResidual-v0", "env_kwargs": {"action_mode": "wrench"}, "expert": "dobc_antsmc",
+            "residual_scale": 0.3, "seed": 4, "timesteps": 1234, "wall_time_s": 90.0, "command": "python train.py --algo sac"}  # fmt: skip
+    (run / "model.zip").write_bytes(model.read_bytes())
+    (run / "model.json").write_text(json.dumps(card))
+    dest = tmp_path / "pretrained"
+    cards.ship(run, "mine", best=False, dest=dest)
+    assert agents.load_policy(dest / "mine.zip") is not None
+    stat = {"mean": -1.5, "std": 0.2, "n": 3, "n_total": 3}
+    results = {"suite": "test", "seeds": [0, 1, 2], "ranking": ["mine", "dobc_antsmc"],
+               "aggregate": {n: {m: stat for m in cards.CARD_METRICS} for n in ("mine", "dobc_antsmc")}}  # fmt: skip
+    (tmp_path / "results.json").write_text(json.dumps(results))
+    (md,) = cards.write_cards(tmp_path, dest=dest)
+    text = md.read_text()
+    assert "Rank 1 of 2." in text and "timesteps: 1,234" in text and "1.5 min" in text and "seed 4" in text
+    assert "| `mine` | -1.5 ± 0.2 |" in text and "python train.py --algo sac" in text
+    with pytest.raises(ValueError, match="no best_model.zip"):
+        cards.ship(run, "x", best=True, dest=dest)

@@ -16,7 +16,7 @@ import numpy as np
 
 from ubvms_gym import kernel as K
 from ubvms_gym import scenarios
-from ubvms_gym.disturbances import compile_specs, validate_specs
+from ubvms_gym.disturbances import MAX_ABS_VALUE, compile_specs, validate_specs
 from ubvms_gym.flippers import FLIPPER_ACTION_DIM, pseudo_inverse
 from ubvms_gym.params import NOMINAL_FLIPPERS, THRUST_MODELS, FlipperParams, PlantParams
 
@@ -28,6 +28,10 @@ DEFAULT_TARGET_POSE: tuple[Any, ...] = (0.0, 0.0, 0.0)
 POSITION_BOUND = 5.0  # m from the target: leaving it terminates the episode
 VELOCITY_BOUND = 20.0  # m/s or rad/s: beyond it the state counts as diverged
 DEFAULT_MAX_EPISODE_STEPS = 400  # 20 s at the default 0.05 s control period
+# MAX_ABS_VALUE (1e6) also bounds poses (m, rad), duration (s) and reward weights: it keeps every
+# observation within float32 and every reward finite.
+MAX_SUBSTEPS = 10_000
+MIN_CONTROL_PERIOD = 1e-6  # s
 
 
 def _pose(value: Any, name: str) -> tuple[np.ndarray, np.ndarray]:
@@ -45,6 +49,8 @@ def _pose(value: Any, name: str) -> tuple[np.ndarray, np.ndarray]:
         for end in (a, b):
             if isinstance(end, bool) or not isinstance(end, (int, float, np.integer, np.floating)) or not math.isfinite(end):
                 raise ValueError(f"{name}[{j}] ({comp}) must be finite numbers, got {v!r}")
+            if abs(end) > MAX_ABS_VALUE:
+                raise ValueError(f"{name}[{j}] ({comp}) must be within +-{MAX_ABS_VALUE:g}, got {v!r}")
         if a > b:
             raise ValueError(f"{name}[{j}] ({comp}) range needs low <= high, got {v!r}")
         lo[j], hi[j] = float(a), float(b)
@@ -111,12 +117,12 @@ class TaskConfig:
         lo0, hi0 = _pose(task.get("initial_pose", DEFAULT_INITIAL_POSE), "initial_pose")
         lo1, hi1 = _pose(task.get("target_pose", DEFAULT_TARGET_POSE), "target_pose")
         dur = task.get("duration")
-        if dur is not None and (isinstance(dur, bool) or not isinstance(dur, (int, float)) or not 0 < dur < math.inf):
-            raise ValueError(f"duration must be a finite number of seconds > 0, got {dur!r}")
-        if isinstance(control_period, bool) or not isinstance(control_period, (int, float)) or not 0 < control_period <= 1:
-            raise ValueError(f"control_period must be in (0, 1] s, got {control_period!r}")
-        if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or substeps < 1:
-            raise ValueError(f"substeps must be an integer >= 1, got {substeps!r}")
+        if dur is not None and (isinstance(dur, bool) or not isinstance(dur, (int, float)) or not 0 < dur <= MAX_ABS_VALUE):
+            raise ValueError(f"duration must be a number of seconds in (0, {MAX_ABS_VALUE:g}], got {dur!r}")
+        if isinstance(control_period, bool) or not isinstance(control_period, (int, float)) or not MIN_CONTROL_PERIOD <= control_period <= 1:
+            raise ValueError(f"control_period must be in [{MIN_CONTROL_PERIOD:g}, 1] s, got {control_period!r}")
+        if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or not 1 <= substeps <= MAX_SUBSTEPS:
+            raise ValueError(f"substeps must be an integer in [1, {MAX_SUBSTEPS}], got {substeps!r}")
         fl = NOMINAL_FLIPPERS
         # Resolve the flapping: at least 20 RK4 substeps per period at the highest frequency.
         if control_period / substeps > 1.0 / (20.0 * fl.freq_max) + 1e-12:
@@ -125,11 +131,13 @@ class TaskConfig:
                 f"<= 1/(20 freq_max) = {1.0 / (20.0 * fl.freq_max):.4g} s"
             )
         weights = dict(DEFAULT_REWARD_WEIGHTS)
+        if reward_weights is not None and not isinstance(reward_weights, Mapping):
+            raise ValueError(f"reward_weights must be a dict of weights {list(DEFAULT_REWARD_WEIGHTS)}, got {reward_weights!r}")
         for k, v in dict(reward_weights or {}).items():
             if k not in DEFAULT_REWARD_WEIGHTS:
                 raise ValueError(f"unknown reward weight {k!r}; valid: {list(DEFAULT_REWARD_WEIGHTS)}")
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and v >= 0):
-                raise ValueError(f"reward weight {k!r} must be a finite number >= 0, got {v!r}")
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and 0 <= v <= MAX_ABS_VALUE):
+                raise ValueError(f"reward weight {k!r} must be a number in [0, {MAX_ABS_VALUE:g}], got {v!r}")
             weights[k] = float(v)
         return cls(
             action_mode=action_mode,

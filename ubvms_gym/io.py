@@ -11,6 +11,12 @@ from collections.abc import Callable
 from pathlib import Path
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
 def atomic_write(path: str | Path, data: str | bytes) -> Path:
     """Write ``data`` to ``path`` atomically; returns the path."""
     return atomic_save(path, lambda tmp: Path(tmp).write_bytes(data.encode() if isinstance(data, str) else data))
@@ -24,6 +30,7 @@ def atomic_save(path: str | Path, save: Callable[[str], object]) -> Path:
     os.close(fd)
     try:
         save(tmp)
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes the file private; give it the usual mode
         os.replace(tmp, path)
     finally:
         if os.path.exists(tmp):

@@ -53,7 +53,7 @@ def max_deviation(traj: Trajectory) -> float:
 
 
 def recovery_time(traj: Trajectory, tol: float = TOLERANCE) -> float:
-    """Seconds from the disturbance onset until ``e_k < tol`` holds to the disturbance's end (s).
+    """Seconds from the disturbance onset until ``e_k < 0.05 m`` holds to its end (s; inf if never: not in means).
 
     The window is ``[onset, offset)`` (offset = the episode end if the disturbance persists).
     0 if the error never leaves the band; ``inf`` if it is out of the band at the window's end;

@@ -79,11 +79,19 @@ class SuiteVecEnv(VecEnv):
     """Several scenarios side by side: ``envs_per_scenario`` sub-envs of each, as one SB3 VecEnv.
 
     Sub-envs are ordered scenario by scenario. Seeding with ``seed`` gives sub-env j the seed
-    ``seed + j``. ``config`` is the first scenario's (action mode, thrust model and control period
-    are shared by all).
+    ``seed + j``; with ``fixed_seed`` every ``reset()`` reseeds that way, so repeated evaluations
+    see the same episodes. ``config`` is the first scenario's (action mode, thrust model and control
+    period are shared by all).
     """
 
-    def __init__(self, scenarios: Sequence[str], envs_per_scenario: int = 1, max_episode_steps: int | None = None, **env_kwargs: Any) -> None:
+    def __init__(
+        self,
+        scenarios: Sequence[str],
+        envs_per_scenario: int = 1,
+        max_episode_steps: int | None = None,
+        fixed_seed: int | None = None,
+        **env_kwargs: Any,
+    ) -> None:
         if not scenarios:
             raise ValueError("SuiteVecEnv needs at least one scenario")
         if "scenario" in env_kwargs:
@@ -92,6 +100,7 @@ class SuiteVecEnv(VecEnv):
         self.parts = [SB3VecEnv(envs_per_scenario, max_episode_steps=max_episode_steps, scenario=s, **env_kwargs) for s in self.scenarios]
         first = self.parts[0]
         self.config = first.venv.config
+        self.fixed_seed = fixed_seed
         self._k = envs_per_scenario
         super().__init__(envs_per_scenario * len(self.parts), first.observation_space, first.action_space)
 
@@ -99,6 +108,8 @@ class SuiteVecEnv(VecEnv):
         return [arr[j * self._k : (j + 1) * self._k] for j in range(len(self.parts))]
 
     def reset(self) -> np.ndarray:
+        if self.fixed_seed is not None:
+            self._seeds = [self.fixed_seed + j for j in range(self.num_envs)]
         for j, part in enumerate(self.parts):
             seeds = self._seeds[j * self._k : (j + 1) * self._k]
             part._seeds = list(seeds)

@@ -36,7 +36,7 @@ def validate_scenario(data: Any, where: str) -> dict[str, Any]:
     """Check a scenario mapping; errors name ``where`` (the file), the key and the reason."""
     if not isinstance(data, dict):
         raise ValueError(f"{where}: a scenario must be a mapping, got {type(data).__name__}")
-    unknown = sorted(set(data) - set(SCENARIO_KEYS) - set(_META_KEYS))
+    unknown = sorted(set(data) - set(SCENARIO_KEYS) - set(_META_KEYS), key=str)
     if unknown:
         raise ValueError(f"{where}: unknown key(s) {unknown}; valid: {sorted(SCENARIO_KEYS + _META_KEYS)}")
     for key in _META_KEYS:
@@ -46,13 +46,24 @@ def validate_scenario(data: Any, where: str) -> dict[str, Any]:
         raise ValueError(f"{where}: suite {data['suite']!r} is not one of {list(SUITES)}")
     if not isinstance(data["description"], str):
         raise ValueError(f"{where}: description must be a string")
+    # The task keywords are checked here too, so that their errors name the file.
+    from ubvms_gym.core import TaskConfig  # deferred: core imports this module
+
+    try:
+        TaskConfig.build(**{k: data[k] for k in SCENARIO_KEYS if k in data})
+    except ValueError as exc:
+        raise ValueError(f"{where}: {exc}") from exc
     return data
 
 
 @cache
 def _load_cached(name: str) -> dict[str, Any]:
     path = SCENARIO_DIR / f"{name}.yaml"
-    return validate_scenario(yaml.safe_load(path.read_text()), str(path))
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        raise ValueError(f"{path}: not valid YAML: {exc}") from exc
+    return validate_scenario(data, str(path))
 
 
 def load(name: str) -> dict[str, Any]:

@@ -25,9 +25,9 @@ UBVMS-StationResidual-v0:
   n_steps: 512
   batch_size: 512
   n_epochs: 10
-  learning_rate: 0.0001
+  learning_rate: 0.0003
   gamma: 0.99
   gae_lambda: 0.95
-  clip_range: 0.1
+  clip_range: 0.2
   ent_coef: 0.0
-  policy_kwargs: {net_arch: [64, 64], log_std_init: -2.0}
+  policy_kwargs: {net_arch: [64, 64], log_std_init: -1.0}

@@ -1,9 +1,9 @@
 # SAC hyperparameters, RL Zoo layout: one entry per env id. n_envs is per train scenario (6 scenarios).
 UBVMS-Station-v0:
-  n_timesteps: 300000
+  n_timesteps: 1000000
   policy: MlpPolicy
   n_envs: 1
-  normalize: true
+  normalize: {norm_obs: true, norm_reward: true}
   env_kwargs: {action_mode: wrench}
   learning_rate: 0.0003
   buffer_size: 300000
@@ -20,7 +20,7 @@ UBVMS-StationResidual-v0:
   n_timesteps: 300000
   policy: MlpPolicy
   n_envs: 1
-  normalize: true
+  normalize: {norm_obs: true, norm_reward: true}
   env_kwargs: {action_mode: wrench, expert: dobc_antsmc, residual_scale: 0.3}
   learning_rate: 0.0003
   buffer_size: 300000

@@ -1,0 +1,96 @@
+"""Ship trained agents and write their model cards from the generated leaderboard.
+
+    python -m agents.cards ship RUN_DIR NAME [--best]     # RUN_DIR/model.{zip,json} -> agents/pretrained/NAME.*
+    python -m agents.cards write [--results results]      # NAME.md for every shipped agent
+
+A card holds the training command, timesteps, wall time, seed, what was selected, and the agent's
+leaderboard numbers next to the expert's, all read from files the project's scripts wrote.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+from pathlib import Path
+from typing import Any
+
+from ubvms_gym.io import atomic_write
+
+PRETRAINED = Path(__file__).resolve().parent / "pretrained"
+CARD_METRICS = ("return", "iae", "rms_pos", "rms_psi", "chattering", "failure")
+
+
+def ship(run_dir: Path, name: str, best: bool, dest: Path = PRETRAINED) -> Path:
+    """Copy a run's final (or best-on-train-suite) model and card to ``dest/NAME.{zip,json}``."""
+    src = run_dir / "best" / "best_model" if best else run_dir / "model"
+    if not src.with_suffix(".zip").exists() or not src.with_suffix(".json").exists():
+        raise ValueError(f"{run_dir}: no {src.name}.zip with its card {src.name}.json")
+    dest.mkdir(parents=True, exist_ok=True)
+    shutil.copyfile(src.with_suffix(".zip"), dest / f"{name}.zip")
+    card = json.loads(src.with_suffix(".json").read_text())
+    card.setdefault("selected", "final model")
+    card["run"] = run_dir.name
+    atomic_write(dest / f"{name}.json", json.dumps(card, indent=1))
+    return dest / f"{name}.zip"
+
+
+def _fmt(stat: dict[str, float]) -> str:
+    return f"{stat['mean']:.4g} ± {stat['std']:.2g}" if stat["n"] else "—"
+
+
+def card_markdown(name: str, card: dict[str, Any], results: dict[str, Any]) -> str:
+    agg = results["aggregate"]
+    rank = results["ranking"].index(name) + 1 if name in results["ranking"] else None
+    lines = [
+        f"# {name}",
+        "",
+        f"- algorithm: {card['algo'].upper()}" + (f", residual on `{card['expert']}` (scale {card['residual_scale']})" if card.get("expert") else ""),
+        f"- env id: `{card['env_id']}`, env keywords: `{card.get('env_kwargs', {})}`, trained on the `{card.get('train_suite', 'train')}` suite",
+        f"- timesteps: {card['timesteps']:,}; wall time on the 2-core machine: {card['wall_time_s'] / 60:.1f} min; seed {card['seed']}",
+        f"- selected: {card.get('selected', 'final model')}",
+        f"- command: `{card['command']}`",
+        "",
+        f"## Leaderboard (suite `{results['suite']}`, seeds {results['seeds'][0]}..{results['seeds'][-1]}, generated)",
+        "",
+        f"Rank {rank} of {len(results['ranking'])}." if rank else "Not on this leaderboard.",
+        "",
+        "| entrant | " + " | ".join(CARD_METRICS) + " |",
+        "|" + "---|" * (len(CARD_METRICS) + 1),
+    ]
+    for who in [name, "dobc_antsmc", "pid"]:
+        if who in agg:
+            lines.append(f"| `{who}` | " + " | ".join(_fmt(agg[who][m]) for m in CARD_METRICS) + " |")
+    lines.append("")
+    return "\n".join(lines)
+
+
+def write_cards(results_dir: Path, dest: Path = PRETRAINED) -> list[Path]:
+    results = json.loads((results_dir / "results.json").read_text())
+    out = []
+    for path in sorted(dest.glob("*.json")):
+        card = json.loads(path.read_text())
+        out.append(atomic_write(path.with_suffix(".md"), card_markdown(path.stem, card, results)))
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    sub = p.add_subparsers(dest="cmd", required=True)
+    s = sub.add_parser("ship", help="copy a run's model into agents/pretrained")
+    s.add_argument("run_dir", type=Path)
+    s.add_argument("name")
+    s.add_argument("--best", action="store_true", help="the best model on the train-suite evaluation")
+    w = sub.add_parser("write", help="write NAME.md cards from a leaderboard's results.json")
+    w.add_argument("--results", type=Path, default=Path("results"))
+    args = p.parse_args(argv)
+    if args.cmd == "ship":
+        print(ship(args.run_dir, args.name, args.best))
+    else:
+        for path in write_cards(args.results):
+            print(path)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
