@@ -10,7 +10,8 @@ Rows (medians of several repeats, each reference measured in the same process, i
   1024 and 4096 envs vs gymnasium's native ``CartPole-v1`` vector env at the same sizes, env-steps/s;
 * the step kernel alone at 4096 envs in its serial, adaptive (the vector env's) and ``prange`` builds
   (diagnostic);
-* JIT cost: first import + first step in a fresh subprocess on a warm numba cache, s;
+* JIT cost: first import + first step in a fresh subprocess on a warm numba cache, s, and the
+  same on an empty cache (the one-off compile cost of a fresh install);
 * hooks for rows owned elsewhere (``measure_dobc_decisions``, ``measure_leaderboard_run_time``),
   skipped with a note until filled in.
 
@@ -239,6 +240,37 @@ def measure_jit_cost(opts: Options) -> list[Row]:
     ]
 
 
+_COLD_PROBE = """
+import time
+t0 = time.perf_counter()
+import gymnasium as gym
+import ubvms_gym
+env = gym.make("UBVMS-Station-v0")
+env.reset(seed=0)
+env.step(env.action_space.sample())
+t1 = time.perf_counter()
+venv = gym.make_vec("UBVMS-Station-v0", num_envs=4096, vectorization_mode="vector_entry_point")
+venv.reset(seed=0)
+for _ in range(20):  # the adaptive build compiles its threaded variant within the first steps
+    venv.step(venv.action_space.sample())
+print(t1 - t0, time.perf_counter() - t0)
+"""
+
+
+def measure_cold_start(opts: Options) -> list[Row]:
+    """First import + first step with an empty numba cache (a fresh ``NUMBA_CACHE_DIR``): the compile cost."""
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as cache:
+        env = {**os.environ, "NUMBA_CACHE_DIR": cache}
+        out = subprocess.run([sys.executable, "-c", _COLD_PROBE], capture_output=True, text=True, check=True, env=env)
+    single, both = (float(x) for x in out.stdout.split())
+    return [
+        Row(key="cold_single", label="cold cache: import + first single-env step", value=single, unit="s", samples=[single]),
+        Row(key="cold_vector", label="cold cache: ... + 20 steps of the 4096-env vector env", value=both, unit="s", samples=[both]),
+    ]
+
+
 def measure_kernel_builds(opts: Options) -> list[Row]:
     """The step kernel alone (``Simulation.step``, default task, 4096 envs) in its three builds.
 
@@ -348,25 +380,42 @@ def _try_import(name: str) -> Any:
 
 
 def measure_dobc_decisions(opts: Options) -> list[Row]:
-    """HOOK for the ``baselines`` owner: batched DOBC decisions/s (e.g. ``dobc_antsmc`` at 4096 envs).
-
-    Replace the body with the measurement; keep the key ``dobc_decisions``.
-    """
-    key, label, unit = "dobc_decisions", "batched DOBC decisions", "decisions/s"
-    if _try_import("baselines") is None:
+    """Batched ``dobc_antsmc`` decisions/s on 4096 observations of the vector env (flipper mode)."""
+    key, label, unit = "dobc_decisions", "batched DOBC decisions, 4096 envs", "decisions/s"
+    baselines = _try_import("baselines")
+    if baselines is None:
         return [Row.skipped(key, label, unit, "skipped: package `baselines` not importable")]
-    return [Row.skipped(key, label, unit, "skipped: hook measure_dobc_decisions not filled in yet")]
+    n = 4096
+    env = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point")
+    obs, _ = env.reset(seed=0)
+    ctrl = baselines.make("dobc_antsmc", env)
+    ctrl.predict(obs, episode_start=np.ones(n, dtype=bool))  # warm up (compiles)
+
+    def chunk() -> int:
+        ctrl.predict(obs)
+        return n
+
+    samples = [_rate(chunk, opts.seconds) for _ in range(opts.repeats)]
+    return [Row(key=key, label=label, value=statistics.median(samples), unit=unit, samples=samples)]
 
 
 def measure_leaderboard_run_time(opts: Options) -> list[Row]:
-    """HOOK for the ``leaderboard`` owner: wall time of the default leaderboard run.
+    """Wall time of the default leaderboard run (``--suite test --seeds 10``, all entrants), in a subprocess."""
+    key, label, unit = "leaderboard_run_time", "leaderboard default run (test suite, 10 seeds)", "s"
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    script = os.path.join(root, "leaderboard.py")
+    if not os.path.exists(script):
+        return [Row.skipped(key, label, unit, "skipped: leaderboard.py not found")]
+    import tempfile
 
-    Replace the body with the measurement; keep the key ``leaderboard_run_time``.
-    """
-    key, label, unit = "leaderboard_run_time", "leaderboard default run time", "s"
-    if _try_import("leaderboard") is None:
-        return [Row.skipped(key, label, unit, "skipped: module `leaderboard` not importable")]
-    return [Row.skipped(key, label, unit, "skipped: hook measure_leaderboard_run_time not filled in yet")]
+    with tempfile.TemporaryDirectory() as out:
+        cmd = [sys.executable, script, "--suite", "test", "--seeds", "10", "--out", out, "--no-progress"]
+        t0 = time.perf_counter()
+        res = subprocess.run(cmd, cwd=root, capture_output=True, text=True)
+        wall = time.perf_counter() - t0
+    if res.returncode != 0:
+        return [Row.skipped(key, label, unit, f"failed: {res.stderr.strip().splitlines()[-1] if res.stderr else res.returncode}")]
+    return [Row(key=key, label=label, value=wall, unit=unit, samples=[wall], note="process start and imports included")]
 
 
 #: The rows, in table order. Append new measurement functions here.
@@ -376,6 +425,7 @@ MEASUREMENTS: list[Callable[[Options], list[Row]]] = [
     measure_vector_env,
     measure_kernel_builds,
     measure_jit_cost,
+    measure_cold_start,
     measure_dobc_decisions,
     measure_leaderboard_run_time,
 ]
@@ -413,6 +463,8 @@ TARGETS: list[Target] = [
     Target("single env >= 0.5x Pendulum-v1", "single_env", 0.5, on="ratio"),
     Target("vector env >= 5e6 env-steps/s at 4096 envs", "vector_env_4096", 5e6),
     Target("import + first step <= 10 s (warm cache)", "jit_single", 10.0, at_most=True),
+    Target("DOBC >= 1e6 decisions/s batched", "dobc_decisions", 1e6),
+    Target("leaderboard default run <= 60 s", "leaderboard_run_time", 60.0, at_most=True),
 ]
 
 
@@ -480,6 +532,24 @@ def render(rows: list[Row], targets: list[tuple[Target, str]], info: dict[str, A
     return "\n".join(out)
 
 
+def render_markdown(rows: list[Row], targets: list[tuple[Target, str]], info: dict[str, Any]) -> str:
+    """The README's performance table (``tools/update_readme.py`` inserts it from ``--json``)."""
+    lines = [
+        f"Generated by `python benchmarks/throughput.py --json docs/throughput.json` on {info['cpu_model']}, "
+        f"{info['usable_cores']} cores, Python {info['python']}, numba {info['numba']}; load average at the start "
+        f"{', '.join(f'{x:.2f}' for x in info['load_average_before'] or [])}. Medians of repeats; ratios measured in the same run.",
+        "",
+        "| measurement | value | unit | reference | reference value | ratio |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        value = _fmt(r.value) if r.value is not None else r.note
+        ratio = "-" if r.ratio is None else f"{r.ratio:.2f}x"
+        lines.append(f"| {r.label} | {value} | {r.unit} | {r.reference} | {_fmt(r.reference_value)} | {ratio} |")
+    lines += ["", "| target | status |", "|---|---|"] + [f"| {t.name} | {status} |" for t, status in targets]
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--json", metavar="PATH", help="write every number and the machine info to PATH")
@@ -501,6 +571,7 @@ def main(argv: list[str] | None = None) -> int:
             "options": asdict(opts),
             "rows": [{**asdict(r), "ratio": r.ratio} for r in rows],
             "targets": [{"name": t.name, "row": t.row, "bound": t.bound, "status": s} for t, s in targets],
+            "markdown": render_markdown(rows, targets, info),
         }
         os.makedirs(os.path.dirname(os.path.abspath(args.json)), exist_ok=True)
         with open(args.json, "w") as f:
