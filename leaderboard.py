@@ -30,6 +30,7 @@ from ubvms_gym.metrics import METRICS, evaluate
 from ubvms_gym.runner import run
 
 HEADLINE = ("return", "iae", "rms_psi", "chattering", "failure")
+ROOT = Path(__file__).resolve().parent
 
 
 @dataclass
@@ -54,19 +55,22 @@ def baseline_entrants(names: Sequence[str] | None = None) -> list[Entrant]:
 
 def agent_entrants(models: Path) -> list[Entrant]:
     """Entrants for every trained agent (``*.zip`` with a model card) under ``models``."""
-    if not models.is_dir():
-        return []
-    try:
-        from agents import find_models, load_policy
-    except ImportError:
-        return []
+    from agents import find_models, load_policy
+
     out = []
     for name, path, env_kwargs in find_models(models):
-        out.append(Entrant(name, lambda env, p=path: load_policy(p, env), env_kwargs, source=str(path)))
+        shown = path.resolve().relative_to(ROOT) if path.resolve().is_relative_to(ROOT) else path
+        out.append(Entrant(name, lambda env, p=path: load_policy(p, env), env_kwargs, source=str(shown)))
     return out
 
 
 def select(entrants: list[Entrant], names: Sequence[str] | None) -> list[Entrant]:
+    """The named entrants (all when None); duplicate or unknown names raise ValueError."""
+    seen: dict[str, str] = {}
+    for e in entrants:
+        if e.name in seen:
+            raise ValueError(f"two entrants are named {e.name!r}: {seen[e.name]} and {e.source}; rename one model card")
+        seen[e.name] = e.source
     if not names:
         return entrants
     by_name = {e.name: e for e in entrants}
@@ -207,7 +211,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--seeds", type=int, default=10, help="seeds per scenario (0..N-1)")
     parser.add_argument("--out", type=Path, default=Path("results"), help="output folder")
     parser.add_argument("--entrants", nargs="+", default=None, help="entrant names (default: all)")
-    parser.add_argument("--models", type=Path, default=Path("agents/pretrained"), help="folder of trained agents")
+    parser.add_argument("--models", type=Path, default=None, help="folder of trained agents (default agents/pretrained)")
     parser.add_argument("--video", action="store_true", help="save a short clip of each top-3 entrant on one scenario")
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     args = parser.parse_args(argv)
@@ -217,8 +221,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     for s in scen:
         if s not in scenarios.available():
             parser.error(f"unknown scenario {s!r}; valid: {scenarios.available()}")
+    if args.models is not None and not args.models.is_dir():
+        parser.error(f"--models {args.models}: no such folder")
+    models = args.models or ROOT / "agents" / "pretrained"
     try:
-        entrants = select(baseline_entrants() + agent_entrants(args.models), args.entrants)
+        entrants = select(baseline_entrants() + (agent_entrants(models) if models.is_dir() else []), args.entrants)
     except ValueError as exc:
         parser.error(str(exc))
     seeds = list(range(args.seeds))
@@ -227,10 +234,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
     sources = {e.name: e.source for e in entrants}
-    md = markdown(agg, rows, args.suite if not args.scenarios else "custom", seeds, sources)
+    suite_name = args.suite if not args.scenarios else "custom"
+    md = markdown(agg, rows, suite_name, seeds, sources)
     atomic_write(out / "LEADERBOARD.md", md)
     write_csv(out / "results.csv", rows)
-    payload = {"suite": args.suite, "scenarios": scen, "seeds": seeds, "aggregate": agg, "ranking": ranking(agg), "episodes": rows}
+    payload = {"suite": suite_name, "scenarios": scen, "seeds": seeds, "aggregate": agg, "ranking": ranking(agg), "episodes": rows}
     atomic_write(out / "results.json", json.dumps(payload, indent=1, allow_nan=True))
     plot_bars(out, agg)
     plot_examples(out, agg, trajs)

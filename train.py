@@ -73,6 +73,21 @@ def parse_args(argv: list[str] | None = None) -> Args:
         value = getattr(args, name)
         if value is not None and value < (0 if name == "eval_freq" else 1):
             p.error(f"--{name.replace('_', '-')} must be positive, got {value}")
+    if args.threads < 1:
+        p.error(f"--threads must be >= 1, got {args.threads}")
+    if args.resume is not None:
+        # A resumed run continues its own resolved config; other flags would be silently ignored.
+        defaults = Args()
+        given = [f.name for f in fields(Args) if f.name not in ("resume", "progress", "threads") and getattr(args, f.name) != getattr(defaults, f.name)]
+        if given:
+            p.error(f"--resume continues the run's saved config; drop {', '.join('--' + g.replace('_', '-') for g in given)}")
+        if not (args.resume / "config.yaml").exists():
+            p.error(f"--resume {args.resume}: not a run folder (no config.yaml)")
+    if args.residual is not None:
+        import baselines
+
+        if args.residual not in baselines.available():
+            p.error(f"--residual {args.residual!r}: unknown baseline; valid: {baselines.available()}")
     return args
 
 
@@ -327,7 +342,9 @@ def resolve(args: Args) -> dict[str, Any]:
             "residual_scale": env_kwargs.pop("residual_scale", 0.3),
             "iae_weight": env_kwargs.pop("iae_weight", 0.0),
         }
-        env_kwargs.pop("expert", None)
+        yaml_expert = env_kwargs.pop("expert", None)
+        if yaml_expert is not None and yaml_expert != args.residual:
+            raise ValueError(f"{path}: {env_id}: env_kwargs.expert is {yaml_expert!r} but --residual is {args.residual!r}; make them agree")
     entry["env_kwargs"] = env_kwargs
     return {
         "env_id": env_id,

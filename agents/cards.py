@@ -15,7 +15,7 @@ import shutil
 from pathlib import Path
 from typing import Any
 
-from ubvms_gym.io import atomic_write
+from ubvms_gym.io import atomic_save, atomic_write
 
 PRETRAINED = Path(__file__).resolve().parent / "pretrained"
 CARD_METRICS = ("return", "iae", "rms_pos", "rms_psi", "chattering", "failure")
@@ -27,7 +27,7 @@ def ship(run_dir: Path, name: str, best: bool, dest: Path = PRETRAINED) -> Path:
     if not src.with_suffix(".zip").exists() or not src.with_suffix(".json").exists():
         raise ValueError(f"{run_dir}: no {src.name}.zip with its card {src.name}.json")
     dest.mkdir(parents=True, exist_ok=True)
-    shutil.copyfile(src.with_suffix(".zip"), dest / f"{name}.zip")
+    atomic_save(dest / f"{name}.zip", lambda tmp: shutil.copyfile(src.with_suffix(".zip"), tmp))
     card = json.loads(src.with_suffix(".json").read_text())
     card.setdefault("selected", "final model")
     card["run"] = run_dir.name

@@ -83,8 +83,14 @@ def load_policy(path: str | Path, env: Any = None) -> Any:
         raise ValueError(f"{path}: card algo {algo!r} is not one of {sorted(ALGOS)}")
     model = ALGOS[algo].load(str(path), device="cpu")
     norm = ObsNormalizer(**card["obs_norm"]) if card.get("obs_norm") else None
+    wanted = interface(card)
+    if env is not None:
+        got = baselines.controllers.resolve_config(env)
+        for key, value in wanted.items():
+            if getattr(got, key) != value:
+                raise ValueError(f"{path}: the agent was trained with {key}={value!r}, the env has {key}={getattr(got, key)!r}")
     if card.get("expert"):
-        config = baselines.controllers.resolve_config(env) if env is not None else TaskConfig.build(**interface(card))
+        config = baselines.controllers.resolve_config(env) if env is not None else TaskConfig.build(**wanted)
         expert = baselines.make(card["expert"], config)
         return ResidualPolicy(_Normalised(model, norm), expert, float(card["residual_scale"]))
     return LearnedPolicy(model, norm)
@@ -97,8 +103,13 @@ def interface(card: dict[str, Any]) -> dict[str, Any]:
 
 
 def find_models(folder: str | Path) -> Iterator[tuple[str, Path, dict[str, Any]]]:
-    """``(name, zip path, env keywords)`` for every model with a card under ``folder``, sorted."""
-    for card in sorted(Path(folder).glob("*.json")):
+    """``(name, zip path, env keywords)`` for every model with a card under ``folder``, sorted.
+
+    A run folder's ``model.zip`` is named after the run folder.
+    """
+    folder = Path(folder)
+    for card in sorted(folder.glob("*.json")):
         zip_path = card.with_suffix(".zip")
         if zip_path.exists():
-            yield card.stem, zip_path, interface(json.loads(card.read_text()))
+            name = folder.resolve().name if card.stem == "model" else card.stem
+            yield name, zip_path, interface(json.loads(card.read_text()))

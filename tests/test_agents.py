@@ -117,6 +117,14 @@ def test_residual_env_with_zero_residual_steps_like_the_expert() -> None:
         assert r1 == r2
 
 
+def test_resume_rejects_flags_it_would_ignore_and_load_policy_rejects_another_action_mode(tmp_path: Path) -> None:
+    res = _train(tmp_path, "--resume", str(tmp_path), "--timesteps", "10")
+    assert res.returncode == 2 and "drop --timesteps" in res.stderr
+    env = gym.make("UBVMS-Station-v0", action_mode="flipper")
+    with pytest.raises(ValueError, match="trained with action_mode='wrench', the env has action_mode='flipper'"):
+        agents.load_policy(ROOT / "agents" / "pretrained" / "ppo_residual.zip", env)
+
+
 def test_load_policy_round_trip_gives_the_same_actions(tmp_path: Path) -> None:
     res = _train(tmp_path, "--algo", "ppo", "--hyperparams", str(_tiny_yaml(tmp_path, "ppo")), "--eval-freq", "0", "--residual")
     assert res.returncode == 0, res.stderr[-3000:]
@@ -159,7 +167,8 @@ def test_sigkill_then_resume_continues_the_step_count_from_the_last_checkpoint(t
     assert killed_at < 60000
     run = progress.parents[1]
     assert not (run / "model.zip").exists()
-    res = _train(tmp_path, "--resume", str(run))
+    res = subprocess.run([sys.executable, str(ROOT / "train.py"), "--resume", str(run), "--no-progress"], cwd=ROOT,
+                         capture_output=True, text=True, timeout=240)  # fmt: skip
     assert res.returncode == 0, res.stderr[-3000:]
     resumed_at = int(res.stderr.split("at step ")[1].split()[0])
     assert resumed_at >= killed_at  # only the steps since the last checkpoint are lost

@@ -269,6 +269,20 @@ def test_non_finite_action_raises_value_error() -> None:
         env.step(np.array([np.nan, 0.0, 0.0], dtype=np.float32))
 
 
+def test_wrong_shaped_actions_raise_value_error_naming_the_shape() -> None:
+    env = gym.make("UBVMS-Station-v0", action_mode="wrench")
+    env.reset(seed=0)
+    for bad in (0.5, [0.1], np.zeros(16)):
+        with pytest.raises(ValueError, match=r"action must have shape \(3,\)"):
+            env.unwrapped.step(bad)
+    venv = gym.make_vec("UBVMS-Station-v0", num_envs=2, vectorization_mode="vector_entry_point", action_mode="wrench")
+    venv.reset(seed=(1, 2))
+    with pytest.raises(ValueError, match=r"actions must have shape \(2, 3\)"):
+        venv.step(np.zeros(3))
+    with pytest.raises(ValueError, match="seed must be an int"):
+        venv.reset(seed="one")
+
+
 def test_out_of_range_actions_are_clipped() -> None:
     a = _sim("wrench", disturbances=[])
     b = _sim("wrench", disturbances=[])

@@ -1,7 +1,8 @@
 """ubvms-gym: the seed's underwater biomimetic vehicle-manipulator system as a Gymnasium env.
 
 ``import ubvms_gym`` registers ``UBVMS-Station-v0`` (single env, plus a native vector env through
-``vector_entry_point``). The compiled kernel loads on first use of an env, not on import.
+``vector_entry_point``). Importing loads the compiled kernel from numba's cache (compiling it on
+the very first run after install).
 """
 
 from gymnasium.envs.registration import register, registry

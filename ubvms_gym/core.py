@@ -123,6 +123,8 @@ class TaskConfig:
             raise ValueError(f"control_period must be in [{MIN_CONTROL_PERIOD:g}, 1] s, got {control_period!r}")
         if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or not 1 <= substeps <= MAX_SUBSTEPS:
             raise ValueError(f"substeps must be an integer in [1, {MAX_SUBSTEPS}], got {substeps!r}")
+        if dur is not None and dur < control_period:
+            raise ValueError(f"duration must be at least one control period ({control_period} s), got {dur!r}")
         fl = NOMINAL_FLIPPERS
         # Resolve the flapping: at least 20 RK4 substeps per period at the highest frequency.
         if control_period / substeps > 1.0 / (20.0 * fl.freq_max) + 1e-12:
@@ -161,7 +163,7 @@ class TaskConfig:
     def horizon_steps(self, max_episode_steps: int | None) -> int:
         """Episode length in control steps: the scenario's duration, else the time limit."""
         if self.duration is not None:
-            n = int(round(self.duration / self.control_period))
+            n = max(1, int(round(self.duration / self.control_period)))  # validated >= one period
             return n if max_episode_steps is None else min(n, max_episode_steps)
         return DEFAULT_MAX_EPISODE_STEPS if max_episode_steps is None else int(max_episode_steps)
 

@@ -80,7 +80,7 @@ class UBVMSStationEnv(gym.Env):
 
     ## Arguments
     ``action_mode``, ``thrust_model`` (``"fal"``, the seed's, or ``"flapping"``), ``disturbances``
-    (list of specs; None = a random Gauss-Markov current up to ~0.3 m/s, [] = none), ``scenario``
+    (list of specs; None = a Gauss-Markov current of random direction, mean speed up to 0.25 m/s, [] = none), ``scenario``
     (a named preset whose keywords act as defaults), ``plant`` (true-plant overrides),
     ``plant_perturbation`` (masses and damping scaled by U[1-p, 1+p] per episode), ``initial_pose``,
     ``target_pose`` (``[x, y, psi]``, each a number or ``[low, high]``), ``duration`` (s),
@@ -124,6 +124,8 @@ class UBVMSStationEnv(gym.Env):
         return self.sim.obs[0].copy(), self._info()
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        if np.shape(action) != self.action_space.shape:
+            raise ValueError(f"action must have shape {self.action_space.shape}, got {np.shape(action)}")
         self._action[0] = action
         self.sim.step(self._action)
         sim = self.sim

@@ -13,7 +13,6 @@ from typing import Any
 import numpy as np
 
 Trajectory = dict[str, Any]
-#: Metric name -> (function, better is "higher" or "lower", unit).
 TOLERANCE = 0.05  # m: the pose-error band that counts as "on target" (SPEC section 7)
 
 
@@ -95,6 +94,7 @@ def failed(traj: Trajectory) -> float:
     return 1.0 if traj["terminated"] else 0.0
 
 
+#: Metric name -> (function, better is "higher" or "lower", unit).
 METRICS: dict[str, tuple[Any, str, str]] = {
     "return": (episode_return, "higher", ""),
     "iae": (iae, "lower", "m s"),

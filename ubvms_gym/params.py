@@ -15,8 +15,6 @@ import numpy as np
 
 #: Order of the plant vector consumed by the kernel (and of ``PlantParams.as_array``).
 PLANT_FIELDS: tuple[str, ...] = ("m1", "m2", "m6", "d1", "d2", "d6", "dq1", "dq2", "dq6")
-#: Plant fields scaled by ``plant_perturbation`` (SPEC section 3: masses and linear damping).
-PERTURBED_FIELDS: tuple[str, ...] = ("m1", "m2", "m6", "d1", "d2", "d6")
 
 
 @dataclass(frozen=True)

@@ -24,7 +24,9 @@ class UBVMSStationVectorEnv(VectorEnv):
     """Batched ``UBVMS-Station-v0`` (same keywords as the single env, plus ``num_envs``).
 
     ``max_episode_steps`` truncates every sub-env (a scenario's ``duration`` may shorten it);
-    ``threads``: ``None`` picks the threaded kernel from 256 envs up. Info arrays have a leading
+    ``threads``: ``None`` uses the adaptive kernel from 256 envs up (it times the serial and the
+    threaded build and runs the faster; both give bit-identical results), ``True`` always, ``False``
+    the serial build. Info arrays have a leading
     ``num_envs`` axis and the single env's keys.
     """
 
@@ -61,7 +63,12 @@ class UBVMSStationVectorEnv(VectorEnv):
 
     def seed_streams(self, seed: int | list[int | None] | None) -> None:
         """Give sub-env i the stream a single env reset with ``seed + i`` (or ``seed[i]``) gets."""
-        seeds = [None if seed is None else seed + i for i in range(self.num_envs)] if not isinstance(seed, list) else seed
+        if isinstance(seed, (list, tuple)):
+            seeds = list(seed)
+        elif seed is None or (isinstance(seed, (int, np.integer)) and not isinstance(seed, bool)):
+            seeds = [None if seed is None else int(seed) + i for i in range(self.num_envs)]
+        else:
+            raise ValueError(f"seed must be an int, a list of ints (one per sub-env) or None, got {seed!r}")
         if len(seeds) != self.num_envs:
             raise ValueError(f"seed list has {len(seeds)} entries for {self.num_envs} envs")
         for i, s in enumerate(seeds):
@@ -86,6 +93,8 @@ class UBVMSStationVectorEnv(VectorEnv):
         return self.sim.obs.copy(), self._info()
 
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        if np.shape(actions) != self._actions.shape:
+            raise ValueError(f"actions must have shape {self._actions.shape} (num_envs, action_dim), got {np.shape(actions)}")
         self._actions[:] = actions
         self.sim.step(self._actions, self._autoreset)
         sim = self.sim

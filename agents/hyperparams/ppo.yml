@@ -4,7 +4,7 @@ UBVMS-Station-v0:
   n_timesteps: 1500000
   policy: MlpPolicy
   n_envs: 2
-  normalize: true
+  normalize: {norm_obs: true, norm_reward: false}
   env_kwargs: {action_mode: wrench}
   n_steps: 512
   batch_size: 512
@@ -20,7 +20,7 @@ UBVMS-StationResidual-v0:
   n_timesteps: 1500000
   policy: MlpPolicy
   n_envs: 2
-  normalize: true
+  normalize: {norm_obs: true, norm_reward: false}
   env_kwargs: {action_mode: wrench, expert: dobc_antsmc, residual_scale: 0.3}
   n_steps: 512
   batch_size: 512
