@@ -198,7 +198,7 @@ def measure_vector_env(opts: Options) -> list[Row]:
     return rows
 
 
-_JIT_PROBE = """
+_START_PROBE = """
 import time
 t0 = time.perf_counter()
 import gymnasium as gym
@@ -209,62 +209,39 @@ env.step(env.action_space.sample())
 t1 = time.perf_counter()
 venv = gym.make_vec("UBVMS-Station-v0", num_envs=4096, vectorization_mode="vector_entry_point")
 venv.reset(seed=0)
-venv.step(venv.action_space.sample())
-print(t1 - t0, time.perf_counter() - t0)
-"""
-
-
-def measure_jit_cost(opts: Options) -> list[Row]:
-    """First import + first step in fresh interpreters; this process has already warmed the cache."""
-    single, both = [], []
-    for _ in range(max(2, opts.repeats // 2)):
-        out = subprocess.run([sys.executable, "-c", _JIT_PROBE], capture_output=True, text=True, check=True)
-        a, b = (float(x) for x in out.stdout.split())
-        single.append(a)
-        both.append(b)
-    return [
-        Row(
-            key="jit_single",
-            label="JIT: import + first single-env step (warm cache)",
-            value=statistics.median(single),
-            unit="s",
-            samples=single,
-        ),
-        Row(
-            key="jit_single_and_vector",
-            label="JIT: ... + first 4096-env vector step",
-            value=statistics.median(both),
-            unit="s",
-            samples=both,
-        ),
-    ]
-
-
-_COLD_PROBE = """
-import time
-t0 = time.perf_counter()
-import gymnasium as gym
-import ubvms_gym
-env = gym.make("UBVMS-Station-v0")
-env.reset(seed=0)
-env.step(env.action_space.sample())
-t1 = time.perf_counter()
-venv = gym.make_vec("UBVMS-Station-v0", num_envs=4096, vectorization_mode="vector_entry_point")
-venv.reset(seed=0)
-for _ in range(20):  # the adaptive build compiles its threaded variant within the first steps
+for _ in range({vector_steps}):
     venv.step(venv.action_space.sample())
 print(t1 - t0, time.perf_counter() - t0)
 """
 
 
+def _start_probe(vector_steps: int, env: dict[str, str] | None = None) -> tuple[float, float]:
+    """In a fresh interpreter: seconds to import + first single-env step, and to the vector steps after."""
+    code = _START_PROBE.format(vector_steps=vector_steps)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, env=env)
+    single, both = (float(x) for x in out.stdout.split())
+    return single, both
+
+
+def measure_jit_cost(opts: Options) -> list[Row]:
+    """First import + first step in fresh interpreters; this process has already warmed the cache."""
+    runs = [_start_probe(1) for _ in range(max(2, opts.repeats // 2))]
+    single, both = [r[0] for r in runs], [r[1] for r in runs]
+    return [
+        Row(key="jit_single", label="JIT: import + first single-env step (warm cache)", value=statistics.median(single), unit="s", samples=single),
+        Row(key="jit_single_and_vector", label="JIT: ... + first 4096-env vector step", value=statistics.median(both), unit="s", samples=both),
+    ]
+
+
 def measure_cold_start(opts: Options) -> list[Row]:
-    """First import + first step with an empty numba cache (a fresh ``NUMBA_CACHE_DIR``): the compile cost."""
+    """First import + first step with an empty numba cache (a fresh ``NUMBA_CACHE_DIR``): the compile cost.
+
+    20 vector steps, because the adaptive build compiles its threaded variant within the first steps.
+    """
     import tempfile
 
     with tempfile.TemporaryDirectory() as cache:
-        env = {**os.environ, "NUMBA_CACHE_DIR": cache}
-        out = subprocess.run([sys.executable, "-c", _COLD_PROBE], capture_output=True, text=True, check=True, env=env)
-    single, both = (float(x) for x in out.stdout.split())
+        single, both = _start_probe(20, env={**os.environ, "NUMBA_CACHE_DIR": cache})
     return [
         Row(key="cold_single", label="cold cache: import + first single-env step", value=single, unit="s", samples=[single]),
         Row(key="cold_vector", label="cold cache: ... + 20 steps of the 4096-env vector env", value=both, unit="s", samples=[both]),
