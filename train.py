@@ -278,16 +278,21 @@ def write_expert_reference(run_dir: Path, eval_env: Any) -> float:
     return mean
 
 
+def obs_norm_stats(venv: Any) -> dict[str, Any] | None:
+    """The observation statistics a VecNormalize applies now (``agents.policy.ObsNormalizer``'s arguments)."""
+    if not getattr(venv, "norm_obs", False):
+        return None
+    rms = venv.obs_rms
+    return {"mean": rms.mean.tolist(), "var": rms.var.tolist(), "clip": float(venv.clip_obs), "eps": float(venv.epsilon)}
+
+
 def BestNormSaver(folder: Path, venv: Any) -> Any:  # noqa: N802  (an SB3 callback factory)
     """Callback for EvalCallback's new-best hook: record the step and normalisation of the best model."""
     from stable_baselines3.common.callbacks import BaseCallback
 
     class _Cb(BaseCallback):
         def _on_step(self) -> bool:
-            state: dict[str, Any] = {"timesteps": int(self.num_timesteps), "obs_norm": None}
-            if getattr(venv, "norm_obs", False):
-                rms = venv.obs_rms
-                state["obs_norm"] = {"mean": rms.mean.tolist(), "var": rms.var.tolist(), "clip": float(venv.clip_obs), "eps": float(venv.epsilon)}
+            state = {"timesteps": int(self.num_timesteps), "obs_norm": obs_norm_stats(venv)}
             folder.mkdir(parents=True, exist_ok=True)
             _atomic(folder / "best_state.json", lambda tmp: Path(tmp).write_text(json.dumps(state)))
             return True
@@ -325,8 +330,9 @@ def card_data(args: Args, cfg: dict[str, Any], venv: Any, wall: float, steps: in
         "command": cfg["command"],
         "train_suite": "train",
     }
-    if getattr(venv, "norm_obs", False):
-        data["obs_norm"] = {"mean": venv.obs_rms.mean.tolist(), "var": venv.obs_rms.var.tolist(), "clip": float(venv.clip_obs), "eps": float(venv.epsilon)}
+    stats = obs_norm_stats(venv)
+    if stats:
+        data["obs_norm"] = stats
     return data
 
 

@@ -17,7 +17,23 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
 from ubvms_gym.vector_env import UBVMSStationVectorEnv
 
 
-class SB3VecEnv(VecEnv):
+class _KernelVecEnv(VecEnv):
+    """What SB3's VecEnv asks of per-sub-env access, for adapters whose sub-envs share one kernel."""
+
+    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
+        raise AttributeError(f"{type(self).__name__}'s sub-envs share one simulation; cannot set {attr_name!r} per sub-env")
+
+    def env_method(self, method_name: str, *method_args: Any, indices: VecEnvIndices = None, **method_kwargs: Any) -> list[Any]:
+        raise AttributeError(f"{type(self).__name__} has no per-sub-env method {method_name!r}")
+
+    def env_is_wrapped(self, wrapper_class: type[gym.Wrapper], indices: VecEnvIndices = None) -> list[bool]:
+        return [False for _ in self._get_indices(indices)]
+
+    def get_images(self) -> Sequence[np.ndarray | None]:
+        return [None for _ in range(self.num_envs)]
+
+
+class SB3VecEnv(_KernelVecEnv):
     """``SB3VecEnv(num_envs, **env_kwargs)``: n sub-envs of ``UBVMS-Station-v0`` for SB3."""
 
     def __init__(self, num_envs: int = 1, max_episode_steps: int | None = None, **env_kwargs: Any) -> None:
@@ -62,20 +78,9 @@ class SB3VecEnv(VecEnv):
     def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
         return [getattr(self.venv, attr_name) for _ in self._get_indices(indices)]
 
-    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
-        raise AttributeError(f"SB3VecEnv shares one simulation; cannot set {attr_name!r} per sub-env")
-
-    def env_method(self, method_name: str, *method_args: Any, indices: VecEnvIndices = None, **method_kwargs: Any) -> list[Any]:
-        raise AttributeError(f"SB3VecEnv has no per-sub-env method {method_name!r}")
-
-    def env_is_wrapped(self, wrapper_class: type[gym.Wrapper], indices: VecEnvIndices = None) -> list[bool]:
-        return [False for _ in self._get_indices(indices)]
-
-    def get_images(self) -> Sequence[np.ndarray | None]:
-        return [None for _ in range(self.num_envs)]
 
 
-class SuiteVecEnv(VecEnv):
+class SuiteVecEnv(_KernelVecEnv):
     """Several scenarios side by side: ``envs_per_scenario`` sub-envs of each, as one SB3 VecEnv.
 
     Sub-envs are ordered scenario by scenario. Seeding with ``seed`` gives sub-env j the seed
@@ -135,14 +140,3 @@ class SuiteVecEnv(VecEnv):
     def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
         return [getattr(self.parts[i // self._k].venv, attr_name) for i in self._get_indices(indices)]
 
-    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
-        raise AttributeError(f"SuiteVecEnv cannot set {attr_name!r} per sub-env")
-
-    def env_method(self, method_name: str, *method_args: Any, indices: VecEnvIndices = None, **method_kwargs: Any) -> list[Any]:
-        raise AttributeError(f"SuiteVecEnv has no per-sub-env method {method_name!r}")
-
-    def env_is_wrapped(self, wrapper_class: type[gym.Wrapper], indices: VecEnvIndices = None) -> list[bool]:
-        return [False for _ in self._get_indices(indices)]
-
-    def get_images(self) -> Sequence[np.ndarray | None]:
-        return [None for _ in range(self.num_envs)]
