@@ -454,17 +454,24 @@ class SlidingModeController(Controller):
         )  # fmt: skip
 
     @property
-    def d_hat(self) -> np.ndarray:
-        """Current disturbance estimate per row, (n, 3), earth frame, m/s, m/s, rad/s (zeros without observer)."""
-        if not self.observer or self._state is None:
-            return np.zeros((0 if self._state is None else self._state.shape[0], 3))
+    def d_hat(self) -> np.ndarray | None:
+        """Current disturbance estimate per row, (n, 3), earth frame, m/s, m/s, rad/s; None without observer.
+
+        None (not zeros) so that recorders and plots do not show an estimate that does not exist.
+        """
+        if not self.observer:
+            return None
+        if self._state is None:
+            return np.zeros((0, 3))
         return self._state[:, _Z1 : _Z1 + 3].copy()
 
     @property
-    def d_hat_dot(self) -> np.ndarray:
-        """Current estimate of the disturbance's rate, (n, 3), m/s^2, m/s^2, rad/s^2."""
-        if not self.observer or self._state is None:
-            return np.zeros((0 if self._state is None else self._state.shape[0], 3))
+    def d_hat_dot(self) -> np.ndarray | None:
+        """Current estimate of the disturbance's rate, (n, 3), m/s^2, m/s^2, rad/s^2; None without observer."""
+        if not self.observer:
+            return None
+        if self._state is None:
+            return np.zeros((0, 3))
         return self._state[:, _Z2 : _Z2 + 3].copy()
 
 

@@ -134,3 +134,14 @@ def test_leaderboard_cli_smoke_writes_all_files(tmp_path: Path) -> None:
     data = json.loads((out / "results.json").read_text())
     assert data["ranking"][0] == "dobc_antsmc" and data["aggregate"]["zero"]["return"]["n"] == 2
     assert "| 1 | `dobc_antsmc` |" in (out / "LEADERBOARD.md").read_text()
+
+
+def test_runner_records_the_observer_estimate_only_for_controllers_that_have_one() -> None:
+    import baselines
+
+    with_obs = run(lambda env: baselines.make("dobc_antsmc", env), "test_gm_current", [0])[0]
+    without = run(lambda env: baselines.make("antsmc", env), "test_gm_current", [0])[0]
+    assert with_obs["d_hat"].shape == (400, 3) and "d_hat" not in without
+    # the estimate follows the true current once the observer has converged (after 2 s)
+    err = np.abs(with_obs["d_hat"][40:, :2] - with_obs["disturbance"][40:-1, :2]).max()
+    assert err < 0.02
