@@ -214,3 +214,18 @@ def test_plot_trajectory_and_comparison_write_pngs(tmp_path):
     plot_comparison({"zero": traj, "push": other}, tmp_path / "cmp.png")
     assert (tmp_path / "cmp.png").stat().st_size > 10_000
     env.close()
+
+
+def test_record_trajectory_gives_the_runner_s_trajectory_for_the_same_seed():
+    from ubvms_gym.runner import run
+
+    class Zero:
+        def predict(self, obs, state=None, episode_start=None, deterministic=True):
+            return np.zeros((np.shape(obs)[0], 3)) if np.ndim(obs) == 2 else np.zeros(3), None
+
+    env = gym.make("UBVMS-Station-v0", scenario="test_s1_3dof", action_mode="wrench")
+    single = R.record_trajectory(env, Zero(), seed=3)
+    batch = run(lambda venv: Zero(), "test_s1_3dof", [3], env_kwargs={"action_mode": "wrench"})[0]
+    assert single["onset"] == batch["onset"] == 4.5 and single["offset"] == batch["offset"] == 8.5
+    for key in ("obs", "reward", "pose_error", "wrench"):
+        np.testing.assert_array_equal(single[key], batch[key])

@@ -16,7 +16,7 @@ import numpy as np
 
 from ubvms_gym import kernel as K
 from ubvms_gym import scenarios
-from ubvms_gym.disturbances import MAX_ABS_VALUE, compile_specs, validate_specs
+from ubvms_gym.disturbances import IMPULSE, MAX_ABS_VALUE, STEP, compile_specs, validate_specs
 from ubvms_gym.flippers import FLIPPER_ACTION_DIM, pseudo_inverse
 from ubvms_gym.params import NOMINAL_FLIPPERS, THRUST_MODELS, FlipperParams, PlantParams
 
@@ -255,6 +255,14 @@ class Simulation:
         if self.status.any():
             bad = np.flatnonzero(self.status)
             raise ValueError(f"non-finite action for env(s) {bad.tolist()}: {actions[bad[0]].tolist()}")
+
+    def disturbance_events(self, i: int = 0) -> tuple[float | None, float | None]:
+        """Onset and offset (s) of env i's first step or impulse disturbance as drawn this episode, or None."""
+        for k in range(self.codes.shape[0]):
+            if self.codes[k, 2] in (STEP, IMPULSE):
+                start, dur = float(self.dval[i, k, 1]), float(self.dval[i, k, 2])
+                return start, start + dur
+        return None, None
 
     def true_plant(self, i: int = 0) -> PlantParams:
         """The (possibly perturbed) plant of env i this episode."""

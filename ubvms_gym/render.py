@@ -487,6 +487,7 @@ def _rollout(
         "scenario": base.config.scenario or "default",
         "seed": seed,
     }
+    traj["onset"], traj["offset"] = sim.disturbance_events(0)
     if d_hat and len(d_hat) == len(rewards):
         traj["d_hat"] = np.asarray(d_hat, dtype=np.float64)
     return traj
@@ -513,8 +514,8 @@ def record_trajectory(
         (m/s, m/s, rad/s); ``wrench`` (T, 3) step-mean body wrench (N, N, N m); ``flipper_forces``
         (T, 4) N; ``action`` (T, action_dim); ``reward`` (T,); ``obs`` (T+1, 15); ``d_hat`` (T, 3) if
         the policy has one; scalars ``dt`` (s), ``terminated``, ``diverged``, ``entrant``,
-        ``scenario`` (name or ``"default"``), ``seed``. The keys of ``ubvms_gym.runner.run``'s
-        trajectories, less ``onset``/``offset``.
+        ``scenario`` (name or ``"default"``), ``seed``, ``onset``/``offset``. The keys of
+        ``ubvms_gym.runner.run``'s trajectories.
     """
     return _rollout(env, policy, seed, max_steps, None, entrant)
 

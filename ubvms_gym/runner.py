@@ -17,7 +17,6 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from ubvms_gym.disturbances import IMPULSE, STEP
 from ubvms_gym.vector_env import UBVMSStationVectorEnv
 
 
@@ -29,16 +28,6 @@ class Policy(Protocol):
         episode_start: np.ndarray | None = None,
         deterministic: bool = True,
     ) -> tuple[np.ndarray, Any]: ...
-
-
-def _events(venv: UBVMSStationVectorEnv, i: int) -> tuple[float | None, float | None]:
-    """Onset and offset (s) of sub-env i's first step or impulse disturbance, as drawn."""
-    codes, dval = venv.sim.codes, venv.sim.dval
-    for k in range(codes.shape[0]):
-        if codes[k, 2] in (STEP, IMPULSE):
-            start, dur = float(dval[i, k, 1]), float(dval[i, k, 2])
-            return start, start + dur
-    return None, None
 
 
 def run(
@@ -72,7 +61,7 @@ def run(
 
     snapshot(obs, info)
     target = sim.target.copy()
-    events = [_events(venv, i) for i in range(n)]
+    events = [sim.disturbance_events(i) for i in range(n)]
     length = np.full(n, horizon)
     terminated = np.zeros(n, dtype=bool)
     diverged = np.zeros(n, dtype=bool)
