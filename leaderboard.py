@@ -80,7 +80,9 @@ def select(entrants: list[Entrant], names: Sequence[str] | None) -> list[Entrant
     return [by_name[n] for n in names]
 
 
-def score(entrants: list[Entrant], scenario_names: list[str], seeds: list[int], progress: bool = True) -> tuple[list[dict], dict]:
+def score(
+    entrants: list[Entrant], scenario_names: list[str], seeds: list[int], progress: bool = True
+) -> tuple[list[dict], dict]:
     """Run every entrant on every scenario; returns (per-episode rows, trajectories by scenario/entrant)."""
     rows: list[dict[str, Any]] = []
     trajs: dict[str, dict[str, list]] = {s: {} for s in scenario_names}
@@ -127,7 +129,12 @@ def markdown(agg: dict, rows: list[dict], suite: str, seeds: list[int], sources:
     metrics = list(METRICS)
     units = {m: METRICS[m][2] for m in metrics}
     better = {m: METRICS[m][1] for m in metrics}
-    head = " | ".join(f"{m} ({units[m]}, {'↑' if better[m] == 'higher' else '↓'})" if units[m] else f"{m} ({'↑' if better[m] == 'higher' else '↓'})" for m in metrics)
+    head = " | ".join(
+        f"{m} ({units[m]}, {'↑' if better[m] == 'higher' else '↓'})"
+        if units[m]
+        else f"{m} ({'↑' if better[m] == 'higher' else '↓'})"
+        for m in metrics
+    )
     lines = [
         f"# Leaderboard: suite `{suite}`, seeds {seeds[0]}..{seeds[-1]} ({len(seeds)} per scenario)",
         "",
@@ -141,7 +148,13 @@ def markdown(agg: dict, rows: list[dict], suite: str, seeds: list[int], sources:
         cells = " | ".join(_cell(agg[name][m]) for m in metrics)
         lines.append(f"| {rank} | `{name}` | {cells} | {agg[name]['return']['n_total']} |")
     scen = list(dict.fromkeys(r["scenario"] for r in rows))
-    lines += ["", "## Mean return per scenario", "", "| entrant | " + " | ".join(scen) + " |", "|" + "---|" * (len(scen) + 1)]
+    lines += [
+        "",
+        "## Mean return per scenario",
+        "",
+        "| entrant | " + " | ".join(scen) + " |",
+        "|" + "---|" * (len(scen) + 1),
+    ]
     for name in order:
         cells = []
         for s in scen:
@@ -205,13 +218,17 @@ def plot_examples(out: Path, agg: dict, trajs: dict, top: int = 3) -> Path | Non
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--suite", default="test", choices=scenarios.SUITES, help="scenario suite to score on")
     parser.add_argument("--scenarios", nargs="+", default=None, help="explicit scenario names (overrides --suite)")
     parser.add_argument("--seeds", type=int, default=10, help="seeds per scenario (0..N-1)")
     parser.add_argument("--out", type=Path, default=Path("results"), help="output folder")
     parser.add_argument("--entrants", nargs="+", default=None, help="entrant names (default: all)")
-    parser.add_argument("--models", type=Path, default=None, help="folder of trained agents (default agents/pretrained)")
+    parser.add_argument(
+        "--models", type=Path, default=None, help="folder of trained agents (default agents/pretrained)"
+    )
     parser.add_argument("--video", action="store_true", help="save a short clip of each top-3 entrant on one scenario")
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     args = parser.parse_args(argv)
@@ -238,7 +255,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     md = markdown(agg, rows, suite_name, seeds, sources)
     atomic_write(out / "LEADERBOARD.md", md)
     write_csv(out / "results.csv", rows)
-    payload = {"suite": suite_name, "scenarios": scen, "seeds": seeds, "aggregate": agg, "ranking": ranking(agg), "episodes": rows}
+    payload = {
+        "suite": suite_name,
+        "scenarios": scen,
+        "seeds": seeds,
+        "aggregate": agg,
+        "ranking": ranking(agg),
+        "episodes": rows,
+    }
     atomic_write(out / "results.json", json.dumps(payload, indent=1, allow_nan=True))
     plot_bars(out, agg)
     plot_examples(out, agg, trajs)

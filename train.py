@@ -40,21 +40,31 @@ class Args:
     """Command-line arguments (each field's help is its metadata)."""
 
     algo: str = field(default="sac", metadata={"help": "ppo or sac"})
-    residual: str | None = field(default=None, metadata={"help": "train a residual on this baseline (flag alone: dobc_antsmc)"})
+    residual: str | None = field(
+        default=None, metadata={"help": "train a residual on this baseline (flag alone: dobc_antsmc)"}
+    )
     timesteps: int | None = field(default=None, metadata={"help": "total env steps (default: the YAML's n_timesteps)"})
     seed: int = field(default=0, metadata={"help": "seed of the model and the training envs"})
-    n_envs: int | None = field(default=None, metadata={"help": "sub-envs per train scenario (default: the YAML's n_envs)"})
+    n_envs: int | None = field(
+        default=None, metadata={"help": "sub-envs per train scenario (default: the YAML's n_envs)"}
+    )
     out: Path = field(default=Path("runs"), metadata={"help": "folder in which the run folder is created"})
     resume: Path | None = field(default=None, metadata={"help": "run folder to continue from its last checkpoint"})
-    hyperparams: Path | None = field(default=None, metadata={"help": "YAML file (default agents/hyperparams/{algo}.yml)"})
-    eval_freq: int | None = field(default=None, metadata={"help": "evaluate on the train suite every N steps (0: never)"})
+    hyperparams: Path | None = field(
+        default=None, metadata={"help": "YAML file (default agents/hyperparams/{algo}.yml)"}
+    )
+    eval_freq: int | None = field(
+        default=None, metadata={"help": "evaluate on the train suite every N steps (0: never)"}
+    )
     checkpoint_freq: int | None = field(default=None, metadata={"help": "checkpoint every N steps"})
     threads: int = field(default=1, metadata={"help": "torch threads"})
     progress: bool = field(default=True, metadata={"help": "show a progress bar (--no-progress to hide)"})
 
 
 def parse_args(argv: list[str] | None = None) -> Args:
-    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(
+        description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     for f in fields(Args):
         flag = "--" + f.name.replace("_", "-")
         helptext = f.metadata["help"]
@@ -78,9 +88,15 @@ def parse_args(argv: list[str] | None = None) -> Args:
     if args.resume is not None:
         # A resumed run continues its own resolved config; other flags would be silently ignored.
         defaults = Args()
-        given = [f.name for f in fields(Args) if f.name not in ("resume", "progress", "threads") and getattr(args, f.name) != getattr(defaults, f.name)]
+        given = [
+            f.name
+            for f in fields(Args)
+            if f.name not in ("resume", "progress", "threads") and getattr(args, f.name) != getattr(defaults, f.name)
+        ]
         if given:
-            p.error(f"--resume continues the run's saved config; drop {', '.join('--' + g.replace('_', '-') for g in given)}")
+            p.error(
+                f"--resume continues the run's saved config; drop {', '.join('--' + g.replace('_', '-') for g in given)}"
+            )
         if not (args.resume / "config.yaml").exists():
             p.error(f"--resume {args.resume}: not a run folder (no config.yaml)")
     if args.residual is not None:
@@ -98,7 +114,9 @@ def load_hyperparams(path: Path, env_id: str) -> dict[str, Any]:
     except yaml.YAMLError as exc:
         raise ValueError(f"{path}: not valid YAML: {exc}") from exc
     if not isinstance(data, dict) or env_id not in data:
-        raise ValueError(f"{path}: no entry for env id {env_id!r}; has {sorted(data, key=str) if isinstance(data, dict) else data!r}")
+        raise ValueError(
+            f"{path}: no entry for env id {env_id!r}; has {sorted(data, key=str) if isinstance(data, dict) else data!r}"
+        )
     if not isinstance(data[env_id], dict):
         raise ValueError(f"{path}: {env_id}: the entry must be a mapping of hyperparameters, got {data[env_id]!r}")
     entry = dict(data[env_id])
@@ -113,7 +131,9 @@ def load_hyperparams(path: Path, env_id: str) -> dict[str, Any]:
     if not isinstance(norm, bool):
         valid = {"norm_obs", "norm_reward"}
         if not isinstance(norm, dict) or set(norm) - valid or not all(isinstance(v, bool) for v in norm.values()):
-            raise ValueError(f"{path}: {env_id}: normalize must be true, false or a mapping of {sorted(valid)} to booleans, got {norm!r}")
+            raise ValueError(
+                f"{path}: {env_id}: normalize must be true, false or a mapping of {sorted(valid)} to booleans, got {norm!r}"
+            )
     env_kwargs = entry.get("env_kwargs", {})
     if not isinstance(env_kwargs, dict):
         raise ValueError(f"{path}: {env_id}: env_kwargs must be a mapping, got {env_kwargs!r}")
@@ -192,22 +212,39 @@ def sb3_kwargs(algo: str, entry: dict[str, Any], path: Path) -> dict[str, Any]:
         raise ValueError(f"{path}: unknown {algo} hyperparameter(s) {unknown}")
     fixed = sorted(set(kw) & set(SET_BY_TRAIN))
     if fixed:
-        raise ValueError(f"{path}: {algo} hyperparameter(s) {fixed} are set by train.py (--seed, cpu, the run folder), not by the file")
+        raise ValueError(
+            f"{path}: {algo} hyperparameter(s) {fixed} are set by train.py (--seed, cpu, the run folder), not by the file"
+        )
     for key, value in kw.items():
         if not _yaml_fits(value, params[key].annotation):
-            raise ValueError(f"{path}: {algo} hyperparameter {key!r} must be of type {params[key].annotation}, got {value!r}")
+            raise ValueError(
+                f"{path}: {algo} hyperparameter {key!r} must be of type {params[key].annotation}, got {value!r}"
+            )
     pk = dict(kw.get("policy_kwargs") or {})
     if "activation_fn" in pk:
         name = pk["activation_fn"]
         if name not in ACTIVATIONS:
             raise ValueError(f"{path}: policy_kwargs.activation_fn {name!r} not one of {list(ACTIVATIONS)}")
-        pk["activation_fn"] = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU, "elu": torch.nn.ELU, "leaky_relu": torch.nn.LeakyReLU}[name]
+        pk["activation_fn"] = {
+            "tanh": torch.nn.Tanh,
+            "relu": torch.nn.ReLU,
+            "elu": torch.nn.ELU,
+            "leaky_relu": torch.nn.LeakyReLU,
+        }[name]
     if pk:
         kw["policy_kwargs"] = pk
     return kw
 
 
-def make_vec_env(env_kwargs: dict[str, Any], residual: dict[str, Any] | None, n_per_scenario: int, seed: int, normalize: dict[str, bool] | None, suite: str = "train", fixed: bool = False) -> Any:
+def make_vec_env(
+    env_kwargs: dict[str, Any],
+    residual: dict[str, Any] | None,
+    n_per_scenario: int,
+    seed: int,
+    normalize: dict[str, bool] | None,
+    suite: str = "train",
+    fixed: bool = False,
+) -> Any:
     """The train suite as one SB3 VecEnv (plus residual and VecMonitor/VecNormalize wrappers).
 
     ``fixed``: reseed on every reset (evaluation: every evaluation sees the same episodes).
@@ -270,10 +307,15 @@ def write_expert_reference(run_dir: Path, eval_env: Any) -> float:
         def predict(self, obs: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True) -> tuple:
             return np.zeros((len(obs), eval_env.action_space.shape[0]), dtype=np.float32), None
 
-    returns, _ = evaluate_policy(_ZeroResidual(), eval_env, n_eval_episodes=2 * eval_env.num_envs, return_episode_rewards=True)
+    returns, _ = evaluate_policy(
+        _ZeroResidual(), eval_env, n_eval_episodes=2 * eval_env.num_envs, return_episode_rewards=True
+    )
     mean = float(np.mean(returns))
     (run_dir / "eval").mkdir(exist_ok=True)
-    _atomic(run_dir / "eval" / "expert.json", lambda tmp: Path(tmp).write_text(json.dumps({"mean_return": mean, "returns": list(map(float, returns))})))
+    _atomic(
+        run_dir / "eval" / "expert.json",
+        lambda tmp: Path(tmp).write_text(json.dumps({"mean_return": mean, "returns": list(map(float, returns))})),
+    )
     print(f"expert alone on the evaluation episodes: mean return {mean:.3f}", file=sys.stderr)
     return mean
 
@@ -283,10 +325,15 @@ def obs_norm_stats(venv: Any) -> dict[str, Any] | None:
     if not getattr(venv, "norm_obs", False):
         return None
     rms = venv.obs_rms
-    return {"mean": rms.mean.tolist(), "var": rms.var.tolist(), "clip": float(venv.clip_obs), "eps": float(venv.epsilon)}
+    return {
+        "mean": rms.mean.tolist(),
+        "var": rms.var.tolist(),
+        "clip": float(venv.clip_obs),
+        "eps": float(venv.epsilon),
+    }
 
 
-def BestNormSaver(folder: Path, venv: Any) -> Any:  # noqa: N802  (an SB3 callback factory)
+def BestNormSaver(folder: Path, venv: Any) -> Any:
     """Callback for EvalCallback's new-best hook: record the step and normalisation of the best model."""
     from stable_baselines3.common.callbacks import BaseCallback
 
@@ -314,7 +361,9 @@ def save_checkpoint(run_dir: Path, model: Any, venv: Any) -> None:
     if hasattr(venv, "obs_rms"):
         _atomic(ck / "vecnormalize.pkl", lambda tmp: venv.save(tmp))
     _atomic(ck / "last.zip", lambda tmp: model.save(tmp))  # last: its presence means the set is complete
-    _atomic(ck / "progress.json", lambda tmp: Path(tmp).write_text(json.dumps({"num_timesteps": int(model.num_timesteps)})))
+    _atomic(
+        ck / "progress.json", lambda tmp: Path(tmp).write_text(json.dumps({"num_timesteps": int(model.num_timesteps)}))
+    )
 
 
 def card_data(args: Args, cfg: dict[str, Any], venv: Any, wall: float, steps: int) -> dict[str, Any]:
@@ -350,7 +399,9 @@ def resolve(args: Args) -> dict[str, Any]:
         }
         yaml_expert = env_kwargs.pop("expert", None)
         if yaml_expert is not None and yaml_expert != args.residual:
-            raise ValueError(f"{path}: {env_id}: env_kwargs.expert is {yaml_expert!r} but --residual is {args.residual!r}; make them agree")
+            raise ValueError(
+                f"{path}: {env_id}: env_kwargs.expert is {yaml_expert!r} but --residual is {args.residual!r}; make them agree"
+            )
     entry["env_kwargs"] = env_kwargs
     return {
         "env_id": env_id,
@@ -377,7 +428,16 @@ def train(args: Args) -> Path:
         run_dir = args.resume
         cfg = yaml.safe_load((run_dir / "config.yaml").read_text())
         saved = cfg["args"]
-        args = Args(**{**saved, "out": Path(saved["out"]), "resume": run_dir, "hyperparams": Path(cfg["hyperparams_file"]), "progress": args.progress, "threads": args.threads})
+        args = Args(
+            **{
+                **saved,
+                "out": Path(saved["out"]),
+                "resume": run_dir,
+                "hyperparams": Path(cfg["hyperparams_file"]),
+                "progress": args.progress,
+                "threads": args.threads,
+            }
+        )
         if not (run_dir / "checkpoints" / "last.zip").exists():
             raise SystemExit(f"{run_dir}: no checkpoint to resume from (checkpoints/last.zip)")
     else:
@@ -401,7 +461,15 @@ def train(args: Args) -> Path:
             model.load_replay_buffer(str(ck / "replay_buffer.pkl"))
         print(f"resuming {run_dir} at step {model.num_timesteps}", file=sys.stderr)
     else:
-        model = cls(entry.get("policy", "MlpPolicy"), venv, seed=args.seed, device="cpu", tensorboard_log=str(run_dir / "tb"), verbose=0, **kw)
+        model = cls(
+            entry.get("policy", "MlpPolicy"),
+            venv,
+            seed=args.seed,
+            device="cpu",
+            tensorboard_log=str(run_dir / "tb"),
+            verbose=0,
+            **kw,
+        )
         if cfg["residual"]:
             zero_init_actor(model)
     callbacks = [Checkpointer(run_dir, cfg["checkpoint_freq"], venv)]
@@ -422,9 +490,19 @@ def train(args: Args) -> Path:
         )  # fmt: skip
     remaining = cfg["timesteps"] - model.num_timesteps
     start = time.time()
-    wall_before = float(json.loads((run_dir / "wall.json").read_text())["wall_time_s"]) if (run_dir / "wall.json").exists() else 0.0
+    wall_before = (
+        float(json.loads((run_dir / "wall.json").read_text())["wall_time_s"])
+        if (run_dir / "wall.json").exists()
+        else 0.0
+    )
     if remaining > 0:
-        model.learn(remaining, callback=CallbackList(callbacks), reset_num_timesteps=not args.resume, progress_bar=args.progress, tb_log_name="run")
+        model.learn(
+            remaining,
+            callback=CallbackList(callbacks),
+            reset_num_timesteps=not args.resume,
+            progress_bar=args.progress,
+            tb_log_name="run",
+        )
     save_checkpoint(run_dir, model, venv)
     wall = wall_before + time.time() - start
     _atomic(run_dir / "wall.json", lambda tmp: Path(tmp).write_text(json.dumps({"wall_time_s": wall})))
@@ -435,7 +513,11 @@ def train(args: Args) -> Path:
     if best.exists():
         # The best model on the train-suite evaluation, with the normalisation it was evaluated with.
         state = json.loads(best.read_text())
-        best_card = {**card, **state, "selected": f"best train-suite evaluation, at step {state['timesteps']} of {card['timesteps']}"}
+        best_card = {
+            **card,
+            **state,
+            "selected": f"best train-suite evaluation, at step {state['timesteps']} of {card['timesteps']}",
+        }
         _atomic(run_dir / "best" / "best_model.json", lambda tmp: Path(tmp).write_text(json.dumps(best_card, indent=1)))
     print(f"{run_dir}: {model.num_timesteps} steps, {wall:.0f} s", file=sys.stderr)
     return run_dir

@@ -45,7 +45,8 @@ def card_markdown(name: str, card: dict[str, Any], results: dict[str, Any]) -> s
     lines = [
         f"# {name}",
         "",
-        f"- algorithm: {card['algo'].upper()}" + (f", residual on `{card['expert']}` (scale {card['residual_scale']})" if card.get("expert") else ""),
+        f"- algorithm: {card['algo'].upper()}"
+        + (f", residual on `{card['expert']}` (scale {card['residual_scale']})" if card.get("expert") else ""),
         f"- env id: `{card['env_id']}`, env keywords: `{card.get('env_kwargs', {})}`, trained on the `{card.get('train_suite', 'train')}` suite",
         f"- timesteps: {card['timesteps']:,}; wall time on the 2-core machine: {card['wall_time_s'] / 60:.1f} min; seed {card['seed']}",
         f"- selected: {card.get('selected', 'final model')}",

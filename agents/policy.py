@@ -44,7 +44,9 @@ class _Normalised:
         self.model = model
         self.norm = norm
 
-    def predict(self, obs: np.ndarray, state: Any = None, episode_start: Any = None, deterministic: bool = True) -> tuple[np.ndarray, Any]:
+    def predict(
+        self, obs: np.ndarray, state: Any = None, episode_start: Any = None, deterministic: bool = True
+    ) -> tuple[np.ndarray, Any]:
         x = obs if self.norm is None else self.norm(np.asarray(obs))
         return self.model.predict(x, state=state, episode_start=episode_start, deterministic=deterministic)
 
@@ -55,7 +57,9 @@ class LearnedPolicy:
     def __init__(self, model: Any, norm: ObsNormalizer | None) -> None:
         self.inner = _Normalised(model, norm)
 
-    def predict(self, observation: np.ndarray, state: Any = None, episode_start: Any = None, deterministic: bool = True) -> tuple[np.ndarray, Any]:
+    def predict(
+        self, observation: np.ndarray, state: Any = None, episode_start: Any = None, deterministic: bool = True
+    ) -> tuple[np.ndarray, Any]:
         obs = np.asarray(observation, dtype=np.float32)
         act, _ = self.inner.predict(obs.reshape(-1, OBS_DIM), deterministic=deterministic)
         act = np.asarray(act, dtype=np.float32)
@@ -88,7 +92,9 @@ def load_policy(path: str | Path, env: Any = None) -> Any:
         got = baselines.controllers.resolve_config(env)
         for key, value in wanted.items():
             if getattr(got, key) != value:
-                raise ValueError(f"{path}: the agent was trained with {key}={value!r}, the env has {key}={getattr(got, key)!r}")
+                raise ValueError(
+                    f"{path}: the agent was trained with {key}={value!r}, the env has {key}={getattr(got, key)!r}"
+                )
     if card.get("expert"):
         config = baselines.controllers.resolve_config(env) if env is not None else TaskConfig.build(**wanted)
         expert = baselines.make(card["expert"], config)

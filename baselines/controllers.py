@@ -179,7 +179,7 @@ class NoGains(_Gains):
 
 
 @njit(cache=True)
-def _saturate_row(i, tau_cmd, cap, b, b_pinv, f_max, forces, tau_out):  # noqa: ANN001, ANN201
+def _saturate_row(i, tau_cmd, cap, b, b_pinv, f_max, forces, tau_out):
     """Realisable wrench of row i (N, N, N m): ``B F`` with ``F = B^+ tau`` scaled as a whole to f_max.
 
     Direction-preserving, by the env's own allocation rule (``ubvms_gym.flippers.allocate``). The
@@ -198,7 +198,7 @@ def _saturate_row(i, tau_cmd, cap, b, b_pinv, f_max, forces, tau_out):  # noqa: 
 
 
 @njit(cache=True)
-def _body_from_channel(psi, a0, a1, a2, plant):  # noqa: ANN001, ANN201
+def _body_from_channel(psi, a0, a1, a2, plant):
     """``tau = M J(psi)^T a``: earth channel accelerations to the nominal body wrench, N, N, N m."""
     c = math.cos(psi)
     s = math.sin(psi)
@@ -206,7 +206,7 @@ def _body_from_channel(psi, a0, a1, a2, plant):  # noqa: ANN001, ANN201
 
 
 @njit(cache=True)
-def _observer_advance(i, st, x, y, psi, wx, wy, wr, h, nsub, l0, l1, l2):  # noqa: ANN001, ANN201
+def _observer_advance(i, st, x, y, psi, wx, wy, wr, h, nsub, l0, l1, l2):
     """Advance row i's observer over one control period to the new measurement (x, y, psi, J nu).
 
     ``nsub`` Euler substeps; the measurement is interpolated linearly from the stored previous one.
@@ -230,7 +230,7 @@ def _observer_advance(i, st, x, y, psi, wx, wy, wr, h, nsub, l0, l1, l2):  # noq
     st[i, _Z2], st[i, _Z2 + 1], st[i, _Z2 + 2] = c0, c1, c2
 
 
-def _dobc_impl(obs, start, st, dt, g, plant, law, use_obs, cap, b, b_pinv, f_max, forces, tau_cmd, tau_out):  # noqa: ANN001, ANN202
+def _dobc_impl(obs, start, st, dt, g, plant, law, use_obs, cap, b, b_pinv, f_max, forces, tau_cmd, tau_out):
     beta, p, q, k, eta = g[0], int(g[1]), int(g[2]), g[3], g[4]
     l0, l1, l2 = g[5], g[6], g[7]
     nsub = int(g[8])
@@ -271,7 +271,7 @@ _dobc_serial = njit(cache=True)(_dobc_impl)
 _dobc_parallel = njit(cache=True, parallel=True)(_dobc_impl)
 
 
-def _pid_impl(obs, start, st, dt, g, plant, cap, b, b_pinv, f_max, forces, tau_cmd, tau_out):  # noqa: ANN001, ANN202
+def _pid_impl(obs, start, st, dt, g, plant, cap, b, b_pinv, f_max, forces, tau_cmd, tau_out):
     tt = g[9]
     for i in prange(obs.shape[0]):
         x, y, psi = obs[i, 0], obs[i, 1], obs[i, 2]

@@ -27,7 +27,7 @@ _CBRT_MAGIC = np.int64(0x2A9F7893782DA1CE)
 
 
 @njit(cache=True)
-def cbrt(x):  # noqa: ANN001, ANN201
+def cbrt(x):
     """Real cube root of ``x >= 0``, relative error < 1e-14.
 
     A bit-pattern first guess and two Halley steps: about twice as fast as libm's ``cbrt`` in the
@@ -44,7 +44,7 @@ def cbrt(x):  # noqa: ANN001, ANN201
 
 
 @njit(cache=True)
-def real_power(x, num, den):  # noqa: ANN001, ANN201
+def real_power(x, num, den):
     """``x^(num/den)`` on the reals for integers ``num >= 0`` and odd ``den`` (odd or even root rule).
 
     ``den == 3`` (the seed's q) takes a cube root and an integer power instead of ``pow``: exact in
@@ -64,7 +64,7 @@ def real_power(x, num, den):  # noqa: ANN001, ANN201
 
 
 @njit(cache=True)
-def switch(s, phi):  # noqa: ANN001, ANN201
+def switch(s, phi):
     """The switching term: the seed's ``sign(s)`` for ``phi <= 0``, else the boundary layer ``sat(s / phi)``."""
     if phi > 0.0:
         return min(max(s / phi, -1.0), 1.0)
@@ -76,7 +76,7 @@ def switch(s, phi):  # noqa: ANN001, ANN201
 
 
 @njit(cache=True)
-def root_powers(x, n1, n2, den):  # noqa: ANN001, ANN201
+def root_powers(x, n1, n2, den):
     """``(x^(n1/den), x^(n2/den))`` by the odd/even root rule, sharing one root (see ``real_power``)."""
     ax = abs(x)
     c = cbrt(ax) if den == 3 else ax ** (1.0 / den)
@@ -95,7 +95,7 @@ def root_powers(x, n1, n2, den):  # noqa: ANN001, ANN201
 
 
 @njit(cache=True)
-def antsmc_law(e1, e2, d_hat, d_hat_dot, f, xdd, beta, p, q, k, eta, phi):  # noqa: ANN001, ANN201
+def antsmc_law(e1, e2, d_hat, d_hat_dot, f, xdd, beta, p, q, k, eta, phi):
     """Arctangent non-singular terminal sliding mode (seed eq. 10-11) for one channel.
 
     ``e1 = x_d - x1``, ``e2 = x_d' - x2``; ``f`` the channel's drift acceleration, ``xdd = x_d''``;
@@ -118,7 +118,7 @@ def antsmc_law(e1, e2, d_hat, d_hat_dot, f, xdd, beta, p, q, k, eta, phi):  # no
 
 
 @njit(cache=True)
-def ntsmc_law(e1, e2, d_hat, d_hat_dot, f, xdd, beta, p, q, k, eta, phi):  # noqa: ANN001, ANN201
+def ntsmc_law(e1, e2, d_hat, d_hat_dot, f, xdd, beta, p, q, k, eta, phi):
     """Conventional non-singular terminal sliding mode with the observer (Feng, Yu, Man 2002; SPEC 6).
 
     Surface ``s = e1 + (1/beta)(e2 - d_hat)^(p/q)``; law
@@ -132,7 +132,7 @@ def ntsmc_law(e1, e2, d_hat, d_hat_dot, f, xdd, beta, p, q, k, eta, phi):  # noq
 
 
 @njit(cache=True)
-def smc_law(law, e1, e2, d_hat, d_hat_dot, f, xdd, beta, p, q, k, eta, phi):  # noqa: ANN001, ANN201
+def smc_law(law, e1, e2, d_hat, d_hat_dot, f, xdd, beta, p, q, k, eta, phi):
     """Dispatch on ``law`` (``LAW_ANTSMC`` or ``LAW_NTSMC``); returns ``(tau_M, s)``."""
     if law == LAW_NTSMC:
         return ntsmc_law(e1, e2, d_hat, d_hat_dot, f, xdd, beta, p, q, k, eta, phi)
@@ -140,7 +140,7 @@ def smc_law(law, e1, e2, d_hat, d_hat_dot, f, xdd, beta, p, q, k, eta, phi):  # 
 
 
 @njit(cache=True)
-def observer_substep(z0, z1, z2, x1, w, h, l0, l1, l2, angular):  # noqa: ANN001, ANN201
+def observer_substep(z0, z1, z2, x1, w, h, l0, l1, l2, angular):
     """One explicit Euler step of length ``h`` (s) of the finite-time observer (seed eq. 7).
 
     ``z0' = v0 + w``, ``v0 = -l0 |z0 - x1|^(2/3) sign(z0 - x1) + z1``,

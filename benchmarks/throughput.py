@@ -42,7 +42,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-import ubvms_gym  # noqa: F401  (registers UBVMS-Station-v0)
+import ubvms_gym
 
 ENV_ID = "UBVMS-Station-v0"
 VECTOR_SIZES = (1, 64, 1024, 4096)
@@ -228,8 +228,20 @@ def measure_jit_cost(opts: Options) -> list[Row]:
     runs = [_start_probe(1) for _ in range(max(2, opts.repeats // 2))]
     single, both = [r[0] for r in runs], [r[1] for r in runs]
     return [
-        Row(key="jit_single", label="JIT: import + first single-env step (warm cache)", value=statistics.median(single), unit="s", samples=single),
-        Row(key="jit_single_and_vector", label="JIT: ... + first 4096-env vector step", value=statistics.median(both), unit="s", samples=both),
+        Row(
+            key="jit_single",
+            label="JIT: import + first single-env step (warm cache)",
+            value=statistics.median(single),
+            unit="s",
+            samples=single,
+        ),
+        Row(
+            key="jit_single_and_vector",
+            label="JIT: ... + first 4096-env vector step",
+            value=statistics.median(both),
+            unit="s",
+            samples=both,
+        ),
     ]
 
 
@@ -243,8 +255,20 @@ def measure_cold_start(opts: Options) -> list[Row]:
     with tempfile.TemporaryDirectory() as cache:
         single, both = _start_probe(20, env={**os.environ, "NUMBA_CACHE_DIR": cache})
     return [
-        Row(key="cold_single", label="cold cache: import + first single-env step", value=single, unit="s", samples=[single]),
-        Row(key="cold_vector", label="cold cache: ... + 20 steps of the 4096-env vector env", value=both, unit="s", samples=[both]),
+        Row(
+            key="cold_single",
+            label="cold cache: import + first single-env step",
+            value=single,
+            unit="s",
+            samples=[single],
+        ),
+        Row(
+            key="cold_vector",
+            label="cold cache: ... + 20 steps of the 4096-env vector env",
+            value=both,
+            unit="s",
+            samples=[both],
+        ),
     ]
 
 
@@ -352,7 +376,7 @@ def _try_import(name: str) -> Any:
         sys.path.append(root)  # the repository's top-level modules (leaderboard.py)
     try:
         return importlib.import_module(name)
-    except Exception:  # noqa: BLE001 (any failure means the row is skipped, with a note)
+    except Exception:
         return None
 
 
@@ -391,7 +415,11 @@ def measure_leaderboard_run_time(opts: Options) -> list[Row]:
         res = subprocess.run(cmd, cwd=root, capture_output=True, text=True)
         wall = time.perf_counter() - t0
     if res.returncode != 0:
-        return [Row.skipped(key, label, unit, f"failed: {res.stderr.strip().splitlines()[-1] if res.stderr else res.returncode}")]
+        return [
+            Row.skipped(
+                key, label, unit, f"failed: {res.stderr.strip().splitlines()[-1] if res.stderr else res.returncode}"
+            )
+        ]
     return [Row(key=key, label=label, value=wall, unit=unit, samples=[wall], note="process start and imports included")]
 
 

@@ -56,7 +56,9 @@ def _run_dir(tmp_path: Path) -> Path:
 @pytest.mark.parametrize("algo,residual", [("ppo", False), ("sac", False), ("sac", True)])
 def test_train_smoke_run_writes_model_card_config_and_command(tmp_path: Path, algo: str, residual: bool) -> None:
     extra = ["--residual"] if residual else []
-    res = _train(tmp_path, "--algo", algo, "--hyperparams", str(_tiny_yaml(tmp_path, algo)), "--eval-freq", "300", *extra)
+    res = _train(
+        tmp_path, "--algo", algo, "--hyperparams", str(_tiny_yaml(tmp_path, algo)), "--eval-freq", "300", *extra
+    )
     assert res.returncode == 0, res.stderr[-3000:]
     run = _run_dir(tmp_path)
     for name in ("model.zip", "model.json", "config.yaml", "command.txt", "checkpoints/last.zip"):
@@ -126,7 +128,9 @@ def test_resume_rejects_flags_it_would_ignore_and_load_policy_rejects_another_ac
 
 
 def test_load_policy_round_trip_gives_the_same_actions(tmp_path: Path) -> None:
-    res = _train(tmp_path, "--algo", "ppo", "--hyperparams", str(_tiny_yaml(tmp_path, "ppo")), "--eval-freq", "0", "--residual")
+    res = _train(
+        tmp_path, "--algo", "ppo", "--hyperparams", str(_tiny_yaml(tmp_path, "ppo")), "--eval-freq", "0", "--residual"
+    )
     assert res.returncode == 0, res.stderr[-3000:]
     run = _run_dir(tmp_path)
     a, b = agents.load_policy(run / "model.zip"), agents.load_policy(run / "model.zip")

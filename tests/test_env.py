@@ -105,7 +105,9 @@ def test_constant_current_drifts_vehicle_at_exactly_the_current() -> None:
     for _ in range(steps):
         sim.step(np.zeros((1, 3)))
     t = steps * 0.05
-    np.testing.assert_allclose(sim.state[0, :2], [0.25 * t * math.cos(2.0), 0.25 * t * math.sin(2.0)], rtol=0, atol=1e-13)
+    np.testing.assert_allclose(
+        sim.state[0, :2], [0.25 * t * math.cos(2.0), 0.25 * t * math.sin(2.0)], rtol=0, atol=1e-13
+    )
     np.testing.assert_array_equal(sim.state[0, 3:6], 0.0)  # the body does not move through the water
     np.testing.assert_allclose(sim.info_d[0, :2], [0.25 * math.cos(2.0), 0.25 * math.sin(2.0)], atol=1e-15)
 
@@ -117,7 +119,9 @@ def test_allocation_round_trip_inside_capacity() -> None:
     for _ in range(50):
         tau = rng.uniform(-0.2, 0.2, 3) * NOMINAL_FLIPPERS.wrench_capacity()
         np.testing.assert_allclose(b @ (b_pinv @ tau), tau, atol=1e-12)
-    np.testing.assert_allclose(NOMINAL_FLIPPERS.wrench_capacity(), [40 / math.sqrt(2), 40 / math.sqrt(2), 40 * 0.5 / math.sqrt(2)])
+    np.testing.assert_allclose(
+        NOMINAL_FLIPPERS.wrench_capacity(), [40 / math.sqrt(2), 40 / math.sqrt(2), 40 * 0.5 / math.sqrt(2)]
+    )
 
 
 @pytest.mark.parametrize("action_mode", ["flipper", "wrench"])
@@ -187,7 +191,9 @@ def test_flapping_model_mean_thrust_matches_its_inversion() -> None:
     for _ in range(20):  # 1 s = 2 flapping periods at 2 Hz
         sim.step(tau_n[None, :])
         forces.append(sim.info_tau[0].copy())
-    np.testing.assert_allclose(np.mean(forces, axis=0), tau_n * NOMINAL_FLIPPERS.wrench_capacity(), rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(
+        np.mean(forces, axis=0), tau_n * NOMINAL_FLIPPERS.wrench_capacity(), rtol=1e-6, atol=1e-9
+    )
 
 
 def test_diverging_plant_is_flagged_terminated_and_finite() -> None:
@@ -304,12 +310,34 @@ def test_out_of_range_actions_are_clipped() -> None:
         ({"scenario": "nope"}, "unknown scenario 'nope'; valid"),
         ({"disturbances": [{"channel": "current", "type": "constant", "axis": "x"}]}, "unknown channel 'current'"),
         ({"disturbances": [{"channel": "kinematic", "type": "gust", "axis": "x"}]}, "unknown type 'gust'"),
-        ({"disturbances": [{"channel": "kinematic", "type": "constant", "axis": "u", "magnitude": 1}]}, "unknown axis 'u'"),
-        ({"disturbances": [{"channel": "kinematic", "type": "constant", "axis": "x", "magnitude": 1, "decay": 2}]}, r"unknown key\(s\) \['decay'\]"),
-        ({"disturbances": [{"channel": "kinematic", "type": "constant", "axis": "x"}]}, "missing required field 'magnitude'"),
-        ({"disturbances": [{"channel": "kinematic", "type": "constant", "axis": "x", "magnitude": "big"}]}, "magnitude must be a number"),
-        ({"disturbances": [{"channel": "kinematic", "type": "sinusoid", "axis": "x", "amplitude": 1, "frequency": -1}]}, "frequency must be >= 0"),
-        ({"disturbances": [{"channel": "kinematic", "type": "gauss_markov", "axis": "xy", "sigma": 1, "tau": 5}]}, "missing required field 'direction'"),
+        (
+            {"disturbances": [{"channel": "kinematic", "type": "constant", "axis": "u", "magnitude": 1}]},
+            "unknown axis 'u'",
+        ),
+        (
+            {"disturbances": [{"channel": "kinematic", "type": "constant", "axis": "x", "magnitude": 1, "decay": 2}]},
+            r"unknown key\(s\) \['decay'\]",
+        ),
+        (
+            {"disturbances": [{"channel": "kinematic", "type": "constant", "axis": "x"}]},
+            "missing required field 'magnitude'",
+        ),
+        (
+            {"disturbances": [{"channel": "kinematic", "type": "constant", "axis": "x", "magnitude": "big"}]},
+            "magnitude must be a number",
+        ),
+        (
+            {
+                "disturbances": [
+                    {"channel": "kinematic", "type": "sinusoid", "axis": "x", "amplitude": 1, "frequency": -1}
+                ]
+            },
+            "frequency must be >= 0",
+        ),
+        (
+            {"disturbances": [{"channel": "kinematic", "type": "gauss_markov", "axis": "xy", "sigma": 1, "tau": 5}]},
+            "missing required field 'direction'",
+        ),
         ({"disturbances": {"channel": "kinematic"}}, "must be a list"),
         ({"reward_weights": {"speed": 1.0}}, "unknown reward weight 'speed'"),
         ({"substeps": 1}, "does not resolve the flapping"),

@@ -61,7 +61,7 @@ def test_max_deviation_and_recovery_time_after_onset() -> None:
 
 def _zero_policy(env: object) -> object:
     class Zero:
-        def predict(self, obs, state=None, episode_start=None, deterministic=True):  # noqa: ANN001, ANN202
+        def predict(self, obs, state=None, episode_start=None, deterministic=True):
             return np.zeros((obs.shape[0], 3)), state
 
     return Zero()

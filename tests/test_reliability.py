@@ -1009,7 +1009,11 @@ def _without(key: str) -> dict[str, Any]:
         ({**_HP_OK, "n_timesteps": 1.5e6}, "ppo", r"n_timesteps must be an integer"),
         ({**_HP_OK, "n_timesteps": 0}, "ppo", r"n_timesteps must be an integer >= 1"),
         ({**_HP_OK, "normalize": "yes"}, "ppo", r"normalize must be true, false or a mapping"),
-        ({**_HP_OK, "normalize": {"norm_obs": True, "norm_rew": True}}, "ppo", r"normalize must be true, false or a mapping"),
+        (
+            {**_HP_OK, "normalize": {"norm_obs": True, "norm_rew": True}},
+            "ppo",
+            r"normalize must be true, false or a mapping",
+        ),
         ({**_HP_OK, "policy": 3}, "ppo", r"policy must be a policy name"),
         ({**_HP_OK, "env_kwargs": ["wrench"]}, "ppo", r"env_kwargs must be a mapping"),
         ({**_HP_OK, "env_kwargs": {"actoin_mode": "wrench"}}, "ppo", r"env_kwargs: unknown key\(s\) \['actoin_mode'\]"),

@@ -1,6 +1,6 @@
 """Fill the README's generated sections from the project's own outputs (never edited by hand).
 
-    python tools/update_readme.py [--results results] [--reproduction docs/reproduction] [--throughput docs/throughput.json]
+python tools/update_readme.py [--results results] [--reproduction docs/reproduction] [--throughput docs/throughput.json]
 """
 
 from __future__ import annotations

@@ -47,7 +47,11 @@ def _pose(value: Any, name: str) -> tuple[np.ndarray, np.ndarray]:
         else:
             a = b = v
         for end in (a, b):
-            if isinstance(end, bool) or not isinstance(end, (int, float, np.integer, np.floating)) or not math.isfinite(end):
+            if (
+                isinstance(end, bool)
+                or not isinstance(end, (int, float, np.integer, np.floating))
+                or not math.isfinite(end)
+            ):
                 raise ValueError(f"{name}[{j}] ({comp}) must be finite numbers, got {v!r}")
             if abs(end) > MAX_ABS_VALUE:
                 raise ValueError(f"{name}[{j}] ({comp}) must be within +-{MAX_ABS_VALUE:g}, got {v!r}")
@@ -117,11 +121,21 @@ class TaskConfig:
         lo0, hi0 = _pose(task.get("initial_pose", DEFAULT_INITIAL_POSE), "initial_pose")
         lo1, hi1 = _pose(task.get("target_pose", DEFAULT_TARGET_POSE), "target_pose")
         dur = task.get("duration")
-        if dur is not None and (isinstance(dur, bool) or not isinstance(dur, (int, float)) or not 0 < dur <= MAX_ABS_VALUE):
+        if dur is not None and (
+            isinstance(dur, bool) or not isinstance(dur, (int, float)) or not 0 < dur <= MAX_ABS_VALUE
+        ):
             raise ValueError(f"duration must be a number of seconds in (0, {MAX_ABS_VALUE:g}], got {dur!r}")
-        if isinstance(control_period, bool) or not isinstance(control_period, (int, float)) or not MIN_CONTROL_PERIOD <= control_period <= 1:
+        if (
+            isinstance(control_period, bool)
+            or not isinstance(control_period, (int, float))
+            or not MIN_CONTROL_PERIOD <= control_period <= 1
+        ):
             raise ValueError(f"control_period must be in [{MIN_CONTROL_PERIOD:g}, 1] s, got {control_period!r}")
-        if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or not 1 <= substeps <= MAX_SUBSTEPS:
+        if (
+            isinstance(substeps, bool)
+            or not isinstance(substeps, (int, np.integer))
+            or not 1 <= substeps <= MAX_SUBSTEPS
+        ):
             raise ValueError(f"substeps must be an integer in [1, {MAX_SUBSTEPS}], got {substeps!r}")
         if dur is not None and dur < control_period:
             raise ValueError(f"duration must be at least one control period ({control_period} s), got {dur!r}")
@@ -134,11 +148,17 @@ class TaskConfig:
             )
         weights = dict(DEFAULT_REWARD_WEIGHTS)
         if reward_weights is not None and not isinstance(reward_weights, Mapping):
-            raise ValueError(f"reward_weights must be a dict of weights {list(DEFAULT_REWARD_WEIGHTS)}, got {reward_weights!r}")
+            raise ValueError(
+                f"reward_weights must be a dict of weights {list(DEFAULT_REWARD_WEIGHTS)}, got {reward_weights!r}"
+            )
         for k, v in dict(reward_weights or {}).items():
             if k not in DEFAULT_REWARD_WEIGHTS:
                 raise ValueError(f"unknown reward weight {k!r}; valid: {list(DEFAULT_REWARD_WEIGHTS)}")
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and 0 <= v <= MAX_ABS_VALUE):
+            if (
+                isinstance(v, bool)
+                or not isinstance(v, (int, float))
+                or not (math.isfinite(v) and 0 <= v <= MAX_ABS_VALUE)
+            ):
                 raise ValueError(f"reward weight {k!r} must be a number in [0, {MAX_ABS_VALUE:g}], got {v!r}")
             weights[k] = float(v)
         return cls(

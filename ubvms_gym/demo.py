@@ -19,8 +19,10 @@ def main() -> None:
             if term or trunc:
                 break
         err = float(np.hypot(*info["pose_error"][:2]))
-        print(f"{mode:8s} zero action: {steps} steps, return {total:.3f}, final position error {err:.3f} m, "
-              f"current {np.hypot(*info['disturbance'][:2]):.3f} m/s")
+        print(
+            f"{mode:8s} zero action: {steps} steps, return {total:.3f}, final position error {err:.3f} m, "
+            f"current {np.hypot(*info['disturbance'][:2]):.3f} m/s"
+        )
 
 
 if __name__ == "__main__":

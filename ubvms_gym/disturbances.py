@@ -132,8 +132,7 @@ def validate_spec(spec: Mapping[str, Any], where: str = "disturbance") -> dict[s
     unknown = sorted(set(spec) - allowed, key=str)
     if unknown:
         raise ValueError(
-            f"{where} (type {dtype!r}, axis {axis!r}) has unknown key(s) {unknown}; "
-            f"valid keys: {sorted(allowed)}"
+            f"{where} (type {dtype!r}, axis {axis!r}) has unknown key(s) {unknown}; valid keys: {sorted(allowed)}"
         )
     out: dict[str, Any] = {"channel": channel, "type": dtype, "axis": axis}
     for name, default in fields.items():
@@ -159,7 +158,9 @@ def validate_spec(spec: Mapping[str, Any], where: str = "disturbance") -> dict[s
             raise ValueError(f"{where} with axis {axis!r} is missing required field 'direction' (rad)")
         lo, hi = _range(spec["direction"], f"{where}.direction")
         if not (math.isfinite(lo) and math.isfinite(hi)) or max(abs(lo), abs(hi)) > MAX_ABS_VALUE:
-            raise ValueError(f"{where}.direction must be finite and within +-{MAX_ABS_VALUE:g} rad, got {spec['direction']!r}")
+            raise ValueError(
+                f"{where}.direction must be finite and within +-{MAX_ABS_VALUE:g} rad, got {spec['direction']!r}"
+            )
         out["direction"] = spec["direction"]
     return out
 
@@ -212,7 +213,7 @@ def compile_specs(specs: list[dict[str, Any]]) -> tuple[np.ndarray, np.ndarray, 
 
 
 @njit(cache=True)
-def disturbance_value(t, code_type, v0, v1, v2, state):  # noqa: ANN001, ANN201
+def disturbance_value(t, code_type, v0, v1, v2, state):
     """Value of one disturbance at time t (s) from its drawn slots v0-v2 and its process value.
 
     Scalars only: the kernel calls this per RK4 stage, where array views would cost refcounting.
@@ -230,7 +231,7 @@ def disturbance_value(t, code_type, v0, v1, v2, state):  # noqa: ANN001, ANN201
 
 
 @njit(cache=True)
-def add_disturbance(ch, ax, val, cos_dir, sin_dir, kx, ky, kp, mu, mv, mr):  # noqa: ANN001, ANN201
+def add_disturbance(ch, ax, val, cos_dir, sin_dir, kx, ky, kp, mu, mv, mr):
     """Add one plant disturbance's value ``val`` to the running sums ``(kx, ky, kp, mu, mv, mr)``.
 
     ``ch``/``ax`` are its channel and axis codes, ``cos_dir``/``sin_dir`` its direction (slots 4, 5)
@@ -260,7 +261,7 @@ def add_disturbance(ch, ax, val, cos_dir, sin_dir, kx, ky, kp, mu, mv, mr):  # n
 
 
 @njit(cache=True)
-def plant_disturbances(t, codes, dval, dstate, i):  # noqa: ANN001, ANN201
+def plant_disturbances(t, codes, dval, dstate, i):
     """Env i's summed kinematic d (earth; m/s, m/s, rad/s) and matched wrench (body; N, N, N m) at t.
 
     ``dval`` (n, nd, N_SLOTS) drawn slots, ``dstate`` (n, nd) process values.

@@ -20,7 +20,7 @@ FLIPPER_ACTION_DIM = 4 * N_FLIPPERS
 
 
 @njit(cache=True)
-def action_to_flipper_params(a, k, fp, out):  # noqa: ANN001, ANN201
+def action_to_flipper_params(a, k, fp, out):
     """Scale row k of actions (n, 16), clipped to [-1, 1], to physical flipper parameters in ``out[k]``.
 
     (A rad, f Hz, phi rad, theta rad) per flipper. Rows are indexed, not viewed, for the kernel.
@@ -37,7 +37,7 @@ def action_to_flipper_params(a, k, fp, out):  # noqa: ANN001, ANN201
 
 
 @njit(cache=True)
-def flipper_params_to_action(params, k, fp, out):  # noqa: ANN001, ANN201
+def flipper_params_to_action(params, k, fp, out):
     """Inverse of ``action_to_flipper_params``: row k of physical parameters to [-1, 1]^16 in ``out[k]``."""
     for i in range(4):
         out[k, 4 * i] = 2.0 * params[k, 4 * i] / fp[4] - 1.0
@@ -47,7 +47,7 @@ def flipper_params_to_action(params, k, fp, out):  # noqa: ANN001, ANN201
 
 
 @njit(cache=True)
-def allocate(tau_u, tau_v, tau_r, b_pinv, f_max, out, k, col):  # noqa: ANN001, ANN201
+def allocate(tau_u, tau_v, tau_r, b_pinv, f_max, out, k, col):
     """Flipper forces ``F = B^+ tau`` (N) into ``out[k, col:col + 4]``, scaled as a whole to f_max.
 
     Scaling the whole vector keeps the wrench's direction when the request is beyond capacity.
@@ -64,7 +64,7 @@ def allocate(tau_u, tau_v, tau_r, b_pinv, f_max, out, k, col):  # noqa: ANN001, 
 
 
 @njit(cache=True, error_model="numpy")  # numpy: no zero-division branches (fp is validated > 0)
-def invert_thrust(model, forces, col, fp, out, k):  # noqa: ANN001, ANN201
+def invert_thrust(model, forces, col, fp, out, k):
     """Flipper parameters (A, f, phi, theta) into ``out[k]`` whose mean thrust is ``forces[k, col:col+4]``.
 
     ``fal``: ``A = 0`` and ``theta = fal^-1(F / K_F)``, exact. ``flapping``: full frequency,
@@ -90,7 +90,7 @@ def pseudo_inverse(b: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True)
-def wrench_to_flipper_action_batch(tau, model, b_pinv, fp):  # noqa: ANN001, ANN201
+def wrench_to_flipper_action_batch(tau, model, b_pinv, fp):
     """Body wrenches (n, 3) in N, N, N m to flipper actions (n, 16) in [-1, 1], through the flippers.
 
     The path a controller's wrench takes in flipper mode: allocation, saturation, thrust inversion

@@ -110,7 +110,7 @@ _S30, _S27, _S31, _S11 = np.uint64(30), np.uint64(27), np.uint64(31), np.uint64(
 
 
 @njit(cache=True)
-def rng_uniform(rng, i):  # noqa: ANN001, ANN201
+def rng_uniform(rng, i):
     """Next uniform in [0, 1) of stream i (splitmix64, 53-bit mantissa)."""
     z = rng[i] + _GOLDEN
     rng[i] = z
@@ -121,7 +121,7 @@ def rng_uniform(rng, i):  # noqa: ANN001, ANN201
 
 
 @njit(cache=True)
-def rng_normal(rng, i):  # noqa: ANN001, ANN201
+def rng_normal(rng, i):
     """Next standard normal of stream i (Box-Muller, one draw per call)."""
     u1 = 1.0 - rng_uniform(rng, i)  # in (0, 1]
     u2 = rng_uniform(rng, i)
@@ -130,7 +130,7 @@ def rng_normal(rng, i):  # noqa: ANN001, ANN201
 
 
 @njit(cache=True)
-def _reset_one(i, state, target, cmd, cfg, pose_lo, pose_hi, plant_base, plant, codes, dlo, dhi, dval, dstate, rng):  # noqa: ANN001, ANN201, E501  # fmt: skip
+def _reset_one(i, state, target, cmd, cfg, pose_lo, pose_hi, plant_base, plant, codes, dlo, dhi, dval, dstate, rng):  # fmt: skip
     """Draw env i's episode (target, start pose, plant, disturbance values) from its own stream."""
     for j in range(3):
         target[i, j] = pose_lo[1, j] + (pose_hi[1, j] - pose_lo[1, j]) * rng_uniform(rng, i)
@@ -166,7 +166,7 @@ def _reset_one(i, state, target, cmd, cfg, pose_lo, pose_hi, plant_base, plant, 
 
 
 @njit(cache=True)
-def _force(model, amp, bias, s, c, kf, alpha, delta, fmax, slope, lim):  # noqa: ANN001, ANN201
+def _force(model, amp, bias, s, c, kf, alpha, delta, fmax, slope, lim):
     """``physics.flipper_thrust`` at (s, c) = sin, cos of Phi + phi; for flapping ``bias`` is its factor."""
     if model == 0:
         return thrust_fal_terms(amp * s + bias, kf, alpha, delta, fmax, slope)
@@ -174,13 +174,13 @@ def _force(model, amp, bias, s, c, kf, alpha, delta, fmax, slope, lim):  # noqa:
 
 
 @njit(cache=True)
-def _advance(s, c, cd, sd):  # noqa: ANN001, ANN201
+def _advance(s, c, cd, sd):
     """A flipper's (sin, cos) of its phase advanced by half a substep (angle addition)."""
     return s * cd + c * sd, c * cd - s * sd
 
 
 @njit(cache=True)
-def _deriv(psi, u, v, r, tu, tv, tr, kx, ky, kp, m1, m2, im1, im2, im6, d1, d2, d6, q1, q2, q6):  # noqa: ANN001, ANN201
+def _deriv(psi, u, v, r, tu, tv, tr, kx, ky, kp, m1, m2, im1, im2, im6, d1, d2, d6, q1, q2, q6):
     """``eta' = J(psi) nu + d`` and ``nu' = M^-1(tau - C nu - D nu)`` (SPEC section 2)."""
     s, c = sincos(psi)
     ex, ey, er = earth_velocity_cs(c, s, u, v, r)
@@ -189,7 +189,7 @@ def _deriv(psi, u, v, r, tu, tv, tr, kx, ky, kp, m1, m2, im1, im2, im6, d1, d2, 
 
 
 @njit(cache=True)
-def _integrate_block(lane, tab, m, kc, nsub, varying, model, sqrt_alpha):  # noqa: ANN001, ANN201
+def _integrate_block(lane, tab, m, kc, nsub, varying, model, sqrt_alpha):
     """Advance the block's m envs by one control period: ``nsub`` RK4 substeps, flapping resolved.
 
     In: ``lane`` fields pose, velocity, plant, flipper parameters and start phases; ``tab`` the
@@ -224,13 +224,13 @@ def _integrate_block(lane, tab, m, kc, nsub, varying, model, sqrt_alpha):  # noq
         sd2, cd2 = sincos(math.pi * lane[(F_FREQ + 2) * L + e] * h)
         sd3, cd3 = sincos(math.pi * lane[(F_FREQ + 3) * L + e] * h)
         f0 = _force(model, lane[F_AMP * L + e], lane[F_BIAS * L + e], s0, c0, kf, alpha, delta, fmax, slope, lim)
-        f1 = _force(model, lane[(F_AMP + 1) * L + e], lane[(F_BIAS + 1) * L + e], s1, c1, kf, alpha, delta, fmax, slope, lim)  # noqa: E501  # fmt: skip
-        f2 = _force(model, lane[(F_AMP + 2) * L + e], lane[(F_BIAS + 2) * L + e], s2, c2, kf, alpha, delta, fmax, slope, lim)  # noqa: E501  # fmt: skip
-        f3 = _force(model, lane[(F_AMP + 3) * L + e], lane[(F_BIAS + 3) * L + e], s3, c3, kf, alpha, delta, fmax, slope, lim)  # noqa: E501  # fmt: skip
-        lane[F_SIN * L + e], lane[(F_SIN + 1) * L + e], lane[(F_SIN + 2) * L + e], lane[(F_SIN + 3) * L + e] = s0, s1, s2, s3  # noqa: E501  # fmt: skip
-        lane[F_COS * L + e], lane[(F_COS + 1) * L + e], lane[(F_COS + 2) * L + e], lane[(F_COS + 3) * L + e] = c0, c1, c2, c3  # noqa: E501  # fmt: skip
-        lane[F_CROT * L + e], lane[(F_CROT + 1) * L + e], lane[(F_CROT + 2) * L + e], lane[(F_CROT + 3) * L + e] = cd0, cd1, cd2, cd3  # noqa: E501  # fmt: skip
-        lane[F_SROT * L + e], lane[(F_SROT + 1) * L + e], lane[(F_SROT + 2) * L + e], lane[(F_SROT + 3) * L + e] = sd0, sd1, sd2, sd3  # noqa: E501  # fmt: skip
+        f1 = _force(model, lane[(F_AMP + 1) * L + e], lane[(F_BIAS + 1) * L + e], s1, c1, kf, alpha, delta, fmax, slope, lim)  # fmt: skip
+        f2 = _force(model, lane[(F_AMP + 2) * L + e], lane[(F_BIAS + 2) * L + e], s2, c2, kf, alpha, delta, fmax, slope, lim)  # fmt: skip
+        f3 = _force(model, lane[(F_AMP + 3) * L + e], lane[(F_BIAS + 3) * L + e], s3, c3, kf, alpha, delta, fmax, slope, lim)  # fmt: skip
+        lane[F_SIN * L + e], lane[(F_SIN + 1) * L + e], lane[(F_SIN + 2) * L + e], lane[(F_SIN + 3) * L + e] = s0, s1, s2, s3  # fmt: skip
+        lane[F_COS * L + e], lane[(F_COS + 1) * L + e], lane[(F_COS + 2) * L + e], lane[(F_COS + 3) * L + e] = c0, c1, c2, c3  # fmt: skip
+        lane[F_CROT * L + e], lane[(F_CROT + 1) * L + e], lane[(F_CROT + 2) * L + e], lane[(F_CROT + 3) * L + e] = cd0, cd1, cd2, cd3  # fmt: skip
+        lane[F_SROT * L + e], lane[(F_SROT + 1) * L + e], lane[(F_SROT + 2) * L + e], lane[(F_SROT + 3) * L + e] = sd0, sd1, sd2, sd3  # fmt: skip
         lane[F_FMEAN * L + e] = w * f0
         lane[(F_FMEAN + 1) * L + e] = w * f1
         lane[(F_FMEAN + 2) * L + e] = w * f2
@@ -249,10 +249,10 @@ def _integrate_block(lane, tab, m, kc, nsub, varying, model, sqrt_alpha):  # noq
             im1, im2, im6 = lane[F_IM1 * L + e], lane[F_IM2 * L + e], lane[F_IM6 * L + e]
             d1, d2, d6 = lane[F_D1 * L + e], lane[F_D2 * L + e], lane[F_D6 * L + e]
             q1, q2, q6 = lane[F_Q1 * L + e], lane[F_Q2 * L + e], lane[F_Q6 * L + e]
-            a0, a1, a2, a3 = lane[F_AMP * L + e], lane[(F_AMP + 1) * L + e], lane[(F_AMP + 2) * L + e], lane[(F_AMP + 3) * L + e]  # noqa: E501  # fmt: skip
-            e0, e1, e2, e3 = lane[F_BIAS * L + e], lane[(F_BIAS + 1) * L + e], lane[(F_BIAS + 2) * L + e], lane[(F_BIAS + 3) * L + e]  # noqa: E501  # fmt: skip
-            cd0, cd1, cd2, cd3 = lane[F_CROT * L + e], lane[(F_CROT + 1) * L + e], lane[(F_CROT + 2) * L + e], lane[(F_CROT + 3) * L + e]  # noqa: E501  # fmt: skip
-            sd0, sd1, sd2, sd3 = lane[F_SROT * L + e], lane[(F_SROT + 1) * L + e], lane[(F_SROT + 2) * L + e], lane[(F_SROT + 3) * L + e]  # noqa: E501  # fmt: skip
+            a0, a1, a2, a3 = lane[F_AMP * L + e], lane[(F_AMP + 1) * L + e], lane[(F_AMP + 2) * L + e], lane[(F_AMP + 3) * L + e]  # fmt: skip
+            e0, e1, e2, e3 = lane[F_BIAS * L + e], lane[(F_BIAS + 1) * L + e], lane[(F_BIAS + 2) * L + e], lane[(F_BIAS + 3) * L + e]  # fmt: skip
+            cd0, cd1, cd2, cd3 = lane[F_CROT * L + e], lane[(F_CROT + 1) * L + e], lane[(F_CROT + 2) * L + e], lane[(F_CROT + 3) * L + e]  # fmt: skip
+            sd0, sd1, sd2, sd3 = lane[F_SROT * L + e], lane[(F_SROT + 1) * L + e], lane[(F_SROT + 2) * L + e], lane[(F_SROT + 3) * L + e]  # fmt: skip
             # Midpoint: phases advanced by h / 2.
             s0, c0 = _advance(lane[F_SIN * L + e], lane[F_COS * L + e], cd0, sd0)
             s1, c1 = _advance(lane[(F_SIN + 1) * L + e], lane[(F_COS + 1) * L + e], cd1, sd1)
@@ -285,8 +285,8 @@ def _integrate_block(lane, tab, m, kc, nsub, varying, model, sqrt_alpha):  # noq
             lane[(F_FMEAN + 1) * L + e] = fm1 + w2 * f1
             lane[(F_FMEAN + 2) * L + e] = fm2 + w2 * f2
             lane[(F_FMEAN + 3) * L + e] = fm3 + w2 * f3
-            lane[F_SIN * L + e], lane[(F_SIN + 1) * L + e], lane[(F_SIN + 2) * L + e], lane[(F_SIN + 3) * L + e] = s0, s1, s2, s3  # noqa: E501  # fmt: skip
-            lane[F_COS * L + e], lane[(F_COS + 1) * L + e], lane[(F_COS + 2) * L + e], lane[(F_COS + 3) * L + e] = c0, c1, c2, c3  # noqa: E501  # fmt: skip
+            lane[F_SIN * L + e], lane[(F_SIN + 1) * L + e], lane[(F_SIN + 2) * L + e], lane[(F_SIN + 3) * L + e] = s0, s1, s2, s3  # fmt: skip
+            lane[F_COS * L + e], lane[(F_COS + 1) * L + e], lane[(F_COS + 2) * L + e], lane[(F_COS + 3) * L + e] = c0, c1, c2, c3  # fmt: skip
             # RK4 on (eta, nu); the midpoint wrench serves stages 2 and 3.
             kxm, kym, kpm = tab[o1 + e], tab[o1 + L + e], tab[o1 + 2 * L + e]
             ka1, ka2, ka3, ka4, ka5, ka6 = _deriv(
@@ -329,7 +329,7 @@ def _integrate_block(lane, tab, m, kc, nsub, varying, model, sqrt_alpha):  # noq
 
 
 @njit(cache=True, nogil=True)
-def check_actions(lo, hi, actions, reset_mask, status):  # noqa: ANN001, ANN201
+def check_actions(lo, hi, actions, reset_mask, status):
     """Flag (``status``) non-finite actions of envs lo..hi-1 not being reset; True when all are finite.
 
     Every action is checked before any env steps, so a bad action leaves the whole batch untouched.
@@ -347,7 +347,7 @@ def check_actions(lo, hi, actions, reset_mask, status):  # noqa: ANN001, ANN201
 
 
 @njit(cache=True, nogil=True)
-def step_rows(lo, hi, check, actions, reset_mask, state, target, cmd, cfg, fp, b, b_pinv, cap, pose_lo, pose_hi, plant_base, plant, codes, dlo, dhi, dval, dstate, rng, work, obs, rew, term, trunc, diverged, info_err, info_d, info_tau, info_f, status):  # noqa: ANN001, ANN201, E501  # fmt: skip
+def step_rows(lo, hi, check, actions, reset_mask, state, target, cmd, cfg, fp, b, b_pinv, cap, pose_lo, pose_hi, plant_base, plant, codes, dlo, dhi, dval, dstate, rng, work, obs, rew, term, trunc, diverged, info_err, info_d, info_tau, info_f, status):  # fmt: skip
     """Step (or reset, per ``reset_mask``) envs lo..hi-1, leaving the others untouched.
 
     ``check``: first ``check_actions`` on these rows (and step nothing if one is bad). The whole
@@ -397,7 +397,7 @@ def step_rows(lo, hi, check, actions, reset_mask, state, target, cmd, cfg, fp, b
             diverged[i] = False
             rew[i] = 0.0
             if reset_mask[i]:
-                _reset_one(i, state, target, cmd, cfg, pose_lo, pose_hi, plant_base, plant, codes, dlo, dhi, dval, dstate, rng)  # noqa: E501  # fmt: skip
+                _reset_one(i, state, target, cmd, cfg, pose_lo, pose_hi, plant_base, plant, codes, dlo, dhi, dval, dstate, rng)  # fmt: skip
                 for j in range(3):
                     info_tau[i, j] = 0.0
                 for j in range(4):
@@ -460,8 +460,8 @@ def step_rows(lo, hi, check, actions, reset_mask, state, target, cmd, cfg, fp, b
                 for k in range(nd):
                     ch = codes[k, 0]
                     if ch != OBSERVATION:
-                        val = disturbance_value(ts, codes[k, 2], dval[i, k, 0], dval[i, k, 1], dval[i, k, 2], dstate[i, k])  # noqa: E501  # fmt: skip
-                        kx, ky, kp, mu, mv, mr = add_disturbance(ch, codes[k, 1], val, dval[i, k, 4], dval[i, k, 5], kx, ky, kp, mu, mv, mr)  # noqa: E501  # fmt: skip
+                        val = disturbance_value(ts, codes[k, 2], dval[i, k, 0], dval[i, k, 1], dval[i, k, 2], dstate[i, k])  # fmt: skip
+                        kx, ky, kp, mu, mv, mr = add_disturbance(ch, codes[k, 1], val, dval[i, k, 4], dval[i, k, 5], kx, ky, kp, mu, mv, mr)  # fmt: skip
                 o = s * 6 * LANES + q
                 tab[o] = kx
                 tab[o + LANES] = ky
@@ -579,7 +579,7 @@ def step_rows(lo, hi, check, actions, reset_mask, state, target, cmd, cfg, fp, b
                 ch = codes[k, 0]
                 if ch != OBSERVATION:
                     val = disturbance_value(t, codes[k, 2], dval[i, k, 0], dval[i, k, 1], dval[i, k, 2], dstate[i, k])
-                    kx, ky, kp, mu, mv, mr = add_disturbance(ch, codes[k, 1], val, dval[i, k, 4], dval[i, k, 5], kx, ky, kp, mu, mv, mr)  # noqa: E501  # fmt: skip
+                    kx, ky, kp, mu, mv, mr = add_disturbance(ch, codes[k, 1], val, dval[i, k, 4], dval[i, k, 5], kx, ky, kp, mu, mv, mr)  # fmt: skip
             info_d[i, 0] = kx
             info_d[i, 1] = ky
             info_d[i, 2] = kp
@@ -589,7 +589,7 @@ def step_rows(lo, hi, check, actions, reset_mask, state, target, cmd, cfg, fp, b
 # The builds: serial (the single env's), prange, and the vector env's choice between the two.
 
 
-def step_batch_serial(actions, reset_mask, state, *arrays) -> None:  # noqa: ANN001
+def step_batch_serial(actions, reset_mask, state, *arrays) -> None:
     """Step (or reset, per ``reset_mask``) every env in one compiled call on the calling thread.
 
     Arguments: the arrays of the module docstring and the outputs, in ``Simulation._call`` order
@@ -599,14 +599,14 @@ def step_batch_serial(actions, reset_mask, state, *arrays) -> None:  # noqa: ANN
     step_rows(0, state.shape[0], True, actions, reset_mask, state, *arrays)
 
 
-def _step_batch_prange(actions, reset_mask, state, target, cmd, cfg, fp, b, b_pinv, cap, pose_lo, pose_hi, plant_base, plant, codes, dlo, dhi, dval, dstate, rng, work, obs, rew, term, trunc, diverged, info_err, info_d, info_tau, info_f, status):  # noqa: ANN001, ANN202, E501  # fmt: skip
+def _step_batch_prange(actions, reset_mask, state, target, cmd, cfg, fp, b, b_pinv, cap, pose_lo, pose_hi, plant_base, plant, codes, dlo, dhi, dval, dstate, rng, work, obs, rew, term, trunc, diverged, info_err, info_d, info_tau, info_f, status):  # fmt: skip
     n = state.shape[0]
     if not check_actions(0, n, actions, reset_mask, status):
         return
     # A few slices per thread, not one task per env: each task's call costs some atomic refcounts.
     nslice = max(1, min(n // MIN_CHUNK, MAX_SLICES))
     for c in prange(nslice):
-        step_rows(n * c // nslice, n * (c + 1) // nslice, False, actions, reset_mask, state, target, cmd, cfg, fp, b, b_pinv, cap, pose_lo, pose_hi, plant_base, plant, codes, dlo, dhi, dval, dstate, rng, work, obs, rew, term, trunc, diverged, info_err, info_d, info_tau, info_f, status)  # noqa: E501  # fmt: skip
+        step_rows(n * c // nslice, n * (c + 1) // nslice, False, actions, reset_mask, state, target, cmd, cfg, fp, b, b_pinv, cap, pose_lo, pose_hi, plant_base, plant, codes, dlo, dhi, dval, dstate, rng, work, obs, rew, term, trunc, diverged, info_err, info_d, info_tau, info_f, status)  # fmt: skip
 
 
 #: The same step with numba ``prange`` over slices of the batch (numba's threading layer, OpenMP by
@@ -673,14 +673,14 @@ class AdaptiveStepBatch:
     A forked child never uses ``prange`` if its parent did (GNU OpenMP does not survive a fork).
     """
 
-    def __init__(self, serial, threaded) -> None:  # noqa: ANN001
+    def __init__(self, serial, threaded) -> None:
         self._builds = (serial, threaded)
         self._tuners: dict[tuple, _Tuner] = {}
         self._pid = os.getpid()
         self._threaded_used = False
         self._threaded_ok = True
 
-    def __call__(self, actions, reset_mask, state, *arrays) -> None:  # noqa: ANN001
+    def __call__(self, actions, reset_mask, state, *arrays) -> None:
         n = state.shape[0]
         if os.getpid() != self._pid:
             self._pid = os.getpid()

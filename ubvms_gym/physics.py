@@ -24,7 +24,7 @@ TWO_PI = 2.0 * math.pi
 
 
 @njit(cache=True)
-def body_accel_terms(u, v, r, tau_u, tau_v, tau_r, m1, m2, inv_m1, inv_m2, inv_m6, d1, d2, d6, dq1, dq2, dq6):  # noqa: ANN001, ANN201, E501
+def body_accel_terms(u, v, r, tau_u, tau_v, tau_r, m1, m2, inv_m1, inv_m2, inv_m6, d1, d2, d6, dq1, dq2, dq6):
     """``nu' = M^-1 (tau - C(nu) nu - D(nu) nu)`` (seed eq. 4, SPEC section 2) from scalar parameters.
 
     The kernel's form: ``inv_m*`` are ``1 / m1``, ``1 / m2``, ``1 / m6`` (computed once per step, so
@@ -38,7 +38,7 @@ def body_accel_terms(u, v, r, tau_u, tau_v, tau_r, m1, m2, inv_m1, inv_m2, inv_m
 
 
 @njit(cache=True)
-def body_accel(u, v, r, tau_u, tau_v, tau_r, plant, i):  # noqa: ANN001, ANN201
+def body_accel(u, v, r, tau_u, tau_v, tau_r, plant, i):
     """``nu' = M^-1 (tau - C(nu) nu - D(nu) nu)`` (seed eq. 4, SPEC section 2); see ``body_accel_terms``.
 
     ``plant[i]`` is a ``PlantParams.as_array()`` row: m1, m2, m6, d1, d2, d6, dq1, dq2, dq6 (the
@@ -54,13 +54,13 @@ def body_accel(u, v, r, tau_u, tau_v, tau_r, plant, i):  # noqa: ANN001, ANN201
 
 
 @njit(cache=True)
-def earth_velocity_cs(cos_psi, sin_psi, u, v, r):  # noqa: ANN001, ANN201
+def earth_velocity_cs(cos_psi, sin_psi, u, v, r):
     """``J(psi) nu`` given ``cos(psi)`` and ``sin(psi)`` (SPEC section 1), m/s, rad/s."""
     return cos_psi * u - sin_psi * v, sin_psi * u + cos_psi * v, r
 
 
 @njit(cache=True)
-def earth_velocity(psi, u, v, r):  # noqa: ANN001, ANN201
+def earth_velocity(psi, u, v, r):
     """``J(psi) nu``: body velocity rotated into the earth frame (SPEC section 1), m/s, rad/s."""
     return earth_velocity_cs(math.cos(psi), math.sin(psi), u, v, r)
 
@@ -78,7 +78,7 @@ _C4, _C5, _C6 = -2.75573143513906633035e-07, 2.08757232129817482790e-09, -1.1359
 
 
 @njit(cache=True)
-def sincos(x):  # noqa: ANN001, ANN201
+def sincos(x):
     """``(sin(x), cos(x))`` without libm calls, to about 1 ulp for |x| < 1e5 (x in rad)."""
     fn = np.floor(x * _TWO_OVER_PI + 0.5)  # np.floor stays a float (math.floor returns an int)
     y = (x - fn * _PIO2_1) - fn * _PIO2_1T
@@ -95,13 +95,13 @@ def sincos(x):  # noqa: ANN001, ANN201
 
 
 @njit(cache=True)
-def wrap_angle(a):  # noqa: ANN001, ANN201
+def wrap_angle(a):
     """Wrap an angle to (-pi, pi], rad."""
     return a - TWO_PI * np.ceil((a - math.pi) / TWO_PI)  # np.ceil: no round trip through an int
 
 
 @njit(cache=True)
-def fal(e, alpha, delta):  # noqa: ANN001, ANN201
+def fal(e, alpha, delta):
     """Han's ``fal(e; alpha, delta)``: ``|e|^alpha sign(e)`` beyond ``delta``, ``e / delta^(1-alpha)`` inside."""
     ae = abs(e)
     if ae > delta:
@@ -111,7 +111,7 @@ def fal(e, alpha, delta):  # noqa: ANN001, ANN201
 
 
 @njit(cache=True, error_model="numpy")  # numpy: no zero-division branch (alpha is validated > 0)
-def fal_inv(y, alpha, delta):  # noqa: ANN001, ANN201
+def fal_inv(y, alpha, delta):
     """Inverse of ``fal`` in its first argument: ``fal(fal_inv(y)) == y``."""
     ay = abs(y)
     half = alpha == 0.5
@@ -122,7 +122,7 @@ def fal_inv(y, alpha, delta):  # noqa: ANN001, ANN201
 
 
 @njit(cache=True)
-def thrust_fal_terms(sigma, k_f, alpha, delta, f_max, slope):  # noqa: ANN001, ANN201
+def thrust_fal_terms(sigma, k_f, alpha, delta, f_max, slope):
     """``clip(k_f fal(sigma; alpha, delta), -f_max, f_max)``, N, with ``slope = delta^(alpha - 1)``.
 
     ``fal`` inlined with the precomputed linear-zone slope: no pow per call (and none at all for
@@ -139,7 +139,7 @@ def thrust_fal_terms(sigma, k_f, alpha, delta, f_max, slope):  # noqa: ANN001, A
 
 
 @njit(cache=True)
-def thrust_fal(sigma, fp):  # noqa: ANN001, ANN201
+def thrust_fal(sigma, fp):
     """Seed thrust model: ``F = clip(K_F fal(sigma), -f_max, f_max)``, N, at flipping angle sigma (rad).
 
     ``fp`` is ``FlipperParams.as_array()``: k_f, alpha, delta, f_max, amp_max, freq_max, bias_max,
@@ -149,7 +149,7 @@ def thrust_fal(sigma, fp):  # noqa: ANN001, ANN201
 
 
 @njit(cache=True)
-def flapping_gain(amp, freq, bias, fp):  # noqa: ANN001, ANN201
+def flapping_gain(amp, freq, bias, fp):
     """The per-step factor ``g`` of the flapping thrust ``F = clip(g cos^2(Phi + phi), -2 f_max, 2 f_max)``, N.
 
     ``g = 2 f_max (f A / (freq_max amp_max))^2 sin(theta) / sin(bias_max)``; see ``thrust_flapping``.
@@ -159,14 +159,14 @@ def flapping_gain(amp, freq, bias, fp):  # noqa: ANN001, ANN201
 
 
 @njit(cache=True)
-def thrust_flapping_gain(gain, cos_phase, lim):  # noqa: ANN001, ANN201
+def thrust_flapping_gain(gain, cos_phase, lim):
     """Flapping thrust from its per-step factor (``flapping_gain``), clipped at ``lim = 2 f_max``, N."""
     f = gain * (cos_phase * cos_phase)
     return min(max(f, -lim), lim)
 
 
 @njit(cache=True)
-def thrust_flapping(amp, freq, cos_phase, bias, fp):  # noqa: ANN001, ANN201
+def thrust_flapping(amp, freq, cos_phase, bias, fp):
     """Quasi-steady flapping thrust, N (SPEC section 4, beyond the seed).
 
     Thrust follows the squared flapping rate ``sigma' = 2 pi f A cos(Phi + phi)``, so its cycle mean
@@ -179,7 +179,7 @@ def thrust_flapping(amp, freq, cos_phase, bias, fp):  # noqa: ANN001, ANN201
 
 
 @njit(cache=True)
-def flipper_thrust(model, amp, freq, sin_phase, cos_phase, bias, fp):  # noqa: ANN001, ANN201
+def flipper_thrust(model, amp, freq, sin_phase, cos_phase, bias, fp):
     """Instantaneous thrust of one flipper, N; ``model`` 0 = ``fal``, 1 = ``flapping``.
 
     ``sin_phase``/``cos_phase`` are of ``Phi + phi``; the flipping angle is
@@ -195,7 +195,7 @@ def flipper_thrust(model, amp, freq, sin_phase, cos_phase, bias, fp):  # noqa: A
 
 
 @njit(cache=True)
-def body_accel_batch(nu, tau, plant):  # noqa: ANN001, ANN201
+def body_accel_batch(nu, tau, plant):
     """Batched ``body_accel``: ``nu``, ``tau`` of shape (n, 3), ``plant`` (9,) or (n, 9); returns (n, 3)."""
     out = np.empty_like(nu)
     p2 = plant.reshape(-1, 9)

@@ -21,9 +21,13 @@ class _KernelVecEnv(VecEnv):
     """What SB3's VecEnv asks of per-sub-env access, for adapters whose sub-envs share one kernel."""
 
     def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
-        raise AttributeError(f"{type(self).__name__}'s sub-envs share one simulation; cannot set {attr_name!r} per sub-env")
+        raise AttributeError(
+            f"{type(self).__name__}'s sub-envs share one simulation; cannot set {attr_name!r} per sub-env"
+        )
 
-    def env_method(self, method_name: str, *method_args: Any, indices: VecEnvIndices = None, **method_kwargs: Any) -> list[Any]:
+    def env_method(
+        self, method_name: str, *method_args: Any, indices: VecEnvIndices = None, **method_kwargs: Any
+    ) -> list[Any]:
         raise AttributeError(f"{type(self).__name__} has no per-sub-env method {method_name!r}")
 
     def env_is_wrapped(self, wrapper_class: type[gym.Wrapper], indices: VecEnvIndices = None) -> list[bool]:
@@ -79,7 +83,6 @@ class SB3VecEnv(_KernelVecEnv):
         return [getattr(self.venv, attr_name) for _ in self._get_indices(indices)]
 
 
-
 class SuiteVecEnv(_KernelVecEnv):
     """Several scenarios side by side: ``envs_per_scenario`` sub-envs of each, as one SB3 VecEnv.
 
@@ -102,7 +105,10 @@ class SuiteVecEnv(_KernelVecEnv):
         if "scenario" in env_kwargs:
             raise ValueError("pass scenarios=[...] to SuiteVecEnv, not scenario=")
         self.scenarios = list(scenarios)
-        self.parts = [SB3VecEnv(envs_per_scenario, max_episode_steps=max_episode_steps, scenario=s, **env_kwargs) for s in self.scenarios]
+        self.parts = [
+            SB3VecEnv(envs_per_scenario, max_episode_steps=max_episode_steps, scenario=s, **env_kwargs)
+            for s in self.scenarios
+        ]
         first = self.parts[0]
         self.config = first.venv.config
         self.fixed_seed = fixed_seed
@@ -139,4 +145,3 @@ class SuiteVecEnv(_KernelVecEnv):
 
     def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
         return [getattr(self.parts[i // self._k].venv, attr_name) for i in self._get_indices(indices)]
-

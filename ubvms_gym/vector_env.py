@@ -42,7 +42,11 @@ class UBVMSStationVectorEnv(VectorEnv):
     ) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
-        if isinstance(max_episode_steps, bool) or not isinstance(max_episode_steps, (int, np.integer)) or max_episode_steps < 1:
+        if (
+            isinstance(max_episode_steps, bool)
+            or not isinstance(max_episode_steps, (int, np.integer))
+            or max_episode_steps < 1
+        ):
             raise ValueError(f"max_episode_steps must be an integer >= 1, got {max_episode_steps!r}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"unknown render_mode {render_mode!r}; valid: {self.metadata['render_modes']}")
@@ -76,7 +80,9 @@ class UBVMSStationVectorEnv(VectorEnv):
             self.sim.rng[i] = seed_stream(generator)
         self._np_random, self._np_random_seed = seeding.np_random(seeds[0])
 
-    def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+    def reset(
+        self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
         mask = None
         if options:
             unknown = set(options) - {"reset_mask"}
@@ -94,7 +100,9 @@ class UBVMSStationVectorEnv(VectorEnv):
 
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         if np.shape(actions) != self._actions.shape:
-            raise ValueError(f"actions must have shape {self._actions.shape} (num_envs, action_dim), got {np.shape(actions)}")
+            raise ValueError(
+                f"actions must have shape {self._actions.shape} (num_envs, action_dim), got {np.shape(actions)}"
+            )
         self._actions[:] = actions
         self.sim.step(self._actions, self._autoreset)
         sim = self.sim

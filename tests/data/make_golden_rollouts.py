@@ -32,11 +32,41 @@ CASES: dict[str, dict] = {
         "action_mode": "wrench",
         "plant": {"dq1": 60.0, "dq2": 120.0, "dq6": 6.0},
         "disturbances": [
-            {"channel": "kinematic", "type": "step", "axis": "x", "magnitude": [0.1, 0.4], "start": [0.5, 2.0], "duration": 2.0},
-            {"channel": "kinematic", "type": "sinusoid", "axis": "y", "amplitude": 0.2, "frequency": [0.05, 0.3], "phase": [0, 3]},
-            {"channel": "kinematic", "type": "gauss_markov", "axis": "xy", "direction": [-3, 3], "mean": 0.1, "sigma": 0.05, "tau": 5.0},
+            {
+                "channel": "kinematic",
+                "type": "step",
+                "axis": "x",
+                "magnitude": [0.1, 0.4],
+                "start": [0.5, 2.0],
+                "duration": 2.0,
+            },
+            {
+                "channel": "kinematic",
+                "type": "sinusoid",
+                "axis": "y",
+                "amplitude": 0.2,
+                "frequency": [0.05, 0.3],
+                "phase": [0, 3],
+            },
+            {
+                "channel": "kinematic",
+                "type": "gauss_markov",
+                "axis": "xy",
+                "direction": [-3, 3],
+                "mean": 0.1,
+                "sigma": 0.05,
+                "tau": 5.0,
+            },
             {"channel": "kinematic", "type": "constant", "axis": "psi", "magnitude": 0.02},
-            {"channel": "matched", "type": "impulse", "axis": "uv", "direction": 1.0, "magnitude": 5.0, "start": 1.0, "duration": 0.3},
+            {
+                "channel": "matched",
+                "type": "impulse",
+                "axis": "uv",
+                "direction": 1.0,
+                "magnitude": 5.0,
+                "start": 1.0,
+                "duration": 0.3,
+            },
             {"channel": "matched", "type": "white_noise", "axis": "r", "sigma": 0.5},
             {"channel": "observation", "type": "white_noise", "axis": "x", "sigma": 0.01},
             {"channel": "observation", "type": "gauss_markov", "axis": "psi", "mean": 0.0, "sigma": 0.02, "tau": 1.0},
@@ -53,7 +83,21 @@ def rollout(kwargs: dict) -> dict[str, np.ndarray]:
     venv = gym.make_vec("UBVMS-Station-v0", vectorization_mode="vector_entry_point", **kwargs)
     rng = np.random.default_rng(7)
     obs, info = venv.reset(seed=100)
-    rec: dict[str, list] = {k: [] for k in ("obs", "rew", "term", "trunc", "pose_error", "disturbance", "wrench", "flipper_forces", "time", "diverged")}
+    rec: dict[str, list] = {
+        k: []
+        for k in (
+            "obs",
+            "rew",
+            "term",
+            "trunc",
+            "pose_error",
+            "disturbance",
+            "wrench",
+            "flipper_forces",
+            "time",
+            "diverged",
+        )
+    }
     rec["obs"].append(obs)
     for _ in range(STEPS):
         act = rng.uniform(-1.2, 1.2, venv.action_space.shape).astype(np.float32)
