@@ -24,10 +24,10 @@ import numpy as np
 from tqdm import tqdm
 
 import baselines
-from ubvms_gym import scenarios
+from ubvms_gym.eval.metrics import METRICS, evaluate
+from ubvms_gym.eval.rollout import run
 from ubvms_gym.io import atomic_save, atomic_write
-from ubvms_gym.metrics import METRICS, evaluate
-from ubvms_gym.runner import run
+from ubvms_gym.sim import scenarios
 
 HEADLINE = ("return", "iae", "rms_psi", "chattering", "failure")
 ROOT = Path(__file__).resolve().parent
@@ -203,7 +203,7 @@ def plot_bars(out: Path, agg: dict) -> list[Path]:
 
 def plot_examples(out: Path, agg: dict, trajs: dict, top: int = 3) -> Path | None:
     try:
-        from ubvms_gym.plotting import plot_comparison
+        from ubvms_gym.viz.plotting import plot_comparison
     except ImportError:
         return None
     import matplotlib.pyplot as plt
@@ -221,7 +221,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    parser.add_argument("--suite", default="test", choices=scenarios.SUITES, help="scenario suite to score on")
+    parser.add_argument(
+        "--suite",
+        default="test",
+        choices=(*scenarios.SUITES, "seed"),
+        help="scenario suite to score on ('seed' is the old name of 'paper')",
+    )
     parser.add_argument("--scenarios", nargs="+", default=None, help="explicit scenario names (overrides --suite)")
     parser.add_argument("--seeds", type=int, default=10, help="seeds per scenario (0..N-1)")
     parser.add_argument("--out", type=Path, default=Path("results"), help="output folder")
@@ -234,7 +239,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.seeds < 1:
         parser.error(f"--seeds must be >= 1, got {args.seeds}")
-    scen = args.scenarios or scenarios.suite(args.suite)
+    args.suite = scenarios.canonical(args.suite)
+    scen = [scenarios.canonical(s) for s in args.scenarios] if args.scenarios else scenarios.suite(args.suite)
     for s in scen:
         if s not in scenarios.available():
             parser.error(f"unknown scenario {s!r}; valid: {scenarios.available()}")
@@ -269,7 +275,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.video:
         import gymnasium as gym
 
-        from ubvms_gym.render import record_episode
+        from ubvms_gym.viz.render import record_episode
 
         for name in ranking(agg)[:3]:
             e = next(x for x in entrants if x.name == name)

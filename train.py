@@ -145,7 +145,7 @@ def _check_env_kwargs(env_kwargs: dict[str, Any], where: str, residual: bool) ->
     """Keys and values of an entry's ``env_kwargs`` (the train suite's env keywords)."""
     import inspect
 
-    from ubvms_gym.core import TaskConfig
+    from ubvms_gym.sim import TaskConfig
 
     task_keys = set(inspect.signature(TaskConfig.build).parameters) - {"cls", "scenario"}
     from agents.residual import _check_scale, _check_weight
@@ -252,8 +252,8 @@ def make_vec_env(
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
     from agents.residual import ResidualVecEnv
-    from ubvms_gym import scenarios
-    from ubvms_gym.sb3 import SuiteVecEnv
+    from ubvms_gym.envs.sb3 import SuiteVecEnv
+    from ubvms_gym.sim import scenarios
 
     venv = SuiteVecEnv(scenarios.suite(suite), n_per_scenario, fixed_seed=seed if fixed else None, **env_kwargs)
     venv.seed(seed)

@@ -8,7 +8,7 @@ and ``residual_scale``), so RL Zoo can train it with ``--gym-packages agents``.
 from gymnasium.envs.registration import register, registry
 
 import ubvms_gym  # noqa: F401  (registers UBVMS-Station-v0)
-from ubvms_gym.core import DEFAULT_MAX_EPISODE_STEPS
+from ubvms_gym.sim import DEFAULT_MAX_EPISODE_STEPS
 
 RESIDUAL_ENV_ID = "UBVMS-StationResidual-v0"
 

@@ -17,8 +17,8 @@ from stable_baselines3 import PPO, SAC
 
 import baselines
 from agents.residual import ResidualPolicy
-from ubvms_gym.core import TaskConfig
-from ubvms_gym.kernel import OBS_DIM
+from ubvms_gym.sim import TaskConfig
+from ubvms_gym.sim.kernel import OBS_DIM
 
 ALGOS = {"ppo": PPO, "sac": SAC}
 #: Station-env keywords that define the action interface (the rest is the task, set by scenarios).

@@ -26,8 +26,8 @@ from gymnasium import spaces
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
 import baselines
-from ubvms_gym.env import UBVMSStationEnv
-from ubvms_gym.kernel import OBS_DIM
+from ubvms_gym.envs.station import UBVMSStationEnv
+from ubvms_gym.sim.kernel import OBS_DIM
 
 DEFAULT_EXPERT = "dobc_antsmc"
 DEFAULT_SCALE = 0.3

@@ -4,7 +4,7 @@
 ``predict(observation, state=None, episode_start=None, deterministic=True) -> (action, state)``,
 so it runs through the same evaluation code as a trained policy::
 
-    env = gym.make("UBVMS-Station-v0", scenario="seed_s1")
+    env = gym.make("UBVMS-Station-v0", scenario="paper_s1")
     ctrl = baselines.make("dobc_antsmc", env)
     obs, _ = env.reset(seed=0)
     action, _ = ctrl.predict(obs)
@@ -26,6 +26,9 @@ flipper geometry are read.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from dataclasses import dataclass
+from functools import partial
 from typing import Any
 
 from baselines.controllers import (
@@ -41,49 +44,72 @@ from baselines.controllers import (
     resolve_config,
 )
 
-#: name -> (gains class, one-line description).
-_REGISTRY: dict[str, tuple[type, str]] = {
-    "dobc_antsmc": (SMCGains, "finite-time disturbance observer + arctangent NTSMC (the seed's DOBC)"),
-    "antsmc": (SMCGains, "arctangent NTSMC without observer (d_hat = 0)"),
-    "dobc_ntsmc": (SMCGains, "finite-time disturbance observer + conventional NTSMC"),
-    "pid": (PIDGains, "earth-frame PID with back-calculation anti-windup"),
-    "zero": (NoGains, "all-zero wrench"),
+
+@dataclass(frozen=True)
+class Entry:
+    """One controller of the registry: how to build it, its gains, and how tables and plots show it."""
+
+    build: Callable[..., Controller]  # (config, gains) -> Controller
+    gains: type
+    label: str
+    colour: str
+    description: str
+
+
+#: The one table of controllers: ``available``, ``describe``, ``make`` and the reproduction's
+#: labels and colours all derive from it.
+REGISTRY: dict[str, Entry] = {
+    "dobc_antsmc": Entry(
+        partial(SlidingModeController, law=LAW_ANTSMC, observer=True),
+        SMCGains,
+        "DOBC-ANTSMC",
+        "tab:red",
+        "finite-time disturbance observer + arctangent NTSMC (the seed's DOBC)",
+    ),
+    "antsmc": Entry(
+        partial(SlidingModeController, law=LAW_ANTSMC, observer=False),
+        SMCGains,
+        "ANTSMC (no observer)",
+        "tab:blue",
+        "arctangent NTSMC without observer (d_hat = 0)",
+    ),
+    "dobc_ntsmc": Entry(
+        partial(SlidingModeController, law=LAW_NTSMC, observer=True),
+        SMCGains,
+        "DOBC-NTSMC",
+        "tab:purple",
+        "finite-time disturbance observer + conventional NTSMC",
+    ),
+    "pid": Entry(PIDController, PIDGains, "PID", "tab:green", "earth-frame PID with back-calculation anti-windup"),
+    "zero": Entry(ZeroController, NoGains, "zero wrench", "tab:gray", "all-zero wrench"),
 }
 
 
 def available() -> list[str]:
     """Names accepted by ``make``."""
-    return list(_REGISTRY)
+    return list(REGISTRY)
 
 
 def describe() -> dict[str, str]:
     """Controller name -> one-line description."""
-    return {k: v[1] for k, v in _REGISTRY.items()}
+    return {k: v.description for k, v in REGISTRY.items()}
 
 
 def make(name: str, env: Any = None, **gains: Any) -> Controller:
     """Build controller ``name`` for ``env``; ``gains`` override the defaults (see ``SMCGains``,
     ``PIDGains``). Unknown names or gains raise ValueError listing the valid ones."""
-    if name not in _REGISTRY:
+    if name not in REGISTRY:
         raise ValueError(f"unknown controller {name!r}; valid: {available()}")
-    config = resolve_config(env)
-    g = _REGISTRY[name][0].from_kwargs(name, **gains)
-    if name == "dobc_antsmc":
-        ctrl: Controller = SlidingModeController(config, g, LAW_ANTSMC, observer=True)
-    elif name == "antsmc":
-        ctrl = SlidingModeController(config, g, LAW_ANTSMC, observer=False)
-    elif name == "dobc_ntsmc":
-        ctrl = SlidingModeController(config, g, LAW_NTSMC, observer=True)
-    elif name == "pid":
-        ctrl = PIDController(config, g)
-    else:
-        ctrl = ZeroController(config, g)
+    entry = REGISTRY[name]
+    ctrl = entry.build(resolve_config(env), entry.gains.from_kwargs(name, **gains))
     ctrl.name = name
     return ctrl
 
 
 __all__ = [
+    "REGISTRY",
     "Controller",
+    "Entry",
     "PIDController",
     "PIDGains",
     "SMCGains",

@@ -1,6 +1,6 @@
 """The seed's controllers and two reference baselines behind Stable-Baselines3's ``predict``.
 
-Every controller sees only the observation (``ubvms_gym.env.OBS_NAMES``), the nominal model
+Every controller sees only the observation (``ubvms_gym.envs.station.OBS_NAMES``), the nominal model
 (``NOMINAL_PLANT``), the flippers' geometry and limits and the control period; never the env's
 true plant, state, info or disturbance. Channels are the earth-frame pose (SPEC 6): ``x1 = eta``
 (obs 0-2), ``x2 = J(psi) nu`` (from obs 3-5), target obs 6-8, constant (``x_d' = x_d'' = 0``).
@@ -8,7 +8,7 @@ A channel command ``tau_M`` (m/s^2, m/s^2, rad/s^2, earth) maps to the body wren
 ``tau = M J(psi)^T tau_M`` (N, N, N m).
 
 Saturation: the commanded wrench is scaled as a whole (direction kept) until no flipper exceeds
-its 10 N under the allocation ``F = B^+ tau`` (``ubvms_gym.flippers.allocate``, the env's own
+its 10 N under the allocation ``F = B^+ tau`` (``ubvms_gym.sim.flippers.allocate``, the env's own
 rule), so both action modes realise the same wrench: ``action_mode="wrench"`` sends it over
 capacity (already within [-1, 1]), ``"flipper"`` through ``wrench_to_flipper_action_batch``.
 
@@ -30,11 +30,11 @@ import numpy as np
 from numba import njit, prange
 
 from baselines.laws import LAW_ANTSMC, LAW_NTSMC, observer_substep, smc_law
-from ubvms_gym.core import TaskConfig
-from ubvms_gym.flippers import allocate, pseudo_inverse, wrench_to_flipper_action_batch
-from ubvms_gym.kernel import OBS_DIM
-from ubvms_gym.params import NOMINAL_PLANT, THRUST_MODELS
-from ubvms_gym.physics import body_accel, earth_velocity, wrap_angle
+from ubvms_gym.sim import TaskConfig
+from ubvms_gym.sim.flippers import allocate, pseudo_inverse, wrench_to_flipper_action_batch
+from ubvms_gym.sim.kernel import OBS_DIM
+from ubvms_gym.sim.params import NOMINAL_PLANT, THRUST_MODELS
+from ubvms_gym.sim.physics import body_accel, earth_velocity, wrap_angle
 
 #: Batches at least this large use the threaded kernels.
 PARALLEL_FROM = 4096
@@ -175,14 +175,14 @@ class NoGains(_Gains):
 
 
 # ----------------------------------------------------------------------------------------------
-# Batched kernels (one row per env). Rows are indexed, not viewed, as in ubvms_gym.kernel.
+# Batched kernels (one row per env). Rows are indexed, not viewed, as in ubvms_gym.sim.kernel.
 
 
 @njit(cache=True)
 def _saturate_row(i, tau_cmd, cap, b, b_pinv, f_max, forces, tau_out):
     """Realisable wrench of row i (N, N, N m): ``B F`` with ``F = B^+ tau`` scaled as a whole to f_max.
 
-    Direction-preserving, by the env's own allocation rule (``ubvms_gym.flippers.allocate``). The
+    Direction-preserving, by the env's own allocation rule (``ubvms_gym.sim.flippers.allocate``). The
     result is inside the capacity per axis, so the env's per-axis clip of a wrench action never
     acts: that clip bends a saturated oblique command toward the box corner, which cost the
     sliding-mode laws their convergence against an oblique 0.5 m/s current (README, deviations).
@@ -316,25 +316,15 @@ _pid_parallel = njit(cache=True, parallel=True)(_pid_impl)
 
 
 def resolve_config(env: Any) -> TaskConfig:
-    """The ``TaskConfig`` behind ``env``: a ``gym.make`` env (``env.unwrapped.config``), the native
-    vector env (``.config``), ``SB3VecEnv`` or a VecEnv wrapper around it (``.venv``), a
-    ``TaskConfig`` itself, or None for the default task."""
+    """The ``TaskConfig`` behind ``env``: any UBVMS env or wrapper stack around one (gymnasium's or
+    SB3's, through ``.unwrapped``), a ``TaskConfig`` itself, or None for the default task."""
     if env is None:
         return TaskConfig.build()
-    seen = 0
-    obj = env
-    while obj is not None and seen < 16:
-        if isinstance(obj, TaskConfig):
-            return obj
-        cfg = getattr(obj, "config", None)
-        if isinstance(cfg, TaskConfig):
-            return cfg
-        un = getattr(obj, "unwrapped", None)
-        if un is not None and un is not obj and isinstance(getattr(un, "config", None), TaskConfig):
-            return un.config
-        inner = getattr(obj, "venv", None)
-        obj = inner if inner is not None else getattr(obj, "env", None)
-        seen += 1
+    if isinstance(env, TaskConfig):
+        return env
+    cfg = getattr(getattr(env, "unwrapped", env), "config", None)
+    if isinstance(cfg, TaskConfig):
+        return cfg
     raise ValueError(f"cannot find a ubvms_gym TaskConfig on {type(env).__name__}; pass a UBVMS env or a TaskConfig")
 
 

@@ -17,7 +17,7 @@ import math
 import numpy as np
 from numba import njit
 
-from ubvms_gym.physics import wrap_angle
+from ubvms_gym.sim.physics import wrap_angle
 
 #: Law codes of the batched kernels.
 LAW_ANTSMC, LAW_NTSMC = 0, 1

@@ -1,7 +1,7 @@
 """Reproduce the seed's figures 3-8 and claims C1-C4 (SPEC section 7) through the env.
 
 ``python -m baselines.reproduce --out docs/reproduction`` runs every baseline once on the seed's
-scenarios ``seed_s1`` (constant current 0.5 m/s from 4.5 s to 8.5 s) and ``seed_s2`` (sinusoidal
+scenarios ``paper_s1`` (constant current 0.5 m/s from 4.5 s to 8.5 s) and ``paper_s2`` (sinusoidal
 current, amplitude 0.5 m/s, 0.5 rad/s), each 12 s, and writes:
 
 - ``fig3_s1_dobc_vs_antsmc.png`` ... ``fig8_s2_observer.png``: the seed's six figures;
@@ -33,16 +33,11 @@ import numpy as np
 
 import baselines
 import ubvms_gym  # noqa: F401  (registers the env)
-from ubvms_gym import scenarios
+from ubvms_gym.sim import scenarios
 
-CONTROLLERS: tuple[str, ...] = ("dobc_antsmc", "antsmc", "dobc_ntsmc", "pid", "zero")
-LABELS: dict[str, str] = {
-    "dobc_antsmc": "DOBC-ANTSMC",
-    "antsmc": "ANTSMC (no observer)",
-    "dobc_ntsmc": "DOBC-NTSMC",
-    "pid": "PID",
-    "zero": "zero wrench",
-}
+#: Every registered controller is run; the seed's three (and their comparisons) are judged.
+CONTROLLERS: tuple[str, ...] = tuple(baselines.available())
+LABELS: dict[str, str] = {name: e.label for name, e in baselines.REGISTRY.items()}
 #: SPEC 7: "returned to the target" means |e| below this, m.
 TOL_POSITION = 0.05
 #: C1: the DOBC-ANTSMC must be back within TOL_POSITION by this time (SPEC 7: 8.2-8.5 s), s.
@@ -75,7 +70,7 @@ class Run:
         return {k: np.asarray(v, dtype=float) for k, v in self.__dict__.items()}
 
 
-SMC_CONTROLLERS = ("dobc_antsmc", "antsmc", "dobc_ntsmc")
+SMC_CONTROLLERS = tuple(n for n, e in baselines.REGISTRY.items() if e.gains is baselines.SMCGains)
 
 
 def run_episode(scenario: str, controller: str, action_mode: str, seed: int = 0, **gains: Any) -> dict[str, np.ndarray]:
@@ -155,7 +150,7 @@ def metrics(scenario: str, r: dict[str, np.ndarray]) -> dict[str, Any]:
         "mean_abs_tau_applied": _r(float(np.nanmean(np.abs(tau))), 2),
         "mean_abs_tau_rate": _r(float(np.nanmean(np.abs(np.diff(tau)))), 2),
     }
-    if scenario == "seed_s1":
+    if scenario == "paper_s1":
         in_dist = (t >= onset) & (t < end)
         k_peak = int(np.argmax(np.where(in_dist, e, -1.0)))
         rec = _settle_time(t, e, TOL_POSITION, t[k_peak], end)
@@ -202,10 +197,10 @@ def _lt(a: float | None, b: float | None) -> bool:
 
 def judge(m: dict[str, dict[str, dict[str, Any]]]) -> dict[str, Any]:
     """Claims C1-C4 of SPEC 7 from the metrics ``m[scenario][controller]``."""
-    s1, s2 = m["seed_s1"], m["seed_s2"]
+    s1, s2 = m["paper_s1"], m["paper_s2"]
     a1, o1, n1 = s1["dobc_antsmc"], s1["antsmc"], s1["dobc_ntsmc"]
     a2, o2, n2 = s2["dobc_antsmc"], s2["antsmc"], s2["dobc_ntsmc"]
-    onset, end, _ = window_of("seed_s1")
+    onset, end, _ = window_of("paper_s1")
     c1 = {
         "claim": "S1: DOBC-ANTSMC returns to the target while the current still acts; ANTSMC alone keeps an offset until it ends.",
         "seed": "returns at about 7 s (figure 3)",
@@ -297,13 +292,7 @@ DEFINITIONS: dict[str, str] = {
 # ----------------------------------------------------------------------------------------------
 # Figures
 
-_COLOR = {
-    "dobc_antsmc": "tab:red",
-    "antsmc": "tab:blue",
-    "dobc_ntsmc": "tab:blue",
-    "pid": "tab:green",
-    "zero": "tab:gray",
-}
+_COLOR = {name: e.colour for name, e in baselines.REGISTRY.items()}
 
 
 def _moving_mean(y: np.ndarray, k: int) -> np.ndarray:
@@ -316,7 +305,7 @@ def _moving_mean(y: np.ndarray, k: int) -> np.ndarray:
 
 
 def _shade(ax: Any, scenario: str, label: bool) -> None:
-    if scenario == "seed_s1":
+    if scenario == "paper_s1":
         onset, end, _ = window_of(scenario)
         ax.axvspan(onset, end, color="0.9", zorder=0, label="current 0.5 m/s" if label else None)
 
@@ -378,34 +367,34 @@ def figure_observer(path: Path, scenario: str, runs: dict[str, dict[str, np.ndar
 FIGURES: tuple[tuple[str, str, str, tuple[str, str] | None, str], ...] = (
     (
         "fig3_s1_dobc_vs_antsmc.png",
-        "seed_s1",
+        "paper_s1",
         "compare",
         ("dobc_antsmc", "antsmc"),
         "Fig. 3: S1, DOBC-ANTSMC vs ANTSMC without observer",
     ),
     (
         "fig4_s1_antsmc_vs_ntsmc.png",
-        "seed_s1",
+        "paper_s1",
         "compare",
         ("dobc_antsmc", "dobc_ntsmc"),
         "Fig. 4: S1, DOBC-ANTSMC vs DOBC-NTSMC",
     ),
-    ("fig5_s1_observer.png", "seed_s1", "observer", None, "Fig. 5: S1, observer estimate of the constant current"),
+    ("fig5_s1_observer.png", "paper_s1", "observer", None, "Fig. 5: S1, observer estimate of the constant current"),
     (
         "fig6_s2_dobc_vs_antsmc.png",
-        "seed_s2",
+        "paper_s2",
         "compare",
         ("dobc_antsmc", "antsmc"),
         "Fig. 6: S2, DOBC-ANTSMC vs ANTSMC without observer",
     ),
     (
         "fig7_s2_antsmc_vs_ntsmc.png",
-        "seed_s2",
+        "paper_s2",
         "compare",
         ("dobc_antsmc", "dobc_ntsmc"),
         "Fig. 7: S2, DOBC-ANTSMC vs DOBC-NTSMC",
     ),
-    ("fig8_s2_observer.png", "seed_s2", "observer", None, "Fig. 8: S2, observer estimate of the sinusoidal current"),
+    ("fig8_s2_observer.png", "paper_s2", "observer", None, "Fig. 8: S2, observer estimate of the sinusoidal current"),
 )
 
 
@@ -468,7 +457,7 @@ def claims_markdown(data: dict[str, Any]) -> str:
     out = "\n".join(lines) + "\n"
     for sc, keys in (
         (
-            "seed_s1",
+            "paper_s1",
             (
                 "settle_time_initial",
                 "max_dev_disturbance",
@@ -482,7 +471,7 @@ def claims_markdown(data: dict[str, Any]) -> str:
             ),
         ),
         (
-            "seed_s2",
+            "paper_s2",
             (
                 "settle_time_initial",
                 "max_dev_steady",
@@ -504,8 +493,8 @@ def claims_markdown(data: dict[str, Any]) -> str:
 
 def print_table(data: dict[str, Any]) -> None:
     for sc, rows in data["metrics"].items():
-        keys = ["settle_time_initial", "max_dev_disturbance" if sc == "seed_s1" else "max_dev_steady", "iae"]
-        keys += ["recovery_time"] if sc == "seed_s1" else []
+        keys = ["settle_time_initial", "max_dev_disturbance" if sc == "paper_s1" else "max_dev_steady", "iae"]
+        keys += ["recovery_time"] if sc == "paper_s1" else []
         keys += ["peak_tau_command", "mean_abs_tau_rate"]
         print(f"\n{sc}")
         print(f"  {'controller':<12}" + "".join(f"{k:>22}" for k in keys))
@@ -527,7 +516,7 @@ def reproduce(
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     runs: dict[str, dict[str, dict[str, np.ndarray]]] = {}
-    jobs = [(s, c) for s in ("seed_s1", "seed_s2") for c in CONTROLLERS]
+    jobs = [(s, c) for s in ("paper_s1", "paper_s2") for c in CONTROLLERS]
     for k, (sc, ctrl) in enumerate(jobs):
         if verbose:
             print(f"\r[{k + 1}/{len(jobs)}] {sc} {ctrl:<12}", end="", file=sys.stderr, flush=True)
@@ -537,13 +526,13 @@ def reproduce(
     if verbose:
         print(f"\r[{len(jobs)}/{len(jobs)}] episodes done in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
     m = {sc: {c: metrics(sc, r) for c, r in rs.items()} for sc, rs in runs.items()}
-    env = gym.make("UBVMS-Station-v0", scenario="seed_s1", action_mode=action_mode)
+    env = gym.make("UBVMS-Station-v0", scenario="paper_s1", action_mode=action_mode)
     cfg = baselines.resolve_config(env)
     cap = float(cfg.flippers.wrench_capacity()[0])
     data = {
         "setting": {
             "env": "UBVMS-Station-v0",
-            "scenarios": {s: scenarios.load(s)["description"] for s in ("seed_s1", "seed_s2")},
+            "scenarios": {s: scenarios.load(s)["description"] for s in ("paper_s1", "paper_s2")},
             "action_mode": action_mode,
             "thrust_model": cfg.thrust_model,
             "control_period_s": cfg.control_period,

@@ -23,8 +23,8 @@ from baselines.controllers import PIDController, PIDGains, resolve_config
 #: Task set of the search: name -> env keywords.
 TUNING_TASKS: dict[str, dict[str, Any]] = {
     "default": {},
-    "seed_s1": {"scenario": "seed_s1"},
-    "seed_s2": {"scenario": "seed_s2"},
+    "paper_s1": {"scenario": "paper_s1"},
+    "paper_s2": {"scenario": "paper_s2"},
     "oblique_0.4_perturbed": {
         "disturbances": [
             {"channel": "kinematic", "type": "constant", "axis": "xy", "magnitude": 0.4, "direction": [-3.1416, 3.1416]}

@@ -280,8 +280,8 @@ def measure_kernel_builds(opts: Options) -> list[Row]:
     when the cores are busy with other work; the adaptive build, the vector env's, then runs the
     serial one).
     """
-    from ubvms_gym import kernel as K
-    from ubvms_gym.core import Simulation, TaskConfig
+    from ubvms_gym.sim import Simulation, TaskConfig
+    from ubvms_gym.sim import kernel as K
 
     n = 4096
     config = TaskConfig.build()

@@ -21,10 +21,10 @@ import numpy as np
 from PIL import Image
 
 import ubvms_gym
-from ubvms_gym.flippers import wrench_to_flipper_action_batch
-from ubvms_gym.params import THRUST_MODELS
-from ubvms_gym.plotting import plot_trajectory
-from ubvms_gym.render import record_episode, record_trajectory
+from ubvms_gym.sim.flippers import wrench_to_flipper_action_batch
+from ubvms_gym.sim.params import THRUST_MODELS
+from ubvms_gym.viz.plotting import plot_trajectory
+from ubvms_gym.viz.render import record_episode, record_trajectory
 
 DOCS = Path(__file__).resolve().parent
 CURRENT = [{"channel": "kinematic", "type": "constant", "axis": "xy", "magnitude": 0.25, "direction": 2.4}]
@@ -34,7 +34,7 @@ class PDWrench:
     """Body-frame PD on the observation's errors: ``tau = Kp e - Kd nu`` (no disturbance estimate).
 
     Emits wrench actions (wrench / capacity) or, with ``action_mode="flipper"``, the flipper actions
-    that realise the wrench (allocation and thrust inversion of ``ubvms_gym.flippers``).
+    that realise the wrench (allocation and thrust inversion of ``ubvms_gym.sim.flippers``).
     """
 
     name = "PD (inline)"

@@ -15,9 +15,9 @@ import ubvms_gym  # noqa: F401  (registers the env)
 from baselines import controllers as ctrl_mod
 from baselines import reproduce
 from baselines.laws import antsmc_law, cbrt, ntsmc_law, real_power
-from ubvms_gym.core import TaskConfig
-from ubvms_gym.flippers import pseudo_inverse, wrench_to_flipper_action_batch
-from ubvms_gym.params import NOMINAL_FLIPPERS
+from ubvms_gym.sim import TaskConfig
+from ubvms_gym.sim.flippers import pseudo_inverse, wrench_to_flipper_action_batch
+from ubvms_gym.sim.params import NOMINAL_FLIPPERS
 
 ENV_ID = "UBVMS-Station-v0"
 OBLIQUE = [{"channel": "kinematic", "type": "constant", "axis": "xy", "magnitude": 0.5, "direction": 0.6}]
@@ -64,7 +64,7 @@ def test_registry_lists_controllers_and_rejects_unknown_names_and_gains() -> Non
 def test_config_is_found_on_single_vector_and_sb3_envs_and_wrappers() -> None:
     from stable_baselines3.common.vec_env import VecMonitor
 
-    from ubvms_gym.sb3 import SB3VecEnv
+    from ubvms_gym.envs.sb3 import SB3VecEnv
 
     single = gym.make(ENV_ID, action_mode="wrench", control_period=0.04, substeps=4)
     venv = gym.make_vec(ENV_ID, num_envs=2, vectorization_mode="vector_entry_point", action_mode="wrench")
@@ -184,7 +184,7 @@ def test_pid_integral_removes_the_offset_of_a_constant_current() -> None:
 def test_both_action_modes_give_the_same_trajectory() -> None:
     runs = [
         _rollout(
-            gym.make(ENV_ID, scenario="seed_s1", action_mode=m),
+            gym.make(ENV_ID, scenario="paper_s1", action_mode=m),
             baselines.make("dobc_antsmc", gym.make(ENV_ID, action_mode=m)),
             0,
         )
@@ -330,7 +330,7 @@ def test_episode_start_resets_only_the_rows_it_marks() -> None:
 def test_returned_state_restores_the_observer_and_sb3_evaluate_policy_runs() -> None:
     from stable_baselines3.common.evaluation import evaluate_policy
 
-    from ubvms_gym.sb3 import SB3VecEnv
+    from ubvms_gym.envs.sb3 import SB3VecEnv
 
     seq = _vector_obs(2, 3, 20, action_mode="wrench")
     env = gym.make(ENV_ID, action_mode="wrench")
@@ -343,7 +343,7 @@ def test_returned_state_restores_the_observer_and_sb3_evaluate_policy_runs() -> 
         act_a, _ = a.predict(obs)
         act_b, state = b.predict(obs, state=state)
         np.testing.assert_array_equal(act_a, act_b)
-    venv = SB3VecEnv(num_envs=2, scenario="seed_s1", action_mode="wrench")
+    venv = SB3VecEnv(num_envs=2, scenario="paper_s1", action_mode="wrench")
     mean, _ = evaluate_policy(baselines.make("dobc_antsmc", venv), venv, n_eval_episodes=2, warn=False)
     assert -4.5 < mean < -2.0  # 12 s of S1 (the zero wrench scores about -9.3)
 

@@ -12,8 +12,8 @@ from scipy.integrate import solve_ivp
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import ubvms_gym  # noqa: F401  (registers the env)
-from ubvms_gym.core import Simulation, TaskConfig
-from ubvms_gym.params import NOMINAL_FLIPPERS, NOMINAL_PLANT
+from ubvms_gym.sim import Simulation, TaskConfig
+from ubvms_gym.sim.params import NOMINAL_FLIPPERS, NOMINAL_PLANT
 
 MODES = [("flipper", "fal"), ("flipper", "flapping"), ("wrench", "fal"), ("wrench", "flapping")]
 
@@ -218,8 +218,8 @@ def test_leaving_the_bound_terminates_with_the_remaining_episode_priced() -> Non
     assert total < -(25 + 0.5 * math.pi**2) * 0.05 * (400 - 51)
 
 
-def test_scenario_seed_s1_ends_after_12_s_and_applies_the_step_current() -> None:
-    env = gym.make("UBVMS-Station-v0", scenario="seed_s1", action_mode="wrench")
+def test_scenario_paper_s1_ends_after_12_s_and_applies_the_step_current() -> None:
+    env = gym.make("UBVMS-Station-v0", scenario="paper_s1", action_mode="wrench")
     obs, info = env.reset(seed=0)
     np.testing.assert_allclose(obs[:9], [0, 0, 0, 0, 0, 0, 1, 0, 0])
     times, d = [], []
@@ -349,7 +349,7 @@ def test_invalid_configuration_raises_value_error_naming_it(kwargs: dict, match:
 
 
 def test_sb3_vec_env_adapter_resets_in_the_same_step() -> None:
-    from ubvms_gym.sb3 import SB3VecEnv
+    from ubvms_gym.envs.sb3 import SB3VecEnv
 
     venv = SB3VecEnv(num_envs=3, max_episode_steps=4, action_mode="wrench")
     venv.seed(5)

@@ -20,9 +20,9 @@ import numpy as np
 import pytest
 
 import ubvms_gym  # noqa: F401  (registers the env)
-from ubvms_gym import kernel as K
-from ubvms_gym.core import Simulation, TaskConfig
-from ubvms_gym.params import NOMINAL_FLIPPERS
+from ubvms_gym.sim import Simulation, TaskConfig
+from ubvms_gym.sim import kernel as K
+from ubvms_gym.sim.params import NOMINAL_FLIPPERS
 
 TOL = 1e-12
 N_ENVS = 37  # more than one lane block, and not a multiple of the vector width
@@ -415,7 +415,7 @@ def test_kernel_sine_matches_numpy_to_an_ulp() -> None:
     """``physics.sincos`` (no libm, vectorisable) against ``np.sin``/``np.cos`` over its domain."""
     from numba import njit
 
-    from ubvms_gym.physics import sincos
+    from ubvms_gym.sim.physics import sincos
 
     @njit
     def both(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -13,8 +13,9 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from ubvms_gym import metrics, scenarios
-from ubvms_gym.runner import run
+from ubvms_gym.eval import metrics
+from ubvms_gym.eval.rollout import run
+from ubvms_gym.sim import scenarios
 
 ROOT = Path(__file__).resolve().parents[1]
 

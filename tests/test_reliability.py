@@ -39,13 +39,12 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 import ubvms_gym  # noqa: F401  (registers the env)
-from ubvms_gym import disturbances as D
 from ubvms_gym import io as uio
-from ubvms_gym import kernel as K
-from ubvms_gym import scenarios
-from ubvms_gym.core import DEFAULT_MAX_EPISODE_STEPS, DEFAULT_REWARD_WEIGHTS, VELOCITY_BOUND
-from ubvms_gym.env import UBVMSStationEnv
-from ubvms_gym.params import PLANT_FIELDS
+from ubvms_gym.envs.station import UBVMSStationEnv
+from ubvms_gym.sim import DEFAULT_MAX_EPISODE_STEPS, DEFAULT_REWARD_WEIGHTS, VELOCITY_BOUND, scenarios
+from ubvms_gym.sim import disturbances as D
+from ubvms_gym.sim import kernel as K
+from ubvms_gym.sim.params import PLANT_FIELDS
 
 ROOT = Path(__file__).resolve().parents[1]
 ENV_ID = "UBVMS-Station-v0"
@@ -747,7 +746,7 @@ def test_leaderboard_writes_every_output_atomically_and_a_failed_plot_keeps_the_
     monkeypatch.setattr(leaderboard, "atomic_write", recording(uio.atomic_write))
     monkeypatch.setattr(leaderboard, "atomic_save", recording(uio.atomic_save))
     out = tmp_path / "lb"
-    argv = ["--scenarios", "seed_s1", "--seeds", "2", "--out", str(out), "--no-progress"]
+    argv = ["--scenarios", "paper_s1", "--seeds", "2", "--out", str(out), "--no-progress"]
     assert leaderboard.main(argv) == 0
     files = sorted(out.iterdir())
     assert {"LEADERBOARD.md", "results.csv", "results.json", "bar_return.png"} <= {p.name for p in files}
@@ -1018,7 +1017,7 @@ def _without(key: str) -> dict[str, Any]:
         ({**_HP_OK, "env_kwargs": ["wrench"]}, "ppo", r"env_kwargs must be a mapping"),
         ({**_HP_OK, "env_kwargs": {"actoin_mode": "wrench"}}, "ppo", r"env_kwargs: unknown key\(s\) \['actoin_mode'\]"),
         ({**_HP_OK, "env_kwargs": {"action_mode": "torque"}}, "sac", r"env_kwargs: unknown action_mode 'torque'"),
-        ({**_HP_OK, "env_kwargs": {"scenario": "seed_s1"}}, "sac", r"env_kwargs: unknown key\(s\) \['scenario'\]"),
+        ({**_HP_OK, "env_kwargs": {"scenario": "paper_s1"}}, "sac", r"env_kwargs: unknown key\(s\) \['scenario'\]"),
         ([1, 2], "ppo", r"entry must be a mapping"),
         ({**_HP_OK, "learning_rat": 0.001}, "ppo", r"unknown ppo hyperparameter\(s\) \['learning_rat'\]"),
         ({**_HP_OK, "clip_range": 0.2}, "sac", r"unknown sac hyperparameter\(s\) \['clip_range'\]"),

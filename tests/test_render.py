@@ -12,8 +12,8 @@ import pytest
 from PIL import Image
 
 import ubvms_gym
-from ubvms_gym import render as R
-from ubvms_gym.vector_env import UBVMSStationVectorEnv
+from ubvms_gym.envs.vector import UBVMSStationVectorEnv
+from ubvms_gym.viz import render as R
 
 # Fixed pose so the view is the closest zoom (1.25 m half height, 192 px/m) centred on the target.
 POSE = [0.5, 0.3, 0.4]
@@ -201,7 +201,7 @@ def test_record_video_wrapper_writes_a_video(tmp_path):
 
 
 def test_plot_trajectory_and_comparison_write_pngs(tmp_path):
-    from ubvms_gym.plotting import plot_comparison, plot_trajectory
+    from ubvms_gym.viz.plotting import plot_comparison, plot_trajectory
 
     env = gym.make(ubvms_gym.ENV_ID, action_mode="wrench")
     traj = R.record_trajectory(env, None, seed=1, max_steps=20)
@@ -217,7 +217,7 @@ def test_plot_trajectory_and_comparison_write_pngs(tmp_path):
 
 
 def test_record_trajectory_gives_the_runner_s_trajectory_for_the_same_seed():
-    from ubvms_gym.runner import run
+    from ubvms_gym.eval.rollout import run
 
     class Zero:
         def predict(self, obs, state=None, episode_start=None, deterministic=True):

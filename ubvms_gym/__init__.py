@@ -7,7 +7,10 @@ the very first run after install).
 
 from gymnasium.envs.registration import register, registry
 
-from ubvms_gym.core import DEFAULT_MAX_EPISODE_STEPS
+from ubvms_gym import _compat
+from ubvms_gym.sim.task import DEFAULT_MAX_EPISODE_STEPS
+
+_compat.install()
 
 __version__ = "0.1.0"
 
@@ -16,8 +19,8 @@ ENV_ID = "UBVMS-Station-v0"
 if ENV_ID not in registry:
     register(
         id=ENV_ID,
-        entry_point="ubvms_gym.env:UBVMSStationEnv",
-        vector_entry_point="ubvms_gym.vector_env:UBVMSStationVectorEnv",
+        entry_point="ubvms_gym.envs.station:UBVMSStationEnv",
+        vector_entry_point="ubvms_gym.envs.vector:UBVMSStationVectorEnv",
         max_episode_steps=DEFAULT_MAX_EPISODE_STEPS,
     )
 

@@ -17,7 +17,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from ubvms_gym.vector_env import UBVMSStationVectorEnv
+from ubvms_gym.envs.vector import UBVMSStationVectorEnv
 
 
 class Policy(Protocol):

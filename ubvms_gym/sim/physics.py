@@ -1,7 +1,7 @@
 """The UBVMS equations, each written once as a compiled scalar function (SPEC sections 1-4).
 
 These functions are the single source of truth for the physics: the batched step kernel
-(``ubvms_gym.kernel``), the single env, the vector env and the controllers' nominal model all call
+(``ubvms_gym.sim.kernel``), the single env, the vector env and the controllers' nominal model all call
 them. They take and return floats so that numba inlines them into the batched loops; the batched
 wrappers at the bottom serve Python callers (controllers, tests) with arrays of shape (n, ...).
 Each term has a scalar-parameter core (``body_accel_terms``, ``earth_velocity_cs``,

@@ -8,8 +8,8 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from ubvms_gym import kernel as K
-from ubvms_gym.core import Simulation, TaskConfig, seed_stream
+from ubvms_gym.sim import Simulation, TaskConfig, seed_stream
+from ubvms_gym.sim import kernel as K
 
 OBS_NAMES: tuple[str, ...] = (
     "x", "y", "psi", "u", "v", "r", "x_d", "y_d", "psi_d",
@@ -24,7 +24,7 @@ class UBVMSStationEnv(gym.Env):
     A 3-DOF vehicle (surge, sway, yaw; seed eq. 1-4) driven by four flapping flippers (seed eq. 5)
     must hold a target pose while mismatched disturbances, water currents acting on the kinematics
     ``eta' = J(psi) nu + d`` rather than on the input channel, push it away. Matched wrenches and
-    sensor errors are optional further channels (see ``ubvms_gym.disturbances``).
+    sensor errors are optional further channels (see ``ubvms_gym.sim.disturbances``).
 
     ## Action Space
     ``action_mode="flipper"`` (default): ``Box(-1, 1, (16,), float32)``, four values per flipper
@@ -151,7 +151,7 @@ class UBVMSStationEnv(gym.Env):
             gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' or 'human'")
             return None
         if self._renderer is None:
-            from ubvms_gym.render import Renderer
+            from ubvms_gym.viz.render import Renderer
 
             self._renderer = Renderer(self.sim, self.render_mode, self.metadata["render_fps"])
         return self._renderer.render(0)

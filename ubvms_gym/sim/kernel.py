@@ -17,7 +17,7 @@ How it is fast. ``step_rows`` steps a range of rows in blocks of ``LANES`` envs.
 code prepares each env (actions, disturbance processes, the plant disturbances at the RK4 stage
 times) into a structure-of-arrays scratch ``lane[field * LANES + env]``; ``_integrate_block`` then
 runs the substeps as loops over the block's envs whose bodies are branch-free scalar physics
-(``ubvms_gym.physics``), which LLVM vectorises across envs; scalar code finishes each env (reward,
+(``ubvms_gym.sim.physics``), which LLVM vectorises across envs; scalar code finishes each env (reward,
 termination, observation, info). Two rules keep it so. No call inside a per-env loop takes a shared
 array: numba increfs and decrefs every array argument of a call with an atomic instruction, and on
 arrays shared by threads those cache lines ping-pong between cores (the old kernel spent two thirds
@@ -40,7 +40,7 @@ from numba import get_num_threads, literally, njit, prange
 from numba.core import config as numba_config
 from numba.np.ufunc import parallel as numba_parallel
 
-from ubvms_gym.disturbances import (
+from ubvms_gym.sim.disturbances import (
     GAUSS_MARKOV,
     IMPULSE,
     OBSERVATION,
@@ -50,8 +50,8 @@ from ubvms_gym.disturbances import (
     add_disturbance,
     disturbance_value,
 )
-from ubvms_gym.flippers import action_to_flipper_params, allocate, invert_thrust
-from ubvms_gym.physics import (
+from ubvms_gym.sim.flippers import action_to_flipper_params, allocate, invert_thrust
+from ubvms_gym.sim.physics import (
     TWO_PI,
     body_accel_terms,
     earth_velocity_cs,

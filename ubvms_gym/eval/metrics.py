@@ -1,4 +1,4 @@
-"""Metrics: pure functions of one recorded trajectory (the runner's format, see ``ubvms_gym.runner``).
+"""Metrics: pure functions of one recorded trajectory (the runner's format, see ``ubvms_gym.eval.rollout``).
 
 Notation: ``t_k`` the recorded times (s), ``dt`` the control period, ``e_k`` the true earth-frame
 position error ``|[e_x, e_y]|`` (m), ``e_psi`` the wrapped heading error (rad), ``tau_k`` the step's

@@ -34,7 +34,7 @@ import numpy as np
 import yaml
 from numba import njit
 
-from ubvms_gym.physics import sincos
+from ubvms_gym.sim.physics import sincos
 
 CHANNELS: dict[str, int] = {"kinematic": 0, "matched": 1, "observation": 2}
 AXES: dict[str, dict[str, int]] = {

@@ -1,6 +1,6 @@
 """See the vehicle: top-down frames, a pygame window, videos and recorded trajectories.
 
-``Renderer`` draws a ``ubvms_gym.core.Simulation`` with Pillow alone, so ``render_mode="rgb_array"``
+``Renderer`` draws a ``ubvms_gym.sim.Simulation`` with Pillow alone, so ``render_mode="rgb_array"``
 needs no optional package; ``render_mode="human"`` shows the same frames in a pygame window
 (``pip install "ubvms-gym[render]"``). The envs create it on their first ``render()``.
 
@@ -13,7 +13,7 @@ a scale bar, a thrust legend, the time and the true pose error. The view zooms o
 vehicle or its trail leaves it. A frame is a function of the state and the trail only, so identical
 rollouts give identical frames.
 
-``record_trajectory`` runs one episode and returns the dict ``ubvms_gym.plotting`` plots;
+``record_trajectory`` runs one episode and returns the dict ``ubvms_gym.viz.plotting`` plots;
 ``record_episode`` runs one and writes a video through ``save_video``.
 """
 
@@ -159,7 +159,7 @@ class Renderer:
     """Frames of ``sim``'s vehicles; ``render(i)`` returns env i's frame or shows it in a window.
 
     Args:
-        sim: the env's ``ubvms_gym.core.Simulation``; only read.
+        sim: the env's ``ubvms_gym.sim.Simulation``; only read.
         render_mode: ``"rgb_array"`` (``render`` returns uint8 (480, 640, 3)) or ``"human"``
             (pygame window, ``render`` returns None; raises ``gymnasium.error.DependencyNotInstalled``
             without pygame).
@@ -496,7 +496,7 @@ def _rollout(
 def record_trajectory(
     env: gym.Env, policy: Any = None, seed: int | None = 0, max_steps: int | None = None, entrant: str | None = None
 ) -> dict[str, Any]:
-    """Run one episode of a single ``UBVMS-Station-v0`` env and return it as ``ubvms_gym.plotting``'s dict.
+    """Run one episode of a single ``UBVMS-Station-v0`` env and return it as ``ubvms_gym.viz.plotting``'s dict.
 
     Args:
         env: a single env (any wrappers); reset with ``seed``.
@@ -515,7 +515,7 @@ def record_trajectory(
         (T, 4) N; ``action`` (T, action_dim); ``reward`` (T,); ``obs`` (T+1, 15); ``d_hat`` (T, 3) if
         the policy has one; scalars ``dt`` (s), ``terminated``, ``diverged``, ``entrant``,
         ``scenario`` (name or ``"default"``), ``seed``, ``onset``/``offset``. The keys of
-        ``ubvms_gym.runner.run``'s trajectories.
+        ``ubvms_gym.eval.rollout.run``'s trajectories.
     """
     return _rollout(env, policy, seed, max_steps, None, entrant)
 

@@ -16,8 +16,8 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from ubvms_gym import kernel as K
-from ubvms_gym.core import DEFAULT_MAX_EPISODE_STEPS, Simulation, TaskConfig, seed_stream
+from ubvms_gym.sim import DEFAULT_MAX_EPISODE_STEPS, Simulation, TaskConfig, seed_stream
+from ubvms_gym.sim import kernel as K
 
 
 class UBVMSStationVectorEnv(VectorEnv):
@@ -125,7 +125,7 @@ class UBVMSStationVectorEnv(VectorEnv):
         if self.render_mode is None:
             return None
         if self._renderer is None:
-            from ubvms_gym.render import Renderer
+            from ubvms_gym.viz.render import Renderer
 
             self._renderer = Renderer(self.sim, "rgb_array", self.metadata["render_fps"])
         return self._renderer.render(0)

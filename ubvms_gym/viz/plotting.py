@@ -1,6 +1,6 @@
 """Figures of recorded episodes: one episode in detail, or several entrants on one scenario.
 
-Both functions take the trajectory dict of ``ubvms_gym.render.record_trajectory``:
+Both functions take the trajectory dict of ``ubvms_gym.viz.render.record_trajectory``:
 ``t`` (T+1,) s; ``pose`` (T+1, 3) true eta (m, m, rad); ``target`` (3,); ``pose_error`` (T+1, 3)
 earth-frame error (m, m, rad); ``disturbance`` (T+1, 3) true kinematic d (m/s, m/s, rad/s);
 ``wrench`` (T, 3) step-mean body wrench (N, N, N m); ``flipper_forces`` (T, 4) N; ``action``
@@ -23,7 +23,7 @@ from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from ubvms_gym.params import NOMINAL_FLIPPERS
+from ubvms_gym.sim.params import NOMINAL_FLIPPERS
 
 Traj = Mapping[str, Any]
 

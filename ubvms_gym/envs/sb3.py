@@ -14,7 +14,8 @@ import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
 
-from ubvms_gym.vector_env import UBVMSStationVectorEnv
+from ubvms_gym.envs.vector import UBVMSStationVectorEnv
+from ubvms_gym.sim.task import TaskConfig
 
 
 class _KernelVecEnv(VecEnv):
@@ -46,6 +47,11 @@ class SB3VecEnv(_KernelVecEnv):
         self.sim = self.venv.sim
         super().__init__(num_envs, self.venv.single_observation_space, self.venv.single_action_space)
         self._actions = np.zeros((num_envs, self.venv.config.action_dim))
+
+    @property
+    def config(self) -> TaskConfig:
+        """The task of every sub-env."""
+        return self.venv.config
 
     def reset(self) -> np.ndarray:
         if any(s is not None for s in self._seeds):

@@ -13,7 +13,7 @@ import math
 import numpy as np
 from numba import njit
 
-from ubvms_gym.physics import fal_inv
+from ubvms_gym.sim.physics import fal_inv
 
 N_FLIPPERS = 4
 FLIPPER_ACTION_DIM = 4 * N_FLIPPERS

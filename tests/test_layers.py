@@ -1,0 +1,134 @@
+"""The package's architecture, pinned: layers, no import circles, the old module paths, a light core."""
+
+from __future__ import annotations
+
+import ast
+import subprocess
+import sys
+import warnings
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+PKG = ROOT / "ubvms_gym"
+
+
+def _module_name(path: Path) -> str:
+    rel = path.relative_to(ROOT).with_suffix("")
+    parts = list(rel.parts)
+    if parts[-1] == "__init__":
+        parts.pop()
+    return ".".join(parts)
+
+
+def _modules() -> dict[str, Path]:
+    return {_module_name(p): p for p in PKG.rglob("*.py")}
+
+
+def _imports(path: Path, modules: dict[str, Path]) -> set[str]:
+    """Package modules that ``path`` imports anywhere in its body (deferred imports included)."""
+    me = _module_name(path)
+    package = me if path.name == "__init__.py" else me.rpartition(".")[0]
+    out: set[str] = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            names = [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                base = ".".join(
+                    package.split(".")[: len(package.split(".")) - node.level + 1] + ([base] if base else [])
+                )
+            names = [f"{base}.{a.name}" if f"{base}.{a.name}" in modules else base for a in node.names]
+        else:
+            continue
+        out |= {n for n in names if n in modules and n != me}
+    return out
+
+
+@pytest.mark.xfail(strict=True, reason="sim.task <-> sim.scenarios: removed with the validation models")
+def test_no_import_circle_inside_the_package() -> None:
+    modules = _modules()
+    graph = {m: _imports(p, modules) for m, p in modules.items()}
+    # Package __init__ files re-export their children; an edge child -> its own parent package
+    # would be the circle that matters, parent -> child alone is not one.
+    cycles = []
+    for a, deps in graph.items():
+        for b in deps:
+            if a in graph.get(b, set()):
+                cycles.append(tuple(sorted((a, b))))
+    assert not sorted(set(cycles)), f"modules importing each other: {sorted(set(cycles))}"
+
+    # And no longer circle either: depth-first search for a back edge.
+    state: dict[str, int] = {}
+
+    def visit(m: str, stack: list[str]) -> None:
+        state[m] = 1
+        for d in graph[m]:
+            if state.get(d) == 1:
+                raise AssertionError(f"import circle: {' -> '.join(stack[stack.index(d) :] + [d])}")
+            if d not in state:
+                visit(d, stack + [d])
+        state[m] = 2
+
+    for m in graph:
+        if m not in state:
+            visit(m, [m])
+
+
+@pytest.mark.parametrize("room, forbidden", [
+    ("ubvms_gym", ("baselines", "agents", "stable_baselines3", "torch")),
+    ("ubvms_gym.sim", ("ubvms_gym.envs", "ubvms_gym.eval", "ubvms_gym.viz", "gymnasium", "matplotlib")),
+    ("ubvms_gym.eval", ("ubvms_gym.viz", "matplotlib", "PIL")),
+])  # fmt: skip
+def test_rooms_import_only_their_layers(room: str, forbidden: tuple[str, ...]) -> None:
+    """``sim`` is pure physics (no env, no pictures), ``eval`` draws nothing, the package uses no learner.
+
+    ``ubvms_gym.envs.sb3`` is the one module that imports SB3: the adapter for it, imported only by
+    those who train.
+    """
+    allowed = {"ubvms_gym.envs.sb3": {"stable_baselines3"}}
+    bad = []
+    for path in (PKG / room.partition(".")[2] if "." in room else PKG).rglob("*.py"):
+        me = _module_name(path)
+        for node in ast.walk(ast.parse(path.read_text())):
+            names = [a.name for a in node.names] if isinstance(node, ast.Import) else []
+            if isinstance(node, ast.ImportFrom) and node.module and not node.level:
+                names = [node.module]
+            for n in names:
+                if any(n == f or n.startswith(f + ".") for f in forbidden) and not any(
+                    n == a or n.startswith(a + ".") for a in allowed.get(me, ())
+                ):
+                    bad.append(f"{me} imports {n}")
+    assert not bad, bad
+
+
+def test_old_flat_module_paths_still_import_with_a_warning() -> None:
+    import ubvms_gym  # noqa: F401
+    from ubvms_gym._compat import MOVED
+
+    for old, new in MOVED.items():
+        sys.modules.pop(old, None)
+        with pytest.warns(DeprecationWarning, match=new.replace(".", r"\.")):
+            mod = __import__(old, fromlist=["_"])
+        assert mod is sys.modules[new], old
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)
+        from ubvms_gym.render import record_trajectory  # the README's import before 0.2
+
+    assert callable(record_trajectory)
+
+
+def test_import_of_the_env_loads_no_learning_library() -> None:
+    """``import ubvms_gym`` and ``gym.make`` pull in neither torch nor SB3 (the core install has neither).
+
+    (scipy is not in the list: numba imports it whenever it is installed.)
+    """
+    code = (
+        "import sys, gymnasium as gym, ubvms_gym\n"
+        "env = gym.make('UBVMS-Station-v0'); env.reset(seed=0); env.step(env.action_space.sample())\n"
+        "print(sorted(m for m in ('torch', 'stable_baselines3', 'tensorboard', 'rich', 'tqdm') if m in sys.modules))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=ROOT)
+    assert out.stdout.strip() == "[]", out.stdout + out.stderr

@@ -1,0 +1,60 @@
+"""The package's old flat module paths, kept working with a DeprecationWarning.
+
+Until 0.2 the package was one flat folder (``ubvms_gym.env``, ``ubvms_gym.render``, ...). Those
+import paths are public (the README quoted them), so a meta-path finder maps each to its new
+module: ``import ubvms_gym.render`` returns ``ubvms_gym.viz.render`` itself (one module object,
+so ``isinstance`` and monkeypatching see the same thing) and warns once per path.
+"""
+
+from __future__ import annotations
+
+import importlib
+import importlib.abc
+import importlib.machinery
+import sys
+import warnings
+from types import ModuleType
+
+#: Old module path -> new module path.
+MOVED: dict[str, str] = {
+    "ubvms_gym.core": "ubvms_gym.sim",
+    "ubvms_gym.params": "ubvms_gym.sim.params",
+    "ubvms_gym.physics": "ubvms_gym.sim.physics",
+    "ubvms_gym.flippers": "ubvms_gym.sim.flippers",
+    "ubvms_gym.disturbances": "ubvms_gym.sim.disturbances",
+    "ubvms_gym.kernel": "ubvms_gym.sim.kernel",
+    "ubvms_gym.scenarios": "ubvms_gym.sim.scenarios",
+    "ubvms_gym.env": "ubvms_gym.envs.station",
+    "ubvms_gym.vector_env": "ubvms_gym.envs.vector",
+    "ubvms_gym.sb3": "ubvms_gym.envs.sb3",
+    "ubvms_gym.runner": "ubvms_gym.eval.rollout",
+    "ubvms_gym.metrics": "ubvms_gym.eval.metrics",
+    "ubvms_gym.render": "ubvms_gym.viz.render",
+    "ubvms_gym.plotting": "ubvms_gym.viz.plotting",
+}
+
+
+class _Alias(importlib.abc.MetaPathFinder, importlib.abc.Loader):
+    """Finds the old paths of ``MOVED`` and loads them as the new modules."""
+
+    def find_spec(
+        self, fullname: str, path: object = None, target: object = None
+    ) -> importlib.machinery.ModuleSpec | None:
+        if fullname not in MOVED:
+            return None
+        return importlib.machinery.ModuleSpec(fullname, self)
+
+    def create_module(self, spec: importlib.machinery.ModuleSpec) -> ModuleType:
+        new = MOVED[spec.name]
+        warnings.warn(f"{spec.name} moved to {new}; import it from there", DeprecationWarning, stacklevel=2)
+        return importlib.import_module(new)
+
+    def exec_module(self, module: ModuleType) -> None:
+        # The module is the new one, already executed; only its old name is bound, by the caller.
+        pass
+
+
+def install() -> None:
+    """Put the alias finder on ``sys.meta_path`` (once)."""
+    if not any(isinstance(f, _Alias) for f in sys.meta_path):
+        sys.meta_path.append(_Alias())

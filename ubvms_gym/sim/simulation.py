@@ -1,0 +1,118 @@
+"""The batched simulation both envs are shells around: the kernel's arrays for n vehicles.
+
+``Simulation`` owns the arrays of ``ubvms_gym.sim.kernel`` and calls its step; the single env uses
+n = 1, the vector env any n.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ubvms_gym.sim import kernel as K
+from ubvms_gym.sim.disturbances import IMPULSE, STEP, compile_specs
+from ubvms_gym.sim.flippers import pseudo_inverse
+from ubvms_gym.sim.params import THRUST_MODELS, PlantParams
+from ubvms_gym.sim.task import ACTION_MODES, POSITION_BOUND, VELOCITY_BOUND, TaskConfig
+
+
+def seed_stream(generator: np.random.Generator) -> np.uint64:
+    """The kernel's per-env stream seed, drawn from a gymnasium ``np_random`` generator."""
+    return generator.integers(0, np.iinfo(np.uint64).max, dtype=np.uint64, endpoint=True)
+
+
+class Simulation:
+    """The kernel's arrays for ``n`` vehicles and the calls that step and reset them.
+
+    Args:
+        config: the validated task.
+        n: number of vehicles.
+        max_steps: steps after which the kernel reports truncation (``None``: never; the single
+            env leaves truncation to its TimeLimit wrapper but still ends a scenario's duration).
+        horizon: episode length in steps used to price early termination (see the env docs).
+        parallel: use the threaded kernel build (for large batches).
+    """
+
+    def __init__(self, config: TaskConfig, n: int, max_steps: int | None, horizon: int, parallel: bool) -> None:
+        self.config = config
+        self.n = n
+        fl = config.flippers
+        self.fp = fl.as_array()
+        self.b = np.ascontiguousarray(fl.allocation_matrix())
+        self.b_pinv = pseudo_inverse(self.b)
+        self.cap = fl.wrench_capacity()
+        self.cfg = np.zeros(K.N_CFG)
+        self.cfg[K.C_DT] = config.control_period
+        self.cfg[K.C_NSUB] = config.substeps
+        self.cfg[K.C_MODE] = ACTION_MODES.index(config.action_mode)
+        self.cfg[K.C_MODEL] = THRUST_MODELS.index(config.thrust_model)
+        w = config.reward_weights
+        self.cfg[K.C_W_POS : K.C_W_RATE + 1] = (w["pos"], w["psi"], w["effort"], w["rate"])
+        self.cfg[K.C_POS_BOUND] = POSITION_BOUND
+        self.cfg[K.C_MAX_STEPS] = math.inf if max_steps is None else max_steps
+        self.cfg[K.C_HORIZON] = horizon
+        self.cfg[K.C_PERTURB] = config.plant_perturbation
+        self.cfg[K.C_VEL_BOUND] = VELOCITY_BOUND
+        self.pose_lo = np.ascontiguousarray(config.pose_low)
+        self.pose_hi = np.ascontiguousarray(config.pose_high)
+        self.plant_base = config.plant.as_array()
+        self.codes, self.dlo, self.dhi = compile_specs(list(config.disturbances))
+        nd = len(config.disturbances)
+        self.state = np.zeros((n, K.N_STATE))
+        self.target = np.zeros((n, 3))
+        self.cmd = np.zeros((n, 16))
+        self.plant = np.tile(self.plant_base, (n, 1))
+        self.dval = np.zeros((n, nd, 6))
+        self.dstate = np.zeros((n, nd))
+        self.rng = np.zeros(n, dtype=np.uint64)
+        self.work = np.zeros((n, K.N_WORK))
+        self.obs = np.zeros((n, K.OBS_DIM), dtype=np.float32)
+        self.rew = np.zeros(n)
+        self.term = np.zeros(n, dtype=np.bool_)
+        self.trunc = np.zeros(n, dtype=np.bool_)
+        self.diverged = np.zeros(n, dtype=np.bool_)
+        self.info_err = np.zeros((n, 3))
+        self.info_d = np.zeros((n, 3))
+        self.info_tau = np.zeros((n, 3))
+        self.info_f = np.zeros((n, 4))
+        self.status = np.zeros(n, dtype=np.int64)
+        self._no_action = np.zeros((n, config.action_dim))
+        self._all = np.ones(n, dtype=np.bool_)
+        self._none = np.zeros(n, dtype=np.bool_)
+        self._kernel = K.step_batch_parallel if parallel else K.step_batch_serial
+
+    def _call(self, actions: np.ndarray, reset_mask: np.ndarray) -> None:
+        self._kernel(
+            actions, reset_mask, self.state, self.target, self.cmd, self.cfg, self.fp, self.b,
+            self.b_pinv, self.cap, self.pose_lo, self.pose_hi, self.plant_base, self.plant,
+            self.codes, self.dlo, self.dhi, self.dval, self.dstate, self.rng, self.work, self.obs,
+            self.rew, self.term, self.trunc, self.diverged, self.info_err, self.info_d,
+            self.info_tau, self.info_f, self.status,
+        )  # fmt: skip
+
+    def reset(self, mask: np.ndarray | None = None) -> None:
+        """Start new episodes for the envs in ``mask`` (all when None), drawing from their streams."""
+        self._call(self._no_action, self._all if mask is None else mask)
+
+    def step(self, actions: np.ndarray, reset_mask: np.ndarray | None = None) -> None:
+        """Advance every env by one control period; envs in ``reset_mask`` reset instead.
+
+        ``actions`` float64 (n, action_dim). Raises ValueError on a non-finite action.
+        """
+        self._call(actions, self._none if reset_mask is None else reset_mask)
+        if self.status.any():
+            bad = np.flatnonzero(self.status)
+            raise ValueError(f"non-finite action for env(s) {bad.tolist()}: {actions[bad[0]].tolist()}")
+
+    def disturbance_events(self, i: int = 0) -> tuple[float | None, float | None]:
+        """Onset and offset (s) of env i's first step or impulse disturbance as drawn this episode, or None."""
+        for k in range(self.codes.shape[0]):
+            if self.codes[k, 2] in (STEP, IMPULSE):
+                start, dur = float(self.dval[i, k, 1]), float(self.dval[i, k, 2])
+                return start, start + dur
+        return None, None
+
+    def true_plant(self, i: int = 0) -> PlantParams:
+        """The (possibly perturbed) plant of env i this episode."""
+        return PlantParams(**dict(zip(PlantParams.__dataclass_fields__, self.plant[i].tolist())))
