@@ -7,11 +7,9 @@ TORCH_CPU ?= torch==2.13.0
 # CPU torch first: a looser requirement resolved before torch exists may pull a multi-GB CUDA build.
 install:
 	$(PYTHON) -m pip install -q "$(TORCH_CPU)"
-	$(PYTHON) -m pip install -q -e ".[test,render]"
+	$(PYTHON) -m pip install -q -e ".[agents,test,render]"
 
-test: install
-	$(PYTHON) -m ruff check .
-	$(PYTHON) -m ruff format --check .
+test: install lint
 	$(PYTHON) -m pytest -q
 
 demo: install
@@ -26,6 +24,6 @@ reproduce: install
 benchmark: install
 	$(PYTHON) benchmarks/throughput.py --json docs/throughput.json
 
-lint:
+lint: install
 	$(PYTHON) -m ruff check .
 	$(PYTHON) -m ruff format --check .

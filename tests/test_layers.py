@@ -77,6 +77,21 @@ def test_no_import_circle_inside_the_package() -> None:
             visit(m, [m])
 
 
+def _runtime_nodes(tree: ast.AST) -> list[ast.AST]:
+    """Every node of ``tree`` except those under ``if TYPE_CHECKING:`` (annotations only, never run)."""
+    out: list[ast.AST] = []
+    todo = [tree]
+    while todo:
+        node = todo.pop()
+        out.append(node)
+        for child in ast.iter_child_nodes(node):
+            if isinstance(child, ast.If) and ast.unparse(child.test) in ("TYPE_CHECKING", "typing.TYPE_CHECKING"):
+                todo.extend(child.orelse)
+                continue
+            todo.append(child)
+    return out
+
+
 @pytest.mark.parametrize("room, forbidden", [
     ("ubvms_gym", ("baselines", "agents", "stable_baselines3", "torch")),
     ("ubvms_gym.sim", ("ubvms_gym.envs", "ubvms_gym.eval", "ubvms_gym.viz", "gymnasium", "matplotlib")),
@@ -92,7 +107,7 @@ def test_rooms_import_only_their_layers(room: str, forbidden: tuple[str, ...]) -
     bad = []
     for path in (PKG / room.partition(".")[2] if "." in room else PKG).rglob("*.py"):
         me = _module_name(path)
-        for node in ast.walk(ast.parse(path.read_text())):
+        for node in _runtime_nodes(ast.parse(path.read_text())):
             names = [a.name for a in node.names] if isinstance(node, ast.Import) else []
             if isinstance(node, ast.ImportFrom) and node.module and not node.level:
                 names = [node.module]
@@ -132,3 +147,21 @@ def test_import_of_the_env_loads_no_learning_library() -> None:
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=ROOT)
     assert out.stdout.strip() == "[]", out.stdout + out.stderr
+
+
+MAX_FUNCTION_LINES = 80
+
+
+@pytest.mark.xfail(strict=True, reason="the kernel, the plots and TaskConfig.build are split up by issue 11's rooms")
+def test_functions_fit_on_a_screen() -> None:
+    """No function in the package runs past 80 lines unless it says why in a ``# long:`` comment."""
+    long = []
+    for path in PKG.rglob("*.py"):
+        text = path.read_text()
+        lines = text.splitlines()
+        for node in ast.walk(ast.parse(text)):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                body = lines[node.lineno - 1 : node.end_lineno]
+                if len(body) > MAX_FUNCTION_LINES and not any("# long:" in line for line in body):
+                    long.append(f"{_module_name(path)}.{node.name}: {len(body)} lines")
+    assert not long, long
