@@ -1,4 +1,4 @@
-"""UBVMS-Station-v0: API conformance, determinism, physics against solve_ivp, bad input."""
+"""UBVMS-Station-v0 and the scenario ids: API conformance, determinism, physics against solve_ivp, bad input."""
 
 from __future__ import annotations
 
@@ -11,8 +11,9 @@ from gymnasium.utils.env_checker import check_env as gym_check_env
 from scipy.integrate import solve_ivp
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
-import ubvms_gym  # noqa: F401  (registers the env)
-from ubvms_gym.sim import Simulation, TaskConfig
+import ubvms_gym  # registers the envs
+from ubvms_gym.envs.station import UBVMSStationEnv
+from ubvms_gym.sim import Simulation, TaskConfig, scenarios
 from ubvms_gym.sim.params import NOMINAL_FLIPPERS, NOMINAL_PLANT
 
 MODES = [("flipper", "fal"), ("flipper", "flapping"), ("wrench", "fal"), ("wrench", "flapping")]
@@ -80,6 +81,103 @@ def test_vector_env_autoresets_next_step_after_truncation() -> None:
     assert trunc.all() and np.allclose(info["time"], 0.25)
     _, rew, term, trunc, info = venv.step(zeros)  # the reset step
     assert np.all(rew == 0.0) and not term.any() and not trunc.any() and np.all(info["time"] == 0.0)
+
+
+ALL_IDS = [ubvms_gym.ENV_ID, *ubvms_gym.SCENARIO_ENV_IDS.values()]
+
+
+def _episode(env: gym.Env, seed: int, vector: bool = False) -> list[tuple]:
+    """One whole episode under seeded random actions: (obs, reward, terminated, truncated) per step."""
+    obs, _ = env.reset(seed=seed)
+    space = env.single_action_space if vector else env.action_space
+    space.seed(seed)
+    out = [(obs[0] if vector else obs, 0.0, False, False)]
+    while True:
+        act = space.sample()
+        step = env.step(np.stack([act, act]) if vector else act)
+        o, r, term, trunc = (x[0] for x in step[:4]) if vector else step[:4]
+        out.append((o, float(r), bool(term), bool(trunc)))
+        if term or trunc:
+            return out
+
+
+def _assert_same_episode(a: list[tuple], b: list[tuple]) -> None:
+    assert len(a) == len(b)
+    for (oa, ra, ta, ua), (ob, rb, tb, ub) in zip(a, b):
+        np.testing.assert_array_equal(oa, ob)
+        assert (ra, ta, ua) == (rb, tb, ub)
+
+
+def test_every_shipped_scenario_is_a_registered_id_with_its_duration_as_time_limit() -> None:
+    assert sorted(ubvms_gym.SCENARIO_ENV_IDS) == scenarios.available() and len(scenarios.available()) == 14
+    assert ubvms_gym.SCENARIO_ENV_IDS["paper_s1"] == "UBVMS-Station-paper_s1-v0"
+    for name, env_id in ubvms_gym.SCENARIO_ENV_IDS.items():
+        spec = gym.spec(env_id)
+        duration = scenarios.load(name).get("duration")
+        assert spec.max_episode_steps == (400 if duration is None else round(duration / 0.05)), name
+        assert spec.kwargs == {"scenario": name}
+        assert spec.vector_entry_point == gym.spec(ubvms_gym.ENV_ID).vector_entry_point
+    assert gym.spec("UBVMS-Station-paper_s1-v0").max_episode_steps == 240  # 12 s at 0.05 s
+
+
+@pytest.mark.parametrize("env_id", ALL_IDS)
+def test_every_registered_id_passes_check_env_and_repeats_with_the_same_seed(env_id: str) -> None:
+    gym_check_env(gym.make(env_id).unwrapped, skip_render_check=True)
+    a, b = _episode(gym.make(env_id), 3), _episode(gym.make(env_id), 3)
+    _assert_same_episode(a, b)
+    assert len(a) - 1 <= gym.spec(env_id).max_episode_steps
+
+
+@pytest.mark.parametrize("name", sorted(ubvms_gym.SCENARIO_ENV_IDS))
+def test_scenario_id_gives_the_same_episode_as_scenario_keyword_and_as_its_vector_env(name: str) -> None:
+    env_id = ubvms_gym.SCENARIO_ENV_IDS[name]
+    by_id = _episode(gym.make(env_id), 5)
+    _assert_same_episode(by_id, _episode(gym.make(ubvms_gym.ENV_ID, scenario=name), 5))
+    venv = gym.make_vec(env_id, num_envs=2, vectorization_mode="vector_entry_point")
+    assert venv.unwrapped.max_episode_steps == gym.spec(env_id).max_episode_steps
+    _assert_same_episode(by_id, _episode(venv, 5, vector=True))
+
+
+# An idle vehicle (zero wrench: no effort or rate cost, psi stays 0) in a 2 m/s current along x.
+PUSHED_OUT = {
+    "action_mode": "wrench",
+    "disturbances": [{"channel": "kinematic", "type": "constant", "axis": "x", "magnitude": 2.0}],
+    "initial_pose": [0, 0, 0],
+}
+# The largest cost per second at the default weights: 5 m capped position error, pi heading error,
+# |tau_n|^2 <= 3 and |tau_n - tau_n_prev|^2 <= 12 (each of 3 axes within [-1, 1]).
+C_MAX = 1.0 * 25 + 0.5 * math.pi**2 + 0.01 * 3 + 0.1 * 12
+
+
+@pytest.mark.parametrize("limit", [60, 400, 1000, None])
+def test_early_termination_is_charged_for_exactly_the_steps_left_under_the_time_limit(limit: int | None) -> None:
+    """A 2 m/s current pushes the idle vehicle past 5 m at step k = 51; that step's reward is
+    -dt (25 + c_max (N - k)), with N the TimeLimit (400 without one: ``max_episode_steps=-1``);
+    the position cost of that step is the capped 25 m^2."""
+    env = gym.make(ubvms_gym.ENV_ID, max_episode_steps=-1 if limit is None else limit, **PUSHED_OUT)
+    n = 400 if limit is None else limit
+    for _ in range(2):  # a second episode of the same env is priced alike
+        env.reset(seed=0)
+        k = 0
+        while True:
+            _, r, term, trunc, _ = env.step(np.zeros(3, dtype=np.float32))
+            k += 1
+            if term or trunc:
+                break
+        assert term and not trunc and k == 51
+        assert r == pytest.approx(-0.05 * (25 + C_MAX * (n - k)), rel=1e-12)
+
+
+def test_a_hand_wrapped_time_limit_and_a_shorter_duration_set_the_price_too() -> None:
+    cases = [
+        (gym.wrappers.TimeLimit(UBVMSStationEnv(**PUSHED_OUT), max_episode_steps=90), 90),
+        (gym.make(ubvms_gym.ENV_ID, max_episode_steps=300, duration=4.0, **PUSHED_OUT), 80),  # 4 s = 80 steps
+        (gym.make(ubvms_gym.ENV_ID, max_episode_steps=70, duration=4.0, **PUSHED_OUT), 70),
+    ]
+    for env, n in cases:
+        env.reset(seed=1)
+        rewards = [env.step(np.zeros(3, dtype=np.float32))[1] for _ in range(51)]
+        assert rewards[-1] == pytest.approx(-0.05 * (25 + C_MAX * (n - 51)), rel=1e-12), n
 
 
 def _sim(action_mode: str = "flipper", thrust_model: str = "fal", **task: object) -> Simulation:

@@ -1,6 +1,18 @@
-"""Fill the README's generated sections from the project's own outputs (never edited by hand).
+"""Fill the generated sections of README.md and docs/*.md from the project's own outputs (never by hand).
 
 python tools/update_readme.py [--results results] [--reproduction docs/reproduction] [--throughput docs/throughput.json]
+
+A generated section sits between ``<!-- BEGIN name (...) -->`` and ``<!-- END name -->``:
+
+| file | section | source |
+|---|---|---|
+| README.md | leaderboard | results/LEADERBOARD.md (without its title) |
+| README.md | claims | the claims table of docs/reproduction/claims.md |
+| README.md | performance-summary | the targets of docs/throughput.json, with their measured rows |
+| docs/reproduction.md | reproduction | docs/reproduction/claims.md |
+| docs/performance.md | performance | docs/throughput.json's markdown (machine, every row) |
+
+A source that does not exist leaves its sections as they are; a file without its section raises.
 """
 
 from __future__ import annotations
@@ -8,23 +20,65 @@ from __future__ import annotations
 import argparse
 import json
 import re
+from collections.abc import Callable
 from pathlib import Path
+
+from ubvms_gym.io import atomic_write
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def replace_section(text: str, name: str, body: str) -> str:
-    pattern = re.compile(rf"(<!-- BEGIN {name}[^>]*-->\n).*?(<!-- END {name} -->)", re.S)
+    """``text`` with the generated section ``name`` holding ``body``; ValueError if it has none."""
+    pattern = re.compile(rf"(<!-- BEGIN {re.escape(name)}(?: [^>]*)?-->\n).*?(<!-- END {re.escape(name)} -->)", re.S)
     if not pattern.search(text):
-        raise ValueError(f"README has no generated section {name!r}")
+        raise ValueError(f"no generated section {name!r}")
     return pattern.sub(lambda m: m.group(1) + body.rstrip() + "\n" + m.group(2), text)
 
 
 def performance_md(path: Path) -> str:
+    """The benchmark's own markdown (machine facts and every row)."""
     data = json.loads(path.read_text())
     if "markdown" in data:
         return data["markdown"]
     return "```json\n" + json.dumps(data, indent=1)[:4000] + "\n```"
+
+
+def performance_summary_md(path: Path) -> str:
+    """The benchmark's targets, each with the value of the row it judges (no machine facts)."""
+    data = json.loads(path.read_text())
+    rows = {row["key"]: row for row in data.get("rows", [])}
+    lines = ["| target | measured | status |", "|---|---|---|"]
+    for target in data.get("targets", []):
+        row = rows.get(target.get("row"))
+        measured = "-"
+        if row is not None:
+            measured = f"{row['value']:.3g} {row['unit']}"
+            if row.get("ratio") is not None:
+                measured += f" ({row['ratio']:.2f}x {row['reference']})"
+        lines.append(f"| {target['name']} | {measured} | {target['status']} |")
+    return "\n".join(lines)
+
+
+def first_table(markdown: str) -> str:
+    """The first markdown table in ``markdown`` (its consecutive lines starting with ``|``)."""
+    match = re.search(r"(?m)^\|.*\n(?:\|.*(?:\n|$))*", markdown)
+    if match is None:
+        raise ValueError("no table found")
+    return match.group(0)
+
+
+def sections(results: Path, reproduction: Path, throughput: Path) -> list[tuple[str, str, Path, Callable[[], str]]]:
+    """(file relative to the root, section name, source, body from the source) for every generated section."""
+    leaderboard = results / "LEADERBOARD.md"
+    claims = reproduction / "claims.md"
+    return [
+        ("README.md", "leaderboard", leaderboard, lambda: leaderboard.read_text().split("\n", 1)[1]),
+        ("README.md", "claims", claims, lambda: first_table(claims.read_text())),
+        ("README.md", "performance-summary", throughput, lambda: performance_summary_md(throughput)),
+        ("docs/reproduction.md", "reproduction", claims, claims.read_text),
+        ("docs/performance.md", "performance", throughput, lambda: performance_md(throughput)),
+    ]
 
 
 def main() -> None:
@@ -33,19 +87,18 @@ def main() -> None:
     p.add_argument("--reproduction", type=Path, default=ROOT / "docs" / "reproduction")
     p.add_argument("--throughput", type=Path, default=ROOT / "docs" / "throughput.json")
     args = p.parse_args()
-    readme = ROOT / "README.md"
-    text = readme.read_text()
-    lb = args.results / "LEADERBOARD.md"
-    if lb.exists():
-        body = lb.read_text().split("\n", 1)[1]  # drop the H1 title
-        text = replace_section(text, "leaderboard", body)
-    claims = args.reproduction / "claims.md"
-    if claims.exists():
-        text = replace_section(text, "reproduction", claims.read_text())
-    if args.throughput.exists():
-        text = replace_section(text, "performance", performance_md(args.throughput))
-    readme.write_text(text)
-    print(f"updated {readme}")
+    texts: dict[str, str] = {}
+    for rel, name, source, body in sections(args.results, args.reproduction, args.throughput):
+        if rel not in texts:
+            texts[rel] = (ROOT / rel).read_text()
+        if source.exists():
+            try:
+                texts[rel] = replace_section(texts[rel], name, body())
+            except ValueError as exc:
+                raise ValueError(f"{rel}: section {name!r} from {source}: {exc}") from exc
+    for rel, text in texts.items():
+        atomic_write(ROOT / rel, text)
+        print(f"updated {rel}")
 
 
 if __name__ == "__main__":

@@ -1,27 +1,19 @@
 """ubvms-gym: the seed's underwater biomimetic vehicle-manipulator system as a Gymnasium env.
 
-``import ubvms_gym`` registers ``UBVMS-Station-v0`` (single env, plus a native vector env through
-``vector_entry_point``). Importing loads the compiled kernel from numba's cache (compiling it on
+``import ubvms_gym`` registers ``UBVMS-Station-v0`` and one id per shipped scenario,
+``UBVMS-Station-<scenario>-v0`` (``SCENARIO_ENV_IDS``), each with a native vector env through
+``vector_entry_point``. Importing loads the compiled kernel from numba's cache (compiling it on
 the very first run after install).
 """
 
-from gymnasium.envs.registration import register, registry
-
 from ubvms_gym import _compat
-from ubvms_gym.sim.task import DEFAULT_MAX_EPISODE_STEPS
+from ubvms_gym.envs.registration import ENV_ID, register_envs, scenario_env_id
 
 _compat.install()
 
 __version__ = "0.1.0"
 
-ENV_ID = "UBVMS-Station-v0"
+#: Shipped scenario name -> its registered env id, e.g. ``"paper_s1" -> "UBVMS-Station-paper_s1-v0"``.
+SCENARIO_ENV_IDS: dict[str, str] = register_envs()
 
-if ENV_ID not in registry:
-    register(
-        id=ENV_ID,
-        entry_point="ubvms_gym.envs.station:UBVMSStationEnv",
-        vector_entry_point="ubvms_gym.envs.vector:UBVMSStationVectorEnv",
-        max_episode_steps=DEFAULT_MAX_EPISODE_STEPS,
-    )
-
-__all__ = ["ENV_ID", "__version__"]
+__all__ = ["ENV_ID", "SCENARIO_ENV_IDS", "__version__", "scenario_env_id"]

@@ -12,7 +12,14 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
+
+try:
+    from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
+except ModuleNotFoundError as exc:  # the core install is the env alone; SB3 is in the agents extra
+    raise ModuleNotFoundError(
+        f"ubvms_gym.envs.sb3 needs stable-baselines3 ({exc}); install it with: pip install 'ubvms-gym[agents]'",
+        name=exc.name,
+    ) from exc
 
 from ubvms_gym.envs.vector import UBVMSStationVectorEnv
 from ubvms_gym.sim.task import TaskConfig

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import inspect
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
+from gymnasium.wrappers import TimeLimit
 
 from ubvms_gym.sim import Simulation, TaskConfig, seed_stream
 from ubvms_gym.sim import kernel as K
@@ -15,6 +17,33 @@ OBS_NAMES: tuple[str, ...] = (
     "x", "y", "psi", "u", "v", "r", "x_d", "y_d", "psi_d",
     "e_u", "e_v", "e_psi", "tau_u_prev", "tau_v_prev", "tau_r_prev",
 )  # fmt: skip
+# Frames above reset() searched for the TimeLimit that calls it: gym.make's stack puts it 7 frames
+# up (TimeLimit, OrderEnforcing and their Wrapper.reset, PassiveEnvChecker and its checker), and
+# this leaves room for a dozen wrappers of one's own under it.
+_WRAPPER_FRAMES = 32
+
+
+def time_limit_of(env: gym.Env) -> int | None:
+    """The episode length in steps that ``env``'s TimeLimit(s) impose, or None if none does.
+
+    Gymnasium >= 1.0 leaves ``max_episode_steps`` out of ``env.unwrapped.spec``
+    (Farama-Foundation/Gymnasium#871): ``gym.make`` wraps the TimeLimit around the env after
+    building it and tells the env nothing. So this takes the smallest of the spec's value (when a
+    spec carries one) and those of the TimeLimit wrappers around ``env`` whose ``reset`` is on the
+    call stack; call it from ``env.reset``.
+    """
+    limits = []
+    if env.spec is not None and env.spec.max_episode_steps is not None:
+        limits.append(int(env.spec.max_episode_steps))
+    frame = inspect.currentframe()
+    for _ in range(_WRAPPER_FRAMES):
+        frame = None if frame is None else frame.f_back
+        if frame is None:
+            break
+        caller = frame.f_locals.get("self")
+        if isinstance(caller, TimeLimit) and caller.unwrapped is env:
+            limits.append(int(caller._max_episode_steps))  # no public accessor for the wrapper's own limit
+    return min(limits) if limits else None
 
 
 class UBVMSStationEnv(gym.Env):
@@ -61,7 +90,9 @@ class UBVMSStationEnv(gym.Env):
     with ``tau_n`` the step's mean flipper wrench over capacity. Default weights
     ``{"pos": 1.0, "psi": 0.5, "effort": 0.01, "rate": 0.1}`` (``reward_weights=`` overrides).
     The rate term penalises chattering. Termination costs ``c_max dt`` for each step left in the
-    episode, ``c_max`` being the largest possible ``c``, so ending early never pays.
+    episode, ``c_max`` being the largest possible ``c``, so ending early never pays. The episode's
+    length is read at each reset: the TimeLimit around the env (``gym.make(...,
+    max_episode_steps=N)``), shortened by a ``duration``; 400 steps with neither.
 
     ## Starting State
     At rest (``nu = 0``), flapping phases 0, pose drawn from ``initial_pose`` (default x, y in
@@ -70,8 +101,9 @@ class UBVMSStationEnv(gym.Env):
     ## Episode End
     Terminated when the vehicle is more than 5 m from the target, or when the state diverges
     (non-finite or a speed beyond 20 m/s or rad/s; ``info["diverged"] = True``, the last finite
-    state is kept). Truncated by the registration's ``max_episode_steps`` (400 = 20 s), or at a
-    scenario's ``duration``.
+    state is kept). Truncated by the TimeLimit (``max_episode_steps``: 400 = 20 s for
+    ``UBVMS-Station-v0``, the scenario's duration for ``UBVMS-Station-<scenario>-v0``), or at a
+    ``duration`` (s; the env ends it itself, whatever the TimeLimit).
 
     ## Info
     ``pose_error`` (true earth-frame x, y, psi error, m, m, rad), ``disturbance`` (true kinematic d,
@@ -80,15 +112,17 @@ class UBVMSStationEnv(gym.Env):
 
     ## Arguments
     ``action_mode``, ``thrust_model`` (``"fal"``, the seed's, or ``"flapping"``), ``disturbances``
-    (list of specs; None = a Gauss-Markov current of random direction, mean speed up to 0.25 m/s, [] = none), ``scenario``
-    (a named preset whose keywords act as defaults), ``plant`` (true-plant overrides),
-    ``plant_perturbation`` (masses and damping scaled by U[1-p, 1+p] per episode), ``initial_pose``,
-    ``target_pose`` (``[x, y, psi]``, each a number or ``[low, high]``), ``duration`` (s),
-    ``reward_weights``, ``control_period`` (s, default 0.05), ``substeps`` (RK4 substeps per
-    control period, default 5), ``render_mode``.
+    (list of specs; None = a Gauss-Markov current of random direction, mean speed up to 0.25 m/s,
+    [] = none), ``scenario`` (a named preset whose keywords act as defaults; each shipped one is
+    also registered as ``UBVMS-Station-<scenario>-v0``, see ``ubvms_gym.SCENARIO_ENV_IDS``),
+    ``plant`` (true-plant overrides), ``plant_perturbation`` (masses and damping scaled by
+    U[1-p, 1+p] per episode), ``initial_pose``, ``target_pose`` (``[x, y, psi]``, each a number or
+    ``[low, high]``), ``duration`` (s), ``reward_weights``, ``control_period`` (s, default 0.05),
+    ``substeps`` (RK4 substeps per control period, default 5), ``render_mode``.
 
     ## Version History
-    * v0: initial version.
+    * v0: initial version; the scenario ids and the early-termination price by the TimeLimit's
+      length came later without changing the default env's episodes.
     """
 
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 20}
@@ -102,8 +136,9 @@ class UBVMSStationEnv(gym.Env):
         adim = self.config.action_dim
         self.action_space = spaces.Box(-1.0, 1.0, (adim,), dtype=np.float32)
         self.observation_space = spaces.Box(-np.inf, np.inf, (K.OBS_DIM,), dtype=np.float32)
-        # The kernel prices early termination by the episode's length and ends a scenario's
-        # duration itself; the registration's TimeLimit handles the default length.
+        # The kernel ends a scenario's duration itself and leaves any other length to the
+        # TimeLimit; it prices early termination by the episode's length, set again at each reset
+        # from the TimeLimit actually around the env (unknown here: gym.make adds it afterwards).
         horizon = self.config.horizon_steps(None)
         max_steps = None if self.config.duration is None else horizon
         self.sim = Simulation(self.config, 1, max_steps=max_steps, horizon=horizon, parallel=False)
@@ -117,6 +152,7 @@ class UBVMSStationEnv(gym.Env):
         super().reset(seed=seed)
         if options:
             raise ValueError(f"reset options are not supported, got {sorted(options)}")
+        self.sim.cfg[K.C_HORIZON] = self.config.horizon_steps(time_limit_of(self))
         if seed is not None or not self._stream_ready:
             self.sim.rng[0] = seed_stream(self.np_random)
             self._stream_ready = True
