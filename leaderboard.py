@@ -91,7 +91,7 @@ def score(
         episodes = run(entrant.make_policy, scen, seeds, env_kwargs=entrant.env_kwargs, entrant=entrant.name)
         trajs[scen][entrant.name] = episodes
         for traj in episodes:
-            rows.append({"entrant": entrant.name, "scenario": scen, "seed": traj["seed"], **evaluate(traj)})
+            rows.append({"entrant": entrant.name, "scenario": scen, "seed": traj.seed, **evaluate(traj)})
     return rows, trajs
 
 
@@ -161,7 +161,7 @@ def markdown(agg: dict, rows: list[dict], suite: str, seeds: list[int], sources:
             vals = [r["return"] for r in rows if r["entrant"] == name and r["scenario"] == s]
             cells.append(f"{np.mean(vals):.3g}")
         lines.append(f"| `{name}` | " + " | ".join(cells) + " |")
-    lines += ["", "Metrics (formulas in `ubvms_gym/metrics.py`):", ""]
+    lines += ["", "Metrics (formulas in `ubvms_gym/eval/metrics.py`):", ""]
     lines += [f"- `{m}`: {METRICS[m][0].__doc__.splitlines()[0]}" for m in metrics]
     lines += ["", "Entrant sources: " + ", ".join(f"`{k}`: {v}" for k, v in sources.items()), ""]
     return "\n".join(lines)
@@ -175,46 +175,57 @@ def write_csv(path: Path, rows: list[dict]) -> None:
     atomic_write(path, buf.getvalue())
 
 
-def plot_bars(out: Path, agg: dict) -> list[Path]:
-    import matplotlib
+#: The do-nothing entrant: drawn as a reference line, not a bar, so it does not set the scale.
+REFERENCE = "zero"
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
+def _bar_chart(ax: Any, agg: dict, metric: str) -> None:
+    """Bars of mean ± std per entrant (best first); the reference entrant as a dashed line or a note."""
     order = ranking(agg)
+    shown = [n for n in order if n != REFERENCE] or order
+    means = [agg[n][metric]["mean"] for n in shown]
+    stds = [agg[n][metric]["std"] for n in shown]
+    ax.bar(range(len(shown)), means, yerr=stds, capsize=3, color="tab:blue")
+    ax.set_xticks(range(len(shown)), shown, rotation=20, ha="right")
+    title = f"{metric} ({METRICS[metric][1]} is better), mean ± std"
+    if REFERENCE in agg and REFERENCE not in shown:
+        ref = agg[REFERENCE][metric]
+        lo, hi = ax.get_ylim()
+        text = f"{REFERENCE} (do nothing): {_cell(ref)}"
+        if lo <= ref["mean"] <= hi:
+            ax.axhline(ref["mean"], color="0.35", ls="--", lw=1.0, label=text)
+            ax.legend(fontsize=8, loc="best")
+        else:
+            title += f"\n{text}, off this scale"
+    unit = METRICS[metric][2]
+    ax.set_ylabel(f"{metric} ({unit})" if unit else metric)
+    ax.set_title(title, fontsize=10)
+    ax.grid(axis="y", alpha=0.3)
+
+
+def plot_bars(out: Path, agg: dict) -> list[Path]:
+    """``bar_<metric>.png`` for each headline metric, written atomically; returns the paths."""
+    from matplotlib.figure import Figure
+
     paths = []
     for metric in HEADLINE:
-        fig, ax = plt.subplots(figsize=(7, 3.2))
-        means = [agg[n][metric]["mean"] for n in order]
-        stds = [agg[n][metric]["std"] for n in order]
-        ax.bar(range(len(order)), means, yerr=stds, capsize=3, color="tab:blue")
-        ax.set_xticks(range(len(order)), order, rotation=20, ha="right")
-        unit = METRICS[metric][2]
-        ax.set_ylabel(f"{metric} ({unit})" if unit else metric)
-        ax.set_title(f"{metric} ({METRICS[metric][1]} is better), mean ± std")
-        ax.grid(axis="y", alpha=0.3)
-        fig.tight_layout()
+        fig = Figure(figsize=(7, 3.4), layout="tight")
+        _bar_chart(fig.subplots(), agg, metric)
         path = out / f"bar_{metric}.png"
         atomic_save(path, lambda tmp, fig=fig: fig.savefig(tmp, dpi=110, format="png"))
-        plt.close(fig)
         paths.append(path)
     return paths
 
 
-def plot_examples(out: Path, agg: dict, trajs: dict, top: int = 3) -> Path | None:
-    try:
-        from ubvms_gym.viz.plotting import plot_comparison
-    except ImportError:
-        return None
-    import matplotlib.pyplot as plt
+def plot_examples(out: Path, agg: dict, trajs: dict, top: int = 3) -> Path:
+    """``trajectories_<scenario>.png``: the top entrants' seed-0 episodes on the first scenario."""
+    from ubvms_gym.viz.plotting import plot_comparison
 
     scen = next(iter(trajs))
     chosen = {n: trajs[scen][n][0] for n in ranking(agg)[:top] if n in trajs[scen]}
     path = out / f"trajectories_{scen}.png"
-    fig = plot_comparison(chosen, title=f"Top entrants on {scen}, seed {next(iter(chosen.values()))['seed']}")
-    atomic_save(path, lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
-    plt.close(fig)
-    return path
+    fig = plot_comparison(chosen, title=f"Top entrants on {scen}, seed {next(iter(chosen.values())).seed}")
+    return atomic_save(path, lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -24,7 +24,6 @@ import json
 import math
 import sys
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -33,13 +32,17 @@ import numpy as np
 
 import baselines
 import ubvms_gym  # noqa: F401  (registers the env)
+from ubvms_gym.eval import metrics as M
+from ubvms_gym.eval.rollout import run
+from ubvms_gym.eval.trajectory import Trajectory
+from ubvms_gym.io import atomic_save, atomic_write
 from ubvms_gym.sim import scenarios
 
 #: Every registered controller is run; the seed's three (and their comparisons) are judged.
 CONTROLLERS: tuple[str, ...] = tuple(baselines.available())
 LABELS: dict[str, str] = {name: e.label for name, e in baselines.REGISTRY.items()}
-#: SPEC 7: "returned to the target" means |e| below this, m.
-TOL_POSITION = 0.05
+#: SPEC 7: "returned to the target" means |e| below this, m (the one tolerance, ``metrics.TOLERANCE``).
+TOL_POSITION = M.TOLERANCE
 #: C1: the DOBC-ANTSMC must be back within TOL_POSITION by this time (SPEC 7: 8.2-8.5 s), s.
 C1_DEADLINE = 8.2
 #: C3: observer counts as converged once |d_hat - d| stays below this (5 % of 0.5 m/s), m/s.
@@ -52,80 +55,34 @@ C3_MAX_RMS_SINUSOID = 0.05
 S2_STEADY_FROM = 4.0
 #: S2: observer statistics start here, after its initial transient, s.
 S2_OBSERVER_FROM = 3.0
-
-
-@dataclass
-class Run:
-    """One episode's record; rows are control steps from the reset (t = 0) on."""
-
-    t: list[float] = field(default_factory=list)
-    x: list[float] = field(default_factory=list)  # true earth x, m
-    err: list[float] = field(default_factory=list)  # true planar position error |target - p|, m
-    d: list[float] = field(default_factory=list)  # true kinematic d on x, m/s
-    d_hat: list[float] = field(default_factory=list)  # observer estimate on x, m/s (nan without)
-    tau: list[float] = field(default_factory=list)  # realised step-mean surge wrench, N
-    tau_cmd: list[float] = field(default_factory=list)  # commanded surge wrench before saturation, N
-
-    def arrays(self) -> dict[str, np.ndarray]:
-        return {k: np.asarray(v, dtype=float) for k, v in self.__dict__.items()}
-
+#: Controller attributes recorded per step: the observer's estimate and the commanded wrench.
+RECORD = ("d_hat", "tau_command")
 
 SMC_CONTROLLERS = tuple(n for n, e in baselines.REGISTRY.items() if e.gains is baselines.SMCGains)
 
 
-def run_episode(scenario: str, controller: str, action_mode: str, seed: int = 0, **gains: Any) -> dict[str, np.ndarray]:
-    """Run ``controller`` on ``scenario`` for the scenario's duration; returns the record arrays."""
-    env = gym.make("UBVMS-Station-v0", scenario=scenario, action_mode=action_mode)
-    ctrl = baselines.make(controller, env, **gains)
-    has_observer = bool(getattr(ctrl, "observer", False))
-    obs, info = env.reset(seed=seed)
-    rec = Run()
-    target_x = float(obs[6])
-    tau, cmd = math.nan, math.nan  # row k: the step that ended at t_k (none at the reset)
-    done = False
-    while True:
-        # predict first, so d_hat of row k is the estimate from the observation at t_k.
-        action, _ = ctrl.predict(obs)
-        e = info["pose_error"]
-        rec.t.append(info["time"])
-        rec.x.append(target_x - float(e[0]))
-        rec.err.append(math.hypot(float(e[0]), float(e[1])))
-        rec.d.append(float(info["disturbance"][0]))
-        rec.d_hat.append(float(ctrl.d_hat[0, 0]) if has_observer else math.nan)  # type: ignore[attr-defined]
-        rec.tau.append(tau)
-        rec.tau_cmd.append(cmd)
-        if done:
-            break
-        cmd = float(ctrl.tau_command[0, 0])
-        obs, _, term, trunc, info = env.step(action)
-        tau = float(info["wrench"][0])
-        done = term or trunc
-    env.close()
-    return rec.arrays()
+def run_episode(scenario: str, controller: str, action_mode: str, seed: int = 0, **gains: Any) -> Trajectory:
+    """Run ``controller`` on ``scenario`` for the scenario's duration through the one rollout.
+
+    The trajectory's ``policy_data`` holds ``tau_command`` (T, 3), the commanded body wrench
+    before saturation (N, N, N m), and, for the observer controllers, ``d_hat`` (T, 3).
+    """
+    return run(
+        lambda venv: baselines.make(controller, venv, **gains),
+        scenario,
+        [seed],
+        env_kwargs={"action_mode": action_mode},
+        entrant=controller,
+        record=RECORD,
+    )[0]
 
 
 # ----------------------------------------------------------------------------------------------
-# Metrics
-
-
-def _iae(t: np.ndarray, e: np.ndarray, lo: float = -math.inf, hi: float = math.inf) -> float:
-    """Integral of |e| dt over [lo, hi] (trapezoid on the control grid), m s."""
-    m = (t >= lo - 1e-9) & (t <= hi + 1e-9)
-    tt, ee = t[m], np.abs(e[m])
-    return float(np.sum(0.5 * (ee[1:] + ee[:-1]) * np.diff(tt)))
-
-
-def _settle_time(t: np.ndarray, e: np.ndarray, tol: float, lo: float, hi: float) -> float | None:
-    """Earliest time in [lo, hi) from which |e| < tol holds up to hi, s; None if never."""
-    m = (t >= lo - 1e-9) & (t < hi - 1e-9)
-    tt, ee = t[m], np.abs(e[m])
-    if not len(tt) or ee[-1] >= tol:
-        return None
-    bad = np.flatnonzero(ee >= tol)
-    return float(tt[0] if not len(bad) else tt[bad[-1] + 1])
+# Metrics: every number is a ``ubvms_gym.eval.metrics`` function of the trajectory.
 
 
 def _r(v: float | None, nd: int = 4) -> float | None:
+    """Rounded for the report; None for "never" (inf) or undefined (NaN)."""
     return None if v is None or not math.isfinite(v) else round(float(v), nd)
 
 
@@ -138,53 +95,58 @@ def window_of(scenario: str) -> tuple[float, float, float]:
     return 0.0, float(sc["duration"]), float(sc["duration"])
 
 
-def metrics(scenario: str, r: dict[str, np.ndarray]) -> dict[str, Any]:
-    """The numbers behind the claims for one run (see ``claims.json["definitions"]``)."""
-    t, e = r["t"], r["err"]
-    onset, end, dur = window_of(scenario)
-    tau, cmd = r["tau"][1:], r["tau_cmd"][1:]  # row 0 is the reset
-    out: dict[str, Any] = {
-        "iae": _r(_iae(t, e)),
-        "peak_tau_command": _r(float(np.nanmax(np.abs(cmd))), 2),
-        "peak_tau_applied": _r(float(np.nanmax(np.abs(tau))), 2),
-        "mean_abs_tau_applied": _r(float(np.nanmean(np.abs(tau))), 2),
-        "mean_abs_tau_rate": _r(float(np.nanmean(np.abs(np.diff(tau)))), 2),
+def _inputs(tr: Trajectory) -> dict[str, Any]:
+    """Surge-force statistics: commanded before saturation and realised (step means), N."""
+    tau, cmd = tr.wrench[:, 0], tr.policy_data["tau_command"][:, 0]
+    return {
+        "peak_tau_command": _r(float(np.max(np.abs(cmd))), 2),
+        "peak_tau_applied": _r(float(np.max(np.abs(tau))), 2),
+        "mean_abs_tau_applied": _r(float(np.mean(np.abs(tau))), 2),
+        "mean_abs_tau_rate": _r(float(np.mean(np.abs(np.diff(tau)))), 2),
     }
-    if scenario == "paper_s1":
-        in_dist = (t >= onset) & (t < end)
-        k_peak = int(np.argmax(np.where(in_dist, e, -1.0)))
-        rec = _settle_time(t, e, TOL_POSITION, t[k_peak], end)
+
+
+def _metrics_s1(tr: Trajectory, onset: float, end: float) -> dict[str, Any]:
+    rec = M.recovery_time(tr, TOL_POSITION)
+    out = {
+        "settle_time_initial": _r(M.settling_time(tr, TOL_POSITION, 0.0, onset), 3),
+        "max_dev_disturbance": _r(M.max_deviation(tr, onset, end)),
+        "time_of_max_dev": _r(M.time_of_peak(tr, onset, end), 3),
+        "recovery_time": _r(onset + rec, 3),
+        "recovery_after_onset": _r(rec, 3),
+        "recovery_after_peak": _r(M.recovery_after_peak(tr, TOL_POSITION), 3),
+        "offset_at_end": _r(float(M.position_error(tr)[M.window(tr, onset, end)][-1])),
+        "iae_disturbance": _r(M.iae(tr, onset, end)),
+    }
+    if tr.d_hat is not None:
+        conv = M.observer_settling_time(tr, TOL_OBSERVER, onset, end)
         out.update(
-            settle_time_initial=_r(_settle_time(t, e, TOL_POSITION, 0.0, onset), 3),
-            max_dev_disturbance=_r(float(e[in_dist].max())),
-            time_of_max_dev=_r(float(t[k_peak]), 3),
-            recovery_time=_r(rec, 3),
-            recovery_after_onset=_r(None if rec is None else rec - onset, 3),
-            offset_at_end=_r(float(e[in_dist][-1])),
-            iae_disturbance=_r(_iae(t, e, onset, end)),
+            observer_convergence_after_onset=_r(conv - onset, 3),
+            observer_max_error_after_convergence=_r(M.observer_max_error(tr, conv, end)),
+            observer_rms_error_after_convergence=_r(M.observer_rms_error(tr, conv, end)),
         )
-        if np.isfinite(r["d_hat"]).any():
-            err = r["d_hat"] - r["d"]
-            conv = _settle_time(t, err, TOL_OBSERVER, onset, end)
-            m = (t >= (conv if conv is not None else end)) & (t < end)
-            out.update(
-                observer_convergence_after_onset=_r(None if conv is None else conv - onset, 3),
-                observer_max_error_after_convergence=_r(float(np.abs(err[m]).max()) if m.any() else None),
-                observer_rms_error_after_convergence=_r(float(np.sqrt(np.mean(err[m] ** 2))) if m.any() else None),
-            )
-    else:
-        steady = t >= S2_STEADY_FROM
+    return out
+
+
+def _metrics_s2(tr: Trajectory) -> dict[str, Any]:
+    out = {
+        "settle_time_initial": _r(M.settling_time(tr, TOL_POSITION, 0.0), 3),
+        "max_dev_steady": _r(M.max_deviation(tr, S2_STEADY_FROM)),
+        "iae_steady": _r(M.iae(tr, S2_STEADY_FROM)),
+    }
+    if tr.d_hat is not None:
         out.update(
-            settle_time_initial=_r(_settle_time(t, e, TOL_POSITION, 0.0, dur + 1.0), 3),
-            max_dev_steady=_r(float(e[steady].max())),
-            iae_steady=_r(_iae(t, e, S2_STEADY_FROM, dur)),
+            observer_max_error=_r(M.observer_max_error(tr, S2_OBSERVER_FROM)),
+            observer_rms_error=_r(M.observer_rms_error(tr, S2_OBSERVER_FROM)),
         )
-        if np.isfinite(r["d_hat"]).any():
-            err = (r["d_hat"] - r["d"])[t >= S2_OBSERVER_FROM]
-            out.update(
-                observer_max_error=_r(float(np.abs(err).max())),
-                observer_rms_error=_r(float(np.sqrt(np.mean(err**2)))),
-            )
+    return out
+
+
+def metrics(scenario: str, tr: Trajectory) -> dict[str, Any]:
+    """The numbers behind the claims for one run (see ``claims.json["definitions"]``)."""
+    onset, end, _ = window_of(scenario)
+    out: dict[str, Any] = {"iae": _r(M.iae(tr)), **_inputs(tr)}
+    out.update(_metrics_s1(tr, onset, end) if scenario == "paper_s1" else _metrics_s2(tr))
     return out
 
 
@@ -274,18 +236,26 @@ def judge(m: dict[str, dict[str, dict[str, Any]]]) -> dict[str, Any]:
 
 
 DEFINITIONS: dict[str, str] = {
-    "e": "true planar position error |target - p| (m) at the control steps, from info['pose_error']",
-    "iae": "integral of |e| dt over the whole 12 s run, m s",
-    "settle_time_initial": f"time from which |e| < {TOL_POSITION} m holds (S1: until the onset; S2: to the end), s",
-    "max_dev_disturbance": "S1: max |e| while the current acts (4.5-8.5 s), m",
-    "recovery_time": f"S1: earliest time after the peak deviation from which |e| < {TOL_POSITION} m holds until 8.5 s, s",
+    "e": "true planar position error |target - p| (m) at the control steps k >= 1 (the reset's 1 m is the task's), "
+    "from info['pose_error']; every number is a function of ubvms_gym.eval.metrics",
+    "iae": "integral of |e| dt over the whole 12 s run, right-endpoint sum over the steps (metrics.iae), m s",
+    "iae_disturbance": "S1: the IAE restricted to the samples 4.5 s <= t < 8.5 s, m s",
+    "iae_steady": f"S2: the IAE restricted to the samples from {S2_STEADY_FROM} s on, m s",
+    "settle_time_initial": f"time from which |e| < {TOL_POSITION} m holds (S1: until the onset; S2: to the end), s "
+    "(metrics.settling_time)",
+    "max_dev_disturbance": "S1: max |e| while the current acts (4.5 s <= t < 8.5 s), m",
+    "recovery_time": f"S1: the time (s since the reset) from which |e| < {TOL_POSITION} m holds until 8.5 s: "
+    "the onset plus recovery_after_onset",
+    "recovery_after_onset": "S1: metrics.recovery_time, seconds from the onset (4.5 s) until |e| stays in the band, s",
+    "recovery_after_peak": "S1: metrics.recovery_after_peak, seconds from the peak deviation until |e| stays in the band, s",
     "offset_at_end": "S1: |e| at the last control step before the current stops, m",
     "max_dev_steady": f"S2: max |e| from {S2_STEADY_FROM} s on, m",
     "peak_tau_command": "max |commanded surge force| before saturation (the seed's 'calculated control input'), N",
     "peak_tau_applied": "max |realised step-mean surge force| (the flippers saturate at 28.3 N), N",
     "mean_abs_tau_rate": "mean |change of the realised surge force| per 0.05 s step (chattering), N",
-    "observer_convergence_after_onset": f"S1: time after 4.5 s from which |d_hat - d| < {TOL_OBSERVER} m/s holds until 8.5 s, s",
-    "observer_rms_error": f"S2: RMS of d_hat - d from {S2_OBSERVER_FROM} s on, m/s",
+    "observer_convergence_after_onset": f"S1: time after 4.5 s from which |d_hat - d| < {TOL_OBSERVER} m/s holds until 8.5 s, s "
+    "(d_hat from the observation at the start of each step)",
+    "observer_rms_error": f"S2: RMS of d_hat - d over the steps from {S2_OBSERVER_FROM} s on, m/s",
 }
 
 
@@ -296,12 +266,9 @@ _COLOR = {name: e.colour for name, e in baselines.REGISTRY.items()}
 
 
 def _moving_mean(y: np.ndarray, k: int) -> np.ndarray:
-    """Centred k-sample mean ignoring NaNs (the reset row) and shortening at the ends."""
-    ok = np.isfinite(y)
+    """Centred k-sample mean, shortening at the ends."""
     w = np.ones(k)
-    return np.convolve(np.where(ok, y, 0.0), w, mode="same") / np.maximum(
-        np.convolve(ok.astype(float), w, mode="same"), 1.0
-    )
+    return np.convolve(y, w, mode="same") / np.convolve(np.ones_like(y), w, mode="same")
 
 
 def _shade(ax: Any, scenario: str, label: bool) -> None:
@@ -310,58 +277,61 @@ def _shade(ax: Any, scenario: str, label: bool) -> None:
         ax.axvspan(onset, end, color="0.9", zorder=0, label="current 0.5 m/s" if label else None)
 
 
+def _save(fig: Any, path: Path) -> None:
+    atomic_save(path, lambda tmp: fig.savefig(tmp, dpi=110, format=path.suffix.lstrip(".") or "png"))
+
+
 def figure_compare(
-    path: Path, scenario: str, runs: dict[str, dict[str, np.ndarray]], pair: tuple[str, str], title: str, cap: float
+    path: Path, scenario: str, runs: dict[str, Trajectory], pair: tuple[str, str], title: str, cap: float
 ) -> None:
     """Position and control input of two controllers (seed figures 3, 4, 6, 7)."""
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure
 
-    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(7.0, 5.6), sharex=True, constrained_layout=True)
+    fig = Figure(figsize=(7.0, 5.6), layout="constrained")
+    ax1, ax2 = fig.subplots(2, 1, sharex=True)
     _shade(ax1, scenario, True)
     _shade(ax2, scenario, False)
-    target = runs[pair[0]]["x"][0] + runs[pair[0]]["err"][0]
-    ax1.axhline(target, color="k", lw=0.8, ls=":", label="target")
+    ax1.axhline(runs[pair[0]].target[0], color="k", lw=0.8, ls=":", label="target")
     for name in pair:
-        r = runs[name]
-        ax1.plot(r["t"], r["x"], color=_COLOR[name] if name == pair[0] else "tab:blue", lw=1.6, label=LABELS[name])
+        tr = runs[name]
+        ax1.plot(tr.t, tr.pose[:, 0], color=_COLOR[name] if name == pair[0] else "tab:blue", lw=1.6, label=LABELS[name])
     ax1.set_ylabel("x (m)")
     ax1.legend(loc="lower right", fontsize=8)
     ax1.set_title(title, fontsize=10)
     for name in pair:
-        r = runs[name]
+        tr = runs[name]
         col = _COLOR[name] if name == pair[0] else "tab:blue"
-        ax2.plot(r["t"], r["tau"], color=col, lw=0.6, alpha=0.35)
-        ax2.plot(r["t"], _moving_mean(r["tau"], 10), color=col, lw=1.6, label=f"{LABELS[name]} (0.5 s mean)")
+        tau = tr.wrench[:, 0]  # step k's mean, drawn at the step's end t_{k+1}
+        ax2.plot(tr.t[1:], tau, color=col, lw=0.6, alpha=0.35)
+        ax2.plot(tr.t[1:], _moving_mean(tau, 10), color=col, lw=1.6, label=f"{LABELS[name]} (0.5 s mean)")
     ax2.axhline(cap, color="k", lw=0.6, ls="--")
     ax2.axhline(-cap, color="k", lw=0.6, ls="--", label=f"capacity +-{cap:.1f} N")
     ax2.set_ylabel("surge force tau_u (N)")
     ax2.set_xlabel("t (s)")
     ax2.legend(loc="lower right", fontsize=7)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _save(fig, path)
 
 
-def figure_observer(path: Path, scenario: str, runs: dict[str, dict[str, np.ndarray]], title: str) -> None:
+def figure_observer(path: Path, scenario: str, runs: dict[str, Trajectory], title: str) -> None:
     """Observer estimate against the true disturbance (seed figures 5, 8)."""
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure
 
-    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(7.0, 4.8), sharex=True, height_ratios=(2, 1), constrained_layout=True)
-    r = runs["dobc_antsmc"]
-    ax1.plot(r["t"], r["d"], color="k", lw=1.2, label="true d (info)")
-    ax1.plot(r["t"], r["d_hat"], color="tab:red", lw=1.2, ls="--", label="d_hat, DOBC-ANTSMC")
-    rn = runs["dobc_ntsmc"]
-    ax1.plot(rn["t"], rn["d_hat"], color="tab:blue", lw=0.9, ls=":", label="d_hat, DOBC-NTSMC")
+    fig = Figure(figsize=(7.0, 4.8), layout="constrained")
+    ax1, ax2 = fig.subplots(2, 1, sharex=True, height_ratios=(2, 1))
+    tr, tn = runs["dobc_antsmc"], runs["dobc_ntsmc"]
+    ax1.plot(tr.t, tr.disturbance[:, 0], color="k", lw=1.2, label="true d (info)")
+    ax1.plot(tr.t[: tr.steps], tr.d_hat[:, 0], color="tab:red", lw=1.2, ls="--", label="d_hat, DOBC-ANTSMC")
+    ax1.plot(tn.t[: tn.steps], tn.d_hat[:, 0], color="tab:blue", lw=0.9, ls=":", label="d_hat, DOBC-NTSMC")
     ax1.set_ylabel("d on x (m/s)")
     ax1.legend(fontsize=8)
     ax1.set_title(title, fontsize=10)
-    ax2.plot(r["t"], r["d_hat"] - r["d"], color="tab:red", lw=1.0)
+    ax2.plot(*M.observer_error(tr), color="tab:red", lw=1.0)
     ax2.axhline(TOL_OBSERVER, color="k", lw=0.6, ls="--")
     ax2.axhline(-TOL_OBSERVER, color="k", lw=0.6, ls="--")
     ax2.set_ylim(-0.12, 0.12)
     ax2.set_ylabel("d_hat - d (m/s)")
     ax2.set_xlabel("t (s)")
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _save(fig, path)
 
 
 FIGURES: tuple[tuple[str, str, str, tuple[str, str] | None, str], ...] = (
@@ -462,6 +432,7 @@ def claims_markdown(data: dict[str, Any]) -> str:
                 "settle_time_initial",
                 "max_dev_disturbance",
                 "recovery_time",
+                "recovery_after_peak",
                 "offset_at_end",
                 "iae",
                 "peak_tau_command",
@@ -515,7 +486,7 @@ def reproduce(
     smc_gains = dict(smc_gains or {})
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    runs: dict[str, dict[str, dict[str, np.ndarray]]] = {}
+    runs: dict[str, dict[str, Trajectory]] = {}
     jobs = [(s, c) for s in ("paper_s1", "paper_s2") for c in CONTROLLERS]
     for k, (sc, ctrl) in enumerate(jobs):
         if verbose:
@@ -544,8 +515,8 @@ def reproduce(
         "claims": judge(m),
         "metrics": m,
     }
-    (out / "claims.json").write_text(json.dumps(data, indent=2) + "\n")
-    (out / "claims.md").write_text(claims_markdown(data))
+    atomic_write(out / "claims.json", json.dumps(data, indent=2) + "\n")
+    atomic_write(out / "claims.md", claims_markdown(data))
     for fname, sc, kind, pair, title in FIGURES:
         if kind == "compare":
             assert pair is not None

@@ -19,6 +19,8 @@ import numpy as np
 
 import ubvms_gym  # noqa: F401  (registers the env)
 from baselines.controllers import PIDController, PIDGains, resolve_config
+from ubvms_gym.eval.metrics import episode_return
+from ubvms_gym.eval.rollout import rollout
 
 #: Task set of the search: name -> env keywords.
 TUNING_TASKS: dict[str, dict[str, Any]] = {
@@ -36,21 +38,15 @@ TUNING_TASKS: dict[str, dict[str, Any]] = {
 
 
 def mean_return(gains: PIDGains, task: dict[str, Any], n: int = 64, seed: int = 0) -> float:
-    """Mean return of ``n`` episodes of ``task`` (wrench mode) under the PID with ``gains``."""
+    """Mean return of ``n`` episodes of ``task`` (wrench mode, seeds ``seed .. seed + n - 1``) under the PID with ``gains``."""
     venv = gym.make_vec(
         "UBVMS-Station-v0", num_envs=n, vectorization_mode="vector_entry_point", action_mode="wrench", **task
     )
-    ctrl = PIDController(resolve_config(venv), gains)
-    obs, _ = venv.reset(seed=seed)
-    total = np.zeros(n)
-    done = np.zeros(n, dtype=bool)
-    while not done.all():
-        act, _ = ctrl.predict(obs)
-        obs, rew, term, trunc, _ = venv.step(act)
-        total += np.where(done, 0.0, rew)
-        done |= term | trunc
-    venv.close()
-    return float(total.mean())
+    try:
+        trajs = rollout(venv, PIDController(resolve_config(venv), gains), range(seed, seed + n), record=())
+    finally:
+        venv.close()
+    return float(np.mean([episode_return(tr) for tr in trajs]))
 
 
 def main(argv: list[str] | None = None) -> None:

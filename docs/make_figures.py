@@ -21,10 +21,12 @@ import numpy as np
 from PIL import Image
 
 import ubvms_gym
+from ubvms_gym.eval.rollout import record_trajectory, rollout
+from ubvms_gym.io import atomic_save
 from ubvms_gym.sim.flippers import wrench_to_flipper_action_batch
 from ubvms_gym.sim.params import THRUST_MODELS
 from ubvms_gym.viz.plotting import plot_trajectory
-from ubvms_gym.viz.render import record_episode, record_trajectory
+from ubvms_gym.viz.video import record_episode
 
 DOCS = Path(__file__).resolve().parent
 CURRENT = [{"channel": "kinematic", "type": "constant", "axis": "xy", "magnitude": 0.25, "direction": 2.4}]
@@ -108,14 +110,9 @@ def main() -> None:
     kw = {"action_mode": "flipper", "disturbances": CURRENT, "initial_pose": [-1.1, -0.7, 0.8]}
     env = gym.make(ubvms_gym.ENV_ID, render_mode="rgb_array", **kw)
     policy = Flapping(make_policy(args.policy, env))  # so the frame shows the flippers flapping
-    obs, _ = env.reset(seed=args.seed)
-    env.render()
-    state = None
-    for k in range(60):  # 3 s; render every step, as the trail is made of the rendered positions
-        action, state = policy.predict(obs, state, np.array([k == 0]), True)
-        obs, *_ = env.step(action)
-        frame = env.render()
-    Image.fromarray(frame).save(DOCS / "frame.png")
+    frames: list[np.ndarray] = []  # 3 s, rendered every step: the trail is made of the rendered positions
+    rollout(env, policy, [args.seed], max_steps=60, on_step=lambda *_: frames.append(env.render()))
+    atomic_save(DOCS / "frame.png", lambda tmp: Image.fromarray(frames[-1]).save(tmp, format="PNG"))
     print("wrote", DOCS / "frame.png")
     if args.video:
         print("wrote", record_episode(env, policy, args.video, seed=args.seed))

@@ -222,6 +222,7 @@ def test_reproduction_writes_the_six_figures_and_both_claim_files(claims: tuple[
     for fname, *_ in reproduce.FIGURES:
         assert (out / fname).stat().st_size > 10_000
     assert (out / "claims.md").read_text() == reproduce.claims_markdown(data)
+    assert not list(out.glob(".*")), "a temporary file of an atomic write was left behind"
     assert {"C1", "C2", "C3", "C4"} == set(data["claims"])
 
 
@@ -262,6 +263,25 @@ def test_claim_c4_dobc_cuts_the_sinusoid_deviation_and_beats_ntsmc(claims: tuple
     assert iae["dobc_antsmc"] < iae["dobc_ntsmc"]
     assert settle["dobc_antsmc"] < settle["dobc_ntsmc"]
     assert c4["pass"]
+
+
+def test_reproduction_numbers_are_the_metrics_module_s(claims: tuple[dict[str, Any], Path]) -> None:
+    from ubvms_gym.eval import metrics
+
+    tr = reproduce.run_episode("paper_s1", "dobc_antsmc", "wrench")
+    m = claims[0]["metrics"]["paper_s1"]["dobc_antsmc"]
+    assert m == reproduce.metrics("paper_s1", tr)
+    assert m["iae"] == round(metrics.iae(tr), 4) == round(metrics.evaluate(tr)["iae"], 4)  # the leaderboard's IAE
+    assert (
+        m["recovery_after_onset"] == round(metrics.recovery_time(tr), 3) == round(metrics.evaluate(tr)["recovery"], 3)
+    )
+    # One instant, counted from the onset or from the peak.
+    assert m["recovery_time"] == pytest.approx(4.5 + m["recovery_after_onset"], abs=1e-9)
+    assert m["recovery_time"] == pytest.approx(m["time_of_max_dev"] + m["recovery_after_peak"], abs=1e-9)
+    # The commanded wrench is recorded before saturation: far above the realised 28.3 N.
+    cmd = tr.policy_data["tau_command"]
+    assert cmd.shape == (240, 3) and m["peak_tau_command"] == round(float(np.abs(cmd[:, 0]).max()), 2) > 100.0
+    assert reproduce.TOL_POSITION is metrics.TOLERANCE
 
 
 # ----------------------------------------------------------------------------------------------

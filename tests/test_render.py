@@ -150,14 +150,14 @@ def test_record_trajectory_shapes_and_observer_estimate():
 
     env = gym.make(ubvms_gym.ENV_ID, action_mode="wrench")
     traj = R.record_trajectory(env, Policy(), seed=2, max_steps=12)
-    assert traj["t"].shape == (13,) and np.allclose(traj["t"], 0.05 * np.arange(13))
-    assert traj["pose"].shape == traj["pose_error"].shape == traj["disturbance"].shape == (13, 3)
-    assert traj["wrench"].shape == (12, 3) and traj["flipper_forces"].shape == (12, 4)
-    assert traj["action"].shape == (12, 3) and traj["reward"].shape == (12,)
-    assert np.allclose(traj["d_hat"][:, 0], 0.01 * np.arange(1, 13))
-    assert np.allclose(traj["pose_error"][:, :2], traj["target"][:2] - traj["pose"][:, :2])
-    assert traj["entrant"] == "const" and traj["seed"] == 2 and traj["scenario"] == "default"
-    assert np.all(traj["reward"] < 0)
+    assert traj.t.shape == (13,) and np.allclose(traj.t, 0.05 * np.arange(13))
+    assert traj.pose.shape == traj.pose_error.shape == traj.disturbance.shape == (13, 3)
+    assert traj.wrench.shape == (12, 3) and traj.flipper_forces.shape == (12, 4)
+    assert traj.action.shape == (12, 3) and traj.reward.shape == (12,)
+    assert np.allclose(traj.d_hat[:, 0], 0.01 * np.arange(1, 13))
+    assert np.allclose(traj.pose_error[:, :2], traj.target[:2] - traj.pose[:, :2])
+    assert traj.entrant == "const" and traj.seed == 2 and traj.scenario == "default"
+    assert np.all(traj.reward < 0)
     env.close()
 
 
@@ -205,7 +205,7 @@ def test_plot_trajectory_and_comparison_write_pngs(tmp_path):
 
     env = gym.make(ubvms_gym.ENV_ID, action_mode="wrench")
     traj = R.record_trajectory(env, None, seed=1, max_steps=20)
-    traj["d_hat"] = traj["disturbance"][:-1] + 0.01
+    traj.policy_data["d_hat"] = traj.disturbance[:-1] + 0.01
     fig = plot_trajectory(traj, tmp_path / "traj.png", title="short")
     assert fig.get_suptitle() == "short"
     with Image.open(tmp_path / "traj.png") as im:
@@ -226,6 +226,6 @@ def test_record_trajectory_gives_the_runner_s_trajectory_for_the_same_seed():
     env = gym.make("UBVMS-Station-v0", scenario="test_s1_3dof", action_mode="wrench")
     single = R.record_trajectory(env, Zero(), seed=3)
     batch = run(lambda venv: Zero(), "test_s1_3dof", [3], env_kwargs={"action_mode": "wrench"})[0]
-    assert single["onset"] == batch["onset"] == 4.5 and single["offset"] == batch["offset"] == 8.5
+    assert single.onset == batch.onset == 4.5 and single.offset == batch.offset == 8.5
     for key in ("obs", "reward", "pose_error", "wrench"):
-        np.testing.assert_array_equal(single[key], batch[key])
+        np.testing.assert_array_equal(getattr(single, key), getattr(batch, key))

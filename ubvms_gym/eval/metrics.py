@@ -1,54 +1,118 @@
-"""Metrics: pure functions of one recorded trajectory (the runner's format, see ``ubvms_gym.eval.rollout``).
+"""Metrics: pure functions of one ``Trajectory``, the one definition the leaderboard, the reproduction and the plots use.
 
-Notation: ``t_k`` the recorded times (s), ``dt`` the control period, ``e_k`` the true earth-frame
-position error ``|[e_x, e_y]|`` (m), ``e_psi`` the wrapped heading error (rad), ``tau_k`` the step's
-mean body wrench (N, N, N m), ``F_k`` the flipper forces (N). Sums over steps k = 1..T.
+Notation: ``t_k = k dt`` the sample times (s), ``e_k = |[e_x, e_y]|`` the true earth-frame position
+error (m), ``e_psi`` the wrapped heading error (rad), ``tau_k`` the step's mean body wrench
+(N, N, N m), ``F_k`` the flipper forces (N).
+
+Which samples count: ``e_k`` for k = 1..T, the states the policy produced; ``e_0`` is the task's
+initial condition, the same for every entrant. A window ``[start, end)`` (s) restricts them to
+``start <= t_k < end`` (both optional; 1 ns of slack absorbs the rounding of accumulated time), and
+every windowed metric is the whole-episode metric restricted to those samples.
+
+IAE quadrature: the right-endpoint rule ``sum_k e_k dt``, each step charged the error it ends in.
+The env's reward is the same right-endpoint sum over k >= 1, so IAE and the return's position term
+weigh the same samples, and the rule splits exactly over adjacent windows. (A trapezoid would add
+``dt (e_0 - e_T) / 2``: half a step of the initial error, which the policy cannot change.)
 """
 
 from __future__ import annotations
 
 import math
-from typing import Any
+from collections.abc import Callable
 
 import numpy as np
 
-Trajectory = dict[str, Any]
-TOLERANCE = 0.05  # m: the pose-error band that counts as "on target" (SPEC section 7)
+from ubvms_gym.eval.trajectory import Trajectory, as_trajectory
+
+#: m: the position-error band that counts as "on target" (SPEC section 7).
+TOLERANCE = 0.05
+#: s: slack on window edges, far below dt and far above the rounding of summed time steps.
+_EDGE = 1e-9
 
 
-def _pos_err(traj: Trajectory) -> np.ndarray:
-    return np.hypot(traj["pose_error"][:, 0], traj["pose_error"][:, 1])
+def position_error(traj: Trajectory) -> np.ndarray:
+    """``e_k = |[e_x, e_y]|`` for k = 0..T, (T+1,) m."""
+    err = as_trajectory(traj).pose_error
+    return np.hypot(err[:, 0], err[:, 1])
+
+
+def _in(t: np.ndarray, start: float | None, end: float | None) -> np.ndarray:
+    lo = -math.inf if start is None else start - _EDGE
+    hi = math.inf if end is None else end - _EDGE
+    return (t >= lo) & (t < hi)
+
+
+def window(traj: Trajectory, start: float | None = None, end: float | None = None) -> np.ndarray:
+    """Boolean mask (T+1,) of the metric samples: k >= 1 and ``start <= t_k < end`` (s; None: open)."""
+    t = as_trajectory(traj).t
+    mask = _in(t, start, end)
+    mask[0] = False
+    return mask
+
+
+def _rms(x: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(np.square(x)))) if len(x) else math.nan
+
+
+def _settle(t: np.ndarray, x: np.ndarray, tol: float) -> float:
+    """Earliest ``t_k`` from which ``|x| < tol`` holds to the last sample (s); inf if the last is out; NaN if empty."""
+    if not len(t):
+        return math.nan
+    bad = np.flatnonzero(np.abs(x) >= tol)
+    if not len(bad):
+        return float(t[0])
+    return math.inf if bad[-1] + 1 >= len(t) else float(t[bad[-1] + 1])
 
 
 def episode_return(traj: Trajectory) -> float:
     """``sum_k r_k``: the env's return (minus the time integral of its cost)."""
-    return float(np.sum(traj["reward"]))
+    return float(np.sum(as_trajectory(traj).reward))
 
 
-def iae(traj: Trajectory) -> float:
-    """Integral of absolute position error, ``sum_{k>=1} e_k dt`` (m s)."""
-    return float(np.sum(_pos_err(traj)[1:]) * traj["dt"])
+def iae(traj: Trajectory, start: float | None = None, end: float | None = None) -> float:
+    """Integral of absolute position error, ``sum_{k>=1} e_k dt`` (m s), over the window's samples."""
+    tr = as_trajectory(traj)
+    return float(np.sum(position_error(tr)[window(tr, start, end)]) * tr.dt)
 
 
-def rms_position(traj: Trajectory) -> float:
-    """RMS position error, ``sqrt(mean_{k>=1} e_k^2)`` (m)."""
-    return float(np.sqrt(np.mean(_pos_err(traj)[1:] ** 2)))
+def rms_position(traj: Trajectory, start: float | None = None, end: float | None = None) -> float:
+    """RMS position error, ``sqrt(mean_{k>=1} e_k^2)`` (m), over the window's samples."""
+    return _rms(position_error(traj)[window(traj, start, end)])
 
 
-def rms_heading(traj: Trajectory) -> float:
-    """RMS heading error, ``sqrt(mean_{k>=1} e_psi_k^2)`` (rad)."""
-    return float(np.sqrt(np.mean(traj["pose_error"][1:, 2] ** 2)))
+def rms_heading(traj: Trajectory, start: float | None = None, end: float | None = None) -> float:
+    """RMS heading error, ``sqrt(mean_{k>=1} e_psi_k^2)`` (rad), over the window's samples."""
+    tr = as_trajectory(traj)
+    return _rms(tr.pose_error[window(tr, start, end), 2])
 
 
-def max_deviation(traj: Trajectory) -> float:
+def _onset(tr: Trajectory) -> float | None:
+    return tr.onset if tr.onset is not None and math.isfinite(tr.onset) else None
+
+
+def max_deviation(traj: Trajectory, start: float | None = None, end: float | None = None) -> float:
     """Largest position error after the disturbance onset (or after 5 s without one), ``max e_k`` (m).
 
-    Measured from the onset so the initial approach to the target does not count as deviation.
+    Measured from the onset so the initial approach to the target does not count as deviation;
+    ``start`` / ``end`` (s) give another window (``start=0``: the whole episode).
     """
-    t0 = traj.get("onset")
-    t0 = 5.0 if t0 is None or not math.isfinite(t0) else t0
-    mask = traj["t"] >= t0
-    return float(np.max(_pos_err(traj)[mask])) if mask.any() else math.nan
+    tr = as_trajectory(traj)
+    if start is None:
+        start = _onset(tr) if _onset(tr) is not None else 5.0
+    e = position_error(tr)[window(tr, start, end)]
+    return float(np.max(e)) if len(e) else math.nan
+
+
+def settling_time(
+    traj: Trajectory, tol: float = TOLERANCE, start: float | None = None, end: float | None = None
+) -> float:
+    """Earliest sample time from which ``e_k < tol`` holds for every window sample after it (s since the reset).
+
+    ``inf`` if the error is out of the band at the window's last sample; NaN for an empty window.
+    """
+    tr = as_trajectory(traj)
+    mask = window(tr, start, end)
+    return _settle(tr.t[mask], position_error(tr)[mask], tol)
 
 
 def recovery_time(traj: Trajectory, tol: float = TOLERANCE) -> float:
@@ -58,44 +122,92 @@ def recovery_time(traj: Trajectory, tol: float = TOLERANCE) -> float:
     0 if the error never leaves the band; ``inf`` if it is out of the band at the window's end;
     NaN for a trajectory without an onset.
     """
-    onset = traj.get("onset")
-    if onset is None or not math.isfinite(onset):
+    tr = as_trajectory(traj)
+    onset = _onset(tr)
+    if onset is None:
         return math.nan
-    offset = traj.get("offset")
-    offset = math.inf if offset is None else offset
-    t = traj["t"]
-    window = (t >= onset) & (t < offset)
-    if not window.any():
+    return settling_time(tr, tol, onset, tr.offset) - onset
+
+
+def recovery_after_peak(traj: Trajectory, tol: float = TOLERANCE) -> float:
+    """Seconds from the peak deviation in ``[onset, offset)`` until ``e_k < tol`` holds to the window's end (s).
+
+    The seed's reading of its figure 3. Whenever the error leaves the band, ``onset +
+    recovery_time`` and ``t_peak + recovery_after_peak`` are the same instant; 0 if it never
+    leaves; inf if it is out of the band at the end; NaN without an onset.
+    """
+    tr = as_trajectory(traj)
+    onset = _onset(tr)
+    mask = window(tr, onset, tr.offset) if onset is not None else np.zeros(len(tr.t), dtype=bool)
+    if not mask.any():
         return math.nan
-    outside = window & (_pos_err(traj) >= tol)
-    if not outside.any():
-        return 0.0
-    last = int(np.flatnonzero(outside)[-1])
-    if last + 1 >= len(t) or not window[last + 1]:
-        return math.inf
-    return float(t[last + 1] - onset)
+    t_peak = float(tr.t[mask][np.argmax(position_error(tr)[mask])])
+    return settling_time(tr, tol, t_peak, tr.offset) - t_peak
+
+
+def time_of_peak(traj: Trajectory, start: float | None = None, end: float | None = None) -> float:
+    """Sample time (s) of the largest ``e_k`` in the window (NaN for an empty one)."""
+    tr = as_trajectory(traj)
+    mask = window(tr, start, end)
+    return float(tr.t[mask][np.argmax(position_error(tr)[mask])]) if mask.any() else math.nan
+
+
+def observer_error(traj: Trajectory, axis: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """``(t_k, d_hat_k - d_k)`` for k = 0..T-1 on one earth axis (0 x, 1 y: m/s; 2 psi: rad/s).
+
+    ``d_hat_k`` is the estimate from the observation at ``t_k``. Raises ValueError without ``d_hat``.
+    """
+    tr = as_trajectory(traj)
+    if tr.d_hat is None:
+        raise ValueError(f"trajectory of {tr.entrant or 'this policy'!r} has no d_hat (the policy has no observer)")
+    n = len(tr.d_hat)
+    return tr.t[:n], tr.d_hat[:, axis] - tr.disturbance[:n, axis]
+
+
+def observer_settling_time(
+    traj: Trajectory, tol: float, start: float | None = None, end: float | None = None, axis: int = 0
+) -> float:
+    """Earliest ``t_k`` in ``[start, end)`` from which ``|d_hat - d| < tol`` holds to the window's end (s)."""
+    t, err = observer_error(traj, axis)
+    m = _in(t, start, end)
+    return _settle(t[m], err[m], tol)
+
+
+def observer_rms_error(traj: Trajectory, start: float | None = None, end: float | None = None, axis: int = 0) -> float:
+    """RMS of ``d_hat_k - d_k`` over ``start <= t_k < end`` (m/s or rad/s)."""
+    t, err = observer_error(traj, axis)
+    return _rms(err[_in(t, start, end)])
+
+
+def observer_max_error(traj: Trajectory, start: float | None = None, end: float | None = None, axis: int = 0) -> float:
+    """Largest ``|d_hat_k - d_k|`` over ``start <= t_k < end`` (m/s or rad/s; NaN for an empty window)."""
+    t, err = observer_error(traj, axis)
+    e = np.abs(err[_in(t, start, end)])
+    return float(e.max()) if len(e) else math.nan
 
 
 def control_energy(traj: Trajectory) -> float:
     """Flipper effort, ``sum_k sum_i F_{k,i}^2 dt`` (N^2 s)."""
-    return float(np.sum(traj["flipper_forces"] ** 2) * traj["dt"])
+    tr = as_trajectory(traj)
+    return float(np.sum(tr.flipper_forces**2) * tr.dt)
 
 
 def chattering(traj: Trajectory) -> float:
     """Total variation of the wrench per second, ``sum_{k>=2} |tau_k - tau_{k-1}|_1 / (T dt)`` (N/s)."""
-    tau = traj["wrench"]
+    tr = as_trajectory(traj)
+    tau = tr.wrench
     if len(tau) < 2:
         return 0.0
-    return float(np.sum(np.abs(np.diff(tau, axis=0))) / (len(tau) * traj["dt"]))
+    return float(np.sum(np.abs(np.diff(tau, axis=0))) / (len(tau) * tr.dt))
 
 
 def failed(traj: Trajectory) -> float:
     """1.0 if the episode terminated (diverged or left the 5 m bound), else 0.0; its mean is the failure rate."""
-    return 1.0 if traj["terminated"] else 0.0
+    return 1.0 if as_trajectory(traj).terminated else 0.0
 
 
-#: Metric name -> (function, better is "higher" or "lower", unit).
-METRICS: dict[str, tuple[Any, str, str]] = {
+#: Metric name -> (function, better is "higher" or "lower", unit): the leaderboard's columns.
+METRICS: dict[str, tuple[Callable[[Trajectory], float], str, str]] = {
     "return": (episode_return, "higher", ""),
     "iae": (iae, "lower", "m s"),
     "rms_pos": (rms_position, "lower", "m"),
@@ -110,4 +222,31 @@ METRICS: dict[str, tuple[Any, str, str]] = {
 
 def evaluate(traj: Trajectory) -> dict[str, float]:
     """Every metric of ``METRICS`` for one trajectory."""
-    return {name: fn(traj) for name, (fn, _, _) in METRICS.items()}
+    tr = as_trajectory(traj)
+    return {name: fn(tr) for name, (fn, _, _) in METRICS.items()}
+
+
+__all__ = [
+    "METRICS",
+    "TOLERANCE",
+    "Trajectory",
+    "chattering",
+    "control_energy",
+    "episode_return",
+    "evaluate",
+    "failed",
+    "iae",
+    "max_deviation",
+    "observer_error",
+    "observer_max_error",
+    "observer_rms_error",
+    "observer_settling_time",
+    "position_error",
+    "recovery_after_peak",
+    "recovery_time",
+    "rms_heading",
+    "rms_position",
+    "settling_time",
+    "time_of_peak",
+    "window",
+]

@@ -1,14 +1,12 @@
 """Figures of recorded episodes: one episode in detail, or several entrants on one scenario.
 
-Both functions take the trajectory dict of ``ubvms_gym.viz.render.record_trajectory``:
-``t`` (T+1,) s; ``pose`` (T+1, 3) true eta (m, m, rad); ``target`` (3,); ``pose_error`` (T+1, 3)
-earth-frame error (m, m, rad); ``disturbance`` (T+1, 3) true kinematic d (m/s, m/s, rad/s);
-``wrench`` (T, 3) step-mean body wrench (N, N, N m); ``flipper_forces`` (T, 4) N; ``action``
-(T, action_dim); ``reward`` (T,); optional ``d_hat`` (T, 3) an observer's earth-frame estimate of d
-at the start of each step; optional ``entrant``, ``scenario``, ``seed``. Step quantities are drawn
-as stairs over their control period. Figures are made without pyplot (Agg canvas), so nothing is
-shown and nothing is kept by pyplot's global state; ``path`` saves a PNG (or any suffix matplotlib
-knows).
+Both functions take ``ubvms_gym.eval.Trajectory``s (from ``record_trajectory``, ``rollout`` or
+``run``; the old trajectory dicts still work, with a DeprecationWarning). Samples are drawn at their
+times, step quantities (wrench, thrust, reward) as stairs over their control period, the estimate
+``d_hat`` at the start of its step. The metrics box is ``summary``, computed by
+``ubvms_gym.eval.metrics``. Figures are made without pyplot (Agg canvas), so nothing is shown and
+nothing is kept by pyplot's global state; ``path`` saves a PNG (or any suffix matplotlib knows),
+atomically.
 """
 
 from __future__ import annotations
@@ -23,12 +21,18 @@ from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from ubvms_gym.eval import metrics
+from ubvms_gym.eval.trajectory import Trajectory, as_trajectory
+from ubvms_gym.io import atomic_save
 from ubvms_gym.sim.params import NOMINAL_FLIPPERS
 
-Traj = Mapping[str, Any]
+#: What the plots accept: a Trajectory, or an old trajectory dict (deprecated).
+Traj = Trajectory | Mapping[str, Any]
 
 _XYZ = ("#1f77b4", "#d62728", "#2ca02c")  # x / surge, y / sway, psi / yaw
 _FLIPPERS = (("FR", "#1f77b4"), ("FL", "#ff7f0e"), ("RL", "#2ca02c"), ("RR", "#9467bd"))
+_PALETTE = ("#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f",
+            "#bcbd22", "#17becf")  # fmt: skip
 
 
 def _new_figure(size: tuple[float, float]) -> Figure:
@@ -39,68 +43,82 @@ def _new_figure(size: tuple[float, float]) -> Figure:
 
 def _save(fig: Figure, path: str | os.PathLike[str] | None) -> None:
     if path is not None:
-        os.makedirs(os.path.dirname(os.fspath(path)) or ".", exist_ok=True)
-        fig.savefig(path, dpi=110)
+        atomic_save(os.fspath(path), lambda tmp: fig.savefig(tmp, dpi=110))
 
 
-def _label(traj: Traj) -> str:
-    parts = [str(traj[k]) for k in ("entrant", "scenario") if traj.get(k) is not None]
-    if traj.get("seed") is not None:
-        parts.append(f"seed {traj['seed']}")
+def _label(tr: Trajectory) -> str:
+    parts = [str(v) for v in (tr.entrant, tr.scenario) if v]
+    if tr.seed is not None:
+        parts.append(f"seed {tr.seed}")
     return ", ".join(parts)
 
 
-def _edges(traj: Traj) -> np.ndarray:
-    t = np.asarray(traj["t"], dtype=np.float64)
-    return t[: len(np.asarray(traj["reward"])) + 1]
+def _edges(tr: Trajectory) -> np.ndarray:
+    """Step edges (T+1,) s: step k spans ``[t_k, t_{k+1}]``."""
+    return tr.t[: tr.steps + 1]
 
 
-def _shade_events(axes: list[Axes], traj: Traj) -> None:
-    """Grey band over ``[onset, offset]`` (s), the runner's first step/impulse disturbance, if given."""
-    onset = traj.get("onset")
-    if onset is None:
+def _grid(fig: Figure) -> tuple[list[Axes], Axes, Axes]:
+    """A 3 x 2 grid of time panels sharing x (column-major), the x-y path and a table box."""
+    gs = fig.add_gridspec(3, 3, width_ratios=(1.0, 1.0, 1.05))
+    first = fig.add_subplot(gs[0, 0])
+    cells = [(1, 0), (2, 0), (0, 1), (1, 1), (2, 1)]
+    panels = [first] + [fig.add_subplot(gs[r, c], sharex=first) for r, c in cells]
+    return panels, fig.add_subplot(gs[0:2, 2]), fig.add_subplot(gs[2, 2])
+
+
+def _shade_events(axes: list[Axes], tr: Trajectory) -> None:
+    """Grey band over ``[onset, offset]`` (s), the first step/impulse disturbance, if there is one."""
+    if tr.onset is None:
         return
-    offset = traj.get("offset")
-    end = float(np.asarray(traj["t"])[-1]) if offset is None or not math.isfinite(offset) else float(offset)
+    end = float(tr.t[-1]) if tr.offset is None or not math.isfinite(tr.offset) else float(tr.offset)
     for k, ax in enumerate(axes):
-        ax.axvspan(float(onset), end, color="0.88", lw=0, zorder=0, label="disturbance active" if k == 0 else None)
+        ax.axvspan(float(tr.onset), end, color="0.88", lw=0, zorder=0, label="disturbance active" if k == 0 else None)
 
 
 def summary(traj: Traj) -> dict[str, float]:
-    """Scalar metrics of one episode: RMS and final |e_xy| (m), RMS |e_psi| (deg), RMS |tau| (N), return."""
-    err = np.asarray(traj["pose_error"], dtype=np.float64)
-    exy = np.hypot(err[:, 0], err[:, 1])
-    w = np.asarray(traj["wrench"], dtype=np.float64)
+    """Scalar metrics of one episode, by ``ubvms_gym.eval.metrics`` (samples k >= 1).
+
+    ``rms_exy`` RMS |e_xy| (m), ``max_exy`` max |e_xy| (m), ``final_exy`` |e_xy| at the end (m),
+    ``iae`` (m s), ``rms_epsi_deg`` RMS e_psi (deg), ``rms_force`` RMS |(tau_u, tau_v)| over the
+    steps (N), ``return``, ``duration`` (s).
+    """
+    tr = as_trajectory(traj)
+    w = tr.wrench
     return {
-        "rms_exy": float(np.sqrt(np.mean(exy**2))),
-        "max_exy": float(np.max(exy)),
-        "final_exy": float(exy[-1]),
-        "rms_epsi_deg": float(np.degrees(np.sqrt(np.mean(err[:, 2] ** 2)))),
+        "rms_exy": metrics.rms_position(tr),
+        "max_exy": metrics.max_deviation(tr, start=0.0),
+        "final_exy": float(metrics.position_error(tr)[-1]),
+        "iae": metrics.iae(tr),
+        "rms_epsi_deg": math.degrees(metrics.rms_heading(tr)),
         "rms_force": float(np.sqrt(np.mean(np.sum(w[:, :2] ** 2, axis=1)))) if len(w) else 0.0,
-        "return": float(np.sum(traj["reward"])),
-        "duration": float(np.asarray(traj["t"])[-1] - np.asarray(traj["t"])[0]),
+        "return": metrics.episode_return(tr),
+        "duration": float(tr.t[-1] - tr.t[0]),
     }
 
 
-def _path_panel(ax: Axes, trajs: Mapping[str, Traj], colors: Mapping[str, str]) -> None:
+def _heading_marks(pose: np.ndarray, t: np.ndarray) -> list[int]:
+    """Sample indices for heading arrows: every ~2 s, skipping places already marked."""
+    dt = float(np.median(np.diff(t))) if len(t) > 1 else 1.0
+    idx: list[int] = []
+    for k in range(0, len(pose), max(1, int(round(2.0 / dt)))):
+        if not idx or np.hypot(*(pose[k, :2] - pose[idx[-1], :2])) > 0.05:
+            idx.append(k)
+    return idx
+
+
+def _path_panel(ax: Axes, trajs: Mapping[str, Trajectory], colors: Mapping[str, str]) -> None:
     """x-y paths with start (circle), end (square), headings every ~2 s and the target pose (star)."""
-    first = next(iter(trajs.values()))
-    target = np.asarray(first["target"], dtype=np.float64)
+    target = next(iter(trajs.values())).target
     for name, tr in trajs.items():
-        pose = np.asarray(tr["pose"], dtype=np.float64)
-        t = np.asarray(tr["t"], dtype=np.float64)
-        c = colors[name]
+        pose, c = tr.pose, colors[name]
         ax.plot(pose[:, 0], pose[:, 1], color=c, lw=1.6, label=name if len(trajs) > 1 else "path")
         ax.plot(*pose[0, :2], "o", color=c, ms=6, mfc="white")
         ax.plot(*pose[-1, :2], "s", color=c, ms=6)
-        dt = float(np.median(np.diff(t))) if len(t) > 1 else 1.0
-        idx = []  # headings every ~2 s, skipping places already marked
-        for k in range(0, len(pose), max(1, int(round(2.0 / dt)))):
-            if not idx or np.hypot(*(pose[k, :2] - pose[idx[-1], :2])) > 0.05:
-                idx.append(k)
+        idx = _heading_marks(pose, tr.t)
         ax.quiver(pose[idx, 0], pose[idx, 1], np.cos(pose[idx, 2]), np.sin(pose[idx, 2]), color=c,
                   angles="xy", scale_units="xy", scale=6.0, width=0.006, alpha=0.8)  # fmt: skip
-    xy = np.concatenate([np.asarray(tr["pose"], dtype=np.float64)[:, :2] for tr in trajs.values()] + [target[None, :2]])
+    xy = np.concatenate([tr.pose[:, :2] for tr in trajs.values()] + [target[None, :2]])
     xy = xy[np.all(np.isfinite(xy), axis=1)]
     lo, hi = xy.min(axis=0), xy.max(axis=0)
     centre, half = (lo + hi) / 2.0, max(float(np.max(hi - lo)) / 2.0 + 0.3, 0.5)  # room for the heading arrows
@@ -117,107 +135,182 @@ def _path_panel(ax: Axes, trajs: Mapping[str, Traj], colors: Mapping[str, str]) 
     ax.legend(fontsize=8, loc="best")
 
 
-def plot_trajectory(traj: Traj, path: str | os.PathLike[str] | None = None, title: str | None = None) -> Figure:
-    """One episode: pose error, heading error, disturbance (and estimate), wrench, flipper forces,
-    return, the x-y path with the target and a metrics box. Saved to ``path`` if given."""
-    t = np.asarray(traj["t"], dtype=np.float64)
-    edges = _edges(traj)
-    err = np.asarray(traj["pose_error"], dtype=np.float64)
-    dist = np.asarray(traj["disturbance"], dtype=np.float64)
-    wrench = np.asarray(traj["wrench"], dtype=np.float64)
-    forces = np.asarray(traj["flipper_forces"], dtype=np.float64)
-    reward = np.asarray(traj["reward"], dtype=np.float64)
-    d_hat = traj.get("d_hat")
+# --- one episode ------------------------------------------------------------------------------
 
-    fig = _new_figure((14.0, 8.6))
-    gs = fig.add_gridspec(3, 3, width_ratios=(1.0, 1.0, 1.05))
-    ax_e = fig.add_subplot(gs[0, 0])
-    ax_psi = fig.add_subplot(gs[1, 0], sharex=ax_e)
-    ax_d = fig.add_subplot(gs[2, 0], sharex=ax_e)
-    ax_w = fig.add_subplot(gs[0, 1], sharex=ax_e)
-    ax_f = fig.add_subplot(gs[1, 1], sharex=ax_e)
-    ax_r = fig.add_subplot(gs[2, 1], sharex=ax_e)
-    ax_xy = fig.add_subplot(gs[0:2, 2])
-    ax_txt = fig.add_subplot(gs[2, 2])
 
-    ax_e.plot(t, err[:, 0], color=_XYZ[0], label="$e_x$")
-    ax_e.plot(t, err[:, 1], color=_XYZ[1], label="$e_y$")
-    ax_e.plot(t, np.hypot(err[:, 0], err[:, 1]), color="k", lw=1.0, ls="--", label="$|e_{xy}|$")
+def _error_panels(ax_e: Axes, ax_psi: Axes, tr: Trajectory) -> None:
+    err = tr.pose_error
+    ax_e.plot(tr.t, err[:, 0], color=_XYZ[0], label="$e_x$")
+    ax_e.plot(tr.t, err[:, 1], color=_XYZ[1], label="$e_y$")
+    ax_e.plot(tr.t, metrics.position_error(tr), color="k", lw=1.0, ls="--", label="$|e_{xy}|$")
     ax_e.set_ylabel("position error (m, earth)")
     ax_e.set_title("pose error = target - pose", fontsize=10)
-
-    ax_psi.plot(t, np.degrees(err[:, 2]), color=_XYZ[2], label=r"$e_\psi$")
+    ax_psi.plot(tr.t, np.degrees(err[:, 2]), color=_XYZ[2], label=r"$e_\psi$")
     ax_psi.set_ylabel("heading error (deg)")
 
-    ax_d.plot(t, dist[:, 0], color=_XYZ[0], label="$d_x$ (m/s)")
-    ax_d.plot(t, dist[:, 1], color=_XYZ[1], label="$d_y$ (m/s)")
+
+def _disturbance_panel(ax: Axes, tr: Trajectory) -> None:
+    """The true current d and, dashed, the policy's estimate d_hat (at the start of each step)."""
+    dist, d_hat = tr.disturbance, tr.d_hat
+    ax.plot(tr.t, dist[:, 0], color=_XYZ[0], label="$d_x$ (m/s)")
+    ax.plot(tr.t, dist[:, 1], color=_XYZ[1], label="$d_y$ (m/s)")
     if np.any(dist[:, 2] != 0):
-        ax_d.plot(t, dist[:, 2], color=_XYZ[2], label=r"$d_\psi$ (rad/s)")
+        ax.plot(tr.t, dist[:, 2], color=_XYZ[2], label=r"$d_\psi$ (rad/s)")
     if d_hat is not None:
-        d_hat = np.asarray(d_hat, dtype=np.float64)
-        th = edges[: len(d_hat)]
+        th = _edges(tr)[: len(d_hat)]
         for j, name in enumerate(("x", "y", r"\psi")):
             if j < 2 or np.any(d_hat[:, 2] != 0) or np.any(dist[:, 2] != 0):
-                ax_d.plot(th, d_hat[:, j], color=_XYZ[j], ls="--", lw=1.2, label=rf"$\hat d_{{{name}}}$")
-    ax_d.set_ylabel("kinematic disturbance\n(m/s, rad/s; earth)")
-    ax_d.set_title("true current d" + (" and estimate (dashed)" if d_hat is not None else ""), fontsize=10)
-    ax_d.set_xlabel("t (s)")
+                ax.plot(th, d_hat[:, j], color=_XYZ[j], ls="--", lw=1.2, label=rf"$\hat d_{{{name}}}$")
+    ax.set_ylabel("kinematic disturbance\n(m/s, rad/s; earth)")
+    ax.set_title("true current d" + (" and estimate (dashed)" if d_hat is not None else ""), fontsize=10)
+    ax.set_xlabel("t (s)")
 
+
+def _actuation_panels(ax_w: Axes, ax_f: Axes, tr: Trajectory) -> None:
+    """Step-mean body wrench and flipper thrusts against their limit, as stairs."""
+    edges = _edges(tr)
     for j, name in enumerate((r"$\tau_u$ (N)", r"$\tau_v$ (N)", r"$\tau_r$ (N m)")):
-        ax_w.stairs(wrench[:, j], edges, color=_XYZ[j], label=name, baseline=None)
+        ax_w.stairs(tr.wrench[:, j], edges, color=_XYZ[j], label=name, baseline=None)
     ax_w.set_ylabel("body wrench (N, N m)")
     ax_w.set_title("applied mean wrench per step", fontsize=10)
-
     f_max = NOMINAL_FLIPPERS.f_max
     for k, (name, c) in enumerate(_FLIPPERS):
-        ax_f.stairs(forces[:, k], edges, color=c, label=name, baseline=None)
+        ax_f.stairs(tr.flipper_forces[:, k], edges, color=c, label=name, baseline=None)
     for s in (-f_max, f_max):
         ax_f.axhline(s, color="0.5", ls=":", lw=1.0)
     ax_f.set_ylabel("flipper thrust (N)")
     ax_f.set_title(f"mean thrust per flipper (limit \u00b1{f_max:g} N)", fontsize=10)
 
-    ax_r.stairs(reward, edges, color="0.3", label="reward per step", baseline=None)
-    ax_r.set_ylabel("reward")
-    ax_ret = ax_r.twinx()
-    ax_ret.plot(edges, np.concatenate([[0.0], np.cumsum(reward)]), color="#8c564b", label="return so far")
-    ax_ret.set_ylabel("return", color="#8c564b")
-    ax_r.set_xlabel("t (s)")
-    ax_r.set_title("reward and return", fontsize=10)
-    lines = ax_r.get_legend_handles_labels()[0] + ax_ret.get_legend_handles_labels()[0]
-    ax_r.legend(lines, [h.get_label() for h in lines], fontsize=8, loc="lower left")
 
-    _shade_events([ax_d, ax_e, ax_psi, ax_w, ax_f, ax_r], traj)
+def _reward_panel(ax: Axes, tr: Trajectory) -> None:
+    edges = _edges(tr)
+    ax.stairs(tr.reward, edges, color="0.3", label="reward per step", baseline=None)
+    ax.set_ylabel("reward")
+    ax_ret = ax.twinx()
+    ax_ret.plot(edges, np.concatenate([[0.0], np.cumsum(tr.reward)]), color="#8c564b", label="return so far")
+    ax_ret.set_ylabel("return", color="#8c564b")
+    ax.set_xlabel("t (s)")
+    ax.set_title("reward and return", fontsize=10)
+    lines = ax.get_legend_handles_labels()[0] + ax_ret.get_legend_handles_labels()[0]
+    ax.legend(lines, [h.get_label() for h in lines], fontsize=8, loc="lower left")
+
+
+def _summary_table(ax: Axes, tr: Trajectory) -> None:
+    m = summary(tr)
+    rows = [
+        ("entrant", tr.entrant or "-"),
+        ("scenario", tr.scenario or "-"),
+        ("seed", "-" if tr.seed is None else str(tr.seed)),
+        ("duration", f"{m['duration']:.2f} s ({tr.steps} steps)"),
+        ("RMS |e_xy|", f"{m['rms_exy']:.3f} m"),
+        ("max / final |e_xy|", f"{m['max_exy']:.3f} / {m['final_exy']:.3f} m"),
+        ("IAE", f"{m['iae']:.3f} m s"),
+        ("RMS |e_psi|", f"{m['rms_epsi_deg']:.2f} deg"),
+        ("RMS |(tau_u, tau_v)|", f"{m['rms_force']:.2f} N"),
+        ("return", f"{m['return']:.3f}"),
+    ]
+    ax.axis("off")
+    table = ax.table(cellText=[[v] for _, v in rows], rowLabels=[k for k, _ in rows], loc="center",
+                     colWidths=[0.6], edges="horizontal")  # fmt: skip
+    table.auto_set_font_size(False)
+    table.set_fontsize(9)
+    table.scale(1.0, 1.2)
+
+
+def plot_trajectory(traj: Traj, path: str | os.PathLike[str] | None = None, title: str | None = None) -> Figure:
+    """One episode: pose error, heading error, disturbance (and estimate), wrench, flipper forces,
+    return, the x-y path with the target and a metrics box. Saved to ``path`` if given."""
+    tr = as_trajectory(traj)
+    fig = _new_figure((14.0, 8.6))
+    (ax_e, ax_psi, ax_d, ax_w, ax_f, ax_r), ax_xy, ax_txt = _grid(fig)
+    _error_panels(ax_e, ax_psi, tr)
+    _disturbance_panel(ax_d, tr)
+    _actuation_panels(ax_w, ax_f, tr)
+    _reward_panel(ax_r, tr)
+    _shade_events([ax_d, ax_e, ax_psi, ax_w, ax_f, ax_r], tr)
     for ax in (ax_e, ax_psi, ax_d, ax_w, ax_f):
         ax.axhline(0.0, color="0.6", lw=0.8)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8, loc="best", ncol=2)
     ax_r.grid(alpha=0.3)
-    ax_e.set_xlim(t[0], t[-1])
-
-    _path_panel(ax_xy, {"path": traj}, {"path": "#1f77b4"})
-
-    m = summary(traj)
-    rows = [
-        ("entrant", str(traj.get("entrant", "-"))),
-        ("scenario", str(traj.get("scenario", "-"))),
-        ("seed", str(traj.get("seed", "-"))),
-        ("duration", f"{m['duration']:.2f} s ({len(reward)} steps)"),
-        ("RMS |e_xy|", f"{m['rms_exy']:.3f} m"),
-        ("max / final |e_xy|", f"{m['max_exy']:.3f} / {m['final_exy']:.3f} m"),
-        ("RMS |e_psi|", f"{m['rms_epsi_deg']:.2f} deg"),
-        ("RMS |(tau_u, tau_v)|", f"{m['rms_force']:.2f} N"),
-        ("return", f"{m['return']:.3f}"),
-    ]
-    ax_txt.axis("off")
-    table = ax_txt.table(cellText=[[v] for _, v in rows], rowLabels=[k for k, _ in rows], loc="center",
-                         colWidths=[0.6], edges="horizontal")  # fmt: skip
-    table.auto_set_font_size(False)
-    table.set_fontsize(9)
-    table.scale(1.0, 1.25)
-
-    fig.suptitle(title if title is not None else f"UBVMS-Station-v0 episode ({_label(traj)})", fontsize=12)
+    ax_e.set_xlim(tr.t[0], tr.t[-1])
+    _path_panel(ax_xy, {"path": tr}, {"path": "#1f77b4"})
+    _summary_table(ax_txt, tr)
+    fig.suptitle(title if title is not None else f"UBVMS-Station-v0 episode ({_label(tr)})", fontsize=12)
     _save(fig, path)
     return fig
+
+
+# --- several entrants -------------------------------------------------------------------------
+
+
+def _comparison_lines(axes: list[Axes], trajs: Mapping[str, Trajectory], colors: Mapping[str, str]) -> None:
+    """|e_xy|, e_psi, the wrench per axis and each entrant's |d_hat_xy| (dashed), per entrant."""
+    ax_e, ax_tu, ax_tr, ax_psi, ax_tv, ax_d = axes
+    for n, tr in trajs.items():
+        c, edges = colors[n], _edges(tr)
+        ax_e.plot(tr.t, metrics.position_error(tr), color=c, label=n)
+        ax_psi.plot(tr.t, np.degrees(tr.pose_error[:, 2]), color=c, label=n)
+        for ax, j in ((ax_tu, 0), (ax_tv, 1), (ax_tr, 2)):
+            ax.stairs(tr.wrench[:, j], edges, color=c, label=n, baseline=None, lw=1.0, alpha=0.85)
+        if tr.d_hat is not None:
+            dh = tr.d_hat
+            ax_d.plot(edges[: len(dh)], np.hypot(dh[:, 0], dh[:, 1]), color=c, ls="--", lw=1.2,
+                      label=rf"$|\hat d_{{xy}}|$ {n}")  # fmt: skip
+    # The scenario's true current, from each entrant (identical when the seeds match).
+    seen: list[np.ndarray] = []
+    for n, tr in trajs.items():
+        d = tr.disturbance
+        if any(len(s) == len(d) and np.allclose(s, d) for s in seen):
+            continue
+        seen.append(d)
+        lab = "true |d_xy|" if len(seen) == 1 else f"true |d_xy| ({n})"
+        ax_d.plot(tr.t, np.hypot(d[:, 0], d[:, 1]), color="k", lw=1.6 if len(seen) == 1 else 1.0, label=lab)
+
+
+def _comparison_labels(axes: list[Axes], first: Trajectory, t_end: float) -> None:
+    ax_e, ax_tu, ax_tr, ax_psi, ax_tv, ax_d = axes
+    for ax, ylabel, title in (
+        (ax_e, "|e_xy| (m)", "position error"),
+        (ax_psi, "heading error (deg)", "heading error"),
+        (ax_tu, r"$\tau_u$ (N)", "surge force"),
+        (ax_tv, r"$\tau_v$ (N)", "sway force"),
+        (ax_tr, r"$\tau_r$ (N m)", "yaw moment"),
+        (ax_d, "current speed (m/s, earth)", "disturbance (estimates dashed)"),
+    ):
+        ax.set_ylabel(ylabel)
+        ax.set_title(title, fontsize=10)
+        ax.grid(alpha=0.3)
+        ax.axhline(0.0, color="0.6", lw=0.8)
+    for ax in (ax_tr, ax_d):
+        ax.set_xlabel("t (s)")
+    _shade_events([ax_d, ax_e, ax_psi, ax_tu, ax_tv, ax_tr], first)
+    ax_e.legend(fontsize=8, loc="best")
+    ax_d.legend(fontsize=7, loc="best")
+    ax_e.set_xlim(0.0, t_end)
+
+
+def _comparison_table(ax: Axes, trajs: Mapping[str, Trajectory], colors: Mapping[str, str]) -> None:
+    """One row of ``summary`` per entrant, the name cell in the entrant's colour."""
+    ax.axis("off")
+    header = ["entrant", "RMS |e_xy| m", "IAE m s", "final |e_xy| m", "RMS e_psi deg", "return"]
+    cells = []
+    for n, tr in trajs.items():
+        m = summary(tr)
+        cells.append([n, f"{m['rms_exy']:.3f}", f"{m['iae']:.3f}", f"{m['final_exy']:.3f}",
+                      f"{m['rms_epsi_deg']:.2f}", f"{m['return']:.3f}"])  # fmt: skip
+    table = ax.table(cellText=cells, colLabels=header, loc="center", edges="horizontal")
+    table.auto_set_font_size(False)
+    table.set_fontsize(8)
+    table.scale(1.0, 1.35)
+    table.auto_set_column_width(list(range(len(header))))
+    for k, n in enumerate(trajs):
+        cell = table[(k + 1, 0)]
+        cell.visible_edges = "closed"
+        cell.set_facecolor(colors[n])
+        cell.set_edgecolor("white")
+        cell.get_text().set_color("white")
+        cell.get_text().set_fontweight("bold")
 
 
 def plot_comparison(
@@ -227,101 +320,21 @@ def plot_comparison(
     true disturbance (and each entrant's estimate, dashed), the x-y paths and a metrics table."""
     if not trajs:
         raise ValueError("plot_comparison needs at least one trajectory")
-    names = list(trajs)
-    palette = ("#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f",
-               "#bcbd22", "#17becf")  # fmt: skip
-    colors = {n: palette[k % len(palette)] for k, n in enumerate(names)}
-
+    trs = {n: as_trajectory(tr) for n, tr in trajs.items()}
+    colors = {n: _PALETTE[k % len(_PALETTE)] for k, n in enumerate(trs)}
     fig = _new_figure((14.0, 9.0))
-    gs = fig.add_gridspec(3, 3, width_ratios=(1.0, 1.0, 1.05))
-    ax_e = fig.add_subplot(gs[0, 0])
-    ax_psi = fig.add_subplot(gs[0, 1], sharex=ax_e)
-    ax_tu = fig.add_subplot(gs[1, 0], sharex=ax_e)
-    ax_tv = fig.add_subplot(gs[1, 1], sharex=ax_e)
-    ax_tr = fig.add_subplot(gs[2, 0], sharex=ax_e)
-    ax_d = fig.add_subplot(gs[2, 1], sharex=ax_e)
-    ax_xy = fig.add_subplot(gs[0:2, 2])
-    ax_txt = fig.add_subplot(gs[2, 2])
-
-    t_end = 0.0
-    for n in names:
-        tr = trajs[n]
-        c = colors[n]
-        t = np.asarray(tr["t"], dtype=np.float64)
-        edges = _edges(tr)
-        err = np.asarray(tr["pose_error"], dtype=np.float64)
-        w = np.asarray(tr["wrench"], dtype=np.float64)
-        t_end = max(t_end, float(t[-1]))
-        ax_e.plot(t, np.hypot(err[:, 0], err[:, 1]), color=c, label=n)
-        ax_psi.plot(t, np.degrees(err[:, 2]), color=c, label=n)
-        for ax, j in ((ax_tu, 0), (ax_tv, 1), (ax_tr, 2)):
-            ax.stairs(w[:, j], edges, color=c, label=n, baseline=None, lw=1.0, alpha=0.85)
-        if tr.get("d_hat") is not None:
-            dh = np.asarray(tr["d_hat"], dtype=np.float64)
-            ax_d.plot(edges[: len(dh)], np.hypot(dh[:, 0], dh[:, 1]), color=c, ls="--", lw=1.2,
-                      label=rf"$|\hat d_{{xy}}|$ {n}")  # fmt: skip
-    # The scenario's true current, from each entrant (identical when the seeds match).
-    seen: list[np.ndarray] = []
-    for n in names:
-        tr = trajs[n]
-        d = np.asarray(tr["disturbance"], dtype=np.float64)
-        if any(len(s) == len(d) and np.allclose(s, d) for s in seen):
-            continue
-        seen.append(d)
-        lab = "true |d_xy|" if len(seen) == 1 else f"true |d_xy| ({n})"
-        ax_d.plot(np.asarray(tr["t"]), np.hypot(d[:, 0], d[:, 1]), color="k", lw=1.6 if len(seen) == 1 else 1.0,
-                  label=lab)  # fmt: skip
-
-    ax_e.set_ylabel("|e_xy| (m)")
-    ax_e.set_title("position error", fontsize=10)
-    ax_psi.set_ylabel("heading error (deg)")
-    ax_psi.set_title("heading error", fontsize=10)
-    ax_tu.set_ylabel(r"$\tau_u$ (N)")
-    ax_tu.set_title("surge force", fontsize=10)
-    ax_tv.set_ylabel(r"$\tau_v$ (N)")
-    ax_tv.set_title("sway force", fontsize=10)
-    ax_tr.set_ylabel(r"$\tau_r$ (N m)")
-    ax_tr.set_title("yaw moment", fontsize=10)
-    ax_d.set_ylabel("current speed (m/s, earth)")
-    ax_d.set_title("disturbance (estimates dashed)", fontsize=10)
-    for ax in (ax_tr, ax_d):
-        ax.set_xlabel("t (s)")
-    for ax in (ax_e, ax_psi, ax_tu, ax_tv, ax_tr, ax_d):
-        ax.grid(alpha=0.3)
-        ax.axhline(0.0, color="0.6", lw=0.8)
-    _shade_events([ax_d, ax_e, ax_psi, ax_tu, ax_tv, ax_tr], trajs[names[0]])
-    ax_e.legend(fontsize=8, loc="best")
-    ax_d.legend(fontsize=7, loc="best")
-    ax_e.set_xlim(0.0, t_end)
-
-    _path_panel(ax_xy, trajs, colors)
-
-    ax_txt.axis("off")
-    header = ["entrant", "RMS |e_xy| m", "final |e_xy| m", "RMS e_psi deg", "return"]
-    cells = []
-    for n in names:
-        m = summary(trajs[n])
-        cells.append(
-            [n, f"{m['rms_exy']:.3f}", f"{m['final_exy']:.3f}", f"{m['rms_epsi_deg']:.2f}", f"{m['return']:.3f}"]
-        )
-    table = ax_txt.table(cellText=cells, colLabels=header, loc="center", edges="horizontal")
-    table.auto_set_font_size(False)
-    table.set_fontsize(8)
-    table.scale(1.0, 1.35)
-    table.auto_set_column_width(list(range(len(header))))
-    for k, n in enumerate(names):
-        cell = table[(k + 1, 0)]
-        cell.visible_edges = "closed"
-        cell.set_facecolor(colors[n])
-        cell.set_edgecolor("white")
-        cell.get_text().set_color("white")
-        cell.get_text().set_fontweight("bold")
-
-    first = trajs[names[0]]
-    scen = first.get("scenario")
-    default = "UBVMS-Station-v0" + (f": {scen}" if scen is not None else "")
-    if first.get("seed") is not None:
-        default += f", seed {first['seed']}"
+    axes, ax_xy, ax_txt = _grid(fig)
+    first = next(iter(trs.values()))
+    _comparison_lines(axes, trs, colors)
+    _comparison_labels(axes, first, max(float(tr.t[-1]) for tr in trs.values()))
+    _path_panel(ax_xy, trs, colors)
+    _comparison_table(ax_txt, trs, colors)
+    default = "UBVMS-Station-v0" + (f": {first.scenario}" if first.scenario else "")
+    if first.seed is not None:
+        default += f", seed {first.seed}"
     fig.suptitle(title if title is not None else default, fontsize=12)
     _save(fig, path)
     return fig
+
+
+__all__ = ["plot_comparison", "plot_trajectory", "summary"]

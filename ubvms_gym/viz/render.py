@@ -13,8 +13,9 @@ a scale bar, a thrust legend, the time and the true pose error. The view zooms o
 vehicle or its trail leaves it. A frame is a function of the state and the trail only, so identical
 rollouts give identical frames.
 
-``record_trajectory`` runs one episode and returns the dict ``ubvms_gym.viz.plotting`` plots;
-``record_episode`` runs one and writes a video through ``save_video``.
+The renderer runs no episodes: ``record_trajectory`` (``ubvms_gym.eval.rollout``) records one as a
+``Trajectory``, ``record_episode`` and ``save_video`` (``ubvms_gym.viz.video``) make it a video; all
+three are importable from here.
 """
 
 from __future__ import annotations
@@ -22,14 +23,16 @@ from __future__ import annotations
 import math
 import os
 from collections import deque
-from collections.abc import Callable, Sequence
 from functools import cache
-from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont
+
+# The recorders, importable from here as before 0.2 (the README quotes these paths).
+from ubvms_gym.eval.rollout import record_trajectory
+from ubvms_gym.viz.video import record_episode, save_video
 
 FRAME_WIDTH, FRAME_HEIGHT = 640, 480  # px; multiples of 16 so video encoders keep the size
 BODY_LENGTH, BODY_WIDTH = 0.8, 0.5  # m, the seed's box
@@ -406,181 +409,4 @@ class Renderer:
         draw.text((x0 + 118, y0 - 26), f"{0.5 * self._f_max:g} N thrust", font=small, fill=_TEXT, anchor="lm")
 
 
-# --- rollouts --------------------------------------------------------------------------------
-
-
-def _policy_action(policy: Any, obs: np.ndarray, state: Any, start: bool, env: gym.Env) -> tuple[np.ndarray, Any]:
-    """One action from an SB3-style ``predict``, a plain callable ``obs -> action``, or zeros (None)."""
-    if policy is None:
-        return np.zeros(env.action_space.shape, dtype=np.float32), None
-    if hasattr(policy, "predict"):
-        action, state = policy.predict(obs, state, np.array([start]), True)
-        return np.asarray(action, dtype=np.float32).reshape(env.action_space.shape), state
-    return np.asarray(policy(obs), dtype=np.float32).reshape(env.action_space.shape), None
-
-
-def _policy_name(policy: Any) -> str:
-    if policy is None:
-        return "zero"
-    return str(getattr(policy, "name", "") or type(policy).__name__)
-
-
-def _rollout(
-    env: gym.Env,
-    policy: Any,
-    seed: int | None,
-    max_steps: int | None,
-    frames: list[np.ndarray] | None,
-    entrant: str | None,
-) -> dict[str, Any]:
-    base = env.unwrapped
-    sim = base.sim
-    obs, info = env.reset(seed=seed)
-    if frames is not None:
-        frames.append(env.render())
-    limit = max_steps
-    if limit is None:
-        spec_limit = env.spec.max_episode_steps if env.spec is not None else None
-        limit = spec_limit or base.config.horizon_steps(None)
-    t, pose, err, dist = [info["time"]], [sim.state[0, :3].copy()], [info["pose_error"]], [info["disturbance"]]
-    observations = [np.asarray(obs, dtype=np.float64)]
-    wrench, forces, actions, rewards, d_hat = [], [], [], [], []
-    terminated = diverged = False
-    state: Any = None
-    for k in range(int(limit)):
-        action, state = _policy_action(policy, obs, state, k == 0, env)
-        dh = getattr(policy, "d_hat", None)
-        if dh is not None:
-            dh = np.asarray(dh, dtype=np.float64)
-            d_hat.append((dh[0] if dh.ndim == 2 else dh)[:3].copy())
-        obs, reward, terminated, truncated, info = env.step(action)
-        if frames is not None:
-            frames.append(env.render())
-        observations.append(np.asarray(obs, dtype=np.float64))
-        actions.append(np.asarray(action, dtype=np.float64))
-        rewards.append(float(reward))
-        t.append(info["time"])
-        pose.append(sim.state[0, :3].copy())
-        err.append(info["pose_error"])
-        dist.append(info["disturbance"])
-        wrench.append(info["wrench"])
-        forces.append(info["flipper_forces"])
-        diverged = bool(info.get("diverged", False))
-        if terminated or truncated:
-            break
-    adim = env.action_space.shape[0]
-    traj: dict[str, Any] = {
-        "t": np.asarray(t, dtype=np.float64),
-        "pose": np.asarray(pose, dtype=np.float64).reshape(-1, 3),
-        "target": sim.target[0].copy(),
-        "pose_error": np.asarray(err, dtype=np.float64).reshape(-1, 3),
-        "disturbance": np.asarray(dist, dtype=np.float64).reshape(-1, 3),
-        "wrench": np.asarray(wrench, dtype=np.float64).reshape(-1, 3),
-        "flipper_forces": np.asarray(forces, dtype=np.float64).reshape(-1, 4),
-        "action": np.asarray(actions, dtype=np.float64).reshape(-1, adim),
-        "reward": np.asarray(rewards, dtype=np.float64),
-        "obs": np.asarray(observations).reshape(len(observations), -1),
-        "dt": float(base.config.control_period),
-        "terminated": bool(terminated),
-        "diverged": diverged,
-        "entrant": entrant if entrant is not None else _policy_name(policy),
-        "scenario": base.config.scenario or "default",
-        "seed": seed,
-    }
-    traj["onset"], traj["offset"] = sim.disturbance_events(0)
-    if d_hat and len(d_hat) == len(rewards):
-        traj["d_hat"] = np.asarray(d_hat, dtype=np.float64)
-    return traj
-
-
-def record_trajectory(
-    env: gym.Env, policy: Any = None, seed: int | None = 0, max_steps: int | None = None, entrant: str | None = None
-) -> dict[str, Any]:
-    """Run one episode of a single ``UBVMS-Station-v0`` env and return it as ``ubvms_gym.viz.plotting``'s dict.
-
-    Args:
-        env: a single env (any wrappers); reset with ``seed``.
-        policy: SB3-style ``predict(obs, state, episode_start, deterministic) -> (action, state)``
-            (called with ``deterministic=True``), or a callable ``obs -> action``, or None for zero
-            actions. If it has an attribute ``d_hat`` (its observer's earth-frame estimate, (3,) or
-            (n, 3)), row 0 is read after each predict.
-        seed: reset seed.
-        max_steps: step limit; None runs to termination or the env's time limit.
-        entrant: name stored under ``"entrant"`` (default the policy's ``name`` or class name).
-
-    Returns:
-        ``t`` (T+1,) s; ``pose`` (T+1, 3) true eta (m, m, rad, unwrapped); ``target`` (3,);
-        ``pose_error`` (T+1, 3) earth (m, m, rad); ``disturbance`` (T+1, 3) true kinematic d
-        (m/s, m/s, rad/s); ``wrench`` (T, 3) step-mean body wrench (N, N, N m); ``flipper_forces``
-        (T, 4) N; ``action`` (T, action_dim); ``reward`` (T,); ``obs`` (T+1, 15); ``d_hat`` (T, 3) if
-        the policy has one; scalars ``dt`` (s), ``terminated``, ``diverged``, ``entrant``,
-        ``scenario`` (name or ``"default"``), ``seed``, ``onset``/``offset``. The keys of
-        ``ubvms_gym.eval.rollout.run``'s trajectories.
-    """
-    return _rollout(env, policy, seed, max_steps, None, entrant)
-
-
-def save_video(frames: Sequence[np.ndarray], path: str | os.PathLike[str], fps: float) -> Path:
-    """Write uint8 (H, W, 3) frames as a video at ``fps`` frames/s; returns the path written.
-
-    A ``.gif`` path is written as an animated GIF with Pillow. A ``.mp4`` path is written as H.264 MP4
-    through ``imageio-ffmpeg`` (installed with the ``render`` extra's moviepy); any other name gets
-    ``.mp4`` appended. Without imageio-ffmpeg the MP4 becomes an animated GIF (suffix ``.gif``) and a
-    warning says so.
-    """
-    path = Path(path)
-    if path.suffix.lower() not in (".gif", ".mp4"):
-        path = path.with_name(path.name + ".mp4")
-    if len(frames) == 0:
-        raise ValueError("save_video needs at least one frame")
-    arrays = [np.ascontiguousarray(np.asarray(f, dtype=np.uint8)[..., :3]) for f in frames]
-    h, w = arrays[0].shape[:2]
-    path.parent.mkdir(parents=True, exist_ok=True)
-    if path.suffix.lower() == ".mp4":
-        try:
-            import imageio_ffmpeg
-        except ImportError:
-            gym.logger.warn(f'no imageio-ffmpeg (pip install "ubvms-gym[render]"); writing a GIF instead of {path}')
-            path = path.with_suffix(".gif")
-        else:
-            he, we = h + h % 2, w + w % 2  # yuv420p needs even sizes
-            writer = imageio_ffmpeg.write_frames(str(path), (we, he), fps=fps, macro_block_size=1,
-                                                 output_params=["-crf", "23"], ffmpeg_log_level="error")  # fmt: skip
-            writer.send(None)
-            for a in arrays:
-                if (he, we) != a.shape[:2]:
-                    a = np.pad(a, ((0, he - a.shape[0]), (0, we - a.shape[1]), (0, 0)), mode="edge")
-                writer.send(a)
-            writer.close()
-            return path
-    images = [Image.fromarray(a) for a in arrays]
-    images[0].save(path, save_all=True, append_images=images[1:], duration=max(20, round(1000.0 / fps)), loop=0)
-    return path
-
-
-def record_episode(
-    env: gym.Env | Callable[[], gym.Env],
-    policy: Any,
-    path: str | os.PathLike[str],
-    max_steps: int | None = None,
-    seed: int | None = 0,
-) -> Path:
-    """Run one episode with ``policy`` and save its frames as a video; returns the path written.
-
-    ``env`` is a single env made with ``render_mode="rgb_array"``, or a function making one (then
-    closed afterwards). ``policy`` as in ``record_trajectory``. The video plays at the env's
-    ``metadata["render_fps"]`` (real time); MP4 when imageio-ffmpeg is installed (``render`` extra),
-    else an animated GIF (see ``save_video``).
-    """
-    owned = not isinstance(env, gym.Env)
-    e: gym.Env = env() if owned else env  # type: ignore[operator]
-    try:
-        if e.render_mode != "rgb_array":
-            raise ValueError(f"record_episode needs an env made with render_mode='rgb_array', got {e.render_mode!r}")
-        frames: list[np.ndarray] = []
-        _rollout(e, policy, seed, max_steps, frames, None)
-        fps = e.metadata.get("render_fps") or round(1.0 / e.unwrapped.config.control_period)
-        return save_video(frames, path, fps)
-    finally:
-        if owned:
-            e.close()
+__all__ = ["FRAME_HEIGHT", "FRAME_WIDTH", "Renderer", "record_episode", "record_trajectory", "save_video"]

@@ -1,0 +1,87 @@
+"""Videos of episodes: ``save_video`` writes frames, ``record_episode`` records one episode's frames.
+
+The episode runs through the one rollout (``ubvms_gym.eval.rollout.rollout``); the frames are the
+env's own ``render()`` (``ubvms_gym.viz.render.Renderer``).
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+from PIL import Image
+
+from ubvms_gym.eval.rollout import PolicyLike, rollout
+
+
+def save_video(frames: Sequence[np.ndarray], path: str | os.PathLike[str], fps: float) -> Path:
+    """Write uint8 (H, W, 3) frames as a video at ``fps`` frames/s; returns the path written.
+
+    A ``.gif`` path is written as an animated GIF with Pillow. A ``.mp4`` path is written as H.264 MP4
+    through ``imageio-ffmpeg`` (installed with the ``render`` extra's moviepy); any other name gets
+    ``.mp4`` appended. Without imageio-ffmpeg the MP4 becomes an animated GIF (suffix ``.gif``) and a
+    warning says so.
+    """
+    path = Path(path)
+    if path.suffix.lower() not in (".gif", ".mp4"):
+        path = path.with_name(path.name + ".mp4")
+    if len(frames) == 0:
+        raise ValueError("save_video needs at least one frame")
+    arrays = [np.ascontiguousarray(np.asarray(f, dtype=np.uint8)[..., :3]) for f in frames]
+    h, w = arrays[0].shape[:2]
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if path.suffix.lower() == ".mp4":
+        try:
+            import imageio_ffmpeg
+        except ImportError:
+            gym.logger.warn(f'no imageio-ffmpeg (pip install "ubvms-gym[render]"); writing a GIF instead of {path}')
+            path = path.with_suffix(".gif")
+        else:
+            he, we = h + h % 2, w + w % 2  # yuv420p needs even sizes
+            writer = imageio_ffmpeg.write_frames(str(path), (we, he), fps=fps, macro_block_size=1,
+                                                 output_params=["-crf", "23"], ffmpeg_log_level="error")  # fmt: skip
+            writer.send(None)
+            for a in arrays:
+                if (he, we) != a.shape[:2]:
+                    a = np.pad(a, ((0, he - a.shape[0]), (0, we - a.shape[1]), (0, 0)), mode="edge")
+                writer.send(a)
+            writer.close()
+            return path
+    images = [Image.fromarray(a) for a in arrays]
+    images[0].save(path, save_all=True, append_images=images[1:], duration=max(20, round(1000.0 / fps)), loop=0)
+    return path
+
+
+def record_episode(
+    env: gym.Env | Callable[[], gym.Env],
+    policy: PolicyLike,
+    path: str | os.PathLike[str],
+    max_steps: int | None = None,
+    seed: int | None = 0,
+) -> Path:
+    """Run one episode with ``policy`` and save its frames as a video; returns the path written.
+
+    ``env`` is a single env made with ``render_mode="rgb_array"``, or a function making one (then
+    closed afterwards). ``policy`` as in ``ubvms_gym.eval.rollout.rollout``, which runs the episode and calls
+    ``render()`` after the reset and every step. The video plays at the env's
+    ``metadata["render_fps"]`` (real time); MP4 when imageio-ffmpeg is installed (``render`` extra),
+    else an animated GIF (see ``save_video``).
+    """
+    owned = not isinstance(env, gym.Env)
+    e: gym.Env = env() if owned else env  # type: ignore[operator]
+    try:
+        if e.render_mode != "rgb_array":
+            raise ValueError(f"record_episode needs an env made with render_mode='rgb_array', got {e.render_mode!r}")
+        frames: list[np.ndarray] = []
+        rollout(e, policy, [seed], max_steps=max_steps, on_step=lambda *_: frames.append(e.render()))
+        fps = e.metadata.get("render_fps") or round(1.0 / e.unwrapped.config.control_period)
+        return save_video(frames, path, fps)
+    finally:
+        if owned:
+            e.close()
+
+
+__all__ = ["record_episode", "save_video"]
