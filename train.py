@@ -11,15 +11,14 @@ step count included), TensorBoard logs in ``tb/`` and evaluations on the train s
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import shlex
 import sys
 import time
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, fields
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any, Literal, NoReturn
 
 import numpy as np
 import yaml
@@ -33,58 +32,69 @@ META_KEYS = {"n_timesteps", "policy", "n_envs", "env_kwargs", "normalize"}
 DEFAULT_EVAL_FREQ = 50_000
 DEFAULT_CHECKPOINT_FREQ = 20_000
 ACTIVATIONS = ("tanh", "relu", "elu", "leaky_relu")
+DEFAULT_EXPERT = "dobc_antsmc"
+#: How SB3's annotations are checked: classes (ActionNoise, buffers) only by isinstance.
+_SB3_TYPES = {"arbitrary_types_allowed": True}
 
 
 @dataclass
 class Args:
-    """Command-line arguments (each field's help is its metadata)."""
+    """Train PPO or SAC (optionally residual on a baseline) on the train suite of UBVMS-Station-v0."""
 
-    algo: str = field(default="sac", metadata={"help": "ppo or sac"})
-    residual: str | None = field(
-        default=None, metadata={"help": "train a residual on this baseline (flag alone: dobc_antsmc)"}
-    )
-    timesteps: int | None = field(default=None, metadata={"help": "total env steps (default: the YAML's n_timesteps)"})
-    seed: int = field(default=0, metadata={"help": "seed of the model and the training envs"})
-    n_envs: int | None = field(
-        default=None, metadata={"help": "sub-envs per train scenario (default: the YAML's n_envs)"}
-    )
-    out: Path = field(default=Path("runs"), metadata={"help": "folder in which the run folder is created"})
-    resume: Path | None = field(default=None, metadata={"help": "run folder to continue from its last checkpoint"})
-    hyperparams: Path | None = field(
-        default=None, metadata={"help": "YAML file (default agents/hyperparams/{algo}.yml)"}
-    )
-    eval_freq: int | None = field(
-        default=None, metadata={"help": "evaluate on the train suite every N steps (0: never)"}
-    )
-    checkpoint_freq: int | None = field(default=None, metadata={"help": "checkpoint every N steps"})
-    threads: int = field(default=1, metadata={"help": "torch threads"})
-    progress: bool = field(default=True, metadata={"help": "show a progress bar (--no-progress to hide)"})
+    algo: Literal["ppo", "sac"] = "sac"
+    """ppo or sac"""
+    residual: str | None = None
+    """train a residual on this baseline (flag alone: dobc_antsmc)"""
+    timesteps: int | None = None
+    """total env steps (default: the YAML's n_timesteps)"""
+    seed: int = 0
+    """seed of the model and the training envs"""
+    n_envs: int | None = None
+    """sub-envs per train scenario (default: the YAML's n_envs)"""
+    out: Path = Path("runs")
+    """folder in which the run folder is created"""
+    resume: Path | None = None
+    """run folder to continue from its last checkpoint"""
+    hyperparams: Path | None = None
+    """YAML file (default agents/hyperparams/{algo}.yml)"""
+    eval_freq: int | None = None
+    """evaluate on the train suite every N steps (0: never)"""
+    checkpoint_freq: int | None = None
+    """checkpoint every N steps"""
+    threads: int = 1
+    """torch threads"""
+    progress: bool = True
+    """show a progress bar (--no-progress to hide)"""
+
+
+def _error(message: str) -> NoReturn:
+    """Exit as argparse does on a bad command line: the message on stderr, status 2."""
+    print(f"train.py: error: {message}", file=sys.stderr)
+    raise SystemExit(2)
+
+
+def _residual_flag_alone(argv: list[str]) -> list[str]:
+    """``--residual`` without a value means ``--residual dobc_antsmc`` (argparse's ``nargs="?"``)."""
+    out: list[str] = []
+    for i, arg in enumerate(argv):
+        out.append(arg)
+        if arg == "--residual" and (i + 1 == len(argv) or argv[i + 1].startswith("-")):
+            out.append(DEFAULT_EXPERT)
+    return out
 
 
 def parse_args(argv: list[str] | None = None) -> Args:
-    p = argparse.ArgumentParser(
-        description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter
-    )
-    for f in fields(Args):
-        flag = "--" + f.name.replace("_", "-")
-        helptext = f.metadata["help"]
-        if f.name == "progress":
-            p.add_argument(flag, action=argparse.BooleanOptionalAction, default=True, help=helptext)
-        elif f.name == "residual":
-            p.add_argument(flag, nargs="?", const="dobc_antsmc", default=None, help=helptext)
-        elif f.name == "algo":
-            p.add_argument(flag, choices=("ppo", "sac"), default=f.default, help=helptext)
-        else:
-            kind = {"int | None": int, "int": int, "Path": Path, "Path | None": Path}[str(f.type)]
-            p.add_argument(flag, type=kind, default=f.default, help=helptext)
-    ns = p.parse_args(argv)
-    args = Args(**vars(ns))
+    """``Args`` from the command line (through tyro: flags, types and help from the dataclass)."""
+    import tyro
+
+    argv = _residual_flag_alone(list(sys.argv[1:] if argv is None else argv))
+    args = tyro.cli(Args, args=argv, prog="train.py", description=__doc__)
     for name in ("timesteps", "n_envs", "eval_freq", "checkpoint_freq"):
         value = getattr(args, name)
         if value is not None and value < (0 if name == "eval_freq" else 1):
-            p.error(f"--{name.replace('_', '-')} must be positive, got {value}")
+            _error(f"--{name.replace('_', '-')} must be positive, got {value}")
     if args.threads < 1:
-        p.error(f"--threads must be >= 1, got {args.threads}")
+        _error(f"--threads must be >= 1, got {args.threads}")
     if args.resume is not None:
         # A resumed run continues its own resolved config; other flags would be silently ignored.
         defaults = Args()
@@ -94,21 +104,61 @@ def parse_args(argv: list[str] | None = None) -> Args:
             if f.name not in ("resume", "progress", "threads") and getattr(args, f.name) != getattr(defaults, f.name)
         ]
         if given:
-            p.error(
+            _error(
                 f"--resume continues the run's saved config; drop {', '.join('--' + g.replace('_', '-') for g in given)}"
             )
         if not (args.resume / "config.yaml").exists():
-            p.error(f"--resume {args.resume}: not a run folder (no config.yaml)")
+            _error(f"--resume {args.resume}: not a run folder (no config.yaml)")
     if args.residual is not None:
         import baselines
 
         if args.residual not in baselines.available():
-            p.error(f"--residual {args.residual!r}: unknown baseline; valid: {baselines.available()}")
+            _error(f"--residual {args.residual!r}: unknown baseline; valid: {baselines.available()}")
     return args
+
+
+def _entry_models() -> tuple[type, type, type]:
+    """The models of a hyperparameter entry and of its ``env_kwargs`` (station, residual)."""
+    from pydantic import ConfigDict, Discriminator, Field, Tag
+
+    from agents.residual import ResidualOptions
+    from ubvms_gym.sim.spec import TaskSpec
+    from ubvms_gym.validation import Integer, Model, StrictBool
+
+    class Normalize(Model):
+        norm_obs: StrictBool = True
+        norm_reward: StrictBool = False
+        unknown_keys = "must be true, false or a mapping of {valid} to booleans; unknown key(s) {keys}"
+
+    _Count = Annotated[Integer, Field(ge=1, description="an integer >= 1")]
+
+    class Entry(Model):
+        """An RL Zoo entry: these keys, and SB3 constructor keywords (checked by ``sb3_kwargs``)."""
+
+        model_config = ConfigDict(extra="allow", frozen=True)
+        n_timesteps: _Count
+        n_envs: _Count  # per train scenario
+        policy: Annotated[str, Field(description="a policy name")] = "MlpPolicy"
+        normalize: Annotated[
+            Annotated[StrictBool, Tag("bool")] | Annotated[Normalize, Tag("mapping")],
+            Discriminator(lambda v: "bool" if isinstance(v, bool) else "mapping"),
+            Field(description="true, false or a mapping of ['norm_obs', 'norm_reward'] to booleans"),
+        ] = False
+        env_kwargs: Annotated[dict[str, Any], Field(description="a mapping")] = {}
+
+    class EnvKwargs(TaskSpec):
+        max_episode_steps: _Count | None = None
+
+    class ResidualEnvKwargs(EnvKwargs, ResidualOptions):
+        pass
+
+    return Entry, EnvKwargs, ResidualEnvKwargs
 
 
 def load_hyperparams(path: Path, env_id: str) -> dict[str, Any]:
     """The YAML entry for ``env_id``; errors name the file, the key and the reason."""
+    from ubvms_gym.validation import validated
+
     try:
         data = yaml.safe_load(path.read_text())
     except yaml.YAMLError as exc:
@@ -117,79 +167,12 @@ def load_hyperparams(path: Path, env_id: str) -> dict[str, Any]:
         raise ValueError(
             f"{path}: no entry for env id {env_id!r}; has {sorted(data, key=str) if isinstance(data, dict) else data!r}"
         )
-    if not isinstance(data[env_id], dict):
-        raise ValueError(f"{path}: {env_id}: the entry must be a mapping of hyperparameters, got {data[env_id]!r}")
+    entry_model, station, residual = _entry_models()
+    validated(entry_model, data[env_id], f"{path}: {env_id}", what="the entry")
     entry = dict(data[env_id])
-    for key in ("n_timesteps", "n_envs"):
-        if key not in entry:
-            raise ValueError(f"{path}: {env_id}: missing required key {key!r}")
-        if not isinstance(entry[key], int) or isinstance(entry[key], bool) or entry[key] < 1:
-            raise ValueError(f"{path}: {env_id}: {key} must be an integer >= 1, got {entry[key]!r}")
-    if "policy" in entry and not isinstance(entry["policy"], str):
-        raise ValueError(f"{path}: {env_id}: policy must be a policy name, got {entry['policy']!r}")
-    norm = entry.get("normalize", False)
-    if not isinstance(norm, bool):
-        valid = {"norm_obs", "norm_reward"}
-        if not isinstance(norm, dict) or set(norm) - valid or not all(isinstance(v, bool) for v in norm.values()):
-            raise ValueError(
-                f"{path}: {env_id}: normalize must be true, false or a mapping of {sorted(valid)} to booleans, got {norm!r}"
-            )
-    env_kwargs = entry.get("env_kwargs", {})
-    if not isinstance(env_kwargs, dict):
-        raise ValueError(f"{path}: {env_id}: env_kwargs must be a mapping, got {env_kwargs!r}")
-    _check_env_kwargs(env_kwargs, f"{path}: {env_id}: env_kwargs", residual=env_id == RESIDUAL_ID)
+    where = f"{path}: {env_id}: env_kwargs"
+    validated(residual if env_id == RESIDUAL_ID else station, entry.get("env_kwargs", {}), where)
     return entry
-
-
-def _check_env_kwargs(env_kwargs: dict[str, Any], where: str, residual: bool) -> None:
-    """Keys and values of an entry's ``env_kwargs`` (the train suite's env keywords)."""
-    import inspect
-
-    from ubvms_gym.sim import TaskConfig
-
-    task_keys = set(inspect.signature(TaskConfig.build).parameters) - {"cls", "scenario"}
-    from agents.residual import _check_scale, _check_weight
-
-    valid = task_keys | {"max_episode_steps"} | ({"expert", "residual_scale", "iae_weight"} if residual else set())
-    unknown = sorted(set(env_kwargs) - valid, key=str)
-    if unknown:
-        raise ValueError(f"{where}: unknown key(s) {unknown}; valid: {sorted(valid)}")
-    try:
-        _check_scale(env_kwargs.get("residual_scale", 0.3))
-        _check_weight(env_kwargs.get("iae_weight", 0.0))
-    except ValueError as exc:
-        raise ValueError(f"{where}: {exc}") from exc
-    steps = env_kwargs.get("max_episode_steps", 1)
-    if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
-        raise ValueError(f"{where}: max_episode_steps must be an integer >= 1, got {steps!r}")
-    try:
-        TaskConfig.build(**{k: v for k, v in env_kwargs.items() if k in task_keys})
-    except ValueError as exc:
-        raise ValueError(f"{where}: {exc}") from exc
-
-
-def _yaml_fits(value: Any, hint: Any) -> bool:
-    """Whether a YAML value (None, bool, int, float, str, list or dict) fits the annotation ``hint``."""
-    import inspect
-    import types
-    import typing
-
-    if hint is inspect.Parameter.empty or hint is Any:
-        return True
-    if typing.get_origin(hint) in (typing.Union, types.UnionType):
-        return any(_yaml_fits(value, h) for h in typing.get_args(hint))
-    if hint is type(None):
-        return value is None
-    if hint is float:
-        return isinstance(value, (int, float)) and not isinstance(value, bool)
-    if hint in (bool, int, str):
-        return isinstance(value, hint) and (hint is bool or not isinstance(value, bool))
-    base = typing.get_origin(hint) or hint
-    if base is dict:
-        return isinstance(value, dict)
-    if base in (list, tuple):
-        return isinstance(value, (list, tuple))
-    return False  # classes and callables cannot come from YAML
 
 
 #: SB3 constructor arguments that train.py sets itself.
@@ -201,6 +184,7 @@ def sb3_kwargs(algo: str, entry: dict[str, Any], path: Path) -> dict[str, Any]:
     import inspect
 
     import torch
+    from pydantic import TypeAdapter, ValidationError
     from stable_baselines3 import PPO, SAC
 
     cls = {"ppo": PPO, "sac": SAC}[algo]
@@ -216,10 +200,13 @@ def sb3_kwargs(algo: str, entry: dict[str, Any], path: Path) -> dict[str, Any]:
             f"{path}: {algo} hyperparameter(s) {fixed} are set by train.py (--seed, cpu, the run folder), not by the file"
         )
     for key, value in kw.items():
-        if not _yaml_fits(value, params[key].annotation):
-            raise ValueError(
-                f"{path}: {algo} hyperparameter {key!r} must be of type {params[key].annotation}, got {value!r}"
-            )
+        # The keyword's own annotation in SB3, strictly: YAML gives no classes or callables.
+        hint = params[key].annotation
+        adapter = TypeAdapter(Any if hint is inspect.Parameter.empty else hint, config=_SB3_TYPES)
+        try:
+            adapter.validate_python(value, strict=True)
+        except ValidationError:
+            raise ValueError(f"{path}: {algo} hyperparameter {key!r} must be of type {hint}, got {value!r}") from None
     pk = dict(kw.get("policy_kwargs") or {})
     if "activation_fn" in pk:
         name = pk["activation_fn"]

@@ -13,12 +13,60 @@ import argparse
 import json
 import shutil
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any, Literal
+
+from pydantic import Field, model_validator
+from typing_extensions import Self
 
 from ubvms_gym.io import atomic_save, atomic_write
+from ubvms_gym.validation import Integer, Model, Number, validated
 
 PRETRAINED = Path(__file__).resolve().parent / "pretrained"
 CARD_METRICS = ("return", "iae", "rms_pos", "rms_psi", "chattering", "failure")
+
+
+class ObsNorm(Model):
+    """Frozen VecNormalize statistics: ``clip((obs - mean) / sqrt(var + eps), -clip, clip)``."""
+
+    mean: tuple[Number, ...]
+    var: tuple[Annotated[Number, Field(ge=0.0)], ...]
+    clip: Annotated[Number, Field(gt=0.0)]
+    eps: Annotated[Number, Field(ge=0.0)]
+
+
+class ModelCard(Model):
+    """``NAME.json`` beside a model zip, as ``train.py`` and ``ship`` write it.
+
+    Loading needs ``algo`` (and a residual's ``expert`` and ``residual_scale``); the rest documents
+    the run (the markdown card shows it) and is optional.
+    """
+
+    algo: Literal["ppo", "sac"]
+    env_kwargs: dict[str, Any] = {}
+    expert: str | None = None  # a baselines name: the model is a residual on it
+    residual_scale: Annotated[Number, Field(gt=0.0, le=2.0)] | None = None
+    env_id: str | None = None
+    seed: Integer | None = None
+    timesteps: Annotated[Integer, Field(ge=0)] | None = None
+    wall_time_s: Annotated[Number, Field(ge=0.0)] | None = None
+    command: str | None = None
+    train_suite: str = "train"
+    obs_norm: ObsNorm | None = None
+    selected: str = "final model"
+    run: str | None = None
+
+    @model_validator(mode="after")
+    def _residual_has_its_scale(self) -> Self:
+        if self.expert is not None and self.residual_scale is None:
+            raise ValueError(f"a residual card (expert {self.expert!r}) needs residual_scale")
+        return self
+
+
+def read_card_file(path: Path) -> dict[str, Any]:
+    """The card at ``path`` (JSON), checked against ``ModelCard``; errors name the file and key."""
+    card = json.loads(path.read_text())
+    validated(ModelCard, card, str(path), what="a model card")
+    return card
 
 
 def ship(run_dir: Path, name: str, best: bool, dest: Path = PRETRAINED) -> Path:
@@ -28,7 +76,7 @@ def ship(run_dir: Path, name: str, best: bool, dest: Path = PRETRAINED) -> Path:
         raise ValueError(f"{run_dir}: no {src.name}.zip with its card {src.name}.json")
     dest.mkdir(parents=True, exist_ok=True)
     atomic_save(dest / f"{name}.zip", lambda tmp: shutil.copyfile(src.with_suffix(".zip"), tmp))
-    card = json.loads(src.with_suffix(".json").read_text())
+    card = read_card_file(src.with_suffix(".json"))
     card.setdefault("selected", "final model")
     card["run"] = run_dir.name
     atomic_write(dest / f"{name}.json", json.dumps(card, indent=1))
@@ -70,7 +118,7 @@ def write_cards(results_dir: Path, dest: Path = PRETRAINED) -> list[Path]:
     results = json.loads((results_dir / "results.json").read_text())
     out = []
     for path in sorted(dest.glob("*.json")):
-        card = json.loads(path.read_text())
+        card = read_card_file(path)
         out.append(atomic_write(path.with_suffix(".md"), card_markdown(path.stem, card, results)))
     return out
 

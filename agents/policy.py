@@ -16,6 +16,7 @@ import numpy as np
 from stable_baselines3 import PPO, SAC
 
 import baselines
+from agents.cards import read_card_file
 from agents.residual import ResidualPolicy
 from ubvms_gym.sim import TaskConfig
 from ubvms_gym.sim.kernel import OBS_DIM
@@ -71,7 +72,7 @@ def read_card(path: str | Path) -> dict[str, Any]:
     card = Path(path).with_suffix(".json")
     if not card.exists():
         raise ValueError(f"{path}: no model card {card.name} beside it")
-    return json.loads(card.read_text())
+    return read_card_file(card)
 
 
 def load_policy(path: str | Path, env: Any = None) -> Any:
@@ -81,11 +82,8 @@ def load_policy(path: str | Path, env: Any = None) -> Any:
     supplies the control period and action interface, else the card's keywords do.
     """
     path = Path(path)
-    card = read_card(path)
-    algo = card.get("algo")
-    if algo not in ALGOS:
-        raise ValueError(f"{path}: card algo {algo!r} is not one of {sorted(ALGOS)}")
-    model = ALGOS[algo].load(str(path), device="cpu")
+    card = read_card(path)  # validated: algo is one of ALGOS
+    model = ALGOS[card["algo"]].load(str(path), device="cpu")
     norm = ObsNormalizer(**card["obs_norm"]) if card.get("obs_norm") else None
     wanted = interface(card)
     if env is not None:

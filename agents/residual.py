@@ -18,25 +18,33 @@ always use the station env's own reward.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Annotated, Any
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
+from pydantic import Field
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
 import baselines
 from ubvms_gym.envs.station import UBVMSStationEnv
 from ubvms_gym.sim.kernel import OBS_DIM
+from ubvms_gym.validation import Model, Number, validated
 
 DEFAULT_EXPERT = "dobc_antsmc"
 DEFAULT_SCALE = 0.3
 
 
+class ResidualOptions(Model):
+    """The residual env's own keywords (beyond the station env's)."""
+
+    expert: str = DEFAULT_EXPERT
+    residual_scale: Annotated[Number, Field(gt=0.0, le=2.0, description="a number in (0, 2]")] = DEFAULT_SCALE
+    iae_weight: Annotated[Number, Field(ge=0.0, le=1e3, description="a number in [0, 1000]")] = 0.0
+
+
 def _check_weight(weight: Any) -> float:
-    if isinstance(weight, bool) or not isinstance(weight, (int, float)) or not 0.0 <= weight <= 1e3:
-        raise ValueError(f"iae_weight must be a number in [0, 1000], got {weight!r}")
-    return float(weight)
+    return validated(ResidualOptions, {"iae_weight": weight}).iae_weight
 
 
 def iae_penalty(obs: np.ndarray, weight: float, dt: float) -> np.ndarray:
@@ -45,9 +53,7 @@ def iae_penalty(obs: np.ndarray, weight: float, dt: float) -> np.ndarray:
 
 
 def _check_scale(scale: Any) -> float:
-    if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not 0.0 < scale <= 2.0:
-        raise ValueError(f"residual_scale must be a number in (0, 2], got {scale!r}")
-    return float(scale)
+    return validated(ResidualOptions, {"residual_scale": scale}).residual_scale
 
 
 def augmented_space(action_dim: int) -> spaces.Box:

@@ -23,11 +23,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from dataclasses import dataclass
-from typing import Any
+from typing import Annotated, Any, ClassVar
 
 import numpy as np
 from numba import njit, prange
+from pydantic import BeforeValidator, Field, model_validator
+from pydantic.dataclasses import dataclass
+from typing_extensions import Self
 
 from baselines.laws import LAW_ANTSMC, LAW_NTSMC, observer_substep, smc_law
 from ubvms_gym.sim import TaskConfig
@@ -35,6 +37,7 @@ from ubvms_gym.sim.flippers import allocate, pseudo_inverse, wrench_to_flipper_a
 from ubvms_gym.sim.kernel import OBS_DIM
 from ubvms_gym.sim.params import NOMINAL_PLANT, THRUST_MODELS
 from ubvms_gym.sim.physics import body_accel, earth_velocity, wrap_angle
+from ubvms_gym.validation import DATACLASS_CONFIG, Integer, Number, reject_unknown, validated
 
 #: Batches at least this large use the threaded kernels.
 PARALLEL_FROM = 4096
@@ -48,26 +51,26 @@ _N_OBSERVER = 15
 # Gains
 
 
-def _check_positive(name: str, value: Any, allow_zero: bool = False) -> None:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise ValueError(f"gain {name!r} must be a finite number, got {value!r}")
-    if value < 0.0 or (value == 0.0 and not allow_zero):
-        raise ValueError(f"gain {name!r} must be {'>= 0' if allow_zero else '> 0'}, got {value!r}")
+_Positive = Annotated[Number, Field(gt=0.0)]
+_NonNegative = Annotated[Number, Field(ge=0.0)]
+_Count = Annotated[Integer, Field(ge=1, description="a positive integer")]
 
 
 class _Gains:
     """Shared constructor: keyword gains, unknown names rejected with the valid list."""
 
+    key_label: ClassVar[str] = "gain"
+
     @classmethod
-    def from_kwargs(cls, controller: str, **kwargs: Any) -> Any:
+    def from_kwargs(cls, controller: str, *, strict: bool = True, **kwargs: Any) -> Any:
+        """The gains with ``kwargs`` overriding the defaults; ``strict=False`` parses strings
+        ("7" for a float field, as from a command line). Raises ValueError naming the gain."""
         valid = [f.name for f in dataclasses.fields(cls)]  # type: ignore[arg-type]
-        unknown = sorted(set(kwargs) - set(valid))
-        if unknown:
-            raise ValueError(f"unknown gain(s) {unknown} for controller {controller!r}; valid: {valid}")
-        return cls(**kwargs)
+        reject_unknown(valid, kwargs, f"unknown gain(s) {{keys}} for controller {controller!r}; valid: {{valid}}")
+        return validated(cls, kwargs, strict=None if strict else False)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, config=DATACLASS_CONFIG)
 class SMCGains(_Gains):
     """Sliding-mode and observer gains (seed section 4), the same for the three earth channels.
 
@@ -82,32 +85,38 @@ class SMCGains(_Gains):
             (a documented deviation, off by default).
     """
 
-    beta: float = 0.5
-    p: int = 5
-    q: int = 3
-    k: float = 7.0
-    eta: float = 0.5
-    l0: float = 6.0
-    l1: float = 4.0
-    l2: float = 1.0
-    substeps: int = 10
-    boundary_layer: float = 0.0
+    beta: _Positive = 0.5
+    p: _Count = 5
+    q: _Count = 3
+    k: _Positive = 7.0
+    eta: _NonNegative = 0.5
+    l0: _Positive = 6.0
+    l1: _Positive = 4.0
+    l2: _Positive = 1.0
+    substeps: _Count = 10
+    boundary_layer: _NonNegative = 0.0
 
-    def __post_init__(self) -> None:
-        for name in ("beta", "k", "l0", "l1", "l2"):
-            _check_positive(name, getattr(self, name))
-        _check_positive("eta", self.eta, allow_zero=True)
-        _check_positive("boundary_layer", self.boundary_layer, allow_zero=True)
-        for name in ("p", "q", "substeps"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
-                raise ValueError(f"gain {name!r} must be a positive integer, got {v!r}")
+    @model_validator(mode="after")
+    def _odd_exponent(self) -> Self:
         if self.p % 2 == 0 or self.q % 2 == 0 or not 1 < self.p / self.q < 2:
             raise ValueError(f"p and q must be odd with 1 < p/q < 2 (seed eq. 10), got p={self.p}, q={self.q}")
+        return self
 
     def as_array(self) -> np.ndarray:
         """Kernel vector (10,): beta, p, q, k, eta, l0, l1, l2, substeps, boundary_layer."""
         return np.array([getattr(self, f.name) for f in dataclasses.fields(self)], dtype=np.float64)
+
+
+def _per_channel(value: Any) -> Any:
+    # One number means the same gain on the three channels (x, y, psi).
+    return value if isinstance(value, (list, tuple, np.ndarray)) else (value, value, value)
+
+
+_Channels = Annotated[
+    tuple[_NonNegative, _NonNegative, _NonNegative],
+    BeforeValidator(_per_channel),
+    Field(description="a number >= 0 or 3 of them (x, y, psi)"),
+]
 
 
 #: Tuned closed-loop bandwidths of the PID, rad/s (``python -m baselines.tune_pid``).
@@ -115,7 +124,7 @@ PID_W_XY, PID_W_PSI = 2.5, 4.0
 _P = NOMINAL_PLANT
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, config=DATACLASS_CONFIG)
 class PIDGains(_Gains):
     """Earth-frame PID per channel (x, y, psi), in channel acceleration per unit error.
 
@@ -127,27 +136,14 @@ class PIDGains(_Gains):
     part of the command the flippers cannot give.
     """
 
-    kp: tuple[float, float, float] = (3 * PID_W_XY**2, 3 * PID_W_XY**2, 3 * PID_W_PSI**2)
-    ki: tuple[float, float, float] = (PID_W_XY**3, PID_W_XY**3, PID_W_PSI**3)
-    kd: tuple[float, float, float] = (
+    kp: _Channels = (3 * PID_W_XY**2, 3 * PID_W_XY**2, 3 * PID_W_PSI**2)
+    ki: _Channels = (PID_W_XY**3, PID_W_XY**3, PID_W_PSI**3)
+    kd: _Channels = (
         3 * PID_W_XY - _P.d1 / _P.m1,
         3 * PID_W_XY - _P.d2 / _P.m2,
         3 * PID_W_PSI - _P.d6 / _P.m6,
     )
-    tracking: float = 0.05
-
-    def __post_init__(self) -> None:
-        for name in ("kp", "ki", "kd"):
-            v = getattr(self, name)
-            if isinstance(v, (int, float)) and not isinstance(v, bool):
-                object.__setattr__(self, name, (float(v),) * 3)
-                v = getattr(self, name)
-            if len(v) != 3:
-                raise ValueError(f"gain {name!r} must be a number or 3 numbers (x, y, psi), got {v!r}")
-            for j, x in enumerate(v):
-                _check_positive(f"{name}[{j}]", x, allow_zero=True)
-            object.__setattr__(self, name, tuple(float(x) for x in v))
-        _check_positive("tracking", self.tracking)
+    tracking: _Positive = 0.05
 
     @staticmethod
     def from_bandwidth(w_xy: float, w_psi: float, zeta: float = 1.0, tracking: float = 1.0) -> PIDGains:
@@ -169,7 +165,7 @@ class PIDGains(_Gains):
         return np.array([*self.kp, *self.ki, *self.kd, self.tracking], dtype=np.float64)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, config=DATACLASS_CONFIG)
 class NoGains(_Gains):
     """The zero controller has no gains."""
 

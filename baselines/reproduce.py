@@ -575,16 +575,17 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--quiet", action="store_true", help="no progress or table")
     args = ap.parse_args(argv)
-    smc_gains: dict[str, Any] = {}
+    given: dict[str, str] = {}
     for item in args.gain:
         name, sep, value = item.partition("=")
         if not sep:
             ap.error(f"--gain needs NAME=VALUE, got {item!r}")
-        smc_gains[name] = int(value) if name in ("p", "q", "substeps") else float(value)
-    try:
-        baselines.SMCGains.from_kwargs("dobc_antsmc", **smc_gains)
+        given[name] = value
+    try:  # the gains model parses the strings ("7" for a float gain, "5" for p) and checks them
+        parsed = baselines.SMCGains.from_kwargs("dobc_antsmc", strict=False, **given)
     except ValueError as exc:
         ap.error(str(exc))
+    smc_gains: dict[str, Any] = {name: getattr(parsed, name) for name in given}
     import matplotlib
 
     matplotlib.use("Agg")

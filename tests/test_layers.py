@@ -47,7 +47,6 @@ def _imports(path: Path, modules: dict[str, Path]) -> set[str]:
     return out
 
 
-@pytest.mark.xfail(strict=True, reason="sim.task <-> sim.scenarios: removed with the validation models")
 def test_no_import_circle_inside_the_package() -> None:
     modules = _modules()
     graph = {m: _imports(p, modules) for m, p in modules.items()}

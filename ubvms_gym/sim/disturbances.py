@@ -26,15 +26,18 @@ Types (value as a function of time t in s):
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any, ClassVar, Literal
 
 import numpy as np
 import yaml
 from numba import njit
+from pydantic import AfterValidator, Discriminator, Field, Tag, model_validator
+from typing_extensions import Self
 
 from ubvms_gym.sim.physics import sincos
+from ubvms_gym.validation import AnyFloat, Model, validated
 
 CHANNELS: dict[str, int] = {"kinematic": 0, "matched": 1, "observation": 2}
 AXES: dict[str, dict[str, int]] = {
@@ -55,15 +58,6 @@ TYPES: dict[str, int] = {
 CONSTANT, STEP, SINUSOID, GAUSS_MARKOV, IMPULSE, WHITE_NOISE = range(6)
 KINEMATIC, MATCHED, OBSERVATION = range(3)
 
-#: Per type: field names in kernel slot order (slots 0-2), with defaults (None = required).
-FIELDS: dict[str, dict[str, float | None]] = {
-    "constant": {"magnitude": None},
-    "step": {"magnitude": None, "start": 0.0, "duration": math.inf},
-    "sinusoid": {"amplitude": None, "frequency": None, "phase": 0.0},
-    "gauss_markov": {"mean": 0.0, "sigma": None, "tau": None},
-    "impulse": {"magnitude": None, "start": 0.0, "duration": 0.1},
-    "white_noise": {"sigma": None},
-}
 #: Sanity bound on every numeric field (a step's ``duration`` may be larger, up to inf): far beyond
 #: any physical current, wrench or sensor error, it keeps observations within float32.
 MAX_ABS_VALUE = 1e6
@@ -87,91 +81,147 @@ DEFAULT_DISTURBANCES: tuple[dict[str, Any], ...] = (
 )
 
 
-def _number(value: Any, where: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ValueError(f"{where} must be a number or a [low, high] pair, got {value!r}")
-    v = float(value)
-    if math.isnan(v):
-        raise ValueError(f"{where} must not be NaN")
-    return v
+def _bounded(*, lo: float | None = None, above: bool = False, inf_ok: bool = False, unit: str = "") -> AfterValidator:
+    """Check a number or ``[low, high]`` value: not NaN, ``low <= high``, finite and within
+    +-``MAX_ABS_VALUE`` (``inf_ok``: infinite allowed), and ``>= lo`` (``above``: ``> lo``)."""
+
+    def check(value: float | tuple[float, float]) -> float | tuple[float, float]:
+        low, high = value if isinstance(value, tuple) else (value, value)
+        shown = list(value) if isinstance(value, tuple) else value
+        if math.isnan(low) or math.isnan(high):
+            raise ValueError("must not be NaN")
+        if low > high:
+            raise ValueError(f"range needs low <= high, got {shown!r}")
+        if lo is not None and (low <= lo if above else low < lo):
+            raise ValueError(f"must be {'>' if above else '>='} {lo:g}{unit}, got {shown!r}")
+        if not inf_ok and not (math.isfinite(low) and math.isfinite(high)):
+            raise ValueError(f"must be finite, got {shown!r}")
+        if not inf_ok and max(abs(low), abs(high)) > MAX_ABS_VALUE:
+            raise ValueError(f"must be within +-{MAX_ABS_VALUE:g}, got {shown!r}")
+        return value
+
+    return AfterValidator(check)
 
 
-def _range(value: Any, where: str) -> tuple[float, float]:
-    """A number or a ``[low, high]`` pair as ``(low, high)``."""
-    if isinstance(value, (list, tuple, np.ndarray)):
-        if len(value) != 2:
-            raise ValueError(f"{where} as a range must be [low, high], got {value!r}")
-        lo, hi = _number(value[0], where + "[0]"), _number(value[1], where + "[1]")
-        if lo > hi:
-            raise ValueError(f"{where} range [low, high] needs low <= high, got {value!r}")
-        return lo, hi
-    v = _number(value, where)
-    return v, v
+def _is_pair(value: Any) -> str:
+    return "pair" if isinstance(value, (list, tuple, np.ndarray)) else "number"
 
 
-def _choice(spec: Mapping[str, Any], key: str, valid: Sequence[str], where: str) -> str:
-    if key not in spec:
-        raise ValueError(f"{where} is missing required key {key!r}; valid values: {list(valid)}")
-    value = spec[key]
-    if value not in valid:
-        raise ValueError(f"{where} has unknown {key} {value!r}; valid: {list(valid)}")
-    return value
+_DOC = "a number or a [low, high] pair"
+#: A number or a ``[low, high]`` pair drawn uniformly per episode (bounds checked by ``_bounded``).
+_Value = Annotated[
+    Annotated[AnyFloat, Tag("number")] | Annotated[tuple[AnyFloat, AnyFloat], Tag("pair")],
+    Discriminator(_is_pair),
+    Field(description=_DOC),
+]
+#: Finite, within +-MAX_ABS_VALUE; the same ``>= 0``; ``> 0`` seconds.
+Value = Annotated[_Value, _bounded()]
+NonNegative = Annotated[_Value, _bounded(lo=0.0)]
+Seconds = Annotated[_Value, _bounded(lo=0.0, above=True, unit=" (s)")]
+
+
+class _Spec(Model):
+    """Where a disturbance enters: ``channel``, ``axis`` and, on the ``xy``/``uv`` axes, ``direction``."""
+
+    channel: Literal["kinematic", "matched", "observation"]
+    axis: str
+    direction: Value | None = None  # rad
+    unknown_keys: ClassVar[str] = "has unknown key(s) {keys}; valid keys: {valid}"
+
+    @model_validator(mode="after")
+    def _axis_fits_the_channel(self) -> Self:
+        axes = list(AXES[self.channel])
+        if self.axis not in axes:
+            raise ValueError(f"has unknown axis {self.axis!r} for channel {self.channel!r}; valid: {axes}")
+        if self.axis in DIRECTED_AXES and self.direction is None:
+            raise ValueError(f"with axis {self.axis!r} is missing required field 'direction' (rad)")
+        if self.axis not in DIRECTED_AXES and self.direction is not None:
+            valid = sorted(set(type(self).model_fields) - {"direction"})
+            raise ValueError(f"(axis {self.axis!r}) has unknown key(s) ['direction']; valid keys: {valid}")
+        return self
+
+    def __contains__(self, key: object) -> bool:
+        return key in type(self).model_fields and getattr(self, str(key)) is not None
+
+    def as_dict(self) -> dict[str, Any]:
+        """The spec as a plain dict (YAML types: lists, not tuples), defaults filled."""
+        out = self.model_dump(exclude_none=True)
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in out.items()}
+
+
+class ConstantSpec(_Spec):
+    type: Literal["constant"]
+    magnitude: Value
+
+
+class StepSpec(_Spec):
+    type: Literal["step"]
+    magnitude: Value
+    start: Value = 0.0
+    duration: Annotated[_Value, _bounded(lo=0.0, above=True, inf_ok=True, unit=" (s)")] = math.inf
+
+
+class SinusoidSpec(_Spec):
+    type: Literal["sinusoid"]
+    amplitude: Value
+    frequency: NonNegative  # Hz
+    phase: Value = 0.0  # rad
+
+
+class GaussMarkovSpec(_Spec):
+    type: Literal["gauss_markov"]
+    mean: Value = 0.0
+    sigma: NonNegative
+    tau: Seconds  # s
+
+
+class ImpulseSpec(_Spec):
+    type: Literal["impulse"]
+    magnitude: Value  # value x s
+    start: Value = 0.0
+    duration: Annotated[_Value, _bounded(lo=MIN_IMPULSE_DURATION, unit=" s")] = 0.1
+
+
+class WhiteNoiseSpec(_Spec):
+    type: Literal["white_noise"]
+    sigma: NonNegative
+
+
+_MODELS: tuple[type[_Spec], ...] = (ConstantSpec, StepSpec, SinusoidSpec, GaussMarkovSpec, ImpulseSpec, WhiteNoiseSpec)
+#: Per type: field names in kernel slot order (slots 0-2), with defaults (None = required); read
+#: from the models above, the one statement of each type's fields.
+FIELDS: dict[str, dict[str, float | None]] = {
+    m.model_fields["type"].annotation.__args__[0]: {  # type: ignore[union-attr]
+        name: None if f.is_required() else f.default
+        for name, f in m.model_fields.items()
+        if name not in _Spec.model_fields and name != "type"
+    }
+    for m in _MODELS
+}
+
+#: One disturbance spec, told apart by its ``type``.
+DisturbanceSpec = Annotated[
+    ConstantSpec | StepSpec | SinusoidSpec | GaussMarkovSpec | ImpulseSpec | WhiteNoiseSpec,
+    Field(discriminator="type"),
+]
+#: A list of specs (the ``disturbances`` keyword).
+Specs = tuple[DisturbanceSpec, ...]
 
 
 def validate_spec(spec: Mapping[str, Any], where: str = "disturbance") -> dict[str, Any]:
     """Check one spec; return it with defaults filled. Raises ValueError naming the bad key or value."""
-    if not isinstance(spec, Mapping):
-        raise ValueError(f"{where} must be a dict with channel, type, axis, got {spec!r}")
-    channel = _choice(spec, "channel", list(CHANNELS), where)
-    dtype = _choice(spec, "type", list(TYPES), where)
-    axis = _choice(spec, "axis", list(AXES[channel]), f"{where} (channel {channel!r})")
-    fields = FIELDS[dtype]
-    allowed = {"channel", "type", "axis", *fields}
-    if axis in DIRECTED_AXES:
-        allowed.add("direction")
-    unknown = sorted(set(spec) - allowed, key=str)
-    if unknown:
-        raise ValueError(
-            f"{where} (type {dtype!r}, axis {axis!r}) has unknown key(s) {unknown}; valid keys: {sorted(allowed)}"
-        )
-    out: dict[str, Any] = {"channel": channel, "type": dtype, "axis": axis}
-    for name, default in fields.items():
-        if name not in spec:
-            if default is None:
-                raise ValueError(f"{where} (type {dtype!r}) is missing required field {name!r}")
-            out[name] = default
-            continue
-        lo, hi = _range(spec[name], f"{where}.{name}")
-        if name in ("sigma", "frequency") and lo < 0.0:
-            raise ValueError(f"{where}.{name} must be >= 0, got {spec[name]!r}")
-        if name in ("tau", "duration") and lo <= 0.0:
-            raise ValueError(f"{where}.{name} must be > 0 (s), got {spec[name]!r}")
-        if not (math.isfinite(lo) and math.isfinite(hi)) and not (name == "duration" and dtype == "step"):
-            raise ValueError(f"{where}.{name} must be finite, got {spec[name]!r}")
-        if max(abs(lo), abs(hi)) > MAX_ABS_VALUE and not (name == "duration" and dtype == "step"):
-            raise ValueError(f"{where}.{name} must be within +-{MAX_ABS_VALUE:g}, got {spec[name]!r}")
-        if name == "duration" and dtype == "impulse" and lo < MIN_IMPULSE_DURATION:
-            raise ValueError(f"{where}.duration must be >= {MIN_IMPULSE_DURATION:g} s, got {spec[name]!r}")
-        out[name] = spec[name]
-    if axis in DIRECTED_AXES:
-        if "direction" not in spec:
-            raise ValueError(f"{where} with axis {axis!r} is missing required field 'direction' (rad)")
-        lo, hi = _range(spec["direction"], f"{where}.direction")
-        if not (math.isfinite(lo) and math.isfinite(hi)) or max(abs(lo), abs(hi)) > MAX_ABS_VALUE:
-            raise ValueError(
-                f"{where}.direction must be finite and within +-{MAX_ABS_VALUE:g} rad, got {spec['direction']!r}"
-            )
-        out["direction"] = spec["direction"]
-    return out
+    return validated(dict[str, DisturbanceSpec], {where: spec})[where].as_dict()
 
 
 def validate_specs(specs: Any, where: str = "disturbances") -> list[dict[str, Any]]:
     """Validate a list of specs (or ``None`` for the default random current)."""
-    if specs is None:
-        specs = DEFAULT_DISTURBANCES
-    if isinstance(specs, Mapping) or not isinstance(specs, (list, tuple)):
-        raise ValueError(f"{where} must be a list of dicts, got {type(specs).__name__}")
-    return [validate_spec(s, f"{where}[{i}]") for i, s in enumerate(specs)]
+    return [s.as_dict() for s in parse_specs(specs, where)]
+
+
+def parse_specs(specs: Any, where: str = "disturbances") -> tuple[_Spec, ...]:
+    """The specs as validated, frozen models (``None``: the default random current)."""
+    data = DEFAULT_DISTURBANCES if specs is None else specs
+    return validated(dict[str, Specs], {where: data})[where]
 
 
 def load_yaml(path: str | Path) -> list[dict[str, Any]]:
@@ -189,6 +239,11 @@ def load_yaml(path: str | Path) -> list[dict[str, Any]]:
         raise ValueError(f"{path}: {exc}") from exc
 
 
+def _range(value: Any) -> tuple[float, float]:
+    """A validated number or ``[low, high]`` pair as ``(low, high)``."""
+    return (float(value[0]), float(value[1])) if isinstance(value, (list, tuple)) else (float(value), float(value))
+
+
 def compile_specs(specs: list[dict[str, Any]]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Validated specs to kernel arrays.
 
@@ -202,9 +257,9 @@ def compile_specs(specs: list[dict[str, Any]]) -> tuple[np.ndarray, np.ndarray, 
     for k, spec in enumerate(specs):
         codes[k] = (CHANNELS[spec["channel"]], AXES[spec["channel"]][spec["axis"]], TYPES[spec["type"]])
         for slot, name in enumerate(FIELDS[spec["type"]]):
-            low[k, slot], high[k, slot] = _range(spec[name], name)
+            low[k, slot], high[k, slot] = _range(spec[name])
         if "direction" in spec:
-            low[k, DIRECTION_SLOT], high[k, DIRECTION_SLOT] = _range(spec["direction"], "direction")
+            low[k, DIRECTION_SLOT], high[k, DIRECTION_SLOT] = _range(spec["direction"])
     return np.ascontiguousarray(codes), low, high
 
 

@@ -8,16 +8,24 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from dataclasses import dataclass, field
-from typing import Any
+from dataclasses import field
+from typing import Annotated, Any, ClassVar
 
 import numpy as np
+from pydantic import Field
+from pydantic.dataclasses import dataclass
+
+from ubvms_gym.validation import DATACLASS_CONFIG, Number, validated
 
 #: Order of the plant vector consumed by the kernel (and of ``PlantParams.as_array``).
 PLANT_FIELDS: tuple[str, ...] = ("m1", "m2", "m6", "d1", "d2", "d6", "dq1", "dq2", "dq6")
+#: A mass or inertia (kg or kg m^2), > 0; a damping coefficient, >= 0.
+Mass = Annotated[Number, Field(gt=0.0)]
+Damping = Annotated[Number, Field(ge=0.0)]
+Positive = Annotated[Number, Field(gt=0.0)]
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, config=DATACLASS_CONFIG)
 class PlantParams:
     """Rigid-body plus added-mass model ``M nu' + C(nu) nu + D(nu) nu = tau`` (seed eq. 1, 4).
 
@@ -34,36 +42,22 @@ class PlantParams:
         dq6: quadratic yaw damping, N m s^2; 0 by default; 6 as the matching estimate.
     """
 
-    m1: float = 60.0
-    m2: float = 75.0
-    m6: float = 5.0
-    d1: float = 25.0
-    d2: float = 30.0
-    d6: float = 4.0
-    dq1: float = 0.0
-    dq2: float = 0.0
-    dq6: float = 0.0
-
-    def __post_init__(self) -> None:
-        for name in PLANT_FIELDS:
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise ValueError(f"plant parameter {name!r} must be a number, got {value!r}")
-            if not math.isfinite(value):
-                raise ValueError(f"plant parameter {name!r} must be finite, got {value!r}")
-            if name.startswith("m") and value <= 0.0:
-                raise ValueError(f"plant parameter {name!r} must be > 0 (kg or kg m^2), got {value!r}")
-            if not name.startswith("m") and value < 0.0:
-                raise ValueError(f"plant parameter {name!r} must be >= 0, got {value!r}")
+    m1: Mass = 60.0
+    m2: Mass = 75.0
+    m6: Mass = 5.0
+    d1: Damping = 25.0
+    d2: Damping = 30.0
+    d6: Damping = 4.0
+    dq1: Damping = 0.0
+    dq2: Damping = 0.0
+    dq6: Damping = 0.0
+    unknown_keys: ClassVar[str] = "unknown plant parameter(s) {keys}; valid: {valid}"
+    key_label: ClassVar[str] = "plant parameter"
 
     @classmethod
     def from_dict(cls, overrides: dict[str, Any] | None) -> PlantParams:
-        """Nominal parameters with ``overrides`` applied; unknown keys raise ValueError."""
-        overrides = dict(overrides or {})
-        unknown = sorted(set(overrides) - set(PLANT_FIELDS))
-        if unknown:
-            raise ValueError(f"unknown plant parameter(s) {unknown}; valid: {list(PLANT_FIELDS)}")
-        return cls(**overrides)
+        """Nominal parameters with ``overrides`` applied; unknown keys or bad values raise ValueError."""
+        return validated(dict[str, cls], {"plant": dict(overrides or {})})["plant"]  # type: ignore[valid-type]
 
     def as_array(self) -> np.ndarray:
         """Float64 vector in ``PLANT_FIELDS`` order, shape (9,)."""
@@ -88,7 +82,7 @@ def _default_angles() -> tuple[float, ...]:
     return (q, -q, q, -q)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, config=DATACLASS_CONFIG)
 class FlipperParams:
     """Four flapping flippers (seed eq. 5) and their thrust models (SPEC section 4).
 
@@ -109,23 +103,19 @@ class FlipperParams:
         bias_max: largest bias theta, rad.
     """
 
-    positions: tuple[tuple[float, float], ...] = field(default_factory=_default_positions)
-    angles: tuple[float, ...] = field(default_factory=_default_angles)
-    k_f: float = 10.0
-    alpha: float = 0.5
-    delta: float = 0.1
-    f_max: float = 10.0
-    amp_max: float = math.radians(30.0)
-    freq_max: float = 2.0
-    bias_max: float = 1.0
-
-    def __post_init__(self) -> None:
-        if len(self.positions) != 4 or len(self.angles) != 4:
-            raise ValueError("FlipperParams needs exactly 4 positions and 4 angles")
-        for name in ("k_f", "alpha", "delta", "f_max", "amp_max", "freq_max", "bias_max"):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-                raise ValueError(f"flipper parameter {name!r} must be a finite number > 0, got {value!r}")
+    positions: tuple[tuple[Number, Number], tuple[Number, Number], tuple[Number, Number], tuple[Number, Number]] = (
+        field(default_factory=_default_positions)  # type: ignore[assignment]
+    )
+    angles: tuple[Number, Number, Number, Number] = field(default_factory=_default_angles)  # type: ignore[assignment]
+    k_f: Positive = 10.0
+    alpha: Positive = 0.5
+    delta: Positive = 0.1
+    f_max: Positive = 10.0
+    amp_max: Positive = math.radians(30.0)
+    freq_max: Positive = 2.0
+    bias_max: Positive = 1.0
+    unknown_keys: ClassVar[str] = "unknown flipper parameter(s) {keys}; valid: {valid}"
+    key_label: ClassVar[str] = "flipper parameter"
 
     def allocation_matrix(self) -> np.ndarray:
         """B, shape (3, 4): body wrench ``[tau_u, tau_v, tau_r] = B F`` (N, N, N m)."""

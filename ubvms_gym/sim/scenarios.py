@@ -14,18 +14,12 @@ from typing import Any
 
 import yaml
 
+from ubvms_gym.sim.spec import SCENARIO_KEYS, SUITES, ScenarioFile, TaskSpec
+from ubvms_gym.validation import validated
+
+__all__ = ["RENAMED", "SCENARIO_DIR", "SCENARIO_KEYS", "SUITES", "available", "canonical", "load", "suite"]
+
 SCENARIO_DIR = Path(__file__).parent / "scenarios"
-#: Task keywords a scenario may set (the env's keyword arguments of the same names).
-SCENARIO_KEYS: tuple[str, ...] = (
-    "disturbances",
-    "initial_pose",
-    "target_pose",
-    "duration",
-    "plant",
-    "plant_perturbation",
-)
-SUITES: tuple[str, ...] = ("train", "test", "paper")
-_META_KEYS = ("description", "suite")
 #: Names before 0.2 ("seed" meant the source paper, and also RNG seeds): old -> new, with a warning.
 RENAMED: dict[str, str] = {"seed_s1": "paper_s1", "seed_s2": "paper_s2", "seed": "paper"}
 
@@ -46,26 +40,10 @@ def available() -> list[str]:
 
 
 def validate_scenario(data: Any, where: str) -> dict[str, Any]:
-    """Check a scenario mapping; errors name ``where`` (the file), the key and the reason."""
-    if not isinstance(data, dict):
-        raise ValueError(f"{where}: a scenario must be a mapping, got {type(data).__name__}")
-    unknown = sorted(set(data) - set(SCENARIO_KEYS) - set(_META_KEYS), key=str)
-    if unknown:
-        raise ValueError(f"{where}: unknown key(s) {unknown}; valid: {sorted(SCENARIO_KEYS + _META_KEYS)}")
-    for key in _META_KEYS:
-        if key not in data:
-            raise ValueError(f"{where}: missing required key {key!r}")
-    if data["suite"] not in SUITES:
-        raise ValueError(f"{where}: suite {data['suite']!r} is not one of {list(SUITES)}")
-    if not isinstance(data["description"], str):
-        raise ValueError(f"{where}: description must be a string")
-    # The task keywords are checked here too, so that their errors name the file.
-    from ubvms_gym.sim import TaskConfig  # deferred: core imports this module
-
-    try:
-        TaskConfig.build(**{k: data[k] for k in SCENARIO_KEYS if k in data})
-    except ValueError as exc:
-        raise ValueError(f"{where}: {exc}") from exc
+    """Check a scenario mapping (``ScenarioFile``, then its task keys as ``TaskSpec`` with the other
+    keywords at their defaults); errors name ``where`` (the file), the key and the reason."""
+    validated(ScenarioFile, data, where, what="a scenario")
+    validated(TaskSpec, {k: v for k, v in data.items() if k in SCENARIO_KEYS}, where)
     return data
 
 

@@ -1,0 +1,116 @@
+"""The models of the env's keywords and of a scenario file (pydantic; see ``ubvms_gym.validation``).
+
+``TaskSpec`` holds every keyword of ``UBVMS-Station-v0`` but ``scenario`` (which ``TaskConfig.build``
+resolves first); ``ScenarioFile`` the keys of a scenario YAML. Both ``task.py`` and ``scenarios.py``
+import this module, neither imports the other's models.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, ClassVar, Literal
+
+from pydantic import Field, field_validator, model_validator
+from typing_extensions import Self
+
+from ubvms_gym.sim.disturbances import MAX_ABS_VALUE, Specs, Value, parse_specs
+from ubvms_gym.sim.params import NOMINAL_FLIPPERS, NOMINAL_PLANT, THRUST_MODELS, PlantParams
+from ubvms_gym.validation import Integer, Model, Number
+
+ACTION_MODES: tuple[str, ...] = ("flipper", "wrench")
+SUITES: tuple[str, ...] = ("train", "test", "paper")
+MAX_SUBSTEPS = 10_000
+MIN_CONTROL_PERIOD = 1e-6  # s
+DEFAULT_INITIAL_POSE: tuple[tuple[float, float] | float, ...] = ((-0.7, 0.7), (-0.7, 0.7), (-0.5, 0.5))
+DEFAULT_TARGET_POSE: tuple[tuple[float, float] | float, ...] = (0.0, 0.0, 0.0)
+
+#: ``[x, y, psi]`` (m, m, rad), each a number or ``[low, high]`` drawn per episode.
+Pose = Annotated[
+    tuple[Value, Value, Value],
+    Field(
+        description="[x, y, psi] (m, m, rad), each a number or [low, high]",
+        json_schema_extra={"labels": ["x", "y", "psi"]},
+    ),
+]
+# MAX_ABS_VALUE (1e6) also bounds poses (m, rad), duration (s) and reward weights: it keeps every
+# observation within float32 and every reward finite.
+_Weight = Annotated[Number, Field(ge=0.0, le=MAX_ABS_VALUE, description=f"a number in [0, {MAX_ABS_VALUE:g}]")]
+
+
+class RewardWeights(Model):
+    """Cost per second = pos |e_xy|^2 + psi e_psi^2 + effort |tau_n|^2 + rate |dtau_n|^2."""
+
+    pos: _Weight = 1.0
+    psi: _Weight = 0.5
+    effort: _Weight = 0.01
+    rate: _Weight = 0.1
+    unknown_keys: ClassVar[str] = "unknown reward weight {names}; valid: {valid}"
+    key_label: ClassVar[str] = "reward weight"
+
+
+class ScenarioKeys(Model):
+    """The task keywords a scenario file may set (``None``: not set)."""
+
+    disturbances: Annotated[Specs, Field(description="a list of disturbance specs (dicts)")] | None = None
+    initial_pose: Pose | None = None
+    target_pose: Pose | None = None
+    duration: (
+        Annotated[Number, Field(gt=0.0, le=MAX_ABS_VALUE, description=f"a number of seconds in (0, {MAX_ABS_VALUE:g}]")]
+        | None
+    ) = None
+    plant: Annotated[PlantParams, Field(description="a dict of parameter overrides")] | None = None
+    plant_perturbation: Annotated[Number, Field(ge=0.0, lt=1.0, description="a number in [0, 1)")] | None = None
+
+
+class ScenarioFile(ScenarioKeys):
+    """A scenario YAML: ``description``, ``suite`` and any of the task keywords."""
+
+    description: str
+    suite: str
+
+    @field_validator("suite")
+    @classmethod
+    def _known_suite(cls, value: str) -> str:
+        if value not in SUITES:
+            raise ValueError(f"{value!r} is not one of {list(SUITES)}")
+        return value
+
+
+class TaskSpec(ScenarioKeys):
+    """Every keyword of ``UBVMS-Station-v0`` but ``scenario``, validated, defaults filled."""
+
+    action_mode: Literal[ACTION_MODES] = "flipper"  # type: ignore[valid-type]
+    thrust_model: Literal[THRUST_MODELS] = "fal"  # type: ignore[valid-type]
+    # None (the default): a current of random direction and speed up to about 0.3 m/s.
+    disturbances: Annotated[Specs, Field(description="a list of disturbance specs (dicts)")] = Field(
+        default_factory=lambda: parse_specs(None)
+    )
+    initial_pose: Pose = DEFAULT_INITIAL_POSE  # type: ignore[assignment]
+    target_pose: Pose = DEFAULT_TARGET_POSE  # type: ignore[assignment]
+    plant: Annotated[PlantParams, Field(description="a dict of parameter overrides")] = NOMINAL_PLANT
+    plant_perturbation: Annotated[Number, Field(ge=0.0, lt=1.0, description="a number in [0, 1)")] = 0.0
+    reward_weights: Annotated[
+        RewardWeights, Field(description="a dict of weights ['pos', 'psi', 'effort', 'rate']")
+    ] = RewardWeights()
+    control_period: Annotated[
+        Number, Field(ge=MIN_CONTROL_PERIOD, le=1.0, description=f"in [{MIN_CONTROL_PERIOD:g}, 1] s")
+    ] = 0.05
+    substeps: Annotated[Integer, Field(ge=1, le=MAX_SUBSTEPS, description=f"an integer in [1, {MAX_SUBSTEPS}]")] = 5
+
+    @model_validator(mode="after")
+    def _periods(self) -> Self:
+        if self.duration is not None and self.duration < self.control_period:
+            raise ValueError(
+                f"duration must be at least one control period ({self.control_period} s), got {self.duration!r}"
+            )
+        # Resolve the flapping: at least 20 RK4 substeps per period at the highest frequency.
+        h_max = 1.0 / (20.0 * NOMINAL_FLIPPERS.freq_max)
+        if self.control_period / self.substeps > h_max + 1e-12:
+            raise ValueError(
+                f"substeps={self.substeps} does not resolve the flapping: control_period/substeps must be "
+                f"<= 1/(20 freq_max) = {h_max:.4g} s"
+            )
+        return self
+
+
+#: Scenario keys, in the order of ``ScenarioKeys``.
+SCENARIO_KEYS: tuple[str, ...] = tuple(ScenarioKeys.model_fields)
