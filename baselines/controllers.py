@@ -34,7 +34,7 @@ from ubvms_gym.sim import TaskConfig
 from ubvms_gym.sim.flippers import allocate, pseudo_inverse, wrench_to_flipper_action_batch
 from ubvms_gym.sim.kernel import OBS_DIM
 from ubvms_gym.sim.params import NOMINAL_PLANT, THRUST_MODELS
-from ubvms_gym.sim.physics import body_accel, earth_velocity, wrap_angle
+from ubvms_gym.sim.physics import body_accel, body_to_earth, earth_to_body, wrap_angle
 
 #: Batches at least this large use the threaded kernels.
 PARALLEL_FROM = 4096
@@ -200,9 +200,8 @@ def _saturate_row(i, tau_cmd, cap, b, b_pinv, f_max, forces, tau_out):
 @njit(cache=True)
 def _body_from_channel(psi, a0, a1, a2, plant):
     """``tau = M J(psi)^T a``: earth channel accelerations to the nominal body wrench, N, N, N m."""
-    c = math.cos(psi)
-    s = math.sin(psi)
-    return plant[0, 0] * (c * a0 + s * a1), plant[0, 1] * (-s * a0 + c * a1), plant[0, 2] * a2
+    bu, bv, br = earth_to_body(psi, a0, a1, a2)
+    return plant[0, 0] * bu, plant[0, 1] * bv, plant[0, 2] * br
 
 
 @njit(cache=True)
@@ -239,7 +238,7 @@ def _dobc_impl(obs, start, st, dt, g, plant, law, use_obs, cap, b, b_pinv, f_max
     for i in prange(obs.shape[0]):
         x, y, psi = obs[i, 0], obs[i, 1], obs[i, 2]
         u, v, r = obs[i, 3], obs[i, 4], obs[i, 5]
-        wx, wy, wr = earth_velocity(psi, u, v, r)
+        wx, wy, wr = body_to_earth(psi, u, v, r)
         dh0 = dh1 = dh2 = 0.0
         dd0 = dd1 = dd2 = 0.0
         if use_obs:
@@ -253,10 +252,9 @@ def _dobc_impl(obs, start, st, dt, g, plant, law, use_obs, cap, b, b_pinv, f_max
             st[i, _PW], st[i, _PW + 1], st[i, _PW + 2] = wx, wy, wr
             dh0, dh1, dh2 = st[i, _Z1], st[i, _Z1 + 1], st[i, _Z1 + 2]
             dd0, dd1, dd2 = st[i, _Z2], st[i, _Z2 + 1], st[i, _Z2 + 2]
-        # Channel drift f = J(psi) (S(r) nu + f(nu)) from the nominal model (SPEC 6); J(psi) acting
-        # on a body vector is the same rotation as earth_velocity.
+        # Channel drift f = J(psi) (S(r) nu + f(nu)) from the nominal model (SPEC 6).
         fu, fv, fr = body_accel(u, v, r, 0.0, 0.0, 0.0, plant, 0)
-        f0, f1, f2 = earth_velocity(psi, fu - r * v, fv + r * u, fr)
+        f0, f1, f2 = body_to_earth(psi, fu - r * v, fv + r * u, fr)
         e10 = obs[i, 6] - x
         e11 = obs[i, 7] - y
         e12 = wrap_angle(obs[i, 8] - psi)
@@ -275,7 +273,7 @@ def _pid_impl(obs, start, st, dt, g, plant, cap, b, b_pinv, f_max, forces, tau_c
     tt = g[9]
     for i in prange(obs.shape[0]):
         x, y, psi = obs[i, 0], obs[i, 1], obs[i, 2]
-        wx, wy, wr = earth_velocity(psi, obs[i, 3], obs[i, 4], obs[i, 5])
+        wx, wy, wr = body_to_earth(psi, obs[i, 3], obs[i, 4], obs[i, 5])
         e0 = obs[i, 6] - x
         e1 = obs[i, 7] - y
         e2 = wrap_angle(obs[i, 8] - psi)
@@ -292,13 +290,12 @@ def _pid_impl(obs, start, st, dt, g, plant, cap, b, b_pinv, f_max, forces, tau_c
         _saturate_row(i, tau_cmd, cap, b, b_pinv, f_max, forces, tau_out)
         # Back-calculation anti-windup in the earth frame: what the flippers give, J M^-1 tau_sat,
         # against what was asked; the gap bleeds the integrator with time constant tt.
-        su = tau_out[i, 0] / plant[0, 0]
-        sv = tau_out[i, 1] / plant[0, 1]
-        c = math.cos(psi)
-        s = math.sin(psi)
-        gap0 = c * su - s * sv - a0
-        gap1 = s * su + c * sv - a1
-        gap2 = tau_out[i, 2] / plant[0, 2] - a2
+        su, sv, sr = body_to_earth(
+            psi, tau_out[i, 0] / plant[0, 0], tau_out[i, 1] / plant[0, 1], tau_out[i, 2] / plant[0, 2]
+        )
+        gap0 = su - a0
+        gap1 = sv - a1
+        gap2 = sr - a2
         if g[3] > 0.0:
             st[i, 0] += dt * gap0 / (g[3] * tt)
         if g[4] > 0.0:

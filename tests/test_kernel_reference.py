@@ -12,7 +12,10 @@ builds alike (which must agree with each other exactly).
 
 from __future__ import annotations
 
+import importlib.util
+import json
 import math
+from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
@@ -25,6 +28,7 @@ from ubvms_gym.sim import kernel as K
 from ubvms_gym.sim.params import NOMINAL_FLIPPERS
 
 TOL = 1e-12
+DATA = Path(__file__).with_name("data")
 N_ENVS = 37  # more than one lane block, and not a multiple of the vector width
 MODES = [("flipper", "fal"), ("flipper", "flapping"), ("wrench", "fal"), ("wrench", "flapping")]
 
@@ -456,3 +460,38 @@ def test_adaptive_build_follows_the_faster_of_its_two_builds() -> None:
     picks = run(3000)
     assert tuner.interval == K._Tuner.MAX_INTERVAL
     assert sum(picks) <= 8  # a losing build is probed rarely, one call per probe
+
+
+def _golden_module() -> Any:
+    """``tests/data/make_golden_rollouts.py``, loaded by path (``tests`` is not a package)."""
+    spec = importlib.util.spec_from_file_location("make_golden_rollouts", DATA / "make_golden_rollouts.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _first_difference(arr: np.ndarray, env0: list) -> str:
+    """Where sub-env 0 of a replayed array first differs from its stored values."""
+    mine = arr[:, 0].astype(np.float64)
+    ref = np.asarray(env0, dtype=np.float64)
+    for k in range(ref.shape[0]):
+        if not np.array_equal(mine[k], ref[k], equal_nan=True):
+            return f"sub-env 0 first differs at step {k}: {mine[k].tolist()} != stored {ref[k].tolist()}"
+    return "sub-env 0 is equal; another sub-env differs"
+
+
+def test_kernel_matches_golden_rollouts() -> None:
+    """Bit for bit the rollouts of the kernel before issue 11 (``tests/data/golden_rollouts.json``)."""
+    golden = _golden_module()
+    stored = json.loads((DATA / "golden_rollouts.json").read_text())
+    replayed = set()
+    mismatches = []
+    for case, kwargs in golden.CASES.items():
+        for key, arr in golden.rollout(kwargs).items():
+            name = f"{case}/{key}"
+            replayed.add(name)
+            if golden.digest(arr) != stored[name]["sha256"]:
+                mismatches.append(f"{name}: {_first_difference(arr, stored[name]['env0'])}")
+    assert replayed == set(stored), f"stored arrays not replayed: {sorted(set(stored) - replayed)}"
+    assert not mismatches, "rollouts differ from the golden ones:\n" + "\n".join(mismatches)

@@ -258,26 +258,3 @@ def add_disturbance(ch, ax, val, cos_dir, sin_dir, kx, ky, kp, mu, mv, mr):
             mu += val * cos_dir
             mv += val * sin_dir
     return kx, ky, kp, mu, mv, mr
-
-
-@njit(cache=True)
-def plant_disturbances(t, codes, dval, dstate, i):
-    """Env i's summed kinematic d (earth; m/s, m/s, rad/s) and matched wrench (body; N, N, N m) at t.
-
-    ``dval`` (n, nd, N_SLOTS) drawn slots, ``dstate`` (n, nd) process values.
-    """
-    kx = 0.0
-    ky = 0.0
-    kp = 0.0
-    mu = 0.0
-    mv = 0.0
-    mr = 0.0
-    for k in range(codes.shape[0]):
-        ch = codes[k, 0]
-        if ch == OBSERVATION:
-            continue
-        val = disturbance_value(t, codes[k, 2], dval[i, k, 0], dval[i, k, 1], dval[i, k, 2], dstate[i, k])
-        kx, ky, kp, mu, mv, mr = add_disturbance(
-            ch, codes[k, 1], val, dval[i, k, 4], dval[i, k, 5], kx, ky, kp, mu, mv, mr
-        )
-    return kx, ky, kp, mu, mv, mr

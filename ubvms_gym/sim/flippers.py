@@ -47,41 +47,51 @@ def flipper_params_to_action(params, k, fp, out):
 
 
 @njit(cache=True)
-def allocate(tau_u, tau_v, tau_r, b_pinv, f_max, out, k, col):
-    """Flipper forces ``F = B^+ tau`` (N) into ``out[k, col:col + 4]``, scaled as a whole to f_max.
+def allocate_terms(tau_u, tau_v, tau_r, b_pinv, f_max):
+    """Flipper forces ``F = B^+ tau`` (N) as a 4-tuple, scaled as a whole to f_max.
 
     Scaling the whole vector keeps the wrench's direction when the request is beyond capacity.
     """
-    peak = 0.0
-    for i in range(4):
-        f = b_pinv[i, 0] * tau_u + b_pinv[i, 1] * tau_v + b_pinv[i, 2] * tau_r
-        out[k, col + i] = f
-        peak = max(peak, abs(f))
+    f0 = b_pinv[0, 0] * tau_u + b_pinv[0, 1] * tau_v + b_pinv[0, 2] * tau_r
+    f1 = b_pinv[1, 0] * tau_u + b_pinv[1, 1] * tau_v + b_pinv[1, 2] * tau_r
+    f2 = b_pinv[2, 0] * tau_u + b_pinv[2, 1] * tau_v + b_pinv[2, 2] * tau_r
+    f3 = b_pinv[3, 0] * tau_u + b_pinv[3, 1] * tau_v + b_pinv[3, 2] * tau_r
+    peak = max(max(max(max(0.0, abs(f0)), abs(f1)), abs(f2)), abs(f3))
     if peak > f_max:
         s = f_max / peak
-        for i in range(4):
-            out[k, col + i] *= s
+        return f0 * s, f1 * s, f2 * s, f3 * s
+    return f0, f1, f2, f3
+
+
+@njit(cache=True)
+def allocate(tau_u, tau_v, tau_r, b_pinv, f_max, out, k, col):
+    """``allocate_terms`` into ``out[k, col:col + 4]``."""
+    f = allocate_terms(tau_u, tau_v, tau_r, b_pinv, f_max)
+    for i in range(4):
+        out[k, col + i] = f[i]
 
 
 @njit(cache=True, error_model="numpy")  # numpy: no zero-division branches (fp is validated > 0)
-def invert_thrust(model, forces, col, fp, out, k):
-    """Flipper parameters (A, f, phi, theta) into ``out[k]`` whose mean thrust is ``forces[k, col:col+4]``.
+def invert_flipper(model, force, i, fp):
+    """Parameters (A, f, phi, theta) of flipper i whose mean thrust is ``force`` (N, clipped to f_max).
 
     ``fal``: ``A = 0`` and ``theta = fal^-1(F / K_F)``, exact. ``flapping``: full frequency,
-    ``theta = +-bias_max`` and ``A = amp_max sqrt(|F| / f_max)``, with phases that cancel the ripple.
+    ``theta = +-bias_max`` and ``A = amp_max sqrt(|F| / f_max)``, with phases ``pi i / 4`` that
+    cancel the four flippers' ripples (at 2 f) in the sum.
     """
+    f = min(max(force, -fp[3]), fp[3])
+    if model == 0:
+        return 0.0, 0.0, 0.0, min(max(fal_inv(f / fp[0], fp[1], fp[2]), -fp[6]), fp[6])
+    return fp[4] * math.sqrt(abs(f) / fp[3]), fp[5], 0.25 * math.pi * i, fp[6] if f >= 0.0 else -fp[6]
+
+
+@njit(cache=True)
+def invert_thrust(model, forces, col, fp, out, k):
+    """``invert_flipper`` of each flipper: parameters into ``out[k]`` for the thrusts ``forces[k, col:col+4]``."""
     for i in range(4):
-        f = min(max(forces[k, col + i], -fp[3]), fp[3])
-        if model == 0:
-            out[k, 4 * i] = 0.0
-            out[k, 4 * i + 1] = 0.0
-            out[k, 4 * i + 2] = 0.0
-            out[k, 4 * i + 3] = min(max(fal_inv(f / fp[0], fp[1], fp[2]), -fp[6]), fp[6])
-        else:
-            out[k, 4 * i] = fp[4] * math.sqrt(abs(f) / fp[3])
-            out[k, 4 * i + 1] = fp[5]
-            out[k, 4 * i + 2] = 0.25 * math.pi * i  # ripples at 2 f then cancel in the sum
-            out[k, 4 * i + 3] = fp[6] if f >= 0.0 else -fp[6]
+        out[k, 4 * i], out[k, 4 * i + 1], out[k, 4 * i + 2], out[k, 4 * i + 3] = invert_flipper(
+            model, forces[k, col + i], i, fp
+        )
 
 
 def pseudo_inverse(b: np.ndarray) -> np.ndarray:

@@ -1,31 +1,49 @@
 """The batched step kernel: flippers, disturbances and plant for n vehicles in one compiled call.
 
-One function, ``step_batch``, serves the single env (a batch of one, serial build) and the vector
-env (any batch, threaded build): actions to flipper parameters, flapping resolved by fixed-step RK4
-substeps, disturbance processes, observation, reward, termination and per-env reset, with no Python
-loop over envs. All random numbers come from a per-env splitmix64 stream (``rng``), so a sub-env of
-the vector env and a single env seeded alike produce the same trajectory.
+One step serves the single env (a batch of one, serial build) and the vector env (any batch,
+threaded build): actions to flipper parameters, flapping resolved by fixed-step RK4 substeps,
+disturbance processes, observation, reward, termination and per-env reset, with no Python loop over
+envs. All random numbers come from a per-env splitmix64 stream (``rng``), so a sub-env of the vector
+env and a single env seeded alike produce the same trajectory. The physics it integrates is
+``ubvms_gym.sim.physics``; ``ubvms_gym.sim.reference`` states the same step in plain NumPy.
 
-Array layouts (n envs, nd disturbances):
-    state  (n, 15) float64: x, y, psi, u, v, r, Phi_1..4 (flapping phase, rad), t (s),
-                            previous normalised wrench (3), steps taken.
-    target (n, 3)  float64: target pose x_d, y_d, psi_d.
-    cmd    (n, 16) float64: physical flipper parameters of the last step, (A, f, phi, theta) x 4.
-    cfg    (N_CFG,) float64: see the ``C_*`` indices.
+Data, as gymnax separates EnvState from EnvParams (n envs, nd disturbances):
+    ``EnvState``   what a step advances: ``state`` (n, 15) float64 = x, y, psi, u, v, r,
+                   Phi_1..4 (flapping phase, rad), t (s), previous normalised wrench (3), steps
+                   taken (columns ``S_*``); ``target`` (n, 3) pose x_d, y_d, psi_d; ``cmd`` (n, 16)
+                   physical flipper parameters of the last step, (A, f, phi, theta) x 4; ``plant``
+                   (n, 9) this episode's plant; ``dval`` (n, nd, 6) drawn disturbance slots;
+                   ``dstate`` (n, nd) process values; ``rng`` (n,) uint64 streams.
+    ``EnvParams``  the task, read only: ``cfg`` (N_CFG,) (indices ``C_*``), flipper constants,
+                   allocation ``b`` (3, 4) and ``b_pinv`` (4, 3), wrench capacity, pose draw bounds,
+                   nominal plant, disturbance codes and draw bounds.
+    ``StepOutput`` what a step reports: observation (n, 15) float32, reward, terminated,
+                   truncated, diverged, info arrays and the per-env ``status``.
+The entry points take the three as plain tuples in field order (``tuple(env_state)``): numba's
+dispatcher types a plain tuple in C but a NamedTuple in Python, 2 us more per call (a fifth of a
+single-env step). Inside, they are NamedTuples again and every stage reads fields by name.
+
+Stages, one small compiled function each, driven by ``step_rows``: ``reset_env``,
+``flipper_commands`` (action to flipper parameters), ``advance_processes`` (the stochastic
+disturbances), ``load_lane`` and ``stage_disturbances`` (one env into the block's scratch),
+``integrate`` (RK4 over the block), ``advance_state`` and ``reward_and_termination``, ``observe``,
+``write_info``.
 
 How it is fast. ``step_rows`` steps a range of rows in blocks of ``LANES`` envs. Per block, scalar
 code prepares each env (actions, disturbance processes, the plant disturbances at the RK4 stage
 times) into a structure-of-arrays scratch ``lane[field * LANES + env]``; ``_integrate_block`` then
 runs the substeps as loops over the block's envs whose bodies are branch-free scalar physics
-(``ubvms_gym.sim.physics``), which LLVM vectorises across envs; scalar code finishes each env (reward,
-termination, observation, info). Two rules keep it so. No call inside a per-env loop takes a shared
-array: numba increfs and decrefs every array argument of a call with an atomic instruction, and on
-arrays shared by threads those cache lines ping-pong between cores (the old kernel spent two thirds
-of its time there, which is also why its threaded build did not scale). No libm call inside a lane
-loop (``physics.sincos``), so the loops vectorise. The threaded build runs ``prange`` over a few
-slices of the batch; the vector env calls it through ``AdaptiveStepBatch``, which falls back to the
-serial build while the machine's cores are busy with other work (OpenMP's spinning threads then
-make the threaded build several times slower than serial).
+(``ubvms_gym.sim.physics``), which LLVM vectorises across envs; scalar code finishes each env
+(reward, termination, observation, info). Two rules keep it so. No call inside a per-env loop takes
+a shared array: numba increfs and decrefs every array argument of a call with an atomic instruction
+(a NamedTuple of arrays: every member), and on arrays shared by threads those cache lines ping-pong
+between cores (the old kernel spent two thirds of its time there, which is also why its threaded
+build did not scale); so the per-env stages are inlined (``inline="always"``) and the lane loops
+call scalar functions only. No libm call inside a lane loop (``physics.sincos``), so the loops
+vectorise. The threaded build runs ``prange`` over a few slices of the batch; the vector env calls
+it through ``AdaptiveStepBatch``, which falls back to the serial build while the machine's cores are
+busy with other work (OpenMP's spinning threads then make the threaded build several times slower
+than serial).
 """
 
 from __future__ import annotations
@@ -34,6 +52,8 @@ import math
 import os
 import statistics
 import time
+from collections.abc import Callable
+from typing import NamedTuple
 
 import numpy as np
 from numba import get_num_threads, literally, njit, prange
@@ -50,11 +70,12 @@ from ubvms_gym.sim.disturbances import (
     add_disturbance,
     disturbance_value,
 )
-from ubvms_gym.sim.flippers import action_to_flipper_params, allocate, invert_thrust
+from ubvms_gym.sim.flippers import action_to_flipper_params, allocate_terms, invert_flipper
 from ubvms_gym.sim.physics import (
     TWO_PI,
     body_accel_terms,
-    earth_velocity_cs,
+    body_to_earth_cs,
+    earth_to_body_cs,
     flapping_gain,
     sincos,
     thrust_fal_terms,
@@ -66,7 +87,6 @@ from ubvms_gym.sim.physics import (
 S_ETA, S_NU, S_PHASE, S_T, S_PREV, S_STEPS = 0, 3, 6, 10, 11, 14
 N_STATE = 15
 OBS_DIM = 15
-N_WORK = 30  # 0-3 sin, 4-7 cos, 8-15 phase rotation, 16-19 mean F, 20-23 alloc, 24-29 measured
 
 # cfg indices
 C_DT, C_NSUB, C_MODE, C_MODEL = 0, 1, 2, 3
@@ -96,7 +116,8 @@ F_FMEAN = 38  # 4: step-mean thrust accumulators (N)
 F_TU, F_TV, F_TR = 42, 43, 44  # wrench (flippers + matched) at the current substep start
 F_M1, F_M2, F_IM1, F_IM2, F_IM6 = 45, 46, 47, 48, 49  # m1, m2 and 1/m1, 1/m2, 1/m6
 F_D1, F_D2, F_D6, F_Q1, F_Q2, F_Q6 = 50, 51, 52, 53, 54, 55  # linear and quadratic damping
-N_FIELDS = 56
+F_EFFORT, F_RATE = 56, 57  # the reward's effort |tau_n|^2 and rate |tau_n - tau_n,prev|^2
+N_FIELDS = 58
 # Stage table ``tab[(stage * 6 + c) * LANES + env]``: kinematic d (c = 0-2) and matched wrench (3-5)
 # at the 2 n_sub + 1 RK4 stage times (stage 0 only when no disturbance varies within a step).
 # Constants ``kc``: substep, thrust-model constants, weight of an end point, B row by row.
@@ -107,6 +128,68 @@ _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
 _MIX1 = np.uint64(0xBF58476D1CE4E5B9)
 _MIX2 = np.uint64(0x94D049BB133111EB)
 _S30, _S27, _S31, _S11 = np.uint64(30), np.uint64(27), np.uint64(31), np.uint64(11)
+
+
+class EnvState(NamedTuple):
+    """Per-env arrays a step reads and advances (n envs, nd disturbances); see the module docstring."""
+
+    state: np.ndarray  # (n, N_STATE) float64, columns S_*
+    target: np.ndarray  # (n, 3) float64: x_d (m), y_d (m), psi_d (rad)
+    cmd: np.ndarray  # (n, 16) float64: (A rad, f Hz, phi rad, theta rad) per flipper
+    plant: np.ndarray  # (n, 9) float64: this episode's PlantParams.as_array()
+    dval: np.ndarray  # (n, nd, N_SLOTS) float64: the drawn slots of each disturbance
+    dstate: np.ndarray  # (n, nd) float64: Gauss-Markov / white-noise process values
+    rng: np.ndarray  # (n,) uint64: splitmix64 stream states
+
+
+class EnvParams(NamedTuple):
+    """The task's constants, read only by the kernel."""
+
+    cfg: np.ndarray  # (N_CFG,) float64, indices C_*
+    fp: np.ndarray  # FlipperParams.as_array()
+    b: np.ndarray  # (3, 4) allocation matrix, tau = B F
+    b_pinv: np.ndarray  # (4, 3) its pseudo-inverse
+    cap: np.ndarray  # (3,) wrench capacity, N, N, N m
+    pose_lo: np.ndarray  # (2, 3): initial pose (row 0) and target (row 1) draw bounds, low
+    pose_hi: np.ndarray  # (2, 3): the same, high
+    plant_base: np.ndarray  # (9,) nominal plant before the per-episode perturbation
+    codes: np.ndarray  # (nd, 3) int64: channel, axis, type of each disturbance
+    dlo: np.ndarray  # (nd, N_SLOTS) float64: draw bounds of the slots, low
+    dhi: np.ndarray  # (nd, N_SLOTS) float64: high
+
+
+class StepOutput(NamedTuple):
+    """What a step reports per env (the env's observation, reward, flags and info)."""
+
+    obs: np.ndarray  # (n, OBS_DIM) float32
+    rew: np.ndarray  # (n,) float64
+    term: np.ndarray  # (n,) bool
+    trunc: np.ndarray  # (n,) bool
+    diverged: np.ndarray  # (n,) bool: the state left the finite / velocity-bounded region
+    info_err: np.ndarray  # (n, 3): true earth-frame pose error, m, m, rad
+    info_d: np.ndarray  # (n, 3): kinematic disturbance at the step's end time, earth frame
+    info_tau: np.ndarray  # (n, 3): the step-mean wrench of the flippers, N, N, N m
+    info_f: np.ndarray  # (n, 4): the step-mean thrust of each flipper, N
+    status: np.ndarray  # (n,) int64: OK or BAD_ACTION
+
+
+class StepConstants(NamedTuple):
+    """Scalars of one kernel call, derived from ``cfg`` and the disturbance codes."""
+
+    dt: float  # control period, s
+    nsub: int  # RK4 substeps per control period
+    h: float  # substep, s
+    mode: int  # action mode: 0 flipper, 1 wrench
+    model: int  # thrust model: 0 fal, 1 flapping
+    varying: bool  # a plant disturbance changes within a step: evaluate it at every RK4 stage
+    nstage: int  # stage times per step in the disturbance table
+    bound2: float  # squared position bound, m^2
+    cmax: float  # the largest cost rate (the price of a step after an early end)
+    vb: float  # velocity bound
+
+
+# ----------------------------------------------------------------------------------------------
+# Random streams.
 
 
 @njit(cache=True)
@@ -129,20 +212,29 @@ def rng_normal(rng, i):
     return math.sqrt(-2.0 * math.log(u1)) * c
 
 
+# ----------------------------------------------------------------------------------------------
+# Per-row stages. The per-env ones are inlined into ``step_rows`` (see the module docstring).
+
+
 @njit(cache=True)
-def _reset_one(i, state, target, cmd, cfg, pose_lo, pose_hi, plant_base, plant, codes, dlo, dhi, dval, dstate, rng):  # fmt: skip
-    """Draw env i's episode (target, start pose, plant, disturbance values) from its own stream."""
+def reset_env(i, es, ep, out):
+    """Draw env i's episode (target, start pose, plant, disturbance values) from its own stream.
+
+    Called once per episode, where its arguments' refcounts (see the module docstring) cost nothing.
+    """
+    state, target, plant, cmd, dval, dstate, rng = es.state, es.target, es.plant, es.cmd, es.dval, es.dstate, es.rng
+    lo, hi, base, codes, dlo, dhi = ep.pose_lo, ep.pose_hi, ep.plant_base, ep.codes, ep.dlo, ep.dhi
     for j in range(3):
-        target[i, j] = pose_lo[1, j] + (pose_hi[1, j] - pose_lo[1, j]) * rng_uniform(rng, i)
+        target[i, j] = lo[1, j] + (hi[1, j] - lo[1, j]) * rng_uniform(rng, i)
     for j in range(3):
-        state[i, j] = pose_lo[0, j] + (pose_hi[0, j] - pose_lo[0, j]) * rng_uniform(rng, i)
+        state[i, j] = lo[0, j] + (hi[0, j] - lo[0, j]) * rng_uniform(rng, i)
     state[i, 2] = wrap_angle(state[i, 2])
     for j in range(3, N_STATE):
         state[i, j] = 0.0
-    p = cfg[C_PERTURB]
-    for j in range(plant_base.shape[0]):
+    p = ep.cfg[C_PERTURB]
+    for j in range(base.shape[0]):
         factor = 1.0 + p * (2.0 * rng_uniform(rng, i) - 1.0) if j < 6 else 1.0
-        plant[i, j] = plant_base[j] * factor
+        plant[i, j] = base[j] * factor
     for k in range(codes.shape[0]):
         for s in range(4):
             u = rng_uniform(rng, i)
@@ -159,15 +251,137 @@ def _reset_one(i, state, target, cmd, cfg, pose_lo, pose_hi, plant_base, plant, 
             dstate[i, k] = 0.0
     for j in range(16):
         cmd[i, j] = 0.0
+    info_tau, info_f = out.info_tau, out.info_f
+    for j in range(3):
+        info_tau[i, j] = 0.0
+    for j in range(4):
+        info_f[i, j] = 0.0
+
+
+@njit(cache=True)
+def flipper_commands(b0, b1, skip, actions, mode, model, fp, cap, b_pinv, cmd):
+    """Actions of envs b0..b1-1 (not ``skip``) to their physical flipper parameters ``cmd`` (SPEC 4).
+
+    Flipper mode (0) scales the 16 values; wrench mode (1) scales the 3 to the capacity ``cap``,
+    allocates ``F = B^+ tau`` (scaled as a whole to f_max) and inverts the thrust model per flipper.
+    """
+    for i in range(b0, b1):
+        if skip[i]:
+            continue
+        if mode == 0:
+            action_to_flipper_params(actions, i, fp, cmd)
+            continue
+        tu = min(max(actions[i, 0], -1.0), 1.0) * cap[0]
+        tv = min(max(actions[i, 1], -1.0), 1.0) * cap[1]
+        tr = min(max(actions[i, 2], -1.0), 1.0) * cap[2]
+        forces = allocate_terms(tu, tv, tr, b_pinv, fp[3])
+        for j in range(4):
+            amp, freq, phase, bias = invert_flipper(model, forces[j], j, fp)
+            cmd[i, 4 * j], cmd[i, 4 * j + 1], cmd[i, 4 * j + 2], cmd[i, 4 * j + 3] = amp, freq, phase, bias
+
+
+@njit(cache=True)
+def advance_processes(b0, b1, skip, dt, codes, dval, dstate, rng, gm_memo):
+    """Advance the stochastic disturbances ``dstate`` of envs b0..b1-1 (not ``skip``) by one step.
+
+    Held over the step. Gauss-Markov: the exact discretisation ``x' = mean + (x - mean) a +
+    sigma sqrt(1 - a^2) w`` with ``a = exp(-dt / tau)``, memoised per correlation time in
+    ``gm_memo`` (tau, a, sqrt(1 - a^2)), which all envs usually share; white noise: a fresh draw.
+    """
+    for i in range(b0, b1):
+        if skip[i]:
+            continue
+        for k in range(codes.shape[0]):
+            typ = codes[k, 2]
+            if typ == GAUSS_MARKOV:
+                tau = dval[i, k, 2]
+                if tau != gm_memo[k, 0]:
+                    a = math.exp(-dt / tau)
+                    gm_memo[k, 0] = tau
+                    gm_memo[k, 1] = a
+                    gm_memo[k, 2] = math.sqrt(1.0 - a * a)
+                a = gm_memo[k, 1]
+                mean = dval[i, k, 0]
+                noise = dval[i, k, 1] * gm_memo[k, 2] * rng_normal(rng, i)
+                dstate[i, k] = mean + (dstate[i, k] - mean) * a + noise
+            elif typ == WHITE_NOISE:
+                dstate[i, k] = dval[i, k, 0] * rng_normal(rng, i)
+
+
+@njit(cache=True)
+def load_lanes(b0, b1, skip, model, state, plant, cmd, fp, lane):
+    """Envs b0..b1-1 (not ``skip``) into lanes 0..m-1 of the block: pose, velocity, plant, flipper
+    parameters, start phases. Returns m."""
+    q = 0
+    for i in range(b0, b1):
+        if skip[i]:
+            continue
+        for j in range(6):
+            lane[j * LANES + q] = state[i, j]
+        lane[F_M1 * LANES + q] = plant[i, 0]
+        lane[F_M2 * LANES + q] = plant[i, 1]
+        lane[F_IM1 * LANES + q] = 1.0 / plant[i, 0]
+        lane[F_IM2 * LANES + q] = 1.0 / plant[i, 1]
+        lane[F_IM6 * LANES + q] = 1.0 / plant[i, 2]
+        for j in range(6):
+            lane[(F_D1 + j) * LANES + q] = plant[i, 3 + j]
+        for j in range(4):
+            amp = cmd[i, 4 * j]
+            freq = cmd[i, 4 * j + 1]
+            bias = cmd[i, 4 * j + 3]
+            lane[(F_PH0 + j) * LANES + q] = state[i, S_PHASE + j] + cmd[i, 4 * j + 2]
+            lane[(F_FREQ + j) * LANES + q] = freq
+            lane[(F_AMP + j) * LANES + q] = amp
+            lane[(F_BIAS + j) * LANES + q] = bias if model == 0 else flapping_gain(amp, freq, bias, fp)
+        q += 1
+    return q
+
+
+@njit(cache=True)
+def stage_disturbances(b0, b1, skip, nstage, h, state, codes, dval, dstate, tab):
+    """Plant disturbances of envs b0..b1-1 (not ``skip``) into ``tab`` (lane q of the q-th such env)
+    at the stage times t, t + h/2, t + h, ... (the substeps' own clock, advanced by h per substep)."""
+    q = 0
+    for i in range(b0, b1):
+        if skip[i]:
+            continue
+        tk = state[i, S_T]
+        for s in range(nstage):
+            if s == 0:
+                ts = tk
+            elif s % 2 == 1:
+                ts = tk + 0.5 * h
+            else:
+                ts = tk + h
+                tk = ts
+            kx, ky, kp, mu, mv, mr = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+            for k in range(codes.shape[0]):
+                ch = codes[k, 0]
+                if ch != OBSERVATION:
+                    val = disturbance_value(ts, codes[k, 2], dval[i, k, 0], dval[i, k, 1], dval[i, k, 2], dstate[i, k])  # fmt: skip
+                    kx, ky, kp, mu, mv, mr = add_disturbance(ch, codes[k, 1], val, dval[i, k, 4], dval[i, k, 5], kx, ky, kp, mu, mv, mr)  # fmt: skip
+            o = s * 6 * LANES + q
+            tab[o] = kx
+            tab[o + LANES] = ky
+            tab[o + 2 * LANES] = kp
+            tab[o + 3 * LANES] = mu
+            tab[o + 4 * LANES] = mv
+            tab[o + 5 * LANES] = mr
+        q += 1
 
 
 # ----------------------------------------------------------------------------------------------
-# Scalar pieces of the lane loops (physics.flipper_thrust and the plant, with step constants hoisted).
+# The integration: scalar pieces of the lane loops (the thrust models and the plant of
+# ``physics``, with the step's constants hoisted) and the vectorised block.
 
 
 @njit(cache=True)
 def _force(model, amp, bias, s, c, kf, alpha, delta, fmax, slope, lim):
-    """``physics.flipper_thrust`` at (s, c) = sin, cos of Phi + phi; for flapping ``bias`` is its factor."""
+    """Instantaneous thrust of one flipper, N, at (s, c) = sin, cos of Phi + phi (SPEC section 4).
+
+    ``model`` 0: ``fal`` at the flipping angle ``sigma = A sin(Phi + phi) + theta`` (seed eq. 5);
+    1: ``flapping``, where ``bias`` holds the step's factor ``physics.flapping_gain``.
+    """
     if model == 0:
         return thrust_fal_terms(amp * s + bias, kf, alpha, delta, fmax, slope)
     return thrust_flapping_gain(bias, c, lim)
@@ -181,15 +395,18 @@ def _advance(s, c, cd, sd):
 
 @njit(cache=True)
 def _deriv(psi, u, v, r, tu, tv, tr, kx, ky, kp, m1, m2, im1, im2, im6, d1, d2, d6, q1, q2, q6):
-    """``eta' = J(psi) nu + d`` and ``nu' = M^-1(tau - C nu - D nu)`` (SPEC section 2)."""
+    """``eta' = J(psi) nu + d`` and ``nu' = M^-1(tau - C nu - D nu)`` (seed eq. 3-4, SPEC section 2)."""
     s, c = sincos(psi)
-    ex, ey, er = earth_velocity_cs(c, s, u, v, r)
+    ex, ey, er = body_to_earth_cs(c, s, u, v, r)
     du, dv, dr = body_accel_terms(u, v, r, tu, tv, tr, m1, m2, im1, im2, im6, d1, d2, d6, q1, q2, q6)
     return ex + kx, ey + ky, er + kp, du, dv, dr
 
 
 @njit(cache=True)
 def _integrate_block(lane, tab, m, kc, nsub, varying, model, sqrt_alpha):
+    # long: the hot loop of the kernel. Each lane loop must stay one loop body over the block's envs
+    # with every quantity in registers, so that LLVM vectorises it; split into functions over the
+    # lanes, each would reload and store the block's state through ``lane`` once more per substep.
     """Advance the block's m envs by one control period: ``nsub`` RK4 substeps, flapping resolved.
 
     In: ``lane`` fields pose, velocity, plant, flipper parameters and start phases; ``tab`` the
@@ -324,6 +541,204 @@ def _integrate_block(lane, tab, m, kc, nsub, varying, model, sqrt_alpha):
             lane[(F_FMEAN + j) * L + e] -= w * f
 
 
+@njit(cache=True)
+def integration_constants(fp, b, c):
+    """The constants ``kc`` of ``_integrate_block`` (indices ``K_*``)."""
+    kc = np.empty(N_K)
+    kc[K_H] = c.h
+    kc[K_KF] = fp[0]
+    kc[K_ALPHA] = fp[1]
+    kc[K_DELTA] = fp[2]
+    kc[K_FMAX] = fp[3]
+    kc[K_SLOPE] = fp[7]
+    kc[K_LIM] = 2.0 * fp[3]
+    kc[K_WEND] = 1.0 / (6.0 * c.nsub)
+    for j in range(3):
+        for p in range(4):
+            kc[K_B + 4 * j + p] = b[j, p]
+    return kc
+
+
+@njit(cache=True)
+def integrate(lane, tab, m, kc, c, alpha):
+    """Advance the block's m envs by one control period, in the specialisation for the thrust model."""
+    if m > 0:
+        if c.model == 1:
+            _integrate_block(lane, tab, m, kc, c.nsub, c.varying, 1, 0)
+        elif alpha == 0.5:
+            _integrate_block(lane, tab, m, kc, c.nsub, c.varying, 0, 1)
+        else:
+            _integrate_block(lane, tab, m, kc, c.nsub, c.varying, 0, 0)
+
+
+@njit(cache=True)
+def advance_state(b0, b1, skip, dt, vb, lane, state, cmd, diverged):
+    """States of envs b0..b1-1 (not ``skip``) to the step's end from their lanes: phases, pose,
+    velocity, steps and time. A diverged env (``_has_diverged``) keeps the pose and velocity it had
+    before the step, so that its observation stays finite, and is flagged in ``diverged``."""
+    q = 0
+    for i in range(b0, b1):
+        if skip[i]:
+            continue
+        for j in range(4):
+            ph = state[i, S_PHASE + j] + TWO_PI * cmd[i, 4 * j + 1] * dt
+            state[i, S_PHASE + j] = ph - TWO_PI * np.floor(ph / TWO_PI)
+        x, y, psi = lane[F_X * LANES + q], lane[F_Y * LANES + q], lane[F_PSI * LANES + q]
+        u, v, r = lane[F_U * LANES + q], lane[F_V * LANES + q], lane[F_R * LANES + q]
+        if _has_diverged(x, y, psi, u, v, r, vb):
+            diverged[i] = True
+        else:
+            state[i, 0], state[i, 1], state[i, 2], state[i, 3], state[i, 4], state[i, 5] = x, y, psi, u, v, r
+        steps = state[i, S_STEPS] + 1.0
+        state[i, S_STEPS] = steps
+        state[i, S_T] = steps * dt
+        q += 1
+
+
+@njit(cache=True)
+def step_wrench(b0, b1, skip, diverged, lane, b, cap, state, info_f, info_tau):
+    """Step-mean flipper thrusts (from the lanes) and wrench ``tau = B F`` of envs b0..b1-1 (not
+    ``skip``) into the info, zero for a diverged env; otherwise the normalised wrench ``tau / cap``
+    becomes the state's previous one, and the lane's F_EFFORT and F_RATE the reward's effort
+    ``|tau_n|^2`` and rate ``|tau_n - tau_n,prev|^2``.
+    """
+    q = -1
+    for i in range(b0, b1):
+        if skip[i]:
+            continue
+        q += 1
+        if diverged[i]:
+            info_tau[i, 0], info_tau[i, 1], info_tau[i, 2] = 0.0, 0.0, 0.0
+            info_f[i, 0], info_f[i, 1], info_f[i, 2], info_f[i, 3] = 0.0, 0.0, 0.0, 0.0
+            continue
+        cost_rate = 0.0
+        cost_effort = 0.0
+        for j in range(3):
+            tj = 0.0
+            for p in range(4):
+                tj += b[j, p] * lane[(F_FMEAN + p) * LANES + q]
+            info_tau[i, j] = tj
+            tn = tj / cap[j]
+            dn = tn - state[i, S_PREV + j]
+            cost_effort += tn * tn
+            cost_rate += dn * dn
+            state[i, S_PREV + j] = tn
+        for j in range(4):
+            info_f[i, j] = lane[(F_FMEAN + j) * LANES + q]
+        lane[F_EFFORT * LANES + q] = cost_effort
+        lane[F_RATE * LANES + q] = cost_rate
+
+
+@njit(cache=True)
+def _has_diverged(x, y, psi, u, v, r, vb):
+    """A pose or velocity that is not finite, or a velocity beyond the bound ``vb``."""
+    finite = math.isfinite(x) and math.isfinite(y) and math.isfinite(psi)
+    finite = finite and math.isfinite(u) and math.isfinite(v) and math.isfinite(r)
+    return not finite or abs(u) > vb or abs(v) > vb or abs(r) > vb
+
+
+@njit(cache=True)
+def reward_and_termination(b0, b1, skip, c, cfg, lane, state, target, diverged, term, trunc, rew):
+    """Reward, termination and truncation of envs b0..b1-1 (not ``skip``), after ``step_wrench``.
+
+    Reward ``-(w_pos min(|e|^2, bound^2) + w_psi e_psi^2 + w_effort effort + w_rate rate) dt``
+    (the env docs define it); leaving the position bound ends the episode, priced at ``cmax`` per
+    step left of the horizon. A diverged env ends too, priced at ``cmax`` for this step as well.
+    Wraps the new heading.
+    """
+    q = -1
+    for i in range(b0, b1):
+        if skip[i]:
+            continue
+        q += 1
+        steps = state[i, S_STEPS]
+        remaining = max(cfg[C_HORIZON] - steps, 0.0)
+        if diverged[i]:
+            term[i] = True
+            rew[i] = -c.cmax * c.dt * (remaining + 1.0)
+        else:
+            state[i, 2] = wrap_angle(state[i, 2])
+            ex = target[i, 0] - state[i, 0]
+            ey = target[i, 1] - state[i, 1]
+            e_psi = wrap_angle(target[i, 2] - state[i, 2])
+            e2 = ex * ex + ey * ey
+            cost = cfg[C_W_POS] * min(e2, c.bound2) + cfg[C_W_PSI] * e_psi * e_psi
+            cost += cfg[C_W_EFFORT] * lane[F_EFFORT * LANES + q] + cfg[C_W_RATE] * lane[F_RATE * LANES + q]
+            rew[i] = -cost * c.dt
+            if e2 > c.bound2:
+                term[i] = True
+                rew[i] -= c.cmax * c.dt * remaining
+        trunc[i] = not term[i] and steps >= cfg[C_MAX_STEPS]
+
+
+@njit(cache=True)
+def _add_sensor(ax, val, m0, m1, m2, m3, m4, m5):
+    """Add a sensor error ``val`` to measured component ``ax`` (x, y, psi, u, v, r = 0-5)."""
+    if ax == 0:
+        m0 += val
+    elif ax == 1:
+        m1 += val
+    elif ax == 2:
+        m2 += val
+    elif ax == 3:
+        m3 += val
+    elif ax == 4:
+        m4 += val
+    else:
+        m5 += val
+    return m0, m1, m2, m3, m4, m5
+
+
+@njit(cache=True)
+def observe(b0, b1, state, target, codes, dval, dstate, obs):
+    """Observations of envs b0..b1-1 (``OBS_NAMES`` of the env): measured pose and velocity, with
+    the sensor disturbances at the current time, the target, the target error in the body frame
+    (``J(psi)^T`` of the earth-frame error) and its heading error, the previous normalised wrench.
+    """
+    for i in range(b0, b1):
+        t = state[i, S_T]
+        m0, m1, m2, m3, m4, m5 = state[i, 0], state[i, 1], state[i, 2], state[i, 3], state[i, 4], state[i, 5]
+        for k in range(codes.shape[0]):
+            if codes[k, 0] == OBSERVATION:
+                val = disturbance_value(t, codes[k, 2], dval[i, k, 0], dval[i, k, 1], dval[i, k, 2], dstate[i, k])
+                m0, m1, m2, m3, m4, m5 = _add_sensor(codes[k, 1], val, m0, m1, m2, m3, m4, m5)
+        psi = wrap_angle(m2)
+        s, c = sincos(psi)
+        bx, by, _ = earth_to_body_cs(c, s, target[i, 0] - m0, target[i, 1] - m1, 0.0)
+        obs[i, 0] = m0
+        obs[i, 1] = m1
+        obs[i, 2] = psi
+        obs[i, 3] = m3
+        obs[i, 4] = m4
+        obs[i, 5] = m5
+        for j in range(3):
+            obs[i, 6 + j] = target[i, j]
+        obs[i, 9] = bx
+        obs[i, 10] = by
+        obs[i, 11] = wrap_angle(target[i, 2] - psi)
+        for j in range(3):
+            obs[i, 12 + j] = state[i, S_PREV + j]
+
+
+@njit(cache=True)
+def write_info(b0, b1, state, target, codes, dval, dstate, info_err, info_d):
+    """Info of envs b0..b1-1: the true earth-frame pose error and the kinematic disturbance now."""
+    for i in range(b0, b1):
+        info_err[i, 0] = target[i, 0] - state[i, 0]
+        info_err[i, 1] = target[i, 1] - state[i, 1]
+        info_err[i, 2] = wrap_angle(target[i, 2] - state[i, 2])
+        t = state[i, S_T]
+        kx, ky, kp, mu, mv, mr = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+        for k in range(codes.shape[0]):
+            ch = codes[k, 0]
+            if ch != OBSERVATION:
+                val = disturbance_value(t, codes[k, 2], dval[i, k, 0], dval[i, k, 1], dval[i, k, 2], dstate[i, k])
+                kx, ky, kp, mu, mv, mr = add_disturbance(ch, codes[k, 1], val, dval[i, k, 4], dval[i, k, 5], kx, ky, kp, mu, mv, mr)  # fmt: skip
+        info_d[i, 0] = kx
+        info_d[i, 1] = ky
+        info_d[i, 2] = kp
+
+
 # ----------------------------------------------------------------------------------------------
 # The step.
 
@@ -346,271 +761,92 @@ def check_actions(lo, hi, actions, reset_mask, status):
     return ok
 
 
-@njit(cache=True, nogil=True)
-def step_rows(lo, hi, check, actions, reset_mask, state, target, cmd, cfg, fp, b, b_pinv, cap, pose_lo, pose_hi, plant_base, plant, codes, dlo, dhi, dval, dstate, rng, work, obs, rew, term, trunc, diverged, info_err, info_d, info_tau, info_f, status):  # fmt: skip
-    """Step (or reset, per ``reset_mask``) envs lo..hi-1, leaving the others untouched.
-
-    ``check``: first ``check_actions`` on these rows (and step nothing if one is bad). The whole
-    kernel in one compiled, GIL-free function; ``step_batch_*`` are thin shells around it.
-    """
-    if check and not check_actions(lo, hi, actions, reset_mask, status):
-        return
+@njit(cache=True)
+def step_constants(cfg, codes):
+    """The call's ``StepConstants`` from ``cfg`` and the disturbance codes (nd, 3)."""
     dt = cfg[C_DT]
     nsub = int(cfg[C_NSUB])
-    mode = int(cfg[C_MODE])
-    model = int(cfg[C_MODEL])
-    h = dt / nsub
     bound2 = cfg[C_POS_BOUND] * cfg[C_POS_BOUND]
     cmax = cfg[C_W_POS] * bound2 + cfg[C_W_PSI] * math.pi * math.pi + 3.0 * cfg[C_W_EFFORT] + 12.0 * cfg[C_W_RATE]
-    vb = cfg[C_VEL_BOUND]
-    nd = codes.shape[0]
     # Disturbances that change within a control step are evaluated at every RK4 stage time.
     varying = False
-    for k in range(nd):
+    for k in range(codes.shape[0]):
         typ = codes[k, 2]
         if codes[k, 0] != OBSERVATION and (typ == STEP or typ == SINUSOID or typ == IMPULSE):
             varying = True
     nstage = 2 * nsub + 1 if varying else 1
+    mode, model = int(cfg[C_MODE]), int(cfg[C_MODEL])
+    return StepConstants(dt, nsub, dt / nsub, mode, model, varying, nstage, bound2, cmax, cfg[C_VEL_BOUND])
+
+
+@njit(cache=True, nogil=True)
+def step_rows(lo, hi, check, actions, reset_mask, es, ep, out):
+    """Step (or reset, per ``reset_mask``) envs lo..hi-1 of ``es`` (EnvState), leaving the others untouched.
+
+    ``ep`` the EnvParams, ``out`` the StepOutput. ``check``: first ``check_actions`` on these rows
+    (and step nothing if one is bad). Per block of LANES envs, each stage runs over the block's
+    rows (a reset row is drawn anew and skipped by the stepping stages). Compiled and GIL-free.
+    """
+    # Fields are taken out once: each read of a field, and each array a call takes, costs an
+    # atomic refcount pair, so the stages run over blocks and the per-env loops are inside them.
+    state, target, cmd, plant, dval, dstate, rng = es.state, es.target, es.cmd, es.plant, es.dval, es.dstate, es.rng
+    cfg, fp, b, b_pinv, cap, codes = ep.cfg, ep.fp, ep.b, ep.b_pinv, ep.cap, ep.codes
+    term, trunc, diverged, rew = out.term, out.trunc, out.diverged, out.rew
+    if check and not check_actions(lo, hi, actions, reset_mask, out.status):
+        return
+    c = step_constants(cfg, codes)
+    kc = integration_constants(fp, b, c)
     # Thread-local scratch (every field of a used lane is written before it is read).
     lane = np.empty(N_FIELDS * LANES)
-    tab = np.empty(nstage * 6 * LANES)
-    gm_memo = np.full((nd, 3), np.nan)  # Gauss-Markov: tau, exp(-dt / tau), sqrt(1 - a^2)
-    kc = np.empty(N_K)
-    kc[K_H] = h
-    kc[K_KF] = fp[0]
-    kc[K_ALPHA] = fp[1]
-    kc[K_DELTA] = fp[2]
-    kc[K_FMAX] = fp[3]
-    kc[K_SLOPE] = fp[7]
-    kc[K_LIM] = 2.0 * fp[3]
-    kc[K_WEND] = 1.0 / (6.0 * nsub)
-    for j in range(3):
-        for p in range(4):
-            kc[K_B + 4 * j + p] = b[j, p]
+    tab = np.empty(c.nstage * 6 * LANES)
+    gm_memo = np.full((codes.shape[0], 3), np.nan)
     for b0 in range(lo, hi, LANES):
         b1 = min(b0 + LANES, hi)
-        # 1. Prepare: resets, actions, disturbance processes; the stepped envs into lanes 0..m-1.
-        m = 0
         for i in range(b0, b1):
-            term[i] = False
-            trunc[i] = False
-            diverged[i] = False
-            rew[i] = 0.0
+            term[i], trunc[i], diverged[i], rew[i] = False, False, False, 0.0
             if reset_mask[i]:
-                _reset_one(i, state, target, cmd, cfg, pose_lo, pose_hi, plant_base, plant, codes, dlo, dhi, dval, dstate, rng)  # fmt: skip
-                for j in range(3):
-                    info_tau[i, j] = 0.0
-                for j in range(4):
-                    info_f[i, j] = 0.0
-                continue
-            if mode == 0:
-                action_to_flipper_params(actions, i, fp, cmd)
-            else:
-                tu = min(max(actions[i, 0], -1.0), 1.0) * cap[0]
-                tv = min(max(actions[i, 1], -1.0), 1.0) * cap[1]
-                tr = min(max(actions[i, 2], -1.0), 1.0) * cap[2]
-                allocate(tu, tv, tr, b_pinv, fp[3], work, i, 20)
-                invert_thrust(model, work, 20, fp, cmd, i)
-            # Stochastic processes advance once per control step (exact Gauss-Markov discretisation;
-            # its decay factor is memoised per correlation time, which all envs usually share).
-            for k in range(nd):
-                typ = codes[k, 2]
-                if typ == GAUSS_MARKOV:
-                    tau = dval[i, k, 2]
-                    if tau != gm_memo[k, 0]:
-                        a = math.exp(-dt / tau)
-                        gm_memo[k, 0] = tau
-                        gm_memo[k, 1] = a
-                        gm_memo[k, 2] = math.sqrt(1.0 - a * a)
-                    a = gm_memo[k, 1]
-                    mean = dval[i, k, 0]
-                    dstate[i, k] = mean + (dstate[i, k] - mean) * a + dval[i, k, 1] * gm_memo[k, 2] * rng_normal(rng, i)
-                elif typ == WHITE_NOISE:
-                    dstate[i, k] = dval[i, k, 0] * rng_normal(rng, i)
-            q = m
-            m += 1
-            for j in range(6):
-                lane[j * LANES + q] = state[i, j]
-            lane[F_M1 * LANES + q] = plant[i, 0]
-            lane[F_M2 * LANES + q] = plant[i, 1]
-            lane[F_IM1 * LANES + q] = 1.0 / plant[i, 0]
-            lane[F_IM2 * LANES + q] = 1.0 / plant[i, 1]
-            lane[F_IM6 * LANES + q] = 1.0 / plant[i, 2]
-            for j in range(6):
-                lane[(F_D1 + j) * LANES + q] = plant[i, 3 + j]
-            for j in range(4):
-                amp = cmd[i, 4 * j]
-                freq = cmd[i, 4 * j + 1]
-                bias = cmd[i, 4 * j + 3]
-                lane[(F_PH0 + j) * LANES + q] = state[i, S_PHASE + j] + cmd[i, 4 * j + 2]
-                lane[(F_FREQ + j) * LANES + q] = freq
-                lane[(F_AMP + j) * LANES + q] = amp
-                lane[(F_BIAS + j) * LANES + q] = bias if model == 0 else flapping_gain(amp, freq, bias, fp)
-            # Plant disturbances at the stage times t, t + h/2, t + h, ... (the substeps' own clock).
-            tk = state[i, S_T]
-            for s in range(nstage):
-                if s == 0:
-                    ts = tk
-                elif s % 2 == 1:
-                    ts = tk + 0.5 * h
-                else:
-                    ts = tk + h
-                    tk = ts
-                kx, ky, kp, mu, mv, mr = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
-                for k in range(nd):
-                    ch = codes[k, 0]
-                    if ch != OBSERVATION:
-                        val = disturbance_value(ts, codes[k, 2], dval[i, k, 0], dval[i, k, 1], dval[i, k, 2], dstate[i, k])  # fmt: skip
-                        kx, ky, kp, mu, mv, mr = add_disturbance(ch, codes[k, 1], val, dval[i, k, 4], dval[i, k, 5], kx, ky, kp, mu, mv, mr)  # fmt: skip
-                o = s * 6 * LANES + q
-                tab[o] = kx
-                tab[o + LANES] = ky
-                tab[o + 2 * LANES] = kp
-                tab[o + 3 * LANES] = mu
-                tab[o + 4 * LANES] = mv
-                tab[o + 5 * LANES] = mr
-        # 2. Integrate the block, vectorised across its envs.
-        if m > 0:
-            if model == 1:
-                _integrate_block(lane, tab, m, kc, nsub, varying, 1, 0)
-            elif fp[1] == 0.5:
-                _integrate_block(lane, tab, m, kc, nsub, varying, 0, 1)
-            else:
-                _integrate_block(lane, tab, m, kc, nsub, varying, 0, 0)
-        # 3. Finish: state, reward, termination; then every env's observation and info.
-        q = 0
-        for i in range(b0, b1):
-            if not reset_mask[i]:
-                for j in range(4):
-                    work[i, j] = lane[(F_SIN + j) * LANES + q]
-                    work[i, 4 + j] = lane[(F_COS + j) * LANES + q]
-                    work[i, 8 + j] = lane[(F_CROT + j) * LANES + q]
-                    work[i, 12 + j] = lane[(F_SROT + j) * LANES + q]
-                    work[i, 16 + j] = lane[(F_FMEAN + j) * LANES + q]
-                    ph = state[i, S_PHASE + j] + TWO_PI * cmd[i, 4 * j + 1] * dt
-                    state[i, S_PHASE + j] = ph - TWO_PI * np.floor(ph / TWO_PI)
-                x0, y0, psi0 = state[i, 0], state[i, 1], state[i, 2]
-                u0, v0, r0 = state[i, 3], state[i, 4], state[i, 5]
-                for j in range(6):
-                    state[i, j] = lane[j * LANES + q]
-                q += 1
-                steps = state[i, S_STEPS] + 1.0
-                state[i, S_STEPS] = steps
-                state[i, S_T] = steps * dt
-                ok = True
-                for j in range(6):
-                    if not math.isfinite(state[i, j]):
-                        ok = False
-                if ok and (abs(state[i, 3]) > vb or abs(state[i, 4]) > vb or abs(state[i, 5]) > vb):
-                    ok = False
-                remaining = max(cfg[C_HORIZON] - steps, 0.0)
-                if not ok:
-                    # Keep the last finite state so observations stay finite; the episode ends here.
-                    state[i, 0], state[i, 1], state[i, 2] = x0, y0, psi0
-                    state[i, 3], state[i, 4], state[i, 5] = u0, v0, r0
-                    diverged[i] = True
-                    term[i] = True
-                    rew[i] = -cmax * dt * (remaining + 1.0)
-                    for j in range(4):
-                        info_f[i, j] = 0.0
-                    for j in range(3):
-                        info_tau[i, j] = 0.0
-                else:
-                    state[i, 2] = wrap_angle(state[i, 2])
-                    cost_rate = 0.0
-                    cost_effort = 0.0
-                    for j in range(3):
-                        tj = 0.0
-                        for p in range(4):
-                            tj += b[j, p] * work[i, 16 + p]
-                        info_tau[i, j] = tj
-                        tn = tj / cap[j]
-                        dn = tn - state[i, S_PREV + j]
-                        cost_effort += tn * tn
-                        cost_rate += dn * dn
-                        state[i, S_PREV + j] = tn
-                    for j in range(4):
-                        info_f[i, j] = work[i, 16 + j]
-                    ex = target[i, 0] - state[i, 0]
-                    ey = target[i, 1] - state[i, 1]
-                    ep = wrap_angle(target[i, 2] - state[i, 2])
-                    e2 = ex * ex + ey * ey
-                    cost = cfg[C_W_POS] * min(e2, bound2) + cfg[C_W_PSI] * ep * ep
-                    cost += cfg[C_W_EFFORT] * cost_effort + cfg[C_W_RATE] * cost_rate
-                    rew[i] = -cost * dt
-                    if e2 > bound2:
-                        term[i] = True
-                        rew[i] -= cmax * dt * remaining
-                if not term[i] and steps >= cfg[C_MAX_STEPS]:
-                    trunc[i] = True
-            # Observation, with sensor disturbances at the current time (measured pose in work 24-29).
-            t = state[i, S_T]
-            for j in range(6):
-                work[i, 24 + j] = state[i, j]
-            for k in range(nd):
-                if codes[k, 0] == OBSERVATION:
-                    val = disturbance_value(t, codes[k, 2], dval[i, k, 0], dval[i, k, 1], dval[i, k, 2], dstate[i, k])
-                    work[i, 24 + codes[k, 1]] += val
-            psi = wrap_angle(work[i, 26])
-            ex = target[i, 0] - work[i, 24]
-            ey = target[i, 1] - work[i, 25]
-            s, c = sincos(psi)
-            obs[i, 0] = work[i, 24]
-            obs[i, 1] = work[i, 25]
-            obs[i, 2] = psi
-            obs[i, 3] = work[i, 27]
-            obs[i, 4] = work[i, 28]
-            obs[i, 5] = work[i, 29]
-            obs[i, 6] = target[i, 0]
-            obs[i, 7] = target[i, 1]
-            obs[i, 8] = target[i, 2]
-            obs[i, 9] = c * ex + s * ey
-            obs[i, 10] = -s * ex + c * ey
-            obs[i, 11] = wrap_angle(target[i, 2] - psi)
-            obs[i, 12] = state[i, S_PREV]
-            obs[i, 13] = state[i, S_PREV + 1]
-            obs[i, 14] = state[i, S_PREV + 2]
-            # Info: true earth-frame pose error and kinematic disturbance at the current time.
-            info_err[i, 0] = target[i, 0] - state[i, 0]
-            info_err[i, 1] = target[i, 1] - state[i, 1]
-            info_err[i, 2] = wrap_angle(target[i, 2] - state[i, 2])
-            kx, ky, kp, mu, mv, mr = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
-            for k in range(nd):
-                ch = codes[k, 0]
-                if ch != OBSERVATION:
-                    val = disturbance_value(t, codes[k, 2], dval[i, k, 0], dval[i, k, 1], dval[i, k, 2], dstate[i, k])
-                    kx, ky, kp, mu, mv, mr = add_disturbance(ch, codes[k, 1], val, dval[i, k, 4], dval[i, k, 5], kx, ky, kp, mu, mv, mr)  # fmt: skip
-            info_d[i, 0] = kx
-            info_d[i, 1] = ky
-            info_d[i, 2] = kp
+                reset_env(i, es, ep, out)
+        flipper_commands(b0, b1, reset_mask, actions, c.mode, c.model, fp, cap, b_pinv, cmd)
+        advance_processes(b0, b1, reset_mask, c.dt, codes, dval, dstate, rng, gm_memo)
+        m = load_lanes(b0, b1, reset_mask, c.model, state, plant, cmd, fp, lane)
+        stage_disturbances(b0, b1, reset_mask, c.nstage, c.h, state, codes, dval, dstate, tab)
+        integrate(lane, tab, m, kc, c, fp[1])
+        advance_state(b0, b1, reset_mask, c.dt, c.vb, lane, state, cmd, diverged)
+        step_wrench(b0, b1, reset_mask, diverged, lane, b, cap, state, out.info_f, out.info_tau)
+        reward_and_termination(b0, b1, reset_mask, c, cfg, lane, state, target, diverged, term, trunc, rew)
+        observe(b0, b1, state, target, codes, dval, dstate, out.obs)
+        write_info(b0, b1, state, target, codes, dval, dstate, out.info_err, out.info_d)
 
 
 # ----------------------------------------------------------------------------------------------
 # The builds: serial (the single env's), prange, and the vector env's choice between the two.
 
 
-def step_batch_serial(actions, reset_mask, state, *arrays) -> None:
+@njit(cache=True, nogil=True)
+def step_batch_serial(actions, reset_mask, state, params, out):
     """Step (or reset, per ``reset_mask``) every env in one compiled call on the calling thread.
 
-    Arguments: the arrays of the module docstring and the outputs, in ``Simulation._call`` order
-    (``actions, reset_mask, state, target, cmd, cfg, ..., info_f, status``). A non-finite action
-    flags its env in ``status`` and nothing is stepped. The single env uses it with n = 1.
+    ``actions`` float64 (n, action_dim), ``reset_mask`` bool (n,); ``state``, ``params``, ``out``
+    the fields of ``EnvState``, ``EnvParams``, ``StepOutput`` as plain tuples. A non-finite action
+    flags its env in ``out.status`` and nothing is stepped. The single env uses it with n = 1.
     """
-    step_rows(0, state.shape[0], True, actions, reset_mask, state, *arrays)
+    es = EnvState(*state)
+    step_rows(0, es.state.shape[0], True, actions, reset_mask, es, EnvParams(*params), StepOutput(*out))
 
 
-def _step_batch_prange(actions, reset_mask, state, target, cmd, cfg, fp, b, b_pinv, cap, pose_lo, pose_hi, plant_base, plant, codes, dlo, dhi, dval, dstate, rng, work, obs, rew, term, trunc, diverged, info_err, info_d, info_tau, info_f, status):  # fmt: skip
-    n = state.shape[0]
-    if not check_actions(0, n, actions, reset_mask, status):
+def _step_batch_prange(actions, reset_mask, state, params, out):
+    es, ep, so = EnvState(*state), EnvParams(*params), StepOutput(*out)
+    n = es.state.shape[0]
+    if not check_actions(0, n, actions, reset_mask, so.status):
         return
     # A few slices per thread, not one task per env: each task's call costs some atomic refcounts.
     nslice = max(1, min(n // MIN_CHUNK, MAX_SLICES))
-    for c in prange(nslice):
-        step_rows(n * c // nslice, n * (c + 1) // nslice, False, actions, reset_mask, state, target, cmd, cfg, fp, b, b_pinv, cap, pose_lo, pose_hi, plant_base, plant, codes, dlo, dhi, dval, dstate, rng, work, obs, rew, term, trunc, diverged, info_err, info_d, info_tau, info_f, status)  # fmt: skip
+    for k in prange(nslice):
+        step_rows(n * k // nslice, n * (k + 1) // nslice, False, actions, reset_mask, es, ep, so)
 
 
 #: The same step with numba ``prange`` over slices of the batch (numba's threading layer, OpenMP by
-#: default). Bit-for-bit the serial results.
+#: default). Bit-for-bit the serial results; the arguments of ``step_batch_serial``.
 step_batch_prange = njit(cache=True, parallel=True)(_step_batch_prange)
 
 
@@ -673,30 +909,32 @@ class AdaptiveStepBatch:
     A forked child never uses ``prange`` if its parent did (GNU OpenMP does not survive a fork).
     """
 
-    def __init__(self, serial, threaded) -> None:
+    def __init__(self, serial: Callable[..., None], threaded: Callable[..., None]) -> None:
         self._builds = (serial, threaded)
         self._tuners: dict[tuple, _Tuner] = {}
         self._pid = os.getpid()
         self._threaded_used = False
         self._threaded_ok = True
 
-    def __call__(self, actions, reset_mask, state, *arrays) -> None:
-        n = state.shape[0]
+    def __call__(self, actions: np.ndarray, reset_mask: np.ndarray, state: tuple, params: tuple, out: tuple) -> None:
+        """The arguments of ``step_batch_serial``."""
+        n = EnvState._make(state).state.shape[0]
         if os.getpid() != self._pid:
             self._pid = os.getpid()
             self._threaded_ok = not self._threaded_used
         if not self._threaded_ok or n < 2 * MIN_CHUNK or _thread_count() < 2:
-            self._builds[0](actions, reset_mask, state, *arrays)
+            self._builds[0](actions, reset_mask, state, params, out)
             return
-        cfg, codes = arrays[2], arrays[11]
-        tuner = self._tuners.setdefault((n, cfg[C_NSUB], cfg[C_MODEL], codes.shape[0]), _Tuner())
+        task = EnvParams._make(params)
+        key = (n, task.cfg[C_NSUB], task.cfg[C_MODEL], task.codes.shape[0])
+        tuner = self._tuners.setdefault(key, _Tuner())
         which = tuner.pick()
         if which == 1 and not self._threaded_used:
             self._threaded_used = True  # the first call loads the build and starts OpenMP: not timed
-            self._builds[1](actions, reset_mask, state, *arrays)
+            self._builds[1](actions, reset_mask, state, params, out)
             return
         t0 = time.perf_counter()
-        self._builds[which](actions, reset_mask, state, *arrays)
+        self._builds[which](actions, reset_mask, state, params, out)
         tuner.record(which, time.perf_counter() - t0)
 
 

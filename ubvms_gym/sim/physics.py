@@ -1,13 +1,13 @@
 """The UBVMS equations, each written once as a compiled scalar function (SPEC sections 1-4).
 
 These functions are the single source of truth for the physics: the batched step kernel
-(``ubvms_gym.sim.kernel``), the single env, the vector env and the controllers' nominal model all call
-them. They take and return floats so that numba inlines them into the batched loops; the batched
-wrappers at the bottom serve Python callers (controllers, tests) with arrays of shape (n, ...).
-Each term has a scalar-parameter core (``body_accel_terms``, ``earth_velocity_cs``,
-``thrust_fal_terms``, ``flapping_gain`` / ``thrust_flapping_gain``) that the kernel's vectorised
-loops call with the step's constants hoisted; the array-parameter forms are thin shells around them.
-``sincos`` is a branch-free sine and cosine (no libm call) that vectorises.
+(``ubvms_gym.sim.kernel``, which both envs step) and the controllers' nominal model call them, and
+the plain NumPy statement of the same equations (``ubvms_gym.sim.reference``) is checked against the
+kernel. They take and return floats so that numba inlines them into the batched loops. Each term has
+a scalar-parameter core (``body_accel_terms``, ``body_to_earth_cs`` = J(psi), ``earth_to_body_cs`` =
+J(psi)^T, ``thrust_fal_terms``, ``flapping_gain`` / ``thrust_flapping_gain``) that the kernel's
+vectorised loops call with the step's constants hoisted; the other forms are thin shells around
+them. ``sincos`` is a branch-free sine and cosine (no libm call) that vectorises.
 
 Frames and units: earth pose ``eta = [x, y, psi]`` (m, m, rad), body velocity ``nu = [u, v, r]``
 (m/s, m/s, rad/s), body wrench ``tau = [tau_u, tau_v, tau_r]`` (N, N, N m).
@@ -16,6 +16,8 @@ Frames and units: earth pose ``eta = [x, y, psi]`` (m, m, rad), body velocity ``
 from __future__ import annotations
 
 import math
+import warnings
+from typing import Any
 
 import numpy as np
 from numba import njit
@@ -53,16 +55,58 @@ def body_accel(u, v, r, tau_u, tau_v, tau_r, plant, i):
     )  # fmt: skip
 
 
-@njit(cache=True)
-def earth_velocity_cs(cos_psi, sin_psi, u, v, r):
-    """``J(psi) nu`` given ``cos(psi)`` and ``sin(psi)`` (SPEC section 1), m/s, rad/s."""
-    return cos_psi * u - sin_psi * v, sin_psi * u + cos_psi * v, r
+# J(psi), the planar rotation of the kinematics eta' = J(psi) nu + d (seed eq. 3 and the last rows of
+# eq. 4, SPEC sections 1 and 2), and its transpose. The only place they are written: the kernel (eta', the observation's
+# body-frame target error), the reference and the controllers (tau = M J(psi)^T tau_M) call these.
 
 
 @njit(cache=True)
-def earth_velocity(psi, u, v, r):
-    """``J(psi) nu``: body velocity rotated into the earth frame (SPEC section 1), m/s, rad/s."""
-    return earth_velocity_cs(math.cos(psi), math.sin(psi), u, v, r)
+def body_to_earth_cs(cos_psi, sin_psi, a, b, c):
+    """``J(psi) [a, b, c]`` given ``cos(psi)``, ``sin(psi)``: a body-frame vector in the earth frame.
+
+    ``J(psi) = [[cos psi, -sin psi, 0], [sin psi, cos psi, 0], [0, 0, 1]]`` (seed eq. 3, SPEC
+    section 1); e.g. the body velocity ``nu`` (m/s, m/s, rad/s) to ``eta'`` without ``d``.
+    """
+    return cos_psi * a - sin_psi * b, sin_psi * a + cos_psi * b, c
+
+
+@njit(cache=True)
+def body_to_earth(psi, a, b, c):
+    """``J(psi) [a, b, c]`` at heading ``psi`` (rad); see ``body_to_earth_cs``."""
+    return body_to_earth_cs(math.cos(psi), math.sin(psi), a, b, c)
+
+
+@njit(cache=True)
+def earth_to_body_cs(cos_psi, sin_psi, a, b, c):
+    """``J(psi)^T [a, b, c]`` given ``cos(psi)``, ``sin(psi)``: an earth-frame vector in the body frame.
+
+    ``J(psi)^T = [[cos psi, sin psi, 0], [-sin psi, cos psi, 0], [0, 0, 1]]`` (the inverse of
+    ``J``); e.g. the earth-frame pose error to the body frame, or ``tau = M J(psi)^T tau_M`` (SPEC
+    section 6).
+    """
+    return cos_psi * a + sin_psi * b, -sin_psi * a + cos_psi * b, c
+
+
+@njit(cache=True)
+def earth_to_body(psi, a, b, c):
+    """``J(psi)^T [a, b, c]`` at heading ``psi`` (rad); see ``earth_to_body_cs``."""
+    return earth_to_body_cs(math.cos(psi), math.sin(psi), a, b, c)
+
+
+#: Old names of ``body_to_earth_cs`` / ``body_to_earth`` (the J(psi) nu of the velocities).
+_RENAMED = {"earth_velocity_cs": "body_to_earth_cs", "earth_velocity": "body_to_earth"}
+
+
+def __getattr__(name: str) -> Any:
+    if name in _RENAMED:
+        new = _RENAMED[name]
+        warnings.warn(
+            f"ubvms_gym.sim.physics.{name} is renamed {new}; the old name will be removed",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        return globals()[new]
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 # sincos: Cody-Waite reduction by pi/2 (fdlibm's two-part constant: n * _PIO2_1 is exact for
@@ -100,19 +144,12 @@ def wrap_angle(a):
     return a - TWO_PI * np.ceil((a - math.pi) / TWO_PI)  # np.ceil: no round trip through an int
 
 
-@njit(cache=True)
-def fal(e, alpha, delta):
-    """Han's ``fal(e; alpha, delta)``: ``|e|^alpha sign(e)`` beyond ``delta``, ``e / delta^(1-alpha)`` inside."""
-    ae = abs(e)
-    if ae > delta:
-        p = math.sqrt(ae) if alpha == 0.5 else ae**alpha
-        return p if e > 0.0 else -p
-    return e / delta ** (1.0 - alpha)
-
-
 @njit(cache=True, error_model="numpy")  # numpy: no zero-division branch (alpha is validated > 0)
 def fal_inv(y, alpha, delta):
-    """Inverse of ``fal`` in its first argument: ``fal(fal_inv(y)) == y``."""
+    """Inverse of Han's ``fal(e; alpha, delta)`` in ``e``, so that ``fal(fal_inv(y)) == y``.
+
+    ``fal(e) = |e|^alpha sign(e)`` beyond ``delta``, ``e / delta^(1 - alpha)`` inside (SPEC section 4).
+    """
     ay = abs(y)
     half = alpha == 0.5
     if ay > (math.sqrt(delta) if half else delta**alpha):
@@ -139,20 +176,14 @@ def thrust_fal_terms(sigma, k_f, alpha, delta, f_max, slope):
 
 
 @njit(cache=True)
-def thrust_fal(sigma, fp):
-    """Seed thrust model: ``F = clip(K_F fal(sigma), -f_max, f_max)``, N, at flipping angle sigma (rad).
-
-    ``fp`` is ``FlipperParams.as_array()``: k_f, alpha, delta, f_max, amp_max, freq_max, bias_max,
-    delta^(alpha - 1), 1 / sin(bias_max). Equal to ``k_f * fal(sigma, alpha, delta)`` before clipping.
-    """
-    return thrust_fal_terms(sigma, fp[0], fp[1], fp[2], fp[3], fp[7])
-
-
-@njit(cache=True)
 def flapping_gain(amp, freq, bias, fp):
     """The per-step factor ``g`` of the flapping thrust ``F = clip(g cos^2(Phi + phi), -2 f_max, 2 f_max)``, N.
 
-    ``g = 2 f_max (f A / (freq_max amp_max))^2 sin(theta) / sin(bias_max)``; see ``thrust_flapping``.
+    ``g = 2 f_max (f A / (freq_max amp_max))^2 sin(theta) / sin(bias_max)`` (SPEC section 4, beyond
+    the seed): thrust follows the squared flapping rate ``sigma' = 2 pi f A cos(Phi + phi)``, so its
+    cycle mean grows with ``(A f)^2`` and its ripple is at ``2 f``; the bias steers it. ``A = amp_max``,
+    ``f = freq_max``, ``theta = bias_max`` give a cycle mean of ``f_max``. ``fp`` is
+    ``FlipperParams.as_array()``.
     """
     rate = (freq * amp) / (fp[5] * fp[4])
     return 2.0 * fp[3] * rate * rate * math.sin(bias) * fp[8]
@@ -163,46 +194,3 @@ def thrust_flapping_gain(gain, cos_phase, lim):
     """Flapping thrust from its per-step factor (``flapping_gain``), clipped at ``lim = 2 f_max``, N."""
     f = gain * (cos_phase * cos_phase)
     return min(max(f, -lim), lim)
-
-
-@njit(cache=True)
-def thrust_flapping(amp, freq, cos_phase, bias, fp):
-    """Quasi-steady flapping thrust, N (SPEC section 4, beyond the seed).
-
-    Thrust follows the squared flapping rate ``sigma' = 2 pi f A cos(Phi + phi)``, so its cycle mean
-    grows with ``(A f)^2`` and its ripple is at ``2 f``; the bias steers it through
-    ``sin(theta) / sin(bias_max)``. Scaled so that ``A = amp_max``, ``f = freq_max``,
-    ``theta = bias_max`` give a cycle-mean of ``f_max``; the instantaneous value is clipped at
-    ``2 f_max``.
-    """
-    return thrust_flapping_gain(flapping_gain(amp, freq, bias, fp), cos_phase, 2.0 * fp[3])
-
-
-@njit(cache=True)
-def flipper_thrust(model, amp, freq, sin_phase, cos_phase, bias, fp):
-    """Instantaneous thrust of one flipper, N; ``model`` 0 = ``fal``, 1 = ``flapping``.
-
-    ``sin_phase``/``cos_phase`` are of ``Phi + phi``; the flipping angle is
-    ``sigma = A sin(Phi + phi) + theta`` (seed eq. 5).
-    """
-    if model == 0:
-        return thrust_fal(amp * sin_phase + bias, fp)
-    return thrust_flapping(amp, freq, cos_phase, bias, fp)
-
-
-# ----------------------------------------------------------------------------------------------
-# Batched wrappers for Python callers (controllers' nominal model, tests). Shapes (n, 3).
-
-
-@njit(cache=True)
-def body_accel_batch(nu, tau, plant):
-    """Batched ``body_accel``: ``nu``, ``tau`` of shape (n, 3), ``plant`` (9,) or (n, 9); returns (n, 3)."""
-    out = np.empty_like(nu)
-    p2 = plant.reshape(-1, 9)
-    for i in range(nu.shape[0]):
-        row = i if p2.shape[0] > 1 else 0
-        a, b, c = body_accel(nu[i, 0], nu[i, 1], nu[i, 2], tau[i, 0], tau[i, 1], tau[i, 2], p2, row)
-        out[i, 0] = a
-        out[i, 1] = b
-        out[i, 2] = c
-    return out

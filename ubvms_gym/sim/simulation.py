@@ -1,7 +1,7 @@
 """The batched simulation both envs are shells around: the kernel's arrays for n vehicles.
 
-``Simulation`` owns the arrays of ``ubvms_gym.sim.kernel`` and calls its step; the single env uses
-n = 1, the vector env any n.
+``Simulation`` owns the arrays of ``ubvms_gym.sim.kernel`` (as attributes, and as its ``EnvState``,
+``EnvParams`` and ``StepOutput``) and calls its step; the single env uses n = 1, the vector env any n.
 """
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ import math
 import numpy as np
 
 from ubvms_gym.sim import kernel as K
-from ubvms_gym.sim.disturbances import IMPULSE, STEP, compile_specs
+from ubvms_gym.sim.disturbances import IMPULSE, N_SLOTS, STEP, compile_specs
 from ubvms_gym.sim.flippers import pseudo_inverse
 from ubvms_gym.sim.params import THRUST_MODELS, PlantParams
 from ubvms_gym.sim.task import ACTION_MODES, POSITION_BOUND, VELOCITY_BOUND, TaskConfig
@@ -63,10 +63,9 @@ class Simulation:
         self.target = np.zeros((n, 3))
         self.cmd = np.zeros((n, 16))
         self.plant = np.tile(self.plant_base, (n, 1))
-        self.dval = np.zeros((n, nd, 6))
+        self.dval = np.zeros((n, nd, N_SLOTS))
         self.dstate = np.zeros((n, nd))
         self.rng = np.zeros(n, dtype=np.uint64)
-        self.work = np.zeros((n, K.N_WORK))
         self.obs = np.zeros((n, K.OBS_DIM), dtype=np.float32)
         self.rew = np.zeros(n)
         self.term = np.zeros(n, dtype=np.bool_)
@@ -77,19 +76,20 @@ class Simulation:
         self.info_tau = np.zeros((n, 3))
         self.info_f = np.zeros((n, 4))
         self.status = np.zeros(n, dtype=np.int64)
+        #: The kernel's structures, over the same arrays as the attributes above (which stay the
+        #: way to read and write them in place).
+        self.env_state = K.EnvState(**{f: getattr(self, f) for f in K.EnvState._fields})
+        self.params = K.EnvParams(**{f: getattr(self, f) for f in K.EnvParams._fields})
+        self.out = K.StepOutput(**{f: getattr(self, f) for f in K.StepOutput._fields})
+        # Plain tuples for the call: numba types them in C, a NamedTuple costs 2 us per call.
+        self._args = (tuple(self.env_state), tuple(self.params), tuple(self.out))
         self._no_action = np.zeros((n, config.action_dim))
         self._all = np.ones(n, dtype=np.bool_)
         self._none = np.zeros(n, dtype=np.bool_)
         self._kernel = K.step_batch_parallel if parallel else K.step_batch_serial
 
     def _call(self, actions: np.ndarray, reset_mask: np.ndarray) -> None:
-        self._kernel(
-            actions, reset_mask, self.state, self.target, self.cmd, self.cfg, self.fp, self.b,
-            self.b_pinv, self.cap, self.pose_lo, self.pose_hi, self.plant_base, self.plant,
-            self.codes, self.dlo, self.dhi, self.dval, self.dstate, self.rng, self.work, self.obs,
-            self.rew, self.term, self.trunc, self.diverged, self.info_err, self.info_d,
-            self.info_tau, self.info_f, self.status,
-        )  # fmt: skip
+        self._kernel(actions, reset_mask, *self._args)
 
     def reset(self, mask: np.ndarray | None = None) -> None:
         """Start new episodes for the envs in ``mask`` (all when None), drawing from their streams."""
