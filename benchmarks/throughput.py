@@ -1,6 +1,6 @@
 """Throughput of ``UBVMS-Station-v0`` against gymnasium's own envs, measured in one run.
 
-    python benchmarks/throughput.py [--json PATH] [--quick]
+    python benchmarks/throughput.py [--json PATH] [--quick] [--against TREE]
 
 Rows (medians of several repeats, each reference measured in the same process, interleaved):
 
@@ -14,6 +14,10 @@ Rows (medians of several repeats, each reference measured in the same process, i
   same on an empty cache (the one-off compile cost of a fresh install);
 * hooks for rows owned elsewhere (``measure_dobc_decisions``, ``measure_leaderboard_run_time``),
   skipped with a note until filled in.
+
+``--against TREE`` instead measures the single env and the 4096-env vector env (serial and threaded
+builds) with this checkout's package and another's (``git worktree add --detach /tmp/base <commit>``)
+in two alternating worker processes, and prints the ratios: a regression check on a shared machine.
 
 Then the issue's targets, each ``MET`` or ``short by X (ratio R)``. ``--json`` writes every number
 (with the per-repeat samples) and the machine: CPU model, cores, load average, library versions.
@@ -43,6 +47,7 @@ import gymnasium as gym
 import numpy as np
 
 import ubvms_gym
+from ubvms_gym.io import atomic_write
 
 ENV_ID = "UBVMS-Station-v0"
 VECTOR_SIZES = (1, 64, 1024, 4096)
@@ -555,12 +560,105 @@ def render_markdown(rows: list[Row], targets: list[tuple[Target, str]], info: di
     return "\n".join(lines)
 
 
+# ----------------------------------------------------------------------------------------------
+# A/B against another checkout (``--against TREE``): the same rows in two worker processes, one
+# importing each tree's ``ubvms_gym``, asked in alternation so that load drifts hit both alike.
+
+_AB_WORKER = """
+import sys, time
+import gymnasium as gym
+import ubvms_gym
+
+def vector(n, threads):
+    env = gym.make_vec("UBVMS-Station-v0", num_envs=n, vectorization_mode="vector_entry_point", threads=threads)
+    env.reset(seed=0)
+    env.action_space.seed(0)
+    actions = [env.action_space.sample() for _ in range(8)]
+    k = [0]
+    def chunk():
+        env.step(actions[k[0] % 8])
+        k[0] += 1
+        return n
+    return chunk
+
+def single():
+    env = gym.make("UBVMS-Station-v0")
+    env.reset(seed=0)
+    env.action_space.seed(0)
+    actions = [env.action_space.sample() for _ in range(1024)]
+    k = [0]
+    def chunk():
+        for _ in range(256):
+            _, _, term, trunc, _ = env.step(actions[k[0] % 1024])
+            k[0] += 1
+            if term or trunc:
+                env.reset()
+        return 256
+    return chunk
+
+rows = {"single": single(), "vector_4096_serial": vector(4096, False), "vector_4096_threaded": vector(4096, True)}
+for chunk in rows.values():
+    for _ in range(3):
+        chunk()
+print("ready", flush=True)
+for line in sys.stdin:
+    name, seconds = line.split()
+    chunk, done, t0 = rows[name], 0, time.perf_counter()
+    while time.perf_counter() - t0 < float(seconds):
+        done += chunk()
+    print(done / (time.perf_counter() - t0), flush=True)
+"""
+AB_ROWS = ("single", "vector_4096_serial", "vector_4096_threaded")
+
+
+def compare_trees(mine: str, other: str, opts: Options) -> str:
+    """Median steps/s of ``AB_ROWS`` with this tree's package and ``other``'s, and their ratio."""
+    procs = {}
+    for name, tree in (("this", mine), ("other", other)):
+        env = {**os.environ, "PYTHONPATH": os.path.abspath(tree)}
+        procs[name] = subprocess.Popen(
+            [sys.executable, "-c", _AB_WORKER],
+            cwd=tree,
+            env=env,
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            text=True,
+        )
+    for p in procs.values():
+        if p.stdout.readline().strip() != "ready":
+            raise RuntimeError("an A/B worker failed to start")
+    samples: dict[tuple[str, str], list[float]] = {}
+    for r in range(opts.repeats):
+        for row in AB_ROWS:
+            for name in ("this", "other") if r % 2 == 0 else ("other", "this"):
+                time.sleep(0.2)  # let the other worker's OpenMP threads stop spinning
+                procs[name].stdin.write(f"{row} {opts.seconds}\n")
+                procs[name].stdin.flush()
+                samples.setdefault((row, name), []).append(float(procs[name].stdout.readline()))
+    for p in procs.values():
+        p.stdin.close()
+        p.wait()
+    lines = [f"A/B, medians of {opts.repeats} alternating repeats: this {mine} vs other {other}"]
+    for row in AB_ROWS:
+        a, b = statistics.median(samples[(row, "this")]), statistics.median(samples[(row, "other")])
+        lines.append(f"{row:22s} this {_fmt(a):>12s}  other {_fmt(b):>12s}  ratio {a / b:.3f}")
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--json", metavar="PATH", help="write every number and the machine info to PATH")
     parser.add_argument("--quick", action="store_true", help="fewer and shorter repeats")
+    parser.add_argument(
+        "--against",
+        metavar="TREE",
+        help="instead: A/B ratios of this tree's package to another checkout's (e.g. a `git worktree`)",
+    )
     args = parser.parse_args(argv)
     opts = Options(quick=args.quick)
+    if args.against:
+        print(compare_trees(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), args.against, opts))
+        return 0
     load_before = os.getloadavg() if hasattr(os, "getloadavg") else None
     rows: list[Row] = []
     for measure in MEASUREMENTS:
@@ -578,10 +676,7 @@ def main(argv: list[str] | None = None) -> int:
             "targets": [{"name": t.name, "row": t.row, "bound": t.bound, "status": s} for t, s in targets],
             "markdown": render_markdown(rows, targets, info),
         }
-        os.makedirs(os.path.dirname(os.path.abspath(args.json)), exist_ok=True)
-        with open(args.json, "w") as f:
-            json.dump(payload, f, indent=2)
-            f.write("\n")
+        atomic_write(args.json, json.dumps(payload, indent=2) + "\n")
     return 0
 
 

@@ -1,10 +1,10 @@
-"""The compiled step kernel against a plain NumPy reference of the same equations (SPEC sections 1-4).
+"""The compiled step kernel against its plain NumPy statement, ``ubvms_gym.sim.reference`` (SPEC 1-4).
 
-The reference below lives only here: direct ``np.sin``/``np.cos`` at every RK4 stage (the kernel
-advances the flapping phases by angle addition and uses its own branch-free sine), the two thrust
-models written from their formulas, the disturbance types evaluated at the stage times, the action
-scaling and, for wrench actions, the allocation ``F = B^+ tau`` and the inverse thrust model. The
-kernel must agree with it to 1e-12 on positions and velocities over a few control steps, for both
+The reference uses direct ``np.sin``/``np.cos`` at every RK4 stage (the kernel advances the flapping
+phases by angle addition and uses its own branch-free sine), the two thrust models written from
+their formulas, the disturbance types evaluated at the stage times, the action scaling and, for
+wrench actions, the allocation ``F = B^+ tau`` and the inverse thrust model. The kernel must agree
+with it to 1e-12 on positions and velocities over a few control steps, for both
 action modes, both thrust models, constant / sinusoid / step / impulse kinematic and matched
 disturbances, perturbed plants and quadratic damping, and for its serial, threaded and ``prange``
 builds alike (which must agree with each other exactly).
@@ -25,7 +25,7 @@ import pytest
 import ubvms_gym  # noqa: F401  (registers the env)
 from ubvms_gym.sim import Simulation, TaskConfig
 from ubvms_gym.sim import kernel as K
-from ubvms_gym.sim.params import NOMINAL_FLIPPERS
+from ubvms_gym.sim import reference as R
 
 TOL = 1e-12
 DATA = Path(__file__).with_name("data")
@@ -63,158 +63,6 @@ DISTURBANCE_SETS: dict[str, list[dict[str, Any]]] = {
 
 
 # ----------------------------------------------------------------------------------------------
-# The reference (NumPy, one vector entry per env).
-
-
-def _fal(e: np.ndarray, alpha: float, delta: float) -> np.ndarray:
-    """Han's fal: |e|^alpha sign(e) beyond delta, e / delta^(1 - alpha) inside."""
-    return np.where(np.abs(e) > delta, np.sign(e) * np.abs(e) ** alpha, e / delta ** (1.0 - alpha))
-
-
-def _fal_inverse(y: np.ndarray, alpha: float, delta: float) -> np.ndarray:
-    return np.where(np.abs(y) > delta**alpha, np.sign(y) * np.abs(y) ** (1.0 / alpha), y * delta ** (1.0 - alpha))
-
-
-def ref_flipper_params(actions: np.ndarray, mode: str, model: str) -> np.ndarray:
-    """Actions (n, 16) or (n, 3) to physical flipper parameters (n, 4, [A, f, phi, theta])."""
-    fl = NOMINAL_FLIPPERS
-    a = np.clip(actions, -1.0, 1.0)
-    n = a.shape[0]
-    out = np.zeros((n, 4, 4))
-    if mode == "flipper":
-        a = a.reshape(n, 4, 4)
-        out[..., 0] = fl.amp_max * 0.5 * (a[..., 0] + 1.0)
-        out[..., 1] = fl.freq_max * 0.5 * (a[..., 1] + 1.0)
-        out[..., 2] = math.pi * a[..., 2]
-        out[..., 3] = fl.bias_max * a[..., 3]
-        return out
-    tau = a * fl.wrench_capacity()
-    forces = tau @ np.linalg.pinv(fl.allocation_matrix()).T  # F = B^+ tau, (n, 4)
-    peak = np.abs(forces).max(axis=1, keepdims=True)
-    forces = np.where(peak > fl.f_max, forces * fl.f_max / np.maximum(peak, 1e-300), forces)
-    forces = np.clip(forces, -fl.f_max, fl.f_max)
-    if model == "fal":
-        out[..., 3] = np.clip(_fal_inverse(forces / fl.k_f, fl.alpha, fl.delta), -fl.bias_max, fl.bias_max)
-    else:
-        out[..., 0] = fl.amp_max * np.sqrt(np.abs(forces) / fl.f_max)
-        out[..., 1] = fl.freq_max
-        out[..., 2] = 0.25 * math.pi * np.arange(4)
-        out[..., 3] = np.where(forces >= 0.0, fl.bias_max, -fl.bias_max)
-    return out
-
-
-def ref_thrust(model: str, params: np.ndarray, angle: np.ndarray) -> np.ndarray:
-    """Thrust (n, 4), N, at flapping angle ``angle = Phi + phi`` (n, 4), straight from the formulas."""
-    fl = NOMINAL_FLIPPERS
-    amp, freq, bias = params[..., 0], params[..., 1], params[..., 3]
-    if model == "fal":
-        sigma = amp * np.sin(angle) + bias
-        return np.clip(fl.k_f * _fal(sigma, fl.alpha, fl.delta), -fl.f_max, fl.f_max)
-    rate = (2.0 * math.pi * freq * amp * np.cos(angle)) / (2.0 * math.pi * fl.freq_max * fl.amp_max)
-    f = 2.0 * fl.f_max * rate**2 * np.sin(bias) / math.sin(fl.bias_max)
-    return np.clip(f, -2.0 * fl.f_max, 2.0 * fl.f_max)
-
-
-def ref_disturbances(t: np.ndarray, specs: list[dict[str, Any]], dval: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Kinematic d (n, 3; earth) and matched wrench (n, 3; body) at times t (n,), deterministic types."""
-    n = t.shape[0]
-    kin = np.zeros((n, 3))
-    mat = np.zeros((n, 3))
-    for k, spec in enumerate(specs):
-        v0, v1, v2, direction = dval[:, k, 0], dval[:, k, 1], dval[:, k, 2], dval[:, k, 3]
-        typ = spec["type"]
-        if typ == "constant":
-            val = v0
-        elif typ == "step":
-            val = np.where((t >= v1) & (t < v1 + v2), v0, 0.0)
-        elif typ == "sinusoid":
-            val = v0 * np.sin(2.0 * math.pi * v1 * t + v2)
-        elif typ == "impulse":
-            val = np.where((t >= v1) & (t < v1 + v2), v0 / v2, 0.0)
-        else:
-            raise AssertionError(f"the reference covers deterministic types only, not {typ!r}")
-        if spec["channel"] == "observation":
-            continue
-        target = kin if spec["channel"] == "kinematic" else mat
-        axis = spec["axis"]
-        if axis in ("xy", "uv"):
-            target[:, 0] += val * np.cos(direction)
-            target[:, 1] += val * np.sin(direction)
-        else:
-            target[:, {"x": 0, "y": 1, "psi": 2, "u": 0, "v": 1, "r": 2}[axis]] += val
-    return kin, mat
-
-
-def ref_step(
-    before: dict[str, np.ndarray], actions: np.ndarray, config: TaskConfig, specs: list[dict[str, Any]] | None = None
-) -> dict[str, np.ndarray]:
-    """One control step of every env from the kernel arrays ``before`` (copies taken before it)."""
-    fl = NOMINAL_FLIPPERS
-    b = fl.allocation_matrix()
-    specs = list(config.disturbances) if specs is None else specs
-    dt = config.control_period
-    nsub = config.substeps
-    h = dt / nsub
-    params = ref_flipper_params(actions, config.action_mode, config.thrust_model)
-    state = before["state"]
-    plant = before["plant"]
-    m1, m2, m6, d1, d2, d6, q1, q2, q6 = plant.T
-    angle0 = state[:, K.S_PHASE : K.S_PHASE + 4] + params[..., 2]
-    omega = 2.0 * math.pi * params[..., 1]
-
-    def wrench(tau_in_step: float, t_abs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        f = ref_thrust(config.thrust_model, params, angle0 + omega * tau_in_step)
-        kin, mat = ref_disturbances(t_abs, specs, before["dval"])
-        return f @ b.T + mat, kin, f
-
-    def deriv(s: np.ndarray, tau: np.ndarray, kin: np.ndarray) -> np.ndarray:
-        x, y, psi, u, v, r = s.T
-        du = (m2 * v * r - (d1 + q1 * np.abs(u)) * u + tau[:, 0]) / m1
-        dv = (-m1 * u * r - (d2 + q2 * np.abs(v)) * v + tau[:, 1]) / m2
-        dr = ((m1 - m2) * u * v - (d6 + q6 * np.abs(r)) * r + tau[:, 2]) / m6
-        dx = np.cos(psi) * u - np.sin(psi) * v + kin[:, 0]
-        dy = np.sin(psi) * u + np.cos(psi) * v + kin[:, 1]
-        return np.stack([dx, dy, r + kin[:, 2], du, dv, dr], axis=1)
-
-    s = state[:, :6].copy()
-    t = state[:, K.S_T].copy()  # the substeps' clock, advanced by h as the kernel's is
-    f_mean = np.zeros((state.shape[0], 4))
-    for k in range(nsub):
-        tau0, kin0, f0 = wrench(k * h, t)
-        taum, kinm, fm = wrench(k * h + 0.5 * h, t + 0.5 * h)
-        tau1, kin1, f1 = wrench(k * h + h, t + h)
-        k1 = deriv(s, tau0, kin0)
-        k2 = deriv(s + 0.5 * h * k1, taum, kinm)
-        k3 = deriv(s + 0.5 * h * k2, taum, kinm)
-        k4 = deriv(s + h * k3, tau1, kin1)
-        s = s + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-        f_mean += (f0 + 4.0 * fm + f1) / (6.0 * nsub)  # Simpson's rule over the substep
-        t = t + h
-    s[:, 2] = np.remainder(s[:, 2] + math.pi, 2.0 * math.pi) - math.pi  # psi wrapped
-    s[:, 2] = np.where(s[:, 2] == -math.pi, math.pi, s[:, 2])
-    phases = np.remainder(state[:, K.S_PHASE : K.S_PHASE + 4] + omega * dt, 2.0 * math.pi)
-    tau_mean = f_mean @ b.T
-    tau_n = tau_mean / fl.wrench_capacity()
-    w = config.reward_weights
-    err = before["target"][:, :2] - s[:, :2]
-    e_psi = np.remainder(before["target"][:, 2] - s[:, 2] + math.pi, 2.0 * math.pi) - math.pi
-    cost = (
-        w["pos"] * np.minimum((err**2).sum(axis=1), 25.0)
-        + w["psi"] * e_psi**2
-        + w["effort"] * (tau_n**2).sum(axis=1)
-        + w["rate"] * ((tau_n - state[:, K.S_PREV : K.S_PREV + 3]) ** 2).sum(axis=1)
-    )
-    return {
-        "eta_nu": s,
-        "phases": phases,
-        "f_mean": f_mean,
-        "tau_mean": tau_mean,
-        "reward": -cost * dt,
-        "params": params,
-    }
-
-
-# ----------------------------------------------------------------------------------------------
 # Helpers.
 
 
@@ -245,7 +93,7 @@ def _random_actions(rng: np.random.Generator, sim: Simulation) -> np.ndarray:
 
 
 def _assert_step_matches(sim: Simulation, before: dict[str, np.ndarray], actions: np.ndarray) -> None:
-    ref = ref_step(before, actions, sim.config)
+    ref = R.step(before, actions, sim.config)
     ok = ~sim.term
     assert ok.all(), "no env should end in these short runs"
     np.testing.assert_allclose(sim.cmd.reshape(-1, 4, 4), ref["params"], rtol=0, atol=1e-14)
@@ -255,7 +103,7 @@ def _assert_step_matches(sim: Simulation, before: dict[str, np.ndarray], actions
     np.testing.assert_allclose(sim.info_tau, ref["tau_mean"], rtol=0, atol=1e-11)
     np.testing.assert_allclose(sim.rew, ref["reward"], rtol=0, atol=1e-12)
     np.testing.assert_allclose(sim.state[:, K.S_T], before["state"][:, K.S_T] + sim.config.control_period, atol=1e-12)
-    kin, _ = ref_disturbances(sim.state[:, K.S_T], list(sim.config.disturbances), before["dval"])
+    kin, _ = R.disturbances(sim.state[:, K.S_T], list(sim.config.disturbances), before["dval"])
     np.testing.assert_allclose(sim.info_d, kin, rtol=0, atol=1e-12)
 
 
@@ -315,7 +163,7 @@ def test_observation_and_resets_follow_the_state() -> None:
         actions = _random_actions(rng, sim)
         sim.step(actions, mask)
         stepped = ~mask
-        ref = ref_step(before, actions, sim.config)
+        ref = R.step(before, actions, sim.config)
         np.testing.assert_allclose(sim.state[stepped, :6], ref["eta_nu"][stepped], rtol=0, atol=TOL)
         assert np.all(sim.state[mask, 3:] == 0.0) and np.all(sim.rew[mask] == 0.0)
         measured = sim.state[:, :6].copy()
@@ -384,7 +232,7 @@ def test_gauss_markov_and_white_noise_are_held_over_the_step_at_their_drawn_valu
         before["dval"] = before["dval"].copy()
         before["dval"][:, :, 0] = sim.dstate
         held = [{**spec, "type": "constant"} for spec in dist]
-        ref = ref_step(before, actions, sim.config, specs=held)
+        ref = R.step(before, actions, sim.config, specs=held)
         np.testing.assert_allclose(sim.state[:, :6], ref["eta_nu"], rtol=0, atol=TOL)
 
 

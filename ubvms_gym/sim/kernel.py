@@ -21,29 +21,29 @@ Data, as gymnax separates EnvState from EnvParams (n envs, nd disturbances):
                    truncated, diverged, info arrays and the per-env ``status``.
 The entry points take the three as plain tuples in field order (``tuple(env_state)``): numba's
 dispatcher types a plain tuple in C but a NamedTuple in Python, 2 us more per call (a fifth of a
-single-env step). Inside, they are NamedTuples again and every stage reads fields by name.
+single-env step). Inside, they are NamedTuples again, and ``step_rows`` reads their fields by name.
 
-Stages, one small compiled function each, driven by ``step_rows``: ``reset_env``,
-``flipper_commands`` (action to flipper parameters), ``advance_processes`` (the stochastic
-disturbances), ``load_lane`` and ``stage_disturbances`` (one env into the block's scratch),
-``integrate`` (RK4 over the block), ``advance_state`` and ``reward_and_termination``, ``observe``,
-``write_info``.
+Stages, one small compiled function each, run by ``step_rows`` over a block of ``LANES`` envs:
+``reset_env`` (per reset row), ``flipper_commands`` (action to flipper parameters),
+``advance_processes`` (the stochastic disturbances), ``load_lanes`` and ``stage_disturbances`` (the
+block's scratch), ``integrate`` (RK4 over the block), ``advance_state``, ``step_wrench``,
+``reward_and_termination``, ``observe``, ``write_info``.
 
-How it is fast. ``step_rows`` steps a range of rows in blocks of ``LANES`` envs. Per block, scalar
-code prepares each env (actions, disturbance processes, the plant disturbances at the RK4 stage
-times) into a structure-of-arrays scratch ``lane[field * LANES + env]``; ``_integrate_block`` then
-runs the substeps as loops over the block's envs whose bodies are branch-free scalar physics
-(``ubvms_gym.sim.physics``), which LLVM vectorises across envs; scalar code finishes each env
-(reward, termination, observation, info). Two rules keep it so. No call inside a per-env loop takes
-a shared array: numba increfs and decrefs every array argument of a call with an atomic instruction
-(a NamedTuple of arrays: every member), and on arrays shared by threads those cache lines ping-pong
-between cores (the old kernel spent two thirds of its time there, which is also why its threaded
-build did not scale); so the per-env stages are inlined (``inline="always"``) and the lane loops
-call scalar functions only. No libm call inside a lane loop (``physics.sincos``), so the loops
-vectorise. The threaded build runs ``prange`` over a few slices of the batch; the vector env calls
-it through ``AdaptiveStepBatch``, which falls back to the serial build while the machine's cores are
-busy with other work (OpenMP's spinning threads then make the threaded build several times slower
-than serial).
+How it is fast. Per block, the preparing stages write each stepped env into a structure-of-arrays
+scratch ``lane[field * LANES + env]`` (and the plant disturbances at the RK4 stage times into
+``tab``); ``_integrate_block`` then runs the substeps as loops over the block's envs whose bodies
+are branch-free scalar physics (``ubvms_gym.sim.physics``), which LLVM vectorises across envs; the
+finishing stages read the lanes back. Two rules keep it so. No call inside a per-env loop takes an
+array: numba increfs and decrefs every array argument of a call (and every member of a NamedTuple
+argument, and every field read of one) with an atomic instruction, and on arrays shared by threads
+those cache lines ping-pong between cores (a kernel once spent two thirds of its time there). So
+the stages take the arrays they use and loop over the block's rows themselves (a call per block,
+not per env), ``step_rows`` reads the structures' fields once, and the per-env loops call scalar
+functions and a few small ones LLVM can inline (``rng_normal``, ``action_to_flipper_params``,
+``flapping_gain``, ``allocate_terms``, ``invert_flipper``). No libm call inside a lane loop (``physics.sincos``), so the loops vectorise. The
+threaded build runs ``prange`` over a few slices of the batch; the vector env calls it through
+``AdaptiveStepBatch``, which falls back to the serial build while the machine's cores are busy with
+other work (OpenMP's spinning threads then make the threaded build several times slower than serial).
 """
 
 from __future__ import annotations
@@ -541,7 +541,7 @@ def _integrate_block(lane, tab, m, kc, nsub, varying, model, sqrt_alpha):
             lane[(F_FMEAN + j) * L + e] -= w * f
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def integration_constants(fp, b, c):
     """The constants ``kc`` of ``_integrate_block`` (indices ``K_*``)."""
     kc = np.empty(N_K)
@@ -727,6 +727,7 @@ def write_info(b0, b1, state, target, codes, dval, dstate, info_err, info_d):
         info_err[i, 0] = target[i, 0] - state[i, 0]
         info_err[i, 1] = target[i, 1] - state[i, 1]
         info_err[i, 2] = wrap_angle(target[i, 2] - state[i, 2])
+        # The sum of stage_disturbances once more: a helper taking the arrays would cost refcounts per env.
         t = state[i, S_T]
         kx, ky, kp, mu, mv, mr = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
         for k in range(codes.shape[0]):
@@ -761,7 +762,7 @@ def check_actions(lo, hi, actions, reset_mask, status):
     return ok
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def step_constants(cfg, codes):
     """The call's ``StepConstants`` from ``cfg`` and the disturbance codes (nd, 3)."""
     dt = cfg[C_DT]
@@ -779,7 +780,8 @@ def step_constants(cfg, codes):
     return StepConstants(dt, nsub, dt / nsub, mode, model, varying, nstage, bound2, cmax, cfg[C_VEL_BOUND])
 
 
-@njit(cache=True, nogil=True)
+# Inlined into the builds: for the single env (a batch of one) the call itself costs 0.4 us.
+@njit(cache=True, nogil=True, inline="always")
 def step_rows(lo, hi, check, actions, reset_mask, es, ep, out):
     """Step (or reset, per ``reset_mask``) envs lo..hi-1 of ``es`` (EnvState), leaving the others untouched.
 
