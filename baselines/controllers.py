@@ -22,7 +22,6 @@ about ``x2' dt / 2``). Heading errors wrap to (-pi, pi].
 from __future__ import annotations
 
 import dataclasses
-import math
 from typing import Annotated, Any, ClassVar
 
 import numpy as np

@@ -151,7 +151,6 @@ def test_import_of_the_env_loads_no_learning_library() -> None:
 MAX_FUNCTION_LINES = 80
 
 
-@pytest.mark.xfail(strict=True, reason="the kernel, the plots and TaskConfig.build are split up by issue 11's rooms")
 def test_functions_fit_on_a_screen() -> None:
     """No function in the package runs past 80 lines unless it says why in a ``# long:`` comment."""
     long = []
