@@ -470,7 +470,7 @@ class Target:
 
 
 TARGETS: list[Target] = [
-    Target("single env >= 0.5x Pendulum-v1", "single_env", 0.5, on="ratio"),
+    Target("single env >= 0.95x Pendulum-v1", "single_env", 0.95, on="ratio"),
     Target("vector env >= 5e6 env-steps/s at 4096 envs", "vector_env_4096", 5e6),
     Target("import + first step <= 10 s (warm cache)", "jit_single", 10.0, at_most=True),
     Target("DOBC >= 1e6 decisions/s batched", "dobc_decisions", 1e6),
