@@ -4,7 +4,11 @@
 
 Entrants: every baseline (``baselines.available()``) plus each trained agent found under
 ``--models`` (default ``agents/pretrained``). Writes ``LEADERBOARD.md``, ``results.csv``,
-``results.json`` and PNG plots to ``--out``, all atomically.
+``results.json`` (strict JSON: null for a non-finite value) and PNG plots to ``--out`` as one set:
+built in a staging folder beside it and swapped in with one rename (``ubvms_gym.io.result_set``),
+so ``--out`` always holds one complete run and nothing of an earlier one. ``--out`` must be a
+writable folder holding only files the leaderboard writes (``OUTPUTS``); it is checked before
+scoring.
 """
 
 from __future__ import annotations
@@ -12,9 +16,9 @@ from __future__ import annotations
 import argparse
 import csv
 import io
-import json
 import math
 import sys
+from collections import Counter
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -26,11 +30,21 @@ from tqdm import tqdm
 import baselines
 from ubvms_gym.eval.metrics import METRICS, evaluate
 from ubvms_gym.eval.rollout import run
-from ubvms_gym.io import atomic_save, atomic_write
+from ubvms_gym.io import atomic_save, atomic_write, check_result_folder, result_set, strict_json
 from ubvms_gym.sim import scenarios
 
 HEADLINE = ("return", "iae", "rms_psi", "chattering", "failure")
 ROOT = Path(__file__).resolve().parent
+#: The file names a leaderboard run writes into ``--out`` (glob patterns); nothing else may be there.
+OUTPUTS = (
+    "LEADERBOARD.md",
+    "results.csv",
+    "results.json",
+    "bar_*.png",
+    "trajectories_*.png",
+    "video_*.mp4",
+    "video_*.gif",
+)
 
 
 @dataclass
@@ -66,6 +80,9 @@ def agent_entrants(models: Path) -> list[Entrant]:
 
 def select(entrants: list[Entrant], names: Sequence[str] | None) -> list[Entrant]:
     """The named entrants (all when None); duplicate or unknown names raise ValueError."""
+    twice = sorted(n for n, k in Counter(names or ()).items() if k > 1)
+    if twice:
+        raise ValueError(f"entrant(s) {twice} named more than once")
     seen: dict[str, str] = {}
     for e in entrants:
         if e.name in seen:
@@ -88,11 +105,27 @@ def score(
     trajs: dict[str, dict[str, list]] = {s: {} for s in scenario_names}
     jobs = [(e, s) for e in entrants for s in scenario_names]
     for entrant, scen in tqdm(jobs, desc="leaderboard", unit="run", disable=not progress, file=sys.stderr):
-        episodes = run(entrant.make_policy, scen, seeds, env_kwargs=entrant.env_kwargs, entrant=entrant.name)
+        episodes = _episodes(entrant, scen, seeds)
         trajs[scen][entrant.name] = episodes
         for traj in episodes:
             rows.append({"entrant": entrant.name, "scenario": scen, "seed": traj.seed, **evaluate(traj)})
     return rows, trajs
+
+
+def _episodes(entrant: Entrant, scen: str, seeds: list[int]) -> list:
+    """The entrant's episodes: baselines in one batch, learned entrants one seed per batch.
+
+    A batched torch network's actions change with the batch size at float32 rounding (SAC's
+    returns moved by up to 2e-3 between 3 and 10 seeds), so a learned entrant (any source but
+    ``"baseline"``) runs each seed alone: its rows do not depend on ``--seeds``.
+    """
+    if entrant.source == "baseline":
+        return run(entrant.make_policy, scen, seeds, env_kwargs=entrant.env_kwargs, entrant=entrant.name)
+    return [
+        t
+        for s in seeds
+        for t in run(entrant.make_policy, scen, [s], env_kwargs=entrant.env_kwargs, entrant=entrant.name)
+    ]
 
 
 def aggregate(rows: list[dict]) -> dict[str, dict[str, dict[str, float]]]:
@@ -228,6 +261,40 @@ def plot_examples(out: Path, agg: dict, trajs: dict, top: int = 3) -> Path:
     return atomic_save(path, lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
 
 
+def write_results(
+    out: Path, entrants: list[Entrant], rows: list[dict], trajs: dict, suite: str, scen: list[str], seeds: list[int]
+) -> str:
+    """Write the markdown, CSV, JSON and plots into ``out``; returns the markdown."""
+    agg = aggregate(rows)
+    md = markdown(agg, rows, suite, seeds, {e.name: e.source for e in entrants})
+    atomic_write(out / "LEADERBOARD.md", md)
+    write_csv(out / "results.csv", rows)
+    payload = {
+        "suite": suite,
+        "scenarios": scen,
+        "seeds": seeds,
+        "aggregate": agg,
+        "ranking": ranking(agg),
+        "episodes": rows,
+    }
+    atomic_write(out / "results.json", strict_json(payload, indent=1))
+    plot_bars(out, agg)
+    plot_examples(out, agg, trajs)
+    return md
+
+
+def write_videos(out: Path, entrants: list[Entrant], agg: dict, scenario: str) -> None:
+    """``video_<entrant>.mp4`` of each top-3 entrant's seed-0 episode on ``scenario``."""
+    import gymnasium as gym
+
+    from ubvms_gym.viz.render import record_episode
+
+    for name in ranking(agg)[:3]:
+        e = next(x for x in entrants if x.name == name)
+        env = gym.make("UBVMS-Station-v0", scenario=scenario, render_mode="rgb_array", **e.env_kwargs)
+        record_episode(env, e.make_policy(env), out / f"video_{name}", seed=0)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter
@@ -262,36 +329,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         entrants = select(baseline_entrants() + (agent_entrants(models) if models.is_dir() else []), args.entrants)
     except ValueError as exc:
         parser.error(str(exc))
+    try:
+        check_result_folder(args.out, OUTPUTS)
+    except ValueError as exc:
+        parser.error(f"--out {exc}")
     seeds = list(range(args.seeds))
     rows, trajs = score(entrants, scen, seeds, progress=not args.no_progress)
-    agg = aggregate(rows)
-    out: Path = args.out
-    out.mkdir(parents=True, exist_ok=True)
-    sources = {e.name: e.source for e in entrants}
     suite_name = args.suite if not args.scenarios else "custom"
-    md = markdown(agg, rows, suite_name, seeds, sources)
-    atomic_write(out / "LEADERBOARD.md", md)
-    write_csv(out / "results.csv", rows)
-    payload = {
-        "suite": suite_name,
-        "scenarios": scen,
-        "seeds": seeds,
-        "aggregate": agg,
-        "ranking": ranking(agg),
-        "episodes": rows,
-    }
-    atomic_write(out / "results.json", json.dumps(payload, indent=1, allow_nan=True))
-    plot_bars(out, agg)
-    plot_examples(out, agg, trajs)
-    if args.video:
-        import gymnasium as gym
-
-        from ubvms_gym.viz.render import record_episode
-
-        for name in ranking(agg)[:3]:
-            e = next(x for x in entrants if x.name == name)
-            env = gym.make("UBVMS-Station-v0", scenario=scen[0], render_mode="rgb_array", **e.env_kwargs)
-            record_episode(env, e.make_policy(env), out / f"video_{name}", seed=0)
+    with result_set(args.out, OUTPUTS) as out:
+        md = write_results(out, entrants, rows, trajs, suite_name, scen, seeds)
+        if args.video:
+            write_videos(out, entrants, aggregate(rows), scen[0])
     print(md)
     return 0
 

@@ -9,6 +9,10 @@ current, amplitude 0.5 m/s, 0.5 rad/s), each 12 s, and writes:
   and controller the metrics (recovery time, deviation, IAE, peak input, observer error);
 - ``claims.md``: the same as markdown tables (generated from ``claims.json``).
 
+The set is built in a staging folder beside ``--out`` and swapped in with one rename
+(``ubvms_gym.io.result_set``): ``--out`` always holds one complete run. ``--out`` must be a
+writable folder holding only these files (``OUTPUTS``); it is checked before any episode runs.
+
 Action mode ``wrench`` (default): the seed's control input is the force tau itself and gives no
 actuator data; in wrench mode the env realises tau through the same allocation, 10 N per-flipper
 saturation and (exact, ``fal``) thrust inversion as flipper mode, which gives identical
@@ -20,7 +24,6 @@ disturbance) to score them.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 import time
@@ -35,7 +38,7 @@ import ubvms_gym  # noqa: F401  (registers the env)
 from ubvms_gym.eval import metrics as M
 from ubvms_gym.eval.rollout import run
 from ubvms_gym.eval.trajectory import Trajectory
-from ubvms_gym.io import atomic_save, atomic_write
+from ubvms_gym.io import atomic_save, atomic_write, check_result_folder, result_set, strict_json
 from ubvms_gym.sim import scenarios
 
 #: Every registered controller is run; the seed's three (and their comparisons) are judged.
@@ -57,6 +60,9 @@ S2_STEADY_FROM = 4.0
 S2_OBSERVER_FROM = 3.0
 #: Controller attributes recorded per step: the observer's estimate and the commanded wrench.
 RECORD = ("d_hat", "tau_command")
+
+#: The file names the reproduction writes into ``--out`` (glob patterns); nothing else may be there.
+OUTPUTS: tuple[str, ...] = ("claims.json", "claims.md", "fig[0-9]_*.png")
 
 SMC_CONTROLLERS = tuple(n for n, e in baselines.REGISTRY.items() if e.gains is baselines.SMCGains)
 
@@ -484,7 +490,7 @@ def reproduce(
     ``smc_gains`` override the seed's gains of the three sliding-mode controllers (default none).
     """
     smc_gains = dict(smc_gains or {})
-    out.mkdir(parents=True, exist_ok=True)
+    check_result_folder(out, OUTPUTS)
     t0 = time.perf_counter()
     runs: dict[str, dict[str, Trajectory]] = {}
     jobs = [(s, c) for s in ("paper_s1", "paper_s2") for c in CONTROLLERS]
@@ -515,7 +521,17 @@ def reproduce(
         "claims": judge(m),
         "metrics": m,
     }
-    atomic_write(out / "claims.json", json.dumps(data, indent=2) + "\n")
+    with result_set(out, OUTPUTS) as stage:
+        write_set(stage, data, runs, cap)
+    if verbose:
+        print_table(data)
+        print(f"\nwrote {len(FIGURES)} figures, claims.json and claims.md to {out} in {time.perf_counter() - t0:.1f} s")
+    return data
+
+
+def write_set(out: Path, data: dict[str, Any], runs: dict[str, dict[str, Trajectory]], cap: float) -> None:
+    """``claims.json`` (strict JSON), ``claims.md`` and the six figures, into ``out``."""
+    atomic_write(out / "claims.json", strict_json(data, indent=2) + "\n")
     atomic_write(out / "claims.md", claims_markdown(data))
     for fname, sc, kind, pair, title in FIGURES:
         if kind == "compare":
@@ -523,10 +539,6 @@ def reproduce(
             figure_compare(out / fname, sc, runs[sc], pair, title, cap)
         else:
             figure_observer(out / fname, sc, runs[sc], title)
-    if verbose:
-        print_table(data)
-        print(f"\nwrote {len(FIGURES)} figures, claims.json and claims.md to {out} in {time.perf_counter() - t0:.1f} s")
-    return data
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -557,6 +569,10 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as exc:
         ap.error(str(exc))
     smc_gains: dict[str, Any] = {name: getattr(parsed, name) for name in given}
+    try:
+        check_result_folder(args.out, OUTPUTS)
+    except ValueError as exc:
+        ap.error(f"--out {exc}")
     import matplotlib
 
     matplotlib.use("Agg")

@@ -1,12 +1,15 @@
-"""Make the README's figures with the project's own code: ``docs/frame.png`` and ``docs/trajectory.png``.
+"""Make the docs' figures with the project's own code: ``docs/figures/frame.png`` and ``trajectory.png``.
 
     python docs/make_figures.py                 # baselines.make(--policy) if it exists, else the PD below
+    python docs/make_figures.py --out /tmp/fig  # into another folder
     python docs/make_figures.py --policy pd     # the inline PD wrench controller
     python docs/make_figures.py --video docs/episode.mp4   # also record the frame's episode
 
 The frame: flipper actions (the seed's ``fal`` thrust model; the policy's biases plus a 15 deg,
 1 Hz flapping on every flipper) under a constant 0.25 m/s current, 3 s into the episode. The
 trajectory: one default episode (random Gauss-Markov current, ~0.2 m/s for seed 1) in wrench mode.
+Both are written as one set (``ubvms_gym.io.result_set``): built beside ``--out`` and swapped in
+with one rename; ``--out`` may hold only these two files.
 """
 
 from __future__ import annotations
@@ -22,13 +25,15 @@ from PIL import Image
 
 import ubvms_gym
 from ubvms_gym.eval.rollout import record_trajectory, rollout
-from ubvms_gym.io import atomic_save
+from ubvms_gym.io import atomic_save, check_result_folder, result_set
 from ubvms_gym.sim.flippers import wrench_to_flipper_action_batch
 from ubvms_gym.sim.params import THRUST_MODELS
 from ubvms_gym.viz.plotting import plot_trajectory
 from ubvms_gym.viz.video import record_episode
 
 DOCS = Path(__file__).resolve().parent
+#: The files of the set, the only ones allowed in ``--out``.
+OUTPUTS = ("frame.png", "trajectory.png")
 CURRENT = [{"channel": "kinematic", "type": "constant", "axis": "xy", "magnitude": 0.25, "direction": 2.4}]
 
 
@@ -98,32 +103,39 @@ def make_policy(name: str, env: gym.Env) -> Any:
     return PDWrench(env)
 
 
-def main() -> None:
+def draw_frame(out: Path, policy_name: str, seed: int, video: str | None) -> None:
+    """``out/frame.png``: 3 s of flapping under a constant current (and the episode's video)."""
+    kw = {"action_mode": "flipper", "disturbances": CURRENT, "initial_pose": [-1.1, -0.7, 0.8]}
+    env = gym.make(ubvms_gym.ENV_ID, render_mode="rgb_array", **kw)
+    policy = Flapping(make_policy(policy_name, env))  # so the frame shows the flippers flapping
+    frames: list[np.ndarray] = []  # 3 s, rendered every step: the trail is made of the rendered positions
+    rollout(env, policy, [seed], max_steps=60, on_step=lambda *_: frames.append(env.render()))
+    atomic_save(out / "frame.png", lambda tmp: Image.fromarray(frames[-1]).save(tmp, format="PNG"))
+    if video:
+        print("wrote", record_episode(env, policy, video, seed=seed))
+    env.close()
+
+
+def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--policy", default="dobc_antsmc", help="baselines.make name, or 'pd'")
     parser.add_argument("--seed", type=int, default=1, help="reset seed (seed 1: a ~0.2 m/s current)")
     parser.add_argument("--scenario", default=None, help="scenario for the trajectory figure")
     parser.add_argument("--video", default=None, help="also record the frame's episode to this path")
-    args = parser.parse_args()
+    parser.add_argument("--out", type=Path, default=DOCS / "figures", help="output folder (default docs/figures)")
+    args = parser.parse_args(argv)
+    try:
+        check_result_folder(args.out, OUTPUTS)
+    except ValueError as exc:
+        parser.error(f"--out {exc}")
     print(f"ubvms_gym {ubvms_gym.__version__}")
-
-    kw = {"action_mode": "flipper", "disturbances": CURRENT, "initial_pose": [-1.1, -0.7, 0.8]}
-    env = gym.make(ubvms_gym.ENV_ID, render_mode="rgb_array", **kw)
-    policy = Flapping(make_policy(args.policy, env))  # so the frame shows the flippers flapping
-    frames: list[np.ndarray] = []  # 3 s, rendered every step: the trail is made of the rendered positions
-    rollout(env, policy, [args.seed], max_steps=60, on_step=lambda *_: frames.append(env.render()))
-    atomic_save(DOCS / "frame.png", lambda tmp: Image.fromarray(frames[-1]).save(tmp, format="PNG"))
-    print("wrote", DOCS / "frame.png")
-    if args.video:
-        print("wrote", record_episode(env, policy, args.video, seed=args.seed))
-    env.close()
-
-    env = gym.make(ubvms_gym.ENV_ID, action_mode="wrench", scenario=args.scenario)
-    policy = make_policy(args.policy, env)
-    traj = record_trajectory(env, policy, seed=args.seed)
-    plot_trajectory(traj, DOCS / "trajectory.png")
-    print("wrote", DOCS / "trajectory.png")
-    env.close()
+    with result_set(args.out, OUTPUTS) as stage:
+        draw_frame(stage, args.policy, args.seed, args.video)
+        env = gym.make(ubvms_gym.ENV_ID, action_mode="wrench", scenario=args.scenario)
+        traj = record_trajectory(env, make_policy(args.policy, env), seed=args.seed)
+        plot_trajectory(traj, stage / "trajectory.png")
+        env.close()
+    print("wrote", args.out / "frame.png", "and", args.out / "trajectory.png")
 
 
 if __name__ == "__main__":

@@ -750,7 +750,10 @@ def test_leaderboard_writes_every_output_atomically_and_a_failed_plot_keeps_the_
     assert leaderboard.main(argv) == 0
     files = sorted(out.iterdir())
     assert {"LEADERBOARD.md", "results.csv", "results.json", "bar_return.png"} <= {p.name for p in files}
-    assert set(files) == set(written), "every output must go through ubvms_gym.io.atomic_write/atomic_save"
+    # every output goes through ubvms_gym.io.atomic_write/atomic_save, into one staging folder beside out
+    assert {p.name for p in files} == {p.name for p in written}, "every output must go through atomic_write/atomic_save"
+    assert len({p.parent for p in written}) == 1 and written[0].parent.parent == out.parent
+    assert written[0].parent.name.startswith(".lb.new-") and not written[0].parent.exists()
     before = {p.name: p.read_bytes() for p in files}
 
     def failing_savefig(self: Figure, fname: Any, *args: Any, **kwargs: Any) -> None:
@@ -760,10 +763,11 @@ def test_leaderboard_writes_every_output_atomically_and_a_failed_plot_keeps_the_
     monkeypatch.setattr(Figure, "savefig", failing_savefig)
     with pytest.raises(OSError, match="disk full"):
         leaderboard.main(argv)
-    assert _temp_files(out) == []
+    assert _temp_files(out) == [] and sorted(tmp_path.iterdir()) == [out]  # no staging folder left
     for name, data in before.items():
         if name.endswith(".png"):
             assert (out / name).read_bytes() == data, name  # the failed plot left the old one intact
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before  # and the whole old set
 
 
 def test_failed_checkpoint_save_keeps_the_previous_complete_checkpoint(tmp_path: Path) -> None:

@@ -3,8 +3,13 @@
 ``rollout(env, policy, seeds)`` steps either the native vector env (sub-env i reset with
 ``seeds[i]``, every seed in one batch) or a single env with any wrappers (one episode per seed, in
 turn; ``on_step`` runs after the reset and after every step, e.g. to ``render()`` a video frame).
-Sub-env i seeded with ``seeds[i]`` gives exactly the single-env episode of that seed. ``run`` builds
-the vector env for a scenario and rolls out; ``record_trajectory`` records one single-env episode.
+Sub-env i seeded with ``seeds[i]`` gives exactly the single-env episode of that seed when the
+policy's action for a row depends on that row alone, computed the same way at any batch size (the
+baselines: float64 NumPy per row). It does not hold bit for bit for a batched torch network (the SB3
+agents): torch picks its matmul kernels by batch size, so actions differ at float32 rounding (about
+1e-7) between batch sizes and episodes drift apart from there (returns by up to about 1e-3). Run such
+a policy one seed per batch where rows must not depend on the batch (the leaderboard does). ``run``
+builds the vector env for a scenario and rolls out; ``record_trajectory`` records one single-env episode.
 
 A policy is SB3's ``PolicyPredictor`` (``predict(observation, state, episode_start,
 deterministic) -> (action, state)``, asked for deterministic actions), a plain callable
@@ -248,7 +253,8 @@ def run(
     """Roll out ``make_policy(venv)`` on ``scenario`` for each seed in one batch; one trajectory per seed.
 
     Deterministic for fixed seeds: the env streams are seeded per sub-env and the policy is asked
-    for deterministic actions.
+    for deterministic actions. Batch-size independent only for row-independent policies (see the
+    module docstring): a torch network's episodes change at float32 rounding with ``len(seeds)``.
     """
     seeds = [int(s) for s in seeds]
     venv = gym.make_vec(ENV_ID, num_envs=len(seeds), vectorization_mode="vector_entry_point",

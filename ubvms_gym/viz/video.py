@@ -15,6 +15,7 @@ import numpy as np
 from PIL import Image
 
 from ubvms_gym.eval.rollout import PolicyLike, rollout
+from ubvms_gym.io import atomic_save
 
 
 def save_video(frames: Sequence[np.ndarray], path: str | os.PathLike[str], fps: float) -> Path:
@@ -23,7 +24,8 @@ def save_video(frames: Sequence[np.ndarray], path: str | os.PathLike[str], fps: 
     A ``.gif`` path is written as an animated GIF with Pillow. A ``.mp4`` path is written as H.264 MP4
     through ``imageio-ffmpeg`` (installed with the ``render`` extra's moviepy); any other name gets
     ``.mp4`` appended. Without imageio-ffmpeg the MP4 becomes an animated GIF (suffix ``.gif``) and a
-    warning says so.
+    warning says so. The video is written atomically (``ubvms_gym.io.atomic_save``): a failed or
+    killed write leaves no file under the final name and an existing video untouched.
     """
     path = Path(path)
     if path.suffix.lower() not in (".gif", ".mp4"):
@@ -31,28 +33,38 @@ def save_video(frames: Sequence[np.ndarray], path: str | os.PathLike[str], fps: 
     if len(frames) == 0:
         raise ValueError("save_video needs at least one frame")
     arrays = [np.ascontiguousarray(np.asarray(f, dtype=np.uint8)[..., :3]) for f in frames]
-    h, w = arrays[0].shape[:2]
-    path.parent.mkdir(parents=True, exist_ok=True)
     if path.suffix.lower() == ".mp4":
         try:
-            import imageio_ffmpeg
+            import imageio_ffmpeg  # noqa: F401
         except ImportError:
             gym.logger.warn(f'no imageio-ffmpeg (pip install "ubvms-gym[render]"); writing a GIF instead of {path}')
             path = path.with_suffix(".gif")
         else:
-            he, we = h + h % 2, w + w % 2  # yuv420p needs even sizes
-            writer = imageio_ffmpeg.write_frames(str(path), (we, he), fps=fps, macro_block_size=1,
-                                                 output_params=["-crf", "23"], ffmpeg_log_level="error")  # fmt: skip
-            writer.send(None)
-            for a in arrays:
-                if (he, we) != a.shape[:2]:
-                    a = np.pad(a, ((0, he - a.shape[0]), (0, we - a.shape[1]), (0, 0)), mode="edge")
-                writer.send(a)
-            writer.close()
-            return path
+            return atomic_save(path, lambda tmp: _write_mp4(arrays, tmp, fps))
     images = [Image.fromarray(a) for a in arrays]
-    images[0].save(path, save_all=True, append_images=images[1:], duration=max(20, round(1000.0 / fps)), loop=0)
-    return path
+    duration = max(20, round(1000.0 / fps))
+    return atomic_save(
+        path,
+        lambda tmp: images[0].save(
+            tmp, format="GIF", save_all=True, append_images=images[1:], duration=duration, loop=0
+        ),
+    )
+
+
+def _write_mp4(arrays: list[np.ndarray], path: str, fps: float) -> None:
+    """H.264 MP4 of the frames through imageio-ffmpeg (sizes padded to even for yuv420p)."""
+    import imageio_ffmpeg
+
+    h, w = arrays[0].shape[:2]
+    he, we = h + h % 2, w + w % 2
+    writer = imageio_ffmpeg.write_frames(path, (we, he), fps=fps, macro_block_size=1,
+                                         output_params=["-crf", "23"], ffmpeg_log_level="error")  # fmt: skip
+    writer.send(None)
+    for a in arrays:
+        if (he, we) != a.shape[:2]:
+            a = np.pad(a, ((0, he - a.shape[0]), (0, we - a.shape[1]), (0, 0)), mode="edge")
+        writer.send(a)
+    writer.close()
 
 
 def record_episode(
