@@ -36,7 +36,7 @@ from ubvms_gym.sim.flippers import allocate, pseudo_inverse, wrench_to_flipper_a
 from ubvms_gym.sim.kernel import OBS_DIM
 from ubvms_gym.sim.params import NOMINAL_PLANT, THRUST_MODELS
 from ubvms_gym.sim.physics import body_accel, body_to_earth, earth_to_body, wrap_angle
-from ubvms_gym.validation import DATACLASS_CONFIG, Integer, Number, reject_unknown, validated
+from ubvms_gym.validation import DATACLASS_CONFIG, Integer, Number, is_scalar, reject_unknown, validated
 
 #: Batches at least this large use the threaded kernels.
 PARALLEL_FROM = 4096
@@ -50,9 +50,24 @@ _N_OBSERVER = 15
 # Gains
 
 
-_Positive = Annotated[Number, Field(gt=0.0)]
-_NonNegative = Annotated[Number, Field(ge=0.0)]
+#: Largest gain of either law, smallest ``beta`` (the law divides by it), largest ``q`` and
+#: observer ``substeps`` (they are loop counts of ``predict``). Derivation: ``SMCGains``, ``PIDGains``.
+MAX_GAIN = 1e6
+MIN_BETA = 1e-6
+MAX_Q = 99
+MAX_OBSERVER_SUBSTEPS = 10_000
+#: Largest observation magnitude ``predict`` accepts: float32's, the env's observation type.
+MAX_OBSERVATION = float(np.finfo(np.float32).max)
+
+# Without a description: a wrong type reads "must be a number", a bound "must be <= 1e+06".
+_Positive = Annotated[Number, Field(gt=0.0, le=MAX_GAIN)]
+_NonNegative = Annotated[Number, Field(ge=0.0, le=MAX_GAIN)]
 _Count = Annotated[Integer, Field(ge=1, description="a positive integer")]
+_Beta = Annotated[Number, Field(ge=MIN_BETA, le=MAX_GAIN)]
+_Q = Annotated[Integer, Field(ge=1, le=MAX_Q, description=f"an integer in [1, {MAX_Q}]")]
+_Substeps = Annotated[
+    Integer, Field(ge=1, le=MAX_OBSERVER_SUBSTEPS, description=f"an integer in [1, {MAX_OBSERVER_SUBSTEPS}]")
+]
 
 
 class _Gains:
@@ -82,17 +97,28 @@ class SMCGains(_Gains):
         substeps: explicit Euler observer steps per control period.
         boundary_layer: 0 keeps the seed's ``sign(s)``; phi > 0 replaces it by ``sat(s / phi)``
             (a documented deviation, off by default).
+
+    Bounds, so that ``tau_M`` stays finite for every observation ``predict`` accepts (finite, within
+    float32, the env's type) and ``predict`` ends: ``beta`` in [1e-6, 1e6]; ``k``, ``l0``-``l2`` in
+    (0, 1e6]; ``eta``, ``boundary_layer`` in [0, 1e6]; ``q <= 99`` (so ``p < 198``; the roots loop
+    ``p`` and ``2q - p`` times); ``substeps`` in [1, 10000] (``10**12`` would run ``predict`` for
+    hours). Derivation (ANTSMC; NTSMC is smaller): with ``|e1|, |e2 - d_hat| <= X`` (X >= 1) and
+    ``1 < p/q < 2``, ``|s| <= X^2 / beta + (1 + X^2)^2 pi/2`` and ``|L| <= (1 + X^2)(1 + 2 pi X)``,
+    so ``|tau_M| <= 1e6 X (1 + X^2)(1 + 2 pi X) + 1e6 |s| + |f| + |d_hat'| + 1e6``: about 2e162 for
+    X = 7e38, twice float32's largest value, where float64 ends at 1.8e308. The observer stays
+    finite too: ``z2`` moves by at most ``l2 h`` per substep, ``z0``, ``z1`` by powers 2/3 and 1/2
+    of their errors. ``k = 1e308`` (accepted before) made ``k s`` infinite and the action NaN.
     """
 
-    beta: _Positive = 0.5
+    beta: _Beta = 0.5
     p: _Count = 5
-    q: _Count = 3
+    q: _Q = 3
     k: _Positive = 7.0
     eta: _NonNegative = 0.5
     l0: _Positive = 6.0
     l1: _Positive = 4.0
     l2: _Positive = 1.0
-    substeps: _Count = 10
+    substeps: _Substeps = 10
     boundary_layer: _NonNegative = 0.0
 
     @model_validator(mode="after")
@@ -107,14 +133,14 @@ class SMCGains(_Gains):
 
 
 def _per_channel(value: Any) -> Any:
-    # One number means the same gain on the three channels (x, y, psi).
-    return value if isinstance(value, (list, tuple, np.ndarray)) else (value, value, value)
+    # One number (a 0-d array too) means the same gain on the three channels (x, y, psi).
+    return (value, value, value) if is_scalar(value) else value
 
 
 _Channels = Annotated[
     tuple[_NonNegative, _NonNegative, _NonNegative],
     BeforeValidator(_per_channel),
-    Field(description="a number >= 0 or 3 of them (x, y, psi)"),
+    Field(description=f"a number in [0, {MAX_GAIN:g}] or 3 of them (x, y, psi)"),
 ]
 
 
@@ -133,6 +159,12 @@ class PIDGains(_Gains):
     grid searched by ``python -m baselines.tune_pid`` (the surface is flat within ~5 % nearby).
     ``tracking``: anti-windup back-calculation time constant, s; the integrator is bled by the
     part of the command the flippers cannot give.
+
+    Bounds: ``kp``, ``ki``, ``kd`` in [0, 1e6], ``tracking`` in (0, 1e6] and, checked when the
+    controller is built, ``>= control_period / 2``. Saturated, the back-calculation is the explicit
+    Euler step ``int <- (1 - dt / tracking) int + ...``, which grows without bound once
+    ``dt / tracking > 2`` (``tracking = 0.02`` at dt = 0.05 reached 1e70 in 400 steps). With a
+    bounded integrator and ``|e1|, |J nu| <= X``, ``|a| <= 1e6 (2 X + |int|)``: finite.
     """
 
     kp: _Channels = (3 * PID_W_XY**2, 3 * PID_W_XY**2, 3 * PID_W_PSI**2)
@@ -320,6 +352,34 @@ def resolve_config(env: Any) -> TaskConfig:
     raise ValueError(f"cannot find a ubvms_gym TaskConfig on {type(env).__name__}; pass a UBVMS env or a TaskConfig")
 
 
+def _checked_observation(observation: Any) -> np.ndarray:
+    """``observation`` (15,) or (n, 15) as a contiguous float64 (n, 15); ValueError naming what is wrong."""
+    obs = np.asarray(observation)
+    if obs.dtype.kind not in "iuf":
+        raise ValueError(f"observation must be numbers, got dtype {obs.dtype}")
+    if obs.ndim not in (1, 2) or obs.shape[-1] != OBS_DIM:
+        raise ValueError(f"observation must have shape ({OBS_DIM},) or (n, {OBS_DIM}), got {obs.shape}")
+    obs2 = np.ascontiguousarray(obs.reshape(-1, OBS_DIM), dtype=np.float64)
+    bad = ~(np.abs(obs2) <= MAX_OBSERVATION).all(axis=1)  # NaN compares False
+    if bad.any():
+        rows = np.flatnonzero(bad)
+        raise ValueError(
+            f"observation must be finite and within float32 (|x| <= {MAX_OBSERVATION:.4g}); row(s) "
+            f"{rows.tolist()[:10]} are not: {obs2[rows[0]].tolist()}"
+        )
+    return obs2
+
+
+def _checked_flags(episode_start: Any, n: int) -> np.ndarray | None:
+    """``episode_start`` (one flag, or one per row) as a contiguous bool (n,); None if not given."""
+    if episode_start is None:
+        return None
+    flags = np.asarray(episode_start, dtype=np.bool_).reshape(-1)
+    if flags.size not in (1, n):
+        raise ValueError(f"episode_start must have shape ({n},) (one flag per row), got {np.shape(episode_start)}")
+    return np.ascontiguousarray(np.broadcast_to(flags, (n,)))
+
+
 class Controller:
     """A classical controller with Stable-Baselines3's ``predict`` (``PolicyPredictor``).
 
@@ -352,6 +412,7 @@ class Controller:
         self._state: np.ndarray | None = None
         self.tau_command = np.zeros((0, 3))
         self.tau_applied = np.zeros((0, 3))
+        self._forces = np.zeros((0, 4))
 
     def reset(self) -> None:
         """Forget all rows; the next ``predict`` starts every row."""
@@ -368,24 +429,18 @@ class Controller:
 
         ``deterministic`` is accepted for SB3 compatibility; these controllers are deterministic.
         """
-        obs = np.asarray(observation)
-        single = obs.ndim == 1
-        if obs.shape[-1] != OBS_DIM or obs.ndim not in (1, 2):
-            raise ValueError(f"observation must have shape ({OBS_DIM},) or (n, {OBS_DIM}), got {obs.shape}")
-        obs2 = np.ascontiguousarray(obs.reshape(-1, OBS_DIM), dtype=np.float64)
+        obs2 = _checked_observation(observation)
+        single = np.ndim(observation) == 1
         n = obs2.shape[0]
-        if state is not None and self.state_dim:
-            st = np.array(state, dtype=np.float64)
-            if st.shape != (n, self.state_dim):
-                raise ValueError(f"state must have shape ({n}, {self.state_dim}), got {st.shape}")
+        st = self._checked_state(state, n)  # every argument checked before anything changes
+        flags = _checked_flags(episode_start, n)
+        if st is not None:
             self._state = st
         if self._state is None or self._state.shape[0] != n:
             self._state = np.zeros((n, self.state_dim))
             start = np.ones(n, dtype=np.bool_)
-        elif episode_start is None:
-            start = np.zeros(n, dtype=np.bool_)
         else:
-            start = np.ascontiguousarray(np.broadcast_to(np.asarray(episode_start, dtype=np.bool_).reshape(-1), (n,)))
+            start = np.zeros(n, dtype=np.bool_) if flags is None else flags
         if self.tau_command.shape[0] != n:
             self.tau_command = np.zeros((n, 3))
             self.tau_applied = np.zeros((n, 3))
@@ -394,6 +449,18 @@ class Controller:
         action = self.wrench_to_action(self.tau_applied)
         out_state = self._state.copy() if self.state_dim else None
         return (action[0] if single else action), out_state
+
+    def _checked_state(self, state: Any, n: int) -> np.ndarray | None:
+        """``state`` as a float64 (n, state_dim) copy (None if not given or stateless); ValueError if bad."""
+        if state is None or not self.state_dim:
+            return None
+        st = np.array(state, dtype=np.float64)
+        if st.shape != (n, self.state_dim):
+            raise ValueError(f"state must have shape ({n}, {self.state_dim}), got {st.shape}")
+        if not np.isfinite(st).all():
+            rows = np.flatnonzero(~np.isfinite(st).all(axis=1)).tolist()
+            raise ValueError(f"state must be finite, got non-finite values in row(s) {rows}")
+        return st
 
     def _compute(self, obs: np.ndarray, start: np.ndarray) -> None:
         raise NotImplementedError
@@ -466,6 +533,11 @@ class PIDController(Controller):
     """
 
     def __init__(self, config: TaskConfig, gains: PIDGains) -> None:
+        if gains.tracking < config.control_period / 2:
+            raise ValueError(
+                f"gain 'tracking' must be >= control_period / 2 = {config.control_period / 2:g} s (the "
+                f"anti-windup diverges beyond dt / tracking = 2), got {gains.tracking!r}"
+            )
         super().__init__(config, gains, 3)
         self._g = gains.as_array()
 

@@ -58,7 +58,7 @@ def main(argv: list[str] | None = None) -> None:
     w_xy = (2.0, 2.5, 3.0)
     w_psi = (3.0, 4.0, 5.0)
     zeta = (0.7, 1.0)
-    tracking = (0.02, 0.05, 0.1)
+    tracking = (0.025, 0.05, 0.1)  # >= control_period / 2: PIDGains
     rows = []
     t0 = time.perf_counter()
     grid = list(itertools.product(w_xy, w_psi, zeta, tracking))

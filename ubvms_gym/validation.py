@@ -15,9 +15,11 @@ import types
 import typing
 from collections.abc import Callable
 from functools import cache
+from pathlib import Path
 from typing import Annotated, Any, ClassVar
 
 import numpy as np
+import yaml
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, Strict, TypeAdapter, ValidationError
 from pydantic.fields import FieldInfo
 
@@ -27,18 +29,31 @@ CONFIG = ConfigDict(extra="forbid", frozen=True)
 DATACLASS_CONFIG = ConfigDict(extra="forbid")
 
 
+def is_scalar(value: Any) -> bool:
+    """Whether ``value`` is one number-like item: not a list, tuple or array of one or more axes.
+
+    A 0-d NumPy array (``np.array(0.3)``) is a scalar, as NumPy's own scalars are.
+    """
+    return not isinstance(value, (list, tuple, np.ndarray)) or (isinstance(value, np.ndarray) and value.ndim == 0)
+
+
 def _unwrap_numpy(value: Any) -> Any:
-    # NumPy scalars are numbers to a caller (np.float64 already is a float); np.bool_ stays a bool.
-    return value.item() if isinstance(value, np.generic) else value
+    # NumPy scalars and 0-d arrays are numbers to a caller (np.float64 already is a float); their
+    # item is checked as any Python value would be, so np.bool_ stays a bool and np.bytes_ bytes.
+    return (
+        value.item() if isinstance(value, np.generic) or (isinstance(value, np.ndarray) and value.ndim == 0) else value
+    )
 
 
-#: A finite float; ints are accepted, bools and strings are not (strict, except in lax mode).
+#: A finite float; ints, NumPy scalars and 0-d arrays are accepted, bools, bytes and strings are not
+#: (strict, except in lax mode).
 Number = Annotated[float, BeforeValidator(_unwrap_numpy), Strict(), Field(allow_inf_nan=False)]
 #: A float that may be inf or NaN (the caller's validator decides which it accepts).
 AnyFloat = Annotated[float, BeforeValidator(_unwrap_numpy), Strict()]
 #: An integer; bools and floats are not integers (strict, except in lax mode).
 Integer = Annotated[int, BeforeValidator(_unwrap_numpy), Strict()]
-StrictBool = Annotated[bool, Strict()]
+#: True or False (np.bool_ too); not 0, 1 or strings.
+StrictBool = Annotated[bool, BeforeValidator(_unwrap_numpy), Strict()]
 
 
 class Model(BaseModel):
@@ -152,6 +167,17 @@ def _path(loc: tuple[str | int, ...], root: Any) -> str:
     return text
 
 
+def _labelled(root: Any, loc: tuple[str | int, ...]) -> str | None:
+    """``"<key_label> '<key>'"`` (``gain 'kp[0]'``) when ``loc`` runs through a field of a model with a
+    ``key_label`` (the deepest such), else None."""
+    for j in range(len(loc) - 1, -1, -1):
+        owner = _walk(root, loc[:j]).tp
+        label = getattr(owner, "key_label", None)
+        if label and isinstance(loc[j], str):
+            return f"{label} {_path(loc[j:], owner)!r}"
+    return None
+
+
 _KIND = {
     "float": "a number",
     "int": "an integer",
@@ -199,9 +225,9 @@ def describe(exc: ValidationError, root: Any, what: str = "the input") -> str:
         w = _walk(root, tuple(err["loc"]))
         path, kind = _path(w.loc, root), err["type"]
         parent, key = _path(w.loc[:-1], root), (w.loc[-1] if w.loc else None)
-        label = getattr(_walk(root, tuple(err["loc"][:-1])).tp, "key_label", None)
-        if label and isinstance(key, str) and kind not in ("missing", "extra_forbidden"):
-            path = f"{label} {key!r}"  # e.g. "plant parameter 'm1'", as the checks before pydantic said
+        labelled = _labelled(root, tuple(err["loc"]))
+        if labelled and kind not in ("missing", "extra_forbidden"):
+            path = labelled  # e.g. "plant parameter 'm1'", as the checks before pydantic said
         if kind in ("extra_forbidden", "unexpected_keyword_argument"):
             unknown.setdefault(w.loc[:-1], (tuple(err["loc"][:-1]), []))[1].append(str(key))
             continue
@@ -267,3 +293,19 @@ def reject_unknown(valid: Callable[[], list[str]] | list[str], given: Any, templ
     names = sorted(set(given) - set(valid), key=str)
     if names:
         raise ValueError(template.format(keys=names, names=", ".join(map(repr, names)), valid=valid))
+
+
+def read_yaml(path: str | Path) -> Any:
+    """The YAML document in ``path`` (UTF-8), parsed safely; ValueError naming the file if it is not
+    UTF-8 text, not valid YAML, or nested too deeply to parse (more than Python's recursion limit)."""
+    path = Path(path)
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"{path}: not UTF-8 text: byte {exc.object[exc.start]:#04x} at offset {exc.start}") from None
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ValueError(f"{path}: not valid YAML: {exc}") from exc
+    except RecursionError:
+        raise ValueError(f"{path}: not valid YAML: nested too deeply to parse") from None

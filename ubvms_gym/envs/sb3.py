@@ -21,7 +21,7 @@ except ModuleNotFoundError as exc:  # the core install is the env alone; SB3 is 
         name=exc.name,
     ) from exc
 
-from ubvms_gym.envs.vector import UBVMSStationVectorEnv
+from ubvms_gym.envs.vector import UBVMSStationVectorEnv, check_action_shape
 from ubvms_gym.sim.task import TaskConfig
 
 
@@ -70,7 +70,9 @@ class SB3VecEnv(_KernelVecEnv):
         return obs
 
     def step_async(self, actions: np.ndarray) -> None:
-        self._actions[:] = np.asarray(actions).reshape(self._actions.shape)
+        """Take ``actions`` of shape (num_envs, action_dim); any other shape raises ValueError naming it."""
+        check_action_shape(actions, self._actions.shape)
+        self._actions[:] = actions
 
     def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]:
         sim = self.sim
@@ -113,6 +115,8 @@ class SuiteVecEnv(_KernelVecEnv):
         fixed_seed: int | None = None,
         **env_kwargs: Any,
     ) -> None:
+        if isinstance(scenarios, str):
+            raise ValueError(f"scenarios must be a list of scenario names, got the string {scenarios!r}")
         if not scenarios:
             raise ValueError("SuiteVecEnv needs at least one scenario")
         if "scenario" in env_kwargs:
@@ -141,6 +145,8 @@ class SuiteVecEnv(_KernelVecEnv):
         return np.concatenate([part.reset() for part in self.parts])
 
     def step_async(self, actions: np.ndarray) -> None:
+        """Take ``actions`` of shape (num_envs, action_dim), split scenario by scenario."""
+        check_action_shape(actions, (self.num_envs, self.config.action_dim))
         for part, a in zip(self.parts, self._split(np.asarray(actions))):
             part.step_async(a)
 

@@ -8,16 +8,42 @@ seed.
 
 from __future__ import annotations
 
-from typing import Any
+from collections.abc import Mapping
+from typing import Annotated, Any
 
 import numpy as np
 from gymnasium import spaces
+from gymnasium.error import ResetNeeded
 from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
+from pydantic import Field
 
 from ubvms_gym.sim import DEFAULT_MAX_EPISODE_STEPS, Simulation, TaskConfig, seed_stream
 from ubvms_gym.sim import kernel as K
+from ubvms_gym.validation import Integer, Model, StrictBool, validated
+
+#: Most sub-envs of one vector env: about 250 MB of arrays; far more would exhaust the machine.
+MAX_NUM_ENVS = 1_000_000
+#: Longest episode in steps: a duration of 1e6 s at the shortest control period (1e-6 s). It keeps
+#: the early-termination charge within float32.
+MAX_EPISODE_STEPS = 10**12
+
+
+class VectorArgs(Model):
+    """The vector env's own keywords (the task's are ``TaskSpec``'s)."""
+
+    num_envs: Annotated[Integer, Field(ge=1, le=MAX_NUM_ENVS, description=f"an integer in [1, {MAX_NUM_ENVS}]")]
+    max_episode_steps: Annotated[
+        Integer, Field(ge=1, le=MAX_EPISODE_STEPS, description=f"an integer in [1, {MAX_EPISODE_STEPS:.0e}]")
+    ]
+    threads: Annotated[StrictBool | None, Field(description="True, False or None (adaptive)")] = None
+
+
+def check_action_shape(actions: Any, shape: tuple[int, int]) -> None:
+    """Raise ValueError unless ``actions`` has exactly ``shape`` (num_envs, action_dim)."""
+    if np.shape(actions) != shape:
+        raise ValueError(f"actions must have shape {shape} (num_envs, action_dim), got {np.shape(actions)}")
 
 
 class UBVMSStationVectorEnv(VectorEnv):
@@ -40,21 +66,14 @@ class UBVMSStationVectorEnv(VectorEnv):
         threads: bool | None = None,
         **task: Any,
     ) -> None:
-        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
-            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
-        if (
-            isinstance(max_episode_steps, bool)
-            or not isinstance(max_episode_steps, (int, np.integer))
-            or max_episode_steps < 1
-        ):
-            raise ValueError(f"max_episode_steps must be an integer >= 1, got {max_episode_steps!r}")
+        args = validated(VectorArgs, {"num_envs": num_envs, "max_episode_steps": max_episode_steps, "threads": threads})
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"unknown render_mode {render_mode!r}; valid: {self.metadata['render_modes']}")
         self.config = TaskConfig.build(**task)
-        self.num_envs = int(num_envs)
+        self.num_envs = args.num_envs
         self.render_mode = render_mode
-        self.max_episode_steps = self.config.horizon_steps(max_episode_steps)
-        parallel = self.num_envs >= 256 if threads is None else bool(threads)
+        self.max_episode_steps = self.config.horizon_steps(args.max_episode_steps)
+        parallel = self.num_envs >= 256 if args.threads is None else args.threads
         self.sim = Simulation(self.config, self.num_envs, self.max_episode_steps, self.max_episode_steps, parallel)
         self.single_action_space = spaces.Box(-1.0, 1.0, (self.config.action_dim,), dtype=np.float32)
         self.single_observation_space = spaces.Box(-np.inf, np.inf, (K.OBS_DIM,), dtype=np.float32)
@@ -83,26 +102,39 @@ class UBVMSStationVectorEnv(VectorEnv):
     def reset(
         self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
-        mask = None
-        if options:
-            unknown = set(options) - {"reset_mask"}
-            if unknown:
-                raise ValueError(f"unknown reset option(s) {sorted(unknown)}; valid: ['reset_mask']")
-            mask = np.asarray(options["reset_mask"], dtype=np.bool_)
-            if mask.shape != (self.num_envs,):
-                raise ValueError(f"reset_mask must have shape ({self.num_envs},), got {mask.shape}")
+        mask = self._reset_mask(options)
+        if mask is not None and not getattr(self, "_reset_done", False):
+            raise ValueError("the first reset must start every sub-env: call reset() without a reset_mask first")
         if seed is not None or not getattr(self, "_seeded", False):
             self.seed_streams(seed)
             self._seeded = True
         self.sim.reset(mask)
+        self._reset_done = True
         self._autoreset[:] = False if mask is None else self._autoreset & ~mask
         return self.sim.obs.copy(), self._info()
 
-    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
-        if np.shape(actions) != self._actions.shape:
+    def _reset_mask(self, options: Any) -> np.ndarray | None:
+        """The ``reset_mask`` of reset ``options`` (None: every sub-env), checked: bools, (num_envs,)."""
+        if options is None:
+            return None
+        if not isinstance(options, Mapping):
+            raise ValueError(f"reset options must be a dict, got {type(options).__name__}")
+        unknown = set(options) - {"reset_mask"}
+        if unknown:
+            raise ValueError(f"unknown reset option(s) {sorted(unknown, key=str)}; valid: ['reset_mask']")
+        if "reset_mask" not in options:
+            return None
+        mask = np.asarray(options["reset_mask"])
+        if mask.dtype != np.bool_ or mask.shape != (self.num_envs,):
             raise ValueError(
-                f"actions must have shape {self._actions.shape} (num_envs, action_dim), got {np.shape(actions)}"
+                f"reset_mask must be a bool array of shape ({self.num_envs},), got {mask.dtype} of shape {mask.shape}"
             )
+        return mask
+
+    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        if not getattr(self, "_reset_done", False):
+            raise ResetNeeded("call reset() before step()")
+        check_action_shape(actions, self._actions.shape)
         self._actions[:] = actions
         self.sim.step(self._actions, self._autoreset)
         sim = self.sim

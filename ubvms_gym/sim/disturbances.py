@@ -31,13 +31,12 @@ from pathlib import Path
 from typing import Annotated, Any, ClassVar, Literal
 
 import numpy as np
-import yaml
 from numba import njit
 from pydantic import AfterValidator, Discriminator, Field, Tag, model_validator
 from typing_extensions import Self
 
 from ubvms_gym.sim.physics import sincos
-from ubvms_gym.validation import AnyFloat, Model, validated
+from ubvms_gym.validation import AnyFloat, Model, is_scalar, read_yaml, validated
 
 CHANNELS: dict[str, int] = {"kinematic": 0, "matched": 1, "observation": 2}
 AXES: dict[str, dict[str, int]] = {
@@ -104,7 +103,7 @@ def _bounded(*, lo: float | None = None, above: bool = False, inf_ok: bool = Fal
 
 
 def _is_pair(value: Any) -> str:
-    return "pair" if isinstance(value, (list, tuple, np.ndarray)) else "number"
+    return "number" if is_scalar(value) else "pair"
 
 
 _DOC = "a number or a [low, high] pair"
@@ -227,10 +226,7 @@ def parse_specs(specs: Any, where: str = "disturbances") -> tuple[_Spec, ...]:
 def load_yaml(path: str | Path) -> list[dict[str, Any]]:
     """Load and validate a YAML list of disturbance specs; errors name the file."""
     path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        raise ValueError(f"{path}: not valid YAML: {exc}") from exc
+    data = read_yaml(path)
     if data is None:  # an empty file would otherwise mean the default random current
         raise ValueError(f"{path}: empty file; expected a list of disturbance specs ([] for none)")
     try:

@@ -15,7 +15,7 @@ from typing import Any
 import yaml
 
 from ubvms_gym.sim.spec import SCENARIO_KEYS, SUITES, ScenarioFile, TaskSpec
-from ubvms_gym.validation import validated
+from ubvms_gym.validation import read_yaml, validated
 
 __all__ = ["RENAMED", "SCENARIO_DIR", "SCENARIO_KEYS", "SUITES", "available", "canonical", "load", "suite"]
 
@@ -50,11 +50,7 @@ def validate_scenario(data: Any, where: str) -> dict[str, Any]:
 @cache
 def _load_cached(name: str) -> dict[str, Any]:
     path = SCENARIO_DIR / f"{name}.yaml"
-    try:
-        data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        raise ValueError(f"{path}: not valid YAML: {exc}") from exc
-    return validate_scenario(data, str(path))
+    return validate_scenario(read_yaml(path), str(path))
 
 
 def load(name: str) -> dict[str, Any]:

@@ -92,8 +92,18 @@ class Simulation:
         self._kernel(actions, reset_mask, *self._args)
 
     def reset(self, mask: np.ndarray | None = None) -> None:
-        """Start new episodes for the envs in ``mask`` (all when None), drawing from their streams."""
-        self._call(self._no_action, self._all if mask is None else mask)
+        """Start new episodes for the envs in ``mask`` (all when None), drawing from their streams.
+
+        The other envs are left exactly as they were (the kernel would step them, with zero action).
+        """
+        keep = None if mask is None else ~mask
+        if keep is None or not keep.any():
+            self._call(self._no_action, self._all)
+            return
+        saved = [(a, a[keep]) for a in (*self.env_state, *self.out)]  # indexing by a mask copies
+        self._call(self._no_action, mask)
+        for a, rows in saved:
+            a[keep] = rows
 
     def step(self, actions: np.ndarray, reset_mask: np.ndarray | None = None) -> None:
         """Advance every env by one control period; envs in ``reset_mask`` reset instead.
