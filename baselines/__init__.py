@@ -98,7 +98,7 @@ def describe() -> dict[str, str]:
 def make(name: str, env: Any = None, **gains: Any) -> Controller:
     """Build controller ``name`` for ``env``; ``gains`` override the defaults (see ``SMCGains``,
     ``PIDGains``). Unknown names or gains raise ValueError listing the valid ones."""
-    if name not in REGISTRY:
+    if not isinstance(name, str) or name not in REGISTRY:
         raise ValueError(f"unknown controller {name!r}; valid: {available()}")
     entry = REGISTRY[name]
     ctrl = entry.build(resolve_config(env), entry.gains.from_kwargs(name, **gains))

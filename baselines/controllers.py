@@ -352,22 +352,32 @@ def resolve_config(env: Any) -> TaskConfig:
     raise ValueError(f"cannot find a ubvms_gym TaskConfig on {type(env).__name__}; pass a UBVMS env or a TaskConfig")
 
 
-def _checked_observation(observation: Any) -> np.ndarray:
-    """``observation`` (15,) or (n, 15) as a contiguous float64 (n, 15); ValueError naming what is wrong."""
+@njit(cache=True)
+def _within(a, bound):
+    """Whether every entry of the 2-d ``a`` is within +-``bound`` (NaN is not): one pass, no temporaries."""
+    for i in range(a.shape[0]):
+        for j in range(a.shape[1]):
+            if not abs(a[i, j]) <= bound:
+                return False
+    return True
+
+
+def _checked_observation(observation: Any) -> tuple[np.ndarray, bool]:
+    """``observation`` (15,) or (n, 15) as a contiguous float64 (n, 15), and whether it was one row;
+    ValueError naming what is wrong."""
     obs = np.asarray(observation)
     if obs.dtype.kind not in "iuf":
         raise ValueError(f"observation must be numbers, got dtype {obs.dtype}")
     if obs.ndim not in (1, 2) or obs.shape[-1] != OBS_DIM:
         raise ValueError(f"observation must have shape ({OBS_DIM},) or (n, {OBS_DIM}), got {obs.shape}")
     obs2 = np.ascontiguousarray(obs.reshape(-1, OBS_DIM), dtype=np.float64)
-    bad = ~(np.abs(obs2) <= MAX_OBSERVATION).all(axis=1)  # NaN compares False
-    if bad.any():
-        rows = np.flatnonzero(bad)
+    if not _within(obs2, MAX_OBSERVATION):
+        rows = np.flatnonzero(~(np.abs(obs2) <= MAX_OBSERVATION).all(axis=1))
         raise ValueError(
             f"observation must be finite and within float32 (|x| <= {MAX_OBSERVATION:.4g}); row(s) "
             f"{rows.tolist()[:10]} are not: {obs2[rows[0]].tolist()}"
         )
-    return obs2
+    return obs2, obs.ndim == 1
 
 
 def _checked_flags(episode_start: Any, n: int) -> np.ndarray | None:
@@ -429,8 +439,7 @@ class Controller:
 
         ``deterministic`` is accepted for SB3 compatibility; these controllers are deterministic.
         """
-        obs2 = _checked_observation(observation)
-        single = np.ndim(observation) == 1
+        obs2, single = _checked_observation(observation)
         n = obs2.shape[0]
         st = self._checked_state(state, n)  # every argument checked before anything changes
         flags = _checked_flags(episode_start, n)

@@ -141,6 +141,11 @@ def test_reproduce_gain_that_is_no_number_exits_2_naming_gain_and_value(tmp_path
         ("pid", {"kd": [1.0, 2.0, 1e9]}, "gain 'kd[2]' must be <= 1e+06, got 1000000000.0"),
         (
             "pid",
+            {"ki": [1.0, 2.0]},
+            "gain 'ki' must be a number in [0, 1e+06] or 3 of them (x, y, psi), got [1.0, 2.0]",
+        ),
+        (
+            "pid",
             {"tracking": 0.02},
             "gain 'tracking' must be >= control_period / 2 = 0.025 s (the anti-windup diverges beyond "
             "dt / tracking = 2), got 0.02",
@@ -235,11 +240,13 @@ def test_predict_rejects_non_finite_non_numeric_and_misshapen_input_and_changes_
     assert state is not None and state.shape == (2, 15)
 
 
-def test_make_with_something_that_is_not_a_ubvms_env_names_its_type() -> None:
-    # Held already on a2c976b; kept as a regression.
+def test_make_with_something_that_is_not_a_ubvms_env_or_a_name_names_it() -> None:
+    # The env: held already on a2c976b, kept as a regression; a list as the name was a TypeError.
     for env in ("UBVMS-Station-v0", 3, gym.make("CartPole-v1")):
         with pytest.raises(ValueError, match=r"cannot find a ubvms_gym TaskConfig on \w+; pass a UBVMS env"):
             baselines.make("pid", env)
+    with pytest.raises(ValueError, match=r"^unknown controller \['pid'\]; valid: \['dobc_antsmc'"):
+        baselines.make(["pid"])  # type: ignore[arg-type]
 
 
 # ------------------------------------------------------------------------------------------------

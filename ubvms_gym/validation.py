@@ -234,7 +234,8 @@ def describe(exc: ValidationError, root: Any, what: str = "the input") -> str:
         if kind in ("value_error", "assertion_error"):
             text = _join(path, str(err["ctx"]["error"]))
         elif kind == "missing" and isinstance(key, int):  # a list too short
-            text = _join(parent, _reason(err, _walk(root, tuple(err["loc"][:-1])).info))
+            owner = _labelled(root, tuple(err["loc"][:-1])) or parent
+            text = _join(owner, _reason(err, _walk(root, tuple(err["loc"][:-1])).info))
         elif kind == "missing":
             ann = _strip(w.info.annotation) if w.info is not None else None
             if typing.get_origin(ann) is typing.Literal:
