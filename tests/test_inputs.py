@@ -271,7 +271,7 @@ def test_vector_env_arguments_beyond_their_bounds_are_named(kwargs: dict, messag
 
 
 def test_vector_env_reset_options_are_checked_and_a_masked_reset_leaves_the_others_alone() -> None:
-    # a2c976b: options=[...] raised TypeError, reset_mask=[1, 0] or [nan, 0] were taken as bools,
+    # a2c976b: seeds < 0 raised gymnasium's Error (not a ValueError), options=[...] a TypeError, reset_mask=[1, 0] or [nan, 0] were taken as bools,
     # a masked reset stepped the other sub-envs once with zero action, and a masked first reset
     # or a step before reset ran envs without a plant (ZeroDivisionError).
     venv = UBVMSStationVectorEnv(num_envs=2)
@@ -279,6 +279,10 @@ def test_vector_env_reset_options_are_checked_and_a_masked_reset_leaves_the_othe
         venv.step(np.zeros((2, 16)))
     with pytest.raises(ValueError, match="^the first reset must start every sub-env"):
         venv.reset(options={"reset_mask": np.array([True, False])})
+    for seed, message in [(-1, "seed must be"), ([1, -3], r"seed\[1\] must be"), ([True, 1], r"seed\[0\] must be")]:
+        with pytest.raises(ValueError, match="^" + message + " an integer >= 0 or None, got"):
+            venv.reset(seed=seed)  # a2c976b: gymnasium's Error, or True taken as seed 1
+    venv.reset(seed=[np.int64(3), None])  # a2c976b: gymnasium's Error for a NumPy integer
     venv.reset(seed=0)
     for options, message in [
         (["reset_mask"], "reset options must be a dict, got list"),

@@ -40,6 +40,10 @@ class VectorArgs(Model):
     threads: Annotated[StrictBool | None, Field(description="True, False or None (adaptive)")] = None
 
 
+#: A seed as gymnasium takes it: a non-negative integer, or None for fresh entropy.
+_Seed = Annotated[Integer, Field(ge=0, description="an integer >= 0 or None")] | None
+
+
 def check_action_shape(actions: Any, shape: tuple[int, int]) -> None:
     """Raise ValueError unless ``actions`` has exactly ``shape`` (num_envs, action_dim)."""
     if np.shape(actions) != shape:
@@ -94,6 +98,11 @@ class UBVMSStationVectorEnv(VectorEnv):
             raise ValueError(f"seed must be an int, a list of ints (one per sub-env) or None, got {seed!r}")
         if len(seeds) != self.num_envs:
             raise ValueError(f"seed list has {len(seeds)} entries for {self.num_envs} envs")
+        # gymnasium's rule, named here: each seed an integer >= 0 (or None); NumPy integers become ints.
+        if isinstance(seed, (list, tuple)):
+            seeds = validated(dict[str, list[_Seed]], {"seed": seeds})["seed"]
+        else:
+            validated(dict[str, _Seed], {"seed": seed})
         for i, s in enumerate(seeds):
             generator, _ = seeding.np_random(s)
             self.sim.rng[i] = seed_stream(generator)
