@@ -53,14 +53,18 @@ def baseline_entrants(names: Sequence[str] | None = None) -> list[Entrant]:
     return [Entrant(n, lambda env, n=n: baselines.make(n, env)) for n in names]
 
 
-def agent_entrants(models: Path) -> list[Entrant]:
-    """Entrants for every trained agent (``*.zip`` with a model card) under ``models``."""
+def agent_entrants(models: Path, allow_pickle: bool = False) -> list[Entrant]:
+    """Entrants for every trained agent (``NAME.pt``, or with ``allow_pickle`` a legacy ``NAME.zip``,
+    with its model card) under ``models``; each is loaded once here, so a bad one raises ValueError
+    naming its file before any scoring."""
     from agents import find_models, load_policy
 
     out = []
     for name, path, env_kwargs in find_models(models):
+        load_policy(path, allow_pickle=allow_pickle)
         shown = path.resolve().relative_to(ROOT) if path.resolve().is_relative_to(ROOT) else path
-        out.append(Entrant(name, lambda env, p=path: load_policy(p, env), env_kwargs, source=str(shown)))
+        make = lambda env, p=path: load_policy(p, env, allow_pickle=allow_pickle)  # noqa: E731
+        out.append(Entrant(name, make, env_kwargs, source=str(shown)))
     return out
 
 
@@ -245,6 +249,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument(
         "--models", type=Path, default=None, help="folder of trained agents (default agents/pretrained)"
     )
+    parser.add_argument(
+        "--allow-pickle",
+        action="store_true",
+        help="also load legacy SB3 zips without a NAME.pt: unpickling runs the file's code, so only for trusted files",
+    )
     parser.add_argument("--video", action="store_true", help="save a short clip of each top-3 entrant on one scenario")
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     args = parser.parse_args(argv)
@@ -259,7 +268,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error(f"--models {args.models}: no such folder")
     models = args.models or ROOT / "agents" / "pretrained"
     try:
-        entrants = select(baseline_entrants() + (agent_entrants(models) if models.is_dir() else []), args.entrants)
+        found = (
+            []
+            if not models.is_dir()
+            else agent_entrants(models, allow_pickle=True)
+            if args.allow_pickle
+            else agent_entrants(models)
+        )
+        entrants = select(baseline_entrants() + found, args.entrants)
     except ValueError as exc:
         parser.error(str(exc))
     seeds = list(range(args.seeds))

@@ -4,9 +4,12 @@
     python train.py --resume runs/sac_residual-dobc_antsmc__s0__20261213-201500
 
 Hyperparameters come from ``agents/hyperparams/{algo}.yml`` keyed by env id (RL Zoo layout).
-Each run folder keeps ``config.yaml`` (resolved), ``command.txt``, ``model.zip`` + ``model.json``
-(the final agent and its card), ``checkpoints/`` (atomic; ``--resume`` continues from the last one,
-step count included), TensorBoard logs in ``tb/`` and evaluations on the train suite in ``eval/``.
+Each run folder keeps ``config.yaml`` (resolved), ``command.txt``, ``model.pt`` + ``model.json``
+(the final agent's weights, which run no code when loaded, and its card) and ``model.zip`` (the same
+model for SB3's own tools), ``checkpoints/`` (the last complete checkpoint, ``agents.checkpoint``;
+``--resume`` continues from it, step and update counts included), TensorBoard logs in ``tb/`` and
+evaluations on the train suite in ``eval/``. A run folder is created only once its configuration
+has been checked and the model built, under a name no other run has.
 """
 
 from __future__ import annotations
@@ -23,6 +26,8 @@ from typing import Annotated, Any, Literal, NoReturn
 import numpy as np
 import yaml
 
+from agents.cards import ACTIVATIONS
+
 ROOT = Path(__file__).resolve().parent
 HYPERPARAMS = ROOT / "agents" / "hyperparams"
 STATION_ID = "UBVMS-Station-v0"
@@ -31,7 +36,6 @@ RESIDUAL_ID = "UBVMS-StationResidual-v0"
 META_KEYS = {"n_timesteps", "policy", "n_envs", "env_kwargs", "normalize"}
 DEFAULT_EVAL_FREQ = 50_000
 DEFAULT_CHECKPOINT_FREQ = 20_000
-ACTIVATIONS = ("tanh", "relu", "elu", "leaky_relu")
 DEFAULT_EXPERT = "dobc_antsmc"
 #: How SB3's annotations are checked: classes (ActionNoise, buffers) only by isinstance.
 _SB3_TYPES = {"arbitrary_types_allowed": True}
@@ -117,9 +121,19 @@ def parse_args(argv: list[str] | None = None) -> Args:
     return args
 
 
+#: Policies of an entry: the observations are one flat vector.
+POLICIES = ("MlpPolicy",)
+
+
+def _known_policy(name: str) -> str:
+    if name not in POLICIES:
+        raise ValueError(f"must be one of {list(POLICIES)}, got {name!r}")
+    return name
+
+
 def _entry_models() -> tuple[type, type, type]:
     """The models of a hyperparameter entry and of its ``env_kwargs`` (station, residual)."""
-    from pydantic import ConfigDict, Discriminator, Field, Tag
+    from pydantic import AfterValidator, ConfigDict, Discriminator, Field, Tag
 
     from agents.residual import ResidualOptions
     from ubvms_gym.sim.spec import TaskSpec
@@ -138,7 +152,7 @@ def _entry_models() -> tuple[type, type, type]:
         model_config = ConfigDict(extra="allow", frozen=True)
         n_timesteps: _Count
         n_envs: _Count  # per train scenario
-        policy: Annotated[str, Field(description="a policy name")] = "MlpPolicy"
+        policy: Annotated[str, Field(description="a policy name"), AfterValidator(_known_policy)] = "MlpPolicy"
         normalize: Annotated[
             Annotated[StrictBool, Tag("bool")] | Annotated[Normalize, Tag("mapping")],
             Discriminator(lambda v: "bool" if isinstance(v, bool) else "mapping"),
@@ -160,7 +174,11 @@ def load_hyperparams(path: Path, env_id: str) -> dict[str, Any]:
     from ubvms_gym.validation import validated
 
     try:
-        data = yaml.safe_load(path.read_text())
+        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"{path}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+    except RecursionError:
+        raise ValueError(f"{path}: not valid YAML: nested too deeply") from None
     except yaml.YAMLError as exc:
         raise ValueError(f"{path}: not valid YAML: {exc}") from exc
     if not isinstance(data, dict) or env_id not in data:
@@ -212,15 +230,27 @@ def sb3_kwargs(algo: str, entry: dict[str, Any], path: Path) -> dict[str, Any]:
         name = pk["activation_fn"]
         if name not in ACTIVATIONS:
             raise ValueError(f"{path}: policy_kwargs.activation_fn {name!r} not one of {list(ACTIVATIONS)}")
+    _check_policy_kwargs(algo, pk, path)
+    if "activation_fn" in pk:
         pk["activation_fn"] = {
             "tanh": torch.nn.Tanh,
             "relu": torch.nn.ReLU,
             "elu": torch.nn.ELU,
             "leaky_relu": torch.nn.LeakyReLU,
-        }[name]
+        }[pk["activation_fn"]]
     if pk:
         kw["policy_kwargs"] = pk
     return kw
+
+
+def _check_policy_kwargs(algo: str, pk: dict[str, Any], path: Path) -> None:
+    """``policy_kwargs`` as the model card will hold them (``agents.cards.PolicyArch``): errors name the key."""
+    from agents.cards import PolicyArch
+    from ubvms_gym.validation import validated
+
+    validated(PolicyArch, pk, f"{path}: policy_kwargs")
+    if algo == "ppo" and "n_critics" in pk:
+        raise ValueError(f"{path}: policy_kwargs.n_critics is a SAC setting, not one of ppo's")
 
 
 def make_vec_env(
@@ -271,16 +301,25 @@ def zero_init_actor(model: Any) -> None:
 
 
 class Checkpointer:
-    """SB3 callback: every ``freq`` steps write the model (and SAC's replay buffer) atomically."""
+    """SB3 callback: a checkpoint at the first rollout boundary ``freq`` or more steps after the last.
 
-    def __new__(cls, run_dir: Path, freq: int, venv: Any) -> Any:
+    A rollout boundary (the start of a rollout) comes after the previous rollout's training, so no
+    collected-but-untrained steps are counted: a resumed run repeats the same updates.
+    """
+
+    def __new__(cls, run_dir: Path, freq: int, venv: Any, wall: Any) -> Any:
         from stable_baselines3.common.callbacks import BaseCallback
 
         class _Cb(BaseCallback):
+            def _on_training_start(self) -> None:
+                self._last = self.model.num_timesteps
+
+            def _on_rollout_start(self) -> None:
+                if self.model.num_timesteps - self._last >= freq:
+                    self._last = self.model.num_timesteps
+                    save_checkpoint(run_dir, self.model, venv, wall())
+
             def _on_step(self) -> bool:
-                if self.num_timesteps - getattr(self, "_last", 0) >= freq:
-                    self._last = self.num_timesteps
-                    save_checkpoint(run_dir, self.model, venv)
                 return True
 
         return _Cb()
@@ -321,13 +360,16 @@ def obs_norm_stats(venv: Any) -> dict[str, Any] | None:
 
 
 def BestNormSaver(folder: Path, venv: Any) -> Any:
-    """Callback for EvalCallback's new-best hook: record the step and normalisation of the best model."""
+    """Callback for EvalCallback's new-best hook: the best model's weights, step and normalisation."""
     from stable_baselines3.common.callbacks import BaseCallback
+
+    from agents.weights import save_weights
 
     class _Cb(BaseCallback):
         def _on_step(self) -> bool:
             state = {"timesteps": int(self.num_timesteps), "obs_norm": obs_norm_stats(venv)}
             folder.mkdir(parents=True, exist_ok=True)
+            save_weights(self.model.policy, folder / "best_model.pt")
             _atomic(folder / "best_state.json", lambda tmp: Path(tmp).write_text(json.dumps(state)))
             return True
 
@@ -340,20 +382,15 @@ def _atomic(path: Path, save: Any) -> None:
     atomic_save(path, save)
 
 
-def save_checkpoint(run_dir: Path, model: Any, venv: Any) -> None:
-    ck = run_dir / "checkpoints"
-    ck.mkdir(exist_ok=True)
-    if hasattr(model, "replay_buffer"):
-        _atomic(ck / "replay_buffer.pkl", lambda tmp: model.save_replay_buffer(tmp))
-    if hasattr(venv, "obs_rms"):
-        _atomic(ck / "vecnormalize.pkl", lambda tmp: venv.save(tmp))
-    _atomic(ck / "last.zip", lambda tmp: model.save(tmp))  # last: its presence means the set is complete
-    _atomic(
-        ck / "progress.json", lambda tmp: Path(tmp).write_text(json.dumps({"num_timesteps": int(model.num_timesteps)}))
-    )
+def save_checkpoint(run_dir: Path, model: Any, venv: Any, wall_time_s: float = 0.0) -> Path:
+    """One complete checkpoint folder, published by a rename (``agents.checkpoint.save_checkpoint``)."""
+    from agents import checkpoint
+
+    return checkpoint.save_checkpoint(run_dir, model, venv, wall_time_s)
 
 
-def card_data(args: Args, cfg: dict[str, Any], venv: Any, wall: float, steps: int) -> dict[str, Any]:
+def card_data(args: Args, cfg: dict[str, Any], venv: Any, wall: float, steps: int, updates: int = 0) -> dict[str, Any]:
+    """The model card of a run's final model (``agents.cards.ModelCard``)."""
     data: dict[str, Any] = {
         "algo": args.algo,
         "env_id": cfg["env_id"],
@@ -365,6 +402,8 @@ def card_data(args: Args, cfg: dict[str, Any], venv: Any, wall: float, steps: in
         "wall_time_s": round(wall, 1),
         "command": cfg["command"],
         "train_suite": "train",
+        "policy_kwargs": dict(cfg["entry"].get("policy_kwargs") or {}),
+        "updates": int(updates),
     }
     stats = obs_norm_stats(venv)
     if stats:
@@ -404,97 +443,85 @@ def resolve(args: Args) -> dict[str, Any]:
     }
 
 
-def train(args: Args) -> Path:
-    import torch
-    from stable_baselines3 import PPO, SAC
-    from stable_baselines3.common.callbacks import CallbackList, EvalCallback
-    from stable_baselines3.common.vec_env import VecNormalize
-
-    torch.set_num_threads(args.threads)
-    if args.resume:
-        run_dir = args.resume
-        cfg = yaml.safe_load((run_dir / "config.yaml").read_text())
-        saved = cfg["args"]
-        args = Args(
-            **{
-                **saved,
-                "out": Path(saved["out"]),
-                "resume": run_dir,
-                "hyperparams": Path(cfg["hyperparams_file"]),
-                "progress": args.progress,
-                "threads": args.threads,
-            }
-        )
-        if not (run_dir / "checkpoints" / "last.zip").exists():
-            raise SystemExit(f"{run_dir}: no checkpoint to resume from (checkpoints/last.zip)")
-    else:
-        cfg = resolve(args)
-        name = f"{args.algo}{'_residual-' + args.residual if args.residual else ''}__s{args.seed}__{time.strftime('%Y%m%d-%H%M%S')}"
-        run_dir = args.out / name
-        run_dir.mkdir(parents=True, exist_ok=False)
-        (run_dir / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
-        (run_dir / "command.txt").write_text(cfg["command"] + "\n")
-    cls = {"ppo": PPO, "sac": SAC}[args.algo]
-    entry = cfg["entry"]
-    kw = sb3_kwargs(args.algo, entry, Path(cfg["hyperparams_file"]))
-    normalize = normalize_kwargs(entry)
-    venv = make_vec_env(entry["env_kwargs"], cfg["residual"], cfg["n_envs"], args.seed, normalize)
-    ck = run_dir / "checkpoints"
-    if args.resume:
-        if normalize:
-            venv = VecNormalize.load(str(ck / "vecnormalize.pkl"), venv.venv)
-        model = cls.load(str(ck / "last.zip"), env=venv, device="cpu", tensorboard_log=str(run_dir / "tb"))
-        if (ck / "replay_buffer.pkl").exists() and hasattr(model, "load_replay_buffer"):
-            model.load_replay_buffer(str(ck / "replay_buffer.pkl"))
-        print(f"resuming {run_dir} at step {model.num_timesteps}", file=sys.stderr)
-    else:
-        model = cls(
-            entry.get("policy", "MlpPolicy"),
-            venv,
-            seed=args.seed,
-            device="cpu",
-            tensorboard_log=str(run_dir / "tb"),
-            verbose=0,
-            **kw,
-        )
-        if cfg["residual"]:
-            zero_init_actor(model)
-    callbacks = [Checkpointer(run_dir, cfg["checkpoint_freq"], venv)]
-    if cfg["eval_freq"]:
-        eval_norm = None if normalize is None else {**normalize, "norm_reward": False}
-        eval_env = make_vec_env(entry["env_kwargs"], cfg["residual"], 1, args.seed + 10_000, eval_norm, fixed=True)
-        if normalize:
-            eval_env.training = False
-        if cfg["residual"] and not args.resume:
-            write_expert_reference(run_dir, eval_env)
-        per_call = max(cfg["eval_freq"] // venv.num_envs, 1)
-        on_best = BestNormSaver(run_dir / "best", venv)
-        callbacks.append(
-            EvalCallback(
-                eval_env, n_eval_episodes=2 * eval_env.num_envs, eval_freq=per_call, log_path=str(run_dir / "eval"),
-                best_model_save_path=str(run_dir / "best"), callback_on_new_best=on_best, deterministic=True, verbose=0,
-            )
-        )  # fmt: skip
-    remaining = cfg["timesteps"] - model.num_timesteps
-    start = time.time()
-    wall_before = (
-        float(json.loads((run_dir / "wall.json").read_text())["wall_time_s"])
-        if (run_dir / "wall.json").exists()
-        else 0.0
+def _resumed(args: Args) -> tuple[Path, dict[str, Any], Args]:
+    """The run folder, saved config and saved arguments that ``--resume`` continues."""
+    run_dir = args.resume
+    cfg = yaml.safe_load((run_dir / "config.yaml").read_text(encoding="utf-8"))
+    saved = cfg["args"]
+    args = Args(
+        **{
+            **saved,
+            "out": Path(saved["out"]),
+            "resume": run_dir,
+            "hyperparams": Path(cfg["hyperparams_file"]),
+            "progress": args.progress,
+            "threads": args.threads,
+        }
     )
-    if remaining > 0:
-        model.learn(
-            remaining,
-            callback=CallbackList(callbacks),
-            reset_num_timesteps=not args.resume,
-            progress_bar=args.progress,
-            tb_log_name="run",
-        )
-    save_checkpoint(run_dir, model, venv)
-    wall = wall_before + time.time() - start
-    _atomic(run_dir / "wall.json", lambda tmp: Path(tmp).write_text(json.dumps({"wall_time_s": wall})))
+    return run_dir, cfg, args
+
+
+def _new_run_dir(args: Args, cfg: dict[str, Any]) -> Path:
+    """A run folder with its config, made in a temporary folder and renamed to a name no run has."""
+    import tempfile
+
+    from ubvms_gym.io import _umask
+
+    name = f"{args.algo}{'_residual-' + args.residual if args.residual else ''}__s{args.seed}__{time.strftime('%Y%m%d-%H%M%S')}"
+    args.out.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(dir=args.out, prefix=f".{name}."))
+    os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp makes the folder private; give it the usual mode
+    (tmp / "command.txt").write_text(cfg["command"] + "\n")
+    (tmp / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
+    for k in range(1, 1000):
+        run_dir = args.out / (name if k == 1 else f"{name}-{k}")
+        try:
+            os.rename(tmp, run_dir)  # fails on a published (non-empty) run folder of the same name
+            return run_dir
+        except OSError:
+            continue
+    raise ValueError(f"{args.out}: 999 run folders named {name}*")
+
+
+def _restore(run_dir: Path, model: Any, venv: Any, cfg: dict[str, Any], normalize: Any) -> float:
+    """Load the run's checkpoint into the fresh ``model``; the wall time it had used (0 without one)."""
+    from agents import checkpoint
+
+    needs = ("vecnormalize.json",) * bool(normalize) + ("replay_buffer.npz",) * (cfg["args"]["algo"] == "sac")
+    found = checkpoint.read_checkpoint(run_dir, needs)
+    if found is None:
+        print(f"{run_dir}: no checkpoint yet; starting the run over at step 0", file=sys.stderr)
+        return 0.0
+    folder, progress = found
+    checkpoint.restore(folder, model, venv, progress)
+    print(f"resuming {run_dir} at step {model.num_timesteps} ({progress.updates} updates)", file=sys.stderr)
+    return progress.wall_time_s
+
+
+def _eval_callback(run_dir: Path, args: Args, cfg: dict[str, Any], venv: Any, normalize: Any) -> Any:
+    from stable_baselines3.common.callbacks import EvalCallback
+
+    eval_norm = None if normalize is None else {**normalize, "norm_reward": False}
+    eval_env = make_vec_env(cfg["entry"]["env_kwargs"], cfg["residual"], 1, args.seed + 10_000, eval_norm, fixed=True)
+    if normalize:
+        eval_env.training = False
+    if cfg["residual"] and not args.resume:
+        write_expert_reference(run_dir, eval_env)
+    per_call = max(cfg["eval_freq"] // venv.num_envs, 1)
+    on_best = BestNormSaver(run_dir / "best", venv)
+    return EvalCallback(
+        eval_env, n_eval_episodes=2 * eval_env.num_envs, eval_freq=per_call, log_path=str(run_dir / "eval"),
+        best_model_save_path=str(run_dir / "best"), callback_on_new_best=on_best, deterministic=True, verbose=0,
+    )  # fmt: skip
+
+
+def _write_final(run_dir: Path, args: Args, cfg: dict[str, Any], model: Any, venv: Any, wall: float) -> None:
+    """``model.pt`` + ``model.json`` (and ``model.zip``), and the best model's card if there is one."""
+    from agents.weights import save_weights
+
+    save_weights(model.policy, run_dir / "model.pt")
     _atomic(run_dir / "model.zip", lambda tmp: model.save(tmp))
-    card = card_data(args, cfg, venv, wall, model.num_timesteps)
+    card = card_data(args, cfg, venv, wall, model.num_timesteps, model._n_updates)
     _atomic(run_dir / "model.json", lambda tmp: Path(tmp).write_text(json.dumps(card, indent=1)))
     best = run_dir / "best" / "best_state.json"
     if best.exists():
@@ -503,16 +530,65 @@ def train(args: Args) -> Path:
         best_card = {
             **card,
             **state,
+            "updates": None,
             "selected": f"best train-suite evaluation, at step {state['timesteps']} of {card['timesteps']}",
         }
         _atomic(run_dir / "best" / "best_model.json", lambda tmp: Path(tmp).write_text(json.dumps(best_card, indent=1)))
-    print(f"{run_dir}: {model.num_timesteps} steps, {wall:.0f} s", file=sys.stderr)
+
+
+def train(args: Args) -> Path:
+    """Train (or resume) one run; returns its folder. Bad configuration raises before a folder exists."""
+    import torch
+    from stable_baselines3 import PPO, SAC
+    from stable_baselines3.common.callbacks import CallbackList
+
+    torch.set_num_threads(args.threads)
+    run_dir, cfg, args = _resumed(args) if args.resume else (None, resolve(args), args)
+    entry = cfg["entry"]
+    kw = sb3_kwargs(args.algo, entry, Path(cfg["hyperparams_file"]))
+    normalize = normalize_kwargs(entry)
+    venv = make_vec_env(entry["env_kwargs"], cfg["residual"], cfg["n_envs"], args.seed, normalize)
+    policy = entry.get("policy", "MlpPolicy")
+    model = {"ppo": PPO, "sac": SAC}[args.algo](policy, venv, seed=args.seed, device="cpu", verbose=0, **kw)
+    if cfg["residual"]:
+        zero_init_actor(model)
+    if run_dir is None:
+        run_dir = _new_run_dir(args, cfg)
+        wall_before = 0.0
+    else:
+        wall_before = _restore(run_dir, model, venv, cfg, normalize)
+    model.tensorboard_log = str(run_dir / "tb")
+    start = time.time()
+
+    def wall() -> float:
+        return wall_before + time.time() - start
+
+    callbacks = [Checkpointer(run_dir, cfg["checkpoint_freq"], venv, wall)]
+    if cfg["eval_freq"]:
+        callbacks.append(_eval_callback(run_dir, args, cfg, venv, normalize))
+    remaining = cfg["timesteps"] - model.num_timesteps
+    if remaining > 0:
+        model.learn(
+            remaining,
+            callback=CallbackList(callbacks),
+            reset_num_timesteps=model.num_timesteps == 0,
+            progress_bar=args.progress,
+            tb_log_name="run",
+        )
+    save_checkpoint(run_dir, model, venv, wall())
+    _write_final(run_dir, args, cfg, model, venv, wall())
+    print(f"{run_dir}: {model.num_timesteps} steps, {model._n_updates} updates, {wall():.0f} s", file=sys.stderr)
     return run_dir
 
 
 def main(argv: list[str] | None = None) -> int:
+    """``train.py``'s command line: a bad configuration exits 2 with its message, before any run folder."""
     os.environ.setdefault("OMP_NUM_THREADS", "1")
-    train(parse_args(argv))
+    args = parse_args(argv)
+    try:
+        train(args)
+    except ValueError as exc:
+        _error(str(exc))
     return 0
 
 

@@ -1,6 +1,6 @@
 """Ship trained agents and write their model cards from the generated leaderboard.
 
-    python -m agents.cards ship RUN_DIR NAME [--best]     # RUN_DIR/model.{zip,json} -> agents/pretrained/NAME.*
+    python -m agents.cards ship RUN_DIR NAME [--best]     # RUN_DIR/model.{pt,json,zip} -> agents/pretrained/NAME.*
     python -m agents.cards write [--results results]      # NAME.md for every shipped agent
 
 A card holds the training command, timesteps, wall time, seed, what was selected, and the agent's
@@ -15,11 +15,11 @@ import shutil
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
-from pydantic import Field, model_validator
+from pydantic import Discriminator, Field, Tag, model_validator
 from typing_extensions import Self
 
 from ubvms_gym.io import atomic_save, atomic_write
-from ubvms_gym.validation import Integer, Model, Number, validated
+from ubvms_gym.validation import Integer, Model, Number, StrictBool, validated
 
 PRETRAINED = Path(__file__).resolve().parent / "pretrained"
 CARD_METRICS = ("return", "iae", "rms_pos", "rms_psi", "chattering", "failure")
@@ -32,6 +32,30 @@ class ObsNorm(Model):
     var: tuple[Annotated[Number, Field(ge=0.0)], ...]
     clip: Annotated[Number, Field(gt=0.0)]
     eps: Annotated[Number, Field(ge=0.0)]
+
+
+#: Activation names a card (and a hyperparameter file) may give; SB3's defaults: PPO tanh, SAC relu.
+ACTIVATIONS = ("tanh", "relu", "elu", "leaky_relu")
+_Width = Annotated[Integer, Field(ge=1, le=4096)]
+
+
+class PolicyArch(Model):
+    """The SB3 ``policy_kwargs`` that shape the network: enough to rebuild it around its weights."""
+
+    net_arch: (
+        Annotated[
+            Annotated[list[_Width], Tag("list")]
+            | Annotated[dict[Literal["pi", "vf", "qf"], list[_Width]], Tag("mapping")],
+            Discriminator(lambda v: "mapping" if isinstance(v, dict) else "list"),
+            Field(description="a list of layer widths (1..4096) or a mapping of pi, vf, qf to such lists"),
+        ]
+        | None
+    ) = None  # None: the algorithm's default
+    activation_fn: Literal[ACTIVATIONS] | None = None  # None: the algorithm's default
+    log_std_init: Number | None = None
+    ortho_init: StrictBool | None = None  # PPO's initialisation only; the weights do not depend on it
+    use_sde: Literal[False] = False
+    n_critics: Annotated[Integer, Field(ge=1, le=10)] | None = None  # SAC only (default 2)
 
 
 class ModelCard(Model):
@@ -54,6 +78,8 @@ class ModelCard(Model):
     obs_norm: ObsNorm | None = None
     selected: str = "final model"
     run: str | None = None
+    policy_kwargs: PolicyArch = PolicyArch()
+    updates: Annotated[Integer, Field(ge=0)] | None = None  # SB3's gradient updates (``_n_updates``)
 
     @model_validator(mode="after")
     def _residual_has_its_scale(self) -> Self:
@@ -64,23 +90,33 @@ class ModelCard(Model):
 
 def read_card_file(path: Path) -> dict[str, Any]:
     """The card at ``path`` (JSON), checked against ``ModelCard``; errors name the file and key."""
-    card = json.loads(path.read_text())
+    try:
+        card = json.loads(Path(path).read_text(encoding="utf-8"))
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"{path}: a model card must be UTF-8 JSON: {exc}") from None
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{path}: not valid JSON (line {exc.lineno}, column {exc.colno}): {exc.msg}") from None
     validated(ModelCard, card, str(path), what="a model card")
     return card
 
 
 def ship(run_dir: Path, name: str, best: bool, dest: Path = PRETRAINED) -> Path:
-    """Copy a run's final (or best-on-train-suite) model and card to ``dest/NAME.{zip,json}``."""
+    """Copy a run's final (or best-on-train-suite) model and card to ``dest/NAME.{pt,json,zip}``.
+
+    The weights ``.pt`` (what ``load_policy`` reads), the card and the SB3 zip (for SB3's own
+    tools) are all required, as ``train.py`` writes them. Returns the ``.pt``.
+    """
     src = run_dir / "best" / "best_model" if best else run_dir / "model"
-    if not src.with_suffix(".zip").exists() or not src.with_suffix(".json").exists():
-        raise ValueError(f"{run_dir}: no {src.name}.zip with its card {src.name}.json")
-    dest.mkdir(parents=True, exist_ok=True)
-    atomic_save(dest / f"{name}.zip", lambda tmp: shutil.copyfile(src.with_suffix(".zip"), tmp))
+    if not all(src.with_suffix(s).exists() for s in (".zip", ".json", ".pt")):
+        raise ValueError(f"{run_dir}: no {src.name}.zip with its card {src.name}.json and weights {src.name}.pt")
     card = read_card_file(src.with_suffix(".json"))
+    dest.mkdir(parents=True, exist_ok=True)
+    for suffix in (".pt", ".zip"):
+        atomic_save(dest / f"{name}{suffix}", lambda tmp, s=suffix: shutil.copyfile(src.with_suffix(s), tmp))
     card.setdefault("selected", "final model")
     card["run"] = run_dir.name
     atomic_write(dest / f"{name}.json", json.dumps(card, indent=1))
-    return dest / f"{name}.zip"
+    return dest / f"{name}.pt"
 
 
 def _fmt(stat: dict[str, float]) -> str:

@@ -1,13 +1,15 @@
 """Trained agents as ``predict``-style policies over raw env observations.
 
-A shipped agent is ``NAME.zip`` (the SB3 model) beside ``NAME.json`` (its card data: algorithm,
-env id, env keywords, residual expert and scale, observation-normalisation statistics, training
-command and numbers) and ``NAME.md`` (the human-readable model card).
+A shipped agent is ``NAME.pt`` (the policy's weights, a ``state_dict`` that runs no code when
+loaded) beside ``NAME.json`` (its card: algorithm, architecture, env id, env keywords, residual
+expert and scale, observation-normalisation statistics, training command and numbers),
+``NAME.md`` (the human-readable model card) and ``NAME.zip`` (the SB3 model, for SB3's own tools;
+loading it unpickles code, so it is read only on ``allow_pickle=True``).
 """
 
 from __future__ import annotations
 
-import json
+import warnings
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -18,6 +20,7 @@ from stable_baselines3 import PPO, SAC
 import baselines
 from agents.cards import read_card_file
 from agents.residual import ResidualPolicy
+from agents.weights import check_model_spaces, load_safe_policy
 from ubvms_gym.sim import TaskConfig
 from ubvms_gym.sim.kernel import OBS_DIM
 
@@ -38,8 +41,12 @@ class ObsNormalizer:
         return np.clip((obs - self.mean) / self.std, -self.clip, self.clip).astype(np.float32)
 
 
+class PickleWarning(UserWarning):
+    """A legacy SB3 zip is being unpickled: it runs whatever code the file holds."""
+
+
 class _Normalised:
-    """Wraps an SB3 model so its ``predict`` takes un-normalised observations."""
+    """Wraps an SB3 model or policy so its ``predict`` takes un-normalised observations."""
 
     def __init__(self, model: Any, norm: ObsNormalizer | None) -> None:
         self.model = model
@@ -68,22 +75,49 @@ class LearnedPolicy:
 
 
 def read_card(path: str | Path) -> dict[str, Any]:
-    """The JSON card beside a model zip (``NAME.json`` for ``NAME.zip``)."""
+    """The JSON card beside a model (``NAME.json`` for ``NAME.pt`` or ``NAME.zip``), validated."""
     card = Path(path).with_suffix(".json")
     if not card.exists():
         raise ValueError(f"{path}: no model card {card.name} beside it")
     return read_card_file(card)
 
 
-def load_policy(path: str | Path, env: Any = None) -> Any:
-    """Load ``path`` (an SB3 zip with its JSON card) as a ``predict`` policy over raw observations.
+def _load_model(path: Path, card: dict[str, Any], allow_pickle: bool) -> Any:
+    """The network: ``NAME.pt`` when it exists, else (only with ``allow_pickle``) the SB3 zip."""
+    weights, card_path = path.with_suffix(".pt"), path.with_suffix(".json")
+    if weights.exists():
+        return load_safe_policy(card, weights, card_path)
+    legacy = path.with_suffix(".zip")
+    if not legacy.exists():
+        raise ValueError(f"{path}: no weights file {weights.name} beside the card")
+    if not allow_pickle:
+        raise ValueError(
+            f"{legacy}: a legacy SB3 zip, whose loading unpickles (runs) code from the file, and no "
+            f"{weights.name} beside it; convert it (python -m agents.convert) or, for a file you "
+            "trust, pass allow_pickle=True (leaderboard.py --allow-pickle)"
+        )
+    warnings.warn(
+        f"{legacy}: loading a legacy SB3 zip unpickles it, which runs any code the file holds; load only files you trust",
+        PickleWarning,
+        stacklevel=3,
+    )
+    model = ALGOS[card["algo"]].load(str(legacy), device="cpu")
+    check_model_spaces(card, model, str(card_path))
+    return model
 
-    Residual agents come back composed with a fresh instance of their expert; ``env`` (optional)
-    supplies the control period and action interface, else the card's keywords do.
+
+def load_policy(path: str | Path, env: Any = None, *, allow_pickle: bool = False) -> Any:
+    """Load the agent ``path`` names (``NAME.pt``, ``.zip`` or ``.json``) as a ``predict`` policy.
+
+    The weights come from ``NAME.pt`` (no code runs) and are checked against the card ``NAME.json``
+    (algorithm, action and observation spaces, normaliser shape) before anything acts. Without a
+    ``.pt``, ``allow_pickle=True`` loads the SB3 zip with a ``PickleWarning``. Residual agents come
+    back composed with a fresh instance of their expert; ``env`` (optional) supplies the control
+    period and action interface, else the card's keywords do.
     """
     path = Path(path)
     card = read_card(path)  # validated: algo is one of ALGOS
-    model = ALGOS[card["algo"]].load(str(path), device="cpu")
+    model = _load_model(path, card, allow_pickle)
     norm = ObsNormalizer(**card["obs_norm"]) if card.get("obs_norm") else None
     wanted = interface(card)
     if env is not None:
@@ -107,13 +141,14 @@ def interface(card: dict[str, Any]) -> dict[str, Any]:
 
 
 def find_models(folder: str | Path) -> Iterator[tuple[str, Path, dict[str, Any]]]:
-    """``(name, zip path, env keywords)`` for every model with a card under ``folder``, sorted.
+    """``(name, model path, env keywords)`` for every model with a card under ``folder``, sorted.
 
-    A run folder's ``model.zip`` is named after the run folder.
+    The path is ``NAME.pt`` where it exists, else the legacy ``NAME.zip``; cards are validated
+    here (errors name the file and key). A run folder's ``model.*`` is named after the run folder.
     """
     folder = Path(folder)
     for card in sorted(folder.glob("*.json")):
-        zip_path = card.with_suffix(".zip")
-        if zip_path.exists():
+        found = [p for p in (card.with_suffix(".pt"), card.with_suffix(".zip")) if p.exists()]
+        if found:
             name = folder.resolve().name if card.stem == "model" else card.stem
-            yield name, zip_path, interface(json.loads(card.read_text()))
+            yield name, found[0], interface(read_card_file(card))

@@ -18,6 +18,7 @@ import yaml
 import agents
 import baselines
 from agents.residual import ResidualStationEnv
+from agents.weights import save_weights
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -83,7 +84,9 @@ def _zero_residual_model(tmp_path: Path) -> Path:
     train.zero_init_actor(model)
     path = tmp_path / "res.zip"
     model.save(path)
-    card = {"algo": "sac", "env_kwargs": {"action_mode": "wrench"}, "expert": "dobc_antsmc", "residual_scale": 0.3}
+    save_weights(model.policy, path.with_suffix(".pt"))
+    card = {"algo": "sac", "env_kwargs": {"action_mode": "wrench"}, "expert": "dobc_antsmc", "residual_scale": 0.3,
+            "policy_kwargs": {"net_arch": [8]}}  # fmt: skip
     path.with_suffix(".json").write_text(json.dumps(card))
     return path
 
@@ -188,8 +191,10 @@ def test_ship_and_model_card_read_the_run_and_the_generated_leaderboard(tmp_path
     run = tmp_path / "run"
     run.mkdir()
     card = {"algo": "sac", "env_id": "UBVMS-StationResidual-v0", "env_kwargs": {"action_mode": "wrench"}, "expert": "dobc_antsmc",
-            "residual_scale": 0.3, "seed": 4, "timesteps": 1234, "wall_time_s": 90.0, "command": "python train.py --algo sac"}  # fmt: skip
+            "residual_scale": 0.3, "seed": 4, "timesteps": 1234, "wall_time_s": 90.0, "command": "python train.py --algo sac",
+            "policy_kwargs": {"net_arch": [8]}}  # fmt: skip
     (run / "model.zip").write_bytes(model.read_bytes())
+    (run / "model.pt").write_bytes(model.with_suffix(".pt").read_bytes())
     (run / "model.json").write_text(json.dumps(card))
     dest = tmp_path / "pretrained"
     cards.ship(run, "mine", best=False, dest=dest)

@@ -767,25 +767,24 @@ def test_leaderboard_writes_every_output_atomically_and_a_failed_plot_keeps_the_
 
 
 def test_failed_checkpoint_save_keeps_the_previous_complete_checkpoint(tmp_path: Path) -> None:
+    # A checkpoint is a folder (issue 12): a real model, as its parts are the model's state_dicts.
+    from stable_baselines3 import PPO
+
     train = _import_root("train")
-
-    class Model:
-        num_timesteps = 100
-
-        def save(self, path: str) -> None:
-            Path(path).write_bytes(b"model@%d" % self.num_timesteps)
-
-    model = Model()
+    model = PPO("MlpPolicy", "Pendulum-v1", n_steps=64, policy_kwargs={"net_arch": [8]}, device="cpu", seed=0)
+    model.num_timesteps = 100
     train.save_checkpoint(tmp_path, model, venv=object())
     ck = tmp_path / "checkpoints"
-    assert (ck / "last.zip").read_bytes() == b"model@100"
+    saved = (ck / "last.zip").read_bytes()
+    assert ck.resolve().name == "000000000100" and saved[:2] == b"PK"
     model.num_timesteps = 200
     model.save = _partial_then_fail  # type: ignore[method-assign]
     with pytest.raises(OSError, match="disk full"):
         train.save_checkpoint(tmp_path, model, venv=object())
-    assert (ck / "last.zip").read_bytes() == b"model@100"
-    assert json.loads((ck / "progress.json").read_text()) == {"num_timesteps": 100}
-    assert _temp_files(ck) == []
+    assert (ck / "last.zip").read_bytes() == saved
+    progress = {"num_timesteps": 100, "updates": 0, "wall_time_s": 0.0, "parts": {"policy.pt": 100}}
+    assert json.loads((ck / "progress.json").read_text()) == progress
+    assert _temp_files(ck) == [] and _temp_files(tmp_path / "checkpoints.d") == []
 
 
 # ------------------------------------------------------------------------------------------------

@@ -1,0 +1,215 @@
+"""Training checkpoints as a unit, written and read without pickle.
+
+A checkpoint is one folder ``RUN/checkpoints.d/<step>/``, made complete under a temporary name
+and published by one rename; ``RUN/checkpoints`` is a symbolic link to the newest one, swapped by
+one more rename, so a reader (``--resume``) only ever sees a complete checkpoint. Its parts:
+
+- ``policy.pt``: the policy's and optimisers' ``state_dict``s and SAC's entropy coefficient
+  (``torch.load(weights_only=True)``);
+- ``vecnormalize.json``: the running normaliser statistics (when the run normalises);
+- ``replay_buffer.npz``: SAC's replay buffer (``np.load(allow_pickle=False)``);
+- ``last.zip``: the SB3 model, for SB3's own tools only (``--resume`` never reads it);
+- ``progress.json``, last: steps, gradient updates, wall time so far and the step of every part.
+
+Every part records the step count; ``read_checkpoint`` refuses a set whose parts disagree.
+Checkpoints fall on rollout boundaries (after the rollout's training), for PPO and SAC alike.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import tempfile
+from pathlib import Path
+from typing import Annotated, Any
+
+import numpy as np
+from pydantic import Field
+
+from ubvms_gym.io import _umask
+from ubvms_gym.validation import Integer, Model, Number, validated
+
+LINK = "checkpoints"
+STORE = "checkpoints.d"
+#: Test hook: ``"<boundary>:<n>"`` SIGKILLs the process at that boundary of its n-th checkpoint.
+KILL_ENV = "UBVMS_TRAIN_KILL_AT"
+BOUNDARIES = ("policy.pt", "vecnormalize.json", "replay_buffer.npz", "last.zip", "progress.json", "folder", "link")
+_BUFFER_ARRAYS = ("observations", "next_observations", "actions", "rewards", "dones", "timeouts")
+_Steps = Annotated[Integer, Field(ge=0)]
+_SAVED = [0]  # checkpoints written by this process (for the test hook)
+
+
+class Progress(Model):
+    """``progress.json`` of a checkpoint."""
+
+    num_timesteps: _Steps
+    updates: _Steps
+    wall_time_s: Annotated[Number, Field(ge=0.0)]
+    parts: dict[str, _Steps]
+
+
+def _boundary(name: str, count: int) -> None:
+    """SIGKILL this process here if the test hook names this boundary of this checkpoint."""
+    if os.environ.get(KILL_ENV) == f"{name}:{count}":
+        os.kill(os.getpid(), signal.SIGKILL)
+
+
+def _norm_state(venv: Any, steps: int) -> dict[str, Any]:
+    def rms(r: Any) -> dict[str, Any]:
+        return {"mean": np.asarray(r.mean).tolist(), "var": np.asarray(r.var).tolist(), "count": float(r.count)}
+
+    return {
+        "num_timesteps": steps,
+        "obs_rms": rms(venv.obs_rms),
+        "ret_rms": rms(venv.ret_rms),
+        "returns": venv.returns.tolist(),
+    }
+
+
+def _write_parts(tmp: Path, model: Any, venv: Any, count: int) -> dict[str, int]:
+    import torch
+
+    steps = int(model.num_timesteps)
+    names, variables = model._get_torch_save_params()
+    params = {"num_timesteps": steps, "parameters": model.get_parameters()}
+    params["variables"] = {n: getattr(model, n).detach().clone() for n in variables}
+    torch.save(params, tmp / "policy.pt")
+    _boundary("policy.pt", count)
+    parts = {"policy.pt": steps}
+    if hasattr(venv, "obs_rms"):
+        (tmp / "vecnormalize.json").write_text(json.dumps(_norm_state(venv, steps)))
+        parts["vecnormalize.json"] = steps
+        _boundary("vecnormalize.json", count)
+    if hasattr(model, "replay_buffer"):
+        buf = model.replay_buffer
+        arrays = {k: getattr(buf, k) for k in _BUFFER_ARRAYS if getattr(buf, k, None) is not None}
+        np.savez(tmp / "replay_buffer.npz", num_timesteps=steps, pos=buf.pos, full=buf.full, **arrays)
+        parts["replay_buffer.npz"] = steps
+        _boundary("replay_buffer.npz", count)
+    model.save(tmp / "last.zip")
+    _boundary("last.zip", count)
+    return parts
+
+
+def save_checkpoint(run_dir: Path, model: Any, venv: Any, wall_time_s: float) -> Path:
+    """Write one complete checkpoint of ``model`` (and ``venv``'s normaliser) and publish it."""
+    store = run_dir / STORE
+    store.mkdir(exist_ok=True)
+    final = store / f"{int(model.num_timesteps):012d}"
+    if final.exists():  # published already at this step (a final save right after a boundary one)
+        return final
+    _SAVED[0] += 1
+    count = _SAVED[0]
+    tmp = Path(tempfile.mkdtemp(dir=store, prefix=".tmp-"))
+    os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp makes the folder private; give it the usual mode
+    try:
+        parts = _write_parts(tmp, model, venv, count)
+        progress = {"num_timesteps": int(model.num_timesteps), "updates": int(model._n_updates)}
+        progress.update(wall_time_s=float(wall_time_s), parts=parts)
+        (tmp / "progress.json").write_text(json.dumps(progress))
+        _boundary("progress.json", count)
+        os.rename(tmp, final)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    _boundary("folder", count)
+    link_tmp = run_dir / f".{LINK}.tmp"
+    link_tmp.unlink(missing_ok=True)
+    os.symlink(Path(STORE) / final.name, link_tmp)
+    os.replace(link_tmp, run_dir / LINK)
+    _boundary("link", count)
+    _prune(store, keep={final.name, *sorted(p.name for p in store.iterdir() if not p.name.startswith("."))[-2:]})
+    return final
+
+
+def _prune(store: Path, keep: set[str]) -> None:
+    """Remove every checkpoint but the newest two, and unpublished temporary folders."""
+    for p in store.iterdir():
+        if p.name not in keep:
+            shutil.rmtree(p, ignore_errors=True)
+
+
+def _npz_steps(path: Path) -> int:
+    with np.load(path, allow_pickle=False) as z:
+        return int(z["num_timesteps"])
+
+
+def read_checkpoint(run_dir: Path, needs: tuple[str, ...] = ()) -> tuple[Path, Progress] | None:
+    """The published checkpoint of ``run_dir`` and its progress, checked whole; None if there is none.
+
+    ``needs``: the parts this run must have (``vecnormalize.json``, ``replay_buffer.npz``). A part
+    missing or at another step raises ValueError naming the folder and what differs.
+    """
+    import torch
+
+    link = run_dir / LINK
+    if not link.is_symlink() and not link.exists():
+        return None
+    folder = link.resolve()
+    where = f"{run_dir}: checkpoint {folder.name}"
+    try:
+        raw = json.loads((folder / "progress.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        raise ValueError(f"{where}: no readable progress.json ({exc})") from None
+    progress = validated(Progress, raw, f"{where}/progress.json")
+    missing = [p for p in ("policy.pt", *needs) if p not in progress.parts or not (folder / p).exists()]
+    if missing:
+        raise ValueError(f"{where}: incomplete, missing {missing}")
+    steps = {"progress.json": progress.num_timesteps, **progress.parts}
+    readers: dict[str, Any] = {
+        "policy.pt": lambda p: torch.load(p, map_location="cpu", weights_only=True)["num_timesteps"],
+        "vecnormalize.json": lambda p: json.loads(p.read_text())["num_timesteps"],
+        "replay_buffer.npz": _npz_steps,
+    }
+    for part in progress.parts:
+        try:
+            steps[f"{part} (its own record)"] = int(readers[part](folder / part))
+        except Exception as exc:  # torch, numpy and json each raise their own kinds: all mean unreadable
+            raise ValueError(f"{where}/{part}: not readable without pickle: {exc}") from None
+    if len(set(steps.values())) != 1:
+        raise ValueError(f"{where}: a mixed set, its parts are at different steps: {steps}")
+    return folder, progress
+
+
+def restore(folder: Path, model: Any, venv: Any, progress: Progress) -> None:
+    """Load a checkpoint read by ``read_checkpoint`` into a fresh ``model`` and its ``venv``."""
+    import torch
+
+    data = torch.load(folder / "policy.pt", map_location="cpu", weights_only=True)
+    model.set_parameters(data["parameters"], exact_match=True, device="cpu")
+    with torch.no_grad():
+        for name, value in data["variables"].items():
+            getattr(model, name).copy_(value)
+    model.num_timesteps = progress.num_timesteps
+    model._n_updates = progress.updates
+    if "vecnormalize.json" in progress.parts:
+        _restore_norm(json.loads((folder / "vecnormalize.json").read_text()), venv, folder)
+    if "replay_buffer.npz" in progress.parts:
+        _restore_buffer(folder / "replay_buffer.npz", model.replay_buffer)
+
+
+def _restore_norm(state: dict[str, Any], venv: Any, folder: Path) -> None:
+    for key in ("obs_rms", "ret_rms"):
+        rms = getattr(venv, key)
+        mean, var = np.asarray(state[key]["mean"], dtype=np.float64), np.asarray(state[key]["var"], dtype=np.float64)
+        if mean.shape != np.shape(rms.mean) or var.shape != np.shape(rms.var):
+            raise ValueError(f"{folder}/vecnormalize.json: {key} has shape {mean.shape}, the env {np.shape(rms.mean)}")
+        rms.mean, rms.var, rms.count = mean, var, float(state[key]["count"])
+    returns = np.asarray(state["returns"], dtype=np.float64)
+    if returns.shape != venv.returns.shape:
+        raise ValueError(f"{folder}/vecnormalize.json: returns has shape {returns.shape}, the env {venv.returns.shape}")
+    venv.returns = returns
+
+
+def _restore_buffer(path: Path, buf: Any) -> None:
+    with np.load(path, allow_pickle=False) as z:
+        for key in _BUFFER_ARRAYS:
+            if getattr(buf, key, None) is None:
+                continue
+            if key not in z or z[key].shape != getattr(buf, key).shape:
+                got = z[key].shape if key in z else "nothing"
+                raise ValueError(f"{path}: {key} has shape {got}, the run's buffer {getattr(buf, key).shape}")
+            setattr(buf, key, z[key].astype(getattr(buf, key).dtype))
+        buf.pos, buf.full = int(z["pos"]), bool(z["full"])

@@ -1,0 +1,51 @@
+"""Convert legacy SB3 zips to the safe format: ``NAME.pt`` weights and the architecture in ``NAME.json``.
+
+    python -m agents.convert agents/pretrained/ppo.zip [...]
+
+A one-off, trusted step: it unpickles each zip (which runs any code the zip holds), so convert only
+zips you trust, such as the ones this project trained. The card gains ``policy_kwargs`` (layer
+widths, activation) and ``updates``; the converted agent gives the zip's actions exactly.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from agents.cards import read_card_file
+from agents.weights import activation_name, check_weights, read_weights, save_weights
+from ubvms_gym.io import atomic_write
+
+_ARCH_KEYS = ("net_arch", "log_std_init", "n_critics")
+
+
+def convert(zip_path: Path) -> Path:
+    """Write ``NAME.pt`` beside ``zip_path`` and the architecture into ``NAME.json``; returns the .pt."""
+    from stable_baselines3 import PPO, SAC
+
+    card_path = zip_path.with_suffix(".json")
+    card = read_card_file(card_path)
+    model = {"ppo": PPO, "sac": SAC}[card["algo"]].load(str(zip_path), device="cpu")
+    kw = model.policy_kwargs
+    arch = {k: kw[k] for k in _ARCH_KEYS if k in kw}
+    if "activation_fn" in kw:
+        arch["activation_fn"] = activation_name(kw["activation_fn"])
+    card = {**card, "policy_kwargs": arch, "updates": int(model._n_updates)}
+    weights = save_weights(model.policy, zip_path.with_suffix(".pt"))
+    check_weights(card, read_weights(weights), str(card_path))
+    read_card_file(atomic_write(card_path, json.dumps(card, indent=1)))
+    return weights
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Convert each zip named on the command line."""
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("zips", nargs="+", type=Path, help="SB3 zips with their NAME.json cards (trusted)")
+    for path in p.parse_args(argv).zips:
+        print(convert(path))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

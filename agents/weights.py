@@ -1,0 +1,144 @@
+"""Model weights that run no code: a ``state_dict`` in ``NAME.pt``, the network rebuilt from the card.
+
+``NAME.pt`` is written by ``torch.save`` and read by ``torch.load(weights_only=True)``, whose
+unpickler accepts tensors and plain containers only; the architecture (algorithm, layer widths,
+activation, spaces) comes from the validated model card ``NAME.json``, and the weights are checked
+against it before anything acts. A legacy SB3 zip unpickles its ``data`` (arbitrary code) and is
+read only on an explicit ``allow_pickle=True``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from gymnasium import spaces
+
+from agents.cards import ACTIVATIONS
+from ubvms_gym.io import atomic_save
+from ubvms_gym.sim import TaskConfig
+from ubvms_gym.sim.kernel import OBS_DIM
+
+#: The ``format`` entry of a weights file this version reads.
+FORMAT = "ubvms-policy-v1"
+#: First layer and action head of each algorithm's policy (their shapes give the spaces).
+LAYERS = {
+    "ppo": ("mlp_extractor.policy_net.0.weight", "action_net.weight"),
+    "sac": ("actor.latent_pi.0.weight", "actor.mu.weight"),
+}
+_ACTIVATION = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU, "elu": torch.nn.ELU, "leaky_relu": torch.nn.LeakyReLU}
+
+
+def activation_name(fn: Any) -> str:
+    """The card's name of an activation class (``torch.nn.Tanh`` -> ``tanh``)."""
+    for name, cls in _ACTIVATION.items():
+        if fn is cls:
+            return name
+    raise ValueError(f"activation {fn!r} is not one of {list(ACTIVATIONS)}")
+
+
+def save_weights(policy: torch.nn.Module, path: str | Path) -> Path:
+    """Write ``policy``'s ``state_dict`` to ``path`` (atomically), loadable with ``weights_only=True``."""
+    state = {k: v.detach().cpu().clone() for k, v in policy.state_dict().items()}
+    return atomic_save(path, lambda tmp: torch.save({"format": FORMAT, "policy": state}, tmp))
+
+
+def read_weights(path: str | Path) -> dict[str, torch.Tensor]:
+    """The ``state_dict`` in ``path``; anything but tensors in plain containers is refused unrun."""
+    try:
+        data = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # torch raises several kinds; each means "not a weights file"
+        raise ValueError(
+            f"{path}: not a weights file this project writes (loaded with weights_only=True): {exc}"
+        ) from None
+    if not isinstance(data, dict) or data.get("format") != FORMAT or not isinstance(data.get("policy"), dict):
+        raise ValueError(f"{path}: not a weights file of format {FORMAT!r}")
+    state = data["policy"]
+    bad = [k for k, v in state.items() if not isinstance(k, str) or not isinstance(v, torch.Tensor)]
+    if bad:
+        raise ValueError(f"{path}: policy entries {bad[:3]} are not named tensors")
+    return state
+
+
+def card_spaces(card: dict[str, Any]) -> tuple[int, int]:
+    """``(observation dim, action dim)`` the card's algorithm, action mode and expert imply."""
+    kw = card.get("env_kwargs", {})
+    act = TaskConfig.build(**{k: kw[k] for k in ("action_mode", "thrust_model") if k in kw}).action_dim
+    return (OBS_DIM + act + 3 if card.get("expert") else OBS_DIM), act
+
+
+def check_weights(card: dict[str, Any], state: dict[str, torch.Tensor], where: str) -> None:
+    """Raise ValueError naming the card key that the weights contradict (algo, spaces, normaliser)."""
+    algo = card["algo"]
+    first, head = LAYERS[algo]
+    if first not in state or head not in state:
+        other = next((a for a, keys in LAYERS.items() if set(keys) <= set(state)), "unknown")
+        raise ValueError(f"{where}: algo is {algo!r} but the weights are of a {other} policy")
+    obs_dim, act_dim = card_spaces(card)
+    if state[head].shape[0] != act_dim:
+        mode = card.get("env_kwargs", {}).get("action_mode", "flipper")
+        raise ValueError(
+            f"{where}: env_kwargs.action_mode {mode!r} means {act_dim} actions, the weights give {state[head].shape[0]}"
+        )
+    if state[first].shape[1] != obs_dim:
+        raise ValueError(
+            f"{where}: expert {card.get('expert')!r} means {obs_dim} observations, the weights take {state[first].shape[1]}"
+        )
+    check_norm(card, where)
+
+
+def check_norm(card: dict[str, Any], where: str) -> None:
+    """The card's normaliser must have one mean and one variance per observation entry."""
+    norm = card.get("obs_norm")
+    obs_dim = card_spaces(card)[0]
+    if norm and not len(norm["mean"]) == len(norm["var"]) == obs_dim:
+        raise ValueError(
+            f"{where}: obs_norm.mean and obs_norm.var must have {obs_dim} entries (the observation), "
+            f"got {len(norm['mean'])} and {len(norm['var'])}"
+        )
+
+
+def build_policy(card: dict[str, Any]) -> Any:
+    """A fresh SB3 policy of the card's algorithm, architecture and spaces (random weights, CPU)."""
+    from stable_baselines3.common.policies import ActorCriticPolicy
+    from stable_baselines3.sac.policies import SACPolicy
+
+    obs_dim, act_dim = card_spaces(card)
+    arch = dict(card.get("policy_kwargs") or {})
+    kw: dict[str, Any] = {k: arch[k] for k in ("net_arch", "n_critics") if arch.get(k) is not None}
+    if arch.get("activation_fn"):
+        kw["activation_fn"] = _ACTIVATION[arch["activation_fn"]]
+    obs_space = spaces.Box(-np.inf, np.inf, (obs_dim,), dtype=np.float32)
+    act_space = spaces.Box(-1.0, 1.0, (act_dim,), dtype=np.float32)
+    cls = SACPolicy if card["algo"] == "sac" else ActorCriticPolicy
+    return cls(obs_space, act_space, lambda _: 0.0, **kw)
+
+
+def load_safe_policy(card: dict[str, Any], weights: Path, card_path: Path) -> Any:
+    """The card's policy with the weights of ``weights``, checked against the card; eval mode."""
+    state = read_weights(weights)
+    check_weights(card, state, f"{card_path}")
+    policy = build_policy(card)
+    try:
+        policy.load_state_dict(state, strict=True)
+    except RuntimeError as exc:
+        raise ValueError(f"{card_path}: policy_kwargs do not fit the weights in {weights.name}: {exc}") from None
+    policy.set_training_mode(False)
+    return policy
+
+
+def check_model_spaces(card: dict[str, Any], model: Any, where: str) -> None:
+    """A legacy SB3 model's spaces against the card (the zip path of ``load_policy``)."""
+    obs_dim, act_dim = card_spaces(card)
+    if model.action_space.shape != (act_dim,):
+        mode = card.get("env_kwargs", {}).get("action_mode", "flipper")
+        raise ValueError(
+            f"{where}: env_kwargs.action_mode {mode!r} means {act_dim} actions, the model has {model.action_space.shape}"
+        )
+    if model.observation_space.shape != (obs_dim,):
+        raise ValueError(
+            f"{where}: expert {card.get('expert')!r} means {obs_dim} observations, the model takes {model.observation_space.shape}"
+        )
+    check_norm(card, where)
