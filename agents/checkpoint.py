@@ -147,6 +147,11 @@ def read_checkpoint(run_dir: Path, needs: tuple[str, ...] = ()) -> tuple[Path, P
     link = run_dir / LINK
     if not link.is_symlink() and not link.exists():
         return None
+    if not link.is_symlink():
+        raise ValueError(
+            f"{run_dir}: {LINK}/ is a checkpoint of an earlier train.py (pickle files: vecnormalize.pkl, "
+            "replay_buffer.pkl, last.zip); --resume reads only checkpoints that run no code when loaded"
+        )
     folder = link.resolve()
     where = f"{run_dir}: checkpoint {folder.name}"
     try:

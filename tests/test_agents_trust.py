@@ -117,6 +117,19 @@ def test_the_leaderboard_refuses_a_crafted_zip_before_scoring_and_runs_no_code(t
     assert not marker.exists() and not (tmp_path / "out").exists()
 
 
+def test_the_leaderboards_allow_pickle_loads_a_legacy_zip_with_a_warning(tmp_path: Path) -> None:
+    models = tmp_path / "models"
+    models.mkdir()
+    for suffix in (".zip", ".json"):
+        shutil.copyfile(PRETRAINED / f"ppo{suffix}", models / f"old{suffix}")
+    cmd = [sys.executable, "leaderboard.py", "--models", str(models), "--seeds", "1", "--scenarios", "test_s1_3dof",
+           "--entrants", "old", "--out", str(tmp_path / "out"), "--no-progress", "--allow-pickle"]  # fmt: skip
+    res = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert "PickleWarning: " in res.stderr and "old.zip: loading a legacy SB3 zip unpickles it" in res.stderr
+    assert json.loads((tmp_path / "out" / "results.json").read_text())["ranking"] == ["old"]
+
+
 @pytest.mark.parametrize("name", SHIPPED)
 def test_converted_agents_give_the_zips_actions_and_the_zip_needs_the_opt_in(tmp_path: Path, name: str) -> None:
     safe = agents.load_policy(PRETRAINED / f"{name}.pt")
@@ -295,33 +308,70 @@ def _parts(algo: str) -> set[str]:
     )
 
 
+@pytest.fixture(scope="module")
+def uninterrupted(tmp_path_factory: pytest.TempPathFactory) -> Any:
+    """The model card of an uninterrupted tiny run of an algorithm (one run per algorithm and worker)."""
+    cards: dict[str, dict[str, Any]] = {}
+
+    def card(algo: str) -> dict[str, Any]:
+        if algo not in cards:
+            where = tmp_path_factory.mktemp(f"whole-{algo}")
+            assert _tiny_run(where, algo).returncode == 0
+            cards[algo] = json.loads((_run(where) / "model.json").read_text())
+        return cards[algo]
+
+    return card
+
+
+def _kill_cases() -> list[tuple[str, str]]:
+    from agents import checkpoint
+
+    return [(a, b) for a in ("sac", "ppo") for b in checkpoint.BOUNDARIES if a == "sac" or b != "replay_buffer.npz"]
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("algo", ["sac", "ppo"])
+@pytest.mark.parametrize("algo,boundary", _kill_cases())
 def test_sigkill_at_every_checkpoint_boundary_leaves_one_complete_checkpoint_and_resume_matches(
-    tmp_path: Path, algo: str
+    tmp_path: Path, algo: str, boundary: str, uninterrupted: Any
 ) -> None:
     from agents import checkpoint
 
-    whole = tmp_path / "whole"
-    assert _tiny_run(whole, algo).returncode == 0
-    want = json.loads((_run(whole) / "model.json").read_text())
-    boundaries = [b for b in checkpoint.BOUNDARIES if algo == "sac" or b != "replay_buffer.npz"]
-    for boundary in boundaries:
-        case = tmp_path / boundary
-        res = _tiny_run(case, algo, env={checkpoint.KILL_ENV: f"{boundary}:2"})
-        assert res.returncode == -signal.SIGKILL, (boundary, res.stderr[-2000:])
-        run = _run(case)
-        folder, progress = checkpoint.read_checkpoint(
-            run, tuple(_parts(algo) - {"policy.pt", "last.zip", "progress.json"})
-        )
-        assert {p.name for p in folder.iterdir()} == _parts(algo), boundary
-        assert progress.parts == dict.fromkeys(_parts(algo) - {"last.zip", "progress.json"}, progress.num_timesteps)
-        assert not (run / "model.json").exists()
-        res = subprocess.run([sys.executable, "train.py", "--resume", str(run), "--no-progress"], cwd=ROOT,
-                             capture_output=True, text=True, timeout=300)  # fmt: skip
-        assert res.returncode == 0, res.stderr[-2000:]
-        assert f"at step {progress.num_timesteps} ({progress.updates} updates)" in res.stderr
-        got = json.loads((run / "model.json").read_text())
-        assert (got["timesteps"], got["updates"]) == (want["timesteps"], want["updates"]), boundary
-        assert got["wall_time_s"] >= round(progress.wall_time_s, 1)  # the segment before the kill counts
-        assert not list(run.glob("checkpoints.d/.*")), boundary  # no temporary folder left behind
+    res = _tiny_run(tmp_path, algo, env={checkpoint.KILL_ENV: f"{boundary}:2"})
+    assert res.returncode == -signal.SIGKILL, res.stderr[-2000:]
+    run = _run(tmp_path)
+    folder, progress = checkpoint.read_checkpoint(run, tuple(_parts(algo) - {"policy.pt", "last.zip", "progress.json"}))
+    assert {p.name for p in folder.iterdir()} == _parts(algo)
+    assert progress.parts == dict.fromkeys(_parts(algo) - {"last.zip", "progress.json"}, progress.num_timesteps)
+    assert not (run / "model.json").exists()
+    res = subprocess.run([sys.executable, "train.py", "--resume", str(run), "--no-progress"], cwd=ROOT,
+                         capture_output=True, text=True, timeout=300)  # fmt: skip
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert f"at step {progress.num_timesteps} ({progress.updates} updates)" in res.stderr
+    got, want = json.loads((run / "model.json").read_text()), uninterrupted(algo)
+    assert (got["timesteps"], got["updates"]) == (want["timesteps"], want["updates"])
+    assert got["wall_time_s"] >= round(progress.wall_time_s, 1)  # the segment before the kill counts
+    assert not list(run.glob("checkpoints.d/.*"))  # no temporary folder left behind
+
+
+def test_ppo_checkpoints_fall_on_rollout_boundaries_with_every_collected_step_trained(tmp_path: Path) -> None:
+    from agents import checkpoint
+
+    assert _tiny_run(tmp_path, "ppo").returncode == 0
+    run = _run(tmp_path)
+    rollout = TINY_KW["ppo"]["n_steps"] * 6  # one sub-env per train scenario
+    for folder in sorted((run / "checkpoints.d").iterdir()):
+        progress = json.loads((folder / "progress.json").read_text())
+        assert progress["num_timesteps"] % rollout == 0, folder.name
+        assert progress["updates"] == progress["num_timesteps"] // rollout  # n_epochs 1: one update per rollout
+    assert [p.name for p in sorted((run / "checkpoints.d").iterdir())] == ["000000000576", "000000000768"]
+    assert checkpoint.read_checkpoint(run)[1].num_timesteps == 768
+
+
+def test_resume_refuses_an_earlier_versions_pickle_checkpoint(tmp_path: Path) -> None:
+    from agents import checkpoint
+
+    (tmp_path / "checkpoints").mkdir()
+    (tmp_path / "checkpoints" / "vecnormalize.pkl").write_bytes(pickle.dumps(_Payload(tmp_path / "marker")))
+    with pytest.raises(ValueError, match=r"checkpoints/ is a checkpoint of an earlier train\.py \(pickle files"):
+        checkpoint.read_checkpoint(tmp_path)
+    assert not (tmp_path / "marker").exists()
