@@ -69,17 +69,24 @@ def baseline_entrants(names: Sequence[str] | None = None) -> list[Entrant]:
 
 def agent_entrants(models: Path, allow_pickle: bool = False) -> list[Entrant]:
     """Entrants for every trained agent (``NAME.pt``, or with ``allow_pickle`` a legacy ``NAME.zip``,
-    with its model card) under ``models``; each is loaded once here, so a bad one raises ValueError
-    naming its file before any scoring."""
+    with its model card) under ``models``. Nothing is loaded here: ``load_entrants`` loads the
+    selected ones once, so a bad one raises ValueError naming its file before any scoring."""
     from agents import find_models, load_policy
 
     out = []
     for name, path, env_kwargs in find_models(models):
-        load_policy(path, allow_pickle=allow_pickle)
         shown = path.resolve().relative_to(ROOT) if path.resolve().is_relative_to(ROOT) else path
         make = lambda env, p=path: load_policy(p, env, allow_pickle=allow_pickle)  # noqa: E731
         out.append(Entrant(name, make, env_kwargs, source=str(shown)))
     return out
+
+
+def load_entrants(entrants: list[Entrant]) -> None:
+    """Load every entrant that has a file behind it once (no env), so that a bad model file or
+    card raises ValueError naming it before anything is scored or written."""
+    for e in entrants:
+        if e.source != "baseline":
+            e.make_policy(None)
 
 
 def select(entrants: list[Entrant], names: Sequence[str] | None) -> list[Entrant]:
@@ -335,14 +342,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error(f"--models {args.models}: no such folder")
     models = args.models or ROOT / "agents" / "pretrained"
     try:
-        found = (
-            []
-            if not models.is_dir()
-            else agent_entrants(models, allow_pickle=True)
-            if args.allow_pickle
-            else agent_entrants(models)
-        )
+        found = agent_entrants(models, allow_pickle=args.allow_pickle) if models.is_dir() else []
         entrants = select(baseline_entrants() + found, args.entrants)
+        load_entrants(entrants)
     except ValueError as exc:
         parser.error(str(exc))
     try:
