@@ -132,11 +132,17 @@ def _episodes(entrant: Entrant, scen: str, seeds: list[int]) -> list:
     """
     if entrant.source == "baseline":
         return run(entrant.make_policy, scen, seeds, env_kwargs=entrant.env_kwargs, entrant=entrant.name)
-    return [
-        t
-        for s in seeds
-        for t in run(entrant.make_policy, scen, [s], env_kwargs=entrant.env_kwargs, entrant=entrant.name)
-    ]
+    policy = None
+
+    def once(env: Any) -> Any:
+        # One load per scenario, not per seed: every seed's env has the same task, and the
+        # rollout starts each episode with episode_start set, which resets a residual's expert.
+        nonlocal policy
+        if policy is None:
+            policy = entrant.make_policy(env)
+        return policy
+
+    return [t for s in seeds for t in run(once, scen, [s], env_kwargs=entrant.env_kwargs, entrant=entrant.name)]
 
 
 def aggregate(rows: list[dict]) -> dict[str, dict[str, dict[str, float]]]:
