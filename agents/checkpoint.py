@@ -20,7 +20,6 @@ from __future__ import annotations
 import json
 import os
 import shutil
-import signal
 import tempfile
 from pathlib import Path
 from typing import Annotated, Any
@@ -28,13 +27,14 @@ from typing import Annotated, Any
 import numpy as np
 from pydantic import Field
 
-from ubvms_gym.io import _umask
+from ubvms_gym.io import KILL_AFTER_ENV, _umask, kill_point
 from ubvms_gym.validation import Integer, Model, Number, validated
 
 LINK = "checkpoints"
 STORE = "checkpoints.d"
-#: Test hook: ``"<boundary>:<n>"`` SIGKILLs the process at that boundary of its n-th checkpoint.
-KILL_ENV = "UBVMS_TRAIN_KILL_AT"
+#: Test hook (``ubvms_gym.io``'s): ``"<boundary>:<n>"`` SIGKILLs the process at that boundary of
+#: its n-th checkpoint.
+KILL_ENV = KILL_AFTER_ENV
 BOUNDARIES = ("policy.pt", "vecnormalize.json", "replay_buffer.npz", "last.zip", "progress.json", "folder", "link")
 _BUFFER_ARRAYS = ("observations", "next_observations", "actions", "rewards", "dones", "timeouts")
 _Steps = Annotated[Integer, Field(ge=0)]
@@ -52,8 +52,7 @@ class Progress(Model):
 
 def _boundary(name: str, count: int) -> None:
     """SIGKILL this process here if the test hook names this boundary of this checkpoint."""
-    if os.environ.get(KILL_ENV) == f"{name}:{count}":
-        os.kill(os.getpid(), signal.SIGKILL)
+    kill_point(f"{name}:{count}")
 
 
 def _norm_state(venv: Any, steps: int) -> dict[str, Any]:

@@ -21,8 +21,9 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-#: Test hook: a process with this variable set to a file name (or ``SWAP``) kills itself with
-#: SIGKILL right after that file is in place (after the set's swap), to test crash consistency.
+#: Test hook: a process with this variable set to a point's name (a file name, ``SWAP``, or a
+#: checkpoint's ``"<part>:<n>"``) kills itself with SIGKILL right there (``kill_point``), to test
+#: crash consistency.
 KILL_AFTER_ENV = "UBVMS_GYM_TEST_KILL_AFTER"
 SWAP = ":swap"
 
@@ -33,7 +34,8 @@ def _umask() -> int:
     return mask
 
 
-def _kill_point(name: str) -> None:
+def kill_point(name: str) -> None:
+    """SIGKILL this process if the test hook ``KILL_AFTER_ENV`` names this point."""
     if os.environ.get(KILL_AFTER_ENV) == name:
         os.kill(os.getpid(), signal.SIGKILL)
 
@@ -60,7 +62,7 @@ def atomic_save(path: str | Path, save: Callable[[str], object]) -> Path:
     finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
-    _kill_point(path.name)
+    kill_point(path.name)
     return path
 
 
@@ -189,6 +191,6 @@ def result_set(out: str | Path, owned: Sequence[str]) -> Iterator[Path]:
         _fsync_tree(stage)
         check_result_folder(out, owned)
         _swap_in(stage, out)
-        _kill_point(SWAP)
+        kill_point(SWAP)
     finally:
         shutil.rmtree(stage, ignore_errors=True)
