@@ -109,7 +109,7 @@ def _assert_same_episode(a: list[tuple], b: list[tuple]) -> None:
 
 
 def test_every_shipped_scenario_is_a_registered_id_with_its_duration_as_time_limit() -> None:
-    assert sorted(ubvms_gym.SCENARIO_ENV_IDS) == scenarios.available() and len(scenarios.available()) == 14
+    assert sorted(ubvms_gym.SCENARIO_ENV_IDS) == scenarios.available() and len(scenarios.available()) == 15
     assert ubvms_gym.SCENARIO_ENV_IDS["paper_s1"] == "UBVMS-Station-paper_s1-v0"
     for name, env_id in ubvms_gym.SCENARIO_ENV_IDS.items():
         spec = gym.spec(env_id)

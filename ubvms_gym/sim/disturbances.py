@@ -2,7 +2,11 @@
 
 A spec is a dict with ``channel``, ``type``, ``axis`` and the type's fields. Any numeric field may
 be a ``[low, high]`` pair, drawn uniformly per episode from the env's seeded RNG; every value must be
-finite and within +-``MAX_ABS_VALUE`` (1e6; a step's ``duration`` may be inf).
+finite and within +-``MAX_ABS_VALUE`` (1e6; a step's ``duration`` may be inf). ``p`` (default 1) is
+the probability that the disturbance exists in an episode, drawn per episode after its fields: an
+absent one has its scale (``magnitude``, ``amplitude``, ``mean`` and ``sigma``) set to zero, so its
+value is zero throughout, and ``Simulation.dactive`` says which exist. Specs with ``p = 1`` draw
+nothing more, so their episodes are the same as before ``p`` existed.
 
 Channels (where the disturbance enters):
     ``kinematic``   the mismatched disturbance d of ``eta' = J(psi) nu + d`` (SPEC 2), earth frame;
@@ -36,7 +40,7 @@ from pydantic import AfterValidator, Discriminator, Field, Tag, model_validator
 from typing_extensions import Self
 
 from ubvms_gym.sim.physics import sincos
-from ubvms_gym.validation import AnyFloat, Model, is_scalar, read_yaml, validated
+from ubvms_gym.validation import AnyFloat, Model, Number, is_scalar, read_yaml, validated
 
 CHANNELS: dict[str, int] = {"kinematic": 0, "matched": 1, "observation": 2}
 AXES: dict[str, dict[str, int]] = {
@@ -125,6 +129,7 @@ class _Spec(Model):
     channel: Literal["kinematic", "matched", "observation"]
     axis: str
     direction: Value | None = None  # rad
+    p: Annotated[Number, Field(ge=0.0, le=1.0, description="a probability in [0, 1]")] = 1.0
     unknown_keys: ClassVar[str] = "has unknown key(s) {keys}; valid keys: {valid}"
 
     @model_validator(mode="after")
@@ -257,6 +262,11 @@ def compile_specs(specs: list[dict[str, Any]]) -> tuple[np.ndarray, np.ndarray, 
         if "direction" in spec:
             low[k, DIRECTION_SLOT], high[k, DIRECTION_SLOT] = _range(spec["direction"])
     return np.ascontiguousarray(codes), low, high
+
+
+def activation_probabilities(specs: list[Any]) -> np.ndarray:
+    """Each validated spec's ``p`` (float64, (nd,)): the chance it exists in an episode."""
+    return np.array([float(spec["p"]) if "p" in spec else 1.0 for spec in specs], dtype=np.float64)
 
 
 # ----------------------------------------------------------------------------------------------

@@ -13,10 +13,11 @@ Data, as gymnax separates EnvState from EnvParams (n envs, nd disturbances):
                    taken (columns ``S_*``); ``target`` (n, 3) pose x_d, y_d, psi_d; ``cmd`` (n, 16)
                    physical flipper parameters of the last step, (A, f, phi, theta) x 4; ``plant``
                    (n, 9) this episode's plant; ``dval`` (n, nd, 6) drawn disturbance slots;
-                   ``dstate`` (n, nd) process values; ``rng`` (n,) uint64 streams.
+                   ``dstate`` (n, nd) process values; ``rng`` (n,) uint64 streams; ``dactive``
+                   (n, nd) bool, which disturbances exist this episode.
     ``EnvParams``  the task, read only: ``cfg`` (N_CFG,) (indices ``C_*``), flipper constants,
                    allocation ``b`` (3, 4) and ``b_pinv`` (4, 3), wrench capacity, pose draw bounds,
-                   nominal plant, disturbance codes and draw bounds.
+                   nominal plant, disturbance codes, draw bounds and activation probabilities.
     ``StepOutput`` what a step reports: observation (n, 15) float32, reward, terminated,
                    truncated, diverged, info arrays and the per-env ``status``.
 The entry points take the three as plain tuples in field order (``tuple(env_state)``): numba's
@@ -140,6 +141,7 @@ class EnvState(NamedTuple):
     dval: np.ndarray  # (n, nd, N_SLOTS) float64: the drawn slots of each disturbance
     dstate: np.ndarray  # (n, nd) float64: Gauss-Markov / white-noise process values
     rng: np.ndarray  # (n,) uint64: splitmix64 stream states
+    dactive: np.ndarray  # (n, nd) bool: whether each disturbance exists this episode (its ``p`` draw)
 
 
 class EnvParams(NamedTuple):
@@ -156,6 +158,7 @@ class EnvParams(NamedTuple):
     codes: np.ndarray  # (nd, 3) int64: channel, axis, type of each disturbance
     dlo: np.ndarray  # (nd, N_SLOTS) float64: draw bounds of the slots, low
     dhi: np.ndarray  # (nd, N_SLOTS) float64: high
+    dprob: np.ndarray  # (nd,) float64: activation probability ``p`` of each disturbance per episode
 
 
 class StepOutput(NamedTuple):
@@ -243,6 +246,12 @@ def reset_env(i, es, ep, out):
         dval[i, k, 4] = math.cos(dval[i, k, 3])
         dval[i, k, 5] = math.sin(dval[i, k, 3])
         typ = codes[k, 2]
+        # Drawn only when p < 1, so tasks without optional disturbances keep their streams.
+        es.dactive[i, k] = ep.dprob[k] >= 1.0 or rng_uniform(rng, i) < ep.dprob[k]
+        if not es.dactive[i, k]:  # absent this episode: its scale slots are zero, its value too
+            dval[i, k, 0] = 0.0
+            if typ == GAUSS_MARKOV:
+                dval[i, k, 1] = 0.0
         if typ == GAUSS_MARKOV:
             dstate[i, k] = dval[i, k, 0] + dval[i, k, 1] * rng_normal(rng, i)
         elif typ == WHITE_NOISE:

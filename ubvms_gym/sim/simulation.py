@@ -11,7 +11,7 @@ import math
 import numpy as np
 
 from ubvms_gym.sim import kernel as K
-from ubvms_gym.sim.disturbances import IMPULSE, N_SLOTS, STEP, compile_specs
+from ubvms_gym.sim.disturbances import IMPULSE, N_SLOTS, STEP, activation_probabilities, compile_specs
 from ubvms_gym.sim.flippers import pseudo_inverse
 from ubvms_gym.sim.params import THRUST_MODELS, PlantParams
 from ubvms_gym.sim.task import ACTION_MODES, POSITION_BOUND, VELOCITY_BOUND, TaskConfig
@@ -58,6 +58,7 @@ class Simulation:
         self.pose_hi = np.ascontiguousarray(config.pose_high)
         self.plant_base = config.plant.as_array()
         self.codes, self.dlo, self.dhi = compile_specs(list(config.disturbances))
+        self.dprob = activation_probabilities(list(config.disturbances))
         nd = len(config.disturbances)
         self.state = np.zeros((n, K.N_STATE))
         self.target = np.zeros((n, 3))
@@ -66,6 +67,7 @@ class Simulation:
         self.dval = np.zeros((n, nd, N_SLOTS))
         self.dstate = np.zeros((n, nd))
         self.rng = np.zeros(n, dtype=np.uint64)
+        self.dactive = np.ones((n, nd), dtype=np.bool_)
         self.obs = np.zeros((n, K.OBS_DIM), dtype=np.float32)
         self.rew = np.zeros(n)
         self.term = np.zeros(n, dtype=np.bool_)
@@ -116,9 +118,10 @@ class Simulation:
             raise ValueError(f"non-finite action for env(s) {bad.tolist()}: {actions[bad[0]].tolist()}")
 
     def disturbance_events(self, i: int = 0) -> tuple[float | None, float | None]:
-        """Onset and offset (s) of env i's first step or impulse disturbance as drawn this episode, or None."""
+        """Onset and offset (s) of env i's first step or impulse disturbance that exists this episode
+        (``p`` draw), or None."""
         for k in range(self.codes.shape[0]):
-            if self.codes[k, 2] in (STEP, IMPULSE):
+            if self.codes[k, 2] in (STEP, IMPULSE) and self.dactive[i, k]:
                 start, dur = float(self.dval[i, k, 1]), float(self.dval[i, k, 2])
                 return start, start + dur
         return None, None

@@ -17,7 +17,7 @@ from ubvms_gym.sim.params import NOMINAL_FLIPPERS, NOMINAL_PLANT, THRUST_MODELS,
 from ubvms_gym.validation import Integer, Model, Number
 
 ACTION_MODES: tuple[str, ...] = ("flipper", "wrench")
-SUITES: tuple[str, ...] = ("train", "test", "paper")
+SUITES: tuple[str, ...] = ("train", "test", "paper", "train_wide")
 MAX_SUBSTEPS = 10_000
 MIN_CONTROL_PERIOD = 1e-6  # s
 DEFAULT_INITIAL_POSE: tuple[tuple[float, float] | float, ...] = ((-0.7, 0.7), (-0.7, 0.7), (-0.5, 0.5))
