@@ -124,25 +124,13 @@ def score(
 
 
 def _episodes(entrant: Entrant, scen: str, seeds: list[int]) -> list:
-    """The entrant's episodes: baselines in one batch, learned entrants one seed per batch.
+    """The entrant's episodes, every seed in one batch.
 
-    A batched torch network's actions change with the batch size at float32 rounding (SAC's
-    returns moved by up to 2e-3 between 3 and 10 seeds), so a learned entrant (any source but
-    ``"baseline"``) runs each seed alone: its rows do not depend on ``--seeds``.
+    A learned entrant's deterministic actions are computed row by row (``agents.forward``), so a
+    row's episode does not depend on the batch beside it, and the rows do not depend on ``--seeds``
+    (a batched torch network's did, at float32 rounding: SAC's returns by up to 2e-3).
     """
-    if entrant.source == "baseline":
-        return run(entrant.make_policy, scen, seeds, env_kwargs=entrant.env_kwargs, entrant=entrant.name)
-    policy = None
-
-    def once(env: Any) -> Any:
-        # One load per scenario, not per seed: every seed's env has the same task, and the
-        # rollout starts each episode with episode_start set, which resets a residual's expert.
-        nonlocal policy
-        if policy is None:
-            policy = entrant.make_policy(env)
-        return policy
-
-    return [t for s in seeds for t in run(once, scen, [s], env_kwargs=entrant.env_kwargs, entrant=entrant.name)]
+    return run(entrant.make_policy, scen, seeds, env_kwargs=entrant.env_kwargs, entrant=entrant.name)
 
 
 def aggregate(rows: list[dict]) -> dict[str, dict[str, dict[str, float]]]:

@@ -19,6 +19,7 @@ from stable_baselines3 import PPO, SAC
 
 import baselines
 from agents.cards import read_card_file
+from agents.forward import NumpyActor
 from agents.residual import ResidualPolicy
 from agents.weights import check_model_spaces, load_safe_policy
 from ubvms_gym.sim import TaskConfig
@@ -46,24 +47,31 @@ class PickleWarning(UserWarning):
 
 
 class _Normalised:
-    """Wraps an SB3 model or policy so its ``predict`` takes un-normalised observations."""
+    """Wraps an SB3 model or policy so its ``predict`` takes un-normalised observations.
 
-    def __init__(self, model: Any, norm: ObsNormalizer | None) -> None:
+    Deterministic actions come from ``actor`` (``agents.forward.NumpyActor``, the same network row
+    by row), so a row's action does not depend on the batch it is in; sampled ones from SB3.
+    """
+
+    def __init__(self, model: Any, norm: ObsNormalizer | None, actor: NumpyActor | None = None) -> None:
         self.model = model
         self.norm = norm
+        self.actor = actor
 
     def predict(
         self, obs: np.ndarray, state: Any = None, episode_start: Any = None, deterministic: bool = True
     ) -> tuple[np.ndarray, Any]:
         x = obs if self.norm is None else self.norm(np.asarray(obs))
+        if deterministic and self.actor is not None:
+            return self.actor(np.asarray(x, dtype=np.float32).reshape(-1, self.actor.obs_dim)), state
         return self.model.predict(x, state=state, episode_start=episode_start, deterministic=deterministic)
 
 
 class LearnedPolicy:
     """A plain (non-residual) trained model over raw station-env observations."""
 
-    def __init__(self, model: Any, norm: ObsNormalizer | None) -> None:
-        self.inner = _Normalised(model, norm)
+    def __init__(self, model: Any, norm: ObsNormalizer | None, actor: NumpyActor | None = None) -> None:
+        self.inner = _Normalised(model, norm, actor)
 
     def predict(
         self, observation: np.ndarray, state: Any = None, episode_start: Any = None, deterministic: bool = True
@@ -113,12 +121,15 @@ def load_policy(path: str | Path, env: Any = None, *, allow_pickle: bool = False
     (algorithm, action and observation spaces, normaliser shape) before anything acts. Without a
     ``.pt``, ``allow_pickle=True`` loads the SB3 zip with a ``PickleWarning``. Residual agents come
     back composed with a fresh instance of their expert; ``env`` (optional) supplies the control
-    period and action interface, else the card's keywords do.
+    period and action interface, else the card's keywords do. Deterministic actions are computed
+    row by row (``agents.forward``), so they do not depend on the batch size.
     """
     path = Path(path)
     card = read_card(path)  # validated: algo is one of ALGOS
     model = _load_model(path, card, allow_pickle)
     norm = ObsNormalizer(**card["obs_norm"]) if card.get("obs_norm") else None
+    policy = getattr(model, "policy", model)  # an SB3 model (legacy zip) or its policy (.pt)
+    actor = NumpyActor(policy.state_dict(), card["algo"], (card.get("policy_kwargs") or {}).get("activation_fn"))
     wanted = interface(card)
     if env is not None:
         got = baselines.controllers.resolve_config(env)
@@ -130,8 +141,8 @@ def load_policy(path: str | Path, env: Any = None, *, allow_pickle: bool = False
     if card.get("expert"):
         config = baselines.controllers.resolve_config(env) if env is not None else TaskConfig.build(**wanted)
         expert = baselines.make(card["expert"], config)
-        return ResidualPolicy(_Normalised(model, norm), expert, float(card["residual_scale"]))
-    return LearnedPolicy(model, norm)
+        return ResidualPolicy(_Normalised(model, norm, actor), expert, float(card["residual_scale"]))
+    return LearnedPolicy(model, norm, actor)
 
 
 def interface(card: dict[str, Any]) -> dict[str, Any]:

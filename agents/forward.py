@@ -1,0 +1,74 @@
+"""The deterministic action of a shipped policy in NumPy, one row at a time: batch-size invariant.
+
+torch's batched matrix products round differently with the batch size, so a network's action for
+one observation moved by float32 rounding when other rows were beside it (SAC's returns by up to
+2e-3 between 3 and 10 seeds), and the leaderboard had to score learned entrants one seed at a time.
+Here every row is its own vector-matrix product (``np.matmul`` over a stack of ``(1, k)`` rows), so
+a row's action is the same in any batch, and the leaderboard scores all seeds of a learned entrant
+in one batch like a baseline's.
+
+The deterministic action, as SB3's ``predict(..., deterministic=True)`` computes it (float32):
+
+* PPO: ``clip(action_net(policy_net(obs)), -1, 1)`` (the Gaussian's mean, clipped to the box);
+* SAC: ``tanh(mu(latent_pi(obs)))`` (the squashed Gaussian's mode; the box is [-1, 1]).
+
+Hidden layers are ``act(W x + b)`` with the card's activation (SB3's defaults: tanh for PPO, ReLU
+for SAC). The features extractor of a flat Box observation is the identity.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+#: Hidden-layer prefix and action head of each algorithm's ``state_dict``.
+PARTS = {"ppo": ("mlp_extractor.policy_net", "action_net"), "sac": ("actor.latent_pi", "actor.mu")}
+#: SB3's default activation per algorithm (``activation_fn`` absent from the card).
+DEFAULT_ACTIVATION = {"ppo": "tanh", "sac": "relu"}
+
+
+def _leaky_relu(x: np.ndarray) -> np.ndarray:
+    return np.where(x >= 0, x, np.float32(0.01) * x)  # torch's default slope
+
+
+def _elu(x: np.ndarray) -> np.ndarray:
+    return np.where(x > 0, x, np.expm1(np.minimum(x, 0)))
+
+
+ACTIVATIONS: dict[str, Callable[[np.ndarray], np.ndarray]] = {
+    "tanh": np.tanh,
+    "relu": lambda x: np.maximum(x, np.float32(0)),
+    "elu": _elu,
+    "leaky_relu": _leaky_relu,
+}
+
+
+def _rows(x: np.ndarray, weight: np.ndarray, bias: np.ndarray) -> np.ndarray:
+    """``x W^T + b`` row by row, (n, k) -> (n, m): each row's product is independent of the others."""
+    return np.matmul(x[:, None, :], weight.T)[:, 0, :] + bias
+
+
+class NumpyActor:
+    """``__call__(obs) -> action``: the deterministic action (n, act_dim) float32 of (n, obs_dim) float32.
+
+    Built from a policy ``state_dict`` (tensors or arrays) and the card's algorithm and activation.
+    """
+
+    def __init__(self, state: dict[str, Any], algo: str, activation: str | None = None) -> None:
+        prefix, head = PARTS[algo]
+        to_np = lambda v: np.asarray(v.detach().cpu().numpy() if hasattr(v, "detach") else v, dtype=np.float32)  # noqa: E731
+        hidden = sorted(int(k.split(".")[-2]) for k in state if k.startswith(prefix + ".") and k.endswith(".weight"))
+        self.layers = [(to_np(state[f"{prefix}.{i}.weight"]), to_np(state[f"{prefix}.{i}.bias"])) for i in hidden]
+        self.head = (to_np(state[f"{head}.weight"]), to_np(state[f"{head}.bias"]))
+        self.act = ACTIVATIONS[activation or DEFAULT_ACTIVATION[algo]]
+        self.squash = algo == "sac"
+        self.obs_dim = (self.layers[0] if self.layers else self.head)[0].shape[1]
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        x = np.asarray(obs, dtype=np.float32).reshape(-1, self.obs_dim)
+        for weight, bias in self.layers:
+            x = self.act(_rows(x, weight, bias))
+        out = _rows(x, *self.head)
+        return np.tanh(out) if self.squash else np.clip(out, np.float32(-1), np.float32(1))
