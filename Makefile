@@ -7,7 +7,7 @@ TORCH_CPU ?= torch==2.13.0
 # CPU torch first: a looser requirement resolved before torch exists may pull a multi-GB CUDA build.
 install:
 	$(PYTHON) -m pip install -q "$(TORCH_CPU)"
-	$(PYTHON) -m pip install -q -e ".[agents,test,render]"
+	$(PYTHON) -m pip install -q -e ".[agents,sweep,test,render]"
 
 test: install lint
 	$(PYTHON) -m pytest -q

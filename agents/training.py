@@ -1,0 +1,565 @@
+"""train.py's training core: resolve a configuration, build the envs and the model, learn, write the run.
+
+``train.py`` is its command line and ``agents.sweep`` its other caller (each trial of a sweep is one
+``train`` call), so a sweep trains with exactly train.py's code path. The run folder's layout is in
+train.py's docstring.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shlex
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import numpy as np
+import yaml
+
+from agents.cards import ACTIVATIONS
+
+HYPERPARAMS = Path(__file__).resolve().parent / "hyperparams"
+STATION_ID = "UBVMS-Station-v0"
+RESIDUAL_ID = "UBVMS-StationResidual-v0"
+#: Keys of a hyperparameter entry that are not SB3 constructor arguments.
+META_KEYS = {"n_timesteps", "policy", "n_envs", "env_kwargs", "normalize"}
+DEFAULT_EVAL_FREQ = 50_000
+DEFAULT_CHECKPOINT_FREQ = 20_000
+DEFAULT_EXPERT = "dobc_antsmc"
+#: How SB3's annotations are checked: classes (ActionNoise, buffers) only by isinstance.
+_SB3_TYPES = {"arbitrary_types_allowed": True}
+
+
+@dataclass
+class Args:
+    """Train PPO or SAC (optionally residual on a baseline) on the train suite of UBVMS-Station-v0."""
+
+    algo: Literal["ppo", "sac"] = "sac"
+    """ppo or sac"""
+    residual: str | None = None
+    """train a residual on this baseline (flag alone: dobc_antsmc)"""
+    timesteps: int | None = None
+    """total env steps (default: the YAML's n_timesteps)"""
+    seed: int = 0
+    """seed of the model and the training envs"""
+    n_envs: int | None = None
+    """sub-envs per train scenario (default: the YAML's n_envs)"""
+    out: Path = Path("runs")
+    """folder in which the run folder is created"""
+    resume: Path | None = None
+    """run folder to continue from its last checkpoint"""
+    hyperparams: Path | None = None
+    """YAML file (default agents/hyperparams/{algo}.yml)"""
+    eval_freq: int | None = None
+    """evaluate on the train suite every N steps (0: never)"""
+    checkpoint_freq: int | None = None
+    """checkpoint every N steps"""
+    threads: int = 1
+    """torch threads"""
+    progress: bool = True
+    """show a progress bar (--no-progress to hide)"""
+
+
+def _residual_flag_alone(argv: list[str]) -> list[str]:
+    """``--residual`` without a value means ``--residual dobc_antsmc`` (argparse's ``nargs="?"``)."""
+    out: list[str] = []
+    for i, arg in enumerate(argv):
+        out.append(arg)
+        if arg == "--residual" and (i + 1 == len(argv) or argv[i + 1].startswith("-")):
+            out.append(DEFAULT_EXPERT)
+    return out
+
+
+#: Policies of an entry: the observations are one flat vector.
+POLICIES = ("MlpPolicy",)
+
+
+def _known_policy(name: str) -> str:
+    if name not in POLICIES:
+        raise ValueError(f"must be one of {list(POLICIES)}, got {name!r}")
+    return name
+
+
+def _entry_models() -> tuple[type, type, type]:
+    """The models of a hyperparameter entry and of its ``env_kwargs`` (station, residual)."""
+    from pydantic import AfterValidator, ConfigDict, Discriminator, Field, Tag
+
+    from agents.residual import ResidualOptions
+    from ubvms_gym.sim.spec import TaskSpec
+    from ubvms_gym.validation import Integer, Model, StrictBool
+
+    class Normalize(Model):
+        norm_obs: StrictBool = True
+        norm_reward: StrictBool = False
+        unknown_keys = "must be true, false or a mapping of {valid} to booleans; unknown key(s) {keys}"
+
+    _Count = Annotated[Integer, Field(ge=1, description="an integer >= 1")]
+
+    class Entry(Model):
+        """An RL Zoo entry: these keys, and SB3 constructor keywords (checked by ``sb3_kwargs``)."""
+
+        model_config = ConfigDict(extra="allow", frozen=True)
+        n_timesteps: _Count
+        n_envs: _Count  # per train scenario
+        policy: Annotated[str, Field(description="a policy name"), AfterValidator(_known_policy)] = "MlpPolicy"
+        normalize: Annotated[
+            Annotated[StrictBool, Tag("bool")] | Annotated[Normalize, Tag("mapping")],
+            Discriminator(lambda v: "bool" if isinstance(v, bool) else "mapping"),
+            Field(description="true, false or a mapping of ['norm_obs', 'norm_reward'] to booleans"),
+        ] = False
+        env_kwargs: Annotated[dict[str, Any], Field(description="a mapping")] = {}
+
+    class EnvKwargs(TaskSpec):
+        max_episode_steps: _Count | None = None
+
+    class ResidualEnvKwargs(EnvKwargs, ResidualOptions):
+        pass
+
+    return Entry, EnvKwargs, ResidualEnvKwargs
+
+
+def load_hyperparams(path: Path, env_id: str) -> dict[str, Any]:
+    """The YAML entry for ``env_id``; errors name the file, the key and the reason."""
+    try:
+        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"{path}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+    except RecursionError:
+        raise ValueError(f"{path}: not valid YAML: nested too deeply") from None
+    except yaml.YAMLError as exc:
+        raise ValueError(f"{path}: not valid YAML: {exc}") from exc
+    if not isinstance(data, dict) or env_id not in data:
+        raise ValueError(
+            f"{path}: no entry for env id {env_id!r}; has {sorted(data, key=str) if isinstance(data, dict) else data!r}"
+        )
+    return check_entry(data[env_id], env_id, f"{path}: {env_id}")
+
+
+def check_entry(entry: Any, env_id: str, where: str) -> dict[str, Any]:
+    """One hyperparameter entry checked (its keys and ``env_kwargs``); errors start with ``where``."""
+    from ubvms_gym.validation import validated
+
+    entry_model, station, residual = _entry_models()
+    validated(entry_model, entry, where, what="the entry")
+    entry = dict(entry)
+    validated(residual if env_id == RESIDUAL_ID else station, entry.get("env_kwargs", {}), f"{where}: env_kwargs")
+    return entry
+
+
+#: SB3 constructor arguments that train.py sets itself.
+SET_BY_TRAIN = ("seed", "device", "tensorboard_log", "verbose")
+
+
+def sb3_kwargs(algo: str, entry: dict[str, Any], path: Path) -> dict[str, Any]:
+    """Constructor keywords from the entry; unknown or mistyped ones are rejected with the file and key."""
+    import inspect
+
+    import torch
+    from pydantic import TypeAdapter, ValidationError
+    from stable_baselines3 import PPO, SAC
+
+    cls = {"ppo": PPO, "sac": SAC}[algo]
+    params = inspect.signature(cls.__init__).parameters
+    valid = {p for p in params if not p.startswith("_")} - {"self", "env", "policy"}
+    kw = {k: v for k, v in entry.items() if k not in META_KEYS}
+    unknown = sorted(set(kw) - valid, key=str)
+    if unknown:
+        raise ValueError(f"{path}: unknown {algo} hyperparameter(s) {unknown}")
+    fixed = sorted(set(kw) & set(SET_BY_TRAIN))
+    if fixed:
+        raise ValueError(
+            f"{path}: {algo} hyperparameter(s) {fixed} are set by train.py (--seed, cpu, the run folder), not by the file"
+        )
+    for key, value in kw.items():
+        # The keyword's own annotation in SB3, strictly: YAML gives no classes or callables.
+        hint = params[key].annotation
+        adapter = TypeAdapter(Any if hint is inspect.Parameter.empty else hint, config=_SB3_TYPES)
+        try:
+            adapter.validate_python(value, strict=True)
+        except ValidationError:
+            raise ValueError(f"{path}: {algo} hyperparameter {key!r} must be of type {hint}, got {value!r}") from None
+    pk = dict(kw.get("policy_kwargs") or {})
+    if "activation_fn" in pk:
+        name = pk["activation_fn"]
+        if name not in ACTIVATIONS:
+            raise ValueError(f"{path}: policy_kwargs.activation_fn {name!r} not one of {list(ACTIVATIONS)}")
+    _check_policy_kwargs(algo, pk, path)
+    if "activation_fn" in pk:
+        pk["activation_fn"] = {
+            "tanh": torch.nn.Tanh,
+            "relu": torch.nn.ReLU,
+            "elu": torch.nn.ELU,
+            "leaky_relu": torch.nn.LeakyReLU,
+        }[pk["activation_fn"]]
+    if pk:
+        kw["policy_kwargs"] = pk
+    return kw
+
+
+def _check_policy_kwargs(algo: str, pk: dict[str, Any], path: Path) -> None:
+    """``policy_kwargs`` as the model card will hold them (``agents.cards.PolicyArch``): errors name the key."""
+    from agents.cards import PolicyArch
+    from ubvms_gym.validation import validated
+
+    validated(PolicyArch, pk, f"{path}: policy_kwargs")
+    if algo == "ppo" and "n_critics" in pk:
+        raise ValueError(f"{path}: policy_kwargs.n_critics is a SAC setting, not one of ppo's")
+
+
+def make_vec_env(
+    env_kwargs: dict[str, Any],
+    residual: dict[str, Any] | None,
+    n_per_scenario: int,
+    seed: int,
+    normalize: dict[str, bool] | None,
+    suite: str = "train",
+    fixed: bool = False,
+) -> Any:
+    """The train suite as one SB3 VecEnv (plus residual and VecMonitor/VecNormalize wrappers).
+
+    ``fixed``: reseed on every reset (evaluation: every evaluation sees the same episodes).
+    """
+    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+
+    from agents.residual import ResidualVecEnv
+    from ubvms_gym.envs.sb3 import SuiteVecEnv
+    from ubvms_gym.sim import scenarios
+
+    venv = SuiteVecEnv(scenarios.suite(suite), n_per_scenario, fixed_seed=seed if fixed else None, **env_kwargs)
+    venv.seed(seed)
+    if residual:
+        venv = ResidualVecEnv(venv, venv.config, **residual)
+    venv = VecMonitor(venv)
+    if normalize:
+        venv = VecNormalize(venv, clip_obs=10.0, **normalize)
+    return venv
+
+
+def normalize_kwargs(entry: dict[str, Any]) -> dict[str, bool] | None:
+    """VecNormalize switches from the entry's ``normalize`` (true: observations only), or None."""
+    norm = entry.get("normalize", False)
+    if norm is True:
+        return {"norm_obs": True, "norm_reward": False}
+    return {"norm_obs": True, "norm_reward": False, **norm} if isinstance(norm, dict) and any(norm.values()) else None
+
+
+def zero_init_actor(model: Any) -> None:
+    """Zero the policy's last layer so the residual starts at exactly zero (the expert's actions)."""
+    import torch
+
+    head = model.policy.action_net if hasattr(model.policy, "action_net") else model.actor.mu
+    with torch.no_grad():
+        head.weight.zero_()
+        head.bias.zero_()
+
+
+class Checkpointer:
+    """SB3 callback: a checkpoint at the first rollout boundary ``freq`` or more steps after the last.
+
+    A rollout boundary (the start of a rollout) comes after the previous rollout's training, so no
+    collected-but-untrained steps are counted: a resumed run repeats the same updates.
+    """
+
+    def __new__(cls, run_dir: Path, freq: int, venv: Any, wall: Any) -> Any:
+        from stable_baselines3.common.callbacks import BaseCallback
+
+        class _Cb(BaseCallback):
+            def _on_training_start(self) -> None:
+                self._last = self.model.num_timesteps
+
+            def _on_rollout_start(self) -> None:
+                if self.model.num_timesteps - self._last >= freq:
+                    self._last = self.model.num_timesteps
+                    save_checkpoint(run_dir, self.model, venv, wall())
+
+            def _on_step(self) -> bool:
+                return True
+
+        return _Cb()
+
+
+def write_expert_reference(run_dir: Path, eval_env: Any) -> float:
+    """The expert alone (a zero residual) on the evaluation episodes: the score to beat, in eval/expert.json."""
+    from stable_baselines3.common.evaluation import evaluate_policy
+
+    class _ZeroResidual:
+        def predict(self, obs: Any, state: Any = None, episode_start: Any = None, deterministic: bool = True) -> tuple:
+            return np.zeros((len(obs), eval_env.action_space.shape[0]), dtype=np.float32), None
+
+    returns, _ = evaluate_policy(
+        _ZeroResidual(), eval_env, n_eval_episodes=2 * eval_env.num_envs, return_episode_rewards=True
+    )
+    mean = float(np.mean(returns))
+    (run_dir / "eval").mkdir(exist_ok=True)
+    _atomic(
+        run_dir / "eval" / "expert.json",
+        lambda tmp: Path(tmp).write_text(json.dumps({"mean_return": mean, "returns": list(map(float, returns))})),
+    )
+    print(f"expert alone on the evaluation episodes: mean return {mean:.3f}", file=sys.stderr)
+    return mean
+
+
+def obs_norm_stats(venv: Any) -> dict[str, Any] | None:
+    """The observation statistics a VecNormalize applies now (``agents.policy.ObsNormalizer``'s arguments)."""
+    if not getattr(venv, "norm_obs", False):
+        return None
+    rms = venv.obs_rms
+    return {
+        "mean": rms.mean.tolist(),
+        "var": rms.var.tolist(),
+        "clip": float(venv.clip_obs),
+        "eps": float(venv.epsilon),
+    }
+
+
+def BestNormSaver(folder: Path, venv: Any) -> Any:
+    """Callback for EvalCallback's new-best hook: the best model's weights, step and normalisation."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    from agents.weights import save_weights
+
+    class _Cb(BaseCallback):
+        def _on_step(self) -> bool:
+            state = {"timesteps": int(self.num_timesteps), "obs_norm": obs_norm_stats(venv)}
+            folder.mkdir(parents=True, exist_ok=True)
+            save_weights(self.model.policy, folder / "best_model.pt")
+            _atomic(folder / "best_state.json", lambda tmp: Path(tmp).write_text(json.dumps(state)))
+            return True
+
+    return _Cb()
+
+
+def _atomic(path: Path, save: Any) -> None:
+    from ubvms_gym.io import atomic_save
+
+    atomic_save(path, save)
+
+
+def save_checkpoint(run_dir: Path, model: Any, venv: Any, wall_time_s: float = 0.0) -> Path:
+    """One complete checkpoint folder, published by a rename (``agents.checkpoint.save_checkpoint``)."""
+    from agents import checkpoint
+
+    return checkpoint.save_checkpoint(run_dir, model, venv, wall_time_s)
+
+
+def card_data(args: Args, cfg: dict[str, Any], venv: Any, wall: float, steps: int, updates: int = 0) -> dict[str, Any]:
+    """The model card of a run's final model (``agents.cards.ModelCard``)."""
+    data: dict[str, Any] = {
+        "algo": args.algo,
+        "env_id": cfg["env_id"],
+        "env_kwargs": cfg["entry"].get("env_kwargs", {}),
+        "expert": cfg["residual"]["expert"] if cfg["residual"] else None,
+        "residual_scale": cfg["residual"]["residual_scale"] if cfg["residual"] else None,
+        "seed": args.seed,
+        "timesteps": int(steps),
+        "wall_time_s": round(wall, 1),
+        "command": cfg["command"],
+        "train_suite": "train",
+        "policy_kwargs": dict(cfg["entry"].get("policy_kwargs") or {}),
+        "updates": int(updates),
+    }
+    stats = obs_norm_stats(venv)
+    if stats:
+        data["obs_norm"] = stats
+    return data
+
+
+def resolve(args: Args) -> dict[str, Any]:
+    env_id = RESIDUAL_ID if args.residual else STATION_ID
+    path = args.hyperparams or HYPERPARAMS / f"{args.algo}.yml"
+    entry = load_hyperparams(path, env_id)
+    env_kwargs = dict(entry.get("env_kwargs", {}))
+    residual = None
+    if args.residual:
+        residual = {
+            "expert": args.residual,
+            "residual_scale": env_kwargs.pop("residual_scale", 0.3),
+            "iae_weight": env_kwargs.pop("iae_weight", 0.0),
+        }
+        yaml_expert = env_kwargs.pop("expert", None)
+        if yaml_expert is not None and yaml_expert != args.residual:
+            raise ValueError(
+                f"{path}: {env_id}: env_kwargs.expert is {yaml_expert!r} but --residual is {args.residual!r}; make them agree"
+            )
+    entry["env_kwargs"] = env_kwargs
+    return {
+        "env_id": env_id,
+        "hyperparams_file": str(path),
+        "entry": entry,
+        "residual": residual,
+        "timesteps": args.timesteps or entry["n_timesteps"],
+        "n_envs": args.n_envs or entry["n_envs"],
+        "eval_freq": DEFAULT_EVAL_FREQ if args.eval_freq is None else args.eval_freq,
+        "checkpoint_freq": args.checkpoint_freq or DEFAULT_CHECKPOINT_FREQ,
+        "args": {k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(args).items()},
+        "command": " ".join(shlex.quote(a) for a in [sys.executable, *sys.argv]),
+    }
+
+
+def _resumed(args: Args) -> tuple[Path, dict[str, Any], Args]:
+    """The run folder, saved config and saved arguments that ``--resume`` continues."""
+    run_dir = args.resume
+    cfg = yaml.safe_load((run_dir / "config.yaml").read_text(encoding="utf-8"))
+    saved = cfg["args"]
+    args = Args(
+        **{
+            **saved,
+            "out": Path(saved["out"]),
+            "resume": run_dir,
+            "hyperparams": Path(cfg["hyperparams_file"]),
+            "progress": args.progress,
+            "threads": args.threads,
+        }
+    )
+    return run_dir, cfg, args
+
+
+def _new_run_dir(args: Args, cfg: dict[str, Any], name: str | None = None) -> Path:
+    """A run folder with its config, made in a temporary folder and renamed to a name no run has.
+
+    ``name``: the folder's name (default ``{algo}[_residual-{expert}]__s{seed}__{time}``); taken,
+    it gets ``-2``, ``-3``, ... appended.
+    """
+    import tempfile
+
+    from ubvms_gym.io import _umask
+
+    if name is None:
+        name = f"{args.algo}{'_residual-' + args.residual if args.residual else ''}__s{args.seed}__{time.strftime('%Y%m%d-%H%M%S')}"
+    args.out.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(dir=args.out, prefix=f".{name}."))
+    os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp makes the folder private; give it the usual mode
+    (tmp / "command.txt").write_text(cfg["command"] + "\n")
+    (tmp / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
+    for k in range(1, 1000):
+        run_dir = args.out / (name if k == 1 else f"{name}-{k}")
+        try:
+            os.rename(tmp, run_dir)  # fails on a published (non-empty) run folder of the same name
+            return run_dir
+        except OSError:
+            continue
+    raise ValueError(f"{args.out}: 999 run folders named {name}*")
+
+
+def _restore(run_dir: Path, model: Any, venv: Any, cfg: dict[str, Any], normalize: Any) -> float:
+    """Load the run's checkpoint into the fresh ``model``; the wall time it had used (0 without one)."""
+    from agents import checkpoint
+
+    needs = ("vecnormalize.json",) * bool(normalize) + ("replay_buffer.npz",) * (cfg["args"]["algo"] == "sac")
+    found = checkpoint.read_checkpoint(run_dir, needs)
+    if found is None:
+        print(f"{run_dir}: no checkpoint yet; starting the run over at step 0", file=sys.stderr)
+        return 0.0
+    folder, progress = found
+    checkpoint.restore(folder, model, venv, progress)
+    print(f"resuming {run_dir} at step {model.num_timesteps} ({progress.updates} updates)", file=sys.stderr)
+    return progress.wall_time_s
+
+
+#: Called after each evaluation with (env steps so far, mean return); False stops the training.
+OnEval = Callable[[int, float], bool]
+
+
+def _eval_callback(
+    run_dir: Path, args: Args, cfg: dict[str, Any], venv: Any, normalize: Any, on_eval: OnEval | None = None
+) -> Any:
+    from stable_baselines3.common.callbacks import BaseCallback, EvalCallback
+
+    after = None
+    if on_eval is not None:
+
+        class _AfterEval(BaseCallback):
+            def _on_step(self) -> bool:
+                return bool(on_eval(int(self.model.num_timesteps), float(self.parent.last_mean_reward)))
+
+        after = _AfterEval()
+
+    eval_norm = None if normalize is None else {**normalize, "norm_reward": False}
+    eval_env = make_vec_env(cfg["entry"]["env_kwargs"], cfg["residual"], 1, args.seed + 10_000, eval_norm, fixed=True)
+    if normalize:
+        eval_env.training = False
+    if cfg["residual"] and not args.resume:
+        write_expert_reference(run_dir, eval_env)
+    per_call = max(cfg["eval_freq"] // venv.num_envs, 1)
+    on_best = BestNormSaver(run_dir / "best", venv)
+    return EvalCallback(
+        eval_env, n_eval_episodes=2 * eval_env.num_envs, eval_freq=per_call, log_path=str(run_dir / "eval"),
+        best_model_save_path=str(run_dir / "best"), callback_on_new_best=on_best, deterministic=True, verbose=0,
+        callback_after_eval=after,
+    )  # fmt: skip
+
+
+def _write_final(run_dir: Path, args: Args, cfg: dict[str, Any], model: Any, venv: Any, wall: float) -> None:
+    """``model.pt`` + ``model.json`` (and ``model.zip``), and the best model's card if there is one."""
+    from agents.weights import save_weights
+
+    save_weights(model.policy, run_dir / "model.pt")
+    _atomic(run_dir / "model.zip", lambda tmp: model.save(tmp))
+    card = card_data(args, cfg, venv, wall, model.num_timesteps, model._n_updates)
+    _atomic(run_dir / "model.json", lambda tmp: Path(tmp).write_text(json.dumps(card, indent=1)))
+    best = run_dir / "best" / "best_state.json"
+    if best.exists():
+        # The best model on the train-suite evaluation, with the normalisation it was evaluated with.
+        state = json.loads(best.read_text())
+        best_card = {
+            **card,
+            **state,
+            "updates": None,
+            "selected": f"best train-suite evaluation, at step {state['timesteps']} of {card['timesteps']}",
+        }
+        _atomic(run_dir / "best" / "best_model.json", lambda tmp: Path(tmp).write_text(json.dumps(best_card, indent=1)))
+
+
+def train(args: Args, *, run_name: str | None = None, on_eval: OnEval | None = None) -> Path:
+    """Train (or resume) one run; returns its folder. Bad configuration raises before a folder exists.
+
+    ``run_name``: the new run folder's name under ``args.out`` (``agents.sweep``: ``trial_<n>``).
+    ``on_eval``: called after each train-suite evaluation (every ``eval_freq`` steps) with the step
+    count and the mean return; returning False ends the training there (a pruned sweep trial), and
+    the run is written as at its normal end.
+    """
+    import torch
+    from stable_baselines3 import PPO, SAC
+    from stable_baselines3.common.callbacks import CallbackList
+
+    torch.set_num_threads(args.threads)
+    run_dir, cfg, args = _resumed(args) if args.resume else (None, resolve(args), args)
+    entry = cfg["entry"]
+    kw = sb3_kwargs(args.algo, entry, Path(cfg["hyperparams_file"]))
+    normalize = normalize_kwargs(entry)
+    venv = make_vec_env(entry["env_kwargs"], cfg["residual"], cfg["n_envs"], args.seed, normalize)
+    policy = entry.get("policy", "MlpPolicy")
+    model = {"ppo": PPO, "sac": SAC}[args.algo](policy, venv, seed=args.seed, device="cpu", verbose=0, **kw)
+    if cfg["residual"]:
+        zero_init_actor(model)
+    if run_dir is None:
+        run_dir = _new_run_dir(args, cfg, run_name)
+        wall_before = 0.0
+    else:
+        wall_before = _restore(run_dir, model, venv, cfg, normalize)
+    model.tensorboard_log = str(run_dir / "tb")
+    start = time.time()
+
+    def wall() -> float:
+        return wall_before + time.time() - start
+
+    callbacks = [Checkpointer(run_dir, cfg["checkpoint_freq"], venv, wall)]
+    if cfg["eval_freq"]:
+        callbacks.append(_eval_callback(run_dir, args, cfg, venv, normalize, on_eval))
+    remaining = cfg["timesteps"] - model.num_timesteps
+    if remaining > 0:
+        model.learn(
+            remaining,
+            callback=CallbackList(callbacks),
+            reset_num_timesteps=model.num_timesteps == 0,
+            progress_bar=args.progress,
+            tb_log_name="run",
+        )
+    save_checkpoint(run_dir, model, venv, wall())
+    _write_final(run_dir, args, cfg, model, venv, wall())
+    print(f"{run_dir}: {model.num_timesteps} steps, {model._n_updates} updates, {wall():.0f} s", file=sys.stderr)
+    return run_dir
