@@ -260,6 +260,7 @@ def open_storage(args: SweepArgs, retry: bool = False) -> Any:
     """
     import optuna
     from sqlalchemy.engine import make_url
+    from sqlalchemy.exc import IntegrityError, OperationalError
 
     url = args.storage
     try:
@@ -275,21 +276,30 @@ def open_storage(args: SweepArgs, retry: bool = False) -> Any:
         # Workers wait for each other's writes instead of failing on "database is locked".
         engine_kwargs = {"connect_args": {"timeout": 60}}
         if database and database != ":memory:":
-            Path(database).parent.mkdir(parents=True, exist_ok=True)
+            try:
+                Path(database).parent.mkdir(parents=True, exist_ok=True)
+            except OSError as exc:
+                raise ValueError(f"--storage {url}: cannot make the database's folder: {exc}") from None
     elif backend == "postgresql":
         engine_kwargs = {"connect_args": {"connect_timeout": 10}, "pool_pre_ping": True}
     callback = optuna.storages.RetryHeartbeatStaleTrialCallback(max_retry=3) if retry else None
-    try:
-        return optuna.storages.RDBStorage(
-            url,
-            engine_kwargs=engine_kwargs,
-            heartbeat_interval=args.heartbeat_interval,
-            grace_period=args.grace_period or 2 * args.heartbeat_interval,
-            heartbeat_stale_trial_callback=callback,
-        )
-    except Exception as exc:
-        reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise ValueError(f"--storage {shown_url(args.storage)}: cannot open the study database: {reason}") from None
+    for attempt in range(3):
+        try:
+            return optuna.storages.RDBStorage(
+                url,
+                engine_kwargs=engine_kwargs,
+                heartbeat_interval=args.heartbeat_interval,
+                grace_period=args.grace_period or 2 * args.heartbeat_interval,
+                heartbeat_stale_trial_callback=callback,
+            )
+        except Exception as exc:
+            if attempt < 2 and isinstance(exc, (IntegrityError, OperationalError)):
+                # Workers started together on a new database race to create its tables and version
+                # row; the loser finds them made on the next try.
+                time.sleep(1.0)
+                continue
+            reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+            raise ValueError(f"--storage {shown_url(args.storage)}: cannot open the study database: {reason}") from None
 
 
 def _pruner(name: str) -> Any:
@@ -303,9 +313,13 @@ def _pruner(name: str) -> Any:
 
 
 def open_study(
-    name: str, storage: Any, attrs: dict[str, str], pruner: str = "none", extra: dict[str, str] | None = None
-) -> tuple[Any, bool]:
-    """The study ``name`` (created if new, with ``attrs`` and ``extra`` as user attributes); and whether this call made it.
+    name: str, storage: Any, attrs: dict[str, str], pruner: str = "none", extra: dict[str, str] | None = None,
+    on_create: Any = None,
+) -> Any:  # fmt: skip
+    """The study ``name``; created if new, with ``attrs`` and ``extra`` as user attributes.
+
+    ``on_create(study)`` runs on a new study before its attributes are set, so a worker that finds
+    the study (and waits for the attributes) finds what it did too (the seeds' queue).
 
     A study that exists with other ``attrs`` (another search space or configuration) is an error
     naming both. Another worker may be creating it at the same time: its attributes are waited for.
@@ -314,9 +328,11 @@ def open_study(
 
     try:
         study = optuna.create_study(study_name=name, storage=storage, direction="maximize", pruner=_pruner(pruner))
+        if on_create is not None:
+            on_create(study)
         for key, value in {**(extra or {}), **attrs}.items():
             study.set_user_attr(key, value)
-        return study, True
+        return study
     except optuna.exceptions.DuplicatedStudyError:
         pass
     study = optuna.load_study(study_name=name, storage=storage, pruner=_pruner(pruner))
@@ -331,7 +347,7 @@ def open_study(
                 f"study {name!r} in {shown_url(storage.url)} exists with another {key.replace('_', ' ')}: "
                 f"it has {have}, this command gives {value}; choose another --study name"
             )
-    return study, False
+    return study
 
 
 def _env_id(args: SweepArgs) -> str:
@@ -460,7 +476,7 @@ def search(args: SweepArgs) -> Any:
     config = {"algo": args.algo, "env_id": env_id, "base": base, "timesteps": args.timesteps,
               "n_envs": args.n_envs, "eval_freq": args.eval_freq, "seed": args.seed}  # fmt: skip
     attrs = {"search_space": canonical(space), "configuration": canonical(config)}
-    study, _ = open_study(args.study, open_storage(args), attrs, args.pruner)
+    study = open_study(args.study, open_storage(args), attrs, args.pruner)
     folder = args.out / args.study
     counted = (TrialState.COMPLETE, TrialState.PRUNED, TrialState.RUNNING)
 
@@ -523,10 +539,12 @@ def seeds(args: SweepArgs) -> Any:
     config = {"algo": args.algo, "env_id": env_id, "entry": entry, "timesteps": args.timesteps,
               "n_envs": args.n_envs, "eval_freq": args.eval_freq}  # fmt: skip
     attrs = {"seeds": canonical(list(args.seeds)), "configuration": canonical(config)}
-    study, created = open_study(name, storage, attrs, extra={"source": source})
-    if created:
+
+    def queue(study: Any) -> None:
         for s in args.seeds:
             study.enqueue_trial({"seed": s}, user_attrs={"queued_seed": s})
+
+    study = open_study(name, storage, attrs, extra={"source": source}, on_create=queue)
     folder = args.out / args.study / "seeds"
 
     def objective(trial: Any) -> float:
@@ -552,8 +570,19 @@ def seeds(args: SweepArgs) -> Any:
 # Results
 
 
-def trial_rows(study: Any) -> list[dict[str, Any]]:
-    """One row per trial: number, state, score, duration, worker host, each parameter, run folder, note."""
+def _relative(path: str, folder: Path) -> str:
+    """``path`` relative to ``folder`` when it is inside it (a summary that reads the same on every machine)."""
+    try:
+        return str(Path(path).relative_to(folder)) if path else ""
+    except ValueError:
+        return path
+
+
+def trial_rows(study: Any, folder: Path) -> list[dict[str, Any]]:
+    """One row per trial: number, state, score, duration, worker host, each parameter, run folder, note.
+
+    Run folders inside ``folder`` are given relative to it.
+    """
     names = sorted({k for t in study.get_trials(deepcopy=False) for k in t.params})
     rows = []
     for t in study.get_trials(deepcopy=False):
@@ -562,7 +591,7 @@ def trial_rows(study: Any) -> list[dict[str, Any]]:
             "number": t.number, "state": t.state.name, "score": t.value,
             "duration_s": None if duration is None else round(duration, 1), "host": t.user_attrs.get("host", ""),
             **{k: t.params.get(k) for k in names},
-            "run_dir": t.user_attrs.get("run_dir", ""), "note": t.user_attrs.get("note", ""),
+            "run_dir": _relative(t.user_attrs.get("run_dir", ""), folder), "note": t.user_attrs.get("note", ""),
         })  # fmt: skip
     return rows
 
@@ -580,7 +609,7 @@ def write_results(study: Any, folder: Path, env_id: str, importance: bool) -> No
     """
     from ubvms_gym.io import atomic_write
 
-    rows = trial_rows(study)
+    rows = trial_rows(study, folder)
     buf = io.StringIO()
     writer = csv.DictWriter(buf, fieldnames=list(rows[0]) if rows else ["number"], lineterminator="\n")
     writer.writeheader()
@@ -593,8 +622,13 @@ def write_results(study: Any, folder: Path, env_id: str, importance: bool) -> No
     if best is not None:
         lines += ["", f"Best: trial {best.number}, mean return {best.value:.4f} on the train suite's evaluation "
                   f"episodes; its hyperparameters are in `best.yml`."]  # fmt: skip
+        steps = json.loads(study.user_attrs.get("configuration", "{}")).get("timesteps")
+        shorter = f"; trained {steps} steps (--timesteps), not n_timesteps" if steps else ""
         _write_entry(folder / "best.yml", env_id, best.user_attrs["entry"],
-                     f"Best trial {best.number} of study {study.study_name} (mean return {best.value:.4f})")  # fmt: skip
+                     f"Best trial {best.number} of study {study.study_name} (mean return {best.value:.4f}{shorter})")  # fmt: skip
+        expert = Path(best.user_attrs.get("run_dir", "")) / "eval" / "expert.json"
+        if expert.is_file():  # a residual: the score to beat, on the same evaluation episodes
+            lines.append(f"The expert alone scores {json.loads(expert.read_text())['mean_return']:.4f} on them.")
     lines += ["", *_plots(study, folder, importance), ""]
     if rows:
         lines.append("| " + " | ".join(rows[0]) + " |")

@@ -270,3 +270,55 @@ def test_out_of_range_flags_exit_2(capsys: pytest.CaptureFixture) -> None:
         (["--study", "x", "--seeds", "0", "--trials", "3"], "--seeds trains one configuration; drop --trials"),
     ]:
         assert text in _main_error(capsys, argv)
+
+
+# ------------------------------------------------------------------------------------------------
+# Results from a study's trials
+
+
+def _study_with(trials: list[tuple[str, float | None, dict[str, float]]]) -> Any:
+    from optuna.distributions import FloatDistribution
+
+    study = optuna.create_study(study_name="r", storage="sqlite:///:memory:", direction="maximize")
+    dist = {"gamma": FloatDistribution(0.9, 0.999), "learning_rate": FloatDistribution(1e-5, 1e-3, log=True)}
+    for state, value, params in trials:
+        entry = sweep.apply({**TINY, "gamma": 0.99}, params)
+        study.add_trial(optuna.trial.create_trial(
+            state=getattr(optuna.trial.TrialState, state), value=value, params=params,
+            distributions={k: dist[k] for k in params},
+            user_attrs={"entry": entry, "host": "m1:42", "run_dir": f"/elsewhere/trial_{len(study.trials)}"},
+        ))  # fmt: skip
+    return study
+
+
+def test_results_of_a_study_one_complete_trial_says_why_no_importance(tmp_path: Path) -> None:
+    import train
+
+    study = _study_with([("COMPLETE", -2.5, {"gamma": 0.95, "learning_rate": 3e-4}), ("FAIL", None, {})])
+    sweep.write_results(study, tmp_path, "UBVMS-StationResidual-v0", importance=True)
+    best = train.load_hyperparams(tmp_path / "best.yml", "UBVMS-StationResidual-v0")
+    assert best == {**TINY, "gamma": 0.95, "learning_rate": 3e-4}
+    text = (tmp_path / "summary.md").read_text()
+    assert "Trials: 1 complete, 1 fail." in text and "Best: trial 0, mean return -2.5000" in text
+    assert "Parameter importance needs >= 2 complete trials (has 1): no importance.png." in text
+    assert (tmp_path / "history.png").exists() and not (tmp_path / "importance.png").exists()
+    rows = (tmp_path / "summary.csv").read_text().splitlines()
+    assert rows == [
+        "number,state,score,duration_s,host,gamma,learning_rate,run_dir,note",
+        "0,COMPLETE,-2.5,0,m1:42,0.95,0.0003,/elsewhere/trial_0,",  # create_trial: start = end
+        "1,FAIL,,0,m1:42,,,/elsewhere/trial_1,",
+    ]
+
+
+def test_results_of_a_study_rank_by_score_and_draw_the_importance(tmp_path: Path) -> None:
+    study = _study_with([
+        ("COMPLETE", -3.0, {"gamma": 0.91, "learning_rate": 1e-4}),
+        ("COMPLETE", -1.0, {"gamma": 0.99, "learning_rate": 5e-4}),
+        ("PRUNED", None, {"gamma": 0.95, "learning_rate": 2e-5}),
+        ("COMPLETE", -2.0, {"gamma": 0.97, "learning_rate": 1e-5}),
+    ])  # fmt: skip
+    sweep.write_results(study, tmp_path, "UBVMS-StationResidual-v0", importance=True)
+    best = yaml.safe_load((tmp_path / "best.yml").read_text())["UBVMS-StationResidual-v0"]
+    assert (best["gamma"], best["learning_rate"]) == (0.99, 5e-4)
+    assert "Best: trial 1, mean return -1.0000" in (tmp_path / "summary.md").read_text()
+    assert (tmp_path / "importance.png").stat().st_size > 0
