@@ -322,3 +322,24 @@ def test_results_of_a_study_rank_by_score_and_draw_the_importance(tmp_path: Path
     assert (best["gamma"], best["learning_rate"]) == (0.99, 5e-4)
     assert "Best: trial 1, mean return -1.0000" in (tmp_path / "summary.md").read_text()
     assert (tmp_path / "importance.png").stat().st_size > 0
+
+
+def test_a_pruned_trial_stops_at_the_evaluation_that_pruned_it(tmp_path: Path) -> None:
+    """The pruner's verdict after the first evaluation ends training there; the run folder is complete."""
+
+    class PruneAll(optuna.pruners.BasePruner):
+        def prune(self, study: Any, trial: Any) -> bool:
+            return True
+
+    study = optuna.create_study(storage="sqlite:///:memory:", direction="maximize", pruner=PruneAll())
+    trial = study.ask()
+    args = sweep.SweepArgs(study="p", algo="ppo", residual="dobc_antsmc", eval_freq=384, progress=False)
+    entry = {**TINY, "n_timesteps": 1536}  # 4 rollouts of 384 steps, evaluated after the first
+    with pytest.raises(optuna.TrialPruned, match="pruned at step 384"):
+        sweep.run_trial(trial, args, entry, tmp_path, "trial_0", seed=0)
+    run = Path(trial.user_attrs["run_dir"])
+    card = json.loads((run / "model.json").read_text())
+    # SB3 evaluates inside the rollout collection, so the stop comes before that rollout's update.
+    assert card["timesteps"] == 384 and card["updates"] == 0
+    assert list(study.trials[0].intermediate_values) == [384]
+    assert trial.user_attrs["note"] == "pruned at step 384"
