@@ -18,6 +18,7 @@ Controllers (``available()``):
 | ``dobc_ntsmc`` | observer + conventional NTSMC (Feng, Yu, Man 2002) | figures 4, 7 |
 | ``pid`` | earth-frame PID with anti-windup (dynamic-positioning standard) | not in the seed |
 | ``zero`` | all-zero wrench | not in the seed |
+| ``dobc_antsmc_bl`` | ``dobc_antsmc`` with ``sat(s / phi)``, ``phi`` tuned on the train suite | not in the seed |
 
 ``env`` is a ``gym.make`` env, the native vector env, ``SB3VecEnv`` (or a wrapper of it), a
 ``TaskConfig`` or None (default task); only its action mode, thrust model, control period and
@@ -40,6 +41,7 @@ from baselines.controllers import (
     PIDGains,
     SlidingModeController,
     SMCGains,
+    SmoothedSMCGains,
     ZeroController,
     resolve_config,
 )
@@ -82,6 +84,13 @@ REGISTRY: dict[str, Entry] = {
     ),
     "pid": Entry(PIDController, PIDGains, "PID", "tab:green", "earth-frame PID with back-calculation anti-windup"),
     "zero": Entry(ZeroController, NoGains, "zero wrench", "tab:gray", "all-zero wrench"),
+    "dobc_antsmc_bl": Entry(
+        partial(SlidingModeController, law=LAW_ANTSMC, observer=True),
+        SmoothedSMCGains,
+        "DOBC-ANTSMC (boundary layer)",
+        "darkorange",
+        "the seed's DOBC with sign(s) smoothed to sat(s / phi), phi tuned on the train suite (tune_boundary_layer)",
+    ),
 }
 
 
@@ -114,6 +123,7 @@ __all__ = [
     "PIDGains",
     "SMCGains",
     "SlidingModeController",
+    "SmoothedSMCGains",
     "ZeroController",
     "available",
     "describe",

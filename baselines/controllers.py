@@ -132,6 +132,23 @@ class SMCGains(_Gains):
         return np.array([getattr(self, f.name) for f in dataclasses.fields(self)], dtype=np.float64)
 
 
+#: ``dobc_antsmc_bl``'s boundary layer, chosen on the train suite by
+#: ``python -m baselines.tune_boundary_layer`` (the grid, its surface and the rule are in its docstring).
+TUNED_BOUNDARY_LAYER = 0.5
+
+
+@dataclass(frozen=True, config=DATACLASS_CONFIG)
+class SmoothedSMCGains(SMCGains):
+    """``SMCGains`` with the tuned boundary layer on by default (``dobc_antsmc_bl``).
+
+    The seed's gains, ``sign(s)`` replaced by ``sat(s / phi)`` with ``phi = TUNED_BOUNDARY_LAYER``
+    (0.5; m/s on x, y, rad/s on psi, the units of ``s``); every gain, ``boundary_layer`` included,
+    still overrides and validates as in ``SMCGains``.
+    """
+
+    boundary_layer: _NonNegative = TUNED_BOUNDARY_LAYER
+
+
 def _per_channel(value: Any) -> Any:
     # One number (a 0-d array too) means the same gain on the three channels (x, y, psi).
     return (value, value, value) if is_scalar(value) else value

@@ -44,7 +44,7 @@ def _rollout(env: gym.Env, ctrl: baselines.Controller, seed: int, steps: int | N
 
 
 def test_registry_lists_controllers_and_rejects_unknown_names_and_gains() -> None:
-    assert baselines.available() == ["dobc_antsmc", "antsmc", "dobc_ntsmc", "pid", "zero"]
+    assert baselines.available() == ["dobc_antsmc", "antsmc", "dobc_ntsmc", "pid", "zero", "dobc_antsmc_bl"]
     env = gym.make(ENV_ID)
     with pytest.raises(ValueError, match=r"unknown controller 'lqr'.*dobc_antsmc.*zero"):
         baselines.make("lqr", env)
