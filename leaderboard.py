@@ -9,17 +9,25 @@ built in a staging folder beside it and swapped in with one rename (``ubvms_gym.
 so ``--out`` always holds one complete run and nothing of an earlier one. ``--out`` must be a
 writable folder holding only files the leaderboard writes (``OUTPUTS``); it is checked before
 scoring.
+
+Relative score (issue 15; definitions in ``relative_scores`` and docs/leaderboard.md): per episode,
+the best classical entrant's cost over the entrant's, aggregated with rliable (IQM with a seeded
+stratified-bootstrap 95% interval, probability of improvement over the best classical entrant).
+A model file ``NAME__sK`` is training seed K of configuration ``NAME``: one table row per
+configuration, one score-matrix row per training seed.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
 import io
 import math
+import re
 import sys
 from collections import Counter
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -34,6 +42,17 @@ from ubvms_gym.io import atomic_save, atomic_write, check_result_folder, result_
 from ubvms_gym.sim import scenarios
 
 HEADLINE = ("return", "iae", "rms_psi", "chattering", "failure")
+#: The do-nothing entrant: drawn as a reference line, not a bar, so it does not set the scale; the
+#: one baseline that is not a classical entrant of the relative score.
+REFERENCE = "zero"
+#: Smallest cost (minus the return) the relative score uses: a cost at or below it (a return of
+#: zero or above, which this env's reward cannot give but another reward could) counts as it.
+COST_FLOOR = 1e-6
+#: Bootstrap replications and seed of the relative score's interval (reproducible, about 0.2 s an entrant).
+BOOTSTRAP_REPS = 2000
+BOOTSTRAP_SEED = 0
+#: A model named ``NAME__sK`` is training seed ``K`` of configuration ``NAME``.
+SEEDED_NAME = re.compile(r"^(?P<config>.+)__s(?P<seed>[0-9]+)$")
 ROOT = Path(__file__).resolve().parent
 #: The file names a leaderboard run writes into ``--out`` (glob patterns); nothing else may be there.
 OUTPUTS = (
@@ -41,6 +60,7 @@ OUTPUTS = (
     "results.csv",
     "results.json",
     "bar_*.png",
+    "relative_score.png",
     "trajectories_*.png",
     "video_*.mp4",
     "video_*.gif",
@@ -145,11 +165,28 @@ def _episodes(entrant: Entrant, scen: str, seeds: list[int]) -> list:
     return [t for s in seeds for t in run(once, scen, [s], env_kwargs=entrant.env_kwargs, entrant=entrant.name)]
 
 
+def configuration(name: str) -> tuple[str, int | None]:
+    """``(configuration, training seed)`` of an entrant name: ``"ppo__s2"`` -> ``("ppo", 2)``,
+    ``"pid"`` -> ``("pid", None)``."""
+    m = SEEDED_NAME.match(name)
+    return (m["config"], int(m["seed"])) if m else (name, None)
+
+
+def check_configurations(names: Sequence[str]) -> None:
+    """ValueError if a configuration has both a plain ``NAME`` and seeded ``NAME__sK`` models
+    (which seed the plain one is would be a guess)."""
+    seeded = {configuration(n)[0] for n in names if configuration(n)[1] is not None}
+    both = sorted(n for n in names if n in seeded)
+    if both:
+        raise ValueError(f"entrant(s) {both} also have seeded models NAME__sK; name every training seed NAME__sK")
+
+
 def aggregate(rows: list[dict]) -> dict[str, dict[str, dict[str, float]]]:
-    """Per entrant and metric: mean, std and n over finite episode values (and n_total)."""
+    """Per configuration (an entrant's training seeds pooled) and metric: mean, std and n over
+    finite episode values (and n_total)."""
     out: dict[str, dict[str, dict[str, float]]] = {}
-    for name in dict.fromkeys(r["entrant"] for r in rows):
-        mine = [r for r in rows if r["entrant"] == name]
+    for name in dict.fromkeys(configuration(r["entrant"])[0] for r in rows):
+        mine = [r for r in rows if configuration(r["entrant"])[0] == name]
         out[name] = {}
         for metric in METRICS:
             vals = np.array([r[metric] for r in mine], dtype=float)
@@ -167,6 +204,147 @@ def ranking(agg: dict) -> list[str]:
     return sorted(agg, key=lambda n: -agg[n]["return"]["mean"])
 
 
+# ----------------------------------------------------------------------------------------------
+# Relative score (issue 15)
+
+
+def episode_cost(ret: float) -> float:
+    """Cost of an episode: minus its return, floored at ``COST_FLOOR``; ValueError if not finite."""
+    if not math.isfinite(ret):
+        raise ValueError(f"return {ret} is not finite: no cost")
+    return max(-float(ret), COST_FLOOR)
+
+
+def best_classical(rows: list[dict], classical: Sequence[str]) -> dict[str, str]:
+    """Scenario -> the classical entrant with the lowest mean cost there (the first of equals)."""
+    out = {}
+    for scen in dict.fromkeys(r["scenario"] for r in rows):
+        means = {}
+        for name in classical:
+            costs = [episode_cost(r["return"]) for r in rows if r["scenario"] == scen and r["entrant"] == name]
+            if costs:
+                means[name] = float(np.mean(costs))
+        if not means:
+            raise ValueError(f"no classical entrant on scenario {scen!r}")
+        out[scen] = min(means, key=means.__getitem__)
+    return out
+
+
+def relative_scores(rows: list[dict], classical: Sequence[str]) -> tuple[dict[str, str], list[float]]:
+    """``(best classical by scenario, score per row)``.
+
+    A row's score is ``C_ref / C``: ``C`` its episode's cost (``episode_cost``), ``C_ref`` the cost
+    of the scenario's best classical entrant (``best_classical``) on the same scenario and
+    evaluation seed, so the same draw of disturbances and start. Above 1 the episode was cheaper
+    than the reference's; the reference's own rows score exactly 1. Each cost is floored at
+    ``COST_FLOOR``: two floored costs score 1, a floored entrant against a real reference cost
+    scores ``C_ref / COST_FLOOR`` (large, which the IQM trims).
+    """
+    ref = best_classical(rows, classical)
+    ref_cost = {
+        (r["scenario"], r["seed"]): episode_cost(r["return"]) for r in rows if r["entrant"] == ref[r["scenario"]]
+    }
+    scores = []
+    for r in rows:
+        key = (r["scenario"], r["seed"])
+        if key not in ref_cost:
+            raise ValueError(f"{r['entrant']}: seed {r['seed']} on {r['scenario']} has no episode of {ref[key[0]]!r}")
+        scores.append(ref_cost[key] / episode_cost(r["return"]))
+    return ref, scores
+
+
+def episode_keys(rows: list[dict]) -> list[tuple[str, int]]:
+    """The (scenario, evaluation seed) episodes of ``rows`` in first-appearance order: the score matrices' columns."""
+    return list(dict.fromkeys((r["scenario"], r["seed"]) for r in rows))
+
+
+def score_matrices(rows: list[dict], scores: Sequence[float]) -> dict[str, np.ndarray]:
+    """Configuration -> its (training seeds, scenario x evaluation seed) matrix of scores.
+
+    Rows in training-seed order (a plain name is one row), columns in the order the episodes
+    (scenario, seed) first appear in ``rows``; ValueError if a model lacks an episode.
+    """
+    episodes = episode_keys(rows)
+    col = {e: j for j, e in enumerate(episodes)}
+    members: dict[str, dict[str, np.ndarray]] = {}
+    for r, x in zip(rows, scores):
+        conf = configuration(r["entrant"])[0]
+        row = members.setdefault(conf, {}).setdefault(r["entrant"], np.full(len(episodes), np.nan))
+        row[col[(r["scenario"], r["seed"])]] = x
+    out = {}
+    for conf, by_model in members.items():
+        order = sorted(by_model, key=lambda n: configuration(n)[1] or 0)
+        for n in order:
+            if np.isnan(by_model[n]).any():
+                raise ValueError(f"{n}: missing episodes; every model needs every scenario x seed")
+        out[conf] = np.stack([by_model[n] for n in order])
+    return out
+
+
+@contextlib.contextmanager
+def _numpy_seed(seed: int) -> Iterator[None]:
+    # rliable's StratifiedBootstrap draws from NumPy's global generator and ignores random_state
+    # (checked with rliable 1.2.0): seed that one and put its state back afterwards.
+    state = np.random.get_state()
+    np.random.seed(seed)
+    try:
+        yield
+    finally:
+        np.random.set_state(state)
+
+
+def interval_estimates(
+    matrices: dict[str, np.ndarray], reference: np.ndarray, reps: int = BOOTSTRAP_REPS, seed: int = BOOTSTRAP_SEED
+) -> dict[str, dict[str, Any]]:
+    """Per configuration: ``iqm``, its 95% interval ``ci`` [low, high], ``p_improvement`` and
+    ``training_seeds``, with rliable.
+
+    IQM: ``rliable.metrics.aggregate_iqm`` over the whole matrix; interval: rliable's stratified
+    bootstrap (``get_interval_estimates``, percentile, ``task_bootstrap=True``: the training seeds
+    within each episode and the episodes themselves resampled, so one seed still has an interval),
+    ``reps`` replications seeded with ``seed`` for each configuration alone (its interval does not
+    depend on the other entrants). ``p_improvement``: ``rliable.metrics.probability_of_improvement``
+    against ``reference`` (1, n): per episode the fraction of training seeds scoring above the
+    reference's, ties counted 1/2, averaged over episodes.
+    """
+    from rliable import library, metrics
+
+    out = {}
+    for name, m in matrices.items():
+        with _numpy_seed(seed):
+            point, ci = library.get_interval_estimates(
+                {name: m}, lambda x: np.array([metrics.aggregate_iqm(x)]), reps=reps, task_bootstrap=True
+            )
+        out[name] = {
+            "iqm": float(point[name][0]),
+            "ci": [float(ci[name][0, 0]), float(ci[name][1, 0])],
+            "p_improvement": float(metrics.probability_of_improvement(m, reference)),
+            "training_seeds": int(m.shape[0]),
+        }
+    return out
+
+
+def relative_summary(rows: list[dict], classical: Sequence[str]) -> tuple[dict[str, Any] | None, list[float | None]]:
+    """``(summary, score per row)``: the summary holds the best classical entrant per scenario
+    (``reference``), the cost floor, the bootstrap's settings and ``interval_estimates`` per
+    configuration (``entrants``); ``(None, [None, ...])`` when no classical entrant was scored."""
+    present = [n for n in classical if any(r["entrant"] == n for r in rows)]
+    if not present:
+        return None, [None] * len(rows)
+    ref, scores = relative_scores(rows, present)
+    mats = score_matrices(rows, scores)
+    ref_scores = {(r["scenario"], r["seed"]): x for r, x in zip(rows, scores) if r["entrant"] == ref[r["scenario"]]}
+    estimates = interval_estimates(mats, np.array([[ref_scores[e] for e in episode_keys(rows)]]))
+    summary = {
+        "reference": ref,
+        "classical": present,
+        "cost_floor": COST_FLOOR,
+        "bootstrap": {"reps": BOOTSTRAP_REPS, "seed": BOOTSTRAP_SEED, "confidence": 0.95, "task_bootstrap": True},
+        "entrants": estimates,
+    }
+    return summary, list(scores)
+
+
 def _cell(stat: dict[str, float], digits: int = 3) -> str:
     if stat["n"] == 0:
         return "—"
@@ -174,7 +352,41 @@ def _cell(stat: dict[str, float], digits: int = 3) -> str:
     return s if stat["n"] == stat["n_total"] else f"{s} (n={stat['n']})"
 
 
-def markdown(agg: dict, rows: list[dict], suite: str, seeds: list[int], sources: dict[str, str]) -> str:
+def _score_cells(rel: dict[str, Any] | None, name: str) -> str:
+    """The relative score's two table cells of configuration ``name``: IQM [95% CI] and P(improvement)."""
+    if rel is None or name not in rel["entrants"]:
+        return "— | —"
+    e = rel["entrants"][name]
+    seeds = f" ({e['training_seeds']} seeds)" if e["training_seeds"] > 1 else ""
+    return f"{e['iqm']:.3f} [{e['ci'][0]:.3f}, {e['ci'][1]:.3f}]{seeds} | {e['p_improvement']:.2f}"
+
+
+def _score_notes(rel: dict[str, Any] | None) -> list[str]:
+    """The lines under the table that define the two relative-score columns."""
+    if rel is None:
+        return ["", "Relative score: — (no classical entrant was scored, so there is no reference)."]
+    refs = ", ".join(f"{s}: `{n}`" for s, n in rel["reference"].items())
+    b = rel["bootstrap"]
+    return [
+        "",
+        "Relative score, per episode: the best classical entrant's cost / the entrant's cost (cost = minus the",
+        "return; 1 = parity, above 1 = cheaper); the best classical entrant of a scenario has the lowest mean",
+        f"cost there ({refs}). IQM over training seeds x episodes with a {b['confidence']:.0%} stratified",
+        f"bootstrap interval ({b['reps']} reps, seed {b['seed']}) and P(improvement) over the best classical",
+        "entrant, by rliable (definitions: `docs/leaderboard.md`).",
+    ]
+
+
+def markdown(
+    agg: dict,
+    rows: list[dict],
+    suite: str,
+    seeds: list[int],
+    sources: dict[str, str],
+    rel: dict[str, Any] | None = None,
+) -> str:
+    """LEADERBOARD.md: the ranked table (per-metric mean ± std, the relative score's IQM [95% CI]
+    and P(improvement) from ``rel``, see ``relative_summary``), mean return per scenario, metrics."""
     order = ranking(agg)
     metrics = list(METRICS)
     units = {m: METRICS[m][2] for m in metrics}
@@ -191,12 +403,13 @@ def markdown(agg: dict, rows: list[dict], suite: str, seeds: list[int], sources:
         "Generated by `python leaderboard.py`; do not edit. Mean ± std over every scenario x seed episode",
         "(n = episodes with a finite value where fewer than all). Ranked by mean return.",
         "",
-        f"| rank | entrant | {head} | n |",
-        "|" + "---|" * (len(metrics) + 3),
+        f"| rank | entrant | {head} | n | relative score IQM [95% CI] (↑) | P(improvement) (↑) |",
+        "|" + "---|" * (len(metrics) + 5),
     ]
     for rank, name in enumerate(order, 1):
         cells = " | ".join(_cell(agg[name][m]) for m in metrics)
-        lines.append(f"| {rank} | `{name}` | {cells} | {agg[name]['return']['n_total']} |")
+        lines.append(f"| {rank} | `{name}` | {cells} | {agg[name]['return']['n_total']} | {_score_cells(rel, name)} |")
+    lines += _score_notes(rel)
     scen = list(dict.fromkeys(r["scenario"] for r in rows))
     lines += [
         "",
@@ -208,7 +421,7 @@ def markdown(agg: dict, rows: list[dict], suite: str, seeds: list[int], sources:
     for name in order:
         cells = []
         for s in scen:
-            vals = [r["return"] for r in rows if r["entrant"] == name and r["scenario"] == s]
+            vals = [r["return"] for r in rows if configuration(r["entrant"])[0] == name and r["scenario"] == s]
             cells.append(f"{np.mean(vals):.3g}")
         lines.append(f"| `{name}` | " + " | ".join(cells) + " |")
     lines += ["", "Metrics (formulas in `ubvms_gym/eval/metrics.py`):", ""]
@@ -218,15 +431,12 @@ def markdown(agg: dict, rows: list[dict], suite: str, seeds: list[int], sources:
 
 
 def write_csv(path: Path, rows: list[dict]) -> None:
+    """One line per episode: entrant (the model), scenario, seed, every metric, relative_score (empty if none)."""
     buf = io.StringIO()
-    writer = csv.DictWriter(buf, fieldnames=["entrant", "scenario", "seed", *METRICS])
+    writer = csv.DictWriter(buf, fieldnames=["entrant", "scenario", "seed", *METRICS, "relative_score"])
     writer.writeheader()
     writer.writerows(rows)
     atomic_write(path, buf.getvalue())
-
-
-#: The do-nothing entrant: drawn as a reference line, not a bar, so it does not set the scale.
-REFERENCE = "zero"
 
 
 def _bar_chart(ax: Any, agg: dict, metric: str) -> None:
@@ -267,12 +477,55 @@ def plot_bars(out: Path, agg: dict) -> list[Path]:
     return paths
 
 
+#: Colour of a learned entrant in ``relative_score.png`` (a baseline has its REGISTRY colour).
+LEARNED_COLOUR = "teal"
+
+
+def plot_relative_score(out: Path, rel: dict[str, Any]) -> Path:
+    """``relative_score.png``: each configuration's IQM relative score with its 95% interval (left)
+    and P(improvement) over the best classical entrant (right), best IQM on top. A ratio to the
+    reference, so the do-nothing entrant sits near 0 instead of setting the scale."""
+    from matplotlib.figure import Figure
+
+    est = rel["entrants"]
+    order = sorted(est, key=lambda n: est[n]["iqm"])  # barh draws bottom-up: best on top
+    y = np.arange(len(order))
+    iqm = np.array([est[n]["iqm"] for n in order])
+    lo = np.array([est[n]["ci"][0] for n in order])
+    hi = np.array([est[n]["ci"][1] for n in order])
+    colours = [baselines.REGISTRY[n].colour if n in baselines.REGISTRY else LEARNED_COLOUR for n in order]
+    fig = Figure(figsize=(8, 0.45 * len(order) + 1.6), layout="tight")
+    ax, ax2 = fig.subplots(1, 2, sharey=True, width_ratios=(2, 1))
+    ax.barh(y, hi - lo, left=lo, height=0.6, color=colours, alpha=0.55)
+    ax.plot(iqm, y, "k|", ms=14, mew=2)
+    ax.axvline(1.0, color="0.3", ls="--", lw=1.0)
+    ax.set_xlim(left=0.0)
+    ax.set_yticks(y, [f"{n} ({est[n]['training_seeds']} seeds)" if est[n]["training_seeds"] > 1 else n for n in order])
+    ax.set_xlabel("IQM relative score, 95% CI (1 = best classical)")
+    ax.set_title("best classical cost / entrant cost, per episode", fontsize=10)
+    ax.grid(axis="x", alpha=0.3)
+    ax2.scatter([est[n]["p_improvement"] for n in order], y, color=colours, zorder=3)
+    ax2.axvline(0.5, color="0.3", ls="--", lw=1.0)
+    ax2.set_xlim(0.0, 1.0)
+    ax2.set_xlabel("P(improvement) over best classical")
+    ax2.grid(axis="x", alpha=0.3)
+    path = out / "relative_score.png"
+    return atomic_save(path, lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
+
+
+def _first_member(name: str, names: Any) -> str | None:
+    """The first of ``names`` (model names) belonging to configuration ``name``."""
+    return next((n for n in names if configuration(n)[0] == name), None)
+
+
 def plot_examples(out: Path, agg: dict, trajs: dict, top: int = 3) -> Path:
-    """``trajectories_<scenario>.png``: the top entrants' seed-0 episodes on the first scenario."""
+    """``trajectories_<scenario>.png``: the top configurations' seed-0 episodes on the first
+    scenario (a seeded configuration's first training seed)."""
     from ubvms_gym.viz.plotting import plot_comparison
 
     scen = next(iter(trajs))
-    chosen = {n: trajs[scen][n][0] for n in ranking(agg)[:top] if n in trajs[scen]}
+    members = {n: _first_member(n, trajs[scen]) for n in ranking(agg)[:top]}
+    chosen = {n: trajs[scen][m][0] for n, m in members.items() if m is not None}
     path = out / f"trajectories_{scen}.png"
     fig = plot_comparison(chosen, title=f"Top entrants on {scen}, seed {next(iter(chosen.values())).seed}")
     return atomic_save(path, lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
@@ -281,9 +534,15 @@ def plot_examples(out: Path, agg: dict, trajs: dict, top: int = 3) -> Path:
 def write_results(
     out: Path, entrants: list[Entrant], rows: list[dict], trajs: dict, suite: str, scen: list[str], seeds: list[int]
 ) -> str:
-    """Write the markdown, CSV, JSON and plots into ``out``; returns the markdown."""
+    """Write the markdown, CSV, JSON and plots into ``out``; returns the markdown.
+
+    The classical entrants of the relative score are the baselines except ``REFERENCE``.
+    """
     agg = aggregate(rows)
-    md = markdown(agg, rows, suite, seeds, {e.name: e.source for e in entrants})
+    classical = [e.name for e in entrants if e.source == "baseline" and e.name != REFERENCE]
+    rel, scores = relative_summary(rows, classical)
+    rows = [{**r, "relative_score": x} for r, x in zip(rows, scores)]
+    md = markdown(agg, rows, suite, seeds, {e.name: e.source for e in entrants}, rel)
     atomic_write(out / "LEADERBOARD.md", md)
     write_csv(out / "results.csv", rows)
     payload = {
@@ -292,10 +551,13 @@ def write_results(
         "seeds": seeds,
         "aggregate": agg,
         "ranking": ranking(agg),
+        "relative_score": rel,
         "episodes": rows,
     }
     atomic_write(out / "results.json", strict_json(payload, indent=1))
     plot_bars(out, agg)
+    if rel is not None:
+        plot_relative_score(out, rel)
     plot_examples(out, agg, trajs)
     return md
 
@@ -307,7 +569,7 @@ def write_videos(out: Path, entrants: list[Entrant], agg: dict, scenario: str) -
     from ubvms_gym.viz.render import record_episode
 
     for name in ranking(agg)[:3]:
-        e = next(x for x in entrants if x.name == name)
+        e = next(x for x in entrants if configuration(x.name)[0] == name)
         env = gym.make("UBVMS-Station-v0", scenario=scenario, render_mode="rgb_array", **e.env_kwargs)
         record_episode(env, e.make_policy(env), out / f"video_{name}", seed=0)
 
@@ -350,6 +612,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         found = agent_entrants(models, allow_pickle=args.allow_pickle) if models.is_dir() else []
         entrants = select(baseline_entrants() + found, args.entrants)
+        check_configurations([e.name for e in entrants])
         load_entrants(entrants)
     except ValueError as exc:
         parser.error(str(exc))

@@ -137,7 +137,7 @@ def test_leaderboard_cli_smoke_writes_all_files(tmp_path: Path) -> None:
         assert (out / name).stat().st_size > 0, name
     with open(out / "results.csv") as f:
         rows = list(csv.DictReader(f))
-    assert len(rows) == 4 and set(rows[0]) == {"entrant", "scenario", "seed", *metrics.METRICS}
+    assert len(rows) == 4 and set(rows[0]) == {"entrant", "scenario", "seed", *metrics.METRICS, "relative_score"}
     data = json.loads((out / "results.json").read_text())
     assert data["ranking"][0] == "dobc_antsmc" and data["aggregate"]["zero"]["return"]["n"] == 2
     assert "| 1 | `dobc_antsmc` |" in (out / "LEADERBOARD.md").read_text()
