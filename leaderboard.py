@@ -48,7 +48,7 @@ REFERENCE = "zero"
 #: Smallest cost (minus the return) the relative score uses: a cost at or below it (a return of
 #: zero or above, which this env's reward cannot give but another reward could) counts as it.
 COST_FLOOR = 1e-6
-#: Bootstrap replications and seed of the relative score's interval (reproducible, about 0.2 s an entrant).
+#: Bootstrap replications and seed of the relative score's interval (reproducible; about 0.3 s of CPU a configuration).
 BOOTSTRAP_REPS = 2000
 BOOTSTRAP_SEED = 0
 #: A model named ``NAME__sK`` is training seed ``K`` of configuration ``NAME``.
@@ -238,7 +238,7 @@ def relative_scores(rows: list[dict], classical: Sequence[str]) -> tuple[dict[st
     evaluation seed, so the same draw of disturbances and start. Above 1 the episode was cheaper
     than the reference's; the reference's own rows score exactly 1. Each cost is floored at
     ``COST_FLOOR``: two floored costs score 1, a floored entrant against a real reference cost
-    scores ``C_ref / COST_FLOOR`` (large, which the IQM trims).
+    scores ``C_ref / COST_FLOOR`` (large; the IQM trims it where such episodes are rare).
     """
     ref = best_classical(rows, classical)
     ref_cost = {
@@ -365,15 +365,15 @@ def _score_notes(rel: dict[str, Any] | None) -> list[str]:
     """The lines under the table that define the two relative-score columns."""
     if rel is None:
         return ["", "Relative score: — (no classical entrant was scored, so there is no reference)."]
-    refs = ", ".join(f"{s}: `{n}`" for s, n in rel["reference"].items())
-    b = rel["bootstrap"]
+    by_ref: dict[str, list[str]] = {}
+    for scen, name in rel["reference"].items():
+        by_ref.setdefault(name, []).append(scen)
+    refs = "; ".join(f"`{n}` on {', '.join(s)}" for n, s in by_ref.items())
     return [
         "",
-        "Relative score, per episode: the best classical entrant's cost / the entrant's cost (cost = minus the",
-        "return; 1 = parity, above 1 = cheaper); the best classical entrant of a scenario has the lowest mean",
-        f"cost there ({refs}). IQM over training seeds x episodes with a {b['confidence']:.0%} stratified",
-        f"bootstrap interval ({b['reps']} reps, seed {b['seed']}) and P(improvement) over the best classical",
-        "entrant, by rliable (definitions: `docs/leaderboard.md`).",
+        "Relative score: per episode, the best classical entrant's cost / the entrant's (cost = minus the return;",
+        "above 1 = cheaper); IQM [95% bootstrap CI] over training seeds x episodes and P(improvement), by rliable",
+        f"(`docs/leaderboard.md`). Best classical (lowest mean cost): {refs}.",
     ]
 
 

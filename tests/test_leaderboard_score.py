@@ -164,7 +164,10 @@ def test_markdown_shows_the_iqm_interval_and_p_improvement_or_a_dash_without_cla
     e = rel["entrants"]["L"]
     cells = f"{e['iqm']:.3f} [{e['ci'][0]:.3f}, {e['ci'][1]:.3f}] (2 seeds) | 0.38 |"
     assert any(line.startswith("| ") and "`L`" in line and line.endswith(cells) for line in md.splitlines())
-    assert "relative score IQM [95% CI] (↑) | P(improvement) (↑) |" in md and "s1: `A`, s2: `B`" in md
+    assert (
+        "relative score IQM [95% CI] (↑) | P(improvement) (↑) |" in md
+        and "Best classical (lowest mean cost): `A` on s1; `B` on s2." in md
+    )
     none, scores = leaderboard.relative_summary(rows, ["nobody"])
     assert none is None and scores == [None] * len(rows)
     assert "| — | — |" in leaderboard.markdown(agg, rows, "custom", [0, 1], {}, None)
@@ -194,3 +197,16 @@ def test_leaderboard_cli_writes_the_relative_score_to_every_output(tmp_path: Pat
     assert all(by_json[(r["entrant"], r["scenario"], int(r["seed"]))] == float(r["relative_score"]) for r in rows)
     zero = rel["entrants"]["zero"]
     assert zero["iqm"] < 0.2 and zero["p_improvement"] == 0.0  # doing nothing is never cheaper here
+
+
+def test_cli_refuses_a_plain_and_a_seeded_model_of_one_configuration_with_exit_2(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    found = [leaderboard.Entrant(n, lambda env: None, source=f"models/{n}.pt") for n in ("ppo", "ppo__s1")]
+    monkeypatch.setattr(leaderboard, "agent_entrants", lambda models, allow_pickle=False: found)
+    monkeypatch.setattr(leaderboard, "score", lambda *a, **k: pytest.fail("scored before the check"))
+    with pytest.raises(SystemExit) as exc:
+        leaderboard.main(["--models", str(tmp_path), "--out", str(tmp_path / "lb"), "--no-progress"])
+    assert exc.value.code == 2
+    assert "entrant(s) ['ppo'] also have seeded models NAME__sK" in capsys.readouterr().err
+    assert not (tmp_path / "lb").exists()
