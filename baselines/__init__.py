@@ -18,6 +18,9 @@ Controllers (``available()``):
 | ``dobc_ntsmc`` | observer + conventional NTSMC (Feng, Yu, Man 2002) | figures 4, 7 |
 | ``pid`` | earth-frame PID with anti-windup (dynamic-positioning standard) | not in the seed |
 | ``zero`` | all-zero wrench | not in the seed |
+| ``lqr`` | LQR with integral action on the nominal model linearised at the target | not in the seed |
+| ``mpc`` | constrained linear MPC on the flipper forces (OSQP), integral action | not in the seed |
+| ``dobc_mpc`` | the same MPC with the seed's observer's ``d_hat``, ``d_hat'`` over the horizon | not in the seed |
 
 ``env`` is a ``gym.make`` env, the native vector env, ``SB3VecEnv`` (or a wrapper of it), a
 ``TaskConfig`` or None (default task); only its action mode, thrust model, control period and
@@ -43,6 +46,8 @@ from baselines.controllers import (
     ZeroController,
     resolve_config,
 )
+from baselines.lqr import LQRController, LQRGains
+from baselines.mpc import DOBCMPCGains, MPCController, MPCGains
 
 
 @dataclass(frozen=True)
@@ -82,6 +87,21 @@ REGISTRY: dict[str, Entry] = {
     ),
     "pid": Entry(PIDController, PIDGains, "PID", "tab:green", "earth-frame PID with back-calculation anti-windup"),
     "zero": Entry(ZeroController, NoGains, "zero wrench", "tab:gray", "all-zero wrench"),
+    "lqr": Entry(LQRController, LQRGains, "LQR", "tab:olive", "LQR with integral action, nominal model at the target"),
+    "mpc": Entry(
+        partial(MPCController, observer=False),
+        MPCGains,
+        "MPC",
+        "tab:cyan",
+        "constrained linear MPC on the flipper forces (OSQP), integral action",
+    ),
+    "dobc_mpc": Entry(
+        partial(MPCController, observer=True),
+        DOBCMPCGains,
+        "DOBC-MPC",
+        "tab:orange",
+        "constrained MPC with the seed's observer's estimate as a known disturbance",
+    ),
 }
 
 
@@ -109,7 +129,12 @@ def make(name: str, env: Any = None, **gains: Any) -> Controller:
 __all__ = [
     "REGISTRY",
     "Controller",
+    "DOBCMPCGains",
     "Entry",
+    "LQRController",
+    "LQRGains",
+    "MPCController",
+    "MPCGains",
     "PIDController",
     "PIDGains",
     "SMCGains",

@@ -44,6 +44,8 @@ PARALLEL_FROM = 4096
 # Observer state columns: z0 (3), z1 = d_hat (3), z2 = d_hat' (3), previous x1 (3), previous J nu (3).
 _Z0, _Z1, _Z2, _PX, _PW = 0, 3, 6, 9, 12
 _N_OBSERVER = 15
+#: Columns of the observer's state per row (the first ones of a controller's state).
+N_OBSERVER = _N_OBSERVER
 
 
 # ----------------------------------------------------------------------------------------------
@@ -256,6 +258,24 @@ def _observer_advance(i, st, x, y, psi, wx, wy, wr, h, nsub, l0, l1, l2):
     st[i, _Z2], st[i, _Z2 + 1], st[i, _Z2 + 2] = c0, c1, c2
 
 
+@njit(cache=True)
+def observer_update(i, st, start, x, y, psi, wx, wy, wr, h, nsub, l0, l1, l2):
+    """Row i's observer (columns 0-14 of ``st``) at the new measurement (x, y, psi, J nu).
+
+    ``start``: (re)start it at the measurement with ``d_hat = d_hat' = 0``; otherwise advance it
+    over one control period (``_observer_advance``). Either way the measurement is stored as the
+    previous one. Shared by the sliding-mode kernel and ``baselines.mpc``.
+    """
+    if start:
+        st[i, _Z0], st[i, _Z0 + 1], st[i, _Z0 + 2] = x, y, psi
+        for j in range(_Z1, _PX):
+            st[i, j] = 0.0
+    else:
+        _observer_advance(i, st, x, y, psi, wx, wy, wr, h, nsub, l0, l1, l2)
+    st[i, _PX], st[i, _PX + 1], st[i, _PX + 2] = x, y, psi
+    st[i, _PW], st[i, _PW + 1], st[i, _PW + 2] = wx, wy, wr
+
+
 def _dobc_impl(obs, start, st, dt, g, plant, law, use_obs, cap, b, b_pinv, f_max, forces, tau_cmd, tau_out):
     beta, p, q, k, eta = g[0], int(g[1]), int(g[2]), g[3], g[4]
     l0, l1, l2 = g[5], g[6], g[7]
@@ -269,14 +289,7 @@ def _dobc_impl(obs, start, st, dt, g, plant, law, use_obs, cap, b, b_pinv, f_max
         dh0 = dh1 = dh2 = 0.0
         dd0 = dd1 = dd2 = 0.0
         if use_obs:
-            if start[i]:
-                st[i, _Z0], st[i, _Z0 + 1], st[i, _Z0 + 2] = x, y, psi
-                for j in range(_Z1, _PX):
-                    st[i, j] = 0.0
-            else:
-                _observer_advance(i, st, x, y, psi, wx, wy, wr, h, nsub, l0, l1, l2)
-            st[i, _PX], st[i, _PX + 1], st[i, _PX + 2] = x, y, psi
-            st[i, _PW], st[i, _PW + 1], st[i, _PW + 2] = wx, wy, wr
+            observer_update(i, st, start[i], x, y, psi, wx, wy, wr, h, nsub, l0, l1, l2)
             dh0, dh1, dh2 = st[i, _Z1], st[i, _Z1 + 1], st[i, _Z1 + 2]
             dd0, dd1, dd2 = st[i, _Z2], st[i, _Z2 + 1], st[i, _Z2 + 2]
         # Channel drift f = J(psi) (S(r) nu + f(nu)) from the nominal model (SPEC 6).
@@ -484,7 +497,37 @@ class Controller:
         return np.clip(act, -1.0, 1.0).astype(np.float32)
 
 
-class SlidingModeController(Controller):
+class ObserverEstimates:
+    """``d_hat`` / ``d_hat_dot`` of a controller whose state starts with the observer's columns.
+
+    The host sets ``observer`` (bool) and keeps ``_state`` as ``Controller`` does.
+    """
+
+    observer: bool
+    _state: np.ndarray | None
+
+    def _columns(self, col: int) -> np.ndarray | None:
+        if not self.observer:
+            return None
+        if self._state is None:
+            return np.zeros((0, 3))
+        return self._state[:, col : col + 3].copy()
+
+    @property
+    def d_hat(self) -> np.ndarray | None:
+        """Current disturbance estimate per row, (n, 3), earth frame, m/s, m/s, rad/s; None without observer.
+
+        None (not zeros) so that recorders and plots do not show an estimate that does not exist.
+        """
+        return self._columns(_Z1)
+
+    @property
+    def d_hat_dot(self) -> np.ndarray | None:
+        """Current estimate of the disturbance's rate, (n, 3), m/s^2, m/s^2, rad/s^2; None without observer."""
+        return self._columns(_Z2)
+
+
+class SlidingModeController(ObserverEstimates, Controller):
     """ANTSMC or NTSMC per earth channel (seed eq. 10-11), with or without the observer (eq. 7).
 
     With the observer, ``d_hat`` / ``d_hat_dot`` (n, 3) hold the current estimate of the
@@ -510,27 +553,6 @@ class SlidingModeController(Controller):
             obs, start, st, self.dt, self._g, self.plant, self.law, self.observer, self.cap, self.b,
             self.b_pinv, self.f_max, self._forces, self.tau_command, self.tau_applied,
         )  # fmt: skip
-
-    @property
-    def d_hat(self) -> np.ndarray | None:
-        """Current disturbance estimate per row, (n, 3), earth frame, m/s, m/s, rad/s; None without observer.
-
-        None (not zeros) so that recorders and plots do not show an estimate that does not exist.
-        """
-        if not self.observer:
-            return None
-        if self._state is None:
-            return np.zeros((0, 3))
-        return self._state[:, _Z1 : _Z1 + 3].copy()
-
-    @property
-    def d_hat_dot(self) -> np.ndarray | None:
-        """Current estimate of the disturbance's rate, (n, 3), m/s^2, m/s^2, rad/s^2; None without observer."""
-        if not self.observer:
-            return None
-        if self._state is None:
-            return np.zeros((0, 3))
-        return self._state[:, _Z2 : _Z2 + 3].copy()
 
 
 class PIDController(Controller):
@@ -570,11 +592,14 @@ __all__ = [
     "LAW_ANTSMC",
     "LAW_NTSMC",
     "Controller",
+    "N_OBSERVER",
     "NoGains",
+    "ObserverEstimates",
     "PIDController",
     "PIDGains",
     "SMCGains",
     "SlidingModeController",
     "ZeroController",
+    "observer_update",
     "resolve_config",
 ]

@@ -405,6 +405,33 @@ def measure_dobc_decisions(opts: Options) -> list[Row]:
     return [Row(key=key, label=label, value=statistics.median(samples), unit=unit, samples=samples)]
 
 
+def measure_mpc_decisions(opts: Options) -> list[Row]:
+    """Batched ``dobc_mpc`` decisions/s on 256 observations of the vector env after a reset.
+
+    The first decisions of an episode (pose errors up to 0.7 m and 0.5 rad) are where the flipper
+    limits bind, so most rows go to OSQP: the MPC's worst case, not its average. The note gives the
+    share of rows that needed OSQP (the others' unconstrained minimiser was feasible).
+    """
+    key, label, unit = "mpc_decisions", "batched DOBC-MPC decisions, 256 envs", "decisions/s"
+    baselines = _try_import("baselines")
+    if baselines is None:
+        return [Row.skipped(key, label, unit, "skipped: package `baselines` not importable")]
+    n = 256
+    env = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point")
+    obs, _ = env.reset(seed=0)
+    ctrl = baselines.make("dobc_mpc", env)
+    ctrl.predict(obs, episode_start=np.ones(n, dtype=bool))  # warm up (compiles, sets the solvers up)
+
+    def chunk() -> int:
+        ctrl.predict(obs, episode_start=np.ones(n, dtype=bool))  # the same first decision every time
+        return n
+
+    samples = [_rate(chunk, opts.seconds) for _ in range(opts.repeats)]
+    # episode_start resets the per-row counts, so they are the last call's.
+    note = f"{ctrl.osqp_solves.sum() / n:.0%} of rows solved by OSQP"
+    return [Row(key=key, label=label, value=statistics.median(samples), unit=unit, samples=samples, note=note)]
+
+
 def measure_leaderboard_run_time(opts: Options) -> list[Row]:
     """Wall time of the default leaderboard run (``--suite test --seeds 10``, all entrants), in a subprocess."""
     key, label, unit = "leaderboard_run_time", "leaderboard default run (test suite, 10 seeds)", "s"
@@ -437,6 +464,7 @@ MEASUREMENTS: list[Callable[[Options], list[Row]]] = [
     measure_jit_cost,
     measure_cold_start,
     measure_dobc_decisions,
+    measure_mpc_decisions,
     measure_leaderboard_run_time,
 ]
 

@@ -44,10 +44,10 @@ def _rollout(env: gym.Env, ctrl: baselines.Controller, seed: int, steps: int | N
 
 
 def test_registry_lists_controllers_and_rejects_unknown_names_and_gains() -> None:
-    assert baselines.available() == ["dobc_antsmc", "antsmc", "dobc_ntsmc", "pid", "zero"]
+    assert baselines.available() == ["dobc_antsmc", "antsmc", "dobc_ntsmc", "pid", "zero", "lqr", "mpc", "dobc_mpc"]
     env = gym.make(ENV_ID)
-    with pytest.raises(ValueError, match=r"unknown controller 'lqr'.*dobc_antsmc.*zero"):
-        baselines.make("lqr", env)
+    with pytest.raises(ValueError, match=r"unknown controller 'ilqr'.*dobc_antsmc.*zero"):
+        baselines.make("ilqr", env)
     with pytest.raises(ValueError, match=r"unknown gain\(s\) \['kk'\].*'beta'.*'boundary_layer'"):
         baselines.make("dobc_antsmc", env, kk=1.0)
     with pytest.raises(ValueError, match=r"unknown gain\(s\) \['k'\] for controller 'zero'"):

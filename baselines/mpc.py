@@ -1,0 +1,352 @@
+"""Constrained linear MPC on the flipper forces, with or without the seed's observer (``mpc``, ``dobc_mpc``).
+
+Prediction model (the one ``build_qp`` condenses and the tests rebuild): ``lqr``'s linearisation at
+``nu = 0`` in the body frame frozen at the current heading ``psi`` (``x_b = [J^T e, nu, J^T z]``,
+9 states; ``baselines.lqr``), with the four flipper forces ``F`` (N) as input and the mismatched
+disturbance as a known kinematic input::
+
+    e_b' = nu + d_b(t),   nu' = A_nu nu + B_tau B F,   z_b' = e_b
+
+``B`` the allocation matrix, ``d_b(t) = J(psi)^T (d_hat + d_hat' min(t, rate_horizon))`` for
+``dobc_mpc`` (the finite-time observer's estimate, earth frame) and 0 for ``mpc``. Sampled with a
+zero-order hold at ``Ts = step * control_period``; ``d`` is held per sample at its value at the
+sample's midpoint. Freezing ``psi`` over the horizon is the linearisation at the current state with
+``nu = 0``; a cost whose x and y weights are equal makes the QP's Hessian independent of ``psi``,
+so only its linear term changes between calls.
+
+QP over ``horizon`` samples with ``moves`` free moves (move blocking: the first move lasts one
+sample, the other ``horizon - 1`` samples are split evenly over the remaining moves)::
+
+    min  sum_{k=0}^{N-1} |x_{k+1} - x_s,k|^2_{W_k} + Ts r |F_k - F_s,k|^2 + q_rate |F_k - F_{k-1}|^2
+    s.t. |F_k,i| <= f_max,   n^T F_k = 0
+
+``W_k = Ts Q`` (``Q``, ``r`` the ``LinearWeights``) and ``W_{N-1} = P``, the discrete Riccati
+solution of the same sampled model (the unconstrained infinite-horizon cost to go); ``F_{-1}`` the
+force applied last; ``n`` spans the null space of ``B``: the env realises a wrench through
+``F = B^+ tau``, so only forces in the range of ``B^T`` are realised as planned. ``x_s,k =
+[0, -d_k, 0]`` and ``F_s,k = B^+ B_tau^-1 A_nu d_k`` are the steady state that holds the pose
+against the sample's disturbance ``d_k`` (``nu = -d_k``, ``nu' = 0``): weighting deviations from
+it, not from rest, is what makes the MPC offset-free with a correct ``d_hat`` (both are 0 for
+``mpc``). The first move, ``tau = B F_0``, is applied every control period
+(receding horizon) through the same direction-preserving saturation as the other controllers
+(which then only removes OSQP's tolerance).
+
+Solver: the condensed QP (``4 moves`` variables) is solved exactly by its unconstrained minimiser
+when that is feasible (no constraint active; checked per row); otherwise by OSQP, one solver object
+per batch row, warm-started, updated with ``update(q=...)`` only. If OSQP does not report
+``solved``, the row falls back to the move the previous solution planned for this period, saturated,
+and ``fallbacks`` (per row) counts it; ``predict`` never raises for it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Annotated, Any
+
+import numpy as np
+import osqp
+import scipy.linalg
+import scipy.sparse
+from numba import njit
+from pydantic import Field, model_validator
+from pydantic.dataclasses import dataclass
+from typing_extensions import Self
+
+from baselines.controllers import (
+    MAX_OBSERVER_SUBSTEPS,
+    N_OBSERVER,
+    Controller,
+    ObserverEstimates,
+    _saturate_row,
+    observer_update,
+)
+from baselines.lqr import LinearWeights, _body_error, _PositiveWeight, _Weight, body_state_model, linear_model
+from ubvms_gym.sim import TaskConfig
+from ubvms_gym.sim.physics import body_to_earth, earth_to_body, wrap_angle
+from ubvms_gym.validation import DATACLASS_CONFIG, Integer
+
+#: Largest horizon (samples) and MPC step (control periods): the QP stays small enough to build.
+MAX_HORIZON = 200
+MAX_STEP = 20
+#: OSQP's settings: tolerances tight enough that the first move matches a reference solve to 1e-6 N.
+OSQP_SETTINGS: dict[str, Any] = {
+    "eps_abs": 1e-8, "eps_rel": 1e-8, "polishing": True, "max_iter": 20000, "verbose": False,
+}  # fmt: skip
+
+_Horizon = Annotated[Integer, Field(ge=1, le=MAX_HORIZON, description=f"an integer in [1, {MAX_HORIZON}]")]
+_Step = Annotated[Integer, Field(ge=1, le=MAX_STEP, description=f"an integer in [1, {MAX_STEP}]")]
+_Moves = Annotated[Integer, Field(ge=1, le=MAX_HORIZON, description=f"an integer in [1, {MAX_HORIZON}]")]
+_NonNeg = _Weight
+_Pos = _PositiveWeight
+_Substeps = Annotated[
+    Integer, Field(ge=1, le=MAX_OBSERVER_SUBSTEPS, description=f"an integer in [1, {MAX_OBSERVER_SUBSTEPS}]")
+]
+
+
+@dataclass(frozen=True, config=DATACLASS_CONFIG)
+class MPCGains(LinearWeights):
+    """``LinearWeights`` plus the QP's shape (module docstring); ``q_xy``, the integral weights,
+    ``step`` and ``q_rate`` default to the winner of ``python -m baselines.tune_mpc mpc``
+    (docs/baselines.md).
+
+    Attributes:
+        horizon: prediction samples N, in [1, 200].
+        step: control periods per sample (``Ts = step * control_period``), in [1, 20].
+        moves: free moves (move blocking), in [1, horizon].
+        q_rate: weight of the change of each flipper force between samples, 1/N^2.
+        integral_limit: the error integral ``z`` is clamped to +-this, m s (rad s for yaw). With
+            conditional integration (``z`` pauses while the last move had an active constraint),
+            the integral's anti-windup: the MPC never asks beyond the limits, so there is no
+            saturation gap to back-calculate from.
+    """
+
+    q_xy: _NonNeg = 1000.0
+    q_int_xy: _NonNeg = 50.0
+    q_int_psi: _NonNeg = 50.0
+    horizon: _Horizon = 10
+    step: _Step = 4
+    moves: _Moves = 3
+    q_rate: _NonNeg = 0.0
+    integral_limit: _Pos = 1.0
+
+    @model_validator(mode="after")
+    def _moves_within_horizon(self) -> Self:
+        if self.moves > self.horizon:
+            raise ValueError(f"gain 'moves' must be <= horizon = {self.horizon}, got {self.moves}")
+        return self
+
+
+@dataclass(frozen=True, config=DATACLASS_CONFIG)
+class DOBCMPCGains(MPCGains):
+    """``MPCGains`` plus the seed's observer (``SMCGains``' ``l0``-``l2``, ``substeps``, same
+    defaults and bounds) and ``rate_horizon``, s: ``d_hat'`` is extrapolated for at most this long.
+
+    Offset-free through ``d_hat``, so the integral weights default to 0; ``q_xy``, ``q_psi``,
+    ``r``, ``q_rate``, ``step`` and ``rate_horizon`` default to the winner of
+    ``python -m baselines.tune_mpc dobc_mpc``.
+    """
+
+    q_psi: _NonNeg = 300.0
+    q_int_xy: _NonNeg = 0.0
+    q_int_psi: _NonNeg = 0.0
+    r: _Pos = 0.001
+    q_rate: _NonNeg = 0.05
+    l0: _Pos = 6.0
+    l1: _Pos = 4.0
+    l2: _Pos = 1.0
+    substeps: _Substeps = 10
+    rate_horizon: _NonNeg = 0.5
+
+
+def move_blocks(horizon: int, moves: int) -> np.ndarray:
+    """Move index of each sample, (horizon,) int: sample 0 has move 0, the rest split evenly."""
+    if moves == 1:
+        return np.zeros(horizon, dtype=np.int64)
+    rest = np.array_split(np.arange(horizon - 1), moves - 1)
+    out = np.zeros(horizon, dtype=np.int64)
+    for j, part in enumerate(rest):
+        out[1 + part] = j + 1
+    return out
+
+
+@dataclasses.dataclass(frozen=True)
+class CondensedQP:
+    """``min 1/2 U^T H U + g^T U`` with ``g = gx x0 + gd D + gf F_prev``, ``l <= A U <= u``.
+
+    ``U`` (4 moves,) the moves' forces, N; ``x0`` (9,) the body state; ``D`` (3 horizon,) the body
+    disturbance per sample; ``F_prev`` (4,). ``ad``, ``bd``, ``ed`` the sampled model, ``p`` the
+    terminal weight, ``blocks`` the move of each sample, ``ts`` the sample time, s.
+    """
+
+    h: np.ndarray
+    gx: np.ndarray
+    gd: np.ndarray
+    gf: np.ndarray
+    a: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+    ad: np.ndarray
+    bd: np.ndarray
+    ed: np.ndarray
+    p: np.ndarray
+    blocks: np.ndarray
+    ts: float
+
+
+def sampled_model(gains: MPCGains, dt: float, b: np.ndarray, plant: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Zero-order-hold ``(Ad (9, 9), Bd (9, 4), Ed (9, 3), P (9, 9), Ts)`` of the prediction model."""
+    ts = gains.step * dt
+    a_nu, b_tau = linear_model(plant)
+    a, bf = body_state_model(a_nu, b_tau @ b)
+    e = np.zeros((9, 3))
+    e[0:3] = np.eye(3)
+    big = np.zeros((16, 16))
+    big[:9, :9], big[:9, 9:13], big[:9, 13:16] = a, bf, e
+    phi = scipy.linalg.expm(big * ts)
+    ad, bd, ed = phi[:9, :9], phi[:9, 9:13], phi[:9, 13:16]
+    q = ts * np.diag(gains.state_weights())
+    # Zero-weight integrators are unobserved on the unit circle: the Riccati equation without them.
+    idx = np.r_[0:6, np.flatnonzero(gains.state_weights()[6:] > 0.0) + 6]
+    p = np.zeros((9, 9))
+    p[np.ix_(idx, idx)] = scipy.linalg.solve_discrete_are(
+        ad[np.ix_(idx, idx)], bd[idx], q[np.ix_(idx, idx)], ts * gains.r * np.eye(4)
+    )
+    return ad, bd, ed, p, ts
+
+
+def build_qp(gains: MPCGains, dt: float, b: np.ndarray, f_max: float, plant: np.ndarray) -> CondensedQP:
+    """The condensed QP of the module docstring for control period ``dt`` (s) and allocation ``b`` (3, 4)."""
+    ad, bd, ed, p, ts = sampled_model(gains, dt, b, plant)
+    n, m = gains.horizon, gains.moves
+    blocks = move_blocks(n, m)
+    sel = np.zeros((n, 4, 4 * m))  # F_k = sel[k] U
+    for k, j in enumerate(blocks):
+        sel[k, :, 4 * j : 4 * j + 4] = np.eye(4)
+    phi = np.zeros((n, 9, 9))  # x_{k+1} = phi[k] x0 + gam[k] U + lam[k] D
+    gam = np.zeros((n, 9, 4 * m))
+    lam = np.zeros((n, 9, 3 * n))
+    x_phi, x_gam, x_lam = np.eye(9), np.zeros((9, 4 * m)), np.zeros((9, 3 * n))
+    for k in range(n):
+        x_phi, x_gam, x_lam = ad @ x_phi, ad @ x_gam + bd @ sel[k], ad @ x_lam
+        x_lam[:, 3 * k : 3 * k + 3] += ed
+        phi[k], gam[k], lam[k] = x_phi, x_gam, x_lam
+    q = ts * np.diag(gains.state_weights())
+    # The steady state that holds the pose against d_k: nu_s = -d_k, F_s = B^+ B_tau^-1 A_nu d_k.
+    a_nu, b_tau = linear_model(plant)
+    hold = np.linalg.pinv(b) @ np.linalg.solve(b_tau, a_nu)
+    h = np.zeros((4 * m, 4 * m))
+    gx, gd, gf = np.zeros((4 * m, 9)), np.zeros((4 * m, 3 * n)), np.zeros((4 * m, 4))
+    for k in range(n):
+        w = p if k == n - 1 else q
+        pick = np.zeros((3, 3 * n))  # D -> d_k
+        pick[:, 3 * k : 3 * k + 3] = np.eye(3)
+        shift = np.zeros((9, 3 * n))  # x_{k+1} - x_s,k = phi x0 + gam U + (lam + shift) D
+        shift[3:6] = pick
+        h += gam[k].T @ w @ gam[k] + ts * gains.r * sel[k].T @ sel[k]
+        gx += gam[k].T @ w @ phi[k]
+        gd += gam[k].T @ w @ (lam[k] + shift) - ts * gains.r * sel[k].T @ hold @ pick
+        diff = sel[k] - (sel[k - 1] if k else 0.0)
+        h += gains.q_rate * diff.T @ diff
+    gf -= gains.q_rate * sel[0].T
+    null = scipy.linalg.null_space(b).T  # (4 - rank, 4)
+    a = np.vstack([np.eye(4 * m), np.kron(np.eye(m), null)])
+    lower = np.r_[np.full(4 * m, -f_max), np.zeros(m * null.shape[0])]
+    upper = np.r_[np.full(4 * m, f_max), np.zeros(m * null.shape[0])]
+    # OSQP's form: 1/2 U^T H U + g^T U, so twice the cost.
+    return CondensedQP(2 * h, 2 * gx, 2 * gd, 2 * gf, a, lower, upper, ad, bd, ed, p, blocks, ts)
+
+
+@njit(cache=True)
+def _prepare(obs, start, st, dt, g, use_obs, col, zlim, x0, dh_b, dd_b):
+    """Per row: observer and integral updates, the body state ``x0`` (n, 9) and the body-frame
+    ``d_hat``, ``d_hat'`` (n, 3 each). ``g``: l0, l1, l2, substeps; state columns from ``col``:
+    z (3), F_prev (4), F_next (4), whether the last move was constrained (1)."""
+    nsub = int(g[3])
+    h = dt / nsub
+    for i in range(obs.shape[0]):
+        x, y, psi = obs[i, 0], obs[i, 1], obs[i, 2]
+        if start[i]:
+            for j in range(col, col + 12):
+                st[i, j] = 0.0
+        if use_obs:
+            wx, wy, wr = body_to_earth(psi, obs[i, 3], obs[i, 4], obs[i, 5])
+            observer_update(i, st, start[i], x, y, psi, wx, wy, wr, h, nsub, g[0], g[1], g[2])
+            dh_b[i, 0], dh_b[i, 1], dh_b[i, 2] = earth_to_body(psi, st[i, 3], st[i, 4], st[i, 5])
+            dd_b[i, 0], dd_b[i, 1], dd_b[i, 2] = earth_to_body(psi, st[i, 6], st[i, 7], st[i, 8])
+        # Conditional integration: while the last move had an active constraint, an axis only
+        # integrates an error that shrinks its integral (no deeper windup).
+        e = (x - obs[i, 6], y - obs[i, 7], wrap_angle(psi - obs[i, 8]))
+        for j in range(3):
+            z = st[i, col + j]
+            if st[i, col + 11] == 0.0 or e[j] * z < 0.0:
+                st[i, col + j] = min(max(z + dt * e[j], -zlim), zlim)
+        xb = _body_error(i, obs, st, col)
+        for j in range(9):
+            x0[i, j] = xb[j]
+
+
+@njit(cache=True)
+def _apply(forces_plan, tau_cmd, cap, b, b_pinv, f_max, forces, tau_out):
+    """``tau = B F`` of each row's planned first move, saturated (removes OSQP's tolerance)."""
+    for i in range(forces_plan.shape[0]):
+        for j in range(3):
+            acc = 0.0
+            for q in range(4):
+                acc += b[j, q] * forces_plan[i, q]
+            tau_cmd[i, j] = acc
+        _saturate_row(i, tau_cmd, cap, b, b_pinv, f_max, forces, tau_out)
+
+
+class MPCController(ObserverEstimates, Controller):
+    """Constrained linear MPC on the flipper forces (module docstring); ``observer=True`` is ``dobc_mpc``.
+
+    State per row: the observer's columns (``dobc_mpc`` only), then the earth error integral z (3),
+    the force applied last F_prev (4), the previous plan's move for this period F_next (4) and
+    whether the last move had an active constraint (1; the integral pauses then).
+    Attributes: ``qp`` (``CondensedQP``), ``fallbacks`` (n,) solver failures per row since the rows
+    started, ``osqp_solves`` (n,) calls that needed OSQP (the rest were unconstrained).
+    """
+
+    def __init__(self, config: TaskConfig, gains: MPCGains, observer: bool) -> None:
+        self.observer = observer
+        self._col = N_OBSERVER if observer else 0
+        super().__init__(config, gains, self._col + 12)
+        self.qp = build_qp(gains, self.dt, self.b, self.f_max, self.plant)
+        self._h_inv = np.linalg.inv(self.qp.h)
+        self._p_upper = scipy.sparse.csc_matrix(np.triu(self.qp.h))
+        self._a_sparse = scipy.sparse.csc_matrix(self.qp.a)
+        og = (gains.l0, gains.l1, gains.l2, gains.substeps) if observer else (1.0, 1.0, 1.0, 1)
+        self._g = np.array(og, dtype=np.float64)
+        n = gains.horizon
+        t_mid = (np.arange(n) + 0.5) * self.qp.ts
+        self._t_mid = np.minimum(t_mid, gains.rate_horizon) if observer else t_mid
+        # The move planned for the next control period: the first sample lasts `step` periods.
+        self._next_move = int(self.qp.blocks[1]) if gains.step == 1 and n > 1 else 0
+        self._solvers: list[osqp.OSQP] = []
+        self.fallbacks = np.zeros(0, dtype=np.int64)
+        self.osqp_solves = np.zeros(0, dtype=np.int64)
+
+    def _solver(self, i: int) -> osqp.OSQP:
+        while len(self._solvers) <= i:
+            s = osqp.OSQP()
+            s.setup(self._p_upper, np.zeros(self.qp.h.shape[0]), self._a_sparse, self.qp.lower, self.qp.upper,
+                    **OSQP_SETTINGS)  # fmt: skip
+            self._solvers.append(s)
+        return self._solvers[i]
+
+    def _compute(self, obs: np.ndarray, start: np.ndarray) -> None:
+        n = obs.shape[0]
+        if self.fallbacks.shape[0] != n:
+            self.fallbacks = np.zeros(n, dtype=np.int64)
+            self.osqp_solves = np.zeros(n, dtype=np.int64)
+        self.fallbacks[start] = 0
+        self.osqp_solves[start] = 0
+        st, c = self._state, self._col
+        x0, dh, dd = np.zeros((n, 9)), np.zeros((n, 3)), np.zeros((n, 3))
+        _prepare(obs, start, st, self.dt, self._g, self.observer, c, float(self.gains.integral_limit), x0, dh, dd)
+        d = (dh[:, None, :] + dd[:, None, :] * self._t_mid[None, :, None]).reshape(n, -1)
+        g = x0 @ self.qp.gx.T + d @ self.qp.gd.T + st[:, c + 3 : c + 7] @ self.qp.gf.T
+        u = -g @ self._h_inv.T  # unconstrained minimisers, one row each
+        plan = np.empty((n, 4))
+        nxt = 4 * self._next_move
+        au = u @ self.qp.a.T
+        feasible = ((au >= self.qp.lower - 1e-9) & (au <= self.qp.upper + 1e-9)).all(axis=1)
+        for i in np.flatnonzero(~feasible):
+            solver = self._solver(int(i))
+            solver.update(q=g[i])
+            res = solver.solve(raise_error=False)
+            self.osqp_solves[i] += 1
+            if res.info.status_val == osqp.SolverStatus.OSQP_SOLVED:
+                u[i] = res.x
+            else:
+                self.fallbacks[i] += 1
+                u[i, 0:4] = np.clip(st[i, c + 7 : c + 11], -self.f_max, self.f_max)
+                u[i, nxt : nxt + 4] = u[i, 0:4]
+        plan[:] = u[:, 0:4]
+        st[:, c + 7 : c + 11] = u[:, nxt : nxt + 4]
+        _apply(plan, self.tau_command, self.cap, self.b, self.b_pinv, self.f_max, self._forces, self.tau_applied)
+        st[:, c + 3 : c + 7] = self._forces
+        st[:, c + 11] = ~feasible
+
+
+__all__ = ["DOBCMPCGains", "MPCController", "MPCGains", "build_qp", "move_blocks", "sampled_model"]
