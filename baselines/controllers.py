@@ -555,6 +555,19 @@ class SlidingModeController(ObserverEstimates, Controller):
         )  # fmt: skip
 
 
+def check_tracking(tracking: float, config: TaskConfig) -> None:
+    """ValueError unless the back-calculation time constant ``tracking`` (s) is >= control_period / 2.
+
+    Saturated, the back-calculation is the explicit Euler step ``int <- (1 - dt / tracking) int``,
+    which diverges once ``dt / tracking > 2`` (``PIDGains``).
+    """
+    if tracking < config.control_period / 2:
+        raise ValueError(
+            f"gain 'tracking' must be >= control_period / 2 = {config.control_period / 2:g} s (the "
+            f"anti-windup diverges beyond dt / tracking = 2), got {tracking!r}"
+        )
+
+
 class PIDController(Controller):
     """Earth-frame PID with back-calculation anti-windup, mapped to the body wrench ``M J^T a``.
 
@@ -564,11 +577,7 @@ class PIDController(Controller):
     """
 
     def __init__(self, config: TaskConfig, gains: PIDGains) -> None:
-        if gains.tracking < config.control_period / 2:
-            raise ValueError(
-                f"gain 'tracking' must be >= control_period / 2 = {config.control_period / 2:g} s (the "
-                f"anti-windup diverges beyond dt / tracking = 2), got {gains.tracking!r}"
-            )
+        check_tracking(gains.tracking, config)
         super().__init__(config, gains, 3)
         self._g = gains.as_array()
 
@@ -600,6 +609,7 @@ __all__ = [
     "SMCGains",
     "SlidingModeController",
     "ZeroController",
+    "check_tracking",
     "observer_update",
     "resolve_config",
 ]

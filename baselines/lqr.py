@@ -36,6 +36,7 @@ from baselines.controllers import (
     Controller,
     _Gains,
     _saturate_row,
+    check_tracking,
 )
 from ubvms_gym.sim import TaskConfig
 from ubvms_gym.sim.params import NOMINAL_PLANT
@@ -190,11 +191,7 @@ class LQRController(Controller):
     """
 
     def __init__(self, config: TaskConfig, gains: LQRGains) -> None:
-        if gains.tracking < config.control_period / 2:
-            raise ValueError(
-                f"gain 'tracking' must be >= control_period / 2 = {config.control_period / 2:g} s (the "
-                f"anti-windup diverges beyond dt / tracking = 2), got {gains.tracking!r}"
-            )
+        check_tracking(gains.tracking, config)
         super().__init__(config, gains, 3)
         a_nu, b_tau = linear_model(self.plant)
         self.a_body, self.b_body = body_state_model(a_nu, b_tau)

@@ -385,24 +385,33 @@ def _try_import(name: str) -> Any:
         return None
 
 
-def measure_dobc_decisions(opts: Options) -> list[Row]:
-    """Batched ``dobc_antsmc`` decisions/s on 4096 observations of the vector env (flipper mode)."""
-    key, label, unit = "dobc_decisions", "batched DOBC decisions, 4096 envs", "decisions/s"
+def _decisions(opts: Options, key: str, label: str, name: str, n: int, restart: bool) -> tuple[Row, Any]:
+    """Batched decisions/s of controller ``name`` on ``n`` observations of the vector env after a reset.
+
+    ``restart``: every timed call starts the rows afresh (the same first decision each time).
+    Returns the row and the controller (a skipped row and None without ``baselines``).
+    """
+    unit = "decisions/s"
     baselines = _try_import("baselines")
     if baselines is None:
-        return [Row.skipped(key, label, unit, "skipped: package `baselines` not importable")]
-    n = 4096
+        return Row.skipped(key, label, unit, "skipped: package `baselines` not importable"), None
     env = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point")
     obs, _ = env.reset(seed=0)
-    ctrl = baselines.make("dobc_antsmc", env)
-    ctrl.predict(obs, episode_start=np.ones(n, dtype=bool))  # warm up (compiles)
+    ctrl = baselines.make(name, env)
+    starts = np.ones(n, dtype=bool)
+    ctrl.predict(obs, episode_start=starts)  # warm up (compiles; the MPC sets its solvers up)
 
     def chunk() -> int:
-        ctrl.predict(obs)
+        ctrl.predict(obs, episode_start=starts if restart else None)
         return n
 
     samples = [_rate(chunk, opts.seconds) for _ in range(opts.repeats)]
-    return [Row(key=key, label=label, value=statistics.median(samples), unit=unit, samples=samples)]
+    return Row(key=key, label=label, value=statistics.median(samples), unit=unit, samples=samples), ctrl
+
+
+def measure_dobc_decisions(opts: Options) -> list[Row]:
+    """Batched ``dobc_antsmc`` decisions/s on 4096 observations of the vector env (flipper mode)."""
+    return [_decisions(opts, "dobc_decisions", "batched DOBC decisions, 4096 envs", "dobc_antsmc", 4096, False)[0]]
 
 
 def measure_mpc_decisions(opts: Options) -> list[Row]:
@@ -412,24 +421,10 @@ def measure_mpc_decisions(opts: Options) -> list[Row]:
     limits bind, so most rows go to OSQP: the MPC's worst case, not its average. The note gives the
     share of rows that needed OSQP (the others' unconstrained minimiser was feasible).
     """
-    key, label, unit = "mpc_decisions", "batched DOBC-MPC decisions, 256 envs", "decisions/s"
-    baselines = _try_import("baselines")
-    if baselines is None:
-        return [Row.skipped(key, label, unit, "skipped: package `baselines` not importable")]
-    n = 256
-    env = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point")
-    obs, _ = env.reset(seed=0)
-    ctrl = baselines.make("dobc_mpc", env)
-    ctrl.predict(obs, episode_start=np.ones(n, dtype=bool))  # warm up (compiles, sets the solvers up)
-
-    def chunk() -> int:
-        ctrl.predict(obs, episode_start=np.ones(n, dtype=bool))  # the same first decision every time
-        return n
-
-    samples = [_rate(chunk, opts.seconds) for _ in range(opts.repeats)]
-    # episode_start resets the per-row counts, so they are the last call's.
-    note = f"{ctrl.osqp_solves.sum() / n:.0%} of rows solved by OSQP"
-    return [Row(key=key, label=label, value=statistics.median(samples), unit=unit, samples=samples, note=note)]
+    row, ctrl = _decisions(opts, "mpc_decisions", "batched DOBC-MPC decisions, 256 envs", "dobc_mpc", 256, True)
+    if ctrl is not None:  # episode_start resets the per-row counts, so they are the last call's
+        row.note = f"{ctrl.osqp_solves.mean():.0%} of rows solved by OSQP"
+    return [row]
 
 
 def measure_leaderboard_run_time(opts: Options) -> list[Row]:
