@@ -213,6 +213,33 @@ def test_no_flipper_force_exceeds_its_limit_over_fuzzed_states(name: str, mode: 
         assert ctrl.fallbacks.sum() == 0
 
 
+def test_solver_failure_falls_back_to_the_planned_move_and_counts_it(monkeypatch: pytest.MonkeyPatch) -> None:
+    from baselines import mpc as mpc_mod
+
+    ctrl = baselines.make("dobc_mpc", TaskConfig.build(action_mode="wrench"))
+    obs = _fuzzed_obs(np.random.default_rng(5), 40)
+    ctrl.predict(obs)  # a healthy call: the plan for the next period is stored
+    planned = ctrl._state[:, 15 + 7 : 15 + 11].copy()
+    needs_qp = ctrl.osqp_solves > 0
+    assert needs_qp.sum() > 5 and ctrl.fallbacks.sum() == 0
+    # One ADMM iteration, no polishing: OSQP stops at "maximum iterations reached".
+    monkeypatch.setitem(mpc_mod.OSQP_SETTINGS, "max_iter", 1)
+    monkeypatch.setitem(mpc_mod.OSQP_SETTINGS, "polishing", False)
+    ctrl._solvers.clear()
+    before = ctrl.osqp_solves.copy()
+    act, _ = ctrl.predict(obs)
+    np.testing.assert_array_equal(ctrl.fallbacks, ctrl.osqp_solves - before)  # every OSQP row fell back
+    rows = ctrl.fallbacks > 0
+    assert rows.sum() > 5
+    forces = ctrl.tau_applied @ B_PINV.T
+    assert np.abs(forces).max() <= F_MAX + 1e-9 and np.abs(act).max() <= 1.0
+    # The fallback is the previous plan's move for this period, projected and saturated.
+    want = np.clip(planned[rows], -F_MAX, F_MAX) @ B.T
+    for tau, w in zip(ctrl.tau_applied[rows], want):
+        peak = np.abs(B_PINV @ w).max()
+        np.testing.assert_allclose(tau, w * min(1.0, F_MAX / peak), atol=1e-9)
+
+
 # ----------------------------------------------------------------------------------------------
 # Gains
 
