@@ -19,6 +19,9 @@ Controllers (``available()``):
 | ``pid`` | earth-frame PID with anti-windup (dynamic-positioning standard) | not in the seed |
 | ``zero`` | all-zero wrench | not in the seed |
 | ``dobc_antsmc_bl`` | ``dobc_antsmc`` with ``sat(s / phi)``, ``phi`` tuned on the train suite | not in the seed |
+| ``lqr`` | LQR with integral action on the nominal model linearised at the target | not in the seed |
+| ``mpc`` | constrained linear MPC on the flipper forces (OSQP), integral action | not in the seed |
+| ``dobc_mpc`` | the same MPC with the seed's observer's ``d_hat``, ``d_hat'`` over the horizon | not in the seed |
 
 ``env`` is a ``gym.make`` env, the native vector env, ``SB3VecEnv`` (or a wrapper of it), a
 ``TaskConfig`` or None (default task); only its action mode, thrust model, control period and
@@ -45,6 +48,8 @@ from baselines.controllers import (
     ZeroController,
     resolve_config,
 )
+from baselines.lqr import LQRController, LQRGains
+from baselines.mpc import DOBCMPCGains, MPCController, MPCGains
 
 
 @dataclass(frozen=True)
@@ -91,6 +96,21 @@ REGISTRY: dict[str, Entry] = {
         "darkorange",
         "the seed's DOBC with sign(s) smoothed to sat(s / phi), phi tuned on the train suite (tune_boundary_layer)",
     ),
+    "lqr": Entry(LQRController, LQRGains, "LQR", "tab:olive", "LQR with integral action, nominal model at the target"),
+    "mpc": Entry(
+        partial(MPCController, observer=False),
+        MPCGains,
+        "MPC",
+        "tab:cyan",
+        "constrained linear MPC on the flipper forces (OSQP), integral action",
+    ),
+    "dobc_mpc": Entry(
+        partial(MPCController, observer=True),
+        DOBCMPCGains,
+        "DOBC-MPC",
+        "tab:brown",
+        "constrained MPC with the seed's observer's estimate as a known disturbance",
+    ),
 }
 
 
@@ -118,7 +138,12 @@ def make(name: str, env: Any = None, **gains: Any) -> Controller:
 __all__ = [
     "REGISTRY",
     "Controller",
+    "DOBCMPCGains",
     "Entry",
+    "LQRController",
+    "LQRGains",
+    "MPCController",
+    "MPCGains",
     "PIDController",
     "PIDGains",
     "SMCGains",
