@@ -45,7 +45,15 @@ def _rollout(env: gym.Env, ctrl: baselines.Controller, seed: int, steps: int | N
 
 def test_registry_lists_controllers_and_rejects_unknown_names_and_gains() -> None:
     assert baselines.available() == [
-        "dobc_antsmc", "antsmc", "dobc_ntsmc", "pid", "zero", "dobc_antsmc_bl", "lqr", "mpc", "dobc_mpc"
+        "dobc_antsmc",
+        "antsmc",
+        "dobc_ntsmc",
+        "pid",
+        "zero",
+        "dobc_antsmc_bl",
+        "lqr",
+        "mpc",
+        "dobc_mpc",
     ]
     env = gym.make(ENV_ID)
     with pytest.raises(ValueError, match=r"unknown controller 'ilqr'.*dobc_antsmc.*zero"):
