@@ -205,6 +205,10 @@ def test_no_flipper_force_exceeds_its_limit_over_fuzzed_states(name: str, mode: 
         forces = ctrl.tau_applied @ B_PINV.T
         peaks.append(np.abs(forces).max(axis=1))
         assert np.abs(forces).max() <= F_MAX + 1e-9
+        # The MPC's own plan (before the shared saturation) keeps the limits, to OSQP's tolerance;
+        # the LQR's asks far beyond them and relies on the saturation.
+        planned = np.abs(ctrl.tau_command @ B_PINV.T).max()
+        assert planned <= F_MAX + 1e-6 if name != "lqr" else planned > 2 * F_MAX
         assert np.all(np.abs(act) <= 1.0) and np.isfinite(act).all()
         assert act.shape == (300, 3 if mode == "wrench" else 16)
     peaks = np.concatenate(peaks)
