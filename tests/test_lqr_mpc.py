@@ -322,3 +322,16 @@ def test_constant_current_leaves_no_offset(name: str) -> None:
 
 def test_mpc_without_integral_keeps_the_offset() -> None:
     assert 0.15 < _final_error("mpc", CURRENT, q_int_xy=0.0, q_int_psi=0.0) < 0.2
+
+
+@pytest.mark.parametrize("name", ["lqr", "mpc", "dobc_mpc"])
+def test_a_rows_episode_does_not_depend_on_the_batch(name: str) -> None:
+    # The QP's linear terms and unconstrained minimisers are batched matrix products: a row's
+    # episode must still be the same alone or among others (the leaderboard's rows for any --seeds).
+    from ubvms_gym.eval.rollout import run
+
+    make = lambda env: baselines.make(name, env)  # noqa: E731
+    together = run(make, "test_saturation", [0, 1, 2, 3], env_kwargs={"action_mode": "wrench"})
+    alone = run(make, "test_saturation", [2], env_kwargs={"action_mode": "wrench"})
+    np.testing.assert_array_equal(together[2].reward, alone[0].reward)
+    np.testing.assert_array_equal(together[2].pose, alone[0].pose)
