@@ -236,6 +236,13 @@ def build_qp(gains: MPCGains, dt: float, b: np.ndarray, f_max: float, plant: np.
     return CondensedQP(2 * h, 2 * gx, 2 * gd, 2 * gf, a, lower, upper, ad, bd, ed, p, blocks, ts)
 
 
+def _rows(x: np.ndarray, m: np.ndarray) -> np.ndarray:
+    """``x M^T`` row by row, (n, k) -> (n, j): a batched product (BLAS) rounds differently with the
+    batch size, and a row's episode must not depend on the rows beside it (the leaderboard's rows
+    for any ``--seeds``)."""
+    return np.matmul(x[:, None, :], m.T)[:, 0, :]
+
+
 @njit(cache=True)
 def _prepare(obs, start, st, dt, g, use_obs, col, zlim, x0, dh_b, dd_b):
     """Per row: observer and integral updates, the body state ``x0`` (n, 9) and the body-frame
@@ -325,11 +332,11 @@ class MPCController(ObserverEstimates, Controller):
         x0, dh, dd = np.zeros((n, 9)), np.zeros((n, 3)), np.zeros((n, 3))
         _prepare(obs, start, st, self.dt, self._g, self.observer, c, float(self.gains.integral_limit), x0, dh, dd)
         d = (dh[:, None, :] + dd[:, None, :] * self._t_mid[None, :, None]).reshape(n, -1)
-        g = x0 @ self.qp.gx.T + d @ self.qp.gd.T + st[:, c + 3 : c + 7] @ self.qp.gf.T
-        u = -g @ self._h_inv.T  # unconstrained minimisers, one row each
+        g = _rows(x0, self.qp.gx) + _rows(d, self.qp.gd) + _rows(st[:, c + 3 : c + 7], self.qp.gf)
+        u = -_rows(g, self._h_inv)  # unconstrained minimisers, one row each
         plan = np.empty((n, 4))
         nxt = 4 * self._next_move
-        au = u @ self.qp.a.T
+        au = _rows(u, self.qp.a)
         feasible = ((au >= self.qp.lower - 1e-9) & (au <= self.qp.upper + 1e-9)).all(axis=1)
         for i in np.flatnonzero(~feasible):
             solver = self._solver(int(i))

@@ -6,7 +6,7 @@ A generated section sits between ``<!-- BEGIN name (...) -->`` and ``<!-- END na
 
 | file | section | source |
 |---|---|---|
-| README.md | leaderboard | results/LEADERBOARD.md (without its title) |
+| README.md | leaderboard | results/LEADERBOARD.md (without its title, metric definitions and sources) |
 | README.md | claims | the claims table of docs/reproduction/claims.md |
 | README.md | performance-summary | the targets of docs/throughput.json, with their measured rows |
 | docs/reproduction.md | reproduction | docs/reproduction/claims.md |
@@ -68,12 +68,22 @@ def first_table(markdown: str) -> str:
     return match.group(0)
 
 
+def leaderboard_summary(markdown: str) -> str:
+    """LEADERBOARD.md without its title, metric definitions and entrant sources (the README's copy;
+    the full file keeps them, and the README links it)."""
+    body = markdown.split("\n", 1)[1]
+    cut = body.find("\nMetrics (formulas")
+    return (body if cut < 0 else body[:cut]).rstrip("\n") + (
+        "\n\nMetric definitions and each entrant's source: [results/LEADERBOARD.md](results/LEADERBOARD.md).\n"
+    )
+
+
 def sections(results: Path, reproduction: Path, throughput: Path) -> list[tuple[str, str, Path, Callable[[], str]]]:
     """(file relative to the root, section name, source, body from the source) for every generated section."""
     leaderboard = results / "LEADERBOARD.md"
     claims = reproduction / "claims.md"
     return [
-        ("README.md", "leaderboard", leaderboard, lambda: leaderboard.read_text().split("\n", 1)[1]),
+        ("README.md", "leaderboard", leaderboard, lambda: leaderboard_summary(leaderboard.read_text())),
         ("README.md", "claims", claims, lambda: first_table(claims.read_text())),
         ("README.md", "performance-summary", throughput, lambda: performance_summary_md(throughput)),
         ("docs/reproduction.md", "reproduction", claims, claims.read_text),
