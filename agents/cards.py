@@ -61,8 +61,10 @@ class PolicyArch(Model):
 class ModelCard(Model):
     """``NAME.json`` beside a model zip, as ``train.py`` and ``ship`` write it.
 
-    Loading needs ``algo`` (and a residual's ``expert`` and ``residual_scale``); the rest documents
-    the run (the markdown card shows it) and is optional.
+    Loading needs ``algo`` (and a residual's ``expert`` and ``residual_scale``); a residual's
+    ``residual_compose``, ``observer_rate`` and ``history`` (``agents.residual``) are absent from
+    cards before issue 15, which means ``"clip"``, false and 0. The rest documents the run (the
+    markdown card shows it) and is optional.
     """
 
     algo: Literal["ppo", "sac"]
@@ -80,12 +82,37 @@ class ModelCard(Model):
     run: str | None = None
     policy_kwargs: PolicyArch = PolicyArch()
     updates: Annotated[Integer, Field(ge=0)] | None = None  # SB3's gradient updates (``_n_updates``)
+    residual_compose: Literal["clip", "allocate"] | None = None  # None: "clip"
+    observer_rate: StrictBool | None = None  # None: false
+    history: Annotated[Integer, Field(ge=0, le=32)] | None = None  # None: 0
 
     @model_validator(mode="after")
     def _residual_has_its_scale(self) -> Self:
         if self.expert is not None and self.residual_scale is None:
             raise ValueError(f"a residual card (expert {self.expert!r}) needs residual_scale")
+        mode = self.env_kwargs.get("action_mode", "flipper")
+        if self.residual_compose == "allocate" and mode != "wrench":
+            raise ValueError(
+                f"residual_compose 'allocate' needs env_kwargs.action_mode 'wrench', got {mode!r} "
+                "(flipper actions have no wrench to saturate)"
+            )
+        given = [k for k in RESIDUAL_KEYS if getattr(self, k) is not None]
+        if self.expert is None and given:
+            raise ValueError(f"{', '.join(given)} belong to a residual card, which names its expert")
         return self
+
+
+#: A residual card's options of composition and observation (``agents.residual.ResidualOptions``).
+RESIDUAL_KEYS = ("residual_compose", "observer_rate", "history")
+
+
+def residual_options(card: dict[str, Any]) -> dict[str, Any]:
+    """A residual card's composition and observation options, with the defaults of an old card."""
+    return {
+        "residual_compose": card.get("residual_compose") or "clip",
+        "observer_rate": bool(card.get("observer_rate")),
+        "history": int(card.get("history") or 0),
+    }
 
 
 def read_card_file(path: Path) -> dict[str, Any]:
@@ -130,7 +157,8 @@ def card_markdown(name: str, card: dict[str, Any], results: dict[str, Any]) -> s
         f"# {name}",
         "",
         f"- algorithm: {card['algo'].upper()}"
-        + (f", residual on `{card['expert']}` (scale {card['residual_scale']})" if card.get("expert") else ""),
+        + (f", residual on `{card['expert']}` (scale {card['residual_scale']})" if card.get("expert") else "")
+        + _options_text(card),
         f"- env id: `{card['env_id']}`, env keywords: `{card.get('env_kwargs', {})}`, trained on the `{card.get('train_suite', 'train')}` suite",
         f"- timesteps: {card['timesteps']:,}; wall time on the 2-core machine: {card['wall_time_s'] / 60:.1f} min; seed {card['seed']}",
         f"- selected: {card.get('selected', 'final model')}",
@@ -148,6 +176,12 @@ def card_markdown(name: str, card: dict[str, Any], results: dict[str, Any]) -> s
             lines.append(f"| `{who}` | " + " | ".join(_fmt(agg[who][m]) for m in CARD_METRICS) + " |")
     lines.append("")
     return "\n".join(lines)
+
+
+def _options_text(card: dict[str, Any]) -> str:
+    """The residual options a card states (none for cards before issue 15, which state none)."""
+    given = {k: card[k] for k in RESIDUAL_KEYS if card.get(k) is not None}
+    return "; " + ", ".join(f"{k} {v!r}" for k, v in given.items()) if given else ""
 
 
 def write_cards(results_dir: Path, dest: Path = PRETRAINED) -> list[Path]:

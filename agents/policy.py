@@ -18,7 +18,7 @@ import numpy as np
 from stable_baselines3 import PPO, SAC
 
 import baselines
-from agents.cards import read_card_file
+from agents.cards import read_card_file, residual_options
 from agents.forward import NumpyActor
 from agents.residual import ResidualPolicy
 from agents.weights import check_model_spaces, load_safe_policy
@@ -120,7 +120,9 @@ def load_policy(path: str | Path, env: Any = None, *, allow_pickle: bool = False
     The weights come from ``NAME.pt`` (no code runs) and are checked against the card ``NAME.json``
     (algorithm, action and observation spaces, normaliser shape) before anything acts. Without a
     ``.pt``, ``allow_pickle=True`` loads the SB3 zip with a ``PickleWarning``. Residual agents come
-    back composed with a fresh instance of their expert; ``env`` (optional) supplies the control
+    back composed with a fresh instance of their expert, by the card's ``residual_compose`` and
+    observation options (``agents.residual``; absent, as in cards before issue 15: ``"clip"``, no
+    ``d_hat_dot``, no history); ``env`` (optional) supplies the control
     period and action interface, else the card's keywords do. Deterministic actions are computed
     row by row (``agents.forward``), so they do not depend on the batch size.
     """
@@ -141,7 +143,8 @@ def load_policy(path: str | Path, env: Any = None, *, allow_pickle: bool = False
     if card.get("expert"):
         config = baselines.controllers.resolve_config(env) if env is not None else TaskConfig.build(**wanted)
         expert = baselines.make(card["expert"], config)
-        return ResidualPolicy(_Normalised(model, norm, actor), expert, float(card["residual_scale"]))
+        inner = _Normalised(model, norm, actor)
+        return ResidualPolicy(inner, expert, float(card["residual_scale"]), config, **residual_options(card))
     return LearnedPolicy(model, norm, actor)
 
 

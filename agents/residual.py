@@ -1,9 +1,48 @@
-"""Residual learning on a baseline: ``action = clip(expert(obs) + scale * residual(obs'))``.
+"""Residual learning on a baseline: ``action = compose(expert(obs), scale * residual(obs'))``.
 
-The residual policy sees the env observation extended by the expert's action and, for observer
-controllers, the observer's disturbance estimate:
+Composition (``residual_compose``):
 
-    obs' = [obs (15), expert action (action_dim), d_hat (3, earth frame; zeros without observer)]
+- ``"clip"`` (every card before issue 15; the only one in flipper mode):
+  ``clip(expert + scale * clip(residual, -1, 1), -1, 1)`` per axis. In wrench mode a sum beyond 1 on
+  an axis is clipped there, which bends a saturated oblique command toward the box corner.
+- ``"allocate"`` (wrench mode; what new wrench-mode runs use unless told otherwise): the body wrench
+  ``tau = (expert + scale * clip(residual, -1, 1)) * cap`` (N, N, N m) is saturated by the
+  controllers' rule (``baselines.controllers._saturate_row``, the env's allocation
+  ``ubvms_gym.sim.flippers.allocate``): ``F = B^+ tau`` scaled as a whole to ``f_max``, then
+  ``B F``. The action sent, ``B F / cap``, is realisable and points where ``tau`` points, so the
+  env's per-axis clip never acts. A sum already realisable (flipper peak within ``f_max`` up to
+  ``FEASIBLE_RTOL``, the float32 rounding of an expert's realisable action) is sent unchanged, so a
+  zero residual gives the expert's action exactly.
+- Flipper mode keeps ``"clip"``: its 16 actions are each flipper's amplitude, frequency, phase and
+  bias, each with its own independent range, so there is no wrench direction to preserve and the
+  per-value clip is the exact limit.
+
+Not offered: a residual scaled to the capacity the expert leaves free (the expert's forces kept,
+the residual's shortened until the sum is realisable). Near saturation the expert leaves no free
+capacity along the flippers it drives to ``f_max``, so such a residual could not redirect a
+saturated command (turn the heading into the current, trade surge for sway), which is where the
+residual is needed most; ``"allocate"`` lets it, and keeps the sum's direction.
+
+Observation of the residual policy (``ObsLayout``), float32, one row per env, in this order:
+
+====================  ===========  ============================================================
+entries               shape        content
+====================  ===========  ============================================================
+``obs``               15           the station env's observation (its own frames and units)
+``expert action``     A            the expert's action this step (env action units: wrench mode,
+                                   body wrench / capacity; flipper mode, the 16 normalised values)
+``d_hat``             3            observer's disturbance estimate, earth frame, m/s, m/s, rad/s
+                                   (zeros for an expert without observer)
+``d_hat_dot``         3            only with ``observer_rate``: its rate, earth frame, m/s^2,
+                                   m/s^2, rad/s^2 (zeros without observer)
+``history``           k (15 + A)   only with ``history = k``: for ``j = 1..k``, most recent first,
+                                   the observation ``obs_{t-j}`` (15) and the composed action sent
+                                   to the env at step ``t-j`` (A), which produced ``obs_{t-j+1}``
+====================  ===========  ============================================================
+
+``A`` is 3 in wrench mode and 16 in flipper mode; the default (``observer_rate`` false, ``history``
+0) is the layout of every card before issue 15, ``15 + A + 3``. Histories restart at
+``episode_start``: slots older than the episode hold its first observation and a zero action.
 
 ``ResidualStationEnv`` is the single env behind ``UBVMS-StationResidual-v0`` (for ``gym.make`` and
 RL Zoo); ``ResidualVecEnv`` does the same on a whole SB3 VecEnv with one batched expert call per
@@ -18,7 +57,8 @@ always use the station env's own reward.
 
 from __future__ import annotations
 
-from typing import Annotated, Any
+from dataclasses import dataclass
+from typing import Annotated, Any, Literal
 
 import gymnasium as gym
 import numpy as np
@@ -27,12 +67,21 @@ from pydantic import Field
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
 import baselines
+from baselines.controllers import _saturate_row
 from ubvms_gym.envs.station import UBVMSStationEnv
+from ubvms_gym.sim.flippers import pseudo_inverse
 from ubvms_gym.sim.kernel import OBS_DIM
-from ubvms_gym.validation import Model, Number, validated
+from ubvms_gym.validation import Integer, Model, Number, StrictBool, validated
 
 DEFAULT_EXPERT = "dobc_antsmc"
 DEFAULT_SCALE = 0.3
+COMPOSITIONS = ("clip", "allocate")
+#: Longest history a residual may see (steps).
+MAX_HISTORY = 32
+#: A sum whose largest flipper force is within ``f_max (1 + FEASIBLE_RTOL)`` is sent unchanged (the
+#: env's allocation scales the rest as a whole): float32 actions of a realisable wrench exceed
+#: ``f_max`` by a few 1e-8 relative.
+FEASIBLE_RTOL = 1e-6
 
 
 class ResidualOptions(Model):
@@ -41,6 +90,10 @@ class ResidualOptions(Model):
     expert: str = DEFAULT_EXPERT
     residual_scale: Annotated[Number, Field(gt=0.0, le=2.0, description="a number in (0, 2]")] = DEFAULT_SCALE
     iae_weight: Annotated[Number, Field(ge=0.0, le=1e3, description="a number in [0, 1000]")] = 0.0
+    #: None: ``"allocate"`` in wrench mode, ``"clip"`` in flipper mode (``resolve_compose``).
+    residual_compose: Literal[COMPOSITIONS] | None = None
+    observer_rate: StrictBool = False
+    history: Annotated[Integer, Field(ge=0, le=MAX_HISTORY, description=f"an integer in [0, {MAX_HISTORY}]")] = 0
 
 
 def _check_weight(weight: Any) -> float:
@@ -56,29 +109,180 @@ def _check_scale(scale: Any) -> float:
     return validated(ResidualOptions, {"residual_scale": scale}).residual_scale
 
 
-def augmented_space(action_dim: int) -> spaces.Box:
-    """Observation space of a residual policy: 15 + action_dim + 3, float32."""
-    return spaces.Box(-np.inf, np.inf, (OBS_DIM + action_dim + 3,), dtype=np.float32)
+def resolve_compose(compose: str | None, action_mode: str) -> str:
+    """The composition to use: ``compose`` checked against the action mode; None picks the mode's default."""
+    compose = validated(ResidualOptions, {"residual_compose": compose}).residual_compose
+    if compose is None:
+        return "allocate" if action_mode == "wrench" else "clip"
+    if compose == "allocate" and action_mode != "wrench":
+        raise ValueError(
+            f"residual_compose 'allocate' needs action_mode 'wrench', got {action_mode!r}: flipper actions "
+            "are per-parameter ranges with no wrench to saturate; use 'clip'"
+        )
+    return compose
 
 
-def augment(obs: np.ndarray, expert_action: np.ndarray, expert: Any) -> np.ndarray:
-    """``[obs, expert_action, d_hat]`` per row, float32, shape (n, 15 + action_dim + 3)."""
+@dataclass(frozen=True)
+class ObsLayout:
+    """Sizes of the residual policy's observation (module docstring): ``size`` entries in all."""
+
+    action_dim: int
+    observer_rate: bool = False
+    history: int = 0
+
+    @property
+    def step_dim(self) -> int:
+        """Entries per history slot: an observation and an action."""
+        return OBS_DIM + self.action_dim
+
+    @property
+    def size(self) -> int:
+        return OBS_DIM + self.action_dim + 3 + 3 * self.observer_rate + self.history * self.step_dim
+
+
+def augmented_space(action_dim: int, observer_rate: bool = False, history: int = 0) -> spaces.Box:
+    """Observation space of a residual policy: ``ObsLayout(...).size`` entries, float32."""
+    size = ObsLayout(action_dim, observer_rate, history).size
+    return spaces.Box(-np.inf, np.inf, (size,), dtype=np.float32)
+
+
+def _estimate(expert: Any, name: str, n: int) -> np.ndarray:
+    """The expert's ``d_hat`` or ``d_hat_dot`` (n, 3); zeros without an observer."""
+    value = getattr(expert, name, None)
+    return np.zeros((n, 3)) if value is None or np.shape(value) != (n, 3) else value
+
+
+def augment(
+    obs: np.ndarray,
+    expert_action: np.ndarray,
+    expert: Any,
+    observer_rate: bool = False,
+    history: np.ndarray | None = None,
+) -> np.ndarray:
+    """``[obs, expert_action, d_hat, (d_hat_dot), (history)]`` per row, float32 (module docstring).
+
+    ``history``: (n, k, 15 + action_dim), most recent first (``History.slots``), or None for k = 0.
+    """
     n = obs.shape[0]
-    d_hat = getattr(expert, "d_hat", None)
-    d_hat = np.zeros((n, 3)) if d_hat is None or np.shape(d_hat) != (n, 3) else d_hat
-    return np.concatenate([obs, expert_action.reshape(n, -1), d_hat], axis=1).astype(np.float32)
+    parts = [obs, expert_action.reshape(n, -1), _estimate(expert, "d_hat", n)]
+    if observer_rate:
+        parts.append(_estimate(expert, "d_hat_dot", n))
+    if history is not None and history.shape[1]:
+        parts.append(history.reshape(n, -1))
+    return np.concatenate(parts, axis=1).astype(np.float32)
 
 
-def compose(expert_action: np.ndarray, residual: np.ndarray, scale: float) -> np.ndarray:
-    """``clip(expert + scale * clip(residual, -1, 1), -1, 1)``, float32."""
-    return np.clip(expert_action + scale * np.clip(residual, -1.0, 1.0), -1.0, 1.0).astype(np.float32)
+class History:
+    """The last k (observation, sent action) pairs per row, most recent first, float64 (n, k, 15 + A)."""
+
+    def __init__(self, k: int, action_dim: int) -> None:
+        self.k = k
+        self.action_dim = action_dim
+        self.slots = np.zeros((0, k, OBS_DIM + action_dim))
+
+    def restart(self, obs: np.ndarray, rows: np.ndarray) -> None:
+        """Rows ``rows`` (bool (n,)) start an episode at ``obs``: every slot its first observation, zero action."""
+        n = obs.shape[0]
+        if self.slots.shape[0] != n:
+            self.slots = np.zeros((n, self.k, OBS_DIM + self.action_dim))
+            rows = np.ones(n, dtype=bool)
+        self.slots[rows, :, :OBS_DIM] = obs[rows, None, :]
+        self.slots[rows, :, OBS_DIM:] = 0.0
+
+    def push(self, obs: np.ndarray, action: np.ndarray) -> None:
+        """Record this step's observation (n, 15) and the action (n, A) sent with it."""
+        if self.k:
+            self.slots[:, 1:] = self.slots[:, :-1]
+            self.slots[:, 0, :OBS_DIM] = obs
+            self.slots[:, 0, OBS_DIM:] = action
+
+
+class WrenchSaturation:
+    """The controllers' direction-preserving saturation of body wrenches, from a ``TaskConfig``."""
+
+    def __init__(self, config: Any) -> None:
+        fl = config.flippers
+        self.cap = np.ascontiguousarray(fl.wrench_capacity(), dtype=np.float64)
+        self.b = np.ascontiguousarray(fl.allocation_matrix(), dtype=np.float64)
+        self.b_pinv = pseudo_inverse(self.b)
+        self.f_max = float(fl.f_max)
+
+    def forces(self, tau: np.ndarray) -> np.ndarray:
+        """Unsaturated flipper forces ``F = B^+ tau`` (n, 4), N, of body wrenches (n, 3)."""
+        return tau @ self.b_pinv.T
+
+    def infeasible(self, tau: np.ndarray) -> np.ndarray:
+        """Rows of ``tau`` (n, 3) whose flippers would exceed ``f_max (1 + FEASIBLE_RTOL)``, int (m,)."""
+        return np.flatnonzero(np.abs(self.forces(tau)).max(axis=1) > self.f_max * (1.0 + FEASIBLE_RTOL))
+
+    def __call__(self, tau: np.ndarray) -> np.ndarray:
+        """Realisable wrenches (n, 3): ``tau`` itself where feasible, else ``B F`` with F scaled to f_max."""
+        out = np.array(tau, dtype=np.float64)
+        rows = self.infeasible(out)
+        if rows.size:
+            cmd = np.ascontiguousarray(out[rows])
+            sat, forces = np.zeros_like(cmd), np.zeros((rows.size, 4))
+            for i in range(rows.size):
+                _saturate_row(i, cmd, self.cap, self.b, self.b_pinv, self.f_max, forces, sat)
+            out[rows] = sat
+        return out
+
+
+def compose(
+    expert_action: np.ndarray,
+    residual: np.ndarray,
+    scale: float,
+    how: str = "clip",
+    saturation: WrenchSaturation | None = None,
+) -> np.ndarray:
+    """The action sent to the env (module docstring): ``how="clip"`` float32, ``"allocate"`` float64.
+
+    ``"clip"``: ``clip(expert + scale * clip(residual, -1, 1), -1, 1)``. ``"allocate"`` (wrench
+    actions (n, 3), needs ``saturation``): the sum itself where realisable, else
+    ``saturation(sum * cap) / cap``.
+    """
+    total = expert_action + scale * np.clip(residual, -1.0, 1.0)
+    if how == "clip":
+        return np.clip(total, -1.0, 1.0).astype(np.float32)
+    if how != "allocate" or saturation is None:
+        raise ValueError(f"compose: how must be 'clip' or 'allocate' with a saturation, got {how!r}")
+    out = np.array(total, dtype=np.float64).reshape(-1, 3)
+    tau = out * saturation.cap
+    rows = saturation.infeasible(tau)
+    if rows.size:  # clip: rounding only, B F is within the capacity per axis
+        out[rows] = np.clip(saturation(tau[rows]) / saturation.cap, -1.0, 1.0)
+    return out.reshape(np.shape(total))
+
+
+class Composer:
+    """A residual's composition and observation memory for n rows (shared by the envs and the policy)."""
+
+    def __init__(
+        self, config: Any, scale: float, compose: str | None, observer_rate: bool = False, history: int = 0
+    ) -> None:
+        opts = validated(ResidualOptions, {"observer_rate": observer_rate, "history": history})
+        self.scale = _check_scale(scale)
+        self.how = resolve_compose(compose, config.action_mode)
+        self.saturation = WrenchSaturation(config) if self.how == "allocate" else None
+        self.layout = ObsLayout(config.action_dim, opts.observer_rate, opts.history)
+        self.history = History(opts.history, config.action_dim)
+
+    def action(self, expert_action: np.ndarray, residual: np.ndarray) -> np.ndarray:
+        """The action sent to the env (``compose``)."""
+        return compose(expert_action, residual, self.scale, self.how, self.saturation)
+
+    def observe(self, obs: np.ndarray, expert_action: np.ndarray, expert: Any, start: np.ndarray) -> np.ndarray:
+        """The policy's observation of ``obs`` (n, 15); rows marked in ``start`` restart their history."""
+        self.history.restart(obs, np.asarray(start, dtype=bool))
+        return augment(obs, expert_action, expert, self.layout.observer_rate, self.history.slots)
 
 
 class ResidualStationEnv(gym.Wrapper):
     """``UBVMS-Station-v0`` whose action is a residual on ``expert`` (any ``baselines`` name).
 
-    Same keywords as the station env plus ``expert`` and ``residual_scale`` (the residual's
-    largest contribution, in action units).
+    Same keywords as the station env plus ``ResidualOptions``: ``expert``, ``residual_scale`` (the
+    residual's largest contribution, in action units), ``iae_weight``, ``residual_compose``,
+    ``observer_rate`` and ``history`` (module docstring).
     """
 
     def __init__(
@@ -87,31 +291,38 @@ class ResidualStationEnv(gym.Wrapper):
         residual_scale: float = DEFAULT_SCALE,
         iae_weight: float = 0.0,
         render_mode: str | None = None,
+        residual_compose: str | None = None,
+        observer_rate: bool = False,
+        history: int = 0,
         **task: Any,
     ) -> None:
         base = UBVMSStationEnv(render_mode=render_mode, **task)
         super().__init__(base)
         self.expert_name = expert
         self.expert = baselines.make(expert, base)
-        self.scale = _check_scale(residual_scale)
+        self.composer = Composer(base.config, residual_scale, residual_compose, observer_rate, history)
+        self.scale = self.composer.scale
         self.iae_weight = _check_weight(iae_weight)
         self._dt = base.config.control_period
-        self.observation_space = augmented_space(base.config.action_dim)
+        self.observation_space = augmented_space(base.config.action_dim, observer_rate, history)
         self.action_space = base.action_space
         self._expert_action = np.zeros((1, base.config.action_dim), dtype=np.float32)
+        self._obs = np.zeros((1, OBS_DIM))
 
     def _observe(self, obs: np.ndarray, start: bool) -> np.ndarray:
         act, _ = self.expert.predict(obs[None, :], episode_start=np.array([start]))
         self._expert_action = np.asarray(act, dtype=np.float32).reshape(1, -1)
-        return augment(obs[None, :], self._expert_action, self.expert)[0]
+        self._obs = np.asarray(obs, dtype=np.float64)[None, :]
+        return self.composer.observe(self._obs, self._expert_action, self.expert, np.array([start]))[0]
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
         obs, info = self.env.reset(seed=seed, options=options)
         return self._observe(obs, True), info
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
-        a = compose(self._expert_action[0], np.asarray(action, dtype=np.float64), self.scale)
-        obs, rew, term, trunc, info = self.env.step(a)
+        a = self.composer.action(self._expert_action, np.asarray(action, dtype=np.float64).reshape(1, -1))
+        self.composer.history.push(self._obs, a)
+        obs, rew, term, trunc, info = self.env.step(a[0])
         info["expert_action"] = self._expert_action[0].copy()
         if self.iae_weight:
             rew = float(rew - iae_penalty(obs, self.iae_weight, self._dt))
@@ -122,7 +333,8 @@ class ResidualVecEnv(VecEnvWrapper):
     """A residual on ``expert`` over any SB3 VecEnv of the station env (batched expert).
 
     The terminal observation of a finished episode is extended with the expert action and
-    estimate of its last step (the observer is not advanced past the episode's end).
+    estimates of its last step (the observer is not advanced past the episode's end) and with the
+    history up to its last step.
     """
 
     def __init__(
@@ -132,52 +344,92 @@ class ResidualVecEnv(VecEnvWrapper):
         expert: str = DEFAULT_EXPERT,
         residual_scale: float = DEFAULT_SCALE,
         iae_weight: float = 0.0,
+        residual_compose: str | None = None,
+        observer_rate: bool = False,
+        history: int = 0,
     ) -> None:
         self.expert = baselines.make(expert, config)
         self.expert_name = expert
-        self.scale = _check_scale(residual_scale)
+        self.composer = Composer(config, residual_scale, residual_compose, observer_rate, history)
+        self.scale = self.composer.scale
         self.iae_weight = _check_weight(iae_weight)
         self._dt = config.control_period
-        super().__init__(venv, observation_space=augmented_space(config.action_dim), action_space=venv.action_space)
+        space = augmented_space(config.action_dim, observer_rate, history)
+        super().__init__(venv, observation_space=space, action_space=venv.action_space)
         self._expert_action = np.zeros((venv.num_envs, config.action_dim), dtype=np.float32)
+        self._obs = np.zeros((venv.num_envs, OBS_DIM))
 
     def _observe(self, obs: np.ndarray, start: np.ndarray) -> np.ndarray:
         act, _ = self.expert.predict(obs, episode_start=start)
         self._expert_action = np.asarray(act, dtype=np.float32).reshape(obs.shape[0], -1)
-        return augment(obs, self._expert_action, self.expert)
+        self._obs = np.asarray(obs, dtype=np.float64)
+        return self.composer.observe(self._obs, self._expert_action, self.expert, start)
 
     def reset(self) -> np.ndarray:
         obs = self.venv.reset()
         return self._observe(obs, np.ones(self.num_envs, dtype=bool))
 
     def step_async(self, actions: np.ndarray) -> None:
-        self.venv.step_async(compose(self._expert_action, np.asarray(actions, dtype=np.float64), self.scale))
+        sent = self.composer.action(self._expert_action, np.asarray(actions, dtype=np.float64))
+        self.composer.history.push(self._obs, sent)
+        self.venv.step_async(sent)
 
     def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict]]:
         obs, rew, done, infos = self.venv.step_wait()
-        last_action = self._expert_action.copy()
-        last_d_hat = getattr(self.expert, "d_hat", None)
         if self.iae_weight:
             end_obs = obs.copy()
             for i in np.flatnonzero(done):
                 if infos[i].get("terminal_observation") is not None:
                     end_obs[i] = infos[i]["terminal_observation"]
             rew = (rew - iae_penalty(end_obs, self.iae_weight, self._dt)).astype(np.float32)
+        slots = self.composer.history.slots
         for i in np.flatnonzero(done):
             term = infos[i].get("terminal_observation")
             if term is not None:
-                d = np.zeros(3) if last_d_hat is None or np.shape(last_d_hat)[0] != self.num_envs else last_d_hat[i]
-                infos[i]["terminal_observation"] = np.concatenate([term, last_action[i], d]).astype(np.float32)
+                row = slice(i, i + 1)
+                hist = slots[row] if slots.shape[0] == self.num_envs else None
+                infos[i]["terminal_observation"] = augment(
+                    np.asarray(term, dtype=np.float64)[None, :], self._expert_action[row], _Rows(self.expert, row, self.num_envs),
+                    self.composer.layout.observer_rate, hist,
+                )[0]  # fmt: skip
         return self._observe(obs, done), rew, done, infos
 
 
-class ResidualPolicy:
-    """A trained residual model composed with its expert: ``predict`` over raw env observations."""
+class _Rows:
+    """The observer estimates of one row range of an expert (``augment`` of a terminal observation)."""
 
-    def __init__(self, model: Any, expert: Any, scale: float) -> None:
+    def __init__(self, expert: Any, rows: slice, n: int) -> None:
+        self.d_hat = _slice(getattr(expert, "d_hat", None), rows, n)
+        self.d_hat_dot = _slice(getattr(expert, "d_hat_dot", None), rows, n)
+
+
+def _slice(value: np.ndarray | None, rows: slice, n: int) -> np.ndarray | None:
+    return None if value is None or np.shape(value)[0] != n else value[rows]
+
+
+class ResidualPolicy:
+    """A trained residual model composed with its expert: ``predict`` over raw env observations.
+
+    ``config`` (the task's action interface) and the options of its card (``residual_compose``
+    "clip" for a card without it, ``observer_rate``, ``history``) fix the composition and the
+    observation. Rows restart their history where ``episode_start`` is true, on the first call
+    and when the batch size changes (as the experts restart their state).
+    """
+
+    def __init__(
+        self,
+        model: Any,
+        expert: Any,
+        scale: float,
+        config: Any = None,
+        residual_compose: str = "clip",
+        observer_rate: bool = False,
+        history: int = 0,
+    ) -> None:
         self.model = model
         self.expert = expert
         self.scale = scale
+        self.composer = Composer(config or expert.config, scale, residual_compose, observer_rate, history)
 
     @property
     def d_hat(self) -> np.ndarray | None:
@@ -193,8 +445,12 @@ class ResidualPolicy:
         obs = np.asarray(observation, dtype=np.float32)
         single = obs.ndim == 1
         obs2 = obs.reshape(-1, OBS_DIM)
+        n = obs2.shape[0]
         act, _ = self.expert.predict(obs2, episode_start=episode_start)
-        act = np.asarray(act, dtype=np.float32).reshape(obs2.shape[0], -1)
-        residual, _ = self.model.predict(augment(obs2, act, self.expert), deterministic=deterministic)
-        out = compose(act, residual, self.scale)
+        act = np.asarray(act, dtype=np.float32).reshape(n, -1)
+        start = np.zeros(n, dtype=bool) if episode_start is None else np.broadcast_to(episode_start, (n,))
+        x = self.composer.observe(obs2.astype(np.float64), act, self.expert, start)
+        residual, _ = self.model.predict(x, deterministic=deterministic)
+        out = self.composer.action(act, residual)
+        self.composer.history.push(obs2, out)
         return (out[0] if single else out), None

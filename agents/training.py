@@ -362,6 +362,8 @@ def card_data(args: Args, cfg: dict[str, Any], venv: Any, wall: float, steps: in
         "policy_kwargs": dict(cfg["entry"].get("policy_kwargs") or {}),
         "updates": int(updates),
     }
+    if cfg["residual"]:
+        data.update({k: cfg["residual"][k] for k in ("residual_compose", "observer_rate", "history")})
     stats = obs_norm_stats(venv)
     if stats:
         data["obs_norm"] = stats
@@ -379,6 +381,10 @@ def resolve(args: Args) -> dict[str, Any]:
             "expert": args.residual,
             "residual_scale": env_kwargs.pop("residual_scale", 0.3),
             "iae_weight": env_kwargs.pop("iae_weight", 0.0),
+            # Resolved here, so the config and the card name it: "allocate" in wrench mode unless told.
+            "residual_compose": _compose(path, env_id, env_kwargs),
+            "observer_rate": env_kwargs.pop("observer_rate", False),
+            "history": env_kwargs.pop("history", 0),
         }
         yaml_expert = env_kwargs.pop("expert", None)
         if yaml_expert is not None and yaml_expert != args.residual:
@@ -400,11 +406,24 @@ def resolve(args: Args) -> dict[str, Any]:
     }
 
 
+def _compose(path: Path, env_id: str, env_kwargs: dict[str, Any]) -> str:
+    """The entry's ``residual_compose`` (popped) resolved for its action mode; errors name the file."""
+    from agents.residual import resolve_compose
+
+    try:
+        return resolve_compose(env_kwargs.pop("residual_compose", None), env_kwargs.get("action_mode", "flipper"))
+    except ValueError as exc:
+        raise ValueError(f"{path}: {env_id}: env_kwargs: {exc}") from None
+
+
 def _resumed(args: Args) -> tuple[Path, dict[str, Any], Args]:
     """The run folder, saved config and saved arguments that ``--resume`` continues."""
     run_dir = args.resume
     cfg = yaml.safe_load((run_dir / "config.yaml").read_text(encoding="utf-8"))
     saved = cfg["args"]
+    if cfg.get("residual"):  # a run begun before issue 15 composed by clipping, and goes on so
+        for key, old in (("residual_compose", "clip"), ("observer_rate", False), ("history", 0)):
+            cfg["residual"].setdefault(key, old)
     args = Args(
         **{
             **saved,

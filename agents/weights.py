@@ -16,7 +16,7 @@ import numpy as np
 import torch
 from gymnasium import spaces
 
-from agents.cards import ACTIVATIONS
+from agents.cards import ACTIVATIONS, residual_options
 from ubvms_gym.io import atomic_save
 from ubvms_gym.sim import TaskConfig
 from ubvms_gym.sim.kernel import OBS_DIM
@@ -63,10 +63,26 @@ def read_weights(path: str | Path) -> dict[str, torch.Tensor]:
 
 
 def card_spaces(card: dict[str, Any]) -> tuple[int, int]:
-    """``(observation dim, action dim)`` the card's algorithm, action mode and expert imply."""
+    """``(observation dim, action dim)`` the card's action mode, expert and residual options imply.
+
+    A residual's observation is ``agents.residual.ObsLayout``: ``15 + A + 3``, plus 3 with
+    ``observer_rate``, plus ``history (15 + A)``; a plain agent's is the env's 15.
+    """
+    from agents.residual import ObsLayout
+
     kw = card.get("env_kwargs", {})
     act = TaskConfig.build(**{k: kw[k] for k in ("action_mode", "thrust_model") if k in kw}).action_dim
-    return (OBS_DIM + act + 3 if card.get("expert") else OBS_DIM), act
+    if not card.get("expert"):
+        return OBS_DIM, act
+    opts = residual_options(card)
+    return ObsLayout(act, opts["observer_rate"], opts["history"]).size, act
+
+
+def _obs_source(card: dict[str, Any]) -> str:
+    """What fixes the observation size, for error messages: the expert and any layout option."""
+    text = f"expert {card.get('expert')!r}"
+    extra = [f"{k} {card[k]!r}" for k in ("observer_rate", "history") if card.get(k)]
+    return text + (f" with {' and '.join(extra)}" if extra else "")
 
 
 def check_weights(card: dict[str, Any], state: dict[str, torch.Tensor], where: str) -> None:
@@ -84,7 +100,7 @@ def check_weights(card: dict[str, Any], state: dict[str, torch.Tensor], where: s
         )
     if state[first].shape[1] != obs_dim:
         raise ValueError(
-            f"{where}: expert {card.get('expert')!r} means {obs_dim} observations, the weights take {state[first].shape[1]}"
+            f"{where}: {_obs_source(card)} means {obs_dim} observations, the weights take {state[first].shape[1]}"
         )
     check_norm(card, where)
 
@@ -139,6 +155,6 @@ def check_model_spaces(card: dict[str, Any], model: Any, where: str) -> None:
         )
     if model.observation_space.shape != (obs_dim,):
         raise ValueError(
-            f"{where}: expert {card.get('expert')!r} means {obs_dim} observations, the model takes {model.observation_space.shape}"
+            f"{where}: {_obs_source(card)} means {obs_dim} observations, the model takes {model.observation_space.shape}"
         )
     check_norm(card, where)
