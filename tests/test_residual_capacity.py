@@ -9,8 +9,7 @@ most ``f_max`` (10 N), and scaling F as a whole scales ``a`` by ``f_max / peak``
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
+from collections.abc import Callable
 from pathlib import Path
 
 import gymnasium as gym
@@ -29,21 +28,6 @@ ROOT = Path(__file__).resolve().parents[1]
 PRETRAINED = ROOT / "agents" / "pretrained"
 WRENCH = TaskConfig.build(action_mode="wrench")
 SAT = WrenchSaturation(WRENCH)
-#: A tiny residual PPO entry (one sub-env per train scenario, one epoch a rollout).
-TINY_RESIDUAL = {
-    "n_timesteps": 384, "n_envs": 1, "normalize": True, "n_steps": 64, "batch_size": 64, "n_epochs": 1,
-    "policy_kwargs": {"net_arch": [16, 16]}, "env_kwargs": {"action_mode": "wrench", "expert": "dobc_antsmc"},
-}  # fmt: skip
-
-
-def train_residual(tmp_path: Path, **env_kwargs: object) -> subprocess.CompletedProcess:
-    """train.py on ``TINY_RESIDUAL`` with these extra ``env_kwargs``, into ``tmp_path/runs``."""
-    entry = {**TINY_RESIDUAL, "env_kwargs": {**TINY_RESIDUAL["env_kwargs"], **env_kwargs}}
-    hp = tmp_path / "hp.yml"
-    hp.write_text(yaml.safe_dump({"UBVMS-StationResidual-v0": entry}))
-    cmd = [sys.executable, str(ROOT / "train.py"), "--out", str(tmp_path / "runs"), "--no-progress", "--algo", "ppo",
-           "--residual", "--hyperparams", str(hp), "--eval-freq", "0"]  # fmt: skip
-    return subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=240)
 
 
 def _angle(u: np.ndarray, v: np.ndarray) -> float:
@@ -165,7 +149,7 @@ def test_the_shipped_residual_composes_as_before_bit_for_bit() -> None:
     assert (np.abs(sums) > 1.0).any(axis=1).sum() >= 5  # the batch holds sums that the clip bends
 
 
-def test_allocate_is_refused_in_flipper_mode_everywhere_with_the_key(tmp_path: Path) -> None:
+def test_allocate_is_refused_in_flipper_mode_everywhere_with_the_key(tmp_path: Path, train_residual: Callable) -> None:
     assert resolve_compose(None, "wrench") == "allocate" and resolve_compose(None, "flipper") == "clip"
     with pytest.raises(ValueError, match="residual_compose 'allocate' needs action_mode 'wrench', got 'flipper'"):
         ResidualStationEnv(action_mode="flipper", residual_compose="allocate")
@@ -208,7 +192,7 @@ def test_a_run_resumed_from_before_the_option_keeps_composing_by_clip(tmp_path: 
 
 @pytest.mark.parametrize("given,want", [(None, "allocate"), ("clip", "clip")])
 def test_train_writes_the_composition_to_the_card_and_load_policy_composes_by_it(
-    tmp_path: Path, given: str | None, want: str
+    tmp_path: Path, train_residual: Callable, given: str | None, want: str
 ) -> None:
     res = train_residual(tmp_path, **({"residual_compose": given} if given else {}))
     assert res.returncode == 0, res.stderr[-3000:]
