@@ -164,7 +164,7 @@ def test_allocate_is_refused_in_flipper_mode_everywhere_with_the_key(tmp_path: P
         ValueError, match=r"m\.json: .*residual_compose 'allocate' needs env_kwargs.action_mode 'wrench', got 'flipper'"
     ):
         agents.load_policy(path)
-    res = train_residual(tmp_path, action_mode="flipper", residual_compose="allocate")
+    res = train_residual(action_mode="flipper", residual_compose="allocate")
     assert res.returncode == 2, res.stderr[-2000:]
     assert "hp.yml: UBVMS-StationResidual-v0: env_kwargs: residual_compose 'allocate' needs" in res.stderr
     assert not (tmp_path / "runs").exists() or not list((tmp_path / "runs").iterdir())
@@ -194,7 +194,7 @@ def test_a_run_resumed_from_before_the_option_keeps_composing_by_clip(tmp_path: 
 def test_train_writes_the_composition_to_the_card_and_load_policy_composes_by_it(
     tmp_path: Path, train_residual: Callable, given: str | None, want: str
 ) -> None:
-    res = train_residual(tmp_path, **({"residual_compose": given} if given else {}))
+    res = train_residual(**({"residual_compose": given} if given else {}))
     assert res.returncode == 0, res.stderr[-3000:]
     (run,) = (tmp_path / "runs").iterdir()
     card = json.loads((run / "model.json").read_text())
