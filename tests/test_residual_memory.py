@@ -187,3 +187,17 @@ def test_train_with_a_history_of_two_writes_the_layout_and_loads_it(tmp_path: Pa
         act, _ = policy.predict(obs, episode_start=np.array([k == 0]))
         assert act.shape == (3,) and np.isfinite(act).all() and np.abs(act).max() <= 1.0
         obs, *_ = env.env.step(act)
+
+
+def test_the_markdown_card_states_the_options_of_a_new_card_only() -> None:
+    from agents.cards import card_markdown
+
+    results = {"aggregate": {}, "ranking": [], "suite": "test", "seeds": [0, 9]}
+    base = {**_card(), "env_id": "UBVMS-StationResidual-v0", "timesteps": 384, "wall_time_s": 6.0, "seed": 0,
+            "command": "python train.py"}  # fmt: skip
+    old = card_markdown("x", base, results).splitlines()[2]
+    assert old == "- algorithm: PPO, residual on `dobc_antsmc` (scale 0.3)"
+    new = card_markdown("x", {**base, "residual_compose": "allocate", "observer_rate": True, "history": 2}, results)
+    assert new.splitlines()[2] == (
+        "- algorithm: PPO, residual on `dobc_antsmc` (scale 0.3); residual_compose 'allocate', observer_rate True, history 2"
+    )
