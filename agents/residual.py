@@ -382,17 +382,19 @@ class ResidualVecEnv(VecEnvWrapper):
                 if infos[i].get("terminal_observation") is not None:
                     end_obs[i] = infos[i]["terminal_observation"]
             rew = (rew - iae_penalty(end_obs, self.iae_weight, self._dt)).astype(np.float32)
-        slots = self.composer.history.slots
         for i in np.flatnonzero(done):
             term = infos[i].get("terminal_observation")
             if term is not None:
-                row = slice(i, i + 1)
-                hist = slots[row] if slots.shape[0] == self.num_envs else None
-                infos[i]["terminal_observation"] = augment(
-                    np.asarray(term, dtype=np.float64)[None, :], self._expert_action[row], _Rows(self.expert, row, self.num_envs),
-                    self.composer.layout.observer_rate, hist,
-                )[0]  # fmt: skip
+                infos[i]["terminal_observation"] = self._terminal(np.asarray(term, dtype=np.float64), i)
         return self._observe(obs, done), rew, done, infos
+
+    def _terminal(self, term: np.ndarray, i: int) -> np.ndarray:
+        """Row i's terminal observation (15,) extended by its last step's expert action, estimates, history."""
+        row = slice(i, i + 1)
+        slots = self.composer.history.slots
+        hist = slots[row] if slots.shape[0] == self.num_envs else None
+        estimates = _Rows(self.expert, row, self.num_envs)
+        return augment(term[None, :], self._expert_action[row], estimates, self.composer.layout.observer_rate, hist)[0]
 
 
 class _Rows:
