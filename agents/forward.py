@@ -3,7 +3,7 @@
 torch's batched matrix products round differently with the batch size, so a network's action for
 one observation moved by float32 rounding when other rows were beside it (SAC's returns by up to
 2e-3 between 3 and 10 seeds), and the leaderboard had to score learned entrants one seed at a time.
-Here every row is its own vector-matrix product (``np.matmul`` over a stack of ``(1, k)`` rows), so
+Here every row is its own vector-matrix product (``baselines.controllers.row_products``), so
 a row's action is the same in any batch, and the leaderboard scores all seeds of a learned entrant
 in one batch like a baseline's.
 
@@ -22,6 +22,8 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+
+from baselines.controllers import row_products
 
 #: Hidden-layer prefix and action head of each algorithm's ``state_dict``.
 PARTS = {"ppo": ("mlp_extractor.policy_net", "action_net"), "sac": ("actor.latent_pi", "actor.mu")}
@@ -47,7 +49,7 @@ ACTIVATIONS: dict[str, Callable[[np.ndarray], np.ndarray]] = {
 
 def _rows(x: np.ndarray, weight: np.ndarray, bias: np.ndarray) -> np.ndarray:
     """``x W^T + b`` row by row, (n, k) -> (n, m): each row's product is independent of the others."""
-    return np.matmul(x[:, None, :], weight.T)[:, 0, :] + bias
+    return row_products(x, weight) + bias
 
 
 class NumpyActor:

@@ -7,12 +7,12 @@ Composition (``residual_compose``):
   an axis is clipped there, which bends a saturated oblique command toward the box corner.
 - ``"allocate"`` (wrench mode; what new wrench-mode runs use unless told otherwise): the body wrench
   ``tau = (expert + scale * clip(residual, -1, 1)) * cap`` (N, N, N m) is saturated by the
-  controllers' rule (``baselines.controllers._saturate_row``, the env's allocation
+  controllers' rule (``baselines.controllers.WrenchSaturation``, the env's allocation
   ``ubvms_gym.sim.flippers.allocate``): ``F = B^+ tau`` scaled as a whole to ``f_max``, then
   ``B F``. The action sent, ``B F / cap``, is realisable and points where ``tau`` points, so the
   env's per-axis clip never acts. A sum already realisable (flipper peak within ``f_max`` up to
-  ``FEASIBLE_RTOL``, the float32 rounding of an expert's realisable action) is sent unchanged, so a
-  zero residual gives the expert's action exactly.
+  ``baselines.controllers.FEASIBLE_RTOL``, the float32 rounding of an expert's realisable action)
+  is sent unchanged, so a zero residual gives the expert's action exactly.
 - Flipper mode keeps ``"clip"``: its 16 actions are each flipper's amplitude, frequency, phase and
   bias, each with its own independent range, so there is no wrench direction to preserve and the
   per-value clip is the exact limit.
@@ -67,9 +67,8 @@ from pydantic import Field
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
 import baselines
-from baselines.controllers import _saturate_row
+from baselines.controllers import WrenchSaturation
 from ubvms_gym.envs.station import UBVMSStationEnv
-from ubvms_gym.sim.flippers import pseudo_inverse
 from ubvms_gym.sim.kernel import OBS_DIM
 from ubvms_gym.validation import Integer, Model, Number, StrictBool, validated
 
@@ -78,10 +77,6 @@ DEFAULT_SCALE = 0.3
 COMPOSITIONS = ("clip", "allocate")
 #: Longest history a residual may see (steps).
 MAX_HISTORY = 32
-#: A sum whose largest flipper force is within ``f_max (1 + FEASIBLE_RTOL)`` is sent unchanged (the
-#: env's allocation scales the rest as a whole): float32 actions of a realisable wrench exceed
-#: ``f_max`` by a few 1e-8 relative.
-FEASIBLE_RTOL = 1e-6
 
 
 class ResidualOptions(Model):
@@ -195,37 +190,6 @@ class History:
             self.slots[:, 1:] = self.slots[:, :-1]
             self.slots[:, 0, :OBS_DIM] = obs
             self.slots[:, 0, OBS_DIM:] = action
-
-
-class WrenchSaturation:
-    """The controllers' direction-preserving saturation of body wrenches, from a ``TaskConfig``."""
-
-    def __init__(self, config: Any) -> None:
-        fl = config.flippers
-        self.cap = np.ascontiguousarray(fl.wrench_capacity(), dtype=np.float64)
-        self.b = np.ascontiguousarray(fl.allocation_matrix(), dtype=np.float64)
-        self.b_pinv = pseudo_inverse(self.b)
-        self.f_max = float(fl.f_max)
-
-    def forces(self, tau: np.ndarray) -> np.ndarray:
-        """Unsaturated flipper forces ``F = B^+ tau`` (n, 4), N, of body wrenches (n, 3)."""
-        return tau @ self.b_pinv.T
-
-    def infeasible(self, tau: np.ndarray) -> np.ndarray:
-        """Rows of ``tau`` (n, 3) whose flippers would exceed ``f_max (1 + FEASIBLE_RTOL)``, int (m,)."""
-        return np.flatnonzero(np.abs(self.forces(tau)).max(axis=1) > self.f_max * (1.0 + FEASIBLE_RTOL))
-
-    def __call__(self, tau: np.ndarray) -> np.ndarray:
-        """Realisable wrenches (n, 3): ``tau`` itself where feasible, else ``B F`` with F scaled to f_max."""
-        out = np.array(tau, dtype=np.float64)
-        rows = self.infeasible(out)
-        if rows.size:
-            cmd = np.ascontiguousarray(out[rows])
-            sat, forces = np.zeros_like(cmd), np.zeros((rows.size, 4))
-            for i in range(rows.size):
-                _saturate_row(i, cmd, self.cap, self.b, self.b_pinv, self.f_max, forces, sat)
-            out[rows] = sat
-        return out
 
 
 def compose(

@@ -420,6 +420,54 @@ def _checked_flags(episode_start: Any, n: int) -> np.ndarray | None:
     return np.ascontiguousarray(np.broadcast_to(flags, (n,)))
 
 
+def row_products(x: np.ndarray, m: np.ndarray) -> np.ndarray:
+    """``x M^T`` row by row, (n, k) -> (n, j), for ``m`` (j, k).
+
+    A batched product (BLAS) rounds differently with the batch size; this one is a vector-matrix
+    product per row, so a row's result, and hence its episode, does not depend on the rows beside
+    it (the leaderboard's rows are the same for any ``--seeds``).
+    """
+    return np.matmul(x[:, None, :], m.T)[:, 0, :]
+
+
+#: A wrench whose largest flipper force is within ``f_max (1 + FEASIBLE_RTOL)`` counts as realisable
+#: and is left as it is (the env's allocation scales the rest as a whole): float32 actions of a
+#: realisable wrench exceed ``f_max`` by a few 1e-8 relative.
+FEASIBLE_RTOL = 1e-6
+
+
+class WrenchSaturation:
+    """The controllers' direction-preserving saturation of body wrenches (``_saturate_row``), and the
+    flipper arrays it needs, from a ``TaskConfig``'s flippers."""
+
+    def __init__(self, config: TaskConfig) -> None:
+        fl = config.flippers
+        self.cap = np.ascontiguousarray(fl.wrench_capacity(), dtype=np.float64)
+        self.b = np.ascontiguousarray(fl.allocation_matrix(), dtype=np.float64)
+        self.b_pinv = pseudo_inverse(self.b)
+        self.f_max = float(fl.f_max)
+
+    def forces(self, tau: np.ndarray) -> np.ndarray:
+        """Unsaturated flipper forces ``F = B^+ tau`` (n, 4), N, of body wrenches (n, 3)."""
+        return tau @ self.b_pinv.T
+
+    def infeasible(self, tau: np.ndarray) -> np.ndarray:
+        """Rows of ``tau`` (n, 3) whose flippers would exceed ``f_max (1 + FEASIBLE_RTOL)``, int (m,)."""
+        return np.flatnonzero(np.abs(self.forces(tau)).max(axis=1) > self.f_max * (1.0 + FEASIBLE_RTOL))
+
+    def __call__(self, tau: np.ndarray) -> np.ndarray:
+        """Realisable wrenches (n, 3): ``tau`` itself where feasible, else ``B F`` with F scaled to f_max."""
+        out = np.array(tau, dtype=np.float64)
+        rows = self.infeasible(out)
+        if rows.size:
+            cmd = np.ascontiguousarray(out[rows])
+            sat, forces = np.zeros_like(cmd), np.zeros((rows.size, 4))
+            for i in range(rows.size):
+                _saturate_row(i, cmd, self.cap, self.b, self.b_pinv, self.f_max, forces, sat)
+            out[rows] = sat
+        return out
+
+
 class Controller:
     """A classical controller with Stable-Baselines3's ``predict`` (``PolicyPredictor``).
 
@@ -439,13 +487,11 @@ class Controller:
         self.config = config
         self.state_dim = state_dim
         self.gains = gains
-        fl = config.flippers
         self.dt = float(config.control_period)
-        self.cap = np.ascontiguousarray(fl.wrench_capacity(), dtype=np.float64)
-        self.b = np.ascontiguousarray(fl.allocation_matrix(), dtype=np.float64)
-        self.b_pinv = pseudo_inverse(self.b)
-        self.fp = fl.as_array()
-        self.f_max = float(fl.f_max)
+        self.saturation = WrenchSaturation(config)
+        sat = self.saturation  # the kernels take its arrays
+        self.cap, self.b, self.b_pinv, self.f_max = sat.cap, sat.b, sat.b_pinv, sat.f_max
+        self.fp = config.flippers.as_array()
         self.plant = NOMINAL_PLANT.as_array().reshape(1, -1)
         self.action_mode = config.action_mode
         self.model_index = THRUST_MODELS.index(config.thrust_model)
@@ -615,6 +661,7 @@ class ZeroController(Controller):
 
 
 __all__ = [
+    "FEASIBLE_RTOL",
     "LAW_ANTSMC",
     "LAW_NTSMC",
     "Controller",

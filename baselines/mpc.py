@@ -53,12 +53,13 @@ from pydantic.dataclasses import dataclass
 from typing_extensions import Self
 
 from baselines.controllers import (
-    MAX_OBSERVER_SUBSTEPS,
     N_OBSERVER,
     Controller,
     ObserverEstimates,
     _saturate_row,
+    _Substeps,
     observer_update,
+    row_products,
 )
 from baselines.lqr import LinearWeights, _body_error, _PositiveWeight, _Weight, body_state_model, linear_model
 from ubvms_gym.sim import TaskConfig
@@ -78,9 +79,6 @@ _Step = Annotated[Integer, Field(ge=1, le=MAX_STEP, description=f"an integer in 
 _Moves = Annotated[Integer, Field(ge=1, le=MAX_HORIZON, description=f"an integer in [1, {MAX_HORIZON}]")]
 _NonNeg = _Weight
 _Pos = _PositiveWeight
-_Substeps = Annotated[
-    Integer, Field(ge=1, le=MAX_OBSERVER_SUBSTEPS, description=f"an integer in [1, {MAX_OBSERVER_SUBSTEPS}]")
-]
 
 
 @dataclass(frozen=True, config=DATACLASS_CONFIG)
@@ -236,13 +234,6 @@ def build_qp(gains: MPCGains, dt: float, b: np.ndarray, f_max: float, plant: np.
     return CondensedQP(2 * h, 2 * gx, 2 * gd, 2 * gf, a, lower, upper, ad, bd, ed, p, blocks, ts)
 
 
-def _rows(x: np.ndarray, m: np.ndarray) -> np.ndarray:
-    """``x M^T`` row by row, (n, k) -> (n, j): a batched product (BLAS) rounds differently with the
-    batch size, and a row's episode must not depend on the rows beside it (the leaderboard's rows
-    for any ``--seeds``)."""
-    return np.matmul(x[:, None, :], m.T)[:, 0, :]
-
-
 @njit(cache=True)
 def _prepare(obs, start, st, dt, g, use_obs, col, zlim, x0, dh_b, dd_b):
     """Per row: observer and integral updates, the body state ``x0`` (n, 9) and the body-frame
@@ -332,11 +323,11 @@ class MPCController(ObserverEstimates, Controller):
         x0, dh, dd = np.zeros((n, 9)), np.zeros((n, 3)), np.zeros((n, 3))
         _prepare(obs, start, st, self.dt, self._g, self.observer, c, float(self.gains.integral_limit), x0, dh, dd)
         d = (dh[:, None, :] + dd[:, None, :] * self._t_mid[None, :, None]).reshape(n, -1)
-        g = _rows(x0, self.qp.gx) + _rows(d, self.qp.gd) + _rows(st[:, c + 3 : c + 7], self.qp.gf)
-        u = -_rows(g, self._h_inv)  # unconstrained minimisers, one row each
+        g = row_products(x0, self.qp.gx) + row_products(d, self.qp.gd) + row_products(st[:, c + 3 : c + 7], self.qp.gf)
+        u = -row_products(g, self._h_inv)  # unconstrained minimisers, one row each
         plan = np.empty((n, 4))
         nxt = 4 * self._next_move
-        au = _rows(u, self.qp.a)
+        au = row_products(u, self.qp.a)
         feasible = ((au >= self.qp.lower - 1e-9) & (au <= self.qp.upper + 1e-9)).all(axis=1)
         for i in np.flatnonzero(~feasible):
             solver = self._solver(int(i))

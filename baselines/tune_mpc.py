@@ -14,13 +14,12 @@ import itertools
 import time
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
 
 import baselines
 import ubvms_gym  # noqa: F401  (registers the env)
 from ubvms_gym.eval.metrics import episode_return
-from ubvms_gym.eval.rollout import rollout
+from ubvms_gym.eval.rollout import run
 from ubvms_gym.sim import scenarios
 
 #: The searched values per controller: gain -> candidates (the product is the grid). Each is the
@@ -47,11 +46,7 @@ def mean_return(name: str, gains: dict[str, Any], n: int = 8, seed: int = 100) -
     """Mean return over the train scenarios of controller ``name`` with ``gains`` (and per scenario)."""
     per = []
     for scen in scenarios.suite("train"):
-        venv = gym.make_vec(f"UBVMS-Station-{scen}-v0", num_envs=n, vectorization_mode="vector_entry_point")
-        try:
-            trajs = rollout(venv, baselines.make(name, venv, **gains), range(seed, seed + n), record=())
-        finally:
-            venv.close()
+        trajs = run(lambda env: baselines.make(name, env, **gains), scen, range(seed, seed + n), record=())
         per.append(float(np.mean([episode_return(tr) for tr in trajs])))
     return float(np.mean(per)), per
 

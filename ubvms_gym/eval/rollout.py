@@ -5,10 +5,11 @@
 turn; ``on_step`` runs after the reset and after every step, e.g. to ``render()`` a video frame).
 Sub-env i seeded with ``seeds[i]`` gives exactly the single-env episode of that seed when the
 policy's action for a row depends on that row alone, computed the same way at any batch size (the
-baselines: float64 NumPy per row). It does not hold bit for bit for a batched torch network (the SB3
-agents): torch picks its matmul kernels by batch size, so actions differ at float32 rounding (about
-1e-7) between batch sizes and episodes drift apart from there (returns by up to about 1e-3). Run such
-a policy one seed per batch where rows must not depend on the batch (the leaderboard does). ``run``
+baselines: float64 NumPy per row; learned agents loaded by ``agents.load_policy``: NumPy per row,
+``agents.forward``). It does not hold bit for bit for a batched torch network (an SB3 model's own
+``predict``): torch picks its matmul kernels by batch size, so actions differ at float32 rounding
+(about 1e-7) between batch sizes and episodes drift apart from there (returns by up to about 1e-3).
+Run such a policy one seed per batch where rows must not depend on the batch. ``run``
 builds the vector env for a scenario and rolls out; ``record_trajectory`` records one single-env episode.
 
 A policy is SB3's ``PolicyPredictor`` (``predict(observation, state, episode_start,
@@ -254,7 +255,7 @@ def run(
 
     Deterministic for fixed seeds: the env streams are seeded per sub-env and the policy is asked
     for deterministic actions. Batch-size independent only for row-independent policies (see the
-    module docstring): a torch network's episodes change at float32 rounding with ``len(seeds)``.
+    module docstring): a batched torch network's episodes change at float32 rounding with ``len(seeds)``.
     """
     seeds = [int(s) for s in seeds]
     venv = gym.make_vec(ENV_ID, num_envs=len(seeds), vectorization_mode="vector_entry_point",
