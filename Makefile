@@ -2,7 +2,7 @@
 PYTHON ?= python
 TORCH_CPU ?= torch==2.13.0
 
-.PHONY: install test leaderboard demo reproduce benchmark lint
+.PHONY: install test leaderboard demo reproduce benchmark headroom lint
 
 # CPU torch first: a looser requirement resolved before torch exists may pull a multi-GB CUDA build.
 install:
@@ -20,6 +20,10 @@ leaderboard: install
 
 reproduce: install
 	$(PYTHON) -m baselines.reproduce --out docs/reproduction
+
+# The oracle's head-room over the best classical entrant (docs/leaderboard.md); reads results/, ~40 min.
+headroom: install
+	$(PYTHON) headroom.py --results results --seeds 0 1 2 3 4 --maxiter 200 --out docs/headroom
 
 benchmark: install
 	$(PYTHON) benchmarks/throughput.py --json docs/throughput.json

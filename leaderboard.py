@@ -24,7 +24,6 @@ import contextlib
 import csv
 import io
 import math
-import re
 import sys
 from collections import Counter
 from collections.abc import Callable, Iterator, Sequence
@@ -36,6 +35,8 @@ import numpy as np
 from tqdm import tqdm
 
 import baselines
+from agents.cards import SEEDED_NAME as SEEDED_NAME
+from agents.cards import configuration
 from ubvms_gym.eval.metrics import METRICS, evaluate
 from ubvms_gym.eval.rollout import run
 from ubvms_gym.io import atomic_save, atomic_write, check_result_folder, result_set, strict_json
@@ -51,8 +52,6 @@ COST_FLOOR = 1e-6
 #: Bootstrap replications and seed of the relative score's interval (reproducible; about 0.3 s of CPU a configuration).
 BOOTSTRAP_REPS = 2000
 BOOTSTRAP_SEED = 0
-#: A model named ``NAME__sK`` is training seed ``K`` of configuration ``NAME``.
-SEEDED_NAME = re.compile(r"^(?P<config>.+)__s(?P<seed>[0-9]+)$")
 ROOT = Path(__file__).resolve().parent
 #: The file names a leaderboard run writes into ``--out`` (glob patterns); nothing else may be there.
 OUTPUTS = (
@@ -151,13 +150,6 @@ def _episodes(entrant: Entrant, scen: str, seeds: list[int]) -> list:
     (a batched torch network's did, at float32 rounding: SAC's returns by up to 2e-3).
     """
     return run(entrant.make_policy, scen, seeds, env_kwargs=entrant.env_kwargs, entrant=entrant.name)
-
-
-def configuration(name: str) -> tuple[str, int | None]:
-    """``(configuration, training seed)`` of an entrant name: ``"ppo__s2"`` -> ``("ppo", 2)``,
-    ``"pid"`` -> ``("pid", None)``."""
-    m = SEEDED_NAME.match(name)
-    return (m["config"], int(m["seed"])) if m else (name, None)
 
 
 def check_configurations(names: Sequence[str]) -> None:

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import shutil
 from pathlib import Path
 from typing import Annotated, Any, Literal
@@ -23,6 +24,15 @@ from ubvms_gym.validation import Integer, Model, Number, StrictBool, validated
 
 PRETRAINED = Path(__file__).resolve().parent / "pretrained"
 CARD_METRICS = ("return", "iae", "rms_pos", "rms_psi", "chattering", "failure")
+#: A model named ``NAME__sK`` is training seed ``K`` of configuration ``NAME``.
+SEEDED_NAME = re.compile(r"^(?P<config>.+)__s(?P<seed>[0-9]+)$")
+
+
+def configuration(name: str) -> tuple[str, int | None]:
+    """``(configuration, training seed)`` of an entrant name: ``"ppo__s2"`` -> ``("ppo", 2)``,
+    ``"pid"`` -> ``("pid", None)``."""
+    m = SEEDED_NAME.match(name)
+    return (m["config"], int(m["seed"])) if m else (name, None)
 
 
 class ObsNorm(Model):
@@ -151,8 +161,12 @@ def _fmt(stat: dict[str, float]) -> str:
 
 
 def card_markdown(name: str, card: dict[str, Any], results: dict[str, Any]) -> str:
+    """The card of model ``name`` (a ``NAME__sK`` model: the row of its configuration, all seeds)
+    beside the leaderboard's best classical entrants and the seed's law."""
     agg = results["aggregate"]
-    rank = results["ranking"].index(name) + 1 if name in results["ranking"] else None
+    conf, seed = configuration(name)
+    rank = results["ranking"].index(conf) + 1 if conf in results["ranking"] else None
+    entry = results.get("relative_score", {}).get("entrants", {}).get(conf)
     lines = [
         f"# {name}",
         "",
@@ -166,12 +180,19 @@ def card_markdown(name: str, card: dict[str, Any], results: dict[str, Any]) -> s
         "",
         f"## Leaderboard (suite `{results['suite']}`, seeds {results['seeds'][0]}..{results['seeds'][-1]}, generated)",
         "",
-        f"Rank {rank} of {len(results['ranking'])}." if rank else "Not on this leaderboard.",
-        "",
-        "| entrant | " + " | ".join(CARD_METRICS) + " |",
-        "|" + "---|" * (len(CARD_METRICS) + 1),
     ]
-    for who in [name, "dobc_antsmc", "pid"]:
+    if seed is not None:
+        lines += [f"Training seed {seed} of configuration `{conf}`: its row pools all its training seeds.", ""]
+    lines.append(f"Rank {rank} of {len(results['ranking'])}." if rank else "Not on this leaderboard.")
+    if entry:
+        lo, hi = entry["ci"]
+        lines.append(
+            f"Relative score IQM {entry['iqm']:.3f} [{lo:.3f}, {hi:.3f}], P(improvement) {entry['p_improvement']:.2f} "
+            f"over the best classical entrant ({entry['training_seeds']} training seed(s))."
+        )
+    lines += ["", "| entrant | " + " | ".join(CARD_METRICS) + " |", "|" + "---|" * (len(CARD_METRICS) + 1)]
+    references = dict.fromkeys([*results.get("relative_score", {}).get("reference", {}).values(), "dobc_antsmc"])
+    for who in [conf, *references]:
         if who in agg:
             lines.append(f"| `{who}` | " + " | ".join(_fmt(agg[who][m]) for m in CARD_METRICS) + " |")
     lines.append("")

@@ -114,6 +114,22 @@ def _load_model(path: Path, card: dict[str, Any], allow_pickle: bool) -> Any:
     return model
 
 
+def renamed(path: Path) -> Path:
+    """``path``, or for a model ``NAME`` that is gone where ``NAME__s0`` is (a shipped single seed
+    renamed when its configuration got more training seeds) the latter, with a DeprecationWarning."""
+    if path.with_suffix(".json").exists():
+        return path
+    new = path.with_name(f"{path.stem}__s0{path.suffix}")
+    if not new.with_suffix(".json").exists():
+        return path
+    warnings.warn(
+        f"{path.name} is now {new.name} (training seed 0 of configuration {path.stem!r}); load that name",
+        DeprecationWarning,
+        stacklevel=3,
+    )
+    return new
+
+
 def load_policy(path: str | Path, env: Any = None, *, allow_pickle: bool = False) -> Any:
     """Load the agent ``path`` names (``NAME.pt``, ``.zip`` or ``.json``) as a ``predict`` policy.
 
@@ -126,7 +142,7 @@ def load_policy(path: str | Path, env: Any = None, *, allow_pickle: bool = False
     period and action interface, else the card's keywords do. Deterministic actions are computed
     row by row (``agents.forward``), so they do not depend on the batch size.
     """
-    path = Path(path)
+    path = renamed(Path(path))
     card = read_card(path)  # validated: algo is one of ALGOS
     model = _load_model(path, card, allow_pickle)
     norm = ObsNormalizer(**card["obs_norm"]) if card.get("obs_norm") else None

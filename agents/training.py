@@ -23,6 +23,8 @@ import yaml
 from agents.cards import ACTIVATIONS
 
 HYPERPARAMS = Path(__file__).resolve().parent / "hyperparams"
+#: The repository's root (where train.py is): commands are recorded relative to it.
+ROOT = Path(__file__).resolve().parents[1]
 STATION_ID = "UBVMS-Station-v0"
 RESIDUAL_ID = "UBVMS-StationResidual-v0"
 #: Keys of a hyperparameter entry that are not SB3 constructor arguments.
@@ -402,8 +404,25 @@ def resolve(args: Args) -> dict[str, Any]:
         "eval_freq": DEFAULT_EVAL_FREQ if args.eval_freq is None else args.eval_freq,
         "checkpoint_freq": args.checkpoint_freq or DEFAULT_CHECKPOINT_FREQ,
         "args": {k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(args).items()},
-        "command": " ".join(shlex.quote(a) for a in [sys.executable, *sys.argv]),
+        "command": command_line(),
     }
+
+
+def command_line(argv: list[str] | None = None) -> str:
+    """This process's command as typed from the repository's root: ``python train.py ...`` or
+    ``python -m agents.sweep ...`` (a module's file path back to its ``-m`` name; the interpreter's
+    own path dropped, it is machine-specific). ``argv`` defaults to ``sys.argv``."""
+    argv = list(sys.argv if argv is None else argv)
+    script = Path(argv[0]).resolve()
+    try:
+        rel = script.relative_to(ROOT)
+    except ValueError:
+        rel = Path(argv[0])
+    if rel.parts and rel.parts[0] in ("agents", "baselines", "ubvms_gym"):
+        head = ["python", "-m", ".".join(rel.with_suffix("").parts)]
+    else:
+        head = ["python", str(rel)]
+    return shlex.join([*head, *argv[1:]])
 
 
 def _compose(path: Path, env_id: str, env_kwargs: dict[str, Any]) -> str:

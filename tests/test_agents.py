@@ -209,3 +209,59 @@ def test_ship_and_model_card_read_the_run_and_the_generated_leaderboard(tmp_path
     assert "| `mine` | -1.5 ± 0.2 |" in text and "python train.py --algo sac" in text
     with pytest.raises(ValueError, match="no best_model.zip"):
         cards.ship(run, "x", best=True, dest=dest)
+
+
+def test_a_seeded_models_card_shows_its_configurations_row_and_relative_score() -> None:
+    from agents.cards import card_markdown
+
+    card = {
+        "algo": "ppo",
+        "env_id": "UBVMS-Station-v0",
+        "seed": 2,
+        "timesteps": 10,
+        "wall_time_s": 60.0,
+        "command": "c",
+    }
+    stat = {"mean": -2.0, "std": 0.1, "n": 3, "n_total": 3}
+    other = {"mean": -3.0, "std": 0.1, "n": 3, "n_total": 3}
+    results = {
+        "suite": "test", "seeds": [0, 1, 2], "ranking": ["mpc", "ppo", "dobc_antsmc"],
+        "aggregate": {"ppo": dict.fromkeys(cards_metrics(), stat), "mpc": dict.fromkeys(cards_metrics(), other),
+                      "dobc_antsmc": dict.fromkeys(cards_metrics(), other)},
+        "relative_score": {"reference": {"a": "mpc"},
+                           "entrants": {"ppo": {"iqm": 0.95, "ci": [0.9, 1.01], "p_improvement": 0.4, "training_seeds": 3}}},
+    }  # fmt: skip
+    text = card_markdown("ppo__s2", card, results)
+    assert "Training seed 2 of configuration `ppo`" in text and "Rank 2 of 3." in text
+    assert "Relative score IQM 0.950 [0.900, 1.010], P(improvement) 0.40" in text and "(3 training seed(s))" in text
+    rows = [line.split(" |")[0] for line in text.splitlines() if line.startswith("| `")]
+    assert rows == ["| `ppo`", "| `mpc`", "| `dobc_antsmc`"]
+
+
+def cards_metrics() -> tuple[str, ...]:
+    from agents.cards import CARD_METRICS
+
+    return CARD_METRICS
+
+
+def test_a_model_renamed_to_its_seed_0_still_loads_by_its_old_name_with_a_warning(tmp_path: Path) -> None:
+    path = _zero_residual_model(tmp_path)
+    for suffix in (".zip", ".pt", ".json"):
+        path.with_suffix(suffix).rename(tmp_path / f"res__s0{suffix}")
+    obs = np.zeros((2, 15), dtype=np.float32)
+    with pytest.warns(DeprecationWarning, match=r"res.pt is now res__s0.pt \(training seed 0 of configuration 'res'\)"):
+        old = agents.load_policy(tmp_path / "res.pt")
+    new = agents.load_policy(tmp_path / "res__s0.pt")
+    np.testing.assert_array_equal(old.predict(obs)[0], new.predict(obs)[0])
+    with pytest.raises(ValueError, match="no model card"):
+        agents.load_policy(tmp_path / "other.pt")
+
+
+def test_a_runs_recorded_command_is_what_a_user_types_at_the_root() -> None:
+    from agents.training import ROOT, command_line
+
+    assert (
+        command_line([str(ROOT / "train.py"), "--algo", "ppo", "--seed", "1"]) == "python train.py --algo ppo --seed 1"
+    )
+    assert command_line([str(ROOT / "agents" / "sweep.py"), "--study", "a b"]) == "python -m agents.sweep --study 'a b'"
+    assert command_line(["/elsewhere/x.py", "--y"]) == "python /elsewhere/x.py --y"
