@@ -115,15 +115,15 @@ def _load_model(path: Path, card: dict[str, Any], allow_pickle: bool) -> Any:
 
 
 def renamed(path: Path) -> Path:
-    """``path``, or for a model ``NAME`` that is gone where ``NAME__s0`` is (a shipped single seed
-    renamed when its configuration got more training seeds) the latter, with a DeprecationWarning."""
+    """``path``, or for a model ``NAME`` that is gone where ``NAME__s0`` is (a configuration shipped
+    as one model, now as training seeds ``NAME__sK``) its seed 0, with a DeprecationWarning."""
     if path.with_suffix(".json").exists():
         return path
     new = path.with_name(f"{path.stem}__s0{path.suffix}")
     if not new.with_suffix(".json").exists():
         return path
     warnings.warn(
-        f"{path.name} is now {new.name} (training seed 0 of configuration {path.stem!r}); load that name",
+        f"{path.name} is gone: configuration {path.stem!r} ships training seeds {path.stem}__sK; loading {new.name}",
         DeprecationWarning,
         stacklevel=3,
     )

@@ -127,7 +127,7 @@ def test_resume_rejects_flags_it_would_ignore_and_load_policy_rejects_another_ac
     assert res.returncode == 2 and "drop --timesteps" in res.stderr
     env = gym.make("UBVMS-Station-v0", action_mode="flipper")
     with pytest.raises(ValueError, match="trained with action_mode='wrench', the env has action_mode='flipper'"):
-        agents.load_policy(ROOT / "agents" / "pretrained" / "ppo_residual.zip", env)
+        agents.load_policy(ROOT / "tests" / "data" / "legacy" / "ppo_residual.pt", env)
 
 
 def test_load_policy_round_trip_gives_the_same_actions(tmp_path: Path) -> None:
@@ -249,7 +249,10 @@ def test_a_model_renamed_to_its_seed_0_still_loads_by_its_old_name_with_a_warnin
     for suffix in (".zip", ".pt", ".json"):
         path.with_suffix(suffix).rename(tmp_path / f"res__s0{suffix}")
     obs = np.zeros((2, 15), dtype=np.float32)
-    with pytest.warns(DeprecationWarning, match=r"res.pt is now res__s0.pt \(training seed 0 of configuration 'res'\)"):
+    with pytest.warns(
+        DeprecationWarning,
+        match=r"res.pt is gone: configuration 'res' ships training seeds res__sK; loading res__s0.pt",
+    ):
         old = agents.load_policy(tmp_path / "res.pt")
     new = agents.load_policy(tmp_path / "res__s0.pt")
     np.testing.assert_array_equal(old.predict(obs)[0], new.predict(obs)[0])

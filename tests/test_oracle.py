@@ -124,6 +124,10 @@ def test_headroom_cli_writes_its_set_from_a_leaderboard_run(tmp_path) -> None:
     (row,) = json.loads((out / "headroom.json").read_text())["episodes"]
     assert row["reference_cost"] == pytest.approx(-ret) and row["starts"]["pid"] == pytest.approx(-ret, rel=1e-6)
     assert row["oracle_cost"] <= row["starts"]["pid"] and row["ceiling"] == pytest.approx(-ret / row["oracle_cost"])
-    assert "| train_s1_3dof | `pid` |" in (out / "headroom.md").read_text()
+    md = (out / "headroom.md").read_text()
+    assert "| train_s1_3dof | `pid` |" in md and "block 20, at most 3 L-BFGS-B" in md
+    (out / "headroom.md").unlink()
+    assert headroom.main(["--out", str(out), "--render-only"]) == 0  # from the json alone, no oracle run
+    assert (out / "headroom.md").read_text() == md
     with pytest.raises(SystemExit, match="no best-classical episode"):
         headroom.main(["--results", str(tmp_path), "--seeds", "5", "--out", str(tmp_path / "x"), "--no-progress"])
