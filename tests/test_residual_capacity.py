@@ -25,7 +25,8 @@ from ubvms_gym.envs.station import UBVMSStationEnv
 from ubvms_gym.sim import TaskConfig
 
 ROOT = Path(__file__).resolve().parents[1]
-PRETRAINED = ROOT / "agents" / "pretrained"
+#: The residual PPO shipped before issue 15 (card without residual_compose or history): the old-card fixture.
+LEGACY = ROOT / "tests" / "data" / "legacy"
 WRENCH = TaskConfig.build(action_mode="wrench")
 SAT = WrenchSaturation(WRENCH)
 
@@ -126,9 +127,9 @@ def _reference_clip_actions(
 
 
 def test_the_shipped_residual_composes_as_before_bit_for_bit() -> None:
-    card = json.loads((PRETRAINED / "ppo_residual.json").read_text())
+    card = json.loads((LEGACY / "ppo_residual.json").read_text())
     assert "residual_compose" not in card and "history" not in card  # an old card
-    policy = agents.load_policy(PRETRAINED / "ppo_residual.pt")
+    policy = agents.load_policy(LEGACY / "ppo_residual.pt")
     assert policy.composer.how == "clip" and policy.composer.layout.size == 21
     venv = gym.make_vec(
         "UBVMS-Station-v0", num_envs=6, vectorization_mode="vector_entry_point", action_mode="wrench",
@@ -155,7 +156,7 @@ def test_allocate_is_refused_in_flipper_mode_everywhere_with_the_key(tmp_path: P
         ResidualStationEnv(action_mode="flipper", residual_compose="allocate")
     with pytest.raises(ValueError, match="residual_compose"):
         ResidualStationEnv(action_mode="wrench", residual_compose="bend")
-    card = json.loads((PRETRAINED / "ppo_residual.json").read_text())
+    card = json.loads((LEGACY / "ppo_residual.json").read_text())
     card["residual_compose"] = "allocate"
     card["env_kwargs"] = {"action_mode": "flipper"}
     path = tmp_path / "m.json"

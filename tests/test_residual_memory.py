@@ -150,7 +150,7 @@ def _card(**options: Any) -> dict[str, Any]:
 
 
 def test_the_card_round_trip_fixes_the_observation_size(tmp_path: Path) -> None:
-    shipped = json.loads((ROOT / "agents" / "pretrained" / "ppo_residual.json").read_text())
+    shipped = json.loads((ROOT / "tests" / "data" / "legacy" / "ppo_residual.json").read_text())  # an old card
     assert card_spaces(shipped) == (21, 3)
     assert card_spaces(_card(observer_rate=True, history=2)) == (60, 3)
     assert card_spaces(_card(history=3, env_kwargs={"action_mode": "flipper"})) == (15 + 16 + 3 + 3 * 31, 16)
