@@ -26,7 +26,7 @@ import agents
 
 ROOT = Path(__file__).resolve().parents[1]
 PRETRAINED = ROOT / "agents" / "pretrained"
-SHIPPED = ("ppo", "sac", "ppo_residual", "sac_residual")
+SHIPPED = ("ppo__s0", "sac", "ppo_residual__s0", "sac_residual__s0", "ppo_residual_mpc__s0")  # one seed a configuration
 TINY_KW = {
     "ppo": {"n_steps": 32, "batch_size": 64, "n_epochs": 1, "policy_kwargs": {"net_arch": [16, 16]}},
     "sac": {"learning_starts": 100, "batch_size": 32, "buffer_size": 2000, "policy_kwargs": {"net_arch": [16, 16]}},
@@ -52,7 +52,7 @@ def _pickle_warning() -> type[Warning]:
 
 def _crafted_zip(path: Path, marker: Path) -> Path:
     """A real SB3 zip (the shipped PPO) whose ``data`` holds a pickle that writes ``marker``."""
-    with zipfile.ZipFile(PRETRAINED / "ppo.zip") as src, zipfile.ZipFile(path, "w") as dst:
+    with zipfile.ZipFile(PRETRAINED / "ppo__s0.zip") as src, zipfile.ZipFile(path, "w") as dst:
         for item in src.namelist():
             blob = src.read(item)
             if item == "data":
@@ -61,7 +61,7 @@ def _crafted_zip(path: Path, marker: Path) -> Path:
                 data["policy_class"] = {":type:": "<class 'abc.ABCMeta'>", ":serialized:": payload}
                 blob = json.dumps(data).encode()
             dst.writestr(item, blob)
-    shutil.copyfile(PRETRAINED / "ppo.json", path.with_suffix(".json"))
+    shutil.copyfile(PRETRAINED / "ppo__s0.json", path.with_suffix(".json"))
     return path
 
 
@@ -96,7 +96,7 @@ def test_a_crafted_model_zip_runs_no_code_through_load_policy_and_the_opt_in_war
 def test_a_crafted_weights_file_is_refused_unrun(tmp_path: Path) -> None:
     marker = tmp_path / "marker"
     _crafted_pt(tmp_path / "evil.pt", marker)
-    shutil.copyfile(PRETRAINED / "ppo.json", tmp_path / "evil.json")
+    shutil.copyfile(PRETRAINED / "ppo__s0.json", tmp_path / "evil.json")
     with pytest.raises(
         ValueError, match=r"evil\.pt: not a weights file this project writes \(loaded with weights_only=True\)"
     ):
@@ -121,7 +121,7 @@ def test_the_leaderboards_allow_pickle_loads_a_legacy_zip_with_a_warning(tmp_pat
     models = tmp_path / "models"
     models.mkdir()
     for suffix in (".zip", ".json"):
-        shutil.copyfile(PRETRAINED / f"ppo{suffix}", models / f"old{suffix}")
+        shutil.copyfile(PRETRAINED / f"ppo__s0{suffix}", models / f"old{suffix}")
     cmd = [sys.executable, "leaderboard.py", "--models", str(models), "--seeds", "1", "--scenarios", "test_s1_3dof",
            "--entrants", "old", "--out", str(tmp_path / "out"), "--no-progress", "--allow-pickle"]  # fmt: skip
     res = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300)
@@ -184,7 +184,7 @@ def test_a_malformed_list_shaped_or_lying_card_fails_at_load_naming_the_file_and
 
 
 def test_a_non_utf8_card_is_named(tmp_path: Path) -> None:
-    shutil.copyfile(PRETRAINED / "ppo.zip", tmp_path / "m.zip")
+    shutil.copyfile(PRETRAINED / "ppo__s0.zip", tmp_path / "m.zip")
     (tmp_path / "m.json").write_bytes(b'{"algo": "\xff"}')
     with pytest.raises(ValueError, match=r"m\.json: a model card must be UTF-8 JSON"):
         agents.load_policy(tmp_path / "m.zip")

@@ -15,7 +15,7 @@ from agents.weights import build_policy
 
 ROOT = Path(__file__).resolve().parents[1]
 PRETRAINED = ROOT / "agents" / "pretrained"
-SHIPPED = ("ppo", "sac", "ppo_residual", "sac_residual")
+SHIPPED = ("ppo__s0", "sac", "ppo_residual__s0", "sac_residual__s0", "ppo_residual_mpc__s0")  # one seed a configuration
 
 
 def _inner(policy: object) -> object:
@@ -64,7 +64,7 @@ def test_a_learned_entrants_episode_is_the_same_alone_or_with_other_seeds() -> N
     sys.path.insert(0, str(ROOT))
     import leaderboard
 
-    (entrant,) = leaderboard.select(leaderboard.agent_entrants(PRETRAINED), ["sac_residual"])
+    (entrant,) = leaderboard.select(leaderboard.agent_entrants(PRETRAINED), ["sac_residual__s0"])
     together, _ = leaderboard.score([entrant], ["test_waves_noise"], [0, 1, 2], progress=False)
     alone, _ = leaderboard.score([entrant], ["test_waves_noise"], [1], progress=False)
     assert together[1]["seed"] == alone[0]["seed"] == 1
