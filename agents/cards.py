@@ -72,8 +72,9 @@ class ModelCard(Model):
     """``NAME.json`` beside a model zip, as ``train.py`` and ``ship`` write it.
 
     Loading needs ``algo`` (and a residual's ``expert`` and ``residual_scale``); a residual's
-    ``residual_compose``, ``observer_rate`` and ``history`` (``agents.residual``) are absent from
-    cards before issue 15, which means ``"clip"``, false and 0. The rest documents the run (the
+    ``residual_compose``, ``observer_rate``, ``history`` and ``residual_on`` (``agents.residual``)
+    are absent from cards before issue 15, which means ``"clip"``, false, 0 and ``"action"`` (a
+    heading card has no ``residual_compose``; its ``residual_scale`` is in rad). The rest documents the run (the
     markdown card shows it) and is optional.
     """
 
@@ -95,6 +96,7 @@ class ModelCard(Model):
     residual_compose: Literal["clip", "allocate"] | None = None  # None: "clip"
     observer_rate: StrictBool | None = None  # None: false
     history: Annotated[Integer, Field(ge=0, le=32)] | None = None  # None: 0
+    residual_on: Literal["action", "heading"] | None = None  # None: "action"
 
     @model_validator(mode="after")
     def _residual_has_its_scale(self) -> Self:
@@ -106,6 +108,11 @@ class ModelCard(Model):
                 f"residual_compose 'allocate' needs env_kwargs.action_mode 'wrench', got {mode!r} "
                 "(flipper actions have no wrench to saturate)"
             )
+        if self.residual_on == "heading" and self.residual_compose is not None:
+            raise ValueError(
+                f"residual_compose {self.residual_compose!r} does not apply with residual_on 'heading' "
+                "(the expert's action is sent unchanged); leave it out"
+            )
         given = [k for k in RESIDUAL_KEYS if getattr(self, k) is not None]
         if self.expert is None and given:
             raise ValueError(f"{', '.join(given)} belong to a residual card, which names its expert")
@@ -113,13 +120,16 @@ class ModelCard(Model):
 
 
 #: A residual card's options of composition and observation (``agents.residual.ResidualOptions``).
-RESIDUAL_KEYS = ("residual_compose", "observer_rate", "history")
+RESIDUAL_KEYS = ("residual_compose", "observer_rate", "history", "residual_on")
 
 
 def residual_options(card: dict[str, Any]) -> dict[str, Any]:
-    """A residual card's composition and observation options, with the defaults of an old card."""
+    """A residual card's composition and observation options, with the defaults of an old card
+    (``residual_compose`` None for a heading card, where nothing is composed)."""
+    on = card.get("residual_on") or "action"
     return {
-        "residual_compose": card.get("residual_compose") or "clip",
+        "residual_on": on,
+        "residual_compose": None if on == "heading" else card.get("residual_compose") or "clip",
         "observer_rate": bool(card.get("observer_rate")),
         "history": int(card.get("history") or 0),
     }
@@ -171,7 +181,11 @@ def card_markdown(name: str, card: dict[str, Any], results: dict[str, Any]) -> s
         f"# {name}",
         "",
         f"- algorithm: {card['algo'].upper()}"
-        + (f", residual on `{card['expert']}` (scale {card['residual_scale']})" if card.get("expert") else "")
+        + (
+            f", residual on `{card['expert']}` (scale {card['residual_scale']}{_scale_unit(card)})"
+            if card.get("expert")
+            else ""
+        )
         + _options_text(card),
         f"- env id: `{card['env_id']}`, env keywords: `{card.get('env_kwargs', {})}`, trained on the `{card.get('train_suite', 'train')}` suite",
         f"- timesteps: {card['timesteps']:,}; wall time on the 2-core machine: {card['wall_time_s'] / 60:.1f} min; seed {card['seed']}",
@@ -197,6 +211,11 @@ def card_markdown(name: str, card: dict[str, Any], results: dict[str, Any]) -> s
             lines.append(f"| `{who}` | " + " | ".join(_fmt(agg[who][m]) for m in CARD_METRICS) + " |")
     lines.append("")
     return "\n".join(lines)
+
+
+def _scale_unit(card: dict[str, Any]) -> str:
+    """`` rad`` for a heading residual (its scale is the largest heading offset); none otherwise."""
+    return " rad" if card.get("residual_on") == "heading" else ""
 
 
 def _options_text(card: dict[str, Any]) -> str:

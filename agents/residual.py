@@ -40,6 +40,24 @@ entries               shape        content
                                    to the env at step ``t-j`` (A), which produced ``obs_{t-j+1}``
 ====================  ===========  ============================================================
 
+Where the residual acts (``residual_on``):
+
+- ``"action"`` (default; every card before the key): the table above, the composition above.
+- ``"heading"``: the policy's action is 1-dim, ``a`` in [-1, 1], and turns the expert's target
+  heading by ``delta = residual_scale * clip(a, -1, 1)`` rad (so ``residual_scale`` is in rad here,
+  in action units in ``"action"`` mode). The expert sees the observation with obs 8 (target psi)
+  and obs 11 (heading error, wrapped to (-pi, pi]) shifted by ``delta`` (``turn_heading``; the
+  body-frame position error obs 9-10 depends on the vehicle's heading only), and its action goes
+  to the env unchanged: nothing is composed, so ``residual_compose`` is refused. A policy that
+  outputs zero reproduces the expert's episode exactly, and a constant ``a`` the expert's episode
+  towards a target turned by ``delta``.
+
+  Ordering: the expert's action depends on the policy's, so the expert is called in the step,
+  after the policy acts. The policy's observation keeps the layout above with two changes of
+  meaning: ``expert action`` is the action sent at the previous step (zeros at an episode start),
+  and ``d_hat`` (``d_hat_dot``) are the estimates after the expert's last call (zeros at an
+  episode start, where the observer restarts at zero). ``history`` is as above.
+
 ``A`` is 3 in wrench mode and 16 in flipper mode; the default (``observer_rate`` false, ``history``
 0) is the layout of every card before issue 15, ``15 + A + 3``. Histories restart at
 ``episode_start``: slots older than the episode hold its first observation and a zero action.
@@ -70,11 +88,14 @@ import baselines
 from baselines.controllers import WrenchSaturation
 from ubvms_gym.envs.station import UBVMSStationEnv
 from ubvms_gym.sim.kernel import OBS_DIM
+from ubvms_gym.sim.physics import wrap_angle
 from ubvms_gym.validation import Integer, Model, Number, StrictBool, validated
 
 DEFAULT_EXPERT = "dobc_antsmc"
 DEFAULT_SCALE = 0.3
 COMPOSITIONS = ("clip", "allocate")
+#: What the residual policy acts on (module docstring).
+RESIDUAL_TARGETS = ("action", "heading")
 #: Longest history a residual may see (steps).
 MAX_HISTORY = 32
 
@@ -89,6 +110,7 @@ class ResidualOptions(Model):
     residual_compose: Literal[COMPOSITIONS] | None = None
     observer_rate: StrictBool = False
     history: Annotated[Integer, Field(ge=0, le=MAX_HISTORY, description=f"an integer in [0, {MAX_HISTORY}]")] = 0
+    residual_on: Literal[RESIDUAL_TARGETS] = "action"
 
 
 def _check_weight(weight: Any) -> float:
@@ -218,18 +240,81 @@ def compose(
     return out.reshape(np.shape(total))
 
 
+def turn_heading(obs: np.ndarray, delta: np.ndarray) -> np.ndarray:
+    """``obs`` (n, 15) with its target heading turned by ``delta`` (n,) rad, in ``obs``'s dtype.
+
+    Obs 8 (target psi) gets ``+ delta``, obs 11 (heading error) ``wrap(obs 11 + delta)`` in
+    (-pi, pi], both in float64 before the cast; rows with ``delta == 0`` come back bit for bit.
+    """
+    out = np.array(obs, copy=True)
+    rows = np.flatnonzero(delta)
+    if rows.size:
+        x = out[rows].astype(np.float64)
+        out[rows, 8] = x[:, 8] + delta[rows]
+        out[rows, 11] = wrap_angle(x[:, 11] + delta[rows])
+    return out
+
+
+class Memory:
+    """Heading mode: per row, the action last sent (n, A) float32 and the expert's ``d_hat`` and
+    ``d_hat_dot`` (n, 3) after its last call; zeros at an episode start."""
+
+    def __init__(self, action_dim: int) -> None:
+        self.sent = np.zeros((0, action_dim), dtype=np.float32)
+        self.d_hat = np.zeros((0, 3))
+        self.d_hat_dot = np.zeros((0, 3))
+
+    def restart(self, rows: np.ndarray) -> None:
+        """Zero the rows ``rows`` (bool (n,)); a new row count zeros all."""
+        n = rows.shape[0]
+        if self.sent.shape[0] != n:
+            self.sent = np.zeros((n, self.sent.shape[1]), dtype=np.float32)
+            self.d_hat, self.d_hat_dot = np.zeros((n, 3)), np.zeros((n, 3))
+        for value in (self.sent, self.d_hat, self.d_hat_dot):
+            value[rows] = 0.0
+
+    def record(self, sent: np.ndarray, expert: Any) -> None:
+        """Keep the action sent (n, A) and the expert's estimates after the call that made it."""
+        n = sent.shape[0]
+        self.sent = np.array(sent, dtype=np.float32)
+        self.d_hat = np.array(_estimate(expert, "d_hat", n), dtype=np.float64)
+        self.d_hat_dot = np.array(_estimate(expert, "d_hat_dot", n), dtype=np.float64)
+
+
 class Composer:
     """A residual's composition and observation memory for n rows (shared by the envs and the policy)."""
 
     def __init__(
-        self, config: Any, scale: float, compose: str | None, observer_rate: bool = False, history: int = 0
+        self,
+        config: Any,
+        scale: float,
+        compose: str | None,
+        observer_rate: bool = False,
+        history: int = 0,
+        residual_on: str = "action",
     ) -> None:
-        opts = validated(ResidualOptions, {"observer_rate": observer_rate, "history": history})
+        opts = validated(
+            ResidualOptions, {"observer_rate": observer_rate, "history": history, "residual_on": residual_on}
+        )
         self.scale = _check_scale(scale)
-        self.how = resolve_compose(compose, config.action_mode)
+        self.on = opts.residual_on
+        if self.on == "heading" and compose is not None:
+            raise ValueError(
+                f"residual_compose {compose!r} does not apply with residual_on 'heading': the expert's action "
+                "is sent unchanged, nothing is composed; leave residual_compose out"
+            )
+        self.how = None if self.on == "heading" else resolve_compose(compose, config.action_mode)
         self.saturation = WrenchSaturation(config) if self.how == "allocate" else None
         self.layout = ObsLayout(config.action_dim, opts.observer_rate, opts.history)
         self.history = History(opts.history, config.action_dim)
+        #: The policy's action size: the env's in "action" mode, 1 (the heading offset) in "heading".
+        self.policy_dim = 1 if self.on == "heading" else config.action_dim
+        self.memory = Memory(config.action_dim)
+        self.offset = np.zeros(0)
+
+    def policy_space(self, env_space: spaces.Box) -> spaces.Box:
+        """The policy's action space: ``env_space`` in "action" mode, ``Box(-1, 1, (1,))`` in "heading"."""
+        return spaces.Box(-1.0, 1.0, (1,), dtype=np.float32) if self.on == "heading" else env_space
 
     def action(self, expert_action: np.ndarray, residual: np.ndarray) -> np.ndarray:
         """The action sent to the env (``compose``)."""
@@ -240,13 +325,33 @@ class Composer:
         self.history.restart(obs, np.asarray(start, dtype=bool))
         return augment(obs, expert_action, expert, self.layout.observer_rate, self.history.slots)
 
+    def observe_heading(self, obs: np.ndarray, start: np.ndarray) -> np.ndarray:
+        """Heading mode: the policy's observation of ``obs`` (n, 15) before it acts, with the action
+        sent last and the estimates after the expert's last call; rows in ``start`` hold zeros and
+        restart their history."""
+        start = np.asarray(start, dtype=bool)
+        self.memory.restart(start)
+        self.history.restart(obs, start)
+        return augment(obs, self.memory.sent, self.memory, self.layout.observer_rate, self.history.slots)
+
+    def heading_action(self, expert: Any, obs: np.ndarray, residual: np.ndarray, start: Any) -> np.ndarray:
+        """Heading mode: the expert's action (n, A) float32 on ``obs`` (n, 15, as the env gave it) with
+        the target heading turned by ``scale * clip(residual, -1, 1)`` rad (kept in ``offset``)."""
+        n = obs.shape[0]
+        self.offset = self.scale * np.clip(np.asarray(residual, dtype=np.float64).reshape(n, 1)[:, 0], -1.0, 1.0)
+        act, _ = expert.predict(turn_heading(obs, self.offset), episode_start=start)
+        act = np.asarray(act, dtype=np.float32).reshape(n, -1)
+        self.memory.record(act, expert)
+        return act
+
 
 class ResidualStationEnv(gym.Wrapper):
     """``UBVMS-Station-v0`` whose action is a residual on ``expert`` (any ``baselines`` name).
 
     Same keywords as the station env plus ``ResidualOptions``: ``expert``, ``residual_scale`` (the
-    residual's largest contribution, in action units), ``iae_weight``, ``residual_compose``,
-    ``observer_rate`` and ``history`` (module docstring).
+    residual's largest contribution: action units, or rad with ``residual_on="heading"``),
+    ``iae_weight``, ``residual_compose``, ``observer_rate``, ``history`` and ``residual_on``
+    (module docstring). In heading mode ``info["heading_offset"]`` is the step's offset (rad).
     """
 
     def __init__(
@@ -258,25 +363,32 @@ class ResidualStationEnv(gym.Wrapper):
         residual_compose: str | None = None,
         observer_rate: bool = False,
         history: int = 0,
+        residual_on: str = "action",
         **task: Any,
     ) -> None:
         base = UBVMSStationEnv(render_mode=render_mode, **task)
         super().__init__(base)
         self.expert_name = expert
         self.expert = baselines.make(expert, base)
-        self.composer = Composer(base.config, residual_scale, residual_compose, observer_rate, history)
+        self.composer = Composer(base.config, residual_scale, residual_compose, observer_rate, history, residual_on)
         self.scale = self.composer.scale
+        self.heading = self.composer.on == "heading"
         self.iae_weight = _check_weight(iae_weight)
         self._dt = base.config.control_period
         self.observation_space = augmented_space(base.config.action_dim, observer_rate, history)
-        self.action_space = base.action_space
+        self.action_space = self.composer.policy_space(base.action_space)
         self._expert_action = np.zeros((1, base.config.action_dim), dtype=np.float32)
         self._obs = np.zeros((1, OBS_DIM))
+        self._raw = np.zeros((1, OBS_DIM), dtype=np.float32)  # heading mode: the env's observation as given
+        self._start = True
 
     def _observe(self, obs: np.ndarray, start: bool) -> np.ndarray:
+        self._obs = np.asarray(obs, dtype=np.float64)[None, :]
+        if self.heading:  # the expert acts in the step, after the policy
+            self._raw, self._start = np.asarray(obs)[None, :], start
+            return self.composer.observe_heading(self._obs, np.array([start]))[0]
         act, _ = self.expert.predict(obs[None, :], episode_start=np.array([start]))
         self._expert_action = np.asarray(act, dtype=np.float32).reshape(1, -1)
-        self._obs = np.asarray(obs, dtype=np.float64)[None, :]
         return self.composer.observe(self._obs, self._expert_action, self.expert, np.array([start]))[0]
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
@@ -284,10 +396,18 @@ class ResidualStationEnv(gym.Wrapper):
         return self._observe(obs, True), info
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
-        a = self.composer.action(self._expert_action, np.asarray(action, dtype=np.float64).reshape(1, -1))
+        residual = np.asarray(action, dtype=np.float64).reshape(1, -1)
+        if self.heading:
+            a = self._expert_action = self.composer.heading_action(
+                self.expert, self._raw, residual, np.array([self._start])
+            )
+        else:
+            a = self.composer.action(self._expert_action, residual)
         self.composer.history.push(self._obs, a)
         obs, rew, term, trunc, info = self.env.step(a[0])
         info["expert_action"] = self._expert_action[0].copy()
+        if self.heading:
+            info["heading_offset"] = float(self.composer.offset[0])
         if self.iae_weight:
             rew = float(rew - iae_penalty(obs, self.iae_weight, self._dt))
         return self._observe(obs, False), rew, term, trunc, info
@@ -296,9 +416,9 @@ class ResidualStationEnv(gym.Wrapper):
 class ResidualVecEnv(VecEnvWrapper):
     """A residual on ``expert`` over any SB3 VecEnv of the station env (batched expert).
 
-    The terminal observation of a finished episode is extended with the expert action and
-    estimates of its last step (the observer is not advanced past the episode's end) and with the
-    history up to its last step.
+    The terminal observation of a finished episode is extended with the expert action (in heading
+    mode: the action sent) and estimates of its last step (the observer is not advanced past the
+    episode's end) and with the history up to its last step.
     """
 
     def __init__(
@@ -311,22 +431,29 @@ class ResidualVecEnv(VecEnvWrapper):
         residual_compose: str | None = None,
         observer_rate: bool = False,
         history: int = 0,
+        residual_on: str = "action",
     ) -> None:
         self.expert = baselines.make(expert, config)
         self.expert_name = expert
-        self.composer = Composer(config, residual_scale, residual_compose, observer_rate, history)
+        self.composer = Composer(config, residual_scale, residual_compose, observer_rate, history, residual_on)
         self.scale = self.composer.scale
+        self.heading = self.composer.on == "heading"
         self.iae_weight = _check_weight(iae_weight)
         self._dt = config.control_period
         space = augmented_space(config.action_dim, observer_rate, history)
-        super().__init__(venv, observation_space=space, action_space=venv.action_space)
+        super().__init__(venv, observation_space=space, action_space=self.composer.policy_space(venv.action_space))
         self._expert_action = np.zeros((venv.num_envs, config.action_dim), dtype=np.float32)
         self._obs = np.zeros((venv.num_envs, OBS_DIM))
+        self._raw = np.zeros((venv.num_envs, OBS_DIM), dtype=np.float32)  # heading mode: as the env gave it
+        self._start = np.ones(venv.num_envs, dtype=bool)
 
     def _observe(self, obs: np.ndarray, start: np.ndarray) -> np.ndarray:
+        self._obs = np.asarray(obs, dtype=np.float64)
+        if self.heading:  # the expert acts in step_async, after the policy
+            self._raw, self._start = np.asarray(obs), np.array(start, dtype=bool)
+            return self.composer.observe_heading(self._obs, start)
         act, _ = self.expert.predict(obs, episode_start=start)
         self._expert_action = np.asarray(act, dtype=np.float32).reshape(obs.shape[0], -1)
-        self._obs = np.asarray(obs, dtype=np.float64)
         return self.composer.observe(self._obs, self._expert_action, self.expert, start)
 
     def reset(self) -> np.ndarray:
@@ -334,7 +461,11 @@ class ResidualVecEnv(VecEnvWrapper):
         return self._observe(obs, np.ones(self.num_envs, dtype=bool))
 
     def step_async(self, actions: np.ndarray) -> None:
-        sent = self.composer.action(self._expert_action, np.asarray(actions, dtype=np.float64))
+        residual = np.asarray(actions, dtype=np.float64)
+        if self.heading:
+            sent = self._expert_action = self.composer.heading_action(self.expert, self._raw, residual, self._start)
+        else:
+            sent = self.composer.action(self._expert_action, residual)
         self.composer.history.push(self._obs, sent)
         self.venv.step_async(sent)
 
@@ -357,7 +488,8 @@ class ResidualVecEnv(VecEnvWrapper):
         row = slice(i, i + 1)
         slots = self.composer.history.slots
         hist = slots[row] if slots.shape[0] == self.num_envs else None
-        estimates = _Rows(self.expert, row, self.num_envs)
+        source = self.composer.memory if self.heading else self.expert
+        estimates = _Rows(source, row, self.num_envs)
         return augment(term[None, :], self._expert_action[row], estimates, self.composer.layout.observer_rate, hist)[0]
 
 
@@ -377,8 +509,8 @@ class ResidualPolicy:
     """A trained residual model composed with its expert: ``predict`` over raw env observations.
 
     ``config`` (the task's action interface) and the options of its card (``residual_compose``
-    "clip" for a card without it, ``observer_rate``, ``history``) fix the composition and the
-    observation. Rows restart their history where ``episode_start`` is true, on the first call
+    "clip" for a card without it, None with ``residual_on="heading"``; ``observer_rate``,
+    ``history``, ``residual_on``) fix the composition and the observation. Rows restart their history where ``episode_start`` is true, on the first call
     and when the batch size changes (as the experts restart their state).
     """
 
@@ -388,18 +520,24 @@ class ResidualPolicy:
         expert: Any,
         scale: float,
         config: Any = None,
-        residual_compose: str = "clip",
+        residual_compose: str | None = "clip",
         observer_rate: bool = False,
         history: int = 0,
+        residual_on: str = "action",
     ) -> None:
         self.model = model
         self.expert = expert
         self.scale = scale
-        self.composer = Composer(config or expert.config, scale, residual_compose, observer_rate, history)
+        self.composer = Composer(config or expert.config, scale, residual_compose, observer_rate, history, residual_on)
 
     @property
     def d_hat(self) -> np.ndarray | None:
         return getattr(self.expert, "d_hat", None)
+
+    @property
+    def heading_offset(self) -> np.ndarray | None:
+        """Heading mode: the offset (n,) rad the last ``predict`` turned the target by; None otherwise."""
+        return self.composer.offset if self.composer.on == "heading" else None
 
     def predict(
         self,
@@ -412,9 +550,15 @@ class ResidualPolicy:
         single = obs.ndim == 1
         obs2 = obs.reshape(-1, OBS_DIM)
         n = obs2.shape[0]
+        start = np.zeros(n, dtype=bool) if episode_start is None else np.broadcast_to(episode_start, (n,))
+        if self.composer.on == "heading":  # the policy acts first, then the expert on the turned target
+            x = self.composer.observe_heading(obs2.astype(np.float64), start)
+            offset, _ = self.model.predict(x, deterministic=deterministic)
+            out = self.composer.heading_action(self.expert, obs2, offset, episode_start)
+            self.composer.history.push(obs2, out)
+            return (out[0] if single else out), None
         act, _ = self.expert.predict(obs2, episode_start=episode_start)
         act = np.asarray(act, dtype=np.float32).reshape(n, -1)
-        start = np.zeros(n, dtype=bool) if episode_start is None else np.broadcast_to(episode_start, (n,))
         x = self.composer.observe(obs2.astype(np.float64), act, self.expert, start)
         residual, _ = self.model.predict(x, deterministic=deterministic)
         out = self.composer.action(act, residual)

@@ -366,6 +366,8 @@ def card_data(args: Args, cfg: dict[str, Any], venv: Any, wall: float, steps: in
     }
     if cfg["residual"]:
         data.update({k: cfg["residual"][k] for k in ("residual_compose", "observer_rate", "history")})
+        if cfg["residual"].get("residual_on", "action") == "heading":  # action-mode cards as before
+            data["residual_on"] = "heading"
     stats = obs_norm_stats(venv)
     if stats:
         data["obs_norm"] = stats
@@ -379,12 +381,14 @@ def resolve(args: Args) -> dict[str, Any]:
     env_kwargs = dict(entry.get("env_kwargs", {}))
     residual = None
     if args.residual:
+        on = env_kwargs.pop("residual_on", "action")
         residual = {
             "expert": args.residual,
             "residual_scale": env_kwargs.pop("residual_scale", 0.3),
             "iae_weight": env_kwargs.pop("iae_weight", 0.0),
+            "residual_on": on,
             # Resolved here, so the config and the card name it: "allocate" in wrench mode unless told.
-            "residual_compose": _compose(path, env_id, env_kwargs),
+            "residual_compose": _compose(path, env_id, env_kwargs, on),
             "observer_rate": env_kwargs.pop("observer_rate", False),
             "history": env_kwargs.pop("history", 0),
         }
@@ -425,12 +429,21 @@ def command_line(argv: list[str] | None = None) -> str:
     return shlex.join([*head, *argv[1:]])
 
 
-def _compose(path: Path, env_id: str, env_kwargs: dict[str, Any]) -> str:
-    """The entry's ``residual_compose`` (popped) resolved for its action mode; errors name the file."""
+def _compose(path: Path, env_id: str, env_kwargs: dict[str, Any], residual_on: str = "action") -> str | None:
+    """The entry's ``residual_compose`` (popped) resolved for its action mode (None with
+    ``residual_on`` "heading", which composes nothing); errors name the file."""
     from agents.residual import resolve_compose
 
+    compose = env_kwargs.pop("residual_compose", None)
+    if residual_on == "heading":
+        if compose is not None:
+            raise ValueError(
+                f"{path}: {env_id}: env_kwargs: residual_compose {compose!r} does not apply with residual_on "
+                "'heading': the expert's action is sent unchanged, nothing is composed; leave residual_compose out"
+            )
+        return None
     try:
-        return resolve_compose(env_kwargs.pop("residual_compose", None), env_kwargs.get("action_mode", "flipper"))
+        return resolve_compose(compose, env_kwargs.get("action_mode", "flipper"))
     except ValueError as exc:
         raise ValueError(f"{path}: {env_id}: env_kwargs: {exc}") from None
 
@@ -441,6 +454,7 @@ def _resumed(args: Args) -> tuple[Path, dict[str, Any], Args]:
     cfg = yaml.safe_load((run_dir / "config.yaml").read_text(encoding="utf-8"))
     saved = cfg["args"]
     if cfg.get("residual"):  # a run begun before issue 15 composed by clipping, and goes on so
+        # (residual_on: absent means "action", the ResidualVecEnv default.)
         for key, old in (("residual_compose", "clip"), ("observer_rate", False), ("history", 0)):
             cfg["residual"].setdefault(key, old)
     args = Args(

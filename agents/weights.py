@@ -66,7 +66,8 @@ def card_spaces(card: dict[str, Any]) -> tuple[int, int]:
     """``(observation dim, action dim)`` the card's action mode, expert and residual options imply.
 
     A residual's observation is ``agents.residual.ObsLayout``: ``15 + A + 3``, plus 3 with
-    ``observer_rate``, plus ``history (15 + A)``; a plain agent's is the env's 15.
+    ``observer_rate``, plus ``history (15 + A)``; a plain agent's is the env's 15. The action is
+    the env's ``A``, or 1 (the heading offset) with ``residual_on`` "heading".
     """
     from agents.residual import ObsLayout
 
@@ -75,7 +76,7 @@ def card_spaces(card: dict[str, Any]) -> tuple[int, int]:
     if not card.get("expert"):
         return OBS_DIM, act
     opts = residual_options(card)
-    return ObsLayout(act, opts["observer_rate"], opts["history"]).size, act
+    return ObsLayout(act, opts["observer_rate"], opts["history"]).size, 1 if opts["residual_on"] == "heading" else act
 
 
 def _obs_source(card: dict[str, Any]) -> str:
@@ -83,6 +84,13 @@ def _obs_source(card: dict[str, Any]) -> str:
     text = f"expert {card.get('expert')!r}"
     extra = [f"{k} {card[k]!r}" for k in ("observer_rate", "history") if card.get(k)]
     return text + (f" with {' and '.join(extra)}" if extra else "")
+
+
+def _act_source(card: dict[str, Any]) -> str:
+    """What fixes the action size, for error messages: the action mode or the heading residual."""
+    if card.get("expert") and card.get("residual_on") == "heading":
+        return "residual_on 'heading'"
+    return f"env_kwargs.action_mode {card.get('env_kwargs', {}).get('action_mode', 'flipper')!r}"
 
 
 def check_weights(card: dict[str, Any], state: dict[str, torch.Tensor], where: str) -> None:
@@ -94,9 +102,8 @@ def check_weights(card: dict[str, Any], state: dict[str, torch.Tensor], where: s
         raise ValueError(f"{where}: algo is {algo!r} but the weights are of a {other} policy")
     obs_dim, act_dim = card_spaces(card)
     if state[head].shape[0] != act_dim:
-        mode = card.get("env_kwargs", {}).get("action_mode", "flipper")
         raise ValueError(
-            f"{where}: env_kwargs.action_mode {mode!r} means {act_dim} actions, the weights give {state[head].shape[0]}"
+            f"{where}: {_act_source(card)} means {act_dim} actions, the weights give {state[head].shape[0]}"
         )
     if state[first].shape[1] != obs_dim:
         raise ValueError(
@@ -149,9 +156,8 @@ def check_model_spaces(card: dict[str, Any], model: Any, where: str) -> None:
     """A legacy SB3 model's spaces against the card (the zip path of ``load_policy``)."""
     obs_dim, act_dim = card_spaces(card)
     if model.action_space.shape != (act_dim,):
-        mode = card.get("env_kwargs", {}).get("action_mode", "flipper")
         raise ValueError(
-            f"{where}: env_kwargs.action_mode {mode!r} means {act_dim} actions, the model has {model.action_space.shape}"
+            f"{where}: {_act_source(card)} means {act_dim} actions, the model has {model.action_space.shape}"
         )
     if model.observation_space.shape != (obs_dim,):
         raise ValueError(
