@@ -8,6 +8,7 @@ train.py's docstring.
 from __future__ import annotations
 
 import json
+import math
 import os
 import shlex
 import sys
@@ -32,6 +33,11 @@ META_KEYS = {"n_timesteps", "policy", "n_envs", "env_kwargs", "normalize"}
 DEFAULT_EVAL_FREQ = 50_000
 DEFAULT_CHECKPOINT_FREQ = 20_000
 DEFAULT_EXPERT = "dobc_antsmc"
+#: Suites a run may train on; the test suite is never one of them.
+TRAIN_SUITES = ("train", "train_wide")
+#: Evaluation episodes per evaluation, before SB3's factor 2: one a scenario of the six-scenario
+#: train suite, as many of a suite's fewer scenarios (``train_wide``: six of its one).
+EVAL_EPISODES = 6
 #: How SB3's annotations are checked: classes (ActionNoise, buffers) only by isinstance.
 _SB3_TYPES = {"arbitrary_types_allowed": True}
 
@@ -64,6 +70,8 @@ class Args:
     """torch threads"""
     progress: bool = True
     """show a progress bar (--no-progress to hide)"""
+    suite: Literal[TRAIN_SUITES] = "train"
+    """scenario suite to train and evaluate on: the six train scenarios, or the randomised train_wide (never test)"""
 
 
 def _residual_flag_alone(argv: list[str]) -> list[str]:
@@ -241,6 +249,13 @@ def make_vec_env(
     return venv
 
 
+def eval_per_scenario(suite: str) -> int:
+    """Evaluation sub-envs per scenario of ``suite``: ``EVAL_EPISODES`` over its scenarios, at least 1."""
+    from ubvms_gym.sim import scenarios
+
+    return max(1, math.ceil(EVAL_EPISODES / len(scenarios.suite(suite))))
+
+
 def normalize_kwargs(entry: dict[str, Any]) -> dict[str, bool] | None:
     """VecNormalize switches from the entry's ``normalize`` (true: observations only), or None."""
     norm = entry.get("normalize", False)
@@ -360,7 +375,7 @@ def card_data(args: Args, cfg: dict[str, Any], venv: Any, wall: float, steps: in
         "timesteps": int(steps),
         "wall_time_s": round(wall, 1),
         "command": cfg["command"],
-        "train_suite": "train",
+        "train_suite": args.suite,
         "policy_kwargs": dict(cfg["entry"].get("policy_kwargs") or {}),
         "updates": int(updates),
     }
@@ -531,7 +546,8 @@ def _eval_callback(
         after = _AfterEval()
 
     eval_norm = None if normalize is None else {**normalize, "norm_reward": False}
-    eval_env = make_vec_env(cfg["entry"]["env_kwargs"], cfg["residual"], 1, args.seed + 10_000, eval_norm, fixed=True)
+    eval_env = make_vec_env(cfg["entry"]["env_kwargs"], cfg["residual"], eval_per_scenario(args.suite),
+                            args.seed + 10_000, eval_norm, suite=args.suite, fixed=True)  # fmt: skip
     if normalize:
         eval_env.training = False
     if cfg["residual"] and not args.resume:
@@ -583,7 +599,7 @@ def train(args: Args, *, run_name: str | None = None, on_eval: OnEval | None = N
     entry = cfg["entry"]
     kw = sb3_kwargs(args.algo, entry, Path(cfg["hyperparams_file"]))
     normalize = normalize_kwargs(entry)
-    venv = make_vec_env(entry["env_kwargs"], cfg["residual"], cfg["n_envs"], args.seed, normalize)
+    venv = make_vec_env(entry["env_kwargs"], cfg["residual"], cfg["n_envs"], args.seed, normalize, suite=args.suite)
     policy = entry.get("policy", "MlpPolicy")
     model = {"ppo": PPO, "sac": SAC}[args.algo](policy, venv, seed=args.seed, device="cpu", verbose=0, **kw)
     if cfg["residual"]:

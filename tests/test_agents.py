@@ -268,3 +268,19 @@ def test_a_runs_recorded_command_is_what_a_user_types_at_the_root() -> None:
     )
     assert command_line([str(ROOT / "agents" / "sweep.py"), "--study", "a b"]) == "python -m agents.sweep --study 'a b'"
     assert command_line(["/elsewhere/x.py", "--y"]) == "python /elsewhere/x.py --y"
+
+
+def test_a_run_on_the_wide_train_distribution_records_it_and_evaluates_six_episodes(tmp_path: Path) -> None:
+    from agents.training import eval_per_scenario
+
+    assert eval_per_scenario("train") == 1 and eval_per_scenario("train_wide") == 6  # six episodes either way
+    res = _train(tmp_path, "--algo", "ppo", "--hyperparams", str(_tiny_yaml(tmp_path, "ppo")), "--eval-freq", "300",
+                 "--suite", "train_wide", "--n-envs", "2")  # fmt: skip
+    assert res.returncode == 0, res.stderr[-3000:]
+    run = _run_dir(tmp_path)
+    assert json.loads((run / "model.json").read_text())["train_suite"] == "train_wide"
+    assert yaml.safe_load((run / "config.yaml").read_text())["args"]["suite"] == "train_wide"
+    evals = np.load(run / "eval" / "evaluations.npz")
+    assert evals["results"].shape[1] == 12  # SB3's 2 x six sub-envs of the one scenario
+    bad = _train(tmp_path, "--algo", "ppo", "--suite", "test")
+    assert bad.returncode == 2 and "--suite" in bad.stderr and "test" in bad.stderr
