@@ -19,6 +19,15 @@ if RESIDUAL_ENV_ID not in registry:
         max_episode_steps=DEFAULT_MAX_EPISODE_STEPS,
     )
 
-from agents.policy import find_models, load_policy  # noqa: E402
+
+def __getattr__(name: str) -> object:
+    # Lazy: ``agents.policy`` imports torch and SB3, and ``agents.cards`` (the leaderboard's naming
+    # rule, card files) must stay importable without them.
+    if name in ("find_models", "load_policy"):
+        from agents import policy
+
+        return getattr(policy, name)
+    raise AttributeError(f"module 'agents' has no attribute {name!r}")
+
 
 __all__ = ["RESIDUAL_ENV_ID", "find_models", "load_policy"]

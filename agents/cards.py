@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import json
 import re
+import shlex
 import shutil
 from pathlib import Path
 from typing import Annotated, Any, Literal
@@ -161,9 +162,22 @@ def ship(run_dir: Path, name: str, best: bool, dest: Path = PRETRAINED) -> Path:
     for suffix in (".pt", ".zip"):
         atomic_save(dest / f"{name}{suffix}", lambda tmp, s=suffix: shutil.copyfile(src.with_suffix(s), tmp))
     card.setdefault("selected", "final model")
+    card["command"] = typed_command(card["command"])
     card["run"] = run_dir.name
     atomic_write(dest / f"{name}.json", json.dumps(card, indent=1))
     return dest / f"{name}.pt"
+
+
+def typed_command(command: str) -> str:
+    """A card's recorded command as typed at the repository's root (``agents.training.command_line``):
+    a run recorded before that rule (``/path/to/python /path/to/repo/agents/sweep.py ...``) gets
+    ``python -m agents.sweep ...``; a command already in that form comes back unchanged."""
+    from agents.training import command_line
+
+    argv = shlex.split(command)
+    if len(argv) >= 2 and Path(argv[0]).name.startswith("python") and argv[1].endswith(".py"):
+        return command_line(argv[1:])
+    return command
 
 
 def _fmt(stat: dict[str, float]) -> str:
@@ -176,7 +190,8 @@ def card_markdown(name: str, card: dict[str, Any], results: dict[str, Any]) -> s
     agg = results["aggregate"]
     conf, seed = configuration(name)
     rank = results["ranking"].index(conf) + 1 if conf in results["ranking"] else None
-    entry = results.get("relative_score", {}).get("entrants", {}).get(conf)
+    relative = results.get("relative_score") or {}  # null: no classical entrant was scored
+    entry = relative.get("entrants", {}).get(conf)
     lines = [
         f"# {name}",
         "",
@@ -205,7 +220,7 @@ def card_markdown(name: str, card: dict[str, Any], results: dict[str, Any]) -> s
             f"over the best classical entrant ({entry['training_seeds']} training seed(s))."
         )
     lines += ["", "| entrant | " + " | ".join(CARD_METRICS) + " |", "|" + "---|" * (len(CARD_METRICS) + 1)]
-    references = dict.fromkeys([*results.get("relative_score", {}).get("reference", {}).values(), "dobc_antsmc"])
+    references = dict.fromkeys([*relative.get("reference", {}).values(), card.get("expert") or "dobc_antsmc"])
     for who in [conf, *references]:
         if who in agg:
             lines.append(f"| `{who}` | " + " | ".join(_fmt(agg[who][m]) for m in CARD_METRICS) + " |")

@@ -1,6 +1,6 @@
 """Convert legacy SB3 zips to the safe format: ``NAME.pt`` weights and the architecture in ``NAME.json``.
 
-    python -m agents.convert agents/pretrained/ppo.zip [...]
+    python -m agents.convert agents/pretrained/ppo__s0.zip [...]
 
 A one-off, trusted step: it unpickles each zip (which runs any code the zip holds), so convert only
 zips you trust, such as the ones this project trained. The card gains ``policy_kwargs`` (layer

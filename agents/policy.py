@@ -117,13 +117,14 @@ def _load_model(path: Path, card: dict[str, Any], allow_pickle: bool) -> Any:
 def renamed(path: Path) -> Path:
     """``path``, or for a model ``NAME`` that is gone where ``NAME__s0`` is (a configuration shipped
     as one model, now as training seeds ``NAME__sK``) its seed 0, with a DeprecationWarning."""
-    if path.with_suffix(".json").exists():
-        return path
+    if any(path.with_suffix(s).exists() for s in (".json", ".pt", ".zip")):
+        return path  # NAME itself is there (a missing card is reported as such)
     new = path.with_name(f"{path.stem}__s0{path.suffix}")
     if not new.with_suffix(".json").exists():
         return path
     warnings.warn(
-        f"{path.name} is gone: configuration {path.stem!r} ships training seeds {path.stem}__sK; loading {new.name}",
+        f"{path.name} is gone: configuration {path.stem!r} ships training seeds {path.stem}__sK; loading "
+        f"{new.name}, its seed 0 (retrained, not the old file)",
         DeprecationWarning,
         stacklevel=3,
     )

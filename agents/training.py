@@ -35,9 +35,9 @@ DEFAULT_CHECKPOINT_FREQ = 20_000
 DEFAULT_EXPERT = "dobc_antsmc"
 #: Suites a run may train on; the test suite is never one of them.
 TRAIN_SUITES = ("train", "train_wide")
-#: Evaluation episodes per evaluation, before SB3's factor 2: one a scenario of the six-scenario
-#: train suite, as many of a suite's fewer scenarios (``train_wide``: six of its one).
-EVAL_EPISODES = 6
+#: Scenarios of the train suite: a hyperparameter file's ``n_envs`` (and the evaluation's one
+#: episode a scenario) are per scenario of it; a suite of fewer scenarios keeps the same totals.
+TRAIN_SCENARIOS = 6
 #: How SB3's annotations are checked: classes (ActionNoise, buffers) only by isinstance.
 _SB3_TYPES = {"arbitrary_types_allowed": True}
 
@@ -55,7 +55,7 @@ class Args:
     seed: int = 0
     """seed of the model and the training envs"""
     n_envs: int | None = None
-    """sub-envs per train scenario (default: the YAML's n_envs)"""
+    """sub-envs per scenario (default: the YAML's n_envs, per scenario of the six-scenario train suite: x6 on train_wide)"""
     out: Path = Path("runs")
     """folder in which the run folder is created"""
     resume: Path | None = None
@@ -63,7 +63,7 @@ class Args:
     hyperparams: Path | None = None
     """YAML file (default agents/hyperparams/{algo}.yml)"""
     eval_freq: int | None = None
-    """evaluate on the train suite every N steps (0: never)"""
+    """evaluate on the training suite every N steps (0: never)"""
     checkpoint_freq: int | None = None
     """checkpoint every N steps"""
     threads: int = 1
@@ -229,7 +229,7 @@ def make_vec_env(
     suite: str = "train",
     fixed: bool = False,
 ) -> Any:
-    """The train suite as one SB3 VecEnv (plus residual and VecMonitor/VecNormalize wrappers).
+    """A training suite (``suite``) as one SB3 VecEnv (plus residual and VecMonitor/VecNormalize wrappers).
 
     ``fixed``: reseed on every reset (evaluation: every evaluation sees the same episodes).
     """
@@ -249,11 +249,12 @@ def make_vec_env(
     return venv
 
 
-def eval_per_scenario(suite: str) -> int:
-    """Evaluation sub-envs per scenario of ``suite``: ``EVAL_EPISODES`` over its scenarios, at least 1."""
+def suite_factor(suite: str) -> int:
+    """Sub-envs per scenario of ``suite`` for one of the train suite's: ``train`` 1, ``train_wide``
+    (one scenario) 6, so a run's batch and its evaluation episodes keep their totals."""
     from ubvms_gym.sim import scenarios
 
-    return max(1, math.ceil(EVAL_EPISODES / len(scenarios.suite(suite))))
+    return max(1, math.ceil(TRAIN_SCENARIOS / len(scenarios.suite(suite))))
 
 
 def normalize_kwargs(entry: dict[str, Any]) -> dict[str, bool] | None:
@@ -419,7 +420,7 @@ def resolve(args: Args) -> dict[str, Any]:
         "entry": entry,
         "residual": residual,
         "timesteps": args.timesteps or entry["n_timesteps"],
-        "n_envs": args.n_envs or entry["n_envs"],
+        "n_envs": args.n_envs or entry["n_envs"] * suite_factor(args.suite),
         "eval_freq": DEFAULT_EVAL_FREQ if args.eval_freq is None else args.eval_freq,
         "checkpoint_freq": args.checkpoint_freq or DEFAULT_CHECKPOINT_FREQ,
         "args": {k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(args).items()},
@@ -546,7 +547,7 @@ def _eval_callback(
         after = _AfterEval()
 
     eval_norm = None if normalize is None else {**normalize, "norm_reward": False}
-    eval_env = make_vec_env(cfg["entry"]["env_kwargs"], cfg["residual"], eval_per_scenario(args.suite),
+    eval_env = make_vec_env(cfg["entry"]["env_kwargs"], cfg["residual"], suite_factor(args.suite),
                             args.seed + 10_000, eval_norm, suite=args.suite, fixed=True)  # fmt: skip
     if normalize:
         eval_env.training = False

@@ -1,17 +1,18 @@
 """A non-causal oracle: the cheapest open-loop flipper-force sequence found for one seeded episode.
 
 Every disturbance process of the env is exogenous: drawn from the sub-env's seeded stream the same
-way whatever the actions (``tests/test_oracle.py`` replays a controller's actions and gets its
-return to the last bit). So an episode ``(scenario, seed)`` is a deterministic function of the
+way whatever the actions (``tests/test_oracle.py`` checks that two different action sequences see
+the same disturbance, and that replaying a controller's actions gives its return to the last bit). So an episode ``(scenario, seed)`` is a deterministic function of the
 action sequence, and its cost (minus the return) can be minimised over the sequence itself, with
 the whole future of the disturbance and the true plant known: information no causal controller
 has. The cost found bounds from above the least cost any controller (causal or not) can reach on
 that episode, and ``best classical cost / oracle cost`` bounds from below the largest relative
 score there is to win (``headroom.py`` reports it per scenario).
 
-Method. Under ``thrust_model="fal"`` a flipper's thrust is the seed's static map of its bias
-alone (``ubvms_gym.sim.flippers``), so the oracle's variables are the four biases (actions in
-[-1, 1], i.e. every force in the box |F_i| <= F_max, null-space forces included), held for
+Method. Under ``thrust_model="fal"`` a flipper's thrust is the seed's static map of its angle
+``sigma = A sin(Phi + phi) + theta``; with the amplitude at zero it is a function of the bias
+alone, every force in the box |F_i| <= F_max reachable (null-space forces included). So the
+oracle's variables are the four bias actions in [-1, 1] (amplitude and frequency at zero), held for
 ``block`` control periods: ``K = ceil(T / block)`` knots, ``4 K`` variables. L-BFGS-B (scipy)
 minimises the episode's cost from a controller's own actions (their block means); the gradient is
 a forward difference through the vector env, ``4 K + 1`` copies of the episode in one batch, so
@@ -54,7 +55,7 @@ class OracleSettings:
     """
 
     block: Integer = Field(default=4, ge=1, le=20)
-    maxiter: Integer = Field(default=300, ge=1, le=10000)
+    maxiter: Integer = Field(default=200, ge=1, le=10000)
     eps: float = Field(default=1e-5, gt=0.0, le=0.1)
 
 
@@ -68,6 +69,8 @@ class OracleResult:
         start_costs: cost of each start's own actions, in the order given.
         start_block_costs: cost of each start's block means (where its optimisation began).
         evaluations: gradient evaluations (each a batch of ``4 K + 1`` episodes).
+        iterations: L-BFGS-B iterations of the best start's optimisation (0 if no start improved).
+        converged: whether that optimisation met scipy's tolerance before ``maxiter``.
     """
 
     cost: float
@@ -75,6 +78,8 @@ class OracleResult:
     start_costs: list[float]
     start_block_costs: list[float]
     evaluations: int
+    iterations: int = 0
+    converged: bool = False
 
 
 class EpisodeReplay:
@@ -93,6 +98,16 @@ class EpisodeReplay:
                                 scenario=scenario, threads=True, **kwargs)  # fmt: skip
         self.seed, self.n = int(seed), n
         self.horizon = int(self.env.unwrapped.max_episode_steps)
+
+    @staticmethod
+    def horizon_of(scenario: str | None, env_kwargs: dict[str, Any] | None = None) -> int:
+        """The episode's length in control steps (the env's time limit)."""
+        env = gym.make_vec(ENV_ID, num_envs=1, vectorization_mode="vector_entry_point", scenario=scenario,
+                           threads=False, **(env_kwargs or {}))  # fmt: skip
+        try:
+            return int(env.unwrapped.max_episode_steps)
+        finally:
+            env.close()
 
     def costs(self, actions: np.ndarray) -> np.ndarray:
         if actions.shape != (self.n, self.horizon, 16):
@@ -129,11 +144,17 @@ def block_means(actions: np.ndarray, block: int) -> np.ndarray:
 def controller_actions(
     name: str, scenario: str | None, seed: int, env_kwargs: dict[str, Any] | None = None
 ) -> np.ndarray:
-    """(T, 16) the flipper actions of baseline ``name`` on the seeded episode (its whole run)."""
+    """(T, 16) the flipper actions of baseline ``name`` on the seeded episode, T the episode's horizon.
+
+    An episode that ended early (terminated) is padded with zero-force actions: they never act
+    on its own cost, and as an oracle start they are as good as any."""
     import baselines  # here, not at import: baselines imports nothing of the oracle
 
     tr = run(lambda v: baselines.make(name, v), scenario, [seed], env_kwargs=env_kwargs, entrant=name, record=())
-    return np.asarray(tr[0].action, dtype=float)
+    actions = np.asarray(tr[0].action, dtype=float)
+    horizon = EpisodeReplay.horizon_of(scenario, env_kwargs)
+    pad = knots_to_actions(np.zeros((1, horizon - len(actions), 4)), 1, horizon - len(actions))[0]
+    return np.concatenate([actions, pad])
 
 
 def optimise(
@@ -172,7 +193,7 @@ def optimise(
         count[0] += 1
         return float(c[0]), (c[1:] - c[0]) / step
 
-    best_cost, best_actions, block_costs = float(np.min(start_costs)), None, []
+    best_cost, best_actions, block_costs, best_res = float(np.min(start_costs)), None, [], None
     try:
         for a in starts:
             x0 = np.clip(block_means(a, s.block), -1.0, 1.0).ravel()
@@ -180,12 +201,14 @@ def optimise(
             res = minimize(cost_and_gradient, x0, jac=True, method="L-BFGS-B", bounds=[(-1.0, 1.0)] * x0.size,
                            options={"maxiter": s.maxiter})  # fmt: skip
             if res.fun < best_cost:
-                best_cost, best_actions = float(res.fun), knots_to_actions(res.x.reshape(1, k, 4), s.block, horizon)[0]
+                best_cost, best_res = float(res.fun), res
+                best_actions = knots_to_actions(res.x.reshape(1, k, 4), s.block, horizon)[0]
     finally:
         replay.close()
     if best_actions is None:
         best_actions = np.asarray(starts[int(np.argmin(start_costs))], dtype=float)
-    return OracleResult(best_cost, best_actions, [float(c) for c in start_costs], block_costs, count[0])
+    nit, ok = (int(best_res.nit), bool(best_res.success)) if best_res is not None else (0, False)
+    return OracleResult(best_cost, best_actions, [float(c) for c in start_costs], block_costs, count[0], nit, ok)
 
 
 __all__ = [

@@ -268,18 +268,24 @@ def test_a_runs_recorded_command_is_what_a_user_types_at_the_root() -> None:
     )
     assert command_line([str(ROOT / "agents" / "sweep.py"), "--study", "a b"]) == "python -m agents.sweep --study 'a b'"
     assert command_line(["/elsewhere/x.py", "--y"]) == "python /elsewhere/x.py --y"
+    from agents.cards import typed_command  # what `cards ship` writes from an older card's command
+
+    old = f"/opt/py/bin/python3.11 {ROOT}/agents/sweep.py --study s --seeds 0 1"
+    assert typed_command(old) == "python -m agents.sweep --study s --seeds 0 1"
+    assert typed_command("python -m agents.sweep --study s") == "python -m agents.sweep --study s"
 
 
 def test_a_run_on_the_wide_train_distribution_records_it_and_evaluates_six_episodes(tmp_path: Path) -> None:
-    from agents.training import eval_per_scenario
+    from agents.training import suite_factor
 
-    assert eval_per_scenario("train") == 1 and eval_per_scenario("train_wide") == 6  # six episodes either way
+    assert suite_factor("train") == 1 and suite_factor("train_wide") == 6  # the same totals either way
     res = _train(tmp_path, "--algo", "ppo", "--hyperparams", str(_tiny_yaml(tmp_path, "ppo")), "--eval-freq", "300",
-                 "--suite", "train_wide", "--n-envs", "2")  # fmt: skip
+                 "--suite", "train_wide")  # fmt: skip
     assert res.returncode == 0, res.stderr[-3000:]
     run = _run_dir(tmp_path)
     assert json.loads((run / "model.json").read_text())["train_suite"] == "train_wide"
-    assert yaml.safe_load((run / "config.yaml").read_text())["args"]["suite"] == "train_wide"
+    config = yaml.safe_load((run / "config.yaml").read_text())
+    assert config["args"]["suite"] == "train_wide" and config["n_envs"] == 6  # the file's n_envs 1, x6
     evals = np.load(run / "eval" / "evaluations.npz")
     assert evals["results"].shape[1] == 12  # SB3's 2 x six sub-envs of the one scenario
     bad = _train(tmp_path, "--algo", "ppo", "--suite", "test")

@@ -72,12 +72,42 @@ def test_oracle_matches_a_derivative_free_optimiser_and_replays_to_its_cost() ->
     assert again == res.cost
 
 
-def test_oracle_is_never_worse_than_its_best_start() -> None:
+def test_two_action_sequences_see_the_same_disturbance() -> None:
+    # Exogeneity itself: the true current (info) is the same under the PID's actions and under none.
+    import gymnasium as gym
+
+    import baselines
+
+    env = gym.make_vec("UBVMS-Station-v0", num_envs=1, vectorization_mode="vector_entry_point",
+                       scenario="train_waves_noise")  # fmt: skip
+    ctrl, seen = baselines.make("pid", env), []
+    for policy in (lambda o: ctrl.predict(o)[0], lambda o: np.zeros((1, 16))):
+        obs, _ = env.reset(seed=5)
+        d = []
+        for _ in range(60):
+            obs, _, _, _, info = env.step(policy(obs))
+            d.append(info["disturbance"].copy())
+        seen.append(np.array(d))
+    env.close()
+    assert np.abs(seen[0]).max() > 0.01  # a current acts (about 0.05 m/s here)
+    np.testing.assert_array_equal(seen[0], seen[1])
+
+
+def test_oracle_improves_a_start_and_pads_one_that_ended() -> None:
+    # `zero` leaves the 5 m bound under train_saturation's current: its actions stop early and are
+    # padded with zero-force actions to the horizon (400 steps), a valid start like any other.
+    zero = controller_actions("zero", "train_saturation", 1)
+    assert zero.shape == (400, 16) and np.all(zero[:, [3, 7, 11, 15]] == 0.0)
     kw = {"duration": 1.0}
     starts = [controller_actions(n, "train_s1_3dof", 1, env_kwargs=kw) for n in ("pid", "dobc_mpc")]
-    res = optimise("train_s1_3dof", 1, starts, OracleSettings(maxiter=2), env_kwargs=kw)
-    assert res.cost <= min(res.start_costs)
-    assert len(res.start_block_costs) == 2 and res.evaluations >= 2
+    res = optimise("train_s1_3dof", 1, starts, OracleSettings(maxiter=20), env_kwargs=kw)
+    assert res.cost < min(res.start_costs) and res.iterations >= 1  # strictly: the optimisation improved
+    assert len(res.start_block_costs) == 2
+    replay = EpisodeReplay("train_s1_3dof", 1, 1, kw)
+    try:
+        assert replay.costs(res.actions[None])[0] == res.cost
+    finally:
+        replay.close()
 
 
 def test_oracle_refuses_what_it_cannot_optimise() -> None:

@@ -126,7 +126,7 @@ def _reference_clip_actions(
     return np.concatenate(out), np.concatenate(sums)
 
 
-def test_the_shipped_residual_composes_as_before_bit_for_bit() -> None:
+def test_the_old_residual_card_composes_as_before_bit_for_bit() -> None:
     card = json.loads((LEGACY / "ppo_residual.json").read_text())
     assert "residual_compose" not in card and "history" not in card  # an old card
     policy = agents.load_policy(LEGACY / "ppo_residual.pt")

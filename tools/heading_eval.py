@@ -142,6 +142,11 @@ def main(argv: list[str] | None = None) -> int:
     card = json.loads((args.run_dir / args.model).with_suffix(".json").read_text())
     if card.get("residual_on") != "heading":
         p.error(f"{args.run_dir / args.model}: not a heading residual (its card has no residual_on 'heading')")
+    suite = card.get("train_suite", "train")
+    if suite != "train":  # compare() and run_episodes() score the six train scenarios by name
+        p.error(
+            f"{args.run_dir}: trained on {suite!r}; this tool scores train-suite runs (leaderboard.py --scenarios {suite} scores others)"
+        )
     print("\n".join(compare(lambda v: agents.load_policy(args.run_dir / args.model, v), card["expert"], seeds)))
     print("\n".join(run_episodes(args.run_dir, args.model)))
     return 0
