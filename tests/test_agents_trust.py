@@ -26,7 +26,7 @@ import agents
 
 ROOT = Path(__file__).resolve().parents[1]
 PRETRAINED = ROOT / "agents" / "pretrained"
-SHIPPED = ("ppo__s0", "sac", "ppo_residual__s0", "sac_residual__s0", "ppo_residual_mpc__s0")  # one seed a configuration
+SHIPPED = ("ppo__s0", "sac__s0", "ppo_residual__s0", "sac_residual__s0", "ppo_residual_mpc__s0")  # one seed a configuration
 TINY_KW = {
     "ppo": {"n_steps": 32, "batch_size": 64, "n_epochs": 1, "policy_kwargs": {"net_arch": [16, 16]}},
     "sac": {"learning_starts": 100, "batch_size": 32, "buffer_size": 2000, "policy_kwargs": {"net_arch": [16, 16]}},
@@ -170,7 +170,7 @@ def _lie(**kw: Any) -> Any:
         ("ppo__s0", "[1, 2]", r"m\.json: a model card must be a mapping, got list"),
         ("ppo__s0", _lie(env_kwargs={"action_mode": "flipper"}), r"m\.json: env_kwargs\.action_mode 'flipper' means 16 actions, the weights give 3"),
         ("ppo__s0", _lie(algo="sac"), r"m\.json: algo is 'sac' but the weights are of a ppo policy"),
-        ("sac", _lie(expert="dobc_antsmc", residual_scale=0.3), r"m\.json: expert 'dobc_antsmc' means 21 observations, the weights take 15"),
+        ("sac__s0", _lie(expert="dobc_antsmc", residual_scale=0.3), r"m\.json: expert 'dobc_antsmc' means 21 observations, the weights take 15"),
         ("ppo__s0", lambda c: json.dumps({**c, "obs_norm": {**c["obs_norm"], "mean": [0.0] * 14}}), r"m\.json: obs_norm\.mean and obs_norm\.var must have 15 entries"),
         ("ppo__s0", _lie(policy_kwargs={"net_arch": [32]}), r"m\.json: policy_kwargs do not fit the weights in m\.pt"),
         ("ppo__s0", _lie(policy_kwargs={"net_arch": "big"}), r"m\.json: policy_kwargs\.net_arch must be a list of layer widths"),

@@ -384,9 +384,9 @@ def test_leaderboard_rows_of_a_learned_entrant_do_not_depend_on_the_number_of_se
     pytest.importorskip("stable_baselines3")
     leaderboard = _import_root("leaderboard")
     pretrained = ROOT / "agents" / "pretrained"
-    entrants = [e for e in leaderboard.agent_entrants(pretrained) if e.name == "sac"]
+    entrants = [e for e in leaderboard.agent_entrants(pretrained) if e.name == "sac__s0"]
     entrants += leaderboard.baseline_entrants(["dobc_antsmc"])
-    assert [e.name for e in entrants] == ["sac", "dobc_antsmc"]
+    assert [e.name for e in entrants] == ["sac__s0", "dobc_antsmc"]
     three, _ = leaderboard.score(entrants, ["paper_s1"], [0, 1, 2], progress=False)
     ten, _ = leaderboard.score(entrants, ["paper_s1"], list(range(10)), progress=False)
     by_key = {(r["entrant"], r["seed"]): r for r in ten}
