@@ -15,7 +15,13 @@ from agents.weights import build_policy
 
 ROOT = Path(__file__).resolve().parents[1]
 PRETRAINED = ROOT / "agents" / "pretrained"
-SHIPPED = ("ppo__s0", "sac__s0", "ppo_residual__s0", "sac_residual__s0", "ppo_residual_mpc__s0")  # one seed a configuration
+SHIPPED = (
+    "ppo__s0",
+    "sac__s0",
+    "ppo_residual__s0",
+    "sac_residual__s0",
+    "ppo_residual_mpc__s0",
+)  # one seed a configuration
 
 
 def _inner(policy: object) -> object:
