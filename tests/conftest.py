@@ -11,6 +11,22 @@ import pytest
 import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
+
+
+def shipped_one_seed_each(folder: Path) -> tuple[str, ...]:
+    """The lowest training seed's model name of each configuration shipped in ``folder`` (sorted):
+    tests of every shipped configuration, new ones included, without a hand-kept list."""
+    from agents.cards import configuration
+
+    first: dict[str, tuple[int, str]] = {}
+    for path in folder.glob("*.pt"):
+        conf, seed = configuration(path.stem)
+        first[conf] = min(first.get(conf, (seed or 0, path.stem)), (seed or 0, path.stem))
+    names = tuple(sorted(name for _, name in first.values()))
+    assert names, f"no shipped model in {folder}"
+    return names
+
+
 #: A tiny residual PPO entry (one sub-env per train scenario, one epoch a rollout).
 TINY_RESIDUAL = {
     "n_timesteps": 384, "n_envs": 1, "normalize": True, "n_steps": 64, "batch_size": 64, "n_epochs": 1,

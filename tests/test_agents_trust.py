@@ -21,18 +21,13 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import yaml
+from conftest import shipped_one_seed_each
 
 import agents
 
 ROOT = Path(__file__).resolve().parents[1]
 PRETRAINED = ROOT / "agents" / "pretrained"
-SHIPPED = (
-    "ppo__s0",
-    "sac__s0",
-    "ppo_residual__s0",
-    "sac_residual__s0",
-    "ppo_residual_mpc__s0",
-)  # one seed a configuration
+SHIPPED = shipped_one_seed_each(PRETRAINED)
 TINY_KW = {
     "ppo": {"n_steps": 32, "batch_size": 64, "n_epochs": 1, "policy_kwargs": {"net_arch": [16, 16]}},
     "sac": {"learning_starts": 100, "batch_size": 32, "buffer_size": 2000, "policy_kwargs": {"net_arch": [16, 16]}},

@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from conftest import shipped_one_seed_each
 
 from agents import load_policy
 from agents.forward import NumpyActor
@@ -15,13 +16,7 @@ from agents.weights import build_policy
 
 ROOT = Path(__file__).resolve().parents[1]
 PRETRAINED = ROOT / "agents" / "pretrained"
-SHIPPED = (
-    "ppo__s0",
-    "sac__s0",
-    "ppo_residual__s0",
-    "sac_residual__s0",
-    "ppo_residual_mpc__s0",
-)  # one seed a configuration
+SHIPPED = shipped_one_seed_each(PRETRAINED)
 
 
 def _inner(policy: object) -> object:
