@@ -35,6 +35,7 @@ from scipy.optimize import minimize
 
 import ubvms_gym  # noqa: F401  (registers the env ids)
 from ubvms_gym.eval.rollout import run
+from ubvms_gym.sim import DEFAULT_MAX_EPISODE_STEPS, TaskConfig
 from ubvms_gym.validation import DATACLASS_CONFIG, Integer
 
 ENV_ID = "UBVMS-Station-v0"
@@ -99,16 +100,6 @@ class EpisodeReplay:
         self.seed, self.n = int(seed), n
         self.horizon = int(self.env.unwrapped.max_episode_steps)
 
-    @staticmethod
-    def horizon_of(scenario: str | None, env_kwargs: dict[str, Any] | None = None) -> int:
-        """The episode's length in control steps (the env's time limit)."""
-        env = gym.make_vec(ENV_ID, num_envs=1, vectorization_mode="vector_entry_point", scenario=scenario,
-                           threads=False, **(env_kwargs or {}))  # fmt: skip
-        try:
-            return int(env.unwrapped.max_episode_steps)
-        finally:
-            env.close()
-
     def costs(self, actions: np.ndarray) -> np.ndarray:
         if actions.shape != (self.n, self.horizon, 16):
             raise ValueError(f"actions must have shape {(self.n, self.horizon, 16)}, got {actions.shape}")
@@ -152,7 +143,8 @@ def controller_actions(
 
     tr = run(lambda v: baselines.make(name, v), scenario, [seed], env_kwargs=env_kwargs, entrant=name, record=())
     actions = np.asarray(tr[0].action, dtype=float)
-    horizon = EpisodeReplay.horizon_of(scenario, env_kwargs)
+    # The vector env's own rule for its episode length (ubvms_gym.envs.vector), without building one.
+    horizon = TaskConfig.build(scenario=scenario, **(env_kwargs or {})).horizon_steps(DEFAULT_MAX_EPISODE_STEPS)
     pad = knots_to_actions(np.zeros((1, horizon - len(actions), 4)), 1, horizon - len(actions))[0]
     return np.concatenate([actions, pad])
 
