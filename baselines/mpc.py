@@ -312,6 +312,11 @@ class MPCController(ObserverEstimates, Controller):
             self._solvers.append(s)
         return self._solvers[i]
 
+    def _disturbance(self, obs: np.ndarray, start: np.ndarray, dh: np.ndarray, dd: np.ndarray) -> None:
+        """The disturbance the plan uses, body frame, (n, 3) each, in place: the observer's (or none).
+
+        A hook for a diagnostic that plans with other knowledge (``baselines.privileged``)."""
+
     def _compute(self, obs: np.ndarray, start: np.ndarray) -> None:
         n = obs.shape[0]
         if self.fallbacks.shape[0] != n:
@@ -322,6 +327,7 @@ class MPCController(ObserverEstimates, Controller):
         st, c = self._state, self._col
         x0, dh, dd = np.zeros((n, 9)), np.zeros((n, 3)), np.zeros((n, 3))
         _prepare(obs, start, st, self.dt, self._g, self.observer, c, float(self.gains.integral_limit), x0, dh, dd)
+        self._disturbance(obs, start, dh, dd)
         d = (dh[:, None, :] + dd[:, None, :] * self._t_mid[None, :, None]).reshape(n, -1)
         g = row_products(x0, self.qp.gx) + row_products(d, self.qp.gd) + row_products(st[:, c + 3 : c + 7], self.qp.gf)
         u = -row_products(g, self._h_inv)  # unconstrained minimisers, one row each
