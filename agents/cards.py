@@ -36,6 +36,15 @@ def configuration(name: str) -> tuple[str, int | None]:
     return (m["config"], int(m["seed"])) if m else (name, None)
 
 
+def heading_compose_error(compose: str) -> str:
+    """Why ``residual_compose`` cannot go with ``residual_on`` "heading": the one message of every
+    check (the card, the residual composer, train.py's config)."""
+    return (
+        f"residual_compose {compose!r} does not apply with residual_on 'heading': the expert's action is sent "
+        "unchanged, nothing is composed; leave residual_compose out"
+    )
+
+
 class ObsNorm(Model):
     """Frozen VecNormalize statistics: ``clip((obs - mean) / sqrt(var + eps), -clip, clip)``."""
 
@@ -110,10 +119,7 @@ class ModelCard(Model):
                 "(flipper actions have no wrench to saturate)"
             )
         if self.residual_on == "heading" and self.residual_compose is not None:
-            raise ValueError(
-                f"residual_compose {self.residual_compose!r} does not apply with residual_on 'heading' "
-                "(the expert's action is sent unchanged); leave it out"
-            )
+            raise ValueError(heading_compose_error(self.residual_compose))
         given = [k for k in RESIDUAL_KEYS if getattr(self, k) is not None]
         if self.expert is None and given:
             raise ValueError(f"{', '.join(given)} belong to a residual card, which names its expert")

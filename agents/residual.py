@@ -85,6 +85,7 @@ from pydantic import Field
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
 import baselines
+from agents.cards import heading_compose_error
 from baselines.controllers import WrenchSaturation
 from ubvms_gym.envs.station import UBVMSStationEnv
 from ubvms_gym.sim.kernel import OBS_DIM
@@ -299,10 +300,7 @@ class Composer:
         self.scale = _check_scale(scale)
         self.on = opts.residual_on
         if self.on == "heading" and compose is not None:
-            raise ValueError(
-                f"residual_compose {compose!r} does not apply with residual_on 'heading': the expert's action "
-                "is sent unchanged, nothing is composed; leave residual_compose out"
-            )
+            raise ValueError(heading_compose_error(compose))
         self.how = None if self.on == "heading" else resolve_compose(compose, config.action_mode)
         self.saturation = WrenchSaturation(config) if self.how == "allocate" else None
         self.layout = ObsLayout(config.action_dim, opts.observer_rate, opts.history)

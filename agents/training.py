@@ -21,7 +21,7 @@ from typing import Annotated, Any, Literal
 import numpy as np
 import yaml
 
-from agents.cards import ACTIVATIONS
+from agents.cards import ACTIVATIONS, heading_compose_error
 
 HYPERPARAMS = Path(__file__).resolve().parent / "hyperparams"
 #: The repository's root (where train.py is): commands are recorded relative to it.
@@ -453,10 +453,7 @@ def _compose(path: Path, env_id: str, env_kwargs: dict[str, Any], residual_on: s
     compose = env_kwargs.pop("residual_compose", None)
     if residual_on == "heading":
         if compose is not None:
-            raise ValueError(
-                f"{path}: {env_id}: env_kwargs: residual_compose {compose!r} does not apply with residual_on "
-                "'heading': the expert's action is sent unchanged, nothing is composed; leave residual_compose out"
-            )
+            raise ValueError(f"{path}: {env_id}: env_kwargs: {heading_compose_error(compose)}")
         return None
     try:
         return resolve_compose(compose, env_kwargs.get("action_mode", "flipper"))
