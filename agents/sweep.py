@@ -5,7 +5,8 @@
 
 Every worker (on any machine) runs the same command against one storage (``--storage``, any
 SQLAlchemy URL; default ``sqlite:///runs/sweeps.db``). A search trial trains with train.py's own
-code path (``agents.training.train``) on the train suite, with hyperparameters sampled from the
+code path (``agents.training.train``) on the train suite (``--suite train_wide``: the randomised
+train distribution, recorded in the study's configuration), with hyperparameters sampled from the
 search space (``agents/hyperparams/search/{algo}[_residual].yml``) over the base hyperparameter
 file, and reports each evaluation's mean return so the pruner can stop it. Workers together run
 exactly ``--trials`` complete or pruned trials; a killed worker's trial becomes FAIL after the
@@ -84,6 +85,8 @@ class SweepArgs:
     """folder of the studies' run folders and results"""
     threads: int = 1
     """torch threads"""
+    suite: Literal[training.TRAIN_SUITES] = "train"
+    """suite every trial trains and is scored on: the six train scenarios, or the randomised train_wide (never test)"""
     progress: bool = True
     """show the worker's progress bar (--no-progress to hide)"""
 
@@ -357,8 +360,14 @@ def _env_id(args: SweepArgs) -> str:
 def _train_args(args: SweepArgs, out: Path, hyperparams: Path, seed: int) -> training.Args:
     return training.Args(
         algo=args.algo, residual=args.residual, timesteps=args.timesteps, seed=seed, n_envs=args.n_envs, out=out,
-        hyperparams=hyperparams, eval_freq=args.eval_freq, threads=args.threads, progress=False,
+        hyperparams=hyperparams, eval_freq=args.eval_freq, threads=args.threads, progress=False, suite=args.suite,
     )  # fmt: skip
+
+
+def _suite(args: SweepArgs) -> dict[str, str]:
+    """The suite as a study's configuration records it: nothing for ``train``, so a study made
+    before ``--suite`` existed keeps its configuration (and is found again)."""
+    return {} if args.suite == "train" else {"suite": args.suite}
 
 
 def _check_eval(args: SweepArgs, entry: dict[str, Any], where: str) -> None:
@@ -474,7 +483,7 @@ def search(args: SweepArgs) -> Any:
         raise ValueError(f"{space_file}: samples n_timesteps, so --timesteps {args.timesteps} would override it")
     _check_eval(args, base, str(base_file))
     config = {"algo": args.algo, "env_id": env_id, "base": base, "timesteps": args.timesteps,
-              "n_envs": args.n_envs, "eval_freq": args.eval_freq, "seed": args.seed}  # fmt: skip
+              "n_envs": args.n_envs, "eval_freq": args.eval_freq, "seed": args.seed, **_suite(args)}  # fmt: skip
     attrs = {"search_space": canonical(space), "configuration": canonical(config)}
     study = open_study(args.study, open_storage(args), attrs, args.pruner)
     folder = args.out / args.study
@@ -537,7 +546,7 @@ def seeds(args: SweepArgs) -> Any:
     _check_eval(args, entry, source)
     name = f"{args.study}/seeds"
     config = {"algo": args.algo, "env_id": env_id, "entry": entry, "timesteps": args.timesteps,
-              "n_envs": args.n_envs, "eval_freq": args.eval_freq}  # fmt: skip
+              "n_envs": args.n_envs, "eval_freq": args.eval_freq, **_suite(args)}  # fmt: skip
     attrs = {"seeds": canonical(list(args.seeds)), "configuration": canonical(config)}
 
     def queue(study: Any) -> None:
@@ -620,10 +629,14 @@ def write_results(study: Any, folder: Path, env_id: str, importance: bool) -> No
     counts = {k: v for k, v in _counts(study).items() if v}
     lines.append("Trials: " + ", ".join(f"{v} {k.lower()}" for k, v in counts.items()) + ".")
     if best is not None:
-        lines += ["", f"Best: trial {best.number}, mean return {best.value:.4f} on the train suite's evaluation "
+        config = json.loads(study.user_attrs.get("configuration", "{}"))
+        suite = config.get("suite", "train")
+        lines += ["", f"Best: trial {best.number}, mean return {best.value:.4f} on the {suite} suite's evaluation "
                   f"episodes; its hyperparameters are in `best.yml`."]  # fmt: skip
-        steps = json.loads(study.user_attrs.get("configuration", "{}")).get("timesteps")
+        steps = config.get("timesteps")
         shorter = f"; trained {steps} steps (--timesteps), not n_timesteps" if steps else ""
+        if suite != "train":
+            shorter += f"; on {suite}: train it with train.py --suite {suite}"
         _write_entry(folder / "best.yml", env_id, best.user_attrs["entry"],
                      f"Best trial {best.number} of study {study.study_name} (mean return {best.value:.4f}{shorter})")  # fmt: skip
         expert = Path(best.user_attrs.get("run_dir", "")) / "eval" / "expert.json"

@@ -343,3 +343,25 @@ def test_a_pruned_trial_stops_at_the_evaluation_that_pruned_it(tmp_path: Path) -
     assert card["timesteps"] == 384 and card["updates"] == 0
     assert list(study.trials[0].intermediate_values) == [384]
     assert trial.user_attrs["note"] == "pruned at step 384"
+
+
+@pytest.mark.slow
+def test_a_sweep_on_train_wide_trains_there_and_records_it(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    db = f"sqlite:///{tmp_path / 'db.sqlite'}"
+    args = [*_argv(tmp_path, storage=db)[:-1], "--trials", "1", "--pruner", "none", "--no-progress"]
+    assert sweep.main([*args, "--suite", "train_wide"]) == 0
+    study = optuna.load_study(study_name="bad", storage=db)
+    assert json.loads(study.user_attrs["configuration"])["suite"] == "train_wide"
+    (trial,) = [t for t in study.get_trials() if t.state.name == "COMPLETE"]
+    card = json.loads((Path(trial.user_attrs["run_dir"]) / "model.json").read_text())
+    assert card["train_suite"] == "train_wide"
+    summary = (tmp_path / "out" / "bad" / "summary.md").read_text()
+    assert "on the train_wide suite's evaluation episodes" in summary
+    assert "train it with train.py --suite train_wide" in (tmp_path / "out" / "bad" / "best.yml").read_text()
+    # The same study on the train suite is another configuration; a train-suite study records no
+    # suite, as studies made before --suite did, so they are found again.
+    err = _main_error(capsys, args)
+    assert "exists with another configuration" in err
+    assert sweep.main([*args[:1], "train_study", *args[2:], "--timeout", "1e-9"]) == 0
+    made = optuna.load_study(study_name="train_study", storage=db)
+    assert "suite" not in json.loads(made.user_attrs["configuration"])
