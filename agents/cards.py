@@ -182,7 +182,8 @@ def typed_command(command: str) -> str:
 
     argv = shlex.split(command)
     if len(argv) >= 2 and Path(argv[0]).name.startswith("python") and argv[1].endswith(".py"):
-        return command_line(argv[1:])
+        # Its paths stay as recorded: the directory they were relative to is not known here.
+        return command_line(argv[1:], paths=False)
     return command
 
 

@@ -428,10 +428,36 @@ def resolve(args: Args) -> dict[str, Any]:
     }
 
 
-def command_line(argv: list[str] | None = None) -> str:
+#: Flags of train.py and agents.sweep whose value is a path (relative to the caller's directory).
+PATH_FLAGS = ("--hyperparams", "--out", "--resume", "--space")
+
+
+def _from_root(value: str) -> str:
+    """A path as the caller gave it, as seen from the repository's root (absolute if outside it)."""
+    path = (Path.cwd() / value).resolve()
+    try:
+        return str(path.relative_to(ROOT))
+    except ValueError:
+        return str(path)
+
+
+def _root_paths(args: list[str]) -> list[str]:
+    """``args`` with the values of ``PATH_FLAGS`` (``--flag v`` or ``--flag=v``) seen from the root."""
+    out = list(args)
+    for i, a in enumerate(out):
+        flag, eq, value = a.partition("=")
+        if flag in PATH_FLAGS and eq:
+            out[i] = f"{flag}={_from_root(value)}"
+        elif a in PATH_FLAGS and i + 1 < len(out):
+            out[i + 1] = _from_root(out[i + 1])
+    return out
+
+
+def command_line(argv: list[str] | None = None, paths: bool = True) -> str:
     """This process's command as typed from the repository's root: ``python train.py ...`` or
     ``python -m agents.sweep ...`` (a module's file path back to its ``-m`` name; the interpreter's
-    own path dropped, it is machine-specific). ``argv`` defaults to ``sys.argv``."""
+    own path dropped, it is machine-specific; path flags' values, ``PATH_FLAGS``, rewritten from
+    the caller's directory to the root's, unless ``paths`` is False). ``argv`` defaults to ``sys.argv``."""
     argv = list(sys.argv if argv is None else argv)
     script = Path(argv[0]).resolve()
     try:
@@ -442,7 +468,7 @@ def command_line(argv: list[str] | None = None) -> str:
         head = ["python", "-m", ".".join(rel.with_suffix("").parts)]
     else:
         head = ["python", str(rel)]
-    return shlex.join([*head, *argv[1:]])
+    return shlex.join([*head, *(_root_paths(argv[1:]) if paths else argv[1:])])
 
 
 def _compose(path: Path, env_id: str, env_kwargs: dict[str, Any], residual_on: str = "action") -> str | None:

@@ -268,6 +268,19 @@ def test_a_runs_recorded_command_is_what_a_user_types_at_the_root() -> None:
     )
     assert command_line([str(ROOT / "agents" / "sweep.py"), "--study", "a b"]) == "python -m agents.sweep --study 'a b'"
     assert command_line(["/elsewhere/x.py", "--y"]) == "python /elsewhere/x.py --y"
+    # Path flags typed in a sub-directory are recorded as seen from the root (absolute outside it).
+    with pytest.MonkeyPatch.context() as mp:
+        mp.chdir(ROOT / "agents")
+        cmd = command_line(
+            [str(ROOT / "train.py"), "--hyperparams", "hyperparams/sac.yml", "--out=../runs", "--seed", "2"]
+        )
+        assert cmd == "python train.py --hyperparams agents/hyperparams/sac.yml --out=runs --seed 2"
+        mp.chdir("/tmp")
+        assert (
+            command_line([str(ROOT / "train.py"), "--resume", "r"])
+            == f"python train.py --resume {Path('/tmp/r').resolve()}"
+        )
+        assert command_line([str(ROOT / "train.py"), "--out", "r"], paths=False) == "python train.py --out r"
     from agents.cards import typed_command  # what `cards ship` writes from an older card's command
 
     old = f"/opt/py/bin/python3.11 {ROOT}/agents/sweep.py --study s --seeds 0 1"
