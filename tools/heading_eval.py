@@ -74,7 +74,10 @@ def offset_table(trajs: list[Trajectory]) -> list[str]:
             lines.append(
                 f"  [{lo:+.2f}, {lo + np.pi / 16:+.2f}): n={m.sum():5d}, offset {o[m].mean():+.3f} ± {o[m].std():.3f}"
             )
-    lines.append(f"  corr(offset, angle) {np.corrcoef(o, a)[0, 1]:+.3f} (weathervaning: offset = angle, corr 1)")
+    if o.std() > 0 and a.std() > 0:
+        lines.append(f"  corr(offset, angle) {np.corrcoef(o, a)[0, 1]:+.3f} (weathervaning: offset = angle, corr 1)")
+    else:  # a constant offset (e.g. the rule at gain 0) has no correlation
+        lines.append("  corr(offset, angle) undefined: the offset or the angle is constant")
     return lines
 
 
