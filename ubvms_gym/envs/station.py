@@ -109,6 +109,9 @@ class UBVMSStationEnv(gym.Env):
     ``pose_error`` (true earth-frame x, y, psi error, m, m, rad), ``disturbance`` (true kinematic d,
     earth, m/s, m/s, rad/s), ``wrench`` (step-mean flipper wrench, N, N, N m), ``flipper_forces``
     (step-mean thrust per flipper, N), ``time`` (s), ``diverged``.
+    ``flipper_params`` (16,): the flipper parameters applied over the step, laid out as the flipper
+    action (A rad, f Hz, phi rad, theta rad at ``4 i + k``), in wrench mode those the thrust
+    inversion chose; zeros after a reset.
 
     ## Arguments
     ``action_mode``, ``thrust_model`` (``"fal"``, the seed's, or ``"flapping"``), ``disturbances``
@@ -177,6 +180,7 @@ class UBVMSStationEnv(gym.Env):
             "pose_error": sim.info_err[0].copy(),
             "disturbance": sim.info_d[0].copy(),
             "wrench": sim.info_tau[0].copy(),
+            "flipper_params": sim.cmd[0].copy(),
             "flipper_forces": sim.info_f[0].copy(),
             "time": float(sim.state[0, K.S_T]),
             "diverged": bool(sim.diverged[0]),

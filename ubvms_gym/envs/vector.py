@@ -156,6 +156,7 @@ class UBVMSStationVectorEnv(VectorEnv):
             "pose_error": sim.info_err.copy(),
             "disturbance": sim.info_d.copy(),
             "wrench": sim.info_tau.copy(),
+            "flipper_params": sim.cmd.copy(),
             "flipper_forces": sim.info_f.copy(),
             "time": sim.state[:, K.S_T].copy(),
             "diverged": sim.diverged.copy(),

@@ -72,6 +72,7 @@ class _Batch:
 
     def _info(self, info: dict[str, Any]) -> dict[str, np.ndarray]:
         keys = ("pose_error", "disturbance", "wrench", "flipper_forces", "time", "diverged")
+        keys += ("flipper_params",)
         if self.vector:
             return {k: np.asarray(info[k]) for k in keys}
         return {k: np.asarray(info[k])[None] for k in keys}
@@ -131,6 +132,7 @@ def _episodes(
     obs, info = b.reset(seeds)
     samples: dict[str, list[np.ndarray]] = {k: [] for k in ("obs", "pose", "pose_error", "disturbance", "t")}
     steps: dict[str, list[np.ndarray]] = {k: [] for k in ("wrench", "flipper_forces", "action", "reward")}
+    steps["flipper_params"] = []
     data: dict[str, list[np.ndarray]] = {}
 
     def sample(obs: np.ndarray, info: dict[str, np.ndarray]) -> None:
@@ -161,6 +163,7 @@ def _episodes(
             on_step(k + 1, obs, info)
         for key, value in (("wrench", info["wrench"]), ("flipper_forces", info["flipper_forces"])):
             steps[key].append(np.array(value, dtype=np.float64))
+        steps["flipper_params"].append(np.array(info["flipper_params"], dtype=np.float64))
         steps["action"].append(action.astype(np.float64))
         steps["reward"].append(rew.astype(np.float64))
         done = (term | trunc) & active

@@ -31,6 +31,10 @@ class Trajectory:
         flipper_forces: (T, 4) step-mean flipper thrusts (N), order FR, FL, RL, RR.
         action: (T, action_dim) the actions sent to the env.
         reward: (T,) the env's rewards.
+        flipper_params: (T, 16) the gait applied over step k, ``info["flipper_params"]``: (A rad,
+            f Hz, phi rad, theta rad) of flipper i at ``4 i + (0, 1, 2, 3)``, order FR, FL, RL, RR
+            (in wrench mode those the thrust inversion chose). None in a trajectory recorded or
+            saved before the field existed.
         policy_data: name -> (T, ...) attributes of the policy read after each ``predict`` (e.g.
             ``d_hat`` (T, 3), the observer's earth-frame estimate of d from the observation at
             ``t[k]``; ``tau_command`` (T, 3) the commanded body wrench before saturation, N).
@@ -68,6 +72,7 @@ class Trajectory:
     scenario: str = ""
     seed: int | None = None
     policy_data: dict[str, np.ndarray] = field(default_factory=dict)
+    flipper_params: np.ndarray | None = None
 
     @property
     def steps(self) -> int:

@@ -25,12 +25,13 @@ from ubvms_gym.eval import metrics
 from ubvms_gym.eval.trajectory import Trajectory, as_trajectory
 from ubvms_gym.io import atomic_save
 from ubvms_gym.sim.params import NOMINAL_FLIPPERS
+from ubvms_gym.viz.style import FLIPPER_COLOURS, FLIPPER_NAMES
 
 #: What the plots accept: a Trajectory, or an old trajectory dict (deprecated).
 Traj = Trajectory | Mapping[str, Any]
 
 _XYZ = ("#1f77b4", "#d62728", "#2ca02c")  # x / surge, y / sway, psi / yaw
-_FLIPPERS = (("FR", "#1f77b4"), ("FL", "#ff7f0e"), ("RL", "#2ca02c"), ("RR", "#9467bd"))
+_FLIPPERS = tuple(zip(FLIPPER_NAMES, FLIPPER_COLOURS))
 _PALETTE = ("#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f",
             "#bcbd22", "#17becf")  # fmt: skip
 
@@ -58,11 +59,16 @@ def _edges(tr: Trajectory) -> np.ndarray:
     return tr.t[: tr.steps + 1]
 
 
-def _grid(fig: Figure) -> tuple[list[Axes], Axes, Axes]:
-    """A 3 x 2 grid of time panels sharing x (column-major), the x-y path and a table box."""
-    gs = fig.add_gridspec(3, 3, width_ratios=(1.0, 1.0, 1.05))
+def _grid(fig: Figure, gait: bool = False) -> tuple[list[Axes], Axes, Axes]:
+    """A 3 x 2 grid of time panels sharing x (column-major), the x-y path and a table box.
+
+    ``gait``: a fourth row of three more time panels (amplitude, frequency, bias), appended to the
+    panel list, all sharing the same time axis.
+    """
+    rows = 4 if gait else 3
+    gs = fig.add_gridspec(rows, 3, width_ratios=(1.0, 1.0, 1.05))
     first = fig.add_subplot(gs[0, 0])
-    cells = [(1, 0), (2, 0), (0, 1), (1, 1), (2, 1)]
+    cells = [(1, 0), (2, 0), (0, 1), (1, 1), (2, 1)] + ([(3, 0), (3, 1), (3, 2)] if gait else [])
     panels = [first] + [fig.add_subplot(gs[r, c], sharex=first) for r, c in cells]
     return panels, fig.add_subplot(gs[0:2, 2]), fig.add_subplot(gs[2, 2])
 
@@ -182,6 +188,31 @@ def _actuation_panels(ax_w: Axes, ax_f: Axes, tr: Trajectory) -> None:
     ax_f.set_title(f"mean thrust per flipper (limit \u00b1{f_max:g} N)", fontsize=10)
 
 
+#: The gait panels: (column of the parameter in a flipper's four, name, unit, deg per rad or 1,
+#: limit of ``NOMINAL_FLIPPERS``, symmetric limit).
+_GAIT = (
+    (0, "amplitude A", "deg", math.degrees(1.0), "amp_max", False),
+    (1, "frequency f", "Hz", 1.0, "freq_max", False),
+    (3, r"bias $\theta$", "deg", math.degrees(1.0), "bias_max", True),
+)
+
+
+def _gait_panels(axes: list[Axes], params: np.ndarray, edges: np.ndarray) -> None:
+    """Each flipper's applied amplitude, frequency and bias per step (``params`` (T, 16) as
+    ``Trajectory.flipper_params``) as stairs in the flippers' colours, against the limits (dotted).
+    The phase is left out: it only shifts a flipper's flapping in time within a period."""
+    for ax, (col, name, unit, scale, limit, symmetric) in zip(axes, _GAIT):
+        for k, (flipper, c) in enumerate(_FLIPPERS):
+            ax.stairs(scale * params[:, 4 * k + col], edges, color=c, label=flipper, baseline=None)
+        top = scale * getattr(NOMINAL_FLIPPERS, limit)
+        for s in (-top, top) if symmetric else (top,):
+            ax.axhline(s, color="0.5", ls=":", lw=1.0)
+        ax.set_ylabel(f"{name} ({unit})")
+        sign = "\u00b1" if symmetric else ""
+        ax.set_title(f"{name.split()[0]} per flipper (limit {sign}{top:.3g} {unit})", fontsize=10)
+        ax.set_xlabel("t (s)")
+
+
 def _reward_panel(ax: Axes, tr: Trajectory) -> None:
     edges = _edges(tr)
     ax.stairs(tr.reward, edges, color="0.3", label="reward per step", baseline=None)
@@ -219,18 +250,24 @@ def _summary_table(ax: Axes, tr: Trajectory) -> None:
 
 def plot_trajectory(traj: Traj, path: str | os.PathLike[str] | None = None, title: str | None = None) -> Figure:
     """One episode: pose error, heading error, disturbance (and estimate), wrench, flipper forces,
-    return, the x-y path with the target and a metrics box. Saved to ``path`` if given."""
+    return, the x-y path with the target and a metrics box; with ``flipper_params`` recorded, a
+    fourth row of the gait (each flipper's amplitude, frequency and bias). Saved to ``path`` if given."""
     tr = as_trajectory(traj)
-    fig = _new_figure((14.0, 8.6))
-    (ax_e, ax_psi, ax_d, ax_w, ax_f, ax_r), ax_xy, ax_txt = _grid(fig)
+    gait = tr.flipper_params is not None
+    fig = _new_figure((14.0, 11.2 if gait else 8.6))
+    panels, ax_xy, ax_txt = _grid(fig, gait)
+    (ax_e, ax_psi, ax_d, ax_w, ax_f, ax_r), ax_gait = panels[:6], panels[6:]
     _error_panels(ax_e, ax_psi, tr)
     _disturbance_panel(ax_d, tr)
     _actuation_panels(ax_w, ax_f, tr)
     _reward_panel(ax_r, tr)
-    _shade_events([ax_d, ax_e, ax_psi, ax_w, ax_f, ax_r], tr)
-    for ax in (ax_e, ax_psi, ax_d, ax_w, ax_f):
+    if tr.flipper_params is not None:
+        _gait_panels(ax_gait, tr.flipper_params, _edges(tr))
+    _shade_events([ax_d, ax_e, ax_psi, ax_w, ax_f, ax_r, *ax_gait], tr)
+    for ax in (ax_e, ax_psi, ax_d, ax_w, ax_f, *ax_gait):
         ax.axhline(0.0, color="0.6", lw=0.8)
         ax.grid(alpha=0.3)
+    for ax in (ax_e, ax_psi, ax_d, ax_w, ax_f, *ax_gait[:1]):  # the flippers' colours: one legend of the gait
         ax.legend(fontsize=8, loc="best", ncol=2)
     ax_r.grid(alpha=0.3)
     ax_e.set_xlim(tr.t[0], tr.t[-1])

@@ -7,7 +7,9 @@ needs no optional package; ``render_mode="human"`` shows the same frames in a py
 The frame is the earth plane seen from above, x to the right and y up (psi counter-clockwise, as in
 ``J(psi)``), centred on the target. It shows the body (0.8 m x 0.5 m) with its nose, the four
 flippers at their flipping angle ``sigma = A sin(Phi + phi) + theta`` with an arrow per flipper for
-its step-mean thrust (green forward along its thrust axis, red backward), the target pose as a ghost
+its step-mean thrust (green forward along its thrust axis, red backward), the gait (each flipper's
+bias ``theta`` as a line in the flipper's colour, its amplitude ``A`` as a fan ``theta +- A`` around
+it, and a gait panel of A, theta and f with a bar for the frequency), the target pose as a ghost
 outline, the trail of the last ``TRAIL_SECONDS``, the true current ``d`` (earth frame) in an inset,
 a scale bar, a thrust legend, the time and the true pose error. The view zooms out in steps when the
 vehicle or its trail leaves it. A frame is a function of the state and the trail only, so identical
@@ -32,11 +34,13 @@ from PIL import Image, ImageDraw, ImageFont
 
 # The recorders, importable from here as before 0.2 (the README quotes these paths).
 from ubvms_gym.eval.rollout import record_trajectory
+from ubvms_gym.viz.style import FLIPPER_COLOURS, FLIPPER_NAMES, rgb
 from ubvms_gym.viz.video import record_episode, save_video
 
 FRAME_WIDTH, FRAME_HEIGHT = 640, 480  # px; multiples of 16 so video encoders keep the size
 BODY_LENGTH, BODY_WIDTH = 0.8, 0.5  # m, the seed's box
 FIN_LENGTH = 0.2  # m, drawn length of a flipper blade from its hinge
+FAN_RADIUS = 1.3 * FIN_LENGTH  # m, the amplitude fan and the bias line: past the blade's tip, so they show
 THRUST_SCALE = 0.035  # m of arrow per N of thrust (the 10 N limit draws 0.35 m)
 CURRENT_FULL_SCALE = 0.5  # m/s drawn as the inset's radius
 TRAIL_SECONDS = 10.0  # s of past positions drawn
@@ -59,7 +63,23 @@ _CURRENT = (128, 196, 255)
 _TEXT = (232, 240, 246)
 _DIM = (150, 172, 194)
 _PANEL = (5, 19, 34)
-_FLIPPER_NAMES = ("FR", "FL", "RL", "RR")
+_FLIPPER_NAMES = FLIPPER_NAMES
+_FLIPPER_RGB = tuple(rgb(c) for c in FLIPPER_COLOURS)
+#: A flipper's fan: its colour at this opacity over whatever lies below (water, body, trail).
+_FAN_ALPHA = 0.45
+# The gait panel, bottom right (output px): one row per flipper with a frequency bar.
+_GAIT_W, _GAIT_HEAD, _GAIT_ROW = 252, 16, 15
+_GAIT_X0 = FRAME_WIDTH - 6 - _GAIT_W
+_GAIT_Y0 = FRAME_HEIGHT - 6 - (_GAIT_HEAD + 4 * _GAIT_ROW + 6)
+_BAR_W, _BAR_H = 50, 7  # the frequency bar spans [0, freq_max]
+_BAR_X0 = _GAIT_X0 + _GAIT_W - 8 - _BAR_W
+
+
+def _gait_row_box(k: int) -> tuple[int, int, int, int]:
+    """Flipper k's row of the gait panel, (left, top, right, bottom) output px."""
+    top = _GAIT_Y0 + 3 + _GAIT_HEAD + k * _GAIT_ROW
+    return _GAIT_X0, top, _GAIT_X0 + _GAIT_W, top + _GAIT_ROW
+
 
 _INSTALL_HINT = 'render_mode="human" needs pygame: pip install "ubvms-gym[render]"'
 
@@ -179,6 +199,7 @@ class Renderer:
         self._hinges = np.asarray(fl.positions, dtype=np.float64)  # (4, 2) body m
         self._axes = np.asarray(fl.angles, dtype=np.float64)  # (4,) rad
         self._f_max = float(fl.f_max)
+        self._freq_max = float(fl.freq_max)
         self._trails: dict[int, deque[tuple[float, float, float]]] = {}
         self._pygame: Any = None
         self._window: Any = None
@@ -261,12 +282,13 @@ class Renderer:
         self._draw_trail(draw, view, pts)
         self._draw_target(draw, view, xd, yd, psid)
         if finite:
-            self._draw_vehicle(draw, view, i, x, y, psi)
+            self._draw_vehicle(img, view, i, x, y, psi)
         d = np.asarray(sim.info_d[i], dtype=np.float64)
         self._draw_current_inset(draw, d)
         scale_m = self._draw_scale_bar(draw, view, self._f_max)
         img = img.reduce(_SS)
         self._draw_text(ImageDraw.Draw(img), i, t, d, scale_m, finite)
+        self._draw_gait_panel(img, i)
         return np.asarray(img, dtype=np.uint8).copy()
 
     # --- layers (supersampled px) -------------------------------------------------------------
@@ -315,34 +337,69 @@ class Renderer:
         nose = view.px(np.array([xd, yd]) + 0.55 * np.array([math.cos(psid), math.sin(psid)]))[0]
         _arrow(draw, c, nose, _TARGET, _SS, 9 * _SS)
 
-    def _draw_vehicle(self, draw: ImageDraw.ImageDraw, view: _View, i: int, x: float, y: float, psi: float) -> None:
+    def _draw_vehicle(self, img: Image.Image, view: _View, i: int, x: float, y: float, psi: float) -> None:
         sim = self.sim
+        draw = ImageDraw.Draw(img)
         rot = _rot(psi)
-        draw.polygon(view.px(self._box(x, y, psi, 0.04)), fill=_BODY, outline=_BODY_EDGE, width=_SS)
-        nose = np.array([(0.4, 0.0), (0.26, 0.09), (0.26, -0.09)]) @ rot.T + (x, y)
-        draw.polygon(view.px(nose), fill=_NOSE, outline=_BODY_EDGE)
         cmd = np.asarray(sim.cmd[i], dtype=np.float64).reshape(4, 4)  # (A, f, phi, theta) per flipper
         phase = np.asarray(sim.state[i, 6:10], dtype=np.float64)
         sigma = cmd[:, 0] * np.sin(phase + cmd[:, 2]) + cmd[:, 3]
         forces = np.asarray(sim.info_f[i], dtype=np.float64)
         hinges = self._hinges @ rot.T + (x, y)
+        # Earth angle of each blade at its bias (sigma = theta): the blade trails aft of its thrust axis.
+        rest = self._axes + psi + math.pi
+        draw.polygon(view.px(self._box(x, y, psi, 0.04)), fill=_BODY, outline=_BODY_EDGE, width=_SS)
+        nose = np.array([(0.4, 0.0), (0.26, 0.09), (0.26, -0.09)]) @ rot.T + (x, y)
+        draw.polygon(view.px(nose), fill=_NOSE, outline=_BODY_EDGE)
+        self._draw_fans(img, view, hinges, rest + cmd[:, 3], cmd[:, 0])
         for k in range(4):
             axis = self._axes[k] + psi  # thrust axis, earth
             e = np.array([math.cos(axis), math.sin(axis)])
-            # Blade: hinged at its leading edge, trailing aft of the thrust axis, turned by sigma.
-            b = axis + math.pi + sigma[k]
-            dvec, nvec = np.array([math.cos(b), math.sin(b)]), np.array([-math.sin(b), math.cos(b)])
             h = hinges[k]
+            hp = view.px(h)[0]
+            bias = rest[k] + cmd[k, 3]
+            draw.line([hp, view.px(h + FAN_RADIUS * np.array([math.cos(bias), math.sin(bias)]))[0]],
+                      fill=_FLIPPER_RGB[k], width=2 * _SS)  # fmt: skip
+            # Blade: hinged at its leading edge, turned by sigma from the thrust axis' rear.
+            b = rest[k] + sigma[k]
+            dvec, nvec = np.array([math.cos(b), math.sin(b)]), np.array([-math.sin(b), math.cos(b)])
             blade = np.array([h + 0.035 * nvec, h + 0.55 * FIN_LENGTH * dvec + 0.03 * nvec, h + FIN_LENGTH * dvec,
                               h + 0.55 * FIN_LENGTH * dvec - 0.03 * nvec, h - 0.035 * nvec])  # fmt: skip
             draw.polygon(view.px(blade), fill=_FIN, outline=_FIN_EDGE, width=_SS)
-            hp = view.px(h)[0]
             r = 0.03 * view.scale
             draw.ellipse([hp[0] - r, hp[1] - r, hp[0] + r, hp[1] + r], fill=_FIN_EDGE)
             f = float(forces[k]) if math.isfinite(forces[k]) else 0.0
             if abs(f) > 1e-3 * self._f_max:
                 tip = view.px(h + THRUST_SCALE * f * e)[0]
                 _arrow(draw, hp, tip, _PUSH if f > 0 else _PULL, 2 * _SS, 9 * _SS)
+
+    @staticmethod
+    def _draw_fans(img: Image.Image, view: _View, hinges: np.ndarray, bias: np.ndarray, amp: np.ndarray) -> None:
+        """Each flipper's sweep ``bias +- amp`` (earth rad) as a translucent fan of radius
+        ``FAN_RADIUS`` at its hinge: what the blade covers in a flapping period.
+
+        Blended over the vehicle's square only (an RGBA crop), so the frame costs no full-size
+        composite."""
+        live = [k for k in range(4) if amp[k] > 1e-3]
+        if not live:
+            return
+        r = FAN_RADIUS * view.scale
+        hp = np.array(view.px(hinges))
+        lo = np.floor(np.maximum(hp.min(axis=0) - r - 2, 0)).astype(int)
+        hi = np.ceil(np.minimum(hp.max(axis=0) + r + 2, img.size)).astype(int)
+        if np.any(hi <= lo):
+            return
+        box = (int(lo[0]), int(lo[1]), int(hi[0]), int(hi[1]))
+        layer = Image.new("RGBA", (box[2] - box[0], box[3] - box[1]), (0, 0, 0, 0))
+        draw = ImageDraw.Draw(layer)
+        alpha = int(round(255 * _FAN_ALPHA))
+        for k in live:
+            u, v = hp[k] - lo
+            # PIL's angles run clockwise on screen from +x, the earth's counter-clockwise (y is up).
+            start, end = -math.degrees(bias[k] + amp[k]), -math.degrees(bias[k] - amp[k])
+            draw.pieslice([u - r, v - r, u + r, v + r], start, end, fill=(*_FLIPPER_RGB[k], alpha),
+                          outline=(*_FLIPPER_RGB[k], 255), width=_SS)  # fmt: skip
+        img.paste(Image.alpha_composite(img.crop(box).convert("RGBA"), layer).convert("RGB"), box[:2])
 
     @staticmethod
     def _draw_current_inset(draw: ImageDraw.ImageDraw, d: np.ndarray) -> None:
@@ -407,6 +464,47 @@ class Renderer:
         x0, y0 = 16, FRAME_HEIGHT - 22
         draw.text((x0 + 118, y0), f"{scale_m:g} m", font=small, fill=_TEXT, anchor="lm")
         draw.text((x0 + 118, y0 - 26), f"{0.5 * self._f_max:g} N thrust", font=small, fill=_TEXT, anchor="lm")
+
+    def _draw_gait_panel(self, img: Image.Image, i: int) -> None:
+        """Bottom right: per flipper A and theta (deg), f (Hz) and a bar of f / freq_max in its colour.
+
+        The static part (box, header, names, bar outlines) is drawn once: text is most of a frame's cost."""
+        base = _gait_panel_base()
+        img.paste(base, (_GAIT_X0, _GAIT_Y0), base)
+        draw = ImageDraw.Draw(img)
+        cmd = np.asarray(self.sim.cmd[i], dtype=np.float64).reshape(4, 4)
+        small = _font(11)
+        for k in range(4):
+            amp, freq, _, bias = (float(v) for v in cmd[k])
+            _, top, _, low = _gait_row_box(k)
+            mid = (top + low) / 2
+            text = f"{math.degrees(amp):5.1f}  {math.degrees(bias):+6.1f}  {freq:4.2f} Hz"
+            draw.text((_GAIT_X0 + 30, mid), text, font=small, fill=_TEXT, anchor="lm")
+            fill = round(_BAR_W * min(max(freq / self._freq_max, 0.0), 1.0))
+            if fill > 0:
+                y0 = round(mid - _BAR_H / 2)
+                draw.rectangle([_BAR_X0, y0, _BAR_X0 + fill - 1, y0 + _BAR_H - 1], fill=_FLIPPER_RGB[k])
+
+
+@cache
+def _gait_panel_base() -> Image.Image:
+    """The gait panel without its values, RGBA (transparent outside the rounded box)."""
+    bottom = _gait_row_box(3)[3] + 3
+    img = Image.new("RGBA", (_GAIT_W + 1, bottom - _GAIT_Y0 + 1), (0, 0, 0, 0))
+    draw = ImageDraw.Draw(img)
+    draw.rounded_rectangle([0, 0, _GAIT_W, bottom - _GAIT_Y0], radius=6, fill=_PANEL)
+    small = _font(11)
+    draw.text((8, 4), "gait", font=small, fill=_DIM)
+    # Columns as the values' format in ``_draw_gait_panel`` (a monospaced font): A, bias (deg), f.
+    draw.text((30, 4), "   A\u00b0   bias\u00b0     f", font=small, fill=_DIM)
+    for k, name in enumerate(_FLIPPER_NAMES):
+        _, top, _, low = _gait_row_box(k)
+        mid = (top + low) / 2 - _GAIT_Y0
+        draw.text((8, mid), name, font=small, fill=_FLIPPER_RGB[k], anchor="lm")
+        y0 = round(mid - _BAR_H / 2)
+        x0 = _BAR_X0 - _GAIT_X0
+        draw.rectangle([x0, y0, x0 + _BAR_W - 1, y0 + _BAR_H - 1], outline=_GRID)
+    return img
 
 
 __all__ = ["FRAME_HEIGHT", "FRAME_WIDTH", "Renderer", "record_episode", "record_trajectory", "save_video"]
