@@ -265,7 +265,7 @@ def plot_trajectory(traj: Traj, path: str | os.PathLike[str] | None = None, titl
         _gait_panels(ax_gait, tr.flipper_params, _edges(tr))
     _shade_events([ax_d, ax_e, ax_psi, ax_w, ax_f, ax_r, *ax_gait], tr)
     for ax in (ax_e, ax_psi, ax_d, ax_w, ax_f, *ax_gait):
-        ax.axhline(0.0, color="0.6", lw=0.8)
+        ax.axhline(0.0, color="0.6", lw=0.8, zorder=0.9)  # under the stairs (patches, zorder 1): a zero gait shows
         ax.grid(alpha=0.3)
     for ax in (ax_e, ax_psi, ax_d, ax_w, ax_f, *ax_gait[:1]):  # the flippers' colours: one legend of the gait
         ax.legend(fontsize=8, loc="best", ncol=2)
