@@ -101,6 +101,7 @@ def _assert_step_matches(sim: Simulation, before: dict[str, np.ndarray], actions
     np.testing.assert_allclose(sim.state[:, K.S_PHASE : K.S_PHASE + 4], ref["phases"], rtol=0, atol=1e-12)
     np.testing.assert_allclose(sim.info_f, ref["f_mean"], rtol=0, atol=1e-11)
     np.testing.assert_allclose(sim.info_tau, ref["tau_mean"], rtol=0, atol=1e-11)
+    np.testing.assert_allclose(sim.info_p, ref["p_mean"], rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(sim.rew, ref["reward"], rtol=0, atol=1e-12)
     np.testing.assert_allclose(sim.state[:, K.S_T], before["state"][:, K.S_T] + sim.config.control_period, atol=1e-12)
     kin, _ = R.disturbances(sim.state[:, K.S_T], list(sim.config.disturbances), before["dval"])
@@ -193,7 +194,7 @@ def test_serial_adaptive_and_prange_builds_agree_exactly(action_mode: str, thrus
         for sim in sims:
             sim.step(actions, done)
     for sim in sims[1:]:
-        for name in ("state", "obs", "rew", "term", "trunc", "info_tau", "info_f", "info_d", "dstate", "rng"):
+        for name in ("state", "obs", "rew", "term", "trunc", "info_tau", "info_f", "info_p", "info_d", "dstate", "rng"):
             np.testing.assert_array_equal(getattr(sim, name), getattr(sims[0], name), err_msg=name)
 
 

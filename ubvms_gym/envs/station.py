@@ -108,7 +108,8 @@ class UBVMSStationEnv(gym.Env):
     ## Info
     ``pose_error`` (true earth-frame x, y, psi error, m, m, rad), ``disturbance`` (true kinematic d,
     earth, m/s, m/s, rad/s), ``wrench`` (step-mean flipper wrench, N, N, N m), ``flipper_forces``
-    (step-mean thrust per flipper, N), ``time`` (s), ``diverged``.
+    (step-mean thrust per flipper, N), ``flipper_power`` (step-mean flapping power per flipper, W;
+    docs/env.md "The flapping model"), ``time`` (s), ``diverged``.
 
     ## Arguments
     ``action_mode``, ``thrust_model`` (``"fal"``, the seed's, or ``"flapping"``), ``disturbances``
@@ -178,6 +179,7 @@ class UBVMSStationEnv(gym.Env):
             "disturbance": sim.info_d[0].copy(),
             "wrench": sim.info_tau[0].copy(),
             "flipper_forces": sim.info_f[0].copy(),
+            "flipper_power": sim.info_p[0].copy(),
             "time": float(sim.state[0, K.S_T]),
             "diverged": bool(sim.diverged[0]),
         }

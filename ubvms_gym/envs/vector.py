@@ -157,6 +157,7 @@ class UBVMSStationVectorEnv(VectorEnv):
             "disturbance": sim.info_d.copy(),
             "wrench": sim.info_tau.copy(),
             "flipper_forces": sim.info_f.copy(),
+            "flipper_power": sim.info_p.copy(),
             "time": sim.state[:, K.S_T].copy(),
             "diverged": sim.diverged.copy(),
         }

@@ -2,7 +2,7 @@
 
 Notation: ``t_k = k dt`` the sample times (s), ``e_k = |[e_x, e_y]|`` the true earth-frame position
 error (m), ``e_psi`` the wrapped heading error (rad), ``tau_k`` the step's mean body wrench
-(N, N, N m), ``F_k`` the flipper forces (N).
+(N, N, N m), ``F_k`` the flipper forces (N), ``P_k`` the flippers' step-mean flapping power (W).
 
 Which samples count: ``e_k`` for k = 1..T, the states the policy produced; ``e_0`` is the task's
 initial condition, the same for every entrant. A window ``[start, end)`` (s) restricts them to
@@ -192,6 +192,18 @@ def control_energy(traj: Trajectory) -> float:
     return float(np.sum(tr.flipper_forces**2) * tr.dt)
 
 
+def flapping_energy(traj: Trajectory) -> float:
+    """Mechanical energy of the flippers' flapping, ``sum_k sum_i P_{k,i} dt`` (J); NaN if not recorded.
+
+    ``P_{k,i}`` the step-mean flapping power of flipper i (``Trajectory.flipper_power``, W), so the
+    sum is the energy's exact integral; NaN for a trajectory recorded before the power existed.
+    """
+    tr = as_trajectory(traj)
+    if tr.flipper_power is None:
+        return math.nan
+    return float(np.sum(tr.flipper_power) * tr.dt)
+
+
 def chattering(traj: Trajectory) -> float:
     """Total variation of the wrench per second, ``sum_{k>=2} |tau_k - tau_{k-1}|_1 / (T dt)`` (N/s)."""
     tr = as_trajectory(traj)
@@ -215,6 +227,7 @@ METRICS: dict[str, tuple[Callable[[Trajectory], float], str, str]] = {
     "max_dev": (max_deviation, "lower", "m"),
     "recovery": (recovery_time, "lower", "s"),
     "energy": (control_energy, "lower", "N^2 s"),
+    "flapping_energy": (flapping_energy, "lower", "J"),
     "chattering": (chattering, "lower", "N/s"),
     "failure": (failed, "lower", ""),
 }
@@ -235,6 +248,7 @@ __all__ = [
     "episode_return",
     "evaluate",
     "failed",
+    "flapping_energy",
     "iae",
     "max_deviation",
     "observer_error",

@@ -71,7 +71,7 @@ class _Batch:
             self.horizon = int(spec_limit or self.config.horizon_steps(None))
 
     def _info(self, info: dict[str, Any]) -> dict[str, np.ndarray]:
-        keys = ("pose_error", "disturbance", "wrench", "flipper_forces", "time", "diverged")
+        keys = ("pose_error", "disturbance", "wrench", "flipper_forces", "flipper_power", "time", "diverged")
         if self.vector:
             return {k: np.asarray(info[k]) for k in keys}
         return {k: np.asarray(info[k])[None] for k in keys}
@@ -130,7 +130,9 @@ def _episodes(
     n, sim = b.n, b.sim
     obs, info = b.reset(seeds)
     samples: dict[str, list[np.ndarray]] = {k: [] for k in ("obs", "pose", "pose_error", "disturbance", "t")}
-    steps: dict[str, list[np.ndarray]] = {k: [] for k in ("wrench", "flipper_forces", "action", "reward")}
+    steps: dict[str, list[np.ndarray]] = {
+        k: [] for k in ("wrench", "flipper_forces", "flipper_power", "action", "reward")
+    }
     data: dict[str, list[np.ndarray]] = {}
 
     def sample(obs: np.ndarray, info: dict[str, np.ndarray]) -> None:
@@ -159,8 +161,8 @@ def _episodes(
         sample(obs, info)
         if on_step is not None:
             on_step(k + 1, obs, info)
-        for key, value in (("wrench", info["wrench"]), ("flipper_forces", info["flipper_forces"])):
-            steps[key].append(np.array(value, dtype=np.float64))
+        for key in ("wrench", "flipper_forces", "flipper_power"):
+            steps[key].append(np.array(info[key], dtype=np.float64))
         steps["action"].append(action.astype(np.float64))
         steps["reward"].append(rew.astype(np.float64))
         done = (term | trunc) & active

@@ -31,6 +31,8 @@ class Trajectory:
         flipper_forces: (T, 4) step-mean flipper thrusts (N), order FR, FL, RL, RR.
         action: (T, action_dim) the actions sent to the env.
         reward: (T,) the env's rewards.
+        flipper_power: (T, 4) step-mean flapping power of each flipper (W), order FR, FL, RL, RR;
+            None in a trajectory recorded before it existed.
         policy_data: name -> (T, ...) attributes of the policy read after each ``predict`` (e.g.
             ``d_hat`` (T, 3), the observer's earth-frame estimate of d from the observation at
             ``t[k]``; ``tau_command`` (T, 3) the commanded body wrench before saturation, N).
@@ -68,6 +70,7 @@ class Trajectory:
     scenario: str = ""
     seed: int | None = None
     policy_data: dict[str, np.ndarray] = field(default_factory=dict)
+    flipper_power: np.ndarray | None = None
 
     @property
     def steps(self) -> int:

@@ -27,8 +27,8 @@ single-env step). Inside, they are NamedTuples again, and ``step_rows`` reads th
 Stages, one small compiled function each, run by ``step_rows`` over a block of ``LANES`` envs:
 ``reset_env`` (per reset row), ``flipper_commands`` (action to flipper parameters),
 ``advance_processes`` (the stochastic disturbances), ``load_lanes`` and ``stage_disturbances`` (the
-block's scratch), ``integrate`` (RK4 over the block), ``advance_state``, ``step_wrench``,
-``reward_and_termination``, ``observe``, ``write_info``.
+block's scratch), ``integrate`` (RK4 over the block), ``flipper_power`` (the step-mean flapping
+power), ``advance_state``, ``step_wrench``, ``reward_and_termination``, ``observe``, ``write_info``.
 
 How it is fast. Per block, the preparing stages write each stepped env into a structure-of-arrays
 scratch ``lane[field * LANES + env]`` (and the plant disturbances at the RK4 stage times into
@@ -78,6 +78,7 @@ from ubvms_gym.sim.physics import (
     body_to_earth_cs,
     earth_to_body_cs,
     flapping_gain,
+    flapping_power_mean,
     sincos,
     thrust_fal_terms,
     thrust_flapping_gain,
@@ -118,7 +119,8 @@ F_TU, F_TV, F_TR = 42, 43, 44  # wrench (flippers + matched) at the current subs
 F_M1, F_M2, F_IM1, F_IM2, F_IM6 = 45, 46, 47, 48, 49  # m1, m2 and 1/m1, 1/m2, 1/m6
 F_D1, F_D2, F_D6, F_Q1, F_Q2, F_Q6 = 50, 51, 52, 53, 54, 55  # linear and quadratic damping
 F_EFFORT, F_RATE = 56, 57  # the reward's effort |tau_n|^2 and rate |tau_n - tau_n,prev|^2
-N_FIELDS = 58
+F_POWER = 58  # 4: step-mean flapping power of each flipper (W)
+N_FIELDS = 62
 # Stage table ``tab[(stage * 6 + c) * LANES + env]``: kinematic d (c = 0-2) and matched wrench (3-5)
 # at the 2 n_sub + 1 RK4 stage times (stage 0 only when no disturbance varies within a step).
 # Constants ``kc``: substep, thrust-model constants, weight of an end point, B row by row.
@@ -173,6 +175,7 @@ class StepOutput(NamedTuple):
     info_d: np.ndarray  # (n, 3): kinematic disturbance at the step's end time, earth frame
     info_tau: np.ndarray  # (n, 3): the step-mean wrench of the flippers, N, N, N m
     info_f: np.ndarray  # (n, 4): the step-mean thrust of each flipper, N
+    info_p: np.ndarray  # (n, 4): the step-mean flapping power of each flipper, W
     status: np.ndarray  # (n,) int64: OK or BAD_ACTION
 
 
@@ -260,11 +263,12 @@ def reset_env(i, es, ep, out):
             dstate[i, k] = 0.0
     for j in range(16):
         cmd[i, j] = 0.0
-    info_tau, info_f = out.info_tau, out.info_f
+    info_tau, info_f, info_p = out.info_tau, out.info_f, out.info_p
     for j in range(3):
         info_tau[i, j] = 0.0
     for j in range(4):
         info_f[i, j] = 0.0
+        info_p[i, j] = 0.0
 
 
 @njit(cache=True)
@@ -550,6 +554,20 @@ def _integrate_block(lane, tab, m, kc, nsub, varying, model, sqrt_alpha):
             lane[(F_FMEAN + j) * L + e] -= w * f
 
 
+@njit(cache=True)
+def flipper_power(lane, m, dt, k_p):
+    """Step-mean flapping power (W) of each flipper of the block's m envs into ``F_POWER``.
+
+    ``physics.flapping_power_mean``: exact over the step's phase advance (the flippers' kinematics
+    are prescribed within a step, so no RK4 stage is needed), for both thrust models.
+    """
+    L = LANES
+    for j in range(4):
+        for e in range(m):
+            amp, freq, x0 = lane[(F_AMP + j) * L + e], lane[(F_FREQ + j) * L + e], lane[(F_PH0 + j) * L + e]
+            lane[(F_POWER + j) * L + e] = flapping_power_mean(amp, freq, x0, dt, k_p)
+
+
 @njit(cache=True, inline="always")
 def integration_constants(fp, b, c):
     """The constants ``kc`` of ``_integrate_block`` (indices ``K_*``)."""
@@ -605,9 +623,9 @@ def advance_state(b0, b1, skip, dt, vb, lane, state, cmd, diverged):
 
 
 @njit(cache=True)
-def step_wrench(b0, b1, skip, diverged, lane, b, cap, state, info_f, info_tau):
-    """Step-mean flipper thrusts (from the lanes) and wrench ``tau = B F`` of envs b0..b1-1 (not
-    ``skip``) into the info, zero for a diverged env; otherwise the normalised wrench ``tau / cap``
+def step_wrench(b0, b1, skip, diverged, lane, b, cap, state, info_f, info_tau, info_p):
+    """Step-mean flipper thrusts and powers (from the lanes) and wrench ``tau = B F`` of envs b0..b1-1
+    (not ``skip``) into the info, zero for a diverged env; otherwise the normalised wrench ``tau / cap``
     becomes the state's previous one, and the lane's F_EFFORT and F_RATE the reward's effort
     ``|tau_n|^2`` and rate ``|tau_n - tau_n,prev|^2``.
     """
@@ -619,6 +637,7 @@ def step_wrench(b0, b1, skip, diverged, lane, b, cap, state, info_f, info_tau):
         if diverged[i]:
             info_tau[i, 0], info_tau[i, 1], info_tau[i, 2] = 0.0, 0.0, 0.0
             info_f[i, 0], info_f[i, 1], info_f[i, 2], info_f[i, 3] = 0.0, 0.0, 0.0, 0.0
+            info_p[i, 0], info_p[i, 1], info_p[i, 2], info_p[i, 3] = 0.0, 0.0, 0.0, 0.0
             continue
         cost_rate = 0.0
         cost_effort = 0.0
@@ -634,6 +653,7 @@ def step_wrench(b0, b1, skip, diverged, lane, b, cap, state, info_f, info_tau):
             state[i, S_PREV + j] = tn
         for j in range(4):
             info_f[i, j] = lane[(F_FMEAN + j) * LANES + q]
+            info_p[i, j] = lane[(F_POWER + j) * LANES + q]
         lane[F_EFFORT * LANES + q] = cost_effort
         lane[F_RATE * LANES + q] = cost_rate
 
@@ -822,8 +842,9 @@ def step_rows(lo, hi, check, actions, reset_mask, es, ep, out):
         m = load_lanes(b0, b1, reset_mask, c.model, state, plant, cmd, fp, lane)
         stage_disturbances(b0, b1, reset_mask, c.nstage, c.h, state, codes, dval, dstate, tab)
         integrate(lane, tab, m, kc, c, fp[1])
+        flipper_power(lane, m, c.dt, fp[10])
         advance_state(b0, b1, reset_mask, c.dt, c.vb, lane, state, cmd, diverged)
-        step_wrench(b0, b1, reset_mask, diverged, lane, b, cap, state, out.info_f, out.info_tau)
+        step_wrench(b0, b1, reset_mask, diverged, lane, b, cap, state, out.info_f, out.info_tau, out.info_p)
         reward_and_termination(b0, b1, reset_mask, c, cfg, lane, state, target, diverged, term, trunc, rew)
         observe(b0, b1, state, target, codes, dval, dstate, out.obs)
         write_info(b0, b1, state, target, codes, dval, dstate, out.info_err, out.info_d)

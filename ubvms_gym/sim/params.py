@@ -101,6 +101,11 @@ class FlipperParams:
         amp_max: largest flapping amplitude A, rad (30 deg).
         freq_max: largest flapping frequency f, Hz.
         bias_max: largest bias theta, rad.
+        r_cp: centre of pressure of a flipper's hydrodynamic force, m from its hinge: the arm of the
+            torque its flapping works against (the power model, SPEC section 4). An assumption: a
+            rectangular foil of span 0.2 m (a quarter of the 0.8 m hull) whose blade elements load
+            with the square of their speed ``r sigma'`` puts it at ``int r^3 dr / int r^2 dr = 3/4``
+            of the span, 0.15 m.
     """
 
     positions: tuple[tuple[Number, Number], tuple[Number, Number], tuple[Number, Number], tuple[Number, Number]] = (
@@ -114,8 +119,26 @@ class FlipperParams:
     amp_max: Positive = math.radians(30.0)
     freq_max: Positive = 2.0
     bias_max: Positive = 1.0
+    r_cp: Positive = 0.15
     unknown_keys: ClassVar[str] = "unknown flipper parameter(s) {keys}; valid: {valid}"
     key_label: ClassVar[str] = "flipper parameter"
+
+    @classmethod
+    def from_dict(cls, overrides: dict[str, Any] | None) -> FlipperParams:
+        """Nominal flippers with ``overrides`` applied; unknown keys or bad values raise ValueError naming the key."""
+        return validated(dict[str, cls], {"flippers": dict(overrides or {})})["flippers"]  # type: ignore[valid-type]
+
+    @property
+    def thrust_coefficient(self) -> float:
+        """``k_T = 2 f_max / ((2 pi freq_max amp_max)^2 sin(bias_max))``, N s^2 / rad^2: the ``flapping``
+        thrust is ``k_T sigma'^2 sin(theta)``, so full A, f and theta give a cycle mean of f_max."""
+        rate_max = 2.0 * math.pi * self.freq_max * self.amp_max
+        return 2.0 * self.f_max / (rate_max * rate_max * math.sin(self.bias_max))
+
+    @property
+    def power_coefficient(self) -> float:
+        """``k_P = k_T r_cp``, N m s^3 / rad^3: the flapping power is ``k_P |sigma'|^3`` (W)."""
+        return self.thrust_coefficient * self.r_cp
 
     def allocation_matrix(self) -> np.ndarray:
         """B, shape (3, 4): body wrench ``[tau_u, tau_v, tau_r] = B F`` (N, N, N m)."""
@@ -131,11 +154,12 @@ class FlipperParams:
         return self.f_max * np.abs(self.allocation_matrix()).sum(axis=1)
 
     def as_array(self) -> np.ndarray:
-        """Kernel vector, float64 (9,): k_f, alpha, delta, f_max, amp_max, freq_max, bias_max, then the
-        derived ``delta^(alpha - 1)`` (fal's linear slope) and ``1 / sin(bias_max)``."""
+        """Kernel vector, float64 (11,): k_f, alpha, delta, f_max, amp_max, freq_max, bias_max, then the
+        derived ``delta^(alpha - 1)`` (fal's linear slope) and ``1 / sin(bias_max)``, then r_cp and the
+        derived power coefficient ``k_P`` (``power_coefficient``)."""
         return np.array(
             [self.k_f, self.alpha, self.delta, self.f_max, self.amp_max, self.freq_max, self.bias_max,
-             self.delta ** (self.alpha - 1.0), 1.0 / math.sin(self.bias_max)],
+             self.delta ** (self.alpha - 1.0), 1.0 / math.sin(self.bias_max), self.r_cp, self.power_coefficient],
             dtype=np.float64,
         )  # fmt: skip
 

@@ -180,8 +180,10 @@ def flapping_gain(amp, freq, bias, fp):
     """The per-step factor ``g`` of the flapping thrust ``F = clip(g cos^2(Phi + phi), -2 f_max, 2 f_max)``, N.
 
     ``g = 2 f_max (f A / (freq_max amp_max))^2 sin(theta) / sin(bias_max)`` (SPEC section 4, beyond
-    the seed): thrust follows the squared flapping rate ``sigma' = 2 pi f A cos(Phi + phi)``, so its
-    cycle mean grows with ``(A f)^2`` and its ripple is at ``2 f``; the bias steers it. ``A = amp_max``,
+    the seed), i.e. ``F = k_T sigma'^2 sin(theta)`` with ``k_T = FlipperParams.thrust_coefficient``:
+    thrust follows the squared flapping rate ``sigma' = 2 pi f A cos(Phi + phi)`` (the quasi-steady
+    foil law, docs/env.md "The flapping model"), so its cycle mean ``k_T (2 pi f A)^2 sin(theta) / 2``
+    grows with ``(A f)^2`` and its ripple is at ``2 f``; the bias steers it. ``A = amp_max``,
     ``f = freq_max``, ``theta = bias_max`` give a cycle mean of ``f_max``. ``fp`` is
     ``FlipperParams.as_array()``.
     """
@@ -194,3 +196,41 @@ def thrust_flapping_gain(gain, cos_phase, lim):
     """Flapping thrust from its per-step factor (``flapping_gain``), clipped at ``lim = 2 f_max``, N."""
     f = gain * (cos_phase * cos_phase)
     return min(max(f, -lim), lim)
+
+
+_INV_PI = 1.0 / math.pi
+#: ``int |cos x|^3 dx`` over one half period, so the cycle mean of ``|cos|^3`` is ``4 / (3 pi)``.
+ABS_COS3_HALF_PERIOD = 4.0 / 3.0
+
+
+@njit(cache=True)
+def abs_cos3_integral(x0, x1):
+    """``int_{x0}^{x1} |cos x|^3 dx`` (x in rad, ``x1 >= x0``), in closed form.
+
+    On the half period ``|x - n pi| <= pi / 2`` it is ``(-1)^n cos^3 x``, whose antiderivative is
+    ``F(y) = y - y^3 / 3`` of ``y = sin(x - n pi) = (-1)^n sin x``; each whole half period between
+    adds ``4 / 3``. Branch-free (``sincos``, float floors), so a lane loop stays vectorised.
+    """
+    n0 = np.floor(x0 * _INV_PI + 0.5)
+    n1 = np.floor(x1 * _INV_PI + 0.5)
+    s0, _ = sincos(x0)
+    s1, _ = sincos(x1)
+    y0 = s0 * (1.0 - 2.0 * (n0 - 2.0 * np.floor(0.5 * n0)))  # (-1)^n0 sin(x0)
+    y1 = s1 * (1.0 - 2.0 * (n1 - 2.0 * np.floor(0.5 * n1)))
+    return ABS_COS3_HALF_PERIOD * (n1 - n0) + (y1 - y1 * y1 * y1 / 3.0) - (y0 - y0 * y0 * y0 / 3.0)
+
+
+@njit(cache=True)
+def flapping_power_mean(amp, freq, x0, dt, k_p):
+    """Mean mechanical power of one flapping flipper over a control step, W (SPEC section 4).
+
+    The instantaneous power is ``P = k_P |sigma'|^3 >= 0`` with ``sigma' = 2 pi f A cos(x)`` (rad/s),
+    ``x = Phi + phi`` running from ``x0`` (rad) to ``x0 + 2 pi f dt`` over the step of ``dt`` s with
+    ``A`` (rad) and ``f`` (Hz) held: the quasi-steady foil's hydrodynamic torque ``r_cp k_T sigma'^2``
+    times its flapping rate, never negative (the water is not made to drive the motor back).
+    ``k_p = FlipperParams.power_coefficient``, N m s^3 / rad^3. Exact over the step's phase advance
+    (``abs_cos3_integral``), whole cycles or not: ``k_P (2 pi)^2 f^2 A^3 int |cos x|^3 dx / dt``; 0
+    for ``A = 0`` or ``f = 0``.
+    """
+    x1 = x0 + TWO_PI * freq * dt
+    return k_p * (TWO_PI * TWO_PI) * (amp * amp * amp) * (freq * freq) * abs_cos3_integral(x0, x1) / dt

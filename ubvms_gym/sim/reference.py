@@ -5,7 +5,9 @@ numbers and SPEC sections in the docstrings) rather than from the kernel's trick
 ``np.sin``/``np.cos`` at every RK4 stage (the kernel advances the flapping phases by angle addition
 and uses its own branch-free sine), the thrust models from their formulas, the disturbance types
 evaluated at the stage times. The rotation J(psi) is the one definition in ``physics``
-(``body_to_earth_cs``), evaluated here on arrays through its pure-Python form. ``tests/
+(``body_to_earth_cs``), evaluated here on arrays through its pure-Python form, and so is the flippers'
+step-mean power (``flapping_power_mean``, a closed form of the prescribed flapping, checked against
+quadrature in ``tests/test_flapping.py``). ``tests/
 test_kernel_reference.py`` holds the kernel to this to 1e-12 in positions and velocities.
 
 Slow and allocation-heavy on purpose; not used by the envs.
@@ -20,7 +22,7 @@ import numpy as np
 
 from ubvms_gym.sim.kernel import S_PHASE, S_PREV, S_T
 from ubvms_gym.sim.params import NOMINAL_FLIPPERS, FlipperParams
-from ubvms_gym.sim.physics import body_to_earth_cs
+from ubvms_gym.sim.physics import body_to_earth_cs, flapping_power_mean
 from ubvms_gym.sim.task import POSITION_BOUND, TaskConfig
 
 _AXIS = {"x": 0, "y": 1, "psi": 2, "u": 0, "v": 1, "r": 2}
@@ -170,7 +172,8 @@ def step(
     RK4 steps of ``h = dt / substeps`` with the flapping resolved (thrust and disturbances at the
     stage times); the step-mean thrust by Simpson's rule per substep. Returns the new pose and
     velocity ``eta_nu`` (n, 6), ``phases`` (n, 4), ``f_mean`` (n, 4), ``tau_mean`` (n, 3),
-    ``reward`` (n,) and the flipper ``params`` (n, 4, 4).
+    ``reward`` (n,), the flipper ``params`` (n, 4, 4) and the step-mean flapping power ``p_mean``
+    (n, 4), W.
     """
     fl = NOMINAL_FLIPPERS
     b = fl.allocation_matrix()
@@ -209,4 +212,5 @@ def step(
         "tau_mean": tau_mean,
         "reward": reward(s, before["target"], tau_n, state[:, S_PREV : S_PREV + 3], config),
         "params": params,
+        "p_mean": np.vectorize(flapping_power_mean)(params[..., 0], params[..., 1], angle0, dt, fl.power_coefficient),
     }

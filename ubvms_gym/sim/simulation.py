@@ -77,6 +77,7 @@ class Simulation:
         self.info_d = np.zeros((n, 3))
         self.info_tau = np.zeros((n, 3))
         self.info_f = np.zeros((n, 4))
+        self.info_p = np.zeros((n, 4))
         self.status = np.zeros(n, dtype=np.int64)
         #: The kernel's structures, over the same arrays as the attributes above (which stay the
         #: way to read and write them in place).
