@@ -78,7 +78,7 @@ from ubvms_gym.sim.physics import (
     body_to_earth_cs,
     earth_to_body_cs,
     flapping_gain,
-    flapping_power_mean,
+    flapping_power_terms,
     sincos,
     thrust_fal_terms,
     thrust_flapping_gain,
@@ -120,7 +120,8 @@ F_M1, F_M2, F_IM1, F_IM2, F_IM6 = 45, 46, 47, 48, 49  # m1, m2 and 1/m1, 1/m2, 1
 F_D1, F_D2, F_D6, F_Q1, F_Q2, F_Q6 = 50, 51, 52, 53, 54, 55  # linear and quadratic damping
 F_EFFORT, F_RATE = 56, 57  # the reward's effort |tau_n|^2 and rate |tau_n - tau_n,prev|^2
 F_POWER = 58  # 4: step-mean flapping power of each flipper (W)
-N_FIELDS = 62
+F_SIN0 = 62  # 4: sin(Phi + phi) at the step start (F_SIN holds it at the end after the integration)
+N_FIELDS = 66
 # Stage table ``tab[(stage * 6 + c) * LANES + env]``: kinematic d (c = 0-2) and matched wrench (3-5)
 # at the 2 n_sub + 1 RK4 stage times (stage 0 only when no disturbance varies within a step).
 # Constants ``kc``: substep, thrust-model constants, weight of an end point, B row by row.
@@ -424,7 +425,8 @@ def _integrate_block(lane, tab, m, kc, nsub, varying, model, sqrt_alpha):
 
     In: ``lane`` fields pose, velocity, plant, flipper parameters and start phases; ``tab`` the
     plant disturbances per stage (stage 0 only unless ``varying``). Out: pose, velocity, the final
-    phase (sin, cos) and the step-mean thrusts (Simpson weights over the substeps).
+    phase (sin, cos), the start phase's sine (``F_SIN0``) and the step-mean thrusts (Simpson weights over
+    the substeps).
     ``model`` (0 fal, 1 flapping) and ``sqrt_alpha`` (1: fal's alpha is 0.5) are compile-time
     literals, so each specialisation's env loops are branch-free and vectorise.
     """
@@ -458,6 +460,7 @@ def _integrate_block(lane, tab, m, kc, nsub, varying, model, sqrt_alpha):
         f2 = _force(model, lane[(F_AMP + 2) * L + e], lane[(F_BIAS + 2) * L + e], s2, c2, kf, alpha, delta, fmax, slope, lim)  # fmt: skip
         f3 = _force(model, lane[(F_AMP + 3) * L + e], lane[(F_BIAS + 3) * L + e], s3, c3, kf, alpha, delta, fmax, slope, lim)  # fmt: skip
         lane[F_SIN * L + e], lane[(F_SIN + 1) * L + e], lane[(F_SIN + 2) * L + e], lane[(F_SIN + 3) * L + e] = s0, s1, s2, s3  # fmt: skip
+        lane[F_SIN0 * L + e], lane[(F_SIN0 + 1) * L + e], lane[(F_SIN0 + 2) * L + e], lane[(F_SIN0 + 3) * L + e] = s0, s1, s2, s3  # fmt: skip
         lane[F_COS * L + e], lane[(F_COS + 1) * L + e], lane[(F_COS + 2) * L + e], lane[(F_COS + 3) * L + e] = c0, c1, c2, c3  # fmt: skip
         lane[F_CROT * L + e], lane[(F_CROT + 1) * L + e], lane[(F_CROT + 2) * L + e], lane[(F_CROT + 3) * L + e] = cd0, cd1, cd2, cd3  # fmt: skip
         lane[F_SROT * L + e], lane[(F_SROT + 1) * L + e], lane[(F_SROT + 2) * L + e], lane[(F_SROT + 3) * L + e] = sd0, sd1, sd2, sd3  # fmt: skip
@@ -556,16 +559,19 @@ def _integrate_block(lane, tab, m, kc, nsub, varying, model, sqrt_alpha):
 
 @njit(cache=True)
 def flipper_power(lane, m, dt, k_p):
-    """Step-mean flapping power (W) of each flipper of the block's m envs into ``F_POWER``.
+    """Step-mean flapping power (W) of each flipper of the block's m envs into ``F_POWER``, after
+    ``integrate``.
 
-    ``physics.flapping_power_mean``: exact over the step's phase advance (the flippers' kinematics
-    are prescribed within a step, so no RK4 stage is needed), for both thrust models.
+    ``physics.flapping_power_mean``, exact over the step's phase advance (the flippers' kinematics
+    are prescribed within a step, so no RK4 stage is needed), for both thrust models; with the
+    phases' sines the integration left at the start (``F_SIN0``) and the end (``F_SIN``) of the step.
     """
     L = LANES
     for j in range(4):
         for e in range(m):
             amp, freq, x0 = lane[(F_AMP + j) * L + e], lane[(F_FREQ + j) * L + e], lane[(F_PH0 + j) * L + e]
-            lane[(F_POWER + j) * L + e] = flapping_power_mean(amp, freq, x0, dt, k_p)
+            s0, s1 = lane[(F_SIN0 + j) * L + e], lane[(F_SIN + j) * L + e]
+            lane[(F_POWER + j) * L + e] = flapping_power_terms(amp, freq, x0, dt, k_p, s0, s1)
 
 
 @njit(cache=True, inline="always")

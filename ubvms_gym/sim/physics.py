@@ -202,25 +202,44 @@ _INV_PI = 1.0 / math.pi
 #: ``int |cos x|^3 dx`` over one half period, so the cycle mean of ``|cos|^3`` is ``4 / (3 pi)``.
 ABS_COS3_HALF_PERIOD = 4.0 / 3.0
 
+# The power's functions are inlined in numba IR (``inline="always"``): LLVM does not inline them
+# (too large with their sines), and a call per env keeps the kernel's lane loop from vectorising
+# (82 ns per env-step instead of 20 with the sines, 6 with the kernel's own).
 
-@njit(cache=True)
-def abs_cos3_integral(x0, x1):
-    """``int_{x0}^{x1} |cos x|^3 dx`` (x in rad, ``x1 >= x0``), in closed form.
 
-    On the half period ``|x - n pi| <= pi / 2`` it is ``(-1)^n cos^3 x``, whose antiderivative is
-    ``F(y) = y - y^3 / 3`` of ``y = sin(x - n pi) = (-1)^n sin x``; each whole half period between
-    adds ``4 / 3``. Branch-free (``sincos``, float floors), so a lane loop stays vectorised.
+@njit(cache=True, inline="always")
+def abs_cos3_integral_terms(x0, x1, sin_x0, sin_x1):
+    """``int_{x0}^{x1} |cos x|^3 dx`` (x in rad, ``x1 >= x0``) in closed form, given ``sin(x0)``, ``sin(x1)``.
+
+    On the half period ``|x - n pi| <= pi / 2`` the integrand is ``(-1)^n cos^3 x``, whose
+    antiderivative is ``F(y) = y - y^3 / 3`` of ``y = sin(x - n pi) = (-1)^n sin x``; each whole
+    half period between adds ``4 / 3``. Branch-free (float floors), so a lane loop vectorises.
     """
     n0 = np.floor(x0 * _INV_PI + 0.5)
     n1 = np.floor(x1 * _INV_PI + 0.5)
-    s0, _ = sincos(x0)
-    s1, _ = sincos(x1)
-    y0 = s0 * (1.0 - 2.0 * (n0 - 2.0 * np.floor(0.5 * n0)))  # (-1)^n0 sin(x0)
-    y1 = s1 * (1.0 - 2.0 * (n1 - 2.0 * np.floor(0.5 * n1)))
+    y0 = sin_x0 * (1.0 - 2.0 * (n0 - 2.0 * np.floor(0.5 * n0)))  # (-1)^n0 sin(x0)
+    y1 = sin_x1 * (1.0 - 2.0 * (n1 - 2.0 * np.floor(0.5 * n1)))
     return ABS_COS3_HALF_PERIOD * (n1 - n0) + (y1 - y1 * y1 * y1 / 3.0) - (y0 - y0 * y0 * y0 / 3.0)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
+def abs_cos3_integral(x0, x1):
+    """``int_{x0}^{x1} |cos x|^3 dx`` (x in rad, ``x1 >= x0``); see ``abs_cos3_integral_terms``."""
+    s0, _ = sincos(x0)
+    s1, _ = sincos(x1)
+    return abs_cos3_integral_terms(x0, x1, s0, s1)
+
+
+@njit(cache=True, inline="always")
+def flapping_power_terms(amp, freq, x0, dt, k_p, sin_x0, sin_x1):
+    """``flapping_power_mean`` given ``sin(x0)`` and ``sin(x0 + 2 pi f dt)`` (the kernel's form: its
+    integration has both phases' sines already), W."""
+    x1 = x0 + TWO_PI * freq * dt
+    integral = abs_cos3_integral_terms(x0, x1, sin_x0, sin_x1)
+    return k_p * (TWO_PI * TWO_PI) * (amp * amp * amp) * (freq * freq) * integral / dt
+
+
+@njit(cache=True, inline="always")
 def flapping_power_mean(amp, freq, x0, dt, k_p):
     """Mean mechanical power of one flapping flipper over a control step, W (SPEC section 4).
 
@@ -232,5 +251,6 @@ def flapping_power_mean(amp, freq, x0, dt, k_p):
     (``abs_cos3_integral``), whole cycles or not: ``k_P (2 pi)^2 f^2 A^3 int |cos x|^3 dx / dt``; 0
     for ``A = 0`` or ``f = 0``.
     """
-    x1 = x0 + TWO_PI * freq * dt
-    return k_p * (TWO_PI * TWO_PI) * (amp * amp * amp) * (freq * freq) * abs_cos3_integral(x0, x1) / dt
+    s0, _ = sincos(x0)
+    s1, _ = sincos(x0 + TWO_PI * freq * dt)
+    return flapping_power_terms(amp, freq, x0, dt, k_p, s0, s1)
