@@ -1,6 +1,7 @@
 """Score every entrant on a scenario suite with the same seeds and metrics.
 
     python leaderboard.py --suite test --seeds 10 --out results [--entrants NAME ...] [--models DIR]
+    python leaderboard.py --action-mode flipper --thrust-model flapping ...   (a track: results_flipper_flapping)
 
 Entrants: every baseline (``baselines.available()``) plus each trained agent found under
 ``--models`` (default ``agents/pretrained``). Writes ``LEADERBOARD.md``, ``results.csv``,
@@ -15,6 +16,14 @@ the best classical entrant's cost over the entrant's, aggregated with rliable (I
 stratified-bootstrap 95% interval, probability of improvement over the best classical entrant).
 A model file ``NAME__sK`` is training seed K of configuration ``NAME``: one table row per
 configuration, one score-matrix row per training seed.
+
+Tracks (``Track``): by default each entrant runs with its own env keywords (a baseline in flipper
+mode under ``fal``, a learned agent with its card's), and ``--out`` defaults to ``results``.
+``--action-mode`` / ``--thrust-model`` set one interface for every entrant instead, with its own
+default ``--out`` (``results_<mode>_<model>``); a learned agent trained for another interface is
+skipped with the reason printed and listed in LEADERBOARD.md (refused if named in ``--entrants``).
+A ``flapping`` track adds ``FLAPPING_METRICS`` (mean flipper power, W) to the columns and a
+``flapping_energy`` bar chart.
 """
 
 from __future__ import annotations
@@ -37,12 +46,16 @@ from tqdm import tqdm
 import baselines
 from agents.cards import SEEDED_NAME as SEEDED_NAME
 from agents.cards import configuration
-from ubvms_gym.eval.metrics import METRICS, evaluate
+from ubvms_gym.eval.metrics import FLAPPING_METRICS, METRICS, evaluate
 from ubvms_gym.eval.rollout import run
 from ubvms_gym.io import atomic_save, atomic_write, check_result_folder, result_set, strict_json
 from ubvms_gym.sim import scenarios
+from ubvms_gym.sim.params import THRUST_MODELS
+from ubvms_gym.sim.task import ACTION_MODES
 
 HEADLINE = ("return", "iae", "rms_psi", "chattering", "failure")
+#: Metric name -> (function, "higher" / "lower", unit), as ``METRICS``.
+MetricTable = dict[str, tuple[Callable[[Any], float], str, str]]
 #: The do-nothing entrant: drawn as a reference line, not a bar, so it does not set the scale; the
 #: one baseline that is not a classical entrant of the relative score.
 REFERENCE = "zero"
@@ -74,6 +87,91 @@ class Entrant:
     make_policy: Callable[[Any], Any]
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     source: str = "baseline"
+
+
+@dataclass(frozen=True)
+class Track:
+    """The env interface every entrant runs with; all None is the default track, where each
+    entrant runs with its own keywords (a baseline: the env's defaults; a learned agent: its card's).
+
+    Giving one of the two fills the other with the env's default (``flipper``, ``fal``).
+    """
+
+    action_mode: str | None = None
+    thrust_model: str | None = None
+
+    @property
+    def default(self) -> bool:
+        return self.action_mode is None and self.thrust_model is None
+
+    def env_kwargs(self) -> dict[str, str]:
+        """The env keywords the track sets (none on the default track)."""
+        if self.default:
+            return {}
+        return {
+            "action_mode": self.action_mode or ACTION_MODES[0],
+            "thrust_model": self.thrust_model or THRUST_MODELS[0],
+        }
+
+    @property
+    def name(self) -> str:
+        """``default``, or ``<action mode>_<thrust model>``."""
+        kw = self.env_kwargs()
+        return f"{kw['action_mode']}_{kw['thrust_model']}" if kw else "default"
+
+    @property
+    def out(self) -> Path:
+        """The track's default output folder: ``results``, or ``results_<name>`` beside it."""
+        return ROOT / ("results" if self.default else f"results_{self.name}")
+
+    def metrics(self) -> MetricTable:
+        """``METRICS``, and on a ``flapping`` track ``FLAPPING_METRICS`` after ``flapping_energy``."""
+        flapping = self.env_kwargs().get("thrust_model") == "flapping"
+        table: MetricTable = {}
+        for name, entry in METRICS.items():
+            table[name] = entry
+            if flapping and name == "flapping_energy":
+                table.update(FLAPPING_METRICS)
+        return table
+
+    def headline(self) -> tuple[str, ...]:
+        """The bar charts: ``HEADLINE``, plus ``flapping_energy`` on a ``flapping`` track."""
+        return (*HEADLINE, "flapping_energy") if "flapping_power" in self.metrics() else HEADLINE
+
+
+DEFAULT_TRACK = Track()
+
+
+def on_track(
+    entrants: list[Entrant], track: Track, named: Sequence[str] | None = None
+) -> tuple[list[Entrant], dict[str, str]]:
+    """``(the entrants that run on the track, {skipped name: reason})``.
+
+    Baselines take the track's keywords. A learned agent runs only on a track of its own interface
+    (its card's ``action_mode`` and ``thrust_model``, the env's defaults where absent): its weights
+    map that observation-action interface and no other. One that does not fit is skipped, or, if
+    ``named`` (``--entrants``) names it, refused with a ValueError giving the reason.
+    """
+    kw = track.env_kwargs()
+    if not kw:
+        return entrants, {}
+    kept, skipped = [], {}
+    for e in entrants:
+        if e.source == "baseline":
+            kept.append(Entrant(e.name, e.make_policy, dict(kw), e.source))
+            continue
+        own = {"action_mode": ACTION_MODES[0], "thrust_model": THRUST_MODELS[0], **e.env_kwargs}
+        if all(own[k] == v for k, v in kw.items()):
+            kept.append(Entrant(e.name, e.make_policy, dict(kw), e.source))
+            continue
+        skipped[e.name] = (
+            f"trained with action_mode={own['action_mode']!r}, thrust_model={own['thrust_model']!r}; "
+            f"the track runs action_mode={kw['action_mode']!r}, thrust_model={kw['thrust_model']!r}"
+        )
+    refused = [n for n in (named or ()) if n in skipped]
+    if refused:
+        raise ValueError(f"entrant {refused[0]!r} cannot run on the {track.name} track: {skipped[refused[0]]}")
+    return kept, skipped
 
 
 def baseline_entrants(names: Sequence[str] | None = None) -> list[Entrant]:
@@ -128,9 +226,14 @@ def select(entrants: list[Entrant], names: Sequence[str] | None) -> list[Entrant
 
 
 def score(
-    entrants: list[Entrant], scenario_names: list[str], seeds: list[int], progress: bool = True
+    entrants: list[Entrant],
+    scenario_names: list[str],
+    seeds: list[int],
+    progress: bool = True,
+    metrics: MetricTable = METRICS,
 ) -> tuple[list[dict], dict]:
-    """Run every entrant on every scenario; returns (per-episode rows, trajectories by scenario/entrant)."""
+    """Run every entrant on every scenario; returns (per-episode rows of ``metrics``, trajectories by
+    scenario/entrant)."""
     rows: list[dict[str, Any]] = []
     trajs: dict[str, dict[str, list]] = {s: {} for s in scenario_names}
     jobs = [(e, s) for e in entrants for s in scenario_names]
@@ -138,7 +241,7 @@ def score(
         episodes = _episodes(entrant, scen, seeds)
         trajs[scen][entrant.name] = episodes
         for traj in episodes:
-            rows.append({"entrant": entrant.name, "scenario": scen, "seed": traj.seed, **evaluate(traj)})
+            rows.append({"entrant": entrant.name, "scenario": scen, "seed": traj.seed, **evaluate(traj, metrics)})
     return rows, trajs
 
 
@@ -161,14 +264,14 @@ def check_configurations(names: Sequence[str]) -> None:
         raise ValueError(f"entrant(s) {both} also have seeded models NAME__sK; name every training seed NAME__sK")
 
 
-def aggregate(rows: list[dict]) -> dict[str, dict[str, dict[str, float]]]:
-    """Per configuration (an entrant's training seeds pooled) and metric: mean, std and n over
-    finite episode values (and n_total)."""
+def aggregate(rows: list[dict], metrics: MetricTable = METRICS) -> dict[str, dict[str, dict[str, float]]]:
+    """Per configuration (an entrant's training seeds pooled) and metric of ``metrics``: mean, std
+    and n over finite episode values (and n_total)."""
     out: dict[str, dict[str, dict[str, float]]] = {}
     for name in dict.fromkeys(configuration(r["entrant"])[0] for r in rows):
         mine = [r for r in rows if configuration(r["entrant"])[0] == name]
         out[name] = {}
-        for metric in METRICS:
+        for metric in metrics:
             vals = np.array([r[metric] for r in mine], dtype=float)
             fin = vals[np.isfinite(vals)]
             out[name][metric] = {
@@ -364,25 +467,35 @@ def markdown(
     seeds: list[int],
     sources: dict[str, str],
     rel: dict[str, Any] | None = None,
+    table: MetricTable = METRICS,
+    track: Track = DEFAULT_TRACK,
+    skipped: dict[str, str] | None = None,
 ) -> str:
-    """LEADERBOARD.md: the ranked table (per-metric mean ± std, the relative score's IQM [95% CI]
-    and P(improvement) from ``rel``, see ``relative_summary``), mean return per scenario, metrics."""
+    """LEADERBOARD.md: the ranked table (per-metric mean ± std of ``table``, the relative score's IQM
+    [95% CI] and P(improvement) from ``rel``, see ``relative_summary``), mean return per scenario,
+    metrics; on a track, its keywords and the ``skipped`` entrants with their reasons."""
     order = ranking(agg)
-    metrics = list(METRICS)
-    units = {m: METRICS[m][2] for m in metrics}
-    better = {m: METRICS[m][1] for m in metrics}
+    metrics = list(table)
+    units = {m: table[m][2] for m in metrics}
+    better = {m: table[m][1] for m in metrics}
     head = " | ".join(
         f"{m} ({units[m]}, {'↑' if better[m] == 'higher' else '↓'})"
         if units[m]
         else f"{m} ({'↑' if better[m] == 'higher' else '↓'})"
         for m in metrics
     )
+    on = "" if track.default else f", track `{track.name}`"
     lines = [
-        f"# Leaderboard: suite `{suite}`, seeds {seeds[0]}..{seeds[-1]} ({len(seeds)} per scenario)",
+        f"# Leaderboard: suite `{suite}`, seeds {seeds[0]}..{seeds[-1]} ({len(seeds)} per scenario){on}",
         "",
         "Generated by `python leaderboard.py`; do not edit. Mean ± std over every scenario x seed episode",
         "(n = episodes with a finite value where fewer than all). Ranked by mean return.",
         "",
+    ]
+    if not track.default:
+        kw = ", ".join(f"`{k}={v!r}`" for k, v in track.env_kwargs().items())
+        lines += [f"Track: every entrant runs with {kw}.", ""]
+    lines += [
         f"| rank | entrant | {head} | n | relative score IQM [95% CI] (↑) | P(improvement) (↑) |",
         "|" + "---|" * (len(metrics) + 5),
     ]
@@ -405,21 +518,26 @@ def markdown(
             cells.append(f"{np.mean(vals):.3g}")
         lines.append(f"| `{name}` | " + " | ".join(cells) + " |")
     lines += ["", "Metrics (formulas in `ubvms_gym/eval/metrics.py`):", ""]
-    lines += [f"- `{m}`: {METRICS[m][0].__doc__.splitlines()[0]}" for m in metrics]
+    lines += [f"- `{m}`: {table[m][0].__doc__.splitlines()[0]}" for m in metrics]
     lines += ["", "Entrant sources: " + ", ".join(f"`{k}`: {v}" for k, v in sources.items()), ""]
+    if skipped:
+        lines += ["Not on this track (skipped):", ""]
+        lines += [f"- `{name}`: {reason}" for name, reason in skipped.items()]
+        lines += [""]
     return "\n".join(lines)
 
 
-def write_csv(path: Path, rows: list[dict]) -> None:
-    """One line per episode: entrant (the model), scenario, seed, every metric, relative_score (empty if none)."""
+def write_csv(path: Path, rows: list[dict], metrics: MetricTable = METRICS) -> None:
+    """One line per episode: entrant (the model), scenario, seed, every metric of ``metrics``,
+    relative_score (empty if none)."""
     buf = io.StringIO()
-    writer = csv.DictWriter(buf, fieldnames=["entrant", "scenario", "seed", *METRICS, "relative_score"])
+    writer = csv.DictWriter(buf, fieldnames=["entrant", "scenario", "seed", *metrics, "relative_score"])
     writer.writeheader()
     writer.writerows(rows)
     atomic_write(path, buf.getvalue())
 
 
-def _bar_chart(ax: Any, agg: dict, metric: str) -> None:
+def _bar_chart(ax: Any, agg: dict, metric: str, table: MetricTable = METRICS) -> None:
     """Bars of mean ± std per entrant (best first); the reference entrant as a dashed line or a note."""
     order = ranking(agg)
     shown = [n for n in order if n != REFERENCE] or order
@@ -427,7 +545,7 @@ def _bar_chart(ax: Any, agg: dict, metric: str) -> None:
     stds = [agg[n][metric]["std"] for n in shown]
     ax.bar(range(len(shown)), means, yerr=stds, capsize=3, color="tab:blue")
     ax.set_xticks(range(len(shown)), shown, rotation=20, ha="right")
-    title = f"{metric} ({METRICS[metric][1]} is better), mean ± std"
+    title = f"{metric} ({table[metric][1]} is better), mean ± std"
     if REFERENCE in agg and REFERENCE not in shown:
         ref = agg[REFERENCE][metric]
         lo, hi = ax.get_ylim()
@@ -437,20 +555,20 @@ def _bar_chart(ax: Any, agg: dict, metric: str) -> None:
             ax.legend(fontsize=8, loc="best")
         else:
             title += f"\n{text}, off this scale"
-    unit = METRICS[metric][2]
+    unit = table[metric][2]
     ax.set_ylabel(f"{metric} ({unit})" if unit else metric)
     ax.set_title(title, fontsize=10)
     ax.grid(axis="y", alpha=0.3)
 
 
-def plot_bars(out: Path, agg: dict) -> list[Path]:
-    """``bar_<metric>.png`` for each headline metric, written atomically; returns the paths."""
+def plot_bars(out: Path, agg: dict, track: Track = DEFAULT_TRACK) -> list[Path]:
+    """``bar_<metric>.png`` for each of the track's headline metrics, written atomically; returns the paths."""
     from matplotlib.figure import Figure
 
     paths = []
-    for metric in HEADLINE:
+    for metric in track.headline():
         fig = Figure(figsize=(7, 3.4), layout="tight")
-        _bar_chart(fig.subplots(), agg, metric)
+        _bar_chart(fig.subplots(), agg, metric, track.metrics())
         path = out / f"bar_{metric}.png"
         atomic_save(path, lambda tmp, fig=fig: fig.savefig(tmp, dpi=110, format="png"))
         paths.append(path)
@@ -512,20 +630,33 @@ def plot_examples(out: Path, agg: dict, trajs: dict, top: int = 3) -> Path:
 
 
 def write_results(
-    out: Path, entrants: list[Entrant], rows: list[dict], trajs: dict, suite: str, scen: list[str], seeds: list[int]
+    out: Path,
+    entrants: list[Entrant],
+    rows: list[dict],
+    trajs: dict,
+    suite: str,
+    scen: list[str],
+    seeds: list[int],
+    track: Track = DEFAULT_TRACK,
+    skipped: dict[str, str] | None = None,
 ) -> str:
     """Write the markdown, CSV, JSON and plots into ``out``; returns the markdown.
 
-    The classical entrants of the relative score are the baselines except ``REFERENCE``.
+    The classical entrants of the relative score are the baselines except ``REFERENCE``. On a track
+    the JSON also holds ``track`` (its keywords) and ``skipped`` (name: reason); the default
+    track's JSON is as before.
     """
-    agg = aggregate(rows)
+    table = track.metrics()
+    agg = aggregate(rows, table)
     classical = [e.name for e in entrants if e.source == "baseline" and e.name != REFERENCE]
     rel, scores = relative_summary(rows, classical)
     rows = [{**r, "relative_score": x} for r, x in zip(rows, scores)]
-    md = markdown(agg, rows, suite, seeds, {e.name: e.source for e in entrants}, rel)
+    md = markdown(agg, rows, suite, seeds, {e.name: e.source for e in entrants}, rel, table, track, skipped)
     atomic_write(out / "LEADERBOARD.md", md)
-    write_csv(out / "results.csv", rows)
+    write_csv(out / "results.csv", rows, table)
+    on_track = {} if track.default else {"track": track.env_kwargs(), "skipped": dict(skipped or {})}
     payload = {
+        **on_track,
         "suite": suite,
         "scenarios": scen,
         "seeds": seeds,
@@ -535,7 +666,7 @@ def write_results(
         "episodes": rows,
     }
     atomic_write(out / "results.json", strict_json(payload, indent=1))
-    plot_bars(out, agg)
+    plot_bars(out, agg, track)
     if rel is not None:
         plot_relative_score(out, rel)
     plot_examples(out, agg, trajs)
@@ -566,7 +697,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     parser.add_argument("--scenarios", nargs="+", default=None, help="explicit scenario names (overrides --suite)")
     parser.add_argument("--seeds", type=int, default=10, help="seeds per scenario (0..N-1)")
-    parser.add_argument("--out", type=Path, default=Path("results"), help="output folder")
+    parser.add_argument(
+        "--out", type=Path, default=None, help="output folder (default: results, or results_<mode>_<model> on a track)"
+    )
+    parser.add_argument(
+        "--action-mode",
+        choices=ACTION_MODES,
+        default=None,
+        help="a track: run every entrant in this action mode (default: each entrant's own; the other of the "
+        "two track options then defaults to the env's)",
+    )
+    parser.add_argument(
+        "--thrust-model", choices=THRUST_MODELS, default=None, help="a track: run every entrant under this thrust model"
+    )
     parser.add_argument("--entrants", nargs="+", default=None, help="entrant names (default: all)")
     parser.add_argument(
         "--models", type=Path, default=None, help="folder of trained agents (default agents/pretrained)"
@@ -589,24 +732,32 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.models is not None and not args.models.is_dir():
         parser.error(f"--models {args.models}: no such folder")
     models = args.models or ROOT / "agents" / "pretrained"
+    track = Track(args.action_mode, args.thrust_model)
     try:
         found = agent_entrants(models, allow_pickle=args.allow_pickle) if models.is_dir() else []
-        entrants = select(baseline_entrants() + found, args.entrants)
+        entrants, skipped = on_track(select(baseline_entrants() + found, args.entrants), track, args.entrants)
         check_configurations([e.name for e in entrants])
         load_entrants(entrants)
     except ValueError as exc:
         parser.error(str(exc))
+    out_folder = args.out if args.out is not None else track.out
     try:
-        check_result_folder(args.out, OUTPUTS)
+        check_result_folder(out_folder, OUTPUTS)
     except ValueError as exc:
         parser.error(f"--out {exc}")
+    if not entrants:
+        parser.error(f"no entrant runs on the {track.name} track")
+    for name, reason in skipped.items():
+        print(f"leaderboard: skipping {name} on the {track.name} track: {reason}", file=sys.stderr)
     seeds = list(range(args.seeds))
-    rows, trajs = score(entrants, scen, seeds, progress=not args.no_progress)
+    # The default track calls score as it always has (a wrapper of score with that signature keeps working).
+    extra = {} if track.default else {"metrics": track.metrics()}
+    rows, trajs = score(entrants, scen, seeds, progress=not args.no_progress, **extra)
     suite_name = args.suite if not args.scenarios else "custom"
-    with result_set(args.out, OUTPUTS) as out:
-        md = write_results(out, entrants, rows, trajs, suite_name, scen, seeds)
+    with result_set(out_folder, OUTPUTS) as out:
+        md = write_results(out, entrants, rows, trajs, suite_name, scen, seeds, track, skipped)
         if args.video:
-            write_videos(out, entrants, aggregate(rows), scen[0])
+            write_videos(out, entrants, aggregate(rows, track.metrics()), scen[0])
     print(md)
     return 0
 

@@ -18,7 +18,7 @@ weigh the same samples, and the rule splits exactly over adjacent windows. (A tr
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 
 import numpy as np
 
@@ -204,6 +204,12 @@ def flapping_energy(traj: Trajectory) -> float:
     return float(np.sum(tr.flipper_power) * tr.dt)
 
 
+def mean_flapping_power(traj: Trajectory) -> float:
+    """Mean mechanical power of the four flippers' flapping together, ``flapping_energy / (T dt)`` (W)."""
+    tr = as_trajectory(traj)
+    return flapping_energy(tr) / (tr.steps * tr.dt) if tr.steps else math.nan
+
+
 def chattering(traj: Trajectory) -> float:
     """Total variation of the wrench per second, ``sum_{k>=2} |tau_k - tau_{k-1}|_1 / (T dt)`` (N/s)."""
     tr = as_trajectory(traj)
@@ -233,13 +239,22 @@ METRICS: dict[str, tuple[Callable[[Trajectory], float], str, str]] = {
 }
 
 
-def evaluate(traj: Trajectory) -> dict[str, float]:
-    """Every metric of ``METRICS`` for one trajectory."""
+#: Metrics a flapping track of the leaderboard adds to ``METRICS`` (the default track has no flapping).
+FLAPPING_METRICS: dict[str, tuple[Callable[[Trajectory], float], str, str]] = {
+    "flapping_power": (mean_flapping_power, "lower", "W"),
+}
+
+
+def evaluate(
+    traj: Trajectory, metrics: Mapping[str, tuple[Callable[[Trajectory], float], str, str]] = METRICS
+) -> dict[str, float]:
+    """Every metric of ``metrics`` (default ``METRICS``) for one trajectory."""
     tr = as_trajectory(traj)
-    return {name: fn(tr) for name, (fn, _, _) in METRICS.items()}
+    return {name: fn(tr) for name, (fn, _, _) in metrics.items()}
 
 
 __all__ = [
+    "FLAPPING_METRICS",
     "METRICS",
     "TOLERANCE",
     "Trajectory",
@@ -251,6 +266,7 @@ __all__ = [
     "flapping_energy",
     "iae",
     "max_deviation",
+    "mean_flapping_power",
     "observer_error",
     "observer_max_error",
     "observer_rms_error",
