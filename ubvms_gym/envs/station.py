@@ -143,6 +143,10 @@ class UBVMSStationEnv(gym.Env):
         horizon = self.config.horizon_steps(None)
         max_steps = None if self.config.duration is None else horizon
         self.sim = Simulation(self.config, 1, max_steps=max_steps, horizon=horizon, parallel=False)
+        sim = self.sim
+        # Env 0's rows of the info arrays, viewed once: copying a kept view takes 110 ns, indexing
+        # a new one and copying it 190 ns (per key and step, of a step of about 11 us).
+        self._info_rows = (sim.info_err[0], sim.info_d[0], sim.info_tau[0], sim.info_f[0], sim.info_p[0])
         self._action = np.zeros((1, adim))
         self._stream_ready = False
         self._renderer: Any = None
@@ -174,12 +178,13 @@ class UBVMSStationEnv(gym.Env):
 
     def _info(self) -> dict[str, Any]:
         sim = self.sim
+        err, dist, tau, forces, power = self._info_rows
         return {
-            "pose_error": sim.info_err[0].copy(),
-            "disturbance": sim.info_d[0].copy(),
-            "wrench": sim.info_tau[0].copy(),
-            "flipper_forces": sim.info_f[0].copy(),
-            "flipper_power": sim.info_p[0].copy(),
+            "pose_error": err.copy(),
+            "disturbance": dist.copy(),
+            "wrench": tau.copy(),
+            "flipper_forces": forces.copy(),
+            "flipper_power": power.copy(),
             "time": float(sim.state[0, K.S_T]),
             "diverged": bool(sim.diverged[0]),
         }
