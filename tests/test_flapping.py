@@ -240,3 +240,24 @@ def test_power_constants_follow_the_documented_formulas() -> None:
 def test_bad_power_parameters_name_the_key(overrides: dict, message: str) -> None:
     with pytest.raises(ValueError, match=message.replace("(", r"\(").replace(")", r"\)").replace("[", r"\[")):
         FlipperParams.from_dict(overrides)
+
+
+@pytest.mark.parametrize("how", ["pickle", "deepcopy"])
+def test_a_pickled_or_copied_env_reports_its_own_info(how: str) -> None:
+    # The single env keeps views of its info rows; a copy must view its own arrays, not stale ones.
+    import copy
+
+    import cloudpickle
+
+    env = gym.make("UBVMS-Station-v0", thrust_model="flapping")
+    env.reset(seed=2)
+    env.step(_action(CYCLE_CASES))
+    twin = cloudpickle.loads(cloudpickle.dumps(env)) if how == "pickle" else copy.deepcopy(env)
+    slow = [(0.1, 0.5, 0.0, 0.2)] * 4
+    *_, mine = env.step(_action(CYCLE_CASES))
+    *_, theirs = twin.step(_action(slow))
+    sim = twin.unwrapped.sim
+    for key, array in (("flipper_power", sim.info_p), ("flipper_forces", sim.info_f), ("pose_error", sim.info_err)):
+        np.testing.assert_array_equal(theirs[key], array[0])
+    np.testing.assert_array_equal(mine["flipper_power"], env.unwrapped.sim.info_p[0])  # untouched by the twin
+    assert np.abs(theirs["flipper_power"] - mine["flipper_power"]).max() > 1.0  # and the two differ

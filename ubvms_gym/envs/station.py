@@ -143,10 +143,7 @@ class UBVMSStationEnv(gym.Env):
         horizon = self.config.horizon_steps(None)
         max_steps = None if self.config.duration is None else horizon
         self.sim = Simulation(self.config, 1, max_steps=max_steps, horizon=horizon, parallel=False)
-        sim = self.sim
-        # Env 0's rows of the info arrays, viewed once: copying a kept view takes 110 ns, indexing
-        # a new one and copying it 190 ns (per key and step, of a step of about 11 us).
-        self._info_rows = (sim.info_err[0], sim.info_d[0], sim.info_tau[0], sim.info_f[0], sim.info_p[0])
+        self._view_info_rows()
         self._action = np.zeros((1, adim))
         self._stream_ready = False
         self._renderer: Any = None
@@ -175,6 +172,17 @@ class UBVMSStationEnv(gym.Env):
         if self.render_mode == "human":
             self.render()
         return sim.obs[0].copy(), float(sim.rew[0]), bool(sim.term[0]), bool(sim.trunc[0]), self._info()
+
+    def _view_info_rows(self) -> None:
+        # Env 0's rows of the info arrays, viewed once: copying a kept view takes 110 ns, indexing
+        # a new one and copying it 190 ns (per key and step, of a step of about 11 us).
+        sim = self.sim
+        self._info_rows = (sim.info_err[0], sim.info_d[0], sim.info_tau[0], sim.info_f[0], sim.info_p[0])
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        # NumPy pickles (and deep-copies) a view as an array of its own: view the new arrays' rows.
+        self.__dict__.update(state)
+        self._view_info_rows()
 
     def _info(self) -> dict[str, Any]:
         sim = self.sim
