@@ -201,10 +201,11 @@ def thrust_flapping_gain(gain, cos_phase, lim):
 _INV_PI = 1.0 / math.pi
 #: ``int |cos x|^3 dx`` over one half period, so the cycle mean of ``|cos|^3`` is ``4 / (3 pi)``.
 ABS_COS3_HALF_PERIOD = 4.0 / 3.0
+_THIRD = 1.0 / 3.0  # a product, not a division, in the lane loop
 
 # The power's functions are inlined in numba IR (``inline="always"``): LLVM does not inline them
 # (too large with their sines), and a call per env keeps the kernel's lane loop from vectorising
-# (82 ns per env-step instead of 20 with the sines, 6 with the kernel's own).
+# (82 ns per env-step instead of 20 with their own sines, 6 with the kernel's).
 
 
 @njit(cache=True, inline="always")
@@ -219,7 +220,7 @@ def abs_cos3_integral_terms(x0, x1, sin_x0, sin_x1):
     n1 = np.floor(x1 * _INV_PI + 0.5)
     y0 = sin_x0 * (1.0 - 2.0 * (n0 - 2.0 * np.floor(0.5 * n0)))  # (-1)^n0 sin(x0)
     y1 = sin_x1 * (1.0 - 2.0 * (n1 - 2.0 * np.floor(0.5 * n1)))
-    return ABS_COS3_HALF_PERIOD * (n1 - n0) + (y1 - y1 * y1 * y1 / 3.0) - (y0 - y0 * y0 * y0 / 3.0)
+    return ABS_COS3_HALF_PERIOD * (n1 - n0) + (y1 - y1 * y1 * y1 * _THIRD) - (y0 - y0 * y0 * y0 * _THIRD)
 
 
 @njit(cache=True, inline="always")
@@ -236,7 +237,8 @@ def flapping_power_terms(amp, freq, x0, dt, k_p, sin_x0, sin_x1):
     integration has both phases' sines already), W."""
     x1 = x0 + TWO_PI * freq * dt
     integral = abs_cos3_integral_terms(x0, x1, sin_x0, sin_x1)
-    return k_p * (TWO_PI * TWO_PI) * (amp * amp * amp) * (freq * freq) * integral / dt
+    # The step's constant first, so that a loop over envs divides once (LLVM hoists it).
+    return (k_p * (TWO_PI * TWO_PI) / dt) * (amp * amp * amp) * (freq * freq) * integral
 
 
 @njit(cache=True, inline="always")
