@@ -108,7 +108,8 @@ class UBVMSStationEnv(gym.Env):
     ## Info
     ``pose_error`` (true earth-frame x, y, psi error, m, m, rad), ``disturbance`` (true kinematic d,
     earth, m/s, m/s, rad/s), ``wrench`` (step-mean flipper wrench, N, N, N m), ``flipper_forces``
-    (step-mean thrust per flipper, N), ``time`` (s), ``diverged``.
+    (step-mean thrust per flipper, N), ``flipper_power`` (step-mean flapping power per flipper, W;
+    docs/env.md "The flapping model"), ``time`` (s), ``diverged``.
     ``flipper_params`` (16,): the flipper parameters applied over the step, laid out as the flipper
     action (A rad, f Hz, phi rad, theta rad at ``4 i + k``), in wrench mode those the thrust
     inversion chose; zeros after a reset.
@@ -145,6 +146,7 @@ class UBVMSStationEnv(gym.Env):
         horizon = self.config.horizon_steps(None)
         max_steps = None if self.config.duration is None else horizon
         self.sim = Simulation(self.config, 1, max_steps=max_steps, horizon=horizon, parallel=False)
+        self._view_info_rows()
         self._action = np.zeros((1, adim))
         self._stream_ready = False
         self._renderer: Any = None
@@ -174,14 +176,27 @@ class UBVMSStationEnv(gym.Env):
             self.render()
         return sim.obs[0].copy(), float(sim.rew[0]), bool(sim.term[0]), bool(sim.trunc[0]), self._info()
 
+    def _view_info_rows(self) -> None:
+        # Env 0's rows of the info arrays, viewed once: copying a kept view takes 110 ns, indexing
+        # a new one and copying it 190 ns (per key and step, of a step of about 11 us).
+        sim = self.sim
+        self._info_rows = (sim.info_err[0], sim.info_d[0], sim.info_tau[0], sim.info_f[0], sim.info_p[0], sim.cmd[0])
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        # NumPy pickles (and deep-copies) a view as an array of its own: view the new arrays' rows.
+        self.__dict__.update(state)
+        self._view_info_rows()
+
     def _info(self) -> dict[str, Any]:
         sim = self.sim
+        err, dist, tau, forces, power, gait = self._info_rows
         return {
-            "pose_error": sim.info_err[0].copy(),
-            "disturbance": sim.info_d[0].copy(),
-            "wrench": sim.info_tau[0].copy(),
-            "flipper_params": sim.cmd[0].copy(),
-            "flipper_forces": sim.info_f[0].copy(),
+            "pose_error": err.copy(),
+            "disturbance": dist.copy(),
+            "wrench": tau.copy(),
+            "flipper_params": gait.copy(),
+            "flipper_forces": forces.copy(),
+            "flipper_power": power.copy(),
             "time": float(sim.state[0, K.S_T]),
             "diverged": bool(sim.diverged[0]),
         }

@@ -158,6 +158,7 @@ class UBVMSStationVectorEnv(VectorEnv):
             "wrench": sim.info_tau.copy(),
             "flipper_params": sim.cmd.copy(),
             "flipper_forces": sim.info_f.copy(),
+            "flipper_power": sim.info_p.copy(),
             "time": sim.state[:, K.S_T].copy(),
             "diverged": sim.diverged.copy(),
         }

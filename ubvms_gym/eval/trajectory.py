@@ -31,6 +31,8 @@ class Trajectory:
         flipper_forces: (T, 4) step-mean flipper thrusts (N), order FR, FL, RL, RR.
         action: (T, action_dim) the actions sent to the env.
         reward: (T,) the env's rewards.
+        flipper_power: (T, 4) step-mean flapping power of each flipper (W), order FR, FL, RL, RR;
+            None in a trajectory recorded before it existed.
         flipper_params: (T, 16) the gait applied over step k, ``info["flipper_params"]``: (A rad,
             f Hz, phi rad, theta rad) of flipper i at ``4 i + (0, 1, 2, 3)``, order FR, FL, RL, RR
             (in wrench mode those the thrust inversion chose). None in a trajectory recorded or
@@ -72,6 +74,7 @@ class Trajectory:
     scenario: str = ""
     seed: int | None = None
     policy_data: dict[str, np.ndarray] = field(default_factory=dict)
+    flipper_power: np.ndarray | None = None
     flipper_params: np.ndarray | None = None
 
     @property
