@@ -261,3 +261,37 @@ def test_a_pickled_or_copied_env_reports_its_own_info(how: str) -> None:
         np.testing.assert_array_equal(theirs[key], array[0])
     np.testing.assert_array_equal(mine["flipper_power"], env.unwrapped.sim.info_p[0])  # untouched by the twin
     assert np.abs(theirs["flipper_power"] - mine["flipper_power"]).max() > 1.0  # and the two differ
+
+
+def test_known_loophole_a_phase_reset_every_step_keeps_the_thrust_on_its_crest() -> None:
+    """Pins the loophole docs/env.md names ("the phase may jump"): the phase action is added anew
+    each step, so re-centring every step on the crest of cos^2 nearly doubles the mean thrust (and
+    the power with it). Hand values: g = 2 f_max = 20 N at full A, f and bias; a step advances the
+    phase by a = 2 pi f dt = 0.2 pi, so a crest-centred step's mean is g (1/2 + sin(a) / (2 a)) =
+    19.35 N and a fixed phase's ripple period (5 steps) averages g / 2 = 10 N; the power is
+    k_P (2 pi f A)^3 times the mean of |cos|^3 over the same phases (quad)."""
+    from ubvms_gym.sim import kernel as K
+
+    env = gym.make_vec("UBVMS-Station-v0", num_envs=1, vectorization_mode="vector_entry_point",
+                       thrust_model="flapping", disturbances=[], max_episode_steps=40)  # fmt: skip
+    sim, adv = env.unwrapped.sim, 2 * math.pi * 2.0 * 0.05
+    crest = 20.0 * (0.5 + math.sin(adv) / (2 * adv))
+    for jump in (False, True):
+        env.reset(seed=0)
+        thrust, power = [], []
+        for _ in range(20):
+            a = np.zeros((1, 16))
+            a[0, 0::4] = a[0, 1::4] = a[0, 3::4] = 1.0  # full amplitude, frequency and bias
+            if jump:  # the phase that puts this step's middle on the crest, as an action in [-1, 1]
+                a[0, 2::4] = np.angle(np.exp(1j * (-adv / 2 - sim.state[0, K.S_PHASE : K.S_PHASE + 4]))) / math.pi
+            _, _, _, _, info = env.step(a)
+            thrust.append(info["flipper_forces"][0, 0])
+            power.append(info["flipper_power"][0, 0])
+        if jump:
+            np.testing.assert_allclose(thrust, crest, rtol=1e-3)
+        else:
+            assert np.mean(thrust) == pytest.approx(10.0, rel=1e-3) and min(thrust) < 1.0 < 17.0 < max(thrust)
+        share = quad(lambda x: abs(math.cos(x)) ** 3, -adv / 2, adv / 2)[0] / adv if jump else 4 / (3 * math.pi)
+        peak = NOMINAL_FLIPPERS.power_coefficient * (2 * math.pi * 2.0 * math.radians(30.0)) ** 3
+        assert np.mean(power) == pytest.approx(share * peak, rel=1e-9)
+    env.close()
