@@ -56,12 +56,17 @@ def _files(tmp_path: Path, space: dict[str, Any] | None = None) -> tuple[Path, P
     return hp, sp
 
 
+#: Seconds without a heartbeat (every 1 s) before a trial counts as dead. 3 s was too short on a
+#: loaded machine (two full suites at once): a live worker's trial went stale and the study broke.
+GRACE = "8"
+
+
 def _cmd(tmp_path: Path, storage: str, study: str, *extra: str, files: bool = True) -> list[str]:
     hp, sp = _files(tmp_path)
     return [
         sys.executable, "-m", "agents.sweep", "--study", study, "--storage", storage, "--algo", "ppo", "--residual",
         *(["--hyperparams", str(hp), "--space", str(sp)] if files else []), "--eval-freq", "384",
-        "--out", str(tmp_path / "out"), "--heartbeat-interval", "1", "--grace-period", "3", "--no-progress", *extra,
+        "--out", str(tmp_path / "out"), "--heartbeat-interval", "1", "--grace-period", GRACE, "--no-progress", *extra,
     ]  # fmt: skip
 
 
