@@ -235,6 +235,7 @@ def test_power_constants_follow_the_documented_formulas() -> None:
         ({"r_cp": "0.15"}, "flipper parameter 'r_cp' must be a number, got '0.15'"),
         ({"r_cp": math.nan}, "flipper parameter 'r_cp'"),
         ({"r_cop": 0.15}, "unknown flipper parameter(s) ['r_cop']"),
+        ({"bias_max": 3.2}, "flipper parameter 'bias_max' must be < 1.5708, got 3.2"),
     ],
 )
 def test_bad_power_parameters_name_the_key(overrides: dict, message: str) -> None:

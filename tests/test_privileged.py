@@ -120,3 +120,12 @@ def test_headroom_privileged_only_adds_its_section_and_keeps_the_oracle_rows(tmp
     assert exc.value.code == 2
     with pytest.raises(SystemExit, match="no recorded head-room run"):
         headroom.main(["--results", str(tmp_path), "--out", str(tmp_path / "none"), "--privileged-only"])
+
+
+def test_headroom_flags_an_episode_where_the_causal_controller_beats_the_oracle() -> None:
+    rows = [{"scenario": "a", "seed": 0, "ceiling": 2.0}, {"scenario": "a", "seed": 1, "ceiling": 1.5}]
+    priv = [
+        {"scenario": "a", "seed": 0, "hold_score": 1.2, "rate_score": 1.9},  # below the ceiling
+        {"scenario": "a", "seed": 1, "hold_score": 1.4, "rate_score": 1.6},  # rate beats it
+    ]
+    assert headroom.beaten(priv, rows) == [("a", 1, 1.6, 1.5)]

@@ -100,7 +100,7 @@ class FlipperParams:
             ``2 f_max``.
         amp_max: largest flapping amplitude A, rad (30 deg).
         freq_max: largest flapping frequency f, Hz.
-        bias_max: largest bias theta, rad.
+        bias_max: largest bias theta, rad, in (0, pi/2).
         r_cp: centre of pressure of a flipper's hydrodynamic force, m from its hinge: the arm of the
             torque its flapping works against (the power model, SPEC section 4). An assumption: a
             rectangular foil of span 0.2 m (a quarter of the 0.8 m hull) whose blade elements load
@@ -118,7 +118,9 @@ class FlipperParams:
     f_max: Positive = 10.0
     amp_max: Positive = math.radians(30.0)
     freq_max: Positive = 2.0
-    bias_max: Positive = 1.0
+    # Below pi/2: sin(theta) must grow with |theta| over the whole range, or k_T and k_P turn negative
+    # (and at pi they divide by zero).
+    bias_max: Annotated[Number, Field(gt=0.0, lt=math.pi / 2)] = 1.0
     r_cp: Positive = 0.15
     unknown_keys: ClassVar[str] = "unknown flipper parameter(s) {keys}; valid: {valid}"
     key_label: ClassVar[str] = "flipper parameter"
