@@ -160,9 +160,11 @@ def beaten(priv_rows: list[dict[str, Any]], rows: list[dict[str, Any]]) -> list[
     return out
 
 
-def privileged_markdown(priv: dict[str, Any], oracle: dict[str, Any], rows: list[dict[str, Any]]) -> str:
-    """The section on the privileged causal controller, beside the oracle's medians (``rows``: the
-    oracle's episodes, to flag those where the causal controller beats its local optimum)."""
+def privileged_markdown(
+    priv: dict[str, Any], oracle: dict[str, Any], flagged: list[tuple[str, int, float, float]]
+) -> str:
+    """The section on the privileged causal controller, beside the oracle's medians, with the
+    ``flagged`` episodes (``beaten``) where it beats the oracle's local optimum."""
     o = priv["summary"]["overall"]
     lines = [
         "",
@@ -184,7 +186,7 @@ def privileged_markdown(priv: dict[str, Any], oracle: dict[str, Any], rows: list
     for scen, s in priv["summary"]["scenarios"].items():
         ceiling = oracle["scenarios"].get(scen, {}).get("median", float("nan"))
         lines.append(f"| {scen} | {s['hold']:.3f} | {s['rate']:.3f} | {ceiling:.3f} |")
-    for scen, seed, score, ceiling in beaten(priv["episodes"], rows):
+    for scen, seed, score, ceiling in flagged:
         lines += ["", f"**The oracle's optimum is local:** in {scen} seed {seed} the causal controller scores "
                   f"{score:.3f}, above the oracle's ceiling {ceiling:.3f}."]  # fmt: skip
     return "\n".join(lines) + "\n"
@@ -263,12 +265,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     refs = reference_costs(results)
     command = shlex.join(["python", "headroom.py", *argv])
     if args.privileged_only:
-        return privileged_only(args.out, refs, command)
+        return privileged_only(args.out, refs, args.results, command)
     scens = args.scenarios or results["scenarios"]
     jobs = [(sc, s) for sc in scens for s in args.seeds]
-    missing = [j for j in jobs if j not in refs]
-    if missing:
-        raise SystemExit(f"{args.results / 'results.json'} has no best-classical episode for {missing[:3]}")
+    _check_refs(jobs, refs, args.results)
     rows = [episode_headroom(sc, s, *refs[(sc, s)], args.starts, settings)
             for sc, s in tqdm(jobs, desc="oracle", unit="episode", disable=args.no_progress, file=sys.stderr)]  # fmt: skip
     write(args.out, rows, settings, command, privileged(jobs, refs, command))
@@ -283,15 +283,19 @@ def privileged(
     return {"summary": summarise_privileged(rows), "command": command, "episodes": rows}
 
 
-def privileged_only(out: Path, refs: dict[tuple[str, int], tuple[str, float]], command: str) -> int:
+def _check_refs(jobs: Sequence[tuple[str, int]], refs: dict[tuple[str, int], tuple[str, float]], results: Path,
+                of: str = "") -> None:  # fmt: skip
+    """Exit naming the first episodes of ``jobs`` the leaderboard run ``results`` has no reference for."""
+    missing = [j for j in jobs if j not in refs]
+    if missing:
+        raise SystemExit(f"{results / 'results.json'} has no best-classical episode for {missing[:3]}{of}")
+
+
+def privileged_only(out: Path, refs: dict[tuple[str, int], tuple[str, float]], results: Path, command: str) -> int:
     """Recompute the privileged section on the episodes of ``out``'s recorded oracle run; rewrite the set."""
     record = _recorded(out)
     jobs = [(r["scenario"], int(r["seed"])) for r in record["episodes"]]
-    missing = [j for j in jobs if j not in refs]
-    if missing:
-        raise SystemExit(
-            f"the --results run has no best-classical episode for {missing[:3]} of {out / 'headroom.json'}"
-        )
+    _check_refs(jobs, refs, results, f" (episodes of {out / 'headroom.json'})")
     write(
         out,
         record["episodes"],
@@ -311,8 +315,9 @@ def write(out: Path, rows: list[dict[str, Any]], settings: OracleSettings, comma
         text = markdown(summary, rows, settings, command)
         if priv is not None:
             record["privileged"] = priv
-            text += privileged_markdown(priv, summary, rows)
-            for scen, seed, score, ceiling in beaten(priv["episodes"], rows):
+            flagged = beaten(priv["episodes"], rows)
+            text += privileged_markdown(priv, summary, flagged)
+            for scen, seed, score, ceiling in flagged:
                 print(f"warning: in {scen} seed {seed} the privileged causal controller ({score:.3f}) beats "
                       f"the oracle's local optimum ({ceiling:.3f}); more --maxiter or --starts may find more")  # fmt: skip
         (stage / "headroom.json").write_text(strict_json(record, indent=1))

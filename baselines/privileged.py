@@ -28,6 +28,7 @@ from baselines.controllers import resolve_config
 from baselines.mpc import DOBCMPCGains, MPCController
 from ubvms_gym.eval.rollout import rollout
 from ubvms_gym.eval.trajectory import Trajectory
+from ubvms_gym.sim.physics import earth_to_body_cs
 
 ENV_ID = "UBVMS-Station-v0"
 
@@ -59,10 +60,8 @@ class PrivilegedMPC(MPCController):
             raise RuntimeError("PrivilegedMPC.feed must run (as the rollout's on_step) before every predict")
         c, s = np.cos(obs[:, 2]), np.sin(obs[:, 2])
         for out, w in ((dh, self._d), (dd, self._d_dot if self.rate else np.zeros_like(self._d))):
-            # J(psi)^T w: earth to body frame, the rotation the observer's estimate takes in _prepare.
-            out[:, 0] = c * w[:, 0] + s * w[:, 1]
-            out[:, 1] = -s * w[:, 0] + c * w[:, 1]
-            out[:, 2] = w[:, 2]
+            # J(psi)^T w, the rotation the observer's estimate takes in _prepare (physics' own, row-wise).
+            out[:, 0], out[:, 1], out[:, 2] = earth_to_body_cs(c, s, w[:, 0], w[:, 1], w[:, 2])
 
 
 def run_privileged(

@@ -38,6 +38,8 @@ PolicyLike = Union["PolicyPredictor", Callable[[np.ndarray], np.ndarray], None]
 StepCallback = Callable[[int, np.ndarray, dict[str, Any]], None]
 #: Policy attributes recorded per step by default (when the policy has them).
 RECORD: tuple[str, ...] = ("d_hat",)
+#: Info keys recorded per step into the ``Trajectory``'s step fields of the same names, (T, ...).
+STEP_INFO = ("wrench", "flipper_forces", "flipper_power", "flipper_params")
 
 
 class Policy(Protocol):
@@ -71,8 +73,7 @@ class _Batch:
             self.horizon = int(spec_limit or self.config.horizon_steps(None))
 
     def _info(self, info: dict[str, Any]) -> dict[str, np.ndarray]:
-        keys = ("pose_error", "disturbance", "wrench", "flipper_forces", "flipper_power", "time", "diverged")
-        keys += ("flipper_params",)
+        keys = ("pose_error", "disturbance", "time", "diverged", *STEP_INFO)
         if self.vector:
             return {k: np.asarray(info[k]) for k in keys}
         return {k: np.asarray(info[k])[None] for k in keys}
@@ -131,10 +132,7 @@ def _episodes(
     n, sim = b.n, b.sim
     obs, info = b.reset(seeds)
     samples: dict[str, list[np.ndarray]] = {k: [] for k in ("obs", "pose", "pose_error", "disturbance", "t")}
-    steps: dict[str, list[np.ndarray]] = {
-        k: [] for k in ("wrench", "flipper_forces", "flipper_power", "action", "reward")
-    }
-    steps["flipper_params"] = []
+    steps: dict[str, list[np.ndarray]] = {k: [] for k in (*STEP_INFO, "action", "reward")}
     data: dict[str, list[np.ndarray]] = {}
 
     def sample(obs: np.ndarray, info: dict[str, np.ndarray]) -> None:
@@ -163,9 +161,8 @@ def _episodes(
         sample(obs, info)
         if on_step is not None:
             on_step(k + 1, obs, info)
-        for key in ("wrench", "flipper_forces", "flipper_power"):
+        for key in STEP_INFO:
             steps[key].append(np.array(info[key], dtype=np.float64))
-        steps["flipper_params"].append(np.array(info["flipper_params"], dtype=np.float64))
         steps["action"].append(action.astype(np.float64))
         steps["reward"].append(rew.astype(np.float64))
         done = (term | trunc) & active
