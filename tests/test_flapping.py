@@ -264,35 +264,86 @@ def test_a_pickled_or_copied_env_reports_its_own_info(how: str) -> None:
     assert np.abs(theirs["flipper_power"] - mine["flipper_power"]).max() > 1.0  # and the two differ
 
 
-def test_known_loophole_a_phase_reset_every_step_keeps_the_thrust_on_its_crest() -> None:
-    """Pins the loophole docs/env.md names ("the phase may jump"): the phase action is added anew
-    each step, so re-centring every step on the crest of cos^2 nearly doubles the mean thrust (and
-    the power with it). Hand values: g = 2 f_max = 20 N at full A, f and bias; a step advances the
-    phase by a = 2 pi f dt = 0.2 pi, so a crest-centred step's mean is g (1/2 + sin(a) / (2 a)) =
-    19.35 N and a fixed phase's ripple period (5 steps) averages g / 2 = 10 N; the power is
-    k_P (2 pi f A)^3 times the mean of |cos|^3 over the same phases (quad)."""
+@pytest.mark.parametrize(
+    ("freq", "prev", "commanded", "reached", "f_eff"),
+    [
+        (1.0, 0.0, 0.1 * math.pi, 0.1 * math.pi, 2.0),  # ahead, within what freq_max allows
+        (1.0, 0.0, 0.3 * math.pi, 0.1 * math.pi, 2.0),  # ahead, capped at f_eff = freq_max
+        (1.0, 0.0, -0.05 * math.pi, -0.05 * math.pi, 0.5),  # behind, the fin slows
+        (1.0, 0.0, -0.5 * math.pi, -0.1 * math.pi, 0.0),  # behind, capped at f_eff = 0: held still
+        (1.0, 0.9 * math.pi, -0.95 * math.pi, math.pi, 2.0),  # the shorter way round is ahead, past pi
+        (2.0, 0.25 * math.pi, 0.5 * math.pi, 0.25 * math.pi, 2.0),  # at freq_max nothing ahead is reachable
+        (2.0, 0.25 * math.pi, 0.25 * math.pi, 0.25 * math.pi, 2.0),  # held
+    ],
+)
+def test_phase_step_moves_the_offset_only_as_fast_as_the_fin_can_flap(
+    freq: float, prev: float, commanded: float, reached: float, f_eff: float
+) -> None:
+    """Hand values at dt = 0.05 s, freq_max = 2 Hz: a step moves the offset by d within
+    [-2 pi f dt, 2 pi (freq_max - f) dt] (= [-0.1 pi, 0.1 pi] at f = 1 Hz), f_eff = f + d / (2 pi dt)."""
+    from ubvms_gym.sim.physics import phase_step
+
+    got = phase_step(prev, commanded, freq, FL.freq_max, DT)
+    assert got == pytest.approx((reached, f_eff), abs=1e-12)
+
+
+def test_a_phase_reset_every_step_no_longer_keeps_the_thrust_on_its_crest() -> None:
+    """The loophole of an added-anew phase, closed: the phase is continuous (docs/env.md "The phase
+    is continuous"). A policy that commands, every step, the offset that would centre the step on the
+    crest of cos^2 gets it on the episode's first step only (the gait starts where it is commanded):
+    g (1/2 + sin(a) / (2 a)) = 19.35 N with g = 2 f_max = 20 N at full A, f and bias and the step's
+    advance a = 2 pi f dt = 0.2 pi. From then on each command lies a behind the offset reached, so
+    the fin can only hold still (f_eff = 0): no thrust, no power. A fixed phase keeps its ripple's
+    mean of g / 2 = 10 N for k_P (2 pi f A)^3 4 / (3 pi) W."""
     from ubvms_gym.sim import kernel as K
 
     env = gym.make_vec("UBVMS-Station-v0", num_envs=1, vectorization_mode="vector_entry_point",
                        thrust_model="flapping", disturbances=[], max_episode_steps=40)  # fmt: skip
     sim, adv = env.unwrapped.sim, 2 * math.pi * 2.0 * 0.05
     crest = 20.0 * (0.5 + math.sin(adv) / (2 * adv))
+    peak = NOMINAL_FLIPPERS.power_coefficient * (2 * math.pi * 2.0 * math.radians(30.0)) ** 3
     for jump in (False, True):
         env.reset(seed=0)
         thrust, power = [], []
         for _ in range(20):
             a = np.zeros((1, 16))
             a[0, 0::4] = a[0, 1::4] = a[0, 3::4] = 1.0  # full amplitude, frequency and bias
-            if jump:  # the phase that puts this step's middle on the crest, as an action in [-1, 1]
+            if jump:  # the offset that would put this step's middle on the crest, as an action in [-1, 1]
                 a[0, 2::4] = np.angle(np.exp(1j * (-adv / 2 - sim.state[0, K.S_PHASE : K.S_PHASE + 4]))) / math.pi
             _, _, _, _, info = env.step(a)
             thrust.append(info["flipper_forces"][0, 0])
             power.append(info["flipper_power"][0, 0])
         if jump:
-            np.testing.assert_allclose(thrust, crest, rtol=1e-3)
+            assert thrust[0] == pytest.approx(crest, rel=1e-3)
+            np.testing.assert_allclose(thrust[1:], 0.0, atol=1e-9)
+            np.testing.assert_allclose(power[1:], 0.0, atol=1e-9)
         else:
             assert np.mean(thrust) == pytest.approx(10.0, rel=1e-3) and min(thrust) < 1.0 < 17.0 < max(thrust)
-        share = quad(lambda x: abs(math.cos(x)) ** 3, -adv / 2, adv / 2)[0] / adv if jump else 4 / (3 * math.pi)
-        peak = NOMINAL_FLIPPERS.power_coefficient * (2 * math.pi * 2.0 * math.radians(30.0)) ** 3
-        assert np.mean(power) == pytest.approx(share * peak, rel=1e-9)
+            assert np.mean(power) == pytest.approx(4 / (3 * math.pi) * peak, rel=1e-9)
+    env.close()
+
+
+def test_the_flapping_phase_never_jumps_nor_runs_backward_or_too_fast() -> None:
+    """Under random flipper actions, each flipper's phase Phi + phi (carrier plus offset reached)
+    advances every step by 2 pi f_eff dt with 0 <= f_eff <= freq_max, and the offset reached is the
+    one ``info["flipper_params"]`` reports."""
+    from ubvms_gym.sim import kernel as K
+
+    env = gym.make_vec("UBVMS-Station-v0", num_envs=8, vectorization_mode="vector_entry_point",
+                       thrust_model="flapping", disturbances=[])  # fmt: skip
+    sim = env.unwrapped.sim
+    env.reset(seed=3)
+    rng = np.random.default_rng(3)
+    total = None
+    advances = []
+    for _ in range(60):
+        *_, info = env.step(rng.uniform(-1.0, 1.0, (8, 16)))
+        now = sim.state[:, K.S_PHASE : K.S_PHASE + 4] + sim.state[:, K.S_OFFSET : K.S_OFFSET + 4]
+        np.testing.assert_array_equal(info["flipper_params"][:, 2::4], sim.state[:, K.S_OFFSET : K.S_OFFSET + 4])
+        if total is not None:
+            advances.append(np.remainder(now - total + 1e-12, 2 * math.pi) - 1e-12)
+        total = now
+    advances = np.array(advances)
+    assert advances.min() >= -1e-9 and advances.max() <= 2 * math.pi * FL.freq_max * DT + 1e-9
+    assert (advances < 1e-9).mean() > 0.05 and (advances > 2 * math.pi * FL.freq_max * DT - 1e-9).mean() > 0.05
     env.close()

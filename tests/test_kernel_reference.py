@@ -92,13 +92,20 @@ def _random_actions(rng: np.random.Generator, sim: Simulation) -> np.ndarray:
     return rng.uniform(-1.2, 1.2, (sim.n, sim.config.action_dim))
 
 
+def _assert_same_angles(mine: np.ndarray, ref: np.ndarray) -> None:
+    np.testing.assert_allclose(np.angle(np.exp(1j * (mine - ref))), 0.0, rtol=0, atol=1e-13)
+
+
 def _assert_step_matches(sim: Simulation, before: dict[str, np.ndarray], actions: np.ndarray) -> None:
     ref = R.step(before, actions, sim.config)
     ok = ~sim.term
     assert ok.all(), "no env should end in these short runs"
-    np.testing.assert_allclose(sim.cmd.reshape(-1, 4, 4), ref["params"], rtol=0, atol=1e-14)
+    cmd, params = sim.cmd.reshape(-1, 4, 4), ref["params"]
+    np.testing.assert_allclose(cmd[..., [0, 1, 3]], params[..., [0, 1, 3]], rtol=0, atol=1e-14)
+    _assert_same_angles(cmd[..., 2], params[..., 2])  # the phase reached (at +-pi either sign)
     np.testing.assert_allclose(sim.state[:, :6], ref["eta_nu"], rtol=0, atol=TOL)
     np.testing.assert_allclose(sim.state[:, K.S_PHASE : K.S_PHASE + 4], ref["phases"], rtol=0, atol=1e-12)
+    _assert_same_angles(sim.state[:, K.S_OFFSET : K.S_OFFSET + 4], ref["offsets"])
     np.testing.assert_allclose(sim.info_f, ref["f_mean"], rtol=0, atol=1e-11)
     np.testing.assert_allclose(sim.info_tau, ref["tau_mean"], rtol=0, atol=1e-11)
     np.testing.assert_allclose(sim.info_p, ref["p_mean"], rtol=1e-12, atol=1e-12)

@@ -4,7 +4,8 @@
 
 Generated once from commit a04f19b (before the kernel was split into named stages) and kept: the
 test ``test_kernel_matches_golden_rollouts`` replays the same cases and compares the digest of
-every array (its exact bytes), and, to show where a mismatch starts, sub-env 0's arrays. Rerun it only when a change of the physics is intended, and say so in the commit.
+every array (its exact bytes), and, to show where a mismatch starts, sub-env 0's arrays. Rerun it only when a change of the physics is intended, and say so in the commit. Rerun at issue 16 for
+the continuous flapping phase: the flipper-mode cases changed (random phase actions), the wrench-mode ones did not.
 """
 
 from __future__ import annotations

@@ -112,7 +112,7 @@ class UBVMSStationEnv(gym.Env):
     docs/env.md "The flapping model"), ``time`` (s), ``diverged``.
     ``flipper_params`` (16,): the flipper parameters applied over the step, laid out as the flipper
     action (A rad, f Hz, phi rad, theta rad at ``4 i + k``), in wrench mode those the thrust
-    inversion chose; zeros after a reset.
+    inversion chose, phi the offset reached (the phase is continuous: docs/env.md); zeros after a reset.
 
     ## Arguments
     ``action_mode``, ``thrust_model`` (``"fal"``, the seed's, or ``"flapping"``), ``disturbances``

@@ -8,10 +8,11 @@ env and a single env seeded alike produce the same trajectory. The physics it in
 ``ubvms_gym.sim.physics``; ``ubvms_gym.sim.reference`` states the same step in plain NumPy.
 
 Data, as gymnax separates EnvState from EnvParams (n envs, nd disturbances):
-    ``EnvState``   what a step advances: ``state`` (n, 15) float64 = x, y, psi, u, v, r,
-                   Phi_1..4 (flapping phase, rad), t (s), previous normalised wrench (3), steps
-                   taken (columns ``S_*``); ``target`` (n, 3) pose x_d, y_d, psi_d; ``cmd`` (n, 16)
-                   physical flipper parameters of the last step, (A, f, phi, theta) x 4; ``plant``
+    ``EnvState``   what a step advances: ``state`` (n, 19) float64 = x, y, psi, u, v, r,
+                   Phi_1..4 (flapping carrier phase, rad), t (s), previous normalised wrench (3),
+                   steps taken, phi_1..4 (phase offsets reached, rad; columns ``S_*``); ``target``
+                   (n, 3) pose x_d, y_d, psi_d; ``cmd`` (n, 16) physical flipper parameters of the
+                   last step, (A, f, phi, theta) x 4, phi the offset reached; ``plant``
                    (n, 9) this episode's plant; ``dval`` (n, nd, 6) drawn disturbance slots;
                    ``dstate`` (n, nd) process values; ``rng`` (n,) uint64 streams; ``dactive``
                    (n, nd) bool, which disturbances exist this episode.
@@ -79,6 +80,7 @@ from ubvms_gym.sim.physics import (
     earth_to_body_cs,
     flapping_gain,
     flapping_power_terms,
+    phase_step,
     sincos,
     thrust_fal_terms,
     thrust_flapping_gain,
@@ -86,8 +88,8 @@ from ubvms_gym.sim.physics import (
 )
 
 # state columns
-S_ETA, S_NU, S_PHASE, S_T, S_PREV, S_STEPS = 0, 3, 6, 10, 11, 14
-N_STATE = 15
+S_ETA, S_NU, S_PHASE, S_T, S_PREV, S_STEPS, S_OFFSET = 0, 3, 6, 10, 11, 14, 15
+N_STATE = 19
 OBS_DIM = 15
 
 # cfg indices
@@ -113,7 +115,7 @@ F_SROT = 18  # 4: sin of it
 F_AMP = 22  # 4: amplitude A (rad)
 F_BIAS = 26  # 4: fal: bias theta (rad); flapping: the step's thrust factor (physics.flapping_gain, N)
 F_PH0 = 30  # 4: Phi + phi at the step start (rad)
-F_FREQ = 34  # 4: frequency f (Hz)
+F_FREQ = 34  # 4: the step's effective frequency f_eff (Hz, physics.phase_step)
 F_FMEAN = 38  # 4: step-mean thrust accumulators (N)
 F_TU, F_TV, F_TR = 42, 43, 44  # wrench (flippers + matched) at the current substep start
 F_M1, F_M2, F_IM1, F_IM2, F_IM6 = 45, 46, 47, 48, 49  # m1, m2 and 1/m1, 1/m2, 1/m6
@@ -323,9 +325,13 @@ def advance_processes(b0, b1, skip, dt, codes, dval, dstate, rng, gm_memo):
 
 
 @njit(cache=True)
-def load_lanes(b0, b1, skip, model, state, plant, cmd, fp, lane):
+def load_lanes(b0, b1, skip, model, dt, state, plant, cmd, fp, lane):
     """Envs b0..b1-1 (not ``skip``) into lanes 0..m-1 of the block: pose, velocity, plant, flipper
-    parameters, start phases. Returns m."""
+    parameters, start phases. Returns m.
+
+    The phase stays continuous (``physics.phase_step``): a step starts at the offset the last one
+    reached (the first step of an episode at the commanded one), and ``cmd``'s phase becomes the
+    offset this step reaches."""
     q = 0
     for i in range(b0, b1):
         if skip[i]:
@@ -343,7 +349,9 @@ def load_lanes(b0, b1, skip, model, state, plant, cmd, fp, lane):
             amp = cmd[i, 4 * j]
             freq = cmd[i, 4 * j + 1]
             bias = cmd[i, 4 * j + 3]
-            lane[(F_PH0 + j) * LANES + q] = state[i, S_PHASE + j] + cmd[i, 4 * j + 2]
+            prev = state[i, S_OFFSET + j] if state[i, S_STEPS] > 0.0 else cmd[i, 4 * j + 2]
+            cmd[i, 4 * j + 2], freq = phase_step(prev, cmd[i, 4 * j + 2], freq, fp[5], dt)
+            lane[(F_PH0 + j) * LANES + q] = state[i, S_PHASE + j] + prev
             lane[(F_FREQ + j) * LANES + q] = freq
             lane[(F_AMP + j) * LANES + q] = amp
             lane[(F_BIAS + j) * LANES + q] = bias if model == 0 else flapping_gain(amp, freq, bias, fp)
@@ -606,9 +614,10 @@ def integrate(lane, tab, m, kc, c, alpha):
 
 @njit(cache=True)
 def advance_state(b0, b1, skip, dt, vb, lane, state, cmd, diverged):
-    """States of envs b0..b1-1 (not ``skip``) to the step's end from their lanes: phases, pose,
-    velocity, steps and time. A diverged env (``_has_diverged``) keeps the pose and velocity it had
-    before the step, so that its observation stays finite, and is flagged in ``diverged``."""
+    """States of envs b0..b1-1 (not ``skip``) to the step's end from their lanes: phases (the carrier
+    at the commanded f, the offsets as reached), pose, velocity, steps and time. A diverged env
+    (``_has_diverged``) keeps the pose and velocity it had before the step, so that its observation
+    stays finite, and is flagged in ``diverged``."""
     q = 0
     for i in range(b0, b1):
         if skip[i]:
@@ -616,6 +625,7 @@ def advance_state(b0, b1, skip, dt, vb, lane, state, cmd, diverged):
         for j in range(4):
             ph = state[i, S_PHASE + j] + TWO_PI * cmd[i, 4 * j + 1] * dt
             state[i, S_PHASE + j] = ph - TWO_PI * np.floor(ph / TWO_PI)
+            state[i, S_OFFSET + j] = cmd[i, 4 * j + 2]
         x, y, psi = lane[F_X * LANES + q], lane[F_Y * LANES + q], lane[F_PSI * LANES + q]
         u, v, r = lane[F_U * LANES + q], lane[F_V * LANES + q], lane[F_R * LANES + q]
         if _has_diverged(x, y, psi, u, v, r, vb):
@@ -845,7 +855,7 @@ def step_rows(lo, hi, check, actions, reset_mask, es, ep, out):
                 reset_env(i, es, ep, out)
         flipper_commands(b0, b1, reset_mask, actions, c.mode, c.model, fp, cap, b_pinv, cmd)
         advance_processes(b0, b1, reset_mask, c.dt, codes, dval, dstate, rng, gm_memo)
-        m = load_lanes(b0, b1, reset_mask, c.model, state, plant, cmd, fp, lane)
+        m = load_lanes(b0, b1, reset_mask, c.model, c.dt, state, plant, cmd, fp, lane)
         stage_disturbances(b0, b1, reset_mask, c.nstage, c.h, state, codes, dval, dstate, tab)
         integrate(lane, tab, m, kc, c, fp[1])
         flipper_power(lane, m, c.dt, fp[10])

@@ -144,6 +144,23 @@ def wrap_angle(a):
     return a - TWO_PI * np.ceil((a - math.pi) / TWO_PI)  # np.ceil: no round trip through an int
 
 
+@njit(cache=True, inline="always")
+def phase_step(prev, commanded, freq, freq_max, dt):
+    """The phase offset a flipper reaches over a step of ``dt`` s, and its frequency there (SPEC 4).
+
+    The flapping angle ``A sin(Phi + phi) + theta`` keeps its phase ``Phi + phi`` continuous: the
+    step starts at the offset the last one reached, ``prev`` (rad), and moves toward ``commanded``
+    (rad) the shorter way round, by ``d`` within ``[-2 pi f dt, 2 pi (freq_max - f) dt]``, so the
+    step's effective frequency ``f_eff = f + d / (2 pi dt)`` stays in ``[0, freq_max]`` Hz: a fin
+    neither runs backward nor faster than it can. Returns (offset reached in (-pi, pi], f_eff).
+    """
+    d = wrap_angle(commanded - prev)
+    d = min(max(d, -TWO_PI * freq * dt), TWO_PI * (freq_max - freq) * dt)
+    if d == 0.0:  # held (every shipped controller's offset) or blocked: the step keeps prev, bit for bit
+        return prev, freq
+    return wrap_angle(prev + d), freq + d / (TWO_PI * dt)
+
+
 @njit(cache=True, error_model="numpy")  # numpy: no zero-division branch (alpha is validated > 0)
 def fal_inv(y, alpha, delta):
     """Inverse of Han's ``fal(e; alpha, delta)`` in ``e``, so that ``fal(fal_inv(y)) == y``.

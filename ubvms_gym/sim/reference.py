@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from ubvms_gym.sim.kernel import S_PHASE, S_PREV, S_T
+from ubvms_gym.sim.kernel import S_OFFSET, S_PHASE, S_PREV, S_STEPS, S_T
 from ubvms_gym.sim.params import NOMINAL_FLIPPERS, FlipperParams
 from ubvms_gym.sim.physics import body_to_earth_cs, flapping_power_mean
 from ubvms_gym.sim.task import POSITION_BOUND, TaskConfig
@@ -70,6 +70,23 @@ def flipper_params(actions: np.ndarray, mode: str, model: str, fl: FlipperParams
         out[..., 2] = 0.25 * math.pi * np.arange(4)
         out[..., 3] = np.where(forces >= 0.0, fl.bias_max, -fl.bias_max)
     return out
+
+
+def continuous_phase(
+    state: np.ndarray, params: np.ndarray, dt: float, fl: FlipperParams = NOMINAL_FLIPPERS
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The step's phase offsets (SPEC 4: the flapping phase is continuous), each (n, 4).
+
+    From the offset the last step reached (the commanded one on an episode's first step) toward the
+    commanded ``params[..., 2]``, the shorter way round, by at most what keeps the step's frequency
+    ``f + d / (2 pi dt)`` in ``[0, freq_max]``. Returns (start offsets, offsets reached in (-pi, pi],
+    effective frequencies in Hz).
+    """
+    commanded, freq = params[..., 2], params[..., 1]
+    start = np.where(state[:, S_STEPS, None] > 0.0, state[:, S_OFFSET : S_OFFSET + 4], commanded)
+    d = wrap(commanded - start)
+    d = np.clip(d, -2.0 * math.pi * freq * dt, 2.0 * math.pi * (fl.freq_max - freq) * dt)
+    return start, np.where(d == 0.0, start, wrap(start + d)), freq + d / (2.0 * math.pi * dt)
 
 
 def thrust(model: str, params: np.ndarray, angle: np.ndarray, fl: FlipperParams = NOMINAL_FLIPPERS) -> np.ndarray:
@@ -171,9 +188,9 @@ def step(
     ``before``: ``state``, ``plant``, ``dval``, ``target`` (the ``EnvState`` fields). ``substeps``
     RK4 steps of ``h = dt / substeps`` with the flapping resolved (thrust and disturbances at the
     stage times); the step-mean thrust by Simpson's rule per substep. Returns the new pose and
-    velocity ``eta_nu`` (n, 6), ``phases`` (n, 4), ``f_mean`` (n, 4), ``tau_mean`` (n, 3),
-    ``reward`` (n,), the flipper ``params`` (n, 4, 4) and the step-mean flapping power ``p_mean``
-    (n, 4), W.
+    velocity ``eta_nu`` (n, 6), the carrier ``phases`` (n, 4) and phase ``offsets`` reached (n, 4),
+    ``f_mean`` (n, 4), ``tau_mean`` (n, 3), ``reward`` (n,), the flipper ``params`` applied (n, 4, 4;
+    the phase the offset reached) and the step-mean flapping power ``p_mean`` (n, 4), W.
     """
     fl = NOMINAL_FLIPPERS
     b = fl.allocation_matrix()
@@ -182,11 +199,16 @@ def step(
     h = dt / nsub
     params = flipper_params(actions, config.action_mode, config.thrust_model)
     state, plant = before["state"], before["plant"]
-    angle0 = state[:, S_PHASE : S_PHASE + 4] + params[..., 2]
-    omega = 2.0 * math.pi * params[..., 1]
+    start, reached, f_eff = continuous_phase(state, params, dt)
+    applied = params.copy()
+    applied[..., 2] = reached
+    flapping = params.copy()  # the step's flapping: at the effective frequency, from the start offset
+    flapping[..., 1] = f_eff
+    angle0 = state[:, S_PHASE : S_PHASE + 4] + start
+    omega = 2.0 * math.pi * f_eff
 
     def derivative(s: np.ndarray, since_start: float, t_abs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        f = thrust(config.thrust_model, params, angle0 + omega * since_start)
+        f = thrust(config.thrust_model, flapping, angle0 + omega * since_start)
         kin, mat = disturbances(t_abs, specs, before["dval"])
         tau = f @ b.T + mat
         return np.concatenate([kinematics(s[:, :3], s[:, 3:], kin), body_accel(s[:, 3:], tau, plant)], axis=1), f
@@ -207,10 +229,11 @@ def step(
     tau_n = tau_mean / fl.wrench_capacity()
     return {
         "eta_nu": s,
-        "phases": np.remainder(state[:, S_PHASE : S_PHASE + 4] + omega * dt, 2.0 * math.pi),
+        "phases": np.remainder(state[:, S_PHASE : S_PHASE + 4] + 2.0 * math.pi * params[..., 1] * dt, 2.0 * math.pi),
+        "offsets": reached,
         "f_mean": f_mean,
         "tau_mean": tau_mean,
         "reward": reward(s, before["target"], tau_n, state[:, S_PREV : S_PREV + 3], config),
-        "params": params,
-        "p_mean": np.vectorize(flapping_power_mean)(params[..., 0], params[..., 1], angle0, dt, fl.power_coefficient),
+        "params": applied,
+        "p_mean": np.vectorize(flapping_power_mean)(params[..., 0], f_eff, angle0, dt, fl.power_coefficient),
     }
