@@ -149,14 +149,26 @@ def on_track(
 
     Baselines take the track's keywords. A learned agent runs only on a track of its own interface
     (its card's ``action_mode`` and ``thrust_model``, the env's defaults where absent): its weights
-    map that observation-action interface and no other. One that does not fit is skipped, or, if
+    map that observation-action interface and no other. On the default track, where the baselines
+    run under the env's default thrust model, an agent trained under another one belongs to that
+    model's track (its physics differ) and is skipped. One that does not fit is skipped, or, if
     ``named`` (``--entrants``) names it, refused with a ValueError giving the reason.
     """
     kw = track.env_kwargs()
-    if not kw:
-        return entrants, {}
     kept, skipped = [], {}
     for e in entrants:
+        if not kw:
+            model = e.env_kwargs.get("thrust_model", THRUST_MODELS[0])
+            if e.source == "baseline" or model == THRUST_MODELS[0]:
+                kept.append(e)
+            else:
+                own = Track(e.env_kwargs.get("action_mode", ACTION_MODES[0]), model)
+                skipped[e.name] = (
+                    f"trained with thrust_model={model!r}; the default track runs the baselines under "
+                    f"{THRUST_MODELS[0]!r}: it runs on the {own.name} track (--action-mode {own.action_mode} "
+                    f"--thrust-model {own.thrust_model})"
+                )
+            continue
         if e.source == "baseline":
             kept.append(Entrant(e.name, e.make_policy, dict(kw), e.source))
             continue
@@ -644,7 +656,7 @@ def write_results(
 
     The classical entrants of the relative score are the baselines except ``REFERENCE``. On a track
     the JSON also holds ``track`` (its keywords) and ``skipped`` (name: reason); the default
-    track's JSON is as before.
+    track's JSON holds ``skipped`` only when an agent was skipped (one of another thrust model).
     """
     table = track.metrics()
     agg = aggregate(rows, table)
@@ -654,7 +666,9 @@ def write_results(
     md = markdown(agg, rows, suite, seeds, {e.name: e.source for e in entrants}, rel, table, track, skipped)
     atomic_write(out / "LEADERBOARD.md", md)
     write_csv(out / "results.csv", rows, table)
-    on_track = {} if track.default else {"track": track.env_kwargs(), "skipped": dict(skipped or {})}
+    on_track = {} if track.default else {"track": track.env_kwargs()}
+    if skipped or not track.default:
+        on_track["skipped"] = dict(skipped or {})
     payload = {
         **on_track,
         "suite": suite,

@@ -1,7 +1,7 @@
 """Ship trained agents and write their model cards from the generated leaderboard.
 
     python -m agents.cards ship RUN_DIR NAME [--best]     # RUN_DIR/model.{pt,json,zip} -> agents/pretrained/NAME.*
-    python -m agents.cards write [--results results]      # NAME.md for every shipped agent
+    python -m agents.cards write [--results DIR ...]      # NAME.md for every shipped agent, from its track's results
 
 A card holds the training command, timesteps, wall time, seed, what was selected, and the agent's
 leaderboard numbers next to the expert's, all read from files the project's scripts wrote.
@@ -107,6 +107,7 @@ class ModelCard(Model):
     observer_rate: StrictBool | None = None  # None: false
     history: Annotated[Integer, Field(ge=0, le=32)] | None = None  # None: 0
     residual_on: Literal["action", "heading"] | None = None  # None: "action"
+    action_init: list[Number] | None = None  # a plain agent's initial mean action (train.py's ``action_init``)
 
     @model_validator(mode="after")
     def _residual_has_its_scale(self) -> Self:
@@ -210,6 +211,7 @@ def card_markdown(name: str, card: dict[str, Any], results: dict[str, Any]) -> s
         )
         + _options_text(card),
         f"- env id: `{card['env_id']}`, env keywords: `{card.get('env_kwargs', {})}`, trained on the `{card.get('train_suite', 'train')}` suite",
+        *([f"- started at the mean action `{card['action_init']}` (`action_init`)"] if card.get("action_init") else []),
         f"- timesteps: {card['timesteps']:,}; wall time on the 2-core machine: {card['wall_time_s'] / 60:.1f} min; seed {card['seed']}",
         f"- selected: {card.get('selected', 'final model')}",
         f"- command: `{card['command']}`",
@@ -246,12 +248,37 @@ def _options_text(card: dict[str, Any]) -> str:
     return "; " + ", ".join(f"{k} {v!r}" for k, v in given.items()) if given else ""
 
 
-def write_cards(results_dir: Path, dest: Path = PRETRAINED) -> list[Path]:
-    results = json.loads((results_dir / "results.json").read_text())
+def track_of(card: dict[str, Any]) -> dict[str, str] | None:
+    """The leaderboard track a card's agent is scored on: None (the default track) under the env's
+    default thrust model, else its ``{action_mode, thrust_model}`` (the env's defaults where absent)."""
+    from ubvms_gym.sim.params import THRUST_MODELS
+    from ubvms_gym.sim.task import ACTION_MODES
+
+    kw = card.get("env_kwargs", {})
+    model = kw.get("thrust_model", THRUST_MODELS[0])
+    return (
+        None
+        if model == THRUST_MODELS[0]
+        else {"action_mode": kw.get("action_mode", ACTION_MODES[0]), "thrust_model": model}
+    )
+
+
+def write_cards(results_dirs: Path | list[Path], dest: Path = PRETRAINED) -> list[Path]:
+    """``NAME.md`` for every card in ``dest``, each from the results of its own track (``track_of``)
+    among ``results_dirs`` (their ``results.json``); a card whose track none of them holds is refused."""
+    dirs = [results_dirs] if isinstance(results_dirs, Path) else list(results_dirs)
+    sets = [json.loads((d / "results.json").read_text()) for d in dirs]
     out = []
     for path in sorted(dest.glob("*.json")):
         card = read_card_file(path)
-        out.append(atomic_write(path.with_suffix(".md"), card_markdown(path.stem, card, results)))
+        track = track_of(card)
+        found = [r for r in sets if r.get("track") == track]
+        if not found:
+            where = "the default track" if track is None else f"the track {track}"
+            raise ValueError(
+                f"{path.name}: its agent is scored on {where}, which none of {[str(d) for d in dirs]} holds"
+            )
+        out.append(atomic_write(path.with_suffix(".md"), card_markdown(path.stem, card, found[0])))
     return out
 
 
@@ -263,7 +290,13 @@ def main(argv: list[str] | None = None) -> int:
     s.add_argument("name")
     s.add_argument("--best", action="store_true", help="the best model on the train-suite evaluation")
     w = sub.add_parser("write", help="write NAME.md cards from a leaderboard's results.json")
-    w.add_argument("--results", type=Path, default=Path("results"))
+    w.add_argument(
+        "--results",
+        type=Path,
+        nargs="+",
+        default=[Path("results"), Path("results_flipper_flapping")],
+        help="leaderboard folders; each card reads the one of its track (default: results results_flipper_flapping)",
+    )
     args = p.parse_args(argv)
     if args.cmd == "ship":
         print(ship(args.run_dir, args.name, args.best))

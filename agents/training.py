@@ -29,7 +29,7 @@ ROOT = Path(__file__).resolve().parents[1]
 STATION_ID = "UBVMS-Station-v0"
 RESIDUAL_ID = "UBVMS-StationResidual-v0"
 #: Keys of a hyperparameter entry that are not SB3 constructor arguments.
-META_KEYS = {"n_timesteps", "policy", "n_envs", "env_kwargs", "normalize"}
+META_KEYS = {"n_timesteps", "policy", "n_envs", "env_kwargs", "normalize", "action_init"}
 DEFAULT_EVAL_FREQ = 50_000
 DEFAULT_CHECKPOINT_FREQ = 20_000
 DEFAULT_EXPERT = "dobc_antsmc"
@@ -100,7 +100,7 @@ def _entry_models() -> tuple[type, type, type]:
 
     from agents.residual import ResidualOptions
     from ubvms_gym.sim.spec import TaskSpec
-    from ubvms_gym.validation import Integer, Model, StrictBool
+    from ubvms_gym.validation import Integer, Model, Number, StrictBool
 
     class Normalize(Model):
         norm_obs: StrictBool = True
@@ -122,6 +122,7 @@ def _entry_models() -> tuple[type, type, type]:
             Field(description="true, false or a mapping of ['norm_obs', 'norm_reward'] to booleans"),
         ] = False
         env_kwargs: Annotated[dict[str, Any], Field(description="a mapping")] = {}
+        action_init: list[Annotated[Number, Field(ge=-1.0, le=1.0)]] | None = None  # ``init_action_mean``
 
     class EnvKwargs(TaskSpec):
         max_episode_steps: _Count | None = None
@@ -265,6 +266,45 @@ def normalize_kwargs(entry: dict[str, Any]) -> dict[str, bool] | None:
     return {"norm_obs": True, "norm_reward": False, **norm} if isinstance(norm, dict) and any(norm.values()) else None
 
 
+def check_action_init(path: Path, env_id: str, entry: dict[str, Any], algo: str, residual: bool) -> None:
+    """``action_init`` (a plain agent's initial mean action, ``init_action_mean``) fits the entry:
+    one value per action of its ``action_mode`` in [-1, 1], inside (-1, 1) for SAC; errors name the key."""
+    from ubvms_gym.sim.task import ACTION_MODES
+
+    values = entry.get("action_init")
+    if values is None:
+        return
+    where = f"{path}: {env_id}: action_init"
+    if residual:
+        raise ValueError(f"{where}: a residual starts at its expert (its last layer zeroed); leave action_init out")
+    mode = entry.get("env_kwargs", {}).get("action_mode", ACTION_MODES[0])
+    dim = 16 if mode == "flipper" else 3
+    if len(values) != dim:
+        raise ValueError(f"{where}: {len(values)} values, but action_mode {mode!r} has {dim} actions")
+    if algo == "sac" and any(abs(v) >= 1.0 for v in values):
+        raise ValueError(
+            f"{where}: SAC squashes its actions by tanh, so each value must be inside (-1, 1), got {values}"
+        )
+
+
+def init_action_mean(model: Any, values: list[float]) -> None:
+    """Start a plain policy at the deterministic action ``values`` (env action units, [-1, 1]): its
+    last layer's weights zeroed and its bias set to them (SAC: to their ``atanh``, as it squashes).
+
+    A start, not a constraint: training moves every weight from there. Why: in flipper mode under
+    ``flapping`` the thrust is ``(A f)^2 sin(theta)``; SB3's zero start (half amplitude and
+    frequency, no bias) leaves a sixteenth of the thrust and a product to discover, and full
+    flapping with zero bias starts where the bias alone steers the thrust (docs/training.md).
+    """
+    import torch
+
+    head = model.policy.action_net if hasattr(model.policy, "action_net") else model.actor.mu
+    target = torch.as_tensor(values, dtype=head.bias.dtype)
+    with torch.no_grad():
+        head.weight.zero_()
+        head.bias.copy_(target if hasattr(model.policy, "action_net") else torch.atanh(target))
+
+
 def zero_init_actor(model: Any) -> None:
     """Zero the policy's last layer so the residual starts at exactly zero (the expert's actions)."""
     import torch
@@ -380,6 +420,8 @@ def card_data(args: Args, cfg: dict[str, Any], venv: Any, wall: float, steps: in
         "policy_kwargs": dict(cfg["entry"].get("policy_kwargs") or {}),
         "updates": int(updates),
     }
+    if cfg["entry"].get("action_init") is not None:
+        data["action_init"] = list(cfg["entry"]["action_init"])
     if cfg["residual"]:
         data.update({k: cfg["residual"][k] for k in ("residual_compose", "observer_rate", "history")})
         if cfg["residual"].get("residual_on", "action") == "heading":  # action-mode cards as before
@@ -414,6 +456,7 @@ def resolve(args: Args) -> dict[str, Any]:
                 f"{path}: {env_id}: env_kwargs.expert is {yaml_expert!r} but --residual is {args.residual!r}; make them agree"
             )
     entry["env_kwargs"] = env_kwargs
+    check_action_init(path, env_id, entry, args.algo, residual is not None)
     return {
         "env_id": env_id,
         "hyperparams_file": str(path),
@@ -628,6 +671,8 @@ def train(args: Args, *, run_name: str | None = None, on_eval: OnEval | None = N
     model = {"ppo": PPO, "sac": SAC}[args.algo](policy, venv, seed=args.seed, device="cpu", verbose=0, **kw)
     if cfg["residual"]:
         zero_init_actor(model)
+    elif entry.get("action_init") is not None:
+        init_action_mean(model, entry["action_init"])
     if run_dir is None:
         run_dir = _new_run_dir(args, cfg, run_name)
         wall_before = 0.0

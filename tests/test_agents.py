@@ -211,6 +211,29 @@ def test_ship_and_model_card_read_the_run_and_the_generated_leaderboard(tmp_path
         cards.ship(run, "x", best=True, dest=dest)
 
 
+def test_each_card_is_written_from_the_results_of_its_own_track(tmp_path: Path) -> None:
+    from agents import cards
+
+    dest = tmp_path / "pretrained"
+    dest.mkdir()
+    base = {"algo": "ppo", "env_id": "UBVMS-Station-v0", "seed": 0, "timesteps": 10, "wall_time_s": 6.0,
+            "command": "python train.py --algo ppo"}  # fmt: skip
+    (dest / "wrench__s0.json").write_text(json.dumps({**base, "env_kwargs": {"action_mode": "wrench"}}))
+    flapping = {"action_mode": "flipper", "thrust_model": "flapping"}
+    (dest / "gait__s0.json").write_text(json.dumps({**base, "env_kwargs": flapping}))
+    stat = {"mean": -1.0, "std": 0.1, "n": 3, "n_total": 3}
+    for folder, name, track in (("results", "wrench", None), ("results_flipper_flapping", "gait", flapping)):
+        (tmp_path / folder).mkdir()
+        results = {"suite": "test", "seeds": [0], "ranking": [name],
+                   "aggregate": {name: {m: stat for m in cards.CARD_METRICS}}, **({"track": track} if track else {})}  # fmt: skip
+        (tmp_path / folder / "results.json").write_text(json.dumps(results))
+    folders = [tmp_path / "results", tmp_path / "results_flipper_flapping"]
+    written = {p.stem: p.read_text() for p in cards.write_cards(folders, dest=dest)}
+    assert "Rank 1 of 1." in written["gait__s0"] and "Rank 1 of 1." in written["wrench__s0"]
+    with pytest.raises(ValueError, match="gait__s0.json: its agent is scored on the track"):
+        cards.write_cards(folders[:1], dest=dest)
+
+
 def test_a_seeded_models_card_shows_its_configurations_row_and_relative_score() -> None:
     from agents.cards import card_markdown
 

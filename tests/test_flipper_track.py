@@ -72,9 +72,16 @@ def test_on_track_gives_baselines_the_track_and_skips_or_refuses_other_interface
     }
     with pytest.raises(ValueError, match="entrant 'w' cannot run on the flipper_flapping track: trained with"):
         leaderboard.on_track(entrants, track, named=["pid", "w"])
-    # The default track leaves every entrant as it was.
-    same, none = leaderboard.on_track(entrants, leaderboard.DEFAULT_TRACK)
-    assert same == entrants and none == {}
+    # The default track leaves every entrant of the default thrust model as it was, and sends the
+    # agent trained under flapping to its own track: its physics differ from the baselines' there.
+    same, other = leaderboard.on_track(entrants, leaderboard.DEFAULT_TRACK)
+    assert same == [e for e in entrants if e.name != "f"]
+    assert other == {
+        "f": "trained with thrust_model='flapping'; the default track runs the baselines under 'fal': it runs "
+        "on the flipper_flapping track (--action-mode flipper --thrust-model flapping)"
+    }
+    with pytest.raises(ValueError, match="entrant 'f' cannot run on the default track: trained with thrust_model"):
+        leaderboard.on_track(entrants, leaderboard.DEFAULT_TRACK, named=["f"])
 
 
 def _patch_entrants(monkeypatch: pytest.MonkeyPatch) -> None:
