@@ -59,3 +59,17 @@ def test_the_reconstructed_phase_is_the_envs_own_under_random_gaits() -> None:
     assert g["f_eff"].min() >= -1e-9 and g["f_eff"].max() <= FL.freq_max + 1e-9
     assert 0.0 < _tool().gait_stats([tr])["moved"] <= 1.0
     env.close()
+
+
+def test_the_ripple_cost_is_the_experts_flapping_over_fal_cost_on_the_same_episodes(tmp_path: Path) -> None:
+    """Hand case: costs (minus returns) 1, 2 | 4, 8 under fal and 1.5, 2 | 4, 16 under flapping give
+    ratios 1.5, 1.0 | 1.0, 2.0: medians 1.25 and 1.5, IQM (the middle two of four) 1.25."""
+    rows = {"fal": [("a", 0, 1.0), ("a", 1, 2.0), ("b", 0, 4.0), ("b", 1, 8.0)],
+            "flap": [("a", 0, 1.5), ("a", 1, 2.0), ("b", 0, 4.0), ("b", 1, 16.0)]}  # fmt: skip
+    for name, items in rows.items():
+        (tmp_path / name).mkdir()
+        lines = ["entrant,scenario,seed,return", "pid,a,0,-99"]
+        lines += [f"dobc_mpc,{s},{k},{-c}" for s, k, c in items]
+        (tmp_path / name / "results.csv").write_text("\n".join(lines) + "\n")
+    got = _tool().ripple_cost(tmp_path / "fal", tmp_path / "flap")
+    assert got == pytest.approx({"a": 1.25, "b": 1.5, "IQM": 1.25})

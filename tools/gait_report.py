@@ -16,6 +16,12 @@ flippers and every step of every episode:
   ``g_i = (A_i f_eff_i)^2 |sin theta_i|`` the ripple's size, ``psi_i`` the phase at the step's end);
 * ``power`` (W, the four flippers), ``iae`` (m s) and ``return``, as ``ubvms_gym.eval.metrics``.
 
+It also states what the ripple costs the expert, from the two generated leaderboards
+(``results/results.csv``, the default track under ``fal``, and ``results_flipper_flapping/results.csv``):
+per test scenario the median over seeds of ``dobc_mpc``'s cost under ``flapping`` over its cost
+under ``fal``, and their IQM (``rliable.metrics.aggregate_iqm``): the relative score on the flipper
+track of a ``dobc_mpc`` whose flippers gave exactly the mean thrust asked for, with no ripple.
+
 The figure draws flipper 0's gait (A, f_eff, phase offset, bias) over the first 10 s of
 ``test_gm_current`` seed 0 for the expert and each configuration's training seed 0. Layers: a tool on
 top (imports ``agents`` and ``baselines``); no result is edited by hand.
@@ -24,6 +30,7 @@ top (imports ``agents`` and ``baselines``); no result is edited by hand.
 from __future__ import annotations
 
 import argparse
+import csv
 import math
 from collections import defaultdict
 from pathlib import Path
@@ -116,7 +123,27 @@ def collect(models: Path, seeds: list[int]) -> tuple[dict[str, dict[str, float]]
     return stats, shown
 
 
-def markdown(stats: dict[str, dict[str, float]], seeds: list[int]) -> str:
+def ripple_cost(results: Path = ROOT / "results", track: Path = ROOT / "results_flipper_flapping") -> dict[str, float]:
+    """Scenario -> median over seeds of the expert's cost under ``flapping`` / its cost under ``fal``
+    (same episodes), and ``"IQM"`` over all of them (module docstring)."""
+    from rliable import metrics
+
+    def costs(path: Path) -> dict[tuple[str, str], float]:
+        with path.open() as fh:
+            return {
+                (r["scenario"], r["seed"]): -float(r["return"]) for r in csv.DictReader(fh) if r["entrant"] == EXPERT
+            }
+
+    fal, flap = costs(results / "results.csv"), costs(track / "results.csv")
+    ratios: dict[str, list[float]] = defaultdict(list)
+    for key, cost in flap.items():
+        ratios[key[0]].append(cost / fal[key])
+    out = {scen: float(np.median(r)) for scen, r in ratios.items()}
+    out["IQM"] = float(metrics.aggregate_iqm(np.concatenate(list(ratios.values()))))
+    return out
+
+
+def markdown(stats: dict[str, dict[str, float]], seeds: list[int], ripple: dict[str, float] | None = None) -> str:
     head = " | ".join(COLUMNS)
     lines = [
         "# Flipper gaits: the learned agents against the expert's inversion",
@@ -131,6 +158,17 @@ def markdown(stats: dict[str, dict[str, float]], seeds: list[int]) -> str:
     for conf, s in stats.items():
         cells = " | ".join(f"{s[c]:.3g}" for c in COLUMNS)
         lines.append(f"| `{conf}` | {int(s['models'])} | {cells} |")
+    if ripple:
+        lines += [
+            "",
+            f"What the ripple costs `{EXPERT}`: its cost under `flapping` over its cost under `fal` on the same",
+            "episodes (from `results/results.csv` and `results_flipper_flapping/results.csv`), the relative score",
+            "a ripple-free expert would reach on the flipper track:",
+            "",
+            "| " + " | ".join(ripple) + " |",
+            "|" + "---|" * len(ripple),
+            "| " + " | ".join(f"{v:.3f}" for v in ripple.values()) + " |",
+        ]
     return "\n".join([*lines, ""])
 
 
@@ -164,9 +202,10 @@ def main(argv: list[str] | None = None) -> int:
         p.error(f"--seeds must be >= 1, got {args.seeds}")
     seeds = list(range(args.seeds))
     stats, shown = collect(args.models, seeds)
-    atomic_write(args.out.with_suffix(".md"), markdown(stats, seeds))
+    text = markdown(stats, seeds, ripple_cost())
+    atomic_write(args.out.with_suffix(".md"), text)
     figure(shown, args.out.with_suffix(".png"))
-    print(markdown(stats, seeds))
+    print(text)
     return 0
 
 
