@@ -152,7 +152,7 @@ def phase_step(prev, commanded, freq, freq_max, dt):
     step starts at the offset the last one reached, ``prev`` (rad), and moves toward ``commanded``
     (rad) the shorter way round, by ``d`` within ``[-2 pi f dt, 2 pi (freq_max - f) dt]``, so the
     step's effective frequency ``f_eff = f + d / (2 pi dt)`` stays in ``[0, freq_max]`` Hz: a fin
-    neither runs backward nor faster than it can. Returns (offset reached in (-pi, pi], f_eff).
+    neither runs backward nor faster than it can. Returns (offset reached in [-pi, pi], f_eff).
     """
     d = wrap_angle(commanded - prev)
     d = min(max(d, -TWO_PI * freq * dt), TWO_PI * (freq_max - freq) * dt)

@@ -79,7 +79,7 @@ def continuous_phase(
 
     From the offset the last step reached (the commanded one on an episode's first step) toward the
     commanded ``params[..., 2]``, the shorter way round, by at most what keeps the step's frequency
-    ``f + d / (2 pi dt)`` in ``[0, freq_max]``. Returns (start offsets, offsets reached in (-pi, pi],
+    ``f + d / (2 pi dt)`` in ``[0, freq_max]``. Returns (start offsets, offsets reached in [-pi, pi],
     effective frequencies in Hz).
     """
     commanded, freq = params[..., 2], params[..., 1]
