@@ -131,6 +131,12 @@ def test_the_leaderboards_allow_pickle_loads_a_legacy_zip_with_a_warning(tmp_pat
     assert json.loads((tmp_path / "out" / "results.json").read_text())["ranking"] == ["old"]
 
 
+def _action_dim(name: str) -> int:
+    """The action size of a shipped agent's interface: 16 in flipper mode (the env's default), 3 in wrench mode."""
+    mode = json.loads((PRETRAINED / f"{name}.json").read_text()).get("env_kwargs", {}).get("action_mode", "flipper")
+    return 16 if mode == "flipper" else 3
+
+
 @pytest.mark.parametrize("name", SHIPPED)
 def test_converted_agents_give_the_zips_actions_and_the_zip_needs_the_opt_in(tmp_path: Path, name: str) -> None:
     safe = agents.load_policy(PRETRAINED / f"{name}.pt")
@@ -147,7 +153,7 @@ def test_converted_agents_give_the_zips_actions_and_the_zip_needs_the_opt_in(tmp
         a, _ = safe.predict(obs, episode_start=start)
         b, _ = old.predict(obs, episode_start=start)
         np.testing.assert_array_equal(a, b)
-        assert a.shape == (8, 3) and not np.allclose(a, 0.0)
+        assert a.shape == (8, _action_dim(name)) and not np.allclose(a, 0.0)
         obs = obs + np.float32(0.05)
         start[:] = False
 
