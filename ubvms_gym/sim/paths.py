@@ -77,7 +77,7 @@ from numba import njit
 from pydantic import AfterValidator, Field, model_validator
 from typing_extensions import Self
 
-from ubvms_gym.sim.disturbances import MAX_ABS_VALUE, Value
+from ubvms_gym.sim.disturbances import MAX_ABS_VALUE, Value, _range
 from ubvms_gym.sim.physics import TWO_PI, sincos, wrap_angle
 from ubvms_gym.validation import Integer, Model, Number, validated
 
@@ -225,10 +225,6 @@ def parse_reference(spec: Mapping[str, Any], where: str = "reference") -> _Refer
 def validate_reference(spec: Mapping[str, Any], where: str = "reference") -> dict[str, Any]:
     """Check one spec; return it as a plain dict with defaults filled."""
     return parse_reference(spec, where).as_dict()
-
-
-def _range(value: Any) -> tuple[float, float]:
-    return (float(value[0]), float(value[1])) if isinstance(value, (list, tuple)) else (float(value), float(value))
 
 
 def compile_reference(spec: Mapping[str, Any] | _Reference) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
