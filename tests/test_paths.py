@@ -202,6 +202,8 @@ def test_fixed_fields_are_taken_as_given_and_ranges_drawn_within() -> None:
     assert row[N_HEADER] == 1.5 and row[paths.H_SPEED] == 0.25
     with pytest.raises(ValueError, match=r"uniforms must have shape \(22,\), got \(3,\)"):
         draw_row(spec, np.zeros(3))
+    with pytest.raises(ValueError, match=r"uniforms must lie in \[0, 1\), got values in \[0.0, 1.0\]"):
+        draw_row(spec, np.r_[1.0, np.zeros(N_UNIFORMS - 1)])
     assert N_UNIFORMS == N_FIELDS + 2 * paths.K_MAX
 
 

@@ -258,6 +258,8 @@ def draw_row(spec: Mapping[str, Any] | _Reference, uniforms: np.ndarray) -> np.n
     u = np.ascontiguousarray(uniforms, dtype=np.float64)
     if u.shape != (N_UNIFORMS,):
         raise ValueError(f"uniforms must have shape ({N_UNIFORMS},), got {u.shape}")
+    if not np.all((u >= 0.0) & (u < 1.0)):
+        raise ValueError(f"uniforms must lie in [0, 1), got values in [{float(u.min())!r}, {float(u.max())!r}]")
     ref = np.zeros((1, N_REF_SLOTS))
     draw_reference(codes[0], codes[2], lo, hi, u, ref, 0)
     return ref[0]
