@@ -1,6 +1,6 @@
-"""What the flipper-mode agents' gaits do, against the expert's inversion: ``docs/flipper_gaits.{md,png}``.
+"""What the flipper-mode agents' gaits do, against the expert's inversion: ``docs/gaits/flipper_gaits.{md,png}``.
 
-    python tools/gait_report.py [--models agents/pretrained] [--seeds 10] [--out docs/flipper_gaits]
+    python tools/gait_report.py [--models agents/pretrained] [--seeds 10] [--out docs/gaits/flipper_gaits]
 
 On the flipper track (``action_mode="flipper"``, ``thrust_model="flapping"``, the test suite, seeds
 0..N-1): ``dobc_mpc`` (its wrench inverted per flipper, ``invert_flipper``) and every shipped agent
@@ -196,11 +196,14 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--models", type=Path, default=ROOT / "agents" / "pretrained")
     p.add_argument("--seeds", type=int, default=10, help="episodes per scenario (seeds 0..N-1)")
-    p.add_argument("--out", type=Path, default=ROOT / "docs" / "flipper_gaits", help="writes OUT.md and OUT.png")
+    p.add_argument(
+        "--out", type=Path, default=ROOT / "docs" / "gaits" / "flipper_gaits", help="writes OUT.md and OUT.png"
+    )
     args = p.parse_args(argv)
     if args.seeds < 1:
         p.error(f"--seeds must be >= 1, got {args.seeds}")
     seeds = list(range(args.seeds))
+    args.out.parent.mkdir(parents=True, exist_ok=True)
     stats, shown = collect(args.models, seeds)
     text = markdown(stats, seeds, ripple_cost())
     atomic_write(args.out.with_suffix(".md"), text)
