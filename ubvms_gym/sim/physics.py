@@ -154,22 +154,11 @@ def phase_step(prev, commanded, freq, freq_max, dt):
     step's effective frequency ``f_eff = f + d / (2 pi dt)`` stays in ``[0, freq_max]`` Hz: a fin
     neither runs backward nor faster than it can. Returns (offset reached in [-pi, pi], f_eff).
     """
-    d = _wrap_near(commanded - prev)
+    d = wrap_angle(commanded - prev)
     d = min(max(d, -TWO_PI * freq * dt), TWO_PI * (freq_max - freq) * dt)
     if d == 0.0:  # held (every shipped controller's offset) or blocked: the step keeps prev, bit for bit
         return prev, freq
-    return _wrap_near(prev + d), freq + d / (TWO_PI * dt)
-
-
-@njit(cache=True, inline="always")
-def _wrap_near(a):
-    """``wrap_angle`` for an angle usually within one turn of (-pi, pi] (a difference or sum of two
-    wrapped angles): one add instead of a division and a ceil, in the kernel's per-env loop."""
-    if a > math.pi:
-        a -= TWO_PI
-    elif a <= -math.pi:
-        a += TWO_PI
-    return a if -math.pi < a <= math.pi else wrap_angle(a)
+    return wrap_angle(prev + d), freq + d / (TWO_PI * dt)
 
 
 @njit(cache=True, error_model="numpy")  # numpy: no zero-division branch (alpha is validated > 0)
