@@ -267,6 +267,9 @@ def write_cards(results_dirs: Path | list[Path], dest: Path = PRETRAINED) -> lis
     """``NAME.md`` for every card in ``dest``, each from the results of its own track (``track_of``)
     among ``results_dirs`` (their ``results.json``); a card whose track none of them holds is refused."""
     dirs = [results_dirs] if isinstance(results_dirs, Path) else list(results_dirs)
+    missing = [str(d) for d in dirs if not (d / "results.json").is_file()]
+    if missing:
+        raise ValueError(f"no results.json in {missing}: run leaderboard.py for that track first")
     sets = [json.loads((d / "results.json").read_text()) for d in dirs]
     out = []
     for path in sorted(dest.glob("*.json")):
@@ -301,7 +304,11 @@ def main(argv: list[str] | None = None) -> int:
     if args.cmd == "ship":
         print(ship(args.run_dir, args.name, args.best))
     else:
-        for path in write_cards(args.results):
+        try:
+            written = write_cards(args.results)
+        except ValueError as exc:
+            p.error(str(exc))
+        for path in written:
             print(path)
     return 0
 

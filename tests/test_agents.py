@@ -232,6 +232,8 @@ def test_each_card_is_written_from_the_results_of_its_own_track(tmp_path: Path) 
     assert "Rank 1 of 1." in written["gait__s0"] and "Rank 1 of 1." in written["wrench__s0"]
     with pytest.raises(ValueError, match="gait__s0.json: its agent is scored on the track"):
         cards.write_cards(folders[:1], dest=dest)
+    with pytest.raises(ValueError, match="no results.json in .*nowhere.*: run leaderboard.py for that track first"):
+        cards.write_cards([*folders, tmp_path / "nowhere"], dest=dest)
 
 
 def test_a_seeded_models_card_shows_its_configurations_row_and_relative_score() -> None:
