@@ -155,9 +155,13 @@ def _walk(root: Any, loc: tuple[str | int, ...]) -> _Walk:
 
 
 def _path(loc: tuple[str | int, ...], root: Any) -> str:
-    """``disturbances[2].sigma``; an index into a field with ``labels`` also names the entry."""
+    """``disturbances[2].sigma`` from pydantic's ``loc`` (its union tags are not part of the path: the
+    walk needs them to reach a member's fields); an index into a field with ``labels`` also names
+    the entry (``reference.start[1] (y)``)."""
     text = ""
     for k, part in enumerate(loc):
+        if _member(_strip(_walk(root, loc[:k]).tp), part) is not None:
+            continue  # a discriminated union's tag
         if isinstance(part, int):
             info = _walk(root, loc[:k]).info
             labels = (info.json_schema_extra or {}).get("labels") if info is not None else None
@@ -223,8 +227,8 @@ def describe(exc: ValidationError, root: Any, what: str = "the input") -> str:
     unknown: dict[tuple, tuple[tuple, list[str]]] = {}
     for err in exc.errors(include_url=False):
         w = _walk(root, tuple(err["loc"]))
-        path, kind = _path(w.loc, root), err["type"]
-        parent, key = _path(w.loc[:-1], root), (w.loc[-1] if w.loc else None)
+        path, kind = _path(tuple(err["loc"]), root), err["type"]
+        parent, key = _path(tuple(err["loc"])[:-1], root), (w.loc[-1] if w.loc else None)
         labelled = _labelled(root, tuple(err["loc"]))
         if labelled and kind not in ("missing", "extra_forbidden"):
             path = labelled  # e.g. "plant parameter 'm1'", as the checks before pydantic said
@@ -260,13 +264,13 @@ def describe(exc: ValidationError, root: Any, what: str = "the input") -> str:
         else:
             text = _join(path, _reason(err, w.info))
         messages.append(text)
-    for loc, (raw, names) in unknown.items():
+    for raw, names in unknown.values():
         owner = _walk(root, raw).tp
         fields = _fields(owner) or {}
         template = getattr(owner, "unknown_keys", Model.unknown_keys)
         msg = template.format(keys=sorted(names), names=", ".join(map(repr, sorted(names))), valid=sorted(fields))
         # With a key_label (plant parameters, reward weights) the template names the thing: no path.
-        messages.insert(0, msg if getattr(owner, "key_label", None) else _join(_path(loc, root), msg))
+        messages.insert(0, msg if getattr(owner, "key_label", None) else _join(_path(raw, root), msg))
     return "; ".join(dict.fromkeys(messages))
 
 
