@@ -45,7 +45,7 @@ from tqdm import tqdm
 
 import baselines
 from agents.cards import SEEDED_NAME as SEEDED_NAME
-from agents.cards import configuration
+from agents.cards import configuration, track_of
 from ubvms_gym.eval.metrics import FLAPPING_METRICS, METRICS, evaluate
 from ubvms_gym.eval.rollout import run
 from ubvms_gym.io import atomic_save, atomic_write, check_result_folder, result_set, strict_json
@@ -158,13 +158,13 @@ def on_track(
     kept, skipped = [], {}
     for e in entrants:
         if not kw:
-            model = e.env_kwargs.get("thrust_model", THRUST_MODELS[0])
-            if e.source == "baseline" or model == THRUST_MODELS[0]:
+            home = None if e.source == "baseline" else track_of(e.env_kwargs)
+            if home is None:
                 kept.append(e)
             else:
-                own = Track(e.env_kwargs.get("action_mode", ACTION_MODES[0]), model)
+                own = Track(**home)
                 skipped[e.name] = (
-                    f"trained with thrust_model={model!r}; the default track runs the baselines under "
+                    f"trained with thrust_model={own.thrust_model!r}; the default track runs the baselines under "
                     f"{THRUST_MODELS[0]!r}: it runs on the {own.name} track (--action-mode {own.action_mode} "
                     f"--thrust-model {own.thrust_model})"
                 )

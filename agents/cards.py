@@ -248,13 +248,13 @@ def _options_text(card: dict[str, Any]) -> str:
     return "; " + ", ".join(f"{k} {v!r}" for k, v in given.items()) if given else ""
 
 
-def track_of(card: dict[str, Any]) -> dict[str, str] | None:
-    """The leaderboard track a card's agent is scored on: None (the default track) under the env's
-    default thrust model, else its ``{action_mode, thrust_model}`` (the env's defaults where absent)."""
+def track_of(kw: dict[str, Any]) -> dict[str, str] | None:
+    """The leaderboard track an agent trained with env keywords ``kw`` (its card's ``env_kwargs``) is
+    scored on: None (the default track) under the env's default thrust model, else its
+    ``{action_mode, thrust_model}`` (the env's defaults where absent)."""
     from ubvms_gym.sim.params import THRUST_MODELS
     from ubvms_gym.sim.task import ACTION_MODES
 
-    kw = card.get("env_kwargs", {})
     model = kw.get("thrust_model", THRUST_MODELS[0])
     return (
         None
@@ -274,7 +274,7 @@ def write_cards(results_dirs: Path | list[Path], dest: Path = PRETRAINED) -> lis
     out = []
     for path in sorted(dest.glob("*.json")):
         card = read_card_file(path)
-        track = track_of(card)
+        track = track_of(card.get("env_kwargs", {}))
         found = [r for r in sets if r.get("track") == track]
         if not found:
             where = "the default track" if track is None else f"the track {track}"

@@ -269,7 +269,7 @@ def normalize_kwargs(entry: dict[str, Any]) -> dict[str, bool] | None:
 def check_action_init(path: Path, env_id: str, entry: dict[str, Any], algo: str, residual: bool) -> None:
     """``action_init`` (a plain agent's initial mean action, ``init_action_mean``) fits the entry:
     one value per action of its ``action_mode`` in [-1, 1], inside (-1, 1) for SAC; errors name the key."""
-    from ubvms_gym.sim.task import ACTION_MODES
+    from ubvms_gym.sim.task import ACTION_MODES, TaskConfig
 
     values = entry.get("action_init")
     if values is None:
@@ -278,7 +278,7 @@ def check_action_init(path: Path, env_id: str, entry: dict[str, Any], algo: str,
     if residual:
         raise ValueError(f"{where}: a residual starts at its expert (its last layer zeroed); leave action_init out")
     mode = entry.get("env_kwargs", {}).get("action_mode", ACTION_MODES[0])
-    dim = 16 if mode == "flipper" else 3
+    dim = TaskConfig.build(action_mode=mode).action_dim
     if len(values) != dim:
         raise ValueError(f"{where}: {len(values)} values, but action_mode {mode!r} has {dim} actions")
     if algo == "sac" and any(abs(v) >= 1.0 for v in values):

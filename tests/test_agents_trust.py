@@ -132,9 +132,9 @@ def test_the_leaderboards_allow_pickle_loads_a_legacy_zip_with_a_warning(tmp_pat
 
 
 def _action_dim(name: str) -> int:
-    """The action size of a shipped agent's interface: 16 in flipper mode (the env's default), 3 in wrench mode."""
+    """The action size of a shipped agent's interface (its card's action mode; the env's default flipper)."""
     mode = json.loads((PRETRAINED / f"{name}.json").read_text()).get("env_kwargs", {}).get("action_mode", "flipper")
-    return 16 if mode == "flipper" else 3
+    return {"flipper": 16, "wrench": 3}[mode]
 
 
 @pytest.mark.parametrize("name", SHIPPED)
