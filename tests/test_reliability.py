@@ -303,7 +303,7 @@ def bad_disturbances(draw: st.DrawFn) -> tuple[Any, list[str]]:
         del spec[name]
         return specs, [where, repr(name)]
     if kind == "unknown_key":
-        allowed = {"channel", "type", "axis", "direction", *D.FIELDS[spec["type"]]}
+        allowed = {"type", *D._Spec.model_fields, *D.FIELDS[spec["type"]]}  # p (activation) is common to every type
         key = draw(_TEXT.filter(lambda s: s not in allowed))
         spec[key] = 1.0
         return specs, [where, repr(key)]
