@@ -2,6 +2,7 @@
 
     python leaderboard.py --suite test --seeds 10 --out results [--entrants NAME ...] [--models DIR]
     python leaderboard.py --action-mode flipper --thrust-model flapping ...   (a track: results_flipper_flapping)
+    python leaderboard.py --task track ...   (UBVMS-Track-v0 on the track_test suite: results_track)
 
 Entrants: every baseline (``baselines.available()``) plus each trained agent found under
 ``--models`` (default ``agents/pretrained``). Writes ``LEADERBOARD.md``, ``results.csv``,
@@ -24,6 +25,10 @@ default ``--out`` (``results_<mode>_<model>``); a learned agent trained for anot
 skipped with the reason printed and listed in LEADERBOARD.md (refused if named in ``--entrants``).
 A ``flapping`` track adds ``FLAPPING_METRICS`` (mean flipper power, W) to the columns and a
 ``flapping_energy`` bar chart.
+
+Tasks: ``--task station`` (default, ``UBVMS-Station-v0``) or ``--task track`` (``UBVMS-Track-v0``,
+trajectory tracking: the ``track_test`` suite by default, ``TRACK_METRICS`` as the columns, output
+``results_track`` or ``results_track_<mode>_<model>``). A learned agent runs only on its own task.
 """
 
 from __future__ import annotations
@@ -46,14 +51,19 @@ from tqdm import tqdm
 import baselines
 from agents.cards import SEEDED_NAME as SEEDED_NAME
 from agents.cards import configuration, track_of
-from ubvms_gym.eval.metrics import FLAPPING_METRICS, METRICS, evaluate
+from ubvms_gym.eval.metrics import FLAPPING_METRICS, METRICS, TRACK_METRICS, evaluate
 from ubvms_gym.eval.rollout import run
 from ubvms_gym.io import atomic_save, atomic_write, check_result_folder, result_set, strict_json
 from ubvms_gym.sim import scenarios
 from ubvms_gym.sim.params import THRUST_MODELS
+from ubvms_gym.sim.spec import TASKS
 from ubvms_gym.sim.task import ACTION_MODES
 
 HEADLINE = ("return", "iae", "rms_psi", "chattering", "failure")
+#: The track task's bar charts.
+TRACK_HEADLINE = ("return", "iae", "rms_cross", "rms_along", "failure")
+#: Each task's default suite.
+DEFAULT_SUITES = {"station": "test", "track": "track_test"}
 #: Metric name -> (function, "higher" / "lower", unit), as ``METRICS``.
 MetricTable = dict[str, tuple[Callable[[Any], float], str, str]]
 #: The do-nothing entrant: drawn as a reference line, not a bar, so it does not set the scale; the
@@ -87,6 +97,7 @@ class Entrant:
     make_policy: Callable[[Any], Any]
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     source: str = "baseline"
+    task: str = "station"  # a learned agent's task (its card's); a baseline runs on either
 
 
 @dataclass(frozen=True)
@@ -94,11 +105,13 @@ class Track:
     """The env interface every entrant runs with; all None is the default track, where each
     entrant runs with its own keywords (a baseline: the env's defaults; a learned agent: its card's).
 
-    Giving one of the two fills the other with the env's default (``flipper``, ``fal``).
+    Giving one of the two fills the other with the env's default (``flipper``, ``fal``). ``task``:
+    the env the entrants run in (``station`` or ``track``).
     """
 
     action_mode: str | None = None
     thrust_model: str | None = None
+    task: str = "station"
 
     @property
     def default(self) -> bool:
@@ -121,14 +134,17 @@ class Track:
 
     @property
     def out(self) -> Path:
-        """The track's default output folder: ``results``, or ``results_<name>`` beside it."""
-        return ROOT / ("results" if self.default else f"results_{self.name}")
+        """The track's default output folder: ``results`` (``results_track`` for the track task), or
+        ``results_<name>`` (``results_track_<name>``) beside it."""
+        base = "results" if self.task == "station" else f"results_{self.task}"
+        return ROOT / (base if self.default else f"{base}_{self.name}")
 
     def metrics(self) -> MetricTable:
-        """``METRICS``, and on a ``flapping`` track ``FLAPPING_METRICS`` after ``flapping_energy``."""
+        """``METRICS`` (the track task: ``TRACK_METRICS``), and on a ``flapping`` track
+        ``FLAPPING_METRICS`` after ``flapping_energy``."""
         flapping = self.env_kwargs().get("thrust_model") == "flapping"
         table: MetricTable = {}
-        for name, entry in METRICS.items():
+        for name, entry in (TRACK_METRICS if self.task == "track" else METRICS).items():
             table[name] = entry
             if flapping and name == "flapping_energy":
                 table.update(FLAPPING_METRICS)
@@ -136,7 +152,8 @@ class Track:
 
     def headline(self) -> tuple[str, ...]:
         """The bar charts: ``HEADLINE``, plus ``flapping_energy`` on a ``flapping`` track."""
-        return (*HEADLINE, "flapping_energy") if "flapping_power" in self.metrics() else HEADLINE
+        head = TRACK_HEADLINE if self.task == "track" else HEADLINE
+        return (*head, "flapping_energy") if "flapping_power" in self.metrics() else head
 
 
 DEFAULT_TRACK = Track()
@@ -157,6 +174,9 @@ def on_track(
     kw = track.env_kwargs()
     kept, skipped = [], {}
     for e in entrants:
+        if e.source != "baseline" and e.task != track.task:
+            skipped[e.name] = f"trained on the {e.task} task; this leaderboard runs the {track.task} task (--task)"
+            continue
         if not kw:
             home = None if e.source == "baseline" else track_of(e.env_kwargs)
             if home is None:
@@ -170,11 +190,11 @@ def on_track(
                 )
             continue
         if e.source == "baseline":
-            kept.append(Entrant(e.name, e.make_policy, dict(kw), e.source))
+            kept.append(Entrant(e.name, e.make_policy, dict(kw), e.source, e.task))
             continue
         own = {"action_mode": ACTION_MODES[0], "thrust_model": THRUST_MODELS[0], **e.env_kwargs}
         if all(own[k] == v for k, v in kw.items()):
-            kept.append(Entrant(e.name, e.make_policy, dict(kw), e.source))
+            kept.append(Entrant(e.name, e.make_policy, dict(kw), e.source, e.task))
             continue
         skipped[e.name] = (
             f"trained with action_mode={own['action_mode']!r}, thrust_model={own['thrust_model']!r}; "
@@ -201,12 +221,14 @@ def agent_entrants(models: Path, allow_pickle: bool = False) -> list[Entrant]:
     with its model card) under ``models``. Nothing is loaded here: ``load_entrants`` loads the
     selected ones once, so a bad one raises ValueError naming its file before any scoring."""
     from agents import find_models, load_policy
+    from agents.cards import read_card_file, task_of
 
     out = []
     for name, path, env_kwargs in find_models(models):
         shown = path.resolve().relative_to(ROOT) if path.resolve().is_relative_to(ROOT) else path
         make = lambda env, p=path: load_policy(p, env, allow_pickle=allow_pickle)  # noqa: E731
-        out.append(Entrant(name, make, env_kwargs, source=str(shown)))
+        task = task_of(read_card_file(path.with_suffix(".json")))
+        out.append(Entrant(name, make, env_kwargs, source=str(shown), task=task))
     return out
 
 
@@ -497,6 +519,7 @@ def markdown(
         for m in metrics
     )
     on = "" if track.default else f", track `{track.name}`"
+    on += "" if track.task == "station" else f", task `{track.task}` (UBVMS-Track-v0)"
     lines = [
         f"# Leaderboard: suite `{suite}`, seeds {seeds[0]}..{seeds[-1]} ({len(seeds)} per scenario){on}",
         "",
@@ -656,7 +679,8 @@ def write_results(
 
     The classical entrants of the relative score are the baselines except ``REFERENCE``. On a track
     the JSON also holds ``track`` (its keywords) and ``skipped`` (name: reason); the default
-    track's JSON holds ``skipped`` only when an agent was skipped (one of another thrust model).
+    track's JSON holds ``skipped`` only when an agent was skipped (one of another thrust model or
+    task). The track task's JSON holds ``task``.
     """
     table = track.metrics()
     agg = aggregate(rows, table)
@@ -666,7 +690,9 @@ def write_results(
     md = markdown(agg, rows, suite, seeds, {e.name: e.source for e in entrants}, rel, table, track, skipped)
     atomic_write(out / "LEADERBOARD.md", md)
     write_csv(out / "results.csv", rows, table)
-    on_track = {} if track.default else {"track": track.env_kwargs()}
+    on_track: dict[str, Any] = {} if track.task == "station" else {"task": track.task}
+    if not track.default:
+        on_track["track"] = track.env_kwargs()
     if skipped or not track.default:
         on_track["skipped"] = dict(skipped or {})
     payload = {
@@ -691,11 +717,12 @@ def write_videos(out: Path, entrants: list[Entrant], agg: dict, scenario: str) -
     """``video_<entrant>.mp4`` of each top-3 entrant's seed-0 episode on ``scenario``."""
     import gymnasium as gym
 
+    from ubvms_gym.envs.registration import task_env_id
     from ubvms_gym.viz.render import record_episode
 
     for name in ranking(agg)[:3]:
         e = next(x for x in entrants if configuration(x.name)[0] == name)
-        env = gym.make("UBVMS-Station-v0", scenario=scenario, render_mode="rgb_array", **e.env_kwargs)
+        env = gym.make(task_env_id(scenario), scenario=scenario, render_mode="rgb_array", **e.env_kwargs)
         record_episode(env, e.make_policy(env), out / f"video_{name}", seed=0)
 
 
@@ -704,10 +731,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter
     )
     parser.add_argument(
+        "--task",
+        choices=TASKS,
+        default="station",
+        help="the env: station (UBVMS-Station-v0) or track (UBVMS-Track-v0, trajectory tracking)",
+    )
+    parser.add_argument(
         "--suite",
-        default="test",
+        default=None,
         choices=(*scenarios.SUITES, "seed"),
-        help="scenario suite to score on ('seed' is the old name of 'paper')",
+        help="scenario suite to score on (default: test, or track_test for --task track; 'seed' is the old "
+        "name of 'paper')",
     )
     parser.add_argument("--scenarios", nargs="+", default=None, help="explicit scenario names (overrides --suite)")
     parser.add_argument("--seeds", type=int, default=10, help="seeds per scenario (0..N-1)")
@@ -738,15 +772,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.seeds < 1:
         parser.error(f"--seeds must be >= 1, got {args.seeds}")
-    args.suite = scenarios.canonical(args.suite)
+    args.suite = scenarios.canonical(args.suite or DEFAULT_SUITES[args.task])
     scen = [scenarios.canonical(s) for s in args.scenarios] if args.scenarios else scenarios.suite(args.suite)
     for s in scen:
         if s not in scenarios.available():
             parser.error(f"unknown scenario {s!r}; valid: {scenarios.available()}")
+        task = scenarios.load(s).get("task", "station")
+        if task != args.task:
+            parser.error(f"scenario {s!r} is a {task} scenario; the leaderboard runs the {args.task} task (--task)")
     if args.models is not None and not args.models.is_dir():
         parser.error(f"--models {args.models}: no such folder")
     models = args.models or ROOT / "agents" / "pretrained"
-    track = Track(args.action_mode, args.thrust_model)
+    track = Track(args.action_mode, args.thrust_model, args.task)
     try:
         found = agent_entrants(models, allow_pickle=args.allow_pickle) if models.is_dir() else []
         entrants, skipped = on_track(select(baseline_entrants() + found, args.entrants), track, args.entrants)
@@ -765,7 +802,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"leaderboard: skipping {name} on the {track.name} track: {reason}", file=sys.stderr)
     seeds = list(range(args.seeds))
     # The default track calls score as it always has (a wrapper of score with that signature keeps working).
-    extra = {} if track.default else {"metrics": track.metrics()}
+    extra = {} if track.default and track.task == "station" else {"metrics": track.metrics()}
     rows, trajs = score(entrants, scen, seeds, progress=not args.no_progress, **extra)
     suite_name = args.suite if not args.scenarios else "custom"
     with result_set(out_folder, OUTPUTS) as out:

@@ -248,6 +248,12 @@ def _options_text(card: dict[str, Any]) -> str:
     return "; " + ", ".join(f"{k} {v!r}" for k, v in given.items()) if given else ""
 
 
+def task_of(card: dict[str, Any]) -> str:
+    """The task (``station`` or ``track``) an agent's card says it was trained on; cards before the
+    track task say none: ``station``."""
+    return str(card.get("task", "station"))
+
+
 def track_of(kw: dict[str, Any]) -> dict[str, str] | None:
     """The leaderboard track an agent trained with env keywords ``kw`` (its card's ``env_kwargs``) is
     scored on: None (the default track) under the env's default thrust model, else its

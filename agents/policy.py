@@ -23,7 +23,6 @@ from agents.forward import NumpyActor
 from agents.residual import ResidualPolicy
 from agents.weights import check_model_spaces, load_safe_policy
 from ubvms_gym.sim import TaskConfig
-from ubvms_gym.sim.kernel import OBS_DIM
 
 ALGOS = {"ppo": PPO, "sac": SAC}
 #: Station-env keywords that define the action interface (the rest is the task, set by scenarios).
@@ -68,7 +67,7 @@ class _Normalised:
 
 
 class LearnedPolicy:
-    """A plain (non-residual) trained model over raw station-env observations."""
+    """A plain (non-residual) trained model over raw env observations (station or track)."""
 
     def __init__(self, model: Any, norm: ObsNormalizer | None, actor: NumpyActor | None = None) -> None:
         self.inner = _Normalised(model, norm, actor)
@@ -77,7 +76,7 @@ class LearnedPolicy:
         self, observation: np.ndarray, state: Any = None, episode_start: Any = None, deterministic: bool = True
     ) -> tuple[np.ndarray, Any]:
         obs = np.asarray(observation, dtype=np.float32)
-        act, _ = self.inner.predict(obs.reshape(-1, OBS_DIM), deterministic=deterministic)
+        act, _ = self.inner.predict(obs.reshape(-1, obs.shape[-1]), deterministic=deterministic)
         act = np.asarray(act, dtype=np.float32)
         return (act[0] if obs.ndim == 1 else act), None
 

@@ -28,15 +28,16 @@ Observation of the residual policy (``ObsLayout``), float32, one row per env, in
 ====================  ===========  ============================================================
 entries               shape        content
 ====================  ===========  ============================================================
-``obs``               15           the station env's observation (its own frames and units)
+``obs``               15           the env's observation (its own frames and units; O entries:
+                                   15 for the station task, ``TaskConfig.obs_dim`` for the track)
 ``expert action``     A            the expert's action this step (env action units: wrench mode,
                                    body wrench / capacity; flipper mode, the 16 normalised values)
 ``d_hat``             3            observer's disturbance estimate, earth frame, m/s, m/s, rad/s
                                    (zeros for an expert without observer)
 ``d_hat_dot``         3            only with ``observer_rate``: its rate, earth frame, m/s^2,
                                    m/s^2, rad/s^2 (zeros without observer)
-``history``           k (15 + A)   only with ``history = k``: for ``j = 1..k``, most recent first,
-                                   the observation ``obs_{t-j}`` (15) and the composed action sent
+``history``           k (O + A)    only with ``history = k``: for ``j = 1..k``, most recent first,
+                                   the observation ``obs_{t-j}`` (O) and the composed action sent
                                    to the env at step ``t-j`` (A), which produced ``obs_{t-j+1}``
 ====================  ===========  ============================================================
 
@@ -147,20 +148,23 @@ class ObsLayout:
     action_dim: int
     observer_rate: bool = False
     history: int = 0
+    obs_dim: int = OBS_DIM  # the env's observation size (the track task's is larger)
 
     @property
     def step_dim(self) -> int:
         """Entries per history slot: an observation and an action."""
-        return OBS_DIM + self.action_dim
+        return self.obs_dim + self.action_dim
 
     @property
     def size(self) -> int:
-        return OBS_DIM + self.action_dim + 3 + 3 * self.observer_rate + self.history * self.step_dim
+        return self.obs_dim + self.action_dim + 3 + 3 * self.observer_rate + self.history * self.step_dim
 
 
-def augmented_space(action_dim: int, observer_rate: bool = False, history: int = 0) -> spaces.Box:
+def augmented_space(
+    action_dim: int, observer_rate: bool = False, history: int = 0, obs_dim: int = OBS_DIM
+) -> spaces.Box:
     """Observation space of a residual policy: ``ObsLayout(...).size`` entries, float32."""
-    size = ObsLayout(action_dim, observer_rate, history).size
+    size = ObsLayout(action_dim, observer_rate, history, obs_dim).size
     return spaces.Box(-np.inf, np.inf, (size,), dtype=np.float32)
 
 
@@ -179,7 +183,7 @@ def augment(
 ) -> np.ndarray:
     """``[obs, expert_action, d_hat, (d_hat_dot), (history)]`` per row, float32 (module docstring).
 
-    ``history``: (n, k, 15 + action_dim), most recent first (``History.slots``), or None for k = 0.
+    ``history``: (n, k, obs_dim + action_dim), most recent first (``History.slots``), or None for k = 0.
     """
     n = obs.shape[0]
     parts = [obs, expert_action.reshape(n, -1), _estimate(expert, "d_hat", n)]
@@ -191,28 +195,29 @@ def augment(
 
 
 class History:
-    """The last k (observation, sent action) pairs per row, most recent first, float64 (n, k, 15 + A)."""
+    """The last k (observation, sent action) pairs per row, most recent first, float64 (n, k, O + A)."""
 
-    def __init__(self, k: int, action_dim: int) -> None:
+    def __init__(self, k: int, action_dim: int, obs_dim: int = OBS_DIM) -> None:
         self.k = k
         self.action_dim = action_dim
-        self.slots = np.zeros((0, k, OBS_DIM + action_dim))
+        self.obs_dim = obs_dim
+        self.slots = np.zeros((0, k, obs_dim + action_dim))
 
     def restart(self, obs: np.ndarray, rows: np.ndarray) -> None:
         """Rows ``rows`` (bool (n,)) start an episode at ``obs``: every slot its first observation, zero action."""
         n = obs.shape[0]
         if self.slots.shape[0] != n:
-            self.slots = np.zeros((n, self.k, OBS_DIM + self.action_dim))
+            self.slots = np.zeros((n, self.k, self.obs_dim + self.action_dim))
             rows = np.ones(n, dtype=bool)
-        self.slots[rows, :, :OBS_DIM] = obs[rows, None, :]
-        self.slots[rows, :, OBS_DIM:] = 0.0
+        self.slots[rows, :, : self.obs_dim] = obs[rows, None, :]
+        self.slots[rows, :, self.obs_dim :] = 0.0
 
     def push(self, obs: np.ndarray, action: np.ndarray) -> None:
-        """Record this step's observation (n, 15) and the action (n, A) sent with it."""
+        """Record this step's observation (n, O) and the action (n, A) sent with it."""
         if self.k:
             self.slots[:, 1:] = self.slots[:, :-1]
-            self.slots[:, 0, :OBS_DIM] = obs
-            self.slots[:, 0, OBS_DIM:] = action
+            self.slots[:, 0, : self.obs_dim] = obs
+            self.slots[:, 0, self.obs_dim :] = action
 
 
 def compose(
@@ -303,8 +308,9 @@ class Composer:
             raise ValueError(heading_compose_error(compose))
         self.how = None if self.on == "heading" else resolve_compose(compose, config.action_mode)
         self.saturation = WrenchSaturation(config) if self.how == "allocate" else None
-        self.layout = ObsLayout(config.action_dim, opts.observer_rate, opts.history)
-        self.history = History(opts.history, config.action_dim)
+        self.obs_dim = config.obs_dim
+        self.layout = ObsLayout(config.action_dim, opts.observer_rate, opts.history, config.obs_dim)
+        self.history = History(opts.history, config.action_dim, config.obs_dim)
         #: The policy's action size: the env's in "action" mode, 1 (the heading offset) in "heading".
         self.policy_dim = 1 if self.on == "heading" else config.action_dim
         self.memory = Memory(config.action_dim)
@@ -373,11 +379,11 @@ class ResidualStationEnv(gym.Wrapper):
         self.heading = self.composer.on == "heading"
         self.iae_weight = _check_weight(iae_weight)
         self._dt = base.config.control_period
-        self.observation_space = augmented_space(base.config.action_dim, observer_rate, history)
+        self.observation_space = augmented_space(base.config.action_dim, observer_rate, history, base.config.obs_dim)
         self.action_space = self.composer.policy_space(base.action_space)
         self._expert_action = np.zeros((1, base.config.action_dim), dtype=np.float32)
-        self._obs = np.zeros((1, OBS_DIM))
-        self._raw = np.zeros((1, OBS_DIM), dtype=np.float32)  # heading mode: the env's observation as given
+        self._obs = np.zeros((1, base.config.obs_dim))
+        self._raw = np.zeros((1, base.config.obs_dim), dtype=np.float32)  # heading mode: the env's observation as given
         self._start = True
 
     def _observe(self, obs: np.ndarray, start: bool) -> np.ndarray:
@@ -412,7 +418,7 @@ class ResidualStationEnv(gym.Wrapper):
 
 
 class ResidualVecEnv(VecEnvWrapper):
-    """A residual on ``expert`` over any SB3 VecEnv of the station env (batched expert).
+    """A residual on ``expert`` over any SB3 VecEnv of the station or track env (batched expert).
 
     The terminal observation of a finished episode is extended with the expert action (in heading
     mode: the action sent) and estimates of its last step (the observer is not advanced past the
@@ -438,11 +444,11 @@ class ResidualVecEnv(VecEnvWrapper):
         self.heading = self.composer.on == "heading"
         self.iae_weight = _check_weight(iae_weight)
         self._dt = config.control_period
-        space = augmented_space(config.action_dim, observer_rate, history)
+        space = augmented_space(config.action_dim, observer_rate, history, config.obs_dim)
         super().__init__(venv, observation_space=space, action_space=self.composer.policy_space(venv.action_space))
         self._expert_action = np.zeros((venv.num_envs, config.action_dim), dtype=np.float32)
-        self._obs = np.zeros((venv.num_envs, OBS_DIM))
-        self._raw = np.zeros((venv.num_envs, OBS_DIM), dtype=np.float32)  # heading mode: as the env gave it
+        self._obs = np.zeros((venv.num_envs, config.obs_dim))
+        self._raw = np.zeros((venv.num_envs, config.obs_dim), dtype=np.float32)  # heading mode: as the env gave it
         self._start = np.ones(venv.num_envs, dtype=bool)
 
     def _observe(self, obs: np.ndarray, start: np.ndarray) -> np.ndarray:
@@ -546,7 +552,7 @@ class ResidualPolicy:
     ) -> tuple[np.ndarray, Any]:
         obs = np.asarray(observation, dtype=np.float32)
         single = obs.ndim == 1
-        obs2 = obs.reshape(-1, OBS_DIM)
+        obs2 = obs.reshape(-1, self.composer.obs_dim)
         n = obs2.shape[0]
         start = np.zeros(n, dtype=bool) if episode_start is None else np.broadcast_to(episode_start, (n,))
         if self.composer.on == "heading":  # the policy acts first, then the expert on the turned target

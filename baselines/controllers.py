@@ -3,7 +3,10 @@
 Every controller sees only the observation (``ubvms_gym.envs.station.OBS_NAMES``), the nominal model
 (``NOMINAL_PLANT``), the flippers' geometry and limits and the control period; never the env's
 true plant, state, info or disturbance. Channels are the earth-frame pose (SPEC 6): ``x1 = eta``
-(obs 0-2), ``x2 = J(psi) nu`` (from obs 3-5), target obs 6-8, constant (``x_d' = x_d'' = 0``).
+(obs 0-2), ``x2 = J(psi) nu`` (from obs 3-5), target obs 6-8. Station task: the target is constant
+(``x_d' = x_d'' = 0``). Track task (``UBVMS-Track-v0``): ``x_d'`` and ``x_d''`` are the observation's
+columns 15-17 and 18-20 (earth frame), the feedforward of the seed's eq. 9-11; a controller's
+``feedforward`` gain (default True) uses them, False treats the reference as if it stood still.
 A channel command ``tau_M`` (m/s^2, m/s^2, rad/s^2, earth) maps to the body wrench
 ``tau = M J(psi)^T tau_M`` (N, N, N m).
 
@@ -33,10 +36,10 @@ from typing_extensions import Self
 from baselines.laws import LAW_ANTSMC, LAW_NTSMC, observer_substep, smc_law
 from ubvms_gym.sim import TaskConfig
 from ubvms_gym.sim.flippers import allocate, pseudo_inverse, wrench_to_flipper_action_batch
-from ubvms_gym.sim.kernel import OBS_DIM
+from ubvms_gym.sim.kernel import O_ACC, O_RATE
 from ubvms_gym.sim.params import NOMINAL_PLANT, THRUST_MODELS
 from ubvms_gym.sim.physics import body_accel, body_to_earth, earth_to_body, wrap_angle
-from ubvms_gym.validation import DATACLASS_CONFIG, Integer, Number, is_scalar, reject_unknown, validated
+from ubvms_gym.validation import DATACLASS_CONFIG, Integer, Number, StrictBool, is_scalar, reject_unknown, validated
 
 #: Batches at least this large use the threaded kernels.
 PARALLEL_FROM = 4096
@@ -99,6 +102,8 @@ class SMCGains(_Gains):
         substeps: explicit Euler observer steps per control period.
         boundary_layer: 0 keeps the seed's ``sign(s)``; phi > 0 replaces it by ``sat(s / phi)``
             (a documented deviation, off by default).
+        feedforward: track task: use the reference's rate and acceleration (``e2 = x_d' - x2``,
+            ``x_d''`` in eq. 11); False sets both to 0. No effect on the station task.
 
     Bounds, so that ``tau_M`` stays finite for every observation ``predict`` accepts (finite, within
     float32, the env's type) and ``predict`` ends: ``beta`` in [1e-6, 1e6]; ``k``, ``l0``-``l2`` in
@@ -122,6 +127,7 @@ class SMCGains(_Gains):
     l2: _Positive = 1.0
     substeps: _Substeps = 10
     boundary_layer: _NonNegative = 0.0
+    feedforward: StrictBool = True
 
     @model_validator(mode="after")
     def _odd_exponent(self) -> Self:
@@ -130,7 +136,7 @@ class SMCGains(_Gains):
         return self
 
     def as_array(self) -> np.ndarray:
-        """Kernel vector (10,): beta, p, q, k, eta, l0, l1, l2, substeps, boundary_layer."""
+        """Kernel vector (11,): beta, p, q, k, eta, l0, l1, l2, substeps, boundary_layer, feedforward."""
         return np.array([getattr(self, f.name) for f in dataclasses.fields(self)], dtype=np.float64)
 
 
@@ -177,7 +183,9 @@ class PIDGains(_Gains):
     has a triple pole at ``-2.5`` rad/s (x, y) or ``-4`` rad/s (psi), the best mean return of the
     grid searched by ``python -m baselines.tune_pid`` (the surface is flat within ~5 % nearby).
     ``tracking``: anti-windup back-calculation time constant, s; the integrator is bled by the
-    part of the command the flippers cannot give.
+    part of the command the flippers cannot give. ``feedforward`` (track task): the derivative acts
+    on the velocity error ``x_d' - J nu`` and the command adds ``x_d'' + (d/m) x_d'`` (the nominal
+    channel's inverse dynamics), so the error obeys the same closed loop as at a fixed target.
 
     Bounds: ``kp``, ``ki``, ``kd`` in [0, 1e6], ``tracking`` in (0, 1e6] and, checked when the
     controller is built, ``>= control_period / 2``. Saturated, the back-calculation is the explicit
@@ -194,6 +202,7 @@ class PIDGains(_Gains):
         3 * PID_W_PSI - _P.d6 / _P.m6,
     )
     tracking: _Positive = 0.05
+    feedforward: StrictBool = True
 
     @staticmethod
     def from_bandwidth(w_xy: float, w_psi: float, zeta: float = 1.0, tracking: float = 1.0) -> PIDGains:
@@ -211,8 +220,8 @@ class PIDGains(_Gains):
         return PIDGains(kp=tuple(c * w * w for w in ws), ki=tuple(w**3 for w in ws), kd=kd, tracking=tracking)  # type: ignore[arg-type]
 
     def as_array(self) -> np.ndarray:
-        """Kernel vector (10,): kp (3), ki (3), kd (3), tracking."""
-        return np.array([*self.kp, *self.ki, *self.kd, self.tracking], dtype=np.float64)
+        """Kernel vector (11,): kp (3), ki (3), kd (3), tracking, feedforward."""
+        return np.array([*self.kp, *self.ki, *self.kd, self.tracking, self.feedforward], dtype=np.float64)
 
 
 @dataclass(frozen=True, config=DATACLASS_CONFIG)
@@ -293,11 +302,25 @@ def observer_update(i, st, start, x, y, psi, wx, wy, wr, h, nsub, l0, l1, l2):
     st[i, _PW], st[i, _PW + 1], st[i, _PW + 2] = wx, wy, wr
 
 
+@njit(cache=True)
+def reference_feedforward(obs, i, on):
+    """Row i's reference rate and acceleration (x_d', y_d', psi_d', x_d'', y_d'', psi_d''; earth frame)
+    from the track observation's columns ``O_RATE`` and ``O_ACC``; zeros when ``on`` is False (the
+    station task, or the feedforward switched off)."""
+    if not on:
+        return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    return (
+        obs[i, O_RATE], obs[i, O_RATE + 1], obs[i, O_RATE + 2],
+        obs[i, O_ACC], obs[i, O_ACC + 1], obs[i, O_ACC + 2],
+    )  # fmt: skip
+
+
 def _dobc_impl(obs, start, st, dt, g, plant, law, use_obs, cap, b, b_pinv, f_max, forces, tau_cmd, tau_out):
     beta, p, q, k, eta = g[0], int(g[1]), int(g[2]), g[3], g[4]
     l0, l1, l2 = g[5], g[6], g[7]
     nsub = int(g[8])
     phi = g[9]
+    feedforward = g[10] != 0.0 and obs.shape[1] > O_ACC
     h = dt / nsub
     for i in prange(obs.shape[0]):
         x, y, psi = obs[i, 0], obs[i, 1], obs[i, 2]
@@ -315,9 +338,10 @@ def _dobc_impl(obs, start, st, dt, g, plant, law, use_obs, cap, b, b_pinv, f_max
         e10 = obs[i, 6] - x
         e11 = obs[i, 7] - y
         e12 = wrap_angle(obs[i, 8] - psi)
-        a0, _ = smc_law(law, e10, -wx, dh0, dd0, f0, 0.0, beta, p, q, k, eta, phi)
-        a1, _ = smc_law(law, e11, -wy, dh1, dd1, f1, 0.0, beta, p, q, k, eta, phi)
-        a2, _ = smc_law(law, e12, -wr, dh2, dd2, f2, 0.0, beta, p, q, k, eta, phi)
+        r0, r1, r2, c0, c1, c2 = reference_feedforward(obs, i, feedforward)
+        a0, _ = smc_law(law, e10, r0 - wx, dh0, dd0, f0, c0, beta, p, q, k, eta, phi)
+        a1, _ = smc_law(law, e11, r1 - wy, dh1, dd1, f1, c1, beta, p, q, k, eta, phi)
+        a2, _ = smc_law(law, e12, r2 - wr, dh2, dd2, f2, c2, beta, p, q, k, eta, phi)
         tau_cmd[i, 0], tau_cmd[i, 1], tau_cmd[i, 2] = _body_from_channel(psi, a0, a1, a2, plant)
         _saturate_row(i, tau_cmd, cap, b, b_pinv, f_max, forces, tau_out)
 
@@ -328,6 +352,9 @@ _dobc_parallel = njit(cache=True, parallel=True)(_dobc_impl)
 
 def _pid_impl(obs, start, st, dt, g, plant, cap, b, b_pinv, f_max, forces, tau_cmd, tau_out):
     tt = g[9]
+    feedforward = g[10] != 0.0 and obs.shape[1] > O_ACC
+    # The nominal channels' damping d/m (the PID's channel model x'' = a - (d/m) x').
+    m0, m1, m2 = plant[0, 3] / plant[0, 0], plant[0, 4] / plant[0, 1], plant[0, 5] / plant[0, 2]
     for i in prange(obs.shape[0]):
         x, y, psi = obs[i, 0], obs[i, 1], obs[i, 2]
         wx, wy, wr = body_to_earth(psi, obs[i, 3], obs[i, 4], obs[i, 5])
@@ -343,6 +370,11 @@ def _pid_impl(obs, start, st, dt, g, plant, cap, b, b_pinv, f_max, forces, tau_c
         a0 = g[0] * e0 + g[3] * st[i, 0] - g[6] * wx
         a1 = g[1] * e1 + g[4] * st[i, 1] - g[7] * wy
         a2 = g[2] * e2 + g[5] * st[i, 2] - g[8] * wr
+        if feedforward:
+            r0, r1, r2, c0, c1, c2 = reference_feedforward(obs, i, True)
+            a0 += g[6] * r0 + c0 + m0 * r0
+            a1 += g[7] * r1 + c1 + m1 * r1
+            a2 += g[8] * r2 + c2 + m2 * r2
         tau_cmd[i, 0], tau_cmd[i, 1], tau_cmd[i, 2] = _body_from_channel(psi, a0, a1, a2, plant)
         _saturate_row(i, tau_cmd, cap, b, b_pinv, f_max, forces, tau_out)
         # Back-calculation anti-windup in the earth frame: what the flippers give, J M^-1 tau_sat,
@@ -392,15 +424,15 @@ def _within(a, bound):
     return True
 
 
-def _checked_observation(observation: Any) -> tuple[np.ndarray, bool]:
-    """``observation`` (15,) or (n, 15) as a contiguous float64 (n, 15), and whether it was one row;
-    ValueError naming what is wrong."""
+def _checked_observation(observation: Any, dim: int) -> tuple[np.ndarray, bool]:
+    """``observation`` (dim,) or (n, dim) as a contiguous float64 (n, dim), and whether it was one row;
+    ValueError naming what is wrong. ``dim``: the task's observation size (15 for the station)."""
     obs = np.asarray(observation)
     if obs.dtype.kind not in "iuf":
         raise ValueError(f"observation must be numbers, got dtype {obs.dtype}")
-    if obs.ndim not in (1, 2) or obs.shape[-1] != OBS_DIM:
-        raise ValueError(f"observation must have shape ({OBS_DIM},) or (n, {OBS_DIM}), got {obs.shape}")
-    obs2 = np.ascontiguousarray(obs.reshape(-1, OBS_DIM), dtype=np.float64)
+    if obs.ndim not in (1, 2) or obs.shape[-1] != dim:
+        raise ValueError(f"observation must have shape ({dim},) or (n, {dim}), got {obs.shape}")
+    obs2 = np.ascontiguousarray(obs.reshape(-1, dim), dtype=np.float64)
     if not _within(obs2, MAX_OBSERVATION):
         rows = np.flatnonzero(~(np.abs(obs2) <= MAX_OBSERVATION).all(axis=1))
         raise ValueError(
@@ -471,7 +503,7 @@ class WrenchSaturation:
 class Controller:
     """A classical controller with Stable-Baselines3's ``predict`` (``PolicyPredictor``).
 
-    ``predict`` takes one observation (15,) or a batch (n, 15). Internal state (observer,
+    ``predict`` takes one observation (obs_dim,) or a batch (n, obs_dim) of its task. Internal state (observer,
     integrator) is kept per batch row; ``episode_start`` (bool, (n,)) resets the rows it marks,
     ``None`` continues, and the first call (or a change of n) starts every row. The returned
     ``state`` is a copy of that state, (n, state_dim) float64 (None for stateless controllers);
@@ -511,11 +543,12 @@ class Controller:
         episode_start: np.ndarray | None = None,
         deterministic: bool = True,
     ) -> tuple[np.ndarray, np.ndarray | None]:
-        """Action(s) in [-1, 1] for ``observation`` (15,) or (n, 15); returns ``(action, state)``.
+        """Action(s) in [-1, 1] for ``observation`` (obs_dim,) or (n, obs_dim) (15 for the station
+        task, ``TaskConfig.obs_dim`` for the track task); returns ``(action, state)``.
 
         ``deterministic`` is accepted for SB3 compatibility; these controllers are deterministic.
         """
-        obs2, single = _checked_observation(observation)
+        obs2, single = _checked_observation(observation, self.config.obs_dim)
         n = obs2.shape[0]
         st = self._checked_state(state, n)  # every argument checked before anything changes
         flags = _checked_flags(episode_start, n)

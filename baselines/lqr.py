@@ -18,6 +18,11 @@ Cost ``int x^T Q x + r |B^+ tau|^2 dt``: the state weights of ``LinearWeights`` 
 of squared flipper forces ``F = B^+ tau`` (the env's allocation), the same effort as ``baselines.mpc``.
 The wrench ``tau = -K(psi) x`` goes through the direction-preserving saturation of the other
 controllers; the integrator has back-calculation anti-windup as the PID's.
+
+Track task (``feedforward``, default True): the velocity state is the error ``nu - nu_d`` to the
+reference's body velocity ``nu_d = J(psi)^T eta_d'`` and the wrench adds the nominal inverse dynamics
+``tau_ff = M (nu_d' - body_accel(nu_d, 0))``, ``nu_d' = J^T eta_d'' + r (v_d, -u_d, 0)`` (the rotating
+frame's term), with ``eta_d'``, ``eta_d''`` from the observation (earth frame).
 """
 
 from __future__ import annotations
@@ -37,11 +42,13 @@ from baselines.controllers import (
     _Gains,
     _saturate_row,
     check_tracking,
+    reference_feedforward,
 )
 from ubvms_gym.sim import TaskConfig
+from ubvms_gym.sim.kernel import O_ACC
 from ubvms_gym.sim.params import NOMINAL_PLANT
 from ubvms_gym.sim.physics import body_accel, body_to_earth, earth_to_body, wrap_angle
-from ubvms_gym.validation import DATACLASS_CONFIG, Number
+from ubvms_gym.validation import DATACLASS_CONFIG, Number, StrictBool
 
 _Weight = Annotated[Number, Field(ge=0.0, le=MAX_GAIN)]
 _PositiveWeight = Annotated[Number, Field(gt=0.0, le=MAX_GAIN)]
@@ -61,6 +68,8 @@ class LinearWeights(_Gains):
         q_int_xy: weight of the position error's integral, 1/(m^2 s^3); 0 drops the integral action.
         q_int_psi: weight of the heading error's integral, 1/(rad^2 s^3).
         r: weight of the summed squared flipper forces ``|F|^2``, 1/(N^2 s); > 0.
+        feedforward: track task: use the reference's rate and acceleration (``lqr``: module
+            docstring; ``mpc``: ``baselines.mpc``); False treats the reference as standing still.
 
     Every weight within [0, 1e6] (``r`` > 0, so the problem stays strictly convex).
     """
@@ -72,6 +81,7 @@ class LinearWeights(_Gains):
     q_int_xy: _Weight = 150.0
     q_int_psi: _Weight = 150.0
     r: _PositiveWeight = 0.005
+    feedforward: StrictBool = True
 
     def state_weights(self) -> np.ndarray:
         """Diagonal of Q, (9,), over ``x = [e (3), J nu (3), z (3)]`` (or its body form)."""
@@ -148,7 +158,23 @@ def _body_error(i, obs, st, col):
     return ex, ey, ep, obs[i, 3], obs[i, 4], obs[i, 5], zx, zy, zp
 
 
-def _lqr_impl(obs, start, st, dt, k, kz_inv, tt, cap, b, b_pinv, f_max, forces, tau_cmd, tau_out):
+@njit(cache=True)
+def reference_body(obs, i, on, plant):
+    """Row i's reference body velocity ``nu_d = J^T eta_d'`` (3) and the nominal wrench that moves the
+    vehicle along it, ``M (nu_d' - body_accel(nu_d, 0))`` (3; N, N, N m): a 6-tuple, zeros when off."""
+    r0, r1, r2, c0, c1, c2 = reference_feedforward(obs, i, on)
+    if not on:
+        return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    psi, r = obs[i, 2], obs[i, 5]
+    ud, vd, rd = earth_to_body(psi, r0, r1, r2)
+    au, av, ar = earth_to_body(psi, c0, c1, c2)
+    au, av = au + r * vd, av - r * ud
+    fu, fv, fr = body_accel(ud, vd, rd, 0.0, 0.0, 0.0, plant, 0)
+    return ud, vd, rd, plant[0, 0] * (au - fu), plant[0, 1] * (av - fv), plant[0, 2] * (ar - fr)
+
+
+def _lqr_impl(obs, start, st, dt, k, kz_inv, tt, cap, b, b_pinv, f_max, forces, tau_cmd, tau_out, ff, plant):
+    feedforward = ff and obs.shape[1] > O_ACC
     for i in prange(obs.shape[0]):
         psi = obs[i, 2]
         if start[i]:
@@ -158,10 +184,13 @@ def _lqr_impl(obs, start, st, dt, k, kz_inv, tt, cap, b, b_pinv, f_max, forces, 
         st[i, 1] += dt * (obs[i, 1] - obs[i, 7])
         st[i, 2] += dt * wrap_angle(psi - obs[i, 8])
         xb = _body_error(i, obs, st, 0)
+        ud, vd, rd, t0, t1, t2 = reference_body(obs, i, feedforward, plant)
+        nud = (ud, vd, rd)
+        tff = (t0, t1, t2)
         for j in range(3):
-            acc = 0.0
+            acc = tff[j]
             for m in range(9):
-                acc -= k[j, m] * xb[m]
+                acc -= k[j, m] * (xb[m] - nud[m - 3] if 3 <= m < 6 else xb[m])
             tau_cmd[i, j] = acc
         _saturate_row(i, tau_cmd, cap, b, b_pinv, f_max, forces, tau_out)
         # Back-calculation: move the body integral so that its share of the command, -K_z z_b,
@@ -218,6 +247,7 @@ class LQRController(Controller):
         kernel(
             obs, start, self._state, self.dt, self.k_body, self._kz_inv, float(self.gains.tracking), self.cap,
             self.b, self.b_pinv, self.f_max, self._forces, self.tau_command, self.tau_applied,
+            bool(self.gains.feedforward), self.plant,
         )  # fmt: skip
 
 

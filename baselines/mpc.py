@@ -8,7 +8,11 @@ disturbance as a known kinematic input::
     e_b' = nu + d_b(t),   nu' = A_nu nu + B_tau B F,   z_b' = e_b
 
 ``B`` the allocation matrix, ``d_b(t) = J(psi)^T (d_hat + d_hat' min(t, rate_horizon))`` for
-``dobc_mpc`` (the finite-time observer's estimate, earth frame) and 0 for ``mpc``. Sampled with a
+``dobc_mpc`` (the finite-time observer's estimate, earth frame) and 0 for ``mpc``. Track task
+(``feedforward``, default True): ``e = eta - eta_d`` moves by ``J nu + d - eta_d'``, so the plan's
+disturbance also carries ``-J(psi)^T (eta_d' + eta_d'' t)`` (the reference's rate and acceleration
+from the observation, extrapolated over the horizon); its steady state ``nu_s = -d_k`` is then the
+motion along the reference. Sampled with a
 zero-order hold at ``Ts = step * control_period``; ``d`` is held per sample at its value at the
 sample's midpoint. Freezing ``psi`` over the horizon is the linearisation at the current state with
 ``nu = 0``; a cost whose x and y weights are equal makes the QP's Hessian independent of ``psi``,
@@ -63,7 +67,8 @@ from baselines.controllers import (
 )
 from baselines.lqr import LinearWeights, _body_error, _PositiveWeight, _Weight, body_state_model, linear_model
 from ubvms_gym.sim import TaskConfig
-from ubvms_gym.sim.physics import body_to_earth, earth_to_body, wrap_angle
+from ubvms_gym.sim.kernel import O_ACC, O_RATE
+from ubvms_gym.sim.physics import body_to_earth, earth_to_body, earth_to_body_cs, wrap_angle
 from ubvms_gym.validation import DATACLASS_CONFIG, Integer
 
 #: Largest horizon (samples) and MPC step (control periods): the QP stays small enough to build.
@@ -263,6 +268,14 @@ def _prepare(obs, start, st, dt, g, use_obs, col, zlim, x0, dh_b, dd_b):
             x0[i, j] = xb[j]
 
 
+def _reference_motion(obs: np.ndarray, t_mid: np.ndarray) -> np.ndarray:
+    """The reference's rate at the samples' midpoints, ``J(psi)^T (eta_d' + eta_d'' t)`` (n, N, 3), body
+    frame at the current heading, from the track observation (columns ``O_RATE``, ``O_ACC``)."""
+    rate = obs[:, None, O_RATE : O_RATE + 3] + obs[:, None, O_ACC : O_ACC + 3] * t_mid[None, :, None]
+    psi = obs[:, 2:3]
+    return np.stack(earth_to_body_cs.py_func(np.cos(psi), np.sin(psi), *np.moveaxis(rate, -1, 0)), axis=-1)
+
+
 @njit(cache=True)
 def _apply(forces_plan, tau_cmd, cap, b, b_pinv, f_max, forces, tau_out):
     """``tau = B F`` of each row's planned first move, saturated (removes OSQP's tolerance)."""
@@ -298,6 +311,7 @@ class MPCController(ObserverEstimates, Controller):
         n = gains.horizon
         t_mid = (np.arange(n) + 0.5) * self.qp.ts
         self._t_mid = np.minimum(t_mid, gains.rate_horizon) if observer else t_mid
+        self._t_ref = t_mid
         # The move planned for the next control period: the first sample lasts `step` periods.
         self._next_move = int(self.qp.blocks[1]) if gains.step == 1 and n > 1 else 0
         self._solvers: list[osqp.OSQP] = []
@@ -328,7 +342,10 @@ class MPCController(ObserverEstimates, Controller):
         x0, dh, dd = np.zeros((n, 9)), np.zeros((n, 3)), np.zeros((n, 3))
         _prepare(obs, start, st, self.dt, self._g, self.observer, c, float(self.gains.integral_limit), x0, dh, dd)
         self._disturbance(obs, start, dh, dd)
-        d = (dh[:, None, :] + dd[:, None, :] * self._t_mid[None, :, None]).reshape(n, -1)
+        d = dh[:, None, :] + dd[:, None, :] * self._t_mid[None, :, None]
+        if self.gains.feedforward and obs.shape[1] > O_ACC:
+            d -= _reference_motion(obs, self._t_ref)
+        d = d.reshape(n, -1)
         g = row_products(x0, self.qp.gx) + row_products(d, self.qp.gd) + row_products(st[:, c + 3 : c + 7], self.qp.gf)
         u = -row_products(g, self._h_inv)  # unconstrained minimisers, one row each
         plan = np.empty((n, 4))

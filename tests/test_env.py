@@ -12,6 +12,7 @@ from scipy.integrate import solve_ivp
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import ubvms_gym  # registers the envs
+from ubvms_gym.envs.registration import task_env_id
 from ubvms_gym.envs.station import UBVMSStationEnv
 from ubvms_gym.sim import Simulation, TaskConfig, scenarios
 from ubvms_gym.sim.params import NOMINAL_FLIPPERS, NOMINAL_PLANT
@@ -109,14 +110,17 @@ def _assert_same_episode(a: list[tuple], b: list[tuple]) -> None:
 
 
 def test_every_shipped_scenario_is_a_registered_id_with_its_duration_as_time_limit() -> None:
-    assert sorted(ubvms_gym.SCENARIO_ENV_IDS) == scenarios.available() and len(scenarios.available()) == 15
+    assert sorted(ubvms_gym.SCENARIO_ENV_IDS) == scenarios.available() and len(scenarios.available()) == 25
     assert ubvms_gym.SCENARIO_ENV_IDS["paper_s1"] == "UBVMS-Station-paper_s1-v0"
+    assert ubvms_gym.SCENARIO_ENV_IDS["track_test_circle_current"] == "UBVMS-Track-track_test_circle_current-v0"
+    assert sum(scenarios.load(n).get("task") == "track" for n in scenarios.available()) == 10
     for name, env_id in ubvms_gym.SCENARIO_ENV_IDS.items():
         spec = gym.spec(env_id)
         duration = scenarios.load(name).get("duration")
         assert spec.max_episode_steps == (400 if duration is None else round(duration / 0.05)), name
         assert spec.kwargs == {"scenario": name}
-        assert spec.vector_entry_point == gym.spec(ubvms_gym.ENV_ID).vector_entry_point
+        assert spec.vector_entry_point == gym.spec(task_env_id(name)).vector_entry_point
+        assert spec.entry_point == gym.spec(task_env_id(name)).entry_point
     assert gym.spec("UBVMS-Station-paper_s1-v0").max_episode_steps == 240  # 12 s at 0.05 s
 
 
@@ -132,7 +136,7 @@ def test_every_registered_id_passes_check_env_and_repeats_with_the_same_seed(env
 def test_scenario_id_gives_the_same_episode_as_scenario_keyword_and_as_its_vector_env(name: str) -> None:
     env_id = ubvms_gym.SCENARIO_ENV_IDS[name]
     by_id = _episode(gym.make(env_id), 5)
-    _assert_same_episode(by_id, _episode(gym.make(ubvms_gym.ENV_ID, scenario=name), 5))
+    _assert_same_episode(by_id, _episode(gym.make(task_env_id(name), scenario=name), 5))
     venv = gym.make_vec(env_id, num_envs=2, vectorization_mode="vector_entry_point")
     assert venv.unwrapped.max_episode_steps == gym.spec(env_id).max_episode_steps
     _assert_same_episode(by_id, _episode(venv, 5, vector=True))

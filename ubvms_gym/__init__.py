@@ -1,13 +1,14 @@
 """ubvms-gym: the seed's underwater biomimetic vehicle-manipulator system as a Gymnasium env.
 
-``import ubvms_gym`` registers ``UBVMS-Station-v0`` and one id per shipped scenario,
-``UBVMS-Station-<scenario>-v0`` (``SCENARIO_ENV_IDS``), each with a native vector env through
+``import ubvms_gym`` registers ``UBVMS-Station-v0``, ``UBVMS-Track-v0`` (trajectory tracking) and
+one id per shipped scenario, ``UBVMS-Station-<scenario>-v0`` or ``UBVMS-Track-<scenario>-v0``
+(``SCENARIO_ENV_IDS``), each with a native vector env through
 ``vector_entry_point``. Importing loads the compiled kernel from numba's cache (compiling it on
 the very first run after install).
 """
 
 from ubvms_gym import _compat
-from ubvms_gym.envs.registration import ENV_ID, register_envs, scenario_env_id
+from ubvms_gym.envs.registration import ENV_ID, TRACK_ENV_ID, register_envs, scenario_env_id
 
 _compat.install()
 
@@ -16,4 +17,4 @@ __version__ = "0.1.0"
 #: Shipped scenario name -> its registered env id, e.g. ``"paper_s1" -> "UBVMS-Station-paper_s1-v0"``.
 SCENARIO_ENV_IDS: dict[str, str] = register_envs()
 
-__all__ = ["ENV_ID", "SCENARIO_ENV_IDS", "__version__", "scenario_env_id"]
+__all__ = ["ENV_ID", "SCENARIO_ENV_IDS", "TRACK_ENV_ID", "__version__", "scenario_env_id"]

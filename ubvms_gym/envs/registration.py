@@ -1,7 +1,8 @@
-"""The env ids ``import ubvms_gym`` registers: ``UBVMS-Station-v0`` and one per shipped scenario.
+"""The env ids ``import ubvms_gym`` registers: ``UBVMS-Station-v0``, ``UBVMS-Track-v0`` and one per
+shipped scenario.
 
-A scenario's id is ``UBVMS-Station-<scenario>-v0`` (e.g. ``UBVMS-Station-paper_s1-v0``): the
-Station task with ``kwargs={"scenario": name}``, so ``gym.make(scenario_env_id(name))`` gives the
+A scenario's id is ``UBVMS-Station-<scenario>-v0`` (e.g. ``UBVMS-Station-paper_s1-v0``), or
+``UBVMS-Track-<scenario>-v0`` for a track scenario: the task with ``kwargs={"scenario": name}``, so ``gym.make(scenario_env_id(name))`` gives the
 same episodes as ``gym.make(ENV_ID, scenario=name)``. The name is kept verbatim (not CamelCased)
 so that it reads back without a table and greps alike in ids, ``scenario=``, suites and results.
 Each id has the vector entry point too, and its ``max_episode_steps`` is the scenario's
@@ -19,44 +20,63 @@ from ubvms_gym.sim.task import DEFAULT_MAX_EPISODE_STEPS, TaskConfig
 ENV_ID = "UBVMS-Station-v0"
 ENTRY_POINT = "ubvms_gym.envs.station:UBVMSStationEnv"
 VECTOR_ENTRY_POINT = "ubvms_gym.envs.vector:UBVMSStationVectorEnv"
+TRACK_ENV_ID = "UBVMS-Track-v0"
+#: (entry point, vector entry point, id prefix) per task.
+_ENTRY_POINTS: dict[str, tuple[str, str, str]] = {
+    "station": (ENTRY_POINT, VECTOR_ENTRY_POINT, "UBVMS-Station"),
+    "track": ("ubvms_gym.envs.track:UBVMSTrackEnv", "ubvms_gym.envs.vector:UBVMSTrackVectorEnv", "UBVMS-Track"),
+}
 # libyaml reads the 14 files in about 3 ms where the pure-Python loader takes about 20 ms.
 _LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
 
 
+def _header(name: str) -> dict:
+    """The scenario file's mapping, read without validation (``import ubvms_gym`` stays cheap; the
+    whole file is validated, naming it, when an env is made from it)."""
+    data = yaml.load((scenarios.SCENARIO_DIR / f"{name}.yaml").read_text(), Loader=_LOADER)
+    return data if isinstance(data, dict) else {}
+
+
 def scenario_env_id(name: str) -> str:
-    """The registered env id of the shipped scenario ``name``: ``UBVMS-Station-<name>-v0``."""
-    return f"UBVMS-Station-{name}-v0"
+    """The registered env id of the shipped scenario ``name``: ``UBVMS-Station-<name>-v0``, or
+    ``UBVMS-Track-<name>-v0`` for a track scenario."""
+    task = _header(name).get("task", "station") if name in scenarios.available() else "station"
+    return f"{_ENTRY_POINTS.get(task, _ENTRY_POINTS['station'])[2]}-{name}-v0"
+
+
+def task_env_id(scenario: str) -> str:
+    """The base env id of the shipped scenario's task: ``UBVMS-Track-v0`` for a track scenario, else
+    ``UBVMS-Station-v0`` (use it with ``scenario=``, as ``ubvms_gym.eval.rollout.run`` does)."""
+    return TRACK_ENV_ID if scenarios.load(scenario).get("task", "station") == "track" else ENV_ID
 
 
 def _max_episode_steps(name: str) -> int:
-    """Control steps of scenario ``name``'s episode at the default control period.
-
-    Only the ``duration`` key is read here, to keep ``import ubvms_gym`` cheap; the whole file is
-    validated (naming the file) when an env is made from it.
-    """
-    data = yaml.load((scenarios.SCENARIO_DIR / f"{name}.yaml").read_text(), Loader=_LOADER)
-    duration = data.get("duration") if isinstance(data, dict) else None
+    """Control steps of scenario ``name``'s episode at the default control period."""
+    duration = _header(name).get("duration")
     if duration is None:
         return DEFAULT_MAX_EPISODE_STEPS
     return TaskConfig.build(duration=duration, disturbances=[]).horizon_steps(None)
 
 
-def _register(env_id: str, max_episode_steps: int, **kwargs: str) -> None:
+def _register(env_id: str, max_episode_steps: int, task: str = "station", **kwargs: str) -> None:
     if env_id not in registry:  # re-importing must not re-register (gymnasium would warn)
+        entry, vector_entry, _ = _ENTRY_POINTS[task]
         register(
             id=env_id,
-            entry_point=ENTRY_POINT,
-            vector_entry_point=VECTOR_ENTRY_POINT,
+            entry_point=entry,
+            vector_entry_point=vector_entry,
             max_episode_steps=max_episode_steps,
             kwargs=kwargs,
         )
 
 
 def register_envs() -> dict[str, str]:
-    """Register ``ENV_ID`` and every shipped scenario's id (once each); return {scenario: env id}."""
+    """Register ``ENV_ID``, ``TRACK_ENV_ID`` and every shipped scenario's id (once each); return
+    {scenario: env id}."""
     _register(ENV_ID, DEFAULT_MAX_EPISODE_STEPS)
+    _register(TRACK_ENV_ID, DEFAULT_MAX_EPISODE_STEPS, task="track")
     ids = {name: scenario_env_id(name) for name in scenarios.available()}
     for name, env_id in ids.items():
         if env_id not in registry:
-            _register(env_id, _max_episode_steps(name), scenario=name)
+            _register(env_id, _max_episode_steps(name), _header(name).get("task", "station"), scenario=name)
     return ids

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import inspect
-from typing import Any
+from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
@@ -21,6 +21,13 @@ OBS_NAMES: tuple[str, ...] = (
 # up (TimeLimit, OrderEnforcing and their Wrapper.reset, PassiveEnvChecker and its checker), and
 # this leaves room for a dozen wrappers of one's own under it.
 _WRAPPER_FRAMES = 32
+
+
+def build_config(task_name: str, task: dict[str, Any]) -> TaskConfig:
+    """The env's ``TaskConfig`` from its keywords; the task comes from the env id, not a keyword."""
+    if "task" in task:
+        raise ValueError(f"task is set by the env id (this env's is {task_name!r}), not by a keyword")
+    return TaskConfig.build(task=task_name, **task)
 
 
 def time_limit_of(env: gym.Env) -> int | None:
@@ -130,16 +137,18 @@ class UBVMSStationEnv(gym.Env):
     """
 
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 20}
+    #: The task this env class builds (``TaskConfig.task``).
+    TASK: ClassVar[str] = "station"
 
     def __init__(self, render_mode: str | None = None, **task: Any) -> None:
-        self.config = TaskConfig.build(**task)
+        self.config = build_config(self.TASK, task)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"unknown render_mode {render_mode!r}; valid: {self.metadata['render_modes']}")
         self.render_mode = render_mode
         self.metadata = {**self.metadata, "render_fps": round(1.0 / self.config.control_period)}
         adim = self.config.action_dim
         self.action_space = spaces.Box(-1.0, 1.0, (adim,), dtype=np.float32)
-        self.observation_space = spaces.Box(-np.inf, np.inf, (K.OBS_DIM,), dtype=np.float32)
+        self.observation_space = spaces.Box(-np.inf, np.inf, (self.config.obs_dim,), dtype=np.float32)
         # The kernel ends a scenario's duration itself and leaves any other length to the
         # TimeLimit; it prices early termination by the episode's length, set again at each reset
         # from the TimeLimit actually around the env (unknown here: gym.make adds it afterwards).

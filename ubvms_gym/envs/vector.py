@@ -9,7 +9,7 @@ seed.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import Annotated, Any
+from typing import Annotated, Any, ClassVar
 
 import numpy as np
 from gymnasium import spaces
@@ -19,7 +19,8 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from pydantic import Field
 
-from ubvms_gym.sim import DEFAULT_MAX_EPISODE_STEPS, Simulation, TaskConfig, seed_stream
+from ubvms_gym.envs.station import build_config
+from ubvms_gym.sim import DEFAULT_MAX_EPISODE_STEPS, Simulation, seed_stream
 from ubvms_gym.sim import kernel as K
 from ubvms_gym.validation import Integer, Model, StrictBool, validated
 
@@ -61,6 +62,8 @@ class UBVMSStationVectorEnv(VectorEnv):
     """
 
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": ["rgb_array"], "render_fps": 20}
+    #: The task this env class builds (``TaskConfig.task``).
+    TASK: ClassVar[str] = "station"
 
     def __init__(
         self,
@@ -73,14 +76,14 @@ class UBVMSStationVectorEnv(VectorEnv):
         args = validated(VectorArgs, {"num_envs": num_envs, "max_episode_steps": max_episode_steps, "threads": threads})
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"unknown render_mode {render_mode!r}; valid: {self.metadata['render_modes']}")
-        self.config = TaskConfig.build(**task)
+        self.config = build_config(self.TASK, task)
         self.num_envs = args.num_envs
         self.render_mode = render_mode
         self.max_episode_steps = self.config.horizon_steps(args.max_episode_steps)
         parallel = self.num_envs >= 256 if args.threads is None else args.threads
         self.sim = Simulation(self.config, self.num_envs, self.max_episode_steps, self.max_episode_steps, parallel)
         self.single_action_space = spaces.Box(-1.0, 1.0, (self.config.action_dim,), dtype=np.float32)
-        self.single_observation_space = spaces.Box(-np.inf, np.inf, (K.OBS_DIM,), dtype=np.float32)
+        self.single_observation_space = spaces.Box(-np.inf, np.inf, (self.config.obs_dim,), dtype=np.float32)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.metadata = {**self.metadata, "render_fps": round(1.0 / self.config.control_period)}
@@ -172,3 +175,10 @@ class UBVMSStationVectorEnv(VectorEnv):
 
             self._renderer = Renderer(self.sim, "rgb_array", self.metadata["render_fps"])
         return self._renderer.render(0)
+
+
+class UBVMSTrackVectorEnv(UBVMSStationVectorEnv):
+    """Batched ``UBVMS-Track-v0`` (the keywords of ``ubvms_gym.envs.track.UBVMSTrackEnv``, plus
+    ``num_envs``, ``max_episode_steps``, ``threads``)."""
+
+    TASK: ClassVar[str] = "track"

@@ -219,6 +219,46 @@ def chattering(traj: Trajectory) -> float:
     return float(np.sum(np.abs(np.diff(tau, axis=0))) / (len(tau) * tr.dt))
 
 
+def _track_frame(tr: Trajectory) -> tuple[np.ndarray, np.ndarray]:
+    """Along- and cross-track components (T+1,) of the position error: ``e = target - eta`` projected on
+    the reference's unit tangent ``x_d' / |x_d'|`` (from the track observation's columns 15-16) and
+    on its left normal; ValueError for a trajectory without the track observation."""
+    if tr.obs.shape[1] < 21:
+        raise ValueError(
+            f"along/cross-track errors need a UBVMS-Track-v0 trajectory (obs >= 21 columns), got {tr.obs.shape[1]}"
+        )
+    vx, vy = tr.obs[:, 15].astype(np.float64), tr.obs[:, 16].astype(np.float64)
+    speed = np.hypot(vx, vy)
+    tx, ty = (
+        np.divide(vx, speed, out=np.ones_like(vx), where=speed > 0),
+        np.divide(vy, speed, out=np.zeros_like(vy), where=speed > 0),
+    )
+    ex, ey = tr.pose_error[:, 0], tr.pose_error[:, 1]
+    return ex * tx + ey * ty, -ex * ty + ey * tx
+
+
+def rms_along_track(traj: Trajectory, start: float | None = None, end: float | None = None) -> float:
+    """RMS along-track error (m): the error's component along the reference's direction of travel
+    (positive: the reference is ahead), over the window's samples; track task only."""
+    tr = as_trajectory(traj)
+    return _rms(_track_frame(tr)[0][window(tr, start, end)])
+
+
+def rms_cross_track(traj: Trajectory, start: float | None = None, end: float | None = None) -> float:
+    """RMS cross-track error (m): the error's component across the reference's direction of travel
+    (positive: the reference is to the left of travel), over the window's samples; track task only."""
+    tr = as_trajectory(traj)
+    return _rms(_track_frame(tr)[1][window(tr, start, end)])
+
+
+def max_tracking_error(traj: Trajectory, start: float | None = 5.0, end: float | None = None) -> float:
+    """Largest position error to the moving reference, ``max e_k`` (m), from ``start`` (default 5 s,
+    after the approach from the start offset) to ``end``."""
+    tr = as_trajectory(traj)
+    e = position_error(tr)[window(tr, start, end)]
+    return float(np.max(e)) if len(e) else math.nan
+
+
 def failed(traj: Trajectory) -> float:
     """1.0 if the episode terminated (diverged or left the 5 m bound), else 0.0; its mean is the failure rate."""
     return 1.0 if as_trajectory(traj).terminated else 0.0
@@ -245,6 +285,23 @@ FLAPPING_METRICS: dict[str, tuple[Callable[[Trajectory], float], str, str]] = {
 }
 
 
+#: The track task's columns: ``METRICS`` without those of a disturbance onset (max_dev, recovery),
+#: with the tracking errors instead.
+TRACK_METRICS: dict[str, tuple[Callable[[Trajectory], float], str, str]] = {
+    "return": (episode_return, "higher", ""),
+    "iae": (iae, "lower", "m s"),
+    "rms_pos": (rms_position, "lower", "m"),
+    "rms_psi": (rms_heading, "lower", "rad"),
+    "max_track": (max_tracking_error, "lower", "m"),
+    "rms_along": (rms_along_track, "lower", "m"),
+    "rms_cross": (rms_cross_track, "lower", "m"),
+    "energy": (control_energy, "lower", "N^2 s"),
+    "flapping_energy": (flapping_energy, "lower", "J"),
+    "chattering": (chattering, "lower", "N/s"),
+    "failure": (failed, "lower", ""),
+}
+
+
 def evaluate(
     traj: Trajectory, metrics: Mapping[str, tuple[Callable[[Trajectory], float], str, str]] = METRICS
 ) -> dict[str, float]:
@@ -257,6 +314,7 @@ __all__ = [
     "FLAPPING_METRICS",
     "METRICS",
     "TOLERANCE",
+    "TRACK_METRICS",
     "Trajectory",
     "chattering",
     "control_energy",
@@ -266,6 +324,7 @@ __all__ = [
     "flapping_energy",
     "iae",
     "max_deviation",
+    "max_tracking_error",
     "mean_flapping_power",
     "observer_error",
     "observer_max_error",
@@ -274,6 +333,8 @@ __all__ = [
     "position_error",
     "recovery_after_peak",
     "recovery_time",
+    "rms_along_track",
+    "rms_cross_track",
     "rms_heading",
     "rms_position",
     "settling_time",

@@ -25,7 +25,7 @@ from typing import TYPE_CHECKING, Any, Protocol, Union
 import gymnasium as gym
 import numpy as np
 
-from ubvms_gym import ENV_ID
+from ubvms_gym.envs.registration import task_env_id
 from ubvms_gym.eval.trajectory import Trajectory
 
 if TYPE_CHECKING:
@@ -253,14 +253,15 @@ def run(
     entrant: str = "",
     record: Sequence[str] = RECORD,
 ) -> list[Trajectory]:
-    """Roll out ``make_policy(venv)`` on ``scenario`` for each seed in one batch; one trajectory per seed.
+    """Roll out ``make_policy(venv)`` on ``scenario`` (a station or a track scenario, in its task's
+    env) for each seed in one batch; one trajectory per seed.
 
     Deterministic for fixed seeds: the env streams are seeded per sub-env and the policy is asked
     for deterministic actions. Batch-size independent only for row-independent policies (see the
     module docstring): a batched torch network's episodes change at float32 rounding with ``len(seeds)``.
     """
     seeds = [int(s) for s in seeds]
-    venv = gym.make_vec(ENV_ID, num_envs=len(seeds), vectorization_mode="vector_entry_point",
+    venv = gym.make_vec(task_env_id(scenario), num_envs=len(seeds), vectorization_mode="vector_entry_point",
                         scenario=scenario, threads=False, **(env_kwargs or {}))  # fmt: skip
     try:
         return rollout(venv, make_policy(venv), seeds, record=record, entrant=entrant, scenario=scenario)

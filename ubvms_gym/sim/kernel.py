@@ -15,11 +15,13 @@ Data, as gymnax separates EnvState from EnvParams (n envs, nd disturbances):
                    last step, (A, f, phi, theta) x 4, phi the offset reached; ``plant``
                    (n, 9) this episode's plant; ``dval`` (n, nd, 6) drawn disturbance slots;
                    ``dstate`` (n, nd) process values; ``rng`` (n,) uint64 streams; ``dactive``
-                   (n, nd) bool, which disturbances exist this episode.
+                   (n, nd) bool, which disturbances exist this episode; ``ref`` (n, N_REF_SLOTS)
+                   the episode's reference trajectory (track task; ``ubvms_gym.sim.paths``).
     ``EnvParams``  the task, read only: ``cfg`` (N_CFG,) (indices ``C_*``), flipper constants,
                    allocation ``b`` (3, 4) and ``b_pinv`` (4, 3), wrench capacity, pose draw bounds,
-                   nominal plant, disturbance codes, draw bounds and activation probabilities.
-    ``StepOutput`` what a step reports: observation (n, 15) float32, reward, terminated,
+                   nominal plant, disturbance codes, draw bounds and activation probabilities; the
+                   reference's codes (kind -1 for the station task), draw bounds and look-ahead times.
+    ``StepOutput`` what a step reports: observation (n, 15) float32 (track: (n, obs_dim)), reward, terminated,
                    truncated, diverged, info arrays and the per-env ``status``.
 The entry points take the three as plain tuples in field order (``tuple(env_state)``): numba's
 dispatcher types a plain tuple in C but a NamedTuple in Python, 2 us more per call (a fifth of a
@@ -29,7 +31,8 @@ Stages, one small compiled function each, run by ``step_rows`` over a block of `
 ``reset_env`` (per reset row), ``flipper_commands`` (action to flipper parameters),
 ``advance_processes`` (the stochastic disturbances), ``load_lanes`` and ``stage_disturbances`` (the
 block's scratch), ``integrate`` (RK4 over the block), ``flipper_power`` (the step-mean flapping
-power), ``advance_state``, ``step_wrench``, ``reward_and_termination``, ``observe``, ``write_info``.
+power), ``advance_state``, ``reference_targets`` (track task: the target is the reference at the
+step's end), ``step_wrench``, ``reward_and_termination``, ``observe``, ``write_info``.
 
 How it is fast. Per block, the preparing stages write each stepped env into a structure-of-arrays
 scratch ``lane[field * LANES + env]`` (and the plant disturbances at the RK4 stage times into
@@ -73,6 +76,7 @@ from ubvms_gym.sim.disturbances import (
     disturbance_value,
 )
 from ubvms_gym.sim.flippers import action_to_flipper_params, allocate_terms, invert_flipper
+from ubvms_gym.sim.paths import N_UNIFORMS, draw_reference, reference_at
 from ubvms_gym.sim.physics import (
     TWO_PI,
     body_accel_terms,
@@ -90,7 +94,9 @@ from ubvms_gym.sim.physics import (
 # state columns
 S_ETA, S_NU, S_PHASE, S_T, S_PREV, S_STEPS, S_OFFSET = 0, 3, 6, 10, 11, 14, 15
 N_STATE = 19
-OBS_DIM = 15
+OBS_DIM = 15  # the station task's; the track task's is ``TaskConfig.obs_dim``
+# Track observation columns: reference rate (3) and acceleration (3), earth frame; 3 per look-ahead.
+O_RATE, O_ACC, O_LOOK = 15, 18, 21
 
 # cfg indices
 C_DT, C_NSUB, C_MODE, C_MODEL = 0, 1, 2, 3
@@ -147,6 +153,7 @@ class EnvState(NamedTuple):
     dstate: np.ndarray  # (n, nd) float64: Gauss-Markov / white-noise process values
     rng: np.ndarray  # (n,) uint64: splitmix64 stream states
     dactive: np.ndarray  # (n, nd) bool: whether each disturbance exists this episode (its ``p`` draw)
+    ref: np.ndarray  # (n, N_REF_SLOTS) float64: the episode's reference row (track task; unused otherwise)
 
 
 class EnvParams(NamedTuple):
@@ -164,12 +171,16 @@ class EnvParams(NamedTuple):
     dlo: np.ndarray  # (nd, N_SLOTS) float64: draw bounds of the slots, low
     dhi: np.ndarray  # (nd, N_SLOTS) float64: high
     dprob: np.ndarray  # (nd,) float64: activation probability ``p`` of each disturbance per episode
+    rcodes: np.ndarray  # (3,) int64: reference kind (-1: station task, no reference), heading mode, count
+    rlo: np.ndarray  # (paths.N_FIELDS,) float64: reference draw bounds, low
+    rhi: np.ndarray  # (paths.N_FIELDS,) float64: high
+    look: np.ndarray  # (nl,) float64: look-ahead times of the track observation, s
 
 
 class StepOutput(NamedTuple):
     """What a step reports per env (the env's observation, reward, flags and info)."""
 
-    obs: np.ndarray  # (n, OBS_DIM) float32
+    obs: np.ndarray  # (n, obs_dim) float32: OBS_DIM (station) or 21 + 3 nl (track)
     rew: np.ndarray  # (n,) float64
     term: np.ndarray  # (n,) bool
     trunc: np.ndarray  # (n,) bool
@@ -266,12 +277,30 @@ def reset_env(i, es, ep, out):
             dstate[i, k] = 0.0
     for j in range(16):
         cmd[i, j] = 0.0
+    if ep.rcodes[0] >= 0:
+        _reset_reference(i, state, target, es.ref, rng, ep.rcodes, ep.rlo, ep.rhi)
     info_tau, info_f, info_p = out.info_tau, out.info_f, out.info_p
     for j in range(3):
         info_tau[i, j] = 0.0
     for j in range(4):
         info_f[i, j] = 0.0
         info_p[i, j] = 0.0
+
+
+@njit(cache=True)
+def _reset_reference(i, state, target, ref, rng, rcodes, rlo, rhi):
+    """Track task: draw env i's reference (``N_UNIFORMS`` uniforms, after every other draw of the
+    reset, so the station task's streams are unchanged), start the pose at the drawn offset from the
+    reference's pose at t = 0, and set the target to that pose."""
+    u = np.empty(N_UNIFORMS)
+    for j in range(N_UNIFORMS):
+        u[j] = rng_uniform(rng, i)
+    draw_reference(rcodes[0], rcodes[2], rlo, rhi, u, ref, i)
+    x, y, psi, _, _, _, _, _, _ = reference_at(rcodes[0], rcodes[1], ref, i, 0.0)
+    state[i, 0] += x
+    state[i, 1] += y
+    state[i, 2] = wrap_angle(state[i, 2] + psi)
+    target[i, 0], target[i, 1], target[i, 2] = x, y, wrap_angle(psi)
 
 
 @njit(cache=True)
@@ -639,6 +668,21 @@ def advance_state(b0, b1, skip, dt, vb, lane, state, cmd, diverged):
 
 
 @njit(cache=True)
+def reference_targets(b0, b1, rcodes, ref, state, target, obs):
+    """Track task: the target of envs b0..b1-1 becomes the reference's pose at their time (the
+    step's end; psi_d wrapped, as the reward's heading error is), and the observation's columns
+    ``O_RATE``, ``O_ACC`` its rate and acceleration (earth frame). No-op for the station task."""
+    kind, heading = rcodes[0], rcodes[1]
+    if kind < 0:
+        return
+    for i in range(b0, b1):
+        x, y, psi, dx, dy, dpsi, ax, ay, apsi = reference_at(kind, heading, ref, i, state[i, S_T])
+        target[i, 0], target[i, 1], target[i, 2] = x, y, wrap_angle(psi)
+        obs[i, O_RATE], obs[i, O_RATE + 1], obs[i, O_RATE + 2] = dx, dy, dpsi
+        obs[i, O_ACC], obs[i, O_ACC + 1], obs[i, O_ACC + 2] = ax, ay, apsi
+
+
+@njit(cache=True)
 def step_wrench(b0, b1, skip, diverged, lane, b, cap, state, info_f, info_tau, info_p):
     """Step-mean flipper thrusts and powers (from the lanes) and wrench ``tau = B F`` of envs b0..b1-1
     (not ``skip``) into the info, zero for a diverged env; otherwise the normalised wrench ``tau / cap``
@@ -735,10 +779,12 @@ def _add_sensor(ax, val, m0, m1, m2, m3, m4, m5):
 
 
 @njit(cache=True)
-def observe(b0, b1, state, target, codes, dval, dstate, obs):
+def observe(b0, b1, state, target, codes, dval, dstate, obs, rcodes, ref, look):
     """Observations of envs b0..b1-1 (``OBS_NAMES`` of the env): measured pose and velocity, with
     the sensor disturbances at the current time, the target, the target error in the body frame
-    (``J(psi)^T`` of the earth-frame error) and its heading error, the previous normalised wrench.
+    (``J(psi)^T`` of the earth-frame error) and its heading error, the previous normalised wrench;
+    track task (``rcodes[0] >= 0``): per look-ahead time, the reference's position then relative to
+    the measured one in the body frame and its heading error, wrapped (columns from ``O_LOOK``).
     """
     for i in range(b0, b1):
         t = state[i, S_T]
@@ -763,6 +809,13 @@ def observe(b0, b1, state, target, codes, dval, dstate, obs):
         obs[i, 11] = wrap_angle(target[i, 2] - psi)
         for j in range(3):
             obs[i, 12 + j] = state[i, S_PREV + j]
+        if rcodes[0] >= 0:
+            for k in range(look.shape[0]):
+                xr, yr, pr, _, _, _, _, _, _ = reference_at(rcodes[0], rcodes[1], ref, i, t + look[k])
+                lx, ly, _ = earth_to_body_cs(c, s, xr - m0, yr - m1, 0.0)
+                obs[i, O_LOOK + 3 * k] = lx
+                obs[i, O_LOOK + 3 * k + 1] = ly
+                obs[i, O_LOOK + 3 * k + 2] = wrap_angle(pr - psi)
 
 
 @njit(cache=True)
@@ -838,6 +891,7 @@ def step_rows(lo, hi, check, actions, reset_mask, es, ep, out):
     # atomic refcount pair, so the stages run over blocks and the per-env loops are inside them.
     state, target, cmd, plant, dval, dstate, rng = es.state, es.target, es.cmd, es.plant, es.dval, es.dstate, es.rng
     cfg, fp, b, b_pinv, cap, codes = ep.cfg, ep.fp, ep.b, ep.b_pinv, ep.cap, ep.codes
+    ref, rcodes, look = es.ref, ep.rcodes, ep.look
     term, trunc, diverged, rew = out.term, out.trunc, out.diverged, out.rew
     if check and not check_actions(lo, hi, actions, reset_mask, out.status):
         return
@@ -860,9 +914,10 @@ def step_rows(lo, hi, check, actions, reset_mask, es, ep, out):
         integrate(lane, tab, m, kc, c, fp[1])
         flipper_power(lane, m, c.dt, fp[10])
         advance_state(b0, b1, reset_mask, c.dt, c.vb, lane, state, cmd, diverged)
+        reference_targets(b0, b1, rcodes, ref, state, target, out.obs)
         step_wrench(b0, b1, reset_mask, diverged, lane, b, cap, state, out.info_f, out.info_tau, out.info_p)
         reward_and_termination(b0, b1, reset_mask, c, cfg, lane, state, target, diverged, term, trunc, rew)
-        observe(b0, b1, state, target, codes, dval, dstate, out.obs)
+        observe(b0, b1, state, target, codes, dval, dstate, out.obs, rcodes, ref, look)
         write_info(b0, b1, state, target, codes, dval, dstate, out.info_err, out.info_d)
 
 

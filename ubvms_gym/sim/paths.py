@@ -345,7 +345,8 @@ def reference_terms(kind, heading, psi_fixed, p0, p1, p2, p3, p4, p5, p6, p7, p8
     return x, y, psi, dx, dy, dpsi, ddx, ddy, ddpsi
 
 
-@njit(cache=True)
+# Inlined into the kernel's per-env loops: as a call, its array argument would cost a refcount pair per env.
+@njit(cache=True, inline="always")
 def reference_at(kind, heading, ref, i, t):
     """The 9-tuple of ``reference_terms`` for env ``i``'s row of ``ref`` (n, N_REF_SLOTS) at time t (s).
 

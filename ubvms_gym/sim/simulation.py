@@ -14,6 +14,7 @@ from ubvms_gym.sim import kernel as K
 from ubvms_gym.sim.disturbances import IMPULSE, N_SLOTS, STEP, activation_probabilities, compile_specs
 from ubvms_gym.sim.flippers import pseudo_inverse
 from ubvms_gym.sim.params import THRUST_MODELS, PlantParams
+from ubvms_gym.sim.paths import N_FIELDS, N_REF_SLOTS, compile_reference
 from ubvms_gym.sim.task import ACTION_MODES, POSITION_BOUND, VELOCITY_BOUND, TaskConfig
 
 
@@ -68,7 +69,8 @@ class Simulation:
         self.dstate = np.zeros((n, nd))
         self.rng = np.zeros(n, dtype=np.uint64)
         self.dactive = np.ones((n, nd), dtype=np.bool_)
-        self.obs = np.zeros((n, K.OBS_DIM), dtype=np.float32)
+        self._track_arrays(config, n)
+        self.obs = np.zeros((n, config.obs_dim), dtype=np.float32)
         self.rew = np.zeros(n)
         self.term = np.zeros(n, dtype=np.bool_)
         self.trunc = np.zeros(n, dtype=np.bool_)
@@ -90,6 +92,19 @@ class Simulation:
         self._all = np.ones(n, dtype=np.bool_)
         self._none = np.zeros(n, dtype=np.bool_)
         self._kernel = K.step_batch_parallel if parallel else K.step_batch_serial
+
+    def _track_arrays(self, config: TaskConfig, n: int) -> None:
+        """The reference's kernel arrays: its codes, draw bounds, look-ahead times (s) and rows
+        (the station task: kind -1 and a one-column row nobody reads)."""
+        if config.task == "track":
+            self.rcodes, self.rlo, self.rhi = compile_reference(config.reference)
+            self.look = np.array(config.lookahead, dtype=np.float64) * config.control_period
+            self.ref = np.zeros((n, N_REF_SLOTS))
+        else:
+            self.rcodes = np.array([-1, 0, 0], dtype=np.int64)
+            self.rlo, self.rhi = np.zeros(N_FIELDS), np.zeros(N_FIELDS)
+            self.look = np.zeros(0)
+            self.ref = np.zeros((n, 1))
 
     def _call(self, actions: np.ndarray, reset_mask: np.ndarray) -> None:
         self._kernel(actions, reset_mask, *self._args)

@@ -1,8 +1,8 @@
 """The models of the env's keywords and of a scenario file (pydantic; see ``ubvms_gym.validation``).
 
 ``TaskSpec`` holds every keyword of ``UBVMS-Station-v0`` but ``scenario`` (which ``TaskConfig.build``
-resolves first); ``ScenarioFile`` the keys of a scenario YAML. Both ``task.py`` and ``scenarios.py``
-import this module, neither imports the other's models.
+resolves first), ``TrackSpec`` those of ``UBVMS-Track-v0``; ``ScenarioFile`` the keys of a scenario
+YAML. Both ``task.py`` and ``scenarios.py`` import this module, neither imports the other's models.
 """
 
 from __future__ import annotations
@@ -14,14 +14,24 @@ from typing_extensions import Self
 
 from ubvms_gym.sim.disturbances import MAX_ABS_VALUE, Specs, Value, parse_specs
 from ubvms_gym.sim.params import NOMINAL_FLIPPERS, NOMINAL_PLANT, THRUST_MODELS, PlantParams
+from ubvms_gym.sim.paths import ReferenceSpec, parse_reference
 from ubvms_gym.validation import Integer, Model, Number
 
 ACTION_MODES: tuple[str, ...] = ("flipper", "wrench")
-SUITES: tuple[str, ...] = ("train", "test", "paper", "train_wide")
+#: The tasks: ``station`` (``UBVMS-Station-v0``, a fixed target) and ``track`` (``UBVMS-Track-v0``).
+TASKS: tuple[str, ...] = ("station", "track")
+SUITES: tuple[str, ...] = ("train", "test", "paper", "train_wide", "track_train", "track_test")
 MAX_SUBSTEPS = 10_000
 MIN_CONTROL_PERIOD = 1e-6  # s
 DEFAULT_INITIAL_POSE: tuple[tuple[float, float] | float, ...] = ((-0.7, 0.7), (-0.7, 0.7), (-0.5, 0.5))
 DEFAULT_TARGET_POSE: tuple[tuple[float, float] | float, ...] = (0.0, 0.0, 0.0)
+#: The track task's default reference: the issue's 2 m circle at 0.2 m/s, heading along the path.
+DEFAULT_REFERENCE: dict[str, object] = {"type": "circle", "radius": 2.0, "speed": 0.2}
+#: The track task's default start: offset (x, y m, psi rad, earth frame) from the reference's pose at t = 0.
+DEFAULT_TRACK_OFFSET: tuple[tuple[float, float] | float, ...] = ((-0.2, 0.2), (-0.2, 0.2), (-0.2, 0.2))
+#: Look-ahead of the track observation: the reference this many control steps ahead.
+DEFAULT_LOOKAHEAD: tuple[int, ...] = (5, 10, 20)
+MAX_LOOKAHEAD, MAX_LOOKAHEAD_STEPS = 8, 10_000
 
 #: ``[x, y, psi]`` (m, m, rad), each a number or ``[low, high]`` drawn per episode.
 Pose = Annotated[
@@ -62,10 +72,19 @@ class ScenarioKeys(Model):
 
 
 class ScenarioFile(ScenarioKeys):
-    """A scenario YAML: ``description``, ``suite`` and any of the task keywords."""
+    """A scenario YAML: ``description``, ``suite``, ``task`` and any of the task keywords (a track
+    scenario also its ``reference``)."""
 
     description: str
     suite: str
+    task: Literal[TASKS] = "station"  # type: ignore[valid-type]
+    reference: ReferenceSpec | None = None
+
+    @model_validator(mode="after")
+    def _reference_for_track(self) -> Self:
+        if (self.reference is None) == (self.task == "track"):
+            raise ValueError(f"a {self.task} scenario {'needs' if self.task == 'track' else 'takes no'} 'reference'")
+        return self
 
     @field_validator("suite")
     @classmethod
@@ -110,6 +129,31 @@ class TaskSpec(ScenarioKeys):
                 f"<= 1/(20 freq_max) = {h_max:.4g} s"
             )
         return self
+
+
+_LookaheadStep = Annotated[
+    Integer, Field(ge=1, le=MAX_LOOKAHEAD_STEPS, description=f"an integer in [1, {MAX_LOOKAHEAD_STEPS}] (steps)")
+]
+
+
+class TrackSpec(TaskSpec):
+    """Every keyword of ``UBVMS-Track-v0`` but ``scenario``: the station's, with ``target_pose``
+    replaced by ``reference`` (``ubvms_gym.sim.paths``) and ``initial_pose`` an offset from the
+    reference's pose at t = 0 (earth frame), plus ``lookahead`` (steps ahead the observation shows)."""
+
+    reference: ReferenceSpec = Field(default_factory=lambda: parse_reference(DEFAULT_REFERENCE))
+    initial_pose: Pose = DEFAULT_TRACK_OFFSET  # type: ignore[assignment]
+    lookahead: Annotated[
+        tuple[_LookaheadStep, ...],
+        Field(max_length=MAX_LOOKAHEAD, description=f"a list of at most {MAX_LOOKAHEAD} step counts"),
+    ] = DEFAULT_LOOKAHEAD
+
+    @model_validator(mode="before")
+    @classmethod
+    def _no_target(cls, data: object) -> object:
+        if isinstance(data, dict) and data.get("target_pose") is not None:
+            raise ValueError("target_pose is not a keyword of UBVMS-Track-v0: the reference sets the target")
+        return data
 
 
 #: Scenario keys, in the order of ``ScenarioKeys``.

@@ -1,4 +1,4 @@
-"""Task configuration: every keyword of ``UBVMS-Station-v0``, validated once.
+"""Task configuration: every keyword of ``UBVMS-Station-v0`` and ``UBVMS-Track-v0``, validated once.
 
 ``TaskConfig.build(**kwargs)`` checks every keyword and raises ValueError naming the bad key or
 value; the single env, the vector env and the controllers read the result.
@@ -16,7 +16,7 @@ from ubvms_gym.sim.params import NOMINAL_FLIPPERS, FlipperParams, PlantParams
 from ubvms_gym.sim.spec import ACTION_MODES as ACTION_MODES  # re-exported: their home before the models
 from ubvms_gym.sim.spec import DEFAULT_INITIAL_POSE as DEFAULT_INITIAL_POSE
 from ubvms_gym.sim.spec import DEFAULT_TARGET_POSE as DEFAULT_TARGET_POSE
-from ubvms_gym.sim.spec import RewardWeights, TaskSpec
+from ubvms_gym.sim.spec import TASKS, RewardWeights, TaskSpec, TrackSpec
 from ubvms_gym.validation import validated
 
 #: Reward weights: cost per second = pos |e_xy|^2 + psi e_psi^2 + effort |tau_n|^2 + rate |dtau_n|^2.
@@ -24,6 +24,8 @@ DEFAULT_REWARD_WEIGHTS: dict[str, float] = RewardWeights().model_dump()
 POSITION_BOUND = 5.0  # m from the target: leaving it terminates the episode
 VELOCITY_BOUND = 20.0  # m/s or rad/s: beyond it the state counts as diverged
 DEFAULT_MAX_EPISODE_STEPS = 400  # 20 s at the default 0.05 s control period
+#: Observation size of the station task; the track task's is ``TaskConfig.obs_dim``.
+STATION_OBS_DIM = 15
 
 Bounds3 = tuple[float, float, float]
 
@@ -54,6 +56,9 @@ class TaskConfig:
     reward_weights: RewardWeights  # w["pos"], w["psi"], w["effort"], w["rate"]
     scenario: str | None = None
     flippers: FlipperParams = field(default=NOMINAL_FLIPPERS)
+    task: str = "station"  # "station" or "track"
+    reference: Any = None  # track: the validated reference (a frozen ``paths`` model); station: None
+    lookahead: tuple[int, ...] = ()  # track: steps ahead the observation shows the reference
 
     @classmethod
     def build(
@@ -70,13 +75,25 @@ class TaskConfig:
         reward_weights: Mapping[str, float] | None = None,
         control_period: float = 0.05,
         substeps: int = 5,
+        task: str = "station",
+        reference: Mapping[str, Any] | None = None,
+        lookahead: Sequence[int] | None = None,
     ) -> TaskConfig:
-        """Validate the env's keywords (``TaskSpec``); a scenario's keys are defaults that the
-        keywords given here override. Raises ValueError naming the bad key or value."""
-        task: dict[str, Any] = {}
+        """Validate the env's keywords (``TaskSpec``, or ``TrackSpec`` for ``task="track"``); a
+        scenario's keys are defaults that the keywords given here override. Raises ValueError
+        naming the bad key or value."""
+        if task not in TASKS:
+            raise ValueError(f"unknown task {task!r}; valid: {list(TASKS)}")
+        if task == "station" and (reference is not None or lookahead is not None):
+            name = "reference" if reference is not None else "lookahead"
+            raise ValueError(f"{name} is a keyword of UBVMS-Track-v0 (task 'track'), not of UBVMS-Station-v0")
+        spec_task: dict[str, Any] = {}
         if scenario is not None:
             scenario = scenarios.canonical(scenario)
-            task.update({k: v for k, v in scenarios.load(scenario).items() if k in scenarios.SCENARIO_KEYS})
+            data = scenarios.load(scenario)
+            if data.get("task", "station") != task:
+                raise ValueError(f"scenario {scenario!r} is a {data.get('task', 'station')} scenario, not a {task} one")
+            spec_task.update({k: v for k, v in data.items() if k in scenarios.SCENARIO_KEYS or k == "reference"})
         given = {
             "disturbances": disturbances,
             "plant": plant,
@@ -85,12 +102,16 @@ class TaskConfig:
             "target_pose": target_pose,
             "duration": duration,
             "reward_weights": reward_weights,
+            "reference": reference,
+            "lookahead": lookahead,
         }
-        task.update({k: v for k, v in given.items() if v is not None})
-        task.update(action_mode=action_mode, thrust_model=thrust_model, control_period=control_period)
-        spec: TaskSpec = validated(TaskSpec, {**task, "substeps": substeps})
+        spec_task.update({k: v for k, v in given.items() if v is not None})
+        spec_task.update(action_mode=action_mode, thrust_model=thrust_model, control_period=control_period)
+        model = TrackSpec if task == "track" else TaskSpec
+        spec = validated(model, {**spec_task, "substeps": substeps})
         lo0, hi0 = _bounds(spec.initial_pose)
-        lo1, hi1 = _bounds(spec.target_pose)
+        lo1, hi1 = _bounds(spec.target_pose) if task == "station" else ((0.0,) * 3, (0.0,) * 3)
+        track = {"reference": spec.reference, "lookahead": spec.lookahead} if task == "track" else {}
         return cls(
             action_mode=spec.action_mode,
             thrust_model=spec.thrust_model,
@@ -104,11 +125,19 @@ class TaskConfig:
             substeps=spec.substeps,
             reward_weights=spec.reward_weights,
             scenario=scenario,
+            task=task,
+            **track,
         )
 
     @property
     def action_dim(self) -> int:
         return FLIPPER_ACTION_DIM if self.action_mode == "flipper" else 3
+
+    @property
+    def obs_dim(self) -> int:
+        """Observation size: 15 for the station task; the track task adds the reference's rate and
+        acceleration (6) and 3 per look-ahead step."""
+        return STATION_OBS_DIM if self.task == "station" else STATION_OBS_DIM + 6 + 3 * len(self.lookahead)
 
     def horizon_steps(self, max_episode_steps: int | None) -> int:
         """Episode length in control steps: the scenario's duration, else the time limit."""
