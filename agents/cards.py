@@ -108,6 +108,7 @@ class ModelCard(Model):
     history: Annotated[Integer, Field(ge=0, le=32)] | None = None  # None: 0
     residual_on: Literal["action", "heading"] | None = None  # None: "action"
     action_init: list[Number] | None = None  # a plain agent's initial mean action (train.py's ``action_init``)
+    task: Literal["station", "track"] | None = None  # None: "station" (every card before the track task)
 
     @model_validator(mode="after")
     def _residual_has_its_scale(self) -> Self:

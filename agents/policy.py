@@ -18,7 +18,7 @@ import numpy as np
 from stable_baselines3 import PPO, SAC
 
 import baselines
-from agents.cards import read_card_file, residual_options
+from agents.cards import read_card_file, residual_options, task_of
 from agents.forward import NumpyActor
 from agents.residual import ResidualPolicy
 from agents.weights import check_model_spaces, load_safe_policy
@@ -150,15 +150,18 @@ def load_policy(path: str | Path, env: Any = None, *, allow_pickle: bool = False
     policy = getattr(model, "policy", model)  # an SB3 model (legacy zip) or its policy (.pt)
     actor = NumpyActor(policy.state_dict(), card["algo"], (card.get("policy_kwargs") or {}).get("activation_fn"))
     wanted = interface(card)
+    task = task_of(card)
     if env is not None:
         got = baselines.controllers.resolve_config(env)
+        if got.task != task:
+            raise ValueError(f"{path}: the agent was trained on the {task} task, the env is the {got.task} task")
         for key, value in wanted.items():
             if getattr(got, key) != value:
                 raise ValueError(
                     f"{path}: the agent was trained with {key}={value!r}, the env has {key}={getattr(got, key)!r}"
                 )
     if card.get("expert"):
-        config = baselines.controllers.resolve_config(env) if env is not None else TaskConfig.build(**wanted)
+        config = baselines.controllers.resolve_config(env) if env is not None else TaskConfig.build(task=task, **wanted)
         expert = baselines.make(card["expert"], config)
         inner = _Normalised(model, norm, actor)
         return ResidualPolicy(inner, expert, float(card["residual_scale"]), config, **residual_options(card))

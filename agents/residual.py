@@ -89,6 +89,7 @@ import baselines
 from agents.cards import heading_compose_error
 from baselines.controllers import WrenchSaturation
 from ubvms_gym.envs.station import UBVMSStationEnv
+from ubvms_gym.envs.track import UBVMSTrackEnv
 from ubvms_gym.sim.kernel import OBS_DIM
 from ubvms_gym.sim.physics import wrap_angle
 from ubvms_gym.validation import Integer, Model, Number, StrictBool, validated
@@ -358,6 +359,9 @@ class ResidualStationEnv(gym.Wrapper):
     (module docstring). In heading mode ``info["heading_offset"]`` is the step's offset (rad).
     """
 
+    #: The env the residual wraps.
+    BASE: type[UBVMSStationEnv] = UBVMSStationEnv
+
     def __init__(
         self,
         expert: str = DEFAULT_EXPERT,
@@ -370,7 +374,7 @@ class ResidualStationEnv(gym.Wrapper):
         residual_on: str = "action",
         **task: Any,
     ) -> None:
-        base = UBVMSStationEnv(render_mode=render_mode, **task)
+        base = self.BASE(render_mode=render_mode, **task)
         super().__init__(base)
         self.expert_name = expert
         self.expert = baselines.make(expert, base)
@@ -415,6 +419,13 @@ class ResidualStationEnv(gym.Wrapper):
         if self.iae_weight:
             rew = float(rew - iae_penalty(obs, self.iae_weight, self._dt))
         return self._observe(obs, False), rew, term, trunc, info
+
+
+class ResidualTrackEnv(ResidualStationEnv):
+    """``UBVMS-Track-v0`` whose action is a residual on ``expert`` (``UBVMS-TrackResidual-v0``); the
+    keywords of ``ResidualStationEnv`` with the track env's."""
+
+    BASE = UBVMSTrackEnv
 
 
 class ResidualVecEnv(VecEnvWrapper):

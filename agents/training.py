@@ -28,13 +28,18 @@ HYPERPARAMS = Path(__file__).resolve().parent / "hyperparams"
 ROOT = Path(__file__).resolve().parents[1]
 STATION_ID = "UBVMS-Station-v0"
 RESIDUAL_ID = "UBVMS-StationResidual-v0"
+TRACK_ID = "UBVMS-Track-v0"
+TRACK_RESIDUAL_ID = "UBVMS-TrackResidual-v0"
+#: The hyperparameter entry's env id per (task, residual).
+ENV_IDS = {("station", False): STATION_ID, ("station", True): RESIDUAL_ID,
+           ("track", False): TRACK_ID, ("track", True): TRACK_RESIDUAL_ID}  # fmt: skip
 #: Keys of a hyperparameter entry that are not SB3 constructor arguments.
 META_KEYS = {"n_timesteps", "policy", "n_envs", "env_kwargs", "normalize", "action_init"}
 DEFAULT_EVAL_FREQ = 50_000
 DEFAULT_CHECKPOINT_FREQ = 20_000
 DEFAULT_EXPERT = "dobc_antsmc"
 #: Suites a run may train on; the test suite is never one of them.
-TRAIN_SUITES = ("train", "train_wide")
+TRAIN_SUITES = ("train", "train_wide", "track_train")
 #: Scenarios of the train suite: a hyperparameter file's ``n_envs`` (and the evaluation's one
 #: episode a scenario) are per scenario of it; a suite of fewer scenarios keeps the same totals.
 TRAIN_SCENARIOS = 6
@@ -71,7 +76,8 @@ class Args:
     progress: bool = True
     """show a progress bar (--no-progress to hide)"""
     suite: Literal[TRAIN_SUITES] = "train"
-    """scenario suite to train and evaluate on: the six train scenarios, or the randomised train_wide (never test)"""
+    """scenario suite to train and evaluate on: the six train scenarios, the randomised train_wide, or
+    track_train (UBVMS-Track-v0; never a test suite)"""
 
 
 def _residual_flag_alone(argv: list[str]) -> list[str]:
@@ -95,11 +101,11 @@ def _known_policy(name: str) -> str:
 
 
 def _entry_models() -> tuple[type, type, type]:
-    """The models of a hyperparameter entry and of its ``env_kwargs`` (station, residual)."""
+    """The model of a hyperparameter entry and those of its ``env_kwargs`` by env id (``ENV_IDS``)."""
     from pydantic import AfterValidator, ConfigDict, Discriminator, Field, Tag
 
     from agents.residual import ResidualOptions
-    from ubvms_gym.sim.spec import TaskSpec
+    from ubvms_gym.sim.spec import TaskSpec, TrackSpec
     from ubvms_gym.validation import Integer, Model, Number, StrictBool
 
     class Normalize(Model):
@@ -130,7 +136,14 @@ def _entry_models() -> tuple[type, type, type]:
     class ResidualEnvKwargs(EnvKwargs, ResidualOptions):
         pass
 
-    return Entry, EnvKwargs, ResidualEnvKwargs
+    class TrackEnvKwargs(TrackSpec):
+        max_episode_steps: _Count | None = None
+
+    class TrackResidualEnvKwargs(TrackEnvKwargs, ResidualOptions):
+        pass
+
+    return Entry, {STATION_ID: EnvKwargs, RESIDUAL_ID: ResidualEnvKwargs, TRACK_ID: TrackEnvKwargs,
+                   TRACK_RESIDUAL_ID: TrackResidualEnvKwargs}  # fmt: skip
 
 
 def load_hyperparams(path: Path, env_id: str) -> dict[str, Any]:
@@ -154,10 +167,10 @@ def check_entry(entry: Any, env_id: str, where: str) -> dict[str, Any]:
     """One hyperparameter entry checked (its keys and ``env_kwargs``); errors start with ``where``."""
     from ubvms_gym.validation import validated
 
-    entry_model, station, residual = _entry_models()
+    entry_model, kwargs_models = _entry_models()
     validated(entry_model, entry, where, what="the entry")
     entry = dict(entry)
-    validated(residual if env_id == RESIDUAL_ID else station, entry.get("env_kwargs", {}), f"{where}: env_kwargs")
+    validated(kwargs_models.get(env_id, kwargs_models[STATION_ID]), entry.get("env_kwargs", {}), f"{where}: env_kwargs")
     return entry
 
 
@@ -420,6 +433,8 @@ def card_data(args: Args, cfg: dict[str, Any], venv: Any, wall: float, steps: in
         "policy_kwargs": dict(cfg["entry"].get("policy_kwargs") or {}),
         "updates": int(updates),
     }
+    if suite_task(args.suite) != "station":  # station cards stay as before the track task
+        data["task"] = suite_task(args.suite)
     if cfg["entry"].get("action_init") is not None:
         data["action_init"] = list(cfg["entry"]["action_init"])
     if cfg["residual"]:
@@ -432,8 +447,15 @@ def card_data(args: Args, cfg: dict[str, Any], venv: Any, wall: float, steps: in
     return data
 
 
+def suite_task(suite: str) -> str:
+    """The task (``station`` or ``track``) of a training suite's scenarios."""
+    from ubvms_gym.sim import scenarios
+
+    return str(scenarios.load(scenarios.suite(suite)[0]).get("task", "station"))
+
+
 def resolve(args: Args) -> dict[str, Any]:
-    env_id = RESIDUAL_ID if args.residual else STATION_ID
+    env_id = ENV_IDS[(suite_task(args.suite), bool(args.residual))]
     path = args.hyperparams or HYPERPARAMS / f"{args.algo}.yml"
     entry = load_hyperparams(path, env_id)
     env_kwargs = dict(entry.get("env_kwargs", {}))

@@ -16,10 +16,9 @@ import numpy as np
 import torch
 from gymnasium import spaces
 
-from agents.cards import ACTIVATIONS, residual_options
+from agents.cards import ACTIVATIONS, residual_options, task_of
 from ubvms_gym.io import atomic_save
 from ubvms_gym.sim import TaskConfig
-from ubvms_gym.sim.kernel import OBS_DIM
 
 #: The ``format`` entry of a weights file this version reads.
 FORMAT = "ubvms-policy-v1"
@@ -65,18 +64,22 @@ def read_weights(path: str | Path) -> dict[str, torch.Tensor]:
 def card_spaces(card: dict[str, Any]) -> tuple[int, int]:
     """``(observation dim, action dim)`` the card's action mode, expert and residual options imply.
 
-    A residual's observation is ``agents.residual.ObsLayout``: ``15 + A + 3``, plus 3 with
-    ``observer_rate``, plus ``history (15 + A)``; a plain agent's is the env's 15. The action is
-    the env's ``A``, or 1 (the heading offset) with ``residual_on`` "heading".
+    A residual's observation is ``agents.residual.ObsLayout``: ``O + A + 3``, plus 3 with
+    ``observer_rate``, plus ``history (O + A)``; a plain agent's is the env's O (15 for the station
+    task, ``TaskConfig.obs_dim`` for the card's ``task`` "track"). The action is the env's ``A``, or
+    1 (the heading offset) with ``residual_on`` "heading".
     """
     from agents.residual import ObsLayout
 
     kw = card.get("env_kwargs", {})
-    act = TaskConfig.build(**{k: kw[k] for k in ("action_mode", "thrust_model") if k in kw}).action_dim
+    config = TaskConfig.build(task=task_of(card), **{k: kw[k] for k in ("action_mode", "thrust_model") if k in kw})
+    act, obs = config.action_dim, config.obs_dim
     if not card.get("expert"):
-        return OBS_DIM, act
+        return obs, act
     opts = residual_options(card)
-    return ObsLayout(act, opts["observer_rate"], opts["history"]).size, 1 if opts["residual_on"] == "heading" else act
+    return ObsLayout(act, opts["observer_rate"], opts["history"], obs).size, 1 if opts[
+        "residual_on"
+    ] == "heading" else act
 
 
 def _obs_source(card: dict[str, Any]) -> str:

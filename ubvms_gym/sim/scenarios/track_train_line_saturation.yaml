@@ -1,11 +1,12 @@
-description: 'A straight line at 0.25 m/s in a random course against a steady current of [0.3, 0.4] m/s
-  in a random direction: near the flippers'' limit where they add up (train split).'
+description: 'A straight line at 0.2 m/s in a random course against a steady current of [0.3, 0.4] m/s
+  in a random direction: where the two add up, near the flippers'' limit (holding 0.65 m/s along a body
+  diagonal takes 18 of their 20 N) (train split).'
 suite: track_train
 task: track
 duration: 20.0
 reference:
   type: line
-  speed: 0.25
+  speed: 0.2
   course:
   - -3.141592653589793
   - 3.141592653589793
