@@ -15,10 +15,12 @@ test: install lint
 demo: install
 	$(PYTHON) -m ubvms_gym.demo
 
-# The default track, then the flipper track (flipper mode, flapping), where the flipper-mode agents run.
+# The default track, then the flipper track (flipper mode, flapping), where the flipper-mode agents
+# run, then the track task (UBVMS-Track-v0, trajectory tracking) on its test suite.
 leaderboard: install
 	$(PYTHON) leaderboard.py --suite test --seeds 10 --out results
 	$(PYTHON) leaderboard.py --action-mode flipper --thrust-model flapping --suite test --seeds 10
+	$(PYTHON) leaderboard.py --task track --seeds 10
 
 reproduce: install
 	$(PYTHON) -m baselines.reproduce --out docs/reproduction

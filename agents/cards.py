@@ -272,7 +272,8 @@ def track_of(kw: dict[str, Any]) -> dict[str, str] | None:
 
 def write_cards(results_dirs: Path | list[Path], dest: Path = PRETRAINED) -> list[Path]:
     """``NAME.md`` for every card in ``dest``, each from the results of its own track (``track_of``)
-    among ``results_dirs`` (their ``results.json``); a card whose track none of them holds is refused."""
+    and task (``task_of``) among ``results_dirs`` (their ``results.json``); a card whose track none
+    of them holds is refused."""
     dirs = [results_dirs] if isinstance(results_dirs, Path) else list(results_dirs)
     missing = [str(d) for d in dirs if not (d / "results.json").is_file()]
     if missing:
@@ -281,10 +282,11 @@ def write_cards(results_dirs: Path | list[Path], dest: Path = PRETRAINED) -> lis
     out = []
     for path in sorted(dest.glob("*.json")):
         card = read_card_file(path)
-        track = track_of(card.get("env_kwargs", {}))
-        found = [r for r in sets if r.get("track") == track]
+        track, task = track_of(card.get("env_kwargs", {})), task_of(card)
+        found = [r for r in sets if r.get("track") == track and r.get("task", "station") == task]
         if not found:
             where = "the default track" if track is None else f"the track {track}"
+            where += "" if task == "station" else f" of the {task} task"
             raise ValueError(
                 f"{path.name}: its agent is scored on {where}, which none of {[str(d) for d in dirs]} holds"
             )
@@ -304,8 +306,8 @@ def main(argv: list[str] | None = None) -> int:
         "--results",
         type=Path,
         nargs="+",
-        default=[Path("results"), Path("results_flipper_flapping")],
-        help="leaderboard folders; each card reads the one of its track (default: results results_flipper_flapping)",
+        default=[Path("results"), Path("results_flipper_flapping"), Path("results_track")],
+        help="leaderboard folders; each card reads the one of its track (default: results results_flipper_flapping results_track)",
     )
     args = p.parse_args(argv)
     if args.cmd == "ship":

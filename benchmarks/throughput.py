@@ -8,6 +8,8 @@ Rows (medians of several repeats, each reference measured in the same process, i
 * single env through ``gym.make`` (default wrappers) vs ``Pendulum-v1``, steps/s;
 * the native vector env (``gym.make_vec(..., vectorization_mode="vector_entry_point")``) at 1, 64,
   1024 and 4096 envs vs gymnasium's native ``CartPole-v1`` vector env at the same sizes, env-steps/s;
+* the tracking vector env (``UBVMS-Track-v0``, default reference and look-ahead) at 4096 envs vs the
+  station's at 4096 envs, env-steps/s;
 * the step kernel alone at 4096 envs in its serial, adaptive (the vector env's) and ``prange`` builds
   (diagnostic);
 * JIT cost: first import + first step in a fresh subprocess on a warm numba cache, s, and the
@@ -201,6 +203,26 @@ def measure_vector_env(opts: Options) -> list[Row]:
             )
         )
     return rows
+
+
+def measure_track_vector_env(opts: Options) -> list[Row]:
+    """``UBVMS-Track-v0``'s vector env at 4096 envs (the default 2 m circle and look-ahead), against the
+    station's measured alongside it (the reference's cost per env-step is the difference)."""
+    track = _vector_env_stepper("UBVMS-Track-v0", 4096)
+    station = _vector_env_stepper(ENV_ID, 4096)
+    xs, ys = _interleaved(lambda: track(opts.seconds), lambda: station(opts.seconds), opts.repeats)
+    return [
+        Row(
+            key="track_vector_env_4096",
+            label="track vector env (UBVMS-Track-v0), 4096 envs",
+            value=statistics.median(xs),
+            unit="env-steps/s",
+            reference=f"{ENV_ID} vector, 4096 envs",
+            reference_value=statistics.median(ys),
+            samples=xs,
+            reference_samples=ys,
+        )
+    ]
 
 
 _START_PROBE = """
@@ -455,6 +477,7 @@ MEASUREMENTS: list[Callable[[Options], list[Row]]] = [
     measure_free_cores,
     measure_single_env,
     measure_vector_env,
+    measure_track_vector_env,
     measure_kernel_builds,
     measure_jit_cost,
     measure_cold_start,
@@ -495,6 +518,7 @@ class Target:
 TARGETS: list[Target] = [
     Target("single env >= 0.95x Pendulum-v1", "single_env", 0.95, on="ratio"),
     Target("vector env >= 5e6 env-steps/s at 4096 envs", "vector_env_4096", 5e6),
+    Target("track vector env >= 4e6 env-steps/s at 4096 envs", "track_vector_env_4096", 4e6),
     Target("import + first step <= 10 s (warm cache)", "jit_single", 10.0, at_most=True),
     Target("DOBC >= 1e6 decisions/s batched", "dobc_decisions", 1e6),
     Target("leaderboard default run <= 60 s", "leaderboard_run_time", 60.0, at_most=True),

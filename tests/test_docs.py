@@ -41,3 +41,36 @@ def test_the_readme_links_every_docs_page() -> None:
     linked = {(ROOT / t).resolve() for t in relative_links((ROOT / "README.md").read_text(encoding="utf-8"))}
     unlinked = [p.name for p in PAGES[1:] if p.resolve() not in linked]
     assert not unlinked, f"docs pages the README does not link: {unlinked}"
+
+
+def _board(headers: list[str], row: list[str]) -> str:
+    """A LEADERBOARD.md in the leaderboard's layout: title, the ranked table, notes, per-scenario table, metrics."""
+    return (
+        "# Leaderboard: x\n\nGenerated.\n\n"
+        f"| {' | '.join(headers)} |\n|{'---|' * len(headers)}\n| {' | '.join(row)} |\n\n"
+        "Relative score: notes.\n\n## Mean return per scenario\n\n| entrant | s |\n|---|---|\n| `a` | -7 |\n\n"
+        "Metrics (formulas in x):\n"
+    )
+
+
+def test_readme_tables_keep_the_chosen_columns_of_a_hand_written_leaderboard() -> None:
+    import sys
+
+    sys.path.insert(0, str(ROOT / "tools"))
+    import update_readme as U
+
+    headers = ["rank", "entrant", "return (↑)", "iae (m s, ↓)", "energy (N^2 s, ↓)", "relative score IQM [95% CI] (↑)"]
+    board = _board(headers, ["1", "`a`", "-1 ± 0", "2 ± 0", "9 ± 1", "1.000 [1.000, 1.000]"])
+    table = U.compact_table(board, ("rank", "entrant", "iae", "relative score IQM"))
+    assert table.splitlines() == [
+        "| rank | entrant | iae (m s, ↓) | relative score IQM [95% CI] (↑) |",
+        "|---|---|---|---|",
+        "| 1 | `a` | 2 ± 0 | 1.000 [1.000, 1.000] |",
+    ]
+    with pytest.raises(ValueError, match="has 2 of the columns"):
+        U.compact_table(board, ("rank", "entrant", "rms_cross"))
+    station = [*U.STATION_COLUMNS[:2], "energy", *U.STATION_COLUMNS[2:]]
+    summary = U.leaderboard_summary(_board([f"{c} (u)" for c in station], [str(k) for k in range(len(station))]))
+    assert "| 0 | 1 | 3 |" in summary and "| 2 |" not in summary  # the energy column is gone
+    assert "Mean return per scenario\n" not in summary and "-7" not in summary
+    assert "Relative score: notes." in summary and "Metrics (formulas" not in summary

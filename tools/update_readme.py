@@ -1,12 +1,14 @@
 """Fill the generated sections of README.md and docs/*.md from the project's own outputs (never by hand).
 
 python tools/update_readme.py [--results results] [--reproduction docs/reproduction] [--throughput docs/throughput.json]
+                              [--track results_track]
 
 A generated section sits between ``<!-- BEGIN name (...) -->`` and ``<!-- END name -->``:
 
 | file | section | source |
 |---|---|---|
-| README.md | leaderboard | results/LEADERBOARD.md (without its title, metric definitions and sources) |
+| README.md | leaderboard | results/LEADERBOARD.md (without its title, per-scenario table, metric definitions and sources; the ranked table with ``STATION_COLUMNS``) |
+| README.md | track-leaderboard | results_track/LEADERBOARD.md's ranked table, a few columns (``TRACK_COLUMNS``) |
 | README.md | claims | the claims table of docs/reproduction/claims.md |
 | README.md | performance-summary | the targets of docs/throughput.json, with their measured rows |
 | docs/reproduction.md | reproduction | docs/reproduction/claims.md |
@@ -26,6 +28,11 @@ from pathlib import Path
 from ubvms_gym.io import atomic_write
 
 ROOT = Path(__file__).resolve().parents[1]
+#: The columns of the station leaderboard the README shows; the full table is in results/LEADERBOARD.md.
+STATION_COLUMNS = ("rank", "entrant", "return", "iae", "rms_pos", "max_dev", "chattering", "failure",
+                   "relative score IQM", "P(improvement)")  # fmt: skip
+#: The columns of the tracking leaderboard the README shows (headers starting with these names).
+TRACK_COLUMNS = ("rank", "entrant", "return", "rms_pos", "rms_cross", "failure", "relative score IQM")
 
 
 def replace_section(text: str, name: str, body: str) -> str:
@@ -68,22 +75,43 @@ def first_table(markdown: str) -> str:
     return match.group(0)
 
 
-def leaderboard_summary(markdown: str) -> str:
-    """LEADERBOARD.md without its title, metric definitions and entrant sources (the README's copy;
-    the full file keeps them, and the README links it)."""
-    body = markdown.split("\n", 1)[1]
-    cut = body.find("\nMetrics (formulas")
-    return (body if cut < 0 else body[:cut]).rstrip("\n") + (
-        "\n\nMetric definitions and each entrant's source: [results/LEADERBOARD.md](results/LEADERBOARD.md).\n"
+def compact_table(markdown: str, columns: tuple[str, ...]) -> str:
+    """The first table of ``markdown`` with only the columns whose header is one of ``columns`` or
+    starts with one of them and a space (``rms_pos (m, ↓)``), in the table's order."""
+    lines = first_table(markdown).strip().splitlines()
+    cells = [[c.strip() for c in line.strip().strip("|").split("|")] for line in lines]
+    keep = [i for i, h in enumerate(cells[0]) if any(h == c or h.startswith(c + " ") for c in columns)]
+    if len(keep) != len(columns):
+        raise ValueError(f"the table has {len(keep)} of the columns {list(columns)}")
+    rows = [[row[i] for i in keep] for k, row in enumerate(cells) if k != 1]
+    return "\n".join(
+        ["| " + " | ".join(rows[0]) + " |", "|" + "---|" * len(keep)] + ["| " + " | ".join(r) + " |" for r in rows[1:]]
     )
 
 
-def sections(results: Path, reproduction: Path, throughput: Path) -> list[tuple[str, str, Path, Callable[[], str]]]:
+def leaderboard_summary(markdown: str) -> str:
+    """LEADERBOARD.md without its title, per-scenario table, metric definitions and entrant sources
+    (the README's copy; the full file keeps them, and the README links it)."""
+    body = markdown.split("\n", 1)[1]
+    cuts = [i for i in (body.find("\n## Mean return per scenario"), body.find("\nMetrics (formulas")) if i >= 0]
+    body = body[: min(cuts)] if cuts else body
+    body = body.replace(first_table(body).rstrip("\n"), compact_table(body, STATION_COLUMNS), 1)
+    return body.rstrip("\n") + (
+        "\n\nEvery column, the mean return per scenario, metric definitions and each entrant's source: "
+        "[results/LEADERBOARD.md](results/LEADERBOARD.md).\n"
+    )
+
+
+def sections(
+    results: Path, reproduction: Path, throughput: Path, track: Path | None = None
+) -> list[tuple[str, str, Path, Callable[[], str]]]:
     """(file relative to the root, section name, source, body from the source) for every generated section."""
     leaderboard = results / "LEADERBOARD.md"
     claims = reproduction / "claims.md"
+    track_board = (track or ROOT / "results_track") / "LEADERBOARD.md"
     return [
         ("README.md", "leaderboard", leaderboard, lambda: leaderboard_summary(leaderboard.read_text())),
+        ("README.md", "track-leaderboard", track_board, lambda: compact_table(track_board.read_text(), TRACK_COLUMNS)),
         ("README.md", "claims", claims, lambda: first_table(claims.read_text())),
         ("README.md", "performance-summary", throughput, lambda: performance_summary_md(throughput)),
         ("docs/reproduction.md", "reproduction", claims, claims.read_text),
@@ -96,9 +124,10 @@ def main() -> None:
     p.add_argument("--results", type=Path, default=ROOT / "results")
     p.add_argument("--reproduction", type=Path, default=ROOT / "docs" / "reproduction")
     p.add_argument("--throughput", type=Path, default=ROOT / "docs" / "throughput.json")
+    p.add_argument("--track", type=Path, default=ROOT / "results_track", help="the tracking leaderboard's folder")
     args = p.parse_args()
     texts: dict[str, str] = {}
-    for rel, name, source, body in sections(args.results, args.reproduction, args.throughput):
+    for rel, name, source, body in sections(args.results, args.reproduction, args.throughput, args.track):
         if rel not in texts:
             texts[rel] = (ROOT / rel).read_text()
         if source.exists():

@@ -269,7 +269,7 @@ def draw_row(spec: Mapping[str, Any] | _Reference, uniforms: np.ndarray) -> np.n
 # Compiled evaluation (the kernel calls these per env; scalars only in ``reference_terms``).
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _cos_sin(theta):
     """``(cos, sin)`` of theta (rad): libm-free ``sincos`` where it is exact, libm beyond."""
     if abs(theta) < 1e5:
@@ -278,7 +278,7 @@ def _cos_sin(theta):
     return math.cos(theta), math.sin(theta)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _path_terms(kind, p0, p1, p2, p3, p4, p5, p6, p7, p8, t):
     """Position and its first three derivatives ``(x, y, x', y', x'', y'', x''', y''')`` (m, s)."""
     if kind == LINE:
@@ -308,14 +308,14 @@ def _path_terms(kind, p0, p1, p2, p3, p4, p5, p6, p7, p8, t):
     )
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _lemniscate_branch(a):
     """The lemniscate's tangent angle ``a`` (rad, from atan2) on the branch (-3 pi / 2, pi / 2]: the tangent
     stays within [-5 pi / 4, pi / 4] (mod 2 pi it never points into (pi / 4, 3 pi / 4)), so no jump."""
     return a - TWO_PI if a > 0.5 * math.pi else a
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def reference_terms(kind, heading, psi_fixed, p0, p1, p2, p3, p4, p5, p6, p7, p8, p9, t):
     """The reference at time t (s): ``(x, y, psi, x', y', psi', x'', y'', psi'')``, earth frame (m, rad,
     per s and per s^2).
