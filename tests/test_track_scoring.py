@@ -96,7 +96,7 @@ def test_leaderboard_task_track_scores_the_track_suite_and_refuses_a_station_sce
 def test_track_suites_hold_the_track_scenarios_of_their_split() -> None:
     for split in ("train", "test"):
         names = scenarios.suite(f"track_{split}")
-        assert len(names) == 5 and all(n.startswith(f"track_{split}_") for n in names)
+        assert len(names) == 6 and all(n.startswith(f"track_{split}_") for n in names)
         assert all(scenarios.load(n)["task"] == "track" for n in names)
     assert not set(scenarios.suite("track_train")) & set(scenarios.suite("track_test"))
 

@@ -17,14 +17,14 @@ import numpy as np
 
 @dataclass(eq=False)
 class Trajectory:
-    """One episode of a ``UBVMS-Station-v0`` env, true quantities from the env's ``info``.
+    """One episode of a ``UBVMS-Station-v0`` or ``UBVMS-Track-v0`` env, true quantities from the env's ``info``.
 
     Samples, (T + 1, ...), row k at time ``t[k]`` (row 0 is the reset):
         t: (T+1,) s since the reset.
         pose: (T+1, 3) true pose eta = (x, y, psi), earth frame (m, m, rad; psi unwrapped).
         pose_error: (T+1, 3) true error target - eta, earth frame (m, m, rad; psi wrapped).
         disturbance: (T+1, 3) true kinematic disturbance d, earth frame (m/s, m/s, rad/s).
-        obs: (T+1, 15) observations as the policy saw them.
+        obs: (T+1, obs_dim) observations as the policy saw them (15 columns on the station task).
 
     Steps, (T, ...), row k for the step from ``t[k]`` to ``t[k + 1]``:
         wrench: (T, 3) step-mean body wrench (N, N, N m).
@@ -42,7 +42,8 @@ class Trajectory:
             ``t[k]``; ``tau_command`` (T, 3) the commanded body wrench before saturation, N).
 
     Scalars:
-        target: (3,) the target pose, earth frame (m, m, rad).
+        target: (3,) the target pose at the reset, earth frame (m, m, rad); on the track task the
+            reference's pose at t = 0, and the moving target at sample k is ``pose[k] + pose_error[k]``.
         dt: control period (s).
         terminated: the episode ended by termination (diverged or left the position bound).
         diverged: the state became non-finite or exceeded the velocity bound.
