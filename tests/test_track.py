@@ -263,3 +263,52 @@ def test_controllers_refuse_an_observation_of_the_other_task() -> None:
     ctrl = baselines.make("dobc_antsmc", env)
     with pytest.raises(ValueError, match=r"observation must have shape \(30,\)"):
         ctrl.predict(np.zeros(K.OBS_DIM, dtype=np.float32))
+
+
+# ----------------------------------------------------------------------------------------------
+# Reliability: finite outputs for every valid reference.
+
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+_BIG = 1e6
+
+
+def _value(lo: float, hi: float) -> st.SearchStrategy:
+    """A number in [lo, hi] or a [low, high] range inside it, at the extremes as often as not."""
+    num = st.one_of(st.sampled_from([lo, hi]), st.floats(lo, hi, allow_nan=False))
+    return st.one_of(num, st.tuples(num, num).map(sorted).filter(lambda p: p[0] < p[1]).map(list))
+
+
+@st.composite
+def _references(draw: st.DrawFn) -> dict[str, Any]:
+    kind = draw(st.sampled_from(["line", "circle", "lemniscate", "waypoints"]))
+    spec: dict[str, Any] = {"type": kind, "speed": draw(_value(paths.MIN_SPEED, _BIG))}
+    if draw(st.booleans()):
+        spec.update(heading="fixed", psi=draw(_value(-_BIG, _BIG)))
+    if kind == "line":
+        spec.update(start=[draw(_value(-_BIG, _BIG)), draw(_value(-_BIG, _BIG))], course=draw(_value(-_BIG, _BIG)))
+    elif kind in ("circle", "lemniscate"):
+        spec.update(centre=[draw(_value(-_BIG, _BIG)), draw(_value(-_BIG, _BIG))], phase=draw(_value(-_BIG, _BIG)))
+        spec["radius" if kind == "circle" else "size"] = draw(_value(paths.MIN_SIZE, _BIG))
+    else:
+        sides = [draw(st.sampled_from([1.001 * paths.MIN_BOX, 1.0, 2 * _BIG])) for _ in range(2)]  # 1.001: the sum rounds
+        lows = [draw(st.sampled_from([-_BIG, -0.05, 0.0])) for _ in range(2)]
+        spec.update(count=draw(st.integers(paths.K_MIN, paths.K_MAX)),
+                    box=[[lo, min(lo + w, _BIG)] for lo, w in zip(lows, sides)], phase=draw(_value(-_BIG, _BIG)))  # fmt: skip
+    return spec
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(reference=_references(), mode=st.sampled_from(["flipper", "wrench"]), seed=st.integers(0, 2**16))
+def test_observations_and_rewards_stay_finite_for_every_valid_reference(reference: dict, mode: str, seed: int) -> None:
+    env = gym.make("UBVMS-Track-v0", reference=reference, action_mode=mode, lookahead=[1, 400], disturbances=[])
+    obs, _ = env.reset(seed=seed)
+    assert np.all(np.isfinite(obs)), (reference, obs)
+    rng = np.random.default_rng(seed)
+    for _ in range(25):
+        obs, reward, term, trunc, info = env.step(rng.uniform(-1e3, 1e3, env.action_space.shape).astype(np.float32))
+        assert np.all(np.isfinite(obs)) and math.isfinite(reward), (reference, obs, reward)
+        assert np.all(np.isfinite(info["pose_error"]))
+        if term or trunc:
+            break

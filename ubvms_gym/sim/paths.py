@@ -124,13 +124,22 @@ LEMNISCATE_PERIMETER = _lemniscate_perimeter()
 # The keyword's model.
 
 
-def _positive(unit: str) -> AfterValidator:
-    """A ``Value`` (number or ``[low, high]``) whose low end is > 0."""
+#: Smallest radius or lemniscate size (m), speed (m/s) and waypoint box side (m). Far below anything a
+#: 0.5 m vehicle can follow, they keep the reference's rates finite for every valid field: a
+#: lemniscate's psi'' grows as speed^3 / size^2, a circle's heading rate divides by speed^2.
+MIN_SIZE, MIN_SPEED, MIN_BOX = 0.01, 1e-3, 0.1
+
+
+def _positive(unit: str, minimum: float) -> AfterValidator:
+    """A ``Value`` (number or ``[low, high]``) whose low end is > 0 and at least ``minimum``."""
 
     def check(value: float | tuple[float, float]) -> float | tuple[float, float]:
         low = value[0] if isinstance(value, tuple) else value
+        shown = list(value) if isinstance(value, tuple) else value
         if not low > 0.0:
-            raise ValueError(f"must be > 0{unit}, got {list(value) if isinstance(value, tuple) else value!r}")
+            raise ValueError(f"must be > 0{unit}, got {shown!r}")
+        if low < minimum:
+            raise ValueError(f"must be >= {minimum:g}{unit}, got {shown!r}")
         return value
 
     return AfterValidator(check)
@@ -139,13 +148,15 @@ def _positive(unit: str) -> AfterValidator:
 def _interval(value: tuple[float, float]) -> tuple[float, float]:
     if not value[0] < value[1]:
         raise ValueError(f"needs low < high, got {list(value)!r}")
+    if value[1] - value[0] < MIN_BOX:
+        raise ValueError(f"needs high - low >= {MIN_BOX:g} (m), got {list(value)!r}")
     if max(abs(value[0]), abs(value[1])) > MAX_ABS_VALUE:
         raise ValueError(f"must be within +-{MAX_ABS_VALUE:g}, got {list(value)!r}")
     return value
 
 
-Metres = Annotated[Value, _positive(" (m)")]
-Speed = Annotated[Value, _positive(" (m/s)")]
+Metres = Annotated[Value, _positive(" (m)", MIN_SIZE)]
+Speed = Annotated[Value, _positive(" (m/s)", MIN_SPEED)]
 #: ``[x, y]`` (m, earth frame), each a number or ``[low, high]`` drawn per episode.
 Point = Annotated[
     tuple[Value, Value],
