@@ -292,7 +292,9 @@ def _references(draw: st.DrawFn) -> dict[str, Any]:
         spec.update(centre=[draw(_value(-_BIG, _BIG)), draw(_value(-_BIG, _BIG))], phase=draw(_value(-_BIG, _BIG)))
         spec["radius" if kind == "circle" else "size"] = draw(_value(paths.MIN_SIZE, _BIG))
     else:
-        sides = [draw(st.sampled_from([1.001 * paths.MIN_BOX, 1.0, 2 * _BIG])) for _ in range(2)]  # 1.001: the sum rounds
+        sides = [
+            draw(st.sampled_from([1.001 * paths.MIN_BOX, 1.0, 2 * _BIG])) for _ in range(2)
+        ]  # 1.001: the sum rounds
         lows = [draw(st.sampled_from([-_BIG, -0.05, 0.0])) for _ in range(2)]
         spec.update(count=draw(st.integers(paths.K_MIN, paths.K_MAX)),
                     box=[[lo, min(lo + w, _BIG)] for lo, w in zip(lows, sides)], phase=draw(_value(-_BIG, _BIG)))  # fmt: skip
