@@ -168,3 +168,105 @@ class FlipperParams:
 
 NOMINAL_PLANT = PlantParams()
 NOMINAL_FLIPPERS = FlipperParams()
+
+
+#: Order of the arm vector consumed by the kernel (``ArmParams.as_array``): the mount (m, body frame),
+#: link lengths (m), dry and added masses (kg), the links' drag factors ``1/2 rho Cd d L`` (kg/m), the
+#: payload's translational inertia (dry + added, kg) and drag factor ``1/2 rho Cd A`` (kg/m), both 0
+#: when no payload is held, the stowed pose (rad), the payload's dry mass (kg) and the vehicle's (kg).
+ARM_FIELDS: tuple[str, ...] = (
+    "mount_x", "mount_y", "mount_z", "l1", "l2", "l3", "mass1", "mass2", "mass3", "added1", "added2", "added3",
+    "drag1", "drag2", "drag3", "payload_inertia", "payload_drag", "stow1", "stow2", "stow3", "stow4",
+    "payload_mass", "vehicle_mass",
+)  # fmt: skip
+NonNegative = Annotated[Number, Field(ge=0.0)]
+
+
+def _default_stow() -> tuple[float, ...]:
+    # SPEC 8: the shoulder pitched straight down, the elbow back to horizontal, under the front.
+    return (0.0, -math.pi / 2.0, math.pi / 2.0, 0.0)
+
+
+@dataclass(frozen=True, config=DATACLASS_CONFIG)
+class ArmParams:
+    """The seed's lightweight 4-DOF nylon arm at the front (seed section 2.1; SPEC section 8).
+
+    The seed gives only "a lightweight 4-DOF manipulator made of nylon plastic" at the front; every
+    value here is a documented assumption (docs/manipulator.md). Joints: q1 yaw about the body z axis
+    at the mount, q2 shoulder pitch, q3 elbow pitch, q4 wrist roll (no horizontal effect). Link 1
+    runs from the shoulder at pitch q2 (elevation above the body x-y plane, z up); links 2 and 3 (the
+    forearm and the wrist with the gripper) run on from the elbow at pitch q2 + q3. The links are
+    slender cylinders; the payload is a sphere centred at the tip of link 3.
+
+    Attributes:
+        mount: the base joint (yaw and shoulder) in the body frame (x forward, y to port, z up), m.
+            SPEC 8: (0.35, 0, -0.10), under the front of the 0.8 m hull.
+        lengths: L1, L2, L3, m (SPEC 8: 0.20, 0.18, 0.10; a reach of 0.48 m, 60 % of the hull).
+        masses: dry masses of the links, kg (SPEC 8: 0.6, 0.5, 0.4; a 5 cm nylon rod of 0.2 m is
+            0.45 kg at 1150 kg/m^3, plus its servo).
+        added_masses: each link's added mass across its axis, kg: ``rho pi (d/2)^2 L`` (the 2-D
+            cylinder's, strip theory) = 0.39, 0.35, 0.20 at rho = 1000; none along the axis. Given,
+            not recomputed when ``lengths`` or ``diameter`` change.
+        diameter: the links' diameter d, m (SPEC 8: 0.05).
+        drag_coefficient: cross-flow drag coefficient Cd of the links (SPEC 8: 1.1, a circular
+            cylinder at Re ~ 1e4).
+        rho: water density, kg/m^3 (1000: the value the plant's quadratic damping and SPEC 8 use).
+        payload_mass: dry mass of the payload held in the gripper, kg; 0 = none (SPEC 8: 0-2 kg).
+        payload_diameter: the payload sphere's diameter, m (SPEC 8: 0.10).
+        payload_added_mass: the sphere's added mass ``1/2 rho pi D^3 / 6``, kg (0.26 at D = 0.10 m);
+            it counts only while a payload is held.
+        payload_drag_coefficient: the sphere's drag coefficient (0.47, subcritical Re).
+        stow: the stowed pose (q1, q2, q3, q4), rad (SPEC 8: (0, -pi/2, pi/2, 0)); the nominal
+            vehicle's m1, m2 and m6 already include the arm there, so the arm's effect is relative
+            to this pose.
+        vehicle_mass: the dry mass of the whole system with the arm stowed, kg (seed section 4:
+            45 kg); it weighs the system's centre of mass, not the dynamics.
+    """
+
+    mount: tuple[Number, Number, Number] = (0.35, 0.0, -0.10)
+    lengths: tuple[Positive, Positive, Positive] = (0.20, 0.18, 0.10)
+    masses: tuple[Mass, Mass, Mass] = (0.6, 0.5, 0.4)
+    added_masses: tuple[NonNegative, NonNegative, NonNegative] = (0.39, 0.35, 0.20)
+    diameter: Positive = 0.05
+    drag_coefficient: NonNegative = 1.1
+    rho: Positive = 1000.0
+    payload_mass: NonNegative = 0.0
+    payload_diameter: Positive = 0.10
+    payload_added_mass: NonNegative = 0.5 * 1000.0 * math.pi * 0.10**3 / 6.0
+    payload_drag_coefficient: NonNegative = 0.47
+    stow: tuple[Number, Number, Number, Number] = field(default_factory=_default_stow)  # type: ignore[assignment]
+    vehicle_mass: Mass = 45.0
+    unknown_keys: ClassVar[str] = "unknown arm parameter(s) {keys}; valid: {valid}"
+    key_label: ClassVar[str] = "arm parameter"
+
+    @classmethod
+    def from_dict(cls, overrides: dict[str, Any] | None) -> ArmParams:
+        """Nominal arm with ``overrides`` applied; unknown keys or bad values raise ValueError naming the key."""
+        return validated(dict[str, cls], {"arm": dict(overrides or {})})["arm"]  # type: ignore[valid-type]
+
+    def link_drag_factors(self) -> tuple[float, float, float]:
+        """``1/2 rho Cd d L_j`` per link, kg/m: the cross-flow drag is this times ``|v_n| v_n`` (N)."""
+        k = 0.5 * self.rho * self.drag_coefficient * self.diameter
+        return (k * self.lengths[0], k * self.lengths[1], k * self.lengths[2])
+
+    def payload_drag_factor(self) -> float:
+        """``1/2 rho Cd pi D^2 / 4`` of the payload sphere, kg/m; 0 when no payload is held."""
+        if self.payload_mass == 0.0:
+            return 0.0
+        return 0.5 * self.rho * self.payload_drag_coefficient * math.pi * self.payload_diameter**2 / 4.0
+
+    def as_array(self) -> np.ndarray:
+        """Float64 vector in ``ARM_FIELDS`` order, shape (23,)."""
+        held = self.payload_mass > 0.0
+        return np.array(
+            [*self.mount, *self.lengths, *self.masses, *self.added_masses, *self.link_drag_factors(),
+             self.payload_mass + self.payload_added_mass if held else 0.0, self.payload_drag_factor(),
+             *self.stow, self.payload_mass, self.vehicle_mass],
+            dtype=np.float64,
+        )  # fmt: skip
+
+    def replace(self, **changes: Any) -> ArmParams:
+        return dataclasses.replace(self, **changes)
+
+
+NOMINAL_ARM = ArmParams()

@@ -1,0 +1,442 @@
+"""The 4-DOF arm (SPEC 8, issue 18): kinematics, coupled planar dynamics with prescribed joints,
+minimum-jerk joint profiles and the system's centre of mass, as compiled scalar functions.
+
+Not wired in yet: the kernel and the envs do not call it (docs/manipulator.md, "What is left").
+
+Frames and units: body frame x forward, y to port, z up (m); ``nu = [u, v, r]`` (m/s, m/s, rad/s);
+wrenches ``[X, Y, N]`` (N, N, N m); joint angles rad, rates rad/s, accelerations rad/s^2. Joints:
+q1 yaw about the body z axis at the mount, q2 shoulder pitch (elevation of link 1), q3 elbow pitch
+(link 2's elevation is q2 + q3; link 3, the wrist and gripper, continues link 2), q4 wrist roll
+about link 3's axis, which moves nothing horizontally and so enters no function here. Points
+``k``: 0-2 the links' centres, 3 the tip (the payload's centre).
+
+The model (docs/manipulator.md has the derivation). Each link is a slender cylinder in strip
+theory: dry mass ``m``, added mass ``m_a`` across its axis ``e`` and none along it, so its kinetic
+energy is ``1/2 m |V|^2 + 1/2 m_a |V - (e.V) e|^2 + 1/2 (m + m_a) L^2/12 |w x e|^2`` with ``V`` the
+3-D velocity of its centre relative to the water and ``w`` its angular velocity. The vehicle moves
+in the plane only (its heave, roll and pitch are held by restoring forces this model does not
+state), so only the terms in ``nu`` matter: with ``V = (u - r y + x', v + r x + y', z')`` they are the
+horizontal inertia ``A = m I + m_a (I - cos^2(theta) a a^T)`` (``a = (cos q1, sin q1)``), the
+coupling ``c = -m_a cos(theta) sin(theta) a`` of the vertical rate ``z'`` into the horizontal
+momentum, and the yaw inertia ``I = (m + m_a) L^2/12 cos^2(theta)`` at ``r + q1'``. The payload is a
+point of inertia ``m_p + m_pa`` at the tip (its own 2/5 m R^2 is below 0.1 % of m6). Kirchhoff's
+equations of the system's momentum ``pi = dT/dnu`` (Fossen 2021, ch. 6-7),
+``pi' + [-r pi_v, r pi_u, u pi_v - v pi_u] = tau - D(nu) nu + tau_drag``, with
+``pi = M0 nu + dpi`` and the nominal ``M0 = diag(m1, m2, m6)``, which includes the stowed arm, give
+
+    (M0 + dM(q)) nu' = f0(nu, tau) + df,   df = tau_drag - (dpi' at nu' = 0) - ad*(nu) dpi,
+
+where ``f0`` is the vehicle alone (``physics.body_accel_terms``), ``dM(q) = M_arm(q) - M_arm(stow)``
+the arm's inertia about the body origin relative to stow, and ``dpi = dM nu + g(q, q')`` the arm's
+momentum relative to stow. The arm's wrench on the vehicle relative to the nominal model is
+``w = M0 (nu' - nu0') = df - dM nu'`` (what a disturbance observer on the nominal model sees). Drag
+is ``-1/2 rho Cd d L |v_n| v_n`` at each link's centre (``v_n`` the part of ``V`` across the axis) and
+``-1/2 rho Cd A |V| V`` on the payload, relative to the stowed arm's at the same ``nu`` (which the
+nominal damping already includes). The current: in this plant ``eta' = J(psi) nu + d``, so ``nu``
+is the velocity through the water and the links see ``V`` from ``nu`` and the joints alone.
+
+How it is fast (the kernel's rules, ``ubvms_gym.sim.kernel``): every function the kernel calls per
+env takes and returns scalars only and calls no libm (``physics.sincos``); the 3x3 solve is a
+closed-form adjugate. ``arm_row`` unpacks an ``ArmParams.as_array`` row in ``ARM_FIELDS`` order.
+At stow with the joints still ``dM`` and ``df`` are exactly 0 and ``nu'`` is ``body_accel_terms``'s
+bit for bit.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+from numba import njit
+
+from ubvms_gym.sim.params import ARM_FIELDS, NOMINAL_ARM, NOMINAL_PLANT, ArmParams, PlantParams
+from ubvms_gym.sim.physics import body_accel_terms, body_to_earth_cs, sincos
+
+#: Indices into an ``ArmParams.as_array`` row.
+(A_MX, A_MY, A_MZ, A_L1, A_L2, A_L3, A_M1, A_M2, A_M3, A_MA1, A_MA2, A_MA3, A_KD1, A_KD2, A_KD3, A_MP, A_KDP,
+ A_S1, A_S2, A_S3, A_S4, A_PMASS, A_VMASS) = range(len(ARM_FIELDS))  # fmt: skip
+N_ARM = len(ARM_FIELDS)
+#: The row's slots that ``arm_terms`` and ``arm_accel_terms`` take, in their argument order.
+TERMS_SLOTS = np.array([A_MX, A_MY, A_L1, A_L2, A_L3, A_M1, A_M2, A_M3, A_MA1, A_MA2, A_MA3, A_KD1, A_KD2, A_KD3,
+                        A_MP, A_KDP, A_S1, A_S2, A_S3])  # fmt: skip
+#: Points of ``arm_point_terms``: the links' centres and the tip.
+LINK1, LINK2, LINK3, TIP = range(4)
+_TWELFTH = 1.0 / 12.0
+
+
+# ----------------------------------------------------------------------------------------------
+# Kinematics.
+
+
+@njit(cache=True)
+def _point(xm, ym, cq1, sq1, qd1, qdd1, a, b, ct1, st1, w1, al1, ct2, st2, w2, al2):
+    """A point at reach ``a cos(theta1) + b cos(theta2)`` in the arm's vertical plane (m): its body
+    ``x, y`` and their first and second rates, and its height above the mount ``z`` with ``z'``,
+    ``z''``. ``w``/``al`` are the pitches' rates and accelerations."""
+    rho = a * ct1 + b * ct2
+    rho_d = -a * st1 * w1 - b * st2 * w2
+    rho_dd = -a * (ct1 * w1 * w1 + st1 * al1) - b * (ct2 * w2 * w2 + st2 * al2)
+    z = a * st1 + b * st2
+    z_d = a * ct1 * w1 + b * ct2 * w2
+    z_dd = a * (ct1 * al1 - st1 * w1 * w1) + b * (ct2 * al2 - st2 * w2 * w2)
+    x = xm + rho * cq1
+    y = ym + rho * sq1
+    x_d = rho_d * cq1 - rho * sq1 * qd1
+    y_d = rho_d * sq1 + rho * cq1 * qd1
+    x_dd = rho_dd * cq1 - 2.0 * rho_d * sq1 * qd1 - rho * (cq1 * qd1 * qd1 + sq1 * qdd1)
+    y_dd = rho_dd * sq1 + 2.0 * rho_d * cq1 * qd1 - rho * (sq1 * qd1 * qd1 - cq1 * qdd1)
+    return x, y, x_d, y_d, x_dd, y_dd, z, z_d, z_dd
+
+
+@njit(cache=True)
+def _reach(k, l1, l2, l3):
+    """``(a, b)`` of point ``k``: its reach along link 1 and along links 2-3, m."""
+    if k == LINK1:
+        return 0.5 * l1, 0.0
+    if k == LINK2:
+        return l1, 0.5 * l2
+    if k == LINK3:
+        return l1, l2 + 0.5 * l3
+    return l1, l2 + l3
+
+
+@njit(cache=True)
+def arm_point_terms(k, q1, q2, q3, qd1, qd2, qd3, qdd1, qdd2, qdd3, xm, ym, l1, l2, l3):
+    """Point ``k`` (``LINK1``-``LINK3`` the links' centres, ``TIP`` the payload) of the arm.
+
+    Given the joints (rad, rad/s, rad/s^2; q4 has no horizontal effect), the mount ``xm, ym`` (m,
+    body frame) and the link lengths (m), returns ``(x, y, x', y', x'', y'', z, z', z'')``: the
+    horizontal body-frame position (m) with its first and second time derivatives relative to the
+    body (m/s, m/s^2), and the height above the mount (m) with its rates.
+    """
+    sq1, cq1 = sincos(q1)
+    st1, ct1 = sincos(q2)
+    st2, ct2 = sincos(q2 + q3)
+    a, b = _reach(k, l1, l2, l3)
+    return _point(xm, ym, cq1, sq1, qd1, qdd1, a, b, ct1, st1, qd2, qdd2, ct2, st2, qd2 + qd3, qdd2 + qdd3)
+
+
+# ----------------------------------------------------------------------------------------------
+# Dynamics: one body's momentum terms, the arm's sums, the solve.
+
+
+@njit(cache=True)
+def _body(u, v, r, qd1, qdd1, x, y, x_d, y_d, x_dd, y_dd, z_d, z_dd, a11, a12, a22, b11, b12, b22,
+          c1, c2, e1, e2, inertia, inertia_d):  # fmt: skip
+    """One body's momentum about the body origin ``(P_x, P_y, h)``, its rate at ``nu' = 0``, and its
+    inertia ``M_k = G^T A G + diag(0, 0, I)`` (6 entries, upper triangle by rows).
+
+    ``A = [[a11, a12], [a12, a22]]`` (kg) with rate ``b``; ``c`` (kg) the vertical coupling with
+    rate ``e``; ``inertia`` (kg m^2) the yaw inertia at ``r + q1'`` with its rate.
+    """
+    vx = u - r * y + x_d
+    vy = v + r * x + y_d
+    px = a11 * vx + a12 * vy + c1 * z_d
+    py = a12 * vx + a22 * vy + c2 * z_d
+    h = x * py - y * px + inertia * (r + qd1)
+    kx = -r * y_d + x_dd  # V' at nu' = 0
+    ky = r * x_d + y_dd
+    pkx = b11 * vx + b12 * vy + a11 * kx + a12 * ky + e1 * z_d + c1 * z_dd
+    pky = b12 * vx + b22 * vy + a12 * kx + a22 * ky + e2 * z_d + c2 * z_dd
+    hk = x_d * py - y_d * px + x * pky - y * pkx + inertia_d * (r + qd1) + inertia * qdd1
+    m13 = a12 * x - a11 * y
+    m23 = a22 * x - a12 * y
+    m33 = a11 * y * y - 2.0 * a12 * x * y + a22 * x * x + inertia
+    return px, py, h, pkx, pky, hk, a11, a12, m13, a22, m23, m33
+
+
+@njit(cache=True)
+def _link(u, v, r, cq1, sq1, qd1, qdd1, ct, st, w, pt, mass, added, length):
+    """A link's ``_body`` terms, from its centre ``pt`` (the 9-tuple of ``_point``) and its axis at
+    pitch ``theta`` (``ct, st``, rate ``w``) and yaw q1 (``cq1, sq1``, rate ``qd1``)."""
+    x, y, x_d, y_d, x_dd, y_dd, _, z_d, z_dd = pt
+    k = added * ct * ct  # m_a cos^2(theta)
+    k_d = -2.0 * added * ct * st * w
+    cc, cs, ss = cq1 * cq1, cq1 * sq1, sq1 * sq1
+    a11 = mass + added - k * cc
+    a12 = -k * cs
+    a22 = mass + added - k * ss
+    b11 = -k_d * cc + 2.0 * k * cs * qd1
+    b12 = -k_d * cs - k * (cc - ss) * qd1
+    b22 = -k_d * ss - 2.0 * k * cs * qd1
+    g = -added * ct * st  # c = g a, the vertical rate's coupling
+    g_d = -added * (ct * ct - st * st) * w
+    c1, c2 = g * cq1, g * sq1
+    e1 = g_d * cq1 - g * sq1 * qd1
+    e2 = g_d * sq1 + g * cq1 * qd1
+    j = (mass + added) * length * length * _TWELFTH
+    inertia = j * ct * ct
+    inertia_d = -2.0 * j * ct * st * w
+    return _body(u, v, r, qd1, qdd1, x, y, x_d, y_d, x_dd, y_dd, z_d, z_dd, a11, a12, a22, b11, b12, b22,
+                 c1, c2, e1, e2, inertia, inertia_d)  # fmt: skip
+
+
+@njit(cache=True)
+def _link_drag(u, v, r, cq1, sq1, ct, st, x, y, x_d, y_d, z_d, kd):
+    """Cross-flow drag ``-kd |v_n| v_n`` at a link's centre as a body wrench (N, N, N m)."""
+    vx = u - r * y + x_d
+    vy = v + r * x + y_d
+    ex, ey, ez = ct * cq1, ct * sq1, st
+    s = ex * vx + ey * vy + ez * z_d
+    nx, ny, nz = vx - s * ex, vy - s * ey, z_d - s * ez
+    f = -kd * math.sqrt(nx * nx + ny * ny + nz * nz)
+    fx, fy = f * nx, f * ny
+    return fx, fy, x * fy - y * fx
+
+
+@njit(cache=True)
+def _sum12(a, b):
+    return (a[0] + b[0], a[1] + b[1], a[2] + b[2], a[3] + b[3], a[4] + b[4], a[5] + b[5],
+            a[6] + b[6], a[7] + b[7], a[8] + b[8], a[9] + b[9], a[10] + b[10], a[11] + b[11])  # fmt: skip
+
+
+@njit(cache=True)
+def _arm_sums(u, v, r, q1, q2, q3, qd1, qd2, qd3, qdd1, qdd2, qdd3, xm, ym, l1, l2, l3,
+              mk1, mk2, mk3, ma1, ma2, ma3, kd1, kd2, kd3, mp, kdp):  # fmt: skip
+    """The arm's (and payload's) summed ``_body`` terms (12) and drag wrench (3) at pose ``q``."""
+    sq1, cq1 = sincos(q1)
+    st1, ct1 = sincos(q2)
+    st2, ct2 = sincos(q2 + q3)
+    w2, al2 = qd2 + qd3, qdd2 + qdd3
+    p1 = _point(xm, ym, cq1, sq1, qd1, qdd1, 0.5 * l1, 0.0, ct1, st1, qd2, qdd2, ct2, st2, w2, al2)
+    p2 = _point(xm, ym, cq1, sq1, qd1, qdd1, l1, 0.5 * l2, ct1, st1, qd2, qdd2, ct2, st2, w2, al2)
+    p3 = _point(xm, ym, cq1, sq1, qd1, qdd1, l1, l2 + 0.5 * l3, ct1, st1, qd2, qdd2, ct2, st2, w2, al2)
+    pt = _point(xm, ym, cq1, sq1, qd1, qdd1, l1, l2 + l3, ct1, st1, qd2, qdd2, ct2, st2, w2, al2)
+    s = _link(u, v, r, cq1, sq1, qd1, qdd1, ct1, st1, qd2, p1, mk1, ma1, l1)
+    s = _sum12(s, _link(u, v, r, cq1, sq1, qd1, qdd1, ct2, st2, w2, p2, mk2, ma2, l2))
+    s = _sum12(s, _link(u, v, r, cq1, sq1, qd1, qdd1, ct2, st2, w2, p3, mk3, ma3, l3))
+    # The payload: a point of inertia mp at the tip (A = mp I, no coupling, no yaw inertia).
+    s = _sum12(s, _body(u, v, r, qd1, qdd1, pt[0], pt[1], pt[2], pt[3], pt[4], pt[5], pt[7], pt[8],
+                        mp, 0.0, mp, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))  # fmt: skip
+    f1 = _link_drag(u, v, r, cq1, sq1, ct1, st1, p1[0], p1[1], p1[2], p1[3], p1[7], kd1)
+    f2 = _link_drag(u, v, r, cq1, sq1, ct2, st2, p2[0], p2[1], p2[2], p2[3], p2[7], kd2)
+    f3 = _link_drag(u, v, r, cq1, sq1, ct2, st2, p3[0], p3[1], p3[2], p3[3], p3[7], kd3)
+    vx, vy, vz = u - r * pt[1] + pt[2], v + r * pt[0] + pt[3], pt[7]
+    fp = -kdp * math.sqrt(vx * vx + vy * vy + vz * vz)
+    fx = f1[0] + f2[0] + f3[0] + fp * vx
+    fy = f1[1] + f2[1] + f3[1] + fp * vy
+    fn = f1[2] + f2[2] + f3[2] + (pt[0] * fp * vy - pt[1] * fp * vx)
+    return s, fx, fy, fn
+
+
+@njit(cache=True)
+def arm_terms(u, v, r, q1, q2, q3, qd1, qd2, qd3, qdd1, qdd2, qdd3, xm, ym, l1, l2, l3,
+              mk1, mk2, mk3, ma1, ma2, ma3, kd1, kd2, kd3, mp, kdp, q1s, q2s, q3s):  # fmt: skip
+    """The arm's terms of the coupled equations relative to stow, at body velocity ``nu`` and joints q.
+
+    Arm scalars as in ``ARM_FIELDS`` (mount m, lengths m, dry and added masses kg, drag factors kg/m,
+    the payload's inertia ``mp`` kg and drag factor ``kdp`` kg/m, the stowed q1-q3 rad). Returns 15
+    floats: ``dM`` (6, upper triangle by rows: 11, 12, 13, 22, 23, 33; kg, kg m, kg m^2), the arm's
+    momentum ``dpi = (dp_u, dp_v, dh)`` relative to stow (N s, N s, N m s), the rest of ``df``
+    (``tau_drag - dpi'|nu'=0 - ad*(nu) dpi``: N, N, N m) and the drag part of it alone (N, N, N m).
+    """
+    s, fx, fy, fn = _arm_sums(u, v, r, q1, q2, q3, qd1, qd2, qd3, qdd1, qdd2, qdd3, xm, ym, l1, l2, l3,
+                              mk1, mk2, mk3, ma1, ma2, ma3, kd1, kd2, kd3, mp, kdp)  # fmt: skip
+    # The stowed arm at rest, without the payload: what the nominal M0 and damping already hold.
+    z, gx, gy, gn = _arm_sums(u, v, r, q1s, q2s, q3s, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, xm, ym, l1, l2, l3,
+                              mk1, mk2, mk3, ma1, ma2, ma3, kd1, kd2, kd3, 0.0, 0.0)  # fmt: skip
+    m11, m12, m13 = s[6] - z[6], s[7] - z[7], s[8] - z[8]
+    m22, m23, m33 = s[9] - z[9], s[10] - z[10], s[11] - z[11]
+    # dpi = sum of the bodies' momenta minus M_arm(stow) nu (z[0:3] is exactly that).
+    pu, pv, ph = s[0] - z[0], s[1] - z[1], s[2] - z[2]
+    dx, dy, dn = fx - gx, fy - gy, fn - gn
+    ru = dx - s[3] + r * pv
+    rv = dy - s[4] - r * pu
+    rn = dn - s[5] - (u * pv - v * pu)
+    return m11, m12, m13, m22, m23, m33, pu, pv, ph, ru, rv, rn, dx, dy, dn
+
+
+@njit(cache=True)
+def solve_sym3(s11, s12, s13, s22, s23, s33, b1, b2, b3):
+    """``x = S^-1 b`` for a symmetric 3x3 ``S`` (upper triangle by rows) by its adjugate, closed form."""
+    c11 = s22 * s33 - s23 * s23
+    c12 = s13 * s23 - s12 * s33
+    c13 = s12 * s23 - s13 * s22
+    c22 = s11 * s33 - s13 * s13
+    c23 = s12 * s13 - s11 * s23
+    c33 = s11 * s22 - s12 * s12
+    inv = 1.0 / (s11 * c11 + s12 * c12 + s13 * c13)
+    return (
+        (c11 * b1 + c12 * b2 + c13 * b3) * inv,
+        (c12 * b1 + c22 * b2 + c23 * b3) * inv,
+        (c13 * b1 + c23 * b2 + c33 * b3) * inv,
+    )
+
+
+@njit(cache=True)
+def arm_accel_terms(u, v, r, tau_u, tau_v, tau_r, q1, q2, q3, qd1, qd2, qd3, qdd1, qdd2, qdd3,
+                    m1, m2, m6, d1, d2, d6, dq1, dq2, dq6, xm, ym, l1, l2, l3,
+                    mk1, mk2, mk3, ma1, ma2, ma3, kd1, kd2, kd3, mp, kdp, q1s, q2s, q3s):  # fmt: skip
+    """The vehicle's ``nu'`` with the arm moving, and the arm's wrench on it (module docstring).
+
+    ``nu`` (m/s, m/s, rad/s) and ``tau`` (N, N, N m) in the body frame; joints q1-q3 with rates and
+    accelerations (rad, rad/s, rad/s^2, prescribed); the plant's scalars (``PLANT_FIELDS``) and the
+    arm's (``arm_terms``). Returns ``(u', v', r', w_u, w_v, w_r)``: m/s^2, m/s^2, rad/s^2 and the
+    wrench ``w = M0 (nu' - nu0')`` (N, N, N m), where ``nu0'`` is the vehicle alone
+    (``physics.body_accel_terms``), so that ``M0 nu' + C(nu) nu + D(nu) nu = tau + w``.
+    """
+    du0, dv0, dr0 = body_accel_terms(u, v, r, tau_u, tau_v, tau_r, m1, m2, 1.0 / m1, 1.0 / m2, 1.0 / m6,
+                                     d1, d2, d6, dq1, dq2, dq6)  # fmt: skip
+    t = arm_terms(u, v, r, q1, q2, q3, qd1, qd2, qd3, qdd1, qdd2, qdd3, xm, ym, l1, l2, l3,
+                  mk1, mk2, mk3, ma1, ma2, ma3, kd1, kd2, kd3, mp, kdp, q1s, q2s, q3s)  # fmt: skip
+    m11, m12, m13, m22, m23, m33 = t[0], t[1], t[2], t[3], t[4], t[5]
+    # (M0 + dM) delta = df - dM nu0': zero, exactly, when dM and df are (stowed and still).
+    b1 = t[9] - (m11 * du0 + m12 * dv0 + m13 * dr0)
+    b2 = t[10] - (m12 * du0 + m22 * dv0 + m23 * dr0)
+    b3 = t[11] - (m13 * du0 + m23 * dv0 + m33 * dr0)
+    x1, x2, x3 = solve_sym3(m1 + m11, m12, m13, m2 + m22, m23, m6 + m33, b1, b2, b3)
+    return du0 + x1, dv0 + x2, dr0 + x3, m1 * x1, m2 * x2, m6 * x3
+
+
+@njit(cache=True)
+def arm_accel(u, v, r, tau_u, tau_v, tau_r, q1, q2, q3, qd1, qd2, qd3, qdd1, qdd2, qdd3, plant, i, arm, j):
+    """``arm_accel_terms`` from ``plant[i]`` (a ``PlantParams.as_array`` row) and ``arm[j]`` (an
+    ``ArmParams.as_array`` row): ``(u', v', r', w_u, w_v, w_r)``."""
+    return arm_accel_terms(
+        u, v, r, tau_u, tau_v, tau_r, q1, q2, q3, qd1, qd2, qd3, qdd1, qdd2, qdd3,
+        plant[i, 0], plant[i, 1], plant[i, 2], plant[i, 3], plant[i, 4], plant[i, 5],
+        plant[i, 6], plant[i, 7], plant[i, 8],
+        arm[j, A_MX], arm[j, A_MY], arm[j, A_L1], arm[j, A_L2], arm[j, A_L3],
+        arm[j, A_M1], arm[j, A_M2], arm[j, A_M3], arm[j, A_MA1], arm[j, A_MA2], arm[j, A_MA3],
+        arm[j, A_KD1], arm[j, A_KD2], arm[j, A_KD3], arm[j, A_MP], arm[j, A_KDP],
+        arm[j, A_S1], arm[j, A_S2], arm[j, A_S3],
+    )  # fmt: skip
+
+
+# ----------------------------------------------------------------------------------------------
+# Joint profiles and the centre of mass.
+
+
+@njit(cache=True)
+def min_jerk(q_a, q_b, duration, t):
+    """Minimum-jerk reach from ``q_a`` to ``q_b`` (rad) over ``duration`` (s > 0), at ``t`` (s from
+    its start): ``(q, q', q'')`` in rad, rad/s, rad/s^2, with ``s = 10 x^3 - 15 x^4 + 6 x^5`` of
+    ``x = t / duration``; at rest at ``q_a`` before it and at ``q_b`` after it (Flash and Hogan 1985)."""
+    x = min(max(t / duration, 0.0), 1.0)
+    x2 = x * x
+    dq = q_b - q_a
+    s = x2 * x * (10.0 + x * (-15.0 + 6.0 * x))
+    s_d = 30.0 * x2 * (1.0 + x * (-2.0 + x))  # 30 x^2 (1 - x)^2
+    s_dd = 60.0 * x * (1.0 + x * (-3.0 + 2.0 * x))  # 60 x (1 - x)(1 - 2 x)
+    # q_a (1 - s) + q_b s, not q_a + dq s: the reach ends on q_b exactly, where the next one starts.
+    return q_a * (1.0 - s) + q_b * s, dq * s_d / duration, dq * s_dd / (duration * duration)
+
+
+@njit(cache=True)
+def system_com_terms(x, y, psi, q1, q2, q3, xm, ym, l1, l2, l3, mk1, mk2, mk3, m_payload, m_vehicle, q1s, q2s, q3s):
+    """The system's centre of mass in the earth frame (m), from the pose ``x, y, psi`` (m, m, rad),
+    the joints (rad) and the dry masses (kg): the links' moments relative to stow plus the payload's
+    at the tip, over ``m_vehicle + m_payload`` (the vehicle's own centre, with the arm stowed, is
+    the body origin, as its diagonal M0 states)."""
+    mx = 0.0
+    my = 0.0
+    for k, m in ((LINK1, mk1), (LINK2, mk2), (LINK3, mk3), (TIP, m_payload)):
+        p = arm_point_terms(k, q1, q2, q3, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, xm, ym, l1, l2, l3)
+        mx += m * p[0]
+        my += m * p[1]
+        if k != TIP:
+            ps = arm_point_terms(k, q1s, q2s, q3s, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, xm, ym, l1, l2, l3)
+            mx -= m * ps[0]
+            my -= m * ps[1]
+    inv = 1.0 / (m_vehicle + m_payload)
+    sp, cp = sincos(psi)
+    ex, ey, _ = body_to_earth_cs(cp, sp, mx * inv, my * inv, 0.0)
+    return x + ex, y + ey
+
+
+@njit(cache=True)
+def system_com(x, y, psi, q1, q2, q3, arm, j):
+    """``system_com_terms`` from ``arm[j]`` (an ``ArmParams.as_array`` row): ``(X, Y)``, earth frame, m."""
+    return system_com_terms(
+        x, y, psi, q1, q2, q3, arm[j, A_MX], arm[j, A_MY], arm[j, A_L1], arm[j, A_L2], arm[j, A_L3],
+        arm[j, A_M1], arm[j, A_M2], arm[j, A_M3], arm[j, A_PMASS], arm[j, A_VMASS],
+        arm[j, A_S1], arm[j, A_S2], arm[j, A_S3],
+    )  # fmt: skip
+
+
+# ----------------------------------------------------------------------------------------------
+# Python forms (plots, tests, the docs).
+
+
+def _joints(name: str, value: Sequence[float] | np.ndarray) -> np.ndarray:
+    a = np.asarray(value, dtype=np.float64)
+    if a.shape != (4,):
+        raise ValueError(f"{name} must hold the 4 joints (q1, q2, q3, q4), got shape {a.shape}")
+    return a
+
+
+def arm_points(
+    q: Sequence[float], qd: Sequence[float], qdd: Sequence[float], arm: ArmParams = NOMINAL_ARM
+) -> np.ndarray:
+    """Every point of the arm (``LINK1``-``LINK3``, ``TIP``), shape (4, 9): body-frame ``x, y`` (m),
+    their rates and accelerations, and the height ``z`` above the body origin (m) with its rates."""
+    q, qd, qdd = _joints("q", q), _joints("qd", qd), _joints("qdd", qdd)
+    out = np.array([arm_point_terms(k, *q[:3], *qd[:3], *qdd[:3], arm.mount[0], arm.mount[1], *arm.lengths)
+                    for k in range(4)])  # fmt: skip
+    out[:, 6] += arm.mount[2]
+    return out
+
+
+def accel_with_arm(
+    nu: Sequence[float],
+    tau: Sequence[float],
+    q: Sequence[float],
+    qd: Sequence[float],
+    qdd: Sequence[float],
+    plant: PlantParams = NOMINAL_PLANT,
+    arm: ArmParams = NOMINAL_ARM,
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(nu', w)``, each shape (3,): the body acceleration (m/s^2, m/s^2, rad/s^2) with the arm at
+    joints ``q`` (4, rad) moving at ``qd``, ``qdd``, and the arm's wrench on the vehicle relative to
+    the nominal model (body frame; N, N, N m). ``nu``, ``tau`` in the body frame."""
+    q, qd, qdd = _joints("q", q), _joints("qd", qd), _joints("qdd", qdd)
+    out = arm_accel(*np.asarray(nu, dtype=np.float64), *np.asarray(tau, dtype=np.float64), *q[:3], *qd[:3],
+                    *qdd[:3], plant.as_array()[None, :], 0, arm.as_array()[None, :], 0)  # fmt: skip
+    return np.array(out[:3]), np.array(out[3:])
+
+
+def arm_momentum(
+    nu: Sequence[float], q: Sequence[float], qd: Sequence[float], arm: ArmParams = NOMINAL_ARM
+) -> np.ndarray:
+    """The arm's momentum relative to stow, ``dpi = dT/dnu - M0 nu`` about the body origin, body
+    frame, shape (3,): N s, N s, N m s."""
+    q, qd = _joints("q", q), _joints("qd", qd)
+    t = arm_terms(*np.asarray(nu, dtype=np.float64), *q[:3], *qd[:3], 0.0, 0.0, 0.0, *arm_scalars(arm))
+    return np.array(t[6:9])
+
+
+def arm_scalars(arm: ArmParams = NOMINAL_ARM) -> tuple[float, ...]:
+    """The arm's scalars of ``arm_terms`` / ``arm_accel_terms`` (19, ``TERMS_SLOTS`` of its row)."""
+    return tuple(float(x) for x in arm.as_array()[TERMS_SLOTS])
+
+
+def min_jerk_series(q_a: float, q_b: float, duration: float, times: np.ndarray) -> np.ndarray:
+    """``min_jerk`` at each of ``times`` (s), shape (len(times), 3): q, q', q''."""
+    if not duration > 0.0:
+        raise ValueError(f"duration must be > 0 (s), got {duration!r}")
+    return np.array([min_jerk(float(q_a), float(q_b), float(duration), float(t)) for t in np.asarray(times)])
+
+
+__all__ = [
+    "ARM_FIELDS",
+    "LINK1",
+    "LINK2",
+    "LINK3",
+    "N_ARM",
+    "TERMS_SLOTS",
+    "TIP",
+    "accel_with_arm",
+    "arm_accel",
+    "arm_accel_terms",
+    "arm_momentum",
+    "arm_point_terms",
+    "arm_points",
+    "arm_scalars",
+    "arm_terms",
+    "min_jerk",
+    "min_jerk_series",
+    "solve_sym3",
+    "system_com",
+    "system_com_terms",
+]
