@@ -11,12 +11,11 @@ from typing import Any
 
 import numpy as np
 import pytest
+import sympy as sp
 from scipy.integrate import solve_ivp
 
 from ubvms_gym.sim import arm, physics
 from ubvms_gym.sim.params import ARM_FIELDS, NOMINAL_ARM, NOMINAL_PLANT, ArmParams, PlantParams
-
-sp = pytest.importorskip("sympy")
 
 ARM_KEYS = ("xm", "ym", "zm", "L1", "L2", "L3", "mk1", "mk2", "mk3", "ma1", "ma2", "ma3", "mp", "q1s", "q2s", "q3s")
 COORDS = ("X", "Y", "Psi")
