@@ -377,5 +377,7 @@ def test_arm_params() -> None:
         ArmParams.from_dict({"lengths": (0.2, -1, 0.1)})
     with pytest.raises(ValueError, match=r"unknown arm parameter\(s\) \['reach'\]"):
         ArmParams.from_dict({"reach": 1.0})
-    with pytest.raises(ValueError, match="must be 4 joints|must hold the 4 joints"):
+    with pytest.raises(ValueError, match=r"q must hold the 4 joints \(q1, q2, q3, q4\), got shape \(3,\)"):
         arm.accel_with_arm([0.0] * 3, [0.0] * 3, [0.0] * 3, [0.0] * 4, [0.0] * 4)
+    with pytest.raises(TypeError, match="plant must be PlantParams and arm ArmParams, got ArmParams and ArmParams"):
+        arm.accel_with_arm([0.0] * 3, [0.0] * 3, [0.0] * 4, [0.0] * 4, [0.0] * 4, NOMINAL_ARM)  # type: ignore[arg-type]

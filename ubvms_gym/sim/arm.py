@@ -390,6 +390,11 @@ def accel_with_arm(
     """``(nu', w)``, each shape (3,): the body acceleration (m/s^2, m/s^2, rad/s^2) with the arm at
     joints ``q`` (4, rad) moving at ``qd``, ``qdd``, and the arm's wrench on the vehicle relative to
     the nominal model (body frame; N, N, N m). ``nu``, ``tau`` in the body frame."""
+    # Both are frozen dataclasses with as_array(): swapped, the arm's row would pass as a plant.
+    if not isinstance(plant, PlantParams) or not isinstance(arm, ArmParams):
+        raise TypeError(
+            f"plant must be PlantParams and arm ArmParams, got {type(plant).__name__} and {type(arm).__name__}"
+        )
     q, qd, qdd = _joints("q", q), _joints("qd", qd), _joints("qdd", qdd)
     out = arm_accel(*np.asarray(nu, dtype=np.float64), *np.asarray(tau, dtype=np.float64), *q[:3], *qd[:3],
                     *qdd[:3], plant.as_array()[None, :], 0, arm.as_array()[None, :], 0)  # fmt: skip
