@@ -35,11 +35,12 @@ is ``-1/2 rho Cd d L |v_n| v_n`` at each link's centre (``v_n`` the part of ``V`
 nominal damping already includes). The current: in this plant ``eta' = J(psi) nu + d``, so ``nu``
 is the velocity through the water and the links see ``V`` from ``nu`` and the joints alone.
 
-How it is fast (the kernel's rules, ``ubvms_gym.sim.kernel``): every function the kernel calls per
+The kernel's rules (``ubvms_gym.sim.kernel``, "How it is fast"): every function the kernel calls per
 env takes and returns scalars only and calls no libm (``physics.sincos``); the 3x3 solve is a
-closed-form adjugate. ``arm_row`` unpacks an ``ArmParams.as_array`` row in ``ARM_FIELDS`` order.
+closed-form adjugate. ``arm_accel`` and ``system_com`` read an ``ArmParams.as_array`` row
+(``ARM_FIELDS`` order, indices ``A_*``); ``arm_scalars`` gives the 19 scalars ``arm_accel_terms`` takes.
 At stow with the joints still ``dM`` and ``df`` are exactly 0 and ``nu'`` is ``body_accel_terms``'s
-bit for bit.
+bit for bit. Cost, measured: ``benchmarks/arm_terms.py`` (docs/manipulator.md, "What is left").
 """
 
 from __future__ import annotations
