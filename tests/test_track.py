@@ -150,6 +150,32 @@ def test_vector_env_sub_envs_equal_single_envs(kind: str) -> None:
             np.testing.assert_array_equal(obs, vec[k + 1][i])
 
 
+def test_track_env_pickled_mid_episode_continues_identically() -> None:
+    import cloudpickle
+
+    env = gym.make("UBVMS-Track-v0", reference=REFERENCES["waypoints"], max_episode_steps=60)
+    env.reset(seed=5)
+    rng = np.random.default_rng(5)
+    for _ in range(7):
+        env.step(rng.uniform(-1, 1, 16))
+    copy = cloudpickle.loads(cloudpickle.dumps(env))
+    actions = rng.uniform(-1, 1, (150, 16))
+
+    def run(e: gym.Env) -> list[np.ndarray]:  # the original first, then the copy: they share no state
+        out = []
+        for a in actions:
+            obs, rew, term, trunc, _ = e.step(a)
+            out += [obs, np.array([rew])]
+            if term or trunc:
+                out.append(e.reset()[0])  # a new reference is drawn from the same stream
+        return out
+
+    a, b = run(env), run(copy)
+    assert len(a) == len(b) > 2 * len(actions)
+    for x, y in zip(a, b):
+        np.testing.assert_array_equal(x, y)
+
+
 def test_station_streams_do_not_change_with_the_track_task() -> None:
     # The reference is drawn after every other draw of a reset: the same seed gives the track task
     # the station's plant and disturbance draws.
