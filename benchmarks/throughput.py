@@ -184,45 +184,34 @@ def measure_single_env(opts: Options) -> list[Row]:
     ]
 
 
+def _vector_row(opts: Options, key: str, label: str, env_id: str, reference_id: str, n: int) -> Row:
+    """``env_id``'s vector env at ``n`` envs against ``reference_id``'s, interleaved, env-steps/s."""
+    mine = _vector_env_stepper(env_id, n)
+    other = _vector_env_stepper(reference_id, n)
+    xs, ys = _interleaved(lambda: mine(opts.seconds), lambda: other(opts.seconds), opts.repeats)
+    return Row(
+        key=key,
+        label=label,
+        value=statistics.median(xs),
+        unit="env-steps/s",
+        reference=f"{reference_id} vector, {n} envs",
+        reference_value=statistics.median(ys),
+        samples=xs,
+        reference_samples=ys,
+    )
+
+
 def measure_vector_env(opts: Options) -> list[Row]:
-    rows = []
-    for n in VECTOR_SIZES:
-        ubvms = _vector_env_stepper(ENV_ID, n)
-        cartpole = _vector_env_stepper("CartPole-v1", n)
-        xs, ys = _interleaved(lambda u=ubvms: u(opts.seconds), lambda c=cartpole: c(opts.seconds), opts.repeats)
-        rows.append(
-            Row(
-                key=f"vector_env_{n}",
-                label=f"vector env, {n} envs",
-                value=statistics.median(xs),
-                unit="env-steps/s",
-                reference=f"CartPole-v1 vector, {n} envs",
-                reference_value=statistics.median(ys),
-                samples=xs,
-                reference_samples=ys,
-            )
-        )
-    return rows
+    return [
+        _vector_row(opts, f"vector_env_{n}", f"vector env, {n} envs", ENV_ID, "CartPole-v1", n) for n in VECTOR_SIZES
+    ]
 
 
 def measure_track_vector_env(opts: Options) -> list[Row]:
     """``UBVMS-Track-v0``'s vector env at 4096 envs (the default 2 m circle and look-ahead), against the
     station's measured alongside it (the reference's cost per env-step is the difference)."""
-    track = _vector_env_stepper("UBVMS-Track-v0", 4096)
-    station = _vector_env_stepper(ENV_ID, 4096)
-    xs, ys = _interleaved(lambda: track(opts.seconds), lambda: station(opts.seconds), opts.repeats)
-    return [
-        Row(
-            key="track_vector_env_4096",
-            label="track vector env (UBVMS-Track-v0), 4096 envs",
-            value=statistics.median(xs),
-            unit="env-steps/s",
-            reference=f"{ENV_ID} vector, 4096 envs",
-            reference_value=statistics.median(ys),
-            samples=xs,
-            reference_samples=ys,
-        )
-    ]
+    label = "track vector env (UBVMS-Track-v0), 4096 envs"
+    return [_vector_row(opts, "track_vector_env_4096", label, "UBVMS-Track-v0", ENV_ID, 4096)]
 
 
 _START_PROBE = """

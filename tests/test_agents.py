@@ -106,17 +106,26 @@ def test_zero_residual_reproduces_the_expert_actions_exactly(tmp_path: Path) -> 
         obs, *_ = env.step(a_exp)
 
 
-def test_residual_env_with_zero_residual_steps_like_the_expert() -> None:
-    env = gym.make("UBVMS-StationResidual-v0", action_mode="wrench", scenario="test_gm_current")
-    base = gym.make("UBVMS-Station-v0", action_mode="wrench", scenario="test_gm_current")
+@pytest.mark.parametrize(
+    "residual_id,env_id,scenario,obs_dim",
+    [
+        ("UBVMS-StationResidual-v0", "UBVMS-Station-v0", "test_gm_current", 15),
+        ("UBVMS-TrackResidual-v0", "UBVMS-Track-v0", "track_test_circle_current", 30),
+    ],
+)
+def test_residual_env_with_zero_residual_steps_like_the_expert(
+    residual_id: str, env_id: str, scenario: str, obs_dim: int
+) -> None:
+    env = gym.make(residual_id, action_mode="wrench", scenario=scenario)
+    base = gym.make(env_id, action_mode="wrench", scenario=scenario)
     expert = baselines.make("dobc_antsmc", base)
     aug, _ = env.reset(seed=1)
     obs, _ = base.reset(seed=1)
-    assert aug.shape == (21,)
-    np.testing.assert_array_equal(aug[:15], obs)
+    assert aug.shape == (obs_dim + 6,)
+    np.testing.assert_array_equal(aug[:obs_dim], obs)
     for k in range(30):
         a, _ = expert.predict(obs, episode_start=np.array([k == 0]))
-        np.testing.assert_array_equal(aug[15:18], a)
+        np.testing.assert_array_equal(aug[obs_dim : obs_dim + 3], a)
         aug, r1, *_ = env.step(np.zeros(3, dtype=np.float32))
         obs, r2, *_ = base.step(a)
         assert r1 == r2

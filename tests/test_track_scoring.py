@@ -135,22 +135,6 @@ def test_a_residual_trained_on_the_track_task_is_carded_loaded_and_refused_elsew
     assert [e.name for e in kept] == [run_dir.name] and not skipped
 
 
-def test_track_residual_env_with_zero_residual_steps_like_the_expert() -> None:
-    env = gym.make("UBVMS-TrackResidual-v0", action_mode="wrench", scenario="track_test_circle_current")
-    base = gym.make("UBVMS-Track-v0", action_mode="wrench", scenario="track_test_circle_current")
-    expert = baselines.make("dobc_antsmc", base)
-    aug, _ = env.reset(seed=1)
-    obs, _ = base.reset(seed=1)
-    assert aug.shape == (30 + 3 + 3,)
-    np.testing.assert_array_equal(aug[:30], obs)
-    for k in range(30):
-        a, _ = expert.predict(obs, episode_start=np.array([k == 0]))
-        np.testing.assert_array_equal(aug[30:33], a)
-        aug, r1, *_ = env.step(np.zeros(3, dtype=np.float32))
-        obs, r2, *_ = base.step(a)
-        assert r1 == r2
-
-
 def test_a_track_agents_card_is_written_from_the_track_tasks_results(tmp_path: Path) -> None:
     from agents import cards
 

@@ -288,17 +288,11 @@ FLAPPING_METRICS: dict[str, tuple[Callable[[Trajectory], float], str, str]] = {
 #: The track task's columns: ``METRICS`` without those of a disturbance onset (max_dev, recovery),
 #: with the tracking errors instead.
 TRACK_METRICS: dict[str, tuple[Callable[[Trajectory], float], str, str]] = {
-    "return": (episode_return, "higher", ""),
-    "iae": (iae, "lower", "m s"),
-    "rms_pos": (rms_position, "lower", "m"),
-    "rms_psi": (rms_heading, "lower", "rad"),
+    **{k: METRICS[k] for k in ("return", "iae", "rms_pos", "rms_psi")},
     "max_track": (max_tracking_error, "lower", "m"),
     "rms_along": (rms_along_track, "lower", "m"),
     "rms_cross": (rms_cross_track, "lower", "m"),
-    "energy": (control_energy, "lower", "N^2 s"),
-    "flapping_energy": (flapping_energy, "lower", "J"),
-    "chattering": (chattering, "lower", "N/s"),
-    "failure": (failed, "lower", ""),
+    **{k: METRICS[k] for k in ("energy", "flapping_energy", "chattering", "failure")},
 }
 
 

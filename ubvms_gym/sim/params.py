@@ -25,8 +25,19 @@ Damping = Annotated[Number, Field(ge=0.0)]
 Positive = Annotated[Number, Field(gt=0.0)]
 
 
+class _Overrides:
+    """``from_dict``: the nominal parameters with overrides applied, validated under the key ``where``."""
+
+    where: ClassVar[str]
+
+    @classmethod
+    def from_dict(cls, overrides: dict[str, Any] | None) -> Any:
+        """Nominal parameters with ``overrides`` applied; unknown keys or bad values raise ValueError naming the key."""
+        return validated(dict[str, cls], {cls.where: dict(overrides or {})})[cls.where]  # type: ignore[valid-type]
+
+
 @dataclass(frozen=True, config=DATACLASS_CONFIG)
-class PlantParams:
+class PlantParams(_Overrides):
     """Rigid-body plus added-mass model ``M nu' + C(nu) nu + D(nu) nu = tau`` (seed eq. 1, 4).
 
     Attributes:
@@ -53,11 +64,7 @@ class PlantParams:
     dq6: Damping = 0.0
     unknown_keys: ClassVar[str] = "unknown plant parameter(s) {keys}; valid: {valid}"
     key_label: ClassVar[str] = "plant parameter"
-
-    @classmethod
-    def from_dict(cls, overrides: dict[str, Any] | None) -> PlantParams:
-        """Nominal parameters with ``overrides`` applied; unknown keys or bad values raise ValueError."""
-        return validated(dict[str, cls], {"plant": dict(overrides or {})})["plant"]  # type: ignore[valid-type]
+    where: ClassVar[str] = "plant"
 
     def as_array(self) -> np.ndarray:
         """Float64 vector in ``PLANT_FIELDS`` order, shape (9,)."""
@@ -188,7 +195,7 @@ def _default_stow() -> tuple[float, ...]:
 
 
 @dataclass(frozen=True, config=DATACLASS_CONFIG)
-class ArmParams:
+class ArmParams(_Overrides):
     """The seed's lightweight 4-DOF nylon arm at the front (seed section 2.1; SPEC section 8).
 
     The seed gives only "a lightweight 4-DOF manipulator made of nylon plastic" at the front; every
@@ -238,11 +245,7 @@ class ArmParams:
     vehicle_mass: Mass = 45.0
     unknown_keys: ClassVar[str] = "unknown arm parameter(s) {keys}; valid: {valid}"
     key_label: ClassVar[str] = "arm parameter"
-
-    @classmethod
-    def from_dict(cls, overrides: dict[str, Any] | None) -> ArmParams:
-        """Nominal arm with ``overrides`` applied; unknown keys or bad values raise ValueError naming the key."""
-        return validated(dict[str, cls], {"arm": dict(overrides or {})})["arm"]  # type: ignore[valid-type]
+    where: ClassVar[str] = "arm"
 
     def link_drag_factors(self) -> tuple[float, float, float]:
         """``1/2 rho Cd d L_j`` per link, kg/m: the cross-flow drag is this times ``|v_n| v_n`` (N)."""
