@@ -229,3 +229,114 @@ def test_record_trajectory_gives_the_runner_s_trajectory_for_the_same_seed():
     assert single.onset == batch.onset == 4.5 and single.offset == batch.offset == 8.5
     for key in ("obs", "reward", "pose_error", "wrench"):
         np.testing.assert_array_equal(getattr(single, key), getattr(batch, key))
+
+
+# --- the track env (issue 17): the reference, its look-ahead and the tracking errors -------------
+
+CIRCLE = {"type": "circle", "radius": 2.0, "speed": 0.2}  # centre (0, 0), phase 0: starts at (2, 0)
+
+
+def _track_env(**kw):
+    kw.setdefault("disturbances", [])
+    return gym.make("UBVMS-Track-v0", render_mode="rgb_array", **kw)
+
+
+def _near(frame: np.ndarray, rc: tuple[int, int], color: tuple[int, int, int], r: int = 2) -> bool:
+    """Whether a pixel within ``r`` px of row/column ``rc`` has exactly ``color``."""
+    patch = frame[rc[0] - r : rc[0] + r + 1, rc[1] - r : rc[1] + r + 1].reshape(-1, 3)
+    return bool(np.any(np.all(patch == color, axis=1)))
+
+
+def test_track_frame_draws_the_reference_circle_and_the_lookahead_on_the_closed_form():
+    # At the reset the view is centred on the reference's start (2, 0), 192 px/m; the vehicle sits
+    # on it (zero offset), heading +y. Look-ahead 1, 2 and 3 s: angles w t = 0.1 t rad ahead.
+    env = _track_env(reference=CIRCLE, initial_pose=[0.0, 0.0, 0.0], lookahead=[20, 40, 60])
+    env.reset(seed=0)
+    frame = env.render()
+    for theta in (0.1, 0.2, 0.3):  # the dots' centres (0.035 m radius, over the vehicle)
+        assert tuple(frame[_px(2 * math.cos(theta) - 2, 2 * math.sin(theta))]) == R._LOOK
+    for theta in (-0.35, -0.45, -0.55):  # the lap behind the start, clear of the vehicle and panels
+        on = _px(2 * math.cos(theta) - 2, 2 * math.sin(theta))
+        off = _px(2.25 * math.cos(theta) - 2, 2.25 * math.sin(theta))  # 25 cm outside the circle
+        assert _near(frame, on, R._REFERENCE) and not _near(frame, off, R._REFERENCE)
+    station = _env(initial_pose=[0.0, 0.0, 0.0]).unwrapped  # a station frame draws none of it
+    station.reset(seed=0)
+    plain = station.render()
+    assert not np.any(np.all(plain == R._REFERENCE, axis=2)) and not np.any(np.all(plain == R._LOOK, axis=2))
+    env.close()
+
+
+def test_track_frame_draws_a_line_from_its_start_only():
+    env = _track_env(reference={"type": "line", "speed": 0.2}, initial_pose=[0.0, 0.0, 0.0])
+    env.reset(seed=0)
+    frame = env.render()  # t = 0: the line starts under the vehicle and runs along +x
+    assert _near(frame, _px(1.2, 0.0), R._REFERENCE) and _near(frame, _px(1.5, 0.0), R._REFERENCE)
+    assert not _near(frame, _px(-1.2, 0.0), R._REFERENCE, r=6)
+    env.close()
+
+
+def test_track_frame_text_has_the_along_and_cross_track_error_of_the_start_offset():
+    # Pose = reference + (0.1, 0.05): the error is (-0.1, -0.05); the tangent at the start is +y, so
+    # along-track = -0.05 m and cross-track (left normal -x) = +0.1 m.
+    env = _track_env(reference=CIRCLE, initial_pose=[0.1, 0.05, 0.0])
+    env.reset(seed=0)
+    env.render()
+    renderer = env.unwrapped._renderer
+    text = renderer._track_lines(0, R.reference_ahead(renderer.sim, 0, 0.0)[1])
+    assert text == ["along  -0.050 m   cross  +0.100 m", "ref circle 0.20 m/s  ahead 0.25 0.5 1 s"]
+    env.close()
+
+
+def test_track_plots_draw_the_reference_and_the_along_and_cross_track_errors(tmp_path):
+    from ubvms_gym.viz.plotting import plot_comparison, plot_trajectory, summary
+
+    env = gym.make("UBVMS-Track-v0", reference=CIRCLE, disturbances=[], action_mode="wrench")
+    traj = R.record_trajectory(env, None, seed=1, max_steps=120)
+    theta = 0.1 * traj.t  # the circle's angle, w = 0.2 / 2 rad/s
+    fig = plot_trajectory(traj, tmp_path / "track.png")
+    assert fig.get_suptitle().startswith("UBVMS-Track-v0 episode")
+    ax_xy = next(ax for ax in fig.axes if ax.get_title().startswith("path against the reference"))
+    ref = next(line for line in ax_xy.get_lines() if line.get_label() == "reference")
+    np.testing.assert_allclose(ref.get_xdata(), 2 * np.cos(theta), rtol=0, atol=1e-9)
+    np.testing.assert_allclose(ref.get_ydata(), 2 * np.sin(theta), rtol=0, atol=1e-9)
+    # Along and cross-track by hand: the error on the tangent (-sin, cos) and on the normal -(cos, sin).
+    e = np.column_stack([2 * np.cos(theta), 2 * np.sin(theta)]) - traj.pose[:, :2]
+    along = -e[:, 0] * np.sin(theta) + e[:, 1] * np.cos(theta)
+    cross = -e[:, 0] * np.cos(theta) - e[:, 1] * np.sin(theta)
+    ax_e = next(ax for ax in fig.axes if ax.get_title() == "tracking error = reference - pose")
+    lines = {line.get_label(): line.get_ydata() for line in ax_e.get_lines()}
+    np.testing.assert_allclose(lines["along-track"], along, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(lines["cross-track"], cross, rtol=0, atol=1e-6)
+    m = summary(traj)
+    assert m["rms_along"] == pytest.approx(np.sqrt(np.mean(along[1:] ** 2)), abs=1e-7)
+    assert m["rms_cross"] == pytest.approx(np.sqrt(np.mean(cross[1:] ** 2)), abs=1e-7)
+    assert m["max_track"] == pytest.approx(np.max(np.hypot(e[100:, 0], e[100:, 1])), abs=1e-7)  # t >= 5 s
+    with Image.open(tmp_path / "track.png") as im:
+        assert im.format == "PNG" and im.size[0] > 1000
+    # Two entrants on one seed share the reference: it is drawn once; another phase draws a second.
+    push = R.record_trajectory(env, lambda obs: np.array([0.5, 0.0, 0.0]), seed=1, max_steps=40, entrant="push")
+    ranged = gym.make("UBVMS-Track-v0", reference={**CIRCLE, "phase": [-3.0, 3.0]}, disturbances=[])
+    other = R.record_trajectory(ranged, None, seed=2, max_steps=60, entrant="other")
+    for trajs, n_refs in (({"zero": traj, "push": push}, 1), ({"zero": traj, "other": other}, 2)):
+        fig = plot_comparison(trajs)
+        ax_xy = next(ax for ax in fig.axes if ax.get_title().startswith("path against the reference"))
+        assert sum(line.get_linestyle() == "--" for line in ax_xy.get_lines()) == n_refs
+    env.close()
+
+
+def test_station_summary_keys_are_unchanged():
+    from ubvms_gym.viz.plotting import is_track, summary
+
+    env = gym.make(ubvms_gym.ENV_ID, action_mode="wrench")
+    traj = R.record_trajectory(env, None, seed=1, max_steps=10)
+    assert not is_track(traj)
+    assert list(summary(traj)) == [
+        "rms_exy",
+        "max_exy",
+        "final_exy",
+        "iae",
+        "rms_epsi_deg",
+        "rms_force",
+        "return",
+        "duration",
+    ]

@@ -219,36 +219,44 @@ def chattering(traj: Trajectory) -> float:
     return float(np.sum(np.abs(np.diff(tau, axis=0))) / (len(tau) * tr.dt))
 
 
-def _track_frame(tr: Trajectory) -> tuple[np.ndarray, np.ndarray]:
-    """Along- and cross-track components (T+1,) of the position error: ``e = target - eta`` projected on
-    the reference's unit tangent ``x_d' / |x_d'|`` (from the track observation's columns 15-16) and
-    on its left normal; ValueError for a trajectory without the track observation."""
-    if tr.obs.shape[1] < 21:
-        raise ValueError(
-            f"along/cross-track errors need a UBVMS-Track-v0 trajectory (obs >= 21 columns), got {tr.obs.shape[1]}"
-        )
-    vx, vy = tr.obs[:, 15].astype(np.float64), tr.obs[:, 16].astype(np.float64)
+def along_cross(error: np.ndarray, velocity: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Along- and cross-track components (m) of position errors ``error`` (..., 2) (target - eta,
+    earth frame, m): on the unit tangent ``velocity / |velocity|`` of the reference's velocity
+    (..., 2) (earth, m/s) and on its left normal; the tangent is +x where the reference stands still."""
+    vx, vy = np.asarray(velocity[..., 0], dtype=np.float64), np.asarray(velocity[..., 1], dtype=np.float64)
     speed = np.hypot(vx, vy)
     tx, ty = (
         np.divide(vx, speed, out=np.ones_like(vx), where=speed > 0),
         np.divide(vy, speed, out=np.zeros_like(vy), where=speed > 0),
     )
-    ex, ey = tr.pose_error[:, 0], tr.pose_error[:, 1]
+    ex, ey = error[..., 0], error[..., 1]
     return ex * tx + ey * ty, -ex * ty + ey * tx
+
+
+def along_cross_track(traj: Trajectory) -> tuple[np.ndarray, np.ndarray]:
+    """Along- and cross-track components (T+1,) of the position error: ``along_cross`` of ``target -
+    eta`` with the reference's velocity from the track observation's columns 15-16; ValueError for a
+    trajectory without the track observation."""
+    tr = as_trajectory(traj)
+    if tr.obs.shape[1] < 21:
+        raise ValueError(
+            f"along/cross-track errors need a UBVMS-Track-v0 trajectory (obs >= 21 columns), got {tr.obs.shape[1]}"
+        )
+    return along_cross(tr.pose_error[:, :2], tr.obs[:, 15:17])
 
 
 def rms_along_track(traj: Trajectory, start: float | None = None, end: float | None = None) -> float:
     """RMS along-track error (m): the error's component along the reference's direction of travel
     (positive: the reference is ahead), over the window's samples; track task only."""
     tr = as_trajectory(traj)
-    return _rms(_track_frame(tr)[0][window(tr, start, end)])
+    return _rms(along_cross_track(tr)[0][window(tr, start, end)])
 
 
 def rms_cross_track(traj: Trajectory, start: float | None = None, end: float | None = None) -> float:
     """RMS cross-track error (m): the error's component across the reference's direction of travel
     (positive: the reference is to the left of travel), over the window's samples; track task only."""
     tr = as_trajectory(traj)
-    return _rms(_track_frame(tr)[1][window(tr, start, end)])
+    return _rms(along_cross_track(tr)[1][window(tr, start, end)])
 
 
 def max_tracking_error(traj: Trajectory, start: float | None = 5.0, end: float | None = None) -> float:
@@ -316,6 +324,8 @@ __all__ = [
     "TOLERANCE",
     "TRACK_METRICS",
     "Trajectory",
+    "along_cross",
+    "along_cross_track",
     "chattering",
     "control_energy",
     "episode_return",

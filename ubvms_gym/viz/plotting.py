@@ -7,13 +7,20 @@ times, step quantities (wrench, thrust, reward) as stairs over their control per
 ``ubvms_gym.eval.metrics``. Figures are made without pyplot (Agg canvas), so nothing is shown and
 nothing is kept by pyplot's global state; ``path`` saves a PNG (or any suffix matplotlib knows),
 atomically.
+
+A ``UBVMS-Track-v0`` trajectory (its observation has the reference's rate and acceleration) is drawn
+with its reference: the path panel shows the reference's curve over the episode (the moving target
+``pose + pose_error``) and its pose at the end, the error panel the along- and cross-track errors,
+and the tables add them. Station trajectories are drawn as before. ``plot_tracking`` overlays
+several seeds of several entrants on one reference (paths and |e_xy| over time).
 """
 
 from __future__ import annotations
 
+import inspect
 import math
 import os
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -21,6 +28,8 @@ from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from ubvms_gym.envs.registration import ENV_ID, TRACK_ENV_ID
+from ubvms_gym.envs.track import OBS_NAMES, REFERENCE_OBS_NAMES
 from ubvms_gym.eval import metrics
 from ubvms_gym.eval.trajectory import Trajectory, as_trajectory
 from ubvms_gym.io import atomic_save
@@ -34,6 +43,25 @@ _XYZ = ("#1f77b4", "#d62728", "#2ca02c")  # x / surge, y / sway, psi / yaw
 _FLIPPERS = tuple(zip(FLIPPER_NAMES, FLIPPER_COLOURS))
 _PALETTE = ("#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f",
             "#bcbd22", "#17becf")  # fmt: skip
+
+
+#: Columns of a track observation before its look-ahead: a trajectory with at least these is a track one.
+_TRACK_OBS = len(OBS_NAMES) + len(REFERENCE_OBS_NAMES)
+#: Start (s) of the window of the tracking maximum: ``metrics.max_tracking_error``'s default.
+_TRACK_START: float = inspect.signature(metrics.max_tracking_error).parameters["start"].default
+
+
+def is_track(traj: Traj) -> bool:
+    """Whether ``traj`` is a ``UBVMS-Track-v0`` episode (its observation carries the reference's rate)."""
+    tr = as_trajectory(traj)
+    return tr.obs.ndim == 2 and tr.obs.shape[1] >= _TRACK_OBS
+
+
+def reference_path(traj: Traj) -> np.ndarray:
+    """The moving target at each sample, ``pose + pose_error`` (T+1, 3), earth frame (m, m, rad; psi
+    unwrapped as ``pose``): for a track episode the reference's pose, for a station one the target."""
+    tr = as_trajectory(traj)
+    return tr.pose + tr.pose_error
 
 
 def _new_figure(size: tuple[float, float]) -> Figure:
@@ -87,10 +115,19 @@ def summary(traj: Traj) -> dict[str, float]:
 
     ``rms_exy`` RMS |e_xy| (m), ``max_exy`` max |e_xy| (m), ``final_exy`` |e_xy| at the end (m),
     ``iae`` (m s), ``rms_epsi_deg`` RMS e_psi (deg), ``rms_force`` RMS |(tau_u, tau_v)| over the
-    steps (N), ``return``, ``duration`` (s).
+    steps (N), ``return``, ``duration`` (s). A track episode adds ``max_track`` (max |e_xy| from
+    5 s, m), ``rms_along`` and ``rms_cross`` (m): ``metrics.max_tracking_error``, ``rms_along_track``
+    and ``rms_cross_track``.
     """
     tr = as_trajectory(traj)
     w = tr.wrench
+    track = {}
+    if is_track(tr):
+        track = {
+            "max_track": metrics.max_tracking_error(tr),
+            "rms_along": metrics.rms_along_track(tr),
+            "rms_cross": metrics.rms_cross_track(tr),
+        }
     return {
         "rms_exy": metrics.rms_position(tr),
         "max_exy": metrics.max_deviation(tr, start=0.0),
@@ -100,6 +137,7 @@ def summary(traj: Traj) -> dict[str, float]:
         "rms_force": float(np.sqrt(np.mean(np.sum(w[:, :2] ** 2, axis=1)))) if len(w) else 0.0,
         "return": metrics.episode_return(tr),
         "duration": float(tr.t[-1] - tr.t[0]),
+        **track,
     }
 
 
@@ -113,9 +151,30 @@ def _heading_marks(pose: np.ndarray, t: np.ndarray) -> list[int]:
     return idx
 
 
+def _references(trajs: Sequence[Trajectory]) -> list[np.ndarray]:
+    """The distinct reference paths (``reference_path``, (T+1, 3)) of track trajectories: one per
+    reference, the longest of those that agree over their common samples (entrants on one seed)."""
+    refs: list[np.ndarray] = []
+    for tr in trajs:
+        ref = reference_path(tr)
+        for k, kept in enumerate(refs):
+            m = min(len(kept), len(ref))
+            if np.allclose(kept[:m, :2], ref[:m, :2], rtol=0.0, atol=1e-9, equal_nan=True):
+                refs[k] = ref if len(ref) > len(kept) else kept
+                break
+        else:
+            refs.append(ref)
+    return refs
+
+
 def _path_panel(ax: Axes, trajs: Mapping[str, Trajectory], colors: Mapping[str, str]) -> None:
-    """x-y paths with start (circle), end (square), headings every ~2 s and the target pose (star)."""
-    target = next(iter(trajs.values())).target
+    """x-y paths with start (circle), end (square), headings every ~2 s and the target pose (star);
+    for track trajectories the reference over the episode (dashed) and its pose at the end (star)."""
+    first = next(iter(trajs.values()))
+    target = first.target
+    refs = _references(list(trajs.values())) if is_track(first) else []
+    for k, ref in enumerate(refs):
+        ax.plot(ref[:, 0], ref[:, 1], color="k", lw=1.1, ls="--", label="reference" if k == 0 else None)
     for name, tr in trajs.items():
         pose, c = tr.pose, colors[name]
         ax.plot(pose[:, 0], pose[:, 1], color=c, lw=1.6, label=name if len(trajs) > 1 else "path")
@@ -124,19 +183,25 @@ def _path_panel(ax: Axes, trajs: Mapping[str, Trajectory], colors: Mapping[str, 
         idx = _heading_marks(pose, tr.t)
         ax.quiver(pose[idx, 0], pose[idx, 1], np.cos(pose[idx, 2]), np.sin(pose[idx, 2]), color=c,
                   angles="xy", scale_units="xy", scale=6.0, width=0.006, alpha=0.8)  # fmt: skip
-    xy = np.concatenate([tr.pose[:, :2] for tr in trajs.values()] + [target[None, :2]])
+    marks = [ref[-1] for ref in refs] if refs else [target]
+    xy = np.concatenate(
+        [tr.pose[:, :2] for tr in trajs.values()] + [r[:, :2] for r in refs] + [m[None, :2] for m in marks]
+    )
     xy = xy[np.all(np.isfinite(xy), axis=1)]
     lo, hi = xy.min(axis=0), xy.max(axis=0)
     centre, half = (lo + hi) / 2.0, max(float(np.max(hi - lo)) / 2.0 + 0.3, 0.5)  # room for the heading arrows
     ax.set_xlim(centre[0] - half, centre[0] + half)
     ax.set_ylim(centre[1] - half, centre[1] + half)
-    ax.plot(target[0], target[1], "*", color="k", ms=14, label="target")
-    ax.quiver([target[0]], [target[1]], [math.cos(target[2])], [math.sin(target[2])], color="k",
-              angles="xy", scale_units="xy", scale=4.0, width=0.008)  # fmt: skip
+    for k, m in enumerate(marks):
+        label = ("reference at the end" if refs else "target") if k == 0 else None
+        ax.plot(m[0], m[1], "*", color="k", ms=14, label=label)
+        ax.quiver([m[0]], [m[1]], [math.cos(m[2])], [math.sin(m[2])], color="k",
+                  angles="xy", scale_units="xy", scale=4.0, width=0.008)  # fmt: skip
     ax.set_aspect("equal", adjustable="box")
     ax.set_xlabel("x (m, earth)")
     ax.set_ylabel("y (m, earth)")
-    ax.set_title("path (o start, \u25a0 end, arrows heading)", fontsize=10)
+    what = "path against the reference (dashed)\n" if refs else "path "  # two lines: the panel is narrow
+    ax.set_title(f"{what}(o start, \u25a0 end, arrows heading)", fontsize=10)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, loc="best")
 
@@ -145,12 +210,21 @@ def _path_panel(ax: Axes, trajs: Mapping[str, Trajectory], colors: Mapping[str, 
 
 
 def _error_panels(ax_e: Axes, ax_psi: Axes, tr: Trajectory) -> None:
+    """Position error (e_x, e_y; along- and cross-track for a track episode), |e_xy| and e_psi."""
     err = tr.pose_error
-    ax_e.plot(tr.t, err[:, 0], color=_XYZ[0], label="$e_x$")
-    ax_e.plot(tr.t, err[:, 1], color=_XYZ[1], label="$e_y$")
-    ax_e.plot(tr.t, metrics.position_error(tr), color="k", lw=1.0, ls="--", label="$|e_{xy}|$")
-    ax_e.set_ylabel("position error (m, earth)")
-    ax_e.set_title("pose error = target - pose", fontsize=10)
+    if is_track(tr):
+        along, cross = metrics.along_cross_track(tr)
+        ax_e.plot(tr.t, along, color=_XYZ[0], label="along-track")
+        ax_e.plot(tr.t, cross, color=_XYZ[1], label="cross-track")
+        ax_e.plot(tr.t, metrics.position_error(tr), color="k", lw=1.0, ls="--", label="$|e_{xy}|$")
+        ax_e.set_ylabel("position error (m)")
+        ax_e.set_title("tracking error = reference - pose", fontsize=10)
+    else:
+        ax_e.plot(tr.t, err[:, 0], color=_XYZ[0], label="$e_x$")
+        ax_e.plot(tr.t, err[:, 1], color=_XYZ[1], label="$e_y$")
+        ax_e.plot(tr.t, metrics.position_error(tr), color="k", lw=1.0, ls="--", label="$|e_{xy}|$")
+        ax_e.set_ylabel("position error (m, earth)")
+        ax_e.set_title("pose error = target - pose", fontsize=10)
     ax_psi.plot(tr.t, np.degrees(err[:, 2]), color=_XYZ[2], label=r"$e_\psi$")
     ax_psi.set_ylabel("heading error (deg)")
 
@@ -240,6 +314,11 @@ def _summary_table(ax: Axes, tr: Trajectory) -> None:
         ("RMS |(tau_u, tau_v)|", f"{m['rms_force']:.2f} N"),
         ("return", f"{m['return']:.3f}"),
     ]
+    if "rms_along" in m:
+        rows[5:5] = [
+            (f"max |e_xy| from {_TRACK_START:g} s", f"{m['max_track']:.3f} m"),
+            ("RMS along / cross", f"{m['rms_along']:.3f} / {m['rms_cross']:.3f} m"),
+        ]
     ax.axis("off")
     table = ax.table(cellText=[[v] for _, v in rows], rowLabels=[k for k, _ in rows], loc="center",
                      colWidths=[0.6], edges="horizontal")  # fmt: skip
@@ -273,7 +352,8 @@ def plot_trajectory(traj: Traj, path: str | os.PathLike[str] | None = None, titl
     ax_e.set_xlim(tr.t[0], tr.t[-1])
     _path_panel(ax_xy, {"path": tr}, {"path": "#1f77b4"})
     _summary_table(ax_txt, tr)
-    fig.suptitle(title if title is not None else f"UBVMS-Station-v0 episode ({_label(tr)})", fontsize=12)
+    env_id = TRACK_ENV_ID if is_track(tr) else ENV_ID
+    fig.suptitle(title if title is not None else f"{env_id} episode ({_label(tr)})", fontsize=12)
     _save(fig, path)
     return fig
 
@@ -331,11 +411,15 @@ def _comparison_table(ax: Axes, trajs: Mapping[str, Trajectory], colors: Mapping
     """One row of ``summary`` per entrant, the name cell in the entrant's colour."""
     ax.axis("off")
     header = ["entrant", "RMS |e_xy| m", "IAE m s", "final |e_xy| m", "RMS e_psi deg", "return"]
+    keys = ["rms_exy", "iae", "final_exy", "rms_epsi_deg", "return"]
+    if all(is_track(tr) for tr in trajs.values()):  # the tracking errors instead of IAE and the final error
+        header[1:5] = ["RMS |e_xy|\nm", f"max |e_xy| m\nfrom {_TRACK_START:g} s", "RMS along\ntrack m",
+                       "RMS cross\ntrack m", "RMS e_psi\ndeg"]  # fmt: skip
+        keys[1:3] = ["max_track", "rms_along", "rms_cross"]
     cells = []
     for n, tr in trajs.items():
         m = summary(tr)
-        cells.append([n, f"{m['rms_exy']:.3f}", f"{m['iae']:.3f}", f"{m['final_exy']:.3f}",
-                      f"{m['rms_epsi_deg']:.2f}", f"{m['return']:.3f}"])  # fmt: skip
+        cells.append([n, *(f"{m[k]:.2f}" if k == "rms_epsi_deg" else f"{m[k]:.3f}" for k in keys)])
     table = ax.table(cellText=cells, colLabels=header, loc="center", edges="horizontal")
     table.auto_set_font_size(False)
     table.set_fontsize(8)
@@ -366,7 +450,7 @@ def plot_comparison(
     _comparison_labels(axes, first, max(float(tr.t[-1]) for tr in trs.values()))
     _path_panel(ax_xy, trs, colors)
     _comparison_table(ax_txt, trs, colors)
-    default = "UBVMS-Station-v0" + (f": {first.scenario}" if first.scenario else "")
+    default = (TRACK_ENV_ID if is_track(first) else ENV_ID) + (f": {first.scenario}" if first.scenario else "")
     if first.seed is not None:
         default += f", seed {first.seed}"
     fig.suptitle(title if title is not None else default, fontsize=12)
@@ -374,4 +458,73 @@ def plot_comparison(
     return fig
 
 
-__all__ = ["plot_comparison", "plot_trajectory", "summary"]
+# --- several seeds of several entrants on one reference ----------------------------------------
+
+
+def _tracking_paths(ax: Axes, groups: Mapping[str, Sequence[Trajectory]], colors: Mapping[str, str]) -> None:
+    """Every episode's x-y path (o start) in its entrant's colour over the references (dashed)."""
+    refs = _references([tr for trs in groups.values() for tr in trs])
+    for k, ref in enumerate(refs):
+        ax.plot(ref[:, 0], ref[:, 1], color="k", lw=1.2, ls="--", label="reference" if k == 0 else None, zorder=3)
+    for name, trs in groups.items():
+        for k, tr in enumerate(trs):
+            ax.plot(
+                tr.pose[:, 0], tr.pose[:, 1], color=colors[name], lw=1.3, alpha=0.85, label=name if k == 0 else None
+            )
+            ax.plot(*tr.pose[0, :2], "o", color=colors[name], ms=5, mfc="white")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x (m, earth)")
+    ax.set_ylabel("y (m, earth)")
+    ax.set_title("paths against the reference (o start)", fontsize=10)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="best")
+
+
+def _tracking_errors(ax: Axes, groups: Mapping[str, Sequence[Trajectory]], colors: Mapping[str, str]) -> None:
+    """|e_xy| of every episode over time, log scale (millimetres and decimetres in one panel)."""
+    for name, trs in groups.items():
+        for k, tr in enumerate(trs):
+            ax.plot(
+                tr.t, metrics.position_error(tr), color=colors[name], lw=1.1, alpha=0.85, label=name if k == 0 else None
+            )
+    ax.set_yscale("log")
+    ax.set_ylabel("|e_xy| (m, log scale)")
+    ax.set_xlabel("t (s)")
+    ax.set_title("position error to the moving reference", fontsize=10)
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8, loc="best")
+
+
+def plot_tracking(
+    groups: Mapping[str, Sequence[Traj]],
+    path: str | os.PathLike[str] | None = None,
+    title: str | None = None,
+    colors: Mapping[str, str] | None = None,
+) -> Figure:
+    """Several seeds of several entrants on track episodes, keyed by entrant name: the x-y paths
+    against the reference and |e_xy| over time (log scale), one line per episode.
+
+    ``colors``: entrant -> matplotlib colour (default the comparison palette in order). ValueError
+    without episodes or for a station trajectory (it has no reference to track).
+    """
+    trs = {n: [as_trajectory(tr) for tr in group] for n, group in groups.items()}
+    if not trs or not all(trs.values()):
+        raise ValueError("plot_tracking needs at least one trajectory per entrant")
+    station = [n for n, group in trs.items() if not all(is_track(tr) for tr in group)]
+    if station:
+        raise ValueError(f"plot_tracking needs UBVMS-Track-v0 trajectories; {station} has station ones")
+    colors = dict(colors) if colors is not None else {n: _PALETTE[k % len(_PALETTE)] for k, n in enumerate(trs)}
+    missing = [n for n in trs if n not in colors]
+    if missing:
+        raise ValueError(f"colors has no colour for {missing}")
+    fig = _new_figure((13.0, 5.6))
+    ax_xy, ax_e = fig.subplots(1, 2, width_ratios=(1.0, 1.35))
+    _tracking_paths(ax_xy, trs, colors)
+    _tracking_errors(ax_e, trs, colors)
+    ax_e.set_xlim(0.0, max(float(tr.t[-1]) for group in trs.values() for tr in group))
+    fig.suptitle(title if title is not None else f"{TRACK_ENV_ID}: tracking", fontsize=12)
+    _save(fig, path)
+    return fig
+
+
+__all__ = ["is_track", "plot_comparison", "plot_tracking", "plot_trajectory", "reference_path", "summary"]

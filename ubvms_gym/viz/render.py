@@ -15,6 +15,11 @@ a scale bar, a thrust legend, the time and the true pose error. The view zooms o
 vehicle or its trail leaves it. A frame is a function of the state and the trail only, so identical
 rollouts give identical frames.
 
+A ``UBVMS-Track-v0`` frame adds the reference: its curve (one lap of a closed reference, or for a
+line the stretch from its start through the view), the target outline at the reference's current
+pose, a dot per look-ahead point (``sim.look``, s ahead) drawn over the vehicle, and a text line
+with the along- and cross-track errors. A station frame draws none of it.
+
 The renderer runs no episodes: ``record_trajectory`` (``ubvms_gym.eval.rollout``) records one as a
 ``Trajectory``, ``record_episode`` and ``save_video`` (``ubvms_gym.viz.video``) make it a video; all
 three are importable from here.
@@ -32,8 +37,12 @@ import gymnasium as gym
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
+from ubvms_gym.envs.registration import ENV_ID, TRACK_ENV_ID
+from ubvms_gym.eval.metrics import along_cross
+
 # The recorders, importable from here as before 0.2 (the README quotes these paths).
 from ubvms_gym.eval.rollout import record_trajectory
+from ubvms_gym.sim import paths
 from ubvms_gym.viz.style import FLIPPER_COLOURS, FLIPPER_NAMES, rgb
 from ubvms_gym.viz.video import record_episode, save_video
 
@@ -45,6 +54,8 @@ THRUST_SCALE = 0.035  # m of arrow per N of thrust (the 10 N limit draws 0.35 m)
 CURRENT_FULL_SCALE = 0.5  # m/s drawn as the inset's radius
 TRAIL_SECONDS = 10.0  # s of past positions drawn
 ZOOM_LEVELS = (1.25, 2.0, 3.0, 4.5, 6.5)  # m, half the view's height, smallest that fits is used
+REFERENCE_SAMPLES = 480  # points of the drawn reference curve (per lap of a closed one)
+LOOK_RADIUS = 0.035  # m, the look-ahead dots
 _SS = 2  # supersampling factor for antialiased geometry
 
 _BG = (12, 34, 58)
@@ -63,6 +74,9 @@ _CURRENT = (128, 196, 255)
 _TEXT = (232, 240, 246)
 _DIM = (150, 172, 194)
 _PANEL = (5, 19, 34)
+_REFERENCE = (150, 206, 120)
+_LOOK = (255, 214, 102)
+_LOOK_EDGE = (70, 52, 10)
 _FLIPPER_NAMES = FLIPPER_NAMES
 _FLIPPER_RGB = tuple(rgb(c) for c in FLIPPER_COLOURS)
 #: A flipper's fan: its colour at this opacity over whatever lies below (water, body, trail).
@@ -178,6 +192,31 @@ def _dashed(
                 left = dash if on else gap
 
 
+def reference_curve(sim: Any, i: int, t: float, reach: float) -> np.ndarray:
+    """Env i's reference positions to draw, earth frame (m), shape (``REFERENCE_SAMPLES`` + 1, 2).
+
+    A closed reference (finite lap time ``H_PERIOD``): one lap, from t = 0 s. A line: from its
+    position at ``max(0, t - reach / speed)`` to ``t + reach / speed`` (``t`` s, ``reach`` m).
+    """
+    kind, heading = int(sim.rcodes[0]), int(sim.rcodes[1])
+    period = float(sim.ref[i, paths.H_PERIOD])
+    if math.isfinite(period):
+        times = np.linspace(0.0, period, REFERENCE_SAMPLES + 1)
+    else:
+        span = reach / float(sim.ref[i, paths.H_SPEED])
+        times = np.linspace(max(0.0, t - span), t + span, REFERENCE_SAMPLES + 1)
+    return paths.reference_series(kind, heading, sim.ref, i, times)[:, :2]
+
+
+def reference_ahead(sim: Any, i: int, t: float) -> tuple[np.ndarray, np.ndarray]:
+    """Env i's look-ahead positions ``eta_d(t + look)[:2]`` (len(sim.look), 2) and its velocity
+    ``(x_d', y_d')`` at ``t`` (2,); earth frame, m and m/s."""
+    kind, heading = int(sim.rcodes[0]), int(sim.rcodes[1])
+    times = np.concatenate([[t], t + np.asarray(sim.look, dtype=np.float64)])
+    terms = paths.reference_series(kind, heading, sim.ref, i, times)
+    return terms[1:, :2], terms[0, 3:5]
+
+
 class Renderer:
     """Frames of ``sim``'s vehicles; ``render(i)`` returns env i's frame or shows it in a window.
 
@@ -201,6 +240,7 @@ class Renderer:
         self._f_max = float(fl.f_max)
         self._freq_max = float(fl.freq_max)
         self._trails: dict[int, deque[tuple[float, float, float]]] = {}
+        self._track = sim.config.task == "track"
         self._pygame: Any = None
         self._window: Any = None
         self._clock: Any = None
@@ -236,7 +276,7 @@ class Renderer:
         if self._window is None:
             pg.init()
             pg.display.init()
-            pg.display.set_caption("UBVMS-Station-v0")
+            pg.display.set_caption(TRACK_ENV_ID if self._track else ENV_ID)
             self._window = pg.display.set_mode((frame.shape[1], frame.shape[0]))
             self._clock = pg.time.Clock()
         pg.event.pump()
@@ -279,15 +319,23 @@ class Renderer:
         img = Image.new("RGB", (_SS * FRAME_WIDTH, _SS * FRAME_HEIGHT), _BG)
         draw = ImageDraw.Draw(img)
         self._draw_grid(draw, view)
+        if self._track:  # under the trail: where the vehicle went shows over where it should go
+            reach = 1.2 * math.hypot(half * aspect, half)  # m, past the view's corners
+            draw.line(view.px(reference_curve(sim, i, t, reach)), fill=_REFERENCE, width=2 * _SS, joint="curve")
         self._draw_trail(draw, view, pts)
         self._draw_target(draw, view, xd, yd, psid)
         if finite:
             self._draw_vehicle(img, view, i, x, y, psi)
+        extra: list[str] = []
+        if self._track:  # over the vehicle: the default look-ahead (0.25-1 s) lies under the body
+            ahead, velocity = reference_ahead(sim, i, t)
+            self._draw_lookahead(draw, view, ahead)
+            extra = self._track_lines(i, velocity)
         d = np.asarray(sim.info_d[i], dtype=np.float64)
         self._draw_current_inset(draw, d)
         scale_m = self._draw_scale_bar(draw, view, self._f_max)
         img = img.reduce(_SS)
-        self._draw_text(ImageDraw.Draw(img), i, t, d, scale_m, finite)
+        self._draw_text(ImageDraw.Draw(img), i, t, d, scale_m, finite, extra)
         self._draw_gait_panel(img, i)
         return np.asarray(img, dtype=np.uint8).copy()
 
@@ -336,6 +384,24 @@ class Renderer:
         draw.ellipse([c[0] - r, c[1] - r, c[0] + r, c[1] + r], outline=_TARGET, width=_SS)
         nose = view.px(np.array([xd, yd]) + 0.55 * np.array([math.cos(psid), math.sin(psid)]))[0]
         _arrow(draw, c, nose, _TARGET, _SS, 9 * _SS)
+
+    @staticmethod
+    def _draw_lookahead(draw: ImageDraw.ImageDraw, view: _View, ahead: np.ndarray) -> None:
+        """A dot of radius ``LOOK_RADIUS`` at each look-ahead position (earth m, (k, 2))."""
+        r = LOOK_RADIUS * view.scale
+        for u, v in view.px(ahead):
+            draw.ellipse([u - r, v - r, u + r, v + r], fill=_LOOK, outline=_LOOK_EDGE, width=_SS)
+
+    def _track_lines(self, i: int, velocity: np.ndarray) -> list[str]:
+        """The track frame's text: along/cross-track errors, the reference's kind, speed and look-ahead."""
+        sim = self.sim
+        along, cross = (float(c) for c in along_cross(np.asarray(sim.info_err[i, :2], dtype=np.float64), velocity))
+        kind = next(k for k, v in paths.KINDS.items() if v == int(sim.rcodes[0]))
+        look = " ".join(f"{s:g}" for s in sim.look)
+        return [
+            f"along {along:+7.3f} m   cross {cross:+7.3f} m",
+            f"ref {kind} {math.hypot(*velocity):.2f} m/s  ahead {look} s",
+        ]
 
     def _draw_vehicle(self, img: Image.Image, view: _View, i: int, x: float, y: float, psi: float) -> None:
         sim = self.sim
@@ -432,8 +498,16 @@ class Renderer:
         return length
 
     def _draw_text(
-        self, draw: ImageDraw.ImageDraw, i: int, t: float, d: np.ndarray, scale_m: float, finite: bool
+        self,
+        draw: ImageDraw.ImageDraw,
+        i: int,
+        t: float,
+        d: np.ndarray,
+        scale_m: float,
+        finite: bool,
+        extra: list[str],
     ) -> None:
+        """Top left: time, pose error, ``extra`` (the track lines) and the thrusts; then the insets' labels."""
         sim = self.sim
         err = np.asarray(sim.info_err[i], dtype=np.float64)
         forces = np.asarray(sim.info_f[i], dtype=np.float64)
@@ -442,6 +516,7 @@ class Renderer:
             f"t {t:7.2f} s",
             f"e_x {err[0]:+7.3f} m   e_y {err[1]:+7.3f} m",
             f"e_psi {math.degrees(err[2]):+6.1f} deg  |e_xy| {math.hypot(err[0], err[1]):6.3f} m",
+            *extra,
             "thrust N  " + "  ".join(f"{n} {f:+.1f}" for n, f in zip(_FLIPPER_NAMES, forces)),
         ]
         if not finite:
