@@ -340,3 +340,31 @@ def test_station_summary_keys_are_unchanged():
         "return",
         "duration",
     ]
+
+
+def test_plot_tracking_draws_every_episode_and_refuses_station_trajectories():
+    from ubvms_gym.viz.plotting import plot_tracking
+
+    env = gym.make("UBVMS-Track-v0", reference=CIRCLE, disturbances=[], action_mode="wrench")
+    zero = [R.record_trajectory(env, None, seed=s, max_steps=30) for s in (1, 2)]
+    push = [R.record_trajectory(env, lambda obs: np.array([0.5, 0.0, 0.0]), seed=1, max_steps=30)]
+    fig = plot_tracking({"zero": zero, "push": push}, colors={"zero": "#000000", "push": "#ff0000"})
+    ax_xy, ax_e = fig.axes
+    refs = [line for line in ax_xy.get_lines() if line.get_label() == "reference"]
+    assert len(refs) == 1  # one circle, the same phase for every seed: drawn once
+    theta = 0.1 * zero[0].t
+    np.testing.assert_allclose(refs[0].get_xdata(), 2 * np.cos(theta), rtol=0, atol=1e-9)
+    curves = list(ax_e.get_lines())
+    assert [c.get_color() for c in curves] == ["#000000", "#000000", "#ff0000"]
+    for line, tr in zip(curves, zero + push):  # |e_xy| by hand from the true pose and the circle
+        e = np.hypot(2 * np.cos(0.1 * tr.t) - tr.pose[:, 0], 2 * np.sin(0.1 * tr.t) - tr.pose[:, 1])
+        np.testing.assert_allclose(line.get_ydata(), e, rtol=0, atol=1e-6)
+    assert ax_e.get_yscale() == "log"
+    station = R.record_trajectory(gym.make(ubvms_gym.ENV_ID, action_mode="wrench"), None, seed=1, max_steps=5)
+    with pytest.raises(ValueError, match=r"needs UBVMS-Track-v0 trajectories; \['station'\] has station ones"):
+        plot_tracking({"zero": zero, "station": [station]})
+    with pytest.raises(ValueError, match=r"colors has no colour for \['push'\]"):
+        plot_tracking({"zero": zero, "push": push}, colors={"zero": "k"})
+    with pytest.raises(ValueError, match="at least one trajectory per entrant"):
+        plot_tracking({"zero": []})
+    env.close()
