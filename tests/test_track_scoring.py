@@ -48,7 +48,7 @@ def test_along_and_cross_track_errors_by_hand() -> None:
     tr = _trajectory(err, rate)
     assert M.rms_along_track(tr) == pytest.approx(math.sqrt((0.3**2 + 0.4**2) / 2), rel=1e-12)
     assert M.rms_cross_track(tr) == pytest.approx(math.sqrt((0.4**2 + 0.3**2) / 2), rel=1e-12)
-    along, cross = M._track_frame(tr)
+    along, cross = M.along_cross_track(tr)
     np.testing.assert_allclose(along[1:], [0.3, -0.4], atol=1e-15)
     np.testing.assert_allclose(cross[1:], [-0.4, -0.3], atol=1e-15)
     # The two components carry the whole error: along^2 + cross^2 = |e|^2.
@@ -64,7 +64,7 @@ def test_tracking_metrics_refuse_a_station_trajectory() -> None:
 
 def test_track_metrics_of_a_rollout_split_the_position_error() -> None:
     (tr,) = run(lambda env: baselines.make("dobc_antsmc", env), "track_test_circle_current", [2])
-    along, cross = M._track_frame(tr)
+    along, cross = M.along_cross_track(tr)
     np.testing.assert_allclose(np.hypot(along, cross), M.position_error(tr), rtol=1e-9, atol=1e-12)
     # The mean squares add up: rms_pos^2 = rms_along^2 + rms_cross^2.
     assert M.rms_position(tr) ** 2 == pytest.approx(M.rms_along_track(tr) ** 2 + M.rms_cross_track(tr) ** 2, rel=1e-9)

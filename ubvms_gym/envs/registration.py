@@ -44,9 +44,12 @@ def scenario_env_id(name: str) -> str:
     return f"{_ENTRY_POINTS.get(task, _ENTRY_POINTS['station'])[2]}-{name}-v0"
 
 
-def task_env_id(scenario: str) -> str:
+def task_env_id(scenario: str | None) -> str:
     """The base env id of the shipped scenario's task: ``UBVMS-Track-v0`` for a track scenario, else
-    ``UBVMS-Station-v0`` (use it with ``scenario=``, as ``ubvms_gym.eval.rollout.run`` does)."""
+    (and for None, no scenario) ``UBVMS-Station-v0``; use it with ``scenario=``, as
+    ``ubvms_gym.eval.rollout.run`` does."""
+    if scenario is None:
+        return ENV_ID
     return TRACK_ENV_ID if scenarios.load(scenario).get("task", "station") == "track" else ENV_ID
 
 
