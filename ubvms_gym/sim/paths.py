@@ -338,17 +338,18 @@ def reference_terms(kind, heading, psi_fixed, p0, p1, p2, p3, p4, p5, p6, p7, p8
     x, y, dx, dy, ddx, ddy, dddx, dddy = _path_terms(kind, p0, p1, p2, p3, p4, p5, p6, p7, p8, t)
     if heading == FIXED:
         return x, y, psi_fixed, dx, dy, 0.0, ddx, ddy, 0.0
+    # A line's heading is its course and a circle's turns at w = p3: exact, and no division.
+    if kind == LINE:
+        return x, y, p4, dx, dy, 0.0, ddx, ddy, 0.0
+    if kind == CIRCLE:
+        return x, y, p3 * t + p5, dx, dy, p3, ddx, ddy, 0.0
     # psi = atan2(y', x'): psi' = N / D with N = x' y'' - y' x'', D = x'^2 + y'^2, and
     # psi'' = (N' D - N D') / D^2 with N' = x' y''' - y' x''' (the x'' y'' terms cancel), D' = 2 (x' x'' + y' y'').
-    num = dx * ddy - dy * ddx
-    den = dx * dx + dy * dy
-    dpsi = num / den
-    ddpsi = (dx * dddy - dy * dddx) / den - dpsi * 2.0 * (dx * ddx + dy * ddy) / den
-    if kind == LINE:
-        psi = p4
-    elif kind == CIRCLE:
-        psi = p3 * t + p5
-    elif kind == LEMNISCATE:
+    # One division, by D: three took most of the kernel's track stage.
+    inv = 1.0 / (dx * dx + dy * dy)
+    dpsi = (dx * ddy - dy * ddx) * inv
+    ddpsi = ((dx * dddy - dy * dddx) - 2.0 * dpsi * (dx * ddx + dy * ddy)) * inv
+    if kind == LEMNISCATE:
         psi = _lemniscate_branch(math.atan2(dy, dx)) + p5
     else:  # the branch [p9, p9 + 2 pi) holds this segment's heading (found by the draw)
         a = math.atan2(dy, dx) - p9
