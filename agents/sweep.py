@@ -34,7 +34,7 @@ from typing import Annotated, Any, Literal, NoReturn
 import yaml
 
 from agents import training
-from agents.training import HYPERPARAMS, META_KEYS, RESIDUAL_ID, SET_BY_TRAIN, STATION_ID
+from agents.training import HYPERPARAMS, META_KEYS, SET_BY_TRAIN
 
 PROG = "python -m agents.sweep"
 DEFAULT_STORAGE = "sqlite:///runs/sweeps.db"
@@ -182,8 +182,8 @@ def valid_names(algo: str, env_id: str) -> list[str]:
 
     params = inspect.signature({"ppo": PPO, "sac": SAC}[algo].__init__).parameters
     ctor = {p for p in params if not p.startswith("_")} - {"self", "env", "policy", "policy_kwargs", *SET_BY_TRAIN}
-    _, station, residual = training._entry_models()
-    env_fields = (residual if env_id == RESIDUAL_ID else station).model_fields
+    _, kwargs_models = training._entry_models()
+    env_fields = kwargs_models[env_id].model_fields
     nested = [f"env_kwargs.{k}" for k in env_fields] + [f"policy_kwargs.{k}" for k in PolicyArch.model_fields]
     return sorted(ctor | set(SAMPLED_META)) + sorted(nested)
 
@@ -354,7 +354,8 @@ def open_study(
 
 
 def _env_id(args: SweepArgs) -> str:
-    return RESIDUAL_ID if args.residual else STATION_ID
+    """The hyperparameter entry's env id: the suite's task, residual or not (``training.ENV_IDS``)."""
+    return training.ENV_IDS[(training.suite_task(args.suite), bool(args.residual))]
 
 
 def _train_args(args: SweepArgs, out: Path, hyperparams: Path, seed: int) -> training.Args:

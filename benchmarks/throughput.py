@@ -10,6 +10,8 @@ Rows (medians of several repeats, each reference measured in the same process, i
   1024 and 4096 envs vs gymnasium's native ``CartPole-v1`` vector env at the same sizes, env-steps/s;
 * the tracking vector env (``UBVMS-Track-v0``, default reference and look-ahead) at 4096 envs vs the
   station's at 4096 envs, env-steps/s;
+* ``rgb_array`` frames/s of the station and the track env (a step and a frame each; the timing the
+  renderer's tests used to assert, moved here);
 * the step kernel alone at 4096 envs in its serial, adaptive (the vector env's) and ``prange`` builds
   (diagnostic);
 * JIT cost: first import + first step in a fresh subprocess on a warm numba cache, s, and the
@@ -212,6 +214,30 @@ def measure_track_vector_env(opts: Options) -> list[Row]:
     station's measured alongside it (the reference's cost per env-step is the difference)."""
     label = "track vector env (UBVMS-Track-v0), 4096 envs"
     return [_vector_row(opts, "track_vector_env_4096", label, "UBVMS-Track-v0", ENV_ID, 4096)]
+
+
+def measure_render(opts: Options) -> list[Row]:
+    """``rgb_array`` frames/s (a step and a frame each) of the station and the track env."""
+    rows = []
+    for env_id, key in ((ENV_ID, "render_station"), ("UBVMS-Track-v0", "render_track")):
+        env = gym.make(env_id, render_mode="rgb_array")
+        env.reset(seed=0)
+        env.render()
+        action = env.action_space.sample()
+        k = [0]
+
+        def chunk(env: Any = env, action: Any = action, k: list[int] = k) -> int:
+            _, _, term, trunc, _ = env.step(action)
+            env.render()
+            if term or trunc:
+                env.reset()
+            return 1
+
+        xs = [_rate(chunk, opts.seconds) for _ in range(opts.repeats)]
+        rows.append(Row(key=key, label=f"rgb_array step + frame, {env_id}", value=statistics.median(xs),
+                        unit="frames/s", samples=xs))  # fmt: skip
+        env.close()
+    return rows
 
 
 _START_PROBE = """
@@ -467,6 +493,7 @@ MEASUREMENTS: list[Callable[[Options], list[Row]]] = [
     measure_single_env,
     measure_vector_env,
     measure_track_vector_env,
+    measure_render,
     measure_kernel_builds,
     measure_jit_cost,
     measure_cold_start,

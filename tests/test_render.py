@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import math
 import sys
-import time
 
 import gymnasium as gym
 import numpy as np
@@ -101,18 +100,6 @@ def test_reset_clears_trail_so_first_frame_repeats():
         env.render()
     env.reset(seed=3)
     assert np.array_equal(env.render(), first)
-    env.close()
-
-
-def test_rgb_array_render_is_fast():
-    env = _env(disturbances=None)
-    env.reset(seed=0)
-    env.render()
-    t0 = time.perf_counter()
-    for _ in range(20):
-        env.step(FLAP)
-        env.render()
-    assert (time.perf_counter() - t0) / 20 < 0.05  # ~5 ms on a laptop core
     env.close()
 
 
