@@ -13,6 +13,16 @@ import yaml
 ROOT = Path(__file__).resolve().parents[1]
 
 
+def shipped_env_id(folder: Path, name: str) -> str:
+    """The base env id of the task the shipped model ``name``'s card was trained on."""
+    import json
+
+    from agents.cards import task_of
+
+    card = json.loads((folder / f"{name}.json").read_text())
+    return "UBVMS-Track-v0" if task_of(card) == "track" else "UBVMS-Station-v0"
+
+
 def shipped_one_seed_each(folder: Path) -> tuple[str, ...]:
     """The lowest training seed's model name of each configuration shipped in ``folder`` (sorted):
     tests of every shipped configuration, new ones included, without a hand-kept list."""

@@ -5,10 +5,11 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+import gymnasium as gym
 import numpy as np
 import pytest
 import torch
-from conftest import shipped_one_seed_each
+from conftest import shipped_env_id, shipped_one_seed_each
 
 from agents import load_policy
 from agents.forward import NumpyActor
@@ -51,9 +52,8 @@ def test_every_card_activation_matches_torch(algo: str, activation: str | None) 
 @pytest.mark.parametrize("name", SHIPPED)
 def test_a_rows_action_does_not_depend_on_its_batch(name: str) -> None:
     policy = load_policy(PRETRAINED / f"{name}.pt")
-    from ubvms_gym.sim.kernel import OBS_DIM
-
-    obs = np.random.default_rng(2).normal(0.0, 1.0, size=(64, OBS_DIM)).astype(np.float32)
+    obs_dim = gym.make(shipped_env_id(PRETRAINED, name)).observation_space.shape[0]  # 15, or the track's 30
+    obs = np.random.default_rng(2).normal(0.0, 1.0, size=(64, obs_dim)).astype(np.float32)
     batch, _ = policy.predict(obs, episode_start=np.ones(64, dtype=bool))
     for i in (0, 17, 63):
         single = load_policy(PRETRAINED / f"{name}.pt")  # a fresh expert state for the residuals
