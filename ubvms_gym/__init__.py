@@ -1,6 +1,7 @@
 """ubvms-gym: the seed's underwater biomimetic vehicle-manipulator system as a Gymnasium env.
 
-``import ubvms_gym`` registers ``UBVMS-Station-v0``, ``UBVMS-Track-v0`` (trajectory tracking) and
+``import ubvms_gym`` registers ``UBVMS-Station-v0``, ``UBVMS-Track-v0`` (trajectory tracking),
+``UBVMS-Intervention-v0`` (station keeping while the arm reaches) and
 one id per shipped scenario, ``UBVMS-Station-<scenario>-v0`` or ``UBVMS-Track-<scenario>-v0``
 (``SCENARIO_ENV_IDS``), each with a native vector env through
 ``vector_entry_point``. Importing loads the compiled kernel from numba's cache (compiling it on
@@ -8,7 +9,7 @@ the very first run after install).
 """
 
 from ubvms_gym import _compat
-from ubvms_gym.envs.registration import ENV_ID, TRACK_ENV_ID, register_envs, scenario_env_id
+from ubvms_gym.envs.registration import ENV_ID, INTERVENTION_ENV_ID, TRACK_ENV_ID, register_envs, scenario_env_id
 
 _compat.install()
 
@@ -17,4 +18,4 @@ __version__ = "0.1.0"
 #: Shipped scenario name -> its registered env id, e.g. ``"paper_s1" -> "UBVMS-Station-paper_s1-v0"``.
 SCENARIO_ENV_IDS: dict[str, str] = register_envs()
 
-__all__ = ["ENV_ID", "SCENARIO_ENV_IDS", "TRACK_ENV_ID", "__version__", "scenario_env_id"]
+__all__ = ["ENV_ID", "INTERVENTION_ENV_ID", "SCENARIO_ENV_IDS", "TRACK_ENV_ID", "__version__", "scenario_env_id"]

@@ -1,5 +1,5 @@
-"""The env ids ``import ubvms_gym`` registers: ``UBVMS-Station-v0``, ``UBVMS-Track-v0`` and one per
-shipped scenario.
+"""The env ids ``import ubvms_gym`` registers: ``UBVMS-Station-v0``, ``UBVMS-Track-v0``,
+``UBVMS-Intervention-v0`` and one per shipped scenario.
 
 A scenario's id is ``UBVMS-Station-<scenario>-v0`` (e.g. ``UBVMS-Station-paper_s1-v0``), or
 ``UBVMS-Track-<scenario>-v0`` for a track scenario: the task with ``kwargs={"scenario": name}``, so ``gym.make(scenario_env_id(name))`` gives the
@@ -21,10 +21,16 @@ ENV_ID = "UBVMS-Station-v0"
 ENTRY_POINT = "ubvms_gym.envs.station:UBVMSStationEnv"
 VECTOR_ENTRY_POINT = "ubvms_gym.envs.vector:UBVMSStationVectorEnv"
 TRACK_ENV_ID = "UBVMS-Track-v0"
+INTERVENTION_ENV_ID = "UBVMS-Intervention-v0"
 #: (entry point, vector entry point, id prefix) per task.
 _ENTRY_POINTS: dict[str, tuple[str, str, str]] = {
     "station": (ENTRY_POINT, VECTOR_ENTRY_POINT, "UBVMS-Station"),
     "track": ("ubvms_gym.envs.track:UBVMSTrackEnv", "ubvms_gym.envs.vector:UBVMSTrackVectorEnv", "UBVMS-Track"),
+    "intervention": (
+        "ubvms_gym.envs.intervention:UBVMSInterventionEnv",
+        "ubvms_gym.envs.vector:UBVMSInterventionVectorEnv",
+        "UBVMS-Intervention",
+    ),
 }
 # libyaml reads the 14 files in about 3 ms where the pure-Python loader takes about 20 ms.
 _LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
@@ -71,10 +77,11 @@ def _register(env_id: str, max_episode_steps: int, task: str = "station", **kwar
 
 
 def register_envs() -> dict[str, str]:
-    """Register ``ENV_ID``, ``TRACK_ENV_ID`` and every shipped scenario's id (once each); return
+    """Register ``ENV_ID``, ``TRACK_ENV_ID``, ``INTERVENTION_ENV_ID`` and every shipped scenario's id (once each); return
     {scenario: env id}."""
     _register(ENV_ID, DEFAULT_MAX_EPISODE_STEPS)
     _register(TRACK_ENV_ID, DEFAULT_MAX_EPISODE_STEPS, task="track")
+    _register(INTERVENTION_ENV_ID, DEFAULT_MAX_EPISODE_STEPS, task="intervention")
     ids = {name: scenario_env_id(name) for name in scenarios.available()}
     for name, env_id in ids.items():
         if env_id not in registry:

@@ -182,3 +182,17 @@ class UBVMSTrackVectorEnv(UBVMSStationVectorEnv):
     ``num_envs``, ``max_episode_steps``, ``threads``)."""
 
     TASK: ClassVar[str] = "track"
+
+
+class UBVMSInterventionVectorEnv(UBVMSStationVectorEnv):
+    """Batched ``UBVMS-Intervention-v0`` (the keywords of
+    ``ubvms_gym.envs.intervention.UBVMSInterventionEnv``, plus ``num_envs``, ``max_episode_steps``,
+    ``threads``); info adds ``arm_wrench`` (num_envs, 3) and ``system_com`` (num_envs, 2)."""
+
+    TASK: ClassVar[str] = "intervention"
+
+    def _info(self) -> dict[str, Any]:
+        info = super()._info()
+        info["arm_wrench"] = self.sim.info_arm.copy()
+        info["system_com"] = self.sim.info_com.copy()
+        return info

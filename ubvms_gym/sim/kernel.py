@@ -16,13 +16,16 @@ Data, as gymnax separates EnvState from EnvParams (n envs, nd disturbances):
                    (n, 9) this episode's plant; ``dval`` (n, nd, 6) drawn disturbance slots;
                    ``dstate`` (n, nd) process values; ``rng`` (n,) uint64 streams; ``dactive``
                    (n, nd) bool, which disturbances exist this episode; ``ref`` (n, N_REF_SLOTS)
-                   the episode's reference trajectory (track task; ``ubvms_gym.sim.paths``).
+                   the episode's reference trajectory (track task; ``ubvms_gym.sim.paths``); ``arm``
+                   (n, row) the arm's schedule (intervention task; ``ubvms_gym.sim.manipulation``).
     ``EnvParams``  the task, read only: ``cfg`` (N_CFG,) (indices ``C_*``), flipper constants,
                    allocation ``b`` (3, 4) and ``b_pinv`` (4, 3), wrench capacity, pose draw bounds,
                    nominal plant, disturbance codes, draw bounds and activation probabilities; the
-                   reference's codes (kind -1 for the station task), draw bounds and look-ahead times.
+                   reference's codes (kind -1 for the station task), draw bounds and look-ahead times;
+                   the arm schedule's codes (reaches, -1 for the other tasks), draw bounds and arm row.
     ``StepOutput`` what a step reports: observation (n, 15) float32 (track: (n, obs_dim)), reward, terminated,
-                   truncated, diverged, info arrays and the per-env ``status``.
+                   truncated, diverged, info arrays and the per-env ``status``; intervention:
+                   the step-mean arm wrench and the system's centre of mass.
 The entry points take the three as plain tuples in field order (``tuple(env_state)``): numba's
 dispatcher types a plain tuple in C but a NamedTuple in Python, 2 us more per call (a fifth of a
 single-env step). Inside, they are NamedTuples again, and ``step_rows`` reads their fields by name.
@@ -32,7 +35,9 @@ Stages, one small compiled function each, run by ``step_rows`` over a block of `
 ``advance_processes`` (the stochastic disturbances), ``load_lanes`` and ``stage_disturbances`` (the
 block's scratch), ``integrate`` (RK4 over the block), ``flipper_power`` (the step-mean flapping
 power), ``advance_state``, ``reference_targets`` (track task: the target is the reference at the
-step's end), ``step_wrench``, ``reward_and_termination``, ``observe``, ``write_info``.
+step's end), ``step_wrench``, ``reward_and_termination``, ``observe``, ``write_info``; the
+intervention task adds ``load_arm_lanes`` (the payload grasp and the reaches a step can see) and
+``observe_arm``, and integrates in the arm's specialisation of ``_integrate_block``.
 
 How it is fast. Per block, the preparing stages write each stepped env into a structure-of-arrays
 scratch ``lane[field * LANES + env]`` (and the plant disturbances at the RK4 stage times into
@@ -75,7 +80,14 @@ from ubvms_gym.sim.disturbances import (
     add_disturbance,
     disturbance_value,
 )
+from ubvms_gym.sim.arm import (
+    A_KD1, A_KD2, A_KD3, A_L1, A_L2, A_L3, A_M1, A_M2, A_M3, A_MA1, A_MA2, A_MA3, A_MX, A_MY,
+    A_S1, A_S2, A_S3, A_VMASS, arm_accel_terms, arm_terms, solve_sym3, system_com_terms,
+)  # fmt: skip
 from ubvms_gym.sim.flippers import action_to_flipper_params, allocate_terms, invert_flipper
+from ubvms_gym.sim.manipulation import (
+    H_HELD, H_KDP, H_MP, H_PICK, H_PMASS, draw_schedule, joints_at, n_uniforms, reach_lanes,
+)  # fmt: skip
 from ubvms_gym.sim.paths import N_UNIFORMS, draw_reference, reference_at
 from ubvms_gym.sim.physics import (
     TWO_PI,
@@ -97,6 +109,8 @@ N_STATE = 19
 OBS_DIM = 15  # the station task's; the track task's is ``TaskConfig.obs_dim``
 # Track observation columns: reference rate (3) and acceleration (3), earth frame; 3 per look-ahead.
 O_RATE, O_ACC, O_LOOK = 15, 18, 21
+# Intervention observation columns: q1-q3, q1'-q3' and the reach target q1-q3 (rad, rad/s, rad).
+O_ARM = 15
 
 # cfg indices
 C_DT, C_NSUB, C_MODE, C_MODEL = 0, 1, 2, 3
@@ -130,6 +144,11 @@ F_EFFORT, F_RATE = 56, 57  # the reward's effort |tau_n|^2 and rate |tau_n - tau
 F_POWER = 58  # 4: step-mean flapping power of each flipper (W)
 F_SIN0 = 62  # 4: sin(Phi + phi) at the step start (F_SIN holds it at the end after the integration)
 N_FIELDS = 66
+# The intervention task's further fields (``load_arm_lanes``): the step's start time, the 13 scalars
+# of the reaches it can see (``manipulation.reach_lanes``), m6, the held payload's inertia and drag
+# factor, and the step-mean arm wrench accumulators (3).
+F_AT, F_AQ, F_AM6, F_APM, F_AKDP, F_AW = 66, 67, 80, 81, 82, 83
+N_FIELDS_ARM = 86
 # Stage table ``tab[(stage * 6 + c) * LANES + env]``: kinematic d (c = 0-2) and matched wrench (3-5)
 # at the 2 n_sub + 1 RK4 stage times (stage 0 only when no disturbance varies within a step).
 # Constants ``kc``: substep, thrust-model constants, weight of an end point, B row by row.
@@ -154,6 +173,7 @@ class EnvState(NamedTuple):
     rng: np.ndarray  # (n,) uint64: splitmix64 stream states
     dactive: np.ndarray  # (n, nd) bool: whether each disturbance exists this episode (its ``p`` draw)
     ref: np.ndarray  # (n, N_REF_SLOTS) float64: the episode's reference row (track task; unused otherwise)
+    arm: np.ndarray  # (n, manipulation.row_size) float64: the arm's schedule (intervention task; else unused)
 
 
 class EnvParams(NamedTuple):
@@ -175,6 +195,10 @@ class EnvParams(NamedTuple):
     rlo: np.ndarray  # (paths.N_FIELDS,) float64: reference draw bounds, low
     rhi: np.ndarray  # (paths.N_FIELDS,) float64: high
     look: np.ndarray  # (nl,) float64: look-ahead times of the track observation, s
+    acodes: np.ndarray  # (2,) int64: reaches per episode (-1: no arm, the other tasks), payload drawn 0/1
+    alo: np.ndarray  # (manipulation.N_DRAW,) float64: the schedule's draw bounds, low
+    ahi: np.ndarray  # (manipulation.N_DRAW,) float64: high
+    arow: np.ndarray  # (arm.N_ARM,) float64: the arm's ArmParams.as_array row, without a payload
 
 
 class StepOutput(NamedTuple):
@@ -191,6 +215,8 @@ class StepOutput(NamedTuple):
     info_f: np.ndarray  # (n, 4): the step-mean thrust of each flipper, N
     info_p: np.ndarray  # (n, 4): the step-mean flapping power of each flipper, W
     status: np.ndarray  # (n,) int64: OK or BAD_ACTION
+    info_arm: np.ndarray  # (n, 3): intervention: the step-mean arm wrench on the vehicle, body, N, N, N m
+    info_com: np.ndarray  # (n, 2): intervention: the system's centre of mass at the step's end, earth, m
 
 
 class StepConstants(NamedTuple):
@@ -279,6 +305,8 @@ def reset_env(i, es, ep, out):
         cmd[i, j] = 0.0
     if ep.rcodes[0] >= 0:
         _reset_reference(i, state, target, es.ref, rng, ep.rcodes, ep.rlo, ep.rhi)
+    if ep.acodes[0] >= 0:
+        _reset_schedule(i, es.arm, rng, ep.acodes, ep.alo, ep.ahi)
     info_tau, info_f, info_p = out.info_tau, out.info_f, out.info_p
     for j in range(3):
         info_tau[i, j] = 0.0
@@ -301,6 +329,16 @@ def _reset_reference(i, state, target, ref, rng, rcodes, rlo, rhi):
     state[i, 1] += y
     state[i, 2] = wrap_angle(state[i, 2] + psi)
     target[i, 0], target[i, 1], target[i, 2] = x, y, wrap_angle(psi)
+
+
+@njit(cache=True)
+def _reset_schedule(i, arm, rng, acodes, alo, ahi):
+    """Intervention task: draw env i's arm schedule (``manipulation.n_uniforms`` uniforms, after every
+    other draw of the reset, so the station task's streams are unchanged)."""
+    u = np.empty(n_uniforms(acodes))
+    for j in range(u.shape[0]):
+        u[j] = rng_uniform(rng, i)
+    draw_schedule(acodes, alo, ahi, u, arm, i)
 
 
 @njit(cache=True)
@@ -389,6 +427,57 @@ def load_lanes(b0, b1, skip, model, dt, state, plant, cmd, fp, lane):
 
 
 @njit(cache=True)
+def grasp(u, v, r, m1, m2, m6, q, mp, arow):
+    """``nu`` (m/s, m/s, rad/s) just after the gripper takes a payload of inertia ``mp`` (kg) at rest in
+    the water, with the joints ``q`` (the 9 of ``manipulation.joints_at``): the system's momentum
+    about the body origin is conserved, ``(M0 + dM+) nu+ + g+ = (M0 + dM-) nu- + g-``."""
+    a = arow
+    before = arm_terms(u, v, r, q[0], q[1], q[2], q[3], q[4], q[5], 0.0, 0.0, 0.0, a[A_MX], a[A_MY], a[A_L1],
+                       a[A_L2], a[A_L3], a[A_M1], a[A_M2], a[A_M3], a[A_MA1], a[A_MA2], a[A_MA3], a[A_KD1],
+                       a[A_KD2], a[A_KD3], 0.0, 0.0, a[A_S1], a[A_S2], a[A_S3])  # fmt: skip
+    # At nu = 0 the payload's momentum terms are g+ alone, and dM+ is nu-independent.
+    after = arm_terms(0.0, 0.0, 0.0, q[0], q[1], q[2], q[3], q[4], q[5], 0.0, 0.0, 0.0, a[A_MX], a[A_MY],
+                      a[A_L1], a[A_L2], a[A_L3], a[A_M1], a[A_M2], a[A_M3], a[A_MA1], a[A_MA2], a[A_MA3],
+                      a[A_KD1], a[A_KD2], a[A_KD3], mp, 0.0, a[A_S1], a[A_S2], a[A_S3])  # fmt: skip
+    b1 = m1 * u + before[6] - after[6]
+    b2 = m2 * v + before[7] - after[7]
+    b3 = m6 * r + before[8] - after[8]
+    return solve_sym3(m1 + after[0], after[1], after[2], m2 + after[3], after[4], m6 + after[5], b1, b2, b3)
+
+
+@njit(cache=True)
+def load_arm_lanes(b0, b1, skip, state, plant, arm, arow, lane):
+    """Intervention task, after ``load_lanes``: envs b0..b1-1 (not ``skip``) take a payload due at
+    this step's start (``grasp``: the lane's velocity jumps, the state's with it), and their lanes
+    get the step's start time, the two reaches it can see, m6 and the held payload's inertia and
+    drag factor; the arm wrench accumulators start at 0."""
+    L = LANES
+    q = 0
+    for i in range(b0, b1):
+        if skip[i]:
+            continue
+        t = state[i, S_T]
+        r = reach_lanes(arm, i, arow, t)
+        if arm[i, H_HELD] == 0.0 and t >= arm[i, H_PICK]:
+            jq = joints_at(t, r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7], r[8], r[9], r[10], r[11], r[12])
+            u, v, w = grasp(state[i, 3], state[i, 4], state[i, 5], plant[i, 0], plant[i, 1], plant[i, 2], jq,
+                            arm[i, H_MP], arow)  # fmt: skip
+            state[i, 3], state[i, 4], state[i, 5] = u, v, w
+            lane[F_U * L + q], lane[F_V * L + q], lane[F_R * L + q] = u, v, w
+            arm[i, H_HELD] = 1.0
+        for j in range(13):
+            lane[(F_AQ + j) * L + q] = r[j]
+        lane[F_AT * L + q] = t
+        lane[F_AM6 * L + q] = plant[i, 2]
+        held = arm[i, H_HELD]
+        lane[F_APM * L + q] = held * arm[i, H_MP]
+        lane[F_AKDP * L + q] = held * arm[i, H_KDP]
+        for j in range(3):
+            lane[(F_AW + j) * L + q] = 0.0
+        q += 1
+
+
+@njit(cache=True)
 def stage_disturbances(b0, b1, skip, nstage, h, state, codes, dval, dstate, tab):
     """Plant disturbances of envs b0..b1-1 (not ``skip``) into ``tab`` (lane q of the q-th such env)
     at the stage times t, t + h/2, t + h, ... (the substeps' own clock, advanced by h per substep)."""
@@ -454,7 +543,48 @@ def _deriv(psi, u, v, r, tu, tv, tr, kx, ky, kp, m1, m2, im1, im2, im6, d1, d2, 
 
 
 @njit(cache=True)
-def _integrate_block(lane, tab, m, kc, nsub, varying, model, sqrt_alpha):
+def _deriv_arm(psi, u, v, r, tu, tv, tr, kx, ky, kp, m1, m2, m6, d1, d2, d6, q1, q2, q6, jq, ak, mp, kdp):
+    """``_deriv`` with the arm moving (``arm.arm_accel_terms``): the joints ``jq`` (9 of
+    ``manipulation.joints_at``), the arm's constants ``ak`` (``_arm_constants``), the held payload's
+    inertia ``mp`` (kg) and drag factor ``kdp`` (kg/m). Returns the 6 rates and the arm wrench (3)."""
+    s, c = sincos(psi)
+    ex, ey, er = body_to_earth_cs(c, s, u, v, r)
+    du, dv, dr, wu, wv, wr = arm_accel_terms(
+        u, v, r, tu, tv, tr, jq[0], jq[1], jq[2], jq[3], jq[4], jq[5], jq[6], jq[7], jq[8],
+        m1, m2, m6, d1, d2, d6, q1, q2, q6, ak[0], ak[1], ak[2], ak[3], ak[4], ak[5], ak[6], ak[7],
+        ak[8], ak[9], ak[10], ak[11], ak[12], ak[13], mp, kdp, ak[14], ak[15], ak[16],
+    )  # fmt: skip
+    return ex + kx, ey + ky, er + kp, du, dv, dr, wu, wv, wr
+
+
+@njit(cache=True)
+def _arm_stage_joints(lane, e, k, h):
+    """Lane e's joints (``manipulation.joints_at``, 9 each) at substep k's start, midpoint and end
+    (step start ``F_AT`` + k h, + h/2, + h), and its m6, held payload inertia and drag factor."""
+    L = LANES
+    t0 = lane[F_AT * L + e] + k * h
+    a1, a2, a3 = lane[F_AQ * L + e], lane[(F_AQ + 1) * L + e], lane[(F_AQ + 2) * L + e]
+    b1, b2, b3 = lane[(F_AQ + 3) * L + e], lane[(F_AQ + 4) * L + e], lane[(F_AQ + 5) * L + e]
+    s, dur = lane[(F_AQ + 6) * L + e], lane[(F_AQ + 7) * L + e]
+    n1, n2, n3 = lane[(F_AQ + 8) * L + e], lane[(F_AQ + 9) * L + e], lane[(F_AQ + 10) * L + e]
+    sn, dn = lane[(F_AQ + 11) * L + e], lane[(F_AQ + 12) * L + e]
+    ja = joints_at(t0, a1, a2, a3, b1, b2, b3, s, dur, n1, n2, n3, sn, dn)
+    jm = joints_at(t0 + 0.5 * h, a1, a2, a3, b1, b2, b3, s, dur, n1, n2, n3, sn, dn)
+    je = joints_at(t0 + h, a1, a2, a3, b1, b2, b3, s, dur, n1, n2, n3, sn, dn)
+    return ja, jm, je, lane[F_APM * L + e], lane[F_AKDP * L + e], lane[F_AM6 * L + e]
+
+
+@njit(cache=True, inline="always")
+def _arm_constants(a):
+    """The arm's per-task scalars of ``arm_accel_terms`` but the payload's, from an ``ArmParams`` row
+    (``arm.TERMS_SLOTS`` without ``A_MP``, ``A_KDP``): mount x, y, lengths, masses, added masses,
+    drag factors, the stowed q1-q3."""
+    return (a[A_MX], a[A_MY], a[A_L1], a[A_L2], a[A_L3], a[A_M1], a[A_M2], a[A_M3], a[A_MA1], a[A_MA2],
+            a[A_MA3], a[A_KD1], a[A_KD2], a[A_KD3], a[A_S1], a[A_S2], a[A_S3])  # fmt: skip
+
+
+@njit(cache=True)
+def _integrate_block(lane, tab, m, kc, nsub, varying, model, sqrt_alpha, arm, arow):
     # long: the hot loop of the kernel. Each lane loop must stay one loop body over the block's envs
     # with every quantity in registers, so that LLVM vectorises it; split into functions over the
     # lanes, each would reload and store the block's state through ``lane`` once more per substep.
@@ -465,10 +595,16 @@ def _integrate_block(lane, tab, m, kc, nsub, varying, model, sqrt_alpha):
     phase (sin, cos), the start phase's sine (``F_SIN0``) and the step-mean thrusts (Simpson weights over
     the substeps).
     ``model`` (0 fal, 1 flapping) and ``sqrt_alpha`` (1: fal's alpha is 0.5) are compile-time
-    literals, so each specialisation's env loops are branch-free and vectorise.
+    literals, so each specialisation's env loops are branch-free and vectorise. ``arm`` (1: the
+    intervention task, ``arow`` its arm row) is one too: its specialisation evaluates the joints at
+    the stage times from the ``F_AQ`` lanes and the coupled dynamics (``_deriv_arm``), and adds the
+    RK4-weighted step mean of the arm wrench into ``F_AW``; the others never see the branch.
     """
     literally(model)
     literally(sqrt_alpha)
+    literally(arm)
+    ak = _arm_constants(arow)
+    kw = 1.0 / (6.0 * nsub)
     h = kc[K_H]
     kf, delta, fmax, slope, lim = kc[K_KF], kc[K_DELTA], kc[K_FMAX], kc[K_SLOPE], kc[K_LIM]
     alpha = 0.5 if sqrt_alpha == 1 else kc[K_ALPHA]
@@ -559,22 +695,44 @@ def _integrate_block(lane, tab, m, kc, nsub, varying, model, sqrt_alpha):
             lane[F_COS * L + e], lane[(F_COS + 1) * L + e], lane[(F_COS + 2) * L + e], lane[(F_COS + 3) * L + e] = c0, c1, c2, c3  # fmt: skip
             # RK4 on (eta, nu); the midpoint wrench serves stages 2 and 3.
             kxm, kym, kpm = tab[o1 + e], tab[o1 + L + e], tab[o1 + 2 * L + e]
-            ka1, ka2, ka3, ka4, ka5, ka6 = _deriv(
-                psi, u, v, r, lane[F_TU * L + e], lane[F_TV * L + e], lane[F_TR * L + e],
-                tab[o0 + e], tab[o0 + L + e], tab[o0 + 2 * L + e], m1, m2, im1, im2, im6, d1, d2, d6, q1, q2, q6,
-            )  # fmt: skip
-            kb1, kb2, kb3, kb4, kb5, kb6 = _deriv(
-                psi + hh * ka3, u + hh * ka4, v + hh * ka5, r + hh * ka6, tum, tvm, trm, kxm, kym, kpm,
-                m1, m2, im1, im2, im6, d1, d2, d6, q1, q2, q6,
-            )  # fmt: skip
-            kc1, kc2, kc3, kc4, kc5, kc6 = _deriv(
-                psi + hh * kb3, u + hh * kb4, v + hh * kb5, r + hh * kb6, tum, tvm, trm, kxm, kym, kpm,
-                m1, m2, im1, im2, im6, d1, d2, d6, q1, q2, q6,
-            )  # fmt: skip
-            kd1, kd2, kd3, kd4, kd5, kd6 = _deriv(
-                psi + h * kc3, u + h * kc4, v + h * kc5, r + h * kc6, tu1, tv1, tr1,
-                tab[o2 + e], tab[o2 + L + e], tab[o2 + 2 * L + e], m1, m2, im1, im2, im6, d1, d2, d6, q1, q2, q6,
-            )  # fmt: skip
+            if arm == 1:
+                ja, jm, je, mp, kdp, m6 = _arm_stage_joints(lane, e, k, h)
+                ka1, ka2, ka3, ka4, ka5, ka6, wa1, wa2, wa3 = _deriv_arm(
+                    psi, u, v, r, lane[F_TU * L + e], lane[F_TV * L + e], lane[F_TR * L + e],
+                    tab[o0 + e], tab[o0 + L + e], tab[o0 + 2 * L + e], m1, m2, m6, d1, d2, d6, q1, q2, q6, ja, ak, mp, kdp,
+                )  # fmt: skip
+                kb1, kb2, kb3, kb4, kb5, kb6, wb1, wb2, wb3 = _deriv_arm(
+                    psi + hh * ka3, u + hh * ka4, v + hh * ka5, r + hh * ka6, tum, tvm, trm, kxm, kym, kpm,
+                    m1, m2, m6, d1, d2, d6, q1, q2, q6, jm, ak, mp, kdp,
+                )  # fmt: skip
+                kc1, kc2, kc3, kc4, kc5, kc6, wc1, wc2, wc3 = _deriv_arm(
+                    psi + hh * kb3, u + hh * kb4, v + hh * kb5, r + hh * kb6, tum, tvm, trm, kxm, kym, kpm,
+                    m1, m2, m6, d1, d2, d6, q1, q2, q6, jm, ak, mp, kdp,
+                )  # fmt: skip
+                kd1, kd2, kd3, kd4, kd5, kd6, wd1, wd2, wd3 = _deriv_arm(
+                    psi + h * kc3, u + h * kc4, v + h * kc5, r + h * kc6, tu1, tv1, tr1,
+                    tab[o2 + e], tab[o2 + L + e], tab[o2 + 2 * L + e], m1, m2, m6, d1, d2, d6, q1, q2, q6, je, ak, mp, kdp,
+                )  # fmt: skip
+                lane[F_AW * L + e] += kw * (wa1 + 2.0 * wb1 + 2.0 * wc1 + wd1)
+                lane[(F_AW + 1) * L + e] += kw * (wa2 + 2.0 * wb2 + 2.0 * wc2 + wd2)
+                lane[(F_AW + 2) * L + e] += kw * (wa3 + 2.0 * wb3 + 2.0 * wc3 + wd3)
+            else:
+                ka1, ka2, ka3, ka4, ka5, ka6 = _deriv(
+                    psi, u, v, r, lane[F_TU * L + e], lane[F_TV * L + e], lane[F_TR * L + e],
+                    tab[o0 + e], tab[o0 + L + e], tab[o0 + 2 * L + e], m1, m2, im1, im2, im6, d1, d2, d6, q1, q2, q6,
+                )  # fmt: skip
+                kb1, kb2, kb3, kb4, kb5, kb6 = _deriv(
+                    psi + hh * ka3, u + hh * ka4, v + hh * ka5, r + hh * ka6, tum, tvm, trm, kxm, kym, kpm,
+                    m1, m2, im1, im2, im6, d1, d2, d6, q1, q2, q6,
+                )  # fmt: skip
+                kc1, kc2, kc3, kc4, kc5, kc6 = _deriv(
+                    psi + hh * kb3, u + hh * kb4, v + hh * kb5, r + hh * kb6, tum, tvm, trm, kxm, kym, kpm,
+                    m1, m2, im1, im2, im6, d1, d2, d6, q1, q2, q6,
+                )  # fmt: skip
+                kd1, kd2, kd3, kd4, kd5, kd6 = _deriv(
+                    psi + h * kc3, u + h * kc4, v + h * kc5, r + h * kc6, tu1, tv1, tr1,
+                    tab[o2 + e], tab[o2 + L + e], tab[o2 + 2 * L + e], m1, m2, im1, im2, im6, d1, d2, d6, q1, q2, q6,
+                )  # fmt: skip
             lane[F_X * L + e] = x + k6 * (ka1 + 2.0 * kb1 + 2.0 * kc1 + kd1)
             lane[F_Y * L + e] = y + k6 * (ka2 + 2.0 * kb2 + 2.0 * kc2 + kd2)
             lane[F_PSI * L + e] = psi + k6 * (ka3 + 2.0 * kb3 + 2.0 * kc3 + kd3)
@@ -630,15 +788,23 @@ def integration_constants(fp, b, c):
 
 
 @njit(cache=True)
-def integrate(lane, tab, m, kc, c, alpha):
-    """Advance the block's m envs by one control period, in the specialisation for the thrust model."""
+def integrate(lane, tab, m, kc, c, alpha, arm, arow):
+    """Advance the block's m envs by one control period, in the specialisation for the thrust model
+    and, with ``arm`` (a bool: the intervention task), for the arm (``arow`` its row)."""
     if m > 0:
-        if c.model == 1:
-            _integrate_block(lane, tab, m, kc, c.nsub, c.varying, 1, 0)
+        if arm:
+            if c.model == 1:
+                _integrate_block(lane, tab, m, kc, c.nsub, c.varying, 1, 0, 1, arow)
+            elif alpha == 0.5:
+                _integrate_block(lane, tab, m, kc, c.nsub, c.varying, 0, 1, 1, arow)
+            else:
+                _integrate_block(lane, tab, m, kc, c.nsub, c.varying, 0, 0, 1, arow)
+        elif c.model == 1:
+            _integrate_block(lane, tab, m, kc, c.nsub, c.varying, 1, 0, 0, arow)
         elif alpha == 0.5:
-            _integrate_block(lane, tab, m, kc, c.nsub, c.varying, 0, 1)
+            _integrate_block(lane, tab, m, kc, c.nsub, c.varying, 0, 1, 0, arow)
         else:
-            _integrate_block(lane, tab, m, kc, c.nsub, c.varying, 0, 0)
+            _integrate_block(lane, tab, m, kc, c.nsub, c.varying, 0, 0, 0, arow)
 
 
 @njit(cache=True)
@@ -838,6 +1004,33 @@ def write_info(b0, b1, state, target, codes, dval, dstate, info_err, info_d):
         info_d[i, 2] = kp
 
 
+@njit(cache=True)
+def observe_arm(b0, b1, skip, diverged, lane, state, arm, arow, obs, info_arm, info_com):
+    """Intervention task, last: envs b0..b1-1's observation columns from ``O_ARM`` (q1-q3, their
+    rates, the current reach target; ``manipulation.reach_lanes``) at their time, the step-mean arm
+    wrench (``F_AW``; 0 after a reset or a divergence) and the system's centre of mass (earth, m)."""
+    q = -1
+    for i in range(b0, b1):
+        stepped = not skip[i]
+        if stepped:
+            q += 1
+        t = state[i, S_T]
+        r = reach_lanes(arm, i, arow, t)
+        jq = joints_at(t, r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7], r[8], r[9], r[10], r[11], r[12])
+        for j in range(6):
+            obs[i, O_ARM + j] = jq[j]
+        obs[i, O_ARM + 6], obs[i, O_ARM + 7], obs[i, O_ARM + 8] = r[13], r[14], r[15]
+        for j in range(3):
+            info_arm[i, j] = lane[(F_AW + j) * LANES + q] if stepped and not diverged[i] else 0.0
+        pm = arm[i, H_PMASS] * arm[i, H_HELD]
+        cx, cy = system_com_terms(
+            state[i, 0], state[i, 1], state[i, 2], jq[0], jq[1], jq[2], arow[A_MX], arow[A_MY], arow[A_L1],
+            arow[A_L2], arow[A_L3], arow[A_M1], arow[A_M2], arow[A_M3], pm, arow[A_VMASS], arow[A_S1],
+            arow[A_S2], arow[A_S3],
+        )  # fmt: skip
+        info_com[i, 0], info_com[i, 1] = cx, cy
+
+
 # ----------------------------------------------------------------------------------------------
 # The step.
 
@@ -892,13 +1085,15 @@ def step_rows(lo, hi, check, actions, reset_mask, es, ep, out):
     state, target, cmd, plant, dval, dstate, rng = es.state, es.target, es.cmd, es.plant, es.dval, es.dstate, es.rng
     cfg, fp, b, b_pinv, cap, codes = ep.cfg, ep.fp, ep.b, ep.b_pinv, ep.cap, ep.codes
     ref, rcodes, look = es.ref, ep.rcodes, ep.look
+    sched, arow = es.arm, ep.arow
+    arm = ep.acodes[0] >= 0
     term, trunc, diverged, rew = out.term, out.trunc, out.diverged, out.rew
     if check and not check_actions(lo, hi, actions, reset_mask, out.status):
         return
     c = step_constants(cfg, codes)
     kc = integration_constants(fp, b, c)
     # Thread-local scratch (every field of a used lane is written before it is read).
-    lane = np.empty(N_FIELDS * LANES)
+    lane = np.empty((N_FIELDS_ARM if arm else N_FIELDS) * LANES)
     tab = np.empty(c.nstage * 6 * LANES)
     gm_memo = np.full((codes.shape[0], 3), np.nan)
     for b0 in range(lo, hi, LANES):
@@ -910,8 +1105,10 @@ def step_rows(lo, hi, check, actions, reset_mask, es, ep, out):
         flipper_commands(b0, b1, reset_mask, actions, c.mode, c.model, fp, cap, b_pinv, cmd)
         advance_processes(b0, b1, reset_mask, c.dt, codes, dval, dstate, rng, gm_memo)
         m = load_lanes(b0, b1, reset_mask, c.model, c.dt, state, plant, cmd, fp, lane)
+        if arm:
+            load_arm_lanes(b0, b1, reset_mask, state, plant, sched, arow, lane)
         stage_disturbances(b0, b1, reset_mask, c.nstage, c.h, state, codes, dval, dstate, tab)
-        integrate(lane, tab, m, kc, c, fp[1])
+        integrate(lane, tab, m, kc, c, fp[1], arm, arow)
         flipper_power(lane, m, c.dt, fp[10])
         advance_state(b0, b1, reset_mask, c.dt, c.vb, lane, state, cmd, diverged)
         reference_targets(b0, b1, rcodes, ref, state, target, out.obs)
@@ -919,6 +1116,8 @@ def step_rows(lo, hi, check, actions, reset_mask, es, ep, out):
         reward_and_termination(b0, b1, reset_mask, c, cfg, lane, state, target, diverged, term, trunc, rew)
         observe(b0, b1, state, target, codes, dval, dstate, out.obs, rcodes, ref, look)
         write_info(b0, b1, state, target, codes, dval, dstate, out.info_err, out.info_d)
+        if arm:
+            observe_arm(b0, b1, reset_mask, diverged, lane, state, sched, arow, out.obs, out.info_arm, out.info_com)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -1029,7 +1228,7 @@ class AdaptiveStepBatch:
             self._builds[0](actions, reset_mask, state, params, out)
             return
         task = EnvParams._make(params)
-        key = (n, task.cfg[C_NSUB], task.cfg[C_MODEL], task.codes.shape[0])
+        key = (n, task.cfg[C_NSUB], task.cfg[C_MODEL], task.codes.shape[0], task.acodes[0] >= 0)
         tuner = self._tuners.setdefault(key, _Tuner())
         which = tuner.pick()
         if which == 1 and not self._threaded_used:

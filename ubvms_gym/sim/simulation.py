@@ -13,9 +13,13 @@ import numpy as np
 from ubvms_gym.sim import kernel as K
 from ubvms_gym.sim.disturbances import IMPULSE, N_SLOTS, STEP, activation_probabilities, compile_specs
 from ubvms_gym.sim.flippers import pseudo_inverse
+from ubvms_gym.sim.manipulation import N_DRAW, ManipulatorSpec, compile_manipulator, row_size
 from ubvms_gym.sim.params import THRUST_MODELS, PlantParams
 from ubvms_gym.sim.paths import N_FIELDS, N_REF_SLOTS, compile_reference
 from ubvms_gym.sim.task import ACTION_MODES, POSITION_BOUND, VELOCITY_BOUND, TaskConfig
+
+
+_NO_ARM = ManipulatorSpec()
 
 
 def seed_stream(generator: np.random.Generator) -> np.uint64:
@@ -70,6 +74,7 @@ class Simulation:
         self.rng = np.zeros(n, dtype=np.uint64)
         self.dactive = np.ones((n, nd), dtype=np.bool_)
         self._track_arrays(config, n)
+        self._arm_arrays(config, n)
         self.obs = np.zeros((n, config.obs_dim), dtype=np.float32)
         self.rew = np.zeros(n)
         self.term = np.zeros(n, dtype=np.bool_)
@@ -81,6 +86,8 @@ class Simulation:
         self.info_f = np.zeros((n, 4))
         self.info_p = np.zeros((n, 4))
         self.status = np.zeros(n, dtype=np.int64)
+        self.info_arm = np.zeros((n, 3))
+        self.info_com = np.zeros((n, 2))
         #: The kernel's structures, over the same arrays as the attributes above (which stay the
         #: way to read and write them in place).
         self.env_state = K.EnvState(**{f: getattr(self, f) for f in K.EnvState._fields})
@@ -105,6 +112,18 @@ class Simulation:
             self.rlo, self.rhi = np.zeros(N_FIELDS), np.zeros(N_FIELDS)
             self.look = np.zeros(0)
             self.ref = np.zeros((n, 1))
+
+    def _arm_arrays(self, config: TaskConfig, n: int) -> None:
+        """The arm schedule's kernel arrays (intervention task): codes, draw bounds, the arm row and
+        the per-env rows; the other tasks: reaches -1 and a one-column row nobody reads."""
+        if config.task == "intervention":
+            self.acodes, self.alo, self.ahi, self.arow = compile_manipulator(config.manipulator)
+            self.arm = np.zeros((n, row_size(config.manipulator.reaches)))
+        else:
+            self.acodes = np.array([-1, 0], dtype=np.int64)
+            self.alo, self.ahi = np.zeros(N_DRAW), np.zeros(N_DRAW)
+            self.arow = compile_manipulator(_NO_ARM)[3]
+            self.arm = np.zeros((n, 1))
 
     def _call(self, actions: np.ndarray, reset_mask: np.ndarray) -> None:
         self._kernel(actions, reset_mask, *self._args)

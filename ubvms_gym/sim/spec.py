@@ -14,12 +14,14 @@ from typing_extensions import Self
 
 from ubvms_gym.sim.disturbances import MAX_ABS_VALUE, Specs, Value, parse_specs
 from ubvms_gym.sim.params import NOMINAL_FLIPPERS, NOMINAL_PLANT, THRUST_MODELS, PlantParams
+from ubvms_gym.sim.manipulation import ManipulatorSpec
 from ubvms_gym.sim.paths import ReferenceSpec, parse_reference
 from ubvms_gym.validation import Integer, Model, Number
 
 ACTION_MODES: tuple[str, ...] = ("flipper", "wrench")
-#: The tasks: ``station`` (``UBVMS-Station-v0``, a fixed target) and ``track`` (``UBVMS-Track-v0``).
-TASKS: tuple[str, ...] = ("station", "track")
+#: The tasks: ``station`` (``UBVMS-Station-v0``, a fixed target), ``track`` (``UBVMS-Track-v0``) and
+#: ``intervention`` (``UBVMS-Intervention-v0``: station keeping while the arm reaches).
+TASKS: tuple[str, ...] = ("station", "track", "intervention")
 SUITES: tuple[str, ...] = ("train", "test", "paper", "train_wide", "track_train", "track_test")
 MAX_SUBSTEPS = 10_000
 MIN_CONTROL_PERIOD = 1e-6  # s
@@ -154,6 +156,26 @@ class TrackSpec(TaskSpec):
         if isinstance(data, dict) and data.get("target_pose") is not None:
             raise ValueError("target_pose is not a keyword of UBVMS-Track-v0: the reference sets the target")
         return data
+
+
+class InterventionSpec(TaskSpec):
+    """Every keyword of ``UBVMS-Intervention-v0`` but ``scenario``: the station's plus ``manipulator``
+    (``ubvms_gym.sim.manipulation``), whose reach and pause can each not be shorter than a control
+    period (the kernel sees at most one reach start per step)."""
+
+    manipulator: Annotated[ManipulatorSpec, Field(description="a dict of the arm task's keys")] = ManipulatorSpec()
+
+    @model_validator(mode="after")
+    def _one_start_per_step(self) -> Self:
+        m = self.manipulator
+        for name in ("duration", "pause"):
+            value = getattr(m, name)
+            low = value[0] if isinstance(value, tuple) else value
+            if low < self.control_period:
+                raise ValueError(
+                    f"manipulator.{name} must be at least one control period ({self.control_period} s), got {value!r}"
+                )
+        return self
 
 
 #: Scenario keys, in the order of ``ScenarioKeys``.

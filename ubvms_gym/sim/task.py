@@ -1,4 +1,5 @@
-"""Task configuration: every keyword of ``UBVMS-Station-v0`` and ``UBVMS-Track-v0``, validated once.
+"""Task configuration: every keyword of ``UBVMS-Station-v0``, ``UBVMS-Track-v0`` and
+``UBVMS-Intervention-v0``, validated once.
 
 ``TaskConfig.build(**kwargs)`` checks every keyword and raises ValueError naming the bad key or
 value; the single env, the vector env and the controllers read the result.
@@ -16,7 +17,7 @@ from ubvms_gym.sim.params import NOMINAL_FLIPPERS, FlipperParams, PlantParams
 from ubvms_gym.sim.spec import ACTION_MODES as ACTION_MODES  # re-exported: their home before the models
 from ubvms_gym.sim.spec import DEFAULT_INITIAL_POSE as DEFAULT_INITIAL_POSE
 from ubvms_gym.sim.spec import DEFAULT_TARGET_POSE as DEFAULT_TARGET_POSE
-from ubvms_gym.sim.spec import TASKS, RewardWeights, TaskSpec, TrackSpec
+from ubvms_gym.sim.spec import TASKS, InterventionSpec, RewardWeights, TaskSpec, TrackSpec
 from ubvms_gym.validation import validated
 
 #: Reward weights: cost per second = pos |e_xy|^2 + psi e_psi^2 + effort |tau_n|^2 + rate |dtau_n|^2.
@@ -26,6 +27,8 @@ VELOCITY_BOUND = 20.0  # m/s or rad/s: beyond it the state counts as diverged
 DEFAULT_MAX_EPISODE_STEPS = 400  # 20 s at the default 0.05 s control period
 #: Observation size of the station task; the track task's is ``TaskConfig.obs_dim``.
 STATION_OBS_DIM = 15
+#: Columns the intervention task adds: q1-q3 (rad), q1'-q3' (rad/s), the reach target q1-q3 (rad).
+INTERVENTION_EXTRA = 9
 
 Bounds3 = tuple[float, float, float]
 
@@ -59,6 +62,7 @@ class TaskConfig:
     task: str = "station"  # "station" or "track"
     reference: Any = None  # track: the validated reference (a frozen ``paths`` model); station: None
     lookahead: tuple[int, ...] = ()  # track: steps ahead the observation shows the reference
+    manipulator: Any = None  # intervention: the validated ``manipulation.ManipulatorSpec``; else None
 
     @classmethod
     def build(
@@ -78,6 +82,7 @@ class TaskConfig:
         task: str = "station",
         reference: Mapping[str, Any] | None = None,
         lookahead: Sequence[int] | None = None,
+        manipulator: Mapping[str, Any] | None = None,
     ) -> TaskConfig:
         """Validate the env's keywords (``TaskSpec``, or ``TrackSpec`` for ``task="track"``); a
         scenario's keys are defaults that the keywords given here override. Raises ValueError
@@ -87,6 +92,11 @@ class TaskConfig:
         if task == "station" and (reference is not None or lookahead is not None):
             name = "reference" if reference is not None else "lookahead"
             raise ValueError(f"{name} is a keyword of UBVMS-Track-v0 (task 'track'), not of UBVMS-Station-v0")
+        if task != "intervention" and manipulator is not None:
+            raise ValueError(f"manipulator is a keyword of UBVMS-Intervention-v0 (task 'intervention'), not of {task!r}")
+        if task == "intervention" and (reference is not None or lookahead is not None):
+            name = "reference" if reference is not None else "lookahead"
+            raise ValueError(f"{name} is a keyword of UBVMS-Track-v0 (task 'track'), not of UBVMS-Intervention-v0")
         spec_task: dict[str, Any] = {}
         if scenario is not None:
             scenario = scenarios.canonical(scenario)
@@ -104,14 +114,17 @@ class TaskConfig:
             "reward_weights": reward_weights,
             "reference": reference,
             "lookahead": lookahead,
+            "manipulator": manipulator,
         }
         spec_task.update({k: v for k, v in given.items() if v is not None})
         spec_task.update(action_mode=action_mode, thrust_model=thrust_model, control_period=control_period)
-        model = TrackSpec if task == "track" else TaskSpec
+        model = {"station": TaskSpec, "track": TrackSpec, "intervention": InterventionSpec}[task]
         spec = validated(model, {**spec_task, "substeps": substeps})
         lo0, hi0 = _bounds(spec.initial_pose)
-        lo1, hi1 = _bounds(spec.target_pose) if task == "station" else ((0.0,) * 3, (0.0,) * 3)
+        lo1, hi1 = _bounds(spec.target_pose) if task != "track" else ((0.0,) * 3, (0.0,) * 3)
         track = {"reference": spec.reference, "lookahead": spec.lookahead} if task == "track" else {}
+        if task == "intervention":
+            track = {"manipulator": spec.manipulator}
         return cls(
             action_mode=spec.action_mode,
             thrust_model=spec.thrust_model,
@@ -136,7 +149,10 @@ class TaskConfig:
     @property
     def obs_dim(self) -> int:
         """Observation size: 15 for the station task; the track task adds the reference's rate and
-        acceleration (6) and 3 per look-ahead step."""
+        acceleration (6) and 3 per look-ahead step; the intervention task the joints q1-q3, their
+        rates and the current reach target (9)."""
+        if self.task == "intervention":
+            return STATION_OBS_DIM + INTERVENTION_EXTRA
         return STATION_OBS_DIM if self.task == "station" else STATION_OBS_DIM + 6 + 3 * len(self.lookahead)
 
     def horizon_steps(self, max_episode_steps: int | None) -> int:
