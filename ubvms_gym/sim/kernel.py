@@ -70,6 +70,30 @@ from numba import get_num_threads, literally, njit, prange
 from numba.core import config as numba_config
 from numba.np.ufunc import parallel as numba_parallel
 
+from ubvms_gym.sim.arm import (
+    A_KD1,
+    A_KD2,
+    A_KD3,
+    A_L1,
+    A_L2,
+    A_L3,
+    A_M1,
+    A_M2,
+    A_M3,
+    A_MA1,
+    A_MA2,
+    A_MA3,
+    A_MX,
+    A_MY,
+    A_S1,
+    A_S2,
+    A_S3,
+    A_VMASS,
+    arm_accel_terms,
+    arm_terms,
+    solve_sym3,
+    system_com_terms,
+)  # fmt: skip
 from ubvms_gym.sim.disturbances import (
     GAUSS_MARKOV,
     IMPULSE,
@@ -80,13 +104,17 @@ from ubvms_gym.sim.disturbances import (
     add_disturbance,
     disturbance_value,
 )
-from ubvms_gym.sim.arm import (
-    A_KD1, A_KD2, A_KD3, A_L1, A_L2, A_L3, A_M1, A_M2, A_M3, A_MA1, A_MA2, A_MA3, A_MX, A_MY,
-    A_S1, A_S2, A_S3, A_VMASS, arm_accel_terms, arm_terms, solve_sym3, system_com_terms,
-)  # fmt: skip
 from ubvms_gym.sim.flippers import action_to_flipper_params, allocate_terms, invert_flipper
 from ubvms_gym.sim.manipulation import (
-    H_HELD, H_KDP, H_MP, H_PICK, H_PMASS, draw_schedule, joints_at, n_uniforms, reach_lanes,
+    H_HELD,
+    H_KDP,
+    H_MP,
+    H_PICK,
+    H_PMASS,
+    draw_schedule,
+    joints_at,
+    n_uniforms,
+    reach_lanes,
 )  # fmt: skip
 from ubvms_gym.sim.paths import N_UNIFORMS, draw_reference, reference_at
 from ubvms_gym.sim.physics import (

@@ -58,7 +58,9 @@ def _at_least(minimum: float) -> AfterValidator:
     def check(value: float | tuple[float, float]) -> float | tuple[float, float]:
         low = value[0] if isinstance(value, tuple) else value
         if low < minimum:
-            raise ValueError(f"must be at least {minimum:g} s, got {list(value) if isinstance(value, tuple) else value!r}")
+            raise ValueError(
+                f"must be at least {minimum:g} s, got {list(value) if isinstance(value, tuple) else value!r}"
+            )
         return value
 
     return AfterValidator(check)
@@ -95,7 +97,9 @@ class ManipulatorSpec(Model):
     @model_validator(mode="after")
     def _payload_is_drawn(self) -> Self:
         if self.arm.payload_mass != 0.0:
-            raise ValueError("arm.payload_mass must be 0: the task draws the payload (payload_probability, payload_mass)")
+            raise ValueError(
+                "arm.payload_mass must be 0: the task draws the payload (payload_probability, payload_mass)"
+            )
         return self
 
     def as_dict(self) -> dict[str, Any]:
@@ -127,7 +131,8 @@ def n_uniforms(acodes):
 def compile_manipulator(spec: ManipulatorSpec) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """``(acodes, alo, ahi, arow)`` of the kernel (module docstring)."""
     arm = spec.arm
-    acodes = np.array([spec.reaches, 1 if spec.payload_probability > 0.0 else 0], dtype=np.int64)
+    drawn = spec.payload_probability > 0.0 and spec.reaches > 0  # no reach, no payload, no draw
+    acodes = np.array([spec.reaches, 1 if drawn else 0], dtype=np.int64)
     lo, hi = np.zeros(N_DRAW), np.zeros(N_DRAW)
     for j, value in enumerate((*spec.targets, spec.duration, spec.pause, spec.payload_mass)):
         lo[j], hi[j] = _range(value)

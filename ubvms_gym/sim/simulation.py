@@ -18,7 +18,6 @@ from ubvms_gym.sim.params import THRUST_MODELS, PlantParams
 from ubvms_gym.sim.paths import N_FIELDS, N_REF_SLOTS, compile_reference
 from ubvms_gym.sim.task import ACTION_MODES, POSITION_BOUND, VELOCITY_BOUND, TaskConfig
 
-
 _NO_ARM = ManipulatorSpec()
 
 

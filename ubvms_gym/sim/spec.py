@@ -13,8 +13,8 @@ from pydantic import Field, field_validator, model_validator
 from typing_extensions import Self
 
 from ubvms_gym.sim.disturbances import MAX_ABS_VALUE, Specs, Value, parse_specs
-from ubvms_gym.sim.params import NOMINAL_FLIPPERS, NOMINAL_PLANT, THRUST_MODELS, PlantParams
 from ubvms_gym.sim.manipulation import ManipulatorSpec
+from ubvms_gym.sim.params import NOMINAL_FLIPPERS, NOMINAL_PLANT, THRUST_MODELS, PlantParams
 from ubvms_gym.sim.paths import ReferenceSpec, parse_reference
 from ubvms_gym.validation import Integer, Model, Number
 

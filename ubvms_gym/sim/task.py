@@ -93,7 +93,9 @@ class TaskConfig:
             name = "reference" if reference is not None else "lookahead"
             raise ValueError(f"{name} is a keyword of UBVMS-Track-v0 (task 'track'), not of UBVMS-Station-v0")
         if task != "intervention" and manipulator is not None:
-            raise ValueError(f"manipulator is a keyword of UBVMS-Intervention-v0 (task 'intervention'), not of {task!r}")
+            raise ValueError(
+                f"manipulator is a keyword of UBVMS-Intervention-v0 (task 'intervention'), not of {task!r}"
+            )
         if task == "intervention" and (reference is not None or lookahead is not None):
             name = "reference" if reference is not None else "lookahead"
             raise ValueError(f"{name} is a keyword of UBVMS-Track-v0 (task 'track'), not of UBVMS-Intervention-v0")
