@@ -10,6 +10,8 @@ Rows (medians of several repeats, each reference measured in the same process, i
   1024 and 4096 envs vs gymnasium's native ``CartPole-v1`` vector env at the same sizes, env-steps/s;
 * the tracking vector env (``UBVMS-Track-v0``, default reference and look-ahead) at 4096 envs vs the
   station's at 4096 envs, env-steps/s;
+* the intervention vector env (``UBVMS-Intervention-v0``, default reaches, payload half the time) at
+  4096 envs vs the station's at 4096 envs, env-steps/s;
 * the step kernel alone at 4096 envs in its serial, adaptive (the vector env's) and ``prange`` builds
   (diagnostic);
 * JIT cost: first import + first step in a fresh subprocess on a warm numba cache, s, and the
@@ -215,6 +217,28 @@ def measure_track_vector_env(opts: Options) -> list[Row]:
         Row(
             key="track_vector_env_4096",
             label="track vector env (UBVMS-Track-v0), 4096 envs",
+            value=statistics.median(xs),
+            unit="env-steps/s",
+            reference=f"{ENV_ID} vector, 4096 envs",
+            reference_value=statistics.median(ys),
+            samples=xs,
+            reference_samples=ys,
+        )
+    ]
+
+
+def measure_intervention_vector_env(opts: Options) -> list[Row]:
+    """``UBVMS-Intervention-v0``'s vector env at 4096 envs (the default ``manipulator``: 4 reaches
+    of 1-3 s with 0.5-3 s pauses; a 2 kg payload with probability 0.5), against the station's
+    measured alongside it (the arm's cost per env-step is the difference)."""
+    man = {"payload_probability": 0.5, "payload_mass": 2.0}
+    arm = _vector_env_stepper("UBVMS-Intervention-v0", 4096, manipulator=man)
+    station = _vector_env_stepper(ENV_ID, 4096)
+    xs, ys = _interleaved(lambda: arm(opts.seconds), lambda: station(opts.seconds), opts.repeats)
+    return [
+        Row(
+            key="intervention_vector_env_4096",
+            label="intervention vector env (UBVMS-Intervention-v0), 4096 envs",
             value=statistics.median(xs),
             unit="env-steps/s",
             reference=f"{ENV_ID} vector, 4096 envs",
@@ -478,6 +502,7 @@ MEASUREMENTS: list[Callable[[Options], list[Row]]] = [
     measure_single_env,
     measure_vector_env,
     measure_track_vector_env,
+    measure_intervention_vector_env,
     measure_kernel_builds,
     measure_jit_cost,
     measure_cold_start,
@@ -519,6 +544,7 @@ TARGETS: list[Target] = [
     Target("single env >= 0.95x Pendulum-v1", "single_env", 0.95, on="ratio"),
     Target("vector env >= 5e6 env-steps/s at 4096 envs", "vector_env_4096", 5e6),
     Target("track vector env >= 4e6 env-steps/s at 4096 envs", "track_vector_env_4096", 4e6),
+    Target("intervention vector env >= 3e6 env-steps/s at 4096 envs (issue 18)", "intervention_vector_env_4096", 3e6),
     Target("import + first step <= 10 s (warm cache)", "jit_single", 10.0, at_most=True),
     Target("DOBC >= 1e6 decisions/s batched", "dobc_decisions", 1e6),
     Target("leaderboard default run <= 60 s", "leaderboard_run_time", 60.0, at_most=True),
