@@ -207,16 +207,15 @@ def measure_vector_env(opts: Options) -> list[Row]:
     return rows
 
 
-def measure_track_vector_env(opts: Options) -> list[Row]:
-    """``UBVMS-Track-v0``'s vector env at 4096 envs (the default 2 m circle and look-ahead), against the
-    station's measured alongside it (the reference's cost per env-step is the difference)."""
-    track = _vector_env_stepper("UBVMS-Track-v0", 4096)
+def _against_station(key: str, label: str, env_id: str, opts: Options, **kwargs: Any) -> list[Row]:
+    """``env_id``'s vector env at 4096 envs against the station's, measured interleaved with it."""
+    env = _vector_env_stepper(env_id, 4096, **kwargs)
     station = _vector_env_stepper(ENV_ID, 4096)
-    xs, ys = _interleaved(lambda: track(opts.seconds), lambda: station(opts.seconds), opts.repeats)
+    xs, ys = _interleaved(lambda: env(opts.seconds), lambda: station(opts.seconds), opts.repeats)
     return [
         Row(
-            key="track_vector_env_4096",
-            label="track vector env (UBVMS-Track-v0), 4096 envs",
+            key=key,
+            label=label,
             value=statistics.median(xs),
             unit="env-steps/s",
             reference=f"{ENV_ID} vector, 4096 envs",
@@ -225,6 +224,13 @@ def measure_track_vector_env(opts: Options) -> list[Row]:
             reference_samples=ys,
         )
     ]
+
+
+def measure_track_vector_env(opts: Options) -> list[Row]:
+    """``UBVMS-Track-v0``'s vector env at 4096 envs (the default 2 m circle and look-ahead), against the
+    station's measured alongside it (the reference's cost per env-step is the difference)."""
+    return _against_station("track_vector_env_4096", "track vector env (UBVMS-Track-v0), 4096 envs",
+                            "UBVMS-Track-v0", opts)  # fmt: skip
 
 
 def measure_intervention_vector_env(opts: Options) -> list[Row]:
@@ -232,21 +238,8 @@ def measure_intervention_vector_env(opts: Options) -> list[Row]:
     of 1-3 s with 0.5-3 s pauses; a 2 kg payload with probability 0.5), against the station's
     measured alongside it (the arm's cost per env-step is the difference)."""
     man = {"payload_probability": 0.5, "payload_mass": 2.0}
-    arm = _vector_env_stepper("UBVMS-Intervention-v0", 4096, manipulator=man)
-    station = _vector_env_stepper(ENV_ID, 4096)
-    xs, ys = _interleaved(lambda: arm(opts.seconds), lambda: station(opts.seconds), opts.repeats)
-    return [
-        Row(
-            key="intervention_vector_env_4096",
-            label="intervention vector env (UBVMS-Intervention-v0), 4096 envs",
-            value=statistics.median(xs),
-            unit="env-steps/s",
-            reference=f"{ENV_ID} vector, 4096 envs",
-            reference_value=statistics.median(ys),
-            samples=xs,
-            reference_samples=ys,
-        )
-    ]
+    return _against_station("intervention_vector_env_4096", "intervention vector env (UBVMS-Intervention-v0), 4096 envs",
+                            "UBVMS-Intervention-v0", opts, manipulator=man)  # fmt: skip
 
 
 _START_PROBE = """

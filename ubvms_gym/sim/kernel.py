@@ -816,23 +816,26 @@ def integration_constants(fp, b, c):
 
 
 @njit(cache=True)
+def _integrate_model(lane, tab, m, kc, c, alpha, arm, arow):
+    """``_integrate_block`` in the specialisation for the thrust model, ``arm`` (0 or 1) a literal."""
+    literally(arm)
+    if c.model == 1:
+        _integrate_block(lane, tab, m, kc, c.nsub, c.varying, 1, 0, arm, arow)
+    elif alpha == 0.5:
+        _integrate_block(lane, tab, m, kc, c.nsub, c.varying, 0, 1, arm, arow)
+    else:
+        _integrate_block(lane, tab, m, kc, c.nsub, c.varying, 0, 0, arm, arow)
+
+
+@njit(cache=True)
 def integrate(lane, tab, m, kc, c, alpha, arm, arow):
     """Advance the block's m envs by one control period, in the specialisation for the thrust model
     and, with ``arm`` (a bool: the intervention task), for the arm (``arow`` its row)."""
     if m > 0:
         if arm:
-            if c.model == 1:
-                _integrate_block(lane, tab, m, kc, c.nsub, c.varying, 1, 0, 1, arow)
-            elif alpha == 0.5:
-                _integrate_block(lane, tab, m, kc, c.nsub, c.varying, 0, 1, 1, arow)
-            else:
-                _integrate_block(lane, tab, m, kc, c.nsub, c.varying, 0, 0, 1, arow)
-        elif c.model == 1:
-            _integrate_block(lane, tab, m, kc, c.nsub, c.varying, 1, 0, 0, arow)
-        elif alpha == 0.5:
-            _integrate_block(lane, tab, m, kc, c.nsub, c.varying, 0, 1, 0, arow)
+            _integrate_model(lane, tab, m, kc, c, alpha, 1, arow)
         else:
-            _integrate_block(lane, tab, m, kc, c.nsub, c.varying, 0, 0, 0, arow)
+            _integrate_model(lane, tab, m, kc, c, alpha, 0, arow)
 
 
 @njit(cache=True)
