@@ -260,3 +260,26 @@ def test_manipulator_is_not_a_station_or_track_keyword() -> None:
     for env_id in ("UBVMS-Station-v0", "UBVMS-Track-v0"):
         with pytest.raises(ValueError, match="manipulator is a keyword of UBVMS-Intervention-v0"):
             gym.make(env_id, manipulator={})
+
+
+def test_threaded_build_equals_the_serial_one() -> None:
+    # threads=True: the adaptive build, which runs the prange build at its first call and in its probes.
+    man = {"reaches": 5, "duration": [0.5, 1.0], "pause": [0.2, 0.6], "payload_probability": 0.5}
+    out = []
+    for threads in (False, True):
+        venv = gym.make_vec(ENV_ID, num_envs=300, vectorization_mode="vector_entry_point", manipulator=man,
+                            threads=threads, max_episode_steps=50)  # fmt: skip
+        venv.reset(seed=3)
+        actions = np.random.default_rng(0).uniform(-1, 1, (70, 300, 16)).astype(np.float32)
+        out.append([venv.step(a) for a in actions])
+    for (o0, r0, _, _, i0), (o1, r1, _, _, i1) in zip(*out):
+        assert o0.tobytes() == o1.tobytes() and r0.tobytes() == r1.tobytes()
+        assert i0["arm_wrench"].tobytes() == i1["arm_wrench"].tobytes()
+
+
+def test_gymnasium_env_checker_passes() -> None:
+    from gymnasium.utils.env_checker import check_env
+
+    env = gym.make(ENV_ID, manipulator={"reaches": 2, "payload_probability": 1.0}).unwrapped
+    check_env(env, skip_render_check=True)
+    assert env.observation_space.shape == (24,)
