@@ -12,6 +12,8 @@ Rows (medians of several repeats, each reference measured in the same process, i
   station's at 4096 envs, env-steps/s;
 * ``rgb_array`` frames/s of the station and the track env (a step and a frame each; the timing the
   renderer's tests used to assert, moved here);
+* the intervention vector env (``UBVMS-Intervention-v0``, default reaches, payload half the time) at
+  4096 envs vs the station's at 4096 envs, env-steps/s;
 * the step kernel alone at 4096 envs in its serial, adaptive (the vector env's) and ``prange`` builds
   (diagnostic);
 * JIT cost: first import + first step in a fresh subprocess on a warm numba cache, s, and the
@@ -186,9 +188,10 @@ def measure_single_env(opts: Options) -> list[Row]:
     ]
 
 
-def _vector_row(opts: Options, key: str, label: str, env_id: str, reference_id: str, n: int) -> Row:
-    """``env_id``'s vector env at ``n`` envs against ``reference_id``'s, interleaved, env-steps/s."""
-    mine = _vector_env_stepper(env_id, n)
+def _vector_row(opts: Options, key: str, label: str, env_id: str, reference_id: str, n: int, **kwargs: Any) -> Row:
+    """``env_id``'s vector env at ``n`` envs (its keywords ``kwargs``) against ``reference_id``'s,
+    interleaved, env-steps/s."""
+    mine = _vector_env_stepper(env_id, n, **kwargs)
     other = _vector_env_stepper(reference_id, n)
     xs, ys = _interleaved(lambda: mine(opts.seconds), lambda: other(opts.seconds), opts.repeats)
     return Row(
@@ -207,13 +210,6 @@ def measure_vector_env(opts: Options) -> list[Row]:
     return [
         _vector_row(opts, f"vector_env_{n}", f"vector env, {n} envs", ENV_ID, "CartPole-v1", n) for n in VECTOR_SIZES
     ]
-
-
-def measure_track_vector_env(opts: Options) -> list[Row]:
-    """``UBVMS-Track-v0``'s vector env at 4096 envs (the default 2 m circle and look-ahead), against the
-    station's measured alongside it (the reference's cost per env-step is the difference)."""
-    label = "track vector env (UBVMS-Track-v0), 4096 envs"
-    return [_vector_row(opts, "track_vector_env_4096", label, "UBVMS-Track-v0", ENV_ID, 4096)]
 
 
 def measure_render(opts: Options) -> list[Row]:
@@ -238,6 +234,24 @@ def measure_render(opts: Options) -> list[Row]:
                         unit="frames/s", samples=xs))  # fmt: skip
         env.close()
     return rows
+
+
+def measure_track_vector_env(opts: Options) -> list[Row]:
+    """``UBVMS-Track-v0``'s vector env at 4096 envs (the default 2 m circle and look-ahead), against the
+    station's measured alongside it (the reference's cost per env-step is the difference)."""
+    label = "track vector env (UBVMS-Track-v0), 4096 envs"
+    return [_vector_row(opts, "track_vector_env_4096", label, "UBVMS-Track-v0", ENV_ID, 4096)]
+
+
+def measure_intervention_vector_env(opts: Options) -> list[Row]:
+    """``UBVMS-Intervention-v0``'s vector env at 4096 envs (the default ``manipulator``: 4 reaches
+    of 1-3 s with 0.5-3 s pauses; a 2 kg payload with probability 0.5), against the station's
+    measured alongside it (the arm's cost per env-step is the difference)."""
+    man = {"payload_probability": 0.5, "payload_mass": 2.0}
+    label = "intervention vector env (UBVMS-Intervention-v0), 4096 envs"
+    return [
+        _vector_row(opts, "intervention_vector_env_4096", label, "UBVMS-Intervention-v0", ENV_ID, 4096, manipulator=man)
+    ]
 
 
 _START_PROBE = """
@@ -494,6 +508,7 @@ MEASUREMENTS: list[Callable[[Options], list[Row]]] = [
     measure_vector_env,
     measure_track_vector_env,
     measure_render,
+    measure_intervention_vector_env,
     measure_kernel_builds,
     measure_jit_cost,
     measure_cold_start,
@@ -535,6 +550,7 @@ TARGETS: list[Target] = [
     Target("single env >= 0.95x Pendulum-v1", "single_env", 0.95, on="ratio"),
     Target("vector env >= 5e6 env-steps/s at 4096 envs", "vector_env_4096", 5e6),
     Target("track vector env >= 4e6 env-steps/s at 4096 envs", "track_vector_env_4096", 4e6),
+    Target("intervention vector env >= 3e6 env-steps/s at 4096 envs (issue 18)", "intervention_vector_env_4096", 3e6),
     Target("import + first step <= 10 s (warm cache)", "jit_single", 10.0, at_most=True),
     Target("DOBC >= 1e6 decisions/s batched", "dobc_decisions", 1e6),
     Target("leaderboard default run <= 60 s", "leaderboard_run_time", 60.0, at_most=True),
