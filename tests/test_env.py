@@ -463,3 +463,30 @@ def test_sb3_vec_env_adapter_resets_in_the_same_step() -> None:
     assert done.all() and all(info["TimeLimit.truncated"] for info in infos)
     assert all("terminal_observation" in info for info in infos)
     assert np.all(venv.sim.state[:, 10] == 0.0)  # already reset
+
+
+def test_the_serial_builds_entry_point_gives_the_dispatchers_results_and_still_flags_bad_actions() -> None:
+    from ubvms_gym.sim import Simulation, TaskConfig
+    from ubvms_gym.sim import kernel as K
+
+    cfg = TaskConfig.build(plant_perturbation=0.2)
+    sims = [Simulation(cfg, 1, None, 400, False) for _ in range(2)]
+    calls = []
+    # The second always goes through numba's dispatcher (a wrapper is not the serial build itself).
+    sims[1]._kernel = lambda *args: calls.append(1) or K.step_batch_serial(*args)
+    for sim in sims:
+        sim.rng[:] = 99
+        sim.reset()
+    actions = np.random.default_rng(3).uniform(-1, 1, (50, 1, 16))
+    fast = np.zeros((1, 16))  # reused every step, as the env's own actions array is
+    for a in actions:
+        fast[:] = a
+        sims[0].step(fast)
+        sims[1].step(a.copy())
+    assert sims[0]._entry is not None and sims[0]._fast_actions is fast  # the entry point was taken
+    assert len(calls) == 51 and sims[1]._entry is None  # the reset and every step: the dispatcher
+    for name in ("state", "obs", "rew", "info_tau", "cmd", "plant"):
+        np.testing.assert_array_equal(getattr(sims[0], name), getattr(sims[1], name))
+    fast[0, 0] = np.nan
+    with pytest.raises(ValueError, match="non-finite action"):
+        sims[0].step(fast)  # through the entry point, a bad action is still flagged and refused

@@ -7,7 +7,9 @@
 from __future__ import annotations
 
 import math
+from typing import Any
 
+import numba
 import numpy as np
 
 from ubvms_gym.sim import kernel as K
@@ -19,6 +21,15 @@ from ubvms_gym.sim.paths import N_FIELDS, N_REF_SLOTS, compile_reference
 from ubvms_gym.sim.task import ACTION_MODES, POSITION_BOUND, VELOCITY_BOUND, TaskConfig
 
 _NO_ARM = ManipulatorSpec()
+
+
+def _exact(a: np.ndarray) -> bool:
+    """``a`` is an aligned, writeable, C-contiguous float64 2-d ndarray: the actions the serial build's
+    entry point is taken for (``Simulation._call``)."""
+    f = a.flags
+    return (
+        type(a) is np.ndarray and a.ndim == 2 and a.dtype == np.float64 and f.c_contiguous and f.writeable and f.aligned
+    )
 
 
 def seed_stream(generator: np.random.Generator) -> np.uint64:
@@ -98,6 +109,8 @@ class Simulation:
         self._all = np.ones(n, dtype=np.bool_)
         self._none = np.zeros(n, dtype=np.bool_)
         self._kernel = K.step_batch_parallel if parallel else K.step_batch_serial
+        self._entry: Any = None  # the serial build's compiled entry point for these arrays (``_call``)
+        self._fast_actions: np.ndarray | None = None  # the actions array it was found for
 
     def _track_arrays(self, config: TaskConfig, n: int) -> None:
         """The reference's kernel arrays: its codes, draw bounds, look-ahead times (s) and rows
@@ -125,7 +138,20 @@ class Simulation:
             self.arm = np.zeros((n, 1))
 
     def _call(self, actions: np.ndarray, reset_mask: np.ndarray) -> None:
+        # A step of the serial build with the actions array it last checked (the env's own, reused
+        # every step) and no reset goes straight to the compiled entry point: numba's dispatcher
+        # types every array of the 40-odd in the tuples on each call, about a third of a single
+        # env's step (measured: 9.1 us through the dispatcher, 5.4-7.7 us through the entry point).
+        # Anything else goes through the dispatcher, which checks the types.
+        if actions is self._fast_actions and reset_mask is self._none:
+            self._entry(actions, reset_mask, *self._args)
+            return
         self._kernel(actions, reset_mask, *self._args)
+        if self._kernel is K.step_batch_serial and reset_mask is self._none and _exact(actions):
+            types = tuple(numba.typeof(a) for a in (actions, reset_mask, *self._args))
+            found = K.step_batch_serial.overloads.get(types)
+            if found is not None:
+                self._entry, self._fast_actions = found.entry_point, actions
 
     def reset(self, mask: np.ndarray | None = None) -> None:
         """Start new episodes for the envs in ``mask`` (all when None), drawing from their streams.
