@@ -30,7 +30,7 @@ from ubvms_gym.io import atomic_write
 
 ROOT = Path(__file__).resolve().parents[1]
 #: The columns of the station leaderboard the README shows; the full table is in results/LEADERBOARD.md.
-STATION_COLUMNS = ("rank", "entrant", "return", "iae", "rms_pos", "max_dev", "chattering", "failure",
+STATION_COLUMNS = ("rank", "entrant", "return", "iae", "rms_pos", "chattering", "failure",
                    "relative score IQM", "P(improvement)")  # fmt: skip
 #: The columns of the tracking leaderboard the README shows (headers starting with these names).
 TRACK_COLUMNS = ("rank", "entrant", "return", "rms_pos", "rms_cross", "failure", "relative score IQM")
