@@ -56,7 +56,6 @@ from ubvms_gym.eval.rollout import run
 from ubvms_gym.io import atomic_save, atomic_write, check_result_folder, result_set, strict_json
 from ubvms_gym.sim import scenarios
 from ubvms_gym.sim.params import THRUST_MODELS
-from ubvms_gym.sim.spec import TASKS
 from ubvms_gym.sim.task import ACTION_MODES
 
 HEADLINE = ("return", "iae", "rms_psi", "chattering", "failure")
@@ -732,7 +731,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     parser.add_argument(
         "--task",
-        choices=TASKS,
+        choices=tuple(DEFAULT_SUITES),  # the tasks with a shipped test suite
         default="station",
         help="the env: station (UBVMS-Station-v0) or track (UBVMS-Track-v0, trajectory tracking)",
     )

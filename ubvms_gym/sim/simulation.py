@@ -137,6 +137,10 @@ class Simulation:
             self.arow = compile_manipulator(_NO_ARM)[3]
             self.arm = np.zeros((n, 1))
 
+    def __getstate__(self) -> dict[str, Any]:
+        # The compiled entry point is a process-local closure: a copy finds its own on its first step.
+        return {**self.__dict__, "_entry": None, "_fast_actions": None}
+
     def _call(self, actions: np.ndarray, reset_mask: np.ndarray) -> None:
         # A step of the serial build with the actions array it last checked (the env's own, reused
         # every step) and no reset goes straight to the compiled entry point: numba's dispatcher
