@@ -213,6 +213,22 @@ def test_track_keywords_are_validated(kwargs: dict[str, Any], message: str) -> N
     assert message in str(err.value)
 
 
+@pytest.mark.parametrize(
+    "data,message",
+    [
+        ({"task": "track"}, "a scenario of the track task needs 'reference'"),
+        ({"reference": {"type": "line", "speed": 0.1}}, "a scenario of the station task takes no 'reference'"),
+        ({"task": "track", "reference": {"type": "line", "speed": -1.0}}, "reference.speed must be > 0 (m/s)"),
+    ],
+)
+def test_scenario_files_name_a_missing_or_misplaced_reference(data: dict[str, Any], message: str) -> None:
+    from ubvms_gym.sim.scenarios import validate_scenario
+
+    with pytest.raises(ValueError) as err:
+        validate_scenario({"description": "x", "suite": "track_test", **data}, "my.yaml")
+    assert message in str(err.value) and "my.yaml" in str(err.value)
+
+
 @pytest.mark.parametrize("key", ["reference", "lookahead"])
 def test_station_env_refuses_the_track_keywords(key: str) -> None:
     value = {"type": "circle", "radius": 1.0, "speed": 0.1} if key == "reference" else [5]

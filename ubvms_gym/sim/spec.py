@@ -85,7 +85,8 @@ class ScenarioFile(ScenarioKeys):
     @model_validator(mode="after")
     def _reference_for_track(self) -> Self:
         if (self.reference is None) == (self.task == "track"):
-            raise ValueError(f"a {self.task} scenario {'needs' if self.task == 'track' else 'takes no'} 'reference'")
+            need = "needs" if self.task == "track" else "takes no"
+            raise ValueError(f"a scenario of the {self.task} task {need} 'reference'")
         return self
 
     @field_validator("suite")
