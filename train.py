@@ -1,6 +1,8 @@
-"""Train PPO or SAC (optionally residual on a baseline) on the train suite of UBVMS-Station-v0.
+"""Train PPO or SAC (optionally residual on a baseline) on the train suite of UBVMS-Station-v0
+(or on ``--suite track_train``, of UBVMS-Track-v0).
 
     python train.py --algo sac --residual dobc_antsmc --timesteps 100000 --seed 0 --out runs
+    python train.py --algo ppo --residual dobc_mpc --suite track_train --hyperparams agents/hyperparams/ppo_track.yml
     python train.py --resume runs/sac_residual-dobc_antsmc__s0__20261213-201500
 
 Hyperparameters come from ``agents/hyperparams/{algo}.yml`` keyed by env id (RL Zoo layout).

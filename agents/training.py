@@ -49,7 +49,7 @@ _SB3_TYPES = {"arbitrary_types_allowed": True}
 
 @dataclass
 class Args:
-    """Train PPO or SAC (optionally residual on a baseline) on the train suite of UBVMS-Station-v0."""
+    """Train PPO or SAC (optionally residual on a baseline) on a train suite of UBVMS-Station-v0 or UBVMS-Track-v0."""
 
     algo: Literal["ppo", "sac"] = "sac"
     """ppo or sac"""
