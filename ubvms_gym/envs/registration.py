@@ -51,12 +51,11 @@ def scenario_env_id(name: str) -> str:
 
 
 def task_env_id(scenario: str | None) -> str:
-    """The base env id of the shipped scenario's task: ``UBVMS-Track-v0`` for a track scenario, else
-    (and for None, no scenario) ``UBVMS-Station-v0``; use it with ``scenario=``, as
+    """The base env id of the shipped scenario's task (``UBVMS-Station-v0``, ``UBVMS-Track-v0`` or
+    ``UBVMS-Intervention-v0``; the station's for None, no scenario); use it with ``scenario=``, as
     ``ubvms_gym.eval.rollout.run`` does."""
-    if scenario is None:
-        return ENV_ID
-    return TRACK_ENV_ID if scenarios.load(scenario).get("task", "station") == "track" else ENV_ID
+    task = "station" if scenario is None else scenarios.load(scenario).get("task", "station")
+    return f"{_ENTRY_POINTS[task][2]}-v0"
 
 
 def _max_episode_steps(name: str) -> int:

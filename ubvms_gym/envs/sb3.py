@@ -21,7 +21,7 @@ except ModuleNotFoundError as exc:  # the core install is the env alone; SB3 is 
         name=exc.name,
     ) from exc
 
-from ubvms_gym.envs.vector import UBVMSStationVectorEnv, UBVMSTrackVectorEnv, check_action_shape
+from ubvms_gym.envs.vector import VECTOR_ENVS, check_action_shape
 from ubvms_gym.sim import scenarios as scenario_files
 from ubvms_gym.sim.task import TaskConfig
 
@@ -47,8 +47,8 @@ class _KernelVecEnv(VecEnv):
 
 
 class SB3VecEnv(_KernelVecEnv):
-    """``SB3VecEnv(num_envs, **env_kwargs)``: n sub-envs of ``UBVMS-Station-v0`` for SB3, or of
-    ``UBVMS-Track-v0`` with ``task="track"`` or a track ``scenario`` (``task=None``: the scenario's)."""
+    """``SB3VecEnv(num_envs, **env_kwargs)``: n sub-envs of ``UBVMS-Station-v0`` for SB3, or of the
+    ``task``'s env (``"track"``, ``"intervention"``; ``task=None``: the ``scenario``'s, else the station)."""
 
     def __init__(
         self, num_envs: int = 1, max_episode_steps: int | None = None, task: str | None = None, **env_kwargs: Any
@@ -57,10 +57,9 @@ class SB3VecEnv(_KernelVecEnv):
         if task is None:
             scenario = env_kwargs.get("scenario")
             task = scenario_files.load(scenario).get("task", "station") if scenario is not None else "station"
-        if task not in ("station", "track"):
-            raise ValueError(f"unknown task {task!r}; valid: ['station', 'track']")
-        cls = UBVMSTrackVectorEnv if task == "track" else UBVMSStationVectorEnv
-        self.venv = cls(num_envs=num_envs, **kwargs, **env_kwargs)
+        if task not in VECTOR_ENVS:
+            raise ValueError(f"unknown task {task!r}; valid: {list(VECTOR_ENVS)}")
+        self.venv = VECTOR_ENVS[task](num_envs=num_envs, **kwargs, **env_kwargs)
         self.sim = self.venv.sim
         super().__init__(num_envs, self.venv.single_observation_space, self.venv.single_action_space)
         self._actions = np.zeros((num_envs, self.venv.config.action_dim))

@@ -196,3 +196,9 @@ class UBVMSInterventionVectorEnv(UBVMSStationVectorEnv):
         info["arm_wrench"] = self.sim.info_arm.copy()
         info["system_com"] = self.sim.info_com.copy()
         return info
+
+
+#: The vector env of each task (``TaskConfig.task``).
+VECTOR_ENVS: dict[str, type[UBVMSStationVectorEnv]] = {
+    cls.TASK: cls for cls in (UBVMSStationVectorEnv, UBVMSTrackVectorEnv, UBVMSInterventionVectorEnv)
+}

@@ -59,7 +59,7 @@ class TaskConfig:
     reward_weights: RewardWeights  # w["pos"], w["psi"], w["effort"], w["rate"]
     scenario: str | None = None
     flippers: FlipperParams = field(default=NOMINAL_FLIPPERS)
-    task: str = "station"  # "station" or "track"
+    task: str = "station"  # one of spec.TASKS: "station", "track" or "intervention"
     reference: Any = None  # track: the validated reference (a frozen ``paths`` model); station: None
     lookahead: tuple[int, ...] = ()  # track: steps ahead the observation shows the reference
     manipulator: Any = None  # intervention: the validated ``manipulation.ManipulatorSpec``; else None
