@@ -1,4 +1,4 @@
-"""The one rollout: a policy on a ``UBVMS-Station-v0`` env, recorded as ``Trajectory``s.
+"""The one rollout: a policy on a ``UBVMS-Station-v0`` env (or the track or intervention task's), recorded as ``Trajectory``s.
 
 ``rollout(env, policy, seeds)`` steps either the native vector env (sub-env i reset with
 ``seeds[i]``, every seed in one batch) or a single env with any wrappers (one episode per seed, in
@@ -27,6 +27,7 @@ import numpy as np
 
 from ubvms_gym.envs.registration import task_env_id
 from ubvms_gym.eval.trajectory import Trajectory
+from ubvms_gym.sim.manipulation import H_HELD
 
 if TYPE_CHECKING:
     from stable_baselines3.common.type_aliases import PolicyPredictor
@@ -40,6 +41,8 @@ StepCallback = Callable[[int, np.ndarray, dict[str, Any]], None]
 RECORD: tuple[str, ...] = ("d_hat",)
 #: Info keys recorded per step into the ``Trajectory``'s step fields of the same names, (T, ...).
 STEP_INFO = ("wrench", "flipper_forces", "flipper_power", "flipper_params")
+#: The intervention task's info keys recorded into the ``Trajectory``: per step, per sample.
+ARM_STEP_INFO, ARM_SAMPLE_INFO = ("arm_wrench",), ("system_com",)
 
 
 class Policy(Protocol):
@@ -66,6 +69,8 @@ class _Batch:
         space = env.single_action_space if self.vector else env.action_space
         self.adim = int(space.shape[0])
         self.n = int(env.num_envs) if self.vector else 1
+        self.arm = self.config.task == "intervention"
+        self.step_keys = (*STEP_INFO, *ARM_STEP_INFO) if self.arm else STEP_INFO
         if self.vector:
             self.horizon = int(base.max_episode_steps)
         else:
@@ -73,7 +78,9 @@ class _Batch:
             self.horizon = int(spec_limit or self.config.horizon_steps(None))
 
     def _info(self, info: dict[str, Any]) -> dict[str, np.ndarray]:
-        keys = ("pose_error", "disturbance", "time", "diverged", *STEP_INFO)
+        keys = ("pose_error", "disturbance", "time", "diverged", *self.step_keys)
+        if self.arm:
+            keys = (*keys, *ARM_SAMPLE_INFO)
         if self.vector:
             return {k: np.asarray(info[k]) for k in keys}
         return {k: np.asarray(info[k])[None] for k in keys}
@@ -131,15 +138,16 @@ def _episodes(
     """Step the batch to its end; returns (samples (n, T+1, ...), steps (n, T, ...), policy data, ends)."""
     n, sim = b.n, b.sim
     obs, info = b.reset(seeds)
-    samples: dict[str, list[np.ndarray]] = {k: [] for k in ("obs", "pose", "pose_error", "disturbance", "t")}
-    steps: dict[str, list[np.ndarray]] = {k: [] for k in (*STEP_INFO, "action", "reward")}
+    sample_info = ("pose_error", "disturbance", *(ARM_SAMPLE_INFO if b.arm else ()))
+    samples: dict[str, list[np.ndarray]] = {k: [] for k in ("obs", "pose", "t", *sample_info)}
+    steps: dict[str, list[np.ndarray]] = {k: [] for k in (*b.step_keys, "action", "reward")}
     data: dict[str, list[np.ndarray]] = {}
 
     def sample(obs: np.ndarray, info: dict[str, np.ndarray]) -> None:
         for key, value in (("obs", obs), ("pose", sim.state[:, :3]), ("t", info["time"])):
             samples[key].append(np.array(value, dtype=np.float64))
-        samples["pose_error"].append(np.array(info["pose_error"], dtype=np.float64))
-        samples["disturbance"].append(np.array(info["disturbance"], dtype=np.float64))
+        for key in sample_info:
+            samples[key].append(np.array(info[key], dtype=np.float64))
 
     sample(obs, info)
     if on_step is not None:
@@ -150,6 +158,7 @@ def _episodes(
         "length": np.full(n, limit),
         "terminated": np.zeros(n, dtype=bool),
         "diverged": np.zeros(n, dtype=bool),
+        "grasp": [None] * n,
     }
     active, start, state = np.ones(n, dtype=bool), np.ones(n, dtype=bool), None
     for k in range(limit):
@@ -161,8 +170,12 @@ def _episodes(
         sample(obs, info)
         if on_step is not None:
             on_step(k + 1, obs, info)
-        for key in STEP_INFO:
+        for key in b.step_keys:
             steps[key].append(np.array(info[key], dtype=np.float64))
+        if b.arm:  # the kernel grasps at the start of the step that first sees the pick-up time
+            for i in np.flatnonzero(active & (sim.arm[:, H_HELD] != 0.0)):
+                if ends["grasp"][i] is None:
+                    ends["grasp"][i] = float(samples["t"][k][i])
         steps["action"].append(action.astype(np.float64))
         steps["reward"].append(rew.astype(np.float64))
         done = (term | trunc) & active
@@ -236,6 +249,7 @@ def rollout(
                 diverged=bool(ends["diverged"][i]),
                 onset=ends["events"][i][0],
                 offset=ends["events"][i][1],
+                grasp=ends["grasp"][i],
                 entrant=_policy_name(policy) if entrant is None else entrant,
                 scenario=scenario if scenario is not None else (b.config.scenario or "default"),
                 seed=None if seeds[i] is None else int(seeds[i]),

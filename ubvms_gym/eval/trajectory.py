@@ -17,14 +17,17 @@ import numpy as np
 
 @dataclass(eq=False)
 class Trajectory:
-    """One episode of a ``UBVMS-Station-v0`` or ``UBVMS-Track-v0`` env, true quantities from the env's ``info``.
+    """One episode of a ``UBVMS-Station-v0``, ``-Track-v0`` or ``-Intervention-v0`` env, true quantities from the env's ``info``.
 
     Samples, (T + 1, ...), row k at time ``t[k]`` (row 0 is the reset):
         t: (T+1,) s since the reset.
         pose: (T+1, 3) true pose eta = (x, y, psi), earth frame (m, m, rad; psi unwrapped).
         pose_error: (T+1, 3) true error target - eta, earth frame (m, m, rad; psi wrapped).
         disturbance: (T+1, 3) true kinematic disturbance d, earth frame (m/s, m/s, rad/s).
-        obs: (T+1, obs_dim) observations as the policy saw them (15 columns on the station task).
+        obs: (T+1, obs_dim) observations as the policy saw them (15 columns on the station task; 24
+            on the intervention task, whose columns 15-20 are the joints q1-q3 (rad) and their rates).
+        system_com: (T+1, 2) intervention task: ``info["system_com"]``, the centre of mass of vehicle,
+            arm and held payload, earth frame (m); None on the other tasks.
 
     Steps, (T, ...), row k for the step from ``t[k]`` to ``t[k + 1]``:
         wrench: (T, 3) step-mean body wrench (N, N, N m).
@@ -37,6 +40,9 @@ class Trajectory:
             f Hz, phi rad, theta rad) of flipper i at ``4 i + (0, 1, 2, 3)``, order FR, FL, RL, RR
             (in wrench mode those the thrust inversion chose). None in a trajectory recorded or
             saved before the field existed.
+        arm_wrench: (T, 3) intervention task: ``info["arm_wrench"]``, the arm's step-mean wrench on the
+            vehicle relative to the nominal model, ``w = M0 (nu' - nu0')``, body frame (N, N, N m);
+            None on the other tasks.
         policy_data: name -> (T, ...) attributes of the policy read after each ``predict`` (e.g.
             ``d_hat`` (T, 3), the observer's earth-frame estimate of d from the observation at
             ``t[k]``; ``tau_command`` (T, 3) the commanded body wrench before saturation, N).
@@ -49,6 +55,8 @@ class Trajectory:
         diverged: the state became non-finite or exceeded the velocity bound.
         onset, offset: start and end (s) of the first step or impulse disturbance as drawn this
             episode; None without one.
+        grasp: intervention task: the time (s) the payload is grasped this episode (the step
+            boundary at or after its reach's end); None without a payload or on the other tasks.
         entrant, scenario, seed: what ran, where (scenario name, ``"default"`` without one) and
             the reset seed.
 
@@ -77,6 +85,9 @@ class Trajectory:
     policy_data: dict[str, np.ndarray] = field(default_factory=dict)
     flipper_power: np.ndarray | None = None
     flipper_params: np.ndarray | None = None
+    arm_wrench: np.ndarray | None = None
+    system_com: np.ndarray | None = None
+    grasp: float | None = None
 
     @property
     def steps(self) -> int:

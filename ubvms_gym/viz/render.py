@@ -20,6 +20,15 @@ line the stretch from its start through the view), the target outline at the ref
 pose, a dot per look-ahead point (``sim.look``, s ahead) drawn over the vehicle, and a text line
 with the along- and cross-track errors. A station frame draws none of it.
 
+A ``UBVMS-Intervention-v0`` frame adds the arm's top-down projection, drawn over the hull (the arm
+hangs below it): its three links from the mount through the elbow and the wrist to the tip
+(``ubvms_gym.sim.arm.arm_points`` at the joints the schedule prescribes now,
+``manipulation.schedule_at``), a dot per joint and the gripper at ``arm.TIP``. A held payload is a
+filled disc of its diameter at the tip; a payload still to be grasped is a dashed ring at the tip of
+the reach it will be taken at (its target, in the vehicle's frame now: the kernel takes it at
+rest wherever the tip then is). A text line gives the joints (rad), the step-mean arm wrench
+``info["arm_wrench"]`` (body frame; N, N, N m) and the payload's state.
+
 The renderer runs no episodes: ``record_trajectory`` (``ubvms_gym.eval.rollout``) records one as a
 ``Trajectory``, ``record_episode`` and ``save_video`` (``ubvms_gym.viz.video``) make it a video; all
 three are importable from here.
@@ -37,12 +46,24 @@ import gymnasium as gym
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
-from ubvms_gym.envs.registration import ENV_ID, TRACK_ENV_ID
+from ubvms_gym.envs.registration import ENV_ID, INTERVENTION_ENV_ID, TRACK_ENV_ID
 from ubvms_gym.eval.metrics import along_cross
 
 # The recorders, importable from here as before 0.2 (the README quotes these paths).
 from ubvms_gym.eval.rollout import record_trajectory
-from ubvms_gym.sim import paths
+from ubvms_gym.sim import arm, paths
+from ubvms_gym.sim.manipulation import (
+    B_DUR,
+    B_Q,
+    B_START,
+    BLOCK,
+    H_COUNT,
+    H_HELD,
+    H_PICK,
+    H_PMASS,
+    N_HEADER,
+    schedule_at,
+)
 from ubvms_gym.viz.style import FLIPPER_COLOURS, FLIPPER_NAMES, rgb
 from ubvms_gym.viz.video import record_episode, save_video
 
@@ -56,6 +77,9 @@ TRAIL_SECONDS = 10.0  # s of past positions drawn
 ZOOM_LEVELS = (1.25, 2.0, 3.0, 4.5, 6.5)  # m, half the view's height, smallest that fits is used
 REFERENCE_SAMPLES = 480  # points of the drawn reference curve (per lap of a closed one)
 LOOK_RADIUS = 0.035  # m, the look-ahead dots
+ARM_WIDTH = 0.035  # m, drawn width of a link (the arm's 0.05 m rods, thinner so the joints show)
+JOINT_RADIUS = 0.022  # m, the joints' dots
+TIP_RADIUS = 0.02  # m, the gripper's dot at ``arm.TIP``
 _SS = 2  # supersampling factor for antialiased geometry
 
 _BG = (12, 34, 58)
@@ -77,6 +101,11 @@ _PANEL = (5, 19, 34)
 _REFERENCE = (150, 206, 120)
 _LOOK = (255, 214, 102)
 _LOOK_EDGE = (70, 52, 10)
+_ARM = (188, 200, 214)
+_ARM_EDGE = (40, 56, 74)
+_JOINT = (92, 110, 132)
+_TIP = (236, 84, 200)
+_PAYLOAD = (120, 232, 214)
 _FLIPPER_NAMES = FLIPPER_NAMES
 _FLIPPER_RGB = tuple(rgb(c) for c in FLIPPER_COLOURS)
 #: A flipper's fan: its colour at this opacity over whatever lies below (water, body, trail).
@@ -241,6 +270,7 @@ class Renderer:
         self._freq_max = float(fl.freq_max)
         self._trails: dict[int, deque[tuple[float, float, float]]] = {}
         self._track = sim.config.task == "track"
+        self._arm = sim.config.manipulator.arm if sim.config.task == "intervention" else None
         self._pygame: Any = None
         self._window: Any = None
         self._clock: Any = None
@@ -276,7 +306,9 @@ class Renderer:
         if self._window is None:
             pg.init()
             pg.display.init()
-            pg.display.set_caption(TRACK_ENV_ID if self._track else ENV_ID)
+            pg.display.set_caption(
+                TRACK_ENV_ID if self._track else INTERVENTION_ENV_ID if self._arm is not None else ENV_ID
+            )
             self._window = pg.display.set_mode((frame.shape[1], frame.shape[0]))
             self._clock = pg.time.Clock()
         pg.event.pump()
@@ -324,9 +356,13 @@ class Renderer:
             draw.line(view.px(reference_curve(sim, i, t, reach)), fill=_REFERENCE, width=2 * _SS, joint="curve")
         self._draw_trail(draw, view, pts)
         self._draw_target(draw, view, xd, yd, psid)
+        extra: list[str] = []
         if finite:
             self._draw_vehicle(img, view, i, x, y, psi)
-        extra: list[str] = []
+            if self._arm is not None:
+                self._draw_arm(draw, view, i, x, y, psi, t)
+        if self._arm is not None:
+            extra = self._arm_lines(i, t)
         if self._track:  # over the vehicle: the default look-ahead (0.25-1 s) lies under the body
             ahead, velocity = reference_ahead(sim, i, t)
             self._draw_lookahead(draw, view, ahead)
@@ -401,6 +437,77 @@ class Renderer:
         return [
             f"along {along:+7.3f} m   cross {cross:+7.3f} m",
             f"ref {kind} {math.hypot(*velocity):.2f} m/s  ahead {look} s",
+        ]
+
+    def arm_chain(self, i: int, t: float | None = None) -> np.ndarray:
+        """Env i's arm seen from above, body frame (m), shape (5, 2): the mount, the elbow, the wrist,
+        the tip (``arm.TIP``) and, last, the tip of the reach the payload is grasped at (NaN without
+        a payload still to grasp), at time ``t`` (s; default the env's time now)."""
+        sim, a = self.sim, self._arm
+        if a is None:
+            raise ValueError(f"the arm is drawn on the intervention task only, this is the {sim.config.task!r} task")
+        t = float(sim.state[i, 10]) if t is None else float(t)
+        j = schedule_at(sim.arm, i, sim.arow, t)
+        pts = arm.arm_points([*j[:3], 0.0], [*j[3:6], 0.0], [*j[6:9], 0.0], a)[:, :2]
+        # arm_points gives the links' centres: each link's far end is twice its centre from its near end.
+        mount = np.array(a.mount[:2])
+        elbow = 2.0 * pts[arm.LINK1] - mount
+        wrist = 2.0 * pts[arm.LINK2] - elbow
+        ghost = np.full(2, np.nan)
+        row = sim.arm[i]
+        if row[H_HELD] == 0.0 and math.isfinite(row[H_PICK]):
+            # The payload is grasped at the end of one reach (manipulation.draw_schedule): that one's target.
+            starts = N_HEADER + BLOCK * np.arange(int(row[H_COUNT]))
+            o = int(starts[np.argmin(np.abs(row[starts + B_START] + row[starts + B_DUR] - row[H_PICK]))])
+            q = row[o + B_Q : o + B_Q + 3]
+            ghost = arm.arm_points([*q, 0.0], np.zeros(4), np.zeros(4), a)[arm.TIP, :2]
+        return np.array([mount, elbow, wrist, pts[arm.TIP], ghost])
+
+    def _draw_arm(
+        self, draw: ImageDraw.ImageDraw, view: _View, i: int, x: float, y: float, psi: float, t: float
+    ) -> None:
+        """The arm's links, joints and tip and the payload, over the hull (earth frame via the pose)."""
+        chain = self.arm_chain(i, t)
+        earth = chain @ _rot(psi).T + (x, y)
+        links = view.px(earth[:4])
+        w = max(round(ARM_WIDTH * view.scale), _SS)
+        draw.line(links, fill=_ARM_EDGE, width=w + 2 * _SS, joint="curve")
+        draw.line(links, fill=_ARM, width=w, joint="curve")
+        r = JOINT_RADIUS * view.scale
+        for u, v in links[:3]:
+            draw.ellipse([u - r, v - r, u + r, v + r], fill=_JOINT, outline=_ARM_EDGE, width=_SS)
+        diameter = self._arm.payload_diameter
+        held = self.sim.arm[i, H_HELD] != 0.0
+        u, v = links[3]
+        if held:
+            rp = 0.5 * diameter * view.scale
+            draw.ellipse([u - rp, v - rp, u + rp, v + rp], fill=_PAYLOAD, outline=_ARM_EDGE, width=_SS)
+        r = TIP_RADIUS * view.scale
+        draw.ellipse([u - r, v - r, u + r, v + r], fill=_TIP, outline=_ARM_EDGE, width=_SS)
+        if not held and np.all(np.isfinite(earth[4])):
+            gu, gv = view.px(earth[4])[0]
+            rp = 0.5 * diameter * view.scale
+            n = 16
+            ring = [
+                (gu + rp * math.cos(2 * math.pi * k / n), gv + rp * math.sin(2 * math.pi * k / n)) for k in range(n)
+            ]
+            _dashed(draw, ring, _PAYLOAD, _SS, 3 * _SS, 3 * _SS)
+
+    def _arm_lines(self, i: int, t: float) -> list[str]:
+        """The intervention frame's text: the joints (rad), the step-mean arm wrench and the payload."""
+        sim = self.sim
+        q = schedule_at(sim.arm, i, sim.arow, t)[:3]
+        w = np.asarray(sim.info_arm[i], dtype=np.float64)
+        row = sim.arm[i]
+        if row[H_HELD] != 0.0:
+            payload = f"payload {row[H_PMASS]:.2f} kg held"
+        elif math.isfinite(row[H_PICK]):
+            payload = f"payload {row[H_PMASS]:.2f} kg at {row[H_PICK]:.2f} s"
+        else:
+            payload = "no payload"
+        return [
+            "arm q " + " ".join(f"{v:+.2f}" for v in q) + f" rad  {payload}",
+            "arm w " + " ".join(f"{v:+6.2f}" for v in w) + " N N Nm",
         ]
 
     def _draw_vehicle(self, img: Image.Image, view: _View, i: int, x: float, y: float, psi: float) -> None:
