@@ -205,14 +205,21 @@ def on_track(
     return kept, skipped
 
 
-def baseline_entrants(names: Sequence[str] | None = None) -> list[Entrant]:
-    """Entrants for the named baselines (all when None); unknown names raise ValueError listing them."""
-    valid = baselines.available()
+def baseline_entrants(names: Sequence[str] | None = None, task: str | None = None) -> list[Entrant]:
+    """Entrants for the named baselines (all when None; with ``task``, those that run on it:
+    ``baselines.available(task)``); unknown names raise ValueError listing them."""
+    valid = baselines.available(task)
     names = list(valid) if names is None else list(names)
     unknown = [n for n in names if n not in valid]
     if unknown:
         raise ValueError(f"unknown baseline entrant(s) {unknown}; valid: {valid}")
     return [Entrant(n, lambda env, n=n: baselines.make(n, env)) for n in names]
+
+
+def of_task(entrants: list[Entrant], task: str) -> list[Entrant]:
+    """The baseline entrants that run on ``task`` (``baselines.REGISTRY``'s ``tasks``): ``dobc_arm_ff``
+    is an entrant of the intervention task only. An entrant not in the registry is kept."""
+    return [e for e in entrants if e.name not in baselines.REGISTRY or task in baselines.REGISTRY[e.name].tasks]
 
 
 def agent_entrants(models: Path, allow_pickle: bool = False) -> list[Entrant]:
@@ -785,7 +792,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     track = Track(args.action_mode, args.thrust_model, args.task)
     try:
         found = agent_entrants(models, allow_pickle=args.allow_pickle) if models.is_dir() else []
-        entrants, skipped = on_track(select(baseline_entrants() + found, args.entrants), track, args.entrants)
+        entrants, skipped = on_track(
+            select(of_task(baseline_entrants(), args.task) + found, args.entrants), track, args.entrants
+        )
         check_configurations([e.name for e in entrants])
         load_entrants(entrants)
     except ValueError as exc:

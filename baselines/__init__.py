@@ -22,10 +22,12 @@ Controllers (``available()``):
 | ``lqr`` | LQR with integral action on the nominal model linearised at the target | not in the seed |
 | ``mpc`` | constrained linear MPC on the flipper forces (OSQP), integral action | not in the seed |
 | ``dobc_mpc`` | the same MPC with the seed's observer's ``d_hat``, ``d_hat'`` over the horizon | not in the seed |
+| ``dobc_arm_ff`` | ``dobc_antsmc`` plus the nominal arm's computed reaction (intervention task only) | not in the seed |
 
 ``env`` is a ``gym.make`` env, the native vector env, ``SB3VecEnv`` (or a wrapper of it), a
-``TaskConfig`` or None (default task); only its action mode, thrust model, control period and
-flipper geometry are read.
+``TaskConfig`` or None (default task); only its task, action mode, thrust model, control period and
+flipper geometry are read. ``dobc_arm_ff`` runs on the intervention task only (``Entry.tasks``,
+``available(task)``); the others on every task.
 """
 
 from __future__ import annotations
@@ -35,6 +37,7 @@ from dataclasses import dataclass
 from functools import partial
 from typing import Any
 
+from baselines.arm_ff import ArmFeedforwardController, ArmFFGains
 from baselines.controllers import (
     LAW_ANTSMC,
     LAW_NTSMC,
@@ -50,6 +53,7 @@ from baselines.controllers import (
 )
 from baselines.lqr import LQRController, LQRGains
 from baselines.mpc import DOBCMPCGains, MPCController, MPCGains
+from ubvms_gym.sim.spec import TASKS
 
 
 @dataclass(frozen=True)
@@ -61,6 +65,7 @@ class Entry:
     label: str
     colour: str
     description: str
+    tasks: tuple[str, ...] = TASKS  # the tasks (``TaskConfig.task``) it runs on
 
 
 #: The one table of controllers: ``available``, ``describe``, ``make`` and the reproduction's
@@ -111,12 +116,22 @@ REGISTRY: dict[str, Entry] = {
         "tab:brown",
         "constrained MPC with the seed's observer's estimate as a known disturbance",
     ),
+    "dobc_arm_ff": Entry(
+        ArmFeedforwardController,
+        ArmFFGains,
+        "DOBC-ANTSMC + arm feedforward",
+        "tab:pink",
+        "the seed's DOBC plus the nominal arm's inverse dynamics from the observed joints (intervention task)",
+        ("intervention",),
+    ),
 }
 
 
-def available() -> list[str]:
-    """Names accepted by ``make``."""
-    return list(REGISTRY)
+def available(task: str | None = None) -> list[str]:
+    """Names accepted by ``make``; with ``task`` (one of ``spec.TASKS``), those that run on it."""
+    if task is not None and task not in TASKS:
+        raise ValueError(f"unknown task {task!r}; valid: {list(TASKS)}")
+    return [k for k, v in REGISTRY.items() if task is None or task in v.tasks]
 
 
 def describe() -> dict[str, str]:
@@ -137,6 +152,8 @@ def make(name: str, env: Any = None, **gains: Any) -> Controller:
 
 __all__ = [
     "REGISTRY",
+    "ArmFFGains",
+    "ArmFeedforwardController",
     "Controller",
     "DOBCMPCGains",
     "Entry",

@@ -527,6 +527,9 @@ class Controller:
         self.plant = NOMINAL_PLANT.as_array().reshape(1, -1)
         self.action_mode = config.action_mode
         self.model_index = THRUST_MODELS.index(config.thrust_model)
+        # Only the track observation carries a reference rate and acceleration (columns O_RATE, O_ACC);
+        # the intervention task's columns 15-23 are the arm's joints, never a reference.
+        self.track_reference = config.task == "track"
         self._state: np.ndarray | None = None
         self.tau_command = np.zeros((0, 3))
         self.tau_applied = np.zeros((0, 3))
@@ -635,6 +638,7 @@ class SlidingModeController(ObserverEstimates, Controller):
         self.law = law
         self.observer = observer
         self._g = gains.as_array()
+        self._g[10] = self._g[10] if self.track_reference else 0.0  # feedforward: the track task only
         self._unused = np.zeros((0, _N_OBSERVER))
 
     def _compute(self, obs: np.ndarray, start: np.ndarray) -> None:
@@ -676,6 +680,7 @@ class PIDController(Controller):
         check_tracking(gains.tracking, config)
         super().__init__(config, gains, 3)
         self._g = gains.as_array()
+        self._g[10] = self._g[10] if self.track_reference else 0.0  # feedforward: the track task only
 
     def _compute(self, obs: np.ndarray, start: np.ndarray) -> None:
         kernel = _pid_parallel if obs.shape[0] >= PARALLEL_FROM else _pid_serial

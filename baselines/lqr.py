@@ -247,7 +247,7 @@ class LQRController(Controller):
         kernel(
             obs, start, self._state, self.dt, self.k_body, self._kz_inv, float(self.gains.tracking), self.cap,
             self.b, self.b_pinv, self.f_max, self._forces, self.tau_command, self.tau_applied,
-            bool(self.gains.feedforward), self.plant,
+            bool(self.gains.feedforward) and self.track_reference, self.plant,
         )  # fmt: skip
 
 

@@ -343,7 +343,7 @@ class MPCController(ObserverEstimates, Controller):
         _prepare(obs, start, st, self.dt, self._g, self.observer, c, float(self.gains.integral_limit), x0, dh, dd)
         self._disturbance(obs, start, dh, dd)
         d = dh[:, None, :] + dd[:, None, :] * self._t_mid[None, :, None]
-        if self.gains.feedforward and obs.shape[1] > O_ACC:
+        if self.gains.feedforward and self.track_reference and obs.shape[1] > O_ACC:
             d -= _reference_motion(obs, self._t_ref)
         d = d.reshape(n, -1)
         g = row_products(x0, self.qp.gx) + row_products(d, self.qp.gd) + row_products(st[:, c + 3 : c + 7], self.qp.gf)

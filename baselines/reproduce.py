@@ -42,7 +42,7 @@ from ubvms_gym.io import atomic_save, atomic_write, check_result_folder, result_
 from ubvms_gym.sim import scenarios
 
 #: Every registered controller is run; the seed's three (and their comparisons) are judged.
-CONTROLLERS: tuple[str, ...] = tuple(baselines.available())
+CONTROLLERS: tuple[str, ...] = tuple(baselines.available("station"))
 LABELS: dict[str, str] = {name: e.label for name, e in baselines.REGISTRY.items()}
 #: SPEC 7: "returned to the target" means |e| below this, m (the one tolerance, ``metrics.TOLERANCE``).
 TOL_POSITION = M.TOLERANCE

@@ -54,7 +54,9 @@ def test_registry_lists_controllers_and_rejects_unknown_names_and_gains() -> Non
         "lqr",
         "mpc",
         "dobc_mpc",
+        "dobc_arm_ff",
     ]
+    assert "dobc_arm_ff" not in baselines.available("station")  # the intervention task's only
     env = gym.make(ENV_ID)
     with pytest.raises(ValueError, match=r"unknown controller 'ilqr'.*dobc_antsmc.*zero"):
         baselines.make("ilqr", env)
@@ -311,7 +313,7 @@ def _vector_obs(n: int, seed: int, steps: int, **task: Any) -> list[np.ndarray]:
     return seq
 
 
-@pytest.mark.parametrize("name", baselines.available())
+@pytest.mark.parametrize("name", baselines.available("station"))
 def test_batch_predict_equals_predict_on_each_row_alone(name: str) -> None:
     seq = _vector_obs(4, 5, 30)
     env = gym.make(ENV_ID)
@@ -378,7 +380,7 @@ def test_returned_state_restores_the_observer_and_sb3_evaluate_policy_runs() -> 
     assert -4.5 < mean < -2.0  # 12 s of S1 (the zero wrench scores about -9.3)
 
 
-@pytest.mark.parametrize("name", baselines.available())
+@pytest.mark.parametrize("name", baselines.available("station"))
 def test_controllers_never_read_the_true_plant(name: str) -> None:
     # The same observations give the same actions whatever plant the env simulates.
     seq = _vector_obs(2, 4, 30)
