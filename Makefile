@@ -2,7 +2,7 @@
 PYTHON ?= python
 TORCH_CPU ?= torch==2.13.0
 
-.PHONY: install test leaderboard demo reproduce track-figure benchmark headroom lint
+.PHONY: install test leaderboard demo reproduce track-figure reach-figure benchmark headroom lint
 
 # CPU torch first: a looser requirement resolved before torch exists may pull a multi-GB CUDA build.
 install:
@@ -28,6 +28,10 @@ reproduce: install
 # The tracking task's figure: DOBC against ANTSMC on the 2 m circle under a current (docs/tracking/).
 track-figure: install
 	$(PYTHON) tools/track_figure.py
+
+# The intervention task's figure: ANTSMC, DOBC and DOBC with arm feedforward through reaches with a payload (docs/manipulator/).
+reach-figure: install
+	$(PYTHON) tools/reach_figure.py
 
 # The oracle's head-room over the best classical entrant (docs/leaderboard.md); reads results/, ~40 min.
 headroom: install

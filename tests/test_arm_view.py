@@ -13,10 +13,15 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
+import baselines
 import ubvms_gym
 from ubvms_gym.eval.rollout import rollout
+from ubvms_gym.eval.trajectory import Trajectory
 from ubvms_gym.sim.manipulation import H_PICK
+from ubvms_gym.sim.params import NOMINAL_PLANT
+from ubvms_gym.sim.physics import body_accel
 from ubvms_gym.viz import render as R
+from ubvms_gym.viz.plotting import arm_channel_acceleration
 
 MOUNT, L1, L2, L3 = (0.35, 0.0), 0.20, 0.18, 0.10
 TARGET_Q = (1.2, -0.3, 0.9)
@@ -201,3 +206,122 @@ def test_vector_rollout_arm_records_equal_the_single_env_and_station_has_none():
     assert s.arm_wrench is None and s.system_com is None and s.grasp is None
     for env in (single, vec, station):
         env.close()
+
+
+# --- the lumped disturbance: where the arm enters, checked on the recorded episode ---------------
+
+
+class _PassiveObserver:
+    """DOBC-ANTSMC's observer run on the observations while the vehicle gets no thrust (wrench 0)."""
+
+    def __init__(self, env) -> None:
+        self.ctrl = baselines.make("dobc_antsmc", env)
+
+    @property
+    def d_hat(self) -> np.ndarray | None:
+        return self.ctrl.d_hat
+
+    def predict(self, obs, state=None, episode_start=None, deterministic=True):
+        self.ctrl.predict(obs, state, episode_start, deterministic)
+        return np.zeros(3, dtype=np.float32), state
+
+
+def _free_reach(current: list[dict]) -> Trajectory:
+    """A 2 kg reach (1 s, after a 3 s pause for the observer to settle) with the vehicle free: no thrust."""
+    man = {"reaches": 1, "targets": list(TARGET_Q), "duration": 1.0, "pause": 3.0, "payload_probability": 1.0,
+           "payload_mass": 2.0}  # fmt: skip
+    env = gym.make(ubvms_gym.INTERVENTION_ENV_ID, manipulator=man, disturbances=current, action_mode="wrench",
+                   initial_pose=[0.0, 0.0, 0.0], target_pose=[0.0, 0.0, 0.0])  # fmt: skip
+    tr = rollout(env, _PassiveObserver(env), [0], max_steps=120)[0]
+    env.close()
+    assert not np.any(tr.wrench) and tr.grasp == pytest.approx(4.0)
+    return tr
+
+
+def test_arm_channel_acceleration_is_what_the_nominal_model_leaves_of_the_velocity_rate():
+    """The recorded wrench is the lumped disturbance of the nominal dynamics: the observed velocity's
+    rate over a step, less the nominal drift (trapezoid of ``body_accel`` at the step's ends, no thrust),
+    is ``M0^-1 w``; rotated by J(psi), it is ``arm_channel_acceleration``."""
+    tr = _free_reach([])
+    nu = tr.obs[:, 3:6].astype(np.float64)
+    plant = NOMINAL_PLANT.as_array()[None]
+    drift = np.array([body_accel(*n, 0.0, 0.0, 0.0, plant, 0) for n in nu])
+    rate = (nu[1:] - nu[:-1]) / tr.dt - 0.5 * (drift[1:] + drift[:-1])
+    m0 = np.array([NOMINAL_PLANT.m1, NOMINAL_PLANT.m2, NOMINAL_PLANT.m6])
+    body = tr.arm_wrench / m0
+    keep = np.abs(tr.t[:-1] - tr.grasp) > 1e-9  # the grasp's impulse is not in the step-mean wrench
+    scale = np.abs(body).max(axis=0)
+    assert np.all(scale > [0.05, 0.03, 0.3])  # m/s^2, rad/s^2: the reach acts on every axis
+    assert np.all(np.abs(rate - body)[keep].max(axis=0) < 3e-3 * scale)  # measured 0.7-1.2e-3
+    c, s = np.cos(tr.pose[:-1, 2]), np.sin(tr.pose[:-1, 2])
+    earth = np.stack([c * body[:, 0] - s * body[:, 1], s * body[:, 0] + c * body[:, 1], body[:, 2]], axis=1)
+    assert np.allclose(arm_channel_acceleration(tr), earth, rtol=0, atol=1e-15)
+
+
+@pytest.mark.parametrize("speed", [0.0, 0.1])
+def test_the_observer_channel_holds_the_current_alone_the_arm_adds_none(speed):
+    """x1' = J(psi) nu + d with nu measured: the arm moves nu, not d. With the vehicle free, the arm
+    changes the measured J nu by tens of mm/s; d_hat stays on the current to a few mm/s (the sampled
+    observer's own error), and the kinematic residual of the samples, what any observer of them
+    integrates, is d to under 1 % of the arm's effect away from the grasp's one step."""
+    current = [{"channel": "kinematic", "type": "constant", "axis": "xy", "magnitude": speed, "direction": 0.5}]
+    tr = _free_reach(current if speed else [])
+    arm_v = np.cumsum(arm_channel_acceleration(tr) * tr.dt, axis=0)  # what the arm adds to J nu (m/s, rad/s)
+    effect = np.abs(arm_v).max(axis=0)
+    assert np.all(effect > [0.015, 0.015, 0.15])
+    c, s = np.cos(tr.pose[:, 2]), np.sin(tr.pose[:, 2])
+    nu = tr.obs[:, 3:6].astype(np.float64)
+    w = np.stack([c * nu[:, 0] - s * nu[:, 1], s * nu[:, 0] + c * nu[:, 1], nu[:, 2]], axis=1)
+    residual = (tr.pose[1:] - tr.pose[:-1]) / tr.dt - 0.5 * (w[1:] + w[:-1])  # the samples' x1' - J nu
+    d_mid = 0.5 * (tr.disturbance[1:] + tr.disturbance[:-1])
+    keep = np.abs(tr.t[:-1] - tr.grasp) > 1e-9
+    assert np.all(np.abs(residual - d_mid)[keep].max(axis=0) < 0.01 * effect)  # measured 0.4-0.8 %
+    settled = tr.t[:-1] >= 2.5  # the observer converged on the current before the reach at 3 s
+    err = np.abs(tr.d_hat - tr.disturbance[:-1])[settled].max(axis=0)
+    assert np.all(err < 0.2 * effect)  # measured 3-15 %: the estimate is not the arm's effect
+    if speed:
+        assert np.allclose(tr.disturbance[:-1][settled, :2], speed * np.array([math.cos(0.5), math.sin(0.5)]))
+
+
+# --- the plots ---------------------------------------------------------------------------------
+
+
+def _title(fig, start: str):
+    return next(ax for ax in fig.axes if ax.get_title().startswith(start))
+
+
+def test_plot_trajectory_of_an_intervention_episode_adds_the_arm_row(tmp_path):
+    from ubvms_gym.viz.plotting import is_intervention, is_track, plot_trajectory
+
+    tr = _free_reach([])
+    assert is_intervention(tr) and not is_track(tr)  # 24 columns, but no reference in them
+    fig = plot_trajectory(tr, tmp_path / "intervention.png")
+    assert (tmp_path / "intervention.png").stat().st_size > 10_000
+    ax_w = _title(fig, "the arm's wrench on the vehicle")
+    for j, art in enumerate(ax_w.patches[:3]):  # the stairs hold the recorded wrench, one axis each
+        assert np.array_equal(art.get_data().values, tr.arm_wrench[:, j])
+    ax_a = _title(fig, "its lumped disturbance in the dynamics")
+    assert np.array_equal(ax_a.patches[2].get_data().values, arm_channel_acceleration(tr)[:, 2])
+    ax_q = _title(fig, "arm joints")
+    assert np.allclose(ax_q.lines[1].get_ydata(), tr.obs[:, 16]) and tr.obs[-1, 16] == pytest.approx(TARGET_Q[1])
+    assert "the arm adds nothing" in _title(fig, "true current d").get_title()
+    assert any(np.all(np.asarray(ln.get_xdata()) == tr.grasp) for ln in ax_w.lines)  # the grasp's line
+
+
+def test_plot_intervention_draws_each_entrant_and_refuses_other_tasks(tmp_path):
+    from ubvms_gym.viz.plotting import plot_intervention
+
+    tr = _free_reach([])
+    fig = plot_intervention({"observer": tr}, tmp_path / "reach.png", colors={"observer": "#123456"})
+    assert (tmp_path / "reach.png").stat().st_size > 10_000
+    ax_e = _title(fig, "position deviation")
+    assert np.allclose(ax_e.lines[0].get_ydata(), 1e3 * np.hypot(tr.pose_error[:, 0], tr.pose_error[:, 1]))
+    ax_d = _title(fig, "the observer's estimate")
+    assert np.allclose(ax_d.lines[0].get_ydata(), 1e3 * tr.d_hat[:, 0])
+    station = rollout(gym.make(ubvms_gym.ENV_ID, disturbances=[]), None, [0], max_steps=3)[0]
+    with pytest.raises(ValueError, match=r"needs UBVMS-Intervention-v0 trajectories; \['s'\] are not"):
+        plot_intervention({"s": station})
+    with pytest.raises(ValueError, match=r"colors has no colour for \['observer'\]"):
+        plot_intervention({"observer": tr}, colors={})
+    with pytest.raises(ValueError, match="needs an intervention trajectory"):
+        arm_channel_acceleration(station)

@@ -13,6 +13,12 @@ with its reference: the path panel shows the reference's curve over the episode 
 ``pose + pose_error``) and its pose at the end, the error panel the along- and cross-track errors,
 and the tables add them. Station trajectories are drawn as before. ``plot_tracking`` overlays
 several seeds of several entrants on one reference (paths and |e_xy| over time).
+
+A ``UBVMS-Intervention-v0`` trajectory (it has ``arm_wrench``) adds a row: the joints q1-q3, the arm's
+wrench ``arm_wrench`` (body frame) and the arm's lumped disturbance in the channel dynamics,
+``arm_channel_acceleration``; its disturbance panel is the observer's channel, where the true lumped
+disturbance is the current d alone (docs/manipulator.md, "Seeing it"). The grasp is a vertical line.
+``plot_intervention`` overlays several entrants on one reach.
 """
 
 from __future__ import annotations
@@ -28,12 +34,14 @@ from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from ubvms_gym.envs.registration import ENV_ID, TRACK_ENV_ID
+from ubvms_gym.envs.intervention import ARM_OBS_NAMES
+from ubvms_gym.envs.registration import ENV_ID, INTERVENTION_ENV_ID, TRACK_ENV_ID
 from ubvms_gym.envs.track import OBS_NAMES, REFERENCE_OBS_NAMES
 from ubvms_gym.eval import metrics
 from ubvms_gym.eval.trajectory import Trajectory, as_trajectory
 from ubvms_gym.io import atomic_save
-from ubvms_gym.sim.params import NOMINAL_FLIPPERS
+from ubvms_gym.sim.params import NOMINAL_FLIPPERS, NOMINAL_PLANT, PlantParams
+from ubvms_gym.sim.physics import body_to_earth
 from ubvms_gym.viz.style import FLIPPER_COLOURS, FLIPPER_NAMES
 
 #: What the plots accept: a Trajectory, or an old trajectory dict (deprecated).
@@ -54,7 +62,54 @@ _TRACK_START: float = inspect.signature(metrics.max_tracking_error).parameters["
 def is_track(traj: Traj) -> bool:
     """Whether ``traj`` is a ``UBVMS-Track-v0`` episode (its observation carries the reference's rate)."""
     tr = as_trajectory(traj)
-    return tr.obs.ndim == 2 and tr.obs.shape[1] >= _TRACK_OBS
+    return tr.obs.ndim == 2 and tr.obs.shape[1] >= _TRACK_OBS and not is_intervention(tr)
+
+
+def is_intervention(traj: Traj) -> bool:
+    """Whether ``traj`` is a ``UBVMS-Intervention-v0`` episode (it has ``arm_wrench``)."""
+    return as_trajectory(traj).arm_wrench is not None
+
+
+def arm_channel_acceleration(traj: Traj, plant: PlantParams = NOMINAL_PLANT) -> np.ndarray:
+    """The arm's lumped disturbance in the controllers' channel dynamics, per step, (T, 3), earth frame
+    (m/s^2, m/s^2, rad/s^2): ``a_k = J(psi_k) M0^-1 w_k``, with ``w_k`` the step-mean ``arm_wrench``,
+    ``M0 = diag(m1, m2, m6)`` of ``plant`` (the nominal model) and ``psi_k`` the heading at the
+    step's start. With ``x2 = J(psi) nu``, ``x2' = J (S(r) nu + f(nu)) + J M0^-1 tau + a`` exactly.
+    ValueError for a trajectory without ``arm_wrench``."""
+    tr = as_trajectory(traj)
+    if tr.arm_wrench is None:
+        raise ValueError("arm_channel_acceleration needs an intervention trajectory (it has no arm_wrench)")
+    m = np.array([plant.m1, plant.m2, plant.m6])
+    b = tr.arm_wrench / m
+    return np.array([body_to_earth(float(p), *row) for p, row in zip(tr.pose[: tr.steps, 2], b)]).reshape(-1, 3)
+
+
+def _mark_grasp(axes: Sequence[Axes], tr: Trajectory) -> None:
+    """A vertical line at the payload's grasp (s), if there is one."""
+    if tr.grasp is None:
+        return
+    for k, ax in enumerate(axes):
+        ax.axvline(tr.grasp, color="0.35", ls="-.", lw=1.0, zorder=0.8, label="grasp" if k == 0 else None)
+
+
+def _arm_panels(ax_q: Axes, ax_w: Axes, ax_a: Axes, tr: Trajectory) -> None:
+    """The joints q1-q3 (obs 15-17), the arm wrench (body) and its channel acceleration (earth), as stairs."""
+    for j in range(3):
+        ax_q.plot(tr.t, tr.obs[:, len(OBS_NAMES) + j], color=_XYZ[j], label=ARM_OBS_NAMES[j])
+    ax_q.set_ylabel("joint angle (rad)")
+    ax_q.set_title("arm joints", fontsize=10)
+    edges = _edges(tr)
+    for j, name in enumerate(("$w_u$ (N)", "$w_v$ (N)", "$w_r$ (N m)")):
+        ax_w.stairs(tr.arm_wrench[:, j], edges, color=_XYZ[j], label=name, baseline=None)
+    ax_w.set_ylabel("arm wrench (N, N m; body)")
+    ax_w.set_title("the arm's wrench on the vehicle, $w = M_0(\\dot\\nu - \\dot\\nu_0)$", fontsize=10)
+    acc = arm_channel_acceleration(tr)
+    for j, name in enumerate(("x (m/s$^2$)", "y (m/s$^2$)", r"$\psi$ (rad/s$^2$)")):
+        ax_a.stairs(acc[:, j], edges, color=_XYZ[j], label=name, baseline=None)
+    ax_a.set_ylabel("channel acceleration\n(earth)")
+    ax_a.set_title("its lumped disturbance in the dynamics, $J M_0^{-1} w$", fontsize=10)
+    for ax in (ax_q, ax_w, ax_a):
+        ax.set_xlabel("t (s)")
 
 
 def reference_path(traj: Traj) -> np.ndarray:
@@ -87,16 +142,16 @@ def _edges(tr: Trajectory) -> np.ndarray:
     return tr.t[: tr.steps + 1]
 
 
-def _grid(fig: Figure, gait: bool = False) -> tuple[list[Axes], Axes, Axes]:
+def _grid(fig: Figure, gait: bool = False, extra: int = 0) -> tuple[list[Axes], Axes, Axes]:
     """A 3 x 2 grid of time panels sharing x (column-major), the x-y path and a table box.
 
-    ``gait``: a fourth row of three more time panels (amplitude, frequency, bias), appended to the
-    panel list, all sharing the same time axis.
+    ``gait``: a row of three more time panels (amplitude, frequency, bias); ``extra`` more such rows
+    (the arm's) after it; their panels are appended to the panel list, all sharing the time axis.
     """
-    rows = 4 if gait else 3
+    rows = 3 + int(gait) + extra
     gs = fig.add_gridspec(rows, 3, width_ratios=(1.0, 1.0, 1.05))
     first = fig.add_subplot(gs[0, 0])
-    cells = [(1, 0), (2, 0), (0, 1), (1, 1), (2, 1)] + ([(3, 0), (3, 1), (3, 2)] if gait else [])
+    cells = [(1, 0), (2, 0), (0, 1), (1, 1), (2, 1)] + [(r, c) for r in range(3, rows) for c in range(3)]
     panels = [first] + [fig.add_subplot(gs[r, c], sharex=first) for r, c in cells]
     return panels, fig.add_subplot(gs[0:2, 2]), fig.add_subplot(gs[2, 2])
 
@@ -242,7 +297,10 @@ def _disturbance_panel(ax: Axes, tr: Trajectory) -> None:
             if j < 2 or np.any(d_hat[:, 2] != 0) or np.any(dist[:, 2] != 0):
                 ax.plot(th, d_hat[:, j], color=_XYZ[j], ls="--", lw=1.2, label=rf"$\hat d_{{{name}}}$")
     ax.set_ylabel("kinematic disturbance\n(m/s, rad/s; earth)")
-    ax.set_title("true current d" + (" and estimate (dashed)" if d_hat is not None else ""), fontsize=10)
+    title = "true current d" + (" and estimate (dashed)" if d_hat is not None else "")
+    ax.set_title(
+        title + ("\n(the observer's channel: the arm adds nothing)" if is_intervention(tr) else ""), fontsize=10
+    )
     ax.set_xlabel("t (s)")
 
 
@@ -333,9 +391,14 @@ def plot_trajectory(traj: Traj, path: str | os.PathLike[str] | None = None, titl
     fourth row of the gait (each flipper's amplitude, frequency and bias). Saved to ``path`` if given."""
     tr = as_trajectory(traj)
     gait = tr.flipper_params is not None
-    fig = _new_figure((14.0, 11.2 if gait else 8.6))
-    panels, ax_xy, ax_txt = _grid(fig, gait)
-    (ax_e, ax_psi, ax_d, ax_w, ax_f, ax_r), ax_gait = panels[:6], panels[6:]
+    arm_row = is_intervention(tr)
+    fig = _new_figure((14.0, 8.6 + 2.6 * (int(gait) + int(arm_row))))
+    panels, ax_xy, ax_txt = _grid(fig, gait, int(arm_row))
+    (ax_e, ax_psi, ax_d, ax_w, ax_f, ax_r), ax_gait = panels[:6], panels[6 : 9 if gait else 6]
+    ax_arm = panels[9 if gait else 6 :]
+    if arm_row:
+        _arm_panels(*ax_arm, tr)
+        _mark_grasp([ax_e, ax_psi, ax_d, ax_w, ax_f, *ax_arm], tr)
     _error_panels(ax_e, ax_psi, tr)
     _disturbance_panel(ax_d, tr)
     _actuation_panels(ax_w, ax_f, tr)
@@ -343,16 +406,16 @@ def plot_trajectory(traj: Traj, path: str | os.PathLike[str] | None = None, titl
     if tr.flipper_params is not None:
         _gait_panels(ax_gait, tr.flipper_params, _edges(tr))
     _shade_events([ax_d, ax_e, ax_psi, ax_w, ax_f, ax_r, *ax_gait], tr)
-    for ax in (ax_e, ax_psi, ax_d, ax_w, ax_f, *ax_gait):
+    for ax in (ax_e, ax_psi, ax_d, ax_w, ax_f, *ax_gait, *ax_arm):
         ax.axhline(0.0, color="0.6", lw=0.8, zorder=0.9)  # under the stairs (patches, zorder 1): a zero gait shows
         ax.grid(alpha=0.3)
-    for ax in (ax_e, ax_psi, ax_d, ax_w, ax_f, *ax_gait[:1]):  # the flippers' colours: one legend of the gait
+    for ax in (ax_e, ax_psi, ax_d, ax_w, ax_f, *ax_gait[:1], *ax_arm):  # the flippers' colours: one legend of the gait
         ax.legend(fontsize=8, loc="best", ncol=2)
     ax_r.grid(alpha=0.3)
     ax_e.set_xlim(tr.t[0], tr.t[-1])
     _path_panel(ax_xy, {"path": tr}, {"path": "#1f77b4"})
     _summary_table(ax_txt, tr)
-    env_id = TRACK_ENV_ID if is_track(tr) else ENV_ID
+    env_id = TRACK_ENV_ID if is_track(tr) else INTERVENTION_ENV_ID if arm_row else ENV_ID
     fig.suptitle(title if title is not None else f"{env_id} episode ({_label(tr)})", fontsize=12)
     _save(fig, path)
     return fig
@@ -527,4 +590,102 @@ def plot_tracking(
     return fig
 
 
-__all__ = ["is_track", "plot_comparison", "plot_tracking", "plot_trajectory", "reference_path", "summary"]
+# --- several entrants on one reach --------------------------------------------------------------
+
+
+def _shade_reaches(axes: Sequence[Axes], tr: Trajectory) -> None:
+    """Grey bands where the arm moves (a joint rate, obs 18-20, is not 0), labelled once."""
+    rates = tr.obs[:, len(OBS_NAMES) + 3 : len(OBS_NAMES) + 6]
+    moving = np.any(rates != 0.0, axis=1)
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], moving.astype(int), [0]])))
+    for k, ax in enumerate(axes):
+        for j, (a, b) in enumerate(zip(edges[::2], edges[1::2])):
+            end = float(tr.t[min(b, len(tr.t) - 1)])
+            ax.axvspan(float(tr.t[max(a - 1, 0)]), end, color="0.9", lw=0, zorder=0,
+                       label="arm moving" if k == 0 and j == 0 else None)  # fmt: skip
+
+
+def plot_intervention(
+    trajs: Mapping[str, Traj],
+    path: str | os.PathLike[str] | None = None,
+    title: str | None = None,
+    colors: Mapping[str, str] | None = None,
+) -> Figure:
+    """One intervention episode per entrant (keyed by name, the same schedule): |e_xy| (mm) and e_psi
+    (deg), the arm's wrench (body frame; of the first entrant), the observers' estimates ``d_hat``
+    against the true lumped disturbance of their channel (the current d: the arm adds none) and the
+    arm's lumped disturbance in the dynamics, ``arm_channel_acceleration`` (of the first entrant).
+
+    ``colors``: entrant -> matplotlib colour (default the comparison palette). ValueError without
+    episodes or for one that is not an intervention episode."""
+    trs = {n: as_trajectory(tr) for n, tr in trajs.items()}
+    if not trs:
+        raise ValueError("plot_intervention needs at least one trajectory")
+    other = [n for n, tr in trs.items() if not is_intervention(tr)]
+    if other:
+        raise ValueError(f"plot_intervention needs UBVMS-Intervention-v0 trajectories; {other} are not")
+    colors = dict(colors) if colors is not None else {n: _PALETTE[k % len(_PALETTE)] for k, n in enumerate(trs)}
+    missing = [n for n in trs if n not in colors]
+    if missing:
+        raise ValueError(f"colors has no colour for {missing}")
+    first_name, first = next(iter(trs.items()))
+    fig = _new_figure((13.0, 10.5))
+    axes = list(fig.subplots(3, 2, sharex=True).T.ravel())
+    ax_e, ax_psi, ax_w, ax_d, ax_dpsi, ax_a = axes
+    for name, tr in trs.items():
+        ax_e.plot(tr.t, 1e3 * metrics.position_error(tr), color=colors[name], label=name)
+        ax_psi.plot(tr.t, np.degrees(tr.pose_error[:, 2]), color=colors[name], label=name)
+        if tr.d_hat is not None:
+            th = _edges(tr)[: len(tr.d_hat)]
+            ax_d.plot(th, 1e3 * tr.d_hat[:, 0], color=colors[name], label=f"{name}: $\\hat d_x$")
+            ax_d.plot(th, 1e3 * tr.d_hat[:, 1], color=colors[name], ls="--", label=f"{name}: $\\hat d_y$")
+            ax_dpsi.plot(th, 1e3 * tr.d_hat[:, 2], color=colors[name], label=f"{name}: $\\hat d_\\psi$")
+    for j, (ax, scale) in enumerate(((ax_d, 1e3), (ax_d, 1e3), (ax_dpsi, 1e3))):
+        ax.plot(first.t, scale * first.disturbance[:, j], color="k", ls=":", lw=1.4,
+                label="true d (the current)" if j != 1 else None)  # fmt: skip
+    ax_e.set_ylabel("|e_xy| (mm)")
+    ax_e.set_title("position deviation from the target", fontsize=10)
+    ax_psi.set_ylabel("heading error (deg)")
+    ax_psi.set_title("heading deviation", fontsize=10)
+    edges = _edges(first)
+    for j, name in enumerate(("$w_u$ (N)", "$w_v$ (N)", "$w_r$ (N m)")):
+        ax_w.stairs(first.arm_wrench[:, j], edges, color=_XYZ[j], label=name, baseline=None)
+    ax_w.set_ylabel("arm wrench (N, N m; body)")
+    ax_w.set_title(f"the arm's wrench on the vehicle ({first_name})", fontsize=10)
+    ax_d.set_ylabel("x, y (mm/s; earth)")
+    ax_d.set_title("the observer's estimate against the true lumped disturbance of its channel", fontsize=10)
+    ax_dpsi.set_ylabel(r"$\psi$ (mrad/s)")
+    ax_dpsi.set_title("the same, heading", fontsize=10)
+    acc = arm_channel_acceleration(first)
+    for j, name in enumerate(("x (m/s$^2$)", "y (m/s$^2$)", r"$\psi$ (rad/s$^2$)")):
+        ax_a.stairs(acc[:, j], edges, color=_XYZ[j], label=name, baseline=None)
+    ax_a.set_ylabel("channel acceleration (earth)")
+    ax_a.set_title(
+        "the arm's lumped disturbance in the dynamics, $J M_0^{-1} w$ (the seed's observer does not see it)",
+        fontsize=10,
+    )
+    _shade_reaches(axes, first)
+    _mark_grasp(axes, first)
+    for ax in axes:
+        ax.axhline(0.0, color="0.6", lw=0.8, zorder=0.9)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="best", ncol=2)
+    for ax in (ax_psi, ax_a):
+        ax.set_xlabel("t (s)")
+    ax_e.set_xlim(float(first.t[0]), float(first.t[-1]))
+    fig.suptitle(title if title is not None else f"{INTERVENTION_ENV_ID}: a reach", fontsize=12)
+    _save(fig, path)
+    return fig
+
+
+__all__ = [
+    "arm_channel_acceleration",
+    "is_intervention",
+    "is_track",
+    "plot_comparison",
+    "plot_intervention",
+    "plot_tracking",
+    "plot_trajectory",
+    "reference_path",
+    "summary",
+]
