@@ -86,27 +86,23 @@ def test_reach_figure_writes_the_figure_and_the_numbers_of_the_episodes(tmp_path
     ("argv", "message"),
     [
         (["--steps", "0"], "argument --steps: must be >= 1, got 0"),
-        (["--seeds", "1", "-2"], r"argument --seeds: must be >= 0, got \[1, -2\]"),
+        (["--steps", "2.5"], "argument --steps: must be an integer, got '2.5'"),
+        (["--seeds", "1", "-2"], "argument --seeds: must be >= 0, got -2"),
         (["--seeds", "1", "1"], r"argument --seeds: repeated seed in \[1, 1\]"),
+        (["--steps", "20", "--out", "{mine}"], r"argument --out: .*\['notes.txt'\]"),
     ],
 )
-def test_reach_figure_refuses_bad_arguments_before_running(
+def test_reach_figure_refuses_bad_arguments_before_writing(
     argv: list[str], message: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
+    """Exit 2 with argparse's message naming the flag, and nothing written (a folder holding a file the
+    script does not write is refused, its file left alone)."""
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "notes.txt").write_text("mine")
+    argv = [a.replace("{mine}", str(mine)) for a in argv]
     with pytest.raises(SystemExit) as exc:
-        tool.main([*argv, "--out", str(tmp_path / "out")])
+        tool.main(argv if "--out" in argv else [*argv, "--out", str(tmp_path / "out")])
     assert exc.value.code == 2
     assert re.search(message, capsys.readouterr().err)
-    assert not (tmp_path / "out").exists()
-
-
-def test_reach_figure_refuses_a_folder_with_files_it_does_not_write(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
-) -> None:
-    (tmp_path / "notes.txt").write_text("mine")
-    with pytest.raises(SystemExit) as exc:
-        tool.main(["--out", str(tmp_path), "--steps", "20"])
-    assert exc.value.code == 2
-    err = capsys.readouterr().err
-    assert "argument --out:" in err and "['notes.txt']" in err
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["notes.txt"]
+    assert not (tmp_path / "out").exists() and sorted(p.name for p in mine.iterdir()) == ["notes.txt"]

@@ -165,17 +165,28 @@ def make_figure(
     return results
 
 
+def _integer(minimum: int) -> Any:
+    """An argparse type: an integer of at least ``minimum``; argparse names the flag in its message."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"must be >= {minimum}, got {value}")
+        return value
+
+    return parse
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """The command line; exits 2 with argparse's message on a bad value."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", default="docs/manipulator", help="output folder (replaced whole)")
-    parser.add_argument("--seeds", type=int, nargs="+", default=list(SEEDS), help="reset seeds (>= 0)")
-    parser.add_argument("--steps", type=int, default=STEPS, help="control steps per episode (>= 1)")
+    parser.add_argument("--seeds", type=_integer(0), nargs="+", default=list(SEEDS), help="reset seeds (>= 0)")
+    parser.add_argument("--steps", type=_integer(1), default=STEPS, help="control steps per episode (>= 1)")
     args = parser.parse_args(argv)
-    if args.steps < 1:
-        parser.error(f"argument --steps: must be >= 1, got {args.steps}")
-    if any(s < 0 for s in args.seeds):
-        parser.error(f"argument --seeds: must be >= 0, got {args.seeds}")
     if len(set(args.seeds)) != len(args.seeds):
         parser.error(f"argument --seeds: repeated seed in {args.seeds}")
     try:

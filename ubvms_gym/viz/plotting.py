@@ -92,21 +92,26 @@ def _mark_grasp(axes: Sequence[Axes], tr: Trajectory) -> None:
         ax.axvline(tr.grasp, color="0.35", ls="-.", lw=1.0, zorder=0.8, label="grasp" if k == 0 else None)
 
 
+def _arm_stairs(ax_w: Axes, ax_a: Axes, tr: Trajectory) -> None:
+    """The arm wrench (body frame) and its channel acceleration ``arm_channel_acceleration`` (earth), as stairs."""
+    edges = _edges(tr)
+    for j, name in enumerate(("$w_u$ (N)", "$w_v$ (N)", "$w_r$ (N m)")):
+        ax_w.stairs(tr.arm_wrench[:, j], edges, color=_XYZ[j], label=name, baseline=None)
+    ax_w.set_ylabel("arm wrench (N, N m; body)")
+    acc = arm_channel_acceleration(tr)
+    for j, name in enumerate(("x (m/s$^2$)", "y (m/s$^2$)", r"$\psi$ (rad/s$^2$)")):
+        ax_a.stairs(acc[:, j], edges, color=_XYZ[j], label=name, baseline=None)
+    ax_a.set_ylabel("channel acceleration\n(earth)")
+
+
 def _arm_panels(ax_q: Axes, ax_w: Axes, ax_a: Axes, tr: Trajectory) -> None:
     """The joints q1-q3 (obs 15-17), the arm wrench (body) and its channel acceleration (earth), as stairs."""
     for j in range(3):
         ax_q.plot(tr.t, tr.obs[:, len(OBS_NAMES) + j], color=_XYZ[j], label=ARM_OBS_NAMES[j])
     ax_q.set_ylabel("joint angle (rad)")
     ax_q.set_title("arm joints", fontsize=10)
-    edges = _edges(tr)
-    for j, name in enumerate(("$w_u$ (N)", "$w_v$ (N)", "$w_r$ (N m)")):
-        ax_w.stairs(tr.arm_wrench[:, j], edges, color=_XYZ[j], label=name, baseline=None)
-    ax_w.set_ylabel("arm wrench (N, N m; body)")
+    _arm_stairs(ax_w, ax_a, tr)
     ax_w.set_title("the arm's wrench on the vehicle, $w = M_0(\\dot\\nu - \\dot\\nu_0)$", fontsize=10)
-    acc = arm_channel_acceleration(tr)
-    for j, name in enumerate(("x (m/s$^2$)", "y (m/s$^2$)", r"$\psi$ (rad/s$^2$)")):
-        ax_a.stairs(acc[:, j], edges, color=_XYZ[j], label=name, baseline=None)
-    ax_a.set_ylabel("channel acceleration\n(earth)")
     ax_a.set_title("its lumped disturbance in the dynamics, $J M_0^{-1} w$", fontsize=10)
     for ax in (ax_q, ax_w, ax_a):
         ax.set_xlabel("t (s)")
@@ -524,6 +529,17 @@ def plot_comparison(
 # --- several seeds of several entrants on one reference ----------------------------------------
 
 
+def _entrant_colors(names: Sequence[str], colors: Mapping[str, str] | None) -> dict[str, str]:
+    """``colors`` checked to hold every entrant of ``names`` (ValueError naming the missing), or the
+    comparison palette in order."""
+    if colors is None:
+        return {n: _PALETTE[k % len(_PALETTE)] for k, n in enumerate(names)}
+    missing = [n for n in names if n not in colors]
+    if missing:
+        raise ValueError(f"colors has no colour for {missing}")
+    return dict(colors)
+
+
 def _tracking_paths(ax: Axes, groups: Mapping[str, Sequence[Trajectory]], colors: Mapping[str, str]) -> None:
     """Every episode's x-y path (o start) in its entrant's colour over the references (dashed)."""
     refs = _references([tr for trs in groups.values() for tr in trs])
@@ -576,10 +592,7 @@ def plot_tracking(
     station = [n for n, group in trs.items() if not all(is_track(tr) for tr in group)]
     if station:
         raise ValueError(f"plot_tracking needs UBVMS-Track-v0 trajectories; {station} has station ones")
-    colors = dict(colors) if colors is not None else {n: _PALETTE[k % len(_PALETTE)] for k, n in enumerate(trs)}
-    missing = [n for n in trs if n not in colors]
-    if missing:
-        raise ValueError(f"colors has no colour for {missing}")
+    colors = _entrant_colors(list(trs), colors)
     fig = _new_figure((13.0, 5.6))
     ax_xy, ax_e = fig.subplots(1, 2, width_ratios=(1.0, 1.35))
     _tracking_paths(ax_xy, trs, colors)
@@ -624,10 +637,7 @@ def plot_intervention(
     other = [n for n, tr in trs.items() if not is_intervention(tr)]
     if other:
         raise ValueError(f"plot_intervention needs UBVMS-Intervention-v0 trajectories; {other} are not")
-    colors = dict(colors) if colors is not None else {n: _PALETTE[k % len(_PALETTE)] for k, n in enumerate(trs)}
-    missing = [n for n in trs if n not in colors]
-    if missing:
-        raise ValueError(f"colors has no colour for {missing}")
+    colors = _entrant_colors(list(trs), colors)
     first_name, first = next(iter(trs.items()))
     fig = _new_figure((13.0, 10.5))
     axes = list(fig.subplots(3, 2, sharex=True).T.ravel())
@@ -647,19 +657,12 @@ def plot_intervention(
     ax_e.set_title("position deviation from the target", fontsize=10)
     ax_psi.set_ylabel("heading error (deg)")
     ax_psi.set_title("heading deviation", fontsize=10)
-    edges = _edges(first)
-    for j, name in enumerate(("$w_u$ (N)", "$w_v$ (N)", "$w_r$ (N m)")):
-        ax_w.stairs(first.arm_wrench[:, j], edges, color=_XYZ[j], label=name, baseline=None)
-    ax_w.set_ylabel("arm wrench (N, N m; body)")
+    _arm_stairs(ax_w, ax_a, first)
     ax_w.set_title(f"the arm's wrench on the vehicle ({first_name})", fontsize=10)
     ax_d.set_ylabel("x, y (mm/s; earth)")
     ax_d.set_title("the observer's estimate against the true lumped disturbance of its channel", fontsize=10)
     ax_dpsi.set_ylabel(r"$\psi$ (mrad/s)")
     ax_dpsi.set_title("the same, heading", fontsize=10)
-    acc = arm_channel_acceleration(first)
-    for j, name in enumerate(("x (m/s$^2$)", "y (m/s$^2$)", r"$\psi$ (rad/s$^2$)")):
-        ax_a.stairs(acc[:, j], edges, color=_XYZ[j], label=name, baseline=None)
-    ax_a.set_ylabel("channel acceleration (earth)")
     ax_a.set_title(
         "the arm's lumped disturbance in the dynamics, $J M_0^{-1} w$ (the seed's observer does not see it)",
         fontsize=10,
