@@ -648,8 +648,8 @@ import sys, time
 import gymnasium as gym
 import ubvms_gym
 
-def vector(n, threads):
-    env = gym.make_vec("UBVMS-Station-v0", num_envs=n, vectorization_mode="vector_entry_point", threads=threads)
+def vector(n, threads, env_id="UBVMS-Station-v0"):
+    env = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", threads=threads)
     env.reset(seed=0)
     env.action_space.seed(0)
     actions = [env.action_space.sample() for _ in range(8)]
@@ -675,7 +675,12 @@ def single():
         return 256
     return chunk
 
-rows = {"single": single(), "vector_4096_serial": vector(4096, False), "vector_4096_threaded": vector(4096, True)}
+rows = {
+    "single": single(),
+    "vector_4096_serial": vector(4096, False),
+    "vector_4096_threaded": vector(4096, True),
+    "track_4096_threaded": vector(4096, True, "UBVMS-Track-v0"),
+}
 for chunk in rows.values():
     for _ in range(3):
         chunk()
@@ -687,7 +692,7 @@ for line in sys.stdin:
         done += chunk()
     print(done / (time.perf_counter() - t0), flush=True)
 """
-AB_ROWS = ("single", "vector_4096_serial", "vector_4096_threaded")
+AB_ROWS = ("single", "vector_4096_serial", "vector_4096_threaded", "track_4096_threaded")
 
 
 def compare_trees(mine: str, other: str, opts: Options) -> str:

@@ -21,7 +21,6 @@ from pydantic import Field
 
 from ubvms_gym.envs.station import build_config
 from ubvms_gym.sim import DEFAULT_MAX_EPISODE_STEPS, Simulation, seed_stream
-from ubvms_gym.sim import kernel as K
 from ubvms_gym.validation import Integer, Model, StrictBool, validated
 
 #: Most sub-envs of one vector env: about 250 MB of arrays; far more would exhaust the machine.
@@ -120,10 +119,10 @@ class UBVMSStationVectorEnv(VectorEnv):
         if seed is not None or not getattr(self, "_seeded", False):
             self.seed_streams(seed)
             self._seeded = True
-        self.sim.reset(mask)
+        self.sim.reset(mask, fresh=True)
         self._reset_done = True
         self._autoreset[:] = False if mask is None else self._autoreset & ~mask
-        return self.sim.obs.copy(), self._info()
+        return self.sim.obs, self._info()
 
     def _reset_mask(self, options: Any) -> np.ndarray | None:
         """The ``reset_mask`` of reset ``options`` (None: every sub-env), checked: bools, (num_envs,)."""
@@ -148,22 +147,26 @@ class UBVMSStationVectorEnv(VectorEnv):
             raise ResetNeeded("call reset() before step()")
         check_action_shape(actions, self._actions.shape)
         self._actions[:] = actions
-        self.sim.step(self._actions, self._autoreset)
+        # fresh: the kernel writes this step's outputs into new arrays, handed out without a copy
+        # (a copy of each cost a quarter of the step at 4096 envs).
+        self.sim.step(self._actions, self._autoreset, fresh=True)
         sim = self.sim
         np.logical_or(sim.term, sim.trunc, out=self._autoreset)
-        return sim.obs.copy(), sim.rew.copy(), sim.term.copy(), sim.trunc.copy(), self._info()
+        return sim.obs, sim.rew, sim.term, sim.trunc, self._info()
 
     def _info(self) -> dict[str, Any]:
+        """The info dict: the step's output arrays, new each step (``Simulation.step(fresh=True)``)
+        and handed out as they are."""
         sim = self.sim
         return {
-            "pose_error": sim.info_err.copy(),
-            "disturbance": sim.info_d.copy(),
-            "wrench": sim.info_tau.copy(),
-            "flipper_params": sim.cmd.copy(),
-            "flipper_forces": sim.info_f.copy(),
-            "flipper_power": sim.info_p.copy(),
-            "time": sim.state[:, K.S_T].copy(),
-            "diverged": sim.diverged.copy(),
+            "pose_error": sim.info_err,
+            "disturbance": sim.info_d,
+            "wrench": sim.info_tau,
+            "flipper_params": sim.info_cmd,
+            "flipper_forces": sim.info_f,
+            "flipper_power": sim.info_p,
+            "time": sim.info_t,
+            "diverged": sim.diverged,
         }
 
     def render(self) -> np.ndarray | None:
@@ -193,8 +196,8 @@ class UBVMSInterventionVectorEnv(UBVMSStationVectorEnv):
 
     def _info(self) -> dict[str, Any]:
         info = super()._info()
-        info["arm_wrench"] = self.sim.info_arm.copy()
-        info["system_com"] = self.sim.info_com.copy()
+        info["arm_wrench"] = self.sim.info_arm
+        info["system_com"] = self.sim.info_com
         return info
 
 

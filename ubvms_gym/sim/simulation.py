@@ -98,6 +98,8 @@ class Simulation:
         self.status = np.zeros(n, dtype=np.int64)
         self.info_arm = np.zeros((n, 3))
         self.info_com = np.zeros((n, 2))
+        self.info_cmd = np.zeros((n, 16))
+        self.info_t = np.zeros(n)
         #: The kernel's structures, over the same arrays as the attributes above (which stay the
         #: way to read and write them in place).
         self.env_state = K.EnvState(**{f: getattr(self, f) for f in K.EnvState._fields})
@@ -108,6 +110,11 @@ class Simulation:
         self._no_action = np.zeros((n, config.action_dim))
         self._all = np.ones(n, dtype=np.bool_)
         self._none = np.zeros(n, dtype=np.bool_)
+        #: The StepOutput fields every successful step writes for every env (``step(fresh=True)``):
+        #: all of them but the arm's two, which only the intervention task writes.
+        self._fresh_fields = tuple(
+            f for f in K.StepOutput._fields if config.task == "intervention" or f not in ("info_arm", "info_com")
+        )
         self._kernel = K.step_batch_parallel if parallel else K.step_batch_serial
         self._entry: Any = None  # the serial build's compiled entry point for these arrays (``_call``)
         self._fast_actions: np.ndarray | None = None  # the actions array it was found for
@@ -157,29 +164,55 @@ class Simulation:
             if found is not None:
                 self._entry, self._fast_actions = found.entry_point, actions
 
-    def reset(self, mask: np.ndarray | None = None) -> None:
+    def reset(self, mask: np.ndarray | None = None, fresh: bool = False) -> None:
         """Start new episodes for the envs in ``mask`` (all when None), drawing from their streams.
 
         The other envs are left exactly as they were (the kernel would step them, with zero action).
+        ``fresh`` as in ``step``: the outputs go to new arrays (the other envs' rows copied over).
         """
         keep = None if mask is None else ~mask
+        old = self._renew_outputs() if fresh else self.out
         if keep is None or not keep.any():
             self._call(self._no_action, self._all)
             return
-        saved = [(a, a[keep]) for a in (*self.env_state, *self.out)]  # indexing by a mask copies
+        # Indexing by a mask copies; an output's kept rows go from its old array to its new one.
+        saved = [(a, a[keep]) for a in self.env_state] + [(a, b[keep]) for a, b in zip(self.out, old)]
         self._call(self._no_action, mask)
         for a, rows in saved:
             a[keep] = rows
 
-    def step(self, actions: np.ndarray, reset_mask: np.ndarray | None = None) -> None:
+    def step(self, actions: np.ndarray, reset_mask: np.ndarray | None = None, fresh: bool = False) -> None:
         """Advance every env by one control period; envs in ``reset_mask`` reset instead.
 
-        ``actions`` float64 (n, action_dim). Raises ValueError on a non-finite action.
+        ``actions`` float64 (n, action_dim). ``fresh``: the kernel writes this step's outputs
+        (``StepOutput``: observation, reward, flags, info arrays) into new arrays, which become the
+        attributes, so the previous step's stay valid for whoever holds them: the vector env hands
+        them out without a copy. Raises ValueError on a non-finite action (nothing is stepped; with
+        ``fresh`` the outputs are the previous step's again).
         """
+        kept = self._renew_outputs() if fresh else None
         self._call(actions, self._none if reset_mask is None else reset_mask)
         if self.status.any():
             bad = np.flatnonzero(self.status)
+            if kept is not None:
+                self._use_outputs(kept)
             raise ValueError(f"non-finite action for env(s) {bad.tolist()}: {actions[bad[0]].tolist()}")
+
+    #: How ``step(fresh=True)`` allocates its new arrays (a test fills them with NaN instead, to
+    #: show that the kernel writes every element).
+    _allocate = staticmethod(np.empty_like)
+
+    def _renew_outputs(self) -> K.StepOutput:
+        """Give the kernel new arrays for the outputs every step writes whole; returns the old ones."""
+        old = self.out
+        self._use_outputs(old._replace(**{f: self._allocate(getattr(old, f)) for f in self._fresh_fields}))
+        return old
+
+    def _use_outputs(self, out: K.StepOutput) -> None:
+        """Make ``out`` the kernel's StepOutput and the attributes (``obs``, ``rew``, ...)."""
+        self.out = out
+        self.__dict__.update(out._asdict())
+        self._args = (self._args[0], self._args[1], tuple(out))
 
     def disturbance_events(self, i: int = 0) -> tuple[float | None, float | None]:
         """Onset and offset (s) of env i's first step or impulse disturbance that exists this episode
