@@ -21,6 +21,7 @@ from pydantic import Field
 
 from ubvms_gym.envs.station import build_config
 from ubvms_gym.sim import DEFAULT_MAX_EPISODE_STEPS, Simulation, seed_stream
+from ubvms_gym.sim import kernel as K
 from ubvms_gym.validation import Integer, Model, StrictBool, validated
 
 #: Most sub-envs of one vector env: about 250 MB of arrays; far more would exhaust the machine.
@@ -148,24 +149,25 @@ class UBVMSStationVectorEnv(VectorEnv):
         check_action_shape(actions, self._actions.shape)
         self._actions[:] = actions
         # fresh: the kernel writes this step's outputs into new arrays, handed out without a copy
-        # (a copy of each cost a quarter of the step at 4096 envs).
+        # (copies are serial Python work beside a threaded kernel: 0.9 MB a step at 4096 envs).
         self.sim.step(self._actions, self._autoreset, fresh=True)
         sim = self.sim
         np.logical_or(sim.term, sim.trunc, out=self._autoreset)
         return sim.obs, sim.rew, sim.term, sim.trunc, self._info()
 
     def _info(self) -> dict[str, Any]:
-        """The info dict: the step's output arrays, new each step (``Simulation.step(fresh=True)``)
-        and handed out as they are."""
+        """The info dict: the step's output arrays, new each step (``Simulation.step(fresh=True)``),
+        as they are; copies of the two read from the state. (Written by the kernel into outputs of
+        their own, those two cost its serial build 50 ns per env, more than the copies.)"""
         sim = self.sim
         return {
             "pose_error": sim.info_err,
             "disturbance": sim.info_d,
             "wrench": sim.info_tau,
-            "flipper_params": sim.info_cmd,
+            "flipper_params": sim.cmd.copy(),
             "flipper_forces": sim.info_f,
             "flipper_power": sim.info_p,
-            "time": sim.info_t,
+            "time": sim.state[:, K.S_T].copy(),
             "diverged": sim.diverged,
         }
 

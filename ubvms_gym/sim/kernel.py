@@ -245,8 +245,6 @@ class StepOutput(NamedTuple):
     status: np.ndarray  # (n,) int64: OK or BAD_ACTION
     info_arm: np.ndarray  # (n, 3): intervention: the step-mean arm wrench on the vehicle, body, N, N, N m
     info_com: np.ndarray  # (n, 2): intervention: the system's centre of mass at the step's end, earth, m
-    info_cmd: np.ndarray  # (n, 16): ``cmd`` after the step (the vector env's info, new arrays each step)
-    info_t: np.ndarray  # (n,): the time after the step, s (``state[:, S_T]``)
 
 
 class StepConstants(NamedTuple):
@@ -1018,13 +1016,9 @@ def observe(b0, b1, state, target, codes, dval, dstate, obs, rcodes, ref, look):
 
 
 @njit(cache=True)
-def write_info(b0, b1, state, target, cmd, codes, dval, dstate, info_err, info_d, info_cmd, info_t):
-    """Info of envs b0..b1-1: the true earth-frame pose error, the kinematic disturbance now, and
-    copies of the flipper parameters and the time (so that the vector env's info needs no copy)."""
+def write_info(b0, b1, state, target, codes, dval, dstate, info_err, info_d):
+    """Info of envs b0..b1-1: the true earth-frame pose error and the kinematic disturbance now."""
     for i in range(b0, b1):
-        for j in range(16):
-            info_cmd[i, j] = cmd[i, j]
-        info_t[i] = state[i, S_T]
         info_err[i, 0] = target[i, 0] - state[i, 0]
         info_err[i, 1] = target[i, 1] - state[i, 1]
         info_err[i, 2] = wrap_angle(target[i, 2] - state[i, 2])
@@ -1152,7 +1146,7 @@ def step_rows(lo, hi, check, actions, reset_mask, es, ep, out):
         step_wrench(b0, b1, reset_mask, diverged, lane, b, cap, state, out.info_f, out.info_tau, out.info_p)
         reward_and_termination(b0, b1, reset_mask, c, cfg, lane, state, target, diverged, term, trunc, rew)
         observe(b0, b1, state, target, codes, dval, dstate, out.obs, rcodes, ref, look)
-        write_info(b0, b1, state, target, cmd, codes, dval, dstate, out.info_err, out.info_d, out.info_cmd, out.info_t)
+        write_info(b0, b1, state, target, codes, dval, dstate, out.info_err, out.info_d)
         if arm:
             observe_arm(b0, b1, reset_mask, diverged, lane, state, sched, arow, out.obs, out.info_arm, out.info_com)
 

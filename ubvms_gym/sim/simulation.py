@@ -98,8 +98,6 @@ class Simulation:
         self.status = np.zeros(n, dtype=np.int64)
         self.info_arm = np.zeros((n, 3))
         self.info_com = np.zeros((n, 2))
-        self.info_cmd = np.zeros((n, 16))
-        self.info_t = np.zeros(n)
         #: The kernel's structures, over the same arrays as the attributes above (which stay the
         #: way to read and write them in place).
         self.env_state = K.EnvState(**{f: getattr(self, f) for f in K.EnvState._fields})
