@@ -116,20 +116,7 @@ from ubvms_gym.sim.manipulation import (
     n_uniforms,
     reach_lanes,
 )  # fmt: skip
-from ubvms_gym.sim.paths import (
-    CIRCLE,
-    FIXED,
-    H_PSI,
-    LEMNISCATE,
-    LINE,
-    N_HEADER,
-    N_UNIFORMS,
-    WAYPOINTS,
-    draw_reference,
-    path_angle,
-    reference_at,
-    reference_terms_cs,
-)
+from ubvms_gym.sim.paths import N_UNIFORMS, draw_reference, reference_at
 from ubvms_gym.sim.physics import (
     TWO_PI,
     body_accel_terms,
@@ -877,127 +864,19 @@ def advance_state(b0, b1, skip, dt, vb, lane, state, cmd, diverged):
         q += 1
 
 
-# Track task's per-block scratch ``rl[field * LANES + env]``: the block's reference parameters,
-# the reference at the step's end, the measured pose (``observe``) and the look-ahead (3 each).
-R_P = 0  # 6: p0..p5 of the reference's block (``paths.reference_terms``)
-R_PSIF = 6  # the fixed heading (rad)
-R_T = 7  # the time after the step (s)
-R_OUT = 8  # 9: x, y, psi (wrapped), their rates and accelerations at R_T
-R_MEAS = 17  # 5: measured x, y (m), psi (rad, wrapped), sin psi, cos psi
-R_LOOK = 22  # 3 per look-ahead time: body-frame x, y (m) and heading error (rad, wrapped)
-
-
 @njit(cache=True)
-def _track_in_lanes(b0, b1, kind, ref, state, look):
-    """Whether envs b0..b1-1's reference runs in lanes (``_track_lanes``): not for the waypoints
-    (a segment search per env), nor where a circle's or lemniscate's angle reaches 1e5 rad at the
-    step's end or a look-ahead time (``paths._cos_sin`` calls libm there)."""
-    if kind == WAYPOINTS:
-        return False
-    if kind == LINE:
-        return True
-    small = True
-    for i in range(b0, b1):
-        t, p3, p4 = state[i, S_T], ref[i, N_HEADER + 3], ref[i, N_HEADER + 4]
-        small &= abs(path_angle(p3, p4, t)) < 1e5
-        for k in range(look.shape[0]):
-            small &= abs(path_angle(p3, p4, t + look[k])) < 1e5
-    return small
-
-
-@njit(cache=True, inline="always")
-def _lane_reference(rl, e, kind, heading, ahead):
-    """Lane e's reference (``paths.reference_terms``) at its time + ``ahead`` (s). ``sincos`` is what
-    ``paths._cos_sin`` computes for angles below 1e5 rad (``_track_in_lanes``), with no libm branch."""
-    L = LANES
-    p0, p1, p2 = rl[R_P * L + e], rl[(R_P + 1) * L + e], rl[(R_P + 2) * L + e]
-    p3, p4, p5 = rl[(R_P + 3) * L + e], rl[(R_P + 4) * L + e], rl[(R_P + 5) * L + e]
-    t = rl[R_T * L + e] + ahead
-    s, c = sincos(path_angle(p3, p4, t)) if kind == CIRCLE or kind == LEMNISCATE else (0.0, 1.0)
-    psif = rl[R_PSIF * L + e]
-    return reference_terms_cs(kind, heading, psif, p0, p1, p2, p3, p4, p5, 0.0, 0.0, 0.0, 0.0, t, c, s)
-
-
-@njit(cache=True)
-def _track_lanes(rl, m, kind, heading, look, stage):
-    """The block's m lanes of the track stages: ``stage`` 0 the reference at the step's end into
-    ``R_OUT``, 1 the look-ahead into ``R_LOOK``. ``kind`` and ``heading`` are compile-time literals,
-    so each loop is one branch-free body over the lanes, which LLVM vectorises (but for the
-    lemniscate along its path: ``atan2``)."""
-    literally(kind)
-    literally(heading)
-    L = LANES
-    if stage == 0:
-        for e in range(m):
-            x, y, psi, dx, dy, dpsi, ax, ay, apsi = _lane_reference(rl, e, kind, heading, 0.0)
-            rl[R_OUT * L + e], rl[(R_OUT + 1) * L + e], rl[(R_OUT + 2) * L + e] = x, y, wrap_angle(psi)
-            rl[(R_OUT + 3) * L + e], rl[(R_OUT + 4) * L + e], rl[(R_OUT + 5) * L + e] = dx, dy, dpsi
-            rl[(R_OUT + 6) * L + e], rl[(R_OUT + 7) * L + e], rl[(R_OUT + 8) * L + e] = ax, ay, apsi
-        return
-    for k in range(look.shape[0]):
-        o = (R_LOOK + 3 * k) * L
-        for e in range(m):
-            xr, yr, pr, _, _, _, _, _, _ = _lane_reference(rl, e, kind, heading, look[k])
-            mx, my, mpsi = rl[R_MEAS * L + e], rl[(R_MEAS + 1) * L + e], rl[(R_MEAS + 2) * L + e]
-            lx, ly, _ = earth_to_body_cs(rl[(R_MEAS + 4) * L + e], rl[(R_MEAS + 3) * L + e], xr - mx, yr - my, 0.0)
-            rl[o + e], rl[o + L + e], rl[o + 2 * L + e] = lx, ly, wrap_angle(pr - mpsi)
-
-
-@njit(cache=True)
-def _track_compute(rl, m, kind, heading, look, stage):
-    """``_track_lanes`` in its specialisation for ``kind`` (line, circle, lemniscate) and ``heading``."""
-    if kind == LINE:
-        if heading == FIXED:
-            _track_lanes(rl, m, 0, 1, look, stage)
-        else:
-            _track_lanes(rl, m, 0, 0, look, stage)
-    elif kind == CIRCLE:
-        if heading == FIXED:
-            _track_lanes(rl, m, 1, 1, look, stage)
-        else:
-            _track_lanes(rl, m, 1, 0, look, stage)
-    elif heading == FIXED:
-        _track_lanes(rl, m, 2, 1, look, stage)
-    else:
-        _track_lanes(rl, m, 2, 0, look, stage)
-
-
-@njit(cache=True)
-def reference_targets(b0, b1, rcodes, ref, state, target, obs, look, rl):
+def reference_targets(b0, b1, rcodes, ref, state, target, obs):
     """Track task: the target of envs b0..b1-1 becomes the reference's pose at their time (the
     step's end; psi_d wrapped, as the reward's heading error is), and the observation's columns
-    ``O_RATE``, ``O_ACC`` its rate and acceleration (earth frame). No-op for the station task.
-
-    Returns whether the block ran in lanes (``_track_in_lanes``; then ``rl`` holds its reference
-    parameters for ``observe_lookahead``); else env by env through ``paths.reference_at``, the
-    same arithmetic.
-    """
+    ``O_RATE``, ``O_ACC`` its rate and acceleration (earth frame). No-op for the station task."""
     kind, heading = rcodes[0], rcodes[1]
     if kind < 0:
-        return False
-    if not _track_in_lanes(b0, b1, kind, ref, state, look):
-        for i in range(b0, b1):
-            x, y, psi, dx, dy, dpsi, ax, ay, apsi = reference_at(kind, heading, ref, i, state[i, S_T])
-            target[i, 0], target[i, 1], target[i, 2] = x, y, wrap_angle(psi)
-            obs[i, O_RATE], obs[i, O_RATE + 1], obs[i, O_RATE + 2] = dx, dy, dpsi
-            obs[i, O_ACC], obs[i, O_ACC + 1], obs[i, O_ACC + 2] = ax, ay, apsi
-        return False
-    L = LANES
-    m = b1 - b0
-    for e in range(m):
-        i = b0 + e
-        for f in range(6):
-            rl[(R_P + f) * L + e] = ref[i, N_HEADER + f]
-        rl[R_PSIF * L + e] = ref[i, H_PSI]
-        rl[R_T * L + e] = state[i, S_T]
-    _track_compute(rl, m, kind, heading, look, 0)
-    for e in range(m):
-        i = b0 + e
-        for j in range(3):
-            target[i, j] = rl[(R_OUT + j) * L + e]
-            obs[i, O_RATE + j] = rl[(R_OUT + 3 + j) * L + e]
-            obs[i, O_ACC + j] = rl[(R_OUT + 6 + j) * L + e]
-    return True
+        return
+    for i in range(b0, b1):
+        x, y, psi, dx, dy, dpsi, ax, ay, apsi = reference_at(kind, heading, ref, i, state[i, S_T])
+        target[i, 0], target[i, 1], target[i, 2] = x, y, wrap_angle(psi)
+        obs[i, O_RATE], obs[i, O_RATE + 1], obs[i, O_RATE + 2] = dx, dy, dpsi
+        obs[i, O_ACC], obs[i, O_ACC + 1], obs[i, O_ACC + 2] = ax, ay, apsi
 
 
 @njit(cache=True)
@@ -1097,12 +976,12 @@ def _add_sensor(ax, val, m0, m1, m2, m3, m4, m5):
 
 
 @njit(cache=True)
-def observe(b0, b1, state, target, codes, dval, dstate, obs, rl):
+def observe(b0, b1, state, target, codes, dval, dstate, obs, rcodes, ref, look):
     """Observations of envs b0..b1-1 (``OBS_NAMES`` of the env): measured pose and velocity, with
     the sensor disturbances at the current time, the target, the target error in the body frame
-    (``J(psi)^T`` of the earth-frame error) and its heading error, the previous normalised wrench.
-    The measured x, y, psi and psi's sine and cosine go to the ``R_MEAS`` lanes of ``rl`` (for
-    ``observe_lookahead``).
+    (``J(psi)^T`` of the earth-frame error) and its heading error, the previous normalised wrench;
+    track task (``rcodes[0] >= 0``): per look-ahead time, the reference's position then relative to
+    the measured one in the body frame and its heading error, wrapped (columns from ``O_LOOK``).
     """
     for i in range(b0, b1):
         t = state[i, S_T]
@@ -1127,36 +1006,13 @@ def observe(b0, b1, state, target, codes, dval, dstate, obs, rl):
         obs[i, 11] = wrap_angle(target[i, 2] - psi)
         for j in range(3):
             obs[i, 12 + j] = state[i, S_PREV + j]
-        q = i - b0
-        rl[R_MEAS * LANES + q], rl[(R_MEAS + 1) * LANES + q], rl[(R_MEAS + 2) * LANES + q] = m0, m1, psi
-        rl[(R_MEAS + 3) * LANES + q], rl[(R_MEAS + 4) * LANES + q] = s, c
-
-
-@njit(cache=True)
-def observe_lookahead(b0, b1, rcodes, ref, state, look, rl, obs, lanes):
-    """Track task, after ``observe``: per look-ahead time, envs b0..b1-1's reference position then
-    relative to the measured one (the ``R_MEAS`` lanes), in the body frame, and its heading error,
-    wrapped (columns from ``O_LOOK``). ``lanes``: ``reference_targets`` ran the block in lanes (its
-    reference parameters are in ``rl``). No-op for the station task."""
-    kind, heading = rcodes[0], rcodes[1]
-    if kind < 0:
-        return
-    L = LANES
-    if lanes:
-        _track_compute(rl, b1 - b0, kind, heading, look, 1)
-    for k in range(look.shape[0]):
-        o = (R_LOOK + 3 * k) * L
-        for i in range(b0, b1):
-            q = i - b0
-            if not lanes:
-                xr, yr, pr, _, _, _, _, _, _ = reference_at(kind, heading, ref, i, state[i, S_T] + look[k])
-                mx, my, mpsi = rl[R_MEAS * L + q], rl[(R_MEAS + 1) * L + q], rl[(R_MEAS + 2) * L + q]
-                s, c = rl[(R_MEAS + 3) * L + q], rl[(R_MEAS + 4) * L + q]
-                lx, ly, _ = earth_to_body_cs(c, s, xr - mx, yr - my, 0.0)
-                rl[o + q], rl[o + L + q], rl[o + 2 * L + q] = lx, ly, wrap_angle(pr - mpsi)
-            obs[i, O_LOOK + 3 * k] = rl[o + q]
-            obs[i, O_LOOK + 3 * k + 1] = rl[o + L + q]
-            obs[i, O_LOOK + 3 * k + 2] = rl[o + 2 * L + q]
+        if rcodes[0] >= 0:
+            for k in range(look.shape[0]):
+                xr, yr, pr, _, _, _, _, _, _ = reference_at(rcodes[0], rcodes[1], ref, i, t + look[k])
+                lx, ly, _ = earth_to_body_cs(c, s, xr - m0, yr - m1, 0.0)
+                obs[i, O_LOOK + 3 * k] = lx
+                obs[i, O_LOOK + 3 * k + 1] = ly
+                obs[i, O_LOOK + 3 * k + 2] = wrap_angle(pr - psi)
 
 
 @njit(cache=True)
@@ -1271,7 +1127,6 @@ def step_rows(lo, hi, check, actions, reset_mask, es, ep, out):
     lane = np.empty((N_FIELDS_ARM if arm else N_FIELDS) * LANES)
     tab = np.empty(c.nstage * 6 * LANES)
     gm_memo = np.full((codes.shape[0], 3), np.nan)
-    rl = np.empty((R_LOOK + 3 * look.shape[0]) * LANES)  # the track stages' lanes
     for b0 in range(lo, hi, LANES):
         b1 = min(b0 + LANES, hi)
         for i in range(b0, b1):
@@ -1287,11 +1142,10 @@ def step_rows(lo, hi, check, actions, reset_mask, es, ep, out):
         integrate(lane, tab, m, kc, c, fp[1], arm, arow)
         flipper_power(lane, m, c.dt, fp[10])
         advance_state(b0, b1, reset_mask, c.dt, c.vb, lane, state, cmd, diverged)
-        lanes = reference_targets(b0, b1, rcodes, ref, state, target, out.obs, look, rl)
+        reference_targets(b0, b1, rcodes, ref, state, target, out.obs)
         step_wrench(b0, b1, reset_mask, diverged, lane, b, cap, state, out.info_f, out.info_tau, out.info_p)
         reward_and_termination(b0, b1, reset_mask, c, cfg, lane, state, target, diverged, term, trunc, rew)
-        observe(b0, b1, state, target, codes, dval, dstate, out.obs, rl)
-        observe_lookahead(b0, b1, rcodes, ref, state, look, rl, out.obs, lanes)
+        observe(b0, b1, state, target, codes, dval, dstate, out.obs, rcodes, ref, look)
         write_info(b0, b1, state, target, codes, dval, dstate, out.info_err, out.info_d)
         if arm:
             observe_arm(b0, b1, reset_mask, diverged, lane, state, sched, arow, out.obs, out.info_arm, out.info_com)

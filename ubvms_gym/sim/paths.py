@@ -290,33 +290,17 @@ def _cos_sin(theta):
 
 
 @njit(cache=True, inline="always")
-def path_angle(p3, p4, t):
-    """The circle's and the lemniscate's angle ``theta = w t + phase`` (rad) at time t (s), with
-    p3 = w (rad/s) and p4 = the phase (rad) of their block."""
-    return p3 * t + p4
-
-
-@njit(cache=True, inline="always")
-def path_cos_sin(kind, p3, p4, t):
-    """``(cos, sin)`` of ``path_angle`` for the circle and the lemniscate (``_cos_sin``); (1, 0),
-    unread, for the other kinds."""
-    if kind == CIRCLE or kind == LEMNISCATE:
-        return _cos_sin(path_angle(p3, p4, t))
-    return 1.0, 0.0
-
-
-@njit(cache=True, inline="always")
-def _path_terms(kind, p0, p1, p2, p3, p4, p5, p6, p7, p8, t, c, s):
-    """Position and its first three derivatives ``(x, y, x', y', x'', y'', x''', y''')`` (m, s), given
-    ``(c, s)``, the cosine and sine of ``path_angle`` (read by the circle and the lemniscate only;
-    ``path_cos_sin``), which the kernel's vectorised loops compute without libm."""
+def _path_terms(kind, p0, p1, p2, p3, p4, p5, p6, p7, p8, t):
+    """Position and its first three derivatives ``(x, y, x', y', x'', y'', x''', y''')`` (m, s)."""
     if kind == LINE:
         return p0 + p2 * t, p1 + p3 * t, p2, p3, 0.0, 0.0, 0.0, 0.0
     if kind == CIRCLE:
+        c, s = _cos_sin(p3 * t + p4)
         rw = p2 * p3
         rw2 = rw * p3
         return p0 + p2 * c, p1 + p2 * s, -rw * s, rw * c, -rw2 * c, -rw2 * s, rw2 * p3 * s, -rw2 * p3 * c
     if kind == LEMNISCATE:
+        c, s = _cos_sin(p3 * t + p4)
         s2, c2 = 2.0 * s * c, c * c - s * s  # sin and cos of 2 theta
         aw = p2 * p3
         aw2 = aw * p3
@@ -351,14 +335,7 @@ def reference_terms(kind, heading, psi_fixed, p0, p1, p2, p3, p4, p5, p6, p7, p8
     ``p0..p9`` one block of the row (module docstring; for the waypoints the segment holding t, with
     p8 and p9 shifted to its lap: ``reference_at`` does this). Scalars only, for the kernel's loops.
     """
-    c, s = path_cos_sin(kind, p3, p4, t)
-    return reference_terms_cs(kind, heading, psi_fixed, p0, p1, p2, p3, p4, p5, p6, p7, p8, p9, t, c, s)
-
-
-@njit(cache=True, inline="always")
-def reference_terms_cs(kind, heading, psi_fixed, p0, p1, p2, p3, p4, p5, p6, p7, p8, p9, t, c, s):
-    """``reference_terms`` given ``(c, s)``, the cosine and sine of ``path_angle`` (``_path_terms``)."""
-    x, y, dx, dy, ddx, ddy, dddx, dddy = _path_terms(kind, p0, p1, p2, p3, p4, p5, p6, p7, p8, t, c, s)
+    x, y, dx, dy, ddx, ddy, dddx, dddy = _path_terms(kind, p0, p1, p2, p3, p4, p5, p6, p7, p8, t)
     if heading == FIXED:
         return x, y, psi_fixed, dx, dy, 0.0, ddx, ddy, 0.0
     # A line's heading is its course and a circle's turns at w = p3: exact, and no division.
