@@ -120,10 +120,10 @@ class UBVMSStationVectorEnv(VectorEnv):
         if seed is not None or not getattr(self, "_seeded", False):
             self.seed_streams(seed)
             self._seeded = True
-        self.sim.reset(mask)
+        self.sim.reset(mask, fresh=True)
         self._reset_done = True
         self._autoreset[:] = False if mask is None else self._autoreset & ~mask
-        return self.sim.obs.copy(), self._info()
+        return self.sim.obs, self._info()
 
     def _reset_mask(self, options: Any) -> np.ndarray | None:
         """The ``reset_mask`` of reset ``options`` (None: every sub-env), checked: bools, (num_envs,)."""
@@ -148,22 +148,27 @@ class UBVMSStationVectorEnv(VectorEnv):
             raise ResetNeeded("call reset() before step()")
         check_action_shape(actions, self._actions.shape)
         self._actions[:] = actions
-        self.sim.step(self._actions, self._autoreset)
+        # fresh: the kernel writes this step's outputs into new arrays, handed out without a copy
+        # (copies are serial Python work beside a threaded kernel: 0.9 MB a step at 4096 envs).
+        self.sim.step(self._actions, self._autoreset, fresh=True)
         sim = self.sim
         np.logical_or(sim.term, sim.trunc, out=self._autoreset)
-        return sim.obs.copy(), sim.rew.copy(), sim.term.copy(), sim.trunc.copy(), self._info()
+        return sim.obs, sim.rew, sim.term, sim.trunc, self._info()
 
     def _info(self) -> dict[str, Any]:
+        """The info dict: the step's output arrays, new each step (``Simulation.step(fresh=True)``),
+        as they are; copies of the two read from the state. (Written by the kernel into outputs of
+        their own, those two cost its serial build 50 ns per env, more than the copies.)"""
         sim = self.sim
         return {
-            "pose_error": sim.info_err.copy(),
-            "disturbance": sim.info_d.copy(),
-            "wrench": sim.info_tau.copy(),
+            "pose_error": sim.info_err,
+            "disturbance": sim.info_d,
+            "wrench": sim.info_tau,
             "flipper_params": sim.cmd.copy(),
-            "flipper_forces": sim.info_f.copy(),
-            "flipper_power": sim.info_p.copy(),
+            "flipper_forces": sim.info_f,
+            "flipper_power": sim.info_p,
             "time": sim.state[:, K.S_T].copy(),
-            "diverged": sim.diverged.copy(),
+            "diverged": sim.diverged,
         }
 
     def render(self) -> np.ndarray | None:
@@ -193,8 +198,8 @@ class UBVMSInterventionVectorEnv(UBVMSStationVectorEnv):
 
     def _info(self) -> dict[str, Any]:
         info = super()._info()
-        info["arm_wrench"] = self.sim.info_arm.copy()
-        info["system_com"] = self.sim.info_com.copy()
+        info["arm_wrench"] = self.sim.info_arm
+        info["system_com"] = self.sim.info_com
         return info
 
 
