@@ -37,7 +37,7 @@ block's scratch), ``integrate`` (RK4 over the block), ``flipper_power`` (the ste
 power), ``advance_state``, ``reference_targets`` (track task: the target is the reference at the
 step's end), ``step_wrench``, ``reward_and_termination``, ``observe``, ``write_info``; the
 intervention task adds ``load_arm_lanes`` (the payload grasp and the reaches a step can see) and
-``observe_arm``, and integrates in the arm's specialisation of ``_integrate_block``.
+``observe_arm``, and integrates in ``_integrate_block_arm``.
 
 How it is fast. Per block, the preparing stages write each stepped env into a structure-of-arrays
 scratch ``lane[field * LANES + env]`` (and the plant disturbances at the RK4 stage times into
@@ -612,7 +612,7 @@ def _arm_constants(a):
 
 
 @njit(cache=True)
-def _integrate_block(lane, tab, m, kc, nsub, varying, model, sqrt_alpha, arm, arow):
+def _integrate_block(lane, tab, m, kc, nsub, varying, model, sqrt_alpha):
     # long: the hot loop of the kernel. Each lane loop must stay one loop body over the block's envs
     # with every quantity in registers, so that LLVM vectorises it; split into functions over the
     # lanes, each would reload and store the block's state through ``lane`` once more per substep.
@@ -623,16 +623,11 @@ def _integrate_block(lane, tab, m, kc, nsub, varying, model, sqrt_alpha, arm, ar
     phase (sin, cos), the start phase's sine (``F_SIN0``) and the step-mean thrusts (Simpson weights over
     the substeps).
     ``model`` (0 fal, 1 flapping) and ``sqrt_alpha`` (1: fal's alpha is 0.5) are compile-time
-    literals, so each specialisation's env loops are branch-free and vectorise. ``arm`` (1: the
-    intervention task, ``arow`` its arm row) is one too: its specialisation evaluates the joints at
-    the stage times from the ``F_AQ`` lanes and the coupled dynamics (``_deriv_arm``), and adds the
-    RK4-weighted step mean of the arm wrench into ``F_AW``; the others never see the branch.
+    literals, so each specialisation's env loops are branch-free and vectorise. The
+    intervention task integrates in ``_integrate_block_arm``.
     """
     literally(model)
     literally(sqrt_alpha)
-    literally(arm)
-    ak = _arm_constants(arow)
-    kw = 1.0 / (6.0 * nsub)
     h = kc[K_H]
     kf, delta, fmax, slope, lim = kc[K_KF], kc[K_DELTA], kc[K_FMAX], kc[K_SLOPE], kc[K_LIM]
     alpha = 0.5 if sqrt_alpha == 1 else kc[K_ALPHA]
@@ -723,44 +718,171 @@ def _integrate_block(lane, tab, m, kc, nsub, varying, model, sqrt_alpha, arm, ar
             lane[F_COS * L + e], lane[(F_COS + 1) * L + e], lane[(F_COS + 2) * L + e], lane[(F_COS + 3) * L + e] = c0, c1, c2, c3  # fmt: skip
             # RK4 on (eta, nu); the midpoint wrench serves stages 2 and 3.
             kxm, kym, kpm = tab[o1 + e], tab[o1 + L + e], tab[o1 + 2 * L + e]
-            if arm == 1:
-                ja, jm, je, mp, kdp, m6 = _arm_stage_joints(lane, e, k, h)
-                ka1, ka2, ka3, ka4, ka5, ka6, wa1, wa2, wa3 = _deriv_arm(
-                    psi, u, v, r, lane[F_TU * L + e], lane[F_TV * L + e], lane[F_TR * L + e],
-                    tab[o0 + e], tab[o0 + L + e], tab[o0 + 2 * L + e], m1, m2, m6, d1, d2, d6, q1, q2, q6, ja, ak, mp, kdp,
-                )  # fmt: skip
-                kb1, kb2, kb3, kb4, kb5, kb6, wb1, wb2, wb3 = _deriv_arm(
-                    psi + hh * ka3, u + hh * ka4, v + hh * ka5, r + hh * ka6, tum, tvm, trm, kxm, kym, kpm,
-                    m1, m2, m6, d1, d2, d6, q1, q2, q6, jm, ak, mp, kdp,
-                )  # fmt: skip
-                kc1, kc2, kc3, kc4, kc5, kc6, wc1, wc2, wc3 = _deriv_arm(
-                    psi + hh * kb3, u + hh * kb4, v + hh * kb5, r + hh * kb6, tum, tvm, trm, kxm, kym, kpm,
-                    m1, m2, m6, d1, d2, d6, q1, q2, q6, jm, ak, mp, kdp,
-                )  # fmt: skip
-                kd1, kd2, kd3, kd4, kd5, kd6, wd1, wd2, wd3 = _deriv_arm(
-                    psi + h * kc3, u + h * kc4, v + h * kc5, r + h * kc6, tu1, tv1, tr1,
-                    tab[o2 + e], tab[o2 + L + e], tab[o2 + 2 * L + e], m1, m2, m6, d1, d2, d6, q1, q2, q6, je, ak, mp, kdp,
-                )  # fmt: skip
-                lane[F_AW * L + e] += kw * (wa1 + 2.0 * wb1 + 2.0 * wc1 + wd1)
-                lane[(F_AW + 1) * L + e] += kw * (wa2 + 2.0 * wb2 + 2.0 * wc2 + wd2)
-                lane[(F_AW + 2) * L + e] += kw * (wa3 + 2.0 * wb3 + 2.0 * wc3 + wd3)
-            else:
-                ka1, ka2, ka3, ka4, ka5, ka6 = _deriv(
-                    psi, u, v, r, lane[F_TU * L + e], lane[F_TV * L + e], lane[F_TR * L + e],
-                    tab[o0 + e], tab[o0 + L + e], tab[o0 + 2 * L + e], m1, m2, im1, im2, im6, d1, d2, d6, q1, q2, q6,
-                )  # fmt: skip
-                kb1, kb2, kb3, kb4, kb5, kb6 = _deriv(
-                    psi + hh * ka3, u + hh * ka4, v + hh * ka5, r + hh * ka6, tum, tvm, trm, kxm, kym, kpm,
-                    m1, m2, im1, im2, im6, d1, d2, d6, q1, q2, q6,
-                )  # fmt: skip
-                kc1, kc2, kc3, kc4, kc5, kc6 = _deriv(
-                    psi + hh * kb3, u + hh * kb4, v + hh * kb5, r + hh * kb6, tum, tvm, trm, kxm, kym, kpm,
-                    m1, m2, im1, im2, im6, d1, d2, d6, q1, q2, q6,
-                )  # fmt: skip
-                kd1, kd2, kd3, kd4, kd5, kd6 = _deriv(
-                    psi + h * kc3, u + h * kc4, v + h * kc5, r + h * kc6, tu1, tv1, tr1,
-                    tab[o2 + e], tab[o2 + L + e], tab[o2 + 2 * L + e], m1, m2, im1, im2, im6, d1, d2, d6, q1, q2, q6,
-                )  # fmt: skip
+            ka1, ka2, ka3, ka4, ka5, ka6 = _deriv(
+                psi, u, v, r, lane[F_TU * L + e], lane[F_TV * L + e], lane[F_TR * L + e],
+                tab[o0 + e], tab[o0 + L + e], tab[o0 + 2 * L + e], m1, m2, im1, im2, im6, d1, d2, d6, q1, q2, q6,
+            )  # fmt: skip
+            kb1, kb2, kb3, kb4, kb5, kb6 = _deriv(
+                psi + hh * ka3, u + hh * ka4, v + hh * ka5, r + hh * ka6, tum, tvm, trm, kxm, kym, kpm,
+                m1, m2, im1, im2, im6, d1, d2, d6, q1, q2, q6,
+            )  # fmt: skip
+            kc1, kc2, kc3, kc4, kc5, kc6 = _deriv(
+                psi + hh * kb3, u + hh * kb4, v + hh * kb5, r + hh * kb6, tum, tvm, trm, kxm, kym, kpm,
+                m1, m2, im1, im2, im6, d1, d2, d6, q1, q2, q6,
+            )  # fmt: skip
+            kd1, kd2, kd3, kd4, kd5, kd6 = _deriv(
+                psi + h * kc3, u + h * kc4, v + h * kc5, r + h * kc6, tu1, tv1, tr1,
+                tab[o2 + e], tab[o2 + L + e], tab[o2 + 2 * L + e], m1, m2, im1, im2, im6, d1, d2, d6, q1, q2, q6,
+            )  # fmt: skip
+            lane[F_X * L + e] = x + k6 * (ka1 + 2.0 * kb1 + 2.0 * kc1 + kd1)
+            lane[F_Y * L + e] = y + k6 * (ka2 + 2.0 * kb2 + 2.0 * kc2 + kd2)
+            lane[F_PSI * L + e] = psi + k6 * (ka3 + 2.0 * kb3 + 2.0 * kc3 + kd3)
+            lane[F_U * L + e] = u + k6 * (ka4 + 2.0 * kb4 + 2.0 * kc4 + kd4)
+            lane[F_V * L + e] = v + k6 * (ka5 + 2.0 * kb5 + 2.0 * kc5 + kd5)
+            lane[F_R * L + e] = r + k6 * (ka6 + 2.0 * kb6 + 2.0 * kc6 + kd6)
+            lane[F_TU * L + e] = tu1
+            lane[F_TV * L + e] = tv1
+            lane[F_TR * L + e] = tr1
+    # The last end point was weighted 2/6 (shared with a next substep); it is the run's end.
+    for j in range(4):
+        for e in range(m):
+            f = _force(
+                model, lane[(F_AMP + j) * L + e], lane[(F_BIAS + j) * L + e], lane[(F_SIN + j) * L + e],
+                lane[(F_COS + j) * L + e], kf, alpha, delta, fmax, slope, lim,
+            )  # fmt: skip
+            lane[(F_FMEAN + j) * L + e] -= w * f
+
+
+@njit(cache=True)
+def _integrate_block_arm(lane, tab, m, kc, nsub, varying, model, sqrt_alpha, arow):
+    # long: the hot loop of the kernel. Each lane loop must stay one loop body over the block's envs
+    # with every quantity in registers, so that LLVM vectorises it; split into functions over the
+    # lanes, each would reload and store the block's state through ``lane`` once more per substep.
+    """Advance the block's m envs by one control period: ``nsub`` RK4 substeps, flapping resolved.
+
+    In: ``lane`` fields pose, velocity, plant, flipper parameters and start phases; ``tab`` the
+    plant disturbances per stage (stage 0 only unless ``varying``). Out: pose, velocity, the final
+    phase (sin, cos), the start phase's sine (``F_SIN0``) and the step-mean thrusts (Simpson weights over
+    the substeps).
+    ``model`` (0 fal, 1 flapping) and ``sqrt_alpha`` (1: fal's alpha is 0.5) are compile-time
+    literals, so each specialisation's env loops are branch-free and vectorise. ``arm`` (1: the
+    intervention task, ``arow`` its arm row) is one too: its specialisation evaluates the joints at
+    the stage times from the ``F_AQ`` lanes and the coupled dynamics (``_deriv_arm``), and adds the
+    RK4-weighted step mean of the arm wrench into ``F_AW``; the others never see the branch.
+    """
+    literally(model)
+    literally(sqrt_alpha)
+    ak = _arm_constants(arow)
+    kw = 1.0 / (6.0 * nsub)
+    h = kc[K_H]
+    kf, delta, fmax, slope, lim = kc[K_KF], kc[K_DELTA], kc[K_FMAX], kc[K_SLOPE], kc[K_LIM]
+    alpha = 0.5 if sqrt_alpha == 1 else kc[K_ALPHA]
+    w = kc[K_WEND]
+    w4 = 4.0 * w
+    w2 = 2.0 * w
+    b00, b01, b02, b03 = kc[K_B], kc[K_B + 1], kc[K_B + 2], kc[K_B + 3]
+    b10, b11, b12, b13 = kc[K_B + 4], kc[K_B + 5], kc[K_B + 6], kc[K_B + 7]
+    b20, b21, b22, b23 = kc[K_B + 8], kc[K_B + 9], kc[K_B + 10], kc[K_B + 11]
+    hh = 0.5 * h
+    k6 = h / 6.0
+    st = 6 * LANES if varying else 0  # stage stride in tab
+    L = LANES
+    # Start: flipper phases, their half-substep rotations, the stage-0 wrench.
+    for e in range(m):
+        s0, c0 = sincos(lane[F_PH0 * L + e])
+        s1, c1 = sincos(lane[(F_PH0 + 1) * L + e])
+        s2, c2 = sincos(lane[(F_PH0 + 2) * L + e])
+        s3, c3 = sincos(lane[(F_PH0 + 3) * L + e])
+        sd0, cd0 = sincos(math.pi * lane[F_FREQ * L + e] * h)
+        sd1, cd1 = sincos(math.pi * lane[(F_FREQ + 1) * L + e] * h)
+        sd2, cd2 = sincos(math.pi * lane[(F_FREQ + 2) * L + e] * h)
+        sd3, cd3 = sincos(math.pi * lane[(F_FREQ + 3) * L + e] * h)
+        f0 = _force(model, lane[F_AMP * L + e], lane[F_BIAS * L + e], s0, c0, kf, alpha, delta, fmax, slope, lim)
+        f1 = _force(model, lane[(F_AMP + 1) * L + e], lane[(F_BIAS + 1) * L + e], s1, c1, kf, alpha, delta, fmax, slope, lim)  # fmt: skip
+        f2 = _force(model, lane[(F_AMP + 2) * L + e], lane[(F_BIAS + 2) * L + e], s2, c2, kf, alpha, delta, fmax, slope, lim)  # fmt: skip
+        f3 = _force(model, lane[(F_AMP + 3) * L + e], lane[(F_BIAS + 3) * L + e], s3, c3, kf, alpha, delta, fmax, slope, lim)  # fmt: skip
+        lane[F_SIN * L + e], lane[(F_SIN + 1) * L + e], lane[(F_SIN + 2) * L + e], lane[(F_SIN + 3) * L + e] = s0, s1, s2, s3  # fmt: skip
+        lane[F_SIN0 * L + e], lane[(F_SIN0 + 1) * L + e], lane[(F_SIN0 + 2) * L + e], lane[(F_SIN0 + 3) * L + e] = s0, s1, s2, s3  # fmt: skip
+        lane[F_COS * L + e], lane[(F_COS + 1) * L + e], lane[(F_COS + 2) * L + e], lane[(F_COS + 3) * L + e] = c0, c1, c2, c3  # fmt: skip
+        lane[F_CROT * L + e], lane[(F_CROT + 1) * L + e], lane[(F_CROT + 2) * L + e], lane[(F_CROT + 3) * L + e] = cd0, cd1, cd2, cd3  # fmt: skip
+        lane[F_SROT * L + e], lane[(F_SROT + 1) * L + e], lane[(F_SROT + 2) * L + e], lane[(F_SROT + 3) * L + e] = sd0, sd1, sd2, sd3  # fmt: skip
+        lane[F_FMEAN * L + e] = w * f0
+        lane[(F_FMEAN + 1) * L + e] = w * f1
+        lane[(F_FMEAN + 2) * L + e] = w * f2
+        lane[(F_FMEAN + 3) * L + e] = w * f3
+        lane[F_TU * L + e] = b00 * f0 + b01 * f1 + b02 * f2 + b03 * f3 + tab[3 * L + e]
+        lane[F_TV * L + e] = b10 * f0 + b11 * f1 + b12 * f2 + b13 * f3 + tab[4 * L + e]
+        lane[F_TR * L + e] = b20 * f0 + b21 * f1 + b22 * f2 + b23 * f3 + tab[5 * L + e]
+    for k in range(nsub):
+        o0 = 2 * k * st  # the substep's three stages in tab
+        o1 = o0 + st
+        o2 = o1 + st
+        for e in range(m):
+            x, y, psi = lane[F_X * L + e], lane[F_Y * L + e], lane[F_PSI * L + e]
+            u, v, r = lane[F_U * L + e], lane[F_V * L + e], lane[F_R * L + e]
+            m1, m2 = lane[F_M1 * L + e], lane[F_M2 * L + e]
+            d1, d2, d6 = lane[F_D1 * L + e], lane[F_D2 * L + e], lane[F_D6 * L + e]
+            q1, q2, q6 = lane[F_Q1 * L + e], lane[F_Q2 * L + e], lane[F_Q6 * L + e]
+            a0, a1, a2, a3 = lane[F_AMP * L + e], lane[(F_AMP + 1) * L + e], lane[(F_AMP + 2) * L + e], lane[(F_AMP + 3) * L + e]  # fmt: skip
+            e0, e1, e2, e3 = lane[F_BIAS * L + e], lane[(F_BIAS + 1) * L + e], lane[(F_BIAS + 2) * L + e], lane[(F_BIAS + 3) * L + e]  # fmt: skip
+            cd0, cd1, cd2, cd3 = lane[F_CROT * L + e], lane[(F_CROT + 1) * L + e], lane[(F_CROT + 2) * L + e], lane[(F_CROT + 3) * L + e]  # fmt: skip
+            sd0, sd1, sd2, sd3 = lane[F_SROT * L + e], lane[(F_SROT + 1) * L + e], lane[(F_SROT + 2) * L + e], lane[(F_SROT + 3) * L + e]  # fmt: skip
+            # Midpoint: phases advanced by h / 2.
+            s0, c0 = _advance(lane[F_SIN * L + e], lane[F_COS * L + e], cd0, sd0)
+            s1, c1 = _advance(lane[(F_SIN + 1) * L + e], lane[(F_COS + 1) * L + e], cd1, sd1)
+            s2, c2 = _advance(lane[(F_SIN + 2) * L + e], lane[(F_COS + 2) * L + e], cd2, sd2)
+            s3, c3 = _advance(lane[(F_SIN + 3) * L + e], lane[(F_COS + 3) * L + e], cd3, sd3)
+            f0 = _force(model, a0, e0, s0, c0, kf, alpha, delta, fmax, slope, lim)
+            f1 = _force(model, a1, e1, s1, c1, kf, alpha, delta, fmax, slope, lim)
+            f2 = _force(model, a2, e2, s2, c2, kf, alpha, delta, fmax, slope, lim)
+            f3 = _force(model, a3, e3, s3, c3, kf, alpha, delta, fmax, slope, lim)
+            tum = b00 * f0 + b01 * f1 + b02 * f2 + b03 * f3 + tab[o1 + 3 * L + e]
+            tvm = b10 * f0 + b11 * f1 + b12 * f2 + b13 * f3 + tab[o1 + 4 * L + e]
+            trm = b20 * f0 + b21 * f1 + b22 * f2 + b23 * f3 + tab[o1 + 5 * L + e]
+            fm0 = lane[F_FMEAN * L + e] + w4 * f0
+            fm1 = lane[(F_FMEAN + 1) * L + e] + w4 * f1
+            fm2 = lane[(F_FMEAN + 2) * L + e] + w4 * f2
+            fm3 = lane[(F_FMEAN + 3) * L + e] + w4 * f3
+            # End point: advanced by another h / 2.
+            s0, c0 = _advance(s0, c0, cd0, sd0)
+            s1, c1 = _advance(s1, c1, cd1, sd1)
+            s2, c2 = _advance(s2, c2, cd2, sd2)
+            s3, c3 = _advance(s3, c3, cd3, sd3)
+            f0 = _force(model, a0, e0, s0, c0, kf, alpha, delta, fmax, slope, lim)
+            f1 = _force(model, a1, e1, s1, c1, kf, alpha, delta, fmax, slope, lim)
+            f2 = _force(model, a2, e2, s2, c2, kf, alpha, delta, fmax, slope, lim)
+            f3 = _force(model, a3, e3, s3, c3, kf, alpha, delta, fmax, slope, lim)
+            tu1 = b00 * f0 + b01 * f1 + b02 * f2 + b03 * f3 + tab[o2 + 3 * L + e]
+            tv1 = b10 * f0 + b11 * f1 + b12 * f2 + b13 * f3 + tab[o2 + 4 * L + e]
+            tr1 = b20 * f0 + b21 * f1 + b22 * f2 + b23 * f3 + tab[o2 + 5 * L + e]
+            lane[F_FMEAN * L + e] = fm0 + w2 * f0
+            lane[(F_FMEAN + 1) * L + e] = fm1 + w2 * f1
+            lane[(F_FMEAN + 2) * L + e] = fm2 + w2 * f2
+            lane[(F_FMEAN + 3) * L + e] = fm3 + w2 * f3
+            lane[F_SIN * L + e], lane[(F_SIN + 1) * L + e], lane[(F_SIN + 2) * L + e], lane[(F_SIN + 3) * L + e] = s0, s1, s2, s3  # fmt: skip
+            lane[F_COS * L + e], lane[(F_COS + 1) * L + e], lane[(F_COS + 2) * L + e], lane[(F_COS + 3) * L + e] = c0, c1, c2, c3  # fmt: skip
+            # RK4 on (eta, nu); the midpoint wrench serves stages 2 and 3.
+            kxm, kym, kpm = tab[o1 + e], tab[o1 + L + e], tab[o1 + 2 * L + e]
+            ja, jm, je, mp, kdp, m6 = _arm_stage_joints(lane, e, k, h)
+            ka1, ka2, ka3, ka4, ka5, ka6, wa1, wa2, wa3 = _deriv_arm(
+                psi, u, v, r, lane[F_TU * L + e], lane[F_TV * L + e], lane[F_TR * L + e],
+                tab[o0 + e], tab[o0 + L + e], tab[o0 + 2 * L + e], m1, m2, m6, d1, d2, d6, q1, q2, q6, ja, ak, mp, kdp,
+            )  # fmt: skip
+            kb1, kb2, kb3, kb4, kb5, kb6, wb1, wb2, wb3 = _deriv_arm(
+                psi + hh * ka3, u + hh * ka4, v + hh * ka5, r + hh * ka6, tum, tvm, trm, kxm, kym, kpm,
+                m1, m2, m6, d1, d2, d6, q1, q2, q6, jm, ak, mp, kdp,
+            )  # fmt: skip
+            kc1, kc2, kc3, kc4, kc5, kc6, wc1, wc2, wc3 = _deriv_arm(
+                psi + hh * kb3, u + hh * kb4, v + hh * kb5, r + hh * kb6, tum, tvm, trm, kxm, kym, kpm,
+                m1, m2, m6, d1, d2, d6, q1, q2, q6, jm, ak, mp, kdp,
+            )  # fmt: skip
+            kd1, kd2, kd3, kd4, kd5, kd6, wd1, wd2, wd3 = _deriv_arm(
+                psi + h * kc3, u + h * kc4, v + h * kc5, r + h * kc6, tu1, tv1, tr1,
+                tab[o2 + e], tab[o2 + L + e], tab[o2 + 2 * L + e], m1, m2, m6, d1, d2, d6, q1, q2, q6, je, ak, mp, kdp,
+            )  # fmt: skip
+            lane[F_AW * L + e] += kw * (wa1 + 2.0 * wb1 + 2.0 * wc1 + wd1)
+            lane[(F_AW + 1) * L + e] += kw * (wa2 + 2.0 * wb2 + 2.0 * wc2 + wd2)
+            lane[(F_AW + 2) * L + e] += kw * (wa3 + 2.0 * wb3 + 2.0 * wc3 + wd3)
             lane[F_X * L + e] = x + k6 * (ka1 + 2.0 * kb1 + 2.0 * kc1 + kd1)
             lane[F_Y * L + e] = y + k6 * (ka2 + 2.0 * kb2 + 2.0 * kc2 + kd2)
             lane[F_PSI * L + e] = psi + k6 * (ka3 + 2.0 * kb3 + 2.0 * kc3 + kd3)
@@ -816,26 +938,36 @@ def integration_constants(fp, b, c):
 
 
 @njit(cache=True)
-def _integrate_model(lane, tab, m, kc, c, alpha, arm, arow):
-    """``_integrate_block`` in the specialisation for the thrust model, ``arm`` (0 or 1) a literal."""
-    literally(arm)
+def _integrate_model(lane, tab, m, kc, c, alpha):
+    """``_integrate_block`` in the specialisation for the thrust model."""
     if c.model == 1:
-        _integrate_block(lane, tab, m, kc, c.nsub, c.varying, 1, 0, arm, arow)
+        _integrate_block(lane, tab, m, kc, c.nsub, c.varying, 1, 0)
     elif alpha == 0.5:
-        _integrate_block(lane, tab, m, kc, c.nsub, c.varying, 0, 1, arm, arow)
+        _integrate_block(lane, tab, m, kc, c.nsub, c.varying, 0, 1)
     else:
-        _integrate_block(lane, tab, m, kc, c.nsub, c.varying, 0, 0, arm, arow)
+        _integrate_block(lane, tab, m, kc, c.nsub, c.varying, 0, 0)
+
+
+@njit(cache=True)
+def _integrate_model_arm(lane, tab, m, kc, c, alpha, arow):
+    """``_integrate_block_arm`` in the specialisation for the thrust model (``arow`` the arm's row)."""
+    if c.model == 1:
+        _integrate_block_arm(lane, tab, m, kc, c.nsub, c.varying, 1, 0, arow)
+    elif alpha == 0.5:
+        _integrate_block_arm(lane, tab, m, kc, c.nsub, c.varying, 0, 1, arow)
+    else:
+        _integrate_block_arm(lane, tab, m, kc, c.nsub, c.varying, 0, 0, arow)
 
 
 @njit(cache=True)
 def integrate(lane, tab, m, kc, c, alpha, arm, arow):
-    """Advance the block's m envs by one control period, in the specialisation for the thrust model
-    and, with ``arm`` (a bool: the intervention task), for the arm (``arow`` its row)."""
+    """Advance the block's m envs by one control period, in the specialisation for the thrust model;
+    with ``arm`` (a bool: the intervention task) in the arm's integrator (``arow`` its row)."""
     if m > 0:
         if arm:
-            _integrate_model(lane, tab, m, kc, c, alpha, 1, arow)
+            _integrate_model_arm(lane, tab, m, kc, c, alpha, arow)
         else:
-            _integrate_model(lane, tab, m, kc, c, alpha, 0, arow)
+            _integrate_model(lane, tab, m, kc, c, alpha)
 
 
 @njit(cache=True)
