@@ -1,8 +1,6 @@
 """The 4-DOF arm (SPEC 8, issue 18): kinematics, coupled planar dynamics with prescribed joints,
 minimum-jerk joint profiles and the system's centre of mass, as compiled scalar functions.
 
-Not wired in yet: the kernel and the envs do not call it (docs/manipulator.md, "What is left").
-
 Frames and units: body frame x forward, y to port, z up (m); ``nu = [u, v, r]`` (m/s, m/s, rad/s);
 wrenches ``[X, Y, N]`` (N, N, N m); joint angles rad, rates rad/s, accelerations rad/s^2. Joints:
 q1 yaw about the body z axis at the mount, q2 shoulder pitch (elevation of link 1), q3 elbow pitch
@@ -70,7 +68,7 @@ _TWELFTH = 1.0 / 12.0
 # Kinematics.
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _point(xm, ym, cq1, sq1, qd1, qdd1, a, b, ct1, st1, w1, al1, ct2, st2, w2, al2):
     """A point at reach ``a cos(theta1) + b cos(theta2)`` in the arm's vertical plane (m): its body
     ``x, y`` and their first and second rates, and its height above the mount ``z`` with ``z'``,
@@ -119,36 +117,51 @@ def arm_point_terms(k, q1, q2, q3, qd1, qd2, qd3, qdd1, qdd2, qdd3, xm, ym, l1, 
 
 
 # ----------------------------------------------------------------------------------------------
-# Dynamics: one body's momentum terms, the arm's sums, the solve.
+# Dynamics, in two parts with one copy of the equations. The joint part (``arm_joint_terms``)
+# depends on the joints alone: each body's momentum about the body origin and its rate at nu' = 0
+# are affine in nu, so it returns their coefficients and the drag's geometry. The nu part
+# (``arm_nu_terms``) evaluates them at nu, adds the drag and the ad* bracket. The kernel evaluates
+# the joint part once per distinct RK4 stage time and the nu part at every stage.
+
+#: ``arm_joint_terms``'s outputs: M_arm (6), g (3), K (9, by rows), k (3), then per link its centre
+#: x, y, its rates x', y', z' and its axis e (8 each), then the tip's x, y, x', y', z' (5).
+J_M, J_G, J_K, J_K0, J_LINK, J_TIP = 0, 6, 9, 18, 21, 45
+N_JOINT = 50
+#: The stowed arm's drag geometry (``stow_geometry``): per link x, y and its axis e (5 each).
+N_STOW = 15
 
 
-@njit(cache=True)
-def _body(u, v, r, qd1, qdd1, x, y, x_d, y_d, x_dd, y_dd, z_d, z_dd, a11, a12, a22, b11, b12, b22,
+@njit(cache=True, inline="always")
+def _body(qd1, qdd1, x, y, x_d, y_d, x_dd, y_dd, z_d, z_dd, a11, a12, a22, b11, b12, b22,
           c1, c2, e1, e2, inertia, inertia_d):  # fmt: skip
-    """One body's momentum about the body origin ``(P_x, P_y, h)``, its rate at ``nu' = 0``, and its
-    inertia ``M_k = G^T A G + diag(0, 0, I)`` (6 entries, upper triangle by rows).
+    """One body's momentum about the body origin ``P = M nu + g`` and its rate at ``nu' = 0``,
+    ``P' = K nu + k``, from its centre (body frame, rates relative to the body) and its inertia:
+    ``A = [[a11, a12], [a12, a22]]`` (kg) with rate ``b``, ``c`` (kg) the vertical rate's coupling
+    with rate ``e``, ``inertia`` (kg m^2) the yaw inertia at ``r + q1'`` with its rate. Returns
+    ``M`` (6, upper triangle by rows), ``g`` (3), ``K`` (9, by rows), ``k`` (3).
 
-    ``A = [[a11, a12], [a12, a22]]`` (kg) with rate ``b``; ``c`` (kg) the vertical coupling with
-    rate ``e``; ``inertia`` (kg m^2) the yaw inertia at ``r + q1'`` with its rate.
-    """
-    vx = u - r * y + x_d
-    vy = v + r * x + y_d
-    px = a11 * vx + a12 * vy + c1 * z_d
-    py = a12 * vx + a22 * vy + c2 * z_d
-    h = x * py - y * px + inertia * (r + qd1)
-    kx = -r * y_d + x_dd  # V' at nu' = 0
-    ky = r * x_d + y_dd
-    pkx = b11 * vx + b12 * vy + a11 * kx + a12 * ky + e1 * z_d + c1 * z_dd
-    pky = b12 * vx + b22 * vy + a12 * kx + a22 * ky + e2 * z_d + c2 * z_dd
-    hk = x_d * py - y_d * px + x * pky - y * pkx + inertia_d * (r + qd1) + inertia * qdd1
+    From ``V = (u - r y + x', v + r x + y')`` and ``V'|nu'=0 = (-r y' + x'', r x' + y'')``:
+    ``P_xy = A V + c z'``, ``h = x P_y - y P_x + I (r + q1')``, and their rates."""
     m13 = a12 * x - a11 * y
     m23 = a22 * x - a12 * y
     m33 = a11 * y * y - 2.0 * a12 * x * y + a22 * x * x + inertia
-    return px, py, h, pkx, pky, hk, a11, a12, m13, a22, m23, m33
+    gx = a11 * x_d + a12 * y_d + c1 * z_d
+    gy = a12 * x_d + a22 * y_d + c2 * z_d
+    gh = x * gy - y * gx + inertia * qd1
+    kxr = -b11 * y + b12 * x - a11 * y_d + a12 * x_d
+    kyr = -b12 * y + b22 * x - a12 * y_d + a22 * x_d
+    kx0 = b11 * x_d + b12 * y_d + a11 * x_dd + a12 * y_dd + e1 * z_d + c1 * z_dd
+    ky0 = b12 * x_d + b22 * y_d + a12 * x_dd + a22 * y_dd + e2 * z_d + c2 * z_dd
+    khu = x_d * a12 - y_d * a11 + x * b12 - y * b11
+    khv = x_d * a22 - y_d * a12 + x * b22 - y * b12
+    khr = x_d * m23 - y_d * m13 + x * kyr - y * kxr + inertia_d
+    kh0 = x_d * gy - y_d * gx + x * ky0 - y * kx0 + inertia_d * qd1 + inertia * qdd1
+    return (a11, a12, m13, a22, m23, m33, gx, gy, gh,
+            b11, b12, kxr, b12, b22, kyr, khu, khv, khr, kx0, ky0, kh0)  # fmt: skip
 
 
-@njit(cache=True)
-def _link(u, v, r, cq1, sq1, qd1, qdd1, ct, st, w, pt, mass, added, length):
+@njit(cache=True, inline="always")
+def _link(cq1, sq1, qd1, qdd1, ct, st, w, pt, mass, added, length):
     """A link's ``_body`` terms, from its centre ``pt`` (the 9-tuple of ``_point``) and its axis at
     pitch ``theta`` (``ct, st``, rate ``w``) and yaw q1 (``cq1, sq1``, rate ``qd1``)."""
     x, y, x_d, y_d, x_dd, y_dd, _, z_d, z_dd = pt
@@ -169,33 +182,27 @@ def _link(u, v, r, cq1, sq1, qd1, qdd1, ct, st, w, pt, mass, added, length):
     j = (mass + added) * length * length * _TWELFTH
     inertia = j * ct * ct
     inertia_d = -2.0 * j * ct * st * w
-    return _body(u, v, r, qd1, qdd1, x, y, x_d, y_d, x_dd, y_dd, z_d, z_dd, a11, a12, a22, b11, b12, b22,
+    return _body(qd1, qdd1, x, y, x_d, y_d, x_dd, y_dd, z_d, z_dd, a11, a12, a22, b11, b12, b22,
                  c1, c2, e1, e2, inertia, inertia_d)  # fmt: skip
 
 
-@njit(cache=True)
-def _link_drag(u, v, r, cq1, sq1, ct, st, x, y, x_d, y_d, z_d, kd):
-    """Cross-flow drag ``-kd |v_n| v_n`` at a link's centre as a body wrench (N, N, N m)."""
-    vx = u - r * y + x_d
-    vy = v + r * x + y_d
-    ex, ey, ez = ct * cq1, ct * sq1, st
-    s = ex * vx + ey * vy + ez * z_d
-    nx, ny, nz = vx - s * ex, vy - s * ey, z_d - s * ez
-    f = -kd * math.sqrt(nx * nx + ny * ny + nz * nz)
-    fx, fy = f * nx, f * ny
-    return fx, fy, x * fy - y * fx
+@njit(cache=True, inline="always")
+def _sum21(a, b):
+    return (a[0] + b[0], a[1] + b[1], a[2] + b[2], a[3] + b[3], a[4] + b[4], a[5] + b[5], a[6] + b[6],
+            a[7] + b[7], a[8] + b[8], a[9] + b[9], a[10] + b[10], a[11] + b[11], a[12] + b[12],
+            a[13] + b[13], a[14] + b[14], a[15] + b[15], a[16] + b[16], a[17] + b[17], a[18] + b[18],
+            a[19] + b[19], a[20] + b[20])  # fmt: skip
 
 
-@njit(cache=True)
-def _sum12(a, b):
-    return (a[0] + b[0], a[1] + b[1], a[2] + b[2], a[3] + b[3], a[4] + b[4], a[5] + b[5],
-            a[6] + b[6], a[7] + b[7], a[8] + b[8], a[9] + b[9], a[10] + b[10], a[11] + b[11])  # fmt: skip
+@njit(cache=True, inline="always")
+def arm_joint_terms(q1, q2, q3, qd1, qd2, qd3, qdd1, qdd2, qdd3, xm, ym, l1, l2, l3,
+                    mk1, mk2, mk3, ma1, ma2, ma3, mp):  # fmt: skip
+    """The joint part of the arm's dynamics: what depends on the joints (rad, rad/s, rad/s^2) alone.
 
-
-@njit(cache=True)
-def _arm_sums(u, v, r, q1, q2, q3, qd1, qd2, qd3, qdd1, qdd2, qdd3, xm, ym, l1, l2, l3,
-              mk1, mk2, mk3, ma1, ma2, ma3, kd1, kd2, kd3, mp, kdp):  # fmt: skip
-    """The arm's (and payload's) summed ``_body`` terms (12) and drag wrench (3) at pose ``q``."""
+    Mount (m), lengths (m), dry and added masses (kg), the payload's inertia ``mp`` (kg). Returns the
+    ``N_JOINT`` floats of the ``J_*`` layout: summed over the links and the payload, the momentum
+    about the body origin ``M_arm nu + g`` (``M_arm`` kg, kg m, kg m^2; ``g`` N s, N s, N m s) and its
+    rate at ``nu' = 0``, ``K nu + k``; then the drag's geometry (m, m/s, unit axes)."""
     sq1, cq1 = sincos(q1)
     st1, ct1 = sincos(q2)
     st2, ct2 = sincos(q2 + q3)
@@ -204,21 +211,79 @@ def _arm_sums(u, v, r, q1, q2, q3, qd1, qd2, qd3, qdd1, qdd2, qdd3, xm, ym, l1, 
     p2 = _point(xm, ym, cq1, sq1, qd1, qdd1, l1, 0.5 * l2, ct1, st1, qd2, qdd2, ct2, st2, w2, al2)
     p3 = _point(xm, ym, cq1, sq1, qd1, qdd1, l1, l2 + 0.5 * l3, ct1, st1, qd2, qdd2, ct2, st2, w2, al2)
     pt = _point(xm, ym, cq1, sq1, qd1, qdd1, l1, l2 + l3, ct1, st1, qd2, qdd2, ct2, st2, w2, al2)
-    s = _link(u, v, r, cq1, sq1, qd1, qdd1, ct1, st1, qd2, p1, mk1, ma1, l1)
-    s = _sum12(s, _link(u, v, r, cq1, sq1, qd1, qdd1, ct2, st2, w2, p2, mk2, ma2, l2))
-    s = _sum12(s, _link(u, v, r, cq1, sq1, qd1, qdd1, ct2, st2, w2, p3, mk3, ma3, l3))
+    s = _link(cq1, sq1, qd1, qdd1, ct1, st1, qd2, p1, mk1, ma1, l1)
+    s = _sum21(s, _link(cq1, sq1, qd1, qdd1, ct2, st2, w2, p2, mk2, ma2, l2))
+    s = _sum21(s, _link(cq1, sq1, qd1, qdd1, ct2, st2, w2, p3, mk3, ma3, l3))
     # The payload: a point of inertia mp at the tip (A = mp I, no coupling, no yaw inertia).
-    s = _sum12(s, _body(u, v, r, qd1, qdd1, pt[0], pt[1], pt[2], pt[3], pt[4], pt[5], pt[7], pt[8],
+    s = _sum21(s, _body(qd1, qdd1, pt[0], pt[1], pt[2], pt[3], pt[4], pt[5], pt[7], pt[8],
                         mp, 0.0, mp, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))  # fmt: skip
-    f1 = _link_drag(u, v, r, cq1, sq1, ct1, st1, p1[0], p1[1], p1[2], p1[3], p1[7], kd1)
-    f2 = _link_drag(u, v, r, cq1, sq1, ct2, st2, p2[0], p2[1], p2[2], p2[3], p2[7], kd2)
-    f3 = _link_drag(u, v, r, cq1, sq1, ct2, st2, p3[0], p3[1], p3[2], p3[3], p3[7], kd3)
-    vx, vy, vz = u - r * pt[1] + pt[2], v + r * pt[0] + pt[3], pt[7]
-    fp = -kdp * math.sqrt(vx * vx + vy * vy + vz * vz)
-    fx = f1[0] + f2[0] + f3[0] + fp * vx
-    fy = f1[1] + f2[1] + f3[1] + fp * vy
-    fn = f1[2] + f2[2] + f3[2] + (pt[0] * fp * vy - pt[1] * fp * vx)
-    return s, fx, fy, fn
+    e1x, e1y = ct1 * cq1, ct1 * sq1
+    e2x, e2y = ct2 * cq1, ct2 * sq1
+    return s + (p1[0], p1[1], p1[2], p1[3], p1[7], e1x, e1y, st1, p2[0], p2[1], p2[2], p2[3], p2[7], e2x, e2y,
+                st2, p3[0], p3[1], p3[2], p3[3], p3[7], e2x, e2y, st2, pt[0], pt[1], pt[2], pt[3], pt[7])  # fmt: skip
+
+
+@njit(cache=True)
+def stow_geometry(j):
+    """The ``N_STOW`` drag geometry of the stowed, still arm (per link x, y, e) from its
+    ``arm_joint_terms`` ``j``."""
+    o = J_LINK
+    return (j[o], j[o + 1], j[o + 5], j[o + 6], j[o + 7], j[o + 8], j[o + 9], j[o + 13], j[o + 14], j[o + 15],
+            j[o + 16], j[o + 17], j[o + 21], j[o + 22], j[o + 23])  # fmt: skip
+
+
+@njit(cache=True)
+def link_drag(u, v, r, x, y, x_d, y_d, z_d, ex, ey, ez, kd):
+    """Cross-flow drag ``-kd |v_n| v_n`` (``kd`` kg/m) at a body point ``x, y`` (m) moving at
+    ``x', y', z'`` (m/s) relative to the body, across the unit axis ``e``, as a body wrench (N, N,
+    N m). With ``e = 0`` it is a sphere's ``-kd |V| V``."""
+    vx = u - r * y + x_d
+    vy = v + r * x + y_d
+    s = ex * vx + ey * vy + ez * z_d
+    nx, ny, nz = vx - s * ex, vy - s * ey, z_d - s * ez
+    f = -kd * math.sqrt(nx * nx + ny * ny + nz * nz)
+    fx, fy = f * nx, f * ny
+    return fx, fy, x * fy - y * fx
+
+
+@njit(cache=True, inline="always")
+def arm_nu_terms(u, v, r, j, kd, s):
+    """The nu part of the arm's dynamics at body velocity ``nu`` (m/s, m/s, rad/s).
+
+    ``j`` the ``N_JOINT`` tuple of ``arm_joint_terms`` with ``dM = M_arm - M_arm(stow)`` in its
+    first 6 slots, ``kd`` the drag factors (links 1-3 and the payload, kg/m), ``s`` the stowed
+    geometry (``stow_geometry``). Returns ``dpi = dM nu + g`` (3), the rest of ``df``
+    (``tau_drag - (K nu + k) - ad*(nu) dpi``, 3) and its drag part (3): N s, N, N (m)."""
+    m11, m12, m13, m22, m23, m33, g1, g2, g3 = j[0], j[1], j[2], j[3], j[4], j[5], j[6], j[7], j[8]
+    k11, k12, k13, k21, k22, k23, k31, k32, k33 = j[9], j[10], j[11], j[12], j[13], j[14], j[15], j[16], j[17]
+    k1, k2, k3, kd1, kd2, kd3, kdp = j[18], j[19], j[20], kd[0], kd[1], kd[2], kd[3]
+    o = J_LINK
+    x1, y1, xd1, yd1, zd1, ex1, ey1, ez1 = j[o], j[o + 1], j[o + 2], j[o + 3], j[o + 4], j[o + 5], j[o + 6], j[o + 7]
+    o += 8
+    x2, y2, xd2, yd2, zd2, ex2, ey2, ez2 = j[o], j[o + 1], j[o + 2], j[o + 3], j[o + 4], j[o + 5], j[o + 6], j[o + 7]
+    o += 8
+    x3, y3, xd3, yd3, zd3, ex3, ey3, ez3 = j[o], j[o + 1], j[o + 2], j[o + 3], j[o + 4], j[o + 5], j[o + 6], j[o + 7]
+    xt, yt, xdt, ydt, zdt = j[J_TIP], j[J_TIP + 1], j[J_TIP + 2], j[J_TIP + 3], j[J_TIP + 4]
+    xs1, ys1, es1x, es1y, es1z, xs2, ys2, es2x, es2y, es2z = s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7], s[8], s[9]
+    xs3, ys3, es3x, es3y, es3z = s[10], s[11], s[12], s[13], s[14]
+    pu = m11 * u + m12 * v + m13 * r + g1
+    pv = m12 * u + m22 * v + m23 * r + g2
+    ph = m13 * u + m23 * v + m33 * r + g3
+    f1 = link_drag(u, v, r, x1, y1, xd1, yd1, zd1, ex1, ey1, ez1, kd1)
+    f2 = link_drag(u, v, r, x2, y2, xd2, yd2, zd2, ex2, ey2, ez2, kd2)
+    f3 = link_drag(u, v, r, x3, y3, xd3, yd3, zd3, ex3, ey3, ez3, kd3)
+    fp = link_drag(u, v, r, xt, yt, xdt, ydt, zdt, 0.0, 0.0, 0.0, kdp)
+    # The stowed arm at rest, without the payload: what the nominal damping already holds.
+    s1 = link_drag(u, v, r, xs1, ys1, 0.0, 0.0, 0.0, es1x, es1y, es1z, kd1)
+    s2 = link_drag(u, v, r, xs2, ys2, 0.0, 0.0, 0.0, es2x, es2y, es2z, kd2)
+    s3 = link_drag(u, v, r, xs3, ys3, 0.0, 0.0, 0.0, es3x, es3y, es3z, kd3)
+    dx = (f1[0] + f2[0] + f3[0] + fp[0]) - (s1[0] + s2[0] + s3[0])
+    dy = (f1[1] + f2[1] + f3[1] + fp[1]) - (s1[1] + s2[1] + s3[1])
+    dn = (f1[2] + f2[2] + f3[2] + fp[2]) - (s1[2] + s2[2] + s3[2])
+    ru = dx - (k11 * u + k12 * v + k13 * r + k1) + r * pv
+    rv = dy - (k21 * u + k22 * v + k23 * r + k2) - r * pu
+    rn = dn - (k31 * u + k32 * v + k33 * r + k3) - (u * pv - v * pu)
+    return pu, pv, ph, ru, rv, rn, dx, dy, dn
 
 
 @njit(cache=True)
@@ -232,25 +297,21 @@ def arm_terms(u, v, r, q1, q2, q3, qd1, qd2, qd3, qdd1, qdd2, qdd3, xm, ym, l1, 
     momentum ``dpi = (dp_u, dp_v, dh)`` relative to stow (N s, N s, N m s), the rest of ``df``
     (``tau_drag - dpi'|nu'=0 - ad*(nu) dpi``: N, N, N m) and the drag part of it alone (N, N, N m).
     """
-    s, fx, fy, fn = _arm_sums(u, v, r, q1, q2, q3, qd1, qd2, qd3, qdd1, qdd2, qdd3, xm, ym, l1, l2, l3,
-                              mk1, mk2, mk3, ma1, ma2, ma3, kd1, kd2, kd3, mp, kdp)  # fmt: skip
-    # The stowed arm at rest, without the payload: what the nominal M0 and damping already hold.
-    z, gx, gy, gn = _arm_sums(u, v, r, q1s, q2s, q3s, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, xm, ym, l1, l2, l3,
-                              mk1, mk2, mk3, ma1, ma2, ma3, kd1, kd2, kd3, 0.0, 0.0)  # fmt: skip
-    m11, m12, m13 = s[6] - z[6], s[7] - z[7], s[8] - z[8]
-    m22, m23, m33 = s[9] - z[9], s[10] - z[10], s[11] - z[11]
-    # dpi = sum of the bodies' momenta minus M_arm(stow) nu (z[0:3] is exactly that).
-    pu, pv, ph = s[0] - z[0], s[1] - z[1], s[2] - z[2]
-    dx, dy, dn = fx - gx, fy - gy, fn - gn
-    ru = dx - s[3] + r * pv
-    rv = dy - s[4] - r * pu
-    rn = dn - s[5] - (u * pv - v * pu)
-    return m11, m12, m13, m22, m23, m33, pu, pv, ph, ru, rv, rn, dx, dy, dn
+    j = arm_joint_terms(q1, q2, q3, qd1, qd2, qd3, qdd1, qdd2, qdd3, xm, ym, l1, l2, l3,
+                        mk1, mk2, mk3, ma1, ma2, ma3, mp)  # fmt: skip
+    # The stowed arm at rest, without the payload: what the nominal M0 already holds.
+    z = arm_joint_terms(q1s, q2s, q3s, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, xm, ym, l1, l2, l3,
+                        mk1, mk2, mk3, ma1, ma2, ma3, 0.0)  # fmt: skip
+    s = stow_geometry(z)
+    dm = (j[0] - z[0], j[1] - z[1], j[2] - z[2], j[3] - z[3], j[4] - z[4], j[5] - z[5])
+    t = arm_nu_terms(u, v, r, dm + j[6:], (kd1, kd2, kd3, kdp), s)
+    return dm + t
 
 
-@njit(cache=True)
-def solve_sym3(s11, s12, s13, s22, s23, s33, b1, b2, b3):
-    """``x = S^-1 b`` for a symmetric 3x3 ``S`` (upper triangle by rows) by its adjugate, closed form."""
+# numpy: no zero-division branch (M0 + dM is positive definite), so that env loops vectorise.
+@njit(cache=True, error_model="numpy")
+def sym3_inverse(s11, s12, s13, s22, s23, s33):
+    """The inverse of a symmetric 3x3 ``S`` (upper triangle by rows, in and out) by its adjugate."""
     c11 = s22 * s33 - s23 * s23
     c12 = s13 * s23 - s12 * s33
     c13 = s12 * s23 - s13 * s22
@@ -258,11 +319,31 @@ def solve_sym3(s11, s12, s13, s22, s23, s33, b1, b2, b3):
     c23 = s12 * s13 - s11 * s23
     c33 = s11 * s22 - s12 * s12
     inv = 1.0 / (s11 * c11 + s12 * c12 + s13 * c13)
-    return (
-        (c11 * b1 + c12 * b2 + c13 * b3) * inv,
-        (c12 * b1 + c22 * b2 + c23 * b3) * inv,
-        (c13 * b1 + c23 * b2 + c33 * b3) * inv,
-    )
+    return c11 * inv, c12 * inv, c13 * inv, c22 * inv, c23 * inv, c33 * inv
+
+
+@njit(cache=True)
+def sym3_mul(s11, s12, s13, s22, s23, s33, b1, b2, b3):
+    """``S b`` for a symmetric 3x3 ``S`` (upper triangle by rows)."""
+    return s11 * b1 + s12 * b2 + s13 * b3, s12 * b1 + s22 * b2 + s23 * b3, s13 * b1 + s23 * b2 + s33 * b3
+
+
+@njit(cache=True)
+def solve_sym3(s11, s12, s13, s22, s23, s33, b1, b2, b3):
+    """``x = S^-1 b`` for a symmetric 3x3 ``S`` (upper triangle by rows) by its adjugate, closed form."""
+    i = sym3_inverse(s11, s12, s13, s22, s23, s33)
+    return sym3_mul(i[0], i[1], i[2], i[3], i[4], i[5], b1, b2, b3)
+
+
+@njit(cache=True)
+def arm_delta(du0, dv0, dr0, m11, m12, m13, m22, m23, m33, i11, i12, i13, i22, i23, i33, ru, rv, rn):
+    """``delta = nu' - nu0' = (M0 + dM)^-1 (df - dM nu0')`` from the vehicle alone's ``nu0'``, ``dM``,
+    the inverse ``i`` of ``M0 + dM`` and the rest of ``df``: zero, exactly, when ``dM`` and ``df``
+    are (stowed and still)."""
+    b1 = ru - (m11 * du0 + m12 * dv0 + m13 * dr0)
+    b2 = rv - (m12 * du0 + m22 * dv0 + m23 * dr0)
+    b3 = rn - (m13 * du0 + m23 * dv0 + m33 * dr0)
+    return sym3_mul(i11, i12, i13, i22, i23, i33, b1, b2, b3)
 
 
 @njit(cache=True)
@@ -281,12 +362,9 @@ def arm_accel_terms(u, v, r, tau_u, tau_v, tau_r, q1, q2, q3, qd1, qd2, qd3, qdd
                                      d1, d2, d6, dq1, dq2, dq6)  # fmt: skip
     t = arm_terms(u, v, r, q1, q2, q3, qd1, qd2, qd3, qdd1, qdd2, qdd3, xm, ym, l1, l2, l3,
                   mk1, mk2, mk3, ma1, ma2, ma3, kd1, kd2, kd3, mp, kdp, q1s, q2s, q3s)  # fmt: skip
-    m11, m12, m13, m22, m23, m33 = t[0], t[1], t[2], t[3], t[4], t[5]
-    # (M0 + dM) delta = df - dM nu0': zero, exactly, when dM and df are (stowed and still).
-    b1 = t[9] - (m11 * du0 + m12 * dv0 + m13 * dr0)
-    b2 = t[10] - (m12 * du0 + m22 * dv0 + m23 * dr0)
-    b3 = t[11] - (m13 * du0 + m23 * dv0 + m33 * dr0)
-    x1, x2, x3 = solve_sym3(m1 + m11, m12, m13, m2 + m22, m23, m6 + m33, b1, b2, b3)
+    i = sym3_inverse(m1 + t[0], t[1], t[2], m2 + t[3], t[4], m6 + t[5])
+    x1, x2, x3 = arm_delta(du0, dv0, dr0, t[0], t[1], t[2], t[3], t[4], t[5], i[0], i[1], i[2], i[3], i[4], i[5],
+                           t[9], t[10], t[11])  # fmt: skip
     return du0 + x1, dv0 + x2, dr0 + x3, m1 * x1, m2 * x2, m6 * x3
 
 
@@ -309,12 +387,14 @@ def arm_accel(u, v, r, tau_u, tau_v, tau_r, q1, q2, q3, qd1, qd2, qd3, qdd1, qdd
 # Joint profiles and the centre of mass.
 
 
-@njit(cache=True)
+# numpy: no zero-division branch (durations are validated > 0), so that env loops vectorise.
+@njit(cache=True, error_model="numpy")
 def min_jerk(q_a, q_b, duration, t):
     """Minimum-jerk reach from ``q_a`` to ``q_b`` (rad) over ``duration`` (s > 0), at ``t`` (s from
     its start): ``(q, q', q'')`` in rad, rad/s, rad/s^2, with ``s = 10 x^3 - 15 x^4 + 6 x^5`` of
     ``x = t / duration``; at rest at ``q_a`` before it and at ``q_b`` after it (Flash and Hogan 1985)."""
-    x = min(max(t / duration, 0.0), 1.0)
+    x = t / duration
+    x = 1.0 if x > 1.0 else (0.0 if x < 0.0 else x)  # selects: min/max keep an env loop scalar
     x2 = x * x
     dq = q_b - q_a
     s = x2 * x * (10.0 + x * (-15.0 + 6.0 * x))
@@ -426,10 +506,18 @@ def min_jerk_series(q_a: float, q_b: float, duration: float, times: np.ndarray) 
 
 __all__ = [
     "ARM_FIELDS",
+    "J_G",
+    "J_K",
+    "J_K0",
+    "J_LINK",
+    "J_M",
+    "J_TIP",
     "LINK1",
     "LINK2",
     "LINK3",
     "N_ARM",
+    "N_JOINT",
+    "N_STOW",
     "TERMS_SLOTS",
     "TIP",
     "accel_with_arm",
@@ -439,10 +527,17 @@ __all__ = [
     "arm_point_terms",
     "arm_points",
     "arm_scalars",
+    "arm_delta",
+    "arm_joint_terms",
+    "arm_nu_terms",
     "arm_terms",
+    "link_drag",
     "min_jerk",
     "min_jerk_series",
     "solve_sym3",
+    "stow_geometry",
+    "sym3_inverse",
+    "sym3_mul",
     "system_com",
     "system_com_terms",
 ]

@@ -89,9 +89,14 @@ from ubvms_gym.sim.arm import (
     A_S2,
     A_S3,
     A_VMASS,
-    arm_accel_terms,
+    N_JOINT,
+    arm_delta,
+    arm_joint_terms,
+    arm_nu_terms,
     arm_terms,
     solve_sym3,
+    stow_geometry,
+    sym3_inverse,
     system_com_terms,
 )  # fmt: skip
 from ubvms_gym.sim.disturbances import (
@@ -176,7 +181,13 @@ N_FIELDS = 66
 # of the reaches it can see (``manipulation.reach_lanes``), m6, the held payload's inertia and drag
 # factor, and the step-mean arm wrench accumulators (3).
 F_AT, F_AQ, F_AM6, F_APM, F_AKDP, F_AW = 66, 67, 80, 81, 82, 83
-N_FIELDS_ARM = 86
+# ``_integrate_block_arm``'s scratch: the last RK4 stage's rates (6), the stages' weighted sums of
+# the rates (6) and of the arm wrench (3), and slots for a substep's 3 stage times of the flipper
+# wrench (3 each) and of the joint terms (``N_JT`` each: ``arm.arm_joint_terms`` with ``dM`` in its first 6
+# slots, then the inverse of ``M0 + dM``, 6).
+F_AK, F_AACC, F_AWACC, F_AFT, F_AJT = 86, 92, 98, 101, 110
+N_JT = N_JOINT + 6
+N_FIELDS_ARM = F_AJT + 3 * N_JT
 # Stage table ``tab[(stage * 6 + c) * LANES + env]``: kinematic d (c = 0-2) and matched wrench (3-5)
 # at the 2 n_sub + 1 RK4 stage times (stage 0 only when no disturbance varies within a step).
 # Constants ``kc``: substep, thrust-model constants, weight of an end point, B row by row.
@@ -571,47 +582,6 @@ def _deriv(psi, u, v, r, tu, tv, tr, kx, ky, kp, m1, m2, im1, im2, im6, d1, d2, 
 
 
 @njit(cache=True)
-def _deriv_arm(psi, u, v, r, tu, tv, tr, kx, ky, kp, m1, m2, m6, d1, d2, d6, q1, q2, q6, jq, ak, mp, kdp):
-    """``_deriv`` with the arm moving (``arm.arm_accel_terms``): the joints ``jq`` (9 of
-    ``manipulation.joints_at``), the arm's constants ``ak`` (``_arm_constants``), the held payload's
-    inertia ``mp`` (kg) and drag factor ``kdp`` (kg/m). Returns the 6 rates and the arm wrench (3)."""
-    s, c = sincos(psi)
-    ex, ey, er = body_to_earth_cs(c, s, u, v, r)
-    du, dv, dr, wu, wv, wr = arm_accel_terms(
-        u, v, r, tu, tv, tr, jq[0], jq[1], jq[2], jq[3], jq[4], jq[5], jq[6], jq[7], jq[8],
-        m1, m2, m6, d1, d2, d6, q1, q2, q6, ak[0], ak[1], ak[2], ak[3], ak[4], ak[5], ak[6], ak[7],
-        ak[8], ak[9], ak[10], ak[11], ak[12], ak[13], mp, kdp, ak[14], ak[15], ak[16],
-    )  # fmt: skip
-    return ex + kx, ey + ky, er + kp, du, dv, dr, wu, wv, wr
-
-
-@njit(cache=True)
-def _arm_stage_joints(lane, e, k, h):
-    """Lane e's joints (``manipulation.joints_at``, 9 each) at substep k's start, midpoint and end
-    (step start ``F_AT`` + k h, + h/2, + h), and its m6, held payload inertia and drag factor."""
-    L = LANES
-    t0 = lane[F_AT * L + e] + k * h
-    a1, a2, a3 = lane[F_AQ * L + e], lane[(F_AQ + 1) * L + e], lane[(F_AQ + 2) * L + e]
-    b1, b2, b3 = lane[(F_AQ + 3) * L + e], lane[(F_AQ + 4) * L + e], lane[(F_AQ + 5) * L + e]
-    s, dur = lane[(F_AQ + 6) * L + e], lane[(F_AQ + 7) * L + e]
-    n1, n2, n3 = lane[(F_AQ + 8) * L + e], lane[(F_AQ + 9) * L + e], lane[(F_AQ + 10) * L + e]
-    sn, dn = lane[(F_AQ + 11) * L + e], lane[(F_AQ + 12) * L + e]
-    ja = joints_at(t0, a1, a2, a3, b1, b2, b3, s, dur, n1, n2, n3, sn, dn)
-    jm = joints_at(t0 + 0.5 * h, a1, a2, a3, b1, b2, b3, s, dur, n1, n2, n3, sn, dn)
-    je = joints_at(t0 + h, a1, a2, a3, b1, b2, b3, s, dur, n1, n2, n3, sn, dn)
-    return ja, jm, je, lane[F_APM * L + e], lane[F_AKDP * L + e], lane[F_AM6 * L + e]
-
-
-@njit(cache=True, inline="always")
-def _arm_constants(a):
-    """The arm's per-task scalars of ``arm_accel_terms`` but the payload's, from an ``ArmParams`` row
-    (``arm.TERMS_SLOTS`` without ``A_MP``, ``A_KDP``): mount x, y, lengths, masses, added masses,
-    drag factors, the stowed q1-q3."""
-    return (a[A_MX], a[A_MY], a[A_L1], a[A_L2], a[A_L3], a[A_M1], a[A_M2], a[A_M3], a[A_MA1], a[A_MA2],
-            a[A_MA3], a[A_KD1], a[A_KD2], a[A_KD3], a[A_S1], a[A_S2], a[A_S3])  # fmt: skip
-
-
-@njit(cache=True)
 def _integrate_block(lane, tab, m, kc, nsub, varying, model, sqrt_alpha):
     # long: the hot loop of the kernel. Each lane loop must stay one loop body over the block's envs
     # with every quantity in registers, so that LLVM vectorises it; split into functions over the
@@ -753,153 +723,231 @@ def _integrate_block(lane, tab, m, kc, nsub, varying, model, sqrt_alpha):
             lane[(F_FMEAN + j) * L + e] -= w * f
 
 
-@njit(cache=True)
-def _integrate_block_arm(lane, tab, m, kc, nsub, varying, model, sqrt_alpha, arow):
-    # long: the hot loop of the kernel. Each lane loop must stay one loop body over the block's envs
-    # with every quantity in registers, so that LLVM vectorises it; split into functions over the
-    # lanes, each would reload and store the block's state through ``lane`` once more per substep.
-    """Advance the block's m envs by one control period: ``nsub`` RK4 substeps, flapping resolved.
+# ----------------------------------------------------------------------------------------------
+# The intervention task's integration (``_integrate_block_arm``): the same RK4 substeps and
+# flipper wrench as ``_integrate_block``, in passes over the block's envs that each stay small
+# enough to vectorise. The flippers' and the joints' motion is prescribed within a step, so their
+# terms at the three stage times of a substep (its start, midpoint and end: slots 0-2 of the lane
+# scratch, constant offsets, so that LLVM sees the lanes' independence) go first; then each RK4
+# stage is one pass, and the end's slot becomes the next substep's start. The arithmetic of a
+# stowed, still arm is the station integrator's, bit for bit.
 
-    In: ``lane`` fields pose, velocity, plant, flipper parameters and start phases; ``tab`` the
-    plant disturbances per stage (stage 0 only unless ``varying``). Out: pose, velocity, the final
-    phase (sin, cos), the start phase's sine (``F_SIN0``) and the step-mean thrusts (Simpson weights over
-    the substeps).
-    ``model`` (0 fal, 1 flapping) and ``sqrt_alpha`` (1: fal's alpha is 0.5) are compile-time
-    literals, so each specialisation's env loops are branch-free and vectorise. ``arm`` (1: the
-    intervention task, ``arow`` its arm row) is one too: its specialisation evaluates the joints at
-    the stage times from the ``F_AQ`` lanes and the coupled dynamics (``_deriv_arm``), and adds the
-    RK4-weighted step mean of the arm wrench into ``F_AW``; the others never see the branch.
-    """
+
+@njit(cache=True)
+def _arm_flippers_start(lane, tab, m, kc, model, sqrt_alpha):
+    """Flipper phases at the step's start, their half-substep rotations, the thrust mean's first
+    Simpson term and the stage-0 wrench (flippers + matched disturbance) in slot 0."""
     literally(model)
     literally(sqrt_alpha)
-    ak = _arm_constants(arow)
-    kw = 1.0 / (6.0 * nsub)
-    h = kc[K_H]
-    kf, delta, fmax, slope, lim = kc[K_KF], kc[K_DELTA], kc[K_FMAX], kc[K_SLOPE], kc[K_LIM]
-    alpha = 0.5 if sqrt_alpha == 1 else kc[K_ALPHA]
-    w = kc[K_WEND]
-    w4 = 4.0 * w
-    w2 = 2.0 * w
-    b00, b01, b02, b03 = kc[K_B], kc[K_B + 1], kc[K_B + 2], kc[K_B + 3]
-    b10, b11, b12, b13 = kc[K_B + 4], kc[K_B + 5], kc[K_B + 6], kc[K_B + 7]
-    b20, b21, b22, b23 = kc[K_B + 8], kc[K_B + 9], kc[K_B + 10], kc[K_B + 11]
-    hh = 0.5 * h
-    k6 = h / 6.0
-    st = 6 * LANES if varying else 0  # stage stride in tab
     L = LANES
-    # Start: flipper phases, their half-substep rotations, the stage-0 wrench.
-    for e in range(m):
-        s0, c0 = sincos(lane[F_PH0 * L + e])
-        s1, c1 = sincos(lane[(F_PH0 + 1) * L + e])
-        s2, c2 = sincos(lane[(F_PH0 + 2) * L + e])
-        s3, c3 = sincos(lane[(F_PH0 + 3) * L + e])
-        sd0, cd0 = sincos(math.pi * lane[F_FREQ * L + e] * h)
-        sd1, cd1 = sincos(math.pi * lane[(F_FREQ + 1) * L + e] * h)
-        sd2, cd2 = sincos(math.pi * lane[(F_FREQ + 2) * L + e] * h)
-        sd3, cd3 = sincos(math.pi * lane[(F_FREQ + 3) * L + e] * h)
-        f0 = _force(model, lane[F_AMP * L + e], lane[F_BIAS * L + e], s0, c0, kf, alpha, delta, fmax, slope, lim)
-        f1 = _force(model, lane[(F_AMP + 1) * L + e], lane[(F_BIAS + 1) * L + e], s1, c1, kf, alpha, delta, fmax, slope, lim)  # fmt: skip
-        f2 = _force(model, lane[(F_AMP + 2) * L + e], lane[(F_BIAS + 2) * L + e], s2, c2, kf, alpha, delta, fmax, slope, lim)  # fmt: skip
-        f3 = _force(model, lane[(F_AMP + 3) * L + e], lane[(F_BIAS + 3) * L + e], s3, c3, kf, alpha, delta, fmax, slope, lim)  # fmt: skip
-        lane[F_SIN * L + e], lane[(F_SIN + 1) * L + e], lane[(F_SIN + 2) * L + e], lane[(F_SIN + 3) * L + e] = s0, s1, s2, s3  # fmt: skip
-        lane[F_SIN0 * L + e], lane[(F_SIN0 + 1) * L + e], lane[(F_SIN0 + 2) * L + e], lane[(F_SIN0 + 3) * L + e] = s0, s1, s2, s3  # fmt: skip
-        lane[F_COS * L + e], lane[(F_COS + 1) * L + e], lane[(F_COS + 2) * L + e], lane[(F_COS + 3) * L + e] = c0, c1, c2, c3  # fmt: skip
-        lane[F_CROT * L + e], lane[(F_CROT + 1) * L + e], lane[(F_CROT + 2) * L + e], lane[(F_CROT + 3) * L + e] = cd0, cd1, cd2, cd3  # fmt: skip
-        lane[F_SROT * L + e], lane[(F_SROT + 1) * L + e], lane[(F_SROT + 2) * L + e], lane[(F_SROT + 3) * L + e] = sd0, sd1, sd2, sd3  # fmt: skip
-        lane[F_FMEAN * L + e] = w * f0
-        lane[(F_FMEAN + 1) * L + e] = w * f1
-        lane[(F_FMEAN + 2) * L + e] = w * f2
-        lane[(F_FMEAN + 3) * L + e] = w * f3
-        lane[F_TU * L + e] = b00 * f0 + b01 * f1 + b02 * f2 + b03 * f3 + tab[3 * L + e]
-        lane[F_TV * L + e] = b10 * f0 + b11 * f1 + b12 * f2 + b13 * f3 + tab[4 * L + e]
-        lane[F_TR * L + e] = b20 * f0 + b21 * f1 + b22 * f2 + b23 * f3 + tab[5 * L + e]
-    for k in range(nsub):
-        o0 = 2 * k * st  # the substep's three stages in tab
-        o1 = o0 + st
-        o2 = o1 + st
+    h, w, kf, delta, fmax, slope, lim = kc[K_H], kc[K_WEND], kc[K_KF], kc[K_DELTA], kc[K_FMAX], kc[K_SLOPE], kc[K_LIM]
+    alpha = 0.5 if sqrt_alpha == 1 else kc[K_ALPHA]
+    for j in range(4):
+        b0, b1, b2 = kc[K_B + j], kc[K_B + 4 + j], kc[K_B + 8 + j]
         for e in range(m):
-            x, y, psi = lane[F_X * L + e], lane[F_Y * L + e], lane[F_PSI * L + e]
-            u, v, r = lane[F_U * L + e], lane[F_V * L + e], lane[F_R * L + e]
-            m1, m2 = lane[F_M1 * L + e], lane[F_M2 * L + e]
-            d1, d2, d6 = lane[F_D1 * L + e], lane[F_D2 * L + e], lane[F_D6 * L + e]
-            q1, q2, q6 = lane[F_Q1 * L + e], lane[F_Q2 * L + e], lane[F_Q6 * L + e]
-            a0, a1, a2, a3 = lane[F_AMP * L + e], lane[(F_AMP + 1) * L + e], lane[(F_AMP + 2) * L + e], lane[(F_AMP + 3) * L + e]  # fmt: skip
-            e0, e1, e2, e3 = lane[F_BIAS * L + e], lane[(F_BIAS + 1) * L + e], lane[(F_BIAS + 2) * L + e], lane[(F_BIAS + 3) * L + e]  # fmt: skip
-            cd0, cd1, cd2, cd3 = lane[F_CROT * L + e], lane[(F_CROT + 1) * L + e], lane[(F_CROT + 2) * L + e], lane[(F_CROT + 3) * L + e]  # fmt: skip
-            sd0, sd1, sd2, sd3 = lane[F_SROT * L + e], lane[(F_SROT + 1) * L + e], lane[(F_SROT + 2) * L + e], lane[(F_SROT + 3) * L + e]  # fmt: skip
-            # Midpoint: phases advanced by h / 2.
-            s0, c0 = _advance(lane[F_SIN * L + e], lane[F_COS * L + e], cd0, sd0)
-            s1, c1 = _advance(lane[(F_SIN + 1) * L + e], lane[(F_COS + 1) * L + e], cd1, sd1)
-            s2, c2 = _advance(lane[(F_SIN + 2) * L + e], lane[(F_COS + 2) * L + e], cd2, sd2)
-            s3, c3 = _advance(lane[(F_SIN + 3) * L + e], lane[(F_COS + 3) * L + e], cd3, sd3)
-            f0 = _force(model, a0, e0, s0, c0, kf, alpha, delta, fmax, slope, lim)
-            f1 = _force(model, a1, e1, s1, c1, kf, alpha, delta, fmax, slope, lim)
-            f2 = _force(model, a2, e2, s2, c2, kf, alpha, delta, fmax, slope, lim)
-            f3 = _force(model, a3, e3, s3, c3, kf, alpha, delta, fmax, slope, lim)
-            tum = b00 * f0 + b01 * f1 + b02 * f2 + b03 * f3 + tab[o1 + 3 * L + e]
-            tvm = b10 * f0 + b11 * f1 + b12 * f2 + b13 * f3 + tab[o1 + 4 * L + e]
-            trm = b20 * f0 + b21 * f1 + b22 * f2 + b23 * f3 + tab[o1 + 5 * L + e]
-            fm0 = lane[F_FMEAN * L + e] + w4 * f0
-            fm1 = lane[(F_FMEAN + 1) * L + e] + w4 * f1
-            fm2 = lane[(F_FMEAN + 2) * L + e] + w4 * f2
-            fm3 = lane[(F_FMEAN + 3) * L + e] + w4 * f3
-            # End point: advanced by another h / 2.
-            s0, c0 = _advance(s0, c0, cd0, sd0)
-            s1, c1 = _advance(s1, c1, cd1, sd1)
-            s2, c2 = _advance(s2, c2, cd2, sd2)
-            s3, c3 = _advance(s3, c3, cd3, sd3)
-            f0 = _force(model, a0, e0, s0, c0, kf, alpha, delta, fmax, slope, lim)
-            f1 = _force(model, a1, e1, s1, c1, kf, alpha, delta, fmax, slope, lim)
-            f2 = _force(model, a2, e2, s2, c2, kf, alpha, delta, fmax, slope, lim)
-            f3 = _force(model, a3, e3, s3, c3, kf, alpha, delta, fmax, slope, lim)
-            tu1 = b00 * f0 + b01 * f1 + b02 * f2 + b03 * f3 + tab[o2 + 3 * L + e]
-            tv1 = b10 * f0 + b11 * f1 + b12 * f2 + b13 * f3 + tab[o2 + 4 * L + e]
-            tr1 = b20 * f0 + b21 * f1 + b22 * f2 + b23 * f3 + tab[o2 + 5 * L + e]
-            lane[F_FMEAN * L + e] = fm0 + w2 * f0
-            lane[(F_FMEAN + 1) * L + e] = fm1 + w2 * f1
-            lane[(F_FMEAN + 2) * L + e] = fm2 + w2 * f2
-            lane[(F_FMEAN + 3) * L + e] = fm3 + w2 * f3
-            lane[F_SIN * L + e], lane[(F_SIN + 1) * L + e], lane[(F_SIN + 2) * L + e], lane[(F_SIN + 3) * L + e] = s0, s1, s2, s3  # fmt: skip
-            lane[F_COS * L + e], lane[(F_COS + 1) * L + e], lane[(F_COS + 2) * L + e], lane[(F_COS + 3) * L + e] = c0, c1, c2, c3  # fmt: skip
-            # RK4 on (eta, nu); the midpoint wrench serves stages 2 and 3.
-            kxm, kym, kpm = tab[o1 + e], tab[o1 + L + e], tab[o1 + 2 * L + e]
-            ja, jm, je, mp, kdp, m6 = _arm_stage_joints(lane, e, k, h)
-            ka1, ka2, ka3, ka4, ka5, ka6, wa1, wa2, wa3 = _deriv_arm(
-                psi, u, v, r, lane[F_TU * L + e], lane[F_TV * L + e], lane[F_TR * L + e],
-                tab[o0 + e], tab[o0 + L + e], tab[o0 + 2 * L + e], m1, m2, m6, d1, d2, d6, q1, q2, q6, ja, ak, mp, kdp,
-            )  # fmt: skip
-            kb1, kb2, kb3, kb4, kb5, kb6, wb1, wb2, wb3 = _deriv_arm(
-                psi + hh * ka3, u + hh * ka4, v + hh * ka5, r + hh * ka6, tum, tvm, trm, kxm, kym, kpm,
-                m1, m2, m6, d1, d2, d6, q1, q2, q6, jm, ak, mp, kdp,
-            )  # fmt: skip
-            kc1, kc2, kc3, kc4, kc5, kc6, wc1, wc2, wc3 = _deriv_arm(
-                psi + hh * kb3, u + hh * kb4, v + hh * kb5, r + hh * kb6, tum, tvm, trm, kxm, kym, kpm,
-                m1, m2, m6, d1, d2, d6, q1, q2, q6, jm, ak, mp, kdp,
-            )  # fmt: skip
-            kd1, kd2, kd3, kd4, kd5, kd6, wd1, wd2, wd3 = _deriv_arm(
-                psi + h * kc3, u + h * kc4, v + h * kc5, r + h * kc6, tu1, tv1, tr1,
-                tab[o2 + e], tab[o2 + L + e], tab[o2 + 2 * L + e], m1, m2, m6, d1, d2, d6, q1, q2, q6, je, ak, mp, kdp,
-            )  # fmt: skip
-            lane[F_AW * L + e] += kw * (wa1 + 2.0 * wb1 + 2.0 * wc1 + wd1)
-            lane[(F_AW + 1) * L + e] += kw * (wa2 + 2.0 * wb2 + 2.0 * wc2 + wd2)
-            lane[(F_AW + 2) * L + e] += kw * (wa3 + 2.0 * wb3 + 2.0 * wc3 + wd3)
-            lane[F_X * L + e] = x + k6 * (ka1 + 2.0 * kb1 + 2.0 * kc1 + kd1)
-            lane[F_Y * L + e] = y + k6 * (ka2 + 2.0 * kb2 + 2.0 * kc2 + kd2)
-            lane[F_PSI * L + e] = psi + k6 * (ka3 + 2.0 * kb3 + 2.0 * kc3 + kd3)
-            lane[F_U * L + e] = u + k6 * (ka4 + 2.0 * kb4 + 2.0 * kc4 + kd4)
-            lane[F_V * L + e] = v + k6 * (ka5 + 2.0 * kb5 + 2.0 * kc5 + kd5)
-            lane[F_R * L + e] = r + k6 * (ka6 + 2.0 * kb6 + 2.0 * kc6 + kd6)
-            lane[F_TU * L + e] = tu1
-            lane[F_TV * L + e] = tv1
-            lane[F_TR * L + e] = tr1
-    # The last end point was weighted 2/6 (shared with a next substep); it is the run's end.
+            s, c = sincos(lane[(F_PH0 + j) * L + e])
+            sd, cd = sincos(math.pi * lane[(F_FREQ + j) * L + e] * h)
+            f = _force(model, lane[(F_AMP + j) * L + e], lane[(F_BIAS + j) * L + e], s, c, kf, alpha, delta, fmax, slope, lim)  # fmt: skip
+            lane[(F_SIN + j) * L + e], lane[(F_SIN0 + j) * L + e], lane[(F_COS + j) * L + e] = s, s, c
+            lane[(F_CROT + j) * L + e], lane[(F_SROT + j) * L + e] = cd, sd
+            lane[(F_FMEAN + j) * L + e] = w * f
+            o = F_AFT * L + e
+            lane[o] = b0 * f if j == 0 else lane[o] + b0 * f
+            lane[o + L] = b1 * f if j == 0 else lane[o + L] + b1 * f
+            lane[o + 2 * L] = b2 * f if j == 0 else lane[o + 2 * L] + b2 * f
+    for e in range(m):
+        for c in range(3):
+            lane[(F_AFT + c) * L + e] += tab[(3 + c) * L + e]
+
+
+@njit(cache=True)
+def _arm_flippers_substep(lane, tab, m, kc, model, sqrt_alpha, k, st):
+    """Substep k's flipper phases advanced to its midpoint and end, the thrust mean's Simpson
+    terms, and the wrench (flippers + matched disturbance, ``tab`` stride ``st``) at the two
+    stage times into slots 1 and 2."""
+    literally(model)
+    literally(sqrt_alpha)
+    L = LANES
+    w, kf, delta, fmax, slope, lim = kc[K_WEND], kc[K_KF], kc[K_DELTA], kc[K_FMAX], kc[K_SLOPE], kc[K_LIM]
+    alpha = 0.5 if sqrt_alpha == 1 else kc[K_ALPHA]
+    w4, w2 = 4.0 * w, 2.0 * w
+    om, oe = (F_AFT + 3) * L, (F_AFT + 6) * L
+    for j in range(4):
+        b0, b1, b2 = kc[K_B + j], kc[K_B + 4 + j], kc[K_B + 8 + j]
+        for e in range(m):
+            amp, bias = lane[(F_AMP + j) * L + e], lane[(F_BIAS + j) * L + e]
+            cd, sd = lane[(F_CROT + j) * L + e], lane[(F_SROT + j) * L + e]
+            s, c = _advance(lane[(F_SIN + j) * L + e], lane[(F_COS + j) * L + e], cd, sd)
+            fm = _force(model, amp, bias, s, c, kf, alpha, delta, fmax, slope, lim)
+            s, c = _advance(s, c, cd, sd)
+            fe = _force(model, amp, bias, s, c, kf, alpha, delta, fmax, slope, lim)
+            lane[(F_FMEAN + j) * L + e] = lane[(F_FMEAN + j) * L + e] + w4 * fm + w2 * fe
+            lane[(F_SIN + j) * L + e], lane[(F_COS + j) * L + e] = s, c
+            lane[om + e] = b0 * fm if j == 0 else lane[om + e] + b0 * fm
+            lane[om + L + e] = b1 * fm if j == 0 else lane[om + L + e] + b1 * fm
+            lane[om + 2 * L + e] = b2 * fm if j == 0 else lane[om + 2 * L + e] + b2 * fm
+            lane[oe + e] = b0 * fe if j == 0 else lane[oe + e] + b0 * fe
+            lane[oe + L + e] = b1 * fe if j == 0 else lane[oe + L + e] + b1 * fe
+            lane[oe + 2 * L + e] = b2 * fe if j == 0 else lane[oe + 2 * L + e] + b2 * fe
+    t1, t2 = (2 * k + 1) * st + 3 * L, (2 * k + 2) * st + 3 * L
+    for e in range(m):
+        for c in range(3):
+            lane[om + c * L + e] += tab[t1 + c * L + e]
+            lane[oe + c * L + e] += tab[t2 + c * L + e]
+
+
+@njit(cache=True)
+def _arm_flippers_end(lane, m, kc, model, sqrt_alpha):
+    """The thrust mean's last end point was weighted 2/6 (shared with a next substep); it is the
+    run's end."""
+    literally(model)
+    literally(sqrt_alpha)
+    L = LANES
+    w, kf, delta, fmax, slope, lim = kc[K_WEND], kc[K_KF], kc[K_DELTA], kc[K_FMAX], kc[K_SLOPE], kc[K_LIM]
+    alpha = 0.5 if sqrt_alpha == 1 else kc[K_ALPHA]
     for j in range(4):
         for e in range(m):
-            f = _force(
-                model, lane[(F_AMP + j) * L + e], lane[(F_BIAS + j) * L + e], lane[(F_SIN + j) * L + e],
-                lane[(F_COS + j) * L + e], kf, alpha, delta, fmax, slope, lim,
-            )  # fmt: skip
+            f = _force(model, lane[(F_AMP + j) * L + e], lane[(F_BIAS + j) * L + e], lane[(F_SIN + j) * L + e],
+                       lane[(F_COS + j) * L + e], kf, alpha, delta, fmax, slope, lim)  # fmt: skip
             lane[(F_FMEAN + j) * L + e] -= w * f
+
+
+@njit(cache=True, error_model="numpy")  # numpy: no zero-division branch in the env loop
+def _arm_joints_stage(lane, m, slot, tk, dt, geo, zm):
+    """The arm's joint part (``arm.arm_joint_terms``, with ``dM`` relative to the stowed arm's
+    ``M_arm`` ``zm`` in its first slots) and the inverse of ``M0 + dM`` at the stage time
+    ``F_AT + tk + dt`` (s), into slot ``slot`` (a literal, 0-2; ``N_JT`` fields)."""
+    literally(slot)
+    L = LANES
+    o = (F_AJT + slot * N_JT) * L
+    xm, ym, l1, l2, l3, mk1, mk2, mk3, ma1, ma2, ma3 = geo
+    for e in range(m):
+        t = lane[F_AT * L + e] + tk + dt
+        a = (F_AQ * L) + e
+        jq = joints_at(t, lane[a], lane[a + L], lane[a + 2 * L], lane[a + 3 * L], lane[a + 4 * L], lane[a + 5 * L],
+                       lane[a + 6 * L], lane[a + 7 * L], lane[a + 8 * L], lane[a + 9 * L], lane[a + 10 * L],
+                       lane[a + 11 * L], lane[a + 12 * L])  # fmt: skip
+        j = arm_joint_terms(jq[0], jq[1], jq[2], jq[3], jq[4], jq[5], jq[6], jq[7], jq[8], xm, ym, l1, l2, l3,
+                            mk1, mk2, mk3, ma1, ma2, ma3, lane[F_APM * L + e])  # fmt: skip
+        d = (j[0] - zm[0], j[1] - zm[1], j[2] - zm[2], j[3] - zm[3], j[4] - zm[4], j[5] - zm[5])
+        i = sym3_inverse(lane[F_M1 * L + e] + d[0], d[1], d[2], lane[F_M2 * L + e] + d[3], d[4],
+                         lane[F_AM6 * L + e] + d[5])  # fmt: skip
+        b = o + e  # written out: a loop over the tuple's slots would keep the env loop scalar
+        lane[b], lane[b + 1 * L], lane[b + 2 * L], lane[b + 3 * L] = d[0], d[1], d[2], d[3]
+        lane[b + 4 * L], lane[b + 5 * L], lane[b + 6 * L], lane[b + 7 * L] = d[4], d[5], j[6], j[7]
+        lane[b + 8 * L], lane[b + 9 * L], lane[b + 10 * L], lane[b + 11 * L] = j[8], j[9], j[10], j[11]
+        lane[b + 12 * L], lane[b + 13 * L], lane[b + 14 * L], lane[b + 15 * L] = j[12], j[13], j[14], j[15]
+        lane[b + 16 * L], lane[b + 17 * L], lane[b + 18 * L], lane[b + 19 * L] = j[16], j[17], j[18], j[19]
+        lane[b + 20 * L], lane[b + 21 * L], lane[b + 22 * L], lane[b + 23 * L] = j[20], j[21], j[22], j[23]
+        lane[b + 24 * L], lane[b + 25 * L], lane[b + 26 * L], lane[b + 27 * L] = j[24], j[25], j[26], j[27]
+        lane[b + 28 * L], lane[b + 29 * L], lane[b + 30 * L], lane[b + 31 * L] = j[28], j[29], j[30], j[31]
+        lane[b + 32 * L], lane[b + 33 * L], lane[b + 34 * L], lane[b + 35 * L] = j[32], j[33], j[34], j[35]
+        lane[b + 36 * L], lane[b + 37 * L], lane[b + 38 * L], lane[b + 39 * L] = j[36], j[37], j[38], j[39]
+        lane[b + 40 * L], lane[b + 41 * L], lane[b + 42 * L], lane[b + 43 * L] = j[40], j[41], j[42], j[43]
+        lane[b + 44 * L], lane[b + 45 * L], lane[b + 46 * L], lane[b + 47 * L] = j[44], j[45], j[46], j[47]
+        lane[b + 48 * L], lane[b + 49 * L], lane[b + 50 * L], lane[b + 51 * L] = j[48], j[49], i[0], i[1]
+        lane[b + 52 * L], lane[b + 53 * L], lane[b + 54 * L], lane[b + 55 * L] = i[2], i[3], i[4], i[5]
+
+
+@njit(cache=True)
+def _arm_stage(lane, tab, m, k, st, h, kw, kd, sg, g):
+    """RK4 stage ``g`` (0-3, a literal) of substep k over the block: the rates at the stage's
+    state, with the flipper wrench and the joint terms of its slot and ``tab``'s kinematic
+    disturbance (stride ``st``); it sums them with the weights 1, 2, 2, 1 and, at the last stage,
+    advances pose and velocity (and the arm wrench's step mean, ``kw`` its weight)."""
+    literally(g)
+    L = LANES
+    slot = 0 if g == 0 else 2 if g == 3 else 1  # the substep's start, midpoint or end
+    c = 0.0 if g == 0 else h if g == 3 else 0.5 * h
+    of, oj, ot = (F_AFT + 3 * slot) * L, (F_AJT + slot * N_JT) * L, (2 * k + slot) * st
+    for e in range(m):
+        psi, u, v, r = lane[F_PSI * L + e], lane[F_U * L + e], lane[F_V * L + e], lane[F_R * L + e]
+        if g > 0:  # the station integrator's ``psi + hh * ka3``, ...
+            psi, u, v, r = psi + c * lane[(F_AK + 2) * L + e], u + c * lane[(F_AK + 3) * L + e], v + c * lane[(F_AK + 4) * L + e], r + c * lane[(F_AK + 5) * L + e]  # fmt: skip
+        m1, m2, m6 = lane[F_M1 * L + e], lane[F_M2 * L + e], lane[F_AM6 * L + e]
+        sn, cs = sincos(psi)
+        ex, ey, er = body_to_earth_cs(cs, sn, u, v, r)
+        du, dv, dr = body_accel_terms(u, v, r, lane[of + e], lane[of + L + e], lane[of + 2 * L + e], m1, m2,
+                                      lane[F_IM1 * L + e], lane[F_IM2 * L + e], lane[F_IM6 * L + e],
+                                      lane[F_D1 * L + e], lane[F_D2 * L + e], lane[F_D6 * L + e],
+                                      lane[F_Q1 * L + e], lane[F_Q2 * L + e], lane[F_Q6 * L + e])  # fmt: skip
+        a = oj + e
+        j = (lane[a], lane[a + L], lane[a + 2 * L], lane[a + 3 * L], lane[a + 4 * L], lane[a + 5 * L], lane[a + 6 * L],
+             lane[a + 7 * L], lane[a + 8 * L], lane[a + 9 * L], lane[a + 10 * L], lane[a + 11 * L], lane[a + 12 * L],
+             lane[a + 13 * L], lane[a + 14 * L], lane[a + 15 * L], lane[a + 16 * L], lane[a + 17 * L],
+             lane[a + 18 * L], lane[a + 19 * L], lane[a + 20 * L], lane[a + 21 * L], lane[a + 22 * L],
+             lane[a + 23 * L], lane[a + 24 * L], lane[a + 25 * L], lane[a + 26 * L], lane[a + 27 * L],
+             lane[a + 28 * L], lane[a + 29 * L], lane[a + 30 * L], lane[a + 31 * L], lane[a + 32 * L],
+             lane[a + 33 * L], lane[a + 34 * L], lane[a + 35 * L], lane[a + 36 * L], lane[a + 37 * L],
+             lane[a + 38 * L], lane[a + 39 * L], lane[a + 40 * L], lane[a + 41 * L], lane[a + 42 * L],
+             lane[a + 43 * L], lane[a + 44 * L], lane[a + 45 * L], lane[a + 46 * L], lane[a + 47 * L],
+             lane[a + 48 * L], lane[a + 49 * L])  # fmt: skip
+        t = arm_nu_terms(u, v, r, j, (kd[0], kd[1], kd[2], lane[F_AKDP * L + e]), sg)
+        a = oj + N_JOINT * L + e
+        d1, d2, d3 = arm_delta(du, dv, dr, j[0], j[1], j[2], j[3], j[4], j[5], lane[a], lane[a + L], lane[a + 2 * L],
+                               lane[a + 3 * L], lane[a + 4 * L], lane[a + 5 * L], t[3], t[4], t[5])  # fmt: skip
+        kk = (ex + tab[ot + e], ey + tab[ot + L + e], er + tab[ot + 2 * L + e], du + d1, dv + d2, dr + d3)
+        wa = (m1 * d1, m2 * d2, m6 * d3)
+        for q in range(6):
+            lane[(F_AK + q) * L + e] = kk[q]
+            if g == 0:
+                lane[(F_AACC + q) * L + e] = kk[q]
+            elif g < 3:
+                lane[(F_AACC + q) * L + e] += 2.0 * kk[q]
+        for q in range(3):
+            if g == 0:
+                lane[(F_AWACC + q) * L + e] = wa[q]
+            elif g < 3:
+                lane[(F_AWACC + q) * L + e] += 2.0 * wa[q]
+            else:
+                lane[(F_AW + q) * L + e] += kw * (lane[(F_AWACC + q) * L + e] + wa[q])
+        if g == 3:
+            for q in range(6):
+                lane[q * L + e] += h / 6.0 * (lane[(F_AACC + q) * L + e] + kk[q])
+
+
+@njit(cache=True)
+def _arm_next_substep(lane, m):
+    """A substep's end (slot 2 of the flipper wrench and the joint terms) becomes the next one's start."""
+    L = LANES
+    for c in range(3):
+        for e in range(m):
+            lane[(F_AFT + c) * L + e] = lane[(F_AFT + 6 + c) * L + e]
+    for c in range(N_JT):
+        for e in range(m):
+            lane[(F_AJT + c) * L + e] = lane[(F_AJT + 2 * N_JT + c) * L + e]
+
+
+@njit(cache=True)
+def _integrate_block_arm(lane, tab, m, kc, nsub, varying, model, sqrt_alpha, arow):
+    """``_integrate_block`` for the intervention task (the same lanes in and out, ``model`` and
+    ``sqrt_alpha`` literals), with the arm (``arow`` its ``ArmParams`` row) moving along the joints
+    of the ``F_AQ`` lanes: the coupled dynamics of ``arm.arm_accel_terms``, split into its joint
+    part once per stage time and its nu part per RK4 stage; the RK4-weighted step mean of the arm
+    wrench goes into ``F_AW``."""
+    literally(model)
+    literally(sqrt_alpha)
+    a = arow
+    h = kc[K_H]
+    st = 6 * LANES if varying else 0  # stage stride in tab
+    geo = (a[A_MX], a[A_MY], a[A_L1], a[A_L2], a[A_L3], a[A_M1], a[A_M2], a[A_M3], a[A_MA1], a[A_MA2], a[A_MA3])
+    # The stowed, still arm, without a payload: what the nominal M0 and damping already hold.
+    z = arm_joint_terms(a[A_S1], a[A_S2], a[A_S3], 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, geo[0], geo[1], geo[2], geo[3],
+                        geo[4], geo[5], geo[6], geo[7], geo[8], geo[9], geo[10], 0.0)  # fmt: skip
+    zm, sg, kd = (z[0], z[1], z[2], z[3], z[4], z[5]), stow_geometry(z), (a[A_KD1], a[A_KD2], a[A_KD3])
+    kw = 1.0 / (6.0 * nsub)
+    _arm_flippers_start(lane, tab, m, kc, model, sqrt_alpha)
+    _arm_joints_stage(lane, m, 0, 0.0, 0.0, geo, zm)
+    for k in range(nsub):
+        _arm_flippers_substep(lane, tab, m, kc, model, sqrt_alpha, k, st)
+        _arm_joints_stage(lane, m, 1, k * h, 0.5 * h, geo, zm)
+        _arm_joints_stage(lane, m, 2, k * h, h, geo, zm)
+        _arm_stage(lane, tab, m, k, st, h, kw, kd, sg, 0)
+        _arm_stage(lane, tab, m, k, st, h, kw, kd, sg, 1)
+        _arm_stage(lane, tab, m, k, st, h, kw, kd, sg, 2)
+        _arm_stage(lane, tab, m, k, st, h, kw, kd, sg, 3)
+        _arm_next_substep(lane, m)
+    _arm_flippers_end(lane, m, kc, model, sqrt_alpha)
 
 
 @njit(cache=True)

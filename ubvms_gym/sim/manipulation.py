@@ -221,14 +221,15 @@ def reach_lanes(row, i, arow, t):
 def joints_at(t, qa1, qa2, qa3, qb1, qb2, qb3, s, dur, qn1, qn2, qn3, sn, dn):
     """``(q1, q2, q3, q1', q2', q3', q1'', q2'', q3'')`` at ``t`` (s) from ``reach_lanes``'s 13
     scalars: the next reach once ``t >= sn``, else the current one (rad, rad/s, rad/s^2)."""
-    if t >= sn:
-        a1, d1, e1 = min_jerk(qb1, qn1, dn, t - sn)
-        a2, d2, e2 = min_jerk(qb2, qn2, dn, t - sn)
-        a3, d3, e3 = min_jerk(qb3, qn3, dn, t - sn)
-    else:
-        a1, d1, e1 = min_jerk(qa1, qb1, dur, t - s)
-        a2, d2, e2 = min_jerk(qa2, qb2, dur, t - s)
-        a3, d3, e3 = min_jerk(qa3, qb3, dur, t - s)
+    # Selects, not branches: the kernel evaluates this in loops over envs that LLVM vectorises.
+    nxt = t >= sn
+    a1, a2, a3 = (qb1, qb2, qb3) if nxt else (qa1, qa2, qa3)
+    b1, b2, b3 = (qn1, qn2, qn3) if nxt else (qb1, qb2, qb3)
+    x = t - (sn if nxt else s)
+    d = dn if nxt else dur
+    a1, d1, e1 = min_jerk(a1, b1, d, x)
+    a2, d2, e2 = min_jerk(a2, b2, d, x)
+    a3, d3, e3 = min_jerk(a3, b3, d, x)
     return a1, a2, a3, d1, d2, d3, e1, e2, e3
 
 
