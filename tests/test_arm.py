@@ -381,3 +381,49 @@ def test_arm_params() -> None:
         arm.accel_with_arm([0.0] * 3, [0.0] * 3, [0.0] * 3, [0.0] * 4, [0.0] * 4)
     with pytest.raises(TypeError, match="plant must be PlantParams and arm ArmParams, got ArmParams and ArmParams"):
         arm.accel_with_arm([0.0] * 3, [0.0] * 3, [0.0] * 4, [0.0] * 4, [0.0] * 4, NOMINAL_ARM)  # type: ignore[arg-type]
+
+
+def test_joint_part_rate_terms_are_the_rate_of_the_momentum_terms() -> None:
+    """The split's joint part (``arm_joint_terms``): the rate of the momentum at ``nu' = 0``,
+    ``K nu + k``, equals a 5-point difference in time of ``M_arm(q) nu + g(q, q')`` along a joint
+    path with ``q''`` held (so ``K`` is ``M_arm``'s rate, symmetric); the drag geometry is the
+    links' centres and rates of ``arm_points`` and their unit axes; and ``arm_nu_terms`` on it gives
+    ``arm_terms``'s momentum bit for bit. ``M_arm`` and ``g`` themselves are checked through
+    ``arm_accel_terms`` against the Lagrangian above."""
+    rng = np.random.default_rng(11)
+    a = NOMINAL_ARM.replace(payload_mass=1.5)
+    r = a.as_array()
+    geo = (r[arm.A_MX], r[arm.A_MY], *a.lengths, *a.masses, *a.added_masses, r[arm.A_MP])
+    for _ in range(6):
+        q0, qd, qdd, nu = rng.uniform(-2, 2, 3), rng.normal(0, 1, 3), rng.normal(0, 2, 3), rng.normal(0, 0.5, 3)
+
+        def terms(t: float, q0: np.ndarray = q0, qd: np.ndarray = qd, qdd: np.ndarray = qdd) -> np.ndarray:
+            return np.array(arm.arm_joint_terms(*(q0 + qd * t + 0.5 * qdd * t * t), *(qd + qdd * t), *qdd, *geo))
+
+        def momentum(j: np.ndarray, nu: np.ndarray = nu) -> np.ndarray:
+            m = j[arm.J_M : arm.J_M + 6]
+            full = np.array([[m[0], m[1], m[2]], [m[1], m[3], m[4]], [m[2], m[4], m[5]]])
+            return full @ nu + j[arm.J_G : arm.J_G + 3]
+
+        h = 1e-4
+        p = [momentum(terms(k * h)) for k in (-2, -1, 0, 1, 2)]
+        rate = (8 * (p[3] - p[1]) - (p[4] - p[0])) / (12 * h)
+        j = terms(0.0)
+        got = j[arm.J_K : arm.J_K + 9].reshape(3, 3) @ nu + j[arm.J_K0 : arm.J_K0 + 3]
+        assert np.abs(rate).max() > 0.1
+        np.testing.assert_allclose(got, rate, rtol=0, atol=1e-8 * np.abs(rate).max())
+        k = j[arm.J_K : arm.J_K + 9].reshape(3, 3)
+        np.testing.assert_allclose(k, k.T, rtol=0, atol=1e-12 * np.abs(k).max())
+        points = arm.arm_points(np.r_[q0, 0.0], np.r_[qd, 0.0], np.r_[qdd, 0.0], a)
+        for link in range(3):
+            g = j[arm.J_LINK + 8 * link : arm.J_LINK + 8 * link + 8]
+            np.testing.assert_allclose(g[:5], points[link, [0, 1, 2, 3, 7]], rtol=0, atol=1e-15)
+            assert abs(np.linalg.norm(g[5:]) - 1.0) < 1e-15
+        np.testing.assert_allclose(j[arm.J_TIP : arm.J_TIP + 5], points[arm.TIP, [0, 1, 2, 3, 7]], rtol=0, atol=1e-15)
+        # arm_terms is this joint part and the nu part composed: its dpi is dM nu + g.
+        out = arm.arm_terms(*nu, *q0, *qd, *qdd, *arm.arm_scalars(a))
+        stow = np.array(arm.arm_joint_terms(*a.stow[:3], *np.zeros(6), *geo[:-1], 0.0))
+        dm = j[:6] - stow[:6]
+        full = np.array([[dm[0], dm[1], dm[2]], [dm[1], dm[3], dm[4]], [dm[2], dm[4], dm[5]]])
+        np.testing.assert_allclose(out[:6], dm, rtol=0, atol=0)
+        np.testing.assert_allclose(out[6:9], full @ nu + j[arm.J_G : arm.J_G + 3], rtol=1e-13, atol=1e-15)

@@ -404,25 +404,31 @@ def min_jerk(q_a, q_b, duration, t):
     return q_a * (1.0 - s) + q_b * s, dq * s_d / duration, dq * s_dd / (duration * duration)
 
 
+@njit(cache=True, inline="always")
+def _mass_moment(q1, q2, q3, xm, ym, l1, l2, l3, mk1, mk2, mk3, m_tip):
+    """``sum_j m_j p_j`` over the links' centres and a mass ``m_tip`` at the tip (kg m, body frame)."""
+    sq1, cq1 = sincos(q1)
+    st1, ct1 = sincos(q2)
+    st2, ct2 = sincos(q2 + q3)
+    # The points' horizontal reach from the mount (``_point`` at rest), weighted by their masses.
+    rho = (mk1 * 0.5 * l1 * ct1 + mk2 * (l1 * ct1 + 0.5 * l2 * ct2) + mk3 * (l1 * ct1 + (l2 + 0.5 * l3) * ct2)
+           + m_tip * (l1 * ct1 + (l2 + l3) * ct2))  # fmt: skip
+    m = mk1 + mk2 + mk3 + m_tip
+    return m * xm + rho * cq1, m * ym + rho * sq1
+
+
 @njit(cache=True)
 def system_com_terms(x, y, psi, q1, q2, q3, xm, ym, l1, l2, l3, mk1, mk2, mk3, m_payload, m_vehicle, q1s, q2s, q3s):
     """The system's centre of mass in the earth frame (m), from the pose ``x, y, psi`` (m, m, rad),
     the joints (rad) and the dry masses (kg): the links' moments relative to stow plus the payload's
     at the tip, over ``m_vehicle + m_payload`` (the vehicle's own centre, with the arm stowed, is
     the body origin, as its diagonal M0 states)."""
-    mx = 0.0
-    my = 0.0
-    for k, m in ((LINK1, mk1), (LINK2, mk2), (LINK3, mk3), (TIP, m_payload)):
-        p = arm_point_terms(k, q1, q2, q3, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, xm, ym, l1, l2, l3)
-        mx += m * p[0]
-        my += m * p[1]
-        if k != TIP:
-            ps = arm_point_terms(k, q1s, q2s, q3s, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, xm, ym, l1, l2, l3)
-            mx -= m * ps[0]
-            my -= m * ps[1]
+    mx, my = _mass_moment(q1, q2, q3, xm, ym, l1, l2, l3, mk1, mk2, mk3, m_payload)
+    sx, sy = _mass_moment(q1s, q2s, q3s, xm, ym, l1, l2, l3, mk1, mk2, mk3, 0.0)
+    # The payload's mount term m_p x_m stays: it is not in the stowed vehicle.
     inv = 1.0 / (m_vehicle + m_payload)
     sp, cp = sincos(psi)
-    ex, ey, _ = body_to_earth_cs(cp, sp, mx * inv, my * inv, 0.0)
+    ex, ey, _ = body_to_earth_cs(cp, sp, (mx - sx) * inv, (my - sy) * inv, 0.0)
     return x + ex, y + ey
 
 

@@ -729,12 +729,14 @@ def _integrate_block(lane, tab, m, kc, nsub, varying, model, sqrt_alpha):
 # enough to vectorise. The flippers' and the joints' motion is prescribed within a step, so their
 # terms at the three stage times of a substep (its start, midpoint and end: slots 0-2 of the lane
 # scratch, constant offsets, so that LLVM sees the lanes' independence) go first; then each RK4
-# stage is one pass, and the end's slot becomes the next substep's start. The arithmetic of a
-# stowed, still arm is the station integrator's, bit for bit.
+# stage is one pass, and the end's slot becomes the next substep's start. Every pass runs all
+# LANES lanes, used or not: with a constant trip count LLVM proves the lane indices in range and
+# vectorises without gathers (3-5x faster than over the block's m envs); the unused lanes' results
+# are never read. The arithmetic of a stowed, still arm is the station integrator's, bit for bit.
 
 
 @njit(cache=True)
-def _arm_flippers_start(lane, tab, m, kc, model, sqrt_alpha):
+def _arm_flippers_start(lane, tab, kc, model, sqrt_alpha):
     """Flipper phases at the step's start, their half-substep rotations, the thrust mean's first
     Simpson term and the stage-0 wrench (flippers + matched disturbance) in slot 0."""
     literally(model)
@@ -744,7 +746,7 @@ def _arm_flippers_start(lane, tab, m, kc, model, sqrt_alpha):
     alpha = 0.5 if sqrt_alpha == 1 else kc[K_ALPHA]
     for j in range(4):
         b0, b1, b2 = kc[K_B + j], kc[K_B + 4 + j], kc[K_B + 8 + j]
-        for e in range(m):
+        for e in range(LANES):
             s, c = sincos(lane[(F_PH0 + j) * L + e])
             sd, cd = sincos(math.pi * lane[(F_FREQ + j) * L + e] * h)
             f = _force(model, lane[(F_AMP + j) * L + e], lane[(F_BIAS + j) * L + e], s, c, kf, alpha, delta, fmax, slope, lim)  # fmt: skip
@@ -755,13 +757,13 @@ def _arm_flippers_start(lane, tab, m, kc, model, sqrt_alpha):
             lane[o] = b0 * f if j == 0 else lane[o] + b0 * f
             lane[o + L] = b1 * f if j == 0 else lane[o + L] + b1 * f
             lane[o + 2 * L] = b2 * f if j == 0 else lane[o + 2 * L] + b2 * f
-    for e in range(m):
+    for e in range(LANES):
         for c in range(3):
             lane[(F_AFT + c) * L + e] += tab[(3 + c) * L + e]
 
 
 @njit(cache=True)
-def _arm_flippers_substep(lane, tab, m, kc, model, sqrt_alpha, k, st):
+def _arm_flippers_substep(lane, tab, kc, model, sqrt_alpha, k, st):
     """Substep k's flipper phases advanced to its midpoint and end, the thrust mean's Simpson
     terms, and the wrench (flippers + matched disturbance, ``tab`` stride ``st``) at the two
     stage times into slots 1 and 2."""
@@ -774,7 +776,7 @@ def _arm_flippers_substep(lane, tab, m, kc, model, sqrt_alpha, k, st):
     om, oe = (F_AFT + 3) * L, (F_AFT + 6) * L
     for j in range(4):
         b0, b1, b2 = kc[K_B + j], kc[K_B + 4 + j], kc[K_B + 8 + j]
-        for e in range(m):
+        for e in range(LANES):
             amp, bias = lane[(F_AMP + j) * L + e], lane[(F_BIAS + j) * L + e]
             cd, sd = lane[(F_CROT + j) * L + e], lane[(F_SROT + j) * L + e]
             s, c = _advance(lane[(F_SIN + j) * L + e], lane[(F_COS + j) * L + e], cd, sd)
@@ -790,14 +792,14 @@ def _arm_flippers_substep(lane, tab, m, kc, model, sqrt_alpha, k, st):
             lane[oe + L + e] = b1 * fe if j == 0 else lane[oe + L + e] + b1 * fe
             lane[oe + 2 * L + e] = b2 * fe if j == 0 else lane[oe + 2 * L + e] + b2 * fe
     t1, t2 = (2 * k + 1) * st + 3 * L, (2 * k + 2) * st + 3 * L
-    for e in range(m):
+    for e in range(LANES):
         for c in range(3):
             lane[om + c * L + e] += tab[t1 + c * L + e]
             lane[oe + c * L + e] += tab[t2 + c * L + e]
 
 
 @njit(cache=True)
-def _arm_flippers_end(lane, m, kc, model, sqrt_alpha):
+def _arm_flippers_end(lane, kc, model, sqrt_alpha):
     """The thrust mean's last end point was weighted 2/6 (shared with a next substep); it is the
     run's end."""
     literally(model)
@@ -806,14 +808,14 @@ def _arm_flippers_end(lane, m, kc, model, sqrt_alpha):
     w, kf, delta, fmax, slope, lim = kc[K_WEND], kc[K_KF], kc[K_DELTA], kc[K_FMAX], kc[K_SLOPE], kc[K_LIM]
     alpha = 0.5 if sqrt_alpha == 1 else kc[K_ALPHA]
     for j in range(4):
-        for e in range(m):
+        for e in range(LANES):
             f = _force(model, lane[(F_AMP + j) * L + e], lane[(F_BIAS + j) * L + e], lane[(F_SIN + j) * L + e],
                        lane[(F_COS + j) * L + e], kf, alpha, delta, fmax, slope, lim)  # fmt: skip
             lane[(F_FMEAN + j) * L + e] -= w * f
 
 
 @njit(cache=True, error_model="numpy")  # numpy: no zero-division branch in the env loop
-def _arm_joints_stage(lane, m, slot, tk, dt, geo, zm):
+def _arm_joints_stage(lane, slot, tk, dt, geo, zm):
     """The arm's joint part (``arm.arm_joint_terms``, with ``dM`` relative to the stowed arm's
     ``M_arm`` ``zm`` in its first slots) and the inverse of ``M0 + dM`` at the stage time
     ``F_AT + tk + dt`` (s), into slot ``slot`` (a literal, 0-2; ``N_JT`` fields)."""
@@ -821,7 +823,7 @@ def _arm_joints_stage(lane, m, slot, tk, dt, geo, zm):
     L = LANES
     o = (F_AJT + slot * N_JT) * L
     xm, ym, l1, l2, l3, mk1, mk2, mk3, ma1, ma2, ma3 = geo
-    for e in range(m):
+    for e in range(LANES):
         t = lane[F_AT * L + e] + tk + dt
         a = (F_AQ * L) + e
         jq = joints_at(t, lane[a], lane[a + L], lane[a + 2 * L], lane[a + 3 * L], lane[a + 4 * L], lane[a + 5 * L],
@@ -850,7 +852,7 @@ def _arm_joints_stage(lane, m, slot, tk, dt, geo, zm):
 
 
 @njit(cache=True)
-def _arm_stage(lane, tab, m, k, st, h, kw, kd, sg, g):
+def _arm_stage(lane, tab, k, st, h, kw, kd, sg, g):
     """RK4 stage ``g`` (0-3, a literal) of substep k over the block: the rates at the stage's
     state, with the flipper wrench and the joint terms of its slot and ``tab``'s kinematic
     disturbance (stride ``st``); it sums them with the weights 1, 2, 2, 1 and, at the last stage,
@@ -860,7 +862,7 @@ def _arm_stage(lane, tab, m, k, st, h, kw, kd, sg, g):
     slot = 0 if g == 0 else 2 if g == 3 else 1  # the substep's start, midpoint or end
     c = 0.0 if g == 0 else h if g == 3 else 0.5 * h
     of, oj, ot = (F_AFT + 3 * slot) * L, (F_AJT + slot * N_JT) * L, (2 * k + slot) * st
-    for e in range(m):
+    for e in range(LANES):
         psi, u, v, r = lane[F_PSI * L + e], lane[F_U * L + e], lane[F_V * L + e], lane[F_R * L + e]
         if g > 0:  # the station integrator's ``psi + hh * ka3``, ...
             psi, u, v, r = psi + c * lane[(F_AK + 2) * L + e], u + c * lane[(F_AK + 3) * L + e], v + c * lane[(F_AK + 4) * L + e], r + c * lane[(F_AK + 5) * L + e]  # fmt: skip
@@ -907,14 +909,14 @@ def _arm_stage(lane, tab, m, k, st, h, kw, kd, sg, g):
 
 
 @njit(cache=True)
-def _arm_next_substep(lane, m):
+def _arm_next_substep(lane):
     """A substep's end (slot 2 of the flipper wrench and the joint terms) becomes the next one's start."""
     L = LANES
     for c in range(3):
-        for e in range(m):
+        for e in range(LANES):
             lane[(F_AFT + c) * L + e] = lane[(F_AFT + 6 + c) * L + e]
     for c in range(N_JT):
-        for e in range(m):
+        for e in range(LANES):
             lane[(F_AJT + c) * L + e] = lane[(F_AJT + 2 * N_JT + c) * L + e]
 
 
@@ -936,18 +938,18 @@ def _integrate_block_arm(lane, tab, m, kc, nsub, varying, model, sqrt_alpha, aro
                         geo[4], geo[5], geo[6], geo[7], geo[8], geo[9], geo[10], 0.0)  # fmt: skip
     zm, sg, kd = (z[0], z[1], z[2], z[3], z[4], z[5]), stow_geometry(z), (a[A_KD1], a[A_KD2], a[A_KD3])
     kw = 1.0 / (6.0 * nsub)
-    _arm_flippers_start(lane, tab, m, kc, model, sqrt_alpha)
-    _arm_joints_stage(lane, m, 0, 0.0, 0.0, geo, zm)
+    _arm_flippers_start(lane, tab, kc, model, sqrt_alpha)
+    _arm_joints_stage(lane, 0, 0.0, 0.0, geo, zm)
     for k in range(nsub):
-        _arm_flippers_substep(lane, tab, m, kc, model, sqrt_alpha, k, st)
-        _arm_joints_stage(lane, m, 1, k * h, 0.5 * h, geo, zm)
-        _arm_joints_stage(lane, m, 2, k * h, h, geo, zm)
-        _arm_stage(lane, tab, m, k, st, h, kw, kd, sg, 0)
-        _arm_stage(lane, tab, m, k, st, h, kw, kd, sg, 1)
-        _arm_stage(lane, tab, m, k, st, h, kw, kd, sg, 2)
-        _arm_stage(lane, tab, m, k, st, h, kw, kd, sg, 3)
-        _arm_next_substep(lane, m)
-    _arm_flippers_end(lane, m, kc, model, sqrt_alpha)
+        _arm_flippers_substep(lane, tab, kc, model, sqrt_alpha, k, st)
+        _arm_joints_stage(lane, 1, k * h, 0.5 * h, geo, zm)
+        _arm_joints_stage(lane, 2, k * h, h, geo, zm)
+        _arm_stage(lane, tab, k, st, h, kw, kd, sg, 0)
+        _arm_stage(lane, tab, k, st, h, kw, kd, sg, 1)
+        _arm_stage(lane, tab, k, st, h, kw, kd, sg, 2)
+        _arm_stage(lane, tab, k, st, h, kw, kd, sg, 3)
+        _arm_next_substep(lane)
+    _arm_flippers_end(lane, kc, model, sqrt_alpha)
 
 
 @njit(cache=True)
