@@ -38,7 +38,9 @@ env takes and returns scalars only and calls no libm (``physics.sincos``); the 3
 closed-form adjugate. ``arm_accel`` and ``system_com`` read an ``ArmParams.as_array`` row
 (``ARM_FIELDS`` order, indices ``A_*``); ``arm_scalars`` gives the 19 scalars ``arm_accel_terms`` takes.
 At stow with the joints still ``dM`` and ``df`` are exactly 0 and ``nu'`` is ``body_accel_terms``'s
-bit for bit. Cost, measured: ``benchmarks/arm_terms.py`` (docs/manipulator.md, "What is left").
+bit for bit. The dynamics come in a joint part (``arm_joint_terms``) and a nu part
+(``arm_nu_terms``, ``arm_delta``), one copy that ``arm_terms`` / ``arm_accel_terms`` compose and the
+kernel evaluates at its stage times. Cost, measured: ``benchmarks/arm_terms.py`` (docs/manipulator.md, "Speed").
 """
 
 from __future__ import annotations
