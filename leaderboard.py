@@ -3,6 +3,7 @@
     python leaderboard.py --suite test --seeds 10 --out results [--entrants NAME ...] [--models DIR]
     python leaderboard.py --action-mode flipper --thrust-model flapping ...   (a track: results_flipper_flapping)
     python leaderboard.py --task track ...   (UBVMS-Track-v0 on the track_test suite: results_track)
+    python leaderboard.py --task intervention ...   (UBVMS-Intervention-v0, intervention_test: results_intervention)
 
 Entrants: every baseline (``baselines.available()``) plus each trained agent found under
 ``--models`` (default ``agents/pretrained``). Writes ``LEADERBOARD.md``, ``results.csv``,
@@ -26,9 +27,12 @@ skipped with the reason printed and listed in LEADERBOARD.md (refused if named i
 A ``flapping`` track adds ``FLAPPING_METRICS`` (mean flipper power, W) to the columns and a
 ``flapping_energy`` bar chart.
 
-Tasks: ``--task station`` (default, ``UBVMS-Station-v0``) or ``--task track`` (``UBVMS-Track-v0``,
+Tasks: ``--task station`` (default, ``UBVMS-Station-v0``), ``--task track`` (``UBVMS-Track-v0``,
 trajectory tracking: the ``track_test`` suite by default, ``TRACK_METRICS`` as the columns, output
-``results_track`` or ``results_track_<mode>_<model>``). A learned agent runs only on its own task.
+``results_track`` or ``results_track_<mode>_<model>``) or ``--task intervention``
+(``UBVMS-Intervention-v0``, station keeping while the arm reaches: ``intervention_test``,
+``INTERVENTION_METRICS``, ``results_intervention``). A learned agent runs only on its own task, a
+baseline on the tasks of its registry entry (``dobc_arm_ff``: the intervention task only).
 """
 
 from __future__ import annotations
@@ -51,7 +55,7 @@ from tqdm import tqdm
 import baselines
 from agents.cards import SEEDED_NAME as SEEDED_NAME
 from agents.cards import configuration, track_of
-from ubvms_gym.eval.metrics import FLAPPING_METRICS, METRICS, TRACK_METRICS, evaluate
+from ubvms_gym.eval.metrics import FLAPPING_METRICS, INTERVENTION_METRICS, METRICS, TRACK_METRICS, evaluate
 from ubvms_gym.eval.rollout import run
 from ubvms_gym.io import atomic_save, atomic_write, check_result_folder, result_set, strict_json
 from ubvms_gym.sim import scenarios
@@ -61,8 +65,15 @@ from ubvms_gym.sim.task import ACTION_MODES
 HEADLINE = ("return", "iae", "rms_psi", "chattering", "failure")
 #: The track task's bar charts.
 TRACK_HEADLINE = ("return", "iae", "rms_cross", "rms_along", "failure")
+#: The intervention task's bar charts.
+INTERVENTION_HEADLINE = ("return", "iae", "hold_pos", "hold_psi", "failure")
 #: Each task's default suite.
-DEFAULT_SUITES = {"station": "test", "track": "track_test"}
+DEFAULT_SUITES = {"station": "test", "track": "track_test", "intervention": "intervention_test"}
+#: Each task's columns and bar charts.
+TASK_METRICS = {"station": METRICS, "track": TRACK_METRICS, "intervention": INTERVENTION_METRICS}
+TASK_HEADLINES = {"station": HEADLINE, "track": TRACK_HEADLINE, "intervention": INTERVENTION_HEADLINE}
+#: Each task's env id, as the leaderboard names it.
+TASK_ENV_IDS = {"station": "UBVMS-Station-v0", "track": "UBVMS-Track-v0", "intervention": "UBVMS-Intervention-v0"}
 #: Metric name -> (function, "higher" / "lower", unit), as ``METRICS``.
 MetricTable = dict[str, tuple[Callable[[Any], float], str, str]]
 #: The do-nothing entrant: drawn as a reference line, not a bar, so it does not set the scale; the
@@ -105,7 +116,7 @@ class Track:
     entrant runs with its own keywords (a baseline: the env's defaults; a learned agent: its card's).
 
     Giving one of the two fills the other with the env's default (``flipper``, ``fal``). ``task``:
-    the env the entrants run in (``station`` or ``track``).
+    the env the entrants run in (``station``, ``track`` or ``intervention``).
     """
 
     action_mode: str | None = None
@@ -133,25 +144,25 @@ class Track:
 
     @property
     def out(self) -> Path:
-        """The track's default output folder: ``results`` (``results_track`` for the track task), or
-        ``results_<name>`` (``results_track_<name>``) beside it."""
+        """The track's default output folder: ``results`` (``results_<task>`` for the track and
+        intervention tasks), or ``results_<name>`` (``results_<task>_<name>``) beside it."""
         base = "results" if self.task == "station" else f"results_{self.task}"
         return ROOT / (base if self.default else f"{base}_{self.name}")
 
     def metrics(self) -> MetricTable:
-        """``METRICS`` (the track task: ``TRACK_METRICS``), and on a ``flapping`` track
+        """The task's columns (``TASK_METRICS``: ``METRICS``, ``TRACK_METRICS``, ``INTERVENTION_METRICS``), and on a ``flapping`` track
         ``FLAPPING_METRICS`` after ``flapping_energy``."""
         flapping = self.env_kwargs().get("thrust_model") == "flapping"
         table: MetricTable = {}
-        for name, entry in (TRACK_METRICS if self.task == "track" else METRICS).items():
+        for name, entry in TASK_METRICS[self.task].items():
             table[name] = entry
             if flapping and name == "flapping_energy":
                 table.update(FLAPPING_METRICS)
         return table
 
     def headline(self) -> tuple[str, ...]:
-        """The bar charts: ``HEADLINE``, plus ``flapping_energy`` on a ``flapping`` track."""
-        head = TRACK_HEADLINE if self.task == "track" else HEADLINE
+        """The bar charts: the task's (``TASK_HEADLINES``), plus ``flapping_energy`` on a ``flapping`` track."""
+        head = TASK_HEADLINES[self.task]
         return (*head, "flapping_energy") if "flapping_power" in self.metrics() else head
 
 
@@ -525,7 +536,7 @@ def markdown(
         for m in metrics
     )
     on = "" if track.default else f", track `{track.name}`"
-    on += "" if track.task == "station" else f", task `{track.task}` (UBVMS-Track-v0)"
+    on += "" if track.task == "station" else f", task `{track.task}` ({TASK_ENV_IDS[track.task]})"
     lines = [
         f"# Leaderboard: suite `{suite}`, seeds {seeds[0]}..{seeds[-1]} ({len(seeds)} per scenario){on}",
         "",
@@ -686,7 +697,7 @@ def write_results(
     The classical entrants of the relative score are the baselines except ``REFERENCE``. On a track
     the JSON also holds ``track`` (its keywords) and ``skipped`` (name: reason); the default
     track's JSON holds ``skipped`` only when an agent was skipped (one of another thrust model or
-    task). The track task's JSON holds ``task``.
+    task). The track and intervention tasks' JSON holds ``task``.
     """
     table = track.metrics()
     agg = aggregate(rows, table)
@@ -740,14 +751,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         "--task",
         choices=tuple(DEFAULT_SUITES),  # the tasks with a shipped test suite
         default="station",
-        help="the env: station (UBVMS-Station-v0) or track (UBVMS-Track-v0, trajectory tracking)",
+        help="the env: station (UBVMS-Station-v0), track (UBVMS-Track-v0, trajectory tracking) or intervention "
+        "(UBVMS-Intervention-v0, station keeping while the arm reaches)",
     )
     parser.add_argument(
         "--suite",
         default=None,
         choices=(*scenarios.SUITES, "seed"),
-        help="scenario suite to score on (default: test, or track_test for --task track; 'seed' is the old "
-        "name of 'paper')",
+        help="scenario suite to score on (default: test, track_test for --task track, intervention_test for "
+        "--task intervention; 'seed' is the old name of 'paper')",
     )
     parser.add_argument("--scenarios", nargs="+", default=None, help="explicit scenario names (overrides --suite)")
     parser.add_argument("--seeds", type=int, default=10, help="seeds per scenario (0..N-1)")

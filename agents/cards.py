@@ -108,7 +108,9 @@ class ModelCard(Model):
     history: Annotated[Integer, Field(ge=0, le=32)] | None = None  # None: 0
     residual_on: Literal["action", "heading"] | None = None  # None: "action"
     action_init: list[Number] | None = None  # a plain agent's initial mean action (train.py's ``action_init``)
-    task: Literal["station", "track"] | None = None  # None: "station" (every card before the track task)
+    task: Literal["station", "track", "intervention"] | None = (
+        None  # None: "station" (every card before the track task)
+    )
 
     @model_validator(mode="after")
     def _residual_has_its_scale(self) -> Self:
@@ -250,7 +252,7 @@ def _options_text(card: dict[str, Any]) -> str:
 
 
 def task_of(card: dict[str, Any]) -> str:
-    """The task (``station`` or ``track``) an agent's card says it was trained on; cards before the
+    """The task (``station``, ``track`` or ``intervention``) an agent's card says it was trained on; cards before the
     track task say none: ``station``."""
     return str(card.get("task", "station"))
 
@@ -306,8 +308,14 @@ def main(argv: list[str] | None = None) -> int:
         "--results",
         type=Path,
         nargs="+",
-        default=[Path("results"), Path("results_flipper_flapping"), Path("results_track")],
-        help="leaderboard folders; each card reads the one of its track (default: results results_flipper_flapping results_track)",
+        default=[
+            Path("results"),
+            Path("results_flipper_flapping"),
+            Path("results_track"),
+            Path("results_intervention"),
+        ],
+        help="leaderboard folders; each card reads the one of its track (default: results results_flipper_flapping "
+        "results_track results_intervention)",
     )
     args = p.parse_args(argv)
     if args.cmd == "ship":

@@ -88,6 +88,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 import baselines
 from agents.cards import heading_compose_error
 from baselines.controllers import WrenchSaturation
+from ubvms_gym.envs.intervention import UBVMSInterventionEnv
 from ubvms_gym.envs.station import UBVMSStationEnv
 from ubvms_gym.envs.track import UBVMSTrackEnv
 from ubvms_gym.sim.kernel import OBS_DIM
@@ -428,8 +429,16 @@ class ResidualTrackEnv(ResidualStationEnv):
     BASE = UBVMSTrackEnv
 
 
+class ResidualInterventionEnv(ResidualStationEnv):
+    """``UBVMS-Intervention-v0`` whose action is a residual on ``expert``
+    (``UBVMS-InterventionResidual-v0``); the keywords of ``ResidualStationEnv`` with the
+    intervention env's."""
+
+    BASE = UBVMSInterventionEnv
+
+
 class ResidualVecEnv(VecEnvWrapper):
-    """A residual on ``expert`` over any SB3 VecEnv of the station or track env (batched expert).
+    """A residual on ``expert`` over any SB3 VecEnv of the station, track or intervention env (batched expert).
 
     The terminal observation of a finished episode is extended with the expert action (in heading
     mode: the action sent) and estimates of its last step (the observer is not advanced past the

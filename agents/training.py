@@ -30,16 +30,19 @@ STATION_ID = "UBVMS-Station-v0"
 RESIDUAL_ID = "UBVMS-StationResidual-v0"
 TRACK_ID = "UBVMS-Track-v0"
 TRACK_RESIDUAL_ID = "UBVMS-TrackResidual-v0"
+INTERVENTION_ID = "UBVMS-Intervention-v0"
+INTERVENTION_RESIDUAL_ID = "UBVMS-InterventionResidual-v0"
 #: The hyperparameter entry's env id per (task, residual).
 ENV_IDS = {("station", False): STATION_ID, ("station", True): RESIDUAL_ID,
-           ("track", False): TRACK_ID, ("track", True): TRACK_RESIDUAL_ID}  # fmt: skip
+           ("track", False): TRACK_ID, ("track", True): TRACK_RESIDUAL_ID,
+           ("intervention", False): INTERVENTION_ID, ("intervention", True): INTERVENTION_RESIDUAL_ID}  # fmt: skip
 #: Keys of a hyperparameter entry that are not SB3 constructor arguments.
 META_KEYS = {"n_timesteps", "policy", "n_envs", "env_kwargs", "normalize", "action_init"}
 DEFAULT_EVAL_FREQ = 50_000
 DEFAULT_CHECKPOINT_FREQ = 20_000
 DEFAULT_EXPERT = "dobc_antsmc"
 #: Suites a run may train on; the test suite is never one of them.
-TRAIN_SUITES = ("train", "train_wide", "track_train")
+TRAIN_SUITES = ("train", "train_wide", "track_train", "intervention_train")
 #: Scenarios of the train suite: a hyperparameter file's ``n_envs`` (and the evaluation's one
 #: episode a scenario) are per scenario of it; a suite of fewer scenarios keeps the same totals.
 TRAIN_SCENARIOS = 6
@@ -49,7 +52,8 @@ _SB3_TYPES = {"arbitrary_types_allowed": True}
 
 @dataclass
 class Args:
-    """Train PPO or SAC (optionally residual on a baseline) on a train suite of UBVMS-Station-v0 or UBVMS-Track-v0."""
+    """Train PPO or SAC (optionally residual on a baseline) on a train suite of UBVMS-Station-v0,
+    UBVMS-Track-v0 or UBVMS-Intervention-v0."""
 
     algo: Literal["ppo", "sac"] = "sac"
     """ppo or sac"""
@@ -76,8 +80,8 @@ class Args:
     progress: bool = True
     """show a progress bar (--no-progress to hide)"""
     suite: Literal[TRAIN_SUITES] = "train"
-    """scenario suite to train and evaluate on: the six train scenarios, the randomised train_wide, or
-    track_train (UBVMS-Track-v0; never a test suite)"""
+    """scenario suite to train and evaluate on: the six train scenarios, the randomised train_wide,
+    track_train (UBVMS-Track-v0) or intervention_train (UBVMS-Intervention-v0); never a test suite"""
 
 
 def _residual_flag_alone(argv: list[str]) -> list[str]:
@@ -105,7 +109,7 @@ def _entry_models() -> tuple[type, type, type]:
     from pydantic import AfterValidator, ConfigDict, Discriminator, Field, Tag
 
     from agents.residual import ResidualOptions
-    from ubvms_gym.sim.spec import TaskSpec, TrackSpec
+    from ubvms_gym.sim.spec import InterventionSpec, TaskSpec, TrackSpec
     from ubvms_gym.validation import Integer, Model, Number, StrictBool
 
     class Normalize(Model):
@@ -142,8 +146,15 @@ def _entry_models() -> tuple[type, type, type]:
     class TrackResidualEnvKwargs(TrackEnvKwargs, ResidualOptions):
         pass
 
+    class InterventionEnvKwargs(InterventionSpec):
+        max_episode_steps: _Count | None = None
+
+    class InterventionResidualEnvKwargs(InterventionEnvKwargs, ResidualOptions):
+        pass
+
     return Entry, {STATION_ID: EnvKwargs, RESIDUAL_ID: ResidualEnvKwargs, TRACK_ID: TrackEnvKwargs,
-                   TRACK_RESIDUAL_ID: TrackResidualEnvKwargs}  # fmt: skip
+                   TRACK_RESIDUAL_ID: TrackResidualEnvKwargs, INTERVENTION_ID: InterventionEnvKwargs,
+                   INTERVENTION_RESIDUAL_ID: InterventionResidualEnvKwargs}  # fmt: skip
 
 
 def load_hyperparams(path: Path, env_id: str) -> dict[str, Any]:
@@ -448,7 +459,7 @@ def card_data(args: Args, cfg: dict[str, Any], venv: Any, wall: float, steps: in
 
 
 def suite_task(suite: str) -> str:
-    """The task (``station`` or ``track``) of a training suite's scenarios."""
+    """The task (``station``, ``track`` or ``intervention``) of a training suite's scenarios."""
     from ubvms_gym.sim import scenarios
 
     return str(scenarios.load(scenarios.suite(suite)[0]).get("task", "station"))

@@ -110,10 +110,11 @@ def _assert_same_episode(a: list[tuple], b: list[tuple]) -> None:
 
 
 def test_every_shipped_scenario_is_a_registered_id_with_its_duration_as_time_limit() -> None:
-    assert sorted(ubvms_gym.SCENARIO_ENV_IDS) == scenarios.available() and len(scenarios.available()) == 27
+    assert sorted(ubvms_gym.SCENARIO_ENV_IDS) == scenarios.available() and len(scenarios.available()) == 39
     assert ubvms_gym.SCENARIO_ENV_IDS["paper_s1"] == "UBVMS-Station-paper_s1-v0"
     assert ubvms_gym.SCENARIO_ENV_IDS["track_test_circle_current"] == "UBVMS-Track-track_test_circle_current-v0"
     assert sum(scenarios.load(n).get("task") == "track" for n in scenarios.available()) == 12
+    assert sum(scenarios.load(n).get("task") == "intervention" for n in scenarios.available()) == 12
     for name, env_id in ubvms_gym.SCENARIO_ENV_IDS.items():
         spec = gym.spec(env_id)
         duration = scenarios.load(name).get("duration")

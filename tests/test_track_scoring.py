@@ -9,12 +9,10 @@ import subprocess
 import sys
 from pathlib import Path
 
-import gymnasium as gym
 import numpy as np
 import pytest
-import yaml
+from conftest import check_task_residual, scored_episode, train_task_residual
 
-import agents
 import baselines
 import leaderboard
 from ubvms_gym.eval import metrics as M
@@ -72,17 +70,10 @@ def test_track_metrics_of_a_rollout_split_the_position_error() -> None:
 
 
 def test_leaderboard_task_track_scores_the_track_suite_and_refuses_a_station_scenario(tmp_path: Path) -> None:
+    entrants = ["zero", "dobc_antsmc", "pid"]
+    data, row, tr = scored_episode(tmp_path, "track", "track_test_circle_current", entrants, "pid", 1)
     out = tmp_path / "lb"
-    code = leaderboard.main(
-        ["--task", "track", "--scenarios", "track_test_circle_current", "--seeds", "2", "--entrants", "zero",
-         "dobc_antsmc", "pid", "--out", str(out), "--no-progress", "--models", str(tmp_path)]
-    )  # fmt: skip
-    assert code == 0
-    data = json.loads((out / "results.json").read_text())
-    assert data["task"] == "track" and data["scenarios"] == ["track_test_circle_current"]
     assert set(data["aggregate"]["pid"]) == set(M.TRACK_METRICS)
-    (row,) = [r for r in data["episodes"] if r["entrant"] == "pid" and r["seed"] == 1]
-    (tr,) = run(lambda env: baselines.make("pid", env), "track_test_circle_current", [1])
     assert row["rms_cross"] == pytest.approx(M.rms_cross_track(tr), rel=1e-12)
     assert row["iae"] == pytest.approx(M.iae(tr), rel=1e-12)
     assert "task `track`" in (out / "LEADERBOARD.md").read_text()
@@ -101,33 +92,12 @@ def test_track_suites_hold_the_track_scenarios_of_their_split() -> None:
     assert not set(scenarios.suite("track_train")) & set(scenarios.suite("track_test"))
 
 
-TINY_TRACK = {
-    "UBVMS-TrackResidual-v0": {
-        "n_timesteps": 600, "n_envs": 1, "normalize": True, "n_steps": 64, "batch_size": 64, "n_epochs": 1,
-        "env_kwargs": {"action_mode": "wrench", "expert": "dobc_antsmc", "residual_scale": 0.3},
-        "policy_kwargs": {"net_arch": [16, 16]},
-    }
-}  # fmt: skip
-
-
 def test_a_residual_trained_on_the_track_task_is_carded_loaded_and_refused_elsewhere(tmp_path: Path) -> None:
-    hp = tmp_path / "ppo.yml"
-    hp.write_text(yaml.safe_dump(TINY_TRACK))
-    cmd = [sys.executable, "train.py", "--algo", "ppo", "--residual", "dobc_antsmc", "--suite", "track_train",
-           "--hyperparams", str(hp), "--eval-freq", "0", "--out", str(tmp_path / "runs"), "--no-progress"]  # fmt: skip
-    res = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600)
-    assert res.returncode == 0, res.stderr[-3000:]
-    (run_dir,) = (tmp_path / "runs").iterdir()
+    run_dir = train_task_residual(tmp_path, "UBVMS-TrackResidual-v0", "track_train", "dobc_antsmc", 0.3)
     card = json.loads((run_dir / "model.json").read_text())
     assert card["task"] == "track" and card["env_id"] == "UBVMS-TrackResidual-v0"
     assert card["train_suite"] == "track_train"
-    env = gym.make("UBVMS-Track-v0", action_mode="wrench")
-    policy = agents.load_policy(run_dir / "model.pt", env)
-    obs, _ = env.reset(seed=0)
-    act, _ = policy.predict(obs)
-    assert act.shape == (3,) and np.all(np.abs(act) <= 1)
-    with pytest.raises(ValueError, match="trained on the track task, the env is the station task"):
-        agents.load_policy(run_dir / "model.pt", gym.make("UBVMS-Station-v0", action_mode="wrench"))
+    check_task_residual(run_dir, "track", "UBVMS-Track-v0")
     entrants = leaderboard.agent_entrants(run_dir)
     kept, skipped = leaderboard.on_track(entrants, leaderboard.Track())
     assert not kept and "trained on the track task" in skipped[run_dir.name]

@@ -2,6 +2,7 @@
 
 python tools/update_readme.py [--results results] [--reproduction docs/reproduction] [--throughput docs/throughput.json]
                               [--track-results results_track] [--tracking docs/tracking]
+                              [--intervention-results results_intervention]
 
 A generated section sits between ``<!-- BEGIN name (...) -->`` and ``<!-- END name -->``:
 
@@ -14,6 +15,7 @@ A generated section sits between ``<!-- BEGIN name (...) -->`` and ``<!-- END na
 | docs/reproduction.md | reproduction | docs/reproduction/claims.md |
 | docs/performance.md | performance | docs/throughput.json's markdown (machine, every row) |
 | docs/tracking.md | tracking-figure | docs/tracking/errors.md (tools/track_figure.py), without its comment line |
+| docs/intervention.md | intervention-leaderboard | results_intervention/LEADERBOARD.md's ranked table, the columns ``INTERVENTION_COLUMNS`` |
 
 A source that does not exist leaves its sections as they are; a file without its section raises.
 """
@@ -34,6 +36,9 @@ STATION_COLUMNS = ("rank", "entrant", "return", "iae", "rms_pos", "chattering", 
                    "relative score IQM", "P(improvement)")  # fmt: skip
 #: The columns of the tracking leaderboard the README shows (headers starting with these names).
 TRACK_COLUMNS = ("rank", "entrant", "return", "rms_pos", "rms_cross", "failure", "relative score IQM")
+#: The columns of the intervention leaderboard docs/intervention.md shows (the README has only a link).
+INTERVENTION_COLUMNS = ("rank", "entrant", "return", "iae", "hold_pos", "hold_psi", "max_dev", "chattering",
+                        "failure", "relative score IQM", "P(improvement)")  # fmt: skip
 
 
 def replace_section(text: str, name: str, body: str) -> str:
@@ -114,12 +119,14 @@ def sections(
     throughput: Path,
     track: Path | None = None,
     tracking: Path = ROOT / "docs" / "tracking",
+    intervention: Path | None = None,
 ) -> list[tuple[str, str, Path, Callable[[], str]]]:
     """(file relative to the root, section name, source, body from the source) for every generated section."""
     leaderboard = results / "LEADERBOARD.md"
     claims = reproduction / "claims.md"
     track_board = (track or ROOT / "results_track") / "LEADERBOARD.md"
     errors = tracking / "errors.md"
+    int_board = (intervention or ROOT / "results_intervention") / "LEADERBOARD.md"
     return [
         ("README.md", "leaderboard", leaderboard, lambda: leaderboard_summary(leaderboard.read_text())),
         ("README.md", "track-leaderboard", track_board, lambda: compact_table(track_board.read_text(), TRACK_COLUMNS)),
@@ -128,6 +135,12 @@ def sections(
         ("docs/reproduction.md", "reproduction", claims, claims.read_text),
         ("docs/performance.md", "performance", throughput, lambda: performance_md(throughput)),
         ("docs/tracking.md", "tracking-figure", errors, lambda: without_comments(errors.read_text())),
+        (
+            "docs/intervention.md",
+            "intervention-leaderboard",
+            int_board,
+            lambda: compact_table(int_board.read_text(), INTERVENTION_COLUMNS),
+        ),
     ]
 
 
@@ -140,10 +153,16 @@ def main() -> None:
         "--track-results", type=Path, default=ROOT / "results_track", help="the tracking leaderboard's folder"
     )
     p.add_argument("--tracking", type=Path, default=ROOT / "docs" / "tracking", help="the tracking figure's folder")
+    p.add_argument(
+        "--intervention-results",
+        type=Path,
+        default=ROOT / "results_intervention",
+        help="the intervention leaderboard's folder",
+    )
     args = p.parse_args()
     texts: dict[str, str] = {}
     for rel, name, source, body in sections(
-        args.results, args.reproduction, args.throughput, args.track_results, args.tracking
+        args.results, args.reproduction, args.throughput, args.track_results, args.tracking, args.intervention_results
     ):
         if rel not in texts:
             texts[rel] = (ROOT / rel).read_text()

@@ -304,6 +304,33 @@ TRACK_METRICS: dict[str, tuple[Callable[[Trajectory], float], str, str]] = {
 }
 
 
+#: s: the intervention task's hold metrics start here, after the approach from the drawn start
+#: (as ``max_deviation`` without an onset and ``max_tracking_error``).
+HOLD_START = 5.0
+
+
+def hold_position(traj: Trajectory) -> float:
+    """RMS position error from ``HOLD_START`` (5 s) to the end (m): the station kept while the arm
+    works, without the approach from the drawn start that dominates ``rms_pos``."""
+    return rms_position(traj, start=HOLD_START)
+
+
+def hold_heading(traj: Trajectory) -> float:
+    """RMS heading error from ``HOLD_START`` (5 s) to the end (rad), as ``hold_position``."""
+    return rms_heading(traj, start=HOLD_START)
+
+
+#: The intervention task's columns: ``METRICS`` without ``recovery`` (its scenarios have no
+#: disturbance onset; ``max_dev`` is then from 5 s), with the hold errors from 5 s on after
+#: ``rms_psi``: the whole-episode ones are dominated by the approach from a start up to 0.7 m away.
+INTERVENTION_METRICS: dict[str, tuple[Callable[[Trajectory], float], str, str]] = {
+    **{k: METRICS[k] for k in ("return", "iae", "rms_pos", "rms_psi")},
+    "hold_pos": (hold_position, "lower", "m"),
+    "hold_psi": (hold_heading, "lower", "rad"),
+    **{k: METRICS[k] for k in ("max_dev", "energy", "flapping_energy", "chattering", "failure")},
+}
+
+
 def evaluate(
     traj: Trajectory, metrics: Mapping[str, tuple[Callable[[Trajectory], float], str, str]] = METRICS
 ) -> dict[str, float]:
@@ -314,6 +341,8 @@ def evaluate(
 
 __all__ = [
     "FLAPPING_METRICS",
+    "HOLD_START",
+    "INTERVENTION_METRICS",
     "METRICS",
     "TOLERANCE",
     "TRACK_METRICS",
@@ -326,6 +355,8 @@ __all__ = [
     "evaluate",
     "failed",
     "flapping_energy",
+    "hold_heading",
+    "hold_position",
     "iae",
     "max_deviation",
     "max_tracking_error",

@@ -1,8 +1,8 @@
 """Named scenarios: YAML presets of the env's task keywords, shipped in ``ubvms_gym/sim/scenarios/``.
 
 A scenario file holds ``description``, ``suite`` (one of ``SUITES``), ``task`` (``station``, the
-default, or ``track``) and any of the task keywords in ``SCENARIO_KEYS`` (a track scenario also its
-``reference``). Passing ``scenario=NAME`` to the env uses them as defaults;
+default, ``track`` or ``intervention``) and any of the task keywords in ``SCENARIO_KEYS`` (a track
+scenario also its ``reference``, an intervention scenario its ``manipulator``). Passing ``scenario=NAME`` to the env uses them as defaults;
 keywords given explicitly to the env take precedence.
 """
 
@@ -15,7 +15,7 @@ from typing import Any
 
 import yaml
 
-from ubvms_gym.sim.spec import SCENARIO_KEYS, SUITES, ScenarioFile, TaskSpec, TrackSpec
+from ubvms_gym.sim.spec import SCENARIO_KEYS, SUITES, TASK_SCENARIO_KEYS, TASK_SPECS, ScenarioFile
 from ubvms_gym.validation import read_yaml, validated
 
 __all__ = ["RENAMED", "SCENARIO_DIR", "SCENARIO_KEYS", "SUITES", "available", "canonical", "load", "suite"]
@@ -41,13 +41,13 @@ def available() -> list[str]:
 
 
 def validate_scenario(data: Any, where: str) -> dict[str, Any]:
-    """Check a scenario mapping (``ScenarioFile``, then its task keys as ``TaskSpec``, or ``TrackSpec``
-    for a track scenario, with the other keywords at their defaults); errors name ``where`` (the
-    file), the key and the reason."""
+    """Check a scenario mapping (``ScenarioFile``, then its task keys, ``TASK_SCENARIO_KEYS``, as the
+    task's model, ``TASK_SPECS``, with the other keywords at their defaults); errors name ``where``
+    (the file), the key and the reason."""
     validated(ScenarioFile, data, where, what="a scenario")
-    track = data.get("task") == "track"
-    keys = (*SCENARIO_KEYS, "reference") if track else SCENARIO_KEYS
-    validated(TrackSpec if track else TaskSpec, {k: v for k, v in data.items() if k in keys}, where)
+    task = data.get("task", "station")
+    keys = TASK_SCENARIO_KEYS[task]
+    validated(TASK_SPECS[task], {k: v for k, v in data.items() if k in keys}, where)
     return data
 
 
@@ -66,7 +66,7 @@ def load(name: str) -> dict[str, Any]:
 
 
 def suite(name: str) -> list[str]:
-    """Scenario names of a suite (``train``, ``test`` or ``paper``)."""
+    """Scenario names of a suite (one of ``SUITES``: ``train``, ``test``, ``paper``, ...)."""
     name = canonical(name)
     if name not in SUITES:
         raise ValueError(f"unknown suite {name!r}; valid: {list(SUITES)}")

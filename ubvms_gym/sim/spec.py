@@ -22,7 +22,9 @@ ACTION_MODES: tuple[str, ...] = ("flipper", "wrench")
 #: The tasks: ``station`` (``UBVMS-Station-v0``, a fixed target), ``track`` (``UBVMS-Track-v0``) and
 #: ``intervention`` (``UBVMS-Intervention-v0``: station keeping while the arm reaches).
 TASKS: tuple[str, ...] = ("station", "track", "intervention")
-SUITES: tuple[str, ...] = ("train", "test", "paper", "train_wide", "track_train", "track_test")
+SUITES: tuple[str, ...] = (
+    "train", "test", "paper", "train_wide", "track_train", "track_test", "intervention_train", "intervention_test",
+)  # fmt: skip
 MAX_SUBSTEPS = 10_000
 MIN_CONTROL_PERIOD = 1e-6  # s
 DEFAULT_INITIAL_POSE: tuple[tuple[float, float] | float, ...] = ((-0.7, 0.7), (-0.7, 0.7), (-0.5, 0.5))
@@ -75,18 +77,21 @@ class ScenarioKeys(Model):
 
 class ScenarioFile(ScenarioKeys):
     """A scenario YAML: ``description``, ``suite``, ``task`` and any of the task keywords (a track
-    scenario also its ``reference``)."""
+    scenario also its ``reference``, an intervention scenario its ``manipulator``)."""
 
     description: str
     suite: str
     task: Literal[TASKS] = "station"  # type: ignore[valid-type]
     reference: ReferenceSpec | None = None
+    manipulator: Annotated[ManipulatorSpec, Field(description="a dict of the arm task's keys")] | None = None
 
     @model_validator(mode="after")
     def _reference_for_track(self) -> Self:
         if (self.reference is None) == (self.task == "track"):
             need = "needs" if self.task == "track" else "takes no"
             raise ValueError(f"a scenario of the {self.task} task {need} 'reference'")
+        if self.manipulator is not None and self.task != "intervention":
+            raise ValueError(f"a scenario of the {self.task} task takes no 'manipulator' (the intervention task's key)")
         return self
 
     @field_validator("suite")
@@ -181,3 +186,11 @@ class InterventionSpec(TaskSpec):
 
 #: Scenario keys, in the order of ``ScenarioKeys``.
 SCENARIO_KEYS: tuple[str, ...] = tuple(ScenarioKeys.model_fields)
+#: The task keywords a scenario of each task may set: ``SCENARIO_KEYS`` and the task's own key.
+TASK_SCENARIO_KEYS: dict[str, tuple[str, ...]] = {
+    "station": SCENARIO_KEYS,
+    "track": (*SCENARIO_KEYS, "reference"),
+    "intervention": (*SCENARIO_KEYS, "manipulator"),
+}
+#: The model of each task's keywords.
+TASK_SPECS: dict[str, type[TaskSpec]] = {"station": TaskSpec, "track": TrackSpec, "intervention": InterventionSpec}

@@ -17,7 +17,7 @@ from ubvms_gym.sim.params import NOMINAL_FLIPPERS, FlipperParams, PlantParams
 from ubvms_gym.sim.spec import ACTION_MODES as ACTION_MODES  # re-exported: their home before the models
 from ubvms_gym.sim.spec import DEFAULT_INITIAL_POSE as DEFAULT_INITIAL_POSE
 from ubvms_gym.sim.spec import DEFAULT_TARGET_POSE as DEFAULT_TARGET_POSE
-from ubvms_gym.sim.spec import TASKS, InterventionSpec, RewardWeights, TaskSpec, TrackSpec
+from ubvms_gym.sim.spec import TASK_SCENARIO_KEYS, TASKS, InterventionSpec, RewardWeights, TaskSpec, TrackSpec
 from ubvms_gym.validation import validated
 
 #: Reward weights: cost per second = pos |e_xy|^2 + psi e_psi^2 + effort |tau_n|^2 + rate |dtau_n|^2.
@@ -105,7 +105,7 @@ class TaskConfig:
             data = scenarios.load(scenario)
             if data.get("task", "station") != task:
                 raise ValueError(f"scenario {scenario!r} is a {data.get('task', 'station')} scenario, not a {task} one")
-            spec_task.update({k: v for k, v in data.items() if k in scenarios.SCENARIO_KEYS or k == "reference"})
+            spec_task.update({k: v for k, v in data.items() if k in TASK_SCENARIO_KEYS[task]})
         given = {
             "disturbances": disturbances,
             "plant": plant,
