@@ -52,10 +52,14 @@ def _run(env_id: str, kwargs: dict[str, Any], allocate: Any, monkeypatch: pytest
 
 
 def _flatten(returned: list[Any]) -> list[np.ndarray]:
+    """The arrays of reset/step returns in order, an info dict's by sorted key."""
     arrays = []
     for item in returned:
         for part in item:
-            arrays.extend(part[k] for k in sorted(part)) if isinstance(part, dict) else arrays.append(part)
+            if isinstance(part, dict):
+                arrays.extend(part[k] for k in sorted(part))
+            else:
+                arrays.append(part)
     return arrays
 
 
