@@ -55,6 +55,7 @@ from tqdm import tqdm
 import baselines
 from agents.cards import SEEDED_NAME as SEEDED_NAME
 from agents.cards import configuration, track_of
+from ubvms_gym.envs.registration import base_env_id
 from ubvms_gym.eval.metrics import FLAPPING_METRICS, INTERVENTION_METRICS, METRICS, TRACK_METRICS, evaluate
 from ubvms_gym.eval.rollout import run
 from ubvms_gym.io import atomic_save, atomic_write, check_result_folder, result_set, strict_json
@@ -72,8 +73,6 @@ DEFAULT_SUITES = {"station": "test", "track": "track_test", "intervention": "int
 #: Each task's columns and bar charts.
 TASK_METRICS = {"station": METRICS, "track": TRACK_METRICS, "intervention": INTERVENTION_METRICS}
 TASK_HEADLINES = {"station": HEADLINE, "track": TRACK_HEADLINE, "intervention": INTERVENTION_HEADLINE}
-#: Each task's env id, as the leaderboard names it.
-TASK_ENV_IDS = {"station": "UBVMS-Station-v0", "track": "UBVMS-Track-v0", "intervention": "UBVMS-Intervention-v0"}
 #: Metric name -> (function, "higher" / "lower", unit), as ``METRICS``.
 MetricTable = dict[str, tuple[Callable[[Any], float], str, str]]
 #: The do-nothing entrant: drawn as a reference line, not a bar, so it does not set the scale; the
@@ -225,12 +224,6 @@ def baseline_entrants(names: Sequence[str] | None = None, task: str | None = Non
     if unknown:
         raise ValueError(f"unknown baseline entrant(s) {unknown}; valid: {valid}")
     return [Entrant(n, lambda env, n=n: baselines.make(n, env)) for n in names]
-
-
-def of_task(entrants: list[Entrant], task: str) -> list[Entrant]:
-    """The baseline entrants that run on ``task`` (``baselines.REGISTRY``'s ``tasks``): ``dobc_arm_ff``
-    is an entrant of the intervention task only. An entrant not in the registry is kept."""
-    return [e for e in entrants if e.name not in baselines.REGISTRY or task in baselines.REGISTRY[e.name].tasks]
 
 
 def agent_entrants(models: Path, allow_pickle: bool = False) -> list[Entrant]:
@@ -536,7 +529,7 @@ def markdown(
         for m in metrics
     )
     on = "" if track.default else f", track `{track.name}`"
-    on += "" if track.task == "station" else f", task `{track.task}` ({TASK_ENV_IDS[track.task]})"
+    on += "" if track.task == "station" else f", task `{track.task}` ({base_env_id(track.task)})"
     lines = [
         f"# Leaderboard: suite `{suite}`, seeds {seeds[0]}..{seeds[-1]} ({len(seeds)} per scenario){on}",
         "",
@@ -805,7 +798,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         found = agent_entrants(models, allow_pickle=args.allow_pickle) if models.is_dir() else []
         entrants, skipped = on_track(
-            select(of_task(baseline_entrants(), args.task) + found, args.entrants), track, args.entrants
+            select(baseline_entrants(task=args.task) + found, args.entrants), track, args.entrants
         )
         check_configurations([e.name for e in entrants])
         load_entrants(entrants)

@@ -106,7 +106,7 @@ def test_leaderboard_task_intervention_scores_its_suite_and_keeps_dobc_arm_ff_to
     ]
     assert leaderboard.Track(task="intervention").out == ROOT / "results_intervention"
     # dobc_arm_ff is no entrant of another task; a station scenario is refused on this one.
-    assert "dobc_arm_ff" not in [e.name for e in leaderboard.of_task(leaderboard.baseline_entrants(), "station")]
+    assert "dobc_arm_ff" not in [e.name for e in leaderboard.baseline_entrants(task="station")]
     for argv, message in [
         (["--entrants", "dobc_arm_ff"], "unknown entrant(s) ['dobc_arm_ff']"),
         (["--task", "intervention", "--scenarios", "test_gm_current"], "is a station scenario; the leaderboard runs the intervention task"),

@@ -50,12 +50,16 @@ def scenario_env_id(name: str) -> str:
     return f"{_ENTRY_POINTS.get(task, _ENTRY_POINTS['station'])[2]}-{name}-v0"
 
 
-def task_env_id(scenario: str | None) -> str:
-    """The base env id of the shipped scenario's task (``UBVMS-Station-v0``, ``UBVMS-Track-v0`` or
-    ``UBVMS-Intervention-v0``; the station's for None, no scenario); use it with ``scenario=``, as
-    ``ubvms_gym.eval.rollout.run`` does."""
-    task = "station" if scenario is None else scenarios.load(scenario).get("task", "station")
+def base_env_id(task: str) -> str:
+    """The env id of a task (``TaskConfig.task``): ``UBVMS-Station-v0``, ``UBVMS-Track-v0`` or
+    ``UBVMS-Intervention-v0``."""
     return f"{_ENTRY_POINTS[task][2]}-v0"
+
+
+def task_env_id(scenario: str | None) -> str:
+    """The base env id of the shipped scenario's task (``base_env_id``; the station's for None, no
+    scenario); use it with ``scenario=``, as ``ubvms_gym.eval.rollout.run`` does."""
+    return base_env_id("station" if scenario is None else scenarios.load(scenario).get("task", "station"))
 
 
 def _max_episode_steps(name: str) -> int:
