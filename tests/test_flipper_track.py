@@ -86,7 +86,7 @@ def test_on_track_gives_baselines_the_track_and_skips_or_refuses_other_interface
 
 def _patch_entrants(monkeypatch: pytest.MonkeyPatch) -> None:
     base = leaderboard.baseline_entrants
-    monkeypatch.setattr(leaderboard, "baseline_entrants", lambda names=None: base(["pid", "zero"]))
+    monkeypatch.setattr(leaderboard, "baseline_entrants", lambda names=None, task=None: base(["pid", "zero"]))
     found = [_learned("w", {"action_mode": "wrench"}), _learned("f", {"thrust_model": "flapping"})]
     monkeypatch.setattr(leaderboard, "agent_entrants", lambda models, allow_pickle=False: found)
 

@@ -731,7 +731,7 @@ def test_leaderboard_writes_every_output_atomically_and_a_failed_plot_keeps_the_
 
     leaderboard = _import_root("leaderboard")
     entrants = [leaderboard.Entrant(name, _ZeroPolicy, {"action_mode": "wrench"}) for name in ("zero_a", "zero_b")]
-    monkeypatch.setattr(leaderboard, "baseline_entrants", lambda: entrants)
+    monkeypatch.setattr(leaderboard, "baseline_entrants", lambda task=None: entrants)
     monkeypatch.setattr(leaderboard, "agent_entrants", lambda models, allow_pickle=False: [])
     written: list[Path] = []
 

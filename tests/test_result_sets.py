@@ -176,7 +176,9 @@ def test_a_full_disk_mid_set_leaves_the_previous_set_whole(tmp_path: Path, monke
     leaderboard = _import_root("leaderboard")
     from baselines import reproduce
 
-    monkeypatch.setattr(leaderboard, "baseline_entrants", lambda: [leaderboard.Entrant("zero_a", _ZeroPolicy)])
+    monkeypatch.setattr(
+        leaderboard, "baseline_entrants", lambda task=None: [leaderboard.Entrant("zero_a", _ZeroPolicy)]
+    )
     monkeypatch.setattr(leaderboard, "agent_entrants", lambda models, allow_pickle=False: [])
     episodes: dict[tuple, Any] = {}
     real_run = reproduce.run_episode
@@ -311,7 +313,7 @@ def test_results_json_is_strict_json_with_null_for_non_finite_values(
     matplotlib.use("Agg")
     leaderboard = _import_root("leaderboard")
     entrants = [leaderboard.Entrant("zero_a", _ZeroPolicy, {"action_mode": "wrench"})]
-    monkeypatch.setattr(leaderboard, "baseline_entrants", lambda: entrants)
+    monkeypatch.setattr(leaderboard, "baseline_entrants", lambda task=None: entrants)
     monkeypatch.setattr(leaderboard, "agent_entrants", lambda models, allow_pickle=False: [])
     out = tmp_path / "lb"
     assert leaderboard.main(["--scenarios", "paper_s1", "--seeds", "2", "--out", str(out), "--no-progress"]) == 0
