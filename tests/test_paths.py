@@ -365,3 +365,36 @@ def test_validated_spec_has_its_defaults() -> None:
     fixed = validate_reference({"type": "waypoints", "box": [[0, 1], [0, 2]], "speed": 0.2, "heading": "fixed"})
     assert fixed["psi"] == 0.0 and fixed["count"] == 5 and fixed["box"] == [[0.0, 1.0], [0.0, 2.0]]
     assert fixed["phase"] == 0.0
+
+
+@pytest.mark.parametrize("heading", sorted(HEADINGS))
+@pytest.mark.parametrize("kind", sorted(SPECS))
+def test_kernel_reference_lanes_equal_reference_at_bit_for_bit(kind: str, heading: str) -> None:
+    """The kernel's lane loops (``kernel.reference_lanes``: vectorised for the line, the circle and
+    the lemniscate) give ``reference_at``'s 9-tuple at each env's time and its look-ahead times, bit
+    for bit, over a part-filled block too; with angles ``p3 t + p4`` past 1e5 rad (and a NaN time),
+    where ``reference_at`` takes libm instead of ``sincos``, in some lanes."""
+    from ubvms_gym.sim import kernel as K
+
+    n, look = 45, np.array([0.25, 0.5, 1.0])
+    rows = [_draw({**SPECS[kind], **HEADINGS[heading]}, seed)[1][0] for seed in range(n)]
+    codes = _draw({**SPECS[kind], **HEADINGS[heading]}, 0)[0]
+    ref = np.array(rows)
+    state = np.zeros((n, K.N_STATE))
+    state[:, K.S_T] = np.random.default_rng(7).uniform(0.0, 60.0, n)
+    state[3, K.S_T] = 1.0e8  # the circle's and lemniscate's angle past 1e5 rad at every time
+    p3, p4 = ref[40, N_HEADER + 3], ref[40, N_HEADER + 4]
+    if kind in ("circle", "lemniscate"):  # env 40: below 1e5 rad now, past it at the last look-ahead time
+        state[40, K.S_T] = (1.0e5 - 0.5 * p3 * look[-1] - p4) / p3
+        assert abs(p3 * state[40, K.S_T] + p4) < 1.0e5 <= abs(p3 * (state[40, K.S_T] + look[-1]) + p4)
+    state[41, K.S_T] = math.nan
+    rl = np.empty(9 * (len(look) + 1) * K.LANES)
+    rg = np.empty(K.R_ROW * K.LANES)
+    for b0 in range(0, n, K.LANES):
+        b1 = min(b0 + K.LANES, n)
+        K.reference_lanes(b0, b1, codes, ref, state, look, rg, rl)
+        got = rl.reshape(len(look) + 1, 9, K.LANES)
+        for i in range(b0, b1):
+            for k, dt in enumerate([0.0, *look]):
+                want = reference_at(codes[0], codes[1], ref, i, state[i, K.S_T] + dt)
+                np.testing.assert_array_equal(got[k, :, i - b0], want, err_msg=f"env {i}, time {k}")

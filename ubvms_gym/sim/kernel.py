@@ -34,9 +34,9 @@ Stages, one small compiled function each, run by ``step_rows`` over a block of `
 ``reset_env`` (per reset row), ``flipper_commands`` (action to flipper parameters),
 ``advance_processes`` (the stochastic disturbances), ``load_lanes`` and ``stage_disturbances`` (the
 block's scratch), ``integrate`` (RK4 over the block), ``flipper_power`` (the step-mean flapping
-power), ``advance_state``, ``reference_targets`` (track task: the target is the reference at the
-step's end), ``step_wrench``, ``reward_and_termination``, ``observe``, ``write_info``; the
-intervention task adds ``load_arm_lanes`` (the payload grasp and the reaches a step can see) and
+power), ``advance_state``, ``reference_lanes`` (track task: the reference at the step's end and
+its look-ahead times), ``reference_targets`` (the target is the reference's pose),
+``step_wrench``, ``reward_and_termination``, ``observe``, ``write_info``; the intervention task adds ``load_arm_lanes`` (the payload grasp and the reaches a step can see) and
 ``observe_arm``, and integrates in ``_integrate_block_arm``.
 
 How it is fast. Per block, the preparing stages write each stepped env into a structure-of-arrays
@@ -121,7 +121,18 @@ from ubvms_gym.sim.manipulation import (
     n_uniforms,
     reach_lanes,
 )  # fmt: skip
-from ubvms_gym.sim.paths import N_UNIFORMS, draw_reference, reference_at
+from ubvms_gym.sim.paths import (
+    CIRCLE,
+    LEMNISCATE,
+    LINE,
+    N_UNIFORMS,
+    WAYPOINTS,
+    draw_reference,
+    reference_at,
+    reference_terms_cs,
+)
+from ubvms_gym.sim.paths import H_PSI as REF_PSI
+from ubvms_gym.sim.paths import N_HEADER as REF_HEADER
 from ubvms_gym.sim.physics import (
     TWO_PI,
     body_accel_terms,
@@ -430,37 +441,58 @@ def advance_processes(b0, b1, skip, dt, codes, dval, dstate, rng, gm_memo):
                 dstate[i, k] = dval[i, k, 0] * rng_normal(rng, i)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")  # numpy: no zero-division branch in the lane loops
 def load_lanes(b0, b1, skip, model, dt, state, plant, cmd, fp, lane):
     """Envs b0..b1-1 (not ``skip``) into lanes 0..m-1 of the block: pose, velocity, plant, flipper
     parameters, start phases. Returns m.
 
     The phase stays continuous (``physics.phase_step``): a step starts at the offset the last one
     reached (the first step of an episode at the commanded one), and ``cmd``'s phase becomes the
-    offset this step reaches."""
+    offset this step reaches. The rows are copied env by env; the arithmetic (the phase steps and
+    the plant's reciprocals, 15 divisions an env) runs as lane loops, which LLVM vectorises. Until
+    the integration, ``F_SIN`` holds the carrier phases Phi, ``F_COS`` the commanded offsets, then
+    those reached, and ``F_CROT`` m6: fields the integration writes before it reads them."""
+    L = LANES
     q = 0
     for i in range(b0, b1):
         if skip[i]:
             continue
         for j in range(6):
-            lane[j * LANES + q] = state[i, j]
-        lane[F_M1 * LANES + q] = plant[i, 0]
-        lane[F_M2 * LANES + q] = plant[i, 1]
-        lane[F_IM1 * LANES + q] = 1.0 / plant[i, 0]
-        lane[F_IM2 * LANES + q] = 1.0 / plant[i, 1]
-        lane[F_IM6 * LANES + q] = 1.0 / plant[i, 2]
+            lane[j * L + q] = state[i, j]
+        lane[F_M1 * L + q] = plant[i, 0]
+        lane[F_M2 * L + q] = plant[i, 1]
+        lane[F_CROT * L + q] = plant[i, 2]
         for j in range(6):
-            lane[(F_D1 + j) * LANES + q] = plant[i, 3 + j]
+            lane[(F_D1 + j) * L + q] = plant[i, 3 + j]
         for j in range(4):
-            amp = cmd[i, 4 * j]
-            freq = cmd[i, 4 * j + 1]
-            bias = cmd[i, 4 * j + 3]
-            prev = state[i, S_OFFSET + j] if state[i, S_STEPS] > 0.0 else cmd[i, 4 * j + 2]
-            cmd[i, 4 * j + 2], freq = phase_step(prev, cmd[i, 4 * j + 2], freq, fp[5], dt)
-            lane[(F_PH0 + j) * LANES + q] = state[i, S_PHASE + j] + prev
-            lane[(F_FREQ + j) * LANES + q] = freq
-            lane[(F_AMP + j) * LANES + q] = amp
-            lane[(F_BIAS + j) * LANES + q] = bias if model == 0 else flapping_gain(amp, freq, bias, fp)
+            lane[(F_AMP + j) * L + q] = cmd[i, 4 * j]
+            lane[(F_FREQ + j) * L + q] = cmd[i, 4 * j + 1]
+            lane[(F_BIAS + j) * L + q] = cmd[i, 4 * j + 3]
+            lane[(F_COS + j) * L + q] = cmd[i, 4 * j + 2]
+            lane[(F_PH0 + j) * L + q] = state[i, S_OFFSET + j] if state[i, S_STEPS] > 0.0 else cmd[i, 4 * j + 2]
+            lane[(F_SIN + j) * L + q] = state[i, S_PHASE + j]
+        q += 1
+    fmax = fp[5]
+    for e in range(q):
+        lane[F_IM1 * L + e] = 1.0 / lane[F_M1 * L + e]
+        lane[F_IM2 * L + e] = 1.0 / lane[F_M2 * L + e]
+        lane[F_IM6 * L + e] = 1.0 / lane[F_CROT * L + e]
+    for j in range(4):
+        for e in range(q):
+            prev = lane[(F_PH0 + j) * L + e]
+            reached, freq = phase_step(prev, lane[(F_COS + j) * L + e], lane[(F_FREQ + j) * L + e], fmax, dt)
+            lane[(F_COS + j) * L + e] = reached
+            lane[(F_FREQ + j) * L + e] = freq
+            lane[(F_PH0 + j) * L + e] = lane[(F_SIN + j) * L + e] + prev
+    q = 0
+    for i in range(b0, b1):
+        if skip[i]:
+            continue
+        for j in range(4):
+            cmd[i, 4 * j + 2] = lane[(F_COS + j) * L + q]
+            if model != 0:
+                amp, freq, bias = lane[(F_AMP + j) * L + q], lane[(F_FREQ + j) * L + q], lane[(F_BIAS + j) * L + q]
+                lane[(F_BIAS + j) * L + q] = flapping_gain(amp, freq, bias, fp)
         q += 1
     return q
 
@@ -1047,19 +1079,109 @@ def advance_state(b0, b1, skip, dt, vb, lane, state, cmd, diverged):
         q += 1
 
 
+# The track task's reference scratch ``rl``: per time (the step's end, then each look-ahead time) 9
+# fields x LANES, the 9-tuple of ``paths.reference_at`` (lane e = env b0 + e of the block). The lane
+# loops read the block's rows from a second scratch ``rg`` (``R_ROW`` fields: p0..p9 of the row's
+# block, psi_fixed, t).
+R_ROW = 12
+
+
+@njit(cache=True, inline="always")
+def _put_reference(rl, k, e, r):
+    """Lane e of time k's fields of ``rl``: the 9-tuple ``r`` (outside the vectorised loops)."""
+    L = LANES
+    a = 9 * k * L + e
+    rl[a], rl[a + L], rl[a + 2 * L] = r[0], r[1], r[2]
+    rl[a + 3 * L], rl[a + 4 * L], rl[a + 5 * L] = r[3], r[4], r[5]
+    rl[a + 6 * L], rl[a + 7 * L], rl[a + 8 * L] = r[6], r[7], r[8]
+
+
 @njit(cache=True)
-def reference_targets(b0, b1, rcodes, ref, state, target, obs):
-    """Track task: the target of envs b0..b1-1 becomes the reference's pose at their time (the
-    step's end; psi_d wrapped, as the reward's heading error is), and the observation's columns
-    ``O_RATE``, ``O_ACC`` its rate and acceleration (earth frame). No-op for the station task."""
+def _reference_pass(kind, heading, look, rg, rl):
+    """The reference at each time of all LANES lanes of ``rg``, with ``sincos`` for the angle of the
+    circle and the lemniscate; returns how many lanes and times ``_fix_reference`` must redo (where
+    ``reference_at`` takes libm: counted for every kind, used for those two). ``kind`` a literal, so the loop is straight-line code LLVM vectorises; the loads and
+    stores are written out here, since an inlined helper taking the arrays stops that."""
+    literally(kind)
+    L = LANES
+    far = 0  # lanes whose angle is not below 1e5 in size (or NaN)
+    for k in range(look.shape[0] + 1):
+        dt = 0.0 if k == 0 else look[k - 1]  # t + 0.0 is t: times are >= 0
+        out = rl[9 * k * L : 9 * (k + 1) * L]
+        for e in range(LANES):
+            t = rg[11 * L + e] + dt
+            p3, p4 = rg[3 * L + e], rg[4 * L + e]
+            far += 0 if abs(p3 * t + p4) < 1e5 else 1
+            s, c = sincos(p3 * t + p4)
+            r = reference_terms_cs(kind, heading, rg[10 * L + e], rg[e], rg[L + e], rg[2 * L + e], p3, p4,
+                                   rg[5 * L + e], rg[6 * L + e], rg[7 * L + e], rg[8 * L + e], rg[9 * L + e], t, c,
+                                   s)  # fmt: skip
+            out[e], out[L + e], out[2 * L + e] = r[0], r[1], r[2]
+            out[3 * L + e], out[4 * L + e], out[5 * L + e] = r[3], r[4], r[5]
+            out[6 * L + e], out[7 * L + e], out[8 * L + e] = r[6], r[7], r[8]
+    return far
+
+
+@njit(cache=True)
+def _fix_reference(kind, heading, b0, m, ref, look, rg, rl):
+    """Lanes whose angle ``p3 t + p4`` is not below 1e5 in size (or NaN), where ``paths._cos_sin``
+    takes libm: ``reference_at`` itself, so every lane is ``reference_at``'s bit for bit."""
+    L = LANES
+    for k in range(look.shape[0] + 1):
+        for e in range(m):
+            t = rg[11 * L + e] + (0.0 if k == 0 else look[k - 1])
+            if not abs(rg[3 * L + e] * t + rg[4 * L + e]) < 1e5:
+                _put_reference(rl, k, e, reference_at(kind, heading, ref, b0 + e, t))
+
+
+@njit(cache=True)
+def reference_lanes(b0, b1, rcodes, ref, state, look, rg, rl):
+    """Track task: the reference (``paths.reference_at``) of envs b0..b1-1 at their time (the step's
+    end) and at each look-ahead time after it, into the scratch ``rl`` (``rg`` the rows gathered).
+    No-op for the station task.
+
+    The line, the circle and the lemniscate (one block per row) run as lane loops specialised per
+    kind; the waypoints (a segment search per time) env by env."""
     kind, heading = rcodes[0], rcodes[1]
     if kind < 0:
         return
+    L = LANES
+    m = b1 - b0
+    if kind == WAYPOINTS:
+        for e in range(m):
+            t = state[b0 + e, S_T]
+            for k in range(look.shape[0] + 1):
+                _put_reference(rl, k, e, reference_at(kind, heading, ref, b0 + e, t + (0.0 if k == 0 else look[k - 1])))
+        return
+    for e in range(LANES):  # lanes past m copy row b0: finite values, read by no one
+        i = b0 + e if e < m else b0
+        for c in range(10):
+            rg[c * L + e] = ref[i, REF_HEADER + c]
+        rg[10 * L + e] = ref[i, REF_PSI]
+        rg[11 * L + e] = state[i, S_T]
+    if kind == LINE:
+        _reference_pass(LINE, heading, look, rg, rl)
+    elif kind == CIRCLE:
+        if _reference_pass(CIRCLE, heading, look, rg, rl) > 0:
+            _fix_reference(kind, heading, b0, m, ref, look, rg, rl)
+    elif _reference_pass(LEMNISCATE, heading, look, rg, rl) > 0:
+        _fix_reference(kind, heading, b0, m, ref, look, rg, rl)
+
+
+@njit(cache=True)
+def reference_targets(b0, b1, rcodes, rl, target, obs):
+    """Track task: the target of envs b0..b1-1 becomes the reference's pose at their time (the
+    step's end, from ``reference_lanes``; psi_d wrapped, as the reward's heading error is), and the
+    observation's columns ``O_RATE``, ``O_ACC`` its rate and acceleration (earth frame). No-op for
+    the station task."""
+    if rcodes[0] < 0:
+        return
+    L = LANES
     for i in range(b0, b1):
-        x, y, psi, dx, dy, dpsi, ax, ay, apsi = reference_at(kind, heading, ref, i, state[i, S_T])
-        target[i, 0], target[i, 1], target[i, 2] = x, y, wrap_angle(psi)
-        obs[i, O_RATE], obs[i, O_RATE + 1], obs[i, O_RATE + 2] = dx, dy, dpsi
-        obs[i, O_ACC], obs[i, O_ACC + 1], obs[i, O_ACC + 2] = ax, ay, apsi
+        a = i - b0
+        target[i, 0], target[i, 1], target[i, 2] = rl[a], rl[a + L], wrap_angle(rl[a + 2 * L])
+        obs[i, O_RATE], obs[i, O_RATE + 1], obs[i, O_RATE + 2] = rl[a + 3 * L], rl[a + 4 * L], rl[a + 5 * L]
+        obs[i, O_ACC], obs[i, O_ACC + 1], obs[i, O_ACC + 2] = rl[a + 6 * L], rl[a + 7 * L], rl[a + 8 * L]
 
 
 @njit(cache=True)
@@ -1159,7 +1281,7 @@ def _add_sensor(ax, val, m0, m1, m2, m3, m4, m5):
 
 
 @njit(cache=True)
-def observe(b0, b1, state, target, codes, dval, dstate, obs, rcodes, ref, look):
+def observe(b0, b1, state, target, codes, dval, dstate, obs, rcodes, rl, look):
     """Observations of envs b0..b1-1 (``OBS_NAMES`` of the env): measured pose and velocity, with
     the sensor disturbances at the current time, the target, the target error in the body frame
     (``J(psi)^T`` of the earth-frame error) and its heading error, the previous normalised wrench;
@@ -1191,7 +1313,8 @@ def observe(b0, b1, state, target, codes, dval, dstate, obs, rcodes, ref, look):
             obs[i, 12 + j] = state[i, S_PREV + j]
         if rcodes[0] >= 0:
             for k in range(look.shape[0]):
-                xr, yr, pr, _, _, _, _, _, _ = reference_at(rcodes[0], rcodes[1], ref, i, t + look[k])
+                a = 9 * (k + 1) * LANES + i - b0
+                xr, yr, pr = rl[a], rl[a + LANES], rl[a + 2 * LANES]
                 lx, ly, _ = earth_to_body_cs(c, s, xr - m0, yr - m1, 0.0)
                 obs[i, O_LOOK + 3 * k] = lx
                 obs[i, O_LOOK + 3 * k + 1] = ly
@@ -1309,6 +1432,8 @@ def step_rows(lo, hi, check, actions, reset_mask, es, ep, out):
     # Thread-local scratch (every field of a used lane is written before it is read).
     lane = np.empty((N_FIELDS_ARM if arm else N_FIELDS) * LANES)
     tab = np.empty(c.nstage * 6 * LANES)
+    rl = np.empty((9 * (look.shape[0] + 1) if rcodes[0] >= 0 else 1) * LANES)
+    rg = np.empty((R_ROW if rcodes[0] >= 0 else 1) * LANES)
     gm_memo = np.full((codes.shape[0], 3), np.nan)
     for b0 in range(lo, hi, LANES):
         b1 = min(b0 + LANES, hi)
@@ -1325,10 +1450,11 @@ def step_rows(lo, hi, check, actions, reset_mask, es, ep, out):
         integrate(lane, tab, m, kc, c, fp[1], arm, arow)
         flipper_power(lane, m, c.dt, fp[10])
         advance_state(b0, b1, reset_mask, c.dt, c.vb, lane, state, cmd, diverged)
-        reference_targets(b0, b1, rcodes, ref, state, target, out.obs)
+        reference_lanes(b0, b1, rcodes, ref, state, look, rg, rl)
+        reference_targets(b0, b1, rcodes, rl, target, out.obs)
         step_wrench(b0, b1, reset_mask, diverged, lane, b, cap, state, out.info_f, out.info_tau, out.info_p)
         reward_and_termination(b0, b1, reset_mask, c, cfg, lane, state, target, diverged, term, trunc, rew)
-        observe(b0, b1, state, target, codes, dval, dstate, out.obs, rcodes, ref, look)
+        observe(b0, b1, state, target, codes, dval, dstate, out.obs, rcodes, rl, look)
         write_info(b0, b1, state, target, codes, dval, dstate, out.info_err, out.info_d)
         if arm:
             observe_arm(b0, b1, reset_mask, diverged, lane, state, sched, arow, out.obs, out.info_arm, out.info_com)

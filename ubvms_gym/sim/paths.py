@@ -290,17 +290,16 @@ def _cos_sin(theta):
 
 
 @njit(cache=True, inline="always")
-def _path_terms(kind, p0, p1, p2, p3, p4, p5, p6, p7, p8, t):
-    """Position and its first three derivatives ``(x, y, x', y', x'', y'', x''', y''')`` (m, s)."""
+def _path_terms(kind, p0, p1, p2, p3, p4, p5, p6, p7, p8, t, c, s):
+    """Position and its first three derivatives ``(x, y, x', y', x'', y'', x''', y''')`` (m, s);
+    ``c``, ``s`` the cosine and sine of the circle's and the lemniscate's ``theta = p3 t + p4``."""
     if kind == LINE:
         return p0 + p2 * t, p1 + p3 * t, p2, p3, 0.0, 0.0, 0.0, 0.0
     if kind == CIRCLE:
-        c, s = _cos_sin(p3 * t + p4)
         rw = p2 * p3
         rw2 = rw * p3
         return p0 + p2 * c, p1 + p2 * s, -rw * s, rw * c, -rw2 * c, -rw2 * s, rw2 * p3 * s, -rw2 * p3 * c
     if kind == LEMNISCATE:
-        c, s = _cos_sin(p3 * t + p4)
         s2, c2 = 2.0 * s * c, c * c - s * s  # sin and cos of 2 theta
         aw = p2 * p3
         aw2 = aw * p3
@@ -335,7 +334,16 @@ def reference_terms(kind, heading, psi_fixed, p0, p1, p2, p3, p4, p5, p6, p7, p8
     ``p0..p9`` one block of the row (module docstring; for the waypoints the segment holding t, with
     p8 and p9 shifted to its lap: ``reference_at`` does this). Scalars only, for the kernel's loops.
     """
-    x, y, dx, dy, ddx, ddy, dddx, dddy = _path_terms(kind, p0, p1, p2, p3, p4, p5, p6, p7, p8, t)
+    c, s = _cos_sin(p3 * t + p4) if kind == CIRCLE or kind == LEMNISCATE else (1.0, 0.0)
+    return reference_terms_cs(kind, heading, psi_fixed, p0, p1, p2, p3, p4, p5, p6, p7, p8, p9, t, c, s)
+
+
+@njit(cache=True, inline="always")
+def reference_terms_cs(kind, heading, psi_fixed, p0, p1, p2, p3, p4, p5, p6, p7, p8, p9, t, c, s):
+    """``reference_terms`` with the cosine and sine of ``theta = p3 t + p4`` given (``c``, ``s``; the
+    circle and the lemniscate read them), so that a loop over envs can take them from ``sincos``
+    without the libm branch of ``_cos_sin``, which stops LLVM vectorising the loop."""
+    x, y, dx, dy, ddx, ddy, dddx, dddy = _path_terms(kind, p0, p1, p2, p3, p4, p5, p6, p7, p8, t, c, s)
     if heading == FIXED:
         return x, y, psi_fixed, dx, dy, 0.0, ddx, ddy, 0.0
     # A line's heading is its course and a circle's turns at w = p3: exact, and no division.
