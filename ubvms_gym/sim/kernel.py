@@ -50,8 +50,11 @@ those cache lines ping-pong between cores (a kernel once spent two thirds of its
 the stages take the arrays they use and loop over the block's rows themselves (a call per block,
 not per env), ``step_rows`` reads the structures' fields once, and the per-env loops call scalar
 functions and a few small ones LLVM can inline (``rng_normal``, ``action_to_flipper_params``,
-``flapping_gain``, ``allocate_terms``, ``invert_flipper``). No libm call inside a lane loop (``physics.sincos``), so the loops vectorise. The
-threaded build runs ``prange`` over a few slices of the batch; the vector env calls it through
+``flapping_gain``, ``allocate_terms``, ``invert_flipper``). Three things stop LLVM vectorising a
+lane loop, each found by reading the IR (``inspect_llvm``): a libm call (hence ``physics.sincos``),
+a division under numba's default error model (its zero-division check is a branch that raises:
+such stages compile with ``error_model="numpy"``), and an inlined helper that takes an array (its
+refcount pair stays in the loop: lane loops index the scratch themselves). The threaded build runs ``prange`` over a few slices of the batch; the vector env calls it through
 ``AdaptiveStepBatch``, which falls back to the serial build while the machine's cores are busy with
 other work (OpenMP's spinning threads then make the threaded build several times slower than serial).
 """
