@@ -1284,12 +1284,13 @@ def _add_sensor(ax, val, m0, m1, m2, m3, m4, m5):
 
 
 @njit(cache=True)
-def observe(b0, b1, state, target, codes, dval, dstate, obs, rcodes, rl, look):
+def observe(b0, b1, state, target, codes, dval, dstate, obs, rcodes, rl, look, rg):
     """Observations of envs b0..b1-1 (``OBS_NAMES`` of the env): measured pose and velocity, with
     the sensor disturbances at the current time, the target, the target error in the body frame
     (``J(psi)^T`` of the earth-frame error) and its heading error, the previous normalised wrench;
     track task (``rcodes[0] >= 0``): per look-ahead time, the reference's position then relative to
-    the measured one in the body frame and its heading error, wrapped (columns from ``O_LOOK``).
+    the measured one in the body frame and its heading error, wrapped (columns from ``O_LOOK``;
+    ``rl`` from ``reference_lanes``, ``rg`` its scratch, free by now).
     """
     for i in range(b0, b1):
         t = state[i, S_T]
@@ -1314,14 +1315,30 @@ def observe(b0, b1, state, target, codes, dval, dstate, obs, rcodes, rl, look):
         obs[i, 11] = wrap_angle(target[i, 2] - psi)
         for j in range(3):
             obs[i, 12 + j] = state[i, S_PREV + j]
-        if rcodes[0] >= 0:
+        if rcodes[0] >= 0:  # the measured pose, for _look_ahead_lanes
+            e = i - b0
+            rg[e], rg[LANES + e], rg[2 * LANES + e], rg[3 * LANES + e], rg[4 * LANES + e] = m0, m1, psi, c, s
+    if rcodes[0] >= 0:
+        _look_ahead_lanes(b1 - b0, look, rg, rl)
+        for i in range(b0, b1):
             for k in range(look.shape[0]):
                 a = 9 * (k + 1) * LANES + i - b0
-                xr, yr, pr = rl[a], rl[a + LANES], rl[a + 2 * LANES]
-                lx, ly, _ = earth_to_body_cs(c, s, xr - m0, yr - m1, 0.0)
-                obs[i, O_LOOK + 3 * k] = lx
-                obs[i, O_LOOK + 3 * k + 1] = ly
-                obs[i, O_LOOK + 3 * k + 2] = wrap_angle(pr - psi)
+                obs[i, O_LOOK + 3 * k], obs[i, O_LOOK + 3 * k + 1] = rl[a], rl[a + LANES]
+                obs[i, O_LOOK + 3 * k + 2] = rl[a + 2 * LANES]
+
+
+@njit(cache=True)
+def _look_ahead_lanes(m, look, rg, rl):
+    """Track task, in ``observe``: each look-ahead pose of ``rl`` (earth frame) becomes the
+    observation's, relative to the measured pose of ``rg`` (x, y, psi, cos psi, sin psi) in the
+    body frame with the heading error wrapped, in place, for the block's m lanes (a lane loop)."""
+    L = LANES
+    for k in range(look.shape[0]):
+        o = rl[9 * (k + 1) * L : (9 * (k + 1) + 3) * L]
+        for e in range(m):
+            lx, ly, _ = earth_to_body_cs(rg[3 * L + e], rg[4 * L + e], o[e] - rg[e], o[L + e] - rg[L + e], 0.0)
+            o[2 * L + e] = wrap_angle(o[2 * L + e] - rg[2 * L + e])
+            o[e], o[L + e] = lx, ly
 
 
 @njit(cache=True)
@@ -1457,7 +1474,7 @@ def step_rows(lo, hi, check, actions, reset_mask, es, ep, out):
         reference_targets(b0, b1, rcodes, rl, target, out.obs)
         step_wrench(b0, b1, reset_mask, diverged, lane, b, cap, state, out.info_f, out.info_tau, out.info_p)
         reward_and_termination(b0, b1, reset_mask, c, cfg, lane, state, target, diverged, term, trunc, rew)
-        observe(b0, b1, state, target, codes, dval, dstate, out.obs, rcodes, rl, look)
+        observe(b0, b1, state, target, codes, dval, dstate, out.obs, rcodes, rl, look, rg)
         write_info(b0, b1, state, target, codes, dval, dstate, out.info_err, out.info_d)
         if arm:
             observe_arm(b0, b1, reset_mask, diverged, lane, state, sched, arow, out.obs, out.info_arm, out.info_com)
