@@ -36,8 +36,9 @@ Stages, one small compiled function each, run by ``step_rows`` over a block of `
 block's scratch), ``integrate`` (RK4 over the block), ``flipper_power`` (the step-mean flapping
 power), ``advance_state``, ``reference_lanes`` (track task: the reference at the step's end and
 its look-ahead times), ``reference_targets`` (the target is the reference's pose),
-``step_wrench``, ``reward_and_termination``, ``observe``, ``write_info``; the intervention task adds ``load_arm_lanes`` (the payload grasp and the reaches a step can see) and
-``observe_arm``, and integrates in ``_integrate_block_arm``.
+``step_wrench``, ``reward_and_termination``, ``observe``, ``write_info``; the intervention task
+adds ``load_arm_lanes`` (the payload grasp and the reaches a step can see) and ``observe_arm``, and
+integrates in ``_integrate_block_arm``.
 
 How it is fast. Per block, the preparing stages write each stepped env into a structure-of-arrays
 scratch ``lane[field * LANES + env]`` (and the plant disturbances at the RK4 stage times into
@@ -54,7 +55,8 @@ functions and a few small ones LLVM can inline (``rng_normal``, ``action_to_flip
 lane loop, each found by reading the IR (``inspect_llvm``): a libm call (hence ``physics.sincos``),
 a division under numba's default error model (its zero-division check is a branch that raises:
 such stages compile with ``error_model="numpy"``), and an inlined helper that takes an array (its
-refcount pair stays in the loop: lane loops index the scratch themselves). The threaded build runs ``prange`` over a few slices of the batch; the vector env calls it through
+refcount pair stays in the loop: lane loops index the scratch themselves). The threaded build
+runs ``prange`` over a few slices of the batch; the vector env calls it through
 ``AdaptiveStepBatch``, which falls back to the serial build while the machine's cores are busy with
 other work (OpenMP's spinning threads then make the threaded build several times slower than serial).
 """
@@ -1103,8 +1105,9 @@ def _put_reference(rl, k, e, r):
 def _reference_pass(kind, heading, look, rg, rl):
     """The reference at each time of all LANES lanes of ``rg``, with ``sincos`` for the angle of the
     circle and the lemniscate; returns how many lanes and times ``_fix_reference`` must redo (where
-    ``reference_at`` takes libm: counted for every kind, used for those two). ``kind`` a literal, so the loop is straight-line code LLVM vectorises; the loads and
-    stores are written out here, since an inlined helper taking the arrays stops that."""
+    ``reference_at`` takes libm: counted for every kind, used for those two). ``kind`` a literal,
+    so the loop is straight-line code LLVM vectorises; the loads and stores are written out here,
+    since an inlined helper taking the arrays stops that."""
     literally(kind)
     L = LANES
     far = 0  # lanes whose angle is not below 1e5 in size (or NaN)
@@ -1152,9 +1155,9 @@ def reference_lanes(b0, b1, rcodes, ref, state, look, rg, rl):
     m = b1 - b0
     if kind == WAYPOINTS:
         for e in range(m):
-            t = state[b0 + e, S_T]
             for k in range(look.shape[0] + 1):
-                _put_reference(rl, k, e, reference_at(kind, heading, ref, b0 + e, t + (0.0 if k == 0 else look[k - 1])))
+                t = state[b0 + e, S_T] + (0.0 if k == 0 else look[k - 1])
+                _put_reference(rl, k, e, reference_at(kind, heading, ref, b0 + e, t))
         return
     for e in range(LANES):  # lanes past m copy row b0: finite values, read by no one
         i = b0 + e if e < m else b0
