@@ -377,9 +377,9 @@ def test_kernel_reference_lanes_equal_reference_at_bit_for_bit(kind: str, headin
     from ubvms_gym.sim import kernel as K
 
     n, look = 45, np.array([0.25, 0.5, 1.0])
-    rows = [_draw({**SPECS[kind], **HEADINGS[heading]}, seed)[1][0] for seed in range(n)]
-    codes = _draw({**SPECS[kind], **HEADINGS[heading]}, 0)[0]
-    ref = np.array(rows)
+    spec = {**SPECS[kind], **HEADINGS[heading]}
+    codes = compile_reference(spec)[0]
+    ref = np.array([_draw(spec, seed)[1][0] for seed in range(n)])
     state = np.zeros((n, K.N_STATE))
     state[:, K.S_T] = np.random.default_rng(7).uniform(0.0, 60.0, n)
     state[3, K.S_T] = 1.0e8  # the circle's and lemniscate's angle past 1e5 rad at every time

@@ -1101,6 +1101,13 @@ def _put_reference(rl, k, e, r):
     rl[a + 6 * L], rl[a + 7 * L], rl[a + 8 * L] = r[6], r[7], r[8]
 
 
+@njit(cache=True, inline="always")
+def _look_offset(look, k):
+    """Seconds after the step's end of ``rl``'s time k: 0 for the end itself (t + 0.0 is t bit for
+    bit, since times are >= 0), else look-ahead time k - 1. Called outside the lane loops."""
+    return 0.0 if k == 0 else look[k - 1]
+
+
 @njit(cache=True)
 def _reference_pass(kind, heading, look, rg, rl):
     """The reference at each time of all LANES lanes of ``rg``, with ``sincos`` for the angle of the
@@ -1112,7 +1119,7 @@ def _reference_pass(kind, heading, look, rg, rl):
     L = LANES
     far = 0  # lanes whose angle is not below 1e5 in size (or NaN)
     for k in range(look.shape[0] + 1):
-        dt = 0.0 if k == 0 else look[k - 1]  # t + 0.0 is t: times are >= 0
+        dt = _look_offset(look, k)
         out = rl[9 * k * L : 9 * (k + 1) * L]
         for e in range(LANES):
             t = rg[11 * L + e] + dt
@@ -1134,8 +1141,9 @@ def _fix_reference(kind, heading, b0, m, ref, look, rg, rl):
     takes libm: ``reference_at`` itself, so every lane is ``reference_at``'s bit for bit."""
     L = LANES
     for k in range(look.shape[0] + 1):
+        dt = _look_offset(look, k)
         for e in range(m):
-            t = rg[11 * L + e] + (0.0 if k == 0 else look[k - 1])
+            t = rg[11 * L + e] + dt
             if not abs(rg[3 * L + e] * t + rg[4 * L + e]) < 1e5:
                 _put_reference(rl, k, e, reference_at(kind, heading, ref, b0 + e, t))
 
@@ -1154,10 +1162,10 @@ def reference_lanes(b0, b1, rcodes, ref, state, look, rg, rl):
     L = LANES
     m = b1 - b0
     if kind == WAYPOINTS:
-        for e in range(m):
-            for k in range(look.shape[0] + 1):
-                t = state[b0 + e, S_T] + (0.0 if k == 0 else look[k - 1])
-                _put_reference(rl, k, e, reference_at(kind, heading, ref, b0 + e, t))
+        for k in range(look.shape[0] + 1):
+            dt = _look_offset(look, k)
+            for e in range(m):
+                _put_reference(rl, k, e, reference_at(kind, heading, ref, b0 + e, state[b0 + e, S_T] + dt))
         return
     for e in range(LANES):  # lanes past m copy row b0: finite values, read by no one
         i = b0 + e if e < m else b0
