@@ -71,6 +71,33 @@ def test_vector_env_matches_single_envs_step_by_step() -> None:
             np.testing.assert_array_equal(venv.unwrapped.sim.state[i], e.unwrapped.sim.state[0])
 
 
+@pytest.mark.parametrize("threads", [False, True])
+def test_vector_env_reads_float32_actions_in_place_and_steps_as_with_their_float64_values(threads: bool) -> None:
+    """A C-contiguous float32 batch (the action space's dtype) goes to the kernel as it is, which
+    widens each value; its float64 copy and a strided float32 view of it give the same steps, bit
+    for bit, in the serial and the threaded build (300 envs: the threaded build runs 4 slices)."""
+    n = 300
+    venvs = [
+        gym.make_vec("UBVMS-Track-v0", num_envs=n, vectorization_mode="vector_entry_point", threads=threads)
+        for _ in range(3)
+    ]
+    for venv in venvs:
+        venv.reset(seed=5)
+    rng = np.random.default_rng(2)
+    for k in range(25):
+        wide = rng.uniform(-1.3, 1.3, (n, 32)).astype(np.float32)  # beyond [-1, 1] too: clipped alike
+        act = np.ascontiguousarray(wide[:, ::2])
+        inputs = (act, act.astype(np.float64), wide[:, ::2])
+        assert venvs[0].unwrapped._kernel_actions(act) is act
+        assert venvs[0].unwrapped._kernel_actions(inputs[2]) is not inputs[2]
+        steps = [venv.step(a) for venv, a in zip(venvs, inputs)]
+        for other in steps[1:]:
+            for a, b in zip(steps[0][:4], other[:4]):
+                np.testing.assert_array_equal(a, b, err_msg=f"step {k}")
+            for key in steps[0][4]:
+                np.testing.assert_array_equal(steps[0][4][key], other[4][key], err_msg=f"step {k}: {key}")
+
+
 def test_vector_env_autoresets_next_step_after_truncation() -> None:
     venv = gym.make_vec("UBVMS-Station-v0", num_envs=2, vectorization_mode="vector_entry_point", max_episode_steps=5)
     venv.reset(seed=0)

@@ -254,8 +254,10 @@ def test_step_with_the_default_infinite_duration_acts_from_its_start() -> None:
     np.testing.assert_allclose(sim.info_d[:, 0], 0.2)
 
 
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
 @pytest.mark.parametrize("build", ["serial", "parallel", "prange"])
-def test_a_non_finite_action_leaves_every_build_untouched(build: str) -> None:
+def test_a_non_finite_action_leaves_every_build_untouched(build: str, dtype: type) -> None:
+    """Every build returns False on a non-finite action (``Simulation.step`` raises on it) and steps no env."""
     n = 300
     config = TaskConfig.build(disturbances=DISTURBANCE_SETS["constant"])
     sim = Simulation(config, n, max_steps=None, horizon=400, parallel=False)
@@ -263,12 +265,14 @@ def test_a_non_finite_action_leaves_every_build_untouched(build: str) -> None:
     sim.rng[:] = np.arange(n, dtype=np.uint64)
     sim.reset()
     before = _snapshot(sim)
-    actions = np.zeros((n, 16))
+    actions = np.zeros((n, 16), dtype=dtype)
     actions[n - 7, 3] = np.nan
     with pytest.raises(ValueError, match="non-finite action"):
         sim.step(actions)
     np.testing.assert_array_equal(sim.state, before["state"])
     assert sim.status.tolist() == [0] * (n - 7) + [1] + [0] * 6
+    sim.step(np.zeros((n, 16), dtype=dtype))  # finite: the build returns True, and every env steps
+    assert (sim.state[:, K.S_T] > before["state"][:, K.S_T]).all()
 
 
 def test_kernel_sine_matches_numpy_to_an_ulp() -> None:
@@ -316,6 +320,21 @@ def test_adaptive_build_follows_the_faster_of_its_two_builds() -> None:
     picks = run(3000)
     assert tuner.interval == K._Tuner.MAX_INTERVAL
     assert sum(picks) <= 8  # a losing build is probed rarely, one call per probe
+
+
+def test_adaptive_build_times_each_task_apart(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A station batch and a track batch of one size keep separate timings (a track step costs
+    more), and the station's reference kinds do not share one either: one tuner per kind of batch."""
+    monkeypatch.setattr(K, "_thread_count", lambda: 2)
+    calls = []
+    adaptive = K.AdaptiveStepBatch(lambda *args: calls.append(0), lambda *args: calls.append(1))
+    n = 2 * K.MIN_CHUNK
+    for kw in ({}, {"task": "track"}, {"task": "track", "reference": {"type": "line", "speed": 0.2}}, {}):
+        sim = Simulation(TaskConfig.build(**kw), n, max_steps=None, horizon=400, parallel=False)
+        adaptive(np.zeros((n, sim.config.action_dim)), sim._none, *sim._args)
+    assert calls == [0, 0, 0, 0]  # a new tuner starts on the serial build
+    assert len(adaptive._tuners) == 3
+    assert [len(t.times[0]) for t in adaptive._tuners.values()] == [2, 1, 1]
 
 
 def _golden_module() -> Any:

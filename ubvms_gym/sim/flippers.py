@@ -20,20 +20,26 @@ FLIPPER_ACTION_DIM = 4 * N_FLIPPERS
 
 
 @njit(cache=True)
-def action_to_flipper_params(a, k, fp, out):
-    """Scale row k of actions (n, 16), clipped to [-1, 1], to physical flipper parameters in ``out[k]``.
+def action_to_flipper_params(a, b0, b1, skip, fp, out):
+    """Scale rows b0..b1-1 (not ``skip``) of actions (n, 16), clipped to [-1, 1], to physical
+    flipper parameters in the same rows of ``out``: (A rad, f Hz, phi rad, theta rad) per flipper.
 
-    (A rad, f Hz, phi rad, theta rad) per flipper. Rows are indexed, not viewed, for the kernel.
+    A loop over the rows, not a call per row: a call per row costs the arrays' refcounts (a third
+    of the kernel's ``flipper_commands`` stage).
     """
-    for i in range(4):
-        aa = min(max(a[k, 4 * i], -1.0), 1.0)
-        af = min(max(a[k, 4 * i + 1], -1.0), 1.0)
-        ap = min(max(a[k, 4 * i + 2], -1.0), 1.0)
-        ab = min(max(a[k, 4 * i + 3], -1.0), 1.0)
-        out[k, 4 * i] = fp[4] * 0.5 * (aa + 1.0)
-        out[k, 4 * i + 1] = fp[5] * 0.5 * (af + 1.0)
-        out[k, 4 * i + 2] = math.pi * ap
-        out[k, 4 * i + 3] = fp[6] * ab
+    amp_half, freq_half, bias_max = fp[4] * 0.5, fp[5] * 0.5, fp[6]
+    for k in range(b0, b1):
+        if skip[k]:
+            continue
+        for i in range(4):
+            aa = min(max(a[k, 4 * i], -1.0), 1.0)
+            af = min(max(a[k, 4 * i + 1], -1.0), 1.0)
+            ap = min(max(a[k, 4 * i + 2], -1.0), 1.0)
+            ab = min(max(a[k, 4 * i + 3], -1.0), 1.0)
+            out[k, 4 * i] = amp_half * (aa + 1.0)
+            out[k, 4 * i + 1] = freq_half * (af + 1.0)
+            out[k, 4 * i + 2] = math.pi * ap
+            out[k, 4 * i + 3] = bias_max * ab
 
 
 @njit(cache=True)

@@ -50,8 +50,9 @@ argument, and every field read of one) with an atomic instruction, and on arrays
 those cache lines ping-pong between cores (a kernel once spent two thirds of its time there). So
 the stages take the arrays they use and loop over the block's rows themselves (a call per block,
 not per env), ``step_rows`` reads the structures' fields once, and the per-env loops call scalar
-functions and a few small ones LLVM can inline (``rng_normal``, ``action_to_flipper_params``,
-``flapping_gain``, ``allocate_terms``, ``invert_flipper``). Three things stop LLVM vectorising a
+functions and a few small ones LLVM can inline (``rng_normal``, ``flapping_gain``,
+``allocate_terms``, ``invert_flipper``; a per-row call of ``action_to_flipper_params`` cost a
+third of its stage, which now loops over the rows itself). Three things stop LLVM vectorising a
 lane loop, each found by reading the IR (``inspect_llvm``): a libm call (hence ``physics.sincos``),
 a division under numba's default error model (its zero-division check is a branch that raises:
 such stages compile with ``error_model="numpy"``), and an inlined helper that takes an array (its
@@ -403,11 +404,11 @@ def flipper_commands(b0, b1, skip, actions, mode, model, fp, cap, b_pinv, cmd):
     Flipper mode (0) scales the 16 values; wrench mode (1) scales the 3 to the capacity ``cap``,
     allocates ``F = B^+ tau`` (scaled as a whole to f_max) and inverts the thrust model per flipper.
     """
+    if mode == 0:
+        action_to_flipper_params(actions, b0, b1, skip, fp, cmd)
+        return
     for i in range(b0, b1):
         if skip[i]:
-            continue
-        if mode == 0:
-            action_to_flipper_params(actions, i, fp, cmd)
             continue
         tu = min(max(actions[i, 0], -1.0), 1.0) * cap[0]
         tv = min(max(actions[i, 1], -1.0), 1.0) * cap[1]
@@ -1447,6 +1448,7 @@ def step_rows(lo, hi, check, actions, reset_mask, es, ep, out):
     ``ep`` the EnvParams, ``out`` the StepOutput. ``check``: first ``check_actions`` on these rows
     (and step nothing if one is bad). Per block of LANES envs, each stage runs over the block's
     rows (a reset row is drawn anew and skipped by the stepping stages). Compiled and GIL-free.
+    Returns False if ``check`` found a bad action (nothing stepped), else True.
     """
     # Fields are taken out once: each read of a field, and each array a call takes, costs an
     # atomic refcount pair, so the stages run over blocks and the per-env loops are inside them.
@@ -1457,7 +1459,7 @@ def step_rows(lo, hi, check, actions, reset_mask, es, ep, out):
     arm = ep.acodes[0] >= 0
     term, trunc, diverged, rew = out.term, out.trunc, out.diverged, out.rew
     if check and not check_actions(lo, hi, actions, reset_mask, out.status):
-        return
+        return False
     c = step_constants(cfg, codes)
     kc = integration_constants(fp, b, c)
     # Thread-local scratch (every field of a used lane is written before it is read).
@@ -1489,6 +1491,7 @@ def step_rows(lo, hi, check, actions, reset_mask, es, ep, out):
         write_info(b0, b1, state, target, codes, dval, dstate, out.info_err, out.info_d)
         if arm:
             observe_arm(b0, b1, reset_mask, diverged, lane, state, sched, arow, out.obs, out.info_arm, out.info_com)
+    return True
 
 
 # ----------------------------------------------------------------------------------------------
@@ -1499,23 +1502,26 @@ def step_rows(lo, hi, check, actions, reset_mask, es, ep, out):
 def step_batch_serial(actions, reset_mask, state, params, out):
     """Step (or reset, per ``reset_mask``) every env in one compiled call on the calling thread.
 
-    ``actions`` float64 (n, action_dim), ``reset_mask`` bool (n,); ``state``, ``params``, ``out``
-    the fields of ``EnvState``, ``EnvParams``, ``StepOutput`` as plain tuples. A non-finite action
-    flags its env in ``out.status`` and nothing is stepped. The single env uses it with n = 1.
+    ``actions`` float64 or float32 (n, action_dim) (each value read as float64), ``reset_mask`` bool
+    (n,); ``state``, ``params``, ``out`` the fields of ``EnvState``, ``EnvParams``, ``StepOutput`` as
+    plain tuples. A non-finite action flags its env in ``out.status`` and nothing is stepped: then it
+    returns False, else True (the caller needs no pass over ``status``). The single env uses it with
+    n = 1.
     """
     es = EnvState(*state)
-    step_rows(0, es.state.shape[0], True, actions, reset_mask, es, EnvParams(*params), StepOutput(*out))
+    return step_rows(0, es.state.shape[0], True, actions, reset_mask, es, EnvParams(*params), StepOutput(*out))
 
 
 def _step_batch_prange(actions, reset_mask, state, params, out):
     es, ep, so = EnvState(*state), EnvParams(*params), StepOutput(*out)
     n = es.state.shape[0]
     if not check_actions(0, n, actions, reset_mask, so.status):
-        return
+        return False
     # A few slices per thread, not one task per env: each task's call costs some atomic refcounts.
     nslice = max(1, min(n // MIN_CHUNK, MAX_SLICES))
     for k in prange(nslice):
         step_rows(n * k // nslice, n * (k + 1) // nslice, False, actions, reset_mask, es, ep, so)
+    return True
 
 
 #: The same step with numba ``prange`` over slices of the batch (numba's threading layer, OpenMP by
@@ -1589,26 +1595,26 @@ class AdaptiveStepBatch:
         self._threaded_used = False
         self._threaded_ok = True
 
-    def __call__(self, actions: np.ndarray, reset_mask: np.ndarray, state: tuple, params: tuple, out: tuple) -> None:
-        """The arguments of ``step_batch_serial``."""
+    def __call__(self, actions: np.ndarray, reset_mask: np.ndarray, state: tuple, params: tuple, out: tuple) -> bool:
+        """The arguments and the result of ``step_batch_serial``."""
         n = EnvState._make(state).state.shape[0]
         if os.getpid() != self._pid:
             self._pid = os.getpid()
             self._threaded_ok = not self._threaded_used
         if not self._threaded_ok or n < 2 * MIN_CHUNK or _thread_count() < 2:
-            self._builds[0](actions, reset_mask, state, params, out)
-            return
+            return self._builds[0](actions, reset_mask, state, params, out)
         task = EnvParams._make(params)
-        key = (n, task.cfg[C_NSUB], task.cfg[C_MODEL], task.codes.shape[0], task.acodes[0] >= 0)
+        # What sets a step's cost: a track env and a station env of one size must not share timings.
+        key = (n, task.cfg[C_NSUB], task.cfg[C_MODEL], task.codes.shape[0], task.acodes[0] >= 0, task.rcodes[0])
         tuner = self._tuners.setdefault(key, _Tuner())
         which = tuner.pick()
         if which == 1 and not self._threaded_used:
             self._threaded_used = True  # the first call loads the build and starts OpenMP: not timed
-            self._builds[1](actions, reset_mask, state, params, out)
-            return
+            return self._builds[1](actions, reset_mask, state, params, out)
         t0 = time.perf_counter()
-        self._builds[which](actions, reset_mask, state, params, out)
+        ok = self._builds[which](actions, reset_mask, state, params, out)
         tuner.record(which, time.perf_counter() - t0)
+        return ok
 
 
 def _thread_count() -> int:

@@ -146,21 +146,22 @@ class Simulation:
         # The compiled entry point is a process-local closure: a copy finds its own on its first step.
         return {**self.__dict__, "_entry": None, "_fast_actions": None}
 
-    def _call(self, actions: np.ndarray, reset_mask: np.ndarray) -> None:
+    def _call(self, actions: np.ndarray, reset_mask: np.ndarray) -> bool:
+        """The kernel's step of these actions; False if one was not finite (``status`` says which)."""
         # A step of the serial build with the actions array it last checked (the env's own, reused
         # every step) and no reset goes straight to the compiled entry point: numba's dispatcher
         # types every array of the 40-odd in the tuples on each call, about a third of a single
         # env's step (measured: 9.1 us through the dispatcher, 5.4-7.7 us through the entry point).
         # Anything else goes through the dispatcher, which checks the types.
         if actions is self._fast_actions and reset_mask is self._none:
-            self._entry(actions, reset_mask, *self._args)
-            return
-        self._kernel(actions, reset_mask, *self._args)
+            return self._entry(actions, reset_mask, *self._args)
+        ok = self._kernel(actions, reset_mask, *self._args)
         if self._kernel is K.step_batch_serial and reset_mask is self._none and _exact(actions):
             types = tuple(numba.typeof(a) for a in (actions, reset_mask, *self._args))
             found = K.step_batch_serial.overloads.get(types)
             if found is not None:
                 self._entry, self._fast_actions = found.entry_point, actions
+        return ok
 
     def reset(self, mask: np.ndarray | None = None, fresh: bool = False) -> None:
         """Start new episodes for the envs in ``mask`` (all when None), drawing from their streams.
@@ -182,15 +183,14 @@ class Simulation:
     def step(self, actions: np.ndarray, reset_mask: np.ndarray | None = None, fresh: bool = False) -> None:
         """Advance every env by one control period; envs in ``reset_mask`` reset instead.
 
-        ``actions`` float64 (n, action_dim). ``fresh``: the kernel writes this step's outputs
-        (``StepOutput``: observation, reward, flags, info arrays) into new arrays, which become the
+        ``actions`` float64 or float32 (n, action_dim). ``fresh``: the kernel writes this step's
+        outputs (``StepOutput``: observation, reward, flags, info arrays) into new arrays, which become the
         attributes, so the previous step's stay valid for whoever holds them: the vector env hands
         them out without a copy. Raises ValueError on a non-finite action (nothing is stepped; with
         ``fresh`` the outputs are the previous step's again).
         """
         kept = self._renew_outputs() if fresh else None
-        self._call(actions, self._none if reset_mask is None else reset_mask)
-        if self.status.any():
+        if not self._call(actions, self._none if reset_mask is None else reset_mask):
             bad = np.flatnonzero(self.status)
             if kept is not None:
                 self._use_outputs(kept)
