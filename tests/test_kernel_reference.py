@@ -324,7 +324,7 @@ def test_adaptive_build_follows_the_faster_of_its_two_builds() -> None:
 
 def test_adaptive_build_times_each_task_apart(monkeypatch: pytest.MonkeyPatch) -> None:
     """A station batch and a track batch of one size keep separate timings (a track step costs
-    more), and the station's reference kinds do not share one either: one tuner per kind of batch."""
+    more), and two reference kinds of the track do not share one either: one tuner per kind of batch."""
     monkeypatch.setattr(K, "_thread_count", lambda: 2)
     calls = []
     adaptive = K.AdaptiveStepBatch(lambda *args: calls.append(0), lambda *args: calls.append(1))

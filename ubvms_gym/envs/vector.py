@@ -157,7 +157,7 @@ class UBVMSStationVectorEnv(VectorEnv):
     def _kernel_actions(self, actions: Any) -> np.ndarray:
         """``actions`` as the kernel takes them: a float32 array (the action space's dtype) as it is,
         if the kernel can read it in place (the kernel widens each value to float64, exactly as a
-        copy would), else a float64 copy. The copy of a float32 batch cost 4 % of a 4096-env step."""
+        copy would), else a float64 copy. The copy of a float32 batch cost about 4 ns per env."""
         if type(actions) is np.ndarray and actions.dtype == np.float32:
             flags = actions.flags
             if flags.c_contiguous and flags.writeable and flags.aligned:  # one compiled signature
