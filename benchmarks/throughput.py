@@ -543,7 +543,7 @@ class Target:
         ratio = got / self.bound
         gap = got - self.bound if self.at_most else self.bound - got
         unit = "x" if self.on == "ratio" else f" {row.unit}"
-        return f"short by {_fmt(gap)}{unit} (ratio {ratio:.2f})"
+        return f"short by {_fmt(gap)}{unit} (ratio {ratio:.3f})"  # 3 places: 0.997 is not 1.00
 
 
 TARGETS: list[Target] = [

@@ -15,6 +15,7 @@ import ubvms_gym  # registers the envs
 from ubvms_gym.envs.registration import task_env_id
 from ubvms_gym.envs.station import UBVMSStationEnv
 from ubvms_gym.sim import Simulation, TaskConfig, scenarios
+from ubvms_gym.sim import kernel as K
 from ubvms_gym.sim.params import NOMINAL_FLIPPERS, NOMINAL_PLANT
 
 MODES = [("flipper", "fal"), ("flipper", "flapping"), ("wrench", "fal"), ("wrench", "flapping")]
@@ -71,25 +72,28 @@ def test_vector_env_matches_single_envs_step_by_step() -> None:
             np.testing.assert_array_equal(venv.unwrapped.sim.state[i], e.unwrapped.sim.state[0])
 
 
-@pytest.mark.parametrize("threads", [False, True])
-def test_vector_env_reads_float32_actions_in_place_and_steps_as_with_their_float64_values(threads: bool) -> None:
+@pytest.mark.parametrize("build", ["step_batch_serial", "step_batch_prange"])
+def test_vector_env_reads_float32_actions_in_place_and_steps_as_with_their_float64_values(build: str) -> None:
     """A C-contiguous float32 batch (the action space's dtype) goes to the kernel as it is, which
     widens each value; its float64 copy and a strided float32 view of it give the same steps, bit
-    for bit, in the serial and the threaded build (300 envs: the threaded build runs 4 slices)."""
+    for bit, in the serial and the threaded build (300 envs: the threaded build runs 4 slices).
+    Other float32 batches (strided, read-only, big-endian) are copied into the env's buffer."""
     n = 300
-    venvs = [
-        gym.make_vec("UBVMS-Track-v0", num_envs=n, vectorization_mode="vector_entry_point", threads=threads)
-        for _ in range(3)
-    ]
+    venvs = [gym.make_vec("UBVMS-Track-v0", num_envs=n, vectorization_mode="vector_entry_point") for _ in range(3)]
     for venv in venvs:
+        venv.unwrapped.sim._kernel = getattr(K, build)
         venv.reset(seed=5)
+    read_only = np.zeros((n, 16), dtype=np.float32)
+    read_only.flags.writeable = False
+    env = venvs[0].unwrapped
+    for other in (read_only, np.zeros((n, 16), dtype=">f4"), np.zeros((n, 32), dtype=np.float32)[:, ::2]):
+        assert env._kernel_actions(other) is env._actions
     rng = np.random.default_rng(2)
     for k in range(25):
         wide = rng.uniform(-1.3, 1.3, (n, 32)).astype(np.float32)  # beyond [-1, 1] too: clipped alike
         act = np.ascontiguousarray(wide[:, ::2])
         inputs = (act, act.astype(np.float64), wide[:, ::2])
-        assert venvs[0].unwrapped._kernel_actions(act) is act
-        assert venvs[0].unwrapped._kernel_actions(inputs[2]) is not inputs[2]
+        assert env._kernel_actions(act) is act
         steps = [venv.step(a) for venv, a in zip(venvs, inputs)]
         for other in steps[1:]:
             for a, b in zip(steps[0][:4], other[:4]):

@@ -327,11 +327,11 @@ def test_adaptive_build_times_each_task_apart(monkeypatch: pytest.MonkeyPatch) -
     more), and two reference kinds of the track do not share one either: one tuner per kind of batch."""
     monkeypatch.setattr(K, "_thread_count", lambda: 2)
     calls = []
-    adaptive = K.AdaptiveStepBatch(lambda *args: calls.append(0), lambda *args: calls.append(1))
+    adaptive = K.AdaptiveStepBatch(lambda *args: calls.append(0) or True, lambda *args: calls.append(1) or True)
     n = 2 * K.MIN_CHUNK
     for kw in ({}, {"task": "track"}, {"task": "track", "reference": {"type": "line", "speed": 0.2}}, {}):
         sim = Simulation(TaskConfig.build(**kw), n, max_steps=None, horizon=400, parallel=False)
-        adaptive(np.zeros((n, sim.config.action_dim)), sim._none, *sim._args)
+        assert adaptive(np.zeros((n, sim.config.action_dim)), sim._none, *sim._args) is True
     assert calls == [0, 0, 0, 0]  # a new tuner starts on the serial build
     assert len(adaptive._tuners) == 3
     assert [len(t.times[0]) for t in adaptive._tuners.values()] == [2, 1, 1]

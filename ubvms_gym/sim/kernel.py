@@ -1588,7 +1588,7 @@ class AdaptiveStepBatch:
     A forked child never uses ``prange`` if its parent did (GNU OpenMP does not survive a fork).
     """
 
-    def __init__(self, serial: Callable[..., None], threaded: Callable[..., None]) -> None:
+    def __init__(self, serial: Callable[..., bool], threaded: Callable[..., bool]) -> None:
         self._builds = (serial, threaded)
         self._tuners: dict[tuple, _Tuner] = {}
         self._pid = os.getpid()
@@ -1604,8 +1604,11 @@ class AdaptiveStepBatch:
         if not self._threaded_ok or n < 2 * MIN_CHUNK or _thread_count() < 2:
             return self._builds[0](actions, reset_mask, state, params, out)
         task = EnvParams._make(params)
-        # What sets a step's cost: a track env and a station env of one size must not share timings.
-        key = (n, task.cfg[C_NSUB], task.cfg[C_MODEL], task.codes.shape[0], task.acodes[0] >= 0, task.rcodes[0])
+        # Batches whose steps cost differently keep their own timings (a track batch and a station
+        # batch of one size, say); the key holds what the cost depends on most.
+        cfg = task.cfg
+        key = (n, cfg[C_NSUB], cfg[C_MODEL], cfg[C_MODE], task.codes.shape[0], task.acodes[0] >= 0, task.rcodes[0],
+               task.look.shape[0])  # fmt: skip
         tuner = self._tuners.setdefault(key, _Tuner())
         which = tuner.pick()
         if which == 1 and not self._threaded_used:
