@@ -22,6 +22,7 @@ from pydantic import Field
 from ubvms_gym.envs.station import build_config
 from ubvms_gym.sim import DEFAULT_MAX_EPISODE_STEPS, Simulation, seed_stream
 from ubvms_gym.sim import kernel as K
+from ubvms_gym.sim.simulation import exact_array
 from ubvms_gym.validation import Integer, Model, StrictBool, validated
 
 #: Most sub-envs of one vector env: about 250 MB of arrays; far more would exhaust the machine.
@@ -158,10 +159,8 @@ class UBVMSStationVectorEnv(VectorEnv):
         """``actions`` as the kernel takes them: a float32 array (the action space's dtype) as it is,
         if the kernel can read it in place (the kernel widens each value to float64, exactly as a
         copy would), else a float64 copy. The copy of a float32 batch cost about 4 ns per env."""
-        if type(actions) is np.ndarray and actions.dtype == np.float32:
-            flags = actions.flags
-            if flags.c_contiguous and flags.writeable and flags.aligned:  # one compiled signature
-                return actions
+        if exact_array(actions, np.float32):
+            return actions
         self._actions[:] = actions
         return self._actions
 

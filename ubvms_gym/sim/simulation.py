@@ -23,13 +23,14 @@ from ubvms_gym.sim.task import ACTION_MODES, POSITION_BOUND, VELOCITY_BOUND, Tas
 _NO_ARM = ManipulatorSpec()
 
 
-def _exact(a: np.ndarray) -> bool:
-    """``a`` is an aligned, writeable, C-contiguous float64 2-d ndarray: the actions the serial build's
-    entry point is taken for (``Simulation._call``)."""
+def exact_array(a: Any, dtype: type = np.float64) -> bool:
+    """``a`` is an aligned, writeable, C-contiguous 2-d ndarray of ``dtype`` (native byte order): an
+    actions array of one compiled signature per dtype. float64: the actions the serial build's entry
+    point is taken for (``Simulation._call``); float32: a batch the vector env hands over uncopied."""
+    if type(a) is not np.ndarray:
+        return False
     f = a.flags
-    return (
-        type(a) is np.ndarray and a.ndim == 2 and a.dtype == np.float64 and f.c_contiguous and f.writeable and f.aligned
-    )
+    return a.ndim == 2 and a.dtype == dtype and f.c_contiguous and f.writeable and f.aligned
 
 
 def seed_stream(generator: np.random.Generator) -> np.uint64:
@@ -156,7 +157,7 @@ class Simulation:
         if actions is self._fast_actions and reset_mask is self._none:
             return self._entry(actions, reset_mask, *self._args)
         ok = self._kernel(actions, reset_mask, *self._args)
-        if self._kernel is K.step_batch_serial and reset_mask is self._none and _exact(actions):
+        if self._kernel is K.step_batch_serial and reset_mask is self._none and exact_array(actions):
             types = tuple(numba.typeof(a) for a in (actions, reset_mask, *self._args))
             found = K.step_batch_serial.overloads.get(types)
             if found is not None:
