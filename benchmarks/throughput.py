@@ -680,6 +680,7 @@ rows = {
     "vector_4096_serial": vector(4096, False),
     "vector_4096_threaded": vector(4096, True),
     "track_4096_threaded": vector(4096, True, "UBVMS-Track-v0"),
+    "intervention_4096_threaded": vector(4096, True, "UBVMS-Intervention-v0"),
 }
 for chunk in rows.values():
     for _ in range(3):
@@ -692,7 +693,7 @@ for line in sys.stdin:
         done += chunk()
     print(done / (time.perf_counter() - t0), flush=True)
 """
-AB_ROWS = ("single", "vector_4096_serial", "vector_4096_threaded", "track_4096_threaded")
+AB_ROWS = ("single", "vector_4096_serial", "vector_4096_threaded", "track_4096_threaded", "intervention_4096_threaded")
 
 
 def compare_trees(mine: str, other: str, opts: Options) -> str:
@@ -725,7 +726,7 @@ def compare_trees(mine: str, other: str, opts: Options) -> str:
     lines = [f"A/B, medians of {opts.repeats} alternating repeats: this {mine} vs other {other}"]
     for row in AB_ROWS:
         a, b = statistics.median(samples[(row, "this")]), statistics.median(samples[(row, "other")])
-        lines.append(f"{row:22s} this {_fmt(a):>12s}  other {_fmt(b):>12s}  ratio {a / b:.3f}")
+        lines.append(f"{row:26s} this {_fmt(a):>12s}  other {_fmt(b):>12s}  ratio {a / b:.3f}")
     return "\n".join(lines)
 
 

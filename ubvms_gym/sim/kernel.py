@@ -40,6 +40,12 @@ its look-ahead times), ``reference_targets`` (the target is the reference's pose
 adds ``load_arm_lanes`` (the payload grasp and the reaches a step can see) and ``observe_arm``, and
 integrates in ``_integrate_block_arm``.
 
+Builds. ``step_rows`` takes the task and the thrust model as compile-time constants (``Build``):
+numba removes the branches they decide before typing, so each build compiles only its own task's
+stages and thrust model's integrator, on its first call (``compiled_build``; a station env compiles
+neither the arm nor the reference paths). ``step_batch_serial`` and ``step_batch_prange`` route a
+call to the build its params call for (``build_of``).
+
 How it is fast. Per block, the preparing stages write each stepped env into a structure-of-arrays
 scratch ``lane[field * LANES + env]`` (and the plant disturbances at the RK4 stage times into
 ``tab``); ``_integrate_block`` then runs the substeps as loops over the block's envs whose bodies
@@ -322,7 +328,8 @@ def rng_normal(rng, i):
 def reset_env(i, es, ep, out):
     """Draw env i's episode (target, start pose, plant, disturbance values) from its own stream.
 
-    Called once per episode, where its arguments' refcounts (see the module docstring) cost nothing.
+    The track and intervention tasks then draw their reference (``_reset_reference``) and arm
+    schedule (``_reset_schedule``) from the same stream, in ``step_rows``. Called once per episode, where its arguments' refcounts (see the module docstring) cost nothing.
     """
     state, target, plant, cmd, dval, dstate, rng = es.state, es.target, es.plant, es.cmd, es.dval, es.dstate, es.rng
     lo, hi, base, codes, dlo, dhi = ep.pose_lo, ep.pose_hi, ep.plant_base, ep.codes, ep.dlo, ep.dhi
@@ -359,10 +366,6 @@ def reset_env(i, es, ep, out):
             dstate[i, k] = 0.0
     for j in range(16):
         cmd[i, j] = 0.0
-    if ep.rcodes[0] >= 0:
-        _reset_reference(i, state, target, es.ref, rng, ep.rcodes, ep.rlo, ep.rhi)
-    if ep.acodes[0] >= 0:
-        _reset_schedule(i, es.arm, rng, ep.acodes, ep.alo, ep.ahi)
     info_tau, info_f, info_p = out.info_tau, out.info_f, out.info_p
     for j in range(3):
         info_tau[i, j] = 0.0
@@ -1026,37 +1029,16 @@ def integration_constants(fp, b, c):
     return kc
 
 
-@njit(cache=True)
-def _integrate_model(lane, tab, m, kc, c, alpha):
-    """``_integrate_block`` in the specialisation for the thrust model."""
-    if c.model == 1:
-        _integrate_block(lane, tab, m, kc, c.nsub, c.varying, 1, 0)
-    elif alpha == 0.5:
-        _integrate_block(lane, tab, m, kc, c.nsub, c.varying, 0, 1)
-    else:
-        _integrate_block(lane, tab, m, kc, c.nsub, c.varying, 0, 0)
-
-
-@njit(cache=True)
-def _integrate_model_arm(lane, tab, m, kc, c, alpha, arow):
-    """``_integrate_block_arm`` in the specialisation for the thrust model (``arow`` the arm's row)."""
-    if c.model == 1:
-        _integrate_block_arm(lane, tab, m, kc, c.nsub, c.varying, 1, 0, arow)
-    elif alpha == 0.5:
-        _integrate_block_arm(lane, tab, m, kc, c.nsub, c.varying, 0, 1, arow)
-    else:
-        _integrate_block_arm(lane, tab, m, kc, c.nsub, c.varying, 0, 0, arow)
-
-
-@njit(cache=True)
-def integrate(lane, tab, m, kc, c, alpha, arm, arow):
-    """Advance the block's m envs by one control period, in the specialisation for the thrust model;
-    with ``arm`` (a bool: the intervention task) in the arm's integrator (``arow`` its row)."""
+@njit(cache=True, inline="always")
+def integrate(lane, tab, m, kc, c, arow, task, model, sqrt_alpha):
+    """Advance the block's m envs by one control period, in the build's specialisation: ``task``,
+    ``model`` and ``sqrt_alpha`` are the build's constants (``Build``), so only the integrator that
+    the build runs is compiled; the intervention task's moves the arm too (``arow`` its row)."""
     if m > 0:
-        if arm:
-            _integrate_model_arm(lane, tab, m, kc, c, alpha, arow)
+        if task == INTERVENTION:
+            _integrate_block_arm(lane, tab, m, kc, c.nsub, c.varying, model, sqrt_alpha, arow)
         else:
-            _integrate_model(lane, tab, m, kc, c, alpha)
+            _integrate_block(lane, tab, m, kc, c.nsub, c.varying, model, sqrt_alpha)
 
 
 @njit(cache=True)
@@ -1153,13 +1135,10 @@ def _fix_reference(kind, heading, b0, m, ref, look, rg, rl):
 def reference_lanes(b0, b1, rcodes, ref, state, look, rg, rl):
     """Track task: the reference (``paths.reference_at``) of envs b0..b1-1 at their time (the step's
     end) and at each look-ahead time after it, into the scratch ``rl`` (``rg`` the rows gathered).
-    No-op for the station task.
 
     The line, the circle and the lemniscate (one block per row) run as lane loops specialised per
     kind; the waypoints (a segment search per time) env by env."""
     kind, heading = rcodes[0], rcodes[1]
-    if kind < 0:
-        return
     L = LANES
     m = b1 - b0
     if kind == WAYPOINTS:
@@ -1184,13 +1163,10 @@ def reference_lanes(b0, b1, rcodes, ref, state, look, rg, rl):
 
 
 @njit(cache=True)
-def reference_targets(b0, b1, rcodes, rl, target, obs):
+def reference_targets(b0, b1, rl, target, obs):
     """Track task: the target of envs b0..b1-1 becomes the reference's pose at their time (the
     step's end, from ``reference_lanes``; psi_d wrapped, as the reward's heading error is), and the
-    observation's columns ``O_RATE``, ``O_ACC`` its rate and acceleration (earth frame). No-op for
-    the station task."""
-    if rcodes[0] < 0:
-        return
+    observation's columns ``O_RATE``, ``O_ACC`` its rate and acceleration (earth frame)."""
     L = LANES
     for i in range(b0, b1):
         a = i - b0
@@ -1296,13 +1272,12 @@ def _add_sensor(ax, val, m0, m1, m2, m3, m4, m5):
 
 
 @njit(cache=True)
-def observe(b0, b1, state, target, codes, dval, dstate, obs, rcodes, rl, look, rg):
+def observe(b0, b1, state, target, codes, dval, dstate, obs, rcodes, rg):
     """Observations of envs b0..b1-1 (``OBS_NAMES`` of the env): measured pose and velocity, with
     the sensor disturbances at the current time, the target, the target error in the body frame
-    (``J(psi)^T`` of the earth-frame error) and its heading error, the previous normalised wrench;
-    track task (``rcodes[0] >= 0``): per look-ahead time, the reference's position then relative to
-    the measured one in the body frame and its heading error, wrapped (columns from ``O_LOOK``;
-    ``rl`` from ``reference_lanes``, ``rg`` its scratch, free by now).
+    (``J(psi)^T`` of the earth-frame error) and its heading error, the previous normalised wrench.
+    Track task (``rcodes[0] >= 0``): the measured pose and its heading's cosine and sine also go to
+    the scratch ``rg`` (free by now), for ``observe_look_ahead``.
     """
     for i in range(b0, b1):
         t = state[i, S_T]
@@ -1330,13 +1305,19 @@ def observe(b0, b1, state, target, codes, dval, dstate, obs, rcodes, rl, look, r
         if rcodes[0] >= 0:  # the measured pose, for _look_ahead_lanes
             e = i - b0
             rg[e], rg[LANES + e], rg[2 * LANES + e], rg[3 * LANES + e], rg[4 * LANES + e] = m0, m1, psi, c, s
-    if rcodes[0] >= 0:
-        _look_ahead_lanes(b1 - b0, look, rg, rl)
-        for i in range(b0, b1):
-            for k in range(look.shape[0]):
-                a = 9 * (k + 1) * LANES + i - b0
-                obs[i, O_LOOK + 3 * k], obs[i, O_LOOK + 3 * k + 1] = rl[a], rl[a + LANES]
-                obs[i, O_LOOK + 3 * k + 2] = rl[a + 2 * LANES]
+
+
+@njit(cache=True)
+def observe_look_ahead(b0, b1, obs, rl, look, rg):
+    """Track task, after ``observe``: per look-ahead time, the reference's position relative to the
+    measured one in the body frame and its heading error, wrapped (columns from ``O_LOOK``; ``rl``
+    from ``reference_lanes``, ``rg`` the measured poses ``observe`` left)."""
+    _look_ahead_lanes(b1 - b0, look, rg, rl)
+    for i in range(b0, b1):
+        for k in range(look.shape[0]):
+            a = 9 * (k + 1) * LANES + i - b0
+            obs[i, O_LOOK + 3 * k], obs[i, O_LOOK + 3 * k + 1] = rl[a], rl[a + LANES]
+            obs[i, O_LOOK + 3 * k + 2] = rl[a + 2 * LANES]
 
 
 @njit(cache=True)
@@ -1442,13 +1423,15 @@ def step_constants(cfg, codes):
 
 # Inlined into the builds: for the single env (a batch of one) the call itself costs 0.4 us.
 @njit(cache=True, nogil=True, inline="always")
-def step_rows(lo, hi, check, actions, reset_mask, es, ep, out):
+def step_rows(lo, hi, check, actions, reset_mask, es, ep, out, task, model, sqrt_alpha):
     """Step (or reset, per ``reset_mask``) envs lo..hi-1 of ``es`` (EnvState), leaving the others untouched.
 
     ``ep`` the EnvParams, ``out`` the StepOutput. ``check``: first ``check_actions`` on these rows
-    (and step nothing if one is bad). Per block of LANES envs, each stage runs over the block's
-    rows (a reset row is drawn anew and skipped by the stepping stages). Compiled and GIL-free.
-    Returns False if ``check`` found a bad action (nothing stepped), else True.
+    (and step nothing if one is bad). ``task``, ``model``, ``sqrt_alpha``: the build's constants
+    (``Build``); the branches they decide are removed before typing, so a build compiles only its
+    task's stages and its thrust model's integrator. Per block of LANES envs, each stage runs over
+    the block's rows (a reset row is drawn anew and skipped by the stepping stages). Compiled and
+    GIL-free. Returns False if ``check`` found a bad action (nothing stepped), else True.
     """
     # Fields are taken out once: each read of a field, and each array a call takes, costs an
     # atomic refcount pair, so the stages run over blocks and the per-env loops are inside them.
@@ -1456,7 +1439,8 @@ def step_rows(lo, hi, check, actions, reset_mask, es, ep, out):
     cfg, fp, b, b_pinv, cap, codes = ep.cfg, ep.fp, ep.b, ep.b_pinv, ep.cap, ep.codes
     ref, rcodes, look = es.ref, ep.rcodes, ep.look
     sched, arow = es.arm, ep.arow
-    arm = ep.acodes[0] >= 0
+    arm = task == INTERVENTION
+    track = task == TRACK
     term, trunc, diverged, rew = out.term, out.trunc, out.diverged, out.rew
     if check and not check_actions(lo, hi, actions, reset_mask, out.status):
         return False
@@ -1465,8 +1449,8 @@ def step_rows(lo, hi, check, actions, reset_mask, es, ep, out):
     # Thread-local scratch (every field of a used lane is written before it is read).
     lane = np.empty((N_FIELDS_ARM if arm else N_FIELDS) * LANES)
     tab = np.empty(c.nstage * 6 * LANES)
-    rl = np.empty((9 * (look.shape[0] + 1) if rcodes[0] >= 0 else 1) * LANES)
-    rg = np.empty((R_ROW if rcodes[0] >= 0 else 1) * LANES)
+    rl = np.empty((9 * (look.shape[0] + 1) if track else 1) * LANES)
+    rg = np.empty((R_ROW if track else 1) * LANES)
     gm_memo = np.full((codes.shape[0], 3), np.nan)
     for b0 in range(lo, hi, LANES):
         b1 = min(b0 + LANES, hi)
@@ -1474,20 +1458,27 @@ def step_rows(lo, hi, check, actions, reset_mask, es, ep, out):
             term[i], trunc[i], diverged[i], rew[i] = False, False, False, 0.0
             if reset_mask[i]:
                 reset_env(i, es, ep, out)
+                if track:
+                    _reset_reference(i, state, target, ref, rng, rcodes, ep.rlo, ep.rhi)
+                if arm:
+                    _reset_schedule(i, sched, rng, ep.acodes, ep.alo, ep.ahi)
         flipper_commands(b0, b1, reset_mask, actions, c.mode, c.model, fp, cap, b_pinv, cmd)
         advance_processes(b0, b1, reset_mask, c.dt, codes, dval, dstate, rng, gm_memo)
         m = load_lanes(b0, b1, reset_mask, c.model, c.dt, state, plant, cmd, fp, lane)
         if arm:
             load_arm_lanes(b0, b1, reset_mask, state, plant, sched, arow, lane)
         stage_disturbances(b0, b1, reset_mask, c.nstage, c.h, state, codes, dval, dstate, tab)
-        integrate(lane, tab, m, kc, c, fp[1], arm, arow)
+        integrate(lane, tab, m, kc, c, arow, task, model, sqrt_alpha)
         flipper_power(lane, m, c.dt, fp[10])
         advance_state(b0, b1, reset_mask, c.dt, c.vb, lane, state, cmd, diverged)
-        reference_lanes(b0, b1, rcodes, ref, state, look, rg, rl)
-        reference_targets(b0, b1, rcodes, rl, target, out.obs)
+        if track:
+            reference_lanes(b0, b1, rcodes, ref, state, look, rg, rl)
+            reference_targets(b0, b1, rl, target, out.obs)
         step_wrench(b0, b1, reset_mask, diverged, lane, b, cap, state, out.info_f, out.info_tau, out.info_p)
         reward_and_termination(b0, b1, reset_mask, c, cfg, lane, state, target, diverged, term, trunc, rew)
-        observe(b0, b1, state, target, codes, dval, dstate, out.obs, rcodes, rl, look, rg)
+        observe(b0, b1, state, target, codes, dval, dstate, out.obs, rcodes, rg)
+        if track:
+            observe_look_ahead(b0, b1, out.obs, rl, look, rg)
         write_info(b0, b1, state, target, codes, dval, dstate, out.info_err, out.info_d)
         if arm:
             observe_arm(b0, b1, reset_mask, diverged, lane, state, sched, arow, out.obs, out.info_arm, out.info_com)
@@ -1495,38 +1486,107 @@ def step_rows(lo, hi, check, actions, reset_mask, es, ep, out):
 
 
 # ----------------------------------------------------------------------------------------------
-# The builds: serial (the single env's), prange, and the vector env's choice between the two.
+# The builds: per task and thrust model, serial (the single env's) and prange; the vector env's
+# choice between the two.
+
+#: ``Build.task`` codes.
+STATION, TRACK, INTERVENTION = 0, 1, 2
 
 
-@njit(cache=True, nogil=True)
-def step_batch_serial(actions, reset_mask, state, params, out):
-    """Step (or reset, per ``reset_mask``) every env in one compiled call on the calling thread.
+class Build(NamedTuple):
+    """What a compiled build is specialised for: the task (``STATION``, ``TRACK``, ``INTERVENTION``),
+    the thrust model (0 fal, 1 flapping) and ``sqrt_alpha`` (1: fal with alpha = 0.5, which takes a
+    square root instead of a power). One build per combination, compiled on its first call, so a
+    station env compiles neither the arm nor the reference paths."""
 
-    ``actions`` float64 or float32 (n, action_dim) (each value read as float64), ``reset_mask`` bool
-    (n,); ``state``, ``params``, ``out`` the fields of ``EnvState``, ``EnvParams``, ``StepOutput`` as
-    plain tuples. A non-finite action flags its env in ``out.status`` and nothing is stepped: then it
-    returns False, else True (the caller needs no pass over ``status``). The single env uses it with
-    n = 1.
+    task: int
+    model: int
+    sqrt_alpha: int
+
+
+def build_of(params: tuple) -> Build:
+    """The build for the task ``params`` (``EnvParams`` fields, as a tuple) describe."""
+    ep = EnvParams._make(params)
+    task = INTERVENTION if ep.acodes[0] >= 0 else TRACK if ep.rcodes[0] >= 0 else STATION
+    model = int(ep.cfg[C_MODEL])
+    return Build(task, model, int(model == 0 and ep.fp[1] == 0.5))
+
+
+@njit(cache=True)
+def _check_build(ep, task, model, sqrt_alpha):
+    """Refuse params of another task or thrust model than the build's (``build_of`` picks right)."""
+    fits = (ep.acodes[0] >= 0) == (task == INTERVENTION) and (ep.rcodes[0] >= 0) == (task == TRACK)
+    fits = fits and int(ep.cfg[C_MODEL]) == model and (model == 0 and ep.fp[1] == 0.5) == (sqrt_alpha == 1)
+    if not fits:
+        raise ValueError("the kernel build does not match the task's params (use kernel.build_of)")
+
+
+def _serial(task: int, model: int, sqrt_alpha: int) -> Callable[..., bool]:
+    """The serial build for one ``Build`` (numba caches it apart per build: the closure's values
+    are part of its cache key)."""
+
+    def step_batch_serial_build(actions, reset_mask, state, params, out):
+        es, ep = EnvState(*state), EnvParams(*params)
+        _check_build(ep, task, model, sqrt_alpha)
+        n = es.state.shape[0]
+        return step_rows(0, n, True, actions, reset_mask, es, ep, StepOutput(*out), task, model, sqrt_alpha)
+
+    return njit(cache=True, nogil=True)(step_batch_serial_build)
+
+
+def _prange(task: int, model: int, sqrt_alpha: int) -> Callable[..., bool]:
+    """The threaded build for one ``Build``: numba ``prange`` over slices of the batch (numba's
+    threading layer, OpenMP by default), bit for bit the serial build's results."""
+
+    def step_batch_prange_build(actions, reset_mask, state, params, out):
+        es, ep, so = EnvState(*state), EnvParams(*params), StepOutput(*out)
+        _check_build(ep, task, model, sqrt_alpha)
+        n = es.state.shape[0]
+        if not check_actions(0, n, actions, reset_mask, so.status):
+            return False
+        # A few slices per thread, not one task per env: each task's call costs some atomic refcounts.
+        nslice = max(1, min(n // MIN_CHUNK, MAX_SLICES))
+        for k in prange(nslice):
+            lo, hi = n * k // nslice, n * (k + 1) // nslice
+            step_rows(lo, hi, False, actions, reset_mask, es, ep, so, task, model, sqrt_alpha)
+        return True
+
+    return njit(cache=True, parallel=True)(step_batch_prange_build)
+
+
+_BUILDS: dict[tuple[Build, bool], Callable[..., bool]] = {}
+
+
+def compiled_build(build: Build, threaded: bool = False) -> Callable[..., bool]:
+    """The numba dispatcher of one build (serial, or ``threaded``: prange), made on first use."""
+    key = (Build(*build), threaded)
+    if key not in _BUILDS:
+        _BUILDS[key] = (_prange if threaded else _serial)(*key[0])
+    return _BUILDS[key]
+
+
+class StepBuilds:
+    """Step (or reset) every env in one compiled call, in the build its params call for
+    (``build_of``): the serial builds, or the ``threaded`` (prange) ones.
+
+    Called as ``step(actions, reset_mask, state, params, out)``: ``actions`` float64 or float32
+    (n, action_dim) (each value read as float64), ``reset_mask`` bool (n,); ``state``, ``params``,
+    ``out`` the fields of ``EnvState``, ``EnvParams``, ``StepOutput`` as plain tuples. A non-finite
+    action flags its env in ``out.status`` and nothing is stepped: then it returns False, else True
+    (the caller needs no pass over ``status``). The single env uses the serial one with n = 1.
     """
-    es = EnvState(*state)
-    return step_rows(0, es.state.shape[0], True, actions, reset_mask, es, EnvParams(*params), StepOutput(*out))
+
+    def __init__(self, threaded: bool) -> None:
+        self.threaded = threaded
+
+    def __call__(self, actions: np.ndarray, reset_mask: np.ndarray, state: tuple, params: tuple, out: tuple) -> bool:
+        return compiled_build(build_of(params), self.threaded)(actions, reset_mask, state, params, out)
 
 
-def _step_batch_prange(actions, reset_mask, state, params, out):
-    es, ep, so = EnvState(*state), EnvParams(*params), StepOutput(*out)
-    n = es.state.shape[0]
-    if not check_actions(0, n, actions, reset_mask, so.status):
-        return False
-    # A few slices per thread, not one task per env: each task's call costs some atomic refcounts.
-    nslice = max(1, min(n // MIN_CHUNK, MAX_SLICES))
-    for k in prange(nslice):
-        step_rows(n * k // nslice, n * (k + 1) // nslice, False, actions, reset_mask, es, ep, so)
-    return True
-
-
-#: The same step with numba ``prange`` over slices of the batch (numba's threading layer, OpenMP by
-#: default). Bit-for-bit the serial results; the arguments of ``step_batch_serial``.
-step_batch_prange = njit(cache=True, parallel=True)(_step_batch_prange)
+#: The serial builds (the single env's; the vector env's for small batches).
+step_batch_serial = StepBuilds(threaded=False)
+#: The threaded builds: bit for bit the serial results.
+step_batch_prange = StepBuilds(threaded=True)
 
 
 class _Tuner:

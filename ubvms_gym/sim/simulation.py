@@ -114,7 +114,10 @@ class Simulation:
         self._fresh_fields = tuple(
             f for f in K.StepOutput._fields if config.task == "intervention" or f not in ("info_arm", "info_com")
         )
-        self._kernel = K.step_batch_parallel if parallel else K.step_batch_serial
+        #: The kernel build for this task and thrust model (compiled on its first call).
+        self.build = K.build_of(self._args[1])
+        self._parallel = parallel
+        self._kernel = self._default_kernel()
         self._entry: Any = None  # the serial build's compiled entry point for these arrays (``_call``)
         self._fast_actions: np.ndarray | None = None  # the actions array it was found for
 
@@ -143,9 +146,17 @@ class Simulation:
             self.arow = compile_manipulator(_NO_ARM)[3]
             self.arm = np.zeros((n, 1))
 
+    def _default_kernel(self) -> Any:
+        """The vector env's adaptive step (``parallel``), else the serial build's dispatcher."""
+        return K.step_batch_parallel if self._parallel else K.compiled_build(self.build)
+
     def __getstate__(self) -> dict[str, Any]:
-        # The compiled entry point is a process-local closure: a copy finds its own on its first step.
-        return {**self.__dict__, "_entry": None, "_fast_actions": None}
+        # The dispatcher and its compiled entry point are process-local: a copy finds its own.
+        return {**self.__dict__, "_kernel": None, "_entry": None, "_fast_actions": None}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._kernel = self._default_kernel()
 
     def _call(self, actions: np.ndarray, reset_mask: np.ndarray) -> bool:
         """The kernel's step of these actions; False if one was not finite (``status`` says which)."""
@@ -157,9 +168,10 @@ class Simulation:
         if actions is self._fast_actions and reset_mask is self._none:
             return self._entry(actions, reset_mask, *self._args)
         ok = self._kernel(actions, reset_mask, *self._args)
-        if self._kernel is K.step_batch_serial and reset_mask is self._none and exact_array(actions):
+        serial = K.compiled_build(self.build)
+        if self._kernel is serial and reset_mask is self._none and exact_array(actions):
             types = tuple(numba.typeof(a) for a in (actions, reset_mask, *self._args))
-            found = K.step_batch_serial.overloads.get(types)
+            found = serial.overloads.get(types)
             if found is not None:
                 self._entry, self._fast_actions = found.entry_point, actions
         return ok
