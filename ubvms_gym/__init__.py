@@ -4,8 +4,8 @@
 ``UBVMS-Intervention-v0`` (station keeping while the arm reaches) and
 one id per shipped scenario, ``UBVMS-Station-<scenario>-v0`` or ``UBVMS-Track-<scenario>-v0``
 (``SCENARIO_ENV_IDS``), each with a native vector env through
-``vector_entry_point``. Importing loads the compiled kernel from numba's cache (compiling it on
-the very first run after install).
+``vector_entry_point``. The first step of each task loads its compiled kernel from numba's cache, or
+compiles it once for this CPU, saying so on stderr (``python -m ubvms_gym.compile`` does it ahead).
 """
 
 from ubvms_gym import _compat

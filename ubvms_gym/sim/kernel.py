@@ -73,6 +73,7 @@ from __future__ import annotations
 import math
 import os
 import statistics
+import sys
 import time
 from collections.abc import Callable
 from typing import NamedTuple
@@ -80,6 +81,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import get_num_threads, literally, njit, prange
 from numba.core import config as numba_config
+from numba.core import event as numba_event
 from numba.np.ufunc import parallel as numba_parallel
 
 from ubvms_gym.sim.arm import (
@@ -859,7 +861,7 @@ def _arm_flippers_end(lane, kc, model, sqrt_alpha):
 def _arm_joints_stage(lane, slot, tk, dt, geo, zm):
     """The arm's joint part (``arm.arm_joint_terms``, with ``dM`` relative to the stowed arm's
     ``M_arm`` ``zm`` in its first slots) and the inverse of ``M0 + dM`` at the stage time
-    ``F_AT + tk + dt`` (s), into slot ``slot`` (a literal, 0-2; ``N_JT`` fields)."""
+    ``F_AT + tk + dt`` (s), into slot ``slot`` (a literal, 1 or 2; ``N_JT`` fields)."""
     literally(slot)
     L = LANES
     o = (F_AJT + slot * N_JT) * L
@@ -957,6 +959,13 @@ def _arm_next_substep(lane):
     for c in range(3):
         for e in range(LANES):
             lane[(F_AFT + c) * L + e] = lane[(F_AFT + 6 + c) * L + e]
+    _arm_joints_to_start(lane)
+
+
+@njit(cache=True)
+def _arm_joints_to_start(lane):
+    """The joint terms of slot 2 (a substep's end) become slot 0's (the next one's start)."""
+    L = LANES
     for c in range(N_JT):
         for e in range(LANES):
             lane[(F_AJT + c) * L + e] = lane[(F_AJT + 2 * N_JT + c) * L + e]
@@ -981,14 +990,19 @@ def _integrate_block_arm(lane, tab, m, kc, nsub, varying, model, sqrt_alpha, aro
     zm, sg, kd = (z[0], z[1], z[2], z[3], z[4], z[5]), stow_geometry(z), (a[A_KD1], a[A_KD2], a[A_KD3])
     kw = 1.0 / (6.0 * nsub)
     _arm_flippers_start(lane, tab, kc, model, sqrt_alpha)
-    _arm_joints_stage(lane, 0, 0.0, 0.0, geo, zm)
+    # Each literal argument value compiles these big functions once more (a cold start's largest
+    # part), and a run-time one stops LLVM vectorising their lane loops (3.6x slower steps,
+    # measured): so the step's start goes through slot 2 and a copy, and stages 1 and 2 (the same
+    # code) share one literal. Six compiles, not seven.
+    _arm_joints_stage(lane, 2, 0.0, 0.0, geo, zm)
+    _arm_joints_to_start(lane)
     for k in range(nsub):
         _arm_flippers_substep(lane, tab, kc, model, sqrt_alpha, k, st)
         _arm_joints_stage(lane, 1, k * h, 0.5 * h, geo, zm)
         _arm_joints_stage(lane, 2, k * h, h, geo, zm)
         _arm_stage(lane, tab, k, st, h, kw, kd, sg, 0)
         _arm_stage(lane, tab, k, st, h, kw, kd, sg, 1)
-        _arm_stage(lane, tab, k, st, h, kw, kd, sg, 2)
+        _arm_stage(lane, tab, k, st, h, kw, kd, sg, 1)  # stage 2: the same code as stage 1
         _arm_stage(lane, tab, k, st, h, kw, kd, sg, 3)
         _arm_next_substep(lane)
     _arm_flippers_end(lane, kc, model, sqrt_alpha)
@@ -1555,6 +1569,8 @@ def _prange(task: int, model: int, sqrt_alpha: int) -> Callable[..., bool]:
 
 
 _BUILDS: dict[tuple[Build, bool], Callable[..., bool]] = {}
+#: Each build's dispatcher -> its key, for the compile notice.
+_KEYS: dict[int, tuple[Build, bool]] = {}
 
 
 def compiled_build(build: Build, threaded: bool = False) -> Callable[..., bool]:
@@ -1562,7 +1578,43 @@ def compiled_build(build: Build, threaded: bool = False) -> Callable[..., bool]:
     key = (Build(*build), threaded)
     if key not in _BUILDS:
         _BUILDS[key] = (_prange if threaded else _serial)(*key[0])
+        _KEYS[id(_BUILDS[key])] = key
     return _BUILDS[key]
+
+
+TASK_NAMES = ("station", "track", "intervention")
+#: Seconds a build's first compile takes on the reference machine (2 cores, empty cache; the
+#: single-env rows of ``benchmarks/cold_start.py``, docs/performance.md): the notice's estimate.
+COMPILE_SECONDS = (8, 17, 22)
+
+
+class _CompileNotice(numba_event.Listener):
+    """Say on stderr, once per build and process, that numba compiles it now, and for how long.
+
+    numba fires ``numba:compile`` only on a cache miss, so a build loaded from the cache says nothing.
+    ``UBVMS_GYM_QUIET=1`` silences it.
+    """
+
+    def __init__(self) -> None:
+        self.said: set[tuple[Build, bool]] = set()
+
+    def on_start(self, event: numba_event.Event) -> None:
+        key = _KEYS.get(id(event.data["dispatcher"]))
+        if key is None or key in self.said or os.environ.get("UBVMS_GYM_QUIET", "") == "1":
+            return
+        self.said.add(key)
+        build, threaded = key
+        what = f"{TASK_NAMES[build.task]}, {('fal', 'flapping')[build.model]}{', threaded' if threaded else ''}"
+        sys.stderr.write(
+            f"ubvms_gym: compiling the simulation kernel for this CPU ({what}), once: ~{COMPILE_SECONDS[build.task]} s\n"
+        )
+        sys.stderr.flush()
+
+    def on_end(self, event: numba_event.Event) -> None:
+        pass
+
+
+numba_event.register("numba:compile", _CompileNotice())
 
 
 class StepBuilds:

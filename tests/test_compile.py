@@ -1,0 +1,82 @@
+"""The kernel compiles per build, says so once, and ``python -m ubvms_gym.compile`` fills the cache.
+
+Each test runs fresh interpreters on an empty ``NUMBA_CACHE_DIR``: what compiles, and what is said,
+is only visible from an empty cache (this process has long loaded every build).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+NOTICE = "ubvms_gym: compiling the simulation kernel for this CPU"
+
+# Steps a station env, then lists which of the kernel's task-specific functions numba compiled.
+_STATION_PROBE = """
+import json
+import gymnasium as gym
+import ubvms_gym
+from ubvms_gym.sim import kernel as K
+env = gym.make("UBVMS-Station-v0")
+env.reset(seed=0)
+env.step(env.action_space.sample())
+names = ["_integrate_block", "_integrate_block_arm", "load_arm_lanes", "observe_arm", "reference_lanes",
+         "reference_targets", "observe_look_ahead", "_reset_reference", "_reset_schedule"]
+print(json.dumps({n: len(getattr(K, n).signatures) for n in names}))
+"""
+
+
+def _run(args: list[str], cache: Path, **env: str) -> subprocess.CompletedProcess[str]:
+    environ = {k: v for k, v in os.environ.items() if k != "UBVMS_GYM_QUIET"}
+    return subprocess.run(
+        [sys.executable, *args],
+        capture_output=True,
+        text=True,
+        check=True,
+        cwd=ROOT,
+        env={**environ, "NUMBA_CACHE_DIR": str(cache), "PYTHONPATH": str(ROOT), **env},
+    )
+
+
+@pytest.mark.slow
+def test_a_station_env_compiles_its_own_build_only_and_says_so_once(tmp_path: Path) -> None:
+    first = _run(["-c", _STATION_PROBE], tmp_path)
+    compiled = json.loads(first.stdout.splitlines()[-1])
+    assert compiled["_integrate_block"] == 1
+    # Neither the arm nor the reference paths: their branches are pruned before typing.
+    others = {name: count for name, count in compiled.items() if name != "_integrate_block"}
+    assert others == dict.fromkeys(others, 0), others
+    notices = [line for line in first.stderr.splitlines() if line.startswith(NOTICE)]
+    assert notices == [f"{NOTICE} (station, fal), once: ~8 s"]
+    # The next process loads the build from the cache: nothing compiles, nothing is said.
+    second = _run(["-c", _STATION_PROBE], tmp_path)
+    assert json.loads(second.stdout.splitlines()[-1])["_integrate_block"] == 0
+    assert NOTICE not in second.stderr
+    quiet = _run(["-c", _STATION_PROBE], tmp_path / "other", UBVMS_GYM_QUIET="1")
+    assert NOTICE not in quiet.stderr
+
+
+@pytest.mark.slow
+def test_the_compile_command_fills_the_cache_the_envs_load(tmp_path: Path) -> None:
+    args = ["-m", "ubvms_gym.compile", "--tasks", "station", "--thrust-models", "fal", "--no-threaded"]
+    out = _run(args, tmp_path).stdout.splitlines()
+    assert out[0].startswith("compiling station, fal, serial ... ") and out[0].endswith(" s")
+    assert out[-1].startswith("done in ") and str(tmp_path) in out[-1]
+    # An env in a later process compiles nothing: the single env's float64 entry point is cached.
+    after = _run(["-c", _STATION_PROBE], tmp_path)
+    assert json.loads(after.stdout.splitlines()[-1])["_integrate_block"] == 0
+    assert NOTICE not in after.stderr
+
+
+def test_the_compile_command_refuses_an_unknown_task() -> None:
+    from ubvms_gym.compile import main
+
+    with pytest.raises(SystemExit) as exc:
+        main(["--tasks", "swimming"])
+    assert exc.value.code == 2
