@@ -20,10 +20,12 @@ from typing import Annotated, Any, Literal
 from pydantic import Discriminator, Field, Tag, model_validator
 from typing_extensions import Self
 
-from ubvms_gym.io import atomic_save, atomic_write
+from ubvms_gym.io import atomic_save, atomic_write, read_json, safe_name
 from ubvms_gym.validation import Integer, Model, Number, StrictBool, validated
 
 PRETRAINED = Path(__file__).resolve().parent / "pretrained"
+#: A card is a few kB (architecture, training record, scores); anything near this bound is not one.
+MAX_CARD_BYTES = 1_000_000
 CARD_METRICS = ("return", "iae", "rms_pos", "rms_psi", "chattering", "failure")
 #: A model named ``NAME__sK`` is training seed ``K`` of configuration ``NAME``.
 SEEDED_NAME = re.compile(r"^(?P<config>.+)__s(?P<seed>[0-9]+)$")
@@ -148,12 +150,7 @@ def residual_options(card: dict[str, Any]) -> dict[str, Any]:
 
 def read_card_file(path: Path) -> dict[str, Any]:
     """The card at ``path`` (JSON), checked against ``ModelCard``; errors name the file and key."""
-    try:
-        card = json.loads(Path(path).read_text(encoding="utf-8"))
-    except UnicodeDecodeError as exc:
-        raise ValueError(f"{path}: a model card must be UTF-8 JSON: {exc}") from None
-    except json.JSONDecodeError as exc:
-        raise ValueError(f"{path}: not valid JSON (line {exc.lineno}, column {exc.colno}): {exc.msg}") from None
+    card = read_json(path, "a model card", limit=MAX_CARD_BYTES)
     validated(ModelCard, card, str(path), what="a model card")
     return card
 
@@ -162,8 +159,10 @@ def ship(run_dir: Path, name: str, best: bool, dest: Path = PRETRAINED) -> Path:
     """Copy a run's final (or best-on-train-suite) model and card to ``dest/NAME.{pt,json,zip}``.
 
     The weights ``.pt`` (what ``load_policy`` reads), the card and the SB3 zip (for SB3's own
-    tools) are all required, as ``train.py`` writes them. Returns the ``.pt``.
+    tools) are all required, as ``train.py`` writes them. Returns the ``.pt``. ``name`` must be a
+    safe file name (``ubvms_gym.io.safe_name``): the files stay in ``dest``.
     """
+    safe_name(name, "NAME")
     src = run_dir / "best" / "best_model" if best else run_dir / "model"
     if not all(src.with_suffix(s).exists() for s in (".zip", ".json", ".pt")):
         raise ValueError(f"{run_dir}: no {src.name}.zip with its card {src.name}.json and weights {src.name}.pt")
@@ -280,7 +279,7 @@ def write_cards(results_dirs: Path | list[Path], dest: Path = PRETRAINED) -> lis
     missing = [str(d) for d in dirs if not (d / "results.json").is_file()]
     if missing:
         raise ValueError(f"no results.json in {missing}: run leaderboard.py for that track first")
-    sets = [json.loads((d / "results.json").read_text()) for d in dirs]
+    sets = [read_json(d / "results.json", "a leaderboard's results.json") for d in dirs]
     out = []
     for path in sorted(dest.glob("*.json")):
         card = read_card_file(path)
@@ -318,15 +317,12 @@ def main(argv: list[str] | None = None) -> int:
         "results_track results_intervention)",
     )
     args = p.parse_args(argv)
-    if args.cmd == "ship":
-        print(ship(args.run_dir, args.name, args.best))
-    else:
-        try:
-            written = write_cards(args.results)
-        except ValueError as exc:
-            p.error(str(exc))
-        for path in written:
-            print(path)
+    try:
+        written = [ship(args.run_dir, args.name, args.best)] if args.cmd == "ship" else write_cards(args.results)
+    except ValueError as exc:
+        p.error(str(exc))
+    for path in written:
+        print(path)
     return 0
 
 

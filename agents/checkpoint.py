@@ -27,7 +27,7 @@ from typing import Annotated, Any
 import numpy as np
 from pydantic import Field
 
-from ubvms_gym.io import KILL_AFTER_ENV, _umask, kill_point
+from ubvms_gym.io import KILL_AFTER_ENV, _umask, kill_point, read_json
 from ubvms_gym.validation import Integer, Model, Number, validated
 
 LINK = "checkpoints"
@@ -154,8 +154,8 @@ def read_checkpoint(run_dir: Path, needs: tuple[str, ...] = ()) -> tuple[Path, P
     folder = link.resolve()
     where = f"{run_dir}: checkpoint {folder.name}"
     try:
-        raw = json.loads((folder / "progress.json").read_text(encoding="utf-8"))
-    except (OSError, ValueError) as exc:
+        raw = read_json(folder / "progress.json", "a checkpoint's progress.json")
+    except ValueError as exc:
         raise ValueError(f"{where}: no readable progress.json ({exc})") from None
     progress = validated(Progress, raw, f"{where}/progress.json")
     missing = [p for p in ("policy.pt", *needs) if p not in progress.parts or not (folder / p).exists()]
@@ -164,7 +164,7 @@ def read_checkpoint(run_dir: Path, needs: tuple[str, ...] = ()) -> tuple[Path, P
     steps = {"progress.json": progress.num_timesteps, **progress.parts}
     readers: dict[str, Any] = {
         "policy.pt": lambda p: torch.load(p, map_location="cpu", weights_only=True)["num_timesteps"],
-        "vecnormalize.json": lambda p: json.loads(p.read_text())["num_timesteps"],
+        "vecnormalize.json": lambda p: read_json(p, "a checkpoint's vecnormalize.json")["num_timesteps"],
         "replay_buffer.npz": _npz_steps,
     }
     for part in progress.parts:
@@ -189,7 +189,7 @@ def restore(folder: Path, model: Any, venv: Any, progress: Progress) -> None:
     model.num_timesteps = progress.num_timesteps
     model._n_updates = progress.updates
     if "vecnormalize.json" in progress.parts:
-        _restore_norm(json.loads((folder / "vecnormalize.json").read_text()), venv, folder)
+        _restore_norm(read_json(folder / "vecnormalize.json", "a checkpoint's vecnormalize.json"), venv, folder)
     if "replay_buffer.npz" in progress.parts:
         _restore_buffer(folder / "replay_buffer.npz", model.replay_buffer)
 

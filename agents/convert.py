@@ -15,18 +15,28 @@ from pathlib import Path
 
 from agents.cards import read_card_file
 from agents.weights import activation_name, check_weights, read_weights, save_weights
-from ubvms_gym.io import atomic_write
+from ubvms_gym.io import atomic_write, cut
 
 _ARCH_KEYS = ("net_arch", "log_std_init", "n_critics")
 
 
 def convert(zip_path: Path) -> Path:
-    """Write ``NAME.pt`` beside ``zip_path`` and the architecture into ``NAME.json``; returns the .pt."""
+    """Write ``NAME.pt`` beside ``zip_path`` and the architecture into ``NAME.json``; returns the .pt.
+
+    A missing or unreadable zip or card raises ValueError naming the file.
+    """
     from stable_baselines3 import PPO, SAC
 
+    if zip_path.suffix != ".zip" or not zip_path.is_file():
+        raise ValueError(f"{zip_path}: no such SB3 zip (a NAME.zip file beside its card NAME.json)")
     card_path = zip_path.with_suffix(".json")
     card = read_card_file(card_path)
-    model = {"ppo": PPO, "sac": SAC}[card["algo"]].load(str(zip_path), device="cpu")
+    try:
+        model = {"ppo": PPO, "sac": SAC}[card["algo"]].load(str(zip_path), device="cpu")
+    except Exception as exc:  # zipfile, pickle, torch and SB3 each raise their own kinds: all mean unreadable
+        raise ValueError(
+            f"{zip_path}: not a readable SB3 {card['algo']} zip: {type(exc).__name__}: {cut(str(exc), 300)}"
+        ) from None
     kw = model.policy_kwargs
     arch = {k: kw[k] for k in _ARCH_KEYS if k in kw}
     if "activation_fn" in kw:
@@ -43,7 +53,10 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("zips", nargs="+", type=Path, help="SB3 zips with their NAME.json cards (trusted)")
     for path in p.parse_args(argv).zips:
-        print(convert(path))
+        try:
+            print(convert(path))
+        except ValueError as exc:
+            p.error(str(exc))
     return 0
 
 

@@ -31,8 +31,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated, Any, Literal, NoReturn
 
-import yaml
-
 from agents import training
 from agents.training import HYPERPARAMS, META_KEYS, SET_BY_TRAIN
 
@@ -101,8 +99,14 @@ def parse_args(argv: list[str] | None = None) -> SweepArgs:
     """``SweepArgs`` from the command line (tyro); out-of-range numbers exit 2 naming the flag."""
     import tyro
 
+    from ubvms_gym.io import safe_name
+
     argv = training._residual_flag_alone(list(sys.argv[1:] if argv is None else argv))
     args = tyro.cli(SweepArgs, args=argv, prog=PROG, description=__doc__)
+    try:
+        safe_name(args.study, "--study")  # it names the folder <out>/<study>: it must stay in --out
+    except ValueError as exc:
+        _error(str(exc))
     positive = {"trials": 1, "timesteps": 1, "n_envs": 1, "eval_freq": 1, "heartbeat_interval": 1, "threads": 1}
     for name, low in positive.items():
         value = getattr(args, name)
@@ -190,11 +194,12 @@ def valid_names(algo: str, env_id: str) -> list[str]:
 
 def load_space(path: Path, algo: str, env_id: str) -> dict[str, dict[str, Any]]:
     """The search space in ``path`` as plain mappings; unknown names and empty ranges are errors naming them."""
-    from ubvms_gym.validation import read_yaml, validated
+    from ubvms_gym.io import read_yaml, short
+    from ubvms_gym.validation import validated
 
     data = read_yaml(path)
     if not isinstance(data, dict) or not data:
-        raise ValueError(f"{path}: must be a mapping of hyperparameter names to ranges, got {data!r}")
+        raise ValueError(f"{path}: must be a mapping of hyperparameter names to ranges, got {short(data)}")
     valid = valid_names(algo, env_id)
     unknown = sorted(set(map(str, data)) - set(valid))
     if unknown:
@@ -411,10 +416,10 @@ def run_trial(trial: Any, args: SweepArgs, entry: dict[str, Any], folder: Path, 
 
 
 def _write_entry(path: Path, env_id: str, entry: dict[str, Any], what: str) -> None:
-    from ubvms_gym.io import atomic_write
+    from ubvms_gym.io import atomic_write, dump_yaml
 
     text = f"# {what}, written by agents.sweep: `python train.py --hyperparams {path.name}` reads it as it is.\n"
-    atomic_write(path, text + yaml.safe_dump({env_id: entry}, sort_keys=False))
+    atomic_write(path, text + dump_yaml({env_id: entry}))
 
 
 # ----------------------------------------------------------------------------------------------
@@ -617,7 +622,7 @@ def write_results(study: Any, folder: Path, env_id: str, importance: bool) -> No
 
     ``importance``: draw the parameter importance too (a search; the seeds study has one parameter).
     """
-    from ubvms_gym.io import atomic_write
+    from ubvms_gym.io import atomic_write, read_json
 
     rows = trial_rows(study, folder)
     buf = io.StringIO()
@@ -642,7 +647,7 @@ def write_results(study: Any, folder: Path, env_id: str, importance: bool) -> No
                      f"Best trial {best.number} of study {study.study_name} (mean return {best.value:.4f}{shorter})")  # fmt: skip
         expert = Path(best.user_attrs.get("run_dir", "")) / "eval" / "expert.json"
         if expert.is_file():  # a residual: the score to beat, on the same evaluation episodes
-            lines.append(f"The expert alone scores {json.loads(expert.read_text())['mean_return']:.4f} on them.")
+            lines.append(f"The expert alone scores {read_json(expert)['mean_return']:.4f} on them.")
     lines += ["", *_plots(study, folder, importance), ""]
     if rows:
         lines.append("| " + " | ".join(rows[0]) + " |")

@@ -19,7 +19,6 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import numpy as np
-import yaml
 
 from agents.cards import ACTIVATIONS, heading_compose_error
 
@@ -159,17 +158,12 @@ def _entry_models() -> tuple[type, type, type]:
 
 def load_hyperparams(path: Path, env_id: str) -> dict[str, Any]:
     """The YAML entry for ``env_id``; errors name the file, the key and the reason."""
-    try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except UnicodeDecodeError as exc:
-        raise ValueError(f"{path}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
-    except RecursionError:
-        raise ValueError(f"{path}: not valid YAML: nested too deeply") from None
-    except yaml.YAMLError as exc:
-        raise ValueError(f"{path}: not valid YAML: {exc}") from exc
+    from ubvms_gym.io import read_yaml, short
+
+    data = read_yaml(path)
     if not isinstance(data, dict) or env_id not in data:
         raise ValueError(
-            f"{path}: no entry for env id {env_id!r}; has {sorted(data, key=str) if isinstance(data, dict) else data!r}"
+            f"{path}: no entry for env id {env_id!r}; has {short(sorted(data, key=str) if isinstance(data, dict) else data)}"
         )
     return check_entry(data[env_id], env_id, f"{path}: {env_id}")
 
@@ -566,7 +560,9 @@ def _compose(path: Path, env_id: str, env_kwargs: dict[str, Any], residual_on: s
 def _resumed(args: Args) -> tuple[Path, dict[str, Any], Args]:
     """The run folder, saved config and saved arguments that ``--resume`` continues."""
     run_dir = args.resume
-    cfg = yaml.safe_load((run_dir / "config.yaml").read_text(encoding="utf-8"))
+    from ubvms_gym.io import read_yaml
+
+    cfg = read_yaml(run_dir / "config.yaml")
     saved = cfg["args"]
     if cfg.get("residual"):  # a run begun before issue 15 composed by clipping, and goes on so
         # (residual_on: absent means "action", the ResidualVecEnv default.)
@@ -593,7 +589,7 @@ def _new_run_dir(args: Args, cfg: dict[str, Any], name: str | None = None) -> Pa
     """
     import tempfile
 
-    from ubvms_gym.io import _umask
+    from ubvms_gym.io import _umask, dump_yaml
 
     if name is None:
         name = f"{args.algo}{'_residual-' + args.residual if args.residual else ''}__s{args.seed}__{time.strftime('%Y%m%d-%H%M%S')}"
@@ -601,7 +597,7 @@ def _new_run_dir(args: Args, cfg: dict[str, Any], name: str | None = None) -> Pa
     tmp = Path(tempfile.mkdtemp(dir=args.out, prefix=f".{name}."))
     os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp makes the folder private; give it the usual mode
     (tmp / "command.txt").write_text(cfg["command"] + "\n")
-    (tmp / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
+    (tmp / "config.yaml").write_text(dump_yaml(cfg))
     for k in range(1, 1000):
         run_dir = args.out / (name if k == 1 else f"{name}-{k}")
         try:
@@ -664,6 +660,7 @@ def _eval_callback(
 def _write_final(run_dir: Path, args: Args, cfg: dict[str, Any], model: Any, venv: Any, wall: float) -> None:
     """``model.pt`` + ``model.json`` (and ``model.zip``), and the best model's card if there is one."""
     from agents.weights import save_weights
+    from ubvms_gym.io import read_json
 
     save_weights(model.policy, run_dir / "model.pt")
     _atomic(run_dir / "model.zip", lambda tmp: model.save(tmp))
@@ -672,7 +669,7 @@ def _write_final(run_dir: Path, args: Args, cfg: dict[str, Any], model: Any, ven
     best = run_dir / "best" / "best_state.json"
     if best.exists():
         # The best model on the train-suite evaluation, with the normalisation it was evaluated with.
-        state = json.loads(best.read_text())
+        state = read_json(best, "the best model's best_state.json")
         best_card = {
             **card,
             **state,

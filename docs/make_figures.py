@@ -116,6 +116,20 @@ def draw_frame(out: Path, policy_name: str, seed: int, video: str | None) -> Non
     env.close()
 
 
+def check_args(args: argparse.Namespace) -> None:
+    """ValueError naming the flag if ``--policy``, ``--seed`` or ``--scenario`` is not one this script runs."""
+    import baselines
+    from ubvms_gym.sim import scenarios
+
+    policies = ["pd", *baselines.available()]
+    if args.policy not in policies:
+        raise ValueError(f"--policy {args.policy!r}: unknown; valid: {policies}")
+    if args.seed < 0:
+        raise ValueError(f"--seed must be an integer >= 0, got {args.seed}")
+    if args.scenario is not None and scenarios.canonical(args.scenario) not in scenarios.available():
+        raise ValueError(f"--scenario {args.scenario!r}: unknown; valid: {scenarios.available()}")
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--policy", default="dobc_antsmc", help="baselines.make name, or 'pd'")
@@ -124,6 +138,10 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--video", default=None, help="also record the frame's episode to this path")
     parser.add_argument("--out", type=Path, default=DOCS / "figures", help="output folder (default docs/figures)")
     args = parser.parse_args(argv)
+    try:
+        check_args(args)
+    except ValueError as exc:
+        parser.error(str(exc))
     try:
         check_result_folder(args.out, OUTPUTS)
     except ValueError as exc:

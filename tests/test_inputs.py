@@ -83,7 +83,7 @@ def test_numpy_numbers_are_gains() -> None:
 _BAD_FILES = [
     (b"- {channel: kinematic, type: constant, axis: x, magnitude: 1}\n# caf\xe9\n", r"not UTF-8 text: byte 0xe9"),
     (b"[" * 50_000 + b"]" * 50_000, r"not valid YAML: nested too deeply to parse"),
-    (b"x:\n" + b"".join(b"  " * i + b"- \n" for i in range(1, 3000)), r"not valid YAML: nested too deeply"),
+    (b"x:\n" + b"".join(b"  " * i + b"- \n" for i in range(1, 200)), r"not valid YAML: nested too deeply"),
 ]
 _BAD_FILE_IDS = ["latin-1", "nested-flow", "nested-block"]
 

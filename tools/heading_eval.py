@@ -16,7 +16,6 @@ axis of the target heading, where ``|d_hat| > 0.3`` m/s.
 from __future__ import annotations
 
 import argparse
-import json
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -25,9 +24,11 @@ import numpy as np
 
 import agents
 import baselines
+from agents.cards import read_card_file
 from agents.residual import ResidualPolicy
 from ubvms_gym.eval.rollout import run
 from ubvms_gym.eval.trajectory import Trajectory
+from ubvms_gym.io import read_json, read_yaml
 from ubvms_gym.sim import scenarios
 
 ENV_KWARGS = {"action_mode": "wrench"}
@@ -103,17 +104,16 @@ def compare(make: Callable[[Any], Any], expert: str, seeds: list[int]) -> list[s
 
 def run_episodes(run_dir: Path, model: str) -> list[str]:
     """The run's own evaluation episodes (train.py's eval env, 2 per train scenario in suite order) re-scored."""
-    import yaml
     from stable_baselines3.common.evaluation import evaluate_policy
 
     from agents import training
 
-    cfg = yaml.safe_load((run_dir / "config.yaml").read_text())
-    card = json.loads((run_dir / model).with_suffix(".json").read_text())
+    cfg = read_yaml(run_dir / "config.yaml")
+    card = read_card_file((run_dir / model).with_suffix(".json"))
     env = training.make_vec_env(cfg["entry"]["env_kwargs"], cfg["residual"], 1, card["seed"] + 10_000, None, fixed=True)
     policy = agents.load_policy(run_dir / model)
     returns, _ = evaluate_policy(policy.model, env, n_eval_episodes=2 * env.num_envs, return_episode_rewards=True)
-    expert = json.loads((run_dir / "eval" / "expert.json").read_text())["returns"]
+    expert = read_json(run_dir / "eval" / "expert.json")["returns"]
     lines = ["the run's evaluation episodes: model, expert alone"]
     for name, a, b in zip(scenarios.suite("train") * 2, returns, expert, strict=True):
         lines.append(f"  {name:20s} {a:8.3f} {b:8.3f}")
@@ -142,7 +142,7 @@ def main(argv: list[str] | None = None) -> int:
 
         print("\n".join(compare(make, "dobc_mpc", seeds)))
         return 0
-    card = json.loads((args.run_dir / args.model).with_suffix(".json").read_text())
+    card = read_card_file((args.run_dir / args.model).with_suffix(".json"))
     if card.get("residual_on") != "heading":
         p.error(f"{args.run_dir / args.model}: not a heading residual (its card has no residual_on 'heading')")
     suite = card.get("train_suite", "train")

@@ -1,4 +1,5 @@
-"""Atomic writes of one file (a temporary file, then ``os.replace``) and of a whole result set.
+"""Atomic writes of one file (a temporary file, then ``os.replace``) and of a whole result set;
+bounded reads of the YAML and JSON files the project reads; the guard of names that become paths.
 
 A reader (or a crash) never sees a half-written result file. ``result_set`` builds a folder of
 results in a staging folder beside it and swaps it in with one rename, so the visible folder is
@@ -12,6 +13,8 @@ import fnmatch
 import json
 import math
 import os
+import re
+import reprlib
 import shutil
 import signal
 import sys
@@ -20,6 +23,24 @@ from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
+
+import yaml
+from yaml.composer import Composer, ComposerError
+from yaml.constructor import ConstructorError, SafeConstructor
+from yaml.events import AliasEvent, CollectionStartEvent
+from yaml.nodes import CollectionNode, MappingNode, Node
+from yaml.resolver import Resolver
+
+try:  # libyaml parses; the composition (where the bounds are checked) is PyYAML's Python code
+    from yaml.cyaml import CParser as _Parser
+
+    _PARSERS: tuple[type, ...] = (_Parser,)
+except ImportError:  # PyYAML without libyaml
+    from yaml.parser import Parser
+    from yaml.reader import Reader
+    from yaml.scanner import Scanner
+
+    _PARSERS = (Reader, Scanner, Parser)
 
 #: Test hook: a process with this variable set to a point's name (a file name, ``SWAP``, or a
 #: checkpoint's ``"<part>:<n>"``) kills itself with SIGKILL right there (``kill_point``), to test
@@ -194,3 +215,221 @@ def result_set(out: str | Path, owned: Sequence[str]) -> Iterator[Path]:
         kill_point(SWAP)
     finally:
         shutil.rmtree(stage, ignore_errors=True)
+
+
+# ----------------------------------------------------------------------------------------------
+# Reading YAML and JSON, and the values shown in messages
+
+#: Bounds of a file the project reads (configuration YAML; cards, checkpoint records and result
+#: sets in JSON) and of its nesting (lists and mappings in one another); each error states its bound.
+MAX_YAML_BYTES = 1_000_000
+MAX_JSON_BYTES = 64_000_000
+MAX_NESTING = 64
+#: Longest value an error message shows; a longer one is cut, saying so.
+MAX_SHOWN = 200
+
+_REPR = reprlib.Repr()
+_REPR.maxlevel, _REPR.maxstring, _REPR.maxother, _REPR.maxlong = 3, 60, 60, 40
+_REPR.maxlist = _REPR.maxtuple = _REPR.maxdict = _REPR.maxset = _REPR.maxfrozenset = 8
+
+
+def cut(text: str, limit: int) -> str:
+    """``text`` if at most ``limit`` characters, else its first ``limit`` and a note saying so."""
+    return text if len(text) <= limit else f"{text[:limit]}... (cut at {limit} characters)"
+
+
+def short(value: Any, limit: int = MAX_SHOWN) -> str:
+    """``repr(value)`` for a message, at most ``limit`` characters: long strings and lists elided by
+    ``reprlib`` (``[1, 2, ...]``), a still longer text ``cut``."""
+    return cut(_REPR.repr(value), limit)
+
+
+def _too_deep(data: Any, limit: int) -> bool:
+    """Whether ``data`` nests lists and mappings more than ``limit`` deep (iterative: any depth)."""
+    stack = [(data, 0)]
+    while stack:
+        item, depth = stack.pop()
+        if isinstance(item, (dict, list)):
+            if depth >= limit:
+                return True
+            stack.extend((v, depth + 1) for v in (item.values() if isinstance(item, dict) else item))
+    return False
+
+
+#: The most nodes (scalars, lists, mappings) a YAML document may stand for once its aliases are
+#: expanded: 400 bytes of nested aliases (a "billion laughs") stand for millions.
+MAX_EXPANDED_NODES = 100_000
+
+
+def _expanded(node: Node, depth: int, memo: dict[int, tuple[int, int]]) -> tuple[int, int]:
+    """``(nodes, levels)`` that ``node``, at ``depth`` levels in, stands for with its aliases
+    expanded (a shared node counted wherever it is used, measured once); ComposerError if that
+    nests more than ``MAX_NESTING`` levels."""
+    if not isinstance(node, CollectionNode):
+        return 1, 0
+    if id(node) not in memo:
+        if depth >= MAX_NESTING:
+            raise ComposerError(None, None, f"aliases nest it more than {MAX_NESTING} levels deep", node.start_mark)
+        children = [n for pair in node.value for n in pair] if isinstance(node, MappingNode) else node.value
+        parts = [_expanded(child, depth + 1, memo) for child in children]
+        memo[id(node)] = (1 + sum(n for n, _ in parts), 1 + max((h for _, h in parts), default=0))
+    if depth + memo[id(node)][1] > MAX_NESTING:
+        raise ComposerError(None, None, f"aliases nest it more than {MAX_NESTING} levels deep", node.start_mark)
+    return memo[id(node)]
+
+
+class SafeYAMLLoader(Composer, *_PARSERS, SafeConstructor, Resolver):  # type: ignore[misc]
+    """PyYAML's safe loader (libyaml's parser when present) that also refuses duplicate keys (YAML
+    forbids them; PyYAML keeps the last), lists and mappings nested more than ``MAX_NESTING`` deep
+    (PyYAML's composer recurses, libyaml's crashes the process), and aliases (``*a``) that expand
+    the document to more than ``MAX_EXPANDED_NODES`` nodes or ``MAX_NESTING`` levels."""
+
+    def __init__(self, stream: str | bytes) -> None:
+        _PARSERS[0].__init__(self, stream)
+        for base in _PARSERS[1:]:
+            base.__init__(self)
+        Composer.__init__(self)
+        SafeConstructor.__init__(self)
+        Resolver.__init__(self)
+        self._depth = 0
+        self._aliases = 0
+
+    def compose_document(self) -> Any:
+        node = super().compose_document()
+        if self._aliases and node is not None:
+            size = _expanded(node, 0, {})[0]
+            if size > MAX_EXPANDED_NODES:
+                raise ComposerError(
+                    None, None, f"aliases expand it to {size} nodes, more than {MAX_EXPANDED_NODES}", node.start_mark
+                )
+        return node
+
+    def compose_node(self, parent: Any, index: Any) -> Any:
+        event = self.peek_event()
+        self._aliases += isinstance(event, AliasEvent)
+        if not isinstance(event, CollectionStartEvent):
+            return super().compose_node(parent, index)
+        if self._depth >= MAX_NESTING:
+            raise ComposerError(
+                None, None, f"nested too deeply to parse (more than {MAX_NESTING} levels)", event.start_mark
+            )
+        self._depth += 1
+        try:
+            return super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
+
+    def construct_mapping(self, node: Any, deep: bool = False) -> Any:
+        if isinstance(node, MappingNode):
+            first: dict[Any, int] = {}
+            for key_node, _ in node.value:
+                if key_node.tag == "tag:yaml.org,2002:merge":
+                    continue  # ``<<: *base``: its keys are the base's, which the mapping's own override
+                key = self.construct_object(key_node, deep=True)
+                try:
+                    again = key in first
+                except TypeError:
+                    continue  # an unhashable key: SafeConstructor names it
+                if again:
+                    raise ConstructorError(
+                        None, None, f"duplicate key {short(key)} (first on line {first[key]})", key_node.start_mark
+                    )
+                first[key] = key_node.start_mark.line + 1
+        return super().construct_mapping(node, deep=deep)
+
+
+def _read_bytes(path: Path, limit: int, what: str) -> bytes:
+    try:
+        with open(path, "rb") as f:
+            raw = f.read(limit + 1)
+    except OSError as exc:
+        raise ValueError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    if len(raw) > limit:
+        raise ValueError(f"{path}: larger than {limit} bytes, the bound of {what}")
+    return raw
+
+
+def _yaml_error(exc: yaml.YAMLError) -> str:
+    """PyYAML's error as one line, at most about 500 characters (a tag or a key can be long)."""
+    mark = getattr(exc, "problem_mark", None) or getattr(exc, "context_mark", None)
+    problem = getattr(exc, "problem", None)
+    if mark is None or problem is None:
+        return cut(str(exc), 500)
+    context = getattr(exc, "context", None)
+    return (
+        f"{cut(f'{context}: {problem}' if context else problem, 500)} (line {mark.line + 1}, column {mark.column + 1})"
+    )
+
+
+def read_yaml(path: str | Path) -> Any:
+    """The YAML document in ``path`` (UTF-8), parsed by ``SafeYAMLLoader``; ValueError naming the
+    file, the line and the bound if it cannot be read, is larger than ``MAX_YAML_BYTES``, is not
+    UTF-8 text or not valid YAML, has a duplicate key, or nests more than ``MAX_NESTING`` levels or
+    stands for more than ``MAX_EXPANDED_NODES`` nodes once its aliases are expanded."""
+    path = Path(path)
+    raw = _read_bytes(path, MAX_YAML_BYTES, "a YAML file")
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"{path}: not UTF-8 text: byte {exc.object[exc.start]:#04x} at offset {exc.start}") from None
+    try:
+        return yaml.load(text, Loader=SafeYAMLLoader)
+    except yaml.YAMLError as exc:
+        raise ValueError(f"{path}: not valid YAML: {_yaml_error(exc)}") from None
+    except RecursionError:  # unreachable within MAX_NESTING; kept for a lowered recursion limit
+        raise ValueError(f"{path}: not valid YAML: nested too deeply to parse") from None
+
+
+class _PlainDumper(yaml.SafeDumper):
+    """PyYAML's safe dumper without anchors: each value is written where it is used."""
+
+    def ignore_aliases(self, data: Any) -> bool:
+        return True
+
+
+def dump_yaml(data: Any) -> str:
+    """``data`` as YAML, a value used twice written twice (PyYAML's safe dumper writes an anchor and
+    an alias for a shared dict or list), so a reader of the file sees each value where it is used."""
+    return yaml.dump(data, Dumper=_PlainDumper, sort_keys=False)
+
+
+def read_json(path: str | Path, what: str = "a JSON file", limit: int = MAX_JSON_BYTES) -> Any:
+    """The JSON document in ``path``; ValueError naming the file (and the bound) if it cannot be read,
+    is larger than ``limit`` bytes, is not UTF-8 JSON, or nests more than ``MAX_NESTING`` levels.
+
+    ``what`` names the document in the messages (``"a model card"``).
+    """
+    path = Path(path)
+    raw = _read_bytes(path, limit, what)
+    try:
+        data = json.loads(raw.decode("utf-8"))
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"{path}: {what} must be UTF-8 JSON: {exc}") from None
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{path}: not valid JSON (line {exc.lineno}, column {exc.colno}): {exc.msg}") from None
+    except RecursionError:
+        data = None
+    else:
+        if not _too_deep(data, MAX_NESTING):
+            return data
+    raise ValueError(f"{path}: not valid JSON: nested too deeply (more than {MAX_NESTING} levels)")
+
+
+# ----------------------------------------------------------------------------------------------
+# Names that become paths
+
+#: A name that becomes a file or folder name (a sweep study, a shipped agent): letters, digits,
+#: ``_``, ``-`` and ``.``, starting with a letter or digit, at most 100 characters.
+SAFE_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,99}")
+
+
+def safe_name(name: str, what: str) -> str:
+    """``name`` if it is safe as one file or folder name (``SAFE_NAME``, no ``..``); else ValueError
+    naming ``what`` (a flag or argument) and the name. Refuses separators, absolute paths, ``.``,
+    ``..`` and hidden names, so the path stays in the folder the caller joins it to."""
+    if not isinstance(name, str) or not SAFE_NAME.fullmatch(name) or ".." in name:
+        raise ValueError(
+            f"{what} {short(name)}: not a safe name; use 1 to 100 letters, digits, '_', '-' or '.', "
+            "starting with a letter or digit, without '..' (it names a file or folder)"
+        )
+    return name

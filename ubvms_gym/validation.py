@@ -15,13 +15,14 @@ import types
 import typing
 from collections.abc import Callable
 from functools import cache
-from pathlib import Path
 from typing import Annotated, Any, ClassVar
 
 import numpy as np
-import yaml
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, Strict, TypeAdapter, ValidationError
 from pydantic.fields import FieldInfo
+
+from ubvms_gym.io import cut, short
+from ubvms_gym.io import read_yaml as read_yaml  # re-exported: its home before the io module had it
 
 #: Config of every model: unknown keys rejected, instances immutable (so they compare and hash).
 CONFIG = ConfigDict(extra="forbid", frozen=True)
@@ -199,16 +200,16 @@ def _reason(err: dict[str, Any], info: FieldInfo | None) -> str:
     """``must be ...`` for one of pydantic's own error types."""
     kind, ctx, value = err["type"], err.get("ctx") or {}, err["input"]
     if info is not None and info.description:
-        return f"must be {info.description}, got {value!r}"
+        return f"must be {info.description}, got {short(value)}"
     for prefix, noun in _KIND.items():
         if kind.startswith(prefix):
-            return f"must be {noun}, got {value!r}"
+            return f"must be {noun}, got {short(value)}"
     bounds = {"greater_than": ">", "greater_than_equal": ">=", "less_than": "<", "less_than_equal": "<="}
     if kind in bounds:
-        return f"must be {bounds[kind]} {next(iter(ctx.values())):g}, got {value!r}"
+        return f"must be {bounds[kind]} {next(iter(ctx.values())):g}, got {short(value)}"
     if kind == "finite_number":
-        return f"must be finite, got {value!r}"
-    return f"{err['msg'][0].lower()}{err['msg'][1:]}, got {value!r}"
+        return f"must be finite, got {short(value)}"
+    return f"{err['msg'][0].lower()}{err['msg'][1:]}, got {short(value)}"
 
 
 def _choices(expected: str) -> str:
@@ -221,11 +222,19 @@ def _join(path: str, text: str) -> str:
     return f"{path} {text}" if path else text.removeprefix("is ").removeprefix("has ")
 
 
+#: Errors one message words (the rest are counted) and the longest message (cut beyond, saying so):
+#: a large input with an error in every item would otherwise give a message as large.
+MAX_ERRORS = 20
+MAX_MESSAGE = 2000
+
+
 def describe(exc: ValidationError, root: Any, what: str = "the input") -> str:
-    """One message for all of ``exc``'s errors (``"; "``-separated), validating against ``root``."""
+    """One message for ``exc``'s errors (``"; "``-separated, the first ``MAX_ERRORS``, at most
+    ``MAX_MESSAGE`` characters), validating against ``root``."""
     messages: list[str] = []
     unknown: dict[tuple, tuple[tuple, list[str]]] = {}
-    for err in exc.errors(include_url=False):
+    errors = exc.errors(include_url=False)
+    for err in errors[:MAX_ERRORS]:
         w = _walk(root, tuple(err["loc"]))
         path, kind = _path(tuple(err["loc"]), root), err["type"]
         parent, key = _path(tuple(err["loc"])[:-1], root), (w.loc[-1] if w.loc else None)
@@ -249,7 +258,7 @@ def describe(exc: ValidationError, root: Any, what: str = "the input") -> str:
             else:
                 text = _join(parent, f"is missing required key {key!r}")
         elif kind == "literal_error":
-            text = _join(parent, f"has unknown {key} {err['input']!r}; valid: ")
+            text = _join(parent, f"has unknown {key} {short(err['input'])}; valid: ")
             text += _choices(err["ctx"]["expected"])
         elif kind == "union_tag_invalid":
             name = err["ctx"]["discriminator"].strip("'")
@@ -271,7 +280,10 @@ def describe(exc: ValidationError, root: Any, what: str = "the input") -> str:
         msg = template.format(keys=sorted(names), names=", ".join(map(repr, sorted(names))), valid=sorted(fields))
         # With a key_label (plant parameters, reward weights) the template names the thing: no path.
         messages.insert(0, msg if getattr(owner, "key_label", None) else _join(_path(raw, root), msg))
-    return "; ".join(dict.fromkeys(messages))
+    text = "; ".join(dict.fromkeys(messages))
+    if len(errors) > MAX_ERRORS:
+        text += f"; and {len(errors) - MAX_ERRORS} more errors (the first {MAX_ERRORS} shown)"
+    return cut(text, MAX_MESSAGE)
 
 
 @cache
@@ -298,19 +310,3 @@ def reject_unknown(valid: Callable[[], list[str]] | list[str], given: Any, templ
     names = sorted(set(given) - set(valid), key=str)
     if names:
         raise ValueError(template.format(keys=names, names=", ".join(map(repr, names)), valid=valid))
-
-
-def read_yaml(path: str | Path) -> Any:
-    """The YAML document in ``path`` (UTF-8), parsed safely; ValueError naming the file if it is not
-    UTF-8 text, not valid YAML, or nested too deeply to parse (more than Python's recursion limit)."""
-    path = Path(path)
-    try:
-        text = path.read_bytes().decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise ValueError(f"{path}: not UTF-8 text: byte {exc.object[exc.start]:#04x} at offset {exc.start}") from None
-    try:
-        return yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise ValueError(f"{path}: not valid YAML: {exc}") from exc
-    except RecursionError:
-        raise ValueError(f"{path}: not valid YAML: nested too deeply to parse") from None

@@ -11,9 +11,9 @@ Each id has the vector entry point too, and its ``max_episode_steps`` is the sce
 
 from __future__ import annotations
 
-import yaml
 from gymnasium.envs.registration import register, registry
 
+from ubvms_gym.io import read_yaml
 from ubvms_gym.sim import scenarios
 from ubvms_gym.sim.task import DEFAULT_MAX_EPISODE_STEPS, TaskConfig
 
@@ -32,14 +32,12 @@ _ENTRY_POINTS: dict[str, tuple[str, str, str]] = {
         "UBVMS-Intervention",
     ),
 }
-# libyaml reads the 14 files in about 3 ms where the pure-Python loader takes about 20 ms.
-_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
 
 
 def _header(name: str) -> dict:
     """The scenario file's mapping, read without validation (``import ubvms_gym`` stays cheap; the
     whole file is validated, naming it, when an env is made from it)."""
-    data = yaml.load((scenarios.SCENARIO_DIR / f"{name}.yaml").read_text(), Loader=_LOADER)
+    data = read_yaml(scenarios.SCENARIO_DIR / f"{name}.yaml")  # libyaml's parser: about 1 ms a file
     return data if isinstance(data, dict) else {}
 
 

@@ -39,8 +39,9 @@ from numba import njit
 from pydantic import AfterValidator, Discriminator, Field, Tag, model_validator
 from typing_extensions import Self
 
+from ubvms_gym.io import read_yaml
 from ubvms_gym.sim.physics import sincos
-from ubvms_gym.validation import AnyFloat, Model, Number, is_scalar, read_yaml, validated
+from ubvms_gym.validation import AnyFloat, Model, Number, is_scalar, validated
 
 CHANNELS: dict[str, int] = {"kinematic": 0, "matched": 1, "observation": 2}
 AXES: dict[str, dict[str, int]] = {

@@ -8,15 +8,15 @@ keywords given explicitly to the env take precedence.
 
 from __future__ import annotations
 
+import copy
 import warnings
 from functools import cache
 from pathlib import Path
 from typing import Any
 
-import yaml
-
+from ubvms_gym.io import read_yaml
 from ubvms_gym.sim.spec import SCENARIO_KEYS, SUITES, TASK_SCENARIO_KEYS, TASK_SPECS, ScenarioFile
-from ubvms_gym.validation import read_yaml, validated
+from ubvms_gym.validation import validated
 
 __all__ = ["RENAMED", "SCENARIO_DIR", "SCENARIO_KEYS", "SUITES", "available", "canonical", "load", "suite"]
 
@@ -62,7 +62,7 @@ def load(name: str) -> dict[str, Any]:
     name = canonical(name)
     if not isinstance(name, str) or name not in available():
         raise ValueError(f"unknown scenario {name!r}; valid: {available()}")
-    return yaml.safe_load(yaml.safe_dump(_load_cached(name)))
+    return copy.deepcopy(_load_cached(name))
 
 
 def suite(name: str) -> list[str]:

@@ -5,8 +5,8 @@ Both functions take ``ubvms_gym.eval.Trajectory``s (from ``record_trajectory``, 
 times, step quantities (wrench, thrust, reward) as stairs over their control period, the estimate
 ``d_hat`` at the start of its step. The metrics box is ``summary``, computed by
 ``ubvms_gym.eval.metrics``. Figures are made without pyplot (Agg canvas), so nothing is shown and
-nothing is kept by pyplot's global state; ``path`` saves a PNG (or any suffix matplotlib knows),
-atomically.
+nothing is kept by pyplot's global state; ``path`` saves a PNG, or the format of its suffix if
+matplotlib knows it (another suffix is a ValueError naming the known ones), atomically.
 
 A ``UBVMS-Track-v0`` trajectory (its observation has the reference's rate and acceleration) is drawn
 with its reference: the path panel shows the reference's curve over the episode (the moving target
@@ -131,8 +131,16 @@ def _new_figure(size: tuple[float, float]) -> Figure:
 
 
 def _save(fig: Figure, path: str | os.PathLike[str] | None) -> None:
-    if path is not None:
-        atomic_save(os.fspath(path), lambda tmp: fig.savefig(tmp, dpi=110))
+    """Save ``fig`` to ``path`` (if given) in its suffix's format, PNG without one."""
+    if path is None:
+        return
+    path = os.fspath(path)
+    suffix = os.path.splitext(path)[1].lstrip(".").lower()
+    known = fig.canvas.get_supported_filetypes()
+    if suffix and suffix not in known:
+        raise ValueError(f"{path}: unknown image format {suffix!r}; known: {sorted(known)}, or no suffix for PNG")
+    # The format is given: matplotlib would read it from the temporary file's random suffix.
+    atomic_save(path, lambda tmp: fig.savefig(tmp, dpi=110, format=suffix or "png"))
 
 
 def _label(tr: Trajectory) -> str:

@@ -195,6 +195,10 @@ def _arrow(
     draw.polygon([p1, (base[0] - uy * w, base[1] + ux * w), (base[0] + uy * w, base[1] - ux * w)], fill=color)
 
 
+#: The most dash-and-gap patterns a dashed line is drawn with (a payload ring of 1e6 m took 90 s).
+MAX_DASHES = 256
+
+
 def _dashed(
     draw: ImageDraw.ImageDraw,
     pts: list[tuple[float, float]],
@@ -203,9 +207,13 @@ def _dashed(
     dash: float,
     gap: float,
 ) -> None:
-    """Closed dashed polyline through ``pts`` (px); the pattern runs on across corners."""
+    """Closed dashed polyline through ``pts`` (px); the pattern runs on across corners. A polyline
+    longer than ``MAX_DASHES`` patterns gets a longer dash and gap, so its cost is bounded."""
+    edges = list(zip(pts, pts[1:] + pts[:1]))
+    stretch = max(1.0, sum(math.hypot(x1 - x0, y1 - y0) for (x0, y0), (x1, y1) in edges) / (MAX_DASHES * (dash + gap)))
+    dash, gap = dash * stretch, gap * stretch
     on, left = True, dash
-    for (x0, y0), (x1, y1) in zip(pts, pts[1:] + pts[:1]):
+    for (x0, y0), (x1, y1) in edges:
         n = math.hypot(x1 - x0, y1 - y0)
         pos = 0.0
         while pos < n - 1e-9:

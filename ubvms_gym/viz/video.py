@@ -6,6 +6,7 @@ env's own ``render()`` (``ubvms_gym.viz.render.Renderer``).
 
 from __future__ import annotations
 
+import math
 import os
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -15,13 +16,16 @@ import numpy as np
 from PIL import Image
 
 from ubvms_gym.eval.rollout import PolicyLike, rollout
-from ubvms_gym.io import atomic_save
+from ubvms_gym.io import atomic_save, short
 
 
 def save_video(frames: Sequence[np.ndarray], path: str | os.PathLike[str], fps: float) -> Path:
-    """Write uint8 (H, W, 3) frames as a video at ``fps`` frames/s; returns the path written.
+    """Write uint8 frames as a video at ``fps`` frames/s; returns the path written.
 
-    A ``.gif`` path is written as an animated GIF with Pillow. A ``.mp4`` path is written as H.264 MP4
+    Frames are uint8 RGB (H, W, 3), RGBA (H, W, 4; the alpha is dropped) or grayscale (H, W),
+    written as gray RGB; all of one size. ``fps`` is a finite number > 0. Anything else (a float or
+    bool frame, another shape, mixed sizes) raises ValueError naming the frame, before anything is
+    written. A ``.gif`` path is written as an animated GIF with Pillow. A ``.mp4`` path is written as H.264 MP4
     through ``imageio-ffmpeg`` (installed with the ``render`` extra's moviepy); any other name gets
     ``.mp4`` appended. Without imageio-ffmpeg the MP4 becomes an animated GIF (suffix ``.gif``) and a
     warning says so. The video is written atomically (``ubvms_gym.io.atomic_save``): a failed or
@@ -30,9 +34,16 @@ def save_video(frames: Sequence[np.ndarray], path: str | os.PathLike[str], fps: 
     path = Path(path)
     if path.suffix.lower() not in (".gif", ".mp4"):
         path = path.with_name(path.name + ".mp4")
+    if isinstance(fps, bool) or not isinstance(fps, (int, float, np.integer, np.floating)) or not 0 < fps < math.inf:
+        raise ValueError(f"save_video: fps must be a finite number > 0, got {short(fps)}")
     if len(frames) == 0:
         raise ValueError("save_video needs at least one frame")
-    arrays = [np.ascontiguousarray(np.asarray(f, dtype=np.uint8)[..., :3]) for f in frames]
+    arrays = [_rgb(f, k) for k, f in enumerate(frames)]
+    for k, a in enumerate(arrays):
+        if a.shape != arrays[0].shape:
+            raise ValueError(
+                f"save_video: frame {k} is {a.shape[1]}x{a.shape[0]}, frame 0 {arrays[0].shape[1]}x{arrays[0].shape[0]}; all frames must be one size"
+            )
     if path.suffix.lower() == ".mp4":
         try:
             import imageio_ffmpeg  # noqa: F401
@@ -49,6 +60,22 @@ def save_video(frames: Sequence[np.ndarray], path: str | os.PathLike[str], fps: 
             tmp, format="GIF", save_all=True, append_images=images[1:], duration=duration, loop=0
         ),
     )
+
+
+def _rgb(frame: np.ndarray, k: int) -> np.ndarray:
+    """Frame ``k`` as a C-contiguous uint8 (H, W, 3) array; ValueError naming it if it is not a frame."""
+    a = np.asarray(frame)
+    if a.dtype != np.uint8:
+        # A float frame's scale (0-1 or 0-255) and its NaNs cannot be guessed: converting is the caller's.
+        raise ValueError(
+            f"save_video: frame {k} has dtype {a.dtype}, not uint8 (0-255); convert it, e.g. "
+            "(np.clip(f, 0, 1) * 255).astype(np.uint8) for a float frame in [0, 1]"
+        )
+    if a.ndim == 2:
+        a = np.repeat(a[:, :, None], 3, axis=2)  # grayscale: the same value in R, G and B
+    if a.ndim != 3 or a.shape[2] not in (3, 4) or a.shape[0] == 0 or a.shape[1] == 0:
+        raise ValueError(f"save_video: frame {k} has shape {a.shape}; a frame is (H, W, 3), (H, W, 4) or (H, W)")
+    return np.ascontiguousarray(a[:, :, :3])
 
 
 def _write_mp4(arrays: list[np.ndarray], path: str, fps: float) -> None:
