@@ -27,7 +27,7 @@ from typing import Annotated, Any
 import numpy as np
 from pydantic import Field
 
-from ubvms_gym.io import KILL_AFTER_ENV, _umask, kill_point, read_json
+from ubvms_gym.io import KILL_AFTER_ENV, _umask, cut, kill_point, read_json, short
 from ubvms_gym.validation import Integer, Model, Number, validated
 
 LINK = "checkpoints"
@@ -97,8 +97,14 @@ def save_checkpoint(run_dir: Path, model: Any, venv: Any, wall_time_s: float) ->
     store = run_dir / STORE
     store.mkdir(exist_ok=True)
     final = store / f"{int(model.num_timesteps):012d}"
-    if final.exists():  # published already at this step (a final save right after a boundary one)
-        return final
+    link = run_dir / LINK
+    if final.exists():
+        if link.is_symlink() and os.path.realpath(link) == os.path.realpath(final):
+            # Published already at this step (a final save right after a boundary one, or a run
+            # killed after the link's swap, which left one checkpoint too many).
+            _prune(store, final)
+            return final
+        shutil.rmtree(final)  # a killed run's folder the link never reached: written again from this model
     _SAVED[0] += 1
     count = _SAVED[0]
     tmp = Path(tempfile.mkdtemp(dir=store, prefix=".tmp-"))
@@ -117,17 +123,63 @@ def save_checkpoint(run_dir: Path, model: Any, venv: Any, wall_time_s: float) ->
     link_tmp = run_dir / f".{LINK}.tmp"
     link_tmp.unlink(missing_ok=True)
     os.symlink(Path(STORE) / final.name, link_tmp)
-    os.replace(link_tmp, run_dir / LINK)
+    os.replace(link_tmp, link)
     _boundary("link", count)
-    _prune(store, keep={final.name, *sorted(p.name for p in store.iterdir() if not p.name.startswith("."))[-2:]})
+    _prune(store, final)
     return final
 
 
-def _prune(store: Path, keep: set[str]) -> None:
-    """Remove every checkpoint but the newest two, and unpublished temporary folders."""
+def _prune(store: Path, final: Path) -> None:
+    """Remove every checkpoint but the published ``final`` and the newest two, and unpublished temporary folders."""
+    keep = {final.name, *sorted(p.name for p in store.iterdir() if not p.name.startswith("."))[-2:]}
     for p in store.iterdir():
         if p.name not in keep:
             shutil.rmtree(p, ignore_errors=True)
+
+
+def _published(run_dir: Path, link: Path) -> Path:
+    """The folder ``link`` points to; ValueError if it loops or leaves ``RUN/checkpoints.d``."""
+    try:
+        folder = link.resolve(strict=True)
+    except (OSError, RuntimeError) as exc:  # RuntimeError: Python 3.11's "Symlink loop"
+        raise ValueError(f"{link}: a link to no checkpoint ({exc})") from None
+    if folder.parent != (run_dir / STORE).resolve():
+        raise ValueError(f"{link}: points to {folder}, not to a folder of {run_dir / STORE}")
+    return folder
+
+
+def _non_finite(data: Any, prefix: str = "") -> list[str]:
+    """The names of the tensors, arrays and floats in ``data`` (nested dicts and lists) holding NaN or inf."""
+    import torch
+
+    if isinstance(data, dict):
+        return [n for k, v in data.items() for n in _non_finite(v, f"{prefix}[{k!r}]")]
+    if isinstance(data, (list, tuple)):
+        return [n for k, v in enumerate(data) for n in _non_finite(v, f"{prefix}[{k}]")]
+    if isinstance(data, torch.Tensor) and data.is_floating_point():
+        return [] if bool(torch.isfinite(data).all()) else [prefix]
+    if isinstance(data, float):
+        return [] if np.isfinite(data) else [prefix]
+    return []
+
+
+def check_policy_file(data: Any, variables: list[str], where: str) -> None:
+    """A checkpoint's ``policy.pt`` (``data``) as ``save_checkpoint`` writes it: ``parameters``
+    (a mapping of state dicts), ``variables`` (exactly the model's ``variables``, tensors), all finite."""
+    import torch
+
+    if not isinstance(data, dict) or not isinstance(data.get("parameters"), dict):
+        raise ValueError(f"{where}: no 'parameters' (a mapping of the model's state dicts)")
+    got = data.get("variables")
+    if not isinstance(got, dict) or sorted(got) != sorted(variables):
+        shown = sorted(map(str, got)) if isinstance(got, dict) else got
+        raise ValueError(f"{where}: variables must be {sorted(variables)} (the model's), got {short(shown)}")
+    if not all(isinstance(v, torch.Tensor) for v in got.values()):
+        raise ValueError(f"{where}: variables must be tensors")
+    bad = _non_finite(data["parameters"], "parameters") + _non_finite(got, "variables")
+    if bad:
+        more = f" and {len(bad) - 3} more" if len(bad) > 3 else ""
+        raise ValueError(f"{where}: non-finite values (NaN or inf) in {', '.join(bad[:3])}{more}")
 
 
 def _npz_steps(path: Path) -> int:
@@ -151,7 +203,7 @@ def read_checkpoint(run_dir: Path, needs: tuple[str, ...] = ()) -> tuple[Path, P
             f"{run_dir}: {LINK}/ is a checkpoint of an earlier train.py (pickle files: vecnormalize.pkl, "
             "replay_buffer.pkl, last.zip); --resume reads only checkpoints that run no code when loaded"
         )
-    folder = link.resolve()
+    folder = _published(run_dir, link)
     where = f"{run_dir}: checkpoint {folder.name}"
     try:
         raw = read_json(folder / "progress.json", "a checkpoint's progress.json")
@@ -181,11 +233,16 @@ def restore(folder: Path, model: Any, venv: Any, progress: Progress) -> None:
     """Load a checkpoint read by ``read_checkpoint`` into a fresh ``model`` and its ``venv``."""
     import torch
 
+    where = f"{folder}/policy.pt"
     data = torch.load(folder / "policy.pt", map_location="cpu", weights_only=True)
-    model.set_parameters(data["parameters"], exact_match=True, device="cpu")
-    with torch.no_grad():
-        for name, value in data["variables"].items():
-            getattr(model, name).copy_(value)
+    check_policy_file(data, model._get_torch_save_params()[1], where)
+    try:
+        model.set_parameters(data["parameters"], exact_match=True, device="cpu")
+        with torch.no_grad():
+            for name, value in data["variables"].items():
+                getattr(model, name).copy_(value)
+    except (ValueError, RuntimeError, KeyError, TypeError) as exc:  # SB3's and torch's kinds of "does not fit"
+        raise ValueError(f"{where}: does not fit the run's model: {cut(str(exc), 500)}") from None
     model.num_timesteps = progress.num_timesteps
     model._n_updates = progress.updates
     if "vecnormalize.json" in progress.parts:
@@ -194,7 +251,37 @@ def restore(folder: Path, model: Any, venv: Any, progress: Progress) -> None:
         _restore_buffer(folder / "replay_buffer.npz", model.replay_buffer)
 
 
+_Var = Annotated[Number, Field(ge=0.0)]
+_Count = Annotated[Number, Field(gt=0.0)]
+
+
+class _ObsRms(Model):
+    """The observations' running mean and variance (SB3's ``RunningMeanStd``, one per entry)."""
+
+    mean: list[Number]
+    var: list[_Var]
+    count: _Count
+
+
+class _RetRms(Model):
+    """The return's running mean and variance (shape ())."""
+
+    mean: Number
+    var: _Var
+    count: _Count
+
+
+class NormState(Model):
+    """``vecnormalize.json`` of a checkpoint: finite statistics, variances >= 0."""
+
+    num_timesteps: _Steps
+    obs_rms: _ObsRms
+    ret_rms: _RetRms
+    returns: list[Number]
+
+
 def _restore_norm(state: dict[str, Any], venv: Any, folder: Path) -> None:
+    validated(NormState, state, f"{folder}/vecnormalize.json", what="a checkpoint's vecnormalize.json")
     for key in ("obs_rms", "ret_rms"):
         rms = getattr(venv, key)
         mean, var = np.asarray(state[key]["mean"], dtype=np.float64), np.asarray(state[key]["var"], dtype=np.float64)
@@ -215,5 +302,15 @@ def _restore_buffer(path: Path, buf: Any) -> None:
             if key not in z or z[key].shape != getattr(buf, key).shape:
                 got = z[key].shape if key in z else "nothing"
                 raise ValueError(f"{path}: {key} has shape {got}, the run's buffer {getattr(buf, key).shape}")
-            setattr(buf, key, z[key].astype(getattr(buf, key).dtype))
-        buf.pos, buf.full = int(z["pos"]), bool(z["full"])
+            values = z[key].astype(getattr(buf, key).dtype)
+            if not np.isfinite(values).all():
+                raise ValueError(f"{path}: {key} holds {np.size(values) - np.isfinite(values).sum()} non-finite values")
+            setattr(buf, key, values)
+        pos, full = (z[k] if k in z else None for k in ("pos", "full"))
+        if pos is None or pos.shape != () or pos.dtype.kind not in "iu" or not 0 <= int(pos) < buf.buffer_size:
+            raise ValueError(
+                f"{path}: pos must be an integer in [0, {buf.buffer_size}) (the buffer's rows, its size over the sub-envs), got {short(pos)}"
+            )
+        if full is None or full.shape != () or full.dtype != np.bool_:
+            raise ValueError(f"{path}: full must be true or false, got {short(full)}")
+        buf.pos, buf.full = int(pos), bool(full)

@@ -211,6 +211,7 @@ def sb3_kwargs(algo: str, entry: dict[str, Any], path: Path) -> dict[str, Any]:
             adapter.validate_python(value, strict=True)
         except ValidationError:
             raise ValueError(f"{path}: {algo} hyperparameter {key!r} must be of type {hint}, got {value!r}") from None
+    check_ranges(algo, kw, path)
     pk = dict(kw.get("policy_kwargs") or {})
     if "activation_fn" in pk:
         name = pk["activation_fn"]
@@ -227,6 +228,72 @@ def sb3_kwargs(algo: str, entry: dict[str, Any], path: Path) -> dict[str, Any]:
     if pk:
         kw["policy_kwargs"] = pk
     return kw
+
+
+#: Ranges of SB3's numeric hyperparameters as ``(low, high, low excluded)``: beyond them SB3 fails
+#: late (``batch_size: 0``, an AssertionError), trains on nonsense (``gamma: 1.5``) or on NaN.
+#: ``n_steps`` is PPO's rollout length and SAC's n-step return.
+HP_RANGES: dict[str, tuple[float, float, bool]] = {
+    "learning_rate": (0.0, 1.0, True), "gamma": (0.0, 1.0, False), "gae_lambda": (0.0, 1.0, False),
+    "tau": (0.0, 1.0, False), "clip_range": (0.0, 10.0, True), "clip_range_vf": (0.0, 1e6, True),
+    "ent_coef": (0.0, 1e3, False), "vf_coef": (0.0, 1e3, False), "max_grad_norm": (0.0, 1e6, True),
+    "target_kl": (0.0, 1e3, True), "target_entropy": (-1e3, 1e3, False), "n_steps": (1, 1_000_000, False),
+    "batch_size": (1, 1_000_000, False), "n_epochs": (1, 10_000, False), "buffer_size": (1, 10_000_000, False),
+    "learning_starts": (0, 10**9, False), "gradient_steps": (1, 10_000, False),
+    "target_update_interval": (1, 10**9, False), "sde_sample_freq": (1, 10**9, False),
+    "stats_window_size": (1, 1_000_000, False), "train_freq": (1, 10**9, False),
+}  # fmt: skip
+#: Hyperparameters where -1 is SB3's own setting (as many gradient steps as env steps; one noise
+#: sample a rollout), and the strings SB3 reads for a number.
+MINUS_ONE = ("gradient_steps", "sde_sample_freq")
+AUTO = {"ent_coef": "'auto' or 'auto_X' (X the initial value, in (0, 1000])", "target_entropy": "'auto'"}
+
+
+def _range_text(key: str, algo: str) -> str:
+    """``HP_RANGES[key]`` in words (``a number in (0, 1]``), with the special values ``algo`` takes."""
+    low, high, low_open = HP_RANGES[key]
+    shown = [str(int(x)) if float(x).is_integer() else f"{x:g}" for x in (low, high)]
+    text = f"a number in {'(' if low_open else '['}{shown[0]}, {shown[1]}]"
+    text += ", or -1" if key in MINUS_ONE else ""
+    return text + (f", or {AUTO[key]}" if key in AUTO and algo == "sac" else "")
+
+
+def _in_range(key: str, value: Any) -> bool:
+    """Whether ``value`` (of the type SB3 annotates) is within ``HP_RANGES[key]``."""
+    if isinstance(value, str):  # SB3's "auto" forms (the annotation allowed a string)
+        if value == "auto":
+            return key in AUTO
+        return key == "ent_coef" and value.startswith("auto_") and 0.0 < _float(value[5:]) <= 1e3
+    if isinstance(value, (list, tuple)):  # train_freq: (count, "step" or "episode")
+        return len(value) == 2 and value[1] in ("step", "episode") and _in_range(key, value[0])
+    low, high, low_open = HP_RANGES[key]
+    if key in MINUS_ONE and value == -1:
+        return True
+    return (low < value if low_open else low <= value) and value <= high
+
+
+def _float(text: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        return math.nan
+
+
+def check_ranges(algo: str, kw: dict[str, Any], path: Path) -> None:
+    """Each numeric hyperparameter in ``kw`` within ``HP_RANGES``; ValueError naming the file, the
+    key, the range and the value (NaN and inf are beyond every range)."""
+    from ubvms_gym.io import short
+
+    for key in sorted(set(kw) & set(HP_RANGES)):
+        if kw[key] is not None and not isinstance(kw[key], bool) and not _in_range(key, kw[key]):
+            raise ValueError(
+                f"{path}: {algo} hyperparameter {key!r} must be {_range_text(key, algo)}, got {short(kw[key])}"
+            )
+    if algo == "ppo" and kw.get("normalize_advantage", True) and kw.get("batch_size", 64) < 2:
+        raise ValueError(
+            f"{path}: ppo hyperparameter 'batch_size' must be >= 2 with normalize_advantage (advantages are "
+            f"normalised over a minibatch), got {kw['batch_size']}"
+        )
 
 
 def _check_policy_kwargs(algo: str, pk: dict[str, Any], path: Path) -> None:
@@ -557,17 +624,88 @@ def _compose(path: Path, env_id: str, env_kwargs: dict[str, Any], residual_on: s
         raise ValueError(f"{path}: {env_id}: env_kwargs: {exc}") from None
 
 
+def _saved_config_model() -> type:
+    """The model of a run's ``config.yaml`` as ``resolve`` writes it (``args``: ``Args`` as text)."""
+    from pydantic import Field
+
+    from agents.residual import ResidualOptions
+    from ubvms_gym.validation import Integer, Model, StrictBool
+
+    def count(low: int) -> Any:
+        return Annotated[Integer, Field(ge=low, description=f"an integer >= {low}")]
+
+    class SavedArgs(Model):  # a key missing (a run of an earlier train.py) takes Args' default
+        algo: Literal["ppo", "sac"] = "sac"
+        residual: str | None = None
+        timesteps: count(1) | None = None
+        seed: count(0) = 0
+        n_envs: count(1) | None = None
+        out: str = "runs"
+        resume: str | None = None
+        hyperparams: str | None = None
+        eval_freq: count(0) | None = None
+        checkpoint_freq: count(1) | None = None
+        threads: count(1) = 1
+        progress: StrictBool = True
+        suite: Literal[TRAIN_SUITES] = "train"
+
+    class SavedConfig(Model):
+        env_id: Literal[tuple(ENV_IDS.values())]
+        hyperparams_file: str
+        entry: dict[str, Any]
+        residual: ResidualOptions | None
+        timesteps: count(1)
+        n_envs: count(1)
+        eval_freq: count(0)
+        checkpoint_freq: count(1)
+        args: SavedArgs
+        command: str
+
+    return SavedConfig
+
+
+def check_saved(cfg: Any, path: Path) -> dict[str, Any]:
+    """A run's saved config checked as train.py's command line and ``resolve`` check a new one (the
+    arguments, the suite, the env id, the expert, the entry); ValueError naming the file and key."""
+    import baselines
+    from ubvms_gym.validation import validated
+
+    if isinstance(cfg, dict) and isinstance(cfg.get("residual"), dict):
+        # A run begun before issue 15 composed by clipping, and goes on so (residual_on: absent
+        # means "action", the ResidualVecEnv default).
+        for key, old in (("residual_compose", "clip"), ("observer_rate", False), ("history", 0)):
+            cfg["residual"].setdefault(key, old)
+    saved = validated(_saved_config_model(), cfg, str(path), what="a run's config")
+    expert, suite = saved.args.residual, saved.args.suite
+    if expert is not None and expert not in baselines.available():
+        raise ValueError(f"{path}: args.residual {expert!r}: unknown baseline; valid: {baselines.available()}")
+    if (saved.residual.expert if saved.residual else None) != expert:
+        raise ValueError(f"{path}: residual.expert must be args.residual ({expert!r}), got {cfg['residual']!r}")
+    env_id = ENV_IDS[(suite_task(suite), bool(expert))]
+    if saved.env_id != env_id:
+        raise ValueError(f"{path}: env_id must be {env_id!r} (args.suite {suite!r}), got {saved.env_id!r}")
+    check_entry(cfg["entry"], env_id, f"{path}: entry")
+    return cfg
+
+
+def check_out(out: Path) -> None:
+    """``--out`` is a folder, or can be made one; else ValueError naming it (before any model)."""
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out {out}: is a file, not a folder")
+    parent = next(p for p in (out, *out.absolute().parents) if p.exists())
+    if not parent.is_dir():
+        raise ValueError(f"--out {out}: {parent} is a file, not a folder")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise ValueError(f"--out {out}: {parent} is not writable")
+
+
 def _resumed(args: Args) -> tuple[Path, dict[str, Any], Args]:
-    """The run folder, saved config and saved arguments that ``--resume`` continues."""
+    """The run folder, saved config (checked, ``check_saved``) and saved arguments that ``--resume`` continues."""
     run_dir = args.resume
     from ubvms_gym.io import read_yaml
 
-    cfg = read_yaml(run_dir / "config.yaml")
+    cfg = check_saved(read_yaml(run_dir / "config.yaml"), run_dir / "config.yaml")
     saved = cfg["args"]
-    if cfg.get("residual"):  # a run begun before issue 15 composed by clipping, and goes on so
-        # (residual_on: absent means "action", the ResidualVecEnv default.)
-        for key, old in (("residual_compose", "clip"), ("observer_rate", False), ("history", 0)):
-            cfg["residual"].setdefault(key, old)
     args = Args(
         **{
             **saved,
@@ -692,6 +830,8 @@ def train(args: Args, *, run_name: str | None = None, on_eval: OnEval | None = N
     from stable_baselines3.common.callbacks import CallbackList
 
     torch.set_num_threads(args.threads)
+    if not args.resume:
+        check_out(args.out)
     run_dir, cfg, args = _resumed(args) if args.resume else (None, resolve(args), args)
     entry = cfg["entry"]
     kw = sb3_kwargs(args.algo, entry, Path(cfg["hyperparams_file"]))

@@ -181,10 +181,8 @@ def test_a_plain_card_may_not_carry_residual_options(tmp_path: Path) -> None:
 
 
 def test_a_run_resumed_from_before_the_option_keeps_composing_by_clip(tmp_path: Path) -> None:
-    cfg = {"args": {**training.asdict(training.Args(residual="dobc_antsmc")), "out": str(tmp_path)},
-           "hyperparams_file": str(tmp_path / "hp.yml"),
-           "residual": {"expert": "dobc_antsmc", "residual_scale": 0.3, "iae_weight": 0.0}}  # fmt: skip
-    cfg["args"].update(resume=None, hyperparams=None)
+    cfg = training.resolve(training.Args(algo="ppo", residual="dobc_antsmc", out=tmp_path))
+    cfg["residual"] = {"expert": "dobc_antsmc", "residual_scale": 0.3, "iae_weight": 0.0}  # before issue 15
     (tmp_path / "config.yaml").write_text(yaml.safe_dump(cfg))
     _, got, _ = training._resumed(training.Args(resume=tmp_path))
     assert got["residual"] == {"expert": "dobc_antsmc", "residual_scale": 0.3, "iae_weight": 0.0,
