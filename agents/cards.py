@@ -20,7 +20,7 @@ from typing import Annotated, Any, Literal
 from pydantic import Discriminator, Field, Tag, model_validator
 from typing_extensions import Self
 
-from ubvms_gym.io import atomic_save, atomic_write, read_json, safe_name
+from ubvms_gym.io import atomic_save, atomic_write, read_json, safe_name, short
 from ubvms_gym.validation import Integer, Model, Number, StrictBool, validated
 
 PRETRAINED = Path(__file__).resolve().parent / "pretrained"
@@ -59,6 +59,9 @@ class ObsNorm(Model):
 #: Activation names a card (and a hyperparameter file) may give; SB3's defaults: PPO tanh, SAC relu.
 ACTIVATIONS = ("tanh", "relu", "elu", "leaky_relu")
 _Width = Annotated[Integer, Field(ge=1, le=4096)]
+#: The most hidden layers a network of a card (or a hyperparameter file) may have.
+MAX_LAYERS = 8
+_Layers = Annotated[list[_Width], Field(max_length=MAX_LAYERS)]
 
 
 class PolicyArch(Model):
@@ -66,10 +69,11 @@ class PolicyArch(Model):
 
     net_arch: (
         Annotated[
-            Annotated[list[_Width], Tag("list")]
-            | Annotated[dict[Literal["pi", "vf", "qf"], list[_Width]], Tag("mapping")],
+            Annotated[_Layers, Tag("list")] | Annotated[dict[Literal["pi", "vf", "qf"], _Layers], Tag("mapping")],
             Discriminator(lambda v: "mapping" if isinstance(v, dict) else "list"),
-            Field(description="a list of layer widths (1..4096) or a mapping of pi, vf, qf to such lists"),
+            Field(
+                description=f"a list of layer widths (1..4096, at most {MAX_LAYERS}) or a mapping of pi, vf, qf to such lists"
+            ),
         ]
         | None
     ) = None  # None: the algorithm's default
@@ -152,7 +156,26 @@ def read_card_file(path: Path) -> dict[str, Any]:
     """The card at ``path`` (JSON), checked against ``ModelCard``; errors name the file and key."""
     card = read_json(path, "a model card", limit=MAX_CARD_BYTES)
     validated(ModelCard, card, str(path), what="a model card")
+    check_interface(card, path)
     return card
+
+
+def check_interface(card: dict[str, Any], path: Path) -> None:
+    """The card's action interface (``env_kwargs.action_mode``, ``thrust_model``) is one the env
+    has, and a residual's ``expert`` a baseline of its task; else ValueError naming the file."""
+    import baselines
+    from ubvms_gym.sim import TaskConfig
+
+    kw = card.get("env_kwargs", {})
+    try:
+        TaskConfig.build(task=task_of(card), **{k: kw[k] for k in ("action_mode", "thrust_model") if k in kw})
+    except ValueError as exc:
+        raise ValueError(f"{path}: env_kwargs: {exc}") from None
+    expert, valid = card.get("expert"), baselines.available(task_of(card))
+    if expert is not None and expert not in valid:
+        raise ValueError(
+            f"{path}: expert {short(expert)}: unknown baseline for the {task_of(card)} task; valid: {valid}"
+        )
 
 
 def ship(run_dir: Path, name: str, best: bool, dest: Path = PRETRAINED) -> Path:

@@ -21,7 +21,8 @@ import baselines
 from agents.cards import read_card_file, residual_options, task_of
 from agents.forward import NumpyActor
 from agents.residual import ResidualPolicy
-from agents.weights import check_model_spaces, load_safe_policy
+from agents.weights import check_finite, check_model_spaces, load_safe_policy
+from baselines.controllers import checked_flags, checked_observation
 from ubvms_gym.sim import TaskConfig
 
 ALGOS = {"ppo": PPO, "sac": SAC}
@@ -71,14 +72,17 @@ class LearnedPolicy:
 
     def __init__(self, model: Any, norm: ObsNormalizer | None, actor: NumpyActor | None = None) -> None:
         self.inner = _Normalised(model, norm, actor)
+        #: The observation size; ``predict`` refuses another, and non-finite or non-numeric input.
+        self.obs_dim = int(np.prod(model.observation_space.shape))
 
     def predict(
         self, observation: np.ndarray, state: Any = None, episode_start: Any = None, deterministic: bool = True
     ) -> tuple[np.ndarray, Any]:
-        obs = np.asarray(observation, dtype=np.float32)
-        act, _ = self.inner.predict(obs.reshape(-1, obs.shape[-1]), deterministic=deterministic)
+        obs, single = checked_observation(observation, self.obs_dim)
+        checked_flags(episode_start, obs.shape[0])
+        act, _ = self.inner.predict(obs.astype(np.float32), deterministic=deterministic)
         act = np.asarray(act, dtype=np.float32)
-        return (act[0] if obs.ndim == 1 else act), None
+        return (act[0] if single else act), None
 
 
 def read_card(path: str | Path) -> dict[str, Any]:
@@ -109,6 +113,7 @@ def _load_model(path: Path, card: dict[str, Any], allow_pickle: bool) -> Any:
         stacklevel=3,
     )
     model = ALGOS[card["algo"]].load(str(legacy), device="cpu")
+    check_finite(model.policy.state_dict(), str(legacy))
     check_model_spaces(card, model, str(card_path))
     return model
 

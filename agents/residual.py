@@ -87,7 +87,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
 import baselines
 from agents.cards import heading_compose_error
-from baselines.controllers import WrenchSaturation
+from baselines.controllers import WrenchSaturation, checked_flags, checked_observation
 from ubvms_gym.envs.intervention import UBVMSInterventionEnv
 from ubvms_gym.envs.station import UBVMSStationEnv
 from ubvms_gym.envs.track import UBVMSTrackEnv
@@ -570,11 +570,11 @@ class ResidualPolicy:
         episode_start: np.ndarray | None = None,
         deterministic: bool = True,
     ) -> tuple[np.ndarray, Any]:
-        obs = np.asarray(observation, dtype=np.float32)
-        single = obs.ndim == 1
-        obs2 = obs.reshape(-1, self.composer.obs_dim)
+        checked, single = checked_observation(observation, self.composer.obs_dim)
+        obs2 = checked.astype(np.float32)
         n = obs2.shape[0]
-        start = np.zeros(n, dtype=bool) if episode_start is None else np.broadcast_to(episode_start, (n,))
+        flags = checked_flags(episode_start, n)
+        start = np.zeros(n, dtype=bool) if flags is None else flags
         if self.composer.on == "heading":  # the policy acts first, then the expert on the turned target
             x = self.composer.observe_heading(obs2.astype(np.float64), start)
             offset, _ = self.model.predict(x, deterministic=deterministic)

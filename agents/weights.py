@@ -27,6 +27,14 @@ LAYERS = {
     "ppo": ("mlp_extractor.policy_net.0.weight", "action_net.weight"),
     "sac": ("actor.latent_pi.0.weight", "actor.mu.weight"),
 }
+#: The hidden layers of each algorithm's networks: ``(net_arch key, state-dict prefix, output
+#: layers after the hidden ones)`` (SAC's critic ends in its 1-wide Q layer), and SB3's default
+#: ``net_arch``.
+NETS = {
+    "ppo": (("pi", "mlp_extractor.policy_net", 0), ("vf", "mlp_extractor.value_net", 0)),
+    "sac": (("pi", "actor.latent_pi", 0), ("qf", "critic.qf0", 1)),
+}
+DEFAULT_ARCH = {"ppo": [64, 64], "sac": [256, 256]}
 _ACTIVATION = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU, "elu": torch.nn.ELU, "leaky_relu": torch.nn.LeakyReLU}
 
 
@@ -58,7 +66,45 @@ def read_weights(path: str | Path) -> dict[str, torch.Tensor]:
     bad = [k for k, v in state.items() if not isinstance(k, str) or not isinstance(v, torch.Tensor)]
     if bad:
         raise ValueError(f"{path}: policy entries {bad[:3]} are not named tensors")
+    check_finite(state, str(path))
     return state
+
+
+def check_finite(state: dict[str, torch.Tensor], where: str) -> None:
+    """ValueError naming the tensors of ``state`` that hold NaN or inf (at most three, and a count)."""
+    bad = [k for k, v in state.items() if v.is_floating_point() and not bool(torch.isfinite(v).all())]
+    if bad:
+        more = f" and {len(bad) - 3} more" if len(bad) > 3 else ""
+        raise ValueError(f"{where}: weights {', '.join(bad[:3])}{more} hold non-finite values (NaN or inf)")
+
+
+def _widths(state: dict[str, torch.Tensor], prefix: str) -> list[int]:
+    """The output widths of the linear layers ``prefix.K.weight``, in the order of ``K``."""
+    layers = {}
+    for key, value in state.items():
+        index = key.removeprefix(prefix + ".").removesuffix(".weight")
+        if key.startswith(prefix + ".") and key.endswith(".weight") and index.isdigit() and value.ndim == 2:
+            layers[int(index)] = int(value.shape[0])
+    return [layers[k] for k in sorted(layers)]
+
+
+def check_arch(card: dict[str, Any], state: dict[str, torch.Tensor], where: str) -> None:
+    """The card's ``policy_kwargs`` (``net_arch``, ``n_critics``) against the layers of ``state``,
+    before any network is built (a card could ask for a network of gigabytes); ValueError naming the key."""
+    algo = card["algo"]
+    kwargs = card.get("policy_kwargs") or {}
+    arch = DEFAULT_ARCH[algo] if kwargs.get("net_arch") is None else kwargs["net_arch"]
+    for key, prefix, outputs in NETS[algo]:
+        want = list(arch.get(key, []) if isinstance(arch, dict) else arch)
+        got = _widths(state, prefix)
+        got = got[: len(got) - outputs]
+        if want != got:
+            raise ValueError(f"{where}: policy_kwargs.net_arch gives the {key} layers {want}, the weights have {got}")
+    if algo == "sac":
+        want_critics = kwargs.get("n_critics") or 2
+        critics = len({k.split(".")[1] for k in state if k.startswith("critic.qf")})
+        if critics != want_critics:
+            raise ValueError(f"{where}: policy_kwargs.n_critics is {want_critics}, the weights have {critics} critics")
 
 
 def card_spaces(card: dict[str, Any]) -> tuple[int, int]:
@@ -112,6 +158,7 @@ def check_weights(card: dict[str, Any], state: dict[str, torch.Tensor], where: s
         raise ValueError(
             f"{where}: {_obs_source(card)} means {obs_dim} observations, the weights take {state[first].shape[1]}"
         )
+    check_arch(card, state, where)
     check_norm(card, where)
 
 

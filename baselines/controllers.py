@@ -424,7 +424,7 @@ def _within(a, bound):
     return True
 
 
-def _checked_observation(observation: Any, dim: int) -> tuple[np.ndarray, bool]:
+def checked_observation(observation: Any, dim: int) -> tuple[np.ndarray, bool]:
     """``observation`` (dim,) or (n, dim) as a contiguous float64 (n, dim), and whether it was one row;
     ValueError naming what is wrong. ``dim``: the task's observation size (15 for the station)."""
     obs = np.asarray(observation)
@@ -442,11 +442,15 @@ def _checked_observation(observation: Any, dim: int) -> tuple[np.ndarray, bool]:
     return obs2, obs.ndim == 1
 
 
-def _checked_flags(episode_start: Any, n: int) -> np.ndarray | None:
-    """``episode_start`` (one flag, or one per row) as a contiguous bool (n,); None if not given."""
+def checked_flags(episode_start: Any, n: int) -> np.ndarray | None:
+    """``episode_start`` (one flag, or one per row) as a contiguous bool (n,); None if not given.
+    Only booleans are flags: a string, a number or None in a list is a ValueError, not coerced."""
     if episode_start is None:
         return None
-    flags = np.asarray(episode_start, dtype=np.bool_).reshape(-1)
+    flags = np.asarray(episode_start)
+    if flags.dtype != np.bool_:
+        raise ValueError(f"episode_start must be booleans (True or False, one per row), got dtype {flags.dtype}")
+    flags = flags.reshape(-1)
     if flags.size not in (1, n):
         raise ValueError(f"episode_start must have shape ({n},) (one flag per row), got {np.shape(episode_start)}")
     return np.ascontiguousarray(np.broadcast_to(flags, (n,)))
@@ -551,10 +555,10 @@ class Controller:
 
         ``deterministic`` is accepted for SB3 compatibility; these controllers are deterministic.
         """
-        obs2, single = _checked_observation(observation, self.config.obs_dim)
+        obs2, single = checked_observation(observation, self.config.obs_dim)
         n = obs2.shape[0]
         st = self._checked_state(state, n)  # every argument checked before anything changes
-        flags = _checked_flags(episode_start, n)
+        flags = checked_flags(episode_start, n)
         if st is not None:
             self._state = st
         if self._state is None or self._state.shape[0] != n:

@@ -179,7 +179,7 @@ def _lie(**kw: Any) -> Any:
         ("ppo__s0", _lie(algo="sac"), r"m\.json: algo is 'sac' but the weights are of a ppo policy"),
         ("sac__s0", _lie(expert="dobc_antsmc", residual_scale=0.3), r"m\.json: expert 'dobc_antsmc' means 21 observations, the weights take 15"),
         ("ppo__s0", lambda c: json.dumps({**c, "obs_norm": {**c["obs_norm"], "mean": [0.0] * 14}}), r"m\.json: obs_norm\.mean and obs_norm\.var must have 15 entries"),
-        ("ppo__s0", _lie(policy_kwargs={"net_arch": [32]}), r"m\.json: policy_kwargs do not fit the weights in m\.pt"),
+        ("ppo__s0", _lie(policy_kwargs={"net_arch": [32]}), r"m\.json: policy_kwargs\.net_arch gives the pi layers \[32\], the weights have \[64, 64\]"),
         ("ppo__s0", _lie(policy_kwargs={"net_arch": "big"}), r"m\.json: policy_kwargs\.net_arch must be a list of layer widths"),
     ],
 )  # fmt: skip
