@@ -281,6 +281,7 @@ class NormState(Model):
 
 
 def _restore_norm(state: dict[str, Any], venv: Any, folder: Path) -> None:
+    """The normaliser of ``venv`` from ``state`` (``NormState``: finite, of the env's shapes)."""
     validated(NormState, state, f"{folder}/vecnormalize.json", what="a checkpoint's vecnormalize.json")
     for key in ("obs_rms", "ret_rms"):
         rms = getattr(venv, key)
@@ -295,6 +296,7 @@ def _restore_norm(state: dict[str, Any], venv: Any, folder: Path) -> None:
 
 
 def _restore_buffer(path: Path, buf: Any) -> None:
+    """The replay buffer ``buf`` from ``path``: arrays of its shapes, finite, ``pos`` within its rows."""
     with np.load(path, allow_pickle=False) as z:
         for key in _BUFFER_ARRAYS:
             if getattr(buf, key, None) is None:
