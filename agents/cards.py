@@ -20,10 +20,12 @@ from typing import Annotated, Any, Literal
 from pydantic import Discriminator, Field, Tag, model_validator
 from typing_extensions import Self
 
-from ubvms_gym.io import atomic_save, atomic_write
+from ubvms_gym.io import atomic_save, atomic_write, read_json, safe_name, short
 from ubvms_gym.validation import Integer, Model, Number, StrictBool, validated
 
 PRETRAINED = Path(__file__).resolve().parent / "pretrained"
+#: A card is a few kB (architecture, training record, scores); anything near this bound is not one.
+MAX_CARD_BYTES = 1_000_000
 CARD_METRICS = ("return", "iae", "rms_pos", "rms_psi", "chattering", "failure")
 #: A model named ``NAME__sK`` is training seed ``K`` of configuration ``NAME``.
 SEEDED_NAME = re.compile(r"^(?P<config>.+)__s(?P<seed>[0-9]+)$")
@@ -57,6 +59,9 @@ class ObsNorm(Model):
 #: Activation names a card (and a hyperparameter file) may give; SB3's defaults: PPO tanh, SAC relu.
 ACTIVATIONS = ("tanh", "relu", "elu", "leaky_relu")
 _Width = Annotated[Integer, Field(ge=1, le=4096)]
+#: The most hidden layers a network of a card (or a hyperparameter file) may have.
+MAX_LAYERS = 8
+_Layers = Annotated[list[_Width], Field(max_length=MAX_LAYERS)]
 
 
 class PolicyArch(Model):
@@ -64,10 +69,11 @@ class PolicyArch(Model):
 
     net_arch: (
         Annotated[
-            Annotated[list[_Width], Tag("list")]
-            | Annotated[dict[Literal["pi", "vf", "qf"], list[_Width]], Tag("mapping")],
+            Annotated[_Layers, Tag("list")] | Annotated[dict[Literal["pi", "vf", "qf"], _Layers], Tag("mapping")],
             Discriminator(lambda v: "mapping" if isinstance(v, dict) else "list"),
-            Field(description="a list of layer widths (1..4096) or a mapping of pi, vf, qf to such lists"),
+            Field(
+                description=f"a list of layer widths (1..4096, at most {MAX_LAYERS}) or a mapping of pi, vf, qf to such lists"
+            ),
         ]
         | None
     ) = None  # None: the algorithm's default
@@ -148,22 +154,38 @@ def residual_options(card: dict[str, Any]) -> dict[str, Any]:
 
 def read_card_file(path: Path) -> dict[str, Any]:
     """The card at ``path`` (JSON), checked against ``ModelCard``; errors name the file and key."""
-    try:
-        card = json.loads(Path(path).read_text(encoding="utf-8"))
-    except UnicodeDecodeError as exc:
-        raise ValueError(f"{path}: a model card must be UTF-8 JSON: {exc}") from None
-    except json.JSONDecodeError as exc:
-        raise ValueError(f"{path}: not valid JSON (line {exc.lineno}, column {exc.colno}): {exc.msg}") from None
+    card = read_json(path, "a model card", limit=MAX_CARD_BYTES)
     validated(ModelCard, card, str(path), what="a model card")
+    check_interface(card, path)
     return card
+
+
+def check_interface(card: dict[str, Any], path: Path) -> None:
+    """The card's action interface (``env_kwargs.action_mode``, ``thrust_model``) is one the env
+    has, and a residual's ``expert`` a baseline of its task; else ValueError naming the file."""
+    import baselines
+    from ubvms_gym.sim import TaskConfig
+
+    kw = card.get("env_kwargs", {})
+    try:
+        TaskConfig.build(task=task_of(card), **{k: kw[k] for k in ("action_mode", "thrust_model") if k in kw})
+    except ValueError as exc:
+        raise ValueError(f"{path}: env_kwargs: {exc}") from None
+    expert, valid = card.get("expert"), baselines.available(task_of(card))
+    if expert is not None and expert not in valid:
+        raise ValueError(
+            f"{path}: expert {short(expert)}: unknown baseline for the {task_of(card)} task; valid: {valid}"
+        )
 
 
 def ship(run_dir: Path, name: str, best: bool, dest: Path = PRETRAINED) -> Path:
     """Copy a run's final (or best-on-train-suite) model and card to ``dest/NAME.{pt,json,zip}``.
 
     The weights ``.pt`` (what ``load_policy`` reads), the card and the SB3 zip (for SB3's own
-    tools) are all required, as ``train.py`` writes them. Returns the ``.pt``.
+    tools) are all required, as ``train.py`` writes them. Returns the ``.pt``. ``name`` must be a
+    safe file name (``ubvms_gym.io.safe_name``): the files stay in ``dest``.
     """
+    safe_name(name, "NAME")
     src = run_dir / "best" / "best_model" if best else run_dir / "model"
     if not all(src.with_suffix(s).exists() for s in (".zip", ".json", ".pt")):
         raise ValueError(f"{run_dir}: no {src.name}.zip with its card {src.name}.json and weights {src.name}.pt")
@@ -280,7 +302,7 @@ def write_cards(results_dirs: Path | list[Path], dest: Path = PRETRAINED) -> lis
     missing = [str(d) for d in dirs if not (d / "results.json").is_file()]
     if missing:
         raise ValueError(f"no results.json in {missing}: run leaderboard.py for that track first")
-    sets = [json.loads((d / "results.json").read_text()) for d in dirs]
+    sets = [read_json(d / "results.json", "a leaderboard's results.json") for d in dirs]
     out = []
     for path in sorted(dest.glob("*.json")):
         card = read_card_file(path)
@@ -318,15 +340,12 @@ def main(argv: list[str] | None = None) -> int:
         "results_track results_intervention)",
     )
     args = p.parse_args(argv)
-    if args.cmd == "ship":
-        print(ship(args.run_dir, args.name, args.best))
-    else:
-        try:
-            written = write_cards(args.results)
-        except ValueError as exc:
-            p.error(str(exc))
-        for path in written:
-            print(path)
+    try:
+        written = [ship(args.run_dir, args.name, args.best)] if args.cmd == "ship" else write_cards(args.results)
+    except ValueError as exc:
+        p.error(str(exc))
+    for path in written:
+        print(path)
     return 0
 
 
