@@ -32,11 +32,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from tqdm import tqdm
 
 from baselines.oracle import OracleSettings, controller_actions, optimise
 from baselines.privileged import run_privileged
-from leaderboard import COST_FLOOR, episode_cost, interval_estimates
+from leaderboard import COST_FLOOR, episode_cost, interval_estimates, progress_bar
 from ubvms_gym.io import atomic_save, result_set, strict_json
 
 OUTPUTS = ("headroom.md", "headroom.json", "headroom.png")
@@ -270,7 +269,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     jobs = [(sc, s) for sc in scens for s in args.seeds]
     _check_refs(jobs, refs, args.results)
     rows = [episode_headroom(sc, s, *refs[(sc, s)], args.starts, settings)
-            for sc, s in tqdm(jobs, desc="oracle", unit="episode", disable=args.no_progress, file=sys.stderr)]  # fmt: skip
+            for sc, s in progress_bar(jobs, desc="oracle", unit="episode", disable=args.no_progress)]  # fmt: skip
     write(args.out, rows, settings, command, privileged(jobs, refs, command))
     return 0
 

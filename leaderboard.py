@@ -47,7 +47,7 @@ from collections import Counter
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 from tqdm import tqdm
@@ -269,6 +269,24 @@ def select(entrants: list[Entrant], names: Sequence[str] | None) -> list[Entrant
     return [by_name[n] for n in names]
 
 
+T = TypeVar("T")
+
+
+def progress_bar(jobs: list[T], **kwargs: Any) -> Iterator[T]:
+    """``jobs`` under a tqdm bar on stderr whose rate and ETA count from the first job's end.
+
+    The first job pays the one-off compiles (the kernel's build on a cold cache, the controllers'),
+    which would otherwise stretch the estimate: a cold start once showed a seven-hour ETA. Until the
+    first result the bar shows no ETA; the elapsed time it shows starts at that result too.
+    """
+    with tqdm(total=len(jobs), file=sys.stderr, smoothing=0, **kwargs) as bar:
+        for k, job in enumerate(jobs):
+            yield job
+            bar.update(1)
+            if k == 0 and not bar.disable:  # tqdm's rate is (n - initial) / (now - start_t) with smoothing 0
+                bar.initial, bar.start_t = bar.n, bar._time()
+
+
 def score(
     entrants: list[Entrant],
     scenario_names: list[str],
@@ -281,7 +299,7 @@ def score(
     rows: list[dict[str, Any]] = []
     trajs: dict[str, dict[str, list]] = {s: {} for s in scenario_names}
     jobs = [(e, s) for e in entrants for s in scenario_names]
-    for entrant, scen in tqdm(jobs, desc="leaderboard", unit="run", disable=not progress, file=sys.stderr):
+    for entrant, scen in progress_bar(jobs, desc="leaderboard", unit="run", disable=not progress):
         episodes = _episodes(entrant, scen, seeds)
         trajs[scen][entrant.name] = episodes
         for traj in episodes:

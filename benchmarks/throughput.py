@@ -16,8 +16,7 @@ Rows (medians of several repeats, each reference measured in the same process, i
   4096 envs vs the station's at 4096 envs, env-steps/s;
 * the step kernel alone at 4096 envs in its serial, adaptive (the vector env's) and ``prange`` builds
   (diagnostic);
-* JIT cost: first import + first step in a fresh subprocess on a warm numba cache, s, and the
-  same on an empty cache (the one-off compile cost of a fresh install);
+* (the first step in a fresh process, cold and warm cache, per task: ``benchmarks/cold_start.py``);
 * hooks for rows owned elsewhere (``measure_dobc_decisions``, ``measure_leaderboard_run_time``),
   skipped with a note until filled in.
 
@@ -254,80 +253,6 @@ def measure_intervention_vector_env(opts: Options) -> list[Row]:
     ]
 
 
-_START_PROBE = """
-import time
-t0 = time.perf_counter()
-import gymnasium as gym
-import ubvms_gym
-env = gym.make("UBVMS-Station-v0")
-env.reset(seed=0)
-env.step(env.action_space.sample())
-t1 = time.perf_counter()
-venv = gym.make_vec("UBVMS-Station-v0", num_envs=4096, vectorization_mode="vector_entry_point")
-venv.reset(seed=0)
-for _ in range({vector_steps}):
-    venv.step(venv.action_space.sample())
-print(t1 - t0, time.perf_counter() - t0)
-"""
-
-
-def _start_probe(vector_steps: int, env: dict[str, str] | None = None) -> tuple[float, float]:
-    """In a fresh interpreter: seconds to import + first single-env step, and to the vector steps after."""
-    code = _START_PROBE.format(vector_steps=vector_steps)
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, env=env)
-    single, both = (float(x) for x in out.stdout.split())
-    return single, both
-
-
-def measure_jit_cost(opts: Options) -> list[Row]:
-    """First import + first step in fresh interpreters; this process has already warmed the cache."""
-    runs = [_start_probe(1) for _ in range(max(2, opts.repeats // 2))]
-    single, both = [r[0] for r in runs], [r[1] for r in runs]
-    return [
-        Row(
-            key="jit_single",
-            label="JIT: import + first single-env step (warm cache)",
-            value=statistics.median(single),
-            unit="s",
-            samples=single,
-        ),
-        Row(
-            key="jit_single_and_vector",
-            label="JIT: ... + first 4096-env vector step",
-            value=statistics.median(both),
-            unit="s",
-            samples=both,
-        ),
-    ]
-
-
-def measure_cold_start(opts: Options) -> list[Row]:
-    """First import + first step with an empty numba cache (a fresh ``NUMBA_CACHE_DIR``): the compile cost.
-
-    20 vector steps, because the adaptive build compiles its threaded variant within the first steps.
-    """
-    import tempfile
-
-    with tempfile.TemporaryDirectory() as cache:
-        single, both = _start_probe(20, env={**os.environ, "NUMBA_CACHE_DIR": cache})
-    return [
-        Row(
-            key="cold_single",
-            label="cold cache: import + first single-env step",
-            value=single,
-            unit="s",
-            samples=[single],
-        ),
-        Row(
-            key="cold_vector",
-            label="cold cache: ... + 20 steps of the 4096-env vector env",
-            value=both,
-            unit="s",
-            samples=[both],
-        ),
-    ]
-
-
 def measure_kernel_builds(opts: Options) -> list[Row]:
     """The step kernel alone (``Simulation.step``, default task, 4096 envs) in its three builds.
 
@@ -510,8 +435,6 @@ MEASUREMENTS: list[Callable[[Options], list[Row]]] = [
     measure_render,
     measure_intervention_vector_env,
     measure_kernel_builds,
-    measure_jit_cost,
-    measure_cold_start,
     measure_dobc_decisions,
     measure_mpc_decisions,
     measure_leaderboard_run_time,
@@ -551,7 +474,6 @@ TARGETS: list[Target] = [
     Target("vector env >= 5e6 env-steps/s at 4096 envs", "vector_env_4096", 5e6),
     Target("track vector env >= 4e6 env-steps/s at 4096 envs", "track_vector_env_4096", 4e6),
     Target("intervention vector env >= 3e6 env-steps/s at 4096 envs (issue 18)", "intervention_vector_env_4096", 3e6),
-    Target("import + first step <= 10 s (warm cache)", "jit_single", 10.0, at_most=True),
     Target("DOBC >= 1e6 decisions/s batched", "dobc_decisions", 1e6),
     Target("leaderboard default run <= 60 s", "leaderboard_run_time", 60.0, at_most=True),
 ]

@@ -210,3 +210,18 @@ def test_cli_refuses_a_plain_and_a_seeded_model_of_one_configuration_with_exit_2
     assert exc.value.code == 2
     assert "entrant(s) ['ppo'] also have seeded models NAME__sK" in capsys.readouterr().err
     assert not (tmp_path / "lb").exists()
+
+
+def test_the_progress_bar_estimates_from_the_first_result_on(monkeypatch: pytest.MonkeyPatch, capsys) -> None:
+    # A fake clock: the first job takes 100 s (a cold compile), each later one 1 s.
+    now = [0.0]
+    monkeypatch.setattr("tqdm.std.time", lambda: now[0])
+    jobs = list(range(10))
+    for k in leaderboard.progress_bar(
+        jobs, desc="t", mininterval=0, bar_format="{n}|{elapsed_s:.0f}|{remaining_s:.0f}"
+    ):
+        now[0] += 100.0 if k == 0 else 1.0
+    states = capsys.readouterr().err.replace("\r", "\n").split()
+    # After job 2 of 10: 8 jobs left at 1 s each (counted from the first result), not 8 x 50.5 s.
+    assert "2|1|8" in states, states
+    assert states[-1] == "10|9|0"

@@ -14,6 +14,7 @@ A generated section sits between ``<!-- BEGIN name (...) -->`` and ``<!-- END na
 | README.md | performance-summary | the targets of docs/throughput.json, with their measured rows |
 | docs/reproduction.md | reproduction | docs/reproduction/claims.md |
 | docs/performance.md | performance | docs/throughput.json's markdown (machine, every row) |
+| docs/performance.md | cold-start | docs/cold_start.json's markdown (benchmarks/cold_start.py: the first step per task, cold and warm) |
 | docs/tracking.md | tracking-figure | docs/tracking/errors.md (tools/track_figure.py), without its comment line |
 | docs/intervention.md | intervention-leaderboard | results_intervention/LEADERBOARD.md's ranked table, the columns ``INTERVENTION_COLUMNS`` |
 
@@ -127,6 +128,7 @@ def sections(
     track_board = (track or ROOT / "results_track") / "LEADERBOARD.md"
     errors = tracking / "errors.md"
     int_board = (intervention or ROOT / "results_intervention") / "LEADERBOARD.md"
+    cold_start = throughput.with_name("cold_start.json")
     return [
         ("README.md", "leaderboard", leaderboard, lambda: leaderboard_summary(leaderboard.read_text())),
         ("README.md", "track-leaderboard", track_board, lambda: compact_table(track_board.read_text(), TRACK_COLUMNS)),
@@ -134,6 +136,7 @@ def sections(
         ("README.md", "performance-summary", throughput, lambda: performance_summary_md(throughput)),
         ("docs/reproduction.md", "reproduction", claims, claims.read_text),
         ("docs/performance.md", "performance", throughput, lambda: performance_md(throughput)),
+        ("docs/performance.md", "cold-start", cold_start, lambda: performance_md(cold_start)),
         ("docs/tracking.md", "tracking-figure", errors, lambda: without_comments(errors.read_text())),
         (
             "docs/intervention.md",
