@@ -2,7 +2,8 @@
 PYTHON ?= python
 TORCH_CPU ?= torch==2.13.0
 
-.PHONY: install test leaderboard demo reproduce track-figure reach-figure benchmark headroom lint
+# `make check`: the edit-test loop (no install): ruff, then every test not marked slow, on all cores.
+.PHONY: install check test leaderboard demo reproduce track-figure reach-figure benchmark headroom lint
 
 # CPU torch first: a looser requirement resolved before torch exists may pull a multi-GB CUDA build.
 install:
@@ -45,3 +46,8 @@ benchmark: install
 lint: install
 	$(PYTHON) -m ruff check .
 	$(PYTHON) -m ruff format --check .
+
+check:
+	$(PYTHON) -m ruff check .
+	$(PYTHON) -m ruff format --check .
+	$(PYTHON) -m pytest -q -m "not slow" -n auto

@@ -861,7 +861,7 @@ def _arm_flippers_end(lane, kc, model, sqrt_alpha):
 def _arm_joints_stage(lane, slot, tk, dt, geo, zm):
     """The arm's joint part (``arm.arm_joint_terms``, with ``dM`` relative to the stowed arm's
     ``M_arm`` ``zm`` in its first slots) and the inverse of ``M0 + dM`` at the stage time
-    ``F_AT + tk + dt`` (s), into slot ``slot`` (a literal, 1 or 2; ``N_JT`` fields)."""
+    ``F_AT + tk + dt`` (s), into slot ``slot`` (a literal: 2; ``N_JT`` fields)."""
     literally(slot)
     L = LANES
     o = (F_AJT + slot * N_JT) * L
@@ -905,7 +905,8 @@ def _arm_stage(lane, tab, k, st, h, kw, kd, sg, g):
     L = LANES
     slot = 0 if g == 0 else 2 if g == 3 else 1  # the substep's start, midpoint or end
     c = 0.0 if g == 0 else h if g == 3 else 0.5 * h
-    of, oj, ot = (F_AFT + 3 * slot) * L, (F_AJT + slot * N_JT) * L, (2 * k + slot) * st
+    # The joint terms of the stage time are in slot 2 (the midpoint's or the end's) but at stage 0.
+    of, oj, ot = (F_AFT + 3 * slot) * L, (F_AJT + (0 if g == 0 else 2) * N_JT) * L, (2 * k + slot) * st
     for e in range(LANES):
         psi, u, v, r = lane[F_PSI * L + e], lane[F_U * L + e], lane[F_V * L + e], lane[F_R * L + e]
         if g > 0:  # the station integrator's ``psi + hh * ka3``, ...
@@ -991,18 +992,19 @@ def _integrate_block_arm(lane, tab, m, kc, nsub, varying, model, sqrt_alpha, aro
     kw = 1.0 / (6.0 * nsub)
     _arm_flippers_start(lane, tab, kc, model, sqrt_alpha)
     # Each literal argument value compiles these big functions once more (a cold start's largest
-    # part), and a run-time one stops LLVM vectorising their lane loops (3.6x slower steps,
-    # measured): so the step's start goes through slot 2 and a copy, and stages 1 and 2 (the same
-    # code) share one literal. Six compiles, not seven.
+    # part), and a run-time one stops LLVM vectorising their lane loops (2-3.6x slower steps,
+    # measured). So the joint terms always go to slot 2, where each is used before the next
+    # overwrites it (the start's then moves to slot 0), and RK4 stages 1 and 2 (the same code)
+    # share one literal: four compiles, not seven, and the same arithmetic.
     _arm_joints_stage(lane, 2, 0.0, 0.0, geo, zm)
     _arm_joints_to_start(lane)
     for k in range(nsub):
         _arm_flippers_substep(lane, tab, kc, model, sqrt_alpha, k, st)
-        _arm_joints_stage(lane, 1, k * h, 0.5 * h, geo, zm)
-        _arm_joints_stage(lane, 2, k * h, h, geo, zm)
         _arm_stage(lane, tab, k, st, h, kw, kd, sg, 0)
+        _arm_joints_stage(lane, 2, k * h, 0.5 * h, geo, zm)  # the substep's midpoint
         _arm_stage(lane, tab, k, st, h, kw, kd, sg, 1)
         _arm_stage(lane, tab, k, st, h, kw, kd, sg, 1)  # stage 2: the same code as stage 1
+        _arm_joints_stage(lane, 2, k * h, h, geo, zm)  # its end
         _arm_stage(lane, tab, k, st, h, kw, kd, sg, 3)
         _arm_next_substep(lane)
     _arm_flippers_end(lane, kc, model, sqrt_alpha)
