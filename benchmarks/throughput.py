@@ -24,6 +24,8 @@ Rows (medians of several repeats, each reference measured in the same process, i
 ``--against TREE`` instead measures the single env and the 4096-env vector env (serial and threaded
 builds) with this checkout's package and another's (``git worktree add --detach /tmp/base <commit>``)
 in two alternating worker processes, and prints the ratios: a regression check on a shared machine.
+``--other-env VAR=VALUE`` sets a variable in the other worker only: ``--against .
+--other-env UBVMS_GYM_PORTABLE=1`` prices the bit-exact mode (docs/env.md, "Numerical contract").
 
 Then the issue's targets, each ``MET`` or ``short by X (ratio R)``. ``--json`` writes every number
 (with the per-repeat samples) and the machine: CPU model, cores, load average, library versions.
@@ -695,11 +697,12 @@ for line in sys.stdin:
 AB_ROWS = ("single", "vector_4096_serial", "vector_4096_threaded", "track_4096_threaded")
 
 
-def compare_trees(mine: str, other: str, opts: Options) -> str:
-    """Median steps/s of ``AB_ROWS`` with this tree's package and ``other``'s, and their ratio."""
+def compare_trees(mine: str, other: str, opts: Options, other_env: dict[str, str] | None = None) -> str:
+    """Median steps/s of ``AB_ROWS`` with this tree's package and ``other``'s (its worker's
+    environment updated by ``other_env``), and their ratio."""
     procs = {}
     for name, tree in (("this", mine), ("other", other)):
-        env = {**os.environ, "PYTHONPATH": os.path.abspath(tree)}
+        env = {**os.environ, **((other_env or {}) if name == "other" else {}), "PYTHONPATH": os.path.abspath(tree)}
         procs[name] = subprocess.Popen(
             [sys.executable, "-c", _AB_WORKER],
             cwd=tree,
@@ -722,7 +725,8 @@ def compare_trees(mine: str, other: str, opts: Options) -> str:
     for p in procs.values():
         p.stdin.close()
         p.wait()
-    lines = [f"A/B, medians of {opts.repeats} alternating repeats: this {mine} vs other {other}"]
+    extra = " ".join(f"{k}={v}" for k, v in (other_env or {}).items())
+    lines = [f"A/B, medians of {opts.repeats} alternating repeats: this {mine} vs other {other} {extra}".rstrip()]
     for row in AB_ROWS:
         a, b = statistics.median(samples[(row, "this")]), statistics.median(samples[(row, "other")])
         lines.append(f"{row:22s} this {_fmt(a):>12s}  other {_fmt(b):>12s}  ratio {a / b:.3f}")
@@ -738,11 +742,22 @@ def main(argv: list[str] | None = None) -> int:
         metavar="TREE",
         help="instead: A/B ratios of this tree's package to another checkout's (e.g. a `git worktree`)",
     )
+    parser.add_argument(
+        "--other-env",
+        metavar="VAR=VALUE",
+        action="append",
+        default=[],
+        help="with --against: set VAR in the other worker only (e.g. UBVMS_GYM_PORTABLE=1 against this tree)",
+    )
     args = parser.parse_args(argv)
     opts = Options(quick=args.quick)
     if args.against:
-        print(compare_trees(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), args.against, opts))
+        other_env = dict(item.split("=", 1) for item in args.other_env)
+        here = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+        print(compare_trees(here, args.against, opts, other_env))
         return 0
+    if args.other_env:
+        parser.error("--other-env needs --against")
     load_before = os.getloadavg() if hasattr(os, "getloadavg") else None
     rows: list[Row] = []
     for measure in MEASUREMENTS:

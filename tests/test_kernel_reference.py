@@ -13,8 +13,11 @@ builds alike (which must agree with each other exactly).
 from __future__ import annotations
 
 import importlib.util
-import json
 import math
+import os
+import platform
+import subprocess
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -346,27 +349,248 @@ def _golden_module() -> Any:
     return module
 
 
-def _first_difference(arr: np.ndarray, env0: list) -> str:
-    """Where sub-env 0 of a replayed array first differs from its stored values."""
-    mine = arr[:, 0].astype(np.float64)
-    ref = np.asarray(env0, dtype=np.float64)
-    for k in range(ref.shape[0]):
-        if not np.array_equal(mine[k], ref[k], equal_nan=True):
-            return f"sub-env 0 first differs at step {k}: {mine[k].tolist()} != stored {ref[k].tolist()}"
-    return "sub-env 0 is equal; another sub-env differs"
+GOLDEN = _golden_module()
 
 
-def test_kernel_matches_golden_rollouts() -> None:
-    """Bit for bit the rollouts of the kernel before issue 11 (``tests/data/golden_rollouts.json``)."""
-    golden = _golden_module()
-    stored = json.loads((DATA / "golden_rollouts.json").read_text())
-    replayed = set()
-    mismatches = []
-    for case, kwargs in golden.CASES.items():
-        for key, arr in golden.rollout(kwargs).items():
-            name = f"{case}/{key}"
-            replayed.add(name)
-            if golden.digest(arr) != stored[name]["sha256"]:
-                mismatches.append(f"{name}: {_first_difference(arr, stored[name]['env0'])}")
-    assert replayed == set(stored), f"stored arrays not replayed: {sorted(set(stored) - replayed)}"
-    assert not mismatches, "rollouts differ from the golden ones:\n" + "\n".join(mismatches)
+@pytest.fixture(scope="module")
+def stored() -> dict[str, np.ndarray]:
+    """The golden rollouts (``tests/data/golden_rollouts.npz``), written by the generic build."""
+    arrays, meta = GOLDEN.load(GOLDEN.OUT)
+    assert meta["cpu_name"] == "generic" and meta["cpu_features"] == "", meta
+    return arrays
+
+
+def _portable() -> bool:
+    """Whether this process runs the bit-exact mode (``UBVMS_GYM_PORTABLE=1``, a generic build)."""
+    from numba.core import config
+
+    return os.environ.get("UBVMS_GYM_PORTABLE") == "1" and config.CPU_NAME == "generic"
+
+
+def _bit_differences(mine: dict[str, np.ndarray], ref: dict[str, np.ndarray]) -> list[str]:
+    """The arrays of ``ref`` whose bytes ``mine`` does not repeat."""
+    return [name for name in sorted(ref) if name not in mine or mine[name].tobytes() != ref[name].tobytes()]
+
+
+def test_kernel_matches_golden_rollouts(stored: dict[str, np.ndarray]) -> None:
+    """This host's build replays the stored rollouts of the generic build within the contract's
+    tolerance (docs/env.md, "Numerical contract"); under ``UBVMS_GYM_PORTABLE=1`` bit for bit."""
+    mine = GOLDEN.rollouts()
+    assert set(mine) == set(stored), f"not replayed: {sorted(set(stored) - set(mine))}"
+    assert len(stored) == 70 and stored["threaded_300/obs"].shape == (121, 4, 15)
+    if _portable():
+        assert not _bit_differences(mine, stored)
+    bad = GOLDEN.outside_tolerance(mine, stored)
+    assert not bad, "rollouts outside the tolerance of the golden ones:\n" + "\n".join(bad)
+
+
+def test_the_tolerance_catches_a_value_just_beyond_it(stored: dict[str, np.ndarray]) -> None:
+    """``outside_tolerance`` on the stored arrays: a float64 value moved by 0.9 of its allowance
+    passes, by 1.1 fails, named with its place; a float32 one spacing off passes, three fail; a
+    flipped flag, a NaN for a number, a missing or reshaped array fail."""
+    assert GOLDEN.outside_tolerance(stored, stored) == []
+    name, k = "wrench_fal/wrench", (60, 3, 1)
+    value = stored[name][k]
+    assert value == -17.32286936052141  # a real value (the sway force), not a zero
+    step = GOLDEN.ATOL + GOLDEN.RTOL * abs(value)
+    for factor, caught in ((0.9, False), (-0.9, False), (1.1, True), (-1.1, True)):
+        moved = {**stored, name: stored[name].copy()}
+        moved[name][k] += factor * step
+        assert moved[name][k] != value
+        bad = GOLDEN.outside_tolerance(moved, stored)
+        assert bad == ([f"{name}: 1 values, first at (step, sub-env, ...) {k}: {moved[name][k]} != stored {value}"]
+                       if caught else []), factor  # fmt: skip
+    obs = stored["all_types/obs"]
+    for ulps, caught in ((1, False), (3, True)):
+        moved = {**stored, "all_types/obs": obs.copy()}
+        moved["all_types/obs"][5, 2, 0] = obs[5, 2, 0] + ulps * np.spacing(obs[5, 2, 0])
+        assert bool(GOLDEN.outside_tolerance(moved, stored)) is caught
+    flag = {**stored, "scenario_saturation_short/trunc": ~stored["scenario_saturation_short/trunc"]}
+    nan = {**stored, "default_flipper/rew": stored["default_flipper/rew"].copy()}
+    nan["default_flipper/rew"][7, 0] = np.nan
+    gone = {k: v for k, v in stored.items() if k != "threaded_300/time"}
+    shaped = {**stored, "threaded_300/time": stored["threaded_300/time"][:-1]}
+    assert GOLDEN.outside_tolerance(flag, stored)[0].startswith("scenario_saturation_short/trunc: 480 values")
+    assert GOLDEN.outside_tolerance(nan, stored)[0].startswith("default_flipper/rew: 1 values, first at")
+    assert GOLDEN.outside_tolerance(gone, stored) == ["threaded_300/time: missing"]
+    assert GOLDEN.outside_tolerance(shaped, stored) == ["threaded_300/time: float64(119, 4) != stored float64(120, 4)"]
+
+
+def _host_has(*features: str) -> bool:
+    """Whether this CPU has all of these LLVM features (``"avx2"``, ``"fma"``, ...)."""
+    import llvmlite.binding as ll
+
+    have = ll.get_host_cpu_features()
+    return platform.machine() in ("x86_64", "AMD64") and all(have.get(f, False) for f in features)
+
+
+#: What each emulated CPU needs of the host (a feature can be switched off, not added).
+CPU_NEEDS = {"avx2_fma": ("avx2", "fma"), "avx_no_fma": ("avx", "fma")}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("cpu", sorted(CPU_NEEDS))
+def test_golden_rollouts_hold_on_another_cpu(cpu: str, stored: dict[str, np.ndarray], tmp_path: Path) -> None:
+    """The golden rollouts in a fresh interpreter as on another CPU (``CPUS[cpu]``: numba's target,
+    glibc's math routines, NumPy's loops, OpenBLAS's kernels), numba's cache empty: within the
+    tolerance."""
+    if not _host_has(*CPU_NEEDS[cpu]):
+        pytest.skip(f"this CPU lacks {CPU_NEEDS[cpu]}: it cannot stand in for {cpu}")
+    mine, meta = GOLDEN.rollouts_in_subprocess(GOLDEN.cpu_environment(cpu, str(tmp_path / "cache")))
+    assert meta["cpu_name"] == GOLDEN.CPUS[cpu]["NUMBA_CPU_NAME"]
+    assert "OPENBLAS_CORETYPE" in meta["emulated"]
+    bad = GOLDEN.outside_tolerance(mine, stored)
+    assert not bad, f"rollouts as on {cpu} outside the tolerance:\n" + "\n".join(bad)
+
+
+@pytest.mark.slow
+def test_portable_mode_repeats_the_golden_rollouts_bit_for_bit_beside_a_host_build(
+    stored: dict[str, np.ndarray], tmp_path: Path
+) -> None:
+    """``UBVMS_GYM_PORTABLE=1`` in a fresh interpreter, as on another FMA CPU (NumPy without its
+    AVX-512 loops, OpenBLAS's Sandy Bridge kernels), with a cache that holds this host's build of
+    the same functions: it files a generic build of its own beside it (numba keys a cached build
+    by CPU name and features) and repeats the stored rollouts bit for bit."""
+    if not _host_has("fma"):
+        pytest.skip("glibc's math routines on a CPU without FMA differ from the golden file's in the last bits")
+    cache = tmp_path / "cache"
+    host, meta = GOLDEN.rollouts_in_subprocess(GOLDEN.cpu_environment({}, str(cache)), steps=1)
+    assert meta["cpu_name"] == "host"
+    host_files = {p: p.read_bytes() for p in cache.rglob("*.nbc")}
+    other_cpu = {"UBVMS_GYM_PORTABLE": "1", "OPENBLAS_CORETYPE": "Sandybridge",
+                 "NPY_DISABLE_CPU_FEATURES": GOLDEN.CPUS["avx2_fma"]["NPY_DISABLE_CPU_FEATURES"]}  # fmt: skip
+    mine, meta = GOLDEN.rollouts_in_subprocess(GOLDEN.cpu_environment(other_cpu, str(cache)))
+    assert (meta["cpu_name"], meta["cpu_features"]) == ("generic", "")
+    assert _bit_differences(mine, stored) == []
+    files = set(cache.rglob("*.nbc"))
+    assert {p: p.read_bytes() for p in host_files} == host_files  # the host's build untouched
+    assert len(host_files) > 50 and len(files) == 2 * len(host_files)  # and one generic build beside it
+
+
+def test_portable_mode_refuses_to_start_once_numba_compiles_for_this_cpu(monkeypatch: pytest.MonkeyPatch) -> None:
+    """In this process numba has compiled for the host: ``apply`` raises and changes nothing; off
+    (the variable unset or not ``1``) it does nothing."""
+    from numba import njit
+    from numba.core import config
+
+    from ubvms_gym import _portable
+
+    if config.CPU_NAME is not None:
+        pytest.skip(f"this process compiles for NUMBA_CPU_NAME={config.CPU_NAME}")
+    assert njit(lambda: 1)() == 1  # numba has made its code generator for this CPU
+    monkeypatch.delenv("NUMBA_CPU_NAME", raising=False)
+    for value in (None, "0", "yes"):
+        if value is None:
+            monkeypatch.delenv(_portable.PORTABLE_VAR, raising=False)
+        else:
+            monkeypatch.setenv(_portable.PORTABLE_VAR, value)
+        assert _portable.apply() is False
+    monkeypatch.setenv(_portable.PORTABLE_VAR, "1")
+    with pytest.raises(RuntimeError, match="UBVMS_GYM_PORTABLE=1 came too late"):
+        _portable.apply()
+    assert "NUMBA_CPU_NAME" not in os.environ and config.CPU_NAME is None
+
+
+#: task -> (env id, keywords): every task with its costliest paths (wrench allocation, flapping, a
+#: perturbed plant, random disturbances; the track's reference; the arm's reaches and payloads).
+TASKS: dict[str, tuple[str, dict[str, Any]]] = {
+    "station": ("UBVMS-Station-v0", {"action_mode": "wrench", "thrust_model": "flapping", "plant_perturbation": 0.3,
+                                     "disturbances": DISTURBANCE_SETS["sinusoid"][:2] + DISTURBANCE_SETS["step"][:2]}),
+    "track": ("UBVMS-Track-v0", {"plant_perturbation": 0.2}),
+    "intervention": ("UBVMS-Intervention-v0", {"manipulator": {"reaches": 5, "duration": [0.5, 1.0],
+                                                               "pause": [0.2, 0.6], "payload_probability": 0.5}}),
+}  # fmt: skip
+
+
+@pytest.mark.parametrize("task", sorted(TASKS))
+def test_every_build_gives_the_same_bits_in_one_run(task: str) -> None:
+    """Computed side by side in this run: the vector env's serial, ``prange`` and adaptive builds
+    (300 envs: several lane blocks and threaded slices) and single ``gym.make`` envs (the serial
+    entry point) give the same observations, rewards, flags and infos, bit for bit, every step.
+    (``test_serial_adaptive_and_prange_builds_agree_exactly`` does the kernel alone, station task.)"""
+    env_id, kwargs = TASKS[task]
+    n, steps, seed, singles = 300, 40, 12, (0, 1, 150, 299)
+    adaptive = K.AdaptiveStepBatch(K.step_batch_serial, K.step_batch_prange)  # a tuner of its own
+    builds = {"serial": K.step_batch_serial, "prange": K.step_batch_prange, "adaptive": adaptive}
+    venvs = {}
+    for name, build in builds.items():
+        venvs[name] = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", **kwargs)
+        venvs[name].unwrapped.sim._kernel = build
+    envs = [gym.make(env_id, **kwargs) for _ in singles]
+    first = {name: venv.reset(seed=seed) for name, venv in venvs.items()}
+    alone = [env.reset(seed=seed + i) for env, i in zip(envs, singles)]
+    actions = np.random.default_rng(4).uniform(-1.2, 1.2, (steps, n, venvs["serial"].single_action_space.shape[0]))
+    for k, act in enumerate(actions.astype(np.float32)):
+        out = {name: venv.step(act) for name, venv in venvs.items()}
+        ref = out["serial"]
+        assert not (ref[2] | ref[3]).any(), "no episode ends in this window"
+        for name in ("prange", "adaptive"):
+            for a, b in zip(out[name][:4], ref[:4]):
+                assert a.tobytes() == b.tobytes(), f"{name}, step {k}"
+            assert out[name][4].keys() == ref[4].keys()
+            for key in ref[4]:
+                assert np.asarray(out[name][4][key]).tobytes() == np.asarray(ref[4][key]).tobytes(), f"{name} {key}"
+        for env, i in zip(envs, singles):
+            obs, rew, term, trunc, info = env.step(act[i])
+            assert obs.tobytes() == ref[0][i].tobytes() and (rew, term, trunc) == (ref[1][i], False, False), k
+            for key, value in info.items():
+                assert np.asarray(value).tobytes() == np.asarray(ref[4][key][i]).tobytes(), f"single {key}, step {k}"
+    assert all(first[name][0].tobytes() == first["serial"][0].tobytes() for name in builds)
+    assert all(obs.tobytes() == first["serial"][0][i].tobytes() for (obs, _), i in zip(alone, singles))
+    (tuner,) = adaptive._tuners.values()
+    assert tuner.times[0] and tuner.times[1], "the adaptive build ran both of its builds"
+    assert envs[0].unwrapped.sim._entry is not None  # the single env took the serial entry point
+
+
+#: The allocation matrices the envs use: the default flippers, and one of another geometry.
+def _allocation_matrices() -> list[np.ndarray]:
+    from ubvms_gym.sim.flippers import pseudo_inverse  # noqa: F401  (the module under test)
+
+    mats = [np.ascontiguousarray(TaskConfig.build(action_mode="wrench").flippers.allocation_matrix())]
+    rng = np.random.default_rng(0)
+    return mats + [rng.normal(size=(3, 4)) * rng.uniform(0.1, 10.0) for _ in range(200)]
+
+
+def test_pseudo_inverse_is_the_moore_penrose_inverse() -> None:
+    """The env's matrix in closed form; against ``np.linalg.pinv`` (to 1e-13 relative) and ``B B^+ = I``, ``B^+ B`` symmetric, on the
+    env's allocation matrix and 200 random full-rank ones; a rank-deficient matrix falls back to
+    ``np.linalg.pinv``."""
+    from ubvms_gym.sim.flippers import pseudo_inverse
+
+    mats = _allocation_matrices()
+    b = mats[0]  # orthogonal rows: B^+ = B^T diag(1 / |row|^2), entries sqrt(2)/4 and sqrt(2)/2
+    np.testing.assert_allclose(pseudo_inverse(b), b.T / (b**2).sum(axis=1), rtol=4e-16, atol=0)
+    np.testing.assert_allclose(np.abs(pseudo_inverse(b)), [[2**0.5 / 4] * 2 + [2**-0.5]] * 4, rtol=4e-16)
+    for b in mats:
+        p = pseudo_inverse(b)
+        assert p.shape == (4, 3) and p.dtype == np.float64 and p.flags.c_contiguous
+        scale = np.abs(np.linalg.pinv(b)).max()
+        np.testing.assert_allclose(p, np.linalg.pinv(b), rtol=0, atol=1e-13 * scale)
+        np.testing.assert_allclose(b @ p, np.eye(3), rtol=0, atol=1e-13 * np.linalg.cond(b))
+        np.testing.assert_allclose(p @ b, (p @ b).T, rtol=0, atol=1e-13 * np.linalg.cond(b))
+    low = np.array([[1.0, 2.0, 3.0, 4.0], [2.0, 4.0, 6.0, 8.0], [0.0, 1.0, 0.0, 1.0]])
+    np.testing.assert_array_equal(pseudo_inverse(low), np.linalg.pinv(low))
+
+
+def test_pseudo_inverse_does_not_follow_the_blas_kernel() -> None:
+    """The same bits of ``B^+`` with OpenBLAS's Haswell, Sandy Bridge and Prescott kernels (each
+    a fresh interpreter), where ``np.linalg.pinv``'s differ in the last bits (measured with
+    OpenBLAS 0.3.31: up to 1.8e-15 on every one of 200 random matrices and on the env's own)."""
+    blas = np.show_config(mode="dicts")["Build Dependencies"]["blas"]["name"]
+    if "openblas" not in blas:
+        pytest.skip(f"NumPy's BLAS is {blas}, not OpenBLAS")
+    code = (
+        "import sys, numpy as np; sys.path.insert(0, sys.argv[1]); import ubvms_gym.sim.flippers as fl; "
+        "from ubvms_gym.sim import TaskConfig; rng = np.random.default_rng(0); "
+        "mats = [TaskConfig.build(action_mode='wrench').flippers.allocation_matrix()] + "
+        "[rng.normal(size=(3, 4)) for _ in range(200)]; "
+        "sys.stdout.write(np.stack([fl.pseudo_inverse(np.ascontiguousarray(b)) for b in mats]).tobytes().hex())"
+    )
+    root = str(DATA.parents[1])
+    out = set()
+    for core in ("Haswell", "Sandybridge", "Prescott"):
+        env = {**os.environ, "OPENBLAS_CORETYPE": core}
+        res = subprocess.run([sys.executable, "-c", code, root], env=env, capture_output=True, text=True, timeout=300)
+        assert res.returncode == 0, res.stderr[-2000:]
+        out.add(res.stdout)
+    assert len(out) == 1 and len(next(iter(out))) == 2 * 8 * 12 * 201

@@ -8,8 +8,12 @@ one id per shipped scenario, ``UBVMS-Station-<scenario>-v0`` or ``UBVMS-Track-<s
 the very first run after install).
 """
 
-from ubvms_gym import _compat
-from ubvms_gym.envs.registration import ENV_ID, INTERVENTION_ENV_ID, TRACK_ENV_ID, register_envs, scenario_env_id
+from ubvms_gym import _portable
+
+_portable.apply()  # UBVMS_GYM_PORTABLE=1: before anything compiles with numba (docs/env.md)
+
+from ubvms_gym import _compat  # noqa: E402
+from ubvms_gym.envs.registration import ENV_ID, INTERVENTION_ENV_ID, TRACK_ENV_ID, register_envs, scenario_env_id  # noqa: E402
 
 _compat.install()
 

@@ -101,8 +101,24 @@ def invert_thrust(model, forces, col, fp, out, k):
 
 
 def pseudo_inverse(b: np.ndarray) -> np.ndarray:
-    """Moore-Penrose inverse ``B^+ = B^T (B B^T)^-1`` of the (3, 4) allocation matrix, shape (4, 3)."""
-    return np.ascontiguousarray(np.linalg.pinv(b))
+    """Moore-Penrose inverse ``B^+ = B^T (B B^T)^-1`` of the (3, 4) allocation matrix, shape (4, 3).
+
+    Written out in Python floats (correctly rounded sums, a cofactor inverse), not through
+    ``np.linalg.pinv``: LAPACK's result follows the BLAS kernel picked for the CPU (OpenBLAS's
+    Haswell and Sandybridge kernels differ in the last bits), and every wrench-mode step uses it.
+    A matrix without full row rank falls back to ``np.linalg.pinv``.
+    """
+    rows = b.tolist()
+    m = [[math.fsum(x * y for x, y in zip(r, s)) for s in rows] for r in rows]  # B B^T, symmetric
+    cof = [[m[(i + 1) % 3][(j + 1) % 3] * m[(i + 2) % 3][(j + 2) % 3] - m[(i + 1) % 3][(j + 2) % 3] * m[(i + 2) % 3][(j + 1) % 3]
+            for j in range(3)] for i in range(3)]  # fmt: skip
+    det = math.fsum(m[0][j] * cof[0][j] for j in range(3))
+    if not det > 1e-12 * max(abs(x) for r in m for x in r) ** 3:
+        return np.ascontiguousarray(np.linalg.pinv(b))
+    inv = [[cof[j][i] / det for j in range(3)] for i in range(3)]  # adjugate / det (cof symmetric too)
+    return np.array(
+        [[math.fsum(rows[k][i] * inv[k][j] for k in range(3)) for j in range(3)] for i in range(len(rows[0]))]
+    )
 
 
 @njit(cache=True)
