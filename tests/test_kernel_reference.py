@@ -18,6 +18,7 @@ import os
 import platform
 import subprocess
 import sys
+from collections import Counter
 from pathlib import Path
 from typing import Any
 
@@ -361,10 +362,12 @@ def stored() -> dict[str, np.ndarray]:
 
 
 def _portable() -> bool:
-    """Whether this process runs the bit-exact mode (``UBVMS_GYM_PORTABLE=1``, a generic build)."""
+    """Whether this process runs the bit-exact mode (``UBVMS_GYM_PORTABLE=1``)."""
     from numba.core import config
 
-    return os.environ.get("UBVMS_GYM_PORTABLE") == "1" and config.CPU_NAME == "generic"
+    from ubvms_gym import _portable as portable
+
+    return os.environ.get(portable.PORTABLE_VAR) == "1" and config.CPU_NAME == portable.target()
 
 
 def _bit_differences(mine: dict[str, np.ndarray], ref: dict[str, np.ndarray]) -> list[str]:
@@ -425,7 +428,7 @@ def _host_has(*features: str) -> bool:
 
 
 #: What each emulated CPU needs of the host (a feature can be switched off, not added).
-CPU_NEEDS = {"avx2_fma": ("avx2", "fma"), "avx_no_fma": ("avx", "fma")}
+CPU_NEEDS = {"generic": (), "avx2_fma": ("avx2", "fma"), "avx_no_fma": ("avx", "fma")}
 
 
 @pytest.mark.slow
@@ -438,9 +441,11 @@ def test_golden_rollouts_hold_on_another_cpu(cpu: str, stored: dict[str, np.ndar
         pytest.skip(f"this CPU lacks {CPU_NEEDS[cpu]}: it cannot stand in for {cpu}")
     mine, meta = GOLDEN.rollouts_in_subprocess(GOLDEN.cpu_environment(cpu, str(tmp_path / "cache")))
     assert meta["cpu_name"] == GOLDEN.CPUS[cpu]["NUMBA_CPU_NAME"]
-    assert "OPENBLAS_CORETYPE" in meta["emulated"]
+    assert cpu == "generic" or "OPENBLAS_CORETYPE" in meta["emulated"]
     bad = GOLDEN.outside_tolerance(mine, stored)
     assert not bad, f"rollouts as on {cpu} outside the tolerance:\n" + "\n".join(bad)
+    if cpu == "avx_no_fma":  # measured: 4 values of the flapping case, by up to 1.1e-16
+        assert _bit_differences(mine, stored), "glibc's SSE2 math routines changed no bit: the emulation did not take"
 
 
 @pytest.mark.slow
@@ -449,27 +454,31 @@ def test_portable_mode_repeats_the_golden_rollouts_bit_for_bit_beside_a_host_bui
 ) -> None:
     """``UBVMS_GYM_PORTABLE=1`` in a fresh interpreter, as on another FMA CPU (NumPy without its
     AVX-512 loops, OpenBLAS's Sandy Bridge kernels), with a cache that holds this host's build of
-    the same functions: it files a generic build of its own beside it (numba keys a cached build
-    by CPU name and features) and repeats the stored rollouts bit for bit."""
+    the same functions: it files its own build beside it (numba keys a cached build by CPU name
+    and features) and repeats the stored rollouts of the generic build bit for bit."""
+    from ubvms_gym import _portable as portable
+
     if not _host_has("fma"):
         pytest.skip("glibc's math routines on a CPU without FMA differ from the golden file's in the last bits")
     cache = tmp_path / "cache"
-    host, meta = GOLDEN.rollouts_in_subprocess(GOLDEN.cpu_environment({}, str(cache)), steps=1)
+    _, meta = GOLDEN.rollouts_in_subprocess(GOLDEN.cpu_environment({}, str(cache)), steps=1)
     assert meta["cpu_name"] == "host"
     host_files = {p: p.read_bytes() for p in cache.rglob("*.nbc")}
     other_cpu = {"UBVMS_GYM_PORTABLE": "1", "OPENBLAS_CORETYPE": "Sandybridge",
                  "NPY_DISABLE_CPU_FEATURES": GOLDEN.CPUS["avx2_fma"]["NPY_DISABLE_CPU_FEATURES"]}  # fmt: skip
     mine, meta = GOLDEN.rollouts_in_subprocess(GOLDEN.cpu_environment(other_cpu, str(cache)))
-    assert (meta["cpu_name"], meta["cpu_features"]) == ("generic", "")
+    assert (meta["cpu_name"], meta["cpu_features"]) == (portable.target(), "")
+    assert meta["cpu_name"] == ("x86-64-v3" if _host_has("avx2", "fma") else "generic")
     assert _bit_differences(mine, stored) == []
-    files = set(cache.rglob("*.nbc"))
-    assert {p: p.read_bytes() for p in host_files} == host_files  # the host's build untouched
-    assert len(host_files) > 50 and len(files) == 2 * len(host_files)  # and one generic build beside it
+    assert all(p.read_bytes() == data for p, data in host_files.items()), "the host's build was overwritten"
+    own = [p.name.rsplit(".", 2)[0] for p in set(cache.rglob("*.nbc")) - set(host_files)]  # "module.func-line.py311"
+    assert len(host_files) > 50
+    assert Counter(p.name.rsplit(".", 2)[0] for p in host_files) <= Counter(own), "a host entry was reused"
 
 
 def test_portable_mode_refuses_to_start_once_numba_compiles_for_this_cpu(monkeypatch: pytest.MonkeyPatch) -> None:
-    """In this process numba has compiled for the host: ``apply`` raises and changes nothing; off
-    (the variable unset or not ``1``) it does nothing."""
+    """In this process numba has compiled for the host: ``apply`` raises and changes no variable;
+    off (the variable unset or not ``1``) it does nothing."""
     from numba import njit
     from numba.core import config
 
@@ -486,9 +495,10 @@ def test_portable_mode_refuses_to_start_once_numba_compiles_for_this_cpu(monkeyp
             monkeypatch.setenv(_portable.PORTABLE_VAR, value)
         assert _portable.apply() is False
     monkeypatch.setenv(_portable.PORTABLE_VAR, "1")
+    before = dict(os.environ)
     with pytest.raises(RuntimeError, match="UBVMS_GYM_PORTABLE=1 came too late"):
         _portable.apply()
-    assert "NUMBA_CPU_NAME" not in os.environ and config.CPU_NAME is None
+    assert dict(os.environ) == before and config.CPU_NAME is None
 
 
 #: task -> (env id, keywords): every task with its costliest paths (wrench allocation, flapping, a

@@ -60,7 +60,7 @@ CPUS: dict[str, dict[str, str]] = {
 }  # fmt: skip
 #: The variables ``CPUS`` may set, cleared from an emulation's environment before it sets its own.
 CPU_VARS = ("NUMBA_CPU_NAME", "NUMBA_CPU_FEATURES", "OPENBLAS_CORETYPE", "NPY_DISABLE_CPU_FEATURES", "GLIBC_TUNABLES",
-            "UBVMS_GYM_PORTABLE")  # fmt: skip
+            "NUMBA_DISABLE_INTEL_SVML", "UBVMS_GYM_PORTABLE")  # fmt: skip
 #: The info keys recorded each step, besides observation, reward and the flags.
 INFO_KEYS = ("pose_error", "disturbance", "wrench", "flipper_forces", "time", "diverged")
 
