@@ -5,7 +5,8 @@ numerical contract (docs/env.md, "Numerical contract").
     python tests/data/make_golden_rollouts.py --measure      # this host and emulated CPUs against a generic build
 
 The stored values come from a build for a generic x86-64 CPU (``NUMBA_CPU_NAME=generic``: SSE2,
-no FMA; what ``UBVMS_GYM_PORTABLE=1`` compiles), run in a subprocess with a fresh numba cache.
+no FMA, SVML off), run in a subprocess with a fresh numba cache. ``UBVMS_GYM_PORTABLE=1`` compiles
+for it on a CPU without AVX2 and FMA, and for x86-64-v3, which gives the same bits, on one with them.
 The test ``test_kernel_matches_golden_rollouts`` replays the same cases on the host's build and
 compares within ``RTOL``/``ATOL``; under ``UBVMS_GYM_PORTABLE=1`` bit for bit. Rerun it only when
 a change of the physics is intended, and say so in the commit.
@@ -48,8 +49,8 @@ ATOL = 1e-12
 #: (``NPY_DISABLE_CPU_FEATURES``) and OpenBLAS's kernels (``OPENBLAS_CORETYPE``). A feature
 #: the host lacks cannot be emulated, only one it has switched off.
 CPUS: dict[str, dict[str, str]] = {
-    # The golden file's build: the same numba code on every x86-64 CPU (UBVMS_GYM_PORTABLE=1).
-    "generic": {"NUMBA_CPU_NAME": "generic", "NUMBA_CPU_FEATURES": ""},
+    # The golden file's build: the same numba code on every x86-64 CPU.
+    "generic": {"NUMBA_CPU_NAME": "generic", "NUMBA_CPU_FEATURES": "", "NUMBA_DISABLE_INTEL_SVML": "1"},
     # AVX2 and FMA, no AVX-512 (Haswell and later, Zen 1-3: the CPU of issue 29).
     "avx2_fma": {"NUMBA_CPU_NAME": "haswell", "NUMBA_CPU_FEATURES": "", "OPENBLAS_CORETYPE": "Haswell",
                  "NPY_DISABLE_CPU_FEATURES": "X86_V4 AVX512_ICL AVX512_SPR"},
