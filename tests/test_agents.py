@@ -54,6 +54,7 @@ def _run_dir(tmp_path: Path) -> Path:
     return run
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("algo,residual", [("ppo", False), ("sac", False), ("sac", True)])
 def test_train_smoke_run_writes_model_card_config_and_command(tmp_path: Path, algo: str, residual: bool) -> None:
     extra = ["--residual"] if residual else []
@@ -322,6 +323,7 @@ def test_a_runs_recorded_command_is_what_a_user_types_at_the_root() -> None:
     assert typed_command("python -m agents.sweep --study s") == "python -m agents.sweep --study s"
 
 
+@pytest.mark.slow
 def test_a_run_on_the_wide_train_distribution_records_it_and_evaluates_six_episodes(tmp_path: Path) -> None:
     from agents.training import suite_factor
 

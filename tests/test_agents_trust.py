@@ -105,6 +105,7 @@ def test_a_crafted_weights_file_is_refused_unrun(tmp_path: Path) -> None:
     assert not marker.exists()
 
 
+@pytest.mark.slow
 def test_the_leaderboard_refuses_a_crafted_zip_before_scoring_and_runs_no_code(tmp_path: Path) -> None:
     marker = tmp_path / "marker"
     models = tmp_path / "models"
@@ -118,6 +119,7 @@ def test_the_leaderboard_refuses_a_crafted_zip_before_scoring_and_runs_no_code(t
     assert not marker.exists() and not (tmp_path / "out").exists()
 
 
+@pytest.mark.slow
 def test_the_leaderboards_allow_pickle_loads_a_legacy_zip_with_a_warning(tmp_path: Path) -> None:
     models = tmp_path / "models"
     models.mkdir()
@@ -137,6 +139,7 @@ def _action_dim(name: str) -> int:
     return {"flipper": 16, "wrench": 3}[mode]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", SHIPPED)
 def test_converted_agents_give_the_zips_actions_and_the_zip_needs_the_opt_in(tmp_path: Path, name: str) -> None:
     safe = agents.load_policy(PRETRAINED / f"{name}.pt")
@@ -273,6 +276,7 @@ def _tiny_run(tmp_path: Path, algo: str, *extra: str, env: dict[str, str] | None
                   "--checkpoint-freq", "150" if algo == "ppo" else "200", *extra, env=env)  # fmt: skip
 
 
+@pytest.mark.slow
 def test_resume_runs_no_code_from_a_crafted_run_folder(tmp_path: Path) -> None:
     assert _tiny_run(tmp_path, "sac").returncode == 0
     run = _run(tmp_path)
@@ -297,6 +301,7 @@ def test_resume_runs_no_code_from_a_crafted_run_folder(tmp_path: Path) -> None:
     assert not marker.exists()
 
 
+@pytest.mark.slow
 def test_resume_refuses_a_mixed_checkpoint_naming_what_differs(tmp_path: Path) -> None:
     assert _tiny_run(tmp_path, "sac").returncode == 0
     run = _run(tmp_path)
@@ -360,6 +365,7 @@ def test_sigkill_at_every_checkpoint_boundary_leaves_one_complete_checkpoint_and
     assert not list(run.glob("checkpoints.d/.*"))  # no temporary folder left behind
 
 
+@pytest.mark.slow
 def test_ppo_checkpoints_fall_on_rollout_boundaries_with_every_collected_step_trained(tmp_path: Path) -> None:
     from agents import checkpoint
 

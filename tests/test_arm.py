@@ -152,6 +152,7 @@ PAYLOAD_ARM = NOMINAL_ARM.replace(payload_mass=1.5)
 DAMPED_PLANT = NOMINAL_PLANT.replace(dq1=60.0, dq2=120.0, dq6=6.0)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("plant", "a"), [(NOMINAL_PLANT, NOMINAL_ARM), (DAMPED_PLANT, PAYLOAD_ARM)])
 def test_dynamics_equal_an_independent_lagrangian(plant: PlantParams, a: ArmParams) -> None:
     rng = np.random.default_rng(18)

@@ -45,7 +45,7 @@ def _run(args: list[str], cache: Path, **env: str) -> subprocess.CompletedProces
 
 
 @pytest.mark.slow
-def test_a_station_env_compiles_its_own_build_only_and_says_so_once(tmp_path: Path) -> None:
+def test_a_station_env_compiles_its_own_build_only_says_so_once_and_the_command_adds_the_rest(tmp_path: Path) -> None:
     first = _run(["-c", _STATION_PROBE], tmp_path)
     compiled = json.loads(first.stdout.splitlines()[-1])
     assert compiled["_integrate_block"] == 1
@@ -58,20 +58,35 @@ def test_a_station_env_compiles_its_own_build_only_and_says_so_once(tmp_path: Pa
     second = _run(["-c", _STATION_PROBE], tmp_path)
     assert json.loads(second.stdout.splitlines()[-1])["_integrate_block"] == 0
     assert NOTICE not in second.stderr
-    quiet = _run(["-c", _STATION_PROBE], tmp_path / "other", UBVMS_GYM_QUIET="1")
-    assert NOTICE not in quiet.stderr
-
-
-@pytest.mark.slow
-def test_the_compile_command_fills_the_cache_the_envs_load(tmp_path: Path) -> None:
+    # The command compiles what is missing (the vector env's float32 entry point) into the same cache.
     args = ["-m", "ubvms_gym.compile", "--tasks", "station", "--thrust-models", "fal", "--no-threaded"]
     out = _run(args, tmp_path).stdout.splitlines()
     assert out[0].startswith("compiling station, fal, serial ... ") and out[0].endswith(" s")
     assert out[-1].startswith("done in ") and str(tmp_path) in out[-1]
-    # An env in a later process compiles nothing: the single env's float64 entry point is cached.
-    after = _run(["-c", _STATION_PROBE], tmp_path)
-    assert json.loads(after.stdout.splitlines()[-1])["_integrate_block"] == 0
-    assert NOTICE not in after.stderr
+    vector = _run(["-c", _STATION_PROBE.replace('gym.make("UBVMS-Station-v0")', _VECTOR)], tmp_path)
+    assert NOTICE not in vector.stderr
+
+
+_VECTOR = 'gym.make_vec("UBVMS-Station-v0", num_envs=2, vectorization_mode="vector_entry_point")'
+
+
+def test_the_notice_names_the_build_once_and_keeps_quiet_when_asked(monkeypatch: pytest.MonkeyPatch, capsys) -> None:
+    from ubvms_gym.sim import kernel as K
+
+    build = K.Build(K.INTERVENTION, 1, 0)
+    event = K.numba_event.Event(
+        "numba:compile", K.numba_event.EventStatus.START, {"dispatcher": K.compiled_build(build, True)}
+    )
+    monkeypatch.setenv("UBVMS_GYM_QUIET", "1")
+    notice = K._CompileNotice()
+    notice.on_start(event)
+    assert capsys.readouterr().err == ""
+    monkeypatch.delenv("UBVMS_GYM_QUIET")
+    notice.on_start(event)
+    notice.on_start(event)  # once per build and process
+    other = K.numba_event.Event("numba:compile", K.numba_event.EventStatus.START, {"dispatcher": K.rng_uniform})
+    notice.on_start(other)  # not a build: nothing
+    assert capsys.readouterr().err == f"{NOTICE} (intervention, flapping, threaded), once: ~22 s\n"
 
 
 def test_the_compile_command_refuses_an_unknown_task() -> None:

@@ -93,6 +93,7 @@ def test_hold_metrics_are_the_errors_from_five_seconds_on() -> None:
     assert set(M.INTERVENTION_METRICS) == {*M.METRICS, "hold_pos", "hold_psi"} - {"recovery"}
 
 
+@pytest.mark.slow
 def test_leaderboard_task_intervention_scores_its_suite_and_keeps_dobc_arm_ff_to_it(tmp_path: Path) -> None:
     entrants = ["zero", "dobc_antsmc", "dobc_arm_ff"]
     data, row, tr = scored_episode(tmp_path, "intervention", "intervention_test_payload", entrants, "dobc_arm_ff", 1)
@@ -116,6 +117,7 @@ def test_leaderboard_task_intervention_scores_its_suite_and_keeps_dobc_arm_ff_to
         assert res.returncode == 2 and message in res.stderr, res.stderr
 
 
+@pytest.mark.slow
 def test_a_residual_trained_on_the_intervention_task_is_carded_loaded_and_refused_elsewhere(tmp_path: Path) -> None:
     run_dir = train_task_residual(tmp_path, "UBVMS-InterventionResidual-v0", "intervention_train", "dobc_arm_ff", 0.1)
     card = json.loads((run_dir / "model.json").read_text())

@@ -472,7 +472,7 @@ def test_portable_mode_repeats_the_golden_rollouts_bit_for_bit_beside_a_host_bui
     assert _bit_differences(mine, stored) == []
     assert all(p.read_bytes() == data for p, data in host_files.items()), "the host's build was overwritten"
     own = [p.name.rsplit(".", 2)[0] for p in set(cache.rglob("*.nbc")) - set(host_files)]  # "module.func-line.py311"
-    assert len(host_files) > 50
+    assert any("step_batch_serial_build" in p.name for p in host_files), "the host's kernel build was not cached"
     assert Counter(p.name.rsplit(".", 2)[0] for p in host_files) <= Counter(own), "a host entry was reused"
 
 

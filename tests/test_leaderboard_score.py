@@ -173,6 +173,7 @@ def test_markdown_shows_the_iqm_interval_and_p_improvement_or_a_dash_without_cla
     assert "| — | — |" in leaderboard.markdown(agg, rows, "custom", [0, 1], {}, None)
 
 
+@pytest.mark.slow
 def test_leaderboard_cli_writes_the_relative_score_to_every_output(tmp_path: Path) -> None:
     out = tmp_path / "lb"
     cmd = [sys.executable, str(ROOT / "leaderboard.py"), "--scenarios", "test_s1_3dof", "test_gm_current",

@@ -127,6 +127,7 @@ def test_scenario_file_with_unknown_key_or_missing_field_is_rejected_with_file_a
         scenarios.validate_scenario({"description": "x"}, "f.yaml")
 
 
+@pytest.mark.slow
 def test_leaderboard_cli_smoke_writes_all_files(tmp_path: Path) -> None:
     out = tmp_path / "lb"
     cmd = [sys.executable, str(ROOT / "leaderboard.py"), "--scenarios", "test_s1_3dof", "--seeds", "2",

@@ -582,6 +582,7 @@ def test_threaded_and_serial_vector_kernels_give_bit_identical_rollouts() -> Non
             np.testing.assert_array_equal(got, want)
 
 
+@pytest.mark.slow
 def test_sb3_subproc_vec_env_workers_match_in_process_rollouts() -> None:
     from stable_baselines3.common.vec_env import SubprocVecEnv
 

@@ -189,6 +189,7 @@ def test_a_run_resumed_from_before_the_option_keeps_composing_by_clip(tmp_path: 
                                "residual_compose": "clip", "observer_rate": False, "history": 0}  # fmt: skip
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("given,want", [(None, "allocate"), ("clip", "clip")])
 def test_train_writes_the_composition_to_the_card_and_load_policy_composes_by_it(
     tmp_path: Path, train_residual: Callable, given: str | None, want: str

@@ -198,6 +198,7 @@ def test_old_cards_load_as_action_and_a_heading_card_has_one_action(tmp_path: Pa
     assert act.shape == (3,)
 
 
+@pytest.mark.slow
 def test_train_writes_a_heading_card_that_loads_and_predicts_as_the_vec_env(
     tmp_path: Path, train_residual: Callable
 ) -> None:

@@ -172,6 +172,7 @@ def test_the_card_round_trip_fixes_the_observation_size(tmp_path: Path) -> None:
         agents.load_policy(tmp_path / "m.pt")
 
 
+@pytest.mark.slow
 def test_train_with_a_history_of_two_writes_the_layout_and_loads_it(tmp_path: Path, train_residual: Callable) -> None:
     res = train_residual(history=2, observer_rate=True)
     assert res.returncode == 0, res.stderr[-3000:]

@@ -169,6 +169,7 @@ def _full_disk_at(monkeypatch: pytest.MonkeyPatch, name: str) -> None:
     monkeypatch.setattr(Path, "write_text", write_text)
 
 
+@pytest.mark.slow
 def test_a_full_disk_mid_set_leaves_the_previous_set_whole(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     import matplotlib
 
@@ -270,6 +271,7 @@ def _read_only(folder: Path, on: bool) -> None:
         pytest.skip(f"chattr failed: {res.stderr}")
 
 
+@pytest.mark.slow
 def test_read_only_out_fails_at_once_with_exit_2_for_the_leaderboard_and_the_reproduction(tmp_path: Path) -> None:
     ro = tmp_path / "ro"
     (ro / "results").mkdir(parents=True)
@@ -356,6 +358,7 @@ _KILLED_VIDEO = textwrap.dedent(
 )
 
 
+@pytest.mark.slow
 def test_a_video_killed_mid_write_leaves_no_file_under_its_name_and_an_old_one_intact(tmp_path: Path) -> None:
     pytest.importorskip("imageio_ffmpeg")
     from ubvms_gym.viz.render import save_video

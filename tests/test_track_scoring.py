@@ -92,6 +92,7 @@ def test_track_suites_hold_the_track_scenarios_of_their_split() -> None:
     assert not set(scenarios.suite("track_train")) & set(scenarios.suite("track_test"))
 
 
+@pytest.mark.slow
 def test_a_residual_trained_on_the_track_task_is_carded_loaded_and_refused_elsewhere(tmp_path: Path) -> None:
     run_dir = train_task_residual(tmp_path, "UBVMS-TrackResidual-v0", "track_train", "dobc_antsmc", 0.3)
     card = json.loads((run_dir / "model.json").read_text())
