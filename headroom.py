@@ -37,6 +37,7 @@ from tqdm import tqdm
 from baselines.oracle import OracleSettings, controller_actions, optimise
 from baselines.privileged import run_privileged
 from leaderboard import COST_FLOOR, episode_cost, interval_estimates
+from ubvms_gym.eval.rounding import quantise, quantise_all
 from ubvms_gym.io import atomic_save, result_set, strict_json
 
 OUTPUTS = ("headroom.md", "headroom.json", "headroom.png")
@@ -58,17 +59,19 @@ def reference_costs(results: dict[str, Any]) -> dict[tuple[str, int], tuple[str,
 
 def episode_headroom(scenario: str, seed: int, reference: str, ref_cost: float, starts: Sequence[str],
                      settings: OracleSettings) -> dict[str, Any]:  # fmt: skip
-    """One episode's oracle against its best classical entrant: costs, ceiling and the work done."""
+    """One episode's oracle against its best classical entrant: costs (``quantise``d as recorded, so
+    the ceiling and its statistics are computed from 6-digit values), ceiling and the work done."""
     names = [reference, *[s for s in starts if s != reference]]
     res = optimise(scenario, seed, [controller_actions(n, scenario, seed) for n in names], settings)
+    ref_cost, cost = quantise(ref_cost), quantise(res.cost)
     return {
         "scenario": scenario,
         "seed": seed,
         "reference": reference,
         "reference_cost": ref_cost,
-        "oracle_cost": res.cost,
-        "ceiling": ref_cost / max(res.cost, COST_FLOOR),
-        "starts": dict(zip(names, res.start_costs)),
+        "oracle_cost": cost,
+        "ceiling": quantise(ref_cost / max(cost, COST_FLOOR)),
+        "starts": dict(zip(names, quantise_all(list(res.start_costs)))),
         "evaluations": res.evaluations,
         "iterations": res.iterations,
         "converged": res.converged,
@@ -78,21 +81,22 @@ def episode_headroom(scenario: str, seed: int, reference: str, ref_cost: float, 
 def privileged_rows(
     jobs: Sequence[tuple[str, int]], refs: dict[tuple[str, int], tuple[str, float]]
 ) -> list[dict[str, Any]]:
-    """Per episode ``(scenario, seed)`` of ``jobs`` the privileged causal MPC's cost and score
-    (best classical cost / its cost) in each of ``VARIANTS``; one vector env per scenario and variant."""
+    """Per episode ``(scenario, seed)`` of ``jobs`` the privileged causal MPC's cost (``quantise``d as
+    recorded) and score (best classical cost / its cost) in each of ``VARIANTS``; one vector env per
+    scenario and variant."""
     seeds: dict[str, list[int]] = {}
     for sc, s in jobs:
         seeds.setdefault(sc, []).append(int(s))
     rows = []
     for sc, ss in seeds.items():
-        cost = {v: [episode_cost(float(t.reward.sum())) for t in run_privileged(sc, ss, rate=v == "rate")]
+        cost = {v: [quantise(episode_cost(float(t.reward.sum()))) for t in run_privileged(sc, ss, rate=v == "rate")]
                 for v in VARIANTS}  # fmt: skip
         for i, s in enumerate(ss):
-            name, ref_cost = refs[(sc, s)]
+            name, ref_cost = refs[(sc, s)][0], quantise(refs[(sc, s)][1])
             row: dict[str, Any] = {"scenario": sc, "seed": s, "reference": name, "reference_cost": ref_cost}
             for v in VARIANTS:
                 row[f"{v}_cost"] = cost[v][i]
-                row[f"{v}_score"] = ref_cost / max(cost[v][i], COST_FLOOR)
+                row[f"{v}_score"] = quantise(ref_cost / max(cost[v][i], COST_FLOOR))
             rows.append(row)
     return rows
 
@@ -308,8 +312,17 @@ def privileged_only(out: Path, refs: dict[tuple[str, int], tuple[str, float]], r
 
 def write(out: Path, rows: list[dict[str, Any]], settings: OracleSettings, command: str,
           priv: dict[str, Any] | None = None) -> None:  # fmt: skip
-    """The result set (``OUTPUTS``) of ``rows`` (and the privileged section ``priv``) into ``out``, swapped in whole."""
-    summary = summarise(rows)
+    """The result set (``OUTPUTS``) of ``rows`` (and the privileged section ``priv``) into ``out``, swapped in whole.
+
+    Rows, summaries and every other number written are ``quantise``d (6 significant digits), the
+    summaries computed from the quantised rows: a recorded run's rows (``--render-only``) as a new
+    run's, whose costs are quantised at the source.
+    """
+    rows = quantise_all(rows)
+    summary = quantise_all(summarise(rows))
+    if priv is not None:  # its summary again from the quantised rows, as the oracle's
+        priv_rows = quantise_all(priv["episodes"])
+        priv = {**priv, "summary": quantise_all(summarise_privileged(priv_rows)), "episodes": priv_rows}
     with result_set(out, OUTPUTS) as stage:
         record = {"summary": summary, "settings": dataclasses.asdict(settings), "command": command, "episodes": rows}
         text = markdown(summary, rows, settings, command)

@@ -58,6 +58,7 @@ from agents.cards import configuration, track_of
 from ubvms_gym.envs.registration import base_env_id
 from ubvms_gym.eval.metrics import FLAPPING_METRICS, INTERVENTION_METRICS, METRICS, TRACK_METRICS, evaluate
 from ubvms_gym.eval.rollout import run
+from ubvms_gym.eval.rounding import quantise_all
 from ubvms_gym.io import atomic_save, atomic_write, check_result_folder, result_set, strict_json
 from ubvms_gym.sim import scenarios
 from ubvms_gym.sim.params import THRUST_MODELS
@@ -276,7 +277,8 @@ def score(
     progress: bool = True,
     metrics: MetricTable = METRICS,
 ) -> tuple[list[dict], dict]:
-    """Run every entrant on every scenario; returns (per-episode rows of ``metrics``, trajectories by
+    """Run every entrant on every scenario; returns (per-episode rows of ``metrics``, each value
+    quantised to 6 significant digits as recorded (``ubvms_gym.eval.rounding``), trajectories by
     scenario/entrant)."""
     rows: list[dict[str, Any]] = []
     trajs: dict[str, dict[str, list]] = {s: {} for s in scenario_names}
@@ -285,7 +287,9 @@ def score(
         episodes = _episodes(entrant, scen, seeds)
         trajs[scen][entrant.name] = episodes
         for traj in episodes:
-            rows.append({"entrant": entrant.name, "scenario": scen, "seed": traj.seed, **evaluate(traj, metrics)})
+            rows.append(
+                {"entrant": entrant.name, "scenario": scen, "seed": traj.seed, **quantise_all(evaluate(traj, metrics))}
+            )
     return rows, trajs
 
 
@@ -687,15 +691,23 @@ def write_results(
 ) -> str:
     """Write the markdown, CSV, JSON and plots into ``out``; returns the markdown.
 
+    Each row's metrics are quantised first (``quantise_all``: 6 significant digits, before any
+    aggregation), then the aggregates, relative scores and interval estimates computed from them:
+    the files are byte-identical for episodes that differ in their last bits (another CPU's build).
+
     The classical entrants of the relative score are the baselines except ``REFERENCE``. On a track
     the JSON also holds ``track`` (its keywords) and ``skipped`` (name: reason); the default
     track's JSON holds ``skipped`` only when an agent was skipped (one of another thrust model or
     task). The track and intervention tasks' JSON holds ``task``.
     """
     table = track.metrics()
-    agg = aggregate(rows, table)
+    # Every number written below is computed from the quantised rows, so rows that agree to their
+    # 6th digit give the same files on any CPU (ubvms_gym.eval.rounding); the statistics are
+    # quantised too, so the JSON holds what the markdown prints from, in 6 digits.
+    rows = quantise_all(rows)  # as ``score`` records them; again for rows from elsewhere (idempotent)
+    agg = quantise_all(aggregate(rows, table))
     classical = [e.name for e in entrants if e.source == "baseline" and e.name != REFERENCE]
-    rel, scores = relative_summary(rows, classical)
+    rel, scores = quantise_all(relative_summary(rows, classical))
     rows = [{**r, "relative_score": x} for r, x in zip(rows, scores)]
     md = markdown(agg, rows, suite, seeds, {e.name: e.source for e in entrants}, rel, table, track, skipped)
     atomic_write(out / "LEADERBOARD.md", md)

@@ -37,6 +37,7 @@ import baselines
 import ubvms_gym  # noqa: F401  (registers the env)
 from ubvms_gym.eval import metrics as M
 from ubvms_gym.eval.rollout import run
+from ubvms_gym.eval.rounding import quantise
 from ubvms_gym.eval.trajectory import Trajectory
 from ubvms_gym.io import atomic_save, atomic_write, check_result_folder, result_set, strict_json
 from ubvms_gym.sim import scenarios
@@ -88,8 +89,9 @@ def run_episode(scenario: str, controller: str, action_mode: str, seed: int = 0,
 
 
 def _r(v: float | None, nd: int = 4) -> float | None:
-    """Rounded for the report; None for "never" (inf) or undefined (NaN)."""
-    return None if v is None or not math.isfinite(v) else round(float(v), nd)
+    """Rounded for the report to ``nd`` decimals, from its ``quantise``d value (6 significant digits,
+    ``ubvms_gym.eval.rounding``); None for "never" (inf) or undefined (NaN)."""
+    return None if v is None or not math.isfinite(v) else round(quantise(v), nd)
 
 
 def window_of(scenario: str) -> tuple[float, float, float]:

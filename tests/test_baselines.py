@@ -15,6 +15,7 @@ import ubvms_gym  # noqa: F401  (registers the env)
 from baselines import controllers as ctrl_mod
 from baselines import reproduce
 from baselines.laws import antsmc_law, cbrt, ntsmc_law, real_power
+from ubvms_gym.eval.rounding import quantise
 from ubvms_gym.sim import TaskConfig
 from ubvms_gym.sim.flippers import pseudo_inverse, wrench_to_flipper_action_batch
 from ubvms_gym.sim.params import NOMINAL_FLIPPERS
@@ -283,16 +284,18 @@ def test_reproduction_numbers_are_the_metrics_module_s(claims: tuple[dict[str, A
     tr = reproduce.run_episode("paper_s1", "dobc_antsmc", "wrench")
     m = claims[0]["metrics"]["paper_s1"]["dobc_antsmc"]
     assert m == reproduce.metrics("paper_s1", tr)
-    assert m["iae"] == round(metrics.iae(tr), 4) == round(metrics.evaluate(tr)["iae"], 4)  # the leaderboard's IAE
+    # each number quantised to 6 significant digits, then rounded to its report's decimals
+    q = metrics.evaluate(tr)
+    assert m["iae"] == round(quantise(metrics.iae(tr)), 4) == round(quantise(q["iae"]), 4)  # the leaderboard's IAE
     assert (
-        m["recovery_after_onset"] == round(metrics.recovery_time(tr), 3) == round(metrics.evaluate(tr)["recovery"], 3)
+        m["recovery_after_onset"] == round(quantise(metrics.recovery_time(tr)), 3) == round(quantise(q["recovery"]), 3)
     )
     # One instant, counted from the onset or from the peak.
     assert m["recovery_time"] == pytest.approx(4.5 + m["recovery_after_onset"], abs=1e-9)
     assert m["recovery_time"] == pytest.approx(m["time_of_max_dev"] + m["recovery_after_peak"], abs=1e-9)
     # The commanded wrench is recorded before saturation: far above the realised 28.3 N.
     cmd = tr.policy_data["tau_command"]
-    assert cmd.shape == (240, 3) and m["peak_tau_command"] == round(float(np.abs(cmd[:, 0]).max()), 2) > 100.0
+    assert cmd.shape == (240, 3) and m["peak_tau_command"] == round(quantise(np.abs(cmd[:, 0]).max()), 2) > 100.0
     assert reproduce.TOL_POSITION is metrics.TOLERANCE
 
 

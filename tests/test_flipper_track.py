@@ -107,12 +107,13 @@ def test_flipper_track_scores_flapping_energy_and_power_and_lists_the_skipped(
     amp, freq, seconds = FL.amp_max / 2, FL.freq_max / 2, 12.0
     power = 4 * FL.thrust_coefficient * FL.r_cp * (2 * math.pi * freq * amp) ** 3 * 4 / (3 * math.pi)
     for seed in (0, 1):
-        assert float(by[("f", seed)]["flapping_power"]) == pytest.approx(power, rel=1e-9)
-        assert float(by[("f", seed)]["flapping_energy"]) == pytest.approx(power * seconds, rel=1e-9)
+        # rel 1e-5: the CSV's values are quantised to 6 significant digits (ubvms_gym.eval.rounding)
+        assert float(by[("f", seed)]["flapping_power"]) == pytest.approx(power, rel=1e-5)
+        assert float(by[("f", seed)]["flapping_energy"]) == pytest.approx(power * seconds, rel=1e-5)
         assert float(by[("zero", seed)]["flapping_energy"]) == 0.0
         pid = by[("pid", seed)]
         assert float(pid["flapping_energy"]) > 0.0
-        assert float(pid["flapping_energy"]) == pytest.approx(float(pid["flapping_power"]) * seconds, rel=1e-12)
+        assert float(pid["flapping_energy"]) == pytest.approx(float(pid["flapping_power"]) * seconds, rel=1e-5)
     md = (out / "LEADERBOARD.md").read_text()
     assert "track `flipper_flapping`" in md and "flapping_power (W, ↓)" in md and "flapping_energy (J, ↓)" in md
     assert f"- `w`: {WRENCH_REASON}" in md

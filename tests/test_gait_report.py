@@ -42,7 +42,7 @@ def test_a_constant_full_gait_has_the_hand_values(phases: tuple[float, ...], rip
     assert (s["A"], s["f"], s["f_eff"], s["moved"], s["bias"]) == pytest.approx((1.0, 1.0, 1.0, 0.0, 1.0), abs=1e-12)
     assert s["ripple"] == pytest.approx(ripple, abs=1e-9)
     power = 4 * FL.power_coefficient * (2 * math.pi * FL.freq_max * FL.amp_max) ** 3 * 4 / (3 * math.pi)
-    assert s["power"] == pytest.approx(power, rel=1e-9)
+    assert s["power"] == pytest.approx(power, rel=1e-5)  # each episode's value quantised: 6 digits
     env.close()
 
 

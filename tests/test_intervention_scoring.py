@@ -20,6 +20,7 @@ import leaderboard
 import ubvms_gym  # noqa: F401  (registers the env ids)
 from ubvms_gym.eval import metrics as M
 from ubvms_gym.eval.rollout import run
+from ubvms_gym.eval.rounding import quantise
 from ubvms_gym.sim import scenarios
 from ubvms_gym.sim.scenarios import validate_scenario
 
@@ -98,8 +99,8 @@ def test_leaderboard_task_intervention_scores_its_suite_and_keeps_dobc_arm_ff_to
     data, row, tr = scored_episode(tmp_path, "intervention", "intervention_test_payload", entrants, "dobc_arm_ff", 1)
     out = tmp_path / "lb"
     assert data["suite"] == "custom" and set(data["aggregate"]["dobc_arm_ff"]) == set(M.INTERVENTION_METRICS)
-    assert row["hold_pos"] == pytest.approx(M.hold_position(tr), rel=1e-12)
-    assert row["return"] == pytest.approx(M.episode_return(tr), rel=1e-12)
+    assert row["hold_pos"] == quantise(M.hold_position(tr))  # the episode's metric as recorded: 6 digits
+    assert row["return"] == quantise(M.episode_return(tr))
     assert "task `intervention` (UBVMS-Intervention-v0)" in (out / "LEADERBOARD.md").read_text()
     assert sorted(p.name for p in out.glob("bar_*.png")) == [
         f"bar_{m}.png" for m in sorted(leaderboard.INTERVENTION_HEADLINE)

@@ -16,6 +16,7 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 import leaderboard  # noqa: E402
+from ubvms_gym.eval.rounding import quantise  # noqa: E402
 
 # Returns per (entrant, scenario) for evaluation seeds 0 and 1. Classical: A, B. Learned: L, two
 # training seeds. zero has the lowest cost of all, but is no classical entrant.
@@ -192,7 +193,7 @@ def test_leaderboard_cli_writes_the_relative_score_to_every_output(tmp_path: Pat
             cost[(rel["reference"][r["scenario"]], r["scenario"], r["seed"])]
             / cost[(r["entrant"], r["scenario"], r["seed"])]
         )
-        assert float(r["relative_score"]) == pytest.approx(want, rel=1e-12)
+        assert float(r["relative_score"]) == quantise(want)  # from the CSV's quantised returns, quantised
     by_json = {(e["entrant"], e["scenario"], e["seed"]): e["relative_score"] for e in data["episodes"]}
     assert all(by_json[(r["entrant"], r["scenario"], int(r["seed"]))] == float(r["relative_score"]) for r in rows)
     zero = rel["entrants"]["zero"]

@@ -15,6 +15,7 @@ from baselines.oracle import (
     optimise,
 )
 from headroom import reference_costs, summarise
+from ubvms_gym.eval.rounding import quantise
 
 #: A short, still episode at its target: the least cost is 0, with every force 0 (bias action 0).
 AT_TARGET = {"duration": 1.0, "initial_pose": [0.0, 0.0, 0.0], "target_pose": [0.0, 0.0, 0.0], "disturbances": []}
@@ -152,8 +153,10 @@ def test_headroom_cli_writes_its_set_from_a_leaderboard_run(tmp_path) -> None:
     assert headroom.main([*args, "--no-progress"]) == 0
     assert sorted(p.name for p in out.iterdir()) == ["headroom.json", "headroom.md", "headroom.png"]
     (row,) = json.loads((out / "headroom.json").read_text())["episodes"]
-    assert row["reference_cost"] == pytest.approx(-ret) and row["starts"]["pid"] == pytest.approx(-ret, rel=1e-6)
-    assert row["oracle_cost"] <= row["starts"]["pid"] and row["ceiling"] == pytest.approx(-ret / row["oracle_cost"])
+    # costs and ceiling as recorded: quantised to 6 significant digits (ubvms_gym.eval.rounding)
+    assert row["reference_cost"] == quantise(-ret) and row["starts"]["pid"] == pytest.approx(-ret, rel=1e-5)
+    assert row["oracle_cost"] <= row["starts"]["pid"]
+    assert row["ceiling"] == quantise(row["reference_cost"] / row["oracle_cost"])
     md = (out / "headroom.md").read_text()
     assert "| train_s1_3dof | `pid` |" in md and "block 20, at most 3 L-BFGS-B" in md
     (out / "headroom.md").unlink()

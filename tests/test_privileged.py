@@ -13,6 +13,7 @@ import headroom
 from baselines.mpc import DOBCMPCGains, MPCController
 from baselines.privileged import PrivilegedMPC, run_privileged
 from ubvms_gym.eval.rollout import rollout, run
+from ubvms_gym.eval.rounding import quantise, quantise_all
 from ubvms_gym.sim.physics import earth_to_body
 
 #: Off target, nothing acting: the true current is exactly zero throughout.
@@ -104,12 +105,13 @@ def test_headroom_privileged_only_adds_its_section_and_keeps_the_oracle_rows(tmp
     (out / "headroom.json").write_text(json.dumps(recorded))
     assert headroom.main(["--results", str(tmp_path), "--out", str(out), "--privileged-only"]) == 0
     record = json.loads((out / "headroom.json").read_text())
-    assert record["episodes"] == [oracle_row] and record["command"] == "python headroom.py (recorded)"
+    # the recorded rows as written: quantised to 6 significant digits (ubvms_gym.eval.rounding)
+    assert record["episodes"] == [quantise_all(oracle_row)] and record["command"] == "python headroom.py (recorded)"
     (row,) = record["privileged"]["episodes"]
     for variant in ("hold", "rate"):
         (tr_v,) = run_privileged(scen, [seed], rate=variant == "rate")
-        assert row[f"{variant}_cost"] == pytest.approx(-float(tr_v.reward.sum()), rel=1e-12)
-        assert row[f"{variant}_score"] == pytest.approx(-ret / row[f"{variant}_cost"])
+        assert row[f"{variant}_cost"] == quantise(-float(tr_v.reward.sum()))
+        assert row[f"{variant}_score"] == quantise(quantise(-ret) / row[f"{variant}_cost"])
     md = (out / "headroom.md").read_text()
     assert "## A causal controller told the true current" in md and f"| {scen} | {row['hold_score']:.3f} |" in md
     (out / "headroom.md").unlink()

@@ -68,7 +68,8 @@ def test_reach_figure_writes_the_figure_and_the_numbers_of_the_episodes(tmp_path
             if None in want:
                 assert values == want, f"{label} {key}"
                 continue
-            np.testing.assert_allclose(values, want, rtol=1e-9, atol=1e-12, err_msg=f"{label} {key}")
+            # rtol 1e-5: the tool's values are quantised to 6 digits (ubvms_gym.eval.rounding)
+            np.testing.assert_allclose(values, want, rtol=1e-5, atol=1e-12, err_msg=f"{label} {key}")
         cells = rows[label].split(" | ")[1:-1]
         assert len(cells) == len(tool.COLUMNS)
         for cell, key in zip(cells, tool.COLUMNS):

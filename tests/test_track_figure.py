@@ -59,17 +59,18 @@ def test_track_figure_writes_the_figures_and_the_metrics_of_the_episodes(tmp_pat
     assert list(rows) == list(tool.ENTRANTS) == list(results)
     for label, (name, feedforward, _) in tool.ENTRANTS.items():
         direct = [_direct(name, feedforward, seed) for seed in SEEDS]
-        for key, values in results[label].items():
+        for key, values in results[label].items():  # rtol 1e-5: quantised to 6 digits (ubvms_gym.eval.rounding)
             np.testing.assert_allclose(
-                values, [d[key] for d in direct], rtol=1e-9, atol=1e-12, err_msg=f"{label} {key}"
+                values, [d[key] for d in direct], rtol=1e-5, atol=1e-12, err_msg=f"{label} {key}"
             )
         # The markdown cells: mean (worst seed) in mm, in the order of COLUMNS, then the early ends.
         cells = re.findall(r"(\d+\.\d+) \((\d+\.\d+)\)", rows[label])
         assert len(cells) == len(tool.COLUMNS)
         for (mean, worst), key in zip(cells, tool.COLUMNS):
             vals = 1e3 * np.array([d[key] for d in direct])
-            assert float(mean) == pytest.approx(vals.mean(), abs=0.0051)
-            assert float(worst) == pytest.approx(vals.max(), abs=0.0051)
+            # half a printed unit (0.005 mm) plus half the 6-digit quantum of a value below 1 m (0.0005 mm)
+            assert float(mean) == pytest.approx(vals.mean(), abs=0.0056)
+            assert float(worst) == pytest.approx(vals.max(), abs=0.0056)
         assert rows[label].endswith(f"| {int(sum(d['terminated'] for d in direct))} of {len(SEEDS)} |")
 
 

@@ -17,6 +17,7 @@ import baselines
 import leaderboard
 from ubvms_gym.eval import metrics as M
 from ubvms_gym.eval.rollout import run
+from ubvms_gym.eval.rounding import quantise
 from ubvms_gym.eval.trajectory import Trajectory
 from ubvms_gym.sim import scenarios
 
@@ -74,8 +75,8 @@ def test_leaderboard_task_track_scores_the_track_suite_and_refuses_a_station_sce
     data, row, tr = scored_episode(tmp_path, "track", "track_test_circle_current", entrants, "pid", 1)
     out = tmp_path / "lb"
     assert set(data["aggregate"]["pid"]) == set(M.TRACK_METRICS)
-    assert row["rms_cross"] == pytest.approx(M.rms_cross_track(tr), rel=1e-12)
-    assert row["iae"] == pytest.approx(M.iae(tr), rel=1e-12)
+    assert row["rms_cross"] == quantise(M.rms_cross_track(tr))  # the episode's metric as recorded: 6 digits
+    assert row["iae"] == quantise(M.iae(tr))
     assert "task `track`" in (out / "LEADERBOARD.md").read_text()
     res = subprocess.run(
         [sys.executable, "leaderboard.py", "--task", "track", "--scenarios", "test_gm_current", "--out",

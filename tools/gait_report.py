@@ -47,6 +47,7 @@ import baselines
 from agents.cards import configuration
 from ubvms_gym.eval.metrics import FLAPPING_METRICS, METRICS, evaluate
 from ubvms_gym.eval.rollout import run
+from ubvms_gym.eval.rounding import quantise
 from ubvms_gym.eval.trajectory import Trajectory
 from ubvms_gym.io import atomic_save, atomic_write
 from ubvms_gym.sim import scenarios
@@ -88,7 +89,8 @@ def gait_stats(trajs: list[Trajectory]) -> dict[str, float]:
         acc["ripple"].append(float(align[total > 0].mean()) if (total > 0).any() else float("nan"))
         for key in ("power", "iae", "return"):
             acc[key].append(m["flapping_power" if key == "power" else key])
-    return {k: float(np.mean(v)) for k, v in acc.items()}
+    # Each episode's value quantised before the mean (ubvms_gym.eval.rounding).
+    return {k: float(np.mean([quantise(x) for x in v])) for k, v in acc.items()}
 
 
 def entrants(models: Path) -> dict[str, list[tuple[str, Path | None]]]:

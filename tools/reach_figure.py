@@ -38,6 +38,7 @@ import baselines
 from ubvms_gym import INTERVENTION_ENV_ID
 from ubvms_gym.eval import metrics
 from ubvms_gym.eval.rollout import rollout
+from ubvms_gym.eval.rounding import quantise
 from ubvms_gym.eval.trajectory import Trajectory
 from ubvms_gym.io import atomic_write, check_result_folder, result_set, strict_json
 from ubvms_gym.sim import TaskConfig
@@ -104,9 +105,11 @@ def frame(name: str, gains: dict[str, Any], seed: int, steps: int) -> np.ndarray
 
 
 def scores(trajs: Sequence[Trajectory]) -> dict[str, list[float | None]]:
-    """Each metric of ``COLUMNS`` per episode, in its table unit (None where it does not apply: the
-    observer's error without an observer), plus ``terminated`` (1.0 if it ended early)."""
-    out = {key: [None if (v := fn(tr)) is None else scale * float(v) for tr in trajs]
+    """Each metric of ``COLUMNS`` per episode, in its table unit and ``quantise``d
+    (``ubvms_gym.eval.rounding``; None where it does not apply: the observer's error without an
+    observer), plus
+    ``terminated`` (1.0 if it ended early)."""
+    out = {key: [None if (v := fn(tr)) is None else quantise(scale * float(v)) for tr in trajs]
            for key, (_, scale, fn) in COLUMNS.items()}  # fmt: skip
     out["terminated"] = [metrics.failed(tr) for tr in trajs]
     return out

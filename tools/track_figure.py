@@ -39,6 +39,7 @@ import baselines
 from ubvms_gym import TRACK_ENV_ID
 from ubvms_gym.eval import metrics
 from ubvms_gym.eval.rollout import rollout
+from ubvms_gym.eval.rounding import quantise
 from ubvms_gym.eval.trajectory import Trajectory
 from ubvms_gym.io import atomic_write, check_result_folder, result_set, strict_json
 from ubvms_gym.sim import TaskConfig
@@ -97,8 +98,9 @@ def frame(name: str, seed: int, steps: int) -> np.ndarray:
 
 
 def scores(trajs: Sequence[Trajectory], start: float) -> dict[str, list[float]]:
-    """Each metric of ``COLUMNS`` per episode (m), plus ``terminated`` (1.0 if it ended early)."""
-    out = {key: [float(fn(tr, start)) for tr in trajs] for key, (_, fn) in COLUMNS.items()}
+    """Each metric of ``COLUMNS`` per episode (m, ``quantise``d: ``ubvms_gym.eval.rounding``), plus
+    ``terminated`` (1.0 if it ended early)."""
+    out = {key: [quantise(fn(tr, start)) for tr in trajs] for key, (_, fn) in COLUMNS.items()}
     out["terminated"] = [metrics.failed(tr) for tr in trajs]
     return out
 
