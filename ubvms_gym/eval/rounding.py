@@ -4,10 +4,11 @@ What moves between CPUs (measured 2026-12-23 with ``python leaderboard.py --suit
 on an AMD EPYC, Zen 5 with AVX-512, against the tracked ``results/`` from the build machine; 9985
 finite non-zero per-episode values):
 
-- the numba kernel: nothing. Compiled for this CPU or for a generic x86-64
+- the numba kernel: nothing in these episodes. Compiled for this CPU or for a generic x86-64
   (``NUMBA_CPU_NAME=generic``), every value is the build machine's bit for bit;
-- OpenBLAS's kernel, which it picks per CPU (Haswell here): with ``OPENBLAS_CORETYPE=SkylakeX``
-  every value is the build machine's bit for bit; with Haswell the classical controllers' values
+- OpenBLAS's kernel, which it picks per CPU: SkylakeX here (AVX-512), where every value is the
+  build machine's bit for bit, and Haswell on a CPU without AVX-512 (an AVX2 EPYC's Zen kernel is
+  Haswell's too). With ``OPENBLAS_CORETYPE=Haswell`` here, the classical controllers' values
   move by up to 2e-8 relative (18 of 3681, in two episodes of lqr and one of mpc; returns by up to
   1e-11), the learned agents' (float32 networks, ``agents.forward``) by a median of 1e-7 and up to
   0.39, the closed loop amplifying float32 rounding. No rounding absorbs the latter.
