@@ -452,14 +452,40 @@ def _checked_flags(episode_start: Any, n: int) -> np.ndarray | None:
     return np.ascontiguousarray(np.broadcast_to(flags, (n,)))
 
 
-def row_products(x: np.ndarray, m: np.ndarray) -> np.ndarray:
-    """``x M^T`` row by row, (n, k) -> (n, j), for ``m`` (j, k).
+@njit(cache=True)
+def _row_products_kernel(x, mt, out):
+    """``out[r] = x[r] mt`` for every row r: float64 sums over k in index order, one store per entry."""
+    n, k = x.shape
+    j = mt.shape[1]
+    acc = np.empty(j)
+    for r in range(n):
+        acc[:] = 0.0
+        for i in range(k):
+            xi = np.float64(x[r, i])
+            for c in range(j):  # independent sums, one per column: vectorised without reordering any
+                acc[c] += xi * np.float64(mt[i, c])
+        for c in range(j):
+            out[r, c] = acc[c]
 
-    A batched product (BLAS) rounds differently with the batch size; this one is a vector-matrix
-    product per row, so a row's result, and hence its episode, does not depend on the rows beside
-    it (the leaderboard's rows are the same for any ``--seeds``).
+
+def row_products(x: np.ndarray, m: np.ndarray) -> np.ndarray:
+    """``x M^T`` row by row, (n, k) -> (n, j), for ``m`` (j, k); float32 if both are, else float64.
+
+    The same bytes for any batch and on any CPU, unlike ``np.matmul``, whose BLAS (OpenBLAS) picks
+    a kernel per CPU (SkylakeX with AVX-512, Haswell without) and rounds differently with the batch
+    size and the kernel, so a float32 network's action, and the closed loop behind it, moved between
+    machines (docs/leaderboard.md, "Rounding"). Here each entry is a float64 sum over k in index
+    order (no BLAS, no reordering, no fused multiply-add: numba's default IEEE arithmetic), cast once
+    to the output dtype. A float32 x float32 product is exact in float64, so for float32 inputs the
+    only roundings are the float64 sums and the final cast.
     """
-    return np.matmul(x[:, None, :], m.T)[:, 0, :]
+    dtype = np.float32 if x.dtype == np.float32 and m.dtype == np.float32 else np.float64
+    xs = np.ascontiguousarray(x, dtype=dtype)
+    if xs.ndim != 2 or m.ndim != 2 or m.shape[1] != xs.shape[1]:
+        raise ValueError(f"row_products: x must be (n, k) and m (j, k), got {x.shape} and {m.shape}")
+    out = np.empty((xs.shape[0], m.shape[0]), dtype=dtype)
+    _row_products_kernel(xs, np.ascontiguousarray(m.T, dtype=dtype), out)
+    return out
 
 
 #: A wrench whose largest flipper force is within ``f_max (1 + FEASIBLE_RTOL)`` counts as realisable
@@ -480,8 +506,8 @@ class WrenchSaturation:
         self.f_max = float(fl.f_max)
 
     def forces(self, tau: np.ndarray) -> np.ndarray:
-        """Unsaturated flipper forces ``F = B^+ tau`` (n, 4), N, of body wrenches (n, 3)."""
-        return tau @ self.b_pinv.T
+        """Unsaturated flipper forces ``F = B^+ tau`` (n, 4), N, of body wrenches (n, 3) (``row_products``)."""
+        return row_products(np.asarray(tau, dtype=np.float64), self.b_pinv)
 
     def infeasible(self, tau: np.ndarray) -> np.ndarray:
         """Rows of ``tau`` (n, 3) whose flippers would exceed ``f_max (1 + FEASIBLE_RTOL)``, int (m,)."""
