@@ -100,9 +100,61 @@ def invert_thrust(model, forces, col, fp, out, k):
         )
 
 
+@njit(cache=True)
+def _right_inverse(b, out):
+    """``out = B^T (B B^T)^-1`` for ``b`` (r, m) of full row rank: the Gram matrix by float64 sums in
+    index order, Gauss-Jordan with partial pivoting; False if a pivot is below 1e-12 of the largest."""
+    r, m = b.shape
+    g = np.zeros((r, 2 * r))  # [B B^T | I], reduced to [I | (B B^T)^-1]
+    for i in range(r):
+        for j in range(r):
+            s = 0.0
+            for k in range(m):
+                s += b[i, k] * b[j, k]
+            g[i, j] = s
+        g[i, r + i] = 1.0
+    scale = 0.0
+    for i in range(r):
+        scale = max(scale, g[i, i])
+    for c in range(r):
+        piv = c
+        for i in range(c + 1, r):
+            if abs(g[i, c]) > abs(g[piv, c]):
+                piv = i
+        if not abs(g[piv, c]) > 1e-12 * scale:
+            return False
+        for j in range(2 * r):
+            g[c, j], g[piv, j] = g[piv, j], g[c, j]
+        d = g[c, c]
+        for j in range(2 * r):
+            g[c, j] /= d
+        for i in range(r):
+            if i != c and g[i, c] != 0.0:
+                f = g[i, c]
+                for j in range(2 * r):
+                    g[i, j] -= f * g[c, j]
+    for k in range(m):
+        for j in range(r):
+            s = 0.0
+            for i in range(r):
+                s += b[i, k] * g[i, r + j]
+            out[k, j] = s
+    return True
+
+
 def pseudo_inverse(b: np.ndarray) -> np.ndarray:
-    """Moore-Penrose inverse ``B^+ = B^T (B B^T)^-1`` of the (3, 4) allocation matrix, shape (4, 3)."""
-    return np.ascontiguousarray(np.linalg.pinv(b))
+    """Moore-Penrose inverse ``B^+ = B^T (B B^T)^-1`` of the (3, 4) allocation matrix, shape (4, 3).
+
+    Without LAPACK or BLAS (``_right_inverse``): ``np.linalg.pinv``'s SVD goes through OpenBLAS,
+    whose kernel differs per CPU and changed B^+'s last bits, and with them the episodes of the
+    residual agents that saturate (docs/leaderboard.md, "Rounding"). A ``b`` without full row rank
+    falls back to ``np.linalg.pinv``.
+    """
+    bb = np.ascontiguousarray(b, dtype=np.float64)
+    out = np.empty((bb.shape[1], bb.shape[0]))
+    if bb.ndim == 2 and bb.shape[0] <= bb.shape[1] and _right_inverse(bb, out):
+        return out
+    return np.ascontiguousarray(np.linalg.pinv(bb))
 
 
 @njit(cache=True)

@@ -1,5 +1,7 @@
-"""``baselines.controllers.row_products``: ``np.matmul``'s values, the same bytes in any batch, with any
-OpenBLAS kernel and for any CPU numba compiles for (issue 29, part 2; docs/leaderboard.md, "Rounding")."""
+"""The evaluation path's linear algebra without BLAS (issue 29, part 2; docs/leaderboard.md, "Rounding"):
+``baselines.controllers.row_products`` has ``np.matmul``'s values and the same bytes in any batch, with
+any OpenBLAS kernel and for any CPU numba compiles for; ``ubvms_gym.sim.flippers.pseudo_inverse`` has
+``np.linalg.pinv``'s values and the same bytes with any OpenBLAS kernel."""
 
 from __future__ import annotations
 
@@ -16,6 +18,8 @@ import numpy as np
 import pytest
 
 from baselines.controllers import _row_products_kernel, row_products
+from ubvms_gym.sim.flippers import pseudo_inverse
+from ubvms_gym.sim.params import NOMINAL_FLIPPERS
 
 ROOT = Path(__file__).resolve().parents[1]
 #: The station task's first layer, (n, 15) x (64, 15): OpenBLAS's Haswell and SkylakeX kernels round
@@ -103,9 +107,12 @@ _BLAS_PROBE = f"""
 import glob, json, os
 import numpy as np
 from baselines.controllers import row_products
+from ubvms_gym.sim.flippers import pseudo_inverse
+from ubvms_gym.sim.params import NOMINAL_FLIPPERS
 exec({inspect.getsource(_openblas_core_name)!r})
 a = np.load(INPUTS)
-out = {{"core": _openblas_core_name()}}
+b = NOMINAL_FLIPPERS.allocation_matrix()
+out = {{"core": _openblas_core_name(), "ours_pinv": pseudo_inverse(b).tobytes().hex(), "lapack_pinv": np.linalg.pinv(b).tobytes().hex()}}
 for dtype in {tuple(SHAPES)!r}:
     x, m = a["x_" + dtype], a["m_" + dtype]
     out["ours_" + dtype] = row_products(x, m).tobytes().hex()
@@ -118,8 +125,9 @@ print(json.dumps(out))
     platform.machine() not in ("x86_64", "AMD64") or _openblas_core_name() is None, reason="x86-64 OpenBLAS"
 )
 def test_the_bytes_are_the_same_with_every_openblas_kernel(tmp_path: Path) -> None:
-    """Haswell (AVX2), SkylakeX (AVX-512, where the CPU has it) and Prescott (SSE3): np.matmul's bytes
-    differ between the kernels for these inputs, row_products' do not."""
+    """Haswell (AVX2), SkylakeX (AVX-512, where the CPU has it) and Prescott (SSE3): np.matmul's and
+    np.linalg.pinv's bytes differ between the kernels for these inputs, row_products' and
+    pseudo_inverse's do not."""
     inputs = _save_inputs(tmp_path / "inputs.npz")
     runs = {
         core: _probe(_BLAS_PROBE, inputs, {"OPENBLAS_CORETYPE": core}) for core in ("Haswell", "SkylakeX", "Prescott")
@@ -130,6 +138,8 @@ def test_the_bytes_are_the_same_with_every_openblas_kernel(tmp_path: Path) -> No
         assert len({r["ours_" + dtype] for r in by_kernel.values()}) == 1, dtype
         assert len({r["matmul_" + dtype] for r in by_kernel.values()}) > 1, f"{dtype}: inputs np.matmul rounds alike"
         assert runs["Haswell"]["ours_" + dtype] == row_products(*_inputs(dtype)).tobytes().hex()
+    assert len({r["ours_pinv"] for r in by_kernel.values()}) == 1
+    assert len({r["lapack_pinv"] for r in by_kernel.values()}) > 1, "np.linalg.pinv's bytes alike"
 
 
 def _undecorated(func: object) -> str:
@@ -167,3 +177,19 @@ def test_the_bytes_are_the_same_for_every_cpu_numba_compiles_for(tmp_path: Path)
     runs = [_probe(_NUMBA_PROBE, inputs, {"NUMBA_CPU_NAME": cpu, "NUMBA_CPU_FEATURES": ""}) for cpu in cpus]
     for dtype in SHAPES:
         assert {r[dtype] for r in runs} == {row_products(*_inputs(dtype)).tobytes().hex()}, dtype
+
+
+def test_pseudo_inverse_is_lapacks_within_a_few_ulps_and_a_right_inverse() -> None:
+    b = NOMINAL_FLIPPERS.allocation_matrix()
+    rng = np.random.default_rng(3)
+    for m in (b, rng.standard_normal((3, 4)), rng.standard_normal((2, 5)) * 1e3):
+        p = pseudo_inverse(m)
+        assert p.shape == m.T.shape and p.flags.c_contiguous
+        np.testing.assert_allclose(p, np.linalg.pinv(m), rtol=0, atol=1e-13 * np.abs(p).max())
+        np.testing.assert_allclose(m @ p, np.eye(m.shape[0]), rtol=0, atol=1e-13)
+
+
+def test_pseudo_inverse_without_full_row_rank_is_lapacks() -> None:
+    b = NOMINAL_FLIPPERS.allocation_matrix()
+    low = np.vstack([b[:2], b[0] + b[1]])  # rank 2
+    np.testing.assert_array_equal(pseudo_inverse(low), np.linalg.pinv(low))
