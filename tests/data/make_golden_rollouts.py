@@ -6,6 +6,9 @@ Generated once from commit a04f19b (before the kernel was split into named stage
 test ``test_kernel_matches_golden_rollouts`` replays the same cases and compares the digest of
 every array (its exact bytes), and, to show where a mismatch starts, sub-env 0's arrays. Rerun it only when a change of the physics is intended, and say so in the commit. Rerun at issue 16 for
 the continuous flapping phase: the flipper-mode cases changed (random phase actions), the wrench-mode ones did not.
+Rerun at issue 29 for the B^+ without LAPACK (``flippers.pseudo_inverse``): the wrench-mode cases' 16
+arrays changed in their last bits (sub-env 0's within 8e-13 relative), the flipper-mode ones did not.
+The old digests held ``np.linalg.pinv``'s B^+ with OpenBLAS's SkylakeX kernel and failed with Haswell's.
 """
 
 from __future__ import annotations
