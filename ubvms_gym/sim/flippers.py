@@ -100,25 +100,61 @@ def invert_thrust(model, forces, col, fp, out, k):
         )
 
 
+@njit(cache=True)
+def _right_inverse(b, out):
+    """``out = B^T (B B^T)^-1`` for ``b`` (r, m) of full row rank: the Gram matrix by float64 sums in
+    index order, Gauss-Jordan with partial pivoting; False if a pivot is below 1e-12 of the largest."""
+    r, m = b.shape
+    g = np.zeros((r, 2 * r))  # [B B^T | I], reduced to [I | (B B^T)^-1]
+    for i in range(r):
+        for j in range(r):
+            s = 0.0
+            for k in range(m):
+                s += b[i, k] * b[j, k]
+            g[i, j] = s
+        g[i, r + i] = 1.0
+    scale = 0.0
+    for i in range(r):
+        scale = max(scale, g[i, i])
+    for c in range(r):
+        piv = c
+        for i in range(c + 1, r):
+            if abs(g[i, c]) > abs(g[piv, c]):
+                piv = i
+        if not abs(g[piv, c]) > 1e-12 * scale:
+            return False
+        for j in range(2 * r):
+            g[c, j], g[piv, j] = g[piv, j], g[c, j]
+        d = g[c, c]
+        for j in range(2 * r):
+            g[c, j] /= d
+        for i in range(r):
+            if i != c and g[i, c] != 0.0:
+                f = g[i, c]
+                for j in range(2 * r):
+                    g[i, j] -= f * g[c, j]
+    for k in range(m):
+        for j in range(r):
+            s = 0.0
+            for i in range(r):
+                s += b[i, k] * g[i, r + j]
+            out[k, j] = s
+    return True
+
+
 def pseudo_inverse(b: np.ndarray) -> np.ndarray:
     """Moore-Penrose inverse ``B^+ = B^T (B B^T)^-1`` of the (3, 4) allocation matrix, shape (4, 3).
 
-    Written out in Python floats (correctly rounded sums, a cofactor inverse), not through
-    ``np.linalg.pinv``: LAPACK's result follows the BLAS kernel picked for the CPU (OpenBLAS's
-    Haswell and Sandybridge kernels differ by up to 1.8e-15, OpenBLAS 0.3.31), and every wrench-mode
-    step uses it. A matrix without full row rank falls back to ``np.linalg.pinv``.
+    Without LAPACK or BLAS (``_right_inverse``): ``np.linalg.pinv``'s SVD goes through OpenBLAS,
+    whose kernel differs per CPU and changed B^+'s last bits, and with them the episodes of the
+    residual agents that saturate (docs/leaderboard.md, "Rounding"). A ``b`` without full row rank
+    falls back to ``np.linalg.pinv``.
     """
-    rows = b.tolist()
-    m = [[math.fsum(x * y for x, y in zip(r, s)) for s in rows] for r in rows]  # B B^T, symmetric
-    cof = [[m[(i + 1) % 3][(j + 1) % 3] * m[(i + 2) % 3][(j + 2) % 3] - m[(i + 1) % 3][(j + 2) % 3] * m[(i + 2) % 3][(j + 1) % 3]
-            for j in range(3)] for i in range(3)]  # fmt: skip
-    det = math.fsum(m[0][j] * cof[0][j] for j in range(3))
-    if not det > 1e-12 * max(abs(x) for r in m for x in r) ** 3:
-        return np.ascontiguousarray(np.linalg.pinv(b))
-    inv = [[cof[j][i] / det for j in range(3)] for i in range(3)]  # adjugate / det (cof symmetric too)
-    return np.array(
-        [[math.fsum(rows[k][i] * inv[k][j] for k in range(3)) for j in range(3)] for i in range(len(rows[0]))]
-    )
+    bb = np.ascontiguousarray(b, dtype=np.float64)
+    out = np.empty((bb.shape[1], bb.shape[0]))
+    if bb.ndim == 2 and bb.shape[0] <= bb.shape[1] and _right_inverse(bb, out):
+        return out
+    return np.ascontiguousarray(np.linalg.pinv(bb))
 
 
 @njit(cache=True)
