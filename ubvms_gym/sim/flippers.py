@@ -100,46 +100,46 @@ def invert_thrust(model, forces, col, fp, out, k):
         )
 
 
-@njit(cache=True)
-def _right_inverse(b, out):
-    """``out = B^T (B B^T)^-1`` for ``b`` (r, m) of full row rank: the Gram matrix by float64 sums in
-    index order, Gauss-Jordan with partial pivoting; False if a pivot is below 1e-12 of the largest."""
-    r, m = b.shape
-    g = np.zeros((r, 2 * r))  # [B B^T | I], reduced to [I | (B B^T)^-1]
+def _right_inverse(b: list[list[float]]) -> list[list[float]] | None:
+    """``B^T (B B^T)^-1`` for ``b`` (r, m) of full row rank, as nested lists: the Gram matrix by float64
+    sums in index order, Gauss-Jordan with partial pivoting; None if a pivot is below 1e-12 of the
+    largest. Plain Python floats: every operation is one IEEE double operation, rounded, never fused,
+    so the bits are the same on every CPU (and nothing compiles on a cold start for a (3, 4) matrix).
+    """
+    r, m = len(b), len(b[0])
+    g = [[0.0] * (2 * r) for _ in range(r)]  # [B B^T | I], reduced to [I | (B B^T)^-1]
     for i in range(r):
         for j in range(r):
             s = 0.0
             for k in range(m):
-                s += b[i, k] * b[j, k]
-            g[i, j] = s
-        g[i, r + i] = 1.0
-    scale = 0.0
-    for i in range(r):
-        scale = max(scale, g[i, i])
+                s += b[i][k] * b[j][k]
+            g[i][j] = s
+        g[i][r + i] = 1.0
+    scale = max(g[i][i] for i in range(r))
     for c in range(r):
         piv = c
         for i in range(c + 1, r):
-            if abs(g[i, c]) > abs(g[piv, c]):
+            if abs(g[i][c]) > abs(g[piv][c]):
                 piv = i
-        if not abs(g[piv, c]) > 1e-12 * scale:
-            return False
-        for j in range(2 * r):
-            g[c, j], g[piv, j] = g[piv, j], g[c, j]
-        d = g[c, c]
-        for j in range(2 * r):
-            g[c, j] /= d
+        if not abs(g[piv][c]) > 1e-12 * scale:
+            return None
+        g[c], g[piv] = g[piv], g[c]
+        d = g[c][c]
+        g[c] = [x / d for x in g[c]]
         for i in range(r):
-            if i != c and g[i, c] != 0.0:
-                f = g[i, c]
-                for j in range(2 * r):
-                    g[i, j] -= f * g[c, j]
+            if i != c and g[i][c] != 0.0:
+                f = g[i][c]
+                g[i] = [x - f * y for x, y in zip(g[i], g[c])]
+    out = []
     for k in range(m):
+        row = []
         for j in range(r):
             s = 0.0
             for i in range(r):
-                s += b[i, k] * g[i, r + j]
-            out[k, j] = s
-    return True
+                s += b[i][k] * g[i][r + j]
+            row.append(s)
+        out.append(row)
+    return out
 
 
 def pseudo_inverse(b: np.ndarray) -> np.ndarray:
@@ -151,9 +151,9 @@ def pseudo_inverse(b: np.ndarray) -> np.ndarray:
     falls back to ``np.linalg.pinv``.
     """
     bb = np.ascontiguousarray(b, dtype=np.float64)
-    out = np.empty((bb.shape[1], bb.shape[0]))
-    if bb.ndim == 2 and bb.shape[0] <= bb.shape[1] and _right_inverse(bb, out):
-        return out
+    out = _right_inverse(bb.tolist()) if bb.ndim == 2 and 0 < bb.shape[0] <= bb.shape[1] else None
+    if out is not None:
+        return np.array(out)
     return np.ascontiguousarray(np.linalg.pinv(bb))
 
 
