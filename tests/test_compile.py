@@ -14,6 +14,8 @@ from pathlib import Path
 
 import pytest
 
+from ubvms_gym.sim import kernel as K
+
 ROOT = Path(__file__).resolve().parents[1]
 NOTICE = "ubvms_gym: compiling the simulation kernel for this CPU"
 
@@ -53,7 +55,7 @@ def test_a_station_env_compiles_its_own_build_only_says_so_once_and_the_command_
     others = {name: count for name, count in compiled.items() if name != "_integrate_block"}
     assert others == dict.fromkeys(others, 0), others
     notices = [line for line in first.stderr.splitlines() if line.startswith(NOTICE)]
-    assert notices == [f"{NOTICE} (station, fal), once: ~8 s"]
+    assert notices == [f"{NOTICE} (station, fal), once: ~{K.COMPILE_SECONDS[K.STATION]} s"]
     # The next process loads the build from the cache: nothing compiles, nothing is said.
     second = _run(["-c", _STATION_PROBE], tmp_path)
     assert json.loads(second.stdout.splitlines()[-1])["_integrate_block"] == 0
@@ -71,8 +73,6 @@ _VECTOR = 'gym.make_vec("UBVMS-Station-v0", num_envs=2, vectorization_mode="vect
 
 
 def test_the_notice_names_the_build_once_and_keeps_quiet_when_asked(monkeypatch: pytest.MonkeyPatch, capsys) -> None:
-    from ubvms_gym.sim import kernel as K
-
     build = K.Build(K.INTERVENTION, 1, 0)
     event = K.numba_event.Event(
         "numba:compile", K.numba_event.EventStatus.START, {"dispatcher": K.compiled_build(build, True)}
@@ -86,7 +86,10 @@ def test_the_notice_names_the_build_once_and_keeps_quiet_when_asked(monkeypatch:
     notice.on_start(event)  # once per build and process
     other = K.numba_event.Event("numba:compile", K.numba_event.EventStatus.START, {"dispatcher": K.rng_uniform})
     notice.on_start(other)  # not a build: nothing
-    assert capsys.readouterr().err == f"{NOTICE} (intervention, flapping, threaded), once: ~22 s\n"
+    assert (
+        capsys.readouterr().err
+        == f"{NOTICE} (intervention, flapping, threaded), once: ~{K.COMPILE_SECONDS[K.INTERVENTION]} s\n"
+    )
 
 
 def test_the_compile_command_refuses_an_unknown_task() -> None:

@@ -1587,7 +1587,7 @@ def compiled_build(build: Build, threaded: bool = False) -> Callable[..., bool]:
 TASK_NAMES = ("station", "track", "intervention")
 #: Seconds a build's first compile takes on the reference machine (2 cores, empty cache; the
 #: single-env rows of ``benchmarks/cold_start.py``, docs/performance.md): the notice's estimate.
-COMPILE_SECONDS = (8, 17, 22)
+COMPILE_SECONDS = (9, 18, 26)
 
 
 class _CompileNotice(numba_event.Listener):
