@@ -10,8 +10,10 @@ install:
 	$(PYTHON) -m pip install -q "$(TORCH_CPU)"
 	$(PYTHON) -m pip install -q -e ".[agents,sweep,test,render]"
 
+# The kernel's builds compile once, before the tests (otherwise each pytest worker compiles its own).
 test: install lint
-	$(PYTHON) -m pytest -q
+	$(PYTHON) -m ubvms_gym.compile
+	$(PYTHON) -m pytest -q -n auto
 
 demo: install
 	$(PYTHON) -m ubvms_gym.demo
