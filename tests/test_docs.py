@@ -25,9 +25,9 @@ def test_link_finder_on_a_hand_written_page() -> None:
     assert relative_links(page) == ["docs/env.md", "frame.png", "SPEC.md"]
 
 
-def test_readme_front_page_stays_under_16000_characters() -> None:
+def test_readme_front_page_stays_within_12000_characters() -> None:
     size = len((ROOT / "README.md").read_text(encoding="utf-8"))
-    assert size < 16_000, f"README.md has {size} characters; move depth to docs/"
+    assert size <= 12_000, f"README.md has {size} characters (at most 12,000); move depth to docs/"
 
 
 @pytest.mark.parametrize("page", PAGES, ids=lambda p: str(p.relative_to(ROOT)))

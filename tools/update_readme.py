@@ -10,7 +10,7 @@ A generated section sits between ``<!-- BEGIN name (...) -->`` and ``<!-- END na
 |---|---|---|
 | README.md | leaderboard | results/LEADERBOARD.md (without its title, per-scenario table, metric definitions and sources; the ranked table with ``STATION_COLUMNS``) |
 | README.md | track-leaderboard | results_track/LEADERBOARD.md's ranked table, a few columns (``TRACK_COLUMNS``) |
-| README.md | claims | the claims table of docs/reproduction/claims.md |
+| README.md | claims | the claims table of docs/reproduction/claims.md, its claim and pass columns (``CLAIM_COLUMNS``) |
 | README.md | performance-summary | the targets of docs/throughput.json, with their measured rows |
 | docs/reproduction.md | reproduction | docs/reproduction/claims.md |
 | docs/performance.md | performance | docs/throughput.json's markdown (machine, every row) |
@@ -33,10 +33,11 @@ from ubvms_gym.io import atomic_write
 
 ROOT = Path(__file__).resolve().parents[1]
 #: The columns of the station leaderboard the README shows; the full table is in results/LEADERBOARD.md.
-STATION_COLUMNS = ("rank", "entrant", "return", "iae", "rms_pos", "chattering", "failure",
-                   "relative score IQM", "P(improvement)")  # fmt: skip
+STATION_COLUMNS = ("rank", "entrant", "return", "rms_pos", "chattering", "failure", "relative score IQM")
+#: The columns of the reproduction's claims table the README shows; the full table is in docs/reproduction.md.
+CLAIM_COLUMNS = ("claim", "pass")
 #: The columns of the tracking leaderboard the README shows (headers starting with these names).
-TRACK_COLUMNS = ("rank", "entrant", "return", "rms_pos", "rms_cross", "failure", "relative score IQM")
+TRACK_COLUMNS = ("rank", "entrant", "return", "rms_pos", "failure", "relative score IQM")
 #: The columns of the intervention leaderboard docs/intervention.md shows (the README has only a link).
 INTERVENTION_COLUMNS = ("rank", "entrant", "return", "iae", "hold_pos", "hold_psi", "max_dev", "chattering",
                         "failure", "relative score IQM", "P(improvement)")  # fmt: skip
@@ -132,7 +133,7 @@ def sections(
     return [
         ("README.md", "leaderboard", leaderboard, lambda: leaderboard_summary(leaderboard.read_text())),
         ("README.md", "track-leaderboard", track_board, lambda: compact_table(track_board.read_text(), TRACK_COLUMNS)),
-        ("README.md", "claims", claims, lambda: first_table(claims.read_text())),
+        ("README.md", "claims", claims, lambda: compact_table(claims.read_text(), CLAIM_COLUMNS)),
         ("README.md", "performance-summary", throughput, lambda: performance_summary_md(throughput)),
         ("docs/reproduction.md", "reproduction", claims, claims.read_text),
         ("docs/performance.md", "performance", throughput, lambda: performance_md(throughput)),
