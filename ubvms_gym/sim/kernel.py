@@ -1632,9 +1632,15 @@ class StepBuilds:
 
     def __init__(self, threaded: bool) -> None:
         self.threaded = threaded
+        # The last params and their build: a vector env calls with the same params tuple every step,
+        # and finding the build costs 1.2 us (a tenth of a one-env step). Held, so ``is`` is safe.
+        self._last: tuple[tuple, Callable[..., bool]] | None = None
 
     def __call__(self, actions: np.ndarray, reset_mask: np.ndarray, state: tuple, params: tuple, out: tuple) -> bool:
-        return compiled_build(build_of(params), self.threaded)(actions, reset_mask, state, params, out)
+        last = self._last
+        if last is None or last[0] is not params:
+            last = self._last = (params, compiled_build(build_of(params), self.threaded))
+        return last[1](actions, reset_mask, state, params, out)
 
 
 #: The serial builds (the single env's; the vector env's for small batches).

@@ -148,11 +148,12 @@ class Simulation:
 
     def _default_kernel(self) -> Any:
         """The vector env's adaptive step (``parallel``), else the serial build's dispatcher."""
-        return K.step_batch_parallel if self._parallel else K.compiled_build(self.build)
+        self._serial = K.compiled_build(self.build)
+        return K.step_batch_parallel if self._parallel else self._serial
 
     def __getstate__(self) -> dict[str, Any]:
         # The dispatcher and its compiled entry point are process-local: a copy finds its own.
-        return {**self.__dict__, "_kernel": None, "_entry": None, "_fast_actions": None}
+        return {**self.__dict__, "_kernel": None, "_serial": None, "_entry": None, "_fast_actions": None}
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__dict__.update(state)
@@ -168,7 +169,7 @@ class Simulation:
         if actions is self._fast_actions and reset_mask is self._none:
             return self._entry(actions, reset_mask, *self._args)
         ok = self._kernel(actions, reset_mask, *self._args)
-        serial = K.compiled_build(self.build)
+        serial = self._serial
         if self._kernel is serial and reset_mask is self._none and exact_array(actions):
             types = tuple(numba.typeof(a) for a in (actions, reset_mask, *self._args))
             found = serial.overloads.get(types)
