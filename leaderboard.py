@@ -278,14 +278,14 @@ def progress_bar(jobs: list[T], **kwargs: Any) -> Iterator[T]:
 
     The first job pays the one-off compiles (the kernel's build on a cold cache, the controllers'),
     which would otherwise stretch the estimate: a cold start once showed a seven-hour ETA. Until the
-    first result the bar shows no ETA; the elapsed time it shows starts at that result too.
+    second result the bar shows no ETA (``?``); the elapsed time it shows starts at the first.
     """
     with tqdm(total=len(jobs), file=sys.stderr, smoothing=0, **kwargs) as bar:
         for k, job in enumerate(jobs):
             yield job
-            bar.update(1)
             if k == 0 and not bar.disable:  # tqdm's rate is (n - initial) / (now - start_t) with smoothing 0
-                bar.initial, bar.start_t = bar.n, bar._time()
+                bar.initial, bar.start_t = 1, bar._time()
+            bar.update(1)
 
 
 def score(

@@ -219,11 +219,11 @@ def test_the_progress_bar_estimates_from_the_first_result_on(monkeypatch: pytest
     now = [0.0]
     monkeypatch.setattr("tqdm.std.time", lambda: now[0])
     jobs = list(range(10))
-    for k in leaderboard.progress_bar(
-        jobs, desc="t", mininterval=0, bar_format="{n}|{elapsed_s:.0f}|{remaining_s:.0f}"
-    ):
+    for k in leaderboard.progress_bar(jobs, desc="t", mininterval=0, bar_format="{n}|{elapsed_s:.0f}|{remaining}"):
         now[0] += 100.0 if k == 0 else 1.0
     states = capsys.readouterr().err.replace("\r", "\n").split()
+    assert "0|0|?" in states and "1|0|?" in states, states  # no estimate from the compile's 100 s
+    assert not any(s.startswith("1|") and not s.endswith("?") for s in states), states
     # After job 2 of 10: 8 jobs left at 1 s each (counted from the first result), not 8 x 50.5 s.
-    assert "2|1|8" in states, states
-    assert states[-1] == "10|9|0"
+    assert "2|1|00:08" in states, states
+    assert states[-1] == "10|9|00:00"
