@@ -10,8 +10,9 @@ Entrants: every baseline (``baselines.available()``) plus each trained agent fou
 ``results.json`` (strict JSON: null for a non-finite value) and PNG plots to ``--out`` as one set:
 built in a staging folder beside it and swapped in with one rename (``ubvms_gym.io.result_set``),
 so ``--out`` always holds one complete run and nothing of an earlier one. ``--out`` must be a
-writable folder holding only files the leaderboard writes (``OUTPUTS``); it is checked before
-scoring.
+writable folder of its own (not ``''``, ``.`` or ``..``) holding only regular files the leaderboard
+writes (``OUTPUTS``); it is checked before scoring, as ``--seeds`` (at most ``MAX_SEEDS``), repeated
+``--scenarios`` or ``--entrants`` and the model names (``safe_name``) are.
 
 Relative score (issue 15; definitions in ``relative_scores`` and docs/leaderboard.md): per episode,
 the best classical entrant's cost over the entrant's, aggregated with rliable (IQM with a seeded
@@ -55,11 +56,12 @@ from tqdm import tqdm
 import baselines
 from agents.cards import SEEDED_NAME as SEEDED_NAME
 from agents.cards import configuration, track_of
+from ubvms_gym.cli import check_unique, int_in
 from ubvms_gym.envs.registration import base_env_id
 from ubvms_gym.eval.metrics import FLAPPING_METRICS, INTERVENTION_METRICS, METRICS, TRACK_METRICS, evaluate
 from ubvms_gym.eval.rollout import run
 from ubvms_gym.eval.rounding import quantise_all
-from ubvms_gym.io import atomic_save, atomic_write, check_result_folder, result_set, strict_json
+from ubvms_gym.io import atomic_save, atomic_write, check_result_folder, result_set, safe_name, strict_json
 from ubvms_gym.sim import scenarios
 from ubvms_gym.sim.params import THRUST_MODELS
 from ubvms_gym.sim.task import ACTION_MODES
@@ -86,6 +88,8 @@ COST_FLOOR = 1e-6
 BOOTSTRAP_REPS = 2000
 BOOTSTRAP_SEED = 0
 ROOT = Path(__file__).resolve().parent
+#: Most evaluation seeds per scenario (``--seeds``): every episode's trajectory is kept for the plots.
+MAX_SEEDS = 1000
 #: The file names a leaderboard run writes into ``--out`` (glob patterns); nothing else may be there.
 OUTPUTS = (
     "LEADERBOARD.md",
@@ -230,12 +234,17 @@ def baseline_entrants(names: Sequence[str] | None = None, task: str | None = Non
 def agent_entrants(models: Path, allow_pickle: bool = False) -> list[Entrant]:
     """Entrants for every trained agent (``NAME.pt``, or with ``allow_pickle`` a legacy ``NAME.zip``,
     with its model card) under ``models``. Nothing is loaded here: ``load_entrants`` loads the
-    selected ones once, so a bad one raises ValueError naming its file before any scoring."""
+    selected ones once, so a bad one raises ValueError naming its file before any scoring.
+
+    A model's name (its file's, or a run folder's) must be a ``safe_name``: it is written into
+    LEADERBOARD.md's table, results.csv and a video's file name, where ``|`` would split a row and a
+    leading ``=`` would be a spreadsheet formula."""
     from agents import find_models, load_policy
     from agents.cards import read_card_file, task_of
 
     out = []
     for name, path, env_kwargs in find_models(models):
+        safe_name(name, f"{path}: model name")
         shown = path.resolve().relative_to(ROOT) if path.resolve().is_relative_to(ROOT) else path
         make = lambda env, p=path: load_policy(p, env, allow_pickle=allow_pickle)  # noqa: E731
         task = task_of(read_card_file(path.with_suffix(".json")))
@@ -785,7 +794,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         "--task intervention; 'seed' is the old name of 'paper')",
     )
     parser.add_argument("--scenarios", nargs="+", default=None, help="explicit scenario names (overrides --suite)")
-    parser.add_argument("--seeds", type=int, default=10, help="seeds per scenario (0..N-1)")
+    parser.add_argument(
+        "--seeds", type=int_in(1, MAX_SEEDS), default=10, help=f"seeds per scenario (0..N-1), N in [1, {MAX_SEEDS}]"
+    )
     parser.add_argument(
         "--out", type=Path, default=None, help="output folder (default: results, or results_<mode>_<model> on a track)"
     )
@@ -811,10 +822,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--video", action="store_true", help="save a short clip of each top-3 entrant on one scenario")
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     args = parser.parse_args(argv)
-    if args.seeds < 1:
-        parser.error(f"--seeds must be >= 1, got {args.seeds}")
     args.suite = scenarios.canonical(args.suite or DEFAULT_SUITES[args.task])
     scen = [scenarios.canonical(s) for s in args.scenarios] if args.scenarios else scenarios.suite(args.suite)
+    try:
+        check_unique("--scenarios", scen, "each of its episodes would count twice")
+    except ValueError as exc:
+        parser.error(str(exc))
     for s in scen:
         if s not in scenarios.available():
             parser.error(f"unknown scenario {s!r}; valid: {scenarios.available()}")

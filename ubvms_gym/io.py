@@ -17,6 +17,7 @@ import re
 import reprlib
 import shutil
 import signal
+import stat
 import sys
 import tempfile
 from collections.abc import Callable, Iterator, Sequence
@@ -127,23 +128,55 @@ def _clean_leftovers(out: Path) -> None:
             pass  # another user's live process
 
 
+def _not_regular(entry: Path) -> bool:
+    """Whether an entry of a result folder is not what a writer of the set leaves under that name:
+    a regular file (not a link), or for a write probe an empty folder."""
+    try:
+        mode = entry.lstat().st_mode
+        if entry.name.startswith(".write-probe-"):
+            return not stat.S_ISDIR(mode) or any(entry.iterdir())
+    except OSError:  # gone meanwhile, or unreadable: not what a writer of the set left
+        return True
+    return not stat.S_ISREG(mode)
+
+
+def _check_folder_name(out: Path) -> None:
+    """ValueError if ``out`` names no folder of its own: ``''``, ``.``, ``..`` or the root (a set
+    swapped in there would replace the current folder, a parent or the root)."""
+    for path in (out, Path(os.path.realpath(out))) if out.is_symlink() else (out,):
+        if path.name in ("", "..") or Path(os.path.abspath(path)).name == "":
+            raise ValueError(
+                f"{out}: names no folder of its own ('', '.', '..' or the root); give the result folder's own "
+                "name, e.g. results"
+            )
+
+
 def check_result_folder(out: str | Path, owned: Sequence[str]) -> Path:
     """Check that a result set can replace ``out``, writing nothing there; returns ``out``.
 
-    ``out`` must be a folder or not exist yet (its parent is created), writable, and hold only
-    files a writer of this set makes (``owned``: glob patterns of file names). A folder with any
-    other entry is refused: a new set replaces the whole folder and would delete it. Raises
-    ``ValueError`` naming the folder and the reason.
+    ``out`` must name a folder of its own (not ``''``, ``.``, ``..`` or the root), be a folder or
+    not exist yet (its parent is created), be writable, and hold only regular files a writer of
+    this set makes (``owned``: glob patterns of file names). A folder with any other entry, or with
+    a folder, link or device under an output's name, is refused: a new set replaces the whole
+    folder and would delete it. Raises ``ValueError`` naming the folder and the reason.
     """
     out = Path(out)
+    _check_folder_name(out)
     if out.exists() and not out.is_dir():
         raise ValueError(f"{out}: is a file, not a folder")
     if out.is_dir():
-        foreign = sorted(p.name for p in out.iterdir() if not _owned(p.name, owned))
+        entries = list(out.iterdir())
+        foreign = sorted(p.name for p in entries if not _owned(p.name, owned))
         if foreign:
             raise ValueError(
-                f"{out}: holds {foreign}, which this command does not write; a new result set replaces the "
+                f"{out}: holds {short(foreign)}, which this command does not write; a new result set replaces the "
                 "whole folder, so choose an empty or new folder, or move them"
+            )
+        odd = sorted(p.name for p in entries if _not_regular(p))
+        if odd:
+            raise ValueError(
+                f"{out}: holds {short(odd)} under the names of its outputs, but not as regular files (a folder, "
+                "a link or a device); a new result set replaces the whole folder and would delete them: move them"
             )
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
