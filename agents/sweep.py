@@ -99,6 +99,7 @@ def parse_args(argv: list[str] | None = None) -> SweepArgs:
     """``SweepArgs`` from the command line (tyro); out-of-range numbers exit 2 naming the flag."""
     import tyro
 
+    from ubvms_gym.cli import SEED_RANGE, check_int
     from ubvms_gym.io import safe_name
 
     argv = training._residual_flag_alone(list(sys.argv[1:] if argv is None else argv))
@@ -124,6 +125,12 @@ def parse_args(argv: list[str] | None = None) -> SweepArgs:
             _error(f"--seeds trains one configuration; drop {', '.join('--' + g for g in given)}")
     if len(set(args.seeds)) != len(args.seeds):
         _error(f"--seeds has a seed twice: {list(args.seeds)}")
+    try:  # before any study is made: a seed NumPy refuses would fail in the first trial
+        for s in args.seeds:
+            check_int("--seeds", s, *SEED_RANGE)
+        check_int("--seed", args.seed, *SEED_RANGE)
+    except ValueError as exc:
+        _error(str(exc))
     if args.residual is not None:
         import baselines
 
@@ -138,7 +145,7 @@ def parse_args(argv: list[str] | None = None) -> SweepArgs:
 
 def _space_models() -> Any:
     """The search space file's model: hyperparameter name -> one of three distributions."""
-    from pydantic import Discriminator, Field, model_validator
+    from pydantic import BeforeValidator, Discriminator, Field, model_validator
 
     from ubvms_gym.validation import Integer, Model, Number, StrictBool
 
@@ -163,7 +170,7 @@ def _space_models() -> Any:
         low: Integer
         high: Integer
 
-    Choice = Annotated[StrictBool | Integer | Number | str | None, Field(union_mode="left_to_right")]
+    Choice = Annotated[Any, BeforeValidator(_choice)]
 
     class CategoricalParam(Model):
         type: Literal["categorical"]
@@ -173,6 +180,20 @@ def _space_models() -> Any:
 
     Param = Annotated[FloatParam | IntParam | CategoricalParam, Discriminator("type")]
     return dict[str, Param]
+
+
+def _choice(value: Any) -> Any:
+    """``value`` if Optuna can store it as a categorical choice: a boolean, integer, finite number,
+    string or null (NumPy scalars as their Python value); else ValueError saying so."""
+    import math
+
+    from ubvms_gym.io import short
+    from ubvms_gym.validation import _unwrap_numpy
+
+    value = _unwrap_numpy(value)
+    if value is None or isinstance(value, (bool, int, str)) or (isinstance(value, float) and math.isfinite(value)):
+        return value
+    raise ValueError(f"must be a boolean, integer, finite number, string or null, got {short(value)}")
 
 
 def valid_names(algo: str, env_id: str) -> list[str]:
@@ -293,6 +314,7 @@ def open_storage(args: SweepArgs, retry: bool = False) -> Any:
     callback = optuna.storages.RetryHeartbeatStaleTrialCallback(max_retry=3) if retry else None
     for attempt in range(3):
         try:
+            check_study_database(url, engine_kwargs, shown_url(args.storage))
             return optuna.storages.RDBStorage(
                 url,
                 engine_kwargs=engine_kwargs,
@@ -300,6 +322,8 @@ def open_storage(args: SweepArgs, retry: bool = False) -> Any:
                 grace_period=args.grace_period or 2 * args.heartbeat_interval,
                 heartbeat_stale_trial_callback=callback,
             )
+        except NotAStudyDatabase:
+            raise
         except Exception as exc:
             if attempt < 2 and isinstance(exc, (IntegrityError, OperationalError)):
                 # Workers started together on a new database race to create its tables and version
@@ -308,6 +332,76 @@ def open_storage(args: SweepArgs, retry: bool = False) -> Any:
                 continue
             reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
             raise ValueError(f"--storage {shown_url(args.storage)}: cannot open the study database: {reason}") from None
+
+
+class NotAStudyDatabase(ValueError):
+    """A ``--storage`` database that holds tables of its own: Optuna would add its tables to it."""
+
+
+def _optuna_tables() -> dict[str, set[str]]:
+    """Optuna's tables (their primary-key columns, which no schema version changes)."""
+    from optuna.storages._rdb import models
+
+    tables = {t.name: {c.name for c in t.primary_key.columns} for t in models.BaseModel.metadata.tables.values()}
+    return {**tables, "alembic_version": {"version_num"}}
+
+
+def check_study_database(url: str, engine_kwargs: dict[str, Any], shown: str) -> None:
+    """``NotAStudyDatabase`` (naming ``shown``, the URL, and the tables) unless the database at ``url``
+    is empty or an Optuna study store, read without writing: an Optuna-named table must have
+    Optuna's key columns, and another table is allowed only beside Optuna's ``version_info``. A
+    store another worker is creating (some of Optuna's tables) passes."""
+    import sqlalchemy
+    from sqlalchemy.exc import DatabaseError
+
+    from ubvms_gym.io import short
+
+    engine = sqlalchemy.create_engine(url, **engine_kwargs)
+    try:
+        inspector = sqlalchemy.inspect(engine)
+        names = inspector.get_table_names()
+        optuna_tables = _optuna_tables()
+        wrong = [n for n in names if n in optuna_tables and not optuna_tables[n] <= _columns(inspector, n)]
+        foreign = [n for n in names if n not in optuna_tables]
+    except DatabaseError as exc:
+        if "not a database" not in str(exc):
+            raise
+        raise NotAStudyDatabase(f"--storage {shown}: not a database file") from None
+    finally:
+        engine.dispose()
+    advice = "give a new database file or an Optuna study database"
+    if wrong:
+        raise NotAStudyDatabase(
+            f"--storage {shown}: its table(s) {short(wrong)} are not Optuna's (other columns): not an Optuna study "
+            f"database, and Optuna would write into it; {advice}"
+        )
+    if foreign and "version_info" not in names:
+        raise NotAStudyDatabase(
+            f"--storage {shown}: holds table(s) {short(sorted(foreign))} and no Optuna study store: Optuna would add "
+            f"its tables to it; {advice}"
+        )
+
+
+def _columns(inspector: Any, table: str) -> set[str]:
+    return {c["name"] for c in inspector.get_columns(table)}
+
+
+def study_json(study: Any, key: str, storage: str) -> dict[str, Any]:
+    """The user attribute ``key`` of ``study`` (canonical JSON of a mapping, as ``open_study`` sets it)
+    parsed; ValueError naming the study, ``storage`` (its shown URL) and the attribute if it is not."""
+    from ubvms_gym.io import short
+
+    text = study.user_attrs.get(key, "{}")
+    try:
+        value = json.loads(text) if isinstance(text, str) else None
+    except (ValueError, RecursionError):  # JSONDecodeError is a ValueError
+        value = None
+    if not isinstance(value, dict):
+        raise ValueError(
+            f"study {study.study_name!r} in {storage}: its {key!r} attribute is not the JSON mapping agents.sweep "
+            f"writes, got {short(text)}; the database was edited: run a new study (another --study)"
+        )
+    return value
 
 
 def _pruner(name: str) -> Any:
@@ -530,7 +624,7 @@ def _seed_entry(args: SweepArgs, env_id: str, storage: Any) -> tuple[dict[str, A
             f"--seeds: no study {args.study!r} in {shown_url(args.storage)} to take the best trial from; "
             "run the search first or give --hyperparams"
         ) from None
-    config = json.loads(study.user_attrs.get("configuration", "{}"))
+    config = study_json(study, "configuration", shown_url(args.storage))
     if config.get("env_id") != env_id or config.get("algo") != args.algo:
         raise ValueError(
             f"--seeds: study {args.study!r} searched {config.get('algo')} on {config.get('env_id')}, "
@@ -539,6 +633,11 @@ def _seed_entry(args: SweepArgs, env_id: str, storage: Any) -> tuple[dict[str, A
     best = _best(study)
     if best is None:
         raise ValueError(f"--seeds: study {args.study!r} has no complete trial yet")
+    if not isinstance(best.user_attrs.get("entry"), dict):
+        raise ValueError(
+            f"--seeds: trial {best.number} of study {args.study!r} in {shown_url(args.storage)} has no 'entry' "
+            "attribute holding its hyperparameters; the database was edited: give --hyperparams"
+        )
     return best.user_attrs["entry"], f"trial {best.number} of study {args.study} (mean return {best.value:.3f})"
 
 
@@ -635,7 +734,7 @@ def write_results(study: Any, folder: Path, env_id: str, importance: bool) -> No
     counts = {k: v for k, v in _counts(study).items() if v}
     lines.append("Trials: " + ", ".join(f"{v} {k.lower()}" for k, v in counts.items()) + ".")
     if best is not None:
-        config = json.loads(study.user_attrs.get("configuration", "{}"))
+        config = study_json(study, "configuration", "its database")
         suite = config.get("suite", "train")
         lines += ["", f"Best: trial {best.number}, mean return {best.value:.4f} on the {suite} suite's evaluation "
                   f"episodes; its hyperparameters are in `best.yml`."]  # fmt: skip

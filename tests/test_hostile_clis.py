@@ -12,7 +12,9 @@ a table of its own, valid choices, the shipped results and head-room record).
 
 from __future__ import annotations
 
+import json
 import shutil
+import sqlite3
 import sys
 from pathlib import Path
 from typing import Any
@@ -23,7 +25,10 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 import leaderboard  # noqa: E402
+from agents import sweep  # noqa: E402
 from ubvms_gym.io import check_result_folder, result_set  # noqa: E402
+
+optuna = pytest.importorskip("optuna", reason="the sweep extra is not installed: pip install -e '.[sweep]'")
 
 PRETRAINED = ROOT / "agents" / "pretrained"
 STATION = "UBVMS-Station-v0"
@@ -194,3 +199,154 @@ def test_31_a_model_name_that_would_break_the_table_or_the_csv_exits_2_before_sc
 def test_31_the_shipped_model_names_are_safe() -> None:
     names = [e.name for e in leaderboard.agent_entrants(PRETRAINED)]
     assert "ppo__s0" in names and len(names) >= 12
+
+
+# ------------------------------------------------------------------------------------------------
+# 32 to 35: the sweep's storage, seeds, search space and study attributes
+
+
+def _sqlite(path: Path, *statements: str) -> str:
+    con = sqlite3.connect(path)
+    for sql in statements:
+        con.execute(sql)
+    con.commit()
+    con.close()
+    return f"sqlite:///{path}"
+
+
+def _tables(path: Path) -> list[str]:
+    con = sqlite3.connect(path)
+    try:
+        return sorted(r[0] for r in con.execute("SELECT name FROM sqlite_master WHERE type = 'table'"))
+    finally:
+        con.close()
+
+
+def test_32_a_database_with_its_own_studies_table_is_refused_and_left_as_it_was(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # 4403efa: Optuna added 12 tables to it, then failed with StorageInternalError.
+    db = tmp_path / "other.db"
+    url = _sqlite(db, "CREATE TABLE studies (id INTEGER PRIMARY KEY, name TEXT)", "INSERT INTO studies VALUES (1, 'x')")
+    before = db.read_bytes()
+    argv = ["--study", "s", "--storage", url, "--out", str(tmp_path / "out"), "--no-progress"]
+    line = _one_line(_exit_2(sweep.main, argv, capsys))
+    assert line == (
+        f"python -m agents.sweep: error: --storage {url}: its table(s) ['studies'] are not Optuna's (other columns): "
+        "not an Optuna study database, and Optuna would write into it; give a new database file or an Optuna "
+        "study database"
+    )
+    assert db.read_bytes() == before and _tables(db) == ["studies"]
+
+
+def test_32_a_database_of_other_tables_or_a_file_that_is_no_database_is_refused(tmp_path: Path) -> None:
+    db = tmp_path / "notes.db"
+    url = _sqlite(db, "CREATE TABLE notes (id INTEGER PRIMARY KEY, text TEXT)")
+    with pytest.raises(ValueError) as exc:
+        sweep.open_storage(sweep.SweepArgs(study="s", storage=url))
+    assert str(exc.value) == (
+        f"--storage {url}: holds table(s) ['notes'] and no Optuna study store: Optuna would add its tables to it; "
+        "give a new database file or an Optuna study database"
+    )
+    assert _tables(db) == ["notes"]
+    text = tmp_path / "text.db"
+    text.write_text("not a database, " * 100)
+    with pytest.raises(ValueError) as exc:
+        sweep.open_storage(sweep.SweepArgs(study="s", storage=f"sqlite:///{text}"))
+    assert str(exc.value) == f"--storage sqlite:///{text}: not a database file"
+    assert text.read_text() == "not a database, " * 100
+
+
+@pytest.mark.filterwarnings("ignore::optuna.exceptions.ExperimentalWarning")
+def test_32_a_new_database_and_an_optuna_store_with_a_table_of_its_own_open(tmp_path: Path) -> None:
+    url = f"sqlite:///{tmp_path / 'new.db'}"
+    storage = sweep.open_storage(sweep.SweepArgs(study="s", storage=url))
+    optuna.create_study(study_name="s", storage=storage)
+    _sqlite(tmp_path / "new.db", "CREATE TABLE notes (id INTEGER PRIMARY KEY)")
+    again = sweep.open_storage(sweep.SweepArgs(study="s", storage=url))
+    assert [s.study_name for s in optuna.get_all_study_summaries(again)] == ["s"]
+
+
+@pytest.mark.parametrize(
+    "flags, message",
+    [
+        (["--seeds", "-1"], "--seeds must be an integer in [0, 4294967295], got -1"),
+        (["--seeds", "0", str(2**32)], "--seeds must be an integer in [0, 4294967295], got 4294967296"),
+        (["--seed", "-1"], "--seed must be an integer in [0, 4294967295], got -1"),
+    ],
+)
+def test_33_a_seed_numpy_refuses_exits_2_before_any_study_is_made(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], flags: list[str], message: str
+) -> None:
+    # 4403efa: --seeds -1 made the <study>/seeds study and failed; the corrected command was then refused.
+    db = tmp_path / "db.sqlite"
+    argv = ["--study", "s", "--storage", f"sqlite:///{db}", "--out", str(tmp_path / "out"), "--no-progress", *flags]
+    assert _one_line(_exit_2(sweep.main, argv, capsys)) == f"python -m agents.sweep: error: {message}"
+    assert not db.exists() and not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize(
+    "choices, where, shown",
+    [("[{a: 1}]", 0, "{'a': 1}"), ("[1, .nan]", 1, "nan"), ("[[1, 2]]", 0, "[1, 2]"), ("[1, .inf]", 1, "inf")],
+)
+def test_34_a_categorical_choice_optuna_cannot_store_is_named_with_what_is_allowed(
+    tmp_path: Path, choices: str, where: int, shown: str
+) -> None:
+    # 4403efa: the message held pydantic's union member names, function-before[_unwrap_numpy(), bool].
+    space = tmp_path / "space.yml"
+    space.write_text(f"n_epochs: {{type: categorical, choices: {choices}}}\n")
+    with pytest.raises(ValueError) as exc:
+        sweep.load_space(space, "ppo", STATION)
+    assert str(exc.value) == (
+        f"{space}: n_epochs.choices[{where}] must be a boolean, integer, finite number, string or null, got {shown}"
+    )
+
+
+def test_34_valid_choices_keep_their_types(tmp_path: Path) -> None:
+    space = tmp_path / "space.yml"
+    space.write_text("n_epochs: {type: categorical, choices: [true, 3, 0.5, x, null]}\n")
+    choices = sweep.load_space(space, "ppo", STATION)["n_epochs"]["choices"]
+    assert choices == [True, 3, 0.5, "x", None] and [type(c) for c in choices] == [bool, int, float, str, type(None)]
+
+
+def _seeds_argv(tmp_path: Path, url: str) -> list[str]:
+    return [
+        "--study",
+        "s",
+        "--storage",
+        url,
+        "--residual",
+        "--seeds",
+        "0",
+        "--out",
+        str(tmp_path / "out"),
+        "--no-progress",
+    ]
+
+
+@pytest.mark.parametrize("value", ["{not json", "[1]", "[" * 100_000], ids=["not_json", "a_list", "deep"])
+def test_35_a_tampered_configuration_attribute_is_named_with_the_study_and_the_attribute(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], value: str
+) -> None:
+    # 4403efa: a bare JSON error (or AttributeError, RecursionError) naming neither the study nor the attribute.
+    url = f"sqlite:///{tmp_path / 'db.sqlite'}"
+    optuna.create_study(study_name="s", storage=url, direction="maximize").set_user_attr("configuration", value)
+    line = _one_line(_exit_2(sweep.main, _seeds_argv(tmp_path, url), capsys))
+    assert line.startswith(
+        f"python -m agents.sweep: error: study 's' in {url}: its 'configuration' attribute is not the JSON mapping "
+        f"agents.sweep writes, got {value[:8]!r}"[:-1]
+    )
+    assert line.endswith("; the database was edited: run a new study (another --study)")
+    assert not (tmp_path / "out").exists()
+
+
+def test_35_a_best_trial_without_its_entry_is_named(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    url = f"sqlite:///{tmp_path / 'db.sqlite'}"
+    study = optuna.create_study(study_name="s", storage=url, direction="maximize")
+    study.set_user_attr("configuration", json.dumps({"algo": "ppo", "env_id": "UBVMS-StationResidual-v0"}))
+    study.add_trial(optuna.trial.create_trial(value=-1.0, user_attrs={"entry": "tampered"}))
+    line = _one_line(_exit_2(sweep.main, _seeds_argv(tmp_path, url), capsys))
+    assert line == (
+        f"python -m agents.sweep: error: --seeds: trial 0 of study 's' in {url} has no 'entry' attribute holding "
+        "its hyperparameters; the database was edited: give --hyperparams"
+    )
