@@ -18,32 +18,136 @@ told the true current at every step instead of estimating it, with the current h
 cost / its cost) is what perfect estimation of the present alone wins; the rest of the oracle's
 head-room needs the future. It takes seconds: ``--privileged-only`` recomputes it for the episodes
 of ``--out``'s recorded oracle run and rewrites the set, keeping the oracle's rows.
+
+Every input is checked before any work: ``--out`` (``check_result_folder``), ``--block`` and
+``--maxiter`` (``OracleSettings``' ranges), ``--seeds`` (integers >= 0), repeated ``--seeds``,
+``--scenarios`` or ``--starts``, ``results.json`` (``read_results``) and a recorded ``headroom.json``
+(``_recorded``); a bad one exits 2 naming it, in one line (argparse's own after its usage line).
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
+import math
 import shlex
 import sys
 from collections.abc import Sequence
+from functools import cache
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any, NoReturn
 
 import numpy as np
 
 from baselines.oracle import OracleSettings, controller_actions, optimise
 from baselines.privileged import run_privileged
 from leaderboard import COST_FLOOR, episode_cost, interval_estimates, progress_bar
+from ubvms_gym.cli import SEED_RANGE, check_unique, int_in
 from ubvms_gym.eval.rounding import quantise, quantise_all
-from ubvms_gym.io import atomic_save, result_set, strict_json
+from ubvms_gym.io import atomic_save, check_result_folder, read_json, result_set, short, strict_json
+from ubvms_gym.validation import validated
 
 OUTPUTS = ("headroom.md", "headroom.json", "headroom.png")
 #: The relative score issue 15 asks a learned configuration to reach (its IQM), drawn on the plot.
 TARGET = 1.15
 #: The privileged controller's variants: the true current held over the plan, or extrapolated at its rate.
 VARIANTS = ("hold", "rate")
+
+
+@cache
+def _file_models() -> tuple[type, type]:
+    """The models of what ``headroom.py`` reads: a leaderboard run's ``results.json`` and its own
+    ``headroom.json`` (the keys read; others, which the writers add, are allowed)."""
+    from pydantic import ConfigDict, Field
+
+    from ubvms_gym.validation import AnyFloat, Integer, Model, Number
+
+    class Open(Model):
+        model_config = ConfigDict(extra="allow", frozen=True)
+
+    Seed = Annotated[Integer, Field(ge=0, description="an integer >= 0")]
+
+    class Episode(Open):
+        entrant: str
+        scenario: str
+        seed: Seed
+        return_: AnyFloat | None = Field(alias="return")
+
+    class RelativeScore(Open):
+        reference: dict[str, str]
+
+    class Results(Open):
+        scenarios: list[str]
+        relative_score: RelativeScore | None
+        episodes: list[Episode]
+
+    class Row(Open):
+        scenario: str
+        seed: Seed
+        reference: str
+        reference_cost: Number
+        oracle_cost: Number
+        ceiling: Number
+
+    class PrivilegedRow(Open):
+        scenario: str
+        seed: Seed
+        reference: str
+        reference_cost: Number
+        hold_cost: Number
+        hold_score: Number
+        rate_cost: Number
+        rate_score: Number
+
+    class Privileged(Open):
+        command: str
+        episodes: Annotated[list[PrivilegedRow], Field(min_length=1, description="a non-empty list of episodes")]
+
+    class Record(Open):
+        settings: OracleSettings
+        command: str
+        episodes: Annotated[list[Row], Field(min_length=1, description="a non-empty list of episodes")]
+        privileged: Privileged | None = None
+
+    return Results, Record
+
+
+def read_results(folder: Path) -> dict[str, Any]:
+    """``folder``'s ``results.json``, checked to hold what the head-room reads (each episode's
+    entrant, scenario, seed and return, the best classical entrant per scenario, a finite return for
+    each of its episodes); ValueError naming the file and the key."""
+    path = folder / "results.json"
+    data = read_json(path, "a leaderboard run's results")
+    validated(_file_models()[0], data, str(path), what="results.json")
+    if data["relative_score"] is None:
+        raise ValueError(
+            f"{path}: relative_score is null: that run scored no classical entrant, so no episode has a best "
+            "classical cost to compare with; give a leaderboard run with the baselines"
+        )
+    ref = data["relative_score"]["reference"]
+    _check_reference(ref, path)
+    for k, r in enumerate(data["episodes"]):
+        if ref.get(r["scenario"]) == r["entrant"] and not (r["return"] is not None and math.isfinite(r["return"])):
+            raise ValueError(
+                f"{path}: episodes[{k}].return must be finite ({r['entrant']!r} is the best classical entrant "
+                f"on {r['scenario']}), got {r['return']}"
+            )
+    return data
+
+
+def _check_reference(ref: dict[str, str], path: Path) -> None:
+    """ValueError naming ``path`` unless ``ref`` (``relative_score.reference``) maps shipped scenarios
+    to baselines: the oracle starts from that baseline's actions on that scenario."""
+    import baselines
+    from ubvms_gym.sim import scenarios
+
+    for scen, name in ref.items():
+        if scen not in scenarios.available():
+            raise ValueError(f"{path}: relative_score.reference has unknown scenario {short(scen)}")
+        if name not in baselines.available():
+            raise ValueError(
+                f"{path}: relative_score.reference[{scen!r}] {short(name)} is no baseline; valid: {baselines.available()}"
+            )
 
 
 def reference_costs(results: dict[str, Any]) -> dict[tuple[str, int], tuple[str, float]]:
@@ -233,16 +337,34 @@ def plot(path: Path, rows: list[dict[str, Any]], priv_rows: list[dict[str, Any]]
         plt.close(fig)
 
 
+def _bounds(name: str) -> tuple[int, int]:
+    """The range [low, high] of ``OracleSettings``' integer field ``name``."""
+    meta = OracleSettings.__pydantic_fields__[name].metadata
+    return next(m.ge for m in meta if hasattr(m, "ge")), next(m.le for m in meta if hasattr(m, "le"))
+
+
+def _error(message: str) -> NoReturn:
+    """Exit as argparse does on a bad command line, in one line: the message on stderr, status 2."""
+    print(f"headroom.py: error: {message}", file=sys.stderr)
+    raise SystemExit(2)
+
+
 def parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument(
         "--results", type=Path, default=Path("results"), help="a leaderboard run's folder (its results.json)"
     )
-    ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4], help="evaluation seeds (of that run)")
+    ap.add_argument(
+        "--seeds", type=int_in(*SEED_RANGE), nargs="+", default=[0, 1, 2, 3, 4], help="evaluation seeds (of that run)"
+    )
     ap.add_argument("--scenarios", nargs="+", default=None, help="scenarios (default: all of that run)")
     ap.add_argument("--starts", nargs="*", default=[], help="more baselines to start the oracle from")
-    ap.add_argument("--block", type=int, default=OracleSettings().block, help="control periods per knot")
-    ap.add_argument("--maxiter", type=int, default=OracleSettings().maxiter, help="L-BFGS-B iterations")
+    ap.add_argument(
+        "--block", type=int_in(*_bounds("block")), default=OracleSettings().block, help="control periods per knot"
+    )
+    ap.add_argument(
+        "--maxiter", type=int_in(*_bounds("maxiter")), default=OracleSettings().maxiter, help="L-BFGS-B iterations"
+    )
     ap.add_argument("--out", type=Path, default=Path("docs/headroom"))
     ap.add_argument("--no-progress", action="store_true")
     ap.add_argument("--render-only", action="store_true", help="rewrite md and png from --out's headroom.json")
@@ -256,26 +378,50 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser().parse_args(argv)
     if args.render_only and args.privileged_only:
         parser().error("--render-only and --privileged-only exclude each other")
-    if args.render_only:
-        return render_only(args.out)
-    import baselines
-
-    unknown = [s for s in args.starts if s not in baselines.available()]
-    if unknown:
-        raise SystemExit(f"--starts {unknown}: unknown baseline(s); valid: {baselines.available()}")
-    settings = OracleSettings(block=args.block, maxiter=args.maxiter)
-    results = json.loads((args.results / "results.json").read_text(encoding="utf-8"))
-    refs = reference_costs(results)
+    try:
+        record, refs, jobs = _checked_inputs(args)
+    except ValueError as exc:
+        _error(str(exc))
     command = shlex.join(["python", "headroom.py", *argv])
+    if args.render_only:
+        return render_only(args.out, record)
     if args.privileged_only:
-        return privileged_only(args.out, refs, args.results, command)
-    scens = args.scenarios or results["scenarios"]
-    jobs = [(sc, s) for sc in scens for s in args.seeds]
-    _check_refs(jobs, refs, args.results)
+        return privileged_only(args.out, refs, record, command)
+    settings = OracleSettings(block=args.block, maxiter=args.maxiter)
     rows = [episode_headroom(sc, s, *refs[(sc, s)], args.starts, settings)
             for sc, s in progress_bar(jobs, desc="oracle", unit="episode", disable=args.no_progress)]  # fmt: skip
     write(args.out, rows, settings, command, privileged(jobs, refs, command))
     return 0
+
+
+def _checked_inputs(
+    args: argparse.Namespace,
+) -> tuple[dict[str, Any] | None, dict[tuple[str, int], tuple[str, float]], list[tuple[str, int]]]:
+    """``(the recorded run or None, reference costs, the episodes to run)``, every input checked
+    before any work; ValueError naming the bad one."""
+    try:
+        check_result_folder(args.out, OUTPUTS)
+    except ValueError as exc:
+        raise ValueError(f"--out {exc}") from None
+    record = _recorded(args.out) if args.render_only or args.privileged_only else None
+    if args.render_only:
+        return record, {}, []
+    import baselines
+
+    for flag in ("seeds", "scenarios", "starts"):
+        check_unique(f"--{flag}", getattr(args, flag) or ())
+    unknown = [s for s in args.starts if s not in baselines.available()]
+    if unknown:
+        raise ValueError(f"--starts {unknown}: unknown baseline(s); valid: {baselines.available()}")
+    results = read_results(args.results)
+    refs = reference_costs(results)
+    if record is not None:
+        jobs = [(r["scenario"], int(r["seed"])) for r in record["episodes"]]
+        _check_refs(jobs, refs, args.results, f" (episodes of {args.out / 'headroom.json'})")
+    else:
+        jobs = [(sc, s) for sc in args.scenarios or results["scenarios"] for s in args.seeds]
+        _check_refs(jobs, refs, args.results)
+    return record, refs, jobs
 
 
 def privileged(
@@ -288,17 +434,18 @@ def privileged(
 
 def _check_refs(jobs: Sequence[tuple[str, int]], refs: dict[tuple[str, int], tuple[str, float]], results: Path,
                 of: str = "") -> None:  # fmt: skip
-    """Exit naming the first episodes of ``jobs`` the leaderboard run ``results`` has no reference for."""
+    """ValueError naming the first episodes of ``jobs`` the leaderboard run ``results`` has no reference for."""
     missing = [j for j in jobs if j not in refs]
     if missing:
-        raise SystemExit(f"{results / 'results.json'} has no best-classical episode for {missing[:3]}{of}")
+        raise ValueError(f"{results / 'results.json'} has no best-classical episode for {missing[:3]}{of}")
 
 
-def privileged_only(out: Path, refs: dict[tuple[str, int], tuple[str, float]], results: Path, command: str) -> int:
-    """Recompute the privileged section on the episodes of ``out``'s recorded oracle run; rewrite the set."""
-    record = _recorded(out)
+def privileged_only(
+    out: Path, refs: dict[tuple[str, int], tuple[str, float]], record: dict[str, Any], command: str
+) -> int:
+    """Recompute the privileged section on the episodes of ``out``'s recorded oracle run ``record``
+    (``_recorded``); rewrite the set."""
     jobs = [(r["scenario"], int(r["seed"])) for r in record["episodes"]]
-    _check_refs(jobs, refs, results, f" (episodes of {out / 'headroom.json'})")
     write(
         out,
         record["episodes"],
@@ -341,22 +488,22 @@ def write(out: Path, rows: list[dict[str, Any]], settings: OracleSettings, comma
         print(f"privileged causal IQM: hold {o['hold']['iqm']:.3f}, rate {o['rate']['iqm']:.3f}")
 
 
-def render_only(out: Path) -> int:
-    """Rewrite ``out``'s set from its ``headroom.json`` without running the oracle (a new plot or
-    table layout), with the settings and command recorded there."""
-    record = _recorded(out)
+def render_only(out: Path, record: dict[str, Any] | None = None) -> int:
+    """Rewrite ``out``'s set from its ``headroom.json`` (``record``, read if None) without running the
+    oracle (a new plot or table layout), with the settings and command recorded there."""
+    record = _recorded(out) if record is None else record
     write(out, record["episodes"], OracleSettings(**record["settings"]), record["command"], record.get("privileged"))
     return 0
 
 
 def _recorded(out: Path) -> dict[str, Any]:
-    """``out``'s headroom.json, checked to hold the oracle run's settings and command."""
+    """``out``'s headroom.json, checked to hold the oracle run's settings, command and rows (and
+    those of its privileged section); ValueError naming the file and the key."""
     path = out / "headroom.json"
     if not path.is_file():
-        raise SystemExit(f"{path}: no recorded head-room run; run headroom.py without --render-only/--privileged-only")
-    record = json.loads(path.read_text(encoding="utf-8"))
-    if "settings" not in record or "command" not in record:
-        raise SystemExit(f"{path}: no recorded settings and command; rerun headroom.py")
+        raise ValueError(f"{path}: no recorded head-room run; run headroom.py without --render-only/--privileged-only")
+    record = read_json(path, "a recorded head-room run")
+    validated(_file_models()[1], record, str(path), what="headroom.json")
     return record
 
 

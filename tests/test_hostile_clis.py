@@ -24,6 +24,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+import headroom  # noqa: E402
 import leaderboard  # noqa: E402
 from agents import sweep  # noqa: E402
 from ubvms_gym.io import check_result_folder, result_set  # noqa: E402
@@ -350,3 +351,151 @@ def test_35_a_best_trial_without_its_entry_is_named(tmp_path: Path, capsys: pyte
         f"python -m agents.sweep: error: --seeds: trial 0 of study 's' in {url} has no 'entry' attribute holding "
         "its hyperparameters; the database was edited: give --hyperparams"
     )
+
+
+# ------------------------------------------------------------------------------------------------
+# 36: headroom.py checks its flags, results.json, headroom.json and --out before any work
+
+RESULTS = {
+    "scenarios": [SCEN],
+    "relative_score": {"reference": {SCEN: "pid"}},
+    "episodes": [{"entrant": "pid", "scenario": SCEN, "seed": 2, "return": -10.0}],
+}
+RECORD = {
+    "settings": {"block": 4, "maxiter": 1, "eps": 1e-5},
+    "command": "python headroom.py",
+    "episodes": [
+        {"scenario": SCEN, "seed": 2, "reference": "pid", "reference_cost": 10.0, "oracle_cost": 5.0, "ceiling": 2.0}
+    ],
+}
+
+
+@pytest.fixture
+def no_oracle(monkeypatch: pytest.MonkeyPatch) -> None:
+    for name in ("episode_headroom", "privileged_rows", "write"):
+        monkeypatch.setattr(headroom, name, _never)
+
+
+def _results(tmp_path: Path, data: Any) -> list[str]:
+    """``--results`` and ``--out`` flags of a run folder whose results.json holds ``data`` (text as it is)."""
+    (tmp_path / "results.json").write_text(data if isinstance(data, str) else json.dumps(data))
+    return ["--results", str(tmp_path), "--seeds", "2", "--out", str(tmp_path / "hr"), "--no-progress"]
+
+
+def _edited(data: dict[str, Any], path: str, value: Any) -> dict[str, Any]:
+    """A deep copy of ``data`` with the key at ``path`` (``a.b.0.c``) set to ``value`` (deleted if ...)."""
+    out = json.loads(json.dumps(data))
+    *head, last = [int(p) if p.isdigit() else p for p in path.split(".")]
+    node = out
+    for p in head:
+        node = node[p]
+    if value is ...:
+        del node[last]
+    else:
+        node[last] = value
+    return out
+
+
+@pytest.mark.parametrize(
+    "data, message",
+    [
+        ("{not json", "not valid JSON (line 1, column 2): Expecting property name enclosed in double quotes"),
+        ("[]", "results.json must be a mapping, got list"),
+        (_edited(RESULTS, "relative_score", None), "relative_score is null: that run scored no classical entrant"),
+        (_edited(RESULTS, "episodes.0.return", ...), "episodes[0] is missing required key 'return'"),
+        (_edited(RESULTS, "episodes.0.return", "abc"), "episodes[0].return must be a number, got 'abc'"),
+        (_edited(RESULTS, "episodes.0.return", None), "episodes[0].return must be finite ('pid' is the best classical"),
+        (_edited(RESULTS, "episodes.0.seed", -1), "episodes[0].seed must be an integer >= 0, got -1"),
+        (_edited(RESULTS, "relative_score.reference", [SCEN]), "relative_score.reference must be a dict, got ["),
+        (_edited(RESULTS, "episodes", ...), ": missing required key 'episodes'"),
+        (
+            _edited(RESULTS, f"relative_score.reference.{SCEN}", "a|b"),
+            f"relative_score.reference[{SCEN!r}] 'a|b' is no baseline; valid: [",
+        ),
+        (
+            _edited(RESULTS, "relative_score.reference", {"nowhere": "pid"}),
+            "relative_score.reference has unknown scenario 'nowhere'",
+        ),
+    ],
+)
+def test_36_a_bad_results_json_exits_2_naming_the_file_and_the_key(
+    tmp_path: Path, no_oracle: None, capsys: pytest.CaptureFixture[str], data: Any, message: str
+) -> None:
+    # 4403efa: a raw JSONDecodeError, TypeError or KeyError traceback.
+    line = _one_line(_exit_2(headroom.main, _results(tmp_path, data), capsys))
+    assert line.startswith(f"headroom.py: error: {tmp_path / 'results.json'}: ") and message in line, line
+
+
+@pytest.mark.parametrize(
+    "flags, message",
+    [
+        (["--block", "0"], "argument --block: must be an integer in [1, 20], got '0'"),
+        (["--block", "21"], "argument --block: must be an integer in [1, 20], got '21'"),
+        (["--maxiter", "-5"], "argument --maxiter: must be an integer in [1, 10000], got '-5'"),
+        (["--seeds", "-1"], "argument --seeds: must be an integer in [0, 4294967295], got '-1'"),
+    ],
+)
+def test_36_a_block_maxiter_or_seed_out_of_range_exits_2_naming_the_range(
+    tmp_path: Path, no_oracle: None, capsys: pytest.CaptureFixture[str], flags: list[str], message: str
+) -> None:
+    # 4403efa: --block 0 or --maxiter -5 gave pydantic's ValidationError traceback.
+    err = _exit_2(headroom.main, [*_results(tmp_path, RESULTS), *flags], capsys)
+    assert err.strip().splitlines()[-1].endswith(f"error: {message}")
+
+
+@pytest.mark.parametrize(
+    "flag, values", [("--seeds", ["2", "2"]), ("--scenarios", [SCEN, SCEN]), ("--starts", ["pid", "pid"])]
+)
+def test_36_a_seed_scenario_or_start_given_twice_exits_2(
+    tmp_path: Path, no_oracle: None, capsys: pytest.CaptureFixture[str], flag: str, values: list[str]
+) -> None:
+    line = _one_line(_exit_2(headroom.main, [*_results(tmp_path, RESULTS), flag, *values], capsys))
+    shown = int(values[0]) if flag == "--seeds" else values[0]
+    assert line == f"headroom.py: error: {flag} names [{shown!r}] more than once"
+
+
+def test_36_an_unusable_out_exits_2_before_the_oracle_runs(
+    tmp_path: Path, no_oracle: None, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # 4403efa: --out was checked only when the set was written, after 35 s of oracle work.
+    argv = _results(tmp_path, RESULTS)
+    (tmp_path / "hr").write_text("a file")
+    line = _one_line(_exit_2(headroom.main, argv, capsys))
+    assert line == f"headroom.py: error: --out {tmp_path / 'hr'}: is a file, not a folder"
+    (tmp_path / "hr").unlink()
+    (tmp_path / "hr").mkdir()
+    (tmp_path / "hr" / "notes.txt").write_text("mine")
+    line = _one_line(_exit_2(headroom.main, argv, capsys))
+    assert line.startswith(f"headroom.py: error: --out {tmp_path / 'hr'}: holds ['notes.txt'], which this command")
+
+
+@pytest.mark.parametrize(
+    "data, message",
+    [
+        ("{", "not valid JSON (line 1, column 2)"),
+        (_edited(RECORD, "settings.block", "x"), "settings.block must be an integer, got 'x'"),
+        (_edited(RECORD, "settings.maxiter", 0), "settings.maxiter must be >= 1, got 0"),
+        (_edited(RECORD, "settings", ...), ": missing required key 'settings'"),
+        (_edited(RECORD, "episodes", []), "episodes must be a non-empty list of episodes, got []"),
+        (_edited(RECORD, "episodes.0.ceiling", ...), "episodes[0] is missing required key 'ceiling'"),
+        (_edited(RECORD, "episodes.0.oracle_cost", "cheap"), "episodes[0].oracle_cost must be a number, got 'cheap'"),
+        (_edited(RECORD, "privileged", {"command": "c", "episodes": [{"scenario": SCEN}]}), "privileged.episodes[0] is missing required key 'seed'"),
+    ],
+)  # fmt: skip
+def test_36_a_tampered_headroom_json_exits_2_naming_the_key(
+    tmp_path: Path, no_oracle: None, capsys: pytest.CaptureFixture[str], data: Any, message: str
+) -> None:
+    # 4403efa: KeyError, TypeError or pydantic tracebacks from --render-only and --privileged-only.
+    out = tmp_path / "hr"
+    out.mkdir()
+    (out / "headroom.json").write_text(data if isinstance(data, str) else json.dumps(data))
+    for argv in (["--out", str(out), "--render-only"], [*_results(tmp_path, RESULTS), "--privileged-only"]):
+        line = _one_line(_exit_2(headroom.main, argv, capsys))
+        assert line.startswith(f"headroom.py: error: {out / 'headroom.json'}: ") and message in line, line
+
+
+def test_36_the_shipped_results_and_head_room_record_pass_the_checks() -> None:
+    results = headroom.read_results(ROOT / "results")
+    assert results["relative_score"]["reference"] and len(results["episodes"]) > 100
+    record = headroom._recorded(ROOT / "docs" / "headroom")
+    assert record["settings"]["maxiter"] == 200 and "privileged" in record

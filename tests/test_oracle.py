@@ -136,7 +136,7 @@ def test_headroom_reads_the_reference_and_aggregates_by_iqm() -> None:
     assert s["scenarios"]["a"]["median"] == pytest.approx(2.5) and s["scenarios"]["a"]["max"] == 4.0
 
 
-def test_headroom_cli_writes_its_set_from_a_leaderboard_run(tmp_path) -> None:
+def test_headroom_cli_writes_its_set_from_a_leaderboard_run(tmp_path, capsys) -> None:
     import json
 
     import baselines
@@ -162,5 +162,6 @@ def test_headroom_cli_writes_its_set_from_a_leaderboard_run(tmp_path) -> None:
     (out / "headroom.md").unlink()
     assert headroom.main(["--out", str(out), "--render-only"]) == 0  # from the json alone, no oracle run
     assert (out / "headroom.md").read_text() == md
-    with pytest.raises(SystemExit, match="no best-classical episode"):
+    with pytest.raises(SystemExit) as exc:
         headroom.main(["--results", str(tmp_path), "--seeds", "5", "--out", str(tmp_path / "x"), "--no-progress"])
+    assert exc.value.code == 2 and "no best-classical episode for [('train_s1_3dof', 5)]" in capsys.readouterr().err

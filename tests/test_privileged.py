@@ -89,7 +89,7 @@ def test_it_refuses_to_plan_without_the_true_current() -> None:
     venv.close()
 
 
-def test_headroom_privileged_only_adds_its_section_and_keeps_the_oracle_rows(tmp_path) -> None:
+def test_headroom_privileged_only_adds_its_section_and_keeps_the_oracle_rows(tmp_path, capsys) -> None:
     scen, seed = "train_s1_3dof", 2
     tr = run(lambda v: baselines.make("pid", v), scen, [seed], record=())[0]
     ret = float(sum(tr.reward.tolist()))
@@ -120,8 +120,10 @@ def test_headroom_privileged_only_adds_its_section_and_keeps_the_oracle_rows(tmp
     with pytest.raises(SystemExit) as exc:
         headroom.main(["--out", str(out), "--render-only", "--privileged-only"])
     assert exc.value.code == 2
-    with pytest.raises(SystemExit, match="no recorded head-room run"):
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as exc:
         headroom.main(["--results", str(tmp_path), "--out", str(tmp_path / "none"), "--privileged-only"])
+    assert exc.value.code == 2 and "no recorded head-room run" in capsys.readouterr().err
 
 
 def test_headroom_flags_an_episode_where_the_causal_controller_beats_the_oracle() -> None:
