@@ -41,6 +41,8 @@ SEARCH_SPACES = HYPERPARAMS / "search"
 SAMPLED_META = sorted(META_KEYS - {"policy", "env_kwargs"})
 #: Prefixes of the sampled keys inside an entry's mappings.
 NESTED = ("env_kwargs", "policy_kwargs")
+#: Most characters of a study attribute (a search space, a configuration) shown in a message.
+MAX_ATTR_SHOWN = 2000
 
 
 @dataclass
@@ -428,6 +430,8 @@ def open_study(
     """
     import optuna
 
+    from ubvms_gym.io import cut
+
     try:
         study = optuna.create_study(study_name=name, storage=storage, direction="maximize", pruner=_pruner(pruner))
         if on_create is not None:
@@ -444,10 +448,11 @@ def open_study(
         time.sleep(0.1)
     for key, value in attrs.items():
         have = study.user_attrs.get(key)
-        if have != value:
+        if have != value:  # both shown cut: the study's may be anything an edit of the database put there
             raise ValueError(
                 f"study {name!r} in {shown_url(storage.url)} exists with another {key.replace('_', ' ')}: "
-                f"it has {have}, this command gives {value}; choose another --study name"
+                f"it has {cut(str(have), MAX_ATTR_SHOWN)}, this command gives {cut(value, MAX_ATTR_SHOWN)}; "
+                "choose another --study name"
             )
     return study
 

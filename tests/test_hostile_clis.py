@@ -341,6 +341,23 @@ def test_35_a_tampered_configuration_attribute_is_named_with_the_study_and_the_a
     assert not (tmp_path / "out").exists()
 
 
+def test_35_a_huge_tampered_attribute_of_a_search_study_is_shown_cut(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # 4403efa: the study's attribute was shown whole, however large an edit of the database made it.
+    url = f"sqlite:///{tmp_path / 'db.sqlite'}"
+    study = optuna.create_study(study_name="s", storage=url, direction="maximize")
+    study.set_user_attr("search_space", "y" * 10**6)
+    study.set_user_attr("configuration", "x" * 10**6)
+    argv = ["--study", "s", "--storage", url, "--out", str(tmp_path / "out"), "--no-progress", "--timeout", "1e-9"]
+    line = _one_line(_exit_2(sweep.main, argv, capsys))
+    assert line.startswith(
+        f"python -m agents.sweep: error: study 's' in {url} exists with another search space: "
+        f"it has {'y' * 2000}... (cut at 2000 characters), this command gives {{"
+    )
+    assert line.endswith("; choose another --study name") and len(line) < 5000
+
+
 def test_35_a_best_trial_without_its_entry_is_named(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     url = f"sqlite:///{tmp_path / 'db.sqlite'}"
     study = optuna.create_study(study_name="s", storage=url, direction="maximize")
