@@ -39,7 +39,16 @@ from ubvms_gym.sim.flippers import allocate, pseudo_inverse, wrench_to_flipper_a
 from ubvms_gym.sim.kernel import O_ACC, O_RATE
 from ubvms_gym.sim.params import NOMINAL_PLANT, THRUST_MODELS
 from ubvms_gym.sim.physics import body_accel, body_to_earth, earth_to_body, wrap_angle
-from ubvms_gym.validation import DATACLASS_CONFIG, Integer, Number, StrictBool, is_scalar, reject_unknown, validated
+from ubvms_gym.validation import (
+    DATACLASS_CONFIG,
+    Integer,
+    Number,
+    Ordered,
+    StrictBool,
+    is_scalar,
+    reject_unknown,
+    validated,
+)
 
 #: Batches at least this large use the threaded kernels.
 PARALLEL_FROM = 4096
@@ -165,6 +174,7 @@ def _per_channel(value: Any) -> Any:
 _Channels = Annotated[
     tuple[_NonNegative, _NonNegative, _NonNegative],
     BeforeValidator(_per_channel),
+    Ordered,
     Field(description=f"a number in [0, {MAX_GAIN:g}] or 3 of them (x, y, psi)"),
 ]
 

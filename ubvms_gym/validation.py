@@ -46,6 +46,21 @@ def _unwrap_numpy(value: Any) -> Any:
     )
 
 
+_UNORDERED = (set, frozenset, type(iter(set())))
+
+
+def _refuse_unordered(value: Any) -> Any:
+    if isinstance(value, _UNORDERED):
+        raise ValueError(f"must be a list (its entries in order), got a {type(value).__name__} {short(value)}")
+    return value
+
+
+#: Metadata of a field whose entries are in order (a pose, link lengths, look-ahead steps): pydantic's
+#: lax tuple and list take a set too, in hash order (``{0.3, -0.2, 0.1}`` became (0.3, 0.1, -0.2)).
+#: Sets, frozensets and their iterators are refused, naming the field.
+Ordered = BeforeValidator(_refuse_unordered)
+
+
 #: A finite float; ints, NumPy scalars and 0-d arrays are accepted, bools, bytes and strings are not
 #: (strict, except in lax mode).
 Number = Annotated[float, BeforeValidator(_unwrap_numpy), Strict(), Field(allow_inf_nan=False)]

@@ -53,8 +53,9 @@ class UBVMSInterventionEnv(UBVMSStationEnv):
     4), ``targets`` (``[q1, q2, q3]`` rad, each a number or ``[low, high]``; default
     ``[[-1.2, 1.2], [-0.6, 0.4], [0, 1.2]]``), ``duration`` and ``pause`` (s, default ``[1, 3]`` and
     ``[0.5, 3]``, each at least 0.1 s and one control period), ``payload_probability`` (per
-    episode, default 0), ``payload_mass`` (kg, default ``[0.5, 2]``), ``arm`` (``ArmParams``
-    overrides; its ``payload_mass`` must stay 0).
+    episode, default 0), ``payload_mass`` (kg, default ``[0.5, 2]``, at most 1000), ``arm``
+    (``ArmParams`` overrides within their physical bounds, ``ubvms_gym.sim.params.MAX_*``; its
+    ``payload_mass`` must stay 0). Targets are within +-2 pi rad.
 
     ## Version History
     * v0: initial version.

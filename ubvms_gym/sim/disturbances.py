@@ -41,7 +41,7 @@ from typing_extensions import Self
 
 from ubvms_gym.io import read_yaml
 from ubvms_gym.sim.physics import sincos
-from ubvms_gym.validation import AnyFloat, Model, Number, is_scalar, validated
+from ubvms_gym.validation import AnyFloat, Model, Number, Ordered, is_scalar, validated
 
 CHANNELS: dict[str, int] = {"kinematic": 0, "matched": 1, "observation": 2}
 AXES: dict[str, dict[str, int]] = {
@@ -210,7 +210,7 @@ DisturbanceSpec = Annotated[
     Field(discriminator="type"),
 ]
 #: A list of specs (the ``disturbances`` keyword).
-Specs = tuple[DisturbanceSpec, ...]
+Specs = Annotated[tuple[DisturbanceSpec, ...], Ordered]
 
 
 def validate_spec(spec: Mapping[str, Any], where: str = "disturbance") -> dict[str, Any]:

@@ -36,8 +36,8 @@ from typing_extensions import Self
 
 from ubvms_gym.sim.arm import A_S1, A_S2, A_S3, min_jerk
 from ubvms_gym.sim.disturbances import NonNegative, Seconds, Value, _range
-from ubvms_gym.sim.params import NOMINAL_ARM, ArmParams
-from ubvms_gym.validation import Integer, Model, Number, validated
+from ubvms_gym.sim.params import MAX_ARM_MASS, MAX_JOINT_ANGLE, NOMINAL_ARM, ArmParams
+from ubvms_gym.validation import Integer, Model, Number, Ordered, validated
 
 MAX_REACHES = 32
 #: Shortest reach and pause, s: below 0.1 s a reach's wrench grows past any flipper's (as 1/T^2).
@@ -72,9 +72,23 @@ def _ordered(value: float | tuple[float, float]) -> float | tuple[float, float]:
     return value
 
 
-Range = Annotated[Value, AfterValidator(_ordered)]
+def _within(bound: float, unit: str) -> AfterValidator:
+    """A number or ``[low, high]`` within +-``bound`` (a physical ceiling, ``ubvms_gym.sim.params``)."""
+
+    def check(value: float | tuple[float, float]) -> float | tuple[float, float]:
+        ends = value if isinstance(value, tuple) else (value,)
+        if max(abs(e) for e in ends) > bound:
+            raise ValueError(
+                f"must be within +-{bound:g}{unit}, got {list(value) if isinstance(value, tuple) else value!r}"
+            )
+        return value
+
+    return AfterValidator(check)
+
+
+Range = Annotated[Value, AfterValidator(_ordered), _within(MAX_JOINT_ANGLE, " rad")]
 Duration = Annotated[Seconds, AfterValidator(_ordered), _at_least(MIN_SECONDS)]
-Mass = Annotated[NonNegative, AfterValidator(_ordered)]
+Mass = Annotated[NonNegative, AfterValidator(_ordered), _within(MAX_ARM_MASS, " kg")]
 
 
 class ManipulatorSpec(Model):
@@ -85,7 +99,7 @@ class ManipulatorSpec(Model):
 
     reaches: Annotated[Integer, Field(ge=0, le=MAX_REACHES, description=f"an integer in [0, {MAX_REACHES}]")] = 4
     targets: Annotated[
-        tuple[Range, Range, Range], Field(description="[q1, q2, q3] (rad), each a number or [low, high]")
+        tuple[Range, Range, Range], Ordered, Field(description="[q1, q2, q3] (rad), each a number or [low, high]")
     ] = DEFAULT_TARGETS  # type: ignore[assignment]
     duration: Duration = (1.0, 3.0)
     pause: Duration = (0.5, 3.0)

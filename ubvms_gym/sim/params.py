@@ -15,7 +15,7 @@ import numpy as np
 from pydantic import Field
 from pydantic.dataclasses import dataclass
 
-from ubvms_gym.validation import DATACLASS_CONFIG, Number, validated
+from ubvms_gym.validation import DATACLASS_CONFIG, Number, Ordered, validated
 
 #: Order of the plant vector consumed by the kernel (and of ``PlantParams.as_array``).
 PLANT_FIELDS: tuple[str, ...] = ("m1", "m2", "m6", "d1", "d2", "d6", "dq1", "dq2", "dq6")
@@ -75,6 +75,7 @@ class PlantParams(_Overrides):
 
 
 THRUST_MODELS: tuple[str, ...] = ("fal", "flapping")
+_Point = Annotated[tuple[Number, Number], Ordered]
 
 
 def _default_positions() -> tuple[tuple[float, float], ...]:
@@ -115,10 +116,10 @@ class FlipperParams:
             of the span, 0.15 m.
     """
 
-    positions: tuple[tuple[Number, Number], tuple[Number, Number], tuple[Number, Number], tuple[Number, Number]] = (
-        field(default_factory=_default_positions)  # type: ignore[assignment]
+    positions: Annotated[tuple[_Point, _Point, _Point, _Point], Ordered] = field(
+        default_factory=_default_positions  # type: ignore[assignment]
     )
-    angles: tuple[Number, Number, Number, Number] = field(default_factory=_default_angles)  # type: ignore[assignment]
+    angles: Annotated[tuple[Number, Number, Number, Number], Ordered] = field(default_factory=_default_angles)  # type: ignore[assignment]
     k_f: Positive = 10.0
     alpha: Positive = 0.5
     delta: Positive = 0.1
@@ -186,7 +187,26 @@ ARM_FIELDS: tuple[str, ...] = (
     "drag1", "drag2", "drag3", "payload_inertia", "payload_drag", "stow1", "stow2", "stow3", "stow4",
     "payload_mass", "vehicle_mass",
 )  # fmt: skip
-NonNegative = Annotated[Number, Field(ge=0.0)]
+
+#: Physical ceilings of the arm's parameters, for a lightweight arm on a 0.8 m, 45 kg vehicle: far
+#: beyond any arm it could carry, they keep every derived value finite (``payload_diameter=1e160``
+#: overflowed ``D^2`` at make) and a frame cheap to draw (a 1e6 m payload's ring took 90 s a frame).
+#: m: each mount offset (+-), link length and diameter and the payload's diameter; 2.5 hull lengths.
+MAX_ARM_SIZE = 2.0
+#: kg: each dry or added mass (links, payload, the vehicle's dry mass); 22 times the vehicle's 45 kg.
+MAX_ARM_MASS = 1000.0
+#: Drag coefficients (links, payload); a flat plate broadside is about 2.
+MAX_DRAG_COEFFICIENT = 10.0
+#: kg/m^3, the water's density; sea water is about 1025, the densest brines about 1200.
+MAX_DENSITY = 2000.0
+#: rad, each stowed joint angle (+-): one turn either way reaches every pose.
+MAX_JOINT_ANGLE = 2.0 * math.pi
+_Offset = Annotated[Number, Field(ge=-MAX_ARM_SIZE, le=MAX_ARM_SIZE)]
+_Size = Annotated[Number, Field(gt=0.0, le=MAX_ARM_SIZE)]
+_ArmMass = Annotated[Number, Field(gt=0.0, le=MAX_ARM_MASS)]
+_AddedMass = Annotated[Number, Field(ge=0.0, le=MAX_ARM_MASS)]
+_Drag = Annotated[Number, Field(ge=0.0, le=MAX_DRAG_COEFFICIENT)]
+_Angle = Annotated[Number, Field(ge=-MAX_JOINT_ANGLE, le=MAX_JOINT_ANGLE)]
 
 
 def _default_stow() -> tuple[float, ...]:
@@ -228,21 +248,25 @@ class ArmParams(_Overrides):
             to this pose.
         vehicle_mass: the dry mass of the whole system with the arm stowed, kg (seed section 4:
             45 kg); it weighs the system's centre of mass, not the dynamics.
+
+    Bounds (the ``MAX_*`` above; ValueError naming the key and the bound beyond them): sizes in
+    (0, 2] m and mount offsets within +-2 m, masses within 1000 kg, drag coefficients within 10,
+    ``rho`` within 2000 kg/m^3, stow angles within +-2 pi rad.
     """
 
-    mount: tuple[Number, Number, Number] = (0.35, 0.0, -0.10)
-    lengths: tuple[Positive, Positive, Positive] = (0.20, 0.18, 0.10)
-    masses: tuple[Mass, Mass, Mass] = (0.6, 0.5, 0.4)
-    added_masses: tuple[NonNegative, NonNegative, NonNegative] = (0.39, 0.35, 0.20)
-    diameter: Positive = 0.05
-    drag_coefficient: NonNegative = 1.1
-    rho: Positive = 1000.0
-    payload_mass: NonNegative = 0.0
-    payload_diameter: Positive = 0.10
-    payload_added_mass: NonNegative = 0.5 * 1000.0 * math.pi * 0.10**3 / 6.0
-    payload_drag_coefficient: NonNegative = 0.47
-    stow: tuple[Number, Number, Number, Number] = field(default_factory=_default_stow)  # type: ignore[assignment]
-    vehicle_mass: Mass = 45.0
+    mount: Annotated[tuple[_Offset, _Offset, _Offset], Ordered] = (0.35, 0.0, -0.10)
+    lengths: Annotated[tuple[_Size, _Size, _Size], Ordered] = (0.20, 0.18, 0.10)
+    masses: Annotated[tuple[_ArmMass, _ArmMass, _ArmMass], Ordered] = (0.6, 0.5, 0.4)
+    added_masses: Annotated[tuple[_AddedMass, _AddedMass, _AddedMass], Ordered] = (0.39, 0.35, 0.20)
+    diameter: _Size = 0.05
+    drag_coefficient: _Drag = 1.1
+    rho: Annotated[Number, Field(gt=0.0, le=MAX_DENSITY)] = 1000.0
+    payload_mass: _AddedMass = 0.0
+    payload_diameter: _Size = 0.10
+    payload_added_mass: _AddedMass = 0.5 * 1000.0 * math.pi * 0.10**3 / 6.0
+    payload_drag_coefficient: _Drag = 0.47
+    stow: Annotated[tuple[_Angle, _Angle, _Angle, _Angle], Ordered] = field(default_factory=_default_stow)  # type: ignore[assignment]
+    vehicle_mass: _ArmMass = 45.0
     unknown_keys: ClassVar[str] = "unknown arm parameter(s) {keys}; valid: {valid}"
     key_label: ClassVar[str] = "arm parameter"
     where: ClassVar[str] = "arm"

@@ -79,7 +79,7 @@ from typing_extensions import Self
 
 from ubvms_gym.sim.disturbances import MAX_ABS_VALUE, Value, _range
 from ubvms_gym.sim.physics import TWO_PI, sincos, wrap_angle
-from ubvms_gym.validation import Integer, Model, Number, validated
+from ubvms_gym.validation import Integer, Model, Number, Ordered, validated
 
 KINDS: dict[str, int] = {"line": 0, "circle": 1, "lemniscate": 2, "waypoints": 3}
 LINE, CIRCLE, LEMNISCATE, WAYPOINTS = range(4)
@@ -160,14 +160,16 @@ Speed = Annotated[Value, _positive(" (m/s)", MIN_SPEED)]
 #: ``[x, y]`` (m, earth frame), each a number or ``[low, high]`` drawn per episode.
 Point = Annotated[
     tuple[Value, Value],
+    Ordered,
     Field(description="[x, y] (m), each a number or [low, high]", json_schema_extra={"labels": ["x", "y"]}),
 ]
 _Interval = Annotated[
-    tuple[Number, Number], AfterValidator(_interval), Field(description="a [low, high] pair of numbers (m)")
+    tuple[Number, Number], Ordered, AfterValidator(_interval), Field(description="a [low, high] pair of numbers (m)")
 ]
 #: ``[[x_low, x_high], [y_low, y_high]]`` (m, earth frame): where the waypoints are drawn.
 Box = Annotated[
     tuple[_Interval, _Interval],
+    Ordered,
     Field(description="[[x_low, x_high], [y_low, y_high]] (m)", json_schema_extra={"labels": ["x", "y"]}),
 ]
 

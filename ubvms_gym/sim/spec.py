@@ -16,7 +16,7 @@ from ubvms_gym.sim.disturbances import MAX_ABS_VALUE, Specs, Value, parse_specs
 from ubvms_gym.sim.manipulation import ManipulatorSpec
 from ubvms_gym.sim.params import NOMINAL_FLIPPERS, NOMINAL_PLANT, THRUST_MODELS, PlantParams
 from ubvms_gym.sim.paths import ReferenceSpec, parse_reference
-from ubvms_gym.validation import Integer, Model, Number
+from ubvms_gym.validation import Integer, Model, Number, Ordered
 
 ACTION_MODES: tuple[str, ...] = ("flipper", "wrench")
 #: The tasks: ``station`` (``UBVMS-Station-v0``, a fixed target), ``track`` (``UBVMS-Track-v0``) and
@@ -40,6 +40,7 @@ MAX_LOOKAHEAD, MAX_LOOKAHEAD_STEPS = 8, 10_000
 #: ``[x, y, psi]`` (m, m, rad), each a number or ``[low, high]`` drawn per episode.
 Pose = Annotated[
     tuple[Value, Value, Value],
+    Ordered,
     Field(
         description="[x, y, psi] (m, m, rad), each a number or [low, high]",
         json_schema_extra={"labels": ["x", "y", "psi"]},
@@ -153,6 +154,7 @@ class TrackSpec(TaskSpec):
     initial_pose: Pose = DEFAULT_TRACK_OFFSET  # type: ignore[assignment]
     lookahead: Annotated[
         tuple[_LookaheadStep, ...],
+        Ordered,
         Field(max_length=MAX_LOOKAHEAD, description=f"a list of at most {MAX_LOOKAHEAD} step counts"),
     ] = DEFAULT_LOOKAHEAD
 
