@@ -46,6 +46,7 @@ from ubvms_gym.validation import (
     Ordered,
     StrictBool,
     is_scalar,
+    numeric_array,
     reject_unknown,
     validated,
 )
@@ -437,9 +438,7 @@ def _within(a, bound):
 def checked_observation(observation: Any, dim: int) -> tuple[np.ndarray, bool]:
     """``observation`` (dim,) or (n, dim) as a contiguous float64 (n, dim), and whether it was one row;
     ValueError naming what is wrong. ``dim``: the task's observation size (15 for the station)."""
-    obs = np.asarray(observation)
-    if obs.dtype.kind not in "iuf":
-        raise ValueError(f"observation must be numbers, got dtype {obs.dtype}")
+    obs = numeric_array(observation, "observation")
     if obs.ndim not in (1, 2) or obs.shape[-1] != dim:
         raise ValueError(f"observation must have shape ({dim},) or (n, {dim}), got {obs.shape}")
     obs2 = np.ascontiguousarray(obs.reshape(-1, dim), dtype=np.float64)

@@ -61,6 +61,22 @@ def _refuse_unordered(value: Any) -> Any:
 Ordered = BeforeValidator(_refuse_unordered)
 
 
+def numeric_array(value: Any, name: str) -> np.ndarray:
+    """``value`` as an ndarray of real numbers (dtype kind int, unsigned or float, as NumPy reads it).
+
+    Bools, strings, bytes, complex numbers, datetimes and objects raise ValueError naming ``name``
+    and the dtype (NumPy would cast them silently: ``"0.5"`` to 0.5, ``1+2j`` to 1). An ndarray is
+    returned as it is (O(1)); anything else is converted once.
+    """
+    try:
+        a = value if type(value) is np.ndarray else np.asarray(value)
+    except (ValueError, TypeError) as exc:
+        raise ValueError(f"{name} must be an array of numbers: {cut(str(exc), 200)}") from None
+    if a.dtype.kind not in "iuf":
+        raise ValueError(f"{name} must be numbers, got dtype {a.dtype}")
+    return a
+
+
 #: A finite float; ints, NumPy scalars and 0-d arrays are accepted, bools, bytes and strings are not
 #: (strict, except in lax mode).
 Number = Annotated[float, BeforeValidator(_unwrap_numpy), Strict(), Field(allow_inf_nan=False)]

@@ -7,7 +7,7 @@ SB3 resets a finished sub-env in the same step and passes the last observation i
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from typing import Any
 
 import gymnasium as gym
@@ -21,7 +21,8 @@ except ModuleNotFoundError as exc:  # the core install is the env alone; SB3 is 
         name=exc.name,
     ) from exc
 
-from ubvms_gym.envs.vector import VECTOR_ENVS, check_action_shape
+from ubvms_gym.envs.vector import VECTOR_ENVS, checked_actions
+from ubvms_gym.io import short
 from ubvms_gym.sim import scenarios as scenario_files
 from ubvms_gym.sim.task import TaskConfig
 
@@ -44,6 +45,22 @@ class _KernelVecEnv(VecEnv):
 
     def get_images(self) -> Sequence[np.ndarray | None]:
         return [None for _ in range(self.num_envs)]
+
+    def _get_indices(self, indices: VecEnvIndices) -> list[int]:
+        """``indices`` (None: every sub-env; an int; an iterable of ints) as a list, each an integer in
+        [0, num_envs); ValueError naming them otherwise (SB3's own took any, 99 of 4 too)."""
+        if indices is None:
+            return list(range(self.num_envs))
+        items = [indices] if isinstance(indices, (int, np.integer)) else indices
+        bad = f"indices must be sub-env numbers, integers in [0, {self.num_envs - 1}], got {short(indices)}"
+        if not isinstance(items, Iterable) or isinstance(items, (str, bytes, np.ndarray)) and np.ndim(items) == 0:
+            raise ValueError(bad)
+        items = list(items)
+        if any(isinstance(i, (bool, np.bool_)) or not isinstance(i, (int, np.integer)) for i in items):
+            raise ValueError(bad)
+        if not all(0 <= i < self.num_envs for i in items):
+            raise ValueError(bad)
+        return [int(i) for i in items]
 
 
 class SB3VecEnv(_KernelVecEnv):
@@ -76,12 +93,12 @@ class SB3VecEnv(_KernelVecEnv):
         obs, _ = self.venv.reset()
         self._reset_seeds()
         self.reset_infos = [{} for _ in range(self.num_envs)]
-        return obs
+        return obs.copy()  # writable, as step_wait's: the vector env's own are read-only
 
     def step_async(self, actions: np.ndarray) -> None:
-        """Take ``actions`` of shape (num_envs, action_dim); any other shape raises ValueError naming it."""
-        check_action_shape(actions, self._actions.shape)
-        self._actions[:] = actions
+        """Take ``actions``, real numbers of shape (num_envs, action_dim); another dtype or shape raises
+        ValueError naming it."""
+        self._actions[:] = checked_actions(actions, self._actions.shape)
 
     def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]:
         sim = self.sim
@@ -105,6 +122,17 @@ class SB3VecEnv(_KernelVecEnv):
 
     def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
         return [getattr(self.venv, attr_name) for _ in self._get_indices(indices)]
+
+
+def check_one_task(scenarios: list[str], task: str | None) -> None:
+    """Raise ValueError unless every scenario is of one task (their observations would not stack:
+    a station's has 15 columns, a track's 30), naming each scenario's task."""
+    if task is not None:
+        return  # every part is built for this task; a scenario of another is named by TaskConfig.build
+    tasks = {name: scenario_files.load(name).get("task", "station") for name in scenarios}
+    if len(set(tasks.values())) > 1:
+        found = ", ".join(f"{name!r} ({t})" for name, t in tasks.items())
+        raise ValueError(f"SuiteVecEnv needs scenarios of one task, got {found}")
 
 
 class SuiteVecEnv(_KernelVecEnv):
@@ -131,6 +159,7 @@ class SuiteVecEnv(_KernelVecEnv):
         if "scenario" in env_kwargs:
             raise ValueError("pass scenarios=[...] to SuiteVecEnv, not scenario=")
         self.scenarios = list(scenarios)
+        check_one_task(self.scenarios, env_kwargs.get("task"))
         self.parts = [
             SB3VecEnv(envs_per_scenario, max_episode_steps=max_episode_steps, scenario=s, **env_kwargs)
             for s in self.scenarios
@@ -155,8 +184,8 @@ class SuiteVecEnv(_KernelVecEnv):
 
     def step_async(self, actions: np.ndarray) -> None:
         """Take ``actions`` of shape (num_envs, action_dim), split scenario by scenario."""
-        check_action_shape(actions, (self.num_envs, self.config.action_dim))
-        for part, a in zip(self.parts, self._split(np.asarray(actions))):
+        actions = checked_actions(actions, (self.num_envs, self.config.action_dim))
+        for part, a in zip(self.parts, self._split(actions)):
             part.step_async(a)
 
     def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import inspect
+from collections.abc import Mapping
 from typing import Any, ClassVar
 
 import gymnasium as gym
@@ -12,15 +13,12 @@ from gymnasium.wrappers import TimeLimit
 
 from ubvms_gym.sim import Simulation, TaskConfig, seed_stream
 from ubvms_gym.sim import kernel as K
+from ubvms_gym.validation import numeric_array
 
 OBS_NAMES: tuple[str, ...] = (
     "x", "y", "psi", "u", "v", "r", "x_d", "y_d", "psi_d",
     "e_u", "e_v", "e_psi", "tau_u_prev", "tau_v_prev", "tau_r_prev",
 )  # fmt: skip
-# Frames above reset() searched for the TimeLimit that calls it: gym.make's stack puts it 7 frames
-# up (TimeLimit, OrderEnforcing and their Wrapper.reset, PassiveEnvChecker and its checker), and
-# this leaves room for a dozen wrappers of one's own under it.
-_WRAPPER_FRAMES = 32
 
 
 def build_config(task_name: str, task: dict[str, Any]) -> TaskConfig:
@@ -37,20 +35,35 @@ def time_limit_of(env: gym.Env) -> int | None:
     (Farama-Foundation/Gymnasium#871): ``gym.make`` wraps the TimeLimit around the env after
     building it and tells the env nothing. So this takes the smallest of the spec's value (when a
     spec carries one) and those of the TimeLimit wrappers around ``env`` whose ``reset`` is on the
-    call stack; call it from ``env.reset``.
+    call stack, however many wrappers lie between; call it from ``env.reset``.
     """
     limits = []
     if env.spec is not None and env.spec.max_episode_steps is not None:
         limits.append(int(env.spec.max_episode_steps))
     frame = inspect.currentframe()
-    for _ in range(_WRAPPER_FRAMES):
-        frame = None if frame is None else frame.f_back
-        if frame is None:
-            break
-        caller = frame.f_locals.get("self")
+    frame = None if frame is None else frame.f_back
+    while frame is not None:  # every frame to the stack's bottom: no depth cap (40 wrappers hid it at 32)
+        # Only a reset's frame can be a TimeLimit's reset; reading f_locals of the others would cost.
+        caller = frame.f_locals.get("self") if frame.f_code.co_name == "reset" else None
         if isinstance(caller, TimeLimit) and caller.unwrapped is env:
             limits.append(int(caller._max_episode_steps))  # no public accessor for the wrapper's own limit
+        frame = frame.f_back
     return min(limits) if limits else None
+
+
+def checked_options(options: Any, valid: tuple[str, ...]) -> Mapping[str, Any]:
+    """Reset ``options``: None (as ``{}``) or a mapping of ``valid`` keys, the single and the vector
+    env's rule; anything else (``[]``, ``0``, ``''``, an unknown key) raises ValueError naming it."""
+    if options is None:
+        return {}
+    if not isinstance(options, Mapping):
+        raise ValueError(f"reset options must be a dict, got {type(options).__name__}")
+    unknown = sorted(set(options) - set(valid), key=str)
+    if unknown and not valid:
+        raise ValueError(f"reset options are not supported, got {unknown}")
+    if unknown:
+        raise ValueError(f"unknown reset option(s) {unknown}; valid: {list(valid)}")
+    return options
 
 
 class UBVMSStationEnv(gym.Env):
@@ -76,8 +89,8 @@ class UBVMSStationEnv(gym.Env):
     ``action_mode="wrench"``: ``Box(-1, 1, (3,), float32)``, the body wrench ``tau_u, tau_v,
     tau_r`` as fractions of the flippers' capacity per axis (28.3 N, 28.3 N, 14.1 N m), realised
     through allocation ``F = B^+ tau`` (scaled down as a whole beyond a flipper's 10 N) and the
-    inverse thrust model. Out-of-range actions are clipped to [-1, 1]; a non-finite action raises
-    ValueError.
+    inverse thrust model. Out-of-range actions are clipped to [-1, 1]; a non-finite action, or one
+    that is not ints or floats (strings, bytes, bools, complex, datetimes), raises ValueError.
 
     ## Observation Space
     ``Box(-inf, inf, (15,), float32)``; pose and velocity include any ``observation`` disturbance.
@@ -99,7 +112,9 @@ class UBVMSStationEnv(gym.Env):
     The rate term penalises chattering. Termination costs ``c_max dt`` for each step left in the
     episode, ``c_max`` being the largest possible ``c``, so ending early never pays. The episode's
     length is read at each reset: the TimeLimit around the env (``gym.make(...,
-    max_episode_steps=N)``), shortened by a ``duration``; 400 steps with neither.
+    max_episode_steps=N)``, under any number of wrappers; at most 1e12 steps, else reset raises
+    ValueError), shortened by a ``duration``; 400 steps with neither. ``reset`` takes no ``options``
+    (None or ``{}``); ``step`` before the first reset raises gymnasium's ``ResetNeeded``.
 
     ## Starting State
     At rest (``nu = 0``), flapping phases 0, pose drawn from ``initial_pose`` (default x, y in
@@ -163,10 +178,10 @@ class UBVMSStationEnv(gym.Env):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
+        checked_options(options, ())
+        horizon = self.config.horizon_steps(time_limit_of(self))  # checked before anything changes
         super().reset(seed=seed)
-        if options:
-            raise ValueError(f"reset options are not supported, got {sorted(options)}")
-        self.sim.cfg[K.C_HORIZON] = self.config.horizon_steps(time_limit_of(self))
+        self.sim.cfg[K.C_HORIZON] = horizon
         if seed is not None or not self._stream_ready:
             self.sim.rng[0] = seed_stream(self.np_random)
             self._stream_ready = True
@@ -176,9 +191,10 @@ class UBVMSStationEnv(gym.Env):
         return self.sim.obs[0].copy(), self._info()
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        if np.shape(action) != self.action_space.shape:
-            raise ValueError(f"action must have shape {self.action_space.shape}, got {np.shape(action)}")
-        self._action[0] = action
+        a = numeric_array(action, "action")
+        if a.shape != self.action_space.shape:
+            raise ValueError(f"action must have shape {self.action_space.shape}, got {a.shape}")
+        self._action[0] = a
         self.sim.step(self._action)
         sim = self.sim
         if self.render_mode == "human":

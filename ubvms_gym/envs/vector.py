@@ -8,7 +8,6 @@ seed.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from typing import Annotated, Any, ClassVar
 
 import numpy as np
@@ -19,17 +18,15 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from pydantic import Field
 
-from ubvms_gym.envs.station import build_config
+from ubvms_gym.envs.station import build_config, checked_options
 from ubvms_gym.sim import DEFAULT_MAX_EPISODE_STEPS, Simulation, seed_stream
 from ubvms_gym.sim import kernel as K
 from ubvms_gym.sim.simulation import exact_array
-from ubvms_gym.validation import Integer, Model, StrictBool, validated
+from ubvms_gym.sim.task import MAX_EPISODE_STEPS
+from ubvms_gym.validation import Integer, Model, StrictBool, numeric_array, validated
 
 #: Most sub-envs of one vector env: about 250 MB of arrays; far more would exhaust the machine.
 MAX_NUM_ENVS = 1_000_000
-#: Longest episode in steps: a duration of 1e6 s at the shortest control period (1e-6 s). It keeps
-#: the early-termination charge within float32.
-MAX_EPISODE_STEPS = 10**12
 
 
 class VectorArgs(Model):
@@ -46,10 +43,13 @@ class VectorArgs(Model):
 _Seed = Annotated[Integer, Field(ge=0, description="an integer >= 0 or None")] | None
 
 
-def check_action_shape(actions: Any, shape: tuple[int, int]) -> None:
-    """Raise ValueError unless ``actions`` has exactly ``shape`` (num_envs, action_dim)."""
-    if np.shape(actions) != shape:
-        raise ValueError(f"actions must have shape {shape} (num_envs, action_dim), got {np.shape(actions)}")
+def checked_actions(actions: Any, shape: tuple[int, int]) -> np.ndarray:
+    """``actions`` as an ndarray of real numbers (``numeric_array``) of exactly ``shape`` (num_envs,
+    action_dim); ValueError naming the dtype or the shape otherwise."""
+    a = numeric_array(actions, "actions")
+    if a.shape != shape:
+        raise ValueError(f"actions must have shape {shape} (num_envs, action_dim), got {a.shape}")
+    return a
 
 
 class UBVMSStationVectorEnv(VectorEnv):
@@ -59,7 +59,9 @@ class UBVMSStationVectorEnv(VectorEnv):
     ``threads``: ``None`` uses the adaptive kernel from 256 envs up (it times the serial and the
     threaded build and runs the faster; both give bit-identical results), ``True`` always, ``False``
     the serial build. Info arrays have a leading
-    ``num_envs`` axis and the single env's keys.
+    ``num_envs`` axis and the single env's keys. The arrays ``step`` and ``reset`` return are the
+    kernel's outputs, not copies, and read-only (a masked reset keeps the kernel's rows of the other
+    sub-envs, whatever a caller did): copy one to change it.
     """
 
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": ["rgb_array"], "render_fps": 20}
@@ -128,13 +130,7 @@ class UBVMSStationVectorEnv(VectorEnv):
 
     def _reset_mask(self, options: Any) -> np.ndarray | None:
         """The ``reset_mask`` of reset ``options`` (None: every sub-env), checked: bools, (num_envs,)."""
-        if options is None:
-            return None
-        if not isinstance(options, Mapping):
-            raise ValueError(f"reset options must be a dict, got {type(options).__name__}")
-        unknown = set(options) - {"reset_mask"}
-        if unknown:
-            raise ValueError(f"unknown reset option(s) {sorted(unknown, key=str)}; valid: ['reset_mask']")
+        options = checked_options(options, ("reset_mask",))
         if "reset_mask" not in options:
             return None
         mask = np.asarray(options["reset_mask"])
@@ -147,7 +143,7 @@ class UBVMSStationVectorEnv(VectorEnv):
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         if not getattr(self, "_reset_done", False):
             raise ResetNeeded("call reset() before step()")
-        check_action_shape(actions, self._actions.shape)
+        actions = checked_actions(actions, self._actions.shape)
         # fresh: the kernel writes this step's outputs into new arrays, handed out without a copy
         # (copies are serial Python work beside a threaded kernel: 0.9 MB a step at 4096 envs).
         self.sim.step(self._kernel_actions(actions), self._autoreset, fresh=True)

@@ -11,6 +11,7 @@ from typing import Any
 
 import numba
 import numpy as np
+from gymnasium.error import ResetNeeded
 
 from ubvms_gym.sim import kernel as K
 from ubvms_gym.sim.disturbances import IMPULSE, N_SLOTS, STEP, activation_probabilities, compile_specs
@@ -114,12 +115,21 @@ class Simulation:
         self._fresh_fields = tuple(
             f for f in K.StepOutput._fields if config.task == "intervention" or f not in ("info_arm", "info_com")
         )
+        #: Those of them a reset returns too (the observation and the info arrays), read-only once
+        #: written (``_lock_outputs``); reward, flags and status are not: no reset hands them out.
+        self._handed_fields = tuple(f for f in self._fresh_fields if f not in ("rew", "term", "trunc", "status"))
+        #: Their (name, shape, dtype), for ``np.empty`` (0.13 us an array; ``np.empty_like`` 0.21 us).
+        self._layout = tuple((f, getattr(self, f).shape, getattr(self, f).dtype) for f in self._fresh_fields)
         #: The kernel build for this task and thrust model (compiled on its first call).
         self.build = K.build_of(self._args[1])
         self._parallel = parallel
         self._kernel = self._default_kernel()
         self._entry: Any = None  # the serial build's compiled entry point for these arrays (``_call``)
         self._fast_actions: np.ndarray | None = None  # the actions array it was found for
+        #: Whether every env has been reset once (before, the kernel would step envs without a plant).
+        self.started = False
+        #: Whether the outputs are a fresh call's, read-only (``step(fresh=True)``).
+        self._locked = False
 
     def _track_arrays(self, config: TaskConfig, n: int) -> None:
         """The reference's kernel arrays: its codes, draw bounds, look-ahead times (s) and rows
@@ -183,15 +193,18 @@ class Simulation:
         ``fresh`` as in ``step``: the outputs go to new arrays (the other envs' rows copied over).
         """
         keep = None if mask is None else ~mask
-        old = self._renew_outputs() if fresh else self.out
+        old = self._renew_outputs() if fresh or self._locked else self.out
         if keep is None or not keep.any():
             self._call(self._no_action, self._all)
-            return
-        # Indexing by a mask copies; an output's kept rows go from its old array to its new one.
-        saved = [(a, a[keep]) for a in self.env_state] + [(a, b[keep]) for a, b in zip(self.out, old)]
-        self._call(self._no_action, mask)
-        for a, rows in saved:
-            a[keep] = rows
+            self.started = True
+        else:
+            # Indexing by a mask copies; an output's kept rows go from its old array to its new one.
+            saved = [(a, a[keep]) for a in self.env_state] + [(a, b[keep]) for a, b in zip(self.out, old)]
+            self._call(self._no_action, mask)
+            for a, rows in saved:
+                a[keep] = rows
+        if fresh:
+            self._lock_outputs()
 
     def step(self, actions: np.ndarray, reset_mask: np.ndarray | None = None, fresh: bool = False) -> None:
         """Advance every env by one control period; envs in ``reset_mask`` reset instead.
@@ -199,24 +212,36 @@ class Simulation:
         ``actions`` float64 or float32 (n, action_dim). ``fresh``: the kernel writes this step's
         outputs (``StepOutput``: observation, reward, flags, info arrays) into new arrays, which become the
         attributes, so the previous step's stay valid for whoever holds them: the vector env hands
-        them out without a copy. Raises ValueError on a non-finite action (nothing is stepped; with
-        ``fresh`` the outputs are the previous step's again).
+        them out without a copy; the observation and info arrays are read-only (``_lock_outputs``). Raises ValueError on a
+        non-finite action (nothing is stepped; with ``fresh`` the outputs are the previous step's
+        again), and gymnasium's ResetNeeded before the first reset of every env.
         """
-        kept = self._renew_outputs() if fresh else None
+        if not self.started:
+            raise ResetNeeded("call reset() before step(): no env of this simulation has started an episode")
+        kept = self._renew_outputs() if fresh or self._locked else None
         if not self._call(actions, self._none if reset_mask is None else reset_mask):
             bad = np.flatnonzero(self.status)
             if kept is not None:
                 self._use_outputs(kept)
+                self._locked = not kept.obs.flags.writeable
             raise ValueError(f"non-finite action for env(s) {bad.tolist()}: {actions[bad[0]].tolist()}")
+        if fresh:
+            self._lock_outputs()
 
-    #: How ``step(fresh=True)`` allocates its new arrays (a test fills them with NaN instead, to
-    #: show that the kernel writes every element).
-    _allocate = staticmethod(np.empty_like)
+    #: How ``step(fresh=True)`` allocates its new arrays: None, ``np.empty`` of each one's shape and
+    #: dtype; else a function of the old array (a test fills them with NaN instead, to show that
+    #: the kernel writes every element).
+    _allocate: Any = None
 
     def _renew_outputs(self) -> K.StepOutput:
         """Give the kernel new arrays for the outputs every step writes whole; returns the old ones."""
-        old = self.out
-        self._use_outputs(old._replace(**{f: self._allocate(getattr(old, f)) for f in self._fresh_fields}))
+        old, alloc = self.out, self._allocate
+        if alloc is None:
+            new = {f: np.empty(shape, dtype) for f, shape, dtype in self._layout}
+        else:
+            new = {f: alloc(getattr(old, f)) for f in self._fresh_fields}
+        self._use_outputs(old._replace(**new))
+        self._locked = False
         return old
 
     def _use_outputs(self, out: K.StepOutput) -> None:
@@ -224,6 +249,15 @@ class Simulation:
         self.out = out
         self.__dict__.update(out._asdict())
         self._args = (self._args[0], self._args[1], tuple(out))
+
+    def _lock_outputs(self) -> None:
+        """Make the fresh observation and info arrays read-only: whoever holds them (the vector env
+        hands them out) cannot change them, so a later masked reset copies the kernel's rows, not a
+        caller's (a caller's write into an observation came back after a masked reset). A later call
+        renews them first. ``setflags`` costs about 0.1 us an array, half of ``flags.writeable``."""
+        for f in self._handed_fields:
+            getattr(self, f).setflags(write=False)
+        self._locked = True
 
     def disturbance_events(self, i: int = 0) -> tuple[float | None, float | None]:
         """Onset and offset (s) of env i's first step or impulse disturbance that exists this episode

@@ -25,6 +25,9 @@ DEFAULT_REWARD_WEIGHTS: dict[str, float] = RewardWeights().model_dump()
 POSITION_BOUND = 5.0  # m from the target: leaving it terminates the episode
 VELOCITY_BOUND = 20.0  # m/s or rad/s: beyond it the state counts as diverged
 DEFAULT_MAX_EPISODE_STEPS = 400  # 20 s at the default 0.05 s control period
+#: Longest episode in steps: a duration of 1e6 s at the shortest control period (1e-6 s). It keeps
+#: the early-termination charge within float32 (a TimeLimit of 1e40 steps charged -1.56e40).
+MAX_EPISODE_STEPS = 10**12
 #: Observation size of the station task; the track task's is ``TaskConfig.obs_dim``.
 STATION_OBS_DIM = 15
 #: Columns the intervention task adds: q1-q3 (rad), q1'-q3' (rad/s), the reach target q1-q3 (rad).
@@ -158,7 +161,12 @@ class TaskConfig:
         return STATION_OBS_DIM if self.task == "station" else STATION_OBS_DIM + 6 + 3 * len(self.lookahead)
 
     def horizon_steps(self, max_episode_steps: int | None) -> int:
-        """Episode length in control steps: the scenario's duration, else the time limit."""
+        """Episode length in control steps: the scenario's duration, else the time limit; a time
+        limit beyond ``MAX_EPISODE_STEPS`` raises ValueError naming it and the bound."""
+        if max_episode_steps is not None and not 1 <= max_episode_steps <= MAX_EPISODE_STEPS:
+            raise ValueError(
+                f"max_episode_steps must be an integer in [1, {MAX_EPISODE_STEPS:.0e}], got {max_episode_steps!r}"
+            )
         if self.duration is not None:
             n = max(1, int(round(self.duration / self.control_period)))  # validated >= one period
             return n if max_episode_steps is None else min(n, max_episode_steps)
