@@ -24,7 +24,7 @@ from baselines.controllers import PIDGains
 from ubvms_gym.envs.sb3 import SB3VecEnv, SuiteVecEnv
 from ubvms_gym.envs.station import UBVMSStationEnv
 from ubvms_gym.envs.vector import UBVMSStationVectorEnv
-from ubvms_gym.sim import TaskConfig
+from ubvms_gym.sim import Simulation, TaskConfig
 from ubvms_gym.sim import kernel as K
 from ubvms_gym.sim import params as P
 from ubvms_gym.sim.disturbances import parse_specs
@@ -282,6 +282,9 @@ def test_13_a_step_before_any_reset_raises_reset_needed() -> None:
             vec.step(np.zeros((vec.num_envs, 16)))
         vec.reset()
         assert vec.step(np.zeros((vec.num_envs, 16)))[0].shape == (vec.num_envs, 15)
+    sim = Simulation(TaskConfig.build(), 1, max_steps=None, horizon=400, parallel=False)
+    with pytest.raises(RuntimeError, match=r"^call reset\(\) before step\(\)"):  # the gymnasium-free layer
+        sim.step(np.zeros((1, 16)))
 
 
 # ------------------------------------------------------------------------------------------------

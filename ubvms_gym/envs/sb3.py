@@ -21,6 +21,7 @@ except ModuleNotFoundError as exc:  # the core install is the env alone; SB3 is 
         name=exc.name,
     ) from exc
 
+from ubvms_gym.envs.station import require_reset
 from ubvms_gym.envs.vector import VECTOR_ENVS, checked_actions
 from ubvms_gym.io import short
 from ubvms_gym.sim import scenarios as scenario_files
@@ -98,10 +99,12 @@ class SB3VecEnv(_KernelVecEnv):
     def step_async(self, actions: np.ndarray) -> None:
         """Take ``actions``, real numbers of shape (num_envs, action_dim); another dtype or shape raises
         ValueError naming it."""
+        require_reset(self.sim)
         self._actions[:] = checked_actions(actions, self._actions.shape)
 
     def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]:
         sim = self.sim
+        require_reset(sim)
         sim.step(self._actions)
         rew = sim.rew.astype(np.float32)
         dones = sim.term | sim.trunc

@@ -9,6 +9,7 @@ from typing import Any, ClassVar
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
+from gymnasium.error import ResetNeeded
 from gymnasium.wrappers import TimeLimit
 
 from ubvms_gym.sim import Simulation, TaskConfig, seed_stream
@@ -49,6 +50,13 @@ def time_limit_of(env: gym.Env) -> int | None:
             limits.append(int(caller._max_episode_steps))  # no public accessor for the wrapper's own limit
         frame = frame.f_back
     return min(limits) if limits else None
+
+
+def require_reset(sim: Simulation) -> None:
+    """Raise gymnasium's ResetNeeded unless every env of ``sim`` has started an episode (the kernel
+    would step envs without a plant: a ``ZeroDivisionError``)."""
+    if not sim.started:
+        raise ResetNeeded("call reset() before step()")
 
 
 def checked_options(options: Any, valid: tuple[str, ...]) -> Mapping[str, Any]:
@@ -191,6 +199,7 @@ class UBVMSStationEnv(gym.Env):
         return self.sim.obs[0].copy(), self._info()
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        require_reset(self.sim)
         a = numeric_array(action, "action")
         if a.shape != self.action_space.shape:
             raise ValueError(f"action must have shape {self.action_space.shape}, got {a.shape}")

@@ -12,13 +12,12 @@ from typing import Annotated, Any, ClassVar
 
 import numpy as np
 from gymnasium import spaces
-from gymnasium.error import ResetNeeded
 from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from pydantic import Field
 
-from ubvms_gym.envs.station import build_config, checked_options
+from ubvms_gym.envs.station import build_config, checked_options, require_reset
 from ubvms_gym.sim import DEFAULT_MAX_EPISODE_STEPS, Simulation, seed_stream
 from ubvms_gym.sim import kernel as K
 from ubvms_gym.sim.simulation import exact_array
@@ -141,8 +140,7 @@ class UBVMSStationVectorEnv(VectorEnv):
         return mask
 
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
-        if not getattr(self, "_reset_done", False):
-            raise ResetNeeded("call reset() before step()")
+        require_reset(self.sim)
         actions = checked_actions(actions, self._actions.shape)
         # fresh: the kernel writes this step's outputs into new arrays, handed out without a copy
         # (copies are serial Python work beside a threaded kernel: 0.9 MB a step at 4096 envs).

@@ -11,7 +11,6 @@ from typing import Any
 
 import numba
 import numpy as np
-from gymnasium.error import ResetNeeded
 
 from ubvms_gym.sim import kernel as K
 from ubvms_gym.sim.disturbances import IMPULSE, N_SLOTS, STEP, activation_probabilities, compile_specs
@@ -214,10 +213,11 @@ class Simulation:
         attributes, so the previous step's stay valid for whoever holds them: the vector env hands
         them out without a copy; the observation and info arrays are read-only (``_lock_outputs``). Raises ValueError on a
         non-finite action (nothing is stepped; with ``fresh`` the outputs are the previous step's
-        again), and gymnasium's ResetNeeded before the first reset of every env.
+        again), and RuntimeError before the first reset of every env (the envs raise gymnasium's
+        ResetNeeded first: ``ubvms_gym.envs.station.require_reset``).
         """
         if not self.started:
-            raise ResetNeeded("call reset() before step(): no env of this simulation has started an episode")
+            raise RuntimeError("call reset() before step(): no env of this simulation has started an episode")
         kept = self._renew_outputs() if fresh or self._locked else None
         if not self._call(actions, self._none if reset_mask is None else reset_mask):
             bad = np.flatnonzero(self.status)
