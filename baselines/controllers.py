@@ -39,7 +39,17 @@ from ubvms_gym.sim.flippers import allocate, pseudo_inverse, wrench_to_flipper_a
 from ubvms_gym.sim.kernel import O_ACC, O_RATE
 from ubvms_gym.sim.params import NOMINAL_PLANT, THRUST_MODELS
 from ubvms_gym.sim.physics import body_accel, body_to_earth, earth_to_body, wrap_angle
-from ubvms_gym.validation import DATACLASS_CONFIG, Integer, Number, StrictBool, is_scalar, reject_unknown, validated
+from ubvms_gym.validation import (
+    DATACLASS_CONFIG,
+    Integer,
+    Number,
+    Ordered,
+    StrictBool,
+    is_scalar,
+    numeric_array,
+    reject_unknown,
+    validated,
+)
 
 #: Batches at least this large use the threaded kernels.
 PARALLEL_FROM = 4096
@@ -165,6 +175,7 @@ def _per_channel(value: Any) -> Any:
 _Channels = Annotated[
     tuple[_NonNegative, _NonNegative, _NonNegative],
     BeforeValidator(_per_channel),
+    Ordered,
     Field(description=f"a number in [0, {MAX_GAIN:g}] or 3 of them (x, y, psi)"),
 ]
 
@@ -427,9 +438,7 @@ def _within(a, bound):
 def checked_observation(observation: Any, dim: int) -> tuple[np.ndarray, bool]:
     """``observation`` (dim,) or (n, dim) as a contiguous float64 (n, dim), and whether it was one row;
     ValueError naming what is wrong. ``dim``: the task's observation size (15 for the station)."""
-    obs = np.asarray(observation)
-    if obs.dtype.kind not in "iuf":
-        raise ValueError(f"observation must be numbers, got dtype {obs.dtype}")
+    obs = numeric_array(observation, "observation")
     if obs.ndim not in (1, 2) or obs.shape[-1] != dim:
         raise ValueError(f"observation must have shape ({dim},) or (n, {dim}), got {obs.shape}")
     obs2 = np.ascontiguousarray(obs.reshape(-1, dim), dtype=np.float64)

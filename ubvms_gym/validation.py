@@ -46,6 +46,37 @@ def _unwrap_numpy(value: Any) -> Any:
     )
 
 
+_UNORDERED = (set, frozenset, type(iter(set())))
+
+
+def _refuse_unordered(value: Any) -> Any:
+    if isinstance(value, _UNORDERED):
+        raise ValueError(f"must be a list (its entries in order), got a {type(value).__name__} {short(value)}")
+    return value
+
+
+#: Metadata of a field whose entries are in order (a pose, link lengths, look-ahead steps): pydantic's
+#: lax tuple and list take a set too, in hash order (``{0.3, -0.2, 0.1}`` became (0.3, 0.1, -0.2)).
+#: Sets, frozensets and their iterators are refused, naming the field.
+Ordered = BeforeValidator(_refuse_unordered)
+
+
+def numeric_array(value: Any, name: str) -> np.ndarray:
+    """``value`` as an ndarray of real numbers (dtype kind int, unsigned or float, as NumPy reads it).
+
+    Bools, strings, bytes, complex numbers, datetimes and objects raise ValueError naming ``name``
+    and the dtype (NumPy would cast them silently: ``"0.5"`` to 0.5, ``1+2j`` to 1). An ndarray is
+    returned as it is (O(1)); anything else is converted once.
+    """
+    try:
+        a = value if type(value) is np.ndarray else np.asarray(value)
+    except (ValueError, TypeError) as exc:
+        raise ValueError(f"{name} must be an array of numbers: {cut(str(exc), 200)}") from None
+    if a.dtype.kind not in "iuf":
+        raise ValueError(f"{name} must be numbers, got dtype {a.dtype}")
+    return a
+
+
 #: A finite float; ints, NumPy scalars and 0-d arrays are accepted, bools, bytes and strings are not
 #: (strict, except in lax mode).
 Number = Annotated[float, BeforeValidator(_unwrap_numpy), Strict(), Field(allow_inf_nan=False)]
