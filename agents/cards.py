@@ -55,6 +55,18 @@ class ObsNorm(Model):
     clip: Annotated[Number, Field(gt=0.0)]
     eps: Annotated[Number, Field(ge=0.0)]
 
+    @model_validator(mode="after")
+    def _divides(self) -> ObsNorm:
+        """One variance per mean, and ``var + eps > 0``: the normaliser divides by ``sqrt(var + eps)``."""
+        if len(self.var) != len(self.mean):
+            raise ValueError(f"obs_norm has {len(self.mean)} means and {len(self.var)} variances")
+        for i, v in enumerate(self.var):
+            if not v + self.eps > 0.0:
+                raise ValueError(
+                    f"obs_norm var[{i}] + eps must be > 0 (it divides by their root), got {v} + {self.eps}"
+                )
+        return self
+
 
 #: Activation names a card (and a hyperparameter file) may give; SB3's defaults: PPO tanh, SAC relu.
 ACTIVATIONS = ("tanh", "relu", "elu", "leaky_relu")

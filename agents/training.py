@@ -42,6 +42,8 @@ DEFAULT_CHECKPOINT_FREQ = 20_000
 DEFAULT_EXPERT = "dobc_antsmc"
 #: Suites a run may train on; the test suite is never one of them.
 TRAIN_SUITES = ("train", "train_wide", "track_train", "intervention_train")
+#: The most sub-envs per train scenario a hyperparameter file (or a sweep's space) may ask for.
+MAX_ENVS_PER_SCENARIO = 10_000
 #: Scenarios of the train suite: a hyperparameter file's ``n_envs`` (and the evaluation's one
 #: episode a scenario) are per scenario of it; a suite of fewer scenarios keeps the same totals.
 TRAIN_SCENARIOS = 6
@@ -123,7 +125,7 @@ def _entry_models() -> tuple[type, type, type]:
 
         model_config = ConfigDict(extra="allow", frozen=True)
         n_timesteps: _Count
-        n_envs: _Count  # per train scenario
+        n_envs: Annotated[Integer, Field(ge=1, le=MAX_ENVS_PER_SCENARIO, description=f"an integer in [1, {MAX_ENVS_PER_SCENARIO}]")]  # per train scenario  # fmt: skip
         policy: Annotated[str, Field(description="a policy name"), AfterValidator(_known_policy)] = "MlpPolicy"
         normalize: Annotated[
             Annotated[StrictBool, Tag("bool")] | Annotated[Normalize, Tag("mapping")],

@@ -121,13 +121,15 @@ def check_args(args: argparse.Namespace) -> None:
     import baselines
     from ubvms_gym.sim import scenarios
 
-    policies = ["pd", *baselines.available()]
+    # The figures are of the station task: its controllers and scenarios only.
+    policies = ["pd", *baselines.available("station")]
     if args.policy not in policies:
-        raise ValueError(f"--policy {args.policy!r}: unknown; valid: {policies}")
+        raise ValueError(f"--policy {args.policy!r}: not a station controller; valid: {policies}")
     if args.seed < 0:
         raise ValueError(f"--seed must be an integer >= 0, got {args.seed}")
-    if args.scenario is not None and scenarios.canonical(args.scenario) not in scenarios.available():
-        raise ValueError(f"--scenario {args.scenario!r}: unknown; valid: {scenarios.available()}")
+    station = [n for n in scenarios.available() if scenarios.load(n).get("task", "station") == "station"]
+    if args.scenario is not None and scenarios.canonical(args.scenario) not in station:
+        raise ValueError(f"--scenario {args.scenario!r}: not a station scenario; valid: {station}")
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -426,16 +426,44 @@ def dump_yaml(data: Any) -> str:
     return yaml.dump(data, Dumper=_PlainDumper, sort_keys=False)
 
 
+#: The most digits an integer in a JSON file the project reads may have.
+MAX_JSON_INT_DIGITS = 100
+
+
+class _JSONRefused(ValueError):
+    """A JSON document ``read_json`` refuses: a repeated key, or an integer beyond ``MAX_JSON_INT_DIGITS``."""
+
+
+def _unique_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    """A JSON object as a dict; a key given twice is refused (``json`` would keep the last silently)."""
+    seen: set[str] = set()
+    for key, _ in pairs:
+        if key in seen:
+            raise _JSONRefused(f"the key {key[:200]!r} is given twice")
+        seen.add(key)
+    return dict(pairs)
+
+
+def _bounded_int(text: str) -> int:
+    """A JSON integer of at most ``MAX_JSON_INT_DIGITS`` digits."""
+    if len(text.lstrip("-")) > MAX_JSON_INT_DIGITS:
+        raise _JSONRefused(f"an integer of {len(text)} digits (at most {MAX_JSON_INT_DIGITS})")
+    return int(text)
+
+
 def read_json(path: str | Path, what: str = "a JSON file", limit: int = MAX_JSON_BYTES) -> Any:
     """The JSON document in ``path``; ValueError naming the file (and the bound) if it cannot be read,
-    is larger than ``limit`` bytes, is not UTF-8 JSON, or nests more than ``MAX_NESTING`` levels.
+    is larger than ``limit`` bytes, is not UTF-8 JSON, repeats a key in an object, holds an integer of
+    more than ``MAX_JSON_INT_DIGITS`` digits, or nests more than ``MAX_NESTING`` levels.
 
     ``what`` names the document in the messages (``"a model card"``).
     """
     path = Path(path)
     raw = _read_bytes(path, limit, what)
     try:
-        data = json.loads(raw.decode("utf-8"))
+        data = json.loads(raw.decode("utf-8"), object_pairs_hook=_unique_keys, parse_int=_bounded_int)
+    except _JSONRefused as exc:
+        raise ValueError(f"{path}: not valid JSON: {exc}") from None
     except UnicodeDecodeError as exc:
         raise ValueError(f"{path}: {what} must be UTF-8 JSON: {exc}") from None
     except json.JSONDecodeError as exc:
