@@ -35,6 +35,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import partial
+from pathlib import Path
 from typing import Any
 
 from baselines.arm_ff import ArmFeedforwardController, ArmFFGains
@@ -53,7 +54,12 @@ from baselines.controllers import (
 )
 from baselines.lqr import LQRController, LQRGains
 from baselines.mpc import DOBCMPCGains, MPCController, MPCGains
+from ubvms_gym import SIM_DIR, _cache_guard
 from ubvms_gym.sim.spec import TASKS
+
+# The baselines' numba functions call the sim's: an edit there must recompile them too (numba's
+# cache tracks only each function's own file). Before any of them compiles (they compile lazily).
+_cache_guard.refresh(Path(__file__).resolve().parent, [Path(__file__).resolve().parent, SIM_DIR])
 
 
 @dataclass(frozen=True)

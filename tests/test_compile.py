@@ -98,3 +98,34 @@ def test_the_compile_command_refuses_an_unknown_task() -> None:
     with pytest.raises(SystemExit) as exc:
         main(["--tasks", "swimming"])
     assert exc.value.code == 2
+
+
+_GUARD_PROBE = """
+import sys
+from pathlib import Path
+from ubvms_gym import _cache_guard
+folder = Path(sys.argv[1])
+if sys.argv[2] == "guard":
+    _cache_guard.refresh(folder, [folder])
+sys.path.insert(0, str(folder))
+from a import f
+print(f(1))
+"""
+
+
+def test_the_cache_guard_recompiles_a_caller_when_its_callee_s_file_changes(tmp_path: Path) -> None:
+    pkg = tmp_path / "pkg"
+    pkg.mkdir()
+    (pkg / "b.py").write_text("from numba import njit\n\n@njit(cache=True)\ndef g(x):\n    return x + 1\n")
+    (pkg / "a.py").write_text(
+        "from numba import njit\nfrom b import g\n\n@njit(cache=True)\ndef f(x):\n    return g(x)\n"
+    )
+
+    def f_of_1(mode: str) -> str:
+        return _run(["-c", _GUARD_PROBE, str(pkg), mode], tmp_path / "cache").stdout.split()[-1]
+
+    assert f_of_1("guard") == "2"
+    (pkg / "b.py").write_text((pkg / "b.py").read_text().replace("x + 1", "x + 100"))
+    assert f_of_1("plain") == "2"  # numba alone keeps the cached caller with the old callee
+    assert f_of_1("guard") == "101"
+    assert f_of_1("plain") == "101"  # and the refilled cache holds the new code

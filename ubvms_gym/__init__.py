@@ -12,6 +12,14 @@ from ubvms_gym import _portable
 
 _portable.apply()  # UBVMS_GYM_PORTABLE=1: before anything compiles with numba (docs/env.md)
 
+from pathlib import Path  # noqa: E402
+
+from ubvms_gym import _cache_guard  # noqa: E402
+
+#: The folder of every numba function of the package (the kernel and the physics it inlines).
+SIM_DIR = Path(__file__).resolve().parent / "sim"
+_cache_guard.refresh(SIM_DIR, [SIM_DIR])  # numba's cache misses edits of a callee's file
+
 from ubvms_gym import _compat  # noqa: E402
 from ubvms_gym.envs.registration import ENV_ID, INTERVENTION_ENV_ID, TRACK_ENV_ID, register_envs, scenario_env_id  # noqa: E402
 
