@@ -29,6 +29,7 @@ from agents.training import (  # noqa: F401
     DEFAULT_EVAL_FREQ,
     DEFAULT_EXPERT,
     HYPERPARAMS,
+    MAX_ENVS_PER_SCENARIO,
     META_KEYS,
     POLICIES,
     RESIDUAL_ID,
@@ -71,6 +72,10 @@ def parse_args(argv: list[str] | None = None) -> Args:
             _error(f"--{name.replace('_', '-')} must be positive, got {value}")
     if args.threads < 1:
         _error(f"--threads must be >= 1, got {args.threads}")
+    if not 0 <= args.seed < 2**32:  # SB3's and NumPy's seed range
+        _error(f"--seed must be an integer in [0, 2**32 - 1], got {args.seed}")
+    if args.n_envs is not None and args.n_envs > MAX_ENVS_PER_SCENARIO:
+        _error(f"--n-envs must be at most {MAX_ENVS_PER_SCENARIO} (sub-envs per train scenario), got {args.n_envs}")
     if args.resume is not None:
         # A resumed run continues its own resolved config; other flags would be silently ignored.
         defaults = Args()

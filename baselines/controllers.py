@@ -34,6 +34,7 @@ from pydantic.dataclasses import dataclass
 from typing_extensions import Self
 
 from baselines.laws import LAW_ANTSMC, LAW_NTSMC, observer_substep, smc_law
+from ubvms_gym.io import short
 from ubvms_gym.sim import TaskConfig
 from ubvms_gym.sim.flippers import allocate, pseudo_inverse, wrench_to_flipper_action_batch
 from ubvms_gym.sim.kernel import O_ACC, O_RATE
@@ -594,6 +595,9 @@ class Controller:
         n = obs2.shape[0]
         st = self._checked_state(state, n)  # every argument checked before anything changes
         flags = checked_flags(episode_start, n)
+        if n == 0:  # an empty batch: nothing to compute (the MPC's solver needs a row to set up)
+            empty = self.wrench_to_action(np.zeros((0, 3)))
+            return empty, (np.zeros((0, self.state_dim)) if self.state_dim else None)
         if st is not None:
             self._state = st
         if self._state is None or self._state.shape[0] != n:
@@ -614,7 +618,10 @@ class Controller:
         """``state`` as a float64 (n, state_dim) copy (None if not given or stateless); ValueError if bad."""
         if state is None or not self.state_dim:
             return None
-        st = np.array(state, dtype=np.float64)
+        try:
+            st = np.array(state, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ValueError(f"state must be numbers of shape ({n}, {self.state_dim}), got {short(state)}") from None
         if st.shape != (n, self.state_dim):
             raise ValueError(f"state must have shape ({n}, {self.state_dim}), got {st.shape}")
         if not np.isfinite(st).all():

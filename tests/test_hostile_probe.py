@@ -80,3 +80,47 @@ def test_probe_8_9_json_with_a_repeated_key_or_a_huge_integer_is_refused_naming_
     with pytest.raises(ValueError, match="^" + str(path).replace(".", r"\.") + ": not valid JSON: ") as exc:
         read_json(path)
     assert message in str(exc.value)
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--seed", "-1"], "--seed must be an integer in [0, 2**32 - 1], got -1"),  # was SB3's, naming no flag
+        (["--seed", str(2**32)], f"--seed must be an integer in [0, 2**32 - 1], got {2**32}"),
+        (["--n-envs", "1000000000"], "--n-envs must be at most 10000 (sub-envs per train scenario), got 1000000000"),
+    ],
+)
+def test_probe_4_5_train_names_the_flag_of_a_seed_or_n_envs_out_of_range(
+    argv: list[str], message: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    sys.path.insert(0, str(ROOT))
+    import train
+
+    with pytest.raises(SystemExit) as exc:
+        train.parse_args(argv)
+    assert exc.value.code == 2
+    assert capsys.readouterr().err.strip() == f"train.py: error: {message}"
+
+
+@pytest.mark.parametrize("name", ["mpc", "dobc_mpc", "pid", "dobc_antsmc"])
+def test_probe_6_an_empty_batch_gets_an_empty_action_from_every_baseline(name: str) -> None:
+    import gymnasium as gym
+    import numpy as np
+
+    import baselines
+
+    ctrl = baselines.make(name, gym.make("UBVMS-Station-v0", action_mode="wrench"))
+    action, state = ctrl.predict(np.zeros((0, 15), dtype=np.float32))  # 8fc1052: mpc's reshape error
+    assert action.shape == (0, 3)
+    assert state is None or state.shape[0] == 0
+
+
+def test_probe_7_a_state_that_is_not_numbers_is_named() -> None:
+    import gymnasium as gym
+    import numpy as np
+
+    import baselines
+
+    ctrl = baselines.make("pid", gym.make("UBVMS-Station-v0"))
+    with pytest.raises(ValueError, match=r"state must be numbers of shape \(1, 3\), got 'junk'"):
+        ctrl.predict(np.zeros(15, dtype=np.float32), state="junk")  # 8fc1052: could not convert string to float
