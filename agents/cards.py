@@ -57,9 +57,8 @@ class ObsNorm(Model):
 
     @model_validator(mode="after")
     def _divides(self) -> ObsNorm:
-        """One variance per mean, and ``var + eps > 0``: the normaliser divides by ``sqrt(var + eps)``."""
-        if len(self.var) != len(self.mean):
-            raise ValueError(f"obs_norm has {len(self.mean)} means and {len(self.var)} variances")
+        """``var + eps > 0``: the normaliser divides by ``sqrt(var + eps)`` (the lengths are checked
+        against the observation later, naming both)."""
         for i, v in enumerate(self.var):
             if not v + self.eps > 0.0:
                 raise ValueError(

@@ -124,12 +124,15 @@ def check_args(args: argparse.Namespace) -> None:
     # The figures are of the station task: its controllers and scenarios only.
     policies = ["pd", *baselines.available("station")]
     if args.policy not in policies:
-        raise ValueError(f"--policy {args.policy!r}: not a station controller; valid: {policies}")
+        why = "unknown" if args.policy not in baselines.available() else "not a station controller"
+        raise ValueError(f"--policy {args.policy!r}: {why}; valid: {policies}")
     if args.seed < 0:
         raise ValueError(f"--seed must be an integer >= 0, got {args.seed}")
     station = [n for n in scenarios.available() if scenarios.load(n).get("task", "station") == "station"]
     if args.scenario is not None and scenarios.canonical(args.scenario) not in station:
-        raise ValueError(f"--scenario {args.scenario!r}: not a station scenario; valid: {station}")
+        known = scenarios.canonical(args.scenario) in scenarios.available()
+        why = "not a station scenario" if known else "unknown"
+        raise ValueError(f"--scenario {args.scenario!r}: {why}; valid: {station}")
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -331,7 +331,7 @@ def _make_figures():
     [
         (["--policy", "bogus"], "--policy 'bogus': unknown; valid: ['pd', 'dobc_antsmc',"),
         (["--seed", "-1"], "--seed must be an integer >= 0, got -1"),
-        (["--scenario", "nope"], "--scenario 'nope': unknown; valid: ['intervention_test_calm',"),
+        (["--scenario", "nope"], "--scenario 'nope': unknown; valid: ['paper_s1', 'paper_s2',"),  # station ones
     ],
     ids=["policy", "seed", "scenario"],
 )
