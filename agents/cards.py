@@ -109,7 +109,7 @@ class ModelCard(Model):
     env_kwargs: dict[str, Any] = {}
     expert: str | None = None  # a baselines name: the model is a residual on it
     residual_scale: Annotated[Number, Field(gt=0.0, le=2.0)] | None = None
-    env_id: str | None = None
+    env_id: Annotated[str, Field(pattern=r"^UBVMS-[A-Za-z0-9_-]+-v[0-9]+$", description="a UBVMS-...-vN env id")] | None = None  # fmt: skip
     seed: Integer | None = None
     timesteps: Annotated[Integer, Field(ge=0)] | None = None
     wall_time_s: Annotated[Number, Field(ge=0.0)] | None = None

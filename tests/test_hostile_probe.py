@@ -124,3 +124,14 @@ def test_probe_7_a_state_that_is_not_numbers_is_named() -> None:
     ctrl = baselines.make("pid", gym.make("UBVMS-Station-v0"))
     with pytest.raises(ValueError, match=r"state must be numbers of shape \(1, 3\), got 'junk'"):
         ctrl.predict(np.zeros(15, dtype=np.float32), state="junk")  # 8fc1052: could not convert string to float
+
+
+def test_probe_9_a_card_for_another_env_is_refused_naming_the_key(tmp_path: Path) -> None:
+    import agents
+
+    shutil.copyfile(PRETRAINED / "ppo__s0.pt", tmp_path / "m.pt")
+    card = json.loads((PRETRAINED / "ppo__s0.json").read_text())
+    card["env_id"] = "CartPole-v1"  # 8fc1052: loaded and scored as a station agent
+    (tmp_path / "m.json").write_text(json.dumps(card))
+    with pytest.raises(ValueError, match=r"m\.json: env_id must be a UBVMS-\.\.\.-vN env id, got 'CartPole-v1'"):
+        agents.load_policy(tmp_path / "m.pt")
