@@ -18,7 +18,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import statistics
 import subprocess
 import sys
@@ -120,16 +119,12 @@ def measure(trees: list[Path], repeats: int) -> dict[Path, list[Row]]:
 
 
 def machine() -> str:
-    """CPU model, cores, Python and numba versions, load average."""
-    import numba
+    """CPU model, cores, Python and numba versions, load average (``throughput.machine_info``)."""
+    from throughput import machine_info
 
-    cpu = platform.processor() or platform.machine()
-    try:
-        cpu = next(line.split(":", 1)[1].strip() for line in open("/proc/cpuinfo") if line.startswith("model name"))
-    except (OSError, StopIteration):
-        pass
-    load = ", ".join(f"{x:.2f}" for x in os.getloadavg())
-    return f"{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}, numba {numba.__version__}; load average at the end {load}"
+    m = machine_info()
+    load = ", ".join(f"{x:.2f}" for x in m["load_average"] or ())
+    return f"{m['cpu_model']}, {m['cpu_count']} cores, Python {m['python']}, numba {m['numba']}; load average at the end {load}"
 
 
 def markdown(rows: list[Row], repeats: int) -> str:

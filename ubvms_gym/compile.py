@@ -21,18 +21,15 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from ubvms_gym import SIM_DIR, _cache_guard
 from ubvms_gym.sim import kernel as K
 from ubvms_gym.sim.params import THRUST_MODELS
 from ubvms_gym.sim.simulation import Simulation
+from ubvms_gym.sim.spec import TASKS
 from ubvms_gym.sim.task import TaskConfig
 
 #: Batch sizes stepped: one env (the single env), and enough for the threaded build's slices.
 _SERIAL_N, _THREADED_N = 1, 2 * K.MIN_CHUNK
-
-
-def _config(task: str, thrust_model: str) -> TaskConfig:
-    """The default config of ``task`` (``K.TASK_NAMES``) with ``thrust_model``."""
-    return TaskConfig.build(task=task, thrust_model=thrust_model)
 
 
 def compile_build(task: str, thrust_model: str, threaded: bool) -> float:
@@ -41,7 +38,7 @@ def compile_build(task: str, thrust_model: str, threaded: bool) -> float:
     Serial: float64 and float32 actions (the single env's and the vector env's). Threaded: float32.
     """
     t0 = time.perf_counter()
-    config = _config(task, thrust_model)
+    config = TaskConfig.build(task=task, thrust_model=thrust_model)  # the task's defaults
     sim = Simulation(config, _THREADED_N if threaded else _SERIAL_N, max_steps=None, horizon=1, parallel=False)
     kernel = K.compiled_build(sim.build, threaded)
     for dtype in (np.float32,) if threaded else (np.float64, np.float32):
@@ -53,7 +50,7 @@ def compile_build(task: str, thrust_model: str, threaded: bool) -> float:
 def main(argv: Sequence[str] | None = None) -> int:
     """The command line: compile the chosen builds, one line each."""
     parser = argparse.ArgumentParser(prog="python -m ubvms_gym.compile", description=__doc__.split("\n")[0])
-    parser.add_argument("--tasks", nargs="+", choices=K.TASK_NAMES, default=list(K.TASK_NAMES))
+    parser.add_argument("--tasks", nargs="+", choices=TASKS, default=list(TASKS))
     parser.add_argument("--thrust-models", nargs="+", choices=THRUST_MODELS, default=list(THRUST_MODELS))
     parser.add_argument(
         "--threaded", action=argparse.BooleanOptionalAction, default=True, help="also the vector env's threaded builds"
@@ -74,10 +71,9 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def cache_location() -> str:
-    """The folder numba caches the kernel builds in: ``NUMBA_CACHE_DIR`` if set, else the package's
-    ``ubvms_gym/sim/__pycache__``, else (a read-only install) a user-wide folder."""
-    dispatcher = K.compiled_build(K.Build(K.STATION, 0, 1))
-    return str(getattr(getattr(dispatcher, "_cache", None), "cache_path", None) or "numba's default")
+    """The folder numba caches the kernel builds in (numba's own choice: ``NUMBA_CACHE_DIR`` if set,
+    else ``ubvms_gym/sim/__pycache__``, else, for a read-only install, a user-wide folder)."""
+    return str(_cache_guard.cache_folder(SIM_DIR) or "numba's default")
 
 
 if __name__ == "__main__":

@@ -135,6 +135,7 @@ from ubvms_gym.sim.manipulation import (
     n_uniforms,
     reach_lanes,
 )  # fmt: skip
+from ubvms_gym.sim.params import THRUST_MODELS
 from ubvms_gym.sim.paths import (
     CIRCLE,
     LEMNISCATE,
@@ -160,6 +161,7 @@ from ubvms_gym.sim.physics import (
     thrust_flapping_gain,
     wrap_angle,
 )
+from ubvms_gym.sim.spec import TASKS
 
 # state columns
 S_ETA, S_NU, S_PHASE, S_T, S_PREV, S_STEPS, S_OFFSET = 0, 3, 6, 10, 11, 14, 15
@@ -1505,8 +1507,8 @@ def step_rows(lo, hi, check, actions, reset_mask, es, ep, out, task, model, sqrt
 # The builds: per task and thrust model, serial (the single env's) and prange; the vector env's
 # choice between the two.
 
-#: ``Build.task`` codes.
-STATION, TRACK, INTERVENTION = 0, 1, 2
+#: ``Build.task`` codes: indices into ``spec.TASKS``.
+STATION, TRACK, INTERVENTION = (TASKS.index(t) for t in ("station", "track", "intervention"))
 
 
 class Build(NamedTuple):
@@ -1584,7 +1586,6 @@ def compiled_build(build: Build, threaded: bool = False) -> Callable[..., bool]:
     return _BUILDS[key]
 
 
-TASK_NAMES = ("station", "track", "intervention")
 #: Seconds a build's first compile takes on the reference machine (2 cores, empty cache; the
 #: single-env rows of ``benchmarks/cold_start.py``, docs/performance.md): the notice's estimate.
 COMPILE_SECONDS = (9, 18, 26)
@@ -1606,7 +1607,7 @@ class _CompileNotice(numba_event.Listener):
             return
         self.said.add(key)
         build, threaded = key
-        what = f"{TASK_NAMES[build.task]}, {('fal', 'flapping')[build.model]}{', threaded' if threaded else ''}"
+        what = f"{TASKS[build.task]}, {THRUST_MODELS[build.model]}{', threaded' if threaded else ''}"
         sys.stderr.write(
             f"ubvms_gym: compiling the simulation kernel for this CPU ({what}), once: ~{COMPILE_SECONDS[build.task]} s\n"
         )
