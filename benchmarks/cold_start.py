@@ -52,7 +52,7 @@ PROBES = (
     ("intervention", "UBVMS-Intervention-v0, gym.make + reset + step", "UBVMS-Intervention-v0", False),
     ("station_vector", "UBVMS-Station-v0 vector env (64 envs, threads) + 20 steps", "UBVMS-Station-v0", True),
 )
-#: (name, row key, cache, at most seconds) from issue 29, on a 2-core machine.
+#: (name, row key, cache, at most seconds): the first-step targets, on a 2-core machine.
 TARGETS = (
     ("station, empty cache <= 10 s", "station", "cold", 10.0),
     ("intervention, empty cache <= 20 s", "intervention", "cold", 20.0),

@@ -1,4 +1,4 @@
-"""The evaluation path's linear algebra without BLAS (issue 29, part 2; docs/leaderboard.md, "Rounding"):
+"""The evaluation path's linear algebra without BLAS (docs/leaderboard.md, "Rounding"):
 ``baselines.controllers.row_products`` has ``np.matmul``'s values and the same bytes in any batch, with
 any OpenBLAS kernel and for any CPU numba compiles for; ``ubvms_gym.sim.flippers.pseudo_inverse`` has
 ``np.linalg.pinv``'s values and the same bytes with any OpenBLAS kernel."""

@@ -1,4 +1,4 @@
-"""Issue 30 (the third red-team round): hostile cards, weights and ``predict`` input, each named.
+"""The red team's hostile inputs (cases numbered as in its report): hostile cards, weights and ``predict`` input, each named.
 
 Cases 1, 2, 20, 21 and 22. Each test here fails on d9211a5 (the branch point of this fix): a card
 that builds a network of gigabytes before refusing, NaN weights that load, NaN actions or raw

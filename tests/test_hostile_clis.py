@@ -1,4 +1,4 @@
-"""Issue 30 (the third red-team round): the leaderboard's, the sweep's and headroom.py's command
+"""The red team's hostile inputs (cases numbered as in its report): the leaderboard's, the sweep's and headroom.py's command
 lines, each bad input refused, named, before any work.
 
 Cases 5, 28 to 36. Each test here fails on 4403efa (the branch point of this fix): a user's folder

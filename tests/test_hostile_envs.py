@@ -1,4 +1,4 @@
-"""Issue 30 (the third red-team round): the envs' and vector envs' hostile inputs, each named.
+"""The red team's hostile inputs (cases numbered as in its report): the envs' and vector envs' hostile inputs, each named.
 
 Cases 8 (the arm's physical bounds, which finish it), 9-18. Each test here fails on 4403efa (the
 branch point of this fix): a set taken in hash order, a raw ``OverflowError``, ``"0.5"`` or ``1+2j``

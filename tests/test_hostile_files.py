@@ -1,4 +1,4 @@
-"""Issue 30 (the third red-team round): hostile files, names and frames, each named.
+"""The red team's hostile inputs (cases numbered as in its report): hostile files, names and frames, each named.
 
 Cases 6, 7, 8 (the renderer's dashed ring), 19, 27, 37 (``agents.convert``, ``agents.cards ship``,
 ``docs/make_figures.py``), 38, 39 and 40. Each test here fails on d9211a5 (the branch point of this

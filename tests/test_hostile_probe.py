@@ -1,4 +1,4 @@
-"""The fresh red-team round after issue 30's fixes: its moderate breaks, and two of its minor ones,
+"""A fresh red-team round, after the first round's fixes: its moderate breaks, and two of its minor ones,
 each pinned by a test that failed on the code it probed (8fc1052).
 
 Moderate: a card's normaliser that divides by zero (probe 1), ``docs/make_figures.py`` listing

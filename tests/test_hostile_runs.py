@@ -1,4 +1,4 @@
-"""Issue 30 (the third red-team round): hostile run folders and hyperparameters, each named.
+"""The red team's hostile inputs (cases numbered as in its report): hostile run folders and hyperparameters, each named.
 
 Cases 3, 4, 23, 24, 25 and 26. Each test here fails on d9211a5 (the branch point of this fix): a
 resumed run that trains on the test split, a checkpoint left stale by a kill, a raw ``KeyError``, ``AttributeError``,

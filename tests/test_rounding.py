@@ -1,4 +1,4 @@
-"""Result files that move between machines (issue 29): the quantiser, and the leaderboard's and the
+"""Result files that must not move between machines: the quantiser, and the leaderboard's and the
 head-room's writers giving byte-identical files for episodes that differ in their last bits."""
 
 from __future__ import annotations

@@ -11,8 +11,8 @@ The test ``test_kernel_matches_golden_rollouts`` replays the same cases on the h
 compares within ``RTOL``/``ATOL``; under ``UBVMS_GYM_PORTABLE=1`` bit for bit. Rerun it only when
 a change of the physics is intended, and say so in the commit.
 
-History: generated at commit a04f19b (before the kernel was split into named stages); rerun at
-issue 16 (the continuous flapping phase changed the flipper-mode cases); at issue 29 stored as the
+History: generated at commit a04f19b (before the kernel was split into named stages); rerun when
+the continuous flapping phase changed the flipper-mode cases; then stored as the
 arrays themselves (4 of each case's sub-envs), from the generic build. The digests kept until then
 failed on other machines in the wrench-mode cases: ``B^+`` came from ``np.linalg.pinv``, whose
 last bits follow the BLAS kernel OpenBLAS picks for the CPU (``flippers.pseudo_inverse`` now
@@ -51,7 +51,7 @@ ATOL = 1e-12
 CPUS: dict[str, dict[str, str]] = {
     # The golden file's build: the same numba code on every x86-64 CPU.
     "generic": {"NUMBA_CPU_NAME": "generic", "NUMBA_CPU_FEATURES": "", "NUMBA_DISABLE_INTEL_SVML": "1"},
-    # AVX2 and FMA, no AVX-512 (Haswell and later, Zen 1-3: the CPU of issue 29).
+    # AVX2 and FMA, no AVX-512 (Haswell and later, Zen 1-3).
     "avx2_fma": {"NUMBA_CPU_NAME": "haswell", "NUMBA_CPU_FEATURES": "", "OPENBLAS_CORETYPE": "Haswell",
                  "NPY_DISABLE_CPU_FEATURES": "X86_V4 AVX512_ICL AVX512_SPR"},
     # AVX without FMA (Sandy Bridge, 2011): glibc's SSE2 math routines, NumPy's baseline loops.
