@@ -55,7 +55,7 @@ def _kernel_passes(lane, tab, blocks, geo, zm, kd, sg, which):
     part at a midpoint (``kernel._arm_joints_stage``), 1 an RK4 stage (``kernel._arm_stage``)."""
     for _ in range(blocks):
         if which == 0:
-            kernel._arm_joints_stage(lane, 1, 0.0, 0.002, geo, zm)
+            kernel._arm_joints_stage(lane, 0.0, 0.002, geo, zm)
         else:
             kernel._arm_stage(lane, tab, 0, 6 * kernel.LANES, 0.004, 0.02, kd, sg, 1)
 

@@ -603,7 +603,9 @@ rows = {
     "single": single(),
     "vector_4096_serial": vector(4096, False),
     "vector_4096_threaded": vector(4096, True),
+    "track_4096_serial": vector(4096, False, "UBVMS-Track-v0"),
     "track_4096_threaded": vector(4096, True, "UBVMS-Track-v0"),
+    "intervention_4096_serial": vector(4096, False, "UBVMS-Intervention-v0"),
     "intervention_4096_threaded": vector(4096, True, "UBVMS-Intervention-v0"),
 }
 for chunk in rows.values():
@@ -617,7 +619,16 @@ for line in sys.stdin:
         done += chunk()
     print(done / (time.perf_counter() - t0), flush=True)
 """
-AB_ROWS = ("single", "vector_4096_serial", "vector_4096_threaded", "track_4096_threaded", "intervention_4096_threaded")
+# The serial rows are the steadier: the threaded ones run two workers whose OpenMP threads compete.
+AB_ROWS = (
+    "single",
+    "vector_4096_serial",
+    "vector_4096_threaded",
+    "track_4096_serial",
+    "track_4096_threaded",
+    "intervention_4096_serial",
+    "intervention_4096_threaded",
+)
 
 
 def compare_trees(mine: str, other: str, opts: Options, other_env: dict[str, str] | None = None) -> str:

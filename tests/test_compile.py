@@ -129,3 +129,50 @@ def test_the_cache_guard_recompiles_a_caller_when_its_callee_s_file_changes(tmp_
     assert f_of_1("plain") == "2"  # numba alone keeps the cached caller with the old callee
     assert f_of_1("guard") == "101"
     assert f_of_1("plain") == "101"  # and the refilled cache holds the new code
+
+
+_INNER_MODULE = """
+from numba import njit
+from ubvms_gym.sim.jit import inner_njit
+
+@inner_njit(error_model="numpy")
+def half(x, k):
+    return x / k
+
+@njit(cache=True)
+def caller(x):
+    return half(x, 2.0) + half(1.0, 0.0)
+"""
+
+_INNER_PROBE = """
+import sys
+sys.path.insert(0, sys.argv[1])
+import m
+if sys.argv[2] == "caller":
+    print(m.caller(3.0), m.half.signatures)
+else:  # from Python, in a process whose cache holds the wrapper-less compile of half
+    print(m.half(3.0, 2.0), m.half(1.0, 0.0), m.half.signatures, m.half.twin().signatures)
+"""
+
+
+def test_an_inner_function_compiles_without_wrappers_and_python_calls_reach_its_twin(tmp_path: Path) -> None:
+    from numba.core.registry import CPUDispatcher
+
+    from ubvms_gym.sim import jit, physics
+
+    assert isinstance(physics.sincos, jit.InnerDispatcher)
+    assert physics.sincos.targetoptions["no_cpython_wrapper"] is True
+    (tmp_path / "m.py").write_text(_INNER_MODULE)
+    cache = tmp_path / "cache"
+    first = _run(["-c", _INNER_PROBE, str(tmp_path), "caller"], cache).stdout.split()
+    assert first[0] == "inf"  # 1.5 + 1/0: the numpy error model went through
+    # A fresh process calls half from Python: it loads the caller's wrapper-less compile of half,
+    # which numba alone would call through a missing wrapper (a crash); the twin answers instead.
+    second = _run(["-c", _INNER_PROBE, str(tmp_path), "python"], cache).stdout
+    assert second.split()[:2] == ["1.5", "inf"], second
+    py = f"py{sys.version_info.major}{sys.version_info.minor}"
+    names = sorted(p.name for p in cache.rglob("m.half*.nbi"))  # the twin's cache files are its own
+    assert names == [f"m.half-5.{py}.nbi", f"m.half{jit.TWIN_SUFFIX}-5.{py}.nbi"], names
+    twin = physics.sincos.twin()
+    assert isinstance(twin, CPUDispatcher) and not isinstance(twin, jit.InnerDispatcher)
+    assert twin(0.5) == physics.sincos(0.5) == physics.sincos.py_func(0.5)

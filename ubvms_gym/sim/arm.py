@@ -51,6 +51,7 @@ from collections.abc import Sequence
 import numpy as np
 from numba import njit
 
+from ubvms_gym.sim.jit import inner_njit
 from ubvms_gym.sim.params import ARM_FIELDS, NOMINAL_ARM, NOMINAL_PLANT, ArmParams, PlantParams
 from ubvms_gym.sim.physics import body_accel_terms, body_to_earth_cs, sincos
 
@@ -90,7 +91,7 @@ def _point(xm, ym, cq1, sq1, qd1, qdd1, a, b, ct1, st1, w1, al1, ct2, st2, w2, a
     return x, y, x_d, y_d, x_dd, y_dd, z, z_d, z_dd
 
 
-@njit(cache=True)
+@inner_njit
 def _reach(k, l1, l2, l3):
     """``(a, b)`` of point ``k``: its reach along link 1 and along links 2-3, m."""
     if k == LINK1:
@@ -102,7 +103,7 @@ def _reach(k, l1, l2, l3):
     return l1, l2 + l3
 
 
-@njit(cache=True)
+@inner_njit
 def arm_point_terms(k, q1, q2, q3, qd1, qd2, qd3, qdd1, qdd2, qdd3, xm, ym, l1, l2, l3):
     """Point ``k`` (``LINK1``-``LINK3`` the links' centres, ``TIP`` the payload) of the arm.
 
@@ -225,7 +226,16 @@ def arm_joint_terms(q1, q2, q3, qd1, qd2, qd3, qdd1, qdd2, qdd3, xm, ym, l1, l2,
                 st2, p3[0], p3[1], p3[2], p3[3], p3[7], e2x, e2y, st2, pt[0], pt[1], pt[2], pt[3], pt[7])  # fmt: skip
 
 
-@njit(cache=True)
+@inner_njit
+def arm_joint_terms_noinline(q1, q2, q3, qd1, qd2, qd3, qdd1, qdd2, qdd3, xm, ym, l1, l2, l3,
+                             mk1, mk2, mk3, ma1, ma2, ma3, mp):  # fmt: skip
+    """``arm_joint_terms`` as a called function, for paths that run once a step or less: each
+    caller of the inlined one compiles its own copy of it (seconds of a cold start, measured)."""
+    return arm_joint_terms(q1, q2, q3, qd1, qd2, qd3, qdd1, qdd2, qdd3, xm, ym, l1, l2, l3,
+                           mk1, mk2, mk3, ma1, ma2, ma3, mp)  # fmt: skip
+
+
+@inner_njit
 def stow_geometry(j):
     """The ``N_STOW`` drag geometry of the stowed, still arm (per link x, y, e) from its
     ``arm_joint_terms`` ``j``."""
@@ -234,7 +244,7 @@ def stow_geometry(j):
             j[o + 16], j[o + 17], j[o + 21], j[o + 22], j[o + 23])  # fmt: skip
 
 
-@njit(cache=True)
+@inner_njit
 def link_drag(u, v, r, x, y, x_d, y_d, z_d, ex, ey, ez, kd):
     """Cross-flow drag ``-kd |v_n| v_n`` (``kd`` kg/m) at a body point ``x, y`` (m) moving at
     ``x', y', z'`` (m/s) relative to the body, across the unit axis ``e``, as a body wrench (N, N,
@@ -288,7 +298,7 @@ def arm_nu_terms(u, v, r, j, kd, s):
     return pu, pv, ph, ru, rv, rn, dx, dy, dn
 
 
-@njit(cache=True)
+@inner_njit
 def arm_terms(u, v, r, q1, q2, q3, qd1, qd2, qd3, qdd1, qdd2, qdd3, xm, ym, l1, l2, l3,
               mk1, mk2, mk3, ma1, ma2, ma3, kd1, kd2, kd3, mp, kdp, q1s, q2s, q3s):  # fmt: skip
     """The arm's terms of the coupled equations relative to stow, at body velocity ``nu`` and joints q.
@@ -299,11 +309,11 @@ def arm_terms(u, v, r, q1, q2, q3, qd1, qd2, qd3, qdd1, qdd2, qdd3, xm, ym, l1, 
     momentum ``dpi = (dp_u, dp_v, dh)`` relative to stow (N s, N s, N m s), the rest of ``df``
     (``tau_drag - dpi'|nu'=0 - ad*(nu) dpi``: N, N, N m) and the drag part of it alone (N, N, N m).
     """
-    j = arm_joint_terms(q1, q2, q3, qd1, qd2, qd3, qdd1, qdd2, qdd3, xm, ym, l1, l2, l3,
-                        mk1, mk2, mk3, ma1, ma2, ma3, mp)  # fmt: skip
+    j = arm_joint_terms_noinline(q1, q2, q3, qd1, qd2, qd3, qdd1, qdd2, qdd3, xm, ym, l1, l2, l3,
+                                 mk1, mk2, mk3, ma1, ma2, ma3, mp)  # fmt: skip
     # The stowed arm at rest, without the payload: what the nominal M0 already holds.
-    z = arm_joint_terms(q1s, q2s, q3s, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, xm, ym, l1, l2, l3,
-                        mk1, mk2, mk3, ma1, ma2, ma3, 0.0)  # fmt: skip
+    z = arm_joint_terms_noinline(q1s, q2s, q3s, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, xm, ym, l1, l2, l3,
+                                 mk1, mk2, mk3, ma1, ma2, ma3, 0.0)  # fmt: skip
     s = stow_geometry(z)
     dm = (j[0] - z[0], j[1] - z[1], j[2] - z[2], j[3] - z[3], j[4] - z[4], j[5] - z[5])
     t = arm_nu_terms(u, v, r, dm + j[6:], (kd1, kd2, kd3, kdp), s)
@@ -311,7 +321,7 @@ def arm_terms(u, v, r, q1, q2, q3, qd1, qd2, qd3, qdd1, qdd2, qdd3, xm, ym, l1, 
 
 
 # numpy: no zero-division branch (M0 + dM is positive definite), so that env loops vectorise.
-@njit(cache=True, error_model="numpy")
+@inner_njit(error_model="numpy")
 def sym3_inverse(s11, s12, s13, s22, s23, s33):
     """The inverse of a symmetric 3x3 ``S`` (upper triangle by rows, in and out) by its adjugate."""
     c11 = s22 * s33 - s23 * s23
@@ -324,20 +334,20 @@ def sym3_inverse(s11, s12, s13, s22, s23, s33):
     return c11 * inv, c12 * inv, c13 * inv, c22 * inv, c23 * inv, c33 * inv
 
 
-@njit(cache=True)
+@inner_njit
 def sym3_mul(s11, s12, s13, s22, s23, s33, b1, b2, b3):
     """``S b`` for a symmetric 3x3 ``S`` (upper triangle by rows)."""
     return s11 * b1 + s12 * b2 + s13 * b3, s12 * b1 + s22 * b2 + s23 * b3, s13 * b1 + s23 * b2 + s33 * b3
 
 
-@njit(cache=True)
+@inner_njit
 def solve_sym3(s11, s12, s13, s22, s23, s33, b1, b2, b3):
     """``x = S^-1 b`` for a symmetric 3x3 ``S`` (upper triangle by rows) by its adjugate, closed form."""
     i = sym3_inverse(s11, s12, s13, s22, s23, s33)
     return sym3_mul(i[0], i[1], i[2], i[3], i[4], i[5], b1, b2, b3)
 
 
-@njit(cache=True)
+@inner_njit
 def arm_delta(du0, dv0, dr0, m11, m12, m13, m22, m23, m33, i11, i12, i13, i22, i23, i33, ru, rv, rn):
     """``delta = nu' - nu0' = (M0 + dM)^-1 (df - dM nu0')`` from the vehicle alone's ``nu0'``, ``dM``,
     the inverse ``i`` of ``M0 + dM`` and the rest of ``df``: zero, exactly, when ``dM`` and ``df``
@@ -348,7 +358,7 @@ def arm_delta(du0, dv0, dr0, m11, m12, m13, m22, m23, m33, i11, i12, i13, i22, i
     return sym3_mul(i11, i12, i13, i22, i23, i33, b1, b2, b3)
 
 
-@njit(cache=True)
+@inner_njit
 def arm_accel_terms(u, v, r, tau_u, tau_v, tau_r, q1, q2, q3, qd1, qd2, qd3, qdd1, qdd2, qdd3,
                     m1, m2, m6, d1, d2, d6, dq1, dq2, dq6, xm, ym, l1, l2, l3,
                     mk1, mk2, mk3, ma1, ma2, ma3, kd1, kd2, kd3, mp, kdp, q1s, q2s, q3s):  # fmt: skip
@@ -370,7 +380,7 @@ def arm_accel_terms(u, v, r, tau_u, tau_v, tau_r, q1, q2, q3, qd1, qd2, qd3, qdd
     return du0 + x1, dv0 + x2, dr0 + x3, m1 * x1, m2 * x2, m6 * x3
 
 
-@njit(cache=True)
+@inner_njit
 def arm_accel(u, v, r, tau_u, tau_v, tau_r, q1, q2, q3, qd1, qd2, qd3, qdd1, qdd2, qdd3, plant, i, arm, j):
     """``arm_accel_terms`` from ``plant[i]`` (a ``PlantParams.as_array`` row) and ``arm[j]`` (an
     ``ArmParams.as_array`` row): ``(u', v', r', w_u, w_v, w_r)``."""
@@ -390,7 +400,7 @@ def arm_accel(u, v, r, tau_u, tau_v, tau_r, q1, q2, q3, qd1, qd2, qd3, qdd1, qdd
 
 
 # numpy: no zero-division branch (durations are validated > 0), so that env loops vectorise.
-@njit(cache=True, error_model="numpy")
+@inner_njit(error_model="numpy")
 def min_jerk(q_a, q_b, duration, t):
     """Minimum-jerk reach from ``q_a`` to ``q_b`` (rad) over ``duration`` (s > 0), at ``t`` (s from
     its start): ``(q, q', q'')`` in rad, rad/s, rad/s^2, with ``s = 10 x^3 - 15 x^4 + 6 x^5`` of
@@ -419,7 +429,7 @@ def _mass_moment(q1, q2, q3, xm, ym, l1, l2, l3, mk1, mk2, mk3, m_tip):
     return m * xm + rho * cq1, m * ym + rho * sq1
 
 
-@njit(cache=True)
+@inner_njit
 def system_com_terms(x, y, psi, q1, q2, q3, xm, ym, l1, l2, l3, mk1, mk2, mk3, m_payload, m_vehicle, q1s, q2s, q3s):
     """The system's centre of mass in the earth frame (m), from the pose ``x, y, psi`` (m, m, rad),
     the joints (rad) and the dry masses (kg): the links' moments relative to stow plus the payload's
@@ -434,7 +444,7 @@ def system_com_terms(x, y, psi, q1, q2, q3, xm, ym, l1, l2, l3, mk1, mk2, mk3, m
     return x + ex, y + ey
 
 
-@njit(cache=True)
+@inner_njit
 def system_com(x, y, psi, q1, q2, q3, arm, j):
     """``system_com_terms`` from ``arm[j]`` (an ``ArmParams.as_array`` row): ``(X, Y)``, earth frame, m."""
     return system_com_terms(
@@ -537,6 +547,7 @@ __all__ = [
     "arm_scalars",
     "arm_delta",
     "arm_joint_terms",
+    "arm_joint_terms_noinline",
     "arm_nu_terms",
     "arm_terms",
     "link_drag",

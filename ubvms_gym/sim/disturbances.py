@@ -35,11 +35,11 @@ from pathlib import Path
 from typing import Annotated, Any, ClassVar, Literal
 
 import numpy as np
-from numba import njit
 from pydantic import AfterValidator, Discriminator, Field, Tag, model_validator
 from typing_extensions import Self
 
 from ubvms_gym.io import read_yaml
+from ubvms_gym.sim.jit import inner_njit
 from ubvms_gym.sim.physics import sincos
 from ubvms_gym.validation import AnyFloat, Model, Number, Ordered, is_scalar, validated
 
@@ -274,7 +274,7 @@ def activation_probabilities(specs: list[Any]) -> np.ndarray:
 # Compiled evaluation (called by the kernel at each RK4 stage time).
 
 
-@njit(cache=True)
+@inner_njit
 def disturbance_value(t, code_type, v0, v1, v2, state):
     """Value of one disturbance at time t (s) from its drawn slots v0-v2 and its process value.
 
@@ -292,7 +292,7 @@ def disturbance_value(t, code_type, v0, v1, v2, state):
     return state  # gauss_markov and white_noise: held over the control step
 
 
-@njit(cache=True)
+@inner_njit
 def add_disturbance(ch, ax, val, cos_dir, sin_dir, kx, ky, kp, mu, mv, mr):
     """Add one plant disturbance's value ``val`` to the running sums ``(kx, ky, kp, mu, mv, mr)``.
 

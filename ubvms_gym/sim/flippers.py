@@ -11,15 +11,15 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
+from ubvms_gym.sim.jit import inner_njit
 from ubvms_gym.sim.physics import fal_inv
 
 N_FLIPPERS = 4
 FLIPPER_ACTION_DIM = 4 * N_FLIPPERS
 
 
-@njit(cache=True)
+@inner_njit
 def action_to_flipper_params(a, b0, b1, skip, fp, out):
     """Scale rows b0..b1-1 (not ``skip``) of actions (n, 16), clipped to [-1, 1], to physical
     flipper parameters in the same rows of ``out``: (A rad, f Hz, phi rad, theta rad) per flipper.
@@ -42,7 +42,7 @@ def action_to_flipper_params(a, b0, b1, skip, fp, out):
             out[k, 4 * i + 3] = bias_max * ab
 
 
-@njit(cache=True)
+@inner_njit
 def flipper_params_to_action(params, k, fp, out):
     """Inverse of ``action_to_flipper_params``: row k of physical parameters to [-1, 1]^16 in ``out[k]``."""
     for i in range(4):
@@ -52,7 +52,7 @@ def flipper_params_to_action(params, k, fp, out):
         out[k, 4 * i + 3] = params[k, 4 * i + 3] / fp[6]
 
 
-@njit(cache=True)
+@inner_njit
 def allocate_terms(tau_u, tau_v, tau_r, b_pinv, f_max):
     """Flipper forces ``F = B^+ tau`` (N) as a 4-tuple, scaled as a whole to f_max.
 
@@ -69,7 +69,7 @@ def allocate_terms(tau_u, tau_v, tau_r, b_pinv, f_max):
     return f0, f1, f2, f3
 
 
-@njit(cache=True)
+@inner_njit
 def allocate(tau_u, tau_v, tau_r, b_pinv, f_max, out, k, col):
     """``allocate_terms`` into ``out[k, col:col + 4]``."""
     f = allocate_terms(tau_u, tau_v, tau_r, b_pinv, f_max)
@@ -77,7 +77,7 @@ def allocate(tau_u, tau_v, tau_r, b_pinv, f_max, out, k, col):
         out[k, col + i] = f[i]
 
 
-@njit(cache=True, error_model="numpy")  # numpy: no zero-division branches (fp is validated > 0)
+@inner_njit(error_model="numpy")  # numpy: no zero-division branches (fp is validated > 0)
 def invert_flipper(model, force, i, fp):
     """Parameters (A, f, phi, theta) of flipper i whose mean thrust is ``force`` (N, clipped to f_max).
 
@@ -91,7 +91,7 @@ def invert_flipper(model, force, i, fp):
     return fp[4] * math.sqrt(abs(f) / fp[3]), fp[5], 0.25 * math.pi * i, fp[6] if f >= 0.0 else -fp[6]
 
 
-@njit(cache=True)
+@inner_njit
 def invert_thrust(model, forces, col, fp, out, k):
     """``invert_flipper`` of each flipper: parameters into ``out[k]`` for the thrusts ``forces[k, col:col+4]``."""
     for i in range(4):
@@ -157,7 +157,7 @@ def pseudo_inverse(b: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(np.linalg.pinv(bb))
 
 
-@njit(cache=True)
+@inner_njit
 def wrench_to_flipper_action_batch(tau, model, b_pinv, fp):
     """Body wrenches (n, 3) in N, N, N m to flipper actions (n, 16) in [-1, 1], through the flippers.
 

@@ -106,6 +106,7 @@ from ubvms_gym.sim.arm import (
     N_JOINT,
     arm_delta,
     arm_joint_terms,
+    arm_joint_terms_noinline,
     arm_nu_terms,
     arm_terms,
     solve_sym3,
@@ -124,6 +125,7 @@ from ubvms_gym.sim.disturbances import (
     disturbance_value,
 )
 from ubvms_gym.sim.flippers import action_to_flipper_params, allocate_terms, invert_flipper
+from ubvms_gym.sim.jit import inner_njit
 from ubvms_gym.sim.manipulation import (
     H_HELD,
     H_KDP,
@@ -209,12 +211,13 @@ N_FIELDS = 66
 # factor, and the step-mean arm wrench accumulators (3).
 F_AT, F_AQ, F_AM6, F_APM, F_AKDP, F_AW = 66, 67, 80, 81, 82, 83
 # ``_integrate_block_arm``'s scratch: the last RK4 stage's rates (6), the stages' weighted sums of
-# the rates (6) and of the arm wrench (3), and slots for a substep's 3 stage times of the flipper
-# wrench (3 each) and of the joint terms (``N_JT`` each: ``arm.arm_joint_terms`` with ``dM`` in its first 6
+# the rates (6) and of the arm wrench (3), slots for a substep's 3 stage times of the flipper wrench
+# (3 each), the current stage's state (psi, u, v, r), flipper wrench (3) and arm wrench (3), and the
+# joint terms at the current stage time (``N_JT``: ``arm.arm_joint_terms`` with ``dM`` in its first 6
 # slots, then the inverse of ``M0 + dM``, 6).
-F_AK, F_AACC, F_AWACC, F_AFT, F_AJT = 86, 92, 98, 101, 110
+F_AK, F_AACC, F_AWACC, F_AFT, F_AS, F_ACW, F_AWA, F_AJT = 86, 92, 98, 101, 110, 114, 117, 120
 N_JT = N_JOINT + 6
-N_FIELDS_ARM = F_AJT + 3 * N_JT
+N_FIELDS_ARM = F_AJT + N_JT
 # Stage table ``tab[(stage * 6 + c) * LANES + env]``: kinematic d (c = 0-2) and matched wrench (3-5)
 # at the 2 n_sub + 1 RK4 stage times (stage 0 only when no disturbance varies within a step).
 # Constants ``kc``: substep, thrust-model constants, weight of an end point, B row by row.
@@ -304,7 +307,7 @@ class StepConstants(NamedTuple):
 # Random streams.
 
 
-@njit(cache=True)
+@inner_njit
 def rng_uniform(rng, i):
     """Next uniform in [0, 1) of stream i (splitmix64, 53-bit mantissa)."""
     z = rng[i] + _GOLDEN
@@ -315,7 +318,7 @@ def rng_uniform(rng, i):
     return float(z >> _S11) * (1.0 / 9007199254740992.0)
 
 
-@njit(cache=True)
+@inner_njit
 def rng_normal(rng, i):
     """Next standard normal of stream i (Box-Muller, one draw per call)."""
     u1 = 1.0 - rng_uniform(rng, i)  # in (0, 1]
@@ -328,7 +331,7 @@ def rng_normal(rng, i):
 # Per-row stages. The per-env ones are inlined into ``step_rows`` (see the module docstring).
 
 
-@njit(cache=True)
+@inner_njit
 def reset_env(i, es, ep, out):
     """Draw env i's episode (target, start pose, plant, disturbance values) from its own stream.
 
@@ -378,7 +381,7 @@ def reset_env(i, es, ep, out):
         info_p[i, j] = 0.0
 
 
-@njit(cache=True)
+@inner_njit
 def _reset_reference(i, state, target, ref, rng, rcodes, rlo, rhi):
     """Track task: draw env i's reference (``N_UNIFORMS`` uniforms, after every other draw of the
     reset, so the station task's streams are unchanged), start the pose at the drawn offset from the
@@ -394,7 +397,7 @@ def _reset_reference(i, state, target, ref, rng, rcodes, rlo, rhi):
     target[i, 0], target[i, 1], target[i, 2] = x, y, wrap_angle(psi)
 
 
-@njit(cache=True)
+@inner_njit
 def _reset_schedule(i, arm, rng, acodes, alo, ahi):
     """Intervention task: draw env i's arm schedule (``manipulation.n_uniforms`` uniforms, after every
     other draw of the reset, so the station task's streams are unchanged)."""
@@ -404,7 +407,7 @@ def _reset_schedule(i, arm, rng, acodes, alo, ahi):
     draw_schedule(acodes, alo, ahi, u, arm, i)
 
 
-@njit(cache=True)
+@inner_njit
 def flipper_commands(b0, b1, skip, actions, mode, model, fp, cap, b_pinv, cmd):
     """Actions of envs b0..b1-1 (not ``skip``) to their physical flipper parameters ``cmd`` (SPEC 4).
 
@@ -426,7 +429,7 @@ def flipper_commands(b0, b1, skip, actions, mode, model, fp, cap, b_pinv, cmd):
             cmd[i, 4 * j], cmd[i, 4 * j + 1], cmd[i, 4 * j + 2], cmd[i, 4 * j + 3] = amp, freq, phase, bias
 
 
-@njit(cache=True)
+@inner_njit
 def advance_processes(b0, b1, skip, dt, codes, dval, dstate, rng, gm_memo):
     """Advance the stochastic disturbances ``dstate`` of envs b0..b1-1 (not ``skip``) by one step.
 
@@ -454,7 +457,7 @@ def advance_processes(b0, b1, skip, dt, codes, dval, dstate, rng, gm_memo):
                 dstate[i, k] = dval[i, k, 0] * rng_normal(rng, i)
 
 
-@njit(cache=True, error_model="numpy")  # numpy: no zero-division branch in the lane loops
+@inner_njit(error_model="numpy")  # numpy: no zero-division branch in the lane loops
 def load_lanes(b0, b1, skip, model, dt, state, plant, cmd, fp, lane):
     """Envs b0..b1-1 (not ``skip``) into lanes 0..m-1 of the block: pose, velocity, plant, flipper
     parameters, start phases. Returns m.
@@ -510,7 +513,7 @@ def load_lanes(b0, b1, skip, model, dt, state, plant, cmd, fp, lane):
     return q
 
 
-@njit(cache=True)
+@inner_njit
 def grasp(u, v, r, m1, m2, m6, q, mp, arow):
     """``nu`` (m/s, m/s, rad/s) just after the gripper takes a payload of inertia ``mp`` (kg) at rest in
     the water, with the joints ``q`` (the 9 of ``manipulation.joints_at``): the system's momentum
@@ -529,7 +532,7 @@ def grasp(u, v, r, m1, m2, m6, q, mp, arow):
     return solve_sym3(m1 + after[0], after[1], after[2], m2 + after[3], after[4], m6 + after[5], b1, b2, b3)
 
 
-@njit(cache=True)
+@inner_njit
 def load_arm_lanes(b0, b1, skip, state, plant, arm, arow, lane):
     """Intervention task, after ``load_lanes``: envs b0..b1-1 (not ``skip``) take a payload due at
     this step's start (``grasp``: the lane's velocity jumps, the state's with it), and their lanes
@@ -561,7 +564,7 @@ def load_arm_lanes(b0, b1, skip, state, plant, arm, arow, lane):
         q += 1
 
 
-@njit(cache=True)
+@inner_njit
 def stage_disturbances(b0, b1, skip, nstage, h, state, codes, dval, dstate, tab):
     """Plant disturbances of envs b0..b1-1 (not ``skip``) into ``tab`` (lane q of the q-th such env)
     at the stage times t, t + h/2, t + h, ... (the substeps' own clock, advanced by h per substep)."""
@@ -599,7 +602,7 @@ def stage_disturbances(b0, b1, skip, nstage, h, state, codes, dval, dstate, tab)
 # ``physics``, with the step's constants hoisted) and the vectorised block.
 
 
-@njit(cache=True)
+@inner_njit
 def _force(model, amp, bias, s, c, kf, alpha, delta, fmax, slope, lim):
     """Instantaneous thrust of one flipper, N, at (s, c) = sin, cos of Phi + phi (SPEC section 4).
 
@@ -611,13 +614,13 @@ def _force(model, amp, bias, s, c, kf, alpha, delta, fmax, slope, lim):
     return thrust_flapping_gain(bias, c, lim)
 
 
-@njit(cache=True)
+@inner_njit
 def _advance(s, c, cd, sd):
     """A flipper's (sin, cos) of its phase advanced by half a substep (angle addition)."""
     return s * cd + c * sd, c * cd - s * sd
 
 
-@njit(cache=True)
+@inner_njit
 def _deriv(psi, u, v, r, tu, tv, tr, kx, ky, kp, m1, m2, im1, im2, im6, d1, d2, d6, q1, q2, q6):
     """``eta' = J(psi) nu + d`` and ``nu' = M^-1(tau - C nu - D nu)`` (seed eq. 3-4, SPEC section 2)."""
     s, c = sincos(psi)
@@ -626,7 +629,7 @@ def _deriv(psi, u, v, r, tu, tv, tr, kx, ky, kp, m1, m2, im1, im2, im6, d1, d2, 
     return ex + kx, ey + ky, er + kp, du, dv, dr
 
 
-@njit(cache=True)
+@inner_njit
 def _integrate_block(lane, tab, m, kc, nsub, varying, model, sqrt_alpha):
     # long: the hot loop of the kernel. Each lane loop must stay one loop body over the block's envs
     # with every quantity in registers, so that LLVM vectorises it; split into functions over the
@@ -772,15 +775,18 @@ def _integrate_block(lane, tab, m, kc, nsub, varying, model, sqrt_alpha):
 # The intervention task's integration (``_integrate_block_arm``): the same RK4 substeps and
 # flipper wrench as ``_integrate_block``, in passes over the block's envs that each stay small
 # enough to vectorise. The flippers' and the joints' motion is prescribed within a step, so their
-# terms at the three stage times of a substep (its start, midpoint and end: slots 0-2 of the lane
-# scratch, constant offsets, so that LLVM sees the lanes' independence) go first; then each RK4
-# stage is one pass, and the end's slot becomes the next substep's start. Every pass runs all
+# terms at a substep's stage times go first (the flipper wrench at its start, midpoint and end:
+# slots 0-2 of the lane scratch; the joint terms of one stage time at a time); then each RK4 stage
+# is three passes (its state in, the rates, the weighted sums out: only the small ones depend on the
+# stage, which keeps the big one a single compile), and the end's slot becomes the next substep's
+# start. Every pass reads and writes fixed fields (constant offsets, so that LLVM sees the lanes'
+# independence) but for the stage's copy of its flipper wrench and the stage table. Every pass runs all
 # LANES lanes, used or not: with a constant trip count LLVM proves the lane indices in range and
 # vectorises without gathers (3-5x faster than over the block's m envs); the unused lanes' results
 # are never read. The arithmetic of a stowed, still arm is the station integrator's, bit for bit.
 
 
-@njit(cache=True)
+@inner_njit
 def _arm_flippers_start(lane, tab, kc, model, sqrt_alpha):
     """Flipper phases at the step's start, their half-substep rotations, the thrust mean's first
     Simpson term and the stage-0 wrench (flippers + matched disturbance) in slot 0."""
@@ -807,7 +813,7 @@ def _arm_flippers_start(lane, tab, kc, model, sqrt_alpha):
             lane[(F_AFT + c) * L + e] += tab[(3 + c) * L + e]
 
 
-@njit(cache=True)
+@inner_njit
 def _arm_flippers_substep(lane, tab, kc, model, sqrt_alpha, k, st):
     """Substep k's flipper phases advanced to its midpoint and end, the thrust mean's Simpson
     terms, and the wrench (flippers + matched disturbance, ``tab`` stride ``st``) at the two
@@ -843,7 +849,7 @@ def _arm_flippers_substep(lane, tab, kc, model, sqrt_alpha, k, st):
             lane[oe + c * L + e] += tab[t2 + c * L + e]
 
 
-@njit(cache=True)
+@inner_njit
 def _arm_flippers_end(lane, kc, model, sqrt_alpha):
     """The thrust mean's last end point was weighted 2/6 (shared with a next substep); it is the
     run's end."""
@@ -859,14 +865,13 @@ def _arm_flippers_end(lane, kc, model, sqrt_alpha):
             lane[(F_FMEAN + j) * L + e] -= w * f
 
 
-@njit(cache=True, error_model="numpy")  # numpy: no zero-division branch in the env loop
-def _arm_joints_stage(lane, slot, tk, dt, geo, zm):
+@inner_njit(error_model="numpy")  # numpy: no zero-division branch in the env loop
+def _arm_joints_stage(lane, tk, dt, geo, zm):
     """The arm's joint part (``arm.arm_joint_terms``, with ``dM`` relative to the stowed arm's
     ``M_arm`` ``zm`` in its first slots) and the inverse of ``M0 + dM`` at the stage time
-    ``F_AT + tk + dt`` (s), into slot ``slot`` (a literal: 2; ``N_JT`` fields)."""
-    literally(slot)
+    ``F_AT + tk + dt`` (s), into ``F_AJT`` (``N_JT`` fields)."""
     L = LANES
-    o = (F_AJT + slot * N_JT) * L
+    o = F_AJT * L
     xm, ym, l1, l2, l3, mk1, mk2, mk3, ma1, ma2, ma3 = geo
     for e in range(LANES):
         t = lane[F_AT * L + e] + tk + dt
@@ -897,26 +902,42 @@ def _arm_joints_stage(lane, slot, tk, dt, geo, zm):
         lane[b + 52 * L], lane[b + 53 * L], lane[b + 54 * L], lane[b + 55 * L] = i[2], i[3], i[4], i[5]
 
 
-@njit(cache=True)
-def _arm_stage(lane, tab, k, st, h, kw, kd, sg, g):
-    """RK4 stage ``g`` (0-3, a literal) of substep k over the block: the rates at the stage's
-    state, with the flipper wrench and the joint terms of its slot and ``tab``'s kinematic
-    disturbance (stride ``st``); it sums them with the weights 1, 2, 2, 1 and, at the last stage,
-    advances pose and velocity (and the arm wrench's step mean, ``kw`` its weight)."""
-    literally(g)
+@inner_njit
+def _arm_stage_in(lane, g, c, of):
+    """RK4 stage ``g``'s state into ``F_AS``: the substep start's psi, u, v, r, plus ``c`` (s) times
+    the last stage's rates after stage 0 (the station integrator's ``psi + hh * ka3``, ...); and the
+    flipper wrench of its stage time (at ``of`` in the lanes) into ``F_ACW``."""
     L = LANES
-    slot = 0 if g == 0 else 2 if g == 3 else 1  # the substep's start, midpoint or end
-    c = 0.0 if g == 0 else h if g == 3 else 0.5 * h
-    # The joint terms of the stage time are in slot 2 (the midpoint's or the end's) but at stage 0.
-    of, oj, ot = (F_AFT + 3 * slot) * L, (F_AJT + (0 if g == 0 else 2) * N_JT) * L, (2 * k + slot) * st
+    # The stage branch is around the loops, and each loop runs the lanes outermost: so they
+    # vectorise (with the lanes inside, LLVM unrolls them into scalar code, measured).
+    if g == 0:
+        for e in range(LANES):
+            for q in range(4):
+                lane[(F_AS + q) * L + e] = lane[(F_PSI + q) * L + e]
+    else:
+        for e in range(LANES):
+            for q in range(4):
+                lane[(F_AS + q) * L + e] = lane[(F_PSI + q) * L + e] + c * lane[(F_AK + 2 + q) * L + e]
+    for e in range(LANES):  # a run-time offset: a scalar copy, 3 floats a lane
+        for q in range(3):
+            lane[(F_ACW + q) * L + e] = lane[of + q * L + e]
+
+
+@inner_njit
+def _arm_rates(lane, tab, ot, kd, sg):
+    """The rates of the coupled dynamics at the stage state ``F_AS``, with the flipper wrench
+    ``F_ACW``, the joint terms ``F_AJT`` and ``tab``'s kinematic disturbance at ``ot``: the pose and
+    velocity rates into ``F_AK`` (6) and the arm wrench into ``F_AWA`` (3). One pass for all four
+    RK4 stages: with no stage-dependent code in its loop it compiles once and vectorises."""
+    L = LANES
+    oj = F_AJT * L
     for e in range(LANES):
-        psi, u, v, r = lane[F_PSI * L + e], lane[F_U * L + e], lane[F_V * L + e], lane[F_R * L + e]
-        if g > 0:  # the station integrator's ``psi + hh * ka3``, ...
-            psi, u, v, r = psi + c * lane[(F_AK + 2) * L + e], u + c * lane[(F_AK + 3) * L + e], v + c * lane[(F_AK + 4) * L + e], r + c * lane[(F_AK + 5) * L + e]  # fmt: skip
+        psi, u, v, r = lane[F_AS * L + e], lane[(F_AS + 1) * L + e], lane[(F_AS + 2) * L + e], lane[(F_AS + 3) * L + e]  # fmt: skip
         m1, m2, m6 = lane[F_M1 * L + e], lane[F_M2 * L + e], lane[F_AM6 * L + e]
         sn, cs = sincos(psi)
         ex, ey, er = body_to_earth_cs(cs, sn, u, v, r)
-        du, dv, dr = body_accel_terms(u, v, r, lane[of + e], lane[of + L + e], lane[of + 2 * L + e], m1, m2,
+        du, dv, dr = body_accel_terms(u, v, r, lane[F_ACW * L + e], lane[(F_ACW + 1) * L + e],
+                                      lane[(F_ACW + 2) * L + e], m1, m2,
                                       lane[F_IM1 * L + e], lane[F_IM2 * L + e], lane[F_IM6 * L + e],
                                       lane[F_D1 * L + e], lane[F_D2 * L + e], lane[F_D6 * L + e],
                                       lane[F_Q1 * L + e], lane[F_Q2 * L + e], lane[F_Q6 * L + e])  # fmt: skip
@@ -935,46 +956,60 @@ def _arm_stage(lane, tab, k, st, h, kw, kd, sg, g):
         a = oj + N_JOINT * L + e
         d1, d2, d3 = arm_delta(du, dv, dr, j[0], j[1], j[2], j[3], j[4], j[5], lane[a], lane[a + L], lane[a + 2 * L],
                                lane[a + 3 * L], lane[a + 4 * L], lane[a + 5 * L], t[3], t[4], t[5])  # fmt: skip
-        kk = (ex + tab[ot + e], ey + tab[ot + L + e], er + tab[ot + 2 * L + e], du + d1, dv + d2, dr + d3)
-        wa = (m1 * d1, m2 * d2, m6 * d3)
-        for q in range(6):
-            lane[(F_AK + q) * L + e] = kk[q]
-            if g == 0:
-                lane[(F_AACC + q) * L + e] = kk[q]
-            elif g < 3:
-                lane[(F_AACC + q) * L + e] += 2.0 * kk[q]
-        for q in range(3):
-            if g == 0:
-                lane[(F_AWACC + q) * L + e] = wa[q]
-            elif g < 3:
-                lane[(F_AWACC + q) * L + e] += 2.0 * wa[q]
-            else:
-                lane[(F_AW + q) * L + e] += kw * (lane[(F_AWACC + q) * L + e] + wa[q])
-        if g == 3:
+        lane[F_AK * L + e], lane[(F_AK + 1) * L + e] = ex + tab[ot + e], ey + tab[ot + L + e]
+        lane[(F_AK + 2) * L + e], lane[(F_AK + 3) * L + e] = er + tab[ot + 2 * L + e], du + d1
+        lane[(F_AK + 4) * L + e], lane[(F_AK + 5) * L + e] = dv + d2, dr + d3
+        lane[F_AWA * L + e], lane[(F_AWA + 1) * L + e], lane[(F_AWA + 2) * L + e] = m1 * d1, m2 * d2, m6 * d3
+
+
+@inner_njit
+def _arm_stage_out(lane, g, h, kw):
+    """RK4 stage ``g``'s rates ``F_AK`` and arm wrench ``F_AWA`` summed with the weights 1, 2, 2, 1;
+    at the last stage, pose and velocity advance by the substep ``h`` (s) and the arm wrench's step
+    mean by ``kw`` times the weighted sum."""
+    L = LANES
+    if g == 0:  # loops as in ``_arm_stage_in``
+        for e in range(LANES):
             for q in range(6):
-                lane[q * L + e] += h / 6.0 * (lane[(F_AACC + q) * L + e] + kk[q])
+                lane[(F_AACC + q) * L + e] = lane[(F_AK + q) * L + e]
+            for q in range(3):
+                lane[(F_AWACC + q) * L + e] = lane[(F_AWA + q) * L + e]
+    elif g < 3:
+        for e in range(LANES):
+            for q in range(6):
+                lane[(F_AACC + q) * L + e] += 2.0 * lane[(F_AK + q) * L + e]
+            for q in range(3):
+                lane[(F_AWACC + q) * L + e] += 2.0 * lane[(F_AWA + q) * L + e]
+    else:
+        for e in range(LANES):
+            for q in range(3):
+                lane[(F_AW + q) * L + e] += kw * (lane[(F_AWACC + q) * L + e] + lane[(F_AWA + q) * L + e])
+            for q in range(6):
+                lane[q * L + e] += h / 6.0 * (lane[(F_AACC + q) * L + e] + lane[(F_AK + q) * L + e])
 
 
-@njit(cache=True)
+@inner_njit
+def _arm_stage(lane, tab, k, st, h, kw, kd, sg, g):
+    """RK4 stage ``g`` (0-3) of substep k over the block: the rates at the stage's state, with the
+    flipper wrench and the joint terms of its stage time and ``tab``'s kinematic disturbance
+    (stride ``st``), summed with the weights 1, 2, 2, 1; the last stage advances pose and velocity
+    (and the arm wrench's step mean, ``kw`` its weight)."""
+    slot = 0 if g == 0 else 2 if g == 3 else 1  # the substep's start, midpoint or end
+    _arm_stage_in(lane, g, 0.0 if g == 0 else h if g == 3 else 0.5 * h, (F_AFT + 3 * slot) * LANES)
+    _arm_rates(lane, tab, (2 * k + slot) * st, kd, sg)
+    _arm_stage_out(lane, g, h, kw)
+
+
+@inner_njit
 def _arm_next_substep(lane):
-    """A substep's end (slot 2 of the flipper wrench and the joint terms) becomes the next one's start."""
+    """A substep's end (slot 2 of the flipper wrench) becomes the next one's start."""
     L = LANES
     for c in range(3):
         for e in range(LANES):
             lane[(F_AFT + c) * L + e] = lane[(F_AFT + 6 + c) * L + e]
-    _arm_joints_to_start(lane)
 
 
-@njit(cache=True)
-def _arm_joints_to_start(lane):
-    """The joint terms of slot 2 (a substep's end) become slot 0's (the next one's start)."""
-    L = LANES
-    for c in range(N_JT):
-        for e in range(LANES):
-            lane[(F_AJT + c) * L + e] = lane[(F_AJT + 2 * N_JT + c) * L + e]
-
-
-@njit(cache=True)
+@inner_njit
 def _integrate_block_arm(lane, tab, m, kc, nsub, varying, model, sqrt_alpha, arow):
     """``_integrate_block`` for the intervention task (the same lanes in and out, ``model`` and
     ``sqrt_alpha`` literals), with the arm (``arow`` its ``ArmParams`` row) moving along the joints
@@ -988,31 +1023,28 @@ def _integrate_block_arm(lane, tab, m, kc, nsub, varying, model, sqrt_alpha, aro
     st = 6 * LANES if varying else 0  # stage stride in tab
     geo = (a[A_MX], a[A_MY], a[A_L1], a[A_L2], a[A_L3], a[A_M1], a[A_M2], a[A_M3], a[A_MA1], a[A_MA2], a[A_MA3])
     # The stowed, still arm, without a payload: what the nominal M0 and damping already hold.
-    z = arm_joint_terms(a[A_S1], a[A_S2], a[A_S3], 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, geo[0], geo[1], geo[2], geo[3],
-                        geo[4], geo[5], geo[6], geo[7], geo[8], geo[9], geo[10], 0.0)  # fmt: skip
+    z = arm_joint_terms_noinline(a[A_S1], a[A_S2], a[A_S3], 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, geo[0], geo[1], geo[2],
+                                 geo[3], geo[4], geo[5], geo[6], geo[7], geo[8], geo[9], geo[10], 0.0)  # fmt: skip
     zm, sg, kd = (z[0], z[1], z[2], z[3], z[4], z[5]), stow_geometry(z), (a[A_KD1], a[A_KD2], a[A_KD3])
     kw = 1.0 / (6.0 * nsub)
     _arm_flippers_start(lane, tab, kc, model, sqrt_alpha)
-    # Each literal argument value compiles these big functions once more (a cold start's largest
-    # part), and a run-time one stops LLVM vectorising their lane loops (2-3.6x slower steps,
-    # measured). So the joint terms always go to slot 2, where each is used before the next
-    # overwrites it (the start's then moves to slot 0), and RK4 stages 1 and 2 (the same code)
-    # share one literal: four compiles, not seven, and the same arithmetic.
-    _arm_joints_stage(lane, 2, 0.0, 0.0, geo, zm)
-    _arm_joints_to_start(lane)
+    # The joint terms of a stage time are used before the next overwrites them: a substep's end
+    # serves its last stage and the next substep's first. The RK4 stages share one compiled rates
+    # pass (each literal argument value would compile it once more, a cold start's largest part).
+    _arm_joints_stage(lane, 0.0, 0.0, geo, zm)
+    # The stage index is a loop variable, not a constant: numba compiles a function once per
+    # integer constant it is called with.
     for k in range(nsub):
         _arm_flippers_substep(lane, tab, kc, model, sqrt_alpha, k, st)
-        _arm_stage(lane, tab, k, st, h, kw, kd, sg, 0)
-        _arm_joints_stage(lane, 2, k * h, 0.5 * h, geo, zm)  # the substep's midpoint
-        _arm_stage(lane, tab, k, st, h, kw, kd, sg, 1)
-        _arm_stage(lane, tab, k, st, h, kw, kd, sg, 1)  # stage 2: the same code as stage 1
-        _arm_joints_stage(lane, 2, k * h, h, geo, zm)  # its end
-        _arm_stage(lane, tab, k, st, h, kw, kd, sg, 3)
+        for g in range(4):
+            if g == 1 or g == 3:  # the substep's midpoint, its end
+                _arm_joints_stage(lane, k * h, 0.5 * h if g == 1 else h, geo, zm)
+            _arm_stage(lane, tab, k, st, h, kw, kd, sg, g)
         _arm_next_substep(lane)
     _arm_flippers_end(lane, kc, model, sqrt_alpha)
 
 
-@njit(cache=True)
+@inner_njit
 def flipper_power(lane, m, dt, k_p):
     """Step-mean flapping power (W) of each flipper of the block's m envs into ``F_POWER``, after
     ``integrate``.
@@ -1059,7 +1091,7 @@ def integrate(lane, tab, m, kc, c, arow, task, model, sqrt_alpha):
             _integrate_block(lane, tab, m, kc, c.nsub, c.varying, model, sqrt_alpha)
 
 
-@njit(cache=True)
+@inner_njit
 def advance_state(b0, b1, skip, dt, vb, lane, state, cmd, diverged):
     """States of envs b0..b1-1 (not ``skip``) to the step's end from their lanes: phases (the carrier
     at the commanded f, the offsets as reached), pose, velocity, steps and time. A diverged env
@@ -1109,7 +1141,7 @@ def _look_offset(look, k):
     return 0.0 if k == 0 else look[k - 1]
 
 
-@njit(cache=True)
+@inner_njit
 def _reference_pass(kind, heading, look, rg, rl):
     """The reference at each time of all LANES lanes of ``rg``, with ``sincos`` for the angle of the
     circle and the lemniscate; returns how many lanes and times ``_fix_reference`` must redo (where
@@ -1136,7 +1168,7 @@ def _reference_pass(kind, heading, look, rg, rl):
     return far
 
 
-@njit(cache=True)
+@inner_njit
 def _fix_reference(kind, heading, b0, m, ref, look, rg, rl):
     """Lanes whose angle ``p3 t + p4`` is not below 1e5 in size (or NaN), where ``paths._cos_sin``
     takes libm: ``reference_at`` itself, so every lane is ``reference_at``'s bit for bit."""
@@ -1149,7 +1181,7 @@ def _fix_reference(kind, heading, b0, m, ref, look, rg, rl):
                 _put_reference(rl, k, e, reference_at(kind, heading, ref, b0 + e, t))
 
 
-@njit(cache=True)
+@inner_njit
 def reference_lanes(b0, b1, rcodes, ref, state, look, rg, rl):
     """Track task: the reference (``paths.reference_at``) of envs b0..b1-1 at their time (the step's
     end) and at each look-ahead time after it, into the scratch ``rl`` (``rg`` the rows gathered).
@@ -1180,7 +1212,7 @@ def reference_lanes(b0, b1, rcodes, ref, state, look, rg, rl):
         _fix_reference(kind, heading, b0, m, ref, look, rg, rl)
 
 
-@njit(cache=True)
+@inner_njit
 def reference_targets(b0, b1, rl, target, obs):
     """Track task: the target of envs b0..b1-1 becomes the reference's pose at their time (the
     step's end, from ``reference_lanes``; psi_d wrapped, as the reward's heading error is), and the
@@ -1193,7 +1225,7 @@ def reference_targets(b0, b1, rl, target, obs):
         obs[i, O_ACC], obs[i, O_ACC + 1], obs[i, O_ACC + 2] = rl[a + 6 * L], rl[a + 7 * L], rl[a + 8 * L]
 
 
-@njit(cache=True)
+@inner_njit
 def step_wrench(b0, b1, skip, diverged, lane, b, cap, state, info_f, info_tau, info_p):
     """Step-mean flipper thrusts and powers (from the lanes) and wrench ``tau = B F`` of envs b0..b1-1
     (not ``skip``) into the info, zero for a diverged env; otherwise the normalised wrench ``tau / cap``
@@ -1229,7 +1261,7 @@ def step_wrench(b0, b1, skip, diverged, lane, b, cap, state, info_f, info_tau, i
         lane[F_RATE * LANES + q] = cost_rate
 
 
-@njit(cache=True)
+@inner_njit
 def _has_diverged(x, y, psi, u, v, r, vb):
     """A pose or velocity that is not finite, or a velocity beyond the bound ``vb``."""
     finite = math.isfinite(x) and math.isfinite(y) and math.isfinite(psi)
@@ -1237,7 +1269,7 @@ def _has_diverged(x, y, psi, u, v, r, vb):
     return not finite or abs(u) > vb or abs(v) > vb or abs(r) > vb
 
 
-@njit(cache=True)
+@inner_njit
 def reward_and_termination(b0, b1, skip, c, cfg, lane, state, target, diverged, term, trunc, rew):
     """Reward, termination and truncation of envs b0..b1-1 (not ``skip``), after ``step_wrench``.
 
@@ -1271,7 +1303,7 @@ def reward_and_termination(b0, b1, skip, c, cfg, lane, state, target, diverged, 
         trunc[i] = not term[i] and steps >= cfg[C_MAX_STEPS]
 
 
-@njit(cache=True)
+@inner_njit
 def _add_sensor(ax, val, m0, m1, m2, m3, m4, m5):
     """Add a sensor error ``val`` to measured component ``ax`` (x, y, psi, u, v, r = 0-5)."""
     if ax == 0:
@@ -1289,7 +1321,7 @@ def _add_sensor(ax, val, m0, m1, m2, m3, m4, m5):
     return m0, m1, m2, m3, m4, m5
 
 
-@njit(cache=True)
+@inner_njit
 def observe(b0, b1, state, target, codes, dval, dstate, obs, rcodes, rg):
     """Observations of envs b0..b1-1 (``OBS_NAMES`` of the env): measured pose and velocity, with
     the sensor disturbances at the current time, the target, the target error in the body frame
@@ -1325,7 +1357,7 @@ def observe(b0, b1, state, target, codes, dval, dstate, obs, rcodes, rg):
             rg[e], rg[LANES + e], rg[2 * LANES + e], rg[3 * LANES + e], rg[4 * LANES + e] = m0, m1, psi, c, s
 
 
-@njit(cache=True)
+@inner_njit
 def observe_look_ahead(b0, b1, obs, rl, look, rg):
     """Track task, after ``observe``: per look-ahead time, the reference's position relative to the
     measured one in the body frame and its heading error, wrapped (columns from ``O_LOOK``; ``rl``
@@ -1338,7 +1370,7 @@ def observe_look_ahead(b0, b1, obs, rl, look, rg):
             obs[i, O_LOOK + 3 * k + 2] = rl[a + 2 * LANES]
 
 
-@njit(cache=True)
+@inner_njit
 def _look_ahead_lanes(m, look, rg, rl):
     """Track task, in ``observe``: each look-ahead pose of ``rl`` (earth frame) becomes the
     observation's, relative to the measured pose of ``rg`` (x, y, psi, cos psi, sin psi) in the
@@ -1352,7 +1384,7 @@ def _look_ahead_lanes(m, look, rg, rl):
             o[e], o[L + e] = lx, ly
 
 
-@njit(cache=True)
+@inner_njit
 def write_info(b0, b1, state, target, codes, dval, dstate, info_err, info_d):
     """Info of envs b0..b1-1: the true earth-frame pose error and the kinematic disturbance now."""
     for i in range(b0, b1):
@@ -1372,7 +1404,7 @@ def write_info(b0, b1, state, target, codes, dval, dstate, info_err, info_d):
         info_d[i, 2] = kp
 
 
-@njit(cache=True)
+@inner_njit
 def observe_arm(b0, b1, skip, diverged, lane, state, arm, arow, obs, info_arm, info_com):
     """Intervention task, last: envs b0..b1-1's observation columns from ``O_ARM`` (q1-q3, their
     rates, the current reach target; ``manipulation.reach_lanes``) at their time, the step-mean arm
@@ -1403,7 +1435,7 @@ def observe_arm(b0, b1, skip, diverged, lane, state, arm, arow, obs, info_arm, i
 # The step.
 
 
-@njit(cache=True, nogil=True)
+@inner_njit(nogil=True)
 def check_actions(lo, hi, actions, reset_mask, status):
     """Flag (``status``) non-finite actions of envs lo..hi-1 not being reset; True when all are finite.
 
@@ -1530,7 +1562,7 @@ def build_of(params: tuple) -> Build:
     return Build(task, model, int(model == 0 and ep.fp[1] == 0.5))
 
 
-@njit(cache=True)
+@inner_njit
 def _check_build(ep, task, model, sqrt_alpha):
     """Refuse params of another task or thrust model than the build's (``build_of`` picks right)."""
     fits = (ep.acodes[0] >= 0) == (task == INTERVENTION) and (ep.rcodes[0] >= 0) == (task == TRACK)
@@ -1588,7 +1620,7 @@ def compiled_build(build: Build, threaded: bool = False) -> Callable[..., bool]:
 
 #: Seconds a build's first compile takes on the reference machine (2 cores, empty cache; the
 #: single-env rows of ``benchmarks/cold_start.py``, docs/performance.md): the notice's estimate.
-COMPILE_SECONDS = (9, 18, 26)
+COMPILE_SECONDS = (8, 16, 16)
 
 
 class _CompileNotice(numba_event.Listener):

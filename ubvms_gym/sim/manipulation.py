@@ -36,6 +36,7 @@ from typing_extensions import Self
 
 from ubvms_gym.sim.arm import A_S1, A_S2, A_S3, min_jerk
 from ubvms_gym.sim.disturbances import NonNegative, Seconds, Value, _range
+from ubvms_gym.sim.jit import inner_njit
 from ubvms_gym.sim.params import MAX_ARM_MASS, MAX_JOINT_ANGLE, NOMINAL_ARM, ArmParams
 from ubvms_gym.validation import Integer, Model, Number, Ordered, validated
 
@@ -136,7 +137,7 @@ def row_size(reaches: int) -> int:
     return N_HEADER + BLOCK * max(reaches, 1)
 
 
-@njit(cache=True)
+@inner_njit
 def n_uniforms(acodes):
     """Uniforms one reset draws for the schedule: 5 per reach, 3 more when a payload may be drawn."""
     return 5 * acodes[0] + (3 if acodes[1] != 0 else 0)
@@ -157,12 +158,14 @@ def compile_manipulator(spec: ManipulatorSpec) -> tuple[np.ndarray, np.ndarray, 
     return acodes, lo, hi, arm.as_array()
 
 
-@njit(cache=True)
+# Inlined: called with constant slots, a called function would compile once per slot.
+@njit(cache=True, inline="always")
 def _draw(lo, hi, j, u):
+    """Slot ``j``'s value: ``lo[j]`` when fixed, else uniform in ``[lo[j], hi[j]]`` from ``u`` in [0, 1)."""
     return lo[j] if lo[j] == hi[j] else lo[j] + (hi[j] - lo[j]) * u
 
 
-@njit(cache=True)
+@inner_njit
 def draw_schedule(acodes, lo, hi, u, row, i):
     """Fill ``row[i]`` (a schedule row) from the uniforms ``u`` (``n_uniforms``) in [0, 1)."""
     nr = acodes[0]
@@ -192,7 +195,7 @@ def draw_schedule(acodes, lo, hi, u, row, i):
         row[i, H_PICK] = row[i, o + B_START] + row[i, o + B_DUR]
 
 
-@njit(cache=True)
+@inner_njit
 def reach_lanes(row, i, arow, t):
     """The two reaches a control step starting at ``t`` can see: the one under way (or last done)
     and the next. Returns 16 scalars: ``q_a`` (3), ``q_b`` (3), start, duration, ``q_n`` (3), next
@@ -231,7 +234,7 @@ def reach_lanes(row, i, arow, t):
     return qa1, qa2, qa3, qb1, qb2, qb3, s, dur, qn1, qn2, qn3, sn, dn, g1, g2, g3
 
 
-@njit(cache=True)
+@inner_njit
 def joints_at(t, qa1, qa2, qa3, qb1, qb2, qb3, s, dur, qn1, qn2, qn3, sn, dn):
     """``(q1, q2, q3, q1', q2', q3', q1'', q2'', q3'')`` at ``t`` (s) from ``reach_lanes``'s 13
     scalars: the next reach once ``t >= sn``, else the current one (rad, rad/s, rad/s^2)."""
@@ -247,7 +250,7 @@ def joints_at(t, qa1, qa2, qa3, qb1, qb2, qb3, s, dur, qn1, qn2, qn3, sn, dn):
     return a1, a2, a3, d1, d2, d3, e1, e2, e3
 
 
-@njit(cache=True)
+@inner_njit
 def schedule_at(row, i, arow, t):
     """Env i's joints at ``t`` (s) from its schedule row: ``joints_at``'s 9 values."""
     r = reach_lanes(row, i, arow, t)

@@ -78,6 +78,7 @@ from pydantic import AfterValidator, Field, model_validator
 from typing_extensions import Self
 
 from ubvms_gym.sim.disturbances import MAX_ABS_VALUE, Value, _range
+from ubvms_gym.sim.jit import inner_njit
 from ubvms_gym.sim.physics import TWO_PI, sincos, wrap_angle
 from ubvms_gym.validation import Integer, Model, Number, Ordered, validated
 
@@ -394,7 +395,7 @@ def reference_at(kind, heading, ref, i, t):
     )  # fmt: skip
 
 
-@njit(cache=True)
+@inner_njit
 def reference_series(kind, heading, ref, i, times):
     """``reference_at`` at each of ``times`` (s): float64 (len(times), 9) in the 9-tuple's order."""
     out = np.empty((times.shape[0], 9))
@@ -409,13 +410,13 @@ def reference_series(kind, heading, ref, i, times):
 # The per-episode draw (called by the kernel's reset, once per episode: arrays are fine here).
 
 
-@njit(cache=True)
+@inner_njit
 def _uniform(lo, hi, u, f, m):
     """Field f's draw from uniform ``u[m]``; a fixed value is taken as is (no ``lo + 0 u`` rounding)."""
     return lo[f] if lo[f] == hi[f] else lo[f] + (hi[f] - lo[f]) * u[m]
 
 
-@njit(cache=True)
+@inner_njit
 def draw_reference(kind, count, lo, hi, u, ref, i):
     """Fill env i's row of ``ref`` (n, N_REF_SLOTS) from the field bounds ``lo``/``hi`` (N_FIELDS,)
     and ``N_UNIFORMS`` uniforms ``u`` in [0, 1); the layout is in the module docstring."""
@@ -454,7 +455,7 @@ def draw_reference(kind, count, lo, hi, u, ref, i):
         ref[i, H_VMIN] = 0.25 * math.sqrt(7.0) * size * w
 
 
-@njit(cache=True)
+@inner_njit
 def _draw_waypoints(count, lo, hi, u, v, ref, i):
     """The waypoint curve: draw one waypoint per sector, time by chords, spline, bound the speed."""
     pts = np.empty((count, 2))
@@ -487,7 +488,7 @@ def _draw_waypoints(count, lo, hi, u, v, ref, i):
     _heading_branches(ref, i, count)
 
 
-@njit(cache=True)
+@inner_njit
 def _periodic_spline(pts, h):
     """Periodic cubic spline through ``pts`` (K, 2) with knot intervals ``h`` (K,) s (the last closes
     the curve): coefficients (K, 2, 4) of ``p0 + p1 tau + p2 tau^2 + p3 tau^3`` per segment.
@@ -534,7 +535,7 @@ def _periodic_spline(pts, h):
     return coef
 
 
-@njit(cache=True)
+@inner_njit
 def _speed_bound(coef, h):
     """An upper bound on the spline's speed (m/s): the largest sampled speed plus half a sample spacing
     times the largest |acceleration| (|x''| is linear along a segment, so largest at an end)."""
@@ -556,7 +557,7 @@ def _speed_bound(coef, h):
     return bound
 
 
-@njit(cache=True)
+@inner_njit
 def _heading_branches(ref, i, count):
     """Each segment's heading branch, the turns per lap and the sampled speed range of env i's curve.
 

@@ -22,10 +22,12 @@ from typing import Any
 import numpy as np
 from numba import njit
 
+from ubvms_gym.sim.jit import inner_njit
+
 TWO_PI = 2.0 * math.pi
 
 
-@njit(cache=True)
+@inner_njit
 def body_accel_terms(u, v, r, tau_u, tau_v, tau_r, m1, m2, inv_m1, inv_m2, inv_m6, d1, d2, d6, dq1, dq2, dq6):
     """``nu' = M^-1 (tau - C(nu) nu - D(nu) nu)`` (seed eq. 4, SPEC section 2) from scalar parameters.
 
@@ -39,7 +41,7 @@ def body_accel_terms(u, v, r, tau_u, tau_v, tau_r, m1, m2, inv_m1, inv_m2, inv_m
     return du, dv, dr
 
 
-@njit(cache=True)
+@inner_njit
 def body_accel(u, v, r, tau_u, tau_v, tau_r, plant, i):
     """``nu' = M^-1 (tau - C(nu) nu - D(nu) nu)`` (seed eq. 4, SPEC section 2); see ``body_accel_terms``.
 
@@ -60,7 +62,7 @@ def body_accel(u, v, r, tau_u, tau_v, tau_r, plant, i):
 # body-frame target error), the reference and the controllers (tau = M J(psi)^T tau_M) call these.
 
 
-@njit(cache=True)
+@inner_njit
 def body_to_earth_cs(cos_psi, sin_psi, a, b, c):
     """``J(psi) [a, b, c]`` given ``cos(psi)``, ``sin(psi)``: a body-frame vector in the earth frame.
 
@@ -70,13 +72,13 @@ def body_to_earth_cs(cos_psi, sin_psi, a, b, c):
     return cos_psi * a - sin_psi * b, sin_psi * a + cos_psi * b, c
 
 
-@njit(cache=True)
+@inner_njit
 def body_to_earth(psi, a, b, c):
     """``J(psi) [a, b, c]`` at heading ``psi`` (rad); see ``body_to_earth_cs``."""
     return body_to_earth_cs(math.cos(psi), math.sin(psi), a, b, c)
 
 
-@njit(cache=True)
+@inner_njit
 def earth_to_body_cs(cos_psi, sin_psi, a, b, c):
     """``J(psi)^T [a, b, c]`` given ``cos(psi)``, ``sin(psi)``: an earth-frame vector in the body frame.
 
@@ -87,7 +89,7 @@ def earth_to_body_cs(cos_psi, sin_psi, a, b, c):
     return cos_psi * a + sin_psi * b, -sin_psi * a + cos_psi * b, c
 
 
-@njit(cache=True)
+@inner_njit
 def earth_to_body(psi, a, b, c):
     """``J(psi)^T [a, b, c]`` at heading ``psi`` (rad); see ``earth_to_body_cs``."""
     return earth_to_body_cs(math.cos(psi), math.sin(psi), a, b, c)
@@ -121,7 +123,7 @@ _C1, _C2, _C3 = 4.16666666666666019037e-02, -1.38888888888741095749e-03, 2.48015
 _C4, _C5, _C6 = -2.75573143513906633035e-07, 2.08757232129817482790e-09, -1.13596475577881948265e-11
 
 
-@njit(cache=True)
+@inner_njit
 def sincos(x):
     """``(sin(x), cos(x))`` without libm calls, to about 1 ulp for |x| < 1e5 (x in rad)."""
     fn = np.floor(x * _TWO_OVER_PI + 0.5)  # np.floor stays a float (math.floor returns an int)
@@ -138,7 +140,7 @@ def sincos(x):
     return s, c
 
 
-@njit(cache=True)
+@inner_njit
 def wrap_angle(a):
     """Wrap an angle to (-pi, pi], rad."""
     return a - TWO_PI * np.ceil((a - math.pi) / TWO_PI)  # np.ceil: no round trip through an int
@@ -161,7 +163,7 @@ def phase_step(prev, commanded, freq, freq_max, dt):
     return wrap_angle(prev + d), freq + d / (TWO_PI * dt)
 
 
-@njit(cache=True, error_model="numpy")  # numpy: no zero-division branch (alpha is validated > 0)
+@inner_njit(error_model="numpy")  # numpy: no zero-division branch (alpha is validated > 0)
 def fal_inv(y, alpha, delta):
     """Inverse of Han's ``fal(e; alpha, delta)`` in ``e``, so that ``fal(fal_inv(y)) == y``.
 
@@ -175,7 +177,7 @@ def fal_inv(y, alpha, delta):
     return y * (math.sqrt(delta) if half else delta ** (1.0 - alpha))
 
 
-@njit(cache=True)
+@inner_njit
 def thrust_fal_terms(sigma, k_f, alpha, delta, f_max, slope):
     """``clip(k_f fal(sigma; alpha, delta), -f_max, f_max)``, N, with ``slope = delta^(alpha - 1)``.
 
@@ -192,7 +194,7 @@ def thrust_fal_terms(sigma, k_f, alpha, delta, f_max, slope):
     return min(max(f, -f_max), f_max)
 
 
-@njit(cache=True)
+@inner_njit
 def flapping_gain(amp, freq, bias, fp):
     """The per-step factor ``g`` of the flapping thrust ``F = clip(g cos^2(Phi + phi), -2 f_max, 2 f_max)``, N.
 
@@ -208,7 +210,7 @@ def flapping_gain(amp, freq, bias, fp):
     return 2.0 * fp[3] * rate * rate * math.sin(bias) * fp[8]
 
 
-@njit(cache=True)
+@inner_njit
 def thrust_flapping_gain(gain, cos_phase, lim):
     """Flapping thrust from its per-step factor (``flapping_gain``), clipped at ``lim = 2 f_max``, N."""
     f = gain * (cos_phase * cos_phase)
