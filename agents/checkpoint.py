@@ -21,13 +21,15 @@ import json
 import os
 import shutil
 import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Annotated, Any
 
 import numpy as np
 from pydantic import Field
 
-from ubvms_gym.io import KILL_AFTER_ENV, _umask, cut, kill_point, read_json, short
+from ubvms_gym.io import KILL_AFTER_ENV, _umask, check_archive, cut, kill_point, open_regular, read_json, short
 from ubvms_gym.validation import Integer, Model, Number, validated
 
 LINK = "checkpoints"
@@ -182,8 +184,22 @@ def check_policy_file(data: Any, variables: list[str], where: str) -> None:
         raise ValueError(f"{where}: non-finite values (NaN or inf) in {', '.join(bad[:3])}{more}")
 
 
+#: The most bytes the step count of ``replay_buffer.npz`` (one integer) may inflate to.
+_STEPS_BYTES = 2**16
+
+
+@contextmanager
+def _npz(path: Path, limit: int, members: tuple[str, ...] = ()) -> Iterator[Any]:
+    """``np.load(allow_pickle=False)`` of the regular file ``path`` whose members (those named, or
+    all) inflate to at most ``limit`` bytes (``ubvms_gym.io.check_archive``); else ValueError naming it."""
+    with open_regular(path) as f:
+        check_archive(f, str(path), limit, members)
+        with np.load(f, allow_pickle=False) as z:
+            yield z
+
+
 def _npz_steps(path: Path) -> int:
-    with np.load(path, allow_pickle=False) as z:
+    with _npz(path, _STEPS_BYTES, ("num_timesteps.npy",)) as z:
         return int(z["num_timesteps"])
 
 
@@ -193,7 +209,7 @@ def read_checkpoint(run_dir: Path, needs: tuple[str, ...] = ()) -> tuple[Path, P
     ``needs``: the parts this run must have (``vecnormalize.json``, ``replay_buffer.npz``). A part
     missing or at another step raises ValueError naming the folder and what differs.
     """
-    import torch
+    from agents.weights import load_torch
 
     link = run_dir / LINK
     if not link.is_symlink() and not link.exists():
@@ -215,7 +231,7 @@ def read_checkpoint(run_dir: Path, needs: tuple[str, ...] = ()) -> tuple[Path, P
         raise ValueError(f"{where}: incomplete, missing {missing}")
     steps = {"progress.json": progress.num_timesteps, **progress.parts}
     readers: dict[str, Any] = {
-        "policy.pt": lambda p: torch.load(p, map_location="cpu", weights_only=True)["num_timesteps"],
+        "policy.pt": lambda p: load_torch(p, "a checkpoint's policy.pt")["num_timesteps"],
         "vecnormalize.json": lambda p: read_json(p, "a checkpoint's vecnormalize.json")["num_timesteps"],
         "replay_buffer.npz": _npz_steps,
     }
@@ -233,8 +249,10 @@ def restore(folder: Path, model: Any, venv: Any, progress: Progress) -> None:
     """Load a checkpoint read by ``read_checkpoint`` into a fresh ``model`` and its ``venv``."""
     import torch
 
+    from agents.weights import load_torch
+
     where = f"{folder}/policy.pt"
-    data = torch.load(folder / "policy.pt", map_location="cpu", weights_only=True)
+    data = load_torch(folder / "policy.pt", "a checkpoint's policy.pt")
     check_policy_file(data, model._get_torch_save_params()[1], where)
     try:
         model.set_parameters(data["parameters"], exact_match=True, device="cpu")
@@ -296,8 +314,10 @@ def _restore_norm(state: dict[str, Any], venv: Any, folder: Path) -> None:
 
 
 def _restore_buffer(path: Path, buf: Any) -> None:
-    """The replay buffer ``buf`` from ``path``: arrays of its shapes, finite, ``pos`` within its rows."""
-    with np.load(path, allow_pickle=False) as z:
+    """The replay buffer ``buf`` from ``path``: arrays of its shapes, finite, ``pos`` within its rows;
+    the file's members inflating to at most the buffer's own arrays and ``_STEPS_BYTES`` each for the rest."""
+    own = sum(getattr(buf, k).nbytes for k in _BUFFER_ARRAYS if getattr(buf, k, None) is not None)
+    with _npz(path, own + 3 * _STEPS_BYTES) as z:
         for key in _BUFFER_ARRAYS:
             if getattr(buf, key, None) is None:
                 continue

@@ -23,6 +23,7 @@ from agents.forward import NumpyActor
 from agents.residual import ResidualPolicy
 from agents.weights import check_finite, check_model_spaces, load_safe_policy
 from baselines.controllers import checked_flags, checked_observation
+from ubvms_gym.io import check_archive, open_regular
 from ubvms_gym.sim import TaskConfig
 
 ALGOS = {"ppo": PPO, "sac": SAC}
@@ -112,6 +113,8 @@ def _load_model(path: Path, card: dict[str, Any], allow_pickle: bool) -> Any:
         PickleWarning,
         stacklevel=3,
     )
+    with open_regular(legacy) as f:  # a named pipe would block SB3's reader
+        check_archive(f, str(legacy))
     model = ALGOS[card["algo"]].load(str(legacy), device="cpu")
     check_finite(model.policy.state_dict(), str(legacy))
     check_model_spaces(card, model, str(card_path))

@@ -17,7 +17,7 @@ import torch
 from gymnasium import spaces
 
 from agents.cards import ACTIVATIONS, residual_options, task_of
-from ubvms_gym.io import atomic_save
+from ubvms_gym.io import atomic_save, check_archive, open_regular
 from ubvms_gym.sim import TaskConfig
 
 #: The ``format`` entry of a weights file this version reads.
@@ -53,13 +53,9 @@ def save_weights(policy: torch.nn.Module, path: str | Path) -> Path:
 
 
 def read_weights(path: str | Path) -> dict[str, torch.Tensor]:
-    """The ``state_dict`` in ``path``; anything but tensors in plain containers is refused unrun."""
-    try:
-        data = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as exc:  # torch raises several kinds; each means "not a weights file"
-        raise ValueError(
-            f"{path}: not a weights file this project writes (loaded with weights_only=True): {exc}"
-        ) from None
+    """The ``state_dict`` in ``path`` (read by ``load_torch``); anything but tensors in plain
+    containers is refused unrun."""
+    data = load_torch(path)
     if not isinstance(data, dict) or data.get("format") != FORMAT or not isinstance(data.get("policy"), dict):
         raise ValueError(f"{path}: not a weights file of format {FORMAT!r}")
     state = data["policy"]
@@ -68,6 +64,18 @@ def read_weights(path: str | Path) -> dict[str, torch.Tensor]:
         raise ValueError(f"{path}: policy entries {bad[:3]} are not named tensors")
     check_finite(state, str(path))
     return state
+
+
+def load_torch(path: str | Path, what: str = "a weights file this project writes") -> Any:
+    """``torch.load(weights_only=True)`` of ``path``: a regular file (``ubvms_gym.io.open_regular``)
+    whose zip members inflate to at most ``MAX_ARCHIVE_BYTES`` (``check_archive``); else, or if torch
+    cannot read it, ValueError naming the file (``what``: the document, for torch's errors)."""
+    with open_regular(path) as f:
+        check_archive(f, str(path))
+        try:
+            return torch.load(f, map_location="cpu", weights_only=True)
+        except Exception as exc:  # torch raises several kinds; each means "not such a file"
+            raise ValueError(f"{path}: not {what} (loaded with weights_only=True): {exc}") from None
 
 
 def check_finite(state: dict[str, torch.Tensor], where: str) -> None:

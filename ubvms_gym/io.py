@@ -9,6 +9,7 @@ always one complete run's set: never a mix of two runs, never a stale file of an
 from __future__ import annotations
 
 import ctypes
+import errno
 import fnmatch
 import json
 import math
@@ -23,7 +24,7 @@ import tempfile
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any
+from typing import Any, BinaryIO
 
 import yaml
 from yaml.composer import Composer, ComposerError
@@ -371,15 +372,80 @@ class SafeYAMLLoader(Composer, *_PARSERS, SafeConstructor, Resolver):  # type: i
         return super().construct_mapping(node, deep=deep)
 
 
-def _read_bytes(path: Path, limit: int, what: str) -> bytes:
+#: What a path that is not a regular file is, for messages (``stat``'s file types).
+_KINDS = (
+    (stat.S_ISFIFO, "a named pipe (FIFO)"),
+    (stat.S_ISCHR, "a character device"),
+    (stat.S_ISBLK, "a block device"),
+    (stat.S_ISSOCK, "a socket"),
+)
+
+
+def open_regular(path: str | Path) -> BinaryIO:
+    """``path`` opened for binary reading if it is a regular file (or a link to one); else ValueError
+    ``PATH: cannot read: reason``. A named pipe, a device or a socket is refused without blocking (it
+    is opened non-blocking, then ``fstat``ed: no race with a swap), a folder as ``Is a directory``."""
+    path = Path(path)
     try:
-        with open(path, "rb") as f:
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_CLOEXEC", 0))
+    except OSError as exc:
+        raise ValueError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    try:
+        mode = os.fstat(fd).st_mode
+        if stat.S_ISDIR(mode):
+            raise ValueError(f"{path}: cannot read: {os.strerror(errno.EISDIR)}")
+        if not stat.S_ISREG(mode):
+            kind = next((text for test, text in _KINDS if test(mode)), "a special file")
+            raise ValueError(f"{path}: cannot read: {kind}, not a regular file")
+        os.set_blocking(fd, True)
+        return os.fdopen(fd, "rb")
+    except BaseException:
+        os.close(fd)
+        raise
+
+
+def _read_bytes(path: Path, limit: int, what: str) -> bytes:
+    f = open_regular(path)
+    try:
+        with f:
             raw = f.read(limit + 1)
     except OSError as exc:
         raise ValueError(f"{path}: cannot read: {exc.strerror or exc}") from None
     if len(raw) > limit:
         raise ValueError(f"{path}: larger than {limit} bytes, the bound of {what}")
     return raw
+
+
+#: The most bytes the members of a zip archive the project reads (a torch ``.pt``: policy weights, a
+#: checkpoint's ``policy.pt``) may inflate to: the shipped weights are at most 0.5 MB, a checkpoint of
+#: SAC with three 1024-wide layers about 100 MB. ``torch.save`` stores members uncompressed; a
+#: member compressed by DEFLATE inflates up to about 1000 times (1.9 MB to 5.7 GB).
+MAX_ARCHIVE_BYTES = 256 * 2**20
+
+
+def check_archive(f: BinaryIO, where: str, limit: int | None = None, members: Sequence[str] = ()) -> None:
+    """ValueError naming ``where`` if the zip archive in ``f`` says its members (those whose name ends
+    in one of ``members``; all if empty) inflate to more than ``limit`` bytes (default
+    ``MAX_ARCHIVE_BYTES``); read from its central directory, nothing inflated (a reader inflates a
+    member to at most its recorded size). A file that is no zip archive passes (its reader names
+    it); ``f`` is left at its start."""
+    import zipfile
+
+    limit = MAX_ARCHIVE_BYTES if limit is None else limit
+
+    try:
+        with zipfile.ZipFile(f) as z:
+            infos = [i for i in z.infolist() if not members or i.filename.endswith(tuple(members))]
+    except (zipfile.BadZipFile, OSError, ValueError, EOFError):
+        infos = []
+    finally:
+        f.seek(0)
+    total = sum(i.file_size for i in infos)
+    if total > limit:
+        raise ValueError(
+            f"{where}: its zip members inflate to {total} bytes, more than {limit} (the bound of a file this "
+            "project reads); not a file it wrote"
+        )
 
 
 def _yaml_error(exc: yaml.YAMLError) -> str:
