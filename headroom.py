@@ -43,6 +43,7 @@ from baselines.oracle import OracleSettings, controller_actions, optimise
 from baselines.privileged import run_privileged
 from leaderboard import COST_FLOOR, episode_cost, interval_estimates, progress_bar
 from ubvms_gym.cli import SEED_RANGE, check_unique, int_in
+from ubvms_gym.eval.results import read_results as read_results_file
 from ubvms_gym.eval.rounding import quantise, quantise_all
 from ubvms_gym.io import atomic_save, check_result_folder, read_json, result_set, short, strict_json
 from ubvms_gym.validation import validated
@@ -52,34 +53,24 @@ OUTPUTS = ("headroom.md", "headroom.json", "headroom.png")
 TARGET = 1.15
 #: The privileged controller's variants: the true current held over the plan, or extrapolated at its rate.
 VARIANTS = ("hold", "rate")
+#: The task the oracle runs (``baselines.oracle.ENV_ID``'s): the baselines it starts from are that task's.
+ORACLE_TASK = "station"
 
 
 @cache
 def _file_models() -> tuple[type, type]:
-    """The models of what ``headroom.py`` reads: a leaderboard run's ``results.json`` and its own
-    ``headroom.json`` (the keys read; others, which the writers add, are allowed)."""
+    """The models of what ``headroom.py`` reads: a leaderboard run's ``results.json``
+    (``ubvms_gym.eval.results``) and its own ``headroom.json`` (the keys read; others, which the
+    writers add, are allowed)."""
     from pydantic import ConfigDict, Field
 
-    from ubvms_gym.validation import AnyFloat, Integer, Model, Number
+    from ubvms_gym.eval.results import models
+    from ubvms_gym.validation import Integer, Model, Number
 
     class Open(Model):
         model_config = ConfigDict(extra="allow", frozen=True)
 
     Seed = Annotated[Integer, Field(ge=0, description="an integer >= 0")]
-
-    class Episode(Open):
-        entrant: str
-        scenario: str
-        seed: Seed
-        return_: AnyFloat | None = Field(alias="return")
-
-    class RelativeScore(Open):
-        reference: dict[str, str]
-
-    class Results(Open):
-        scenarios: list[str]
-        relative_score: RelativeScore | None
-        episodes: list[Episode]
 
     class Row(Open):
         scenario: str
@@ -109,7 +100,7 @@ def _file_models() -> tuple[type, type]:
         episodes: Annotated[list[Row], Field(min_length=1, description="a non-empty list of episodes")]
         privileged: Privileged | None = None
 
-    return Results, Record
+    return models()["headroom"], Record
 
 
 def read_results(folder: Path) -> dict[str, Any]:
@@ -117,8 +108,7 @@ def read_results(folder: Path) -> dict[str, Any]:
     entrant, scenario, seed and return, the best classical entrant per scenario, a finite return for
     each of its episodes); ValueError naming the file and the key."""
     path = folder / "results.json"
-    data = read_json(path, "a leaderboard run's results")
-    validated(_file_models()[0], data, str(path), what="results.json")
+    data = read_results_file(folder, "headroom")
     if data["relative_score"] is None:
         raise ValueError(
             f"{path}: relative_score is null: that run scored no classical entrant, so no episode has a best "
@@ -144,9 +134,10 @@ def _check_reference(ref: dict[str, str], path: Path) -> None:
     for scen, name in ref.items():
         if scen not in scenarios.available():
             raise ValueError(f"{path}: relative_score.reference has unknown scenario {short(scen)}")
-        if name not in baselines.available():
+        if name not in baselines.available(ORACLE_TASK):
             raise ValueError(
-                f"{path}: relative_score.reference[{scen!r}] {short(name)} is no baseline; valid: {baselines.available()}"
+                f"{path}: relative_score.reference[{scen!r}] {short(name)} is no baseline; valid: "
+                f"{baselines.available(ORACLE_TASK)} (the {ORACLE_TASK} task's, which the oracle runs)"
             )
 
 
@@ -410,9 +401,12 @@ def _checked_inputs(
 
     for flag in ("seeds", "scenarios", "starts"):
         check_unique(f"--{flag}", getattr(args, flag) or ())
-    unknown = [s for s in args.starts if s not in baselines.available()]
+    valid = baselines.available(ORACLE_TASK)
+    unknown = [s for s in args.starts if s not in valid]
     if unknown:
-        raise ValueError(f"--starts {unknown}: unknown baseline(s); valid: {baselines.available()}")
+        raise ValueError(
+            f"--starts {unknown}: unknown baseline(s); valid: {valid} (the {ORACLE_TASK} task's, which the oracle runs)"
+        )
     results = read_results(args.results)
     refs = reference_costs(results)
     if record is not None:

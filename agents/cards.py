@@ -20,7 +20,7 @@ from typing import Annotated, Any, Literal
 from pydantic import Discriminator, Field, Tag, model_validator
 from typing_extensions import Self
 
-from ubvms_gym.io import atomic_save, atomic_write, read_json, safe_name, short
+from ubvms_gym.io import atomic_save, atomic_write, open_regular, read_json, safe_name, short
 from ubvms_gym.validation import Integer, Model, Number, StrictBool, validated
 
 PRETRAINED = Path(__file__).resolve().parent / "pretrained"
@@ -201,6 +201,8 @@ def ship(run_dir: Path, name: str, best: bool, dest: Path = PRETRAINED) -> Path:
     if not all(src.with_suffix(s).exists() for s in (".zip", ".json", ".pt")):
         raise ValueError(f"{run_dir}: no {src.name}.zip with its card {src.name}.json and weights {src.name}.pt")
     card = read_card_file(src.with_suffix(".json"))
+    for suffix in (".pt", ".zip"):
+        open_regular(src.with_suffix(suffix)).close()  # a named pipe would block the copy
     dest.mkdir(parents=True, exist_ok=True)
     for suffix in (".pt", ".zip"):
         atomic_save(dest / f"{name}{suffix}", lambda tmp, s=suffix: shutil.copyfile(src.with_suffix(s), tmp))
@@ -225,7 +227,8 @@ def typed_command(command: str) -> str:
 
 
 def _fmt(stat: dict[str, float]) -> str:
-    return f"{stat['mean']:.4g} ± {stat['std']:.2g}" if stat["n"] else "—"
+    shown = stat["n"] and stat["mean"] is not None and stat["std"] is not None  # null: non-finite
+    return f"{stat['mean']:.4g} ± {stat['std']:.2g}" if shown else "—"
 
 
 def card_markdown(name: str, card: dict[str, Any], results: dict[str, Any]) -> str:
@@ -313,7 +316,7 @@ def write_cards(results_dirs: Path | list[Path], dest: Path = PRETRAINED) -> lis
     missing = [str(d) for d in dirs if not (d / "results.json").is_file()]
     if missing:
         raise ValueError(f"no results.json in {missing}: run leaderboard.py for that track first")
-    sets = [read_json(d / "results.json", "a leaderboard's results.json") for d in dirs]
+    sets = [_card_results(d) for d in dirs]
     out = []
     for path in sorted(dest.glob("*.json")):
         card = read_card_file(path)
@@ -327,6 +330,19 @@ def write_cards(results_dirs: Path | list[Path], dest: Path = PRETRAINED) -> lis
             )
         out.append(atomic_write(path.with_suffix(".md"), card_markdown(path.stem, card, found[0])))
     return out
+
+
+def _card_results(folder: Path) -> dict[str, Any]:
+    """``folder``'s ``results.json`` checked to hold what a card reads (``ubvms_gym.eval.results``), each
+    entrant's aggregate with every one of ``CARD_METRICS``; ValueError naming the file and the key."""
+    from ubvms_gym.eval.results import read_results
+
+    data = read_results(folder, "cards")
+    for who, stats in data["aggregate"].items():
+        missing = [m for m in CARD_METRICS if m not in stats]
+        if missing:
+            raise ValueError(f"{folder / 'results.json'}: aggregate[{who!r}] has no {missing} (a card shows each)")
+    return data
 
 
 def main(argv: list[str] | None = None) -> int:
