@@ -30,6 +30,7 @@ from agents.training import (  # noqa: F401
     DEFAULT_EXPERT,
     HYPERPARAMS,
     MAX_ENVS_PER_SCENARIO,
+    MAX_THREADS,
     META_KEYS,
     POLICIES,
     RESIDUAL_ID,
@@ -41,6 +42,7 @@ from agents.training import (  # noqa: F401
     _new_run_dir,
     _residual_flag_alone,
     card_data,
+    empty_path_flag,
     load_hyperparams,
     make_vec_env,
     normalize_kwargs,
@@ -65,6 +67,9 @@ def parse_args(argv: list[str] | None = None) -> Args:
     import tyro
 
     argv = _residual_flag_alone(list(sys.argv[1:] if argv is None else argv))
+    empty = empty_path_flag(argv)
+    if empty:
+        _error(f"{empty} '': names no file or folder (it would mean the current folder); give a path")
     args = tyro.cli(Args, args=argv, prog="train.py", description=__doc__)
     for name in ("timesteps", "n_envs", "eval_freq", "checkpoint_freq"):
         value = getattr(args, name)
@@ -72,6 +77,8 @@ def parse_args(argv: list[str] | None = None) -> Args:
             _error(f"--{name.replace('_', '-')} must be positive, got {value}")
     if args.threads < 1:
         _error(f"--threads must be >= 1, got {args.threads}")
+    if args.threads > MAX_THREADS:
+        _error(f"--threads must be at most {MAX_THREADS}, got {args.threads}")
     if not 0 <= args.seed < 2**32:  # SB3's and NumPy's seed range
         _error(f"--seed must be an integer in [0, 2**32 - 1], got {args.seed}")
     if args.n_envs is not None and args.n_envs > MAX_ENVS_PER_SCENARIO:

@@ -105,6 +105,9 @@ def parse_args(argv: list[str] | None = None) -> SweepArgs:
     from ubvms_gym.io import safe_name
 
     argv = training._residual_flag_alone(list(sys.argv[1:] if argv is None else argv))
+    empty = training.empty_path_flag(argv)
+    if empty:
+        _error(f"{empty} '': names no file or folder (it would mean the current folder); give a path")
     args = tyro.cli(SweepArgs, args=argv, prog=PROG, description=__doc__)
     try:
         safe_name(args.study, "--study")  # it names the folder <out>/<study>: it must stay in --out
@@ -138,7 +141,33 @@ def parse_args(argv: list[str] | None = None) -> SweepArgs:
 
         if args.residual not in baselines.available():
             _error(f"--residual {args.residual!r}: unknown baseline; valid: {baselines.available()}")
+    try:
+        check_int("--threads", args.threads, 1, training.MAX_THREADS)
+        check_shared_storage(args.storage)
+    except ValueError as exc:
+        _error(str(exc))
     return args
+
+
+def check_shared_storage(url: str) -> None:
+    """ValueError naming ``--storage`` if ``url`` is an in-memory SQLite database (``sqlite://``,
+    ``sqlite:///:memory:``, ``mode=memory``): each connection (another worker, Optuna's heartbeat
+    thread) would open a database of its own. A URL that is none passes (``open_storage`` names it)."""
+    from sqlalchemy.engine import make_url
+
+    try:
+        parsed = make_url(url)
+        backend = parsed.get_backend_name()
+    except Exception:
+        return
+    database = parsed.database or ""
+    if backend == "sqlite" and (
+        database in ("", ":memory:") or "mode=memory" in database or parsed.query.get("mode") == "memory"
+    ):
+        raise ValueError(
+            f"--storage {url!r}: an in-memory SQLite database, which each connection (a worker, Optuna's heartbeat "
+            f"thread) sees empty; give a shared one: a file ({DEFAULT_STORAGE}) or a server (postgresql://...)"
+        )
 
 
 # ----------------------------------------------------------------------------------------------

@@ -44,6 +44,13 @@ DEFAULT_EXPERT = "dobc_antsmc"
 TRAIN_SUITES = ("train", "train_wide", "track_train", "intervention_train")
 #: The most sub-envs per train scenario a hyperparameter file (or a sweep's space) may ask for.
 MAX_ENVS_PER_SCENARIO = 10_000
+#: The most torch threads ``--threads`` may ask for (torch crashed starting 100,000).
+MAX_THREADS = 256
+#: The most env steps a PPO rollout may hold (``n_steps`` x the run's sub-envs): PPO stores a whole
+#: rollout before it trains (100 B a step on the station task, a few kB with a long residual history).
+MAX_ROLLOUT_STEPS = 1_000_000
+#: The lock file of a run folder: one process at a time trains in it (``RunLock``).
+LOCK_FILE = ".lock"
 #: Scenarios of the train suite: a hyperparameter file's ``n_envs`` (and the evaluation's one
 #: episode a scenario) are per scenario of it; a suite of fewer scenarios keeps the same totals.
 TRAIN_SCENARIOS = 6
@@ -212,8 +219,12 @@ def sb3_kwargs(algo: str, entry: dict[str, Any], path: Path) -> dict[str, Any]:
         try:
             adapter.validate_python(value, strict=True)
         except ValidationError:
-            raise ValueError(f"{path}: {algo} hyperparameter {key!r} must be of type {hint}, got {value!r}") from None
+            raise ValueError(
+                f"{path}: {algo} hyperparameter {key!r} must be of type {hint}, got {value!r}{_number_hint(value)}"
+            ) from None
     check_ranges(algo, kw, path)
+    if algo == "ppo":
+        check_rollout(kw.get("n_steps", 2048), entry.get("n_envs", 1) * TRAIN_SCENARIOS, f"{path}: n_steps x n_envs")
     pk = dict(kw.get("policy_kwargs") or {})
     if "activation_fn" in pk:
         name = pk["activation_fn"]
@@ -274,6 +285,28 @@ def _in_range(key: str, value: Any) -> bool:
     return (low < value if low_open else low <= value) and value <= high
 
 
+def _number_hint(value: Any) -> str:
+    """A hint for a number read as a string (YAML 1.1 reads ``1e-5`` so: its floats have a ``.`` and a
+    signed exponent, ``1.0e-5``), or ``""`` for any other value."""
+    if not isinstance(value, str) or not math.isfinite(_float(value)):
+        return ""
+    mantissa, e, exponent = value.strip().lower().partition("e")
+    if not e:
+        return " (a string; write it unquoted for a number)"
+    fixed = f"{mantissa if '.' in mantissa else mantissa + '.0'}e{exponent if exponent[:1] in '+-' else '+' + exponent}"
+    return f" (a string: YAML 1.1 reads {value.strip()} as one; write {fixed} for a number)"
+
+
+def check_rollout(n_steps: int, envs: int, what: str) -> None:
+    """ValueError naming ``what`` (the keys or flags) if a PPO rollout of ``n_steps`` steps on ``envs``
+    sub-envs in all holds more than ``MAX_ROLLOUT_STEPS`` env steps."""
+    if n_steps * envs > MAX_ROLLOUT_STEPS:
+        raise ValueError(
+            f"{what} ask for a PPO rollout of {n_steps * envs} env steps ({n_steps} steps x {envs} sub-envs), more "
+            f"than {MAX_ROLLOUT_STEPS}: PPO stores a whole rollout before it trains; lower n_steps or n_envs"
+        )
+
+
 def _float(text: str) -> float:
     try:
         return float(text)
@@ -290,6 +323,7 @@ def check_ranges(algo: str, kw: dict[str, Any], path: Path) -> None:
         if kw[key] is not None and not isinstance(kw[key], bool) and not _in_range(key, kw[key]):
             raise ValueError(
                 f"{path}: {algo} hyperparameter {key!r} must be {_range_text(key, algo)}, got {short(kw[key])}"
+                + _number_hint(kw[key])
             )
     if algo == "ppo" and kw.get("normalize_advantage", True) and kw.get("batch_size", 64) < 2:
         raise ValueError(
@@ -571,6 +605,16 @@ def resolve(args: Args) -> dict[str, Any]:
 PATH_FLAGS = ("--hyperparams", "--out", "--resume", "--space")
 
 
+def empty_path_flag(argv: list[str]) -> str | None:
+    """The first of ``PATH_FLAGS`` given the empty path in ``argv`` (``--out ''`` or ``--out=``), else None:
+    ``Path('')`` is the current folder, which the empty text does not say."""
+    for i, a in enumerate(argv):
+        flag, eq, value = a.partition("=")
+        if flag in PATH_FLAGS and ((eq and not value) or (not eq and i + 1 < len(argv) and argv[i + 1] == "")):
+            return flag
+    return None
+
+
 def _from_root(value: str) -> str:
     """A path as the caller gave it, as seen from the repository's root (absolute if outside it)."""
     path = (Path.cwd() / value).resolve()
@@ -721,11 +765,49 @@ def _resumed(args: Args) -> tuple[Path, dict[str, Any], Args]:
     return run_dir, cfg, args
 
 
-def _new_run_dir(args: Args, cfg: dict[str, Any], name: str | None = None) -> Path:
+class RunLock:
+    """An exclusive, non-blocking ``fcntl.flock`` on a run folder's ``LOCK_FILE``, held until ``release``
+    (or the process ends): two processes training in one folder (two ``--resume`` of a run) would
+    delete each other's checkpoints. Where ``fcntl`` is missing (Windows) it locks nothing."""
+
+    def __init__(self) -> None:
+        self._fd: int | None = None
+
+    def acquire(self, folder: Path, shown: str | None = None) -> None:
+        """Lock ``folder`` (its ``LOCK_FILE`` made if missing; no folder, nothing to lock: its reader
+        names it); ValueError naming ``shown`` (default ``folder``) if another process holds it."""
+        try:
+            import fcntl
+        except ImportError:
+            return
+        if not folder.is_dir():
+            return
+        try:
+            fd = os.open(folder / LOCK_FILE, os.O_RDWR | os.O_CREAT | getattr(os, "O_CLOEXEC", 0), 0o666)
+        except OSError as exc:
+            raise ValueError(f"{shown or folder}: cannot lock the run folder: {exc.strerror or exc}") from None
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            os.close(fd)
+            raise ValueError(
+                f"{shown or folder}: run folder is in use by another process (it holds {LOCK_FILE}); "
+                "wait for that run to end"
+            ) from None
+        self._fd = fd
+
+    def release(self) -> None:
+        """Unlock (closing the lock file); a no-op when nothing is held."""
+        if self._fd is not None:
+            os.close(self._fd)
+            self._fd = None
+
+
+def _new_run_dir(args: Args, cfg: dict[str, Any], name: str | None = None, lock: RunLock | None = None) -> Path:
     """A run folder with its config, made in a temporary folder and renamed to a name no run has.
 
     ``name``: the folder's name (default ``{algo}[_residual-{expert}]__s{seed}__{time}``); taken,
-    it gets ``-2``, ``-3``, ... appended.
+    it gets ``-2``, ``-3``, ... appended. ``lock``: acquired on the folder before it is published.
     """
     import tempfile
 
@@ -738,6 +820,8 @@ def _new_run_dir(args: Args, cfg: dict[str, Any], name: str | None = None) -> Pa
     os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp makes the folder private; give it the usual mode
     (tmp / "command.txt").write_text(cfg["command"] + "\n")
     (tmp / "config.yaml").write_text(dump_yaml(cfg))
+    if lock is not None:
+        lock.acquire(tmp)
     for k in range(1, 1000):
         run_dir = args.out / (name if k == 1 else f"{name}-{k}")
         try:
@@ -827,16 +911,34 @@ def train(args: Args, *, run_name: str | None = None, on_eval: OnEval | None = N
     count and the mean return; returning False ends the training there (a pruned sweep trial), and
     the run is written as at its normal end.
     """
+    lock = RunLock()
+    try:
+        if args.resume:
+            lock.acquire(args.resume, f"--resume {args.resume}")
+        return _train(args, lock, run_name, on_eval)
+    finally:
+        lock.release()
+
+
+def _train(args: Args, lock: RunLock, run_name: str | None, on_eval: OnEval | None) -> Path:
+    """``train``'s work, with ``lock`` held on a resumed run folder (and taken on a new one)."""
     import torch
     from stable_baselines3 import PPO, SAC
     from stable_baselines3.common.callbacks import CallbackList
 
+    from ubvms_gym.cli import check_int
+    from ubvms_gym.sim import scenarios
+
+    check_int("--threads", args.threads, 1, MAX_THREADS)
     torch.set_num_threads(args.threads)
     if not args.resume:
         check_out(args.out)
     run_dir, cfg, args = _resumed(args) if args.resume else (None, resolve(args), args)
     entry = cfg["entry"]
     kw = sb3_kwargs(args.algo, entry, Path(cfg["hyperparams_file"]))
+    if args.algo == "ppo":  # the run's own sub-envs (--n-envs, the suite's scenarios)
+        envs = cfg["n_envs"] * len(scenarios.suite(args.suite))
+        check_rollout(kw.get("n_steps", 2048), envs, f"n_steps ({cfg['hyperparams_file']}) x --n-envs/n_envs")
     normalize = normalize_kwargs(entry)
     venv = make_vec_env(entry["env_kwargs"], cfg["residual"], cfg["n_envs"], args.seed, normalize, suite=args.suite)
     policy = entry.get("policy", "MlpPolicy")
@@ -846,7 +948,7 @@ def train(args: Args, *, run_name: str | None = None, on_eval: OnEval | None = N
     elif entry.get("action_init") is not None:
         init_action_mean(model, entry["action_init"])
     if run_dir is None:
-        run_dir = _new_run_dir(args, cfg, run_name)
+        run_dir = _new_run_dir(args, cfg, run_name, lock)
         wall_before = 0.0
     else:
         wall_before = _restore(run_dir, model, venv, cfg, normalize)
