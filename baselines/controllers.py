@@ -598,6 +598,7 @@ class Controller:
         if n == 0:  # an empty batch: nothing to compute (the MPC's solver needs a row to set up)
             empty = self.wrench_to_action(np.zeros((0, 3)))
             return empty, (np.zeros((0, self.state_dim)) if self.state_dim else None)
+        kept = self._state
         if st is not None:
             self._state = st
         if self._state is None or self._state.shape[0] != n:
@@ -611,6 +612,14 @@ class Controller:
             self._forces = np.zeros((n, 4))
         self._compute(obs2, start)
         action = self.wrench_to_action(self.tau_applied)
+        if np.isnan(action).any():
+            # Given a state: the one kept before stays; else the kept one, now spoilt, is forgotten.
+            self._state = kept if st is not None else None
+            rows = np.flatnonzero(np.isnan(action).any(axis=1)).tolist()
+            raise ValueError(
+                f"{self.name or type(self).__name__}: no finite action for row(s) {rows[:10]}: their state (observer "
+                "estimates, integrals) is beyond what the law computes in float64; pass a state it returned"
+            )
         out_state = self._state.copy() if self.state_dim else None
         return (action[0] if single else action), out_state
 

@@ -27,6 +27,8 @@ frame's term), with ``eta_d'``, ``eta_d''`` from the observation (earth frame).
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
 from typing import Annotated
 
 import numpy as np
@@ -102,6 +104,20 @@ class LQRGains(LinearWeights):
     """
 
     tracking: _Tracking = 0.05
+
+
+@contextmanager
+def riccati(controller: str, gains: LinearWeights) -> Iterator[None]:
+    """Turn SciPy's failure of a Riccati solve (or a non-finite gain) inside the block into a ValueError
+    naming ``controller``, the effort weight ``r`` and its value: the weights against ``r`` are then
+    beyond what float64 can solve (``r=1e-18``), so ``r`` must be larger."""
+    try:
+        yield
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        raise ValueError(
+            f"{controller}: r={gains.r:g} gives no finite Riccati solution against the state weights (up to "
+            f"{max(gains.state_weights()):g}): {str(exc).rstrip('.')}; use a larger r (the default is {type(gains)().r:g})"
+        ) from None
 
 
 def linear_model(plant: np.ndarray | None = None, h: float = 1e-6) -> tuple[np.ndarray, np.ndarray]:
@@ -230,12 +246,15 @@ class LQRController(Controller):
         # A zero integral weight leaves that integrator uncontrolled-but-unobserved in the cost
         # (eigenvalue 0 on the imaginary axis): solve without those states, gain 0 on them.
         idx = np.r_[0:6, keep]
-        p = scipy.linalg.solve_continuous_are(
-            self.a_body[np.ix_(idx, idx)], self.b_body[idx], self.q[np.ix_(idx, idx)], self.r_tau
-        )
-        self.p_body = np.zeros((9, 9))
-        self.p_body[np.ix_(idx, idx)] = p
-        self.k_body = np.linalg.solve(self.r_tau, self.b_body.T @ self.p_body)
+        with riccati("lqr", gains):
+            p = scipy.linalg.solve_continuous_are(
+                self.a_body[np.ix_(idx, idx)], self.b_body[idx], self.q[np.ix_(idx, idx)], self.r_tau
+            )
+            self.p_body = np.zeros((9, 9))
+            self.p_body[np.ix_(idx, idx)] = p
+            self.k_body = np.linalg.solve(self.r_tau, self.b_body.T @ self.p_body)
+            if not np.isfinite(self.k_body).all():
+                raise np.linalg.LinAlgError("the gain is not finite")
         self._kz_inv = np.ascontiguousarray(np.linalg.pinv(-self.k_body[:, 6:9]))
 
     def gain(self, psi: float) -> np.ndarray:
@@ -258,5 +277,6 @@ __all__ = [
     "body_state_model",
     "effort_weight",
     "linear_model",
+    "riccati",
     "rotation",
 ]

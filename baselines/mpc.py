@@ -65,7 +65,15 @@ from baselines.controllers import (
     observer_update,
     row_products,
 )
-from baselines.lqr import LinearWeights, _body_error, _PositiveWeight, _Weight, body_state_model, linear_model
+from baselines.lqr import (
+    LinearWeights,
+    _body_error,
+    _PositiveWeight,
+    _Weight,
+    body_state_model,
+    linear_model,
+    riccati,
+)
 from ubvms_gym.sim import TaskConfig
 from ubvms_gym.sim.kernel import O_ACC, O_RATE
 from ubvms_gym.sim.physics import body_to_earth, earth_to_body, earth_to_body_cs, wrap_angle
@@ -191,9 +199,12 @@ def sampled_model(gains: MPCGains, dt: float, b: np.ndarray, plant: np.ndarray) 
     # Zero-weight integrators are unobserved on the unit circle: the Riccati equation without them.
     idx = np.r_[0:6, np.flatnonzero(gains.state_weights()[6:] > 0.0) + 6]
     p = np.zeros((9, 9))
-    p[np.ix_(idx, idx)] = scipy.linalg.solve_discrete_are(
-        ad[np.ix_(idx, idx)], bd[idx], q[np.ix_(idx, idx)], ts * gains.r * np.eye(4)
-    )
+    with riccati("dobc_mpc" if isinstance(gains, DOBCMPCGains) else "mpc", gains):
+        p[np.ix_(idx, idx)] = scipy.linalg.solve_discrete_are(
+            ad[np.ix_(idx, idx)], bd[idx], q[np.ix_(idx, idx)], ts * gains.r * np.eye(4)
+        )
+        if not np.isfinite(p).all():
+            raise np.linalg.LinAlgError("the solution is not finite")
     return ad, bd, ed, p, ts
 
 
