@@ -835,7 +835,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         if task != args.task:
             parser.error(f"scenario {s!r} is a {task} scenario; the leaderboard runs the {args.task} task (--task)")
     if args.models is not None and not args.models.is_dir():
-        parser.error(f"--models {args.models}: no such folder")
+        parser.error(
+            f"--models {args.models}: {'is a file, not a folder' if args.models.exists() else 'no such folder'}"
+        )
     models = args.models or ROOT / "agents" / "pretrained"
     track = Track(args.action_mode, args.thrust_model, args.task)
     try:

@@ -2,13 +2,18 @@
 
 from __future__ import annotations
 
+import argparse
+from collections.abc import Sequence
+
 import gymnasium as gym
 import numpy as np
 
 import ubvms_gym  # noqa: F401
 
 
-def main() -> None:
+def main(argv: Sequence[str] | None = None) -> None:
+    """Run the demo; it takes no arguments but ``--help`` (an unknown one exits 2 naming it)."""
+    argparse.ArgumentParser(prog="python -m ubvms_gym.demo", description=__doc__).parse_args(argv)
     for mode in ("flipper", "wrench"):
         env = gym.make("UBVMS-Station-v0", action_mode=mode)
         obs, info = env.reset(seed=0)

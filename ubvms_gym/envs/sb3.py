@@ -22,10 +22,11 @@ except ModuleNotFoundError as exc:  # the core install is the env alone; SB3 is 
     ) from exc
 
 from ubvms_gym.envs.station import require_reset
-from ubvms_gym.envs.vector import VECTOR_ENVS, checked_actions
+from ubvms_gym.envs.vector import VECTOR_ENVS, _Seed, checked_actions
 from ubvms_gym.io import short
 from ubvms_gym.sim import scenarios as scenario_files
 from ubvms_gym.sim.task import TaskConfig
+from ubvms_gym.validation import validated
 
 
 class _KernelVecEnv(VecEnv):
@@ -43,6 +44,13 @@ class _KernelVecEnv(VecEnv):
 
     def env_is_wrapped(self, wrapper_class: type[gym.Wrapper], indices: VecEnvIndices = None) -> list[bool]:
         return [False for _ in self._get_indices(indices)]
+
+    def seed(self, seed: int | None = None) -> Sequence[int | None]:
+        """SB3's ``seed``: sub-env i gets ``seed + i`` at the next reset. ``seed`` must be an integer
+        >= 0 (NumPy's too) or None (fresh entropy); another (1.5, -1, ``"7"``, a list) raises ValueError
+        naming it, here rather than at the reset."""
+        validated(dict[str, _Seed], {"seed": seed})
+        return super().seed(None if seed is None else int(seed))
 
     def get_images(self) -> Sequence[np.ndarray | None]:
         return [None for _ in range(self.num_envs)]
