@@ -54,12 +54,12 @@ from baselines.controllers import (
 )
 from baselines.lqr import LQRController, LQRGains
 from baselines.mpc import DOBCMPCGains, MPCController, MPCGains
-from ubvms_gym import SIM_DIR, _cache_guard
+from ubvms_gym import SIM_SOURCES, _cache_guard
 from ubvms_gym.sim.spec import TASKS
 
 # The baselines' numba functions call the sim's: an edit there must recompile them too (numba's
 # cache tracks only each function's own file). Before any of them compiles (they compile lazily).
-_cache_guard.refresh(Path(__file__).resolve().parent, [Path(__file__).resolve().parent, SIM_DIR])
+_cache_guard.refresh(Path(__file__).resolve().parent, [Path(__file__).resolve().parent, *SIM_SOURCES])
 
 
 @dataclass(frozen=True)

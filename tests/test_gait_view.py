@@ -17,7 +17,7 @@ from ubvms_gym.envs.vector import UBVMSStationVectorEnv
 from ubvms_gym.eval import metrics
 from ubvms_gym.eval.rollout import rollout
 from ubvms_gym.eval.trajectory import Trajectory
-from ubvms_gym.sim import reference
+from ubvms_gym.sim import numpy_step as reference
 from ubvms_gym.sim.flippers import invert_flipper
 from ubvms_gym.sim.params import NOMINAL_FLIPPERS, THRUST_MODELS
 from ubvms_gym.viz import render as R

@@ -1,4 +1,4 @@
-"""The compiled step kernel against its plain NumPy statement, ``ubvms_gym.sim.reference`` (SPEC 1-4).
+"""The compiled step kernel against its plain NumPy statement, ``ubvms_gym.sim.numpy_step`` (SPEC 1-4).
 
 The reference uses direct ``np.sin``/``np.cos`` at every RK4 stage (the kernel advances the flapping
 phases by angle addition and uses its own branch-free sine), the two thrust models written from
@@ -29,7 +29,7 @@ import pytest
 import ubvms_gym  # noqa: F401  (registers the env)
 from ubvms_gym.sim import Simulation, TaskConfig
 from ubvms_gym.sim import kernel as K
-from ubvms_gym.sim import reference as R
+from ubvms_gym.sim import numpy_step as R
 
 TOL = 1e-12
 DATA = Path(__file__).with_name("data")

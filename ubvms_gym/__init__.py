@@ -18,7 +18,10 @@ from ubvms_gym import _cache_guard  # noqa: E402
 
 #: The folder of every numba function of the package (the kernel and the physics it inlines).
 SIM_DIR = Path(__file__).resolve().parent / "sim"
-_cache_guard.refresh(SIM_DIR, [SIM_DIR])  # numba's cache misses edits of a callee's file
+#: The folders of their sources: numba caches each folder's functions in a cache folder of its own.
+SIM_SOURCES = (SIM_DIR, SIM_DIR / "kernel")
+for _folder in SIM_SOURCES:
+    _cache_guard.refresh(_folder, SIM_SOURCES)  # numba's cache misses edits of a callee's file
 
 from ubvms_gym import _compat  # noqa: E402
 from ubvms_gym.envs.registration import ENV_ID, INTERVENTION_ENV_ID, TRACK_ENV_ID, register_envs, scenario_env_id  # noqa: E402

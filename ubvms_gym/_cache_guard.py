@@ -3,7 +3,7 @@
 numba keys a cached function by the content of its own file only: a cached function that calls a
 function of another file keeps running the old compiled callee after that file changes (measured:
 ``a.f`` calling ``b.g``, with ``b.g`` edited from ``x + 1`` to ``x + 100``, still gave ``f(1) == 2``).
-The kernel (``sim/kernel.py``) inlines the physics of five other files. ``refresh`` keeps a digest
+The kernel (``sim/kernel/``) inlines the physics of the files beside it in ``sim/``. ``refresh`` keeps a digest
 of the sources beside the folder's numba cache and clears that cache when the digest changes, so
 an edit anywhere recompiles everything that may depend on it (once, on the next first step).
 """

@@ -31,6 +31,8 @@ MOVED: dict[str, str] = {
     "ubvms_gym.metrics": "ubvms_gym.eval.metrics",
     "ubvms_gym.render": "ubvms_gym.viz.render",
     "ubvms_gym.plotting": "ubvms_gym.viz.plotting",
+    # The NumPy statement of the step, renamed so that "reference" means the track's path alone.
+    "ubvms_gym.sim.reference": "ubvms_gym.sim.numpy_step",
 }
 
 

@@ -72,8 +72,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 def cache_location() -> str:
     """The folder numba caches the kernel builds in (numba's own choice: ``NUMBA_CACHE_DIR`` if set,
-    else ``ubvms_gym/sim/__pycache__``, else, for a read-only install, a user-wide folder)."""
-    return str(_cache_guard.cache_folder(SIM_DIR) or "numba's default")
+    else ``ubvms_gym/sim/kernel/__pycache__``, else, for a read-only install, a user-wide folder)."""
+    return str(_cache_guard.cache_folder(SIM_DIR / "kernel") or "numba's default")
 
 
 if __name__ == "__main__":

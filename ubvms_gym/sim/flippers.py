@@ -13,6 +13,7 @@ import math
 import numpy as np
 
 from ubvms_gym.sim.jit import inner_njit
+from ubvms_gym.sim.params import FAL
 from ubvms_gym.sim.physics import fal_inv
 
 N_FLIPPERS = 4
@@ -86,7 +87,7 @@ def invert_flipper(model, force, i, fp):
     cancel the four flippers' ripples (at 2 f) in the sum.
     """
     f = min(max(force, -fp[3]), fp[3])
-    if model == 0:
+    if model == FAL:
         return 0.0, 0.0, 0.0, min(max(fal_inv(f / fp[0], fp[1], fp[2]), -fp[6]), fp[6])
     return fp[4] * math.sqrt(abs(f) / fp[3]), fp[5], 0.25 * math.pi * i, fp[6] if f >= 0.0 else -fp[6]
 

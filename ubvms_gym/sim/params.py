@@ -75,6 +75,8 @@ class PlantParams(_Overrides):
 
 
 THRUST_MODELS: tuple[str, ...] = ("fal", "flapping")
+#: Their codes in the kernel (``cfg[C_MODEL]``, ``Build.model``).
+FAL, FLAPPING = (THRUST_MODELS.index(m) for m in ("fal", "flapping"))
 _Point = Annotated[tuple[Number, Number], Ordered]
 
 

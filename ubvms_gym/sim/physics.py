@@ -2,7 +2,7 @@
 
 These functions are the single source of truth for the physics: the batched step kernel
 (``ubvms_gym.sim.kernel``, which both envs step) and the controllers' nominal model call them, and
-the plain NumPy statement of the same equations (``ubvms_gym.sim.reference``) is checked against the
+the plain NumPy statement of the same equations (``ubvms_gym.sim.numpy_step``) is checked against the
 kernel. They take and return floats so that numba inlines them into the batched loops. Each term has
 a scalar-parameter core (``body_accel_terms``, ``body_to_earth_cs`` = J(psi), ``earth_to_body_cs`` =
 J(psi)^T, ``thrust_fal_terms``, ``flapping_gain`` / ``thrust_flapping_gain``) that the kernel's

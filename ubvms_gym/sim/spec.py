@@ -19,6 +19,8 @@ from ubvms_gym.sim.paths import ReferenceSpec, parse_reference
 from ubvms_gym.validation import Integer, Model, Number, Ordered
 
 ACTION_MODES: tuple[str, ...] = ("flipper", "wrench")
+#: Their codes in the kernel (``cfg[C_MODE]``).
+FLIPPER, WRENCH = (ACTION_MODES.index(m) for m in ("flipper", "wrench"))
 #: The tasks: ``station`` (``UBVMS-Station-v0``, a fixed target), ``track`` (``UBVMS-Track-v0``) and
 #: ``intervention`` (``UBVMS-Intervention-v0``: station keeping while the arm reaches).
 TASKS: tuple[str, ...] = ("station", "track", "intervention")

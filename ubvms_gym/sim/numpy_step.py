@@ -1,5 +1,8 @@
 """The step of ``ubvms_gym.sim.kernel`` stated plainly in NumPy: the physics the kernel must equal.
 
+(Named for what it is: "reference" is the track task's path, ``ubvms_gym.sim.paths``; the old
+module path ``ubvms_gym.sim.reference`` still imports this one, with a DeprecationWarning.)
+
 One function per term, vectorised over envs (leading axis n), written from the equations (seed eq.
 numbers and SPEC sections in the docstrings) rather than from the kernel's tricks: direct
 ``np.sin``/``np.cos`` at every RK4 stage (the kernel advances the flapping phases by angle addition
