@@ -30,6 +30,12 @@ The entry points take the three as plain tuples in field order (``tuple(env_stat
 dispatcher types a plain tuple in C but a NamedTuple in Python, 2 us more per call (a fifth of a
 single-env step). Inside, they are NamedTuples again, and ``step_rows`` reads their fields by name.
 
+Rooms: ``layout`` (the arrays' columns, the lane scratch's fields, the NamedTuples), ``streams``
+(random numbers), ``stages`` (the stages every task runs), ``integrate`` (the station and track
+integrator), ``track`` and ``intervention`` (each task's own stages), ``step`` (``step_rows``) and
+``builds`` (the compiled builds and the vector env's choice of build). This package re-exports
+every name, so ``kernel.X`` reads as before.
+
 Stages, one small compiled function each, run by ``step_rows`` over a block of ``LANES`` envs:
 ``reset_env`` (per reset row), ``flipper_commands`` (action to flipper parameters),
 ``advance_processes`` (the stochastic disturbances), ``load_lanes`` and ``stage_disturbances`` (the
