@@ -48,7 +48,7 @@ from ubvms_gym.io import atomic_save, check_result_folder, read_json, result_set
 from ubvms_gym.validation import validated
 
 OUTPUTS = ("headroom.md", "headroom.json", "headroom.png")
-#: The relative score issue 15 asks a learned configuration to reach (its IQM), drawn on the plot.
+#: The relative score a learned configuration is asked to reach (its IQM), drawn on the plot.
 TARGET = 1.15
 #: The privileged controller's variants: the true current held over the plan, or extrapolated at its rate.
 VARIANTS = ("hold", "rate")
@@ -321,7 +321,7 @@ def plot(path: Path, rows: list[dict[str, Any]], priv_rows: list[dict[str, Any]]
     ax.axhline(1.0, color="k", lw=1, label="parity with the best classical entrant")
     low = min([0.95] + [r["hold_score"] * 0.95 for r in priv_rows or []])
     ax.set_ylim(bottom=low)  # the parity line (and every point) inside the axes, not on its edge
-    ax.axhline(TARGET, color="tab:red", lw=1, ls="--", label=f"issue 15's target IQM ({TARGET})")
+    ax.axhline(TARGET, color="tab:red", lw=1, ls="--", label=f"the target IQM ({TARGET})")
     ax.set_xticks(range(len(scens)), [s.removeprefix("test_") for s in scens], rotation=20)
     # Log scale: a ratio's natural axis, and one saturated episode (x13) does not flatten the rest.
     ax.set_yscale("log")

@@ -14,7 +14,7 @@ writable folder of its own (not ``''``, ``.`` or ``..``) holding only regular fi
 writes (``OUTPUTS``); it is checked before scoring, as ``--seeds`` (at most ``MAX_SEEDS``), repeated
 ``--scenarios`` or ``--entrants`` and the model names (``safe_name``) are.
 
-Relative score (issue 15; definitions in ``relative_scores`` and docs/leaderboard.md): per episode,
+Relative score (definitions in ``relative_scores`` and docs/leaderboard.md): per episode,
 the best classical entrant's cost over the entrant's, aggregated with rliable (IQM with a seeded
 stratified-bootstrap 95% interval, probability of improvement over the best classical entrant).
 A model file ``NAME__sK`` is training seed K of configuration ``NAME``: one table row per
@@ -363,7 +363,7 @@ def ranking(agg: dict) -> list[str]:
 
 
 # ----------------------------------------------------------------------------------------------
-# Relative score (issue 15)
+# Relative score
 
 
 def episode_cost(ret: float) -> float:

@@ -100,7 +100,7 @@ class ModelCard(Model):
 
     Loading needs ``algo`` (and a residual's ``expert`` and ``residual_scale``); a residual's
     ``residual_compose``, ``observer_rate``, ``history`` and ``residual_on`` (``agents.residual``)
-    are absent from cards before issue 15, which means ``"clip"``, false, 0 and ``"action"`` (a
+    are absent from cards written before those options existed, which means ``"clip"``, false, 0 and ``"action"`` (a
     heading card has no ``residual_compose``; its ``residual_scale`` is in rad). The rest documents the run (the
     markdown card shows it) and is optional.
     """
@@ -279,7 +279,7 @@ def _scale_unit(card: dict[str, Any]) -> str:
 
 
 def _options_text(card: dict[str, Any]) -> str:
-    """The residual options a card states (none for cards before issue 15, which state none)."""
+    """The residual options a card states (none for cards written before those options existed)."""
     given = {k: card[k] for k in RESIDUAL_KEYS if card.get(k) is not None}
     return "; " + ", ".join(f"{k} {v!r}" for k, v in given.items()) if given else ""
 

@@ -142,7 +142,7 @@ def load_policy(path: str | Path, env: Any = None, *, allow_pickle: bool = False
     (algorithm, action and observation spaces, normaliser shape) before anything acts. Without a
     ``.pt``, ``allow_pickle=True`` loads the SB3 zip with a ``PickleWarning``. Residual agents come
     back composed with a fresh instance of their expert, by the card's ``residual_compose`` and
-    observation options (``agents.residual``; absent, as in cards before issue 15: ``"clip"``, no
+    observation options (``agents.residual``; absent, as in cards written before those options existed: ``"clip"``, no
     ``d_hat_dot``, no history, a residual on the action; ``residual_on`` "heading": the model turns
     the expert's target heading); ``env`` (optional) supplies the control
     period and action interface, else the card's keywords do. Deterministic actions are computed

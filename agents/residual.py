@@ -2,7 +2,7 @@
 
 Composition (``residual_compose``):
 
-- ``"clip"`` (every card before issue 15; the only one in flipper mode):
+- ``"clip"`` (every card written before ``residual_compose`` existed; the only one in flipper mode):
   ``clip(expert + scale * clip(residual, -1, 1), -1, 1)`` per axis. In wrench mode a sum beyond 1 on
   an axis is clipped there, which bends a saturated oblique command toward the box corner.
 - ``"allocate"`` (wrench mode; what new wrench-mode runs use unless told otherwise): the body wrench
@@ -60,7 +60,7 @@ Where the residual acts (``residual_on``):
   episode start, where the observer restarts at zero). ``history`` is as above.
 
 ``A`` is 3 in wrench mode and 16 in flipper mode; the default (``observer_rate`` false, ``history``
-0) is the layout of every card before issue 15, ``15 + A + 3``. Histories restart at
+0) is the layout of every card written before these options existed, ``15 + A + 3``. Histories restart at
 ``episode_start``: slots older than the episode hold its first observation and a zero action.
 
 ``ResidualStationEnv`` is the single env behind ``UBVMS-StationResidual-v0`` (for ``gym.make`` and

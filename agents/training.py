@@ -673,7 +673,7 @@ def check_saved(cfg: Any, path: Path) -> dict[str, Any]:
     from ubvms_gym.validation import validated
 
     if isinstance(cfg, dict) and isinstance(cfg.get("residual"), dict):
-        # A run begun before issue 15 composed by clipping, and goes on so (residual_on: absent
+        # A run begun before the residual options existed composed by clipping, and goes on so (residual_on: absent
         # means "action", the ResidualVecEnv default).
         for key, old in (("residual_compose", "clip"), ("observer_rate", False), ("history", 0)):
             cfg["residual"].setdefault(key, old)

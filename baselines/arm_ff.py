@@ -1,4 +1,4 @@
-"""``dobc_arm_ff``: the seed's DOBC-ANTSMC plus the nominal arm's computed reaction (issue 18, item 4).
+"""``dobc_arm_ff``: the seed's DOBC-ANTSMC plus the nominal arm's computed reaction.
 
 The intervention task (``UBVMS-Intervention-v0``) moves the arm through minimum-jerk reaches; its
 reaction ``w`` enters the vehicle as ``M0 nu' + C(nu) nu + D(nu) nu = tau + w`` (docs/manipulator.md).

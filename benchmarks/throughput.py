@@ -26,7 +26,7 @@ in two alternating worker processes, and prints the ratios: a regression check o
 ``--other-env VAR=VALUE`` sets a variable in the other worker only: ``--against .
 --other-env UBVMS_GYM_PORTABLE=1`` prices the bit-exact mode (docs/env.md, "Numerical contract").
 
-Then the issue's targets, each ``MET`` or ``short by X (ratio R)``. ``--json`` writes every number
+Then the targets, each ``MET`` or ``short by X (ratio R)``. ``--json`` writes every number
 (with the per-repeat samples) and the machine: CPU model, cores, load average, library versions.
 Actions are drawn before timing, so the rows time the envs, not the action sampling. A busy
 machine (load average above the core count) lowers every number; the table prints the load.
@@ -444,7 +444,7 @@ MEASUREMENTS: list[Callable[[Options], list[Row]]] = [
 
 
 # ----------------------------------------------------------------------------------------------
-# Targets (issue 6).
+# Targets.
 
 
 @dataclass(frozen=True)
@@ -475,7 +475,7 @@ TARGETS: list[Target] = [
     Target("single env >= 0.95x Pendulum-v1", "single_env", 0.95, on="ratio"),
     Target("vector env >= 5e6 env-steps/s at 4096 envs", "vector_env_4096", 5e6),
     Target("track vector env >= 4e6 env-steps/s at 4096 envs", "track_vector_env_4096", 4e6),
-    Target("intervention vector env >= 3e6 env-steps/s at 4096 envs (issue 18)", "intervention_vector_env_4096", 3e6),
+    Target("intervention vector env >= 3e6 env-steps/s at 4096 envs", "intervention_vector_env_4096", 3e6),
     Target("DOBC >= 1e6 decisions/s batched", "dobc_decisions", 1e6),
     Target("leaderboard default run <= 60 s", "leaderboard_run_time", 60.0, at_most=True),
 ]

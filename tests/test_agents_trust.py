@@ -1,6 +1,6 @@
-"""Issue 12: model files that run no code, checkpoints as a unit, train.py's bad inputs named.
+"""Model files that run no code, checkpoints as a unit, train.py's bad inputs named.
 
-Each test here fails on a2c976b (the main the issue was filed against).
+Each test here fails on a2c976b (the commit these faults were found on).
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""``dobc_arm_ff`` (issue 18, item 4): its feedforward against ``arm.accel_with_arm`` and a hand
+"""``dobc_arm_ff``: its feedforward against ``arm.accel_with_arm`` and a hand
 case, its joint-acceleration estimate against the exact minimum-jerk profile, and its station
 keeping under reaches against ``dobc_antsmc`` on the same episodes."""
 

@@ -1,4 +1,4 @@
-"""Seeing the arm (issue 18, item 5): the intervention frame's arm and payload, and the rollout's arm records.
+"""Seeing the arm: the intervention frame's arm and payload, and the rollout's arm records.
 
 Every expected position is computed here from the arm's geometry by hand (the nominal ``ArmParams``:
 mount (0.35, 0) m, links 0.20, 0.18, 0.10 m) and the renderer's documented view (target at the frame's

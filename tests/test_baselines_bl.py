@@ -1,4 +1,4 @@
-"""``dobc_antsmc_bl`` (issue 15): the seed's DOBC with its tuned boundary layer, and the tuning script."""
+"""``dobc_antsmc_bl``: the seed's DOBC with its tuned boundary layer, and the tuning script."""
 
 from __future__ import annotations
 

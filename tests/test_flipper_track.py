@@ -1,4 +1,4 @@
-"""The leaderboard's tracks (issue 16 item 3): ``--action-mode`` / ``--thrust-model`` for every entrant.
+"""The leaderboard's tracks: ``--action-mode`` / ``--thrust-model`` for every entrant.
 
 The flipper track under ``flapping`` is checked end to end on one scenario against hand values: a
 learned entrant sending zeros in the 16-dim flipper space flaps at half amplitude and half frequency

@@ -1,4 +1,4 @@
-"""The gait made visible (issue 16 item 4): ``info["flipper_params"]``, ``Trajectory.flipper_params``,
+"""The gait made visible: ``info["flipper_params"]``, ``Trajectory.flipper_params``,
 the trajectory plot's gait panels and the renderer's fans, bias lines and gait panel."""
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
-"""Issue 12, "every bad input named": the env's, the files' and the baselines' inputs (regressions).
+"""Every bad input named: the env's, the files' and the baselines' inputs (regressions).
 
-Each test here failed on a2c976b (the main the issue was filed against); the comment above each says
+Each test here failed on a2c976b (the commit these faults were found on); the comment above each says
 how.
 """
 

@@ -1,4 +1,4 @@
-"""UBVMS-Intervention-v0 (issue 18, item 3): the arm inside the kernel, each check against an
+"""UBVMS-Intervention-v0: the arm inside the kernel, each check against an
 independent computation (the station env, solve_ivp of ``arm.accel_with_arm``, the vacuum's fixed
 centre of mass, single envs, a grasp by an explicit momentum balance)."""
 

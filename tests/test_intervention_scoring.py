@@ -1,4 +1,4 @@
-"""The intervention task scored end to end (issue 18, item 4): its scenarios and suites, the
+"""The intervention task scored end to end: its scenarios and suites, the
 ``manipulator`` scenario key, the hold metrics, ``leaderboard.py --task intervention`` and a residual
 trained on ``intervention_train``."""
 

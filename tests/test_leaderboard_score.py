@@ -1,4 +1,4 @@
-"""The leaderboard's relative score (issue 15) on hand-built rows, checked against hand and NumPy values."""
+"""The leaderboard's relative score on hand-built rows, checked against hand and NumPy values."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""LQR and constrained MPC baselines (issue 13) against independent computations.
+"""LQR and constrained MPC baselines against independent computations.
 
 The models here are rebuilt from the physics (finite differences of ``body_accel`` and
 ``body_to_earth``), not from ``baselines.lqr`` / ``baselines.mpc``: the Riccati equation is checked

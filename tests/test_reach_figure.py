@@ -1,4 +1,4 @@
-"""tools/reach_figure.py (issue 18's done-when figure): what it writes against the numbers computed
+"""tools/reach_figure.py (the reach figure): what it writes against the numbers computed
 here directly, on single-env episodes (the script runs every seed in one vector batch) and by hand
 from the recorded arrays."""
 

@@ -1,4 +1,4 @@
-"""Reliability guarantees (issue 8): each test fails if the guarantee it names breaks.
+"""Reliability guarantees: each test fails if the guarantee it names breaks.
 
 1. Property-based (hypothesis): over action modes, thrust models, random disturbance specs (every
    channel, axis and type, values up to the schema's bounds), plant overrides, plant perturbation and
@@ -772,7 +772,7 @@ def test_leaderboard_writes_every_output_atomically_and_a_failed_plot_keeps_the_
 
 
 def test_failed_checkpoint_save_keeps_the_previous_complete_checkpoint(tmp_path: Path) -> None:
-    # A checkpoint is a folder (issue 12): a real model, as its parts are the model's state_dicts.
+    # A checkpoint is a folder: a real model, as its parts are the model's state_dicts.
     from stable_baselines3 import PPO
 
     train = _import_root("train")

@@ -1,4 +1,4 @@
-"""Rendering, videos and trajectory plots (issue 7): frames are real pictures of the state."""
+"""Rendering, videos and trajectory plots: frames are real pictures of the state."""
 
 from __future__ import annotations
 
@@ -218,7 +218,7 @@ def test_record_trajectory_gives_the_runner_s_trajectory_for_the_same_seed():
         np.testing.assert_array_equal(getattr(single, key), getattr(batch, key))
 
 
-# --- the track env (issue 17): the reference, its look-ahead and the tracking errors -------------
+# --- the track env: the reference, its look-ahead and the tracking errors -------------
 
 CIRCLE = {"type": "circle", "radius": 2.0, "speed": 0.2}  # centre (0, 0), phase 0: starts at (2, 0)
 

@@ -1,4 +1,4 @@
-"""Issue 15 item 4: the residual's composition ``allocate`` keeps a saturated wrench's direction.
+"""The residual's composition ``allocate`` keeps a saturated wrench's direction.
 
 Hand-computed references: with this vehicle's X layout of four flippers, ``F = B^+ (a * cap)`` is
 ``f_max (a_u + a_v + a_r, a_u - a_v - a_r, a_u + a_v - a_r, a_u - a_v + a_r)`` for a wrench
@@ -25,7 +25,7 @@ from ubvms_gym.envs.station import UBVMSStationEnv
 from ubvms_gym.sim import TaskConfig
 
 ROOT = Path(__file__).resolve().parents[1]
-#: The residual PPO shipped before issue 15 (card without residual_compose or history): the old-card fixture.
+#: The residual PPO shipped before the residual options (card without residual_compose or history): the old-card fixture.
 LEGACY = ROOT / "tests" / "data" / "legacy"
 WRENCH = TaskConfig.build(action_mode="wrench")
 SAT = WrenchSaturation(WRENCH)
@@ -113,7 +113,7 @@ def test_a_zero_residual_gives_the_expert_action_exactly_in_both_compositions() 
 def _reference_clip_actions(
     policy: object, obs_seq: list[np.ndarray], starts: list[np.ndarray]
 ) -> tuple[np.ndarray, np.ndarray]:
-    """The composition before issue 15, written out: ``clip(a_e + 0.3 clip(r), -1, 1)`` float32, and the sums."""
+    """The composition of the old cards (``"clip"``), written out: ``clip(a_e + 0.3 clip(r), -1, 1)`` float32, and the sums."""
     expert = baselines.make("dobc_antsmc", WRENCH)
     out, sums = [], []
     for obs, start in zip(obs_seq, starts):
@@ -182,7 +182,7 @@ def test_a_plain_card_may_not_carry_residual_options(tmp_path: Path) -> None:
 
 def test_a_run_resumed_from_before_the_option_keeps_composing_by_clip(tmp_path: Path) -> None:
     cfg = training.resolve(training.Args(algo="ppo", residual="dobc_antsmc", out=tmp_path))
-    cfg["residual"] = {"expert": "dobc_antsmc", "residual_scale": 0.3, "iae_weight": 0.0}  # before issue 15
+    cfg["residual"] = {"expert": "dobc_antsmc", "residual_scale": 0.3, "iae_weight": 0.0}  # before the residual options
     (tmp_path / "config.yaml").write_text(yaml.safe_dump(cfg))
     _, got, _ = training._resumed(training.Args(resume=tmp_path))
     assert got["residual"] == {"expert": "dobc_antsmc", "residual_scale": 0.3, "iae_weight": 0.0,

@@ -1,4 +1,4 @@
-"""Issue 15: a residual that turns the expert's target heading (``residual_on="heading"``).
+"""A residual that turns the expert's target heading (``residual_on="heading"``).
 
 The policy's 1-dim action ``a`` turns the expert's target heading by ``residual_scale * clip(a)``
 rad; the expert's action goes to the env unchanged. Independent checks: the plain expert on the

@@ -1,4 +1,4 @@
-"""Issue 15 item 5: the residual's observation with the observer's rate and a history.
+"""The residual's observation with the observer's rate and a history.
 
 Layout (``agents.residual``): ``[obs (15), expert action (A), d_hat (3), d_hat_dot (3),
 (obs_{t-j} (15), sent action_{t-j} (A)) for j = 1..k]``; slots older than the episode hold its

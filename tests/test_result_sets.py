@@ -1,4 +1,4 @@
-"""A result set is one commit (issue 12): the leaderboard, the reproduction and the figure script
+"""A result set is one commit: the leaderboard, the reproduction and the figure script
 swap a complete set in with one rename, videos are written atomically, and a bad ``--out`` fails
 before any scoring with exit 2."""
 

@@ -1,4 +1,4 @@
-"""Issue 14: sweeps and multi-seed training on Optuna, many workers on one study database.
+"""Sweeps and multi-seed training on Optuna, many workers on one study database.
 
 Real processes against real databases (SQLite, and a PostgreSQL 15 server started here): workers
 share the requested number of tiny trials, none runs twice, a SIGKILLed worker's trial becomes FAIL

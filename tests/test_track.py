@@ -1,5 +1,5 @@
 """``UBVMS-Track-v0``: the reference inside the kernel, the observation, the keywords, and the
-feedforward of the controllers (issue 17).
+feedforward of the controllers.
 
 The references themselves are checked against finite differences, SciPy and closed forms in
 ``tests/test_paths.py``; here the env's wiring is held to independent computations: a circle's

@@ -1,4 +1,4 @@
-"""tools/track_figure.py (issue 17's done-when figure): what it writes against the metrics computed
+"""tools/track_figure.py (the tracking figures): what it writes against the metrics computed
 directly, on single-env episodes recorded here (the script runs every seed in one vector batch)."""
 
 from __future__ import annotations

@@ -1,5 +1,5 @@
 """Scoring and learning on ``UBVMS-Track-v0``: the tracking metrics by hand, the leaderboard's
-``--task track``, and a residual agent trained, carded and loaded on the track task (issue 17)."""
+``--task track``, and a residual agent trained, carded and loaded on the track task."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The reach figure of issue 18: the arm's reaches with a payload pick-up under ANTSMC, DOBC and DOBC with arm feedforward.
+"""The reach figure: the arm's reaches with a payload pick-up under ANTSMC, DOBC and DOBC with arm feedforward.
 
     PYTHONPATH=. python tools/reach_figure.py [--out docs/manipulator] [--seeds 0 1 2] [--steps 180]
 

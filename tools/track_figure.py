@@ -1,4 +1,4 @@
-"""The tracking figures of issue 17: the DOBC against the ANTSMC alone on the 2 m circle under a current.
+"""The tracking figures: the DOBC against the ANTSMC alone on the 2 m circle under a current.
 
     PYTHONPATH=. python tools/track_figure.py [--out docs/tracking] [--seeds 0 1 2] [--steps 1260] [--start 10]
 
@@ -46,7 +46,7 @@ from ubvms_gym.sim import TaskConfig
 from ubvms_gym.viz.plotting import plot_tracking
 
 OUTPUTS = ("current.png", "feedforward.png", "frame.png", "errors.md", "errors.json")
-REFERENCE = {"type": "circle", "radius": 2.0, "speed": 0.2}  # the env's default: the issue's circle
+REFERENCE = {"type": "circle", "radius": 2.0, "speed": 0.2}  # the env's default circle
 CURRENT = [
     {"channel": "kinematic", "type": "constant", "axis": "xy", "magnitude": 0.3, "direction": [-math.pi, math.pi]}
 ]

@@ -1,4 +1,4 @@
-# PPO in flipper mode under the flapping thrust model (issue 16): the policy sets each flipper's
+# PPO in flipper mode under the flapping thrust model: the policy sets each flipper's
 # amplitude, frequency, phase and bias (16 actions). Plain: ppo.yml's settings with the track's
 # env_kwargs and twice the steps (16 actions to learn, within the 30 min a seed may take here),
 # started at full flapping with no bias (action_init: per flipper A = amp_max, f = freq_max, the

@@ -1,4 +1,4 @@
-# Residual PPO on `dobc_mpc` in heading mode (issue 15): the policy turns the expert's target
+# Residual PPO on `dobc_mpc` in heading mode: the policy turns the expert's target
 # heading by up to residual_scale = 0.8 rad (about 46 deg) instead of adding a wrench, so it can
 # face a strong current (weathervane) where the flippers push hardest. The rest as
 # ppo_residual_mpc.yml, except log_std_init -0.5 (std 0.6 of the [-1, 1] action, about 0.5 rad)

@@ -1,5 +1,5 @@
-# Residual PPO on `dobc_mpc` for UBVMS-Intervention-v0 (station keeping while the arm reaches, issue
-# 18), trained on the intervention_train suite: the settings of ppo_track.yml (the track task's
+# Residual PPO on `dobc_mpc` for UBVMS-Intervention-v0 (station keeping while the arm reaches),
+# trained on the intervention_train suite: the settings of ppo_track.yml (the track task's
 # residual on the same expert, itself ppo_residual_mpc.yml's), unchanged but for the budget, so the
 # three tasks' agents differ only in the task. The residual sees the arm's joints, rates and reach
 # target (observation columns 15-23), which the expert ignores. Budget: 1M env steps per seed

@@ -1,7 +1,7 @@
-# Residual PPO on `dobc_mpc` (the strongest classical entrant), the base of the issue-15 sweep
+# Residual PPO on `dobc_mpc` (the strongest classical entrant), the base of the residual sweep
 # (docs/sweeps/ppo_residual_mpc/): a small residual (scale 0.1) that starts quiet (log_std_init -2.5)
-# and learns slowly (3e-4 -> 1e-4), the settings that held the expert's train-suite score in the
-# development runs of issue 15 (not recorded beyond its note). RL Zoo layout, as agents/hyperparams/ppo.yml.
+# and learns slowly (3e-4 -> 1e-4), the settings that held the expert's train-suite score in
+# development runs that were not recorded. RL Zoo layout, as agents/hyperparams/ppo.yml.
 UBVMS-StationResidual-v0:
   n_timesteps: 1500000
   policy: MlpPolicy

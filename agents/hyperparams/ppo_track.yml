@@ -1,4 +1,4 @@
-# Residual PPO on `dobc_mpc` for UBVMS-Track-v0 (trajectory tracking, issue 17), trained on the
+# Residual PPO on `dobc_mpc` for UBVMS-Track-v0 (trajectory tracking), trained on the
 # track_train suite: the settings of ppo_residual_mpc.yml (the station task's residual on the same
 # expert: a small residual that starts quiet and learns slowly), unchanged, so the two tasks' agents
 # differ only in the task. RL Zoo layout, as agents/hyperparams/ppo.yml.

@@ -1,4 +1,4 @@
-# SAC in flipper mode under the flapping thrust model (issue 16), 16 actions. Plain: sac.yml's
+# SAC in flipper mode under the flapping thrust model, 16 actions. Plain: sac.yml's
 # settings with the track's env_kwargs, 400k steps (about 15 min here), started near full flapping
 # with no bias as ppo_flipper.yml's (0.9, inside tanh's range: A = 0.95 amp_max, f = 1.9 Hz). Residual: sac.yml's residual
 # settings on dobc_mpc's flipper parameters with a residual of 0.1 (as ppo_flipper.yml's) and the

@@ -1,4 +1,4 @@
-"""The 4-DOF arm (SPEC 8, issue 18): kinematics, coupled planar dynamics with prescribed joints,
+"""The 4-DOF arm (SPEC 8): kinematics, coupled planar dynamics with prescribed joints,
 minimum-jerk joint profiles and the system's centre of mass, as compiled scalar functions.
 
 Frames and units: body frame x forward, y to port, z up (m); ``nu = [u, v, r]`` (m/s, m/s, rad/s);

@@ -1,4 +1,4 @@
-"""The intervention task's arm schedule (issue 18): the ``manipulator`` keyword, its per-episode draw
+"""The intervention task's arm schedule: the ``manipulator`` keyword, its per-episode draw
 and the compiled evaluation of the prescribed joints q(t), q'(t), q''(t).
 
 Joints q1 (yaw), q2 (shoulder pitch), q3 (elbow pitch), rad (``ubvms_gym.sim.arm``); the wrist roll

@@ -31,7 +31,7 @@ MAX_SUBSTEPS = 10_000
 MIN_CONTROL_PERIOD = 1e-6  # s
 DEFAULT_INITIAL_POSE: tuple[tuple[float, float] | float, ...] = ((-0.7, 0.7), (-0.7, 0.7), (-0.5, 0.5))
 DEFAULT_TARGET_POSE: tuple[tuple[float, float] | float, ...] = (0.0, 0.0, 0.0)
-#: The track task's default reference: the issue's 2 m circle at 0.2 m/s, heading along the path.
+#: The track task's default reference: the 2 m circle at 0.2 m/s, heading along the path.
 DEFAULT_REFERENCE: dict[str, object] = {"type": "circle", "radius": 2.0, "speed": 0.2}
 #: The track task's default start: offset (x, y m, psi rad, earth frame) from the reference's pose at t = 0.
 DEFAULT_TRACK_OFFSET: tuple[tuple[float, float] | float, ...] = ((-0.2, 0.2), (-0.2, 0.2), (-0.2, 0.2))
