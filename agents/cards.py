@@ -230,7 +230,7 @@ def _fmt(stat: dict[str, float]) -> str:
 
 def card_markdown(name: str, card: dict[str, Any], results: dict[str, Any]) -> str:
     """The card of model ``name`` (a ``NAME__sK`` model: the row of its configuration, all seeds)
-    beside the leaderboard's best classical entrants and the seed's law."""
+    beside the leaderboard's best classical entrants and the paper's law."""
     agg = results["aggregate"]
     conf, seed = configuration(name)
     rank = results["ranking"].index(conf) + 1 if conf in results["ranking"] else None

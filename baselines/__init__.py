@@ -1,4 +1,4 @@
-"""Classical baselines for ``UBVMS-Station-v0``: the seed's DOBC-ANTSMC and its comparisons.
+"""Classical baselines for ``UBVMS-Station-v0``: the paper's DOBC-ANTSMC and its comparisons.
 
 ``baselines.make(name, env, **gains)`` returns a controller with Stable-Baselines3's
 ``predict(observation, state=None, episode_start=None, deterministic=True) -> (action, state)``,
@@ -11,18 +11,18 @@ so it runs through the same evaluation code as a trained policy::
 
 Controllers (``available()``):
 
-| name | what | seed |
+| name | what | paper |
 |---|---|---|
 | ``dobc_antsmc`` | finite-time observer (eq. 7) + arctangent NTSMC (eq. 10-11) | the proposed method |
 | ``antsmc`` | the same law without observer (``d_hat = d_hat' = 0``) | figures 3, 6 |
 | ``dobc_ntsmc`` | observer + conventional NTSMC (Feng, Yu, Man 2002) | figures 4, 7 |
-| ``pid`` | earth-frame PID with anti-windup (dynamic-positioning standard) | not in the seed |
-| ``zero`` | all-zero wrench | not in the seed |
-| ``dobc_antsmc_bl`` | ``dobc_antsmc`` with ``sat(s / phi)``, ``phi`` tuned on the train suite | not in the seed |
-| ``lqr`` | LQR with integral action on the nominal model linearised at the target | not in the seed |
-| ``mpc`` | constrained linear MPC on the flipper forces (OSQP), integral action | not in the seed |
-| ``dobc_mpc`` | the same MPC with the seed's observer's ``d_hat``, ``d_hat'`` over the horizon | not in the seed |
-| ``dobc_arm_ff`` | ``dobc_antsmc`` plus the nominal arm's computed reaction (intervention task only) | not in the seed |
+| ``pid`` | earth-frame PID with anti-windup (dynamic-positioning standard) | not in the paper |
+| ``zero`` | all-zero wrench | not in the paper |
+| ``dobc_antsmc_bl`` | ``dobc_antsmc`` with ``sat(s / phi)``, ``phi`` tuned on the train suite | not in the paper |
+| ``lqr`` | LQR with integral action on the nominal model linearised at the target | not in the paper |
+| ``mpc`` | constrained linear MPC on the flipper forces (OSQP), integral action | not in the paper |
+| ``dobc_mpc`` | the same MPC with the paper's observer's ``d_hat``, ``d_hat'`` over the horizon | not in the paper |
+| ``dobc_arm_ff`` | ``dobc_antsmc`` plus the nominal arm's computed reaction (intervention task only) | not in the paper |
 
 ``env`` is a ``gym.make`` env, the native vector env, ``SB3VecEnv`` (or a wrapper of it), a
 ``TaskConfig`` or None (default task); only its task, action mode, thrust model, control period and
@@ -82,7 +82,7 @@ REGISTRY: dict[str, Entry] = {
         SMCGains,
         "DOBC-ANTSMC",
         "tab:red",
-        "finite-time disturbance observer + arctangent NTSMC (the seed's DOBC)",
+        "finite-time disturbance observer + arctangent NTSMC (the paper's DOBC)",
     ),
     "antsmc": Entry(
         partial(SlidingModeController, law=LAW_ANTSMC, observer=False),
@@ -105,7 +105,7 @@ REGISTRY: dict[str, Entry] = {
         SmoothedSMCGains,
         "DOBC-ANTSMC (boundary layer)",
         "darkorange",
-        "the seed's DOBC with sign(s) smoothed to sat(s / phi), phi tuned on the train suite (tune_boundary_layer)",
+        "the paper's DOBC with sign(s) smoothed to sat(s / phi), phi tuned on the train suite (tune_boundary_layer)",
     ),
     "lqr": Entry(LQRController, LQRGains, "LQR", "tab:olive", "LQR with integral action, nominal model at the target"),
     "mpc": Entry(
@@ -120,14 +120,14 @@ REGISTRY: dict[str, Entry] = {
         DOBCMPCGains,
         "DOBC-MPC",
         "tab:brown",
-        "constrained MPC with the seed's observer's estimate as a known disturbance",
+        "constrained MPC with the paper's observer's estimate as a known disturbance",
     ),
     "dobc_arm_ff": Entry(
         ArmFeedforwardController,
         ArmFFGains,
         "DOBC-ANTSMC + arm feedforward",
         "tab:pink",
-        "the seed's DOBC plus the nominal arm's inverse dynamics from the observed joints (intervention task)",
+        "the paper's DOBC plus the nominal arm's inverse dynamics from the observed joints (intervention task)",
         ("intervention",),
     ),
 }

@@ -1,8 +1,8 @@
-"""``dobc_arm_ff``: the seed's DOBC-ANTSMC plus the nominal arm's computed reaction.
+"""``dobc_arm_ff``: the paper's DOBC-ANTSMC plus the nominal arm's computed reaction.
 
 The intervention task (``UBVMS-Intervention-v0``) moves the arm through minimum-jerk reaches; its
 reaction ``w`` enters the vehicle as ``M0 nu' + C(nu) nu + D(nu) nu = tau + w`` (docs/manipulator.md).
-The seed's observer (eq. 7) estimates the mismatched disturbance in ``x1' = x2 + d`` only, so to
+The paper's observer (eq. 7) estimates the mismatched disturbance in ``x1' = x2 + d`` only, so to
 DOBC-ANTSMC the arm is an unmodelled matched disturbance that the switching gain must ride out.
 This controller adds the inverse dynamics of the nominal arm in the ``tau`` channel:
 
@@ -59,7 +59,7 @@ MAX_ARM_SCALE = 2.0
 
 @dataclass(frozen=True, config=DATACLASS_CONFIG)
 class ArmFFGains(SMCGains):
-    """``SMCGains`` (the seed's defaults) and the feedforward's weight.
+    """``SMCGains`` (the paper's defaults) and the feedforward's weight.
 
     Attributes:
         arm_scale: multiplies ``tau_ff``, in [0, 2]; 1 (default) is the nominal arm's inverse

@@ -1,11 +1,11 @@
-"""The seed's controllers and two reference baselines behind Stable-Baselines3's ``predict``.
+"""The paper's controllers and two reference baselines behind Stable-Baselines3's ``predict``.
 
 Every controller sees only the observation (``ubvms_gym.envs.station.OBS_NAMES``), the nominal model
 (``NOMINAL_PLANT``), the flippers' geometry and limits and the control period; never the env's
 true plant, state, info or disturbance. Channels are the earth-frame pose (SPEC 6): ``x1 = eta``
 (obs 0-2), ``x2 = J(psi) nu`` (from obs 3-5), target obs 6-8. Station task: the target is constant
 (``x_d' = x_d'' = 0``). Track task (``UBVMS-Track-v0``): ``x_d'`` and ``x_d''`` are the observation's
-columns 15-17 and 18-20 (earth frame), the feedforward of the seed's eq. 9-11; a controller's
+columns 15-17 and 18-20 (earth frame), the feedforward of the paper's eq. 9-11; a controller's
 ``feedforward`` gain (default True) uses them, False treats the reference as if it stood still.
 A channel command ``tau_M`` (m/s^2, m/s^2, rad/s^2, earth) maps to the body wrench
 ``tau = M J(psi)^T tau_M`` (N, N, N m).
@@ -15,7 +15,7 @@ its 10 N under the allocation ``F = B^+ tau`` (``ubvms_gym.sim.flippers.allocate
 rule), so both action modes realise the same wrench: ``action_mode="wrench"`` sends it over
 capacity (already within [-1, 1]), ``"flipper"`` through ``wrench_to_flipper_action_batch``.
 
-Observer discretisation: seed eq. 7 is continuous; here it runs ``substeps`` explicit Euler steps
+Observer discretisation: paper eq. 7 is continuous; here it runs ``substeps`` explicit Euler steps
 per control period between two observations, fed the measurement ``x1`` and velocity ``J nu``
 linearly interpolated between the previous and the current observation (a first-order hold of
 samples both already known, so causal; a zero-order hold lags by a period and biases ``d_hat`` by
@@ -102,16 +102,16 @@ class _Gains:
 
 @dataclass(frozen=True, config=DATACLASS_CONFIG)
 class SMCGains(_Gains):
-    """Sliding-mode and observer gains (seed section 4), the same for the three earth channels.
+    """Sliding-mode and observer gains (paper section 4), the same for the three earth channels.
 
     Attributes:
         beta: surface weight beta > 0.
         p, q: positive odd integers with 1 < p/q < 2 (exponent p/q of the surface).
         k: linear reaching gain, 1/s (the law's ``k s``).
         eta: switching gain in channel acceleration, m/s^2 (rad/s^2 for yaw).
-        l0, l1, l2: observer gains lambda_0..2 (seed eq. 7); l2 bounds the d'' it follows.
+        l0, l1, l2: observer gains lambda_0..2 (paper eq. 7); l2 bounds the d'' it follows.
         substeps: explicit Euler observer steps per control period.
-        boundary_layer: 0 keeps the seed's ``sign(s)``; phi > 0 replaces it by ``sat(s / phi)``
+        boundary_layer: 0 keeps the paper's ``sign(s)``; phi > 0 replaces it by ``sat(s / phi)``
             (a documented deviation, off by default).
         feedforward: track task: use the reference's rate and acceleration (``e2 = x_d' - x2``,
             ``x_d''`` in eq. 11); False sets both to 0. No effect on the station task.
@@ -143,7 +143,7 @@ class SMCGains(_Gains):
     @model_validator(mode="after")
     def _odd_exponent(self) -> Self:
         if self.p % 2 == 0 or self.q % 2 == 0 or not 1 < self.p / self.q < 2:
-            raise ValueError(f"p and q must be odd with 1 < p/q < 2 (seed eq. 10), got p={self.p}, q={self.q}")
+            raise ValueError(f"p and q must be odd with 1 < p/q < 2 (paper eq. 10), got p={self.p}, q={self.q}")
         return self
 
     def as_array(self) -> np.ndarray:
@@ -160,7 +160,7 @@ TUNED_BOUNDARY_LAYER = 0.5
 class SmoothedSMCGains(SMCGains):
     """``SMCGains`` with the tuned boundary layer on by default (``dobc_antsmc_bl``).
 
-    The seed's gains, ``sign(s)`` replaced by ``sat(s / phi)`` with ``phi = TUNED_BOUNDARY_LAYER``
+    The paper's gains, ``sign(s)`` replaced by ``sat(s / phi)`` with ``phi = TUNED_BOUNDARY_LAYER``
     (0.5; m/s on x, y, rad/s on psi, the units of ``s``); every gain, ``boundary_layer`` included,
     still overrides and validates as in ``SMCGains``.
     """
@@ -673,7 +673,7 @@ class ObserverEstimates:
 
 
 class SlidingModeController(ObserverEstimates, Controller):
-    """ANTSMC or NTSMC per earth channel (seed eq. 10-11), with or without the observer (eq. 7).
+    """ANTSMC or NTSMC per earth channel (paper eq. 10-11), with or without the observer (eq. 7).
 
     With the observer, ``d_hat`` / ``d_hat_dot`` (n, 3) hold the current estimate of the
     mismatched disturbance and its rate (earth frame; m/s, m/s, rad/s and per second).

@@ -1,4 +1,4 @@
-"""The seed's observer and sliding-mode laws as compiled scalar functions (SPEC sections 5-6).
+"""The paper's observer and sliding-mode laws as compiled scalar functions (SPEC sections 5-6).
 
 One channel at a time, in channel units: ``x1`` a position (m or rad), ``x2`` its earth-frame
 velocity (m/s or rad/s), ``tau_M`` the commanded channel acceleration (m/s^2 or rad/s^2). The
@@ -47,7 +47,7 @@ def cbrt(x):
 def real_power(x, num, den):
     """``x^(num/den)`` on the reals for integers ``num >= 0`` and odd ``den`` (odd or even root rule).
 
-    ``den == 3`` (the seed's q) takes a cube root and an integer power instead of ``pow``: exact in
+    ``den == 3`` (the paper's q) takes a cube root and an integer power instead of ``pow``: exact in
     sign and a few times faster in the observer's inner loop.
     """
     ax = abs(x)
@@ -65,7 +65,7 @@ def real_power(x, num, den):
 
 @njit(cache=True)
 def switch(s, phi):
-    """The switching term: the seed's ``sign(s)`` for ``phi <= 0``, else the boundary layer ``sat(s / phi)``."""
+    """The switching term: the paper's ``sign(s)`` for ``phi <= 0``, else the boundary layer ``sat(s / phi)``."""
     if phi > 0.0:
         return min(max(s / phi, -1.0), 1.0)
     if s > 0.0:
@@ -96,7 +96,7 @@ def root_powers(x, n1, n2, den):
 
 @njit(cache=True)
 def antsmc_law(e1, e2, d_hat, d_hat_dot, f, xdd, beta, p, q, k, eta, phi):
-    """Arctangent non-singular terminal sliding mode (seed eq. 10-11) for one channel.
+    """Arctangent non-singular terminal sliding mode (paper eq. 10-11) for one channel.
 
     ``e1 = x_d - x1``, ``e2 = x_d' - x2``; ``f`` the channel's drift acceleration, ``xdd = x_d''``;
     ``d_hat``, ``d_hat_dot`` the observer's estimate of d and d' (0 without observer).
@@ -141,7 +141,7 @@ def smc_law(law, e1, e2, d_hat, d_hat_dot, f, xdd, beta, p, q, k, eta, phi):
 
 @njit(cache=True)
 def observer_substep(z0, z1, z2, x1, w, h, l0, l1, l2, angular):
-    """One explicit Euler step of length ``h`` (s) of the finite-time observer (seed eq. 7).
+    """One explicit Euler step of length ``h`` (s) of the finite-time observer (paper eq. 7).
 
     ``z0' = v0 + w``, ``v0 = -l0 |z0 - x1|^(2/3) sign(z0 - x1) + z1``,
     ``z1' = v1``, ``v1 = -l1 |z1 - v0|^(1/2) sign(z1 - v0) + z2``, ``z2' = -l2 sign(z2 - v1)``:

@@ -1,4 +1,4 @@
-"""Constrained linear MPC on the flipper forces, with or without the seed's observer (``mpc``, ``dobc_mpc``).
+"""Constrained linear MPC on the flipper forces, with or without the paper's observer (``mpc``, ``dobc_mpc``).
 
 Prediction model (the one ``build_qp`` condenses and the tests rebuild): ``lqr``'s linearisation at
 ``nu = 0`` in the body frame frozen at the current heading ``psi`` (``x_b = [J^T e, nu, J^T z]``,
@@ -121,7 +121,7 @@ class MPCGains(LinearWeights):
 
 @dataclass(frozen=True, config=DATACLASS_CONFIG)
 class DOBCMPCGains(MPCGains):
-    """``MPCGains`` plus the seed's observer (``SMCGains``' ``l0``-``l2``, ``substeps``, same
+    """``MPCGains`` plus the paper's observer (``SMCGains``' ``l0``-``l2``, ``substeps``, same
     defaults and bounds) and ``rate_horizon``, s: ``d_hat'`` is extrapolated for at most this long.
 
     Offset-free through ``d_hat``, so the integral weights default to 0; ``q_xy``, ``q_psi``,

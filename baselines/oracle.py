@@ -9,7 +9,7 @@ has. The cost found bounds from above the least cost any controller (causal or n
 that episode, and ``best classical cost / oracle cost`` bounds from below the largest relative
 score there is to win (``headroom.py`` reports it per scenario).
 
-Method. Under ``thrust_model="fal"`` a flipper's thrust is the seed's static map of its angle
+Method. Under ``thrust_model="fal"`` a flipper's thrust is the paper's static map of its angle
 ``sigma = A sin(Phi + phi) + theta``; with the amplitude at zero it is a function of the bias
 alone, every force in the box |F_i| <= F_max reachable (null-space forces included). So the
 oracle's variables are the four bias actions in [-1, 1] (amplitude and frequency at zero), held for

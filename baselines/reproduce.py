@@ -1,10 +1,10 @@
-"""Reproduce the seed's figures 3-8 and claims C1-C4 (SPEC section 7) through the env.
+"""Reproduce the paper's figures 3-8 and claims C1-C4 (SPEC section 7) through the env.
 
-``python -m baselines.reproduce --out docs/reproduction`` runs every baseline once on the seed's
+``python -m baselines.reproduce --out docs/reproduction`` runs every baseline once on the paper's
 scenarios ``paper_s1`` (constant current 0.5 m/s from 4.5 s to 8.5 s) and ``paper_s2`` (sinusoidal
 current, amplitude 0.5 m/s, 0.5 rad/s), each 12 s, and writes:
 
-- ``fig3_s1_dobc_vs_antsmc.png`` ... ``fig8_s2_observer.png``: the seed's six figures;
+- ``fig3_s1_dobc_vs_antsmc.png`` ... ``fig8_s2_observer.png``: the paper's six figures;
 - ``claims.json``: per claim the numbers behind it, the thresholds and ``"pass"``; per scenario
   and controller the metrics (recovery time, deviation, IAE, peak input, observer error);
 - ``claims.md``: the same as markdown tables (generated from ``claims.json``).
@@ -13,7 +13,7 @@ The set is built in a staging folder beside ``--out`` and swapped in with one re
 (``ubvms_gym.io.result_set``): ``--out`` always holds one complete run. ``--out`` must be a
 writable folder holding only these files (``OUTPUTS``); it is checked before any episode runs.
 
-Action mode ``wrench`` (default): the seed's control input is the force tau itself and gives no
+Action mode ``wrench`` (default): the paper's control input is the force tau itself and gives no
 actuator data; in wrench mode the env realises tau through the same allocation, 10 N per-flipper
 saturation and (exact, ``fal``) thrust inversion as flipper mode, which gives identical
 trajectories (``--action-mode flipper`` checks it) without the flipper parameterisation in the way.
@@ -42,7 +42,7 @@ from ubvms_gym.eval.trajectory import Trajectory
 from ubvms_gym.io import atomic_save, atomic_write, check_result_folder, result_set, strict_json
 from ubvms_gym.sim import scenarios
 
-#: Every registered controller is run; the seed's three (and their comparisons) are judged.
+#: Every registered controller is run; the paper's three (and their comparisons) are judged.
 CONTROLLERS: tuple[str, ...] = tuple(baselines.available("station"))
 LABELS: dict[str, str] = {name: e.label for name, e in baselines.REGISTRY.items()}
 #: SPEC 7: "returned to the target" means |e| below this, m (the one tolerance, ``metrics.TOLERANCE``).
@@ -258,7 +258,7 @@ DEFINITIONS: dict[str, str] = {
     "recovery_after_peak": "S1: metrics.recovery_after_peak, seconds from the peak deviation until |e| stays in the band, s",
     "offset_at_end": "S1: |e| at the last control step before the current stops, m",
     "max_dev_steady": f"S2: max |e| from {S2_STEADY_FROM} s on, m",
-    "peak_tau_command": "max |commanded surge force| before saturation (the seed's 'calculated control input'), N",
+    "peak_tau_command": "max |commanded surge force| before saturation (the paper's 'calculated control input'), N",
     "peak_tau_applied": "max |realised step-mean surge force| (the flippers saturate at 28.3 N), N",
     "mean_abs_tau_rate": "mean |change of the realised surge force| per 0.05 s step (chattering), N",
     "observer_convergence_after_onset": f"S1: time after 4.5 s from which |d_hat - d| < {TOL_OBSERVER} m/s holds until 8.5 s, s "
@@ -292,7 +292,7 @@ def _save(fig: Any, path: Path) -> None:
 def figure_compare(
     path: Path, scenario: str, runs: dict[str, Trajectory], pair: tuple[str, str], title: str, cap: float
 ) -> None:
-    """Position and control input of two controllers (seed figures 3, 4, 6, 7)."""
+    """Position and control input of two controllers (paper figures 3, 4, 6, 7)."""
     from matplotlib.figure import Figure
 
     fig = Figure(figsize=(7.0, 5.6), layout="constrained")
@@ -321,7 +321,7 @@ def figure_compare(
 
 
 def figure_observer(path: Path, scenario: str, runs: dict[str, Trajectory], title: str) -> None:
-    """Observer estimate against the true disturbance (seed figures 5, 8)."""
+    """Observer estimate against the true disturbance (paper figures 5, 8)."""
     from matplotlib.figure import Figure
 
     fig = Figure(figsize=(7.0, 4.8), layout="constrained")
@@ -489,7 +489,7 @@ def reproduce(
 ) -> dict[str, Any]:
     """Run everything, write figures, ``claims.json`` and ``claims.md`` into ``out``; return the data.
 
-    ``smc_gains`` override the seed's gains of the three sliding-mode controllers (default none).
+    ``smc_gains`` override the paper's gains of the three sliding-mode controllers (default none).
     """
     smc_gains = dict(smc_gains or {})
     check_result_folder(out, OUTPUTS)
@@ -545,7 +545,7 @@ def write_set(out: Path, data: dict[str, Any], runs: dict[str, dict[str, Traject
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(
-        prog="python -m baselines.reproduce", description="Reproduce the seed's figures 3-8 and claims C1-C4."
+        prog="python -m baselines.reproduce", description="Reproduce the paper's figures 3-8 and claims C1-C4."
     )
     ap.add_argument("--out", type=Path, required=True, help="output directory (e.g. docs/reproduction)")
     ap.add_argument(

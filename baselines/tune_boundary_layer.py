@@ -1,6 +1,6 @@
 """Grid search behind ``dobc_antsmc_bl``'s boundary layer: ``python -m baselines.tune_boundary_layer``.
 
-Each candidate ``phi`` is the seed's DOBC-ANTSMC (``dobc_antsmc``, seed gains) with ``sign(s)``
+Each candidate ``phi`` is the paper's DOBC-ANTSMC (``dobc_antsmc``, the paper's gains) with ``sign(s)``
 replaced by ``sat(s / phi)``, scored on the six ``train_*`` scenarios only (never ``test_*``),
 seeds ``0 .. episodes - 1`` of each, in the leaderboard's set-up (flipper action mode, the one
 rollout ``ubvms_gym.eval.rollout.run``). The surface (mean return per scenario, the mean over
@@ -15,7 +15,7 @@ narrowest layer that costs nothing measurable, keeping as much of the sliding mo
 (finite-time reaching under a disturbance the observer has not caught yet) as the return allows.
 
 Result (``python -m baselines.tune_boundary_layer``, 32 seeds per scenario, 5 s on the 2-core
-machine), mean return: ``phi = 0`` (the seed law) -2.626, 0.03 (FINDINGS' hand value) -2.051, 0.3
+machine), mean return: ``phi = 0`` (the paper's law) -2.626, 0.03 (FINDINGS' hand value) -2.051, 0.3
 -1.990, **0.5 -1.982** (chosen), 2 -1.978, 1000 -1.975, ``eta = 0`` -1.975. The default of
 ``SmoothedSMCGains.boundary_layer`` is this choice.
 """
@@ -34,7 +34,7 @@ from ubvms_gym.eval.metrics import chattering, episode_return
 from ubvms_gym.eval.rollout import run
 from ubvms_gym.sim import scenarios
 
-#: The default grid of boundary layers (channel units of ``s``: m/s, m/s, rad/s). 0 is the seed law.
+#: The default grid of boundary layers (channel units of ``s``: m/s, m/s, rad/s). 0 is the paper's law.
 GRID: tuple[float, ...] = (0.0, 0.005, 0.01, 0.02, 0.03, 0.05, 0.1, 0.2, 0.3, 0.5, 1.0, 2.0, 10.0, 100.0, 1000.0)
 #: Relative shortfall of the best mean return that the choice may give up (``choose``).
 TOLERANCE = 0.005

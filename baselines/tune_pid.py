@@ -2,7 +2,7 @@
 
 Each candidate places the nominal closed loop of every channel at a triple pole ``-w``
 (``PIDGains.from_bandwidth``) and is scored by the mean episode return of the env's own reward over
-a task set that mixes the default random currents, the seed's two scenarios and a strong oblique
+a task set that mixes the default random currents, the paper's two scenarios and a strong oblique
 current on a perturbed plant, 64 episodes each (fixed seeds, so reruns agree). The grid is printed
 best first; the defaults in ``PIDGains`` are its winner.
 """

@@ -5,7 +5,7 @@
     python docs/make_figures.py --policy pd     # the inline PD wrench controller
     python docs/make_figures.py --video docs/episode.mp4   # also record the frame's episode
 
-The frame: flipper actions (the seed's ``fal`` thrust model; the policy's biases plus a 15 deg,
+The frame: flipper actions (the paper's ``fal`` thrust model; the policy's biases plus a 15 deg,
 1 Hz flapping on every flipper) under a constant 0.25 m/s current, 3 s into the episode. The
 trajectory: one default episode (random Gauss-Markov current, ~0.2 m/s for seed 1) in wrench mode.
 Both are written as one set (``ubvms_gym.io.result_set``): built beside ``--out`` and swapped in

@@ -1,4 +1,4 @@
-"""Baselines: the seed's observer and sliding-mode laws, the controllers' predict contract, claims C1-C4."""
+"""Baselines: the paper's observer and sliding-mode laws, the controllers' predict contract, claims C1-C4."""
 
 from __future__ import annotations
 
@@ -70,8 +70,8 @@ def test_registry_lists_controllers_and_rejects_unknown_names_and_gains() -> Non
     with pytest.raises(ValueError, match="eta"):
         baselines.make("dobc_ntsmc", env, eta=-1.0)
     g = baselines.make("dobc_antsmc", env).gains
-    seed = {"beta": 0.5, "p": 5, "q": 3, "k": 7.0, "eta": 0.5, "l0": 6.0, "l1": 4.0, "l2": 1.0, "boundary_layer": 0.0}
-    assert {k: getattr(g, k) for k in seed} == seed
+    paper = {"beta": 0.5, "p": 5, "q": 3, "k": 7.0, "eta": 0.5, "l0": 6.0, "l1": 4.0, "l2": 1.0, "boundary_layer": 0.0}
+    assert {k: getattr(g, k) for k in paper} == paper
 
 
 def test_config_is_found_on_single_vector_and_sb3_envs_and_wrappers() -> None:
@@ -91,7 +91,7 @@ def test_config_is_found_on_single_vector_and_sb3_envs_and_wrappers() -> None:
 
 
 # ----------------------------------------------------------------------------------------------
-# Laws (seed eq. 7, 10-12)
+# Laws (paper eq. 7, 10-12)
 
 
 def test_fractional_powers_are_real_odd_and_even_roots() -> None:
@@ -105,8 +105,8 @@ def test_fractional_powers_are_real_odd_and_even_roots() -> None:
 
 
 @pytest.mark.parametrize("law", [antsmc_law, ntsmc_law])
-def test_sliding_surface_obeys_the_seeds_reaching_law(law: Any) -> None:
-    # Channel x1' = x2 + d, x2' = f + tau_M, constant target 0: by seed eq. 12 the law makes
+def test_sliding_surface_obeys_the_papers_reaching_law(law: Any) -> None:
+    # Channel x1' = x2 + d, x2' = f + tau_M, constant target 0: by paper eq. 12 the law makes
     # s' = -(p / beta q) |e2 - d_hat|^(p/q - 1) (k s + eta sign s) - L (d - d_hat).
     beta, p, q, k, eta = 0.5, 5, 3, 7.0, 0.5
     rng = np.random.default_rng(3)
@@ -172,7 +172,7 @@ def test_heading_observer_sees_through_the_wrap_at_pi() -> None:
 
 @pytest.mark.parametrize("action_mode", ["wrench", "flipper"])
 def test_dobc_antsmc_holds_x_y_psi_at_once_under_an_oblique_current(action_mode: str) -> None:
-    # 0.5 m/s at 0.6 rad from x, random start pose, 20 s; judged over the last 5 s. With the seed's
+    # 0.5 m/s at 0.6 rad from x, random start pose, 20 s; judged over the last 5 s. With the paper's
     # sign(s) the flippers chatter at full scale and the direction-preserving saturation leaves the
     # heading ~0.054 rad off; the documented boundary layer removes both.
     env = gym.make(ENV_ID, action_mode=action_mode, disturbances=OBLIQUE)

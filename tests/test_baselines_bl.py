@@ -1,4 +1,4 @@
-"""``dobc_antsmc_bl``: the seed's DOBC with its tuned boundary layer, and the tuning script."""
+"""``dobc_antsmc_bl``: the paper's DOBC with its tuned boundary layer, and the tuning script."""
 
 from __future__ import annotations
 
@@ -16,17 +16,17 @@ from ubvms_gym.eval.metrics import episode_return
 from ubvms_gym.eval.rollout import run
 
 
-def test_smoothed_entry_is_the_seed_law_with_the_tuned_layer_and_still_overrides_and_validates() -> None:
+def test_smoothed_entry_is_the_paper_law_with_the_tuned_layer_and_still_overrides_and_validates() -> None:
     env = gym.make("UBVMS-Station-v0")
-    seed_gains = baselines.make("dobc_antsmc", env).gains
+    paper_gains = baselines.make("dobc_antsmc", env).gains
     g = baselines.make("dobc_antsmc_bl", env).gains
     assert g.boundary_layer == TUNED_BOUNDARY_LAYER == 0.5
-    # every other gain is the seed's
+    # every other gain is the paper's
     assert {k: v for k, v in vars(g).items() if k != "boundary_layer"} == {
-        k: v for k, v in vars(seed_gains).items() if k != "boundary_layer"
+        k: v for k, v in vars(paper_gains).items() if k != "boundary_layer"
     }
     assert baselines.make("dobc_antsmc_bl", env, boundary_layer=0.03, k=5.0).gains.boundary_layer == 0.03
-    assert baselines.make("dobc_antsmc", env).gains.boundary_layer == 0.0  # the seed law is untouched
+    assert baselines.make("dobc_antsmc", env).gains.boundary_layer == 0.0  # the paper's law is untouched
     with pytest.raises(ValueError, match="gain 'boundary_layer' must be >= 0, got -1"):
         baselines.make("dobc_antsmc_bl", env, boundary_layer=-1)
     with pytest.raises(ValueError, match=r"unknown gain\(s\) \['phi'\] for controller 'dobc_antsmc_bl'"):

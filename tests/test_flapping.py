@@ -150,7 +150,7 @@ def test_power_is_the_same_kinematics_under_fal_and_zero_at_zero_amplitude() -> 
 
 
 def test_wrench_mode_under_fal_never_flaps() -> None:
-    # The seed's static map: the inversion sets A = 0 and f = 0, the bias alone makes the thrust.
+    # The paper's static map: the inversion sets A = 0 and f = 0, the bias alone makes the thrust.
     env = gym.make("UBVMS-Station-v0", action_mode="wrench", thrust_model="fal")
     rng = np.random.default_rng(0)
     traj = record_trajectory(env, lambda obs: rng.uniform(-1, 1, 3), seed=1, max_steps=30)

@@ -246,7 +246,7 @@ def test_default_reference_is_the_two_metre_circle_at_0_2_m_per_s() -> None:
 
 
 # ----------------------------------------------------------------------------------------------
-# Controllers: the feedforward of the seed's eq. 9-11.
+# Controllers: the feedforward of the paper's eq. 9-11.
 
 
 def _steady_rms(name: str, feedforward: bool | None, steps: int = 1200, **task: Any) -> tuple[float, float]:
@@ -266,7 +266,7 @@ def _steady_rms(name: str, feedforward: bool | None, steps: int = 1200, **task: 
 
 
 def test_dobc_tracks_the_two_metre_circle_within_a_centimetre_and_worse_without_feedforward() -> None:
-    # Nominal plant, no disturbance, the seed's flipper actions and fal thrust model, 60 s (most of a lap).
+    # Nominal plant, no disturbance, the paper's flipper actions and fal thrust model, 60 s (most of a lap).
     with_ff, _ = _steady_rms("dobc_antsmc", True, disturbances=[])
     without, _ = _steady_rms("dobc_antsmc", False, disturbances=[])
     # Measured: 0.71 mm with the feedforward, 12.1 cm without (the surface then drives toward a

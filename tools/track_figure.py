@@ -2,7 +2,7 @@
 
     PYTHONPATH=. python tools/track_figure.py [--out docs/tracking] [--seeds 0 1 2] [--steps 1260] [--start 10]
 
-``dobc_antsmc`` (the seed's DOBC-ANTSMC) and ``antsmc`` (the same sliding-mode law without the
+``dobc_antsmc`` (the paper's DOBC-ANTSMC) and ``antsmc`` (the same sliding-mode law without the
 observer) follow the default reference of ``UBVMS-Track-v0``, the 2 m circle at 0.2 m/s (one lap is
 62.8 s, so 1260 steps of 0.05 s), under a constant 0.3 m/s current whose direction is drawn per seed
 in [-pi, pi]; the start pose is the env's default draw (an offset of up to 0.2 m and 0.2 rad from the

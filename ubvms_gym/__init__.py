@@ -1,4 +1,4 @@
-"""ubvms-gym: the seed's underwater biomimetic vehicle-manipulator system as a Gymnasium env.
+"""ubvms-gym: the paper's underwater biomimetic vehicle-manipulator system as a Gymnasium env.
 
 ``import ubvms_gym`` registers ``UBVMS-Station-v0``, ``UBVMS-Track-v0`` (trajectory tracking),
 ``UBVMS-Intervention-v0`` (station keeping while the arm reaches) and

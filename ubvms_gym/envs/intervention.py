@@ -1,4 +1,4 @@
-"""``UBVMS-Intervention-v0``: hold station while the seed's 4-DOF arm reaches, a physical disturbance."""
+"""``UBVMS-Intervention-v0``: hold station while the paper's 4-DOF arm reaches, a physical disturbance."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ INTERVENTION_OBS_NAMES: tuple[str, ...] = OBS_NAMES + ARM_OBS_NAMES
 
 
 class UBVMSInterventionEnv(UBVMSStationEnv):
-    """Station keeping of the seed's vehicle-manipulator system while its arm performs reaches.
+    """Station keeping of the paper's vehicle-manipulator system while its arm performs reaches.
 
     ## Description
     The station env's vehicle, flippers, disturbances, actions and reward, with the 4-DOF arm at the

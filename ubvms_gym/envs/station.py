@@ -75,10 +75,10 @@ def checked_options(options: Any, valid: tuple[str, ...]) -> Mapping[str, Any]:
 
 
 class UBVMSStationEnv(gym.Env):
-    """Station keeping of the seed's underwater biomimetic vehicle-manipulator system (UBVMS).
+    """Station keeping of the paper's underwater biomimetic vehicle-manipulator system (UBVMS).
 
     ## Description
-    A 3-DOF vehicle (surge, sway, yaw; seed eq. 1-4) driven by four flapping flippers (seed eq. 5)
+    A 3-DOF vehicle (surge, sway, yaw; paper eq. 1-4) driven by four flapping flippers (paper eq. 5)
     must hold a target pose while mismatched disturbances, water currents acting on the kinematics
     ``eta' = J(psi) nu + d`` rather than on the input channel, push it away. Matched wrenches and
     sensor errors are optional further channels (see ``ubvms_gym.sim.disturbances``).
@@ -145,7 +145,7 @@ class UBVMSStationEnv(gym.Env):
     inversion chose, phi the offset reached (the phase is continuous: docs/env.md); zeros after a reset.
 
     ## Arguments
-    ``action_mode``, ``thrust_model`` (``"fal"``, the seed's, or ``"flapping"``), ``disturbances``
+    ``action_mode``, ``thrust_model`` (``"fal"``, the paper's, or ``"flapping"``), ``disturbances``
     (list of specs; None = a Gauss-Markov current of random direction, mean speed up to 0.25 m/s,
     [] = none), ``scenario`` (a named preset whose keywords act as defaults; each shipped one is
     also registered as ``UBVMS-Station-<scenario>-v0``, see ``ubvms_gym.SCENARIO_ENV_IDS``),

@@ -19,13 +19,13 @@ def track_obs_names(config: TaskConfig) -> tuple[str, ...]:
 
 
 class UBVMSTrackEnv(UBVMSStationEnv):
-    """Trajectory tracking with the seed's underwater biomimetic vehicle-manipulator system (UBVMS).
+    """Trajectory tracking with the paper's underwater biomimetic vehicle-manipulator system (UBVMS).
 
     ## Description
     The station env's vehicle, flippers, disturbances and actions, with a moving target: the
     reference trajectory ``eta_d(t) = (x_d, y_d, psi_d)`` of ``reference=`` (``line``, ``circle``,
     ``lemniscate`` or ``waypoints``, heading along the path or fixed; docs/tracking.md). Its
-    parameters may be ``[low, high]`` ranges, drawn per episode. The seed's law (eq. 9-11) is written
+    parameters may be ``[low, high]`` ranges, drawn per episode. The paper's law (eq. 9-11) is written
     for such a reference: the observation carries its rate and acceleration for the feedforward.
 
     ## Action Space

@@ -132,7 +132,7 @@ def recovery_time(traj: Trajectory, tol: float = TOLERANCE) -> float:
 def recovery_after_peak(traj: Trajectory, tol: float = TOLERANCE) -> float:
     """Seconds from the peak deviation in ``[onset, offset)`` until ``e_k < tol`` holds to the window's end (s).
 
-    The seed's reading of its figure 3. Whenever the error leaves the band, ``onset +
+    The paper's reading of its figure 3. Whenever the error leaves the band, ``onset +
     recovery_time`` and ``t_peak + recovery_after_peak`` are the same instant; 0 if it never
     leaves; inf if it is out of the band at the end; NaN without an onset.
     """

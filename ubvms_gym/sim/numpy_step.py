@@ -3,7 +3,7 @@
 (Named for what it is: "reference" is the track task's path, ``ubvms_gym.sim.paths``; the old
 module path ``ubvms_gym.sim.reference`` still imports this one, with a DeprecationWarning.)
 
-One function per term, vectorised over envs (leading axis n), written from the equations (seed eq.
+One function per term, vectorised over envs (leading axis n), written from the equations (paper eq.
 numbers and SPEC sections in the docstrings) rather than from the kernel's tricks: direct
 ``np.sin``/``np.cos`` at every RK4 stage (the kernel advances the flapping phases by angle addition
 and uses its own branch-free sine), the thrust models from their formulas, the disturbance types
@@ -95,7 +95,7 @@ def continuous_phase(
 def thrust(model: str, params: np.ndarray, angle: np.ndarray, fl: FlipperParams = NOMINAL_FLIPPERS) -> np.ndarray:
     """Thrust (n, 4), N, at the flapping angle ``angle = Phi + phi`` (n, 4).
 
-    ``fal`` (seed eq. 5): ``F = clip(K_F fal(A sin(angle) + theta), -f_max, f_max)``. ``flapping``
+    ``fal`` (paper eq. 5): ``F = clip(K_F fal(A sin(angle) + theta), -f_max, f_max)``. ``flapping``
     (SPEC 4): ``F = clip(2 f_max (rate / rate_max)^2 sin(theta) / sin(bias_max), -2 f_max, 2 f_max)``
     with the flapping rate ``2 pi f A cos(angle)``.
     """
@@ -142,7 +142,7 @@ def disturbances(t: np.ndarray, specs: list[dict[str, Any]], dval: np.ndarray) -
 
 
 def body_accel(nu: np.ndarray, tau: np.ndarray, plant: np.ndarray) -> np.ndarray:
-    """``nu' = M^-1 (tau - C(nu) nu - D(nu) nu)`` (seed eq. 4, SPEC 2), (n, 3) in m/s^2, rad/s^2.
+    """``nu' = M^-1 (tau - C(nu) nu - D(nu) nu)`` (paper eq. 4, SPEC 2), (n, 3) in m/s^2, rad/s^2.
 
     ``plant`` (n, 9) rows of ``PlantParams.as_array()``; ``C(nu) nu = [-m2 v r, m1 u r, (m2 - m1) u v]``,
     damping linear plus quadratic.
@@ -156,7 +156,7 @@ def body_accel(nu: np.ndarray, tau: np.ndarray, plant: np.ndarray) -> np.ndarray
 
 
 def kinematics(eta: np.ndarray, nu: np.ndarray, d: np.ndarray) -> np.ndarray:
-    """``eta' = J(psi) nu + d`` (seed eq. 3, SPEC 2), (n, 3); ``d`` the kinematic disturbance, earth frame."""
+    """``eta' = J(psi) nu + d`` (paper eq. 3, SPEC 2), (n, 3); ``d`` the kinematic disturbance, earth frame."""
     psi = eta[:, 2]
     ex, ey, er = body_to_earth_cs.py_func(np.cos(psi), np.sin(psi), nu[:, 0], nu[:, 1], nu[:, 2])
     return np.stack([ex, ey, er], axis=1) + d

@@ -1,6 +1,6 @@
 """Physical parameters of the UBVMS: one frozen dataclass each for the plant and the flippers.
 
-Every value carries its basis (SPEC section 3 and 4). The seed gives only the 45 kg rigid mass; the
+Every value carries its basis (SPEC section 3 and 4). The paper gives only the 45 kg rigid mass; the
 rest are documented assumptions. The kernel consumes the flat arrays produced by ``as_array``.
 """
 
@@ -38,16 +38,16 @@ class _Overrides:
 
 @dataclass(frozen=True, config=DATACLASS_CONFIG)
 class PlantParams(_Overrides):
-    """Rigid-body plus added-mass model ``M nu' + C(nu) nu + D(nu) nu = tau`` (seed eq. 1, 4).
+    """Rigid-body plus added-mass model ``M nu' + C(nu) nu + D(nu) nu = tau`` (paper eq. 1, 4).
 
     Attributes:
-        m1: surge mass incl. added mass, kg. 45 kg rigid (seed, section 4) x ~1.3 added-mass ratio.
+        m1: surge mass incl. added mass, kg. 45 kg rigid (paper, section 4) x ~1.3 added-mass ratio.
         m2: sway mass incl. added mass, kg. Ratio ~1.7 (BlueROV2 Heavy Yv_dot/m ~0.53).
         m6: yaw inertia incl. added inertia, kg m^2. Iz ~3.3 for a 0.8 m x 0.5 m box, x ~1.6.
         d1: linear surge damping, N s/m; time constant m1/d1 = 2.4 s.
         d2: linear sway damping, N s/m; time constant 2.5 s.
         d6: linear yaw damping, N m s; time constant 1.25 s (REMUS-100 uses 1 s).
-        dq1: quadratic surge damping, N s^2/m^2; 0 by default (the seed's model is linear);
+        dq1: quadratic surge damping, N s^2/m^2; 0 by default (the paper's model is linear);
             60 is 1/2 rho Cd A with ~0.12 m^2 frontal area.
         dq2: quadratic sway damping, N s^2/m^2; 0 by default; 120 for ~0.2 m^2 side area.
         dq6: quadratic yaw damping, N m s^2; 0 by default; 6 as the matching estimate.
@@ -94,7 +94,7 @@ def _default_angles() -> tuple[float, ...]:
 
 @dataclass(frozen=True, config=DATACLASS_CONFIG)
 class FlipperParams:
-    """Four flapping flippers (seed eq. 5) and their thrust models (SPEC section 4).
+    """Four flapping flippers (paper eq. 5) and their thrust models (SPEC section 4).
 
     The flipping angle of flipper i is ``sigma_i = A_i sin(Phi_i + phi_i) + theta_i`` with the
     phase ``Phi_i' = 2 pi f_i`` integrated so it stays continuous when ``f_i`` changes.
@@ -218,9 +218,9 @@ def _default_stow() -> tuple[float, ...]:
 
 @dataclass(frozen=True, config=DATACLASS_CONFIG)
 class ArmParams(_Overrides):
-    """The seed's lightweight 4-DOF nylon arm at the front (seed section 2.1; SPEC section 8).
+    """The paper's lightweight 4-DOF nylon arm at the front (paper section 2.1; SPEC section 8).
 
-    The seed gives only "a lightweight 4-DOF manipulator made of nylon plastic" at the front; every
+    The paper gives only "a lightweight 4-DOF manipulator made of nylon plastic" at the front; every
     value here is a documented assumption (docs/manipulator.md). Joints: q1 yaw about the body z axis
     at the mount, q2 shoulder pitch, q3 elbow pitch, q4 wrist roll (no horizontal effect). Link 1
     runs from the shoulder at pitch q2 (elevation above the body x-y plane, z up); links 2 and 3 (the
@@ -248,7 +248,7 @@ class ArmParams(_Overrides):
         stow: the stowed pose (q1, q2, q3, q4), rad (SPEC 8: (0, -pi/2, pi/2, 0)); the nominal
             vehicle's m1, m2 and m6 already include the arm there, so the arm's effect is relative
             to this pose.
-        vehicle_mass: the dry mass of the whole system with the arm stowed, kg (seed section 4:
+        vehicle_mass: the dry mass of the whole system with the arm stowed, kg (paper section 4:
             45 kg); it weighs the system's centre of mass, not the dynamics.
 
     Bounds (the ``MAX_*`` above; ValueError naming the key and the bound beyond them): sizes in

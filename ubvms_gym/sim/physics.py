@@ -29,7 +29,7 @@ TWO_PI = 2.0 * math.pi
 
 @inner_njit
 def body_accel_terms(u, v, r, tau_u, tau_v, tau_r, m1, m2, inv_m1, inv_m2, inv_m6, d1, d2, d6, dq1, dq2, dq6):
-    """``nu' = M^-1 (tau - C(nu) nu - D(nu) nu)`` (seed eq. 4, SPEC section 2) from scalar parameters.
+    """``nu' = M^-1 (tau - C(nu) nu - D(nu) nu)`` (paper eq. 4, SPEC section 2) from scalar parameters.
 
     The kernel's form: ``inv_m*`` are ``1 / m1``, ``1 / m2``, ``1 / m6`` (computed once per step, so
     the RK4 stages multiply instead of divide). ``C(nu) nu = [-m2 v r, m1 u r, (m2 - m1) u v]``;
@@ -43,7 +43,7 @@ def body_accel_terms(u, v, r, tau_u, tau_v, tau_r, m1, m2, inv_m1, inv_m2, inv_m
 
 @inner_njit
 def body_accel(u, v, r, tau_u, tau_v, tau_r, plant, i):
-    """``nu' = M^-1 (tau - C(nu) nu - D(nu) nu)`` (seed eq. 4, SPEC section 2); see ``body_accel_terms``.
+    """``nu' = M^-1 (tau - C(nu) nu - D(nu) nu)`` (paper eq. 4, SPEC section 2); see ``body_accel_terms``.
 
     ``plant[i]`` is a ``PlantParams.as_array()`` row: m1, m2, m6, d1, d2, d6, dq1, dq2, dq6 (the
     row index is passed, not a row view, which would cost refcounting in a hot loop).
@@ -57,7 +57,7 @@ def body_accel(u, v, r, tau_u, tau_v, tau_r, plant, i):
     )  # fmt: skip
 
 
-# J(psi), the planar rotation of the kinematics eta' = J(psi) nu + d (seed eq. 3 and the last rows of
+# J(psi), the planar rotation of the kinematics eta' = J(psi) nu + d (paper eq. 3 and the last rows of
 # eq. 4, SPEC sections 1 and 2), and its transpose. The only place they are written: the kernel (eta', the observation's
 # body-frame target error), the reference and the controllers (tau = M J(psi)^T tau_M) call these.
 
@@ -66,7 +66,7 @@ def body_accel(u, v, r, tau_u, tau_v, tau_r, plant, i):
 def body_to_earth_cs(cos_psi, sin_psi, a, b, c):
     """``J(psi) [a, b, c]`` given ``cos(psi)``, ``sin(psi)``: a body-frame vector in the earth frame.
 
-    ``J(psi) = [[cos psi, -sin psi, 0], [sin psi, cos psi, 0], [0, 0, 1]]`` (seed eq. 3, SPEC
+    ``J(psi) = [[cos psi, -sin psi, 0], [sin psi, cos psi, 0], [0, 0, 1]]`` (paper eq. 3, SPEC
     section 1); e.g. the body velocity ``nu`` (m/s, m/s, rad/s) to ``eta'`` without ``d``.
     """
     return cos_psi * a - sin_psi * b, sin_psi * a + cos_psi * b, c
@@ -182,7 +182,7 @@ def thrust_fal_terms(sigma, k_f, alpha, delta, f_max, slope):
     """``clip(k_f fal(sigma; alpha, delta), -f_max, f_max)``, N, with ``slope = delta^(alpha - 1)``.
 
     ``fal`` inlined with the precomputed linear-zone slope: no pow per call (and none at all for
-    the seed's ``alpha = 0.5``).
+    the paper's ``alpha = 0.5``).
     """
     ae = abs(sigma)
     if ae > delta:
@@ -199,7 +199,7 @@ def flapping_gain(amp, freq, bias, fp):
     """The per-step factor ``g`` of the flapping thrust ``F = clip(g cos^2(Phi + phi), -2 f_max, 2 f_max)``, N.
 
     ``g = 2 f_max (f A / (freq_max amp_max))^2 sin(theta) / sin(bias_max)`` (SPEC section 4, beyond
-    the seed), i.e. ``F = k_T sigma'^2 sin(theta)`` with ``k_T = FlipperParams.thrust_coefficient``:
+    the paper), i.e. ``F = k_T sigma'^2 sin(theta)`` with ``k_T = FlipperParams.thrust_coefficient``:
     thrust follows the squared flapping rate ``sigma' = 2 pi f A cos(Phi + phi)`` (the quasi-steady
     foil law, docs/env.md "The flapping model"), so its cycle mean ``k_T (2 pi f A)^2 sin(theta) / 2``
     grows with ``(A f)^2`` and its ripple is at ``2 f``; the bias steers it. ``A = amp_max``,

@@ -672,7 +672,7 @@ def plot_intervention(
     ax_dpsi.set_ylabel(r"$\psi$ (mrad/s)")
     ax_dpsi.set_title("the same, heading", fontsize=10)
     ax_a.set_title(
-        "the arm's lumped disturbance in the dynamics, $J M_0^{-1} w$ (the seed's observer does not see it)",
+        "the arm's lumped disturbance in the dynamics, $J M_0^{-1} w$ (the paper's observer does not see it)",
         fontsize=10,
     )
     _shade_reaches(axes, first)

@@ -68,7 +68,7 @@ from ubvms_gym.viz.style import FLIPPER_COLOURS, FLIPPER_NAMES, rgb
 from ubvms_gym.viz.video import record_episode, save_video
 
 FRAME_WIDTH, FRAME_HEIGHT = 640, 480  # px; multiples of 16 so video encoders keep the size
-BODY_LENGTH, BODY_WIDTH = 0.8, 0.5  # m, the seed's box
+BODY_LENGTH, BODY_WIDTH = 0.8, 0.5  # m, the paper's box
 FIN_LENGTH = 0.2  # m, drawn length of a flipper blade from its hinge
 FAN_RADIUS = 1.3 * FIN_LENGTH  # m, the amplitude fan and the bias line: past the blade's tip, so they show
 THRUST_SCALE = 0.035  # m of arrow per N of thrust (the 10 N limit draws 0.35 m)

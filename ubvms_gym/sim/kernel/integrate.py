@@ -73,7 +73,7 @@ from ubvms_gym.sim.physics import (
 def _force(model, amp, bias, s, c, kf, alpha, delta, fmax, slope, lim):
     """Instantaneous thrust of one flipper, N, at (s, c) = sin, cos of Phi + phi (SPEC section 4).
 
-    ``model`` ``FAL``: ``fal`` at the flipping angle ``sigma = A sin(Phi + phi) + theta`` (seed eq. 5);
+    ``model`` ``FAL``: ``fal`` at the flipping angle ``sigma = A sin(Phi + phi) + theta`` (paper eq. 5);
     ``FLAPPING``: ``flapping``, where ``bias`` holds the step's factor ``physics.flapping_gain``.
     """
     if model == FAL:
@@ -89,7 +89,7 @@ def _advance(s, c, cd, sd):
 
 @inner_njit
 def _deriv(psi, u, v, r, tu, tv, tr, kx, ky, kp, m1, m2, im1, im2, im6, d1, d2, d6, q1, q2, q6):
-    """``eta' = J(psi) nu + d`` and ``nu' = M^-1(tau - C nu - D nu)`` (seed eq. 3-4, SPEC section 2)."""
+    """``eta' = J(psi) nu + d`` and ``nu' = M^-1(tau - C nu - D nu)`` (paper eq. 3-4, SPEC section 2)."""
     s, c = sincos(psi)
     ex, ey, er = body_to_earth_cs(c, s, u, v, r)
     du, dv, dr = body_accel_terms(u, v, r, tu, tv, tr, m1, m2, im1, im2, im6, d1, d2, d6, q1, q2, q6)

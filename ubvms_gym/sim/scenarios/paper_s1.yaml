@@ -1,5 +1,5 @@
 description: >-
-  The seed's S1 (figures 3-5): start at rest at the origin, target 1 m ahead on x, a constant
+  The paper's S1 (figures 3-5): start at rest at the origin, target 1 m ahead on x, a constant
   mismatched current d = 0.5 m/s on x from 4.5 s to 8.5 s; 12 s long.
 suite: paper
 initial_pose: [0.0, 0.0, 0.0]

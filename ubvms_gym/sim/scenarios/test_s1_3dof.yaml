@@ -1,4 +1,4 @@
-description: 'The seed''s S1 lifted to 3 DOF (test split): start at rest at the origin, target (1 m, 0.5
+description: 'The paper''s S1 lifted to 3 DOF (test split): start at rest at the origin, target (1 m, 0.5
   m, 0.3 rad), a step current of 0.5 m/s in a random direction from 4.5 s for 4.0 s.'
 suite: test
 initial_pose:

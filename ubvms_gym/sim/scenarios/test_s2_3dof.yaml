@@ -1,4 +1,4 @@
-description: 'The seed''s S2 lifted to 3 DOF (test split): as s1_3dof but a sinusoidal current of amplitude
+description: 'The paper''s S2 lifted to 3 DOF (test split): as s1_3dof but a sinusoidal current of amplitude
   0.5 m/s, frequency 0.07957747154594767 Hz, in a random direction, for the whole run.'
 suite: test
 initial_pose:

@@ -1,4 +1,4 @@
-description: 'The seed''s S1 lifted to 3 DOF (train split): start at rest at the origin, target (1 m,
+description: 'The paper''s S1 lifted to 3 DOF (train split): start at rest at the origin, target (1 m,
   0.5 m, 0.3 rad), a step current of [0.3, 0.5] m/s in a random direction from [3.0, 6.0] s for [3.0,
   5.0] s.'
 suite: train

@@ -1,4 +1,4 @@
-description: 'The seed''s S2 lifted to 3 DOF (train split): as s1_3dof but a sinusoidal current of amplitude
+description: 'The paper''s S2 lifted to 3 DOF (train split): as s1_3dof but a sinusoidal current of amplitude
   [0.3, 0.5] m/s, frequency [0.05, 0.1] Hz, in a random direction, for the whole run.'
 suite: train
 initial_pose:
