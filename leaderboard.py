@@ -20,7 +20,7 @@ stratified-bootstrap 95% interval, probability of improvement over the best clas
 A model file ``NAME__sK`` is training seed K of configuration ``NAME``: one table row per
 configuration, one score-matrix row per training seed.
 
-Tracks (``Track``): by default each entrant runs with its own env keywords (a baseline in flipper
+Tracks (``Interface``): by default each entrant runs with its own env keywords (a baseline in flipper
 mode under ``fal``, a learned agent with its card's), and ``--out`` defaults to ``results``.
 ``--action-mode`` / ``--thrust-model`` set one interface for every entrant instead, with its own
 default ``--out`` (``results_<mode>_<model>``); a learned agent trained for another interface is
@@ -44,6 +44,7 @@ import csv
 import io
 import math
 import sys
+import warnings
 from collections import Counter
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
@@ -115,12 +116,13 @@ class Entrant:
 
 
 @dataclass(frozen=True)
-class Track:
-    """The env interface every entrant runs with; all None is the default track, where each
-    entrant runs with its own keywords (a baseline: the env's defaults; a learned agent: its card's).
+class Interface:
+    """A leaderboard track: the env interface (action mode, thrust model) every entrant runs with, in
+    ``task``'s env. All None is the default track, where each entrant runs with its own keywords (a
+    baseline: the env's defaults; a learned agent: its card's). ``Track`` is its deprecated old name.
 
     Giving one of the two fills the other with the env's default (``flipper``, ``fal``). ``task``:
-    the env the entrants run in (``station``, ``track`` or ``intervention``).
+    ``station``, ``track`` or ``intervention``.
     """
 
     action_mode: str | None = None
@@ -170,11 +172,23 @@ class Track:
         return (*head, "flapping_energy") if "flapping_power" in self.metrics() else head
 
 
-DEFAULT_TRACK = Track()
+DEFAULT_TRACK = Interface()
+
+
+def __getattr__(name: str) -> Any:
+    """``Track``, the old name of ``Interface``, with a DeprecationWarning (removed in 0.3)."""
+    if name == "Track":
+        warnings.warn(
+            "leaderboard.Track is renamed Interface; the old name will be removed in 0.3",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        return Interface
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def on_track(
-    entrants: list[Entrant], track: Track, named: Sequence[str] | None = None
+    entrants: list[Entrant], track: Interface, named: Sequence[str] | None = None
 ) -> tuple[list[Entrant], dict[str, str]]:
     """``(the entrants that run on the track, {skipped name: reason})``.
 
@@ -196,7 +210,7 @@ def on_track(
             if home is None:
                 kept.append(e)
             else:
-                own = Track(**home)
+                own = Interface(**home)
                 skipped[e.name] = (
                     f"trained with thrust_model={own.thrust_model!r}; the default track runs the baselines under "
                     f"{THRUST_MODELS[0]!r}: it runs on the {own.name} track (--action-mode {own.action_mode} "
@@ -543,7 +557,7 @@ def markdown(
     sources: dict[str, str],
     rel: dict[str, Any] | None = None,
     table: MetricTable = METRICS,
-    track: Track = DEFAULT_TRACK,
+    track: Interface = DEFAULT_TRACK,
     skipped: dict[str, str] | None = None,
 ) -> str:
     """LEADERBOARD.md: the ranked table (per-metric mean ± std of ``table``, the relative score's IQM
@@ -637,7 +651,7 @@ def _bar_chart(ax: Any, agg: dict, metric: str, table: MetricTable = METRICS) ->
     ax.grid(axis="y", alpha=0.3)
 
 
-def plot_bars(out: Path, agg: dict, track: Track = DEFAULT_TRACK) -> list[Path]:
+def plot_bars(out: Path, agg: dict, track: Interface = DEFAULT_TRACK) -> list[Path]:
     """``bar_<metric>.png`` for each of the track's headline metrics, written atomically; returns the paths."""
     from matplotlib.figure import Figure
 
@@ -713,7 +727,7 @@ def write_results(
     suite: str,
     scen: list[str],
     seeds: list[int],
-    track: Track = DEFAULT_TRACK,
+    track: Interface = DEFAULT_TRACK,
     skipped: dict[str, str] | None = None,
 ) -> str:
     """Write the markdown, CSV, JSON and plots into ``out``; returns the markdown.
@@ -837,7 +851,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.models is not None and not args.models.is_dir():
         parser.error(f"--models {args.models}: no such folder")
     models = args.models or ROOT / "agents" / "pretrained"
-    track = Track(args.action_mode, args.thrust_model, args.task)
+    track = Interface(args.action_mode, args.thrust_model, args.task)
     try:
         found = agent_entrants(models, allow_pickle=args.allow_pickle) if models.is_dir() else []
         entrants, skipped = on_track(

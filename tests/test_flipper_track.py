@@ -38,20 +38,30 @@ def _learned(name: str, env_kwargs: dict) -> leaderboard.Entrant:
 
 
 def test_track_keywords_metrics_and_folders() -> None:
-    default = leaderboard.Track()
+    default = leaderboard.Interface()
     assert default.default and default.env_kwargs() == {} and default.name == "default"
     assert default.out == ROOT / "results"
     assert default.metrics() == METRICS and default.headline() == leaderboard.HEADLINE
-    flap = leaderboard.Track(thrust_model="flapping")  # the action mode defaults to the env's
+    flap = leaderboard.Interface(thrust_model="flapping")  # the action mode defaults to the env's
     assert flap.env_kwargs() == {"action_mode": "flipper", "thrust_model": "flapping"}
     assert flap.name == "flipper_flapping" and flap.out == ROOT / "results_flipper_flapping"
     names = list(METRICS)
     at = names.index("flapping_energy") + 1
     assert list(flap.metrics()) == [*names[:at], *FLAPPING_METRICS, *names[at:]]
     assert flap.headline()[-1] == "flapping_energy"
-    wrench = leaderboard.Track(action_mode="wrench")
+    wrench = leaderboard.Interface(action_mode="wrench")
     assert wrench.env_kwargs() == {"action_mode": "wrench", "thrust_model": "fal"}
     assert wrench.metrics() == METRICS
+
+
+def test_track_is_the_deprecated_old_name_of_interface() -> None:
+    with pytest.warns(DeprecationWarning, match=r"leaderboard\.Track is renamed Interface"):
+        old = leaderboard.Track
+    assert old is leaderboard.Interface
+    with pytest.warns(DeprecationWarning):
+        assert leaderboard.Track(thrust_model="flapping") == leaderboard.Interface(thrust_model="flapping")
+    with pytest.raises(AttributeError, match="no attribute 'Tracks'"):
+        leaderboard.Tracks  # noqa: B018
 
 
 def test_on_track_gives_baselines_the_track_and_skips_or_refuses_other_interfaces() -> None:
@@ -61,7 +71,7 @@ def test_on_track_gives_baselines_the_track_and_skips_or_refuses_other_interface
         _learned("f", {"action_mode": "flipper", "thrust_model": "flapping"}),
         _learned("plain", {}),  # the env's defaults: flipper mode under fal
     ]
-    track = leaderboard.Track("flipper", "flapping")
+    track = leaderboard.Interface("flipper", "flapping")
     kept, skipped = leaderboard.on_track(entrants, track)
     assert [e.name for e in kept] == ["pid", "zero", "f"]
     assert all(e.env_kwargs == {"action_mode": "flipper", "thrust_model": "flapping"} for e in kept)

@@ -106,7 +106,7 @@ def test_leaderboard_task_intervention_scores_its_suite_and_keeps_dobc_arm_ff_to
     assert sorted(p.name for p in out.glob("bar_*.png")) == [
         f"bar_{m}.png" for m in sorted(leaderboard.INTERVENTION_HEADLINE)
     ]
-    assert leaderboard.Track(task="intervention").out == ROOT / "results_intervention"
+    assert leaderboard.Interface(task="intervention").out == ROOT / "results_intervention"
     # dobc_arm_ff is no entrant of another task; a station scenario is refused on this one.
     assert "dobc_arm_ff" not in [e.name for e in leaderboard.baseline_entrants(task="station")]
     for argv, message in [
@@ -125,7 +125,7 @@ def test_a_residual_trained_on_the_intervention_task_is_carded_loaded_and_refuse
     assert card["task"] == "intervention" and card["env_id"] == "UBVMS-InterventionResidual-v0"
     assert card["train_suite"] == "intervention_train" and card["expert"] == "dobc_arm_ff"
     check_task_residual(run_dir, "intervention", "UBVMS-Intervention-v0")
-    kept, skipped = leaderboard.on_track(leaderboard.agent_entrants(run_dir), leaderboard.Track(task="track"))
+    kept, skipped = leaderboard.on_track(leaderboard.agent_entrants(run_dir), leaderboard.Interface(task="track"))
     assert not kept and "trained on the intervention task" in skipped[run_dir.name]
     cmd = [sys.executable, "train.py", "--algo", "ppo", "--residual", "dobc_arm_ff", "--suite", "intervention_test",
            "--out", str(tmp_path / "x")]  # fmt: skip

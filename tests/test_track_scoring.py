@@ -101,9 +101,9 @@ def test_a_residual_trained_on_the_track_task_is_carded_loaded_and_refused_elsew
     assert card["train_suite"] == "track_train"
     check_task_residual(run_dir, "track", "UBVMS-Track-v0")
     entrants = leaderboard.agent_entrants(run_dir)
-    kept, skipped = leaderboard.on_track(entrants, leaderboard.Track())
+    kept, skipped = leaderboard.on_track(entrants, leaderboard.Interface())
     assert not kept and "trained on the track task" in skipped[run_dir.name]
-    kept, skipped = leaderboard.on_track(entrants, leaderboard.Track(task="track"))
+    kept, skipped = leaderboard.on_track(entrants, leaderboard.Interface(task="track"))
     assert [e.name for e in kept] == [run_dir.name] and not skipped
 
 
