@@ -15,9 +15,9 @@ narrowest layer that costs nothing measurable, keeping as much of the sliding mo
 (finite-time reaching under a disturbance the observer has not caught yet) as the return allows.
 
 Result (``python -m baselines.tune_boundary_layer``, 32 seeds per scenario, 5 s on the 2-core
-machine), mean return: ``phi = 0`` (the paper's law) -2.626, 0.03 (FINDINGS' hand value) -2.051, 0.3
--1.990, **0.5 -1.982** (chosen), 2 -1.978, 1000 -1.975, ``eta = 0`` -1.975. The default of
-``SmoothedSMCGains.boundary_layer`` is this choice.
+machine), mean return: ``phi = 0`` (the paper's law) -2.626, 0.03 (an earlier hand-picked value)
+-2.051, 0.3 -1.990, **0.5 -1.982** (chosen), 2 -1.978, 1000 -1.975, ``eta = 0`` -1.975. The
+default of ``SmoothedSMCGains.boundary_layer`` is this choice.
 """
 
 from __future__ import annotations

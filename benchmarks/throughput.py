@@ -313,7 +313,7 @@ def measure_kernel_builds(opts: Options) -> list[Row]:
 def measure_free_cores(opts: Options) -> list[Row]:
     """How many cores this process gets right now: the speed-up of a pure compute loop on all of
     numba's threads (GIL released) over one thread. Not a target; read the thread rows with it
-    (about 1.9 on an idle 2-core machine, about 1 when another session keeps a core busy)."""
+    (about 1.9 on an idle 2-core machine, about 1 when another process keeps a core busy)."""
     import threading
 
     from numba import get_num_threads, njit

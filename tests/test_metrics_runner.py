@@ -99,7 +99,7 @@ def test_runner_reports_onset_of_step_scenarios() -> None:
     assert tr.onset == 4.5 and tr.offset == 8.5 and len(tr.reward) == 240
 
 
-def test_suites_are_disjoint_and_cover_the_issue_scenarios() -> None:
+def test_suites_are_disjoint_and_cover_the_six_scenario_kinds() -> None:
     train, test = set(scenarios.suite("train")), set(scenarios.suite("test"))
     assert not train & test and len(train) == len(test) == 6
     for kind in ("s1_3dof", "s2_3dof", "gm_current", "waves_noise", "model_mismatch", "saturation"):
