@@ -129,7 +129,7 @@ def test_old_flat_module_paths_still_import_with_a_warning() -> None:
         assert mod is sys.modules[new], old
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", DeprecationWarning)
-        from ubvms_gym.render import record_trajectory  # the README's import before 0.2
+        from ubvms_gym.render import record_trajectory  # the README's import of the first layout
 
     assert callable(record_trajectory)
 

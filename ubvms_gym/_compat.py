@@ -1,7 +1,7 @@
-"""The package's old flat module paths, kept working with a DeprecationWarning.
+"""The package's old flat module paths, kept working with a DeprecationWarning; removed in 0.3.
 
-Until 0.2 the package was one flat folder (``ubvms_gym.env``, ``ubvms_gym.render``, ...). Those
-import paths are public (the README quoted them), so a meta-path finder maps each to its new
+In its first layout the package was one flat folder (``ubvms_gym.env``, ``ubvms_gym.render``, ...).
+Those import paths are public (the README quoted them), so a meta-path finder maps each to its new
 module: ``import ubvms_gym.render`` returns ``ubvms_gym.viz.render`` itself (one module object,
 so ``isinstance`` and monkeypatching see the same thing) and warns once per path.
 """

@@ -60,7 +60,7 @@ class Trajectory:
         entrant, scenario, seed: what ran, where (scenario name, ``"default"`` without one) and
             the reset seed.
 
-    Read fields as attributes. ``traj["t"]`` (the dict of releases before 0.2) still works with a
+    Read fields as attributes. ``traj["t"]`` (the dict of the first layout) still works with a
     DeprecationWarning; ``traj["d_hat"]`` looks in ``policy_data``.
     """
 
@@ -101,7 +101,7 @@ class Trajectory:
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> Trajectory:
-        """A trajectory from the dict of releases before 0.2 (keys as the fields; extra keys go to ``policy_data``)."""
+        """A trajectory from the dict of the first layout (keys as the fields; extra keys go to ``policy_data``)."""
         fields = dataclasses.fields(cls)
         names = {f.name for f in fields}
         required = [

@@ -3,7 +3,7 @@
 A scenario file holds ``description``, ``suite`` (one of ``SUITES``), ``task`` (``station``, the
 default, ``track`` or ``intervention``) and any of the task keywords in ``SCENARIO_KEYS`` (a track
 scenario also its ``reference``, an intervention scenario its ``manipulator``). Passing ``scenario=NAME`` to the env uses them as defaults;
-keywords given explicitly to the env take precedence.
+keywords given explicitly to the env take precedence. The old names of ``RENAMED`` are removed in 0.3.
 """
 
 from __future__ import annotations
@@ -21,7 +21,8 @@ from ubvms_gym.validation import validated
 __all__ = ["RENAMED", "SCENARIO_DIR", "SCENARIO_KEYS", "SUITES", "available", "canonical", "load", "suite"]
 
 SCENARIO_DIR = Path(__file__).parent / "scenarios"
-#: Names before 0.2 ("seed" meant the source paper, and also RNG seeds): old -> new, with a warning.
+#: The first names ("seed" meant the source paper, and also RNG seeds): old -> new, with a
+#: DeprecationWarning; removed in 0.3.
 RENAMED: dict[str, str] = {"seed_s1": "paper_s1", "seed_s2": "paper_s2", "seed": "paper"}
 
 

@@ -49,7 +49,7 @@ from PIL import Image, ImageDraw, ImageFont
 from ubvms_gym.envs.registration import ENV_ID, INTERVENTION_ENV_ID, TRACK_ENV_ID
 from ubvms_gym.eval.metrics import along_cross
 
-# The recorders, importable from here as before 0.2 (the README quotes these paths).
+# The recorders, importable from here as in the first layout (the README quotes these paths).
 from ubvms_gym.eval.rollout import record_trajectory
 from ubvms_gym.sim import arm, paths
 from ubvms_gym.sim.manipulation import (
