@@ -1,8 +1,8 @@
-"""The tracking figures of issue 17: the DOBC against the ANTSMC alone on the 2 m circle under a current.
+"""The tracking figures: the DOBC against the ANTSMC alone on the 2 m circle under a current.
 
     PYTHONPATH=. python tools/track_figure.py [--out docs/tracking] [--seeds 0 1 2] [--steps 1260] [--start 10]
 
-``dobc_antsmc`` (the seed's DOBC-ANTSMC) and ``antsmc`` (the same sliding-mode law without the
+``dobc_antsmc`` (the paper's DOBC-ANTSMC) and ``antsmc`` (the same sliding-mode law without the
 observer) follow the default reference of ``UBVMS-Track-v0``, the 2 m circle at 0.2 m/s (one lap is
 62.8 s, so 1260 steps of 0.05 s), under a constant 0.3 m/s current whose direction is drawn per seed
 in [-pi, pi]; the start pose is the env's default draw (an offset of up to 0.2 m and 0.2 rad from the
@@ -46,7 +46,7 @@ from ubvms_gym.sim import TaskConfig
 from ubvms_gym.viz.plotting import plot_tracking
 
 OUTPUTS = ("current.png", "feedforward.png", "frame.png", "errors.md", "errors.json")
-REFERENCE = {"type": "circle", "radius": 2.0, "speed": 0.2}  # the env's default: the issue's circle
+REFERENCE = {"type": "circle", "radius": 2.0, "speed": 0.2}  # the env's default circle
 CURRENT = [
     {"channel": "kinematic", "type": "constant", "axis": "xy", "magnitude": 0.3, "direction": [-math.pi, math.pi]}
 ]
