@@ -97,36 +97,20 @@ def _deriv(psi, u, v, r, tu, tv, tr, kx, ky, kp, m1, m2, im1, im2, im6, d1, d2, 
 
 
 @inner_njit
-def _integrate_block(lane, tab, m, kc, nsub, varying, model, sqrt_alpha):
-    # long: the hot loop of the kernel. Each lane loop must stay one loop body over the block's envs
-    # with every quantity in registers, so that LLVM vectorises it; split into functions over the
-    # lanes, each would reload and store the block's state through ``lane`` once more per substep.
-    """Advance the block's m envs by one control period: ``nsub`` RK4 substeps, flapping resolved.
-
-    In: ``lane`` fields pose, velocity, plant, flipper parameters and start phases; ``tab`` the
-    plant disturbances per stage (stage 0 only unless ``varying``). Out: pose, velocity, the final
-    phase (sin, cos), the start phase's sine (``F_SIN0``) and the step-mean thrusts (Simpson weights over
-    the substeps).
-    ``model`` (``FAL``, ``FLAPPING``) and ``sqrt_alpha`` (1: fal's alpha is 0.5) are compile-time
-    literals, so each specialisation's env loops are branch-free and vectorise. The
-    intervention task integrates in ``_integrate_block_arm``.
-    """
+def _flippers_start(lane, tab, m, kc, model, sqrt_alpha):
+    """``_integrate_block``'s start for the block's m envs: the flipper phases (sin, cos; the start's
+    sine kept in ``F_SIN0``), their half-substep rotations, the thrust mean's first Simpson term and
+    the stage-0 wrench (flippers + matched disturbance) in ``F_TU``-``F_TR``."""
     literally(model)
     literally(sqrt_alpha)
     h = kc[K_H]
     kf, delta, fmax, slope, lim = kc[K_KF], kc[K_DELTA], kc[K_FMAX], kc[K_SLOPE], kc[K_LIM]
     alpha = 0.5 if sqrt_alpha == 1 else kc[K_ALPHA]
     w = kc[K_WEND]
-    w4 = 4.0 * w
-    w2 = 2.0 * w
     b00, b01, b02, b03 = kc[K_B], kc[K_B + 1], kc[K_B + 2], kc[K_B + 3]
     b10, b11, b12, b13 = kc[K_B + 4], kc[K_B + 5], kc[K_B + 6], kc[K_B + 7]
     b20, b21, b22, b23 = kc[K_B + 8], kc[K_B + 9], kc[K_B + 10], kc[K_B + 11]
-    hh = 0.5 * h
-    k6 = h / 6.0
-    st = 6 * LANES if varying else 0  # stage stride in tab
     L = LANES
-    # Start: flipper phases, their half-substep rotations, the stage-0 wrench.
     for e in range(m):
         s0, c0 = sincos(lane[F_PH0 * L + e])
         s1, c1 = sincos(lane[(F_PH0 + 1) * L + e])
@@ -152,6 +136,59 @@ def _integrate_block(lane, tab, m, kc, nsub, varying, model, sqrt_alpha):
         lane[F_TU * L + e] = b00 * f0 + b01 * f1 + b02 * f2 + b03 * f3 + tab[3 * L + e]
         lane[F_TV * L + e] = b10 * f0 + b11 * f1 + b12 * f2 + b13 * f3 + tab[4 * L + e]
         lane[F_TR * L + e] = b20 * f0 + b21 * f1 + b22 * f2 + b23 * f3 + tab[5 * L + e]
+
+
+@inner_njit
+def _flippers_end(lane, m, kc, model, sqrt_alpha):
+    """The thrust mean's last end point was weighted 2/6 (shared with a next substep); it is the run's
+    end: ``_integrate_block``'s last pass over the block's m envs."""
+    literally(model)
+    literally(sqrt_alpha)
+    kf, delta, fmax, slope, lim = kc[K_KF], kc[K_DELTA], kc[K_FMAX], kc[K_SLOPE], kc[K_LIM]
+    alpha = 0.5 if sqrt_alpha == 1 else kc[K_ALPHA]
+    w = kc[K_WEND]
+    L = LANES
+    for j in range(4):
+        for e in range(m):
+            f = _force(
+                model, lane[(F_AMP + j) * L + e], lane[(F_BIAS + j) * L + e], lane[(F_SIN + j) * L + e],
+                lane[(F_COS + j) * L + e], kf, alpha, delta, fmax, slope, lim,
+            )  # fmt: skip
+            lane[(F_FMEAN + j) * L + e] -= w * f
+
+
+@inner_njit
+def _integrate_block(lane, tab, m, kc, nsub, varying, model, sqrt_alpha):
+    # long: the hot loop of the kernel. The substeps' lane loop must stay one loop body over the
+    # block's envs with every quantity in registers, so that LLVM vectorises it; split into functions
+    # over the lanes, each would reload and store the block's state through ``lane`` once more per
+    # substep. (The start's and the end's passes are their own functions.)
+    """Advance the block's m envs by one control period: ``nsub`` RK4 substeps, flapping resolved.
+
+    In: ``lane`` fields pose, velocity, plant, flipper parameters and start phases; ``tab`` the
+    plant disturbances per stage (stage 0 only unless ``varying``). Out: pose, velocity, the final
+    phase (sin, cos), the start phase's sine (``F_SIN0``) and the step-mean thrusts (Simpson weights over
+    the substeps).
+    ``model`` (``FAL``, ``FLAPPING``) and ``sqrt_alpha`` (1: fal's alpha is 0.5) are compile-time
+    literals, so each specialisation's env loops are branch-free and vectorise. The
+    intervention task integrates in ``_integrate_block_arm``.
+    """
+    literally(model)
+    literally(sqrt_alpha)
+    h = kc[K_H]
+    kf, delta, fmax, slope, lim = kc[K_KF], kc[K_DELTA], kc[K_FMAX], kc[K_SLOPE], kc[K_LIM]
+    alpha = 0.5 if sqrt_alpha == 1 else kc[K_ALPHA]
+    w = kc[K_WEND]
+    w4 = 4.0 * w
+    w2 = 2.0 * w
+    b00, b01, b02, b03 = kc[K_B], kc[K_B + 1], kc[K_B + 2], kc[K_B + 3]
+    b10, b11, b12, b13 = kc[K_B + 4], kc[K_B + 5], kc[K_B + 6], kc[K_B + 7]
+    b20, b21, b22, b23 = kc[K_B + 8], kc[K_B + 9], kc[K_B + 10], kc[K_B + 11]
+    hh = 0.5 * h
+    k6 = h / 6.0
+    st = 6 * LANES if varying else 0  # stage stride in tab
+    L = LANES
+    _flippers_start(lane, tab, m, kc, model, sqrt_alpha)
     for k in range(nsub):
         o0 = 2 * k * st  # the substep's three stages in tab
         o1 = o0 + st
@@ -228,14 +265,7 @@ def _integrate_block(lane, tab, m, kc, nsub, varying, model, sqrt_alpha):
             lane[F_TU * L + e] = tu1
             lane[F_TV * L + e] = tv1
             lane[F_TR * L + e] = tr1
-    # The last end point was weighted 2/6 (shared with a next substep); it is the run's end.
-    for j in range(4):
-        for e in range(m):
-            f = _force(
-                model, lane[(F_AMP + j) * L + e], lane[(F_BIAS + j) * L + e], lane[(F_SIN + j) * L + e],
-                lane[(F_COS + j) * L + e], kf, alpha, delta, fmax, slope, lim,
-            )  # fmt: skip
-            lane[(F_FMEAN + j) * L + e] -= w * f
+    _flippers_end(lane, m, kc, model, sqrt_alpha)
 
 
 @inner_njit
