@@ -11,16 +11,18 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import re
 import shlex
 import shutil
+import tempfile
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
 from pydantic import Discriminator, Field, Tag, model_validator
 from typing_extensions import Self
 
-from ubvms_gym.io import atomic_save, atomic_write, open_regular, read_json, safe_name, short
+from ubvms_gym.io import _umask, atomic_write, open_regular, read_json, safe_name, short
 from ubvms_gym.validation import Integer, Model, Number, StrictBool, validated
 
 PRETRAINED = Path(__file__).resolve().parent / "pretrained"
@@ -70,9 +72,30 @@ class ObsNorm(Model):
 #: Activation names a card (and a hyperparameter file) may give; SB3's defaults: PPO tanh, SAC relu.
 ACTIVATIONS = ("tanh", "relu", "elu", "leaky_relu")
 _Width = Annotated[Integer, Field(ge=1, le=4096)]
-#: The most hidden layers a network of a card (or a hyperparameter file) may have.
+#: The most hidden layers a network of a card (or a hyperparameter file) may have; at least one:
+#: the weights of a network without hidden layers (a linear policy) are not loaded.
 MAX_LAYERS = 8
-_Layers = Annotated[list[_Width], Field(max_length=MAX_LAYERS)]
+_Layers = Annotated[
+    list[_Width],
+    Field(min_length=1, max_length=MAX_LAYERS, description=f"a list of 1 to {MAX_LAYERS} layer widths (1..4096)"),
+]
+#: The networks a ``net_arch`` mapping names, per algorithm (PPO: policy and value; SAC: actor and
+#: critic): SB3 ignores another key and gives a missing PPO network no hidden layer.
+NET_KEYS = {"ppo": ("pi", "vf"), "sac": ("pi", "qf")}
+#: ``log_std_init``'s range: SB3's bounds of a log standard deviation (``LOG_STD_MIN``, ``LOG_STD_MAX``);
+#: beyond them PPO's Gaussian overflows to NaN in its first update (50 did).
+LOG_STD_RANGE = (-20.0, 2.0)
+
+
+def net_arch_error(algo: str, net_arch: Any) -> str | None:
+    """Why a ``net_arch`` mapping does not fit ``algo`` (its keys not exactly ``NET_KEYS[algo]``), or None."""
+    want = NET_KEYS[algo]
+    if not isinstance(net_arch, dict) or sorted(net_arch) == sorted(want):
+        return None
+    return (
+        f"policy_kwargs.net_arch of {algo} must map exactly {list(want)} to layer lists, got the keys "
+        f"{sorted(net_arch)}"
+    )
 
 
 class PolicyArch(Model):
@@ -83,13 +106,20 @@ class PolicyArch(Model):
             Annotated[_Layers, Tag("list")] | Annotated[dict[Literal["pi", "vf", "qf"], _Layers], Tag("mapping")],
             Discriminator(lambda v: "mapping" if isinstance(v, dict) else "list"),
             Field(
-                description=f"a list of layer widths (1..4096, at most {MAX_LAYERS}) or a mapping of pi, vf, qf to such lists"
+                description=f"a list of layer widths (1..4096, at most {MAX_LAYERS}) or a mapping of pi, vf, qf to such "
+                "lists; not empty (a network without hidden layers is not loaded)"
             ),
         ]
         | None
     ) = None  # None: the algorithm's default
     activation_fn: Literal[ACTIVATIONS] | None = None  # None: the algorithm's default
-    log_std_init: Number | None = None
+    log_std_init: (
+        Annotated[
+            Number,
+            Field(ge=LOG_STD_RANGE[0], le=LOG_STD_RANGE[1], description="a number in [-20, 2] (SB3's log std bounds)"),
+        ]
+        | None
+    ) = None
     ortho_init: StrictBool | None = None  # PPO's initialisation only; the weights do not depend on it
     use_sde: Literal[False] = False
     n_critics: Annotated[Integer, Field(ge=1, le=10)] | None = None  # SAC only (default 2)
@@ -144,6 +174,9 @@ class ModelCard(Model):
         given = [k for k in RESIDUAL_KEYS if getattr(self, k) is not None]
         if self.expert is None and given:
             raise ValueError(f"{', '.join(given)} belong to a residual card, which names its expert")
+        arch = net_arch_error(self.algo, self.policy_kwargs.net_arch)
+        if arch:
+            raise ValueError(arch)
         return self
 
 
@@ -189,27 +222,55 @@ def check_interface(card: dict[str, Any], path: Path) -> None:
         )
 
 
-def ship(run_dir: Path, name: str, best: bool, dest: Path = PRETRAINED) -> Path:
+def ship(run_dir: Path, name: str, best: bool, dest: Path | None = None) -> Path:
     """Copy a run's final (or best-on-train-suite) model and card to ``dest/NAME.{pt,json,zip}``.
 
     The weights ``.pt`` (what ``load_policy`` reads), the card and the SB3 zip (for SB3's own
-    tools) are all required, as ``train.py`` writes them. Returns the ``.pt``. ``name`` must be a
-    safe file name (``ubvms_gym.io.safe_name``): the files stay in ``dest``.
+    tools) are all required, as ``train.py`` writes them. Everything is checked first (the card,
+    its ``command``, the weights against the card); then the three files are written under
+    temporary names and renamed, so a failure leaves ``dest`` as it was. Returns the ``.pt``.
+    ``name`` must be a safe file name (``ubvms_gym.io.safe_name``): the files stay in ``dest``
+    (default ``PRETRAINED``).
     """
+    from agents.weights import load_safe_policy
+
+    dest = PRETRAINED if dest is None else dest
+
     safe_name(name, "NAME")
     src = run_dir / "best" / "best_model" if best else run_dir / "model"
     if not all(src.with_suffix(s).exists() for s in (".zip", ".json", ".pt")):
         raise ValueError(f"{run_dir}: no {src.name}.zip with its card {src.name}.json and weights {src.name}.pt")
-    card = read_card_file(src.with_suffix(".json"))
-    for suffix in (".pt", ".zip"):
-        open_regular(src.with_suffix(suffix)).close()  # a named pipe would block the copy
-    dest.mkdir(parents=True, exist_ok=True)
-    for suffix in (".pt", ".zip"):
-        atomic_save(dest / f"{name}{suffix}", lambda tmp, s=suffix: shutil.copyfile(src.with_suffix(s), tmp))
+    card_path = src.with_suffix(".json")
+    card = read_card_file(card_path)
+    if not isinstance(card.get("command"), str):
+        raise ValueError(
+            f"{card_path}: command must be the training command (a string), got {short(card.get('command'))}"
+        )
+    try:
+        card["command"] = typed_command(card["command"])
+    except ValueError as exc:  # shlex: "No closing quotation", "No escaped character"
+        raise ValueError(f"{card_path}: command {short(card['command'])} is no command line: {exc}") from None
+    load_safe_policy(card, src.with_suffix(".pt"), card_path)  # the weights, checked against the card
+    open_regular(src.with_suffix(".zip")).close()  # a named pipe would block the copy
     card.setdefault("selected", "final model")
-    card["command"] = typed_command(card["command"])
     card["run"] = run_dir.name
-    atomic_write(dest / f"{name}.json", json.dumps(card, indent=1))
+    dest.mkdir(parents=True, exist_ok=True)
+    staged: list[tuple[str, Path]] = []
+    try:
+        for suffix in (".pt", ".zip", ".json"):
+            fd, tmp = tempfile.mkstemp(dir=dest, prefix=f".{name}{suffix}.", suffix=suffix)
+            os.close(fd)
+            staged.append((suffix, Path(tmp)))
+            if suffix == ".json":
+                Path(tmp).write_text(json.dumps(card, indent=1))
+            else:
+                shutil.copyfile(src.with_suffix(suffix), tmp)
+            os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes the file private; give it the usual mode
+        for suffix, tmp in staged:
+            os.replace(tmp, dest / f"{name}{suffix}")
+    finally:
+        for _, tmp in staged:
+            tmp.unlink(missing_ok=True)
     return dest / f"{name}.pt"
 
 

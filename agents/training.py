@@ -20,7 +20,7 @@ from typing import Annotated, Any, Literal
 
 import numpy as np
 
-from agents.cards import ACTIVATIONS, heading_compose_error
+from agents.cards import ACTIVATIONS, heading_compose_error, net_arch_error
 
 HYPERPARAMS = Path(__file__).resolve().parent / "hyperparams"
 #: The repository's root (where train.py is): commands are recorded relative to it.
@@ -190,6 +190,8 @@ def check_entry(entry: Any, env_id: str, where: str) -> dict[str, Any]:
 
 #: SB3 constructor arguments that train.py sets itself.
 SET_BY_TRAIN = ("seed", "device", "tensorboard_log", "verbose")
+#: SB3's gSDE keywords: refused (``use_sde`` but false), as a gSDE policy's weights are not loaded.
+GSDE_KEYS = ("use_sde", "sde_sample_freq", "use_sde_at_warmup")
 
 
 def sb3_kwargs(algo: str, entry: dict[str, Any], path: Path) -> dict[str, Any]:
@@ -199,6 +201,8 @@ def sb3_kwargs(algo: str, entry: dict[str, Any], path: Path) -> dict[str, Any]:
     import torch
     from pydantic import TypeAdapter, ValidationError
     from stable_baselines3 import PPO, SAC
+
+    from ubvms_gym.io import short
 
     cls = {"ppo": PPO, "sac": SAC}[algo]
     params = inspect.signature(cls.__init__).parameters
@@ -222,6 +226,12 @@ def sb3_kwargs(algo: str, entry: dict[str, Any], path: Path) -> dict[str, Any]:
             raise ValueError(
                 f"{path}: {algo} hyperparameter {key!r} must be of type {hint}, got {value!r}{_number_hint(value)}"
             ) from None
+    sde = [k for k in GSDE_KEYS if k in kw and not (k == "use_sde" and kw[k] is False)]
+    if sde:
+        raise ValueError(
+            f"{path}: {algo} hyperparameter(s) {sde} (gSDE exploration, got {short({k: kw[k] for k in sde})}) are not "
+            "supported: a gSDE policy's weights are not loaded (load_policy, the leaderboard); leave them out"
+        )
     check_ranges(algo, kw, path)
     if algo == "ppo":
         check_rollout(kw.get("n_steps", 2048), entry.get("n_envs", 1) * TRAIN_SCENARIOS, f"{path}: n_steps x n_envs")
@@ -253,12 +263,12 @@ HP_RANGES: dict[str, tuple[float, float, bool]] = {
     "target_kl": (0.0, 1e3, True), "target_entropy": (-1e3, 1e3, False), "n_steps": (1, 1_000_000, False),
     "batch_size": (1, 1_000_000, False), "n_epochs": (1, 10_000, False), "buffer_size": (1, 10_000_000, False),
     "learning_starts": (0, 10**9, False), "gradient_steps": (1, 10_000, False),
-    "target_update_interval": (1, 10**9, False), "sde_sample_freq": (1, 10**9, False),
-    "stats_window_size": (1, 1_000_000, False), "train_freq": (1, 10**9, False),
+    "target_update_interval": (1, 10**9, False), "stats_window_size": (1, 1_000_000, False),
+    "train_freq": (1, 10**9, False),
 }  # fmt: skip
-#: Hyperparameters where -1 is SB3's own setting (as many gradient steps as env steps; one noise
-#: sample a rollout), and the strings SB3 reads for a number.
-MINUS_ONE = ("gradient_steps", "sde_sample_freq")
+#: Hyperparameters where -1 is SB3's own setting (as many gradient steps as env steps), and the
+#: strings SB3 reads for a number.
+MINUS_ONE = ("gradient_steps",)
 AUTO = {"ent_coef": "'auto' or 'auto_X' (X the initial value, in (0, 1000])", "target_entropy": "'auto'"}
 
 
@@ -338,6 +348,9 @@ def _check_policy_kwargs(algo: str, pk: dict[str, Any], path: Path) -> None:
     from ubvms_gym.validation import validated
 
     validated(PolicyArch, pk, f"{path}: policy_kwargs")
+    arch = net_arch_error(algo, pk.get("net_arch"))
+    if arch:
+        raise ValueError(f"{path}: {arch}")
     if algo == "ppo" and "n_critics" in pk:
         raise ValueError(f"{path}: policy_kwargs.n_critics is a SAC setting, not one of ppo's")
 
@@ -903,6 +916,17 @@ def _write_final(run_dir: Path, args: Args, cfg: dict[str, Any], model: Any, ven
         _atomic(run_dir / "best" / "best_model.json", lambda tmp: Path(tmp).write_text(json.dumps(best_card, indent=1)))
 
 
+def diverged(exc: ValueError, run_dir: Path, step: int, hyperparams: str) -> ValueError:
+    """torch's refusal of a non-finite action distribution in ``model.learn`` (``exc``, whose message
+    dumps the tensor) as a ValueError naming the run folder, the step and the likely keys."""
+    first = str(exc).split("\n", 1)[0]
+    return ValueError(
+        f"{run_dir}: training diverged at step {step}: the policy's action distribution became non-finite "
+        f"(torch: {first.removesuffix(':')}); likely too large a policy_kwargs.log_std_init or learning_rate "
+        f"in {hyperparams}; the run folder keeps its last checkpoint, if any"
+    )
+
+
 def train(args: Args, *, run_name: str | None = None, on_eval: OnEval | None = None) -> Path:
     """Train (or resume) one run; returns its folder. Bad configuration raises before a folder exists.
 
@@ -963,13 +987,18 @@ def _train(args: Args, lock: RunLock, run_name: str | None, on_eval: OnEval | No
         callbacks.append(_eval_callback(run_dir, args, cfg, venv, normalize, on_eval))
     remaining = cfg["timesteps"] - model.num_timesteps
     if remaining > 0:
-        model.learn(
-            remaining,
-            callback=CallbackList(callbacks),
-            reset_num_timesteps=model.num_timesteps == 0,
-            progress_bar=args.progress,
-            tb_log_name="run",
-        )
+        try:
+            model.learn(
+                remaining,
+                callback=CallbackList(callbacks),
+                reset_num_timesteps=model.num_timesteps == 0,
+                progress_bar=args.progress,
+                tb_log_name="run",
+            )
+        except ValueError as exc:
+            if not str(exc).startswith("Expected parameter"):  # not torch.distributions' argument check
+                raise
+            raise diverged(exc, run_dir, model.num_timesteps, cfg["hyperparams_file"]) from None
     save_checkpoint(run_dir, model, venv, wall())
     _write_final(run_dir, args, cfg, model, venv, wall())
     print(f"{run_dir}: {model.num_timesteps} steps, {model._n_updates} updates, {wall():.0f} s", file=sys.stderr)
