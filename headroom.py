@@ -21,8 +21,9 @@ of ``--out``'s recorded oracle run and rewrites the set, keeping the oracle's ro
 
 Every input is checked before any work: ``--out`` (``check_result_folder``), ``--block`` and
 ``--maxiter`` (``OracleSettings``' ranges), ``--seeds`` (integers >= 0), repeated ``--seeds``,
-``--scenarios`` or ``--starts``, ``results.json`` (``read_results``) and a recorded ``headroom.json``
-(``_recorded``); a bad one exits 2 naming it, in one line (argparse's own after its usage line).
+``--scenarios`` or ``--starts``, ``results.json`` (``read_results``: a run of the station task on the
+oracle's interface too) and a recorded ``headroom.json`` (``_recorded``: its rows consistent too); a bad
+one exits 2 naming it, in one line (argparse's own after its usage line).
 """
 
 from __future__ import annotations
@@ -39,7 +40,7 @@ from typing import Annotated, Any, NoReturn
 
 import numpy as np
 
-from baselines.oracle import OracleSettings, controller_actions, optimise
+from baselines.oracle import ENV_ID, INTERFACE, OracleSettings, controller_actions, optimise
 from baselines.privileged import run_privileged
 from leaderboard import COST_FLOOR, episode_cost, interval_estimates, progress_bar
 from ubvms_gym.cli import SEED_RANGE, check_unique, int_in
@@ -55,6 +56,9 @@ TARGET = 1.15
 VARIANTS = ("hold", "rate")
 #: The task the oracle runs (``baselines.oracle.ENV_ID``'s): the baselines it starts from are that task's.
 ORACLE_TASK = "station"
+#: The largest cost or score a recorded row may hold: far beyond any episode's, and small enough that
+#: the statistics' sums and squares over any number of rows stay finite (1e308 made the IQM inf).
+MAX_VALUE = 1e30
 
 
 @cache
@@ -71,24 +75,25 @@ def _file_models() -> tuple[type, type]:
         model_config = ConfigDict(extra="allow", frozen=True)
 
     Seed = Annotated[Integer, Field(ge=0, description="an integer >= 0")]
+    Positive = Annotated[Number, Field(gt=0, le=MAX_VALUE)]
 
     class Row(Open):
         scenario: str
         seed: Seed
         reference: str
-        reference_cost: Number
-        oracle_cost: Number
-        ceiling: Number
+        reference_cost: Positive
+        oracle_cost: Positive
+        ceiling: Positive
 
     class PrivilegedRow(Open):
         scenario: str
         seed: Seed
         reference: str
-        reference_cost: Number
-        hold_cost: Number
-        hold_score: Number
-        rate_cost: Number
-        rate_score: Number
+        reference_cost: Positive
+        hold_cost: Positive
+        hold_score: Positive
+        rate_cost: Positive
+        rate_score: Positive
 
     class Privileged(Open):
         command: str
@@ -106,9 +111,11 @@ def _file_models() -> tuple[type, type]:
 def read_results(folder: Path) -> dict[str, Any]:
     """``folder``'s ``results.json``, checked to hold what the head-room reads (each episode's
     entrant, scenario, seed and return, the best classical entrant per scenario, a finite return for
-    each of its episodes); ValueError naming the file and the key."""
+    each of its episodes) and to be scored on the oracle's task and interface (``_check_interface``);
+    ValueError naming the file and the key."""
     path = folder / "results.json"
     data = read_results_file(folder, "headroom")
+    _check_interface(data, path)
     if data["relative_score"] is None:
         raise ValueError(
             f"{path}: relative_score is null: that run scored no classical entrant, so no episode has a best "
@@ -123,6 +130,27 @@ def read_results(folder: Path) -> dict[str, Any]:
                 f"on {r['scenario']}), got {r['return']}"
             )
     return data
+
+
+def _check_interface(data: dict[str, Any], path: Path) -> None:
+    """ValueError naming ``path`` (``--results``) unless its run was scored on the station task with
+    the oracle's interface (``baselines.oracle.INTERFACE``): the oracle and the privileged controller
+    replay the baselines there, so best classical costs of another task or physics are not theirs."""
+    task = data.get("task", "station")
+    if task != ORACLE_TASK:
+        raise ValueError(
+            f"{path}: task {task!r}: --results is a leaderboard run of the {task} task; the oracle and the "
+            f"privileged controller run the {ORACLE_TASK} task ({ENV_ID}): give a {ORACLE_TASK} run"
+        )
+    track = data.get("track")
+    if track is not None and {**INTERFACE, **track} != INTERFACE:
+        scored = ", ".join(f"{k}={v!r}" for k, v in track.items())
+        wanted = ", ".join(f"{k}={v!r}" for k, v in INTERFACE.items())
+        raise ValueError(
+            f"{path}: track {short(track)}: --results was scored with {scored}; the oracle and the privileged "
+            f"controller replay the baselines with {wanted}, so its costs are of other physics: give a run of "
+            "the default track (leaderboard.py without --action-mode and --thrust-model)"
+        )
 
 
 def _check_reference(ref: dict[str, str], path: Path) -> None:
@@ -498,7 +526,62 @@ def _recorded(out: Path) -> dict[str, Any]:
         raise ValueError(f"{path}: no recorded head-room run; run headroom.py without --render-only/--privileged-only")
     record = read_json(path, "a recorded head-room run")
     validated(_file_models()[1], record, str(path), what="headroom.json")
+    _check_rows(record, path)
     return record
+
+
+def _check_rows(record: dict[str, Any], path: Path) -> None:
+    """ValueError naming ``path`` and the row unless the validated ``record``'s rows are consistent
+    (``_row_keys``) and its privileged rows are the oracle rows' episodes, with their references."""
+    oracle = _row_keys(record["episodes"], "episodes", [("ceiling", "oracle_cost")], path)
+    if record.get("privileged") is None:
+        return
+    ratios = [(f"{v}_score", f"{v}_cost") for v in VARIANTS]
+    privileged = _row_keys(record["privileged"]["episodes"], "privileged.episodes", ratios, path)
+    for k, (key, r) in enumerate(privileged.items()):
+        o = oracle.get(key)
+        if o is None:
+            raise ValueError(f"{path}: privileged.episodes[{k}] (episode {key}) is no oracle row's episode")
+        if o["reference"] != r["reference"] or not math.isclose(o["reference_cost"], r["reference_cost"], rel_tol=1e-5):
+            raise ValueError(
+                f"{path}: privileged.episodes[{k}] (episode {key}) has another reference or reference_cost "
+                f"({r['reference']!r}, {r['reference_cost']}) than its oracle row ({o['reference']!r}, "
+                f"{o['reference_cost']})"
+            )
+    missing = [key for key in oracle if key not in privileged]
+    if missing:
+        raise ValueError(f"{path}: privileged.episodes has no row for the oracle's episode(s) {missing[:3]}")
+
+
+def _row_keys(
+    rows: list[dict[str, Any]], table: str, ratios: list[tuple[str, str]], path: Path
+) -> dict[tuple[str, int], dict[str, Any]]:
+    """``{(scenario, seed): row}`` of ``rows`` (``table`` of ``path``); ValueError naming the row
+    unless each is of a shipped station scenario and baseline, appears once, and each ``(score,
+    cost)`` of ``ratios`` holds ``score = reference_cost / cost`` (to 1e-5, as recorded)."""
+    import baselines
+    from ubvms_gym.sim import scenarios
+
+    station = [n for n in scenarios.available() if scenarios.load(n).get("task", "station") == ORACLE_TASK]
+    keys: dict[tuple[str, int], dict[str, Any]] = {}
+    for k, r in enumerate(rows):
+        where = f"{path}: {table}[{k}]"
+        if r["scenario"] not in station:
+            raise ValueError(f"{where}.scenario {short(r['scenario'])} is no shipped {ORACLE_TASK} scenario")
+        if r["reference"] not in baselines.available(ORACLE_TASK):
+            raise ValueError(f"{where}.reference {short(r['reference'])} is no {ORACLE_TASK} baseline")
+        for score, cost in ratios:
+            want = r["reference_cost"] / max(r[cost], COST_FLOOR)
+            if not math.isclose(r[score], want, rel_tol=1e-5):
+                raise ValueError(
+                    f"{where}.{score} is {r[score]}, but reference_cost / {cost} is {want:.6g}: "
+                    "the row contradicts itself"
+                )
+        key = (r["scenario"], int(r["seed"]))
+        if key in keys:
+            raise ValueError(f"{where}: episode {key} appears twice")
+        keys[key] = r
+    return keys
 
 
 if __name__ == "__main__":

@@ -39,6 +39,8 @@ from ubvms_gym.sim import DEFAULT_MAX_EPISODE_STEPS, TaskConfig
 from ubvms_gym.validation import DATACLASS_CONFIG, Integer
 
 ENV_ID = "UBVMS-Station-v0"
+#: The env interface the oracle replays episodes with (its variables are ``fal`` flipper biases).
+INTERFACE = {"action_mode": "flipper", "thrust_model": "fal"}
 #: Action components of flipper i's bias in the 16-dim flipper action (amplitude, frequency, phase, bias).
 BIAS = np.array([3, 7, 11, 15])
 #: The other 12 components: -1 puts amplitude and frequency at zero, 0 the phase (unused under ``fal``).
@@ -93,7 +95,7 @@ class EpisodeReplay:
 
     def __init__(self, scenario: str | None, seed: int, n: int, env_kwargs: dict[str, Any] | None = None) -> None:
         kwargs = dict(env_kwargs or {})
-        if kwargs.get("thrust_model", "fal") != "fal" or kwargs.get("action_mode", "flipper") != "flipper":
+        if any(kwargs.get(k, v) != v for k, v in INTERFACE.items()):
             raise ValueError("the oracle optimises flipper biases: it needs thrust_model='fal', action_mode='flipper'")
         self.env = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point",
                                 scenario=scenario, threads=True, **kwargs)  # fmt: skip
@@ -204,6 +206,7 @@ def optimise(
 
 
 __all__ = [
+    "INTERFACE",
     "EpisodeReplay",
     "OracleResult",
     "OracleSettings",

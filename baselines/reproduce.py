@@ -565,6 +565,8 @@ def main(argv: list[str] | None = None) -> int:
         name, sep, value = item.partition("=")
         if not sep:
             ap.error(f"--gain needs NAME=VALUE, got {item!r}")
+        if name in given:
+            ap.error(f"--gain {name} given twice ({name}={given[name]} and {item}); give each gain once")
         given[name] = value
     try:  # the gains model parses the strings ("7" for a float gain, "5" for p) and checks them
         parsed = baselines.SMCGains.from_kwargs("dobc_antsmc", strict=False, **given)

@@ -9,13 +9,14 @@ The frame: flipper actions (the paper's ``fal`` thrust model; the policy's biase
 1 Hz flapping on every flipper) under a constant 0.25 m/s current, 3 s into the episode. The
 trajectory: one default episode (random Gauss-Markov current, ~0.2 m/s for seed 1) in wrench mode.
 Both are written as one set (``ubvms_gym.io.result_set``): built beside ``--out`` and swapped in
-with one rename; ``--out`` may hold only these two files.
+with one rename; ``--out`` may hold only these two files, so ``--video`` must lie outside it.
 """
 
 from __future__ import annotations
 
 import argparse
 import inspect
+import os
 from pathlib import Path
 from typing import Any
 
@@ -116,8 +117,35 @@ def draw_frame(out: Path, policy_name: str, seed: int, video: str | None) -> Non
     env.close()
 
 
+def check_video(video: str | None, out: Path) -> None:
+    """ValueError naming the flag unless ``--video`` is None or a file path this script can write:
+    not ``''``, not a folder (nor one under the name written: ``.mp4`` appended without a ``.mp4``
+    or ``.gif`` suffix), not inside ``--out`` (the set's swap replaces that folder whole), and in an
+    existing writable folder."""
+    if video is None:
+        return
+    if not video:
+        raise ValueError("--video '': names no file; give a path such as docs/episode.mp4, or leave --video out")
+    path = Path(video)
+    target = path if path.suffix.lower() in (".gif", ".mp4") else path.with_name(path.name + ".mp4")
+    for p in dict.fromkeys((path, target)):
+        if p.is_dir():
+            raise ValueError(f"--video {video!r}: {p} is a folder; give a file path such as {p / 'episode.mp4'}")
+    inside = out.resolve()
+    if inside == target.resolve() or inside in target.resolve().parents:
+        raise ValueError(
+            f"--video {video!r} is inside --out {out}: --out may hold only {list(OUTPUTS)}; write the video elsewhere"
+        )
+    folder = target.parent
+    if not folder.is_dir():
+        raise ValueError(f"--video {video!r}: its folder {folder} does not exist (or is not a folder)")
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise ValueError(f"--video {video!r}: its folder {folder} is not writable")
+
+
 def check_args(args: argparse.Namespace) -> None:
-    """ValueError naming the flag if ``--policy``, ``--seed`` or ``--scenario`` is not one this script runs."""
+    """ValueError naming the flag if ``--policy``, ``--seed``, ``--scenario`` or ``--video`` is not
+    one this script runs (``check_video``)."""
     import baselines
     from ubvms_gym.sim import scenarios
 
@@ -133,6 +161,7 @@ def check_args(args: argparse.Namespace) -> None:
         known = scenarios.canonical(args.scenario) in scenarios.available()
         why = "not a station scenario" if known else "unknown"
         raise ValueError(f"--scenario {args.scenario!r}: {why}; valid: {station}")
+    check_video(args.video, args.out)
 
 
 def main(argv: list[str] | None = None) -> None:

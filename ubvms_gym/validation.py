@@ -49,7 +49,9 @@ def _unwrap_numpy(value: Any) -> Any:
 _UNORDERED = (set, frozenset, type(iter(set())))
 
 
-def _refuse_unordered(value: Any) -> Any:
+def refuse_unordered(value: Any) -> Any:
+    """``value``, unless a set, a frozenset or an iterator over one: ValueError ``must be a list (its
+    entries in order), got a set ...`` (prefix the name)."""
     if isinstance(value, _UNORDERED):
         raise ValueError(f"must be a list (its entries in order), got a {type(value).__name__} {short(value)}")
     return value
@@ -58,7 +60,7 @@ def _refuse_unordered(value: Any) -> Any:
 #: Metadata of a field whose entries are in order (a pose, link lengths, look-ahead steps): pydantic's
 #: lax tuple and list take a set too, in hash order (``{0.3, -0.2, 0.1}`` became (0.3, 0.1, -0.2)).
 #: Sets, frozensets and their iterators are refused, naming the field.
-Ordered = BeforeValidator(_refuse_unordered)
+Ordered = BeforeValidator(refuse_unordered)
 
 
 def numeric_array(value: Any, name: str) -> np.ndarray:

@@ -26,7 +26,14 @@ from ubvms_gym.envs.vector import VECTOR_ENVS, _Seed, checked_actions
 from ubvms_gym.io import short
 from ubvms_gym.sim import scenarios as scenario_files
 from ubvms_gym.sim.task import TaskConfig
-from ubvms_gym.validation import validated
+from ubvms_gym.validation import refuse_unordered, validated
+
+
+def checked_seed(seed: Any, name: str = "seed") -> int | None:
+    """``seed`` as an int, or None: an integer >= 0 (NumPy's too) or None; another (1.5, -1, ``"7"``,
+    a list, True) raises ValueError naming ``name`` and the value."""
+    validated(dict[str, _Seed], {name: seed})
+    return None if seed is None else int(seed)
 
 
 class _KernelVecEnv(VecEnv):
@@ -49,8 +56,7 @@ class _KernelVecEnv(VecEnv):
         """SB3's ``seed``: sub-env i gets ``seed + i`` at the next reset. ``seed`` must be an integer
         >= 0 (NumPy's too) or None (fresh entropy); another (1.5, -1, ``"7"``, a list) raises ValueError
         naming it, here rather than at the reset."""
-        validated(dict[str, _Seed], {"seed": seed})
-        return super().seed(None if seed is None else int(seed))
+        return super().seed(checked_seed(seed))
 
     def get_images(self) -> Sequence[np.ndarray | None]:
         return [None for _ in range(self.num_envs)]
@@ -149,9 +155,10 @@ def check_one_task(scenarios: list[str], task: str | None) -> None:
 class SuiteVecEnv(_KernelVecEnv):
     """Several scenarios side by side: ``envs_per_scenario`` sub-envs of each, as one SB3 VecEnv.
 
-    Sub-envs are ordered scenario by scenario. Seeding with ``seed`` gives sub-env j the seed
-    ``seed + j``; with ``fixed_seed`` every ``reset()`` reseeds that way, so repeated evaluations
-    see the same episodes. ``config`` is the first scenario's (action mode, thrust model and control
+    Sub-envs are ordered scenario by scenario, in the order of ``scenarios`` (a list or tuple: a set
+    or frozenset, whose order follows the hash seed, raises ValueError). Seeding with ``seed`` gives
+    sub-env j the seed ``seed + j``; with ``fixed_seed`` (an integer >= 0 or None, checked here as
+    ``seed`` is) every ``reset()`` reseeds that way, so repeated evaluations see the same episodes. ``config`` is the first scenario's (action mode, thrust model and control
     period are shared by all).
     """
 
@@ -165,6 +172,11 @@ class SuiteVecEnv(_KernelVecEnv):
     ) -> None:
         if isinstance(scenarios, str):
             raise ValueError(f"scenarios must be a list of scenario names, got the string {scenarios!r}")
+        try:
+            refuse_unordered(scenarios)
+        except ValueError as exc:
+            raise ValueError(f"scenarios {exc}") from None
+        fixed_seed = checked_seed(fixed_seed, "fixed_seed")
         if not scenarios:
             raise ValueError("SuiteVecEnv needs at least one scenario")
         if "scenario" in env_kwargs:

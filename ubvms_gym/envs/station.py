@@ -122,7 +122,8 @@ class UBVMSStationEnv(gym.Env):
     length is read at each reset: the TimeLimit around the env (``gym.make(...,
     max_episode_steps=N)``, under any number of wrappers; at most 1e12 steps, else reset raises
     ValueError), shortened by a ``duration``; 400 steps with neither. ``reset`` takes no ``options``
-    (None or ``{}``); ``step`` before the first reset raises gymnasium's ``ResetNeeded``.
+    (None or ``{}``) and a ``seed`` None or an integer >= 0 (NumPy's too, as the equal int); ``step``
+    before the first reset raises gymnasium's ``ResetNeeded``.
 
     ## Starting State
     At rest (``nu = 0``), flapping phases 0, pose drawn from ``initial_pose`` (default x, y in
@@ -188,6 +189,8 @@ class UBVMSStationEnv(gym.Env):
     ) -> tuple[np.ndarray, dict[str, Any]]:
         checked_options(options, ())
         horizon = self.config.horizon_steps(time_limit_of(self))  # checked before anything changes
+        if isinstance(seed, np.integer):  # gymnasium takes Python ints only; the vector envs take NumPy's too
+            seed = int(seed)
         super().reset(seed=seed)
         self.sim.cfg[K.C_HORIZON] = horizon
         if seed is not None or not self._stream_ready:

@@ -21,8 +21,9 @@ READERS = ("headroom", "cards")
 @cache
 def models() -> dict[str, type]:
     """The model of ``results.json`` of each of ``READERS``: ``headroom`` (each episode's entrant,
-    scenario, seed and return, the best classical entrant per scenario) and ``cards`` (the suite,
-    seeds, ranking, each entrant's aggregate statistics, the relative scores, the track and task)."""
+    scenario, seed and return, the best classical entrant per scenario, the track and task) and
+    ``cards`` (the suite, seeds, ranking, each entrant's aggregate statistics, the relative scores,
+    the track and task)."""
     from pydantic import ConfigDict, Field
 
     from ubvms_gym.validation import AnyFloat, Integer, Model, Number
@@ -45,6 +46,8 @@ def models() -> dict[str, type]:
         scenarios: list[str]
         relative_score: RelativeScore | None
         episodes: list[Episode]
+        track: dict[str, str] | None = None
+        task: Literal["station", "track", "intervention"] = "station"
 
     class Stat(Open):
         mean: AnyFloat | None  # null: a non-finite mean (strict JSON)
