@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from cli_checks import exit_2, never
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -36,21 +37,6 @@ STATION = "UBVMS-Station-v0"
 SCEN = "train_s1_3dof"
 
 
-def _never(*args: Any, **kwargs: Any) -> None:
-    raise AssertionError("work started although an input is bad")
-
-
-def _exit_2(main: Any, argv: list[str], capsys: pytest.CaptureFixture[str]) -> str:
-    """``main(argv)``'s stderr, asserting it exits 2 without a traceback."""
-    capsys.readouterr()
-    with pytest.raises(SystemExit) as exc:
-        main(argv)
-    err = capsys.readouterr().err
-    assert exc.value.code == 2, err
-    assert "Traceback" not in err
-    return err
-
-
 def _one_line(err: str) -> str:
     """The error line of ``err``, asserting there is only one (no usage text, no traceback)."""
     lines = err.strip().splitlines()
@@ -60,7 +46,7 @@ def _one_line(err: str) -> str:
 
 @pytest.fixture
 def no_scoring(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr(leaderboard, "score", _never)
+    monkeypatch.setattr(leaderboard, "score", never)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -74,7 +60,7 @@ def test_5_a_folder_under_an_output_name_is_refused_before_scoring_and_kept(
     out = tmp_path / "out"
     (out / "LEADERBOARD.md").mkdir(parents=True)
     (out / "LEADERBOARD.md" / "mine.txt").write_text("keep")
-    err = _exit_2(leaderboard.main, ["--entrants", "zero", "--out", str(out), "--no-progress"], capsys)
+    err = exit_2(leaderboard.main, ["--entrants", "zero", "--out", str(out), "--no-progress"], capsys)
     assert (
         f"error: --out {out}: holds ['LEADERBOARD.md'] under the names of its outputs, but not as regular files "
         "(a folder, a link or a device); a new result set replaces the whole folder and would delete them: move them"
@@ -124,7 +110,7 @@ def test_30_an_out_naming_the_current_folder_a_parent_or_the_root_exits_2_before
     empty = tmp_path / "a" / "b"
     empty.mkdir(parents=True)
     monkeypatch.chdir(empty)
-    err = _exit_2(leaderboard.main, ["--entrants", "zero", "--out", out, "--no-progress"], capsys)
+    err = exit_2(leaderboard.main, ["--entrants", "zero", "--out", out, "--no-progress"], capsys)
     assert f"error: --out {Path(out)}: names no folder of its own ('', '.', '..' or the root); give the result " in err
     assert list(empty.iterdir()) == [] and sorted(p.name for p in tmp_path.rglob("*")) == ["a", "b"]
 
@@ -146,7 +132,7 @@ def test_28_seeds_out_of_range_exit_2_naming_the_range(
     tmp_path: Path, no_scoring: None, capsys: pytest.CaptureFixture[str], seeds: str
 ) -> None:
     # 4403efa: --seeds 10**20 gave an OverflowError traceback (list(range(10**20))).
-    err = _exit_2(leaderboard.main, ["--entrants", "zero", "--seeds", seeds, "--out", str(tmp_path / "o")], capsys)
+    err = exit_2(leaderboard.main, ["--entrants", "zero", "--seeds", seeds, "--out", str(tmp_path / "o")], capsys)
     line = err.strip().splitlines()[-1]
     if len(seeds) < 60:
         assert line.endswith(f"error: argument --seeds: must be an integer in [1, 1000], got {seeds!r}")
@@ -178,9 +164,9 @@ def test_29_a_scenario_named_twice_exits_2_before_scoring(
 ) -> None:
     # 4403efa: --scenarios test_s1_3dof test_s1_3dof counted every episode twice.
     argv = ["--entrants", "zero", "--scenarios", *names, "--out", str(tmp_path / "o")]
-    err = _exit_2(leaderboard.main, argv, capsys)
+    err = exit_2(leaderboard.main, argv, capsys)
     assert f"error: --scenarios names [{twice!r}] more than once: each of its episodes would count twice" in err
-    err = _exit_2(leaderboard.main, ["--entrants", "zero", "pid", "zero", "--out", str(tmp_path / "o")], capsys)
+    err = exit_2(leaderboard.main, ["--entrants", "zero", "pid", "zero", "--out", str(tmp_path / "o")], capsys)
     assert "error: entrant(s) ['zero'] named more than once" in err
 
 
@@ -193,7 +179,7 @@ def test_31_a_model_name_that_would_break_the_table_or_the_csv_exits_2_before_sc
     models.mkdir()
     for suffix in (".pt", ".json"):
         shutil.copyfile(PRETRAINED / f"ppo__s0{suffix}", models / f"{name}{suffix}")
-    err = _exit_2(leaderboard.main, ["--models", str(models), "--out", str(tmp_path / "o")], capsys)
+    err = exit_2(leaderboard.main, ["--models", str(models), "--out", str(tmp_path / "o")], capsys)
     assert f"error: {models / name}.pt: model name {name!r}: not a safe name; use 1 to 100 letters, digits" in err
 
 
@@ -231,7 +217,7 @@ def test_32_a_database_with_its_own_studies_table_is_refused_and_left_as_it_was(
     url = _sqlite(db, "CREATE TABLE studies (id INTEGER PRIMARY KEY, name TEXT)", "INSERT INTO studies VALUES (1, 'x')")
     before = db.read_bytes()
     argv = ["--study", "s", "--storage", url, "--out", str(tmp_path / "out"), "--no-progress"]
-    line = _one_line(_exit_2(sweep.main, argv, capsys))
+    line = _one_line(exit_2(sweep.main, argv, capsys))
     assert line == (
         f"python -m agents.sweep: error: --storage {url}: its table(s) ['studies'] are not Optuna's (other columns): "
         "not an Optuna study database, and Optuna would write into it; give a new database file or an Optuna "
@@ -282,7 +268,7 @@ def test_33_a_seed_numpy_refuses_exits_2_before_any_study_is_made(
     # 4403efa: --seeds -1 made the <study>/seeds study and failed; the corrected command was then refused.
     db = tmp_path / "db.sqlite"
     argv = ["--study", "s", "--storage", f"sqlite:///{db}", "--out", str(tmp_path / "out"), "--no-progress", *flags]
-    assert _one_line(_exit_2(sweep.main, argv, capsys)) == f"python -m agents.sweep: error: {message}"
+    assert _one_line(exit_2(sweep.main, argv, capsys)) == f"python -m agents.sweep: error: {message}"
     assert not db.exists() and not (tmp_path / "out").exists()
 
 
@@ -332,7 +318,7 @@ def test_35_a_tampered_configuration_attribute_is_named_with_the_study_and_the_a
     # 4403efa: a bare JSON error (or AttributeError, RecursionError) naming neither the study nor the attribute.
     url = f"sqlite:///{tmp_path / 'db.sqlite'}"
     optuna.create_study(study_name="s", storage=url, direction="maximize").set_user_attr("configuration", value)
-    line = _one_line(_exit_2(sweep.main, _seeds_argv(tmp_path, url), capsys))
+    line = _one_line(exit_2(sweep.main, _seeds_argv(tmp_path, url), capsys))
     assert line.startswith(
         f"python -m agents.sweep: error: study 's' in {url}: its 'configuration' attribute is not the JSON mapping "
         f"agents.sweep writes, got {value[:8]!r}"[:-1]
@@ -350,7 +336,7 @@ def test_35_a_huge_tampered_attribute_of_a_search_study_is_shown_cut(
     study.set_user_attr("search_space", "y" * 10**6)
     study.set_user_attr("configuration", "x" * 10**6)
     argv = ["--study", "s", "--storage", url, "--out", str(tmp_path / "out"), "--no-progress", "--timeout", "1e-9"]
-    line = _one_line(_exit_2(sweep.main, argv, capsys))
+    line = _one_line(exit_2(sweep.main, argv, capsys))
     assert line.startswith(
         f"python -m agents.sweep: error: study 's' in {url} exists with another search space: "
         f"it has {'y' * 2000}... (cut at 2000 characters), this command gives {{"
@@ -363,7 +349,7 @@ def test_35_a_best_trial_without_its_entry_is_named(tmp_path: Path, capsys: pyte
     study = optuna.create_study(study_name="s", storage=url, direction="maximize")
     study.set_user_attr("configuration", json.dumps({"algo": "ppo", "env_id": "UBVMS-StationResidual-v0"}))
     study.add_trial(optuna.trial.create_trial(value=-1.0, user_attrs={"entry": "tampered"}))
-    line = _one_line(_exit_2(sweep.main, _seeds_argv(tmp_path, url), capsys))
+    line = _one_line(exit_2(sweep.main, _seeds_argv(tmp_path, url), capsys))
     assert line == (
         f"python -m agents.sweep: error: --seeds: trial 0 of study 's' in {url} has no 'entry' attribute holding "
         "its hyperparameters; the database was edited: give --hyperparams"
@@ -390,7 +376,7 @@ RECORD = {
 @pytest.fixture
 def no_oracle(monkeypatch: pytest.MonkeyPatch) -> None:
     for name in ("episode_headroom", "privileged_rows", "write"):
-        monkeypatch.setattr(headroom, name, _never)
+        monkeypatch.setattr(headroom, name, never)
 
 
 def _results(tmp_path: Path, data: Any) -> list[str]:
@@ -439,7 +425,7 @@ def test_36_a_bad_results_json_exits_2_naming_the_file_and_the_key(
     tmp_path: Path, no_oracle: None, capsys: pytest.CaptureFixture[str], data: Any, message: str
 ) -> None:
     # 4403efa: a raw JSONDecodeError, TypeError or KeyError traceback.
-    line = _one_line(_exit_2(headroom.main, _results(tmp_path, data), capsys))
+    line = _one_line(exit_2(headroom.main, _results(tmp_path, data), capsys))
     assert line.startswith(f"headroom.py: error: {tmp_path / 'results.json'}: ") and message in line, line
 
 
@@ -456,7 +442,7 @@ def test_36_a_block_maxiter_or_seed_out_of_range_exits_2_naming_the_range(
     tmp_path: Path, no_oracle: None, capsys: pytest.CaptureFixture[str], flags: list[str], message: str
 ) -> None:
     # 4403efa: --block 0 or --maxiter -5 gave pydantic's ValidationError traceback.
-    err = _exit_2(headroom.main, [*_results(tmp_path, RESULTS), *flags], capsys)
+    err = exit_2(headroom.main, [*_results(tmp_path, RESULTS), *flags], capsys)
     assert err.strip().splitlines()[-1].endswith(f"error: {message}")
 
 
@@ -466,7 +452,7 @@ def test_36_a_block_maxiter_or_seed_out_of_range_exits_2_naming_the_range(
 def test_36_a_seed_scenario_or_start_given_twice_exits_2(
     tmp_path: Path, no_oracle: None, capsys: pytest.CaptureFixture[str], flag: str, values: list[str]
 ) -> None:
-    line = _one_line(_exit_2(headroom.main, [*_results(tmp_path, RESULTS), flag, *values], capsys))
+    line = _one_line(exit_2(headroom.main, [*_results(tmp_path, RESULTS), flag, *values], capsys))
     shown = int(values[0]) if flag == "--seeds" else values[0]
     assert line == f"headroom.py: error: {flag} names [{shown!r}] more than once"
 
@@ -477,12 +463,12 @@ def test_36_an_unusable_out_exits_2_before_the_oracle_runs(
     # 4403efa: --out was checked only when the set was written, after 35 s of oracle work.
     argv = _results(tmp_path, RESULTS)
     (tmp_path / "hr").write_text("a file")
-    line = _one_line(_exit_2(headroom.main, argv, capsys))
+    line = _one_line(exit_2(headroom.main, argv, capsys))
     assert line == f"headroom.py: error: --out {tmp_path / 'hr'}: is a file, not a folder"
     (tmp_path / "hr").unlink()
     (tmp_path / "hr").mkdir()
     (tmp_path / "hr" / "notes.txt").write_text("mine")
-    line = _one_line(_exit_2(headroom.main, argv, capsys))
+    line = _one_line(exit_2(headroom.main, argv, capsys))
     assert line.startswith(f"headroom.py: error: --out {tmp_path / 'hr'}: holds ['notes.txt'], which this command")
 
 
@@ -507,7 +493,7 @@ def test_36_a_tampered_headroom_json_exits_2_naming_the_key(
     out.mkdir()
     (out / "headroom.json").write_text(data if isinstance(data, str) else json.dumps(data))
     for argv in (["--out", str(out), "--render-only"], [*_results(tmp_path, RESULTS), "--privileged-only"]):
-        line = _one_line(_exit_2(headroom.main, argv, capsys))
+        line = _one_line(exit_2(headroom.main, argv, capsys))
         assert line.startswith(f"headroom.py: error: {out / 'headroom.json'}: ") and message in line, line
 
 

@@ -25,6 +25,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import pytest
+from cli_checks import exit_2, never
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -45,10 +46,6 @@ SCEN = "train_s1_3dof"
 FIFO = r"cannot read: a named pipe \(FIFO\), not a regular file"
 
 
-def _never(*args: Any, **kwargs: Any) -> None:
-    raise AssertionError("work started although an input is bad")
-
-
 @pytest.fixture
 def no_hang() -> Iterator[None]:
     """Fail a call that blocks for 20 s (a reader waiting on a named pipe) instead of hanging the suite."""
@@ -61,17 +58,6 @@ def no_hang() -> Iterator[None]:
     yield
     signal.setitimer(signal.ITIMER_REAL, 0.0)
     signal.signal(signal.SIGALRM, old)
-
-
-def _exit_2(main: Callable[[list[str]], Any], argv: list[str], capsys: pytest.CaptureFixture[str]) -> str:
-    """``main(argv)``'s stderr, asserting it exits 2 without a traceback."""
-    capsys.readouterr()
-    with pytest.raises(SystemExit) as exc:
-        main(argv)
-    err = capsys.readouterr().err
-    assert exc.value.code == 2, err
-    assert "Traceback" not in err
-    return err
 
 
 # ------------------------------------------------------------------------------------------------
@@ -142,25 +128,25 @@ def test_1_the_command_lines_exit_2_on_a_named_pipe(
     tmp_path: Path, no_hang: None, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
     hp = _pipe(tmp_path / "hp.yml")
-    err = _exit_2(train.main, ["--hyperparams", str(hp), "--out", str(tmp_path / "runs"), "--no-progress"], capsys)
+    err = exit_2(train.main, ["--hyperparams", str(hp), "--out", str(tmp_path / "runs"), "--no-progress"], capsys)
     assert re.search(f"{re.escape(str(hp))}: {FIFO}", err) and not (tmp_path / "runs").exists()
     run = tmp_path / "run"
     run.mkdir()
     _pipe(run / "config.yaml")
     assert re.search(
-        f"{re.escape(str(run / 'config.yaml'))}: {FIFO}", _exit_2(train.main, ["--resume", str(run)], capsys)
+        f"{re.escape(str(run / 'config.yaml'))}: {FIFO}", exit_2(train.main, ["--resume", str(run)], capsys)
     )
     models = tmp_path / "models"
     models.mkdir()
     _model_beside(models, "m.json")
-    monkeypatch.setattr(leaderboard, "score", _never)
-    err = _exit_2(leaderboard.main, ["--models", str(models), "--out", str(tmp_path / "lb"), "--no-progress"], capsys)
+    monkeypatch.setattr(leaderboard, "score", never)
+    err = exit_2(leaderboard.main, ["--models", str(models), "--out", str(tmp_path / "lb"), "--no-progress"], capsys)
     assert re.search(f"{re.escape(str(models / 'm.json'))}: {FIFO}", err)
     results = tmp_path / "results"
     results.mkdir()
     _pipe(results / "results.json")
-    monkeypatch.setattr(headroom, "episode_headroom", _never)
-    err = _exit_2(headroom.main, ["--results", str(results), "--out", str(tmp_path / "hr"), "--no-progress"], capsys)
+    monkeypatch.setattr(headroom, "episode_headroom", never)
+    err = exit_2(headroom.main, ["--results", str(results), "--out", str(tmp_path / "hr"), "--no-progress"], capsys)
     assert re.search(f"{re.escape(str(results / 'results.json'))}: {FIFO}", err)
 
 
@@ -173,7 +159,7 @@ def test_1_the_sweep_exits_2_on_a_named_pipe_space_before_any_study(
     space, db = _pipe(tmp_path / "space.yml"), tmp_path / "s.db"
     argv = ["--study", "v", "--space", str(space), "--storage", f"sqlite:///{db}", "--out", str(tmp_path / "o"),
             "--no-progress"]  # fmt: skip
-    assert re.search(f"{re.escape(str(space))}: {FIFO}", _exit_2(sweep.main, argv, capsys))
+    assert re.search(f"{re.escape(str(space))}: {FIFO}", exit_2(sweep.main, argv, capsys))
     assert not db.exists()
 
 
@@ -201,7 +187,7 @@ def test_2_a_deflate_bomb_pt_is_refused_before_torch_inflates_it(
     shutil.copyfile(PRETRAINED / "ppo__s0.json", tmp_path / "m.json")
     assert bomb.stat().st_size < 200_000
     monkeypatch.setattr(io, "MAX_ARCHIVE_BYTES", 4 * 2**20)  # a bound below the bomb, as 256 MiB is below 5.7 GB
-    monkeypatch.setattr(torch, "load", _never)  # 5b5899f: torch.load inflated every member first
+    monkeypatch.setattr(torch, "load", never)  # 5b5899f: torch.load inflated every member first
     with pytest.raises(
         ValueError, match=rf"^{re.escape(str(bomb))}: its zip members inflate to \d+ bytes, more than 4194304 "
     ):
@@ -229,7 +215,7 @@ def test_3_threads_beyond_the_bound_exit_2_naming_the_flag_before_any_folder(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     # 5b5899f: "can't start new thread", then a segfault, and a run folder left behind.
-    err = _exit_2(train.parse_args, ["--threads", "100000"], capsys)
+    err = exit_2(train.parse_args, ["--threads", "100000"], capsys)
     assert err.strip() == f"train.py: error: --threads must be at most {training.MAX_THREADS}, got 100000"
     with pytest.raises(ValueError, match=r"^--threads must be an integer in \[1, 256\], got 100000$"):
         training.train(training.Args(threads=100_000, out=tmp_path / "runs"))
@@ -241,7 +227,7 @@ def test_3_the_sweeps_threads_are_bounded_too(capsys: pytest.CaptureFixture[str]
     pytest.importorskip("optuna", reason="the sweep extra is not installed")
     from agents import sweep
 
-    err = _exit_2(sweep.parse_args, ["--study", "s", "--threads", "100000"], capsys)
+    err = exit_2(sweep.parse_args, ["--study", "s", "--threads", "100000"], capsys)
     assert "error: --threads must be an integer in [1, 256], got 100000" in err
 
 
@@ -258,15 +244,15 @@ def test_4_a_second_resume_of_a_run_in_use_exits_2_before_any_work(
     (run / "config.yaml").write_text("args: {algo: ppo}\n")
     held = training.RunLock()
     held.acquire(run)  # the first resume, still running
-    monkeypatch.setattr(training, "_resumed", _never)
-    err = _exit_2(train.main, ["--resume", str(run)], capsys)
+    monkeypatch.setattr(training, "_resumed", never)
+    err = exit_2(train.main, ["--resume", str(run)], capsys)
     assert err.strip() == (
         f"train.py: error: --resume {run}: run folder is in use by another process (it holds .lock); "
         "wait for that run to end"
     )
     held.release()
     monkeypatch.undo()
-    assert "in use" not in _exit_2(train.main, ["--resume", str(run)], capsys)  # now its config is read (and refused)
+    assert "in use" not in exit_2(train.main, ["--resume", str(run)], capsys)  # now its config is read (and refused)
     assert sorted(p.name for p in run.iterdir()) == [".lock", "config.yaml"]
 
 
@@ -308,7 +294,7 @@ def test_5_cards_write_names_the_key_of_a_bad_results_json(tmp_path: Path, text:
 
 def test_5_cards_write_exits_2_naming_the_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     (tmp_path / "results.json").write_text("{}")
-    err = _exit_2(cards.main, ["write", "--results", str(tmp_path)], capsys)
+    err = exit_2(cards.main, ["write", "--results", str(tmp_path)], capsys)
     assert f"{tmp_path / 'results.json'}: missing required key 'suite'" in err
 
 
@@ -323,10 +309,10 @@ def test_6_a_start_of_another_task_exits_2_and_is_not_listed(
                "episodes": [{"entrant": "pid", "scenario": SCEN, "seed": 2, "return": -10.0}]}  # fmt: skip
     (tmp_path / "results.json").write_text(json.dumps(results))
     for name in ("episode_headroom", "privileged_rows", "write"):
-        monkeypatch.setattr(headroom, name, _never)
+        monkeypatch.setattr(headroom, name, never)
     argv = ["--results", str(tmp_path), "--seeds", "2", "--out", str(tmp_path / "hr"), "--no-progress", "--starts"]
     for start in ("dobc_arm_ff", "nope"):  # 5b5899f: dobc_arm_ff passed, then "needs the intervention task"
-        err = _exit_2(headroom.main, [*argv, start], capsys)
+        err = exit_2(headroom.main, [*argv, start], capsys)
         assert f"--starts [{start!r}]: unknown baseline(s); valid: {baselines.available('station')}" in err
         assert "dobc_arm_ff'" not in err.split("valid:")[1]
 
@@ -341,7 +327,7 @@ def test_7_an_in_memory_storage_exits_2_naming_the_flag(url: str, capsys: pytest
     from agents import sweep
 
     # 5b5899f: accepted; Optuna's heartbeat thread died on "no such table" and the sweep exited 0.
-    err = _exit_2(sweep.parse_args, ["--study", "s", "--storage", url], capsys)
+    err = exit_2(sweep.parse_args, ["--study", "s", "--storage", url], capsys)
     assert f"error: --storage {url!r}: an in-memory SQLite database" in err
     assert sweep.parse_args(["--study", "s", "--storage", "sqlite:///runs/s.db"]).storage == "sqlite:///runs/s.db"
 
@@ -356,13 +342,13 @@ def test_8_a_rollout_beyond_the_bound_is_refused_naming_both_keys(
     # 5b5899f: n_envs 100 with n_steps 1e6 asked for 33.5 GiB (600 sub-envs x 1e6 steps).
     hp = tmp_path / "hp.yml"
     hp.write_text(f"{STATION}:\n  n_timesteps: 128\n  n_envs: 100\n  n_steps: 1000000\n")
-    err = _exit_2(train.main, ["--algo", "ppo", "--hyperparams", str(hp), "--out", str(tmp_path / "runs")], capsys)
+    err = exit_2(train.main, ["--algo", "ppo", "--hyperparams", str(hp), "--out", str(tmp_path / "runs")], capsys)
     assert (
         f"{hp}: n_steps x n_envs ask for a PPO rollout of 600000000 env steps (1000000 steps x 600 sub-envs), "
         f"more than {training.MAX_ROLLOUT_STEPS}"
     ) in err
     assert not (tmp_path / "runs").exists()
-    err = _exit_2(train.main, ["--algo", "ppo", "--n-envs", "1000", "--out", str(tmp_path / "runs")], capsys)
+    err = exit_2(train.main, ["--algo", "ppo", "--n-envs", "1000", "--out", str(tmp_path / "runs")], capsys)
     assert "x --n-envs/n_envs ask for a PPO rollout of 3072000 env steps (512 steps x 6000 sub-envs)" in err
 
 
@@ -407,7 +393,7 @@ def test_10_a_state_without_a_finite_action_is_refused_naming_the_controller(nam
 def test_12_the_demo_refuses_an_unknown_flag_and_has_help(capsys: pytest.CaptureFixture[str]) -> None:
     from ubvms_gym import demo
 
-    err = _exit_2(demo.main, ["--bogus-flag"], capsys)  # 5b5899f: ignored, the demo ran
+    err = exit_2(demo.main, ["--bogus-flag"], capsys)  # 5b5899f: ignored, the demo ran
     assert "unrecognized arguments: --bogus-flag" in err
     with pytest.raises(SystemExit) as exc:
         demo.main(["--help"])
@@ -416,14 +402,14 @@ def test_12_the_demo_refuses_an_unknown_flag_and_has_help(capsys: pytest.Capture
 
 def test_12_leaderboard_models_that_is_a_file_says_so(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     path = PRETRAINED / "ppo__s0.pt"
-    err = _exit_2(leaderboard.main, ["--models", str(path), "--out", str(tmp_path / "o")], capsys)
+    err = exit_2(leaderboard.main, ["--models", str(path), "--out", str(tmp_path / "o")], capsys)
     assert f"--models {path}: is a file, not a folder" in err  # 5b5899f: "no such folder"
 
 
 @pytest.mark.parametrize("argv", [["--out", ""], ["--out="], ["--hyperparams", ""]])
 def test_12_train_refuses_an_empty_path(argv: list[str], capsys: pytest.CaptureFixture[str]) -> None:
     flag = argv[0].rstrip("=")
-    err = _exit_2(train.parse_args, argv, capsys)  # 5b5899f: '' was the current folder
+    err = exit_2(train.parse_args, argv, capsys)  # 5b5899f: '' was the current folder
     assert (
         err.strip()
         == f"train.py: error: {flag} '': names no file or folder (it would mean the current folder); give a path"

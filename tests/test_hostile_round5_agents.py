@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from cli_checks import exit_2, never
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -35,21 +36,6 @@ ALGO_KEYS = {"ppo": {"n_steps": 16, "batch_size": 16, "n_epochs": 1},
              "sac": {"learning_starts": 16, "batch_size": 16, "buffer_size": 1000}}  # fmt: skip
 
 
-def _never(*args: Any, **kwargs: Any) -> None:
-    raise AssertionError("work started although an input is bad")
-
-
-def _exit_2(main: Callable[[list[str]], Any], argv: list[str], capsys: pytest.CaptureFixture[str]) -> str:
-    """``main(argv)``'s stderr, asserting it exits 2 without a traceback."""
-    capsys.readouterr()
-    with pytest.raises(SystemExit) as exc:
-        main(argv)
-    err = capsys.readouterr().err
-    assert exc.value.code == 2, err
-    assert "Traceback" not in err
-    return err
-
-
 def _hp(tmp_path: Path, algo: str, **changes: Any) -> Path:
     """A hyperparameter file of ``BASE`` for ``algo`` with ``changes`` (``policy_kwargs`` merged)."""
     entry = {**BASE, **ALGO_KEYS[algo]}
@@ -64,10 +50,10 @@ def _refused_before_any_run(
 ) -> str:
     """train.py's stderr on ``_hp(...)``: exit 2, no env built, no run folder."""
     hp = _hp(tmp_path, algo, **changes)
-    monkeypatch.setattr(training, "make_vec_env", _never)
+    monkeypatch.setattr(training, "make_vec_env", never)
     argv = ["--algo", algo, "--hyperparams", str(hp), "--out", str(tmp_path / "runs"), "--eval-freq", "0",
             "--no-progress"]  # fmt: skip
-    err = _exit_2(train.main, argv, capsys)
+    err = exit_2(train.main, argv, capsys)
     assert not (tmp_path / "runs").exists()
     return err.replace(str(hp), "HP")
 
@@ -214,7 +200,7 @@ def test_3_a_sweep_space_leaving_the_range_exits_2_before_any_study(
     Path("space.yml").write_text("policy_kwargs.log_std_init: {type: float, low: -3, high: 60}\n")
     argv = ["--study", "v", "--algo", "ppo", "--space", "space.yml", "--storage", "sqlite:///s.db", "--out", "o",
             "--no-progress"]  # fmt: skip
-    err = _exit_2(sweep.main, argv, capsys)  # 2fb7ebc: the study began; its trial at 60 died in torch's NaN dump
+    err = exit_2(sweep.main, argv, capsys)  # 2fb7ebc: the study began; its trial at 60 died in torch's NaN dump
     assert err.strip().endswith(
         "error: space.yml: policy_kwargs.log_std_init = 60.0: policy_kwargs: log_std_init must be a number in "
         "[-20, 2] (SB3's log std bounds), got 60.0"
@@ -321,7 +307,7 @@ def test_4_cards_ship_exits_2_naming_the_card_and_key(
     run, (dest, before) = _run_of(tmp_path, "ppo__s1", _unclosed_quote), _shipped(tmp_path)
     monkeypatch.setattr(cards, "PRETRAINED", dest)  # never agents/pretrained itself,
     monkeypatch.setattr(cards.ship, "__defaults__", (dest,))  # nor with 2fb7ebc's default bound at definition
-    err = _exit_2(cards.main, ["ship", str(run), "ppo__s0"], capsys)
+    err = exit_2(cards.main, ["ship", str(run), "ppo__s0"], capsys)
     assert f"error: {run / 'model.json'}: command " in err and "is no command line: No closing quotation" in err
     assert {p.name: p.read_bytes() for p in dest.iterdir()} == before
 

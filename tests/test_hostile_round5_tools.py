@@ -22,6 +22,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import pytest
+from cli_checks import exit_2, never
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -38,25 +39,10 @@ RESULTS = {
 }
 
 
-def _never(*args: Any, **kwargs: Any) -> None:
-    raise AssertionError("work started although an input is bad")
-
-
-def _exit_2(main: Callable[[list[str]], Any], argv: list[str], capsys: pytest.CaptureFixture[str]) -> str:
-    """``main(argv)``'s stderr, asserting it exits 2 without a traceback."""
-    capsys.readouterr()
-    with pytest.raises(SystemExit) as exc:
-        main(argv)
-    err = capsys.readouterr().err
-    assert exc.value.code == 2, err
-    assert "Traceback" not in err
-    return err
-
-
 @pytest.fixture
 def no_oracle(monkeypatch: pytest.MonkeyPatch) -> None:
     for name in ("episode_headroom", "privileged_rows", "write"):
-        monkeypatch.setattr(headroom, name, _never)
+        monkeypatch.setattr(headroom, name, never)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -72,7 +58,7 @@ def test_1_a_results_set_of_another_thrust_model_exits_2_naming_it_before_the_or
 ) -> None:
     # 2fb7ebc: exit 0, the oracle under fal against reference costs scored under flapping (0.628 vs 0.570).
     results = ROOT / "results_flipper_flapping"
-    err = _exit_2(headroom.main, _headroom_argv(results, tmp_path / "hr"), capsys)
+    err = exit_2(headroom.main, _headroom_argv(results, tmp_path / "hr"), capsys)
     assert err.strip() == (
         f"headroom.py: error: {results / 'results.json'}: track {{'action_mode': 'flipper', 'thrust_model': "
         "'flapping'}: --results was scored with action_mode='flipper', thrust_model='flapping'; the oracle and "
@@ -109,7 +95,7 @@ def test_2_a_results_set_of_another_task_exits_2_naming_it_before_the_oracle(
     out.mkdir()
     (out / "headroom.json").write_text((ROOT / "docs" / "headroom" / "headroom.json").read_text())
     for extra in ([], ["--privileged-only"]):  # a new run, and the privileged rows of a recorded one
-        err = _exit_2(headroom.main, [*_headroom_argv(ROOT / results, out), *extra], capsys)
+        err = exit_2(headroom.main, [*_headroom_argv(ROOT / results, out), *extra], capsys)
         assert err.strip() == (
             f"headroom.py: error: {ROOT / results / 'results.json'}: task {task!r}: --results is a leaderboard run "
             f"of the {task} task; the oracle and the privileged controller run the station task (UBVMS-Station-v0): "
@@ -217,7 +203,7 @@ def test_3_render_only_refuses_rows_that_contradict_themselves_naming_the_file_a
     out = tmp_path / "hr"
     out.mkdir()
     (out / "headroom.json").write_text(json.dumps(record))
-    err = _exit_2(headroom.main, ["--out", str(out), "--render-only"], capsys)
+    err = exit_2(headroom.main, ["--out", str(out), "--render-only"], capsys)
     line = err.strip()
     assert "\n" not in line and line.startswith(f"headroom.py: error: {out / 'headroom.json'}: "), line
     assert message in line, line
@@ -247,7 +233,7 @@ def test_4_make_figures_refuses_a_video_it_cannot_write_before_any_work(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], case: str
 ) -> None:
     mf = _make_figures()
-    mf.draw_frame = _never  # 2fb7ebc: the video written, then a traceback at the swap; '' ignored
+    mf.draw_frame = never  # 2fb7ebc: the video written, then a traceback at the swap; '' ignored
     out = tmp_path / "fig"
     (tmp_path / "dir").mkdir()
     (tmp_path / "clip.mp4").mkdir()
@@ -262,7 +248,7 @@ def test_4_make_figures_refuses_a_video_it_cannot_write_before_any_work(
             f"its folder {tmp_path / 'none'} does not exist (or is not a folder)",
         ),
     }[case]
-    err = _exit_2(mf.main, ["--policy", "pd", "--out", str(out), "--video", video], capsys)
+    err = exit_2(mf.main, ["--policy", "pd", "--out", str(out), "--video", video], capsys)
     assert "error: --video " in err and message in err, err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["clip.mp4", "dir"]
 
@@ -340,9 +326,9 @@ def test_7_the_single_envs_take_a_numpy_integer_seed_as_the_equal_int(env_id: st
 def test_8_a_gain_given_twice_exits_2_naming_it_before_any_work(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    monkeypatch.setattr(reproduce, "reproduce", _never)  # 2fb7ebc: the last one taken, silently
+    monkeypatch.setattr(reproduce, "reproduce", never)  # 2fb7ebc: the last one taken, silently
     argv = ["--out", str(tmp_path / "r"), "--gain", "boundary_layer=0.03", "--gain", "boundary_layer=0.05"]
-    err = _exit_2(reproduce.main, argv, capsys)
+    err = exit_2(reproduce.main, argv, capsys)
     assert err.strip().splitlines()[-1] == (
         "python -m baselines.reproduce: error: --gain boundary_layer given twice "
         "(boundary_layer=0.03 and boundary_layer=0.05); give each gain once"
