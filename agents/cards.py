@@ -13,7 +13,6 @@ import argparse
 import json
 import os
 import re
-import shlex
 import shutil
 import tempfile
 from pathlib import Path
@@ -22,6 +21,13 @@ from typing import Annotated, Any, Literal
 from pydantic import Discriminator, Field, Tag, model_validator
 from typing_extensions import Self
 
+from agents.card_fields import (  # noqa: F401 (names of this module's API)
+    ACTIVATIONS,
+    heading_compose_error,
+    residual_options,
+    task_of,
+)
+from agents.commands import typed_command
 from ubvms_gym.io import _umask, atomic_write, open_regular, read_json, safe_name, short
 from ubvms_gym.validation import Integer, Model, Number, StrictBool, validated
 
@@ -38,15 +44,6 @@ def configuration(name: str) -> tuple[str, int | None]:
     ``"pid"`` -> ``("pid", None)``."""
     m = SEEDED_NAME.match(name)
     return (m["config"], int(m["seed"])) if m else (name, None)
-
-
-def heading_compose_error(compose: str) -> str:
-    """Why ``residual_compose`` cannot go with ``residual_on`` "heading": the one message of every
-    check (the card, the residual composer, train.py's config)."""
-    return (
-        f"residual_compose {compose!r} does not apply with residual_on 'heading': the expert's action is sent "
-        "unchanged, nothing is composed; leave residual_compose out"
-    )
 
 
 class ObsNorm(Model):
@@ -69,8 +66,6 @@ class ObsNorm(Model):
         return self
 
 
-#: Activation names a card (and a hyperparameter file) may give; SB3's defaults: PPO tanh, SAC relu.
-ACTIVATIONS = ("tanh", "relu", "elu", "leaky_relu")
 _Width = Annotated[Integer, Field(ge=1, le=4096)]
 #: The most hidden layers a network of a card (or a hyperparameter file) may have; at least one:
 #: the weights of a network without hidden layers (a linear policy) are not loaded.
@@ -184,18 +179,6 @@ class ModelCard(Model):
 RESIDUAL_KEYS = ("residual_compose", "observer_rate", "history", "residual_on")
 
 
-def residual_options(card: dict[str, Any]) -> dict[str, Any]:
-    """A residual card's composition and observation options, with the defaults of an old card
-    (``residual_compose`` None for a heading card, where nothing is composed)."""
-    on = card.get("residual_on") or "action"
-    return {
-        "residual_on": on,
-        "residual_compose": None if on == "heading" else card.get("residual_compose") or "clip",
-        "observer_rate": bool(card.get("observer_rate")),
-        "history": int(card.get("history") or 0),
-    }
-
-
 def read_card_file(path: Path) -> dict[str, Any]:
     """The card at ``path`` (JSON), checked against ``ModelCard``; errors name the file and key."""
     card = read_json(path, "a model card", limit=MAX_CARD_BYTES)
@@ -274,19 +257,6 @@ def ship(run_dir: Path, name: str, best: bool, dest: Path | None = None) -> Path
     return dest / f"{name}.pt"
 
 
-def typed_command(command: str) -> str:
-    """A card's recorded command as typed at the repository's root (``agents.training.command_line``):
-    a run recorded before that rule (``/path/to/python /path/to/repo/agents/sweep.py ...``) gets
-    ``python -m agents.sweep ...``; a command already in that form comes back unchanged."""
-    from agents.training import command_line
-
-    argv = shlex.split(command)
-    if len(argv) >= 2 and Path(argv[0]).name.startswith("python") and argv[1].endswith(".py"):
-        # Its paths stay as recorded: the directory they were relative to is not known here.
-        return command_line(argv[1:], paths=False)
-    return command
-
-
 def _fmt(stat: dict[str, float]) -> str:
     shown = stat["n"] and stat["mean"] is not None and stat["std"] is not None  # null: non-finite
     return f"{stat['mean']:.4g} ± {stat['std']:.2g}" if shown else "—"
@@ -346,12 +316,6 @@ def _options_text(card: dict[str, Any]) -> str:
     """The residual options a card states (none for cards written before those options existed)."""
     given = {k: card[k] for k in RESIDUAL_KEYS if card.get(k) is not None}
     return "; " + ", ".join(f"{k} {v!r}" for k, v in given.items()) if given else ""
-
-
-def task_of(card: dict[str, Any]) -> str:
-    """The task (``station``, ``track`` or ``intervention``) an agent's card says it was trained on; cards before the
-    track task say none: ``station``."""
-    return str(card.get("task", "station"))
 
 
 def track_of(kw: dict[str, Any]) -> dict[str, str] | None:

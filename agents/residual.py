@@ -86,7 +86,7 @@ from pydantic import Field
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
 import baselines
-from agents.cards import heading_compose_error
+from agents.card_fields import heading_compose_error
 from baselines.controllers import WrenchSaturation, checked_flags, checked_observation
 from ubvms_gym.envs.intervention import UBVMSInterventionEnv
 from ubvms_gym.envs.station import UBVMSStationEnv

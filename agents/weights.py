@@ -16,7 +16,7 @@ import numpy as np
 import torch
 from gymnasium import spaces
 
-from agents.cards import ACTIVATIONS, residual_options, task_of
+from agents.card_fields import ACTIVATIONS, residual_options, task_of
 from ubvms_gym.io import atomic_save, check_archive, open_regular
 from ubvms_gym.sim import TaskConfig
 

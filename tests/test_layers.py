@@ -22,8 +22,8 @@ def _module_name(path: Path) -> str:
     return ".".join(parts)
 
 
-def _modules() -> dict[str, Path]:
-    return {_module_name(p): p for p in PKG.rglob("*.py")}
+def _modules(package: Path = PKG) -> dict[str, Path]:
+    return {_module_name(p): p for p in package.rglob("*.py")}
 
 
 def _imports(path: Path, modules: dict[str, Path]) -> set[str]:
@@ -47,8 +47,9 @@ def _imports(path: Path, modules: dict[str, Path]) -> set[str]:
     return out
 
 
-def test_no_import_circle_inside_the_package() -> None:
-    modules = _modules()
+@pytest.mark.parametrize("package", ["ubvms_gym", "baselines", "agents"])
+def test_no_import_circle_inside_the_package(package: str) -> None:
+    modules = _modules(ROOT / package)
     graph = {m: _imports(p, modules) for m, p in modules.items()}
     # Package __init__ files re-export their children; an edge child -> its own parent package
     # would be the circle that matters, parent -> child alone is not one.

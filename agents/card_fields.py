@@ -1,0 +1,37 @@
+"""What some of a card's fields mean, for the card reader (``agents.cards``) and the weights'
+loader (``agents.weights``) alike: this module imports nothing of ``agents``, so neither imports
+the other to read them."""
+
+from __future__ import annotations
+
+from typing import Any
+
+#: Activation names a card (and a hyperparameter file) may give; SB3's defaults: PPO tanh, SAC relu.
+ACTIVATIONS = ("tanh", "relu", "elu", "leaky_relu")
+
+
+def residual_options(card: dict[str, Any]) -> dict[str, Any]:
+    """A residual card's composition and observation options, with the defaults of an old card
+    (``residual_compose`` None for a heading card, where nothing is composed)."""
+    on = card.get("residual_on") or "action"
+    return {
+        "residual_on": on,
+        "residual_compose": None if on == "heading" else card.get("residual_compose") or "clip",
+        "observer_rate": bool(card.get("observer_rate")),
+        "history": int(card.get("history") or 0),
+    }
+
+
+def task_of(card: dict[str, Any]) -> str:
+    """The task (``station``, ``track`` or ``intervention``) an agent's card says it was trained on; cards before the
+    track task say none: ``station``."""
+    return str(card.get("task", "station"))
+
+
+def heading_compose_error(compose: str) -> str:
+    """Why ``residual_compose`` cannot go with ``residual_on`` "heading": the one message of every
+    check (the card, the residual composer, train.py's config)."""
+    return (
+        f"residual_compose {compose!r} does not apply with residual_on 'heading': the expert's action is sent "
+        "unchanged, nothing is composed; leave residual_compose out"
+    )
