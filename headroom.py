@@ -21,7 +21,8 @@ of ``--out``'s recorded oracle run and rewrites the set, keeping the oracle's ro
 
 Every input is checked before any work: ``--out`` (``check_result_folder``), ``--block`` and
 ``--maxiter`` (``OracleSettings``' ranges), ``--seeds`` (integers >= 0), repeated ``--seeds``,
-``--scenarios`` or ``--starts``, ``results.json`` (``read_results``: a run of the station task on the
+``--scenarios`` or ``--starts``, a new run's ``--scenarios`` (those of ``results.json``), the flags
+``--render-only`` and ``--privileged-only`` would ignore (``_check_mode_flags``), ``results.json`` (``read_results``: a run of the station task on the
 oracle's interface too) and a recorded ``headroom.json`` (``_recorded``: its rows consistent too); a bad
 one exits 2 naming it, in one line (argparse's own after its usage line).
 """
@@ -395,6 +396,7 @@ def parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     args = parser().parse_args(argv)
+    args.argv = argv
     if args.render_only and args.privileged_only:
         parser().error("--render-only and --privileged-only exclude each other")
     try:
@@ -424,6 +426,7 @@ def _checked_inputs(
         raise ValueError(f"--out {exc}") from None
     record = _recorded(args.out) if args.render_only or args.privileged_only else None
     if args.render_only:
+        _check_mode_flags(args)
         return record, {}, []
     import baselines
 
@@ -440,10 +443,47 @@ def _checked_inputs(
     if record is not None:
         jobs = [(r["scenario"], int(r["seed"])) for r in record["episodes"]]
         _check_refs(jobs, refs, args.results, f" (episodes of {args.out / 'headroom.json'})")
+        _check_mode_flags(args)
     else:
+        unknown = [s for s in args.scenarios or () if s not in results["scenarios"]]
+        if unknown:
+            raise ValueError(
+                f"--scenarios {short(unknown)}: not scenarios of {args.results / 'results.json'}; "
+                f"valid: {short(results['scenarios'])}"
+            )
         jobs = [(sc, s) for sc in args.scenarios or results["scenarios"] for s in args.seeds]
         _check_refs(jobs, refs, args.results)
     return record, refs, jobs
+
+
+#: The flags each mode uses besides ``--out`` (``--no-progress``, a display choice, is taken by all).
+MODE_FLAGS = {"render_only": ("render_only",), "privileged_only": ("privileged_only", "results")}
+
+
+def given_flags(argv: Sequence[str]) -> list[str]:
+    """The destinations of the flags ``argv`` gives (also abbreviated or as ``--flag=value``), in the
+    parser's order: ``argv`` parsed with every default suppressed, so only given flags are set."""
+    ap = parser()
+    for action in ap._actions:
+        action.default = argparse.SUPPRESS
+    given = vars(ap.parse_args(list(argv)))
+    return [a.dest for a in ap._actions if a.dest in given]
+
+
+def _check_mode_flags(args: argparse.Namespace) -> None:
+    """ValueError naming the flags ``--render-only`` or ``--privileged-only`` (``args``) would ignore:
+    the first uses only ``--out``'s record, the second that and ``--results``; others (``--seeds``,
+    ``--scenarios``, ``--starts``, ``--block``, ``--maxiter``) are the oracle run's."""
+    mode = "render_only" if args.render_only else "privileged_only"
+    keep = {*MODE_FLAGS[mode], "out", "no_progress"}
+    ignored = [d for d in given_flags(args.argv) if d not in keep]
+    if ignored:
+        flags = ", ".join("--" + d.replace("_", "-") for d in ignored)
+        uses = "--out's recorded run" + (" and --results" if mode == "privileged_only" else "")
+        raise ValueError(
+            f"--{mode.replace('_', '-')} ignores {flags}: it uses only {uses} (the episodes and the oracle's "
+            "settings are the record's); drop them"
+        )
 
 
 def privileged(

@@ -589,8 +589,13 @@ class Controller:
         """Action(s) in [-1, 1] for ``observation`` (obs_dim,) or (n, obs_dim) (15 for the station
         task, ``TaskConfig.obs_dim`` for the track task); returns ``(action, state)``.
 
-        ``deterministic`` is accepted for SB3 compatibility; these controllers are deterministic.
+        ``deterministic`` is accepted for SB3 compatibility; these controllers are deterministic. It
+        must be a bool (a NumPy bool too): anything else (``"no"``, ``0``) is a ValueError naming it.
         """
+        if not isinstance(deterministic, (bool, np.bool_)):  # "no" was taken and ignored
+            raise ValueError(
+                f"{self.name or type(self).__name__}: deterministic must be True or False, got {short(deterministic)}"
+            )
         obs2, single = checked_observation(observation, self.config.obs_dim)
         n = obs2.shape[0]
         st = self._checked_state(state, n)  # every argument checked before anything changes

@@ -110,7 +110,8 @@ class LQRGains(LinearWeights):
 def riccati(controller: str, gains: LinearWeights) -> Iterator[None]:
     """Turn SciPy's failure of a Riccati solve (or a non-finite gain) inside the block into a ValueError
     naming ``controller``, the effort weight ``r`` and its value: the weights against ``r`` are then
-    beyond what float64 can solve (``r=1e-18``), so ``r`` must be larger."""
+    beyond what float64 can solve (``lqr``'s continuous-time solve at ``r=1e-18``; the MPCs' discrete-time
+    one, which still solves ``r=1e-30``, at ``r=1e-300``), so ``r`` must be larger."""
     try:
         yield
     except (np.linalg.LinAlgError, ValueError) as exc:

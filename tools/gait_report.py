@@ -194,22 +194,32 @@ def figure(shown: dict[str, Trajectory], path: Path) -> None:
     plt.close(fig)
 
 
+def outputs(out: Path) -> tuple[Path, Path]:
+    """``OUT.md`` and ``OUT.png``: the suffixes appended to ``out``'s name, never replacing one of its
+    own (``--out a/gaits.v2`` writes ``gaits.v2.md``, not ``gaits.md``)."""
+    return out.with_name(out.name + ".md"), out.with_name(out.name + ".png")
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--models", type=Path, default=ROOT / "agents" / "pretrained")
     p.add_argument("--seeds", type=int, default=10, help="episodes per scenario (seeds 0..N-1)")
-    p.add_argument(
-        "--out", type=Path, default=ROOT / "docs" / "gaits" / "flipper_gaits", help="writes OUT.md and OUT.png"
-    )
+    p.add_argument("--out", default=str(ROOT / "docs" / "gaits" / "flipper_gaits"), help="writes OUT.md and OUT.png")
     args = p.parse_args(argv)
     if args.seeds < 1:
         p.error(f"--seeds must be >= 1, got {args.seeds}")
+    out = Path(args.out)
+    if out.name in ("", ".."):  # '' and '.' are the current folder, '..' its parent: no file's stem
+        p.error(f"--out {args.out!r}: names no file stem (it writes OUT.md and OUT.png); give a path")
+    if not args.models.is_dir():
+        p.error(f"--models {args.models}: {'is a file, not a folder' if args.models.exists() else 'no such folder'}")
     seeds = list(range(args.seeds))
-    args.out.parent.mkdir(parents=True, exist_ok=True)
+    md, png = outputs(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
     stats, shown = collect(args.models, seeds)
     text = markdown(stats, seeds, ripple_cost())
-    atomic_write(args.out.with_suffix(".md"), text)
-    figure(shown, args.out.with_suffix(".png"))
+    atomic_write(md, text)
+    figure(shown, png)
     print(text)
     return 0
 

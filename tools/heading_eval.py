@@ -33,6 +33,10 @@ from ubvms_gym.sim import scenarios
 
 ENV_KWARGS = {"action_mode": "wrench"}
 RULE_SCALE = 0.8  # rad
+#: The largest |G| of ``--rule``: the offset is clipped at ``RULE_SCALE`` rad, so at this gain it is
+#: already saturated for every current more than 0.8 microradian off a body axis; a larger gain
+#: changes nothing (and ``G * pi / 4 / RULE_SCALE`` overflowed the float32 action).
+MAX_RULE = 1e6
 
 
 def to_axis(angle: np.ndarray) -> np.ndarray:
@@ -131,6 +135,8 @@ def main(argv: list[str] | None = None) -> int:
         p.error("give exactly one of a run folder and --rule G")
     if args.seeds < 1:
         p.error(f"--seeds must be >= 1, got {args.seeds}")
+    if args.rule is not None and not abs(args.rule) <= MAX_RULE:  # also NaN
+        p.error(f"--rule must be a finite gain in [-{MAX_RULE:g}, {MAX_RULE:g}], got {args.rule}")
     seeds = list(range(20_000, 20_000 + args.seeds))
     if args.rule is not None:
         rule = WeathervaneRule(args.rule)
@@ -142,7 +148,10 @@ def main(argv: list[str] | None = None) -> int:
 
         print("\n".join(compare(make, "dobc_mpc", seeds)))
         return 0
-    card = read_card_file((args.run_dir / args.model).with_suffix(".json"))
+    try:
+        card = read_card_file((args.run_dir / args.model).with_suffix(".json"))
+    except ValueError as exc:  # no such run folder, or no card of --model in it
+        p.error(f"{exc} (RUN_DIR {args.run_dir}, --model {args.model})")
     if card.get("residual_on") != "heading":
         p.error(f"{args.run_dir / args.model}: not a heading residual (its card has no residual_on 'heading')")
     suite = card.get("train_suite", "train")

@@ -18,7 +18,9 @@ A generated section sits between ``<!-- BEGIN name (...) -->`` and ``<!-- END na
 | docs/tracking.md | tracking-figure | docs/tracking/errors.md (tools/track_figure.py), without its comment line |
 | docs/intervention.md | intervention-leaderboard | results_intervention/LEADERBOARD.md's ranked table, the columns ``INTERVENTION_COLUMNS`` |
 
-A source that does not exist leaves its sections as they are; a file without its section raises.
+A source that does not exist leaves its sections as they are; a file without its section raises. A
+source flag given by hand must name an existing folder (``--throughput``: file), else exit 2. Each
+file is rewritten only if its text changed (``updated``), else left as it is (``unchanged``).
 """
 
 from __future__ import annotations
@@ -148,7 +150,11 @@ def sections(
     ]
 
 
-def main() -> None:
+#: The source flags that name a file (the others name a folder).
+FILE_FLAGS = ("throughput",)
+
+
+def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--results", type=Path, default=ROOT / "results")
     p.add_argument("--reproduction", type=Path, default=ROOT / "docs" / "reproduction")
@@ -163,19 +169,31 @@ def main() -> None:
         default=ROOT / "results_intervention",
         help="the intervention leaderboard's folder",
     )
-    args = p.parse_args()
+    args = p.parse_args(argv)
+    for dest, value in vars(args).items():  # a source given by hand must exist (a missing one was ignored)
+        if value == p.get_default(dest):
+            continue
+        flag, want_file = "--" + dest.replace("_", "-"), dest in FILE_FLAGS
+        if not (value.is_file() if want_file else value.is_dir()):
+            kind = "file" if want_file else "folder"
+            wrong = "a folder, not a file" if want_file else "a file, not a folder"
+            p.error(f"{flag} {value}: {'is ' + wrong if value.exists() else 'no such ' + kind}")
     texts: dict[str, str] = {}
+    before: dict[str, str] = {}
     for rel, name, source, body in sections(
         args.results, args.reproduction, args.throughput, args.track_results, args.tracking, args.intervention_results
     ):
         if rel not in texts:
-            texts[rel] = (ROOT / rel).read_text()
+            texts[rel] = before[rel] = (ROOT / rel).read_text()
         if source.exists():
             try:
                 texts[rel] = replace_section(texts[rel], name, body())
             except ValueError as exc:
                 raise ValueError(f"{rel}: section {name!r} from {source}: {exc}") from exc
     for rel, text in texts.items():
+        if text == before[rel]:
+            print(f"unchanged {rel}")
+            continue
         atomic_write(ROOT / rel, text)
         print(f"updated {rel}")
 

@@ -16,6 +16,7 @@ import argparse
 import numpy as np
 from scipy.interpolate import CubicSpline
 
+from ubvms_gym.cli import SEED_RANGE, int_in
 from ubvms_gym.sim import paths
 
 BOX = ((-2.0, 2.0), (-1.5, 1.0))
@@ -56,11 +57,13 @@ def uniform(count: int, rng: np.random.Generator) -> tuple[float, float, float]:
     return _shape(vel, acc, ddpsi)
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--episodes", type=int, default=1500)
-    p.add_argument("--seed", type=int, default=0)
-    args = p.parse_args()
+    p.add_argument("--episodes", type=int, default=1500, help="episodes per draw and count (>= 1)")
+    p.add_argument("--seed", type=int_in(*SEED_RANGE), default=0, help="the generator's seed")
+    args = p.parse_args(argv)
+    if args.episodes < 1:  # the percentiles of no episode were a raw IndexError after the header
+        p.error(f"--episodes must be >= 1, got {args.episodes}")
     print("| draw | count | slowest / bound: 1st, 5th, 50th % | tightest radius (m): 50th, 5th, 1st % "
           "| largest abs psi'' (rad/s^2): 50th, 95th, 99th % |")  # fmt: skip
     print("|---|---|---|---|---|")
