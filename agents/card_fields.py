@@ -22,6 +22,26 @@ def residual_options(card: dict[str, Any]) -> dict[str, Any]:
     }
 
 
+#: The env keywords of a card that fix what the agent's observation and action mean: the action
+#: interface, and for the track task the look-ahead steps and the control period (a look-ahead
+#: column shows the reference ``lookahead[k] * control_period`` seconds ahead).
+CONFIG_KEYS = ("action_mode", "thrust_model", "lookahead", "control_period")
+
+
+def card_config(card: dict[str, Any]) -> Any:
+    """The ``TaskConfig`` of the card's task with the card's ``CONFIG_KEYS`` (the env's defaults where
+    absent); ValueError (from ``TaskConfig.build``) naming the bad key or value."""
+    from ubvms_gym.sim import TaskConfig
+
+    kw = card.get("env_kwargs", {})
+    return TaskConfig.build(task=task_of(card), **{k: kw[k] for k in CONFIG_KEYS if k in kw})
+
+
+def lookahead_times(config: Any) -> tuple[float, ...]:
+    """How far ahead (s) each look-ahead column of ``config``'s track observation shows the reference."""
+    return tuple(round(k * config.control_period, 9) for k in config.lookahead)
+
+
 def task_of(card: dict[str, Any]) -> str:
     """The task (``station``, ``track`` or ``intervention``) an agent's card says it was trained on; cards before the
     track task say none: ``station``."""

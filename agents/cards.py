@@ -23,6 +23,7 @@ from typing_extensions import Self
 
 from agents.card_fields import (  # noqa: F401 (names of this module's API)
     ACTIVATIONS,
+    card_config,
     heading_compose_error,
     residual_options,
     task_of,
@@ -188,14 +189,13 @@ def read_card_file(path: Path) -> dict[str, Any]:
 
 
 def check_interface(card: dict[str, Any], path: Path) -> None:
-    """The card's action interface (``env_kwargs.action_mode``, ``thrust_model``) is one the env
-    has, and a residual's ``expert`` a baseline of its task; else ValueError naming the file."""
+    """The card's action interface (``env_kwargs.action_mode``, ``thrust_model``) and, for the track
+    task, observation keywords (``lookahead``, ``control_period``) are ones the env has, and a
+    residual's ``expert`` a baseline of its task; else ValueError naming the file."""
     import baselines
-    from ubvms_gym.sim import TaskConfig
 
-    kw = card.get("env_kwargs", {})
     try:
-        TaskConfig.build(task=task_of(card), **{k: kw[k] for k in ("action_mode", "thrust_model") if k in kw})
+        card_config(card)
     except ValueError as exc:
         raise ValueError(f"{path}: env_kwargs: {exc}") from None
     expert, valid = card.get("expert"), baselines.available(task_of(card))

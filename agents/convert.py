@@ -14,7 +14,7 @@ import json
 from pathlib import Path
 
 from agents.cards import read_card_file
-from agents.weights import activation_name, check_weights, read_weights, save_weights
+from agents.weights import activation_name, check_finite, check_weights, read_weights, save_weights
 from ubvms_gym.io import atomic_write, cut
 
 _ARCH_KEYS = ("net_arch", "log_std_init", "n_critics")
@@ -23,7 +23,8 @@ _ARCH_KEYS = ("net_arch", "log_std_init", "n_critics")
 def convert(zip_path: Path) -> Path:
     """Write ``NAME.pt`` beside ``zip_path`` and the architecture into ``NAME.json``; returns the .pt.
 
-    A missing or unreadable zip or card raises ValueError naming the file.
+    A missing or unreadable zip or card, or weights the card contradicts, raise ValueError naming
+    the file (and the card's key) before anything is written.
     """
     from stable_baselines3 import PPO, SAC
 
@@ -42,7 +43,10 @@ def convert(zip_path: Path) -> Path:
     if "activation_fn" in kw:
         arch["activation_fn"] = activation_name(kw["activation_fn"])
     card = {**card, "policy_kwargs": arch, "updates": int(model._n_updates)}
-    weights = save_weights(model.policy, zip_path.with_suffix(".pt"))
+    state = {k: v.detach().cpu().clone() for k, v in model.policy.state_dict().items()}
+    check_finite(state, str(zip_path))
+    check_weights(card, state, str(card_path))  # before anything is written: no .pt beside a contradicting card
+    weights = save_weights(model.policy, zip_path.with_suffix(".pt"))  # atomically
     check_weights(card, read_weights(weights), str(card_path))
     read_card_file(atomic_write(card_path, json.dumps(card, indent=1)))
     return weights

@@ -18,6 +18,7 @@ import numpy as np
 from stable_baselines3 import PPO, SAC
 
 import baselines
+from agents.card_fields import card_config, lookahead_times
 from agents.cards import read_card_file, residual_options, task_of
 from agents.forward import NumpyActor
 from agents.residual import ResidualPolicy
@@ -168,12 +169,37 @@ def load_policy(path: str | Path, env: Any = None, *, allow_pickle: bool = False
                 raise ValueError(
                     f"{path}: the agent was trained with {key}={value!r}, the env has {key}={getattr(got, key)!r}"
                 )
+        if task == "track":
+            check_lookahead(path.with_suffix(".json"), card, got)
     if card.get("expert"):
-        config = baselines.controllers.resolve_config(env) if env is not None else TaskConfig.build(task=task, **wanted)
+        config = baselines.controllers.resolve_config(env) if env is not None else card_config(card)
         expert = baselines.make(card["expert"], config)
         inner = _Normalised(model, norm, actor)
         return ResidualPolicy(inner, expert, float(card["residual_scale"]), config, **residual_options(card))
     return LearnedPolicy(model, norm, actor)
+
+
+def check_lookahead(card_path: Path, card: dict[str, Any], got: TaskConfig) -> None:
+    """A track agent's env shows the reference as far ahead (s) as in training: its look-ahead
+    columns' times ``lookahead[k] * control_period`` are the card's ``env_kwargs`` ones (the env's
+    defaults where absent); else ValueError naming the card, the key and both values."""
+    trained = card_config(card)
+    if lookahead_times(trained) == lookahead_times(got):
+        return
+    kw = card.get("env_kwargs", {})
+    key = "lookahead" if trained.lookahead != got.lookahead else "control_period"
+    default = "" if key in kw else " (absent: the env's default)"
+
+    def shown(config: TaskConfig) -> str:
+        return (
+            f"lookahead={list(config.lookahead)} at control_period={config.control_period} s "
+            f"(reference {list(lookahead_times(config))} s ahead, {config.obs_dim} observation columns)"
+        )
+
+    raise ValueError(
+        f"{card_path}: env_kwargs.{key}: the agent was trained with {shown(trained)}{default}, the env has "
+        f"{shown(got)}; its look-ahead columns would mean other times"
+    )
 
 
 def interface(card: dict[str, Any]) -> dict[str, Any]:

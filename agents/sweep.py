@@ -78,9 +78,9 @@ class SweepArgs:
     timeout: float | None = None
     """seconds after which this worker starts no new trial"""
     heartbeat_interval: int = 60
-    """seconds between a running trial's heartbeats"""
+    """seconds between a running trial's heartbeats (at most 86400, a day)"""
     grace_period: int | None = None
-    """seconds without a heartbeat after which a trial counts as dead (default: 2 heartbeats)"""
+    """seconds without a heartbeat after which a trial counts as dead (default: 2 heartbeats; at most 172800)"""
     out: Path = Path("runs/sweeps")
     """folder of the studies' run folders and results"""
     threads: int = 1
@@ -89,6 +89,10 @@ class SweepArgs:
     """suite every trial trains and is scored on: the six train scenarios, or the randomised train_wide (never test)"""
     progress: bool = True
     """show the worker's progress bar (--no-progress to hide)"""
+
+
+#: Longest ``--heartbeat-interval`` (s, one day); ``--grace-period`` may be at most twice it.
+MAX_HEARTBEAT_S = 86_400
 
 
 def _error(message: str) -> NoReturn:
@@ -118,6 +122,15 @@ def parse_args(argv: list[str] | None = None) -> SweepArgs:
         value = getattr(args, name)
         if value is not None and value < low:
             _error(f"--{name.replace('_', '-')} must be >= {low}, got {value}")
+    if args.n_envs is not None and args.n_envs > training.MAX_ENVS_PER_SCENARIO:  # as train.py's --n-envs
+        _error(
+            f"--n-envs must be at most {training.MAX_ENVS_PER_SCENARIO} (sub-envs per train scenario), got {args.n_envs}"
+        )
+    # Optuna's heartbeat thread waits these many seconds: beyond a day its clock overflows, the thread dies.
+    for name in ("heartbeat_interval", "grace_period"):
+        value, most = getattr(args, name), MAX_HEARTBEAT_S * (2 if name == "grace_period" else 1)
+        if value is not None and value > most:
+            _error(f"--{name.replace('_', '-')} must be at most {most} seconds, got {value}")
     if args.timeout is not None and not args.timeout > 0:
         _error(f"--timeout must be > 0 seconds, got {args.timeout}")
     if args.grace_period is not None and args.grace_period <= args.heartbeat_interval:

@@ -16,9 +16,8 @@ import numpy as np
 import torch
 from gymnasium import spaces
 
-from agents.card_fields import ACTIVATIONS, residual_options, task_of
+from agents.card_fields import ACTIVATIONS, card_config, residual_options, task_of
 from ubvms_gym.io import atomic_save, check_archive, open_regular
-from ubvms_gym.sim import TaskConfig
 
 #: The ``format`` entry of a weights file this version reads.
 FORMAT = "ubvms-policy-v1"
@@ -125,8 +124,7 @@ def card_spaces(card: dict[str, Any]) -> tuple[int, int]:
     """
     from agents.residual import ObsLayout
 
-    kw = card.get("env_kwargs", {})
-    config = TaskConfig.build(task=task_of(card), **{k: kw[k] for k in ("action_mode", "thrust_model") if k in kw})
+    config = card_config(card)
     act, obs = config.action_dim, config.obs_dim
     if not card.get("expert"):
         return obs, act
@@ -140,6 +138,9 @@ def _obs_source(card: dict[str, Any]) -> str:
     """What fixes the observation size, for error messages: the expert and any layout option."""
     text = f"expert {card.get('expert')!r}"
     extra = [f"{k} {card[k]!r}" for k in ("observer_rate", "history") if card.get(k)]
+    if task_of(card) == "track":  # the look-ahead steps set the track observation's size
+        given = "lookahead" in card.get("env_kwargs", {})
+        extra.append(f"env_kwargs.lookahead {list(card_config(card).lookahead)}" + ("" if given else " (the default)"))
     return text + (f" with {' and '.join(extra)}" if extra else "")
 
 
