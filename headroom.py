@@ -124,11 +124,25 @@ def read_results(folder: Path) -> dict[str, Any]:
         )
     ref = data["relative_score"]["reference"]
     _check_reference(ref, path)
+    seen: dict[tuple[str, str, int], int] = {}
     for k, r in enumerate(data["episodes"]):
-        if ref.get(r["scenario"]) == r["entrant"] and not (r["return"] is not None and math.isfinite(r["return"])):
+        key = (r["entrant"], r["scenario"], int(r["seed"]))
+        if key in seen:  # the leaderboard writes each episode once; a second would override the first
+            raise ValueError(
+                f"{path}: episodes[{k}] repeats episodes[{seen[key]}] ({key[0]!r} on {key[1]}, seed {key[2]})"
+            )
+        seen[key] = k
+        if ref.get(r["scenario"]) != r["entrant"]:
+            continue
+        if not (r["return"] is not None and math.isfinite(r["return"])):
             raise ValueError(
                 f"{path}: episodes[{k}].return must be finite ({r['entrant']!r} is the best classical entrant "
                 f"on {r['scenario']}), got {r['return']}"
+            )
+        if r["return"] > 0.0:  # every reward is minus a weighted cost (weights >= 0)
+            raise ValueError(
+                f"{path}: episodes[{k}].return must be <= 0 (a return is minus a cost; {r['entrant']!r} is the "
+                f"best classical entrant on {r['scenario']}), got {r['return']}"
             )
     return data
 
@@ -170,6 +184,15 @@ def _check_reference(ref: dict[str, str], path: Path) -> None:
             )
 
 
+class ReplayMismatch(ValueError):
+    """results.json's best classical cost of an episode is not what its replay here costs."""
+
+
+#: How far (relative) results.json's best classical cost may be from its replay here: both are
+#: rounded to 6 significant digits (``quantise``), so 1e-5 covers the rounding alone.
+REPLAY_TOLERANCE = 2e-5
+
+
 def reference_costs(results: dict[str, Any]) -> dict[tuple[str, int], tuple[str, float]]:
     """(scenario, seed) -> (best classical entrant there, its episode cost), from ``results.json``."""
     ref = results["relative_score"]["reference"]
@@ -187,6 +210,13 @@ def episode_headroom(scenario: str, seed: int, reference: str, ref_cost: float, 
     names = [reference, *[s for s in starts if s != reference]]
     res = optimise(scenario, seed, [controller_actions(n, scenario, seed) for n in names], settings)
     ref_cost, cost = quantise(ref_cost), quantise(res.cost)
+    replayed = quantise(res.start_costs[0])
+    if abs(replayed - ref_cost) > REPLAY_TOLERANCE * ref_cost:
+        # The reference's own actions replayed here: results.json's cost must be the same episode's.
+        raise ReplayMismatch(
+            f"{reference!r} on {scenario}, seed {seed}, costs {replayed} replayed here but {ref_cost} in "
+            "results.json: not a cost of this episode (an edited file, or another run's)"
+        )
     return {
         "scenario": scenario,
         "seed": seed,
@@ -409,8 +439,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.privileged_only:
         return privileged_only(args.out, refs, record, command)
     settings = OracleSettings(block=args.block, maxiter=args.maxiter)
-    rows = [episode_headroom(sc, s, *refs[(sc, s)], args.starts, settings)
-            for sc, s in progress_bar(jobs, desc="oracle", unit="episode", disable=args.no_progress)]  # fmt: skip
+    try:  # a results.json cost its replay contradicts is found only once its episode is replayed
+        rows = [episode_headroom(sc, s, *refs[(sc, s)], args.starts, settings)
+                for sc, s in progress_bar(jobs, desc="oracle", unit="episode", disable=args.no_progress)]  # fmt: skip
+    except ReplayMismatch as exc:
+        _error(f"{args.results / 'results.json'}: {exc}")
     write(args.out, rows, settings, command, privileged(jobs, refs, command))
     return 0
 
