@@ -57,6 +57,9 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("zips", nargs="+", type=Path, help="SB3 zips with their NAME.json cards (trusted)")
     for path in p.parse_args(argv).zips:
+        target = path.with_suffix(".pt")
+        if target.exists() and not target.is_file():  # the atomic rename would fail with a traceback
+            p.error(f"{target}: is a folder (or another non-file), not a weights file it can replace")
         try:
             print(convert(path))
         except ValueError as exc:

@@ -68,3 +68,40 @@ def test_a_cost_its_replay_contradicts_exits_2_naming_the_file(
     err = exit_2(headroom.main, [*argv, "--out", str(tmp_path / "hr"), "--no-progress"], capsys)
     assert err.strip().startswith(f"headroom.py: error: {tmp_path / 'res' / 'results.json'}: 'pid' on {SCEN}")
     assert not (tmp_path / "hr").exists()
+
+
+# ------------------------------------------------------------------------------------------------
+# Moderate breaks of the same round
+
+
+def test_a_suite_of_more_sub_envs_than_the_vector_envs_bound_is_refused() -> None:
+    from ubvms_gym.envs.sb3 import SuiteVecEnv
+    from ubvms_gym.envs.vector import MAX_NUM_ENVS
+
+    # Before: 4 x 1e6 sub-envs were built (3.3 GB in 6 s); each part alone was within the bound.
+    with pytest.raises(ValueError, match=rf"^SuiteVecEnv: envs_per_scenario {MAX_NUM_ENVS} x 4 scenarios is "):
+        SuiteVecEnv([SCEN] * 4, envs_per_scenario=MAX_NUM_ENVS)
+    assert SuiteVecEnv([SCEN] * 2, envs_per_scenario=2).num_envs == 4
+
+
+def test_convert_names_a_folder_where_its_weights_would_go(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    import shutil
+
+    from agents import convert
+
+    for suffix in (".zip", ".json"):
+        shutil.copy(ROOT / "agents" / "pretrained" / f"ppo__s0{suffix}", tmp_path / f"m{suffix}")
+    (tmp_path / "m.pt").mkdir()  # before: IsADirectoryError, a traceback
+    err = exit_2(convert.main, [str(tmp_path / "m.zip")], capsys)
+    assert f"{tmp_path / 'm.pt'}: is a folder (or another non-file)" in err
+    assert (tmp_path / "m.pt").is_dir() and sorted(p.name for p in tmp_path.iterdir()) == ["m.json", "m.pt", "m.zip"]
+
+
+def test_arm_reach_bounds_its_samples(capsys: pytest.CaptureFixture[str]) -> None:
+    sys.path.insert(0, str(ROOT / "tools"))
+    import arm_reach
+
+    # Before: --samples 1e11 asked numpy for 745 GiB (a traceback).
+    err = exit_2(arm_reach.main, ["--samples", "100000000000"], capsys)
+    assert f"--samples must be in [3, {arm_reach.MAX_SAMPLES}], got 100000000000" in err
+    assert "--samples must be in [3," in exit_2(arm_reach.main, ["--samples", "2"], capsys)

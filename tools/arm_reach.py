@@ -18,6 +18,8 @@ import numpy as np
 from ubvms_gym.sim import arm
 from ubvms_gym.sim.params import NOMINAL_ARM
 
+#: The most samples per reach ``--samples`` may ask for (1e11 asked numpy for 745 GiB).
+MAX_SAMPLES = 100_000
 #: Reach targets (q1, q2, q3, q4), rad: straight ahead at shoulder height, and yawed to port with the forearm raised.
 TARGETS = {"ahead": (0.0, 0.0, 0.0, 0.0), "to port": (1.2, -0.3, 0.9, 0.0)}
 
@@ -33,12 +35,13 @@ def peak_wrench(target: tuple[float, ...], duration: float, payload: float, samp
     return peak
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
+    """Print the peak arm wrench of each reach (``argv``: the command line's, default ``sys.argv``)."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--samples", type=int, default=301, help="samples per reach (default 301)")
-    opts = parser.parse_args()
-    if opts.samples < 3:
-        parser.error(f"--samples must be >= 3, got {opts.samples}")
+    opts = parser.parse_args(argv)
+    if not 3 <= opts.samples <= MAX_SAMPLES:
+        parser.error(f"--samples must be in [3, {MAX_SAMPLES}], got {opts.samples}")
     print(
         "| target (q1, q2, q3) rad | duration s | payload kg | peak abs w_u, w_v, w_r (N, N, N m) | centre of mass x, y (m) |"
     )

@@ -22,7 +22,7 @@ except ModuleNotFoundError as exc:  # the core install is the env alone; SB3 is 
     ) from exc
 
 from ubvms_gym.envs.station import require_reset
-from ubvms_gym.envs.vector import VECTOR_ENVS, _Seed, checked_actions
+from ubvms_gym.envs.vector import MAX_NUM_ENVS, VECTOR_ENVS, _Seed, checked_actions
 from ubvms_gym.io import short
 from ubvms_gym.sim import scenarios as scenario_files
 from ubvms_gym.sim.task import TaskConfig
@@ -182,6 +182,12 @@ class SuiteVecEnv(_KernelVecEnv):
         if "scenario" in env_kwargs:
             raise ValueError("pass scenarios=[...] to SuiteVecEnv, not scenario=")
         self.scenarios = list(scenarios)
+        total = envs_per_scenario * len(self.scenarios) if isinstance(envs_per_scenario, int) else 0
+        if total > MAX_NUM_ENVS:  # each part is bounded, the whole must be too (4 x 1e6 took 3.3 GB)
+            raise ValueError(
+                f"SuiteVecEnv: envs_per_scenario {envs_per_scenario} x {len(self.scenarios)} scenarios is {total} "
+                f"sub-envs, more than {MAX_NUM_ENVS}"
+            )
         check_one_task(self.scenarios, env_kwargs.get("task"))
         self.parts = [
             SB3VecEnv(envs_per_scenario, max_episode_steps=max_episode_steps, scenario=s, **env_kwargs)
