@@ -22,6 +22,8 @@ import time  # noqa: F401  (agents.training names run folders by this clock; tes
 from dataclasses import fields
 from typing import NoReturn
 
+from agents.commands import empty_path_flag
+
 # The training core lives in agents.training (agents.sweep trains through it too); its names stay
 # importable from here, where tests and users reach them.
 from agents.training import (  # noqa: F401
@@ -42,7 +44,6 @@ from agents.training import (  # noqa: F401
     _new_run_dir,
     _residual_flag_alone,
     card_data,
-    empty_path_flag,
     load_hyperparams,
     make_vec_env,
     normalize_kwargs,

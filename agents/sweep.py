@@ -32,6 +32,7 @@ from pathlib import Path
 from typing import Annotated, Any, Literal, NoReturn
 
 from agents import training
+from agents.commands import empty_path_flag
 from agents.training import HYPERPARAMS, META_KEYS, SET_BY_TRAIN
 
 PROG = "python -m agents.sweep"
@@ -109,7 +110,7 @@ def parse_args(argv: list[str] | None = None) -> SweepArgs:
     from ubvms_gym.io import safe_name
 
     argv = training._residual_flag_alone(list(sys.argv[1:] if argv is None else argv))
-    empty = training.empty_path_flag(argv)
+    empty = empty_path_flag(argv)
     if empty:
         _error(f"{empty} '': names no file or folder (it would mean the current folder); give a path")
     args = tyro.cli(SweepArgs, args=argv, prog=PROG, description=__doc__)

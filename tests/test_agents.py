@@ -296,7 +296,7 @@ def test_a_model_renamed_to_its_seed_0_still_loads_by_its_old_name_with_a_warnin
 
 
 def test_a_runs_recorded_command_is_what_a_user_types_at_the_root() -> None:
-    from agents.training import ROOT, command_line
+    from agents.commands import ROOT, command_line
 
     assert (
         command_line([str(ROOT / "train.py"), "--algo", "ppo", "--seed", "1"]) == "python train.py --algo ppo --seed 1"
