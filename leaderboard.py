@@ -59,24 +59,27 @@ from agents.cards import SEEDED_NAME as SEEDED_NAME
 from agents.cards import configuration, track_of
 from ubvms_gym.cli import check_unique, int_in
 from ubvms_gym.envs.registration import base_env_id
-from ubvms_gym.eval.metrics import FLAPPING_METRICS, INTERVENTION_METRICS, METRICS, TRACK_METRICS, evaluate
+from ubvms_gym.eval.metrics import FLAPPING_METRICS, METRICS, evaluate
 from ubvms_gym.eval.rollout import run
 from ubvms_gym.eval.rounding import quantise_all
 from ubvms_gym.io import atomic_save, atomic_write, check_result_folder, result_set, safe_name, strict_json
 from ubvms_gym.sim import scenarios
 from ubvms_gym.sim.params import THRUST_MODELS
 from ubvms_gym.sim.task import ACTION_MODES
+from ubvms_gym.tasks import TASKS, get_task, is_default
 
-HEADLINE = ("return", "iae", "rms_psi", "chattering", "failure")
+# Each task's bar charts, default (test) suite and columns come from the task table (``Task``); the
+# names below are those of the built-in tasks, read from it.
+HEADLINE = TASKS["station"].headline
 #: The track task's bar charts.
-TRACK_HEADLINE = ("return", "iae", "rms_cross", "rms_along", "failure")
+TRACK_HEADLINE = TASKS["track"].headline
 #: The intervention task's bar charts.
-INTERVENTION_HEADLINE = ("return", "iae", "hold_pos", "hold_psi", "failure")
-#: Each task's default suite.
-DEFAULT_SUITES = {"station": "test", "track": "track_test", "intervention": "intervention_test"}
+INTERVENTION_HEADLINE = TASKS["intervention"].headline
+#: Each task's default suite (the tasks with a test suite).
+DEFAULT_SUITES = {name: t.test_suite for name, t in TASKS.items() if t.test_suite is not None}
 #: Each task's columns and bar charts.
-TASK_METRICS = {"station": METRICS, "track": TRACK_METRICS, "intervention": INTERVENTION_METRICS}
-TASK_HEADLINES = {"station": HEADLINE, "track": TRACK_HEADLINE, "intervention": INTERVENTION_HEADLINE}
+TASK_METRICS = {name: t.metric_table() for name, t in TASKS.items()}
+TASK_HEADLINES = {name: t.headline for name, t in TASKS.items()}
 #: Metric name -> (function, "higher" / "lower", unit), as ``METRICS``.
 MetricTable = dict[str, tuple[Callable[[Any], float], str, str]]
 #: The do-nothing entrant: drawn as a reference line, not a bar, so it does not set the scale; the
@@ -152,7 +155,7 @@ class Interface:
     def out(self) -> Path:
         """The track's default output folder: ``results`` (``results_<task>`` for the track and
         intervention tasks), or ``results_<name>`` (``results_<task>_<name>``) beside it."""
-        base = "results" if self.task == "station" else f"results_{self.task}"
+        base = "results" if is_default(self.task) else f"results_{self.task}"
         return ROOT / (base if self.default else f"{base}_{self.name}")
 
     def metrics(self) -> MetricTable:
@@ -160,7 +163,7 @@ class Interface:
         ``FLAPPING_METRICS`` after ``flapping_energy``."""
         flapping = self.env_kwargs().get("thrust_model") == "flapping"
         table: MetricTable = {}
-        for name, entry in TASK_METRICS[self.task].items():
+        for name, entry in get_task(self.task).metric_table().items():
             table[name] = entry
             if flapping and name == "flapping_energy":
                 table.update(FLAPPING_METRICS)
@@ -168,7 +171,7 @@ class Interface:
 
     def headline(self) -> tuple[str, ...]:
         """The bar charts: the task's (``TASK_HEADLINES``), plus ``flapping_energy`` on a ``flapping`` track."""
-        head = TASK_HEADLINES[self.task]
+        head = get_task(self.task).headline
         return (*head, "flapping_energy") if "flapping_power" in self.metrics() else head
 
 
@@ -781,7 +784,7 @@ def write_videos(out: Path, entrants: list[Entrant], agg: dict, scenario: str) -
     import gymnasium as gym
 
     from ubvms_gym.envs.registration import task_env_id
-    from ubvms_gym.viz.render import record_episode
+    from ubvms_gym.eval.video import record_episode
 
     for name in ranking(agg)[:3]:
         e = next(x for x in entrants if configuration(x.name)[0] == name)

@@ -30,6 +30,7 @@ from agents.card_fields import (  # noqa: F401 (names of this module's API)
 )
 from agents.commands import typed_command
 from ubvms_gym.io import _umask, atomic_write, open_regular, read_json, safe_name, short
+from ubvms_gym.tasks import TaskName, is_default
 from ubvms_gym.validation import Integer, Model, Number, StrictBool, validated
 
 PRETRAINED = Path(__file__).resolve().parent / "pretrained"
@@ -151,9 +152,7 @@ class ModelCard(Model):
     history: Annotated[Integer, Field(ge=0, le=32)] | None = None  # None: 0
     residual_on: Literal["action", "heading"] | None = None  # None: "action"
     action_init: list[Number] | None = None  # a plain agent's initial mean action (train.py's ``action_init``)
-    task: Literal["station", "track", "intervention"] | None = (
-        None  # None: "station" (every card before the track task)
-    )
+    task: TaskName | None = None  # None: "station" (every card before the track task)
 
     @model_validator(mode="after")
     def _residual_has_its_scale(self) -> Self:
@@ -349,7 +348,7 @@ def write_cards(results_dirs: Path | list[Path], dest: Path = PRETRAINED) -> lis
         found = [r for r in sets if r.get("track") == track and r.get("task", "station") == task]
         if not found:
             where = "the default track" if track is None else f"the track {track}"
-            where += "" if task == "station" else f" of the {task} task"
+            where += "" if is_default(task) else f" of the {task} task"
             raise ValueError(
                 f"{path.name}: its agent is scored on {where}, which none of {[str(d) for d in dirs]} holds"
             )

@@ -26,6 +26,7 @@ from agents.weights import check_finite, check_model_spaces, load_safe_policy
 from baselines.controllers import checked_flags, checked_observation
 from ubvms_gym.io import check_archive, open_regular
 from ubvms_gym.sim import TaskConfig
+from ubvms_gym.tasks import get_task
 
 ALGOS = {"ppo": PPO, "sac": SAC}
 #: Station-env keywords that define the action interface (the rest is the task, set by scenarios).
@@ -162,14 +163,14 @@ def load_policy(path: str | Path, env: Any = None, *, allow_pickle: bool = False
     task = task_of(card)
     if env is not None:
         got = baselines.controllers.resolve_config(env)
-        if got.task != task:
+        if got.definition != get_task(task):
             raise ValueError(f"{path}: the agent was trained on the {task} task, the env is the {got.task} task")
         for key, value in wanted.items():
             if getattr(got, key) != value:
                 raise ValueError(
                     f"{path}: the agent was trained with {key}={value!r}, the env has {key}={getattr(got, key)!r}"
                 )
-        if task == "track":
+        if "lookahead" in get_task(task).keywords:  # a look-ahead task: the same look-ahead times
             check_lookahead(path.with_suffix(".json"), card, got)
     if card.get("expert"):
         config = baselines.controllers.resolve_config(env) if env is not None else card_config(card)

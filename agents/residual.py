@@ -91,8 +91,8 @@ from baselines.controllers import WrenchSaturation, checked_flags, checked_obser
 from ubvms_gym.envs.intervention import UBVMSInterventionEnv
 from ubvms_gym.envs.station import UBVMSStationEnv
 from ubvms_gym.envs.track import UBVMSTrackEnv
-from ubvms_gym.sim.kernel import OBS_DIM
 from ubvms_gym.sim.physics import wrap_angle
+from ubvms_gym.tasks.station import OBS_DIM
 from ubvms_gym.validation import Integer, Model, Number, StrictBool, validated
 
 DEFAULT_EXPERT = "dobc_antsmc"

@@ -539,6 +539,8 @@ def save_checkpoint(run_dir: Path, model: Any, venv: Any, wall_time_s: float = 0
 
 def card_data(args: Args, cfg: dict[str, Any], venv: Any, wall: float, steps: int, updates: int = 0) -> dict[str, Any]:
     """The model card of a run's final model (``agents.cards.ModelCard``)."""
+    from ubvms_gym.tasks import is_default
+
     data: dict[str, Any] = {
         "algo": args.algo,
         "env_id": cfg["env_id"],
@@ -553,7 +555,7 @@ def card_data(args: Args, cfg: dict[str, Any], venv: Any, wall: float, steps: in
         "policy_kwargs": dict(cfg["entry"].get("policy_kwargs") or {}),
         "updates": int(updates),
     }
-    if suite_task(args.suite) != "station":  # station cards stay as before the track task
+    if not is_default(suite_task(args.suite)):  # station cards stay as before the track task
         data["task"] = suite_task(args.suite)
     if cfg["entry"].get("action_init") is not None:
         data["action_init"] = list(cfg["entry"]["action_init"])

@@ -18,6 +18,7 @@ from gymnasium import spaces
 
 from agents.card_fields import ACTIVATIONS, card_config, residual_options, task_of
 from ubvms_gym.io import atomic_save, check_archive, open_regular
+from ubvms_gym.tasks import get_task
 
 #: The ``format`` entry of a weights file this version reads.
 FORMAT = "ubvms-policy-v1"
@@ -138,7 +139,7 @@ def _obs_source(card: dict[str, Any]) -> str:
     """What fixes the observation size, for error messages: the expert and any layout option."""
     text = f"expert {card.get('expert')!r}"
     extra = [f"{k} {card[k]!r}" for k in ("observer_rate", "history") if card.get(k)]
-    if task_of(card) == "track":  # the look-ahead steps set the track observation's size
+    if "lookahead" in get_task(task_of(card)).keywords:  # the look-ahead steps set the observation's size
         given = "lookahead" in card.get("env_kwargs", {})
         extra.append(f"env_kwargs.lookahead {list(card_config(card).lookahead)}" + ("" if given else " (the default)"))
     return text + (f" with {' and '.join(extra)}" if extra else "")

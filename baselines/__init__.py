@@ -26,7 +26,7 @@ Controllers (``available()``):
 
 ``env`` is a ``gym.make`` env, the native vector env, ``SB3VecEnv`` (or a wrapper of it), a
 ``TaskConfig`` or None (default task); only its task, action mode, thrust model, control period and
-flipper geometry are read. ``dobc_arm_ff`` runs on the intervention task only (``Entry.tasks``,
+flipper geometry are read. ``dobc_arm_ff`` runs on the intervention task only (``Entry.stages``,
 ``available(task)``); the others on every task.
 """
 
@@ -55,7 +55,7 @@ from baselines.controllers import (
 from baselines.lqr import LQRController, LQRGains
 from baselines.mpc import DOBCMPCGains, MPCController, MPCGains
 from ubvms_gym import SIM_SOURCES, _cache_guard
-from ubvms_gym.sim.spec import TASKS
+from ubvms_gym.tasks import STAGE_SETS, get_task
 
 # The baselines' numba functions call the sim's: an edit there must recompile them too (numba's
 # cache tracks only each function's own file). Before any of them compiles (they compile lazily).
@@ -71,7 +71,7 @@ class Entry:
     label: str
     colour: str
     description: str
-    tasks: tuple[str, ...] = TASKS  # the tasks (``TaskConfig.task``) it runs on
+    stages: tuple[str, ...] = STAGE_SETS  # the kernel stage sets (a task's ``Task.stages``) it runs on
 
 
 #: The one table of controllers: ``available``, ``describe``, ``make`` and the reproduction's
@@ -134,10 +134,10 @@ REGISTRY: dict[str, Entry] = {
 
 
 def available(task: str | None = None) -> list[str]:
-    """Names accepted by ``make``; with ``task`` (one of ``spec.TASKS``), those that run on it."""
-    if task is not None and task not in TASKS:
-        raise ValueError(f"unknown task {task!r}; valid: {list(TASKS)}")
-    return [k for k, v in REGISTRY.items() if task is None or task in v.tasks]
+    """Names accepted by ``make``; with ``task`` (a name in ``ubvms_gym.tasks.TASKS``), those that
+    run on it (on its kernel stage set); ValueError naming the valid tasks for another name."""
+    stages = None if task is None else get_task(task).stages
+    return [k for k, v in REGISTRY.items() if stages is None or stages in v.stages]
 
 
 def describe() -> dict[str, str]:

@@ -43,9 +43,9 @@ from baselines.controllers import N_OBSERVER, SlidingModeController, SMCGains
 from baselines.laws import LAW_ANTSMC
 from ubvms_gym.sim import TaskConfig
 from ubvms_gym.sim.arm import arm_scalars, arm_terms
-from ubvms_gym.sim.kernel import O_ARM
 from ubvms_gym.sim.params import NOMINAL_ARM
 from ubvms_gym.sim.physics import body_accel
+from ubvms_gym.tasks.intervention import O_ARM
 from ubvms_gym.validation import DATACLASS_CONFIG, Number
 
 # State columns after the observer's: previous q' (3), previous difference (3), rates seen (1).
@@ -134,7 +134,7 @@ class ArmFeedforwardController(SlidingModeController):
     """
 
     def __init__(self, config: TaskConfig, gains: ArmFFGains) -> None:
-        if config.task != "intervention":
+        if config.definition.stages != "intervention":  # no joints in the observation
             raise ValueError(
                 "controller 'dobc_arm_ff' needs the intervention task (UBVMS-Intervention-v0: the arm's "
                 f"joints in the observation), got the {config.task} task"

@@ -37,9 +37,9 @@ from baselines.laws import LAW_ANTSMC, LAW_NTSMC, observer_substep, smc_law
 from ubvms_gym.io import short
 from ubvms_gym.sim import TaskConfig
 from ubvms_gym.sim.flippers import allocate, pseudo_inverse, wrench_to_flipper_action_batch
-from ubvms_gym.sim.kernel import O_ACC, O_RATE
 from ubvms_gym.sim.params import NOMINAL_PLANT, THRUST_MODELS
 from ubvms_gym.sim.physics import body_accel, body_to_earth, earth_to_body, wrap_angle
+from ubvms_gym.tasks.track import O_ACC, O_RATE
 from ubvms_gym.validation import (
     DATACLASS_CONFIG,
     Integer,
@@ -569,7 +569,7 @@ class Controller:
         self.model_index = THRUST_MODELS.index(config.thrust_model)
         # Only the track observation carries a reference rate and acceleration (columns O_RATE, O_ACC);
         # the intervention task's columns 15-23 are the arm's joints, never a reference.
-        self.track_reference = config.task == "track"
+        self.track_reference = config.definition.stages == "track"  # the observation has a reference's rates
         self._state: np.ndarray | None = None
         self.tau_command = np.zeros((0, 3))
         self.tau_applied = np.zeros((0, 3))

@@ -47,9 +47,9 @@ from baselines.controllers import (
     reference_feedforward,
 )
 from ubvms_gym.sim import TaskConfig
-from ubvms_gym.sim.kernel import O_ACC
 from ubvms_gym.sim.params import NOMINAL_PLANT
 from ubvms_gym.sim.physics import body_accel, body_to_earth, earth_to_body, wrap_angle
+from ubvms_gym.tasks.track import O_ACC
 from ubvms_gym.validation import DATACLASS_CONFIG, Number, StrictBool
 
 _Weight = Annotated[Number, Field(ge=0.0, le=MAX_GAIN)]

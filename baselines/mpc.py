@@ -75,8 +75,8 @@ from baselines.lqr import (
     riccati,
 )
 from ubvms_gym.sim import TaskConfig
-from ubvms_gym.sim.kernel import O_ACC, O_RATE
 from ubvms_gym.sim.physics import body_to_earth, earth_to_body, earth_to_body_cs, wrap_angle
+from ubvms_gym.tasks.track import O_ACC, O_RATE
 from ubvms_gym.validation import DATACLASS_CONFIG, Integer
 
 #: Largest horizon (samples) and MPC step (control periods): the QP stays small enough to build.

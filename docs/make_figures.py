@@ -26,11 +26,11 @@ from PIL import Image
 
 import ubvms_gym
 from ubvms_gym.eval.rollout import record_trajectory, rollout
+from ubvms_gym.eval.video import record_episode
 from ubvms_gym.io import atomic_save, check_result_folder, result_set
 from ubvms_gym.sim.flippers import wrench_to_flipper_action_batch
 from ubvms_gym.sim.params import THRUST_MODELS
 from ubvms_gym.viz.plotting import plot_trajectory
-from ubvms_gym.viz.video import record_episode
 
 DOCS = Path(__file__).resolve().parent
 #: The files of the set, the only ones allowed in ``--out``.

@@ -152,7 +152,7 @@ def test_station_frame_has_no_arm():
     env.reset(seed=0)
     frame = env.render()
     assert not np.any(np.all(frame == R._TIP, axis=2)) and not np.any(np.all(frame == R._JOINT, axis=2))
-    with pytest.raises(ValueError, match="the arm is drawn on the intervention task only"):
+    with pytest.raises(ValueError, match="the arm is drawn on a task with an arm only"):
         env.unwrapped._renderer.arm_chain(0)
     env.close()
 

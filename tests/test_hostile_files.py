@@ -411,8 +411,8 @@ def test_40_plot_trajectory_to_a_name_without_suffix_writes_a_png_and_an_unknown
     tmp_path: Path,
 ) -> None:
     # d9211a5: "Format 't2h4ya5m' is not supported": the temporary file's random suffix was read.
+    from ubvms_gym.eval.rollout import record_trajectory
     from ubvms_gym.viz.plotting import plot_trajectory
-    from ubvms_gym.viz.render import record_trajectory
 
     env = gym.make(ubvms_gym.ENV_ID, action_mode="wrench")
     traj = record_trajectory(env, None, seed=1, max_steps=5)

@@ -95,10 +95,14 @@ def _runtime_nodes(tree: ast.AST) -> list[ast.AST]:
 @pytest.mark.parametrize("room, forbidden", [
     ("ubvms_gym", ("baselines", "agents", "stable_baselines3", "torch")),
     ("ubvms_gym.sim", ("ubvms_gym.envs", "ubvms_gym.eval", "ubvms_gym.viz", "gymnasium", "matplotlib")),
-    ("ubvms_gym.eval", ("ubvms_gym.viz", "matplotlib", "PIL")),
+    ("ubvms_gym.eval", ("ubvms_gym.viz.plotting", "ubvms_gym.viz.render", "matplotlib", "PIL")),
+    ("ubvms_gym.viz", ("ubvms_gym.eval.rollout", "ubvms_gym.eval.video")),
+    ("ubvms_gym.tasks", ("ubvms_gym.envs", "ubvms_gym.eval", "ubvms_gym.viz", "ubvms_gym.sim.kernel", "numba")),
 ])  # fmt: skip
 def test_rooms_import_only_their_layers(room: str, forbidden: tuple[str, ...]) -> None:
-    """``sim`` is pure physics (no env, no pictures), ``eval`` draws nothing, the package uses no learner.
+    """``sim`` is pure physics (no env, no pictures), ``eval`` draws nothing (its video recorder
+    hands frames to ``viz.video``), ``viz`` runs no episodes, the task table holds models and
+    names only (no env, no kernel), the package uses no learner.
 
     ``ubvms_gym.envs.sb3`` is the one module that imports SB3: the adapter for it, imported only by
     those who train.
@@ -133,6 +137,18 @@ def test_old_flat_module_paths_still_import_with_a_warning() -> None:
         from ubvms_gym.render import record_trajectory  # the README's import of the first layout
 
     assert callable(record_trajectory)
+
+
+def test_names_that_moved_between_modules_still_import_with_a_warning() -> None:
+    from ubvms_gym._compat import MOVED_NAMES
+
+    for (old, name), new in MOVED_NAMES.items():
+        module = __import__(old, fromlist=["_"])
+        with pytest.warns(DeprecationWarning, match=rf"{old}\.{name} moved to {new}"):
+            value = getattr(module, name)
+        assert value is getattr(__import__(new, fromlist=["_"]), name)
+    with pytest.raises(AttributeError, match="has no attribute 'nothing'"):
+        _ = __import__("ubvms_gym.viz.render", fromlist=["_"]).nothing
 
 
 def test_import_of_the_env_loads_no_learning_library() -> None:

@@ -121,7 +121,9 @@ def configs(draw: st.DrawFn) -> dict[str, Any]:
     if draw(st.booleans()):
         kw["plant_perturbation"] = draw(_floats(0.0, 0.99))
     if draw(st.booleans()):
-        kw["initial_pose"] = [draw(_number_or_range(_floats(-M, M))) for _ in range(3)]
+        # x and y within +-3.5 m: every start within the 5 m bound (a farther one is refused), psi free.
+        xy = [draw(_number_or_range(_floats(-3.5, 3.5))) for _ in range(2)]
+        kw["initial_pose"] = [*xy, draw(_number_or_range(_floats(-M, M)))]
     return kw
 
 
@@ -421,8 +423,10 @@ def test_valid_configurations_are_accepted_by_the_single_and_the_vector_env(kw: 
 
 
 def test_unknown_keyword_and_bad_vector_env_arguments_are_named() -> None:
-    # An unknown keyword is Python's TypeError (not a ValueError), naming the keyword.
-    with pytest.raises(TypeError, match="actoin_mode"):
+    # An unknown keyword is a ValueError naming it and a close match (it was Python's TypeError).
+    with pytest.raises(
+        ValueError, match="unknown keyword 'actoin_mode' of UBVMS-Station-v0; did you mean 'action_mode'"
+    ):
         gym.make(ENV_ID, actoin_mode="wrench")
     for bad in (0, -3, 2.5, "400", True):
         with pytest.raises(ValueError, match="max_episode_steps"):

@@ -12,6 +12,8 @@ from PIL import Image
 
 import ubvms_gym
 from ubvms_gym.envs.vector import UBVMSStationVectorEnv
+from ubvms_gym.eval.rollout import record_trajectory
+from ubvms_gym.eval.video import record_episode
 from ubvms_gym.viz import render as R
 
 # Fixed pose so the view is the closest zoom (1.25 m half height, 192 px/m) centred on the target.
@@ -136,7 +138,7 @@ def test_record_trajectory_shapes_and_observer_estimate():
             return np.zeros(3, dtype=np.float32), state
 
     env = gym.make(ubvms_gym.ENV_ID, action_mode="wrench")
-    traj = R.record_trajectory(env, Policy(), seed=2, max_steps=12)
+    traj = record_trajectory(env, Policy(), seed=2, max_steps=12)
     assert traj.t.shape == (13,) and np.allclose(traj.t, 0.05 * np.arange(13))
     assert traj.pose.shape == traj.pose_error.shape == traj.disturbance.shape == (13, 3)
     assert traj.wrench.shape == (12, 3) and traj.flipper_forces.shape == (12, 4)
@@ -150,9 +152,9 @@ def test_record_trajectory_shapes_and_observer_estimate():
 
 def test_record_episode_writes_mp4_and_gif(tmp_path):
     pytest.importorskip("imageio_ffmpeg")
-    mp4 = R.record_episode(lambda: _env(), None, tmp_path / "ep.mp4", max_steps=10)
+    mp4 = record_episode(lambda: _env(), None, tmp_path / "ep.mp4", max_steps=10)
     assert mp4 == tmp_path / "ep.mp4" and mp4.read_bytes()[4:8] == b"ftyp" and mp4.stat().st_size > 1000
-    gif = R.record_episode(_env(), lambda obs: FLAP, tmp_path / "ep.gif", max_steps=10)
+    gif = record_episode(_env(), lambda obs: FLAP, tmp_path / "ep.gif", max_steps=10)
     with Image.open(gif) as im:
         assert im.format == "GIF" and im.n_frames == 11 and im.size == (640, 480)
 
@@ -191,13 +193,13 @@ def test_plot_trajectory_and_comparison_write_pngs(tmp_path):
     from ubvms_gym.viz.plotting import plot_comparison, plot_trajectory
 
     env = gym.make(ubvms_gym.ENV_ID, action_mode="wrench")
-    traj = R.record_trajectory(env, None, seed=1, max_steps=20)
+    traj = record_trajectory(env, None, seed=1, max_steps=20)
     traj.policy_data["d_hat"] = traj.disturbance[:-1] + 0.01
     fig = plot_trajectory(traj, tmp_path / "traj.png", title="short")
     assert fig.get_suptitle() == "short"
     with Image.open(tmp_path / "traj.png") as im:
         assert im.format == "PNG" and im.size[0] > 1000 and im.size[1] > 600
-    other = R.record_trajectory(env, lambda obs: np.array([0.5, 0.0, 0.0]), seed=1, max_steps=20, entrant="push")
+    other = record_trajectory(env, lambda obs: np.array([0.5, 0.0, 0.0]), seed=1, max_steps=20, entrant="push")
     plot_comparison({"zero": traj, "push": other}, tmp_path / "cmp.png")
     assert (tmp_path / "cmp.png").stat().st_size > 10_000
     env.close()
@@ -211,7 +213,7 @@ def test_record_trajectory_gives_the_runner_s_trajectory_for_the_same_seed():
             return np.zeros((np.shape(obs)[0], 3)) if np.ndim(obs) == 2 else np.zeros(3), None
 
     env = gym.make("UBVMS-Station-v0", scenario="test_s1_3dof", action_mode="wrench")
-    single = R.record_trajectory(env, Zero(), seed=3)
+    single = record_trajectory(env, Zero(), seed=3)
     batch = run(lambda venv: Zero(), "test_s1_3dof", [3], env_kwargs={"action_mode": "wrench"})[0]
     assert single.onset == batch.onset == 4.5 and single.offset == batch.offset == 8.5
     for key in ("obs", "reward", "pose_error", "wrench"):
@@ -278,7 +280,7 @@ def test_track_plots_draw_the_reference_and_the_along_and_cross_track_errors(tmp
     from ubvms_gym.viz.plotting import plot_comparison, plot_trajectory, summary
 
     env = gym.make("UBVMS-Track-v0", reference=CIRCLE, disturbances=[], action_mode="wrench")
-    traj = R.record_trajectory(env, None, seed=1, max_steps=120)
+    traj = record_trajectory(env, None, seed=1, max_steps=120)
     theta = 0.1 * traj.t  # the circle's angle, w = 0.2 / 2 rad/s
     fig = plot_trajectory(traj, tmp_path / "track.png")
     assert fig.get_suptitle().startswith("UBVMS-Track-v0 episode")
@@ -301,9 +303,9 @@ def test_track_plots_draw_the_reference_and_the_along_and_cross_track_errors(tmp
     with Image.open(tmp_path / "track.png") as im:
         assert im.format == "PNG" and im.size[0] > 1000
     # Two entrants on one seed share the reference: it is drawn once; another phase draws a second.
-    push = R.record_trajectory(env, lambda obs: np.array([0.5, 0.0, 0.0]), seed=1, max_steps=40, entrant="push")
+    push = record_trajectory(env, lambda obs: np.array([0.5, 0.0, 0.0]), seed=1, max_steps=40, entrant="push")
     ranged = gym.make("UBVMS-Track-v0", reference={**CIRCLE, "phase": [-3.0, 3.0]}, disturbances=[])
-    other = R.record_trajectory(ranged, None, seed=2, max_steps=60, entrant="other")
+    other = record_trajectory(ranged, None, seed=2, max_steps=60, entrant="other")
     for trajs, n_refs in (({"zero": traj, "push": push}, 1), ({"zero": traj, "other": other}, 2)):
         fig = plot_comparison(trajs)
         ax_xy = next(ax for ax in fig.axes if ax.get_title().startswith("path against the reference"))
@@ -315,7 +317,7 @@ def test_station_summary_keys_are_unchanged():
     from ubvms_gym.viz.plotting import is_track, summary
 
     env = gym.make(ubvms_gym.ENV_ID, action_mode="wrench")
-    traj = R.record_trajectory(env, None, seed=1, max_steps=10)
+    traj = record_trajectory(env, None, seed=1, max_steps=10)
     assert not is_track(traj)
     assert list(summary(traj)) == [
         "rms_exy",
@@ -333,8 +335,8 @@ def test_plot_tracking_draws_every_episode_and_refuses_station_trajectories():
     from ubvms_gym.viz.plotting import plot_tracking
 
     env = gym.make("UBVMS-Track-v0", reference=CIRCLE, disturbances=[], action_mode="wrench")
-    zero = [R.record_trajectory(env, None, seed=s, max_steps=30) for s in (1, 2)]
-    push = [R.record_trajectory(env, lambda obs: np.array([0.5, 0.0, 0.0]), seed=1, max_steps=30)]
+    zero = [record_trajectory(env, None, seed=s, max_steps=30) for s in (1, 2)]
+    push = [record_trajectory(env, lambda obs: np.array([0.5, 0.0, 0.0]), seed=1, max_steps=30)]
     fig = plot_tracking({"zero": zero, "push": push}, colors={"zero": "#000000", "push": "#ff0000"})
     ax_xy, ax_e = fig.axes
     refs = [line for line in ax_xy.get_lines() if line.get_label() == "reference"]
@@ -347,7 +349,7 @@ def test_plot_tracking_draws_every_episode_and_refuses_station_trajectories():
         e = np.hypot(2 * np.cos(0.1 * tr.t) - tr.pose[:, 0], 2 * np.sin(0.1 * tr.t) - tr.pose[:, 1])
         np.testing.assert_allclose(line.get_ydata(), e, rtol=0, atol=1e-6)
     assert ax_e.get_yscale() == "log"
-    station = R.record_trajectory(gym.make(ubvms_gym.ENV_ID, action_mode="wrench"), None, seed=1, max_steps=5)
+    station = record_trajectory(gym.make(ubvms_gym.ENV_ID, action_mode="wrench"), None, seed=1, max_steps=5)
     with pytest.raises(ValueError, match=r"needs UBVMS-Track-v0 trajectories; \['station'\] has station ones"):
         plot_tracking({"zero": zero, "station": [station]})
     with pytest.raises(ValueError, match=r"colors has no colour for \['push'\]"):

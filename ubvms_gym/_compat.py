@@ -36,6 +36,29 @@ MOVED: dict[str, str] = {
 }
 
 
+#: Names that moved from one module to another: (old module, name) -> new module. The old module's
+#: ``__getattr__`` calls ``moved_name``.
+MOVED_NAMES: dict[tuple[str, str], str] = {
+    ("ubvms_gym.viz.video", "record_episode"): "ubvms_gym.eval.video",
+    ("ubvms_gym.viz.render", "record_episode"): "ubvms_gym.eval.video",
+    ("ubvms_gym.viz.render", "record_trajectory"): "ubvms_gym.eval.rollout",
+}
+
+
+def moved_name(module: str, name: str) -> object:
+    """``name`` from its new module (``MOVED_NAMES``) with a DeprecationWarning; AttributeError for
+    a name that never was ``module``'s."""
+    new = MOVED_NAMES.get((module, name))
+    if new is None:
+        raise AttributeError(f"module {module!r} has no attribute {name!r}")
+    warnings.warn(
+        f"{module}.{name} moved to {new}; import it from there (the old name is removed in 0.3)",
+        DeprecationWarning,
+        stacklevel=3,
+    )
+    return getattr(importlib.import_module(new), name)
+
+
 class _Alias(importlib.abc.MetaPathFinder, importlib.abc.Loader):
     """Finds the old paths of ``MOVED`` and loads them as the new modules."""
 

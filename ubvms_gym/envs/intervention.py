@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
-from typing import Any, ClassVar
+from typing import ClassVar
 
 from ubvms_gym.envs.station import OBS_NAMES, UBVMSStationEnv
+from ubvms_gym.tasks.intervention import LAYOUT
 
-#: Names of the intervention observation's columns after the station's 15.
-ARM_OBS_NAMES: tuple[str, ...] = ("q1", "q2", "q3", "q1_dot", "q2_dot", "q3_dot", "q1_goal", "q2_goal", "q3_goal")
-INTERVENTION_OBS_NAMES: tuple[str, ...] = OBS_NAMES + ARM_OBS_NAMES
+#: Names of the intervention observation's columns after the station's 15 (``tasks.intervention``).
+ARM_OBS_NAMES: tuple[str, ...] = LAYOUT.names[len(OBS_NAMES) :]
+INTERVENTION_OBS_NAMES: tuple[str, ...] = LAYOUT.names
 
 
 class UBVMSInterventionEnv(UBVMSStationEnv):
@@ -62,9 +63,3 @@ class UBVMSInterventionEnv(UBVMSStationEnv):
     """
 
     TASK: ClassVar[str] = "intervention"
-
-    def _info(self) -> dict[str, Any]:
-        info = super()._info()
-        info["arm_wrench"] = self.sim.info_arm[0].copy()
-        info["system_com"] = self.sim.info_com[0].copy()
-        return info

@@ -16,22 +16,13 @@ from gymnasium.envs.registration import register, registry
 from ubvms_gym.io import read_yaml
 from ubvms_gym.sim import scenarios
 from ubvms_gym.sim.task import DEFAULT_MAX_EPISODE_STEPS, TaskConfig
+from ubvms_gym.tasks import TASKS, Task, get_task
 
-ENV_ID = "UBVMS-Station-v0"
-ENTRY_POINT = "ubvms_gym.envs.station:UBVMSStationEnv"
-VECTOR_ENTRY_POINT = "ubvms_gym.envs.vector:UBVMSStationVectorEnv"
-TRACK_ENV_ID = "UBVMS-Track-v0"
-INTERVENTION_ENV_ID = "UBVMS-Intervention-v0"
-#: (entry point, vector entry point, id prefix) per task.
-_ENTRY_POINTS: dict[str, tuple[str, str, str]] = {
-    "station": (ENTRY_POINT, VECTOR_ENTRY_POINT, "UBVMS-Station"),
-    "track": ("ubvms_gym.envs.track:UBVMSTrackEnv", "ubvms_gym.envs.vector:UBVMSTrackVectorEnv", "UBVMS-Track"),
-    "intervention": (
-        "ubvms_gym.envs.intervention:UBVMSInterventionEnv",
-        "ubvms_gym.envs.vector:UBVMSInterventionVectorEnv",
-        "UBVMS-Intervention",
-    ),
-}
+ENV_ID = TASKS["station"].env_id
+ENTRY_POINT = TASKS["station"].entry_point
+VECTOR_ENTRY_POINT = TASKS["station"].vector_entry_point
+TRACK_ENV_ID = TASKS["track"].env_id
+INTERVENTION_ENV_ID = TASKS["intervention"].env_id
 
 
 def _header(name: str) -> dict:
@@ -45,13 +36,13 @@ def scenario_env_id(name: str) -> str:
     """The registered env id of the shipped scenario ``name``: ``UBVMS-Station-<name>-v0``, or
     ``UBVMS-Track-<name>-v0`` for a track scenario."""
     task = _header(name).get("task", "station") if name in scenarios.available() else "station"
-    return f"{_ENTRY_POINTS.get(task, _ENTRY_POINTS['station'])[2]}-{name}-v0"
+    return f"{TASKS.get(task, TASKS['station']).id_prefix}-{name}-v0"
 
 
 def base_env_id(task: str) -> str:
-    """The env id of a task (``TaskConfig.task``): ``UBVMS-Station-v0``, ``UBVMS-Track-v0`` or
-    ``UBVMS-Intervention-v0``."""
-    return f"{_ENTRY_POINTS[task][2]}-v0"
+    """The env id of a task (``TaskConfig.task``): ``UBVMS-Station-v0``, ``UBVMS-Track-v0``,
+    ``UBVMS-Intervention-v0``, or a registered task's (``ubvms_gym.tasks.TASKS``)."""
+    return get_task(task).env_id
 
 
 def task_env_id(scenario: str | None) -> str:
@@ -70,22 +61,28 @@ def _max_episode_steps(name: str) -> int:
 
 def _register(env_id: str, max_episode_steps: int, task: str = "station", **kwargs: str) -> None:
     if env_id not in registry:  # re-importing must not re-register (gymnasium would warn)
-        entry, vector_entry, _ = _ENTRY_POINTS[task]
+        definition = get_task(task)
         register(
             id=env_id,
-            entry_point=entry,
-            vector_entry_point=vector_entry,
+            entry_point=definition.entry_point,
+            vector_entry_point=definition.vector_entry_point,
             max_episode_steps=max_episode_steps,
             kwargs=kwargs,
         )
 
 
+def register_task_envs(task: Task) -> str:
+    """Register the base env id of a task of the task table (once); return it. ``register_envs``
+    does it for every task registered by then; a task added later calls it itself."""
+    _register(task.env_id, DEFAULT_MAX_EPISODE_STEPS, task=task.name)
+    return task.env_id
+
+
 def register_envs() -> dict[str, str]:
-    """Register ``ENV_ID``, ``TRACK_ENV_ID``, ``INTERVENTION_ENV_ID`` and every shipped scenario's id (once each); return
-    {scenario: env id}."""
-    _register(ENV_ID, DEFAULT_MAX_EPISODE_STEPS)
-    _register(TRACK_ENV_ID, DEFAULT_MAX_EPISODE_STEPS, task="track")
-    _register(INTERVENTION_ENV_ID, DEFAULT_MAX_EPISODE_STEPS, task="intervention")
+    """Register every task's base id (``ENV_ID``, ``TRACK_ENV_ID``, ``INTERVENTION_ENV_ID``, ...) and
+    every shipped scenario's id (once each); return {scenario: env id}."""
+    for task in TASKS.values():
+        register_task_envs(task)
     ids = {name: scenario_env_id(name) for name in scenarios.available()}
     for name, env_id in ids.items():
         if env_id not in registry:

@@ -22,7 +22,7 @@ except ModuleNotFoundError as exc:  # the core install is the env alone; SB3 is 
     ) from exc
 
 from ubvms_gym.envs.station import require_reset
-from ubvms_gym.envs.vector import MAX_NUM_ENVS, VECTOR_ENVS, _Seed, checked_actions
+from ubvms_gym.envs.vector import MAX_NUM_ENVS, _Seed, checked_actions, vector_env_class
 from ubvms_gym.io import short
 from ubvms_gym.sim import scenarios as scenario_files
 from ubvms_gym.sim.task import TaskConfig
@@ -89,9 +89,7 @@ class SB3VecEnv(_KernelVecEnv):
         if task is None:
             scenario = env_kwargs.get("scenario")
             task = scenario_files.load(scenario).get("task", "station") if scenario is not None else "station"
-        if task not in VECTOR_ENVS:
-            raise ValueError(f"unknown task {task!r}; valid: {list(VECTOR_ENVS)}")
-        self.venv = VECTOR_ENVS[task](num_envs=num_envs, **kwargs, **env_kwargs)
+        self.venv = vector_env_class(task)(num_envs=num_envs, **kwargs, **env_kwargs)
         self.sim = self.venv.sim
         super().__init__(num_envs, self.venv.single_observation_space, self.venv.single_action_space)
         self._actions = np.zeros((num_envs, self.venv.config.action_dim))

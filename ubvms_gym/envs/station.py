@@ -14,18 +14,20 @@ from gymnasium.wrappers import TimeLimit
 
 from ubvms_gym.sim import Simulation, TaskConfig, seed_stream
 from ubvms_gym.sim import kernel as K
+from ubvms_gym.tasks.station import LAYOUT as STATION_LAYOUT
 from ubvms_gym.validation import numeric_array
 
-OBS_NAMES: tuple[str, ...] = (
-    "x", "y", "psi", "u", "v", "r", "x_d", "y_d", "psi_d",
-    "e_u", "e_v", "e_psi", "tau_u_prev", "tau_v_prev", "tau_r_prev",
-)  # fmt: skip
+#: The station observation's column names (``ubvms_gym.tasks.station.LAYOUT``).
+OBS_NAMES: tuple[str, ...] = STATION_LAYOUT.names
 
 
-def build_config(task_name: str, task: dict[str, Any]) -> TaskConfig:
-    """The env's ``TaskConfig`` from its keywords; the task comes from the env id, not a keyword."""
+def build_config(task_name: str, task: dict[str, Any], own: tuple[str, ...] = ("render_mode",)) -> TaskConfig:
+    """The env's ``TaskConfig`` from its keywords; the task comes from the env id, not a keyword.
+    An unknown keyword raises ValueError naming it, a close match and the valid ones (``own``: the
+    env class's own keywords, listed first)."""
     if "task" in task:
         raise ValueError(f"task is set by the env id (this env's is {task_name!r}), not by a keyword")
+    TaskConfig.check_keywords(task_name, task, own)
     return TaskConfig.build(task=task_name, **task)
 
 
@@ -218,6 +220,8 @@ class UBVMSStationEnv(gym.Env):
         # a new one and copying it 190 ns (per key and step, of a step of about 11 us).
         sim = self.sim
         self._info_rows = (sim.info_err[0], sim.info_d[0], sim.info_tau[0], sim.info_f[0], sim.info_p[0], sim.cmd[0])
+        #: The task's own info keys (``Task.info``) and env 0's row of each one's array.
+        self._task_info = tuple((key, getattr(sim, field)[0]) for key, field in self.config.definition.info)
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         # NumPy pickles (and deep-copies) a view as an array of its own: view the new arrays' rows.
@@ -227,7 +231,7 @@ class UBVMSStationEnv(gym.Env):
     def _info(self) -> dict[str, Any]:
         sim = self.sim
         err, dist, tau, forces, power, gait = self._info_rows
-        return {
+        info = {
             "pose_error": err.copy(),
             "disturbance": dist.copy(),
             "wrench": tau.copy(),
@@ -237,6 +241,9 @@ class UBVMSStationEnv(gym.Env):
             "time": float(sim.state[0, K.S_T]),
             "diverged": bool(sim.diverged[0]),
         }
+        for key, row in self._task_info:
+            info[key] = row.copy()
+        return info
 
     def render(self) -> np.ndarray | None:
         if self.render_mode is None:

@@ -6,16 +6,17 @@ from typing import ClassVar
 
 from ubvms_gym.envs.station import OBS_NAMES, UBVMSStationEnv
 from ubvms_gym.sim import TaskConfig
+from ubvms_gym.tasks.track import BASE_LAYOUT
 
 #: Names of the track observation's columns after the station's 15 (``track_obs_names`` adds the look-ahead).
-REFERENCE_OBS_NAMES: tuple[str, ...] = ("x_d_dot", "y_d_dot", "psi_d_dot", "x_d_ddot", "y_d_ddot", "psi_d_ddot")
+REFERENCE_OBS_NAMES: tuple[str, ...] = BASE_LAYOUT.names[len(OBS_NAMES) :]
 
 
 def track_obs_names(config: TaskConfig) -> tuple[str, ...]:
     """Column names of the track observation of ``config`` (station names, then the reference's
-    rate and acceleration, then ``look<k>_x``, ``look<k>_y``, ``look<k>_psi`` per look-ahead step k)."""
-    look = tuple(f"look{k}_{c}" for k in config.lookahead for c in ("x", "y", "psi"))
-    return OBS_NAMES + REFERENCE_OBS_NAMES + look
+    rate and acceleration, then ``look<k>_x``, ``look<k>_y``, ``look<k>_psi`` per look-ahead step k:
+    ``config.layout.names``)."""
+    return config.layout.names
 
 
 class UBVMSTrackEnv(UBVMSStationEnv):

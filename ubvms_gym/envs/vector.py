@@ -12,6 +12,7 @@ from typing import Annotated, Any, ClassVar
 
 import numpy as np
 from gymnasium import spaces
+from gymnasium.envs.registration import load_env_creator
 from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
@@ -22,6 +23,7 @@ from ubvms_gym.sim import DEFAULT_MAX_EPISODE_STEPS, Simulation, seed_stream
 from ubvms_gym.sim import kernel as K
 from ubvms_gym.sim.simulation import exact_array
 from ubvms_gym.sim.task import MAX_EPISODE_STEPS
+from ubvms_gym.tasks import get_task
 from ubvms_gym.validation import Integer, Model, StrictBool, numeric_array, validated
 
 #: Most sub-envs of one vector env: about 250 MB of arrays; far more would exhaust the machine.
@@ -78,7 +80,7 @@ class UBVMSStationVectorEnv(VectorEnv):
         args = validated(VectorArgs, {"num_envs": num_envs, "max_episode_steps": max_episode_steps, "threads": threads})
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"unknown render_mode {render_mode!r}; valid: {self.metadata['render_modes']}")
-        self.config = build_config(self.TASK, task)
+        self.config = build_config(self.TASK, task, ("num_envs", "max_episode_steps", "render_mode", "threads"))
         self.num_envs = args.num_envs
         self.render_mode = render_mode
         self.max_episode_steps = self.config.horizon_steps(args.max_episode_steps)
@@ -163,7 +165,7 @@ class UBVMSStationVectorEnv(VectorEnv):
         as they are; copies of the two read from the state. (Written by the kernel into outputs of
         their own, those two cost its serial build 50 ns per env, more than the copies.)"""
         sim = self.sim
-        return {
+        info = {
             "pose_error": sim.info_err,
             "disturbance": sim.info_d,
             "wrench": sim.info_tau,
@@ -173,6 +175,9 @@ class UBVMSStationVectorEnv(VectorEnv):
             "time": sim.state[:, K.S_T].copy(),
             "diverged": sim.diverged,
         }
+        for key, field in self.config.definition.info:  # the task's own keys (``Task.info``)
+            info[key] = getattr(sim, field)
+        return info
 
     def render(self) -> np.ndarray | None:
         """The first sub-env's frame (``render_mode="rgb_array"``)."""
@@ -199,14 +204,14 @@ class UBVMSInterventionVectorEnv(UBVMSStationVectorEnv):
 
     TASK: ClassVar[str] = "intervention"
 
-    def _info(self) -> dict[str, Any]:
-        info = super()._info()
-        info["arm_wrench"] = self.sim.info_arm
-        info["system_com"] = self.sim.info_com
-        return info
 
-
-#: The vector env of each task (``TaskConfig.task``).
+#: The vector env of each built-in task (``TaskConfig.task``); any registered task's: ``vector_env_class``.
 VECTOR_ENVS: dict[str, type[UBVMSStationVectorEnv]] = {
     cls.TASK: cls for cls in (UBVMSStationVectorEnv, UBVMSTrackVectorEnv, UBVMSInterventionVectorEnv)
 }
+
+
+def vector_env_class(task: str) -> type[UBVMSStationVectorEnv]:
+    """The native vector env class of a registered task (its ``Task.vector_entry_point``);
+    ValueError naming the valid tasks for another name."""
+    return load_env_creator(get_task(task).vector_entry_point)

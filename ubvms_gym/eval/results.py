@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from functools import cache
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any
 
 from ubvms_gym.io import read_json
 from ubvms_gym.validation import validated
@@ -26,6 +26,7 @@ def models() -> dict[str, type]:
     the track and task)."""
     from pydantic import ConfigDict, Field
 
+    from ubvms_gym.tasks import DEFAULT_TASK, TaskName
     from ubvms_gym.validation import AnyFloat, Integer, Model, Number
 
     class Open(Model):
@@ -47,7 +48,7 @@ def models() -> dict[str, type]:
         relative_score: RelativeScore | None
         episodes: list[Episode]
         track: dict[str, str] | None = None
-        task: Literal["station", "track", "intervention"] = "station"
+        task: TaskName = DEFAULT_TASK
 
     class Stat(Open):
         mean: AnyFloat | None  # null: a non-finite mean (strict JSON)
@@ -71,7 +72,7 @@ def models() -> dict[str, type]:
         aggregate: dict[str, dict[str, Stat]]
         relative_score: CardRelativeScore | None = None
         track: dict[str, str] | None = None
-        task: Literal["station", "track", "intervention"] = "station"
+        task: TaskName = DEFAULT_TASK
 
     return {"headroom": HeadroomResults, "cards": CardResults}
 

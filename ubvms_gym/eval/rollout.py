@@ -69,7 +69,7 @@ class _Batch:
         space = env.single_action_space if self.vector else env.action_space
         self.adim = int(space.shape[0])
         self.n = int(env.num_envs) if self.vector else 1
-        self.arm = self.config.task == "intervention"
+        self.arm = self.sim.stages == "intervention"  # the kernel moves an arm: its info keys exist
         self.step_keys = (*STEP_INFO, *ARM_STEP_INFO) if self.arm else STEP_INFO
         if self.vector:
             self.horizon = int(base.max_episode_steps)

@@ -15,7 +15,8 @@ from pathlib import Path
 from typing import Any
 
 from ubvms_gym.io import read_yaml
-from ubvms_gym.sim.spec import SCENARIO_KEYS, SUITES, TASK_SCENARIO_KEYS, TASK_SPECS, ScenarioFile
+from ubvms_gym.sim.spec import SCENARIO_KEYS, SUITES, ScenarioFile
+from ubvms_gym.tasks import DEFAULT_TASK, get_task, keyword_owner
 from ubvms_gym.validation import validated
 
 __all__ = ["RENAMED", "SCENARIO_DIR", "SCENARIO_KEYS", "SUITES", "available", "canonical", "load", "suite"]
@@ -42,13 +43,22 @@ def available() -> list[str]:
 
 
 def validate_scenario(data: Any, where: str) -> dict[str, Any]:
-    """Check a scenario mapping (``ScenarioFile``, then its task keys, ``TASK_SCENARIO_KEYS``, as the
-    task's model, ``TASK_SPECS``, with the other keywords at their defaults); errors name ``where``
-    (the file), the key and the reason."""
+    """Check a scenario mapping (``ScenarioFile``; then the keys its task needs and the other tasks'
+    keys it may not set; then its task keys, ``Task.scenario_keys``, as the task's model,
+    ``Task.spec``, with the other keywords at their defaults); errors name ``where`` (the file),
+    the key and the reason."""
     validated(ScenarioFile, data, where, what="a scenario")
-    task = data.get("task", "station")
-    keys = TASK_SCENARIO_KEYS[task]
-    validated(TASK_SPECS[task], {k: v for k, v in data.items() if k in keys}, where)
+    task = get_task(data.get("task", DEFAULT_TASK))
+    for key in task.scenario_requires:
+        if data.get(key) is None:
+            raise ValueError(f"{where}: a scenario of the {task.name} task needs {key!r}")
+    for key in data:
+        owner = keyword_owner(key)
+        if owner is not None and key not in task.scenario_keys:
+            raise ValueError(
+                f"{where}: a scenario of the {task.name} task takes no {key!r} (the {owner.name} task's key)"
+            )
+    validated(task.spec, {k: v for k, v in data.items() if k in task.scenario_keys}, where)
     return data
 
 

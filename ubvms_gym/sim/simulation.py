@@ -53,6 +53,7 @@ class Simulation:
     def __init__(self, config: TaskConfig, n: int, max_steps: int | None, horizon: int, parallel: bool) -> None:
         self.config = config
         self.n = n
+        self.stages = config.definition.stages  # the kernel stage set (``tasks.STAGE_SETS``): the arrays
         fl = config.flippers
         self.fp = fl.as_array()
         self.b = np.ascontiguousarray(fl.allocation_matrix())
@@ -112,7 +113,7 @@ class Simulation:
         #: The StepOutput fields every successful step writes for every env (``step(fresh=True)``):
         #: all of them but the arm's two, which only the intervention task writes.
         self._fresh_fields = tuple(
-            f for f in K.StepOutput._fields if config.task == "intervention" or f not in ("info_arm", "info_com")
+            f for f in K.StepOutput._fields if self.stages == "intervention" or f not in ("info_arm", "info_com")
         )
         #: Those of them a reset returns too (the observation and the info arrays), read-only once
         #: written (``_lock_outputs``); reward, flags and status are not: no reset hands them out.
@@ -133,7 +134,7 @@ class Simulation:
     def _track_arrays(self, config: TaskConfig, n: int) -> None:
         """The reference's kernel arrays: its codes, draw bounds, look-ahead times (s) and rows
         (the station task: kind -1 and a one-column row nobody reads)."""
-        if config.task == "track":
+        if self.stages == "track":
             self.rcodes, self.rlo, self.rhi = compile_reference(config.reference)
             self.look = np.array(config.lookahead, dtype=np.float64) * config.control_period
             self.ref = np.zeros((n, N_REF_SLOTS))
@@ -146,7 +147,7 @@ class Simulation:
     def _arm_arrays(self, config: TaskConfig, n: int) -> None:
         """The arm schedule's kernel arrays (intervention task): codes, draw bounds, the arm row and
         the per-env rows; the other tasks: reaches -1 and a one-column row nobody reads."""
-        if config.task == "intervention":
+        if self.stages == "intervention":
             self.acodes, self.alo, self.ahi, self.arow = compile_manipulator(config.manipulator)
             self.arm = np.zeros((n, row_size(config.manipulator.reaches)))
         else:

@@ -87,15 +87,8 @@ class ScenarioFile(ScenarioKeys):
     task: Literal[TASKS] = "station"  # type: ignore[valid-type]
     reference: ReferenceSpec | None = None
     manipulator: Annotated[ManipulatorSpec, Field(description="a dict of the arm task's keys")] | None = None
-
-    @model_validator(mode="after")
-    def _reference_for_track(self) -> Self:
-        if (self.reference is None) == (self.task == "track"):
-            need = "needs" if self.task == "track" else "takes no"
-            raise ValueError(f"a scenario of the {self.task} task {need} 'reference'")
-        if self.manipulator is not None and self.task != "intervention":
-            raise ValueError(f"a scenario of the {self.task} task takes no 'manipulator' (the intervention task's key)")
-        return self
+    # Which of a task's own keys a scenario of it needs or may not set: ``scenarios.validate_scenario``
+    # (from the task table, which imports this module).
 
     @field_validator("suite")
     @classmethod

@@ -7,17 +7,25 @@ value; the single env, the vector env and the controllers read the result.
 
 from __future__ import annotations
 
+import difflib
+import functools
+import inspect
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+from ubvms_gym.io import short
 from ubvms_gym.sim import scenarios
 from ubvms_gym.sim.flippers import FLIPPER_ACTION_DIM
 from ubvms_gym.sim.params import NOMINAL_FLIPPERS, FlipperParams, PlantParams
 from ubvms_gym.sim.spec import ACTION_MODES as ACTION_MODES  # re-exported: their home before the models
 from ubvms_gym.sim.spec import DEFAULT_INITIAL_POSE as DEFAULT_INITIAL_POSE
 from ubvms_gym.sim.spec import DEFAULT_TARGET_POSE as DEFAULT_TARGET_POSE
-from ubvms_gym.sim.spec import TASK_SCENARIO_KEYS, TASKS, InterventionSpec, RewardWeights, TaskSpec, TrackSpec
+from ubvms_gym.sim.spec import RewardWeights
+from ubvms_gym.tasks import ObsLayout, Task, get_task, keyword_owner
+from ubvms_gym.tasks import intervention as intervention_task
+from ubvms_gym.tasks import station as station_task
 from ubvms_gym.validation import validated
 
 #: Reward weights: cost per second = pos |e_xy|^2 + psi e_psi^2 + effort |tau_n|^2 + rate |dtau_n|^2.
@@ -28,18 +36,56 @@ DEFAULT_MAX_EPISODE_STEPS = 400  # 20 s at the default 0.05 s control period
 #: Longest episode in steps: a duration of 1e6 s at the shortest control period (1e-6 s). It keeps
 #: the early-termination charge within float32 (a TimeLimit of 1e40 steps charged -1.56e40).
 MAX_EPISODE_STEPS = 10**12
-#: Observation size of the station task; the track task's is ``TaskConfig.obs_dim``.
-STATION_OBS_DIM = 15
+#: Observation size of the station task; the others' is ``TaskConfig.obs_dim`` (``layout``).
+STATION_OBS_DIM = station_task.LAYOUT.dim
 #: Columns the intervention task adds: q1-q3 (rad), q1'-q3' (rad/s), the reach target q1-q3 (rad).
-INTERVENTION_EXTRA = 9
+INTERVENTION_EXTRA = intervention_task.LAYOUT.dim - STATION_OBS_DIM
 
 Bounds3 = tuple[float, float, float]
+
+
+class UnknownKeywordError(ValueError):
+    """An env keyword no task has: a ValueError, as every bad input is. (Not also the TypeError
+    Python raised for it before: gymnasium's ``make`` appends every keyword given to a TypeError's
+    message.)"""
+
+
+def _own_keywords_only(task: str, **own: Any) -> Task:
+    """The registered task ``task``, after checking that no keyword given (not None) of ``own``
+    belongs to another task; ValueError naming the keyword and the task it belongs to."""
+    definition = get_task(task)
+    for key, value in own.items():
+        if value is not None and key not in definition.keywords:
+            owner = keyword_owner(key)
+            where = f"{owner.env_id} (task {owner.name!r})" if owner is not None else "no task"
+            raise ValueError(f"{key} is a keyword of {where}, not of {definition.env_id}")
+    return definition
 
 
 def _bounds(pose: Sequence[Any]) -> tuple[Bounds3, Bounds3]:
     """A validated pose (each entry a number or ``(low, high)``) -> (low (3,), high (3,))."""
     pairs = [v if isinstance(v, tuple) else (v, v) for v in pose]
     return tuple(float(p[0]) for p in pairs), tuple(float(p[1]) for p in pairs)  # type: ignore[return-value]
+
+
+def _check_start_within_bound(
+    definition: Task, start: tuple[Bounds3, Bounds3], target: tuple[Bounds3, Bounds3]
+) -> None:
+    """ValueError if the pose ranges allow a start farther than ``POSITION_BOUND`` from the target
+    (or, for a moving target, an offset farther from the reference): such an episode would end at
+    its first step."""
+    (lo0, hi0), (lo1, hi1) = start, target
+    far = math.hypot(*(max(abs(hi0[k] - lo1[k]), abs(lo0[k] - hi1[k])) for k in (0, 1)))
+    if far > POSITION_BOUND:
+        keys = (
+            "initial_pose (the offset from the reference) allows"
+            if definition.moving_target
+            else "initial_pose and target_pose allow"
+        )
+        raise ValueError(
+            f"{keys} a start {far:.4g} m from the target, beyond the {POSITION_BOUND:g} m at which "
+            "an episode terminates (it would end at its first step)"
+        )
 
 
 @dataclass(frozen=True)
@@ -62,7 +108,7 @@ class TaskConfig:
     reward_weights: RewardWeights  # w["pos"], w["psi"], w["effort"], w["rate"]
     scenario: str | None = None
     flippers: FlipperParams = field(default=NOMINAL_FLIPPERS)
-    task: str = "station"  # one of spec.TASKS: "station", "track" or "intervention"
+    task: str = "station"  # a name in ubvms_gym.tasks.TASKS: "station", "track", "intervention", ...
     reference: Any = None  # track: the validated reference (a frozen ``paths`` model); station: None
     lookahead: tuple[int, ...] = ()  # track: steps ahead the observation shows the reference
     manipulator: Any = None  # intervention: the validated ``manipulation.ManipulatorSpec``; else None
@@ -90,25 +136,14 @@ class TaskConfig:
         """Validate the env's keywords (``TaskSpec``, or ``TrackSpec`` for ``task="track"``); a
         scenario's keys are defaults that the keywords given here override. Raises ValueError
         naming the bad key or value."""
-        if task not in TASKS:
-            raise ValueError(f"unknown task {task!r}; valid: {list(TASKS)}")
-        if task == "station" and (reference is not None or lookahead is not None):
-            name = "reference" if reference is not None else "lookahead"
-            raise ValueError(f"{name} is a keyword of UBVMS-Track-v0 (task 'track'), not of UBVMS-Station-v0")
-        if task != "intervention" and manipulator is not None:
-            raise ValueError(
-                f"manipulator is a keyword of UBVMS-Intervention-v0 (task 'intervention'), not of {task!r}"
-            )
-        if task == "intervention" and (reference is not None or lookahead is not None):
-            name = "reference" if reference is not None else "lookahead"
-            raise ValueError(f"{name} is a keyword of UBVMS-Track-v0 (task 'track'), not of UBVMS-Intervention-v0")
+        definition = _own_keywords_only(task, reference=reference, lookahead=lookahead, manipulator=manipulator)
         spec_task: dict[str, Any] = {}
         if scenario is not None:
             scenario = scenarios.canonical(scenario)
             data = scenarios.load(scenario)
             if data.get("task", "station") != task:
                 raise ValueError(f"scenario {scenario!r} is a {data.get('task', 'station')} scenario, not a {task} one")
-            spec_task.update({k: v for k, v in data.items() if k in TASK_SCENARIO_KEYS[task]})
+            spec_task.update({k: v for k, v in data.items() if k in definition.scenario_keys})
         given = {
             "disturbances": disturbances,
             "plant": plant,
@@ -123,13 +158,12 @@ class TaskConfig:
         }
         spec_task.update({k: v for k, v in given.items() if v is not None})
         spec_task.update(action_mode=action_mode, thrust_model=thrust_model, control_period=control_period)
-        model = {"station": TaskSpec, "track": TrackSpec, "intervention": InterventionSpec}[task]
-        spec = validated(model, {**spec_task, "substeps": substeps})
+        spec = validated(definition.spec, {**spec_task, "substeps": substeps})
         lo0, hi0 = _bounds(spec.initial_pose)
-        lo1, hi1 = _bounds(spec.target_pose) if task != "track" else ((0.0,) * 3, (0.0,) * 3)
-        track = {"reference": spec.reference, "lookahead": spec.lookahead} if task == "track" else {}
-        if task == "intervention":
-            track = {"manipulator": spec.manipulator}
+        # A moving target is the reference's pose, which the kernel adds to a zero target row.
+        lo1, hi1 = _bounds(spec.target_pose) if not definition.moving_target else ((0.0,) * 3, (0.0,) * 3)
+        _check_start_within_bound(definition, (lo0, hi0), (lo1, hi1))
+        own = {k: getattr(spec, k) for k in definition.keywords}
         return cls(
             action_mode=spec.action_mode,
             thrust_model=spec.thrust_model,
@@ -144,7 +178,7 @@ class TaskConfig:
             reward_weights=spec.reward_weights,
             scenario=scenario,
             task=task,
-            **track,
+            **own,
         )
 
     @property
@@ -152,13 +186,46 @@ class TaskConfig:
         return FLIPPER_ACTION_DIM if self.action_mode == "flipper" else 3
 
     @property
+    def definition(self) -> Task:
+        """The task's entry in the task table (``ubvms_gym.tasks.TASKS``)."""
+        return get_task(self.task)
+
+    @functools.cached_property
+    def layout(self) -> ObsLayout:
+        """The observation's columns (``ubvms_gym.tasks.ObsLayout``)."""
+        return self.definition.layout(self)
+
+    @property
     def obs_dim(self) -> int:
         """Observation size: 15 for the station task; the track task adds the reference's rate and
         acceleration (6) and 3 per look-ahead step; the intervention task the joints q1-q3, their
-        rates and the current reach target (9)."""
-        if self.task == "intervention":
-            return STATION_OBS_DIM + INTERVENTION_EXTRA
-        return STATION_OBS_DIM if self.task == "station" else STATION_OBS_DIM + 6 + 3 * len(self.lookahead)
+        rates and the current reach target (9); see ``layout``."""
+        return self.layout.dim
+
+    @classmethod
+    def keywords(cls, task: str = "station") -> tuple[str, ...]:
+        """The env keywords of ``task`` (``build``'s, less ``task``): the ones every task takes, then
+        its own (``Task.keywords``)."""
+        definition = get_task(task)
+        names = [p for p in inspect.signature(cls.build).parameters if p not in ("cls", "task")]
+        if definition.moving_target:  # the reference sets the target
+            names.remove("target_pose")
+        return tuple(p for p in names if keyword_owner(p) is None or p in definition.keywords)
+
+    @classmethod
+    def check_keywords(cls, task: str, given: Mapping[str, Any], own: Sequence[str] = ()) -> None:
+        """ValueError naming the first keyword of ``given`` that is no keyword of any task, a close
+        match and the valid ones, ``own`` (the caller's, e.g. ``num_envs``) first; one of another
+        task is left to ``build``, which names its task."""
+        every = inspect.signature(cls.build).parameters
+        for key in given:
+            if key not in every or key == "task":
+                valid = [*own, *cls.keywords(task)]
+                close = difflib.get_close_matches(str(key), valid, n=1)
+                hint = f"; did you mean {close[0]!r}?" if close else ";"
+                raise UnknownKeywordError(
+                    f"unknown keyword {short(key)} of {get_task(task).env_id}{hint} valid: {valid}"
+                )
 
     def horizon_steps(self, max_episode_steps: int | None) -> int:
         """Episode length in control steps: the scenario's duration, else the time limit; a time

@@ -30,8 +30,8 @@ rest wherever the tip then is). A text line gives the joints (rad), the step-mea
 ``info["arm_wrench"]`` (body frame; N, N, N m) and the payload's state.
 
 The renderer runs no episodes: ``record_trajectory`` (``ubvms_gym.eval.rollout``) records one as a
-``Trajectory``, ``record_episode`` and ``save_video`` (``ubvms_gym.viz.video``) make it a video; all
-three are importable from here.
+``Trajectory``, ``record_episode`` (``ubvms_gym.eval.video``) as a video; their old names here still
+work, with a DeprecationWarning, until 0.3. ``save_video`` (``ubvms_gym.viz.video``) writes frames.
 """
 
 from __future__ import annotations
@@ -46,11 +46,9 @@ import gymnasium as gym
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
+from ubvms_gym import _compat
 from ubvms_gym.envs.registration import ENV_ID, INTERVENTION_ENV_ID, TRACK_ENV_ID
 from ubvms_gym.eval.metrics import along_cross
-
-# The recorders, importable from here as in the first layout (the README quotes these paths).
-from ubvms_gym.eval.rollout import record_trajectory
 from ubvms_gym.sim import arm, paths
 from ubvms_gym.sim.manipulation import (
     B_DUR,
@@ -65,7 +63,7 @@ from ubvms_gym.sim.manipulation import (
     schedule_at,
 )
 from ubvms_gym.viz.style import FLIPPER_COLOURS, FLIPPER_NAMES, rgb
-from ubvms_gym.viz.video import record_episode, save_video
+from ubvms_gym.viz.video import save_video
 
 FRAME_WIDTH, FRAME_HEIGHT = 640, 480  # px; multiples of 16 so video encoders keep the size
 BODY_LENGTH, BODY_WIDTH = 0.8, 0.5  # m, the paper's box
@@ -277,8 +275,9 @@ class Renderer:
         self._f_max = float(fl.f_max)
         self._freq_max = float(fl.freq_max)
         self._trails: dict[int, deque[tuple[float, float, float]]] = {}
-        self._track = sim.config.task == "track"
-        self._arm = sim.config.manipulator.arm if sim.config.task == "intervention" else None
+        # What the kernel's stage set adds to the picture: a reference path, or an arm.
+        self._track = sim.stages == "track"
+        self._arm = sim.config.manipulator.arm if sim.stages == "intervention" else None
         self._pygame: Any = None
         self._window: Any = None
         self._clock: Any = None
@@ -453,7 +452,7 @@ class Renderer:
         a payload still to grasp), at time ``t`` (s; default the env's time now)."""
         sim, a = self.sim, self._arm
         if a is None:
-            raise ValueError(f"the arm is drawn on the intervention task only, this is the {sim.config.task!r} task")
+            raise ValueError(f"the arm is drawn on a task with an arm only, this is the {sim.config.task!r} task")
         t = float(sim.state[i, 10]) if t is None else float(t)
         j = schedule_at(sim.arm, i, sim.arow, t)
         pts = arm.arm_points([*j[:3], 0.0], [*j[3:6], 0.0], [*j[6:9], 0.0], a)[:, :2]
@@ -697,4 +696,9 @@ def _gait_panel_base() -> Image.Image:
     return img
 
 
-__all__ = ["FRAME_HEIGHT", "FRAME_WIDTH", "Renderer", "record_episode", "record_trajectory", "save_video"]
+def __getattr__(name: str) -> Any:
+    # The recorders moved to ``ubvms_gym.eval`` (they run episodes); their old names still work.
+    return _compat.moved_name(__name__, name)
+
+
+__all__ = ["FRAME_HEIGHT", "FRAME_WIDTH", "Renderer", "save_video"]

@@ -1,21 +1,22 @@
-"""Videos of episodes: ``save_video`` writes frames, ``record_episode`` records one episode's frames.
+"""Videos: ``save_video`` writes frames (MP4, else an animated GIF).
 
-The episode runs through the one rollout (``ubvms_gym.eval.rollout.rollout``); the frames are the
-env's own ``render()`` (``ubvms_gym.viz.render.Renderer``).
+``ubvms_gym.eval.video.record_episode`` runs an episode and records its frames (the viz layer runs
+no episodes; the old name here still works, with a DeprecationWarning, until 0.3).
 """
 
 from __future__ import annotations
 
 import math
 import os
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
 from PIL import Image
 
-from ubvms_gym.eval.rollout import PolicyLike, rollout
+from ubvms_gym import _compat
 from ubvms_gym.io import atomic_save, short
 
 
@@ -94,33 +95,9 @@ def _write_mp4(arrays: list[np.ndarray], path: str, fps: float) -> None:
     writer.close()
 
 
-def record_episode(
-    env: gym.Env | Callable[[], gym.Env],
-    policy: PolicyLike,
-    path: str | os.PathLike[str],
-    max_steps: int | None = None,
-    seed: int | None = 0,
-) -> Path:
-    """Run one episode with ``policy`` and save its frames as a video; returns the path written.
-
-    ``env`` is a single env made with ``render_mode="rgb_array"``, or a function making one (then
-    closed afterwards). ``policy`` as in ``ubvms_gym.eval.rollout.rollout``, which runs the episode and calls
-    ``render()`` after the reset and every step. The video plays at the env's
-    ``metadata["render_fps"]`` (real time); MP4 when imageio-ffmpeg is installed (``render`` extra),
-    else an animated GIF (see ``save_video``).
-    """
-    owned = not isinstance(env, gym.Env)
-    e: gym.Env = env() if owned else env  # type: ignore[operator]
-    try:
-        if e.render_mode != "rgb_array":
-            raise ValueError(f"record_episode needs an env made with render_mode='rgb_array', got {e.render_mode!r}")
-        frames: list[np.ndarray] = []
-        rollout(e, policy, [seed], max_steps=max_steps, on_step=lambda *_: frames.append(e.render()))
-        fps = e.metadata.get("render_fps") or round(1.0 / e.unwrapped.config.control_period)
-        return save_video(frames, path, fps)
-    finally:
-        if owned:
-            e.close()
+def __getattr__(name: str) -> Any:
+    # ``record_episode`` runs an episode, so it lives in ``ubvms_gym.eval.video`` now.
+    return _compat.moved_name(__name__, name)
 
 
-__all__ = ["record_episode", "save_video"]
+__all__ = ["save_video"]

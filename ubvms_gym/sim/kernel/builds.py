@@ -33,7 +33,7 @@ from ubvms_gym.sim.kernel.layout import (
 )
 from ubvms_gym.sim.kernel.step import check_actions, step_rows
 from ubvms_gym.sim.params import FAL, THRUST_MODELS
-from ubvms_gym.sim.spec import TASKS
+from ubvms_gym.tasks.base import STAGE_SETS
 
 # ----------------------------------------------------------------------------------------------
 # The builds: per task and thrust model, serial (the single env's) and prange; the vector env's
@@ -41,53 +41,53 @@ from ubvms_gym.sim.spec import TASKS
 
 
 class Build(NamedTuple):
-    """What a compiled build is specialised for: the task (``STATION``, ``TRACK``, ``INTERVENTION``),
+    """What a compiled build is specialised for: the stage set (``STATION``, ``TRACK``, ``INTERVENTION``),
     the thrust model (``params.FAL``, ``params.FLAPPING``) and ``sqrt_alpha`` (1: fal with alpha = 0.5, which takes a
     square root instead of a power). One build per combination, compiled on its first call, so a
     station env compiles neither the arm nor the reference paths."""
 
-    task: int
+    stages: int
     model: int
     sqrt_alpha: int
 
 
 def build_of(params: tuple) -> Build:
-    """The build for the task ``params`` (``EnvParams`` fields, as a tuple) describe."""
+    """The build for the stage set and thrust model ``params`` (``EnvParams`` fields, as a tuple) describe."""
     ep = EnvParams._make(params)
-    task = INTERVENTION if ep.acodes[0] >= 0 else TRACK if ep.rcodes[0] >= 0 else STATION
+    stages = INTERVENTION if ep.acodes[0] >= 0 else TRACK if ep.rcodes[0] >= 0 else STATION
     model = int(ep.cfg[C_MODEL])
-    return Build(task, model, int(model == FAL and ep.fp[1] == 0.5))
+    return Build(stages, model, int(model == FAL and ep.fp[1] == 0.5))
 
 
 @inner_njit
-def _check_build(ep, task, model, sqrt_alpha):
-    """Refuse params of another task or thrust model than the build's (``build_of`` picks right)."""
-    fits = (ep.acodes[0] >= 0) == (task == INTERVENTION) and (ep.rcodes[0] >= 0) == (task == TRACK)
+def _check_build(ep, stages, model, sqrt_alpha):
+    """Refuse params of another stage set or thrust model than the build's (``build_of`` picks right)."""
+    fits = (ep.acodes[0] >= 0) == (stages == INTERVENTION) and (ep.rcodes[0] >= 0) == (stages == TRACK)
     fits = fits and int(ep.cfg[C_MODEL]) == model and (model == FAL and ep.fp[1] == 0.5) == (sqrt_alpha == 1)
     if not fits:
         raise ValueError("the kernel build does not match the task's params (use kernel.build_of)")
 
 
-def _serial(task: int, model: int, sqrt_alpha: int) -> Callable[..., bool]:
+def _serial(stages: int, model: int, sqrt_alpha: int) -> Callable[..., bool]:
     """The serial build for one ``Build`` (numba caches it apart per build: the closure's values
     are part of its cache key)."""
 
     def step_batch_serial_build(actions, reset_mask, state, params, out):
         es, ep = EnvState(*state), EnvParams(*params)
-        _check_build(ep, task, model, sqrt_alpha)
+        _check_build(ep, stages, model, sqrt_alpha)
         n = es.state.shape[0]
-        return step_rows(0, n, True, actions, reset_mask, es, ep, StepOutput(*out), task, model, sqrt_alpha)
+        return step_rows(0, n, True, actions, reset_mask, es, ep, StepOutput(*out), stages, model, sqrt_alpha)
 
     return njit(cache=True, nogil=True)(step_batch_serial_build)
 
 
-def _prange(task: int, model: int, sqrt_alpha: int) -> Callable[..., bool]:
+def _prange(stages: int, model: int, sqrt_alpha: int) -> Callable[..., bool]:
     """The threaded build for one ``Build``: numba ``prange`` over slices of the batch (numba's
     threading layer, OpenMP by default), bit for bit the serial build's results."""
 
     def step_batch_prange_build(actions, reset_mask, state, params, out):
         es, ep, so = EnvState(*state), EnvParams(*params), StepOutput(*out)
-        _check_build(ep, task, model, sqrt_alpha)
+        _check_build(ep, stages, model, sqrt_alpha)
         n = es.state.shape[0]
         if not check_actions(0, n, actions, reset_mask, so.status):
             return False
@@ -95,7 +95,7 @@ def _prange(task: int, model: int, sqrt_alpha: int) -> Callable[..., bool]:
         nslice = max(1, min(n // MIN_CHUNK, MAX_SLICES))
         for k in prange(nslice):
             lo, hi = n * k // nslice, n * (k + 1) // nslice
-            step_rows(lo, hi, False, actions, reset_mask, es, ep, so, task, model, sqrt_alpha)
+            step_rows(lo, hi, False, actions, reset_mask, es, ep, so, stages, model, sqrt_alpha)
         return True
 
     return njit(cache=True, parallel=True)(step_batch_prange_build)
@@ -136,9 +136,9 @@ class _CompileNotice(numba_event.Listener):
             return
         self.said.add(key)
         build, threaded = key
-        what = f"{TASKS[build.task]}, {THRUST_MODELS[build.model]}{', threaded' if threaded else ''}"
+        what = f"{STAGE_SETS[build.stages]}, {THRUST_MODELS[build.model]}{', threaded' if threaded else ''}"
         sys.stderr.write(
-            f"ubvms_gym: compiling the simulation kernel for this CPU ({what}), once: ~{COMPILE_SECONDS[build.task]} s\n"
+            f"ubvms_gym: compiling the simulation kernel for this CPU ({what}), once: ~{COMPILE_SECONDS[build.stages]} s\n"
         )
         sys.stderr.flush()
 

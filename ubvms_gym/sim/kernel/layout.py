@@ -11,16 +11,20 @@ import numpy as np
 from ubvms_gym.sim.arm import (
     N_JOINT,
 )  # fmt: skip
-from ubvms_gym.sim.spec import TASKS
+from ubvms_gym.tasks.base import STAGE_SETS
+
+# Observation columns, from the task table's layouts (their only source): the station's size (the
+# others' is ``TaskConfig.obs_dim``); the track's reference rate (3) and acceleration (3), earth
+# frame, and 3 per look-ahead step; the intervention's q1-q3, q1'-q3' and the reach target q1-q3.
+from ubvms_gym.tasks.intervention import O_ARM as O_ARM
+from ubvms_gym.tasks.station import OBS_DIM as OBS_DIM
+from ubvms_gym.tasks.track import O_ACC as O_ACC
+from ubvms_gym.tasks.track import O_LOOK as O_LOOK
+from ubvms_gym.tasks.track import O_RATE as O_RATE
 
 # state columns
 S_ETA, S_NU, S_PHASE, S_T, S_PREV, S_STEPS, S_OFFSET = 0, 3, 6, 10, 11, 14, 15
 N_STATE = 19
-OBS_DIM = 15  # the station task's; the track task's is ``TaskConfig.obs_dim``
-# Track observation columns: reference rate (3) and acceleration (3), earth frame; 3 per look-ahead.
-O_RATE, O_ACC, O_LOOK = 15, 18, 21
-# Intervention observation columns: q1-q3, q1'-q3' and the reach target q1-q3 (rad, rad/s, rad).
-O_ARM = 15
 
 # cfg indices
 C_DT, C_NSUB, C_MODE, C_MODEL = 0, 1, 2, 3
@@ -146,5 +150,5 @@ class StepConstants(NamedTuple):
     vb: float  # velocity bound
 
 
-#: ``Build.task`` codes: indices into ``spec.TASKS``.
-STATION, TRACK, INTERVENTION = (TASKS.index(t) for t in ("station", "track", "intervention"))
+#: ``Build.stages`` codes: indices into ``ubvms_gym.tasks.STAGE_SETS`` (a task's ``stages``).
+STATION, TRACK, INTERVENTION = (STAGE_SETS.index(t) for t in ("station", "track", "intervention"))

@@ -267,12 +267,12 @@ def stage_disturbances(b0, b1, skip, nstage, h, state, codes, dval, dstate, tab)
 
 
 @njit(cache=True, inline="always")
-def integrate(lane, tab, m, kc, c, arow, task, model, sqrt_alpha):
-    """Advance the block's m envs by one control period, in the build's specialisation: ``task``,
+def integrate(lane, tab, m, kc, c, arow, stages, model, sqrt_alpha):
+    """Advance the block's m envs by one control period, in the build's specialisation: ``stages``,
     ``model`` and ``sqrt_alpha`` are the build's constants (``Build``), so only the integrator that
     the build runs is compiled; the intervention task's moves the arm too (``arow`` its row)."""
     if m > 0:
-        if task == INTERVENTION:
+        if stages == INTERVENTION:
             _integrate_block_arm(lane, tab, m, kc, c.nsub, c.varying, model, sqrt_alpha, arow)
         else:
             _integrate_block(lane, tab, m, kc, c.nsub, c.varying, model, sqrt_alpha)

@@ -95,13 +95,13 @@ def step_constants(cfg, codes):
 
 # Inlined into the builds: for the single env (a batch of one) the call itself costs 0.4 us.
 @njit(cache=True, nogil=True, inline="always")
-def step_rows(lo, hi, check, actions, reset_mask, es, ep, out, task, model, sqrt_alpha):
+def step_rows(lo, hi, check, actions, reset_mask, es, ep, out, stages, model, sqrt_alpha):
     """Step (or reset, per ``reset_mask``) envs lo..hi-1 of ``es`` (EnvState), leaving the others untouched.
 
     ``ep`` the EnvParams, ``out`` the StepOutput. ``check``: first ``check_actions`` on these rows
-    (and step nothing if one is bad). ``task``, ``model``, ``sqrt_alpha``: the build's constants
+    (and step nothing if one is bad). ``stages``, ``model``, ``sqrt_alpha``: the build's constants
     (``Build``); the branches they decide are removed before typing, so a build compiles only its
-    task's stages and its thrust model's integrator. Per block of LANES envs, each stage runs over
+    stage set (``Build.stages``) and its thrust model's integrator. Per block of LANES envs, each stage runs over
     the block's rows (a reset row is drawn anew and skipped by the stepping stages). Compiled and
     GIL-free. Returns False if ``check`` found a bad action (nothing stepped), else True.
     """
@@ -111,8 +111,8 @@ def step_rows(lo, hi, check, actions, reset_mask, es, ep, out, task, model, sqrt
     cfg, fp, b, b_pinv, cap, codes = ep.cfg, ep.fp, ep.b, ep.b_pinv, ep.cap, ep.codes
     ref, rcodes, look = es.ref, ep.rcodes, ep.look
     sched, arow = es.arm, ep.arow
-    arm = task == INTERVENTION
-    track = task == TRACK
+    arm = stages == INTERVENTION
+    track = stages == TRACK
     term, trunc, diverged, rew = out.term, out.trunc, out.diverged, out.rew
     if check and not check_actions(lo, hi, actions, reset_mask, out.status):
         return False
@@ -140,7 +140,7 @@ def step_rows(lo, hi, check, actions, reset_mask, es, ep, out, task, model, sqrt
         if arm:
             load_arm_lanes(b0, b1, reset_mask, state, plant, sched, arow, lane)
         stage_disturbances(b0, b1, reset_mask, c.nstage, c.h, state, codes, dval, dstate, tab)
-        integrate(lane, tab, m, kc, c, arow, task, model, sqrt_alpha)
+        integrate(lane, tab, m, kc, c, arow, stages, model, sqrt_alpha)
         flipper_power(lane, m, c.dt, fp[10])
         advance_state(b0, b1, reset_mask, c.dt, c.vb, lane, state, cmd, diverged)
         if track:

@@ -1,0 +1,36 @@
+"""The task table: one ``Task`` per task (``station``, ``track``, ``intervention``), in ``TASKS``.
+
+Each built-in task is one module here; importing this package registers them. See
+``ubvms_gym.tasks.base`` for what a task declares, and docs/tasks.md for adding one.
+"""
+
+# isort: off
+# In this order, the order of TASKS (and of every list of tasks the project prints).
+from ubvms_gym.tasks import station, track, intervention  # noqa: F401  (each registers its task)
+
+# isort: on
+from ubvms_gym.tasks.base import (
+    DEFAULT_TASK,
+    STAGE_SETS,
+    TASKS,
+    ObsLayout,
+    Task,
+    TaskName,
+    get_task,
+    is_default,
+    keyword_owner,
+    register_task,
+)
+
+__all__ = [
+    "DEFAULT_TASK",
+    "STAGE_SETS",
+    "TASKS",
+    "ObsLayout",
+    "Task",
+    "TaskName",
+    "get_task",
+    "is_default",
+    "keyword_owner",
+    "register_task",
+]

@@ -1,0 +1,176 @@
+"""What a task is (``Task``), its observation's columns (``ObsLayout``) and the table of tasks.
+
+The table, ``TASKS``, is what registration, the envs, the vector envs, the SB3 adapter, rollout,
+render, the leaderboard and training read. A task names the kernel stage set it runs (``stages``:
+the station's, the track's reference or the intervention's arm); a new task of an existing stage
+set is one file that calls ``register_task`` (``tests/test_fourth_task.py`` adds one).
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from typing import Annotated, Any
+
+from pydantic import AfterValidator, Field
+from pydantic_core import PydanticCustomError
+
+#: The kernel's stage sets, in the order of its build codes (``kernel.STATION``, ``TRACK``,
+#: ``INTERVENTION``): what the kernel computes beyond the vehicle, not which task runs it.
+STAGE_SETS: tuple[str, ...] = ("station", "track", "intervention")
+
+
+@dataclass(frozen=True)
+class ObsLayout:
+    """A task's observation: named blocks of named columns, in order (float32, one row per env).
+
+    ``blocks`` is ``((block, (column, ...)), ...)``; ``slice(block)`` gives its columns,
+    ``column(name)`` one column's index. The only source of column numbers.
+    """
+
+    blocks: tuple[tuple[str, tuple[str, ...]], ...]
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """Every column's name, in order."""
+        return tuple(name for _, names in self.blocks for name in names)
+
+    @property
+    def dim(self) -> int:
+        """Number of columns."""
+        return sum(len(names) for _, names in self.blocks)
+
+    def slice(self, block: str) -> slice:
+        """The columns of ``block``; KeyError naming the valid blocks otherwise."""
+        start = 0
+        for name, names in self.blocks:
+            if name == block:
+                return slice(start, start + len(names))
+            start += len(names)
+        raise KeyError(f"no block {block!r} in this layout; valid: {[b for b, _ in self.blocks]}")
+
+    def start(self, block: str) -> int:
+        """The first column of ``block``."""
+        return int(self.slice(block).start)
+
+    def column(self, name: str) -> int:
+        """The index of the column ``name``; KeyError otherwise."""
+        try:
+            return self.names.index(name)
+        except ValueError:
+            raise KeyError(f"no column {name!r} in this layout") from None
+
+    def extended(self, *blocks: tuple[str, tuple[str, ...]]) -> ObsLayout:
+        """This layout with ``blocks`` appended."""
+        return ObsLayout((*self.blocks, *blocks))
+
+
+@dataclass(frozen=True)
+class Task:
+    """One task: its env ids, keyword model, kernel stage set, observation, info, suites and metrics.
+
+    Attributes:
+        name: ``TaskConfig.task`` (e.g. ``"track"``).
+        title: the env id's word: ``UBVMS-<title>-v0``.
+        entry_point: ``module:Class`` of its single env (gymnasium's ``register``).
+        vector_entry_point: ``module:Class`` of its native vector env.
+        spec: the pydantic model of its keywords (a ``spec.TaskSpec``).
+        stages: the kernel stage set it runs, one of ``STAGE_SETS``.
+        layout: its observation's ``ObsLayout`` for a validated ``TaskConfig``.
+        keywords: its keywords beyond the station's (another task's refuse them, naming this one).
+        scenario_keys: the keywords a scenario file of this task may set.
+        scenario_requires: those of them it must set.
+        moving_target: the target is a reference's pose (the track's), not ``target_pose``.
+        info: ``(info key, Simulation array)`` pairs beyond the station's info, one row per env.
+        train_suite, test_suite: its scenario suites (None: it has none).
+        metrics: the name of its metric table in ``ubvms_gym.eval.metrics`` (e.g. ``"METRICS"``).
+        headline: the metrics its leaderboard shows first.
+    """
+
+    name: str
+    title: str
+    entry_point: str
+    vector_entry_point: str
+    spec: type
+    stages: str
+    layout: Callable[[Any], ObsLayout]
+    keywords: tuple[str, ...] = ()
+    scenario_keys: tuple[str, ...] = ()
+    scenario_requires: tuple[str, ...] = ()
+    moving_target: bool = False
+    info: tuple[tuple[str, str], ...] = ()
+    train_suite: str | None = None
+    test_suite: str | None = None
+    metrics: str = "METRICS"
+    headline: tuple[str, ...] = ("return", "iae", "rms_psi", "chattering", "failure")
+
+    def __post_init__(self) -> None:
+        if self.stages not in STAGE_SETS:
+            raise ValueError(f"task {self.name!r}: unknown stage set {self.stages!r}; valid: {list(STAGE_SETS)}")
+
+    @property
+    def env_id(self) -> str:
+        """Its base env id, ``UBVMS-<title>-v0``."""
+        return f"UBVMS-{self.title}-v0"
+
+    @property
+    def id_prefix(self) -> str:
+        """The prefix of its ids (a scenario's is ``<prefix>-<scenario>-v0``)."""
+        return f"UBVMS-{self.title}"
+
+    def metric_table(self) -> Mapping[str, tuple[Callable[..., float], str, str]]:
+        """Its metrics: ``{name: (function of a Trajectory, unit, description)}``."""
+        # Read when asked: ubvms_gym.eval imports the envs, which import this table.
+        return getattr(importlib.import_module("ubvms_gym.eval.metrics"), self.metrics)
+
+
+#: Every task by name, in registration order; ``register_task`` adds one.
+TASKS: dict[str, Task] = {}
+#: The task of an env, card or result set that names none (all of them did before the track task).
+DEFAULT_TASK = "station"
+
+
+def is_default(name: str | None) -> bool:
+    """Whether ``name`` is the default task (None counts as it): its cards and result sets omit it."""
+    return name is None or name == DEFAULT_TASK
+
+
+def register_task(task: Task) -> Task:
+    """Add ``task`` to ``TASKS`` (again with the same definition: a no-op); ValueError if another
+    task holds its name or title. Registering its env ids is ``envs.registration.register_task_envs``."""
+    held = TASKS.get(task.name)
+    if held is not None and held != task:
+        raise ValueError(f"a different task is registered as {task.name!r}")
+    if any(t.title == task.title and t.name != task.name for t in TASKS.values()):
+        raise ValueError(f"another task has the title {task.title!r} (its env id {task.env_id})")
+    TASKS[task.name] = task
+    return task
+
+
+def get_task(name: str) -> Task:
+    """The registered task ``name``; ValueError naming the valid ones otherwise."""
+    try:
+        return TASKS[name]
+    except (KeyError, TypeError):
+        raise ValueError(f"unknown task {name!r}; valid: {list(TASKS)}") from None
+
+
+def _registered(name: str) -> str:
+    """``name`` if it is a registered task's (``TaskName``); else the error a ``Literal`` of the
+    registered names would give (``ubvms_gym.validation`` words it as "unknown task ...; valid: [...]")."""
+    if name not in TASKS:
+        names = [repr(t) for t in TASKS]
+        expected = ", ".join(names[:-1]) + f" or {names[-1]}" if len(names) > 1 else names[0]
+        raise PydanticCustomError("literal_error", "Input should be {expected}", {"expected": expected})
+    return name
+
+
+#: A registered task's name, as a pydantic field (checked when validated, so a task registered
+#: after import counts).
+TaskName = Annotated[str, AfterValidator(_registered), Field(description="a registered task's name")]
+
+
+def keyword_owner(keyword: str) -> Task | None:
+    """The first registered task whose own keyword ``keyword`` is, or None (a station keyword)."""
+    return next((t for t in TASKS.values() if keyword in t.keywords), None)
