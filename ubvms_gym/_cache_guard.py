@@ -34,7 +34,7 @@ def cache_folder(folder: Path) -> Path | None:
     (``NUMBA_CACHE_DIR``, else ``__pycache__`` if writable, else a user-wide folder); None if none."""
     from numba.core import caching
 
-    impl = getattr(caching, "CacheImpl", None) or caching._CacheImpl  # numba >= 0.60 / earlier
+    impl = getattr(caching, "CacheImpl", None) or caching._CacheImpl  # type: ignore[attr-defined]  # numba < 0.60
 
     def probe() -> None:  # a stand-in function: the locators read only its file's path
         return None

@@ -48,7 +48,8 @@ def apply() -> bool:
         from numba.core import config, registry
 
         made = "_toplevel_target_context" in registry.cpu_target.__dict__
-        if made and (config.CPU_NAME != name or config.CPU_FEATURES != ""):
+        # numba's config sets its attributes from the environment at import (no stubs know them).
+        if made and (config.CPU_NAME != name or config.CPU_FEATURES != ""):  # type: ignore[attr-defined]
             raise RuntimeError(
                 f"{PORTABLE_VAR}=1 came too late: numba already compiles for this CPU; "
                 f"import ubvms_gym before anything compiles with numba, or set NUMBA_CPU_NAME={name}"

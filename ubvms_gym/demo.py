@@ -20,7 +20,7 @@ def main(argv: Sequence[str] | None = None) -> None:
         total, steps = 0.0, 0
         while True:
             obs, r, term, trunc, info = env.step(np.zeros(env.action_space.shape, dtype=np.float32))
-            total, steps = total + r, steps + 1
+            total, steps = total + float(r), steps + 1
             if term or trunc:
                 break
         err = float(np.hypot(*info["pose_error"][:2]))

@@ -319,9 +319,11 @@ class SafeYAMLLoader(Composer, *_PARSERS, SafeConstructor, Resolver):  # type: i
     the document to more than ``MAX_EXPANDED_NODES`` nodes or ``MAX_NESTING`` levels."""
 
     def __init__(self, stream: str | bytes) -> None:
-        _PARSERS[0].__init__(self, stream)
+        # The parser bases are chosen at import (libyaml's or PyYAML's): each is initialised as the
+        # loaders PyYAML defines do it.
+        _PARSERS[0].__init__(self, stream)  # type: ignore[misc]
         for base in _PARSERS[1:]:
-            base.__init__(self)
+            base.__init__(self)  # type: ignore[misc]
         Composer.__init__(self)
         SafeConstructor.__init__(self)
         Resolver.__init__(self)

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import types
 import typing
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from functools import cache
 from typing import Annotated, Any, ClassVar
 
@@ -46,7 +46,7 @@ def _unwrap_numpy(value: Any) -> Any:
     )
 
 
-_UNORDERED = (set, frozenset, type(iter(set())))
+_UNORDERED: tuple[type, ...] = (set, frozenset, type(iter(set())))
 
 
 def refuse_unordered(value: Any) -> Any:
@@ -198,7 +198,8 @@ def _path(loc: tuple[str | int, ...], root: Any) -> str:
             continue  # a discriminated union's tag
         if isinstance(part, int):
             info = _walk(root, loc[:k]).info
-            labels = (info.json_schema_extra or {}).get("labels") if info is not None else None
+            extra = info.json_schema_extra if info is not None else None
+            labels = extra.get("labels") if isinstance(extra, dict) else None
             text += f"[{part}]" + (f" ({labels[part]})" if isinstance(labels, list) and part < len(labels) else "")
         else:
             text += ("." if text else "") + str(part)
@@ -229,7 +230,7 @@ _KIND = {
 }
 
 
-def _reason(err: dict[str, Any], info: FieldInfo | None) -> str:
+def _reason(err: Mapping[str, Any], info: FieldInfo | None) -> str:
     """``must be ...`` for one of pydantic's own error types."""
     kind, ctx, value = err["type"], err.get("ctx") or {}, err["input"]
     if info is not None and info.description:

@@ -8,7 +8,7 @@ seed.
 
 from __future__ import annotations
 
-from typing import Annotated, Any, ClassVar
+from typing import Annotated, Any, ClassVar, cast
 
 import numpy as np
 from gymnasium import spaces
@@ -179,8 +179,9 @@ class UBVMSStationVectorEnv(VectorEnv):
             info[key] = getattr(sim, field)
         return info
 
-    def render(self) -> np.ndarray | None:
-        """The first sub-env's frame (``render_mode="rgb_array"``)."""
+    def render(self) -> np.ndarray | None:  # type: ignore[override]  # one frame, not one per sub-env
+        """The first sub-env's frame (``render_mode="rgb_array"``): one frame, not gymnasium's tuple of
+        every sub-env's (4096 frames a step would be absurd)."""
         if self.render_mode is None:
             return None
         if self._renderer is None:
@@ -214,4 +215,4 @@ VECTOR_ENVS: dict[str, type[UBVMSStationVectorEnv]] = {
 def vector_env_class(task: str) -> type[UBVMSStationVectorEnv]:
     """The native vector env class of a registered task (its ``Task.vector_entry_point``);
     ValueError naming the valid tasks for another name."""
-    return load_env_creator(get_task(task).vector_entry_point)
+    return cast(type[UBVMSStationVectorEnv], load_env_creator(get_task(task).vector_entry_point))

@@ -63,12 +63,12 @@ class _Batch:
     def __init__(self, env: gym.Env | gym.vector.VectorEnv) -> None:
         self.env = env
         self.vector = isinstance(env, gym.vector.VectorEnv)
-        base = env.unwrapped
+        base: Any = env.unwrapped  # one of this package's envs: its Simulation and TaskConfig
         self.sim = base.sim
         self.config = base.config
-        space = env.single_action_space if self.vector else env.action_space
+        space: Any = env.single_action_space if isinstance(env, gym.vector.VectorEnv) else env.action_space
         self.adim = int(space.shape[0])
-        self.n = int(env.num_envs) if self.vector else 1
+        self.n = int(env.num_envs) if isinstance(env, gym.vector.VectorEnv) else 1
         self.arm = self.sim.stages == "intervention"  # the kernel moves an arm: its info keys exist
         self.step_keys = (*STEP_INFO, *ARM_STEP_INFO) if self.arm else STEP_INFO
         if self.vector:
@@ -86,7 +86,7 @@ class _Batch:
         return {k: np.asarray(info[k])[None] for k in keys}
 
     def reset(self, seeds: list[int | None]) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-        obs, info = self.env.reset(seed=seeds if self.vector else seeds[0])
+        obs, info = self.env.reset(seed=seeds if self.vector else seeds[0])  # type: ignore[arg-type]  # a list for the vector envs
         return np.asarray(obs).reshape(self.n, -1), self._info(info)
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, np.ndarray]]:
@@ -252,7 +252,7 @@ def rollout(
                 grasp=ends["grasp"][i],
                 entrant=_policy_name(policy) if entrant is None else entrant,
                 scenario=scenario if scenario is not None else (b.config.scenario or "default"),
-                seed=None if seeds[i] is None else int(seeds[i]),
+                seed=None if (s := seeds[i]) is None else int(s),
                 policy_data={key: a[i, :T] for key, a in data.items()},
             )
         )

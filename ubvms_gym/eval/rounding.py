@@ -65,7 +65,7 @@ def quantise_all(data: Any, digits: int = DIGITS) -> Any:
     """``data`` with every float in it ``quantise``d: through dicts, lists and tuples (a NumPy
     float becomes a float); ints, bools, strings and None as they are."""
     if isinstance(data, (float, np.floating)):
-        return quantise(data, digits)
+        return quantise(float(data), digits)
     if isinstance(data, dict):
         return {k: quantise_all(v, digits) for k, v in data.items()}
     if isinstance(data, list):

@@ -9,6 +9,7 @@ from __future__ import annotations
 import os
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -33,7 +34,7 @@ def record_episode(
     else an animated GIF (see ``save_video``).
     """
     owned = not isinstance(env, gym.Env)
-    e: gym.Env = env() if owned else env  # type: ignore[operator]
+    e: Any = env() if owned else env  # type: ignore[operator]  # a function making an env when owned
     try:
         if e.render_mode != "rgb_array":
             raise ValueError(f"record_episode needs an env made with render_mode='rgb_array', got {e.render_mode!r}")

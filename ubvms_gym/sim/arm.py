@@ -470,8 +470,8 @@ def arm_points(
 ) -> np.ndarray:
     """Every point of the arm (``LINK1``-``LINK3``, ``TIP``), shape (4, 9): body-frame ``x, y`` (m),
     their rates and accelerations, and the height ``z`` above the body origin (m) with its rates."""
-    q, qd, qdd = _joints("q", q), _joints("qd", qd), _joints("qdd", qdd)
-    out = np.array([arm_point_terms(k, *q[:3], *qd[:3], *qdd[:3], arm.mount[0], arm.mount[1], *arm.lengths)
+    qa, qda, qdda = _joints("q", q), _joints("qd", qd), _joints("qdd", qdd)
+    out = np.array([arm_point_terms(k, *qa[:3], *qda[:3], *qdda[:3], arm.mount[0], arm.mount[1], *arm.lengths)
                     for k in range(4)])  # fmt: skip
     out[:, 6] += arm.mount[2]
     return out
@@ -494,9 +494,9 @@ def accel_with_arm(
         raise TypeError(
             f"plant must be PlantParams and arm ArmParams, got {type(plant).__name__} and {type(arm).__name__}"
         )
-    q, qd, qdd = _joints("q", q), _joints("qd", qd), _joints("qdd", qdd)
-    out = arm_accel(*np.asarray(nu, dtype=np.float64), *np.asarray(tau, dtype=np.float64), *q[:3], *qd[:3],
-                    *qdd[:3], plant.as_array()[None, :], 0, arm.as_array()[None, :], 0)  # fmt: skip
+    qa, qda, qdda = _joints("q", q), _joints("qd", qd), _joints("qdd", qdd)
+    out = arm_accel(*np.asarray(nu, dtype=np.float64), *np.asarray(tau, dtype=np.float64), *qa[:3], *qda[:3],
+                    *qdda[:3], plant.as_array()[None, :], 0, arm.as_array()[None, :], 0)  # fmt: skip
     return np.array(out[:3]), np.array(out[3:])
 
 
@@ -505,8 +505,8 @@ def arm_momentum(
 ) -> np.ndarray:
     """The arm's momentum relative to stow, ``dpi = dT/dnu - M0 nu`` about the body origin, body
     frame, shape (3,): N s, N s, N m s."""
-    q, qd = _joints("q", q), _joints("qd", qd)
-    t = arm_terms(*np.asarray(nu, dtype=np.float64), *q[:3], *qd[:3], 0.0, 0.0, 0.0, *arm_scalars(arm))
+    qa, qda = _joints("q", q), _joints("qd", qd)
+    t = arm_terms(*np.asarray(nu, dtype=np.float64), *qa[:3], *qda[:3], 0.0, 0.0, 0.0, *arm_scalars(arm))
     return np.array(t[6:9])
 
 

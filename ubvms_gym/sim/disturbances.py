@@ -223,7 +223,9 @@ def validate_specs(specs: Any, where: str = "disturbances") -> list[dict[str, An
     return [s.as_dict() for s in parse_specs(specs, where)]
 
 
-def parse_specs(specs: Any, where: str = "disturbances") -> tuple[_Spec, ...]:
+def parse_specs(
+    specs: Any, where: str = "disturbances"
+) -> tuple[ConstantSpec | StepSpec | SinusoidSpec | GaussMarkovSpec | ImpulseSpec | WhiteNoiseSpec, ...]:
     """The specs as validated, frozen models (``None``: the default random current)."""
     data = DEFAULT_DISTURBANCES if specs is None else specs
     return validated(dict[str, Specs], {where: data})[where]

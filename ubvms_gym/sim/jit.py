@@ -36,7 +36,7 @@ class InnerDispatcher(CPUDispatcher):
             copy.__qualname__, copy.__module__, copy.__doc__ = f.__qualname__ + TWIN_SUFFIX, f.__module__, f.__doc__
             options = {k: v for k, v in self.targetoptions.items() if k not in _WRAPPERS_OFF and k != "nopython"}
             self._twin = njit(cache=True, **options)(copy)
-        return self._twin
+        return self._twin  # type: ignore[no-any-return,return-value]  # njit(...)(f) is a CPUDispatcher
 
     def __call__(self, *args: Any, **kwargs: Any) -> Any:
         return self.twin()(*args, **kwargs)

@@ -231,7 +231,9 @@ class WaypointsSpec(_Reference):
 ReferenceSpec = Annotated[LineSpec | CircleSpec | LemniscateSpec | WaypointsSpec, Field(discriminator="type")]
 
 
-def parse_reference(spec: Mapping[str, Any], where: str = "reference") -> _Reference:
+def parse_reference(
+    spec: Mapping[str, Any], where: str = "reference"
+) -> LineSpec | CircleSpec | LemniscateSpec | WaypointsSpec:
     """The spec as a validated, frozen model. Raises ValueError naming the bad key or value."""
     return validated(dict[str, ReferenceSpec], {where: spec})[where]
 
@@ -247,7 +249,7 @@ def compile_reference(spec: Mapping[str, Any] | _Reference) -> tuple[np.ndarray,
     Returns ``(codes, lo, hi)``: ``codes`` int64 (3,) = kind, heading mode, waypoint count (0 for
     the other kinds); ``lo``/``hi`` float64 (N_FIELDS,) bounds of each field slot's uniform draw.
     """
-    model = spec if isinstance(spec, _Reference) else parse_reference(spec)
+    model: Any = spec if isinstance(spec, _Reference) else parse_reference(spec)  # one of the four kinds
     lo, hi = np.zeros(N_FIELDS), np.zeros(N_FIELDS)
     point = {"line": "start", "waypoints": "box"}.get(model.type, "centre")
     named = {

@@ -201,7 +201,7 @@ class Simulation:
         else:
             # Indexing by a mask copies; an output's kept rows go from its old array to its new one.
             saved = [(a, a[keep]) for a in self.env_state] + [(a, b[keep]) for a, b in zip(self.out, old)]
-            self._call(self._no_action, mask)
+            self._call(self._no_action, mask)  # type: ignore[arg-type]  # not None: keep is
             for a, rows in saved:
                 a[keep] = rows
         if fresh:

@@ -275,7 +275,7 @@ def _thread_count() -> int:
     applies), else ``NUMBA_NUM_THREADS``: asking earlier would load the OpenMP runtime for nothing."""
     if getattr(numba_parallel, "_is_initialized", True):
         return get_num_threads()
-    return numba_config.NUMBA_NUM_THREADS
+    return numba_config.NUMBA_NUM_THREADS  # type: ignore[attr-defined]  # set from the environment at import
 
 
 #: The vector env's step for large batches (``threads=True``).
