@@ -1,6 +1,6 @@
 """Ship trained agents and write their model cards from the generated leaderboard.
 
-    python -m agents.cards ship RUN_DIR NAME [--best]     # RUN_DIR/model.{pt,json,zip} -> agents/pretrained/NAME.*
+    python -m agents.cards ship RUN_DIR NAME [--best] [--replace]  # RUN_DIR/model.{pt,json,zip} -> agents/pretrained/NAME.*
     python -m agents.cards write [--results DIR ...]      # NAME.md for every shipped agent, from its track's results
 
 A card holds the training command, timesteps, wall time, seed, what was selected, and the agent's
@@ -14,6 +14,8 @@ import json
 import os
 import re
 import shutil
+import stat
+import sys
 import tempfile
 from pathlib import Path
 from typing import Annotated, Any, Literal
@@ -29,7 +31,7 @@ from agents.card_fields import (  # noqa: F401 (names of this module's API)
     task_of,
 )
 from agents.commands import typed_command
-from ubvms_gym.io import _umask, atomic_write, open_regular, read_json, safe_name, short
+from ubvms_gym.io import atomic_write, open_regular, read_json, safe_name, short
 from ubvms_gym.validation import Integer, Model, Number, StrictBool, validated
 
 PRETRAINED = Path(__file__).resolve().parent / "pretrained"
@@ -205,15 +207,92 @@ def check_interface(card: dict[str, Any], path: Path) -> None:
         )
 
 
-def ship(run_dir: Path, name: str, best: bool, dest: Path | None = None) -> Path:
+#: The files ``ship`` publishes, in the order it renames them into place.
+SHIPPED = (".pt", ".zip", ".json")
+
+
+def _kind(mode: int) -> str:
+    """What a path of ``stat`` mode ``mode`` that is not a regular file is, for messages."""
+    kinds = ((stat.S_ISDIR, "a folder"), (stat.S_ISLNK, "a symbolic link"), (stat.S_ISFIFO, "a named pipe (FIFO)"))
+    return next((text for test, text in kinds if test(mode)), "a special file")
+
+
+def check_destinations(dest: Path, name: str, replace: bool) -> list[Path]:
+    """The files of ``NAME`` already in ``dest`` (``NAME.pt``, ``.zip``, ``.json``, ``.md``), each checked to be
+    a regular file (not a folder, link or pipe), which ``ship`` may replace; ValueError naming the path
+    otherwise, or naming the files when any exists and ``replace`` is false. Writes nothing."""
+    if dest.exists() and not dest.is_dir():
+        raise ValueError(f"{dest}: is a file, not a folder (ship writes NAME.pt, .zip and .json into it)")
+    present = []
+    for suffix in (*SHIPPED, ".md"):
+        path = dest / f"{name}{suffix}"
+        try:
+            mode = os.lstat(path).st_mode
+        except FileNotFoundError:
+            continue
+        if not stat.S_ISREG(mode):
+            raise ValueError(
+                f"{path}: {_kind(mode)}, not a regular file: ship replaces only files it wrote; move it away first"
+            )
+        present.append(path)
+    if present and not replace:
+        raise ValueError(
+            f"{dest / name}: already shipped ({', '.join(p.name for p in present)}); give --replace to replace it "
+            f"(its {name}.md, which describes the old model, is removed)"
+        )
+    return present
+
+
+def _set_aside(path: Path, backup: Path) -> None:
+    """A copy of ``path`` at ``backup`` (a hard link where the file system has them): ``path`` stays in place."""
+    try:
+        os.link(path, backup)
+    except OSError:
+        shutil.copy2(path, backup)
+
+
+def _publish(staged: dict[Path, Path], stale: list[Path], work: Path) -> None:
+    """Rename each staged file (``staged``: destination -> staged file) onto its destination, then remove
+    ``stale``. What each destination held is first set aside in ``work``; on an ``OSError`` every destination
+    is put back as it was and a ValueError names the destination that failed."""
+    before = {path: work / f"{path.name}.old" if path.exists() else None for path in [*staged, *stale]}
+    done: list[Path] = []
+    current = next(iter(staged))
+    try:
+        for path, backup in before.items():
+            current = path
+            if backup is not None:
+                _set_aside(path, backup)
+        for path, tmp in staged.items():
+            current = path
+            os.replace(tmp, path)
+            done.append(path)
+        for path in stale:
+            current = path
+            path.unlink()
+    except OSError as exc:
+        for path, backup in before.items():
+            if backup is not None:
+                os.replace(backup, path)
+            elif path in done:
+                path.unlink()
+        raise ValueError(
+            f"{current}: cannot write: {exc.strerror or exc}; {current.parent} was left as it was"
+        ) from None
+
+
+def ship(run_dir: Path, name: str, best: bool, dest: Path | None = None, *, replace: bool = False) -> Path:
     """Copy a run's final (or best-on-train-suite) model and card to ``dest/NAME.{pt,json,zip}``.
 
     The weights ``.pt`` (what ``load_policy`` reads), the card and the SB3 zip (for SB3's own
     tools) are all required, as ``train.py`` writes them. Everything is checked first (the card,
-    its ``command``, the weights against the card); then the three files are written under
-    temporary names and renamed, so a failure leaves ``dest`` as it was. Returns the ``.pt``.
-    ``name`` must be a safe file name (``ubvms_gym.io.safe_name``): the files stay in ``dest``
-    (default ``PRETRAINED``).
+    its ``command``, the weights against the card, then the destinations: ``check_destinations``);
+    then the three files are staged in a temporary folder in ``dest`` and renamed into place, and on
+    a failure the files already renamed are put back, so ``dest`` is left as it was. A name already
+    shipped is refused unless ``replace``; replacing it also removes its ``NAME.md`` (the model card
+    of the old model, which ``python -m agents.cards write`` writes again from the new leaderboard).
+    Returns the ``.pt``. ``name`` must be a safe file name (``ubvms_gym.io.safe_name``): the files
+    stay in ``dest`` (default ``PRETRAINED``).
     """
     from agents.weights import load_safe_policy
 
@@ -237,23 +316,25 @@ def ship(run_dir: Path, name: str, best: bool, dest: Path | None = None) -> Path
     open_regular(src.with_suffix(".zip")).close()  # a named pipe would block the copy
     card.setdefault("selected", "final model")
     card["run"] = run_dir.name
+    present = check_destinations(dest, name, replace)
     dest.mkdir(parents=True, exist_ok=True)
-    staged: list[tuple[str, Path]] = []
+    work = Path(tempfile.mkdtemp(dir=dest, prefix=f".{name}.ship-"))
     try:
-        for suffix in (".pt", ".zip", ".json"):
-            fd, tmp = tempfile.mkstemp(dir=dest, prefix=f".{name}{suffix}.", suffix=suffix)
-            os.close(fd)
-            staged.append((suffix, Path(tmp)))
+        staged = {dest / f"{name}{suffix}": work / f"{name}{suffix}" for suffix in SHIPPED}
+        for suffix in SHIPPED:
             if suffix == ".json":
-                Path(tmp).write_text(json.dumps(card, indent=1))
+                (work / f"{name}.json").write_text(json.dumps(card, indent=1))
             else:
-                shutil.copyfile(src.with_suffix(suffix), tmp)
-            os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes the file private; give it the usual mode
-        for suffix, tmp in staged:
-            os.replace(tmp, dest / f"{name}{suffix}")
+                shutil.copyfile(src.with_suffix(suffix), work / f"{name}{suffix}")
+        stale = [p for p in present if p.suffix == ".md"]
+        _publish(staged, stale, work)
     finally:
-        for _, tmp in staged:
-            tmp.unlink(missing_ok=True)
+        shutil.rmtree(work, ignore_errors=True)
+    for path in stale:
+        print(
+            f"removed {path}: it described the replaced model; write it again with python -m agents.cards write",
+            file=sys.stderr,
+        )
     return dest / f"{name}.pt"
 
 
@@ -377,6 +458,11 @@ def main(argv: list[str] | None = None) -> int:
     s.add_argument("run_dir", type=Path)
     s.add_argument("name")
     s.add_argument("--best", action="store_true", help="the best model on the train-suite evaluation")
+    s.add_argument(
+        "--replace",
+        action="store_true",
+        help="replace NAME if it is already shipped (its NAME.md, which describes the old model, is removed)",
+    )
     w = sub.add_parser("write", help="write NAME.md cards from a leaderboard's results.json")
     w.add_argument(
         "--results",
@@ -393,8 +479,11 @@ def main(argv: list[str] | None = None) -> int:
     )
     args = p.parse_args(argv)
     try:
-        written = [ship(args.run_dir, args.name, args.best)] if args.cmd == "ship" else write_cards(args.results)
-    except ValueError as exc:
+        if args.cmd == "ship":
+            written = [ship(args.run_dir, args.name, args.best, replace=args.replace)]
+        else:
+            written = write_cards(args.results)
+    except (ValueError, OSError) as exc:  # OSError: a copy failed (no space left), naming its file
         p.error(str(exc))
     for path in written:
         print(path)

@@ -292,10 +292,10 @@ def test_4_a_failed_copy_leaves_the_destination_as_it_was(tmp_path: Path, monkey
 
     monkeypatch.setattr(shutil, "copyfile", copy_but_the_zip)
     with pytest.raises(OSError, match="No space left"):  # 2fb7ebc: the new .pt was already in place
-        cards.ship(run, "ppo__s0", best=False, dest=dest)
+        cards.ship(run, "ppo__s0", best=False, dest=dest, replace=True)
     assert {p.name: p.read_bytes() for p in dest.iterdir()} == before  # no temporaries left either
     monkeypatch.undo()
-    assert cards.ship(run, "ppo__s0", best=False, dest=dest) == dest / "ppo__s0.pt"
+    assert cards.ship(run, "ppo__s0", best=False, dest=dest, replace=True) == dest / "ppo__s0.pt"
     assert (dest / "ppo__s0.pt").read_bytes() == (PRETRAINED / "ppo__s1.pt").read_bytes()
     assert json.loads((dest / "ppo__s0.json").read_text())["run"] == "run"
     assert sorted(p.name for p in dest.iterdir()) == ["ppo__s0.json", "ppo__s0.pt", "ppo__s0.zip"]

@@ -1,0 +1,181 @@
+"""The seventh red-team round's remaining breaks (numbered as in its report), each pinned by a test
+that fails on 2cc7b23, the code it probed (bar those that show the accepted inputs still pass).
+
+Moderate: ``agents.cards ship`` raised a raw IsADirectoryError at a folder named ``NAME.json``
+after ``NAME.pt`` and ``.zip`` were replaced (1); it replaced a shipped name silently and left the
+old model's ``NAME.md`` (2); ``train.py --resume`` took a ``config.yaml`` whose resolved
+``timesteps`` (and ``n_envs``, ``eval_freq``, ``checkpoint_freq``) contradict its own arguments (3).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import shutil
+import sys
+from pathlib import Path
+
+import pytest
+from cli_checks import exit_2
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+import agents  # noqa: E402
+from agents import cards  # noqa: E402
+
+PRETRAINED = ROOT / "agents" / "pretrained"
+
+
+def _run_of(tmp_path: Path, name: str = "ppo__s1") -> Path:
+    """A run folder holding the shipped ``name``'s files as ``model.*``."""
+    run = tmp_path / "run"
+    run.mkdir()
+    for suffix in (".pt", ".zip", ".json"):
+        shutil.copyfile(PRETRAINED / f"{name}{suffix}", run / f"model{suffix}")
+    return run
+
+
+def _shipped(dest: Path, suffixes: tuple[str, ...] = (".pt", ".zip", ".json", ".md")) -> None:
+    """``dest`` holding ``ppo__s0``'s files of ``suffixes`` (its model card ``.md`` included by default)."""
+    dest.mkdir(exist_ok=True)
+    for suffix in suffixes:
+        shutil.copyfile(PRETRAINED / f"ppo__s0{suffix}", dest / f"ppo__s0{suffix}")
+
+
+def _tree(dest: Path) -> dict[str, bytes | None]:
+    """Every entry of ``dest`` (hidden ones too): a file's bytes, None for a folder."""
+    return {p.name: None if p.is_dir() else p.read_bytes() for p in dest.iterdir()}
+
+
+def _ship_cli(dest: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """``python -m agents.cards ship`` writing into ``dest``, never into agents/pretrained."""
+    monkeypatch.setattr(cards, "PRETRAINED", dest)
+    monkeypatch.setattr(cards.ship, "__defaults__", (dest,))
+
+
+# ------------------------------------------------------------------------------------------------
+# 1: ship checks every destination first, and publishes all three files or none
+
+
+def test_1_a_folder_where_the_card_goes_is_named_before_anything_is_written(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # 2cc7b23: IsADirectoryError (a traceback) once ppo__s0.pt and ppo__s0.zip were in place.
+    run, dest = _run_of(tmp_path), tmp_path / "pretrained"
+    (dest / "ppo__s0.json").mkdir(parents=True)
+    want = (
+        f"{dest / 'ppo__s0.json'}: a folder, not a regular file: ship replaces only files it wrote; move it away first"
+    )
+    with pytest.raises(ValueError, match=f"^{re.escape(want)}$"):
+        cards.ship(run, "ppo__s0", best=False, dest=dest)
+    assert _tree(dest) == {"ppo__s0.json": None}
+    _ship_cli(dest, monkeypatch)
+    assert exit_2(cards.main, ["ship", str(run), "ppo__s0"], capsys).strip().endswith(f"error: {want}")
+    assert _tree(dest) == {"ppo__s0.json": None}
+
+
+def test_1_a_folder_beside_a_shipped_name_is_named_and_the_shipped_files_stay(tmp_path: Path) -> None:
+    run, dest = _run_of(tmp_path), tmp_path / "pretrained"
+    _shipped(dest, (".pt", ".zip"))
+    (dest / "ppo__s0.json").mkdir()
+    before = _tree(dest)
+    with pytest.raises(ValueError, match=rf"^{re.escape(str(dest / 'ppo__s0.json'))}: a folder, not a regular file"):
+        cards.ship(run, "ppo__s0", best=False, dest=dest, replace=True)
+    assert _tree(dest) == before  # 2cc7b23: ppo__s1's .pt and .zip, under ppo__s0's name
+
+
+def test_1_a_link_or_a_pipe_where_a_file_goes_is_named(tmp_path: Path) -> None:
+    run, dest = _run_of(tmp_path), tmp_path / "pretrained"
+    dest.mkdir()
+    (dest / "ppo__s0.pt").symlink_to(PRETRAINED / "ppo__s0.pt")
+    with pytest.raises(ValueError, match=r"ppo__s0\.pt: a symbolic link, not a regular file"):
+        cards.ship(run, "ppo__s0", best=False, dest=dest, replace=True)
+    (dest / "ppo__s0.pt").unlink()
+    os.mkfifo(dest / "ppo__s0.md")
+    with pytest.raises(ValueError, match=r"ppo__s0\.md: a named pipe \(FIFO\), not a regular file"):
+        cards.ship(run, "ppo__s0", best=False, dest=dest, replace=True)
+    assert [p.name for p in dest.iterdir()] == ["ppo__s0.md"]
+
+
+def test_1_a_failed_rename_puts_back_the_files_already_replaced(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # 2cc7b23: the renames ran one after another; a failure at the card left the new .pt and .zip in place.
+    run, dest = _run_of(tmp_path), tmp_path / "pretrained"
+    _shipped(dest)
+    before = _tree(dest)
+    rename = os.replace
+
+    def fail_the_staged_card(src: str | Path, dst: str | Path) -> None:
+        if str(src).endswith(".json") and Path(dst) == dest / "ppo__s0.json":
+            raise OSError(5, "Input/output error")
+        rename(src, dst)
+
+    monkeypatch.setattr(os, "replace", fail_the_staged_card)
+    want = f"{dest / 'ppo__s0.json'}: cannot write: Input/output error; {dest} was left as it was"
+    with pytest.raises(ValueError, match=f"^{re.escape(want)}$"):
+        cards.ship(run, "ppo__s0", best=False, dest=dest, replace=True)
+    assert _tree(dest) == before  # the old model whole, its card too, and no temporary left
+
+
+# ------------------------------------------------------------------------------------------------
+# 2: a shipped name is replaced only when asked, and its stale model card goes with it
+
+
+def test_2_a_name_already_shipped_is_refused_without_replace(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # 2cc7b23: ppo__s1's model silently became ppo__s0, beside ppo__s0's old NAME.md.
+    run, dest = _run_of(tmp_path), tmp_path / "pretrained"
+    _shipped(dest)
+    before = _tree(dest)
+    want = (
+        f"{dest / 'ppo__s0'}: already shipped (ppo__s0.pt, ppo__s0.zip, ppo__s0.json, ppo__s0.md); give --replace "
+        "to replace it (its ppo__s0.md, which describes the old model, is removed)"
+    )
+    with pytest.raises(ValueError, match=f"^{re.escape(want)}$"):
+        cards.ship(run, "ppo__s0", best=False, dest=dest)
+    assert _tree(dest) == before
+    _ship_cli(dest, monkeypatch)
+    assert exit_2(cards.main, ["ship", str(run), "ppo__s0"], capsys).strip().endswith(f"error: {want}")
+    assert _tree(dest) == before
+    (dest / "ppo__s0.pt").unlink()  # any one file of the name counts
+    with pytest.raises(ValueError, match=r"already shipped \(ppo__s0\.zip, ppo__s0\.json, ppo__s0\.md\)"):
+        cards.ship(run, "ppo__s0", best=False, dest=dest)
+
+
+def test_2_replace_publishes_the_new_model_and_removes_the_stale_card(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    run, dest = _run_of(tmp_path), tmp_path / "pretrained"
+    _shipped(dest)
+    _ship_cli(dest, monkeypatch)
+    capsys.readouterr()
+    assert cards.main(["ship", str(run), "ppo__s0", "--replace"]) == 0
+    out, err = capsys.readouterr()
+    assert out == f"{dest / 'ppo__s0.pt'}\n"
+    assert err == (
+        f"removed {dest / 'ppo__s0.md'}: it described the replaced model; write it again with "
+        "python -m agents.cards write\n"
+    )
+    assert sorted(_tree(dest)) == ["ppo__s0.json", "ppo__s0.pt", "ppo__s0.zip"]
+    for suffix in (".pt", ".zip"):
+        assert (dest / f"ppo__s0{suffix}").read_bytes() == (PRETRAINED / f"ppo__s1{suffix}").read_bytes()
+    assert (
+        json.loads((dest / "ppo__s0.json").read_text())["seed"]
+        == json.loads((PRETRAINED / "ppo__s1.json").read_text())["seed"]
+    )
+    assert agents.load_policy(dest / "ppo__s0.pt") is not None
+
+
+def test_2_a_new_name_ships_without_replace_and_leaves_other_names_alone(tmp_path: Path) -> None:
+    run, dest = _run_of(tmp_path), tmp_path / "pretrained"
+    _shipped(dest)
+    before = _tree(dest)
+    assert cards.ship(run, "ppo__s1", best=False, dest=dest) == dest / "ppo__s1.pt"
+    assert _tree(dest) == {
+        **before,
+        **{f"ppo__s1{s}": (dest / f"ppo__s1{s}").read_bytes() for s in (".pt", ".zip", ".json")},
+    }
