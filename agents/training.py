@@ -604,13 +604,32 @@ def resolve(args: Args) -> dict[str, Any]:
         "hyperparams_file": str(path),
         "entry": entry,
         "residual": residual,
-        "timesteps": args.timesteps or entry["n_timesteps"],
-        "n_envs": args.n_envs or entry["n_envs"] * suite_factor(args.suite),
-        "eval_freq": DEFAULT_EVAL_FREQ if args.eval_freq is None else args.eval_freq,
-        "checkpoint_freq": args.checkpoint_freq or DEFAULT_CHECKPOINT_FREQ,
+        **{key: value for key, (value, _) in resolved_counts(args, entry).items()},
         "args": {k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(args).items()},
         "command": command_line(),
     }
+
+
+def resolved_counts(args: Any, entry: dict[str, Any]) -> dict[str, tuple[int, str]]:
+    """The run's ``timesteps``, ``n_envs``, ``eval_freq`` and ``checkpoint_freq`` as ``resolve`` derives them
+    from ``args`` (``Args``, or a saved config's arguments) and the hyperparameter entry, each with where it
+    came from (for messages). An argument that is None (0, but for ``eval_freq``) takes the default."""
+    factor = suite_factor(args.suite)
+    defaults = {
+        "timesteps": (entry["n_timesteps"], f"entry.n_timesteps {entry['n_timesteps']}"),
+        "n_envs": (entry["n_envs"] * factor, f"entry.n_envs {entry['n_envs']} x {factor} for suite {args.suite!r}"),
+        "eval_freq": (DEFAULT_EVAL_FREQ, f"train.py's default {DEFAULT_EVAL_FREQ}"),
+        "checkpoint_freq": (DEFAULT_CHECKPOINT_FREQ, f"train.py's default {DEFAULT_CHECKPOINT_FREQ}"),
+    }
+    counts = {}
+    for key, (value, source) in defaults.items():
+        given = getattr(args, key)
+        taken = given is not None if key == "eval_freq" else bool(given)  # eval_freq 0: never evaluate
+        if taken:
+            counts[key] = (given, f"args.{key} {given}")
+        else:
+            counts[key] = (value, f"{source}, args.{key} being null")
+    return counts
 
 
 def _compose(path: Path, env_id: str, env_kwargs: dict[str, Any], residual_on: str = "action") -> str | None:
@@ -671,7 +690,8 @@ def _saved_config_model() -> type:
 
 def check_saved(cfg: Any, path: Path) -> dict[str, Any]:
     """A run's saved config checked as train.py's command line and ``resolve`` check a new one (the
-    arguments, the suite, the env id, the expert, the entry); ValueError naming the file and key."""
+    arguments, the suite, the env id, the expert, the entry), and its resolved counts against those its
+    arguments and entry give (``resolved_counts``); ValueError naming the file, the key and both values."""
     import baselines
     from ubvms_gym.validation import validated
 
@@ -690,6 +710,12 @@ def check_saved(cfg: Any, path: Path) -> dict[str, Any]:
     if saved.env_id != env_id:
         raise ValueError(f"{path}: env_id must be {env_id!r} (args.suite {suite!r}), got {saved.env_id!r}")
     check_entry(cfg["entry"], env_id, f"{path}: entry")
+    for key, (want, source) in resolved_counts(saved.args, cfg["entry"]).items():
+        if getattr(saved, key) != want:
+            raise ValueError(
+                f"{path}: {key} is {getattr(saved, key)} but the run's arguments resolve it to {want} ({source}); "
+                f"a resumed run continues its own configuration: set {key} back to {want} (another {key} is a new run)"
+            )
     return cfg
 
 

@@ -15,17 +15,24 @@ import re
 import shutil
 import sys
 from pathlib import Path
+from typing import Any
 
 import pytest
-from cli_checks import exit_2
+import yaml
+from cli_checks import exit_2, never
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 import agents  # noqa: E402
-from agents import cards  # noqa: E402
+import train  # noqa: E402
+from agents import cards, training  # noqa: E402
 
 PRETRAINED = ROOT / "agents" / "pretrained"
+STATION = "UBVMS-Station-v0"
+#: A tiny SAC entry on the station task, in wrench mode.
+TINY = {"n_timesteps": 600, "n_envs": 1, "normalize": True, "env_kwargs": {"action_mode": "wrench"},
+        "learning_starts": 100, "batch_size": 32, "buffer_size": 2000, "policy_kwargs": {"net_arch": [16, 16]}}  # fmt: skip
 
 
 def _run_of(tmp_path: Path, name: str = "ppo__s1") -> Path:
@@ -179,3 +186,87 @@ def test_2_a_new_name_ships_without_replace_and_leaves_other_names_alone(tmp_pat
         **before,
         **{f"ppo__s1{s}": (dest / f"ppo__s1{s}").read_bytes() for s in (".pt", ".zip", ".json")},
     }
+
+
+# ------------------------------------------------------------------------------------------------
+# 3: --resume re-derives the run's counts from its saved arguments and entry
+
+
+def _saved_run(tmp_path: Path, edit: dict[str, Any], **args: Any) -> Path:
+    """A run folder whose ``config.yaml`` is what ``resolve`` writes for ``args``, with ``edit`` applied."""
+    hp = tmp_path / "sac.yml"
+    hp.write_text(yaml.safe_dump({STATION: TINY}))
+    cfg = training.resolve(training.Args(algo="sac", hyperparams=hp, **args))
+    cfg.update(edit)
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
+    return run
+
+
+@pytest.mark.parametrize(
+    "args,edit,message",
+    [
+        (
+            {"timesteps": 3_000_000},
+            {"timesteps": 128},
+            "timesteps is 128 but the run's arguments resolve it to 3000000 (args.timesteps 3000000)",
+        ),
+        (
+            {},
+            {"timesteps": 128},
+            "timesteps is 128 but the run's arguments resolve it to 600 (entry.n_timesteps 600, args.timesteps being null)",
+        ),
+        ({"n_envs": 2}, {"n_envs": 50}, "n_envs is 50 but the run's arguments resolve it to 2 (args.n_envs 2)"),
+        (
+            {},
+            {"n_envs": 50},
+            "n_envs is 50 but the run's arguments resolve it to 1 (entry.n_envs 1 x 1 for suite 'train', args.n_envs being null)",
+        ),
+        (
+            {"eval_freq": 0},
+            {"eval_freq": 1000},
+            "eval_freq is 1000 but the run's arguments resolve it to 0 (args.eval_freq 0)",
+        ),
+        (
+            {},
+            {"eval_freq": 0},
+            "eval_freq is 0 but the run's arguments resolve it to 50000 (train.py's default 50000, args.eval_freq being null)",
+        ),
+        (
+            {},
+            {"checkpoint_freq": 1},
+            "checkpoint_freq is 1 but the run's arguments resolve it to 20000 (train.py's default 20000, args.checkpoint_freq being null)",
+        ),
+    ],
+    ids=["timesteps-arg", "timesteps-entry", "n_envs-arg", "n_envs-entry", "eval-arg", "eval-default", "checkpoint"],
+)
+def test_3_resume_refuses_a_config_whose_counts_contradict_its_arguments(
+    tmp_path: Path, args: dict[str, Any], edit: dict[str, Any], message: str
+) -> None:
+    # 2cc7b23: an edited timesteps: 128 ended a 3e6-step run at step 128, and its card said 128.
+    run = _saved_run(tmp_path, edit, **args)
+    key = next(iter(edit))
+    tail = f"; a resumed run continues its own configuration: set {key} back to"
+    want = f"{run / 'config.yaml'}: {message}{tail} "
+    with pytest.raises(ValueError, match=f"^{re.escape(want)}"):
+        training._resumed(training.Args(resume=run))
+
+
+def test_3_train_py_resume_exits_2_naming_the_key_before_any_model(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    run = _saved_run(tmp_path, {"timesteps": 128}, timesteps=3_000_000)
+    monkeypatch.setattr(training, "make_vec_env", never)
+    err = exit_2(train.main, ["--resume", str(run), "--no-progress"], capsys)
+    assert err.startswith(f"train.py: error: {run / 'config.yaml'}: timesteps is 128 but the run's arguments")
+    assert sorted(p.name for p in run.iterdir()) == [".lock", "config.yaml"]
+
+
+def test_3_an_unedited_config_and_one_edited_consistently_resume(tmp_path: Path) -> None:
+    run = _saved_run(tmp_path, {}, timesteps=3_000_000, n_envs=2, eval_freq=0, checkpoint_freq=500)
+    _, cfg, args = training._resumed(training.Args(resume=run))
+    assert (cfg["timesteps"], cfg["n_envs"], cfg["eval_freq"], cfg["checkpoint_freq"]) == (3_000_000, 2, 0, 500)
+    cfg["args"]["timesteps"], cfg["timesteps"] = 128, 128  # the argument and its resolved value, together
+    (run / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
+    assert training._resumed(training.Args(resume=run))[1]["timesteps"] == 128
