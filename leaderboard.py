@@ -62,7 +62,7 @@ from ubvms_gym.envs.registration import base_env_id
 from ubvms_gym.eval.metrics import FLAPPING_METRICS, INTERVENTION_METRICS, METRICS, TRACK_METRICS, evaluate
 from ubvms_gym.eval.rollout import run
 from ubvms_gym.eval.rounding import quantise_all
-from ubvms_gym.io import atomic_save, atomic_write, check_result_folder, result_set, safe_name, strict_json
+from ubvms_gym.io import a_or_an, atomic_save, atomic_write, check_result_folder, result_set, safe_name, strict_json
 from ubvms_gym.sim import scenarios
 from ubvms_gym.sim.params import THRUST_MODELS
 from ubvms_gym.sim.task import ACTION_MODES
@@ -847,7 +847,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             parser.error(f"unknown scenario {s!r}; valid: {scenarios.available()}")
         task = scenarios.load(s).get("task", "station")
         if task != args.task:
-            parser.error(f"scenario {s!r} is a {task} scenario; the leaderboard runs the {args.task} task (--task)")
+            parser.error(
+                f"scenario {s!r} is {a_or_an(task)} scenario; the leaderboard runs the {args.task} task (--task)"
+            )
     if args.models is not None and not args.models.is_dir():
         parser.error(
             f"--models {args.models}: {'is a file, not a folder' if args.models.exists() else 'no such folder'}"

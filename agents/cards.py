@@ -63,9 +63,7 @@ class ObsNorm(Model):
         against the observation later, naming both)."""
         for i, v in enumerate(self.var):
             if not v + self.eps > 0.0:
-                raise ValueError(
-                    f"obs_norm var[{i}] + eps must be > 0 (it divides by their root), got {v} + {self.eps}"
-                )
+                raise ValueError(f"var[{i}] + eps must be > 0 (it divides by their root), got {v} + {self.eps}")
         return self
 
 
@@ -171,7 +169,8 @@ class ModelCard(Model):
             raise ValueError(heading_compose_error(self.residual_compose))
         given = [k for k in RESIDUAL_KEYS if getattr(self, k) is not None]
         if self.expert is None and given:
-            raise ValueError(f"{', '.join(given)} belong to a residual card, which names its expert")
+            verb = "belongs" if len(given) == 1 else "belong"
+            raise ValueError(f"{', '.join(given)} {verb} to a residual card, which names its expert")
         arch = net_arch_error(self.algo, self.policy_kwargs.net_arch)
         if arch:
             raise ValueError(arch)

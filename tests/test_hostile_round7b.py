@@ -270,3 +270,43 @@ def test_3_an_unedited_config_and_one_edited_consistently_resume(tmp_path: Path)
     cfg["args"]["timesteps"], cfg["timesteps"] = 128, 128  # the argument and its resolved value, together
     (run / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
     assert training._resumed(training.Args(resume=run))[1]["timesteps"] == 128
+
+
+# ------------------------------------------------------------------------------------------------
+# 7: the messages' grammar
+
+
+def test_7_a_scenario_of_the_intervention_task_takes_an() -> None:
+    import gymnasium as gym
+
+    import ubvms_gym  # noqa: F401  (registers the ids)
+
+    # 2cc7b23: "is a intervention scenario".
+    want = "scenario 'intervention_test_calm' is an intervention scenario, not a station one"
+    with pytest.raises(ValueError, match=f"^{re.escape(want)}$"):
+        gym.make("UBVMS-Station-v0", scenario="intervention_test_calm")
+    with pytest.raises(ValueError, match=r"is a station scenario, not an intervention one$"):
+        gym.make("UBVMS-Intervention-v0", scenario="test_s1_3dof")
+
+
+def test_7_the_leaderboard_names_an_intervention_scenario_with_an(capsys: pytest.CaptureFixture[str]) -> None:
+    import leaderboard
+
+    err = exit_2(leaderboard.main, ["--scenarios", "intervention_test_calm", "--seeds", "1"], capsys)
+    assert "scenario 'intervention_test_calm' is an intervention scenario; the leaderboard runs the station task" in err
+
+
+def test_7_card_messages_say_obs_norm_once_and_agree_in_number(tmp_path: Path) -> None:
+    path = tmp_path / "c.json"
+    norm = {"mean": [0.0], "var": [0.0], "clip": 1.0, "eps": 0.0}
+    path.write_text(json.dumps({"algo": "ppo", "obs_norm": norm}))
+    # 2cc7b23: "obs_norm obs_norm var[0] + eps must be > 0".
+    want = f"{path}: obs_norm var[0] + eps must be > 0 (it divides by their root), got 0.0 + 0.0"
+    with pytest.raises(ValueError, match=f"^{re.escape(want)}$"):
+        cards.read_card_file(path)
+    path.write_text(json.dumps({"algo": "ppo", "residual_on": "action"}))  # 2cc7b23: "residual_on belong to"
+    with pytest.raises(ValueError, match=rf"^{re.escape(str(path))}: residual_on belongs to a residual card, "):
+        cards.read_card_file(path)
+    path.write_text(json.dumps({"algo": "ppo", "residual_on": "action", "history": 2}))
+    with pytest.raises(ValueError, match=r": history, residual_on belong to a residual card, which names its expert$"):
+        cards.read_card_file(path)

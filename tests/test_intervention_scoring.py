@@ -53,7 +53,7 @@ def test_a_scenario_sets_the_schedule_and_an_explicit_keyword_wins() -> None:
     assert given.unwrapped.config.manipulator.payload_probability == 0.0  # the whole keyword, not merged
     obs, _ = env.reset(seed=0)
     assert obs.shape == (24,)
-    with pytest.raises(ValueError, match="is a intervention scenario, not a station one"):
+    with pytest.raises(ValueError, match="is an intervention scenario, not a station one"):
         gym.make("UBVMS-Station-v0", scenario="intervention_test_calm")
 
 

@@ -176,7 +176,7 @@ def test_a_plain_card_may_not_carry_residual_options(tmp_path: Path) -> None:
 
     path = tmp_path / "p.json"
     path.write_text(json.dumps({"algo": "ppo", "residual_compose": "clip"}))
-    with pytest.raises(ValueError, match=r"p\.json: .*residual_compose belong to a residual card"):
+    with pytest.raises(ValueError, match=r"p\.json: .*residual_compose belongs to a residual card"):
         read_card_file(path)
 
 

@@ -236,5 +236,5 @@ def test_the_markdown_card_states_the_heading_mode_and_the_unit_of_its_scale() -
             "command": "python train.py"}  # fmt: skip
     line = card_markdown("x", card, results).splitlines()[2]
     assert line == "- algorithm: PPO, residual on `dobc_antsmc` (scale 0.5 rad); residual_on 'heading'"
-    with pytest.raises(ValueError, match="residual_on belong to a residual card"):
+    with pytest.raises(ValueError, match="residual_on belongs to a residual card"):
         validated(ModelCard, {"algo": "ppo", "residual_on": "heading"}, "m.json", what="a model card")

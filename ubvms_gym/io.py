@@ -272,6 +272,11 @@ def cut(text: str, limit: int) -> str:
     return text if len(text) <= limit else f"{text[:limit]}... (cut at {limit} characters)"
 
 
+def a_or_an(word: str) -> str:
+    """``word`` after its indefinite article, for messages: ``"a station"``, ``"an intervention"``."""
+    return f"{'an' if word[:1].lower() in 'aeiou' else 'a'} {word}"
+
+
 def short(value: Any, limit: int = MAX_SHOWN) -> str:
     """``repr(value)`` for a message, at most ``limit`` characters: long strings and lists elided by
     ``reprlib`` (``[1, 2, ...]``), a still longer text ``cut``."""

@@ -11,6 +11,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+from ubvms_gym.io import a_or_an
 from ubvms_gym.sim import scenarios
 from ubvms_gym.sim.flippers import FLIPPER_ACTION_DIM
 from ubvms_gym.sim.params import NOMINAL_FLIPPERS, FlipperParams, PlantParams
@@ -107,7 +108,8 @@ class TaskConfig:
             scenario = scenarios.canonical(scenario)
             data = scenarios.load(scenario)
             if data.get("task", "station") != task:
-                raise ValueError(f"scenario {scenario!r} is a {data.get('task', 'station')} scenario, not a {task} one")
+                found = a_or_an(data.get("task", "station"))
+                raise ValueError(f"scenario {scenario!r} is {found} scenario, not {a_or_an(task)} one")
             spec_task.update({k: v for k, v in data.items() if k in TASK_SCENARIO_KEYS[task]})
         given = {
             "disturbances": disturbances,
