@@ -41,6 +41,7 @@ from agents.training import (  # noqa: F401
     Args,
     BestNormSaver,
     Checkpointer,
+    Interrupted,
     _new_run_dir,
     _residual_flag_alone,
     card_data,
@@ -55,6 +56,9 @@ from agents.training import (  # noqa: F401
     write_expert_reference,
     zero_init_actor,
 )
+
+#: train.py's exit status after Ctrl-C (SIGINT): 128 + 2, as a shell reports a process SIGINT ended.
+INTERRUPTED = 130
 
 
 def _error(message: str) -> NoReturn:
@@ -107,13 +111,22 @@ def parse_args(argv: list[str] | None = None) -> Args:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``train.py``'s command line: a bad configuration exits 2 with its message, before any run folder."""
+    """``train.py``'s command line: a bad configuration exits 2 with its message, before any run folder;
+    Ctrl-C exits ``INTERRUPTED`` (130) with one line saying where the run was left and how to resume it."""
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     args = parse_args(argv)
     try:
         train(args)
     except ValueError as exc:
         _error(str(exc))
+    except Interrupted as stop:
+        print(f"train.py: {stop.message()}", file=sys.stderr)
+        return INTERRUPTED
+    except KeyboardInterrupt:  # before the run folder was made (or, resuming, before it was touched)
+        left = f"{args.resume} is as it was; continue with: python train.py --resume {args.resume}"
+        left = left if args.resume else "no run folder was made"
+        print(f"train.py: interrupted before training began; {left}", file=sys.stderr)
+        return INTERRUPTED
     return 0
 
 

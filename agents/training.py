@@ -899,6 +899,28 @@ def diverged(exc: ValueError, run_dir: Path, step: int, hyperparams: str) -> Val
     )
 
 
+class Interrupted(KeyboardInterrupt):
+    """Ctrl-C (SIGINT) once the run folder exists: where the run was left, and how to go on."""
+
+    def __init__(self, run_dir: Path, step: int, timesteps: int) -> None:
+        super().__init__(run_dir, step, timesteps)
+        self.run_dir, self.step, self.timesteps = run_dir, step, timesteps
+
+    def message(self) -> str:
+        """One line: the step reached, the checkpoint a resume continues from, and the command."""
+        from ubvms_gym.io import read_json
+
+        try:
+            saved = read_json(self.run_dir / "checkpoints" / "progress.json")["num_timesteps"]
+            kept = f"keeps its checkpoint of step {saved} (a resume redoes the steps after it)"
+        except (ValueError, KeyError, TypeError):  # no checkpoint yet (or none readable: resume names it)
+            kept = "has no checkpoint yet (a resume starts it over at step 0)"
+        return (
+            f"interrupted at step {self.step} of {self.timesteps}; {self.run_dir} {kept}; continue with: "
+            f"python train.py --resume {self.run_dir}"
+        )
+
+
 def train(args: Args, *, run_name: str | None = None, on_eval: OnEval | None = None) -> Path:
     """Train (or resume) one run; returns its folder. Bad configuration raises before a folder exists.
 
@@ -954,24 +976,27 @@ def _train(args: Args, lock: RunLock, run_name: str | None, on_eval: OnEval | No
     def wall() -> float:
         return wall_before + time.time() - start
 
-    callbacks = [Checkpointer(run_dir, cfg["checkpoint_freq"], venv, wall)]
-    if cfg["eval_freq"]:
-        callbacks.append(_eval_callback(run_dir, args, cfg, venv, normalize, on_eval))
-    remaining = cfg["timesteps"] - model.num_timesteps
-    if remaining > 0:
-        try:
-            model.learn(
-                remaining,
-                callback=CallbackList(callbacks),
-                reset_num_timesteps=model.num_timesteps == 0,
-                progress_bar=args.progress,
-                tb_log_name="run",
-            )
-        except ValueError as exc:
-            if not str(exc).startswith("Expected parameter"):  # not torch.distributions' argument check
-                raise
-            raise diverged(exc, run_dir, model.num_timesteps, cfg["hyperparams_file"]) from None
-    save_checkpoint(run_dir, model, venv, wall())
-    _write_final(run_dir, args, cfg, model, venv, wall())
+    try:
+        callbacks = [Checkpointer(run_dir, cfg["checkpoint_freq"], venv, wall)]
+        if cfg["eval_freq"]:
+            callbacks.append(_eval_callback(run_dir, args, cfg, venv, normalize, on_eval))
+        remaining = cfg["timesteps"] - model.num_timesteps
+        if remaining > 0:
+            try:
+                model.learn(
+                    remaining,
+                    callback=CallbackList(callbacks),
+                    reset_num_timesteps=model.num_timesteps == 0,
+                    progress_bar=args.progress,
+                    tb_log_name="run",
+                )
+            except ValueError as exc:
+                if not str(exc).startswith("Expected parameter"):  # not torch.distributions' argument check
+                    raise
+                raise diverged(exc, run_dir, model.num_timesteps, cfg["hyperparams_file"]) from None
+        save_checkpoint(run_dir, model, venv, wall())
+        _write_final(run_dir, args, cfg, model, venv, wall())
+    except KeyboardInterrupt:
+        raise Interrupted(run_dir, model.num_timesteps, cfg["timesteps"]) from None
     print(f"{run_dir}: {model.num_timesteps} steps, {model._n_updates} updates, {wall():.0f} s", file=sys.stderr)
     return run_dir

@@ -310,3 +310,69 @@ def test_7_card_messages_say_obs_norm_once_and_agree_in_number(tmp_path: Path) -
     path.write_text(json.dumps({"algo": "ppo", "residual_on": "action", "history": 2}))
     with pytest.raises(ValueError, match=r": history, residual_on belong to a residual card, which names its expert$"):
         cards.read_card_file(path)
+
+
+# ------------------------------------------------------------------------------------------------
+# 6: Ctrl-C in train.py says where the run was left, in one line
+
+
+def _interrupt_at(monkeypatch: pytest.MonkeyPatch, step: int) -> None:
+    """SAC's ``learn`` trains ``step`` steps, then Ctrl-C (SIGINT's KeyboardInterrupt) strikes."""
+    from stable_baselines3 import SAC
+
+    learn = SAC.learn
+
+    def interrupted(self: SAC, total_timesteps: int, **kwargs: Any) -> None:
+        learn(self, step, **kwargs)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(SAC, "learn", interrupted)
+
+
+def test_6_ctrl_c_exits_130_naming_the_checkpoint_and_the_resume_command(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # 2cc7b23: a KeyboardInterrupt traceback, and no word of the run folder or its checkpoint.
+    hp = tmp_path / "sac.yml"
+    hp.write_text(yaml.safe_dump({STATION: TINY}))
+    _interrupt_at(monkeypatch, 300)
+    argv = ["--hyperparams", str(hp), "--out", str(tmp_path / "runs"), "--eval-freq", "0"]
+    assert train.main([*argv, "--checkpoint-freq", "200", "--no-progress"]) == train.INTERRUPTED == 130
+    (run,) = (tmp_path / "runs").iterdir()
+    saved = json.loads((run / "checkpoints" / "progress.json").read_text())["num_timesteps"]
+    assert saved == 204  # the first whole rollout (6 sub-envs) at or after --checkpoint-freq 200
+    assert capsys.readouterr().err == (
+        f"train.py: interrupted at step 300 of 600; {run} keeps its checkpoint of step 204 (a resume redoes the "
+        f"steps after it); continue with: python train.py --resume {run}\n"
+    )
+    monkeypatch.undo()  # the command it names continues the run to its end
+    assert train.main(["--resume", str(run), "--no-progress"]) == 0
+    assert json.loads((run / "model.json").read_text())["timesteps"] == 600
+
+
+def test_6_ctrl_c_before_the_first_checkpoint_says_a_resume_starts_over(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    hp = tmp_path / "sac.yml"
+    hp.write_text(yaml.safe_dump({STATION: TINY}))
+    _interrupt_at(monkeypatch, 54)  # 9 steps of the 6 sub-envs
+    argv = ["--hyperparams", str(hp), "--out", str(tmp_path / "runs"), "--eval-freq", "0", "--no-progress"]
+    assert train.main(argv) == 130
+    (run,) = (tmp_path / "runs").iterdir()
+    err = capsys.readouterr().err
+    assert err == (
+        f"train.py: interrupted at step 54 of 600; {run} has no checkpoint yet (a resume starts it over at "
+        f"step 0); continue with: python train.py --resume {run}\n"
+    )
+
+
+def test_6_ctrl_c_before_the_run_folder_says_none_was_made(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    def ctrl_c(*args: Any, **kwargs: Any) -> None:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(training, "make_vec_env", ctrl_c)
+    assert train.main(["--out", str(tmp_path / "runs"), "--no-progress"]) == 130
+    assert capsys.readouterr().err == "train.py: interrupted before training began; no run folder was made\n"
+    assert not (tmp_path / "runs").exists()
