@@ -17,6 +17,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 import yaml
 from cli_checks import exit_2, never
@@ -376,3 +377,56 @@ def test_6_ctrl_c_before_the_run_folder_says_none_was_made(
     assert train.main(["--out", str(tmp_path / "runs"), "--no-progress"]) == 130
     assert capsys.readouterr().err == "train.py: interrupted before training began; no run folder was made\n"
     assert not (tmp_path / "runs").exists()
+
+
+# ------------------------------------------------------------------------------------------------
+# 5: the SB3 adapter renders its frames and steps only actions it was given
+
+
+def test_5_sb3_vec_env_renders_every_sub_env_tiled_as_sb3_does() -> None:
+    from ubvms_gym.envs.sb3 import SB3VecEnv, SuiteVecEnv
+
+    env = SB3VecEnv(2, render_mode="rgb_array")
+    env.reset()
+    env.step(np.full((2, env.config.action_dim), 0.5))
+    frame = env.render()  # 2cc7b23: SB3's tile_images of [None, None], a ValueError (one sub-env: None)
+    assert frame.shape == (960, 640, 3) and frame.dtype == np.uint8  # two rows of 480 x 640 frames
+    assert np.array_equal(frame[:480], env.venv.render()) and np.array_equal(frame[480:], env.venv.frame(1))
+    assert frame[:480].std() > 0
+    suite = SuiteVecEnv(["test_s1_3dof", "test_s2_3dof"], 1, render_mode="rgb_array")
+    suite.reset()
+    assert suite.render().shape == (960, 640, 3)
+    plain = SB3VecEnv(1)
+    plain.reset()
+    with pytest.warns(UserWarning, match="no `render_mode` was passed"):  # SB3's own word
+        assert plain.render() is None
+
+
+def test_5_step_wait_without_step_async_is_refused_and_steps_nothing() -> None:
+    from gymnasium.error import NoAsyncCallError
+
+    from ubvms_gym.envs.sb3 import SB3VecEnv
+    from ubvms_gym.sim.kernel import S_T
+
+    env = SB3VecEnv(2)
+    env.reset()
+    zeros = np.zeros((2, env.config.action_dim))
+    message = (
+        r"^SB3VecEnv\.step_wait\(\) without step_async\(actions\) since the last step or reset: it would step stale"
+    )
+
+    def refused() -> None:
+        clock = env.sim.state[:, S_T].copy()
+        with pytest.raises(NoAsyncCallError, match=message):
+            env.step_wait()
+        assert np.array_equal(env.sim.state[:, S_T], clock)  # nothing stepped
+
+    refused()  # 2cc7b23: stepped the zero actions it starts with
+    env.step_async(zeros)
+    env.step_wait()
+    refused()  # 2cc7b23: stepped the last actions again
+    env.step_async(zeros)
+    env.reset()  # the actions were chosen for the old episodes
+    refused()
+    obs, _, _, _ = env.step(zeros)  # step_async then step_wait: stepped once
+    assert obs.shape == (2, env.observation_space.shape[0]) and (env.sim.state[:, S_T] > 0).all()

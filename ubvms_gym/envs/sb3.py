@@ -12,6 +12,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from gymnasium.error import NoAsyncCallError
 
 try:
     from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
@@ -95,6 +96,7 @@ class SB3VecEnv(_KernelVecEnv):
         self.sim = self.venv.sim
         super().__init__(num_envs, self.venv.single_observation_space, self.venv.single_action_space)
         self._actions = np.zeros((num_envs, self.venv.config.action_dim))
+        self._pending = False  # step_async took actions that step_wait has not stepped yet
 
     @property
     def config(self) -> TaskConfig:
@@ -106,6 +108,7 @@ class SB3VecEnv(_KernelVecEnv):
             self.venv.seed_streams(list(self._seeds))
             self.venv._seeded = True
         obs, _ = self.venv.reset()
+        self._pending = False  # actions taken before the reset were chosen for the old episodes
         self._reset_seeds()
         self.reset_infos = [{} for _ in range(self.num_envs)]
         return obs.copy()  # writable, as step_wait's: the vector env's own are read-only
@@ -115,10 +118,20 @@ class SB3VecEnv(_KernelVecEnv):
         ValueError naming it."""
         require_reset(self.sim)
         self._actions[:] = checked_actions(actions, self._actions.shape)
+        self._pending = True
 
     def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]:
+        """Step the actions of the last ``step_async`` (once); without one since the last step or reset,
+        gymnasium's ``NoAsyncCallError`` (it would step stale actions)."""
         sim = self.sim
         require_reset(sim)
+        if not self._pending:
+            raise NoAsyncCallError(
+                f"{type(self).__name__}.step_wait() without step_async(actions) since the last step or reset: "
+                "it would step stale actions; call step_async first (or step(actions), which calls both)",
+                "step",
+            )
+        self._pending = False
         sim.step(self._actions)
         rew = sim.rew.astype(np.float32)
         dones = sim.term | sim.trunc
@@ -133,6 +146,13 @@ class SB3VecEnv(_KernelVecEnv):
             sim.reset(dones)
             obs[idx] = sim.obs[idx]
         return obs, rew, dones, infos
+
+    def get_images(self) -> Sequence[np.ndarray | None]:
+        """Each sub-env's frame, uint8 (480, 640, 3), with ``render_mode="rgb_array"`` (SB3's ``render``
+        tiles them into one); without a render mode None each (SB3's ``render`` warns and returns None)."""
+        if self.render_mode is None:
+            return [None for _ in range(self.num_envs)]
+        return [self.venv.frame(i) for i in range(self.num_envs)]
 
     def close(self) -> None:
         self.venv.close()
@@ -224,6 +244,10 @@ class SuiteVecEnv(_KernelVecEnv):
         done = np.concatenate([r[2] for r in results])
         infos = [info for r in results for info in r[3]]
         return obs, rew, done, infos
+
+    def get_images(self) -> Sequence[np.ndarray | None]:
+        """Each sub-env's frame (``SB3VecEnv.get_images``), scenario by scenario."""
+        return [image for part in self.parts for image in part.get_images()]
 
     def close(self) -> None:
         for part in self.parts:

@@ -176,13 +176,15 @@ class UBVMSStationVectorEnv(VectorEnv):
 
     def render(self) -> np.ndarray | None:
         """The first sub-env's frame (``render_mode="rgb_array"``)."""
-        if self.render_mode is None:
-            return None
+        return None if self.render_mode is None else self.frame(0)
+
+    def frame(self, i: int) -> np.ndarray:
+        """Sub-env ``i``'s frame, uint8 (480, 640, 3), whatever the render mode."""
         if self._renderer is None:
             from ubvms_gym.viz.render import Renderer
 
             self._renderer = Renderer(self.sim, "rgb_array", self.metadata["render_fps"])
-        return self._renderer.render(0)
+        return self._renderer.render(i)
 
 
 class UBVMSTrackVectorEnv(UBVMSStationVectorEnv):
