@@ -167,7 +167,7 @@ class ModelCard(Model):
             )
         if self.residual_on == "heading" and self.residual_compose is not None:
             raise ValueError(heading_compose_error(self.residual_compose))
-        given = [k for k in RESIDUAL_KEYS if getattr(self, k) is not None]
+        given = [k for k in ("residual_scale", *RESIDUAL_KEYS) if getattr(self, k) is not None]
         if self.expert is None and given:
             verb = "belongs" if len(given) == 1 else "belong"
             raise ValueError(f"{', '.join(given)} {verb} to a residual card, which names its expert")
@@ -189,6 +189,24 @@ def read_card_file(path: Path) -> dict[str, Any]:
     return card
 
 
+def check_env_kwargs(card: dict[str, Any], path: Path) -> None:
+    """The card's ``env_kwargs`` are keywords its task's env takes, in their ranges (the env's own spec,
+    as a hyperparameter entry's are checked: ``agents.training.check_entry``; a residual's options are
+    the card's own keys, not env keywords), and its ``env_id`` the one of its task and expert; else
+    ValueError naming the file and the key."""
+    from agents.training import ENV_IDS, _entry_models
+
+    task, residual = task_of(card), card.get("expert") is not None
+    validated(_entry_models()[1][ENV_IDS[(task, False)]], card.get("env_kwargs", {}), f"{path}: env_kwargs")
+    want = ENV_IDS[(task, residual)]
+    if card.get("env_id") is not None and card["env_id"] != want:
+        of_task = f"task {task!r}" if "task" in card else "task 'station' (it gives none)"
+        of_expert = f"expert {card['expert']!r}" if residual else "no expert"
+        raise ValueError(
+            f"{path}: env_id {card['env_id']!r} contradicts the card's {of_task} and {of_expert}, whose env is {want!r}"
+        )
+
+
 def check_interface(card: dict[str, Any], path: Path) -> None:
     """The card's action interface (``env_kwargs.action_mode``, ``thrust_model``) and, for the track
     task, observation keywords (``lookahead``, ``control_period``) are ones the env has, and a
@@ -199,6 +217,7 @@ def check_interface(card: dict[str, Any], path: Path) -> None:
         card_config(card)
     except ValueError as exc:
         raise ValueError(f"{path}: env_kwargs: {exc}") from None
+    check_env_kwargs(card, path)
     expert, valid = card.get("expert"), baselines.available(task_of(card))
     if expert is not None and expert not in valid:
         raise ValueError(

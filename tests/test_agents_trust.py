@@ -180,7 +180,7 @@ def _lie(**kw: Any) -> Any:
         ("ppo__s0", "[1, 2]", r"m\.json: a model card must be a mapping, got list"),
         ("ppo__s0", _lie(env_kwargs={"action_mode": "flipper"}), r"m\.json: env_kwargs\.action_mode 'flipper' means 16 actions, the weights give 3"),
         ("ppo__s0", _lie(algo="sac"), r"m\.json: algo is 'sac' but the weights are of a ppo policy"),
-        ("sac__s0", _lie(expert="dobc_antsmc", residual_scale=0.3), r"m\.json: expert 'dobc_antsmc' means 21 observations, the weights take 15"),
+        ("sac__s0", _lie(expert="dobc_antsmc", residual_scale=0.3, env_id="UBVMS-StationResidual-v0"), r"m\.json: expert 'dobc_antsmc' means 21 observations, the weights take 15"),
         ("ppo__s0", lambda c: json.dumps({**c, "obs_norm": {**c["obs_norm"], "mean": [0.0] * 14}}), r"m\.json: obs_norm\.mean and obs_norm\.var must have 15 entries"),
         ("ppo__s0", _lie(policy_kwargs={"net_arch": [32]}), r"m\.json: policy_kwargs\.net_arch gives the pi layers \[32\], the weights have \[64, 64\]"),
         ("ppo__s0", _lie(policy_kwargs={"net_arch": "big"}), r"m\.json: policy_kwargs\.net_arch must be a list of layer widths"),

@@ -430,3 +430,44 @@ def test_5_step_wait_without_step_async_is_refused_and_steps_nothing() -> None:
     refused()
     obs, _, _, _ = env.step(zeros)  # step_async then step_wait: stepped once
     assert obs.shape == (2, env.observation_space.shape[0]) and (env.sim.state[:, S_T] > 0).all()
+
+
+# ------------------------------------------------------------------------------------------------
+# 4: a card's env keywords are ones its env takes, and its env id the one of its task and expert
+
+
+def _card(tmp_path: Path, name: str, **changes: Any) -> Path:
+    """The shipped card ``name`` with ``changes`` (a None value removes the key), as ``tmp_path/c.json``."""
+    card = {**json.loads((PRETRAINED / f"{name}.json").read_text()), **changes}
+    path = tmp_path / "c.json"
+    path.write_text(json.dumps({k: v for k, v in card.items() if v is not None}))
+    return path
+
+
+@pytest.mark.parametrize(
+    "name,changes,message",
+    [
+        ("ppo__s0", {"env_kwargs": {"action_mode": "wrench", "bogus": 1}}, r"env_kwargs: unknown key\(s\) \['bogus'\]; valid: \['action_mode', "),
+        ("ppo__s0", {"env_kwargs": {"action_mode": "wrench", "substeps": 1e9}}, r"env_kwargs: substeps must be an integer in \[1, 10000\], got 1000000000\.0$"),
+        ("ppo_residual__s0", {"env_kwargs": {"action_mode": "wrench", "residual_scale": 0.3}}, r"env_kwargs: unknown key\(s\) \['residual_scale'\]"),
+        ("ppo__s0", {"residual_scale": 0.3}, r"residual_scale belongs to a residual card, which names its expert$"),
+        ("ppo_residual_track__s0", {"task": None}, r"env_id 'UBVMS-TrackResidual-v0' contradicts the card's task 'station' \(it gives none\) and expert 'dobc_mpc', whose env is 'UBVMS-StationResidual-v0'$"),
+        ("ppo__s0", {"env_id": "UBVMS-StationResidual-v0"}, r"env_id 'UBVMS-StationResidual-v0' contradicts the card's task 'station' \(it gives none\) and no expert, whose env is 'UBVMS-Station-v0'$"),
+    ],
+    ids=["bogus", "substeps-1e9", "residual-scale-keyword", "residual-scale-without-expert", "track-id-without-task", "residual-id-without-expert"],
+)  # fmt: skip
+def test_4_a_card_whose_env_keywords_or_env_id_its_env_does_not_take_is_named(
+    tmp_path: Path, name: str, changes: dict[str, Any], message: str
+) -> None:
+    # 2cc7b23: each card loaded (substeps 1e9 would have made its env step forever).
+    path = _card(tmp_path, name, **changes)
+    with pytest.raises(ValueError, match=f"^{re.escape(str(path))}: {message}"):
+        cards.read_card_file(path)
+    shutil.copyfile(PRETRAINED / f"{name}.pt", path.with_suffix(".pt"))
+    with pytest.raises(ValueError, match=f"^{re.escape(str(path))}: {message}"):  # load_policy reads it so
+        agents.load_policy(path.with_suffix(".pt"))
+
+
+def test_4_every_shipped_card_and_the_legacy_one_pass_the_env_check() -> None:
+    for path in [*sorted(PRETRAINED.glob("*.json")), ROOT / "tests" / "data" / "legacy" / "ppo_residual.json"]:
+        assert cards.read_card_file(path)["algo"] in ("ppo", "sac")
