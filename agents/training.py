@@ -606,13 +606,32 @@ def resolve(args: Args) -> dict[str, Any]:
         "hyperparams_file": str(path),
         "entry": entry,
         "residual": residual,
-        "timesteps": args.timesteps or entry["n_timesteps"],
-        "n_envs": args.n_envs or entry["n_envs"] * suite_factor(args.suite),
-        "eval_freq": DEFAULT_EVAL_FREQ if args.eval_freq is None else args.eval_freq,
-        "checkpoint_freq": args.checkpoint_freq or DEFAULT_CHECKPOINT_FREQ,
+        **{key: value for key, (value, _) in resolved_counts(args, entry).items()},
         "args": {k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(args).items()},
         "command": command_line(),
     }
+
+
+def resolved_counts(args: Any, entry: dict[str, Any]) -> dict[str, tuple[int, str]]:
+    """The run's ``timesteps``, ``n_envs``, ``eval_freq`` and ``checkpoint_freq`` as ``resolve`` derives them
+    from ``args`` (``Args``, or a saved config's arguments) and the hyperparameter entry, each with where it
+    came from (for messages). An argument that is None (0, but for ``eval_freq``) takes the default."""
+    factor = suite_factor(args.suite)
+    defaults = {
+        "timesteps": (entry["n_timesteps"], f"entry.n_timesteps {entry['n_timesteps']}"),
+        "n_envs": (entry["n_envs"] * factor, f"entry.n_envs {entry['n_envs']} x {factor} for suite {args.suite!r}"),
+        "eval_freq": (DEFAULT_EVAL_FREQ, f"train.py's default {DEFAULT_EVAL_FREQ}"),
+        "checkpoint_freq": (DEFAULT_CHECKPOINT_FREQ, f"train.py's default {DEFAULT_CHECKPOINT_FREQ}"),
+    }
+    counts = {}
+    for key, (value, source) in defaults.items():
+        given = getattr(args, key)
+        taken = given is not None if key == "eval_freq" else bool(given)  # eval_freq 0: never evaluate
+        if taken:
+            counts[key] = (given, f"args.{key} {given}")
+        else:
+            counts[key] = (value, f"{source}, args.{key} being null")
+    return counts
 
 
 def _compose(path: Path, env_id: str, env_kwargs: dict[str, Any], residual_on: str = "action") -> str | None:
@@ -673,7 +692,8 @@ def _saved_config_model() -> type:
 
 def check_saved(cfg: Any, path: Path) -> dict[str, Any]:
     """A run's saved config checked as train.py's command line and ``resolve`` check a new one (the
-    arguments, the suite, the env id, the expert, the entry); ValueError naming the file and key."""
+    arguments, the suite, the env id, the expert, the entry), and its resolved counts against those its
+    arguments and entry give (``resolved_counts``); ValueError naming the file, the key and both values."""
     import baselines
     from ubvms_gym.validation import validated
 
@@ -692,6 +712,12 @@ def check_saved(cfg: Any, path: Path) -> dict[str, Any]:
     if saved.env_id != env_id:
         raise ValueError(f"{path}: env_id must be {env_id!r} (args.suite {suite!r}), got {saved.env_id!r}")
     check_entry(cfg["entry"], env_id, f"{path}: entry")
+    for key, (want, source) in resolved_counts(saved.args, cfg["entry"]).items():
+        if getattr(saved, key) != want:
+            raise ValueError(
+                f"{path}: {key} is {getattr(saved, key)} but the run's arguments resolve it to {want} ({source}); "
+                f"a resumed run continues its own configuration: set {key} back to {want} (another {key} is a new run)"
+            )
     return cfg
 
 
@@ -875,6 +901,28 @@ def diverged(exc: ValueError, run_dir: Path, step: int, hyperparams: str) -> Val
     )
 
 
+class Interrupted(KeyboardInterrupt):
+    """Ctrl-C (SIGINT) once the run folder exists: where the run was left, and how to go on."""
+
+    def __init__(self, run_dir: Path, step: int, timesteps: int) -> None:
+        super().__init__(run_dir, step, timesteps)
+        self.run_dir, self.step, self.timesteps = run_dir, step, timesteps
+
+    def message(self) -> str:
+        """One line: the step reached, the checkpoint a resume continues from, and the command."""
+        from ubvms_gym.io import read_json
+
+        try:
+            saved = read_json(self.run_dir / "checkpoints" / "progress.json")["num_timesteps"]
+            kept = f"keeps its checkpoint of step {saved} (a resume redoes the steps after it)"
+        except (ValueError, KeyError, TypeError):  # no checkpoint yet (or none readable: resume names it)
+            kept = "has no checkpoint yet (a resume starts it over at step 0)"
+        return (
+            f"interrupted at step {self.step} of {self.timesteps}; {self.run_dir} {kept}; continue with: "
+            f"python train.py --resume {self.run_dir}"
+        )
+
+
 def train(args: Args, *, run_name: str | None = None, on_eval: OnEval | None = None) -> Path:
     """Train (or resume) one run; returns its folder. Bad configuration raises before a folder exists.
 
@@ -930,24 +978,27 @@ def _train(args: Args, lock: RunLock, run_name: str | None, on_eval: OnEval | No
     def wall() -> float:
         return wall_before + time.time() - start
 
-    callbacks = [Checkpointer(run_dir, cfg["checkpoint_freq"], venv, wall)]
-    if cfg["eval_freq"]:
-        callbacks.append(_eval_callback(run_dir, args, cfg, venv, normalize, on_eval))
-    remaining = cfg["timesteps"] - model.num_timesteps
-    if remaining > 0:
-        try:
-            model.learn(
-                remaining,
-                callback=CallbackList(callbacks),
-                reset_num_timesteps=model.num_timesteps == 0,
-                progress_bar=args.progress,
-                tb_log_name="run",
-            )
-        except ValueError as exc:
-            if not str(exc).startswith("Expected parameter"):  # not torch.distributions' argument check
-                raise
-            raise diverged(exc, run_dir, model.num_timesteps, cfg["hyperparams_file"]) from None
-    save_checkpoint(run_dir, model, venv, wall())
-    _write_final(run_dir, args, cfg, model, venv, wall())
+    try:
+        callbacks = [Checkpointer(run_dir, cfg["checkpoint_freq"], venv, wall)]
+        if cfg["eval_freq"]:
+            callbacks.append(_eval_callback(run_dir, args, cfg, venv, normalize, on_eval))
+        remaining = cfg["timesteps"] - model.num_timesteps
+        if remaining > 0:
+            try:
+                model.learn(
+                    remaining,
+                    callback=CallbackList(callbacks),
+                    reset_num_timesteps=model.num_timesteps == 0,
+                    progress_bar=args.progress,
+                    tb_log_name="run",
+                )
+            except ValueError as exc:
+                if not str(exc).startswith("Expected parameter"):  # not torch.distributions' argument check
+                    raise
+                raise diverged(exc, run_dir, model.num_timesteps, cfg["hyperparams_file"]) from None
+        save_checkpoint(run_dir, model, venv, wall())
+        _write_final(run_dir, args, cfg, model, venv, wall())
+    except KeyboardInterrupt:
+        raise Interrupted(run_dir, model.num_timesteps, cfg["timesteps"]) from None
     print(f"{run_dir}: {model.num_timesteps} steps, {model._n_updates} updates, {wall():.0f} s", file=sys.stderr)
     return run_dir

@@ -182,13 +182,15 @@ class UBVMSStationVectorEnv(VectorEnv):
     def render(self) -> np.ndarray | None:  # type: ignore[override]  # one frame, not one per sub-env
         """The first sub-env's frame (``render_mode="rgb_array"``): one frame, not gymnasium's tuple of
         every sub-env's (4096 frames a step would be absurd)."""
-        if self.render_mode is None:
-            return None
+        return None if self.render_mode is None else self.frame(0)
+
+    def frame(self, i: int) -> np.ndarray:
+        """Sub-env ``i``'s frame, uint8 (480, 640, 3), whatever the render mode."""
         if self._renderer is None:
             from ubvms_gym.viz.render import Renderer
 
             self._renderer = Renderer(self.sim, "rgb_array", self.metadata["render_fps"])
-        return self._renderer.render(0)
+        return self._renderer.render(i)
 
 
 class UBVMSTrackVectorEnv(UBVMSStationVectorEnv):

@@ -15,7 +15,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from ubvms_gym.io import short
+from ubvms_gym.io import a_or_an, short
 from ubvms_gym.sim import scenarios
 from ubvms_gym.sim.flippers import FLIPPER_ACTION_DIM
 from ubvms_gym.sim.params import NOMINAL_FLIPPERS, FlipperParams, PlantParams
@@ -142,7 +142,8 @@ class TaskConfig:
             scenario = scenarios.canonical(scenario)
             data = scenarios.load(scenario)
             if data.get("task", "station") != task:
-                raise ValueError(f"scenario {scenario!r} is a {data.get('task', 'station')} scenario, not a {task} one")
+                found = a_or_an(data.get("task", "station"))
+                raise ValueError(f"scenario {scenario!r} is {found} scenario, not {a_or_an(task)} one")
             spec_task.update({k: v for k, v in data.items() if k in definition.scenario_keys})
         given = {
             "disturbances": disturbances,
