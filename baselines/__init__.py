@@ -67,7 +67,7 @@ class Entry:
     """One controller of the registry: how to build it, its gains, and how tables and plots show it."""
 
     build: Callable[..., Controller]  # (config, gains) -> Controller
-    gains: type
+    gains: type[Any]  # a gains class: ``from_kwargs`` builds it from the keywords
     label: str
     colour: str
     description: str

@@ -45,7 +45,7 @@ and ``fallbacks`` (per row) counts it; ``predict`` never raises for it.
 from __future__ import annotations
 
 import dataclasses
-from typing import Annotated, Any
+from typing import Annotated, Any, cast
 
 import numpy as np
 import osqp
@@ -184,7 +184,9 @@ class CondensedQP:
     ts: float
 
 
-def sampled_model(gains: MPCGains, dt: float, b: np.ndarray, plant: np.ndarray) -> tuple[np.ndarray, ...]:
+def sampled_model(
+    gains: MPCGains, dt: float, b: np.ndarray, plant: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
     """Zero-order-hold ``(Ad (9, 9), Bd (9, 4), Ed (9, 3), P (9, 9), Ts)`` of the prediction model."""
     ts = gains.step * dt
     a_nu, b_tau = linear_model(plant)
@@ -317,11 +319,12 @@ class MPCController(ObserverEstimates, Controller):
         self._h_inv = np.linalg.inv(self.qp.h)
         self._p_upper = scipy.sparse.csc_matrix(np.triu(self.qp.h))
         self._a_sparse = scipy.sparse.csc_matrix(self.qp.a)
-        og = (gains.l0, gains.l1, gains.l2, gains.substeps) if observer else (1.0, 1.0, 1.0, 1)
+        og_gains = cast(DOBCMPCGains, gains)  # the observer's gains exist when it does
+        og = (og_gains.l0, og_gains.l1, og_gains.l2, og_gains.substeps) if observer else (1.0, 1.0, 1.0, 1)
         self._g = np.array(og, dtype=np.float64)
         n = gains.horizon
         t_mid = (np.arange(n) + 0.5) * self.qp.ts
-        self._t_mid = np.minimum(t_mid, gains.rate_horizon) if observer else t_mid
+        self._t_mid = np.minimum(t_mid, og_gains.rate_horizon) if observer else t_mid
         self._t_ref = t_mid
         # The move planned for the next control period: the first sample lasts `step` periods.
         self._next_move = int(self.qp.blocks[1]) if gains.step == 1 and n > 1 else 0
@@ -350,6 +353,7 @@ class MPCController(ObserverEstimates, Controller):
         self.fallbacks[start] = 0
         self.osqp_solves[start] = 0
         st, c = self._state, self._col
+        assert st is not None  # predict made it for these rows
         x0, dh, dd = np.zeros((n, 9)), np.zeros((n, 3)), np.zeros((n, 3))
         _prepare(obs, start, st, self.dt, self._g, self.observer, c, float(self.gains.integral_limit), x0, dh, dd)
         self._disturbance(obs, start, dh, dd)

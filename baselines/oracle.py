@@ -25,7 +25,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, cast
 
 import gymnasium as gym
 import numpy as np
@@ -100,12 +100,12 @@ class EpisodeReplay:
         self.env = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point",
                                 scenario=scenario, threads=True, **kwargs)  # fmt: skip
         self.seed, self.n = int(seed), n
-        self.horizon = int(self.env.unwrapped.max_episode_steps)
+        self.horizon = int(cast(Any, self.env.unwrapped).max_episode_steps)  # the native vector env's
 
     def costs(self, actions: np.ndarray) -> np.ndarray:
         if actions.shape != (self.n, self.horizon, 16):
             raise ValueError(f"actions must have shape {(self.n, self.horizon, 16)}, got {actions.shape}")
-        self.env.reset(seed=[self.seed] * self.n)
+        self.env.reset(seed=[self.seed] * self.n)  # type: ignore[arg-type]  # the vector env takes a list
         ret, alive = np.zeros(self.n), np.ones(self.n, dtype=bool)
         for k in range(self.horizon):
             _, r, term, trunc, _ = self.env.step(actions[:, k])

@@ -56,7 +56,7 @@ class PrivilegedMPC(MPCController):
         self._d = d
 
     def _disturbance(self, obs: np.ndarray, start: np.ndarray, dh: np.ndarray, dd: np.ndarray) -> None:
-        if self._d is None or self._d.shape[0] != obs.shape[0]:
+        if self._d is None or self._d.shape[0] != obs.shape[0] or self._d_dot is None:
             raise RuntimeError("PrivilegedMPC.feed must run (as the rollout's on_step) before every predict")
         c, s = np.cos(obs[:, 2]), np.sin(obs[:, 2])
         for out, w in ((dh, self._d), (dd, self._d_dot if self.rate else np.zeros_like(self._d))):

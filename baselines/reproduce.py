@@ -327,6 +327,7 @@ def figure_observer(path: Path, scenario: str, runs: dict[str, Trajectory], titl
     fig = Figure(figsize=(7.0, 4.8), layout="constrained")
     ax1, ax2 = fig.subplots(2, 1, sharex=True, height_ratios=(2, 1))
     tr, tn = runs["dobc_antsmc"], runs["dobc_ntsmc"]
+    assert tr.d_hat is not None and tn.d_hat is not None  # observers: their estimate was recorded
     ax1.plot(tr.t, tr.disturbance[:, 0], color="k", lw=1.2, label="true d (info)")
     ax1.plot(tr.t[: tr.steps], tr.d_hat[:, 0], color="tab:red", lw=1.2, ls="--", label="d_hat, DOBC-ANTSMC")
     ax1.plot(tn.t[: tn.steps], tn.d_hat[:, 0], color="tab:blue", lw=0.9, ls=":", label="d_hat, DOBC-NTSMC")

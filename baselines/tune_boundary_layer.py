@@ -26,6 +26,8 @@ import argparse
 import math
 import time
 from collections.abc import Sequence
+from functools import partial
+from typing import cast
 
 import numpy as np
 
@@ -55,7 +57,7 @@ def surface(grid: Sequence[float], episodes: int, suite: str = "train") -> list[
         chat: list[float] = []
         for scen in names:
             trajs = run(
-                lambda env, gains=gains: baselines.make("dobc_antsmc", env, **gains),
+                partial(baselines.make, "dobc_antsmc", **gains),  # (env) -> the controller with these gains
                 scen,
                 range(episodes),
                 record=(),
@@ -98,7 +100,7 @@ def main(argv: list[str] | None = None) -> int:
     print(
         f"searched {len(rows)} boundary layers on the train suite, {args.episodes} seeds each, in {time.perf_counter() - t0:.0f} s"
     )
-    names = list(rows[0]["per_scenario"])  # type: ignore[arg-type]
+    names = list(cast(dict, rows[0]["per_scenario"]))
     print(
         f"{'phi':>6} {'mean return':>12} {'chattering':>10}  "
         + "  ".join(f"{n.removeprefix('train_'):>14}" for n in names)

@@ -32,8 +32,6 @@ from ubvms_gym.sim.manipulation import H_HELD
 if TYPE_CHECKING:
     from stable_baselines3.common.type_aliases import PolicyPredictor
 
-#: What ``rollout`` accepts as a policy.
-PolicyLike = Union["PolicyPredictor", Callable[[np.ndarray], np.ndarray], None]
 #: ``on_step(k, obs, info)``: after the reset (k = 0) and after step k - 1 (k = 1..T); ``obs``
 #: (n, 15) and the info arrays (n, ...) batched, n = 1 for a single env.
 StepCallback = Callable[[int, np.ndarray, dict[str, Any]], None]
@@ -55,6 +53,11 @@ class Policy(Protocol):
         episode_start: np.ndarray | None = None,
         deterministic: bool = True,
     ) -> tuple[np.ndarray, Any]: ...
+
+
+#: What ``rollout`` accepts as a policy: a ``predict`` policy (SB3's, this project's controllers and
+#: agents, whose recurrent state is an array rather than SB3's tuple), a function, or None (zeros).
+PolicyLike = Union[Policy, "PolicyPredictor", Callable[[np.ndarray], np.ndarray], None]
 
 
 class _Batch:
@@ -261,7 +264,7 @@ def rollout(
 
 def run(
     make_policy: Callable[[gym.vector.VectorEnv], PolicyLike],
-    scenario: str,
+    scenario: str | None,
     seeds: Sequence[int],
     env_kwargs: dict[str, Any] | None = None,
     entrant: str = "",
