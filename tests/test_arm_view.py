@@ -20,6 +20,7 @@ from ubvms_gym.eval.trajectory import Trajectory
 from ubvms_gym.sim.manipulation import H_PICK
 from ubvms_gym.sim.params import NOMINAL_PLANT
 from ubvms_gym.sim.physics import body_accel
+from ubvms_gym.viz import canvas as C
 from ubvms_gym.viz import render as R
 from ubvms_gym.viz.plotting import arm_channel_acceleration
 
@@ -83,10 +84,10 @@ def test_tip_is_drawn_at_the_projection_of_arm_tip():
         pose = env.unwrapped.sim.state[0, :3].copy()
         assert math.hypot(pose[0], pose[1]) < 0.5  # the closest zoom holds
         tip = _chain(*q)[3]
-        assert tuple(frame[_pixel(tip, pose)]) == R._TIP
+        assert tuple(frame[_pixel(tip, pose)]) == C._TIP
         # The joints' dots at the mount (stowed: link 1 hangs below it) and, reached, at the elbow.
-        assert tuple(frame[_pixel(_chain(*q)[1], pose)]) == R._JOINT
-        assert tuple(frame[_pixel(tip + [0.06, 0.0], pose)]) != R._TIP  # 11 px on: past the 4 px dot
+        assert tuple(frame[_pixel(_chain(*q)[1], pose)]) == C._JOINT
+        assert tuple(frame[_pixel(tip + [0.06, 0.0], pose)]) != C._TIP  # 11 px on: past the 4 px dot
     env.close()
 
 
@@ -117,13 +118,13 @@ def test_payload_ring_before_the_grasp_and_disc_at_the_tip_after():
     renderer = env.unwrapped._renderer
     assert np.allclose(renderer.arm_chain(0)[4], _chain(*TARGET_Q)[3], atol=1e-15)  # the ring: the grasp's tip
     tip = _chain(*TARGET_Q)[3]
-    assert tuple(frame[_pixel(tip + [0.0, 0.035], sim.state[0, :3])]) != R._PAYLOAD  # a ring, not a disc
+    assert tuple(frame[_pixel(tip + [0.0, 0.035], sim.state[0, :3])]) != C._PAYLOAD  # a ring, not a disc
     frame = _run_to(env, 3.0)
     pose = sim.state[0, :3].copy()
-    assert tuple(frame[_pixel(tip, pose)]) == R._TIP
+    assert tuple(frame[_pixel(tip, pose)]) == C._TIP
     # The 0.10 m disc around the 0.02 m tip dot: 0.035 m from its centre is payload.
     for offset in ([0.035, 0.0], [0.0, 0.035], [-0.035, 0.0], [0.0, -0.035]):
-        assert tuple(frame[_pixel(tip + offset, pose)]) == R._PAYLOAD
+        assert tuple(frame[_pixel(tip + offset, pose)]) == C._PAYLOAD
     assert np.all(np.isnan(renderer.arm_chain(0)[4]))
     env.close()
 
@@ -142,7 +143,7 @@ def test_vector_env_frame_equals_the_single_env_frame():
         if k in (10, 49):  # before and after the grasp
             a, b = single.render(), vec.render()
             assert np.array_equal(a, b)
-            assert np.any(np.all(a == R._TIP, axis=2))
+            assert np.any(np.all(a == C._TIP, axis=2))
     single.close()
     vec.close()
 
@@ -151,7 +152,7 @@ def test_station_frame_has_no_arm():
     env = gym.make(ubvms_gym.ENV_ID, render_mode="rgb_array", disturbances=[], initial_pose=[0.0, 0.0, 0.4])
     env.reset(seed=0)
     frame = env.render()
-    assert not np.any(np.all(frame == R._TIP, axis=2)) and not np.any(np.all(frame == R._JOINT, axis=2))
+    assert not np.any(np.all(frame == C._TIP, axis=2)) and not np.any(np.all(frame == C._JOINT, axis=2))
     with pytest.raises(ValueError, match="the arm is drawn on a task with an arm only"):
         env.unwrapped._renderer.arm_chain(0)
     env.close()

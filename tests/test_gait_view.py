@@ -20,6 +20,7 @@ from ubvms_gym.eval.trajectory import Trajectory
 from ubvms_gym.sim import numpy_step as reference
 from ubvms_gym.sim.flippers import invert_flipper
 from ubvms_gym.sim.params import NOMINAL_FLIPPERS, THRUST_MODELS
+from ubvms_gym.viz import gait_panel as G
 from ubvms_gym.viz import render as R
 from ubvms_gym.viz.plotting import plot_trajectory
 from ubvms_gym.viz.style import FLIPPER_COLOURS, rgb
@@ -182,7 +183,7 @@ def test_a_bias_change_redraws_that_flipper_and_its_gait_row_only() -> None:
     changed = np.argwhere(np.any(before != after, axis=2))
     assert len(changed) > 100
     near_hinge = np.hypot(*(changed - _px(hinge)).T) <= R.FAN_RADIUS * SCALE + 3
-    left, top, right, bottom = R._gait_row_box(0)
+    left, top, right, bottom = G._gait_row_box(0)
     in_row = (changed[:, 0] >= top) & (changed[:, 0] < bottom) & (changed[:, 1] >= left) & (changed[:, 1] <= right)
     assert near_hinge.any() and in_row.any()  # the flipper and its "+45.8" bias
     assert np.all(near_hinge | in_row)  # nothing else moved
@@ -216,8 +217,8 @@ def test_the_frequency_bar_fills_in_proportion_to_the_frequency(action: float, h
     env = _frame_env(gait)
     assert env.unwrapped.sim.cmd[0, 1] == hz
     frame = env.render()
-    _, top, _, bottom = R._gait_row_box(0)
-    bar = frame[top:bottom, R._BAR_X0 : R._BAR_X0 + R._BAR_W]
+    _, top, _, bottom = G._gait_row_box(0)
+    bar = frame[top:bottom, G._BAR_X0 : G._BAR_X0 + G._BAR_W]
     filled = np.all(bar == rgb(FLIPPER_COLOURS[0]), axis=2).any(axis=0).sum()
-    assert filled == round(R._BAR_W * hz / NOMINAL_FLIPPERS.freq_max)
+    assert filled == round(G._BAR_W * hz / NOMINAL_FLIPPERS.freq_max)
     env.close()

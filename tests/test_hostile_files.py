@@ -449,20 +449,22 @@ def _ring(radius: float, n: int = 16) -> list[tuple[float, float]]:
 
 def test_8_a_dashed_ring_of_any_size_is_drawn_with_at_most_max_dashes_dashes() -> None:
     # d9211a5: one line per 6 px of ring: a 1e6 m payload (1e8 px) took 90 s a frame, 1e4 m 2.4 s.
+    from ubvms_gym.viz import canvas as C  # the dashed line's home
     from ubvms_gym.viz import render as R
 
     draw = _Lines()
-    R._dashed(draw, _ring(1e6), (0, 0, 0), 1, 3.0, 3.0)
+    C._dashed(draw, _ring(1e6), (0, 0, 0), 1, 3.0, 3.0)
     # A dash may be split at each of the 16 corners.
-    assert R.MAX_DASHES <= len(draw.lines) <= R.MAX_DASHES + 16
+    assert C.MAX_DASHES <= len(draw.lines) <= C.MAX_DASHES + 16
+    assert R.MAX_DASHES == C.MAX_DASHES  # its public path
 
 
 def test_8_a_ring_of_a_real_payload_is_dashed_as_before(monkeypatch: pytest.MonkeyPatch) -> None:
-    from ubvms_gym.viz import render as R
+    from ubvms_gym.viz import canvas as C
 
     draw = _Lines()
-    R._dashed(draw, _ring(40.0), (0, 0, 0), 1, 3.0, 3.0)
-    monkeypatch.setattr(R, "MAX_DASHES", 10**9)
+    C._dashed(draw, _ring(40.0), (0, 0, 0), 1, 3.0, 3.0)
+    monkeypatch.setattr(C, "MAX_DASHES", 10**9)  # where ``_dashed`` reads it
     unbounded = _Lines()
-    R._dashed(unbounded, _ring(40.0), (0, 0, 0), 1, 3.0, 3.0)
+    C._dashed(unbounded, _ring(40.0), (0, 0, 0), 1, 3.0, 3.0)
     assert draw.lines == unbounded.lines and len(draw.lines) > 20

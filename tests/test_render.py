@@ -14,6 +14,7 @@ import ubvms_gym
 from ubvms_gym.envs.vector import UBVMSStationVectorEnv
 from ubvms_gym.eval.rollout import record_trajectory
 from ubvms_gym.eval.video import record_episode
+from ubvms_gym.viz import canvas as C
 from ubvms_gym.viz import render as R
 
 # Fixed pose so the view is the closest zoom (1.25 m half height, 192 px/m) centred on the target.
@@ -47,11 +48,11 @@ def test_frame_draws_body_at_pose_and_nose_along_heading():
     env.reset(seed=0)
     frame = env.render()  # zero flipper command: no thrust arrows over the body
     x, y, psi = POSE
-    assert tuple(frame[_px(x, y)]) == R._BODY
+    assert tuple(frame[_px(x, y)]) == C._BODY
     ahead = _px(x + 0.33 * math.cos(psi), y + 0.33 * math.sin(psi))  # inside the nose triangle
-    assert tuple(frame[ahead]) == R._NOSE
+    assert tuple(frame[ahead]) == C._NOSE
     behind = _px(x - 0.6 * math.cos(psi), y - 0.6 * math.sin(psi))  # past the stern: water
-    assert tuple(frame[behind]) != R._BODY
+    assert tuple(frame[behind]) != C._BODY
     env.close()
 
 
@@ -243,15 +244,15 @@ def test_track_frame_draws_the_reference_circle_and_the_lookahead_on_the_closed_
     env.reset(seed=0)
     frame = env.render()
     for theta in (0.1, 0.2, 0.3):  # the dots' centres (0.035 m radius, over the vehicle)
-        assert tuple(frame[_px(2 * math.cos(theta) - 2, 2 * math.sin(theta))]) == R._LOOK
+        assert tuple(frame[_px(2 * math.cos(theta) - 2, 2 * math.sin(theta))]) == C._LOOK
     for theta in (-0.35, -0.45, -0.55):  # the lap behind the start, clear of the vehicle and panels
         on = _px(2 * math.cos(theta) - 2, 2 * math.sin(theta))
         off = _px(2.25 * math.cos(theta) - 2, 2.25 * math.sin(theta))  # 25 cm outside the circle
-        assert _near(frame, on, R._REFERENCE) and not _near(frame, off, R._REFERENCE)
+        assert _near(frame, on, C._REFERENCE) and not _near(frame, off, C._REFERENCE)
     station = _env(initial_pose=[0.0, 0.0, 0.0]).unwrapped  # a station frame draws none of it
     station.reset(seed=0)
     plain = station.render()
-    assert not np.any(np.all(plain == R._REFERENCE, axis=2)) and not np.any(np.all(plain == R._LOOK, axis=2))
+    assert not np.any(np.all(plain == C._REFERENCE, axis=2)) and not np.any(np.all(plain == C._LOOK, axis=2))
     env.close()
 
 
@@ -259,8 +260,8 @@ def test_track_frame_draws_a_line_from_its_start_only():
     env = _track_env(reference={"type": "line", "speed": 0.2}, initial_pose=[0.0, 0.0, 0.0])
     env.reset(seed=0)
     frame = env.render()  # t = 0: the line starts under the vehicle and runs along +x
-    assert _near(frame, _px(1.2, 0.0), R._REFERENCE) and _near(frame, _px(1.5, 0.0), R._REFERENCE)
-    assert not _near(frame, _px(-1.2, 0.0), R._REFERENCE, r=6)
+    assert _near(frame, _px(1.2, 0.0), C._REFERENCE) and _near(frame, _px(1.5, 0.0), C._REFERENCE)
+    assert not _near(frame, _px(-1.2, 0.0), C._REFERENCE, r=6)
     env.close()
 
 

@@ -19,6 +19,12 @@ wrench ``arm_wrench`` (body frame) and the arm's lumped disturbance in the chann
 ``arm_channel_acceleration``; its disturbance panel is the observer's channel, where the true lumped
 disturbance is the current d alone (docs/manipulator.md, "Seeing it"). The grasp is a vertical line.
 ``plot_intervention`` overlays several entrants on one reach.
+
+This module holds the one-episode and the comparison figures; its rooms are
+``ubvms_gym.viz.figure_base`` (the trajectory predicates, ``reference_path`` and the figure helpers
+all the figures share), ``ubvms_gym.viz.tracking_figure`` (``plot_tracking``) and
+``ubvms_gym.viz.intervention_figure`` (``plot_intervention``, ``arm_channel_acceleration`` and the
+arm's panels); their public names are importable from here as before.
 """
 
 from __future__ import annotations
@@ -26,133 +32,36 @@ from __future__ import annotations
 import inspect
 import math
 import os
-from collections.abc import Mapping, Sequence
-from typing import Any
+from collections.abc import Mapping
 
 import numpy as np
 from matplotlib.axes import Axes
-from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from ubvms_gym.envs.intervention import ARM_OBS_NAMES
 from ubvms_gym.envs.registration import ENV_ID, INTERVENTION_ENV_ID, TRACK_ENV_ID
-from ubvms_gym.envs.track import OBS_NAMES, REFERENCE_OBS_NAMES
 from ubvms_gym.eval import metrics
 from ubvms_gym.eval.trajectory import Trajectory, as_trajectory
-from ubvms_gym.io import atomic_save
-from ubvms_gym.sim.params import NOMINAL_FLIPPERS, NOMINAL_PLANT, PlantParams
-from ubvms_gym.sim.physics import body_to_earth
+from ubvms_gym.sim.params import NOMINAL_FLIPPERS
+from ubvms_gym.viz.figure_base import (
+    _PALETTE,
+    _XYZ,
+    Traj,
+    _edges,
+    _label,
+    _new_figure,
+    _references,
+    _save,
+    is_intervention,
+    is_track,
+    reference_path,
+)
+from ubvms_gym.viz.intervention_figure import _arm_panels, _mark_grasp, arm_channel_acceleration, plot_intervention
 from ubvms_gym.viz.style import FLIPPER_COLOURS, FLIPPER_NAMES
+from ubvms_gym.viz.tracking_figure import plot_tracking
 
-#: What the plots accept: a Trajectory, or an old trajectory dict (deprecated).
-Traj = Trajectory | Mapping[str, Any]
-
-_XYZ = ("#1f77b4", "#d62728", "#2ca02c")  # x / surge, y / sway, psi / yaw
 _FLIPPERS = tuple(zip(FLIPPER_NAMES, FLIPPER_COLOURS))
-_PALETTE = ("#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f",
-            "#bcbd22", "#17becf")  # fmt: skip
-
-
-#: Columns of a track observation before its look-ahead: a trajectory with at least these is a track one.
-_TRACK_OBS = len(OBS_NAMES) + len(REFERENCE_OBS_NAMES)
 #: Start (s) of the window of the tracking maximum: ``metrics.max_tracking_error``'s default.
 _TRACK_START: float = inspect.signature(metrics.max_tracking_error).parameters["start"].default
-
-
-def is_track(traj: Traj) -> bool:
-    """Whether ``traj`` is a ``UBVMS-Track-v0`` episode (its observation carries the reference's rate)."""
-    tr = as_trajectory(traj)
-    return tr.obs.ndim == 2 and tr.obs.shape[1] >= _TRACK_OBS and not is_intervention(tr)
-
-
-def is_intervention(traj: Traj) -> bool:
-    """Whether ``traj`` is a ``UBVMS-Intervention-v0`` episode (it has ``arm_wrench``)."""
-    return as_trajectory(traj).arm_wrench is not None
-
-
-def arm_channel_acceleration(traj: Traj, plant: PlantParams = NOMINAL_PLANT) -> np.ndarray:
-    """The arm's lumped disturbance in the controllers' channel dynamics, per step, (T, 3), earth frame
-    (m/s^2, m/s^2, rad/s^2): ``a_k = J(psi_k) M0^-1 w_k``, with ``w_k`` the step-mean ``arm_wrench``,
-    ``M0 = diag(m1, m2, m6)`` of ``plant`` (the nominal model) and ``psi_k`` the heading at the
-    step's start. With ``x2 = J(psi) nu``, ``x2' = J (S(r) nu + f(nu)) + J M0^-1 tau + a`` exactly.
-    ValueError for a trajectory without ``arm_wrench``."""
-    tr = as_trajectory(traj)
-    if tr.arm_wrench is None:
-        raise ValueError("arm_channel_acceleration needs an intervention trajectory (it has no arm_wrench)")
-    m = np.array([plant.m1, plant.m2, plant.m6])
-    b = tr.arm_wrench / m
-    return np.array([body_to_earth(float(p), *row) for p, row in zip(tr.pose[: tr.steps, 2], b)]).reshape(-1, 3)
-
-
-def _mark_grasp(axes: Sequence[Axes], tr: Trajectory) -> None:
-    """A vertical line at the payload's grasp (s), if there is one."""
-    if tr.grasp is None:
-        return
-    for k, ax in enumerate(axes):
-        ax.axvline(tr.grasp, color="0.35", ls="-.", lw=1.0, zorder=0.8, label="grasp" if k == 0 else None)
-
-
-def _arm_stairs(ax_w: Axes, ax_a: Axes, tr: Trajectory) -> None:
-    """The arm wrench (body frame) and its channel acceleration ``arm_channel_acceleration`` (earth), as stairs."""
-    edges = _edges(tr)
-    for j, name in enumerate(("$w_u$ (N)", "$w_v$ (N)", "$w_r$ (N m)")):
-        ax_w.stairs(tr.arm_wrench[:, j], edges, color=_XYZ[j], label=name, baseline=None)
-    ax_w.set_ylabel("arm wrench (N, N m; body)")
-    acc = arm_channel_acceleration(tr)
-    for j, name in enumerate(("x (m/s$^2$)", "y (m/s$^2$)", r"$\psi$ (rad/s$^2$)")):
-        ax_a.stairs(acc[:, j], edges, color=_XYZ[j], label=name, baseline=None)
-    ax_a.set_ylabel("channel acceleration\n(earth)")
-
-
-def _arm_panels(ax_q: Axes, ax_w: Axes, ax_a: Axes, tr: Trajectory) -> None:
-    """The joints q1-q3 (obs 15-17), the arm wrench (body) and its channel acceleration (earth), as stairs."""
-    for j in range(3):
-        ax_q.plot(tr.t, tr.obs[:, len(OBS_NAMES) + j], color=_XYZ[j], label=ARM_OBS_NAMES[j])
-    ax_q.set_ylabel("joint angle (rad)")
-    ax_q.set_title("arm joints", fontsize=10)
-    _arm_stairs(ax_w, ax_a, tr)
-    ax_w.set_title("the arm's wrench on the vehicle, $w = M_0(\\dot\\nu - \\dot\\nu_0)$", fontsize=10)
-    ax_a.set_title("its lumped disturbance in the dynamics, $J M_0^{-1} w$", fontsize=10)
-    for ax in (ax_q, ax_w, ax_a):
-        ax.set_xlabel("t (s)")
-
-
-def reference_path(traj: Traj) -> np.ndarray:
-    """The moving target at each sample, ``pose + pose_error`` (T+1, 3), earth frame (m, m, rad; psi
-    unwrapped as ``pose``): for a track episode the reference's pose, for a station one the target."""
-    tr = as_trajectory(traj)
-    return tr.pose + tr.pose_error
-
-
-def _new_figure(size: tuple[float, float]) -> Figure:
-    fig = Figure(figsize=size, dpi=100, layout="constrained")
-    FigureCanvasAgg(fig)
-    return fig
-
-
-def _save(fig: Figure, path: str | os.PathLike[str] | None) -> None:
-    """Save ``fig`` to ``path`` (if given) in its suffix's format, PNG without one."""
-    if path is None:
-        return
-    path = os.fspath(path)
-    suffix = os.path.splitext(path)[1].lstrip(".").lower()
-    known = fig.canvas.get_supported_filetypes()
-    if suffix and suffix not in known:
-        raise ValueError(f"{path}: unknown image format {suffix!r}; known: {sorted(known)}, or no suffix for PNG")
-    # The format is given: matplotlib would read it from the temporary file's random suffix.
-    atomic_save(path, lambda tmp: fig.savefig(tmp, dpi=110, format=suffix or "png"))
-
-
-def _label(tr: Trajectory) -> str:
-    parts = [str(v) for v in (tr.entrant, tr.scenario) if v]
-    if tr.seed is not None:
-        parts.append(f"seed {tr.seed}")
-    return ", ".join(parts)
-
-
-def _edges(tr: Trajectory) -> np.ndarray:
-    """Step edges (T+1,) s: step k spans ``[t_k, t_{k+1}]``."""
-    return tr.t[: tr.steps + 1]
 
 
 def _grid(fig: Figure, gait: bool = False, extra: int = 0) -> tuple[list[Axes], Axes, Axes]:
@@ -217,22 +126,6 @@ def _heading_marks(pose: np.ndarray, t: np.ndarray) -> list[int]:
         if not idx or np.hypot(*(pose[k, :2] - pose[idx[-1], :2])) > 0.05:
             idx.append(k)
     return idx
-
-
-def _references(trajs: Sequence[Trajectory]) -> list[np.ndarray]:
-    """The distinct reference paths (``reference_path``, (T+1, 3)) of track trajectories: one per
-    reference, the longest of those that agree over their common samples (entrants on one seed)."""
-    refs: list[np.ndarray] = []
-    for tr in trajs:
-        ref = reference_path(tr)
-        for k, kept in enumerate(refs):
-            m = min(len(kept), len(ref))
-            if np.allclose(kept[:m, :2], ref[:m, :2], rtol=0.0, atol=1e-9, equal_nan=True):
-                refs[k] = ref if len(ref) > len(kept) else kept
-                break
-        else:
-            refs.append(ref)
-    return refs
 
 
 def _path_panel(ax: Axes, trajs: Mapping[str, Trajectory], colors: Mapping[str, str]) -> None:
@@ -530,161 +423,6 @@ def plot_comparison(
     if first.seed is not None:
         default += f", seed {first.seed}"
     fig.suptitle(title if title is not None else default, fontsize=12)
-    _save(fig, path)
-    return fig
-
-
-# --- several seeds of several entrants on one reference ----------------------------------------
-
-
-def _entrant_colors(names: Sequence[str], colors: Mapping[str, str] | None) -> dict[str, str]:
-    """``colors`` checked to hold every entrant of ``names`` (ValueError naming the missing), or the
-    comparison palette in order."""
-    if colors is None:
-        return {n: _PALETTE[k % len(_PALETTE)] for k, n in enumerate(names)}
-    missing = [n for n in names if n not in colors]
-    if missing:
-        raise ValueError(f"colors has no colour for {missing}")
-    return dict(colors)
-
-
-def _tracking_paths(ax: Axes, groups: Mapping[str, Sequence[Trajectory]], colors: Mapping[str, str]) -> None:
-    """Every episode's x-y path (o start) in its entrant's colour over the references (dashed)."""
-    refs = _references([tr for trs in groups.values() for tr in trs])
-    for k, ref in enumerate(refs):
-        ax.plot(ref[:, 0], ref[:, 1], color="k", lw=1.2, ls="--", label="reference" if k == 0 else None, zorder=3)
-    for name, trs in groups.items():
-        for k, tr in enumerate(trs):
-            ax.plot(
-                tr.pose[:, 0], tr.pose[:, 1], color=colors[name], lw=1.3, alpha=0.85, label=name if k == 0 else None
-            )
-            ax.plot(*tr.pose[0, :2], "o", color=colors[name], ms=5, mfc="white")
-    ax.set_aspect("equal", adjustable="datalim")
-    ax.set_xlabel("x (m, earth)")
-    ax.set_ylabel("y (m, earth)")
-    ax.set_title("paths against the reference (o start)", fontsize=10)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, loc="best")
-
-
-def _tracking_errors(ax: Axes, groups: Mapping[str, Sequence[Trajectory]], colors: Mapping[str, str]) -> None:
-    """|e_xy| of every episode over time, log scale (millimetres and decimetres in one panel)."""
-    for name, trs in groups.items():
-        for k, tr in enumerate(trs):
-            ax.plot(
-                tr.t, metrics.position_error(tr), color=colors[name], lw=1.1, alpha=0.85, label=name if k == 0 else None
-            )
-    ax.set_yscale("log")
-    ax.set_ylabel("|e_xy| (m, log scale)")
-    ax.set_xlabel("t (s)")
-    ax.set_title("position error to the moving reference", fontsize=10)
-    ax.grid(alpha=0.3, which="both")
-    ax.legend(fontsize=8, loc="best")
-
-
-def plot_tracking(
-    groups: Mapping[str, Sequence[Traj]],
-    path: str | os.PathLike[str] | None = None,
-    title: str | None = None,
-    colors: Mapping[str, str] | None = None,
-) -> Figure:
-    """Several seeds of several entrants on track episodes, keyed by entrant name: the x-y paths
-    against the reference and |e_xy| over time (log scale), one line per episode.
-
-    ``colors``: entrant -> matplotlib colour (default the comparison palette in order). ValueError
-    without episodes or for a station trajectory (it has no reference to track).
-    """
-    trs = {n: [as_trajectory(tr) for tr in group] for n, group in groups.items()}
-    if not trs or not all(trs.values()):
-        raise ValueError("plot_tracking needs at least one trajectory per entrant")
-    station = [n for n, group in trs.items() if not all(is_track(tr) for tr in group)]
-    if station:
-        raise ValueError(f"plot_tracking needs UBVMS-Track-v0 trajectories; {station} has station ones")
-    colors = _entrant_colors(list(trs), colors)
-    fig = _new_figure((13.0, 5.6))
-    ax_xy, ax_e = fig.subplots(1, 2, width_ratios=(1.0, 1.35))
-    _tracking_paths(ax_xy, trs, colors)
-    _tracking_errors(ax_e, trs, colors)
-    ax_e.set_xlim(0.0, max(float(tr.t[-1]) for group in trs.values() for tr in group))
-    fig.suptitle(title if title is not None else f"{TRACK_ENV_ID}: tracking", fontsize=12)
-    _save(fig, path)
-    return fig
-
-
-# --- several entrants on one reach --------------------------------------------------------------
-
-
-def _shade_reaches(axes: Sequence[Axes], tr: Trajectory) -> None:
-    """Grey bands where the arm moves (a joint rate, obs 18-20, is not 0), labelled once."""
-    rates = tr.obs[:, len(OBS_NAMES) + 3 : len(OBS_NAMES) + 6]
-    moving = np.any(rates != 0.0, axis=1)
-    edges = np.flatnonzero(np.diff(np.concatenate([[0], moving.astype(int), [0]])))
-    for k, ax in enumerate(axes):
-        for j, (a, b) in enumerate(zip(edges[::2], edges[1::2])):
-            end = float(tr.t[min(b, len(tr.t) - 1)])
-            ax.axvspan(float(tr.t[max(a - 1, 0)]), end, color="0.9", lw=0, zorder=0,
-                       label="arm moving" if k == 0 and j == 0 else None)  # fmt: skip
-
-
-def plot_intervention(
-    trajs: Mapping[str, Traj],
-    path: str | os.PathLike[str] | None = None,
-    title: str | None = None,
-    colors: Mapping[str, str] | None = None,
-) -> Figure:
-    """One intervention episode per entrant (keyed by name, the same schedule): |e_xy| (mm) and e_psi
-    (deg), the arm's wrench (body frame; of the first entrant), the observers' estimates ``d_hat``
-    against the true lumped disturbance of their channel (the current d: the arm adds none) and the
-    arm's lumped disturbance in the dynamics, ``arm_channel_acceleration`` (of the first entrant).
-
-    ``colors``: entrant -> matplotlib colour (default the comparison palette). ValueError without
-    episodes or for one that is not an intervention episode."""
-    trs = {n: as_trajectory(tr) for n, tr in trajs.items()}
-    if not trs:
-        raise ValueError("plot_intervention needs at least one trajectory")
-    other = [n for n, tr in trs.items() if not is_intervention(tr)]
-    if other:
-        raise ValueError(f"plot_intervention needs UBVMS-Intervention-v0 trajectories; {other} are not")
-    colors = _entrant_colors(list(trs), colors)
-    first_name, first = next(iter(trs.items()))
-    fig = _new_figure((13.0, 10.5))
-    axes = list(fig.subplots(3, 2, sharex=True).T.ravel())
-    ax_e, ax_psi, ax_w, ax_d, ax_dpsi, ax_a = axes
-    for name, tr in trs.items():
-        ax_e.plot(tr.t, 1e3 * metrics.position_error(tr), color=colors[name], label=name)
-        ax_psi.plot(tr.t, np.degrees(tr.pose_error[:, 2]), color=colors[name], label=name)
-        if tr.d_hat is not None:
-            th = _edges(tr)[: len(tr.d_hat)]
-            ax_d.plot(th, 1e3 * tr.d_hat[:, 0], color=colors[name], label=f"{name}: $\\hat d_x$")
-            ax_d.plot(th, 1e3 * tr.d_hat[:, 1], color=colors[name], ls="--", label=f"{name}: $\\hat d_y$")
-            ax_dpsi.plot(th, 1e3 * tr.d_hat[:, 2], color=colors[name], label=f"{name}: $\\hat d_\\psi$")
-    for j, (ax, scale) in enumerate(((ax_d, 1e3), (ax_d, 1e3), (ax_dpsi, 1e3))):
-        ax.plot(first.t, scale * first.disturbance[:, j], color="k", ls=":", lw=1.4,
-                label="true d (the current)" if j != 1 else None)  # fmt: skip
-    ax_e.set_ylabel("|e_xy| (mm)")
-    ax_e.set_title("position deviation from the target", fontsize=10)
-    ax_psi.set_ylabel("heading error (deg)")
-    ax_psi.set_title("heading deviation", fontsize=10)
-    _arm_stairs(ax_w, ax_a, first)
-    ax_w.set_title(f"the arm's wrench on the vehicle ({first_name})", fontsize=10)
-    ax_d.set_ylabel("x, y (mm/s; earth)")
-    ax_d.set_title("the observer's estimate against the true lumped disturbance of its channel", fontsize=10)
-    ax_dpsi.set_ylabel(r"$\psi$ (mrad/s)")
-    ax_dpsi.set_title("the same, heading", fontsize=10)
-    ax_a.set_title(
-        "the arm's lumped disturbance in the dynamics, $J M_0^{-1} w$ (the paper's observer does not see it)",
-        fontsize=10,
-    )
-    _shade_reaches(axes, first)
-    _mark_grasp(axes, first)
-    for ax in axes:
-        ax.axhline(0.0, color="0.6", lw=0.8, zorder=0.9)
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=7, loc="best", ncol=2)
-    for ax in (ax_psi, ax_a):
-        ax.set_xlabel("t (s)")
-    ax_e.set_xlim(float(first.t[0]), float(first.t[-1]))
-    fig.suptitle(title if title is not None else f"{INTERVENTION_ENV_ID}: a reach", fontsize=12)
     _save(fig, path)
     return fig
 

@@ -29,6 +29,11 @@ the reach it will be taken at (its target, in the vehicle's frame now: the kerne
 rest wherever the tip then is). A text line gives the joints (rad), the step-mean arm wrench
 ``info["arm_wrench"]`` (body frame; N, N, N m) and the payload's state.
 
+This module holds the frame and its layers; its rooms are ``ubvms_gym.viz.canvas`` (the frame's size,
+palette, fonts, the metres-to-pixels view and the drawing primitives, ``MAX_DASHES``),
+``ubvms_gym.viz.gait_panel`` (the gait panel) and ``ubvms_gym.viz.arm_view`` (the arm); their public
+names are importable from here as before.
+
 The renderer runs no episodes: ``record_trajectory`` (``ubvms_gym.eval.rollout``) records one as a
 ``Trajectory``, ``record_episode`` (``ubvms_gym.eval.video``) as a video; their old names here still
 work, with a DeprecationWarning, until 0.3. ``save_video`` (``ubvms_gym.viz.video``) writes frames.
@@ -39,33 +44,55 @@ from __future__ import annotations
 import math
 import os
 from collections import deque
-from functools import cache
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from PIL import Image, ImageDraw, ImageFont
+from PIL import Image, ImageDraw
 
 from ubvms_gym import _compat
 from ubvms_gym.envs.registration import ENV_ID, INTERVENTION_ENV_ID, TRACK_ENV_ID
 from ubvms_gym.eval.metrics import along_cross
-from ubvms_gym.sim import arm, paths
-from ubvms_gym.sim.manipulation import (
-    B_DUR,
-    B_Q,
-    B_START,
-    BLOCK,
-    H_COUNT,
-    H_HELD,
-    H_PICK,
-    H_PMASS,
-    N_HEADER,
-    schedule_at,
+from ubvms_gym.sim import paths
+from ubvms_gym.viz.arm_view import ARM_WIDTH as ARM_WIDTH
+from ubvms_gym.viz.arm_view import JOINT_RADIUS as JOINT_RADIUS
+from ubvms_gym.viz.arm_view import TIP_RADIUS as TIP_RADIUS
+from ubvms_gym.viz.arm_view import arm_chain, arm_lines, draw_arm
+from ubvms_gym.viz.canvas import (
+    _AXIS,
+    _BG,
+    _BODY,
+    _BODY_EDGE,
+    _CURRENT,
+    _DIM,
+    _FIN,
+    _FIN_EDGE,
+    _FLIPPER_NAMES,
+    _FLIPPER_RGB,
+    _GRID,
+    _LOOK,
+    _LOOK_EDGE,
+    _NOSE,
+    _PANEL,
+    _PULL,
+    _PUSH,
+    _REFERENCE,
+    _SS,
+    _TARGET,
+    _TEXT,
+    _TRAIL,
+    FRAME_HEIGHT,
+    FRAME_WIDTH,
+    _arrow,
+    _dashed,
+    _font,
+    _rot,
+    _View,
 )
-from ubvms_gym.viz.style import FLIPPER_COLOURS, FLIPPER_NAMES, rgb
+from ubvms_gym.viz.canvas import MAX_DASHES as MAX_DASHES
+from ubvms_gym.viz.gait_panel import draw_gait_panel
 from ubvms_gym.viz.video import save_video
 
-FRAME_WIDTH, FRAME_HEIGHT = 640, 480  # px; multiples of 16 so video encoders keep the size
 BODY_LENGTH, BODY_WIDTH = 0.8, 0.5  # m, the paper's box
 FIN_LENGTH = 0.2  # m, drawn length of a flipper blade from its hinge
 FAN_RADIUS = 1.3 * FIN_LENGTH  # m, the amplitude fan and the bias line: past the blade's tip, so they show
@@ -75,75 +102,10 @@ TRAIL_SECONDS = 10.0  # s of past positions drawn
 ZOOM_LEVELS = (1.25, 2.0, 3.0, 4.5, 6.5)  # m, half the view's height, smallest that fits is used
 REFERENCE_SAMPLES = 480  # points of the drawn reference curve (per lap of a closed one)
 LOOK_RADIUS = 0.035  # m, the look-ahead dots
-ARM_WIDTH = 0.035  # m, drawn width of a link (the arm's 0.05 m rods, thinner so the joints show)
-JOINT_RADIUS = 0.022  # m, the joints' dots
-TIP_RADIUS = 0.02  # m, the gripper's dot at ``arm.TIP``
-_SS = 2  # supersampling factor for antialiased geometry
-
-_BG = (12, 34, 58)
-_GRID = (25, 52, 82)
-_AXIS = (44, 80, 116)
-_TRAIL = (86, 200, 232)
-_TARGET = (214, 226, 238)
-_BODY = (244, 172, 60)
-_BODY_EDGE = (112, 66, 8)
-_NOSE = (255, 232, 170)
-_FIN = (226, 236, 246)
-_FIN_EDGE = (54, 76, 98)
-_PUSH = (92, 222, 126)
-_PULL = (242, 96, 96)
-_CURRENT = (128, 196, 255)
-_TEXT = (232, 240, 246)
-_DIM = (150, 172, 194)
-_PANEL = (5, 19, 34)
-_REFERENCE = (150, 206, 120)
-_LOOK = (255, 214, 102)
-_LOOK_EDGE = (70, 52, 10)
-_ARM = (188, 200, 214)
-_ARM_EDGE = (40, 56, 74)
-_JOINT = (92, 110, 132)
-_TIP = (236, 84, 200)
-_PAYLOAD = (120, 232, 214)
-_FLIPPER_NAMES = FLIPPER_NAMES
-_FLIPPER_RGB = tuple(rgb(c) for c in FLIPPER_COLOURS)
 #: A flipper's fan: its colour at this opacity over whatever lies below (water, body, trail).
 _FAN_ALPHA = 0.45
-# The gait panel, bottom right (output px): one row per flipper with a frequency bar.
-_GAIT_W, _GAIT_HEAD, _GAIT_ROW = 252, 16, 15
-_GAIT_X0 = FRAME_WIDTH - 6 - _GAIT_W
-_GAIT_Y0 = FRAME_HEIGHT - 6 - (_GAIT_HEAD + 4 * _GAIT_ROW + 6)
-_BAR_W, _BAR_H = 50, 7  # the frequency bar spans [0, freq_max]
-_BAR_X0 = _GAIT_X0 + _GAIT_W - 8 - _BAR_W
-
-
-def _gait_row_box(k: int) -> tuple[int, int, int, int]:
-    """Flipper k's row of the gait panel, (left, top, right, bottom) output px."""
-    top = _GAIT_Y0 + 3 + _GAIT_HEAD + k * _GAIT_ROW
-    return _GAIT_X0, top, _GAIT_X0 + _GAIT_W, top + _GAIT_ROW
-
 
 _INSTALL_HINT = 'render_mode="human" needs pygame: pip install "ubvms-gym[render]"'
-
-
-@cache
-def _font(size: int, mono: bool = True) -> ImageFont.FreeTypeFont | ImageFont.ImageFont:
-    """DejaVu from matplotlib's data (a core dependency), else Pillow's bundled default."""
-    import matplotlib
-
-    name = "DejaVuSansMono.ttf" if mono else "DejaVuSans.ttf"
-    path = os.path.join(matplotlib.get_data_path(), "fonts", "ttf", name)
-    try:
-        return ImageFont.truetype(path, size)
-    except OSError:
-        try:
-            return ImageFont.load_default(size)
-        except TypeError:  # Pillow < 10.1
-            return ImageFont.load_default()
-
-
-def _rot(psi: float) -> np.ndarray:
-    c, s = math.cos(psi), math.sin(psi)
-    return np.array([[c, -s], [s, c]])
 
 
 def _nice_length(target: float) -> float:
@@ -153,78 +115,6 @@ def _nice_length(target: float) -> float:
         if m * 10.0**k <= target:
             return m * 10.0**k
     return 10.0**k
-
-
-class _View:
-    """Earth metres to supersampled pixels: centre ``(x0, y0)`` at the image centre, ``scale`` px/m."""
-
-    def __init__(self, x0: float, y0: float, half_height: float) -> None:
-        self.x0, self.y0 = x0, y0
-        self.half_height = half_height
-        self.scale = _SS * (FRAME_HEIGHT / 2.0) / half_height
-        self.cx, self.cy = _SS * FRAME_WIDTH / 2.0, _SS * FRAME_HEIGHT / 2.0
-
-    def px(self, xy: np.ndarray) -> list[tuple[float, float]]:
-        xy = np.atleast_2d(xy)
-        u = self.cx + (xy[:, 0] - self.x0) * self.scale
-        v = self.cy - (xy[:, 1] - self.y0) * self.scale
-        return list(zip(u.tolist(), v.tolist()))
-
-
-def _arrow(
-    draw: ImageDraw.ImageDraw,
-    p0: tuple[float, float],
-    p1: tuple[float, float],
-    color: tuple[int, int, int],
-    width: int,
-    head: float,
-) -> None:
-    """Line ``p0 -> p1`` (px) with a filled head of length ``head`` px (shrunk on short arrows)."""
-    dx, dy = p1[0] - p0[0], p1[1] - p0[1]
-    n = math.hypot(dx, dy)
-    if n < 1e-9:
-        return
-    ux, uy = dx / n, dy / n
-    h = min(head, 0.8 * n)
-    base = (p1[0] - ux * h, p1[1] - uy * h)
-    if n > h:
-        draw.line([p0, base], fill=color, width=width)
-    w = 0.45 * h
-    draw.polygon([p1, (base[0] - uy * w, base[1] + ux * w), (base[0] + uy * w, base[1] - ux * w)], fill=color)
-
-
-#: The most dash-and-gap patterns a dashed line is drawn with (a payload ring of 1e6 m took 90 s).
-MAX_DASHES = 256
-
-
-def _dashed(
-    draw: ImageDraw.ImageDraw,
-    pts: list[tuple[float, float]],
-    color: tuple[int, int, int],
-    width: int,
-    dash: float,
-    gap: float,
-) -> None:
-    """Closed dashed polyline through ``pts`` (px); the pattern runs on across corners. A polyline
-    longer than ``MAX_DASHES`` patterns gets a longer dash and gap, so its cost is bounded."""
-    edges = list(zip(pts, pts[1:] + pts[:1]))
-    stretch = max(1.0, sum(math.hypot(x1 - x0, y1 - y0) for (x0, y0), (x1, y1) in edges) / (MAX_DASHES * (dash + gap)))
-    dash, gap = dash * stretch, gap * stretch
-    on, left = True, dash
-    for (x0, y0), (x1, y1) in edges:
-        n = math.hypot(x1 - x0, y1 - y0)
-        pos = 0.0
-        while pos < n - 1e-9:
-            step = min(left, n - pos)
-            if on:
-                a, b = pos / n, (pos + step) / n
-                draw.line([(x0 + a * (x1 - x0), y0 + a * (y1 - y0)), (x0 + b * (x1 - x0), y0 + b * (y1 - y0))],
-                          fill=color, width=width)  # fmt: skip
-            pos += step
-            left -= step
-            if left <= 1e-9:
-                on = not on
-                left = dash if on else gap
 
 
 def reference_curve(sim: Any, i: int, t: float, reach: float) -> np.ndarray:
@@ -367,9 +257,9 @@ class Renderer:
         if finite:
             self._draw_vehicle(img, view, i, x, y, psi)
             if self._arm is not None:
-                self._draw_arm(draw, view, i, x, y, psi, t)
+                draw_arm(draw, view, sim, self._arm, i, x, y, psi, t)
         if self._arm is not None:
-            extra = self._arm_lines(i, t)
+            extra = arm_lines(sim, i, t)
         if self._track:  # over the vehicle: the default look-ahead (0.25-1 s) lies under the body
             ahead, velocity = reference_ahead(sim, i, t)
             self._draw_lookahead(draw, view, ahead)
@@ -449,73 +339,9 @@ class Renderer:
     def arm_chain(self, i: int, t: float | None = None) -> np.ndarray:
         """Env i's arm seen from above, body frame (m), shape (5, 2): the mount, the elbow, the wrist,
         the tip (``arm.TIP``) and, last, the tip of the reach the payload is grasped at (NaN without
-        a payload still to grasp), at time ``t`` (s; default the env's time now)."""
-        sim, a = self.sim, self._arm
-        if a is None:
-            raise ValueError(f"the arm is drawn on a task with an arm only, this is the {sim.config.task!r} task")
-        t = float(sim.state[i, 10]) if t is None else float(t)
-        j = schedule_at(sim.arm, i, sim.arow, t)
-        pts = arm.arm_points([*j[:3], 0.0], [*j[3:6], 0.0], [*j[6:9], 0.0], a)[:, :2]
-        # arm_points gives the links' centres: each link's far end is twice its centre from its near end.
-        mount = np.array(a.mount[:2])
-        elbow = 2.0 * pts[arm.LINK1] - mount
-        wrist = 2.0 * pts[arm.LINK2] - elbow
-        ghost = np.full(2, np.nan)
-        row = sim.arm[i]
-        if row[H_HELD] == 0.0 and math.isfinite(row[H_PICK]):
-            # The payload is grasped at the end of one reach (manipulation.draw_schedule): that one's target.
-            starts = N_HEADER + BLOCK * np.arange(int(row[H_COUNT]))
-            o = int(starts[np.argmin(np.abs(row[starts + B_START] + row[starts + B_DUR] - row[H_PICK]))])
-            q = row[o + B_Q : o + B_Q + 3]
-            ghost = arm.arm_points([*q, 0.0], np.zeros(4), np.zeros(4), a)[arm.TIP, :2]
-        return np.array([mount, elbow, wrist, pts[arm.TIP], ghost])
-
-    def _draw_arm(
-        self, draw: ImageDraw.ImageDraw, view: _View, i: int, x: float, y: float, psi: float, t: float
-    ) -> None:
-        """The arm's links, joints and tip and the payload, over the hull (earth frame via the pose)."""
-        chain = self.arm_chain(i, t)
-        earth = chain @ _rot(psi).T + (x, y)
-        links = view.px(earth[:4])
-        w = max(round(ARM_WIDTH * view.scale), _SS)
-        draw.line(links, fill=_ARM_EDGE, width=w + 2 * _SS, joint="curve")
-        draw.line(links, fill=_ARM, width=w, joint="curve")
-        r = JOINT_RADIUS * view.scale
-        for u, v in links[:3]:
-            draw.ellipse([u - r, v - r, u + r, v + r], fill=_JOINT, outline=_ARM_EDGE, width=_SS)
-        diameter = self._arm.payload_diameter
-        held = self.sim.arm[i, H_HELD] != 0.0
-        u, v = links[3]
-        if held:
-            rp = 0.5 * diameter * view.scale
-            draw.ellipse([u - rp, v - rp, u + rp, v + rp], fill=_PAYLOAD, outline=_ARM_EDGE, width=_SS)
-        r = TIP_RADIUS * view.scale
-        draw.ellipse([u - r, v - r, u + r, v + r], fill=_TIP, outline=_ARM_EDGE, width=_SS)
-        if not held and np.all(np.isfinite(earth[4])):
-            gu, gv = view.px(earth[4])[0]
-            rp = 0.5 * diameter * view.scale
-            n = 16
-            ring = [
-                (gu + rp * math.cos(2 * math.pi * k / n), gv + rp * math.sin(2 * math.pi * k / n)) for k in range(n)
-            ]
-            _dashed(draw, ring, _PAYLOAD, _SS, 3 * _SS, 3 * _SS)
-
-    def _arm_lines(self, i: int, t: float) -> list[str]:
-        """The intervention frame's text: the joints (rad), the step-mean arm wrench and the payload."""
-        sim = self.sim
-        q = schedule_at(sim.arm, i, sim.arow, t)[:3]
-        w = np.asarray(sim.info_arm[i], dtype=np.float64)
-        row = sim.arm[i]
-        if row[H_HELD] != 0.0:
-            payload = f"payload {row[H_PMASS]:.2f} kg held"
-        elif math.isfinite(row[H_PICK]):
-            payload = f"payload {row[H_PMASS]:.2f} kg at {row[H_PICK]:.2f} s"
-        else:
-            payload = "no payload"
-        return [
-            "arm q " + " ".join(f"{v:+.2f}" for v in q) + f" rad  {payload}",
-            "arm w " + " ".join(f"{v:+6.2f}" for v in w) + " N N Nm",
-        ]
+        a payload still to grasp), at time ``t`` (s; default the env's time now).
+        ``ubvms_gym.viz.arm_view.arm_chain`` of this env; a ValueError on a task without an arm."""
+        return arm_chain(self.sim, self._arm, i, t)
 
     def _draw_vehicle(self, img: Image.Image, view: _View, i: int, x: float, y: float, psi: float) -> None:
         sim = self.sim
@@ -655,45 +481,9 @@ class Renderer:
         draw.text((x0 + 118, y0 - 26), f"{0.5 * self._f_max:g} N thrust", font=small, fill=_TEXT, anchor="lm")
 
     def _draw_gait_panel(self, img: Image.Image, i: int) -> None:
-        """Bottom right: per flipper A and theta (deg), f (Hz) and a bar of f / freq_max in its colour.
-
-        The static part (box, header, names, bar outlines) is drawn once: text is most of a frame's cost."""
-        base = _gait_panel_base()
-        img.paste(base, (_GAIT_X0, _GAIT_Y0), base)
-        draw = ImageDraw.Draw(img)
-        cmd = np.asarray(self.sim.cmd[i], dtype=np.float64).reshape(4, 4)
-        small = _font(11)
-        for k in range(4):
-            amp, freq, _, bias = (float(v) for v in cmd[k])
-            _, top, _, low = _gait_row_box(k)
-            mid = (top + low) / 2
-            text = f"{math.degrees(amp):5.1f}  {math.degrees(bias):+6.1f}  {freq:4.2f} Hz"
-            draw.text((_GAIT_X0 + 30, mid), text, font=small, fill=_TEXT, anchor="lm")
-            fill = round(_BAR_W * min(max(freq / self._freq_max, 0.0), 1.0))
-            if fill > 0:
-                y0 = round(mid - _BAR_H / 2)
-                draw.rectangle([_BAR_X0, y0, _BAR_X0 + fill - 1, y0 + _BAR_H - 1], fill=_FLIPPER_RGB[k])
-
-
-@cache
-def _gait_panel_base() -> Image.Image:
-    """The gait panel without its values, RGBA (transparent outside the rounded box)."""
-    bottom = _gait_row_box(3)[3] + 3
-    img = Image.new("RGBA", (_GAIT_W + 1, bottom - _GAIT_Y0 + 1), (0, 0, 0, 0))
-    draw = ImageDraw.Draw(img)
-    draw.rounded_rectangle([0, 0, _GAIT_W, bottom - _GAIT_Y0], radius=6, fill=_PANEL)
-    small = _font(11)
-    draw.text((8, 4), "gait", font=small, fill=_DIM)
-    # Columns as the values' format in ``_draw_gait_panel`` (a monospaced font): A, bias (deg), f.
-    draw.text((30, 4), "   A\u00b0   bias\u00b0     f", font=small, fill=_DIM)
-    for k, name in enumerate(_FLIPPER_NAMES):
-        _, top, _, low = _gait_row_box(k)
-        mid = (top + low) / 2 - _GAIT_Y0
-        draw.text((8, mid), name, font=small, fill=_FLIPPER_RGB[k], anchor="lm")
-        y0 = round(mid - _BAR_H / 2)
-        x0 = _BAR_X0 - _GAIT_X0
-        draw.rectangle([x0, y0, x0 + _BAR_W - 1, y0 + _BAR_H - 1], outline=_GRID)
-    return img
+        """Bottom right: per flipper A and theta (deg), f (Hz) and a bar of f / freq_max in its colour
+        (``ubvms_gym.viz.gait_panel``)."""
+        draw_gait_panel(img, np.asarray(self.sim.cmd[i], dtype=np.float64).reshape(4, 4), self._freq_max)
 
 
 def __getattr__(name: str) -> Any:

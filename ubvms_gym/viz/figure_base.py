@@ -1,0 +1,118 @@
+"""What the figures share: the trajectory type they take, which task a trajectory is of, its moving
+target, colours, and the making, labelling and saving of a figure.
+
+``Traj`` is what the plots accept, a ``ubvms_gym.eval.Trajectory`` or an old trajectory dict
+(deprecated). ``is_track`` and ``is_intervention`` tell a ``UBVMS-Track-v0`` and a
+``UBVMS-Intervention-v0`` episode from the observation's columns and ``arm_wrench``;
+``reference_path`` is the moving target ``pose + pose_error`` (earth frame; m, m, rad) and
+``_references`` the distinct ones of several trajectories. ``_new_figure`` makes a figure on an Agg
+canvas (no pyplot), ``_save`` writes it atomically in its suffix's format, ``_edges`` are a
+trajectory's step edges (s), ``_label`` its entrant, scenario and seed, ``_entrant_colors`` the
+entrants' colours (``_PALETTE`` in order), ``_XYZ`` the colours of x / surge, y / sway and psi / yaw.
+``ubvms_gym.viz.plotting``, ``tracking_figure`` and ``intervention_figure`` import this module; it
+imports none of them.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from ubvms_gym.envs.track import OBS_NAMES, REFERENCE_OBS_NAMES
+from ubvms_gym.eval.trajectory import Trajectory, as_trajectory
+from ubvms_gym.io import atomic_save
+
+#: What the plots accept: a Trajectory, or an old trajectory dict (deprecated).
+Traj = Trajectory | Mapping[str, Any]
+
+_XYZ = ("#1f77b4", "#d62728", "#2ca02c")  # x / surge, y / sway, psi / yaw
+_PALETTE = ("#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f",
+            "#bcbd22", "#17becf")  # fmt: skip
+
+
+#: Columns of a track observation before its look-ahead: a trajectory with at least these is a track one.
+_TRACK_OBS = len(OBS_NAMES) + len(REFERENCE_OBS_NAMES)
+
+
+def is_track(traj: Traj) -> bool:
+    """Whether ``traj`` is a ``UBVMS-Track-v0`` episode (its observation carries the reference's rate)."""
+    tr = as_trajectory(traj)
+    return tr.obs.ndim == 2 and tr.obs.shape[1] >= _TRACK_OBS and not is_intervention(tr)
+
+
+def is_intervention(traj: Traj) -> bool:
+    """Whether ``traj`` is a ``UBVMS-Intervention-v0`` episode (it has ``arm_wrench``)."""
+    return as_trajectory(traj).arm_wrench is not None
+
+
+def reference_path(traj: Traj) -> np.ndarray:
+    """The moving target at each sample, ``pose + pose_error`` (T+1, 3), earth frame (m, m, rad; psi
+    unwrapped as ``pose``): for a track episode the reference's pose, for a station one the target."""
+    tr = as_trajectory(traj)
+    return tr.pose + tr.pose_error
+
+
+def _new_figure(size: tuple[float, float]) -> Figure:
+    fig = Figure(figsize=size, dpi=100, layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _save(fig: Figure, path: str | os.PathLike[str] | None) -> None:
+    """Save ``fig`` to ``path`` (if given) in its suffix's format, PNG without one."""
+    if path is None:
+        return
+    path = os.fspath(path)
+    suffix = os.path.splitext(path)[1].lstrip(".").lower()
+    known = fig.canvas.get_supported_filetypes()
+    if suffix and suffix not in known:
+        raise ValueError(f"{path}: unknown image format {suffix!r}; known: {sorted(known)}, or no suffix for PNG")
+    # The format is given: matplotlib would read it from the temporary file's random suffix.
+    atomic_save(path, lambda tmp: fig.savefig(tmp, dpi=110, format=suffix or "png"))
+
+
+def _label(tr: Trajectory) -> str:
+    parts = [str(v) for v in (tr.entrant, tr.scenario) if v]
+    if tr.seed is not None:
+        parts.append(f"seed {tr.seed}")
+    return ", ".join(parts)
+
+
+def _edges(tr: Trajectory) -> np.ndarray:
+    """Step edges (T+1,) s: step k spans ``[t_k, t_{k+1}]``."""
+    return tr.t[: tr.steps + 1]
+
+
+def _references(trajs: Sequence[Trajectory]) -> list[np.ndarray]:
+    """The distinct reference paths (``reference_path``, (T+1, 3)) of track trajectories: one per
+    reference, the longest of those that agree over their common samples (entrants on one seed)."""
+    refs: list[np.ndarray] = []
+    for tr in trajs:
+        ref = reference_path(tr)
+        for k, kept in enumerate(refs):
+            m = min(len(kept), len(ref))
+            if np.allclose(kept[:m, :2], ref[:m, :2], rtol=0.0, atol=1e-9, equal_nan=True):
+                refs[k] = ref if len(ref) > len(kept) else kept
+                break
+        else:
+            refs.append(ref)
+    return refs
+
+
+def _entrant_colors(names: Sequence[str], colors: Mapping[str, str] | None) -> dict[str, str]:
+    """``colors`` checked to hold every entrant of ``names`` (ValueError naming the missing), or the
+    comparison palette in order."""
+    if colors is None:
+        return {n: _PALETTE[k % len(_PALETTE)] for k, n in enumerate(names)}
+    missing = [n for n in names if n not in colors]
+    if missing:
+        raise ValueError(f"colors has no colour for {missing}")
+    return dict(colors)
+
+
+__all__ = ["Traj", "is_intervention", "is_track", "reference_path"]
