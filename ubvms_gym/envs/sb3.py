@@ -86,7 +86,7 @@ class SB3VecEnv(_KernelVecEnv):
     def __init__(
         self, num_envs: int = 1, max_episode_steps: int | None = None, task: str | None = None, **env_kwargs: Any
     ) -> None:
-        kwargs = {} if max_episode_steps is None else {"max_episode_steps": max_episode_steps}
+        kwargs: dict[str, Any] = {} if max_episode_steps is None else {"max_episode_steps": max_episode_steps}
         if task is None:
             scenario = env_kwargs.get("scenario")
             task = scenario_files.load(scenario).get("task", "station") if scenario is not None else "station"

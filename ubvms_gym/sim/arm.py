@@ -466,7 +466,10 @@ def _joints(name: str, value: Sequence[float] | np.ndarray) -> np.ndarray:
 
 
 def arm_points(
-    q: Sequence[float], qd: Sequence[float], qdd: Sequence[float], arm: ArmParams = NOMINAL_ARM
+    q: Sequence[float] | np.ndarray,
+    qd: Sequence[float] | np.ndarray,
+    qdd: Sequence[float] | np.ndarray,
+    arm: ArmParams = NOMINAL_ARM,
 ) -> np.ndarray:
     """Every point of the arm (``LINK1``-``LINK3``, ``TIP``), shape (4, 9): body-frame ``x, y`` (m),
     their rates and accelerations, and the height ``z`` above the body origin (m) with its rates."""
@@ -478,11 +481,11 @@ def arm_points(
 
 
 def accel_with_arm(
-    nu: Sequence[float],
-    tau: Sequence[float],
-    q: Sequence[float],
-    qd: Sequence[float],
-    qdd: Sequence[float],
+    nu: Sequence[float] | np.ndarray,
+    tau: Sequence[float] | np.ndarray,
+    q: Sequence[float] | np.ndarray,
+    qd: Sequence[float] | np.ndarray,
+    qdd: Sequence[float] | np.ndarray,
     plant: PlantParams = NOMINAL_PLANT,
     arm: ArmParams = NOMINAL_ARM,
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -501,7 +504,10 @@ def accel_with_arm(
 
 
 def arm_momentum(
-    nu: Sequence[float], q: Sequence[float], qd: Sequence[float], arm: ArmParams = NOMINAL_ARM
+    nu: Sequence[float] | np.ndarray,
+    q: Sequence[float] | np.ndarray,
+    qd: Sequence[float] | np.ndarray,
+    arm: ArmParams = NOMINAL_ARM,
 ) -> np.ndarray:
     """The arm's momentum relative to stow, ``dpi = dT/dnu - M0 nu`` about the body origin, body
     frame, shape (3,): N s, N s, N m s."""

@@ -54,6 +54,7 @@ def _mark_grasp(axes: Sequence[Axes], tr: Trajectory) -> None:
 def _arm_stairs(ax_w: Axes, ax_a: Axes, tr: Trajectory) -> None:
     """The arm wrench (body frame) and its channel acceleration ``arm_channel_acceleration`` (earth), as stairs."""
     edges = _edges(tr)
+    assert tr.arm_wrench is not None  # an intervention trajectory: _arm_panels' caller checked
     for j, name in enumerate(("$w_u$ (N)", "$w_v$ (N)", "$w_r$ (N m)")):
         ax_w.stairs(tr.arm_wrench[:, j], edges, color=_XYZ[j], label=name, baseline=None)
     ax_w.set_ylabel("arm wrench (N, N m; body)")

@@ -261,7 +261,7 @@ def _reward_panel(ax: Axes, tr: Trajectory) -> None:
     ax.set_xlabel("t (s)")
     ax.set_title("reward and return", fontsize=10)
     lines = ax.get_legend_handles_labels()[0] + ax_ret.get_legend_handles_labels()[0]
-    ax.legend(lines, [h.get_label() for h in lines], fontsize=8, loc="lower left")
+    ax.legend(lines, [str(h.get_label()) for h in lines], fontsize=8, loc="lower left")
 
 
 def _summary_table(ax: Axes, tr: Trajectory) -> None:
@@ -303,7 +303,7 @@ def plot_trajectory(traj: Traj, path: str | os.PathLike[str] | None = None, titl
     (ax_e, ax_psi, ax_d, ax_w, ax_f, ax_r), ax_gait = panels[:6], panels[6 : 9 if gait else 6]
     ax_arm = panels[9 if gait else 6 :]
     if arm_row:
-        _arm_panels(*ax_arm, tr)
+        _arm_panels(ax_arm[0], ax_arm[1], ax_arm[2], tr)
         _mark_grasp([ax_e, ax_psi, ax_d, ax_w, ax_f, *ax_arm], tr)
     _error_panels(ax_e, ax_psi, tr)
     _disturbance_panel(ax_d, tr)
