@@ -193,10 +193,10 @@ def check_env_kwargs(card: dict[str, Any], path: Path) -> None:
     as a hyperparameter entry's are checked: ``agents.training.check_entry``; a residual's options are
     the card's own keys, not env keywords), and its ``env_id`` the one of its task and expert; else
     ValueError naming the file and the key."""
-    from agents.training import ENV_IDS, _entry_models
+    from agents.env_kwargs import ENV_IDS, env_kwargs_models
 
     task, residual = task_of(card), card.get("expert") is not None
-    validated(_entry_models()[1][ENV_IDS[(task, False)]], card.get("env_kwargs", {}), f"{path}: env_kwargs")
+    validated(env_kwargs_models()[ENV_IDS[(task, False)]], card.get("env_kwargs", {}), f"{path}: env_kwargs")
     want = ENV_IDS[(task, residual)]
     if card.get("env_id") is not None and card["env_id"] != want:
         of_task = f"task {task!r}" if "task" in card else "task 'station' (it gives none)"

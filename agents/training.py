@@ -21,19 +21,19 @@ import numpy as np
 
 from agents.cards import ACTIVATIONS, heading_compose_error, net_arch_error
 from agents.commands import PATH_FLAGS, ROOT, command_line, empty_path_flag  # noqa: F401 (the training API's names)
+from agents.env_kwargs import (  # noqa: F401 (the training API's names)
+    ENV_IDS,
+    INTERVENTION_ID,
+    INTERVENTION_RESIDUAL_ID,
+    RESIDUAL_ID,
+    STATION_ID,
+    TRACK_ID,
+    TRACK_RESIDUAL_ID,
+    env_kwargs_models,
+)
 
 HYPERPARAMS = Path(__file__).resolve().parent / "hyperparams"
 #: The repository's root (where train.py is): commands are recorded relative to it.
-STATION_ID = "UBVMS-Station-v0"
-RESIDUAL_ID = "UBVMS-StationResidual-v0"
-TRACK_ID = "UBVMS-Track-v0"
-TRACK_RESIDUAL_ID = "UBVMS-TrackResidual-v0"
-INTERVENTION_ID = "UBVMS-Intervention-v0"
-INTERVENTION_RESIDUAL_ID = "UBVMS-InterventionResidual-v0"
-#: The hyperparameter entry's env id per (task, residual).
-ENV_IDS = {("station", False): STATION_ID, ("station", True): RESIDUAL_ID,
-           ("track", False): TRACK_ID, ("track", True): TRACK_RESIDUAL_ID,
-           ("intervention", False): INTERVENTION_ID, ("intervention", True): INTERVENTION_RESIDUAL_ID}  # fmt: skip
 #: Keys of a hyperparameter entry that are not SB3 constructor arguments.
 META_KEYS = {"n_timesteps", "policy", "n_envs", "env_kwargs", "normalize", "action_init"}
 DEFAULT_EVAL_FREQ = 50_000
@@ -111,12 +111,10 @@ def _known_policy(name: str) -> str:
     return name
 
 
-def _entry_models() -> tuple[type, type, type]:
+def _entry_models() -> tuple[type, dict[str, type]]:
     """The model of a hyperparameter entry and those of its ``env_kwargs`` by env id (``ENV_IDS``)."""
     from pydantic import AfterValidator, ConfigDict, Discriminator, Field, Tag
 
-    from agents.residual import ResidualOptions
-    from ubvms_gym.sim.spec import InterventionSpec, TaskSpec, TrackSpec
     from ubvms_gym.validation import Integer, Model, Number, StrictBool
 
     class Normalize(Model):
@@ -141,27 +139,7 @@ def _entry_models() -> tuple[type, type, type]:
         env_kwargs: Annotated[dict[str, Any], Field(description="a mapping")] = {}
         action_init: list[Annotated[Number, Field(ge=-1.0, le=1.0)]] | None = None  # ``init_action_mean``
 
-    class EnvKwargs(TaskSpec):
-        max_episode_steps: _Count | None = None
-
-    class ResidualEnvKwargs(EnvKwargs, ResidualOptions):
-        pass
-
-    class TrackEnvKwargs(TrackSpec):
-        max_episode_steps: _Count | None = None
-
-    class TrackResidualEnvKwargs(TrackEnvKwargs, ResidualOptions):
-        pass
-
-    class InterventionEnvKwargs(InterventionSpec):
-        max_episode_steps: _Count | None = None
-
-    class InterventionResidualEnvKwargs(InterventionEnvKwargs, ResidualOptions):
-        pass
-
-    return Entry, {STATION_ID: EnvKwargs, RESIDUAL_ID: ResidualEnvKwargs, TRACK_ID: TrackEnvKwargs,
-                   TRACK_RESIDUAL_ID: TrackResidualEnvKwargs, INTERVENTION_ID: InterventionEnvKwargs,
-                   INTERVENTION_RESIDUAL_ID: InterventionResidualEnvKwargs}  # fmt: skip
+    return Entry, env_kwargs_models()
 
 
 def load_hyperparams(path: Path, env_id: str) -> dict[str, Any]:
