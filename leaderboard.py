@@ -41,13 +41,14 @@ from __future__ import annotations
 import argparse
 import contextlib
 import csv
+import hashlib
 import io
 import math
 import sys
 import warnings
 from collections import Counter
 from collections.abc import Callable, Iterator, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -113,6 +114,8 @@ class Entrant:
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     source: str = "baseline"
     task: str = "station"  # a learned agent's task (its card's); a baseline runs on either
+    path: Path | None = None  # a learned agent's model file (its card beside it, ``.json``)
+    card: dict[str, Any] | None = None  # a learned agent's card, as read
 
 
 @dataclass(frozen=True)
@@ -218,11 +221,11 @@ def on_track(
                 )
             continue
         if e.source == "baseline":
-            kept.append(Entrant(e.name, e.make_policy, dict(kw), e.source, e.task))
+            kept.append(replace(e, env_kwargs=dict(kw)))
             continue
         own = {"action_mode": ACTION_MODES[0], "thrust_model": THRUST_MODELS[0], **e.env_kwargs}
         if all(own[k] == v for k, v in kw.items()):
-            kept.append(Entrant(e.name, e.make_policy, dict(kw), e.source, e.task))
+            kept.append(replace(e, env_kwargs=dict(kw)))
             continue
         skipped[e.name] = (
             f"trained with action_mode={own['action_mode']!r}, thrust_model={own['thrust_model']!r}; "
@@ -261,8 +264,8 @@ def agent_entrants(models: Path, allow_pickle: bool = False) -> list[Entrant]:
         safe_name(name, f"{path}: model name")
         shown = path.resolve().relative_to(ROOT) if path.resolve().is_relative_to(ROOT) else path
         make = lambda env, p=path: load_policy(p, env, allow_pickle=allow_pickle)  # noqa: E731
-        task = task_of(read_card_file(path.with_suffix(".json")))
-        out.append(Entrant(name, make, env_kwargs, source=str(shown), task=task))
+        card = read_card_file(path.with_suffix(".json"))
+        out.append(Entrant(name, make, env_kwargs, source=str(shown), task=task_of(card), path=path, card=card))
     return out
 
 
@@ -351,6 +354,62 @@ def check_configurations(names: Sequence[str]) -> None:
     both = sorted(n for n in names if n in seeded)
     if both:
         raise ValueError(f"entrant(s) {both} also have seeded models NAME__sK; name every training seed NAME__sK")
+
+
+def _sha256(path: Path) -> str:
+    from ubvms_gym.io import open_regular
+
+    digest = hashlib.sha256()
+    with open_regular(path) as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def check_training_seeds(entrants: Sequence[Entrant]) -> None:
+    """ValueError naming the files if the seeded models ``NAME__sK`` of a configuration do not stand
+    for distinct training runs: a ``K`` its card's ``seed`` contradicts (``check_seeded_name``), one
+    seed under two names (``__s1`` and ``__s01``: compared as integers), or identical weights (the
+    model files' SHA-256) under two seeds. Each would count one run as two training seeds."""
+    from agents.cards import check_seeded_name
+
+    seen: dict[tuple[str, int], Entrant] = {}
+    weights: dict[tuple[str, str], Entrant] = {}
+    for e in entrants:
+        conf, k = configuration(e.name)
+        if k is None or e.path is None:
+            continue
+        card_path = e.path.with_suffix(".json")
+        check_seeded_name(e.name, e.card or {}, card_path)
+        first = seen.setdefault((conf, k), e)
+        if first is not e:
+            raise ValueError(
+                f"{first.path} and {e.path}: both are training seed {k} of configuration {conf!r} "
+                f"({first.name!r}, {e.name!r}); a seed counts once: remove one"
+            )
+        twin = weights.setdefault((conf, _sha256(e.path)), e)
+        if twin is not e:
+            raise ValueError(
+                f"{twin.path} and {e.path}: identical weights under training seeds {configuration(twin.name)[1]} and "
+                f"{k} of configuration {conf!r}: one model would count as two seeds; remove the copy"
+            )
+
+
+def check_held_out(entrants: Sequence[Entrant], scenario_names: Sequence[str]) -> None:
+    """ValueError naming the card if a learned entrant was trained on the suite of a scenario it would
+    be scored on (its card's ``train_suite``; a card naming a test suite is refused when read): a
+    score on its own training scenarios is no held-out score."""
+    suites = {s: scenarios.load(s)["suite"] for s in scenario_names}
+    for e in entrants:
+        if e.card is None or e.path is None:
+            continue
+        trained = e.card.get("train_suite", "train")
+        own = [s for s, suite in suites.items() if suite == trained]
+        if own:
+            raise ValueError(
+                f"{e.path.with_suffix('.json')}: {e.name!r} was trained on the {trained!r} suite, which this "
+                f"leaderboard scores ({', '.join(own)}); score it on a suite it never trained on (the test suite)"
+            )
 
 
 def aggregate(rows: list[dict], metrics: MetricTable = METRICS) -> dict[str, dict[str, dict[str, float]]]:
@@ -861,6 +920,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         )
         check_configurations([e.name for e in entrants])
         load_entrants(entrants)
+        check_training_seeds(entrants)
+        check_held_out(entrants, scen)
     except ValueError as exc:
         parser.error(str(exc))
     out_folder = args.out if args.out is not None else track.out

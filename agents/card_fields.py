@@ -8,6 +8,8 @@ from typing import Any
 
 #: Activation names a card (and a hyperparameter file) may give; SB3's defaults: PPO tanh, SAC relu.
 ACTIVATIONS = ("tanh", "relu", "elu", "leaky_relu")
+#: Suites a run may train on (a card's ``train_suite``, ``train.py --suite``); no test suite is one of them.
+TRAIN_SUITES = ("train", "train_wide", "track_train", "intervention_train")
 
 
 def residual_options(card: dict[str, Any]) -> dict[str, Any]:

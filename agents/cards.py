@@ -23,6 +23,7 @@ from typing_extensions import Self
 
 from agents.card_fields import (  # noqa: F401 (names of this module's API)
     ACTIVATIONS,
+    TRAIN_SUITES,
     card_config,
     heading_compose_error,
     residual_options,
@@ -45,6 +46,29 @@ def configuration(name: str) -> tuple[str, int | None]:
     ``"pid"`` -> ``("pid", None)``."""
     m = SEEDED_NAME.match(name)
     return (m["config"], int(m["seed"])) if m else (name, None)
+
+
+def check_seeded_name(name: str, card: dict[str, Any], card_path: Path) -> None:
+    """ValueError naming ``card_path`` if ``name`` is ``NAME__sK`` and the card's ``seed`` is not ``K``
+    (a run trained with seed 0 would count as seed K)."""
+    conf, k = configuration(name)
+    seed = card.get("seed")
+    if k is None or (isinstance(seed, int) and not isinstance(seed, bool) and seed == k):
+        return
+    said = f"its card's seed is {short(seed)}" if seed is not None else "its card states no seed"
+    fix = f"; name it {conf}__s{seed}" if isinstance(seed, int) and not isinstance(seed, bool) else ""
+    raise ValueError(f"{card_path}: the name {name!r} says training seed {k}, but {said}{fix}")
+
+
+def check_ship_name(run_dir: Path, name: str, best: bool) -> None:
+    """Before ``ship``: ValueError if ``name`` is ``NAME__sK`` and the card it would ship (the run's
+    ``model.json``, with ``best`` its ``best/best_model.json``) states another seed; a missing card is
+    left to ``ship``, which names it."""
+    if configuration(name)[1] is None:
+        return
+    card_path = (run_dir / "best" / "best_model" if best else run_dir / "model").with_suffix(".json")
+    if card_path.exists():
+        check_seeded_name(name, read_card_file(card_path), card_path)
 
 
 class ObsNorm(Model):
@@ -140,7 +164,9 @@ class ModelCard(Model):
     timesteps: Annotated[Integer, Field(ge=0)] | None = None
     wall_time_s: Annotated[Number, Field(ge=0.0)] | None = None
     command: str | None = None
-    train_suite: str = "train"
+    train_suite: Annotated[
+        Literal[TRAIN_SUITES], Field(description=f"a training suite, one of {list(TRAIN_SUITES)} (never a test suite)")
+    ] = "train"
     obs_norm: ObsNorm | None = None
     selected: str = "final model"
     run: str | None = None
@@ -217,6 +243,7 @@ def ship(run_dir: Path, name: str, best: bool, dest: Path | None = None) -> Path
     """
     from agents.weights import load_safe_policy
 
+    check_ship_name(run_dir, name, best)
     dest = PRETRAINED if dest is None else dest
 
     safe_name(name, "NAME")

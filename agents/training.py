@@ -19,6 +19,7 @@ from typing import Annotated, Any, Literal
 
 import numpy as np
 
+from agents.card_fields import TRAIN_SUITES
 from agents.cards import ACTIVATIONS, heading_compose_error, net_arch_error
 from agents.commands import PATH_FLAGS, ROOT, command_line, empty_path_flag  # noqa: F401 (the training API's names)
 
@@ -39,8 +40,6 @@ META_KEYS = {"n_timesteps", "policy", "n_envs", "env_kwargs", "normalize", "acti
 DEFAULT_EVAL_FREQ = 50_000
 DEFAULT_CHECKPOINT_FREQ = 20_000
 DEFAULT_EXPERT = "dobc_antsmc"
-#: Suites a run may train on; the test suite is never one of them.
-TRAIN_SUITES = ("train", "train_wide", "track_train", "intervention_train")
 #: The most sub-envs per train scenario a hyperparameter file (or a sweep's space) may ask for.
 MAX_ENVS_PER_SCENARIO = 10_000
 #: The most torch threads ``--threads`` may ask for (torch crashed starting 100,000).

@@ -1,0 +1,137 @@
+"""The eighth red-team round's breaks: the leaderboard counted a relabelled or duplicated model as
+another training seed and ranked a card trained on the suite it was scored on; a full disk gave
+tracebacks; update_readme published any leaderboard into the README; a partial run replaced the
+default results folder; a sweep accepted workers with another pruner. Each test fails on the code
+before the fix."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import sys
+from pathlib import Path
+from typing import Any
+
+import pytest
+from cli_checks import exit_2, never
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+import leaderboard  # noqa: E402
+from agents import cards  # noqa: E402
+
+SCEN = "test_s1_3dof"
+PRETRAINED = ROOT / "agents" / "pretrained"
+
+
+def _model(folder: Path, name: str, source: str = "ppo__s0", **card: Any) -> Path:
+    """``folder/name.{pt,json}``: the shipped ``source``'s weights and card, the card's keys ``card`` changed."""
+    folder.mkdir(parents=True, exist_ok=True)
+    shutil.copy(PRETRAINED / f"{source}.pt", folder / f"{name}.pt")
+    data = {**json.loads((PRETRAINED / f"{source}.json").read_text()), **card}
+    (folder / f"{name}.json").write_text(json.dumps(data))
+    return folder / f"{name}.json"
+
+
+def _board(tmp_path: Path, capsys: pytest.CaptureFixture[str], *entrants: str, extra: tuple[str, ...] = ()) -> str:
+    argv = ["--models", str(tmp_path / "m"), "--seeds", "2", "--scenarios", SCEN, "--out", str(tmp_path / "lb")]
+    return exit_2(leaderboard.main, [*argv, "--entrants", *entrants, "pid", *extra], capsys)
+
+
+# ------------------------------------------------------------------------------------------------
+# S1: one model counted as several training seeds
+
+
+def test_a_name_whose_seed_its_card_contradicts_is_refused(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    monkeypatch.setattr(leaderboard, "score", never)
+    card = _model(tmp_path / "m", "foo__s1")  # ppo__s0's card: seed 0
+    err = _board(tmp_path, capsys, "foo__s1")
+    assert f"error: {card}: the name 'foo__s1' says training seed 1, but its card's seed is 0; name it foo__s0" in err
+    assert not (tmp_path / "lb").exists()
+
+
+def test_one_seed_under_two_spellings_is_refused_naming_both_files(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # Before: foo__s1 and foo__s01 (the reviewer's copies of one model) made foo a 2-seed configuration.
+    monkeypatch.setattr(leaderboard, "score", never)
+    m = tmp_path / "m"
+    _model(m, "foo__s1", seed=1)
+    _model(m, "foo__s01", source="ppo__s1", seed=1)
+    err = _board(tmp_path, capsys, "foo__s1", "foo__s01")
+    assert (
+        f"error: {m / 'foo__s1.pt'} and {m / 'foo__s01.pt'}: both are training seed 1 of configuration 'foo' "
+        "('foo__s1', 'foo__s01'); a seed counts once: remove one" in err
+    )
+
+
+def test_identical_weights_under_two_seeds_are_refused(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    monkeypatch.setattr(leaderboard, "score", never)
+    m = tmp_path / "m"
+    _model(m, "foo__s1", seed=1)
+    _model(m, "foo__s2", seed=2)  # the same .pt, its card relabelled
+    err = _board(tmp_path, capsys, "foo__s1", "foo__s2")
+    assert f"error: {m / 'foo__s1.pt'} and {m / 'foo__s2.pt'}: identical weights under training seeds 1 and 2" in err
+    # Two real training runs under their own seeds pass.
+    _model(m, "foo__s2", source="ppo__s2")
+    found = [e for e in leaderboard.agent_entrants(m) if e.name in ("foo__s1", "foo__s2")]
+    leaderboard.check_training_seeds(found)
+    leaderboard.check_training_seeds(leaderboard.agent_entrants(PRETRAINED))  # the shipped agents
+
+
+def _run(tmp_path: Path) -> Path:
+    """A run folder holding the shipped ``ppo__s0`` as its final model (its card says seed 0)."""
+    run = tmp_path / "run"
+    run.mkdir()
+    for suffix in (".pt", ".json", ".zip"):
+        shutil.copy(PRETRAINED / f"ppo__s0{suffix}", run / f"model{suffix}")
+    return run
+
+
+def test_ship_refuses_a_seeded_name_its_card_contradicts(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    run = _run(tmp_path)
+    with pytest.raises(ValueError, match=r"the name 'zz__s7' says training seed 7, but its card's seed is 0"):
+        cards.ship(run, "zz__s7", best=False, dest=tmp_path / "dest")
+    assert not (tmp_path / "dest").exists()
+    monkeypatch.setattr(cards.tempfile, "mkstemp", never)  # nothing is written into agents/pretrained
+    err = exit_2(cards.main, ["ship", str(run), "zz__s7"], capsys)
+    assert f"error: {run / 'model.json'}: the name 'zz__s7' says training seed 7" in err
+    monkeypatch.undo()
+    assert cards.ship(run, "zz__s0", best=False, dest=tmp_path / "dest") == tmp_path / "dest" / "zz__s0.pt"
+    assert cards.ship(run, "zz", best=False, dest=tmp_path / "dest") == tmp_path / "dest" / "zz.pt"
+
+
+# ------------------------------------------------------------------------------------------------
+# S2: a card trained on the suite it is scored on
+
+
+def test_a_card_trained_on_a_test_suite_is_refused(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    card = _model(tmp_path / "m", "bar", train_suite="test")
+    with pytest.raises(ValueError, match=r"unknown train_suite 'test'; valid: \['train', 'train_wide', "):
+        cards.read_card_file(card)
+    monkeypatch.setattr(leaderboard, "score", never)
+    err = _board(tmp_path, capsys, "bar")  # before: ranked on the test leaderboard without comment
+    assert f"error: {card}: unknown train_suite 'test'" in err
+    _model(tmp_path / "m", "bar", train_suite="train_wide")
+    assert cards.read_card_file(card)["train_suite"] == "train_wide"
+
+
+def test_an_entrant_scored_on_its_own_training_suite_is_refused(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    monkeypatch.setattr(leaderboard, "score", never)
+    argv = ["--seeds", "1", "--out", str(tmp_path / "lb"), "--entrants", "ppo__s0", "pid"]
+    err = exit_2(leaderboard.main, [*argv, "--suite", "train"], capsys)
+    card = PRETRAINED / "ppo__s0.json"
+    assert f"error: {card}: 'ppo__s0' was trained on the 'train' suite, which this leaderboard scores (" in err
+    err = exit_2(leaderboard.main, [*argv, "--scenarios", SCEN, "train_saturation"], capsys)
+    assert "which this leaderboard scores (train_saturation)" in err
