@@ -236,15 +236,16 @@ def test_3_a_training_whose_distribution_turns_nan_is_named_with_its_run_folder(
 
 
 def _run_of(tmp_path: Path, name: str, change: Callable[[dict[str, Any]], None] | None = None) -> Path:
-    """A run folder holding the shipped ``name``'s files as ``model.*``, its card changed by ``change``."""
+    """A run folder holding the shipped ``name``'s files as ``model.*``, its card changed by ``change``
+    and saying seed 0 (these tests ship it as ``ppo__s0``; ship refuses a name of another seed)."""
     run = tmp_path / "run"
     run.mkdir()
     for suffix in (".pt", ".zip", ".json"):
         shutil.copyfile(PRETRAINED / f"{name}{suffix}", run / f"model{suffix}")
+    card = {**json.loads((run / "model.json").read_text()), "seed": 0}
     if change is not None:
-        card = json.loads((run / "model.json").read_text())
         change(card)
-        (run / "model.json").write_text(json.dumps(card))
+    (run / "model.json").write_text(json.dumps(card))
     return run
 
 
