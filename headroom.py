@@ -44,7 +44,7 @@ import numpy as np
 from baselines.oracle import ENV_ID, INTERFACE, OracleSettings, controller_actions, optimise
 from baselines.privileged import run_privileged
 from leaderboard import COST_FLOOR, episode_cost, interval_estimates, progress_bar
-from ubvms_gym.cli import SEED_RANGE, check_unique, int_in
+from ubvms_gym.cli import SEED_RANGE, check_unique, exits_on_write_failure, int_in
 from ubvms_gym.eval.results import read_results as read_results_file
 from ubvms_gym.eval.rounding import quantise, quantise_all
 from ubvms_gym.io import atomic_save, check_result_folder, read_json, result_set, short, strict_json
@@ -423,6 +423,7 @@ def parser() -> argparse.ArgumentParser:
     return ap
 
 
+@exits_on_write_failure("headroom.py")
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     args = parser().parse_args(argv)

@@ -58,7 +58,7 @@ from tqdm import tqdm
 import baselines
 from agents.cards import SEEDED_NAME as SEEDED_NAME
 from agents.cards import configuration, track_of
-from ubvms_gym.cli import check_unique, int_in
+from ubvms_gym.cli import check_unique, exits_on_write_failure, int_in
 from ubvms_gym.envs.registration import base_env_id
 from ubvms_gym.eval.metrics import FLAPPING_METRICS, INTERVENTION_METRICS, METRICS, TRACK_METRICS, evaluate
 from ubvms_gym.eval.rollout import run
@@ -848,6 +848,7 @@ def write_videos(out: Path, entrants: list[Entrant], agg: dict, scenario: str) -
         record_episode(env, e.make_policy(env), out / f"video_{name}", seed=0)
 
 
+@exits_on_write_failure("leaderboard.py")
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter

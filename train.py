@@ -55,6 +55,7 @@ from agents.training import (  # noqa: F401
     write_expert_reference,
     zero_init_actor,
 )
+from ubvms_gym.cli import exits_on_write_failure
 
 
 def _error(message: str) -> NoReturn:
@@ -106,6 +107,7 @@ def parse_args(argv: list[str] | None = None) -> Args:
     return args
 
 
+@exits_on_write_failure("train.py")
 def main(argv: list[str] | None = None) -> int:
     """``train.py``'s command line: a bad configuration exits 2 with its message, before any run folder."""
     os.environ.setdefault("OMP_NUM_THREADS", "1")

@@ -30,6 +30,7 @@ from agents.card_fields import (  # noqa: F401 (names of this module's API)
     task_of,
 )
 from agents.commands import typed_command
+from ubvms_gym.cli import exits_on_write_failure
 from ubvms_gym.io import _umask, atomic_write, open_regular, read_json, safe_name, short
 from ubvms_gym.validation import Integer, Model, Number, StrictBool, validated
 
@@ -397,6 +398,7 @@ def _card_results(folder: Path) -> dict[str, Any]:
     return data
 
 
+@exits_on_write_failure("cards.py")
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     sub = p.add_subparsers(dest="cmd", required=True)

@@ -29,7 +29,7 @@ from typing import Annotated, Any
 import numpy as np
 from pydantic import Field
 
-from ubvms_gym.io import KILL_AFTER_ENV, _umask, check_archive, cut, kill_point, open_regular, read_json, short
+from ubvms_gym.io import KILL_AFTER_ENV, _umask, check_archive, cut, kill_point, open_regular, read_json, short, writing
 from ubvms_gym.validation import Integer, Model, Number, validated
 
 LINK = "checkpoints"
@@ -112,12 +112,13 @@ def save_checkpoint(run_dir: Path, model: Any, venv: Any, wall_time_s: float) ->
     tmp = Path(tempfile.mkdtemp(dir=store, prefix=".tmp-"))
     os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp makes the folder private; give it the usual mode
     try:
-        parts = _write_parts(tmp, model, venv, count)
-        progress = {"num_timesteps": int(model.num_timesteps), "updates": int(model._n_updates)}
-        progress.update(wall_time_s=float(wall_time_s), parts=parts)
-        (tmp / "progress.json").write_text(json.dumps(progress))
-        _boundary("progress.json", count)
-        os.rename(tmp, final)
+        with writing(final, tmp / "policy.pt"):  # a full disk: WriteFailed; the last checkpoint stays published
+            parts = _write_parts(tmp, model, venv, count)
+            progress = {"num_timesteps": int(model.num_timesteps), "updates": int(model._n_updates)}
+            progress.update(wall_time_s=float(wall_time_s), parts=parts)
+            (tmp / "progress.json").write_text(json.dumps(progress))
+            _boundary("progress.json", count)
+            os.rename(tmp, final)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise

@@ -15,6 +15,7 @@ from pathlib import Path
 
 from agents.cards import read_card_file
 from agents.weights import activation_name, check_finite, check_weights, read_weights, save_weights
+from ubvms_gym.cli import exits_on_write_failure
 from ubvms_gym.io import atomic_write, cut
 
 _ARCH_KEYS = ("net_arch", "log_std_init", "n_critics")
@@ -52,6 +53,7 @@ def convert(zip_path: Path) -> Path:
     return weights
 
 
+@exits_on_write_failure("convert.py")
 def main(argv: list[str] | None = None) -> int:
     """Convert each zip named on the command line."""
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])

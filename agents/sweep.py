@@ -34,6 +34,7 @@ from typing import Annotated, Any, Literal, NoReturn
 from agents import training
 from agents.commands import empty_path_flag
 from agents.training import HYPERPARAMS, META_KEYS, SET_BY_TRAIN
+from ubvms_gym.cli import exits_on_write_failure
 
 PROG = "python -m agents.sweep"
 DEFAULT_STORAGE = "sqlite:///runs/sweeps.db"
@@ -838,6 +839,7 @@ def _plots(study: Any, folder: Path, importance: bool) -> list[str]:
     return [*out, "", "![parameter importance](importance.png)"]
 
 
+@exits_on_write_failure(PROG)
 def main(argv: list[str] | None = None) -> int:
     """The command line: bad input exits 2 with its message before any training; a failed seed exits 1."""
     import logging

@@ -35,6 +35,7 @@ import numpy as np
 
 import baselines
 import ubvms_gym  # noqa: F401  (registers the env)
+from ubvms_gym.cli import exits_on_write_failure
 from ubvms_gym.eval import metrics as M
 from ubvms_gym.eval.rollout import run
 from ubvms_gym.eval.rounding import quantise
@@ -543,6 +544,7 @@ def write_set(out: Path, data: dict[str, Any], runs: dict[str, dict[str, Traject
             figure_observer(out / fname, sc, runs[sc], title)
 
 
+@exits_on_write_failure("python -m baselines.reproduce")
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(
         prog="python -m baselines.reproduce", description="Reproduce the paper's figures 3-8 and claims C1-C4."

@@ -25,6 +25,7 @@ import numpy as np
 from PIL import Image
 
 import ubvms_gym
+from ubvms_gym.cli import exits_on_write_failure
 from ubvms_gym.eval.rollout import record_trajectory, rollout
 from ubvms_gym.io import atomic_save, check_result_folder, result_set
 from ubvms_gym.sim.flippers import wrench_to_flipper_action_batch
@@ -164,6 +165,7 @@ def check_args(args: argparse.Namespace) -> None:
     check_video(args.video, args.out)
 
 
+@exits_on_write_failure("make_figures.py")
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--policy", default="dobc_antsmc", help="baselines.make name, or 'pd'")

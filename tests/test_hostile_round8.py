@@ -9,6 +9,8 @@ from __future__ import annotations
 import json
 import shutil
 import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -135,3 +137,88 @@ def test_an_entrant_scored_on_its_own_training_suite_is_refused(
     assert f"error: {card}: 'ppo__s0' was trained on the 'train' suite, which this leaderboard scores (" in err
     err = exit_2(leaderboard.main, [*argv, "--scenarios", SCEN, "train_saturation"], capsys)
     assert "which this leaderboard scores (train_saturation)" in err
+
+
+# ------------------------------------------------------------------------------------------------
+# M1: a full disk or a file size limit gave tracebacks
+
+
+@contextmanager
+def _file_size_limit(kib: int) -> Iterator[None]:
+    """This process's file size limit (``ulimit -f``) at ``kib`` KiB for the block; Python ignores
+    SIGXFSZ, so a write beyond it fails with EFBIG."""
+    import resource
+    import signal
+
+    assert signal.getsignal(signal.SIGXFSZ) == signal.SIG_IGN
+    soft, hard = resource.getrlimit(resource.RLIMIT_FSIZE)
+    resource.setrlimit(resource.RLIMIT_FSIZE, (kib * 1024, hard))
+    try:
+        yield
+    finally:
+        resource.setrlimit(resource.RLIMIT_FSIZE, (soft, hard))
+
+
+TOO_LARGE = "write failed: File too large (beyond the file size limit, ulimit -f)"
+
+
+def test_the_leaderboard_beyond_the_file_size_limit_exits_2_and_keeps_its_set(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "lb"
+    argv = ["--scenarios", SCEN, "--entrants", "pid", "zero", "--out", str(out), "--no-progress"]
+    assert leaderboard.main([*argv, "--seeds", "1"]) == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    with _file_size_limit(20):  # before: OSError [Errno 27] from PIL, a traceback
+        err = exit_2(leaderboard.main, [*argv, "--seeds", "2"], capsys)
+    assert err.startswith(f"leaderboard.py: error: {out}/") and err.count("\n") == 1, err
+    assert f".png: {TOO_LARGE}; {out} keeps its previous set" in err
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["lb"]  # no staging folder left
+
+
+def test_torch_beyond_the_file_size_limit_is_a_write_failure_naming_the_file(tmp_path: Path) -> None:
+    import torch
+
+    from ubvms_gym.io import WriteFailed, atomic_save, atomic_write
+
+    path = atomic_write(tmp_path / "w.pt", b"old")
+    with _file_size_limit(100), pytest.raises(WriteFailed) as exc:  # before: torch's RuntimeError "unexpected pos"
+        atomic_save(path, lambda tmp: torch.save({"w": torch.zeros(100_000)}, tmp))
+    assert str(exc.value) == f"{path}: {TOO_LARGE}"
+    assert path.read_bytes() == b"old" and sorted(p.name for p in tmp_path.iterdir()) == ["w.pt"]
+
+
+@pytest.mark.slow
+def test_train_beyond_the_file_size_limit_exits_2_naming_the_checkpoint(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import train
+
+    argv = ["--algo", "ppo", "--timesteps", "1024", "--n-envs", "1", "--eval-freq", "0", "--out", str(tmp_path)]
+    with _file_size_limit(100):  # before: RuntimeError from torch.save in checkpoint._write_parts
+        err = exit_2(train.main, [*argv, "--no-progress"], capsys)
+    line = err.strip().splitlines()[-1]
+    assert line.startswith(f"train.py: error: {tmp_path}/") and line.endswith(f": {TOO_LARGE}"), err
+    (run,) = tmp_path.iterdir()
+    assert "/checkpoints.d/" in line and not [p for p in (run / "checkpoints.d").iterdir() if p.name.startswith(".tmp")]
+
+
+def test_a_command_exits_2_on_a_full_disk_naming_the_file(capsys: pytest.CaptureFixture[str]) -> None:
+    import errno
+
+    from ubvms_gym.cli import exits_on_write_failure
+
+    @exits_on_write_failure("tool.py")
+    def full(path: str | None) -> None:
+        raise OSError(errno.ENOSPC, "No space left on device", path)
+
+    @exits_on_write_failure("tool.py")
+    def missing() -> None:
+        raise FileNotFoundError(errno.ENOENT, "No such file or directory", "x")
+
+    for path, shown in (("/d/f.json", "/d/f.json"), (None, "a file")):
+        err = exit_2(full, path, capsys)  # type: ignore[arg-type]
+        assert err == f"tool.py: error: {shown}: write failed: No space left on device (the disk is full)\n"
+    with pytest.raises(FileNotFoundError):  # not a write that found no room: as it was
+        missing()

@@ -723,7 +723,7 @@ class _ZeroPolicy:
 
 
 def test_leaderboard_writes_every_output_atomically_and_a_failed_plot_keeps_the_old_one(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
     import matplotlib
 
@@ -762,8 +762,11 @@ def test_leaderboard_writes_every_output_atomically_and_a_failed_plot_keeps_the_
         raise OSError("disk full")
 
     monkeypatch.setattr(Figure, "savefig", failing_savefig)
-    with pytest.raises(OSError, match="disk full"):
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as exc:  # one line naming the file, no traceback (ubvms_gym.cli)
         leaderboard.main(argv)
+    assert exc.value.code == 2
+    assert re.search(rf"error: {re.escape(str(out))}/bar_\w+\.png: write failed: disk full; ", capsys.readouterr().err)
     assert _temp_files(out) == [] and sorted(tmp_path.iterdir()) == [out]  # no staging folder left
     for name, data in before.items():
         if name.endswith(".png"):

@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from cli_checks import exit_2
 
 import ubvms_gym.io as uio
 
@@ -170,7 +171,9 @@ def _full_disk_at(monkeypatch: pytest.MonkeyPatch, name: str) -> None:
 
 
 @pytest.mark.slow
-def test_a_full_disk_mid_set_leaves_the_previous_set_whole(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_a_full_disk_mid_set_leaves_the_previous_set_whole(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -198,12 +201,16 @@ def test_a_full_disk_mid_set_leaves_the_previous_set_whole(tmp_path: Path, monke
     assert reproduce.main(["--out", str(rp), "--quiet", "--gain", "boundary_layer=0.05"]) == 0
     before = {lb: _snapshot(lb), rp: _snapshot(rp)}
     with monkeypatch.context() as m:
+        # Each exits 2 naming the file under --out (not the staging folder) and saying the write failed.
         _full_disk_at(m, "results.json")
-        with pytest.raises(OSError, match="No space left"):
-            leaderboard.main(["--scenarios", "paper_s1", "--seeds", "2", "--out", str(lb), "--no-progress"])
+        err = exit_2(leaderboard.main, ["--scenarios", "paper_s1", "--seeds", "2", "--out", str(lb), "--no-progress"], capsys)  # fmt: skip
+        assert err == (
+            f"leaderboard.py: error: {lb / 'results.json'}: write failed: No space left on device (the disk is full); "
+            f"{lb} keeps its previous set\n"
+        )
         _full_disk_at(m, "claims.json")
-        with pytest.raises(OSError, match="No space left"):
-            reproduce.main(["--out", str(rp), "--quiet"])
+        err = exit_2(reproduce.main, ["--out", str(rp), "--quiet"], capsys)
+        assert f"error: {rp / 'claims.json'}: write failed: No space left on device (the disk is full)" in err
     assert {lb: _snapshot(lb), rp: _snapshot(rp)} == before  # md and csv of the failed run not visible
     json.loads((rp / "claims.json").read_text(), parse_constant=_reject)  # whole, not truncated
     assert sorted(p.name for p in tmp_path.iterdir()) == ["lb", "rp"]  # no staging folder left

@@ -15,6 +15,7 @@ import argparse
 
 import numpy as np
 
+from ubvms_gym.cli import exits_on_write_failure
 from ubvms_gym.sim import arm
 from ubvms_gym.sim.params import NOMINAL_ARM
 
@@ -35,6 +36,7 @@ def peak_wrench(target: tuple[float, ...], duration: float, payload: float, samp
     return peak
 
 
+@exits_on_write_failure("arm_reach.py")
 def main(argv: list[str] | None = None) -> None:
     """Print the peak arm wrench of each reach (``argv``: the command line's, default ``sys.argv``)."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])

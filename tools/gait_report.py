@@ -45,6 +45,7 @@ import numpy as np
 import agents
 import baselines
 from agents.cards import configuration
+from ubvms_gym.cli import exits_on_write_failure
 from ubvms_gym.eval.metrics import FLAPPING_METRICS, METRICS, evaluate
 from ubvms_gym.eval.rollout import run
 from ubvms_gym.eval.rounding import quantise
@@ -200,6 +201,7 @@ def outputs(out: Path) -> tuple[Path, Path]:
     return out.with_name(out.name + ".md"), out.with_name(out.name + ".png")
 
 
+@exits_on_write_failure("gait_report.py")
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--models", type=Path, default=ROOT / "agents" / "pretrained")

@@ -26,6 +26,7 @@ import agents
 import baselines
 from agents.cards import read_card_file
 from agents.residual import ResidualPolicy
+from ubvms_gym.cli import exits_on_write_failure
 from ubvms_gym.eval.rollout import run
 from ubvms_gym.eval.trajectory import Trajectory
 from ubvms_gym.io import read_json, read_yaml
@@ -124,6 +125,7 @@ def run_episodes(run_dir: Path, model: str) -> list[str]:
     return [*lines, f"  mean {np.mean(returns):.3f}, expert {np.mean(expert):.3f}"]
 
 
+@exits_on_write_failure("heading_eval.py")
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("run_dir", type=Path, nargs="?", help="a heading-residual run folder of train.py")

@@ -36,6 +36,7 @@ from PIL import Image
 
 import baselines
 from ubvms_gym import INTERVENTION_ENV_ID
+from ubvms_gym.cli import exits_on_write_failure
 from ubvms_gym.eval import metrics
 from ubvms_gym.eval.rollout import rollout
 from ubvms_gym.eval.rounding import quantise
@@ -183,6 +184,7 @@ def _integer(minimum: int) -> Any:
     return parse
 
 
+@exits_on_write_failure("reach_figure.py")
 def main(argv: Sequence[str] | None = None) -> int:
     """The command line; exits 2 with argparse's message on a bad value."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])

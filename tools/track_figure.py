@@ -37,6 +37,7 @@ from PIL import Image
 
 import baselines
 from ubvms_gym import TRACK_ENV_ID
+from ubvms_gym.cli import exits_on_write_failure
 from ubvms_gym.eval import metrics
 from ubvms_gym.eval.rollout import rollout
 from ubvms_gym.eval.rounding import quantise
@@ -158,6 +159,7 @@ def make_figures(
     return results
 
 
+@exits_on_write_failure("track_figure.py")
 def main(argv: Sequence[str] | None = None) -> int:
     """The command line; exits 2 with argparse's message on a bad value."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])

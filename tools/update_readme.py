@@ -31,6 +31,7 @@ import re
 from collections.abc import Callable
 from pathlib import Path
 
+from ubvms_gym.cli import exits_on_write_failure
 from ubvms_gym.io import atomic_write
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -154,6 +155,7 @@ def sections(
 FILE_FLAGS = ("throughput",)
 
 
+@exits_on_write_failure("update_readme.py")
 def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--results", type=Path, default=ROOT / "results")

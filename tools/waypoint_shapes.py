@@ -16,7 +16,7 @@ import argparse
 import numpy as np
 from scipy.interpolate import CubicSpline
 
-from ubvms_gym.cli import SEED_RANGE, int_in
+from ubvms_gym.cli import SEED_RANGE, exits_on_write_failure, int_in
 from ubvms_gym.sim import paths
 
 BOX = ((-2.0, 2.0), (-1.5, 1.0))
@@ -57,6 +57,7 @@ def uniform(count: int, rng: np.random.Generator) -> tuple[float, float, float]:
     return _shape(vel, acc, ddpsi)
 
 
+@exits_on_write_failure("waypoint_shapes.py")
 def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--episodes", type=int, default=1500, help="episodes per draw and count (>= 1)")

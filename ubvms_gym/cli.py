@@ -4,11 +4,13 @@ values, each refused with a message naming the flag, before any work."""
 from __future__ import annotations
 
 import argparse
+import functools
+import sys
 from collections import Counter
 from collections.abc import Callable, Iterable
-from typing import Any
+from typing import Any, TypeVar
 
-from ubvms_gym.io import short
+from ubvms_gym.io import NO_ROOM, WriteFailed, short, write_reason
 
 #: The range of a NumPy / SB3 seed (``np.random.seed`` takes [0, 2**32 - 1]).
 SEED_RANGE = (0, 2**32 - 1)
@@ -50,3 +52,32 @@ def check_unique(flag: str, values: Iterable[Any], why: str = "") -> None:
     twice = repeated(values)
     if twice:
         raise ValueError(f"{flag} names {short(twice)} more than once" + (f": {why}" if why else ""))
+
+
+_Main = TypeVar("_Main", bound=Callable[..., Any])
+
+
+def exits_on_write_failure(prog: str) -> Callable[[_Main], _Main]:
+    """Decorate a command's ``main``: a write that fails (``ubvms_gym.io.WriteFailed``, or any OSError
+    of ``NO_ROOM``: a full disk, a file size limit, a quota) exits 2 with one line,
+    ``PROG: error: PATH: write failed: reason``, instead of a traceback. The writers keep what their
+    files held before (atomic writes, result sets, checkpoints)."""
+
+    def wrap(main: _Main) -> _Main:
+        @functools.wraps(main)
+        def run(*args: Any, **kwargs: Any) -> Any:
+            try:
+                return main(*args, **kwargs)
+            except OSError as exc:
+                if isinstance(exc, WriteFailed):
+                    message = str(exc)
+                elif exc.errno in NO_ROOM:
+                    message = f"{exc.filename or 'a file'}: write failed: {write_reason(exc)}"
+                else:
+                    raise
+                print(f"{prog}: error: {message}", file=sys.stderr)
+                raise SystemExit(2) from None
+
+        return run  # type: ignore[return-value]
+
+    return wrap

@@ -63,6 +63,80 @@ def kill_point(name: str) -> None:
         os.kill(os.getpid(), signal.SIGKILL)
 
 
+#: The errors of a write that found no room, with what each means: a full disk, a file beyond the
+#: process's file size limit (``ulimit -f``; Python ignores SIGXFSZ, so the write fails with EFBIG
+#: instead of killing the process), a used-up quota.
+NO_ROOM = {
+    errno.ENOSPC: "the disk is full",
+    errno.EFBIG: "beyond the file size limit, ulimit -f",
+    errno.EDQUOT: "over the disk quota",
+}
+
+
+class WriteFailed(OSError):
+    """A file the project writes could not be written: ``str()`` is ``PATH: write failed: reason``.
+
+    Raised by ``atomic_save`` (and so ``atomic_write``) and ``writing``; the file (or result set) that
+    was there before is left as it was. The commands exit 2 with this one line
+    (``ubvms_gym.cli.exits_on_write_failure``)."""
+
+    def __init__(self, path: str | Path, reason: str, code: int | None = None) -> None:
+        super().__init__(code, reason, str(path))
+        self.path, self.reason = Path(path), reason
+
+    def __str__(self) -> str:
+        return f"{self.path}: write failed: {self.reason}"
+
+
+def write_reason(exc: OSError) -> str:
+    """An OSError's text, and what it means if it is one of ``NO_ROOM``."""
+    text = exc.strerror or str(exc)
+    return f"{text} ({NO_ROOM[exc.errno]})" if exc.errno in NO_ROOM else text
+
+
+def _torch_writer(exc: BaseException) -> bool:
+    """Whether ``exc`` is torch's RuntimeError of a failed ``torch.save`` (its zip writer's short write:
+    ``unexpected pos`` under a file size limit, ``file write failed`` on a full disk)."""
+    return isinstance(exc, RuntimeError) and any(k in str(exc) for k in ("PytorchStreamWriter", "inline_container"))
+
+
+def write_failure(path: str | Path, exc: BaseException, probe: str | Path | None = None) -> WriteFailed | None:
+    """``exc``, raised while writing ``path``, as a ``WriteFailed`` naming ``path``; None if it is no
+    failed write (neither an OSError nor torch's writer error).
+
+    torch's error carries no errno: one more byte appended to ``probe`` (the partly written file,
+    about to be removed) finds it (EFBIG, ENOSPC); if that byte is written, torch's own text is the reason.
+    """
+    if isinstance(exc, WriteFailed):
+        return exc
+    if isinstance(exc, OSError):
+        return WriteFailed(path, write_reason(exc), exc.errno)
+    if not _torch_writer(exc):
+        return None
+    if probe is not None:
+        try:
+            with open(probe, "ab") as f:
+                f.write(b"\0")
+                f.flush()
+                os.fsync(f.fileno())
+        except OSError as again:
+            return WriteFailed(path, write_reason(again), again.errno)
+    return WriteFailed(path, f"torch could not write it ({cut(str(exc).splitlines()[0], 200)})")
+
+
+@contextmanager
+def writing(path: str | Path, probe: str | Path | None = None) -> Iterator[None]:
+    """Raise a write in the block that fails (``write_failure``: an OSError, torch's writer error) as
+    ``WriteFailed`` naming ``path``; ``probe``: the file being written, for torch's error."""
+    try:
+        yield
+    except (OSError, RuntimeError) as exc:
+        failed = write_failure(path, exc, probe)
+        if failed is None or failed is exc:
+            raise
+        raise failed from exc
+
+
 def atomic_write(path: str | Path, data: str | bytes) -> Path:
     """Write ``data`` to ``path`` atomically; returns the path."""
     return atomic_save(path, lambda tmp: Path(tmp).write_bytes(data.encode() if isinstance(data, str) else data))
@@ -72,16 +146,18 @@ def atomic_save(path: str | Path, save: Callable[[str], object]) -> Path:
     """Call ``save(tmp_path)`` and move the result onto ``path`` atomically (e.g. ``fig.savefig``).
 
     The temporary file is ``.NAME.XXXX.SUFFIX`` in the same folder: writers that choose the
-    format by the suffix (matplotlib, imageio-ffmpeg) see the final suffix.
+    format by the suffix (matplotlib, imageio-ffmpeg) see the final suffix. A failed write (a full
+    disk, a file size limit) raises ``WriteFailed`` naming ``path``, and ``path`` keeps what it held.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=path.suffix)
     os.close(fd)
     try:
-        save(tmp)
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes the file private; give it the usual mode
-        os.replace(tmp, path)
+        with writing(path, tmp):  # a full disk: WriteFailed naming ``path``, which keeps what it held
+            save(tmp)
+            os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes the file private; give it the usual mode
+            os.replace(tmp, path)
     finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
@@ -247,8 +323,25 @@ def result_set(out: str | Path, owned: Sequence[str]) -> Iterator[Path]:
         check_result_folder(out, owned)
         _swap_in(stage, out)
         kill_point(SWAP)
+    except OSError as exc:
+        failed = _in_set(exc, stage, out)
+        if failed is exc:
+            raise
+        raise failed from exc
     finally:
         shutil.rmtree(stage, ignore_errors=True)
+
+
+def _in_set(exc: OSError, stage: Path, out: Path) -> OSError:
+    """A failed write of a result set (``WriteFailed``, or an OSError of ``NO_ROOM``) as a
+    ``WriteFailed`` naming the file under ``out`` (not the staging folder) and saying ``out`` is
+    kept; any other OSError as it is."""
+    if not isinstance(exc, WriteFailed) and exc.errno not in NO_ROOM:
+        return exc
+    where = Path(exc.filename) if isinstance(exc, WriteFailed) else Path(exc.filename or stage)
+    shown = out / where.relative_to(stage) if where.is_relative_to(stage) else where
+    reason = exc.reason if isinstance(exc, WriteFailed) else write_reason(exc)
+    return WriteFailed(shown, f"{reason}; {out} keeps its previous set", exc.errno)
 
 
 # ----------------------------------------------------------------------------------------------
