@@ -92,6 +92,8 @@ BOOTSTRAP_SEED = 0
 ROOT = Path(__file__).resolve().parent
 #: Most evaluation seeds per scenario (``--seeds``): every episode's trajectory is kept for the plots.
 MAX_SEEDS = 1000
+#: ``--seeds``' default: the published leaderboards' evaluation seeds 0..9 (``make leaderboard``).
+DEFAULT_SEEDS = 10
 #: The file names a leaderboard run writes into ``--out`` (glob patterns); nothing else may be there.
 OUTPUTS = (
     "LEADERBOARD.md",
@@ -676,6 +678,25 @@ def markdown(
     return "\n".join(lines)
 
 
+def partial_flags(args: argparse.Namespace, names: Sequence[str]) -> list[str]:
+    """The flags of ``args`` that make the run less than the full leaderboard its default ``--out``
+    holds (every entrant of ``names``, the task's test suite, ``DEFAULT_SEEDS`` seeds), as
+    ``--flag value`` texts: ``--entrants`` naming fewer than all, ``--scenarios``, ``--models``, another
+    ``--suite`` or ``--seeds``."""
+    given = []
+    if args.entrants is not None and set(args.entrants) != set(names):
+        given.append(f"--entrants {' '.join(args.entrants)}")
+    if args.scenarios is not None:
+        given.append(f"--scenarios {' '.join(args.scenarios)}")
+    if args.models is not None and args.models.resolve() != (ROOT / "agents" / "pretrained").resolve():
+        given.append(f"--models {args.models}")
+    if args.suite != DEFAULT_SUITES[args.task]:
+        given.append(f"--suite {args.suite}")
+    if args.seeds != DEFAULT_SEEDS:
+        given.append(f"--seeds {args.seeds}")
+    return given
+
+
 def write_csv(path: Path, rows: list[dict], metrics: MetricTable = METRICS) -> None:
     """One line per episode: entrant (the model), scenario, seed, every metric of ``metrics``,
     relative_score (empty if none)."""
@@ -869,7 +890,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     parser.add_argument("--scenarios", nargs="+", default=None, help="explicit scenario names (overrides --suite)")
     parser.add_argument(
-        "--seeds", type=int_in(1, MAX_SEEDS), default=10, help=f"seeds per scenario (0..N-1), N in [1, {MAX_SEEDS}]"
+        "--seeds",
+        type=int_in(1, MAX_SEEDS),
+        default=DEFAULT_SEEDS,
+        help=f"seeds per scenario (0..N-1), N in [1, {MAX_SEEDS}]",
     )
     parser.add_argument(
         "--out", type=Path, default=None, help="output folder (default: results, or results_<mode>_<model> on a track)"
@@ -926,6 +950,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ValueError as exc:
         parser.error(str(exc))
     out_folder = args.out if args.out is not None else track.out
+    partial = (
+        [] if args.out is not None else partial_flags(args, [e.name for e in baseline_entrants(task=args.task) + found])
+    )
+    if partial:
+        parser.error(
+            f"{', '.join(partial)}: a partial run would replace the full leaderboard in the default --out "
+            f"{out_folder}; give --out for it"
+        )
     try:
         check_result_folder(out_folder, OUTPUTS)
     except ValueError as exc:

@@ -222,3 +222,68 @@ def test_a_command_exits_2_on_a_full_disk_naming_the_file(capsys: pytest.Capture
         assert err == f"tool.py: error: {shown}: write failed: No space left on device (the disk is full)\n"
     with pytest.raises(FileNotFoundError):  # not a write that found no room: as it was
         missing()
+
+
+# ------------------------------------------------------------------------------------------------
+# M2: a partial leaderboard published in the README, or replacing the default results folder
+
+
+def _update_readme() -> Any:
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("update_readme", ROOT / "tools" / "update_readme.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_update_readme_publishes_only_the_full_leaderboard_run(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    tool = _update_readme()
+    monkeypatch.setattr(tool, "atomic_write", never)
+    out = tmp_path / "lb"  # the reviewer's run: one seed, one entrant, paper_s1
+    argv = ["--scenarios", "paper_s1", "--seeds", "1", "--entrants", "pid", "--out", str(out), "--no-progress"]
+    assert leaderboard.main(argv) == 0
+    err = exit_2(tool.main, ["--results", str(out)], capsys)  # before: it replaced the README's test table
+    assert (
+        f"error: README.md: section 'leaderboard': {out / 'results.json'}: suite 'custom', but the 'leaderboard' "
+        "section shows 'test': publish only the full run (make leaderboard)" in err
+    )
+    full = tmp_path / "full"  # the committed full run, changed one key at a time
+    for change, said in [
+        ({"seeds": [0]}, "seeds [0], but the 'leaderboard' section shows 0..9: publish only"),
+        ({"track": {"action_mode": "flipper", "thrust_model": "flapping"}}, "track {'action_mode': 'flipper', "),
+        ({"skipped": {}}, "(missing ['ppo_flipper__s0', "),
+    ]:
+        shutil.copytree(ROOT / "results", full, dirs_exist_ok=True)
+        data = {**json.loads((full / "results.json").read_text()), **change}
+        (full / "results.json").write_text(json.dumps(data))
+        assert said in exit_2(tool.main, ["--results", str(full)], capsys)
+    (full / "results.json").unlink()
+    assert f"{full / 'results.json'}: no such file" in exit_2(tool.main, ["--results", str(full)], capsys)
+    tool.check_published(ROOT / "results", "leaderboard")  # the committed runs are the full ones
+    tool.check_published(ROOT / "results_track", "track-leaderboard")
+    tool.check_published(ROOT / "results_intervention", "intervention-leaderboard")
+
+
+def test_a_partial_run_does_not_replace_the_default_results(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    monkeypatch.setattr(leaderboard, "score", never)  # before: results/ was replaced by a zero-only run
+    err = exit_2(leaderboard.main, ["--seeds", "1", "--entrants", "zero"], capsys)
+    assert err.endswith(
+        f"error: --entrants zero, --seeds 1: a partial run would replace the full leaderboard in the default --out "
+        f"{ROOT / 'results'}; give --out for it\n"
+    )
+    for argv, flag in [
+        (["--scenarios", SCEN], f"--scenarios {SCEN}"),
+        (["--suite", "paper"], "--suite paper"),
+        (["--models", str(ROOT / "tests")], f"--models {ROOT / 'tests'}"),
+        (["--task", "track", "--seeds", "3"], "--seeds 3"),
+    ]:
+        assert f"error: {flag}: a partial run would replace" in exit_2(leaderboard.main, argv, capsys)
+    # The full run may still go to the default folder: no partial flag (it reaches the scoring).
+    with pytest.raises(AssertionError, match="work started"):
+        leaderboard.main(["--seeds", "10", "--models", str(PRETRAINED), "--no-progress"])

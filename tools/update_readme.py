@@ -32,7 +32,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from ubvms_gym.cli import exits_on_write_failure
-from ubvms_gym.io import atomic_write
+from ubvms_gym.io import atomic_write, short
 
 ROOT = Path(__file__).resolve().parents[1]
 #: The columns of the station leaderboard the README shows; the full table is in results/LEADERBOARD.md.
@@ -44,6 +44,65 @@ TRACK_COLUMNS = ("rank", "entrant", "return", "rms_pos", "failure", "relative sc
 #: The columns of the intervention leaderboard docs/intervention.md shows (the README has only a link).
 INTERVENTION_COLUMNS = ("rank", "entrant", "return", "iae", "hold_pos", "hold_psi", "max_dev", "chattering",
                         "failure", "relative score IQM", "P(improvement)")  # fmt: skip
+
+
+#: The leaderboard sections and the run each says it shows (the Makefile's ``make leaderboard``): the
+#: task, its test suite, seeds 0..``PUBLISHED_SEEDS - 1``, every baseline of the task and every agent
+#: in ``agents/pretrained`` (scored or skipped as of another track or task), on the default track.
+PUBLISHED = {
+    "leaderboard": ("station", "test"),
+    "track-leaderboard": ("track", "track_test"),
+    "intervention-leaderboard": ("intervention", "intervention_test"),
+}
+PUBLISHED_SEEDS = 10
+
+
+def check_published(folder: Path, section: str) -> None:
+    """ValueError naming ``folder/results.json`` and the mismatch if it is not the run ``section``
+    says it shows (``PUBLISHED``): another task, track, suite, scenarios or seeds, or other entrants."""
+    import baselines
+    from ubvms_gym.io import read_json
+    from ubvms_gym.sim import scenarios
+
+    task, suite = PUBLISHED[section]
+    path = folder / "results.json"
+    if not path.is_file():
+        raise ValueError(f"{path}: no such file; the {section!r} section is published only from a full leaderboard run")
+    data = read_json(path, "a leaderboard's results.json")
+    if not isinstance(data, dict) or not isinstance(data.get("episodes"), list):
+        raise ValueError(f"{path}: not a leaderboard's results.json (no episodes list)")
+    pretrained = {c.stem for c in (ROOT / "agents" / "pretrained").glob("*.json")}
+    want = {
+        "task": task,
+        "track": None,
+        "suite": suite,
+        "scenarios": scenarios.suite(suite),
+        "seeds": list(range(PUBLISHED_SEEDS)),
+        "entrants": sorted(set(baselines.available(task)) | pretrained),
+    }
+    episodes = [r for r in data["episodes"] if isinstance(r, dict)]
+    have = {
+        "task": data.get("task", "station"),
+        "track": data.get("track"),
+        "suite": data.get("suite"),
+        "scenarios": data.get("scenarios"),
+        "seeds": data.get("seeds"),
+        "entrants": sorted({str(r.get("entrant")) for r in episodes} | set(data.get("skipped") or {})),
+    }
+    for key, value in want.items():
+        if have[key] != value:
+            shown = {
+                "entrants": f"every baseline of the {task} task and every agent in agents/pretrained",
+                "seeds": f"0..{PUBLISHED_SEEDS - 1}",
+            }.get(key, short(value))
+            extra = ""
+            if key == "entrants":
+                missing, foreign = sorted(set(value) - set(have[key])), sorted(set(have[key]) - set(value))
+                extra = f" (missing {short(missing)}, not shipped {short(foreign)})"
+            raise ValueError(
+                f"{path}: {key} {short(have[key])}, but the {section!r} section shows {shown}{extra}: "
+                f"publish only the full run (make leaderboard)"
+            )
 
 
 def replace_section(text: str, name: str, body: str) -> str:
@@ -188,6 +247,11 @@ def main(argv: list[str] | None = None) -> None:
         if rel not in texts:
             texts[rel] = before[rel] = (ROOT / rel).read_text()
         if source.exists():
+            if name in PUBLISHED:
+                try:
+                    check_published(source.parent, name)
+                except ValueError as exc:
+                    p.error(f"{rel}: section {name!r}: {exc}")
             try:
                 texts[rel] = replace_section(texts[rel], name, body())
             except ValueError as exc:
