@@ -519,10 +519,19 @@ def _suite(args: SweepArgs) -> dict[str, str]:
     return {} if args.suite == "train" else {"suite": args.suite}
 
 
+def _pruner_config(args: SweepArgs) -> dict[str, str]:
+    """The pruner as a search study's configuration records it: nothing for the default ``median``,
+    so a study made before the pruner was recorded keeps its configuration (and is found again)."""
+    return {} if args.pruner == "median" else {"pruner": args.pruner}
+
+
 def _check_eval(args: SweepArgs, entry: dict[str, Any], where: str) -> None:
+    """ValueError if ``--eval-freq`` exceeds a trial's steps, naming where they came from: ``--timesteps``,
+    else ``where`` (the entry's ``n_timesteps``)."""
     steps = args.timesteps or entry["n_timesteps"]
+    source = "--timesteps" if args.timesteps else f"n_timesteps of {where}"
     if args.eval_freq > steps:
-        raise ValueError(f"--eval-freq {args.eval_freq} exceeds the {steps} steps of a trial ({where}): no score")
+        raise ValueError(f"--eval-freq {args.eval_freq} exceeds the {steps} steps of a trial ({source}): no score")
 
 
 def _host() -> str:
@@ -632,7 +641,8 @@ def search(args: SweepArgs) -> Any:
         raise ValueError(f"{space_file}: samples n_timesteps, so --timesteps {args.timesteps} would override it")
     _check_eval(args, base, str(base_file))
     config = {"algo": args.algo, "env_id": env_id, "base": base, "timesteps": args.timesteps,
-              "n_envs": args.n_envs, "eval_freq": args.eval_freq, "seed": args.seed, **_suite(args)}  # fmt: skip
+              "n_envs": args.n_envs, "eval_freq": args.eval_freq, "seed": args.seed, **_suite(args),
+              **_pruner_config(args)}  # fmt: skip
     attrs = {"search_space": canonical(space), "configuration": canonical(config)}
     study = open_study(args.study, open_storage(args), attrs, args.pruner)
     folder = args.out / args.study

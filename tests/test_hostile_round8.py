@@ -287,3 +287,48 @@ def test_a_partial_run_does_not_replace_the_default_results(
     # The full run may still go to the default folder: no partial flag (it reaches the scoring).
     with pytest.raises(AssertionError, match="work started"):
         leaderboard.main(["--seeds", "10", "--models", str(PRETRAINED), "--no-progress"])
+
+
+# ------------------------------------------------------------------------------------------------
+# M3 and minor 2: the sweep's pruner, and where a trial's steps come from
+
+
+def _sweep_argv(tmp_path: Path, study: str, *extra: str) -> list[str]:
+    """A search worker of ``study`` on the shipped residual PPO files, in ``tmp_path``, that trains nothing
+    (its timeout passes before its first trial)."""
+    return [
+        "--study", study, "--storage", f"sqlite:///{tmp_path / 'db.sqlite'}", "--algo", "ppo", "--residual",
+        "--eval-freq", "384", "--out", str(tmp_path / "out"), "--no-progress", "--timeout", "1e-9", *extra,
+    ]  # fmt: skip
+
+
+def test_a_sweep_worker_with_another_pruner_is_refused(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    pytest.importorskip("optuna")
+    from agents import sweep
+
+    assert sweep.main(_sweep_argv(tmp_path, "s")) == 0  # made with the default median pruner
+    for pruner in ("none", "halving"):  # before: accepted, its trials pruned by another rule
+        err = exit_2(sweep.main, _sweep_argv(tmp_path, "s", "--pruner", pruner), capsys)
+        assert "study 's' in sqlite:///" in err and "exists with another configuration" in err
+        assert f'"pruner":"{pruner}"' in err.split(", this command gives ", 1)[1]
+    assert sweep.main(_sweep_argv(tmp_path, "s", "--pruner", "median")) == 0  # the same pruner: found again
+    assert sweep.main(_sweep_argv(tmp_path, "n", "--pruner", "none")) == 0
+    err = exit_2(sweep.main, _sweep_argv(tmp_path, "n"), capsys)
+    assert '"pruner":"none"' in err.split("it has ", 1)[1].split(", this command gives ", 1)[0]
+    assert sweep.main(_sweep_argv(tmp_path, "n", "--pruner", "none")) == 0
+
+
+def test_the_sweep_names_timesteps_as_the_source_of_a_trials_steps(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    pytest.importorskip("optuna")
+    from agents import sweep
+
+    argv = _sweep_argv(tmp_path, "e")
+    argv[argv.index("--eval-freq") + 1] = "6144"
+    err = exit_2(sweep.main, [*argv, "--timesteps", "3072"], capsys)  # before: "(.../agents/hyperparams/ppo.yml)"
+    assert "error: --eval-freq 6144 exceeds the 3072 steps of a trial (--timesteps): no score" in err
+    argv[argv.index("--eval-freq") + 1] = "100000000"
+    err = exit_2(sweep.main, argv, capsys)
+    hp = ROOT / "agents" / "hyperparams" / "ppo.yml"
+    assert f"steps of a trial (n_timesteps of {hp}): no score" in err
