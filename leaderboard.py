@@ -41,13 +41,14 @@ from __future__ import annotations
 import argparse
 import contextlib
 import csv
+import hashlib
 import io
 import math
 import sys
 import warnings
 from collections import Counter
 from collections.abc import Callable, Iterator, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -57,7 +58,7 @@ from tqdm import tqdm
 import baselines
 from agents.cards import SEEDED_NAME as SEEDED_NAME
 from agents.cards import configuration, track_of
-from ubvms_gym.cli import check_unique, int_in
+from ubvms_gym.cli import check_unique, exits_on_write_failure, int_in
 from ubvms_gym.envs.registration import base_env_id
 from ubvms_gym.eval.metrics import FLAPPING_METRICS, METRICS, evaluate
 from ubvms_gym.eval.rollout import run
@@ -94,6 +95,8 @@ BOOTSTRAP_SEED = 0
 ROOT = Path(__file__).resolve().parent
 #: Most evaluation seeds per scenario (``--seeds``): every episode's trajectory is kept for the plots.
 MAX_SEEDS = 1000
+#: ``--seeds``' default: the published leaderboards' evaluation seeds 0..9 (``make leaderboard``).
+DEFAULT_SEEDS = 10
 #: The file names a leaderboard run writes into ``--out`` (glob patterns); nothing else may be there.
 OUTPUTS = (
     "LEADERBOARD.md",
@@ -116,6 +119,8 @@ class Entrant:
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     source: str = "baseline"
     task: str = "station"  # a learned agent's task (its card's); a baseline runs on either
+    path: Path | None = None  # a learned agent's model file (its card beside it, ``.json``)
+    card: dict[str, Any] | None = None  # a learned agent's card, as read
 
 
 @dataclass(frozen=True)
@@ -221,11 +226,11 @@ def on_track(
                 )
             continue
         if e.source == "baseline":
-            kept.append(Entrant(e.name, e.make_policy, dict(kw), e.source, e.task))
+            kept.append(replace(e, env_kwargs=dict(kw)))
             continue
         own = {"action_mode": ACTION_MODES[0], "thrust_model": THRUST_MODELS[0], **e.env_kwargs}
         if all(own[k] == v for k, v in kw.items()):
-            kept.append(Entrant(e.name, e.make_policy, dict(kw), e.source, e.task))
+            kept.append(replace(e, env_kwargs=dict(kw)))
             continue
         skipped[e.name] = (
             f"trained with action_mode={own['action_mode']!r}, thrust_model={own['thrust_model']!r}; "
@@ -264,8 +269,8 @@ def agent_entrants(models: Path, allow_pickle: bool = False) -> list[Entrant]:
         safe_name(name, f"{path}: model name")
         shown = path.resolve().relative_to(ROOT) if path.resolve().is_relative_to(ROOT) else path
         make = lambda env, p=path: load_policy(p, env, allow_pickle=allow_pickle)  # noqa: E731
-        task = task_of(read_card_file(path.with_suffix(".json")))
-        out.append(Entrant(name, make, env_kwargs, source=str(shown), task=task))
+        card = read_card_file(path.with_suffix(".json"))
+        out.append(Entrant(name, make, env_kwargs, source=str(shown), task=task_of(card), path=path, card=card))
     return out
 
 
@@ -354,6 +359,62 @@ def check_configurations(names: Sequence[str]) -> None:
     both = sorted(n for n in names if n in seeded)
     if both:
         raise ValueError(f"entrant(s) {both} also have seeded models NAME__sK; name every training seed NAME__sK")
+
+
+def _sha256(path: Path) -> str:
+    from ubvms_gym.io import open_regular
+
+    digest = hashlib.sha256()
+    with open_regular(path) as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def check_training_seeds(entrants: Sequence[Entrant]) -> None:
+    """ValueError naming the files if the seeded models ``NAME__sK`` of a configuration do not stand
+    for distinct training runs: a ``K`` its card's ``seed`` contradicts (``check_seeded_name``), one
+    seed under two names (``__s1`` and ``__s01``: compared as integers), or identical weights (the
+    model files' SHA-256) under two seeds. Each would count one run as two training seeds."""
+    from agents.cards import check_seeded_name
+
+    seen: dict[tuple[str, int], Entrant] = {}
+    weights: dict[tuple[str, str], Entrant] = {}
+    for e in entrants:
+        conf, k = configuration(e.name)
+        if k is None or e.path is None:
+            continue
+        card_path = e.path.with_suffix(".json")
+        check_seeded_name(e.name, e.card or {}, card_path)
+        first = seen.setdefault((conf, k), e)
+        if first is not e:
+            raise ValueError(
+                f"{first.path} and {e.path}: both are training seed {k} of configuration {conf!r} "
+                f"({first.name!r}, {e.name!r}); a seed counts once: remove one"
+            )
+        twin = weights.setdefault((conf, _sha256(e.path)), e)
+        if twin is not e:
+            raise ValueError(
+                f"{twin.path} and {e.path}: identical weights under training seeds {configuration(twin.name)[1]} and "
+                f"{k} of configuration {conf!r}: one model would count as two seeds; remove the copy"
+            )
+
+
+def check_held_out(entrants: Sequence[Entrant], scenario_names: Sequence[str]) -> None:
+    """ValueError naming the card if a learned entrant was trained on the suite of a scenario it would
+    be scored on (its card's ``train_suite``; a card naming a test suite is refused when read): a
+    score on its own training scenarios is no held-out score."""
+    suites = {s: scenarios.load(s)["suite"] for s in scenario_names}
+    for e in entrants:
+        if e.card is None or e.path is None:
+            continue
+        trained = e.card.get("train_suite", "train")
+        own = [s for s, suite in suites.items() if suite == trained]
+        if own:
+            raise ValueError(
+                f"{e.path.with_suffix('.json')}: {e.name!r} was trained on the {trained!r} suite, which this "
+                f"leaderboard scores ({', '.join(own)}); score it on a suite it never trained on (the test suite)"
+            )
 
 
 def aggregate(rows: list[dict], metrics: MetricTable = METRICS) -> dict[str, dict[str, dict[str, float]]]:
@@ -620,6 +681,25 @@ def markdown(
     return "\n".join(lines)
 
 
+def partial_flags(args: argparse.Namespace, names: Sequence[str]) -> list[str]:
+    """The flags of ``args`` that make the run less than the full leaderboard its default ``--out``
+    holds (every entrant of ``names``, the task's test suite, ``DEFAULT_SEEDS`` seeds), as
+    ``--flag value`` texts: ``--entrants`` naming fewer than all, ``--scenarios``, ``--models``, another
+    ``--suite`` or ``--seeds``."""
+    given = []
+    if args.entrants is not None and set(args.entrants) != set(names):
+        given.append(f"--entrants {' '.join(args.entrants)}")
+    if args.scenarios is not None:
+        given.append(f"--scenarios {' '.join(args.scenarios)}")
+    if args.models is not None and args.models.resolve() != (ROOT / "agents" / "pretrained").resolve():
+        given.append(f"--models {args.models}")
+    if args.suite != DEFAULT_SUITES[args.task]:
+        given.append(f"--suite {args.suite}")
+    if args.seeds != DEFAULT_SEEDS:
+        given.append(f"--seeds {args.seeds}")
+    return given
+
+
 def write_csv(path: Path, rows: list[dict], metrics: MetricTable = METRICS) -> None:
     """One line per episode: entrant (the model), scenario, seed, every metric of ``metrics``,
     relative_score (empty if none)."""
@@ -792,6 +872,7 @@ def write_videos(out: Path, entrants: list[Entrant], agg: dict, scenario: str) -
         record_episode(env, e.make_policy(env), out / f"video_{name}", seed=0)
 
 
+@exits_on_write_failure("leaderboard.py")
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter
@@ -812,7 +893,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     parser.add_argument("--scenarios", nargs="+", default=None, help="explicit scenario names (overrides --suite)")
     parser.add_argument(
-        "--seeds", type=int_in(1, MAX_SEEDS), default=10, help=f"seeds per scenario (0..N-1), N in [1, {MAX_SEEDS}]"
+        "--seeds",
+        type=int_in(1, MAX_SEEDS),
+        default=DEFAULT_SEEDS,
+        help=f"seeds per scenario (0..N-1), N in [1, {MAX_SEEDS}]",
     )
     parser.add_argument(
         "--out", type=Path, default=None, help="output folder (default: results, or results_<mode>_<model> on a track)"
@@ -866,9 +950,19 @@ def main(argv: Sequence[str] | None = None) -> int:
         )
         check_configurations([e.name for e in entrants])
         load_entrants(entrants)
+        check_training_seeds(entrants)
+        check_held_out(entrants, scen)
     except ValueError as exc:
         parser.error(str(exc))
     out_folder = args.out if args.out is not None else track.out
+    partial = (
+        [] if args.out is not None else partial_flags(args, [e.name for e in baseline_entrants(task=args.task) + found])
+    )
+    if partial:
+        parser.error(
+            f"{', '.join(partial)}: a partial run would replace the full leaderboard in the default --out "
+            f"{out_folder}; give --out for it"
+        )
     try:
         check_result_folder(out_folder, OUTPUTS)
     except ValueError as exc:

@@ -56,6 +56,7 @@ from agents.training import (  # noqa: F401
     write_expert_reference,
     zero_init_actor,
 )
+from ubvms_gym.cli import exits_on_write_failure
 
 #: train.py's exit status after Ctrl-C (SIGINT): 128 + 2, as a shell reports a process SIGINT ended.
 INTERRUPTED = 130
@@ -110,6 +111,7 @@ def parse_args(argv: list[str] | None = None) -> Args:
     return args
 
 
+@exits_on_write_failure("train.py")
 def main(argv: list[str] | None = None) -> int:
     """``train.py``'s command line: a bad configuration exits 2 with its message, before any run folder;
     Ctrl-C exits ``INTERRUPTED`` (130) with one line saying where the run was left and how to resume it."""
