@@ -36,12 +36,15 @@ TINY = {"n_timesteps": 600, "n_envs": 1, "normalize": True, "env_kwargs": {"acti
         "learning_starts": 100, "batch_size": 32, "buffer_size": 2000, "policy_kwargs": {"net_arch": [16, 16]}}  # fmt: skip
 
 
-def _run_of(tmp_path: Path, name: str = "ppo__s1") -> Path:
-    """A run folder holding the shipped ``name``'s files as ``model.*``."""
+def _run_of(tmp_path: Path, name: str = "ppo__s1", seed: int = 0) -> Path:
+    """A run folder holding the shipped ``name``'s files as ``model.*``, its card saying ``seed``
+    (most tests ship it as ``ppo__s0``; ship refuses a name whose seed its card contradicts)."""
     run = tmp_path / "run"
     run.mkdir()
-    for suffix in (".pt", ".zip", ".json"):
+    for suffix in (".pt", ".zip"):
         shutil.copyfile(PRETRAINED / f"{name}{suffix}", run / f"model{suffix}")
+    card = {**json.loads((PRETRAINED / f"{name}.json").read_text()), "seed": seed}
+    (run / "model.json").write_text(json.dumps(card))
     return run
 
 
@@ -172,14 +175,15 @@ def test_2_replace_publishes_the_new_model_and_removes_the_stale_card(
     for suffix in (".pt", ".zip"):
         assert (dest / f"ppo__s0{suffix}").read_bytes() == (PRETRAINED / f"ppo__s1{suffix}").read_bytes()
     assert (
-        json.loads((dest / "ppo__s0.json").read_text())["seed"]
-        == json.loads((PRETRAINED / "ppo__s1.json").read_text())["seed"]
+        json.loads((dest / "ppo__s0.json").read_text())["wall_time_s"]
+        == json.loads((PRETRAINED / "ppo__s1.json").read_text())["wall_time_s"]
+        != json.loads((PRETRAINED / "ppo__s0.json").read_text())["wall_time_s"]
     )
     assert agents.load_policy(dest / "ppo__s0.pt") is not None
 
 
 def test_2_a_new_name_ships_without_replace_and_leaves_other_names_alone(tmp_path: Path) -> None:
-    run, dest = _run_of(tmp_path), tmp_path / "pretrained"
+    run, dest = _run_of(tmp_path, seed=1), tmp_path / "pretrained"
     _shipped(dest)
     before = _tree(dest)
     assert cards.ship(run, "ppo__s1", best=False, dest=dest) == dest / "ppo__s1.pt"
