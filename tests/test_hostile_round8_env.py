@@ -54,7 +54,9 @@ def test_each_task_lists_its_own_keywords() -> None:
 )
 def test_a_start_beyond_the_termination_bound_is_refused(env_id: str, keywords: dict, far: float) -> None:
     """It was accepted, and the episode ended at its first step (return -3099)."""
-    with pytest.raises(ValueError, match=rf"a start {far:.4g} m from the target, beyond the 5 m at which an episode"):
+    with pytest.raises(
+        ValueError, match=rf"a start {far:.4g} m from the target, at or beyond the 5 m at which an episode"
+    ):
         gym.make(env_id, **keywords)
 
 

@@ -11,7 +11,7 @@ Each id has the vector entry point too, and its ``max_episode_steps`` is the sce
 
 from __future__ import annotations
 
-from gymnasium.envs.registration import register, registry
+from gymnasium.envs.registration import load_env_creator, register, registry
 
 from ubvms_gym.io import read_yaml
 from ubvms_gym.sim import scenarios
@@ -71,9 +71,22 @@ def _register(env_id: str, max_episode_steps: int, task: str = "station", **kwar
         )
 
 
-def register_task_envs(task: Task) -> str:
+def register_task_envs(task: Task, check: bool = True) -> str:
     """Register the base env id of a task of the task table (once); return it. ``register_envs``
-    does it for every task registered by then; a task added later calls it itself."""
+    does it for every task registered by then; a task added later calls it itself.
+
+    ValueError if ``task`` is not the table's task of its name, if its id is registered for other
+    entry points, or (``check``) if its entry points' classes build another task (their ``TASK``)."""
+    if TASKS.get(task.name) is not task:
+        raise ValueError(f"task {task.name!r} is not in the task table: register_task it first")
+    held = registry.get(task.env_id)
+    if held is not None and (held.entry_point, held.vector_entry_point) != (task.entry_point, task.vector_entry_point):
+        raise ValueError(f"task {task.name!r}: its id {task.env_id} is registered already, for {held.entry_point}")
+    if check:
+        for entry in (task.entry_point, task.vector_entry_point):
+            built = getattr(load_env_creator(entry), "TASK", None)
+            if built != task.name:
+                raise ValueError(f"task {task.name!r}: {entry} builds the task {built!r} (its TASK)")
     _register(task.env_id, DEFAULT_MAX_EPISODE_STEPS, task=task.name)
     return task.env_id
 
@@ -82,7 +95,7 @@ def register_envs() -> dict[str, str]:
     """Register every task's base id (``ENV_ID``, ``TRACK_ENV_ID``, ``INTERVENTION_ENV_ID``, ...) and
     every shipped scenario's id (once each); return {scenario: env id}."""
     for task in TASKS.values():
-        register_task_envs(task)
+        register_task_envs(task, check=False)  # the built-in classes, not imported at import ubvms_gym
     ids = {name: scenario_env_id(name) for name in scenarios.available()}
     for name, env_id in ids.items():
         if env_id not in registry:

@@ -15,7 +15,7 @@ import gymnasium as gym
 import numpy as np
 
 from ubvms_gym.eval.rollout import PolicyLike, rollout
-from ubvms_gym.viz.video import save_video
+from ubvms_gym.viz.video import save_video, video_path
 
 
 def record_episode(
@@ -33,6 +33,7 @@ def record_episode(
     ``metadata["render_fps"]`` (real time); MP4 when imageio-ffmpeg is installed (``render`` extra),
     else an animated GIF (see ``save_video``).
     """
+    video_path(path)  # a folder is refused before the episode runs
     owned = not isinstance(env, gym.Env)
     e: Any = env() if owned else env  # type: ignore[operator]  # a function making an env when owned
     try:

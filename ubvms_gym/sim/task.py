@@ -23,7 +23,7 @@ from ubvms_gym.sim.spec import ACTION_MODES as ACTION_MODES  # re-exported: thei
 from ubvms_gym.sim.spec import DEFAULT_INITIAL_POSE as DEFAULT_INITIAL_POSE
 from ubvms_gym.sim.spec import DEFAULT_TARGET_POSE as DEFAULT_TARGET_POSE
 from ubvms_gym.sim.spec import RewardWeights
-from ubvms_gym.tasks import ObsLayout, Task, get_task, keyword_owner
+from ubvms_gym.tasks import STAGE_LAYOUTS, ObsLayout, Task, get_task, keyword_owner
 from ubvms_gym.tasks import intervention as intervention_task
 from ubvms_gym.tasks import station as station_task
 from ubvms_gym.validation import validated
@@ -76,14 +76,14 @@ def _check_start_within_bound(
     its first step."""
     (lo0, hi0), (lo1, hi1) = start, target
     far = math.hypot(*(max(abs(hi0[k] - lo1[k]), abs(lo0[k] - hi1[k])) for k in (0, 1)))
-    if far > POSITION_BOUND:
+    if far >= POSITION_BOUND:  # on the bound: the first step's motion may already leave it
         keys = (
             "initial_pose (the offset from the reference) allows"
             if definition.moving_target
             else "initial_pose and target_pose allow"
         )
         raise ValueError(
-            f"{keys} a start {far:.4g} m from the target, beyond the {POSITION_BOUND:g} m at which "
+            f"{keys} a start {far:.4g} m from the target, at or beyond the {POSITION_BOUND:g} m at which "
             "an episode terminates (it would end at its first step)"
         )
 
@@ -165,7 +165,7 @@ class TaskConfig:
         lo1, hi1 = _bounds(spec.target_pose) if not definition.moving_target else ((0.0,) * 3, (0.0,) * 3)
         _check_start_within_bound(definition, (lo0, hi0), (lo1, hi1))
         own = {k: getattr(spec, k) for k in definition.keywords}
-        return cls(
+        config = cls(
             action_mode=spec.action_mode,
             thrust_model=spec.thrust_model,
             disturbances=spec.disturbances,
@@ -181,6 +181,8 @@ class TaskConfig:
             task=task,
             **own,
         )
+        _ = config.layout  # checked now, before any array is sized by it
+        return config
 
     @property
     def action_dim(self) -> int:
@@ -193,8 +195,10 @@ class TaskConfig:
 
     @functools.cached_property
     def layout(self) -> ObsLayout:
-        """The observation's columns (``ubvms_gym.tasks.ObsLayout``)."""
-        return self.definition.layout(self)
+        """The observation's columns (``ubvms_gym.tasks.ObsLayout``), as many as the task's stage
+        set writes (ValueError otherwise: ``Task.check_layout``)."""
+        definition = self.definition
+        return definition.check_layout(self, STAGE_LAYOUTS[definition.stages](self).dim)
 
     @property
     def obs_dim(self) -> int:

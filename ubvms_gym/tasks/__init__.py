@@ -6,7 +6,7 @@ Each built-in task is one module here; importing this package registers them. Se
 
 # isort: off
 # In this order, the order of TASKS (and of every list of tasks the project prints).
-from ubvms_gym.tasks import station, track, intervention  # noqa: F401  (each registers its task)
+from ubvms_gym.tasks import station, track, intervention  # each registers its task
 
 # isort: on
 from ubvms_gym.tasks.base import (
@@ -22,8 +22,12 @@ from ubvms_gym.tasks.base import (
     register_task,
 )
 
+#: The layout each kernel stage set writes: its built-in task's (a task of that stage set must match it).
+STAGE_LAYOUTS = {t.stages: t.layout for t in (station.TASK, track.TASK, intervention.TASK)}
+
 __all__ = [
     "DEFAULT_TASK",
+    "STAGE_LAYOUTS",
     "STAGE_SETS",
     "TASKS",
     "ObsLayout",

@@ -9,12 +9,20 @@ set is one file that calls ``register_task`` (``tests/test_fourth_task.py`` adds
 from __future__ import annotations
 
 import importlib
+import re
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Annotated, Any
 
 from pydantic import AfterValidator, Field
 from pydantic_core import PydanticCustomError
+
+_NAME = re.compile(r"[a-z][a-z0-9_]{0,39}")
+_TITLE = re.compile(r"[A-Z][A-Za-z0-9]{0,39}")
+#: The keywords a task may own (``TaskConfig``'s fields beyond the shared ones).
+OWN_KEYWORDS: tuple[str, ...] = ("reference", "lookahead", "manipulator")
+#: The ``Simulation`` arrays a task's info may read, one row per env (``kernel.StepOutput``'s).
+INFO_ARRAYS: tuple[str, ...] = ("info_err", "info_d", "info_tau", "info_f", "info_p", "info_arm", "info_com")
 
 #: The kernel's stage sets, in the order of its build codes (``kernel.STATION``, ``TRACK``,
 #: ``INTERVENTION``): what the kernel computes beyond the vehicle, not which task runs it.
@@ -106,8 +114,27 @@ class Task:
     headline: tuple[str, ...] = ("return", "iae", "rms_psi", "chattering", "failure")
 
     def __post_init__(self) -> None:
+        """Each field checked when the task is made; ValueError naming the task and the field."""
+        if not isinstance(self.name, str) or not _NAME.fullmatch(self.name):
+            raise ValueError(f"a task's name must match {_NAME.pattern} (lower case, digits, _), got {self.name!r}")
+        where = f"task {self.name!r}"
+        if not isinstance(self.title, str) or not _TITLE.fullmatch(self.title):
+            # A hyphen would let the id spell another id (``Station-paper_s1``: a scenario's).
+            raise ValueError(f"{where}: title must match {_TITLE.pattern} (letters and digits), got {self.title!r}")
         if self.stages not in STAGE_SETS:
-            raise ValueError(f"task {self.name!r}: unknown stage set {self.stages!r}; valid: {list(STAGE_SETS)}")
+            raise ValueError(f"{where}: unknown stage set {self.stages!r}; valid: {list(STAGE_SETS)}")
+        fields = getattr(self.spec, "model_fields", None)
+        if not isinstance(fields, dict):
+            raise ValueError(f"{where}: spec must be a pydantic model of the keywords, got {self.spec!r}")
+        for key in self.keywords:
+            if key not in OWN_KEYWORDS or key not in fields:
+                raise ValueError(
+                    f"{where}: keyword {key!r} must be one of a task's own keywords {list(OWN_KEYWORDS)} and a "
+                    "field of its spec (the others every task shares)"
+                )
+        for key, array in self.info:
+            if array not in INFO_ARRAYS:
+                raise ValueError(f"{where}: info {key!r} reads {array!r}, not one of {list(INFO_ARRAYS)}")
 
     @property
     def env_id(self) -> str:
@@ -120,9 +147,29 @@ class Task:
         return f"UBVMS-{self.title}"
 
     def metric_table(self) -> Mapping[str, tuple[Callable[..., float], str, str]]:
-        """Its metrics: ``{name: (function of a Trajectory, unit, description)}``."""
+        """Its metrics: ``{name: (function of a Trajectory, unit, description)}``; ValueError naming
+        the tables for a name that is none."""
         # Read when asked: ubvms_gym.eval imports the envs, which import this table.
-        return getattr(importlib.import_module("ubvms_gym.eval.metrics"), self.metrics)
+        module = importlib.import_module("ubvms_gym.eval.metrics")
+        table = getattr(module, self.metrics, None) if self.metrics.endswith("METRICS") else None
+        if not isinstance(table, dict):
+            valid = sorted(n for n in vars(module) if n.endswith("METRICS"))
+            raise ValueError(
+                f"task {self.name!r}: metrics {self.metrics!r} is no table of ubvms_gym.eval.metrics; valid: {valid}"
+            )
+        return table
+
+    def check_layout(self, config: Any, written: int) -> ObsLayout:
+        """Its layout for ``config``, which must have the ``written`` columns its stage set's kernel
+        writes; ValueError otherwise (a narrower layout would let the kernel write past the
+        observation array, a wider one hand out columns nobody writes)."""
+        layout = self.layout(config)
+        if not isinstance(layout, ObsLayout) or layout.dim != written:
+            got = f"{layout.dim} columns" if isinstance(layout, ObsLayout) else repr(layout)
+            raise ValueError(
+                f"task {self.name!r}: its layout has {got}, but its stage set {self.stages!r} writes {written}"
+            )
+        return layout
 
 
 #: Every task by name, in registration order; ``register_task`` adds one.

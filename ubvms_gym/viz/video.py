@@ -20,6 +20,15 @@ from ubvms_gym import _compat
 from ubvms_gym.io import atomic_save, short
 
 
+def video_path(path: str | os.PathLike[str]) -> Path:
+    """The file a video to ``path`` is written to: ``path`` ending in ``.gif`` or ``.mp4``, else
+    ``path`` + ``.mp4``; ValueError if ``path`` is a folder (a video named for it would go beside it)."""
+    path = Path(path)
+    if path.is_dir():
+        raise ValueError(f"{path}: is a folder; give the video's file name (e.g. {path / 'episode.mp4'})")
+    return path if path.suffix.lower() in (".gif", ".mp4") else path.with_name(path.name + ".mp4")
+
+
 def save_video(frames: Sequence[np.ndarray], path: str | os.PathLike[str], fps: float) -> Path:
     """Write uint8 frames as a video at ``fps`` frames/s; returns the path written.
 
@@ -32,9 +41,7 @@ def save_video(frames: Sequence[np.ndarray], path: str | os.PathLike[str], fps: 
     warning says so. The video is written atomically (``ubvms_gym.io.atomic_save``): a failed or
     killed write leaves no file under the final name and an existing video untouched.
     """
-    path = Path(path)
-    if path.suffix.lower() not in (".gif", ".mp4"):
-        path = path.with_name(path.name + ".mp4")
+    path = video_path(path)
     if isinstance(fps, bool) or not isinstance(fps, (int, float, np.integer, np.floating)) or not 0 < fps < math.inf:
         raise ValueError(f"save_video: fps must be a finite number > 0, got {short(fps)}")
     if len(frames) == 0:
@@ -100,4 +107,4 @@ def __getattr__(name: str) -> Any:
     return _compat.moved_name(__name__, name)
 
 
-__all__ = ["save_video"]
+__all__ = ["save_video", "video_path"]
