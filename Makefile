@@ -32,15 +32,15 @@ reproduce: install
 
 # The tracking task's figure: DOBC against ANTSMC on the 2 m circle under a current (docs/tracking/).
 track-figure: install
-	$(PYTHON) tools/track_figure.py
+	$(PYTHON) -m ubvms_bench.tools.track_figure
 
 # The intervention task's figure: ANTSMC, DOBC and DOBC with arm feedforward through reaches with a payload (docs/manipulator/).
 reach-figure: install
-	$(PYTHON) tools/reach_figure.py
+	$(PYTHON) -m ubvms_bench.tools.reach_figure
 
 # The oracle's head-room over the best classical entrant (docs/leaderboard.md); reads results/, ~40 min.
 headroom: install
-	$(PYTHON) headroom.py --results results --seeds 0 1 2 3 4 --maxiter 200 --out docs/headroom
+	$(PYTHON) -m ubvms_bench.headroom --results results --seeds 0 1 2 3 4 --maxiter 200 --out docs/headroom
 
 benchmark: install
 	$(PYTHON) benchmarks/throughput.py --json docs/throughput.json

@@ -96,7 +96,7 @@ def scored_episode(tmp_path: Path, task: str, scenario: str, entrants: list[str]
     import json
 
     import baselines
-    import leaderboard
+    from ubvms_bench import leaderboard
     from ubvms_gym.eval.rollout import run
 
     out = tmp_path / "lb"

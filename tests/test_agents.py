@@ -78,7 +78,7 @@ def test_train_smoke_run_writes_model_card_config_and_command(tmp_path: Path, al
 def _zero_residual_model(tmp_path: Path) -> Path:
     from stable_baselines3 import SAC
 
-    import train
+    from ubvms_bench import train
 
     env = ResidualStationEnv(action_mode="wrench")
     model = SAC("MlpPolicy", env, policy_kwargs={"net_arch": [8]}, device="cpu", seed=0)
@@ -93,7 +93,6 @@ def _zero_residual_model(tmp_path: Path) -> Path:
 
 
 def test_zero_residual_reproduces_the_expert_actions_exactly(tmp_path: Path) -> None:
-    sys.path.insert(0, str(ROOT))
     policy = agents.load_policy(_zero_residual_model(tmp_path))
     env = gym.make("UBVMS-Station-v0", action_mode="wrench", scenario="test_waves_noise")
     expert = baselines.make("dobc_antsmc", env)

@@ -237,8 +237,7 @@ def test_bad_hyperparameters_exit_2_naming_file_and_key_and_leave_no_run_folder(
 
 
 def test_non_utf8_and_deeply_nested_yaml_are_named(tmp_path: Path) -> None:
-    sys.path.insert(0, str(ROOT))
-    import train
+    from ubvms_bench import train
 
     path = tmp_path / "hp.yml"
     path.write_bytes(b"UBVMS-Station-v0: {n_timesteps: \xff}\n")
@@ -250,8 +249,7 @@ def test_non_utf8_and_deeply_nested_yaml_are_named(tmp_path: Path) -> None:
 
 
 def test_two_runs_in_the_same_second_get_two_run_folders(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    sys.path.insert(0, str(ROOT))
-    import train
+    from ubvms_bench import train
 
     monkeypatch.setattr(train.time, "strftime", lambda fmt: "20261215-120000")
     args = train.Args(algo="ppo", out=tmp_path / "runs", hyperparams=_yaml(tmp_path, "ppo"))

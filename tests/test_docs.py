@@ -54,10 +54,8 @@ def _board(headers: list[str], row: list[str]) -> str:
 
 
 def test_readme_tables_keep_the_chosen_columns_of_a_hand_written_leaderboard() -> None:
-    import sys
 
-    sys.path.insert(0, str(ROOT / "tools"))
-    import update_readme as U
+    from ubvms_bench.tools import update_readme as U
 
     headers = ["rank", "entrant", "return (↑)", "iae (m s, ↓)", "energy (N^2 s, ↓)", "relative score IQM [95% CI] (↑)"]
     board = _board(headers, ["1", "`a`", "-1 ± 0", "2 ± 0", "9 ± 1", "1.000 [1.000, 1.000]"])

@@ -12,16 +12,13 @@ from __future__ import annotations
 import csv
 import json
 import math
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
-import leaderboard  # noqa: E402
+from ubvms_bench import leaderboard  # noqa: E402
 from ubvms_gym.eval.metrics import FLAPPING_METRICS, METRICS  # noqa: E402
 from ubvms_gym.sim.params import NOMINAL_FLIPPERS as FL  # noqa: E402
 

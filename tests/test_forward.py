@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import gymnasium as gym
@@ -62,8 +61,7 @@ def test_a_rows_action_does_not_depend_on_its_batch(name: str) -> None:
 
 
 def test_a_learned_entrants_episode_is_the_same_alone_or_with_other_seeds() -> None:
-    sys.path.insert(0, str(ROOT))
-    import leaderboard
+    from ubvms_bench import leaderboard
 
     (entrant,) = leaderboard.select(leaderboard.agent_entrants(PRETRAINED), ["sac_residual__s0"])
     together, _ = leaderboard.score([entrant], ["test_waves_noise"], [0, 1, 2], progress=False)

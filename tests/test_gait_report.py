@@ -1,8 +1,8 @@
-"""tools/gait_report.py's gait statistics against hand values and the env's own phase state."""
+"""ubvms_bench/tools/gait_report.py's gait statistics against hand values and the env's own phase state."""
 
 from __future__ import annotations
 
-import importlib.util
+import importlib
 import math
 from pathlib import Path
 from typing import Any
@@ -20,10 +20,7 @@ ROOT = Path(__file__).resolve().parent.parent
 
 
 def _tool() -> Any:
-    spec = importlib.util.spec_from_file_location("gait_report", ROOT / "tools" / "gait_report.py")
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    module = importlib.import_module("ubvms_bench.tools.gait_report")
     return module
 
 

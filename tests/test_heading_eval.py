@@ -1,15 +1,11 @@
-"""tools/heading_eval.py: the train-suite check of a heading residual and of the weathervane rule."""
+"""ubvms_bench/tools/heading_eval.py: the train-suite check of a heading residual and of the weathervane rule."""
 
 from __future__ import annotations
-
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tools"))
-import heading_eval
+from ubvms_bench.tools import heading_eval
 
 
 def test_to_axis_is_the_signed_angle_to_the_nearest_body_axis() -> None:

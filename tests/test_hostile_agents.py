@@ -13,7 +13,6 @@ import json
 import math
 import re
 import shutil
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -41,8 +40,7 @@ def _model(tmp_path: Path, name: str, edit: Any = None) -> Path:
 
 
 def _leaderboard() -> Any:
-    sys.path.insert(0, str(ROOT))
-    import leaderboard
+    from ubvms_bench import leaderboard
 
     return leaderboard
 

@@ -15,7 +15,6 @@ from __future__ import annotations
 import json
 import shutil
 import sqlite3
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -23,11 +22,9 @@ import pytest
 from cli_checks import exit_2, never
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 
-import headroom  # noqa: E402
-import leaderboard  # noqa: E402
 from agents import sweep  # noqa: E402
+from ubvms_bench import headroom, leaderboard  # noqa: E402
 from ubvms_gym.io import check_result_folder, result_set  # noqa: E402
 
 optuna = pytest.importorskip("optuna", reason="the sweep extra is not installed: pip install -e '.[sweep]'")

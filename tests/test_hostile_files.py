@@ -318,11 +318,9 @@ def test_37_convert_on_a_missing_or_a_wrong_file_exits_2_naming_it(tmp_path: Pat
 
 
 def _make_figures():
-    import importlib.util
+    import importlib
 
-    spec = importlib.util.spec_from_file_location("make_figures", ROOT / "docs" / "make_figures.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    module = importlib.import_module("ubvms_bench.tools.make_figures")
     return module
 
 

@@ -44,7 +44,7 @@ def test_probe_1_a_card_whose_normaliser_divides_by_zero_is_refused_at_load(tmp_
     ],
 )
 def test_probe_2_make_figures_offers_only_what_it_runs(tmp_path: Path, flag: str, value: str, message: str) -> None:
-    out = _run(["docs/make_figures.py", flag, value, "--out", str(tmp_path / "figs")])
+    out = _run(["-m", "ubvms_bench.tools.make_figures", flag, value, "--out", str(tmp_path / "figs")])
     assert out.returncode == 2, out.stderr
     assert f"{flag} {value!r}: {message}" in out.stderr
     assert "Traceback" not in out.stderr and not (tmp_path / "figs").exists()
@@ -93,8 +93,7 @@ def test_probe_8_9_json_with_a_repeated_key_or_a_huge_integer_is_refused_naming_
 def test_probe_4_5_train_names_the_flag_of_a_seed_or_n_envs_out_of_range(
     argv: list[str], message: str, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    sys.path.insert(0, str(ROOT))
-    import train
+    from ubvms_bench import train
 
     with pytest.raises(SystemExit) as exc:
         train.parse_args(argv)

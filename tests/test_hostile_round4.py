@@ -15,7 +15,6 @@ import os
 import re
 import shutil
 import signal
-import sys
 import zipfile
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -28,15 +27,12 @@ import pytest
 from cli_checks import exit_2, never
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 
 import agents  # noqa: E402
 import baselines  # noqa: E402
-import headroom  # noqa: E402
-import leaderboard  # noqa: E402
-import train  # noqa: E402
 from agents import cards, checkpoint, training  # noqa: E402
 from agents.weights import load_torch  # noqa: E402
+from ubvms_bench import headroom, leaderboard, train  # noqa: E402
 from ubvms_gym import io  # noqa: E402
 from ubvms_gym.sim import disturbances as D  # noqa: E402
 

@@ -12,7 +12,6 @@ from __future__ import annotations
 import json
 import re
 import shutil
-import sys
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -21,11 +20,10 @@ import pytest
 from cli_checks import exit_2, never
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 
 import agents  # noqa: E402
-import train  # noqa: E402
 from agents import cards, training  # noqa: E402
+from ubvms_bench import train  # noqa: E402
 
 PRETRAINED = ROOT / "agents" / "pretrained"
 STATION = "UBVMS-Station-v0"

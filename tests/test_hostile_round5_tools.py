@@ -10,10 +10,9 @@ repeated ``--gain`` (8).
 
 from __future__ import annotations
 
-import importlib.util
+import importlib
 import json
 import re
-import sys
 from collections.abc import Callable
 from pathlib import Path
 from types import ModuleType
@@ -25,11 +24,10 @@ import pytest
 from cli_checks import exit_2, never
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 
-import headroom  # noqa: E402
 import ubvms_gym  # noqa: E402, F401  (registers the env ids)
 from baselines import reproduce  # noqa: E402
+from ubvms_bench import headroom  # noqa: E402
 
 SCEN = "train_s1_3dof"
 RESULTS = {
@@ -221,10 +219,7 @@ def test_3_the_shipped_record_and_a_record_without_its_privileged_section_pass()
 
 
 def _make_figures() -> ModuleType:
-    spec = importlib.util.spec_from_file_location("make_figures", ROOT / "docs" / "make_figures.py")
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    module = importlib.import_module("ubvms_bench.tools.make_figures")
     return module
 
 

@@ -12,8 +12,7 @@ seed (6), the MPCs' ``r`` bound as documented (7), a non-bool ``deterministic`` 
 
 from __future__ import annotations
 
-import importlib.util
-import sys
+import importlib
 from pathlib import Path
 from types import ModuleType
 from typing import Any
@@ -22,17 +21,12 @@ import pytest
 from cli_checks import exit_2, never
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-sys.path.insert(0, str(ROOT / "tools"))
 
-import headroom  # noqa: E402
+from ubvms_bench import headroom  # noqa: E402
 
 
 def _tool(name: str) -> ModuleType:
-    spec = importlib.util.spec_from_file_location(name, ROOT / "tools" / f"{name}.py")
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    module = importlib.import_module(f"ubvms_bench.tools.{name}")
     return module
 
 

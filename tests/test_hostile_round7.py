@@ -6,16 +6,14 @@ from __future__ import annotations
 
 import json
 import re
-import sys
 from pathlib import Path
 
 import pytest
 from cli_checks import exit_2
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 
-import headroom  # noqa: E402
+from ubvms_bench import headroom  # noqa: E402
 
 SCEN = "test_s1_3dof"
 
@@ -98,8 +96,7 @@ def test_convert_names_a_folder_where_its_weights_would_go(tmp_path: Path, capsy
 
 
 def test_arm_reach_bounds_its_samples(capsys: pytest.CaptureFixture[str]) -> None:
-    sys.path.insert(0, str(ROOT / "tools"))
-    import arm_reach
+    from ubvms_bench.tools import arm_reach
 
     # Before: --samples 1e11 asked numpy for 745 GiB (a traceback).
     err = exit_2(arm_reach.main, ["--samples", "100000000000"], capsys)

@@ -13,7 +13,6 @@ import json
 import os
 import re
 import shutil
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -23,11 +22,10 @@ import yaml
 from cli_checks import exit_2, never
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 
 import agents  # noqa: E402
-import train  # noqa: E402
 from agents import cards, training  # noqa: E402
+from ubvms_bench import train  # noqa: E402
 
 PRETRAINED = ROOT / "agents" / "pretrained"
 STATION = "UBVMS-Station-v0"
@@ -295,7 +293,7 @@ def test_7_a_scenario_of_the_intervention_task_takes_an() -> None:
 
 
 def test_7_the_leaderboard_names_an_intervention_scenario_with_an(capsys: pytest.CaptureFixture[str]) -> None:
-    import leaderboard
+    from ubvms_bench import leaderboard
 
     err = exit_2(leaderboard.main, ["--scenarios", "intervention_test_calm", "--seeds", "1"], capsys)
     assert "scenario 'intervention_test_calm' is an intervention scenario; the leaderboard runs the station task" in err

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import json
 import shutil
-import sys
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -18,10 +17,9 @@ import pytest
 from cli_checks import exit_2, never
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 
-import leaderboard  # noqa: E402
 from agents import cards  # noqa: E402
+from ubvms_bench import leaderboard  # noqa: E402
 
 SCEN = "test_s1_3dof"
 PRETRAINED = ROOT / "agents" / "pretrained"
@@ -229,12 +227,9 @@ def test_a_command_exits_2_on_a_full_disk_naming_the_file(capsys: pytest.Capture
 
 
 def _update_readme() -> Any:
-    import importlib.util
+    import importlib
 
-    spec = importlib.util.spec_from_file_location("update_readme", ROOT / "tools" / "update_readme.py")
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    module = importlib.import_module("ubvms_bench.tools.update_readme")
     return module
 
 

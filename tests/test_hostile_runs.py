@@ -21,8 +21,8 @@ import pytest
 import torch
 import yaml
 
-import train
 from agents import training
+from ubvms_bench import train
 
 STATION = "UBVMS-Station-v0"
 TINY = {"n_timesteps": 600, "n_envs": 1, "normalize": True, "env_kwargs": {"action_mode": "wrench"},

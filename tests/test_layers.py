@@ -47,7 +47,7 @@ def _imports(path: Path, modules: dict[str, Path]) -> set[str]:
     return out
 
 
-@pytest.mark.parametrize("package", ["ubvms_gym", "baselines", "agents"])
+@pytest.mark.parametrize("package", ["ubvms_gym", "baselines", "agents", "ubvms_bench"])
 def test_no_import_circle_inside_the_package(package: str) -> None:
     modules = _modules(ROOT / package)
     graph = {m: _imports(p, modules) for m, p in modules.items()}
@@ -93,7 +93,7 @@ def _runtime_nodes(tree: ast.AST) -> list[ast.AST]:
 
 
 @pytest.mark.parametrize("room, forbidden", [
-    ("ubvms_gym", ("baselines", "agents", "stable_baselines3", "torch")),
+    ("ubvms_gym", ("baselines", "agents", "ubvms_bench", "stable_baselines3", "torch")),
     ("ubvms_gym.sim", ("ubvms_gym.envs", "ubvms_gym.eval", "ubvms_gym.viz", "gymnasium", "matplotlib")),
     ("ubvms_gym.eval", ("ubvms_gym.viz.plotting", "ubvms_gym.viz.render", "matplotlib", "PIL")),
     ("ubvms_gym.viz", ("ubvms_gym.eval.rollout", "ubvms_gym.eval.video")),
@@ -120,6 +120,20 @@ def test_rooms_import_only_their_layers(room: str, forbidden: tuple[str, ...]) -
                     n == a or n.startswith(a + ".") for a in allowed.get(me, ())
                 ):
                     bad.append(f"{me} imports {n}")
+    assert not bad, bad
+
+
+@pytest.mark.parametrize("package, above", [("baselines", ("agents", "ubvms_bench")), ("agents", ("ubvms_bench",))])
+def test_the_packages_import_only_the_layers_below(package: str, above: tuple[str, ...]) -> None:
+    """``baselines`` imports neither ``agents`` nor the experiments, ``agents`` not the experiments
+    (deferred imports included)."""
+    bad = []
+    for path in (ROOT / package).rglob("*.py"):
+        for node in _runtime_nodes(ast.parse(path.read_text())):
+            names = [a.name for a in node.names] if isinstance(node, ast.Import) else []
+            if isinstance(node, ast.ImportFrom) and node.module and not node.level:
+                names = [node.module]
+            bad += [f"{_module_name(path)} imports {n}" for n in names if n.partition(".")[0] in above]
     assert not bad, bad
 
 

@@ -13,9 +13,7 @@ import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
-import leaderboard  # noqa: E402
+from ubvms_bench import leaderboard  # noqa: E402
 from ubvms_gym.eval.rounding import quantise  # noqa: E402
 
 # Returns per (entrant, scenario) for evaluation seeds 0 and 1. Classical: A, B. Learned: L, two

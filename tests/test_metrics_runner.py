@@ -112,8 +112,7 @@ def test_unknown_scenario_or_entrant_lists_the_valid_ones() -> None:
         scenarios.load("x")
     with pytest.raises(ValueError, match="unknown suite"):
         scenarios.suite("dev")
-    sys.path.insert(0, str(ROOT))
-    import leaderboard
+    from ubvms_bench import leaderboard
 
     with pytest.raises(ValueError, match=r"unknown entrant\(s\) \['nobody'\]; valid: .*dobc_antsmc"):
         leaderboard.select(leaderboard.baseline_entrants(), ["nobody"])

@@ -140,7 +140,7 @@ def test_headroom_cli_writes_its_set_from_a_leaderboard_run(tmp_path, capsys) ->
     import json
 
     import baselines
-    import headroom
+    from ubvms_bench import headroom
     from ubvms_gym.eval.rollout import run
 
     tr = run(lambda v: baselines.make("pid", v), "train_s1_3dof", [2], record=())[0]

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 import baselines
-import headroom
 from baselines.mpc import DOBCMPCGains, MPCController
 from baselines.privileged import PrivilegedMPC, run_privileged
+from ubvms_bench import headroom
 from ubvms_gym.eval.rollout import rollout, run
 from ubvms_gym.eval.rounding import quantise, quantise_all
 from ubvms_gym.sim.physics import earth_to_body

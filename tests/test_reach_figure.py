@@ -1,4 +1,4 @@
-"""tools/reach_figure.py (the reach figure): what it writes against the numbers computed
+"""ubvms_bench/tools/reach_figure.py (the reach figure): what it writes against the numbers computed
 here directly, on single-env episodes (the script runs every seed in one vector batch) and by hand
 from the recorded arrays."""
 
@@ -7,7 +7,6 @@ from __future__ import annotations
 import json
 import math
 import re
-import sys
 from pathlib import Path
 
 import gymnasium as gym
@@ -17,10 +16,8 @@ from PIL import Image
 
 import baselines
 import ubvms_gym
+from ubvms_bench.tools import reach_figure as tool
 from ubvms_gym.eval.rollout import record_trajectory
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tools"))
-import reach_figure as tool
 
 SEEDS, STEPS = [0, 4], 100  # 5 s: two reach cycles and the start of the third
 

@@ -54,8 +54,6 @@ FAST = settings(deadline=None, max_examples=500, suppress_health_check=[HealthCh
 
 
 def _import_root(name: str) -> Any:
-    if str(ROOT) not in sys.path:
-        sys.path.insert(0, str(ROOT))
     return __import__(name)
 
 

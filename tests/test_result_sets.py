@@ -26,8 +26,6 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def _import_root(name: str) -> Any:
-    if str(ROOT) not in sys.path:
-        sys.path.insert(0, str(ROOT))
     return __import__(name)
 
 
@@ -106,7 +104,7 @@ def _assert_one_complete_set_at_every_kill(report: dict[str, Any], stale: str) -
 def test_leaderboard_killed_at_every_file_boundary_shows_one_complete_set_and_no_stale_file(tmp_path: Path) -> None:
     setup = textwrap.dedent(
         """
-        import leaderboard
+        from ubvms_bench import leaderboard
         _score, _cache = leaderboard.score, {}
         def score(entrants, scen, seeds, progress=True):
             key = (tuple(e.name for e in entrants), tuple(scen), tuple(seeds))
@@ -411,15 +409,12 @@ def test_leaderboard_rows_of_a_learned_entrant_do_not_depend_on_the_number_of_se
 
 
 def test_figure_script_writes_its_two_figures_as_one_set(tmp_path: Path) -> None:
-    import importlib.util
+    import importlib
 
     import matplotlib
 
     matplotlib.use("Agg")
-    spec = importlib.util.spec_from_file_location("make_figures", ROOT / "docs" / "make_figures.py")
-    assert spec is not None and spec.loader is not None
-    make_figures = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(make_figures)
+    make_figures = importlib.import_module("ubvms_bench.tools.make_figures")
     out = tmp_path / "fig"
     out.mkdir()
     (out / "frame.png").write_bytes(b"old")

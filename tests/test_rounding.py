@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import json
 import math
-import sys
 from pathlib import Path
 from types import SimpleNamespace
 from typing import Any
@@ -14,12 +13,9 @@ import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
-import headroom  # noqa: E402
-import leaderboard  # noqa: E402
 from baselines import reproduce  # noqa: E402
 from baselines.oracle import OracleSettings  # noqa: E402
+from ubvms_bench import headroom, leaderboard  # noqa: E402
 from ubvms_gym.eval.rounding import DIGITS, quantise, quantise_all  # noqa: E402
 
 #: Relative perturbation standing in for another CPU (measured: returns up to 1e-11, any value up to 2e-8).

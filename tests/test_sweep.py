@@ -26,7 +26,6 @@ import yaml
 optuna = pytest.importorskip("optuna", reason="the sweep extra is not installed: pip install -e '.[sweep]'")
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 
 from agents import sweep  # noqa: E402
 
@@ -137,7 +136,7 @@ def test_sqlite_workers_share_the_study_survive_a_kill_and_train_the_seeds(tmp_p
     _kill_mid_trial_then_finish(tmp_path, storage)
 
     # The results: best.yml is a file train.py reads; the summary has every trial.
-    import train
+    from ubvms_bench import train
 
     study = optuna.load_study(study_name="s", storage=storage)
     folder = tmp_path / "out" / "s"
@@ -297,7 +296,7 @@ def _study_with(trials: list[tuple[str, float | None, dict[str, float]]]) -> Any
 
 
 def test_results_of_a_study_one_complete_trial_says_why_no_importance(tmp_path: Path) -> None:
-    import train
+    from ubvms_bench import train
 
     study = _study_with([("COMPLETE", -2.5, {"gamma": 0.95, "learning_rate": 3e-4}), ("FAIL", None, {})])
     sweep.write_results(study, tmp_path, "UBVMS-StationResidual-v0", importance=True)

@@ -1,11 +1,10 @@
-"""tools/track_figure.py (the tracking figures): what it writes against the metrics computed
+"""ubvms_bench/tools/track_figure.py (the tracking figures): what it writes against the metrics computed
 directly, on single-env episodes recorded here (the script runs every seed in one vector batch)."""
 
 from __future__ import annotations
 
 import json
 import re
-import sys
 from pathlib import Path
 
 import gymnasium as gym
@@ -15,11 +14,9 @@ from PIL import Image
 
 import baselines
 import ubvms_gym  # noqa: F401  (registers the envs)
+from ubvms_bench.tools import track_figure as tool
 from ubvms_gym.eval import metrics
 from ubvms_gym.eval.rollout import record_trajectory
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tools"))
-import track_figure as tool
 
 SEEDS, STEPS, START = [0, 3], 160, 4.0  # 8 s episodes, the steady window from 4 s
 

@@ -14,7 +14,7 @@ import pytest
 from conftest import check_task_residual, scored_episode, train_task_residual
 
 import baselines
-import leaderboard
+from ubvms_bench import leaderboard
 from ubvms_gym.eval import metrics as M
 from ubvms_gym.eval.rollout import run
 from ubvms_gym.eval.rounding import quantise

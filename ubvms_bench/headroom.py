@@ -43,7 +43,7 @@ import numpy as np
 
 from baselines.oracle import ENV_ID, INTERFACE, OracleSettings, controller_actions, optimise
 from baselines.privileged import run_privileged
-from leaderboard import COST_FLOOR, episode_cost, interval_estimates, progress_bar
+from ubvms_bench.leaderboard import COST_FLOOR, episode_cost, interval_estimates, progress_bar
 from ubvms_gym.cli import SEED_RANGE, check_unique, exits_on_write_failure, int_in
 from ubvms_gym.eval.results import read_results as read_results_file
 from ubvms_gym.eval.rounding import quantise, quantise_all

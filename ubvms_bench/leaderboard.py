@@ -58,6 +58,7 @@ from tqdm import tqdm
 import baselines
 from agents.cards import SEEDED_NAME as SEEDED_NAME
 from agents.cards import configuration, track_of
+from ubvms_bench import ROOT as BENCH_ROOT
 from ubvms_gym.cli import check_unique, exits_on_write_failure, int_in
 from ubvms_gym.envs.registration import base_env_id
 from ubvms_gym.eval.metrics import FLAPPING_METRICS, METRICS, evaluate
@@ -92,7 +93,7 @@ COST_FLOOR = 1e-6
 #: Bootstrap replications and seed of the relative score's interval (reproducible; about 0.3 s of CPU a configuration).
 BOOTSTRAP_REPS = 2000
 BOOTSTRAP_SEED = 0
-ROOT = Path(__file__).resolve().parent
+ROOT = BENCH_ROOT  # the repository's root (``ubvms_bench.ROOT``)
 #: Most evaluation seeds per scenario (``--seeds``): every episode's trajectory is kept for the plots.
 MAX_SEEDS = 1000
 #: ``--seeds``' default: the published leaderboards' evaluation seeds 0..9 (``make leaderboard``).

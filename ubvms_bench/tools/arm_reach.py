@@ -1,7 +1,7 @@
 """What a reach does to the vehicle: the arm's peak wrench and the shift of the system's centre of
 mass for minimum-jerk reaches from stow, with and without a 2 kg payload, for docs/manipulator.md.
 
-PYTHONPATH=. python tools/arm_reach.py [--samples 301]
+ubvms-arm-reach [--samples 301]
 
 The wrench is ``arm.accel_with_arm``'s, with the vehicle at rest (nu = 0, tau = 0) at each sample of
 the reach: the instantaneous load the arm puts on a hull that is held still (N, N, N m, body frame).

@@ -1,7 +1,7 @@
 """Train-suite evaluation of a heading residual (``residual_on: heading``) against its expert.
 
-    PYTHONPATH=. python tools/heading_eval.py RUN_DIR [--model model.pt] [--seeds 20]
-    PYTHONPATH=. python tools/heading_eval.py --rule 1.0 [--seeds 20]
+    ubvms-heading-eval RUN_DIR [--model model.pt] [--seeds 20]
+    ubvms-heading-eval --rule 1.0 [--seeds 20]
 
 Train suite only (seeds 20000..). Per scenario: the mean episode return of the heading residual
 and of its expert alone, the share of seeds where the residual is better, and its mean |offset|

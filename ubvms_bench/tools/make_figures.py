@@ -1,9 +1,9 @@
 """Make the docs' figures with the project's own code: ``docs/figures/frame.png`` and ``trajectory.png``.
 
-    python docs/make_figures.py                 # baselines.make(--policy) if it exists, else the PD below
-    python docs/make_figures.py --out /tmp/fig  # into another folder
-    python docs/make_figures.py --policy pd     # the inline PD wrench controller
-    python docs/make_figures.py --video docs/episode.mp4   # also record the frame's episode
+    ubvms-make-figures                 # baselines.make(--policy) if it exists, else the PD below
+    ubvms-make-figures --out /tmp/fig  # into another folder
+    ubvms-make-figures --policy pd     # the inline PD wrench controller
+    ubvms-make-figures --video docs/episode.mp4   # also record the frame's episode
 
 The frame: flipper actions (the paper's ``fal`` thrust model; the policy's biases plus a 15 deg,
 1 Hz flapping on every flipper) under a constant 0.25 m/s current, 3 s into the episode. The
@@ -25,6 +25,7 @@ import numpy as np
 from PIL import Image
 
 import ubvms_gym
+from ubvms_bench import ROOT as BENCH_ROOT
 from ubvms_gym.cli import exits_on_write_failure
 from ubvms_gym.eval.rollout import record_trajectory, rollout
 from ubvms_gym.eval.video import record_episode
@@ -33,7 +34,7 @@ from ubvms_gym.sim.flippers import wrench_to_flipper_action_batch
 from ubvms_gym.sim.params import THRUST_MODELS
 from ubvms_gym.viz.plotting import plot_trajectory
 
-DOCS = Path(__file__).resolve().parent
+DOCS = BENCH_ROOT / "docs"
 #: The files of the set, the only ones allowed in ``--out``.
 OUTPUTS = ("frame.png", "trajectory.png")
 CURRENT = [{"channel": "kinematic", "type": "constant", "axis": "xy", "magnitude": 0.25, "direction": 2.4}]

@@ -1,6 +1,6 @@
 """Fill the generated sections of README.md and docs/*.md from the project's own outputs (never by hand).
 
-python tools/update_readme.py [--results results] [--reproduction docs/reproduction] [--throughput docs/throughput.json]
+ubvms-update-readme [--results results] [--reproduction docs/reproduction] [--throughput docs/throughput.json]
                               [--track-results results_track] [--tracking docs/tracking]
                               [--intervention-results results_intervention]
 
@@ -15,7 +15,7 @@ A generated section sits between ``<!-- BEGIN name (...) -->`` and ``<!-- END na
 | docs/reproduction.md | reproduction | docs/reproduction/claims.md |
 | docs/performance.md | performance | docs/throughput.json's markdown (machine, every row) |
 | docs/performance.md | cold-start | docs/cold_start.json's markdown (benchmarks/cold_start.py: the first step per task, cold and warm) |
-| docs/tracking.md | tracking-figure | docs/tracking/errors.md (tools/track_figure.py), without its comment line |
+| docs/tracking.md | tracking-figure | docs/tracking/errors.md (ubvms-track-figure), without its comment line |
 | docs/intervention.md | intervention-leaderboard | results_intervention/LEADERBOARD.md's ranked table, the columns ``INTERVENTION_COLUMNS`` |
 
 A source that does not exist leaves its sections as they are; a file without its section raises. A
@@ -31,10 +31,11 @@ import re
 from collections.abc import Callable
 from pathlib import Path
 
+from ubvms_bench import ROOT as BENCH_ROOT
 from ubvms_gym.cli import exits_on_write_failure
 from ubvms_gym.io import atomic_write, short
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = BENCH_ROOT  # the repository's root
 #: The columns of the station leaderboard the README shows; the full table is in results/LEADERBOARD.md.
 STATION_COLUMNS = ("rank", "entrant", "return", "rms_pos", "chattering", "failure", "relative score IQM")
 #: The columns of the reproduction's claims table the README shows; the full table is in docs/reproduction.md.

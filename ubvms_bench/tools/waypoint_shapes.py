@@ -2,7 +2,7 @@
 sector) against waypoints uniform in the box (ordered by angle about their mean, the same
 chord-length periodic spline, built with SciPy), for the numbers in docs/tracking.md.
 
-PYTHONPATH=. python tools/waypoint_shapes.py [--episodes 1500] [--seed 0]
+ubvms-waypoint-shapes [--episodes 1500] [--seed 0]
 
 Per waypoint count: percentiles over episodes of the slowest speed as a fraction of the bound, the
 tightest turn radius (m) and the largest |psi_d''| (rad/s^2, path heading), each over one lap

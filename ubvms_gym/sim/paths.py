@@ -28,7 +28,7 @@ Types (theta = w t + phase):
     make acute corners, which the spline rounds at a crawl on a tiny radius (count 5 in a 4 m x
     2.5 m box at 0.3 m/s, ordered by angle: in 5 % of episodes the curve slows below 3.6 % of the
     bound and turns on a radius under 1.4 mm, with |psi_d''| up to 40 rad/s^2); one waypoint per
-    sector keeps the polygon star-shaped (there: 37 %, 16 cm, 0.4 rad/s^2; ``tools/waypoint_shapes.py``
+    sector keeps the polygon star-shaped (there: 37 %, 16 cm, 0.4 rad/s^2; ``ubvms-waypoint-shapes``
     and docs/tracking.md).
 
 Heading modes:
