@@ -269,8 +269,8 @@ def test_a_partial_run_does_not_replace_the_default_results(
     monkeypatch.setattr(leaderboard, "score", never)  # before: results/ was replaced by a zero-only run
     err = exit_2(leaderboard.main, ["--seeds", "1", "--entrants", "zero"], capsys)
     assert err.endswith(
-        f"error: --entrants zero, --seeds 1: a partial run would replace the full leaderboard in the default --out "
-        f"{ROOT / 'results'}; give --out for it\n"
+        f"error: --entrants zero, --seeds 1: a partial run would replace the full leaderboard in its default folder "
+        f"{ROOT / 'results'}; give another --out for it\n"
     )
     for argv, flag in [
         (["--scenarios", SCEN], f"--scenarios {SCEN}"),

@@ -372,11 +372,29 @@ def _sha256(path: Path) -> str:
     return digest.hexdigest()
 
 
+def weights_digest(path: Path) -> str:
+    """SHA-256 of the weights ``path`` holds, not of its bytes: each tensor's name, dtype, shape and
+    values in name order, from ``NAME.pt`` (``agents.weights.read_weights``), so the same weights
+    saved again (``torch.save`` writes other bytes each time) digest alike; the file's bytes for
+    a model without a ``.pt`` (a legacy zip)."""
+    weights = path.with_suffix(".pt")
+    if not weights.exists():
+        return _sha256(path)
+    from agents.weights import read_weights
+
+    digest = hashlib.sha256()
+    for name, tensor in sorted(read_weights(weights).items()):
+        t = tensor.detach().cpu().contiguous()
+        digest.update(f"{name}|{t.dtype}|{tuple(t.shape)}|".encode())
+        digest.update(t.numpy().tobytes())
+    return digest.hexdigest()
+
+
 def check_training_seeds(entrants: Sequence[Entrant]) -> None:
     """ValueError naming the files if the seeded models ``NAME__sK`` of a configuration do not stand
     for distinct training runs: a ``K`` its card's ``seed`` contradicts (``check_seeded_name``), one
-    seed under two names (``__s1`` and ``__s01``: compared as integers), or identical weights (the
-    model files' SHA-256) under two seeds. Each would count one run as two training seeds."""
+    seed under two names (``__s1`` and ``__s01``: compared as integers), or identical weights
+    (``weights_digest``: the tensors, however saved) under two seeds. Each would count one run as two training seeds."""
     from agents.cards import check_seeded_name
 
     seen: dict[tuple[str, int], Entrant] = {}
@@ -393,7 +411,7 @@ def check_training_seeds(entrants: Sequence[Entrant]) -> None:
                 f"{first.path} and {e.path}: both are training seed {k} of configuration {conf!r} "
                 f"({first.name!r}, {e.name!r}); a seed counts once: remove one"
             )
-        twin = weights.setdefault((conf, _sha256(e.path)), e)
+        twin = weights.setdefault((conf, weights_digest(e.path)), e)
         if twin is not e:
             raise ValueError(
                 f"{twin.path} and {e.path}: identical weights under training seeds {configuration(twin.name)[1]} and "
@@ -682,6 +700,14 @@ def markdown(
     return "\n".join(lines)
 
 
+def default_folders() -> dict[Path, Interface]:
+    """Each leaderboard's default folder (resolved; ``Interface.out``) and the leaderboard it holds:
+    every task's default track and each action-mode and thrust-model pair."""
+    tracks = [Interface(task=task) for task in TASKS]
+    tracks += [Interface(mode, model, task) for task in TASKS for mode in ACTION_MODES for model in THRUST_MODELS]
+    return {t.out.resolve(): t for t in reversed(tracks)}  # reversed: a default track wins its folder
+
+
 def partial_flags(args: argparse.Namespace, names: Sequence[str]) -> list[str]:
     """The flags of ``args`` that make the run less than the full leaderboard its default ``--out``
     holds (every entrant of ``names``, the task's test suite, ``DEFAULT_SEEDS`` seeds), as
@@ -956,13 +982,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ValueError as exc:
         parser.error(str(exc))
     out_folder = args.out if args.out is not None else track.out
-    partial = (
-        [] if args.out is not None else partial_flags(args, [e.name for e in baseline_entrants(task=args.task) + found])
-    )
+    owner = default_folders().get(Path(out_folder).resolve())
+    if owner is not None and owner != track:
+        parser.error(
+            f"--out {out_folder}: the default folder of the {owner.task} task's {owner.name} leaderboard, "
+            f"not this {track.task} task's {track.name} one; give another --out"
+        )
+    partial = [] if owner is None else partial_flags(args, [e.name for e in baseline_entrants(task=args.task) + found])
     if partial:
         parser.error(
-            f"{', '.join(partial)}: a partial run would replace the full leaderboard in the default --out "
-            f"{out_folder}; give --out for it"
+            f"{', '.join(partial)}: a partial run would replace the full leaderboard in its default folder "
+            f"{out_folder}; give another --out for it"
         )
     try:
         check_result_folder(out_folder, OUTPUTS)
