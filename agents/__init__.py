@@ -7,6 +7,8 @@ on the track and intervention envs), so RL Zoo can train them with ``--gym-packa
 ``agents.load_policy(path)`` returns a ``predict``-style policy over raw env observations.
 """
 
+from typing import TYPE_CHECKING
+
 from gymnasium.envs.registration import register, registry
 
 import ubvms_gym  # noqa: F401  (registers UBVMS-Station-v0)
@@ -23,6 +25,10 @@ for _id, _entry in (
 ):
     if _id not in registry:
         register(id=_id, entry_point=f"agents.residual:{_entry}", max_episode_steps=DEFAULT_MAX_EPISODE_STEPS)
+
+
+if TYPE_CHECKING:  # what ``__getattr__`` hands out, for the type checker
+    from agents.policy import find_models, load_policy
 
 
 def __getattr__(name: str) -> object:

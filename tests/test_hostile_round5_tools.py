@@ -225,10 +225,10 @@ def _make_figures() -> ModuleType:
 
 @pytest.mark.parametrize("case", ["inside_out", "inside_by_dots", "empty", "folder", "folder_mp4", "no_parent"])
 def test_4_make_figures_refuses_a_video_it_cannot_write_before_any_work(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str], case: str
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch, case: str
 ) -> None:
     mf = _make_figures()
-    mf.draw_frame = never  # 2fb7ebc: the video written, then a traceback at the swap; '' ignored
+    monkeypatch.setattr(mf, "draw_frame", never)  # 2fb7ebc: the video written, then a traceback at the swap; '' ignored
     out = tmp_path / "fig"
     (tmp_path / "dir").mkdir()
     (tmp_path / "clip.mp4").mkdir()

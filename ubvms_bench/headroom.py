@@ -389,7 +389,7 @@ def plot(path: Path, rows: list[dict[str, Any]], priv_rows: list[dict[str, Any]]
 
 def _bounds(name: str) -> tuple[int, int]:
     """The range [low, high] of ``OracleSettings``' integer field ``name``."""
-    meta = OracleSettings.__pydantic_fields__[name].metadata
+    meta = OracleSettings.__pydantic_fields__[name].metadata  # type: ignore[attr-defined]  # a pydantic dataclass
     return next(m.ge for m in meta if hasattr(m, "ge")), next(m.le for m in meta if hasattr(m, "le"))
 
 
@@ -438,6 +438,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.render_only:
         return render_only(args.out, record)
     if args.privileged_only:
+        assert record is not None  # --privileged-only reads a recorded run (_checked_inputs)
         return privileged_only(args.out, refs, record, command)
     settings = OracleSettings(block=args.block, maxiter=args.maxiter)
     try:  # a results.json cost its replay contradicts is found only once its episode is replayed

@@ -49,6 +49,7 @@ import warnings
 from collections import Counter
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field, replace
+from functools import partial
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -229,12 +230,12 @@ def on_track(
         if e.source == "baseline":
             kept.append(replace(e, env_kwargs=dict(kw)))
             continue
-        own = {"action_mode": ACTION_MODES[0], "thrust_model": THRUST_MODELS[0], **e.env_kwargs}
-        if all(own[k] == v for k, v in kw.items()):
+        trained = {"action_mode": ACTION_MODES[0], "thrust_model": THRUST_MODELS[0], **e.env_kwargs}
+        if all(trained[k] == v for k, v in kw.items()):
             kept.append(replace(e, env_kwargs=dict(kw)))
             continue
         skipped[e.name] = (
-            f"trained with action_mode={own['action_mode']!r}, thrust_model={own['thrust_model']!r}; "
+            f"trained with action_mode={trained['action_mode']!r}, thrust_model={trained['thrust_model']!r}; "
             f"the track runs action_mode={kw['action_mode']!r}, thrust_model={kw['thrust_model']!r}"
         )
     refused = [n for n in (named or ()) if n in skipped]
@@ -251,7 +252,7 @@ def baseline_entrants(names: Sequence[str] | None = None, task: str | None = Non
     unknown = [n for n in names if n not in valid]
     if unknown:
         raise ValueError(f"unknown baseline entrant(s) {unknown}; valid: {valid}")
-    return [Entrant(n, lambda env, n=n: baselines.make(n, env)) for n in names]
+    return [Entrant(n, partial(baselines.make, n)) for n in names]  # (env) -> baselines.make(n, env)
 
 
 def agent_entrants(models: Path, allow_pickle: bool = False) -> list[Entrant]:
@@ -269,7 +270,7 @@ def agent_entrants(models: Path, allow_pickle: bool = False) -> list[Entrant]:
     for name, path, env_kwargs in find_models(models):
         safe_name(name, f"{path}: model name")
         shown = path.resolve().relative_to(ROOT) if path.resolve().is_relative_to(ROOT) else path
-        make = lambda env, p=path: load_policy(p, env, allow_pickle=allow_pickle)  # noqa: E731
+        make = partial(load_policy, path, allow_pickle=allow_pickle)  # (env) -> the loaded policy
         card = read_card_file(path.with_suffix(".json"))
         out.append(Entrant(name, make, env_kwargs, source=str(shown), task=task_of(card), path=path, card=card))
     return out
@@ -685,19 +686,24 @@ def markdown(
         "|" + "---|" * (len(scen) + 1),
     ]
     for name in order:
-        cells = []
+        means = []
         for s in scen:
             vals = [r["return"] for r in rows if configuration(r["entrant"])[0] == name and r["scenario"] == s]
-            cells.append(f"{np.mean(vals):.3g}")
-        lines.append(f"| `{name}` | " + " | ".join(cells) + " |")
+            means.append(f"{np.mean(vals):.3g}")
+        lines.append(f"| `{name}` | " + " | ".join(means) + " |")
     lines += ["", "Metrics (formulas in `ubvms_gym/eval/metrics.py`):", ""]
-    lines += [f"- `{m}`: {table[m][0].__doc__.splitlines()[0]}" for m in metrics]
+    lines += [f"- `{m}`: {(table[m][0].__doc__ or '?').splitlines()[0]}" for m in metrics]
     lines += ["", "Entrant sources: " + ", ".join(f"`{k}`: {v}" for k, v in sources.items()), ""]
     if skipped:
         lines += ["Not on this track (skipped):", ""]
         lines += [f"- `{name}`: {reason}" for name, reason in skipped.items()]
         lines += [""]
     return "\n".join(lines)
+
+
+def _save_png(fig: Any, tmp: Any) -> None:
+    """``fig`` saved to ``tmp`` as a PNG (110 dpi): an ``atomic_save`` writer."""
+    fig.savefig(tmp, dpi=110, format="png")
 
 
 def default_folders() -> dict[Path, Interface]:
@@ -770,7 +776,7 @@ def plot_bars(out: Path, agg: dict, track: Interface = DEFAULT_TRACK) -> list[Pa
         fig = Figure(figsize=(7, 3.4), layout="tight")
         _bar_chart(fig.subplots(), agg, metric, track.metrics())
         path = out / f"bar_{metric}.png"
-        atomic_save(path, lambda tmp, fig=fig: fig.savefig(tmp, dpi=110, format="png"))
+        atomic_save(path, partial(_save_png, fig))
         paths.append(path)
     return paths
 

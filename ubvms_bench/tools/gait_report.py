@@ -66,6 +66,7 @@ FIGURE_SCENARIO, FIGURE_SECONDS = "test_gm_current", 10.0
 def gait_arrays(tr: Trajectory) -> dict[str, np.ndarray]:
     """Per-step gait of one episode, each (T, 4) per flipper: ``A``, ``f``, ``phi`` (offset reached,
     rad), ``theta`` (rad), ``f_eff`` (Hz) and ``psi`` (the phase Phi + phi at the step's end, rad)."""
+    assert tr.flipper_params is not None  # every rollout records the gait
     p = tr.flipper_params.reshape(-1, 4, 4)
     amp, freq, phi, theta = p[..., 0], p[..., 1], p[..., 2], p[..., 3]
     start = np.vstack([phi[:1], phi[:-1]])  # the first step starts at its commanded offset

@@ -118,7 +118,8 @@ def run_episodes(run_dir: Path, model: str) -> list[str]:
     env = training.make_vec_env(cfg["entry"]["env_kwargs"], cfg["residual"], 1, card["seed"] + 10_000, None, fixed=True)
     policy = agents.load_policy(run_dir / model)
     returns, _ = evaluate_policy(policy.model, env, n_eval_episodes=2 * env.num_envs, return_episode_rewards=True)
-    expert = read_json(run_dir / "eval" / "expert.json")["returns"]
+    assert isinstance(returns, list)  # return_episode_rewards: one return per episode
+    expert: list[float] = read_json(run_dir / "eval" / "expert.json")["returns"]
     lines = ["the run's evaluation episodes: model, expert alone"]
     for name, a, b in zip(scenarios.suite("train") * 2, returns, expert, strict=True):
         lines.append(f"  {name:20s} {a:8.3f} {b:8.3f}")

@@ -18,7 +18,7 @@ import argparse
 import inspect
 import os
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import gymnasium as gym
 import numpy as np
@@ -52,7 +52,7 @@ class PDWrench:
     def __init__(
         self, env: gym.Env, kp: tuple[float, ...] = (80.0, 80.0, 15.0), kd: tuple[float, ...] = (70.0, 80.0, 6.0)
     ) -> None:
-        sim = env.unwrapped.sim
+        sim = cast(Any, env.unwrapped).sim  # this package's env: its Simulation
         self.kp, self.kd = np.asarray(kp), np.asarray(kd)
         self.cap = sim.cap
         self.flipper = sim.config.action_mode == "flipper"
@@ -108,11 +108,11 @@ def make_policy(name: str, env: gym.Env) -> Any:
 
 def draw_frame(out: Path, policy_name: str, seed: int, video: str | None) -> None:
     """``out/frame.png``: 3 s of flapping under a constant current (and the episode's video)."""
-    kw = {"action_mode": "flipper", "disturbances": CURRENT, "initial_pose": [-1.1, -0.7, 0.8]}
+    kw: dict[str, Any] = {"action_mode": "flipper", "disturbances": CURRENT, "initial_pose": [-1.1, -0.7, 0.8]}
     env = gym.make(ubvms_gym.ENV_ID, render_mode="rgb_array", **kw)
     policy = Flapping(make_policy(policy_name, env))  # so the frame shows the flippers flapping
     frames: list[np.ndarray] = []  # 3 s, rendered every step: the trail is made of the rendered positions
-    rollout(env, policy, [seed], max_steps=60, on_step=lambda *_: frames.append(env.render()))
+    rollout(env, policy, [seed], max_steps=60, on_step=lambda *_: frames.append(cast(np.ndarray, env.render())))
     atomic_save(out / "frame.png", lambda tmp: Image.fromarray(frames[-1]).save(tmp, format="PNG"))
     if video:
         print("wrote", record_episode(env, policy, video, seed=seed))

@@ -28,7 +28,7 @@ import math
 import sys
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import gymnasium as gym
 import numpy as np
@@ -49,7 +49,7 @@ OUTPUTS = ("reach.png", "frame.png", "reach.md", "reach.json")
 REACHES, DURATION, PAUSE, PAYLOAD_MASS = 3, 1.0, 1.0, 2.0  # s, s, kg
 MANIPULATOR = {"reaches": REACHES, "duration": DURATION, "pause": PAUSE, "payload_probability": 1.0,
                "payload_mass": PAYLOAD_MASS}  # fmt: skip
-TASK = {"manipulator": MANIPULATOR, "disturbances": [], "initial_pose": [0.0, 0.0, 0.0],
+TASK: dict[str, Any] = {"manipulator": MANIPULATOR, "disturbances": [], "initial_pose": [0.0, 0.0, 0.0],
         "target_pose": [0.0, 0.0, 0.0]}  # fmt: skip
 SEEDS = (0, 1, 2)
 DT = TaskConfig.build(task="intervention").control_period  # s, the env's default control period
@@ -98,7 +98,7 @@ def frame(name: str, gains: dict[str, Any], seed: int, steps: int) -> np.ndarray
     frames: list[np.ndarray] = []
     try:
         traj = rollout(env, baselines.make(name, env, **gains), [seed],
-                       on_step=lambda k, obs, info: frames.append(env.render()))[0]  # fmt: skip
+                       on_step=lambda k, obs, info: frames.append(cast(np.ndarray, env.render())))[0]  # fmt: skip
     finally:
         env.close()
     k = len(frames) - 1 if traj.grasp is None else min(round((traj.grasp + FRAME_AFTER) / DT), len(frames) - 1)
@@ -120,7 +120,8 @@ def _cell(values: list[float | None]) -> str:
     """``mean (worst)`` over the seeds, or ``-`` where the metric does not apply."""
     if any(v is None for v in values):
         return "-"
-    return f"{sum(values) / len(values):.3g} ({max(values):.3g})"
+    known = cast(list[float], values)  # none is None
+    return f"{sum(known) / len(known):.3g} ({max(known):.3g})"
 
 
 def table(results: dict[str, dict[str, list[float | None]]], seeds: Sequence[int], steps: int) -> str:
@@ -137,7 +138,11 @@ def table(results: dict[str, dict[str, list[float | None]]], seeds: Sequence[int
     ]
     for label, res in results.items():
         cells = [_cell(res[k]) for k in COLUMNS]
-        lines.append(f"| {label} | " + " | ".join(cells) + f" | {int(sum(res['terminated']))} of {len(seeds)} |")
+        lines.append(
+            f"| {label} | "
+            + " | ".join(cells)
+            + f" | {int(sum(cast(list[float], res['terminated'])))} of {len(seeds)} |"
+        )
     return "\n".join(lines) + "\n"
 
 

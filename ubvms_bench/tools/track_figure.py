@@ -29,7 +29,7 @@ import math
 import sys
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import gymnasium as gym
 import numpy as np
@@ -92,7 +92,12 @@ def frame(name: str, seed: int, steps: int) -> np.ndarray:
                    max_episode_steps=steps)  # fmt: skip
     frames: list[np.ndarray] = []
     try:
-        rollout(env, baselines.make(name, env), [seed], on_step=lambda k, obs, info: frames.append(env.render()))
+        rollout(
+            env,
+            baselines.make(name, env),
+            [seed],
+            on_step=lambda k, obs, info: frames.append(cast(np.ndarray, env.render())),
+        )
     finally:
         env.close()
     return frames[-1]

@@ -30,6 +30,7 @@ import json
 import re
 from collections.abc import Callable
 from pathlib import Path
+from typing import cast
 
 from ubvms_bench import ROOT as BENCH_ROOT
 from ubvms_gym.cli import exits_on_write_failure
@@ -98,7 +99,8 @@ def check_published(folder: Path, section: str) -> None:
             }.get(key, short(value))
             extra = ""
             if key == "entrants":
-                missing, foreign = sorted(set(value) - set(have[key])), sorted(set(have[key]) - set(value))
+                wanted, held = set(cast(list, value)), set(cast(list, have[key]))  # the entrant names
+                missing, foreign = sorted(wanted - held), sorted(held - wanted)
                 extra = f" (missing {short(missing)}, not shipped {short(foreign)})"
             raise ValueError(
                 f"{path}: {key} {short(have[key])}, but the {section!r} section shows {shown}{extra}: "
