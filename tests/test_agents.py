@@ -17,6 +17,7 @@ import yaml
 
 import agents
 import baselines
+from agents import training
 from agents.residual import ResidualStationEnv
 from agents.weights import save_weights
 
@@ -78,11 +79,9 @@ def test_train_smoke_run_writes_model_card_config_and_command(tmp_path: Path, al
 def _zero_residual_model(tmp_path: Path) -> Path:
     from stable_baselines3 import SAC
 
-    from ubvms_bench import train
-
     env = ResidualStationEnv(action_mode="wrench")
     model = SAC("MlpPolicy", env, policy_kwargs={"net_arch": [8]}, device="cpu", seed=0)
-    train.zero_init_actor(model)
+    training.zero_init_actor(model)
     path = tmp_path / "res.zip"
     model.save(path)
     save_weights(model.policy, path.with_suffix(".pt"))

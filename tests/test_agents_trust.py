@@ -24,6 +24,7 @@ import yaml
 from conftest import shipped_env_id, shipped_one_seed_each
 
 import agents
+from agents import training
 
 ROOT = Path(__file__).resolve().parents[1]
 PRETRAINED = ROOT / "agents" / "pretrained"
@@ -237,15 +238,14 @@ def test_bad_hyperparameters_exit_2_naming_file_and_key_and_leave_no_run_folder(
 
 
 def test_non_utf8_and_deeply_nested_yaml_are_named(tmp_path: Path) -> None:
-    from ubvms_bench import train
 
     path = tmp_path / "hp.yml"
     path.write_bytes(b"UBVMS-Station-v0: {n_timesteps: \xff}\n")
     with pytest.raises(ValueError, match=r"hp\.yml: not UTF-8 text"):
-        train.load_hyperparams(path, "UBVMS-Station-v0")
+        training.load_hyperparams(path, "UBVMS-Station-v0")
     path.write_text("UBVMS-Station-v0: " + "[" * 5000 + "]" * 5000)
     with pytest.raises(ValueError, match=r"hp\.yml: not valid YAML: nested too deeply"):
-        train.load_hyperparams(path, "UBVMS-Station-v0")
+        training.load_hyperparams(path, "UBVMS-Station-v0")
 
 
 def test_two_runs_in_the_same_second_get_two_run_folders(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -253,8 +253,8 @@ def test_two_runs_in_the_same_second_get_two_run_folders(tmp_path: Path, monkeyp
 
     monkeypatch.setattr(train.time, "strftime", lambda fmt: "20261215-120000")
     args = train.Args(algo="ppo", out=tmp_path / "runs", hyperparams=_yaml(tmp_path, "ppo"))
-    cfg = train.resolve(args)
-    first, second = train._new_run_dir(args, cfg), train._new_run_dir(args, cfg)
+    cfg = training.resolve(args)
+    first, second = training._new_run_dir(args, cfg), training._new_run_dir(args, cfg)
     assert (first.name, second.name) == ("ppo__s0__20261215-120000", "ppo__s0__20261215-120000-2")
     assert sorted(p.name for p in (tmp_path / "runs").iterdir()) == [first.name, second.name]
     assert (second / "config.yaml").read_text() == (first / "config.yaml").read_text()

@@ -74,3 +74,14 @@ def test_a_door_is_its_command_and_its_module_the_packages() -> None:
     assert (
         out.stdout.strip() == 'True ["import ubvms_bench.leaderboard: the root leaderboard.py is the command\'s door"]'
     )
+
+
+def test_the_training_names_train_re_exported_still_resolve_with_a_warning() -> None:
+    from agents import training
+    from ubvms_bench import train
+
+    for name in sorted(train._TRAINING_NAMES):
+        with pytest.warns(DeprecationWarning, match=rf"train\.{name} moved to agents\.training\.{name}"):
+            assert getattr(train, name) is getattr(training, name)
+    with pytest.raises(AttributeError, match="has no attribute 'nothing'"):
+        _ = train.nothing

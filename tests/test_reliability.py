@@ -39,6 +39,7 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 import ubvms_gym  # noqa: F401  (registers the env)
+from agents import training
 from ubvms_gym import io as uio
 from ubvms_gym.envs.station import UBVMSStationEnv
 from ubvms_gym.sim import DEFAULT_MAX_EPISODE_STEPS, DEFAULT_REWARD_WEIGHTS, VELOCITY_BOUND, scenarios
@@ -51,10 +52,6 @@ ENV_ID = "UBVMS-Station-v0"
 M = D.MAX_ABS_VALUE
 PROPERTY = settings(deadline=None, max_examples=400, suppress_health_check=[HealthCheck.too_slow])
 FAST = settings(deadline=None, max_examples=500, suppress_health_check=[HealthCheck.too_slow])
-
-
-def _import_root(name: str) -> Any:
-    return __import__(name)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -732,7 +729,8 @@ def test_leaderboard_writes_every_output_atomically_and_a_failed_plot_keeps_the_
     matplotlib.use("Agg")
     from matplotlib.figure import Figure
 
-    leaderboard = _import_root("leaderboard")
+    from ubvms_bench import leaderboard
+
     entrants = [leaderboard.Entrant(name, _ZeroPolicy, {"action_mode": "wrench"}) for name in ("zero_a", "zero_b")]
     monkeypatch.setattr(leaderboard, "baseline_entrants", lambda task=None: entrants)
     monkeypatch.setattr(leaderboard, "agent_entrants", lambda models, allow_pickle=False: [])
@@ -780,17 +778,16 @@ def test_failed_checkpoint_save_keeps_the_previous_complete_checkpoint(tmp_path:
     # A checkpoint is a folder: a real model, as its parts are the model's state_dicts.
     from stable_baselines3 import PPO
 
-    train = _import_root("train")
     model = PPO("MlpPolicy", "Pendulum-v1", n_steps=64, policy_kwargs={"net_arch": [8]}, device="cpu", seed=0)
     model.num_timesteps = 100
-    train.save_checkpoint(tmp_path, model, venv=object())
+    training.save_checkpoint(tmp_path, model, venv=object())
     ck = tmp_path / "checkpoints"
     saved = (ck / "last.zip").read_bytes()
     assert ck.resolve().name == "000000000100" and saved[:2] == b"PK"
     model.num_timesteps = 200
     model.save = _partial_then_fail  # type: ignore[method-assign]
     with pytest.raises(OSError, match="disk full"):
-        train.save_checkpoint(tmp_path, model, venv=object())
+        training.save_checkpoint(tmp_path, model, venv=object())
     assert (ck / "last.zip").read_bytes() == saved
     progress = {"num_timesteps": 100, "updates": 0, "wall_time_s": 0.0, "parts": {"policy.pt": 100}}
     assert json.loads((ck / "progress.json").read_text()) == progress
@@ -1051,34 +1048,31 @@ def _without(key: str) -> dict[str, Any]:
 def test_hyperparameter_yaml_errors_name_the_file_key_and_reason(
     tmp_path: Path, entry: Any, algo: str, pattern: str
 ) -> None:
-    train = _import_root("train")
     path = _hp_file(tmp_path, entry)
     with pytest.raises(ValueError, match="^" + re.escape(str(path)) + ": .*" + pattern):
-        train.sb3_kwargs(algo, train.load_hyperparams(path, "UBVMS-Station-v0"), path)
+        training.sb3_kwargs(algo, training.load_hyperparams(path, "UBVMS-Station-v0"), path)
 
 
 def test_hyperparameter_yaml_missing_env_id_or_malformed_names_the_file(tmp_path: Path) -> None:
-    train = _import_root("train")
     path = _hp_file(tmp_path, _HP_OK)
     with pytest.raises(ValueError, match=r"hp\.yml: no entry for env id 'UBVMS-StationResidual-v0'"):
-        train.load_hyperparams(path, "UBVMS-StationResidual-v0")
+        training.load_hyperparams(path, "UBVMS-StationResidual-v0")
     path.write_text("UBVMS-Station-v0: {n_timesteps: [\n")
     with pytest.raises(ValueError, match=r"hp\.yml: not valid YAML"):
-        train.load_hyperparams(path, "UBVMS-Station-v0")
+        training.load_hyperparams(path, "UBVMS-Station-v0")
     residual = {**_HP_OK, "env_kwargs": {"action_mode": "wrench", "expert": "dobc_antsmc", "residual_scale": "big"}}
     path = _hp_file(tmp_path, residual, "UBVMS-StationResidual-v0")
     with pytest.raises(
         ValueError, match=r"hp\.yml: UBVMS-StationResidual-v0: env_kwargs: residual_scale must be a number"
     ):
-        train.load_hyperparams(path, "UBVMS-StationResidual-v0")
+        training.load_hyperparams(path, "UBVMS-StationResidual-v0")
 
 
 @pytest.mark.parametrize("algo", ["ppo", "sac"])
 def test_shipped_hyperparameter_files_pass_their_own_validation(algo: str) -> None:
-    train = _import_root("train")
     path = ROOT / "agents" / "hyperparams" / f"{algo}.yml"
-    for env_id in (train.STATION_ID, train.RESIDUAL_ID):
-        train.sb3_kwargs(algo, train.load_hyperparams(path, env_id), path)
+    for env_id in (training.STATION_ID, training.RESIDUAL_ID):
+        training.sb3_kwargs(algo, training.load_hyperparams(path, env_id), path)
 
 
 def test_shipped_scenarios_pass_their_own_validation() -> None:

@@ -23,6 +23,8 @@ from typing import Any
 import pytest
 import yaml
 
+from agents import training
+
 optuna = pytest.importorskip("optuna", reason="the sweep extra is not installed: pip install -e '.[sweep]'")
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -136,11 +138,10 @@ def test_sqlite_workers_share_the_study_survive_a_kill_and_train_the_seeds(tmp_p
     _kill_mid_trial_then_finish(tmp_path, storage)
 
     # The results: best.yml is a file train.py reads; the summary has every trial.
-    from ubvms_bench import train
 
     study = optuna.load_study(study_name="s", storage=storage)
     folder = tmp_path / "out" / "s"
-    best = train.load_hyperparams(folder / "best.yml", "UBVMS-StationResidual-v0")
+    best = training.load_hyperparams(folder / "best.yml", "UBVMS-StationResidual-v0")
     assert best["learning_rate"] == study.best_trial.params["learning_rate"]
     assert best["env_kwargs"]["residual_scale"] == study.best_trial.params["env_kwargs.residual_scale"]
     rows = (folder / "summary.csv").read_text().splitlines()
@@ -296,11 +297,10 @@ def _study_with(trials: list[tuple[str, float | None, dict[str, float]]]) -> Any
 
 
 def test_results_of_a_study_one_complete_trial_says_why_no_importance(tmp_path: Path) -> None:
-    from ubvms_bench import train
 
     study = _study_with([("COMPLETE", -2.5, {"gamma": 0.95, "learning_rate": 3e-4}), ("FAIL", None, {})])
     sweep.write_results(study, tmp_path, "UBVMS-StationResidual-v0", importance=True)
-    best = train.load_hyperparams(tmp_path / "best.yml", "UBVMS-StationResidual-v0")
+    best = training.load_hyperparams(tmp_path / "best.yml", "UBVMS-StationResidual-v0")
     assert best == {**TINY, "gamma": 0.95, "learning_rate": 3e-4}
     text = (tmp_path / "summary.md").read_text()
     assert "Trials: 1 complete, 1 fail." in text and "Best: trial 0, mean return -2.5000" in text

@@ -20,43 +20,36 @@ import os
 import sys
 import time  # noqa: F401  (agents.training names run folders by this clock; tests stop it through train.time)
 from dataclasses import fields
-from typing import NoReturn
+from typing import Any, NoReturn
 
 from agents.commands import empty_path_flag
 
-# The training core lives in agents.training (agents.sweep trains through it too); its names stay
-# importable from here, where tests and users reach them.
-from agents.training import (  # noqa: F401
-    DEFAULT_CHECKPOINT_FREQ,
-    DEFAULT_EVAL_FREQ,
-    DEFAULT_EXPERT,
-    HYPERPARAMS,
-    MAX_ENVS_PER_SCENARIO,
-    MAX_THREADS,
-    META_KEYS,
-    POLICIES,
-    RESIDUAL_ID,
-    SET_BY_TRAIN,
-    STATION_ID,
-    Args,
-    BestNormSaver,
-    Checkpointer,
-    Interrupted,
-    _new_run_dir,
-    _residual_flag_alone,
-    card_data,
-    load_hyperparams,
-    make_vec_env,
-    normalize_kwargs,
-    obs_norm_stats,
-    resolve,
-    save_checkpoint,
-    sb3_kwargs,
-    train,
-    write_expert_reference,
-    zero_init_actor,
-)
+# The training core lives in agents.training (agents.sweep trains through it too).
+from agents.training import MAX_ENVS_PER_SCENARIO, MAX_THREADS, Args, Interrupted, _residual_flag_alone, train
 from ubvms_gym.cli import exits_on_write_failure
+
+#: The training core's names this module used to re-export (``train.load_hyperparams``, ...): still
+#: importable from here, with a DeprecationWarning, until 0.3; import them from ``agents.training``.
+_TRAINING_NAMES = frozenset(
+    ("DEFAULT_CHECKPOINT_FREQ", "DEFAULT_EVAL_FREQ", "DEFAULT_EXPERT", "HYPERPARAMS", "META_KEYS", "POLICIES",
+     "RESIDUAL_ID", "SET_BY_TRAIN", "STATION_ID", "BestNormSaver", "Checkpointer", "_new_run_dir", "card_data",
+     "load_hyperparams", "make_vec_env", "normalize_kwargs", "obs_norm_stats", "resolve", "save_checkpoint",
+     "sb3_kwargs", "write_expert_reference", "zero_init_actor")
+)  # fmt: skip
+
+
+def __getattr__(name: str) -> Any:
+    if name not in _TRAINING_NAMES:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    import warnings
+
+    from agents import training
+
+    warnings.warn(
+        f"train.{name} moved to agents.training.{name}; import it from there", DeprecationWarning, stacklevel=2
+    )
+    return getattr(training, name)
+
 
 #: train.py's exit status after Ctrl-C (SIGINT): 128 + 2, as a shell reports a process SIGINT ended.
 INTERRUPTED = 130
