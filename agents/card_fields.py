@@ -4,12 +4,14 @@ the other to read them."""
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Literal, get_args
 
 #: Activation names a card (and a hyperparameter file) may give; SB3's defaults: PPO tanh, SAC relu.
-ACTIVATIONS = ("tanh", "relu", "elu", "leaky_relu")
+Activation = Literal["tanh", "relu", "elu", "leaky_relu"]
+ACTIVATIONS: tuple[str, ...] = get_args(Activation)
 #: Suites a run may train on (a card's ``train_suite``, ``train.py --suite``); no test suite is one of them.
-TRAIN_SUITES = ("train", "train_wide", "track_train", "intervention_train")
+TrainSuite = Literal["train", "train_wide", "track_train", "intervention_train"]
+TRAIN_SUITES: tuple[str, ...] = get_args(TrainSuite)
 
 
 def residual_options(card: dict[str, Any]) -> dict[str, Any]:

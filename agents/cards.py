@@ -26,6 +26,8 @@ from typing_extensions import Self
 from agents.card_fields import (  # noqa: F401 (names of this module's API)
     ACTIVATIONS,
     TRAIN_SUITES,
+    Activation,
+    TrainSuite,
     card_config,
     heading_compose_error,
     residual_options,
@@ -134,7 +136,7 @@ class PolicyArch(Model):
         ]
         | None
     ) = None  # None: the algorithm's default
-    activation_fn: Literal[ACTIVATIONS] | None = None  # None: the algorithm's default
+    activation_fn: Activation | None = None  # None: the algorithm's default
     log_std_init: (
         Annotated[
             Number,
@@ -167,7 +169,7 @@ class ModelCard(Model):
     wall_time_s: Annotated[Number, Field(ge=0.0)] | None = None
     command: str | None = None
     train_suite: Annotated[
-        Literal[TRAIN_SUITES], Field(description=f"a training suite, one of {list(TRAIN_SUITES)} (never a test suite)")
+        TrainSuite, Field(description=f"a training suite, one of {list(TRAIN_SUITES)} (never a test suite)")
     ] = "train"
     obs_norm: ObsNorm | None = None
     selected: str = "final model"

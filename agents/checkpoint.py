@@ -114,7 +114,7 @@ def save_checkpoint(run_dir: Path, model: Any, venv: Any, wall_time_s: float) ->
     try:
         with writing(final, tmp / "policy.pt"):  # a full disk: WriteFailed; the last checkpoint stays published
             parts = _write_parts(tmp, model, venv, count)
-            progress = {"num_timesteps": int(model.num_timesteps), "updates": int(model._n_updates)}
+            progress: dict[str, Any] = {"num_timesteps": int(model.num_timesteps), "updates": int(model._n_updates)}
             progress.update(wall_time_s=float(wall_time_s), parts=parts)
             (tmp / "progress.json").write_text(json.dumps(progress))
             _boundary("progress.json", count)

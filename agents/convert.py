@@ -28,13 +28,15 @@ def convert(zip_path: Path) -> Path:
     the file (and the card's key) before anything is written.
     """
     from stable_baselines3 import PPO, SAC
+    from stable_baselines3.common.base_class import BaseAlgorithm
 
     if zip_path.suffix != ".zip" or not zip_path.is_file():
         raise ValueError(f"{zip_path}: no such SB3 zip (a NAME.zip file beside its card NAME.json)")
     card_path = zip_path.with_suffix(".json")
     card = read_card_file(card_path)
+    algos: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "sac": SAC}
     try:
-        model = {"ppo": PPO, "sac": SAC}[card["algo"]].load(str(zip_path), device="cpu")
+        model = algos[card["algo"]].load(str(zip_path), device="cpu")
     except Exception as exc:  # zipfile, pickle, torch and SB3 each raise their own kinds: all mean unreadable
         raise ValueError(
             f"{zip_path}: not a readable SB3 {card['algo']} zip: {type(exc).__name__}: {cut(str(exc), 300)}"

@@ -11,7 +11,7 @@ from typing import Annotated
 
 from agents.residual import ResidualOptions
 from ubvms_gym.tasks import TASKS
-from ubvms_gym.validation import Integer
+from ubvms_gym.validation import Integer, Model
 
 STATION_ID = TASKS["station"].env_id
 RESIDUAL_ID = "UBVMS-StationResidual-v0"
@@ -26,15 +26,15 @@ ENV_IDS = {("station", False): STATION_ID, ("station", True): RESIDUAL_ID,
 
 
 @cache
-def env_kwargs_models() -> dict[str, type]:
+def env_kwargs_models() -> dict[str, type[Model]]:
     """The model of the ``env_kwargs`` of each env id of ``ENV_IDS``."""
     from pydantic import Field
 
     count = Annotated[Integer, Field(ge=1, description="an integer >= 1")]
-    models: dict[str, type] = {}
+    models: dict[str, type[Model]] = {}
     for (task, residual), env_id in ENV_IDS.items():
         base = TASKS[task].spec
-        plain = type(
+        plain: type[Model] = type(
             f"{base.__name__}EnvKwargs",
             (base,),
             {"__annotations__": {"max_episode_steps": count | None}, "max_episode_steps": None},

@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 from stable_baselines3 import PPO, SAC
+from stable_baselines3.common.base_class import BaseAlgorithm
 
 import baselines
 from agents.card_fields import card_config, lookahead_times
@@ -28,7 +29,7 @@ from ubvms_gym.io import check_archive, open_regular
 from ubvms_gym.sim import TaskConfig
 from ubvms_gym.tasks import get_task
 
-ALGOS = {"ppo": PPO, "sac": SAC}
+ALGOS: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "sac": SAC}
 #: Station-env keywords that define the action interface (the rest is the task, set by scenarios).
 INTERFACE_KEYS = ("action_mode", "thrust_model")
 

@@ -77,7 +77,7 @@ always use the station env's own reward.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, Literal, SupportsFloat, cast, get_args
 
 import gymnasium as gym
 import numpy as np
@@ -97,9 +97,11 @@ from ubvms_gym.validation import Integer, Model, Number, StrictBool, validated
 
 DEFAULT_EXPERT = "dobc_antsmc"
 DEFAULT_SCALE = 0.3
-COMPOSITIONS = ("clip", "allocate")
+Composition = Literal["clip", "allocate"]
+COMPOSITIONS: tuple[str, ...] = get_args(Composition)
 #: What the residual policy acts on (module docstring).
-RESIDUAL_TARGETS = ("action", "heading")
+ResidualTarget = Literal["action", "heading"]
+RESIDUAL_TARGETS: tuple[str, ...] = get_args(ResidualTarget)
 #: Longest history a residual may see (steps).
 MAX_HISTORY = 32
 
@@ -111,10 +113,10 @@ class ResidualOptions(Model):
     residual_scale: Annotated[Number, Field(gt=0.0, le=2.0, description="a number in (0, 2]")] = DEFAULT_SCALE
     iae_weight: Annotated[Number, Field(ge=0.0, le=1e3, description="a number in [0, 1000]")] = 0.0
     #: None: ``"allocate"`` in wrench mode, ``"clip"`` in flipper mode (``resolve_compose``).
-    residual_compose: Literal[COMPOSITIONS] | None = None
+    residual_compose: Composition | None = None
     observer_rate: StrictBool = False
     history: Annotated[Integer, Field(ge=0, le=MAX_HISTORY, description=f"an integer in [0, {MAX_HISTORY}]")] = 0
-    residual_on: Literal[RESIDUAL_TARGETS] = "action"
+    residual_on: ResidualTarget = "action"
 
 
 def _check_weight(weight: Any) -> float:
@@ -226,7 +228,7 @@ def compose(
     expert_action: np.ndarray,
     residual: np.ndarray,
     scale: float,
-    how: str = "clip",
+    how: str | None = "clip",
     saturation: WrenchSaturation | None = None,
 ) -> np.ndarray:
     """The action sent to the env (module docstring): ``how="clip"`` float32, ``"allocate"`` float64.
@@ -318,7 +320,7 @@ class Composer:
         self.memory = Memory(config.action_dim)
         self.offset = np.zeros(0)
 
-    def policy_space(self, env_space: spaces.Box) -> spaces.Box:
+    def policy_space(self, env_space: spaces.Space) -> spaces.Space:
         """The policy's action space: ``env_space`` in "action" mode, ``Box(-1, 1, (1,))`` in "heading"."""
         return spaces.Box(-1.0, 1.0, (1,), dtype=np.float32) if self.on == "heading" else env_space
 
@@ -404,7 +406,7 @@ class ResidualStationEnv(gym.Wrapper):
         obs, info = self.env.reset(seed=seed, options=options)
         return self._observe(obs, True), info
 
-    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
         residual = np.asarray(action, dtype=np.float64).reshape(1, -1)
         if self.heading:
             a = self._expert_action = self.composer.heading_action(
@@ -481,7 +483,7 @@ class ResidualVecEnv(VecEnvWrapper):
         return self.composer.observe(self._obs, self._expert_action, self.expert, start)
 
     def reset(self) -> np.ndarray:
-        obs = self.venv.reset()
+        obs = cast(np.ndarray, self.venv.reset())  # the station, track and intervention envs observe arrays
         return self._observe(obs, np.ones(self.num_envs, dtype=bool))
 
     def step_async(self, actions: np.ndarray) -> None:
@@ -495,6 +497,7 @@ class ResidualVecEnv(VecEnvWrapper):
 
     def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict]]:
         obs, rew, done, infos = self.venv.step_wait()
+        obs = cast(np.ndarray, obs)  # an array (``reset``)
         if self.iae_weight:
             end_obs = obs.copy()
             for i in np.flatnonzero(done):
@@ -507,7 +510,7 @@ class ResidualVecEnv(VecEnvWrapper):
                 infos[i]["terminal_observation"] = self._terminal(np.asarray(term, dtype=np.float64), i)
         return self._observe(obs, done), rew, done, infos
 
-    def _terminal(self, term: np.ndarray, i: int) -> np.ndarray:
+    def _terminal(self, term: np.ndarray, i: int | np.integer) -> np.ndarray:
         """Row i's terminal observation (15,) extended by its last step's expert action, estimates, history."""
         row = slice(i, i + 1)
         slots = self.composer.history.slots

@@ -29,12 +29,17 @@ import time
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Annotated, Any, Literal, NoReturn
+from typing import TYPE_CHECKING, Annotated, Any, Literal, NoReturn, cast
 
 from agents import training
+from agents.card_fields import TrainSuite
 from agents.commands import empty_path_flag
 from agents.training import HYPERPARAMS, META_KEYS, SET_BY_TRAIN
 from ubvms_gym.cli import exits_on_write_failure
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
 
 PROG = "python -m agents.sweep"
 DEFAULT_STORAGE = "sqlite:///runs/sweeps.db"
@@ -87,7 +92,7 @@ class SweepArgs:
     """folder of the studies' run folders and results"""
     threads: int = 1
     """torch threads"""
-    suite: Literal[training.TRAIN_SUITES] = "train"
+    suite: TrainSuite = "train"
     """suite every trial trains and is scored on: the six train scenarios, or the randomised train_wide (never test)"""
     progress: bool = True
     """show the worker's progress bar (--no-progress to hide)"""
@@ -197,6 +202,9 @@ def _space_models() -> Any:
 
     class _Range(Model):
         log: StrictBool = False
+        if TYPE_CHECKING:  # each subclass's own fields (not fields of this base)
+            low: float
+            high: float
 
         @model_validator(mode="after")
         def _nonempty(self) -> Any:
@@ -248,10 +256,12 @@ def valid_names(algo: str, env_id: str) -> list[str]:
     import inspect
 
     from stable_baselines3 import PPO, SAC
+    from stable_baselines3.common.base_class import BaseAlgorithm
 
     from agents.cards import PolicyArch
 
-    params = inspect.signature({"ppo": PPO, "sac": SAC}[algo].__init__).parameters
+    algos: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "sac": SAC}
+    params = inspect.signature(algos[algo].__init__).parameters
     ctor = {p for p in params if not p.startswith("_")} - {"self", "env", "policy", "policy_kwargs", *SET_BY_TRAIN}
     _, kwargs_models = training._entry_models()
     env_fields = kwargs_models[env_id].model_fields
@@ -831,9 +841,9 @@ def _plots(study: Any, folder: Path, importance: bool) -> list[str]:
     vis = optuna.visualization.matplotlib
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
-        ax = vis.plot_optimization_history(study, target_name="mean return")
-        atomic_save(folder / "history.png", lambda tmp: ax.figure.savefig(tmp, dpi=100, bbox_inches="tight"))
-        plt.close(ax.figure)
+        fig = _figure(vis.plot_optimization_history(study, target_name="mean return"))
+        atomic_save(folder / "history.png", lambda tmp: fig.savefig(tmp, dpi=100, bbox_inches="tight"))
+        plt.close(fig)
         out = ["![optimisation history](history.png)"]
         if not importance:
             return out
@@ -843,10 +853,16 @@ def _plots(study: Any, folder: Path, importance: bool) -> list[str]:
                 "",
                 f"Parameter importance needs >= 2 complete trials (has {len(complete)}): no importance.png.",
             ]
-        ax = vis.plot_param_importances(study, target_name="mean return")
-        atomic_save(folder / "importance.png", lambda tmp: ax.figure.savefig(tmp, dpi=100, bbox_inches="tight"))
-        plt.close(ax.figure)
+        fig = _figure(vis.plot_param_importances(study, target_name="mean return"))
+        atomic_save(folder / "importance.png", lambda tmp: fig.savefig(tmp, dpi=100, bbox_inches="tight"))
+        plt.close(fig)
     return [*out, "", "![parameter importance](importance.png)"]
+
+
+def _figure(ax: Axes) -> Figure:
+    """The figure of one of Optuna's plots: matplotlib types ``Axes.figure`` as a Figure or a SubFigure,
+    and Optuna draws each plot on an Axes of a figure of its own."""
+    return cast("Figure", ax.figure)
 
 
 @exits_on_write_failure(PROG)

@@ -15,11 +15,11 @@ import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import TYPE_CHECKING, Annotated, Any, Literal, TypedDict, cast
 
 import numpy as np
 
-from agents.card_fields import TRAIN_SUITES
+from agents.card_fields import TRAIN_SUITES, TrainSuite  # noqa: F401 (the training API's names)
 from agents.cards import ACTIVATIONS, heading_compose_error, net_arch_error
 from agents.commands import PATH_FLAGS, ROOT, command_line, empty_path_flag  # noqa: F401 (the training API's names)
 from agents.env_kwargs import (  # noqa: F401 (the training API's names)
@@ -32,6 +32,11 @@ from agents.env_kwargs import (  # noqa: F401 (the training API's names)
     TRACK_RESIDUAL_ID,
     env_kwargs_models,
 )
+
+if TYPE_CHECKING:
+    from pydantic import ConfigDict
+
+    from ubvms_gym.validation import Model
 
 HYPERPARAMS = Path(__file__).resolve().parent / "hyperparams"
 #: The repository's root (where train.py is): commands are recorded relative to it.
@@ -53,7 +58,7 @@ LOCK_FILE = ".lock"
 #: episode a scenario) are per scenario of it; a suite of fewer scenarios keeps the same totals.
 TRAIN_SCENARIOS = 6
 #: How SB3's annotations are checked: classes (ActionNoise, buffers) only by isinstance.
-_SB3_TYPES = {"arbitrary_types_allowed": True}
+_SB3_TYPES: ConfigDict = {"arbitrary_types_allowed": True}
 
 
 @dataclass
@@ -85,7 +90,7 @@ class Args:
     """torch threads"""
     progress: bool = True
     """show a progress bar (--no-progress to hide)"""
-    suite: Literal[TRAIN_SUITES] = "train"
+    suite: TrainSuite = "train"
     """scenario suite to train and evaluate on: the six train scenarios, the randomised train_wide,
     track_train (UBVMS-Track-v0) or intervention_train (UBVMS-Intervention-v0); never a test suite"""
 
@@ -110,7 +115,7 @@ def _known_policy(name: str) -> str:
     return name
 
 
-def _entry_models() -> tuple[type, dict[str, type]]:
+def _entry_models() -> tuple[type[Model], dict[str, type[Model]]]:
     """The model of a hyperparameter entry and those of its ``env_kwargs`` by env id (``ENV_IDS``)."""
     from pydantic import AfterValidator, ConfigDict, Discriminator, Field, Tag
 
@@ -177,10 +182,12 @@ def sb3_kwargs(algo: str, entry: dict[str, Any], path: Path) -> dict[str, Any]:
     import torch
     from pydantic import TypeAdapter, ValidationError
     from stable_baselines3 import PPO, SAC
+    from stable_baselines3.common.base_class import BaseAlgorithm
 
     from ubvms_gym.io import short
 
-    cls = {"ppo": PPO, "sac": SAC}[algo]
+    algos: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "sac": SAC}
+    cls = algos[algo]
     params = inspect.signature(cls.__init__).parameters
     valid = {p for p in params if not p.startswith("_")} - {"self", "env", "policy"}
     kw = {k: v for k, v in entry.items() if k not in META_KEYS}
@@ -336,7 +343,7 @@ def make_vec_env(
     residual: dict[str, Any] | None,
     n_per_scenario: int,
     seed: int,
-    normalize: dict[str, bool] | None,
+    normalize: VecNormalizeKwargs | None,
     suite: str = "train",
     fixed: bool = False,
 ) -> Any:
@@ -344,16 +351,17 @@ def make_vec_env(
 
     ``fixed``: reseed on every reset (evaluation: every evaluation sees the same episodes).
     """
-    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+    from stable_baselines3.common.vec_env import VecEnv, VecMonitor, VecNormalize
 
     from agents.residual import ResidualVecEnv
     from ubvms_gym.envs.sb3 import SuiteVecEnv
     from ubvms_gym.sim import scenarios
 
-    venv = SuiteVecEnv(scenarios.suite(suite), n_per_scenario, fixed_seed=seed if fixed else None, **env_kwargs)
-    venv.seed(seed)
+    suite_env = SuiteVecEnv(scenarios.suite(suite), n_per_scenario, fixed_seed=seed if fixed else None, **env_kwargs)
+    suite_env.seed(seed)
+    venv: VecEnv = suite_env
     if residual:
-        venv = ResidualVecEnv(venv, venv.config, **residual)
+        venv = ResidualVecEnv(venv, suite_env.config, **residual)
     venv = VecMonitor(venv)
     if normalize:
         venv = VecNormalize(venv, clip_obs=10.0, **normalize)
@@ -368,7 +376,14 @@ def suite_factor(suite: str) -> int:
     return max(1, math.ceil(TRAIN_SCENARIOS / len(scenarios.suite(suite))))
 
 
-def normalize_kwargs(entry: dict[str, Any]) -> dict[str, bool] | None:
+class VecNormalizeKwargs(TypedDict, total=False):
+    """VecNormalize's switches that an entry's ``normalize`` sets (``normalize_kwargs``)."""
+
+    norm_obs: bool
+    norm_reward: bool
+
+
+def normalize_kwargs(entry: dict[str, Any]) -> VecNormalizeKwargs | None:
     """VecNormalize switches from the entry's ``normalize`` (true: observations only), or None."""
     norm = entry.get("normalize", False)
     if norm is True:
@@ -465,7 +480,8 @@ def write_expert_reference(run_dir: Path, eval_env: Any) -> float:
     (run_dir / "eval").mkdir(exist_ok=True)
     _atomic(
         run_dir / "eval" / "expert.json",
-        lambda tmp: Path(tmp).write_text(json.dumps({"mean_return": mean, "returns": list(map(float, returns))})),
+        # SB3 types evaluate_policy's result as floats or lists whatever return_episode_rewards says: lists here
+        lambda tmp: Path(tmp).write_text(json.dumps({"mean_return": mean, "returns": list(map(float, returns))})),  # type: ignore[arg-type]
     )
     print(f"expert alone on the evaluation episodes: mean return {mean:.3f}", file=sys.stderr)
     return mean
@@ -634,33 +650,33 @@ def _saved_config_model() -> type:
     from agents.residual import ResidualOptions
     from ubvms_gym.validation import Integer, Model, StrictBool
 
-    def count(low: int) -> Any:
-        return Annotated[Integer, Field(ge=low, description=f"an integer >= {low}")]
+    Count0 = Annotated[Integer, Field(ge=0, description="an integer >= 0")]
+    Count1 = Annotated[Integer, Field(ge=1, description="an integer >= 1")]
 
     class SavedArgs(Model):  # a key missing (a run of an earlier train.py) takes Args' default
         algo: Literal["ppo", "sac"] = "sac"
         residual: str | None = None
-        timesteps: count(1) | None = None
-        seed: count(0) = 0
-        n_envs: count(1) | None = None
+        timesteps: Count1 | None = None
+        seed: Count0 = 0
+        n_envs: Count1 | None = None
         out: str = "runs"
         resume: str | None = None
         hyperparams: str | None = None
-        eval_freq: count(0) | None = None
-        checkpoint_freq: count(1) | None = None
-        threads: count(1) = 1
+        eval_freq: Count0 | None = None
+        checkpoint_freq: Count1 | None = None
+        threads: Count1 = 1
         progress: StrictBool = True
-        suite: Literal[TRAIN_SUITES] = "train"
+        suite: TrainSuite = "train"
 
     class SavedConfig(Model):
-        env_id: Literal[tuple(ENV_IDS.values())]
+        env_id: Literal[tuple(ENV_IDS.values())]  # type: ignore[valid-type]  # built from the env-id table; pydantic reads it
         hyperparams_file: str
         entry: dict[str, Any]
         residual: ResidualOptions | None
-        timesteps: count(1)
-        n_envs: count(1)
-        eval_freq: count(0)
-        checkpoint_freq: count(1)
+        timesteps: Count1
+        n_envs: Count1
+        eval_freq: Count0
+        checkpoint_freq: Count1
         args: SavedArgs
         command: str
 
@@ -712,6 +728,8 @@ def check_out(out: Path) -> None:
 def _resumed(args: Args) -> tuple[Path, dict[str, Any], Args]:
     """The run folder, saved config (checked, ``check_saved``) and saved arguments that ``--resume`` continues."""
     run_dir = args.resume
+    if run_dir is None:
+        raise ValueError("_resumed: args.resume names no run folder")
     from ubvms_gym.io import read_yaml
 
     cfg = check_saved(read_yaml(run_dir / "config.yaml"), run_dir / "config.yaml")
@@ -816,20 +834,28 @@ OnEval = Callable[[int, float], bool]
 
 
 def _eval_callback(
-    run_dir: Path, args: Args, cfg: dict[str, Any], venv: Any, normalize: Any, on_eval: OnEval | None = None
+    run_dir: Path,
+    args: Args,
+    cfg: dict[str, Any],
+    venv: Any,
+    normalize: VecNormalizeKwargs | None,
+    on_eval: OnEval | None = None,
 ) -> Any:
     from stable_baselines3.common.callbacks import BaseCallback, EvalCallback
 
     after = None
     if on_eval is not None:
+        report: OnEval = on_eval
 
         class _AfterEval(BaseCallback):
             def _on_step(self) -> bool:
-                return bool(on_eval(int(self.model.num_timesteps), float(self.parent.last_mean_reward)))
+                # SB3 makes the EvalCallback the parent of its callback_after_eval
+                parent = cast(EvalCallback, self.parent)
+                return bool(report(int(self.model.num_timesteps), float(parent.last_mean_reward)))
 
         after = _AfterEval()
 
-    eval_norm = None if normalize is None else {**normalize, "norm_reward": False}
+    eval_norm: VecNormalizeKwargs | None = None if normalize is None else {**normalize, "norm_reward": False}
     eval_env = make_vec_env(cfg["entry"]["env_kwargs"], cfg["residual"], suite_factor(args.suite),
                             args.seed + 10_000, eval_norm, suite=args.suite, fixed=True)  # fmt: skip
     if normalize:
