@@ -27,7 +27,10 @@ from agents.card_fields import (  # noqa: F401 (names of this module's API)
     ACTIVATIONS,
     TRAIN_SUITES,
     Activation,
+    Card,
+    CardLike,
     TrainSuite,
+    as_card,
     card_config,
     heading_compose_error,
     residual_options,
@@ -209,22 +212,32 @@ class ModelCard(Model):
 RESIDUAL_KEYS = ("residual_compose", "observer_rate", "history", "residual_on")
 
 
-def read_card_file(path: Path) -> dict[str, Any]:
-    """The card at ``path`` (JSON), checked against ``ModelCard``; errors name the file and key."""
-    card = read_json(path, "a model card", limit=MAX_CARD_BYTES)
-    validated(ModelCard, card, str(path), what="a model card")
+def load_card(path: Path) -> Card:
+    """The card at ``path`` (JSON) read once, checked against ``ModelCard`` and its interface
+    (``check_interface``), as a ``Card`` whose task, ``TaskConfig`` and residual options are built;
+    errors name the file and key."""
+    raw = read_json(path, "a model card", limit=MAX_CARD_BYTES)
+    card = Card(raw, validated(ModelCard, raw, str(path), what="a model card"))
     check_interface(card, path)
+    card.residual  # noqa: B018 (built here, once)
     return card
 
 
-def check_env_kwargs(card: dict[str, Any], path: Path) -> None:
+def read_card_file(path: Path) -> dict[str, Any]:
+    """The card at ``path`` (JSON), checked against ``ModelCard``; errors name the file and key.
+    The mapping as written (``load_card``'s ``raw``), the caller's to change."""
+    return load_card(path).raw
+
+
+def check_env_kwargs(card: CardLike, path: Path) -> None:
     """The card's ``env_kwargs`` are keywords its task's env takes, in their ranges (the env's own spec,
     as a hyperparameter entry's are checked: ``agents.training.check_entry``; a residual's options are
     the card's own keys, not env keywords), and its ``env_id`` the one of its task and expert; else
     ValueError naming the file and the key."""
     from agents.env_kwargs import ENV_IDS, env_kwargs_models
 
-    task, residual = task_of(card), card.get("expert") is not None
+    card = as_card(card)
+    task, residual = card.task, card.get("expert") is not None
     validated(env_kwargs_models()[ENV_IDS[(task, False)]], card.get("env_kwargs", {}), f"{path}: env_kwargs")
     want = ENV_IDS[(task, residual)]
     if card.get("env_id") is not None and card["env_id"] != want:
@@ -235,22 +248,21 @@ def check_env_kwargs(card: dict[str, Any], path: Path) -> None:
         )
 
 
-def check_interface(card: dict[str, Any], path: Path) -> None:
+def check_interface(card: CardLike, path: Path) -> None:
     """The card's action interface (``env_kwargs.action_mode``, ``thrust_model``) and, for the track
     task, observation keywords (``lookahead``, ``control_period``) are ones the env has, and a
     residual's ``expert`` a baseline of its task; else ValueError naming the file."""
     import baselines
 
+    card = as_card(card)
     try:
-        card_config(card)
+        card.config  # noqa: B018 (built once: a bad key raises)
     except ValueError as exc:
         raise ValueError(f"{path}: env_kwargs: {exc}") from None
     check_env_kwargs(card, path)
-    expert, valid = card.get("expert"), baselines.available(task_of(card))
+    expert, valid = card.get("expert"), baselines.available(card.task)
     if expert is not None and expert not in valid:
-        raise ValueError(
-            f"{path}: expert {short(expert)}: unknown baseline for the {task_of(card)} task; valid: {valid}"
-        )
+        raise ValueError(f"{path}: expert {short(expert)}: unknown baseline for the {card.task} task; valid: {valid}")
 
 
 #: The files ``ship`` publishes, in the order it renames them into place.

@@ -19,8 +19,8 @@ from stable_baselines3 import PPO, SAC
 from stable_baselines3.common.base_class import BaseAlgorithm
 
 import baselines
-from agents.card_fields import card_config, lookahead_times
-from agents.cards import read_card_file, residual_options, task_of
+from agents.card_fields import Card, CardLike, as_card, lookahead_times
+from agents.cards import load_card, read_card_file
 from agents.forward import NumpyActor
 from agents.residual import ResidualPolicy
 from agents.weights import check_finite, check_model_spaces, load_safe_policy
@@ -91,13 +91,18 @@ class LearnedPolicy:
 
 def read_card(path: str | Path) -> dict[str, Any]:
     """The JSON card beside a model (``NAME.json`` for ``NAME.pt`` or ``NAME.zip``), validated."""
+    return _card_beside(path).raw
+
+
+def _card_beside(path: str | Path) -> Card:
+    """``read_card``'s card, read once (``agents.cards.load_card``)."""
     card = Path(path).with_suffix(".json")
     if not card.exists():
         raise ValueError(f"{path}: no model card {card.name} beside it")
-    return read_card_file(card)
+    return load_card(card)
 
 
-def _load_model(path: Path, card: dict[str, Any], allow_pickle: bool) -> Any:
+def _load_model(path: Path, card: CardLike, allow_pickle: bool) -> Any:
     """The network: ``NAME.pt`` when it exists, else (only with ``allow_pickle``) the SB3 zip."""
     weights, card_path = path.with_suffix(".pt"), path.with_suffix(".json")
     if weights.exists():
@@ -155,13 +160,13 @@ def load_policy(path: str | Path, env: Any = None, *, allow_pickle: bool = False
     row by row (``agents.forward``), so they do not depend on the batch size.
     """
     path = renamed(Path(path))
-    card = read_card(path)  # validated: algo is one of ALGOS
+    card = _card_beside(path)  # validated: algo is one of ALGOS
     model = _load_model(path, card, allow_pickle)
     norm = ObsNormalizer(**card["obs_norm"]) if card.get("obs_norm") else None
     policy = getattr(model, "policy", model)  # an SB3 model (legacy zip) or its policy (.pt)
     actor = NumpyActor(policy.state_dict(), card["algo"], (card.get("policy_kwargs") or {}).get("activation_fn"))
     wanted = interface(card)
-    task = task_of(card)
+    task = card.task
     if env is not None:
         got = baselines.controllers.resolve_config(env)
         if got.definition != get_task(task):
@@ -174,18 +179,18 @@ def load_policy(path: str | Path, env: Any = None, *, allow_pickle: bool = False
         if "lookahead" in get_task(task).keywords:  # a look-ahead task: the same look-ahead times
             check_lookahead(path.with_suffix(".json"), card, got)
     if card.get("expert"):
-        config = baselines.controllers.resolve_config(env) if env is not None else card_config(card)
+        config = baselines.controllers.resolve_config(env) if env is not None else card.config
         expert = baselines.make(card["expert"], config)
-        inner = _Normalised(model, norm, actor)
-        return ResidualPolicy(inner, expert, float(card["residual_scale"]), config, **residual_options(card))
+        return ResidualPolicy.from_card(_Normalised(model, norm, actor), expert, card, config)
     return LearnedPolicy(model, norm, actor)
 
 
-def check_lookahead(card_path: Path, card: dict[str, Any], got: TaskConfig) -> None:
+def check_lookahead(card_path: Path, card: CardLike, got: TaskConfig) -> None:
     """A track agent's env shows the reference as far ahead (s) as in training: its look-ahead
     columns' times ``lookahead[k] * control_period`` are the card's ``env_kwargs`` ones (the env's
     defaults where absent); else ValueError naming the card, the key and both values."""
-    trained = card_config(card)
+    card = as_card(card)
+    trained = card.config
     if lookahead_times(trained) == lookahead_times(got):
         return
     kw = card.get("env_kwargs", {})
@@ -204,7 +209,7 @@ def check_lookahead(card_path: Path, card: dict[str, Any], got: TaskConfig) -> N
     )
 
 
-def interface(card: dict[str, Any]) -> dict[str, Any]:
+def interface(card: CardLike) -> dict[str, Any]:
     """The station-env keywords an agent must run with (its action interface)."""
     kw = card.get("env_kwargs", {})
     return {k: kw[k] for k in INTERFACE_KEYS if k in kw}

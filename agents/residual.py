@@ -86,7 +86,7 @@ from pydantic import Field
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
 import baselines
-from agents.card_fields import heading_compose_error
+from agents.card_fields import CardLike, as_card, heading_compose_error
 from baselines.controllers import WrenchSaturation, checked_flags, checked_observation
 from ubvms_gym.envs.intervention import UBVMSInterventionEnv
 from ubvms_gym.envs.station import UBVMSStationEnv
@@ -556,6 +556,13 @@ class ResidualPolicy:
         self.expert = expert
         self.scale = scale
         self.composer = Composer(config or expert.config, scale, residual_compose, observer_rate, history, residual_on)
+
+    @classmethod
+    def from_card(cls, model: Any, expert: Any, card: CardLike, config: Any = None) -> ResidualPolicy:
+        """``model`` composed with ``expert`` by its card's ``residual_scale`` and options (``Card.residual``),
+        in ``config`` (else the card's ``TaskConfig``, ``Card.config``)."""
+        card = as_card(card)
+        return cls(model, expert, float(card["residual_scale"]), config or card.config, **card.residual)
 
     @property
     def d_hat(self) -> np.ndarray | None:

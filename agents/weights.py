@@ -16,7 +16,7 @@ import numpy as np
 import torch
 from gymnasium import spaces
 
-from agents.card_fields import ACTIVATIONS, card_config, residual_options, task_of
+from agents.card_fields import ACTIVATIONS, CardLike, as_card
 from ubvms_gym.io import atomic_save, check_archive, open_regular
 from ubvms_gym.tasks import get_task
 
@@ -96,7 +96,7 @@ def _widths(state: dict[str, torch.Tensor], prefix: str) -> list[int]:
     return [layers[k] for k in sorted(layers)]
 
 
-def check_arch(card: dict[str, Any], state: dict[str, torch.Tensor], where: str) -> None:
+def check_arch(card: CardLike, state: dict[str, torch.Tensor], where: str) -> None:
     """The card's ``policy_kwargs`` (``net_arch``, ``n_critics``) against the layers of ``state``,
     before any network is built (a card could ask for a network of gigabytes); ValueError naming the key."""
     algo = card["algo"]
@@ -115,7 +115,7 @@ def check_arch(card: dict[str, Any], state: dict[str, torch.Tensor], where: str)
             raise ValueError(f"{where}: policy_kwargs.n_critics is {want_critics}, the weights have {critics} critics")
 
 
-def card_spaces(card: dict[str, Any]) -> tuple[int, int]:
+def card_spaces(card: CardLike) -> tuple[int, int]:
     """``(observation dim, action dim)`` the card's action mode, expert and residual options imply.
 
     A residual's observation is ``agents.residual.ObsLayout``: ``O + A + 3``, plus 3 with
@@ -125,35 +125,37 @@ def card_spaces(card: dict[str, Any]) -> tuple[int, int]:
     """
     from agents.residual import ObsLayout
 
-    config = card_config(card)
-    act, obs = config.action_dim, config.obs_dim
+    card = as_card(card)
+    act, obs = card.config.action_dim, card.config.obs_dim
     if not card.get("expert"):
         return obs, act
-    opts = residual_options(card)
+    opts = card.residual
     return ObsLayout(act, opts["observer_rate"], opts["history"], obs).size, 1 if opts[
         "residual_on"
     ] == "heading" else act
 
 
-def _obs_source(card: dict[str, Any]) -> str:
+def _obs_source(card: CardLike) -> str:
     """What fixes the observation size, for error messages: the expert and any layout option."""
+    card = as_card(card)
     text = f"expert {card.get('expert')!r}"
     extra = [f"{k} {card[k]!r}" for k in ("observer_rate", "history") if card.get(k)]
-    if "lookahead" in get_task(task_of(card)).keywords:  # the look-ahead steps set the observation's size
+    if "lookahead" in get_task(card.task).keywords:  # the look-ahead steps set the observation's size
         given = "lookahead" in card.get("env_kwargs", {})
-        extra.append(f"env_kwargs.lookahead {list(card_config(card).lookahead)}" + ("" if given else " (the default)"))
+        extra.append(f"env_kwargs.lookahead {list(card.config.lookahead)}" + ("" if given else " (the default)"))
     return text + (f" with {' and '.join(extra)}" if extra else "")
 
 
-def _act_source(card: dict[str, Any]) -> str:
+def _act_source(card: CardLike) -> str:
     """What fixes the action size, for error messages: the action mode or the heading residual."""
     if card.get("expert") and card.get("residual_on") == "heading":
         return "residual_on 'heading'"
     return f"env_kwargs.action_mode {card.get('env_kwargs', {}).get('action_mode', 'flipper')!r}"
 
 
-def check_weights(card: dict[str, Any], state: dict[str, torch.Tensor], where: str) -> None:
+def check_weights(card: CardLike, state: dict[str, torch.Tensor], where: str) -> None:
     """Raise ValueError naming the card key that the weights contradict (algo, spaces, normaliser)."""
+    card = as_card(card)
     algo = card["algo"]
     first, head = LAYERS[algo]
     if first not in state or head not in state:
@@ -172,8 +174,9 @@ def check_weights(card: dict[str, Any], state: dict[str, torch.Tensor], where: s
     check_norm(card, where)
 
 
-def check_norm(card: dict[str, Any], where: str) -> None:
+def check_norm(card: CardLike, where: str) -> None:
     """The card's normaliser must have one mean and one variance per observation entry."""
+    card = as_card(card)
     norm = card.get("obs_norm")
     obs_dim = card_spaces(card)[0]
     if norm and not len(norm["mean"]) == len(norm["var"]) == obs_dim:
@@ -183,11 +186,12 @@ def check_norm(card: dict[str, Any], where: str) -> None:
         )
 
 
-def build_policy(card: dict[str, Any]) -> Any:
+def build_policy(card: CardLike) -> Any:
     """A fresh SB3 policy of the card's algorithm, architecture and spaces (random weights, CPU)."""
     from stable_baselines3.common.policies import ActorCriticPolicy
     from stable_baselines3.sac.policies import SACPolicy
 
+    card = as_card(card)
     obs_dim, act_dim = card_spaces(card)
     arch = dict(card.get("policy_kwargs") or {})
     kw: dict[str, Any] = {k: arch[k] for k in ("net_arch", "n_critics") if arch.get(k) is not None}
@@ -199,8 +203,9 @@ def build_policy(card: dict[str, Any]) -> Any:
     return cls(obs_space, act_space, lambda _: 0.0, **kw)
 
 
-def load_safe_policy(card: dict[str, Any], weights: Path, card_path: Path) -> Any:
+def load_safe_policy(card: CardLike, weights: Path, card_path: Path) -> Any:
     """The card's policy with the weights of ``weights``, checked against the card; eval mode."""
+    card = as_card(card)
     state = read_weights(weights)
     check_weights(card, state, f"{card_path}")
     policy = build_policy(card)
@@ -212,8 +217,9 @@ def load_safe_policy(card: dict[str, Any], weights: Path, card_path: Path) -> An
     return policy
 
 
-def check_model_spaces(card: dict[str, Any], model: Any, where: str) -> None:
+def check_model_spaces(card: CardLike, model: Any, where: str) -> None:
     """A legacy SB3 model's spaces against the card (the zip path of ``load_policy``)."""
+    card = as_card(card)
     obs_dim, act_dim = card_spaces(card)
     if model.action_space.shape != (act_dim,):
         raise ValueError(

@@ -238,3 +238,21 @@ def test_the_markdown_card_states_the_heading_mode_and_the_unit_of_its_scale() -
     assert line == "- algorithm: PPO, residual on `dobc_antsmc` (scale 0.5 rad); residual_on 'heading'"
     with pytest.raises(ValueError, match="residual_on belongs to a residual card"):
         validated(ModelCard, {"algo": "ppo", "residual_on": "heading"}, "m.json", what="a model card")
+
+
+def test_a_card_is_read_once_into_one_object_that_the_loaders_take_as_they_take_its_dict() -> None:
+    from agents.card_fields import Card, as_card, card_config, task_of
+    from agents.cards import load_card
+    from agents.weights import check_weights, read_weights
+
+    path = ROOT / "agents" / "pretrained" / "ppo_residual_mpc__s0.json"
+    card, raw = load_card(path), read_card_file(path)
+    assert isinstance(card, Card) and isinstance(card.model, ModelCard) and isinstance(raw, dict)
+    assert card == raw and card["algo"] == raw["algo"] and dict(card) == raw and {**card} == raw
+    assert as_card(card) is card and as_card(raw) == card and as_card(raw).model is None
+    assert card.config is card_config(card) and card.config == card_config(raw)  # built once, the same as a dict's
+    assert card.task == task_of(raw) == "station" and card.residual == residual_options(raw)
+    assert card_spaces(card) == card_spaces(raw)
+    check_weights(card, read_weights(path.with_suffix(".pt")), str(path))
+    policy = ResidualPolicy.from_card(object(), baselines.make(card["expert"], card.config), card)
+    assert policy.composer.on == "action" and policy.scale == float(raw["residual_scale"])
