@@ -1,14 +1,32 @@
 # The README's two commands: `make leaderboard` (install + main job) and `make test` (install + tests).
-PYTHON ?= python
+# The Python: PYTHON if given; else an active virtual environment's; else make's own .venv, made once
+# from python3 (>= 3.10; CI tests 3.11) with --system-site-packages, reusing what the machine has.
 TORCH_CPU ?= torch==2.13.0
+ifndef PYTHON
+  ifdef VIRTUAL_ENV
+    PYTHON := $(VIRTUAL_ENV)/bin/python
+  else
+    PYTHON := .venv/bin/python
+  endif
+endif
+# Installed once per pyproject.toml: the stamp is redone only when pyproject.toml is newer.
+STAMP := $(dir $(PYTHON)).ubvms-gym-installed
+VENV := $(filter .venv/bin/python,$(PYTHON))
 
 # `make check`: the edit-test loop (no install): ruff, then every test not marked slow, on all cores.
-.PHONY: install check test leaderboard demo reproduce track-figure reach-figure benchmark headroom lint
+.PHONY: install check test leaderboard demo reproduce track-figure reach-figure benchmark headroom lint mypy
+
+install: $(STAMP)
+
+.venv/bin/python:
+	python3 -c 'import sys; sys.exit(0 if sys.version_info >= (3, 10) else f"python3 is {sys.version.split()[0]}: need >= 3.10")'
+	python3 -m venv --system-site-packages .venv
 
 # CPU torch first: a looser requirement resolved before torch exists may pull a multi-GB CUDA build.
-install:
+$(STAMP): pyproject.toml | $(VENV)
 	$(PYTHON) -m pip install -q "$(TORCH_CPU)"
-	$(PYTHON) -m pip install -q -e ".[agents,sweep,test,render]"
+	$(PYTHON) -m pip install -q -e ".[agents,sweep,test,render,zoo]"
+	touch $@
 
 # The kernel's builds compile once, before the tests (otherwise each pytest worker compiles its own).
 test: install lint
@@ -48,8 +66,10 @@ benchmark: install
 lint: install
 	$(PYTHON) -m ruff check .
 	$(PYTHON) -m ruff format --check .
+	$(PYTHON) -m mypy
 
 check:
 	$(PYTHON) -m ruff check .
 	$(PYTHON) -m ruff format --check .
+	$(PYTHON) -m mypy
 	$(PYTHON) -m pytest -q -m "not slow" -n auto
