@@ -1,5 +1,5 @@
 # SAC hyperparameters, RL Zoo layout: one entry per env id. n_envs is per train scenario (6 scenarios).
-UBVMS-Station-v0:
+UBVMS-Station-v0: &plain
   n_timesteps: 1000000
   policy: MlpPolicy
   n_envs: 1
@@ -16,7 +16,7 @@ UBVMS-Station-v0:
   ent_coef: auto
   policy_kwargs: {net_arch: [128, 128]}
 
-UBVMS-StationResidual-v0:
+UBVMS-StationResidual-v0: &residual
   n_timesteps: 300000
   policy: MlpPolicy
   n_envs: 1
@@ -33,3 +33,11 @@ UBVMS-StationResidual-v0:
   ent_coef: auto
   target_entropy: -6.0
   policy_kwargs: {net_arch: [128, 128]}
+
+# The track and intervention tasks' ids, with the station's settings (so RL Zoo, which reads this
+# file by env id, trains every id that trains; the shipped track and intervention agents were
+# trained with their own files, ppo_track.yml and ppo_intervention.yml).
+UBVMS-Track-v0: *plain
+UBVMS-TrackResidual-v0: *residual
+UBVMS-Intervention-v0: *plain
+UBVMS-InterventionResidual-v0: *residual
