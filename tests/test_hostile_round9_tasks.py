@@ -113,7 +113,9 @@ def test_a_task_name_is_a_lower_case_identifier(name: object) -> None:
 
 
 def test_bad_info_and_metrics_are_named() -> None:
-    with pytest.raises(ValueError, match=r"info 'foo' reads 'nonexistent', not one of \['info_err'"):
+    with pytest.raises(
+        ValueError, match=r"info 'foo' reads 'nonexistent', not one the stage set 'station' writes: \['info_err'"
+    ):
         replace(HOLD, info=(("foo", "nonexistent"),))
     with pytest.raises(ValueError, match=r"metrics 'NOPE' is no table of ubvms_gym.eval.metrics; valid: \["):
         replace(HOLD, metrics="NOPE").metric_table()

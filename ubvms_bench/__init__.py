@@ -7,8 +7,16 @@ Each is an installed command (``[project.scripts]`` in pyproject.toml: ``ubvms-l
 three. Nothing in ``ubvms_gym``, ``baselines`` or ``agents`` imports this package.
 """
 
-#: The repository's root: default inputs (``agents/pretrained``) and outputs (``results/``) are
-#: under it, as they were when these were scripts there.
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+
+def _root() -> Path:
+    """The repository's root when the package runs from a checkout (its pyproject.toml and agents/
+    beside it); else, installed, the current folder: a command reads and writes where it is run."""
+    here = Path(__file__).resolve().parents[1]
+    return here if (here / "pyproject.toml").is_file() and (here / "agents").is_dir() else Path.cwd()
+
+
+#: Where default inputs (``agents/pretrained``) and outputs (``results/``, ``docs/``) are: the
+#: repository's root, as when these were scripts there (``_root``).
+ROOT = _root()

@@ -106,6 +106,33 @@ def check_published(folder: Path, section: str) -> None:
                 f"{path}: {key} {short(have[key])}, but the {section!r} section shows {shown}{extra}: "
                 f"publish only the full run (make leaderboard)"
             )
+    check_board_matches(folder, data)
+
+
+#: A ranking row of LEADERBOARD.md: rank, the configuration, its mean return cell.
+_RANK_ROW = re.compile(r"^\| (\d+) \| `([^`]+)` \| ([^|]+?) \|", re.M)
+
+
+def check_board_matches(folder: Path, data: dict) -> None:
+    """ValueError unless ``folder/LEADERBOARD.md``'s ranking (the table the section publishes) is the
+    checked ``results.json``'s: the same configurations in its ``ranking`` order, each with the mean
+    return cell the leaderboard writes from its ``aggregate`` (an edited or another run's table
+    beside a full results.json was published)."""
+    from ubvms_bench.leaderboard import _cell
+
+    board = folder / "LEADERBOARD.md"
+    rows = [(name, cell.strip()) for _, name, cell in _RANK_ROW.findall(board.read_text())]
+    try:
+        want = [(name, _cell(data["aggregate"][name]["return"])) for name in data["ranking"]]
+    except (KeyError, TypeError) as exc:
+        raise ValueError(f"{folder / 'results.json'}: no ranking and aggregate returns ({exc})") from None
+    if rows[: len(want)] != want:
+        first = next((k for k, (a, b) in enumerate(zip(rows, want)) if a != b), min(len(rows), len(want)))
+        got = rows[first] if first < len(rows) else "nothing"
+        raise ValueError(
+            f"{board}: row {first + 1} of its ranking is {got}, but results.json ranks "
+            f"{want[first] if first < len(want) else 'nothing'} there: publish the table its run wrote"
+        )
 
 
 def replace_section(text: str, name: str, body: str) -> str:
@@ -243,6 +270,8 @@ def main(argv: list[str] | None = None) -> None:
             wrong = "a folder, not a file" if want_file else "a file, not a folder"
             p.error(f"{flag} {value}: {'is ' + wrong if value.exists() else 'no such ' + kind}")
     texts: dict[str, str] = {}
+    if not (ROOT / "README.md").is_file():
+        p.error(f"no README.md in {ROOT}: this tool updates a checkout of the repository; run it from one")
     before: dict[str, str] = {}
     for rel, name, source, body in sections(
         args.results, args.reproduction, args.throughput, args.track_results, args.tracking, args.intervention_results
@@ -258,7 +287,7 @@ def main(argv: list[str] | None = None) -> None:
             try:
                 texts[rel] = replace_section(texts[rel], name, body())
             except ValueError as exc:
-                raise ValueError(f"{rel}: section {name!r} from {source}: {exc}") from exc
+                p.error(f"{rel}: section {name!r} from {source}: {exc}")
     for rel, text in texts.items():
         if text == before[rel]:
             print(f"unchanged {rel}")

@@ -198,7 +198,7 @@ class TaskConfig:
         """The observation's columns (``ubvms_gym.tasks.ObsLayout``), as many as the task's stage
         set writes (ValueError otherwise: ``Task.check_layout``)."""
         definition = self.definition
-        return definition.check_layout(self, STAGE_LAYOUTS[definition.stages](self).dim)
+        return definition.check_layout(self, STAGE_LAYOUTS[definition.stages](self))
 
     @property
     def obs_dim(self) -> int:

@@ -23,6 +23,18 @@ _TITLE = re.compile(r"[A-Z][A-Za-z0-9]{0,39}")
 OWN_KEYWORDS: tuple[str, ...] = ("reference", "lookahead", "manipulator")
 #: The ``Simulation`` arrays a task's info may read, one row per env (``kernel.StepOutput``'s).
 INFO_ARRAYS: tuple[str, ...] = ("info_err", "info_d", "info_tau", "info_f", "info_p", "info_arm", "info_com")
+#: Those each stage set writes (the arm's two only with an arm).
+STAGE_INFO_ARRAYS: dict[str, tuple[str, ...]] = {
+    "station": INFO_ARRAYS[:5], "track": INFO_ARRAYS[:5], "intervention": INFO_ARRAYS,
+}  # fmt: skip
+#: The own keywords each stage set reads: the track's reference and look-ahead, the arm's schedule.
+STAGE_KEYWORDS: dict[str, tuple[str, ...]] = {
+    "station": (), "track": ("reference", "lookahead"), "intervention": ("manipulator",),
+}  # fmt: skip
+#: The info keys every task reports (the single and vector envs' ``_info``); a task's own are others.
+SHARED_INFO_KEYS: tuple[str, ...] = (
+    "pose_error", "disturbance", "wrench", "flipper_params", "flipper_forces", "flipper_power", "time", "diverged",
+)  # fmt: skip
 
 #: The kernel's stage sets, in the order of its build codes (``kernel.STATION``, ``TRACK``,
 #: ``INTERVENTION``): what the kernel computes beyond the vehicle, not which task runs it.
@@ -132,9 +144,26 @@ class Task:
                     f"{where}: keyword {key!r} must be one of a task's own keywords {list(OWN_KEYWORDS)} and a "
                     "field of its spec (the others every task shares)"
                 )
+        # The stage set reads exactly these keywords' values (a reference, an arm), and no other.
+        needed = STAGE_KEYWORDS[self.stages]
+        if set(self.keywords) != set(needed):
+            raise ValueError(
+                f"{where}: the stage set {self.stages!r} needs the own keywords {list(needed)} (fields of its "
+                f"spec), got {list(self.keywords)}"
+            )
+        self._check_info(where)
+
+    def _check_info(self, where: str) -> None:
+        """Each own info key is new (not one every task reports) and reads an array its stage set writes."""
+        written = STAGE_INFO_ARRAYS[self.stages]
         for key, array in self.info:
-            if array not in INFO_ARRAYS:
-                raise ValueError(f"{where}: info {key!r} reads {array!r}, not one of {list(INFO_ARRAYS)}")
+            if key in SHARED_INFO_KEYS:
+                raise ValueError(f"{where}: info {key!r} is a key every task reports; give it another name")
+            if array not in written:
+                raise ValueError(
+                    f"{where}: info {key!r} reads {array!r}, not one the stage set {self.stages!r} writes: "
+                    f"{list(written)}"
+                )
 
     @property
     def env_id(self) -> str:
@@ -159,16 +188,21 @@ class Task:
             )
         return table
 
-    def check_layout(self, config: Any, written: int) -> ObsLayout:
-        """Its layout for ``config``, which must have the ``written`` columns its stage set's kernel
-        writes; ValueError otherwise (a narrower layout would let the kernel write past the
-        observation array, a wider one hand out columns nobody writes)."""
+    def check_layout(self, config: Any, written: ObsLayout) -> ObsLayout:
+        """Its layout for ``config``, which must name the columns its stage set's kernel writes
+        (``written``, the stage set's own layout), in order; ValueError otherwise (a narrower layout
+        let the kernel write past the observation array, a wider one handed out columns nobody
+        writes, another order names columns wrongly)."""
         layout = self.layout(config)
-        if not isinstance(layout, ObsLayout) or layout.dim != written:
+        if not isinstance(layout, ObsLayout) or layout.dim != written.dim:
             got = f"{layout.dim} columns" if isinstance(layout, ObsLayout) else repr(layout)
             raise ValueError(
-                f"task {self.name!r}: its layout has {got}, but its stage set {self.stages!r} writes {written}"
+                f"task {self.name!r}: its layout has {got}, but its stage set {self.stages!r} writes {written.dim}"
             )
+        wrong = [(k, a, b) for k, (a, b) in enumerate(zip(layout.names, written.names)) if a != b]
+        if wrong:
+            k, a, b = wrong[0]
+            raise ValueError(f"task {self.name!r}: its layout names column {k} {a!r}; its stage set writes {b!r} there")
         return layout
 
 

@@ -23,10 +23,12 @@ from ubvms_gym.io import atomic_save, short
 def video_path(path: str | os.PathLike[str]) -> Path:
     """The file a video to ``path`` is written to: ``path`` ending in ``.gif`` or ``.mp4``, else
     ``path`` + ``.mp4``; ValueError if ``path`` is a folder (a video named for it would go beside it)."""
-    path = Path(path)
-    if path.is_dir():
-        raise ValueError(f"{path}: is a folder; give the video's file name (e.g. {path / 'episode.mp4'})")
-    return path if path.suffix.lower() in (".gif", ".mp4") else path.with_name(path.name + ".mp4")
+    given = Path(path)
+    path = given if given.suffix.lower() in (".gif", ".mp4") else given.with_name(given.name + ".mp4")
+    for p in dict.fromkeys((given, path)):  # the name given, and the name written (NAME.mp4)
+        if p.is_dir():
+            raise ValueError(f"{p}: is a folder; give the video's file name (e.g. {p / 'episode.mp4'})")
+    return path
 
 
 def save_video(frames: Sequence[np.ndarray], path: str | os.PathLike[str], fps: float) -> Path:
