@@ -46,7 +46,7 @@ import numpy as np
 
 import agents
 import baselines
-from agents.cards import configuration
+from agents.cards import PRETRAINED, configuration
 from ubvms_gym.cli import exits_on_write_failure
 from ubvms_gym.eval.metrics import FLAPPING_METRICS, METRICS, evaluate
 from ubvms_gym.eval.rollout import run
@@ -207,7 +207,7 @@ def outputs(out: Path) -> tuple[Path, Path]:
 @exits_on_write_failure("gait_report.py")
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--models", type=Path, default=ROOT / "agents" / "pretrained")
+    p.add_argument("--models", type=Path, default=PRETRAINED)  # the agents package's own folder
     p.add_argument("--seeds", type=int, default=10, help="episodes per scenario (seeds 0..N-1)")
     p.add_argument("--out", default=str(ROOT / "docs" / "gaits" / "flipper_gaits"), help="writes OUT.md and OUT.png")
     args = p.parse_args(argv)

@@ -73,7 +73,9 @@ def check_published(folder: Path, section: str) -> None:
     data = read_json(path, "a leaderboard's results.json")
     if not isinstance(data, dict) or not isinstance(data.get("episodes"), list):
         raise ValueError(f"{path}: not a leaderboard's results.json (no episodes list)")
-    pretrained = {c.stem for c in (ROOT / "agents" / "pretrained").glob("*.json")}
+    from agents.cards import PRETRAINED
+
+    pretrained = {c.stem for c in PRETRAINED.glob("*.json")}
     want = {
         "task": task,
         "track": None,
