@@ -137,3 +137,24 @@ def test_a_video_whose_mp4_name_is_a_folder_is_refused_before_the_episode(tmp_pa
     with pytest.raises(ValueError, match=rf"^{tmp_path / 'ep.mp4'}: is a folder"):
         record_episode(lambda: ran.append(1), None, tmp_path / "ep")
     assert ran == []
+
+
+def test_the_model_mismatch_scenario_separates_the_classical_entrants() -> None:
+    """On the committed default leaderboard run: a random 25% mismatch had moved every entrant's
+    cost within 0.5% of ``test_gm_current``'s; the structured one (heavier, less damped) moves them
+    apart: each classical entrant's cost ratio over the plain current differs, and the ranking changes."""
+    import numpy as np
+
+    import baselines
+
+    data = json.loads((ROOT / "results" / "results.json").read_text())
+    classical = set(baselines.available("station")) - {"zero"}
+
+    def costs(scenario: str) -> dict[str, float]:
+        rows = [r for r in data["episodes"] if r["scenario"] == scenario and r["entrant"] in classical]
+        return {e: -float(np.mean([r["return"] for r in rows if r["entrant"] == e])) for e in classical}
+
+    plain, mismatch = costs("test_gm_current"), costs("test_model_mismatch")
+    ratios = {e: mismatch[e] / plain[e] for e in classical}
+    assert max(ratios.values()) / min(ratios.values()) > 1.5  # mpc +41%, dobc_antsmc -16% in the run
+    assert sorted(classical, key=plain.__getitem__) != sorted(classical, key=mismatch.__getitem__)

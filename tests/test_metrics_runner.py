@@ -104,7 +104,16 @@ def test_suites_are_disjoint_and_cover_the_six_scenario_kinds() -> None:
     assert not train & test and len(train) == len(test) == 6
     for kind in ("s1_3dof", "s2_3dof", "gm_current", "waves_noise", "model_mismatch", "saturation"):
         assert f"train_{kind}" in train and f"test_{kind}" in test
-    assert scenarios.load("test_model_mismatch")["plant_perturbation"] == 0.25
+    # Training draws a random mismatch; the test's is structured (heavier, less damped than nominal).
+    assert scenarios.load("train_model_mismatch")["plant_perturbation"] == 0.25
+    assert scenarios.load("test_model_mismatch")["plant"] == {
+        "m1": 96.0,
+        "m2": 120.0,
+        "m6": 8.0,
+        "d1": 12.5,
+        "d2": 15.0,
+        "d6": 2.0,
+    }
 
 
 def test_unknown_scenario_or_entrant_lists_the_valid_ones() -> None:

@@ -811,9 +811,9 @@ def _rss_mb() -> float:
 def test_one_million_steps_under_the_strongest_disturbances_stay_finite_flagged_and_flat_in_memory() -> None:
     # The saturation suite's 0.65 m/s current on top of the waves-and-noise suite's Gauss-Markov
     # current, matched wave wrench and sensor noise on every measured quantity, with the
-    # model-mismatch suite's 25% plant perturbation; random actions beyond the action bounds.
+    # train model-mismatch scenario's 25% plant perturbation; random actions beyond the action bounds.
     strongest = scenarios.load("test_saturation")["disturbances"] + scenarios.load("test_waves_noise")["disturbances"]
-    pert = scenarios.load("test_model_mismatch")["plant_perturbation"]
+    pert = scenarios.load("train_model_mismatch")["plant_perturbation"]
     n, steps, warmup = 500, 1000, 50
     venvs = [
         gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point", action_mode=mode, thrust_model=model,

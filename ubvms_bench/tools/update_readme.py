@@ -17,6 +17,7 @@ A generated section sits between ``<!-- BEGIN name (...) -->`` and ``<!-- END na
 | docs/performance.md | cold-start | docs/cold_start.json's markdown (benchmarks/cold_start.py: the first step per task, cold and warm) |
 | docs/tracking.md | tracking-figure | docs/tracking/errors.md (ubvms-track-figure), without its comment line |
 | docs/intervention.md | intervention-leaderboard | results_intervention/LEADERBOARD.md's ranked table, the columns ``INTERVENTION_COLUMNS`` |
+| docs/leaderboard.md | scenario-spread | results/results.json: each test scenario's best and worst classical mean cost (``spread_md``) |
 
 A source that does not exist leaves its sections as they are; a file without its section raises. A
 source flag given by hand must name an existing folder (``--throughput``: file), else exit 2. Each
@@ -239,7 +240,38 @@ def sections(
             int_board,
             lambda: compact_table(int_board.read_text(), INTERVENTION_COLUMNS),
         ),
+        (
+            "docs/leaderboard.md",
+            "scenario-spread",
+            results / "results.json",
+            lambda: spread_md(results / "results.json"),
+        ),
     ]
+
+
+def spread_md(path: Path) -> str:
+    """How much each scenario of a leaderboard run spreads the classical entrants: per scenario, the
+    best and the worst baseline's mean cost (minus the mean return over the run's seeds) and their
+    ratio; ``zero`` (no control, a floor, not a controller) is left out."""
+    import baselines
+    from ubvms_gym.io import read_json
+
+    data = read_json(path, "a leaderboard's results.json")
+    classical = set(baselines.available()) - {"zero"}
+    costs: dict[str, dict[str, list[float]]] = {}
+    for r in data["episodes"]:
+        if r["entrant"] in classical and r.get("return") is not None:
+            costs.setdefault(r["scenario"], {}).setdefault(r["entrant"], []).append(-float(r["return"]))
+    lines = [
+        "| scenario | best classical (mean cost) | worst classical (mean cost) | worst / best |",
+        "|---|---|---|---|",
+    ]
+    for scenario, by in costs.items():
+        means = {name: sum(v) / len(v) for name, v in by.items()}
+        best, worst = min(means, key=means.__getitem__), max(means, key=means.__getitem__)
+        ratio = means[worst] / means[best] if means[best] > 0 else float("inf")
+        lines.append(f"| {scenario} | `{best}` {means[best]:.3g} | `{worst}` {means[worst]:.3g} | {ratio:.2f} |")
+    return "\n".join(lines) + "\n"
 
 
 #: The source flags that name a file (the others name a folder).
