@@ -25,6 +25,7 @@ about ``x2' dt / 2``). Heading errors wrap to (-pi, pi].
 from __future__ import annotations
 
 import dataclasses
+import difflib
 from typing import Annotated, Any, ClassVar
 
 import numpy as np
@@ -94,9 +95,14 @@ class _Gains:
     @classmethod
     def from_kwargs(cls, controller: str, *, strict: bool = True, **kwargs: Any) -> Any:
         """The gains with ``kwargs`` overriding the defaults; ``strict=False`` parses strings
-        ("7" for a float field, as from a command line). Raises ValueError naming the gain."""
+        ("7" for a float field, as from a command line). Raises ValueError naming the gain; an
+        unknown one is named with the closest valid gain (``difflib``) and the valid ones, as an
+        unknown env keyword is (``TaskConfig.check_keywords``)."""
         valid = [f.name for f in dataclasses.fields(cls)]  # type: ignore[arg-type]
-        reject_unknown(valid, kwargs, f"unknown gain(s) {{keys}} for controller {controller!r}; valid: {{valid}}")
+        unknown = sorted(set(kwargs) - set(valid), key=str)
+        close = difflib.get_close_matches(str(unknown[0]), valid, n=1) if unknown else []
+        hint = f"; did you mean {close[0]!r}?" if close else ";"
+        reject_unknown(valid, kwargs, f"unknown gain(s) {{keys}} for controller {controller!r}{hint} valid: {{valid}}")
         return validated(cls, kwargs, strict=None if strict else False)
 
 

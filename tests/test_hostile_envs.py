@@ -305,7 +305,12 @@ def test_14_the_vector_envs_returned_arrays_are_read_only_so_a_masked_reset_keep
     for array in (info[k] for k in outputs):
         with pytest.raises(ValueError, match="read-only"):
             array[...] = 0
-    assert sorted(info) == sorted((*outputs, "time", "flipper_params"))  # those two are copies, writable
+    keys = (*outputs, "time", "flipper_params")  # those two are copies, writable
+    assert sorted(info) == sorted((*keys, *(f"_{k}" for k in keys)))  # each with gymnasium's mask _k
+    for key in keys:
+        assert info[f"_{key}"].tolist() == [True, True]
+        with pytest.raises(ValueError, match="read-only"):
+            info[f"_{key}"][0] = False
     rew[...], term[...], trunc[...] = 7.0, True, True  # no reset returns them: a write changes nothing
     mask = {"reset_mask": np.array([True, False])}
     after = [venv.reset(options=mask)[0] for venv in venvs]

@@ -28,7 +28,8 @@ class UBVMSInterventionEnv(UBVMSStationEnv):
     As ``UBVMS-Station-v0`` (``action_mode="flipper"``: 16 values; ``"wrench"``: 3).
 
     ## Observation Space
-    ``Box(-inf, inf, (24,), float32)``:
+    ``Box(low, high, (24,), float32)``, bounded as the station's (``observation_bounds``; the arm's
+    columns float32's largest finite value):
 
     | index | name | unit | frame |
     |-------|------|------|-------|

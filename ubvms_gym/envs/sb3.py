@@ -26,7 +26,7 @@ from ubvms_gym.envs.station import require_reset
 from ubvms_gym.envs.vector import MAX_NUM_ENVS, _Seed, checked_actions, vector_env_class
 from ubvms_gym.io import short
 from ubvms_gym.sim import scenarios as scenario_files
-from ubvms_gym.sim.task import TaskConfig
+from ubvms_gym.sim.task import TaskConfig, UnknownKeywordError
 from ubvms_gym.validation import refuse_unordered, validated
 
 
@@ -35,6 +35,23 @@ def checked_seed(seed: Any, name: str = "seed") -> int | None:
     a list, True) raises ValueError naming ``name`` and the value."""
     validated(dict[str, _Seed], {name: seed})
     return None if seed is None else int(seed)
+
+
+#: ``SB3VecEnv``'s own keywords, then the native vector env's that it passes on (listed first in an
+#: unknown keyword's message, before the task's).
+SB3_KEYWORDS = ("num_envs", "max_episode_steps", "task", "render_mode", "threads")
+#: ``SuiteVecEnv``'s own keywords, then those it passes on to each ``SB3VecEnv``.
+SUITE_KEYWORDS = ("scenarios", "envs_per_scenario", "max_episode_steps", "fixed_seed", "task", "render_mode", "threads")
+
+
+def check_adapter_keywords(adapter: str, task: str, given: dict[str, Any], own: tuple[str, ...]) -> None:
+    """``UnknownKeywordError`` (a ValueError) for the first keyword of ``given`` that is neither one
+    of ``own`` nor an env keyword of ``task``: ``gym.make``'s message (the keyword, a close match,
+    the valid ones, ``own`` first; ``TaskConfig.check_keywords``), prefixed with ``adapter``."""
+    try:
+        TaskConfig.check_keywords(task, {k: v for k, v in given.items() if k not in own}, own)
+    except UnknownKeywordError as exc:
+        raise UnknownKeywordError(f"{adapter}: {exc}") from None
 
 
 class _KernelVecEnv(VecEnv):
@@ -90,6 +107,7 @@ class SB3VecEnv(_KernelVecEnv):
         if task is None:
             scenario = env_kwargs.get("scenario")
             task = scenario_files.load(scenario).get("task", "station") if scenario is not None else "station"
+        check_adapter_keywords(type(self).__name__, task, env_kwargs, SB3_KEYWORDS)
         self.venv = vector_env_class(task)(num_envs=num_envs, **kwargs, **env_kwargs)
         self.sim = self.venv.sim
         super().__init__(num_envs, self.venv.single_observation_space, self.venv.single_action_space)
@@ -199,6 +217,10 @@ class SuiteVecEnv(_KernelVecEnv):
             raise ValueError("SuiteVecEnv needs at least one scenario")
         if "scenario" in env_kwargs:
             raise ValueError("pass scenarios=[...] to SuiteVecEnv, not scenario=")
+        task = env_kwargs.get("task")
+        check_adapter_keywords(
+            type(self).__name__, task if isinstance(task, str) else "station", env_kwargs, SUITE_KEYWORDS
+        )
         self.scenarios = list(scenarios)
         total = envs_per_scenario * len(self.scenarios) if isinstance(envs_per_scenario, int) else 0
         if total > MAX_NUM_ENVS:  # each part is bounded, the whole must be too (4 x 1e6 took 3.3 GB)

@@ -14,11 +14,43 @@ from gymnasium.wrappers import TimeLimit
 
 from ubvms_gym.sim import Simulation, TaskConfig, seed_stream
 from ubvms_gym.sim import kernel as K
+from ubvms_gym.sim.disturbances import MAX_ABS_VALUE
 from ubvms_gym.tasks.station import LAYOUT as STATION_LAYOUT
 from ubvms_gym.validation import numeric_array
 
 #: The station observation's column names (``ubvms_gym.tasks.station.LAYOUT``).
 OBS_NAMES: tuple[str, ...] = STATION_LAYOUT.names
+
+
+#: float32's largest finite value: the bound of a column that no termination or validation bounds
+#: (the kernel keeps every observation finite, so within it).
+FLOAT32_MAX = float(np.finfo(np.float32).max)
+#: pi as float32 rounds it (up: 3.1415927 > pi): the bound of a wrapped angle's column, (-pi, pi] rad.
+PI32 = float(np.float32(np.pi))
+
+
+def observation_bounds(config: TaskConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Per-column (low, high) float32 of the observation of ``config`` (its ``layout``), each one a
+    bound every valid configuration keeps:
+
+    * a wrapped angle, +-pi rad (as float32): ``psi`` (the measured heading, wrapped after any
+      observation disturbance), ``e_psi``, and on the track task ``psi_d`` and each ``look<k>_psi``;
+    * the station's and the intervention's target ``x_d``, ``y_d``, ``psi_d``: +-1e6 (m, m, rad),
+      ``MAX_ABS_VALUE``, the validated bound of ``target_pose``;
+    * every other column +-``FLOAT32_MAX``: positions and velocities take unbounded Gaussian sensor
+      noise and a terminating step may overshoot the 5 m and 20 m/s bounds by any amount; the
+      previous wrench and the track's reference and look-ahead positions have no bound either.
+    """
+    names = config.layout.names
+    high = np.full(len(names), FLOAT32_MAX, dtype=np.float32)
+    track = config.definition.stages == "track"
+    for k, name in enumerate(names):
+        wrapped_look = track and name.startswith("look") and name.endswith("_psi")
+        if name in ("psi", "e_psi") or wrapped_look or (track and name == "psi_d"):
+            high[k] = PI32
+        elif not track and name in ("x_d", "y_d", "psi_d"):
+            high[k] = MAX_ABS_VALUE
+    return -high, high
 
 
 def build_config(task_name: str, task: dict[str, Any], own: tuple[str, ...] = ("render_mode",)) -> TaskConfig:
@@ -103,7 +135,10 @@ class UBVMSStationEnv(gym.Env):
     that is not ints or floats (strings, bytes, bools, complex, datetimes), raises ValueError.
 
     ## Observation Space
-    ``Box(-inf, inf, (15,), float32)``; pose and velocity include any ``observation`` disturbance.
+    ``Box(low, high, (15,), float32)``; pose and velocity include any ``observation`` disturbance.
+    Bounds (``observation_bounds``): psi and e_psi +-pi, the target +-1e6 (its validated bound),
+    every other column float32's largest finite value (sensor noise and a terminating step's
+    overshoot bound them by nothing smaller; the kernel keeps every observation finite).
 
     | index | name | unit | frame |
     |-------|------|------|-------|
@@ -174,7 +209,7 @@ class UBVMSStationEnv(gym.Env):
         self.metadata = {**self.metadata, "render_fps": round(1.0 / self.config.control_period)}
         adim = self.config.action_dim
         self.action_space = spaces.Box(-1.0, 1.0, (adim,), dtype=np.float32)
-        self.observation_space = spaces.Box(-np.inf, np.inf, (self.config.obs_dim,), dtype=np.float32)
+        self.observation_space = spaces.Box(*observation_bounds(self.config), dtype=np.float32)
         # The kernel ends a scenario's duration itself and leaves any other length to the
         # TimeLimit; it prices early termination by the episode's length, set again at each reset
         # from the TimeLimit actually around the env (unknown here: gym.make adds it afterwards).

@@ -33,7 +33,9 @@ class UBVMSTrackEnv(UBVMSStationEnv):
     As ``UBVMS-Station-v0`` (``action_mode="flipper"``: 16 values; ``"wrench"``: 3).
 
     ## Observation Space
-    ``Box(-inf, inf, (21 + 3 len(lookahead),), float32)``; 30 with the default ``lookahead=[5, 10, 20]``.
+    ``Box(low, high, (21 + 3 len(lookahead),), float32)``; 30 with the default ``lookahead=[5, 10, 20]``.
+    Bounds (``ubvms_gym.envs.station.observation_bounds``): the wrapped angles psi, psi_d, e_psi and
+    each ``look<k>_psi`` +-pi, every other column float32's largest finite value.
 
     | index | name | unit | frame |
     |-------|------|------|-------|

@@ -1,9 +1,13 @@
 """Native vector env of ``UBVMS-Station-v0``: n vehicles stepped by one compiled kernel call.
 
 ``gym.make_vec("UBVMS-Station-v0", num_envs=n, vectorization_mode="vector_entry_point")``. Autoreset
-mode NEXT_STEP: the step after an episode ends resets that sub-env (reward 0, not done). Sub-env i
-seeded with ``seed + i`` (or ``seed[i]``) gives the same trajectory as ``gym.make`` reset with that
-seed.
+mode (``autoreset_mode=``, Gymnasium's ``AutoresetMode``; ``metadata["autoreset_mode"]``) NEXT_STEP by
+default: the step after an episode ends resets that sub-env (reward 0, not done). SAME_STEP: the step
+that ends an episode resets the sub-env and returns the new episode's first observation, the ended
+one's last in ``info["final_obs"]`` and its info in ``info["final_info"]``, as Gymnasium's
+``SyncVectorEnv`` does. Sub-env i seeded with ``seed + i`` (or ``seed[i]``) gives the same
+trajectory as ``gym.make`` reset with that seed, in either mode. Each info key ``K`` comes with
+Gymnasium's mask ``info["_K"]``: bools (num_envs,), True for the sub-envs that set it.
 """
 
 from __future__ import annotations
@@ -18,7 +22,8 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from pydantic import Field
 
-from ubvms_gym.envs.station import build_config, checked_options, require_reset
+from ubvms_gym.envs.station import build_config, checked_options, observation_bounds, require_reset
+from ubvms_gym.io import short
 from ubvms_gym.sim import DEFAULT_MAX_EPISODE_STEPS, Simulation, seed_stream
 from ubvms_gym.sim import kernel as K
 from ubvms_gym.sim.simulation import exact_array
@@ -40,6 +45,24 @@ class VectorArgs(Model):
     threads: Annotated[StrictBool | None, Field(description="True, False or None (adaptive)")] = None
 
 
+#: The autoreset modes the native vector env offers (DISABLED is not: the kernel steps every sub-env).
+AUTORESET_MODES = (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP)
+
+
+def checked_autoreset_mode(mode: Any) -> AutoresetMode:
+    """``mode`` as an ``AutoresetMode`` (the enum or its value, ``"NextStep"``, ``"SameStep"``), one of
+    ``AUTORESET_MODES``; ValueError naming it and the valid ones otherwise."""
+    valid = [m.value for m in AUTORESET_MODES]
+    try:
+        found = AutoresetMode(mode)
+    except ValueError:
+        found = None
+    if found not in AUTORESET_MODES:
+        why = " (DISABLED: the kernel steps every sub-env each step)" if found is AutoresetMode.DISABLED else ""
+        raise ValueError(f"autoreset_mode must be one of {valid}{why}, got {short(mode)}")
+    return found
+
+
 #: A seed as gymnasium takes it: a non-negative integer, or None for fresh entropy.
 _Seed = Annotated[Integer, Field(ge=0, description="an integer >= 0 or None")] | None
 
@@ -57,10 +80,12 @@ class UBVMSStationVectorEnv(VectorEnv):
     """Batched ``UBVMS-Station-v0`` (same keywords as the single env, plus ``num_envs``).
 
     ``max_episode_steps`` truncates every sub-env (a scenario's ``duration`` may shorten it);
+    ``autoreset_mode``: ``AutoresetMode.NEXT_STEP`` (default) or ``SAME_STEP`` (module docstring);
     ``threads``: ``None`` uses the adaptive kernel from 256 envs up (it times the serial and the
     threaded build and runs the faster; both give bit-identical results), ``True`` always, ``False``
     the serial build. Info arrays have a leading
-    ``num_envs`` axis and the single env's keys. The arrays ``step`` and ``reset`` return are the
+    ``num_envs`` axis and the single env's keys, each key ``K`` with its mask ``_K`` (True for every
+    sub-env: each sets every key; a masked reset's, ``reset_mask``). The arrays ``step`` and ``reset`` return are the
     kernel's outputs, not copies, and read-only (a masked reset keeps the kernel's rows of the other
     sub-envs, whatever a caller did): copy one to change it.
     """
@@ -75,23 +100,33 @@ class UBVMSStationVectorEnv(VectorEnv):
         max_episode_steps: int = DEFAULT_MAX_EPISODE_STEPS,
         render_mode: str | None = None,
         threads: bool | None = None,
+        autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
         **task: Any,
     ) -> None:
         args = validated(VectorArgs, {"num_envs": num_envs, "max_episode_steps": max_episode_steps, "threads": threads})
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"unknown render_mode {render_mode!r}; valid: {self.metadata['render_modes']}")
-        self.config = build_config(self.TASK, task, ("num_envs", "max_episode_steps", "render_mode", "threads"))
+        self.autoreset_mode = checked_autoreset_mode(autoreset_mode)
+        own = ("num_envs", "max_episode_steps", "render_mode", "threads", "autoreset_mode")
+        self.config = build_config(self.TASK, task, own)
         self.num_envs = args.num_envs
         self.render_mode = render_mode
         self.max_episode_steps = self.config.horizon_steps(args.max_episode_steps)
         parallel = self.num_envs >= 256 if args.threads is None else args.threads
         self.sim = Simulation(self.config, self.num_envs, self.max_episode_steps, self.max_episode_steps, parallel)
         self.single_action_space = spaces.Box(-1.0, 1.0, (self.config.action_dim,), dtype=np.float32)
-        self.single_observation_space = spaces.Box(-np.inf, np.inf, (self.config.obs_dim,), dtype=np.float32)
+        self.single_observation_space = spaces.Box(*observation_bounds(self.config), dtype=np.float32)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
-        self.metadata = {**self.metadata, "render_fps": round(1.0 / self.config.control_period)}
+        self.metadata = {
+            **self.metadata,
+            "render_fps": round(1.0 / self.config.control_period),
+            "autoreset_mode": self.autoreset_mode,
+        }
         self._autoreset = np.zeros(self.num_envs, dtype=np.bool_)
+        #: Every info key's mask ``_K`` after a step or a full reset: all True, one read-only array.
+        self._every = np.ones(self.num_envs, dtype=np.bool_)
+        self._every.setflags(write=False)
         self._actions = np.zeros((self.num_envs, self.config.action_dim))
         self._renderer: Any = None
 
@@ -127,7 +162,11 @@ class UBVMSStationVectorEnv(VectorEnv):
         self.sim.reset(mask, fresh=True)
         self._reset_done = True
         self._autoreset[:] = False if mask is None else self._autoreset & ~mask
-        return self.sim.obs, self._info()
+        if mask is None:
+            return self.sim.obs, self._info()
+        reset = mask.copy()
+        reset.setflags(write=False)
+        return self.sim.obs, self._info(reset)
 
     def _reset_mask(self, options: Any) -> np.ndarray | None:
         """The ``reset_mask`` of reset ``options`` (None: every sub-env), checked: bools, (num_envs,)."""
@@ -144,12 +183,44 @@ class UBVMSStationVectorEnv(VectorEnv):
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         require_reset(self.sim)
         actions = checked_actions(actions, self._actions.shape)
+        if self.autoreset_mode is AutoresetMode.SAME_STEP:
+            return self._step_same_step(self._kernel_actions(actions))
         # fresh: the kernel writes this step's outputs into new arrays, handed out without a copy
         # (copies are serial Python work beside a threaded kernel: 0.9 MB a step at 4096 envs).
         self.sim.step(self._kernel_actions(actions), self._autoreset, fresh=True)
         sim = self.sim
         np.logical_or(sim.term, sim.trunc, out=self._autoreset)
         return sim.obs, sim.rew, sim.term, sim.trunc, self._info()
+
+    def _step_same_step(
+        self, actions: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        """SAME_STEP: step every sub-env, then reset those whose episode ended (``Simulation.reset``
+        with their mask, the draws a NEXT_STEP autoreset makes). Their rows of the observation and
+        info are the new episode's; ``info["final_obs"]`` (object array, the ended episode's last
+        observation, None for the others) and ``info["final_info"]`` (the step's info, zeros for the
+        others) with masks ``_final_obs``, ``_final_info`` as Gymnasium's ``SyncVectorEnv`` gives."""
+        sim = self.sim
+        sim.step(actions, None, fresh=True)
+        rew, term, trunc = sim.rew, sim.term, sim.trunc  # the reset below renews these arrays: kept
+        done = term | trunc
+        if not done.any():
+            return sim.obs, rew, term, trunc, self._info()
+        done.setflags(write=False)
+        last_obs, last_info = sim.obs, self._info()
+        sim.reset(done, fresh=True)
+        info = self._info()
+        final_obs = np.full(self.num_envs, None, dtype=object)
+        for i in np.flatnonzero(done):
+            final_obs[i] = last_obs[i]
+        final_info: dict[str, Any] = {}
+        for key, value in last_info.items():
+            if not key.startswith("_"):
+                kept = np.zeros_like(value)
+                kept[done] = value[done]
+                final_info[key], final_info[f"_{key}"] = kept, done
+        info.update(final_obs=final_obs, _final_obs=done, final_info=final_info, _final_info=done)
+        return sim.obs, rew, term, trunc, info
 
     def _kernel_actions(self, actions: Any) -> np.ndarray:
         """``actions`` as the kernel takes them: a float32 array (the action space's dtype) as it is,
@@ -160,10 +231,11 @@ class UBVMSStationVectorEnv(VectorEnv):
         self._actions[:] = actions
         return self._actions
 
-    def _info(self) -> dict[str, Any]:
+    def _info(self, mask: np.ndarray | None = None) -> dict[str, Any]:
         """The info dict: the step's output arrays, new each step (``Simulation.step(fresh=True)``),
         as they are; copies of the two read from the state. (Written by the kernel into outputs of
-        their own, those two cost its serial build 50 ns per env, more than the copies.)"""
+        their own, those two cost its serial build 50 ns per env, more than the copies.) Each key
+        ``K`` has Gymnasium's mask ``_K``: ``mask`` (read-only bools, (num_envs,)), None for all True."""
         sim = self.sim
         info = {
             "pose_error": sim.info_err,
@@ -177,6 +249,8 @@ class UBVMSStationVectorEnv(VectorEnv):
         }
         for key, field in self.config.definition.info:  # the task's own keys (``Task.info``)
             info[key] = getattr(sim, field)
+        every = self._every if mask is None else mask
+        info.update({f"_{key}": every for key in list(info)})
         return info
 
     def render(self) -> np.ndarray | None:  # type: ignore[override]  # one frame, not one per sub-env

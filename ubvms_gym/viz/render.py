@@ -201,7 +201,8 @@ class Renderer:
     def _show(self, frame: np.ndarray) -> None:
         pg = self._pygame
         if self._window is None:
-            pg.init()
+            # The display only: pg.init() would start the audio too (the frames are drawn by NumPy,
+            # no font is needed), which headless prints ALSA and XDG_RUNTIME_DIR errors.
             pg.display.init()
             pg.display.set_caption(
                 TRACK_ENV_ID if self._track else INTERVENTION_ENV_ID if self._arm is not None else ENV_ID
