@@ -43,6 +43,7 @@ from __future__ import annotations
 
 import math
 import os
+import sys
 from collections import deque
 from typing import Any
 
@@ -202,7 +203,13 @@ class Renderer:
         pg = self._pygame
         if self._window is None:
             # The display only: pg.init() would start the audio too (the frames are drawn by NumPy,
-            # no font is needed), which headless prints ALSA and XDG_RUNTIME_DIR errors.
+            # no font is needed), which headless prints ALSA and XDG_RUNTIME_DIR errors. On a Linux
+            # without a display, SDL's probing of x11 and wayland prints errors too: unless told
+            # otherwise (SDL_VIDEODRIVER), take SDL's dummy driver there, which no window could use.
+            if sys.platform.startswith("linux") and not (
+                os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
+            ):
+                os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
             pg.display.init()
             pg.display.set_caption(
                 TRACK_ENV_ID if self._track else INTERVENTION_ENV_ID if self._arm is not None else ENV_ID
