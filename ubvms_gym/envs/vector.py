@@ -127,6 +127,8 @@ class UBVMSStationVectorEnv(VectorEnv):
         #: Every info key's mask ``_K`` after a step or a full reset: all True, one read-only array.
         self._every = np.ones(self.num_envs, dtype=np.bool_)
         self._every.setflags(write=False)
+        self._own_info = self.config.definition.info  # the task's own info keys, read every step
+        self._all_masks: dict[str, np.ndarray] | None = None  # every key's mask all True, made once
         self._actions = np.zeros((self.num_envs, self.config.action_dim))
         self._renderer: Any = None
 
@@ -247,10 +249,14 @@ class UBVMSStationVectorEnv(VectorEnv):
             "time": sim.state[:, K.S_T].copy(),
             "diverged": sim.diverged,
         }
-        for key, field in self.config.definition.info:  # the task's own keys (``Task.info``)
+        for key, field in self._own_info:  # the task's own keys (``Task.info``)
             info[key] = getattr(sim, field)
-        every = self._every if mask is None else mask
-        info.update({f"_{key}": every for key in list(info)})
+        if mask is not None:
+            info.update({f"_{key}": mask for key in list(info)})
+            return info
+        if self._all_masks is None:  # the keys are the same every step: their masks' dict made once
+            self._all_masks = {f"_{key}": self._every for key in info}
+        info.update(self._all_masks)
         return info
 
     def render(self) -> np.ndarray | None:  # type: ignore[override]  # one frame, not one per sub-env
