@@ -486,25 +486,44 @@ def print_table(data: dict[str, Any]) -> None:
         print(f"{k}: {'PASS' if c['pass'] else 'FAIL'}  {c['claim']}")
 
 
+def summary_lines(data: dict[str, Any], out: Path, seconds: float) -> list[str]:
+    """The short report: one line of the claims' verdicts and one of where the files went."""
+    claims = data["claims"]
+    passed = sum(bool(c["pass"]) for c in claims.values())
+    verdicts = ", ".join(f"{k} {'PASS' if c['pass'] else 'FAIL'}" for k, c in claims.items())
+    return [
+        f"claims: {passed}/{len(claims)} pass ({verdicts}); --verbose prints the metrics table and each claim",
+        f"wrote {len(FIGURES)} figures, claims.json and claims.md to {out} in {seconds:.1f} s",
+    ]
+
+
 def reproduce(
-    out: Path, action_mode: str = "wrench", verbose: bool = True, smc_gains: dict[str, Any] | None = None
+    out: Path,
+    action_mode: str = "wrench",
+    verbose: bool = True,
+    smc_gains: dict[str, Any] | None = None,
+    progress: bool | None = None,
+    detail: bool = False,
 ) -> dict[str, Any]:
     """Run everything, write figures, ``claims.json`` and ``claims.md`` into ``out``; return the data.
 
     ``smc_gains`` override the paper's gains of the three sliding-mode controllers (default none).
+    ``verbose``: print the summary (``summary_lines``) on stdout, or with ``detail`` the metrics
+    table and each claim; ``progress`` (default ``verbose``): the episode counter on stderr.
     """
+    progress = verbose if progress is None else progress
     smc_gains = dict(smc_gains or {})
     check_result_folder(out, OUTPUTS)
     t0 = time.perf_counter()
     runs: dict[str, dict[str, Trajectory]] = {}
     jobs = [(s, c) for s in ("paper_s1", "paper_s2") for c in CONTROLLERS]
     for k, (sc, ctrl) in enumerate(jobs):
-        if verbose:
+        if progress:
             print(f"\r[{k + 1}/{len(jobs)}] {sc} {ctrl:<12}", end="", file=sys.stderr, flush=True)
         runs.setdefault(sc, {})[ctrl] = run_episode(
             sc, ctrl, action_mode, **(smc_gains if ctrl in SMC_CONTROLLERS else {})
         )
-    if verbose:
+    if progress:
         print(f"\r[{len(jobs)}/{len(jobs)}] episodes done in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
     m = {sc: {c: metrics(sc, r) for c, r in rs.items()} for sc, rs in runs.items()}
     env = gym.make("UBVMS-Station-v0", scenario="paper_s1", action_mode=action_mode)
@@ -527,9 +546,11 @@ def reproduce(
     }
     with result_set(out, OUTPUTS) as stage:
         write_set(stage, data, runs, cap)
-    if verbose:
+    if verbose and detail:
         print_table(data)
         print(f"\nwrote {len(FIGURES)} figures, claims.json and claims.md to {out} in {time.perf_counter() - t0:.1f} s")
+    elif verbose:
+        print("\n".join(summary_lines(data, out, time.perf_counter() - t0)))
     return data
 
 
@@ -561,7 +582,11 @@ def main(argv: list[str] | None = None) -> int:
         metavar="NAME=VALUE",
         help="override a sliding-mode gain (SMCGains field), e.g. --gain boundary_layer=0.03",
     )
-    ap.add_argument("--quiet", action="store_true", help="no progress or table")
+    ap.add_argument("--quiet", action="store_true", help="print nothing (no progress, no summary)")
+    ap.add_argument("--no-progress", action="store_true", help="hide the episode counter on stderr")
+    ap.add_argument(
+        "--verbose", action="store_true", help="print the metrics table and each claim (default: a short summary)"
+    )
     args = ap.parse_args(argv)
     given: dict[str, str] = {}
     for item in args.gain:
@@ -583,7 +608,14 @@ def main(argv: list[str] | None = None) -> int:
     import matplotlib
 
     matplotlib.use("Agg")
-    data = reproduce(args.out, args.action_mode, verbose=not args.quiet, smc_gains=smc_gains)
+    data = reproduce(
+        args.out,
+        args.action_mode,
+        verbose=not args.quiet,
+        smc_gains=smc_gains,
+        progress=not (args.quiet or args.no_progress),
+        detail=args.verbose,
+    )
     return 0 if all(c["pass"] for c in data["claims"].values()) else 1
 
 

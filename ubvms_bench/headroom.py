@@ -416,7 +416,9 @@ def parser() -> argparse.ArgumentParser:
         "--maxiter", type=int_in(*_bounds("maxiter")), default=OracleSettings().maxiter, help="L-BFGS-B iterations"
     )
     ap.add_argument("--out", type=Path, default=Path("docs/headroom"))
-    ap.add_argument("--no-progress", action="store_true")
+    ap.add_argument("--no-progress", action="store_true", help="hide the progress bar (stderr)")
+    ap.add_argument("--verbose", action="store_true",
+                    help="print each episode where the privileged controller beats the oracle (default: one line)")  # fmt: skip
     ap.add_argument("--render-only", action="store_true", help="rewrite md and png from --out's headroom.json")
     ap.add_argument("--privileged-only", action="store_true",
                     help="recompute the privileged causal rows on --out's recorded episodes; keep its oracle rows")  # fmt: skip
@@ -436,17 +438,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         _error(str(exc))
     command = shlex.join(["python", "headroom.py", *argv])
     if args.render_only:
-        return render_only(args.out, record)
+        return render_only(args.out, record, args.verbose)
     if args.privileged_only:
         assert record is not None  # --privileged-only reads a recorded run (_checked_inputs)
-        return privileged_only(args.out, refs, record, command)
+        return privileged_only(args.out, refs, record, command, args.verbose)
     settings = OracleSettings(block=args.block, maxiter=args.maxiter)
     try:  # a results.json cost its replay contradicts is found only once its episode is replayed
         rows = [episode_headroom(sc, s, *refs[(sc, s)], args.starts, settings)
                 for sc, s in progress_bar(jobs, desc="oracle", unit="episode", disable=args.no_progress)]  # fmt: skip
     except ReplayMismatch as exc:
         _error(f"{args.results / 'results.json'}: {exc}")
-    write(args.out, rows, settings, command, privileged(jobs, refs, command))
+    write(args.out, rows, settings, command, privileged(jobs, refs, command), args.verbose)
     return 0
 
 
@@ -491,7 +493,7 @@ def _checked_inputs(
     return record, refs, jobs
 
 
-#: The flags each mode uses besides ``--out`` (``--no-progress``, a display choice, is taken by all).
+#: The flags each mode uses besides ``--out`` (``--no-progress`` and ``--verbose``, display choices, are taken by all).
 MODE_FLAGS = {"render_only": ("render_only",), "privileged_only": ("privileged_only", "results")}
 
 
@@ -510,7 +512,7 @@ def _check_mode_flags(args: argparse.Namespace) -> None:
     the first uses only ``--out``'s record, the second that and ``--results``; others (``--seeds``,
     ``--scenarios``, ``--starts``, ``--block``, ``--maxiter``) are the oracle run's."""
     mode = "render_only" if args.render_only else "privileged_only"
-    keep = {*MODE_FLAGS[mode], "out", "no_progress"}
+    keep = {*MODE_FLAGS[mode], "out", "no_progress", "verbose"}
     ignored = [d for d in given_flags(args.argv) if d not in keep]
     if ignored:
         flags = ", ".join("--" + d.replace("_", "-") for d in ignored)
@@ -538,7 +540,11 @@ def _check_refs(jobs: Sequence[tuple[str, int]], refs: dict[tuple[str, int], tup
 
 
 def privileged_only(
-    out: Path, refs: dict[tuple[str, int], tuple[str, float]], record: dict[str, Any], command: str
+    out: Path,
+    refs: dict[tuple[str, int], tuple[str, float]],
+    record: dict[str, Any],
+    command: str,
+    verbose: bool = False,
 ) -> int:
     """Recompute the privileged section on the episodes of ``out``'s recorded oracle run ``record``
     (``_recorded``); rewrite the set."""
@@ -549,13 +555,40 @@ def privileged_only(
         OracleSettings(**record["settings"]),
         record["command"],
         privileged(jobs, refs, command),
+        verbose,
     )
     return 0
 
 
+#: How many scenarios (most head-room first) the run's summary prints.
+SUMMARY_TOP = 3
+
+
+def summary_lines(out: Path, summary: dict[str, Any], priv: dict[str, Any] | None,
+                  flagged: list[tuple[str, int, float, float]]) -> list[str]:  # fmt: skip
+    """The lines a run prints without ``--verbose``: the ceiling's IQM, the ``SUMMARY_TOP`` scenarios
+    of the largest median ceiling, the privileged IQMs, one line counting the ``flagged`` episodes
+    (``beaten``) and where the files went."""
+    lines = [f"ceiling IQM {summary['iqm']:.3f} [{summary['ci'][0]:.3f}, {summary['ci'][1]:.3f}] -> {out}"]
+    per = summary["scenarios"]
+    for scen in sorted(per, key=lambda s: -per[s]["median"])[:SUMMARY_TOP]:
+        lines.append(f"  {scen}: ceiling median {per[scen]['median']:.3f} (n={per[scen]['n']})")
+    if priv is not None:
+        o = priv["summary"]["overall"]
+        lines.append(f"privileged causal IQM: hold {o['hold']['iqm']:.3f}, rate {o['rate']['iqm']:.3f}")
+    if flagged:
+        where = ", ".join(f"{scen} seed {seed}" for scen, seed, _, _ in flagged[:3])
+        more = f" and {len(flagged) - 3} more" if len(flagged) > 3 else ""
+        lines.append(f"warning: in {len(flagged)} episode(s) ({where}{more}) the privileged causal controller beats "
+                     "the oracle's local optimum; more --maxiter or --starts may find more (--verbose: each)")  # fmt: skip
+    lines.append(f"wrote {', '.join(OUTPUTS)} to {out}")
+    return lines
+
+
 def write(out: Path, rows: list[dict[str, Any]], settings: OracleSettings, command: str,
-          priv: dict[str, Any] | None = None) -> None:  # fmt: skip
+          priv: dict[str, Any] | None = None, verbose: bool = False) -> None:  # fmt: skip
     """The result set (``OUTPUTS``) of ``rows`` (and the privileged section ``priv``) into ``out``, swapped in whole.
+    Prints ``summary_lines``, or with ``verbose`` each flagged episode and the IQMs.
 
     Rows, summaries and every other number written are ``quantise``d (6 significant digits), the
     summaries computed from the quantised rows: a recorded run's rows (``--render-only``) as a new
@@ -573,23 +606,27 @@ def write(out: Path, rows: list[dict[str, Any]], settings: OracleSettings, comma
             record["privileged"] = priv
             flagged = beaten(priv["episodes"], rows)
             text += privileged_markdown(priv, summary, flagged)
-            for scen, seed, score, ceiling in flagged:
+            for scen, seed, score, ceiling in flagged if verbose else ():
                 print(f"warning: in {scen} seed {seed} the privileged causal controller ({score:.3f}) beats "
                       f"the oracle's local optimum ({ceiling:.3f}); more --maxiter or --starts may find more")  # fmt: skip
         (stage / "headroom.json").write_text(strict_json(record, indent=1))
         (stage / "headroom.md").write_text(text)
         plot(stage / "headroom.png", rows, priv["episodes"] if priv else None)
+    if not verbose:
+        print("\n".join(summary_lines(out, summary, priv, flagged if priv is not None else [])))
+        return
     print(f"ceiling IQM {summary['iqm']:.3f} [{summary['ci'][0]:.3f}, {summary['ci'][1]:.3f}] -> {out}")
     if priv is not None:
         o = priv["summary"]["overall"]
         print(f"privileged causal IQM: hold {o['hold']['iqm']:.3f}, rate {o['rate']['iqm']:.3f}")
 
 
-def render_only(out: Path, record: dict[str, Any] | None = None) -> int:
+def render_only(out: Path, record: dict[str, Any] | None = None, verbose: bool = False) -> int:
     """Rewrite ``out``'s set from its ``headroom.json`` (``record``, read if None) without running the
     oracle (a new plot or table layout), with the settings and command recorded there."""
     record = _recorded(out) if record is None else record
-    write(out, record["episodes"], OracleSettings(**record["settings"]), record["command"], record.get("privileged"))
+    write(out, record["episodes"], OracleSettings(**record["settings"]), record["command"], record.get("privileged"),
+          verbose)  # fmt: skip
     return 0
 
 

@@ -43,6 +43,7 @@ import contextlib
 import csv
 import hashlib
 import io
+import json
 import math
 import sys
 import warnings
@@ -905,6 +906,54 @@ def write_videos(out: Path, entrants: list[Entrant], agg: dict, scenario: str) -
         record_episode(env, e.make_policy(env), out / f"video_{name}", seed=0)
 
 
+#: How many of the ranking's top configurations the run's summary prints.
+SUMMARY_TOP = 3
+
+
+def skipped_line(skipped: dict[str, str], track: Interface = DEFAULT_TRACK) -> str | None:
+    """One line counting the ``skipped`` entrants (name: reason) grouped by their reason's first
+    clause, most frequent first; None when none was skipped."""
+    if not skipped:
+        return None
+    groups = Counter(reason.split(";")[0] for reason in skipped.values())
+    parts = ", ".join(f"{k} {why}" for why, k in sorted(groups.items(), key=lambda kv: -kv[1]))
+    n = len(skipped)
+    return f"skipped {n} entrant{'s' if n != 1 else ''} not on the {track.name} track: {parts} (--verbose names them)"
+
+
+def run_summary(
+    results: dict[str, Any],
+    out: str | Path,
+    written: Sequence[str],
+    track: Interface = DEFAULT_TRACK,
+    skipped: dict[str, str] | None = None,
+) -> list[str]:
+    """The lines a run prints without ``--verbose``, from its ``results.json`` (``results``): the
+    leaderboard's task, track, suite and size, the top ``SUMMARY_TOP`` configurations (mean return ±
+    std, relative score IQM), where the ``written`` files went and ``skipped_line``."""
+    order = results["ranking"]
+    rel = (results.get("relative_score") or {}).get("entrants", {})
+    scen, seeds = results["scenarios"], results["seeds"]
+    lines = [
+        f"leaderboard: {track.task} task, {track.name} track, suite {results['suite']}: {len(order)} "
+        f"configurations x {len(scen)} scenario{'s' if len(scen) != 1 else ''} x {len(seeds)} seeds"
+    ]
+    top = order[:SUMMARY_TOP]
+    width = max(len(n) for n in top)
+    returns = {n: _cell(results["aggregate"][n]["return"]) for n in top}
+    cell = max(len(r) for r in returns.values())
+    for rank, name in enumerate(top, 1):
+        score = f"  relative IQM {rel[name]['iqm']:.3f}" if name in rel else ""
+        lines.append(f"  {rank}. {name:<{width}}  return {returns[name]:<{cell}}{score}".rstrip())
+    if len(order) > SUMMARY_TOP:
+        lines.append(f"  ({len(order) - SUMMARY_TOP} more in LEADERBOARD.md)")
+    pngs = [n for n in written if n.endswith(".png")]
+    files = ", ".join(n for n in written if not n.endswith(".png")) + (f" and {len(pngs)} PNG" if pngs else "")
+    lines.append(f"wrote {files} to {out}")
+    line = skipped_line(skipped or {}, track)
+    return lines + ([line] if line else [])
+
+
 @exits_on_write_failure("leaderboard.py")
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
@@ -955,6 +1004,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     parser.add_argument("--video", action="store_true", help="save a short clip of each top-3 entrant on one scenario")
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    parser.add_argument(
+        "--verbose",
+        action="store_true",
+        help="print each skipped entrant with its reason and the whole LEADERBOARD.md (default: a short summary)",
+    )
     args = parser.parse_args(argv)
     args.suite = scenarios.canonical(args.suite or DEFAULT_SUITES[args.task])
     scen = [scenarios.canonical(s) for s in args.scenarios] if args.scenarios else scenarios.suite(args.suite)
@@ -1006,8 +1060,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error(f"--out {exc}")
     if not entrants:
         parser.error(f"no entrant runs on the {track.name} track")
-    for name, reason in skipped.items():
-        print(f"leaderboard: skipping {name} on the {track.name} track: {reason}", file=sys.stderr)
+    if args.verbose:
+        for name, reason in skipped.items():
+            print(f"leaderboard: skipping {name} on the {track.name} track: {reason}", file=sys.stderr)
     seeds = list(range(args.seeds))
     # The default track calls score as it always has (a wrapper of score with that signature keeps working).
     extra = {} if track.default and track.task == "station" else {"metrics": track.metrics()}
@@ -1017,7 +1072,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         md = write_results(out, entrants, rows, trajs, suite_name, scen, seeds, track, skipped)
         if args.video:
             write_videos(out, entrants, aggregate(rows, track.metrics()), scen[0])
-    print(md)
+    if args.verbose:
+        print(md)
+    else:
+        written = sorted(p.name for p in Path(out_folder).iterdir())
+        results = json.loads((Path(out_folder) / "results.json").read_text())
+        print("\n".join(run_summary(results, out_folder, written, track, skipped)))
     return 0
 
 
