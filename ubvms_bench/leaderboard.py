@@ -744,38 +744,104 @@ def write_csv(path: Path, rows: list[dict], metrics: MetricTable = METRICS) -> N
     atomic_write(path, buf.getvalue())
 
 
-def _bar_chart(ax: Any, agg: dict, metric: str, table: MetricTable = METRICS) -> None:
-    """Bars of mean ± std per entrant (best first); the reference entrant as a dashed line or a note."""
+#: Metrics scored 0 or 1 per episode, whose mean is a rate: drawn in % with the Wilson 95% interval.
+RATE_METRICS = ("failure",)
+#: z of a two-sided 95% interval (the Wilson interval of a rate).
+Z95 = 1.959963984540054
+
+
+def mean_interval(
+    values: Sequence[float], reps: int = BOOTSTRAP_REPS, seed: int = BOOTSTRAP_SEED
+) -> tuple[float, float]:
+    """The 95% percentile-bootstrap interval of the mean of the finite ``values`` (``reps`` resamples
+    seeded with ``seed``): inside [min, max] of the values, so never below 0 for a non-negative
+    metric; ``(nan, nan)`` without a finite value."""
+    x = np.asarray(values, dtype=float)
+    x = x[np.isfinite(x)]
+    if x.size == 0:
+        return math.nan, math.nan
+    means = np.random.default_rng(seed).choice(x, size=(reps, x.size), replace=True).mean(axis=1)
+    lo, hi = np.percentile(means, [2.5, 97.5])
+    return float(lo), float(hi)
+
+
+def wilson_interval(k: int, n: int, z: float = Z95) -> tuple[float, float]:
+    """The Wilson score interval of a rate of ``k`` in ``n`` (in [0, 1]; ``(nan, nan)`` for n = 0)."""
+    if n == 0:
+        return math.nan, math.nan
+    p = k / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def _values(rows: Sequence[dict], name: str, metric: str) -> np.ndarray:
+    """The finite values of ``metric`` of configuration ``name``'s episodes."""
+    x = np.array([r[metric] for r in rows if configuration(r["entrant"])[0] == name], dtype=float)
+    return x[np.isfinite(x)]
+
+
+def _bar_chart(ax: Any, agg: dict, metric: str, table: MetricTable = METRICS, rows: Sequence[dict] = ()) -> None:
+    """Bars of the mean per entrant (best first) with its 95% interval from ``rows`` (a bootstrap of
+    the mean, ``mean_interval``; for a rate of ``RATE_METRICS`` the Wilson interval, in %, with the
+    failed count on each bar); ± std without ``rows``. The reference entrant as a dashed line or a note."""
     order = ranking(agg)
     shown = [n for n in order if n != REFERENCE] or order
-    means = [agg[n][metric]["mean"] for n in shown]
-    stds = [agg[n][metric]["std"] for n in shown]
-    ax.bar(range(len(shown)), means, yerr=stds, capsize=3, color="tab:blue")
-    ax.set_xticks(range(len(shown)), shown, rotation=20, ha="right")
-    title = f"{metric} ({table[metric][1]} is better), mean ± std"
+    rate = metric in RATE_METRICS and bool(rows)
+    scale = 100.0 if rate else 1.0
+    means = np.array([agg[n][metric]["mean"] for n in shown]) * scale
+    if rows:
+        vals = {n: _values(rows, n, metric) for n in shown}
+        if rate:
+            ci = [wilson_interval(int(np.sum(vals[n] > 0.5)), vals[n].size) for n in shown]
+        else:
+            ci = [mean_interval(vals[n]) for n in shown]
+        lo, hi = np.array([c[0] for c in ci]) * scale, np.array([c[1] for c in ci]) * scale
+        yerr = np.vstack([np.maximum(means - lo, 0.0), np.maximum(hi - means, 0.0)])
+        what = "rate (%), 95% Wilson CI" if rate else "mean, 95% bootstrap CI"
+    else:
+        stds = np.array([agg[n][metric]["std"] for n in shown])
+        yerr, hi, what = stds, means + stds, "mean ± std"
+    x = np.arange(len(shown))
+    ax.bar(x, means, yerr=yerr, capsize=3, color="tab:blue", error_kw={"lw": 1.2})
+    ax.set_xticks(x, shown, rotation=35, ha="right", rotation_mode="anchor", fontsize=9)
+    ax.set_xlim(-0.6, len(shown) - 0.4)
+    title = f"{metric} ({table[metric][1]} is better), {what}"
+    if rows and all(np.all(_values(rows, n, metric) >= 0) for n in shown):
+        top = float(np.nanmax(np.concatenate([hi, means, [0.0]])))
+        ax.set_ylim(0.0, 1.12 * top if top > 0 else 1.0)  # a non-negative metric: no axis below 0
+    if rate:
+        ax.set_ylim(0.0, max(1.25 * float(np.nanmax(hi)), 1.0))
+        for k, n in enumerate(shown):
+            failed = int(np.sum(vals[n] > 0.5))
+            ax.text(k, hi[k], f"{failed}/{vals[n].size}", ha="center", va="bottom", fontsize=7, color="0.25")
     if REFERENCE in agg and REFERENCE not in shown:
         ref = agg[REFERENCE][metric]
-        lo, hi = ax.get_ylim()
+        lo_y, hi_y = ax.get_ylim()
         text = f"{REFERENCE} (do nothing): {_cell(ref)}"
-        if lo <= ref["mean"] <= hi:
-            ax.axhline(ref["mean"], color="0.35", ls="--", lw=1.0, label=text)
+        if rate:
+            ref_vals = _values(rows, REFERENCE, metric)
+            text = f"{REFERENCE} (do nothing): {100 * ref['mean']:.3g}% ({int(np.sum(ref_vals > 0.5))}/{ref_vals.size})"
+        if lo_y <= ref["mean"] * scale <= hi_y:
+            ax.axhline(ref["mean"] * scale, color="0.35", ls="--", lw=1.0, label=text)
             ax.legend(fontsize=8, loc="best")
         else:
             title += f"\n{text}, off this scale"
-    unit = table[metric][2]
+    unit = "%" if rate else table[metric][2]
     ax.set_ylabel(f"{metric} ({unit})" if unit else metric)
     ax.set_title(title, fontsize=10)
     ax.grid(axis="y", alpha=0.3)
 
 
-def plot_bars(out: Path, agg: dict, track: Interface = DEFAULT_TRACK) -> list[Path]:
-    """``bar_<metric>.png`` for each of the track's headline metrics, written atomically; returns the paths."""
+def plot_bars(out: Path, agg: dict, track: Interface = DEFAULT_TRACK, rows: Sequence[dict] = ()) -> list[Path]:
+    """``bar_<metric>.png`` for each of the track's headline metrics, written atomically; returns the
+    paths. ``rows``: the episodes behind ``agg``, for the bars' intervals (``_bar_chart``)."""
     from matplotlib.figure import Figure
 
     paths = []
     for metric in track.headline():
-        fig = Figure(figsize=(7, 3.4), layout="tight")
-        _bar_chart(fig.subplots(), agg, metric, track.metrics())
+        fig = Figure(figsize=(7, 3.8), layout="constrained")
+        _bar_chart(fig.subplots(), agg, metric, track.metrics(), rows)
         path = out / f"bar_{metric}.png"
         atomic_save(path, partial(_save_png, fig))
         paths.append(path)
@@ -799,20 +865,29 @@ def plot_relative_score(out: Path, rel: dict[str, Any]) -> Path:
     lo = np.array([est[n]["ci"][0] for n in order])
     hi = np.array([est[n]["ci"][1] for n in order])
     colours = [baselines.REGISTRY[n].colour if n in baselines.REGISTRY else LEARNED_COLOUR for n in order]
-    fig = Figure(figsize=(8, 0.45 * len(order) + 1.6), layout="tight")
+    fig = Figure(figsize=(8.6, 0.45 * len(order) + 1.8), layout="constrained")
+    fig.get_layout_engine().set(wspace=0.06)  # a gap between the panels: their edge ticks stay apart
     ax, ax2 = fig.subplots(1, 2, sharey=True, width_ratios=(2, 1))
-    ax.barh(y, hi - lo, left=lo, height=0.6, color=colours, alpha=0.55)
-    ax.plot(iqm, y, "k|", ms=14, mew=2)
-    ax.axvline(1.0, color="0.3", ls="--", lw=1.0)
-    ax.set_xlim(left=0.0)
+    ax.axvline(1.0, color="0.3", ls="--", lw=1.0, zorder=1)
+    ax.barh(y, hi - lo, left=lo, height=0.6, color=colours, alpha=0.55, zorder=2)
+    point = np.isclose(hi, lo)  # an interval of one value (every episode scores it: the reference's own)
+    ax.scatter(iqm[point], y[point], marker="D", s=70, color=[c for c, p in zip(colours, point) if p],
+               edgecolors="k", linewidths=0.8, zorder=3, label="interval of one value")  # fmt: skip
+    ax.plot(iqm, y, "k|", ms=14, mew=2, zorder=4)
+    if point.any():
+        ax.legend(fontsize=8, loc="lower right")
+    right = float(np.max(np.concatenate([hi, [1.0]])))
+    ax.set_xlim(0.0, 1.08 * right)  # room past the largest interval and the dashed 1
     ax.set_yticks(y, [f"{n} ({est[n]['training_seeds']} seeds)" if est[n]["training_seeds"] > 1 else n for n in order])
     ax.set_xlabel("IQM relative score, 95% CI (1 = best classical)")
     ax.set_title("best classical cost / entrant cost, per episode", fontsize=10)
     ax.grid(axis="x", alpha=0.3)
     ax2.scatter([est[n]["p_improvement"] for n in order], y, color=colours, zorder=3)
     ax2.axvline(0.5, color="0.3", ls="--", lw=1.0)
-    ax2.set_xlim(0.0, 1.0)
-    ax2.set_xlabel("P(improvement) over best classical")
+    ax2.set_xlim(-0.05, 1.05)
+    ax2.set_xticks([0.0, 0.5, 1.0])
+    ax2.set_xlabel("P(improvement)\nover best classical")
+    ax2.set_title("P(entrant beats it)", fontsize=10)
     ax2.grid(axis="x", alpha=0.3)
     path = out / "relative_score.png"
     return atomic_save(path, lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
@@ -886,7 +961,7 @@ def write_results(
         "episodes": rows,
     }
     atomic_write(out / "results.json", strict_json(payload, indent=1))
-    plot_bars(out, agg, track)
+    plot_bars(out, agg, track, rows)
     if rel is not None:
         plot_relative_score(out, rel)
     plot_examples(out, agg, trajs)

@@ -104,6 +104,52 @@ def _references(trajs: Sequence[Trajectory]) -> list[np.ndarray]:
     return refs
 
 
+#: Line styles of the entrants in a comparison, in order: the first widest and under the others, each
+#: later one narrower, dashed or dotted and marked, so entrants whose lines coincide all stay visible.
+_STYLES = (
+    {"ls": "-", "lw": 3.0, "marker": "o"},
+    {"ls": (0, (5.0, 2.0)), "lw": 1.9, "marker": "s"},
+    {"ls": (0, (1.2, 1.4)), "lw": 1.5, "marker": "^"},
+    {"ls": "-.", "lw": 1.3, "marker": "D"},
+    {"ls": (0, (3.0, 1.0, 1.0, 1.0, 1.0, 1.0)), "lw": 1.2, "marker": "v"},
+)
+
+
+def _entrant_styles(names: Sequence[str]) -> dict[str, dict[str, Any]]:
+    """Each entrant's line keywords (``ls``, ``lw``, ``zorder``) and marks (``marker``, ``markevery``,
+    ``ms``: staggered so coinciding lines show every marker), ``_STYLES`` in order; for
+    ``Axes.plot``, and without ``marker``, ``markevery`` and ``ms`` for ``Axes.stairs``."""
+    out = {}
+    for k, n in enumerate(names):
+        style = _STYLES[k % len(_STYLES)]
+        out[n] = {**style, "zorder": 2.0 + 0.01 * k, "markevery": (0.02 + 0.045 * (k % 4), 0.18), "ms": 5.0}
+    return out
+
+
+def _line_only(style: dict[str, Any]) -> dict[str, Any]:
+    """``style`` (``_entrant_styles``) without its marks: for stairs and the other unmarked lines."""
+    return {k: v for k, v in style.items() if k in ("ls", "lw", "zorder")}
+
+
+def _fit_table(fig: Figure, table: Any, rounds: int = 3) -> None:
+    """Shrink ``table``'s font until each cell's text fits its cell (its padding inside), drawing
+    ``fig`` (no output) to measure: a table scaled to its box keeps its text inside the figure."""
+    for _ in range(rounds):
+        fig.draw_without_rendering()
+        renderer = fig.canvas.get_renderer()  # type: ignore[attr-defined]
+        ratio = 1.0
+        for cell in table.get_celld().values():
+            text = cell.get_text()
+            if not text.get_text():
+                continue
+            room = cell.get_window_extent(renderer).width * (1.0 - 2.0 * cell.PAD)
+            ratio = min(ratio, room / max(text.get_window_extent(renderer).width, 1e-9))
+        if ratio >= 1.0:
+            return
+        size = min(cell.get_fontsize() for cell in table.get_celld().values())
+        table.set_fontsize(max(0.95 * ratio * size, 4.0))
+
+
 def _entrant_colors(names: Sequence[str], colors: Mapping[str, str] | None) -> dict[str, str]:
     """``colors`` checked to hold every entrant of ``names`` (ValueError naming the missing), or the
     comparison palette in order."""

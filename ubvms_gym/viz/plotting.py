@@ -37,6 +37,8 @@ from collections.abc import Mapping
 import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
+from matplotlib.table import Table
+from matplotlib.transforms import ScaledTranslation
 
 from ubvms_gym.envs.registration import ENV_ID, INTERVENTION_ENV_ID, TRACK_ENV_ID
 from ubvms_gym.eval import metrics
@@ -47,7 +49,10 @@ from ubvms_gym.viz.figure_base import (
     _XYZ,
     Traj,
     _edges,
+    _entrant_styles,
+    _fit_table,
     _label,
+    _line_only,
     _new_figure,
     _references,
     _save,
@@ -128,43 +133,73 @@ def _heading_marks(pose: np.ndarray, t: np.ndarray) -> list[int]:
     return idx
 
 
-def _path_panel(ax: Axes, trajs: Mapping[str, Trajectory], colors: Mapping[str, str]) -> None:
+#: Heading arrows' length (m) in the path panel: the vehicle's and the target's (quiver scales 6 and 4).
+_ARROW, _TARGET_ARROW = 1.0 / 6.0, 1.0 / 4.0
+
+
+def _path_limits(xy: np.ndarray) -> tuple[tuple[float, float], tuple[float, float]]:
+    """x and y limits (m) around the points ``xy`` (N, 2): their box with a margin of 8% of its larger
+    side (at least 5 cm), the shorter side widened to at least 40% of the longer (equal aspect)."""
+    xy = xy[np.all(np.isfinite(xy), axis=1)]
+    lo, hi = xy.min(axis=0), xy.max(axis=0)
+    span = hi - lo
+    big = float(max(np.max(span), 0.1))
+    half = np.maximum(span, 0.4 * big) / 2.0 + max(0.08 * big, 0.05)
+    centre = (lo + hi) / 2.0
+    return (float(centre[0] - half[0]), float(centre[0] + half[0])), (
+        float(centre[1] - half[1]),
+        float(centre[1] + half[1]),
+    )
+
+
+def _path_panel(
+    ax: Axes,
+    trajs: Mapping[str, Trajectory],
+    colors: Mapping[str, str],
+    styles: Mapping[str, dict[str, object]] | None = None,
+) -> None:
     """x-y paths with start (circle), end (square), headings every ~2 s and the target pose (star);
-    for track trajectories the reference over the episode (dashed) and its pose at the end (star)."""
+    for track trajectories the reference over the episode (dashed) and its pose at the end (star).
+    ``styles``: each entrant's line style (``_entrant_styles``; default solid). The view is zoomed to
+    the paths, the marks and the arrows' tips (``_path_limits``)."""
     first = next(iter(trajs.values()))
     target = first.target
     refs = _references(list(trajs.values())) if is_track(first) else []
     for k, ref in enumerate(refs):
         ax.plot(ref[:, 0], ref[:, 1], color="k", lw=1.1, ls="--", label="reference" if k == 0 else None)
+    styles = styles or {n: {"lw": 1.6} for n in trajs}
+    tips = []
     for name, tr in trajs.items():
         pose, c = tr.pose, colors[name]
-        ax.plot(pose[:, 0], pose[:, 1], color=c, lw=1.6, label=name if len(trajs) > 1 else "path")
-        ax.plot(*pose[0, :2], "o", color=c, ms=6, mfc="white")
-        ax.plot(*pose[-1, :2], "s", color=c, ms=6)
+        ax.plot(pose[:, 0], pose[:, 1], color=c, label=name if len(trajs) > 1 else "path", **styles[name])  # type: ignore[arg-type]
+        ax.plot(*pose[0, :2], "o", color=c, ms=6, mfc="white", zorder=4)
+        ax.plot(*pose[-1, :2], "s", color=c, ms=6, zorder=4)
         idx = _heading_marks(pose, tr.t)
         ax.quiver(pose[idx, 0], pose[idx, 1], np.cos(pose[idx, 2]), np.sin(pose[idx, 2]), color=c,
-                  angles="xy", scale_units="xy", scale=6.0, width=0.006, alpha=0.8)  # fmt: skip
+                  angles="xy", scale_units="xy", scale=1.0 / _ARROW, width=0.006, alpha=0.8)  # fmt: skip
+        tips.append(pose[idx, :2] + _ARROW * np.column_stack([np.cos(pose[idx, 2]), np.sin(pose[idx, 2])]))
     marks = [ref[-1] for ref in refs] if refs else [target]
+    tips += [m[None, :2] + _TARGET_ARROW * np.array([[math.cos(m[2]), math.sin(m[2])]]) for m in marks]
     xy = np.concatenate(
-        [tr.pose[:, :2] for tr in trajs.values()] + [r[:, :2] for r in refs] + [m[None, :2] for m in marks]
+        [tr.pose[:, :2] for tr in trajs.values()] + [r[:, :2] for r in refs] + [m[None, :2] for m in marks] + tips
     )
-    xy = xy[np.all(np.isfinite(xy), axis=1)]
-    lo, hi = xy.min(axis=0), xy.max(axis=0)
-    centre, half = (lo + hi) / 2.0, max(float(np.max(hi - lo)) / 2.0 + 0.3, 0.5)  # room for the heading arrows
-    ax.set_xlim(centre[0] - half, centre[0] + half)
-    ax.set_ylim(centre[1] - half, centre[1] + half)
+    (x0, x1), (y0, y1) = _path_limits(xy)
+    ax.set_xlim(x0, x1)
+    ax.set_ylim(y0, y1)
     for k, m in enumerate(marks):
         label = ("reference at the end" if refs else "target") if k == 0 else None
-        ax.plot(m[0], m[1], "*", color="k", ms=14, label=label)
+        ax.plot(m[0], m[1], "*", color="k", ms=14, label=label, zorder=5)
         ax.quiver([m[0]], [m[1]], [math.cos(m[2])], [math.sin(m[2])], color="k",
-                  angles="xy", scale_units="xy", scale=4.0, width=0.008)  # fmt: skip
+                  angles="xy", scale_units="xy", scale=1.0 / _TARGET_ARROW, width=0.008)  # fmt: skip
     ax.set_aspect("equal", adjustable="box")
     ax.set_xlabel("x (m, earth)")
     ax.set_ylabel("y (m, earth)")
     what = "path against the reference (dashed)\n" if refs else "path "  # two lines: the panel is narrow
     ax.set_title(f"{what}(o start, \u25a0 end, arrows heading)", fontsize=10)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, loc="best")
+    # Under the x label (0.45 inch below the panel, whatever its zoomed height), off the paths.
+    below = ax.transAxes + ScaledTranslation(0.0, -0.45, ax.figure.dpi_scale_trans)  # type: ignore[union-attr]
+    ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, 0.0), bbox_transform=below, ncol=2, frameon=False)
 
 
 # --- one episode ------------------------------------------------------------------------------
@@ -333,15 +368,17 @@ def plot_trajectory(traj: Traj, path: str | os.PathLike[str] | None = None, titl
 def _comparison_lines(axes: list[Axes], trajs: Mapping[str, Trajectory], colors: Mapping[str, str]) -> None:
     """|e_xy|, e_psi, the wrench per axis and each entrant's |d_hat_xy| (dashed), per entrant."""
     ax_e, ax_tu, ax_tr, ax_psi, ax_tv, ax_d = axes
+    styles = _entrant_styles(list(trajs))
     for n, tr in trajs.items():
-        c, edges = colors[n], _edges(tr)
-        ax_e.plot(tr.t, metrics.position_error(tr), color=c, label=n)
-        ax_psi.plot(tr.t, np.degrees(tr.pose_error[:, 2]), color=c, label=n)
+        c, edges, st = colors[n], _edges(tr), styles[n]
+        ax_e.plot(tr.t, metrics.position_error(tr), color=c, label=n, **st)
+        ax_psi.plot(tr.t, np.degrees(tr.pose_error[:, 2]), color=c, label=n, **st)
         for ax, j in ((ax_tu, 0), (ax_tv, 1), (ax_tr, 2)):
-            ax.stairs(tr.wrench[:, j], edges, color=c, label=n, baseline=None, lw=1.0, alpha=0.85)
+            ax.stairs(tr.wrench[:, j], edges, color=c, label=n, baseline=None, alpha=0.85, **_line_only(st))
         if tr.d_hat is not None:
             dh = tr.d_hat
             ax_d.plot(edges[: len(dh)], np.hypot(dh[:, 0], dh[:, 1]), color=c, ls="--", lw=1.2,
+                      marker=st["marker"], markevery=st["markevery"], ms=4.0,
                       label=rf"$|\hat d_{{xy}}|$ {n}")  # fmt: skip
     # The scenario's true current, from each entrant (identical when the seeds match).
     seen: list[np.ndarray] = []
@@ -376,10 +413,10 @@ def _comparison_labels(axes: list[Axes], first: Trajectory, t_end: float) -> Non
     ax_e.set_xlim(0.0, t_end)
 
 
-def _comparison_table(ax: Axes, trajs: Mapping[str, Trajectory], colors: Mapping[str, str]) -> None:
-    """One row of ``summary`` per entrant, the name cell in the entrant's colour."""
+def _comparison_table(ax: Axes, trajs: Mapping[str, Trajectory], colors: Mapping[str, str]) -> Table:
+    """One row of ``summary`` per entrant, the name cell in the entrant's colour; returns the table."""
     ax.axis("off")
-    header = ["entrant", "RMS |e_xy| m", "IAE m s", "final |e_xy| m", "RMS e_psi deg", "return"]
+    header = ["entrant", "RMS |e_xy|\nm", "IAE\nm s", "final |e_xy|\nm", "RMS e_psi\ndeg", "return"]
     keys = ["rms_exy", "iae", "final_exy", "rms_epsi_deg", "return"]
     if all(is_track(tr) for tr in trajs.values()):  # the tracking errors instead of IAE and the final error
         header[1:5] = ["RMS |e_xy|\nm", f"max |e_xy| m\nfrom {_TRACK_START:g} s", "RMS along\ntrack m",
@@ -389,10 +426,11 @@ def _comparison_table(ax: Axes, trajs: Mapping[str, Trajectory], colors: Mapping
     for n, tr in trajs.items():
         m = summary(tr)
         cells.append([n, *(f"{m[k]:.2f}" if k == "rms_epsi_deg" else f"{m[k]:.3f}" for k in keys)])
-    table = ax.table(cellText=cells, colLabels=header, loc="center", edges="horizontal")
+    # In its box: the columns sized to their text, then scaled together to the axes' width.
+    height = min(1.0, 0.16 * (len(cells) + 1.5))
+    table = ax.table(cellText=cells, colLabels=header, edges="horizontal", bbox=[0.0, 1.0 - height, 0.96, height])
     table.auto_set_font_size(False)
     table.set_fontsize(8)
-    table.scale(1.0, 1.35)
     table.auto_set_column_width(list(range(len(header))))
     for k, n in enumerate(trajs):
         cell = table[(k + 1, 0)]
@@ -401,6 +439,7 @@ def _comparison_table(ax: Axes, trajs: Mapping[str, Trajectory], colors: Mapping
         cell.set_edgecolor("white")
         cell.get_text().set_color("white")
         cell.get_text().set_fontweight("bold")
+    return table
 
 
 def plot_comparison(
@@ -417,12 +456,13 @@ def plot_comparison(
     first = next(iter(trs.values()))
     _comparison_lines(axes, trs, colors)
     _comparison_labels(axes, first, max(float(tr.t[-1]) for tr in trs.values()))
-    _path_panel(ax_xy, trs, colors)
-    _comparison_table(ax_txt, trs, colors)
+    _path_panel(ax_xy, trs, colors, _entrant_styles(list(trs)))
+    table = _comparison_table(ax_txt, trs, colors)
     default = (TRACK_ENV_ID if is_track(first) else ENV_ID) + (f": {first.scenario}" if first.scenario else "")
     if first.seed is not None:
         default += f", seed {first.seed}"
     fig.suptitle(title if title is not None else default, fontsize=12)
+    _fit_table(fig, table)
     _save(fig, path)
     return fig
 
