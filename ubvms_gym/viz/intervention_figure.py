@@ -7,7 +7,8 @@ wrench and that acceleration, as stairs over their steps; ``_mark_grasp`` is the
 line. ``plot_intervention`` overlays several entrants on one reach: |e_xy| (mm), e_psi (deg), the
 observers' estimates ``d_hat`` against the true lumped disturbance of their channel (the current d:
 the arm adds none; mm/s, mrad/s), the arm's wrench and its acceleration, with the arm's motion shaded
-(``_shade_reaches``). Re-exported by ``ubvms_gym.viz.plotting``, their public path.
+(``_shade_reaches``), and a row of the arm itself: its joints against each reach's target
+(``_joint_panel``) and the arm seen from above with the target tips (``_arm_top_panel``). Re-exported by ``ubvms_gym.viz.plotting``, their public path.
 """
 
 from __future__ import annotations
@@ -24,9 +25,19 @@ from ubvms_gym.envs.registration import INTERVENTION_ENV_ID
 from ubvms_gym.envs.track import OBS_NAMES
 from ubvms_gym.eval import metrics
 from ubvms_gym.eval.trajectory import Trajectory, as_trajectory
-from ubvms_gym.sim.params import NOMINAL_PLANT, PlantParams
+from ubvms_gym.sim import arm
+from ubvms_gym.sim.params import NOMINAL_ARM, NOMINAL_PLANT, ArmParams, PlantParams
 from ubvms_gym.sim.physics import body_to_earth
-from ubvms_gym.viz.figure_base import _XYZ, Traj, _edges, _entrant_colors, _new_figure, _save, is_intervention
+from ubvms_gym.viz.figure_base import (
+    _XYZ,
+    Traj,
+    _edges,
+    _entrant_colors,
+    _entrant_styles,
+    _new_figure,
+    _save,
+    is_intervention,
+)
 
 
 def arm_channel_acceleration(traj: Traj, plant: PlantParams = NOMINAL_PLANT) -> np.ndarray:
@@ -77,6 +88,59 @@ def _arm_panels(ax_q: Axes, ax_w: Axes, ax_a: Axes, tr: Trajectory) -> None:
         ax.set_xlabel("t (s)")
 
 
+def _joint_panel(ax: Axes, tr: Trajectory) -> None:
+    """The joints q1-q3 (obs 15-17, solid) and their reach targets q_goal (obs 21-23, dashed), rad."""
+    base = len(OBS_NAMES)
+    for j in range(3):
+        ax.plot(tr.t, tr.obs[:, base + j], color=_XYZ[j], lw=1.6, label=ARM_OBS_NAMES[j])
+        ax.plot(tr.t, tr.obs[:, base + 6 + j], color=_XYZ[j], lw=1.0, ls="--", label=f"{ARM_OBS_NAMES[j]} target")
+    ax.set_ylabel("joint angle (rad)")
+    ax.set_title("the arm's joints (solid) and each reach's target (dashed)", fontsize=10)
+
+
+def _reach_ends(tr: Trajectory) -> list[int]:
+    """Sample indices where a reach ends (the joints' rates, obs 18-20, fall to 0), and the first sample."""
+    base = len(OBS_NAMES)
+    moving = np.any(tr.obs[:, base + 3 : base + 6] != 0.0, axis=1).astype(int)
+    return [0, *(int(k) + 1 for k in np.flatnonzero(np.diff(moving) == -1))]
+
+
+def _arm_top_panel(ax: Axes, tr: Trajectory, arm_params: ArmParams = NOMINAL_ARM) -> None:
+    """The arm seen from above in the body frame (m): the hull, the tip's path over the episode, the
+    arm (mount, elbow, wrist, tip; ``ubvms_gym.sim.arm.arm_points``) at the start and at each reach's
+    end, and each reach's target tip (star) from the joints' targets q_goal (obs 21-23)."""
+    base = len(OBS_NAMES)
+    q, goal = tr.obs[:, base : base + 3], tr.obs[:, base + 6 : base + 9]
+
+    def chain(joints: np.ndarray) -> np.ndarray:
+        pts = arm.arm_points([*joints, 0.0], np.zeros(4), np.zeros(4), arm_params)[:, :2]
+        mount = np.array(arm_params.mount[:2])
+        elbow = 2.0 * pts[arm.LINK1] - mount  # arm_points gives the links' centres
+        wrist = 2.0 * pts[arm.LINK2] - elbow
+        return np.array([mount, elbow, wrist, pts[arm.TIP]])
+
+    hull = np.array([[-0.4, -0.25], [0.4, -0.25], [0.4, 0.25], [-0.4, 0.25], [-0.4, -0.25]])
+    ax.fill(hull[:, 0], hull[:, 1], color="0.92", ec="0.5", lw=1.0, label="hull (0.8 m x 0.5 m)")
+    tips = np.array([chain(row)[3] for row in q])
+    ax.plot(tips[:, 0], tips[:, 1], color="0.45", lw=1.0, label="tip's path")
+    ends = _reach_ends(tr)
+    shades = np.linspace(0.25, 1.0, len(ends))
+    for k, (i, a) in enumerate(zip(ends, shades)):
+        c = chain(q[i])
+        ax.plot(c[:, 0], c[:, 1], "-o", color="#8c564b", alpha=float(a), lw=2.2, ms=5, mfc="white",
+                label="arm at the start, then at each reach's end" if k == 0 else None)  # fmt: skip
+    targets = np.unique(np.round(goal, 9), axis=0)
+    for k, g in enumerate(targets):
+        t_tip = chain(g)[3]
+        ax.plot(t_tip[0], t_tip[1], "*", color="k", ms=13, zorder=5, label="reach target (tip)" if k == 0 else None)
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x (m, body: forward)")
+    ax.set_ylabel("y (m, body: to port)")
+    ax.set_title("the arm from above, body frame (its height not drawn)", fontsize=10)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc="best")
+
+
 def _shade_reaches(axes: Sequence[Axes], tr: Trajectory) -> None:
     """Grey bands where the arm moves (a joint rate, obs 18-20, is not 0), labelled once."""
     rates = tr.obs[:, len(OBS_NAMES) + 3 : len(OBS_NAMES) + 6]
@@ -109,13 +173,18 @@ def plot_intervention(
     if other:
         raise ValueError(f"plot_intervention needs UBVMS-Intervention-v0 trajectories; {other} are not")
     colors = _entrant_colors(list(trs), colors)
+    styles = _entrant_styles(list(trs))
     first_name, first = next(iter(trs.items()))
-    fig = _new_figure((13.0, 10.5))
-    axes = list(fig.subplots(3, 2, sharex=True).T.ravel())
-    ax_e, ax_psi, ax_w, ax_d, ax_dpsi, ax_a = axes
+    fig = _new_figure((13.0, 13.6))
+    grid = fig.add_gridspec(4, 2, height_ratios=(1.0, 1.0, 1.0, 1.15))
+    ax_e = fig.add_subplot(grid[0, 0])
+    ax_psi, ax_w = (fig.add_subplot(grid[r, 0], sharex=ax_e) for r in (1, 2))
+    ax_d, ax_dpsi, ax_a = (fig.add_subplot(grid[r, 1], sharex=ax_e) for r in (0, 1, 2))
+    ax_q, ax_top = fig.add_subplot(grid[3, 0], sharex=ax_e), fig.add_subplot(grid[3, 1])
+    axes = [ax_e, ax_psi, ax_w, ax_d, ax_dpsi, ax_a, ax_q]
     for name, tr in trs.items():
-        ax_e.plot(tr.t, 1e3 * metrics.position_error(tr), color=colors[name], label=name)
-        ax_psi.plot(tr.t, np.degrees(tr.pose_error[:, 2]), color=colors[name], label=name)
+        ax_e.plot(tr.t, 1e3 * metrics.position_error(tr), color=colors[name], label=name, **styles[name])
+        ax_psi.plot(tr.t, np.degrees(tr.pose_error[:, 2]), color=colors[name], label=name, **styles[name])
         if tr.d_hat is not None:
             th = _edges(tr)[: len(tr.d_hat)]
             ax_d.plot(th, 1e3 * tr.d_hat[:, 0], color=colors[name], label=f"{name}: $\\hat d_x$")
@@ -135,17 +204,19 @@ def plot_intervention(
     ax_dpsi.set_ylabel(r"$\psi$ (mrad/s)")
     ax_dpsi.set_title("the same, heading", fontsize=10)
     ax_a.set_title(
-        "the arm's lumped disturbance in the dynamics, $J M_0^{-1} w$ (the paper's observer does not see it)",
+        "the arm's lumped disturbance in the dynamics, $J M_0^{-1} w$\n(the paper's observer does not see it)",
         fontsize=10,
     )
+    _joint_panel(ax_q, first)
     _shade_reaches(axes, first)
     _mark_grasp(axes, first)
     for ax in axes:
         ax.axhline(0.0, color="0.6", lw=0.8, zorder=0.9)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, loc="best", ncol=2)
-    for ax in (ax_psi, ax_a):
+    for ax in (ax_a, ax_q):
         ax.set_xlabel("t (s)")
+    _arm_top_panel(ax_top, first)
     ax_e.set_xlim(float(first.t[0]), float(first.t[-1]))
     fig.suptitle(title if title is not None else f"{INTERVENTION_ENV_ID}: a reach", fontsize=12)
     _save(fig, path)

@@ -90,7 +90,7 @@ from ubvms_gym.viz.canvas import (
     _View,
 )
 from ubvms_gym.viz.canvas import MAX_DASHES as MAX_DASHES
-from ubvms_gym.viz.gait_panel import draw_gait_panel
+from ubvms_gym.viz.gait_panel import VEHICLE_REACH, draw_gait_panel, gait_panel_origin
 from ubvms_gym.viz.video import save_video
 
 BODY_LENGTH, BODY_WIDTH = 0.8, 0.5  # m, the paper's box
@@ -269,7 +269,7 @@ class Renderer:
         scale_m = self._draw_scale_bar(draw, view, self._f_max)
         img = img.reduce(_SS)
         self._draw_text(ImageDraw.Draw(img), i, t, d, scale_m, finite, extra)
-        self._draw_gait_panel(img, i)
+        self._draw_gait_panel(img, i, view.px(np.array([x, y]))[0] if finite else None, view.scale)
         return np.asarray(img, dtype=np.uint8).copy()
 
     # --- layers (supersampled px) -------------------------------------------------------------
@@ -480,10 +480,15 @@ class Renderer:
         draw.text((x0 + 118, y0), f"{scale_m:g} m", font=small, fill=_TEXT, anchor="lm")
         draw.text((x0 + 118, y0 - 26), f"{0.5 * self._f_max:g} N thrust", font=small, fill=_TEXT, anchor="lm")
 
-    def _draw_gait_panel(self, img: Image.Image, i: int) -> None:
-        """Bottom right: per flipper A and theta (deg), f (Hz) and a bar of f / freq_max in its colour
-        (``ubvms_gym.viz.gait_panel``)."""
-        draw_gait_panel(img, np.asarray(self.sim.cmd[i], dtype=np.float64).reshape(4, 4), self._freq_max)
+    def _draw_gait_panel(
+        self, img: Image.Image, i: int, vehicle: tuple[float, float] | None = None, scale: float = 1.0
+    ) -> None:
+        """Bottom right, or on the left where the vehicle (its centre ``vehicle`` in supersampled px,
+        ``scale`` of them per m) would be under it: per flipper A and theta (deg), f (Hz) and a bar of
+        f / freq_max in its colour (``ubvms_gym.viz.gait_panel``)."""
+        centre = None if vehicle is None else (vehicle[0] / _SS, vehicle[1] / _SS)
+        origin = gait_panel_origin(centre, VEHICLE_REACH * scale / _SS)
+        draw_gait_panel(img, np.asarray(self.sim.cmd[i], dtype=np.float64).reshape(4, 4), self._freq_max, origin)
 
 
 def __getattr__(name: str) -> Any:
