@@ -104,7 +104,7 @@ def test_flipper_track_scores_flapping_energy_and_power_and_lists_the_skipped(
     _patch_entrants(monkeypatch)
     out = tmp_path / "track"
     argv = ["--action-mode", "flipper", "--thrust-model", "flapping", "--scenarios", "paper_s1", "--seeds", "2"]
-    assert leaderboard.main([*argv, "--out", str(out), "--no-progress"]) == 0
+    assert leaderboard.main([*argv, "--out", str(out), "--no-progress", "--verbose"]) == 0
     err = capsys.readouterr().err
     assert f"leaderboard: skipping w on the flipper_flapping track: {WRENCH_REASON}" in err
     rows = list(csv.DictReader((out / "results.csv").open()))

@@ -853,9 +853,17 @@ LEARNED_COLOUR = "teal"
 
 
 def plot_relative_score(out: Path, rel: dict[str, Any]) -> Path:
-    """``relative_score.png``: each configuration's IQM relative score with its 95% interval (left)
-    and P(improvement) over the best classical entrant (right), best IQM on top. A ratio to the
-    reference, so the do-nothing entrant sits near 0 instead of setting the scale."""
+    """``relative_score.png`` (``relative_score_figure``), written atomically; returns its path."""
+    fig = relative_score_figure(rel)
+    path = out / "relative_score.png"
+    return atomic_save(path, lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
+
+
+def relative_score_figure(rel: dict[str, Any]) -> Any:
+    """Each configuration's IQM relative score with its 95% interval (left) and P(improvement) over
+    the best classical entrant (right), best IQM on top; an interval of one value as a diamond. A
+    ratio to the reference, so the do-nothing entrant sits near 0 instead of setting the scale."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
     est = rel["entrants"]
@@ -889,8 +897,8 @@ def plot_relative_score(out: Path, rel: dict[str, Any]) -> Path:
     ax2.set_xlabel("P(improvement)\nover best classical")
     ax2.set_title("P(entrant beats it)", fontsize=10)
     ax2.grid(axis="x", alpha=0.3)
-    path = out / "relative_score.png"
-    return atomic_save(path, lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
+    FigureCanvasAgg(fig)
+    return fig
 
 
 def _first_member(name: str, names: Any) -> str | None:

@@ -167,7 +167,10 @@ def _path_panel(
     refs = _references(list(trajs.values())) if is_track(first) else []
     for k, ref in enumerate(refs):
         ax.plot(ref[:, 0], ref[:, 1], color="k", lw=1.1, ls="--", label="reference" if k == 0 else None)
-    styles = styles or {n: {"lw": 1.6} for n in trajs}
+    # Solid paths (dashed is the reference's): the entrants differ by width and marks here.
+    styles = {
+        n: {k: v for k, v in st.items() if k != "ls"} for n, st in (styles or {n: {"lw": 1.6} for n in trajs}).items()
+    }
     tips = []
     for name, tr in trajs.items():
         pose, c = tr.pose, colors[name]
