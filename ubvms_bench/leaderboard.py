@@ -751,7 +751,7 @@ Z95 = 1.959963984540054
 
 
 def mean_interval(
-    values: Sequence[float], reps: int = BOOTSTRAP_REPS, seed: int = BOOTSTRAP_SEED
+    values: Sequence[float] | np.ndarray, reps: int = BOOTSTRAP_REPS, seed: int = BOOTSTRAP_SEED
 ) -> tuple[float, float]:
     """The 95% percentile-bootstrap interval of the mean of the finite ``values`` (``reps`` resamples
     seeded with ``seed``): inside [min, max] of the values, so never below 0 for a non-negative
@@ -873,8 +873,10 @@ def relative_score_figure(rel: dict[str, Any]) -> Any:
     lo = np.array([est[n]["ci"][0] for n in order])
     hi = np.array([est[n]["ci"][1] for n in order])
     colours = [baselines.REGISTRY[n].colour if n in baselines.REGISTRY else LEARNED_COLOUR for n in order]
-    fig = Figure(figsize=(8.6, 0.45 * len(order) + 1.8), layout="constrained")
-    fig.get_layout_engine().set(wspace=0.06)  # a gap between the panels: their edge ticks stay apart
+    from matplotlib.layout_engine import ConstrainedLayoutEngine
+
+    fig = Figure(figsize=(8.6, 0.45 * len(order) + 1.8))
+    fig.set_layout_engine(ConstrainedLayoutEngine(wspace=0.06))  # a gap: the panels' edge ticks stay apart
     ax, ax2 = fig.subplots(1, 2, sharey=True, width_ratios=(2, 1))
     ax.axvline(1.0, color="0.3", ls="--", lw=1.0, zorder=1)
     ax.barh(y, hi - lo, left=lo, height=0.6, color=colours, alpha=0.55, zorder=2)

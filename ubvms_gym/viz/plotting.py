@@ -38,7 +38,7 @@ import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.table import Table
-from matplotlib.transforms import ScaledTranslation
+from matplotlib.transforms import Bbox, ScaledTranslation
 
 from ubvms_gym.envs.registration import ENV_ID, INTERVENTION_ENV_ID, TRACK_ENV_ID
 from ubvms_gym.eval import metrics
@@ -431,7 +431,9 @@ def _comparison_table(ax: Axes, trajs: Mapping[str, Trajectory], colors: Mapping
         cells.append([n, *(f"{m[k]:.2f}" if k == "rms_epsi_deg" else f"{m[k]:.3f}" for k in keys)])
     # In its box: the columns sized to their text, then scaled together to the axes' width.
     height = min(1.0, 0.16 * (len(cells) + 1.5))
-    table = ax.table(cellText=cells, colLabels=header, edges="horizontal", bbox=[0.0, 1.0 - height, 0.96, height])
+    table = ax.table(
+        cellText=cells, colLabels=header, edges="horizontal", bbox=Bbox.from_bounds(0.0, 1.0 - height, 0.96, height)
+    )
     table.auto_set_font_size(False)
     table.set_fontsize(8)
     table.auto_set_column_width(list(range(len(header))))
