@@ -342,3 +342,35 @@ def test_a_rendered_frame_with_the_vehicle_bottom_right_draws_the_panel_on_the_l
     hull = np.array([243, 176, 64])  # the hull's orange (canvas._HULL) shows where the default panel was
     region = frame[rb[1] : rb[3], rb[0] : rb[2]].reshape(-1, 3)
     assert np.any(np.all(np.abs(region.astype(int) - hull) < 40, axis=1))
+
+
+def test_the_intervention_leaderboard_draws_its_trajectories_with_the_arm(
+    tmp_path: Any, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import ubvms_gym.viz.plotting as plotting
+
+    made: list[Figure] = []
+
+    def spy(trajs: Any, path: Any = None, title: Any = None, colors: Any = None) -> Figure:
+        made.append(plot_intervention(trajs, path, title, colors))
+        return made[-1]
+
+    monkeypatch.setattr(plotting, "plot_intervention", spy)
+    obs = _reach_obs()
+    trajs = {"s": {"dobc_mpc": [_station("a", obs)], "lqr": [_station("b", obs)]}}
+    rows = [{"entrant": n, "scenario": "s", "seed": 0, "return": r} for n, r in (("dobc_mpc", -1.0), ("lqr", -2.0))]
+    agg = leaderboard.aggregate(rows, {"return": leaderboard.METRICS["return"]})
+    path = leaderboard.plot_examples(tmp_path, agg, trajs)
+    assert path.name == "trajectories_s.png" and path.is_file() and len(made) == 1
+    assert any(ax.get_title().startswith("the arm from above") for ax in made[0].axes)
+
+
+def test_a_long_entrant_name_wraps_in_the_comparison_table() -> None:
+    from ubvms_gym.viz.plotting import _wrap_name
+
+    assert _wrap_name("ppo_residual_intervention") == "ppo_residual_\nintervention"
+    assert _wrap_name("ppo_residual_mpc") == "ppo_residual_mpc"  # 16 characters: one line
+    fig = plot_comparison({"ppo_residual_intervention": _station("a"), "lqr": _station("b")})
+    table = next(a for a in fig.axes if a.tables).tables[0]
+    assert table[(1, 0)].get_text().get_text() == "ppo_residual_\nintervention"
+    assert table[(1, 0)].get_fontsize() >= 6.5  # wrapped: about 6.7 pt (5.5 pt on one line)

@@ -910,14 +910,17 @@ def _first_member(name: str, names: Any) -> str | None:
 
 def plot_examples(out: Path, agg: dict, trajs: dict, top: int = 3) -> Path:
     """``trajectories_<scenario>.png``: the top configurations' seed-0 episodes on the first
-    scenario (a seeded configuration's first training seed)."""
-    from ubvms_gym.viz.plotting import plot_comparison
+    scenario (a seeded configuration's first training seed); intervention episodes by
+    ``plot_intervention`` (with the arm), the others by ``plot_comparison``."""
+    from ubvms_gym.viz.plotting import is_intervention, plot_comparison, plot_intervention
 
     scen = next(iter(trajs))
     members = {n: _first_member(n, trajs[scen]) for n in ranking(agg)[:top]}
     chosen = {n: trajs[scen][m][0] for n, m in members.items() if m is not None}
     path = out / f"trajectories_{scen}.png"
-    fig = plot_comparison(chosen, title=f"Top entrants on {scen}, seed {next(iter(chosen.values())).seed}")
+    title = f"Top entrants on {scen}, seed {next(iter(chosen.values())).seed}"
+    arm = all(is_intervention(tr) for tr in chosen.values())
+    fig = plot_intervention(chosen, title=title) if arm else plot_comparison(chosen, title=title)
     return atomic_save(path, lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
 
 

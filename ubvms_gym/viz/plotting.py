@@ -416,6 +416,12 @@ def _comparison_labels(axes: list[Axes], first: Trajectory, t_end: float) -> Non
     ax_e.set_xlim(0.0, t_end)
 
 
+def _wrap_name(name: str, width: int = 16) -> str:
+    """``name`` on two lines, broken after its last ``_`` within ``width`` characters, if longer."""
+    cut = name.rfind("_", 0, width)
+    return name if len(name) <= width or cut < 1 else f"{name[: cut + 1]}\n{name[cut + 1 :]}"
+
+
 def _comparison_table(ax: Axes, trajs: Mapping[str, Trajectory], colors: Mapping[str, str]) -> Table:
     """One row of ``summary`` per entrant, the name cell in the entrant's colour; returns the table."""
     ax.axis("off")
@@ -428,7 +434,7 @@ def _comparison_table(ax: Axes, trajs: Mapping[str, Trajectory], colors: Mapping
     cells = []
     for n, tr in trajs.items():
         m = summary(tr)
-        cells.append([n, *(f"{m[k]:.2f}" if k == "rms_epsi_deg" else f"{m[k]:.3f}" for k in keys)])
+        cells.append([_wrap_name(n), *(f"{m[k]:.2f}" if k == "rms_epsi_deg" else f"{m[k]:.3f}" for k in keys)])
     # In its box: the columns sized to their text, then scaled together to the axes' width.
     height = min(1.0, 0.16 * (len(cells) + 1.5))
     table = ax.table(
