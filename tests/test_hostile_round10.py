@@ -110,10 +110,11 @@ def test_update_readme_publishes_only_the_board_of_the_checked_run(
     board = res / "LEADERBOARD.md"
     first = json.loads((res / "results.json").read_text())["ranking"][0]
     text = board.read_text()
-    board.write_text(text.replace(f"| 1 | `{first}` | -4.36 ±", f"| 1 | `{first}` | -1.00 ±", 1))
-    assert board.read_text() != text
+    edited, n = re.subn(rf"^\| 1 \| `{first}` \| -[0-9.]+ ±", f"| 1 | `{first}` | -1.00 ±", text, count=1, flags=re.M)
+    assert n == 1
+    board.write_text(edited)
     err = exit_2(update_readme.main, ["--results", str(res)], capsys)
-    assert f"{board}: row 1 of its ranking is ('{first}', '-1.00 ± 8.7'), but results.json ranks" in err
+    assert f"{board}: row 1 of its ranking is ('{first}', '-1.00 ±" in err and "but results.json ranks" in err
 
 
 def test_an_installed_package_takes_its_paths_from_where_it_runs(tmp_path: Path) -> None:

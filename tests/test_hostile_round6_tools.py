@@ -138,8 +138,10 @@ def test_4_privileged_only_refuses_the_flags_it_ignores_naming_them_before_any_w
 
 def test_4_the_modes_take_their_own_flags_and_no_progress(recorded: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     calls: list[str] = []
-    monkeypatch.setattr(headroom, "render_only", lambda out, record: calls.append("render") or 0)
-    monkeypatch.setattr(headroom, "privileged_only", lambda out, refs, record, command: calls.append("priv") or 0)
+    monkeypatch.setattr(headroom, "render_only", lambda out, record, verbose=False: calls.append("render") or 0)
+    monkeypatch.setattr(
+        headroom, "privileged_only", lambda out, refs, record, command, verbose=False: calls.append("priv") or 0
+    )
     assert headroom.main(["--out", str(recorded), "--render-only", "--no-progress"]) == 0
     assert headroom.main(["--results", str(ROOT / "results"), "--out", str(recorded), "--privileged-only"]) == 0
     assert calls == ["render", "priv"]
@@ -295,5 +297,6 @@ def test_9_update_readme_leaves_files_whose_sections_are_current_unwritten(
             "docs/performance.md",
             "docs/tracking.md",
             "docs/intervention.md",
+            "docs/leaderboard.md",
         )
     ]
