@@ -18,13 +18,20 @@ RESIDUAL_ENV_ID = "UBVMS-StationResidual-v0"
 TRACK_RESIDUAL_ENV_ID = "UBVMS-TrackResidual-v0"
 INTERVENTION_RESIDUAL_ENV_ID = "UBVMS-InterventionResidual-v0"
 
-for _id, _entry in (
-    (RESIDUAL_ENV_ID, "ResidualStationEnv"),
-    (TRACK_RESIDUAL_ENV_ID, "ResidualTrackEnv"),
-    (INTERVENTION_RESIDUAL_ENV_ID, "ResidualInterventionEnv"),
+# Each residual id's vector entry point is Gymnasium's SyncVectorEnv of it (``agents.residual._sync_vector``):
+# the residual composes its expert per env in Python, so there is no native batched residual env.
+for _id, _entry, _vector in (
+    (RESIDUAL_ENV_ID, "ResidualStationEnv", "station_residual_vector"),
+    (TRACK_RESIDUAL_ENV_ID, "ResidualTrackEnv", "track_residual_vector"),
+    (INTERVENTION_RESIDUAL_ENV_ID, "ResidualInterventionEnv", "intervention_residual_vector"),
 ):
     if _id not in registry:
-        register(id=_id, entry_point=f"agents.residual:{_entry}", max_episode_steps=DEFAULT_MAX_EPISODE_STEPS)
+        register(
+            id=_id,
+            entry_point=f"agents.residual:{_entry}",
+            vector_entry_point=f"agents.residual:{_vector}",
+            max_episode_steps=DEFAULT_MAX_EPISODE_STEPS,
+        )
 
 
 if TYPE_CHECKING:  # what ``__getattr__`` hands out, for the type checker

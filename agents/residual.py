@@ -77,7 +77,7 @@ always use the station env's own reward.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Annotated, Any, Literal, SupportsFloat, cast, get_args
+from typing import Annotated, Any, ClassVar, Literal, SupportsFloat, cast, get_args
 
 import gymnasium as gym
 import numpy as np
@@ -91,6 +91,7 @@ from baselines.controllers import WrenchSaturation, checked_flags, checked_obser
 from ubvms_gym.envs.intervention import UBVMSInterventionEnv
 from ubvms_gym.envs.station import UBVMSStationEnv
 from ubvms_gym.envs.track import UBVMSTrackEnv
+from ubvms_gym.sim import TaskConfig
 from ubvms_gym.sim.physics import wrap_angle
 from ubvms_gym.tasks.station import OBS_DIM
 from ubvms_gym.validation import Integer, Model, Number, StrictBool, validated
@@ -353,6 +354,12 @@ class Composer:
         return act
 
 
+#: The residual env's own keywords (``ResidualStationEnv``'s, beyond its base env's).
+RESIDUAL_KEYWORDS: tuple[str, ...] = (
+    "expert", "residual_scale", "iae_weight", "residual_compose", "observer_rate", "history", "residual_on",
+)  # fmt: skip
+
+
 class ResidualStationEnv(gym.Wrapper):
     """``UBVMS-Station-v0`` whose action is a residual on ``expert`` (any ``baselines`` name).
 
@@ -362,8 +369,9 @@ class ResidualStationEnv(gym.Wrapper):
     (module docstring). In heading mode ``info["heading_offset"]`` is the step's offset (rad).
     """
 
-    #: The env the residual wraps.
+    #: The env the residual wraps, and the residual's own id.
     BASE: type[UBVMSStationEnv] = UBVMSStationEnv
+    ENV_ID: ClassVar[str] = "UBVMS-StationResidual-v0"
 
     def __init__(
         self,
@@ -377,6 +385,8 @@ class ResidualStationEnv(gym.Wrapper):
         residual_on: str = "action",
         **task: Any,
     ) -> None:
+        # An unknown keyword is named with this id and the residual's own keywords listed first.
+        TaskConfig.check_keywords(self.BASE.TASK, task, ("render_mode", *RESIDUAL_KEYWORDS), env_id=self.ENV_ID)
         base = self.BASE(render_mode=render_mode, **task)
         super().__init__(base)
         self.expert_name = expert
@@ -429,6 +439,7 @@ class ResidualTrackEnv(ResidualStationEnv):
     keywords of ``ResidualStationEnv`` with the track env's."""
 
     BASE = UBVMSTrackEnv
+    ENV_ID = "UBVMS-TrackResidual-v0"
 
 
 class ResidualInterventionEnv(ResidualStationEnv):
@@ -437,6 +448,40 @@ class ResidualInterventionEnv(ResidualStationEnv):
     intervention env's."""
 
     BASE = UBVMSInterventionEnv
+    ENV_ID = "UBVMS-InterventionResidual-v0"
+
+
+def _sync_vector(
+    cls: type[ResidualStationEnv], num_envs: int = 1, max_episode_steps: int | None = None, **kwargs: Any
+) -> gym.vector.SyncVectorEnv:
+    """``num_envs`` residual envs of ``cls`` (each in a TimeLimit of ``max_episode_steps``) in
+    Gymnasium's SyncVectorEnv: the residual composes its expert per env in Python, so there is no
+    native (compiled, batched) residual env; ``vectorization_mode="vector_entry_point"`` gives what
+    ``"sync"`` gives. ValueError for a ``num_envs`` that is no integer >= 1."""
+    if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+        raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+    cls(**kwargs).close()  # a bad keyword is named here, before the vector env starts its copies
+
+    def make() -> gym.Env:
+        env = cls(**kwargs)
+        return env if max_episode_steps is None else gym.wrappers.TimeLimit(env, max_episode_steps)
+
+    return gym.vector.SyncVectorEnv([make for _ in range(int(num_envs))])
+
+
+def station_residual_vector(num_envs: int = 1, **kwargs: Any) -> gym.vector.SyncVectorEnv:
+    """``UBVMS-StationResidual-v0``'s vector entry point (``_sync_vector``)."""
+    return _sync_vector(ResidualStationEnv, num_envs, **kwargs)
+
+
+def track_residual_vector(num_envs: int = 1, **kwargs: Any) -> gym.vector.SyncVectorEnv:
+    """``UBVMS-TrackResidual-v0``'s vector entry point (``_sync_vector``)."""
+    return _sync_vector(ResidualTrackEnv, num_envs, **kwargs)
+
+
+def intervention_residual_vector(num_envs: int = 1, **kwargs: Any) -> gym.vector.SyncVectorEnv:
+    """``UBVMS-InterventionResidual-v0``'s vector entry point (``_sync_vector``)."""
+    return _sync_vector(ResidualInterventionEnv, num_envs, **kwargs)
 
 
 class ResidualVecEnv(VecEnvWrapper):

@@ -218,19 +218,20 @@ class TaskConfig:
         return tuple(p for p in names if keyword_owner(p) is None or p in definition.keywords)
 
     @classmethod
-    def check_keywords(cls, task: str, given: Mapping[str, Any], own: Sequence[str] = ()) -> None:
+    def check_keywords(
+        cls, task: str, given: Mapping[str, Any], own: Sequence[str] = (), env_id: str | None = None
+    ) -> None:
         """ValueError naming the first keyword of ``given`` that is no keyword of any task, a close
-        match and the valid ones, ``own`` (the caller's, e.g. ``num_envs``) first; one of another
-        task is left to ``build``, which names its task."""
+        match and the valid ones, ``own`` (the caller's, e.g. ``num_envs``) first, and the env id
+        (``env_id``, else the task's); one of another task is left to ``build``, which names its task."""
         every = inspect.signature(cls.build).parameters
         for key in given:
             if key not in every or key == "task":
                 valid = [*own, *cls.keywords(task)]
                 close = difflib.get_close_matches(str(key), valid, n=1)
                 hint = f"; did you mean {close[0]!r}?" if close else ";"
-                raise UnknownKeywordError(
-                    f"unknown keyword {short(key)} of {get_task(task).env_id}{hint} valid: {valid}"
-                )
+                where = env_id or get_task(task).env_id
+                raise UnknownKeywordError(f"unknown keyword {short(key)} of {where}{hint} valid: {valid}")
 
     def horizon_steps(self, max_episode_steps: int | None) -> int:
         """Episode length in control steps: the scenario's duration, else the time limit; a time
