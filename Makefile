@@ -9,9 +9,12 @@ ifndef PYTHON
     PYTHON := .venv/bin/python
   endif
 endif
-# Installed once per pyproject.toml: the stamp is redone only when pyproject.toml is newer.
-STAMP := $(dir $(PYTHON)).ubvms-gym-installed
-VENV := $(filter .venv/bin/python,$(PYTHON))
+# Installed once per pyproject.toml and interpreter: a stamp per PYTHON under .make/ (its path with
+# / and spaces as _), redone only when pyproject.toml is newer.
+empty :=
+space := $(empty) $(empty)
+STAMP := .make/installed_$(subst $(space),_,$(subst /,_,$(PYTHON)))
+VENV := $(filter .venv/bin/python ./.venv/bin/python,$(PYTHON))
 
 # `make check`: the edit-test loop (no install): ruff, then every test not marked slow, on all cores.
 .PHONY: install check test leaderboard demo reproduce track-figure reach-figure benchmark headroom lint mypy
@@ -24,52 +27,52 @@ install: $(STAMP)
 
 # CPU torch first: a looser requirement resolved before torch exists may pull a multi-GB CUDA build.
 $(STAMP): pyproject.toml | $(VENV)
-	$(PYTHON) -m pip install -q "$(TORCH_CPU)"
-	$(PYTHON) -m pip install -q -e ".[agents,sweep,test,render,zoo]"
-	touch $@
+	"$(PYTHON)" -m pip install -q "$(TORCH_CPU)"
+	"$(PYTHON)" -m pip install -q -e ".[agents,sweep,test,render,zoo]"
+	mkdir -p .make && touch $@
 
 # The kernel's builds compile once, before the tests (otherwise each pytest worker compiles its own).
 test: install lint
-	$(PYTHON) -m ubvms_gym.compile
-	$(PYTHON) -m pytest -q -n auto
+	"$(PYTHON)" -m ubvms_gym.compile
+	"$(PYTHON)" -m pytest -q -n auto
 
 demo: install
-	$(PYTHON) -m ubvms_gym.demo
+	"$(PYTHON)" -m ubvms_gym.demo
 
 # The default track, then the flipper track (flipper mode, flapping), where the flipper-mode agents
 # run, then the track task (UBVMS-Track-v0, trajectory tracking) and the intervention task
 # (UBVMS-Intervention-v0, station keeping while the arm reaches) on their test suites.
 leaderboard: install
-	$(PYTHON) leaderboard.py --suite test --seeds 10 --out results
-	$(PYTHON) leaderboard.py --action-mode flipper --thrust-model flapping --suite test --seeds 10
-	$(PYTHON) leaderboard.py --task track --seeds 10
-	$(PYTHON) leaderboard.py --task intervention --seeds 10
+	"$(PYTHON)" leaderboard.py --suite test --seeds 10 --out results
+	"$(PYTHON)" leaderboard.py --action-mode flipper --thrust-model flapping --suite test --seeds 10
+	"$(PYTHON)" leaderboard.py --task track --seeds 10
+	"$(PYTHON)" leaderboard.py --task intervention --seeds 10
 
 reproduce: install
-	$(PYTHON) -m baselines.reproduce --out docs/reproduction
+	"$(PYTHON)" -m baselines.reproduce --out docs/reproduction
 
 # The tracking task's figure: DOBC against ANTSMC on the 2 m circle under a current (docs/tracking/).
 track-figure: install
-	$(PYTHON) -m ubvms_bench.tools.track_figure
+	"$(PYTHON)" -m ubvms_bench.tools.track_figure
 
 # The intervention task's figure: ANTSMC, DOBC and DOBC with arm feedforward through reaches with a payload (docs/manipulator/).
 reach-figure: install
-	$(PYTHON) -m ubvms_bench.tools.reach_figure
+	"$(PYTHON)" -m ubvms_bench.tools.reach_figure
 
 # The oracle's head-room over the best classical entrant (docs/leaderboard.md); reads results/, ~40 min.
 headroom: install
-	$(PYTHON) -m ubvms_bench.headroom --results results --seeds 0 1 2 3 4 --maxiter 200 --out docs/headroom
+	"$(PYTHON)" -m ubvms_bench.headroom --results results --seeds 0 1 2 3 4 --maxiter 200 --out docs/headroom
 
 benchmark: install
-	$(PYTHON) benchmarks/throughput.py --json docs/throughput.json
+	"$(PYTHON)" benchmarks/throughput.py --json docs/throughput.json
 
 lint: install
-	$(PYTHON) -m ruff check .
-	$(PYTHON) -m ruff format --check .
-	$(PYTHON) -m mypy
+	"$(PYTHON)" -m ruff check .
+	"$(PYTHON)" -m ruff format --check .
+	"$(PYTHON)" -m mypy
 
 check:
-	$(PYTHON) -m ruff check .
-	$(PYTHON) -m ruff format --check .
-	$(PYTHON) -m mypy
-	$(PYTHON) -m pytest -q -m "not slow" -n auto
+	"$(PYTHON)" -m ruff check .
+	"$(PYTHON)" -m ruff format --check .
+	"$(PYTHON)" -m mypy
+	"$(PYTHON)" -m pytest -q -m "not slow" -n auto

@@ -145,7 +145,7 @@ def describe() -> dict[str, str]:
     return {k: v.description for k, v in REGISTRY.items()}
 
 
-def make(name: str, env: Any = None, **gains: Any) -> Controller:
+def make(name: str, env: Any = None, /, **gains: Any) -> Controller:
     """Build controller ``name`` for ``env``; ``gains`` override the defaults (see ``SMCGains``,
     ``PIDGains``). Unknown names or gains raise ValueError listing the valid ones."""
     if not isinstance(name, str) or name not in REGISTRY:

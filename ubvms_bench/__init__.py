@@ -14,7 +14,12 @@ def _root() -> Path:
     """The repository's root when the package runs from a checkout (its pyproject.toml and agents/
     beside it); else, installed, the current folder: a command reads and writes where it is run."""
     here = Path(__file__).resolve().parents[1]
-    return here if (here / "pyproject.toml").is_file() and (here / "agents").is_dir() else Path.cwd()
+    if (here / "pyproject.toml").is_file() and (here / "agents").is_dir():
+        return here
+    try:
+        return Path.cwd()
+    except FileNotFoundError:  # run from a folder since deleted: relative paths, named when used
+        return Path(".")
 
 
 #: Where default inputs (``agents/pretrained``) and outputs (``results/``, ``docs/``) are: the

@@ -1024,7 +1024,7 @@ def run_summary(
     scen, seeds = results["scenarios"], results["seeds"]
     lines = [
         f"leaderboard: {track.task} task, {track.name} track, suite {results['suite']}: {len(order)} "
-        f"configurations x {len(scen)} scenario{'s' if len(scen) != 1 else ''} x {len(seeds)} seeds"
+        f"configurations x {len(scen)} scenario{'s' if len(scen) != 1 else ''} x {len(seeds)} seed{'s' if len(seeds) != 1 else ''}"
     ]
     top = order[:SUMMARY_TOP]
     width = max(len(n) for n in top)

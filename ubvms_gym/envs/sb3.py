@@ -222,7 +222,11 @@ class SuiteVecEnv(_KernelVecEnv):
             type(self).__name__, task if isinstance(task, str) else "station", env_kwargs, SUITE_KEYWORDS
         )
         self.scenarios = list(scenarios)
-        total = envs_per_scenario * len(self.scenarios) if isinstance(envs_per_scenario, int) else 0
+        if isinstance(envs_per_scenario, bool) or not isinstance(envs_per_scenario, (int, np.integer)):
+            raise ValueError(f"SuiteVecEnv: envs_per_scenario must be an integer >= 1, got {envs_per_scenario!r}")
+        if envs_per_scenario < 1:
+            raise ValueError(f"SuiteVecEnv: envs_per_scenario must be an integer >= 1, got {envs_per_scenario}")
+        total = int(envs_per_scenario) * len(self.scenarios)
         if total > MAX_NUM_ENVS:  # each part is bounded, the whole must be too (4 x 1e6 took 3.3 GB)
             raise ValueError(
                 f"SuiteVecEnv: envs_per_scenario {envs_per_scenario} x {len(self.scenarios)} scenarios is {total} "

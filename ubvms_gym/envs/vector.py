@@ -132,8 +132,17 @@ class UBVMSStationVectorEnv(VectorEnv):
         self._actions = np.zeros((self.num_envs, self.config.action_dim))
         self._renderer: Any = None
 
-    def seed_streams(self, seed: int | list[int | None] | None) -> None:
-        """Give sub-env i the stream a single env reset with ``seed + i`` (or ``seed[i]``) gets."""
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        # NumPy pickles (and deep-copies) an array without its read-only flag: the shared all-True
+        # mask must stay read-only, or one write would change every key's mask from then on.
+        self.__dict__.update(state)
+        self._every.setflags(write=False)
+        self._all_masks = None
+
+    def seed_streams(self, seed: int | list[int | None] | None, mask: np.ndarray | None = None) -> None:
+        """Give sub-env i the stream a single env reset with ``seed + i`` (or ``seed[i]``) gets: every
+        sub-env, or only those of ``mask`` (a masked reset's: the others keep their streams, as
+        Gymnasium's SyncVectorEnv seeds only the sub-envs it resets)."""
         if isinstance(seed, (list, tuple)):
             seeds = list(seed)
         elif seed is None or (isinstance(seed, (int, np.integer)) and not isinstance(seed, bool)):
@@ -148,9 +157,11 @@ class UBVMSStationVectorEnv(VectorEnv):
         else:
             validated(dict[str, _Seed], {"seed": seed})
         for i, s in enumerate(seeds):
-            generator, _ = seeding.np_random(s)
-            self.sim.rng[i] = seed_stream(generator)
-        self._np_random, self._np_random_seed = seeding.np_random(seeds[0])
+            if mask is None or mask[i]:
+                generator, _ = seeding.np_random(s)
+                self.sim.rng[i] = seed_stream(generator)
+        if mask is None:
+            self._np_random, self._np_random_seed = seeding.np_random(seeds[0])
 
     def reset(
         self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
@@ -159,7 +170,7 @@ class UBVMSStationVectorEnv(VectorEnv):
         if mask is not None and not getattr(self, "_reset_done", False):
             raise ValueError("the first reset must start every sub-env: call reset() without a reset_mask first")
         if seed is not None or not getattr(self, "_seeded", False):
-            self.seed_streams(seed)
+            self.seed_streams(seed, mask)
             self._seeded = True
         self.sim.reset(mask, fresh=True)
         self._reset_done = True

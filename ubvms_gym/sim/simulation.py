@@ -168,6 +168,8 @@ class Simulation:
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__dict__.update(state)
         self._kernel = self._default_kernel()
+        if self._locked:  # NumPy pickles an array without its read-only flag: the copy's locked too
+            self._lock_outputs()
 
     def _call(self, actions: np.ndarray, reset_mask: np.ndarray) -> bool:
         """The kernel's step of these actions; False if one was not finite (``status`` says which)."""

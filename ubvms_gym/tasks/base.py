@@ -31,6 +31,10 @@ STAGE_INFO_ARRAYS: dict[str, tuple[str, ...]] = {
 STAGE_KEYWORDS: dict[str, tuple[str, ...]] = {
     "station": (), "track": ("reference", "lookahead"), "intervention": ("manipulator",),
 }  # fmt: skip
+#: A task's own info key: a lower-case name (a leading ``_`` would be a vector env's mask of a key).
+_INFO_KEY = re.compile(r"[a-z][a-z0-9_]{0,39}")
+#: The keys a vector env adds to the info in same-step autoreset.
+VECTOR_INFO_KEYS: tuple[str, ...] = ("final_obs", "final_info")
 #: The info keys every task reports (the single and vector envs' ``_info``); a task's own are others.
 SHARED_INFO_KEYS: tuple[str, ...] = (
     "pose_error", "disturbance", "wrench", "flipper_params", "flipper_forces", "flipper_power", "time", "diverged",
@@ -135,6 +139,16 @@ class Task:
             raise ValueError(f"{where}: title must match {_TITLE.pattern} (letters and digits), got {self.title!r}")
         if self.stages not in STAGE_SETS:
             raise ValueError(f"{where}: unknown stage set {self.stages!r}; valid: {list(STAGE_SETS)}")
+        if not callable(self.layout):
+            raise ValueError(
+                f"{where}: layout must be a function of the TaskConfig giving an ObsLayout, got {self.layout!r}"
+            )
+        for entry in (self.entry_point, self.vector_entry_point):
+            if not isinstance(entry, str) or entry.count(":") != 1:
+                raise ValueError(f"{where}: an entry point must be 'module:Class', got {entry!r}")
+        missing = [k for k in self.scenario_requires if k not in self.scenario_keys]
+        if missing:
+            raise ValueError(f"{where}: scenario_requires {missing} are not among its scenario_keys")
         fields = getattr(self.spec, "model_fields", None)
         if not isinstance(fields, dict):
             raise ValueError(f"{where}: spec must be a pydantic model of the keywords, got {self.spec!r}")
@@ -156,9 +170,17 @@ class Task:
     def _check_info(self, where: str) -> None:
         """Each own info key is new (not one every task reports) and reads an array its stage set writes."""
         written = STAGE_INFO_ARRAYS[self.stages]
+        keys = [key for key, _ in self.info]
         for key, array in self.info:
             if key in SHARED_INFO_KEYS:
                 raise ValueError(f"{where}: info {key!r} is a key every task reports; give it another name")
+            if not isinstance(key, str) or not _INFO_KEY.fullmatch(key) or key in VECTOR_INFO_KEYS:
+                # ``_K`` is a vector env's mask of K; final_obs/final_info its same-step autoreset's.
+                raise ValueError(
+                    f"{where}: info key {key!r} must match {_INFO_KEY.pattern} and not be one of {list(VECTOR_INFO_KEYS)}"
+                )
+            if keys.count(key) > 1:
+                raise ValueError(f"{where}: info key {key!r} is given {keys.count(key)} times")
             if array not in written:
                 raise ValueError(
                     f"{where}: info {key!r} reads {array!r}, not one the stage set {self.stages!r} writes: "

@@ -162,3 +162,27 @@ def _entrant_colors(names: Sequence[str], colors: Mapping[str, str] | None) -> d
 
 
 __all__ = ["Traj", "is_intervention", "is_track", "reference_path"]
+
+
+#: The fields every figure draws; each must be finite (the env's trajectories always are).
+DRAWN_FIELDS: tuple[str, ...] = ("t", "pose", "pose_error", "wrench")
+
+
+def drawable(traj: Traj, name: str = "") -> Trajectory:
+    """``traj`` as a Trajectory whose drawn fields (``DRAWN_FIELDS``) are finite and within
+    1e100 (beyond, matplotlib's transforms overflow); ValueError naming the trajectory, the field
+    and the first bad sample otherwise (matplotlib failed deep inside with an IndexError)."""
+    tr = as_trajectory(traj)
+    for field in DRAWN_FIELDS:
+        values = getattr(tr, field, None)
+        if values is None:
+            continue
+        a = np.asarray(values, dtype=np.float64)
+        bad = ~np.isfinite(a) | (np.abs(a) > 1e100)
+        if bad.any():
+            k = int(np.argwhere(bad)[0][0])
+            who = f"trajectory {name!r}" if name else "the trajectory"
+            raise ValueError(
+                f"{who}: {field} is not finite (or beyond 1e100) at sample {k}: a figure draws finite values"
+            )
+    return tr

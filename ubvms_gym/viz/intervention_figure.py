@@ -36,6 +36,7 @@ from ubvms_gym.viz.figure_base import (
     _entrant_styles,
     _new_figure,
     _save,
+    drawable,
     is_intervention,
 )
 
@@ -166,7 +167,7 @@ def plot_intervention(
 
     ``colors``: entrant -> matplotlib colour (default the comparison palette). ValueError without
     episodes or for one that is not an intervention episode."""
-    trs = {n: as_trajectory(tr) for n, tr in trajs.items()}
+    trs = {n: drawable(tr, n) for n, tr in trajs.items()}
     if not trs:
         raise ValueError("plot_intervention needs at least one trajectory")
     other = [n for n, tr in trs.items() if not is_intervention(tr)]

@@ -56,6 +56,7 @@ from ubvms_gym.viz.figure_base import (
     _new_figure,
     _references,
     _save,
+    drawable,
     is_intervention,
     is_track,
     reference_path,
@@ -332,8 +333,9 @@ def _summary_table(ax: Axes, tr: Trajectory) -> None:
 def plot_trajectory(traj: Traj, path: str | os.PathLike[str] | None = None, title: str | None = None) -> Figure:
     """One episode: pose error, heading error, disturbance (and estimate), wrench, flipper forces,
     return, the x-y path with the target and a metrics box; with ``flipper_params`` recorded, a
-    fourth row of the gait (each flipper's amplitude, frequency and bias). Saved to ``path`` if given."""
-    tr = as_trajectory(traj)
+    fourth row of the gait (each flipper's amplitude, frequency and bias). Saved to ``path`` if given.
+    ValueError for a trajectory with non-finite values drawn (``figure_base.drawable``)."""
+    tr = drawable(traj)
     gait = tr.flipper_params is not None
     arm_row = is_intervention(tr)
     fig = _new_figure((14.0, 8.6 + 2.6 * (int(gait) + int(arm_row))))
@@ -460,7 +462,7 @@ def plot_comparison(
     true disturbance (and each entrant's estimate, dashed), the x-y paths and a metrics table."""
     if not trajs:
         raise ValueError("plot_comparison needs at least one trajectory")
-    trs = {n: as_trajectory(tr) for n, tr in trajs.items()}
+    trs = {n: drawable(tr, n) for n, tr in trajs.items()}
     colors = {n: _PALETTE[k % len(_PALETTE)] for k, n in enumerate(trs)}
     fig = _new_figure((14.0, 9.0))
     axes, ax_xy, ax_txt = _grid(fig)

@@ -16,8 +16,8 @@ from matplotlib.figure import Figure
 
 from ubvms_gym.envs.registration import TRACK_ENV_ID
 from ubvms_gym.eval import metrics
-from ubvms_gym.eval.trajectory import Trajectory, as_trajectory
-from ubvms_gym.viz.figure_base import Traj, _entrant_colors, _new_figure, _references, _save, is_track
+from ubvms_gym.eval.trajectory import Trajectory
+from ubvms_gym.viz.figure_base import Traj, _entrant_colors, _new_figure, _references, _save, drawable, is_track
 
 
 def _tracking_paths(ax: Axes, groups: Mapping[str, Sequence[Trajectory]], colors: Mapping[str, str]) -> None:
@@ -66,7 +66,7 @@ def plot_tracking(
     ``colors``: entrant -> matplotlib colour (default the comparison palette in order). ValueError
     without episodes or for a station trajectory (it has no reference to track).
     """
-    trs = {n: [as_trajectory(tr) for tr in group] for n, group in groups.items()}
+    trs = {n: [drawable(tr, n) for tr in group] for n, group in groups.items()}
     if not trs or not all(trs.values()):
         raise ValueError("plot_tracking needs at least one trajectory per entrant")
     station = [n for n, group in trs.items() if not all(is_track(tr) for tr in group)]
