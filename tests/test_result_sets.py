@@ -25,10 +25,6 @@ import ubvms_gym.io as uio
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _import_root(name: str) -> Any:
-    return __import__(name)
-
-
 def _snapshot(folder: Path) -> dict[str, str]:
     return {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(folder.iterdir())}
 
@@ -175,8 +171,8 @@ def test_a_full_disk_mid_set_leaves_the_previous_set_whole(
     import matplotlib
 
     matplotlib.use("Agg")
-    leaderboard = _import_root("leaderboard")
     from baselines import reproduce
+    from ubvms_bench import leaderboard
 
     monkeypatch.setattr(
         leaderboard, "baseline_entrants", lambda task=None: [leaderboard.Entrant("zero_a", _ZeroPolicy)]
@@ -239,8 +235,8 @@ def _exit_code(main: Any, argv: list[str], capsys: pytest.CaptureFixture[str]) -
 def test_out_that_is_a_file_or_holds_a_users_file_fails_before_scoring_with_exit_2(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    leaderboard = _import_root("leaderboard")
     from baselines import reproduce
+    from ubvms_bench import leaderboard
 
     monkeypatch.setattr(leaderboard, "score", _never)
     monkeypatch.setattr(reproduce, "run_episode", _never)
@@ -304,7 +300,8 @@ def test_read_only_out_fails_at_once_with_exit_2_for_the_leaderboard_and_the_rep
 
 
 def test_duplicate_entrant_names_raise_as_select_says(capsys: pytest.CaptureFixture[str]) -> None:
-    leaderboard = _import_root("leaderboard")
+    from ubvms_bench import leaderboard
+
     with pytest.raises(ValueError, match=r"entrant\(s\) \['pid'\] named more than once"):
         leaderboard.select(leaderboard.baseline_entrants(), ["pid", "zero", "pid"])
     code, err = _exit_code(leaderboard.main, ["--entrants", "pid", "pid", "--out", "unused"], capsys)
@@ -318,7 +315,8 @@ def test_results_json_is_strict_json_with_null_for_non_finite_values(
     import matplotlib
 
     matplotlib.use("Agg")
-    leaderboard = _import_root("leaderboard")
+    from ubvms_bench import leaderboard
+
     entrants = [leaderboard.Entrant("zero_a", _ZeroPolicy, {"action_mode": "wrench"})]
     monkeypatch.setattr(leaderboard, "baseline_entrants", lambda task=None: entrants)
     monkeypatch.setattr(leaderboard, "agent_entrants", lambda models, allow_pickle=False: [])
@@ -392,7 +390,8 @@ def test_a_video_killed_mid_write_leaves_no_file_under_its_name_and_an_old_one_i
 @pytest.mark.slow
 def test_leaderboard_rows_of_a_learned_entrant_do_not_depend_on_the_number_of_seeds() -> None:
     pytest.importorskip("stable_baselines3")
-    leaderboard = _import_root("leaderboard")
+    from ubvms_bench import leaderboard
+
     pretrained = ROOT / "agents" / "pretrained"
     entrants = [e for e in leaderboard.agent_entrants(pretrained) if e.name == "sac__s0"]
     entrants += leaderboard.baseline_entrants(["dobc_antsmc"])
