@@ -9,12 +9,16 @@ ifndef PYTHON
     PYTHON := .venv/bin/python
   endif
 endif
-# Installed once per pyproject.toml and interpreter: a stamp per PYTHON under .make/ (its path with
-# / and spaces as _), redone only when pyproject.toml is newer.
+# Installed once per pyproject.toml and interpreter: a stamp per PYTHON under .make/ (named by a
+# checksum of its text), redone only when pyproject.toml is newer.
 empty :=
 space := $(empty) $(empty)
-STAMP := .make/installed_$(subst $(space),_,$(subst /,_,$(PYTHON)))
-VENV := $(filter .venv/bin/python ./.venv/bin/python,$(PYTHON))
+ifeq ($(strip $(PYTHON)),)
+  $(error PYTHON is empty: give an interpreter, or leave it unset for the venv's)
+endif
+STAMP := .make/installed-$(shell printf '%s' '$(PYTHON)' | cksum | cut -d' ' -f1)
+# This folder's .venv, however PYTHON names it (.venv/bin/python, ./.venv/bin/python3, its absolute path).
+VENV := $(if $(filter $(CURDIR)/.venv/bin/python $(CURDIR)/.venv/bin/python3,$(abspath $(PYTHON))),.venv/bin/python,)
 
 # `make check`: the edit-test loop (no install): ruff, then every test not marked slow, on all cores.
 .PHONY: install check test leaderboard demo reproduce track-figure reach-figure benchmark headroom lint mypy

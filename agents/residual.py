@@ -451,6 +451,13 @@ class ResidualInterventionEnv(ResidualStationEnv):
     ENV_ID = "UBVMS-InterventionResidual-v0"
 
 
+#: The most residual envs one vector entry point makes: each is a Python env of about 26 kB and
+#: 0.4 ms to build (1e7 asked for some 260 GB).
+MAX_SYNC_ENVS = 10_000
+#: The keywords of a residual id's vector entry point: its own, then the residual env's.
+_SYNC_KEYWORDS = ("num_envs", "max_episode_steps", "render_mode", *RESIDUAL_KEYWORDS)
+
+
 def _sync_vector(
     cls: type[ResidualStationEnv], num_envs: int = 1, max_episode_steps: int | None = None, **kwargs: Any
 ) -> gym.vector.SyncVectorEnv:
@@ -458,9 +465,18 @@ def _sync_vector(
     Gymnasium's SyncVectorEnv: the residual composes its expert per env in Python, so there is no
     native (compiled, batched) residual env; ``vectorization_mode="vector_entry_point"`` gives what
     ``"sync"`` gives. ValueError for a ``num_envs`` that is no integer >= 1."""
-    if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
-        raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
-    cls(**kwargs).close()  # a bad keyword is named here, before the vector env starts its copies
+    if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or not 1 <= num_envs <= MAX_SYNC_ENVS:
+        raise ValueError(f"num_envs must be an integer in [1, {MAX_SYNC_ENVS}], got {num_envs!r}")
+    steps = max_episode_steps
+    if steps is not None and (isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1):
+        raise ValueError(f"max_episode_steps must be an integer >= 1 or None, got {steps!r}")
+    if "autoreset_mode" in kwargs:
+        raise ValueError(
+            f"autoreset_mode: {cls.ENV_ID}'s vector env is Gymnasium's SyncVectorEnv, in its default mode; "
+            "for another, use vectorization_mode='sync' with vector_kwargs={'autoreset_mode': ...}"
+        )
+    TaskConfig.check_keywords(cls.BASE.TASK, kwargs, _SYNC_KEYWORDS, env_id=cls.ENV_ID)
+    cls(**kwargs).close()  # a bad value is named here, before the vector env starts its copies
 
     def make() -> gym.Env:
         env = cls(**kwargs)

@@ -332,6 +332,12 @@ class MPCController(ObserverEstimates, Controller):
         self.fallbacks = np.zeros(0, dtype=np.int64)
         self.osqp_solves = np.zeros(0, dtype=np.int64)
 
+    def __getstate__(self) -> dict[str, Any]:
+        # OSQP's solvers hold its extension module, which no pickle takes: a copy sets up its own on
+        # its next solve, from a cold start (its plans agree with the original's to the solver's
+        # 1e-8 tolerance, not bit for bit).
+        return {**self.__dict__, "_solvers": []}
+
     def _solver(self, i: int) -> osqp.OSQP:
         while len(self._solvers) <= i:
             s = osqp.OSQP()

@@ -99,7 +99,8 @@ def test_update_readme_exits_2_on_a_board_without_a_column(tmp_path: Path, capsy
     board = res / "LEADERBOARD.md"
     board.write_text(board.read_text().replace("| return", "| retorn"))
     err = exit_2(update_readme.main, ["--results", str(res)], capsys)
-    assert f"README.md: section 'leaderboard' from {board}: the table has" in err
+    # Round 12: the board is first checked line for line against its results.json, which names it.
+    assert f"README.md: section 'leaderboard': {board}: line " in err and "publish the board its run wrote" in err
 
 
 def test_update_readme_publishes_only_the_board_of_the_checked_run(
@@ -114,7 +115,7 @@ def test_update_readme_publishes_only_the_board_of_the_checked_run(
     assert n == 1
     board.write_text(edited)
     err = exit_2(update_readme.main, ["--results", str(res)], capsys)
-    assert f"{board}: row 1 of its ranking is ('{first}', '-1.00 ±" in err and "but results.json ranks" in err
+    assert f"{board}: line " in err and f"| 1 | `{first}` | -1.00 ±" in err and "publish the board its run wrote" in err
 
 
 def test_an_installed_package_takes_its_paths_from_where_it_runs(tmp_path: Path) -> None:

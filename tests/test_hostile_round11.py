@@ -8,6 +8,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -118,25 +119,27 @@ def test_a_figure_of_a_trajectory_with_values_it_cannot_draw_names_it(value: flo
 
 
 def _make_n(*args: str, **env: str) -> str:
-    base = {k: v for k, v in os.environ.items() if k != "VIRTUAL_ENV"}
-    out = subprocess.run(["make", "-n", *args], cwd=ROOT, env={**base, **env}, capture_output=True, text=True)
+    # A make of our own: not the caller's venv, nor the flags of a make this test runs under (CI's).
+    base = {k: v for k, v in os.environ.items() if k not in ("VIRTUAL_ENV", "MAKEFLAGS", "MAKELEVEL", "MFLAGS")}
+    cmd = ["make", "--no-print-directory", "-n", *args]
+    out = subprocess.run(cmd, cwd=ROOT, env={**base, **env}, capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
     return out.stdout
 
 
 def test_each_interpreter_has_its_own_install_stamp() -> None:
-    """Every PYTHON without a folder shared ./.ubvms-gym-installed: the second got nothing installed."""
-    stamps = {p: _make_n("install", f"PYTHON={p}").strip().splitlines()[-1] for p in ("python", "python3.12")}
-    assert stamps == {
-        "python": "mkdir -p .make && touch .make/installed_python",
-        "python3.12": "mkdir -p .make && touch .make/installed_python3.12",
-    }
-    spaced = _make_n("lint", VIRTUAL_ENV="/tmp/my env")
-    assert (
-        '"/tmp/my env/bin/python" -m ruff check .' in spaced
-        and "touch .make/installed__tmp_my_env_bin_python" in spaced
-    )
-    assert "python3 -m venv --system-site-packages .venv" in _make_n("install", "PYTHON=./.venv/bin/python")
+    """Every PYTHON without a folder shared ./.ubvms-gym-installed (round 11), and paths differing in
+    '/' against '_' shared one stamp (round 12): the second got nothing installed."""
+    pythons = ("python", "python3.12", "/tmp/a/b/bin/python", "/tmp/a_b/bin/python", "/tmp/a b/bin/python")
+    stamps = [_make_n("install", f"PYTHON={p}").strip().splitlines()[-1] for p in pythons]
+    assert all(re.fullmatch(r"mkdir -p \.make && touch \.make/installed-\d+", line) for line in stamps), stamps
+    assert len(set(stamps)) == len(pythons)
+    assert '"/tmp/my env/bin/python" -m ruff check .' in _make_n("lint", VIRTUAL_ENV="/tmp/my env")
+    for venv in ("./.venv/bin/python", ".venv/bin/python3", str(ROOT / ".venv" / "bin" / "python")):
+        assert "python3 -m venv --system-site-packages .venv" in _make_n("install", f"PYTHON={venv}"), venv
+    out = subprocess.run(["make", "--no-print-directory", "-n", "install", "PYTHON="], cwd=ROOT, capture_output=True, text=True,
+                         env={k: v for k, v in os.environ.items() if k not in ("MAKEFLAGS", "MAKELEVEL", "MFLAGS")})  # fmt: skip
+    assert out.returncode != 0 and "PYTHON is empty" in out.stderr
 
 
 def test_baselines_make_names_a_gain_called_env_or_name() -> None:

@@ -26,13 +26,15 @@ def test_the_residual_keywords_are_the_residual_envs_own() -> None:
 
 @pytest.mark.parametrize("env_id", IDS)
 def test_an_unknown_keyword_of_a_residual_id_is_named_with_its_id(env_id: str) -> None:
-    for make in (gym.make, lambda i, **kw: gym.make_vec(i, num_envs=2, vectorization_mode="vector_entry_point", **kw)):
+    single = "valid: ['render_mode', 'expert'"
+    vector = "valid: ['num_envs', 'max_episode_steps', 'render_mode', 'expert'"  # the entry point's own first
+    for make, valid in (
+        (gym.make, single),
+        (lambda i, **kw: gym.make_vec(i, num_envs=2, vectorization_mode="vector_entry_point", **kw), vector),
+    ):
         with pytest.raises(ValueError) as e:
             make(env_id, expret="pid")
-        message = str(e.value)
-        assert message.startswith(
-            f"unknown keyword 'expret' of {env_id}; did you mean 'expert'? valid: ['render_mode', 'expert'"
-        )
+        assert str(e.value).startswith(f"unknown keyword 'expret' of {env_id}; did you mean 'expert'? {valid}")
 
 
 @pytest.mark.parametrize("env_id", IDS)
@@ -57,5 +59,5 @@ def test_a_residual_ids_vector_entry_point_gives_the_sync_episodes(env_id: str) 
         (a, ra, ta, ua, _), (b, rb, tb, ub, _) = native.step(action), sync.step(action)
         np.testing.assert_array_equal(ra, rb)
         assert (ta == tb).all() and (ua == ub).all()
-    with pytest.raises(ValueError, match="num_envs must be an integer >= 1, got 0"):
+    with pytest.raises(ValueError, match=r"num_envs must be an integer in \[1, 10000\], got 0"):
         gym.make_vec(env_id, num_envs=0, vectorization_mode="vector_entry_point")

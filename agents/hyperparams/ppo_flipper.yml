@@ -5,7 +5,9 @@
 # inversion's ripple-cancelling phase pi i / 4, theta = 0), where the bias alone steers the thrust.
 # Residual: ppo_residual_mpc.yml's settings on dobc_mpc's own flipper parameters (its wrench
 # inverted through the flapping model), the 16-dim residual clipped onto them ("clip").
-# RL Zoo layout, as agents/hyperparams/ppo.yml.
+# RL Zoo's layout, as agents/hyperparams/ppo.yml.
+# For train.py only: the plain entry's action_init (its initial mean action) is train.py's key,
+# which RL Zoo passes on to the algorithm and SB3 refuses.
 UBVMS-Station-v0:
   n_timesteps: 3000000
   policy: MlpPolicy

@@ -3,7 +3,9 @@
 # with no bias as ppo_flipper.yml's (0.9, inside tanh's range: A = 0.95 amp_max, f = 1.9 Hz). Residual: sac.yml's residual
 # settings on dobc_mpc's flipper parameters with a residual of 0.1 (as ppo_flipper.yml's) and the
 # target entropy at 2 x the action dimension, as sac.yml's residual has for its 3 (-6).
-# RL Zoo layout, as agents/hyperparams/sac.yml.
+# RL Zoo's layout, as agents/hyperparams/sac.yml.
+# For train.py only: the plain entry's action_init (its initial mean action) is train.py's key,
+# which RL Zoo passes on to the algorithm and SB3 refuses.
 UBVMS-Station-v0:
   n_timesteps: 400000
   policy: MlpPolicy

@@ -56,6 +56,7 @@ PUBLISHED = {
     "leaderboard": ("station", "test"),
     "track-leaderboard": ("track", "track_test"),
     "intervention-leaderboard": ("intervention", "intervention_test"),
+    "scenario-spread": ("station", "test"),  # from the same full run's results.json
 }
 PUBLISHED_SEEDS = 10
 
@@ -112,30 +113,34 @@ def check_published(folder: Path, section: str) -> None:
     check_board_matches(folder, data)
 
 
-#: A ranking row of LEADERBOARD.md: rank, the configuration, its mean return cell.
-_RANK_ROW = re.compile(r"^\| (\d+) \| `([^`]+)` \| ([^|]+?) \|", re.M)
-
-
 def check_board_matches(folder: Path, data: dict) -> None:
-    """ValueError unless ``folder/LEADERBOARD.md``'s ranking (the table the section publishes) is the
-    checked ``results.json``'s: the same configurations in its ``ranking`` order, each with the mean
-    return cell the leaderboard writes from its ``aggregate`` (an edited or another run's table
-    beside a full results.json was published)."""
-    from ubvms_bench.leaderboard import _cell
+    """ValueError unless ``folder/LEADERBOARD.md`` is the board the checked ``results.json`` gives:
+    the leaderboard's own ``markdown`` of its aggregate, episodes, relative scores and skipped
+    entrants, line for line but the sources line (which results.json does not hold). An edited
+    cell, an added row or another run's table beside a full results.json was published."""
+    from ubvms_bench.leaderboard import Interface, markdown
 
     board = folder / "LEADERBOARD.md"
-    rows = [(name, cell.strip()) for _, name, cell in _RANK_ROW.findall(board.read_text())]
     try:
-        want = [(name, _cell(data["aggregate"][name]["return"])) for name in data["ranking"]]
-    except (KeyError, TypeError) as exc:
-        raise ValueError(f"{folder / 'results.json'}: no ranking and aggregate returns ({exc})") from None
-    if rows[: len(want)] != want:
-        first = next((k for k, (a, b) in enumerate(zip(rows, want)) if a != b), min(len(rows), len(want)))
-        got = rows[first] if first < len(rows) else "nothing"
+        kw = data.get("track") or {}
+        track = Interface(kw.get("action_mode"), kw.get("thrust_model"), data.get("task", "station"))
+        want = markdown(data["aggregate"], data["episodes"], data["suite"], data["seeds"], {},
+                        data.get("relative_score"), track.metrics(), track, data.get("skipped"))  # fmt: skip
+    except (KeyError, TypeError, ValueError, AttributeError, IndexError) as exc:
+        raise ValueError(f"{folder / 'results.json'}: not a leaderboard's results.json ({short(exc)})") from None
+    ours, theirs = (_unsourced(t) for t in (want, board.read_text()))
+    if ours != theirs:
+        k = next((k for k, (a, b) in enumerate(zip(ours, theirs)) if a != b), min(len(ours), len(theirs)))
+        got = theirs[k] if k < len(theirs) else "(the end)"
         raise ValueError(
-            f"{board}: row {first + 1} of its ranking is {got}, but results.json ranks "
-            f"{want[first] if first < len(want) else 'nothing'} there: publish the table its run wrote"
+            f"{board}: line {k + 1} is {short(got)}, but its results.json gives "
+            f"{short(ours[k] if k < len(ours) else '(the end)')}: publish the board its run wrote"
         )
+
+
+def _unsourced(markdown: str) -> list[str]:
+    """A board's lines but its sources line (``Entrant sources: ...``)."""
+    return [line for line in markdown.splitlines() if not line.startswith("Entrant sources:")]
 
 
 def replace_section(text: str, name: str, body: str) -> str:

@@ -137,6 +137,8 @@ class Task:
         if not isinstance(self.title, str) or not _TITLE.fullmatch(self.title):
             # A hyphen would let the id spell another id (``Station-paper_s1``: a scenario's).
             raise ValueError(f"{where}: title must match {_TITLE.pattern} (letters and digits), got {self.title!r}")
+        if self.title.endswith("Residual"):  # UBVMS-<task>Residual-v0 are the agents' residual ids
+            raise ValueError(f"{where}: a title may not end in 'Residual' (the residual ids'), got {self.title!r}")
         if self.stages not in STAGE_SETS:
             raise ValueError(f"{where}: unknown stage set {self.stages!r}; valid: {list(STAGE_SETS)}")
         if not callable(self.layout):

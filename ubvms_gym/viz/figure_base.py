@@ -173,6 +173,12 @@ def drawable(traj: Traj, name: str = "") -> Trajectory:
     1e100 (beyond, matplotlib's transforms overflow); ValueError naming the trajectory, the field
     and the first bad sample otherwise (matplotlib failed deep inside with an IndexError)."""
     tr = as_trajectory(traj)
+    who = f"trajectory {name!r}" if name else "the trajectory"
+    t = np.asarray(tr.t, dtype=np.float64)
+    if t.ndim != 1 or len(t) < 1 or len(t) != len(tr.pose) or np.any(np.diff(t) <= 0):
+        raise ValueError(
+            f"{who}: t must be increasing times, one per pose sample (got {t.shape} for {np.shape(tr.pose)})"
+        )
     for field in DRAWN_FIELDS:
         values = getattr(tr, field, None)
         if values is None:
@@ -181,7 +187,6 @@ def drawable(traj: Traj, name: str = "") -> Trajectory:
         bad = ~np.isfinite(a) | (np.abs(a) > 1e100)
         if bad.any():
             k = int(np.argwhere(bad)[0][0])
-            who = f"trajectory {name!r}" if name else "the trajectory"
             raise ValueError(
                 f"{who}: {field} is not finite (or beyond 1e100) at sample {k}: a figure draws finite values"
             )
