@@ -9,16 +9,27 @@ ifndef PYTHON
     PYTHON := .venv/bin/python
   endif
 endif
-# Installed once per pyproject.toml and interpreter: a stamp per PYTHON under .make/ (named by a
-# checksum of its text), redone only when pyproject.toml is newer.
+# Installed once per pyproject.toml and interpreter (a stamp, redone when pyproject.toml is newer).
 empty :=
 space := $(empty) $(empty)
 ifeq ($(strip $(PYTHON)),)
   $(error PYTHON is empty: give an interpreter, or leave it unset for the venv's)
 endif
-STAMP := .make/installed-$(shell printf '%s' '$(PYTHON)' | cksum | cut -d' ' -f1)
-# This folder's .venv, however PYTHON names it (.venv/bin/python, ./.venv/bin/python3, its absolute path).
-VENV := $(if $(filter $(CURDIR)/.venv/bin/python $(CURDIR)/.venv/bin/python3,$(abspath $(PYTHON))),.venv/bin/python,)
+# This folder's .venv, however PYTHON names it (.venv/bin/python, ./.venv/bin/python3.11, its absolute path).
+VENV := $(if $(filter $(CURDIR)/.venv/bin/python%,$(abspath $(PYTHON))),.venv/bin/python,)
+# The stamp lives in the interpreter's virtual environment (so a recreated one installs again), else
+# under .make/; its name is a checksum of PYTHON's text.
+SUM := $(shell printf '%s' '$(PYTHON)' | cksum | cut -d' ' -f1)
+ENV_DIR := $(patsubst %/bin/,%,$(dir $(PYTHON)))
+ifneq ($(VENV),)
+  STAMP := .venv/.ubvms-gym-installed-$(SUM)
+else ifneq ($(and $(wildcard $(ENV_DIR)/pyvenv.cfg),$(findstring $(space),$(PYTHON))),)
+  STAMP := .make/installed-$(SUM)
+else ifneq ($(wildcard $(ENV_DIR)/pyvenv.cfg),)
+  STAMP := $(ENV_DIR)/.ubvms-gym-installed-$(SUM)
+else
+  STAMP := .make/installed-$(SUM)
+endif
 
 # `make check`: the edit-test loop (no install): ruff, then every test not marked slow, on all cores.
 .PHONY: install check test leaderboard demo reproduce track-figure reach-figure benchmark headroom lint mypy
@@ -33,7 +44,7 @@ install: $(STAMP)
 $(STAMP): pyproject.toml | $(VENV)
 	"$(PYTHON)" -m pip install -q "$(TORCH_CPU)"
 	"$(PYTHON)" -m pip install -q -e ".[agents,sweep,test,render,zoo]"
-	mkdir -p .make && touch $@
+	mkdir -p "$(dir $(STAMP))" && touch "$(STAMP)"
 
 # The kernel's builds compile once, before the tests (otherwise each pytest worker compiles its own).
 test: install lint

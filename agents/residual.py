@@ -470,12 +470,14 @@ def _sync_vector(
     steps = max_episode_steps
     if steps is not None and (isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1):
         raise ValueError(f"max_episode_steps must be an integer >= 1 or None, got {steps!r}")
+    max_episode_steps = None if steps is None else int(steps)  # TimeLimit takes Python ints only
     if "autoreset_mode" in kwargs:
         raise ValueError(
             f"autoreset_mode: {cls.ENV_ID}'s vector env is Gymnasium's SyncVectorEnv, in its default mode; "
             "for another, use vectorization_mode='sync' with vector_kwargs={'autoreset_mode': ...}"
         )
-    TaskConfig.check_keywords(cls.BASE.TASK, kwargs, _SYNC_KEYWORDS, env_id=cls.ENV_ID)
+    env_keywords = {k: v for k, v in kwargs.items() if k not in _SYNC_KEYWORDS}  # the base env's, checked
+    TaskConfig.check_keywords(cls.BASE.TASK, env_keywords, _SYNC_KEYWORDS, env_id=cls.ENV_ID)
     cls(**kwargs).close()  # a bad value is named here, before the vector env starts its copies
 
     def make() -> gym.Env:

@@ -132,11 +132,20 @@ def test_each_interpreter_has_its_own_install_stamp() -> None:
     '/' against '_' shared one stamp (round 12): the second got nothing installed."""
     pythons = ("python", "python3.12", "/tmp/a/b/bin/python", "/tmp/a_b/bin/python", "/tmp/a b/bin/python")
     stamps = [_make_n("install", f"PYTHON={p}").strip().splitlines()[-1] for p in pythons]
-    assert all(re.fullmatch(r"mkdir -p \.make && touch \.make/installed-\d+", line) for line in stamps), stamps
+    assert all(re.fullmatch(r'mkdir -p "\.make/" && touch "\.make/installed-\d+"', line) for line in stamps), stamps
+    fake = ROOT / ".make" / "probe-venv"  # a virtual environment elsewhere holds its own stamp
+    (fake / "bin").mkdir(parents=True, exist_ok=True)
+    (fake / "pyvenv.cfg").write_text("home = /usr/bin\n")
+    try:
+        assert f'touch "{fake}/.ubvms-gym-installed-' in _make_n("install", f"PYTHON={fake}/bin/python")
+    finally:
+        shutil.rmtree(fake)
     assert len(set(stamps)) == len(pythons)
     assert '"/tmp/my env/bin/python" -m ruff check .' in _make_n("lint", VIRTUAL_ENV="/tmp/my env")
-    for venv in ("./.venv/bin/python", ".venv/bin/python3", str(ROOT / ".venv" / "bin" / "python")):
-        assert "python3 -m venv --system-site-packages .venv" in _make_n("install", f"PYTHON={venv}"), venv
+    # This folder's .venv however PYTHON names it: its stamp lives in it (a recreated .venv installs
+    # again), and the venv is made first if missing (``.venv/bin/python``'s rule).
+    for venv in ("./.venv/bin/python", ".venv/bin/python3.11", str(ROOT / ".venv" / "bin" / "python")):
+        assert 'touch ".venv/.ubvms-gym-installed-' in _make_n("install", f"PYTHON={venv}"), venv
     out = subprocess.run(["make", "--no-print-directory", "-n", "install", "PYTHON="], cwd=ROOT, capture_output=True, text=True,
                          env={k: v for k, v in os.environ.items() if k not in ("MAKEFLAGS", "MAKELEVEL", "MFLAGS")})  # fmt: skip
     assert out.returncode != 0 and "PYTHON is empty" in out.stderr

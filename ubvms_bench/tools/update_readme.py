@@ -27,11 +27,12 @@ file is rewritten only if its text changed (``updated``), else left as it is (``
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import re
 from collections.abc import Callable
 from pathlib import Path
-from typing import cast
+from typing import Any, cast
 
 from ubvms_bench import ROOT as BENCH_ROOT
 from ubvms_gym.cli import exits_on_write_failure
@@ -124,6 +125,13 @@ def check_board_matches(folder: Path, data: dict) -> None:
     try:
         kw = data.get("track") or {}
         track = Interface(kw.get("action_mode"), kw.get("thrust_model"), data.get("task", "station"))
+    except (TypeError, ValueError, AttributeError) as exc:
+        raise ValueError(f"{folder / 'results.json'}: not a leaderboard's results.json ({short(exc)})") from None
+    try:
+        check_statistics(folder / "results.json", data, track)
+    except (KeyError, TypeError, AttributeError, IndexError) as exc:
+        raise ValueError(f"{folder / 'results.json'}: not a leaderboard's results.json ({short(exc)})") from None
+    try:
         want = markdown(data["aggregate"], data["episodes"], data["suite"], data["seeds"], {},
                         data.get("relative_score"), track.metrics(), track, data.get("skipped"))  # fmt: skip
     except (KeyError, TypeError, ValueError, AttributeError, IndexError) as exc:
@@ -136,6 +144,57 @@ def check_board_matches(folder: Path, data: dict) -> None:
             f"{board}: line {k + 1} is {short(got)}, but its results.json gives "
             f"{short(ours[k] if k < len(ours) else '(the end)')}: publish the board its run wrote"
         )
+
+
+def check_statistics(path: Path, data: dict, track: Any) -> None:
+    """ValueError unless every entrant of ``data`` (a results.json) has each of its scenarios x
+    seeds once, and its ``aggregate`` and ``relative_score`` are what the leaderboard computes from
+    its episodes (``aggregate``, ``relative_summary``, quantised as it writes them): forged
+    statistics, or episodes dropped to lift an entrant, were published with a board made to match.
+    (Episodes forged whole, statistics and all, only a replay would find.)"""
+    from ubvms_bench.leaderboard import REFERENCE, aggregate
+    from ubvms_gym.eval.rounding import quantise_all
+    from ubvms_gym.io import strict_json
+
+    rows = [{k: v for k, v in r.items() if k != "relative_score"} for r in data["episodes"]]
+    want = {(s, int(seed)) for s in data["scenarios"] for seed in data["seeds"]}
+    for name in dict.fromkeys(r["entrant"] for r in rows):
+        held = [(r["scenario"], int(r["seed"])) for r in rows if r["entrant"] == name]
+        if sorted(held) != sorted(want):
+            raise ValueError(
+                f"{path}: {name!r} has {len(held)} episodes, not each of the {len(data['scenarios'])} scenarios x "
+                f"{len(data['seeds'])} seeds once: publish only a full run"
+            )
+    agg = json.loads(strict_json(quantise_all(aggregate(rows, track.metrics()))))
+    if agg != data["aggregate"]:
+        bad = next(n for n in agg if agg[n] != data["aggregate"].get(n))
+        raise ValueError(f"{path}: the aggregate of {bad!r} is not its episodes': publish the run's own results.json")
+    scored = {r["entrant"] for r in rows}  # the classical entrants in the registry's order, as the run took them
+    classical = [n for n in _baselines(data) if n != REFERENCE and n in scored]
+    if json.loads(strict_json(_relative(path, rows, tuple(classical)))) != data.get("relative_score"):
+        raise ValueError(f"{path}: its relative_score is not its episodes': publish the run's own results.json")
+
+
+def _baselines(data: dict) -> list[str]:
+    """The baseline names of the results' task."""
+    import baselines
+
+    return baselines.available(data.get("task", "station"))
+
+
+#: The relative scores already computed, by results.json's bytes (rliable's bootstrap takes seconds).
+_RELATIVE: dict[tuple[bytes, tuple[str, ...]], Any] = {}
+
+
+def _relative(path: Path, rows: list[dict], classical: tuple[str, ...]) -> Any:
+    """``relative_summary``'s statistics of ``rows``, quantised, computed once per file content."""
+    from ubvms_bench.leaderboard import relative_summary
+    from ubvms_gym.eval.rounding import quantise_all
+
+    key = (hashlib.sha256(path.read_bytes()).digest(), classical)
+    if key not in _RELATIVE:
+        _RELATIVE[key] = quantise_all(relative_summary(rows, list(classical)))[0]
+    return _RELATIVE[key]
 
 
 def _unsourced(markdown: str) -> list[str]:
@@ -327,12 +386,13 @@ def main(argv: list[str] | None = None) -> None:
                 texts[rel] = replace_section(texts[rel], name, body())
             except ValueError as exc:
                 p.error(f"{rel}: section {name!r} from {source}: {exc}")
-    for rel, text in texts.items():
-        if text == before[rel]:
-            print(f"unchanged {rel}")
-            continue
-        atomic_write(ROOT / rel, text)
-        print(f"updated {rel}")
+    # Every file is written before anything is printed: a closed stdout (``| head -1``) cannot stop
+    # the writes halfway, leaving the README and the docs from two runs.
+    changed = [rel for rel, text in texts.items() if text != before[rel]]
+    for rel in changed:
+        atomic_write(ROOT / rel, texts[rel])
+    for rel in texts:
+        print(f"{'updated' if rel in changed else 'unchanged'} {rel}")
 
 
 if __name__ == "__main__":
