@@ -18,8 +18,8 @@ endif
 # This folder's .venv, however PYTHON names it (.venv/bin/python, ./.venv/bin/python3.11, its absolute path).
 VENV := $(if $(filter $(CURDIR)/.venv/bin/python%,$(abspath $(PYTHON))),.venv/bin/python,)
 # The stamp lives in the interpreter's virtual environment (so a recreated one installs again), else
-# under .make/; its name is a checksum of PYTHON's text.
-SUM := $(shell printf '%s' '$(PYTHON)' | cksum | cut -d' ' -f1)
+# under .make/; its name is a checksum of this checkout's path and PYTHON's text (one install per both).
+SUM := $(shell printf '%s %s' '$(CURDIR)' '$(PYTHON)' | cksum | cut -d' ' -f1)
 ENV_DIR := $(patsubst %/bin/,%,$(dir $(PYTHON)))
 ifneq ($(VENV),)
   STAMP := .venv/.ubvms-gym-installed-$(SUM)

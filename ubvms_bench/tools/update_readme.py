@@ -96,6 +96,15 @@ def check_published(folder: Path, section: str) -> None:
         "seeds": data.get("seeds"),
         "entrants": sorted({str(r.get("entrant")) for r in episodes} | set(data.get("skipped") or {})),
     }
+    scored = {str(r.get("entrant")) for r in episodes}
+    unscored = sorted(set(baselines.available(task)) - scored)
+    if unscored:  # a baseline runs on every track of its task: none may be listed as skipped
+        raise ValueError(f"{path}: baselines {unscored} are not scored: publish only the full run (make leaderboard)")
+    foreign = sorted(set(data.get("skipped") or {}) - pretrained)
+    if foreign:
+        raise ValueError(
+            f"{path}: skipped {foreign} are not agents of agents/pretrained: only a shipped agent is skipped"
+        )
     for key, value in want.items():
         if have[key] != value:
             shown = {
@@ -122,6 +131,8 @@ def check_board_matches(folder: Path, data: dict) -> None:
     from ubvms_bench.leaderboard import Interface, markdown
 
     board = folder / "LEADERBOARD.md"
+    if not board.is_file():
+        raise ValueError(f"{board}: no such file (or not a file): the section is published from a run's board")
     try:
         kw = data.get("track") or {}
         track = Interface(kw.get("action_mode"), kw.get("thrust_model"), data.get("task", "station"))
@@ -167,7 +178,7 @@ def check_statistics(path: Path, data: dict, track: Any) -> None:
             )
     agg = json.loads(strict_json(quantise_all(aggregate(rows, track.metrics()))))
     if agg != data["aggregate"]:
-        bad = next(n for n in agg if agg[n] != data["aggregate"].get(n))
+        bad = next(n for n in sorted({*agg, *data["aggregate"]}) if agg.get(n) != data["aggregate"].get(n))
         raise ValueError(f"{path}: the aggregate of {bad!r} is not its episodes': publish the run's own results.json")
     scored = {r["entrant"] for r in rows}  # the classical entrants in the registry's order, as the run took them
     classical = [n for n in _baselines(data) if n != REFERENCE and n in scored]
@@ -386,11 +397,17 @@ def main(argv: list[str] | None = None) -> None:
                 texts[rel] = replace_section(texts[rel], name, body())
             except ValueError as exc:
                 p.error(f"{rel}: section {name!r} from {source}: {exc}")
+            except (KeyError, IndexError, TypeError, AttributeError) as exc:  # a malformed source
+                p.error(f"{rel}: section {name!r}: {source} is not as its tool writes it ({short(exc)})")
     # Every file is written before anything is printed: a closed stdout (``| head -1``) cannot stop
     # the writes halfway, leaving the README and the docs from two runs.
     changed = [rel for rel, text in texts.items() if text != before[rel]]
-    for rel in changed:
-        atomic_write(ROOT / rel, texts[rel])
+    for k, rel in enumerate(changed):
+        try:
+            atomic_write(ROOT / rel, texts[rel])
+        except OSError as exc:  # no file is half written (atomic_write); say which are already new
+            done = f"; already updated: {changed[:k]}, from this run" if k else "; nothing was updated"
+            p.error(f"{exc}{done}")
     for rel in texts:
         print(f"{'updated' if rel in changed else 'unchanged'} {rel}")
 

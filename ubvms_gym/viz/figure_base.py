@@ -174,11 +174,18 @@ def drawable(traj: Traj, name: str = "") -> Trajectory:
     and the first bad sample otherwise (matplotlib failed deep inside with an IndexError)."""
     tr = as_trajectory(traj)
     who = f"trajectory {name!r}" if name else "the trajectory"
+    if np.iscomplexobj(tr.t):
+        raise ValueError(f"{who}: t must be real times, got complex values")
     t = np.asarray(tr.t, dtype=np.float64)
     if t.ndim != 1 or len(t) < 1 or len(t) != len(tr.pose) or np.any(np.diff(t) <= 0):
         raise ValueError(
             f"{who}: t must be increasing times, one per pose sample (got {t.shape} for {np.shape(tr.pose)})"
         )
+    shapes = {"pose": (len(t), 3), "pose_error": (len(t), 3), "wrench": (len(t) - 1, 3)}
+    for field, shape in shapes.items():
+        values = getattr(tr, field, None)
+        if values is not None and np.shape(values) != shape:
+            raise ValueError(f"{who}: {field} must have shape {shape} (samples or steps x 3), got {np.shape(values)}")
     for field in DRAWN_FIELDS:
         values = getattr(tr, field, None)
         if values is None:
