@@ -96,15 +96,6 @@ def check_published(folder: Path, section: str) -> None:
         "seeds": data.get("seeds"),
         "entrants": sorted({str(r.get("entrant")) for r in episodes} | set(data.get("skipped") or {})),
     }
-    scored = {str(r.get("entrant")) for r in episodes}
-    unscored = sorted(set(baselines.available(task)) - scored)
-    if unscored:  # a baseline runs on every track of its task: none may be listed as skipped
-        raise ValueError(f"{path}: baselines {unscored} are not scored: publish only the full run (make leaderboard)")
-    foreign = sorted(set(data.get("skipped") or {}) - pretrained)
-    if foreign:
-        raise ValueError(
-            f"{path}: skipped {foreign} are not agents of agents/pretrained: only a shipped agent is skipped"
-        )
     for key, value in want.items():
         if have[key] != value:
             shown = {
@@ -120,6 +111,15 @@ def check_published(folder: Path, section: str) -> None:
                 f"{path}: {key} {short(have[key])}, but the {section!r} section shows {shown}{extra}: "
                 f"publish only the full run (make leaderboard)"
             )
+    scored = {str(r.get("entrant")) for r in episodes}
+    unscored = sorted(set(baselines.available(task)) - scored)
+    if unscored:  # a baseline runs on every track of its task: none may be listed as skipped
+        raise ValueError(f"{path}: baselines {unscored} are not scored: publish only the full run (make leaderboard)")
+    foreign = sorted(set(data.get("skipped") or {}) - pretrained)
+    if foreign:
+        raise ValueError(
+            f"{path}: skipped {foreign} are not agents of agents/pretrained: only a shipped agent is skipped"
+        )
     check_board_matches(folder, data)
 
 
