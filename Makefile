@@ -36,15 +36,19 @@ endif
 
 install: $(STAMP)
 
+# The set-up says what it does in one line each; pip speaks only on errors (-qq).
 .venv/bin/python:
-	python3 -c 'import sys; sys.exit(0 if sys.version_info >= (3, 10) else f"python3 is {sys.version.split()[0]}: need >= 3.10")'
-	python3 -m venv --system-site-packages .venv
+	@echo "make: creating .venv from python3 (with the system's site packages)"
+	@python3 -c 'import sys; sys.exit(0 if sys.version_info >= (3, 10) else f"python3 is {sys.version.split()[0]}: need >= 3.10")'
+	@python3 -m venv --system-site-packages .venv
 
 # CPU torch first: a looser requirement resolved before torch exists may pull a multi-GB CUDA build.
+PIP_QUIET := -qq --disable-pip-version-check --root-user-action=ignore
 $(STAMP): pyproject.toml | $(VENV)
-	"$(PYTHON)" -m pip install -q "$(TORCH_CPU)"
-	"$(PYTHON)" -m pip install -q -e ".[agents,sweep,test,render,zoo]"
-	mkdir -p "$(dir $(STAMP))" && touch "$(STAMP)"
+	@echo "make: installing ubvms-gym and its extras into $(PYTHON) (once per pyproject.toml)"
+	@"$(PYTHON)" -m pip install $(PIP_QUIET) "$(TORCH_CPU)"
+	@"$(PYTHON)" -m pip install $(PIP_QUIET) -e ".[agents,sweep,test,render,zoo]"
+	@mkdir -p "$(dir $(STAMP))" && touch "$(STAMP)"
 
 # The kernel's builds compile once, before the tests (otherwise each pytest worker compiles its own).
 test: install lint
