@@ -61,11 +61,13 @@ demo: install
 # The default track, then the flipper track (flipper mode, flapping), where the flipper-mode agents
 # run, then the track task (UBVMS-Track-v0, trajectory tracking) and the intervention task
 # (UBVMS-Intervention-v0, station keeping while the arm reaches) on their test suites.
+# Each run's summary names its task, track and suite (the commands are not echoed: a first run
+# prints under 40 lines in all, set-up included).
 leaderboard: install
-	"$(PYTHON)" leaderboard.py --suite test --seeds 10 --out results
-	"$(PYTHON)" leaderboard.py --action-mode flipper --thrust-model flapping --suite test --seeds 10
-	"$(PYTHON)" leaderboard.py --task track --seeds 10
-	"$(PYTHON)" leaderboard.py --task intervention --seeds 10
+	@"$(PYTHON)" leaderboard.py --suite test --seeds 10 --out results
+	@"$(PYTHON)" leaderboard.py --action-mode flipper --thrust-model flapping --suite test --seeds 10
+	@"$(PYTHON)" leaderboard.py --task track --seeds 10
+	@"$(PYTHON)" leaderboard.py --task intervention --seeds 10
 
 reproduce: install
 	"$(PYTHON)" -m baselines.reproduce --out docs/reproduction
