@@ -478,7 +478,7 @@ def _sync_vector(
         )
     env_keywords = {k: v for k, v in kwargs.items() if k not in _SYNC_KEYWORDS}  # the base env's, checked
     TaskConfig.check_keywords(cls.BASE.TASK, env_keywords, _SYNC_KEYWORDS, env_id=cls.ENV_ID)
-    cls(**kwargs).close()  # a bad value is named here, before the vector env starts its copies
+    # A bad value is named by the first copy's construction, before any other is made.
 
     def make() -> gym.Env:
         env = cls(**kwargs)

@@ -15,24 +15,16 @@ from pathlib import Path
 
 import gymnasium as gym
 import pytest
-from cli_checks import exit_2
+from cli_checks import exit_2, probe_task
 
 from ubvms_bench.tools import update_readme
 from ubvms_gym.eval.video import record_episode
 from ubvms_gym.sim.spec import InterventionSpec, TaskSpec, TrackSpec
-from ubvms_gym.tasks import ObsLayout, Task, intervention, station, track
+from ubvms_gym.tasks import ObsLayout, intervention, station, track
 from ubvms_gym.tasks.base import SHARED_INFO_KEYS
 
 ROOT = Path(__file__).resolve().parents[1]
-BASE = Task(
-    name="probe",
-    title="Probe",
-    entry_point="ubvms_gym.envs.station:UBVMSStationEnv",
-    vector_entry_point="ubvms_gym.envs.vector:UBVMSStationVectorEnv",
-    spec=TaskSpec,
-    stages="station",
-    layout=station.layout,
-)
+BASE = probe_task()
 
 
 @pytest.mark.parametrize("key", SHARED_INFO_KEYS)

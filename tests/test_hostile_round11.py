@@ -18,13 +18,12 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pytest
+from cli_checks import probe_task
 
 import baselines
 import ubvms_gym  # noqa: F401  (registers the ids)
 from ubvms_gym.envs.sb3 import SuiteVecEnv
 from ubvms_gym.eval.rollout import record_trajectory
-from ubvms_gym.sim.spec import TaskSpec
-from ubvms_gym.tasks import Task, station
 from ubvms_gym.viz.plotting import plot_comparison, plot_trajectory
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -32,15 +31,7 @@ NOISY = [
     {"channel": "observation", "type": "white_noise", "axis": "x", "sigma": 0.05},
     {"channel": "kinematic", "type": "gauss_markov", "axis": "xy", "sigma": 0.1, "tau": 1.0, "direction": 0.5},
 ]
-BASE = Task(
-    name="probe",
-    title="Probe",
-    entry_point="ubvms_gym.envs.station:UBVMSStationEnv",
-    vector_entry_point="ubvms_gym.envs.vector:UBVMSStationVectorEnv",
-    spec=TaskSpec,
-    stages="station",
-    layout=station.layout,
-)
+BASE = probe_task()
 
 
 def _kept_sub_env(seed: int | list | None) -> np.ndarray:

@@ -13,7 +13,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import pytest
-from cli_checks import exit_2
+from cli_checks import exit_2, write_run
 
 import agents  # noqa: F401  (registers the residual ids)
 from ubvms_bench import leaderboard
@@ -29,11 +29,7 @@ def _forged(tmp_path: Path, change: Any) -> Path:
     shutil.copytree(ROOT / "results", res)
     data = json.loads((res / "results.json").read_text())
     change(data)
-    (res / "results.json").write_text(json.dumps(data))
-    track = leaderboard.Interface()
-    md = leaderboard.markdown(data["aggregate"], data["episodes"], data["suite"], data["seeds"], {},
-                              data["relative_score"], track.metrics(), track, data.get("skipped"))  # fmt: skip
-    (res / "LEADERBOARD.md").write_text(md)
+    write_run(res, data)
     return res
 
 

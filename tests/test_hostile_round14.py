@@ -15,10 +15,9 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pytest
-from cli_checks import exit_2
+from cli_checks import exit_2, write_run
 
 import baselines
-from ubvms_bench import leaderboard
 from ubvms_bench.tools import update_readme
 from ubvms_gym.eval.rollout import record_trajectory
 from ubvms_gym.viz.plotting import plot_trajectory
@@ -32,15 +31,6 @@ def _copy(tmp_path: Path) -> Path:
     return res
 
 
-def _rewrite(res: Path, data: dict) -> None:
-    """``data`` as results.json, and the board the leaderboard's own ``markdown`` makes of it."""
-    (res / "results.json").write_text(json.dumps(data))
-    track = leaderboard.Interface()
-    md = leaderboard.markdown(data["aggregate"], data["episodes"], data["suite"], data["seeds"], {},
-                              data["relative_score"], track.metrics(), track, data.get("skipped"))  # fmt: skip
-    (res / "LEADERBOARD.md").write_text(md)
-
-
 def test_a_run_whose_baselines_are_listed_as_skipped_is_not_published(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -50,7 +40,7 @@ def test_a_run_whose_baselines_are_listed_as_skipped_is_not_published(
     hidden = ("mpc", "dobc_mpc", "dobc_antsmc")
     data["episodes"] = [r for r in data["episodes"] if r["entrant"] not in hidden]
     data["skipped"] = {**data.get("skipped", {}), **{n: "trained on the intervention task" for n in hidden}}
-    _rewrite(res, data)
+    write_run(res, data)
     err = exit_2(update_readme.main, ["--results", str(res)], capsys)
     assert "baselines ['dobc_antsmc', 'dobc_mpc', 'mpc'] are not scored: publish only the full run" in err
 
