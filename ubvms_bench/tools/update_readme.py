@@ -10,18 +10,21 @@ A generated section sits between ``<!-- BEGIN name (...) -->`` and ``<!-- END na
 |---|---|---|
 | README.md | leaderboard | results/LEADERBOARD.md (without its title, per-scenario table, metric definitions and sources; the ranked table with ``STATION_COLUMNS``) |
 | README.md | track-leaderboard | results_track/LEADERBOARD.md's ranked table, a few columns (``TRACK_COLUMNS``) |
-| README.md | claims | the claims table of docs/reproduction/claims.md, its claim and pass columns (``CLAIM_COLUMNS``) |
-| README.md | performance-summary | the targets of docs/throughput.json, with their measured rows |
-| docs/reproduction.md | reproduction | docs/reproduction/claims.md |
-| docs/performance.md | performance | docs/throughput.json's markdown (machine, every row) |
-| docs/performance.md | cold-start | docs/cold_start.json's markdown (benchmarks/cold_start.py: the first step per task, cold and warm) |
+| README.md | claims | the claims table of docs/reproduction/claims.md, its claim and pass columns (``CLAIM_COLUMNS``); ``check_claims``: claims.md is ``claims_markdown`` of the claims.json beside it, whose claims are ``judge`` of its metrics |
+| README.md | performance-summary | the targets of docs/throughput.json, with their measured rows; ``check_throughput``: each value the median of its samples, each ratio value / reference, the targets ``throughput_report.TARGETS`` with the statuses of the rows, the markdown ``render_markdown`` of the rows |
+| docs/reproduction.md | reproduction | docs/reproduction/claims.md (``check_claims``) |
+| docs/performance.md | performance | docs/throughput.json's markdown (machine, every row; ``check_throughput``) |
+| docs/performance.md | cold-start | docs/cold_start.json's markdown (benchmarks/cold_start.py: the first step per task, cold and warm); ``check_cold_start``: each number the median of its samples, the markdown ``cold_start_report.markdown`` of the rows |
 | docs/tracking.md | tracking-figure | docs/tracking/errors.md (ubvms-track-figure), without its comment line |
 | docs/intervention.md | intervention-leaderboard | results_intervention/LEADERBOARD.md's ranked table, the columns ``INTERVENTION_COLUMNS`` |
 | docs/leaderboard.md | scenario-spread | results/results.json: each test scenario's best and worst classical mean cost (``spread_md``) |
 
 A source that does not exist leaves its sections as they are; a file without its section raises. A
 source flag given by hand must name an existing folder (``--throughput``: file), else exit 2. Each
-file is rewritten only if its text changed (``updated``), else left as it is (``unchanged``).
+file is rewritten only if its text changed (``updated``), else left as it is (``unchanged``). Before
+anything is written every source is checked against what made it (a leaderboard's run:
+``check_published``; the rest: ``SOURCE_CHECKS``); a mismatch exits 2 naming the file, the claim,
+row, target or line, and the command that makes the source again.
 """
 
 from __future__ import annotations
@@ -213,6 +216,189 @@ def _unsourced(markdown: str) -> list[str]:
     return [line for line in markdown.splitlines() if not line.startswith("Entrant sources:")]
 
 
+#: How each checked source is made again, named when it is refused.
+REPRODUCE = "re-run ubvms-reproduce --out {folder}"
+BENCHMARK = "re-run make benchmark (python benchmarks/throughput.py --json {path})"
+COLD_START = "re-run python benchmarks/cold_start.py --json {path}"
+
+
+def _source(path: Path, what: str) -> dict:
+    """The JSON object in ``path``; ValueError naming it if it is none."""
+    from ubvms_gym.io import read_json
+
+    data = read_json(path, what)
+    if not isinstance(data, dict):
+        raise ValueError(f"{path} is not as its tool writes it (not a JSON object)")
+    return data
+
+
+def _first_line(ours: str, theirs: str) -> tuple[int, str, str]:
+    """(1-based line, theirs, ours) of the first line where ``theirs`` differs from ``ours``."""
+    a, b = ours.split("\n"), theirs.split("\n")
+    k = next((k for k, (x, y) in enumerate(zip(a, b)) if x != y), min(len(a), len(b)))
+    return k + 1, b[k] if k < len(b) else "(the end)", a[k] if k < len(a) else "(the end)"
+
+
+def check_claims(md: Path) -> None:
+    """ValueError unless the claims.json beside ``md`` (claims.md) holds the claims ``judge`` gives
+    of its own metrics, and ``md`` is ``claims_markdown`` of it, byte for byte (``baselines.reproduce``
+    writes both): a flipped pass, a claim's number edited, a metric edited under a claim, or an
+    edited table was published. (Metrics forged whole, claims and all, only a replay would find.)"""
+    from baselines.reproduce import claims_markdown, judge
+    from ubvms_gym.io import strict_json
+
+    path = md.with_name("claims.json")
+    fix = REPRODUCE.format(folder=md.parent)
+    if not path.is_file():
+        raise ValueError(
+            f"{path}: no such file: {md.name} is published only beside the claims.json it is made from ({fix})"
+        )
+    data = _source(path, "the reproduction's claims.json")
+    try:
+        want = json.loads(strict_json(judge(data["metrics"])))
+        have = data["claims"]
+        if not isinstance(have, dict):
+            raise TypeError("claims is not an object")
+        for name in dict.fromkeys([*want, *have]):
+            mine, theirs = want.get(name), have.get(name)
+            if mine == theirs:
+                continue
+            if not isinstance(mine, dict) or not isinstance(theirs, dict):
+                shown = "no such claim" if mine is None else "a claim it does not make"
+                raise ValueError(
+                    f"{path}: claim {name!r} is {short(theirs)}, but judge of its metrics gives {shown}: {fix}"
+                )
+            field = next(f for f in ("pass", *dict.fromkeys([*mine, *theirs])) if mine.get(f) != theirs.get(f))
+            raise ValueError(
+                f"{path}: claim {name}'s {field} is {short(theirs.get(field))}, but judge of its metrics gives "
+                f"{short(mine.get(field))}: {fix}"
+            )
+        text = claims_markdown(data)
+    except (KeyError, TypeError, AttributeError, IndexError) as exc:
+        raise ValueError(f"{path} is not as its tool writes it ({short(exc)})") from None
+    held = md.read_text()
+    if held != text:
+        line, got, wanted = _first_line(text, held)
+        raise ValueError(
+            f"{md}: line {line} is {short(got)}, but claims_markdown of {path.name} gives {short(wanted)}: {fix}"
+        )
+
+
+def check_throughput(path: Path) -> None:
+    """ValueError unless ``path`` (docs/throughput.json) is as ``benchmarks/throughput.py`` writes it
+    of its own rows: each ``value`` (and ``reference_value``) the median of its samples, each
+    ``ratio`` value / reference value, the ``targets`` those of ``throughput_report.TARGETS`` (name,
+    row, bound) with the statuses ``Target.check`` gives of the rows, and ``markdown`` the table
+    ``render_markdown`` makes of the rows, targets and stored machine: a forged ``MET``, a lowered
+    bound or an edited number or table was published. (Samples forged whole only a new run would find.)"""
+    import math
+    import statistics
+    from itertools import zip_longest
+
+    from ubvms_bench.throughput_report import TARGETS, Row, render_markdown
+
+    data = _source(path, "the benchmark's throughput.json")
+    fix = BENCHMARK.format(path=path)
+    try:
+        rows = [Row(**{k: v for k, v in raw.items() if k != "ratio"}) for raw in data["rows"]]
+        keys = [row.key for row in rows]
+        repeated = next((k for k in keys if keys.count(k) > 1), None)
+        if repeated is not None:
+            raise ValueError(f"{path}: row {repeated!r} is there twice: {fix}")
+        for raw, row in zip(data["rows"], rows):
+            for name, value, samples in (
+                ("value", row.value, row.samples),
+                ("reference_value", row.reference_value, row.reference_samples),
+            ):
+                if samples and value != statistics.median(samples):
+                    raise ValueError(
+                        f"{path}: row {row.key!r}: {name} {short(value)} is not the median of its samples "
+                        f"({short(statistics.median(samples))}): {fix}"
+                    )
+            got, want = raw.get("ratio"), row.ratio
+            if (got is None) != (want is None) or (
+                want is not None and not math.isclose(got, want, rel_tol=1e-12, abs_tol=0.0)
+            ):
+                raise ValueError(
+                    f"{path}: row {row.key!r}: ratio {short(got)} is not value / reference_value ({short(want)}): {fix}"
+                )
+        by_key = {row.key: row for row in rows}
+        fields = ("name", "row", "bound")
+        held = [{f: t[f] for f in fields} for t in data["targets"]]
+        for k, (have, target) in enumerate(zip_longest(held, TARGETS)):
+            mine = None if target is None else {f: getattr(target, f) for f in fields}
+            if have != mine:
+                if have is None or mine is None:
+                    raise ValueError(f"{path}: target {k + 1} is {short(have)}, but TARGETS has {short(mine)}: {fix}")
+                f = next(f for f in fields if have[f] != mine[f])
+                raise ValueError(
+                    f"{path}: target {mine['name']!r}: {f} {short(have[f])}, but TARGETS has {short(mine[f])}: {fix}"
+                )
+            if target.row not in by_key:
+                raise ValueError(f"{path}: target {target.name!r}: no row {target.row!r}: {fix}")
+        statuses = [(t, t.check(by_key)) for t in TARGETS]
+        for raw, (target, status) in zip(data["targets"], statuses):
+            if raw["status"] != status:
+                raise ValueError(
+                    f"{path}: target {target.name!r}: status {short(raw['status'])}, but its row gives "
+                    f"{short(status)}: {fix}"
+                )
+        text = render_markdown(rows, statuses, data["machine"])
+        held_md = data["markdown"]
+    except (KeyError, TypeError, AttributeError, IndexError) as exc:
+        raise ValueError(f"{path} is not as its tool writes it ({short(exc)})") from None
+    if held_md != text:
+        line, got, wanted = _first_line(text, str(held_md))
+        raise ValueError(f"{path}: markdown line {line} is {short(got)}, but its rows give {short(wanted)}: {fix}")
+
+
+#: The samples of a cold-start row, each list's median its field of that name.
+COLD_START_FIELDS = ("cold_wall", "cold_cpu", "warm_wall", "warm_cpu")
+
+
+def check_cold_start(path: Path) -> None:
+    """ValueError unless ``path`` (docs/cold_start.json) is as ``benchmarks/cold_start.py`` writes
+    it of its own rows: each row's four numbers the medians of its ``repeats`` samples, and
+    ``markdown`` the table ``cold_start_report.markdown`` makes of the rows, the repeats and the
+    stored machine line (with the targets' statuses): an edited number, status or table was published."""
+    import statistics
+
+    from ubvms_bench.cold_start_report import Row, markdown
+
+    data = _source(path, "the benchmark's cold_start.json")
+    fix = COLD_START.format(path=path)
+    try:
+        rows = [Row(**raw) for raw in data["rows"]]
+        repeats = data["repeats"]
+        for row in rows:
+            if sorted(row.samples) != sorted(COLD_START_FIELDS):
+                raise TypeError(f"row {row.key!r}'s samples are not {list(COLD_START_FIELDS)}")
+            for name in COLD_START_FIELDS:
+                samples, value = row.samples[name], getattr(row, name)
+                if len(samples) != repeats or value != statistics.median(samples):
+                    raise ValueError(
+                        f"{path}: row {row.key!r}: {name} {short(value)} is not the median of its "
+                        f"{short(repeats)} samples {short(samples)}: {fix}"
+                    )
+        text = markdown(rows, repeats, data["machine"])
+        held = data["markdown"]
+    except (KeyError, TypeError, AttributeError, IndexError) as exc:
+        raise ValueError(f"{path} is not as its tool writes it ({short(exc)})") from None
+    if held != text:
+        line, got, wanted = _first_line(text, str(held))
+        raise ValueError(f"{path}: markdown line {line} is {short(got)}, but its rows give {short(wanted)}: {fix}")
+
+
+#: The sections whose source is checked against what made it, before anything is written.
+SOURCE_CHECKS: dict[str, Callable[[Path], None]] = {
+    "claims": check_claims,
+    "reproduction": check_claims,
+    "performance-summary": check_throughput,
+    "performance": check_throughput,
+    "cold-start": check_cold_start,
+}
+
+
 def replace_section(text: str, name: str, body: str) -> str:
     """``text`` with the generated section ``name`` holding ``body``; ValueError if it has none."""
     pattern = re.compile(rf"(<!-- BEGIN {re.escape(name)}(?: [^>]*)?-->\n).*?(<!-- END {re.escape(name)} -->)", re.S)
@@ -399,6 +585,11 @@ def main(argv: list[str] | None = None) -> None:
                 p.error(f"{rel}: section {name!r} from {source}: {exc}")
             except (KeyError, IndexError, TypeError, AttributeError) as exc:  # a malformed source
                 p.error(f"{rel}: section {name!r}: {source} is not as its tool writes it ({short(exc)})")
+            if name in SOURCE_CHECKS:  # the source is what its tool makes of its own data
+                try:
+                    SOURCE_CHECKS[name](source)
+                except ValueError as exc:
+                    p.error(f"{rel}: section {name!r}: {exc}")
     # Every file is written before anything is printed: a closed stdout (``| head -1``) cannot stop
     # the writes halfway, leaving the README and the docs from two runs.
     changed = [rel for rel, text in texts.items() if text != before[rel]]
