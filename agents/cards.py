@@ -23,6 +23,7 @@ from typing import Annotated, Any, Literal
 from pydantic import Discriminator, Field, Tag, model_validator
 from typing_extensions import Self
 
+from agents.algos import ALGOS, AlgoName
 from agents.card_fields import (  # noqa: F401 (names of this module's API)
     ACTIVATIONS,
     TRAIN_SUITES,
@@ -37,6 +38,7 @@ from agents.card_fields import (  # noqa: F401 (names of this module's API)
     task_of,
 )
 from agents.commands import typed_command
+from agents.memory import MemoryOptions
 from ubvms_gym.cli import exits_on_write_failure
 from ubvms_gym.io import atomic_write, open_regular, read_json, safe_name, short
 from ubvms_gym.tasks import TaskName, is_default
@@ -106,9 +108,9 @@ _Layers = Annotated[
     list[_Width],
     Field(min_length=1, max_length=MAX_LAYERS, description=f"a list of 1 to {MAX_LAYERS} layer widths (1..4096)"),
 ]
-#: The networks a ``net_arch`` mapping names, per algorithm (PPO: policy and value; SAC: actor and
-#: critic): SB3 ignores another key and gives a missing PPO network no hidden layer.
-NET_KEYS = {"ppo": ("pi", "vf"), "sac": ("pi", "qf")}
+#: The networks a ``net_arch`` mapping names, per algorithm (PPO: policy and value; SAC, TQC: actor
+#: and critic): SB3 ignores another key and gives a missing PPO network no hidden layer.
+NET_KEYS = {name: a.net_keys for name, a in ALGOS.items()}
 #: ``log_std_init``'s range: SB3's bounds of a log standard deviation (``LOG_STD_MIN``, ``LOG_STD_MAX``);
 #: beyond them PPO's Gaussian overflows to NaN in its first update (50 did).
 LOG_STD_RANGE = (-20.0, 2.0)
@@ -149,7 +151,8 @@ class PolicyArch(Model):
     ) = None
     ortho_init: StrictBool | None = None  # PPO's initialisation only; the weights do not depend on it
     use_sde: Literal[False] = False
-    n_critics: Annotated[Integer, Field(ge=1, le=10)] | None = None  # SAC only (default 2)
+    n_critics: Annotated[Integer, Field(ge=1, le=10)] | None = None  # SAC and TQC only (default 2)
+    n_quantiles: Annotated[Integer, Field(ge=1, le=100)] | None = None  # TQC only (default 25)
 
 
 class ModelCard(Model):
@@ -162,7 +165,7 @@ class ModelCard(Model):
     markdown card shows it) and is optional.
     """
 
-    algo: Literal["ppo", "sac"]
+    algo: AlgoName
     env_kwargs: dict[str, Any] = {}
     expert: str | None = None  # a baselines name: the model is a residual on it
     residual_scale: Annotated[Number, Field(gt=0.0, le=2.0)] | None = None
@@ -184,6 +187,7 @@ class ModelCard(Model):
     history: Annotated[Integer, Field(ge=0, le=32)] | None = None  # None: 0
     residual_on: Literal["action", "heading"] | None = None  # None: "action"
     action_init: list[Number] | None = None  # a plain agent's initial mean action (train.py's ``action_init``)
+    memory: MemoryOptions | None = None  # a plain agent's memory (``agents.memory``); None: none
     task: TaskName | None = None  # None: "station" (every card before the track task)
 
     @model_validator(mode="after")
@@ -202,6 +206,8 @@ class ModelCard(Model):
         if self.expert is None and given:
             verb = "belongs" if len(given) == 1 else "belong"
             raise ValueError(f"{', '.join(given)} {verb} to a residual card, which names its expert")
+        if self.expert is not None and self.memory is not None and self.memory.active:
+            raise ValueError("memory belongs to a plain card; a residual card has its own history")
         arch = net_arch_error(self.algo, self.policy_kwargs.net_arch)
         if arch:
             raise ValueError(arch)

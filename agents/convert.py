@@ -13,6 +13,7 @@ import argparse
 import json
 from pathlib import Path
 
+from agents.algos import ALGOS
 from agents.cards import read_card_file
 from agents.weights import activation_name, check_finite, check_weights, read_weights, save_weights
 from ubvms_gym.cli import exits_on_write_failure
@@ -27,16 +28,12 @@ def convert(zip_path: Path) -> Path:
     A missing or unreadable zip or card, or weights the card contradicts, raise ValueError naming
     the file (and the card's key) before anything is written.
     """
-    from stable_baselines3 import PPO, SAC
-    from stable_baselines3.common.base_class import BaseAlgorithm
-
     if zip_path.suffix != ".zip" or not zip_path.is_file():
         raise ValueError(f"{zip_path}: no such SB3 zip (a NAME.zip file beside its card NAME.json)")
     card_path = zip_path.with_suffix(".json")
     card = read_card_file(card_path)
-    algos: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "sac": SAC}
     try:
-        model = algos[card["algo"]].load(str(zip_path), device="cpu")
+        model = ALGOS[card["algo"]].cls().load(str(zip_path), device="cpu")
     except Exception as exc:  # zipfile, pickle, torch and SB3 each raise their own kinds: all mean unreadable
         raise ValueError(
             f"{zip_path}: not a readable SB3 {card['algo']} zip: {type(exc).__name__}: {cut(str(exc), 300)}"

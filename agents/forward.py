@@ -10,7 +10,7 @@ in one batch like a baseline's.
 The deterministic action, as SB3's ``predict(..., deterministic=True)`` computes it (float32):
 
 * PPO: ``clip(action_net(policy_net(obs)), -1, 1)`` (the Gaussian's mean, clipped to the box);
-* SAC: ``tanh(mu(latent_pi(obs)))`` (the squashed Gaussian's mode; the box is [-1, 1]).
+* SAC and TQC: ``tanh(mu(latent_pi(obs)))`` (the squashed Gaussian's mode; the box is [-1, 1]).
 
 Hidden layers are ``act(W x + b)`` with the card's activation (SB3's defaults: tanh for PPO, ReLU
 for SAC). The features extractor of a flat Box observation is the identity.
@@ -23,12 +23,13 @@ from typing import Any
 
 import numpy as np
 
+from agents.algos import ALGOS
 from baselines.controllers import row_products
 
 #: Hidden-layer prefix and action head of each algorithm's ``state_dict``.
-PARTS = {"ppo": ("mlp_extractor.policy_net", "action_net"), "sac": ("actor.latent_pi", "actor.mu")}
+PARTS = {name: a.actor for name, a in ALGOS.items()}
 #: SB3's default activation per algorithm (``activation_fn`` absent from the card).
-DEFAULT_ACTIVATION = {"ppo": "tanh", "sac": "relu"}
+DEFAULT_ACTIVATION = {name: a.default_activation for name, a in ALGOS.items()}
 
 
 def _leaky_relu(x: np.ndarray) -> np.ndarray:
@@ -65,7 +66,7 @@ class NumpyActor:
         self.layers = [(to_np(state[f"{prefix}.{i}.weight"]), to_np(state[f"{prefix}.{i}.bias"])) for i in hidden]
         self.head = (to_np(state[f"{head}.weight"]), to_np(state[f"{head}.bias"]))
         self.act = ACTIVATIONS[activation or DEFAULT_ACTIVATION[algo]]
-        self.squash = algo == "sac"
+        self.squash = ALGOS[algo].squash
         self.obs_dim = (self.layers[0] if self.layers else self.head)[0].shape[1]
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:

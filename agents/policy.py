@@ -15,13 +15,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from stable_baselines3 import PPO, SAC
-from stable_baselines3.common.base_class import BaseAlgorithm
 
 import baselines
+from agents.algos import ALGOS
 from agents.card_fields import Card, CardLike, as_card, lookahead_times
 from agents.cards import load_card, read_card_file
 from agents.forward import NumpyActor
+from agents.memory import MemoryPolicy, memory_options
 from agents.residual import ResidualPolicy
 from agents.weights import check_finite, check_model_spaces, load_safe_policy
 from baselines.controllers import checked_flags, checked_observation
@@ -29,7 +29,6 @@ from ubvms_gym.io import check_archive, open_regular
 from ubvms_gym.sim import TaskConfig
 from ubvms_gym.tasks import get_task
 
-ALGOS: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "sac": SAC}
 #: Station-env keywords that define the action interface (the rest is the task, set by scenarios).
 INTERFACE_KEYS = ("action_mode", "thrust_model")
 
@@ -123,7 +122,7 @@ def _load_model(path: Path, card: CardLike, allow_pickle: bool) -> Any:
     )
     with open_regular(legacy) as f:  # a named pipe would block SB3's reader
         check_archive(f, str(legacy))
-    model = ALGOS[card["algo"]].load(str(legacy), device="cpu")
+    model = ALGOS[card["algo"]].cls().load(str(legacy), device="cpu")
     check_finite(model.policy.state_dict(), str(legacy))
     check_model_spaces(card, model, str(card_path))
     return model
@@ -178,10 +177,13 @@ def load_policy(path: str | Path, env: Any = None, *, allow_pickle: bool = False
                 )
         if "lookahead" in get_task(task).keywords:  # a look-ahead task: the same look-ahead times
             check_lookahead(path.with_suffix(".json"), card, got)
+    config = baselines.controllers.resolve_config(env) if env is not None else card.config
     if card.get("expert"):
-        config = baselines.controllers.resolve_config(env) if env is not None else card.config
         expert = baselines.make(card["expert"], config)
         return ResidualPolicy.from_card(_Normalised(model, norm, actor), expert, card, config)
+    opts = memory_options(card.get("memory"), f"{path.with_suffix('.json')}: memory")
+    if opts.active:
+        return MemoryPolicy(LearnedPolicy(model, norm, actor), opts, config)
     return LearnedPolicy(model, norm, actor)
 
 

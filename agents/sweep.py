@@ -32,6 +32,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any, Literal, NoReturn, cast
 
 from agents import training
+from agents.algos import AlgoName
 from agents.card_fields import TrainSuite
 from agents.commands import empty_path_flag
 from agents.training import HYPERPARAMS, META_KEYS, SET_BY_TRAIN
@@ -62,8 +63,8 @@ class SweepArgs:
     """SQLAlchemy URL of the study database (e.g. postgresql://user:pw@host/db)"""
     trials: int = 20
     """complete or pruned search trials of the study, counted over all workers"""
-    algo: Literal["ppo", "sac"] = "ppo"
-    """ppo or sac"""
+    algo: AlgoName = "ppo"
+    """ppo, sac or tqc (sb3-contrib)"""
     residual: str | None = None
     """train a residual on this baseline (flag alone: dobc_antsmc)"""
     space: Path | None = None
@@ -255,13 +256,10 @@ def valid_names(algo: str, env_id: str) -> list[str]:
     meta keys, and ``env_kwargs.<key>`` / ``policy_kwargs.<key>`` of the entry's mappings."""
     import inspect
 
-    from stable_baselines3 import PPO, SAC
-    from stable_baselines3.common.base_class import BaseAlgorithm
-
+    from agents.algos import ALGOS
     from agents.cards import PolicyArch
 
-    algos: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "sac": SAC}
-    params = inspect.signature(algos[algo].__init__).parameters
+    params = inspect.signature(ALGOS[algo].cls().__init__).parameters
     ctor = {p for p in params if not p.startswith("_")} - {"self", "env", "policy", "policy_kwargs", *SET_BY_TRAIN}
     _, kwargs_models = training._entry_models()
     env_fields = kwargs_models[env_id].model_fields

@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING, Annotated, Any, Literal, TypedDict, cast
 
 import numpy as np
 
+from agents.algos import ALGO_POLICY_KEYS, ALGOS, AlgoName
 from agents.card_fields import TRAIN_SUITES, TrainSuite  # noqa: F401 (the training API's names)
 from agents.cards import ACTIVATIONS, heading_compose_error, net_arch_error
 from agents.commands import PATH_FLAGS, ROOT, command_line, empty_path_flag  # noqa: F401 (the training API's names)
@@ -41,7 +42,7 @@ if TYPE_CHECKING:
 HYPERPARAMS = Path(__file__).resolve().parent / "hyperparams"
 #: The repository's root (where train.py is): commands are recorded relative to it.
 #: Keys of a hyperparameter entry that are not SB3 constructor arguments.
-META_KEYS = {"n_timesteps", "policy", "n_envs", "env_kwargs", "normalize", "action_init"}
+META_KEYS = {"n_timesteps", "policy", "n_envs", "env_kwargs", "normalize", "action_init", "memory"}
 DEFAULT_EVAL_FREQ = 50_000
 DEFAULT_CHECKPOINT_FREQ = 20_000
 DEFAULT_EXPERT = "dobc_antsmc"
@@ -63,11 +64,11 @@ _SB3_TYPES: ConfigDict = {"arbitrary_types_allowed": True}
 
 @dataclass
 class Args:
-    """Train PPO or SAC (optionally residual on a baseline) on a train suite of UBVMS-Station-v0,
+    """Train PPO, SAC or TQC (optionally residual on a baseline) on a train suite of UBVMS-Station-v0,
     UBVMS-Track-v0 or UBVMS-Intervention-v0."""
 
-    algo: Literal["ppo", "sac"] = "sac"
-    """ppo or sac"""
+    algo: AlgoName = "sac"
+    """ppo, sac or tqc (sb3-contrib's Truncated Quantile Critics)"""
     residual: str | None = None
     """train a residual on this baseline (flag alone: dobc_antsmc)"""
     timesteps: int | None = None
@@ -119,6 +120,7 @@ def _entry_models() -> tuple[type[Model], dict[str, type[Model]]]:
     """The model of a hyperparameter entry and those of its ``env_kwargs`` by env id (``ENV_IDS``)."""
     from pydantic import AfterValidator, ConfigDict, Discriminator, Field, Tag
 
+    from agents.memory import MemoryOptions
     from ubvms_gym.validation import Integer, Model, Number, StrictBool
 
     class Normalize(Model):
@@ -142,6 +144,7 @@ def _entry_models() -> tuple[type[Model], dict[str, type[Model]]]:
         ] = False
         env_kwargs: Annotated[dict[str, Any], Field(description="a mapping")] = {}
         action_init: list[Annotated[Number, Field(ge=-1.0, le=1.0)]] | None = None  # ``init_action_mean``
+        memory: MemoryOptions | None = None  # a plain agent's memory (``agents.memory``)
 
     return Entry, env_kwargs_models()
 
@@ -181,13 +184,10 @@ def sb3_kwargs(algo: str, entry: dict[str, Any], path: Path) -> dict[str, Any]:
 
     import torch
     from pydantic import TypeAdapter, ValidationError
-    from stable_baselines3 import PPO, SAC
-    from stable_baselines3.common.base_class import BaseAlgorithm
 
     from ubvms_gym.io import short
 
-    algos: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "sac": SAC}
-    cls = algos[algo]
+    cls = ALGOS[algo].cls()
     params = inspect.signature(cls.__init__).parameters
     valid = {p for p in params if not p.startswith("_")} - {"self", "env", "policy"}
     kw = {k: v for k, v in entry.items() if k not in META_KEYS}
@@ -247,7 +247,7 @@ HP_RANGES: dict[str, tuple[float, float, bool]] = {
     "batch_size": (1, 1_000_000, False), "n_epochs": (1, 10_000, False), "buffer_size": (1, 10_000_000, False),
     "learning_starts": (0, 10**9, False), "gradient_steps": (1, 10_000, False),
     "target_update_interval": (1, 10**9, False), "stats_window_size": (1, 1_000_000, False),
-    "train_freq": (1, 10**9, False),
+    "train_freq": (1, 10**9, False), "top_quantiles_to_drop_per_net": (0, 1000, False),
 }  # fmt: skip
 #: Hyperparameters where -1 is SB3's own setting (as many gradient steps as env steps), and the
 #: strings SB3 reads for a number.
@@ -261,7 +261,7 @@ def _range_text(key: str, algo: str) -> str:
     shown = [str(int(x)) if float(x).is_integer() else f"{x:g}" for x in (low, high)]
     text = f"a number in {'(' if low_open else '['}{shown[0]}, {shown[1]}]"
     text += ", or -1" if key in MINUS_ONE else ""
-    return text + (f", or {AUTO[key]}" if key in AUTO and algo == "sac" else "")
+    return text + (f", or {AUTO[key]}" if key in AUTO and ALGOS[algo].off_policy else "")
 
 
 def _in_range(key: str, value: Any) -> bool:
@@ -334,8 +334,9 @@ def _check_policy_kwargs(algo: str, pk: dict[str, Any], path: Path) -> None:
     arch = net_arch_error(algo, pk.get("net_arch"))
     if arch:
         raise ValueError(f"{path}: {arch}")
-    if algo == "ppo" and "n_critics" in pk:
-        raise ValueError(f"{path}: policy_kwargs.n_critics is a SAC setting, not one of ppo's")
+    for key, algos in ALGO_POLICY_KEYS.items():
+        if key in pk and algo not in algos:
+            raise ValueError(f"{path}: policy_kwargs.{key} is a setting of {' and '.join(algos)}, not one of {algo}'s")
 
 
 def make_vec_env(
@@ -346,13 +347,16 @@ def make_vec_env(
     normalize: VecNormalizeKwargs | None,
     suite: str = "train",
     fixed: bool = False,
+    memory: dict[str, Any] | None = None,
 ) -> Any:
-    """A training suite (``suite``) as one SB3 VecEnv (plus residual and VecMonitor/VecNormalize wrappers).
+    """A training suite (``suite``) as one SB3 VecEnv (plus residual or memory, and VecMonitor/VecNormalize wrappers).
 
     ``fixed``: reseed on every reset (evaluation: every evaluation sees the same episodes).
+    ``memory``: a plain agent's ``agents.memory.MemoryOptions`` (a mapping), or None.
     """
     from stable_baselines3.common.vec_env import VecEnv, VecMonitor, VecNormalize
 
+    from agents.memory import MemoryVecEnv, memory_options
     from agents.residual import ResidualVecEnv
     from ubvms_gym.envs.sb3 import SuiteVecEnv
     from ubvms_gym.sim import scenarios
@@ -362,6 +366,9 @@ def make_vec_env(
     venv: VecEnv = suite_env
     if residual:
         venv = ResidualVecEnv(venv, suite_env.config, **residual)
+    opts = memory_options(memory, "memory")
+    if opts.active:
+        venv = MemoryVecEnv(venv, suite_env.config, opts)
     venv = VecMonitor(venv)
     if normalize:
         venv = VecNormalize(venv, clip_obs=10.0, **normalize)
@@ -406,9 +413,9 @@ def check_action_init(path: Path, env_id: str, entry: dict[str, Any], algo: str,
     dim = TaskConfig.build(action_mode=mode).action_dim
     if len(values) != dim:
         raise ValueError(f"{where}: {len(values)} values, but action_mode {mode!r} has {dim} actions")
-    if algo == "sac" and any(abs(v) >= 1.0 for v in values):
+    if ALGOS[algo].squash and any(abs(v) >= 1.0 for v in values):
         raise ValueError(
-            f"{where}: SAC squashes its actions by tanh, so each value must be inside (-1, 1), got {values}"
+            f"{where}: {algo.upper()} squashes its actions by tanh, so each value must be inside (-1, 1), got {values}"
         )
 
 
@@ -552,6 +559,8 @@ def card_data(args: Args, cfg: dict[str, Any], venv: Any, wall: float, steps: in
         data["task"] = suite_task(args.suite)
     if cfg["entry"].get("action_init") is not None:
         data["action_init"] = list(cfg["entry"]["action_init"])
+    if cfg["entry"].get("memory"):  # cards without memory stay as before it
+        data["memory"] = dict(cfg["entry"]["memory"])
     if cfg["residual"]:
         data.update({k: cfg["residual"][k] for k in ("residual_compose", "observer_rate", "history")})
         if cfg["residual"].get("residual_on", "action") == "heading":  # action-mode cards as before
@@ -594,6 +603,10 @@ def resolve(args: Args) -> dict[str, Any]:
             )
     entry["env_kwargs"] = env_kwargs
     check_action_init(path, env_id, entry, args.algo, residual is not None)
+    if residual is not None and entry.get("memory"):
+        raise ValueError(
+            f"{path}: {env_id}: memory is a plain agent's; a residual has its own history (env_kwargs.history)"
+        )
     return {
         "env_id": env_id,
         "hyperparams_file": str(path),
@@ -654,7 +667,7 @@ def _saved_config_model() -> type:
     Count1 = Annotated[Integer, Field(ge=1, description="an integer >= 1")]
 
     class SavedArgs(Model):  # a key missing (a run of an earlier train.py) takes Args' default
-        algo: Literal["ppo", "sac"] = "sac"
+        algo: AlgoName = "sac"
         residual: str | None = None
         timesteps: Count1 | None = None
         seed: Count0 = 0
@@ -818,7 +831,7 @@ def _restore(run_dir: Path, model: Any, venv: Any, cfg: dict[str, Any], normaliz
     """Load the run's checkpoint into the fresh ``model``; the wall time it had used (0 without one)."""
     from agents import checkpoint
 
-    needs = ("vecnormalize.json",) * bool(normalize) + ("replay_buffer.npz",) * (cfg["args"]["algo"] == "sac")
+    needs = ("vecnormalize.json",) * bool(normalize) + ("replay_buffer.npz",) * ALGOS[cfg["args"]["algo"]].off_policy
     found = checkpoint.read_checkpoint(run_dir, needs)
     if found is None:
         print(f"{run_dir}: no checkpoint yet; starting the run over at step 0", file=sys.stderr)
@@ -857,7 +870,8 @@ def _eval_callback(
 
     eval_norm: VecNormalizeKwargs | None = None if normalize is None else {**normalize, "norm_reward": False}
     eval_env = make_vec_env(cfg["entry"]["env_kwargs"], cfg["residual"], suite_factor(args.suite),
-                            args.seed + 10_000, eval_norm, suite=args.suite, fixed=True)  # fmt: skip
+                            args.seed + 10_000, eval_norm, suite=args.suite, fixed=True,
+                            memory=cfg["entry"].get("memory"))  # fmt: skip
     if normalize:
         eval_env.training = False
     if cfg["residual"] and not args.resume:
@@ -946,7 +960,6 @@ def train(args: Args, *, run_name: str | None = None, on_eval: OnEval | None = N
 def _train(args: Args, lock: RunLock, run_name: str | None, on_eval: OnEval | None) -> Path:
     """``train``'s work, with ``lock`` held on a resumed run folder (and taken on a new one)."""
     import torch
-    from stable_baselines3 import PPO, SAC
     from stable_baselines3.common.callbacks import CallbackList
 
     from ubvms_gym.cli import check_int
@@ -963,9 +976,10 @@ def _train(args: Args, lock: RunLock, run_name: str | None, on_eval: OnEval | No
         envs = cfg["n_envs"] * len(scenarios.suite(args.suite))
         check_rollout(kw.get("n_steps", 2048), envs, f"n_steps ({cfg['hyperparams_file']}) x --n-envs/n_envs")
     normalize = normalize_kwargs(entry)
-    venv = make_vec_env(entry["env_kwargs"], cfg["residual"], cfg["n_envs"], args.seed, normalize, suite=args.suite)
+    venv = make_vec_env(entry["env_kwargs"], cfg["residual"], cfg["n_envs"], args.seed, normalize, suite=args.suite,
+                        memory=entry.get("memory"))  # fmt: skip
     policy = entry.get("policy", "MlpPolicy")
-    model = {"ppo": PPO, "sac": SAC}[args.algo](policy, venv, seed=args.seed, device="cpu", verbose=0, **kw)
+    model = ALGOS[args.algo].cls()(policy, venv, seed=args.seed, device="cpu", verbose=0, **kw)
     if cfg["residual"]:
         zero_init_actor(model)
     elif entry.get("action_init") is not None:

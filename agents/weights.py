@@ -16,6 +16,7 @@ import numpy as np
 import torch
 from gymnasium import spaces
 
+from agents.algos import ALGOS, critic_count, critic_outputs
 from agents.card_fields import ACTIVATIONS, CardLike, as_card
 from ubvms_gym.io import atomic_save, check_archive, open_regular
 from ubvms_gym.tasks import get_task
@@ -23,18 +24,12 @@ from ubvms_gym.tasks import get_task
 #: The ``format`` entry of a weights file this version reads.
 FORMAT = "ubvms-policy-v1"
 #: First layer and action head of each algorithm's policy (their shapes give the spaces).
-LAYERS = {
-    "ppo": ("mlp_extractor.policy_net.0.weight", "action_net.weight"),
-    "sac": ("actor.latent_pi.0.weight", "actor.mu.weight"),
-}
+LAYERS = {name: (f"{a.actor[0]}.0.weight", f"{a.actor[1]}.weight") for name, a in ALGOS.items()}
 #: The hidden layers of each algorithm's networks: ``(net_arch key, state-dict prefix, output
-#: layers after the hidden ones)`` (SAC's critic ends in its 1-wide Q layer), and SB3's default
-#: ``net_arch``.
-NETS = {
-    "ppo": (("pi", "mlp_extractor.policy_net", 0), ("vf", "mlp_extractor.value_net", 0)),
-    "sac": (("pi", "actor.latent_pi", 0), ("qf", "critic.qf0", 1)),
-}
-DEFAULT_ARCH = {"ppo": [64, 64], "sac": [256, 256]}
+#: layers after the hidden ones)`` (the critics end in their Q or quantile layer), and SB3's default
+#: ``net_arch`` (``agents.algos``).
+NETS = {name: a.nets for name, a in ALGOS.items()}
+DEFAULT_ARCH = {name: list(a.default_arch) for name, a in ALGOS.items()}
 _ACTIVATION = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU, "elu": torch.nn.ELU, "leaky_relu": torch.nn.LeakyReLU}
 
 
@@ -108,11 +103,16 @@ def check_arch(card: CardLike, state: dict[str, torch.Tensor], where: str) -> No
         got = got[: len(got) - outputs]
         if want != got:
             raise ValueError(f"{where}: policy_kwargs.net_arch gives the {key} layers {want}, the weights have {got}")
-    if algo == "sac":
+    if ALGOS[algo].off_policy:
         want_critics = kwargs.get("n_critics") or 2
-        critics = len({k.split(".")[1] for k in state if k.startswith("critic.qf")})
+        critics = critic_count(algo, state)
         if critics != want_critics:
             raise ValueError(f"{where}: policy_kwargs.n_critics is {want_critics}, the weights have {critics} critics")
+        want_out = (kwargs.get("n_quantiles") or 25) if algo == "tqc" else 1
+        got_out = critic_outputs(algo, state)
+        if got_out != want_out:
+            what = "policy_kwargs.n_quantiles is" if algo == "tqc" else "a SAC critic has"
+            raise ValueError(f"{where}: {what} {want_out} outputs per critic, the weights have {got_out}")
 
 
 def card_spaces(card: CardLike) -> tuple[int, int]:
@@ -123,12 +123,13 @@ def card_spaces(card: CardLike) -> tuple[int, int]:
     task, ``TaskConfig.obs_dim`` for the card's ``task`` "track"). The action is the env's ``A``, or
     1 (the heading offset) with ``residual_on`` "heading".
     """
+    from agents.memory import memory_dim, memory_options
     from agents.residual import ObsLayout
 
     card = as_card(card)
     act, obs = card.config.action_dim, card.config.obs_dim
     if not card.get("expert"):
-        return obs, act
+        return memory_dim(memory_options(card.get("memory"), "memory"), obs, act), act
     opts = card.residual
     return ObsLayout(act, opts["observer_rate"], opts["history"], obs).size, 1 if opts[
         "residual_on"
@@ -138,8 +139,8 @@ def card_spaces(card: CardLike) -> tuple[int, int]:
 def _obs_source(card: CardLike) -> str:
     """What fixes the observation size, for error messages: the expert and any layout option."""
     card = as_card(card)
-    text = f"expert {card.get('expert')!r}"
-    extra = [f"{k} {card[k]!r}" for k in ("observer_rate", "history") if card.get(k)]
+    text = f"expert {card.get('expert')!r}" if card.get("expert") else f"the {card.task} task"
+    extra = [f"{k} {card[k]!r}" for k in ("observer_rate", "history", "memory") if card.get(k)]
     if "lookahead" in get_task(card.task).keywords:  # the look-ahead steps set the observation's size
         given = "lookahead" in card.get("env_kwargs", {})
         extra.append(f"env_kwargs.lookahead {list(card.config.lookahead)}" + ("" if given else " (the default)"))
@@ -159,7 +160,7 @@ def check_weights(card: CardLike, state: dict[str, torch.Tensor], where: str) ->
     algo = card["algo"]
     first, head = LAYERS[algo]
     if first not in state or head not in state:
-        other = next((a for a, keys in LAYERS.items() if set(keys) <= set(state)), "unknown")
+        other = " or ".join(a for a, keys in LAYERS.items() if set(keys) <= set(state)) or "unknown"
         raise ValueError(f"{where}: algo is {algo!r} but the weights are of a {other} policy")
     obs_dim, act_dim = card_spaces(card)
     if state[head].shape[0] != act_dim:
@@ -188,19 +189,15 @@ def check_norm(card: CardLike, where: str) -> None:
 
 def build_policy(card: CardLike) -> Any:
     """A fresh SB3 policy of the card's algorithm, architecture and spaces (random weights, CPU)."""
-    from stable_baselines3.common.policies import ActorCriticPolicy
-    from stable_baselines3.sac.policies import SACPolicy
-
     card = as_card(card)
     obs_dim, act_dim = card_spaces(card)
     arch = dict(card.get("policy_kwargs") or {})
-    kw: dict[str, Any] = {k: arch[k] for k in ("net_arch", "n_critics") if arch.get(k) is not None}
+    kw: dict[str, Any] = {k: arch[k] for k in ("net_arch", "n_critics", "n_quantiles") if arch.get(k) is not None}
     if arch.get("activation_fn"):
         kw["activation_fn"] = _ACTIVATION[arch["activation_fn"]]
     obs_space = spaces.Box(-np.inf, np.inf, (obs_dim,), dtype=np.float32)
     act_space = spaces.Box(-1.0, 1.0, (act_dim,), dtype=np.float32)
-    cls = SACPolicy if card["algo"] == "sac" else ActorCriticPolicy
-    return cls(obs_space, act_space, lambda _: 0.0, **kw)
+    return ALGOS[card["algo"]].policy_cls()(obs_space, act_space, lambda _: 0.0, **kw)
 
 
 def load_safe_policy(card: CardLike, weights: Path, card_path: Path) -> Any:

@@ -35,7 +35,9 @@ TINY = {
 ALGO_KW = {
     "ppo": {"n_steps": 64, "batch_size": 64, "n_epochs": 1, "policy_kwargs": {"net_arch": [16, 16]}},
     "sac": {"learning_starts": 100, "batch_size": 32, "buffer_size": 2000, "policy_kwargs": {"net_arch": [16, 16]}},
-}
+    "tqc": {"learning_starts": 100, "batch_size": 32, "buffer_size": 2000,
+            "policy_kwargs": {"net_arch": [16, 16], "n_quantiles": 5}},
+}  # fmt: skip
 
 
 def _tiny_yaml(tmp_path: Path, algo: str) -> Path:
@@ -56,7 +58,9 @@ def _run_dir(tmp_path: Path) -> Path:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("algo,residual", [("ppo", False), ("sac", False), ("sac", True)])
+@pytest.mark.parametrize(
+    "algo,residual", [("ppo", False), ("sac", False), ("sac", True), ("tqc", False), ("tqc", True)]
+)
 def test_train_smoke_run_writes_model_card_config_and_command(tmp_path: Path, algo: str, residual: bool) -> None:
     extra = ["--residual"] if residual else []
     res = _train(

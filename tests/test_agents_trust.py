@@ -32,6 +32,12 @@ SHIPPED = shipped_one_seed_each(PRETRAINED)
 TINY_KW = {
     "ppo": {"n_steps": 32, "batch_size": 64, "n_epochs": 1, "policy_kwargs": {"net_arch": [16, 16]}},
     "sac": {"learning_starts": 100, "batch_size": 32, "buffer_size": 2000, "policy_kwargs": {"net_arch": [16, 16]}},
+    "tqc": {
+        "learning_starts": 100,
+        "batch_size": 32,
+        "buffer_size": 2000,
+        "policy_kwargs": {"net_arch": [16, 16], "n_quantiles": 5},
+    },
 }
 ENTRY = {"n_timesteps": 600, "n_envs": 1, "normalize": True, "env_kwargs": {"action_mode": "wrench"}}
 
@@ -225,7 +231,7 @@ def _train(tmp_path: Path, *args: str, env: dict[str, str] | None = None) -> sub
             r"ppo\.yml: UBVMS-Station-v0: policy must be one of \['MlpPolicy'\], got 'NoSuchPolicy'",
         ),
         ({"policy_kwargs": {"net_arch": "big"}}, r"ppo\.yml: policy_kwargs: net_arch must be a list of layer widths"),
-        ({"policy_kwargs": {"n_critics": 3}}, r"ppo\.yml: policy_kwargs\.n_critics is a SAC setting"),
+        ({"policy_kwargs": {"n_critics": 3}}, r"ppo\.yml: policy_kwargs\.n_critics is a setting of sac and tqc"),
     ],
 )
 def test_bad_hyperparameters_exit_2_naming_file_and_key_and_leave_no_run_folder(
@@ -314,7 +320,7 @@ def test_resume_refuses_a_mixed_checkpoint_naming_what_differs(tmp_path: Path) -
 
 def _parts(algo: str) -> set[str]:
     return {"policy.pt", "vecnormalize.json", "last.zip", "progress.json"} | (
-        {"replay_buffer.npz"} if algo == "sac" else set()
+        {"replay_buffer.npz"} if algo in ("sac", "tqc") else set()
     )
 
 
@@ -336,7 +342,8 @@ def uninterrupted(tmp_path_factory: pytest.TempPathFactory) -> Any:
 def _kill_cases() -> list[tuple[str, str]]:
     from agents import checkpoint
 
-    return [(a, b) for a in ("sac", "ppo") for b in checkpoint.BOUNDARIES if a == "sac" or b != "replay_buffer.npz"]
+    cases = [(a, b) for a in ("sac", "ppo") for b in checkpoint.BOUNDARIES if a == "sac" or b != "replay_buffer.npz"]
+    return [*cases, ("tqc", "replay_buffer.npz")]  # TQC checkpoints as SAC does: one boundary of its own
 
 
 @pytest.mark.slow

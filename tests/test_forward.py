@@ -32,7 +32,9 @@ def test_the_numpy_actor_is_sb3s_deterministic_action(name: str) -> None:
     np.testing.assert_allclose(inner.actor(x), sb3, rtol=0, atol=5e-5)
 
 
-@pytest.mark.parametrize("algo,activation", [("ppo", "elu"), ("ppo", "leaky_relu"), ("sac", "tanh"), ("sac", None)])
+@pytest.mark.parametrize(
+    "algo,activation", [("ppo", "elu"), ("ppo", "leaky_relu"), ("sac", "tanh"), ("sac", None), ("tqc", None)]
+)
 def test_every_card_activation_matches_torch(algo: str, activation: str | None) -> None:
     card = {"algo": algo, "env_kwargs": {"action_mode": "wrench"}, "policy_kwargs": {"net_arch": [16, 8]}}
     if activation:

@@ -1,0 +1,104 @@
+"""The learning algorithms train.py, the cards and ``load_policy`` know, in one table.
+
+Each entry says where the algorithm's class lives (imported only when used, so reading a card does
+not import sb3-contrib), whether it keeps a replay buffer (off-policy: SAC and TQC), whether its
+deterministic action is squashed by ``tanh``, and the layout of its policy's ``state_dict``: the
+actor's hidden layers and action head, and each network a ``net_arch`` shapes. ``load_policy``
+rebuilds the network from the card with this layout and checks the weights against it before
+anything acts (``agents.weights``).
+
+- ``ppo``: Stable-Baselines3's PPO (on-policy, a Gaussian clipped to the box).
+- ``sac``: Stable-Baselines3's SAC (a tanh-squashed Gaussian, twin Q critics).
+- ``tqc``: sb3-contrib's TQC (Truncated Quantile Critics, Kuznetsov et al. 2020): SAC's actor, with
+  ``n_critics`` distributional critics of ``n_quantiles`` quantiles each, the top
+  ``top_quantiles_to_drop_per_net`` of each dropped from the target (less over-estimation).
+"""
+
+from __future__ import annotations
+
+import importlib
+from dataclasses import dataclass
+from typing import Any, Literal
+
+AlgoName = Literal["ppo", "sac", "tqc"]
+
+
+@dataclass(frozen=True)
+class Algo:
+    """One algorithm: its class, kind and policy layout."""
+
+    name: str
+    module: str  # where ``cls_name`` is (``stable_baselines3`` or ``sb3_contrib``)
+    cls_name: str
+    policy_module: str  # where its MlpPolicy class (``policy_name``) is
+    policy_name: str
+    off_policy: bool  # a replay buffer (checkpointed as replay_buffer.npz)
+    squash: bool  # the deterministic action is tanh(head(latent)), inside (-1, 1)
+    actor: tuple[str, str]  # (hidden-layer prefix, action head) of the actor in the state_dict
+    nets: tuple[tuple[str, str, int], ...]  # (net_arch key, state-dict prefix, output layers after the hidden ones)
+    critic_prefix: str | None  # the critics' state-dict prefix, numbered after it (n_critics)
+    default_arch: tuple[int, ...]
+    default_activation: str
+
+    def cls(self) -> Any:
+        """The algorithm's class (imports its library)."""
+        return getattr(importlib.import_module(self.module), self.cls_name)
+
+    def policy_cls(self) -> Any:
+        """Its MlpPolicy class, which ``load_policy`` builds around the card's weights."""
+        return getattr(importlib.import_module(self.policy_module), self.policy_name)
+
+    @property
+    def net_keys(self) -> tuple[str, str]:
+        """The keys a ``net_arch`` mapping must have (``pi`` and ``vf`` or ``qf``)."""
+        return self.nets[0][0], self.nets[1][0]
+
+
+_SAC_ACTOR = ("actor.latent_pi", "actor.mu")
+ALGOS: dict[str, Algo] = {
+    "ppo": Algo(
+        "ppo", "stable_baselines3", "PPO", "stable_baselines3.common.policies", "ActorCriticPolicy",
+        off_policy=False, squash=False, actor=("mlp_extractor.policy_net", "action_net"),
+        nets=(("pi", "mlp_extractor.policy_net", 0), ("vf", "mlp_extractor.value_net", 0)),
+        critic_prefix=None, default_arch=(64, 64), default_activation="tanh",
+    ),
+    "sac": Algo(
+        "sac", "stable_baselines3", "SAC", "stable_baselines3.sac.policies", "SACPolicy",
+        off_policy=True, squash=True, actor=_SAC_ACTOR,
+        nets=(("pi", "actor.latent_pi", 0), ("qf", "critic.qf0", 1)),
+        critic_prefix="critic.qf", default_arch=(256, 256), default_activation="relu",
+    ),
+    "tqc": Algo(
+        "tqc", "sb3_contrib", "TQC", "sb3_contrib.tqc.policies", "TQCPolicy",
+        off_policy=True, squash=True, actor=_SAC_ACTOR,
+        nets=(("pi", "actor.latent_pi", 0), ("qf", "critic.qf0", 1)),
+        critic_prefix="critic.qf", default_arch=(256, 256), default_activation="relu",
+    ),
+}  # fmt: skip
+#: Policy keywords only some algorithms take (SB3 would raise a TypeError at construction).
+ALGO_POLICY_KEYS = {"n_critics": ("sac", "tqc"), "n_quantiles": ("tqc",)}
+
+
+def get_algo(name: str) -> Algo:
+    """The table's entry for ``name``; ValueError listing the known ones."""
+    if name not in ALGOS:
+        raise ValueError(f"unknown algo {name!r}; valid: {list(ALGOS)}")
+    return ALGOS[name]
+
+
+def critic_outputs(name: str, state: dict[str, Any]) -> int | None:
+    """The width of the first critic's output layer (1: a Q value; TQC: its ``n_quantiles``), or None for PPO."""
+    prefix = ALGOS[name].critic_prefix
+    if prefix is None:
+        return None
+    heads = sorted((int(k.split(".")[2]), k) for k in state if k.startswith(prefix + "0.") and k.endswith(".weight"))
+    return int(state[heads[-1][1]].shape[0]) if heads else None
+
+
+def critic_count(name: str, state: dict[str, Any]) -> int:
+    """How many critics the ``state_dict`` of an ``name`` policy holds (0 for PPO)."""
+    prefix = ALGOS[name].critic_prefix
+    if prefix is None:
+        return 0
+    rest = [k[len(prefix) :] for k in state if k.startswith(prefix)]
+    return len({r.split(".")[0] for r in rest})
