@@ -15,6 +15,7 @@ from gymnasium.wrappers import TimeLimit
 from ubvms_gym.sim import Simulation, TaskConfig, seed_stream
 from ubvms_gym.sim import kernel as K
 from ubvms_gym.sim.disturbances import MAX_ABS_VALUE
+from ubvms_gym.tasks import PHASE_BLOCK
 from ubvms_gym.tasks.station import LAYOUT as STATION_LAYOUT
 from ubvms_gym.validation import numeric_array
 
@@ -37,6 +38,7 @@ def observation_bounds(config: TaskConfig) -> tuple[np.ndarray, np.ndarray]:
       observation disturbance), ``e_psi``, and on the track task ``psi_d`` and each ``look<k>_psi``;
     * the station's and the intervention's target ``x_d``, ``y_d``, ``psi_d``: +-1e6 (m, m, rad),
       ``MAX_ABS_VALUE``, the validated bound of ``target_pose``;
+    * with ``observe_phase``, the flippers' phase sines and cosines: +-1;
     * every other column +-``FLOAT32_MAX``: positions and velocities take unbounded Gaussian sensor
       noise and a terminating step may overshoot the 5 m and 20 m/s bounds by any amount; the
       previous wrench and the track's reference and look-ahead positions have no bound either.
@@ -44,9 +46,12 @@ def observation_bounds(config: TaskConfig) -> tuple[np.ndarray, np.ndarray]:
     names = config.layout.names
     high = np.full(len(names), FLOAT32_MAX, dtype=np.float32)
     track = config.definition.stages == "track"
+    phase = set(PHASE_BLOCK[1]) if config.observe_phase else set()
     for k, name in enumerate(names):
         wrapped_look = track and name.startswith("look") and name.endswith("_psi")
-        if name in ("psi", "e_psi") or wrapped_look or (track and name == "psi_d"):
+        if name in phase:
+            high[k] = 1.0
+        elif name in ("psi", "e_psi") or wrapped_look or (track and name == "psi_d"):
             high[k] = PI32
         elif not track and name in ("x_d", "y_d", "psi_d"):
             high[k] = MAX_ABS_VALUE
@@ -190,7 +195,9 @@ class UBVMSStationEnv(gym.Env):
     ``plant`` (true-plant overrides), ``plant_perturbation`` (masses and damping scaled by
     U[1-p, 1+p] per episode), ``initial_pose``, ``target_pose`` (``[x, y, psi]``, each a number or
     ``[low, high]``), ``duration`` (s), ``reward_weights``, ``control_period`` (s, default 0.05),
-    ``substeps`` (RK4 substeps per control period, default 5), ``render_mode``.
+    ``substeps`` (RK4 substeps per control period, default 5), ``observe_phase`` (default False;
+    True appends 8 columns, sin and cos of each flipper's flapping phase ``Phi_i + phi_i``, bounded
+    +-1: docs/env.md "Observation"), ``render_mode``.
 
     ## Version History
     * v0: initial version; the scenario ids and the early-termination price by the TimeLimit's

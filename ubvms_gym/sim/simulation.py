@@ -71,6 +71,7 @@ class Simulation:
         self.cfg[K.C_HORIZON] = horizon
         self.cfg[K.C_PERTURB] = config.plant_perturbation
         self.cfg[K.C_VEL_BOUND] = VELOCITY_BOUND
+        self.cfg[K.C_OBS_PHASE] = 1.0 if config.observe_phase else 0.0
         self.pose_lo = np.ascontiguousarray(config.pose_low)
         self.pose_hi = np.ascontiguousarray(config.pose_high)
         self.plant_base = config.plant.as_array()

@@ -16,7 +16,7 @@ from ubvms_gym.sim.disturbances import MAX_ABS_VALUE, Specs, Value, parse_specs
 from ubvms_gym.sim.manipulation import ManipulatorSpec
 from ubvms_gym.sim.params import NOMINAL_FLIPPERS, NOMINAL_PLANT, THRUST_MODELS, PlantParams
 from ubvms_gym.sim.paths import ReferenceSpec, parse_reference
-from ubvms_gym.validation import Integer, Model, Number, Ordered
+from ubvms_gym.validation import Integer, Model, Number, Ordered, StrictBool
 
 ACTION_MODES: tuple[str, ...] = ("flipper", "wrench")
 #: Their codes in the kernel (``cfg[C_MODE]``).
@@ -118,6 +118,8 @@ class TaskSpec(ScenarioKeys):
         Number, Field(ge=MIN_CONTROL_PERIOD, le=1.0, description=f"in [{MIN_CONTROL_PERIOD:g}, 1] s")
     ] = 0.05
     substeps: Annotated[Integer, Field(ge=1, le=MAX_SUBSTEPS, description=f"an integer in [1, {MAX_SUBSTEPS}]")] = 5
+    #: Append the flippers' flapping phase, sin and cos of ``Phi_i + phi_i`` (8 columns, ``tasks.PHASE_BLOCK``).
+    observe_phase: Annotated[StrictBool, Field(description="true or false")] = False
 
     @model_validator(mode="after")
     def _periods(self) -> Self:

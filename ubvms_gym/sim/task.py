@@ -23,7 +23,7 @@ from ubvms_gym.sim.spec import ACTION_MODES as ACTION_MODES  # re-exported: thei
 from ubvms_gym.sim.spec import DEFAULT_INITIAL_POSE as DEFAULT_INITIAL_POSE
 from ubvms_gym.sim.spec import DEFAULT_TARGET_POSE as DEFAULT_TARGET_POSE
 from ubvms_gym.sim.spec import RewardWeights
-from ubvms_gym.tasks import STAGE_LAYOUTS, ObsLayout, Task, get_task, keyword_owner
+from ubvms_gym.tasks import PHASE_BLOCK, STAGE_LAYOUTS, ObsLayout, Task, get_task, keyword_owner
 from ubvms_gym.tasks import intervention as intervention_task
 from ubvms_gym.tasks import station as station_task
 from ubvms_gym.validation import validated
@@ -112,6 +112,7 @@ class TaskConfig:
     reference: Any = None  # track: the validated reference (a frozen ``paths`` model); station: None
     lookahead: tuple[int, ...] = ()  # track: steps ahead the observation shows the reference
     manipulator: Any = None  # intervention: the validated ``manipulation.ManipulatorSpec``; else None
+    observe_phase: bool = False  # every task: the observation ends with the flippers' phase (``PHASE_BLOCK``)
 
     @classmethod
     def build(
@@ -132,6 +133,7 @@ class TaskConfig:
         reference: Mapping[str, Any] | None = None,
         lookahead: Sequence[int] | None = None,
         manipulator: Mapping[str, Any] | None = None,
+        observe_phase: bool = False,
     ) -> TaskConfig:
         """Validate the env's keywords (``TaskSpec``, or ``TrackSpec`` for ``task="track"``); a
         scenario's keys are defaults that the keywords given here override. Raises ValueError
@@ -159,7 +161,7 @@ class TaskConfig:
         }
         spec_task.update({k: v for k, v in given.items() if v is not None})
         spec_task.update(action_mode=action_mode, thrust_model=thrust_model, control_period=control_period)
-        spec = validated(definition.spec, {**spec_task, "substeps": substeps})
+        spec = validated(definition.spec, {**spec_task, "substeps": substeps, "observe_phase": observe_phase})
         lo0, hi0 = _bounds(spec.initial_pose)
         # A moving target is the reference's pose, which the kernel adds to a zero target row.
         lo1, hi1 = _bounds(spec.target_pose) if not definition.moving_target else ((0.0,) * 3, (0.0,) * 3)
@@ -179,6 +181,7 @@ class TaskConfig:
             reward_weights=spec.reward_weights,
             scenario=scenario,
             task=task,
+            observe_phase=spec.observe_phase,
             **own,
         )
         _ = config.layout  # checked now, before any array is sized by it
@@ -196,15 +199,17 @@ class TaskConfig:
     @functools.cached_property
     def layout(self) -> ObsLayout:
         """The observation's columns (``ubvms_gym.tasks.ObsLayout``), as many as the task's stage
-        set writes (ValueError otherwise: ``Task.check_layout``)."""
+        set writes (ValueError otherwise: ``Task.check_layout``), then with ``observe_phase`` the
+        flippers' phase block (``tasks.PHASE_BLOCK``, 8 columns), whatever the task."""
         definition = self.definition
-        return definition.check_layout(self, STAGE_LAYOUTS[definition.stages](self))
+        layout = definition.check_layout(self, STAGE_LAYOUTS[definition.stages](self))
+        return layout.extended(PHASE_BLOCK) if self.observe_phase else layout
 
     @property
     def obs_dim(self) -> int:
         """Observation size: 15 for the station task; the track task adds the reference's rate and
         acceleration (6) and 3 per look-ahead step; the intervention task the joints q1-q3, their
-        rates and the current reach target (9); see ``layout``."""
+        rates and the current reach target (9); ``observe_phase`` 8 more, last; see ``layout``."""
         return self.layout.dim
 
     @classmethod

@@ -11,6 +11,7 @@ from ubvms_gym.tasks import station, track, intervention  # each registers its t
 # isort: on
 from ubvms_gym.tasks.base import (
     DEFAULT_TASK,
+    PHASE_BLOCK,
     STAGE_SETS,
     TASKS,
     ObsLayout,
@@ -27,6 +28,7 @@ STAGE_LAYOUTS = {t.stages: t.layout for t in (station.TASK, track.TASK, interven
 
 __all__ = [
     "DEFAULT_TASK",
+    "PHASE_BLOCK",
     "STAGE_LAYOUTS",
     "STAGE_SETS",
     "TASKS",

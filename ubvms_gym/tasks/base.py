@@ -40,6 +40,14 @@ SHARED_INFO_KEYS: tuple[str, ...] = (
     "pose_error", "disturbance", "wrench", "flipper_params", "flipper_forces", "flipper_power", "time", "diverged",
 )  # fmt: skip
 
+#: The block ``observe_phase=True`` appends to every task's observation (``TaskConfig.layout``):
+#: ``phase_sin<i>``, ``phase_cos<i>`` = sin, cos of flipper i's flapping phase ``Phi_i + phi_i``
+#: (carrier plus offset reached, rad) at the observation's time, flippers i = 0..3 (FR, FL, RL, RR).
+PHASE_BLOCK: tuple[str, tuple[str, ...]] = (
+    "flipper_phase",
+    tuple(f"phase_{f}{i}" for i in range(4) for f in ("sin", "cos")),
+)
+
 #: The kernel's stage sets, in the order of its build codes (``kernel.STATION``, ``TRACK``,
 #: ``INTERVENTION``): what the kernel computes beyond the vehicle, not which task runs it.
 STAGE_SETS: tuple[str, ...] = ("station", "track", "intervention")

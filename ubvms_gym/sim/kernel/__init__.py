@@ -42,7 +42,7 @@ Stages, one small compiled function each, run by ``step_rows`` over a block of `
 block's scratch), ``integrate`` (RK4 over the block), ``flipper_power`` (the step-mean flapping
 power), ``advance_state``, ``reference_lanes`` (track task: the reference at the step's end and
 its look-ahead times), ``reference_targets`` (the target is the reference's pose),
-``step_wrench``, ``reward_and_termination``, ``observe``, ``write_info``; the intervention task
+``step_wrench``, ``reward_and_termination``, ``observe``, ``observe_phase`` (with ``observe_phase=True``), ``write_info``; the intervention task
 adds ``load_arm_lanes`` (the payload grasp and the reaches a step can see) and ``observe_arm``, and
 integrates in ``_integrate_block_arm``.
 
@@ -127,6 +127,7 @@ from ubvms_gym.sim.kernel.layout import (
     C_MODE,
     C_MODEL,
     C_NSUB,
+    C_OBS_PHASE,
     C_PERTURB,
     C_POS_BOUND,
     C_VEL_BOUND,
@@ -229,6 +230,7 @@ from ubvms_gym.sim.kernel.stages import (
     integrate,
     load_lanes,
     observe,
+    observe_phase,
     reset_env,
     reward_and_termination,
     stage_disturbances,
@@ -275,6 +277,7 @@ __all__ = [
     "C_MODE",
     "C_MODEL",
     "C_NSUB",
+    "C_OBS_PHASE",
     "C_PERTURB",
     "C_POS_BOUND",
     "C_VEL_BOUND",
@@ -421,6 +424,7 @@ __all__ = [
     "load_lanes",
     "numba_event",
     "observe",
+    "observe_phase",
     "observe_arm",
     "observe_look_ahead",
     "reference_lanes",

@@ -30,7 +30,8 @@ N_STATE = 19
 C_DT, C_NSUB, C_MODE, C_MODEL = 0, 1, 2, 3
 C_W_POS, C_W_PSI, C_W_EFFORT, C_W_RATE = 4, 5, 6, 7
 C_POS_BOUND, C_MAX_STEPS, C_HORIZON, C_PERTURB, C_VEL_BOUND = 8, 9, 10, 11, 12
-N_CFG = 13
+C_OBS_PHASE = 13  # 1.0: the observation's last 8 columns are the flippers' phase (``observe_phase``)
+N_CFG = 14
 
 # status codes
 OK, BAD_ACTION = 0, 1

@@ -437,6 +437,20 @@ def observe(b0, b1, state, target, codes, dval, dstate, obs, rcodes, rg):
 
 
 @inner_njit
+def observe_phase(b0, b1, state, obs):
+    """The last 8 observation columns of envs b0..b1-1 (``observe_phase``): ``sin``, ``cos`` of each
+    flipper's phase ``Phi_j + phi_j`` (the carrier ``S_PHASE`` plus the offset reached ``S_OFFSET``,
+    rad) at columns ``2 j``, ``2 j + 1`` of the block, flippers FR, FL, RL, RR. After a reset both
+    are 0 (the first step starts at the commanded offset), so the columns read (0, 1)."""
+    col = obs.shape[1] - 8
+    for i in range(b0, b1):
+        for j in range(4):
+            ph = state[i, S_PHASE + j] + state[i, S_OFFSET + j]
+            obs[i, col + 2 * j] = math.sin(ph)
+            obs[i, col + 2 * j + 1] = math.cos(ph)
+
+
+@inner_njit
 def write_info(b0, b1, state, target, codes, dval, dstate, info_err, info_d):
     """Info of envs b0..b1-1: the true earth-frame pose error and the kinematic disturbance now."""
     for i in range(b0, b1):

@@ -24,6 +24,7 @@ from ubvms_gym.sim.kernel.layout import (
     C_MODE,
     C_MODEL,
     C_NSUB,
+    C_OBS_PHASE,
     C_POS_BOUND,
     C_VEL_BOUND,
     C_W_EFFORT,
@@ -45,6 +46,7 @@ from ubvms_gym.sim.kernel.stages import (
     integrate,
     load_lanes,
     observe,
+    observe_phase,
     reset_env,
     reward_and_termination,
     stage_disturbances,
@@ -113,6 +115,7 @@ def step_rows(lo, hi, check, actions, reset_mask, es, ep, out, stages, model, sq
     sched, arow = es.arm, ep.arow
     arm = stages == INTERVENTION
     track = stages == TRACK
+    phase_obs = cfg[C_OBS_PHASE] != 0.0  # the observation ends with the flippers' phase (observe_phase)
     term, trunc, diverged, rew = out.term, out.trunc, out.diverged, out.rew
     if check and not check_actions(lo, hi, actions, reset_mask, out.status):
         return False
@@ -154,4 +157,6 @@ def step_rows(lo, hi, check, actions, reset_mask, es, ep, out, stages, model, sq
         write_info(b0, b1, state, target, codes, dval, dstate, out.info_err, out.info_d)
         if arm:
             observe_arm(b0, b1, reset_mask, diverged, lane, state, sched, arow, out.obs, out.info_arm, out.info_com)
+        if phase_obs:
+            observe_phase(b0, b1, state, out.obs)
     return True
