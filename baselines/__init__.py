@@ -22,6 +22,7 @@ Controllers (``available()``):
 | ``lqr`` | LQR with integral action on the nominal model linearised at the target | not in the paper |
 | ``mpc`` | constrained linear MPC on the flipper forces (OSQP), integral action | not in the paper |
 | ``dobc_mpc`` | the same MPC with the paper's observer's ``d_hat``, ``d_hat'`` over the horizon | not in the paper |
+| ``dobc_mpc_ripple`` | ``dobc_mpc`` with flipper phases that cancel the 2f ripple in the body wrench (flapping) | not in the paper |
 | ``dobc_arm_ff`` | ``dobc_antsmc`` plus the nominal arm's computed reaction (intervention task only) | not in the paper |
 
 ``env`` is a ``gym.make`` env, the native vector env, ``SB3VecEnv`` (or a wrapper of it), a
@@ -54,6 +55,7 @@ from baselines.controllers import (
 )
 from baselines.lqr import LQRController, LQRGains
 from baselines.mpc import DOBCMPCGains, MPCController, MPCGains
+from baselines.ripple import RippleGains, RippleMPCController
 from ubvms_gym import SIM_SOURCES, _cache_guard
 from ubvms_gym.tasks import STAGE_SETS, get_task
 
@@ -122,6 +124,13 @@ REGISTRY: dict[str, Entry] = {
         "tab:brown",
         "constrained MPC with the paper's observer's estimate as a known disturbance",
     ),
+    "dobc_mpc_ripple": Entry(
+        RippleMPCController,
+        RippleGains,
+        "DOBC-MPC (ripple-cancelling gait)",
+        "tab:orange",
+        "dobc_mpc's wrench with flipper phases chosen so the 2f thrust ripples cancel in the body wrench (flapping)",
+    ),
     "dobc_arm_ff": Entry(
         ArmFeedforwardController,
         ArmFFGains,
@@ -169,6 +178,8 @@ __all__ = [
     "MPCGains",
     "PIDController",
     "PIDGains",
+    "RippleGains",
+    "RippleMPCController",
     "SMCGains",
     "SlidingModeController",
     "SmoothedSMCGains",
