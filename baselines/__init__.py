@@ -22,6 +22,7 @@ Controllers (``available()``):
 | ``lqr`` | LQR with integral action on the nominal model linearised at the target | not in the paper |
 | ``mpc`` | constrained linear MPC on the flipper forces (OSQP), integral action | not in the paper |
 | ``dobc_mpc`` | the same MPC with the paper's observer's ``d_hat``, ``d_hat'`` over the horizon | not in the paper |
+| ``dobc_mpc_sst`` | ``dobc_mpc`` regulating to the constrained steady state against ``d_hat`` (``baselines.steady_target``) | not in the paper |
 | ``dobc_arm_ff`` | ``dobc_antsmc`` plus the nominal arm's computed reaction (intervention task only) | not in the paper |
 
 ``env`` is a ``gym.make`` env, the native vector env, ``SB3VecEnv`` (or a wrapper of it), a
@@ -53,7 +54,7 @@ from baselines.controllers import (
     resolve_config,
 )
 from baselines.lqr import LQRController, LQRGains
-from baselines.mpc import DOBCMPCGains, MPCController, MPCGains
+from baselines.mpc import DOBCMPCGains, MPCController, MPCGains, SteadyTargetMPCGains
 from ubvms_gym import SIM_SOURCES, _cache_guard
 from ubvms_gym.tasks import STAGE_SETS, get_task
 
@@ -122,6 +123,13 @@ REGISTRY: dict[str, Entry] = {
         "tab:brown",
         "constrained MPC with the paper's observer's estimate as a known disturbance",
     ),
+    "dobc_mpc_sst": Entry(
+        partial(MPCController, observer=True),
+        SteadyTargetMPCGains,
+        "DOBC-MPC (steady-state target)",
+        "darkgoldenrod",
+        "dobc_mpc regulating to the constrained steady state of the nominal plant against d_hat",
+    ),
     "dobc_arm_ff": Entry(
         ArmFeedforwardController,
         ArmFFGains,
@@ -172,6 +180,7 @@ __all__ = [
     "SMCGains",
     "SlidingModeController",
     "SmoothedSMCGains",
+    "SteadyTargetMPCGains",
     "ZeroController",
     "available",
     "describe",

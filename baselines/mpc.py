@@ -45,6 +45,7 @@ and ``fallbacks`` (per row) counts it; ``predict`` never raises for it.
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import Annotated, Any, cast
 
 import numpy as np
@@ -65,6 +66,7 @@ from baselines.controllers import (
     observer_update,
     row_products,
 )
+from baselines.steady_target import SteadyTarget, steady_wrench
 from baselines.lqr import (
     LinearWeights,
     _body_error,
@@ -77,7 +79,7 @@ from baselines.lqr import (
 from ubvms_gym.sim import TaskConfig
 from ubvms_gym.sim.physics import body_to_earth, earth_to_body, earth_to_body_cs, wrap_angle
 from ubvms_gym.tasks.track import O_ACC, O_RATE
-from ubvms_gym.validation import DATACLASS_CONFIG, Integer
+from ubvms_gym.validation import DATACLASS_CONFIG, Integer, Number, StrictBool
 
 #: Largest horizon (samples) and MPC step (control periods): the QP stays small enough to build.
 MAX_HORIZON = 200
@@ -92,6 +94,8 @@ _Step = Annotated[Integer, Field(ge=1, le=MAX_STEP, description=f"an integer in 
 _Moves = Annotated[Integer, Field(ge=1, le=MAX_HORIZON, description=f"an integer in [1, {MAX_HORIZON}]")]
 _NonNeg = _Weight
 _Pos = _PositiveWeight
+_Margin = Annotated[Number, Field(gt=0.0, le=1.0, description="a number in (0, 1]")]
+_HeadingMax = Annotated[Number, Field(ge=0.0, le=math.pi, description="an angle in [0, pi] rad")]
 
 
 @dataclass(frozen=True, config=DATACLASS_CONFIG)
@@ -135,6 +139,16 @@ class DOBCMPCGains(MPCGains):
     Offset-free through ``d_hat``, so the integral weights default to 0; ``q_xy``, ``q_psi``,
     ``r``, ``q_rate``, ``step`` and ``rate_horizon`` default to the winner of
     ``python -m baselines.tune_mpc dobc_mpc``.
+
+    The steady-state target calculator (``baselines.steady_target``; off by default, so ``dobc_mpc``
+    is unchanged; ``dobc_mpc_sst`` turns it on):
+
+    Attributes:
+        steady_target: regulate to the constrained steady state of the nominal plant against
+            ``d_hat`` instead of to the set-point.
+        target_margin: the target's forces stay within ``target_margin * f_max``, in (0, 1].
+        target_heading_max: the largest heading offset of the target from the set-point, rad, in
+            [0, pi]; 0 keeps the set-point's heading (the target may then only drift).
     """
 
     q_psi: _NonNeg = 300.0
@@ -147,6 +161,16 @@ class DOBCMPCGains(MPCGains):
     l2: _Pos = 1.0
     substeps: _Substeps = 10
     rate_horizon: _NonNeg = 0.5
+    steady_target: StrictBool = False
+    target_margin: _Margin = 1.0
+    target_heading_max: _HeadingMax = math.pi / 4
+
+
+@dataclass(frozen=True, config=DATACLASS_CONFIG)
+class SteadyTargetMPCGains(DOBCMPCGains):
+    """``DOBCMPCGains`` with the steady-state target calculator on (``dobc_mpc_sst``; ``steady_target``)."""
+
+    steady_target: StrictBool = True
 
 
 def move_blocks(horizon: int, moves: int) -> np.ndarray:
@@ -167,6 +191,10 @@ class CondensedQP:
     ``U`` (4 moves,) the moves' forces, N; ``x0`` (9,) the body state; ``D`` (3 horizon,) the body
     disturbance per sample; ``F_prev`` (4,). ``ad``, ``bd``, ``ed`` the sampled model, ``p`` the
     terminal weight, ``blocks`` the move of each sample, ``ts`` the sample time, s.
+
+    The steady-state target's terms (used only by ``steady_target``): ``g`` gains ``gxs dx + gfs dF +
+    gw w`` for a target moved by ``dx`` (9,) and ``dF`` (4,) from ``x_s,k``, ``F_s,k`` and a constant
+    input ``w`` (3,, m/s^2, rad/s^2) added to ``nu'`` over the horizon.
     """
 
     h: np.ndarray
@@ -182,6 +210,9 @@ class CondensedQP:
     p: np.ndarray
     blocks: np.ndarray
     ts: float
+    gxs: np.ndarray
+    gfs: np.ndarray
+    gw: np.ndarray
 
 
 def sampled_model(
@@ -229,6 +260,13 @@ def build_qp(gains: MPCGains, dt: float, b: np.ndarray, f_max: float, plant: np.
     q = ts * np.diag(gains.state_weights())
     # The steady state that holds the pose against d_k: nu_s = -d_k, F_s = B^+ B_tau^-1 A_nu d_k.
     a_nu, b_tau = linear_model(plant)
+    # A constant input w on nu' (zero-order hold): x_{k+1} gains lamw[k] w.
+    big = np.zeros((12, 12))
+    big[:9, :9] = body_state_model(a_nu, b_tau)[0]
+    big[3:6, 9:12] = np.eye(3)
+    ew = scipy.linalg.expm(big * ts)[:9, 9:12]
+    x_w = np.zeros((9, 3))
+    gxs, gfs, gw = np.zeros((4 * m, 9)), np.zeros((4 * m, 4)), np.zeros((4 * m, 3))
     hold = np.linalg.pinv(b) @ np.linalg.solve(b_tau, a_nu)
     h = np.zeros((4 * m, 4 * m))
     gx, gd, gf = np.zeros((4 * m, 9)), np.zeros((4 * m, 3 * n)), np.zeros((4 * m, 4))
@@ -243,13 +281,19 @@ def build_qp(gains: MPCGains, dt: float, b: np.ndarray, f_max: float, plant: np.
         gd += gam[k].T @ w @ (lam[k] + shift) - ts * gains.r * sel[k].T @ hold @ pick
         diff = sel[k] - (sel[k - 1] if k else 0.0)
         h += gains.q_rate * diff.T @ diff
+        x_w = ad @ x_w + ew
+        gw += gam[k].T @ w @ x_w
+        gxs -= gam[k].T @ w
+        gfs -= ts * gains.r * sel[k].T
     gf -= gains.q_rate * sel[0].T
     null = scipy.linalg.null_space(b).T  # (4 - rank, 4)
     a = np.vstack([np.eye(4 * m), np.kron(np.eye(m), null)])
     lower = np.r_[np.full(4 * m, -f_max), np.zeros(m * null.shape[0])]
     upper = np.r_[np.full(4 * m, f_max), np.zeros(m * null.shape[0])]
     # OSQP's form: 1/2 U^T H U + g^T U, so twice the cost.
-    return CondensedQP(2 * h, 2 * gx, 2 * gd, 2 * gf, a, lower, upper, ad, bd, ed, p, blocks, ts)
+    return CondensedQP(
+        2 * h, 2 * gx, 2 * gd, 2 * gf, a, lower, upper, ad, bd, ed, p, blocks, ts, 2 * gxs, 2 * gfs, 2 * gw
+    )
 
 
 @njit(cache=True)
@@ -331,6 +375,15 @@ class MPCController(ObserverEstimates, Controller):
         self._solvers: list[osqp.OSQP] = []
         self.fallbacks = np.zeros(0, dtype=np.int64)
         self.osqp_solves = np.zeros(0, dtype=np.int64)
+        self.target: SteadyTarget | None = None
+        self.target_offset = np.zeros(0)
+        if observer and og_gains.steady_target:
+            self.target = SteadyTarget(
+                self.plant, self.b_pinv, self.f_max, float(og_gains.target_margin), float(og_gains.target_heading_max)
+            )
+            a_nu, b_tau = linear_model(self.plant)
+            self._a_nu, self._b_tau = a_nu, b_tau
+            self._d_lin = -np.linalg.solve(b_tau, a_nu)  # tau = D nu, the linear model's steady wrench
 
     def __getstate__(self) -> dict[str, Any]:
         # OSQP's solvers hold its extension module, which no pickle takes: a copy sets up its own on
@@ -351,11 +404,37 @@ class MPCController(ObserverEstimates, Controller):
 
         A hook for a diagnostic that plans with other knowledge (``baselines.privileged``)."""
 
+    def _target_terms(self, obs: np.ndarray, x0: np.ndarray, d0: np.ndarray) -> np.ndarray:
+        """The QP's linear term (n, 4 moves) that moves each row's target to its constrained steady state.
+
+        ``x0`` (n, 9): the body state (its entry 2 the wrapped heading error); ``d0`` (n, 3): the plan's
+        first-sample disturbance, body frame at the current heading.
+        """
+        target = self.target
+        assert target is not None
+        n = obs.shape[0]
+        dx, dforce, w = np.zeros((n, 9)), np.zeros((n, 4)), np.zeros((n, 3))
+        for i in range(n):
+            psi, psi_d = float(obs[i, 2]), float(obs[i, 8])
+            delta, v = target.solve(i, np.array(body_to_earth(psi, *d0[i])), psi_d, float(x0[i, 2]))
+            self.target_offset[i] = delta
+            v_m = np.array(earth_to_body(psi, *body_to_earth(psi_d + delta, *v)))  # the drift, plan's frame
+            nu_s = -d0[i] + v_m
+            tau_s = steady_wrench(nu_s, self.plant)
+            dx[i, 2], dx[i, 3:6] = delta, v_m
+            dforce[i] = self.b_pinv @ (tau_s - self._d_lin @ (-d0[i]))
+            # The plan's model holds (nu_s, F_s) steady: nu' = A_nu nu + B_tau tau + w = 0 there.
+            w[i] = -(self._a_nu @ nu_s + self._b_tau @ tau_s)
+        return row_products(dx, self.qp.gxs) + row_products(dforce, self.qp.gfs) + row_products(w, self.qp.gw)
+
     def _compute(self, obs: np.ndarray, start: np.ndarray) -> None:
         n = obs.shape[0]
         if self.fallbacks.shape[0] != n:
             self.fallbacks = np.zeros(n, dtype=np.int64)
             self.osqp_solves = np.zeros(n, dtype=np.int64)
+            self.target_offset = np.zeros(n)
+            if self.target is not None:
+                self.target.resize(n)
         self.fallbacks[start] = 0
         self.osqp_solves[start] = 0
         st, c = self._state, self._col
@@ -366,8 +445,11 @@ class MPCController(ObserverEstimates, Controller):
         d = dh[:, None, :] + dd[:, None, :] * self._t_mid[None, :, None]
         if self.gains.feedforward and self.track_reference and obs.shape[1] > O_ACC:
             d -= _reference_motion(obs, self._t_ref)
+        d0 = d[:, 0, :].copy()
         d = d.reshape(n, -1)
         g = row_products(x0, self.qp.gx) + row_products(d, self.qp.gd) + row_products(st[:, c + 3 : c + 7], self.qp.gf)
+        if self.target is not None:
+            g += self._target_terms(obs, x0, d0)
         u = -row_products(g, self._h_inv)  # unconstrained minimisers, one row each
         plan = np.empty((n, 4))
         nxt = 4 * self._next_move
@@ -391,4 +473,12 @@ class MPCController(ObserverEstimates, Controller):
         st[:, c + 11] = ~feasible
 
 
-__all__ = ["DOBCMPCGains", "MPCController", "MPCGains", "build_qp", "move_blocks", "sampled_model"]
+__all__ = [
+    "DOBCMPCGains",
+    "MPCController",
+    "MPCGains",
+    "SteadyTargetMPCGains",
+    "build_qp",
+    "move_blocks",
+    "sampled_model",
+]

@@ -1,0 +1,145 @@
+"""Constrained steady-state target of ``dobc_mpc_sst``: the reachable steady state nearest the set-point.
+
+Against a uniform current ``d`` (earth frame, the observer's ``d_hat``) a steady state of the nominal
+plant at heading ``psi_s`` moves through the water at ``nu_s = -J(psi_s)^T d + v`` (``v`` the drift
+over ground, body frame at ``psi_s``: 0 holds the pose) and needs the body wrench of
+``body_accel(nu_s, tau_s) = 0``::
+
+    tau_s(nu) = D nu + C(nu) nu,   C(nu) nu = [-m2 v r, m1 u r, (m2 - m1) u v]
+
+(N, N, N m; the last entry is the Munk moment, which the MPC's model, linear at ``nu = 0``, drops),
+realised by the forces ``F_s = B^+ tau_s`` (N), which must satisfy ``|F_s,i| <= margin f_max``. The
+position is free (a uniform current does not depend on it); the heading and the drift are the
+target's only choices. Position comes first: a drift grows the position error without bound, a
+heading offset costs a bounded amount, so the target is (nearly lexicographically)::
+
+    min_{delta, v}  W_DRIFT |v|^2 + W_HEADING delta^2
+    s.t.  |B^+ tau_s(-J(psi_d + delta)^T d + v)|_i <= margin f_max,   |delta| <= heading_max
+
+``delta = psi_s - psi_d`` (rad), ``v`` in m/s (rad/s for yaw). When the set-point holds (``delta = 0,
+v = 0`` feasible) it is the target, exactly, without a solve. Otherwise the QP linearises ``tau_s``
+(in ``nu``) and ``J^T d`` (in ``psi``) at the current target estimate and is solved by OSQP,
+``ITERATIONS`` times (a sequential QP; each step's heading change within ``TRUST``), starting from
+the vehicle's own heading: the target is the reachable steady state nearest the set-point on the
+vehicle's side of any band of headings that cannot hold the pose (the oblique ones), not one beyond
+it, which the vehicle could only reach by drifting through the band. A row whose QP does not solve
+keeps the set-point (its ``failures`` counts it).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import osqp
+import scipy.sparse
+
+from ubvms_gym.sim.physics import body_accel
+
+#: Weights of the drift (1/(m/s)^2, 1/(rad/s)^2 for yaw) and of the heading offset (1/rad^2): a drift of
+#: 1 cm/s costs as much as a 1 rad heading offset, so the drift is removed first wherever it can be.
+W_DRIFT = 1e4
+W_HEADING = 1.0
+#: Sequential-QP iterations and the heading step each may take, rad (the linearisation's trust region).
+ITERATIONS = 3
+TRUST = 0.3
+OSQP_TARGET: dict[str, object] = {
+    "eps_abs": 1e-9, "eps_rel": 1e-9, "polishing": True, "max_iter": 4000, "verbose": False,
+}  # fmt: skip
+
+
+def steady_wrench(nu: np.ndarray, plant: np.ndarray) -> np.ndarray:
+    """``tau_s(nu) = -M body_accel(nu, 0)`` (3,), the nominal body wrench that holds ``nu`` steady (N, N, N m)."""
+    acc = np.array(body_accel(float(nu[0]), float(nu[1]), float(nu[2]), 0.0, 0.0, 0.0, plant, 0))
+    return -plant[0, 0:3] * acc
+
+
+def wrench_jacobian(nu: np.ndarray, plant: np.ndarray, h: float = 1e-6) -> np.ndarray:
+    """``d tau_s / d nu`` (3, 3) at ``nu``, central differences (exact but for rounding: ``tau_s`` is quadratic)."""
+    out = np.zeros((3, 3))
+    for j in range(3):
+        dv = np.zeros(3)
+        dv[j] = h
+        out[:, j] = (steady_wrench(nu + dv, plant) - steady_wrench(nu - dv, plant)) / (2 * h)
+    return out
+
+
+def to_body(psi: float, vec: np.ndarray) -> np.ndarray:
+    """``J(psi)^T vec`` (3,): an earth-frame vector in the body frame at heading ``psi`` (rad)."""
+    c, s = np.cos(psi), np.sin(psi)
+    return np.array([c * vec[0] + s * vec[1], -s * vec[0] + c * vec[1], vec[2]])
+
+
+def target_forces(delta: float, v: np.ndarray, d: np.ndarray, psi_d: float, plant: np.ndarray,
+                  b_pinv: np.ndarray) -> np.ndarray:  # fmt: skip
+    """``F_s`` (4,) of the steady state at heading ``psi_d + delta`` with drift ``v`` (module docstring), N."""
+    return b_pinv @ steady_wrench(-to_body(psi_d + delta, d) + v, plant)
+
+
+class SteadyTarget:
+    """The module's target calculator for one controller's batch; one OSQP object per row, warm-started.
+
+    ``failures`` (n,) counts the QP solves that did not report solved, per row since ``resize``.
+    """
+
+    def __init__(self, plant: np.ndarray, b_pinv: np.ndarray, f_max: float, margin: float, heading_max: float) -> None:
+        self.plant, self.b_pinv = plant, b_pinv
+        self.limit = margin * f_max
+        self.heading_max = heading_max
+        self._p = scipy.sparse.csc_matrix(2.0 * np.diag([W_HEADING, W_DRIFT, W_DRIFT, W_DRIFT]))
+        # A = [G (4 x 4, dense); e_delta]: a fixed pattern, so later calls only update its values.
+        pattern = np.vstack([np.ones((4, 4)), [1.0, 0.0, 0.0, 0.0]])
+        self._a = scipy.sparse.csc_matrix(pattern)
+        self._solvers: list[osqp.OSQP] = []
+        self.failures = np.zeros(0, dtype=np.int64)
+
+    def __getstate__(self) -> dict[str, object]:
+        # As ``MPCController``: OSQP's objects do not pickle; a copy sets up its own.
+        return {**self.__dict__, "_solvers": []}
+
+    def resize(self, n: int) -> None:
+        """Zero ``failures`` for a batch of ``n`` rows."""
+        self.failures = np.zeros(n, dtype=np.int64)
+
+    def _solver(self, i: int) -> osqp.OSQP:
+        while len(self._solvers) <= i:
+            s = osqp.OSQP()
+            s.setup(self._p, np.zeros(4), self._a, -np.ones(5), np.ones(5), **OSQP_TARGET)
+            self._solvers.append(s)
+        return self._solvers[i]
+
+    def holds(self, d: np.ndarray, psi_d: float) -> bool:
+        """Whether the set-point is a reachable steady state against the current ``d`` (earth, (3,))."""
+        return bool(np.abs(target_forces(0.0, np.zeros(3), d, psi_d, self.plant, self.b_pinv)).max() <= self.limit)
+
+    def solve(self, i: int, d: np.ndarray, psi_d: float, offset: float) -> tuple[float, np.ndarray]:
+        """Row ``i``'s target ``(delta, v)`` against ``d`` (earth, (3,)) for the set-point heading ``psi_d``.
+
+        ``offset``: the vehicle's heading minus ``psi_d`` (rad, wrapped), where the sequential QP starts.
+        """
+        if self.holds(d, psi_d):
+            return 0.0, np.zeros(3)
+        delta, v = min(max(offset, -self.heading_max), self.heading_max), np.zeros(3)
+        solver = self._solver(i)
+        for _ in range(ITERATIONS):
+            d_b = to_body(psi_d + delta, d)
+            nu0 = -d_b + v
+            f0 = self.b_pinv @ steady_wrench(nu0, self.plant)
+            # d nu / d delta = -d(J^T d)/d psi = -(d_b,y, -d_b,x, 0); d nu / d v = I.
+            dnu = np.column_stack([[-d_b[1], d_b[0], 0.0], np.eye(3)])
+            g = self.b_pinv @ wrench_jacobian(nu0, self.plant) @ dnu
+            lo = max(-TRUST, -self.heading_max - delta)
+            hi = min(TRUST, self.heading_max - delta)
+            solver.update(
+                q=2.0 * np.r_[W_HEADING * delta, W_DRIFT * v],
+                Ax=np.r_[g[:, 0], 1.0, g[:, 1], g[:, 2], g[:, 3]],  # the pattern's values, column by column
+                l=np.r_[-self.limit - f0, lo],
+                u=np.r_[self.limit - f0, hi],
+            )
+            res = solver.solve(raise_error=False)
+            if res.info.status_val != osqp.SolverStatus.OSQP_SOLVED:
+                self.failures[i] += 1
+                return 0.0, np.zeros(3)
+            delta, v = delta + float(res.x[0]), v + res.x[1:4]
+        return delta, v
+
+
+__all__ = ["ITERATIONS", "TRUST", "W_DRIFT", "W_HEADING", "SteadyTarget", "steady_wrench", "target_forces"]
