@@ -66,7 +66,6 @@ from baselines.controllers import (
     observer_update,
     row_products,
 )
-from baselines.steady_target import SteadyTarget, steady_wrench
 from baselines.lqr import (
     LinearWeights,
     _body_error,
@@ -76,6 +75,7 @@ from baselines.lqr import (
     linear_model,
     riccati,
 )
+from baselines.steady_target import SteadyTarget, steady_wrench
 from ubvms_gym.sim import TaskConfig
 from ubvms_gym.sim.physics import body_to_earth, earth_to_body, earth_to_body_cs, wrap_angle
 from ubvms_gym.tasks.track import O_ACC, O_RATE

@@ -19,7 +19,8 @@ heading offset costs a bounded amount, so the target is (nearly lexicographicall
 ``delta = psi_s - psi_d`` (rad), ``v`` in m/s (rad/s for yaw). When the set-point holds (``delta = 0,
 v = 0`` feasible) it is the target, exactly, without a solve. Otherwise the QP linearises ``tau_s``
 (in ``nu``) and ``J^T d`` (in ``psi``) at the current target estimate and is solved by OSQP,
-``ITERATIONS`` times (a sequential QP; each step's heading change within ``TRUST``), starting from
+up to ``ITERATIONS`` times (a sequential QP; each step's heading change within ``TRUST``; a step that
+does not solve after the first keeps the last solved iterate), starting from
 the vehicle's own heading: the target is the reachable steady state nearest the set-point on the
 vehicle's side of any band of headings that cannot hold the pose (the oblique ones), not one beyond
 it, which the vehicle could only reach by drifting through the band. A row whose QP does not solve
@@ -41,6 +42,8 @@ W_HEADING = 1.0
 #: Sequential-QP iterations and the heading step each may take, rad (the linearisation's trust region).
 ITERATIONS = 3
 TRUST = 0.3
+#: A step this small (rad, m/s) ends the iterations.
+CONVERGED = 1e-7
 OSQP_TARGET: dict[str, object] = {
     "eps_abs": 1e-9, "eps_rel": 1e-9, "polishing": True, "max_iter": 4000, "verbose": False,
 }  # fmt: skip
@@ -119,7 +122,7 @@ class SteadyTarget:
             return 0.0, np.zeros(3)
         delta, v = min(max(offset, -self.heading_max), self.heading_max), np.zeros(3)
         solver = self._solver(i)
-        for _ in range(ITERATIONS):
+        for k in range(ITERATIONS):
             d_b = to_body(psi_d + delta, d)
             nu0 = -d_b + v
             f0 = self.b_pinv @ steady_wrench(nu0, self.plant)
@@ -136,9 +139,13 @@ class SteadyTarget:
             )
             res = solver.solve(raise_error=False)
             if res.info.status_val != osqp.SolverStatus.OSQP_SOLVED:
-                self.failures[i] += 1
-                return 0.0, np.zeros(3)
+                if k == 0:
+                    self.failures[i] += 1
+                    return 0.0, np.zeros(3)
+                break  # a later step (near convergence, tiny): keep the last solved iterate
             delta, v = delta + float(res.x[0]), v + res.x[1:4]
+            if np.abs(res.x).max() < CONVERGED:
+                break
         return delta, v
 
 
