@@ -55,6 +55,7 @@ def test_registry_lists_controllers_and_rejects_unknown_names_and_gains() -> Non
         "lqr",
         "mpc",
         "dobc_mpc",
+        "dobc_mpc_sst",
         "dobc_arm_ff",
     ]
     assert "dobc_arm_ff" not in baselines.available("station")  # the intervention task's only
