@@ -75,7 +75,7 @@ from baselines.lqr import (
     linear_model,
     riccati,
 )
-from baselines.steady_target import SteadyTarget, steady_wrench
+from baselines.steady_target import SteadyTarget, steady_wrench, to_body
 from ubvms_gym.sim import TaskConfig
 from ubvms_gym.sim.physics import body_to_earth, earth_to_body, earth_to_body_cs, wrap_angle
 from ubvms_gym.tasks.track import O_ACC, O_RATE
@@ -146,7 +146,9 @@ class DOBCMPCGains(MPCGains):
     Attributes:
         steady_target: regulate to the constrained steady state of the nominal plant against
             ``d_hat`` instead of to the set-point.
-        target_margin: the target's forces stay within ``target_margin * f_max``, in (0, 1].
+        target_margin: the target's forces stay within ``target_margin * f_max``, in (0, 1]; 0.9
+            (chosen on the train suite, seeds 20000-20009, among 0.8-1) leaves a tenth of each
+            flipper to regulate against what the nominal model gets wrong.
         target_heading_max: the largest heading offset of the target from the set-point, rad, in
             [0, pi]; 0 keeps the set-point's heading (the target may then only drift).
     """
@@ -162,7 +164,7 @@ class DOBCMPCGains(MPCGains):
     substeps: _Substeps = 10
     rate_horizon: _NonNeg = 0.5
     steady_target: StrictBool = False
-    target_margin: _Margin = 1.0
+    target_margin: _Margin = 0.9
     target_heading_max: _HeadingMax = math.pi / 4
 
 
@@ -413,18 +415,18 @@ class MPCController(ObserverEstimates, Controller):
         target = self.target
         assert target is not None
         n = obs.shape[0]
-        dx, dforce, w = np.zeros((n, 9)), np.zeros((n, 4)), np.zeros((n, 3))
-        for i in range(n):
-            psi, psi_d = float(obs[i, 2]), float(obs[i, 8])
-            delta, v = target.solve(i, np.array(body_to_earth(psi, *d0[i])), psi_d, float(x0[i, 2]))
-            self.target_offset[i] = delta
-            v_m = np.array(earth_to_body(psi, *body_to_earth(psi_d + delta, *v)))  # the drift, plan's frame
-            nu_s = -d0[i] + v_m
-            tau_s = steady_wrench(nu_s, self.plant)
-            dx[i, 2], dx[i, 3:6] = delta, v_m
-            dforce[i] = self.b_pinv @ (tau_s - self._d_lin @ (-d0[i]))
-            # The plan's model holds (nu_s, F_s) steady: nu' = A_nu nu + B_tau tau + w = 0 there.
-            w[i] = -(self._a_nu @ nu_s + self._b_tau @ tau_s)
+        psi, psi_d = obs[:, 2].astype(np.float64), obs[:, 8].astype(np.float64)
+        d_e = to_body(-psi, d0)  # J(psi) d0: the plan's disturbance in the earth frame
+        delta, v = target.solve_batch(d_e, psi_d, x0[:, 2])
+        self.target_offset[:] = delta
+        v_m = to_body(psi - psi_d - delta, v)  # J(psi)^T J(psi_s) v: the drift in the plan's frame
+        nu_s = -d0 + v_m
+        tau_s = steady_wrench(nu_s, self.plant)
+        dx = np.zeros((n, 9))
+        dx[:, 2], dx[:, 3:6] = delta, v_m
+        dforce = (tau_s + d0 @ self._d_lin.T) @ self.b_pinv.T
+        # The plan's model holds (nu_s, F_s) steady: nu' = A_nu nu + B_tau tau + w = 0 there.
+        w = -(nu_s @ self._a_nu.T + tau_s @ self._b_tau.T)
         return row_products(dx, self.qp.gxs) + row_products(dforce, self.qp.gfs) + row_products(w, self.qp.gw)
 
     def _compute(self, obs: np.ndarray, start: np.ndarray) -> None:

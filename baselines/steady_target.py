@@ -33,7 +33,7 @@ import numpy as np
 import osqp
 import scipy.sparse
 
-from ubvms_gym.sim.physics import body_accel
+from ubvms_gym.sim.physics import body_accel_terms
 
 #: Weights of the drift (1/(m/s)^2, 1/(rad/s)^2 for yaw) and of the heading offset (1/rad^2): a drift of
 #: 1 cm/s costs as much as a 1 rad heading offset, so the drift is removed first wherever it can be.
@@ -50,25 +50,29 @@ OSQP_TARGET: dict[str, object] = {
 
 
 def steady_wrench(nu: np.ndarray, plant: np.ndarray) -> np.ndarray:
-    """``tau_s(nu) = -M body_accel(nu, 0)`` (3,), the nominal body wrench that holds ``nu`` steady (N, N, N m)."""
-    acc = np.array(body_accel(float(nu[0]), float(nu[1]), float(nu[2]), 0.0, 0.0, 0.0, plant, 0))
-    return -plant[0, 0:3] * acc
+    """``tau_s(nu) = -M body_accel(nu, 0)``, the nominal body wrench that holds ``nu`` steady (N, N, N m).
+
+    ``nu`` (..., 3), m/s, m/s, rad/s; the result has its shape (``body_accel_terms``' Python form, elementwise, as ``body_accel`` reads ``plant``).
+    """
+    nu = np.asarray(nu, dtype=np.float64)
+    m1, m2, m6, d1, d2, d6, dq1, dq2, dq6 = (float(x) for x in plant[0, :9])
+    acc = body_accel_terms.py_func(
+        nu[..., 0], nu[..., 1], nu[..., 2], 0.0, 0.0, 0.0, m1, m2, 1 / m1, 1 / m2, 1 / m6, d1, d2, d6, dq1, dq2, dq6
+    )
+    return -plant[0, 0:3] * np.stack(np.broadcast_arrays(*acc), axis=-1)
 
 
 def wrench_jacobian(nu: np.ndarray, plant: np.ndarray, h: float = 1e-6) -> np.ndarray:
-    """``d tau_s / d nu`` (3, 3) at ``nu``, central differences (exact but for rounding: ``tau_s`` is quadratic)."""
-    out = np.zeros((3, 3))
-    for j in range(3):
-        dv = np.zeros(3)
-        dv[j] = h
-        out[:, j] = (steady_wrench(nu + dv, plant) - steady_wrench(nu - dv, plant)) / (2 * h)
-    return out
+    """``d tau_s / d nu`` (3, 3) at ``nu`` (3,), central differences (exact but for rounding: ``tau_s`` is quadratic)."""
+    step = h * np.eye(3)
+    taus = steady_wrench(np.concatenate([nu + step, nu - step]), plant)
+    return (taus[:3] - taus[3:]).T / (2 * h)
 
 
-def to_body(psi: float, vec: np.ndarray) -> np.ndarray:
-    """``J(psi)^T vec`` (3,): an earth-frame vector in the body frame at heading ``psi`` (rad)."""
+def to_body(psi: np.ndarray | float, vec: np.ndarray) -> np.ndarray:
+    """``J(psi)^T vec``: earth-frame vectors (..., 3) in the body frame at headings ``psi`` (rad, (...))."""
     c, s = np.cos(psi), np.sin(psi)
-    return np.array([c * vec[0] + s * vec[1], -s * vec[0] + c * vec[1], vec[2]])
+    return np.stack([c * vec[..., 0] + s * vec[..., 1], -s * vec[..., 0] + c * vec[..., 1], vec[..., 2]], axis=-1)
 
 
 def target_forces(delta: float, v: np.ndarray, d: np.ndarray, psi_d: float, plant: np.ndarray,
@@ -109,19 +113,29 @@ class SteadyTarget:
             self._solvers.append(s)
         return self._solvers[i]
 
-    def holds(self, d: np.ndarray, psi_d: float) -> bool:
-        """Whether the set-point is a reachable steady state against the current ``d`` (earth, (3,))."""
-        return bool(np.abs(target_forces(0.0, np.zeros(3), d, psi_d, self.plant, self.b_pinv)).max() <= self.limit)
+    def holds(self, d: np.ndarray, psi_d: np.ndarray | float) -> np.ndarray:
+        """Whether each set-point is a reachable steady state against its current: ``d`` (n, 3) earth
+        frame, ``psi_d`` (n,) rad; bool (n,)."""
+        forces = steady_wrench(-to_body(psi_d, d), self.plant) @ self.b_pinv.T
+        return np.asarray(np.abs(forces).max(axis=-1) <= self.limit)
+
+    def solve_batch(self, d: np.ndarray, psi_d: np.ndarray, offset: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``solve`` of every row: ``(delta (n,), v (n, 3))``; the QP runs only where the set-point does not hold."""
+        delta, v = np.zeros(d.shape[0]), np.zeros((d.shape[0], 3))
+        for i in np.flatnonzero(~self.holds(d, psi_d)):
+            delta[i], v[i] = self.solve(int(i), d[i], float(psi_d[i]), float(offset[i]))
+        return delta, v
 
     def solve(self, i: int, d: np.ndarray, psi_d: float, offset: float) -> tuple[float, np.ndarray]:
         """Row ``i``'s target ``(delta, v)`` against ``d`` (earth, (3,)) for the set-point heading ``psi_d``.
 
         ``offset``: the vehicle's heading minus ``psi_d`` (rad, wrapped), where the sequential QP starts.
         """
-        if self.holds(d, psi_d):
+        if self.holds(d, psi_d):  # a 0-d bool array
             return 0.0, np.zeros(3)
         delta, v = min(max(offset, -self.heading_max), self.heading_max), np.zeros(3)
         solver = self._solver(i)
+        q, ax, lower, upper = np.zeros(4), np.ones(17), np.zeros(5), np.zeros(5)
         for k in range(ITERATIONS):
             d_b = to_body(psi_d + delta, d)
             nu0 = -d_b + v
@@ -131,12 +145,11 @@ class SteadyTarget:
             g = self.b_pinv @ wrench_jacobian(nu0, self.plant) @ dnu
             lo = max(-TRUST, -self.heading_max - delta)
             hi = min(TRUST, self.heading_max - delta)
-            solver.update(
-                q=2.0 * np.r_[W_HEADING * delta, W_DRIFT * v],
-                Ax=np.r_[g[:, 0], 1.0, g[:, 1], g[:, 2], g[:, 3]],  # the pattern's values, column by column
-                l=np.r_[-self.limit - f0, lo],
-                u=np.r_[self.limit - f0, hi],
-            )
+            q[0], q[1:] = 2.0 * W_HEADING * delta, 2.0 * W_DRIFT * v
+            ax[0:4], ax[5:] = g[:, 0], g[:, 1:].flatten(order="F")  # the pattern's values, column by column
+            lower[:4], lower[4] = -self.limit - f0, lo
+            upper[:4], upper[4] = self.limit - f0, hi
+            solver.update(q=q, Ax=ax, l=lower, u=upper)
             res = solver.solve(raise_error=False)
             if res.info.status_val != osqp.SolverStatus.OSQP_SOLVED:
                 if k == 0:

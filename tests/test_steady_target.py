@@ -170,3 +170,17 @@ def test_target_stays_on_the_vehicles_side(offset: float) -> None:
     assert abs(delta - side[np.argmin(np.abs(side))]) < 1e-3
     assert np.sign(delta) == (np.sign(offset) if offset else np.sign(delta))
     assert abs(np.abs(_forces(delta, drift, d, 0.0)).max() - F_MAX) < 1e-3
+
+
+def test_controller_keeps_a_reachable_set_point() -> None:
+    # Closed loop under a 0.3 m/s current (holdable at every heading within 0.9 f_max, by hand):
+    # every decision's target heading is the set-point's.
+    d = 0.3 * np.array([math.cos(0.9), math.sin(0.9), 0.0])
+    assert max(np.abs(_forces(g, np.zeros(3), d, 0.0)).max() for g in np.linspace(-math.pi, math.pi, 721)) < 0.9 * F_MAX
+    task = {
+        "disturbances": [{"channel": "kinematic", "type": "constant", "axis": "xy", "magnitude": 0.3, "direction": 0.9}]
+    }
+    traj = run(
+        lambda v: baselines.make("dobc_mpc_sst", v), "train_saturation", [20000], task, record=("target_offset",)
+    )[0]
+    assert not traj.policy_data["target_offset"].any()
