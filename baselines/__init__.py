@@ -58,6 +58,7 @@ from baselines.lqr import LQRController, LQRGains
 from baselines.mpc import DOBCMPCGains, MPCController, MPCGains, SteadyTargetMPCGains
 from baselines.ripple import RippleGains, RippleMPCController
 from ubvms_gym import SIM_SOURCES, _cache_guard
+from ubvms_gym.sim.params import THRUST_MODELS
 from ubvms_gym.tasks import STAGE_SETS, get_task
 
 # The baselines' numba functions call the sim's: an edit there must recompile them too (numba's
@@ -75,6 +76,9 @@ class Entry:
     colour: str
     description: str
     stages: tuple[str, ...] = STAGE_SETS  # the kernel stage sets (a task's ``Task.stages``) it runs on
+    #: The thrust models under which it is a controller of its own; under another it acts as another
+    #: entrant exactly, and a leaderboard track of that model skips it (its row would repeat that one's).
+    thrust_models: tuple[str, ...] = THRUST_MODELS
 
 
 #: The one table of controllers: ``available``, ``describe``, ``make`` and the reproduction's
@@ -131,6 +135,7 @@ REGISTRY: dict[str, Entry] = {
         "DOBC-MPC (ripple-cancelling gait)",
         "tab:orange",
         "dobc_mpc's wrench with flipper phases chosen so the 2f thrust ripples cancel in the body wrench (flapping)",
+        thrust_models=("flapping",),  # under fal (no ripple) its actions are dobc_mpc's, bit for bit
     ),
     "dobc_mpc_sst": Entry(
         partial(MPCController, observer=True),
@@ -150,11 +155,16 @@ REGISTRY: dict[str, Entry] = {
 }
 
 
-def available(task: str | None = None) -> list[str]:
+def available(task: str | None = None, thrust_model: str | None = None) -> list[str]:
     """Names accepted by ``make``; with ``task`` (a name in ``ubvms_gym.tasks.TASKS``), those that
-    run on it (on its kernel stage set); ValueError naming the valid tasks for another name."""
+    run on it (on its kernel stage set); ValueError naming the valid tasks for another name. With
+    ``thrust_model``, only those that are controllers of their own under it (``Entry.thrust_models``)."""
     stages = None if task is None else get_task(task).stages
-    return [k for k, v in REGISTRY.items() if stages is None or stages in v.stages]
+    return [
+        k
+        for k, v in REGISTRY.items()
+        if (stages is None or stages in v.stages) and (thrust_model is None or thrust_model in v.thrust_models)
+    ]
 
 
 def describe() -> dict[str, str]:

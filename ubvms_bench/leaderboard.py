@@ -212,7 +212,12 @@ def on_track(
     """
     kw = track.env_kwargs()
     kept, skipped = [], {}
+    model = kw.get("thrust_model", THRUST_MODELS[0])
     for e in entrants:
+        if e.source == "baseline" and e.name not in baselines.available(thrust_model=model):
+            own = baselines.REGISTRY[e.name].thrust_models
+            skipped[e.name] = f"a controller of its own under thrust_model {list(own)} only; under {model!r} it repeats another"
+            continue
         if e.source != "baseline" and e.task != track.task:
             skipped[e.name] = f"trained on the {e.task} task; this leaderboard runs the {track.task} task (--task)"
             continue

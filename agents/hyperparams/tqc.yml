@@ -4,7 +4,7 @@
 # VecNormalize's norm_reward the return's running std, set by the 5 m failures of early exploration,
 # shrinks the per-step reward of a holding vehicle to ~1e-4 (docs/training.md, "Why plain SAC failed").
 UBVMS-Station-v0: &plain
-  n_timesteps: 600000
+  n_timesteps: 300000
   policy: MlpPolicy
   n_envs: 1
   normalize: {norm_obs: true, norm_reward: false}
@@ -12,7 +12,7 @@ UBVMS-Station-v0: &plain
     action_mode: wrench
     reward_weights: {pos: 100.0, psi: 50.0, effort: 1.0, rate: 10.0}
   learning_rate: 0.0003
-  buffer_size: 600000
+  buffer_size: 300000
   batch_size: 256
   learning_starts: 5000
   train_freq: 1

@@ -80,6 +80,7 @@ def check_published(folder: Path, section: str) -> None:
     if not isinstance(data, dict) or not isinstance(data.get("episodes"), list):
         raise ValueError(f"{path}: not a leaderboard's results.json (no episodes list)")
     from agents.cards import PRETRAINED
+    from ubvms_gym.sim.params import THRUST_MODELS
 
     pretrained = {c.stem for c in PRETRAINED.glob("*.json")}
     want = {
@@ -115,8 +116,8 @@ def check_published(folder: Path, section: str) -> None:
                 f"publish only the full run (make leaderboard)"
             )
     scored = {str(r.get("entrant")) for r in episodes}
-    unscored = sorted(set(baselines.available(task)) - scored)
-    if unscored:  # a baseline runs on every track of its task: none may be listed as skipped
+    unscored = sorted(set(baselines.available(task, THRUST_MODELS[0])) - scored)
+    if unscored:  # a baseline runs on every track of its task (of its thrust models): none may be listed as skipped
         raise ValueError(f"{path}: baselines {unscored} are not scored: publish only the full run (make leaderboard)")
     foreign = sorted(set(data.get("skipped") or {}) - pretrained)
     if foreign:

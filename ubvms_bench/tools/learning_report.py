@@ -1,0 +1,210 @@
+"""What learning adds, from the generated leaderboards: ``docs/learning/summary.md`` and ``score_vs_wallclock.png``.
+
+    ubvms-learning-report [--results results] [--flipper-results results_flipper_flapping]
+                          [--headroom docs/headroom/headroom.json] [--out docs/learning]
+
+Per learned configuration of each leaderboard (a configuration pools its training seeds
+``NAME__sK``): its algorithm and observation (residual expert, memory), the seeds, env steps and
+wall-clock minutes per seed (the shipped cards' ``timesteps`` and ``wall_time_s``), the relative
+score's IQM [95% CI] and P(improvement) over the best classical entrant (the leaderboard's own
+rliable numbers, ``results.json["relative_score"]``) and the median relative score per test
+scenario (the episodes' ``relative_score``). Then the head-room map against today's field: per
+scenario, over the head-room study's episodes (``headroom.json``: seeds 0-4), the median of the
+best classical entrant's cost (from ``results.json``) over the oracle's cost (``oracle``: the MPC
+told the true current and its future, non-causal) and over the privileged controller's
+(``causal``: told the true current now, the ``hold`` variant): what a causal controller could
+still win per scenario, and what no controller could.
+
+The figure: IQM (with its CI) against the mean wall-clock minutes per seed, one marker per
+algorithm, one point per configuration; the classical entrants' IQM as horizontal lines. Nothing
+is trained or scored here; every number comes from the files named above.
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections import defaultdict
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+from ubvms_bench import ROOT as BENCH_ROOT
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+
+from agents.cards import PRETRAINED, configuration, read_card_file
+from ubvms_gym.cli import exits_on_write_failure
+from ubvms_gym.io import atomic_save, atomic_write, read_json
+
+ROOT = BENCH_ROOT
+BOARDS = {"station, default track": "results", "station, flipper track (flapping)": "results_flipper_flapping"}
+MARKERS = {"ppo": "o", "sac": "s", "tqc": "^"}
+
+
+def learned(data: dict[str, Any]) -> list[str]:
+    """The learned configurations of a leaderboard run (those with training seeds), ranked by IQM."""
+    rel = data.get("relative_score") or {}
+    entrants = rel.get("entrants", {})
+    baselines = set(rel.get("classical", [])) | {"zero"}  # every entrant that is not learned
+    names = [n for n in entrants if n not in baselines]
+    return sorted(names, key=lambda n: -entrants[n]["iqm"])
+
+
+def cards_of(config: str, models: Path) -> list[dict[str, Any]]:
+    """The shipped cards of ``config``'s training seeds, in seed order."""
+    found = sorted(models.glob(f"{config}__s*.json"))
+    return [dict(read_card_file(p)) for p in found if configuration(p.stem)[0] == config]
+
+
+def observation_of(card: dict[str, Any]) -> str:
+    """What the policy sees beyond the env's observation, in words."""
+    if card.get("expert"):
+        return f"residual on `{card['expert']}`" + (f", history {card['history']}" if card.get("history") else "")
+    memory = card.get("memory") or {}
+    parts = ["error integral"] if memory.get("integral") else []
+    parts += [f"history {memory['history']}"] if memory.get("history") else []
+    return "plain" + (f" + {', '.join(parts)}" if parts else "")
+
+
+def scenario_medians(data: dict[str, Any], config: str) -> dict[str, float]:
+    """Median relative score per scenario over ``config``'s training seeds' episodes."""
+    scores: dict[str, list[float]] = defaultdict(list)
+    for row in data["episodes"]:
+        if configuration(row["entrant"])[0] == config and row.get("relative_score") is not None:
+            scores[row["scenario"]].append(float(row["relative_score"]))
+    return {s: float(np.median(v)) for s, v in scores.items()}
+
+
+def rows_of(data: dict[str, Any], models: Path) -> list[dict[str, Any]]:
+    """One row per learned configuration: its card facts and leaderboard scores."""
+    entrants = data["relative_score"]["entrants"]
+    out = []
+    for name in learned(data):
+        cards = cards_of(name, models)
+        minutes = [c["wall_time_s"] / 60 for c in cards if c.get("wall_time_s") is not None]
+        out.append({
+            "name": name,
+            "algo": cards[0]["algo"] if cards else "?",
+            "observation": observation_of(cards[0]) if cards else "?",
+            "seeds": len(cards),
+            "steps": int(np.mean([c["timesteps"] for c in cards])) if cards else None,
+            "minutes": (min(minutes), float(np.mean(minutes)), max(minutes)) if minutes else None,
+            "iqm": entrants[name]["iqm"], "ci": entrants[name]["ci"], "p": entrants[name]["p_improvement"],
+            "medians": scenario_medians(data, name),
+        })  # fmt: skip
+    return out
+
+
+def classical_lines(data: dict[str, Any]) -> dict[str, float]:
+    """Each classical entrant's IQM on the board (the reference entrants' lines of the figure)."""
+    rel = data["relative_score"]
+    return {n: rel["entrants"][n]["iqm"] for n in rel["classical"] if n in rel["entrants"]}
+
+
+def headroom_rows(data: dict[str, Any], headroom: dict[str, Any]) -> dict[str, tuple[float, float]]:
+    """Per scenario: median over the head-room study's episodes of today's best classical cost over
+    the oracle's cost and over the privileged (causal, ``hold``) controller's cost."""
+    best = data["relative_score"]["reference"]
+    cost = {(r["entrant"], r["scenario"], r["seed"]): -float(r["return"]) for r in data["episodes"]}
+    causal = {(e["scenario"], e["seed"]): e["hold_cost"] for e in headroom["privileged"]["episodes"]}
+    ratios: dict[str, tuple[list[float], list[float]]] = defaultdict(lambda: ([], []))
+    for e in headroom["episodes"]:
+        key = (best[e["scenario"]], e["scenario"], e["seed"])
+        if key in cost and (e["scenario"], e["seed"]) in causal:
+            ratios[e["scenario"]][0].append(cost[key] / e["oracle_cost"])
+            ratios[e["scenario"]][1].append(cost[key] / causal[(e["scenario"], e["seed"])])
+    return {s: (float(np.median(o)), float(np.median(c))) for s, (o, c) in ratios.items()}
+
+
+def markdown(
+    boards: dict[str, tuple[dict[str, Any], list[dict[str, Any]]]], head: dict[str, tuple[float, float]]
+) -> str:
+    """The generated tables."""
+    lines = ["<!-- generated by ubvms-learning-report; do not edit -->", ""]
+    for title, (data, rows) in boards.items():
+        scen = data["scenarios"]
+        lines += [
+            f"### {title}",
+            "",
+            f"Best classical entrant per scenario: {data['relative_score']['reference']}.",
+            "",
+        ]
+        lines += ["| configuration | algo | observation | seeds | env steps per seed | minutes per seed | IQM [95% CI] | P(improvement) | "
+                  + " | ".join(s.removeprefix("test_") for s in scen) + " |",
+                  "|" + "---|" * (8 + len(scen))]  # fmt: skip
+        for r in rows:
+            mins = "-" if r["minutes"] is None else f"{r['minutes'][0]:.1f}-{r['minutes'][2]:.1f}"
+            meds = " | ".join(f"{r['medians'].get(s, float('nan')):.3f}" for s in scen)
+            lines.append(f"| `{r['name']}` | {r['algo']} | {r['observation']} | {r['seeds']} | {r['steps']:,} | {mins} | "
+                         f"{r['iqm']:.3f} [{r['ci'][0]:.3f}, {r['ci'][1]:.3f}] | {r['p']:.2f} | {meds} |")  # fmt: skip
+        lines.append("")
+    if head:
+        lines += ["### Head-room against today's field (seeds 0-4)", "",
+                  "| scenario | best classical / oracle (non-causal) | best classical / privileged (causal, told the current) |",
+                  "|---|---|---|"]  # fmt: skip
+        lines += [f"| {s} | {o:.3f} | {c:.3f} |" for s, (o, c) in head.items()]
+        lines.append("")
+    return "\n".join(lines)
+
+
+def figure(boards: dict[str, tuple[dict[str, Any], list[dict[str, Any]]]], path: Path) -> None:
+    """IQM against wall-clock per seed, one panel per board."""
+    fig, axes = plt.subplots(1, len(boards), figsize=(6.5 * len(boards), 4.8), squeeze=False)
+    for ax, (title, (data, rows)) in zip(axes[0], boards.items()):
+        for name, iqm in classical_lines(data).items():
+            if iqm > 0.3:  # the weak ones would squash the learners' differences
+                ax.axhline(iqm, color="0.6", lw=0.8, ls="--")
+                ax.text(0.02, iqm, f" {name}", transform=ax.get_yaxis_transform(), fontsize=7, va="bottom", color="0.4")
+        for r in rows:
+            if r["minutes"] is None:
+                continue
+            lo, mean, hi = r["minutes"]
+            ax.errorbar(mean, r["iqm"], xerr=[[mean - lo], [hi - mean]],
+                        yerr=[[r["iqm"] - r["ci"][0]], [r["ci"][1] - r["iqm"]]],
+                        fmt=MARKERS.get(r["algo"], "D"), ms=6, capsize=2, label=f"{r['name']} ({r['algo']})")  # fmt: skip
+        ax.set_xlabel("wall-clock minutes per training seed (2-core machine; range over seeds)")
+        ax.set_ylabel("relative score IQM vs best classical (95% CI)")
+        ax.set_title(title, fontsize=10)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="lower right")
+    fig.tight_layout()
+    atomic_save(path, lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
+    plt.close(fig)
+
+
+@exits_on_write_failure("learning_report.py")
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--results", type=Path, default=ROOT / "results", help="the default track's leaderboard folder")
+    p.add_argument(
+        "--flipper-results", type=Path, default=ROOT / "results_flipper_flapping", help="the flipper track's"
+    )
+    p.add_argument(
+        "--headroom", type=Path, default=ROOT / "docs" / "headroom" / "headroom.json", help="the head-room record"
+    )
+    p.add_argument("--models", type=Path, default=PRETRAINED, help="the shipped cards (wall-clock, steps)")
+    p.add_argument("--out", type=Path, default=ROOT / "docs" / "learning", help="folder for summary.md and the figure")
+    args = p.parse_args(argv)
+    folders = dict(zip(BOARDS, (args.results, args.flipper_results)))
+    boards = {}
+    for title, folder in folders.items():
+        try:
+            data = read_json(folder / "results.json", "a leaderboard's results.json")
+        except ValueError as exc:
+            p.error(str(exc))
+        if not data.get("relative_score"):
+            p.error(f"{folder / 'results.json'}: no relative scores (a run without a classical entrant)")
+        boards[title] = (data, rows_of(data, args.models))
+    head = headroom_rows(boards[next(iter(boards))][0], read_json(args.headroom, "the head-room record"))
+    args.out.mkdir(parents=True, exist_ok=True)
+    atomic_write(args.out / "summary.md", markdown(boards, head))
+    figure(boards, args.out / "score_vs_wallclock.png")
+    print(f"wrote summary.md and score_vs_wallclock.png to {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
