@@ -72,14 +72,37 @@ def check_seeded_name(name: str, card: dict[str, Any], card_path: Path) -> None:
 
 
 def check_ship_name(run_dir: Path, name: str, best: bool) -> None:
-    """Before ``ship``: ValueError if ``name`` is ``NAME__sK`` and the card it would ship (the run's
-    ``model.json``, with ``best`` its ``best/best_model.json``) states another seed; a missing card is
-    left to ``ship``, which names it."""
-    if configuration(name)[1] is None:
+    """Before ``ship``: ValueError if ``name`` is a baseline's (``baselines.available()``, of any task)
+    or ``BASELINE__sK`` (the leaderboard scores every baseline and groups ``NAME__sK`` under ``NAME``:
+    a model shipped as ``zero`` or ``pid__s0`` made every leaderboard run exit 2, "two entrants are
+    named"), or if ``name`` is ``NAME__sK`` and the card it would ship (the run's ``model.json``, with
+    ``best`` its ``best/best_model.json``) states another seed; a missing card is left to ``ship``,
+    which names it."""
+    import baselines
+
+    conf, seed = configuration(name)
+    if conf in baselines.available():
+        what = "the name of a baseline" if seed is None else f"training seed {seed} of the baseline {conf!r}"
+        raise ValueError(
+            f"NAME {name!r} is {what} (baselines.available()): the leaderboard scores every baseline, "
+            f"so it would have two entrants named {conf!r}; ship the model under another name"
+        )
+    if seed is None:
         return
     card_path = (run_dir / "best" / "best_model" if best else run_dir / "model").with_suffix(".json")
     if card_path.exists():
         check_seeded_name(name, read_card_file(card_path), card_path)
+
+
+#: The largest ``obs_norm.clip``: the normalised observation is cast to float32 and fed to the
+#: network, so it must stay far inside float32 (3.4e38); VecNormalize's ``clip_obs`` is 10 here
+#: (agents/training.py), SB3's default 10. A card of ``clip: 1e300`` (``var: 0``, ``eps: 1e-300``)
+#: passed and its policy gave NaN: the quotient 1e150 passed the clip, the float32 cast made it inf
+#: and the network inf - inf. Within (0, 1e6] the output is finite whatever ``eps`` is: ``var + eps > 0``
+#: leaves no 0/0, and a quotient that overflows float64 is inf, clipped (``ObsNormalizer``). So
+#: ``eps`` keeps its bound >= 0 (VecNormalize's ``epsilon`` is 1e-8; a card of ``eps: 0`` with
+#: ``var > 0`` is a fine normaliser).
+MAX_OBS_CLIP = 1e6
 
 
 class ObsNorm(Model):
@@ -87,7 +110,7 @@ class ObsNorm(Model):
 
     mean: tuple[Number, ...]
     var: tuple[Annotated[Number, Field(ge=0.0)], ...]
-    clip: Annotated[Number, Field(gt=0.0)]
+    clip: Annotated[Number, Field(gt=0.0, le=MAX_OBS_CLIP)]
     eps: Annotated[Number, Field(ge=0.0)]
 
     @model_validator(mode="after")

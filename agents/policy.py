@@ -42,7 +42,10 @@ class ObsNormalizer:
         self.clip = clip
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
-        return np.clip((obs - self.mean) / self.std, -self.clip, self.clip).astype(np.float32)
+        # A quotient beyond float64 (a tiny var + eps) is inf, clipped to the card's clip (at most
+        # agents.cards.MAX_OBS_CLIP): the float32 result is finite for every finite observation.
+        with np.errstate(over="ignore"):
+            return np.clip((obs - self.mean) / self.std, -self.clip, self.clip).astype(np.float32)
 
 
 class PickleWarning(UserWarning):

@@ -358,11 +358,19 @@ def open_storage(args: SweepArgs, retry: bool = False) -> Any:
     if backend == "sqlite":
         # Workers wait for each other's writes instead of failing on "database is locked".
         engine_kwargs = {"connect_args": {"timeout": 60}}
-        if database and database != ":memory:":
-            try:
-                Path(database).parent.mkdir(parents=True, exist_ok=True)
-            except OSError as exc:
-                raise ValueError(f"--storage {url}: cannot make the database's folder: {exc}") from None
+        if database and database != ":memory:" and not database.startswith("file:"):
+            folder = Path(database).parent
+            if args.storage == DEFAULT_STORAGE:  # the default's folder (runs/) is made, as train.py's --out
+                try:
+                    folder.mkdir(parents=True, exist_ok=True)
+                except OSError as exc:
+                    raise ValueError(f"--storage {url}: cannot make the database's folder: {exc}") from None
+            elif not folder.is_dir():  # a typo made folders anywhere (sqlite:////nonexistent/dir/x.db)
+                what = "is not a folder" if folder.exists() else "does not exist"
+                raise ValueError(
+                    f"--storage {url}: the database's folder {folder} {what}; make it first, or give a file in "
+                    "an existing folder"
+                )
     elif backend == "postgresql":
         engine_kwargs = {"connect_args": {"connect_timeout": 10}, "pool_pre_ping": True}
     callback = optuna.storages.RetryHeartbeatStaleTrialCallback(max_retry=3) if retry else None

@@ -718,6 +718,14 @@ def check_saved(cfg: Any, path: Path) -> dict[str, Any]:
     if saved.env_id != env_id:
         raise ValueError(f"{path}: env_id must be {env_id!r} (args.suite {suite!r}), got {saved.env_id!r}")
     check_entry(cfg["entry"], env_id, f"{path}: entry")
+    try:  # the entry's keywords are its algorithm's: args.algo edited ppo -> sac blamed the hyperparameter file
+        sb3_kwargs(saved.args.algo, cfg["entry"], path)
+    except ValueError as exc:
+        why = str(exc).removeprefix(f"{path}: ")
+        raise ValueError(
+            f"{path}: entry (of {saved.hyperparams_file}) does not fit args.algo {saved.args.algo!r}: {why}; a resumed "
+            "run continues its own algorithm (another algo is a new run)"
+        ) from None
     for key, (want, source) in resolved_counts(saved.args, cfg["entry"]).items():
         if getattr(saved, key) != want:
             raise ValueError(

@@ -19,6 +19,7 @@ import gymnasium as gym
 import numpy as np
 
 import baselines
+from ubvms_gym.cli import SEED_RANGE
 from ubvms_gym.sim import scenarios
 from ubvms_gym.sim.params import NOMINAL_FLIPPERS
 
@@ -58,7 +59,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--suite", default="train", choices=scenarios.SUITES)
     parser.add_argument("--seeds", type=int, nargs=2, default=(20000, 20010), help="first and one past the last")
     args = parser.parse_args(argv)
-    seeds = range(*args.seeds)
+    first, stop = args.seeds
+    low, high = SEED_RANGE
+    if not low <= first < stop <= high + 1:  # an empty range printed a table of NaN; a negative seed a traceback
+        parser.error(f"--seeds FIRST STOP must satisfy {low} <= FIRST < STOP <= {high + 1}, got {first} {stop}")
+    seeds = range(first, stop)
     names = scenarios.suite(args.suite)
     res = {(c, s): [episode(c, s, k) for k in seeds] for c in CONTROLLERS for s in names}
     print(

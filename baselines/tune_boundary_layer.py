@@ -32,6 +32,8 @@ from typing import cast
 import numpy as np
 
 import baselines
+from ubvms_gym.cli import ONE_BATCH, check_count
+from ubvms_gym.envs.vector import MAX_NUM_ENVS
 from ubvms_gym.eval.metrics import chattering, episode_return
 from ubvms_gym.eval.rollout import run
 from ubvms_gym.sim import scenarios
@@ -87,11 +89,18 @@ def choose(rows: list[dict[str, object]], tolerance: float = TOLERANCE) -> float
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m baselines.tune_boundary_layer", description=__doc__.splitlines()[0])
-    ap.add_argument("--episodes", type=int, default=32, help="seeds per train scenario and candidate (default 32)")
+    ap.add_argument(
+        "--episodes",
+        type=int,
+        default=32,
+        help=f"seeds per train scenario and candidate (default 32), in [1, {MAX_NUM_ENVS}]",
+    )
     ap.add_argument("--grid", type=float, nargs="+", default=list(GRID), help="boundary layers to try (>= 0)")
     args = ap.parse_args(argv)
-    if args.episodes < 1:
-        ap.error(f"--episodes must be >= 1, got {args.episodes}")
+    try:
+        check_count("--episodes", args.episodes, MAX_NUM_ENVS, ONE_BATCH)
+    except ValueError as exc:
+        ap.error(str(exc))
     bad = [g for g in args.grid if not g >= 0.0 or not np.isfinite(g)]
     if bad:
         ap.error(f"--grid values must be finite and >= 0, got {bad}")

@@ -18,6 +18,8 @@ import numpy as np
 
 import baselines
 import ubvms_gym  # noqa: F401  (registers the env)
+from ubvms_gym.cli import ONE_BATCH, check_count
+from ubvms_gym.envs.vector import MAX_NUM_ENVS
 from ubvms_gym.eval.metrics import episode_return
 from ubvms_gym.eval.rollout import run
 from ubvms_gym.sim import scenarios
@@ -54,8 +56,14 @@ def mean_return(name: str, gains: dict[str, Any], n: int = 8, seed: int = 100) -
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("controller", choices=sorted(GRIDS))
-    ap.add_argument("--episodes", type=int, default=8, help="episodes per scenario and candidate")
+    ap.add_argument(
+        "--episodes", type=int, default=8, help=f"episodes per scenario and candidate, in [1, {MAX_NUM_ENVS}]"
+    )
     args = ap.parse_args(argv)
+    try:  # a raw ValueError from the vector env, or a NaN mean of no episode
+        check_count("--episodes", args.episodes, MAX_NUM_ENVS, ONE_BATCH)
+    except ValueError as exc:
+        ap.error(str(exc))
     grid = GRIDS[args.controller]
     rows = []
     t0 = time.perf_counter()

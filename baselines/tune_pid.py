@@ -19,6 +19,8 @@ import numpy as np
 
 import ubvms_gym  # noqa: F401  (registers the env)
 from baselines.controllers import PIDController, PIDGains, resolve_config
+from ubvms_gym.cli import ONE_BATCH, check_count
+from ubvms_gym.envs.vector import MAX_NUM_ENVS
 from ubvms_gym.eval.metrics import episode_return
 from ubvms_gym.eval.rollout import rollout
 
@@ -51,8 +53,12 @@ def mean_return(gains: PIDGains, task: dict[str, Any], n: int = 64, seed: int = 
 
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--episodes", type=int, default=64, help="episodes per task and candidate")
+    ap.add_argument("--episodes", type=int, default=64, help=f"episodes per task and candidate, in [1, {MAX_NUM_ENVS}]")
     args = ap.parse_args(argv)
+    try:  # a raw ValueError from the vector env after the first candidate's build, or a NaN mean of none
+        check_count("--episodes", args.episodes, MAX_NUM_ENVS, ONE_BATCH)
+    except ValueError as exc:
+        ap.error(str(exc))
     # Centred on the optimum of a coarser first pass (w_xy 0.4-3, w_psi 1-4, zeta 0.7-1.5,
     # T_t 0.1-4; the return surface is flat within ~5 % around it).
     w_xy = (2.0, 2.5, 3.0)

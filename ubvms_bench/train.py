@@ -73,7 +73,8 @@ def parse_args(argv: list[str] | None = None) -> Args:
     for name in ("timesteps", "n_envs", "eval_freq", "checkpoint_freq"):
         value = getattr(args, name)
         if value is not None and value < (0 if name == "eval_freq" else 1):
-            _error(f"--{name.replace('_', '-')} must be positive, got {value}")
+            want = ">= 0 (0: never evaluate)" if name == "eval_freq" else "positive"  # 0 is taken: no evaluation
+            _error(f"--{name.replace('_', '-')} must be {want}, got {value}")
     if args.threads < 1:
         _error(f"--threads must be >= 1, got {args.threads}")
     if args.threads > MAX_THREADS:

@@ -14,6 +14,8 @@ from ubvms_gym.io import NO_ROOM, WriteFailed, short, write_reason
 
 #: The range of a NumPy / SB3 seed (``np.random.seed`` takes [0, 2**32 - 1]).
 SEED_RANGE = (0, 2**32 - 1)
+#: Why a count of episodes run as one batch is bounded (``check_count``): the vector env's own bound.
+ONE_BATCH = "the episodes run as one vector env, of at most MAX_NUM_ENVS sub-envs"
 
 
 def check_int(flag: str, value: Any, low: int, high: int) -> int:
@@ -21,6 +23,15 @@ def check_int(flag: str, value: Any, low: int, high: int) -> int:
     if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
         raise ValueError(f"{flag} must be an integer in [{low}, {high}], got {short(value)}")
     return value
+
+
+def check_count(flag: str, value: int, high: int, why: str) -> None:
+    """ValueError naming ``flag`` unless the count ``value`` is in [1, ``high``]; ``why`` says what
+    bounds it (a batch of that many sub-envs: ``MAX_NUM_ENVS``), where a larger count failed."""
+    if value < 1:
+        raise ValueError(f"{flag} must be >= 1 (a count in [1, {high}]), got {value}")
+    if value > high:
+        raise ValueError(f"{flag} must be <= {high} (a count in [1, {high}]: {why}), got {value}")
 
 
 def int_in(low: int, high: int) -> Callable[[str], int]:

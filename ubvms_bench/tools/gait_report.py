@@ -47,7 +47,8 @@ import numpy as np
 import agents
 import baselines
 from agents.cards import PRETRAINED, configuration
-from ubvms_gym.cli import exits_on_write_failure
+from ubvms_gym.cli import ONE_BATCH, check_count, exits_on_write_failure
+from ubvms_gym.envs.vector import MAX_NUM_ENVS
 from ubvms_gym.eval.metrics import FLAPPING_METRICS, METRICS, evaluate
 from ubvms_gym.eval.rollout import run
 from ubvms_gym.eval.rounding import quantise
@@ -208,11 +209,15 @@ def outputs(out: Path) -> tuple[Path, Path]:
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--models", type=Path, default=PRETRAINED)  # the agents package's own folder
-    p.add_argument("--seeds", type=int, default=10, help="episodes per scenario (seeds 0..N-1)")
+    p.add_argument(
+        "--seeds", type=int, default=10, help=f"episodes per scenario (seeds 0..N-1), in [1, {MAX_NUM_ENVS}]"
+    )
     p.add_argument("--out", default=str(ROOT / "docs" / "gaits" / "flipper_gaits"), help="writes OUT.md and OUT.png")
     args = p.parse_args(argv)
-    if args.seeds < 1:
-        p.error(f"--seeds must be >= 1, got {args.seeds}")
+    try:  # 2000000 was a raw ValueError from the vector env
+        check_count("--seeds", args.seeds, MAX_NUM_ENVS, ONE_BATCH)
+    except ValueError as exc:
+        p.error(str(exc))
     out = Path(args.out)
     if out.name in ("", ".."):  # '' and '.' are the current folder, '..' its parent: no file's stem
         p.error(f"--out {args.out!r}: names no file stem (it writes OUT.md and OUT.png); give a path")

@@ -26,7 +26,8 @@ import agents
 import baselines
 from agents.cards import read_card_file
 from agents.residual import ResidualPolicy
-from ubvms_gym.cli import exits_on_write_failure
+from ubvms_gym.cli import ONE_BATCH, check_count, exits_on_write_failure
+from ubvms_gym.envs.vector import MAX_NUM_ENVS
 from ubvms_gym.eval.rollout import run
 from ubvms_gym.eval.trajectory import Trajectory
 from ubvms_gym.io import read_json, read_yaml
@@ -131,13 +132,17 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("run_dir", type=Path, nargs="?", help="a heading-residual run folder of train.py")
     p.add_argument("--model", default="model.pt", help="the model in the run folder (best/best_model.pt: the best)")
-    p.add_argument("--seeds", type=int, default=20, help="train-suite seeds per scenario (from 20000)")
+    p.add_argument(
+        "--seeds", type=int, default=20, help=f"train-suite seeds per scenario (from 20000), in [1, {MAX_NUM_ENVS}]"
+    )
     p.add_argument("--rule", type=float, default=None, help="score the weathervane rule with this gain instead")
     args = p.parse_args(argv)
     if (args.run_dir is None) == (args.rule is None):
         p.error("give exactly one of a run folder and --rule G")
-    if args.seeds < 1:
-        p.error(f"--seeds must be >= 1, got {args.seeds}")
+    try:  # 2000000 was a raw ValueError from the vector env
+        check_count("--seeds", args.seeds, MAX_NUM_ENVS, ONE_BATCH)
+    except ValueError as exc:
+        p.error(str(exc))
     if args.rule is not None and not abs(args.rule) <= MAX_RULE:  # also NaN
         p.error(f"--rule must be a finite gain in [-{MAX_RULE:g}, {MAX_RULE:g}], got {args.rule}")
     seeds = list(range(20_000, 20_000 + args.seeds))

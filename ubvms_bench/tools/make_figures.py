@@ -15,7 +15,6 @@ with one rename; ``--out`` may hold only these two files, so ``--video`` must li
 from __future__ import annotations
 
 import argparse
-import inspect
 import os
 from pathlib import Path
 from typing import Any, cast
@@ -101,8 +100,7 @@ def make_policy(name: str, env: gym.Env) -> Any:
         except (ImportError, AttributeError):
             print(f"baselines.make not available yet; using the inline PD instead of {name!r}")
         else:
-            params = inspect.signature(make).parameters
-            return make(name, env=env) if "env" in params else make(name)
+            return make(name, env)  # env is positional-only: make(name, env=env) is a gain called env
     return PDWrench(env)
 
 

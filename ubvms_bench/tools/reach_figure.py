@@ -54,6 +54,9 @@ TASK: dict[str, Any] = {"manipulator": MANIPULATOR, "disturbances": [], "initial
 SEEDS = (0, 1, 2)
 DT = TaskConfig.build(task="intervention").control_period  # s, the env's default control period
 STEPS = 180  # 9 s: three 2 s reach cycles and 3 s of holding
+#: The most steps ``--steps`` may ask for: 1000 s. Every step of every episode is kept (about 0.7 kB
+#: per seed and entrant); ``--steps 100000000000`` grew without bound (3 GB before it was stopped).
+MAX_STEPS = 20_000
 FRAME_AFTER = 0.5  # s after the grasp
 #: Entrant -> (baselines.make name, gains, colour).
 ENTRANTS: dict[str, tuple[str, dict[str, Any], str]] = {
@@ -174,8 +177,9 @@ def make_figure(
     return results
 
 
-def _integer(minimum: int) -> Any:
-    """An argparse type: an integer of at least ``minimum``; argparse names the flag in its message."""
+def _integer(minimum: int, maximum: int | None = None) -> Any:
+    """An argparse type: an integer of at least ``minimum`` (and at most ``maximum``); argparse names
+    the flag in its message."""
 
     def parse(text: str) -> int:
         try:
@@ -184,6 +188,8 @@ def _integer(minimum: int) -> Any:
             raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
         if value < minimum:
             raise argparse.ArgumentTypeError(f"must be >= {minimum}, got {value}")
+        if maximum is not None and value > maximum:
+            raise argparse.ArgumentTypeError(f"must be <= {maximum}, got {value}")
         return value
 
     return parse
@@ -195,7 +201,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", default="docs/manipulator", help="output folder (replaced whole)")
     parser.add_argument("--seeds", type=_integer(0), nargs="+", default=list(SEEDS), help="reset seeds (>= 0)")
-    parser.add_argument("--steps", type=_integer(1), default=STEPS, help="control steps per episode (>= 1)")
+    parser.add_argument("--steps", type=_integer(1, MAX_STEPS), default=STEPS,
+                        help=f"control steps per episode, in [1, {MAX_STEPS}]")  # fmt: skip
     args = parser.parse_args(argv)
     if len(set(args.seeds)) != len(args.seeds):
         parser.error(f"argument --seeds: repeated seed in {args.seeds}")

@@ -54,6 +54,10 @@ CURRENT = [
 SEEDS = (0, 1, 2)
 DT = TaskConfig.build(task="track").control_period  # s, the env's default control period
 STEPS = 1260  # 63 s: one lap (2 pi 2 m / 0.2 m/s = 62.8 s)
+#: The most steps ``--steps`` may ask for: 1000 s, about 16 laps. Every step of every episode is kept
+#: (about 0.7 kB per seed and entrant), so 20,000 steps are about 170 MB for the default three seeds;
+#: ``--steps 100000000000`` grew without bound (3 GB before it was stopped).
+MAX_STEPS = 20_000
 START = 10.0  # s: the steady window starts after the approach from the drawn start offset
 FRAME_TIME = 20.0  # s: the rendered frame
 SETTING = (f"{REFERENCE['radius']:g} m circle at {REFERENCE['speed']:g} m/s under a constant "
@@ -170,11 +174,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", default="docs/tracking", help="output folder (replaced whole)")
     parser.add_argument("--seeds", type=int, nargs="+", default=list(SEEDS), help="reset seeds (>= 0)")
-    parser.add_argument("--steps", type=int, default=STEPS, help="control steps per episode (>= 1)")
+    parser.add_argument("--steps", type=int, default=STEPS, help=f"control steps per episode, in [1, {MAX_STEPS}]")
     parser.add_argument("--start", type=float, default=START, help="start of the steady window, s (>= 0)")
     args = parser.parse_args(argv)
     if args.steps < 1:
         parser.error(f"argument --steps: must be >= 1, got {args.steps}")
+    if args.steps > MAX_STEPS:
+        parser.error(f"argument --steps: must be <= {MAX_STEPS} (MAX_STEPS, 1000 s), got {args.steps}")
     if any(s < 0 for s in args.seeds):
         parser.error(f"argument --seeds: must be >= 0, got {args.seeds}")
     if len(set(args.seeds)) != len(args.seeds):

@@ -15,7 +15,7 @@ A generated section sits between ``<!-- BEGIN name (...) -->`` and ``<!-- END na
 | docs/reproduction.md | reproduction | docs/reproduction/claims.md (``check_claims``) |
 | docs/performance.md | performance | docs/throughput.json's markdown (machine, every row; ``check_throughput``) |
 | docs/performance.md | cold-start | docs/cold_start.json's markdown (benchmarks/cold_start.py: the first step per task, cold and warm); ``check_cold_start``: each number the median of its samples, the markdown ``cold_start_report.markdown`` of the rows |
-| docs/tracking.md | tracking-figure | docs/tracking/errors.md (ubvms-track-figure), without its comment line |
+| docs/tracking.md | tracking-figure | docs/tracking/errors.md (ubvms-track-figure), without its comment line; ``check_tracking``: errors.md is ``track_figure.table`` of the errors.json beside it, which holds every entrant and metric per seed |
 | docs/intervention.md | intervention-leaderboard | results_intervention/LEADERBOARD.md's ranked table, the columns ``INTERVENTION_COLUMNS`` |
 | docs/leaderboard.md | scenario-spread | results/results.json: each test scenario's best and worst classical mean cost (``spread_md``) |
 
@@ -220,6 +220,7 @@ def _unsourced(markdown: str) -> list[str]:
 REPRODUCE = "re-run ubvms-reproduce --out {folder}"
 BENCHMARK = "re-run make benchmark (python benchmarks/throughput.py --json {path})"
 COLD_START = "re-run python benchmarks/cold_start.py --json {path}"
+TRACK_FIGURE = "re-run ubvms-track-figure --out {folder}"
 
 
 def _source(path: Path, what: str) -> dict:
@@ -389,6 +390,53 @@ def check_cold_start(path: Path) -> None:
         raise ValueError(f"{path}: markdown line {line} is {short(got)}, but its rows give {short(wanted)}: {fix}")
 
 
+def check_tracking(md: Path) -> None:
+    """ValueError unless the errors.json beside ``md`` (docs/tracking/errors.md) holds a number per
+    seed of every entrant of ``track_figure.ENTRANTS`` and every metric of its ``COLUMNS`` (and
+    ``terminated``), and ``md`` is ``track_figure.table`` of it (its seeds, steps and start), byte for
+    byte (``ubvms-track-figure`` writes both): an edited error, row or setting line was published.
+    (errors.json holds the metrics only, not the trajectories: numbers forged in both files alike
+    only a new run would find.)"""
+    from ubvms_bench.tools.track_figure import COLUMNS, ENTRANTS, table
+
+    path = md.with_name("errors.json")
+    fix = TRACK_FIGURE.format(folder=md.parent)
+    if not path.is_file():
+        raise ValueError(
+            f"{path}: no such file: {md.name} is published only beside the errors.json it is made from ({fix})"
+        )
+    data = _source(path, "the tracking figure's errors.json")
+    try:
+        seeds, results = data["seeds"], data["results"]
+        if not isinstance(seeds, list) or not seeds or not isinstance(results, dict):
+            raise TypeError("seeds is not a list of seeds, or results not an object")
+        if list(results) != list(ENTRANTS):
+            raise ValueError(
+                f"{path}: entrants {short(list(results))}, but ENTRANTS has {short(list(ENTRANTS))}: {fix}"
+            )
+        keys = [*COLUMNS, "terminated"]
+        for label, res in results.items():
+            if not isinstance(res, dict) or sorted(res) != sorted(keys):
+                raise ValueError(f"{path}: {label!r} has metrics {short(res)}, not {keys}: {fix}")
+            for key in keys:
+                values = res[key]
+                if (
+                    not isinstance(values, list)
+                    or len(values) != len(seeds)
+                    or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values)
+                ):
+                    raise ValueError(
+                        f"{path}: {label!r}'s {key} is {short(values)}, not a number per seed of {len(seeds)}: {fix}"
+                    )
+        text = table(results, seeds, data["steps"], data["start"])
+    except (KeyError, TypeError, AttributeError, IndexError) as exc:
+        raise ValueError(f"{path} is not as its tool writes it ({short(exc)})") from None
+    held = md.read_text()
+    if held != text:
+        line, got, wanted = _first_line(text, held)
+        raise ValueError(f"{md}: line {line} is {short(got)}, but table of {path.name} gives {short(wanted)}: {fix}")
+
+
 #: The sections whose source is checked against what made it, before anything is written.
 SOURCE_CHECKS: dict[str, Callable[[Path], None]] = {
     "claims": check_claims,
@@ -396,6 +444,7 @@ SOURCE_CHECKS: dict[str, Callable[[Path], None]] = {
     "performance-summary": check_throughput,
     "performance": check_throughput,
     "cold-start": check_cold_start,
+    "tracking-figure": check_tracking,
 }
 
 

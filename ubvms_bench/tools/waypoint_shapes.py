@@ -22,6 +22,9 @@ from ubvms_gym.sim import paths
 BOX = ((-2.0, 2.0), (-1.5, 1.0))
 SPEED = 0.3
 SAMPLES = 4000
+#: The most episodes ``--episodes`` may ask for: each is a 4000-sample lap (under 1 ms) and its three
+#: numbers are kept per draw and count, so 100,000 take minutes; 1e11 ran without end.
+MAX_EPISODES = 100_000
 
 
 def _shape(vel: np.ndarray, acc: np.ndarray, ddpsi: np.ndarray) -> tuple[float, float, float]:
@@ -60,11 +63,13 @@ def uniform(count: int, rng: np.random.Generator) -> tuple[float, float, float]:
 @exits_on_write_failure("waypoint_shapes.py")
 def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--episodes", type=int, default=1500, help="episodes per draw and count (>= 1)")
+    p.add_argument("--episodes", type=int, default=1500, help=f"episodes per draw and count, in [1, {MAX_EPISODES}]")
     p.add_argument("--seed", type=int_in(*SEED_RANGE), default=0, help="the generator's seed")
     args = p.parse_args(argv)
     if args.episodes < 1:  # the percentiles of no episode were a raw IndexError after the header
         p.error(f"--episodes must be >= 1, got {args.episodes}")
+    if args.episodes > MAX_EPISODES:
+        p.error(f"--episodes must be <= {MAX_EPISODES} (MAX_EPISODES), got {args.episodes}")
     print("| draw | count | slowest / bound: 1st, 5th, 50th % | tightest radius (m): 50th, 5th, 1st % "
           "| largest abs psi'' (rad/s^2): 50th, 95th, 99th % |")  # fmt: skip
     print("|---|---|---|---|---|")
