@@ -89,9 +89,10 @@ def residual_options(card: CardLike) -> dict[str, Any]:
 
 
 #: The env keywords of a card that fix what the agent's observation and action mean: the action
-#: interface, and for the track task the look-ahead steps and the control period (a look-ahead
-#: column shows the reference ``lookahead[k] * control_period`` seconds ahead).
-CONFIG_KEYS = ("action_mode", "thrust_model", "lookahead", "control_period")
+#: interface, the fin-phase columns (``observe_phase``), and for the track task the look-ahead steps
+#: and the control period (a look-ahead column shows the reference ``lookahead[k] * control_period``
+#: seconds ahead).
+CONFIG_KEYS = ("action_mode", "thrust_model", "observe_phase", "lookahead", "control_period")
 
 
 def card_config(card: CardLike) -> TaskConfig:

@@ -29,8 +29,9 @@ from ubvms_gym.io import check_archive, open_regular
 from ubvms_gym.sim import TaskConfig
 from ubvms_gym.tasks import get_task
 
-#: Station-env keywords that define the action interface (the rest is the task, set by scenarios).
-INTERFACE_KEYS = ("action_mode", "thrust_model")
+#: Station-env keywords that define the action interface and the observation's extra columns (the
+#: rest is the task, set by scenarios).
+INTERFACE_KEYS = ("action_mode", "thrust_model", "observe_phase")
 
 
 class ObsNormalizer:
@@ -173,7 +174,7 @@ def load_policy(path: str | Path, env: Any = None, *, allow_pickle: bool = False
         got = baselines.controllers.resolve_config(env)
         if got.definition != get_task(task):
             raise ValueError(f"{path}: the agent was trained on the {task} task, the env is the {got.task} task")
-        for key, value in wanted.items():
+        for key, value in {"observe_phase": False, **wanted}.items():  # an env with phase columns too
             if getattr(got, key) != value:
                 raise ValueError(
                     f"{path}: the agent was trained with {key}={value!r}, the env has {key}={getattr(got, key)!r}"

@@ -160,6 +160,8 @@ def available(task: str | None = None, thrust_model: str | None = None) -> list[
     run on it (on its kernel stage set); ValueError naming the valid tasks for another name. With
     ``thrust_model``, only those that are controllers of their own under it (``Entry.thrust_models``)."""
     stages = None if task is None else get_task(task).stages
+    if thrust_model is not None and thrust_model not in THRUST_MODELS:
+        raise ValueError(f"unknown thrust_model {thrust_model!r}; valid: {list(THRUST_MODELS)}")
     return [
         k
         for k, v in REGISTRY.items()

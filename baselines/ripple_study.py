@@ -26,6 +26,9 @@ from ubvms_gym.sim.params import NOMINAL_FLIPPERS
 CONTROLLERS = ("dobc_mpc", "dobc_mpc_ripple")
 TRACK: dict[str, Any] = {"action_mode": "flipper", "thrust_model": "flapping"}
 
+#: The most seeds ``--seeds`` may span (single-env episodes: 1,000 take tens of minutes).
+MAX_SEEDS = 1000
+
 
 def wrench_ripple(wrench: np.ndarray, cap: np.ndarray) -> float:
     """RMS over an episode's steps of the step wrench over capacity (T, 3) minus its centred 5-step
@@ -56,13 +59,20 @@ def episode(name: str, scenario: str, seed: int) -> tuple[float, float]:
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--suite", default="train", choices=scenarios.SUITES)
+    station = [
+        s
+        for s in scenarios.SUITES
+        if all(scenarios.load(n).get("task", "station") == "station" for n in scenarios.suite(s))
+    ]
+    parser.add_argument("--suite", default="train", choices=station, help="a station suite (the flipper track's task)")
     parser.add_argument("--seeds", type=int, nargs=2, default=(20000, 20010), help="first and one past the last")
     args = parser.parse_args(argv)
     first, stop = args.seeds
     low, high = SEED_RANGE
     if not low <= first < stop <= high + 1:  # an empty range printed a table of NaN; a negative seed a traceback
         parser.error(f"--seeds FIRST STOP must satisfy {low} <= FIRST < STOP <= {high + 1}, got {first} {stop}")
+    if stop - first > MAX_SEEDS:  # each seed is an episode per controller and scenario, one at a time
+        parser.error(f"--seeds FIRST STOP: at most {MAX_SEEDS} seeds, got {stop - first}")
     seeds = range(first, stop)
     names = scenarios.suite(args.suite)
     res = {(c, s): [episode(c, s, k) for k in seeds] for c in CONTROLLERS for s in names}

@@ -30,7 +30,9 @@ def _board(folder: Path, scores: dict[str, list[float]]) -> None:
         },
     }
     folder.mkdir(parents=True)
-    (folder / "results.json").write_text(json.dumps({"scenarios": SCEN, "episodes": episodes, "relative_score": rel_score}))
+    (folder / "results.json").write_text(
+        json.dumps({"scenarios": SCEN, "episodes": episodes, "relative_score": rel_score})
+    )
 
 
 def _cards(models: Path) -> None:
@@ -49,7 +51,9 @@ def test_the_report_holds_its_sources_numbers_and_hand_computed_medians(tmp_path
     pid_cost = {(s, n): k + 1.0 for k, (s, n) in enumerate((s, n) for s in SCEN for n in (0, 1))}
     headroom = {
         "episodes": [{"scenario": s, "seed": n, "oracle_cost": c / 2} for (s, n), c in pid_cost.items()],
-        "privileged": {"episodes": [{"scenario": s, "seed": n, "hold_cost": c * 1.25} for (s, n), c in pid_cost.items()]},
+        "privileged": {
+            "episodes": [{"scenario": s, "seed": n, "hold_cost": c * 1.25} for (s, n), c in pid_cost.items()]
+        },
     }
     (tmp_path / "h.json").write_text(json.dumps(headroom))
     out = tmp_path / "out"

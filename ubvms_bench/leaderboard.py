@@ -216,7 +216,9 @@ def on_track(
     for e in entrants:
         if e.source == "baseline" and e.name not in baselines.available(thrust_model=model):
             own = baselines.REGISTRY[e.name].thrust_models
-            skipped[e.name] = f"a controller of its own under thrust_model {list(own)} only; under {model!r} it repeats another"
+            skipped[e.name] = (
+                f"a controller of its own under thrust_model {list(own)} only; under {model!r} it repeats another"
+            )
             continue
         if e.source != "baseline" and e.task != track.task:
             skipped[e.name] = f"trained on the {e.task} task; this leaderboard runs the {track.task} task (--task)"
@@ -238,7 +240,7 @@ def on_track(
             continue
         trained = {"action_mode": ACTION_MODES[0], "thrust_model": THRUST_MODELS[0], **e.env_kwargs}
         if all(trained[k] == v for k, v in kw.items()):
-            kept.append(replace(e, env_kwargs=dict(kw)))
+            kept.append(replace(e, env_kwargs={**e.env_kwargs, **kw}))  # its observe_phase kept
             continue
         skipped[e.name] = (
             f"trained with action_mode={trained['action_mode']!r}, thrust_model={trained['thrust_model']!r}; "

@@ -53,10 +53,14 @@ def learned(data: dict[str, Any]) -> list[str]:
     return sorted(names, key=lambda n: -entrants[n]["iqm"])
 
 
-def cards_of(config: str, models: Path) -> list[dict[str, Any]]:
-    """The shipped cards of ``config``'s training seeds, in seed order."""
-    found = sorted(models.glob(f"{config}__s*.json"))
-    return [dict(read_card_file(p)) for p in found if configuration(p.stem)[0] == config]
+def cards_of(config: str, data: dict[str, Any], models: Path) -> list[dict[str, Any]]:
+    """The cards of ``config``'s training seeds that the run scored (its episodes' entrants), in
+    seed order; ValueError naming a scored seed without its card in ``models``."""
+    scored = sorted({r["entrant"] for r in data["episodes"] if configuration(r["entrant"])[0] == config})
+    missing = [n for n in scored if not (models / f"{n}.json").is_file()]
+    if missing:
+        raise ValueError(f"{models}: no card for the scored entrant(s) {missing} (--models: where they are shipped)")
+    return [dict(read_card_file(models / f"{n}.json")) for n in scored]
 
 
 def observation_of(card: dict[str, Any]) -> str:
@@ -83,7 +87,7 @@ def rows_of(data: dict[str, Any], models: Path) -> list[dict[str, Any]]:
     entrants = data["relative_score"]["entrants"]
     out = []
     for name in learned(data):
-        cards = cards_of(name, models)
+        cards = cards_of(name, data, models)
         minutes = [c["wall_time_s"] / 60 for c in cards if c.get("wall_time_s") is not None]
         out.append({
             "name": name,
@@ -112,6 +116,8 @@ def headroom_rows(data: dict[str, Any], headroom: dict[str, Any]) -> dict[str, t
     causal = {(e["scenario"], e["seed"]): e["hold_cost"] for e in headroom["privileged"]["episodes"]}
     ratios: dict[str, tuple[list[float], list[float]]] = defaultdict(lambda: ([], []))
     for e in headroom["episodes"]:
+        if e["scenario"] not in best:  # a run of fewer scenarios: those it has
+            continue
         key = (best[e["scenario"]], e["scenario"], e["seed"])
         if key in cost and (e["scenario"], e["seed"]) in causal:
             ratios[e["scenario"]][0].append(cost[key] / e["oracle_cost"])
@@ -137,8 +143,9 @@ def markdown(
                   "|" + "---|" * (8 + len(scen))]  # fmt: skip
         for r in rows:
             mins = "-" if r["minutes"] is None else f"{r['minutes'][0]:.1f}-{r['minutes'][2]:.1f}"
+            steps = "-" if r["steps"] is None else f"{r['steps']:,}"
             meds = " | ".join(f"{r['medians'].get(s, float('nan')):.3f}" for s in scen)
-            lines.append(f"| `{r['name']}` | {r['algo']} | {r['observation']} | {r['seeds']} | {r['steps']:,} | {mins} | "
+            lines.append(f"| `{r['name']}` | {r['algo']} | {r['observation']} | {r['seeds']} | {steps} | {mins} | "
                          f"{r['iqm']:.3f} [{r['ci'][0]:.3f}, {r['ci'][1]:.3f}] | {r['p']:.2f} | {meds} |")  # fmt: skip
         lines.append("")
     if head:
@@ -190,17 +197,18 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     folders = dict(zip(BOARDS, (args.results, args.flipper_results)))
     boards = {}
-    for title, folder in folders.items():
-        try:
+    try:
+        for title, folder in folders.items():
             data = read_json(folder / "results.json", "a leaderboard's results.json")
-        except ValueError as exc:
-            p.error(str(exc))
-        if not data.get("relative_score"):
-            p.error(f"{folder / 'results.json'}: no relative scores (a run without a classical entrant)")
-        boards[title] = (data, rows_of(data, args.models))
-    head = headroom_rows(boards[next(iter(boards))][0], read_json(args.headroom, "the head-room record"))
+            if not isinstance(data, dict) or not data.get("relative_score") or "episodes" not in data:
+                raise ValueError(f"{folder / 'results.json'}: no relative scores (a run without a classical entrant)")
+            boards[title] = (data, rows_of(data, args.models))
+        head = headroom_rows(boards[next(iter(boards))][0], read_json(args.headroom, "the head-room record"))
+        text = markdown(boards, head)
+    except (ValueError, KeyError, TypeError) as exc:  # a source not as its tool writes it
+        p.error(f"{exc}" if isinstance(exc, ValueError) else f"a source is not as its tool writes it: {exc!r}")
     args.out.mkdir(parents=True, exist_ok=True)
-    atomic_write(args.out / "summary.md", markdown(boards, head))
+    atomic_write(args.out / "summary.md", text)
     figure(boards, args.out / "score_vs_wallclock.png")
     print(f"wrote summary.md and score_vs_wallclock.png to {args.out}")
     return 0
