@@ -215,9 +215,9 @@ def on_track(
     model = kw.get("thrust_model", THRUST_MODELS[0])
     for e in entrants:
         if e.source == "baseline" and e.name not in baselines.available(thrust_model=model):
-            own = baselines.REGISTRY[e.name].thrust_models
+            models = list(baselines.REGISTRY[e.name].thrust_models)
             skipped[e.name] = (
-                f"a controller of its own under thrust_model {list(own)} only; under {model!r} it repeats another"
+                f"a controller of its own under thrust_model {models} only; under {model!r} it repeats another"
             )
             continue
         if e.source != "baseline" and e.task != track.task:
