@@ -20,6 +20,8 @@ SHIPPED = shipped_one_seed_each(PRETRAINED)
 
 
 def _inner(policy: object) -> object:
+    if hasattr(policy, "state"):  # a MemoryPolicy: its LearnedPolicy's network
+        policy = policy.inner
     return policy.inner if hasattr(policy, "inner") else policy.model  # LearnedPolicy / ResidualPolicy
 
 

@@ -107,7 +107,8 @@ def test_update_readme_publishes_only_the_board_of_the_checked_run(
     assert n == 1
     board.write_text(edited)
     err = exit_2(update_readme.main, ["--results", str(res)], capsys)
-    assert f"{board}: line " in err and f"| 1 | `{first}` | -1.00 ±" in err and "publish the board its run wrote" in err
+    # the first differing cell, so a long row's change is not elided from the message
+    assert f"{board}: line " in err and "has '-1.00 ±" in err and "publish the board its run wrote" in err
 
 
 def test_an_installed_package_takes_its_paths_from_where_it_runs(tmp_path: Path) -> None:
@@ -142,7 +143,7 @@ def test_the_model_mismatch_scenario_separates_the_classical_entrants() -> None:
     import baselines
 
     data = json.loads((ROOT / "results" / "results.json").read_text())
-    classical = set(baselines.available("station")) - {"zero"}
+    classical = set(baselines.available("station", "fal")) - {"zero"}  # the default track's
 
     def costs(scenario: str) -> dict[str, float]:
         rows = [r for r in data["episodes"] if r["scenario"] == scenario and r["entrant"] in classical]

@@ -57,7 +57,7 @@ def test_a_board_with_a_forged_cell_or_row_is_not_published(
     board.write_text("\n".join(lines) + "\n")
     err = exit_2(update_readme.main, ["--results", str(res)], capsys)
     assert (
-        f"{board}: line {k + 1 if forge == 'cell' else last + 2} is " in err
+        f"{board}: line {k + 1 if forge == 'cell' else last + 2} has " in err
         and "publish the board its run wrote" in err
     )
 

@@ -13,7 +13,7 @@ from ubvms_gym.sim import TaskConfig
 
 STATION_KEYWORDS = [
     "action_mode", "thrust_model", "disturbances", "scenario", "plant", "plant_perturbation",
-    "initial_pose", "target_pose", "duration", "reward_weights", "control_period", "substeps",
+    "initial_pose", "target_pose", "duration", "reward_weights", "control_period", "substeps", "observe_phase",
 ]  # fmt: skip
 
 
@@ -39,9 +39,10 @@ def test_an_unknown_keyword_is_a_value_error_naming_it_a_close_match_and_the_val
 
 def test_each_task_lists_its_own_keywords() -> None:
     assert TaskConfig.keywords("station") == tuple(STATION_KEYWORDS)
-    track = [k for k in STATION_KEYWORDS if k != "target_pose"] + ["reference", "lookahead"]
+    track = [k for k in STATION_KEYWORDS if k not in ("target_pose", "observe_phase")]
+    track += ["reference", "lookahead", "observe_phase"]  # every task's keyword, after the task's own
     assert TaskConfig.keywords("track") == tuple(track)
-    assert TaskConfig.keywords("intervention") == (*STATION_KEYWORDS, "manipulator")
+    assert TaskConfig.keywords("intervention") == (*STATION_KEYWORDS[:-1], "manipulator", "observe_phase")
 
 
 @pytest.mark.parametrize(

@@ -18,7 +18,8 @@ def _board(folder: Path, scores: dict[str, list[float]]) -> None:
     episodes = []
     for entrant, rel in scores.items():
         for k, (scenario, seed) in enumerate((s, n) for s in SCEN for n in (0, 1)):
-            episodes.append({"entrant": entrant, "scenario": scenario, "seed": seed, "return": -(k + 1.0) / rel[k],
+            name = f"{entrant}__s{seed}" if entrant == "ppo" else entrant  # the learner's training seed k: its episodes
+            episodes.append({"entrant": name, "scenario": scenario, "seed": seed, "return": -(k + 1.0) / rel[k],
                              "relative_score": rel[k]})  # fmt: skip
     rel_score = {
         "reference": {s: "pid" for s in SCEN},

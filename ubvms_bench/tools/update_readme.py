@@ -119,10 +119,12 @@ def check_published(folder: Path, section: str) -> None:
     unscored = sorted(set(baselines.available(task, THRUST_MODELS[0])) - scored)
     if unscored:  # a baseline runs on every track of its task (of its thrust models): none may be listed as skipped
         raise ValueError(f"{path}: baselines {unscored} are not scored: publish only the full run (make leaderboard)")
-    foreign = sorted(set(data.get("skipped") or {}) - pretrained)
+    own_model = set(baselines.available(task)) - set(baselines.available(task, THRUST_MODELS[0]))  # dobc_mpc_ripple
+    foreign = sorted(set(data.get("skipped") or {}) - pretrained - own_model)
     if foreign:
         raise ValueError(
-            f"{path}: skipped {foreign} are not agents of agents/pretrained: only a shipped agent is skipped"
+            f"{path}: skipped {foreign} are not agents of agents/pretrained: only a shipped agent (or a baseline "
+            f"of another thrust model, {sorted(own_model)}) is skipped"
         )
     check_board_matches(folder, data)
 
@@ -154,10 +156,12 @@ def check_board_matches(folder: Path, data: dict) -> None:
     ours, theirs = (_unsourced(t) for t in (want, board.read_text()))
     if ours != theirs:
         k = next((k for k, (a, b) in enumerate(zip(ours, theirs)) if a != b), min(len(ours), len(theirs)))
-        got = theirs[k] if k < len(theirs) else "(the end)"
-        raise ValueError(
-            f"{board}: line {k + 1} is {short(got)}, but its results.json gives "
-            f"{short(ours[k] if k < len(ours) else '(the end)')}: publish the board its run wrote"
+        got, want_line = (t[k] if k < len(t) else "(the end)" for t in (theirs, ours))
+        cells = [(a, b) for a, b in zip(got.split("|"), want_line.split("|")) if a != b]
+        got, want_line = cells[0] if cells and got.count("|") == want_line.count("|") else (got, want_line)
+        raise ValueError(  # the first differing cell of a table row, else the line
+            f"{board}: line {k + 1} has {short(got.strip())}, but its results.json gives "
+            f"{short(want_line.strip())}: publish the board its run wrote"
         )
 
 

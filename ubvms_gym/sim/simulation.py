@@ -38,6 +38,24 @@ def seed_stream(generator: np.random.Generator) -> np.uint64:
     return generator.integers(0, np.iinfo(np.uint64).max, dtype=np.uint64, endpoint=True)
 
 
+def _config_array(config: TaskConfig, max_steps: int | None, horizon: int) -> np.ndarray:
+    """The kernel's configuration vector (``kernel.C_*`` entries) of ``config``."""
+    cfg = np.zeros(K.N_CFG)
+    cfg[K.C_DT] = config.control_period
+    cfg[K.C_NSUB] = config.substeps
+    cfg[K.C_MODE] = ACTION_MODES.index(config.action_mode)
+    cfg[K.C_MODEL] = THRUST_MODELS.index(config.thrust_model)
+    w = config.reward_weights
+    cfg[K.C_W_POS : K.C_W_RATE + 1] = (w["pos"], w["psi"], w["effort"], w["rate"])
+    cfg[K.C_POS_BOUND] = POSITION_BOUND
+    cfg[K.C_MAX_STEPS] = math.inf if max_steps is None else max_steps
+    cfg[K.C_HORIZON] = horizon
+    cfg[K.C_PERTURB] = config.plant_perturbation
+    cfg[K.C_VEL_BOUND] = VELOCITY_BOUND
+    cfg[K.C_OBS_PHASE] = 1.0 if config.observe_phase else 0.0
+    return cfg
+
+
 class Simulation:
     """The kernel's arrays for ``n`` vehicles and the calls that step and reset them.
 
@@ -59,19 +77,7 @@ class Simulation:
         self.b = np.ascontiguousarray(fl.allocation_matrix())
         self.b_pinv = pseudo_inverse(self.b)
         self.cap = fl.wrench_capacity()
-        self.cfg = np.zeros(K.N_CFG)
-        self.cfg[K.C_DT] = config.control_period
-        self.cfg[K.C_NSUB] = config.substeps
-        self.cfg[K.C_MODE] = ACTION_MODES.index(config.action_mode)
-        self.cfg[K.C_MODEL] = THRUST_MODELS.index(config.thrust_model)
-        w = config.reward_weights
-        self.cfg[K.C_W_POS : K.C_W_RATE + 1] = (w["pos"], w["psi"], w["effort"], w["rate"])
-        self.cfg[K.C_POS_BOUND] = POSITION_BOUND
-        self.cfg[K.C_MAX_STEPS] = math.inf if max_steps is None else max_steps
-        self.cfg[K.C_HORIZON] = horizon
-        self.cfg[K.C_PERTURB] = config.plant_perturbation
-        self.cfg[K.C_VEL_BOUND] = VELOCITY_BOUND
-        self.cfg[K.C_OBS_PHASE] = 1.0 if config.observe_phase else 0.0
+        self.cfg = _config_array(config, max_steps, horizon)
         self.pose_lo = np.ascontiguousarray(config.pose_low)
         self.pose_hi = np.ascontiguousarray(config.pose_high)
         self.plant_base = config.plant.as_array()
