@@ -214,8 +214,8 @@ def on_track(
     kept, skipped = [], {}
     model = kw.get("thrust_model", THRUST_MODELS[0])
     for e in entrants:
-        own = baselines.REGISTRY.get(e.name)  # None: an entrant built by hand (tests, scripts)
-        if e.source == "baseline" and own is not None and model not in own.thrust_models:
+        entry = baselines.REGISTRY.get(e.name)  # None: an entrant built by hand (tests, scripts)
+        if e.source == "baseline" and entry is not None and model not in entry.thrust_models:
             models = list(baselines.REGISTRY[e.name].thrust_models)
             skipped[e.name] = (
                 f"a controller of its own under thrust_model {models} only; under {model!r} it repeats another"

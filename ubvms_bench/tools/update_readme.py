@@ -353,8 +353,14 @@ def check_throughput(path: Path) -> None:
         held_md = data["markdown"]
     except (KeyError, TypeError, AttributeError, IndexError) as exc:
         raise ValueError(f"{path} is not as its tool writes it ({short(exc)})") from None
-    if held_md != text:
-        line, got, wanted = _first_line(text, str(held_md))
+    _same_markdown(path, str(held_md), text, fix)
+
+
+def _same_markdown(path: Path, held: str, text: str, fix: str) -> None:
+    """ValueError naming the first line where a benchmark file's stored ``markdown`` (``held``)
+    differs from the one its rows give (``text``)."""
+    if held != text:
+        line, got, wanted = _first_line(text, held)
         raise ValueError(f"{path}: markdown line {line} is {short(got)}, but its rows give {short(wanted)}: {fix}")
 
 
@@ -390,9 +396,7 @@ def check_cold_start(path: Path) -> None:
         held = data["markdown"]
     except (KeyError, TypeError, AttributeError, IndexError) as exc:
         raise ValueError(f"{path} is not as its tool writes it ({short(exc)})") from None
-    if held != text:
-        line, got, wanted = _first_line(text, str(held))
-        raise ValueError(f"{path}: markdown line {line} is {short(got)}, but its rows give {short(wanted)}: {fix}")
+    _same_markdown(path, str(held), text, fix)
 
 
 def check_tracking(md: Path) -> None:
