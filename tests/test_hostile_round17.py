@@ -64,7 +64,7 @@ def test_load_policy_refuses_an_env_whose_fin_phase_columns_differ_from_the_card
         agents.load_policy(PRETRAINED / "ppo__s0.pt", gym.make("UBVMS-Station-v0", action_mode="wrench", observe_phase=True))  # fmt: skip
 
 
-def _board(folder: Path, scored: list[str], scenarios: list[str]) -> None:
+def _board(folder: Path, scored: list[str], scenarios: list[str], track: dict | None = None) -> None:
     episodes = [{"entrant": e, "scenario": s, "seed": 0, "return": -1.0, "relative_score": 1.0}
                 for e in ["pid", *scored] for s in scenarios]  # fmt: skip
     rel = {"reference": {s: "pid" for s in scenarios}, "classical": ["pid"],
@@ -72,14 +72,17 @@ def _board(folder: Path, scored: list[str], scenarios: list[str]) -> None:
                         "ppo": {"iqm": 0.5, "ci": [0.4, 0.6], "p_improvement": 0.1, "training_seeds": len(scored)}}}  # fmt: skip
     folder.mkdir()
     (folder / "results.json").write_text(
-        json.dumps({"scenarios": scenarios, "episodes": episodes, "relative_score": rel})
+        json.dumps({"scenarios": scenarios, "episodes": episodes, "relative_score": rel, "track": track})
     )
 
 
 def test_the_learning_report_counts_the_seeds_the_run_scored(tmp_path: Path) -> None:
     # a3e61fd: 3 seeds and all three cards' minutes for a run that scored ppo__s0 alone.
     _board(tmp_path / "a", ["ppo__s0"], ["test_gm_current"])  # one scenario: the head-room rows it has
-    args = ["--results", str(tmp_path / "a"), "--flipper-results", str(tmp_path / "a"), "--out", str(tmp_path / "o")]
+    _board(
+        tmp_path / "b", ["ppo__s0"], ["test_gm_current"], learning_report.TRACKS["station, flipper track (flapping)"]
+    )
+    args = ["--results", str(tmp_path / "a"), "--flipper-results", str(tmp_path / "b"), "--out", str(tmp_path / "o")]
     assert learning_report.main(args) == 0
     text = (tmp_path / "o" / "summary.md").read_text()
     card = json.loads((PRETRAINED / "ppo__s0.json").read_text())
@@ -93,8 +96,11 @@ def test_the_learning_reports_bad_sources_are_named_and_write_nothing(
 ) -> None:
     # a3e61fd: a TypeError, a raw ValueError and a KeyError traceback; an empty --out folder left.
     _board(tmp_path / "a", ["ppo__s0"], ["test_gm_current"])
+    _board(
+        tmp_path / "b", ["ppo__s0"], ["test_gm_current"], learning_report.TRACKS["station, flipper track (flapping)"]
+    )
     (tmp_path / "empty").mkdir()
-    base = ["--results", str(tmp_path / "a"), "--flipper-results", str(tmp_path / "a"), "--out", str(tmp_path / "o")]
+    base = ["--results", str(tmp_path / "a"), "--flipper-results", str(tmp_path / "b"), "--out", str(tmp_path / "o")]
     err = exit_2(learning_report.main, [*base, "--models", str(tmp_path / "empty")], capsys)
     assert "no card for the scored entrant(s) ['ppo__s0']" in err
     err = exit_2(learning_report.main, [*base, "--headroom", str(tmp_path / "missing.json")], capsys)

@@ -13,7 +13,7 @@ from ubvms_bench.tools import learning_report
 SCEN = ["test_a", "test_b"]
 
 
-def _board(folder: Path, scores: dict[str, list[float]]) -> None:
+def _board(folder: Path, scores: dict[str, list[float]], track: dict | None = None) -> None:
     """A results.json with ``pid`` the reference and ``ppo`` (seeds 0, 1) as the learner."""
     episodes = []
     for entrant, rel in scores.items():
@@ -32,7 +32,7 @@ def _board(folder: Path, scores: dict[str, list[float]]) -> None:
     }
     folder.mkdir(parents=True)
     (folder / "results.json").write_text(
-        json.dumps({"scenarios": SCEN, "episodes": episodes, "relative_score": rel_score})
+        json.dumps({"scenarios": SCEN, "episodes": episodes, "relative_score": rel_score, "track": track})
     )
 
 
@@ -47,7 +47,11 @@ def _cards(models: Path) -> None:
 def test_the_report_holds_its_sources_numbers_and_hand_computed_medians(tmp_path: Path) -> None:
     ones = [1.0] * 4
     _board(tmp_path / "a", {"pid": ones, "zero": [0.01] * 4, "ppo": [0.5, 0.7, 0.9, 0.2]})
-    _board(tmp_path / "b", {"pid": ones, "zero": [0.01] * 4, "ppo": [0.5, 0.7, 0.9, 0.2]})
+    _board(
+        tmp_path / "b",
+        {"pid": ones, "zero": [0.01] * 4, "ppo": [0.5, 0.7, 0.9, 0.2]},
+        learning_report.TRACKS["station, flipper track (flapping)"],
+    )
     _cards(tmp_path / "models")
     pid_cost = {(s, n): k + 1.0 for k, (s, n) in enumerate((s, n) for s in SCEN for n in (0, 1))}
     headroom = {

@@ -23,6 +23,7 @@ is trained or scored here; every number comes from the files named above.
 from __future__ import annotations
 
 import argparse
+import math
 from collections import defaultdict
 from pathlib import Path
 from typing import Any
@@ -41,6 +42,11 @@ from ubvms_gym.io import atomic_save, atomic_write, read_json
 
 ROOT = BENCH_ROOT
 BOARDS = {"station, default track": "results", "station, flipper track (flapping)": "results_flipper_flapping"}
+#: The run each board must be (``results.json``'s task and track): a swapped folder is refused.
+TRACKS = {
+    "station, default track": None,
+    "station, flipper track (flapping)": {"action_mode": "flipper", "thrust_model": "flapping"},
+}
 MARKERS = {"ppo": "o", "sac": "s", "tqc": "^"}
 
 
@@ -120,6 +126,13 @@ def headroom_rows(data: dict[str, Any], headroom: dict[str, Any]) -> dict[str, t
             continue
         key = (best[e["scenario"]], e["scenario"], e["seed"])
         if key in cost and (e["scenario"], e["seed"]) in causal:
+            bad = [
+                c for c in (e["oracle_cost"], causal[(e["scenario"], e["seed"])]) if not (c > 0 and math.isfinite(c))
+            ]
+            if bad:
+                raise ValueError(
+                    f"head-room episode {e['scenario']} seed {e['seed']}: a cost {bad[0]!r} is not positive and finite"
+                )
             ratios[e["scenario"]][0].append(cost[key] / e["oracle_cost"])
             ratios[e["scenario"]][1].append(cost[key] / causal[(e["scenario"], e["seed"])])
     return {s: (float(np.median(o)), float(np.median(c))) for s, (o, c) in ratios.items()}
@@ -216,6 +229,11 @@ def main(argv: list[str] | None = None) -> int:
             data = read_json(folder / "results.json", "a leaderboard's results.json")
             if not isinstance(data, dict) or not data.get("relative_score") or "episodes" not in data:
                 raise ValueError(f"{folder / 'results.json'}: no relative scores (a run without a classical entrant)")
+            run = (data.get("task") or "station", data.get("track"))
+            if run != ("station", TRACKS[title]):
+                raise ValueError(
+                    f"{folder / 'results.json'}: a run of task {run[0]!r}, track {run[1]!r}, not the {title}"
+                )
             boards[title] = (data, rows_of(data, args.models))
         head = headroom_rows(boards[next(iter(boards))][0], read_json(args.headroom, "the head-room record"))
         text = markdown(boards, head)

@@ -126,7 +126,27 @@ def check_published(folder: Path, section: str) -> None:
             f"{path}: skipped {foreign} are not agents of agents/pretrained: only a shipped agent (or a baseline "
             f"of another thrust model, {sorted(own_model)}) is skipped"
         )
+    check_skipped(path, data, task)
     check_board_matches(folder, data)
+
+
+def check_skipped(path: Path, data: dict, task: str) -> None:
+    """ValueError unless the run skipped exactly the entrants the leaderboard's own rule skips on
+    ``task``'s default track (``leaderboard.on_track`` over every baseline and every shipped card):
+    a shipped agent listed as skipped with a made-up reason hid its episodes from the board."""
+    from agents.cards import PRETRAINED
+    from ubvms_bench import leaderboard
+
+    entrants = leaderboard.baseline_entrants(task=task) + leaderboard.agent_entrants(PRETRAINED)
+    _, rule = leaderboard.on_track(entrants, leaderboard.Interface(task=task))
+    held = set(data.get("skipped") or {})
+    if held != set(rule):
+        hidden, extra = sorted(held - set(rule)), sorted(set(rule) - held)
+        raise ValueError(
+            f"{path}: skipped {short(sorted(held))}, but the leaderboard skips {short(sorted(rule))} on this task's "
+            f"default track (scored there, not skipped: {short(hidden)}; skipped, not listed: {short(extra)}): "
+            "publish only the full run (make leaderboard)"
+        )
 
 
 def check_board_matches(folder: Path, data: dict) -> None:
