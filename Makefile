@@ -51,9 +51,10 @@ $(STAMP): pyproject.toml | $(VENV)
 	@mkdir -p "$(dir $(STAMP))" && touch "$(STAMP)"
 
 # The kernel's builds compile once, before the tests (otherwise each pytest worker compiles its own).
+# The 15 slowest tests are listed at the end, so a suite that grows toward CI's budget shows where.
 test: install lint
 	"$(PYTHON)" -m ubvms_gym.compile
-	"$(PYTHON)" -m pytest -q -n auto
+	"$(PYTHON)" -m pytest -q -n auto --durations=15
 
 demo: install
 	"$(PYTHON)" -m ubvms_gym.demo

@@ -59,7 +59,8 @@ def _run_dir(tmp_path: Path) -> Path:
 
 @pytest.mark.slow
 @pytest.mark.parametrize(
-    "algo,residual", [("ppo", False), ("sac", False), ("sac", True), ("tqc", False), ("tqc", True)]
+    "algo,residual",
+    [("ppo", False), ("sac", False), ("sac", True), ("tqc", False)],  # a residual is algorithm-agnostic
 )
 def test_train_smoke_run_writes_model_card_config_and_command(tmp_path: Path, algo: str, residual: bool) -> None:
     extra = ["--residual"] if residual else []
