@@ -43,12 +43,19 @@ import numpy as np
 
 from baselines.oracle import ENV_ID, INTERFACE, OracleSettings, controller_actions, optimise
 from baselines.privileged import run_privileged
+from ubvms_bench import ROOT
 from ubvms_bench.leaderboard import COST_FLOOR, episode_cost, interval_estimates, progress_bar
 from ubvms_gym.cli import SEED_RANGE, check_unique, exits_on_write_failure, int_in
 from ubvms_gym.eval.results import read_results as read_results_file
 from ubvms_gym.eval.rounding import quantise, quantise_all
 from ubvms_gym.io import atomic_save, check_result_folder, read_json, result_set, short, strict_json
 from ubvms_gym.validation import validated
+
+#: The default ``--out``: the committed record of the full run (``FULL_SEEDS``, every scenario of
+#: ``results/``, the default settings and no extra starts), which docs and ``ubvms-learning-report`` read.
+DEFAULT_OUT = Path("docs/headroom")
+FULL_SEEDS = [0, 1, 2, 3, 4]
+
 
 OUTPUTS = ("headroom.md", "headroom.json", "headroom.png")
 #: The relative score a learned configuration is asked to reach (its IQM), drawn on the plot.
@@ -405,7 +412,7 @@ def parser() -> argparse.ArgumentParser:
         "--results", type=Path, default=Path("results"), help="a leaderboard run's folder (its results.json)"
     )
     ap.add_argument(
-        "--seeds", type=int_in(*SEED_RANGE), nargs="+", default=[0, 1, 2, 3, 4], help="evaluation seeds (of that run)"
+        "--seeds", type=int_in(*SEED_RANGE), nargs="+", default=FULL_SEEDS, help="evaluation seeds (of that run)"
     )
     ap.add_argument("--scenarios", nargs="+", default=None, help="scenarios (default: all of that run)")
     ap.add_argument("--starts", nargs="*", default=[], help="more baselines to start the oracle from")
@@ -415,7 +422,7 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument(
         "--maxiter", type=int_in(*_bounds("maxiter")), default=OracleSettings().maxiter, help="L-BFGS-B iterations"
     )
-    ap.add_argument("--out", type=Path, default=Path("docs/headroom"))
+    ap.add_argument("--out", type=Path, default=DEFAULT_OUT, help="a partial run needs another folder than the default")
     ap.add_argument("--no-progress", action="store_true", help="hide the progress bar (stderr)")
     ap.add_argument("--verbose", action="store_true",
                     help="print each episode where the privileged controller beats the oracle (default: one line)")  # fmt: skip
@@ -490,7 +497,31 @@ def _checked_inputs(
             )
         jobs = [(sc, s) for sc in args.scenarios or results["scenarios"] for s in args.seeds]
         _check_refs(jobs, refs, args.results)
+        partial = partial_flags(args)
+        if partial and args.out.resolve() in {DEFAULT_OUT.resolve(), (ROOT / DEFAULT_OUT).resolve()}:
+            raise ValueError(
+                f"{', '.join(partial)}: a partial run would replace the committed head-room record in its default "
+                f"folder {DEFAULT_OUT}; give another --out for it"
+            )
     return record, refs, jobs
+
+
+def partial_flags(args: argparse.Namespace) -> list[str]:
+    """The flags of a new run that make it less than (or other than) the committed full run."""
+    given = []
+    if list(args.seeds) != FULL_SEEDS:
+        given.append(f"--seeds {' '.join(map(str, args.seeds))}")
+    if args.scenarios is not None:
+        given.append(f"--scenarios {' '.join(args.scenarios)}")
+    if args.starts:
+        given.append(f"--starts {' '.join(args.starts)}")
+    if args.block != OracleSettings().block:
+        given.append(f"--block {args.block}")
+    if args.maxiter != OracleSettings().maxiter:
+        given.append(f"--maxiter {args.maxiter}")
+    if args.results.resolve() not in {Path("results").resolve(), (ROOT / "results").resolve()}:
+        given.append(f"--results {args.results}")
+    return given
 
 
 #: The flags each mode uses besides ``--out`` (``--no-progress`` and ``--verbose``, display choices, are taken by all).

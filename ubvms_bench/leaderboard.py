@@ -278,6 +278,9 @@ def agent_entrants(models: Path, allow_pickle: bool = False) -> list[Entrant]:
     out = []
     for name, path, env_kwargs in find_models(models):
         safe_name(name, f"{path}: model name")
+        own = configuration(name)[0]
+        if own in baselines.REGISTRY:  # its rows would be published as the baseline's
+            raise ValueError(f"{path}: model name {name!r} is the baseline {own!r}'s; ship it under a name of its own")
         shown = path.resolve().relative_to(ROOT) if path.resolve().is_relative_to(ROOT) else path
         make = partial(load_policy, path, allow_pickle=allow_pickle)  # (env) -> the loaded policy
         card = read_card_file(path.with_suffix(".json"))

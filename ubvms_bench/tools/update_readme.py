@@ -140,6 +140,13 @@ def check_skipped(path: Path, data: dict, task: str) -> None:
     entrants = leaderboard.baseline_entrants(task=task) + leaderboard.agent_entrants(PRETRAINED)
     _, rule = leaderboard.on_track(entrants, leaderboard.Interface(task=task))
     held = set(data.get("skipped") or {})
+    reasons = data.get("skipped") or {}
+    wrong = sorted(n for n in held & set(rule) if reasons[n] != rule[n])
+    if wrong:  # the board prints each reason
+        raise ValueError(
+            f"{path}: skipped {wrong[0]!r} for {short(reasons[wrong[0]])}, but the leaderboard's reason is "
+            f"{short(rule[wrong[0]])}: publish only the full run (make leaderboard)"
+        )
     if held != set(rule):
         hidden, extra = sorted(held - set(rule)), sorted(set(rule) - held)
         raise ValueError(
