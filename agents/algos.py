@@ -17,6 +17,7 @@ anything acts (``agents.weights``).
 from __future__ import annotations
 
 import importlib
+from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -77,6 +78,17 @@ ALGOS: dict[str, Algo] = {
 }  # fmt: skip
 #: Policy keywords only some algorithms take (SB3 would raise a TypeError at construction).
 ALGO_POLICY_KEYS = {"n_critics": ("sac", "tqc"), "n_quantiles": ("tqc",)}
+#: TQC's ``n_quantiles`` when a card or entry does not give it (sb3-contrib's default).
+DEFAULT_QUANTILES = 25
+
+
+def policy_key_error(algo: str, keys: Iterable[str]) -> str | None:
+    """Why ``keys`` (the ``policy_kwargs`` given) do not fit ``algo`` (``ALGO_POLICY_KEYS``), or None."""
+    given = set(keys)
+    for key, algos in ALGO_POLICY_KEYS.items():
+        if key in given and algo not in algos:
+            return f"policy_kwargs.{key} is a setting of {' and '.join(algos)}, not one of {algo}'s"
+    return None
 
 
 def get_algo(name: str) -> Algo:

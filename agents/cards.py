@@ -23,7 +23,7 @@ from typing import Annotated, Any, Literal
 from pydantic import Discriminator, Field, Tag, model_validator
 from typing_extensions import Self
 
-from agents.algos import ALGO_POLICY_KEYS, ALGOS, AlgoName
+from agents.algos import ALGOS, AlgoName, policy_key_error
 from agents.card_fields import (  # noqa: F401 (names of this module's API)
     ACTIVATIONS,
     TRAIN_SUITES,
@@ -234,9 +234,9 @@ class ModelCard(Model):
         arch = net_arch_error(self.algo, self.policy_kwargs.net_arch)
         if arch:
             raise ValueError(arch)
-        for key, algos in ALGO_POLICY_KEYS.items():  # SB3 would raise a TypeError building the policy
-            if getattr(self.policy_kwargs, key) is not None and self.algo not in algos:
-                raise ValueError(f"policy_kwargs.{key} is a setting of {' and '.join(algos)}, not one of {self.algo}'s")
+        keys = policy_key_error(self.algo, self.policy_kwargs.model_dump(exclude_none=True))  # SB3: a TypeError
+        if keys:
+            raise ValueError(keys)
         return self
 
 

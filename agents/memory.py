@@ -24,6 +24,7 @@ observation, float32, in this order (``O`` the task's observation size, ``A`` it
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Annotated, Any, cast
 
 import numpy as np
@@ -53,6 +54,11 @@ class MemoryOptions(Model):
 def memory_options(data: Any, where: str) -> MemoryOptions:
     """``data`` (a mapping, or None for no memory) validated; errors start with ``where``."""
     return validated(MemoryOptions, data or {}, where)
+
+
+def memory_of(card: Mapping[str, Any]) -> MemoryOptions:
+    """A plain card's memory (its ``memory``, none where absent); ValueError naming a bad one."""
+    return memory_options(card.get("memory"), "memory")
 
 
 def memory_dim(opts: MemoryOptions, obs_dim: int, action_dim: int) -> int:
@@ -87,7 +93,7 @@ class MemoryState:
             start = np.ones(obs.shape[0], dtype=bool)
         self.integral[start] = 0.0
         self.history.restart(obs, start)
-        self.integral = np.clip(self.integral + self.dt * obs[:, self.error], -INTEGRAL_CLIP, INTEGRAL_CLIP)
+        self.integral = self._integrated(self.integral, obs)
         self._obs = obs
         return self._augment(obs, self.integral, self.history.slots)
 
@@ -95,8 +101,12 @@ class MemoryState:
         """Row i's terminal observation (O,) with its memory up to the episode's last step (before
         the reset's ``observe``), as ``observe`` would have given it."""
         row = slice(i, i + 1)
-        integral = np.clip(self.integral[row] + self.dt * term[None, self.error], -INTEGRAL_CLIP, INTEGRAL_CLIP)
+        integral = self._integrated(self.integral[row], term[None, :])
         return self._augment(term[None, :], integral, self.history.slots[row])[0]
+
+    def _integrated(self, integral: np.ndarray, obs: np.ndarray) -> np.ndarray:
+        """``integral`` (k, 3) with one step of ``obs``' (k, O) error block added, clipped (anti-windup)."""
+        return np.clip(integral + self.dt * obs[:, self.error], -INTEGRAL_CLIP, INTEGRAL_CLIP)
 
     def push(self, action: np.ndarray) -> None:
         """Record the action (n, A) sent with the last observed step (clipped to the box, as the env applies it)."""

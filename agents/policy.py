@@ -21,7 +21,7 @@ from agents.algos import ALGOS
 from agents.card_fields import Card, CardLike, as_card, lookahead_times
 from agents.cards import load_card, read_card_file
 from agents.forward import NumpyActor
-from agents.memory import MemoryPolicy, memory_options
+from agents.memory import MemoryPolicy, memory_of
 from agents.residual import ResidualPolicy
 from agents.weights import check_finite, check_model_spaces, load_safe_policy
 from baselines.controllers import checked_flags, checked_observation
@@ -181,13 +181,13 @@ def load_policy(path: str | Path, env: Any = None, *, allow_pickle: bool = False
                 )
         if "lookahead" in get_task(task).keywords:  # a look-ahead task: the same look-ahead times
             check_lookahead(path.with_suffix(".json"), card, got)
-    config = baselines.controllers.resolve_config(env) if env is not None else card.config
+    config = got if env is not None else card.config
     if card.get("expert"):
         expert = baselines.make(card["expert"], config)
         return ResidualPolicy.from_card(_Normalised(model, norm, actor), expert, card, config)
-    opts = memory_options(card.get("memory"), f"{path.with_suffix('.json')}: memory")
-    if opts.active:
-        return MemoryPolicy(LearnedPolicy(model, norm, actor), opts, config)
+    memory = memory_of(card)
+    if memory.active:
+        return MemoryPolicy(LearnedPolicy(model, norm, actor), memory, config)
     return LearnedPolicy(model, norm, actor)
 
 

@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING, Annotated, Any, Literal, TypedDict, cast
 
 import numpy as np
 
-from agents.algos import ALGO_POLICY_KEYS, ALGOS, AlgoName
+from agents.algos import ALGOS, DEFAULT_QUANTILES, AlgoName, policy_key_error
 from agents.card_fields import TRAIN_SUITES, TrainSuite  # noqa: F401 (the training API's names)
 from agents.cards import ACTIVATIONS, heading_compose_error, net_arch_error
 from agents.commands import PATH_FLAGS, ROOT, command_line, empty_path_flag  # noqa: F401 (the training API's names)
@@ -225,7 +225,7 @@ def sb3_kwargs(algo: str, entry: dict[str, Any], path: Path) -> dict[str, Any]:
             raise ValueError(f"{path}: policy_kwargs.activation_fn {name!r} not one of {list(ACTIVATIONS)}")
     _check_policy_kwargs(algo, pk, path)
     if algo == "tqc":  # TQC's target keeps n_critics (n_quantiles - drop) quantiles: none left is a NaN loss
-        quantiles, drop = pk.get("n_quantiles") or 25, kw.get("top_quantiles_to_drop_per_net", 2)
+        quantiles, drop = pk.get("n_quantiles") or DEFAULT_QUANTILES, kw.get("top_quantiles_to_drop_per_net", 2)
         if drop >= quantiles:
             raise ValueError(
                 f"{path}: tqc hyperparameter 'top_quantiles_to_drop_per_net' must be below policy_kwargs.n_quantiles "
@@ -341,9 +341,9 @@ def _check_policy_kwargs(algo: str, pk: dict[str, Any], path: Path) -> None:
     arch = net_arch_error(algo, pk.get("net_arch"))
     if arch:
         raise ValueError(f"{path}: {arch}")
-    for key, algos in ALGO_POLICY_KEYS.items():
-        if key in pk and algo not in algos:
-            raise ValueError(f"{path}: policy_kwargs.{key} is a setting of {' and '.join(algos)}, not one of {algo}'s")
+    keys = policy_key_error(algo, pk)
+    if keys:
+        raise ValueError(f"{path}: {keys}")
 
 
 def make_vec_env(

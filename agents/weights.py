@@ -16,7 +16,7 @@ import numpy as np
 import torch
 from gymnasium import spaces
 
-from agents.algos import ALGOS, critic_count, critic_outputs
+from agents.algos import ALGOS, DEFAULT_QUANTILES, critic_count, critic_outputs
 from agents.card_fields import ACTIVATIONS, CardLike, as_card
 from ubvms_gym.io import atomic_save, check_archive, open_regular
 from ubvms_gym.tasks import get_task
@@ -108,7 +108,7 @@ def check_arch(card: CardLike, state: dict[str, torch.Tensor], where: str) -> No
         critics = critic_count(algo, state)
         if critics != want_critics:
             raise ValueError(f"{where}: policy_kwargs.n_critics is {want_critics}, the weights have {critics} critics")
-        want_out = (kwargs.get("n_quantiles") or 25) if algo == "tqc" else 1
+        want_out = (kwargs.get("n_quantiles") or DEFAULT_QUANTILES) if algo == "tqc" else 1
         got_out = critic_outputs(algo, state)
         if got_out != want_out:
             what = "policy_kwargs.n_quantiles is" if algo == "tqc" else "a SAC critic has"
@@ -123,13 +123,13 @@ def card_spaces(card: CardLike) -> tuple[int, int]:
     task, ``TaskConfig.obs_dim`` for the card's ``task`` "track"). The action is the env's ``A``, or
     1 (the heading offset) with ``residual_on`` "heading".
     """
-    from agents.memory import memory_dim, memory_options
+    from agents.memory import memory_dim, memory_of
     from agents.residual import ObsLayout
 
     card = as_card(card)
     act, obs = card.config.action_dim, card.config.obs_dim
     if not card.get("expert"):
-        return memory_dim(memory_options(card.get("memory"), "memory"), obs, act), act
+        return memory_dim(memory_of(card), obs, act), act
     opts = card.residual
     return ObsLayout(act, opts["observer_rate"], opts["history"], obs).size, 1 if opts[
         "residual_on"
