@@ -135,7 +135,7 @@ def test_bad_keywords_name_the_key(name: str, key: str, value: object) -> None:
 
 
 def test_strong_oblique_current_closed_loop() -> None:
-    # The defect of issue 33: under a 0.62 m/s oblique current with 20 % mismatch (train-style seed),
+    # dobc_mpc's defect: under a 0.62 m/s oblique current with 20 % mismatch (train-style seed),
     # dobc_mpc holds the heading back against the current and loses the position (return -22.1).
     task = {
         "plant_perturbation": 0.2,

@@ -199,7 +199,7 @@ def figure(boards: dict[str, tuple[dict[str, Any], list[dict[str, Any]]]], path:
             ax.errorbar(mean, r["iqm"], xerr=[[mean - lo], [hi - mean]],
                         yerr=[[r["iqm"] - r["ci"][0]], [r["ci"][1] - r["iqm"]]],
                         fmt=MARKERS.get(r["algo"], "D"), ms=6, capsize=2, label=f"{r['name']} ({r['algo']})")  # fmt: skip
-        ax.set_xlabel("wall-clock minutes per training seed (2-core machine; range over seeds)")
+        ax.set_xlabel("wall-clock minutes per training seed (2 CPU cores; range over seeds)")
         ax.set_ylabel("relative score IQM vs best classical (95% CI)")
         ax.set_title(title, fontsize=10)
         ax.grid(alpha=0.3)
