@@ -62,3 +62,15 @@ def test_an_edited_skip_reason_is_not_published(tmp_path: Path, capsys: pytest.C
     (res / "results.json").write_text(json.dumps(data))
     err = exit_2(update_readme.main, ["--results", str(res)], capsys)
     assert f"skipped {name!r} for 'edited reason', but the leaderboard's reason is" in err
+
+
+def test_the_learning_report_replaces_only_a_folder_of_its_own(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # ba2f03e: it wrote beside a user's notes.txt; its set now replaces the folder whole, so a foreign file is refused.
+    (tmp_path / "notes.txt").write_text("mine")
+    err = exit_2(learning_report.main, ["--out", str(tmp_path)], capsys)
+    assert f"--out {tmp_path}: holds ['notes.txt'], which this command does not write" in err
+    assert (tmp_path / "notes.txt").read_text() == "mine" and sorted(p.name for p in tmp_path.iterdir()) == [
+        "notes.txt"
+    ]

@@ -38,7 +38,7 @@ import numpy as np
 
 from agents.cards import PRETRAINED, configuration, read_card_file
 from ubvms_gym.cli import exits_on_write_failure
-from ubvms_gym.io import atomic_save, atomic_write, read_json
+from ubvms_gym.io import atomic_save, atomic_write, check_result_folder, read_json, result_set
 
 ROOT = BENCH_ROOT
 BOARDS = {"station, default track": "results", "station, flipper track (flapping)": "results_flipper_flapping"}
@@ -48,6 +48,8 @@ TRACKS = {
     "station, flipper track (flapping)": {"action_mode": "flipper", "thrust_model": "flapping"},
 }
 MARKERS = {"ppo": "o", "sac": "s", "tqc": "^"}
+#: The files of the report's set (``--out`` holds these and nothing else).
+OUTPUTS = ("summary.md", "score_vs_wallclock.png")
 
 
 def learned(data: dict[str, Any]) -> list[str]:
@@ -245,10 +247,14 @@ def main(argv: list[str] | None = None) -> int:
         p.error(
             f"--out {args.out}: a leaderboard's or the head-room study's folder; give the report a folder of its own"
         )
-    args.out.mkdir(parents=True, exist_ok=True)
-    atomic_write(args.out / "summary.md", text)
-    figure(boards, args.out / "score_vs_wallclock.png")
-    print(f"wrote summary.md and score_vs_wallclock.png to {args.out}")
+    try:
+        check_result_folder(args.out, OUTPUTS)  # no file of another kind there: the new set replaces the folder
+    except ValueError as exc:
+        p.error(f"--out {exc}")
+    with result_set(args.out, OUTPUTS) as stage:  # both files appear at once, or neither changes
+        atomic_write(stage / "summary.md", text)
+        figure(boards, stage / "score_vs_wallclock.png")
+    print(f"wrote {' and '.join(OUTPUTS)} to {args.out}")
     return 0
 
 
