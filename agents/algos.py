@@ -12,6 +12,10 @@ anything acts (``agents.weights``).
 - ``tqc``: sb3-contrib's TQC (Truncated Quantile Critics, Kuznetsov et al. 2020): SAC's actor, with
   ``n_critics`` distributional critics of ``n_quantiles`` quantiles each, the top
   ``top_quantiles_to_drop_per_net`` of each dropped from the target (less over-estimation).
+- ``recurrent_ppo``: sb3-contrib's RecurrentPPO: PPO whose actor and critic each read the
+  observation through an LSTM (``lstm_hidden_size`` units, ``n_lstm_layers`` layers) before their
+  MLPs; its memory is the LSTM's state, carried by ``predict``'s ``state`` and cleared by
+  ``episode_start`` (SB3's recurrent protocol).
 """
 
 from __future__ import annotations
@@ -21,7 +25,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Any, Literal
 
-AlgoName = Literal["ppo", "sac", "tqc"]
+AlgoName = Literal["ppo", "sac", "tqc", "recurrent_ppo"]
 
 
 @dataclass(frozen=True)
@@ -40,6 +44,8 @@ class Algo:
     critic_prefix: str | None  # the critics' state-dict prefix, numbered after it (n_critics)
     default_arch: tuple[int, ...]
     default_activation: str
+    sb3_policy: str = "MlpPolicy"  # the policy's name in a hyperparameter entry (SB3's alias)
+    lstm: str | None = None  # the actor's LSTM in the state_dict (``recurrent_ppo``), None: feed-forward
 
     def cls(self) -> Any:
         """The algorithm's class (imports its library)."""
@@ -75,9 +81,24 @@ ALGOS: dict[str, Algo] = {
         nets=(("pi", "actor.latent_pi", 0), ("qf", "critic.qf0", 1)),
         critic_prefix="critic.qf", default_arch=(256, 256), default_activation="relu",
     ),
+    "recurrent_ppo": Algo(
+        "recurrent_ppo", "sb3_contrib", "RecurrentPPO", "sb3_contrib.common.recurrent.policies",
+        "RecurrentActorCriticPolicy", off_policy=False, squash=False,
+        actor=("mlp_extractor.policy_net", "action_net"),
+        nets=(("pi", "mlp_extractor.policy_net", 0), ("vf", "mlp_extractor.value_net", 0)),
+        critic_prefix=None, default_arch=(64, 64), default_activation="tanh", sb3_policy="MlpLstmPolicy",
+        lstm="lstm_actor",
+    ),
 }  # fmt: skip
 #: Policy keywords only some algorithms take (SB3 would raise a TypeError at construction).
-ALGO_POLICY_KEYS = {"n_critics": ("sac", "tqc"), "n_quantiles": ("tqc",)}
+ALGO_POLICY_KEYS = {
+    "n_critics": ("sac", "tqc"),
+    "n_quantiles": ("tqc",),
+    "lstm_hidden_size": ("recurrent_ppo",),
+    "n_lstm_layers": ("recurrent_ppo",),
+}
+#: RecurrentPPO's LSTM when a card or entry does not say (sb3-contrib's defaults): units, layers.
+DEFAULT_LSTM = (256, 1)
 #: TQC's ``n_quantiles`` when a card or entry does not give it (sb3-contrib's default).
 DEFAULT_QUANTILES = 25
 
@@ -96,6 +117,16 @@ def get_algo(name: str) -> Algo:
     if name not in ALGOS:
         raise ValueError(f"unknown algo {name!r}; valid: {list(ALGOS)}")
     return ALGOS[name]
+
+
+def lstm_shape(name: str, state: dict[str, Any]) -> tuple[int, int] | None:
+    """``(hidden units, layers)`` of the actor's LSTM in an ``name`` policy's ``state_dict``, or None
+    for a feed-forward algorithm; (0, 0) where the weights hold no LSTM."""
+    prefix = ALGOS[name].lstm
+    if prefix is None:
+        return None
+    layers = sorted(k for k in state if k.startswith(f"{prefix}.weight_hh_l"))
+    return (int(state[layers[0]].shape[1]), len(layers)) if layers else (0, 0)
 
 
 def critic_outputs(name: str, state: dict[str, Any]) -> int | None:

@@ -150,6 +150,19 @@ def net_arch_error(algo: str, net_arch: Any) -> str | None:
     )
 
 
+def recurrent_error(algo: str, expert: str | None, memory: bool) -> str | None:
+    """Why a recurrent algorithm cannot have a residual's expert or a plain agent's memory, or None:
+    its memory is the LSTM's state, which neither the residual's composition nor ``memory``'s
+    wrapper carries."""
+    if ALGOS[algo].lstm is None:
+        return None
+    if expert is not None:
+        return f"algo {algo!r} is recurrent: a residual (expert {expert!r}) is trained with a feed-forward algo"
+    if memory:
+        return f"algo {algo!r} is recurrent (its LSTM is its memory): leave memory out"
+    return None
+
+
 class PolicyArch(Model):
     """The SB3 ``policy_kwargs`` that shape the network: enough to rebuild it around its weights."""
 
@@ -176,6 +189,8 @@ class PolicyArch(Model):
     use_sde: Literal[False] = False
     n_critics: Annotated[Integer, Field(ge=1, le=10)] | None = None  # SAC and TQC only (default 2)
     n_quantiles: Annotated[Integer, Field(ge=1, le=100)] | None = None  # TQC only (default 25)
+    lstm_hidden_size: Annotated[Integer, Field(ge=1, le=1024)] | None = None  # recurrent_ppo only (default 256)
+    n_lstm_layers: Annotated[Integer, Field(ge=1, le=4)] | None = None  # recurrent_ppo only (default 1)
 
 
 class ModelCard(Model):
@@ -231,6 +246,9 @@ class ModelCard(Model):
             raise ValueError(f"{', '.join(given)} {verb} to a residual card, which names its expert")
         if self.expert is not None and self.memory is not None and self.memory.active:
             raise ValueError("memory belongs to a plain card; a residual card has its own history")
+        why = recurrent_error(self.algo, self.expert, self.memory is not None and self.memory.active)
+        if why:
+            raise ValueError(why)
         arch = net_arch_error(self.algo, self.policy_kwargs.net_arch)
         if arch:
             raise ValueError(arch)

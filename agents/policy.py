@@ -75,21 +75,53 @@ class _Normalised:
 
 
 class LearnedPolicy:
-    """A plain (non-residual) trained model over raw env observations (station or track)."""
+    """A plain (non-residual) trained model over raw env observations (station or track).
+
+    A recurrent one (``recurrent_ppo``) follows SB3's recurrent protocol: ``predict`` takes the
+    LSTM's ``state`` it returned last (None: zeros, an episode's start) and clears the rows
+    ``episode_start`` marks; the state is ``(h, c)``, each (layers, n, units) float32.
+    """
 
     def __init__(self, model: Any, norm: ObsNormalizer | None, actor: NumpyActor | None = None) -> None:
         self.inner = _Normalised(model, norm, actor)
         #: The observation size; ``predict`` refuses another, and non-finite or non-numeric input.
         self.obs_dim = int(np.prod(model.observation_space.shape))
+        self.actor = actor
 
     def predict(
         self, observation: np.ndarray, state: Any = None, episode_start: Any = None, deterministic: bool = True
     ) -> tuple[np.ndarray, Any]:
         obs, single = checked_observation(observation, self.obs_dim)
-        checked_flags(episode_start, obs.shape[0])
-        act, _ = self.inner.predict(obs.astype(np.float32), deterministic=deterministic)
+        start = checked_flags(episode_start, obs.shape[0])
+        if self.actor is not None and self.actor.recurrent:
+            act, state = self._recurrent(obs, state, start, deterministic)
+        else:
+            act, state = self.inner.predict(obs.astype(np.float32), deterministic=deterministic)[0], None
         act = np.asarray(act, dtype=np.float32)
-        return (act[0] if single else act), None
+        return (act[0] if single else act), state
+
+    def _recurrent(self, obs: np.ndarray, state: Any, start: np.ndarray | None, deterministic: bool) -> tuple[Any, Any]:
+        assert self.actor is not None
+        n = obs.shape[0]
+        zero = self.actor.zero_state(n)
+        if state is None:
+            state = zero
+        elif not (isinstance(state, tuple) and len(state) == 2 and all(
+            isinstance(a, np.ndarray) and a.shape == zero[0].shape and np.isfinite(a).all() for a in state
+        )):  # fmt: skip
+            raise ValueError(
+                f"state must be the LSTM state predict returned, (h, c) of finite arrays {zero[0].shape}, or None; "
+                f"got {type(state).__name__}"
+            )
+        keep = np.ones((1, n, 1), dtype=np.float32) if start is None else (~start).astype(np.float32)[None, :, None]
+        state = (state[0] * keep, state[1] * keep)  # SB3's (1 - episode_start) * state
+        x = obs.astype(np.float32)  # as the feed-forward path: the env's float32 observation, normalised
+        x = x if self.inner.norm is None else self.inner.norm(x)
+        if deterministic:
+            return self.actor.step(x, state)
+        flags = np.zeros(n, dtype=bool)  # cleared above
+        act, new = self.inner.model.predict(x, state, flags, deterministic=False)
+        return act, (np.asarray(new[0], dtype=np.float32), np.asarray(new[1], dtype=np.float32))
 
 
 def read_card(path: str | Path) -> dict[str, Any]:

@@ -64,7 +64,7 @@ class SweepArgs:
     trials: int = 20
     """complete or pruned search trials of the study, counted over all workers"""
     algo: AlgoName = "ppo"
-    """ppo, sac or tqc (sb3-contrib)"""
+    """ppo, sac, tqc or recurrent_ppo (the last two sb3-contrib's)"""
     residual: str | None = None
     """train a residual on this baseline (flag alone: dobc_antsmc)"""
     space: Path | None = None

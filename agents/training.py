@@ -64,11 +64,11 @@ _SB3_TYPES: ConfigDict = {"arbitrary_types_allowed": True}
 
 @dataclass
 class Args:
-    """Train PPO, SAC or TQC (optionally residual on a baseline) on a train suite of UBVMS-Station-v0,
+    """Train PPO, SAC, TQC or RecurrentPPO (optionally residual on a baseline) on a train suite of UBVMS-Station-v0,
     UBVMS-Track-v0 or UBVMS-Intervention-v0."""
 
     algo: AlgoName = "sac"
-    """ppo, sac or tqc (sb3-contrib's Truncated Quantile Critics)"""
+    """ppo, sac, tqc (sb3-contrib's Truncated Quantile Critics) or recurrent_ppo (sb3-contrib's RecurrentPPO, an LSTM policy)"""
     residual: str | None = None
     """train a residual on this baseline (flag alone: dobc_antsmc)"""
     timesteps: int | None = None
@@ -106,8 +106,9 @@ def _residual_flag_alone(argv: list[str]) -> list[str]:
     return out
 
 
-#: Policies of an entry: the observations are one flat vector.
-POLICIES = ("MlpPolicy",)
+#: Policies of an entry: the observations are one flat vector (RecurrentPPO's through an LSTM;
+#: ``_check_policy_name`` pairs each with its algorithm).
+POLICIES = ("MlpPolicy", "MlpLstmPolicy")
 
 
 def _known_policy(name: str) -> str:
@@ -216,7 +217,8 @@ def sb3_kwargs(algo: str, entry: dict[str, Any], path: Path) -> dict[str, Any]:
             "supported: a gSDE policy's weights are not loaded (load_policy, the leaderboard); leave them out"
         )
     check_ranges(algo, kw, path)
-    if algo == "ppo":
+    _check_policy_name(algo, entry, path)
+    if not ALGOS[algo].off_policy:
         check_rollout(kw.get("n_steps", 2048), entry.get("n_envs", 1) * TRAIN_SCENARIOS, f"{path}: n_steps x n_envs")
     pk = dict(kw.get("policy_kwargs") or {})
     if "activation_fn" in pk:
@@ -325,11 +327,18 @@ def check_ranges(algo: str, kw: dict[str, Any], path: Path) -> None:
                 f"{path}: {algo} hyperparameter {key!r} must be {_range_text(key, algo)}, got {short(kw[key])}"
                 + _number_hint(kw[key])
             )
-    if algo == "ppo" and kw.get("normalize_advantage", True) and kw.get("batch_size", 64) < 2:
+    if not ALGOS[algo].off_policy and kw.get("normalize_advantage", True) and kw.get("batch_size", 64) < 2:
         raise ValueError(
-            f"{path}: ppo hyperparameter 'batch_size' must be >= 2 with normalize_advantage (advantages are "
+            f"{path}: {algo} hyperparameter 'batch_size' must be >= 2 with normalize_advantage (advantages are "
             f"normalised over a minibatch), got {kw['batch_size']}"
         )
+
+
+def _check_policy_name(algo: str, entry: dict[str, Any], path: Path) -> None:
+    """The entry's ``policy`` is its algorithm's (``MlpPolicy``; RecurrentPPO's ``MlpLstmPolicy``)."""
+    want = ALGOS[algo].sb3_policy
+    if entry.get("policy", want) != want:
+        raise ValueError(f"{path}: policy {entry['policy']!r} is not {algo}'s; {algo} trains {want!r}")
 
 
 def _check_policy_kwargs(algo: str, pk: dict[str, Any], path: Path) -> None:
@@ -586,6 +595,9 @@ def suite_task(suite: str) -> str:
 
 
 def resolve(args: Args) -> dict[str, Any]:
+    from agents.cards import recurrent_error
+    from agents.memory import memory_options
+
     env_id = ENV_IDS[(suite_task(args.suite), bool(args.residual))]
     path = args.hyperparams or HYPERPARAMS / f"{args.algo}.yml"
     entry = load_hyperparams(path, env_id)
@@ -614,6 +626,9 @@ def resolve(args: Args) -> dict[str, Any]:
         raise ValueError(
             f"{path}: {env_id}: memory is a plain agent's; a residual has its own history (env_kwargs.history)"
         )
+    why = recurrent_error(args.algo, args.residual, bool(memory_options(entry.get("memory"), "memory").active))
+    if why:
+        raise ValueError(f"{path}: {env_id}: {why}")
     return {
         "env_id": env_id,
         "hyperparams_file": str(path),
@@ -987,13 +1002,13 @@ def _train(args: Args, lock: RunLock, run_name: str | None, on_eval: OnEval | No
     run_dir, cfg, args = _resumed(args) if args.resume else (None, resolve(args), args)
     entry = cfg["entry"]
     kw = sb3_kwargs(args.algo, entry, Path(cfg["hyperparams_file"]))
-    if args.algo == "ppo":  # the run's own sub-envs (--n-envs, the suite's scenarios)
+    if not ALGOS[args.algo].off_policy:  # the run's own sub-envs (--n-envs, the suite's scenarios)
         envs = cfg["n_envs"] * len(scenarios.suite(args.suite))
         check_rollout(kw.get("n_steps", 2048), envs, f"n_steps ({cfg['hyperparams_file']}) x --n-envs/n_envs")
     normalize = normalize_kwargs(entry)
     venv = make_vec_env(entry["env_kwargs"], cfg["residual"], cfg["n_envs"], args.seed, normalize, suite=args.suite,
                         memory=entry.get("memory"))  # fmt: skip
-    policy = entry.get("policy", "MlpPolicy")
+    policy = entry.get("policy", ALGOS[args.algo].sb3_policy)
     model = ALGOS[args.algo].cls()(policy, venv, seed=args.seed, device="cpu", verbose=0, **kw)
     if cfg["residual"]:
         zero_init_actor(model)

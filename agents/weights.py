@@ -16,15 +16,19 @@ import numpy as np
 import torch
 from gymnasium import spaces
 
-from agents.algos import ALGOS, DEFAULT_QUANTILES, critic_count, critic_outputs
+from agents.algos import ALGOS, DEFAULT_LSTM, DEFAULT_QUANTILES, critic_count, critic_outputs, lstm_shape
 from agents.card_fields import ACTIVATIONS, CardLike, as_card
 from ubvms_gym.io import atomic_save, check_archive, open_regular
 from ubvms_gym.tasks import get_task
 
 #: The ``format`` entry of a weights file this version reads.
 FORMAT = "ubvms-policy-v1"
-#: First layer and action head of each algorithm's policy (their shapes give the spaces).
-LAYERS = {name: (f"{a.actor[0]}.0.weight", f"{a.actor[1]}.weight") for name, a in ALGOS.items()}
+#: First layer (a recurrent policy's: its actor LSTM's input weights) and action head of each
+#: algorithm's policy (their shapes give the spaces).
+LAYERS = {
+    name: (f"{a.lstm}.weight_ih_l0" if a.lstm else f"{a.actor[0]}.0.weight", f"{a.actor[1]}.weight")
+    for name, a in ALGOS.items()
+}
 #: The hidden layers of each algorithm's networks: ``(net_arch key, state-dict prefix, output
 #: layers after the hidden ones)`` (the critics end in their Q or quantile layer), and SB3's default
 #: ``net_arch`` (``agents.algos``).
@@ -113,6 +117,20 @@ def check_arch(card: CardLike, state: dict[str, torch.Tensor], where: str) -> No
         if got_out != want_out:
             what = "policy_kwargs.n_quantiles is" if algo == "tqc" else "a SAC critic has"
             raise ValueError(f"{where}: {what} {want_out} outputs per critic, the weights have {got_out}")
+    _check_lstm(algo, kwargs, state, where)
+
+
+def _check_lstm(algo: str, kwargs: dict[str, Any], state: dict[str, torch.Tensor], where: str) -> None:
+    """A recurrent card's ``lstm_hidden_size`` and ``n_lstm_layers`` against its actor's LSTM."""
+    got = lstm_shape(algo, state)
+    if got is None:
+        return
+    want = (kwargs.get("lstm_hidden_size") or DEFAULT_LSTM[0], kwargs.get("n_lstm_layers") or DEFAULT_LSTM[1])
+    if got != want:
+        raise ValueError(
+            f"{where}: policy_kwargs.lstm_hidden_size and n_lstm_layers give an LSTM of {want[0]} units in "
+            f"{want[1]} layer(s), the weights have {got[0]} in {got[1]}"
+        )
 
 
 def card_spaces(card: CardLike) -> tuple[int, int]:
@@ -159,8 +177,10 @@ def check_weights(card: CardLike, state: dict[str, torch.Tensor], where: str) ->
     card = as_card(card)
     algo = card["algo"]
     first, head = LAYERS[algo]
-    if first not in state or head not in state:
-        other = " or ".join(a for a, keys in LAYERS.items() if set(keys) <= set(state)) or "unknown"
+    foreign = ALGOS[algo].lstm is None and any(k.startswith("lstm_") for k in state)  # PPO's layers are in it too
+    if first not in state or head not in state or foreign:
+        kinds = [a for a, keys in LAYERS.items() if set(keys) <= set(state) and a != algo]
+        other = " or ".join(kinds) or "unknown"
         raise ValueError(f"{where}: algo is {algo!r} but the weights are of a {other} policy")
     obs_dim, act_dim = card_spaces(card)
     if state[head].shape[0] != act_dim:
@@ -192,7 +212,8 @@ def build_policy(card: CardLike) -> Any:
     card = as_card(card)
     obs_dim, act_dim = card_spaces(card)
     arch = dict(card.get("policy_kwargs") or {})
-    kw: dict[str, Any] = {k: arch[k] for k in ("net_arch", "n_critics", "n_quantiles") if arch.get(k) is not None}
+    keys = ("net_arch", "n_critics", "n_quantiles", "lstm_hidden_size", "n_lstm_layers")
+    kw: dict[str, Any] = {k: arch[k] for k in keys if arch.get(k) is not None}
     if arch.get("activation_fn"):
         kw["activation_fn"] = _ACTIVATION[arch["activation_fn"]]
     obs_space = spaces.Box(-np.inf, np.inf, (obs_dim,), dtype=np.float32)

@@ -228,7 +228,7 @@ def _train(tmp_path: Path, *args: str, env: dict[str, str] | None = None) -> sub
     [
         (
             {"policy": "NoSuchPolicy"},
-            r"ppo\.yml: UBVMS-Station-v0: policy must be one of \['MlpPolicy'\], got 'NoSuchPolicy'",
+            r"ppo\.yml: UBVMS-Station-v0: policy must be one of \['MlpPolicy', 'MlpLstmPolicy'\], got 'NoSuchPolicy'",
         ),
         ({"policy_kwargs": {"net_arch": "big"}}, r"ppo\.yml: policy_kwargs: net_arch must be a list of layer widths"),
         ({"policy_kwargs": {"n_critics": 3}}, r"ppo\.yml: policy_kwargs\.n_critics is a setting of sac and tqc"),

@@ -472,4 +472,4 @@ def test_4_a_card_whose_env_keywords_or_env_id_its_env_does_not_take_is_named(
 
 def test_4_every_shipped_card_and_the_legacy_one_pass_the_env_check() -> None:
     for path in [*sorted(PRETRAINED.glob("*.json")), ROOT / "tests" / "data" / "legacy" / "ppo_residual.json"]:
-        assert cards.read_card_file(path)["algo"] in ("ppo", "sac", "tqc")
+        assert cards.read_card_file(path)["algo"] in ("ppo", "sac", "tqc", "recurrent_ppo")

@@ -244,7 +244,10 @@ def test_3_resume_refuses_a_config_whose_env_id_or_expert_do_not_fit_its_argumen
     "edit,message",
     [
         (lambda c: c.pop("args"), r"missing required key 'args'"),
-        (lambda c: c["args"].update(algo="a2c"), r"args has unknown algo 'a2c'; valid: \['ppo', 'sac', 'tqc'\]"),
+        (
+            lambda c: c["args"].update(algo="a2c"),
+            r"args has unknown algo 'a2c'; valid: \['ppo', 'sac', 'tqc', 'recurrent_ppo'\]",
+        ),
         (lambda c: c["args"].update(timesteps="abc"), r"args\.timesteps must be an integer >= 1, got 'abc'"),
         (lambda c: c.update(checkpoint_freq=0), r"checkpoint_freq must be an integer >= 1, got 0"),
     ],

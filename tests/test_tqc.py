@@ -37,7 +37,7 @@ def test_a_tqc_policys_layout_is_the_tables() -> None:
     assert critic_count("sac", sac) == 2 and critic_outputs("sac", sac) == 1
     assert critic_outputs("ppo", {}) is None and critic_count("ppo", {}) == 0
     assert get_algo("tqc").cls().__name__ == "TQC" and ALGOS["tqc"].off_policy and ALGOS["tqc"].squash
-    with pytest.raises(ValueError, match=r"unknown algo 'a2c'; valid: \['ppo', 'sac', 'tqc'\]"):
+    with pytest.raises(ValueError, match=r"unknown algo 'a2c'; valid: \['ppo', 'sac', 'tqc', 'recurrent_ppo'\]"):
         get_algo("a2c")
 
 

@@ -47,7 +47,7 @@ TRACKS = {
     "station, default track": None,
     "station, flipper track (flapping)": {"action_mode": "flipper", "thrust_model": "flapping"},
 }
-MARKERS = {"ppo": "o", "sac": "s", "tqc": "^"}
+MARKERS = {"ppo": "o", "sac": "s", "tqc": "^", "recurrent_ppo": "v"}
 #: The files of the report's set (``--out`` holds these and nothing else).
 OUTPUTS = ("summary.md", "score_vs_wallclock.png")
 
