@@ -78,11 +78,15 @@ def _board(folder: Path, scored: list[str], scenarios: list[str], track: dict | 
 
 def test_the_learning_report_counts_the_seeds_the_run_scored(tmp_path: Path) -> None:
     # a3e61fd: 3 seeds and all three cards' minutes for a run that scored ppo__s0 alone.
-    _board(tmp_path / "a", ["ppo__s0"], ["test_gm_current"])  # one scenario: the head-room rows it has
+    _board(tmp_path / "a", ["ppo__s0"], ["test_gm_current"])  # one scenario, one seed
     _board(
         tmp_path / "b", ["ppo__s0"], ["test_gm_current"], learning_report.TRACKS["station, flipper track (flapping)"]
     )
-    args = ["--results", str(tmp_path / "a"), "--flipper-results", str(tmp_path / "b"), "--out", str(tmp_path / "o")]
+    record = {"episodes": [{"scenario": "test_gm_current", "seed": 0, "oracle_cost": 0.5}],
+              "privileged": {"episodes": [{"scenario": "test_gm_current", "seed": 0, "hold_cost": 0.8}]}}  # fmt: skip
+    (tmp_path / "h.json").write_text(json.dumps(record))  # the board's one episode: the head-room table needs each
+    args = ["--results", str(tmp_path / "a"), "--flipper-results", str(tmp_path / "b"), "--out", str(tmp_path / "o"),
+            "--headroom", str(tmp_path / "h.json")]  # fmt: skip
     assert learning_report.main(args) == 0
     text = (tmp_path / "o" / "summary.md").read_text()
     card = json.loads((PRETRAINED / "ppo__s0.json").read_text())

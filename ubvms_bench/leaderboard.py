@@ -745,6 +745,33 @@ def partial_flags(args: argparse.Namespace, names: Sequence[str]) -> list[str]:
     return given
 
 
+def run_gaps(data: dict[str, Any], models: Path | None = None) -> list[str]:
+    """What makes ``data`` (a run's results.json) less than the full default run of its board, as
+    texts ([] for the full run): a suite other than its task's test suite, other scenarios than that
+    suite's, seeds other than 0..``DEFAULT_SEEDS - 1``, or entrants (scored or skipped) other than
+    every baseline of the task and every card in ``models`` (default agents/pretrained)."""
+    from ubvms_gym.io import short
+
+    task = data.get("task") or "station"
+    suite = DEFAULT_SUITES.get(task)
+    gaps = []
+    if data.get("suite") != suite:
+        gaps.append(f"suite {short(data.get('suite'))}, not the {task} task's {suite!r}")
+    if suite is not None and data.get("scenarios") != scenarios.suite(suite):
+        gaps.append(f"scenarios {short(data.get('scenarios'))}, not the {suite!r} suite's")
+    if data.get("seeds") != list(range(DEFAULT_SEEDS)):
+        gaps.append(f"seeds {short(data.get('seeds'))}, not 0..{DEFAULT_SEEDS - 1}")
+    episodes = [r for r in data.get("episodes") or () if isinstance(r, dict)]
+    held = {str(r.get("entrant")) for r in episodes} | set(data.get("skipped") or {})
+    folder = ROOT / "agents" / "pretrained" if models is None else models
+    want = set(baselines.available(task)) | {c.stem for c in folder.glob("*.json")}
+    if want - held:
+        gaps.append(f"entrants missing {short(sorted(want - held))}")
+    if held - want:
+        gaps.append(f"entrants {short(sorted(held - want))}, neither a baseline of the task nor a card of {folder}")
+    return gaps
+
+
 def write_csv(path: Path, rows: list[dict], metrics: MetricTable = METRICS) -> None:
     """One line per episode: entrant (the model), scenario, seed, every metric of ``metrics``,
     relative_score (empty if none)."""

@@ -18,6 +18,12 @@ still win per scenario, and what no controller could.
 The figure: IQM (with its CI) against the mean wall-clock minutes per seed, one marker per
 algorithm, one point per configuration; the classical entrants' IQM as horizontal lines. Nothing
 is trained or scored here; every number comes from the files named above.
+
+Each board's section states its run's suite and seeds. The head-room table needs a board with
+every episode of the record (else exit 2 naming the missing scenario or seed). The default
+``--out`` (the committed report) takes only the full runs: boards that are each the full default
+run of its leaderboard (``leaderboard.run_gaps``), the committed record and the shipped cards;
+anything else exits 2 naming what is partial (give another ``--out``).
 """
 
 from __future__ import annotations
@@ -37,6 +43,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from agents.cards import PRETRAINED, configuration, read_card_file
+from ubvms_bench.leaderboard import run_gaps
 from ubvms_gym.cli import exits_on_write_failure
 from ubvms_gym.io import atomic_save, atomic_write, check_result_folder, read_json, result_set
 
@@ -50,6 +57,10 @@ TRACKS = {
 MARKERS = {"ppo": "o", "sac": "s", "tqc": "^"}
 #: The files of the report's set (``--out`` holds these and nothing else).
 OUTPUTS = ("summary.md", "score_vs_wallclock.png")
+#: The default ``--out``: the committed report, of the full runs only (``partial_sources``).
+DEFAULT_OUT = ROOT / "docs" / "learning"
+#: The default ``--headroom``: the committed head-room record.
+DEFAULT_HEADROOM = ROOT / "docs" / "headroom" / "headroom.json"
 
 
 def learned(data: dict[str, Any]) -> list[str]:
@@ -116,28 +127,45 @@ def classical_lines(data: dict[str, Any]) -> dict[str, float]:
     return {n: rel["entrants"][n]["iqm"] for n in rel["classical"] if n in rel["entrants"]}
 
 
-def headroom_rows(data: dict[str, Any], headroom: dict[str, Any]) -> dict[str, tuple[float, float]]:
+def headroom_rows(
+    data: dict[str, Any], headroom: dict[str, Any], board: str = "the board", record: str = "the head-room record"
+) -> dict[str, tuple[float, float]]:
     """Per scenario: median over the head-room study's episodes of today's best classical cost over
-    the oracle's cost and over the privileged (causal, ``hold``) controller's cost."""
+    the oracle's cost and over the privileged (causal, ``hold``) controller's cost. ValueError if
+    ``data`` (``board``) lacks a scenario or seed of any of those episodes (``record``'s)."""
     best = data["relative_score"]["reference"]
     cost = {(r["entrant"], r["scenario"], r["seed"]): -float(r["return"]) for r in data["episodes"]}
     causal = {(e["scenario"], e["seed"]): e["hold_cost"] for e in headroom["privileged"]["episodes"]}
     ratios: dict[str, tuple[list[float], list[float]]] = defaultdict(lambda: ([], []))
     for e in headroom["episodes"]:
-        if e["scenario"] not in best:  # a run of fewer scenarios: those it has
-            continue
+        need = f"an episode of {record}: the head-room table needs every episode of the record"
+        if e["scenario"] not in best:
+            raise ValueError(f"{board}: no scenario {e['scenario']!r} (seed {e['seed']} is {need})")
         key = (best[e["scenario"]], e["scenario"], e["seed"])
-        if key in cost and (e["scenario"], e["seed"]) in causal:
-            bad = [
-                c for c in (e["oracle_cost"], causal[(e["scenario"], e["seed"])]) if not (c > 0 and math.isfinite(c))
-            ]
-            if bad:
-                raise ValueError(
-                    f"head-room episode {e['scenario']} seed {e['seed']}: a cost {bad[0]!r} is not positive and finite"
-                )
-            ratios[e["scenario"]][0].append(cost[key] / e["oracle_cost"])
-            ratios[e["scenario"]][1].append(cost[key] / causal[(e["scenario"], e["seed"])])
+        if key not in cost:
+            raise ValueError(
+                f"{board}: no episode of {best[e['scenario']]!r} (the best classical entrant on {e['scenario']}) "
+                f"at seed {e['seed']}, {need}"
+            )
+        if (e["scenario"], e["seed"]) not in causal:
+            raise ValueError(f"{record}: no privileged row for its episode {e['scenario']} seed {e['seed']}")
+        bad = [c for c in (e["oracle_cost"], causal[(e["scenario"], e["seed"])]) if not (c > 0 and math.isfinite(c))]
+        if bad:
+            raise ValueError(
+                f"head-room episode {e['scenario']} seed {e['seed']}: a cost {bad[0]!r} is not positive and finite"
+            )
+        ratios[e["scenario"]][0].append(cost[key] / e["oracle_cost"])
+        ratios[e["scenario"]][1].append(cost[key] / causal[(e["scenario"], e["seed"])])
     return {s: (float(np.median(o)), float(np.median(c))) for s, (o, c) in ratios.items()}
+
+
+def run_text(data: dict[str, Any]) -> str:
+    """The run a board is, in words: its suite, scenario count and seeds."""
+    seeds = data.get("seeds") or sorted({int(r["seed"]) for r in data["episodes"]})
+    return (
+        f"The run: suite `{data.get('suite')}` ({len(data['scenarios'])} scenarios), "
+        f"seeds {', '.join(str(n) for n in seeds)}."
+    )
 
 
 def markdown(
@@ -151,7 +179,12 @@ def markdown(
         for scenario, name in data["relative_score"]["reference"].items():
             by[name].append(scenario)
         refs = "; ".join(f"`{n}` on {', '.join(s)}" for n, s in by.items())
-        lines += [f"### {title}", "", f"Best classical entrant per scenario (the reference): {refs}.", ""]
+        lines += [
+            f"### {title}",
+            "",
+            f"{run_text(data)} Best classical entrant per scenario (the reference): {refs}.",
+            "",
+        ]
         lines += ["| configuration | algo | observation | seeds | env steps per seed | minutes per seed | IQM [95% CI] | P(improvement) | "
                   + " | ".join(s.removeprefix("test_") for s in scen) + " |",
                   "|" + "---|" * (8 + len(scen))]  # fmt: skip
@@ -211,6 +244,18 @@ def figure(boards: dict[str, tuple[dict[str, Any], list[dict[str, Any]]]], path:
     plt.close(fig)
 
 
+def partial_sources(args: argparse.Namespace, boards: dict[str, dict[str, Any]], folders: dict[str, Path]) -> list[str]:
+    """What makes the report's sources other than the committed full runs, as texts: a board that is
+    not the full default run of its leaderboard (``leaderboard.run_gaps``), another ``--headroom``
+    record or another ``--models`` folder."""
+    given = [f"{folders[t] / 'results.json'}: {', '.join(gaps)}" for t, d in boards.items() if (gaps := run_gaps(d))]
+    if args.headroom.resolve() != DEFAULT_HEADROOM.resolve():
+        given.append(f"--headroom {args.headroom}")
+    if args.models.resolve() != PRETRAINED.resolve():
+        given.append(f"--models {args.models}")
+    return given
+
+
 @exits_on_write_failure("learning_report.py")
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
@@ -218,11 +263,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument(
         "--flipper-results", type=Path, default=ROOT / "results_flipper_flapping", help="the flipper track's"
     )
-    p.add_argument(
-        "--headroom", type=Path, default=ROOT / "docs" / "headroom" / "headroom.json", help="the head-room record"
-    )
+    p.add_argument("--headroom", type=Path, default=DEFAULT_HEADROOM, help="the head-room record")
     p.add_argument("--models", type=Path, default=PRETRAINED, help="the shipped cards (wall-clock, steps)")
-    p.add_argument("--out", type=Path, default=ROOT / "docs" / "learning", help="folder for summary.md and the figure")
+    p.add_argument(
+        "--out", type=Path, default=DEFAULT_OUT, help="folder for summary.md and the figure (a partial run: another)"
+    )
     args = p.parse_args(argv)
     folders = dict(zip(BOARDS, (args.results, args.flipper_results)))
     boards = {}
@@ -237,8 +282,15 @@ def main(argv: list[str] | None = None) -> int:
                     f"{folder / 'results.json'}: a run of task {run[0]!r}, track {run[1]!r}, not the {title}"
                 )
             boards[title] = (data, rows_of(data, args.models))
+        partial = partial_sources(args, {title: data for title, (data, _) in boards.items()}, folders)
+        if partial and args.out.resolve() == DEFAULT_OUT.resolve():
+            p.error(
+                f"{'; '.join(partial)}: a report of a partial run would replace the committed one in its default "
+                f"folder {args.out}; give another --out for it"
+            )
         record = read_json(args.headroom, "the head-room record")
-        head = headroom_rows(boards[next(iter(boards))][0], record)
+        first = next(iter(boards))
+        head = headroom_rows(boards[first][0], record, str(folders[first] / "results.json"), str(args.headroom))
         seeds = ", ".join(str(n) for n in sorted({int(e["seed"]) for e in record["episodes"]}))
         text = markdown(boards, head, seeds)
     except (ValueError, KeyError, TypeError) as exc:  # a source not as its tool writes it
