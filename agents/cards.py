@@ -507,26 +507,37 @@ def track_of(kw: dict[str, Any]) -> dict[str, str] | None:
 
 def write_cards(results_dirs: Path | list[Path], dest: Path = PRETRAINED) -> list[Path]:
     """``NAME.md`` for every card in ``dest``, each from the results of its own track (``track_of``)
-    and task (``task_of``) among ``results_dirs`` (their ``results.json``); a card whose track none
-    of them holds is refused."""
+    and task (``task_of``) among ``results_dirs`` (their ``results.json``). Every card is checked
+    before any page is written: one whose track none of them holds is refused, and so, for the
+    shipped cards (``dest`` PRETRAINED), is one read from a run that is not the full default run of
+    its leaderboard (``leaderboard.run_gaps``)."""
+    from ubvms_bench.leaderboard import run_gaps
+
     dirs = [results_dirs] if isinstance(results_dirs, Path) else list(results_dirs)
     missing = [str(d) for d in dirs if not (d / "results.json").is_file()]
     if missing:
         raise ValueError(f"no results.json in {missing}: run leaderboard.py for that track first")
     sets = [_card_results(d) for d in dirs]
-    out = []
+    pages = []
     for path in sorted(dest.glob("*.json")):
         card = read_card_file(path)
         track, task = track_of(card.get("env_kwargs", {})), task_of(card)
-        found = [r for r in sets if r.get("track") == track and r.get("task", "station") == task]
+        found = [(d, r) for d, r in zip(dirs, sets) if r.get("track") == track and r.get("task", "station") == task]
         if not found:
             where = "the default track" if track is None else f"the track {track}"
             where += "" if is_default(task) else f" of the {task} task"
             raise ValueError(
                 f"{path.name}: its agent is scored on {where}, which none of {[str(d) for d in dirs]} holds"
             )
-        out.append(atomic_write(path.with_suffix(".md"), card_markdown(path.stem, card, found[0])))
-    return out
+        source, results = found[0]
+        gaps = run_gaps(results) if dest.resolve() == PRETRAINED.resolve() else []
+        if gaps:
+            raise ValueError(
+                f"{source / 'results.json'}: {', '.join(gaps)}: a partial run would rewrite the shipped card "
+                f"{path.with_suffix('.md').name}; write the cards from the full run (make leaderboard)"
+            )
+        pages.append((path.with_suffix(".md"), card_markdown(path.stem, card, results)))
+    return [atomic_write(page, text) for page, text in pages]
 
 
 def _card_results(folder: Path) -> dict[str, Any]:
