@@ -124,19 +124,26 @@ class MemoryVecEnv(VecEnvWrapper):
 
     def __init__(self, venv: VecEnv, config: Any, opts: MemoryOptions) -> None:
         self.state = MemoryState(opts, config)
+        self._sent: np.ndarray | None = None  # the actions of the step under way, until the env has taken them
         space = spaces.Box(-np.inf, np.inf, (self.state.dim,), dtype=np.float32)
         super().__init__(venv, observation_space=space)
 
     def reset(self) -> np.ndarray:
         obs = cast(np.ndarray, self.venv.reset())
+        self._sent = None  # chosen for the old episodes
         return self.state.observe(obs, np.ones(self.num_envs, dtype=bool))
 
     def step_async(self, actions: np.ndarray) -> None:
-        self.state.push(actions)
-        self.venv.step_async(actions)
+        self.venv.step_async(actions)  # the env refuses a bad action by name first
+        self._sent = np.array(actions, dtype=np.float64)
 
     def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict]]:
+        """The env's step; the actions enter the history only once the env has stepped them (a step
+        it refuses, as for a non-finite action, changes nothing)."""
         obs, rew, done, infos = self.venv.step_wait()
+        if self._sent is not None:
+            self.state.push(self._sent)
+            self._sent = None
         for i in np.flatnonzero(done):
             term = infos[i].get("terminal_observation")
             if term is not None:
@@ -156,8 +163,9 @@ class MemoryPolicy:
     def predict(
         self, observation: np.ndarray, state: Any = None, episode_start: Any = None, deterministic: bool = True
     ) -> tuple[np.ndarray, Any]:
-        from baselines.controllers import checked_flags, checked_observation
+        from baselines.controllers import checked_deterministic, checked_flags, checked_observation
 
+        checked_deterministic(deterministic, type(self).__name__)
         obs, single = checked_observation(observation, self.obs_dim)
         start = checked_flags(episode_start, obs.shape[0])
         start = np.zeros(obs.shape[0], dtype=bool) if start is None else np.asarray(start, dtype=bool)

@@ -87,14 +87,15 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
 import baselines
 from agents.card_fields import CardLike, as_card, heading_compose_error
-from baselines.controllers import WrenchSaturation, checked_flags, checked_observation
+from baselines.controllers import WrenchSaturation, checked_deterministic, checked_flags, checked_observation
 from ubvms_gym.envs.intervention import UBVMSInterventionEnv
 from ubvms_gym.envs.station import UBVMSStationEnv
 from ubvms_gym.envs.track import UBVMSTrackEnv
+from ubvms_gym.envs.vector import checked_actions
 from ubvms_gym.sim import TaskConfig
 from ubvms_gym.sim.physics import wrap_angle
 from ubvms_gym.tasks.station import OBS_DIM
-from ubvms_gym.validation import Integer, Model, Number, StrictBool, validated
+from ubvms_gym.validation import Integer, Model, Number, StrictBool, numeric_array, validated
 
 DEFAULT_EXPERT = "dobc_antsmc"
 DEFAULT_SCALE = 0.3
@@ -417,15 +418,22 @@ class ResidualStationEnv(gym.Wrapper):
         return self._observe(obs, True), info
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
-        residual = np.asarray(action, dtype=np.float64).reshape(1, -1)
+        """One step of the residual ``action``; another dtype or shape, or a non-finite one, raises
+        ValueError naming it, as the env does, before anything changes."""
+        given = numeric_array(action, "action")
+        if given.shape != self.action_space.shape:
+            raise ValueError(f"action must have shape {self.action_space.shape}, got {given.shape}")
+        if not np.isfinite(given).all():
+            raise ValueError(f"non-finite action for env(s) [0]: {given.tolist()}")  # the env's words
+        residual = given.astype(np.float64).reshape(1, -1)
         if self.heading:
             a = self._expert_action = self.composer.heading_action(
                 self.expert, self._raw, residual, np.array([self._start])
             )
         else:
             a = self.composer.action(self._expert_action, residual)
-        self.composer.history.push(self._obs, a)
         obs, rew, term, trunc, info = self.env.step(a[0])
+        self.composer.history.push(self._obs, a)  # once the env has taken it
         info["expert_action"] = self._expert_action[0].copy()
         if self.heading:
             info["heading_offset"] = float(self.composer.offset[0])
@@ -535,6 +543,7 @@ class ResidualVecEnv(VecEnvWrapper):
         self._obs = np.zeros((venv.num_envs, config.obs_dim))
         self._raw = np.zeros((venv.num_envs, config.obs_dim), dtype=np.float32)  # heading mode: as the env gave it
         self._start = np.ones(venv.num_envs, dtype=bool)
+        self._sent: np.ndarray | None = None  # the actions of the step under way, until the env has taken them
 
     def _observe(self, obs: np.ndarray, start: np.ndarray) -> np.ndarray:
         self._obs = np.asarray(obs, dtype=np.float64)
@@ -547,19 +556,30 @@ class ResidualVecEnv(VecEnvWrapper):
 
     def reset(self) -> np.ndarray:
         obs = cast(np.ndarray, self.venv.reset())  # the station, track and intervention envs observe arrays
+        self._sent = None  # chosen for the old episodes
         return self._observe(obs, np.ones(self.num_envs, dtype=bool))
 
     def step_async(self, actions: np.ndarray) -> None:
-        residual = np.asarray(actions, dtype=np.float64)
+        """Take the residuals (num_envs, the policy's action size); another dtype or shape, or a
+        non-finite one, raises ValueError naming it, as the env does, before anything changes."""
+        width = cast(spaces.Box, self.action_space).shape[0]
+        residual = checked_actions(actions, (self.num_envs, width)).astype(np.float64)
+        bad = np.flatnonzero(~np.isfinite(residual).all(axis=1))
+        if bad.size:
+            raise ValueError(f"non-finite action for env(s) {bad.tolist()}: {residual[bad[0]].tolist()}")
         if self.heading:
             sent = self._expert_action = self.composer.heading_action(self.expert, self._raw, residual, self._start)
         else:
             sent = self.composer.action(self._expert_action, residual)
-        self.composer.history.push(self._obs, sent)
         self.venv.step_async(sent)
+        self._sent = sent
 
     def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict]]:
+        """The env's step; the sent actions enter the history only once the env has stepped them."""
         obs, rew, done, infos = self.venv.step_wait()
+        if self._sent is not None:
+            self.composer.history.push(self._obs, self._sent)
+            self._sent = None
         obs = cast(np.ndarray, obs)  # an array (``reset``)
         if self.iae_weight:
             end_obs = obs.copy()
@@ -643,6 +663,7 @@ class ResidualPolicy:
         episode_start: np.ndarray | None = None,
         deterministic: bool = True,
     ) -> tuple[np.ndarray, Any]:
+        checked_deterministic(deterministic, type(self).__name__)
         checked, single = checked_observation(observation, self.composer.obs_dim)
         obs2 = checked.astype(np.float32)
         n = obs2.shape[0]
