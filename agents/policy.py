@@ -24,7 +24,7 @@ from agents.forward import NumpyActor
 from agents.memory import MemoryPolicy, memory_of
 from agents.residual import ResidualPolicy
 from agents.weights import check_finite, check_model_spaces, load_safe_policy
-from baselines.controllers import checked_flags, checked_observation
+from baselines.controllers import checked_deterministic, checked_flags, checked_observation
 from ubvms_gym.io import check_archive, open_regular
 from ubvms_gym.sim import TaskConfig
 from ubvms_gym.tasks import get_task
@@ -85,6 +85,7 @@ class LearnedPolicy:
     def predict(
         self, observation: np.ndarray, state: Any = None, episode_start: Any = None, deterministic: bool = True
     ) -> tuple[np.ndarray, Any]:
+        checked_deterministic(deterministic, type(self).__name__)
         obs, single = checked_observation(observation, self.obs_dim)
         checked_flags(episode_start, obs.shape[0])
         act, _ = self.inner.predict(obs.astype(np.float32), deterministic=deterministic)

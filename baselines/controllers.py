@@ -458,6 +458,14 @@ def checked_observation(observation: Any, dim: int) -> tuple[np.ndarray, bool]:
     return obs2, obs.ndim == 1
 
 
+def checked_deterministic(deterministic: Any, who: str) -> bool:
+    """``deterministic`` as a bool; anything but True or False (a NumPy bool too), such as ``"no"``
+    or ``1``, is a ValueError naming ``who`` and the value."""
+    if not isinstance(deterministic, (bool, np.bool_)):  # "no" was taken and ignored
+        raise ValueError(f"{who}: deterministic must be True or False, got {short(deterministic)}")
+    return bool(deterministic)
+
+
 def checked_flags(episode_start: Any, n: int) -> np.ndarray | None:
     """``episode_start`` (one flag, or one per row) as a contiguous bool (n,); None if not given.
     Only booleans are flags: a string, a number or None in a list is a ValueError, not coerced."""
@@ -598,10 +606,7 @@ class Controller:
         ``deterministic`` is accepted for SB3 compatibility; these controllers are deterministic. It
         must be a bool (a NumPy bool too): anything else (``"no"``, ``0``) is a ValueError naming it.
         """
-        if not isinstance(deterministic, (bool, np.bool_)):  # "no" was taken and ignored
-            raise ValueError(
-                f"{self.name or type(self).__name__}: deterministic must be True or False, got {short(deterministic)}"
-            )
+        checked_deterministic(deterministic, self.name or type(self).__name__)
         obs2, single = checked_observation(observation, self.config.obs_dim)
         n = obs2.shape[0]
         st = self._checked_state(state, n)  # every argument checked before anything changes
