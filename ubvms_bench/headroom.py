@@ -509,7 +509,7 @@ def _checked_inputs(
 def partial_flags(args: argparse.Namespace) -> list[str]:
     """The flags of a new run that make it less than (or other than) the committed full run."""
     given = []
-    if list(args.seeds) != FULL_SEEDS:
+    if set(args.seeds) != set(FULL_SEEDS):  # their order is no matter
         given.append(f"--seeds {' '.join(map(str, args.seeds))}")
     if args.scenarios is not None:
         given.append(f"--scenarios {' '.join(args.scenarios)}")
@@ -519,7 +519,7 @@ def partial_flags(args: argparse.Namespace) -> list[str]:
         given.append(f"--block {args.block}")
     if args.maxiter != OracleSettings().maxiter:
         given.append(f"--maxiter {args.maxiter}")
-    if args.results.resolve() not in {Path("results").resolve(), (ROOT / "results").resolve()}:
+    if args.results.resolve() != (ROOT / "results").resolve():  # the repository's, wherever the command runs
         given.append(f"--results {args.results}")
     return given
 
