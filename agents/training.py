@@ -225,11 +225,13 @@ def sb3_kwargs(algo: str, entry: dict[str, Any], path: Path) -> dict[str, Any]:
             raise ValueError(f"{path}: policy_kwargs.activation_fn {name!r} not one of {list(ACTIVATIONS)}")
     _check_policy_kwargs(algo, pk, path)
     if algo == "tqc":  # TQC's target keeps n_critics (n_quantiles - drop) quantiles: none left is a NaN loss
-        quantiles, drop = pk.get("n_quantiles") or DEFAULT_QUANTILES, kw.get("top_quantiles_to_drop_per_net", 2)
+        quantiles = pk.get("n_quantiles") or DEFAULT_QUANTILES
+        drop = kw.get("top_quantiles_to_drop_per_net", params["top_quantiles_to_drop_per_net"].default)  # TQC's: 2
         if drop >= quantiles:
             raise ValueError(
                 f"{path}: tqc hyperparameter 'top_quantiles_to_drop_per_net' must be below policy_kwargs.n_quantiles "
-                f"({quantiles}{'' if pk.get('n_quantiles') else ', the default'}), got {drop}: each critic must keep a quantile"
+                f"({quantiles}{'' if pk.get('n_quantiles') else ', the default'}), got {drop}"
+                f"{'' if 'top_quantiles_to_drop_per_net' in kw else ', the default'}: each critic must keep a quantile"
             )
     if "activation_fn" in pk:
         pk["activation_fn"] = {
