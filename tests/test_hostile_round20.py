@@ -203,3 +203,22 @@ def test_the_default_tqc_drop_count_is_named_the_default(tmp_path: Path) -> None
     }
     with pytest.raises(ValueError, match=r"must be below policy_kwargs\.n_quantiles \(1\), got 2, the default: each"):
         training.sb3_kwargs("tqc", entry, tmp_path / "h.yml")
+
+
+def test_a_suite_vector_env_refuses_a_non_finite_row_before_any_scenario_steps() -> None:
+    # 5007841: a NaN in row 5 of a two-scenario suite (three sub-envs each) stepped rows 0-2, then
+    # the second scenario refused it as "env(s) [2]", its index within that scenario.
+    from ubvms_gym.envs.sb3 import SuiteVecEnv
+
+    venv = SuiteVecEnv(["train_s1_3dof", "train_waves_noise"], 3, action_mode="wrench")
+    venv.seed(0)
+    venv.reset()
+    before = [part.sim.obs.copy() for part in venv.parts]
+    actions = np.full((6, 3), 0.5, dtype=np.float32)  # a push: every row moves when stepped
+    actions[5, 1] = np.nan
+    with pytest.raises(ValueError, match=r"^non-finite action for env\(s\) \[5\]: \[0\.5, nan, 0\.5\]$"):
+        venv.step(actions)
+    assert all(np.array_equal(part.sim.obs, b) for part, b in zip(venv.parts, before))
+    actions[5, 1] = 0.5
+    obs, *_ = venv.step(actions)
+    assert np.isfinite(obs).all() and not np.array_equal(obs[:3], before[0])

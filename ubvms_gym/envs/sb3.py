@@ -256,8 +256,12 @@ class SuiteVecEnv(_KernelVecEnv):
         return np.concatenate([part.reset() for part in self.parts])
 
     def step_async(self, actions: np.ndarray) -> None:
-        """Take ``actions`` of shape (num_envs, action_dim), split scenario by scenario."""
+        """Take ``actions`` of shape (num_envs, action_dim), split scenario by scenario; a non-finite
+        row anywhere raises ValueError naming its sub-env (of this env) before any scenario steps."""
         actions = checked_actions(actions, (self.num_envs, self.config.action_dim))
+        bad = np.flatnonzero(~np.isfinite(actions).all(axis=1))
+        if bad.size:  # else the scenarios before it would step and the kernel name its index in its own part
+            raise ValueError(f"non-finite action for env(s) {bad.tolist()}: {actions[bad[0]].tolist()}")
         for part, a in zip(self.parts, self._split(actions)):
             part.step_async(a)
 
