@@ -23,7 +23,7 @@ from typing import Annotated, Any, Literal
 from pydantic import Discriminator, Field, Tag, model_validator
 from typing_extensions import Self
 
-from agents.algos import ALGOS, AlgoName, policy_key_error
+from agents.algos import ALGOS, DEFAULT_LSTM, AlgoName, policy_key_error
 from agents.card_fields import (  # noqa: F401 (names of this module's API)
     ACTIVATIONS,
     TRAIN_SUITES,
@@ -463,7 +463,7 @@ def card_markdown(name: str, card: dict[str, Any], results: dict[str, Any]) -> s
     lines = [
         f"# {name}",
         "",
-        f"- algorithm: {card['algo'].upper()}"
+        f"- algorithm: {ALGOS[card['algo']].cls_name}"
         + (
             f", residual on `{card['expert']}` (scale {card['residual_scale']}{_scale_unit(card)})"
             if card.get("expert")
@@ -503,9 +503,16 @@ def _scale_unit(card: dict[str, Any]) -> str:
 
 
 def _options_text(card: dict[str, Any]) -> str:
-    """The residual options a card states (none for cards written before those options existed)."""
-    given = {k: card[k] for k in RESIDUAL_KEYS if card.get(k) is not None}
-    return "; " + ", ".join(f"{k} {v!r}" for k, v in given.items()) if given else ""
+    """The residual options a card states (none for cards written before those options existed),
+    a plain agent's memory, and a recurrent one's LSTM."""
+    given = [f"{k} {card[k]!r}" for k in RESIDUAL_KEYS if card.get(k) is not None]
+    memory = {k: v for k, v in (card.get("memory") or {}).items() if v}
+    given += [f"memory {memory}"] if memory else []
+    if ALGOS[card["algo"]].lstm is not None:
+        pk = card.get("policy_kwargs") or {}
+        units, layers = pk.get("lstm_hidden_size") or DEFAULT_LSTM[0], pk.get("n_lstm_layers") or DEFAULT_LSTM[1]
+        given.append(f"an LSTM of {units} units in {layers} layer(s)")
+    return "; " + ", ".join(given) if given else ""
 
 
 def track_of(kw: dict[str, Any]) -> dict[str, str] | None:

@@ -19,7 +19,7 @@ from agents.weights import activation_name, check_finite, check_weights, read_we
 from ubvms_gym.cli import exits_on_write_failure
 from ubvms_gym.io import atomic_write, cut
 
-_ARCH_KEYS = ("net_arch", "log_std_init", "n_critics")
+_ARCH_KEYS = ("net_arch", "log_std_init", "n_critics", "n_quantiles", "lstm_hidden_size", "n_lstm_layers")
 
 
 def convert(zip_path: Path) -> Path:

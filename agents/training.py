@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING, Annotated, Any, Literal, TypedDict, cast
 
 import numpy as np
 
-from agents.algos import ALGOS, DEFAULT_QUANTILES, AlgoName, policy_key_error
+from agents.algos import ALGOS, DEFAULT_LSTM, DEFAULT_QUANTILES, AlgoName, policy_key_error
 from agents.card_fields import TRAIN_SUITES, TrainSuite  # noqa: F401 (the training API's names)
 from agents.cards import ACTIVATIONS, heading_compose_error, net_arch_error
 from agents.commands import PATH_FLAGS, ROOT, command_line, empty_path_flag  # noqa: F401 (the training API's names)
@@ -53,6 +53,9 @@ MAX_THREADS = 256
 #: The most env steps a PPO rollout may hold (``n_steps`` x the run's sub-envs): PPO stores a whole
 #: rollout before it trains (100 B a step on the station task, a few kB with a long residual history).
 MAX_ROLLOUT_STEPS = 1_000_000
+#: The most bytes a RecurrentPPO rollout's LSTM states may take (sb3-contrib's rollout buffer keeps
+#: the actor's and the critic's ``h`` and ``c`` of every step: 16 B per step, layer and unit).
+MAX_LSTM_STATE_BYTES = 2_000_000_000
 #: The lock file of a run folder: one process at a time trains in it (``RunLock``).
 LOCK_FILE = ".lock"
 #: Scenarios of the train suite: a hyperparameter file's ``n_envs`` (and the evaluation's one
@@ -219,7 +222,8 @@ def sb3_kwargs(algo: str, entry: dict[str, Any], path: Path) -> dict[str, Any]:
     check_ranges(algo, kw, path)
     _check_policy_name(algo, entry, path)
     if not ALGOS[algo].off_policy:
-        check_rollout(kw.get("n_steps", 2048), entry.get("n_envs", 1) * TRAIN_SCENARIOS, f"{path}: n_steps x n_envs")
+        check_rollout(kw.get("n_steps", 2048), entry.get("n_envs", 1) * TRAIN_SCENARIOS, f"{path}: n_steps x n_envs",
+                      algo, kw)  # fmt: skip
     pk = dict(kw.get("policy_kwargs") or {})
     if "activation_fn" in pk:
         name = pk["activation_fn"]
@@ -301,13 +305,26 @@ def _number_hint(value: Any) -> str:
     return f" (a string: YAML 1.1 reads {value.strip()} as one; write {fixed} for a number)"
 
 
-def check_rollout(n_steps: int, envs: int, what: str) -> None:
+def check_rollout(n_steps: int, envs: int, what: str, algo: str = "ppo", kw: dict[str, Any] | None = None) -> None:
     """ValueError naming ``what`` (the keys or flags) if a PPO rollout of ``n_steps`` steps on ``envs``
-    sub-envs in all holds more than ``MAX_ROLLOUT_STEPS`` env steps."""
+    sub-envs in all holds more than ``MAX_ROLLOUT_STEPS`` env steps, or (a recurrent ``algo``, its
+    ``kw`` giving ``policy_kwargs``) more than ``MAX_LSTM_STATE_BYTES`` of LSTM states."""
     if n_steps * envs > MAX_ROLLOUT_STEPS:
         raise ValueError(
             f"{what} ask for a PPO rollout of {n_steps * envs} env steps ({n_steps} steps x {envs} sub-envs), more "
             f"than {MAX_ROLLOUT_STEPS}: PPO stores a whole rollout before it trains; lower n_steps or n_envs"
+        )
+    if ALGOS[algo].lstm is None:
+        return
+    pk = (kw or {}).get("policy_kwargs") or {}
+    units, layers = pk.get("lstm_hidden_size") or DEFAULT_LSTM[0], pk.get("n_lstm_layers") or DEFAULT_LSTM[1]
+    size = 16 * n_steps * envs * units * layers  # h and c of actor and critic, float32, per step and layer
+    if size > MAX_LSTM_STATE_BYTES:
+        raise ValueError(
+            f"{what} with policy_kwargs.lstm_hidden_size {units} and n_lstm_layers {layers} ask for a rollout "
+            f"whose LSTM states take {size / 1e9:.3g} GB ({n_steps * envs} env steps x {layers} layers x {units} units "
+            f"x 16 B), more than {MAX_LSTM_STATE_BYTES / 1e9:.3g}: {algo} stores them for the whole rollout; "
+            "lower n_steps, n_envs or the LSTM"
         )
 
 
@@ -1006,7 +1023,8 @@ def _train(args: Args, lock: RunLock, run_name: str | None, on_eval: OnEval | No
     kw = sb3_kwargs(args.algo, entry, Path(cfg["hyperparams_file"]))
     if not ALGOS[args.algo].off_policy:  # the run's own sub-envs (--n-envs, the suite's scenarios)
         envs = cfg["n_envs"] * len(scenarios.suite(args.suite))
-        check_rollout(kw.get("n_steps", 2048), envs, f"n_steps ({cfg['hyperparams_file']}) x --n-envs/n_envs")
+        check_rollout(kw.get("n_steps", 2048), envs, f"n_steps ({cfg['hyperparams_file']}) x --n-envs/n_envs",
+                      args.algo, kw)  # fmt: skip
     normalize = normalize_kwargs(entry)
     venv = make_vec_env(entry["env_kwargs"], cfg["residual"], cfg["n_envs"], args.seed, normalize, suite=args.suite,
                         memory=entry.get("memory"))  # fmt: skip

@@ -113,9 +113,12 @@ def test_a_recurrent_rows_actions_do_not_depend_on_its_batch_and_a_restart_forge
 @pytest.mark.parametrize(
     "state,pattern",
     [
-        ((np.zeros((2, 3, 12), np.float32),) * 2, r"state must be the LSTM state predict returned, \(h, c\) of finite arrays \(2, 6, 12\)"),
-        ((np.full((2, 6, 12), np.nan, np.float32),) * 2, r"of finite arrays"),
+        ((np.zeros((2, 3, 12), np.float32),) * 2, r"state must be the LSTM state predict returned, \(h, c\) of finite float arrays \(2, 6, 12\), or None; got tuple of float32\(2, 3, 12\)"),
+        ((np.full((2, 6, 12), np.nan, np.float32),) * 2, r"of finite float arrays"),
         ("h", r"got str"),
+        ((np.zeros((2, 6, 12), complex),) * 2, r"got tuple of complex128\(2, 6, 12\)"),
+        ((np.zeros((2, 6, 12), bool),) * 2, r"got tuple of bool\(2, 6, 12\)"),
+        ((np.zeros((2, 6, 12), object),) * 2, r"got tuple of object\(2, 6, 12\)"),
     ],
 )  # fmt: skip
 def test_a_wrong_state_is_refused_naming_the_shape(tmp_path: Path, state: object, pattern: str) -> None:
@@ -234,3 +237,11 @@ def test_a_trained_recurrent_agent_resumes_loads_and_scores(tmp_path: Path) -> N
     together, _ = leaderboard.score([entrant], ["test_s1_3dof"], [0, 1, 2], progress=False)
     alone, _ = leaderboard.score([entrant], ["test_s1_3dof"], [2], progress=False)
     assert together[2] == alone[0] and np.isfinite(together[0]["return"])
+
+
+def test_the_learning_report_says_what_a_recurrent_policy_remembers() -> None:
+    from ubvms_bench.tools.learning_report import observation_of
+
+    assert observation_of(CARD) == "plain + LSTM of 12 units"
+    assert observation_of({**CARD, "policy_kwargs": {}}) == "plain + LSTM of 256 units"  # sb3-contrib's default
+    assert observation_of({"algo": "ppo", "memory": {"integral": True}}) == "plain + error integral"

@@ -36,6 +36,7 @@ from typing import Any
 
 import matplotlib
 
+from agents.algos import DEFAULT_LSTM
 from ubvms_bench import ROOT as BENCH_ROOT
 
 matplotlib.use("Agg")
@@ -89,6 +90,9 @@ def observation_of(card: dict[str, Any]) -> str:
     memory = card.get("memory") or {}
     parts = ["error integral"] if memory.get("integral") else []
     parts += [f"history {memory['history']}"] if memory.get("history") else []
+    if card.get("algo") == "recurrent_ppo":  # its memory is its LSTM's state
+        units = (card.get("policy_kwargs") or {}).get("lstm_hidden_size") or DEFAULT_LSTM[0]
+        parts.append(f"LSTM of {units} units")
     return "plain" + (f" + {', '.join(parts)}" if parts else "")
 
 
