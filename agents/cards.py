@@ -535,8 +535,8 @@ def write_cards(results_dirs: Path | list[Path], dest: Path = PRETRAINED) -> lis
     and task (``task_of``) among ``results_dirs`` (their ``results.json``). Every card is checked
     before any page is written: one whose track none of them holds is refused, and so, for the
     shipped cards (``dest`` PRETRAINED), is one read from a run that is not the full default run of
-    its leaderboard (``leaderboard.run_gaps``)."""
-    from ubvms_bench.leaderboard import run_gaps
+    its leaderboard (``agents.results.run_gaps``)."""
+    from agents.results import run_gaps
 
     dirs = [results_dirs] if isinstance(results_dirs, Path) else list(results_dirs)
     missing = [str(d) for d in dirs if not (d / "results.json").is_file()]

@@ -113,13 +113,18 @@ class LearnedPolicy:
         )):  # fmt: skip
             got = type(state).__name__
             if isinstance(state, tuple):
-                got += " of " + ", ".join(f"{getattr(a, 'dtype', type(a).__name__)}{getattr(a, 'shape', '')}" for a in state)
+                got += " of " + ", ".join(
+                    f"{getattr(a, 'dtype', type(a).__name__)}{getattr(a, 'shape', '')}" for a in state
+                )
             raise ValueError(
                 f"state must be the LSTM state predict returned, (h, c) of finite float arrays {zero[0].shape}, "
                 f"or None; got {got}"
             )
         keep = np.ones((1, n, 1), dtype=np.float32) if start is None else (~start).astype(np.float32)[None, :, None]
-        state = (state[0].astype(np.float32) * keep, state[1].astype(np.float32) * keep)  # SB3's (1 - episode_start) * state
+        state = (
+            state[0].astype(np.float32) * keep,
+            state[1].astype(np.float32) * keep,
+        )  # SB3's (1 - episode_start) * state
         x = obs.astype(np.float32)  # as the feed-forward path: the env's float32 observation, normalised
         x = x if self.inner.norm is None else self.inner.norm(x)
         if deterministic:

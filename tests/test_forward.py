@@ -30,6 +30,10 @@ def test_the_numpy_actor_is_sb3s_deterministic_action(name: str) -> None:
     inner = _inner(load_policy(PRETRAINED / f"{name}.pt"))
     obs = np.random.default_rng(0).normal(0.0, 2.0, size=(500, inner.actor.obs_dim)).astype(np.float32)
     x = inner.norm(obs) if inner.norm is not None else obs
+    if inner.actor.recurrent:  # an episode's first step: the LSTM's zero state (SB3's, for episode_start)
+        sb3, _ = inner.model.predict(x, None, np.ones(500, dtype=bool), deterministic=True)
+        np.testing.assert_allclose(inner.actor.step(x, inner.actor.zero_state(500))[0], sb3, rtol=0, atol=5e-5)
+        return
     sb3, _ = inner.model.predict(x, deterministic=True)  # torch, batched
     np.testing.assert_allclose(inner.actor(x), sb3, rtol=0, atol=5e-5)
 

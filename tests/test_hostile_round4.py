@@ -31,6 +31,7 @@ ROOT = Path(__file__).resolve().parents[1]
 import agents  # noqa: E402
 import baselines  # noqa: E402
 from agents import cards, checkpoint, training  # noqa: E402
+from agents.algos import ALGOS  # noqa: E402
 from agents.weights import load_torch  # noqa: E402
 from ubvms_bench import headroom, leaderboard, train  # noqa: E402
 from ubvms_gym import io  # noqa: E402
@@ -354,7 +355,7 @@ def test_8_every_shipped_hyperparameter_entry_keeps_its_rollout_within_the_bound
     files = sorted(training.HYPERPARAMS.glob("*.yml"))
     assert files
     for path in files:
-        algo = path.stem.split("_")[0]
+        algo = next(a for a in sorted(ALGOS, key=len, reverse=True) if path.stem.startswith(a))
         for env_id, entry in yaml.safe_load(path.read_text()).items():
             checked = training.check_entry(entry, env_id, f"{path}: {env_id}")
             training.sb3_kwargs(algo, checked, path)  # raises beyond the bound

@@ -23,6 +23,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 import agents  # noqa: E402
 from agents import cards, training  # noqa: E402
+from agents.algos import ALGOS  # noqa: E402
 from ubvms_bench import train  # noqa: E402
 
 PRETRAINED = ROOT / "agents" / "pretrained"
@@ -324,7 +325,7 @@ def test_every_shipped_card_and_search_space_stays_valid() -> None:
     from agents import sweep
 
     for space_file in sorted((training.HYPERPARAMS / "search").glob("*.yml")):
-        algo = space_file.stem.split("_")[0]
+        algo = next(a for a in sorted(ALGOS, key=len, reverse=True) if space_file.stem.startswith(a))
         residual = "residual" in space_file.stem
         env_id = training.ENV_IDS[("station", residual)]
         base_file = training.HYPERPARAMS / f"{space_file.stem}.yml"  # its own base (ppo_residual_mpc), else algo's

@@ -60,6 +60,9 @@ from tqdm import tqdm
 import baselines
 from agents.cards import SEEDED_NAME as SEEDED_NAME
 from agents.cards import configuration, track_of
+from agents.results import DEFAULT_SEEDS as DEFAULT_SEEDS  # the default run's rule (re-exported)
+from agents.results import DEFAULT_SUITES as DEFAULT_SUITES
+from agents.results import run_gaps as run_gaps
 from ubvms_bench import ROOT as BENCH_ROOT
 from ubvms_gym.cli import check_unique, exits_on_write_failure, int_in
 from ubvms_gym.envs.registration import base_env_id
@@ -79,8 +82,6 @@ HEADLINE = TASKS["station"].headline
 TRACK_HEADLINE = TASKS["track"].headline
 #: The intervention task's bar charts.
 INTERVENTION_HEADLINE = TASKS["intervention"].headline
-#: Each task's default suite (the tasks with a test suite).
-DEFAULT_SUITES = {name: t.test_suite for name, t in TASKS.items() if t.test_suite is not None}
 #: Each task's columns and bar charts.
 TASK_METRICS = {name: t.metric_table() for name, t in TASKS.items()}
 TASK_HEADLINES = {name: t.headline for name, t in TASKS.items()}
@@ -98,8 +99,6 @@ BOOTSTRAP_SEED = 0
 ROOT = BENCH_ROOT  # the repository's root (``ubvms_bench.ROOT``)
 #: Most evaluation seeds per scenario (``--seeds``): every episode's trajectory is kept for the plots.
 MAX_SEEDS = 1000
-#: ``--seeds``' default: the published leaderboards' evaluation seeds 0..9 (``make leaderboard``).
-DEFAULT_SEEDS = 10
 #: The file names a leaderboard run writes into ``--out`` (glob patterns); nothing else may be there.
 OUTPUTS = (
     "LEADERBOARD.md",
@@ -743,33 +742,6 @@ def partial_flags(args: argparse.Namespace, names: Sequence[str]) -> list[str]:
     if args.seeds != DEFAULT_SEEDS:
         given.append(f"--seeds {args.seeds}")
     return given
-
-
-def run_gaps(data: dict[str, Any], models: Path | None = None) -> list[str]:
-    """What makes ``data`` (a run's results.json) less than the full default run of its board, as
-    texts ([] for the full run): a suite other than its task's test suite, other scenarios than that
-    suite's, seeds other than 0..``DEFAULT_SEEDS - 1``, or entrants (scored or skipped) other than
-    every baseline of the task and every card in ``models`` (default agents/pretrained)."""
-    from ubvms_gym.io import short
-
-    task = data.get("task") or "station"
-    suite = DEFAULT_SUITES.get(task)
-    gaps = []
-    if data.get("suite") != suite:
-        gaps.append(f"suite {short(data.get('suite'))}, not the {task} task's {suite!r}")
-    if suite is not None and data.get("scenarios") != scenarios.suite(suite):
-        gaps.append(f"scenarios {short(data.get('scenarios'))}, not the {suite!r} suite's")
-    if data.get("seeds") != list(range(DEFAULT_SEEDS)):
-        gaps.append(f"seeds {short(data.get('seeds'))}, not 0..{DEFAULT_SEEDS - 1}")
-    episodes = [r for r in data.get("episodes") or () if isinstance(r, dict)]
-    held = {str(r.get("entrant")) for r in episodes} | set(data.get("skipped") or {})
-    folder = ROOT / "agents" / "pretrained" if models is None else models
-    want = set(baselines.available(task)) | {c.stem for c in folder.glob("*.json")}
-    if want - held:
-        gaps.append(f"entrants missing {short(sorted(want - held))}")
-    if held - want:
-        gaps.append(f"entrants {short(sorted(held - want))}, neither a baseline of the task nor a card of {folder}")
-    return gaps
 
 
 def write_csv(path: Path, rows: list[dict], metrics: MetricTable = METRICS) -> None:

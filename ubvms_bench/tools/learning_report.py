@@ -22,7 +22,7 @@ is trained or scored here; every number comes from the files named above.
 Each board's section states its run's suite and seeds. The head-room table needs a board with
 every episode of the record (else exit 2 naming the missing scenario or seed). The default
 ``--out`` (the committed report) takes only the full runs: boards that are each the full default
-run of its leaderboard (``leaderboard.run_gaps``), the committed record and the shipped cards;
+run of its leaderboard (``agents.results.run_gaps``), the committed record and the shipped cards;
 anything else exits 2 naming what is partial (give another ``--out``).
 """
 
@@ -44,7 +44,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from agents.cards import PRETRAINED, configuration, read_card_file
-from ubvms_bench.leaderboard import run_gaps
+from agents.results import run_gaps
 from ubvms_gym.cli import exits_on_write_failure
 from ubvms_gym.io import atomic_save, atomic_write, check_result_folder, read_json, result_set
 
@@ -250,7 +250,7 @@ def figure(boards: dict[str, tuple[dict[str, Any], list[dict[str, Any]]]], path:
 
 def partial_sources(args: argparse.Namespace, boards: dict[str, dict[str, Any]], folders: dict[str, Path]) -> list[str]:
     """What makes the report's sources other than the committed full runs, as texts: a board that is
-    not the full default run of its leaderboard (``leaderboard.run_gaps``), another ``--headroom``
+    not the full default run of its leaderboard (``agents.results.run_gaps``), another ``--headroom``
     record or another ``--models`` folder."""
     given = [f"{folders[t] / 'results.json'}: {', '.join(gaps)}" for t, d in boards.items() if (gaps := run_gaps(d))]
     if args.headroom.resolve() != DEFAULT_HEADROOM.resolve():
