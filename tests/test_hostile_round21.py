@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import gymnasium as gym
@@ -14,7 +12,7 @@ import torch
 
 import agents
 import ubvms_gym  # noqa: F401  (registers the env)
-from agents import training
+from agents import convert, training
 from agents.weights import build_policy, save_weights
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -38,9 +36,7 @@ def test_convert_keeps_the_lstm_and_quantile_sizes_of_the_zip(tmp_path: Path, al
     model = ALGOS[algo].cls()(ALGOS[algo].sb3_policy, env, policy_kwargs=dict(policy_kwargs), seed=0, device="cpu")
     model.save(tmp_path / "m.zip")
     (tmp_path / "m.json").write_text(json.dumps({"algo": algo, "env_kwargs": {"action_mode": "wrench"}}))
-    res = subprocess.run([sys.executable, "-m", "agents.convert", str(tmp_path / "m.zip")], cwd=ROOT,
-                         capture_output=True, text=True, timeout=300)  # fmt: skip
-    assert res.returncode == 0, res.stderr[-2000:]
+    assert convert.convert(tmp_path / "m.zip") == tmp_path / "m.pt"
     card = json.loads((tmp_path / "m.json").read_text())
     assert {k: card["policy_kwargs"][k] for k in policy_kwargs} == policy_kwargs
     policy = agents.load_policy(tmp_path / "m.pt")

@@ -194,15 +194,31 @@ def _train(tmp_path: Path, *args: str, env: dict[str, str] | None = None) -> sub
     return subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300, env={**os.environ, **(env or {})})
 
 
-def test_train_refuses_a_recurrent_residual_naming_the_reason(tmp_path: Path) -> None:
-    res = _train(tmp_path, "--algo", "recurrent_ppo", "--residual", "dobc_mpc", "--timesteps", "100")
-    assert res.returncode == 2 and "Traceback" not in res.stderr, res.stderr[-2000:]
-    assert "no entry for env id 'UBVMS-StationResidual-v0'" in res.stderr  # the shipped file has none
+def test_train_refuses_a_recurrent_residual_naming_the_reason(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from tests.cli_checks import exit_2
+    from ubvms_bench import train
+
+    with pytest.raises(
+        ValueError, match=r"no entry for env id 'UBVMS-StationResidual-v0'"
+    ):  # the shipped file has none
+        training.load_hyperparams(training.HYPERPARAMS / "recurrent_ppo.yml", "UBVMS-StationResidual-v0")
     path = tmp_path / "h.yml"
     entry = yaml.safe_load((training.HYPERPARAMS / "recurrent_ppo.yml").read_text())["UBVMS-Station-v0"]
     path.write_text(yaml.safe_dump({"UBVMS-StationResidual-v0": entry}))
-    res = _train(tmp_path, "--algo", "recurrent_ppo", "--residual", "dobc_mpc", "--hyperparams", str(path))
-    assert res.returncode == 2 and "algo 'recurrent_ppo' is recurrent: a residual (expert 'dobc_mpc')" in res.stderr
+    argv = [
+        "--algo",
+        "recurrent_ppo",
+        "--residual",
+        "dobc_mpc",
+        "--hyperparams",
+        str(path),
+        "--out",
+        str(tmp_path / "runs"),
+    ]
+    err = exit_2(train.main, argv, capsys)
+    assert "algo 'recurrent_ppo' is recurrent: a residual (expert 'dobc_mpc')" in err
     assert not (tmp_path / "runs").exists() or not any((tmp_path / "runs").iterdir())
 
 
