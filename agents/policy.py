@@ -74,6 +74,12 @@ class _Normalised:
         return self.model.predict(x, state=state, episode_start=episode_start, deterministic=deterministic)
 
 
+def _finite32(a: np.ndarray) -> bool:
+    """Whether every value of ``a`` is finite once cast to float32, as the LSTM uses it (1e300 is inf)."""
+    with np.errstate(over="ignore"):
+        return bool(np.isfinite(a.astype(np.float32)).all())
+
+
 class LearnedPolicy:
     """A plain (non-residual) trained model over raw env observations (station or track).
 
@@ -109,7 +115,7 @@ class LearnedPolicy:
             state = zero
         elif not (isinstance(state, tuple) and len(state) == 2 and all(
             isinstance(a, np.ndarray) and np.issubdtype(a.dtype, np.floating) and a.shape == zero[0].shape
-            and np.isfinite(a).all() for a in state
+            and _finite32(a) for a in state
         )):  # fmt: skip
             got = type(state).__name__
             if isinstance(state, tuple):
@@ -117,7 +123,7 @@ class LearnedPolicy:
                     f"{getattr(a, 'dtype', type(a).__name__)}{getattr(a, 'shape', '')}" for a in state
                 )
             raise ValueError(
-                f"state must be the LSTM state predict returned, (h, c) of finite float arrays {zero[0].shape}, "
+                f"state must be the LSTM state predict returned, (h, c) of float arrays {zero[0].shape} finite in float32, "
                 f"or None; got {got}"
             )
         keep = np.ones((1, n, 1), dtype=np.float32) if start is None else (~start).astype(np.float32)[None, :, None]

@@ -113,8 +113,9 @@ def test_a_recurrent_rows_actions_do_not_depend_on_its_batch_and_a_restart_forge
 @pytest.mark.parametrize(
     "state,pattern",
     [
-        ((np.zeros((2, 3, 12), np.float32),) * 2, r"state must be the LSTM state predict returned, \(h, c\) of finite float arrays \(2, 6, 12\), or None; got tuple of float32\(2, 3, 12\)"),
-        ((np.full((2, 6, 12), np.nan, np.float32),) * 2, r"of finite float arrays"),
+        ((np.zeros((2, 3, 12), np.float32),) * 2, r"state must be the LSTM state predict returned, \(h, c\) of float arrays \(2, 6, 12\) finite in float32, or None; got tuple of float32\(2, 3, 12\)"),
+        ((np.full((2, 6, 12), np.nan, np.float32),) * 2, r"finite in float32"),
+        ((np.full((2, 6, 12), 1e300),) * 2, r"finite in float32, or None; got tuple of float64"),  # inf in float32
         ("h", r"got str"),
         ((np.zeros((2, 6, 12), complex),) * 2, r"got tuple of complex128\(2, 6, 12\)"),
         ((np.zeros((2, 6, 12), bool),) * 2, r"got tuple of bool\(2, 6, 12\)"),
@@ -258,6 +259,8 @@ def test_a_trained_recurrent_agent_resumes_loads_and_scores(tmp_path: Path) -> N
 def test_the_learning_report_says_what_a_recurrent_policy_remembers() -> None:
     from ubvms_bench.tools.learning_report import observation_of
 
-    assert observation_of(CARD) == "plain + LSTM of 12 units"
-    assert observation_of({**CARD, "policy_kwargs": {}}) == "plain + LSTM of 256 units"  # sb3-contrib's default
+    assert observation_of(CARD) == "plain + an LSTM of 12 units in 2 layer(s)"
+    assert (
+        observation_of({**CARD, "policy_kwargs": {}}) == "plain + an LSTM of 256 units in 1 layer(s)"
+    )  # sb3-contrib's defaults
     assert observation_of({"algo": "ppo", "memory": {"integral": True}}) == "plain + error integral"

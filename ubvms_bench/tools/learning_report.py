@@ -91,8 +91,9 @@ def observation_of(card: dict[str, Any]) -> str:
     parts = ["error integral"] if memory.get("integral") else []
     parts += [f"history {memory['history']}"] if memory.get("history") else []
     if card.get("algo") == "recurrent_ppo":  # its memory is its LSTM's state
-        units = (card.get("policy_kwargs") or {}).get("lstm_hidden_size") or DEFAULT_LSTM[0]
-        parts.append(f"LSTM of {units} units")
+        pk = card.get("policy_kwargs") or {}
+        units, layers = pk.get("lstm_hidden_size") or DEFAULT_LSTM[0], pk.get("n_lstm_layers") or DEFAULT_LSTM[1]
+        parts.append(f"an LSTM of {units} units in {layers} layer(s)")  # as the model card says
     return "plain" + (f" + {', '.join(parts)}" if parts else "")
 
 
