@@ -250,7 +250,7 @@ def test_update_readme_publishes_only_the_full_leaderboard_run(
     for change, said in [
         ({"seeds": [0]}, "seeds [0], but the 'leaderboard' section shows 0..9: publish only"),
         ({"track": {"action_mode": "flipper", "thrust_model": "flapping"}}, "track {'action_mode': 'flipper', "),
-        ({"skipped": {}}, "(missing ['dobc_mpc_ripple', 'ppo_flipper__s0', "),
+        ({"skipped": {}}, "(missing ['dobc_mpc_ripple', 'ppo_flipper_6m__s0', "),
     ]:
         shutil.copytree(ROOT / "results", full, dirs_exist_ok=True)
         data = {**json.loads((full / "results.json").read_text()), **change}
