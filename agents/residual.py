@@ -91,7 +91,7 @@ from baselines.controllers import WrenchSaturation, checked_deterministic, check
 from ubvms_gym.envs.intervention import UBVMSInterventionEnv
 from ubvms_gym.envs.station import UBVMSStationEnv
 from ubvms_gym.envs.track import UBVMSTrackEnv
-from ubvms_gym.envs.vector import checked_actions
+from ubvms_gym.envs.vector import checked_actions, refuse_non_finite
 from ubvms_gym.sim import TaskConfig
 from ubvms_gym.sim.physics import wrap_angle
 from ubvms_gym.tasks.station import OBS_DIM
@@ -423,8 +423,7 @@ class ResidualStationEnv(gym.Wrapper):
         given = numeric_array(action, "action")
         if given.shape != self.action_space.shape:
             raise ValueError(f"action must have shape {self.action_space.shape}, got {given.shape}")
-        if not np.isfinite(given).all():
-            raise ValueError(f"non-finite action for env(s) [0]: {given.tolist()}")  # the env's words
+        refuse_non_finite(given.reshape(1, -1))  # in the env's words
         residual = given.astype(np.float64).reshape(1, -1)
         if self.heading:
             a = self._expert_action = self.composer.heading_action(
@@ -564,9 +563,7 @@ class ResidualVecEnv(VecEnvWrapper):
         non-finite one, raises ValueError naming it, as the env does, before anything changes."""
         width = cast(spaces.Box, self.action_space).shape[0]
         residual = checked_actions(actions, (self.num_envs, width)).astype(np.float64)
-        bad = np.flatnonzero(~np.isfinite(residual).all(axis=1))
-        if bad.size:
-            raise ValueError(f"non-finite action for env(s) {bad.tolist()}: {residual[bad[0]].tolist()}")
+        refuse_non_finite(residual)
         if self.heading:
             sent = self._expert_action = self.composer.heading_action(self.expert, self._raw, residual, self._start)
         else:

@@ -23,7 +23,7 @@ except ModuleNotFoundError as exc:  # the core install is the env alone; SB3 is 
     ) from exc
 
 from ubvms_gym.envs.station import require_reset
-from ubvms_gym.envs.vector import MAX_NUM_ENVS, _Seed, checked_actions, vector_env_class
+from ubvms_gym.envs.vector import MAX_NUM_ENVS, _Seed, checked_actions, refuse_non_finite, vector_env_class
 from ubvms_gym.io import short
 from ubvms_gym.sim import scenarios as scenario_files
 from ubvms_gym.sim.task import TaskConfig, UnknownKeywordError
@@ -259,9 +259,9 @@ class SuiteVecEnv(_KernelVecEnv):
         """Take ``actions`` of shape (num_envs, action_dim), split scenario by scenario; a non-finite
         row anywhere raises ValueError naming its sub-env (of this env) before any scenario steps."""
         actions = checked_actions(actions, (self.num_envs, self.config.action_dim))
-        bad = np.flatnonzero(~np.isfinite(actions).all(axis=1))
-        if bad.size:  # else the scenarios before it would step and the kernel name its index in its own part
-            raise ValueError(f"non-finite action for env(s) {bad.tolist()}: {actions[bad[0]].tolist()}")
+        refuse_non_finite(
+            actions
+        )  # else the scenarios before it would step and the kernel name its index in its own part
         for part, a in zip(self.parts, self._split(actions)):
             part.step_async(a)
 

@@ -26,7 +26,7 @@ from ubvms_gym.envs.station import build_config, checked_options, observation_bo
 from ubvms_gym.io import short
 from ubvms_gym.sim import DEFAULT_MAX_EPISODE_STEPS, Simulation, seed_stream
 from ubvms_gym.sim import kernel as K
-from ubvms_gym.sim.simulation import exact_array
+from ubvms_gym.sim.simulation import exact_array, non_finite_error
 from ubvms_gym.sim.task import MAX_EPISODE_STEPS
 from ubvms_gym.tasks import get_task
 from ubvms_gym.validation import Integer, Model, StrictBool, numeric_array, validated
@@ -74,6 +74,14 @@ def checked_actions(actions: Any, shape: tuple[int, int]) -> np.ndarray:
     if a.shape != shape:
         raise ValueError(f"actions must have shape {shape} (num_envs, action_dim), got {a.shape}")
     return a
+
+
+def refuse_non_finite(actions: np.ndarray) -> None:
+    """``Simulation.step``'s refusal of non-finite rows of ``actions`` (n, A), for a wrapper that must
+    refuse before anything steps (its sub-env indices are its own)."""
+    bad = np.flatnonzero(~np.isfinite(actions).all(axis=1))
+    if bad.size:
+        raise non_finite_error(actions, bad)
 
 
 class UBVMSStationVectorEnv(VectorEnv):

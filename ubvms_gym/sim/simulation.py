@@ -56,6 +56,12 @@ def _config_array(config: TaskConfig, max_steps: int | None, horizon: int) -> np
     return cfg
 
 
+def non_finite_error(actions: np.ndarray, bad: np.ndarray) -> ValueError:
+    """The refusal of the rows ``bad`` (sub-env indices) of ``actions`` (n, A) holding NaN or inf,
+    naming them and the first one's values."""
+    return ValueError(f"non-finite action for env(s) {bad.tolist()}: {actions[bad[0]].tolist()}")
+
+
 class Simulation:
     """The kernel's arrays for ``n`` vehicles and the calls that step and reset them.
 
@@ -235,7 +241,7 @@ class Simulation:
             if kept is not None:
                 self._use_outputs(kept)
                 self._locked = not kept.obs.flags.writeable
-            raise ValueError(f"non-finite action for env(s) {bad.tolist()}: {actions[bad[0]].tolist()}")
+            raise non_finite_error(actions, bad)
         if fresh:
             self._lock_outputs()
 
