@@ -119,6 +119,15 @@ def get_algo(name: str) -> Algo:
     return ALGOS[name]
 
 
+def lstm_size(name: str, policy_kwargs: dict[str, Any] | None) -> tuple[int, int] | None:
+    """``(units, layers)`` of the LSTM ``policy_kwargs`` give a recurrent ``name`` (``DEFAULT_LSTM``
+    where absent), or None for a feed-forward algorithm."""
+    if ALGOS[name].lstm is None:
+        return None
+    pk = policy_kwargs or {}
+    return pk.get("lstm_hidden_size") or DEFAULT_LSTM[0], pk.get("n_lstm_layers") or DEFAULT_LSTM[1]
+
+
 def lstm_shape(name: str, state: dict[str, Any]) -> tuple[int, int] | None:
     """``(hidden units, layers)`` of the actor's LSTM in an ``name`` policy's ``state_dict``, or None
     for a feed-forward algorithm; (0, 0) where the weights hold no LSTM."""

@@ -23,7 +23,7 @@ from typing import Annotated, Any, Literal
 from pydantic import Discriminator, Field, Tag, model_validator
 from typing_extensions import Self
 
-from agents.algos import ALGOS, DEFAULT_LSTM, AlgoName, policy_key_error
+from agents.algos import ALGOS, AlgoName, lstm_size, policy_key_error
 from agents.card_fields import (  # noqa: F401 (names of this module's API)
     ACTIVATIONS,
     TRAIN_SUITES,
@@ -508,11 +508,15 @@ def _options_text(card: dict[str, Any]) -> str:
     given = [f"{k} {card[k]!r}" for k in RESIDUAL_KEYS if card.get(k) is not None]
     memory = {k: v for k, v in (card.get("memory") or {}).items() if v}
     given += [f"memory {memory}"] if memory else []
-    if ALGOS[card["algo"]].lstm is not None:
-        pk = card.get("policy_kwargs") or {}
-        units, layers = pk.get("lstm_hidden_size") or DEFAULT_LSTM[0], pk.get("n_lstm_layers") or DEFAULT_LSTM[1]
-        given.append(f"an LSTM of {units} units in {layers} layer(s)")
+    lstm = lstm_text(card)
+    given += [lstm] if lstm else []
     return "; " + ", ".join(given) if given else ""
+
+
+def lstm_text(card: dict[str, Any]) -> str | None:
+    """A recurrent card's LSTM in words (the model card's and the learning report's), else None."""
+    size = lstm_size(card["algo"], card.get("policy_kwargs"))
+    return None if size is None else f"an LSTM of {size[0]} units in {size[1]} layer(s)"
 
 
 def track_of(kw: dict[str, Any]) -> dict[str, str] | None:

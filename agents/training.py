@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING, Annotated, Any, Literal, TypedDict, cast
 
 import numpy as np
 
-from agents.algos import ALGOS, DEFAULT_LSTM, DEFAULT_QUANTILES, AlgoName, policy_key_error
+from agents.algos import ALGOS, DEFAULT_QUANTILES, AlgoName, lstm_size, policy_key_error
 from agents.card_fields import TRAIN_SUITES, TrainSuite  # noqa: F401 (the training API's names)
 from agents.cards import ACTIVATIONS, heading_compose_error, net_arch_error
 from agents.commands import PATH_FLAGS, ROOT, command_line, empty_path_flag  # noqa: F401 (the training API's names)
@@ -314,10 +314,10 @@ def check_rollout(n_steps: int, envs: int, what: str, algo: str = "ppo", kw: dic
             f"{what} ask for a PPO rollout of {n_steps * envs} env steps ({n_steps} steps x {envs} sub-envs), more "
             f"than {MAX_ROLLOUT_STEPS}: PPO stores a whole rollout before it trains; lower n_steps or n_envs"
         )
-    if ALGOS[algo].lstm is None:
+    lstm = lstm_size(algo, (kw or {}).get("policy_kwargs"))
+    if lstm is None:
         return
-    pk = (kw or {}).get("policy_kwargs") or {}
-    units, layers = pk.get("lstm_hidden_size") or DEFAULT_LSTM[0], pk.get("n_lstm_layers") or DEFAULT_LSTM[1]
+    units, layers = lstm
     size = 16 * n_steps * envs * units * layers  # h and c of actor and critic, float32, per step and layer
     if size > MAX_LSTM_STATE_BYTES:
         raise ValueError(

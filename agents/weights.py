@@ -16,7 +16,7 @@ import numpy as np
 import torch
 from gymnasium import spaces
 
-from agents.algos import ALGOS, DEFAULT_LSTM, DEFAULT_QUANTILES, critic_count, critic_outputs, lstm_shape
+from agents.algos import ALGOS, DEFAULT_QUANTILES, critic_count, critic_outputs, lstm_shape, lstm_size
 from agents.card_fields import ACTIVATIONS, CardLike, as_card
 from ubvms_gym.io import atomic_save, check_archive, open_regular
 from ubvms_gym.tasks import get_task
@@ -122,11 +122,8 @@ def check_arch(card: CardLike, state: dict[str, torch.Tensor], where: str) -> No
 
 def _check_lstm(algo: str, kwargs: dict[str, Any], state: dict[str, torch.Tensor], where: str) -> None:
     """A recurrent card's ``lstm_hidden_size`` and ``n_lstm_layers`` against its actor's LSTM."""
-    got = lstm_shape(algo, state)
-    if got is None:
-        return
-    want = (kwargs.get("lstm_hidden_size") or DEFAULT_LSTM[0], kwargs.get("n_lstm_layers") or DEFAULT_LSTM[1])
-    if got != want:
+    got, want = lstm_shape(algo, state), lstm_size(algo, kwargs)
+    if want is not None and got is not None and got != want:  # both None for a feed-forward algo
         raise ValueError(
             f"{where}: policy_kwargs.lstm_hidden_size and n_lstm_layers give an LSTM of {want[0]} units in "
             f"{want[1]} layer(s), the weights have {got[0]} in {got[1]}"

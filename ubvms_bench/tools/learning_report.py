@@ -36,14 +36,13 @@ from typing import Any
 
 import matplotlib
 
-from agents.algos import DEFAULT_LSTM
 from ubvms_bench import ROOT as BENCH_ROOT
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from agents.cards import PRETRAINED, configuration, read_card_file
+from agents.cards import PRETRAINED, configuration, lstm_text, read_card_file
 from agents.results import run_gaps
 from ubvms_gym.cli import exits_on_write_failure
 from ubvms_gym.io import atomic_save, atomic_write, check_result_folder, read_json, result_set
@@ -90,10 +89,8 @@ def observation_of(card: dict[str, Any]) -> str:
     memory = card.get("memory") or {}
     parts = ["error integral"] if memory.get("integral") else []
     parts += [f"history {memory['history']}"] if memory.get("history") else []
-    if card.get("algo") == "recurrent_ppo":  # its memory is its LSTM's state
-        pk = card.get("policy_kwargs") or {}
-        units, layers = pk.get("lstm_hidden_size") or DEFAULT_LSTM[0], pk.get("n_lstm_layers") or DEFAULT_LSTM[1]
-        parts.append(f"an LSTM of {units} units in {layers} layer(s)")  # as the model card says
+    lstm = lstm_text(card)  # a recurrent policy's memory is its LSTM's state
+    parts += [lstm] if lstm else []
     return "plain" + (f" + {', '.join(parts)}" if parts else "")
 
 
