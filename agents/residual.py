@@ -226,6 +226,15 @@ class History:
             self.slots[:, 0, self.obs_dim :] = action
 
 
+def tell_applied(expert: Any, sent: np.ndarray) -> None:
+    """Tell ``expert`` the actions (n, A) the env received after its last ``predict``
+    (``baselines.controllers.Controller.applied``): an expert that integrates its actuators' state
+    from its own commands (``dobc_mpc_ripple``'s flipper phases) integrates it from these."""
+    applied = getattr(expert, "applied", None)
+    if applied is not None:
+        applied(sent)
+
+
 def compose(
     expert_action: np.ndarray,
     residual: np.ndarray,
@@ -433,6 +442,7 @@ class ResidualStationEnv(gym.Wrapper):
             a = self.composer.action(self._expert_action, residual)
         obs, rew, term, trunc, info = self.env.step(a[0])
         self.composer.history.push(self._obs, a)  # once the env has taken it
+        tell_applied(self.expert, a)
         info["expert_action"] = self._expert_action[0].copy()
         if self.heading:
             info["heading_offset"] = float(self.composer.offset[0])
@@ -576,6 +586,7 @@ class ResidualVecEnv(VecEnvWrapper):
         obs, rew, done, infos = self.venv.step_wait()
         if self._sent is not None:
             self.composer.history.push(self._obs, self._sent)
+            tell_applied(self.expert, self._sent)
             self._sent = None
         obs = cast(np.ndarray, obs)  # an array (``reset``)
         if self.iae_weight:
@@ -678,4 +689,5 @@ class ResidualPolicy:
         residual, _ = self.model.predict(x, deterministic=deterministic)
         out = self.composer.action(act, residual)
         self.composer.history.push(obs2, out)
+        tell_applied(self.expert, out)  # the action returned is the one the env receives
         return (out[0] if single else out), None

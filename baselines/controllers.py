@@ -657,6 +657,12 @@ class Controller:
     def _compute(self, obs: np.ndarray, start: np.ndarray) -> None:
         raise NotImplementedError
 
+    def applied(self, action: np.ndarray) -> None:
+        """Told that the env received ``action`` (n, action_dim) for the last ``predict``'s rows, not
+        the action returned (a residual composed on top). The state of these controllers does not
+        depend on the action sent, so nothing changes; a controller that integrates its actuators'
+        state from its commands (``RippleMPCController``) integrates it from ``action`` instead."""
+
     def wrench_to_action(self, tau: np.ndarray) -> np.ndarray:
         """Realisable body wrenches (n, 3), N, to env actions (n, action_dim) float32 in [-1, 1]."""
         if self.action_mode == "wrench":

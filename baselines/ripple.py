@@ -29,8 +29,10 @@ envs carry no phase, the env applies exactly the action it returns (no disturban
 actuators), and it advances its copy with the kernel's own functions (``action_to_flipper_params``
 on the float32 action, ``phase_step``, the carrier's ``Phi += 2 pi f dt`` wrapped to [0, 2 pi)), so
 the copy is the kernel's state to rounding (``tests/test_ripple_baseline.py`` compares it with
-``observe_phase``'s columns). It is wrong when someone else changes the action (a residual on top of
-this controller would need ``observe_phase``). Under ``fal`` or in wrench mode it is ``dobc_mpc``.
+``observe_phase``'s columns). When someone else changes the action (a residual composed on top), the
+copy is integrated from the action the env received instead, which ``applied`` is told after each
+step (the residual env, vector env and policy do so): the controller knows what its actuators were
+sent, as a vehicle's controller does. Under ``fal`` or in wrench mode it is ``dobc_mpc``.
 """
 
 from __future__ import annotations
@@ -143,6 +145,7 @@ class RippleMPCController(MPCController):
         self.active = config.action_mode == "flipper" and config.thrust_model == "flapping"
         self.ripple = np.zeros(0)
         self.ripple_plain = np.zeros(0)
+        self._before: np.ndarray | None = None  # the phase state before the last action's step
 
     def _compute(self, obs: np.ndarray, start: np.ndarray) -> None:
         assert self._state is not None  # predict made it for these rows
@@ -184,11 +187,25 @@ class RippleMPCController(MPCController):
         for k in range(params.shape[0]):
             flipper_params_to_action(params, k, fp, action)
         action = np.clip(action, -1.0, 1.0).astype(np.float32)
+        self._before = st[:, c:].copy()
         self._advance(action)
         plain = np.broadcast_to(0.25 * np.pi * np.arange(4), forces.shape)
         self.ripple = ripple_amplitude(forces, st[:, c : c + 4] + st[:, c + 4 : c + 8], self.b, self.cap)
         self.ripple_plain = ripple_amplitude(forces, plain, self.b, self.cap)
         return action
+
+    def applied(self, action: np.ndarray) -> None:
+        """The env received ``action`` (n, 16) for the last ``predict``'s rows instead of the action
+        returned (a residual on top): the phase state of that step is integrated from it instead.
+        ValueError if its shape is not the last call's; nothing changes when inactive."""
+        if not self.active or self._state is None or self._before is None:
+            return
+        n = self._state.shape[0]
+        a = np.asarray(action, dtype=np.float32)
+        if a.shape != (n, 16):
+            raise ValueError(f"applied action must have shape ({n}, 16), the last predict's rows, got {a.shape}")
+        self._state[:, self._ph :] = self._before
+        self._advance(np.clip(a, -1.0, 1.0))  # the env clips out-of-range actions
 
     def _advance(self, action: np.ndarray) -> None:
         """The kernel's phase law on the action the env receives: carrier and offset reached per row."""

@@ -161,3 +161,97 @@ def test_registered_and_plain_off_the_flapping_track() -> None:
 def test_bad_gain_is_named(bad: object) -> None:
     with pytest.raises(ValueError, match="max_retreat"):
         baselines.make("dobc_mpc_ripple", None, max_retreat=bad)
+
+
+def _phase_error(ctrl: RippleMPCController, obs: np.ndarray) -> float:
+    """Largest gap between the controller's integrated phase (rows, 4) and the obs' phase columns."""
+    ph = np.atleast_2d(ctrl.phase)
+    sc = np.asarray(obs, dtype=np.float64).reshape(ph.shape[0], -1)[:, 15:23].reshape(-1, 4, 2)
+    return float(np.abs(sc - np.stack([np.sin(ph), np.cos(ph)], -1)).max())
+
+
+def test_a_residual_on_top_keeps_the_integrated_phase_the_kernels() -> None:
+    """A residual changes the phases and frequencies the env receives; told them (``applied``), the
+    controller's copy stays the kernel's (before it, it drifted by whole radians within 50 steps)."""
+    from agents.residual import ResidualStationEnv
+
+    env = ResidualStationEnv(expert="dobc_mpc_ripple", observe_phase=True, residual_scale=0.5, **FLAP)
+    ctrl = env.expert
+    assert isinstance(ctrl, RippleMPCController)
+    rng = np.random.default_rng(3)
+    env.reset(seed=0)
+    worst = 0.0
+    for _ in range(60):
+        env.step(rng.uniform(-1.0, 1.0, 16).astype(np.float32))
+        # The env has already asked for the next action: the copy before it is the state after the step.
+        before = ctrl._before
+        assert before is not None
+        ph = before[:, :4] + before[:, 4:8]
+        sc = np.asarray(env._obs[0, 15:23]).reshape(4, 2)
+        worst = max(worst, float(np.abs(sc - np.c_[np.sin(ph[0]), np.cos(ph[0])]).max()))
+    assert worst < 1e-6
+
+
+def test_a_residual_policy_tells_its_ripple_expert_what_it_sent() -> None:
+    """``ResidualPolicy`` (the leaderboard's path) composes and tells the expert; the env's phase
+    columns then match the expert's copy after every step."""
+    from agents.residual import ResidualPolicy
+
+    class Noise:
+        def __init__(self) -> None:
+            self.rng = np.random.default_rng(5)
+
+        def predict(self, x: np.ndarray, deterministic: bool = True) -> tuple[np.ndarray, None]:
+            return self.rng.uniform(-1.0, 1.0, (x.shape[0], 16)).astype(np.float32), None
+
+    env = gym.make("UBVMS-Station-train_waves_noise-v0", observe_phase=True, **FLAP)
+    ctrl = baselines.make("dobc_mpc_ripple", env)
+    policy = ResidualPolicy(Noise(), ctrl, 0.5, ctrl.config)
+    obs, _ = env.reset(seed=1)
+    worst = 0.0
+    for k in range(60):
+        action, _ = policy.predict(obs, episode_start=np.array([k == 0]))
+        obs, *_ = env.step(action)
+        worst = max(worst, _phase_error(ctrl, obs))
+    assert worst < 1e-6
+
+
+def test_applied_refuses_another_batch_and_is_idempotent() -> None:
+    env = gym.make("UBVMS-Station-v0", observe_phase=True, **FLAP)
+    ctrl = baselines.make("dobc_mpc_ripple", env)
+    obs, _ = env.reset(seed=2)
+    action, _ = ctrl.predict(obs)
+    own = ctrl.phase.copy()
+    ctrl.applied(action[None, :])  # the action it returned: the same state
+    np.testing.assert_array_equal(ctrl.phase, own)
+    other = np.zeros((1, 16), dtype=np.float32)
+    ctrl.applied(other)
+    moved = ctrl.phase.copy()
+    ctrl.applied(other)  # told twice: the step is integrated once
+    np.testing.assert_array_equal(ctrl.phase, moved)
+    assert not np.array_equal(moved, own)
+    with pytest.raises(ValueError, match=r"shape \(1, 16\)"):
+        ctrl.applied(np.zeros((2, 16), dtype=np.float32))
+
+
+def test_the_residual_vec_env_tells_its_ripple_expert_what_the_envs_took() -> None:
+    """Training's path: a batch of envs, a random residual; each row's copy stays its env's phase."""
+    from agents.residual import ResidualVecEnv
+    from ubvms_gym.envs.sb3 import SuiteVecEnv
+
+    venv = SuiteVecEnv(["train_s1_3dof", "train_gm_current"], 2, observe_phase=True, **FLAP)
+    env = ResidualVecEnv(venv, venv.config, "dobc_mpc_ripple", 0.5)
+    ctrl = env.expert
+    assert isinstance(ctrl, RippleMPCController)
+    rng = np.random.default_rng(7)
+    env.reset()
+    worst = 0.0
+    for _ in range(40):
+        env.step_async(rng.uniform(-1.0, 1.0, (4, 16)).astype(np.float32))
+        env.step_wait()
+        before = ctrl._before
+        assert before is not None
+        ph = before[:, :4] + before[:, 4:8]
+        sc = env._obs[:, 15:23].reshape(4, 4, 2)
+        worst = max(worst, float(np.abs(sc - np.stack([np.sin(ph), np.cos(ph)], -1)).max()))
+    assert worst < 1e-6
