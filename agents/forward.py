@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from agents import activations
 from agents.algos import ALGOS
 from baselines.controllers import row_products
 
@@ -41,11 +42,11 @@ def _leaky_relu(x: np.ndarray) -> np.ndarray:
 
 
 def _elu(x: np.ndarray) -> np.ndarray:
-    return np.where(x > 0, x, np.expm1(np.minimum(x, 0)))
+    return np.where(x > 0, x, activations.expm1(np.minimum(x, np.float32(0))))
 
 
 ACTIVATIONS: dict[str, Callable[[np.ndarray], np.ndarray]] = {
-    "tanh": np.tanh,
+    "tanh": activations.tanh,
     "relu": lambda x: np.maximum(x, np.float32(0)),
     "elu": _elu,
     "leaky_relu": _leaky_relu,
@@ -59,11 +60,6 @@ def _rows(x: np.ndarray, weight: np.ndarray, bias: np.ndarray) -> np.ndarray:
 
 def _to_np(v: Any) -> np.ndarray:
     return np.asarray(v.detach().cpu().numpy() if hasattr(v, "detach") else v, dtype=np.float32)
-
-
-def _logistic(x: np.ndarray) -> np.ndarray:
-    with np.errstate(over="ignore"):  # exp(-x) = inf for x << 0 gives 0, the limit
-        return np.float32(1) / (np.float32(1) + np.exp(-x))
 
 
 #: An LSTM's state as SB3's recurrent ``predict`` carries it: ``(h, c)``, each (layers, n, H) float32.
@@ -116,8 +112,8 @@ class NumpyActor:
         hs, cs = [], []
         for (w_ih, w_hh, bias), h, c in zip(self.lstm, *state, strict=True):
             i, f, g, o = np.split(_rows(x, w_ih, bias) + row_products(h, w_hh), 4, axis=1)
-            c = _logistic(f) * c + _logistic(i) * np.tanh(g)
-            x = _logistic(o) * np.tanh(c)
+            c = activations.logistic(f) * c + activations.logistic(i) * activations.tanh(g)
+            x = activations.logistic(o) * activations.tanh(c)
             hs.append(x)
             cs.append(c)
         return self._head(x), (np.stack(hs), np.stack(cs))
@@ -126,4 +122,4 @@ class NumpyActor:
         for weight, bias in self.layers:
             x = self.act(_rows(x, weight, bias))
         out = _rows(x, *self.head)
-        return np.tanh(out) if self.squash else np.clip(out, np.float32(-1), np.float32(1))
+        return activations.tanh(out) if self.squash else np.clip(out, np.float32(-1), np.float32(1))
