@@ -17,7 +17,9 @@ The deterministic action, as SB3's ``predict(..., deterministic=True)`` computes
   each further layer reads the ``h'`` of the one before.
 
 Hidden layers are ``act(W x + b)`` with the card's activation (SB3's defaults: tanh for PPO, ReLU
-for SAC). The features extractor of a flat Box observation is the identity.
+for SAC). The features extractor of a flat Box observation is the identity. ``tanh``, the logistic
+function and ELU's ``expm1`` are ``agents.activations``': the same bits on any CPU, unlike NumPy's
+float32 loops (docs/leaderboard.md, "Rounding").
 """
 
 from __future__ import annotations
