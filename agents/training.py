@@ -186,7 +186,6 @@ def sb3_kwargs(algo: str, entry: dict[str, Any], path: Path) -> dict[str, Any]:
     """Constructor keywords from the entry; unknown or mistyped ones are rejected with the file and key."""
     import inspect
 
-    import torch
     from pydantic import TypeAdapter, ValidationError
 
     from ubvms_gym.io import short
@@ -240,12 +239,9 @@ def sb3_kwargs(algo: str, entry: dict[str, Any], path: Path) -> dict[str, Any]:
                 f"{'' if 'top_quantiles_to_drop_per_net' in kw else ', the default'}: each critic must keep a quantile"
             )
     if "activation_fn" in pk:
-        pk["activation_fn"] = {
-            "tanh": torch.nn.Tanh,
-            "relu": torch.nn.ReLU,
-            "elu": torch.nn.ELU,
-            "leaky_relu": torch.nn.LeakyReLU,
-        }[pk["activation_fn"]]
+        from agents.weights import TORCH_ACTIVATIONS
+
+        pk["activation_fn"] = TORCH_ACTIVATIONS[pk["activation_fn"]]
     if pk:
         kw["policy_kwargs"] = pk
     return kw

@@ -34,12 +34,18 @@ LAYERS = {
 #: ``net_arch`` (``agents.algos``).
 NETS = {name: a.nets for name, a in ALGOS.items()}
 DEFAULT_ARCH = {name: list(a.default_arch) for name, a in ALGOS.items()}
-_ACTIVATION = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU, "elu": torch.nn.ELU, "leaky_relu": torch.nn.LeakyReLU}
+#: The card's activation names and their torch classes (the networks train.py builds and loads).
+TORCH_ACTIVATIONS = {
+    "tanh": torch.nn.Tanh,
+    "relu": torch.nn.ReLU,
+    "elu": torch.nn.ELU,
+    "leaky_relu": torch.nn.LeakyReLU,
+}
 
 
 def activation_name(fn: Any) -> str:
     """The card's name of an activation class (``torch.nn.Tanh`` -> ``tanh``)."""
-    for name, cls in _ACTIVATION.items():
+    for name, cls in TORCH_ACTIVATIONS.items():
         if fn is cls:
             return name
     raise ValueError(f"activation {fn!r} is not one of {list(ACTIVATIONS)}")
@@ -212,7 +218,7 @@ def build_policy(card: CardLike) -> Any:
     keys = ("net_arch", "n_critics", "n_quantiles", "lstm_hidden_size", "n_lstm_layers")
     kw: dict[str, Any] = {k: arch[k] for k in keys if arch.get(k) is not None}
     if arch.get("activation_fn"):
-        kw["activation_fn"] = _ACTIVATION[arch["activation_fn"]]
+        kw["activation_fn"] = TORCH_ACTIVATIONS[arch["activation_fn"]]
     obs_space = spaces.Box(-np.inf, np.inf, (obs_dim,), dtype=np.float32)
     act_space = spaces.Box(-1.0, 1.0, (act_dim,), dtype=np.float32)
     return ALGOS[card["algo"]].policy_cls()(obs_space, act_space, lambda _: 0.0, **kw)
