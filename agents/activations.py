@@ -31,13 +31,19 @@ _LN2_LO = 1.90821492927058770002e-10
 _INV_LN2 = 1.44269504088896338700e00
 #: 1 / n! for n = 1..14, the Taylor coefficients of expm1.
 _COEF = np.array([1.0 / math.factorial(n) for n in range(1, 15)])
-_K_MIN, _K_MAX = -60, 1024  # y >= -40 gives k >= -58; y <= _OVERFLOW gives k <= 1024
-#: 2^j for j = _K_MIN // 2 .. _K_MAX // 2, exact; 2^k is the product of two (2^1024 alone overflows).
+_K_MIN, _K_MAX = -1076, 1024  # y >= _UNDERFLOW gives k >= -1075; y <= _OVERFLOW gives k <= 1024
+#: 2^j for j = _K_MIN // 2 .. _K_MAX // 2, exact; 2^k is the product of two (2^1024 alone overflows,
+#: 2^-1075 alone underflows).
 _POW2 = np.array([math.ldexp(1.0, j) for j in range(_K_MIN // 2, _K_MAX // 2 + 1)])
 #: Below it expm1(y) is -1 in float64; tanh(x) is +-1 in float64 beyond half of it.
 _LOW = -40.0
 #: log(DBL_MAX): expm1 is +inf above it.
 _OVERFLOW = 709.782712893384
+#: Below it exp(y) rounds to 0 (half the smallest subnormal, 2^-1075, is exp(-745.13)).
+_UNDERFLOW = -745.2
+#: Below it tanh(x) and expm1(x) are x, and the logistic 1/2, to float64 rounding (x^2 < 1e-300):
+#: returned as such, so no subnormal enters a product (which would raise the underflow flag).
+_TINY = 1e-150
 _SIGNATURES = ["float32(float32)", "float64(float64)"]
 
 
@@ -47,16 +53,17 @@ _SIGNATURES = ["float32(float32)", "float64(float64)"]
 
 
 @njit(cache=True)
-def _reduced(y: float) -> tuple[float, float]:
+def _reduced(y: float, low: float) -> tuple[float, float]:
     """``(expm1(r), k)`` with ``y = k ln2 + r``, ``|r| <= ln2 / 2``, for a non-NaN ``y`` clamped to
-    [_LOW, _OVERFLOW] (so nothing overflows)."""
-    yc = y if y > _LOW else _LOW
+    [low, _OVERFLOW] (so nothing overflows)."""
+    yc = y if y > low else low
     yc = yc if yc < _OVERFLOW else _OVERFLOW
     k = math.floor(yc * _INV_LN2 + 0.5)
     r = (yc - k * _LN2_HI) - k * _LN2_LO
+    rh = r if abs(r) > 1e-100 else 0.0  # the polynomial's products would underflow; p is 1 there anyway
     p = _COEF[13]
     for n in range(12, -1, -1):  # Horner, r^14 / 14! first
-        p = _COEF[n] + r * p
+        p = _COEF[n] + rh * p
     return r * p, k
 
 
@@ -72,20 +79,21 @@ def _expm1(x: float) -> float:
     """``exp(x) - 1`` in float64 (module docstring)."""
     nan = x != x
     y = 0.0 if nan else x
-    em1, k = _reduced(y)
+    tiny = abs(y) < _TINY
+    em1, k = _reduced(0.0 if tiny else y, _LOW)
     value = em1 if k == 0.0 else _scaled(em1 + 1.0, k) - 1.0
     value = -1.0 if y < _LOW else (math.inf if y > _OVERFLOW else value)
-    return x if nan else value
+    return x if nan else (y if tiny else value)
 
 
 @njit(cache=True)
 def _logistic(x: float) -> float:
-    """``1 / (1 + exp(-x))`` in float64: ``exp(-|x|)`` (the same reduction, scaled) keeps full
-    relative precision on both sides."""
+    """``1 / (1 + exp(-x))`` in float64: ``exp(-|x|)`` (the same reduction, scaled, down to the
+    underflow) keeps full relative precision on both sides."""
     nan = x != x
     y = 0.0 if nan else x
-    em1, k = _reduced(-abs(y))
-    e = 0.0 if -abs(y) < _LOW else _scaled(em1 + 1.0, k)
+    em1, k = _reduced(0.0 if abs(y) < _TINY else -abs(y), _UNDERFLOW)  # 1/2 there, to rounding
+    e = 0.0 if -abs(y) < _UNDERFLOW else _scaled(em1 + 1.0, k)
     value = 1.0 / (1.0 + e) if y >= 0.0 else e / (1.0 + e)
     return x if nan else value
 
@@ -95,12 +103,12 @@ def _tanh(x: float) -> float:
     """``tanh(x)`` in float64; zeros keep their sign."""
     nan = x != x
     y = 0.0 if nan else x
-    a = abs(y)
-    big = a > -0.5 * _LOW
-    e = _expm1(2.0 * (-0.5 * _LOW if big else a))
-    t = 1.0 if big else e / (e + 2.0)
+    a = min(abs(y), -0.5 * _LOW)  # clamped before 2a, which would overflow past 9e307
+    tiny = a < _TINY
+    e = _expm1(2.0 * (1.0 if tiny else a))
+    t = 1.0 if a >= -0.5 * _LOW else e / (e + 2.0)
     value = t if y > 0.0 else (-t if y < 0.0 else y)
-    return x if nan else value
+    return x if nan else (y if tiny else value)
 
 
 @vectorize(_SIGNATURES, cache=True)

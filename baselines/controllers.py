@@ -659,9 +659,12 @@ class Controller:
 
     def applied(self, action: np.ndarray) -> None:
         """Told that the env received ``action`` (n, action_dim) for the last ``predict``'s rows, not
-        the action returned (a residual composed on top). The state of these controllers does not
-        depend on the action sent, so nothing changes; a controller that integrates its actuators'
-        state from its commands (``RippleMPCController``) integrates it from ``action`` instead."""
+        the action returned (a residual composed on top). Here nothing changes: the controllers'
+        own states (observer, integrators and anti-windup, the MPC's last force) follow their own
+        commands, as they did when the shipped residuals were trained. ``RippleMPCController``
+        integrates its flipper phases (only those) from ``action`` instead, since its gait is wrong
+        if they are not the kernel's. It corrects the controller's kept state, not a ``state`` that
+        ``predict`` returned before."""
 
     def wrench_to_action(self, tau: np.ndarray) -> np.ndarray:
         """Realisable body wrenches (n, 3), N, to env actions (n, action_dim) float32 in [-1, 1]."""

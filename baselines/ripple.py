@@ -30,9 +30,10 @@ actuators), and it advances its copy with the kernel's own functions (``action_t
 on the float32 action, ``phase_step``, the carrier's ``Phi += 2 pi f dt`` wrapped to [0, 2 pi)), so
 the copy is the kernel's state to rounding (``tests/test_ripple_baseline.py`` compares it with
 ``observe_phase``'s columns). When someone else changes the action (a residual composed on top), the
-copy is integrated from the action the env received instead, which ``applied`` is told after each
-step (the residual env, vector env and policy do so): the controller knows what its actuators were
-sent, as a vehicle's controller does. Under ``fal`` or in wrench mode it is ``dobc_mpc``.
+phase copy is integrated from the action the env received instead, which ``applied`` is told
+after each step (the residual env, vector env and policy do so), as a vehicle's controller reads
+what its actuators were sent; the rest of its state (``dobc_mpc``'s, e.g. the last force) follows its
+own commands. Under ``fal`` or in wrench mode it is ``dobc_mpc``.
 """
 
 from __future__ import annotations
@@ -156,6 +157,7 @@ class RippleMPCController(MPCController):
         """Realisable body wrenches (n, 3), N, to flipper actions (n, 16) float32 whose phases cancel
         the ripple, advancing the integrated phase state; ``dobc_mpc``'s action when inactive."""
         if not self.active or tau.shape[0] == 0 or self._state is None:
+            self._before = None  # nothing stepped: ``applied`` has no step to redo
             return super().wrench_to_action(tau)
         st, c = self._state, self._ph
         fp, dt = self.fp, self.dt
@@ -196,14 +198,19 @@ class RippleMPCController(MPCController):
 
     def applied(self, action: np.ndarray) -> None:
         """The env received ``action`` (n, 16) for the last ``predict``'s rows instead of the action
-        returned (a residual on top): the phase state of that step is integrated from it instead.
-        ValueError if its shape is not the last call's; nothing changes when inactive."""
+        returned (a residual on top): the phase state of that step is integrated from it instead
+        (the other state columns are ``dobc_mpc``'s and stay). ValueError, before anything changes,
+        if its shape is not the last call's or a value is not finite; nothing happens when
+        inactive, before any ``predict`` or after an empty one."""
         if not self.active or self._state is None or self._before is None:
             return
         n = self._state.shape[0]
         a = np.asarray(action, dtype=np.float32)
         if a.shape != (n, 16):
             raise ValueError(f"applied action must have shape ({n}, 16), the last predict's rows, got {a.shape}")
+        if not np.isfinite(a).all():
+            rows = np.flatnonzero(~np.isfinite(a).all(axis=1)).tolist()
+            raise ValueError(f"applied action must be finite, got non-finite values in row(s) {rows[:10]}")
         self._state[:, self._ph :] = self._before
         self._advance(np.clip(a, -1.0, 1.0))  # the env clips out-of-range actions
 

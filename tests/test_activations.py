@@ -34,19 +34,31 @@ def test_tanh_logistic_and_expm1_match_float64_numpy() -> None:
     t = A.tanh(x)
     assert t.dtype == np.float64
     np.testing.assert_allclose(t, np.tanh(x), rtol=1e-15, atol=0.0)
-    np.testing.assert_allclose(A.logistic(x), 1.0 / (1.0 + np.exp(-x)), rtol=1e-15, atol=2e-17)
+    deep = np.concatenate([x, np.linspace(-745.0, -40.0, 20_001)])  # exp(x) down to the subnormals
+    with np.errstate(under="ignore"):
+        e = np.exp(-np.abs(deep))
+    ref = np.where(deep >= 0, 1.0 / (1.0 + e), e / (1.0 + e))
+    normal = ref >= np.finfo(np.float64).tiny  # below, both are subnormal and agree to a few of its units
+    np.testing.assert_allclose(A.logistic(deep)[normal], ref[normal], rtol=1e-15, atol=0.0)
+    np.testing.assert_allclose(A.logistic(deep)[~normal], ref[~normal], rtol=0.0, atol=1e-322)
     y = np.concatenate([x, np.linspace(-60.0, 709.0, 100_001)])
     np.testing.assert_allclose(A.expm1(y), np.expm1(y), rtol=1e-15, atol=0.0)
     assert np.array_equal(np.signbit(A.tanh(np.array([0.0, -0.0]))), [False, True])  # tanh keeps zero's sign
 
 
 def test_the_edges_the_limits_and_nan() -> None:
-    special = np.array([np.inf, -np.inf, np.nan, 1e300, -1e300, 709.78, 710.0])
+    special = np.array([np.inf, -np.inf, np.nan, 1e308, -1e308, 709.78, 710.0])
     np.testing.assert_array_equal(A.tanh(special)[:5], [1.0, -1.0, np.nan, 1.0, -1.0])
     np.testing.assert_array_equal(A.logistic(special)[:5], [1.0, 0.0, np.nan, 1.0, 0.0])
     e = A.expm1(special)
     np.testing.assert_array_equal(e[[0, 1, 2, 4, 6]], [np.inf, -1.0, np.nan, -1.0, np.inf])
     assert np.isclose(e[5], np.expm1(709.78), rtol=1e-15)
+    # no floating-point flag where NumPy's own functions raise none (a tiny input's products underflowed)
+    tiny = np.array([1e-300, -1e-300, 5e-324])
+    with np.errstate(all="raise"):
+        np.testing.assert_array_equal(A.tanh(tiny), np.tanh(tiny))
+        np.testing.assert_array_equal(A.expm1(tiny), np.expm1(tiny))
+    assert A.logistic(np.float32(-50.0)) == np.float32(1.0 / (1.0 + np.exp(50.0)))  # not 0
 
 
 def test_float32_in_float32_out_within_one_ulp_of_numpy() -> None:

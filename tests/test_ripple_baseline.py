@@ -232,6 +232,13 @@ def test_applied_refuses_another_batch_and_is_idempotent() -> None:
     assert not np.array_equal(moved, own)
     with pytest.raises(ValueError, match=r"shape \(1, 16\)"):
         ctrl.applied(np.zeros((2, 16), dtype=np.float32))
+    bad = np.zeros((1, 16), dtype=np.float32)
+    bad[0, 2] = np.nan
+    with pytest.raises(ValueError, match=r"finite.*row\(s\) \[0\]"):
+        ctrl.applied(bad)
+    np.testing.assert_array_equal(ctrl.phase, moved)  # refused before anything changed
+    empty, _ = ctrl.predict(np.zeros((0, obs.shape[0]), dtype=np.float32))
+    ctrl.applied(empty)  # an empty batch stepped nothing: nothing to redo
 
 
 def test_the_residual_vec_env_tells_its_ripple_expert_what_the_envs_took() -> None:
