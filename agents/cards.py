@@ -223,7 +223,7 @@ class ModelCard(Model):
     residual_compose: Literal["clip", "allocate"] | None = None  # None: "clip"
     observer_rate: StrictBool | None = None  # None: false
     history: Annotated[Integer, Field(ge=0, le=32)] | None = None  # None: 0
-    residual_on: Literal["action", "heading"] | None = None  # None: "action"
+    residual_on: Literal["action", "heading", "amplitude_bias"] | None = None  # None: "action"
     action_init: list[Number] | None = None  # a plain agent's initial mean action (train.py's ``action_init``)
     memory: MemoryOptions | None = None  # a plain agent's memory (``agents.memory``); None: none
     task: TaskName | None = None  # None: "station" (every card before the track task)

@@ -44,6 +44,10 @@ entries               shape        content
 Where the residual acts (``residual_on``):
 
 - ``"action"`` (default; every card before the key): the table above, the composition above.
+- ``"amplitude_bias"`` (flipper mode): the policy's action is 8-dim, per flipper i the residuals of
+  its amplitude and bias (action columns ``4 i`` and ``4 i + 3``), composed by ``"clip"`` as above;
+  frequency and phase are the expert's. So an expert that times its phases (``dobc_mpc_ripple``)
+  keeps them, and the residual can still shape each flipper's thrust over its stroke.
 - ``"heading"``: the policy's action is 1-dim, ``a`` in [-1, 1], and turns the expert's target
   heading by ``delta = residual_scale * clip(a, -1, 1)`` rad (so ``residual_scale`` is in rad here,
   in action units in ``"action"`` mode). The expert sees the observation with obs 8 (target psi)
@@ -102,8 +106,19 @@ DEFAULT_SCALE = 0.3
 Composition = Literal["clip", "allocate"]
 COMPOSITIONS: tuple[str, ...] = get_args(Composition)
 #: What the residual policy acts on (module docstring).
-ResidualTarget = Literal["action", "heading"]
+ResidualTarget = Literal["action", "heading", "amplitude_bias"]
 RESIDUAL_TARGETS: tuple[str, ...] = get_args(ResidualTarget)
+#: ``"amplitude_bias"``: the flipper-action columns the residual moves (each flipper's amplitude and
+#: bias, ``4 i`` and ``4 i + 3``); frequency and phase stay the expert's.
+AMPLITUDE_BIAS_COLUMNS = np.array([4 * i + k for i in range(4) for k in (0, 3)])
+
+
+def policy_action_dim(residual_on: str, action_dim: int) -> int:
+    """The residual policy's action size: the env's ``A`` ("action"), 1 ("heading": the offset) or 8
+    ("amplitude_bias": per flipper, amplitude then bias)."""
+    return {"heading": 1, "amplitude_bias": len(AMPLITUDE_BIAS_COLUMNS)}.get(residual_on, action_dim)
+
+
 #: Longest history a residual may see (steps).
 MAX_HISTORY = 32
 
@@ -321,22 +336,34 @@ class Composer:
         self.on = opts.residual_on
         if self.on == "heading" and compose is not None:
             raise ValueError(heading_compose_error(compose))
+        if self.on == "amplitude_bias" and config.action_mode != "flipper":
+            raise ValueError(
+                f"residual_on 'amplitude_bias' needs action_mode 'flipper', got {config.action_mode!r}: it moves "
+                "each flipper's amplitude and bias"
+            )
         self.how = None if self.on == "heading" else resolve_compose(compose, config.action_mode)
         self.saturation = WrenchSaturation(config) if self.how == "allocate" else None
         self.obs_dim = config.obs_dim
         self.layout = ObsLayout(config.action_dim, opts.observer_rate, opts.history, config.obs_dim)
         self.history = History(opts.history, config.action_dim, config.obs_dim)
-        #: The policy's action size: the env's in "action" mode, 1 (the heading offset) in "heading".
-        self.policy_dim = 1 if self.on == "heading" else config.action_dim
+        #: The policy's action size (``policy_action_dim``).
+        self.policy_dim = policy_action_dim(self.on, config.action_dim)
         self.memory = Memory(config.action_dim)
         self.offset = np.zeros(0)
 
     def policy_space(self, env_space: spaces.Space) -> spaces.Space:
-        """The policy's action space: ``env_space`` in "action" mode, ``Box(-1, 1, (1,))`` in "heading"."""
-        return spaces.Box(-1.0, 1.0, (1,), dtype=np.float32) if self.on == "heading" else env_space
+        """The policy's action space: ``env_space`` in "action" mode, else ``Box(-1, 1, (policy_dim,))``."""
+        if self.on == "action":
+            return env_space
+        return spaces.Box(-1.0, 1.0, (self.policy_dim,), dtype=np.float32)
 
     def action(self, expert_action: np.ndarray, residual: np.ndarray) -> np.ndarray:
-        """The action sent to the env (``compose``)."""
+        """The action sent to the env (``compose``); in "amplitude_bias" the residual's 8 values go to
+        the amplitude and bias columns and the others compose a zero (the expert's values, clipped)."""
+        if self.on == "amplitude_bias":
+            full = np.zeros(np.shape(expert_action))
+            full[:, AMPLITUDE_BIAS_COLUMNS] = residual
+            residual = full
         return compose(expert_action, residual, self.scale, self.how, self.saturation)
 
     def observe(self, obs: np.ndarray, expert_action: np.ndarray, expert: Any, start: np.ndarray) -> np.ndarray:

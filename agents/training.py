@@ -594,8 +594,9 @@ def card_data(args: Args, cfg: dict[str, Any], venv: Any, wall: float, steps: in
         data["memory"] = dict(cfg["entry"]["memory"])
     if cfg["residual"]:
         data.update({k: cfg["residual"][k] for k in ("residual_compose", "observer_rate", "history")})
-        if cfg["residual"].get("residual_on", "action") == "heading":  # action-mode cards as before
-            data["residual_on"] = "heading"
+        on = cfg["residual"].get("residual_on", "action")
+        if on != "action":  # action-mode cards as before
+            data["residual_on"] = on
     stats = obs_norm_stats(venv)
     if stats:
         data["obs_norm"] = stats

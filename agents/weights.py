@@ -141,20 +141,18 @@ def card_spaces(card: CardLike) -> tuple[int, int]:
 
     A residual's observation is ``agents.residual.ObsLayout``: ``O + A + 3``, plus 3 with
     ``observer_rate``, plus ``history (O + A)``; a plain agent's is the env's O (15 for the station
-    task, ``TaskConfig.obs_dim`` for the card's ``task`` "track"). The action is the env's ``A``, or
-    1 (the heading offset) with ``residual_on`` "heading".
+    task, ``TaskConfig.obs_dim`` for the card's ``task`` "track"). The action is the env's ``A``, 1
+    (the heading offset) with ``residual_on`` "heading", 8 with "amplitude_bias".
     """
     from agents.memory import memory_dim, memory_of
-    from agents.residual import ObsLayout
+    from agents.residual import ObsLayout, policy_action_dim
 
     card = as_card(card)
     act, obs = card.config.action_dim, card.config.obs_dim
     if not card.get("expert"):
         return memory_dim(memory_of(card), obs, act), act
     opts = card.residual
-    return ObsLayout(act, opts["observer_rate"], opts["history"], obs).size, 1 if opts[
-        "residual_on"
-    ] == "heading" else act
+    return ObsLayout(act, opts["observer_rate"], opts["history"], obs).size, policy_action_dim(opts["residual_on"], act)
 
 
 def _obs_source(card: CardLike) -> str:
@@ -170,8 +168,8 @@ def _obs_source(card: CardLike) -> str:
 
 def _act_source(card: CardLike) -> str:
     """What fixes the action size, for error messages: the action mode or the heading residual."""
-    if card.get("expert") and card.get("residual_on") == "heading":
-        return "residual_on 'heading'"
+    if card.get("expert") and card.get("residual_on") in ("heading", "amplitude_bias"):
+        return f"residual_on {card.get('residual_on')!r}"
     return f"env_kwargs.action_mode {card.get('env_kwargs', {}).get('action_mode', 'flipper')!r}"
 
 

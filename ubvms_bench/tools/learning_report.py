@@ -84,14 +84,22 @@ def cards_of(config: str, data: dict[str, Any], models: Path) -> list[dict[str, 
 
 def observation_of(card: dict[str, Any]) -> str:
     """What the policy sees beyond the env's observation, in words."""
+    phase = ", fin phase" if card.get("env_kwargs", {}).get("observe_phase") else ""
     if card.get("expert"):
-        return f"residual on `{card['expert']}`" + (f", history {card['history']}" if card.get("history") else "")
+        on = {"heading": " (its heading)", "amplitude_bias": " (amplitudes and biases)"}.get(
+            card.get("residual_on"), ""
+        )
+        return (
+            f"residual{on} on `{card['expert']}`"
+            + (f", history {card['history']}" if card.get("history") else "")
+            + phase
+        )
     memory = card.get("memory") or {}
     parts = ["error integral"] if memory.get("integral") else []
     parts += [f"history {memory['history']}"] if memory.get("history") else []
     lstm = lstm_text(card)  # a recurrent policy's memory is its LSTM's state
     parts += [lstm] if lstm else []
-    return "plain" + (f" + {', '.join(parts)}" if parts else "")
+    return "plain" + (f" + {', '.join(parts)}" if parts else "") + phase
 
 
 def scenario_medians(data: dict[str, Any], config: str) -> dict[str, float]:
