@@ -87,7 +87,7 @@ def observation_of(card: dict[str, Any]) -> str:
     phase = ", fin phase" if card.get("env_kwargs", {}).get("observe_phase") else ""
     if card.get("expert"):
         on = {"heading": " (its heading)", "amplitude_bias": " (amplitudes and biases)"}.get(
-            card.get("residual_on"), ""
+            card.get("residual_on") or "action", ""
         )
         return (
             f"residual{on} on `{card['expert']}`"
