@@ -112,6 +112,17 @@ def task_of(card: CardLike) -> str:
     return as_card(card).task
 
 
+def amplitude_bias_error(residual_on: str | None, action_mode: str) -> str | None:
+    """Why ``residual_on`` "amplitude_bias" cannot go with ``action_mode`` (None if it can): the one
+    message of every check (the card, the residual composer, train.py's entries and sweep spaces)."""
+    if residual_on != "amplitude_bias" or action_mode == "flipper":
+        return None
+    return (
+        f"residual_on 'amplitude_bias' needs action_mode 'flipper', got {action_mode!r}: it moves each "
+        "flipper's amplitude and bias"
+    )
+
+
 def heading_compose_error(compose: str) -> str:
     """Why ``residual_compose`` cannot go with ``residual_on`` "heading": the one message of every
     check (the card, the residual composer, train.py's config)."""

@@ -31,6 +31,7 @@ from agents.card_fields import (  # noqa: F401 (names of this module's API)
     Card,
     CardLike,
     TrainSuite,
+    amplitude_bias_error,
     as_card,
     card_config,
     heading_compose_error,
@@ -240,6 +241,9 @@ class ModelCard(Model):
             )
         if self.residual_on == "heading" and self.residual_compose is not None:
             raise ValueError(heading_compose_error(self.residual_compose))
+        why = amplitude_bias_error(self.residual_on, mode)
+        if why:
+            raise ValueError(why.replace("needs action_mode", "needs env_kwargs.action_mode"))
         given = [k for k in ("residual_scale", *RESIDUAL_KEYS) if getattr(self, k) is not None]
         if self.expert is None and given:
             verb = "belongs" if len(given) == 1 else "belong"
@@ -498,8 +502,12 @@ def card_markdown(name: str, card: dict[str, Any], results: dict[str, Any]) -> s
 
 
 def _scale_unit(card: dict[str, Any]) -> str:
-    """`` rad`` for a heading residual (its scale is the largest heading offset); none otherwise."""
-    return " rad" if card.get("residual_on") == "heading" else ""
+    """`` rad`` for a heading residual (its scale is the largest heading offset); for an
+    amplitude-and-bias one, its unit and columns; none otherwise (action units)."""
+    on = card.get("residual_on")
+    if on == "heading":
+        return " rad"
+    return " action units, on each flipper's amplitude and bias only" if on == "amplitude_bias" else ""
 
 
 def _options_text(card: dict[str, Any]) -> str:

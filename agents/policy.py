@@ -206,7 +206,8 @@ def load_policy(path: str | Path, env: Any = None, *, allow_pickle: bool = False
     back composed with a fresh instance of their expert, by the card's ``residual_compose`` and
     observation options (``agents.residual``; absent, as in cards written before those options existed: ``"clip"``, no
     ``d_hat_dot``, no history, a residual on the action; ``residual_on`` "heading": the model turns
-    the expert's target heading); ``env`` (optional) supplies the control
+    the expert's target heading, "amplitude_bias": it moves each flipper's amplitude and bias only);
+    ``env`` (optional) supplies the control
     period and action interface, else the card's keywords do. Deterministic actions are computed
     row by row (``agents.forward``), so they do not depend on the batch size.
     """

@@ -47,7 +47,9 @@ Where the residual acts (``residual_on``):
 - ``"amplitude_bias"`` (flipper mode): the policy's action is 8-dim, per flipper i the residuals of
   its amplitude and bias (action columns ``4 i`` and ``4 i + 3``), composed by ``"clip"`` as above;
   frequency and phase are the expert's. So an expert that times its phases (``dobc_mpc_ripple``)
-  keeps them, and the residual can still shape each flipper's thrust over its stroke.
+  keeps them, and the residual can still shape each flipper's thrust over its stroke, within the
+  clip: where the expert's value sits at a bound (``dobc_mpc``'s inversion flaps with its bias at
+  +-bias_max, and near capacity at full amplitude) only a move inward acts.
 - ``"heading"``: the policy's action is 1-dim, ``a`` in [-1, 1], and turns the expert's target
   heading by ``delta = residual_scale * clip(a, -1, 1)`` rad (so ``residual_scale`` is in rad here,
   in action units in ``"action"`` mode). The expert sees the observation with obs 8 (target psi)
@@ -90,7 +92,7 @@ from pydantic import Field
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 
 import baselines
-from agents.card_fields import CardLike, as_card, heading_compose_error
+from agents.card_fields import CardLike, amplitude_bias_error, as_card, heading_compose_error
 from baselines.controllers import WrenchSaturation, checked_deterministic, checked_flags, checked_observation
 from ubvms_gym.envs.intervention import UBVMSInterventionEnv
 from ubvms_gym.envs.station import UBVMSStationEnv
@@ -336,11 +338,9 @@ class Composer:
         self.on = opts.residual_on
         if self.on == "heading" and compose is not None:
             raise ValueError(heading_compose_error(compose))
-        if self.on == "amplitude_bias" and config.action_mode != "flipper":
-            raise ValueError(
-                f"residual_on 'amplitude_bias' needs action_mode 'flipper', got {config.action_mode!r}: it moves "
-                "each flipper's amplitude and bias"
-            )
+        why = amplitude_bias_error(self.on, config.action_mode)
+        if why:
+            raise ValueError(why)
         self.how = None if self.on == "heading" else resolve_compose(compose, config.action_mode)
         self.saturation = WrenchSaturation(config) if self.how == "allocate" else None
         self.obs_dim = config.obs_dim

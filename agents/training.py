@@ -21,7 +21,7 @@ import numpy as np
 
 from agents.algos import ALGOS, DEFAULT_QUANTILES, AlgoName, lstm_size, policy_key_error
 from agents.card_fields import TRAIN_SUITES, TrainSuite  # noqa: F401 (the training API's names)
-from agents.cards import ACTIVATIONS, heading_compose_error, net_arch_error
+from agents.cards import ACTIVATIONS, amplitude_bias_error, heading_compose_error, net_arch_error
 from agents.commands import PATH_FLAGS, ROOT, command_line, empty_path_flag  # noqa: F401 (the training API's names)
 from agents.env_kwargs import (  # noqa: F401 (the training API's names)
     ENV_IDS,
@@ -172,7 +172,11 @@ def check_entry(entry: Any, env_id: str, where: str) -> dict[str, Any]:
     entry_model, kwargs_models = _entry_models()
     validated(entry_model, entry, where, what="the entry")
     entry = dict(entry)
-    validated(kwargs_models.get(env_id, kwargs_models[STATION_ID]), entry.get("env_kwargs", {}), f"{where}: env_kwargs")
+    env_kwargs = entry.get("env_kwargs", {})
+    validated(kwargs_models.get(env_id, kwargs_models[STATION_ID]), env_kwargs, f"{where}: env_kwargs")
+    why = amplitude_bias_error(env_kwargs.get("residual_on"), env_kwargs.get("action_mode", "flipper"))
+    if why:
+        raise ValueError(f"{where}: env_kwargs: {why}")
     return entry
 
 

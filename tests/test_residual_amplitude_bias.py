@@ -119,3 +119,39 @@ def test_train_writes_an_amplitude_bias_card_that_loads(tmp_path: Path, train_re
     assert (card["residual_on"], card["residual_compose"]) == ("amplitude_bias", "clip")
     policy = agents.load_policy(run / "model.pt")
     assert policy.composer.policy_dim == 8
+
+
+def test_wrench_mode_is_refused_by_the_card_the_file_and_a_sweep_space_naming_them(tmp_path: Path) -> None:
+    """Before, a card with the pair validated (and shipped), a hyperparameter file was refused only
+    once its envs were built and without its name, and a sweep space passed a value its trials refused."""
+    import yaml
+
+    from agents import sweep, training
+    from agents.cards import ModelCard
+    from ubvms_gym.validation import validated
+
+    with pytest.raises(ValueError, match=r"amplitude_bias' needs env_kwargs.action_mode 'flipper', got 'wrench'"):
+        validated(ModelCard, _card(env_kwargs={"action_mode": "wrench"}), "m.json", what="a model card")
+    entry = {"n_timesteps": 384, "policy": "MlpPolicy", "n_envs": 1,
+             "env_kwargs": {"action_mode": "wrench", "expert": "dobc_mpc", "residual_on": "amplitude_bias"}}  # fmt: skip
+    hp = tmp_path / "hp.yml"
+    hp.write_text(yaml.safe_dump({"UBVMS-StationResidual-v0": entry}))
+    with pytest.raises(ValueError, match=r"hp\.yml.*env_kwargs: residual_on 'amplitude_bias' needs action_mode"):
+        training.check_entry(entry, "UBVMS-StationResidual-v0", str(hp))
+    base = {**entry, "env_kwargs": {"action_mode": "wrench", "expert": "dobc_mpc"}}
+    space = {"env_kwargs.residual_on": {"type": "categorical", "choices": ["action", "amplitude_bias"]}}
+    with pytest.raises(ValueError, match=r"space\.yml: env_kwargs\.residual_on = 'amplitude_bias'.*needs action_mode"):
+        sweep.check_space(space, base, "ppo", "UBVMS-StationResidual-v0", Path("space.yml"))
+
+
+def test_the_markdown_card_states_the_mode_and_the_unit_of_its_scale() -> None:
+    from agents.cards import card_markdown
+
+    results = {"aggregate": {}, "ranking": [], "suite": "test", "seeds": [0, 9]}
+    card = {**_card(), "env_id": "UBVMS-StationResidual-v0", "timesteps": 384, "wall_time_s": 6.0, "seed": 0,
+            "command": "python train.py"}  # fmt: skip
+    line = card_markdown("x", card, results).splitlines()[2]
+    assert line == (
+        "- algorithm: PPO, residual on `dobc_mpc_ripple` (scale 0.1 action units, on each flipper's amplitude "
+        "and bias only); residual_on 'amplitude_bias'"
+    )

@@ -83,14 +83,16 @@ def cards_of(config: str, data: dict[str, Any], models: Path) -> list[dict[str, 
 
 
 def observation_of(card: dict[str, Any]) -> str:
-    """What the policy sees beyond the env's observation, in words."""
+    """What the policy sees beyond the station env's default observation, in words (the fin-phase
+    columns of ``observe_phase`` included), and for a residual what it acts on."""
     phase = ", fin phase" if card.get("env_kwargs", {}).get("observe_phase") else ""
     if card.get("expert"):
-        on = {"heading": " (its heading)", "amplitude_bias": " (amplitudes and biases)"}.get(
+        on = {"heading": "'s heading", "amplitude_bias": "'s amplitudes and biases"}.get(
             card.get("residual_on") or "action", ""
         )
         return (
-            f"residual{on} on `{card['expert']}`"
+            f"residual on `{card['expert']}`{on}"
+            + (", observer rate" if card.get("observer_rate") else "")
             + (f", history {card['history']}" if card.get("history") else "")
             + phase
         )
