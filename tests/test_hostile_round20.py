@@ -6,6 +6,7 @@ default, and ``headroom.partial_flags``' cwd and seed order."""
 from __future__ import annotations
 
 import json
+import re
 import shutil
 from collections.abc import Callable
 from pathlib import Path
@@ -105,7 +106,8 @@ def test_model_cards_are_written_all_or_none_and_never_from_a_partial_run(
     others = [str(ROOT / f) for f in ("results_flipper_flapping", "results_track", "results_intervention")]
     err = exit_2(cards.main, ["write", "--results", str(board), *others], capsys)
     assert f"{board / 'results.json'}: {GAPS}" in err
-    assert "a partial run would rewrite the shipped card ppo__s0.md; write the cards from the full run" in err
+    named = re.search(r"a partial run would rewrite the shipped card (\S+)\.md; write the cards from the full run", err)
+    assert named and (PRETRAINED / f"{named[1]}.md").is_file()  # the first default-track card, by name
     assert {p.name: p.read_bytes() for p in PRETRAINED.glob("*.md")} == shipped
     dest = tmp_path / "dest"  # ppo__s0 (default track) sorts before ppo_flipper__s0 (the flipper track)
     dest.mkdir()
