@@ -23,6 +23,15 @@ def shipped_env_id(folder: Path, name: str) -> str:
     return {"track": "UBVMS-Track-v0", "intervention": "UBVMS-Intervention-v0"}.get(task_of(card), "UBVMS-Station-v0")
 
 
+def shipped_obs_kwargs(folder: Path, name: str) -> dict:
+    """The env keywords of the shipped model ``name``'s card that shape its observation (the fin
+    phase, the track's look-ahead): its env's observation is the one the model reads."""
+    import json
+
+    card = json.loads((folder / f"{name}.json").read_text())
+    return {k: v for k, v in card.get("env_kwargs", {}).items() if k in ("observe_phase", "lookahead")}
+
+
 def shipped_one_seed_each(folder: Path) -> tuple[str, ...]:
     """The lowest training seed's model name of each configuration shipped in ``folder`` (sorted):
     tests of every shipped configuration, new ones included, without a hand-kept list."""

@@ -21,7 +21,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import yaml
-from conftest import shipped_env_id, shipped_one_seed_each
+from conftest import shipped_env_id, shipped_obs_kwargs, shipped_one_seed_each
 
 import agents
 from agents import training
@@ -80,8 +80,8 @@ def _crafted_pt(path: Path, marker: Path) -> Path:
     return path
 
 
-def _obs(n: int, env_id: str = "UBVMS-Station-v0") -> np.ndarray:
-    venv = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", action_mode="wrench")
+def _obs(n: int, env_id: str = "UBVMS-Station-v0", **kwargs: Any) -> np.ndarray:
+    venv = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", action_mode="wrench", **kwargs)
     obs, _ = venv.reset(seed=5)
     return obs
 
@@ -157,7 +157,7 @@ def test_converted_agents_give_the_zips_actions_and_the_zip_needs_the_opt_in(tmp
         agents.load_policy(legacy)
     with pytest.warns(_pickle_warning()):
         old = agents.load_policy(legacy, allow_pickle=True)
-    obs = _obs(8, shipped_env_id(PRETRAINED, name))
+    obs = _obs(8, shipped_env_id(PRETRAINED, name), **shipped_obs_kwargs(PRETRAINED, name))
     start = np.ones(8, dtype=bool)
     for _ in range(3):
         a, _ = safe.predict(obs, episode_start=start)

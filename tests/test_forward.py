@@ -8,10 +8,9 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch
-from conftest import shipped_env_id, shipped_one_seed_each
+from conftest import shipped_env_id, shipped_obs_kwargs, shipped_one_seed_each
 
 from agents import load_policy
-from agents.cards import read_card_file
 from agents.forward import NumpyActor
 from agents.weights import build_policy
 
@@ -60,10 +59,9 @@ def test_every_card_activation_matches_torch(algo: str, activation: str | None) 
 @pytest.mark.parametrize("name", SHIPPED)
 def test_a_rows_action_does_not_depend_on_its_batch(name: str) -> None:
     policy = load_policy(PRETRAINED / f"{name}.pt")
-    # the env the card names, with its keywords (15; the track's 30; 23 with the fin phase)
-    card = read_card_file(PRETRAINED / f"{name}.json")
-    env_kwargs = {k: v for k, v in card["env_kwargs"].items() if k in ("observe_phase", "lookahead")}
-    obs_dim = gym.make(shipped_env_id(PRETRAINED, name), **env_kwargs).observation_space.shape[0]
+    # the env the card names, with its observation's keywords (15; the track's 30; 23 with the fin phase)
+    env = gym.make(shipped_env_id(PRETRAINED, name), **shipped_obs_kwargs(PRETRAINED, name))
+    obs_dim = env.observation_space.shape[0]
     obs = np.random.default_rng(2).normal(0.0, 1.0, size=(64, obs_dim)).astype(np.float32)
     batch, _ = policy.predict(obs, episode_start=np.ones(64, dtype=bool))
     for i in (0, 17, 63):
