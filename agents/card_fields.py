@@ -112,13 +112,14 @@ def task_of(card: CardLike) -> str:
     return as_card(card).task
 
 
-def amplitude_bias_error(residual_on: str | None, action_mode: str) -> str | None:
-    """Why ``residual_on`` "amplitude_bias" cannot go with ``action_mode`` (None if it can): the one
-    message of every check (the card, the residual composer, train.py's entries and sweep spaces)."""
+def amplitude_bias_error(residual_on: str | None, action_mode: str, key: str = "action_mode") -> str | None:
+    """Why ``residual_on`` "amplitude_bias" cannot go with ``action_mode`` (None if it can), naming
+    it as ``key``: the one message of every check (the card, the residual composer, train.py's
+    entries and sweep spaces)."""
     if residual_on != "amplitude_bias" or action_mode == "flipper":
         return None
     return (
-        f"residual_on 'amplitude_bias' needs action_mode 'flipper', got {action_mode!r}: it moves each "
+        f"residual_on 'amplitude_bias' needs {key} 'flipper', got {action_mode!r}: it moves each "
         "flipper's amplitude and bias"
     )
 

@@ -241,9 +241,9 @@ class ModelCard(Model):
             )
         if self.residual_on == "heading" and self.residual_compose is not None:
             raise ValueError(heading_compose_error(self.residual_compose))
-        why = amplitude_bias_error(self.residual_on, mode)
+        why = amplitude_bias_error(self.residual_on, mode, key="env_kwargs.action_mode")
         if why:
-            raise ValueError(why.replace("needs action_mode", "needs env_kwargs.action_mode"))
+            raise ValueError(why)
         given = [k for k in ("residual_scale", *RESIDUAL_KEYS) if getattr(self, k) is not None]
         if self.expert is None and given:
             verb = "belongs" if len(given) == 1 else "belong"

@@ -167,8 +167,9 @@ def _obs_source(card: CardLike) -> str:
 
 
 def _act_source(card: CardLike) -> str:
-    """What fixes the action size, for error messages: the action mode or the heading residual."""
-    if card.get("expert") and card.get("residual_on") in ("heading", "amplitude_bias"):
+    """What fixes the action size, for error messages: the action mode, or a residual mode whose
+    action is not the env's (``residual_on`` other than "action")."""
+    if card.get("expert") and card.get("residual_on") not in (None, "action"):
         return f"residual_on {card.get('residual_on')!r}"
     return f"env_kwargs.action_mode {card.get('env_kwargs', {}).get('action_mode', 'flipper')!r}"
 
