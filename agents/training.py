@@ -90,6 +90,9 @@ class Args:
     """evaluate on the training suite every N steps (0: never)"""
     checkpoint_freq: int | None = None
     """checkpoint every N steps"""
+    snapshot_freq: int | None = None
+    """also keep the policy every N steps in snapshots/ (weights and card, each loadable by agents.load_policy;
+    the initial and the final policy too), for ubvms-snapshots' learning curves (default: none)"""
     threads: int = 1
     """torch threads"""
     progress: bool = True
@@ -507,6 +510,53 @@ class Checkpointer:
         return _Cb()
 
 
+#: A run folder's snapshots (``--snapshot-freq``): ``step_<n>.pt`` + ``step_<n>.json``, n the env steps.
+SNAPSHOTS = "snapshots"
+
+
+def snapshot_path(run_dir: Path, step: int) -> Path:
+    """The weights file of the snapshot at env step ``step`` (its card beside it, ``.json``)."""
+    return run_dir / SNAPSHOTS / f"step_{step:09d}.pt"
+
+
+def write_snapshot(run_dir: Path, model: Any, card: dict[str, Any]) -> Path:
+    """``model``'s policy now, with ``card`` (its model card), as a loadable snapshot; the card is
+    written last, so every card has its weights."""
+    from agents.weights import save_weights
+
+    path = snapshot_path(run_dir, int(model.num_timesteps))
+    path.parent.mkdir(exist_ok=True)
+    save_weights(model.policy, path)
+    _atomic(path.with_suffix(".json"), lambda tmp: Path(tmp).write_text(json.dumps(card, indent=1)))
+    return path
+
+
+class Snapshotter:
+    """SB3 callback: a snapshot (``write_snapshot``) at the start of training and at the first rollout
+    boundary ``freq`` or more steps after the last, each with the card ``card_of(steps, updates)``."""
+
+    def __new__(cls, run_dir: Path, freq: int, card_of: Callable[[int, int], dict[str, Any]]) -> Any:
+        from stable_baselines3.common.callbacks import BaseCallback
+
+        class _Cb(BaseCallback):
+            def _snap(self) -> None:
+                self._last = self.model.num_timesteps
+                card = card_of(self.model.num_timesteps, self.model._n_updates)
+                write_snapshot(run_dir, self.model, card)
+
+            def _on_training_start(self) -> None:
+                self._snap()
+
+            def _on_rollout_start(self) -> None:
+                if self.model.num_timesteps - self._last >= freq:
+                    self._snap()
+
+            def _on_step(self) -> bool:
+                return True
+
+        return _Cb()
+
+
 def write_expert_reference(run_dir: Path, eval_env: Any) -> float:
     """The expert alone (a zero residual) on the evaluation episodes: the score to beat, in eval/expert.json."""
     from stable_baselines3.common.evaluation import evaluate_policy
@@ -605,6 +655,20 @@ def card_data(args: Args, cfg: dict[str, Any], venv: Any, wall: float, steps: in
     if stats:
         data["obs_norm"] = stats
     return data
+
+
+def snapshot_card(
+    args: Args, cfg: dict[str, Any], venv: Any, wall: Callable[[], float]
+) -> Callable[[int, int], dict[str, Any]]:
+    """``card(steps, updates)``: the card of the policy at that step (``card_data``, with the
+    observation statistics of now and ``selected`` naming the snapshot)."""
+
+    def card(steps: int, updates: int) -> dict[str, Any]:
+        data = card_data(args, cfg, venv, wall(), steps, updates)
+        data["selected"] = f"snapshot at step {steps} of {cfg['timesteps']}"
+        return data
+
+    return card
 
 
 def suite_task(suite: str) -> str:
@@ -719,6 +783,7 @@ def _saved_config_model() -> type:
         hyperparams: str | None = None
         eval_freq: Count0 | None = None
         checkpoint_freq: Count1 | None = None
+        snapshot_freq: Count1 | None = None
         threads: Count1 = 1
         progress: StrictBool = True
         suite: TrainSuite = "train"
@@ -1048,6 +1113,8 @@ def _train(args: Args, lock: RunLock, run_name: str | None, on_eval: OnEval | No
 
     try:
         callbacks = [Checkpointer(run_dir, cfg["checkpoint_freq"], venv, wall)]
+        if args.snapshot_freq:
+            callbacks.append(Snapshotter(run_dir, args.snapshot_freq, snapshot_card(args, cfg, venv, wall)))
         if cfg["eval_freq"]:
             callbacks.append(_eval_callback(run_dir, args, cfg, venv, normalize, on_eval))
         remaining = cfg["timesteps"] - model.num_timesteps
@@ -1066,6 +1133,8 @@ def _train(args: Args, lock: RunLock, run_name: str | None, on_eval: OnEval | No
                 raise diverged(exc, run_dir, model.num_timesteps, cfg["hyperparams_file"]) from None
         save_checkpoint(run_dir, model, venv, wall())
         _write_final(run_dir, args, cfg, model, venv, wall())
+        if args.snapshot_freq:  # the final policy is the curve's last point
+            write_snapshot(run_dir, model, snapshot_card(args, cfg, venv, wall)(model.num_timesteps, model._n_updates))
     except KeyboardInterrupt:
         raise Interrupted(run_dir, model.num_timesteps, cfg["timesteps"]) from None
     print(f"{run_dir}: {model.num_timesteps} steps, {model._n_updates} updates, {wall():.0f} s", file=sys.stderr)

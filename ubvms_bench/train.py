@@ -9,9 +9,11 @@ Hyperparameters come from ``agents/hyperparams/{algo}.yml`` keyed by env id (RL 
 Each run folder keeps ``config.yaml`` (resolved), ``command.txt``, ``model.pt`` + ``model.json``
 (the final agent's weights, which run no code when loaded, and its card) and ``model.zip`` (the same
 model for SB3's own tools), ``checkpoints/`` (the last complete checkpoint, ``agents.checkpoint``;
-``--resume`` continues from it, step and update counts included), TensorBoard logs in ``tb/`` and
-evaluations on the train suite in ``eval/``. A run folder is created only once its configuration
-has been checked and the model built, under a name no other run has.
+``--resume`` continues from it, step and update counts included), TensorBoard logs in ``tb/``,
+evaluations on the train suite in ``eval/`` and, with ``--snapshot-freq N``, the policy every N
+steps in ``snapshots/`` (each loadable; ``ubvms-snapshots RUN`` scores them). A run folder is
+created only once its configuration has been checked and the model built, under a name no other
+run has.
 """
 
 from __future__ import annotations
@@ -70,7 +72,7 @@ def parse_args(argv: list[str] | None = None) -> Args:
     if empty:
         _error(f"{empty} '': names no file or folder (it would mean the current folder); give a path")
     args = tyro.cli(Args, args=argv, prog="train.py", description=__doc__)
-    for name in ("timesteps", "n_envs", "eval_freq", "checkpoint_freq"):
+    for name in ("timesteps", "n_envs", "eval_freq", "checkpoint_freq", "snapshot_freq"):
         value = getattr(args, name)
         if value is not None and value < (0 if name == "eval_freq" else 1):
             want = ">= 0 (0: never evaluate)" if name == "eval_freq" else "positive"  # 0 is taken: no evaluation
