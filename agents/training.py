@@ -531,11 +531,36 @@ def write_snapshot(run_dir: Path, model: Any, card: dict[str, Any]) -> Path:
     return path
 
 
-class Snapshotter:
-    """SB3 callback: a snapshot (``write_snapshot``) at the start of training and at the first rollout
-    boundary ``freq`` or more steps after the last, each with the card ``card_of(steps, updates)``."""
+def snapshot_steps(run_dir: Path) -> list[int]:
+    """The env steps of ``run_dir``'s snapshots (files ``step_<digits>.pt``), sorted."""
+    names = (p.stem.removeprefix("step_") for p in (run_dir / SNAPSHOTS).glob("step_*.pt"))
+    return sorted(int(n) for n in names if n.isascii() and n.isdigit())
 
-    def __new__(cls, run_dir: Path, freq: int, card_of: Callable[[int, int], dict[str, Any]]) -> Any:
+
+def set_aside_snapshots(run_dir: Path, step: int) -> int:
+    """A resumed run's snapshots after its checkpoint's ``step`` (the killed segment's, which the
+    resumed run does not repeat bit for bit) moved to ``snapshots/abandoned/``, with a line on
+    stderr; returns the last step kept (the spacing goes on from it)."""
+    later = [n for n in snapshot_steps(run_dir) if n > step]
+    if later:
+        aside = run_dir / SNAPSHOTS / "abandoned"
+        aside.mkdir(exist_ok=True)
+        for n in later:
+            for path in (snapshot_path(run_dir, n), snapshot_path(run_dir, n).with_suffix(".json")):
+                if path.exists():
+                    path.replace(aside / path.name)
+        print(f"{run_dir}: snapshots of steps {later} were made after the checkpoint of step {step}, by the run "
+              f"that stopped; moved to {aside}", file=sys.stderr)  # fmt: skip
+    kept = [n for n in snapshot_steps(run_dir) if n <= step]
+    return kept[-1] if kept else step
+
+
+class Snapshotter:
+    """SB3 callback: a snapshot (``write_snapshot``) at the first rollout boundary ``freq`` or more
+    steps after the last (``last``: a resumed run's last snapshot kept), and at the start of a new
+    run (step 0); each with the card ``card_of(steps, updates)``."""
+
+    def __new__(cls, run_dir: Path, freq: int, card_of: Callable[[int, int], dict[str, Any]], last: int = 0) -> Any:
         from stable_baselines3.common.callbacks import BaseCallback
 
         class _Cb(BaseCallback):
@@ -545,7 +570,9 @@ class Snapshotter:
                 write_snapshot(run_dir, self.model, card)
 
             def _on_training_start(self) -> None:
-                self._snap()
+                self._last = last
+                if self.model.num_timesteps == 0:
+                    self._snap()
 
             def _on_rollout_start(self) -> None:
                 if self.model.num_timesteps - self._last >= freq:
@@ -1105,6 +1132,7 @@ def _train(args: Args, lock: RunLock, run_name: str | None, on_eval: OnEval | No
         wall_before = 0.0
     else:
         wall_before = _restore(run_dir, model, venv, cfg, normalize)
+    last_snapshot = set_aside_snapshots(run_dir, model.num_timesteps) if args.snapshot_freq else 0
     model.tensorboard_log = str(run_dir / "tb")
     start = time.time()
 
@@ -1114,7 +1142,8 @@ def _train(args: Args, lock: RunLock, run_name: str | None, on_eval: OnEval | No
     try:
         callbacks = [Checkpointer(run_dir, cfg["checkpoint_freq"], venv, wall)]
         if args.snapshot_freq:
-            callbacks.append(Snapshotter(run_dir, args.snapshot_freq, snapshot_card(args, cfg, venv, wall)))
+            card_of = snapshot_card(args, cfg, venv, wall)
+            callbacks.append(Snapshotter(run_dir, args.snapshot_freq, card_of, last_snapshot))
         if cfg["eval_freq"]:
             callbacks.append(_eval_callback(run_dir, args, cfg, venv, normalize, on_eval))
         remaining = cfg["timesteps"] - model.num_timesteps

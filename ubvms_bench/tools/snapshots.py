@@ -1,20 +1,24 @@
 """Learning curves from a run's snapshots (``train.py --snapshot-freq N``).
 
-    ubvms-snapshots RUN_DIR [--seeds 10] [--no-progress]
+    ubvms-snapshots RUN_DIR [--seeds 10] [--out FOLDER] [--no-progress]
 
 Each snapshot is scored on its card's train suite (seeds 20000.., the episodes train.py never
-trains on; never a test suite) three ways, as the mean episode return per scenario:
+trains on; never a test suite) three ways, as the mean undiscounted episode return per scenario:
 
 - ``deterministic``: the policy's mean action, what the leaderboard scores;
-- ``sampled``: actions drawn from the policy's own distribution, what training optimises (torch
-  seeded per scenario, so every snapshot meets the same draws);
+- ``sampled``: actions drawn from the policy's own distribution, the actions training improves
+  (PPO's objective is their discounted return, SAC's adds an entropy bonus); torch is seeded per
+  scenario, so for a given ``--seeds`` every snapshot meets the same draws (a batch's draws depend
+  on its size);
 - ``expert_with_noise`` (residual runs): the snapshot's action head zeroed, so the residual's mean
-  is zero but its noise is the snapshot's: the expert as the policy explores around it.
+  is zero and its noise (before the env's clip, or SAC's tanh) is the snapshot's: the expert as the
+  policy explores around it.
 
-``sampled`` above ``expert_with_noise`` says the policy improved the objective it is trained on;
+``sampled`` above ``expert_with_noise`` says the policy improved the actions it is trained on;
 ``deterministic`` below the expert alone says that improvement does not carry over to the mean
-action. Writes ``RUN_DIR/snapshots/curve.csv`` (one row per snapshot and scenario) and
-``curve.png`` (the means over the suite's scenarios against the env step), and prints the means.
+action. Writes ``curve.csv`` (one row per snapshot and scenario; the expert alone as step -1) and
+``curve.png`` (the means over the suite's scenarios against the env step) as one set into
+``RUN_DIR/snapshots/curve/`` (``--out``), and prints the means.
 """
 
 from __future__ import annotations
@@ -39,7 +43,7 @@ from agents.weights import FORMAT, LAYERS, read_weights
 from ubvms_gym.cli import ONE_BATCH, check_count, exits_on_write_failure
 from ubvms_gym.envs.vector import MAX_NUM_ENVS
 from ubvms_gym.eval.rollout import run
-from ubvms_gym.io import atomic_save
+from ubvms_gym.io import atomic_save, check_result_folder, result_set
 from ubvms_gym.sim import scenarios
 
 #: The first seed of the evaluation episodes (train.py's own evaluation uses seed + 10000).
@@ -48,6 +52,8 @@ FIRST_SEED = 20_000
 SAMPLE_SEED = 1
 MODES = ("deterministic", "sampled", "expert_with_noise")
 COLUMNS = ("step", "log_std", "scenario", *MODES)
+#: The files of one curve (a set: written together or not at all).
+OUTPUTS = ("curve.csv", "curve.png")
 
 
 class Sampled:
@@ -60,13 +66,29 @@ class Sampled:
         return self.policy.predict(obs, state, episode_start, deterministic=False)
 
 
-def snapshots(run_dir: Path) -> list[tuple[int, Path]]:
-    """``(step, weights path)`` of every snapshot with a card in ``run_dir/snapshots``, by step."""
-    found = []
-    for card in (run_dir / SNAPSHOTS).glob("step_*.json"):
-        pt = card.with_suffix(".pt")
-        if pt.exists() and card.stem[5:].isdigit():
-            found.append((int(card.stem[5:]), pt))
+def snapshot_folder(run_dir: Path) -> Path:
+    """The folder of ``run_dir``'s snapshots: ``RUN/snapshots``, or ``run_dir`` itself if it is one;
+    ValueError naming what is missing."""
+    if not run_dir.is_dir():
+        raise ValueError(f"{run_dir}: no such folder (give a run folder of train.py --snapshot-freq N)")
+    if run_dir.name == SNAPSHOTS and not (run_dir / SNAPSHOTS).exists():
+        return run_dir
+    return run_dir / SNAPSHOTS
+
+
+def snapshots(folder: Path) -> list[tuple[int, Path]]:
+    """``(step, weights path)`` of every snapshot in ``folder`` (``step_<digits>.pt`` with its card), by
+    step; a line on stderr names any ``step_*`` file left out (no pair, or not a step number)."""
+    found, skipped = [], []
+    for path in sorted(folder.glob("step_*")):
+        digits = path.stem.removeprefix("step_")
+        pair = path.with_suffix(".json" if path.suffix == ".pt" else ".pt")
+        if path.suffix not in (".pt", ".json") or not (digits.isascii() and digits.isdigit()) or not pair.exists():
+            skipped.append(path.name)
+        elif path.suffix == ".pt":
+            found.append((int(digits), path))
+    if skipped:
+        print(f"{folder}: left out {skipped} (not a step_<steps>.pt with its .json card)", file=sys.stderr)
     return sorted(found)
 
 
@@ -80,9 +102,11 @@ def log_std(path: Path) -> float:
 def zero_head(path: Path, algo: str, folder: Path) -> Path:
     """A copy of snapshot ``path`` (and its card) in ``folder`` with its action head's weights and bias
     zeroed: a residual whose mean is zero and whose noise is the snapshot's."""
-    head = LAYERS[algo][1]
-    state = {k: (torch.zeros_like(v) if k in (head, head.replace(".weight", ".bias")) else v)
-             for k, v in read_weights(path).items()}  # fmt: skip
+    keys = (LAYERS[algo][1], LAYERS[algo][1].replace(".weight", ".bias"))
+    state = read_weights(path)
+    if not all(k in state for k in keys):
+        raise ValueError(f"{path}: no action head {keys} of a {algo} policy to zero")
+    state = {k: (torch.zeros_like(v) if k in keys else v) for k, v in state.items()}
     out = folder / path.name
     atomic_save(out, lambda tmp: torch.save({"format": FORMAT, "policy": state}, tmp))
     out.with_suffix(".json").write_text(path.with_suffix(".json").read_text())
@@ -100,16 +124,35 @@ def mean_returns(make: Callable[[Any], Any], suite: list[str], seeds: list[int],
     return out
 
 
-def curve(run_dir: Path, seeds: list[int], progress: bool = False) -> Iterator[dict[str, Any]]:
-    """One row per snapshot and scenario (``COLUMNS``); the expert's own returns as step -1 (residuals)."""
+#: Card keys every snapshot of one curve shares (one run: the same algorithm, expert and episodes).
+SHARED = ("algo", "expert", "train_suite", "env_kwargs", "residual_scale", "env_id")
+
+
+def checked_cards(found: list[tuple[int, Path]]) -> dict[str, Any]:
+    """Every snapshot loaded once (its card and weights checked, errors naming the file) before any
+    scoring; the first card, after checking that every card agrees with it on ``SHARED``."""
+    first = read_card_file(found[0][1].with_suffix(".json"))
+    for _, pt in found:
+        agents.load_policy(pt)
+        card = read_card_file(pt.with_suffix(".json"))
+        differ = [k for k in SHARED if card.get(k) != first.get(k)]
+        if differ:
+            raise ValueError(
+                f"{pt.with_suffix('.json')}: {differ} differ from {found[0][1].with_suffix('.json')}'s: "
+                "the snapshots of one curve come from one run"
+            )
+    return first
+
+
+def curve(folder: Path, seeds: list[int], progress: bool = False) -> Iterator[dict[str, Any]]:
+    """One row per snapshot in ``folder`` and scenario (``COLUMNS``); the expert's own returns as step
+    -1 (residuals). Every snapshot is checked first (``checked_cards``)."""
     from tqdm import tqdm
 
-    found = snapshots(run_dir)
+    found = snapshots(folder)
     if not found:
-        raise ValueError(
-            f"{run_dir}: no snapshots in {run_dir / SNAPSHOTS} (train with --snapshot-freq N to keep them)"
-        )
-    card = read_card_file(found[0][1].with_suffix(".json"))
+        raise ValueError(f"no snapshots in {folder} (train with --snapshot-freq N to keep them)")
+    card = checked_cards(found)
     suite, kw, expert = scenarios.suite(card.get("train_suite", "train")), interface(card), card.get("expert")
     if expert:
         ref = mean_returns(lambda v: baselines.make(expert, v), suite, seeds, kw, sampled=False)
@@ -187,27 +230,40 @@ def table(means: dict[int, dict[str, float]], rows: list[dict[str, Any]]) -> lis
     return lines
 
 
+def write(out: Path, rows: list[dict[str, Any]], title: str) -> dict[int, dict[str, float]]:
+    """``curve.csv`` and ``curve.png`` into ``out`` as one set (``result_set``); the suite means."""
+    means = suite_means(rows)
+    with result_set(out, OUTPUTS) as stage:
+        with (stage / "curve.csv").open("w", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=COLUMNS, restval="")
+            writer.writeheader()
+            writer.writerows(rows)
+        figure(means, stage / "curve.png", title)
+    return means
+
+
 @exits_on_write_failure("ubvms-snapshots")
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="ubvms-snapshots", description=__doc__.split("\n\n")[0])
-    p.add_argument("run_dir", type=Path, help="a run folder of train.py --snapshot-freq N")
+    p.add_argument("run_dir", type=Path, help="a run folder of train.py --snapshot-freq N (or its snapshots/)")
     p.add_argument(
         "--seeds", type=int, default=10, help=f"seeds per scenario (from {FIRST_SEED}), in [1, {MAX_NUM_ENVS}]"
+    )
+    p.add_argument(
+        "--out", type=Path, default=None, help="folder of curve.csv and curve.png (default RUN_DIR/snapshots/curve)"
     )
     p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=True, help="a progress bar on stderr")
     args = p.parse_args(argv)
     try:
         check_count("--seeds", args.seeds, MAX_NUM_ENVS, ONE_BATCH)
-        rows = list(curve(args.run_dir, list(range(FIRST_SEED, FIRST_SEED + args.seeds)), args.progress))
+        folder = snapshot_folder(args.run_dir)
+        out = args.out or folder / "curve"
+        check_result_folder(out, OUTPUTS)  # before the scoring, which takes minutes
+        rows = list(curve(folder, list(range(FIRST_SEED, FIRST_SEED + args.seeds)), args.progress))
+        name = (folder.parent if folder.name == SNAPSHOTS else folder).resolve().name
+        means = write(out, rows, f"{name}\n{args.seeds} seeds per train scenario")
     except ValueError as exc:
         p.error(str(exc))
-    out = args.run_dir / SNAPSHOTS
-    with (out / "curve.csv").open("w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=COLUMNS, restval="")
-        writer.writeheader()
-        writer.writerows(rows)
-    means = suite_means(rows)
-    figure(means, out / "curve.png", f"{args.run_dir.resolve().name}\n{args.seeds} seeds per train scenario")
     print("\n".join(table(means, rows)))
     print(f"wrote {out / 'curve.csv'} and {out / 'curve.png'}", file=sys.stderr)
     return 0
