@@ -45,6 +45,7 @@ import numpy as np
 from pydantic import Field
 from pydantic.dataclasses import dataclass
 
+from baselines import portable_math as pm
 from baselines.mpc import DOBCMPCGains, MPCController
 from ubvms_gym.sim import TaskConfig
 from ubvms_gym.sim.flippers import action_to_flipper_params, flipper_params_to_action
@@ -68,22 +69,66 @@ def ripple_matrix(forces: np.ndarray, b: np.ndarray, cap: np.ndarray) -> np.ndar
     return b[None, :, :] * forces[:, None, :] / cap[None, :, None]
 
 
+# The sums below run in a fixed order over their 3 or 4 terms, and the trigonometry is
+# ``baselines.portable_math``'s: NumPy's einsum, complex exp, abs and angle pick SIMD loops (and
+# summation orders) per CPU, and moved this controller's episodes between CPUs.
+
+
+def _unit(angle: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``exp(1j * angle)`` as its real and imaginary parts."""
+    return pm.cos(angle), pm.sin(angle)
+
+
+def _apply(m: np.ndarray, wr: np.ndarray, wi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``z = M w`` (n, 3) for ``M`` (n, 3, 4) real and ``w = wr + 1j wi`` (n, 4), as (re, im)."""
+    zr = m[:, :, 0] * wr[:, None, 0]
+    zi = m[:, :, 0] * wi[:, None, 0]
+    for i in range(1, 4):
+        zr = zr + m[:, :, i] * wr[:, None, i]
+        zi = zi + m[:, :, i] * wi[:, None, i]
+    return zr, zi
+
+
 def ripple_amplitude(forces: np.ndarray, phases: np.ndarray, b: np.ndarray, cap: np.ndarray) -> np.ndarray:
     """The ripple's amplitude ``|M w|`` (n,) over capacity (the root sum of squares of the three
     axes' ``|z_k|``) for mean thrusts ``forces`` (n, 4), N, and phases ``psi`` ``phases`` (n, 4), rad."""
-    z = np.einsum("nki,ni->nk", ripple_matrix(forces, b, cap), np.exp(2j * phases))
-    return np.sqrt((np.abs(z) ** 2).sum(axis=1))
+    zr, zi = _apply(ripple_matrix(forces, b, cap), *_unit(2.0 * phases))
+    sq = zr * zr + zi * zi
+    return np.sqrt(sq[:, 0] + sq[:, 1] + sq[:, 2])
 
 
-def _descend(gram: np.ndarray, w: np.ndarray) -> np.ndarray:
-    """Coordinate descent of ``w^H G w`` over unit ``w`` (n, 4) complex, ``G`` (n, 4, 4) real symmetric."""
-    w = w.copy()
+def _gram(m: np.ndarray) -> np.ndarray:
+    """``G = M^T M`` (n, 4, 4) for ``M`` (n, 3, 4)."""
+    return (
+        m[:, 0, :, None] * m[:, 0, None, :] + m[:, 1, :, None] * m[:, 1, None, :] + m[:, 2, :, None] * m[:, 2, None, :]
+    )
+
+
+def _descend(gram: np.ndarray, wr: np.ndarray, wi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Coordinate descent of ``w^H G w`` over unit ``w = wr + 1j wi`` (n, 4), ``G`` (n, 4, 4) real symmetric."""
+    wr, wi = wr.copy(), wi.copy()
     for _ in range(SWEEPS):
         for i in range(4):
-            s = np.einsum("nj,nj->n", gram[:, i, :], w) - gram[:, i, i] * w[:, i]
-            move = np.abs(s) > 1e-15
-            w[move, i] = -s[move] / np.abs(s[move])
-    return w
+            others = [j for j in range(4) if j != i]
+            sr = gram[:, i, others[0]] * wr[:, others[0]]
+            si = gram[:, i, others[0]] * wi[:, others[0]]
+            for j in others[1:]:
+                sr = sr + gram[:, i, j] * wr[:, j]
+                si = si + gram[:, i, j] * wi[:, j]
+            size = np.sqrt(sr * sr + si * si)
+            move = size > 1e-15
+            wr[move, i] = -sr[move] / size[move]
+            wi[move, i] = -si[move] / size[move]
+    return wr, wi
+
+
+def _cost(gram: np.ndarray, wr: np.ndarray, wi: np.ndarray) -> np.ndarray:
+    """``Re(w^H G w)`` (n,) for real symmetric ``G``: ``sum_ij G_ij (wr_i wr_j + wi_i wi_j)``."""
+    total = np.zeros(gram.shape[0])
+    for i in range(4):
+        for j in range(4):
+            total = total + gram[:, i, j] * (wr[:, i] * wr[:, j] + wi[:, i] * wi[:, j])
+    return total
 
 
 def ripple_targets(forces: np.ndarray, phases: np.ndarray, b: np.ndarray, cap: np.ndarray) -> np.ndarray:
@@ -91,17 +136,11 @@ def ripple_targets(forces: np.ndarray, phases: np.ndarray, b: np.ndarray, cap: n
     descent from the current ``phases`` (n, 4) and one from the plain pattern ``pi i / 4`` (the current
     one kept on a tie, so the targets do not jump). Each is defined modulo pi, and a common shift of all
     four leaves the ripple unchanged."""
-    m = ripple_matrix(forces, b, cap)
-    gram = np.einsum("nki,nkj->nij", m, m)
-    w_now = _descend(gram, np.exp(2j * phases))
-    w_plain = _descend(gram, np.exp(2j * (phases[:, :1] + 0.25 * np.pi * np.arange(4))))
-
-    def cost(w: np.ndarray) -> np.ndarray:
-        return np.einsum("ni,nij,nj->n", w.conj(), gram, w).real
-
-    pick = cost(w_plain) < cost(w_now) - 1e-12
-    w = np.where(pick[:, None], w_plain, w_now)
-    return 0.5 * np.angle(w)
+    gram = _gram(ripple_matrix(forces, b, cap))
+    now = _descend(gram, *_unit(2.0 * phases))
+    plain = _descend(gram, *_unit(2.0 * (phases[:, :1] + 0.25 * np.pi * np.arange(4))))
+    pick = (_cost(gram, *plain) < _cost(gram, *now) - 1e-12)[:, None]
+    return 0.5 * pm.atan2(np.where(pick, plain[1], now[1]), np.where(pick, plain[0], now[0]))
 
 
 def retreats(phases: np.ndarray, targets: np.ndarray, weights: np.ndarray) -> np.ndarray:
