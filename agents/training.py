@@ -531,10 +531,17 @@ def write_snapshot(run_dir: Path, model: Any, card: dict[str, Any]) -> Path:
     return path
 
 
+def snapshot_step(path: Path) -> int | None:
+    """The env step a snapshot file's name ``step_<ASCII digits>.pt`` (or ``.json``) gives, else None."""
+    digits = path.stem.removeprefix("step_")
+    ok = path.stem.startswith("step_") and path.suffix in (".pt", ".json") and digits.isascii() and digits.isdigit()
+    return int(digits) if ok else None
+
+
 def snapshot_steps(run_dir: Path) -> list[int]:
     """The env steps of ``run_dir``'s snapshots (files ``step_<digits>.pt``), sorted."""
-    names = (p.stem.removeprefix("step_") for p in (run_dir / SNAPSHOTS).glob("step_*.pt"))
-    return sorted(int(n) for n in names if n.isascii() and n.isdigit())
+    steps = (snapshot_step(p) for p in (run_dir / SNAPSHOTS).glob("step_*.pt"))
+    return sorted(n for n in steps if n is not None)
 
 
 def set_aside_snapshots(run_dir: Path, step: int) -> int:
@@ -1141,8 +1148,8 @@ def _train(args: Args, lock: RunLock, run_name: str | None, on_eval: OnEval | No
 
     try:
         callbacks = [Checkpointer(run_dir, cfg["checkpoint_freq"], venv, wall)]
+        card_of = snapshot_card(args, cfg, venv, wall)
         if args.snapshot_freq:
-            card_of = snapshot_card(args, cfg, venv, wall)
             callbacks.append(Snapshotter(run_dir, args.snapshot_freq, card_of, last_snapshot))
         if cfg["eval_freq"]:
             callbacks.append(_eval_callback(run_dir, args, cfg, venv, normalize, on_eval))
@@ -1163,7 +1170,7 @@ def _train(args: Args, lock: RunLock, run_name: str | None, on_eval: OnEval | No
         save_checkpoint(run_dir, model, venv, wall())
         _write_final(run_dir, args, cfg, model, venv, wall())
         if args.snapshot_freq:  # the final policy is the curve's last point
-            write_snapshot(run_dir, model, snapshot_card(args, cfg, venv, wall)(model.num_timesteps, model._n_updates))
+            write_snapshot(run_dir, model, card_of(model.num_timesteps, model._n_updates))
     except KeyboardInterrupt:
         raise Interrupted(run_dir, model.num_timesteps, cfg["timesteps"]) from None
     print(f"{run_dir}: {model.num_timesteps} steps, {model._n_updates} updates, {wall():.0f} s", file=sys.stderr)

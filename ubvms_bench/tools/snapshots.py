@@ -38,7 +38,7 @@ import agents
 import baselines
 from agents.cards import read_card_file
 from agents.policy import interface
-from agents.training import SNAPSHOTS
+from agents.training import SNAPSHOTS, snapshot_step
 from agents.weights import FORMAT, LAYERS, read_weights
 from ubvms_gym.cli import ONE_BATCH, check_count, exits_on_write_failure
 from ubvms_gym.envs.vector import MAX_NUM_ENVS
@@ -81,12 +81,11 @@ def snapshots(folder: Path) -> list[tuple[int, Path]]:
     step; a line on stderr names any ``step_*`` file left out (no pair, or not a step number)."""
     found, skipped = [], []
     for path in sorted(folder.glob("step_*")):
-        digits = path.stem.removeprefix("step_")
-        pair = path.with_suffix(".json" if path.suffix == ".pt" else ".pt")
-        if path.suffix not in (".pt", ".json") or not (digits.isascii() and digits.isdigit()) or not pair.exists():
+        step = snapshot_step(path)
+        if step is None or not path.with_suffix(".json" if path.suffix == ".pt" else ".pt").exists():
             skipped.append(path.name)
         elif path.suffix == ".pt":
-            found.append((int(digits), path))
+            found.append((step, path))
     if skipped:
         print(f"{folder}: left out {skipped} (not a step_<steps>.pt with its .json card)", file=sys.stderr)
     return sorted(found)
@@ -160,10 +159,9 @@ def curve(folder: Path, seeds: list[int], progress: bool = False) -> Iterator[di
     with tempfile.TemporaryDirectory() as tmp:
         for step, pt in tqdm(found, desc="snapshots", file=sys.stderr, disable=not progress):
             zero = zero_head(pt, card["algo"], Path(tmp)) if expert else None
-            scores = score(pt, zero, suite, seeds, kw)
+            scores, std = score(pt, zero, suite, seeds, kw), log_std(pt)
             for name in suite:
-                yield {"step": step, "log_std": log_std(pt), "scenario": name,
-                       **{mode: s[name] for mode, s in scores.items()}}  # fmt: skip
+                yield {"step": step, "log_std": std, "scenario": name, **{mode: s[name] for mode, s in scores.items()}}
 
 
 def score(
