@@ -40,6 +40,11 @@ when that is feasible (no constraint active; checked per row); otherwise by OSQP
 per batch row, warm-started, updated with ``update(q=...)`` only. If OSQP does not report
 ``solved``, the row falls back to the move the previous solution planned for this period, saturated,
 and ``fallbacks`` (per row) counts it; ``predict`` never raises for it.
+
+The set-up (the zero-order hold's ``expm``, the Riccati solution, ``B``'s null space, the products
+that condense the QP and ``H^-1``) and the target's per-step products are ``baselines.portable_linalg``'s
+and ``row_products``': fixed-order IEEE arithmetic without BLAS or LAPACK, so the QP has the same bits
+on every CPU (docs/leaderboard.md, "Rounding").
 """
 
 from __future__ import annotations
@@ -75,8 +80,10 @@ from baselines.lqr import (
     linear_model,
     riccati,
 )
+from baselines.portable_linalg import expm, inv, matmul, null_space, solve, solve_discrete_are
 from baselines.steady_target import SteadyTarget, steady_wrench, to_body
 from ubvms_gym.sim import TaskConfig
+from ubvms_gym.sim.flippers import pseudo_inverse
 from ubvms_gym.sim.physics import body_to_earth, earth_to_body, earth_to_body_cs, wrap_angle
 from ubvms_gym.tasks.track import O_ACC, O_RATE
 from ubvms_gym.validation import DATACLASS_CONFIG, Integer, Number, StrictBool
@@ -217,27 +224,44 @@ class CondensedQP:
     gw: np.ndarray
 
 
+def _dare(a: np.ndarray, b: np.ndarray, q: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """The DARE's solution (``portable_linalg.solve_discrete_are``'s arguments): by doubling, the same bits
+    on every CPU; where the doubling refuses its solution (a very cheap control, from about ``r = 1e-8``),
+    SciPy's (LAPACK: its last bits depend on the CPU), which raises where it fails in turn."""
+    try:
+        return solve_discrete_are(a, b, q, r)
+    except np.linalg.LinAlgError:
+        return np.asarray(scipy.linalg.solve_discrete_are(a, b, q, r))
+
+
+def _null_rows(b: np.ndarray) -> np.ndarray:
+    """The null space of ``b`` (3, 4) as rows, (4 - rank, 4): ``portable_linalg.null_space``'s, or
+    for a rank below 3 SciPy's (LAPACK)."""
+    try:
+        return null_space(b).T
+    except np.linalg.LinAlgError:
+        return np.asarray(scipy.linalg.null_space(b)).T
+
+
 def sampled_model(
     gains: MPCGains, dt: float, b: np.ndarray, plant: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
     """Zero-order-hold ``(Ad (9, 9), Bd (9, 4), Ed (9, 3), P (9, 9), Ts)`` of the prediction model."""
     ts = gains.step * dt
     a_nu, b_tau = linear_model(plant)
-    a, bf = body_state_model(a_nu, b_tau @ b)
+    a, bf = body_state_model(a_nu, matmul(b_tau, b))
     e = np.zeros((9, 3))
     e[0:3] = np.eye(3)
     big = np.zeros((16, 16))
     big[:9, :9], big[:9, 9:13], big[:9, 13:16] = a, bf, e
-    phi = scipy.linalg.expm(big * ts)
+    phi = expm(big * ts)
     ad, bd, ed = phi[:9, :9], phi[:9, 9:13], phi[:9, 13:16]
     q = ts * np.diag(gains.state_weights())
     # Zero-weight integrators are unobserved on the unit circle: the Riccati equation without them.
     idx = np.r_[0:6, np.flatnonzero(gains.state_weights()[6:] > 0.0) + 6]
     p = np.zeros((9, 9))
     with riccati("dobc_mpc" if isinstance(gains, DOBCMPCGains) else "mpc", gains):
-        p[np.ix_(idx, idx)] = scipy.linalg.solve_discrete_are(
-            ad[np.ix_(idx, idx)], bd[idx], q[np.ix_(idx, idx)], ts * gains.r * np.eye(4)
-        )
+        p[np.ix_(idx, idx)] = _dare(ad[np.ix_(idx, idx)], bd[idx], q[np.ix_(idx, idx)], ts * gains.r * np.eye(4))
         if not np.isfinite(p).all():
             raise np.linalg.LinAlgError("the solution is not finite")
     return ad, bd, ed, p, ts
@@ -256,7 +280,7 @@ def build_qp(gains: MPCGains, dt: float, b: np.ndarray, f_max: float, plant: np.
     lam = np.zeros((n, 9, 3 * n))
     x_phi, x_gam, x_lam = np.eye(9), np.zeros((9, 4 * m)), np.zeros((9, 3 * n))
     for k in range(n):
-        x_phi, x_gam, x_lam = ad @ x_phi, ad @ x_gam + bd @ sel[k], ad @ x_lam
+        x_phi, x_gam, x_lam = matmul(ad, x_phi), matmul(ad, x_gam) + matmul(bd, sel[k]), matmul(ad, x_lam)
         x_lam[:, 3 * k : 3 * k + 3] += ed
         phi[k], gam[k], lam[k] = x_phi, x_gam, x_lam
     q = ts * np.diag(gains.state_weights())
@@ -266,10 +290,10 @@ def build_qp(gains: MPCGains, dt: float, b: np.ndarray, f_max: float, plant: np.
     big = np.zeros((12, 12))
     big[:9, :9] = body_state_model(a_nu, b_tau)[0]
     big[3:6, 9:12] = np.eye(3)
-    ew = scipy.linalg.expm(big * ts)[:9, 9:12]
+    ew = expm(big * ts)[:9, 9:12]
     x_w = np.zeros((9, 3))
     gxs, gfs, gw = np.zeros((4 * m, 9)), np.zeros((4 * m, 4)), np.zeros((4 * m, 3))
-    hold = np.linalg.pinv(b) @ np.linalg.solve(b_tau, a_nu)
+    hold = matmul(pseudo_inverse(b), solve(b_tau, a_nu))
     h = np.zeros((4 * m, 4 * m))
     gx, gd, gf = np.zeros((4 * m, 9)), np.zeros((4 * m, 3 * n)), np.zeros((4 * m, 4))
     for k in range(n):
@@ -278,17 +302,18 @@ def build_qp(gains: MPCGains, dt: float, b: np.ndarray, f_max: float, plant: np.
         pick[:, 3 * k : 3 * k + 3] = np.eye(3)
         shift = np.zeros((9, 3 * n))  # x_{k+1} - x_s,k = phi x0 + gam U + (lam + shift) D
         shift[3:6] = pick
-        h += gam[k].T @ w @ gam[k] + ts * gains.r * sel[k].T @ sel[k]
-        gx += gam[k].T @ w @ phi[k]
-        gd += gam[k].T @ w @ (lam[k] + shift) - ts * gains.r * sel[k].T @ hold @ pick
+        gtw = matmul(gam[k].T, w)
+        h += matmul(gtw, gam[k]) + matmul(ts * gains.r * sel[k].T, sel[k])
+        gx += matmul(gtw, phi[k])
+        gd += matmul(gtw, lam[k] + shift) - matmul(matmul(ts * gains.r * sel[k].T, hold), pick)
         diff = sel[k] - (sel[k - 1] if k else 0.0)
-        h += gains.q_rate * diff.T @ diff
-        x_w = ad @ x_w + ew
-        gw += gam[k].T @ w @ x_w
-        gxs -= gam[k].T @ w
+        h += matmul(gains.q_rate * diff.T, diff)
+        x_w = matmul(ad, x_w) + ew
+        gw += matmul(gtw, x_w)
+        gxs -= gtw
         gfs -= ts * gains.r * sel[k].T
     gf -= gains.q_rate * sel[0].T
-    null = scipy.linalg.null_space(b).T  # (4 - rank, 4)
+    null = _null_rows(b)
     a = np.vstack([np.eye(4 * m), np.kron(np.eye(m), null)])
     lower = np.r_[np.full(4 * m, -f_max), np.zeros(m * null.shape[0])]
     upper = np.r_[np.full(4 * m, f_max), np.zeros(m * null.shape[0])]
@@ -362,7 +387,7 @@ class MPCController(ObserverEstimates, Controller):
         self._col = N_OBSERVER if observer else 0
         super().__init__(config, gains, self._col + 12)
         self.qp = build_qp(gains, self.dt, self.b, self.f_max, self.plant)
-        self._h_inv = np.linalg.inv(self.qp.h)
+        self._h_inv = inv(self.qp.h)
         self._p_upper = scipy.sparse.csc_matrix(np.triu(self.qp.h))
         self._a_sparse = scipy.sparse.csc_matrix(self.qp.a)
         og_gains = cast(DOBCMPCGains, gains)  # the observer's gains exist when it does
@@ -385,7 +410,7 @@ class MPCController(ObserverEstimates, Controller):
             )
             a_nu, b_tau = linear_model(self.plant)
             self._a_nu, self._b_tau = a_nu, b_tau
-            self._d_lin = -np.linalg.solve(b_tau, a_nu)  # tau = D nu, the linear model's steady wrench
+            self._d_lin = -solve(b_tau, a_nu)  # tau = D nu, the linear model's steady wrench
 
     def __getstate__(self) -> dict[str, Any]:
         # OSQP's solvers hold its extension module, which no pickle takes: a copy sets up its own on
@@ -424,9 +449,9 @@ class MPCController(ObserverEstimates, Controller):
         tau_s = steady_wrench(nu_s, self.plant)
         dx = np.zeros((n, 9))
         dx[:, 2], dx[:, 3:6] = delta, v_m
-        dforce = (tau_s + d0 @ self._d_lin.T) @ self.b_pinv.T
+        dforce = row_products(tau_s + row_products(d0, self._d_lin), self.b_pinv)
         # The plan's model holds (nu_s, F_s) steady: nu' = A_nu nu + B_tau tau + w = 0 there.
-        w = -(nu_s @ self._a_nu.T + tau_s @ self._b_tau.T)
+        w = -(row_products(nu_s, self._a_nu) + row_products(tau_s, self._b_tau))
         return row_products(dx, self.qp.gxs) + row_products(dforce, self.qp.gfs) + row_products(w, self.qp.gw)
 
     def _compute(self, obs: np.ndarray, start: np.ndarray) -> None:

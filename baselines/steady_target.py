@@ -33,6 +33,8 @@ import numpy as np
 import osqp
 import scipy.sparse
 
+from baselines.controllers import row_products
+from baselines.portable_linalg import matmul
 from ubvms_gym.sim.physics import body_accel_terms
 
 #: Weights of the drift (1/(m/s)^2, 1/(rad/s)^2 for yaw) and of the heading offset (1/rad^2): a drift of
@@ -75,10 +77,16 @@ def to_body(psi: np.ndarray | float, vec: np.ndarray) -> np.ndarray:
     return np.stack([c * vec[..., 0] + s * vec[..., 1], -s * vec[..., 0] + c * vec[..., 1], vec[..., 2]], axis=-1)
 
 
+def forces_of(tau: np.ndarray, b_pinv: np.ndarray) -> np.ndarray:
+    """``B^+ tau``: the forces (..., 4), N, of wrenches ``tau`` (..., 3), by ``row_products`` (no BLAS)."""
+    tau = np.asarray(tau, dtype=np.float64)
+    return row_products(tau.reshape(-1, 3), b_pinv).reshape(*tau.shape[:-1], b_pinv.shape[0])
+
+
 def target_forces(delta: float, v: np.ndarray, d: np.ndarray, psi_d: float, plant: np.ndarray,
                   b_pinv: np.ndarray) -> np.ndarray:  # fmt: skip
     """``F_s`` (4,) of the steady state at heading ``psi_d + delta`` with drift ``v`` (module docstring), N."""
-    return b_pinv @ steady_wrench(-to_body(psi_d + delta, d) + v, plant)
+    return forces_of(steady_wrench(-to_body(psi_d + delta, d) + v, plant), b_pinv)
 
 
 class SteadyTarget:
@@ -116,7 +124,7 @@ class SteadyTarget:
     def holds(self, d: np.ndarray, psi_d: np.ndarray | float) -> np.ndarray:
         """Whether each set-point is a reachable steady state against its current: ``d`` (n, 3) earth
         frame, ``psi_d`` (n,) rad; bool (n,)."""
-        forces = steady_wrench(-to_body(psi_d, d), self.plant) @ self.b_pinv.T
+        forces = forces_of(steady_wrench(-to_body(psi_d, d), self.plant), self.b_pinv)
         return np.asarray(np.abs(forces).max(axis=-1) <= self.limit)
 
     def solve_batch(self, d: np.ndarray, psi_d: np.ndarray, offset: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -139,10 +147,10 @@ class SteadyTarget:
         for k in range(ITERATIONS):
             d_b = to_body(psi_d + delta, d)
             nu0 = -d_b + v
-            f0 = self.b_pinv @ steady_wrench(nu0, self.plant)
+            f0 = forces_of(steady_wrench(nu0, self.plant), self.b_pinv)
             # d nu / d delta = -d(J^T d)/d psi = -(d_b,y, -d_b,x, 0); d nu / d v = I.
             dnu = np.column_stack([[-d_b[1], d_b[0], 0.0], np.eye(3)])
-            g = self.b_pinv @ wrench_jacobian(nu0, self.plant) @ dnu
+            g = matmul(matmul(self.b_pinv, wrench_jacobian(nu0, self.plant)), dnu)
             lo = max(-TRUST, -self.heading_max - delta)
             hi = min(TRUST, self.heading_max - delta)
             q[0], q[1:] = 2.0 * W_HEADING * delta, 2.0 * W_DRIFT * v
