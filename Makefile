@@ -32,7 +32,7 @@ else
 endif
 
 # `make check`: the edit-test loop (no install): ruff, then every test not marked slow, on all cores.
-.PHONY: install check test leaderboard demo reproduce track-figure reach-figure benchmark headroom lint mypy
+.PHONY: install check test leaderboard cross-cpu demo reproduce track-figure reach-figure benchmark headroom lint mypy
 
 install: $(STAMP)
 
@@ -69,6 +69,11 @@ leaderboard: install
 	@"$(PYTHON)" leaderboard.py --action-mode flipper --thrust-model flapping --suite test --seeds 10
 	@"$(PYTHON)" leaderboard.py --task track --seeds 10
 	@"$(PYTHON)" leaderboard.py --task intervention --seeds 10
+
+# The leaderboard commands above as on an AVX2 CPU without AVX-512 and on one without AVX2 (emulated:
+# docs/leaderboard.md, "Rounding"), against the committed files; writes nothing tracked, ~15-25 min.
+cross-cpu: install
+	"$(PYTHON)" -m ubvms_bench.tools.cross_cpu
 
 reproduce: install
 	"$(PYTHON)" -m baselines.reproduce --out docs/reproduction

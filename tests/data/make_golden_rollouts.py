@@ -42,26 +42,11 @@ N_KEPT = 4
 #: the tolerance may round to the neighbouring float32). Booleans: equal.
 RTOL = 1e-9
 ATOL = 1e-12
-#: Other CPUs, emulated on this one: the environment of a subprocess that runs the rollouts as
-#: they would run there, every layer that picks code by CPU. numba's code generator
-#: (``NUMBA_CPU_NAME``/``NUMBA_CPU_FEATURES``), glibc's libm (``GLIBC_TUNABLES``: its FMA routines
-#: of sin, cos, exp, log, atan2 give other last bits than its SSE2 ones), NumPy's SIMD loops
-#: (``NPY_DISABLE_CPU_FEATURES``) and OpenBLAS's kernels (``OPENBLAS_CORETYPE``). A feature
-#: the host lacks cannot be emulated, only one it has switched off.
-CPUS: dict[str, dict[str, str]] = {
-    # The golden file's build: the same numba code on every x86-64 CPU.
-    "generic": {"NUMBA_CPU_NAME": "generic", "NUMBA_CPU_FEATURES": "", "NUMBA_DISABLE_INTEL_SVML": "1"},
-    # AVX2 and FMA, no AVX-512 (Haswell and later, Zen 1-3).
-    "avx2_fma": {"NUMBA_CPU_NAME": "haswell", "NUMBA_CPU_FEATURES": "", "OPENBLAS_CORETYPE": "Haswell",
-                 "NPY_DISABLE_CPU_FEATURES": "X86_V4 AVX512_ICL AVX512_SPR"},
-    # AVX without FMA (Sandy Bridge, 2011): glibc's SSE2 math routines, NumPy's baseline loops.
-    "avx_no_fma": {"NUMBA_CPU_NAME": "sandybridge", "NUMBA_CPU_FEATURES": "", "OPENBLAS_CORETYPE": "Sandybridge",
-                   "NPY_DISABLE_CPU_FEATURES": "X86_V3 X86_V4 AVX512_ICL AVX512_SPR",
-                   "GLIBC_TUNABLES": "glibc.cpu.hwcaps=-AVX2,-FMA,-FMA4,-AVX512F"},
-}  # fmt: skip
-#: The variables ``CPUS`` may set, cleared from an emulation's environment before it sets its own.
-CPU_VARS = ("NUMBA_CPU_NAME", "NUMBA_CPU_FEATURES", "OPENBLAS_CORETYPE", "NPY_DISABLE_CPU_FEATURES", "GLIBC_TUNABLES",
-            "NUMBA_DISABLE_INTEL_SVML", "UBVMS_GYM_PORTABLE")  # fmt: skip
+# The emulated CPUs (their environments) and how a fresh interpreter is put on one: ``ubvms-cross-cpu``'s.
+from ubvms_bench.tools.cross_cpu import CPU_VARS as CPU_VARS  # noqa: E402
+from ubvms_bench.tools.cross_cpu import CPUS as CPUS  # noqa: E402
+from ubvms_bench.tools.cross_cpu import cpu_environment as cpu_environment  # noqa: E402
+
 #: The info keys recorded each step, besides observation, reward and the flags.
 INFO_KEYS = ("pose_error", "disturbance", "wrench", "flipper_forces", "time", "diverged")
 
@@ -158,13 +143,6 @@ def load(path: Path) -> tuple[dict[str, np.ndarray], dict[str, str]]:
         arrays = {k: f[k] for k in f.files if not k.startswith("_build/")}
         meta = {k.removeprefix("_build/"): str(f[k]) for k in f.files if k.startswith("_build/")}
     return arrays, meta
-
-
-def cpu_environment(cpu: str | dict[str, str], cache_dir: str) -> dict[str, str]:
-    """This process's environment as on CPU ``cpu`` (a ``CPUS`` name or its variables), numba's
-    cache in ``cache_dir`` (numba reads both at import)."""
-    env = {k: v for k, v in os.environ.items() if k not in CPU_VARS}
-    return {**env, **(CPUS[cpu] if isinstance(cpu, str) else cpu), "NUMBA_CACHE_DIR": cache_dir}
 
 
 def rollouts_in_subprocess(
