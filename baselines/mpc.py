@@ -62,6 +62,7 @@ from pydantic import Field, model_validator
 from pydantic.dataclasses import dataclass
 from typing_extensions import Self
 
+from baselines import portable_math as pm
 from baselines.controllers import (
     N_OBSERVER,
     Controller,
@@ -357,7 +358,8 @@ def _reference_motion(obs: np.ndarray, t_mid: np.ndarray) -> np.ndarray:
     frame at the current heading, from the track observation (columns ``O_RATE``, ``O_ACC``)."""
     rate = obs[:, None, O_RATE : O_RATE + 3] + obs[:, None, O_ACC : O_ACC + 3] * t_mid[None, :, None]
     psi = obs[:, 2:3]
-    return np.stack(earth_to_body_cs.py_func(np.cos(psi), np.sin(psi), *np.moveaxis(rate, -1, 0)), axis=-1)
+    c, s = pm.cos(psi), pm.sin(psi)  # not NumPy's: its float64 loops differ between CPUs (portable_math)
+    return np.stack(earth_to_body_cs.py_func(c, s, *np.moveaxis(rate, -1, 0)), axis=-1)
 
 
 @njit(cache=True)

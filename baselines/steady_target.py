@@ -33,6 +33,7 @@ import numpy as np
 import osqp
 import scipy.sparse
 
+from baselines import portable_math as pm
 from baselines.controllers import row_products
 from baselines.portable_linalg import matmul
 from ubvms_gym.sim.physics import body_accel_terms
@@ -73,7 +74,7 @@ def wrench_jacobian(nu: np.ndarray, plant: np.ndarray, h: float = 1e-6) -> np.nd
 
 def to_body(psi: np.ndarray | float, vec: np.ndarray) -> np.ndarray:
     """``J(psi)^T vec``: earth-frame vectors (..., 3) in the body frame at headings ``psi`` (rad, (...))."""
-    c, s = np.cos(psi), np.sin(psi)
+    c, s = pm.cos(psi), pm.sin(psi)  # not NumPy's: its float64 loops differ between CPUs (portable_math)
     return np.stack([c * vec[..., 0] + s * vec[..., 1], -s * vec[..., 0] + c * vec[..., 1], vec[..., 2]], axis=-1)
 
 
