@@ -241,6 +241,16 @@ def test_reproduction_writes_the_six_figures_and_both_claim_files(claims: tuple[
     assert {"C1", "C2", "C3", "C4"} == set(data["claims"])
 
 
+def test_the_committed_reproduction_is_what_this_code_writes(claims: tuple[dict[str, Any], Path]) -> None:
+    """docs/reproduction/claims.json and claims.md byte for byte (``make reproduce`` writes them; the
+    figures are left out: matplotlib draws them). The same on an AVX2 CPU without AVX-512 and on one
+    without AVX2, emulated, since the MPC's set-up is portable (docs/leaderboard.md, "Rounding")."""
+    _, out = claims
+    committed = Path(__file__).resolve().parents[1] / "docs" / "reproduction"
+    for name in ("claims.json", "claims.md"):
+        assert (out / name).read_bytes() == (committed / name).read_bytes(), f"{committed / name}: run make reproduce"
+
+
 def test_claim_c1_dobc_returns_before_the_current_stops_and_antsmc_keeps_an_offset(
     claims: tuple[dict[str, Any], Path],
 ) -> None:
