@@ -10,7 +10,7 @@ in a fixed order (numba's default IEEE arithmetic: no reassociation, no fused mu
 - ``matmul``: each entry a sum over the inner index in index order (``row_products``' order).
 - ``solve``, ``inv``: Gauss-Jordan elimination with partial pivoting (the first largest pivot).
 - ``expm``: scaling and squaring of a Taylor series. ``A`` is scaled by ``2^-s``, the least ``s >= 0``
-  with ``|A 2^-s|_1 <= 1``, the series summed to ``TAYLOR_TERMS = 18`` terms by Horner's rule, and
+  with ``|A 2^-s|_1 <= 1``, the series summed to degree ``TAYLOR_TERMS = 18`` by Horner's rule, and
   squared ``s`` times. For ``|X|_1 <= 1`` the series' remainder is at most
   ``sum_{k > 18} 1/k! < 1.06 / 19! < 8.7e-18``, and ``|e^X|_1 >= e^-1``, so the truncation is below
   ``2.4e-17`` relative, a fifth of float64's unit roundoff (``1.1e-16``).
@@ -63,7 +63,9 @@ def _norm1(a: np.ndarray) -> float:
         s = 0.0
         for r in range(a.shape[0]):
             s += abs(a[r, c])
-        if not s <= best:  # also NaN
+        if s != s:  # NaN: sticky, so the callers' ``not norm < inf`` guards see it
+            return s
+        if s > best:
             best = s
     return best
 
@@ -251,14 +253,21 @@ def solve(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     aa, bb = _f64(a), _f64(b)
     if aa.ndim != 2 or aa.shape[0] != aa.shape[1] or bb.ndim not in (1, 2) or bb.shape[0] != aa.shape[0]:
         raise ValueError(f"solve: a must be (n, n) and b (n,) or (n, m), got {aa.shape} and {bb.shape}")
+    if not (np.isfinite(aa).all() and np.isfinite(bb).all()):
+        bad = int(np.flatnonzero(~np.isfinite(np.concatenate([aa.ravel(), bb.ravel()])))[0])
+        name, shape, flat = ("a", aa.shape, bad) if bad < aa.size else ("b", bb.shape, bad - aa.size)
+        where = f"{name}{tuple(int(i) for i in np.unravel_index(flat, shape))}"
+        raise np.linalg.LinAlgError(f"solve: {where} is not finite")
     x, ok = _solve(aa, bb.reshape(aa.shape[0], -1))
     if not (ok and np.isfinite(x).all()):
-        raise np.linalg.LinAlgError("solve: the matrix is singular or not finite")
+        raise np.linalg.LinAlgError(f"solve: the {aa.shape[0]}x{aa.shape[0]} matrix is singular to working precision")
     return np.asarray(x).reshape(bb.shape)
 
 
 def inv(a: np.ndarray) -> np.ndarray:
     """``a^-1`` (n, n) of ``a`` (n, n), float64 (``solve(a, I)``); raises ``np.linalg.LinAlgError`` if singular."""
+    if np.ndim(a) != 2:
+        raise ValueError(f"inv: a must be (n, n), got {np.shape(a)}")
     return solve(a, np.eye(np.shape(a)[0]))
 
 
@@ -279,14 +288,23 @@ def solve_discrete_are(a: np.ndarray, b: np.ndarray, q: np.ndarray, r: np.ndarra
     is singular or not finite, if it does not converge, or if the relative residual exceeds ``DARE_RESIDUAL``.
     """
     aa, bb, qq, rr = _f64(a), _f64(b), _f64(q), _f64(r)
+    if bb.ndim != 2:
+        raise ValueError(f"solve_discrete_are: b must be (n, m), got {bb.shape}")
     n, m = bb.shape
     if aa.shape != (n, n) or qq.shape != (n, n) or rr.shape != (m, m):
         raise ValueError(f"solve_discrete_are: shapes {aa.shape}, {bb.shape}, {qq.shape}, {rr.shape}")
+    for name, arr in (("a", aa), ("b", bb), ("q", qq), ("r", rr)):
+        if not np.isfinite(arr).all():
+            raise np.linalg.LinAlgError(f"solve_discrete_are: {name} has a non-finite entry")
     x, status = _sda(aa, bb, qq, rr)
     if status:
-        raise np.linalg.LinAlgError("the doubling " + ("did not converge" if status == 2 else "met a singular step"))
-    if not _dare_residual(aa, bb, qq, rr, x) <= DARE_RESIDUAL:
-        raise np.linalg.LinAlgError("the solution does not satisfy the Riccati equation")
+        why = f"did not converge in {SDA_ITERATIONS} iterations" if status == 2 else "met a singular or non-finite step"
+        raise np.linalg.LinAlgError(f"solve_discrete_are: the doubling {why}")
+    residual = _dare_residual(aa, bb, qq, rr, x)
+    if not residual <= DARE_RESIDUAL:
+        raise np.linalg.LinAlgError(
+            f"solve_discrete_are: relative residual {residual:.2e} above DARE_RESIDUAL = {DARE_RESIDUAL:g}"
+        )
     return np.asarray(x)
 
 
@@ -298,6 +316,8 @@ def null_space(b: np.ndarray) -> np.ndarray:
     bb = _f64(b)
     if bb.shape != (3, 4):
         raise ValueError(f"null_space: b must be (3, 4), got {bb.shape}")
+    if not np.isfinite(bb).all():
+        raise np.linalg.LinAlgError("null_space: b has a non-finite entry")
     v = np.asarray(_null_vector(bb))
     norm = math.sqrt(math.fsum(float(x) * float(x) for x in v))
     if not norm > 1e-12 * math.prod(math.sqrt(math.fsum(float(x) * float(x) for x in row)) for row in bb):

@@ -5,10 +5,12 @@ from __future__ import annotations
 import os
 import re
 import shlex
+import subprocess
 from pathlib import Path
 
 import pytest
 
+from ubvms_bench import leaderboard
 from ubvms_bench.tools import cross_cpu
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -37,6 +39,11 @@ def test_boards_are_the_makefiles_leaderboard_commands() -> None:
     for args, folder in cross_cpu.BOARDS.values():
         assert args in found, f"{args} is not a Makefile leaderboard command"
         assert found[args] in (None, folder)
+        opts = dict(zip(args[::2], args[1::2]))  # the boards' arguments are flag-value pairs
+        track = leaderboard.Interface(
+            opts.get("--action-mode"), opts.get("--thrust-model"), opts.get("--task", "station")
+        )
+        assert track.out.resolve() == (ROOT / folder).resolve(), f"{args} writes {track.out}, not {folder}"
         assert (ROOT / folder / "results.csv").is_file()
     assert len(found) == len(cross_cpu.BOARDS)
 
@@ -98,8 +105,25 @@ def test_a_board_run_against_the_committed_files(
     assert (tmp_path / "runs" / "generic" / "tiny" / "results.csv").is_file()
 
 
-def test_keep_must_be_a_new_folder(tmp_path: Path) -> None:
+def test_keep_must_be_a_new_folder(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     (tmp_path / "x").write_text("")
-    with pytest.raises(SystemExit) as exc:
-        cross_cpu.main(["--keep", str(tmp_path)])
-    assert exc.value.code == 2
+    for keep, why in ((tmp_path, "not empty"), (tmp_path / "x", "not a folder")):
+        with pytest.raises(SystemExit) as exc:
+            cross_cpu.main(["--keep", str(keep)])
+        assert exc.value.code == 2 and f"--keep {keep}: {why}; give a new folder" in capsys.readouterr().err
+
+
+def test_a_failing_run_exits_2_with_its_error_and_a_relative_keep_is_the_callers(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    seen = []
+
+    def failing(cmd: list[str], **kwargs: object) -> subprocess.CompletedProcess[str]:
+        seen.append(Path(cmd[cmd.index("--out") + 1]))
+        return subprocess.CompletedProcess(cmd, 1, "", "Traceback ...\nValueError: broken board")
+
+    monkeypatch.setattr(cross_cpu.subprocess, "run", failing)
+    monkeypatch.chdir(tmp_path)
+    assert cross_cpu.main(["--cpu", "generic", "--boards", "track", "--keep", "runs"]) == 2
+    assert "generic track: leaderboard.py failed" in capsys.readouterr().out
+    assert seen == [tmp_path / "runs" / "generic" / "track"]  # absolute, in the caller's folder

@@ -68,7 +68,7 @@ def test_matmul_is_numpys_within_the_dot_product_bound_and_row_products_bytes(n:
     assert out.shape == (n, m) and out.dtype == np.float64
     assert (np.abs(out - a @ b) <= 2 * k * EPS * (np.abs(a) @ np.abs(b))).all()
     assert out.tobytes() == row_products(a, b.T).tobytes()
-    assert matmul(np.asfortranarray(a), b[:, ::1]).tobytes() == out.tobytes()
+    assert matmul(np.asfortranarray(a), np.asfortranarray(b)).tobytes() == out.tobytes()
     with pytest.raises(ValueError, match=r"a must be \(n, k\) and b \(k, m\)"):
         matmul(a, b.T if k != m else b[:-1])
 
@@ -97,11 +97,31 @@ def test_the_mpcs_own_inverses_agree_with_lapack_to_1e_13() -> None:
         assert _rel(solve(s["b_tau"], s["a_nu"]), np.linalg.solve(s["b_tau"], s["a_nu"])) <= 1e-15
 
 
+def test_bad_input_is_named() -> None:
+    with pytest.raises(np.linalg.LinAlgError, match=r"solve: a\(0, 1\) is not finite"):
+        solve(np.array([[1.0, np.nan], [0.0, 1.0]]), np.ones(2))
+    with pytest.raises(np.linalg.LinAlgError, match=r"solve: b\(1,\) is not finite"):
+        solve(np.eye(2), np.array([1.0, np.inf]))
+    with pytest.raises(ValueError, match=r"inv: a must be \(n, n\), got \(\)"):
+        inv(np.float64(3.0))
+    s = SETUPS["mpc"]
+    with pytest.raises(np.linalg.LinAlgError, match="solve_discrete_are: q has a non-finite entry"):
+        solve_discrete_are(s["ad"], s["bd"], s["q"] * np.nan, s["r"])
+    with pytest.raises(np.linalg.LinAlgError, match=r"relative residual \d\.\d\de[-+]\d+ above DARE_RESIDUAL = 1e-12"):
+        solve_discrete_are(s["ad"], s["bd"], s["q"], s["r"] * 1e-10)
+    with pytest.raises(np.linalg.LinAlgError, match="the doubling met a singular or non-finite step"):
+        solve_discrete_are(s["ad"], s["bd"], s["q"], s["r"] * 1e-28)
+    with pytest.raises(ValueError, match=r"b must be \(n, m\)"):
+        solve_discrete_are(s["ad"], s["bd"][:, 0], s["q"], s["r"])
+    with pytest.raises(np.linalg.LinAlgError, match="null_space: b has a non-finite entry"):
+        null_space(np.full((3, 4), np.nan))
+
+
 def test_a_singular_matrix_raises() -> None:
     with pytest.raises(np.linalg.LinAlgError, match="singular"):
         inv(np.array([[1.0, 2.0], [2.0, 4.0]]))
     with pytest.raises(np.linalg.LinAlgError, match="singular"):
-        solve(np.array([[1.0, np.nan], [0.0, 1.0]]), np.ones(2))
+        solve(np.array([[1.0, 1.0], [1.0, 1.0]]), np.ones(2))
     with pytest.raises(ValueError, match=r"a must be \(n, n\)"):
         solve(np.ones((2, 3)), np.ones(2))
 
@@ -228,18 +248,23 @@ print(json.dumps(out))
 
 @pytest.mark.slow
 @pytest.mark.skipif(platform.machine() not in ("x86_64", "AMD64"), reason="x86-64 OpenBLAS kernels")
-def test_the_qp_has_the_same_bytes_with_every_openblas_kernel() -> None:
-    """Haswell (AVX2), SkylakeX (AVX-512, where the CPU has it) and Sandybridge (AVX without AVX2):
-    SciPy's ``expm`` and ``solve_discrete_are`` differ between the kernels, the QP does not."""
+def test_the_qp_has_the_same_bytes_with_every_openblas_kernel(tmp_path: Path) -> None:
+    """Haswell (AVX2), SkylakeX (AVX-512, where the CPU has it) and Sandybridge (AVX without AVX2), and
+    the whole environment of a CPU without AVX2 and FMA (numba's code for Sandy Bridge from an empty
+    cache, NumPy's baseline loops, glibc's SSE2 routines): SciPy's ``expm`` and ``solve_discrete_are``
+    differ between the kernels, the QP does not."""
+    from ubvms_bench.tools.cross_cpu import cpu_environment
+
+    envs = {core: {**os.environ, "OPENBLAS_CORETYPE": core} for core in ("Haswell", "SkylakeX", "Sandybridge")}
+    envs["avx_no_fma"] = cpu_environment("avx_no_fma", str(tmp_path / "numba"))
     runs = {}
-    for core in ("Haswell", "SkylakeX", "Sandybridge"):
+    for label, env in envs.items():
         script = f"import sys; sys.path.insert(0, {str(ROOT)!r})\n" + _QP_PROBE
-        env = {**os.environ, "OPENBLAS_CORETYPE": core}
         res = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True, timeout=300)
         assert res.returncode == 0, res.stderr[-2000:]
-        runs[core] = json.loads(res.stdout.strip().splitlines()[-1])
-    by_kernel = {r["core"]: r for r in runs.values()}
-    assert len(by_kernel) >= 2, {core: r["core"] for core, r in runs.items()}
+        runs[label] = json.loads(res.stdout.strip().splitlines()[-1])
+    by_kernel = {r["core"]: r for label, r in runs.items() if label != "avx_no_fma"}
+    assert len(by_kernel) >= 2, {label: r["core"] for label, r in runs.items()}
     for name in ENTRANTS:
-        assert len({r[name] for r in by_kernel.values()}) == 1, name
+        assert len({r[name] for r in runs.values()}) == 1, name
     assert len({r["lapack"] for r in by_kernel.values()}) > 1, "SciPy's expm and DARE alike with these kernels"

@@ -127,7 +127,9 @@ def build() -> dict[str, str]:
     return {
         "cpu_name": str(config.CPU_NAME or "host"),
         "cpu_features": str(config.CPU_FEATURES),
-        "emulated": " ".join(f"{k}={os.environ[k]}" for k in CPU_VARS[2:] if k in os.environ),
+        "emulated": " ".join(
+            f"{k}={os.environ[k]}" for k in CPU_VARS if not k.startswith("NUMBA_CPU_") and k in os.environ
+        ),
         "package": str(Path(ubvms_gym.__file__).parent),
     }
 

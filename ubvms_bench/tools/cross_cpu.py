@@ -90,9 +90,12 @@ def _rows(path: Path) -> tuple[list[str], dict[tuple[str, ...], dict[str, str]]]
         return columns, {tuple(row[k] for k in KEY): row for row in reader}
 
 
-def _relative(a: str, b: str) -> float:
-    """``|a - b| / |a|`` of two written values (inf if one is not finite or ``a`` is 0)."""
-    x, y = float(a), float(b)
+def _relative(a: str | None, b: str | None) -> float:
+    """``|a - b| / |a|`` of two written values (inf if one is missing, not a number, not finite, or ``a`` is 0)."""
+    try:
+        x, y = float(a), float(b)  # type: ignore[arg-type]  # None: a short row, inf below
+    except (TypeError, ValueError):
+        return float("inf")
     if x == 0.0 or not (abs(x) < float("inf") and abs(y) < float("inf")):
         return float("inf")
     return abs(x - y) / abs(x)
@@ -101,15 +104,16 @@ def _relative(a: str, b: str) -> float:
 def compare_csv(committed: Path, new: Path) -> Moved:
     """The episodes and values that differ between two leaderboard ``results.csv`` files, as written."""
     columns, old = _rows(committed)
-    _, now = _rows(new)
+    new_columns, now = _rows(new)
+    columns += [c for c in new_columns if c not in columns]  # a column only one file has differs in every row
     moved = Moved(only_committed=sorted(old.keys() - now.keys()), only_new=sorted(now.keys() - old.keys()))
     for key in sorted(old.keys() & now.keys()):
-        diff = [c for c in columns if old[key][c] != now[key].get(c)]
+        diff = [c for c in columns if old[key].get(c) != now[key].get(c)]
         if diff:
             entry = moved.entrants.setdefault(key[0], [0, 0, 0.0])
             entry[0] += len(diff)
             entry[1] += 1
-            entry[2] = max(entry[2], *(_relative(old[key][c], now[key].get(c, "nan")) for c in diff))
+            entry[2] = max(entry[2], *(_relative(old[key].get(c), now[key].get(c)) for c in diff))
     return moved
 
 
@@ -129,7 +133,7 @@ def differing_files(committed: Path, new: Path) -> list[str]:
 def run_board(board: str, cpu: str, cache: str, out: Path) -> tuple[float, str]:
     """``leaderboard.py`` for ``board`` as on ``cpu`` into ``out``: (seconds, stderr's tail if it failed, else "")."""
     args, _ = BOARDS[board]
-    cmd = [sys.executable, str(ROOT / "leaderboard.py"), *args, "--out", str(out), "--no-progress"]
+    cmd = [sys.executable, "-m", "ubvms_bench.leaderboard", *args, "--out", str(out), "--no-progress"]
     start = time.monotonic()
     proc = subprocess.run(cmd, cwd=ROOT, env=cpu_environment(cpu, cache), capture_output=True, text=True)
     failed = proc.returncode != 0 or not (out / "results.csv").is_file()
@@ -156,7 +160,7 @@ def check(cpus: Sequence[str], boards: Sequence[str], keep: Path | None) -> int:
     """Run every board as on every CPU and print what moved; 0 if nothing did, 1 if something did, 2 if a run failed."""
     status = 0
     with tempfile.TemporaryDirectory(prefix="ubvms-cross-cpu-") as tmp:
-        base = keep or Path(tmp)
+        base = keep.resolve() if keep else Path(tmp)  # absolute: the runs' working folder is ROOT
         for cpu in cpus:
             cache = str(Path(tmp) / f"numba_{cpu}")  # empty: numba compiles for this CPU once
             for board in boards:
@@ -187,8 +191,11 @@ def main(argv: list[str] | None = None) -> int:
         help="write the runs to KEEP/CPU/BOARD and keep them (default: a temp folder)",
     )
     args = p.parse_args(argv)
-    if args.keep is not None and args.keep.exists() and any(args.keep.iterdir()):
-        p.error(f"--keep {args.keep}: not empty; give a new folder")
+    if args.keep is not None and args.keep.exists() and (not args.keep.is_dir() or any(args.keep.iterdir())):
+        p.error(f"--keep {args.keep}: {'not empty' if args.keep.is_dir() else 'not a folder'}; give a new folder")
+    missing = [BOARDS[b][1] for b in args.boards if not (ROOT / BOARDS[b][1] / "results.csv").is_file()]
+    if missing:
+        p.error(f"no committed results.csv in {', '.join(missing)} under {ROOT}: run this in a checkout")
     return check(args.cpu, args.boards, args.keep)
 
 
